@@ -1,0 +1,195 @@
+"""The one parameter object shared by the analytic models and the MuJoCo robot.
+
+Every physical number of diffbot-mj lives here, in SI units. The preset
+:data:`PAPER` is Tables I and II of Dušek, Honc, Sharma (2011) *as printed*
+(the paper's symbols are kept as field names; ``k_omega`` is the paper's k_ω).
+
+Two numbers are not in the paper because the paper's model is planar and has no
+contacts; the MuJoCo robot needs them: ``g`` and ``mu``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Mapping
+
+
+class ParameterError(ValueError):
+    """A parameter value is outside its physical range, or its name is unknown."""
+
+
+def _meta(unit: str, symbol: str, source: str, rng: str, doc: str) -> dict[str, str]:
+    return {"unit": unit, "symbol": symbol, "source": source, "range": rng, "doc": doc}
+
+
+# Allowed ranges, checked in __post_init__. "finite" means any finite real.
+_RANGES = {
+    ">0": lambda v: v > 0,
+    ">=0": lambda v: v >= 0,
+    "finite": lambda v: True,
+}
+
+
+@dataclass(frozen=True)
+class Params:
+    """Physical parameters of the differentially steered robot (SI units).
+
+    The motors are identical (paper, Sec. III). Motor-side quantities (``J``,
+    ``k_r``, the speeds ω_L, ω_P of the model) are on the rotor side of the
+    gearbox of ratio ``p_G``; the wheel turns at ω / p_G.
+    """
+
+    # --- Table II: DC motors and the common supply -------------------------
+    R: float = field(default=2.0, metadata=_meta("ohm", "R", "Table II", ">0", "motor winding resistance"))
+    L: float = field(default=0.050, metadata=_meta("H", "L", "Table II", ">0", "motor inductance"))
+    K: float = field(default=0.100, metadata=_meta(
+        "N*m/A = V*s/rad", "K", "Table II", ">0", "back-EMF and torque constant"))
+    R_z: float = field(default=0.200, metadata=_meta(
+        "ohm", "R_z", "Table II", ">=0", "internal resistance of the common supply, shared by both motors (eq. 11a,b)"))
+    U_0: float = field(default=10.0, metadata=_meta("V", "U_0", "Table II", ">0", "source voltage; motor x gets u_x * U_0"))
+    J: float = field(default=0.025, metadata=_meta(
+        "kg*m^2", "J", "Table II", ">=0", "moment of inertia of rotor and gearbox, motor side"))
+    k_r: float = field(default=0.002, metadata=_meta(
+        "N*m*s/rad", "k_r", "Table II", ">=0", "viscous loss of rotor and gearbox, motor side"))
+    p_G: float = field(default=25.0, metadata=_meta(
+        "1", "p_G", "Table II", ">0", "gearbox ratio: wheel speed = motor speed / p_G"))
+
+    # --- Table I: chassis --------------------------------------------------
+    l_L: float = field(default=0.040, metadata=_meta(
+        "m", "l_L", "Table I", "finite", "distance of the left wheel contact from point B (B: CoG projected on the axle)"))
+    l_P: float = field(default=0.060, metadata=_meta(
+        "m", "l_P", "Table I", "finite", "distance of the right wheel contact from point B"))
+    l_T: float = field(default=0.020, metadata=_meta(
+        "m", "l_T", "Table I", "finite", "distance of the centre of gravity T ahead of B (along the heading)"))
+    l_K: float = field(default=0.040, metadata=_meta(
+        "m", "l_K", "Table I", "finite", "distance of the caster contact K ahead of the wheel axle"))
+    r: float = field(default=0.050, metadata=_meta(
+        "m", "r", "Table I (printed as 'R', semi-diameter)", ">0", "driving wheel radius"))
+    m: float = field(default=1.250, metadata=_meta("kg", "m", "Table I (printed as 'M')", ">0", "total mass of the robot"))
+    k_v: float = field(default=0.100, metadata=_meta(
+        "kg/s", "k_v", "Table I", ">=0", "linear drag coefficient, force -k_v v_B at B"))
+    J_T: float = field(default=0.550, metadata=_meta(
+        "kg*m^2", "J_T", "Table I", ">=0", "yaw moment of inertia of the robot about its centre of gravity"))
+    k_omega: float = field(default=1.350, metadata=_meta(
+        "N*m*s/rad", "k_ω", "Table I", ">=0", "yaw drag coefficient, torque -k_ω ω_B"))
+
+    # --- not in the paper: needed by the MuJoCo robot only ------------------
+    g: float = field(default=9.81, metadata=_meta("m/s^2", "g", "not in the paper", ">0", "gravity"))
+    mu: float = field(default=10.0, metadata=_meta(
+        "1", "μ", "not in the paper", ">0",
+        "wheel-ground friction coefficient of the MuJoCo robot (the paper's forces need a large one: see mjcf/diffbot/README.md)"))
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ParameterError(
+                    f"parameter {f.name} = {value!r} is not a number (allowed: {_describe(f)})")
+            if not math.isfinite(value):
+                raise ParameterError(f"parameter {f.name} = {value!r} is not finite (allowed: {_describe(f)})")
+            if not _RANGES[f.metadata["range"]](value):
+                raise ParameterError(f"parameter {f.name} = {value!r} is outside its range (allowed: {_describe(f)})")
+            object.__setattr__(self, f.name, float(value))
+        if not self.l_L + self.l_P > 0:
+            raise ParameterError(
+                f"parameters l_L + l_P = {self.l_L!r} + {self.l_P!r} = {self.l_L + self.l_P!r}: "
+                "the track width must be > 0 m")
+        if not (self.J > 0 or self.J_B > 0):
+            raise ParameterError(
+                f"parameters J = {self.J!r} and J_B = J_T + m*l_T^2 = {self.J_B!r}: at least one inertia must be "
+                "> 0 kg*m^2, otherwise the yaw dynamics have no inertia")
+
+    # --- derived quantities (never stored: one source) ----------------------
+    @property
+    def r_G(self) -> float:
+        """Reduced wheel radius r / p_G [m], eq. (13a)."""
+        return self.r / self.p_G
+
+    @property
+    def J_B(self) -> float:
+        """Yaw inertia about B, J_T + m l_T^2 [kg m^2], eqs. (6), (13a)."""
+        return self.J_T + self.m * self.l_T**2
+
+    @property
+    def track(self) -> float:
+        """Distance between the wheel contacts, l_L + l_P [m]."""
+        return self.l_L + self.l_P
+
+    def replace(self, **changes: Any) -> "Params":
+        """A copy with some fields changed (validated like a new object)."""
+        unknown = sorted(set(changes) - set(names()))
+        if unknown:
+            raise ParameterError(f"unknown parameter name(s) {unknown}; known: {', '.join(names())}")
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict[str, float]:
+        """Field name -> value [SI]."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def _describe(f: dataclasses.Field) -> str:
+    rng = f.metadata["range"]
+    text = {">0": "> 0", ">=0": ">= 0", "finite": "any finite value"}[rng]
+    unit = f.metadata["unit"]
+    return f"{text}" + ("" if unit == "1" else f" {unit}")
+
+
+def names() -> list[str]:
+    """The parameter names, in declaration order."""
+    return [f.name for f in fields(Params)]
+
+
+def describe() -> list[dict[str, str]]:
+    """One row per parameter: name, unit, symbol, source, allowed range, meaning."""
+    return [{"name": f.name, **f.metadata, "range": _describe(f), "default": repr(f.default)} for f in fields(Params)]
+
+
+PAPER = Params()
+"""Tables I and II of the paper, as printed."""
+
+
+def parse_value(name: str, text: str) -> float:
+    """Parse one ``--set name=value`` value; errors name the parameter."""
+    try:
+        return float(text)
+    except ValueError:
+        raise ParameterError(f"parameter {name} = {text!r} is not a number") from None
+
+
+def parse_assignments(items: list[str] | tuple[str, ...]) -> dict[str, float]:
+    """``["R=2.5", "l_T=0"]`` -> ``{"R": 2.5, "l_T": 0.0}``; unknown names fail."""
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ParameterError(f"--set {item!r}: expected name=value, e.g. --set R_z=0")
+        if name not in names():
+            raise ParameterError(f"unknown parameter name {name!r} in --set {item!r}; known: {', '.join(names())}")
+        out[name] = parse_value(name, value.strip())
+    return out
+
+
+def load_toml(path: str | Path, base: Params = PAPER) -> Params:
+    """Overrides from a TOML file: top-level ``name = value`` or a ``[params]`` table."""
+    with open(path, "rb") as fh:
+        data = tomllib.load(fh)
+    if "params" in data and isinstance(data["params"], Mapping):
+        data = dict(data["params"])
+    for key, value in data.items():
+        if isinstance(value, Mapping):
+            raise ParameterError(f"{path}: table [{key}] is not a parameter; use top level or [params]")
+    return base.replace(**data)
+
+
+def resolve(toml: str | Path | None = None, assignments: list[str] | tuple[str, ...] = (),
+            base: Params = PAPER, **overrides: float) -> Params:
+    """Base preset, then the TOML file, then ``--set`` items, then keyword overrides."""
+    p = load_toml(toml, base) if toml else base
+    changes = parse_assignments(list(assignments))
+    changes.update(overrides)
+    return p.replace(**changes) if changes else p

@@ -1,0 +1,85 @@
+"""The paper's experiments: the steady-state cases of Tables III-VI and the
+dynamic scenarios of Figs. 8-11.
+
+Geometry of the dynamic scenarios: l_L = l_P = 0.05 m (the paper: "the point B
+is in the middle between both motors"), robot at rest, axle midpoint at the
+origin, heading +y (alpha = pi/2), as the paper plots them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .inputs import Constant, Input, PulseTrain
+from .params import PAPER, Params
+
+
+@dataclass(frozen=True)
+class Case:
+    """A steady-state case: constant inputs and the position of B on the axle."""
+
+    name: str
+    u_L: float
+    u_P: float
+    l_L: float
+    l_P: float
+    table: str
+
+    def params(self, base: Params = PAPER) -> Params:
+        return base.replace(l_L=self.l_L, l_P=self.l_P)
+
+
+CASES: dict[str, Case] = {
+    "A": Case("A", 1.0, 1.0, 0.05, 0.05, "Table III"),
+    "B": Case("B", 0.0, 1.0, 0.05, 0.05, "Table IV"),
+    "C": Case("C", 1.0, 0.0, 0.0, 0.1, "Table V"),
+    "D": Case("D", 0.0, 1.0, 0.0, 0.1, "Table VI"),
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A dynamic experiment of the paper.
+
+    Attributes:
+        name: ``fig8`` | ``fig9`` | ``fig10``.
+        u_L, u_P: the inputs (duty, motor gets u * U_0 volts).
+        t_end: duration [s].
+        l_L, l_P: the position of B on the axle [m] for this experiment.
+        alpha0: initial heading [rad] (pi/2: along +y).
+        figure: which figure of the paper it redraws.
+    """
+
+    name: str
+    u_L: Input
+    u_P: Input
+    t_end: float
+    l_L: float = 0.05
+    l_P: float = 0.05
+    alpha0: float = math.pi / 2
+    figure: str = ""
+
+    def params(self, base: Params = PAPER) -> Params:
+        return base.replace(l_L=self.l_L, l_P=self.l_P)
+
+
+SCENARIOS: dict[str, Scenario] = {
+    "fig8": Scenario("fig8", Constant(1.0), Constant(1.0), 20.0, figure="Fig. 8 (Table III inputs)"),
+    "fig9": Scenario("fig9", Constant(0.0), Constant(1.0), 20.0, figure="Fig. 9 (Table IV inputs)"),
+    "fig10": Scenario("fig10", PulseTrain(0.3, 20.0), PulseTrain(0.4, 40.0), 80.0, figure="Figs. 10 and 11"),
+}
+
+
+def get_case(name: str) -> Case:
+    try:
+        return CASES[name]
+    except KeyError:
+        raise KeyError(f"unknown case {name!r}; known: {', '.join(CASES)}") from None
+
+
+def get_scenario(name: str) -> Scenario:
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        raise KeyError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}") from None
