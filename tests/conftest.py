@@ -1,0 +1,61 @@
+import math
+
+import numpy as np
+from hypothesis import strategies as st
+
+import analytic
+from analytic import PAPER
+
+
+def _loguniform(lo, hi):
+    return st.floats(math.log(lo), math.log(hi)).map(math.exp)
+
+
+@st.composite
+def valid_params(draw):
+    """Random valid parameter sets: each positive quantity within x0.2..x5 of the paper's."""
+    p = PAPER
+    scaled = {n: draw(_loguniform(0.2 * getattr(p, n), 5 * getattr(p, n)))
+              for n in ("R", "L", "K", "U_0", "J", "k_r", "p_G", "r", "m", "k_v", "J_T", "k_omega")}
+    l_L = draw(st.floats(0.0, 0.15))
+    l_P = draw(st.floats(0.0, 0.15).filter(lambda v: l_L + v > 0.02))
+    return p.replace(**scaled, l_L=l_L, l_P=l_P, R_z=draw(st.floats(0.0, 1.0)),
+                     l_T=draw(st.floats(-0.05, 0.05)), l_K=draw(st.floats(0.01, 0.1)))
+
+
+def slowest_time_constant(p) -> float:
+    """1/|slowest eigenvalue| of the reduced model [s]."""
+    ev = np.linalg.eigvals(analytic.reduced_state_space(p).A)
+    return float(1.0 / np.min(np.abs(ev.real)))
+
+
+def energy_balance(tr, p):
+    """(stored energy (n,), cumulative supply - losses (n,)) along a trajectory [J].
+
+    Supply: the two amplifier outputs u_x U_0 i_x. Losses: R i^2 in each winding,
+    R_z (i_L + i_P)^2 in the source, k_r w^2 in each rotor, k_v v_B^2 and
+    k_w w_B^2 on the chassis. Stored: L i^2/2, J w^2/2, m v_B^2/2 + J_B w_B^2/2
+    (also the rigid body's exact kinetic energy m|v_T|^2/2 + J_T w_B^2/2).
+    """
+    iL, iP, wL, wP, v, w = (tr[c] for c in ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B"))
+    supply = p.U_0 * (tr["u_L"] * iL + tr["u_P"] * iP)
+    losses = (p.R * (iL**2 + iP**2) + p.R_z * (iL + iP) ** 2 + p.k_r * (wL**2 + wP**2)
+              + p.k_v * v**2 + p.k_omega * w**2)
+    stored = 0.5 * (p.L * (iL**2 + iP**2) + p.J * (wL**2 + wP**2) + p.m * v**2 + p.J_B * w**2)
+    t = tr.t
+    # Trapezoid per step. The inputs are piecewise constant and right-continuous:
+    # the step [t_k, t_k+1] runs on the input sampled at t_k, so both ends of the
+    # step use u[k] (the currents are continuous, the inputs are not).
+    uL, uP = tr["u_L"][:-1], tr["u_P"][:-1]
+    f_left = p.U_0 * (uL * iL[:-1] + uP * iP[:-1]) - losses[:-1]
+    f_right = p.U_0 * (uL * iL[1:] + uP * iP[1:]) - losses[1:]
+    h = np.diff(t)
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * h * (f_left + f_right))])
+    # The trapezoid rule's own error, h^3/12 |f''| per step, with f'' from second
+    # differences of f (inside one input segment; the input switches are few).
+    f = p.U_0 * (tr["u_L"] * iL + tr["u_P"] * iP) - losses
+    f2 = np.abs(np.diff(f, 2)) / h[0] ** 2
+    same = (np.diff(tr["u_L"], 2) == 0) & (np.diff(tr["u_P"], 2) == 0)
+    f2 = np.where(same, f2, 0.0)
+    budget = np.concatenate([[0.0, 0.0], np.cumsum(h[0] ** 3 / 12 * f2)])
+    return stored - stored[0], cum, budget
