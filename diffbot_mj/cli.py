@@ -87,7 +87,7 @@ def cmd_compare(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from diffbot_mj.reproduction import write_reproduction
+    from analytic._reproduction import write_reproduction
 
     path = write_reproduction(Path(args.out))
     print(f"wrote {path}")

@@ -1,0 +1,70 @@
+"""The paper's Tables III-VI against the computed steady states (docs/paper-reproduction.md)."""
+
+import math
+from pathlib import Path
+
+import pytest
+
+from analytic import CASES, steady_state_15
+from analytic import _reproduction as rep
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_tables_currents_need_rG_komega(name):
+    c = CASES[name]
+    p = c.params()
+    good = steady_state_15(p, c.u_L, c.u_P)
+    bad = steady_state_15(p, c.u_L, c.u_P, as_printed=True)
+    for k in ("i_L", "i_P"):
+        assert rep.printed_matches(good[k], rep.PRINTED[name][k]), (k, good[k])
+        if name != "A":  # A does not turn: omega_B = 0 and row 6 does not matter
+            assert not rep.printed_matches(bad[k], rep.PRINTED[name][k])
+
+
+def test_tables_scale_factors():
+    marks = {(n, k): rep.match_mark(steady_state_15(CASES[n].params(), CASES[n].u_L, CASES[n].u_P)[k],
+                                    rep.PRINTED[n][k], 10)
+             for n in CASES for k in ("omega_L", "omega_P", "M_L", "M_P", "v_B")}
+    bad = {key for key, m in marks.items() if m == "✗"}
+    assert bad == {("A", "v_B"), ("B", "omega_P"), ("B", "M_L"), ("B", "M_P"), ("D", "omega_L"), ("D", "omega_P")}
+    for n in ("B", "C", "D"):
+        c = CASES[n]
+        w = steady_state_15(c.params(), c.u_L, c.u_P)["omega_B"]
+        assert w / float(rep.PRINTED[n]["omega_B"]) == pytest.approx(10 / (2 * math.pi), rel=2e-4)
+    assert rep.match_mark(steady_state_15(CASES["A"].params(), 1, 1)["v_B"], rep.PRINTED["A"]["v_B"], 100) == "✓"
+
+
+def test_printed_rows_break_their_own_voltage_balance_unless_speeds_x10():
+    for n in CASES:
+        r1 = rep.own_balance_residuals(n, 1.0)
+        assert max(abs(r1["11a"]), abs(r1["11b"])) > 5.0           # volts, of a 10 V supply
+    for n in ("C",):
+        r10 = rep.own_balance_residuals(n, 10.0)
+        assert max(abs(r10["11a"]), abs(r10["11b"])) <= rep.rounding_budget(n)
+    assert abs(rep.own_balance_residuals("B", 10.0)["11b"]) > 100 * rep.rounding_budget("B")
+    assert abs(rep.own_balance_residuals("D", 10.0)["11b"]) > rep.rounding_budget("D")
+
+
+def test_table_iv_row_is_not_reproducible():
+    best = rep.single_parameter_search("B", n=301)
+    assert best[0][2] > 0.01     # no parameter brings the printed currents and speeds within 1 %
+
+
+def test_computed_steady_states_are_self_consistent():
+    import numpy as np
+
+    for c in CASES.values():
+        p = c.params()
+        s = steady_state_15(p, c.u_L, c.u_P)
+        M = rep.KEYS
+        x = np.array([s[k] for k in M])
+        res = rep.steady_state_matrix(p) @ x - np.array([c.u_L * p.U_0, c.u_P * p.U_0, 0, 0, 0, 0, 0, 0])
+        assert np.max(np.abs(res)) < 1e-13
+
+
+def test_reproduction_document_is_current(tmp_path):
+    out = rep.write_reproduction(tmp_path / "r.md")
+    committed = (ROOT / "docs" / "paper-reproduction.md").read_text()
+    assert out.read_text() == committed, "docs/paper-reproduction.md is stale: run python comparisons/paper_tables.py"
