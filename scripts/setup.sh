@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Set up diffbot-mj on a fresh Debian 12 machine (as root) or an existing one:
+# system packages (OSMesa for offscreen rendering, Node.js for the MCAP client test),
+# a virtual environment at .venv with the project installed (editable) and its test extras.
+# Idempotent: a second run only checks.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+need_apt=()
+have_lib() { ldconfig -p 2>/dev/null | grep -q "$1"; }
+python3 -c 'import ensurepip, venv' 2>/dev/null || need_apt+=(python3-venv)
+have_lib libOSMesa.so || need_apt+=(libosmesa6)
+have_lib libGL.so.1 || need_apt+=(libgl1)
+command -v node >/dev/null 2>&1 || need_apt+=(nodejs)
+command -v npm >/dev/null 2>&1 || need_apt+=(npm)
+if [ ${#need_apt[@]} -gt 0 ]; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    echo "setup: installing system packages: ${need_apt[*]}"
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get update -qq
+    apt-get install -y -qq --no-install-recommends "${need_apt[@]}" >/dev/null
+  else
+    echo "setup: missing system packages ${need_apt[*]} and cannot apt-get install them (not root?)" >&2
+    exit 1
+  fi
+fi
+
+if [ ! -x .venv/bin/python ]; then
+  python3 -m venv .venv
+fi
+.venv/bin/python -m pip install -q --upgrade pip
+.venv/bin/python -m pip install -q -e ".[test]"
+
+if [ -f tests/node/package.json ]; then
+  (cd tests/node && if [ -f package-lock.json ]; then npm ci --silent --no-audit --no-fund; else npm install --silent --no-audit --no-fund; fi)
+fi
+test -x .venv/bin/diffbot
+echo "setup: ok ($(.venv/bin/python -c 'import mujoco, numpy, scipy; print("mujoco", mujoco.__version__, "numpy", numpy.__version__, "scipy", scipy.__version__)'))"

@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# Set up, then run the test suite.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+export MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa
+exec .venv/bin/python -m pytest "$@"
