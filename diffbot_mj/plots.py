@@ -1,0 +1,110 @@
+"""The paper's Figs. 8-11 redrawn: MuJoCo and the analytic models overlaid, with an error panel."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from analytic import Params, Trajectory  # noqa: E402
+
+STYLE = {
+    "mujoco": dict(color="black", lw=1.6, ls="-", label="MuJoCo"),
+    "rigid": dict(color="tab:blue", lw=1.2, ls="--", label="rigid body (analytic)"),
+    "paper": dict(color="tab:orange", lw=1.2, ls=":", label="paper (analytic)"),
+}
+
+
+def _style(name: str) -> dict:
+    return STYLE.get(name, dict(lw=1.0, label=name))
+
+
+def _save(fig, stem: Path) -> list[Path]:
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    paths = [stem.with_suffix(".png"), stem.with_suffix(".svg")]
+    fig.savefig(paths[0], dpi=110)
+    fig.savefig(paths[1])
+    plt.close(fig)
+    return paths
+
+
+def plot_dynamics(runs: dict[str, Trajectory], p: Params, stem: Path, title: str) -> list[Path]:
+    """Inputs (V), currents, motor speeds, v_B, omega_B; and MuJoCo minus each analytic model.
+
+    Args:
+        runs: model name -> trajectory on the same time grid (any subset of mujoco, rigid, paper).
+        p: the parameters (U_0 for the voltages).
+        stem: output path without suffix; writes .png and .svg.
+    """
+    ref = "mujoco" if "mujoco" in runs else next(iter(runs))
+    others = [k for k in runs if k != ref]
+    fig, ax = plt.subplots(3, 2, figsize=(12, 9.5), sharex=True)
+    tr0 = runs[ref]
+    ax[0, 0].plot(tr0.t, p.U_0 * tr0["u_L"], color="tab:green", label="U_L = u_L U_0")
+    ax[0, 0].plot(tr0.t, p.U_0 * tr0["u_P"], color="tab:red", ls="--", label="U_P = u_P U_0")
+    ax[0, 0].set_ylabel("supply voltage [V]")
+    ax[0, 0].legend(loc="best", fontsize=8)
+    for name, tr in runs.items():
+        st = _style(name)
+        for sig, a, side in (("i_L", ax[0, 1], "L"), ("i_P", ax[0, 1], "P"), ("omega_L", ax[1, 0], "L"),
+                             ("omega_P", ax[1, 0], "P")):
+            a.plot(tr.t, tr[sig], color=st.get("color"), lw=st["lw"], ls=st.get("ls", "-") if side == "L" else "-.",
+                   label=f"{st['label']} {sig}")
+        ax[1, 1].plot(tr.t, tr["v_B"], color=st.get("color"), lw=st["lw"], ls=st.get("ls", "-"), label=st["label"])
+        ax[2, 0].plot(tr.t, tr["omega_B"], color=st.get("color"), lw=st["lw"], ls=st.get("ls", "-"),
+                      label=st["label"])
+    ax[0, 1].set_ylabel("current [A]")
+    ax[1, 0].set_ylabel("motor speed [rad/s]")
+    ax[1, 1].set_ylabel("v_B [m/s]")
+    ax[2, 0].set_ylabel("omega_B [rad/s]")
+    for a in (ax[0, 1], ax[1, 0]):
+        a.legend(loc="best", fontsize=7, ncol=2)
+    ax[1, 1].legend(loc="best", fontsize=8)
+    ea = ax[2, 1]
+    if others:
+        for o in others:
+            for sig, ls in (("i_L", "-"), ("i_P", "--"), ("omega_L", "-."), ("omega_P", ":"), ("v_B", "-"),
+                            ("omega_B", "--")):
+                d = runs[ref][sig] - runs[o][sig]
+                peak = max(np.max(np.abs(runs[o][sig])), 1e-12)
+                ea.plot(tr0.t, d / peak, ls=ls, lw=0.9, color=_style(o).get("color"), label=f"{sig} vs {o}")
+        ea.set_ylabel(f"({ref} - model) / peak")
+        ea.legend(loc="best", fontsize=6, ncol=2)
+    else:
+        ea.set_visible(False)
+    for a in ax[-1]:
+        a.set_xlabel("t [s]")
+    for a in ax.flat:
+        a.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, stem)
+
+
+def plot_trajectory(runs: dict[str, Trajectory], stem: Path, title: str) -> list[Path]:
+    """Wheel (L, P) and caster (K) traces and the CoG trace (red), start and final triangles L-P-K."""
+    fig, ax = plt.subplots(figsize=(7.5, 7.5))
+    for name, tr in runs.items():
+        st = _style(name)
+        c, lw, ls = st.get("color", "gray"), st["lw"], st.get("ls", "-")
+        for pt, a in (("L", 1.0), ("P", 1.0), ("K", 0.5)):
+            ax.plot(tr[f"x_{pt}"], tr[f"y_{pt}"], color=c, lw=lw, ls=ls, alpha=a,
+                    label=f"{st['label']}: wheels, caster" if pt == "L" else None)
+        if "x_T" in tr:
+            ax.plot(tr["x_T"], tr["y_T"], color="red", lw=lw, ls=ls, alpha=0.8 if name == "mujoco" else 0.5,
+                    label=f"{st['label']}: CoG" if name in ("mujoco", "rigid") else None)
+        for k in (0, -1):
+            tri = np.array([[tr[f"x_{q}"][k], tr[f"y_{q}"][k]] for q in "LPKL"])
+            ax.plot(tri[:, 0], tri[:, 1], color=c, lw=0.8, ls=ls)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title)
+    fig.tight_layout()
+    return _save(fig, stem)
