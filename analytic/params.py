@@ -79,9 +79,10 @@ class Params:
 
     # --- not in the paper: needed by the MuJoCo robot only ------------------
     g: float = field(default=9.81, metadata=_meta("m/s^2", "g", "not in the paper", ">0", "gravity"))
-    mu: float = field(default=10.0, metadata=_meta(
+    mu: float = field(default=20.0, metadata=_meta(
         "1", "μ", "not in the paper", ">0",
-        "wheel-ground friction coefficient of the MuJoCo robot (the paper's forces need a large one: see mjcf/diffbot/README.md)"))
+        "wheel-ground friction coefficient of the MuJoCo robot; the paper's drag forces demand up to 11.5 "
+        "(cases C, D) on a 1.25 kg robot, far beyond real tyres (~1): see mjcf/diffbot/README.md"))
 
     def __post_init__(self) -> None:
         for f in fields(self):

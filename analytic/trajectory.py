@@ -69,6 +69,10 @@ class Trajectory:
         path.parent.mkdir(parents=True, exist_ok=True)
         block = self.select(columns)
         fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp", dir=path.parent)
+        # mkstemp creates 0600; a results file gets the usual mode (0666 less the umask)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         try:
             with os.fdopen(fd, "w", newline="") as fh:
                 w = csv.writer(fh)

@@ -67,6 +67,16 @@ def cmd_simulate(args) -> int:
     path = tr.write_csv(out / "trajectory.csv")
     print(f"wrote {path} ({tr.data.shape[0]} rows, t = 0 .. {tr.t[-1]:g} s, dt = {args.dt:g} s, "
           f"model {args.model}, scenario {sc.name})")
+    if args.model == "mujoco":
+        extra = ("t",) + tuple(c for c in tr.columns if c not in analytic.COLUMNS)
+        cpath = tr.write_csv(out / "contacts.csv", columns=extra)
+        print(f"wrote {cpath} (contact normal loads N_*, friction demand fd_*, slip speeds slip_*, tilt)")
+        from diffbot_mj import assess
+
+        feas = assess(tr, tr.meta["params"]["mu"])
+        for f in feas.findings:
+            if not f.ok:
+                print(f"WARNING: assumption broken: {f.assumption}: {f.message}", file=sys.stderr)
     return 0
 
 

@@ -82,3 +82,27 @@ def test_params_listing(capsys):
     assert main(["params"]) == 0
     out = capsys.readouterr().out
     assert "k_omega" in out and "Table I" in out and "allowed >= 0" in out
+
+
+def test_simulate_mujoco_and_compare(tmp_path, capsys):
+    # dt = 2 ms keeps this quick (10000 RK4 steps); the agreement numbers are tested elsewhere.
+    assert main(["simulate", "--scenario", "fig8", "--model", "mujoco", "--dt", "0.002", "--out", str(tmp_path)]) == 0
+    tr = analytic.Trajectory.read_csv(tmp_path / "trajectory.csv")
+    assert tr.columns == COLUMNS and tr.data.shape == (10001, len(COLUMNS))
+    ref = analytic.simulate_scenario("fig8", model="rigid", dt=0.002)
+    assert np.max(np.abs(tr["y_B"] - ref["y_B"])) < 1e-4
+    contacts = analytic.Trajectory.read_csv(tmp_path / "contacts.csv")
+    assert {"N_L", "N_P", "N_K", "fd_L", "fd_P", "slip_L", "slip_P"} <= set(contacts.columns)
+    assert main(["compare", "--scenario", "fig8", "--dt", "0.002", "--out", str(tmp_path / "c")]) == 0
+    out = capsys.readouterr().out
+    assert "verdict: OK" in out
+    metrics = json.loads((tmp_path / "c" / "metrics.json").read_text())
+    assert metrics["ok"] and set(metrics["models"]) == {"rigid", "paper"}
+
+
+def test_compare_failure_exits_1_and_names_the_assumption(tmp_path, capsys):
+    # mu = 0.5 cannot carry fig9's yaw drag (demand 5.6): slip, named.
+    rc = main(["compare", "--scenario", "fig9", "--dt", "0.002", "--set", "mu=0.5", "--out", str(tmp_path)])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "FAIL: friction demand within mu" in err

@@ -1,0 +1,248 @@
+"""MuJoCo vs the analytic models: metrics, a printed table, a verdict that names what broke.
+
+Tolerances (:data:`TOLERANCES`) are measured error budgets at dt = 1 ms, scaled
+linearly with dt (see README.md "Error budget" and tests/test_mujoco_agreement.py):
+
+* ``rk4``: the integrator's own error is negligible (4th order); the budget is
+  MuJoCo's soft contact: its velocity feedback 2/timeconst (timeconst = 2 dt)
+  lets the wheels slide sideways at v_B omega_B timeconst / 2 while turning, so
+  the robot drifts on a circle of radius v_B timeconst / 2 around the rigid
+  path (0.07 mm in fig9) and the wheel speeds pick up ~1e-5 relative. Linear in dt.
+* ``euler`` / ``implicitfast``: first order in dt; the current loop (L/R = 25 ms)
+  dominates: ~1e-2 relative at dt = 1 ms.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import analytic
+from analytic import PAPER, Params, get_case, get_scenario
+from analytic.inputs import Constant
+from analytic.scenarios import CASES, Case, Scenario
+
+from ._feasibility import Limits, assess
+from ._runner import simulate_scenario
+
+SIGNALS = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
+POINTS = ("B", "L", "P", "K")
+MODELS = ("rigid", "paper")
+
+#: per integrator at dt = 1 ms: max error relative to the signal's peak, and the
+#: final distance of B and of every contact point [m]. Scaled by dt / 1 ms.
+TOLERANCES = {
+    "rk4": {"signal_rel": 2e-5, "position": 1e-4},
+    "implicitfast": {"signal_rel": 2e-2, "position": 3e-4},
+    "implicit": {"signal_rel": 2e-2, "position": 3e-4},
+    "euler": {"signal_rel": 2e-2, "position": 3e-4},
+}
+#: steady states (cases A-D): relative error of the final sample
+STEADY_TOLERANCES = {"rk4": 2e-5, "implicitfast": 2e-2, "implicit": 2e-2, "euler": 2e-2}
+
+
+@dataclass
+class CompareResult:
+    metrics: dict
+    table: str
+    ok: bool
+    failures: list = field(default_factory=list)
+    trajectory: object = None
+
+    def __str__(self) -> str:
+        return self.table
+
+
+def settle_time(p: Params, rel: float = 1e-6) -> float:
+    """Time for the slowest mode of the paper model to decay to ``rel`` [s], rounded up to 1 s."""
+    lam = np.linalg.eigvals(analytic.reduced_state_space(p).A)
+    slow = float(np.min(np.abs(lam.real)))
+    return float(math.ceil(math.log(1.0 / rel) / slow))
+
+
+def _case_scenario(c: Case, p: Params) -> Scenario:
+    T = settle_time(c.params(p))
+    return Scenario(f"case{c.name}", Constant(c.u_L), Constant(c.u_P), T, l_L=c.l_L, l_P=c.l_P,
+                    figure=f"{c.table} (steady state, run {T:.0f} s from rest)")
+
+
+def _resolve(target):
+    if isinstance(target, Case):
+        return "case", target
+    if isinstance(target, Scenario):
+        return "scenario", target
+    if isinstance(target, str):
+        if target in CASES:
+            return "case", get_case(target)
+        return "scenario", get_scenario(target)
+    raise TypeError(f"compare: expected a scenario/case name or object, got {target!r}")
+
+
+def compare(target, params: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", motor: str = "callback",
+            out_dir: str | Path | None = None, tolerances: dict | None = None, limits: Limits = Limits(),
+            **run_kwargs) -> CompareResult:
+    """Run ``target`` (``fig8`` | ``fig9`` | ``fig10`` | ``A``..``D`` or an object) on MuJoCo and compare.
+
+    For a scenario: every signal against both analytic models on the same grid.
+    For a case: a run from rest long enough to settle (:func:`settle_time`), its
+    final sample against ``analytic.steady_state`` of both models.
+    ``ok`` means: feasibility holds AND MuJoCo agrees with the ``rigid`` model
+    within the tolerances. The paper model's gap is reported, not required to be
+    small: it should equal the gap of its neglected CoG-offset terms (rigid - paper).
+    """
+    kind, obj = _resolve(target)
+    # MuJoCo's builtin dcmotor integrates its current as an exact exponential
+    # filter per step with the speed held (and actearly): first order in dt under
+    # every integrator (measured: error halves with dt under RK4), so it gets the
+    # first-order budget.
+    budget = "euler" if motor == "builtin" else integrator
+    tol = dict(TOLERANCES[budget])
+    tol["steady_rel"] = STEADY_TOLERANCES[budget]
+    scale = dt / 1e-3
+    tol = {k: v * scale for k, v in tol.items()}
+    if tolerances:
+        tol.update(tolerances)
+    sc = _case_scenario(obj, params) if kind == "case" else obj
+    p = sc.params(params)
+    tr = simulate_scenario(sc, params=params, dt=dt, integrator=integrator, motor=motor, **run_kwargs)
+    feas = assess(tr, p.mu, limits)
+    failures = list(feas.failures)
+    metrics = {"target": sc.name, "kind": kind, "dt": dt, "integrator": integrator, "motor": motor,
+               "t_end": sc.t_end, "params": p.as_dict(), "tolerances": tol, "notes": tr.meta["notes"],
+               "mujoco_warnings": tr.meta["warnings"], "contact_timeconst": tr.meta["contact_timeconst"],
+               "feasibility": feas.as_dict(), "models": {}}
+    if motor == "builtin" and p.R_z != 0:
+        failures.append(
+            f"motor model: MuJoCo's builtin dcmotor has no shared supply resistance; R_z = {p.R_z} ohm "
+            "(eq. 11a,b coupling -R_z (i_L + i_P)) is missing")
+    rows = []
+    if kind == "scenario":
+        ref = {mod: analytic.simulate_scenario(sc, params, model=mod, dt=dt) for mod in MODELS}
+        n = len(tr.t)
+        for mod in MODELS:
+            a = ref[mod]
+            mm = {"signals": {}, "points": {}}
+            peaks = {s: float(np.max(np.abs(a[s][:n]))) for s in SIGNALS}
+            w_pk = max(peaks["omega_L"], peaks["omega_P"])
+            # a signal that is zero by symmetry (omega_B in fig8) has no peak of its
+            # own: it is measured against what the wheel speeds would give it
+            floors = {"omega_B": p.r_G * w_pk / p.track, "v_B": p.r_G * w_pk * min(p.l_L, p.l_P) / p.track,
+                      "i_L": 0.0, "i_P": 0.0, "omega_L": 0.0, "omega_P": 0.0}
+            for s in SIGNALS:
+                e = np.abs(tr[s] - a[s][:n])
+                peak = peaks[s]
+                sc_s = max(peak, floors[s]) if peak < 1e-6 * max(floors[s], 1e-300) or peak == 0 else peak
+                mm["signals"][s] = {"max_abs": _f(np.max(e)), "max_rel": _f(np.max(e) / sc_s if sc_s else np.inf),
+                                    "peak": peak, "scale": sc_s, "t_worst": float(tr.t[int(np.nanargmax(e))])
+                                    if np.any(np.isfinite(e)) else None}
+            for k in POINTS:
+                dist = np.hypot(tr[f"x_{k}"] - a[f"x_{k}"][:n], tr[f"y_{k}"] - a[f"y_{k}"][:n])
+                mm["points"][k] = {"max": _f(np.max(dist)), "final": _f(dist[-1])}
+            mm["final_pose"] = {"B_distance": mm["points"]["B"]["final"],
+                                "alpha": _f(abs(tr["alpha"][-1] - a["alpha"][n - 1]))}
+            mm["worst_contact_point"] = max(((k, mm["points"][k]["final"]) for k in "LPK"),
+                                            key=lambda kv: -1 if kv[1] is None else kv[1])
+            metrics["models"][mod] = mm
+        # the paper model's gap, compared with the gap its neglected terms predict
+        gap = {}
+        for s in SIGNALS:
+            pred = float(np.max(np.abs(ref["rigid"][s][:n] - ref["paper"][s][:n])))
+            got = metrics["models"]["paper"]["signals"][s]["max_abs"]
+            gap[s] = {"predicted_gap": pred, "mujoco_vs_paper": got,
+                      "excess": _f(got - pred) if got is not None else None}
+        metrics["paper_gap"] = gap
+        r = metrics["models"]["rigid"]
+        for s in SIGNALS:
+            v = r["signals"][s]["max_rel"]
+            if v is None or not v <= tol["signal_rel"]:
+                failures.append(f"agreement with rigid model: {s} max relative error {v} > {tol['signal_rel']:.3g}")
+        for k in POINTS:
+            v = r["points"][k]["final"]
+            if v is None or not v <= tol["position"]:
+                failures.append(f"agreement with rigid model: point {k} final distance {v} m > {tol['position']:.3g} m")
+        for s in SIGNALS:
+            rows.append([s] + [f"{metrics['models'][m]['signals'][s]['max_rel']:.2e}"
+                               if metrics['models'][m]['signals'][s]['max_rel'] is not None else "nan"
+                               for m in MODELS] + [f"{gap[s]['predicted_gap'] / max(r['signals'][s]['scale'], 1e-300):.2e}"])
+        for k in POINTS:
+            rows.append([f"{k} final [mm]"] + [_mm(metrics["models"][m]["points"][k]["final"]) for m in MODELS] + [""])
+        header = ["signal", "rel err vs rigid", "rel err vs paper", "rigid-paper gap"]
+    else:
+        c = obj
+        last = {s: float(tr[s][-1]) for s in SIGNALS}
+        metrics["final_sample"] = last
+        for mod in MODELS:
+            ss = analytic.steady_state(p, c.u_L, c.u_P, model=mod)
+            sc_i = max(abs(ss["i_L"]), abs(ss["i_P"]))
+            sc_w = max(abs(ss["omega_L"]), abs(ss["omega_P"]))
+            scales = {"i_L": sc_i, "i_P": sc_i, "omega_L": sc_w, "omega_P": sc_w,
+                      "v_B": max(abs(ss["v_B"]), p.r_G * sc_w * max(p.l_L, p.l_P) / p.track),
+                      "omega_B": max(abs(ss["omega_B"]), p.r_G * sc_w / p.track)}
+            metrics["models"][mod] = {"steady_state": ss, "rel_error": {
+                s: _f(abs(last[s] - ss[s]) / scales[s]) for s in SIGNALS}}
+        for s in SIGNALS:
+            v = metrics["models"]["rigid"]["rel_error"][s]
+            if v is None or not v <= tol["steady_rel"]:
+                failures.append(f"steady state vs rigid model: {s} relative error {v} > {tol['steady_rel']:.3g}")
+        for s in SIGNALS:
+            rows.append([s, f"{last[s]:.6g}", f"{metrics['models']['rigid']['steady_state'][s]:.6g}",
+                         f"{metrics['models']['paper']['steady_state'][s]:.6g}",
+                         f"{metrics['models']['rigid']['rel_error'][s]:.2e}",
+                         f"{metrics['models']['paper']['rel_error'][s]:.2e}"])
+        header = ["signal", "MuJoCo final", "rigid ss", "paper ss", "rel err rigid", "rel err paper"]
+    metrics["failures"] = failures
+    metrics["ok"] = not failures
+    table = _format(f"{sc.name}: MuJoCo ({integrator}, dt = {dt:g} s, motor {motor}) vs analytic", header, rows,
+                    feas, failures)
+    res = CompareResult(metrics, table, not failures, failures, tr)
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        _write_json(out / "metrics.json", metrics)
+        tr.write_csv(out / "trajectory.csv", columns=tr.columns)
+        for f in ("metrics.json", "trajectory.csv"):
+            os.chmod(out / f, 0o644)
+    return res
+
+
+def _f(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _mm(x):
+    return "nan" if x is None else f"{x * 1e3:.4f}"
+
+
+def _format(title, header, rows, feas, failures) -> str:
+    w = [max(len(str(r[i])) for r in [header] + rows) for i in range(len(header))]
+    lines = [title, "  ".join(h.ljust(w[i]) for i, h in enumerate(header))]
+    lines += ["  ".join(str(c).ljust(w[i]) for i, c in enumerate(r)) for r in rows]
+    lines.append("feasibility:")
+    lines += [f"  [{'ok' if f.ok else 'FAIL'}] {f.assumption}: {f.message}" for f in feas.findings]
+    lines.append("verdict: " + ("OK" if not failures else "FAILED"))
+    lines += [f"  - {m}" for m in failures]
+    return "\n".join(lines)
+
+
+def _write_json(path: Path, obj) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "w") as fh:
+        json.dump(obj, fh, indent=2, default=_json_default)
+    os.replace(tmp, path)
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, tuple):
+        return list(o)
+    return str(o)

@@ -1,0 +1,341 @@
+"""Build the MuJoCo robot from a :class:`analytic.Params` object.
+
+The MJCF files in ``mjcf/diffbot/`` give the structure (bodies, joints, geoms,
+classes, names, contact and solver options); this module loads them through
+``mujoco.MjSpec`` and overwrites every number that depends on the parameters.
+No XML string is templated.
+
+Mass bookkeeping (the paper's m, l_T and J_T are the WHOLE robot's, so the
+wheel and caster bodies are counted inside them):
+
+* wheels: mass ``WHEEL_MASS`` each, thin disc (spin 0.5 m_w r^2, diametral
+  0.25 m_w r^2); caster ball: mass ``CASTER_MASS``, solid sphere;
+* chassis: the rest of the mass, its CoG placed so that the whole robot's CoG
+  is exactly T = B + l_T h, its yaw inertia so that the robot's yaw inertia
+  about T is exactly J_T (parallel-axis theorem over all bodies);
+* wheel hinge: armature p_G^2 J minus the wheel's own spin inertia (so the
+  hinge's total inertia is p_G^2 J, the rotor+gearbox inertia reflected to
+  the wheel), damping p_G^2 k_r.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from analytic import PAPER, Params
+
+MJCF_DIR = Path(__file__).resolve().parent.parent / "mjcf" / "diffbot"
+SCENE_XML = MJCF_DIR / "scene.xml"
+
+WHEEL_MASS = 0.05          # kg, a modelling choice (counted inside Params.m)
+CASTER_MASS = 0.01         # kg, a modelling choice (counted inside Params.m)
+CASTER_RADIUS = 0.015      # m, a modelling choice (the caster has no influence on the motion)
+ROLL_PITCH_FACTOR = 0.6    # chassis roll/pitch inertia = factor * its yaw inertia (not in the paper)
+
+INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER,
+               "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+               "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+               "rk4": mujoco.mjtIntegrator.mjINT_RK4}
+MOTORS = ("callback", "builtin")
+
+
+class ModelBuildError(ValueError):
+    """The parameters cannot be realised by the MuJoCo robot (named reason)."""
+
+
+@dataclass(frozen=True)
+class MassLayout:
+    """Where the mass sits (body frame of B: x forward, y left, z up, origin at axle height)."""
+
+    m_chassis: float
+    chassis_com: np.ndarray          # (3,)
+    chassis_inertia: np.ndarray      # (3,) diagonal, principal axes = body axes
+    wheel_inertia: np.ndarray        # (3,) (diametral, spin, diametral) in the wheel frame
+    caster_inertia: float
+    armature: float
+    damping: float
+
+
+def mass_layout(p: Params, outrigger: bool = False) -> MassLayout:
+    """Distribute m, T and J_T over chassis, wheels and caster(s); raises :class:`ModelBuildError`."""
+    n_cast = 2 if outrigger else 1
+    m_c = p.m - 2 * WHEEL_MASS - n_cast * CASTER_MASS
+    if m_c <= 0.1 * p.m:
+        raise ModelBuildError(
+            f"m = {p.m} kg is too small for wheels of {WHEEL_MASS} kg and casters of {CASTER_MASS} kg "
+            "(chassis would keep < 10 % of the mass)")
+    a = 0.5 * (p.l_P - p.l_L)
+    casters = [np.array([p.l_K, -a])] + ([outrigger_position(p)] if outrigger else [])
+    wheels = [np.array([0.0, p.l_L]), np.array([0.0, -p.l_P])]
+    # whole-robot CoG at T = (l_T, 0)
+    first = WHEEL_MASS * sum(wheels) + CASTER_MASS * sum(casters)
+    com_xy = (p.m * np.array([p.l_T, 0.0]) - first) / m_c
+    T = np.array([p.l_T, 0.0])
+    I_d = 0.25 * WHEEL_MASS * p.r**2
+    I_s = 0.5 * WHEEL_MASS * p.r**2
+    I_k = 0.4 * CASTER_MASS * CASTER_RADIUS**2
+    others = sum(I_d + WHEEL_MASS * float(np.sum((w - T) ** 2)) for w in wheels)
+    others += sum(I_k + CASTER_MASS * float(np.sum((c - T) ** 2)) for c in casters)
+    izz = p.J_T - others - m_c * float(np.sum((com_xy - T) ** 2))
+    if izz <= 0:
+        raise ModelBuildError(
+            f"J_T = {p.J_T} kg m^2 is smaller than the yaw inertia the wheels, casters and the chassis' "
+            f"offset CoG already contribute about T ({p.J_T - izz:.3g} kg m^2)")
+    armature = p.p_G**2 * p.J - I_s
+    if armature < 0:
+        raise ModelBuildError(
+            f"p_G^2 J = {p.p_G**2 * p.J} kg m^2 is smaller than the wheel's own spin inertia {I_s} kg m^2")
+    f = ROLL_PITCH_FACTOR
+    return MassLayout(m_c, np.array([com_xy[0], com_xy[1], 0.0]), np.array([f * izz, f * izz, izz]),
+                      np.array([I_d, I_s, I_d]), I_k, armature, p.p_G**2 * p.k_r)
+
+
+MIN_SUPPORT_MARGIN = 0.005   # m: below this static margin "auto" adds the outrigger caster
+
+
+def _outrigger_candidates(p: Params) -> list[np.ndarray]:
+    a = 0.5 * (p.l_P - p.l_L)
+    return [np.array([p.l_K, a]),        # mirrored about the heading line (cases C, D)
+            np.array([-p.l_K, -a])]      # mirrored about the axle (CoG on the axle, l_T = 0)
+
+
+def outrigger_position(p: Params) -> np.ndarray:
+    """Second frictionless caster (body frame xy): the candidate with the larger support margin."""
+    best, best_m = None, -np.inf
+    for c in _outrigger_candidates(p):
+        mg = _support_margin(p, [c])
+        if mg > best_m + 1e-12:
+            best, best_m = c, mg
+    return best
+
+
+def cog_inside_support(p: Params, outrigger: bool = False) -> tuple[bool, float]:
+    """Is T strictly inside the support polygon L-P-K(-K')? Returns (inside, signed margin [m])."""
+    margin = _support_margin(p, [outrigger_position(p)] if outrigger else [])
+    return margin > 0, margin
+
+
+def _support_margin(p: Params, extra: list) -> float:
+    """Signed distance of T from the boundary of the convex hull of the support points (> 0: inside)."""
+    a = 0.5 * (p.l_P - p.l_L)
+    pts = [np.array([0.0, p.l_L]), np.array([0.0, -p.l_P]), np.array([p.l_K, -a])] + list(extra)
+    poly = _hull(np.array(pts))                      # counter-clockwise
+    T = np.array([p.l_T, 0.0])
+    margins = []
+    for k in range(len(poly)):
+        e0, e1 = poly[k], poly[(k + 1) % len(poly)]
+        e = e1 - e0
+        nrm = np.array([e[1], -e[0]]) / np.linalg.norm(e)   # outward normal for ccw
+        margins.append(-float(nrm @ (T - e0)))
+    return min(margins)
+
+
+def _hull(pts: np.ndarray) -> np.ndarray:
+    """Convex hull (Andrew's monotone chain), counter-clockwise, collinear points dropped."""
+    P = sorted(set(map(tuple, np.round(pts, 15))))
+    if len(P) < 3:
+        return np.array(P)
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower, upper = [], []
+    for q in P:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], q) <= 0:
+            lower.pop()
+        lower.append(q)
+    for q in reversed(P):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], q) <= 0:
+            upper.pop()
+        upper.append(q)
+    return np.array(lower[:-1] + upper[:-1])
+
+
+@dataclass
+class BuiltModel:
+    """The compiled model plus what the runner needs to know about it."""
+
+    model: mujoco.MjModel
+    params: Params
+    motor: str
+    integrator: str
+    outrigger: bool
+    layout: MassLayout
+    ids: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
+    contact_timeconst: float = 0.0
+
+
+STAND_HEIGHT = 0.1   # m: on the test stand the wheels hang this far above the floor
+
+
+def build_spec(p: Params = PAPER, motor: str = "callback", outrigger: bool = False,
+               stand: bool = False) -> mujoco.MjSpec:
+    """The MjSpec of scene.xml with every Params-dependent number set.
+
+    ``stand=True``: the chassis is fixed to the world (free joint deleted) with
+    the wheels in the air: each motor then drives only its own wheel, eq. (11)
+    and (12) with M = 0, a linear ODE with an exact solution (motor tests).
+    """
+    if motor not in MOTORS:
+        raise ValueError(f"unknown motor {motor!r}; known: {', '.join(MOTORS)}")
+    lay = mass_layout(p, outrigger)
+    s = mujoco.MjSpec.from_file(str(SCENE_XML))
+    s.option.gravity = [0.0, 0.0, -p.g]
+    a = 0.5 * (p.l_P - p.l_L)
+
+    ch = s.body("chassis")
+    ch.pos = [0.0, 0.0, p.r + (STAND_HEIGHT if stand else 0.0)]
+    if stand:
+        s.delete(s.joint("root"))
+    ch.mass = lay.m_chassis
+    ch.ipos = lay.chassis_com
+    ch.iquat = [1.0, 0.0, 0.0, 0.0]
+    ch.inertia = lay.chassis_inertia
+    ch.explicitinertial = True
+    s.site("T").pos = [p.l_T, 0.0, 0.0]
+    vis = s.geom("chassis_visual")
+    x0, x1 = min(0.0, p.l_K) - 0.02, max(p.l_K, p.l_T, 0.0) + 0.02
+    y0, y1 = -p.l_P + 0.01, p.l_L - 0.01
+    vis.pos = [0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.3 * p.r]
+    vis.size = [0.5 * (x1 - x0), max(0.5 * (y1 - y0), 0.005), 0.2 * p.r]
+
+    for side, y in (("left", p.l_L), ("right", -p.l_P)):
+        w = s.body(f"{side}_wheel")
+        w.pos = [0.0, y, 0.0]
+        w.mass = WHEEL_MASS
+        w.ipos = [0.0, 0.0, 0.0]
+        w.inertia = lay.wheel_inertia
+        w.explicitinertial = True
+        j = s.joint(f"{side}_wheel_joint")
+        j.armature = lay.armature
+        j.damping = [lay.damping, 0.0, 0.0]
+        g = s.geom(f"{side}_wheel_collision")
+        g.size = [p.r, 0.0, 0.0]
+        g.friction = [p.mu, 0.0, 0.0]
+        s.geom(f"{side}_wheel_visual").size = [p.r, 0.006, 0.0]
+
+    def place_caster(body, xy):
+        body.pos = [xy[0], xy[1], CASTER_RADIUS - p.r]
+        body.mass = CASTER_MASS
+        body.ipos = [0.0, 0.0, 0.0]
+        body.iquat = [1.0, 0.0, 0.0, 0.0]
+        body.inertia = [lay.caster_inertia] * 3
+        body.explicitinertial = True
+
+    place_caster(s.body("caster"), [p.l_K, -a])
+    s.geom("caster_collision").size = [CASTER_RADIUS, 0.0, 0.0]
+    if outrigger:
+        ob = ch.add_body(name="outrigger")
+        place_caster(ob, outrigger_position(p))
+        ob.add_geom(default=s.find_default("caster"), name="outrigger_collision")
+        ob.add_geom(default=s.find_default("visual"), name="outrigger_visual", type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                    size=[CASTER_RADIUS, 0, 0], rgba=[0.9, 0.5, 0.1, 1])
+
+    for side in ("left", "right"):
+        act = s.actuator(f"{side}_motor")
+        act.gear = [p.p_G, 0, 0, 0, 0, 0]
+        if motor == "callback":
+            act.dyntype = mujoco.mjtDyn.mjDYN_USER
+            act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+            act.biastype = mujoco.mjtBias.mjBIAS_NONE
+            gp = np.zeros(10)
+            gp[0] = p.K
+            act.gainprm = gp
+        else:
+            # MuJoCo's own DC motor: ctrl = terminal voltage u*U_0, act = current.
+            # It has no shared supply resistance R_z (see README.md).
+            act.set_to_dcmotor(motorconst=[p.K, p.K], resistance=p.R, inductance=[p.L, 0.0])
+    return s
+
+
+def build_model(p: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", motor: str = "callback",
+                outrigger: bool | str = "auto", contact_timeconst: float | None = None,
+                stand: bool = False) -> BuiltModel:
+    """Compile the robot for ``p``.
+
+    Args:
+        outrigger: ``"auto"`` adds a second frictionless caster only when the CoG T
+            is outside the paper's L-P-K support triangle (cases C, D), ``True``
+            / ``False`` force it. The addition is recorded in ``notes``.
+        contact_timeconst: solref time constant of the wheel and caster contacts
+            [s]; default 2 dt, the smallest value MuJoCo accepts as stable (its
+            velocity feedback gain is 2 / timeconst = 1 / dt). See README.md "Contacts".
+    """
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"unknown integrator {integrator!r}; known: {', '.join(INTEGRATORS)}")
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt = {dt!r} s must be > 0 s")
+    notes = []
+    inside, margin = cog_inside_support(p)
+    if outrigger == "auto":
+        outrigger = margin < MIN_SUPPORT_MARGIN
+    outrigger = bool(outrigger)
+    if outrigger:
+        notes.append(
+            f"support: CoG T is {'outside' if not inside else 'inside'} the L-P-K support triangle "
+            f"(margin {margin * 1e3:.1f} mm); a second frictionless caster (outrigger) at "
+            f"{outrigger_position(p).tolist()} m (body frame) was added so the robot can stand")
+    s = build_spec(p, motor, outrigger, stand)
+    s.option.timestep = dt
+    s.option.integrator = INTEGRATORS[integrator]
+    tc = 2.0 * dt if contact_timeconst is None else float(contact_timeconst)
+    for g in s.geoms:
+        if g.name.endswith("_collision") and g.name != "chassis_collision":
+            g.solref = [tc, 1.0]
+    m = s.compile()
+    ids = {
+        "chassis": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "chassis"),
+        "left_wheel": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "left_wheel"),
+        "right_wheel": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "right_wheel"),
+        "caster": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "caster"),
+        "site_B": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "B"),
+        "floor": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor"),
+        "geom_L": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "left_wheel_collision"),
+        "geom_P": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "right_wheel_collision"),
+        "geom_K": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "caster_collision"),
+        "geom_K2": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "outrigger_collision") if outrigger else -1,
+        "act_L": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "left_motor"),
+        "act_P": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "right_motor"),
+        "jnt_L": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "left_wheel_joint"),
+        "jnt_P": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "right_wheel_joint"),
+    }
+    bm = BuiltModel(m, p, motor, integrator, outrigger, mass_layout(p, outrigger), ids, notes)
+    bm.contact_timeconst = tc
+    return bm
+
+
+def inertia_report(m: mujoco.MjModel, chassis: int = 1) -> dict[str, float]:
+    """Whole-robot mass, CoG (in B's frame) and yaw inertia about the CoG, from the COMPILED model.
+
+    Computed at qpos0 from body_mass/body_ipos/body_inertia and the compiled frames.
+    """
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_comPos(m, d)
+    bodies = [b for b in range(m.nbody) if b == chassis or _is_descendant(m, b, chassis)]
+    M = sum(m.body_mass[b] for b in bodies)
+    com = sum(m.body_mass[b] * d.xipos[b] for b in bodies) / M
+    I = np.zeros((3, 3))
+    for b in bodies:
+        R = d.ximat[b].reshape(3, 3)
+        Ib = R @ np.diag(m.body_inertia[b]) @ R.T
+        rr = d.xipos[b] - com
+        I += Ib + m.body_mass[b] * (np.dot(rr, rr) * np.eye(3) - np.outer(rr, rr))
+    Rc = d.xmat[chassis].reshape(3, 3)
+    local = Rc.T @ (com - d.xpos[chassis])
+    return {"m": float(M), "x_T": float(local[0]), "y_T": float(local[1]), "z_T": float(local[2]),
+            "J_T": float(I[2, 2]), "I_xz": float(I[0, 2]), "I_yz": float(I[1, 2])}
+
+
+def _is_descendant(m: mujoco.MjModel, b: int, root: int) -> bool:
+    while b > 0:
+        b = m.body_parentid[b]
+        if b == root:
+            return True
+    return False

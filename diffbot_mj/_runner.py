@@ -1,0 +1,256 @@
+"""Run one of the paper's scenarios on the MuJoCo robot and record it like the analytic models.
+
+The contact points x_L ... y_K are MuJoCo's ACTUAL contacts (``d.contact[i].pos``
+of the wheel-floor and caster-floor contacts), not computed from the pose.
+
+Inputs: the control of step k (from t_k to t_k + dt) is u(t_k + dt/2), i.e. the
+value of the analytic zero-order-hold segment that contains the step (the
+scenarios' input edges all lie on the grid). The recorded u at sample k is the
+control of the step that starts there, the last sample repeats the last step's,
+exactly as analytic.simulate records its ZOH input.
+
+Initial condition ("at rest"): the robot is put at B = (0, 0), heading alpha0,
+wheels on the ground, and allowed to settle on its soft contacts with zero input
+for ``settle`` seconds; then the horizontal pose is set back exactly to
+(0, 0, alpha0) (keeping the settled height, roll and pitch), every velocity and
+current is zeroed and the clock starts at t = 0.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from analytic import PAPER, COLUMNS, Params, Trajectory, get_scenario
+from analytic.inputs import as_input, segments
+from analytic.scenarios import Scenario
+
+from ._model import BuiltModel, build_model
+from ._motor import MotorHandler, motor_callbacks
+
+CONTACTS = ("L", "P", "K")
+EXTRA = ("N_L", "N_P", "N_K", "fd_L", "fd_P", "slip_L", "slip_P", "slip_K",
+         "z_L", "z_P", "z_K", "tilt", "roll", "pitch", "z_B", "n_other_contacts", "N_K2")
+ALL_COLUMNS = COLUMNS + EXTRA
+
+_UNITS = {"N_L": "N", "N_P": "N", "N_K": "N", "N_K2": "N", "fd_L": "1", "fd_P": "1", "slip_L": "m/s",
+          "slip_P": "m/s", "slip_K": "m/s", "z_L": "m", "z_P": "m", "z_K": "m", "tilt": "rad",
+          "roll": "rad", "pitch": "rad", "z_B": "m", "n_other_contacts": "1"}
+
+
+def _quat_yaw(a: float) -> np.ndarray:
+    return np.array([math.cos(0.5 * a), 0.0, 0.0, math.sin(0.5 * a)])
+
+
+def _as_scenario(scenario) -> Scenario:
+    return get_scenario(scenario) if isinstance(scenario, str) else scenario
+
+
+def _controls(sc: Scenario, n: int, dt: float) -> tuple[np.ndarray, list[str]]:
+    """(n+1, 2) duty of each step (row k: step from t_k), and notes on off-grid edges."""
+    ins = (as_input(sc.u_L), as_input(sc.u_P))
+    t = np.arange(n + 1) * dt
+    mid = np.minimum(t + 0.5 * dt, n * dt - 0.5 * dt)
+    U = np.stack([np.asarray(ins[0](mid), float).reshape(-1), np.asarray(ins[1](mid), float).reshape(-1)], axis=1)
+    notes = []
+    knots = segments(ins, 0.0, n * dt)[1:-1]
+    off = knots[np.abs(knots / dt - np.round(knots / dt)) > 1e-9]
+    if off.size:
+        notes.append(f"inputs: {off.size} input edge(s) not on the dt grid (first at t = {off[0]} s); "
+                     "MuJoCo holds the step's midpoint value there, the analytic ZOH switches exactly")
+    if not (ins[0].piecewise_constant and ins[1].piecewise_constant):
+        notes.append("inputs: not piecewise constant; MuJoCo samples them at step midpoints")
+    return U, notes
+
+
+def settle(bm: BuiltModel, d: mujoco.MjData, alpha0: float, seconds: float) -> None:
+    """Put the robot at rest on the floor at B = (0, 0), heading alpha0 (see module doc)."""
+    m = bm.model
+    mujoco.mj_resetData(m, d)
+    p = bm.params
+    d.qpos[0:3] = [0.0, 0.0, p.r]
+    d.qpos[3:7] = _quat_yaw(alpha0)
+    d.ctrl[:] = 0.0
+    for _ in range(int(round(seconds / m.opt.timestep))):
+        mujoco.mj_step(m, d)
+    q = d.qpos[3:7].copy()
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, q)
+    psi = math.atan2(R[3], R[0])
+    tilt = np.empty(4)
+    mujoco.mju_mulQuat(tilt, _quat_yaw(-psi), q)
+    newq = np.empty(4)
+    mujoco.mju_mulQuat(newq, _quat_yaw(alpha0), tilt)
+    d.qpos[0:2] = 0.0
+    d.qpos[3:7] = newq / np.linalg.norm(newq)
+    d.qvel[:] = 0.0
+    d.act[:] = 0.0
+    d.qacc_warmstart[:] = 0.0
+    d.time = 0.0
+    mujoco.mj_forward(m, d)
+
+
+def _record(bm: BuiltModel, d: mujoco.MjData, row: np.ndarray, col: dict, fbuf: np.ndarray,
+            vbuf: np.ndarray) -> None:
+    m, ids, p = bm.model, bm.ids, bm.params
+    b = ids["chassis"]
+    R = d.xmat[b].reshape(3, 3)
+    hx, hy = R[0, 0], R[1, 0]
+    nh = math.hypot(hx, hy)
+    hx, hy = hx / nh, hy / nh
+    v = d.qvel[0:3]
+    wz = R[2] @ d.qvel[3:6]
+    row[col["i_L"]] = d.act[m.actuator_actadr[ids["act_L"]]]
+    row[col["i_P"]] = d.act[m.actuator_actadr[ids["act_P"]]]
+    row[col["omega_L"]] = d.actuator_velocity[ids["act_L"]]
+    row[col["omega_P"]] = d.actuator_velocity[ids["act_P"]]
+    row[col["v_B"]] = v[0] * hx + v[1] * hy
+    row[col["omega_B"]] = wz
+    row[col["alpha"]] = math.atan2(hy, hx)
+    sB = d.site_xpos[ids["site_B"]]
+    row[col["x_B"]], row[col["y_B"]], row[col["z_B"]] = sB[0], sB[1], sB[2]
+    row[col["tilt"]] = math.acos(max(-1.0, min(1.0, R[2, 2])))
+    # roll about the heading, pitch about the axle (small-angle components of the up axis)
+    row[col["pitch"]] = math.atan2(R[2, 0], R[2, 2])     # > 0: nose up
+    row[col["roll"]] = math.atan2(R[2, 1], R[2, 2])      # > 0: left side up
+    for k in CONTACTS:
+        row[col[f"x_{k}"]] = np.nan
+        row[col[f"y_{k}"]] = np.nan
+        row[col[f"z_{k}"]] = np.nan
+        row[col[f"N_{k}"]] = 0.0
+        row[col[f"slip_{k}"]] = 0.0
+    row[col["N_K2"]] = 0.0
+    row[col["fd_L"]] = row[col["fd_P"]] = 0.0
+    geom_key = {ids["geom_L"]: "L", ids["geom_P"]: "P", ids["geom_K"]: "K", ids["geom_K2"]: "K2"}
+    bodies = {"L": ids["left_wheel"], "P": ids["right_wheel"], "K": ids["caster"]}
+    other = 0
+    for i in range(d.ncon):
+        c = d.contact[i]
+        g1, g2 = c.geom1, c.geom2
+        if g1 == ids["floor"]:
+            g = g2
+        elif g2 == ids["floor"]:
+            g = g1
+        else:
+            other += 1
+            continue
+        key = geom_key.get(g)
+        if key is None:
+            other += 1
+            continue
+        mujoco.mj_contactForce(m, d, i, fbuf)
+        if key == "K2":
+            row[col["N_K2"]] += fbuf[0]
+            continue
+        pos = c.pos
+        row[col[f"x_{key}"]], row[col[f"y_{key}"]], row[col[f"z_{key}"]] = pos[0], pos[1], pos[2]
+        row[col[f"N_{key}"]] = fbuf[0]
+        if key in ("L", "P"):
+            ft = math.hypot(fbuf[1], fbuf[2])
+            row[col[f"fd_{key}"]] = ft / fbuf[0] if fbuf[0] > 0 else (np.inf if ft > 0 else 0.0)
+        body = bodies[key]
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body, vbuf, 0)
+        r = pos - d.xipos[body]
+        w, lin = vbuf[0:3], vbuf[3:6]
+        vx = lin[0] + w[1] * r[2] - w[2] * r[1]
+        vy = lin[1] + w[2] * r[0] - w[0] * r[2]
+        row[col[f"slip_{key}"]] = math.hypot(vx, vy)
+    row[col["n_other_contacts"]] = other
+
+
+def warnings_of(d: mujoco.MjData) -> dict[str, int]:
+    """MuJoCo's warning counters that are non-zero, by name."""
+    out = {}
+    for name, w in mujoco.mjtWarning.__members__.items():
+        if name == "mjNWARNING":
+            continue
+        n = int(d.warning[int(w)].number)
+        if n:
+            out[name] = n
+    return out
+
+
+def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4",
+                      motor: str = "callback", t_end: float | None = None, outrigger: bool | str = "auto",
+                      settle_time: float = 0.5, model_options: dict | None = None,
+                      contact_timeconst: float | None = None) -> Trajectory:
+    """Simulate a scenario (name or :class:`analytic.Scenario`) on the MuJoCo robot.
+
+    Args:
+        scenario: ``fig8`` | ``fig9`` | ``fig10`` or a Scenario; its geometry is applied to ``params``.
+        params: base parameters.
+        dt: MuJoCo timestep [s] (also the sampling step).
+        integrator: ``rk4`` | ``implicitfast`` | ``euler`` (``implicit`` also accepted).
+        motor: ``callback`` (the paper's motors incl. R_z, via mjcb_act_dyn) or
+            ``builtin`` (MuJoCo's dcmotor actuator: no R_z).
+        t_end: duration [s] (default: the scenario's).
+        outrigger: see :func:`diffbot_mj._model.build_model`.
+        settle_time: settling on the contacts before t = 0 [s].
+        model_options: optional ``{"attribute": value}`` applied to ``model.opt`` after
+            compiling (for experiments, e.g. ``{"noslip_iterations": 0}``).
+
+    Returns:
+        Trajectory with :data:`analytic.COLUMNS` plus :data:`EXTRA` (contact loads,
+        friction demand, slip speeds, contact heights, tilt, roll, pitch, height of B,
+        other contacts). ``meta`` holds the MuJoCo warnings, divergence time, notes.
+    """
+    sc = _as_scenario(scenario)
+    p = sc.params(params)
+    T = sc.t_end if t_end is None else float(t_end)
+    n = int(round(T / dt))
+    if n < 1 or abs(n * dt - T) > 1e-9 * dt:
+        raise ValueError(f"t_end = {T!r} s is not a whole (>= 1) number of steps dt = {dt!r} s")
+    bm = build_model(p, dt=dt, integrator=integrator, motor=motor, outrigger=outrigger,
+                     contact_timeconst=contact_timeconst)
+    m = bm.model
+    for k, v in (model_options or {}).items():
+        setattr(m.opt, k, v)
+    d = mujoco.MjData(m)
+    U, notes = _controls(sc, n, dt)
+    notes = bm.notes + notes
+    col = {c: k for k, c in enumerate(ALL_COLUMNS)}
+    data = np.full((n + 1, len(ALL_COLUMNS)), np.nan)
+    fbuf, vbuf = np.zeros(6), np.zeros(6)
+    scale = 1.0 if motor == "callback" else p.U_0
+    aL, aP = bm.ids["act_L"], bm.ids["act_P"]
+    handler = MotorHandler(m, p, bm.ids, motor_dyn=(motor == "callback"))
+    diverged_at = None
+    with motor_callbacks(m, handler):
+        settle(bm, d, sc.alpha0, settle_time)
+        settle_warnings = warnings_of(d)
+        for w in range(len(d.warning)):
+            d.warning[w].number = 0
+        for k in range(n + 1):
+            d.ctrl[aL] = U[k, 0] * scale
+            d.ctrl[aP] = U[k, 1] * scale
+            mujoco.mj_forward(m, d)
+            row = data[k]
+            row[col["t"]] = k * dt
+            row[col["u_L"]], row[col["u_P"]] = U[k]
+            _record(bm, d, row, col, fbuf, vbuf)
+            if k == n:
+                break
+            mujoco.mj_step(m, d)
+            if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)) and np.all(np.isfinite(d.act))) \
+                    or d.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number:
+                diverged_at = (k + 1) * dt
+                data[k + 1:, col["t"]] = np.arange(k + 1, n + 1) * dt
+                break
+    data[:, col["alpha"]] = _unwrap_nan(data[:, col["alpha"]])
+    meta = {"model": "mujoco", "scenario": sc.name, "dt": dt, "t_end": T, "integrator": integrator,
+            "motor": motor, "outrigger": bm.outrigger, "params": p.as_dict(), "warnings": warnings_of(d),
+            "settle_warnings": settle_warnings, "diverged_at": diverged_at, "notes": notes,
+            "mujoco": mujoco.__version__, "callback_calls": dict(handler.calls),
+            "contact_timeconst": bm.contact_timeconst,
+            "options": {"cone": int(m.opt.cone), "impratio": float(m.opt.impratio),
+                        "noslip_iterations": int(m.opt.noslip_iterations), "solver": int(m.opt.solver)}}
+    return Trajectory(data, ALL_COLUMNS, meta)
+
+
+def _unwrap_nan(a: np.ndarray) -> np.ndarray:
+    ok = np.isfinite(a)
+    out = a.copy()
+    out[ok] = np.unwrap(a[ok])
+    return out
