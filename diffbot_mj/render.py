@@ -121,8 +121,9 @@ def topdown(model: mujoco.MjModel, qpos_start: np.ndarray, qpos_final: np.ndarra
         (height, width, 3) uint8 image and its :class:`Projector`.
     """
     allpts = np.vstack([t for t, _ in traces] + [qpos_start[None, :2], qpos_final[None, :2]])
-    lo, hi = allpts.min(0), allpts.max(0)
-    ext = max(float(np.max(hi - lo)), 0.2) * (1 + 2 * margin)
+    # pad by the robot's own size (its bodies extend ~0.1 m around B)
+    lo, hi = allpts.min(0) - 0.1, allpts.max(0) + 0.1
+    ext = max(float(np.max(hi - lo)), 0.3) * (1 + 2 * margin)
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.lookat[:] = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.0]
