@@ -175,7 +175,7 @@ def warnings_of(d: mujoco.MjData) -> dict[str, int]:
 def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4",
                       motor: str = "callback", t_end: float | None = None, outrigger: bool | str = "auto",
                       settle_time: float = 0.5, model_options: dict | None = None,
-                      contact_timeconst: float | None = None) -> Trajectory:
+                      contact_timeconst: float | None = None, on_sample=None) -> Trajectory:
     """Simulate a scenario (name or :class:`analytic.Scenario`) on the MuJoCo robot.
 
     Args:
@@ -190,6 +190,8 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
         settle_time: settling on the contacts before t = 0 [s].
         model_options: optional ``{"attribute": value}`` applied to ``model.opt`` after
             compiling (for experiments, e.g. ``{"noslip_iterations": 0}``).
+        on_sample: optional ``f(k, row)`` called with every recorded sample (row in
+            :data:`ALL_COLUMNS` order) as soon as it exists — for streaming logs.
 
     Returns:
         Trajectory with :data:`analytic.COLUMNS` plus :data:`EXTRA` (contact loads,
@@ -230,6 +232,8 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
             row[col["t"]] = k * dt
             row[col["u_L"]], row[col["u_P"]] = U[k]
             _record(bm, d, row, col, fbuf, vbuf)
+            if on_sample is not None:
+                on_sample(k, row)
             if k == n:
                 break
             mujoco.mj_step(m, d)

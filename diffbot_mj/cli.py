@@ -61,12 +61,26 @@ def cmd_simulate(args) -> int:
     if args.model == "mujoco":
         import diffbot_mj
 
-        tr = diffbot_mj.simulate_scenario(sc, params, dt=args.dt, integrator=args.integrator, motor=args.motor)
+        kw = dict(dt=args.dt, integrator=args.integrator, motor=args.motor)
+        if args.no_log:
+            tr = diffbot_mj.simulate_scenario(sc, params, **kw)
+        else:
+            from diffbot_mj._runlog import streaming_log
+
+            with streaming_log(out / "run.mcap", sc, params, args.dt, args.integrator, args.motor) as on_sample:
+                tr = diffbot_mj.simulate_scenario(sc, params, on_sample=on_sample, **kw)
     else:
         tr = analytic.simulate_scenario(sc, params, model=args.model, dt=args.dt)
+        if not args.no_log:
+            from diffbot_mj import mcaplog
+
+            mcaplog.write_run(out / "run.mcap", {args.model: tr}, sc.params(params),
+                              {"scenario": sc.name, "dt": args.dt}, reference=None)
     path = tr.write_csv(out / "trajectory.csv")
     print(f"wrote {path} ({tr.data.shape[0]} rows, t = 0 .. {tr.t[-1]:g} s, dt = {args.dt:g} s, "
           f"model {args.model}, scenario {sc.name})")
+    if not args.no_log:
+        print(f"wrote {out / 'run.mcap'} (open it in Foxglove with foxglove/diffbot-layout.json)")
     if args.model == "mujoco":
         extra = ("t",) + tuple(c for c in tr.columns if c not in analytic.COLUMNS)
         cpath = tr.write_csv(out / "contacts.csv", columns=extra)
@@ -85,14 +99,35 @@ def cmd_compare(args) -> int:
 
     target = args.scenario
     params = _resolve(args)
-    res = diffbot_mj.compare(target, params, dt=args.dt, integrator=args.integrator, motor=args.motor,
-                             out_dir=Path(args.out))
+    out = Path(args.out)
+    kw = dict(dt=args.dt, integrator=args.integrator, motor=args.motor, out_dir=out)
+    if args.no_log:
+        res = diffbot_mj.compare(target, params, **kw)
+    else:
+        from diffbot_mj._compare import _case_scenario
+        from diffbot_mj._runlog import streaming_log
+
+        sc = (_case_scenario(analytic.get_case(target), params) if target in analytic.CASES
+              else analytic.get_scenario(target))
+        with streaming_log(out / "run.mcap", sc, params, args.dt, args.integrator, args.motor) as on_sample:
+            res = diffbot_mj.compare(target, params, on_sample=on_sample, **kw)
     print(res.table)
-    print(f"wrote {Path(args.out) / 'metrics.json'}")
+    print(f"wrote {out / 'metrics.json'}, {out / 'trajectory.csv'}" + ("" if args.no_log else f", {out / 'run.mcap'}"))
     if not res.ok:
         for f in res.failures:
             print(f"FAIL: {f}", file=sys.stderr)
         return 1
+    return 0
+
+
+def cmd_recover(args) -> int:
+    from diffbot_mj import mcaplog
+
+    rep = mcaplog.recover(args.src, args.dst)
+    state = "was complete, copied" if rep.complete else f"was cut short ({rep.stopped_because})"
+    print(f"{args.src} {state}: wrote {args.dst} with {rep.chunks} complete chunk(s), {rep.messages} message(s), "
+          f"{rep.metadata} metadata and {rep.attachments} attachment record(s); {rep.bytes_dropped} byte(s) dropped"
+          + ("" if rep.last_log_time_ns is None else f"; last log time {rep.last_log_time_ns * 1e-9:.3f} s"))
     return 0
 
 
@@ -132,6 +167,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dt", type=float, default=1e-3, help="output step (and MuJoCo timestep) [s]")
     p.add_argument("--motor", default="callback", choices=("callback", "builtin"), help="MuJoCo only")
     p.add_argument("--integrator", default="rk4", choices=("rk4", "implicitfast", "euler"), help="MuJoCo only")
+    p.add_argument("--no-log", action="store_true", help="do not write DIR/run.mcap")
     _params_args(p)
     p.set_defaults(fn=cmd_simulate)
 
@@ -142,8 +178,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dt", type=float, default=1e-3)
     p.add_argument("--motor", default="callback", choices=("callback", "builtin"))
     p.add_argument("--integrator", default="rk4", choices=("rk4", "implicitfast", "euler"))
+    p.add_argument("--no-log", action="store_true", help="do not write DIR/run.mcap")
     _params_args(p)
     p.set_defaults(fn=cmd_compare)
+
+    p = sub.add_parser("recover", help="restore every complete chunk of a cut MCAP log into a valid file")
+    p.add_argument("src")
+    p.add_argument("dst")
+    p.set_defaults(fn=cmd_recover)
 
     p = sub.add_parser("reproduce", help="regenerate the paper-reproduction document")
     p.add_argument("--out", default="docs/paper-reproduction.md")

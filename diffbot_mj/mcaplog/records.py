@@ -1,0 +1,120 @@
+"""What goes into a run's MCAP file: topic names, numeric channel groups, their protobuf schemas.
+
+Numeric channels are protobuf messages whose fields are all ``double``; the schema
+(a ``google.protobuf.FileDescriptorSet``, message ``diffbot_mj.<name>``) is built here
+and embedded in the file, so Foxglove (and any MCAP reader) decodes and plots them
+with no extra files. Topic names carry the unit: ``/<robot>/current_A`` has fields
+``i_L``, ``i_P`` in amperes.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from google.protobuf import descriptor_pb2
+
+#: Topic of the transforms (foxglove.FrameTransforms).
+TF_TOPIC = "/tf"
+#: Robot geometry, published once at t = 0 (foxglove.SceneUpdate, frame-locked entities).
+SCENE_TOPIC = "/scene/robots"
+#: Complete traces of L, P, K, T of every robot, republished every ``trace_full_period_s``.
+TRACE_TOPIC = "/scene/traces"
+#: The part of each trace since its last complete republication, at ``trace_hz``.
+TRACE_TAIL_TOPIC = "/scene/traces_tail"
+#: The world frame (x east, y north, z up; the paper's plane is z = 0).
+WORLD = "world"
+
+#: Numeric groups of a robot: topic suffix -> the columns (present ones are logged).
+#: Suffixes end with the unit of every field of the group.
+GROUPS: dict[str, tuple[str, ...]] = {
+    "input_duty": ("u_L", "u_P"),
+    "current_A": ("i_L", "i_P"),
+    "motor_speed_rad_s": ("omega_L", "omega_P"),
+    "motor_torque_Nm": ("M_L", "M_P"),
+    "v_B_m_s": ("v_B",),
+    "omega_B_rad_s": ("omega_B",),
+    "heading_rad": ("alpha",),
+    "position_m": ("x_B", "y_B", "x_L", "y_L", "x_P", "y_P", "x_K", "y_K", "x_T", "y_T"),
+    # MuJoCo's extras (diffbot_mj._runner.EXTRA); absent from the analytic models
+    "contact_normal_N": ("N_L", "N_P", "N_K", "N_K2"),
+    "friction_demand": ("fd_L", "fd_P"),
+    "slip_m_s": ("slip_L", "slip_P", "slip_K"),
+    "contact_height_m": ("z_L", "z_P", "z_K"),
+    "attitude_rad": ("tilt", "roll", "pitch"),
+    "height_B_m": ("z_B",),
+    "other_contacts_count": ("n_other_contacts",),
+}
+
+#: Units of the MuJoCo extras (channel metadata; analytic.trajectory.UNITS has the others).
+EXTRA_UNITS: dict[str, str] = {
+    "N_L": "N", "N_P": "N", "N_K": "N", "N_K2": "N", "fd_L": "1", "fd_P": "1", "slip_L": "m/s", "slip_P": "m/s",
+    "slip_K": "m/s", "z_L": "m", "z_P": "m", "z_K": "m", "tilt": "rad", "roll": "rad", "pitch": "rad", "z_B": "m",
+    "n_other_contacts": "1"}
+
+#: Groups whose error (reference - model) is logged under ``/error/<ref>_minus_<model>/<suffix>``.
+#: Inputs are not compared (they are the same by construction).
+ERROR_GROUPS: tuple[str, ...] = ("current_A", "motor_speed_rad_s", "motor_torque_Nm", "v_B_m_s",
+                                 "omega_B_rad_s", "heading_rad", "position_m")
+
+#: Columns that are angles: their errors are wrapped to [-pi, pi).
+ANGLES: frozenset[str] = frozenset({"alpha"})
+
+#: unit -> topic suffix for extra columns not in a group (MuJoCo's contact loads, slip, ...).
+_UNIT_SLUG = {"N": "N", "N*m": "Nm", "m/s": "m_s", "rad/s": "rad_s", "m": "m", "rad": "rad", "A": "A",
+              "V": "V", "1": "1", "W": "W", "s": "s"}
+
+
+def unit_slug(unit: str) -> str:
+    """``"m/s"`` -> ``"m_s"``: a unit as it appears at the end of a topic name."""
+    if unit in _UNIT_SLUG:
+        return _UNIT_SLUG[unit]
+    return re.sub(r"[^A-Za-z0-9]+", "_", unit).strip("_") or "1"
+
+
+def ident(text: str) -> str:
+    """A protobuf identifier from any text."""
+    s = re.sub(r"[^A-Za-z0-9_]", "_", text)
+    return s if s and not s[0].isdigit() else "_" + s
+
+
+def robot_topic(robot: str, suffix: str) -> str:
+    return f"/{robot}/{suffix}"
+
+
+def error_topic(reference: str, robot: str, suffix: str) -> str:
+    return f"/error/{reference}_minus_{robot}/{suffix}"
+
+
+def frame(robot: str, link: str) -> str:
+    """TF frame id of one link of one robot, e.g. ``mujoco/base_link``."""
+    return f"{robot}/{link}"
+
+
+@dataclass(frozen=True)
+class NumericChannel:
+    """One numeric topic: its fields (protobuf field k+1 = fields[k]) and where each value comes from."""
+
+    topic: str
+    type_name: str          # full protobuf name, diffbot_mj.<...>
+    fields: tuple[str, ...]
+    units: tuple[str, ...]
+
+
+def numeric_schema(type_name: str, fields: tuple[str, ...]) -> bytes:
+    """Serialized FileDescriptorSet of a message of ``double`` fields (proto3)."""
+    package, _, name = type_name.rpartition(".")
+    fdp = descriptor_pb2.FileDescriptorProto(name=f"{type_name.replace('.', '/')}.proto", package=package,
+                                             syntax="proto3")
+    msg = fdp.message_type.add(name=name)
+    for k, f in enumerate(fields, start=1):
+        msg.field.add(name=ident(f), number=k, type=descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE,
+                      label=descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL, json_name=ident(f))
+    return descriptor_pb2.FileDescriptorSet(file=[fdp]).SerializeToString()
+
+
+def foxglove_schema(message_class) -> tuple[str, bytes]:
+    """(full name, serialized FileDescriptorSet with all dependencies) of a foxglove_schemas_protobuf class."""
+    from mcap_protobuf.schema import build_file_descriptor_set
+
+    return message_class.DESCRIPTOR.full_name, build_file_descriptor_set(message_class).SerializeToString()

@@ -1,0 +1,704 @@
+"""Stream a run (MuJoCo and the analytic models side by side) into an MCAP file for Foxglove.
+
+    with RunLogger("run.mcap", params=p, scenario="fig10", integrator="implicitfast", dt=1e-3) as log:
+        log.add_robot("mujoco", solid=True)
+        log.add_robot("paper")
+        log.add_robot("rigid")
+        for k in range(n):
+            log.step(t[k], {"mujoco": row_m, "paper": row_p, "rigid": row_r})
+
+or, for a finished run, :func:`write_run`. Log time = publish time = simulated time in
+integer nanoseconds from t = 0.
+
+File layout, in order: Header; Metadata (run, params, versions, one per robot) and the
+MJCF attachment, all before the first message; Schemas and Channels (outside chunks);
+zstd chunks, each followed by its message indexes, each written to the file the moment it
+is closed (by size or every ``chunk_span_s`` of simulated time); DataEnd and the summary.
+A SIGKILL loses only the chunk being filled (:func:`diffbot_mj.mcaplog.recover` makes a
+valid file of the rest); SIGINT and SIGTERM finish the file, then raise KeyboardInterrupt
+or SystemExit(128 + signal) as the process would have died anyway.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import operator
+import signal
+import subprocess
+import threading
+from dataclasses import asdict, dataclass, field
+from importlib import metadata as _im
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from analytic import geometry as _geometry
+from analytic.params import Params
+from analytic.trajectory import UNITS, Trajectory
+
+from . import records as R
+from . import scene as S
+from .mcapfile import BlockPacker, McapFile
+
+PROFILE = ""  # no MCAP profile: protobuf messages with embedded FileDescriptorSets are self-describing
+FORMAT_VERSION = "1"
+
+
+@dataclass(frozen=True)
+class Rates:
+    """How often each kind of message is written, in simulated time.
+
+    Attributes:
+        plot_hz: numeric channels; None: every sample given to the logger (fig10 at 1 ms:
+            ~1.6 MB per simulated second, against ~0.35 MB at 200 Hz: every message costs
+            47 bytes of header and index besides its values).
+        tf_hz: /tf (and so the 3D motion); None: every sample.
+        trace_hz: trace samples and /scene/traces_tail updates.
+        trace_full_period_s: period of the complete /scene/traces republication (after a
+            seek, Foxglove shows the last complete trace plus the last tail).
+    """
+
+    plot_hz: float | None = 200.0
+    tf_hz: float | None = 100.0
+    trace_hz: float = 10.0
+    trace_full_period_s: float = 2.0
+
+
+def collect_versions() -> dict[str, str]:
+    """diffbot-mj, MuJoCo, git commit (``-dirty`` if the work tree has changes), and the writing libraries."""
+    out: dict[str, str] = {}
+    for dist in ("diffbot-mj", "mujoco", "mcap", "foxglove-schemas-protobuf", "mcap-protobuf-support",
+                 "protobuf", "numpy", "zstandard"):
+        try:
+            out[dist] = _im.version(dist)
+        except _im.PackageNotFoundError:
+            out[dist] = "not installed"
+    import platform
+    out["python"] = platform.python_version()
+    repo = Path(__file__).resolve().parents[2]
+    try:
+        head = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True,
+                              timeout=5, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+        out["git_commit"] = head + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        out["git_commit"] = "unknown"
+    return out
+
+
+def _period_ns(hz: float | None) -> int | None:
+    if hz is None:
+        return None
+    if not hz > 0:
+        raise ValueError(f"rate {hz!r} Hz: must be > 0 (or None for every sample)")
+    return max(1, int(round(1e9 / hz)))
+
+
+def _ticks(t_ns: np.ndarray, period: int | None, last_tick: int) -> tuple[np.ndarray, int]:
+    """Rows that are the first at or after a multiple of ``period`` (all rows if None)."""
+    if period is None:
+        return np.ones(len(t_ns), dtype=bool), last_tick
+    tick = t_ns // period
+    prev = np.concatenate([[last_tick], tick[:-1]])
+    return tick != prev, int(tick[-1])
+
+
+@dataclass
+class _Robot:
+    name: str
+    solid: bool
+    index: int
+    geom: S.Geometry
+    params: Params
+    columns: tuple[str, ...] | None
+    groups: dict[str, tuple[str, ...]]
+    meta: dict[str, str]
+    rgb: tuple[float, float, float] = (0.5, 0.5, 0.5)
+    # streaming state
+    last_t: float | None = None
+    last_w: tuple[float, float] = (0.0, 0.0)
+    phi: tuple[float, float] = (0.0, 0.0)
+    trace: dict[str, list] = field(default_factory=lambda: {k: [] for k in S.TRACE_POINTS})
+    tail_start: int = 0
+    # fixed at the first step (RunLogger._freeze)
+    channel_groups: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    i_pose: list[int] = field(default_factory=list)    # x_B, y_B, alpha in the stacked row
+    i_w: list[int] = field(default_factory=list)       # omega_L, omega_P (-1: absent)
+    i_pts: dict[str, list[int] | None] = field(default_factory=dict)  # x_k, y_k of L, P, K, T (None: computed)
+    getter: Any = None                                 # row dict -> values in column order
+
+
+class RunLogger:
+    """Writes one run to an MCAP file that Foxglove opens (see the module doc).
+
+    Args:
+        path: the .mcap file to write (replaced).
+        params: the physical parameters of the run (geometry of the drawn robots too).
+        scenario, integrator, dt: recorded in the ``diffbot-mj/run`` metadata.
+        versions: ``{name: version}``; default :func:`collect_versions`.
+        mjcf_xml: the compiled MJCF (str or bytes), attached as ``model.xml``.
+        meta: more ``diffbot-mj/run`` metadata (values made strings).
+        reference: robot whose differences to every other robot are logged as errors
+            (``/error/<reference>_minus_<robot>/...``); None or absent: no error channels.
+        rates: see :class:`Rates`.
+        units: units of extra columns (default: analytic's UNITS); extras not in a group
+            are logged as ``/<robot>/extra_<unit>``.
+        handle_signals: finish the file on SIGINT / SIGTERM (main thread only).
+        chunk_size, chunk_span_s: chunks close at this many uncompressed bytes or this
+            span of simulated time, whichever comes first.
+        batch: samples :meth:`step` buffers before writing them (at most this many are
+            lost to a SIGKILL besides the chunk being filled).
+    """
+
+    def __init__(self, path, *, params: Params, scenario: str | None = None, integrator: str | None = None,
+                 dt: float | None = None, versions: Mapping[str, str] | None = None,
+                 mjcf_xml: str | bytes | None = None, meta: Mapping[str, Any] | None = None,
+                 reference: str | None = "mujoco", rates: Rates = Rates(), units: Mapping[str, str] | None = None,
+                 handle_signals: bool = True, chunk_size: int = 1 << 20, chunk_span_s: float = 1.0,
+                 batch: int = 256) -> None:
+        self.path = Path(path)
+        self.params = params
+        self.reference = reference
+        self.rates = rates
+        self.units = dict(UNITS)
+        self.units.update(R.EXTRA_UNITS)
+        self.units.update(units or {})
+        self._robots: dict[str, _Robot] = {}
+        self._batch = max(1, int(batch))
+        self._pend_t: list[float] = []
+        self._frozen = False
+        self._busy = False
+        self._pending_signal: int | None = None
+        self._old_handlers: dict[int, Any] = {}
+        self._closed = False
+        self._last_t_ns: int | None = None
+        self._n_samples = 0
+        self._p_plot = _period_ns(rates.plot_hz)
+        self._p_tf = _period_ns(rates.tf_hz)
+        self._p_trace = _period_ns(rates.trace_hz)
+        self._p_full = max(1, int(round(rates.trace_full_period_s * 1e9)))
+        self._tick = {"plot": -1, "tf": -1, "trace": -1}
+        self._next_full = 0
+        self._last_tf_ns: int | None = None
+        self._last_trace_ns: int | None = None
+        self._last_full_ns: int | None = None
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = McapFile(self.path, chunk_size=chunk_size, chunk_span_ns=int(round(chunk_span_s * 1e9)),
+                           profile=PROFILE, library=f"diffbot-mj mcaplog/{FORMAT_VERSION}")
+        # metadata and the attachment first: they survive any crash (see recover)
+        run = {"scenario": scenario, "integrator": integrator, "dt_s": None if dt is None else repr(float(dt)),
+               "reference": reference, "time": "log time = publish time = simulated time [ns] from t = 0",
+               "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+               "format": f"diffbot-mj mcaplog {FORMAT_VERSION}",
+               **{f"rates.{k}": v for k, v in asdict(rates).items()}}
+        run.update(meta or {})
+        self._f.add_metadata("diffbot-mj/run", {k: "" if v is None else str(v) for k, v in run.items()})
+        self._f.add_metadata("diffbot-mj/params", {k: repr(v) for k, v in params.as_dict().items()})
+        from analytic.params import describe
+        self._f.add_metadata("diffbot-mj/param_units", {d["name"]: d["unit"] for d in describe()})
+        self._f.add_metadata("diffbot-mj/versions", dict(versions) if versions is not None else collect_versions())
+        if mjcf_xml is not None:
+            data = mjcf_xml.encode() if isinstance(mjcf_xml, str) else bytes(mjcf_xml)
+            self._f.add_attachment("model.xml", "application/xml", data)
+        if handle_signals and threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old_handlers[sig] = signal.signal(sig, self._on_signal)
+
+    # ------------------------------------------------------------- signals
+    def _on_signal(self, signum, frame) -> None:
+        if self._busy:
+            self._pending_signal = signum
+            return
+        self._die(signum)
+
+    def _die(self, signum: int) -> None:
+        self.close()
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise SystemExit(128 + signum)
+
+    def _enter(self) -> None:
+        if self._closed:
+            raise ValueError(f"{self.path}: the run log is closed")
+        self._busy = True
+
+    def _leave(self) -> None:
+        self._busy = False
+        if self._pending_signal is not None:
+            sig, self._pending_signal = self._pending_signal, None
+            self._die(sig)
+
+    # ------------------------------------------------------------- robots
+    def add_robot(self, name: str, *, solid: bool = False, params: Params | None = None,
+                  columns: tuple[str, ...] | None = None, groups: Mapping[str, tuple[str, ...]] | None = None,
+                  meta: Mapping[str, Any] | None = None) -> None:
+        """Declare a robot (before the first step).
+
+        Args:
+            name: frame and topic prefix (``mujoco`` -> ``mujoco/base_link``, ``/mujoco/current_A``).
+            solid: drawn solid (the MuJoCo robot) or as a translucent ghost (analytic models).
+            params: its own parameters (default: the run's).
+            columns: its signals; default: the keys of its first row.
+            groups: more numeric topics, ``{"contact_normal_N": ("N_L", "N_P", "N_K")}``; the suffix
+                should end with the unit.
+            meta: recorded in the ``diffbot-mj/robot/<name>`` metadata.
+        """
+        if self._frozen:
+            raise ValueError(f"add_robot({name!r}) after the first step: declare every robot first")
+        if name in self._robots or not name or "/" in name:
+            raise ValueError(f"robot name {name!r}: must be unique, non-empty, without '/'")
+        p = params or self.params
+        rob = _Robot(name=name, solid=solid, index=len(self._robots), geom=S.Geometry.from_params(p), params=p,
+                     columns=tuple(columns) if columns is not None else None, groups=dict(groups or {}),
+                     meta={k: str(v) for k, v in (meta or {}).items()})
+        rob.rgb = S.robot_color(name, rob.index)
+        self._robots[name] = rob
+        self._enter()
+        try:
+            self._f.add_metadata(f"diffbot-mj/robot/{name}", {
+                "drawn": "solid" if solid else "ghost", "params": "run" if params is None else "own",
+                **({"params." + k: repr(v) for k, v in p.as_dict().items()} if params is not None else {}),
+                **rob.meta})
+        finally:
+            self._leave()
+
+    def _freeze(self, first_columns: Mapping[str, tuple[str, ...]]) -> None:
+        """Fix every robot's columns, register schemas and channels, publish the static scene."""
+        f = self._f
+        schemas: dict[tuple[str, tuple[str, ...]], int] = {}
+        type_names: dict[str, int] = {}
+
+        def schema_for(suffix: str, fields: tuple[str, ...]) -> int:
+            key = (suffix, fields)
+            if key not in schemas:
+                base = "diffbot_mj." + R.ident(suffix)
+                k = type_names.get(base, 0)
+                type_names[base] = k + 1
+                name = base if k == 0 else f"{base}_{k + 1}"
+                schemas[key] = f.add_schema(name, "protobuf", R.numeric_schema(name, fields))
+            return schemas[key]
+
+        self._gather: list[int] = []  # column index into the stacked (n, total) matrix, robot channels
+        self._err_a: list[int] = []
+        self._err_b: list[int] = []
+        self._err_angle: list[bool] = []
+        packer_channels: list[tuple[int, int]] = []
+        self._offset: dict[str, int] = {}
+        self._numeric: list[R.NumericChannel] = []
+        col0 = 0
+        for rob in self._robots.values():
+            if rob.columns is None:
+                rob.columns = tuple(first_columns[rob.name])
+            self._offset[rob.name] = col0
+            col0 += len(rob.columns)
+        self._width = col0
+        err_channels = []
+        self._err_map: dict[tuple[str, str], int] = {}  # (robot, column) -> position among the error values
+        for rob in self._robots.values():
+            cols = rob.columns
+            used: set[str] = {"t"}
+            groups = dict(R.GROUPS)
+            groups.update(rob.groups)
+            rob_groups = {}
+            for suffix, wanted in groups.items():
+                present = tuple(c for c in wanted if c in cols)
+                if present:
+                    rob_groups[suffix] = present
+                    used.update(present)
+            by_unit: dict[str, list[str]] = {}
+            for c in cols:
+                if c not in used:
+                    by_unit.setdefault(R.unit_slug(self.units.get(c, "1")), []).append(c)
+            for slug, cs in by_unit.items():
+                rob_groups[f"extra_{slug}"] = tuple(cs)
+            rob.channel_groups = rob_groups
+            for suffix, present in rob_groups.items():
+                topic = R.robot_topic(rob.name, suffix)
+                sid = schema_for(suffix, present)
+                units = tuple(self.units.get(c, "") for c in present)
+                cid = f.add_channel(topic, "protobuf", sid, {"robot": rob.name, "fields": " ".join(present),
+                                                             "units": " ".join(units)})
+                packer_channels.append((cid, len(present)))
+                self._numeric.append(R.NumericChannel(topic, f._schemas[sid].name, present, units))
+                self._gather += [self._offset[rob.name] + cols.index(c) for c in present]
+        ref = self._robots.get(self.reference) if self.reference else None
+        if ref is not None:
+            for rob in self._robots.values():
+                if rob is ref:
+                    continue
+                for suffix in R.ERROR_GROUPS + tuple(ref.groups):
+                    a_fields = ref.channel_groups.get(suffix, ())
+                    b_fields = rob.channel_groups.get(suffix, ())
+                    present = tuple(c for c in a_fields if c in b_fields)
+                    if not present:
+                        continue
+                    topic = R.error_topic(ref.name, rob.name, suffix)
+                    sid = schema_for(suffix, present)
+                    units = tuple(self.units.get(c, "") for c in present)
+                    cid = f.add_channel(topic, "protobuf", sid, {
+                        "error": f"{ref.name} - {rob.name}", "fields": " ".join(present), "units": " ".join(units)})
+                    err_channels.append((cid, len(present)))
+                    self._numeric.append(R.NumericChannel(topic, f._schemas[sid].name, present, units))
+                    for c in present:
+                        self._err_map[(rob.name, c)] = len(self._err_a) + present.index(c)
+                    self._err_a += [self._offset[ref.name] + ref.columns.index(c) for c in present]
+                    self._err_b += [self._offset[rob.name] + rob.columns.index(c) for c in present]
+                    self._err_angle += [c in R.ANGLES for c in present]
+        self._packer = BlockPacker(packer_channels + err_channels)
+        self._gather_a = np.asarray(self._gather, dtype=np.intp)
+        self._err_a_a = np.asarray(self._err_a, dtype=np.intp)
+        self._err_b_a = np.asarray(self._err_b, dtype=np.intp)
+        self._err_angle_a = np.asarray(self._err_angle, dtype=bool)
+        # Foxglove channels
+        from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+        from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+        tf_name, tf_data = R.foxglove_schema(FrameTransforms)
+        su_name, su_data = R.foxglove_schema(SceneUpdate)
+        tf_sid = f.add_schema(tf_name, "protobuf", tf_data)
+        su_sid = f.add_schema(su_name, "protobuf", su_data)
+        self._ch_tf = f.add_channel(R.TF_TOPIC, "protobuf", tf_sid)
+        self._ch_scene = f.add_channel(R.SCENE_TOPIC, "protobuf", su_sid)
+        self._ch_trace = f.add_channel(R.TRACE_TOPIC, "protobuf", su_sid)
+        self._ch_tail = f.add_channel(R.TRACE_TAIL_TOPIC, "protobuf", su_sid)
+        # point columns for traces and wheel speeds
+        for rob in self._robots.values():
+            c = rob.columns
+            o = self._offset[rob.name]
+            need = ("x_B", "y_B", "alpha")
+            missing = [n for n in need if n not in c]
+            if missing:
+                raise ValueError(f"robot {rob.name!r} has no column(s) {missing}: the pose is needed for /tf")
+            rob.i_pose = [o + c.index(n) for n in need]
+            rob.getter = operator.itemgetter(*c) if len(c) > 1 else (lambda row, _c=c: tuple(row[k] for k in _c))
+            rob.i_w = [o + c.index(n) if n in c else -1 for n in ("omega_L", "omega_P")]
+            rob.i_pts = {k: ([o + c.index(f"x_{k}"), o + c.index(f"y_{k}")]
+                             if f"x_{k}" in c and f"y_{k}" in c else None) for k in S.TRACE_POINTS}
+        self._tfmsg = S.TransformsMessage([(r.name, r.geom) for r in self._robots.values()])
+        self._pend_X = np.empty((self._batch, self._width))
+        self._pend_t: list[float] = []
+        self._pend_err: list = []
+        self._frozen = True
+        self._channel_ids = packer_channels + err_channels
+
+    @property
+    def numeric_channels(self) -> list[R.NumericChannel]:
+        """The numeric topics (known after the first step)."""
+        return list(self._numeric) if self._frozen else []
+
+    # ------------------------------------------------------------- logging
+    def step(self, t: float, rows: Mapping[str, Mapping[str, float] | Any],
+             errors: Mapping[str, Mapping[str, float]] | None = None) -> None:
+        """One sample of every robot at simulated time ``t`` [s].
+
+        Samples are buffered and written ``batch`` at a time (numpy per batch, not per
+        sample); :meth:`close` (also on SIGINT / SIGTERM) writes what is buffered.
+
+        Args:
+            rows: ``{robot: {column: value}}`` (a column missing later is logged as NaN;
+                new columns after the first step are ignored), or ``{robot: sequence}`` of
+                the values in the robot's column order (``add_robot(columns=...)``, or
+                the keys of its first row); every declared robot, every time.
+            errors: optional ``{robot: {column: reference - robot}}`` overriding the error
+                the logger computes (columns not given are computed).
+        """
+        self._enter()
+        try:
+            if not self._frozen:
+                unknown = set(rows) - set(self._robots)
+                if unknown:
+                    raise ValueError(f"rows for undeclared robot(s) {sorted(unknown)}; call add_robot first")
+                first = {}
+                for n, rob in self._robots.items():
+                    if rob.columns is None:
+                        if not isinstance(rows.get(n), Mapping):
+                            raise ValueError(f"robot {n!r}: its first row must be {{column: value}}, or declare "
+                                             "add_robot(..., columns=...) to pass sequences")
+                        first[n] = tuple(k for k in rows[n] if k != "t")
+                self._freeze(first)
+            t = float(t)
+            if not t >= 0:
+                raise ValueError(f"t = {t!r} s: log time is simulated time from t = 0 (finite, >= 0)")
+            last = self._pend_t[-1] if self._pend_t else (None if self._last_t_ns is None else self._last_t_ns * 1e-9)
+            if last is not None and t < last:
+                raise ValueError(f"simulated time went backwards ({t!r} s after {last!r} s): "
+                                 "log times must not decrease")
+            i = len(self._pend_t)
+            X = self._pend_X
+            for rob in self._robots.values():
+                row = rows[rob.name]
+                o = self._offset[rob.name]
+                if isinstance(row, dict):
+                    try:
+                        X[i, o:o + len(rob.columns)] = rob.getter(row)
+                    except KeyError:
+                        X[i, o:o + len(rob.columns)] = [row.get(c, math.nan) for c in rob.columns]
+                elif isinstance(row, Mapping):
+                    X[i, o:o + len(rob.columns)] = [row.get(c, math.nan) for c in rob.columns]
+                else:
+                    X[i, o:o + len(rob.columns)] = row
+            if errors:
+                for robot, vals in errors.items():
+                    for c in vals:
+                        if (robot, c) not in self._err_map:
+                            raise ValueError(f"errors[{robot!r}][{c!r}]: no such error channel field")
+                self._pend_err.append((i, errors))
+            self._pend_t.append(t)
+            if len(self._pend_t) == len(X):
+                self._flush_pending()
+        finally:
+            self._leave()
+
+    def _flush_pending(self) -> None:
+        n = len(self._pend_t)
+        if n:
+            t = np.asarray(self._pend_t)
+            X = self._pend_X[:n].copy()
+            errs = self._pend_err
+            self._pend_t, self._pend_err = [], []
+            self._process(t, X, errs)
+
+    def log_arrays(self, t, data: Mapping[str, Trajectory | Mapping[str, np.ndarray]]) -> None:
+        """Many samples at once on one time grid ``t`` (n,) [s]: ``{robot: Trajectory or {column: (n,)}}``."""
+        self._enter()
+        try:
+            self._flush_pending()
+            t = np.asarray(t, dtype=float).reshape(-1)
+            cols = {}
+            for name in self._robots:
+                d = data[name]
+                cols[name] = tuple(c for c in (d.columns if isinstance(d, Trajectory) else d.keys()) if c != "t")
+            if not self._frozen:
+                self._freeze(cols)
+            X = np.full((len(t), self._width), math.nan)
+            for rob in self._robots.values():
+                d = data[rob.name]
+                o = self._offset[rob.name]
+                for j, c in enumerate(rob.columns):
+                    if (c in d.columns) if isinstance(d, Trajectory) else (c in d):
+                        X[:, o + j] = np.asarray(d[c], dtype=float)
+            # in slices, so that a long run does not need all its rows packed in memory at once
+            step = 20000
+            for k in range(0, len(t), step):
+                self._process(t[k:k + step], X[k:k + step], ())
+        finally:
+            self._leave()
+
+    def log_trajectories(self, trajectories: Mapping[str, Trajectory]) -> None:
+        """Whole trajectories on one grid (the first one's); others are interpolated onto it if needed."""
+        names = list(self._robots)
+        t = trajectories[names[0]].t
+        data = {}
+        for n in names:
+            tr = trajectories[n]
+            if len(tr.t) == len(t) and np.allclose(tr.t, t, rtol=0, atol=1e-12):
+                data[n] = tr
+            else:
+                data[n] = {c: np.interp(t, tr.t, tr[c]) for c in tr.columns}
+        self.log_arrays(t, data)
+
+    def _process(self, t: np.ndarray, X: np.ndarray, errors) -> None:
+        n = len(t)
+        t_ns = np.rint(t * 1e9).astype(np.int64)
+        if np.any(np.diff(t_ns) < 0) or (self._last_t_ns is not None and t_ns[0] < self._last_t_ns):
+            raise ValueError("simulated time went backwards: log times must not decrease")
+        if t_ns[0] < 0:
+            raise ValueError(f"t = {t[0]!r} s < 0: log time is simulated time from t = 0")
+        plot_sel, self._tick["plot"] = _ticks(t_ns, self._p_plot, self._tick["plot"])
+        tf_sel, self._tick["tf"] = _ticks(t_ns, self._p_tf, self._tick["tf"])
+        tr_sel, self._tick["trace"] = _ticks(t_ns, self._p_trace, self._tick["trace"])
+        if self._n_samples == 0:
+            tf_sel[0] = tr_sel[0] = True
+            self._write_static(int(t_ns[0]))
+        # wheel angles at every row (trapezoid, carried across calls)
+        phis = {}
+        for rob in self._robots.values():
+            w = np.stack([X[:, i] if i >= 0 else np.zeros(n) for i in rob.i_w], axis=1) / rob.params.p_G
+            w = np.nan_to_num(w)
+            tt = t
+            if rob.last_t is not None:
+                tt = np.concatenate([[rob.last_t], t])
+                w = np.concatenate([[rob.last_w], w])
+                phi0 = np.asarray(rob.phi)
+            else:
+                phi0 = np.zeros(2)
+            inc = 0.5 * (w[1:] + w[:-1]) * np.diff(tt)[:, None]
+            # sequential sums from the carried angle: the same numbers however the samples are batched
+            ph = np.cumsum(np.concatenate([phi0[None, :], inc]), axis=0)
+            if rob.last_t is not None:
+                ph = ph[1:]
+            phis[rob.name] = ph
+            rob.last_t, rob.last_w, rob.phi = float(t[-1]), tuple(w[-1]), tuple(ph[-1])
+        # numeric values of the selected rows
+        rows = np.flatnonzero(plot_sel)
+        if len(rows):
+            Xs = X[rows]
+            err = Xs[:, self._err_a_a] - Xs[:, self._err_b_a]
+            if self._err_angle_a.any():
+                e = err[:, self._err_angle_a]
+                err[:, self._err_angle_a] = (e + math.pi) % (2 * math.pi) - math.pi
+            for i, e in errors:  # explicit errors of row i, if row i is logged
+                j = int(np.searchsorted(rows, i))
+                if j < len(rows) and rows[j] == i:
+                    for (robot, vals) in e.items():
+                        for c, v in vals.items():
+                            err[j, self._err_map[(robot, c)]] = v
+            V = np.concatenate([Xs[:, self._gather_a], err], axis=1)
+            packed = self._packer.pack(t_ns[rows].astype(np.uint64), V)
+        events = np.flatnonzero(tf_sel | tr_sel)
+        start = 0  # position in `rows`
+        for e in events:
+            stop = np.searchsorted(rows, e, side="right")
+            if stop > start:
+                self._f.add_block(t_ns[rows[start:stop]], packed[start:stop], self._packer.channel_ids,
+                                  self._packer.msg_offsets)
+                start = stop
+            te = int(t_ns[e])
+            if tf_sel[e]:
+                self._write_tf(te, X[e], {k: v[e] for k, v in phis.items()})
+            if tr_sel[e]:
+                self._write_traces(te, X[e])
+        if start < len(rows):
+            self._f.add_block(t_ns[rows[start:]], packed[start:], self._packer.channel_ids, self._packer.msg_offsets)
+        self._last_t_ns = int(t_ns[-1])
+        self._last_X = X[-1].copy()
+        self._last_phi = {k: v[-1] for k, v in phis.items()}
+        self._n_samples += n
+
+    def _write_static(self, t_ns: int) -> None:
+        ents = []
+        for rob in self._robots.values():
+            ents += S.robot_entities(rob.name, rob.geom, rob.rgb, rob.solid, t_ns)
+        self._f.add_message(self._ch_scene, t_ns, S.scene_update(ents).SerializeToString())
+
+    def _write_tf(self, t_ns: int, x: np.ndarray, phis: Mapping[str, np.ndarray]) -> None:
+        poses = {}
+        for rob in self._robots.values():
+            xb, yb, a = (float(x[i]) for i in rob.i_pose)
+            if not (math.isfinite(xb) and math.isfinite(yb) and math.isfinite(a)):
+                continue  # no pose in this row: the previous transform stays
+            ph = phis[rob.name]
+            poses[rob.name] = (xb, yb, a, float(ph[0]), float(ph[1]))
+        self._f.add_message(self._ch_tf, t_ns, self._tfmsg.serialize(t_ns, poses))
+        self._last_tf_ns = t_ns
+
+    def _points(self, rob: _Robot, x: np.ndarray) -> dict[str, tuple[float, float]]:
+        xb, yb, a = (float(x[i]) for i in rob.i_pose)
+        out = {}
+        computed = None
+        for k, idx in rob.i_pts.items():
+            if idx is not None:
+                out[k] = (float(x[idx[0]]), float(x[idx[1]]))
+            else:
+                if computed is None:
+                    computed = _geometry.contact_points(rob.params, np.array([xb]), np.array([yb]), np.array([a]))
+                out[k] = (float(computed[k][0, 0]), float(computed[k][0, 1]))
+        return out
+
+    def _write_traces(self, t_ns: int, x: np.ndarray) -> None:
+        for rob in self._robots.values():
+            pts = self._points(rob, x)
+            if all(math.isfinite(v) for xy in pts.values() for v in xy):
+                for k, xy in pts.items():
+                    rob.trace[k].append(xy)
+        if t_ns >= self._next_full:
+            self._write_full_trace(t_ns)
+            self._next_full = (t_ns // self._p_full + 1) * self._p_full
+        self._write_tail(t_ns)
+        self._last_trace_ns = t_ns
+
+    def _write_full_trace(self, t_ns: int) -> None:
+        ents = []
+        for rob in self._robots.values():
+            pts = {k: np.asarray(v) for k, v in rob.trace.items()}
+            ents.append(S.trace_entity_bytes(rob.name, rob.rgb, rob.solid, t_ns, pts, f"{rob.name}/trace",
+                                             z=1e-3 * rob.index))
+            rob.tail_start = max(0, len(rob.trace["P"]) - 1)
+        self._f.add_message(self._ch_trace, t_ns, S.scene_update_bytes(ents))
+        self._last_full_ns = t_ns
+
+    # ------------------------------------------------------------- finish
+    def close(self) -> None:
+        """Last transform and complete trace at the last sample, then finish the file (idempotent)."""
+        if self._closed:
+            return
+        self._busy = True
+        try:
+            if self._frozen:
+                self._flush_pending()
+            if self._frozen and self._last_t_ns is not None:
+                t = self._last_t_ns
+                if self._last_tf_ns != t:
+                    self._write_tf(t, self._last_X, self._last_phi)
+                if self._last_trace_ns != t:
+                    self._write_traces(t, self._last_X)
+                if self._last_full_ns != t:
+                    # the complete trace at the very end, so that the last frame shows everything
+                    self._write_full_trace(t)
+                    self._write_tail(t)
+            self._f.finish()
+        finally:
+            self._closed = True
+            self._busy = False
+            self._restore_signals()
+
+    def _restore_signals(self) -> None:
+        for sig, old in self._old_handlers.items():
+            try:
+                signal.signal(sig, old)
+            except (ValueError, TypeError):
+                pass
+        self._old_handlers.clear()
+
+    def _write_tail(self, t_ns: int) -> None:
+        ents = []
+        for rob in self._robots.values():
+            pts = {k: np.asarray(v[rob.tail_start:]) for k, v in rob.trace.items()}
+            ents.append(S.trace_entity_bytes(rob.name, rob.rgb, rob.solid, t_ns, pts, f"{rob.name}/trace_tail",
+                                             z=1e-3 * rob.index))
+        self._f.add_message(self._ch_tail, t_ns, S.scene_update_bytes(ents))
+
+    def abandon(self) -> None:
+        """Stop without finishing the file (what a crash leaves; for tests of :func:`recover`)."""
+        self._f.abandon()
+        self._closed = True
+        self._restore_signals()
+
+    def __enter__(self) -> "RunLogger":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def write_run(path, trajectories: Mapping[str, Trajectory], params: Params, meta: Mapping[str, Any] | None = None,
+              mjcf_xml: str | bytes | None = None, *, rates: Rates = Rates(), reference: str | None = None,
+              solid: tuple[str, ...] | None = None, versions: Mapping[str, str] | None = None) -> Path:
+    """Write a finished run: ``{robot: Trajectory}`` (e.g. ``mujoco``, ``paper``, ``rigid``).
+
+    ``meta`` may carry ``scenario``, ``integrator``, ``dt``, ``versions`` (used as such) and
+    anything else (recorded in the run metadata). The reference for the error channels is
+    ``reference``, else ``mujoco`` if present, else none. Solid robots: ``solid``, else the
+    reference (or the first robot if there is none).
+    """
+    meta = dict(meta or {})
+    scenario = meta.pop("scenario", None)
+    integrator = meta.pop("integrator", None)
+    dt = meta.pop("dt", None)
+    versions = meta.pop("versions", versions)
+    names = list(trajectories)
+    if not names:
+        raise ValueError("write_run: no trajectories")
+    if reference is None and "mujoco" in trajectories:
+        reference = "mujoco"
+    if solid is None:
+        solid = (reference,) if reference else (names[0],)
+    with RunLogger(path, params=params, scenario=scenario, integrator=integrator, dt=dt, versions=versions,
+                   mjcf_xml=mjcf_xml, meta=meta, reference=reference, rates=rates) as log:
+        for n in names:
+            tm = {k: v for k, v in trajectories[n].meta.items() if isinstance(v, (str, int, float, bool))}
+            log.add_robot(n, solid=n in solid, meta=tm)
+        log.log_trajectories(trajectories)
+    return Path(path)

@@ -1,0 +1,135 @@
+"""Real signals to a real process streaming a long run slowly into a RunLogger.
+
+SIGINT and SIGTERM must leave a finished file; SIGKILL leaves a cut file from which
+recover() restores every complete chunk (with metadata and the MJCF attachment).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+from mcap.exceptions import McapError
+from mcap.records import Chunk, Message
+from mcap.stream_reader import StreamReader, breakup_chunk
+
+from diffbot_mj.mcaplog import RunLogger, check_file, read_run, recover
+from diffbot_mj.mcaplog.demo import demo_trajectories
+
+REPO = Path(__file__).resolve().parents[1]
+READY_AT = 1500  # samples (1.5 s of simulated time, ~15 chunks of 0.1 s) before the signal
+
+SCRIPT = textwrap.dedent(f"""
+    import sys, time
+    from diffbot_mj.mcaplog import RunLogger
+    from diffbot_mj.mcaplog.demo import MUJOCO_GROUPS, MUJOCO_UNITS, demo_trajectories
+
+    trajs, p = demo_trajectories("fig10")  # 80 s; streamed slowly: would take > 30 s
+    names = list(trajs)
+    cols = {{n: trajs[n].columns for n in names}}
+    with RunLogger(sys.argv[1], params=p, scenario="fig10", integrator="test", dt=1e-3, units=MUJOCO_UNITS,
+                   versions={{"diffbot-mj": "test"}}, mjcf_xml="<mujoco model='slow'/>", chunk_span_s=0.1) as log:
+        log.add_robot("mujoco", solid=True, groups=MUJOCO_GROUPS)
+        log.add_robot("paper")
+        log.add_robot("rigid")
+        t = trajs["mujoco"].t
+        for k in range(len(t)):
+            log.step(t[k], {{n: dict(zip(cols[n], trajs[n].data[k])) for n in names}})
+            if k == {READY_AT}:
+                print("ready", flush=True)
+            time.sleep(2e-4)
+    print("finished", flush=True)
+""")
+
+
+def _start(tmp_path):
+    script = tmp_path / "slow_run.py"
+    script.write_text(SCRIPT)
+    out = tmp_path / "slow.mcap"
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, str(script), str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=REPO, env=env)
+    line = proc.stdout.readline()
+    if line.strip() != "ready":
+        proc.kill()
+        raise AssertionError(f"the streaming script did not start: {line!r} {proc.stderr.read()}")
+    return proc, out
+
+
+def _complete_chunk_messages(data: bytes) -> tuple[int, int]:
+    """(complete chunks, their messages) of a possibly cut file, read by the mcap library itself."""
+    chunks = msgs = 0
+    try:
+        for rec in StreamReader(io.BytesIO(data), emit_chunks=True).records:
+            if isinstance(rec, Chunk):
+                chunks += 1
+                msgs += sum(isinstance(r, Message) for r in breakup_chunk(rec, validate_crc=True))
+    except McapError:
+        pass
+    return chunks, msgs
+
+
+@pytest.mark.parametrize("sig, codes", [(signal.SIGTERM, {128 + signal.SIGTERM}),
+                                        (signal.SIGINT, {-signal.SIGINT, 128 + signal.SIGINT, 1})])
+def test_sigterm_and_sigint_leave_a_finished_file(tmp_path, sig, codes):
+    proc, out = _start(tmp_path)
+    proc.send_signal(sig)
+    try:
+        rc = proc.wait(timeout=30)
+    finally:
+        proc.kill()
+    stdout = proc.stdout.read()
+    assert "finished" not in stdout  # stopped half-way, not at the end of the run
+    assert rc in codes, proc.stderr.read()
+    summary = check_file(out)  # finished: summary, statistics, footer; every message decodes
+    assert 1.5e9 <= summary["t_end_ns"] < 70e9
+    run = read_run(out, topics=["/none"])
+    assert run.attachments["model.xml"] == b"<mujoco model='slow'/>"
+    assert run.metadata["diffbot-mj/run"]["scenario"] == "fig10"
+
+
+def test_sigkill_leaves_a_file_that_recover_restores_chunk_by_chunk(tmp_path):
+    proc, out = _start(tmp_path)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    data = out.read_bytes()
+    with pytest.raises((McapError, AssertionError)):
+        check_file(out)  # no summary, no footer
+    chunks, msgs = _complete_chunk_messages(data)
+    assert chunks >= 11  # 0.1 s chunks, killed after >= 1.5 s, of which up to 256 samples were still buffered
+    rep = recover(out, tmp_path / "fixed.mcap")
+    assert (rep.chunks, rep.messages) == (chunks, msgs)
+    assert not rep.complete
+    summary = check_file(tmp_path / "fixed.mcap")
+    assert summary["messages"] == msgs and summary["t_end_ns"] >= 1.1e9
+    run = read_run(tmp_path / "fixed.mcap", topics=["/none"])
+    assert run.attachments["model.xml"] == b"<mujoco model='slow'/>"
+    assert {"diffbot-mj/run", "diffbot-mj/params", "diffbot-mj/versions", "diffbot-mj/recovered"} <= run.metadata.keys()
+
+
+def test_a_signal_inside_the_writer_waits_until_the_writer_is_consistent(tmp_path):
+    """The handler only raises between writer calls; inside one it is deferred to its end."""
+    trajs, p = demo_trajectories("fig10", t_end=0.1)
+    path = tmp_path / "deferred.mcap"
+    log = RunLogger(path, params=p, versions={})
+    try:
+        log.add_robot("paper")
+        row = dict(zip(trajs["paper"].columns, trajs["paper"].data[0]))
+        log.step(0.0, {"paper": row})
+        log._enter()  # as if inside step()
+        log._on_signal(signal.SIGTERM, None)  # deferred: nothing happens yet
+        assert not log._closed
+        with pytest.raises(SystemExit) as e:
+            log._leave()
+        assert e.value.code == 128 + signal.SIGTERM and log._closed
+        check_file(path)
+        assert signal.getsignal(signal.SIGTERM) != log._on_signal  # the handlers are restored
+    finally:
+        log.close()

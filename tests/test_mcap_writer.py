@@ -1,0 +1,337 @@
+"""MCAP run logs (issue 5): content, as a Python client reads it back.
+
+Stand-in data until the MuJoCo runner exists: analytic paper and rigid runs of fig10, and a
+"mujoco" that is rigid slightly perturbed, with contact-load and friction-demand extras.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
+
+from analytic.trajectory import Trajectory
+from diffbot_mj.mcaplog import (ERROR_GROUPS, GROUPS, SCENE_TOPIC, TF_TOPIC, TRACE_TAIL_TOPIC, TRACE_TOPIC, Rates,
+                                RunLogger, check_file, read_run, write_run)
+from diffbot_mj.mcaplog.demo import MUJOCO_GROUPS, MUJOCO_UNITS, demo_trajectories, write_broken_tf_file, write_demo
+from diffbot_mj.mcaplog.reader import CheckError
+
+T_END = 3.0  # s of fig10: the first pulses of both inputs
+MJCF = "<mujoco model='diffbot'><worldbody/></mujoco>"
+
+
+@pytest.fixture(scope="module")
+def demo():
+    return demo_trajectories("fig10", t_end=T_END)
+
+
+@pytest.fixture(scope="module")
+def logged(demo, tmp_path_factory):
+    trajs, p = demo
+    path = tmp_path_factory.mktemp("mcap") / "fig10.mcap"
+    write_demo(path, trajs, p, mjcf_xml=MJCF, meta={"created_utc": "fixed"})
+    return path, read_run(path, keep_scene=True), trajs, p
+
+
+def _plot_rows(t, hz):
+    t_ns = np.rint(t * 1e9).astype(np.int64)
+    tick = t_ns // int(round(1e9 / hz))
+    return np.concatenate([[True], tick[1:] != tick[:-1]])
+
+
+def test_the_file_passes_the_client_checks(logged):
+    path, run, trajs, _ = logged
+    summary = check_file(path)
+    assert summary["messages"] == sum(run.counts.values())
+    assert summary["attachments"] == ["model.xml"]
+    assert set(summary["frames"]) == {f"{r}/{link}" for r in ("mujoco", "paper", "rigid")
+                                      for link in ("base_link", "left_wheel", "right_wheel")}
+
+
+def test_schema_names_are_foxglove_and_numeric_topics_carry_units(logged):
+    _, run, _, _ = logged
+    assert run.channels[TF_TOPIC] == "foxglove.FrameTransforms"
+    for topic in (SCENE_TOPIC, TRACE_TOPIC, TRACE_TAIL_TOPIC):
+        assert run.channels[topic] == "foxglove.SceneUpdate"
+    units = ("_A", "_rad_s", "_m_s", "_Nm", "_rad", "_m", "_N", "_duty", "friction_demand", "_count", "_W")
+    for topic, schema in run.channels.items():
+        if schema.startswith("diffbot_mj."):
+            assert topic.endswith(units), topic
+    assert run.numeric["/mujoco/current_A"].keys() == {"t", "i_L", "i_P"}
+    assert run.numeric["/mujoco/contact_normal_N"].keys() == {"t", "N_L", "N_P", "N_K"}
+    assert run.numeric["/mujoco/slip_m_s"].keys() == {"t", "slip_L", "slip_P", "slip_K"}
+    assert run.numeric["/mujoco/friction_demand"].keys() == {"t", "fd_L", "fd_P"}
+    assert "/paper/contact_normal_N" not in run.numeric  # analytic models have no contacts
+
+
+def test_numeric_values_are_the_trajectory_values_bit_for_bit(logged):
+    _, run, trajs, _ = logged
+    for robot, tr in trajs.items():
+        sel = _plot_rows(tr.t, Rates().plot_hz)
+        groups = dict(GROUPS, **(MUJOCO_GROUPS if robot == "mujoco" else {}))
+        for suffix, cols in groups.items():
+            topic = f"/{robot}/{suffix}"
+            present = [c for c in cols if c in tr.columns]
+            if not present:
+                assert topic not in run.numeric
+                continue
+            got = run.numeric[topic]
+            np.testing.assert_array_equal(got["t"], np.rint(tr.t[sel] * 1e9) * 1e-9)
+            for c in present:
+                np.testing.assert_array_equal(got[c], tr[c][sel], err_msg=f"{topic}.{c}")
+
+
+def test_errors_are_mujoco_minus_each_analytic_model(logged):
+    _, run, trajs, _ = logged
+    mj = trajs["mujoco"]
+    sel = _plot_rows(mj.t, Rates().plot_hz)
+    for other in ("paper", "rigid"):
+        for suffix in ERROR_GROUPS:
+            topic = f"/error/mujoco_minus_{other}/{suffix}"
+            got = run.numeric[topic]
+            for c in GROUPS[suffix]:
+                if c not in mj.columns:
+                    continue
+                want = mj[c][sel] - trajs[other][c][sel]
+                if c == "alpha":
+                    want = (want + math.pi) % (2 * math.pi) - math.pi
+                np.testing.assert_allclose(got[c], want, rtol=0, atol=1e-15, err_msg=topic)
+    assert not any(t.startswith("/error/mujoco_minus_paper/input") for t in run.numeric)
+
+
+def test_metadata_and_attachment_are_there(logged):
+    _, run, _, p = logged
+    assert run.metadata["diffbot-mj/run"]["scenario"] == "fig10"
+    assert run.metadata["diffbot-mj/run"]["dt_s"] == "0.001"
+    assert run.metadata["diffbot-mj/run"]["reference"] == "mujoco"
+    assert {k: float(v) for k, v in run.metadata["diffbot-mj/params"].items()} == p.as_dict()
+    assert run.metadata["diffbot-mj/param_units"]["R"] == "ohm"
+    assert {"diffbot-mj", "mujoco", "git_commit"} <= run.metadata["diffbot-mj/versions"].keys()
+    assert run.metadata["diffbot-mj/robot/mujoco"]["drawn"] == "solid"
+    assert run.metadata["diffbot-mj/robot/paper"]["drawn"] == "ghost"
+    assert run.attachments["model.xml"] == MJCF.encode()
+
+
+def test_metadata_and_attachment_come_before_the_first_message(logged):
+    """So that a file cut anywhere after its first chunk keeps them (see test_mcap_recover)."""
+    path = logged[0]
+    kinds = []
+    with open(path, "rb") as fh:
+        for rec in StreamReader(fh, emit_chunks=True).records:
+            kinds.append(type(rec).__name__)
+    first_chunk = kinds.index("Chunk")
+    assert kinds[:first_chunk].count("Metadata") == 7
+    assert "Attachment" in kinds[:first_chunk]
+    assert "Metadata" not in kinds[first_chunk:kinds.index("DataEnd")]
+
+
+def test_versions_are_collected_by_default(tmp_path, demo):
+    trajs, p = demo
+    short = {k: Trajectory(v.data[:5], v.columns) for k, v in trajs.items()}
+    path = write_run(tmp_path / "v.mcap", short, p, {"scenario": "fig10"})
+    v = read_run(path).metadata["diffbot-mj/versions"]
+    assert v["diffbot-mj"] == "0.1.0" and v["mujoco"] != "" and v["git_commit"] != ""
+
+
+def test_transforms_follow_the_pose_and_the_wheel_angle(logged):
+    _, run, trajs, p = logged
+    for robot, tr in trajs.items():
+        parent, xyz, q = run.transforms[f"{robot}/base_link"]
+        assert parent == "world"
+        assert xyz == pytest.approx((tr["x_B"][-1], tr["y_B"][-1], 0.0), abs=1e-15)
+        a = tr["alpha"][-1]
+        assert q == pytest.approx((0, 0, math.sin(a / 2), math.cos(a / 2)), abs=1e-15)
+        for side, col, y in (("left_wheel", "omega_L", p.l_L), ("right_wheel", "omega_P", -p.l_P)):
+            parent, xyz, q = run.transforms[f"{robot}/{side}"]
+            assert parent == f"{robot}/base_link"
+            assert xyz == pytest.approx((0.0, y, p.r))
+            phi = np.trapezoid(tr[col] / p.p_G, tr.t)
+            assert q == pytest.approx((0, math.sin(phi / 2), 0, math.cos(phi / 2)), abs=1e-9)
+
+
+def test_tf_rate_and_last_sample(logged):
+    _, run, trajs, _ = logged
+    t = trajs["mujoco"].t
+    assert run.counts[TF_TOPIC] == _plot_rows(t, Rates().tf_hz).sum()  # 100 Hz, t = 3 s is a tick itself
+
+
+def test_static_geometry_is_published_once_solid_and_ghosts(logged):
+    _, run, _, _ = logged
+    scene = [(t, m) for topic, t, m in run.scene if topic == SCENE_TOPIC]
+    assert len(scene) == 1 and scene[0][0] == 0
+    ents = {e.id: e for e in scene[0][1].entities}
+    assert set(ents) == {f"{r}/{part}" for r in ("mujoco", "paper", "rigid")
+                         for part in ("chassis", "left_wheel", "right_wheel")}
+    for e in ents.values():
+        assert e.frame_locked and e.frame_id == e.id.replace("chassis", "base_link")
+        assert e.lifetime.seconds == 0 and e.lifetime.nanos == 0  # forever
+    assert ents["mujoco/chassis"].cubes[0].color.a == 1.0
+    assert ents["paper/chassis"].cubes[0].color.a < 0.5
+    assert len(ents["mujoco/chassis"].spheres) == 2  # caster and CoG marker
+
+
+def test_traces_complete_plus_tail_cover_the_run(logged):
+    _, run, trajs, _ = logged
+    full = [(t, m) for topic, t, m in run.scene if topic == TRACE_TOPIC]
+    tail = [(t, m) for topic, t, m in run.scene if topic == TRACE_TAIL_TOPIC]
+    assert [t for t, _ in full] == [0, 2_000_000_000, 3_000_000_000]  # every 2 s, and the end
+    assert len(tail) == 32  # 10 Hz over 3 s, both ends included, and the reset after the final complete trace
+    assert tail[-1][0] == 3_000_000_000 and len(tail[-1][1].entities[0].lines[0].points) == 1
+    last = {e.id: e for e in full[-1][1].entities}
+    for robot, tr in trajs.items():
+        ent = last[f"{robot}/trace"]
+        assert ent.frame_id == "world" and len(ent.lines) == 4  # L, P, K, T
+        pts = ent.lines[0].points  # L
+        assert len(pts) == 31
+        assert (pts[-1].x, pts[-1].y) == (tr["x_L"][-1], tr["y_L"][-1])
+        assert (pts[10].x, pts[10].y) == (tr["x_L"][1000], tr["y_L"][1000])  # t = 1 s
+        T = ent.lines[3].points
+        assert (T[-1].x, T[-1].y) == (tr["x_T"][-1], tr["y_T"][-1])
+    # after a seek Foxglove shows the last message of each topic: the last complete trace
+    # (t <= 2 s) and the last tail (2 s .. now) together hold every sample
+    at = 2_500_000_000
+    f = [m for t, m in full if t <= at][-1]
+    tl = [m for t, m in tail if t <= at][-1]
+    n_full = len(f.entities[0].lines[0].points)
+    n_tail = len(tl.entities[0].lines[0].points)
+    assert n_full + n_tail - 1 == 26  # samples at 0.0, 0.1, ..., 2.5 s (the tail starts at the full's end)
+
+
+def test_streaming_step_by_step_gives_the_same_messages_as_whole_trajectories(tmp_path, demo):
+    trajs, p = demo
+    short = {k: Trajectory(v.data[:700], v.columns) for k, v in trajs.items()}
+    a = write_demo(tmp_path / "batch.mcap", short, p, meta={"created_utc": "x"})
+    b = tmp_path / "stream.mcap"
+    with RunLogger(b, params=p, scenario="fig10", integrator="analytic (stand-in)", dt=1e-3, units=MUJOCO_UNITS,
+                   versions={"diffbot-mj": "test", "mujoco": "none (stand-in)", "git_commit": "test"},
+                   meta={"created_utc": "x"}) as log:
+        log.add_robot("mujoco", solid=True, groups=MUJOCO_GROUPS)
+        log.add_robot("paper")
+        log.add_robot("rigid")
+        for k in range(700):
+            log.step(short["mujoco"].t[k], {n: dict(zip(tr.columns, tr.data[k])) for n, tr in short.items()})
+
+    def messages(path):
+        with open(path, "rb") as fh:
+            r = make_reader(fh)
+            return [(c.topic, m.log_time, m.data) for _, c, m in r.iter_messages(log_time_order=False)]
+
+    assert messages(a) == messages(b)
+    check_file(b)
+
+
+def test_explicit_errors_override_the_computed_ones(tmp_path, demo):
+    trajs, p = demo
+    path = tmp_path / "e.mcap"
+    with RunLogger(path, params=p, versions={}, rates=Rates(plot_hz=None)) as log:
+        for n in ("mujoco", "paper"):
+            log.add_robot(n, solid=n == "mujoco")
+        for k in range(3):
+            rows = {n: dict(zip(trajs[n].columns, trajs[n].data[k])) for n in ("mujoco", "paper")}
+            log.step(trajs["mujoco"].t[k], rows, errors={"paper": {"i_L": 42.0}} if k == 1 else None)
+    got = read_run(path).numeric["/error/mujoco_minus_paper/current_A"]
+    assert got["i_L"][1] == 42.0
+    assert got["i_L"][2] == trajs["mujoco"]["i_L"][2] - trajs["paper"]["i_L"][2]
+
+
+def test_every_sample_when_plot_hz_is_none(tmp_path, demo):
+    trajs, p = demo
+    short = {k: Trajectory(v.data[:50], v.columns) for k, v in trajs.items()}
+    path = write_run(tmp_path / "all.mcap", short, p, {"scenario": "fig10"}, rates=Rates(plot_hz=None, tf_hz=None))
+    run = read_run(path)
+    assert run.counts["/paper/current_A"] == 50 and run.counts[TF_TOPIC] == 50
+    np.testing.assert_array_equal(run.numeric["/paper/current_A"]["i_P"], short["paper"]["i_P"])
+
+
+def test_analytic_only_run_has_no_error_channels(tmp_path, demo):
+    trajs, p = demo
+    short = {k: Trajectory(v.data[:20], v.columns) for k, v in trajs.items() if k != "mujoco"}
+    path = write_run(tmp_path / "an.mcap", short, p, {"scenario": "fig10"})
+    run = read_run(path)
+    assert not any(t.startswith("/error/") for t in run.channels)
+    assert run.metadata["diffbot-mj/robot/paper"]["drawn"] == "solid"  # no MuJoCo: the first is drawn solid
+    check_file(path)
+
+
+def test_misuse_is_refused_with_a_message(tmp_path, demo):
+    trajs, p = demo
+    row = {n: dict(zip(tr.columns, tr.data[0])) for n, tr in trajs.items()}
+    with RunLogger(tmp_path / "m.mcap", params=p, versions={}) as log:
+        log.add_robot("mujoco", solid=True)
+        with pytest.raises(ValueError, match="unique"):
+            log.add_robot("mujoco")
+        with pytest.raises(ValueError, match="undeclared"):
+            log.step(0.0, row)
+        log.step(0.5, {"mujoco": row["mujoco"]})
+        with pytest.raises(ValueError, match="after the first step"):
+            log.add_robot("paper")
+        with pytest.raises(ValueError, match="backwards"):
+            log.step(0.25, {"mujoco": row["mujoco"]})
+    check_file(tmp_path / "m.mcap")  # still finished and valid
+    with pytest.raises(ValueError, match="closed"):
+        log.step(1.0, {"mujoco": row["mujoco"]})
+
+
+def test_log_time_is_integer_nanoseconds_of_simulated_time(logged):
+    path = logged[0]
+    with open(path, "rb") as fh:
+        times = sorted({m.log_time for _, c, m in make_reader(fh).iter_messages() if c.topic == "/paper/current_A"})
+    assert times[:3] == [0, 5_000_000, 10_000_000] and times[-1] == 3_000_000_000
+
+
+def test_check_file_finds_a_broken_tf_tree(tmp_path):
+    with pytest.raises(CheckError, match="not reaching 'world'"):
+        check_file(write_broken_tf_file(tmp_path / "bad.mcap"))
+
+
+def test_extra_columns_without_a_group_go_to_extra_by_unit_and_custom_groups_work(tmp_path, demo):
+    trajs, p = demo
+    tr = trajs["paper"]
+    n = 10
+    data = {c: tr[c][:n] for c in tr.columns}
+    data["P_el"] = np.full(n, 3.0)   # unit given: W
+    data["mystery"] = np.full(n, 7.0)  # no unit known: "1"
+    path = tmp_path / "x.mcap"
+    with RunLogger(path, params=p, versions={}, units={"P_el": "W"}, rates=Rates(plot_hz=None)) as log:
+        log.add_robot("paper", solid=True, groups={"wheel_loads_N": ("M_L",)})
+        log.log_arrays(tr.t[:n], {"paper": data})
+    run = read_run(path)
+    assert run.numeric["/paper/extra_W"]["P_el"].tolist() == [3.0] * n
+    assert run.numeric["/paper/extra_1"]["mystery"].tolist() == [7.0] * n
+    assert run.numeric["/paper/wheel_loads_N"]["M_L"].tolist() == tr["M_L"][:n].tolist()
+    check_file(path)
+
+
+def test_rows_as_sequences_in_declared_column_order(tmp_path, demo):
+    trajs, p = demo
+    tr = trajs["paper"]
+    a, b = tmp_path / "seq.mcap", tmp_path / "dict.mcap"
+    for path, as_seq in ((a, True), (b, False)):
+        with RunLogger(path, params=p, versions={}, meta={"created_utc": "x"}) as log:
+            log.add_robot("paper", solid=True, columns=tr.columns)
+            for k in range(300):
+                log.step(tr.t[k], {"paper": tr.data[k] if as_seq else dict(zip(tr.columns, tr.data[k]))})
+    assert a.read_bytes() == b.read_bytes()
+    with RunLogger(tmp_path / "bad.mcap", params=p, versions={}) as log:
+        log.add_robot("paper")
+        with pytest.raises(ValueError, match="columns="):
+            log.step(0.0, {"paper": tr.data[0]})
+
+
+def test_a_diverged_run_with_nan_rows_still_gives_a_valid_file(tmp_path, demo):
+    """A MuJoCo run that diverged has NaN rows at its end: logged as NaN, no pose for /tf or traces."""
+    trajs, p = demo
+    bad = trajs["mujoco"].data.copy()
+    bad[2000:, 1:] = np.nan
+    trajs = dict(trajs, mujoco=Trajectory(bad, trajs["mujoco"].columns))
+    path = write_demo(tmp_path / "nan.mcap", trajs, p)
+    check_file(path)
+    run = read_run(path)
+    assert np.isnan(run.numeric["/mujoco/current_A"]["i_L"][-1])
+    parent, xyz, q = run.transforms["mujoco/base_link"]
+    k = 1999
+    assert xyz[:2] == pytest.approx((bad[k, trajs["mujoco"].columns.index("x_B")],
+                                     bad[k, trajs["mujoco"].columns.index("y_B")]), abs=1e-3)
