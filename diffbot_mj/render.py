@@ -71,12 +71,29 @@ def _projector(scene: mujoco.MjvScene, width: int, height: int) -> Projector:
                      float(c.frustum_center), width, height)
 
 
-def qpos_from_pose(model: mujoco.MjModel, tr: Trajectory, k: int, p) -> np.ndarray:
-    """A qpos for sample k of a trajectory that has only the planar pose (analytic runs)."""
+def wheel_angles(tr: Trajectory, p) -> np.ndarray:
+    """(n, 2) wheel spin angles [rad]: the trapezoid integral of omega / p_G."""
+    w = tr.select(("omega_L", "omega_P")) / p.p_G
+    dt = np.diff(tr.t)[:, None]
+    return np.vstack([np.zeros((1, 2)), np.cumsum(0.5 * dt * (w[1:] + w[:-1]), axis=0)])
+
+
+def qpos_from_pose(model: mujoco.MjModel, tr: Trajectory, k: int, p, wheels: np.ndarray | None = None) -> np.ndarray:
+    """A qpos that draws sample k of a run at its recorded planar pose.
+
+    Used for MuJoCo runs too: their recorded tilt is < 1e-7 rad (see the model
+    card), invisible in a frame, and the planar pose is MuJoCo's own.
+    ``wheels`` (n, 2) spin angles turn the wheels (see :func:`wheel_angles`).
+    """
     q = model.qpos0.copy()
     a = float(tr["alpha"][k])
     q[0:3] = [tr["x_B"][k], tr["y_B"][k], p.r]
     q[3:7] = [math.cos(a / 2), 0, 0, math.sin(a / 2)]
+    if wheels is not None:
+        for side, col in (("left", 0), ("right", 1)):
+            j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"{side}_wheel_joint")
+            if j >= 0:
+                q[model.jnt_qposadr[j]] = wheels[k, col]
     return q
 
 

@@ -1,0 +1,186 @@
+"""report.md and report.html of a run-all: agreement per scenario and signal, the
+steady states beside the paper's printed tables, images, logs, versions, parameters."""
+
+from __future__ import annotations
+
+import html
+import json
+import os
+import platform
+import subprocess
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from analytic._reproduction import KEYS, PRINTED, UNITS
+
+
+@dataclass
+class ScenarioResult:
+    name: str
+    figure: str
+    ok: bool
+    failures: list[str]
+    agreement: list[dict]            # rows: signal, model, max_abs, max_rel, tol, passed
+    findings: list[str] = field(default_factory=list)
+    images: list[Path] = field(default_factory=list)
+    files: list[Path] = field(default_factory=list)
+
+
+@dataclass
+class SteadyResult:
+    case: str
+    table: str
+    values: dict[str, dict[str, float]]   # model -> key -> value (paper, rigid, mujoco)
+    ok: bool
+    failures: list[str]
+
+
+def versions() -> dict[str, str]:
+    import matplotlib
+    import mujoco
+    import numpy
+    import scipy
+
+    import diffbot_mj
+
+    v = {"diffbot-mj": diffbot_mj.__version__, "mujoco": mujoco.__version__, "numpy": numpy.__version__,
+         "scipy": scipy.__version__, "matplotlib": matplotlib.__version__, "python": platform.python_version()}
+    try:
+        root = Path(__file__).resolve().parents[1]
+        sha = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=5).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain"], capture_output=True, text=True,
+                               timeout=5).stdout.strip()
+        v["git commit"] = (sha or "unknown") + (" (uncommitted changes)" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        v["git commit"] = "unknown"
+    return v
+
+
+def _g(x: float) -> str:
+    return f"{x:.4g}"
+
+
+def render_markdown(out: Path, scenarios: list[ScenarioResult], steady: list[SteadyResult], params: dict,
+                    timings: dict[str, float], fast: bool) -> str:
+    L: list[str] = []
+    w = L.append
+    ok = all(s.ok for s in scenarios) and all(s.ok for s in steady)
+    w("# diffbot-mj run-all report\n")
+    w(f"**Overall: {'PASS' if ok else 'FAIL'}**" + (" (fast mode: shortened runs)" if fast else "") + "\n")
+    w("MuJoCo, given the robot's parts, against the paper's model and the rigid-body model "
+      "(the paper's plus the centre-of-gravity terms it drops). Tolerances and the error budgets behind them: "
+      "the project README, section *Agreement*.\n")
+    w("## Steady states (Tables III-VI)\n")
+    for s in steady:
+        w(f"### {s.table}: case {s.case} — {'pass' if s.ok else 'FAIL'}\n")
+        models = list(s.values)
+        w("| signal | unit | printed | " + " | ".join(models) + " |")
+        w("|---|---|---|" + "---|" * len(models))
+        for k in KEYS:
+            w(f"| {k} | {UNITS[k]} | {PRINTED[s.case][k]} | " + " | ".join(_g(s.values[m][k]) for m in models) + " |")
+        for f in s.failures:
+            w(f"- FAIL: {f}")
+        w("")
+    w("The printed tables are off by the factors explained in docs/paper-reproduction.md (speeds, torques and "
+      "v_B x1/10, omega_B x2π/10, plus three transcription errors).\n")
+    w("## Scenarios\n")
+    for s in scenarios:
+        w(f"### {s.name} ({s.figure}) — {'pass' if s.ok else 'FAIL'}\n")
+        if s.agreement:
+            w("| signal | against | max abs error | max rel error (of peak) | tolerance | |")
+            w("|---|---|---|---|---|---|")
+            for r in s.agreement:
+                tol = r.get("tol")
+                w(f"| {r['signal']} | {r['model']} | {_g(r['max_abs'])} | {_g(r['max_rel'])} | "
+                  f"{_g(tol) if tol is not None else '-'} | {'✓' if r.get('passed', True) else '✗'} |")
+            w("")
+        for f in s.findings:
+            w(f"- {f}")
+        for f in s.failures:
+            w(f"- **FAIL**: {f}")
+        for img in s.images:
+            rel = os.path.relpath(img, out)
+            if img.suffix in (".png", ".gif"):
+                w(f"\n![{img.stem}]({rel})")
+        if s.files:
+            w("\nFiles: " + ", ".join(f"[{Path(f).name}]({os.path.relpath(f, out)})" for f in s.files))
+        w("")
+    w("## Time\n")
+    w("| phase | seconds |")
+    w("|---|---|")
+    for k, v in timings.items():
+        w(f"| {k} | {v:.1f} |")
+    w("")
+    w("## Versions\n")
+    for k, v in versions().items():
+        w(f"- {k}: {v}")
+    w("\n## Parameters (SI)\n")
+    w("```json\n" + json.dumps(params, indent=1) + "\n```\n")
+    return "\n".join(L) + "\n"
+
+
+def markdown_to_html(md: str, title: str = "diffbot-mj report") -> str:
+    """A small, dependency-free converter for the subset of Markdown the report uses."""
+    out = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
+           "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
+           "table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:2px 6px;"
+           "font-size:90%}img{max-width:100%}pre{background:#f4f4f4;padding:.5em;overflow:auto}</style>",
+           "</head><body>"]
+    lines = md.splitlines()
+    i = 0
+
+    def inline(s: str) -> str:
+        import re
+
+        s = html.escape(s)
+        s = re.sub(r"!\[([^\]]*)\]\(([^)]+)\)", r"<img alt='\1' src='\2'>", s)
+        s = re.sub(r"\[([^\]]+)\]\(([^)]+)\)", r"<a href='\2'>\1</a>", s)
+        s = re.sub(r"\*\*([^*]+)\*\*", r"<b>\1</b>", s)
+        s = re.sub(r"`([^`]+)`", r"<code>\1</code>", s)
+        return s
+
+    while i < len(lines):
+        ln = lines[i]
+        if ln.startswith("```"):
+            j = i + 1
+            block = []
+            while j < len(lines) and not lines[j].startswith("```"):
+                block.append(lines[j])
+                j += 1
+            out.append("<pre>" + html.escape("\n".join(block)) + "</pre>")
+            i = j + 1
+            continue
+        if ln.startswith("|"):
+            rows = []
+            while i < len(lines) and lines[i].startswith("|"):
+                rows.append([c.strip() for c in lines[i].strip("|").split("|")])
+                i += 1
+            out.append("<table>")
+            for r_i, r in enumerate(rows):
+                if r_i == 1 and all(set(c) <= set("-: ") for c in r):
+                    continue
+                tag = "th" if r_i == 0 else "td"
+                out.append("<tr>" + "".join(f"<{tag}>{inline(c)}</{tag}>" for c in r) + "</tr>")
+            out.append("</table>")
+            continue
+        if ln.startswith("#"):
+            n = len(ln) - len(ln.lstrip("#"))
+            out.append(f"<h{n}>{inline(ln[n:].strip())}</h{n}>")
+        elif ln.startswith("- "):
+            out.append(f"<ul><li>{inline(ln[2:])}</li></ul>")
+        elif ln.strip():
+            out.append(f"<p>{inline(ln)}</p>")
+        i += 1
+    out.append("</body></html>")
+    return "\n".join(out)
+
+
+def write_atomic(path: Path, text: str) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+    return path

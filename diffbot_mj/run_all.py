@@ -1,0 +1,226 @@
+"""The main job: every experiment of the paper on the MuJoCo robot and both analytic models.
+
+``diffbot run-all --out runs/NAME`` runs the steady states A-D (Tables III-VI)
+and the scenarios fig8, fig9, fig10 (Figs. 8-11), and writes per experiment the
+trajectories, metrics, plots (PNG + SVG), an OSMesa top-down frame and chase
+video, an MCAP log, and at the top ``report.md``, ``report.html`` and
+``summary.json``. Exit status 1 when any agreement check fails or an assumption
+of the analytic model broke, naming which.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import analytic
+from analytic import CASES, SCENARIOS, Params
+
+from . import plots, render
+from .report import ScenarioResult, SteadyResult, markdown_to_html, render_markdown, write_atomic
+
+SIGNALS = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
+
+#: fast mode (for tests): scenario durations [s]
+FAST_T_END = {"fig8": 2.0, "fig9": 2.0, "fig10": 12.0}
+
+
+@dataclass
+class Timer:
+    phases: dict = field(default_factory=lambda: {"simulation": 0.0, "rendering": 0.0, "plotting": 0.0,
+                                                  "logging": 0.0, "report": 0.0})
+
+    @contextmanager
+    def __call__(self, phase: str):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.phases[phase] = self.phases.get(phase, 0.0) + time.perf_counter() - t0
+
+
+class Progress:
+    """One line per step on stderr; on a terminal, the line is rewritten in place."""
+
+    def __init__(self, total: int, stream=sys.stderr):
+        self.total, self.done, self.stream = total, 0, stream
+        self.t0 = time.perf_counter()
+        self.tty = hasattr(stream, "isatty") and stream.isatty()
+
+    def step(self, what: str) -> None:
+        self.done += 1
+        el = time.perf_counter() - self.t0
+        msg = f"[{self.done}/{self.total}] {el:6.1f} s  {what}"
+        if self.tty:
+            self.stream.write("\r\033[K" + msg)
+            if self.done == self.total:
+                self.stream.write("\n")
+        else:
+            self.stream.write(msg + "\n")
+        self.stream.flush()
+
+
+def _traces(tr, rgba_wheels, rgba_cog=None, cog=True):
+    out = [(tr.select((f"x_{k}", f"y_{k}")), rgba_wheels) for k in "LPK"]
+    if cog and "x_T" in tr:
+        out.append((tr.select(("x_T", "y_T")), rgba_cog or render.COG_TRACE))
+    return out
+
+
+def _mujoco_cog(tr, p: Params):
+    """CoG trace of a MuJoCo run from its B pose (T = B + l_T h; the chassis is rigid)."""
+    xT = tr["x_B"] + p.l_T * np.cos(tr["alpha"])
+    yT = tr["y_B"] + p.l_T * np.sin(tr["alpha"])
+    return np.column_stack([xT, yT])
+
+
+def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
+                 dt: float = 1e-3, integrator: str = "rk4", motor: str = "callback") -> ScenarioResult:
+    import diffbot_mj
+
+    sc = analytic.get_scenario(name)
+    t_end = FAST_T_END[name] if fast else sc.t_end
+    p = sc.params(params)
+    d = out / name
+    with timer("simulation"):
+        res = diffbot_mj.compare(name, params, dt=dt, integrator=integrator, motor=motor, out_dir=d, t_end=t_end)
+        mj = res.trajectory
+        n = len(mj.t)
+        runs = {"mujoco": mj}
+        for model in ("rigid", "paper"):
+            a = analytic.simulate_scenario(sc, params, model=model, dt=dt)
+            runs[model] = analytic.Trajectory(a.data[:n], a.columns, a.meta)
+            runs[model].write_csv(d / f"trajectory_{model}.csv")
+    progress.step(f"{name}: simulated {t_end:g} s ({'ok' if res.ok else 'FAILED'})")
+
+    images, files = [], [d / "metrics.json", d / "trajectory.csv", d / "trajectory_rigid.csv",
+                         d / "trajectory_paper.csv"]
+    with timer("plotting"):
+        title = f"{name} ({sc.figure}): MuJoCo ({integrator}, dt {dt:g} s) vs analytic"
+        images += plots.plot_dynamics(runs, p, d / f"{name}_dynamics", title)
+        mj_plot = dict(runs)
+        images += plots.plot_trajectory(mj_plot, d / f"{name}_trajectory", f"{name}: wheel, caster and CoG traces")
+    with timer("rendering"):
+        from ._model import build_model
+
+        model = build_model(p, dt=dt, integrator=integrator).model
+        q0 = render.qpos_from_pose(model, mj, 0, p)
+        q1 = render.qpos_from_pose(model, mj, n - 1, p)
+        traces = _traces(mj, render.MUJOCO_TRACE, cog=False) + [(_mujoco_cog(mj, p), render.COG_TRACE)]
+        traces += _traces(runs["rigid"], render.ANALYTIC_TRACE, cog=False)
+        img, _ = render.topdown(model, q0, q1, traces, width=640, height=640)
+        from PIL import Image
+
+        top = d / f"{name}_topdown.png"
+        Image.fromarray(img).save(top)
+        images.append(top)
+        n_frames = 25 if fast else 60
+        idx = np.linspace(0, n - 1, n_frames).round().astype(int)
+        spins = render.wheel_angles(mj, p)
+        qs = np.array([render.qpos_from_pose(model, mj, int(k), p, spins) for k in idx])
+        gif = render.chase_video(model, qs, d / f"{name}_chase.gif", fps=n_frames / max(t_end, 1e-9) * 4)
+        images.append(gif)
+    progress.step(f"{name}: plots and renders")
+    with timer("logging"):
+        from . import mcaplog
+
+        mcap = d / "run.mcap"
+        mcaplog.write_run(mcap, runs, p, {"scenario": name, "integrator": integrator, "dt": dt, "motor": motor})
+        files.append(mcap)
+    progress.step(f"{name}: MCAP log")
+
+    agreement = []
+    tol = res.metrics["tolerances"]
+    for model in ("rigid", "paper"):
+        mm = res.metrics["models"][model]
+        for s in SIGNALS:
+            e = mm["signals"][s]
+            agreement.append({"signal": s, "model": model, "max_abs": e["max_abs"] or float("nan"),
+                              "max_rel": e["max_rel"] if e["max_rel"] is not None else float("nan"),
+                              "tol": tol["signal_rel"] if model == "rigid" else None,
+                              "passed": model != "rigid" or (e["max_rel"] is not None and e["max_rel"] <= tol["signal_rel"])})
+        for k in ("B", "L", "P", "K"):
+            e = mm["points"][k]
+            agreement.append({"signal": f"{k} final distance [m]", "model": model,
+                              "max_abs": e["final"] if e["final"] is not None else float("nan"),
+                              "max_rel": float("nan"), "tol": tol["position"] if model == "rigid" else None,
+                              "passed": model != "rigid" or (e["final"] is not None and e["final"] <= tol["position"])})
+    findings = [f"[{'ok' if f['ok'] else 'FAIL'}] {f['assumption']}: {f['message']}"
+                for f in res.metrics["feasibility"]["findings"]]
+    findings += [f"note: {m}" for m in res.metrics.get("notes", [])]
+    return ScenarioResult(name, sc.figure, res.ok, list(res.failures), agreement, findings, images, files)
+
+
+def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
+             dt: float = 1e-3, integrator: str = "rk4", motor: str = "callback") -> SteadyResult:
+    import diffbot_mj
+
+    c = analytic.get_case(name)
+    p = c.params(params)
+    with timer("simulation"):
+        kw = {"t_end": 8.0} if fast else {}
+        res = diffbot_mj.compare(name, params, dt=dt, integrator=integrator, motor=motor,
+                                 out_dir=out / f"case{name}", **kw)
+    values = {"paper": analytic.steady_state(p, c.u_L, c.u_P, "paper"),
+              "rigid": analytic.steady_state(p, c.u_L, c.u_P, "rigid")}
+    mjv = dict(res.metrics["final_sample"])
+    # MuJoCo's load torques by (12a,b) from its own currents and speeds:
+    # M = K i - k_r w - J dw/dt, dw/dt by the backward difference of the last two samples.
+    tr = res.trajectory
+    h = tr.t[-1] - tr.t[-2]
+    for side in ("L", "P"):
+        wdot = (tr[f"omega_{side}"][-1] - tr[f"omega_{side}"][-2]) / h
+        mjv[f"M_{side}"] = p.K * tr[f"i_{side}"][-1] - p.k_r * tr[f"omega_{side}"][-1] - p.J * wdot
+    values["mujoco (final sample)"] = mjv
+    failures = list(res.failures)
+    if fast:
+        # 8 s is ~2 time constants: not settled; the fast mode checks the pipeline, not the numbers
+        failures = [f for f in failures if not f.startswith("steady state vs rigid")]
+    progress.step(f"case {name}: {'ok' if not failures else 'FAILED'}")
+    return SteadyResult(name, c.table, values, not failures, failures)
+
+
+def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False) -> int:
+    """Run everything; return the exit status (0: every check passed)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    timer = Timer()
+    t0 = time.perf_counter()
+    progress = Progress(len(CASES) + 3 * len(SCENARIOS) + 1)
+    steady = [run_case(c, out, params, fast, timer, progress) for c in CASES]
+    scen = [run_scenario(s, out, params, fast, timer, progress) for s in SCENARIOS]
+    with timer("report"):
+        from analytic._reproduction import write_reproduction
+
+        write_reproduction(out / "paper-reproduction.md")
+    with timer("report"):
+        timings = dict(timer.phases)
+        timings["total"] = time.perf_counter() - t0
+        md = render_markdown(out, scen, steady, params.as_dict(), timings, fast)
+        write_atomic(out / "report.md", md)
+        write_atomic(out / "report.html", markdown_to_html(md))
+        failures = [f"case {s.case}: {f}" for s in steady for f in s.failures]
+        failures += [f"{s.name}: {f}" for s in scen for f in s.failures]
+        summary = {"ok": not failures, "failures": failures, "timings_s": timings, "fast": fast,
+                   "scenarios": {s.name: s.ok for s in scen}, "cases": {s.case: s.ok for s in steady}}
+        write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    progress.step("report")
+    print(f"\nrun-all: {out}/report.md, report.html, summary.json")
+    print("  " + "  ".join(f"{k} {v:.1f} s" for k, v in timings.items()))
+    for s in steady:
+        print(f"  case {s.case} ({s.table}): {'pass' if s.ok else 'FAIL'}")
+    for s in scen:
+        print(f"  {s.name} ({s.figure}): {'pass' if s.ok else 'FAIL'}")
+    if failures:
+        print(f"\n{len(failures)} check(s) failed:")
+        for f in failures:
+            print(f"  - {f}")
+        return 1
+    print("\nall checks passed")
+    return 0
