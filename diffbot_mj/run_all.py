@@ -224,3 +224,32 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False) -> i
         return 1
     print("\nall checks passed")
     return 0
+
+
+def run_one(name: str, argv: list[str] | None = None) -> int:
+    """Command-line entry of one experiment (``comparisons/<experiment>.py``): a scenario
+    (fig8, fig9, fig10) or a steady-state case (A-D), exactly as run-all runs it."""
+    import argparse
+
+    from analytic.params import resolve
+
+    ap = argparse.ArgumentParser(description=f"{name}: MuJoCo vs the analytic models, as in diffbot run-all")
+    ap.add_argument("--out", required=True, metavar="DIR")
+    ap.add_argument("--fast", action="store_true", help="shortened run")
+    ap.add_argument("--params", metavar="FILE.toml")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE")
+    args = ap.parse_args(argv)
+    params = resolve(args.params, args.sets)
+    out = Path(args.out)
+    timer = Timer()
+    if name in CASES:
+        progress = Progress(1)
+        res = run_case(name, out, params, args.fast, timer, progress)
+        print(f"case {name} ({res.table}): {'pass' if res.ok else 'FAIL'}; {out / f'case{name}' / 'metrics.json'}")
+    else:
+        progress = Progress(3)
+        res = run_scenario(name, out, params, args.fast, timer, progress)
+        print(f"{name}: {'pass' if res.ok else 'FAIL'}; " + ", ".join(str(p) for p in res.images + res.files))
+    for f in res.failures:
+        print(f"FAIL: {f}", file=sys.stderr)
+    return 0 if res.ok else 1

@@ -51,3 +51,15 @@ def test_report(fast_run):
         assert f"{s}/run.mcap" in md
     assert "mujoco:" in md and "git commit" in md and '"k_omega"' in md
     assert md.count("| i_L | rigid |") == len(SCENARIOS)
+
+
+def test_one_experiment_script_runs_alone(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, str(root / "comparisons" / "table_iv.py"), "--out", str(tmp_path), "--fast"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert (tmp_path / "caseB" / "metrics.json").exists()

@@ -1,0 +1,15 @@
+"""fig8 — Fig. 8 (constant 10 V on both motors, Table III inputs): MuJoCo against the paper's and the rigid-body model.
+
+    python comparisons/fig8.py --out DIR [--fast] [--set name=value]
+
+Writes DIR/fig8/: trajectories (MuJoCo, rigid, paper), metrics.json, the redrawn
+figure with an error panel (PNG, SVG), an OSMesa top-down frame and chase GIF,
+and run.mcap. The same code as `diffbot run-all`.
+"""
+
+import sys
+
+from diffbot_mj.run_all import run_one
+
+if __name__ == "__main__":
+    sys.exit(run_one("fig8"))

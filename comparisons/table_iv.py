@@ -1,0 +1,13 @@
+"""Table IV — steady state B: a MuJoCo run from rest until settled, against (15) and the rigid-body steady state.
+
+    python comparisons/table_iv.py --out DIR [--fast] [--set name=value]
+
+Writes DIR/caseB/metrics.json and trajectory.csv. The same code as `diffbot run-all`.
+"""
+
+import sys
+
+from diffbot_mj.run_all import run_one
+
+if __name__ == "__main__":
+    sys.exit(run_one("B"))
