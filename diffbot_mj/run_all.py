@@ -131,7 +131,10 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
         from . import mcaplog
 
         mcap = d / "run.mcap"
-        mcaplog.write_run(mcap, runs, p, {"scenario": name, "integrator": integrator, "dt": dt, "motor": motor})
+        from ._runlog import _mjcf_xml
+
+        mcaplog.write_run(mcap, runs, p, {"scenario": name, "integrator": integrator, "dt": dt, "motor": motor},
+                          mjcf_xml=_mjcf_xml(p, dt, integrator, motor))
         files.append(mcap)
     progress.step(f"{name}: MCAP log")
 
