@@ -69,10 +69,14 @@ def plot_dynamics(runs: dict[str, Trajectory], p: Params, stem: Path, title: str
         for o in others:
             for sig, ls in (("i_L", "-"), ("i_P", "--"), ("omega_L", "-."), ("omega_P", ":"), ("v_B", "-"),
                             ("omega_B", "--")):
-                d = runs[ref][sig] - runs[o][sig]
+                d = np.abs(runs[ref][sig] - runs[o][sig])
                 peak = max(np.max(np.abs(runs[o][sig])), 1e-12)
-                ea.plot(tr0.t, d / peak, ls=ls, lw=0.9, color=_style(o).get("color"), label=f"{sig} vs {o}")
-        ea.set_ylabel(f"({ref} - model) / peak")
+                ea.semilogy(tr0.t, np.maximum(d / peak, 1e-12), ls=ls, lw=0.9, color=_style(o).get("color"),
+                            label=f"{sig} vs {o}")
+        # a log scale: the gap to the paper model (~1e-3) and the agreement with the
+        # rigid model (~1e-6) are both visible
+        ea.set_ylim(1e-10, None)
+        ea.set_ylabel(f"|{ref} - model| / peak")
         ea.legend(loc="best", fontsize=6, ncol=2)
     else:
         ea.set_visible(False)
