@@ -11,6 +11,9 @@ have_lib() { ldconfig -p 2>/dev/null | grep -q "$1"; }
 python3 -c 'import ensurepip, venv' 2>/dev/null || need_apt+=(python3-venv)
 have_lib libOSMesa.so || need_apt+=(libosmesa6)
 have_lib libGL.so.1 || need_apt+=(libgl1)
+# the native MuJoCo plugin (native/) is compiled by pip install; scikit-build-core
+# fetches CMake and Ninja from PyPI when the machine has none, but not a C compiler
+command -v cc >/dev/null 2>&1 || need_apt+=(gcc libc6-dev)
 command -v node >/dev/null 2>&1 || need_apt+=(nodejs)
 command -v npm >/dev/null 2>&1 || need_apt+=(npm)
 if [ ${#need_apt[@]} -gt 0 ]; then

@@ -1,0 +1,287 @@
+"""The native MuJoCo plugin ``diffbot.dcmotor``: loader and MjSpec helpers.
+
+The plugin (``native/diffbot_dcmotor.c``, built by ``pip install -e .`` into
+``diffbot_mj/_native/libdiffbot_dcmotor.so``) is the C twin of the Python
+callbacks of :mod:`diffbot_mj._motor`: ONE instance drives both wheel
+actuators, because the supply resistance R_z couples their currents
+(eq. 11a,b)::
+
+    L di_x/dt = u_x U_0 - K w_x - R i_x - R_z (i_L + i_P),   force_x = K i_x
+
+(``i_x`` = ``d.act``, ``u_x`` = ``d.ctrl`` = duty in [-1, 1], ``w_x`` =
+``d.actuator_velocity`` = gear * wheel speed = motor speed; the gear p_G takes
+the torque to the wheel), and the same instance adds the chassis drag
+-k_v v_B h at site B and -k_omega w_B about the vertical to ``qfrc_passive``.
+No Python runs inside ``mj_step``.
+
+Use::
+
+    from diffbot_mj import _plugin
+    _plugin.load()                         # once per process (idempotent)
+    bm = _plugin.build_model(params, dt=1e-3, integrator="rk4")   # like _model.build_model
+    # or convert any spec of the robot:  _plugin.apply_to_spec(spec, params)
+
+Viewer: ``python -m diffbot_mj.view`` (loads the plugin, then MuJoCo's viewer on
+``mjcf/diffbot/diffbot_plugin.xml``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import threading
+from pathlib import Path
+
+import mujoco
+
+from analytic import PAPER, Params
+
+PLUGIN_NAME = "diffbot.dcmotor"
+LIBRARY_NAME = "libdiffbot_dcmotor.so"
+BUILD_INFO = "build_info.json"
+INSTANCE = "dcmotor"
+ACTUATORS = ("left_motor", "right_motor")
+SITE = "B"
+#: override the library location (a path to the .so); for development only
+ENV_LIBRARY = "DIFFBOT_DCMOTOR_LIBRARY"
+
+MJCF_DIR = Path(__file__).resolve().parent.parent / "mjcf" / "diffbot"
+PLUGIN_XML = MJCF_DIR / "diffbot_plugin.xml"
+
+_LOCK = threading.Lock()
+_LOADED: Path | None = None
+
+
+class PluginError(RuntimeError):
+    """The native plugin is missing, was built for another MuJoCo, or failed to register."""
+
+
+# --------------------------------------------------------------------------- finding and loading
+
+def _candidates() -> list[Path]:
+    env = os.environ.get(ENV_LIBRARY)
+    if env:
+        return [Path(env)]
+    import diffbot_mj
+
+    # an editable install (scikit-build-core, redirect mode) puts the build
+    # output in site-packages/diffbot_mj/_native, and lists that directory in
+    # diffbot_mj.__path__ beside the source tree; a normal install has one entry
+    dirs = [Path(p) for p in getattr(diffbot_mj, "__path__", [])] + [Path(__file__).resolve().parent]
+    out: list[Path] = []
+    for d in dirs:
+        c = d / "_native" / LIBRARY_NAME
+        if c not in out:
+            out.append(c)
+    return out
+
+
+def library_path() -> Path:
+    """Path of the built plugin library; :class:`PluginError` if it was not built."""
+    cands = _candidates()
+    for c in cands:
+        if c.is_file():
+            return c
+    raise PluginError(
+        f"the {PLUGIN_NAME} plugin library {LIBRARY_NAME} is not built (looked in: "
+        f"{', '.join(str(c.parent) for c in cands)}); build it with `pip install -e .` in the project root")
+
+
+def build_info(lib: Path | None = None) -> dict:
+    """What the library was built against (``build_info.json`` written by CMake next to it)."""
+    lib = library_path() if lib is None else Path(lib)
+    f = lib.parent / BUILD_INFO
+    try:
+        return json.loads(f.read_text())
+    except (OSError, ValueError) as e:
+        raise PluginError(f"{f}: cannot read the plugin's build information ({e}); rebuild with `pip install -e .`")
+
+
+def check_version(info: dict, version: int | None = None, version_string: str | None = None) -> None:
+    """Raise :class:`PluginError` unless the library was built for the running MuJoCo."""
+    version = mujoco.mj_version() if version is None else version
+    version_string = mujoco.mj_versionString() if version_string is None else version_string
+    built = info.get("mujoco_version_header")
+    if built != version or info.get("mujoco_version") != version_string:
+        raise PluginError(
+            f"the {PLUGIN_NAME} plugin was built against MuJoCo {info.get('mujoco_version')} "
+            f"({built}) but this process runs MuJoCo {version_string} ({version}); the plugin reads "
+            "mjModel/mjData directly and must be rebuilt for it: `pip install -e .` in the project root")
+
+
+def load() -> Path:
+    """Load and register the plugin into this process' MuJoCo once; returns the library path.
+
+    Idempotent and thread-safe. Refuses (:class:`PluginError`, before loading
+    anything) a library built for another MuJoCo version.
+    """
+    global _LOADED
+    with _LOCK:
+        if _LOADED is not None:
+            return _LOADED
+        lib = library_path()
+        check_version(build_info(lib))
+        mujoco.mj_loadPluginLibrary(str(lib))
+        import ctypes
+
+        # the handle is the one mj_loadPluginLibrary opened (same file): no second init
+        handle = ctypes.CDLL(str(lib))
+        if handle.diffbot_dcmotor_version_header() != mujoco.mj_version():
+            raise PluginError(f"{lib}: built for MuJoCo {handle.diffbot_dcmotor_version_header()}, "
+                              f"running {mujoco.mj_version()}; rebuild with `pip install -e .`")
+        status = handle.diffbot_dcmotor_status()
+        if status != 0:
+            why = {1: f"the running MuJoCo {mujoco.mj_versionString()} is not the one it was built for",
+                   2: "another copy of the library (another path) registered it first"}.get(status, f"status {status}")
+            raise PluginError(f"{lib} loaded but did not register the plugin {PLUGIN_NAME}: {why}")
+        _LOADED = lib
+        return lib
+
+
+def is_loaded() -> bool:
+    return _LOADED is not None
+
+
+# --------------------------------------------------------------------------- MjSpec
+
+def _num(x: float) -> str:
+    # repr round-trips a float exactly through the plugin's strtod
+    x = float(x)
+    if not math.isfinite(x):
+        raise ValueError(f"{x!r} is not finite")
+    return repr(x)
+
+
+def plugin_config(p: Params = PAPER, drag: bool = True, site: str = SITE) -> dict[str, str]:
+    """The instance's config attributes for ``p`` (strings that parse back to the exact floats)."""
+    cfg = {"R": _num(p.R), "L": _num(p.L), "K": _num(p.K), "R_z": _num(p.R_z), "U0": _num(p.U_0)}
+    if drag:
+        cfg.update(site=site, k_v=_num(p.k_v), k_omega=_num(p.k_omega))
+    return cfg
+
+
+def apply_to_spec(spec: mujoco.MjSpec, p: Params = PAPER, actuators: tuple[str, str] = ACTUATORS,
+                  site: str = SITE, drag: bool = True, instance: str = INSTANCE) -> mujoco.MjSpec:
+    """Turn the robot's two motor actuators of ``spec`` into ONE ``diffbot.dcmotor`` instance (in place).
+
+    Keeps each actuator's name, joint and gear (= p_G); sets ``actdim = 1``
+    (the current), dyntype none, and points it at the instance configured from
+    ``p``. ``drag=True`` also makes the instance apply the chassis drag at
+    ``site`` (then no Python passive callback is needed). Loads the plugin.
+    """
+    load()
+    spec.activate_plugin(PLUGIN_NAME)
+    plg = spec.add_plugin(name=instance, plugin_name=PLUGIN_NAME, active=True)
+    plg.config = plugin_config(p, drag, site)
+    for name in actuators:
+        a = spec.actuator(name)
+        if a is None:
+            raise ValueError(f"spec has no actuator {name!r}")
+        # gain/bias/dynprm are not used by a plugin actuator: left as they are
+        a.dyntype = mujoco.mjtDyn.mjDYN_NONE
+        a.actdim = 1
+        a.actlimited = 0
+        a.actearly = 0
+        a.plugin = plg
+        a.plugin.active = True
+    return spec
+
+
+def build_spec(p: Params = PAPER, outrigger: bool = False, drag: bool = True, **kw) -> mujoco.MjSpec:
+    """The other engineer's robot spec (:func:`diffbot_mj._model.build_spec`) driven by the plugin."""
+    from . import _model
+
+    return apply_to_spec(_model.build_spec(p, "callback", outrigger, **kw), p, drag=drag)
+
+
+def build_model(p: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", outrigger: bool | str = "auto",
+                contact_timeconst: float | None = None, drag: bool = True, stand: bool = False):
+    """Like :func:`diffbot_mj._model.build_model` with ``motor="plugin"``: returns its ``BuiltModel``.
+
+    Stand-in until ``_model.build_model`` accepts ``motor="plugin"`` (calling
+    :func:`apply_to_spec` on its spec): the options below are applied exactly
+    as ``_model.build_model`` applies them, and the tests check that the
+    result equals the callback model in everything but the actuators.
+    """
+    from . import _model
+
+    if integrator not in _model.INTEGRATORS:
+        raise ValueError(f"unknown integrator {integrator!r}; known: {', '.join(_model.INTEGRATORS)}")
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt = {dt!r} s must be > 0 s")
+    # the reference model: same outrigger decision, notes, ids and layout
+    kw = {"stand": stand} if stand else {}
+    ref = _model.build_model(p, dt, integrator, "callback", outrigger, contact_timeconst, **kw)
+    s = build_spec(p, ref.outrigger, drag, **kw)
+    s.option.timestep = dt
+    s.option.integrator = _model.INTEGRATORS[integrator]
+    tc = ref.contact_timeconst
+    for g in s.geoms:
+        if g.name.endswith("_collision") and g.name != "chassis_collision":
+            g.solref = [tc, 1.0]
+    ref.model = s.compile()
+    ref.motor = "plugin"
+    return ref
+
+
+_ACTUATOR_BLOCK = re.compile(r"<actuator>.*?</actuator>", re.S)
+_INCLUDE = '<include file="diffbot.xml"/>'
+
+
+def plugin_xml_text(p: Params = PAPER) -> str:
+    """The text of ``diffbot_plugin.xml``: scene.xml with diffbot.xml inlined, its motors on the plugin.
+
+    A text transformation (not ``MjSpec.to_xml``, which rounds numbers to 6
+    digits and drops the comments): the robot and scene stay exactly the other
+    files', only the ``<actuator>`` block is replaced and an ``<extension>``
+    block declares the instance configured from ``p``.
+    """
+    scene = (MJCF_DIR / "scene.xml").read_text()
+    robot = (MJCF_DIR / "diffbot.xml").read_text()
+    if scene.count(_INCLUDE) != 1:
+        raise ValueError(f"scene.xml: expected one {_INCLUDE}")
+    body = robot[robot.index(">", robot.index("<mujoco")) + 1:robot.rindex("</mujoco>")]
+    if len(_ACTUATOR_BLOCK.findall(body)) != 1:
+        raise ValueError("diffbot.xml: expected one <actuator> block")
+    cfg = "\n".join(f'        <config key="{k}" value="{v}"/>' for k, v in plugin_config(p).items())
+    acts = ("<actuator>\n"
+            "    <!-- ONE diffbot.dcmotor instance drives both motors (shared supply resistance R_z):\n"
+            "         act = current [A], ctrl = duty u in [-1, 1] (motor voltage u U0), force = K i,\n"
+            "         gear = p_G (class motor). dyntype none + actdim 1: the plugin owns the current. -->\n"
+            + "".join(f'    <plugin name="{a}" class="motor" joint="{j}" instance="{INSTANCE}" dyntype="none" '
+                      f'actdim="1"/>\n' for a, j in zip(ACTUATORS, ("left_wheel_joint", "right_wheel_joint")))
+            + "  </actuator>")
+    body = _ACTUATOR_BLOCK.sub(lambda _: acts, body)
+    ext = (f'<extension>\n    <plugin plugin="{PLUGIN_NAME}">\n      <instance name="{INSTANCE}">\n'
+           f"{cfg}\n      </instance>\n    </plugin>\n  </extension>\n")
+    header = (
+        "<!--\n"
+        "  GENERATED by `python -m diffbot_mj._plugin` (diffbot_mj._plugin.write_plugin_xml) from\n"
+        "  scene.xml + diffbot.xml and analytic.PAPER: do not edit, regenerate (a test checks it).\n\n"
+        "  The diffbot robot on its floor (the PAPER preset, dt and integrator of scene.xml), both\n"
+        "  motors and the chassis drag computed by ONE instance of the native MuJoCo plugin\n"
+        "  diffbot.dcmotor (native/diffbot_dcmotor.c), no Python callback:\n"
+        "    L di_x/dt = u_x U0 - K w_x - R i_x - R_z (i_L + i_P),  actuator force K i_x,\n"
+        "    x in {left_motor, right_motor}; act = current i_x [A], ctrl = duty u_x in [-1, 1]\n"
+        "    (the motor gets u_x U0 volts), gear = p_G, w_x = p_G * wheel speed;\n"
+        "    drag -k_v v_B at site B along the heading and -k_omega w_B about the vertical.\n\n"
+        "  The plugin library must be loaded before MuJoCo parses this file. Interactive viewer:\n"
+        "    .venv/bin/python -m diffbot_mj.view\n"
+        "  (= diffbot_mj._plugin.load(), then mujoco.viewer.launch_from_path(this file)).\n"
+        "-->\n")
+    scene_body = scene.replace(_INCLUDE, ext + "\n  <!-- ===== inlined from diffbot.xml ===== -->" + body.rstrip()
+                               + "\n  <!-- ===== end of diffbot.xml ===== -->")
+    return header + scene_body
+
+
+def write_plugin_xml(path: str | Path = PLUGIN_XML, p: Params = PAPER) -> Path:
+    """(Re)generate ``mjcf/diffbot/diffbot_plugin.xml`` (see :func:`plugin_xml_text`)."""
+    path = Path(path)
+    path.write_text(plugin_xml_text(p))
+    return path
+
+
+if __name__ == "__main__":
+    print(write_plugin_xml())
