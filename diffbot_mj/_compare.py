@@ -84,7 +84,7 @@ def _resolve(target):
     raise TypeError(f"compare: expected a scenario/case name or object, got {target!r}")
 
 
-def compare(target, params: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", motor: str = "callback",
+def compare(target, params: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", motor: str = "plugin",
             out_dir: str | Path | None = None, tolerances: dict | None = None, limits: Limits = Limits(),
             **run_kwargs) -> CompareResult:
     """Run ``target`` (``fig8`` | ``fig9`` | ``fig10`` | ``A``..``D`` or an object) on MuJoCo and compare.

@@ -41,7 +41,7 @@ INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER,
                "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
                "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
                "rk4": mujoco.mjtIntegrator.mjINT_RK4}
-MOTORS = ("callback", "builtin")
+MOTORS = ("plugin", "callback", "builtin")
 
 
 class ModelBuildError(ValueError):
@@ -240,7 +240,7 @@ def build_spec(p: Params = PAPER, motor: str = "callback", outrigger: bool = Fal
     for side in ("left", "right"):
         act = s.actuator(f"{side}_motor")
         act.gear = [p.p_G, 0, 0, 0, 0, 0]
-        if motor == "callback":
+        if motor in ("callback", "plugin"):
             act.dyntype = mujoco.mjtDyn.mjDYN_USER
             act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
             act.biastype = mujoco.mjtBias.mjBIAS_NONE
@@ -251,6 +251,11 @@ def build_spec(p: Params = PAPER, motor: str = "callback", outrigger: bool = Fal
             # MuJoCo's own DC motor: ctrl = terminal voltage u*U_0, act = current.
             # It has no shared supply resistance R_z (see README.md).
             act.set_to_dcmotor(motorconst=[p.K, p.K], resistance=p.R, inductance=[p.L, 0.0])
+    if motor == "plugin":
+        # the native diffbot.dcmotor: ONE instance for both actuators, drag included
+        from . import _plugin
+
+        _plugin.apply_to_spec(s, p)
     return s
 
 

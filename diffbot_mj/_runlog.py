@@ -25,7 +25,7 @@ from ._runner import ALL_COLUMNS
 def _mjcf_xml(p: Params, dt: float, integrator: str, motor: str) -> str:
     from ._model import build_spec
 
-    s = build_spec(p, motor=motor if motor in ("callback", "builtin") else "callback")
+    s = build_spec(p, motor=motor)
     s.option.timestep = dt
     return s.to_xml()
 

@@ -18,6 +18,7 @@ current is zeroed and the clock starts at t = 0.
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import mujoco
@@ -173,7 +174,7 @@ def warnings_of(d: mujoco.MjData) -> dict[str, int]:
 
 
 def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4",
-                      motor: str = "callback", t_end: float | None = None, outrigger: bool | str = "auto",
+                      motor: str = "plugin", t_end: float | None = None, outrigger: bool | str = "auto",
                       settle_time: float = 0.5, model_options: dict | None = None,
                       contact_timeconst: float | None = None, on_sample=None) -> Trajectory:
     """Simulate a scenario (name or :class:`analytic.Scenario`) on the MuJoCo robot.
@@ -183,8 +184,10 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
         params: base parameters.
         dt: MuJoCo timestep [s] (also the sampling step).
         integrator: ``rk4`` | ``implicitfast`` | ``euler`` (``implicit`` also accepted).
-        motor: ``callback`` (the paper's motors incl. R_z, via mjcb_act_dyn) or
-            ``builtin`` (MuJoCo's dcmotor actuator: no R_z).
+        motor: ``plugin`` (the native diffbot.dcmotor plugin: the paper's motors incl.
+            R_z and the drag, no Python in the step loop), ``callback`` (the same
+            equations as mjcb_act_dyn / mjcb_passive callbacks) or ``builtin``
+            (MuJoCo's dcmotor actuator: no R_z).
         t_end: duration [s] (default: the scenario's).
         outrigger: see :func:`diffbot_mj._model.build_model`.
         settle_time: settling on the contacts before t = 0 [s].
@@ -215,11 +218,13 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
     col = {c: k for k, c in enumerate(ALL_COLUMNS)}
     data = np.full((n + 1, len(ALL_COLUMNS)), np.nan)
     fbuf, vbuf = np.zeros(6), np.zeros(6)
-    scale = 1.0 if motor == "callback" else p.U_0
+    scale = p.U_0 if motor == "builtin" else 1.0        # builtin: volts; callback, plugin: duty
     aL, aP = bm.ids["act_L"], bm.ids["act_P"]
     handler = MotorHandler(m, p, bm.ids, motor_dyn=(motor == "callback"))
     diverged_at = None
-    with motor_callbacks(m, handler):
+    # the plugin computes motors and drag natively: no Python callback at all
+    callbacks = contextlib.nullcontext() if motor == "plugin" else motor_callbacks(m, handler)
+    with callbacks:
         settle(bm, d, sc.alpha0, settle_time)
         settle_warnings = warnings_of(d)
         for w in range(len(d.warning)):

@@ -81,7 +81,7 @@ def _mujoco_cog(tr, p: Params):
 
 
 def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
-                 dt: float = 1e-3, integrator: str = "rk4", motor: str = "callback") -> ScenarioResult:
+                 dt: float = 1e-3, integrator: str = "rk4", motor: str = "plugin") -> ScenarioResult:
     import diffbot_mj
 
     sc = analytic.get_scenario(name)
@@ -161,7 +161,7 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
 
 
 def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
-             dt: float = 1e-3, integrator: str = "rk4", motor: str = "callback") -> SteadyResult:
+             dt: float = 1e-3, integrator: str = "rk4", motor: str = "plugin") -> SteadyResult:
     import diffbot_mj
 
     c = analytic.get_case(name)

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from analytic import PAPER
-from diffbot_mj import compare
+from diffbot_mj import compare, simulate_scenario
 from diffbot_mj._compare import POINTS, SIGNALS
 
 REL = 2e-5
@@ -190,3 +190,21 @@ def test_other_scenarios_rk4_match_rigid(name):
     res = compare(name, PAPER, dt=1e-3)
     assert res.ok, res.failures
     _check_rigid(res)
+
+
+def test_plugin_is_the_default_motor_and_equals_the_callbacks_through_the_runner():
+    """The runner's default motor is the native plugin; over 5 s of fig9 (RK4, 1 ms) it
+    reproduces the callback motor to roundoff (the two compute the drag velocity by
+    different routes: site Jacobian vs free-joint qvel; measured 7e-15 relative)."""
+    import inspect
+
+    assert inspect.signature(simulate_scenario).parameters["motor"].default == "plugin"
+    assert inspect.signature(compare).parameters["motor"].default == "plugin"
+    a = simulate_scenario("fig9", t_end=5.0)
+    b = simulate_scenario("fig9", t_end=5.0, motor="callback")
+    # no Python ran in the plugin's step loop; the callback run called Python every stage
+    assert a.meta["motor"] == "plugin" and a.meta["callback_calls"] == {"act_dyn": 0, "passive": 0}
+    assert b.meta["callback_calls"]["act_dyn"] > 4 * 5000
+    for s in SIGNALS + ("x_B", "y_B", "x_L", "y_L", "x_P", "y_P", "x_K", "y_K"):
+        scale = max(np.max(np.abs(b[s])), 1e-3)
+        assert np.max(np.abs(a[s] - b[s])) <= 1e-12 * scale, s
