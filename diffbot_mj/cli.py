@@ -131,6 +131,19 @@ def cmd_recover(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from diffbot_mj import sweep as sw
+
+    grid = sw.parse_grid(args.grid)
+    res = sw.sweep(args.scenario, grid, _resolve(args), dt=args.dt, integrator=args.integrator, t_end=args.t_end,
+                   threads=args.threads)
+    title = f"{args.scenario}: MuJoCo (plugin, {args.integrator}, dt {args.dt:g} s) over " + " x ".join(grid)
+    paths = sw.write(res, Path(args.out), title)
+    print((Path(args.out) / "sweep.md").read_text())
+    print("wrote " + ", ".join(map(str, paths)))
+    return 0
+
+
 def cmd_reproduce(args) -> int:
     from analytic._reproduction import write_reproduction
 
@@ -186,6 +199,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("src")
     p.add_argument("dst")
     p.set_defaults(fn=cmd_recover)
+
+    p = sub.add_parser("sweep", help="rollouts of a scenario over a parameter grid (native plugin, threads)")
+    p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS))
+    p.add_argument("--grid", action="append", default=[], metavar="NAME=V1,V2,...", required=True,
+                   help="a parameter and its values, repeatable (the grid is their product)")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--dt", type=float, default=1e-3)
+    p.add_argument("--t-end", type=float, default=None, help="shorter than the scenario [s]")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--integrator", default="rk4", choices=("rk4", "implicitfast", "euler"))
+    _params_args(p)
+    p.set_defaults(fn=cmd_sweep)
 
     p = sub.add_parser("reproduce", help="regenerate the paper-reproduction document")
     p.add_argument("--out", default="docs/paper-reproduction.md")

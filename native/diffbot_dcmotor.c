@@ -67,6 +67,7 @@ typedef struct {
   int outadr[2];   /* their force output addresses */
   int site;        /* site at B, -1: no drag */
   int body;        /* the site's body */
+  const mjModel* model;  /* the model this configuration was read from */
 } dcmotor;
 
 /* ------------------------------------------------------------------ config */
@@ -215,9 +216,22 @@ static mjtNum duty(const mjModel* m, const mjData* d, const dcmotor* c, int k) {
   return u;
 }
 
+/* The instance's configuration for model m. An mjData may be stepped with
+ * another model of the same structure (mujoco.rollout with one model per
+ * rollout shares its per-thread mjData across them): the configuration
+ * (R_z, U0, ... may differ) is then re-read from that model, once per switch. */
+static const dcmotor* config_for(const mjModel* m, mjData* d, int instance) {
+  dcmotor* c = (dcmotor*)d->plugin_data[instance];
+  if (c->model != m) {
+    configure(m, instance, c);
+    c->model = m;
+  }
+  return c;
+}
+
 /* act_dot of both currents, eq. (11a,b) */
 static void dcm_act_dot(const mjModel* m, mjData* d, int instance) {
-  const dcmotor* c = (const dcmotor*)d->plugin_data[instance];
+  const dcmotor* c = config_for(m, d, instance);
   mjtNum iL = d->act[c->actadr[0]];
   mjtNum iP = d->act[c->actadr[1]];
   mjtNum isum = iL + iP;
@@ -301,6 +315,7 @@ static int dcm_init(const mjModel* m, mjData* d, int instance) {
   dcmotor c;
   memset(&c, 0, sizeof(c));
   configure(m, instance, &c);  /* mju_error on bad configuration, before any allocation */
+  c.model = m;
   dcmotor* p = (dcmotor*)malloc(sizeof(dcmotor));
   if (!p) return -1;
   *p = c;
@@ -325,7 +340,7 @@ static void dcm_reset(const mjModel* m, mjtNum* plugin_state, void* plugin_data,
 }
 
 static void dcm_compute(const mjModel* m, mjData* d, int instance, int capability_bit) {
-  const dcmotor* c = (const dcmotor*)d->plugin_data[instance];
+  const dcmotor* c = config_for(m, d, instance);
   if (capability_bit & mjPLUGIN_ACTUATOR) compute_actuator(m, d, c);
   if (capability_bit & mjPLUGIN_PASSIVE) compute_passive(m, d, c);
 }
