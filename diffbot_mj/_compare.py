@@ -54,6 +54,8 @@ class CompareResult:
     ok: bool
     failures: list = field(default_factory=list)
     trajectory: object = None
+    #: the analytic trajectories compared against (scenarios): {"rigid": ..., "paper": ...}
+    references: dict = field(default_factory=dict)
 
     def __str__(self) -> str:
         return self.table
@@ -86,12 +88,14 @@ def _resolve(target):
 
 def compare(target, params: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", motor: str = "plugin",
             out_dir: str | Path | None = None, tolerances: dict | None = None, limits: Limits = Limits(),
-            **run_kwargs) -> CompareResult:
+            references: dict | None = None, **run_kwargs) -> CompareResult:
     """Run ``target`` (``fig8`` | ``fig9`` | ``fig10`` | ``A``..``D`` or an object) on MuJoCo and compare.
 
     For a scenario: every signal against both analytic models on the same grid.
     For a case: a run from rest long enough to settle (:func:`settle_time`), its
     final sample against ``analytic.steady_state`` of both models.
+    ``references`` (optional): the analytic trajectories of this scenario on the
+    same dt, ``{"rigid": ..., "paper": ...}``, to avoid computing them twice.
     ``ok`` means: feasibility holds AND MuJoCo agrees with the ``rigid`` model
     within the tolerances. The paper model's gap is reported, not required to be
     small: it should equal the gap of its neglected CoG-offset terms (rigid - paper).
@@ -123,7 +127,11 @@ def compare(target, params: Params = PAPER, dt: float = 1e-3, integrator: str = 
             "(eq. 11a,b coupling -R_z (i_L + i_P)) is missing")
     rows = []
     if kind == "scenario":
-        ref = {mod: analytic.simulate_scenario(sc, params, model=mod, dt=dt) for mod in MODELS}
+        # the caller may already have them (a streaming log computes them before the run)
+        ref = dict(references or {})
+        for mod in MODELS:
+            if mod not in ref:
+                ref[mod] = analytic.simulate_scenario(sc, params, model=mod, dt=dt)
         n = len(tr.t)
         for mod in MODELS:
             a = ref[mod]
@@ -200,7 +208,7 @@ def compare(target, params: Params = PAPER, dt: float = 1e-3, integrator: str = 
     metrics["ok"] = not failures
     table = _format(f"{sc.name}: MuJoCo ({integrator}, dt = {dt:g} s, motor {motor}) vs analytic", header, rows,
                     feas, failures)
-    res = CompareResult(metrics, table, not failures, failures, tr)
+    res = CompareResult(metrics, table, not failures, failures, tr, ref if kind == "scenario" else {})
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)

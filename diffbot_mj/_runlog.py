@@ -34,6 +34,9 @@ def _mjcf_xml(p: Params, dt: float, integrator: str, motor: str) -> str:
 def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, integrator: str, motor: str):
     """Yield ``on_sample(k, row)`` for :func:`diffbot_mj.simulate_scenario`.
 
+    ``on_sample.references`` holds the analytic trajectories it logs beside
+    MuJoCo (pass them on to :func:`diffbot_mj.compare` as ``references``).
+
     Args:
         path: the .mcap file.
         sc: the scenario (a paper scenario, or a steady-state case's run).
@@ -63,4 +66,5 @@ def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, int
             log.step(k * dt, {"mujoco": vals, "paper": refs["paper"].data[kk, 1:],
                               "rigid": refs["rigid"].data[kk, 1:]})
 
+        on_sample.references = refs
         yield on_sample

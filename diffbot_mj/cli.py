@@ -110,7 +110,7 @@ def cmd_compare(args) -> int:
         sc = (_case_scenario(analytic.get_case(target), params) if target in analytic.CASES
               else analytic.get_scenario(target))
         with streaming_log(out / "run.mcap", sc, params, args.dt, args.integrator, args.motor) as on_sample:
-            res = diffbot_mj.compare(target, params, on_sample=on_sample, **kw)
+            res = diffbot_mj.compare(target, params, on_sample=on_sample, references=on_sample.references, **kw)
     print(res.table)
     print(f"wrote {out / 'metrics.json'}, {out / 'trajectory.csv'}" + ("" if args.no_log else f", {out / 'run.mcap'}"))
     if not res.ok:

@@ -94,7 +94,7 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
         n = len(mj.t)
         runs = {"mujoco": mj}
         for model in ("rigid", "paper"):
-            a = analytic.simulate_scenario(sc, params, model=model, dt=dt)
+            a = res.references[model]          # compare() computed them already
             runs[model] = analytic.Trajectory(a.data[:n], a.columns, a.meta)
             runs[model].write_csv(d / f"trajectory_{model}.csv")
     progress.step(f"{name}: simulated {t_end:g} s ({'ok' if res.ok else 'FAILED'})")

@@ -208,3 +208,14 @@ def test_plugin_is_the_default_motor_and_equals_the_callbacks_through_the_runner
     for s in SIGNALS + ("x_B", "y_B", "x_L", "y_L", "x_P", "y_P", "x_K", "y_K"):
         scale = max(np.max(np.abs(b[s])), 1e-3)
         assert np.max(np.abs(a[s] - b[s])) <= 1e-12 * scale, s
+
+
+def test_compare_returns_and_reuses_its_references():
+    import analytic
+
+    res = compare("fig9", t_end=1.0)
+    assert set(res.references) == {"rigid", "paper"}
+    ref = {m: analytic.simulate_scenario("fig9", model=m) for m in ("rigid", "paper")}
+    again = compare("fig9", t_end=1.0, references=ref)
+    assert again.references["rigid"] is ref["rigid"]
+    assert again.metrics["models"] == res.metrics["models"]
