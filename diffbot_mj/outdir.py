@@ -1,0 +1,416 @@
+"""A run's output directory as a transaction, its lock, and its manifest.
+
+``--out OUT`` holds either the previous complete result or the new complete
+result, never a mix:
+
+* the run writes into a private temporary directory beside ``OUT``
+  (``.OUT.tmp-PID``) and renames it into place when it ends (an atomic exchange
+  with an older ``OUT`` when ``overwrite`` is given);
+* an existing, non-empty ``OUT`` is refused (exit 2) unless ``overwrite``;
+* ``OUT.lock`` beside ``OUT`` holds the running process's PID (and its start
+  time, so a recycled PID is not mistaken for the owner): a second run aimed at
+  the same ``OUT`` fails at once (exit 2) naming that PID; a lock whose owner
+  is dead is taken over with a note;
+* an interrupted run (SIGINT, SIGTERM, or an unexpected error) renames what it
+  wrote to ``OUT.interrupted/`` (replacing an older one), its MCAP finished by
+  the logger on the way out;
+* SIGKILL cannot clean up, so the next run aimed at ``OUT`` removes the killed
+  run's temporary directory and stale lock, keeping its MCAP as
+  ``OUT.interrupted/run.mcap`` for ``diffbot recover``.
+
+Beside ``OUT`` only the temporary directory, ``OUT.lock`` (while running) and
+``OUT.interrupted/`` ever appear. Every committed or interrupted directory gets
+``manifest.json``: the command line, the parameters, package versions, the
+project's version and git commit, seeds, start and end times, and the status.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import datetime as _dt
+import json
+import os
+import shutil
+import signal
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from .errors import CheckFailed, Interrupted, UsageError
+
+__all__ = ["OutputDir", "OutputLock", "write_atomic", "write_json", "versions", "git_commit", "signals_raise",
+           "sibling_names", "json_safe"]
+
+
+# ---------------------------------------------------------------------------- atomic files
+
+
+def write_atomic(path: str | Path, data: str | bytes, mode: int = 0o644) -> Path:
+    """Write ``data`` to ``path`` through a temporary file beside it and a rename.
+
+    The file gets ``mode`` (mkstemp would leave 0600). A reader sees the old
+    file or the new one, never a part.
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    b = data.encode() if isinstance(data, str) else data
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(b)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def json_safe(obj: Any, errors: dict[str, str] | None = None, _path: str = "") -> Any:
+    """``obj`` with every non-finite float replaced by ``None`` (valid JSON), recording where in ``errors``."""
+    import math
+
+    if isinstance(obj, dict):
+        return {k: json_safe(v, errors, f"{_path}.{k}" if _path else str(k)) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v, errors, f"{_path}[{i}]") for i, v in enumerate(obj)]
+    if hasattr(obj, "tolist") and hasattr(obj, "dtype"):           # numpy scalars and arrays
+        return json_safe(obj.tolist(), errors, _path)
+    if isinstance(obj, float) and not math.isfinite(obj):
+        if errors is not None:
+            errors[_path or "value"] = f"not finite ({obj!r})"
+        return None
+    if isinstance(obj, (str, int, float, bool)) or obj is None:
+        return obj
+    return str(obj)
+
+
+def write_json(path: str | Path, obj: Any) -> Path:
+    """Strict JSON (no NaN/Infinity) written atomically; non-finite values become null."""
+    return write_atomic(path, json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")
+
+
+# ---------------------------------------------------------------------------- provenance
+
+
+def versions() -> dict[str, str]:
+    """Versions of the packages a result depends on (missing ones omitted)."""
+    from importlib import metadata
+
+    out = {"python": sys.version.split()[0]}
+    for name in ("diffbot-mj", "mujoco", "numpy", "scipy", "mcap", "protobuf", "matplotlib"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def git_commit() -> str | None:
+    """The source tree's commit (with ``-dirty``), or None outside a git checkout. Never prints."""
+    import subprocess
+
+    src = Path(__file__).resolve().parent.parent
+    if not (src / ".git").exists():
+        return None
+    try:
+        r = subprocess.run(["git", "-C", str(src), "describe", "--always", "--dirty", "--abbrev=40"],
+                           capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return r.stdout.strip() or None
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")
+
+
+# ---------------------------------------------------------------------------- signals
+
+
+@contextmanager
+def signals_raise():
+    """While inside: SIGINT and SIGTERM raise :class:`Interrupted` in the main thread (then handlers restored)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise Interrupted(signum)
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+# ---------------------------------------------------------------------------- lock
+
+
+def _proc_start(pid: int) -> str | None:
+    """Start time of ``pid`` in clock ticks since boot (field 22 of /proc/PID/stat), or None."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return stat.rpartition(")")[2].split()[19]
+
+
+def _alive(pid: int, start: str | None) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    now = _proc_start(pid)
+    return start is None or now is None or now == start
+
+
+class OutputLock:
+    """``OUT.lock``: at most one live process per output directory.
+
+    Args:
+        out: the output directory the lock guards (the lock is ``OUT.lock`` beside it).
+
+    Raises:
+        UsageError: another live process holds the lock (its PID is named).
+    """
+
+    def __init__(self, out: str | Path):
+        self.out = Path(out)
+        self.path = self.out.with_name(self.out.name + ".lock")
+        self.notes: list[str] = []
+        self.stale_pid: int | None = None
+        self._held = False
+
+    def acquire(self) -> "OutputLock":
+        me = f"{os.getpid()} {_proc_start(os.getpid()) or ''}\n"
+        for _ in range(3):
+            try:
+                fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+            except FileExistsError:
+                pid, start = self._read()
+                if pid is not None and _alive(pid, start):
+                    raise UsageError(f"--out {self.out}: another run (PID {pid}) is writing it (lock {self.path}); "
+                                     "wait for it, or aim this run at another --out") from None
+                # the owner is dead (SIGKILL, power loss): take the lock over
+                self.stale_pid = pid
+                self.notes.append(f"took over the stale lock {self.path} of PID {pid}, which is no longer running")
+                try:
+                    self.path.unlink()
+                except FileNotFoundError:
+                    pass
+                continue
+            except OSError as e:
+                raise UsageError(f"--out {self.out}: cannot create the lock {self.path}: {e.strerror}") from None
+            with os.fdopen(fd, "w") as fh:
+                fh.write(me)
+            self._held = True
+            return self
+        raise UsageError(f"--out {self.out}: could not take the lock {self.path} (it keeps reappearing)")
+
+    def _read(self) -> tuple[int | None, str | None]:
+        try:
+            parts = self.path.read_text().split()
+        except OSError:
+            return None, None
+        try:
+            return int(parts[0]), (parts[1] if len(parts) > 1 else None)
+        except (ValueError, IndexError):
+            return None, None
+
+    def release(self) -> None:
+        if self._held:
+            self._held = False
+            try:
+                self.path.unlink()
+            except FileNotFoundError:
+                pass
+
+    def __enter__(self) -> "OutputLock":
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def sibling_names(out: str | Path) -> tuple[str, str, str]:
+    """(lock, interrupted, temporary-directory prefix) names that may appear beside ``out``."""
+    name = Path(out).name
+    return f"{name}.lock", f"{name}.interrupted", f".{name}.tmp-"
+
+
+# ---------------------------------------------------------------------------- the transaction
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically swap two paths (Linux renameat2 RENAME_EXCHANGE); False where unsupported."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    AT_FDCWD, RENAME_EXCHANGE = -100, 2
+    rc = fn(AT_FDCWD, os.fsencode(a), AT_FDCWD, os.fsencode(b), RENAME_EXCHANGE)
+    return rc == 0
+
+
+def validate_out(out: str | Path | None, option: str = "--out") -> Path:
+    """An output directory argument, checked (exit 2 for an empty or impossible path)."""
+    if out is None or str(out).strip() == "":
+        raise UsageError(f"{option} is empty: give a directory to write into, e.g. {option} runs/mine")
+    p = Path(out)
+    if p.name in ("", ".", ".."):
+        raise UsageError(f"{option} {str(out)!r}: name a directory of its own (not '.', '..' or '/'); "
+                         f"results go into it as a whole, e.g. {option} runs/mine")
+    if p.exists() and not p.is_dir():
+        raise UsageError(f"{option} {out}: exists and is not a directory")
+    parent = p.absolute().parent
+    if parent.exists() and not parent.is_dir():
+        raise UsageError(f"{option} {out}: its parent {parent} is not a directory")
+    return p
+
+
+class OutputDir:
+    """The transaction around one run's ``--out`` (see the module doc).
+
+    Use::
+
+        with OutputDir(out, overwrite=args.overwrite, command=sys.argv) as od:
+            write into od.path ...
+            od.manifest["params"] = p.as_dict()
+
+    Args:
+        out: the final directory.
+        overwrite: replace an existing ``out`` holding earlier results.
+        command: the command line for the manifest.
+        option: the option's name in error messages.
+
+    Attributes:
+        path: the private temporary directory to write into (valid inside the block).
+        manifest: extra manifest entries (parameters, seeds, ...), written at the end.
+        notes: what the transaction did on its own (stale lock taken over, killed run's log kept).
+    """
+
+    def __init__(self, out: str | Path, overwrite: bool = False, command: list[str] | None = None,
+                 option: str = "--out"):
+        self.out = validate_out(out, option)
+        self.overwrite = overwrite
+        self.command = list(sys.argv if command is None else command)
+        self.option = option
+        self.lock = OutputLock(self.out)
+        lock_name, intr_name, tmp_prefix = sibling_names(self.out)
+        self.interrupted_path = self.out.with_name(intr_name)
+        self.path = self.out.with_name(f"{tmp_prefix}{os.getpid()}")
+        self.manifest: dict[str, Any] = {}
+        self.notes: list[str] = []
+        self.status: str | None = None
+        self._start = None
+
+    # -- entering
+    def __enter__(self) -> "OutputDir":
+        parent = self.out.absolute().parent
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise UsageError(f"{self.option} {self.out}: cannot create its parent {parent}: {e.strerror}") from None
+        self.lock.acquire()
+        try:
+            self.notes += self.lock.notes
+            self._clean_killed()
+            if self.out.exists() and any(self.out.iterdir()) and not self.overwrite:
+                raise UsageError(f"{self.option} {self.out}: holds earlier results; pass --overwrite to replace "
+                                 "them, or choose another directory")
+            if self.path.exists():
+                shutil.rmtree(self.path)
+            try:
+                self.path.mkdir(mode=0o755)
+            except OSError as e:
+                raise UsageError(f"{self.option} {self.out}: cannot create {self.path}: {e.strerror}") from None
+        except BaseException:
+            self.lock.release()
+            raise
+        self._start = _now()
+        return self
+
+    def _clean_killed(self) -> None:
+        """Remove the temporaries of runs that died without cleaning up; keep a killed run's MCAP."""
+        _, _, prefix = sibling_names(self.out)
+        for tmp in sorted(self.out.absolute().parent.glob(prefix + "*")):
+            try:
+                pid = int(tmp.name[len(prefix):])
+            except ValueError:
+                continue
+            if pid != os.getpid() and _alive(pid, None) and pid != self.lock.stale_pid:
+                continue                     # a live process's: not ours to touch (it holds no lock on OUT though)
+            logs = sorted(tmp.rglob("*.mcap"))
+            if logs:
+                if self.interrupted_path.exists():
+                    shutil.rmtree(self.interrupted_path)
+                self.interrupted_path.mkdir()
+                for f in logs:
+                    rel = f.relative_to(tmp)
+                    dst = self.interrupted_path / rel
+                    dst.parent.mkdir(parents=True, exist_ok=True)
+                    os.replace(f, dst)
+                self.notes.append(f"a run (PID {pid}) was killed before it finished; its log is kept in "
+                                  f"{self.interrupted_path} (restore it with 'diffbot recover')")
+            shutil.rmtree(tmp, ignore_errors=True)
+
+    # -- leaving
+    def _write_manifest(self, status: str, reason: str) -> None:
+        man = {"command": self.command, "cwd": os.getcwd(), "status": status, "reason": reason,
+               "version": versions().get("diffbot-mj"), "git_commit": git_commit(), "versions": versions(),
+               "start": self._start, "end": _now(), "notes": self.notes}
+        man.update(self.manifest)
+        errors: dict[str, str] = {}
+        man = json_safe(man, errors)
+        if errors:
+            man["errors"] = errors
+        write_atomic(self.path / "manifest.json", json.dumps(man, indent=2, allow_nan=False) + "\n")
+
+    def __exit__(self, etype, exc, tb) -> bool:
+        try:
+            if etype is None or issubclass(etype, CheckFailed):
+                status = "complete" if etype is None else "failed"
+                self._write_manifest(status, "" if exc is None else str(exc))
+                self._commit()
+                self.status = status
+            elif issubclass(etype, UsageError):
+                shutil.rmtree(self.path, ignore_errors=True)      # nothing ran: nothing to keep
+                self.status = "refused"
+            else:
+                reason = str(exc) or etype.__name__
+                if issubclass(etype, KeyboardInterrupt):
+                    reason = "interrupted by SIGINT"
+                status = "interrupted" if issubclass(etype, (Interrupted, KeyboardInterrupt)) else "failed"
+                try:
+                    self._write_manifest(status, reason)
+                except OSError:
+                    pass
+                if self.interrupted_path.exists():
+                    shutil.rmtree(self.interrupted_path)
+                os.rename(self.path, self.interrupted_path)
+                self.status = status
+        finally:
+            self.lock.release()
+        return False
+
+    def _commit(self) -> None:
+        if self.out.exists():
+            if not _exchange(self.path, self.out):
+                old = self.path.with_name(self.path.name + "-old")
+                os.rename(self.out, old)
+                os.rename(self.path, self.out)
+                shutil.rmtree(old, ignore_errors=True)
+                return
+            shutil.rmtree(self.path, ignore_errors=True)        # now holds the previous result
+        else:
+            os.rename(self.path, self.out)
