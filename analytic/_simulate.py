@@ -48,6 +48,10 @@ class ModelError(ValueError):
     """Unknown model or a solution path the model cannot take."""
 
 
+class SolverError(ModelError):
+    """The model was fine but its solution could not be computed (step budget, solver failure)."""
+
+
 @dataclass(frozen=True)
 class _LinearPlant:
     """dx/dt = A x + B u; signals _SIG = Cs x + Ds u (8 rows)."""
@@ -200,6 +204,16 @@ def _simulate_zoh(p: Params, model: str, ins, t: np.ndarray, alpha0: float, xy0)
     return _assemble(p, t, U, sig, Z[:, n], POS)
 
 
+#: right-hand-side evaluations allowed per simulated second: 20 times the most the
+#: paper's scenarios use (measured, rigid model: fig8/fig9 326 per s, fig10 498 per s)
+_EVALS_PER_SECOND_BUDGET = 10_000
+
+
+class _BudgetExceeded(Exception):
+    def __init__(self, t: float):
+        self.t = t
+
+
 def _simulate_ode(p: Params, model: str, ins, t: np.ndarray, alpha0: float, xy0,
                   rtol: float = 1e-12, atol: float = 1e-12, max_step: float = 0.05) -> np.ndarray:
     if model == "rigid":
@@ -222,7 +236,15 @@ def _simulate_ode(p: Params, model: str, ins, t: np.ndarray, alpha0: float, xy0,
         def vw(x):
             return plant.Cs[4] @ x, plant.Cs[5] @ x
 
+    # A step budget, so a run the solver cannot resolve fails by name instead of
+    # stalling (U_0 = 1e6 V spins the robot at ~1e5 rad/s: 105 s for fig9).
+    budget = int(_EVALS_PER_SECOND_BUDGET * float(t[-1] - t[0])) + 100_000
+    count = [0]
+
     def rhs(tt, s):
+        count[0] += 1
+        if count[0] > budget:
+            raise _BudgetExceeded(tt)
         u = np.array([ins[0](tt), ins[1](tt)])
         v, w = vw(s[:n])
         a = s[n]
@@ -243,10 +265,16 @@ def _simulate_ode(p: Params, model: str, ins, t: np.ndarray, alpha0: float, xy0,
         # (right-continuous inputs), except the very last sample.
         if b < t[-1] - tol:
             idx = idx[t[idx] < b - tol]
-        sol = solve_ivp(rhs, (a, b), s, method="DOP853", rtol=rtol, atol=atol,
-                        max_step=max_step, dense_output=True)
+        try:
+            sol = solve_ivp(rhs, (a, b), s, method="DOP853", rtol=rtol, atol=atol,
+                            max_step=max_step, dense_output=True)
+        except _BudgetExceeded as e:
+            raise SolverError(
+                f"{model} model: the ODE solver (DOP853, rtol {rtol:g}) used its budget of {budget} right-hand-side "
+                f"evaluations by t = {e.t:.6g} s of {t[-1]:g} s ({_EVALS_PER_SECOND_BUDGET} per simulated second); the "
+                "inputs or parameters drive it far outside the paper's regime (check U_0 and the inputs)") from None
         if not sol.success:
-            raise RuntimeError(f"ODE solver failed on [{a}, {b}] s: {sol.message}")
+            raise SolverError(f"{model} model: the ODE solver failed on [{a}, {b}] s: {sol.message}")
         if idx.size:
             S[idx] = sol.sol(np.clip(t[idx], a, b)).T
             filled[idx] = True

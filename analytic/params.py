@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -153,16 +154,26 @@ PAPER = Params()
 """Tables I and II of the paper, as printed."""
 
 
+#: The numbers a parameter accepts as text (``--set``, the plugin's MJCF attributes):
+#: plain decimal floats. Python's float() would also take "1_0", "inf", "nan",
+#: "0x10" (via int) and surrounding blanks; refusing them here keeps the CLI,
+#: TOML strings and the native plugin's parser in agreement.
+NUMBER_RE = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+
+
 def parse_value(name: str, text: str) -> float:
-    """Parse one ``--set name=value`` value; errors name the parameter."""
-    try:
-        return float(text)
-    except ValueError:
-        raise ParameterError(f"parameter {name} = {text!r} is not a number") from None
+    """Parse one ``--set name=value`` value (a plain decimal number); errors name the parameter."""
+    t = text.strip()
+    if not NUMBER_RE.fullmatch(t):
+        raise ParameterError(f"parameter {name} = {text!r} is not a number (a plain decimal, e.g. 0.2 or 2e-3)")
+    v = float(t)
+    if not math.isfinite(v):
+        raise ParameterError(f"parameter {name} = {text!r} overflows a double (not finite)")
+    return v
 
 
 def parse_assignments(items: list[str] | tuple[str, ...]) -> dict[str, float]:
-    """``["R=2.5", "l_T=0"]`` -> ``{"R": 2.5, "l_T": 0.0}``; unknown names fail."""
+    """``["R=2.5", "l_T=0"]`` -> ``{"R": 2.5, "l_T": 0.0}``; unknown names and repeats fail."""
     out: dict[str, float] = {}
     for item in items:
         name, sep, value = item.partition("=")
@@ -171,26 +182,70 @@ def parse_assignments(items: list[str] | tuple[str, ...]) -> dict[str, float]:
             raise ParameterError(f"--set {item!r}: expected name=value, e.g. --set R_z=0")
         if name not in names():
             raise ParameterError(f"unknown parameter name {name!r} in --set {item!r}; known: {', '.join(names())}")
+        if name in out:
+            raise ParameterError(f"--set {name} is given twice ({out[name]!r} and {value.strip()!r}); give it once")
         out[name] = parse_value(name, value.strip())
     return out
 
 
-def load_toml(path: str | Path, base: Params = PAPER) -> Params:
-    """Overrides from a TOML file: top-level ``name = value`` or a ``[params]`` table."""
-    with open(path, "rb") as fh:
-        data = tomllib.load(fh)
-    if "params" in data and isinstance(data["params"], Mapping):
+def read_toml(path: str | Path) -> dict[str, float]:
+    """The parameter overrides of a TOML file: top-level ``name = value`` or one ``[params]`` table.
+
+    Refused (never ignored): a missing or unreadable file, invalid TOML, a table
+    other than ``[params]``, top-level keys beside a ``[params]`` table, unknown
+    names, and values that are not numbers.
+    """
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ParameterError(f"--params {path}: no such file") from None
+    except IsADirectoryError:
+        raise ParameterError(f"--params {path}: is a directory, expected a TOML file") from None
+    except OSError as e:
+        raise ParameterError(f"--params {path}: cannot read it: {e.strerror}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ParameterError(f"--params {path}: not valid TOML: {e}") from None
+    tables = [k for k, v in data.items() if isinstance(v, Mapping)]
+    if "params" in data:
+        if not isinstance(data["params"], Mapping):
+            raise ParameterError(f"--params {path}: 'params' must be a table [params], got {data['params']!r}")
+        beside = sorted(set(data) - {"params"})
+        if beside:
+            raise ParameterError(f"--params {path}: key(s) {beside} beside the [params] table; put every "
+                                 "parameter inside [params] (or all at top level, without [params])")
         data = dict(data["params"])
+        tables = [k for k, v in data.items() if isinstance(v, Mapping)]
+    if tables:
+        raise ParameterError(f"--params {path}: table(s) {['[' + t + ']' for t in tables]} are not parameters; "
+                             "use top-level name = value or one [params] table")
+    unknown = sorted(set(data) - set(names()))
+    if unknown:
+        raise ParameterError(f"--params {path}: unknown parameter name(s) {unknown}; known: {', '.join(names())}")
+    out = {}
     for key, value in data.items():
-        if isinstance(value, Mapping):
-            raise ParameterError(f"{path}: table [{key}] is not a parameter; use top level or [params]")
-    return base.replace(**data)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(f"--params {path}: parameter {key} = {value!r} is not a number")
+        out[key] = float(value)
+    return out
+
+
+def load_toml(path: str | Path, base: Params = PAPER) -> Params:
+    """``base`` with the overrides of a TOML file (see :func:`read_toml`)."""
+    return base.replace(**read_toml(path))
+
+
+def explicit_overrides(toml: str | Path | None = None,
+                       assignments: list[str] | tuple[str, ...] = ()) -> dict[str, float]:
+    """What the user set, by name: the TOML file's values, then ``--set`` (which wins)."""
+    changes = dict(read_toml(toml)) if toml else {}
+    changes.update(parse_assignments(list(assignments)))
+    return changes
 
 
 def resolve(toml: str | Path | None = None, assignments: list[str] | tuple[str, ...] = (),
             base: Params = PAPER, **overrides: float) -> Params:
     """Base preset, then the TOML file, then ``--set`` items, then keyword overrides."""
-    p = load_toml(toml, base) if toml else base
-    changes = parse_assignments(list(assignments))
+    changes = explicit_overrides(toml, assignments)
     changes.update(overrides)
-    return p.replace(**changes) if changes else p
+    return base.replace(**changes) if changes else base

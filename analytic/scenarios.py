@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 
 from .inputs import Constant, Input, PulseTrain
-from .params import PAPER, Params
+from .params import PAPER, ParameterError, Params
 
 
 @dataclass(frozen=True)
@@ -28,6 +28,23 @@ class Case:
 
     def params(self, base: Params = PAPER) -> Params:
         return base.replace(l_L=self.l_L, l_P=self.l_P)
+
+    def fixed(self) -> dict[str, float]:
+        """The parameters this case fixes (its geometry) [m]."""
+        return {"l_L": self.l_L, "l_P": self.l_P}
+
+
+def check_overrides(what: str, fixed: dict[str, float], explicit: dict[str, float]) -> None:
+    """Refuse a user value of a parameter that ``what`` (a case or scenario) fixes to another value.
+
+    Raises:
+        ParameterError: naming the parameter, the user's value and the one the experiment uses.
+    """
+    for name, value in explicit.items():
+        if name in fixed and value != fixed[name]:
+            raise ParameterError(
+                f"parameter {name} = {value!r} conflicts with {what}, which fixes {name} = {fixed[name]!r} "
+                f"(its geometry); drop the override, or set {name} = {fixed[name]!r}")
 
 
 CASES: dict[str, Case] = {
@@ -62,6 +79,10 @@ class Scenario:
 
     def params(self, base: Params = PAPER) -> Params:
         return base.replace(l_L=self.l_L, l_P=self.l_P)
+
+    def fixed(self) -> dict[str, float]:
+        """The parameters this scenario fixes (its geometry) [m]."""
+        return {"l_L": self.l_L, "l_P": self.l_P}
 
 
 SCENARIOS: dict[str, Scenario] = {

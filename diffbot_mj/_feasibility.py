@@ -97,7 +97,10 @@ def assess(tr: Trajectory, mu: float, limits: Limits = Limits()) -> Feasibility:
     bad_t = div if div is not None else _first(t, ~finite)
     out.findings.append(Finding(
         "no divergence", bad_t is None, 0.0 if bad_t is None else 1.0, 0.0,
-        "state finite throughout" if bad_t is None else f"simulation diverged (NaN/Inf or bad qacc) at t = {bad_t} s",
+        "state finite, no reset, speeds physical throughout" if bad_t is None else
+        f"simulation diverged at t = {bad_t} s: {meta.get('diverged_why') or 'non-finite state'}"
+        + (f" (the run stopped there; {t[-1]:g} s of {meta.get('t_end', t[-1]):g} s recorded)" if div is not None
+           else ""),
         bad_t))
     ok_rows = finite
     if not np.any(ok_rows):

@@ -222,6 +222,7 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
     aL, aP = bm.ids["act_L"], bm.ids["act_P"]
     handler = MotorHandler(m, p, bm.ids, motor_dyn=(motor == "callback"))
     diverged_at = None
+    diverged_why = None
     # the plugin computes motors and drag natively: no Python callback at all
     callbacks = contextlib.nullcontext() if motor == "plugin" else motor_callbacks(m, handler)
     with callbacks:
@@ -229,6 +230,8 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
         settle_warnings = warnings_of(d)
         for w in range(len(d.warning)):
             d.warning[w].number = 0
+        vmax = _speed_bound(p)
+        warn_total = 0
         for k in range(n + 1):
             d.ctrl[aL] = U[k, 0] * scale
             d.ctrl[aP] = U[k, 1] * scale
@@ -242,20 +245,49 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
             if k == n:
                 break
             mujoco.mj_step(m, d)
-            if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)) and np.all(np.isfinite(d.act))) \
-                    or d.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number:
+            # Divergence is never silent: after a bad state MuJoCo warns and resets
+            # the data (time back to 0, robot at qpos0), so a trajectory recorded
+            # on would be spliced across the reset. Any warning, a non-finite
+            # value, time not advancing by dt, or a speed the motors cannot give
+            # ends the run here; rows after it are never recorded.
+            wt = sum(int(w.number) for w in d.warning)
+            why = None
+            if wt != warn_total:
+                why = "MuJoCo warning " + ", ".join(f"{kk} (x{v})" for kk, v in warnings_of(d).items())
+            elif not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)) and np.all(np.isfinite(d.act))):
+                why = "non-finite state (NaN/Inf in qpos, qvel or currents)"
+            elif abs(d.time - (k + 1) * dt) > 0.5 * dt:
+                why = f"MuJoCo reset its state (time went from {k * dt:.6g} s to {d.time:.6g} s)"
+            else:
+                sp = float(np.max(np.abs(d.qvel[0:3])))
+                if sp > vmax:
+                    why = (f"chassis speed {sp:.3g} m/s exceeds {vmax:.3g} m/s, 10x what the motors can drive "
+                           "(a jump no physics explains)")
+            if why is not None:
                 diverged_at = (k + 1) * dt
-                data[k + 1:, col["t"]] = np.arange(k + 1, n + 1) * dt
+                diverged_why = why
+                data = data[:k + 1]
                 break
     data[:, col["alpha"]] = _unwrap_nan(data[:, col["alpha"]])
     meta = {"model": "mujoco", "scenario": sc.name, "dt": dt, "t_end": T, "integrator": integrator,
             "motor": motor, "outrigger": bm.outrigger, "params": p.as_dict(), "warnings": warnings_of(d),
-            "settle_warnings": settle_warnings, "diverged_at": diverged_at, "notes": notes,
+            "settle_warnings": settle_warnings, "diverged_at": diverged_at, "diverged_why": diverged_why, "notes": notes,
             "mujoco": mujoco.__version__, "callback_calls": dict(handler.calls),
             "contact_timeconst": bm.contact_timeconst,
             "options": {"cone": int(m.opt.cone), "impratio": float(m.opt.impratio),
                         "noslip_iterations": int(m.opt.noslip_iterations), "solver": int(m.opt.solver)}}
     return Trajectory(data, ALL_COLUMNS, meta)
+
+
+def _speed_bound(p: Params) -> float:
+    """A chassis speed no sound run of this robot reaches [m/s].
+
+    The motors at full input (|u| = 1, both wheels) cannot drive a wheel rim
+    faster than the no-load speed U_0 / K (motor side) times r_G. Ten times that,
+    plus 10 m/s (a second of free fall), is far outside anything the physics
+    can produce, and far below what a diverging integrator reaches.
+    """
+    return 10.0 * p.U_0 / p.K * p.r_G + 10.0
 
 
 def _unwrap_nan(a: np.ndarray) -> np.ndarray:

@@ -1,5 +1,10 @@
 """The ``diffbot`` command line.
 
+Exit codes, for every subcommand: 0 ran and every check passed; 1 ran and a
+physics, agreement or feasibility check failed (named); 2 bad input, usage or
+environment (named: what, which value, what is allowed); 128 + N on signal N.
+No traceback for a user's mistake (``--debug`` shows one).
+
 Analytic commands import no MuJoCo; MuJoCo is imported only by the commands
 that need it.
 """
@@ -8,29 +13,129 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
 import analytic
-from analytic.params import ParameterError, Params, describe, resolve
+from analytic.params import ParameterError, Params, describe, explicit_overrides, resolve
+from analytic.scenarios import check_overrides
+
+from .errors import CheckFailed, DiffbotError, Interrupted, UsageError
+from .outdir import OutputDir, json_safe, signals_raise
 
 ANALYTIC_MODELS = ("paper", "rigid", "paper-dae")
+MOTORS = ("plugin", "callback", "builtin")
+INTEGRATORS = ("rk4", "implicitfast", "euler")
+DEFAULT_DT = 1e-3
+DEFAULT_MOTOR = "plugin"
+DEFAULT_INTEGRATOR = "rk4"
+DEFAULT_MAX_MEMORY_GB = 4.0
+
+#: measured peak memory per recorded sample [bytes] (fig9, dt 1e-3 vs 1e-4, /usr/bin/time):
+#: compare (MuJoCo row + both analytic references + CSV) 1.05 kB; an analytic simulate 0.7 kB
+_BYTES_PER_SAMPLE = {"mujoco": 1100, "analytic": 800}
+_BASE_BYTES = 0.3e9           # the interpreter with numpy, scipy, mujoco, matplotlib loaded
+_CSV_BYTES_PER_SAMPLE = 18 * 24
+
+
+# ---------------------------------------------------------------------------- shared options
 
 
 def _params_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--params", metavar="FILE.toml", help="parameter overrides from a TOML file (top level or [params])")
+    p.add_argument("--params", metavar="FILE.toml",
+                   help="parameter overrides from a TOML file (top-level name = value, or one [params] table)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
                    help="override one parameter (SI units), repeatable; see 'diffbot params'")
+
+
+def _out_args(p: argparse.ArgumentParser, required: bool = True) -> None:
+    p.add_argument("--out", required=required, metavar="DIR",
+                   help="output directory, written as a whole when the run ends")
+    p.add_argument("--overwrite", action="store_true", help="replace an --out that holds earlier results")
+
+
+def _run_args(p: argparse.ArgumentParser, mujoco_only_note: str = "") -> None:
+    p.add_argument("--dt", type=float, default=DEFAULT_DT,
+                   help=f"output step (and MuJoCo timestep) [s] (default {DEFAULT_DT:g})")
+    p.add_argument("--motor", default=None, choices=MOTORS,
+                   help=f"MuJoCo motor model (default {DEFAULT_MOTOR}){mujoco_only_note}")
+    p.add_argument("--integrator", default=None, choices=INTEGRATORS,
+                   help=f"MuJoCo integrator (default {DEFAULT_INTEGRATOR}){mujoco_only_note}")
+    p.add_argument("--no-log", action="store_true", help="do not write DIR/run.mcap")
+    p.add_argument("--max-memory-gb", type=float, default=DEFAULT_MAX_MEMORY_GB,
+                   help=f"refuse a run estimated to need more memory (default {DEFAULT_MAX_MEMORY_GB:g})")
+
+
+def _explicit(args) -> dict[str, float]:
+    return explicit_overrides(args.params, args.sets)
 
 
 def _resolve(args) -> Params:
     return resolve(args.params, args.sets)
 
 
+def _check_dt(dt: float, t_end: float, option: str = "--dt") -> int:
+    """The number of steps of a run of ``t_end`` at ``dt`` (exit 2 for a dt that does not fit)."""
+    if not (isinstance(dt, float) and math.isfinite(dt) and dt > 0):
+        raise UsageError(f"{option} = {dt!r}: must be a finite number of seconds > 0 (e.g. {option} 0.001)")
+    if dt > t_end:
+        raise UsageError(f"{option} = {dt!r} s is longer than the run (t_end = {t_end:g} s); allowed: 0 < {option} "
+                         f"<= {t_end:g}")
+    n = round(t_end / dt)
+    if abs(n * dt - t_end) > 1e-9 * max(dt, t_end):
+        lo, hi = t_end / math.ceil(t_end / dt), t_end / max(1, math.floor(t_end / dt))
+        raise UsageError(f"{option} = {dt!r} s: the run's {t_end:g} s is not a whole number of steps; "
+                         f"nearest valid values: {lo:.6g} s or {hi:.6g} s")
+    return int(n)
+
+
+def _check_memory(n_samples: int, kind: str, max_gb: float, what: str) -> None:
+    if not (math.isfinite(max_gb) and max_gb > 0):
+        raise UsageError(f"--max-memory-gb = {max_gb!r}: must be a finite number > 0")
+    need = _BASE_BYTES + n_samples * _BYTES_PER_SAMPLE[kind]
+    if need > max_gb * 1e9:
+        raise UsageError(
+            f"{what}: estimated {need / 1e9:.1f} GB of memory ({n_samples} samples x "
+            f"{_BYTES_PER_SAMPLE[kind] / 1e3:.1f} kB, plus {_BASE_BYTES / 1e9:.1f} GB), CSV about "
+            f"{n_samples * _CSV_BYTES_PER_SAMPLE / 1e9:.2f} GB; over --max-memory-gb {max_gb:g}. "
+            "Use a larger --dt, or raise --max-memory-gb if the machine has the memory")
+
+
+def _mujoco_options(args, model: str) -> tuple[str, str]:
+    """(motor, integrator); refused when given for a model they do not apply to."""
+    if model != "mujoco":
+        given = [o for o, v in (("--motor", args.motor), ("--integrator", args.integrator)) if v is not None]
+        if given:
+            raise UsageError(f"{' and '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to --model mujoco only; --model {model} is analytic "
+                             "(drop the option, or use --model mujoco)")
+    return args.motor or DEFAULT_MOTOR, args.integrator or DEFAULT_INTEGRATOR
+
+
+def _finite_check(tr, columns, what: str) -> None:
+    """A named failure (exit 1) for non-finite values in the model's signals."""
+    import numpy as np
+
+    for c in columns:
+        bad = ~np.isfinite(tr[c])
+        if np.any(bad):
+            k = int(np.argmax(bad))
+            raise CheckFailed(f"{what}: {c} is not finite from t = {tr.t[k]:g} s on "
+                              f"({int(bad.sum())} of {bad.size} samples); the result cannot be used")
+
+
 def _fmt_state(ss: dict[str, float]) -> str:
-    units = {"i_L": "A", "i_P": "A", "omega_L": "rad/s", "omega_P": "rad/s", "M_L": "N*m", "M_P": "N*m",
-             "v_B": "m/s", "omega_B": "rad/s"}
-    return "\n".join(f"  {k:8s} {v: .7g} {units[k]}" for k, v in ss.items())
+    from analytic.trajectory import UNITS
+
+    return "\n".join(f"  {k:8s} {v: .7g} {UNITS.get(k, '')}" for k, v in ss.items())
+
+
+def _layout_hint() -> str:
+    here = Path(__file__).resolve().parent.parent / "foxglove" / "diffbot-layout.json"
+    return f"open it in Foxglove with the layout {here}" if here.exists() else "open it in Foxglove"
+
+
+# ---------------------------------------------------------------------------- commands
 
 
 def cmd_params(args) -> int:
@@ -43,87 +148,141 @@ def cmd_params(args) -> int:
 
 def cmd_steady_state(args) -> int:
     case = analytic.get_case(args.case)
+    check_overrides(f"case {case.name}", case.fixed(), _explicit(args))
     p = case.params(_resolve(args))
     ss = analytic.steady_state(p, case.u_L, case.u_P, model=args.model)
+    bad = {k: f"not finite ({v!r}): the parameters leave the model's range of numbers"
+           for k, v in ss.items() if not math.isfinite(v)}
     if args.json:
-        print(json.dumps(ss, indent=2))
+        out = json_safe(dict(ss))
+        if bad:
+            out["errors"] = bad
+        print(json.dumps(out, indent=2, allow_nan=False))
     else:
         print(f"steady state {case.name} ({case.table}; u = ({case.u_L:g}, {case.u_P:g}), "
               f"l_L = {p.l_L:g} m, l_P = {p.l_P:g} m), model {args.model}:")
         print(_fmt_state(ss))
+    if bad:
+        raise CheckFailed("steady state: " + "; ".join(f"{k} {v}" for k, v in bad.items()))
     return 0
 
 
 def cmd_simulate(args) -> int:
     sc = analytic.get_scenario(args.scenario)
+    check_overrides(f"scenario {sc.name}", sc.fixed(), _explicit(args))
     params = _resolve(args)
-    out = Path(args.out)
-    if args.model == "mujoco":
-        import diffbot_mj
+    motor, integrator = _mujoco_options(args, args.model)
+    n = _check_dt(args.dt, sc.t_end)
+    _check_memory(n + 1, "mujoco" if args.model == "mujoco" else "analytic", args.max_memory_gb,
+                  f"simulate {sc.name} at dt = {args.dt:g} s")
+    with OutputDir(args.out, overwrite=args.overwrite) as od:
+        od.manifest.update(params=sc.params(params).as_dict(), scenario=sc.name, model=args.model, dt=args.dt,
+                           motor=motor if args.model == "mujoco" else None,
+                           integrator=integrator if args.model == "mujoco" else None,
+                           seeds={"note": "deterministic: no random numbers are drawn"})
+        out = od.path
+        if args.model == "mujoco":
+            import diffbot_mj
 
-        kw = dict(dt=args.dt, integrator=args.integrator, motor=args.motor)
-        if args.no_log:
-            tr = diffbot_mj.simulate_scenario(sc, params, **kw)
+            kw = dict(dt=args.dt, integrator=integrator, motor=motor)
+            if args.no_log:
+                tr = diffbot_mj.simulate_scenario(sc, params, **kw)
+            else:
+                from diffbot_mj._runlog import streaming_log
+
+                with streaming_log(out / "run.mcap", sc, params, args.dt, integrator, motor) as on_sample:
+                    tr = diffbot_mj.simulate_scenario(sc, params, on_sample=on_sample, **kw)
         else:
-            from diffbot_mj._runlog import streaming_log
+            tr = analytic.simulate_scenario(sc, params, model=args.model, dt=args.dt)
+            if not args.no_log:
+                from diffbot_mj import mcaplog
 
-            with streaming_log(out / "run.mcap", sc, params, args.dt, args.integrator, args.motor) as on_sample:
-                tr = diffbot_mj.simulate_scenario(sc, params, on_sample=on_sample, **kw)
-    else:
-        tr = analytic.simulate_scenario(sc, params, model=args.model, dt=args.dt)
+                mcaplog.write_run(out / "run.mcap", {args.model: tr}, sc.params(params),
+                                  {"scenario": sc.name, "dt": args.dt}, reference=None)
+        tr.write_csv(out / "trajectory.csv")
+        final = od.out
+        print(f"wrote {final / 'trajectory.csv'} ({tr.data.shape[0]} rows, t = 0 .. {tr.t[-1]:g} s, "
+              f"dt = {args.dt:g} s, model {args.model}, scenario {sc.name})")
         if not args.no_log:
-            from diffbot_mj import mcaplog
+            print(f"wrote {final / 'run.mcap'} ({_layout_hint()})")
+        failures = []
+        if args.model == "mujoco":
+            from analytic import COLUMNS
 
-            mcaplog.write_run(out / "run.mcap", {args.model: tr}, sc.params(params),
-                              {"scenario": sc.name, "dt": args.dt}, reference=None)
-    path = tr.write_csv(out / "trajectory.csv")
-    print(f"wrote {path} ({tr.data.shape[0]} rows, t = 0 .. {tr.t[-1]:g} s, dt = {args.dt:g} s, "
-          f"model {args.model}, scenario {sc.name})")
-    if not args.no_log:
-        print(f"wrote {out / 'run.mcap'} (open it in Foxglove with foxglove/diffbot-layout.json)")
-    if args.model == "mujoco":
-        extra = ("t",) + tuple(c for c in tr.columns if c not in analytic.COLUMNS)
-        cpath = tr.write_csv(out / "contacts.csv", columns=extra)
-        print(f"wrote {cpath} (contact normal loads N_*, friction demand fd_*, slip speeds slip_*, tilt)")
-        from diffbot_mj import assess
+            extra = ("t",) + tuple(c for c in tr.columns if c not in COLUMNS)
+            tr.write_csv(out / "contacts.csv", columns=extra)
+            print(f"wrote {final / 'contacts.csv'} (contact normal loads N_*, friction demand fd_*, slip speeds "
+                  "slip_*, tilt)")
+            from diffbot_mj import assess
 
-        feas = assess(tr, tr.meta["params"]["mu"])
-        for f in feas.findings:
-            if not f.ok:
-                print(f"WARNING: assumption broken: {f.assumption}: {f.message}", file=sys.stderr)
+            feas = assess(tr, tr.meta["params"]["mu"])
+            failures = [f"{f.assumption}: {f.message}" for f in feas.findings if not f.ok]
+            od.manifest["findings"] = [f.__dict__ for f in feas.findings]
+        else:
+            try:
+                _finite_check(tr, ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B", "x_B", "y_B"),
+                              f"{args.model} model")
+            except CheckFailed as e:
+                failures.append(str(e))
+        if failures:
+            for f in failures:
+                print(f"FAIL: {f}", file=sys.stderr)
+            raise CheckFailed(f"simulate {sc.name}: {len(failures)} check(s) failed: " + "; ".join(failures))
     return 0
 
 
+def _target(name: str):
+    if name in analytic.CASES:
+        return analytic.get_case(name)
+    return analytic.get_scenario(name)
+
+
 def cmd_compare(args) -> int:
-    import diffbot_mj
-
-    target = args.scenario
+    tgt = _target(args.scenario)
+    what = f"case {tgt.name}" if tgt.name in analytic.CASES else f"scenario {tgt.name}"
+    check_overrides(what, tgt.fixed(), _explicit(args))
     params = _resolve(args)
-    out = Path(args.out)
-    kw = dict(dt=args.dt, integrator=args.integrator, motor=args.motor, out_dir=out)
-    if args.no_log:
-        res = diffbot_mj.compare(target, params, **kw)
-    else:
-        from diffbot_mj._compare import _case_scenario
-        from diffbot_mj._runlog import streaming_log
+    motor, integrator = _mujoco_options(args, "mujoco")
+    import diffbot_mj
+    from diffbot_mj._compare import _case_scenario
 
-        sc = (_case_scenario(analytic.get_case(target), params) if target in analytic.CASES
-              else analytic.get_scenario(target))
-        with streaming_log(out / "run.mcap", sc, params, args.dt, args.integrator, args.motor) as on_sample:
-            res = diffbot_mj.compare(target, params, on_sample=on_sample, references=on_sample.references, **kw)
-    print(res.table)
-    print(f"wrote {out / 'metrics.json'}, {out / 'trajectory.csv'}" + ("" if args.no_log else f", {out / 'run.mcap'}"))
-    if not res.ok:
-        for f in res.failures:
-            print(f"FAIL: {f}", file=sys.stderr)
-        return 1
+    sc = _case_scenario(tgt, params) if tgt.name in analytic.CASES else tgt
+    n = _check_dt(args.dt, sc.t_end)
+    _check_memory(n + 1, "mujoco", args.max_memory_gb, f"compare {args.scenario} at dt = {args.dt:g} s")
+    with OutputDir(args.out, overwrite=args.overwrite) as od:
+        od.manifest.update(params=sc.params(params).as_dict(), target=args.scenario, dt=args.dt, motor=motor,
+                           integrator=integrator, seeds={"note": "deterministic: no random numbers are drawn"})
+        kw = dict(dt=args.dt, integrator=integrator, motor=motor, out_dir=od.path)
+        if args.no_log:
+            res = diffbot_mj.compare(args.scenario, params, **kw)
+        else:
+            from diffbot_mj._runlog import streaming_log
+
+            with streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor) as on_sample:
+                res = diffbot_mj.compare(args.scenario, params, on_sample=on_sample,
+                                         references=on_sample.references, **kw)
+        print(res.table)
+        final = od.out
+        print(f"wrote {final / 'metrics.json'}, {final / 'trajectory.csv'}"
+              + ("" if args.no_log else f", {final / 'run.mcap'}"))
+        if not res.ok:
+            for f in res.failures:
+                print(f"FAIL: {f}", file=sys.stderr)
+            raise CheckFailed(f"compare {args.scenario}: {len(res.failures)} check(s) failed")
     return 0
 
 
 def cmd_recover(args) -> int:
     from diffbot_mj import mcaplog
 
-    rep = mcaplog.recover(args.src, args.dst)
+    src, dst = Path(args.src), Path(args.dst)
+    if not src.is_file():
+        raise UsageError(f"recover: source {src}: " + ("is a directory" if src.is_dir() else "no such file"))
+    if dst.is_dir():
+        raise UsageError(f"recover: destination {dst} is a directory; name the file to write, e.g. {dst / 'run.mcap'}")
+    if dst.resolve() == src.resolve():
+        raise UsageError(f"recover: destination {dst} is the source; write the recovered log to another file")
+    rep = mcaplog.recover(src, dst)
     state = "was complete, copied" if rep.complete else f"was cut short ({rep.stopped_because})"
     print(f"{args.src} {state}: wrote {args.dst} with {rep.chunks} complete chunk(s), {rep.messages} message(s), "
           f"{rep.metadata} metadata and {rep.attachments} attachment record(s); {rep.bytes_dropped} byte(s) dropped"
@@ -147,7 +306,10 @@ def cmd_sweep(args) -> int:
 def cmd_reproduce(args) -> int:
     from analytic._reproduction import write_reproduction
 
-    path = write_reproduction(Path(args.out))
+    out = Path(args.out)
+    if out.is_dir():
+        raise UsageError(f"--out {out} is a directory; name the Markdown file to write, e.g. {out / 'reproduction.md'}")
+    path = write_reproduction(out)
     print(f"wrote {path}")
     return 0
 
@@ -155,53 +317,61 @@ def cmd_reproduce(args) -> int:
 def cmd_run_all(args) -> int:
     from diffbot_mj.run_all import run_all
 
-    return run_all(Path(args.out), _resolve(args), fast=args.fast)
+    params = _resolve(args)
+    with OutputDir(args.out, overwrite=args.overwrite) as od:
+        od.manifest.update(params=params.as_dict(), fast=args.fast,
+                           seeds={"note": "deterministic: no random numbers are drawn"})
+        rc = run_all(od.path, params, fast=args.fast, shown_as=od.out)
+        if rc:
+            raise CheckFailed("run-all: checks failed (listed above and in summary.json)")
+    return 0
+
+
+# ---------------------------------------------------------------------------- parser
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="diffbot", description=__doc__.splitlines()[0])
-    sub = ap.add_subparsers(dest="cmd", required=True)
+    ap = argparse.ArgumentParser(prog="diffbot", description=__doc__.splitlines()[0],
+                                 epilog="exit codes: 0 ran and passed, 1 a check failed (named), "
+                                        "2 bad input or environment (named), 128+N ended by signal N")
+    ap.add_argument("--debug", action="store_true", help="show the traceback of an error")
+    sub = ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
 
     p = sub.add_parser("params", help="list the parameters (SI), their source and allowed range")
     _params_args(p)
     p.set_defaults(fn=cmd_params)
 
     p = sub.add_parser("steady-state", help="the 8 steady-state values of a case of Tables III-VI")
-    p.add_argument("--case", required=True, choices=sorted(analytic.CASES))
-    p.add_argument("--model", default="paper", choices=("paper", "rigid"))
+    p.add_argument("--case", required=True, choices=sorted(analytic.CASES), help="the case (Tables III-VI)")
+    p.add_argument("--model", default="paper", choices=("paper", "rigid"), help="analytic model (default paper)")
     p.add_argument("--json", action="store_true", help="JSON with keys i_L i_P omega_L omega_P M_L M_P v_B omega_B")
     _params_args(p)
     p.set_defaults(fn=cmd_steady_state)
 
-    p = sub.add_parser("simulate", help="run a scenario, write DIR/trajectory.csv")
-    p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS))
-    p.add_argument("--model", default="paper", choices=ANALYTIC_MODELS + ("mujoco",))
-    p.add_argument("--out", required=True, metavar="DIR")
-    p.add_argument("--dt", type=float, default=1e-3, help="output step (and MuJoCo timestep) [s]")
-    p.add_argument("--motor", default="plugin", choices=("plugin", "callback", "builtin"), help="MuJoCo only")
-    p.add_argument("--integrator", default="rk4", choices=("rk4", "implicitfast", "euler"), help="MuJoCo only")
-    p.add_argument("--no-log", action="store_true", help="do not write DIR/run.mcap")
+    p = sub.add_parser("simulate", help="run a scenario, write DIR/trajectory.csv and DIR/run.mcap")
+    p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS),
+                   help="the experiment (Figs. 8-11)")
+    p.add_argument("--model", default="paper", choices=ANALYTIC_MODELS + ("mujoco",), help="default paper")
+    _out_args(p)
+    _run_args(p, "; --model mujoco only")
     _params_args(p)
     p.set_defaults(fn=cmd_simulate)
 
     p = sub.add_parser("compare", help="MuJoCo against both analytic models; DIR/metrics.json")
     p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS) + sorted(analytic.CASES),
                    help="a scenario, or a steady-state case A-D")
-    p.add_argument("--out", required=True, metavar="DIR")
-    p.add_argument("--dt", type=float, default=1e-3)
-    p.add_argument("--motor", default="plugin", choices=("plugin", "callback", "builtin"))
-    p.add_argument("--integrator", default="rk4", choices=("rk4", "implicitfast", "euler"))
-    p.add_argument("--no-log", action="store_true", help="do not write DIR/run.mcap")
+    _out_args(p)
+    _run_args(p)
     _params_args(p)
     p.set_defaults(fn=cmd_compare)
 
     p = sub.add_parser("recover", help="restore every complete chunk of a cut MCAP log into a valid file")
-    p.add_argument("src")
-    p.add_argument("dst")
+    p.add_argument("src", help="the cut .mcap file")
+    p.add_argument("dst", help="the file to write")
     p.set_defaults(fn=cmd_recover)
 
     p = sub.add_parser("sweep", help="rollouts of a scenario over a parameter grid (native plugin, threads)")
-    p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS))
+    p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS), help="the experiment")
     p.add_argument("--grid", action="append", default=[], metavar="NAME=V1,V2,...", required=True,
                    help="a parameter and its values, repeatable (the grid is their product)")
     p.add_argument("--out", required=True, metavar="DIR")
@@ -213,26 +383,72 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_sweep)
 
     p = sub.add_parser("reproduce", help="regenerate the paper-reproduction document")
-    p.add_argument("--out", default="docs/paper-reproduction.md")
+    p.add_argument("--out", default="docs/paper-reproduction.md", help="the Markdown file to write")
     p.set_defaults(fn=cmd_reproduce)
 
     p = sub.add_parser("run-all", help="the main job: every paper experiment, plots and a report")
-    p.add_argument("--out", required=True, metavar="DIR")
+    _out_args(p)
     p.add_argument("--fast", action="store_true", help="short runs, for tests")
     _params_args(p)
     p.set_defaults(fn=cmd_run_all)
     return ap
 
 
+def _error_line(cmd: str, msg: str) -> None:
+    print(f"diffbot {cmd}: error: {msg}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; returns the exit code (see the module doc)."""
     ap = build_parser()
-    args = ap.parse_args(argv)
     try:
-        return int(args.fn(args) or 0)
-    except (ParameterError, analytic.inputs.InputError, ValueError, KeyError) as e:
+        args = ap.parse_args(argv)
+    except SystemExit as e:                     # argparse: --help (0) or a usage error (2), already printed
+        return int(e.code or 0)
+    cmd = args.cmd
+    if not args.debug:
+        # numpy's overflow warnings are not for the user: a non-finite result is a named failure
+        import warnings
+
+        warnings.simplefilter("ignore", RuntimeWarning)
+    try:
+        with signals_raise():
+            return int(args.fn(args) or 0)
+    except (Interrupted, KeyboardInterrupt) as e:
+        code = e.exit_code if isinstance(e, Interrupted) else 130
+        print(f"diffbot {cmd}: {e if isinstance(e, Interrupted) else 'interrupted by SIGINT'}", file=sys.stderr)
+        return code
+    except BaseException as e:                  # noqa: BLE001 - every error gets a named exit code
+        if args.debug:
+            raise
+        return _report(cmd, e)
+
+
+def _report(cmd: str, e: BaseException) -> int:
+    from analytic import SolverError
+
+    if isinstance(e, SystemExit):
+        return int(e.code or 0) if isinstance(e.code, int) or e.code is None else 1
+    if isinstance(e, CheckFailed):
+        _error_line(cmd, f"check failed: {e}")
+        return e.exit_code
+    if isinstance(e, SolverError):
+        _error_line(cmd, f"check failed: {e}")
+        return 1
+    if isinstance(e, (DiffbotError, ParameterError, analytic.inputs.InputError, analytic.ModelError, ValueError,
+                      KeyError)):
         msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
-        print(f"diffbot {args.cmd}: error: {msg}", file=sys.stderr)
+        _error_line(cmd, msg)
         return 2
+    if isinstance(e, MemoryError):
+        _error_line(cmd, "out of memory; use a larger --dt or a shorter run")
+        return 2
+    if isinstance(e, OSError):
+        where = f"{e.filename}: " if e.filename else ""
+        _error_line(cmd, f"{where}{e.strerror or e}")
+        return 2
+    _error_line(cmd, f"internal error: {type(e).__name__}: {e} (a bug: please report it; --debug shows where)")
+    return 1
 
 
 if __name__ == "__main__":

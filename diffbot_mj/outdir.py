@@ -390,7 +390,9 @@ class OutputDir:
                 reason = str(exc) or etype.__name__
                 if issubclass(etype, KeyboardInterrupt):
                     reason = "interrupted by SIGINT"
-                status = "interrupted" if issubclass(etype, (Interrupted, KeyboardInterrupt)) else "failed"
+                # SystemExit: a library's own signal handler ended the process (128 + N)
+                status = ("interrupted" if issubclass(etype, (Interrupted, KeyboardInterrupt, SystemExit))
+                          else "failed")
                 try:
                     self._write_manifest(status, reason)
                 except OSError:

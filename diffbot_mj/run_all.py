@@ -189,9 +189,14 @@ def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, pro
     return SteadyResult(name, c.table, values, not failures, failures)
 
 
-def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False) -> int:
-    """Run everything; return the exit status (0: every check passed)."""
+def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, shown_as: Path | None = None) -> int:
+    """Run everything into ``out``; return the exit status (0: every check passed).
+
+    ``shown_as``: the directory named in messages (the final ``--out`` when ``out``
+    is the transaction's temporary directory).
+    """
     out = Path(out)
+    shown = Path(shown_as) if shown_as is not None else out
     out.mkdir(parents=True, exist_ok=True)
     timer = Timer()
     t0 = time.perf_counter()
@@ -214,7 +219,7 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False) -> i
                    "scenarios": {s.name: s.ok for s in scen}, "cases": {s.case: s.ok for s in steady}}
         write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     progress.step("report")
-    print(f"\nrun-all: {out}/report.md, report.html, summary.json")
+    print(f"\nrun-all: {shown}/report.md, report.html, summary.json")
     print("  " + "  ".join(f"{k} {v:.1f} s" for k, v in timings.items()))
     for s in steady:
         print(f"  case {s.case} ({s.table}): {'pass' if s.ok else 'FAIL'}")

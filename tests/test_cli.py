@@ -57,9 +57,7 @@ def test_simulate_with_set_override(tmp_path):
     ["steady-state", "--case", "E"],
 ])
 def test_unknown_choice_exits_2(argv, capsys):
-    with pytest.raises(SystemExit) as e:
-        main(argv)
-    assert e.value.code == 2
+    assert main(argv) == 2          # main() returns the exit code; argparse's SystemExit does not escape it
     assert "invalid choice" in capsys.readouterr().err
 
 

@@ -8,6 +8,7 @@ Runs are short (<= 5 s) to keep the suite lean.
 import math
 
 import mujoco
+import numpy as np
 import pytest
 
 from analytic import PAPER, get_case
@@ -69,7 +70,10 @@ def test_divergence_detected(tmp_path, monkeypatch):
     tr = simulate_scenario("fig9", dt=0.1, integrator="euler", t_end=5.0)
     bad = failed(tr)
     assert "no divergence" in bad
-    assert "mjWARN_BADQACC" in tr.meta["warnings"]
+    # caught at the first step a physical bound breaks, before MuJoCo's bad-qacc reset
+    # could splice the trajectory: nothing is recorded after it
+    assert tr.meta["diverged_at"] is not None and tr.meta["diverged_why"]
+    assert tr.t[-1] < tr.meta["diverged_at"] and np.all(np.isfinite(tr["x_B"]))
 
 
 def test_compare_fails_naming_the_assumption(tmp_path):
