@@ -124,6 +124,18 @@ def _finite_check(tr, columns, what: str) -> None:
                               f"({int(bad.sum())} of {bad.size} samples); the result cannot be used")
 
 
+def _route_mujoco_warnings() -> None:
+    """MuJoCo's warnings to stderr, not to MUJOCO_LOG.TXT in the current directory.
+
+    MuJoCo's default handler appends every warning to ``MUJOCO_LOG.TXT`` in the
+    working directory: a stray file outside --out. The run still records and
+    judges every warning through MuJoCo's warning counters.
+    """
+    import mujoco
+
+    mujoco.set_mju_user_warning(lambda msg: print(f"MuJoCo warning: {msg}", file=sys.stderr))
+
+
 def _fmt_state(ss: dict[str, float]) -> str:
     from analytic.trajectory import UNITS
 
@@ -184,6 +196,7 @@ def cmd_simulate(args) -> int:
         if args.model == "mujoco":
             import diffbot_mj
 
+            _route_mujoco_warnings()
             kw = dict(dt=args.dt, integrator=integrator, motor=motor)
             if args.no_log:
                 tr = diffbot_mj.simulate_scenario(sc, params, **kw)
@@ -227,7 +240,8 @@ def cmd_simulate(args) -> int:
         if failures:
             for f in failures:
                 print(f"FAIL: {f}", file=sys.stderr)
-            raise CheckFailed(f"simulate {sc.name}: {len(failures)} check(s) failed: " + "; ".join(failures))
+            raise CheckFailed(f"simulate {sc.name}: {len(failures)} check(s) failed (listed above), the first: "
+                              f"{failures[0]}")
     return 0
 
 
@@ -245,6 +259,8 @@ def cmd_compare(args) -> int:
     motor, integrator = _mujoco_options(args, "mujoco")
     import diffbot_mj
     from diffbot_mj._compare import _case_scenario
+
+    _route_mujoco_warnings()
 
     sc = _case_scenario(tgt, params) if tgt.name in analytic.CASES else tgt
     n = _check_dt(args.dt, sc.t_end)
@@ -317,6 +333,7 @@ def cmd_reproduce(args) -> int:
 def cmd_run_all(args) -> int:
     from diffbot_mj.run_all import run_all
 
+    _route_mujoco_warnings()
     params = _resolve(args)
     with OutputDir(args.out, overwrite=args.overwrite) as od:
         od.manifest.update(params=params.as_dict(), fast=args.fast,

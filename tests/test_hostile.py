@@ -1,0 +1,280 @@
+"""Hostile input: the real ``diffbot`` console script, fed bad input on every subcommand.
+
+Each case asserts the exit code (2 for bad input, usage or environment; 1 for a
+run whose result fails a named check), a message that names the problem, no
+traceback, and that nothing changed in the working directory (no stray
+``MUJOCO_LOG.TXT``, no half-made --out).
+
+The fixed cases below cover every subcommand; the generated ones (hypothesis,
+derandomized so CI sees the same inputs every run) throw arbitrary text at
+``--set`` and check the CLI against its own oracle: a plain decimal in the
+parameter's range is accepted, anything else is refused with exit 2.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from analytic.params import NUMBER_RE, PAPER, ParameterError, Params
+
+DIFFBOT = str(Path(sys.executable).with_name("diffbot"))
+
+FILES = {
+    "bad.toml": "R = = 2\n",
+    "table.toml": "[motor]\nR = 2.0\n",
+    "beside.toml": "R = 3.0\n[params]\nL = 0.1\n",
+    "unknown.toml": "Rz = 0.1\n",
+    "str.toml": 'R = "2.0"\n',
+    "bool.toml": "R = true\n",
+    "neg.toml": "R = -1.0\n",
+    "nan.toml": "R = nan\n",
+    "inf.toml": "L = inf\n",
+    "nested.toml": "[params]\n[params.motor]\nR = 2\n",
+    "params_not_table.toml": "params = 3\n",
+    "latin1.toml": b"R = 2 # \xe9\n",
+    "afile": "just a file\n",
+    "notmcap.mcap": "this is not an MCAP file\n",
+    "full/old.txt": "an earlier result\n",
+}
+
+
+def _make_world(root: Path) -> None:
+    for rel, text in FILES.items():
+        p = root / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_bytes(text if isinstance(text, bytes) else text.encode())
+    (root / "dir.toml").mkdir()
+    (root / "adir").mkdir()
+
+
+def _snapshot(root: Path) -> dict[str, tuple[int, int]]:
+    out = {}
+    for dirpath, dirnames, filenames in os.walk(root):
+        for n in dirnames + filenames:
+            p = Path(dirpath) / n
+            st_ = p.lstat()
+            out[str(p.relative_to(root))] = (st_.st_size, st_.st_mtime_ns)
+    return out
+
+
+SIM = ["simulate", "--scenario", "fig9"]
+SIM_MJ = SIM + ["--model", "mujoco"]
+CMP = ["compare", "--scenario", "fig9"]
+
+#: (argv, exit code, regex the error must contain)
+CASES: list[tuple[list[str], int, str]] = [
+    # --- the command line itself
+    ([], 2, r"required: COMMAND|the following arguments are required"),
+    (["frobnicate"], 2, r"invalid choice: 'frobnicate'"),
+    (["--version-nope"], 2, r"unrecognized arguments|invalid choice|required"),
+    (["simulate"], 2, r"required: --scenario, --out"),
+    (["simulate", "--scenario", "fig9"], 2, r"required: --out"),
+    (["simulate", "--scenario", "fig12", "--out", "o"], 2, r"invalid choice: 'fig12'"),
+    (["simulate", "--scenario", "fig9", "--model", "bicycle", "--out", "o"], 2, r"invalid choice: 'bicycle'"),
+    (SIM_MJ + ["--motor", "stepper", "--out", "o"], 2, r"invalid choice: 'stepper'"),
+    (SIM_MJ + ["--integrator", "leapfrog", "--out", "o"], 2, r"invalid choice: 'leapfrog'"),
+    (SIM + ["--out", "o", "--bogus"], 2, r"unrecognized arguments: --bogus"),
+    (["steady-state"], 2, r"required: --case"),
+    (["steady-state", "--case", "E"], 2, r"invalid choice: 'E'"),
+    (["steady-state", "--case", "B", "--model", "mujoco"], 2, r"invalid choice: 'mujoco'"),
+    (["compare", "--scenario", "fig9"], 2, r"required: --out"),
+    (["compare", "--scenario", "Z", "--out", "o"], 2, r"invalid choice: 'Z'"),
+    (["recover"], 2, r"required: src, dst"),
+    (["recover", "a.mcap"], 2, r"required: dst"),
+    (["run-all"], 2, r"required: --out"),
+    (["sweep", "--scenario", "fig9", "--out", "o"], 2, r"required: --grid"),
+    # --- --params FILE.toml
+    (["params", "--params", "nope.toml"], 2, r"--params nope.toml: no such file"),
+    (["params", "--params", "dir.toml"], 2, r"--params dir.toml: is a directory"),
+    (["params", "--params", "bad.toml"], 2, r"--params bad.toml: not valid TOML"),
+    (["params", "--params", "table.toml"], 2, r"table\(s\) \['\[motor\]'\] are not parameters"),
+    (["params", "--params", "beside.toml"], 2, r"key\(s\) \['R'\] beside the \[params\] table"),
+    (["params", "--params", "unknown.toml"], 2, r"unknown parameter name\(s\) \['Rz'\]"),
+    (["params", "--params", "str.toml"], 2, r"parameter R = '2.0' is not a number"),
+    (["params", "--params", "bool.toml"], 2, r"parameter R = True is not a number"),
+    (["params", "--params", "neg.toml"], 2, r"parameter R = -1.0 is outside its range \(allowed: > 0 ohm\)"),
+    (["params", "--params", "nan.toml"], 2, r"parameter R = nan is not finite"),
+    (["params", "--params", "inf.toml"], 2, r"parameter L = inf is not finite"),
+    (["params", "--params", "nested.toml"], 2, r"table\(s\) \['\[motor\]'\] are not parameters"),
+    (["params", "--params", "params_not_table.toml"], 2, r"'params' must be a table"),
+    (["params", "--params", "latin1.toml"], 2, r"not valid TOML"),
+    (SIM + ["--params", "nope.toml", "--out", "o"], 2, r"--params nope.toml: no such file"),
+    (CMP + ["--params", "table.toml", "--out", "o"], 2, r"are not parameters"),
+    (["run-all", "--params", "unknown.toml", "--out", "o"], 2, r"unknown parameter name"),
+    (["steady-state", "--case", "A", "--params", "dir.toml"], 2, r"is a directory"),
+    # --- --set NAME=VALUE
+    (["params", "--set", "R"], 2, r"--set 'R': expected name=value"),
+    (["params", "--set", "=2"], 2, r"expected name=value"),
+    (["params", "--set", "Rz=1"], 2, r"unknown parameter name 'Rz'"),
+    (["params", "--set", "R="], 2, r"parameter R = '' is not a number"),
+    (["params", "--set", "R=abc"], 2, r"parameter R = 'abc' is not a number"),
+    (["params", "--set", "R=0x10"], 2, r"parameter R = '0x10' is not a number"),
+    (["params", "--set", "R=1_0"], 2, r"parameter R = '1_0' is not a number"),
+    (["params", "--set", "R=inf"], 2, r"parameter R = 'inf' is not a number"),
+    (["params", "--set", "R=nan"], 2, r"parameter R = 'nan' is not a number"),
+    (["params", "--set", "R=1e999"], 2, r"parameter R = '1e999' overflows"),
+    (["params", "--set", "R=2,5"], 2, r"parameter R = '2,5' is not a number"),
+    (["params", "--set", "R=0"], 2, r"parameter R = 0.0 is outside its range \(allowed: > 0 ohm\)"),
+    (["params", "--set", "R=-2"], 2, r"outside its range \(allowed: > 0 ohm\)"),
+    (["params", "--set", "L=0"], 2, r"parameter L = 0.0 is outside its range"),
+    (["params", "--set", "R_z=-0.1"], 2, r"parameter R_z = -0.1 is outside its range \(allowed: >= 0 ohm\)"),
+    (["params", "--set", "mu=0"], 2, r"parameter mu = 0.0 is outside its range"),
+    (["params", "--set", "p_G=0"], 2, r"parameter p_G = 0.0 is outside its range"),
+    (["params", "--set", "l_L=-0.06"], 2, r"the track width must be > 0 m"),
+    (["params", "--set", "J=0", "--set", "J_T=0", "--set", "l_T=0"], 2, r"at least one inertia must be > 0"),
+    (["params", "--set", "R=2", "--set", "R=3"], 2, r"--set R is given twice"),
+    (["params", "--set", "r=0"], 2, r"parameter r = 0.0 is outside its range"),
+    (["params", "--set", "g=-9.81"], 2, r"parameter g = -9.81 is outside its range"),
+    (["params", "--set", "k_v=-1"], 2, r"parameter k_v = -1.0 is outside its range"),
+    (["params", "--set", "m=0"], 2, r"parameter m = 0.0 is outside its range"),
+    # --- a value that the experiment fixes
+    (SIM + ["--set", "l_L=0.2", "--out", "o"], 2, r"l_L = 0.2 conflicts with scenario fig9, which fixes l_L = 0.05"),
+    (SIM + ["--set", "l_P=0.07", "--out", "o"], 2, r"l_P = 0.07 conflicts with scenario fig9"),
+    (SIM_MJ + ["--set", "l_L=0.2", "--out", "o"], 2, r"conflicts with scenario fig9"),
+    (["simulate", "--scenario", "fig10", "--set", "l_L=0.1", "--out", "o"], 2, r"conflicts with scenario fig10"),
+    (["compare", "--scenario", "C", "--set", "l_L=0.05", "--out", "o"], 2,
+     r"l_L = 0.05 conflicts with case C, which fixes l_L = 0.0"),
+    (CMP + ["--set", "l_P=0.1", "--out", "o"], 2, r"conflicts with scenario fig9"),
+    (["steady-state", "--case", "B", "--set", "l_L=0.2"], 2, r"conflicts with case B"),
+    (["steady-state", "--case", "D", "--set", "l_P=0.05"], 2, r"conflicts with case D, which fixes l_P = 0.1"),
+    # --- options that do not apply
+    (SIM + ["--motor", "builtin", "--out", "o"], 2, r"--motor applies to --model mujoco only"),
+    (SIM + ["--integrator", "euler", "--out", "o"], 2, r"--integrator applies to --model mujoco only"),
+    (SIM + ["--model", "rigid", "--motor", "plugin", "--integrator", "rk4", "--out", "o"], 2,
+     r"--motor and --integrator apply to --model mujoco only"),
+    (SIM + ["--model", "paper-dae", "--motor", "callback", "--out", "o"], 2, r"--motor applies"),
+    # --- --dt, the memory guard
+    (SIM + ["--dt", "0", "--out", "o"], 2, r"--dt = 0.0: must be a finite number of seconds > 0"),
+    (SIM + ["--dt", "-0.001", "--out", "o"], 2, r"--dt = -0.001: must be a finite number"),
+    (SIM + ["--dt", "nan", "--out", "o"], 2, r"--dt = nan: must be a finite number"),
+    (SIM + ["--dt", "inf", "--out", "o"], 2, r"--dt = inf: must be a finite number"),
+    (SIM + ["--dt", "abc", "--out", "o"], 2, r"argument --dt: invalid float value: 'abc'"),
+    (SIM + ["--dt", "0.0003", "--out", "o"], 2, r"not a whole number of steps; nearest valid values"),
+    (SIM + ["--dt", "30", "--out", "o"], 2, r"--dt = 30.0 s is longer than the run"),
+    (SIM + ["--dt", "1e-6", "--out", "o"], 2, r"estimated 16.\d GB of memory .* over --max-memory-gb 4"),
+    (SIM_MJ + ["--dt", "1e-6", "--out", "o"], 2, r"GB of memory .* over --max-memory-gb 4"),
+    (CMP + ["--dt", "1e-6", "--out", "o"], 2, r"GB of memory .* over --max-memory-gb 4"),
+    (CMP + ["--dt", "0", "--out", "o"], 2, r"--dt = 0.0: must be a finite number"),
+    (CMP + ["--dt", "0.0007", "--out", "o"], 2, r"not a whole number of steps"),
+    (["compare", "--scenario", "A", "--dt", "-1", "--out", "o"], 2, r"--dt = -1.0: must be a finite"),
+    (SIM + ["--max-memory-gb", "0", "--out", "o"], 2, r"--max-memory-gb = 0.0: must be a finite number > 0"),
+    (SIM + ["--max-memory-gb", "-4", "--out", "o"], 2, r"--max-memory-gb = -4.0"),
+    (SIM + ["--max-memory-gb", "nan", "--out", "o"], 2, r"--max-memory-gb = nan"),
+    (SIM + ["--dt", "1e-4", "--max-memory-gb", "0.1", "--out", "o"], 2, r"over --max-memory-gb 0.1"),
+    # --- --out
+    (SIM + ["--out", ""], 2, r"--out is empty"),
+    (SIM + ["--out", "   "], 2, r"--out is empty"),
+    (SIM + ["--out", "."], 2, r"--out '\.': name a directory of its own"),
+    (SIM + ["--out", ".."], 2, r"name a directory of its own"),
+    (SIM + ["--out", "/"], 2, r"name a directory of its own"),
+    (SIM + ["--out", "afile"], 2, r"--out afile: exists and is not a directory"),
+    (SIM + ["--out", "afile/sub"], 2, r"its parent .*afile is not a directory"),
+    (SIM + ["--out", "full"], 2, r"--out full: holds earlier results; pass --overwrite"),
+    (SIM_MJ + ["--out", "full"], 2, r"holds earlier results"),
+    (CMP + ["--out", "full"], 2, r"holds earlier results"),
+    (CMP + ["--out", ""], 2, r"--out is empty"),
+    (CMP + ["--out", "afile"], 2, r"exists and is not a directory"),
+    (["run-all", "--out", ""], 2, r"--out is empty"),
+    (["run-all", "--out", "full"], 2, r"holds earlier results"),
+    (["run-all", "--out", "afile"], 2, r"exists and is not a directory"),
+    (["run-all", "--out", "."], 2, r"name a directory of its own"),
+    (["reproduce", "--out", "adir"], 2, r"--out adir is a directory"),
+    # --- recover
+    (["recover", "nope.mcap", "o.mcap"], 2, r"source nope.mcap: no such file"),
+    (["recover", "adir", "o.mcap"], 2, r"source adir: is a directory"),
+    (["recover", "notmcap.mcap", "adir"], 2, r"destination adir is a directory"),
+    (["recover", "notmcap.mcap", "notmcap.mcap"], 2, r"destination notmcap.mcap is the source"),
+    # --- sweep grid syntax
+    (["sweep", "--scenario", "fig9", "--grid", "R_z", "--out", "o"], 2, r"--grid 'R_z': expected name=v1,v2"),
+    (["sweep", "--scenario", "fig9", "--grid", "Rz=0,1", "--out", "o"], 2, r"unknown parameter name 'Rz'"),
+    (["sweep", "--scenario", "fig9", "--grid", "R_z=a,b", "--out", "o"], 2, r"parameter R_z = 'a' is not a number"),
+    (["sweep", "--scenario", "fig9", "--grid", "R_z=", "--out", "o"], 2, r"expected name=v1,v2"),
+    # --- results that are not finite: ran, and the check failed (exit 1)
+    (SIM + ["--set", "U_0=1e100", "--dt", "0.1", "--no-log", "--out", "o"], 1,
+     r"check failed: .*paper model: i_L is not finite"),
+    (["steady-state", "--case", "B", "--set", "U_0=1e308", "--json"], 1, r"check failed: steady state: i_L not finite"),
+    (["steady-state", "--case", "A", "--set", "U_0=1e308"], 1, r"not finite"),
+]
+
+#: cases whose run produces a result directory (exit 1: the result is kept, its manifest says failed)
+WRITES_OUT = {i for i, c in enumerate(CASES) if c[1] == 1 and "--out" in c[0]}
+
+
+def _run(argv: list[str], cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"} | {"MUJOCO_GL": "osmesa",
+                                                                         "PYOPENGL_PLATFORM": "osmesa"}
+    return subprocess.run([DIFFBOT, *argv], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env,
+                          stdin=subprocess.DEVNULL)
+
+
+@pytest.mark.parametrize("i", range(len(CASES)), ids=[" ".join(c[0])[:80] or "(nothing)" for c in CASES])
+def test_bad_input_is_named_with_its_exit_code(i, tmp_path):
+    argv, code, pattern = CASES[i]
+    _make_world(tmp_path)
+    before = _snapshot(tmp_path)
+    r = _run(argv, tmp_path)
+    assert "Traceback" not in r.stderr and "Traceback" not in r.stdout, r.stderr
+    assert r.returncode == code, f"exit {r.returncode}, expected {code}\nstderr: {r.stderr}"
+    assert re.search(pattern, r.stderr), f"no /{pattern}/ in: {r.stderr}"
+    after = _snapshot(tmp_path)
+    if i in WRITES_OUT:
+        new = set(after) - set(before)
+        assert new and all(p == "o" or p.startswith("o/") for p in new), sorted(new)
+        assert "o/manifest.json" in new
+        assert '"status": "failed"' in (tmp_path / "o" / "manifest.json").read_text()
+    else:
+        assert after == before, f"the working directory changed: {sorted(set(after) ^ set(before))}"
+
+
+def test_there_are_at_least_150_hostile_inputs():
+    # the fixed table plus the generated --set values below
+    assert len(CASES) + GENERATED >= 150
+
+
+GENERATED = 60
+
+_VALUE_TEXT = st.one_of(
+    st.text(alphabet=st.characters(codec="utf-8", exclude_categories=("Cs",)), max_size=12),
+    st.from_regex(r"\A[ +-]?[0-9_.eExXinfa]{0,10}\Z"),
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.integers(-10**400, 10**400).map(str),
+)
+
+
+def _oracle(name: str, text: str) -> bool:
+    """Accept exactly: a plain decimal, finite, that Params accepts for ``name``."""
+    t = text.strip()
+    if "\x00" in text or not NUMBER_RE.fullmatch(t):
+        return False
+    v = float(t)
+    if v != v or v in (float("inf"), float("-inf")):
+        return False
+    try:
+        PAPER.replace(**{name: v})
+    except ParameterError:
+        return False
+    return True
+
+
+@settings(max_examples=GENERATED, derandomize=True, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(name=st.sampled_from([f for f in Params.__dataclass_fields__]), text=_VALUE_TEXT)
+def test_generated_set_values_follow_the_oracle(tmp_path_factory, name, text):
+    if "\x00" in text:            # a NUL cannot be passed through execve; the OS refuses it before diffbot
+        return
+    cwd = tmp_path_factory.mktemp("gen")
+    r = _run(["params", "--set", f"{name}={text}"], cwd, timeout=60)
+    assert "Traceback" not in r.stderr, r.stderr
+    want = 0 if _oracle(name, text) else 2
+    assert r.returncode == want, (name, text, r.returncode, r.stderr)
+    if want == 2:
+        assert re.search(rf"parameters? .*\b{name}\b|--set", r.stderr), r.stderr
+    assert list(cwd.iterdir()) == []
