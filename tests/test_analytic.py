@@ -360,6 +360,40 @@ def test_rigid_differs_from_paper_by_the_cog_terms():
     assert g1 > 1e-3 and g2 / g1 == pytest.approx(2.0, rel=0.05)
 
 
+@pytest.mark.parametrize("case,l_T", [("B", 0.02), ("B", -0.03), ("D", 0.02), ("C", 0.05)])
+def test_rigid_steady_turn_closed_form_pins_the_signs_of_the_cog_terms(case, l_T):
+    """In a steady turn (dw/dt = 0) the chassis balances (R1), (R3) of docs/rigid-body.md hold with
+    the signs derived there:
+
+        F_L + F_P           = k_v v_B - m l_T w_B^2        (centrifugal force along the heading)
+        -l_L F_L + l_P F_P  = k_w w_B + m l_T v_B w_B      (transport term in the yaw balance)
+
+    with F_x = (K i_x - k_r w_x) / r_G from the steady currents and speeds. A flipped sign misses by
+    2 m l_T w_B^2 (or 2 m l_T v_B w_B), far above the Newton solve's 1e-9; the tests above (power
+    balance, first-order scaling) cannot see the sign.
+    """
+    c = analytic.get_case(case)
+    p = c.params(PAPER.replace(l_T=l_T))
+    ss = analytic.steady_state(p, c.u_L, c.u_P, model="rigid")
+    F_L = (p.K * ss["i_L"] - p.k_r * ss["omega_L"]) / p.r_G
+    F_P = (p.K * ss["i_P"] - p.k_r * ss["omega_P"]) / p.r_G
+    v, w = ss["v_B"], ss["omega_B"]
+    cf, tr = p.m * l_T * w * w, p.m * l_T * v * w
+    r1 = F_L + F_P - (p.k_v * v - cf)
+    r3 = -p.l_L * F_L + p.l_P * F_P - (p.k_omega * w + tr)
+    scale1 = abs(F_L) + abs(F_P) + abs(p.k_v * v)
+    scale3 = abs(p.l_L * F_L) + abs(p.l_P * F_P) + abs(p.k_omega * w)
+    assert abs(r1) <= 1e-9 * scale1 and abs(r3) <= 1e-9 * scale3, (r1, r3)
+    # the terms are resolved: each is far larger than the residual, so a sign error could not pass
+    assert abs(cf) > 1e3 * max(abs(r1), 1e-12 * scale1) and abs(tr) > 1e3 * max(abs(r3), 1e-12 * scale3)
+    # and the paper's steady state solves the balances without them
+    sp = analytic.steady_state(p, c.u_L, c.u_P, model="paper")
+    G_L = (p.K * sp["i_L"] - p.k_r * sp["omega_L"]) / p.r_G
+    G_P = (p.K * sp["i_P"] - p.k_r * sp["omega_P"]) / p.r_G
+    assert G_L + G_P == pytest.approx(p.k_v * sp["v_B"], rel=1e-9, abs=1e-12 * scale1)
+    assert -p.l_L * G_L + p.l_P * G_P == pytest.approx(p.k_omega * sp["omega_B"], rel=1e-9)
+
+
 def test_rigid_lateral_terms_do_no_work():
     """m l_T (w^2 v - v w w) = 0: the rigid model's energy balance is the paper's."""
     p = PAPER

@@ -62,22 +62,25 @@ def test_fig9_rk4_matches_rigid_model(fig9):
     assert tr["slip_L"][-1] == pytest.approx(predicted, rel=0.05)
 
 
-def test_fig9_paper_model_shows_exactly_its_neglected_terms(fig9):
-    """MuJoCo - paper equals rigid - paper (the l_T terms), no more.
+def test_fig9_paper_model_misses_mujoco_by_a_resolved_gap(fig9):
+    """MuJoCo - paper is the paper's neglected CoG terms, and the comparison can see them.
 
-    |(mj - paper)| - |(rigid - paper)| is bounded by |mj - rigid|, whose budget is
-    REL: the excess over the predicted gap must be within that budget, and the
-    gap itself is large compared with it (so the test can tell).
+    That MuJoCo - paper equals rigid - paper to within |MuJoCo - rigid| is the
+    triangle inequality applied to test_fig9_rk4_matches_rigid_model, so it is
+    not asserted again here; the signs of the terms are pinned in closed form by
+    tests/test_analytic.py::test_rigid_steady_turn_closed_form_pins_the_signs_of_the_cog_terms.
+    What this test adds: the gap is far above the agreement budget (so agreeing
+    with rigid is not agreeing with paper by another name), and MuJoCo departs
+    from the paper in the direction the CoG terms push, at the end of the turn.
     """
     m = fig9.metrics
-    for s in SIGNALS:
-        g = m["paper_gap"][s]
-        scale = m["models"]["rigid"]["signals"][s]["scale"]
-        assert abs(g["excess"]) <= REL * scale, (s, g)
-    # the gap is resolved: i_L, omega_L, v_B, omega_B differ from the paper by far more than the budget
     for s in ("i_L", "omega_L", "v_B", "omega_B"):
-        assert m["models"]["paper"]["signals"][s]["max_rel"] > 5 * REL
+        assert m["models"]["paper"]["signals"][s]["max_rel"] > 5 * REL, s
     assert m["models"]["paper"]["points"]["P"]["final"] > 2 * POS
+    tr, ref = fig9.trajectory, fig9.references
+    for s in ("omega_L", "omega_B"):
+        gap = ref["rigid"][s][-1] - ref["paper"][s][-1]
+        assert np.sign(tr[s][-1] - ref["paper"][s][-1]) == np.sign(gap) != 0, s
 
 
 def test_fig9_lt0_both_models_coincide_and_match(fig9_lt0):
