@@ -176,7 +176,8 @@ def warnings_of(d: mujoco.MjData) -> dict[str, int]:
 def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4",
                       motor: str = "plugin", t_end: float | None = None, outrigger: bool | str = "auto",
                       settle_time: float = 0.5, model_options: dict | None = None,
-                      contact_timeconst: float | None = None, on_sample=None) -> Trajectory:
+                      contact_timeconst: float | None = None, on_sample=None,
+                      model_kwargs: dict | None = None) -> Trajectory:
     """Simulate a scenario (name or :class:`analytic.Scenario`) on the MuJoCo robot.
 
     Args:
@@ -195,6 +196,8 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
             compiling (for experiments, e.g. ``{"noslip_iterations": 0}``).
         on_sample: optional ``f(k, row)`` called with every recorded sample (row in
             :data:`ALL_COLUMNS` order) as soon as it exists — for streaming logs.
+        model_kwargs: further keyword arguments of :func:`diffbot_mj.build_model`
+            (for example a physics variant).
 
     Returns:
         Trajectory with :data:`analytic.COLUMNS` plus :data:`EXTRA` (contact loads,
@@ -208,7 +211,7 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
     if n < 1 or abs(n * dt - T) > 1e-9 * dt:
         raise ValueError(f"t_end = {T!r} s is not a whole (>= 1) number of steps dt = {dt!r} s")
     bm = build_model(p, dt=dt, integrator=integrator, motor=motor, outrigger=outrigger,
-                     contact_timeconst=contact_timeconst)
+                     contact_timeconst=contact_timeconst, **(model_kwargs or {}))
     m = bm.model
     for k, v in (model_options or {}).items():
         setattr(m.opt, k, v)
