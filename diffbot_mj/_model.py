@@ -261,7 +261,7 @@ def build_spec(p: Params = PAPER, motor: str = "callback", outrigger: bool = Fal
 
 def build_model(p: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", motor: str = "callback",
                 outrigger: bool | str = "auto", contact_timeconst: float | None = None,
-                stand: bool = False) -> BuiltModel:
+                stand: bool = False, spec_hook=None) -> BuiltModel:
     """Compile the robot for ``p``.
 
     Args:
@@ -271,6 +271,9 @@ def build_model(p: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", mo
         contact_timeconst: solref time constant of the wheel and caster contacts
             [s]; default 2 dt, the smallest value MuJoCo accepts as stable (its
             velocity feedback gain is 2 / timeconst = 1 / dt). See README.md "Contacts".
+        spec_hook: optional ``f(spec)`` applied to the finished MjSpec before it is
+            compiled (the runner adds its recording sensors there: they read the
+            physics, they do not change it).
     """
     if integrator not in INTEGRATORS:
         raise ValueError(f"unknown integrator {integrator!r}; known: {', '.join(INTEGRATORS)}")
@@ -293,6 +296,8 @@ def build_model(p: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", mo
     for g in s.geoms:
         if g.name.endswith("_collision") and g.name != "chassis_collision":
             g.solref = [tc, 1.0]
+    if spec_hook is not None:
+        spec_hook(s)
     m = s.compile()
     ids = {
         "chassis": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "chassis"),

@@ -28,6 +28,7 @@ from analytic import PAPER, COLUMNS, Params, Trajectory, get_scenario
 from analytic.inputs import as_input, segments
 from analytic.scenarios import Scenario
 
+from . import _recording
 from ._model import BuiltModel, build_model
 from ._motor import MotorHandler, motor_callbacks
 
@@ -112,7 +113,9 @@ def _record(bm: BuiltModel, d: mujoco.MjData, row: np.ndarray, col: dict, fbuf: 
     row[col["alpha"]] = math.atan2(hy, hx)
     sB = d.site_xpos[ids["site_B"]]
     row[col["x_B"]], row[col["y_B"]], row[col["z_B"]] = sB[0], sB[1], sB[2]
-    row[col["tilt"]] = math.acos(max(-1.0, min(1.0, R[2, 2])))
+    # the angle between the chassis' up axis and the world's; atan2 stays accurate near 0
+    # where acos(R22) loses half the digits (1e-8 rad of roundoff at tilt ~ 1e-7)
+    row[col["tilt"]] = math.atan2(math.hypot(R[2, 0], R[2, 1]), R[2, 2])
     # roll about the heading, pitch about the axle (small-angle components of the up axis)
     row[col["pitch"]] = math.atan2(R[2, 0], R[2, 2])     # > 0: nose up
     row[col["roll"]] = math.atan2(R[2, 1], R[2, 2])      # > 0: left side up
@@ -177,7 +180,7 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
                       motor: str = "plugin", t_end: float | None = None, outrigger: bool | str = "auto",
                       settle_time: float = 0.5, model_options: dict | None = None,
                       contact_timeconst: float | None = None, on_sample=None,
-                      model_kwargs: dict | None = None) -> Trajectory:
+                      model_kwargs: dict | None = None, recorder: str = "auto") -> Trajectory:
     """Simulate a scenario (name or :class:`analytic.Scenario`) on the MuJoCo robot.
 
     Args:
@@ -198,6 +201,11 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
             :data:`ALL_COLUMNS` order) as soon as it exists — for streaming logs.
         model_kwargs: further keyword arguments of :func:`diffbot_mj.build_model`
             (for example a physics variant).
+        recorder: ``rollout`` (MuJoCo's rollout in chunks plus sensors, no Python per
+            step; see :mod:`diffbot_mj._recording`), ``python`` (mj_forward and a
+            contact loop every step) or ``auto`` (rollout, except for the Python
+            callback motor, whose callbacks must run in this thread). Both record
+            the same numbers (tested bit for bit).
 
     Returns:
         Trajectory with :data:`analytic.COLUMNS` plus :data:`EXTRA` (contact loads,
@@ -210,8 +218,15 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
     n = int(round(T / dt))
     if n < 1 or abs(n * dt - T) > 1e-9 * dt:
         raise ValueError(f"t_end = {T!r} s is not a whole (>= 1) number of steps dt = {dt!r} s")
+    if recorder not in ("auto", "rollout", "python"):
+        raise ValueError(f"recorder = {recorder!r}; allowed: auto, rollout, python")
+    if recorder == "auto":
+        recorder = "python" if motor == "callback" else "rollout"
+    if recorder == "rollout" and motor == "callback":
+        raise ValueError("recorder = 'rollout' cannot run the Python callback motor (its callbacks need this thread)")
     bm = build_model(p, dt=dt, integrator=integrator, motor=motor, outrigger=outrigger,
-                     contact_timeconst=contact_timeconst, **(model_kwargs or {}))
+                     contact_timeconst=contact_timeconst,
+                     spec_hook=_recording.add_sensors if recorder == "rollout" else None, **(model_kwargs or {}))
     m = bm.model
     for k, v in (model_options or {}).items():
         setattr(m.opt, k, v)
@@ -235,7 +250,9 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
             d.warning[w].number = 0
         vmax = _speed_bound(p)
         warn_total = 0
-        for k in range(n + 1):
+        if recorder == "rollout":
+            data, diverged_at, diverged_why = _run_rollout(bm, d, U, n, dt, scale, on_sample, vmax, data)
+        for k in (range(n + 1) if recorder == "python" else ()):
             d.ctrl[aL] = U[k, 0] * scale
             d.ctrl[aP] = U[k, 1] * scale
             mujoco.mj_forward(m, d)
@@ -280,6 +297,72 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
             "options": {"cone": int(m.opt.cone), "impratio": float(m.opt.impratio),
                         "noslip_iterations": int(m.opt.noslip_iterations), "solver": int(m.opt.solver)}}
     return Trajectory(data, ALL_COLUMNS, meta)
+
+
+def _warning_total(d: mujoco.MjData) -> int:
+    return sum(int(w.number) for w in d.warning)
+
+
+def _run_rollout(bm: BuiltModel, d: mujoco.MjData, U: np.ndarray, n: int, dt: float, scale: float, on_sample,
+                 vmax: float, data: np.ndarray):
+    """Samples 0..n through chunked rollouts (see :mod:`diffbot_mj._recording`).
+
+    Returns (data, diverged_at, why); ``data`` is cut after the last trustworthy sample.
+    """
+    m = bm.model
+    rec = _recording.Recorder(bm, d, ALL_COLUMNS)
+    ctrl = np.zeros((n + 1, m.nu))
+    ctrl[:, bm.ids["act_L"]] = U[:, 0] * scale
+    ctrl[:, bm.ids["act_P"]] = U[:, 1] * scale
+    state = rec.initial_state()
+    warm = d.qacc_warmstart.copy()
+    col_t, col_uL, col_uP = ALL_COLUMNS.index("t"), ALL_COLUMNS.index("u_L"), ALL_COLUMNS.index("u_P")
+    k0 = 0
+    while k0 <= n:
+        k1 = min(n + 1, k0 + _recording.CHUNK_STEPS)
+        warn0 = _warning_total(d)
+        st, sd, warm_next = rec.run_chunk(state, warm, ctrl[k0:k1])
+        # the state at each sample of the chunk: its start, then the output of each step but the last
+        at = np.vstack([state[None], st[:-1]])
+        texp = (np.arange(k0, k1) + 1) * dt
+        j, why = _recording.first_anomaly(st, texp, rec.o_qvel, vmax, m.nq, m.nv, m.na)
+        if _warning_total(d) != warn0:
+            jw = _locate_warning(m, d, state, warm, ctrl[k0:k1])
+            if j is None or jw <= j:
+                j = jw
+                why = "MuJoCo warning " + ", ".join(f"{kk} (x{v})" for kk, v in warnings_of(d).items())
+        if j is not None and k0 + j == n:
+            j = None          # the step after the last sample only gave its sensors; its result is not recorded
+        last = k1 if j is None else k0 + j + 1
+        rows = data[k0:last]
+        rec.fill(rows, at[:last - k0], sd[:last - k0])
+        rows[:, col_t] = np.arange(k0, last) * dt
+        rows[:, col_uL], rows[:, col_uP] = U[k0:last, 0], U[k0:last, 1]
+        if on_sample is not None:
+            for k in range(k0, last):
+                on_sample(k, data[k])
+        if j is not None:
+            return data[:last], (k0 + j + 1) * dt, why
+        state, warm, k0 = st[-1], warm_next, k1
+    return data, None, None
+
+
+def _locate_warning(m: mujoco.MjModel, d: mujoco.MjData, state: np.ndarray, warm: np.ndarray,
+                    ctrl: np.ndarray) -> int:
+    """The first step of a chunk after which MuJoCo's warning counters rose (re-run step by step).
+
+    The counters are left as that step left them (for the run's metadata).
+    """
+    mujoco.mj_setState(m, d, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    d.qacc_warmstart[:] = warm
+    for w in range(len(d.warning)):
+        d.warning[w].number = 0
+    for j in range(len(ctrl)):
+        d.ctrl[:] = ctrl[j]
+        mujoco.mj_step(m, d)
+        if _warning_total(d):
+            return j
+    return len(ctrl) - 1
 
 
 def _speed_bound(p: Params) -> float:
