@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import analytic  # noqa: E402
 from diffbot_mj.mcaplog import Rates, RunLogger  # noqa: E402
-from diffbot_mj.mcaplog.demo import MUJOCO_GROUPS, MUJOCO_UNITS, demo_trajectories  # noqa: E402
+from test_mcap_demo import MUJOCO_GROUPS, MUJOCO_UNITS, demo_trajectories  # noqa: E402
 
 VERSIONS = {"diffbot-mj": "bench", "mujoco": "none", "git_commit": "bench"}
 
@@ -93,7 +93,7 @@ def main() -> int:
                 print(f"{label:28s} {way:7s} {dt:7.3f} {dt / sim:6.2f} {size / 1e6:7.2f} "
                       f"{size / 1e6 / t_sim:8.3f} {n:9d}")
     if not a.no_mujoco:
-        from diffbot_mj.mcaplog.demo import mujoco_trajectories
+        from test_mcap_demo import mujoco_trajectories
         t0 = time.perf_counter()
         import diffbot_mj
         diffbot_mj.simulate_scenario("fig10")

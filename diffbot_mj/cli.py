@@ -123,11 +123,21 @@ def cmd_compare(args) -> int:
 def cmd_recover(args) -> int:
     from diffbot_mj import mcaplog
 
-    rep = mcaplog.recover(args.src, args.dst)
-    state = "was complete, copied" if rep.complete else f"was cut short ({rep.stopped_because})"
-    print(f"{args.src} {state}: wrote {args.dst} with {rep.chunks} complete chunk(s), {rep.messages} message(s), "
-          f"{rep.metadata} metadata and {rep.attachments} attachment record(s); {rep.bytes_dropped} byte(s) dropped"
+    rep = mcaplog.recover(args.src, args.dst)  # UsageError (exit 2) for a bad SRC or DST
+    if rep.complete:
+        state = "was complete, copied"
+    elif rep.stopped_because.startswith("cut short"):
+        state = f"was cut short ({rep.stopped_because})"
+    else:
+        state = f"was damaged ({rep.stopped_because})"
+    print(f"{args.src} {state}: wrote {args.dst} with {rep.chunks} intact chunk(s), {rep.messages} message(s), "
+          f"{rep.metadata} metadata and {rep.attachments} attachment record(s); {rep.chunks_lost} chunk(s) lost, "
+          f"{rep.bytes_dropped} byte(s) skipped"
           + ("" if rep.last_log_time_ns is None else f"; last log time {rep.last_log_time_ns * 1e-9:.3f} s"))
+    if rep.chunks_lost:
+        print(f"diffbot recover: check failed: {rep.chunks_lost} chunk(s) of {args.src} could not be recovered "
+              f"(skipped byte ranges {list(rep.skipped)})", file=sys.stderr)
+        return 1
     return 0
 
 

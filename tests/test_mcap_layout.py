@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from diffbot_mj.mcaplog import layout, read_run
-from diffbot_mj.mcaplog.demo import write_demo
+from test_mcap_demo import write_demo
 
 LAYOUT = Path(__file__).resolve().parents[1] / "foxglove" / "diffbot-layout.json"
 

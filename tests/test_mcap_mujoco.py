@@ -12,7 +12,7 @@ import pytest
 
 import diffbot_mj
 from diffbot_mj.mcaplog import check_file, read_run, write_run
-from diffbot_mj.mcaplog.demo import mujoco_trajectories
+from test_mcap_demo import mujoco_trajectories
 
 T_END = 2.0
 NODE_DIR = Path(__file__).resolve().parent / "node"

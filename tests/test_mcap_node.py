@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from diffbot_mj.mcaplog import check_file
-from diffbot_mj.mcaplog.demo import write_broken_tf_file, write_demo
+from test_mcap_demo import write_broken_tf_file, write_demo
 
 NODE_DIR = Path(__file__).resolve().parent / "node"
 NODE = shutil.which("node")

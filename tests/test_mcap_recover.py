@@ -1,25 +1,35 @@
-"""recover(): a file cut short anywhere gives a valid file with every complete chunk and all metadata."""
+"""recover(): a file cut short anywhere, or with a damaged chunk anywhere, gives a valid file with every intact chunk.
+
+The truth each test counts against is the original file, read by the official reader
+(its chunk index and the messages of each chunk), not recover()'s own report.
+"""
 
 from __future__ import annotations
 
 import io
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
+from test_mcap_demo import MUJOCO_GROUPS, MUJOCO_UNITS, demo_trajectories, write_demo
 
-from diffbot_mj.mcaplog import RunLogger, check_file, read_run, recover
-from diffbot_mj.mcaplog.demo import MUJOCO_GROUPS, MUJOCO_UNITS, demo_trajectories, write_demo
+from diffbot_mj.errors import UsageError
+from diffbot_mj.mcaplog import RUN_END, RunLogger, check_file, read_run, recover
 
 MJCF = b"<mujoco model='diffbot'/>"
+DIFFBOT = str(Path(sys.executable).with_name("diffbot"))
 
 
 @pytest.fixture(scope="module")
 def original(tmp_path_factory):
     path = tmp_path_factory.mktemp("rec") / "run.mcap"
-    write_demo(path, scenario="fig10", t_end=3.0, mjcf_xml=MJCF, chunk_span_s=0.25)
+    write_demo(path, scenario="fig10", t_end=5.0, mjcf_xml=MJCF, chunk_span_s=0.25)
     with open(path, "rb") as fh:
         r = make_reader(fh)
         chunks = sorted(r.get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
@@ -28,8 +38,19 @@ def original(tmp_path_factory):
 
 
 def _messages(path):
+    """Every message, by the official indexed reader, and the same again by the official stream reader (CRCs checked)."""
     with open(path, "rb") as fh:
-        return [(c.topic, m.log_time, m.data) for _, c, m in make_reader(fh).iter_messages(log_time_order=False)]
+        got = [(c.topic, m.log_time, m.data) for _, c, m in make_reader(fh).iter_messages(log_time_order=False)]
+    with open(path, "rb") as fh:
+        topics = {}
+        streamed = []
+        for rec in StreamReader(fh, validate_crcs=True).records:
+            if hasattr(rec, "topic"):
+                topics[rec.id] = rec.topic
+            elif isinstance(rec, Message):
+                streamed.append((topics[rec.channel_id], rec.log_time, rec.data))
+    assert streamed == got
+    return got
 
 
 def _chunk_message_counts(data: bytes):
@@ -44,7 +65,7 @@ def _chunk_message_counts(data: bytes):
 def _cut_points(chunks, size):
     pts = []
     first = chunks[0].chunk_start_offset
-    pts.append(first)  # before any chunk: metadata, schemas and channels only
+    pts.append(first)  # before any chunk: metadata only (schemas and channels travel in the first chunk)
     pts.append(first + 40)  # inside the first chunk
     for c in chunks[:6]:
         end = c.chunk_start_offset + c.chunk_length
@@ -56,7 +77,7 @@ def _cut_points(chunks, size):
 
 def test_every_cut_recovers_to_a_valid_file_with_every_complete_chunk(original, tmp_path):
     path, data, chunks, msgs = original
-    assert len(chunks) >= 12
+    assert len(chunks) >= 20
     per_chunk = _chunk_message_counts(data)
     assert sum(per_chunk) == len(msgs)
     for cut in _cut_points(chunks, len(data)):
@@ -65,17 +86,24 @@ def test_every_cut_recovers_to_a_valid_file_with_every_complete_chunk(original, 
         dst = tmp_path / f"fixed{cut}.mcap"
         rep = recover(src, dst)
         n_complete = sum(1 for c in chunks if c.chunk_start_offset + c.chunk_length <= cut)
+        n_cut = sum(1 for c in chunks if c.chunk_start_offset < cut < c.chunk_start_offset + c.chunk_length)
         want = sum(per_chunk[:n_complete])
-        assert rep.chunks == n_complete, cut
-        assert rep.messages == want, cut
+        assert (rep.chunks, rep.chunks_lost) == (n_complete, n_cut), cut
+        assert rep.messages == want and rep.messages_unknown_channel == 0, cut
         got = _messages(dst)
         assert got == msgs[:want], cut
         summary = check_file(dst)
         assert summary["attachments"] == ["model.xml"]
         run = read_run(dst, topics=["/none"])
         assert {"diffbot-mj/run", "diffbot-mj/params", "diffbot-mj/versions", "diffbot-mj/robot/mujoco",
-                "diffbot-mj/recovered"} <= run.metadata.keys()
-        assert run.metadata["diffbot-mj/recovered"]["messages"] == str(want)
+                RUN_END} <= run.metadata.keys()
+        end = run.run_end
+        assert end["status"] == "recovered"
+        assert (end["chunks_kept"], end["chunks_lost"]) == (str(n_complete), str(n_cut)), cut
+        assert end["messages"] == str(want)
+        # the source's own run_end is its last record before DataEnd: only a cut in the summary keeps it
+        assert end["original_status"] == ("complete" if cut > chunks[-1].chunk_start_offset + chunks[-1].chunk_length
+                                          + chunks[-1].message_index_length + 3 else ""), cut
         assert run.attachments["model.xml"] == MJCF
 
 
@@ -88,6 +116,7 @@ def test_a_cut_file_is_not_readable_as_is_and_recover_says_what_it_dropped(origi
         check_file(src)
     rep = recover(src, tmp_path / "fixed.mcap")
     assert not rep.complete and rep.bytes_dropped == 100 and "cut short" in rep.stopped_because
+    assert rep.chunks_lost == 1 and rep.skipped == ((chunks[4].chunk_start_offset, cut),)
     assert rep.last_log_time_ns < chunks[4].message_start_time + 1
 
 
@@ -95,22 +124,77 @@ def test_a_finished_file_recovers_to_the_same_messages(original, tmp_path):
     path, data, chunks, msgs = original
     rep = recover(path, tmp_path / "copy.mcap")
     assert rep.complete and rep.bytes_dropped == 0 and rep.messages == len(msgs)
+    assert (rep.chunks, rep.chunks_lost) == (len(chunks), 0)
     assert _messages(tmp_path / "copy.mcap") == msgs
     check_file(tmp_path / "copy.mcap")
+    end = read_run(tmp_path / "copy.mcap", topics=["/none"]).run_end
+    assert (end["status"], end["original_status"], end["original_t_end_s"]) == ("recovered", "complete", "5.0")
+    assert end["reason"] == "" and end["t_end_s"] == "5.0"
 
 
-def test_a_corrupt_chunk_ends_the_recovery_before_it(original, tmp_path):
+def _without_chunk(msgs, per_chunk, k):
+    a = sum(per_chunk[:k])
+    return msgs[:a] + msgs[a + per_chunk[k]:]
+
+
+@pytest.mark.parametrize("k", [0, 3, 10, -1])
+def test_a_chunk_with_damaged_data_is_skipped_and_every_later_chunk_kept(original, tmp_path, k):
     path, data, chunks, msgs = original
+    k = k % len(chunks)
+    per_chunk = _chunk_message_counts(data)
     bad = bytearray(data)
-    c = chunks[3]
-    bad[c.chunk_start_offset + c.chunk_length - 10] ^= 0xFF  # inside the compressed data
+    c = chunks[k]
+    mid = c.chunk_start_offset + c.chunk_length // 2
+    bad[mid:mid + 16] = bytes(b ^ 0xFF for b in bad[mid:mid + 16])  # inside the compressed data
     src = tmp_path / "corrupt.mcap"
     src.write_bytes(bytes(bad))
     rep = recover(src, tmp_path / "fixed.mcap")
-    assert rep.chunks == 3 and "corrupt" in rep.stopped_because
-    per_chunk = _chunk_message_counts(data)
-    assert _messages(tmp_path / "fixed.mcap") == msgs[:sum(per_chunk[:3])]
+    assert (rep.chunks, rep.chunks_lost) == (len(chunks) - 1, 1)
+    if k == 0:
+        # the first chunk carries every schema and channel record (mcap's Writer puts them in the
+        # chunk that is open): the messages of the others cannot be decoded without them
+        assert rep.messages == 0 and rep.messages_unknown_channel == len(msgs) - per_chunk[0]
+        return
+    assert rep.messages_unknown_channel == 0
+    assert _messages(tmp_path / "fixed.mcap") == _without_chunk(msgs, per_chunk, k)
     check_file(tmp_path / "fixed.mcap")
+    end = read_run(tmp_path / "fixed.mcap", topics=["/none"]).run_end
+    assert (end["chunks_kept"], end["chunks_lost"], end["original_status"]) == (str(len(chunks) - 1), "1",
+                                                                               "complete")
+    assert "1 chunk(s) lost" in end["reason"]
+
+
+def test_a_chunk_with_damaged_framing_is_skipped_by_resyncing_at_the_next_chunk(original, tmp_path):
+    """The length field of a chunk is garbage: the mcap reader cannot go on; the scan finds the next chunk."""
+    path, data, chunks, msgs = original
+    per_chunk = _chunk_message_counts(data)
+    k = 7
+    c = chunks[k]
+    for garbage in (b"\xff" * 8, (c.chunk_length // 3).to_bytes(8, "little")):
+        bad = bytearray(data)
+        bad[c.chunk_start_offset + 1:c.chunk_start_offset + 9] = garbage
+        src = tmp_path / "framing.mcap"
+        src.write_bytes(bytes(bad))
+        rep = recover(src, tmp_path / "fixed.mcap")
+        assert (rep.chunks, rep.chunks_lost) == (len(chunks) - 1, 1), garbage
+        assert rep.skipped[0][0] == c.chunk_start_offset
+        assert _messages(tmp_path / "fixed.mcap") == _without_chunk(msgs, per_chunk, k)
+        check_file(tmp_path / "fixed.mcap")
+
+
+def test_16_flipped_bytes_in_the_middle_of_the_file_lose_one_chunk(original, tmp_path):
+    path, data, chunks, msgs = original
+    mid = len(data) // 2
+    hit = [i for i, c in enumerate(chunks) if c.chunk_start_offset <= mid < mid + 16 <= c.chunk_start_offset
+           + c.chunk_length]
+    assert len(hit) == 1  # the middle of this file is inside one chunk
+    bad = bytearray(data)
+    bad[mid:mid + 16] = bytes(b ^ 0xA5 for b in bad[mid:mid + 16])
+    src = tmp_path / "flipped.mcap"
+    src.write_bytes(bytes(bad))
+    rep = recover(src, tmp_path / "fixed.mcap")
+    assert (rep.chunks, rep.chunks_lost) == (len(chunks) - 1, 1)
+    assert _messages(tmp_path / "fixed.mcap") == _without_chunk(msgs, _chunk_message_counts(data), hit[0])
 
 
 def test_an_abandoned_logger_recovers(tmp_path):
@@ -123,15 +207,52 @@ def test_an_abandoned_logger_recovers(tmp_path):
     log.log_trajectories(trajs)  # every chunk but the last is on disk
     log.abandon()
     rep = recover(path, tmp_path / "fixed.mcap")
-    assert rep.chunks >= 9 and not rep.complete
+    assert rep.chunks >= 9 and not rep.complete and rep.chunks_lost == 0
     assert 1.7e9 <= rep.last_log_time_ns < 2.0e9
     check_file(tmp_path / "fixed.mcap")
+    assert read_run(tmp_path / "fixed.mcap", topics=["/none"]).run_end["original_status"] == ""
 
 
-def test_recover_refuses_non_mcap_and_same_path(tmp_path):
+def test_recover_refuses_bad_paths_naming_them(tmp_path, original):
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"not an mcap file")
-    with pytest.raises(ValueError, match="not an MCAP"):
+    with pytest.raises(UsageError, match="SRC .*junk.mcap.* is not an MCAP file"):
         recover(junk, tmp_path / "out.mcap")
-    with pytest.raises(ValueError, match="differ"):
+    with pytest.raises(UsageError, match="must differ"):
         recover(junk, junk)
+    with pytest.raises(UsageError, match="SRC .*missing.mcap.* does not exist"):
+        recover(tmp_path / "missing.mcap", tmp_path / "out.mcap")
+    with pytest.raises(UsageError, match="DST .* is a directory"):
+        recover(original[0], tmp_path)
+    with pytest.raises(UsageError, match="its directory .* does not exist"):
+        recover(original[0], tmp_path / "nowhere" / "out.mcap")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["junk.mcap"]  # nothing half-written
+
+
+def _cli(*args, cwd):
+    return subprocess.run([DIFFBOT, "recover", *map(str, args)], capture_output=True, text=True, cwd=cwd,
+                          timeout=120)
+
+
+def test_cli_exit_codes_and_no_stray_files(original, tmp_path):
+    path, data, chunks, _ = original
+    work = tmp_path / "work"
+    work.mkdir()
+    res = _cli(path, work / "copy.mcap", cwd=work)
+    assert res.returncode == 0 and "was complete" in res.stdout, res.stderr
+    bad = bytearray(data)
+    mid = chunks[5].chunk_start_offset + chunks[5].chunk_length // 2
+    bad[mid:mid + 16] = bytes(16)
+    (tmp_path / "bad.mcap").write_bytes(bytes(bad))
+    res = _cli(tmp_path / "bad.mcap", work / "fixed.mcap", cwd=work)
+    assert res.returncode == 1 and "1 chunk(s) lost" in res.stdout and "check failed" in res.stderr
+    check_file(work / "fixed.mcap")  # written all the same
+    for args, what in (((tmp_path / "none.mcap", work / "x.mcap"), "does not exist"),
+                       ((work, work / "x.mcap"), "is a directory"),
+                       ((tmp_path / "bad.mcap", work), "is a directory")):
+        res = _cli(*args, cwd=work)
+        assert res.returncode == 2 and what in res.stderr and "Traceback" not in res.stderr, res.stderr
+    (tmp_path / "text.txt").write_text("hello")
+    res = _cli(tmp_path / "text.txt", work / "x.mcap", cwd=work)
+    assert res.returncode == 2 and "not an MCAP file" in res.stderr and "Traceback" not in res.stderr
+    assert sorted(os.listdir(work)) == ["copy.mcap", "fixed.mcap"]

@@ -20,7 +20,7 @@ from mcap.records import Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from diffbot_mj.mcaplog import RunLogger, check_file, read_run, recover
-from diffbot_mj.mcaplog.demo import demo_trajectories
+from test_mcap_demo import demo_trajectories
 
 REPO = Path(__file__).resolve().parents[1]
 READY_AT = 1500  # samples (1.5 s of simulated time, ~15 chunks of 0.1 s) before the signal
@@ -28,7 +28,7 @@ READY_AT = 1500  # samples (1.5 s of simulated time, ~15 chunks of 0.1 s) before
 SCRIPT = textwrap.dedent(f"""
     import sys, time
     from diffbot_mj.mcaplog import RunLogger
-    from diffbot_mj.mcaplog.demo import MUJOCO_GROUPS, MUJOCO_UNITS, demo_trajectories
+    from test_mcap_demo import MUJOCO_GROUPS, MUJOCO_UNITS, demo_trajectories
 
     trajs, p = demo_trajectories("fig10")  # 80 s; streamed slowly: would take > 30 s
     names = list(trajs)
@@ -52,7 +52,7 @@ def _start(tmp_path):
     script = tmp_path / "slow_run.py"
     script.write_text(SCRIPT)
     out = tmp_path / "slow.mcap"
-    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), str(REPO / "tests"), os.environ.get("PYTHONPATH", "")]))
     proc = subprocess.Popen([sys.executable, str(script), str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, cwd=REPO, env=env)
     line = proc.stdout.readline()

@@ -11,12 +11,13 @@ import math
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from mcap.records import Metadata
 from mcap.stream_reader import StreamReader
 
 from analytic.trajectory import Trajectory
-from diffbot_mj.mcaplog import (ERROR_GROUPS, GROUPS, SCENE_TOPIC, TF_TOPIC, TRACE_TAIL_TOPIC, TRACE_TOPIC, Rates,
+from diffbot_mj.mcaplog import (ERROR_GROUPS, GROUPS, RUN_END, SCENE_TOPIC, TF_TOPIC, TRACE_TAIL_TOPIC, TRACE_TOPIC, Rates,
                                 RunLogger, check_file, read_run, write_run)
-from diffbot_mj.mcaplog.demo import MUJOCO_GROUPS, MUJOCO_UNITS, demo_trajectories, write_broken_tf_file, write_demo
+from test_mcap_demo import MUJOCO_GROUPS, MUJOCO_UNITS, demo_trajectories, write_broken_tf_file, write_demo
 from diffbot_mj.mcaplog.reader import CheckError
 
 T_END = 3.0  # s of fig10: the first pulses of both inputs
@@ -121,11 +122,14 @@ def test_metadata_and_attachment_come_before_the_first_message(logged):
     kinds = []
     with open(path, "rb") as fh:
         for rec in StreamReader(fh, emit_chunks=True).records:
-            kinds.append(type(rec).__name__)
+            kinds.append(type(rec).__name__ if not isinstance(rec, Metadata) or rec.name != RUN_END else "RunEnd")
     first_chunk = kinds.index("Chunk")
     assert kinds[:first_chunk].count("Metadata") == 7
     assert "Attachment" in kinds[:first_chunk]
-    assert "Metadata" not in kinds[first_chunk:kinds.index("DataEnd")]
+    data_end = kinds.index("DataEnd")
+    assert "Metadata" not in kinds[first_chunk:data_end]
+    # how the file ended comes after the last chunk and its indexes, right before DataEnd
+    assert kinds[data_end - 1] == "RunEnd" and kinds.count("RunEnd") == 1
 
 
 def test_versions_are_collected_by_default(tmp_path, demo):

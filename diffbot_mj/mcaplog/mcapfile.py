@@ -1,297 +1,302 @@
-"""A small chunked MCAP writer built for streaming a simulation.
+"""The run log's MCAP file: ``mcap.writer.Writer``, made crash-safe, with a batch path for numeric rows.
 
-Why not ``mcap.writer.Writer``: it costs ~6 us per message and keeps schema and
-channel records inside chunks. This writer
-
-* writes Header, Metadata, Attachments, Schemas and Channels *outside* chunks,
-  straight to the file as soon as they are known (so a file cut anywhere still
-  has them: see :mod:`.recover`);
-* writes every record with an unbuffered ``os.write`` the moment it is complete,
-  so a SIGKILL loses only the chunk being filled;
-* takes fixed-size messages in vectorised blocks (:meth:`McapFile.add_block`:
-  rows of bytes packed by numpy), ~0.1 us per message;
-* cuts chunks by size *and* by log-time span, so chunk boundaries are
-  deterministic (the same run gives the same file) and a slowly streamed run
-  still reaches the disk every ``chunk_span_ns`` of log time.
-
-The record encodings (Chunk, ChunkIndex, Statistics, ...) are the ``mcap``
-package's own classes; only Message and MessageIndex records are packed here.
+* The Writer writes to a :class:`DirectFile`: no user-space buffer, so every record the
+  Writer hands its stream (Header, Metadata, Attachments, each closed chunk and its
+  message indexes) is in the OS the moment ``write`` returns. A SIGKILL loses only the
+  chunk the Writer is still building in memory (``diffbot recover`` keeps the rest).
+* Chunks are cut here with ``Writer.flush()``, not by the Writer's own size check (it is
+  given an unreachable ``chunk_size``): at ``chunk_size`` uncompressed message bytes or
+  ``chunk_span_ns`` of log time, whichever comes first. The cut points depend only on
+  the messages, not on how they arrive, so the same run gives the same file, and a run
+  streamed slowly still reaches the disk every ``chunk_span_ns`` of simulated time.
+* :meth:`RunWriter.add_rows` takes fixed-size numeric messages packed by numpy
+  (:class:`RowPacker`) for many log times at once. ``Writer.add_message`` costs ~5 us a
+  message (benchmarks/bench_mcap.py measures it), which for the ~680 000 messages of a
+  fig10 log is more than half of the MuJoCo simulation time; the batch path appends the
+  packed rows to the Writer's open chunk and updates its message indexes and statistics
+  in bulk (~0.2 us a message). It uses two private attributes of ``mcap.writer.Writer``
+  (pinned, ``mcap==1.6.0``); if they are missing, every row goes through
+  ``Writer.add_message`` instead: the file is byte for byte the same
+  (tests/test_mcap_writer.py), only slower.
 """
 
 from __future__ import annotations
 
 import os
 import struct
-import zlib
-from collections import defaultdict
 from typing import Mapping
 
 import numpy as np
-import zstandard
-from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
-from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd, Footer, Header,
-                          Metadata, MetadataIndex, Schema, Statistics, SummaryOffset)
+from mcap.records import MessageIndex
+from mcap.writer import CompressionType, Writer
 
-MAGIC = b"\x89MCAP0\r\n"
-_MSG_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel id, sequence, log time, publish time
-MSG_HEAD_LEN = _MSG_HEAD.size  # 31
-
-
-def _record_bytes(record) -> bytes:
-    b = RecordBuilder()
-    record.write(b)
-    return b.end()
+MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel id, sequence, log time, publish time
+_NEVER = 1 << 62  # the Writer's own chunk size: chunks are cut by RunWriter
 
 
-class McapFile:
-    """Chunked, zstd-compressed MCAP file writer (append-only, unbuffered).
+class DirectFile:
+    """A write-only file without a user-space buffer (what ``mcap.writer.Writer`` writes to).
 
     Args:
-        path: output file (truncated).
-        chunk_size: uncompressed bytes after which a chunk is closed.
-        chunk_span_ns: log-time span after which a chunk is closed (None: size only).
-        zstd_level: zstandard level for chunks.
-        profile, library: Header fields.
+        path: truncated or created.
     """
 
-    def __init__(self, path, *, chunk_size: int = 1 << 20, chunk_span_ns: int | None = 1_000_000_000,
-                 zstd_level: int = 3, profile: str = "", library: str = "diffbot-mj") -> None:
+    def __init__(self, path) -> None:
         self.path = os.fspath(path)
         self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         self._pos = 0
-        self._closed = False
-        self.chunk_size = int(chunk_size)
-        self.chunk_span_ns = None if chunk_span_ns is None else int(chunk_span_ns)
-        self._zstd = zstandard.ZstdCompressor(level=zstd_level)
-        self._schemas: dict[int, Schema] = {}
-        self._channels: dict[int, Channel] = {}
-        self._chunk_indexes: list[ChunkIndex] = []
-        self._attachment_indexes: list[AttachmentIndex] = []
-        self._metadata_indexes: list[MetadataIndex] = []
-        self._counts: dict[int, int] = defaultdict(int)
-        self._n_messages = 0
-        self._t_min: int | None = None
-        self._t_max = 0
-        # the chunk being filled
-        self._buf = bytearray()
-        self._idx: dict[int, list[tuple[int, int]]] = defaultdict(list)  # single messages: (log time, offset)
-        self._blocks: dict[tuple, list[tuple[np.ndarray, np.ndarray]]] = defaultdict(list)  # layout -> rows
-        self._chunk_t0: int | None = None
-        self._chunk_t1 = 0
-        self._chunk_n = 0
-        self._write(MAGIC)
-        self._write(_record_bytes(Header(profile=profile, library=library)))
 
-    # ------------------------------------------------------------------ io
-    def _write(self, data) -> None:
-        view = memoryview(data)
+    def write(self, data) -> int:
+        view = memoryview(data).cast("B")
+        n_total = len(view)
         while view:
             n = os.write(self._fd, view)
             view = view[n:]
-            self._pos += n
+        self._pos += n_total
+        return n_total
+
+    def tell(self) -> int:
+        return self._pos
+
+    def flush(self) -> None:
+        """Nothing is buffered here (fsync is not asked for: a killed process, not a lost disk)."""
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
 
     @property
     def closed(self) -> bool:
-        return self._closed
+        return self._fd < 0
+
+
+class _RowIndex(MessageIndex):
+    """The message index of a channel fed by :meth:`RunWriter.add_rows`: (time, offset) blocks as numpy arrays.
+
+    Written with the same bytes as ``MessageIndex.write`` (one entry per message, in the
+    order added), in one ``tobytes`` instead of two ``struct.pack`` calls per entry.
+    """
+
+    def __init__(self, channel_id: int) -> None:
+        super().__init__(channel_id=channel_id, records=[])
+        self._blocks: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def add(self, log_times: np.ndarray, offsets: np.ndarray) -> None:
+        self._blocks.append((log_times, offsets))
+
+    def write(self, stream) -> None:
+        if self.records:
+            raise RuntimeError(f"channel {self.channel_id}: single messages and rows on one channel")
+        pairs = np.empty((sum(len(t) for t, _ in self._blocks), 2), dtype="<u8")
+        k = 0
+        for t, off in self._blocks:
+            pairs[k:k + len(t), 0] = t
+            pairs[k:k + len(t), 1] = off
+            k += len(t)
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(pairs.nbytes)
+        stream.write(pairs.tobytes())
+        stream.finish_record()
+
+
+class RunWriter:
+    """An MCAP file written by ``mcap.writer.Writer`` (zstd chunks, CRCs, summary, statistics, indexes).
+
+    Args:
+        path: output file (truncated).
+        chunk_size: uncompressed message bytes after which a chunk is closed.
+        chunk_span_ns: log-time span after which a chunk is closed (None: size only).
+        profile, library: Header fields.
+        batch: use the batch path of :meth:`add_rows` if this mcap version allows it
+            (False: every message through ``Writer.add_message``; for tests and the benchmark).
+    """
+
+    def __init__(self, path, *, chunk_size: int = 1 << 20, chunk_span_ns: int | None = 1_000_000_000,
+                 profile: str = "", library: str = "diffbot-mj", batch: bool = True) -> None:
+        if not chunk_size > 0:
+            raise ValueError(f"chunk_size = {chunk_size!r} bytes: must be > 0")
+        if chunk_span_ns is not None and not chunk_span_ns > 0:
+            raise ValueError(f"chunk_span_ns = {chunk_span_ns!r}: must be > 0 (or None)")
+        self.path = os.fspath(path)
+        self.chunk_size = int(chunk_size)
+        self.chunk_span_ns = None if chunk_span_ns is None else int(chunk_span_ns)
+        self._file = DirectFile(self.path)
+        self._w = Writer(self._file, chunk_size=_NEVER, compression=CompressionType.ZSTD, enable_crcs=True)
+        self._w.start(profile=profile, library=library)
+        # the batch path's view of the Writer's open chunk and statistics (see the module doc)
+        cb = getattr(self._w, "_Writer__chunk_builder", None)
+        st = getattr(self._w, "_Writer__statistics", None)
+        self.batch = bool(batch) and all(hasattr(cb, a) for a in (
+            "record_writer", "message_indices", "num_messages", "message_start_time", "message_end_time")) and all(
+            hasattr(st, a) for a in ("message_count", "channel_message_counts", "message_start_time",
+                                     "message_end_time"))
+        self._cb, self._st = cb, st
+        self._schemas: dict[int, str] = {}
+        self._channels: dict[int, str] = {}
+        self._row_channels: set[int] = set()
+        self._single_channels: set[int] = set()
+        self._open_bytes = 0
+        self._open_t0: int | None = None
+        self._n_messages = 0
+        self._n_chunks = 0
+        self._finished = False
+
+    # ------------------------------------------------------------------ state
+    @property
+    def finished(self) -> bool:
+        return self._finished
 
     @property
     def message_count(self) -> int:
-        return self._n_messages + self._chunk_n
+        return self._n_messages
+
+    @property
+    def chunk_count(self) -> int:
+        """Chunks closed so far (on disk)."""
+        return self._n_chunks
+
+    def schema_name(self, schema_id: int) -> str:
+        return self._schemas[schema_id]
+
+    def _check_open(self) -> None:
+        if self._finished:
+            raise ValueError(f"{self.path}: the MCAP file is already finished")
 
     # -------------------------------------------------- records outside chunks
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
-        rec = _record_bytes(Metadata(name=name, metadata={str(k): str(v) for k, v in data.items()}))
-        self._metadata_indexes.append(MetadataIndex(offset=self._pos, length=len(rec), name=name))
-        self._write(rec)
+        self._check_open()
+        self._w.add_metadata(name, {str(k): str(v) for k, v in data.items()})
 
-    def add_attachment(self, name: str, media_type: str, data: bytes, log_time: int = 0, create_time: int = 0) -> None:
-        rec = _record_bytes(Attachment(create_time=int(create_time), log_time=int(log_time), name=name,
-                                       media_type=media_type, data=bytes(data)))
-        self._attachment_indexes.append(AttachmentIndex(
-            offset=self._pos, length=len(rec), log_time=int(log_time), create_time=int(create_time),
-            data_size=len(data), name=name, media_type=media_type))
-        self._write(rec)
+    def add_attachment(self, name: str, media_type: str, data: bytes, log_time: int = 0,
+                       create_time: int = 0) -> None:
+        self._check_open()
+        self._w.add_attachment(create_time=int(create_time), log_time=int(log_time), name=name,
+                               media_type=media_type, data=bytes(data))
 
-    def add_schema(self, name: str, encoding: str, data: bytes, schema_id: int | None = None) -> int:
-        sid = len(self._schemas) + 1 if schema_id is None else int(schema_id)
-        if sid in self._schemas or sid == 0:
-            raise ValueError(f"schema id {sid} is taken")
-        s = Schema(id=sid, name=name, encoding=encoding, data=bytes(data))
-        self._schemas[sid] = s
-        self._write(_record_bytes(s))
+    def add_schema(self, name: str, encoding: str, data: bytes) -> int:
+        self._check_open()
+        sid = self._w.register_schema(name, encoding, bytes(data))
+        self._schemas[sid] = name
         return sid
 
     def add_channel(self, topic: str, message_encoding: str, schema_id: int,
-                    metadata: Mapping[str, str] | None = None, channel_id: int | None = None) -> int:
-        cid = len(self._channels) + 1 if channel_id is None else int(channel_id)
-        if cid in self._channels:
-            raise ValueError(f"channel id {cid} is taken")
+                    metadata: Mapping[str, str] | None = None) -> int:
+        self._check_open()
         if schema_id and schema_id not in self._schemas:
             raise ValueError(f"channel {topic!r}: unknown schema id {schema_id}")
-        c = Channel(id=cid, topic=topic, message_encoding=message_encoding, schema_id=int(schema_id),
-                    metadata=dict(metadata or {}))
-        self._channels[cid] = c
-        self._write(_record_bytes(c))
+        cid = self._w.register_channel(topic, message_encoding, int(schema_id), dict(metadata or {}))
+        self._channels[cid] = topic
         return cid
 
     # ------------------------------------------------------------ messages
     def _before(self, t_first: int, t_last: int) -> None:
-        if self._closed:
-            raise ValueError(f"{self.path}: the MCAP file is already finished")
-        if self._chunk_n and self.chunk_span_ns is not None and t_last - self._chunk_t0 >= self.chunk_span_ns:
+        self._check_open()
+        if (self._open_t0 is not None and self.chunk_span_ns is not None
+                and t_last - self._open_t0 >= self.chunk_span_ns):
             self.flush_chunk()
-        if self._chunk_t0 is None:
-            self._chunk_t0 = t_first
-        else:
-            self._chunk_t0 = min(self._chunk_t0, t_first)
-        self._chunk_t1 = max(self._chunk_t1, t_last)
+        self._open_t0 = t_first if self._open_t0 is None else min(self._open_t0, t_first)
 
-    def _after(self) -> None:
-        if len(self._buf) >= self.chunk_size:
+    def _after(self, nbytes: int, n: int) -> None:
+        self._open_bytes += nbytes
+        self._n_messages += n
+        if self._open_bytes >= self.chunk_size:
             self.flush_chunk()
 
-    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int | None = None,
-                    sequence: int = 0) -> None:
-        """One message (any size); publish time defaults to the log time."""
+    def add_message(self, channel_id: int, log_time: int, data: bytes) -> None:
+        """One message (any size); publish time = log time."""
+        if channel_id in self._row_channels:
+            raise ValueError(f"channel {channel_id} takes rows (add_rows), not single messages")
         log_time = int(log_time)
         self._before(log_time, log_time)
-        off = len(self._buf)
-        self._buf += _MSG_HEAD.pack(Opcode.MESSAGE, 22 + len(data), channel_id, sequence, log_time,
-                                    log_time if publish_time is None else int(publish_time))
-        self._buf += data
-        self._idx[channel_id].append((log_time, off))
-        self._chunk_n += 1
-        self._after()
+        self._single_channels.add(channel_id)
+        self._w.add_message(channel_id, log_time, data, log_time)
+        self._after(MESSAGE_HEAD.size + len(data), 1)
 
-    def add_block(self, log_times: np.ndarray, rows: np.ndarray, channel_ids, msg_offsets) -> None:
-        """Fixed-size messages, already packed: ``rows[k]`` is the bytes of one or more whole
-        Message records at ``log_times[k]``; message j of a row starts at ``msg_offsets[j]``
-        and is on ``channel_ids[j]`` (see :class:`BlockPacker`)."""
+    def add_rows(self, log_times: np.ndarray, rows: np.ndarray, packer: "RowPacker") -> None:
+        """``rows[k]`` (from :meth:`RowPacker.pack`): one message of every channel of ``packer`` at ``log_times[k]``."""
         n = len(log_times)
         if n == 0:
             return
-        t = np.asarray(log_times, dtype=np.uint64)
+        t = np.ascontiguousarray(log_times, dtype=np.uint64)
         self._before(int(t[0]), int(t[-1]))
-        base = len(self._buf)
-        width = rows.shape[1]
-        self._buf += rows.tobytes()
-        row_off = base + np.arange(n, dtype=np.uint64) * np.uint64(width)
-        self._blocks[(tuple(channel_ids), tuple(msg_offsets))].append((t, row_off))
-        self._chunk_n += n * len(channel_ids)
-        self._after()
+        cids = packer.channel_ids
+        if not self._row_channels.issuperset(cids):
+            if self._single_channels.intersection(cids):
+                raise ValueError("a channel takes either rows or single messages")
+            self._row_channels.update(cids)
+        if self.batch:
+            self._append_rows(t, rows, packer)
+        else:
+            for k in range(n):
+                tk = int(t[k])
+                row = rows[k]
+                for cid, a, b in zip(cids, packer.msg_offsets, packer.msg_ends):
+                    self._w.add_message(cid, tk, row[a + MESSAGE_HEAD.size:b].tobytes(), tk)
+        self._after(rows.nbytes, n * len(cids))
+
+    def _append_rows(self, t: np.ndarray, rows: np.ndarray, packer: "RowPacker") -> None:
+        """What ``Writer.add_message`` does for each message of each row, in bulk (same bytes)."""
+        cb, st = self._cb, self._st
+        n, width = rows.shape
+        t0, t1 = int(t[0]), int(t[-1])
+        base = cb.record_writer.count
+        cb.record_writer.write(np.ascontiguousarray(rows).data)
+        row_off = np.uint64(base) + np.arange(n, dtype=np.uint64) * np.uint64(width)
+        for cid, mo in zip(packer.channel_ids, packer.msg_offsets):
+            idx = cb.message_indices.get(cid)
+            if idx is None:
+                idx = cb.message_indices[cid] = _RowIndex(cid)
+            idx.add(t, row_off + np.uint64(mo))
+            st.channel_message_counts[cid] += n
+        m = n * len(packer.channel_ids)
+        cb.message_start_time = t0 if cb.num_messages == 0 else min(cb.message_start_time, t0)
+        cb.message_end_time = max(cb.message_end_time, t1)
+        cb.num_messages += m
+        st.message_start_time = t0 if st.message_count == 0 else min(st.message_start_time, t0)
+        st.message_end_time = max(st.message_end_time, t1)
+        st.message_count += m
 
     def flush_chunk(self) -> None:
-        """Close the chunk being filled (if it has messages) and write it and its message indexes."""
-        if not self._chunk_n:
+        """Close the open chunk (if it has messages): it and its message indexes go to the file now."""
+        if self._open_t0 is None:
             return
-        raw = bytes(self._buf)
-        comp = self._zstd.compress(raw)
-        chunk = Chunk(message_start_time=self._chunk_t0, message_end_time=self._chunk_t1,
-                      uncompressed_size=len(raw), uncompressed_crc=zlib.crc32(raw), compression="zstd", data=comp)
-        chunk_rec = _record_bytes(chunk)
-        chunk_start = self._pos
-        index_parts = []
-        offsets = {}
-        pos = chunk_start + len(chunk_rec)
-        per_channel: dict[int, list[tuple[np.ndarray, np.ndarray]]] = defaultdict(list)
-        for cid, pairs in self._idx.items():
-            a = np.asarray(pairs, dtype=np.uint64).reshape(-1, 2)
-            per_channel[cid].append((a[:, 0], a[:, 1]))
-        for (cids, mos), parts in self._blocks.items():
-            t_all = np.concatenate([p[0] for p in parts])
-            r_all = np.concatenate([p[1] for p in parts])
-            for cid, mo in zip(cids, mos):
-                per_channel[cid].append((t_all, r_all + np.uint64(mo)))
-        for cid in sorted(per_channel):
-            parts = per_channel[cid]
-            times = np.concatenate([p[0] for p in parts])
-            offs = np.concatenate([p[1] for p in parts])
-            order = np.lexsort((offs, times))
-            pairs = np.empty((len(times), 2), dtype="<u8")
-            pairs[:, 0] = times[order]
-            pairs[:, 1] = offs[order]
-            body = pairs.tobytes()
-            rec = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(body), cid, len(body)) + body
-            offsets[cid] = pos
-            pos += len(rec)
-            index_parts.append(rec)
-            self._counts[cid] += len(times)
-        index_bytes = b"".join(index_parts)
-        self._write(chunk_rec + index_bytes)  # one write: the chunk and its indexes land together
-        self._chunk_indexes.append(ChunkIndex(
-            message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
-            chunk_start_offset=chunk_start, chunk_length=len(chunk_rec), message_index_offsets=offsets,
-            message_index_length=len(index_bytes), compression="zstd", compressed_size=len(comp),
-            uncompressed_size=len(raw)))
-        self._n_messages += self._chunk_n
-        self._t_min = self._chunk_t0 if self._t_min is None else min(self._t_min, self._chunk_t0)
-        self._t_max = max(self._t_max, self._chunk_t1)
-        self._buf = bytearray()
-        self._idx = defaultdict(list)
-        self._blocks = defaultdict(list)
-        self._chunk_t0 = None
-        self._chunk_t1 = 0
-        self._chunk_n = 0
+        self._w.flush()
+        self._n_chunks += 1
+        self._open_bytes = 0
+        self._open_t0 = None
 
     # --------------------------------------------------------------- finish
-    def finish(self) -> None:
-        """Last chunk, DataEnd, summary (schemas, channels, statistics, indexes), footer, magic."""
-        if self._closed:
+    def finish(self, last_metadata: tuple[str, Mapping[str, str]] | None = None) -> None:
+        """Close the last chunk, then ``last_metadata`` (name, data) if given, then DataEnd, summary, footer."""
+        if self._finished:
             return
         self.flush_chunk()
-        self._write(_record_bytes(DataEnd(data_section_crc=0)))
-        summary_start = self._pos
-        b = RecordBuilder()
-        offsets: list[SummaryOffset] = []
-
-        def group(opcode, records):
-            if not records:
-                return
-            start = b.count
-            for r in records:
-                r.write(b)
-            offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
-                                         group_length=b.count - start))
-
-        group(Opcode.SCHEMA, list(self._schemas.values()))
-        group(Opcode.CHANNEL, list(self._channels.values()))
-        stats = Statistics(
-            message_count=self._n_messages, schema_count=len(self._schemas), channel_count=len(self._channels),
-            attachment_count=len(self._attachment_indexes), metadata_count=len(self._metadata_indexes),
-            chunk_count=len(self._chunk_indexes), message_start_time=self._t_min or 0,
-            message_end_time=self._t_max, channel_message_counts=dict(self._counts))
-        group(Opcode.STATISTICS, [stats])
-        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
-        group(Opcode.ATTACHMENT_INDEX, self._attachment_indexes)
-        group(Opcode.METADATA_INDEX, self._metadata_indexes)
-        summary_offset_start = summary_start + b.count
-        for o in offsets:
-            o.write(b)
-        summary = b.end()
-        crc = zlib.crc32(summary)
-        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start), crc)
-        footer = _record_bytes(Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
-                                      summary_crc=crc))
-        self._write(summary + footer + MAGIC)
-        self._closed = True
-        os.close(self._fd)
+        if last_metadata is not None:
+            self.add_metadata(*last_metadata)
+        self._finished = True
+        try:
+            self._w.finish()
+        finally:
+            self._file.close()
 
     def abandon(self) -> None:
-        """Close the file descriptor without finishing (what a crash leaves; for tests)."""
-        if not self._closed:
-            self._closed = True
-            os.close(self._fd)
+        """Close the file without finishing it (what a crash leaves; for tests of recover)."""
+        self._finished = True
+        self._file.close()
 
 
-class BlockPacker:
-    """Packs rows of float64 values into fixed-size protobuf Message records.
+class RowPacker:
+    """Packs rows of float64 values into fixed-size MCAP Message records of protobuf messages.
 
     Every message is a protobuf message whose fields are all ``double`` (wire type 1,
-    8 bytes), written in field-number order, every field present: its size is fixed,
-    so a whole row of messages (one per channel, same log time) is a fixed byte
-    pattern into which times and values are scattered by numpy, for one row
-    (streaming) or for n rows at once (a finished trajectory).
+    8 bytes), written in field-number order, every field present: its size is fixed, so
+    a whole row of messages (one per channel, same log time) is a fixed byte pattern into
+    which times and values are scattered by numpy, for one row or for n rows at once.
+    Decoders read it as protobuf's own encoding (tests/test_mcap_writer.py compares the
+    payloads with ``SerializeToString`` of the message class built from the schema).
 
     Args:
         channels: ``[(channel_id, n_fields), ...]`` in row order.
@@ -303,19 +308,21 @@ class BlockPacker:
         t_pos: list[int] = []
         v_pos: list[int] = []
         self.msg_offsets: list[int] = []
+        self.msg_ends: list[int] = []
         for cid, nf in channels:
             payload = bytearray()
             value_at = []
             for f in range(1, nf + 1):
-                payload += _varint((f << 3) | 1)
+                payload += _varint((f << 3) | 1)  # field f, wire type 1 (64-bit)
                 value_at.append(len(payload))
                 payload += b"\0" * 8
             start = len(template)
             self.msg_offsets.append(start)
-            template += _MSG_HEAD.pack(Opcode.MESSAGE, 22 + len(payload), cid, 0, 0, 0)
-            t_pos += [start + 15 + i for i in range(16)]
-            v_pos += [start + MSG_HEAD_LEN + a + i for a in value_at for i in range(8)]
+            template += MESSAGE_HEAD.pack(Opcode.MESSAGE, 22 + len(payload), cid, 0, 0, 0)
+            t_pos += [start + 15 + i for i in range(16)]  # log time, then publish time
+            v_pos += [start + MESSAGE_HEAD.size + a + i for a in value_at for i in range(8)]
             template += payload
+            self.msg_ends.append(len(template))
         self.width = len(template)
         self.n_values = len(v_pos) // 8
         self._template = np.frombuffer(bytes(template), dtype=np.uint8)
@@ -324,7 +331,7 @@ class BlockPacker:
         self._n_msgs = len(channels)
 
     def pack(self, t_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
-        """``t_ns`` (n,) uint64, ``values`` (n, n_values) float64 -> (n, width) uint8."""
+        """``t_ns`` (n,) uint64 [ns], ``values`` (n, n_values) float64 -> (n, width) uint8 records."""
         t = np.ascontiguousarray(t_ns, dtype="<u8").reshape(-1)
         v = np.ascontiguousarray(values, dtype="<f8").reshape(len(t), self.n_values)
         rows = np.repeat(self._template[None, :], len(t), axis=0)
@@ -339,8 +346,7 @@ def _varint(n: int) -> bytes:
     while True:
         b = n & 0x7F
         n >>= 7
-        if n:
-            out.append(b | 0x80)
-        else:
+        if not n:
             out.append(b)
             return bytes(out)
+        out.append(b | 0x80)

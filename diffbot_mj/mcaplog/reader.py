@@ -16,8 +16,9 @@ from . import records as R
 
 #: The Foxglove schema each Foxglove topic must have.
 FOXGLOVE_TOPICS = {R.TF_TOPIC: "foxglove.FrameTransforms", R.SCENE_TOPIC: "foxglove.SceneUpdate",
-                   R.TRACE_TOPIC: "foxglove.SceneUpdate", R.TRACE_TAIL_TOPIC: "foxglove.SceneUpdate"}
-REQUIRED_METADATA = ("diffbot-mj/run", "diffbot-mj/params", "diffbot-mj/versions")
+                   R.TRACE_TOPIC: "foxglove.SceneUpdate", R.TRACE_TAIL_TOPIC: "foxglove.SceneUpdate",
+                   R.LOG_TOPIC: "foxglove.Log"}
+REQUIRED_METADATA = ("diffbot-mj/run", "diffbot-mj/params", "diffbot-mj/versions", R.RUN_END)
 
 
 @dataclass
@@ -32,6 +33,10 @@ class RunData:
         numeric: ``{topic: {"t": (n,) s, field: (n,) ...}}`` of the ``diffbot_mj.*`` channels.
         transforms: the last transform of every child frame: ``{child: (parent, (x, y, z), (qx, qy, qz, qw))}``.
         scene: the decoded SceneUpdate messages ``[(topic, log_time_ns, message)]`` if asked for.
+        logs: the ``/log`` messages ``[(log_time_ns, level name, name, message)]``.
+        run_end: the ``diffbot.run_end`` record: ``status``, ``reason``, ``t_end_s`` (and,
+            for a recovered file, ``chunks_kept``, ``chunks_lost``, ``original_status``, ...);
+            {} if the file has none.
     """
 
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
@@ -41,6 +46,8 @@ class RunData:
     numeric: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
     transforms: dict[str, tuple] = field(default_factory=dict)
     scene: list = field(default_factory=list)
+    logs: list = field(default_factory=list)
+    run_end: dict[str, str] = field(default_factory=dict)
 
 
 def read_run(path, *, topics=None, keep_scene: bool = False) -> RunData:
@@ -70,7 +77,11 @@ def read_run(path, *, topics=None, keep_scene: bool = False) -> RunData:
                         (tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w))
             elif schema.name == "foxglove.SceneUpdate" and keep_scene:
                 out.scene.append((topic, message.log_time, decoded))
+            elif schema.name == "foxglove.Log":
+                out.logs.append((message.log_time, type(decoded).Level.Name(decoded.level), decoded.name,
+                                 decoded.message))
         out.counts = dict(counts)
+    out.run_end = dict(out.metadata.get(R.RUN_END, {}))
     out.numeric = {t: {k: np.asarray(v) for k, v in c.items()} for t, c in cols.items()}
     return out
 
@@ -96,8 +107,10 @@ def check_file(path) -> dict:
     every message decodes with its channel's embedded schema; log times never decrease in
     file order and publish time = log time; per-channel and total message counts, chunk,
     schema, channel, metadata and attachment counts, and the time range equal the
-    Statistics record; chunks are zstd; Foxglove topics have Foxglove's schema names; every
-    TF child and every SceneEntity frame reaches ``world``; the run metadata is present.
+    Statistics record; chunks are zstd; Foxglove topics have Foxglove's schema names (and are
+    there, unless the file has no message at all); every
+    TF child and every SceneEntity frame reaches ``world``; the run metadata is present, and
+    the ``diffbot.run_end`` record has a known status, a reason and t_end_s.
     Returns a summary (counts, sizes).
     """
     path = Path(path)
@@ -175,7 +188,8 @@ def check_file(path) -> dict:
             raise CheckError(f"statistics {what} = {stat}, read {seen}")
     by_topic = {c.topic: schemas[c.schema_id].name for c in channels.values()}
     for topic, want in FOXGLOVE_TOPICS.items():
-        if by_topic.get(topic) != want:
+        # a file with no message (cut before its first chunk, recovered) has no channels at all
+        if by_topic.get(topic) != want and (total or topic in by_topic):
             raise CheckError(f"{topic}: schema {by_topic.get(topic)!r}, want {want!r}")
     for topic, name in by_topic.items():
         if not (name.startswith("foxglove.") or name.startswith("diffbot_mj.")):
@@ -189,7 +203,11 @@ def check_file(path) -> dict:
     for name in REQUIRED_METADATA:
         if name not in metadata:
             raise CheckError(f"metadata {name!r} missing")
+    end = metadata[R.RUN_END]
+    if end.get("status") not in R.RUN_END_STATUSES + (R.RECOVERED,) or not {"reason", "t_end_s"} <= end.keys():
+        raise CheckError(f"{R.RUN_END} {dict(end)}: want status in {R.RUN_END_STATUSES + (R.RECOVERED,)}, "
+                         "reason and t_end_s")
     return {"messages": total, "chunks": n_chunks, "channels": len(channels), "schemas": len(schemas),
             "metadata": sorted(metadata), "attachments": attachments, "frames": sorted(parents),
-            "bytes": path.stat().st_size, "t_end_ns": t_max,
+            "bytes": path.stat().st_size, "t_end_ns": t_max, "run_end": dict(end),
             "topics": {channels[c].topic: n for c, n in sorted(counts.items())}}

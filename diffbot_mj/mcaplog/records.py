@@ -22,6 +22,13 @@ SCENE_TOPIC = "/scene/robots"
 TRACE_TOPIC = "/scene/traces"
 #: The part of each trace since its last complete republication, at ``trace_hz``.
 TRACE_TAIL_TOPIC = "/scene/traces_tail"
+#: Findings and failures of the run on Foxglove's timeline (foxglove.Log).
+LOG_TOPIC = "/log"
+#: Metadata record that says how the file ended (the last record before DataEnd).
+RUN_END = "diffbot.run_end"
+#: Its ``status`` values: written by the logger, and by recover().
+RUN_END_STATUSES = ("complete", "interrupted", "failed")
+RECOVERED = "recovered"
 #: The world frame (x east, y north, z up; the paper's plane is z = 0).
 WORLD = "world"
 
@@ -63,6 +70,15 @@ ANGLES: frozenset[str] = frozenset({"alpha"})
 #: unit -> topic suffix for extra columns not in a group (MuJoCo's contact loads, slip, ...).
 _UNIT_SLUG = {"N": "N", "N*m": "Nm", "m/s": "m_s", "rad/s": "rad_s", "m": "m", "rad": "rad", "A": "A",
               "V": "V", "1": "1", "W": "W", "s": "s"}
+
+
+def format_time_s(t_ns: int) -> str:
+    """Integer nanoseconds as an exact decimal string of seconds: ``1500000000`` -> ``"1.5"``."""
+    t_ns = int(t_ns)
+    sign, t_ns = ("-", -t_ns) if t_ns < 0 else ("", t_ns)
+    s, ns = divmod(t_ns, 1_000_000_000)
+    frac = f"{ns:09d}".rstrip("0") or "0"
+    return f"{sign}{s}.{frac}"
 
 
 def unit_slug(unit: str) -> str:

@@ -1,13 +1,24 @@
-"""Make a valid MCAP file of what a crashed writer left.
+"""Make a valid MCAP file of what a crashed writer, or a damaged disk, left.
 
 A run killed half-way (SIGKILL, power loss) leaves a file without summary or footer,
-usually ending inside a chunk. :func:`recover` reads records in file order up to the
-first one that is incomplete or corrupt (a chunk whose CRC or decompression fails),
-and writes a new, finished file with: the Header, every Metadata and Attachment record,
-every Schema and Channel (ids kept), every message of every complete chunk (and of
-messages outside chunks), plus a ``diffbot-mj/recovered`` metadata record saying what
-was kept and what was dropped. A finished file is copied record by record (nothing is
-dropped). The source is never modified.
+possibly ending inside a record; a damaged file can have a corrupt chunk anywhere.
+:func:`recover` reads the source with mcap's ``StreamReader`` (``validate_crcs=True``;
+every chunk is opened with ``breakup_chunk(validate_crc=True)``) and writes a new,
+finished file with: the Header, every Metadata and Attachment record, every Schema and
+Channel, and every message of every intact chunk, in file order. A chunk whose CRC,
+decompression or records fail is skipped, and reading goes on after it:
+
+* at the record its own length points to, if that is a record header that fits in the
+  file (the chunk's data was damaged, its framing was not);
+* else at the next chunk whose CRC is right, found by a byte scan. The ``mcap`` reader
+  cannot resume after a framing error (it trusts every length field), so that scan is
+  written here: :func:`_next_chunk`.
+
+The output ends with a ``diffbot.run_end`` metadata record: status ``recovered``,
+``chunks_kept``, ``chunks_lost`` and what the source's own ``diffbot.run_end`` said
+(``original_status``, ``original_reason``, ``original_t_end_s``; empty if it had none).
+It is written atomically (a temporary file beside ``dst``, then a rename); the source is
+never modified.
 """
 
 from __future__ import annotations
@@ -15,181 +26,303 @@ from __future__ import annotations
 import io
 import os
 import struct
+import tempfile
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
-import zstandard
-from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
-from mcap.records import Attachment, Channel, Chunk, Header, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
 
-from .mcapfile import MAGIC, McapFile
+from ..errors import UsageError
+from .mcapfile import RunWriter
+from .records import RUN_END, format_time_s
+
+MAGIC = b"\x89MCAP0\r\n"
+_RECORD_HEAD = struct.Struct("<BQ")
+_CHUNK_FIXED = struct.Struct("<QQQI")  # message start, message end, uncompressed size, uncompressed CRC
+_KNOWN_OPCODES = frozenset(int(o) for o in Opcode)
 
 
 @dataclass(frozen=True)
 class RecoveryReport:
-    """What :func:`recover` kept."""
+    """What :func:`recover` kept and lost.
 
-    complete: bool           # the source had its footer: nothing was lost
-    chunks: int              # complete chunks copied
+    Attributes:
+        complete: the source had its footer and no chunk was lost.
+        chunks: intact chunks copied (= ``chunks_kept``).
+        chunks_lost: damaged chunks: with a CRC, decompression or record error, cut short
+            at the end of the file, or (for a finished source whose chunk index is
+            readable) every indexed chunk not kept. A damaged stretch whose framing is lost
+            is counted as one chunk unless the source's chunk index says more.
+        messages, metadata, attachments: records written (the new ``diffbot.run_end``
+            not counted).
+        messages_unknown_channel: messages dropped because their channel record was in
+            a lost chunk.
+        bytes_read: bytes of the source that were read as intact records.
+        bytes_dropped: the rest.
+        skipped: ``(start, end)`` byte ranges of the source that were skipped.
+        last_log_time_ns: the last log time kept [ns] (None: no message).
+        stopped_because: why reading ended (``footer``, ``data end``, ``cut short ...``).
+        original_run_end: the source's own ``diffbot.run_end`` ({} if none survived).
+    """
+
+    complete: bool
+    chunks: int
+    chunks_lost: int
     messages: int
     metadata: int
     attachments: int
-    bytes_read: int          # up to the end of the last good record
-    bytes_dropped: int       # after it
+    messages_unknown_channel: int
+    bytes_read: int
+    bytes_dropped: int
+    skipped: tuple[tuple[int, int], ...]
     last_log_time_ns: int | None
     stopped_because: str
+    original_run_end: dict = field(default_factory=dict)
+
+    @property
+    def chunks_kept(self) -> int:
+        return self.chunks
 
 
-def _records(buf: memoryview):
-    """(offset, opcode, body) of each complete record; stops at the first incomplete one."""
-    pos = len(MAGIC)
-    n = len(buf)
-    while pos + 9 <= n:
-        opcode, length = struct.unpack_from("<BQ", buf, pos)
-        if pos + 9 + length > n:
-            return pos, f"record at byte {pos} (opcode 0x{opcode:02x}) is cut short"
-        yield pos, opcode, buf[pos + 9:pos + 9 + length]
-        pos += 9 + length
-    return pos, "end of file" if pos == n else f"{n - pos} trailing bytes, not a whole record header"
+def _record_at(data: bytes, pos: int) -> tuple[int, int] | None:
+    """(opcode, length) of a record header at ``pos`` that is whole inside ``data``, else None."""
+    if pos + _RECORD_HEAD.size > len(data):
+        return None
+    opcode, length = _RECORD_HEAD.unpack_from(data, pos)
+    if opcode not in _KNOWN_OPCODES or pos + _RECORD_HEAD.size + length > len(data):
+        return None
+    return opcode, length
 
 
-def _chunk_records(chunk: Chunk):
-    if chunk.compression == "zstd":
-        data = zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
-    elif chunk.compression == "":
-        data = chunk.data
-    elif chunk.compression == "lz4":
-        import lz4.frame
-        data = lz4.frame.decompress(chunk.data)
-    else:
-        raise ValueError(f"unknown chunk compression {chunk.compression!r}")
-    if len(data) != chunk.uncompressed_size:
-        raise ValueError(f"chunk uncompressed size {len(data)} != {chunk.uncompressed_size}")
-    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
-        raise ValueError("chunk CRC mismatch")
-    out = []
-    mv = memoryview(data)
-    pos = 0
-    while pos < len(mv):
-        opcode, length = struct.unpack_from("<BQ", mv, pos)
-        if pos + 9 + length > len(mv):
-            raise ValueError("record inside the chunk is cut short")
-        out.append((opcode, mv[pos + 9:pos + 9 + length]))
-        pos += 9 + length
-    return out
+def _chunk_ok_at(data: bytes, pos: int) -> bool:
+    """Is there a chunk at ``pos`` whose framing fits and whose uncompressed CRC is right?"""
+    head = _record_at(data, pos)
+    if head is None or head[0] != Opcode.CHUNK or head[1] < _CHUNK_FIXED.size + 12:
+        return False
+    t0, t1, size, crc = _CHUNK_FIXED.unpack_from(data, pos + 9)
+    if t0 > t1 or crc == 0 or size > 1 << 32:
+        return False  # a chunk without a CRC cannot be told from noise, so it is no place to resync
+    try:
+        rec = next(iter(StreamReader(io.BytesIO(data[pos:pos + 9 + head[1]]), skip_magic=True,
+                                     emit_chunks=True).records))
+        breakup_chunk(rec, validate_crc=True)
+    except Exception:  # noqa: BLE001 - any failure means: not an intact chunk
+        return False
+    return isinstance(rec, Chunk)
 
 
-def _parse(opcode: int, body: memoryview):
-    s = ReadDataStream(io.BytesIO(body))
-    if opcode == Opcode.MESSAGE:
-        return Message.read(s, len(body))
-    cls = {Opcode.HEADER: Header, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel, Opcode.METADATA: Metadata,
-           Opcode.ATTACHMENT: Attachment, Opcode.CHUNK: Chunk}.get(opcode)
-    return cls.read(s) if cls else None
+def _next_chunk(data: bytes, start: int) -> int | None:
+    """Offset of the first intact chunk at or after ``start`` (a byte scan for the chunk opcode)."""
+    pos = start
+    marker = bytes([Opcode.CHUNK])
+    while True:
+        pos = data.find(marker, pos)
+        if pos < 0:
+            return None
+        if _chunk_ok_at(data, pos):
+            return pos
+        pos += 1
+
+
+def _check_paths(src: Path, dst: Path) -> bytes:
+    if src.resolve() == dst.resolve():
+        raise UsageError(f"recover: DST {str(dst)!r} is SRC: DST must differ from SRC (the source is never modified)")
+    if not src.exists():
+        raise UsageError(f"recover: SRC {str(src)!r} does not exist (want an MCAP file)")
+    if src.is_dir():
+        raise UsageError(f"recover: SRC {str(src)!r} is a directory (want an MCAP file)")
+    try:
+        data = src.read_bytes()
+    except OSError as e:
+        raise UsageError(f"recover: SRC {str(src)!r} is not readable: {e.strerror}") from e
+    if not data.startswith(MAGIC):
+        raise UsageError(f"recover: SRC {str(src)!r} is not an MCAP file (its first 8 bytes are not the MCAP "
+                         f"magic {MAGIC!r})")
+    if dst.exists() and dst.is_dir():
+        raise UsageError(f"recover: DST {str(dst)!r} is a directory (want a file path)")
+    if not dst.parent.is_dir():
+        raise UsageError(f"recover: DST {str(dst)!r}: its directory {str(dst.parent)!r} does not exist")
+    return data
+
+
+def _indexed_chunk_count(data: bytes) -> int | None:
+    """Chunks in the source's own summary (None: no readable summary, e.g. a cut file)."""
+    from mcap.reader import make_reader
+
+    try:
+        summary = make_reader(io.BytesIO(data)).get_summary()
+    except Exception:  # noqa: BLE001 - a damaged or absent summary: count without it
+        return None
+    return None if summary is None else len(summary.chunk_indexes)
 
 
 def recover(src, dst) -> RecoveryReport:
-    """Write the complete part of ``src`` (an MCAP file, finished or cut short) to ``dst`` as a finished file."""
+    """Write every intact part of ``src`` (an MCAP file, finished, cut short or damaged) to ``dst``, finished.
+
+    Raises:
+        UsageError: ``src`` missing, unreadable or not MCAP; ``dst`` a directory, ``src``
+            itself, or not writable.
+    """
     src, dst = Path(src), Path(dst)
-    if src.resolve() == dst.resolve():
-        raise ValueError("recover: dst must differ from src")
-    data = src.read_bytes()
-    if not data.startswith(MAGIC):
-        raise ValueError(f"{src}: not an MCAP file (no magic)")
-    buf = memoryview(data)
-    header = Header(profile="", library="")
-    out: McapFile | None = None
-    pending = []  # records seen before the Header is known (none in a valid file)
-    stats = {"chunks": 0, "messages": 0, "metadata": 0, "attachments": 0}
-    last_t = None
-    complete = False
-    stopped = "end of file"
-    good_end = len(MAGIC)
-    schemas_done: set[int] = set()
-    channels_done: set[int] = set()
-    it = _records(buf)
-
-    def emit(r):
-        nonlocal last_t
-        if isinstance(r, Schema):
-            if r.id not in schemas_done:
-                out.add_schema(r.name, r.encoding, r.data, schema_id=r.id)
-                schemas_done.add(r.id)
-        elif isinstance(r, Channel):
-            if r.id not in channels_done:
-                out.add_channel(r.topic, r.message_encoding, r.schema_id, r.metadata, channel_id=r.id)
-                channels_done.add(r.id)
-        elif isinstance(r, Metadata):
-            out.add_metadata(r.name, r.metadata)
-            stats["metadata"] += 1
-        elif isinstance(r, Attachment):
-            out.add_attachment(r.name, r.media_type, r.data, r.log_time, r.create_time)
-            stats["attachments"] += 1
-        elif isinstance(r, Message):
-            if r.channel_id not in channels_done:
-                return  # a message on a channel whose record was lost cannot be decoded
-            out.add_message(r.channel_id, r.log_time, r.data, r.publish_time, r.sequence)
-            stats["messages"] += 1
-            last_t = r.log_time if last_t is None else max(last_t, r.log_time)
-
-    tmp = dst.with_name(dst.name + ".partial")
+    data = _check_paths(src, dst)
+    n = len(data)
     try:
-        while True:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{dst.name}.", suffix=".partial", dir=dst.parent)
+    except OSError as e:
+        raise UsageError(f"recover: DST {str(dst)!r} is not writable: {e.strerror}") from e
+    os.close(fd)
+    tmp = Path(tmp_name)
+    out: RunWriter | None = None
+    try:
+        header = Header(profile="", library="")
+        head = _record_at(data, len(MAGIC))
+        if head is not None and head[0] == Opcode.HEADER:
             try:
-                pos, opcode, body = next(it)
-            except StopIteration as stop:
-                if stop.value:
-                    _, stopped = stop.value
-                break
-            if opcode == Opcode.FOOTER:
-                complete = True
-                stopped = "footer"
-                good_end = pos + 9 + len(body)
-                break
-            if opcode == Opcode.DATA_END:
-                good_end = pos + 9 + len(body)
-                complete = True  # the data section is whole; the summary is rebuilt anyway
-                stopped = "data end"
-                break
-            try:
-                rec = _parse(opcode, body)
-                inner = None
+                header = next(iter(StreamReader(io.BytesIO(data[len(MAGIC):]), skip_magic=True).records))
+            except Exception:  # noqa: BLE001 - a damaged header: an empty one
+                pass
+        out = RunWriter(tmp, chunk_span_ns=None, profile=header.profile, library=header.library)
+        channel_map: dict[int, int] = {}   # source channel id -> output channel id
+        schema_map: dict[int, int] = {0: 0}
+        pending_channels: dict[int, Channel] = {}
+        counts = {"chunks": 0, "lost": 0, "messages": 0, "metadata": 0, "attachments": 0, "unknown": 0}
+        original: dict[str, str] = {}
+        last_t: int | None = None
+        skipped: list[tuple[int, int]] = []
+        complete = False
+        stopped = "end of file"
+        bytes_read = len(MAGIC)
+
+        def emit(r) -> None:
+            nonlocal last_t
+            if isinstance(r, Schema):
+                if r.id not in schema_map:
+                    schema_map[r.id] = out.add_schema(r.name, r.encoding, r.data)
+                    for cid, ch in list(pending_channels.items()):
+                        if ch.schema_id == r.id:
+                            emit(pending_channels.pop(cid))
+            elif isinstance(r, Channel):
+                if r.id in channel_map:
+                    return
+                if r.schema_id not in schema_map:
+                    pending_channels[r.id] = r  # its schema may come later (it never does in our files)
+                    return
+                channel_map[r.id] = out.add_channel(r.topic, r.message_encoding, schema_map[r.schema_id],
+                                                    dict(r.metadata))
+            elif isinstance(r, Metadata):
+                if r.name == RUN_END:
+                    original.update(r.metadata)  # replaced by the recovered one
+                    return
+                out.add_metadata(r.name, dict(r.metadata))
+                counts["metadata"] += 1
+            elif isinstance(r, Attachment):
+                out.add_attachment(r.name, r.media_type, r.data, r.log_time, r.create_time)
+                counts["attachments"] += 1
+            elif isinstance(r, Message):
+                cid = channel_map.get(r.channel_id)
+                if cid is None:
+                    counts["unknown"] += 1  # its channel record was lost: it cannot be decoded
+                    return
+                out.add_message(cid, r.log_time, r.data)
+                counts["messages"] += 1
+                last_t = r.log_time if last_t is None else max(last_t, r.log_time)
+
+        def resume_after_bad(start: int, declared_end: int | None) -> int | None:
+            """Where to read on after a damaged record at ``start``; records the skipped range."""
+            if declared_end is not None and _record_at(data, declared_end) is not None:
+                nxt = declared_end
+            else:
+                nxt = _next_chunk(data, start + 1)
+            skipped.append((start, n if nxt is None else nxt))
+            return nxt
+
+        pos: int | None = len(MAGIC)
+        while pos is not None and not complete:
+            bio = io.BytesIO(data)
+            bio.seek(pos)
+            records = iter(StreamReader(bio, skip_magic=True, emit_chunks=True, validate_crcs=True).records)
+            start = pos
+            pos = None
+            while True:
+                head = _record_at(data, start)
+                if head is None:  # not a whole, known record here: damaged framing, or the file is cut short
+                    nxt = _next_chunk(data, start + 1)
+                    if n > start and data[start] == Opcode.CHUNK:
+                        counts["lost"] += 1
+                    if nxt is not None:
+                        skipped.append((start, nxt))
+                        stopped = f"damaged record framing at byte {start}"
+                        pos = nxt
+                    elif n > start:
+                        skipped.append((start, n))
+                        stopped = (f"cut short: the record at byte {start} (opcode 0x{data[start]:02x}) is incomplete "
+                                   "or damaged, and no intact chunk follows")
+                    else:
+                        stopped = "cut short: no summary and no footer (the file ends between records)"
+                    break
+                opcode, length = head
+                end = start + 9 + length
+                try:
+                    rec = next(records)
+                except StopIteration:
+                    break
+                except Exception as e:  # noqa: BLE001 - a record that does not parse is damage, not a bug
+                    counts["lost"] += opcode == Opcode.CHUNK
+                    pos = resume_after_bad(start, end)
+                    stopped = f"record at byte {start} (opcode 0x{opcode:02x}) does not parse: {e}"
+                    break
+                if bio.tell() != end:  # the reader and the framing disagree: damaged
+                    counts["lost"] += opcode == Opcode.CHUNK
+                    pos = resume_after_bad(start, end)
+                    break
                 if isinstance(rec, Chunk):
-                    inner = [_parse(op, b) for op, b in _chunk_records(rec)]
-            except Exception as e:  # noqa: BLE001 - a corrupt record ends the recovery
-                stopped = f"record at byte {pos} (opcode 0x{opcode:02x}) is corrupt: {e}"
-                break
-            good_end = pos + 9 + len(body)
-            if isinstance(rec, Header):
-                header = rec
-                out = McapFile(tmp, chunk_span_ns=None, profile=header.profile, library=header.library)
-                for r in pending:
-                    emit(r)
-                continue
-            if out is None:
-                out = McapFile(tmp, chunk_span_ns=None, profile="", library="")
-            if inner is not None:
-                for r in inner:
-                    if r is not None:
+                    try:
+                        inner = breakup_chunk(rec, validate_crc=True)
+                    except Exception:  # noqa: BLE001 - CRC, decompression or a record inside
+                        counts["lost"] += 1
+                        pos = resume_after_bad(start, end)
+                        break
+                    for r in inner:
                         emit(r)
-                stats["chunks"] += 1
-            elif rec is not None:
-                emit(rec)
-        if out is None:
-            out = McapFile(tmp, chunk_span_ns=None)
-        report = RecoveryReport(complete=complete, chunks=stats["chunks"], messages=stats["messages"],
-                                metadata=stats["metadata"], attachments=stats["attachments"], bytes_read=good_end,
-                                bytes_dropped=len(data) - good_end if not complete else 0,
-                                last_log_time_ns=last_t, stopped_because=stopped)
-        out.add_metadata("diffbot-mj/recovered", {
-            "source": str(src), "source_bytes": str(len(data)), "complete": str(complete),
-            "chunks": str(report.chunks), "messages": str(report.messages),
-            "bytes_dropped": str(report.bytes_dropped),
-            "last_log_time_ns": "" if last_t is None else str(last_t), "stopped_because": stopped})
-        out.finish()
+                    counts["chunks"] += 1
+                elif isinstance(rec, (DataEnd, Footer)):
+                    complete = True
+                    stopped = "data end" if isinstance(rec, DataEnd) else "footer"
+                    bytes_read += end - start
+                    break
+                else:
+                    emit(rec)
+                bytes_read += end - start
+                start = end
+        indexed = _indexed_chunk_count(data) if complete else None
+        lost = counts["lost"] if indexed is None else max(counts["lost"], indexed - counts["chunks"])
+        report = RecoveryReport(
+            complete=complete and lost == 0, chunks=counts["chunks"], chunks_lost=lost, messages=counts["messages"],
+            metadata=counts["metadata"], attachments=counts["attachments"],
+            messages_unknown_channel=counts["unknown"], bytes_read=bytes_read,
+            bytes_dropped=sum(b - a for a, b in skipped), skipped=tuple(skipped), last_log_time_ns=last_t,
+            stopped_because=stopped, original_run_end=dict(original))
+        out.finish(last_metadata=(RUN_END, {
+            "status": "recovered",
+            "reason": ("" if complete and lost == 0 else
+                       f"{lost} chunk(s) lost; {stopped}" + (f"; skipped bytes {skipped}" if skipped else "")),
+            "t_end_s": "" if last_t is None else format_time_s(last_t),
+            "chunks_kept": str(report.chunks), "chunks_lost": str(lost),
+            "messages": str(report.messages), "messages_unknown_channel": str(report.messages_unknown_channel),
+            "bytes_dropped": str(report.bytes_dropped), "source": str(src), "source_bytes": str(n),
+            "source_crc32": f"{zlib.crc32(data):08x}",
+            "original_status": original.get("status", ""), "original_reason": original.get("reason", ""),
+            "original_t_end_s": original.get("t_end_s", "")}))
+        os.chmod(tmp, 0o644)
         os.replace(tmp, dst)
+    except OSError as e:
+        if out is not None:
+            out.abandon()
+        tmp.unlink(missing_ok=True)
+        raise UsageError(f"recover: cannot write DST {str(dst)!r}: {e.strerror or e}") from e
     except BaseException:
         if out is not None:
             out.abandon()

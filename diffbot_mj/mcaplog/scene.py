@@ -17,14 +17,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.CubePrimitive_pb2 import CubePrimitive
 from foxglove_schemas_protobuf.CylinderPrimitive_pb2 import CylinderPrimitive
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.KeyValuePair_pb2 import KeyValuePair
 from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
-from foxglove_schemas_protobuf.Point3_pb2 import Point3
 from foxglove_schemas_protobuf.Pose_pb2 import Pose
 from foxglove_schemas_protobuf.Quaternion_pb2 import Quaternion
 from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
@@ -134,66 +132,63 @@ def scene_update(entities: list[SceneEntity]) -> SceneUpdate:
     return SceneUpdate(entities=entities)
 
 
-def _varint(n: int) -> bytes:
-    out = bytearray()
-    while True:
-        b = n & 0x7F
-        n >>= 7
-        if not n:
-            out.append(b)
-            return bytes(out)
-        out.append(b | 0x80)
+class Traces:
+    """The /scene/traces and /scene/traces_tail SceneUpdates, kept and grown in place.
 
+    Each robot has one entity per message, with a line strip for each of L, P, K, T in
+    ``world``. A trace sample appends one point to every line of both messages (rebuilding
+    them costs ~1 us a point, and a complete trace of fig10 has ~10 000); after the
+    complete trace is published, the tail keeps only its last point, so that the last
+    complete trace plus the last tail always hold every sample.
 
-def _len_field(number: int, payload: bytes) -> bytes:
-    """A length-delimited protobuf field (tag, length, payload)."""
-    return _varint((number << 3) | 2) + _varint(len(payload)) + payload
-
-
-_F_POINTS = LinePrimitive.DESCRIPTOR.fields_by_name["points"].number
-_F_LINES = SceneEntity.DESCRIPTOR.fields_by_name["lines"].number
-_F_ENTITIES = SceneUpdate.DESCRIPTOR.fields_by_name["entities"].number
-_PX, _PY, _PZ = (Point3.DESCRIPTOR.fields_by_name[k].number for k in "xyz")
-_POINT_DTYPE = np.dtype([("tag", "u1"), ("len", "u1"), ("tx", "u1"), ("x", "<f8"), ("ty", "u1"), ("y", "<f8"),
-                         ("tz", "u1"), ("z", "<f8")])  # packed: 29 bytes
-
-
-def points_bytes(xy: np.ndarray, z: float) -> bytes:
-    """The repeated ``LinePrimitive.points`` field of (n, 2) points, packed by numpy.
-
-    Protobuf messages concatenate: a LinePrimitive serialized without points followed by
-    these bytes decodes as the LinePrimitive with these points (every coordinate written,
-    zeros too, which any decoder accepts).
+    Args:
+        robots: ``[(name, rgb, solid, z), ...]``; z [m] lifts each robot's traces apart.
     """
-    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-    a = np.empty(len(xy), dtype=_POINT_DTYPE)
-    a["tag"] = (_F_POINTS << 3) | 2
-    a["len"] = 27
-    a["tx"], a["ty"], a["tz"] = (_PX << 3) | 1, (_PY << 3) | 1, (_PZ << 3) | 1
-    a["x"], a["y"], a["z"] = xy[:, 0], xy[:, 1], z
-    return a.tobytes()
 
+    def __init__(self, robots: list[tuple[str, tuple[float, float, float], bool, float]]) -> None:
+        self.full = SceneUpdate()
+        self.tail = SceneUpdate()
+        self._lines: list[tuple[list[LinePrimitive], list[LinePrimitive]]] = []
+        self._z: list[float] = []
+        for name, rgb, solid, z in robots:
+            pair = []
+            for msg, suffix in ((self.full, "trace"), (self.tail, "trace_tail")):
+                ent = msg.entities.add(frame_id=WORLD, id=f"{name}/{suffix}", frame_locked=False, metadata=[
+                    KeyValuePair(key="robot", value=name), KeyValuePair(key="points", value=" ".join(TRACE_POINTS))])
+                lines = []
+                for shade in TRACE_POINTS.values():
+                    lines.append(ent.lines.add(type=LinePrimitive.LINE_STRIP, pose=_IDENTITY,
+                                               thickness=2.5 if solid else 1.5, scale_invariant=True,
+                                               color=_color(_shade(rgb, shade), 1.0 if solid else 0.8)))
+                pair.append(lines)
+            self._lines.append((pair[0], pair[1]))
+            self._z.append(float(z))
 
-def trace_entity_bytes(name: str, rgb, solid: bool, t_ns: int, points: dict[str, np.ndarray], entity_id: str,
-                       z: float = 0.0) -> bytes:
-    """A serialized SceneEntity: line strips of the points L, P, K, T in ``world``; ``points[k]`` is (n, 2)."""
-    alpha = 1.0 if solid else 0.8
-    ent = SceneEntity(timestamp=_ts(t_ns), frame_id=WORLD, id=entity_id, frame_locked=False,
-                      metadata=[KeyValuePair(key="robot", value=name), KeyValuePair(key="points", value="L P K T")])
-    out = [ent.SerializeToString()]
-    for key, shade in TRACE_POINTS.items():
-        xy = points.get(key)
-        if xy is None or len(xy) == 0:
-            continue
-        line = LinePrimitive(type=LinePrimitive.LINE_STRIP, pose=_IDENTITY, thickness=2.5 if solid else 1.5,
-                             scale_invariant=True, color=_color(_shade(rgb, shade), alpha))
-        out.append(_len_field(_F_LINES, line.SerializeToString() + points_bytes(xy, z)))
-    return b"".join(out)
+    def add(self, robot: int, points: dict[str, tuple[float, float]]) -> None:
+        """One sample of robot number ``robot``: ``points[k] = (x, y)`` [m] for k in L, P, K, T."""
+        z = self._z[robot]
+        for lines in self._lines[robot]:
+            for line, key in zip(lines, TRACE_POINTS):
+                x, y = points[key]
+                line.points.add(x=x, y=y, z=z)
 
+    def _stamp(self, msg: SceneUpdate, t_ns: int) -> None:
+        for ent in msg.entities:
+            ent.timestamp.FromNanoseconds(int(t_ns))
 
-def scene_update_bytes(entities: list[bytes]) -> bytes:
-    """A serialized SceneUpdate of serialized entities."""
-    return b"".join(_len_field(_F_ENTITIES, e) for e in entities)
+    def full_bytes(self, t_ns: int) -> bytes:
+        """The complete traces at ``t_ns``; the tails restart from their last point."""
+        self._stamp(self.full, t_ns)
+        data = self.full.SerializeToString()
+        for _, tail in self._lines:
+            for line in tail:
+                del line.points[:-1]
+        return data
+
+    def tail_bytes(self, t_ns: int) -> bytes:
+        """The traces since the last complete one, at ``t_ns``."""
+        self._stamp(self.tail, t_ns)
+        return self.tail.SerializeToString()
 
 
 class TransformsMessage:

@@ -40,7 +40,8 @@ from analytic.trajectory import UNITS, Trajectory
 
 from . import records as R
 from . import scene as S
-from .mcapfile import BlockPacker, McapFile
+from ..errors import Interrupted
+from .mcapfile import RowPacker, RunWriter
 
 PROFILE = ""  # no MCAP profile: protobuf messages with embedded FileDescriptorSets are self-describing
 FORMAT_VERSION = "1"
@@ -121,8 +122,6 @@ class _Robot:
     last_t: float | None = None
     last_w: tuple[float, float] = (0.0, 0.0)
     phi: tuple[float, float] = (0.0, 0.0)
-    trace: dict[str, list] = field(default_factory=lambda: {k: [] for k in S.TRACE_POINTS})
-    tail_start: int = 0
     # fixed at the first step (RunLogger._freeze)
     channel_groups: dict[str, tuple[str, ...]] = field(default_factory=dict)
     i_pose: list[int] = field(default_factory=list)    # x_B, y_B, alpha in the stacked row
@@ -151,6 +150,14 @@ class RunLogger:
             span of simulated time, whichever comes first.
         batch: samples :meth:`step` buffers before writing them (at most this many are
             lost to a SIGKILL besides the chunk being filled).
+        batch_rows: numeric rows in bulk into the Writer's chunk (False: one
+            ``Writer.add_message`` per message, the same bytes, ~25 times slower; for the
+            benchmark and tests).
+
+    How the file ends (the ``diffbot.run_end`` metadata record, the last before the
+    summary): ``complete`` when the ``with`` block ends normally (unless :meth:`end`
+    said otherwise), ``interrupted`` on KeyboardInterrupt, :class:`diffbot_mj.errors.Interrupted`
+    or a signal caught here, ``failed`` on any other exception (reason: the exception).
     """
 
     def __init__(self, path, *, params: Params, scenario: str | None = None, integrator: str | None = None,
@@ -158,7 +165,7 @@ class RunLogger:
                  mjcf_xml: str | bytes | None = None, meta: Mapping[str, Any] | None = None,
                  reference: str | None = "mujoco", rates: Rates = Rates(), units: Mapping[str, str] | None = None,
                  handle_signals: bool = True, chunk_size: int = 1 << 20, chunk_span_s: float = 1.0,
-                 batch: int = 256) -> None:
+                 batch: int = 256, batch_rows: bool = True) -> None:
         self.path = Path(path)
         self.params = params
         self.reference = reference
@@ -185,9 +192,11 @@ class RunLogger:
         self._last_tf_ns: int | None = None
         self._last_trace_ns: int | None = None
         self._last_full_ns: int | None = None
+        self._end: tuple[str, str] | None = None
+        self._t_written = 0  # the latest log time written [ns]: log times never decrease in file order
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = McapFile(self.path, chunk_size=chunk_size, chunk_span_ns=int(round(chunk_span_s * 1e9)),
-                           profile=PROFILE, library=f"diffbot-mj mcaplog/{FORMAT_VERSION}")
+        self._f = RunWriter(self.path, chunk_size=chunk_size, chunk_span_ns=int(round(chunk_span_s * 1e9)),
+                            profile=PROFILE, library=f"diffbot-mj mcaplog/{FORMAT_VERSION}", batch=batch_rows)
         # metadata and the attachment first: they survive any crash (see recover)
         run = {"scenario": scenario, "integrator": integrator, "dt_s": None if dt is None else repr(float(dt)),
                "reference": reference, "time": "log time = publish time = simulated time [ns] from t = 0",
@@ -203,6 +212,10 @@ class RunLogger:
         if mjcf_xml is not None:
             data = mjcf_xml.encode() if isinstance(mjcf_xml, str) else bytes(mjcf_xml)
             self._f.add_attachment("model.xml", "application/xml", data)
+        from foxglove_schemas_protobuf.Log_pb2 import Log
+        name, data = R.foxglove_schema(Log)
+        self._ch_log = self._f.add_channel(R.LOG_TOPIC, "protobuf", self._f.add_schema(name, "protobuf", data))
+        self._logmsg = Log()
         if handle_signals and threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 self._old_handlers[sig] = signal.signal(sig, self._on_signal)
@@ -215,6 +228,7 @@ class RunLogger:
         self._die(signum)
 
     def _die(self, signum: int) -> None:
+        self._end = ("interrupted", f"{signal.Signals(signum).name} (caught by the run logger)")
         self.close()
         if signum == signal.SIGINT:
             raise KeyboardInterrupt
@@ -322,7 +336,7 @@ class RunLogger:
                 cid = f.add_channel(topic, "protobuf", sid, {"robot": rob.name, "fields": " ".join(present),
                                                              "units": " ".join(units)})
                 packer_channels.append((cid, len(present)))
-                self._numeric.append(R.NumericChannel(topic, f._schemas[sid].name, present, units))
+                self._numeric.append(R.NumericChannel(topic, f.schema_name(sid), present, units))
                 self._gather += [self._offset[rob.name] + cols.index(c) for c in present]
         ref = self._robots.get(self.reference) if self.reference else None
         if ref is not None:
@@ -341,13 +355,13 @@ class RunLogger:
                     cid = f.add_channel(topic, "protobuf", sid, {
                         "error": f"{ref.name} - {rob.name}", "fields": " ".join(present), "units": " ".join(units)})
                     err_channels.append((cid, len(present)))
-                    self._numeric.append(R.NumericChannel(topic, f._schemas[sid].name, present, units))
+                    self._numeric.append(R.NumericChannel(topic, f.schema_name(sid), present, units))
                     for c in present:
                         self._err_map[(rob.name, c)] = len(self._err_a) + present.index(c)
                     self._err_a += [self._offset[ref.name] + ref.columns.index(c) for c in present]
                     self._err_b += [self._offset[rob.name] + rob.columns.index(c) for c in present]
                     self._err_angle += [c in R.ANGLES for c in present]
-        self._packer = BlockPacker(packer_channels + err_channels)
+        self._packer = RowPacker(packer_channels + err_channels)
         self._gather_a = np.asarray(self._gather, dtype=np.intp)
         self._err_a_a = np.asarray(self._err_a, dtype=np.intp)
         self._err_b_a = np.asarray(self._err_b, dtype=np.intp)
@@ -377,6 +391,7 @@ class RunLogger:
             rob.i_pts = {k: ([o + c.index(f"x_{k}"), o + c.index(f"y_{k}")]
                              if f"x_{k}" in c and f"y_{k}" in c else None) for k in S.TRACE_POINTS}
         self._tfmsg = S.TransformsMessage([(r.name, r.geom) for r in self._robots.values()])
+        self._traces = S.Traces([(r.name, r.rgb, r.solid, 1e-3 * r.index) for r in self._robots.values()])
         self._pend_X = np.empty((self._batch, self._width))
         self._pend_t: list[float] = []
         self._pend_err: list = []
@@ -552,8 +567,7 @@ class RunLogger:
         for e in events:
             stop = np.searchsorted(rows, e, side="right")
             if stop > start:
-                self._f.add_block(t_ns[rows[start:stop]], packed[start:stop], self._packer.channel_ids,
-                                  self._packer.msg_offsets)
+                self._f.add_rows(t_ns[rows[start:stop]], packed[start:stop], self._packer)
                 start = stop
             te = int(t_ns[e])
             if tf_sel[e]:
@@ -561,8 +575,9 @@ class RunLogger:
             if tr_sel[e]:
                 self._write_traces(te, X[e])
         if start < len(rows):
-            self._f.add_block(t_ns[rows[start:]], packed[start:], self._packer.channel_ids, self._packer.msg_offsets)
+            self._f.add_rows(t_ns[rows[start:]], packed[start:], self._packer)
         self._last_t_ns = int(t_ns[-1])
+        self._t_written = max(self._t_written, self._last_t_ns)
         self._last_X = X[-1].copy()
         self._last_phi = {k: v[-1] for k, v in phis.items()}
         self._n_samples += n
@@ -601,8 +616,7 @@ class RunLogger:
         for rob in self._robots.values():
             pts = self._points(rob, x)
             if all(math.isfinite(v) for xy in pts.values() for v in xy):
-                for k, xy in pts.items():
-                    rob.trace[k].append(xy)
+                self._traces.add(rob.index, pts)
         if t_ns >= self._next_full:
             self._write_full_trace(t_ns)
             self._next_full = (t_ns // self._p_full + 1) * self._p_full
@@ -610,39 +624,113 @@ class RunLogger:
         self._last_trace_ns = t_ns
 
     def _write_full_trace(self, t_ns: int) -> None:
-        ents = []
-        for rob in self._robots.values():
-            pts = {k: np.asarray(v) for k, v in rob.trace.items()}
-            ents.append(S.trace_entity_bytes(rob.name, rob.rgb, rob.solid, t_ns, pts, f"{rob.name}/trace",
-                                             z=1e-3 * rob.index))
-            rob.tail_start = max(0, len(rob.trace["P"]) - 1)
-        self._f.add_message(self._ch_trace, t_ns, S.scene_update_bytes(ents))
+        self._f.add_message(self._ch_trace, t_ns, self._traces.full_bytes(t_ns))
         self._last_full_ns = t_ns
 
     # ------------------------------------------------------------- finish
-    def close(self) -> None:
-        """Last transform and complete trace at the last sample, then finish the file (idempotent)."""
-        if self._closed:
-            return
-        self._busy = True
+    def end(self, status: str, reason: str = "") -> None:
+        """Say how the run ended, for the ``diffbot.run_end`` record (e.g. ``failed`` for a diverged run).
+
+        Args:
+            status: ``complete``, ``interrupted`` or ``failed``.
+            reason: free text (empty when complete).
+        """
+        if status not in R.RUN_END_STATUSES:
+            raise ValueError(f"run end status {status!r}: must be one of {', '.join(R.RUN_END_STATUSES)}")
+        self._end = (status, str(reason))
+
+    @property
+    def run_end(self) -> dict[str, str]:
+        """The ``diffbot.run_end`` record as it stands (as written, once closed)."""
+        status, reason = self._end or ("complete", "")
+        t = self._last_t_ns
+        if self._frozen and self._pend_t:
+            t = int(round(self._pend_t[-1] * 1e9))
+        return {"status": status, "reason": reason, "t_end_s": "" if t is None else R.format_time_s(t)}
+
+    def log(self, t_s: float, level: str | int, message: str, *, name: str = "diffbot", file: str = "",
+            line: int = 0) -> None:
+        """A finding or failure on the ``/log`` channel (foxglove.Log), at simulated time ``t_s`` [s].
+
+        Args:
+            t_s: log time [s]; not before anything already logged (samples are written first).
+            level: ``DEBUG``, ``INFO``, ``WARNING``, ``ERROR``, ``FATAL`` (or foxglove.Log's number).
+            message: the text.
+            name: the source (shown beside the message), e.g. ``feasibility``.
+            file, line: where in the source, if it matters.
+        """
+        lv = self._logmsg.Level
+        if isinstance(level, str):
+            key = level.upper().replace("WARN", "WARNING").replace("WARNINGING", "WARNING")
+            if key not in lv.keys() or key == "UNKNOWN":
+                raise ValueError(f"log level {level!r}: must be one of DEBUG, INFO, WARNING, ERROR, FATAL")
+            level = lv.Value(key)
+        elif int(level) not in lv.values() or int(level) == 0:
+            raise ValueError(f"log level {level!r}: must be 1..5 (DEBUG, INFO, WARNING, ERROR, FATAL)")
+        t_s = float(t_s)
+        if not (math.isfinite(t_s) and t_s >= 0):
+            raise ValueError(f"log time t_s = {t_s!r} s: must be finite and >= 0 (simulated time from t = 0)")
+        self._enter()
         try:
             if self._frozen:
                 self._flush_pending()
-            if self._frozen and self._last_t_ns is not None:
-                t = self._last_t_ns
-                if self._last_tf_ns != t:
-                    self._write_tf(t, self._last_X, self._last_phi)
-                if self._last_trace_ns != t:
-                    self._write_traces(t, self._last_X)
-                if self._last_full_ns != t:
-                    # the complete trace at the very end, so that the last frame shows everything
-                    self._write_full_trace(t)
-                    self._write_tail(t)
-            self._f.finish()
+            t_ns = int(round(t_s * 1e9))
+            if t_ns < self._t_written:
+                raise ValueError(f"log time t_s = {t_s!r} s is before what is already logged "
+                                 f"({self._t_written * 1e-9!r} s): log times must not decrease")
+            self._write_log(t_ns, int(level), str(message), str(name), str(file), int(line))
+        finally:
+            self._leave()
+
+    def _write_log(self, t_ns: int, level: int, message: str, name: str, file: str = "", line: int = 0) -> None:
+        m = self._logmsg
+        m.Clear()
+        m.timestamp.FromNanoseconds(t_ns)
+        m.level, m.message, m.name, m.file, m.line = level, message, name, file, line
+        self._f.add_message(self._ch_log, t_ns, m.SerializeToString())
+        self._t_written = max(self._t_written, t_ns)
+
+    def close(self) -> None:
+        """Last transform and complete trace at the last sample, then finish the file (idempotent).
+
+        The file is finished even if writing the last messages fails (then with status
+        ``failed``, and the error is raised after).
+        """
+        if self._closed:
+            return
+        self._busy = True
+        err: BaseException | None = None
+        try:
+            try:
+                if self._frozen:
+                    self._flush_pending()
+                if self._frozen and self._last_t_ns is not None:
+                    # the last state is stamped at the last sample, or later if a log message came later
+                    t = max(self._last_t_ns, self._t_written)
+                    if self._last_tf_ns != t:
+                        self._write_tf(t, self._last_X, self._last_phi)
+                    if self._last_trace_ns != t:
+                        self._write_traces(t, self._last_X)
+                    if self._last_full_ns != t:
+                        # the complete trace at the very end, so that the last frame shows everything
+                        self._write_full_trace(t)
+                        self._write_tail(t)
+            except BaseException as e:  # noqa: BLE001 - finish the file first, raise after
+                err = e
+                self._end = ("failed", f"while finishing the log: {type(e).__name__}: {e}")
+            end = self.run_end
+            if end["status"] != "complete" and not self._f.finished:
+                level = "ERROR" if end["status"] == "failed" else "WARNING"
+                t = self._t_written if self._last_t_ns is None else max(self._last_t_ns, self._t_written)
+                self._write_log(t, self._logmsg.Level.Value(level), f"run {end['status']}: {end['reason']}",
+                                "diffbot.run_end")
+            self._f.finish(last_metadata=(R.RUN_END, end))
         finally:
             self._closed = True
             self._busy = False
             self._restore_signals()
+        if err is not None:
+            raise err
 
     def _restore_signals(self) -> None:
         for sig, old in self._old_handlers.items():
@@ -653,12 +741,7 @@ class RunLogger:
         self._old_handlers.clear()
 
     def _write_tail(self, t_ns: int) -> None:
-        ents = []
-        for rob in self._robots.values():
-            pts = {k: np.asarray(v[rob.tail_start:]) for k, v in rob.trace.items()}
-            ents.append(S.trace_entity_bytes(rob.name, rob.rgb, rob.solid, t_ns, pts, f"{rob.name}/trace_tail",
-                                             z=1e-3 * rob.index))
-        self._f.add_message(self._ch_tail, t_ns, S.scene_update_bytes(ents))
+        self._f.add_message(self._ch_tail, t_ns, self._traces.tail_bytes(t_ns))
 
     def abandon(self) -> None:
         """Stop without finishing the file (what a crash leaves; for tests of :func:`recover`)."""
@@ -669,14 +752,23 @@ class RunLogger:
     def __enter__(self) -> "RunLogger":
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc is not None and not self._closed:
+            if isinstance(exc, (KeyboardInterrupt, Interrupted)):
+                self._end = ("interrupted", str(exc) or type(exc).__name__)
+            else:
+                self._end = ("failed", f"{type(exc).__name__}: {exc}")
         self.close()
 
 
 def write_run(path, trajectories: Mapping[str, Trajectory], params: Params, meta: Mapping[str, Any] | None = None,
               mjcf_xml: str | bytes | None = None, *, rates: Rates = Rates(), reference: str | None = None,
-              solid: tuple[str, ...] | None = None, versions: Mapping[str, str] | None = None) -> Path:
+              solid: tuple[str, ...] | None = None, versions: Mapping[str, str] | None = None,
+              run_end: tuple[str, str] | None = None) -> Path:
     """Write a finished run: ``{robot: Trajectory}`` (e.g. ``mujoco``, ``paper``, ``rigid``).
+
+    ``run_end``: ``(status, reason)`` for the ``diffbot.run_end`` record (see
+    :meth:`RunLogger.end`; default ``complete``, or ``failed`` if writing raises).
 
     ``meta`` may carry ``scenario``, ``integrator``, ``dt``, ``versions`` (used as such) and
     anything else (recorded in the run metadata). The reference for the error channels is
@@ -701,4 +793,6 @@ def write_run(path, trajectories: Mapping[str, Trajectory], params: Params, meta
             tm = {k: v for k, v in trajectories[n].meta.items() if isinstance(v, (str, int, float, bool))}
             log.add_robot(n, solid=n in solid, meta=tm)
         log.log_trajectories(trajectories)
+        if run_end is not None:
+            log.end(*run_end)
     return Path(path)

@@ -1,4 +1,9 @@
-"""Stand-in runs for tests, the benchmark and the docs, until the MuJoCo runner exists."""
+"""Runs to log, for the MCAP tests and benchmarks/bench_mcap.py (imports the simulator; mcaplog does not).
+
+* :func:`demo_trajectories`: the analytic paper and rigid runs and a stand-in "mujoco"
+  (rigid, slightly perturbed, with a MuJoCo run's extra columns); fast, deterministic.
+* :func:`mujoco_trajectories`: a real MuJoCo run and both analytic models on its grid.
+"""
 
 from __future__ import annotations
 
@@ -46,7 +51,7 @@ MUJOCO_UNITS: dict[str, str] = {}
 def write_demo(path, trajectories=None, params=None, *, scenario: str = "fig10", t_end: float | None = None,
                rates=None, mjcf_xml=None, **kw):
     """Log ``demo_trajectories`` (or the given ones) the way a MuJoCo run will be logged; returns the path."""
-    from .writer import Rates, RunLogger
+    from diffbot_mj.mcaplog import Rates, RunLogger
 
     if trajectories is None:
         trajectories, params = demo_trajectories(scenario, t_end=t_end)
@@ -63,12 +68,14 @@ def write_demo(path, trajectories=None, params=None, *, scenario: str = "fig10",
 def write_broken_tf_file(path):
     """For checking the checkers: a file like ours in every respect the checks look at, but mujoco/base_link hangs from 'nowhere'."""
     from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+    from foxglove_schemas_protobuf.Log_pb2 import Log
     from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
-    from .mcapfile import McapFile
-    from .records import SCENE_TOPIC, TF_TOPIC, TRACE_TAIL_TOPIC, TRACE_TOPIC, foxglove_schema
+    from diffbot_mj.mcaplog.mcapfile import RunWriter
+    from diffbot_mj.mcaplog.records import (LOG_TOPIC, RUN_END, SCENE_TOPIC, TF_TOPIC, TRACE_TAIL_TOPIC, TRACE_TOPIC,
+                                            foxglove_schema)
 
-    f = McapFile(path)
+    f = RunWriter(path)
     for name in ("diffbot-mj/run", "diffbot-mj/params", "diffbot-mj/versions"):
         f.add_metadata(name, {})
     name, data = foxglove_schema(FrameTransforms)
@@ -77,10 +84,12 @@ def write_broken_tf_file(path):
     sid = f.add_schema(name, "protobuf", data)
     for topic in (SCENE_TOPIC, TRACE_TOPIC, TRACE_TAIL_TOPIC):
         f.add_channel(topic, "protobuf", sid)
+    name, data = foxglove_schema(Log)
+    f.add_channel(LOG_TOPIC, "protobuf", f.add_schema(name, "protobuf", data))
     msg = FrameTransforms()
     msg.transforms.add(parent_frame_id="nowhere", child_frame_id="mujoco/base_link").rotation.w = 1
     f.add_message(cid, 0, msg.SerializeToString())
-    f.finish()
+    f.finish(last_metadata=(RUN_END, {"status": "complete", "reason": "", "t_end_s": "0.0"}))
     return path
 
 
