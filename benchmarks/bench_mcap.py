@@ -1,117 +1,146 @@
-"""Cost of the MCAP log of fig10 (80 s simulated, 1 ms grid, robots mujoco + paper + rigid).
+"""Cost of the MCAP log of fig10 (80 s simulated, 1 ms grid, robots mujoco + paper + rigid), before and after.
 
-    .venv/bin/python benchmarks/bench_mcap.py [--json out.json] [--repeat 3]
+    .venv/bin/python benchmarks/bench_mcap.py [--before ad883fc] [--repeat 3] [--json out.json]
 
-Reports, for several rates, the logging time as a ratio to a simulation time measured in
-the same process, and the file size per simulated second. Two ways in:
-``log_trajectories`` (a finished run, vectorised) and ``step`` (one sample at a time, as a
-runner streams).
+Three writers side by side, in the same process, on the same runs:
 
-* stand-in runs (paper, rigid, rigid perturbed as "mujoco"): ratio to the time of
-  ``analytic.simulate_scenario("fig10", model="rigid")``;
-* the real MuJoCo run (``diffbot_mj.simulate_scenario("fig10")``, default options) with
-  the analytic models: ratio to that MuJoCo simulation's own time (``--no-mujoco`` skips).
+* ``before``: the package as it was at ``--before`` (hand-written MCAP records), taken
+  from git (``git archive``) into a temporary directory and imported as ``mcaplog_before``;
+* ``after``: this package (``mcap.writer.Writer``; numeric rows into its chunk in bulk);
+* ``after, no batch``: this package with ``batch_rows=False``: one ``Writer.add_message``
+  per message (what the batch path saves).
+
+Each is timed two ways in: ``log_trajectories`` (a finished run, vectorised: write_run)
+and ``step`` (one sample at a time, as ``diffbot simulate`` streams). Every time is printed
+as a ratio to the simulation it records, measured in the same run: the real MuJoCo run
+of fig10 (``diffbot_mj.simulate_scenario("fig10")``, default options), and, for the
+stand-in runs, ``analytic.simulate_scenario("fig10", model="rigid")``. The target is
+logging <= 0.25 x the MuJoCo simulation time. Best of ``--repeat`` for every number.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import io
 import json
+import subprocess
 import sys
+import tarfile
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tests"))  # the runs to log: tests/test_mcap_demo.py
 
 import analytic  # noqa: E402
-from diffbot_mj.mcaplog import Rates, RunLogger  # noqa: E402
-from test_mcap_demo import MUJOCO_GROUPS, MUJOCO_UNITS, demo_trajectories  # noqa: E402
 
-VERSIONS = {"diffbot-mj": "bench", "mujoco": "none", "git_commit": "bench"}
+VERSIONS = {"diffbot-mj": "bench", "mujoco": "bench", "git_commit": "bench"}
 
 
-def _logger(path, p, rates):
-    log = RunLogger(path, params=p, scenario="fig10", dt=1e-3, rates=rates, units=MUJOCO_UNITS, versions=VERSIONS,
-                    handle_signals=False)
-    log.add_robot("mujoco", solid=True, groups=MUJOCO_GROUPS)
-    log.add_robot("paper")
-    log.add_robot("rigid")
+def load_before(rev: str, tmp: Path):
+    """The mcaplog package at git revision ``rev``, imported as ``mcaplog_before``."""
+    data = subprocess.run(["git", "-C", str(REPO), "archive", rev, "diffbot_mj/mcaplog"], capture_output=True,
+                          check=True).stdout
+    with tarfile.open(fileobj=io.BytesIO(data)) as tar:
+        tar.extractall(tmp, filter="data")
+    (tmp / "diffbot_mj" / "mcaplog").rename(tmp / "mcaplog_before")
+    sys.path.insert(0, str(tmp))
+    return importlib.import_module("mcaplog_before")
+
+
+def _logger(pkg, path, p, rates, trajs, **kw):
+    from test_mcap_demo import MUJOCO_GROUPS, MUJOCO_UNITS
+
+    log = pkg.RunLogger(path, params=p, scenario="fig10", dt=1e-3, rates=rates, units=MUJOCO_UNITS,
+                        versions=VERSIONS, handle_signals=False, **kw)
+    for n in ("mujoco", "paper", "rigid"):
+        log.add_robot(n, solid=n == "mujoco", groups=MUJOCO_GROUPS if n == "mujoco" else None,
+                      columns=tuple(c for c in trajs[n].columns if c != "t"))
     return log
 
 
-def bench_batch(trajs, p, rates, path) -> float:
+def bench_batch(pkg, trajs, p, rates, path, kw) -> float:
     t0 = time.perf_counter()
-    with _logger(path, p, rates) as log:
+    with _logger(pkg, path, p, rates, trajs, **kw) as log:
         log.log_trajectories(trajs)
     return time.perf_counter() - t0
 
 
-def bench_stream(trajs, p, rates, path) -> float:
+def bench_stream(pkg, trajs, p, rates, path, kw) -> float:
     names = list(trajs)
-    cols = {n: trajs[n].columns for n in names}
-    data = {n: trajs[n].data.tolist() for n in names}  # a runner has Python floats at hand
+    # the row a runner has: its values in column order (diffbot_mj._runlog streams so)
+    data = {n: trajs[n].data[:, [j for j, c in enumerate(trajs[n].columns) if c != "t"]] for n in names}
     t = trajs["mujoco"].t.tolist()
     t0 = time.perf_counter()
-    with _logger(path, p, rates) as log:
+    with _logger(pkg, path, p, rates, trajs, **kw) as log:
         for k in range(len(t)):
-            log.step(t[k], {n: dict(zip(cols[n], data[n][k])) for n in names})
+            log.step(t[k], {n: data[n][k] for n in names})
     return time.perf_counter() - t0
+
+
+def _best(fn, n):
+    return min(fn() for _ in range(n))
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--before", default="ad883fc", help="git revision of the 'before' package (default ad883fc)")
     ap.add_argument("--json", type=Path, help="also write the results here")
-    ap.add_argument("--repeat", type=int, default=3, help="best of N")
-    ap.add_argument("--no-stream", action="store_true", help="skip the (slower) one-sample-at-a-time runs")
-    ap.add_argument("--no-mujoco", action="store_true", help="skip the real MuJoCo run (~20 s)")
+    ap.add_argument("--repeat", type=int, default=3, help="best of N (default 3)")
+    ap.add_argument("--no-stream", action="store_true", help="skip the one-sample-at-a-time runs")
+    ap.add_argument("--no-unbatched", action="store_true", help="skip 'after, no batch' (Writer.add_message each)")
     a = ap.parse_args()
-    sim = min(_timed(lambda: analytic.simulate_scenario("fig10", model="rigid")) for _ in range(a.repeat))
-    trajs, p = demo_trajectories("fig10")
-    t_sim = float(trajs["mujoco"].t[-1])
-    cases = [("200 Hz plots (default)", Rates()), ("every sample (1 kHz)", Rates(plot_hz=None)),
-             ("100 Hz plots", Rates(plot_hz=100.0)), ("50 Hz plots, 50 Hz tf", Rates(plot_hz=50.0, tf_hz=50.0))]
-    results = {"scenario": "fig10", "simulated_s": t_sim, "samples": len(trajs["mujoco"].t),
-               "reference_sim_s (rigid fig10)": round(sim, 3), "cases": []}
-    print(f"fig10: {t_sim:.0f} s simulated, {len(trajs['mujoco'].t)} samples x 3 robots; "
-          f"reference simulation (rigid) {sim:.3f} s")
-    print(f"{'case':28s} {'way':7s} {'log s':>7s} {'ratio':>6s} {'MB':>7s} {'MB/sim s':>8s} {'messages':>9s}")
+    if a.repeat < 1:
+        print(f"bench_mcap: error: --repeat {a.repeat}: must be >= 1", file=sys.stderr)
+        return 2
+
+    import diffbot_mj
+    from test_mcap_demo import demo_trajectories, mujoco_trajectories
+
+    import diffbot_mj.mcaplog as after
+    from diffbot_mj.mcaplog.mcapfile import RunWriter
+
     with tempfile.TemporaryDirectory() as tmp:
-        for label, rates in cases:
-            ways = [("batch", bench_batch)] + ([] if a.no_stream else [("stream", bench_stream)])
+        tmp = Path(tmp)
+        before = load_before(a.before, tmp / "src")
+        sim_mj = _best(lambda: _timed(lambda: diffbot_mj.simulate_scenario("fig10")), a.repeat)
+        sim_rigid = _best(lambda: _timed(lambda: analytic.simulate_scenario("fig10", model="rigid")), a.repeat)
+        runs = {"MuJoCo fig10": mujoco_trajectories("fig10")[:2], "stand-in fig10": demo_trajectories("fig10")}
+        writers = [("before", before, {}), ("after", after, {})]
+        if not a.no_unbatched:
+            writers.append(("after, no batch", after, {"batch_rows": False}))
+        probe = RunWriter(tmp / "probe.mcap")
+        batch_ok = probe.batch
+        probe.abandon()
+        results = {"before": a.before, "simulation_s": {"mujoco fig10": round(sim_mj, 3),
+                                                        "rigid fig10 (analytic)": round(sim_rigid, 3)},
+                   "batch_path_available": batch_ok, "target": "log_s / mujoco simulation_s <= 0.25", "cases": []}
+        print(f"fig10, 80 s simulated at 1 ms, robots mujoco + paper + rigid, default rates (plots 200 Hz, tf 100 Hz)")
+        print(f"simulation (same run, best of {a.repeat}): MuJoCo {sim_mj:.3f} s; analytic rigid {sim_rigid:.3f} s")
+        print(f"{'run':15s} {'writer':16s} {'way':7s} {'log s':>7s} {'/ MuJoCo sim':>12s} {'/ before':>8s} "
+              f"{'MB':>6s} {'messages':>9s}")
+        ways = [("batch", bench_batch)] + ([] if a.no_stream else [("stream", bench_stream)])
+        for run_name, (trajs, p) in runs.items():
+            sim_ref = sim_mj
             for way, fn in ways:
-                path = Path(tmp) / "bench.mcap"
-                dt = min(fn(trajs, p, rates, path) for _ in range(a.repeat if way == "batch" else 1))
-                size = path.stat().st_size
-                from mcap.reader import make_reader
-                with open(path, "rb") as fh:
-                    n = make_reader(fh).get_summary().statistics.message_count
-                row = {"case": label, "way": way, "rates": rates.__dict__, "log_s": round(dt, 3),
-                       "ratio_to_sim": round(dt / sim, 2), "bytes": size,
-                       "MB_per_simulated_s": round(size / 1e6 / t_sim, 4), "messages": n}
-                results["cases"].append(row)
-                print(f"{label:28s} {way:7s} {dt:7.3f} {dt / sim:6.2f} {size / 1e6:7.2f} "
-                      f"{size / 1e6 / t_sim:8.3f} {n:9d}")
-    if not a.no_mujoco:
-        from test_mcap_demo import mujoco_trajectories
-        t0 = time.perf_counter()
-        import diffbot_mj
-        diffbot_mj.simulate_scenario("fig10")
-        sim_mj = time.perf_counter() - t0
-        trajs, p, _ = mujoco_trajectories("fig10")
-        results["mujoco_sim_s"] = round(sim_mj, 3)
-        print(f"real MuJoCo run of fig10: simulation {sim_mj:.3f} s")
-        with tempfile.TemporaryDirectory() as tmp:
-            for way, fn in [("batch", bench_batch)] + ([] if a.no_stream else [("stream", bench_stream)]):
-                path = Path(tmp) / "bench.mcap"
-                dt = fn(trajs, p, Rates(), path)
-                size = path.stat().st_size
-                row = {"case": "MuJoCo fig10, default rates", "way": way, "log_s": round(dt, 3),
-                       "ratio_to_sim": round(dt / sim_mj, 3), "bytes": size,
-                       "MB_per_simulated_s": round(size / 1e6 / t_sim, 4)}
-                results["cases"].append(row)
-                print(f"{'MuJoCo, 200 Hz (default)':28s} {way:7s} {dt:7.3f} {dt / sim_mj:6.3f} {size / 1e6:7.2f} "
-                      f"{size / 1e6 / t_sim:8.3f}")
+                base = None
+                for label, pkg, kw in writers:
+                    path = tmp / f"{label.replace(' ', '_').replace(',', '')}.mcap"
+                    dt = _best(lambda: fn(pkg, trajs, p, pkg.Rates(), path, kw), a.repeat)
+                    base = dt if base is None else base
+                    from mcap.reader import make_reader
+                    with open(path, "rb") as fh:
+                        n = make_reader(fh).get_summary().statistics.message_count
+                    size = path.stat().st_size
+                    row = {"run": run_name, "writer": label, "way": way, "log_s": round(dt, 3),
+                           "ratio_to_mujoco_sim": round(dt / sim_ref, 3), "ratio_to_before": round(dt / base, 3),
+                           "ratio_to_rigid_sim": round(dt / sim_rigid, 3), "bytes": size, "messages": n}
+                    results["cases"].append(row)
+                    print(f"{run_name:15s} {label:16s} {way:7s} {dt:7.3f} {dt / sim_ref:12.3f} {dt / base:8.2f} "
+                          f"{size / 1e6:6.2f} {n:9d}")
     if a.json:
         a.json.write_text(json.dumps(results, indent=1) + "\n")
     return 0

@@ -49,8 +49,11 @@ MUJOCO_UNITS: dict[str, str] = {}
 
 
 def write_demo(path, trajectories=None, params=None, *, scenario: str = "fig10", t_end: float | None = None,
-               rates=None, mjcf_xml=None, **kw):
-    """Log ``demo_trajectories`` (or the given ones) the way a MuJoCo run will be logged; returns the path."""
+               rates=None, mjcf_xml=None, logs=(), **kw):
+    """Log ``demo_trajectories`` (or the given ones) the way a MuJoCo run is logged; returns the path.
+
+    ``logs``: ``[(t_s, level, message, name), ...]`` for ``/log`` after the samples (t_s >= the last sample).
+    """
     from diffbot_mj.mcaplog import Rates, RunLogger
 
     if trajectories is None:
@@ -62,6 +65,8 @@ def write_demo(path, trajectories=None, params=None, *, scenario: str = "fig10",
         log.add_robot("paper")
         log.add_robot("rigid")
         log.log_trajectories(trajectories)
+        for t_s, level, message, name in logs:
+            log.log(t_s, level, message, name=name)
     return path
 
 

@@ -35,7 +35,7 @@ def test_layout_panels_and_config_match():
     doc = json.loads(LAYOUT.read_text())
     assert sorted(_leaves(doc["layout"])) == sorted(doc["configById"])
     kinds = {pid.split("!")[0] for pid in doc["configById"]}
-    assert kinds == {"3D", "Plot"}
+    assert kinds == {"3D", "Plot", "RosOut"}
 
 
 def test_every_plotted_path_is_a_field_of_a_logged_topic(run):
@@ -59,3 +59,9 @@ def test_the_3d_panel_follows_the_mujoco_base_link_and_shows_the_scene(run):
     for topic in cfg["topics"]:
         assert run.channels[topic] == "foxglove.SceneUpdate"
     assert cfg["layers"]["grid"]["frameId"] == "world"
+
+
+def test_the_log_panel_shows_the_log_topic(run):
+    cfg = json.loads(LAYOUT.read_text())["configById"]["RosOut!log"]
+    assert cfg["topicToRender"] == "/log" and run.channels["/log"] == "foxglove.Log"
+    assert cfg["minLogLevel"] == 1  # DEBUG and up: everything

@@ -35,7 +35,9 @@ def _node_check(path) -> subprocess.CompletedProcess:
 @pytest.fixture(scope="module")
 def fresh(tmp_path_factory):
     path = tmp_path_factory.mktemp("node") / "fig10.mcap"
-    write_demo(path, scenario="fig10", t_end=6.0, mjcf_xml="<mujoco model='diffbot'/>", chunk_span_s=0.5)
+    write_demo(path, scenario="fig10", t_end=6.0, mjcf_xml="<mujoco model='diffbot'/>", chunk_span_s=0.5,
+               logs=[(6.0, "INFO", "fig10 done", "demo"), (6.0, "WARNING", "friction demand 0.93 > 0.9", "feasibility"),
+                     (6.0, "ERROR", "check failed: i_L rms 0.2 A > 0.1 A", "compare")])
     return path
 
 
@@ -50,7 +52,9 @@ def test_node_client_decodes_validates_and_counts_everything(fresh):
     assert out["validated"]["foxglove.FrameTransforms"] == topics["/tf"]
     assert out["validated"]["foxglove.SceneUpdate"] == (topics["/scene/robots"] + topics["/scene/traces"]
                                                        + topics["/scene/traces_tail"])
+    assert out["validated"]["foxglove.Log"] == topics["/log"] == 3
     assert out["frames"] == py["frames"]
+    assert "diffbot.run_end" in out["metadata"]
     assert out["attachments"] == ["model.xml"]
     assert "diffbot-mj/versions" in out["metadata"]
 

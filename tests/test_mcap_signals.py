@@ -19,7 +19,7 @@ from mcap.exceptions import McapError
 from mcap.records import Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from diffbot_mj.mcaplog import RunLogger, check_file, read_run, recover
+from diffbot_mj.mcaplog import RUN_END, RunLogger, check_file, read_run, recover
 from test_mcap_demo import demo_trajectories
 
 REPO = Path(__file__).resolve().parents[1]
@@ -92,6 +92,9 @@ def test_sigterm_and_sigint_leave_a_finished_file(tmp_path, sig, codes):
     run = read_run(out, topics=["/none"])
     assert run.attachments["model.xml"] == b"<mujoco model='slow'/>"
     assert run.metadata["diffbot-mj/run"]["scenario"] == "fig10"
+    name = signal.Signals(sig).name
+    assert run.run_end["status"] == "interrupted" and run.run_end["reason"].startswith(name), run.run_end
+    assert float(run.run_end["t_end_s"]) * 1e9 == summary["t_end_ns"]
 
 
 def test_sigkill_leaves_a_file_that_recover_restores_chunk_by_chunk(tmp_path):
@@ -111,7 +114,10 @@ def test_sigkill_leaves_a_file_that_recover_restores_chunk_by_chunk(tmp_path):
     assert summary["messages"] == msgs and summary["t_end_ns"] >= 1.1e9
     run = read_run(tmp_path / "fixed.mcap", topics=["/none"])
     assert run.attachments["model.xml"] == b"<mujoco model='slow'/>"
-    assert {"diffbot-mj/run", "diffbot-mj/params", "diffbot-mj/versions", "diffbot-mj/recovered"} <= run.metadata.keys()
+    assert {"diffbot-mj/run", "diffbot-mj/params", "diffbot-mj/versions", RUN_END} <= run.metadata.keys()
+    # killed: the writer never said how it ended; recover says so
+    assert (run.run_end["status"], run.run_end["original_status"]) == ("recovered", "")
+    assert (run.run_end["chunks_kept"], run.run_end["chunks_lost"]) == (str(chunks), "0")
 
 
 def test_a_signal_inside_the_writer_waits_until_the_writer_is_consistent(tmp_path):
@@ -130,6 +136,8 @@ def test_a_signal_inside_the_writer_waits_until_the_writer_is_consistent(tmp_pat
             log._leave()
         assert e.value.code == 128 + signal.SIGTERM and log._closed
         check_file(path)
+        assert read_run(path).run_end == {"status": "interrupted", "reason": "SIGTERM (caught by the run logger)",
+                                          "t_end_s": "0.0"}
         assert signal.getsignal(signal.SIGTERM) != log._on_signal  # the handlers are restored
     finally:
         log.close()

@@ -339,3 +339,67 @@ def test_a_diverged_run_with_nan_rows_still_gives_a_valid_file(tmp_path, demo):
     k = 1999
     assert xyz[:2] == pytest.approx((bad[k, trajs["mujoco"].columns.index("x_B")],
                                      bad[k, trajs["mujoco"].columns.index("y_B")]), abs=1e-3)
+
+
+def test_the_batch_path_writes_the_same_bytes_as_one_writer_add_message_per_message(tmp_path, demo):
+    """RunWriter.add_rows fills mcap.Writer's open chunk in bulk; without it, Writer.add_message per message."""
+    trajs, p = demo
+    short = {k: Trajectory(v.data[:1500], v.columns, dict(v.meta)) for k, v in trajs.items()}
+    paths = []
+    for fast in (True, False):
+        path = tmp_path / f"fast{fast}.mcap"
+        with RunLogger(path, params=p, versions={"diffbot-mj": "x"}, meta={"created_utc": "x"}, units=MUJOCO_UNITS,
+                       handle_signals=False, chunk_span_s=0.3, batch_rows=fast) as log:
+            assert log._f.batch is fast  # the pinned mcap has what the batch path needs
+            for n in short:
+                log.add_robot(n, solid=n == "mujoco", groups=MUJOCO_GROUPS if n == "mujoco" else None)
+            log.log_trajectories(short)
+        paths.append(path)
+    a, b = (x.read_bytes() for x in paths)
+    assert len(a) > 100_000 and a == b
+    check_file(paths[0])
+
+
+def test_packed_payloads_are_protobufs_own_encoding(tmp_path, demo):
+    """Every field present (nonzero values): the packed bytes equal SerializeToString of the schema's class."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    from diffbot_mj.mcaplog.mcapfile import MESSAGE_HEAD, RowPacker
+    from diffbot_mj.mcaplog.records import numeric_schema
+
+    fields = tuple(f"f{k}" for k in range(17))  # past 15 fields the tag is two bytes
+    fds = descriptor_pb2.FileDescriptorSet.FromString(numeric_schema("diffbot_mj.test_many", fields))
+    pool = descriptor_pool.DescriptorPool()
+    for f in fds.file:
+        pool.Add(f)
+    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName("diffbot_mj.test_many"))
+    packer = RowPacker([(3, 2), (5, len(fields))])
+    rng = np.random.default_rng(1)
+    values = rng.normal(size=(4, 2 + len(fields)))
+    rows = packer.pack(np.array([0, 1, 2, 10**12], dtype=np.uint64), values)
+    for k in range(4):
+        a, b = packer.msg_offsets[1], packer.msg_ends[1]
+        payload = rows[k, a + MESSAGE_HEAD.size:b].tobytes()
+        assert payload == cls(**dict(zip(fields, values[k, 2:]))).SerializeToString()
+
+
+def test_mcaplog_is_a_leaf_it_imports_no_simulator():
+    """Only mcap, protobuf, numpy, analytic, diffbot_mj.errors and itself."""
+    import ast
+    from pathlib import Path
+
+    import diffbot_mj.mcaplog as pkg
+
+    allowed_diffbot = {"diffbot_mj.errors"}
+    for src in Path(pkg.__file__).parent.glob("*.py"):
+        tree = ast.parse(src.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                if node.level == 2:
+                    assert node.module == "errors", f"{src.name}: from ..{node.module}"
+                elif node.level == 0 and node.module and node.module.startswith("diffbot_mj"):
+                    assert node.module in allowed_diffbot, f"{src.name}: from {node.module}"
+            elif isinstance(node, ast.Import):
+                for a in node.names:
+                    assert not a.name.startswith("diffbot_mj") or a.name in allowed_diffbot, f"{src.name}: {a.name}"
+                    assert a.name.split(".")[0] not in ("mujoco",), f"{src.name}: {a.name}"

@@ -1,7 +1,8 @@
 """The Foxglove layout of a run (``foxglove/diffbot-layout.json`` is this, for mujoco/paper/rigid).
 
 Left: a 3D panel whose display frame follows ``mujoco/base_link`` (position only, so the
-view does not spin with the robot), with the robots, their traces and the TF tree. Right,
+view does not spin with the robot), with the robots, their traces and the TF tree; below
+it the Log panel of ``/log`` (the run's findings and failures, and how it ended). Right,
 top to bottom: motor currents, motor speeds, v_B and omega_B of every robot, then the
 errors MuJoCo - analytic of currents and speeds, then of v_B, omega_B and heading.
 Plot x-axis: log time = simulated time.
@@ -16,7 +17,6 @@ from pathlib import Path
 
 from . import records as R
 from .scene import ROBOT_COLORS, robot_color
-
 
 
 def _hex(rgb, shade: float = 0.0) -> str:
@@ -107,9 +107,12 @@ def layout(robots: tuple[str, ...] = ("mujoco", "paper", "rigid"), reference: st
     ]
     for pid, c in plots:
         cfg[pid] = c
+    log_panel = "RosOut!log"  # Foxglove's Log panel (it reads foxglove.Log messages)
+    cfg[log_panel] = {"foxglovePanelTitle": f"Log ({R.LOG_TOPIC}: findings, failures, how the run ended)",
+                      "searchTerms": [], "minLogLevel": 1, "topicToRender": R.LOG_TOPIC}
     return {"configById": cfg, "globalVariables": {}, "userNodes": {}, "linkedGlobalVariables": [],
             "playbackConfig": {"speed": 1.0, "messageOrder": "receiveTime"},
-            "layout": _split("row", three_d, _stack([p for p, _ in plots]), 50.0)}
+            "layout": _split("row", _split("column", three_d, log_panel, 75.0), _stack([p for p, _ in plots]), 50.0)}
 
 
 def write_layout(path, **kw) -> Path:

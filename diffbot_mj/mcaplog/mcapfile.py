@@ -72,29 +72,45 @@ class DirectFile:
         return self._fd < 0
 
 
-class _RowIndex(MessageIndex):
-    """The message index of a channel fed by :meth:`RunWriter.add_rows`: (time, offset) blocks as numpy arrays.
+class _RowBlocks:
+    """The (log time, row offset) blocks of one packer in the open chunk, shared by its channels' indexes."""
 
-    Written with the same bytes as ``MessageIndex.write`` (one entry per message, in the
-    order added), in one ``tobytes`` instead of two ``struct.pack`` calls per entry.
+    def __init__(self) -> None:
+        self.parts: list[tuple[np.ndarray, np.ndarray]] = []
+        self.rows = 0
+        self._joined: tuple[np.ndarray, np.ndarray] | None = None
+
+    def add(self, log_times: np.ndarray, row_offsets: np.ndarray) -> None:
+        self.parts.append((log_times, row_offsets))
+        self.rows += len(log_times)
+        self._joined = None
+
+    def joined(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._joined is None:
+            self._joined = (np.concatenate([t for t, _ in self.parts]), np.concatenate([o for _, o in self.parts]))
+        return self._joined
+
+
+class _RowIndex(MessageIndex):
+    """The message index of a channel fed by :meth:`RunWriter.add_rows`.
+
+    Written with the same bytes as ``MessageIndex.write`` (one (time, offset) entry per
+    message, in the order added), from the packer's shared blocks plus this channel's
+    offset in a row, in one ``tobytes`` instead of two ``struct.pack`` calls per entry.
     """
 
-    def __init__(self, channel_id: int) -> None:
+    def __init__(self, channel_id: int, blocks: _RowBlocks, msg_offset: int) -> None:
         super().__init__(channel_id=channel_id, records=[])
-        self._blocks: list[tuple[np.ndarray, np.ndarray]] = []
-
-    def add(self, log_times: np.ndarray, offsets: np.ndarray) -> None:
-        self._blocks.append((log_times, offsets))
+        self.blocks = blocks
+        self.msg_offset = np.uint64(msg_offset)
 
     def write(self, stream) -> None:
         if self.records:
             raise RuntimeError(f"channel {self.channel_id}: single messages and rows on one channel")
-        pairs = np.empty((sum(len(t) for t, _ in self._blocks), 2), dtype="<u8")
-        k = 0
-        for t, off in self._blocks:
-            pairs[k:k + len(t), 0] = t
-            pairs[k:k + len(t), 1] = off
-            k += len(t)
+        t, off = self.blocks.joined()
+        pairs = np.empty((len(t), 2), dtype="<u8")
+        pairs[:, 0] = t
+        pairs[:, 1] = off + self.msg_offset
         stream.start_record(Opcode.MESSAGE_INDEX)
         stream.write2(self.channel_id)
         stream.write4(pairs.nbytes)
@@ -140,6 +156,7 @@ class RunWriter:
         self._single_channels: set[int] = set()
         self._open_bytes = 0
         self._open_t0: int | None = None
+        self._open_blocks: list[tuple[list[int], _RowBlocks]] = []
         self._n_messages = 0
         self._n_chunks = 0
         self._finished = False
@@ -238,19 +255,28 @@ class RunWriter:
         self._after(rows.nbytes, n * len(cids))
 
     def _append_rows(self, t: np.ndarray, rows: np.ndarray, packer: "RowPacker") -> None:
-        """What ``Writer.add_message`` does for each message of each row, in bulk (same bytes)."""
+        """What ``Writer.add_message`` does for each message of each row, in bulk (same bytes).
+
+        Per call, whatever the number of channels: one write of the rows, one block of
+        (time, row offset) shared by the packer's channels; their per-channel message
+        counts go into the Writer's statistics when the chunk closes (:meth:`flush_chunk`).
+        """
         cb, st = self._cb, self._st
         n, width = rows.shape
         t0, t1 = int(t[0]), int(t[-1])
         base = cb.record_writer.count
         cb.record_writer.write(np.ascontiguousarray(rows).data)
         row_off = np.uint64(base) + np.arange(n, dtype=np.uint64) * np.uint64(width)
-        for cid, mo in zip(packer.channel_ids, packer.msg_offsets):
-            idx = cb.message_indices.get(cid)
-            if idx is None:
-                idx = cb.message_indices[cid] = _RowIndex(cid)
-            idx.add(t, row_off + np.uint64(mo))
-            st.channel_message_counts[cid] += n
+        first = cb.message_indices.get(packer.channel_ids[0])
+        if isinstance(first, _RowIndex):
+            blocks = first.blocks
+        else:  # the packer's first rows in this chunk: its channels' indexes, in row order (as add_message would)
+            blocks = _RowBlocks()
+            for cid, mo in zip(packer.channel_ids, packer.msg_offsets):
+                cb.message_indices[cid] = _RowIndex(cid, blocks, mo)
+                st.channel_message_counts[cid] += 0  # its place in the Statistics record: first seen, first
+            self._open_blocks.append((packer.channel_ids, blocks))
+        blocks.add(t, row_off)
         m = n * len(packer.channel_ids)
         cb.message_start_time = t0 if cb.num_messages == 0 else min(cb.message_start_time, t0)
         cb.message_end_time = max(cb.message_end_time, t1)
@@ -263,6 +289,10 @@ class RunWriter:
         """Close the open chunk (if it has messages): it and its message indexes go to the file now."""
         if self._open_t0 is None:
             return
+        for cids, blocks in self._open_blocks:
+            for cid in cids:
+                self._st.channel_message_counts[cid] += blocks.rows
+        self._open_blocks = []
         self._w.flush()
         self._n_chunks += 1
         self._open_bytes = 0

@@ -28,7 +28,7 @@ class RunData:
     Attributes:
         metadata: ``{name: {key: value}}``.
         attachments: ``{name: bytes}``.
-        channels: ``{topic: schema name}``.
+        channels: ``{topic: schema name}`` of every channel (with or without messages).
         counts: messages per topic, as read.
         numeric: ``{topic: {"t": (n,) s, field: (n,) ...}}`` of the ``diffbot_mj.*`` channels.
         transforms: the last transform of every child frame: ``{child: (parent, (x, y, z), (qx, qy, qz, qw))}``.
@@ -60,6 +60,11 @@ def read_run(path, *, topics=None, keep_scene: bool = False) -> RunData:
             out.metadata[m.name] = dict(m.metadata)
         for a in reader.iter_attachments():
             out.attachments[a.name] = bytes(a.data)
+        summary = reader.get_summary()
+        if summary is not None:  # every channel, also those without a message (e.g. an empty /log)
+            for ch in summary.channels.values():
+                sc = summary.schemas.get(ch.schema_id)
+                out.channels[ch.topic] = sc.name if sc is not None else ""
         counts: Counter = Counter()
         for schema, channel, message, decoded in reader.iter_decoded_messages(topics=topics, log_time_order=True):
             topic = channel.topic
