@@ -42,7 +42,7 @@ SCRIPT = textwrap.dedent(f"""
         for k in range(len(t)):
             log.step(t[k], {{n: dict(zip(cols[n], trajs[n].data[k])) for n in names}})
             if k == {READY_AT}:
-                print("ready", flush=True)
+                print("ready", log.chunks_written, flush=True)
             time.sleep(2e-4)
     print("finished", flush=True)
 """)
@@ -55,11 +55,11 @@ def _start(tmp_path):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), str(REPO / "tests"), os.environ.get("PYTHONPATH", "")]))
     proc = subprocess.Popen([sys.executable, str(script), str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, cwd=REPO, env=env)
-    line = proc.stdout.readline()
-    if line.strip() != "ready":
+    line = proc.stdout.readline().split()
+    if not line or line[0] != "ready":
         proc.kill()
         raise AssertionError(f"the streaming script did not start: {line!r} {proc.stderr.read()}")
-    return proc, out
+    return proc, out, int(line[1])
 
 
 def _complete_chunk_messages(data: bytes) -> tuple[int, int]:
@@ -78,7 +78,7 @@ def _complete_chunk_messages(data: bytes) -> tuple[int, int]:
 @pytest.mark.parametrize("sig, codes", [(signal.SIGTERM, {128 + signal.SIGTERM}),
                                         (signal.SIGINT, {-signal.SIGINT, 128 + signal.SIGINT, 1})])
 def test_sigterm_and_sigint_leave_a_finished_file(tmp_path, sig, codes):
-    proc, out = _start(tmp_path)
+    proc, out, _ = _start(tmp_path)
     proc.send_signal(sig)
     try:
         rc = proc.wait(timeout=30)
@@ -98,7 +98,7 @@ def test_sigterm_and_sigint_leave_a_finished_file(tmp_path, sig, codes):
 
 
 def test_sigkill_leaves_a_file_that_recover_restores_chunk_by_chunk(tmp_path):
-    proc, out = _start(tmp_path)
+    proc, out, closed = _start(tmp_path)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
@@ -106,7 +106,9 @@ def test_sigkill_leaves_a_file_that_recover_restores_chunk_by_chunk(tmp_path):
     with pytest.raises((McapError, AssertionError)):
         check_file(out)  # no summary, no footer
     chunks, msgs = _complete_chunk_messages(data)
-    assert chunks >= 11  # 0.1 s chunks, killed after >= 1.5 s, of which up to 256 samples were still buffered
+    # every chunk the writer had closed when it said so is in the file, whole (CRC checked)
+    assert closed >= 11  # 0.1 s chunks, 1.5 s streamed, of which up to 256 samples still buffered
+    assert chunks >= closed
     rep = recover(out, tmp_path / "fixed.mcap")
     assert (rep.chunks, rep.messages) == (chunks, msgs)
     assert not rep.complete

@@ -399,6 +399,11 @@ class RunLogger:
         self._channel_ids = packer_channels + err_channels
 
     @property
+    def chunks_written(self) -> int:
+        """Chunks closed so far: in the file (a SIGKILL from now on keeps them)."""
+        return self._f.chunk_count
+
+    @property
     def numeric_channels(self) -> list[R.NumericChannel]:
         """The numeric topics (known after the first step)."""
         return list(self._numeric) if self._frozen else []
