@@ -126,10 +126,14 @@ def test_log_messages_are_foxglove_logs_in_time_order(tmp_path, demo):
             log.log(0.3, "LOUD", "x")
         with pytest.raises(ValueError, match="finite and >= 0"):
             log.log(float("nan"), "INFO", "x")
+        log.log(0.25, "INFO", "ahead of the samples", name="cli")
+        with pytest.raises(ValueError, match="before a /log message"):
+            _stream(log, trajs["paper"], 1, start=200)  # t = 0.2 s
     run = read_run(path)
     assert run.channels[LOG_TOPIC] == "foxglove.Log"
     assert run.logs == [(0, "INFO", "cli", "start"), (50_000_000, "WARNING", "feasibility",
-                                                      "friction demand 0.93 > 0.9")]
+                                                      "friction demand 0.93 > 0.9"),
+                        (250_000_000, "INFO", "cli", "ahead of the samples")]
     with open(path, "rb") as fh:
         (_, ch, m, dec), = [x for x in make_reader(fh, decoder_factories=[__import__(
             "mcap_protobuf.decoder", fromlist=["DecoderFactory"]).DecoderFactory()]).iter_decoded_messages(

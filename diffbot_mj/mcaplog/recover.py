@@ -129,22 +129,22 @@ def _next_chunk(data: bytes, start: int) -> int | None:
 
 def _check_paths(src: Path, dst: Path) -> bytes:
     if src.resolve() == dst.resolve():
-        raise UsageError(f"recover: DST {str(dst)!r} is SRC: DST must differ from SRC (the source is never modified)")
+        raise UsageError(f"DST {str(dst)!r} is SRC: DST must differ from SRC (the source is never modified)")
     if not src.exists():
-        raise UsageError(f"recover: SRC {str(src)!r} does not exist (want an MCAP file)")
+        raise UsageError(f"SRC {str(src)!r} does not exist (want an MCAP file)")
     if src.is_dir():
-        raise UsageError(f"recover: SRC {str(src)!r} is a directory (want an MCAP file)")
+        raise UsageError(f"SRC {str(src)!r} is a directory (want an MCAP file)")
     try:
         data = src.read_bytes()
     except OSError as e:
-        raise UsageError(f"recover: SRC {str(src)!r} is not readable: {e.strerror}") from e
+        raise UsageError(f"SRC {str(src)!r} is not readable: {e.strerror}") from e
     if not data.startswith(MAGIC):
-        raise UsageError(f"recover: SRC {str(src)!r} is not an MCAP file (its first 8 bytes are not the MCAP "
+        raise UsageError(f"SRC {str(src)!r} is not an MCAP file (its first 8 bytes are not the MCAP "
                          f"magic {MAGIC!r})")
     if dst.exists() and dst.is_dir():
-        raise UsageError(f"recover: DST {str(dst)!r} is a directory (want a file path)")
+        raise UsageError(f"DST {str(dst)!r} is a directory (want a file path)")
     if not dst.parent.is_dir():
-        raise UsageError(f"recover: DST {str(dst)!r}: its directory {str(dst.parent)!r} does not exist")
+        raise UsageError(f"DST {str(dst)!r}: its directory {str(dst.parent)!r} does not exist")
     return data
 
 
@@ -172,7 +172,7 @@ def recover(src, dst) -> RecoveryReport:
     try:
         fd, tmp_name = tempfile.mkstemp(prefix=f".{dst.name}.", suffix=".partial", dir=dst.parent)
     except OSError as e:
-        raise UsageError(f"recover: DST {str(dst)!r} is not writable: {e.strerror}") from e
+        raise UsageError(f"DST {str(dst)!r} is not writable: {e.strerror}") from e
     os.close(fd)
     tmp = Path(tmp_name)
     out: RunWriter | None = None
@@ -322,7 +322,7 @@ def recover(src, dst) -> RecoveryReport:
         if out is not None:
             out.abandon()
         tmp.unlink(missing_ok=True)
-        raise UsageError(f"recover: cannot write DST {str(dst)!r}: {e.strerror or e}") from e
+        raise UsageError(f"cannot write DST {str(dst)!r}: {e.strerror or e}") from e
     except BaseException:
         if out is not None:
             out.abandon()

@@ -445,6 +445,9 @@ class RunLogger:
             if last is not None and t < last:
                 raise ValueError(f"simulated time went backwards ({t!r} s after {last!r} s): "
                                  "log times must not decrease")
+            if int(round(t * 1e9)) < self._t_written:
+                raise ValueError(f"t = {t!r} s is before a /log message already written at "
+                                 f"{self._t_written * 1e-9!r} s: log times must not decrease")
             i = len(self._pend_t)
             X = self._pend_X
             for rob in self._robots.values():
