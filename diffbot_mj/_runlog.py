@@ -3,13 +3,15 @@
 The analytic trajectories are computed first (exact or DOP853, ~1 s); every
 MuJoCo sample is then logged as soon as the runner records it, so a run killed
 half-way leaves the chunks written so far (``diffbot recover``), and SIGINT or
-SIGTERM finish the file (the logger's signal handlers).
+SIGTERM finish the file (the CLI turns them into ``Interrupted``).
 """
 
 from __future__ import annotations
 
 import math
 from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Callable
 from pathlib import Path
 
 import numpy as np
@@ -23,19 +25,47 @@ from ._runner import ALL_COLUMNS
 
 
 def _mjcf_xml(p: Params, dt: float, integrator: str, motor: str) -> str:
-    from ._model import build_spec
+    from ._model import INTEGRATORS, build_spec
 
     s = build_spec(p, motor=motor)
     s.option.timestep = dt
+    s.option.integrator = INTEGRATORS[integrator]
     return s.to_xml()
+
+
+@dataclass
+class StreamingLog:
+    """A run's MCAP while MuJoCo runs.
+
+    Attributes:
+        on_sample: ``f(k, row)`` for :func:`diffbot_mj.simulate_scenario`.
+        references: the analytic trajectories logged beside MuJoCo,
+            ``{"paper": ..., "rigid": ...}`` (pass them on to :func:`diffbot_mj.compare`).
+        logger: the :class:`mcaplog.RunLogger` (``end``, ``log``).
+    """
+
+    on_sample: Callable[[int, np.ndarray], None]
+    references: dict
+    logger: mcaplog.RunLogger
+    last_t: float = 0.0
+
+    def findings(self, failures: list[tuple[float | None, str]], status_reason: str | None = None) -> None:
+        """Put failed checks on /log (at the end of the run: the log's times only move forward) and mark the end."""
+        for t_first, msg in failures:
+            at = "" if t_first is None else f" (first at t = {t_first:.6g} s)"
+            self.logger.log(self.last_t, "ERROR", msg + at, name="checks")
+        if failures:
+            self.logger.end("failed", status_reason or failures[0][1])
 
 
 @contextmanager
 def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, integrator: str, motor: str):
-    """Yield ``on_sample(k, row)`` for :func:`diffbot_mj.simulate_scenario`.
+    """Yield a :class:`StreamingLog` for one MuJoCo run of ``sc`` (see the module doc).
 
-    ``on_sample.references`` holds the analytic trajectories it logs beside
-    MuJoCo (pass them on to :func:`diffbot_mj.compare` as ``references``).
+    The file says how the run ended (``diffbot.run_end``): ``complete``;
+    ``failed`` when :meth:`StreamingLog.findings` names failures or an error
+    escapes; ``interrupted`` on SIGINT/SIGTERM (the CLI raises
+    :class:`diffbot_mj.errors.Interrupted`; the logger installs no handlers).
 
     Args:
         path: the .mcap file.
@@ -49,10 +79,12 @@ def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, int
     ia = ALL_COLUMNS.index("alpha") - 1
     state = {"alpha": None}
     with mcaplog.RunLogger(path, params=p, scenario=sc.name, integrator=integrator, dt=dt,
-                           mjcf_xml=_mjcf_xml(p, dt, integrator, motor), meta={"motor": motor}) as log:
+                           mjcf_xml=_mjcf_xml(p, dt, integrator, motor), meta={"motor": motor},
+                           handle_signals=False) as log:
         log.add_robot("mujoco", solid=True, columns=mj_cols, meta={"model": "mujoco", "motor": motor})
         for m in ("paper", "rigid"):
             log.add_robot(m, columns=an_cols, meta={"model": m})
+        slog = StreamingLog(None, refs, log)
 
         def on_sample(k: int, row: np.ndarray) -> None:
             vals = np.array(row[1:], dtype=float)
@@ -63,8 +95,9 @@ def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, int
             if math.isfinite(a):
                 state["alpha"] = a
             kk = min(k, refs["paper"].data.shape[0] - 1)
+            slog.last_t = k * dt
             log.step(k * dt, {"mujoco": vals, "paper": refs["paper"].data[kk, 1:],
                               "rigid": refs["rigid"].data[kk, 1:]})
 
-        on_sample.references = refs
-        yield on_sample
+        slog.on_sample = on_sample
+        yield slog

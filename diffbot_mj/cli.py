@@ -12,6 +12,7 @@ that need it.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import sys
@@ -187,38 +188,46 @@ def cmd_simulate(args) -> int:
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco" if args.model == "mujoco" else "analytic", args.max_memory_gb,
                   f"simulate {sc.name} at dt = {args.dt:g} s")
-    with OutputDir(args.out, overwrite=args.overwrite) as od:
+    with OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
         od.manifest.update(params=sc.params(params).as_dict(), scenario=sc.name, model=args.model, dt=args.dt,
                            motor=motor if args.model == "mujoco" else None,
                            integrator=integrator if args.model == "mujoco" else None,
                            seeds={"note": "deterministic: no random numbers are drawn"})
-        out = od.path
+        out, final = od.path, od.out
+        failures: list[tuple[float | None, str]] = []      # (first time [s], what failed)
         if args.model == "mujoco":
             import diffbot_mj
+            from diffbot_mj._runlog import streaming_log
 
             _route_mujoco_warnings()
-            kw = dict(dt=args.dt, integrator=integrator, motor=motor)
-            if args.no_log:
-                tr = diffbot_mj.simulate_scenario(sc, params, **kw)
-            else:
-                from diffbot_mj._runlog import streaming_log
-
-                with streaming_log(out / "run.mcap", sc, params, args.dt, integrator, motor) as on_sample:
-                    tr = diffbot_mj.simulate_scenario(sc, params, on_sample=on_sample, **kw)
+            slog = None if args.no_log else log_stack.enter_context(
+                streaming_log(out / "run.mcap", sc, params, args.dt, integrator, motor))
+            tr = diffbot_mj.simulate_scenario(sc, params, dt=args.dt, integrator=integrator, motor=motor,
+                                              on_sample=None if slog is None else slog.on_sample)
+            feas = diffbot_mj.assess(tr, tr.meta["params"]["mu"])
+            failures = [(f.t_first, f"{f.assumption}: {f.message}") for f in feas.findings if not f.ok]
+            od.manifest["findings"] = [f.__dict__ for f in feas.findings]
+            if slog is not None:
+                slog.findings(failures)
         else:
             tr = analytic.simulate_scenario(sc, params, model=args.model, dt=args.dt)
+            try:
+                _finite_check(tr, ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B", "x_B", "y_B"),
+                              f"{args.model} model")
+            except CheckFailed as e:
+                failures.append((None, str(e)))
             if not args.no_log:
                 from diffbot_mj import mcaplog
 
                 mcaplog.write_run(out / "run.mcap", {args.model: tr}, sc.params(params),
-                                  {"scenario": sc.name, "dt": args.dt}, reference=None)
+                                  {"scenario": sc.name, "dt": args.dt}, reference=None,
+                                  run_end=("failed", failures[0][1]) if failures else None)
+        log_stack.close()          # the MCAP is finished before the folder is committed
         tr.write_csv(out / "trajectory.csv")
-        final = od.out
         print(f"wrote {final / 'trajectory.csv'} ({tr.data.shape[0]} rows, t = 0 .. {tr.t[-1]:g} s, "
               f"dt = {args.dt:g} s, model {args.model}, scenario {sc.name})")
         if not args.no_log:
             print(f"wrote {final / 'run.mcap'} ({_layout_hint()})")
-        failures = []
         if args.model == "mujoco":
             from analytic import COLUMNS
 
@@ -226,22 +235,11 @@ def cmd_simulate(args) -> int:
             tr.write_csv(out / "contacts.csv", columns=extra)
             print(f"wrote {final / 'contacts.csv'} (contact normal loads N_*, friction demand fd_*, slip speeds "
                   "slip_*, tilt)")
-            from diffbot_mj import assess
-
-            feas = assess(tr, tr.meta["params"]["mu"])
-            failures = [f"{f.assumption}: {f.message}" for f in feas.findings if not f.ok]
-            od.manifest["findings"] = [f.__dict__ for f in feas.findings]
-        else:
-            try:
-                _finite_check(tr, ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B", "x_B", "y_B"),
-                              f"{args.model} model")
-            except CheckFailed as e:
-                failures.append(str(e))
         if failures:
-            for f in failures:
+            for _, f in failures:
                 print(f"FAIL: {f}", file=sys.stderr)
             raise CheckFailed(f"simulate {sc.name}: {len(failures)} check(s) failed (listed above), the first: "
-                              f"{failures[0]}")
+                              f"{failures[0][1]}")
     return 0
 
 
@@ -259,24 +257,23 @@ def cmd_compare(args) -> int:
     motor, integrator = _mujoco_options(args, "mujoco")
     import diffbot_mj
     from diffbot_mj._compare import _case_scenario
+    from diffbot_mj._runlog import streaming_log
 
     _route_mujoco_warnings()
-
     sc = _case_scenario(tgt, params) if tgt.name in analytic.CASES else tgt
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco", args.max_memory_gb, f"compare {args.scenario} at dt = {args.dt:g} s")
-    with OutputDir(args.out, overwrite=args.overwrite) as od:
+    with OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
         od.manifest.update(params=sc.params(params).as_dict(), target=args.scenario, dt=args.dt, motor=motor,
                            integrator=integrator, seeds={"note": "deterministic: no random numbers are drawn"})
-        kw = dict(dt=args.dt, integrator=integrator, motor=motor, out_dir=od.path)
-        if args.no_log:
-            res = diffbot_mj.compare(args.scenario, params, **kw)
-        else:
-            from diffbot_mj._runlog import streaming_log
-
-            with streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor) as on_sample:
-                res = diffbot_mj.compare(args.scenario, params, on_sample=on_sample,
-                                         references=on_sample.references, **kw)
+        slog = None if args.no_log else log_stack.enter_context(
+            streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor))
+        res = diffbot_mj.compare(args.scenario, params, dt=args.dt, integrator=integrator, motor=motor,
+                                 out_dir=od.path, on_sample=None if slog is None else slog.on_sample,
+                                 references=None if slog is None else slog.references)
+        if slog is not None:
+            slog.findings([(None, f) for f in res.failures])
+        log_stack.close()
         print(res.table)
         final = od.out
         print(f"wrote {final / 'metrics.json'}, {final / 'trajectory.csv'}"
@@ -284,7 +281,7 @@ def cmd_compare(args) -> int:
         if not res.ok:
             for f in res.failures:
                 print(f"FAIL: {f}", file=sys.stderr)
-            raise CheckFailed(f"compare {args.scenario}: {len(res.failures)} check(s) failed")
+            raise CheckFailed(f"compare {args.scenario}: {len(res.failures)} check(s) failed (listed above)")
     return 0
 
 
@@ -292,17 +289,21 @@ def cmd_recover(args) -> int:
     from diffbot_mj import mcaplog
 
     src, dst = Path(args.src), Path(args.dst)
-    if not src.is_file():
-        raise UsageError(f"recover: source {src}: " + ("is a directory" if src.is_dir() else "no such file"))
-    if dst.is_dir():
-        raise UsageError(f"recover: destination {dst} is a directory; name the file to write, e.g. {dst / 'run.mcap'}")
-    if dst.resolve() == src.resolve():
-        raise UsageError(f"recover: destination {dst} is the source; write the recovered log to another file")
-    rep = mcaplog.recover(src, dst)
-    state = "was complete, copied" if rep.complete else f"was cut short ({rep.stopped_because})"
-    print(f"{args.src} {state}: wrote {args.dst} with {rep.chunks} complete chunk(s), {rep.messages} message(s), "
-          f"{rep.metadata} metadata and {rep.attachments} attachment record(s); {rep.bytes_dropped} byte(s) dropped"
+    rep = mcaplog.recover(src, dst)  # UsageError (exit 2) naming a bad SRC or DST
+    if rep.complete:
+        state = "was complete, copied"
+    elif rep.stopped_because.startswith("cut short"):
+        state = f"was cut short ({rep.stopped_because})"
+    else:
+        state = f"was damaged ({rep.stopped_because})"
+    print(f"{args.src} {state}: wrote {args.dst} with {rep.chunks} intact chunk(s), {rep.messages} message(s), "
+          f"{rep.metadata} metadata and {rep.attachments} attachment record(s); {rep.chunks_lost} chunk(s) lost, "
+          f"{rep.bytes_dropped} byte(s) skipped"
           + ("" if rep.last_log_time_ns is None else f"; last log time {rep.last_log_time_ns * 1e-9:.3f} s"))
+    if rep.chunks_lost:
+        print(f"diffbot recover: check failed: {rep.chunks_lost} chunk(s) of {args.src} could not be recovered "
+              f"(skipped byte ranges {list(rep.skipped)})", file=sys.stderr)
+        return 1
     return 0
 
 

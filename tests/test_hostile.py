@@ -188,10 +188,12 @@ CASES: list[tuple[list[str], int, str]] = [
     (["run-all", "--out", "."], 2, r"name a directory of its own"),
     (["reproduce", "--out", "adir"], 2, r"--out adir is a directory"),
     # --- recover
-    (["recover", "nope.mcap", "o.mcap"], 2, r"source nope.mcap: no such file"),
-    (["recover", "adir", "o.mcap"], 2, r"source adir: is a directory"),
-    (["recover", "notmcap.mcap", "adir"], 2, r"destination adir is a directory"),
-    (["recover", "notmcap.mcap", "notmcap.mcap"], 2, r"destination notmcap.mcap is the source"),
+    (["recover", "nope.mcap", "o.mcap"], 2, r"SRC 'nope.mcap' does not exist"),
+    (["recover", "adir", "o.mcap"], 2, r"SRC 'adir' is a directory"),
+    (["recover", "notmcap.mcap", "o.mcap"], 2, r"SRC 'notmcap.mcap' is not an MCAP file"),
+    (["recover", "notmcap.mcap", "adir"], 2, r"SRC 'notmcap.mcap' is not an MCAP file"),
+    (["recover", "notmcap.mcap", "notmcap.mcap"], 2, r"DST 'notmcap.mcap' is SRC"),
+    (["recover", "afile", "o.mcap"], 2, r"SRC 'afile' is not an MCAP file"),
     # --- sweep grid syntax
     (["sweep", "--scenario", "fig9", "--grid", "R_z", "--out", "o"], 2, r"--grid 'R_z': expected name=v1,v2"),
     (["sweep", "--scenario", "fig9", "--grid", "Rz=0,1", "--out", "o"], 2, r"unknown parameter name 'Rz'"),

@@ -19,8 +19,8 @@ from mcap.exceptions import McapError
 from mcap.records import Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from diffbot_mj.mcaplog import RunLogger, check_file, read_run, recover
-from diffbot_mj.mcaplog.demo import demo_trajectories
+from diffbot_mj.mcaplog import RUN_END, RunLogger, check_file, read_run, recover
+from test_mcap_demo import demo_trajectories
 
 REPO = Path(__file__).resolve().parents[1]
 READY_AT = 1500  # samples (1.5 s of simulated time, ~15 chunks of 0.1 s) before the signal
@@ -28,7 +28,7 @@ READY_AT = 1500  # samples (1.5 s of simulated time, ~15 chunks of 0.1 s) before
 SCRIPT = textwrap.dedent(f"""
     import sys, time
     from diffbot_mj.mcaplog import RunLogger
-    from diffbot_mj.mcaplog.demo import MUJOCO_GROUPS, MUJOCO_UNITS, demo_trajectories
+    from test_mcap_demo import MUJOCO_GROUPS, MUJOCO_UNITS, demo_trajectories
 
     trajs, p = demo_trajectories("fig10")  # 80 s; streamed slowly: would take > 30 s
     names = list(trajs)
@@ -42,7 +42,7 @@ SCRIPT = textwrap.dedent(f"""
         for k in range(len(t)):
             log.step(t[k], {{n: dict(zip(cols[n], trajs[n].data[k])) for n in names}})
             if k == {READY_AT}:
-                print("ready", flush=True)
+                print("ready", log.chunks_written, flush=True)
             time.sleep(2e-4)
     print("finished", flush=True)
 """)
@@ -52,14 +52,14 @@ def _start(tmp_path):
     script = tmp_path / "slow_run.py"
     script.write_text(SCRIPT)
     out = tmp_path / "slow.mcap"
-    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), str(REPO / "tests"), os.environ.get("PYTHONPATH", "")]))
     proc = subprocess.Popen([sys.executable, str(script), str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, cwd=REPO, env=env)
-    line = proc.stdout.readline()
-    if line.strip() != "ready":
+    line = proc.stdout.readline().split()
+    if not line or line[0] != "ready":
         proc.kill()
         raise AssertionError(f"the streaming script did not start: {line!r} {proc.stderr.read()}")
-    return proc, out
+    return proc, out, int(line[1])
 
 
 def _complete_chunk_messages(data: bytes) -> tuple[int, int]:
@@ -78,7 +78,7 @@ def _complete_chunk_messages(data: bytes) -> tuple[int, int]:
 @pytest.mark.parametrize("sig, codes", [(signal.SIGTERM, {128 + signal.SIGTERM}),
                                         (signal.SIGINT, {-signal.SIGINT, 128 + signal.SIGINT, 1})])
 def test_sigterm_and_sigint_leave_a_finished_file(tmp_path, sig, codes):
-    proc, out = _start(tmp_path)
+    proc, out, _ = _start(tmp_path)
     proc.send_signal(sig)
     try:
         rc = proc.wait(timeout=30)
@@ -92,10 +92,13 @@ def test_sigterm_and_sigint_leave_a_finished_file(tmp_path, sig, codes):
     run = read_run(out, topics=["/none"])
     assert run.attachments["model.xml"] == b"<mujoco model='slow'/>"
     assert run.metadata["diffbot-mj/run"]["scenario"] == "fig10"
+    name = signal.Signals(sig).name
+    assert run.run_end["status"] == "interrupted" and run.run_end["reason"].startswith(name), run.run_end
+    assert float(run.run_end["t_end_s"]) * 1e9 == summary["t_end_ns"]
 
 
 def test_sigkill_leaves_a_file_that_recover_restores_chunk_by_chunk(tmp_path):
-    proc, out = _start(tmp_path)
+    proc, out, closed = _start(tmp_path)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
@@ -103,7 +106,9 @@ def test_sigkill_leaves_a_file_that_recover_restores_chunk_by_chunk(tmp_path):
     with pytest.raises((McapError, AssertionError)):
         check_file(out)  # no summary, no footer
     chunks, msgs = _complete_chunk_messages(data)
-    assert chunks >= 11  # 0.1 s chunks, killed after >= 1.5 s, of which up to 256 samples were still buffered
+    # every chunk the writer had closed when it said so is in the file, whole (CRC checked)
+    assert closed >= 11  # 0.1 s chunks, 1.5 s streamed, of which up to 256 samples still buffered
+    assert chunks >= closed
     rep = recover(out, tmp_path / "fixed.mcap")
     assert (rep.chunks, rep.messages) == (chunks, msgs)
     assert not rep.complete
@@ -111,7 +116,10 @@ def test_sigkill_leaves_a_file_that_recover_restores_chunk_by_chunk(tmp_path):
     assert summary["messages"] == msgs and summary["t_end_ns"] >= 1.1e9
     run = read_run(tmp_path / "fixed.mcap", topics=["/none"])
     assert run.attachments["model.xml"] == b"<mujoco model='slow'/>"
-    assert {"diffbot-mj/run", "diffbot-mj/params", "diffbot-mj/versions", "diffbot-mj/recovered"} <= run.metadata.keys()
+    assert {"diffbot-mj/run", "diffbot-mj/params", "diffbot-mj/versions", RUN_END} <= run.metadata.keys()
+    # killed: the writer never said how it ended; recover says so
+    assert (run.run_end["status"], run.run_end["original_status"]) == ("recovered", "")
+    assert (run.run_end["chunks_kept"], run.run_end["chunks_lost"]) == (str(chunks), "0")
 
 
 def test_a_signal_inside_the_writer_waits_until_the_writer_is_consistent(tmp_path):
@@ -130,6 +138,8 @@ def test_a_signal_inside_the_writer_waits_until_the_writer_is_consistent(tmp_pat
             log._leave()
         assert e.value.code == 128 + signal.SIGTERM and log._closed
         check_file(path)
+        assert read_run(path).run_end == {"status": "interrupted", "reason": "SIGTERM (caught by the run logger)",
+                                          "t_end_s": "0.0"}
         assert signal.getsignal(signal.SIGTERM) != log._on_signal  # the handlers are restored
     finally:
         log.close()
