@@ -64,6 +64,19 @@ endif()
 # reference (parity tests compare trajectories to 1e-12)
 target_compile_options(diffbot_dcmotor PRIVATE -O2 -ffp-contract=off -fno-fast-math -Wall -Wextra)
 
+# A checking build for tests (tests/test_plugin_parse.py): e.g.
+#   -DDIFFBOT_SANITIZE=address,undefined
+# UBSan aborts on the first finding (no recovery), so a finding fails the test.
+# Never for the installed library: the sanitizer runtime must be preloaded.
+set(DIFFBOT_SANITIZE "" CACHE STRING "sanitizers for a checking build (-fsanitize=...), empty: none")
+if(DIFFBOT_SANITIZE)
+  # -U__SANITIZE_ADDRESS__: the wheel's libmujoco is not an ASan build, so the
+  # plugin must call its ordinary mj_markStack, not mjsan.h's mj__markStack
+  target_compile_options(diffbot_dcmotor PRIVATE -fsanitize=${DIFFBOT_SANITIZE}
+                         -fno-sanitize-recover=all -fno-omit-frame-pointer -g -U__SANITIZE_ADDRESS__)
+  target_link_options(diffbot_dcmotor PRIVATE -fsanitize=${DIFFBOT_SANITIZE})
+endif()
+
 # what it was built against, read by diffbot_mj._plugin before loading it
 configure_file(build_info.json.in "${CMAKE_CURRENT_BINARY_DIR}/build_info.json" @ONLY)
 
