@@ -3,7 +3,7 @@
 # mujoco wheel in the build environment (pinned in pyproject.toml's
 # [build-system] requires, the same version as the runtime dependency).
 #
-# Stand-alone: cmake -S native -B build/native -DPython_EXECUTABLE=.venv/bin/python
+# Stand-alone: cmake -S native -B build/native -DPython_EXECUTABLE=$PWD/.venv/bin/python
 #              (or -DMUJOCO_PACKAGE_DIR=<site-packages>/mujoco)
 #              cmake --build build/native
 cmake_minimum_required(VERSION 3.18)

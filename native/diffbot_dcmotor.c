@@ -25,19 +25,27 @@
  * ground (the heading), v_B the velocity of B along h and w_B the vertical
  * component of the chassis angular velocity.
  *
- * Configuration attributes (all strings of numbers, SI units):
+ * Configuration attributes (all strings of numbers, SI units; the ranges are
+ * analytic.Params', and a number is accepted exactly when the command line's
+ * --set would accept it for that parameter: see parse_decimal):
  *   R, L, K, U0   > 0   winding resistance [ohm], inductance [H],
  *                       torque = back-EMF constant [N m/A], supply voltage [V]
  *   R_z          >= 0   supply internal resistance [ohm] (0: no coupling)
  *   site                name of the site at B (omit, with k_v and k_omega, for
  *                       no drag)
  *   k_v, k_omega >= 0   drag coefficients [kg/s], [N m s/rad]
+ * and L must keep the current loop stable at the model's timestep under its
+ * integrator: L > h (R + 2 R_z) / z_max, z_max = 2 (Euler, implicit,
+ * implicitfast) or 2.785 (RK4); see check_stability.
  *
  * The instance must be referenced by exactly two actuators, each with
  * actdim="1", dyntype "none" (the plugin owns the activation dynamics), one
- * control and one force output on a joint transmission. Anything else fails
- * when the model is compiled or an mjData is made (mju_error with the reason;
- * the Python bindings raise it as an exception).
+ * control and one force output on a joint transmission, gear (= p_G) > 0, a
+ * ctrlrange (if any) within the duty's [-1, 1]; their joints must be two
+ * different hinges on two different bodies, below the body of the drag site.
+ * Anything else fails when the model is compiled or an mjData is made
+ * (mju_error with the reason: attribute, value, allowed range; the Python
+ * bindings raise it as an exception).
  *
  * The library refuses to register into a MuJoCo whose version differs from
  * the headers it was compiled against (the mjModel/mjData layout changes);
