@@ -256,7 +256,8 @@ def z_limit(integrator: str) -> float:
     return z
 
 
-INTEGRATORS = {"euler": "Euler", "implicit": "implicit", "implicitfast": "implicitfast", "rk4": "RK4"}
+INTEGRATORS = {"euler": "Euler", "implicit": "implicit", "implicitfast": "implicitfast", "rk4": "RK4",
+               "discrete": "discrete"}
 R, RZ, DT = 2.0, 0.2, 1e-3
 
 
@@ -301,7 +302,7 @@ def test_changing_the_timestep_after_making_mjdata_is_checked_again():
         mujoco.mj_step(m2, d2)
 
 
-@pytest.mark.parametrize("integrator", ["euler", "implicitfast", "rk4"])
+@pytest.mark.parametrize("integrator", ["euler", "implicitfast", "rk4", "discrete"])
 def test_the_bound_is_where_mujoco_really_goes_unstable(integrator):
     # The same current loop in MuJoCo without the plugin's guard: the Python
     # callback motor (diffbot_mj._motor) on the full robot. Within 10 % of the
@@ -313,7 +314,9 @@ def test_the_bound_is_where_mujoco_really_goes_unstable(integrator):
     peak, final = {}, {}
     for scale in (0.9, 1.1):
         p = PAPER.replace(L=scale * DT * (PAPER.R + 2 * PAPER.R_z) / z_limit(integrator))
-        bm = _model.build_model(p, DT, integrator, "callback")
+        bm = _model.build_model(p, DT, "euler" if integrator == "discrete" else integrator, "callback")
+        if integrator == "discrete":   # not a _model option; MuJoCo 4's discrete step map
+            bm.model.opt.integrator = mujoco.mjtIntegrator.mjINT_DISCRETE
         d = mujoco.MjData(bm.model)
         d.act[:] = [1.0, 1.0]                 # a common-mode current disturbance, ctrl = 0
         peak[scale] = 0.0
@@ -330,6 +333,8 @@ def test_the_bound_is_where_mujoco_really_goes_unstable(integrator):
     assert peak[1.1] <= 1.0 and final[1.1] < 1e-3, (peak, final)
     assert peak[0.9] > 1e6, (peak, final)          # below it: grew like 1.2^n
     # and the plugin refuses the unstable one, accepts the stable one
+    if integrator == "discrete":
+        return  # the plugin's refusal under discrete: test_inductance_below_the_stable_range_is_refused
     for scale, ok in ((0.9, False), (1.1, True)):
         p = PAPER.replace(L=scale * DT * (PAPER.R + 2 * PAPER.R_z) / z_limit(integrator))
         if ok:
