@@ -303,7 +303,8 @@ def test_changing_the_timestep_after_making_mjdata_is_checked_again():
 
 
 @pytest.mark.parametrize("integrator", ["euler", "implicitfast", "rk4", "discrete"])
-def test_the_bound_is_where_mujoco_really_goes_unstable(integrator):
+def test_the_bound_is_where_mujoco_really_goes_unstable(integrator, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # a diverging MuJoCo writes MUJOCO_LOG.TXT into the working directory
     # The same current loop in MuJoCo without the plugin's guard: the Python
     # callback motor (diffbot_mj._motor) on the full robot. Within 10 % of the
     # bound on either side the current decays or blows up within 300 steps
