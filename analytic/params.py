@@ -155,14 +155,20 @@ PAPER = Params()
 
 
 #: The numbers a parameter accepts as text (``--set``, the plugin's MJCF attributes):
-#: plain decimal floats. Python's float() would also take "1_0", "inf", "nan",
-#: "0x10" (via int) and surrounding blanks; refusing them here keeps the CLI,
-#: TOML strings and the native plugin's parser in agreement.
+#: plain ASCII decimal floats, blanks around them ignored (str.strip()). Python's
+#: float() would also take "1_0", "inf", "nan" and Unicode digits; refusing them
+#: keeps the CLI and the native plugin's parser in agreement (fuzzed against each
+#: other in tests/test_plugin_parse.py).
 NUMBER_RE = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 
 
 def parse_value(name: str, text: str) -> float:
-    """Parse one ``--set name=value`` value (a plain decimal number); errors name the parameter."""
+    """Parse one ``--set name=value`` value (a plain ASCII decimal number); errors name the parameter."""
+    if not text.isascii():
+        # str.strip() would drop Unicode spaces and float() take Unicode digits: the
+        # native plugin's parser refuses both, so the command line does too
+        raise ParameterError(f"parameter {name} = {text!r} is not a number (a plain decimal, e.g. 0.2 or 2e-3; "
+                             "ASCII only)")
     t = text.strip()
     if not NUMBER_RE.fullmatch(t):
         raise ParameterError(f"parameter {name} = {text!r} is not a number (a plain decimal, e.g. 0.2 or 2e-3)")
@@ -184,7 +190,7 @@ def parse_assignments(items: list[str] | tuple[str, ...]) -> dict[str, float]:
             raise ParameterError(f"unknown parameter name {name!r} in --set {item!r}; known: {', '.join(names())}")
         if name in out:
             raise ParameterError(f"--set {name} is given twice ({out[name]!r} and {value.strip()!r}); give it once")
-        out[name] = parse_value(name, value.strip())
+        out[name] = parse_value(name, value)
     return out
 
 

@@ -113,6 +113,22 @@ def _mujoco_options(args, model: str) -> tuple[str, str]:
     return args.motor or DEFAULT_MOTOR, args.integrator or DEFAULT_INTEGRATOR
 
 
+def _preflight_mujoco(sc, params: Params, dt: float, integrator: str, motor: str) -> None:
+    """Compile the robot once before anything is written: a configuration MuJoCo or the
+    plugin refuses (e.g. an inductance whose current loop is unstable at this dt) is bad
+    input (exit 2), not a failed run."""
+    import mujoco
+
+    from diffbot_mj import build_model
+
+    try:
+        build_model(sc.params(params), dt=dt, integrator=integrator, motor=motor)
+    except (ValueError, mujoco.FatalError) as e:
+        msg = str(e).replace("Error: engine error: ", "")
+        raise UsageError(f"the MuJoCo robot cannot be built for these settings (--dt {dt:g}, --integrator "
+                         f"{integrator}, --motor {motor}): {msg}") from None
+
+
 def _finite_check(tr, columns, what: str) -> None:
     """A named failure (exit 1) for non-finite values in the model's signals."""
     import numpy as np
@@ -188,6 +204,9 @@ def cmd_simulate(args) -> int:
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco" if args.model == "mujoco" else "analytic", args.max_memory_gb,
                   f"simulate {sc.name} at dt = {args.dt:g} s")
+    if args.model == "mujoco":
+        _route_mujoco_warnings()
+        _preflight_mujoco(sc, params, args.dt, integrator, motor)
     with OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
         od.manifest.update(params=sc.params(params).as_dict(), scenario=sc.name, model=args.model, dt=args.dt,
                            motor=motor if args.model == "mujoco" else None,
@@ -199,7 +218,6 @@ def cmd_simulate(args) -> int:
             import diffbot_mj
             from diffbot_mj._runlog import streaming_log
 
-            _route_mujoco_warnings()
             slog = None if args.no_log else log_stack.enter_context(
                 streaming_log(out / "run.mcap", sc, params, args.dt, integrator, motor))
             tr = diffbot_mj.simulate_scenario(sc, params, dt=args.dt, integrator=integrator, motor=motor,
@@ -263,6 +281,7 @@ def cmd_compare(args) -> int:
     sc = _case_scenario(tgt, params) if tgt.name in analytic.CASES else tgt
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco", args.max_memory_gb, f"compare {args.scenario} at dt = {args.dt:g} s")
+    _preflight_mujoco(sc, params, args.dt, integrator, motor)
     with OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
         od.manifest.update(params=sc.params(params).as_dict(), target=args.scenario, dt=args.dt, motor=motor,
                            integrator=integrator, seeds={"note": "deterministic: no random numbers are drawn"})

@@ -86,18 +86,18 @@ typedef struct {
 /* ------------------------------------------------------------------ numbers */
 
 /* The numbers accepted are exactly those the command line accepts for the same
- * parameter (analytic.params.parse_assignments: Python's str.strip(), then
- * float(), then the range of analytic.Params), restricted to ASCII:
+ * parameter (analytic.params.parse_value: ASCII only, Python's str.strip(), then
+ * a plain decimal, then the range of analytic.Params):
  *   - surrounding ASCII whitespace is ignored (str.strip(): \t \n \v \f \r,
  *     0x1c..0x1f and space);
- *   - a decimal float: [+-] digits [. digits] [e|E [+-] digits], or [+-] . digits,
- *     digits optionally grouped by single underscores between digits (1_000);
+ *   - a decimal float: [+-] digits [. digits] [e|E [+-] digits], or [+-] . digits
+ *     (no underscores: Python's float() takes 1_000, the command line does not);
  *   - no hex, no inf/infinity/nan, nothing that overflows to infinity (1e999);
  *     an underflow is 0 or subnormal, as in Python;
  *   - locale-independent (the decimal point is '.' whatever LC_NUMERIC says);
  *   - the value is the correctly rounded double (glibc strtod, like Python's).
- * Non-ASCII text is refused even where Python's float() would take it (Unicode
- * digits and spaces), so a configuration never depends on a Unicode table. */
+ * Non-ASCII text is refused (as on the command line), so a configuration never
+ * depends on a Unicode table. */
 
 typedef enum {
   NUM_OK = 0,
@@ -143,19 +143,10 @@ static int is_strip_space(unsigned char ch) {
 
 static int is_digit(char ch) { return ch >= '0' && ch <= '9'; }
 
-/* digits with single underscores between digits; returns the end, or NULL if none */
+/* one or more digits; returns the end, or NULL if none */
 static const char* scan_digitpart(const char* s, const char* end) {
   if (s >= end || !is_digit(*s)) return NULL;
-  s++;
-  while (s < end) {
-    if (is_digit(*s)) {
-      s++;
-    } else if (*s == '_' && s + 1 < end && is_digit(s[1])) {
-      s += 2;
-    } else {
-      break;
-    }
-  }
+  while (s < end && is_digit(*s)) s++;
   return s;
 }
 
@@ -208,15 +199,13 @@ static num_status parse_decimal(const char* text, double* out) {
   }
   if (q != end) return NUM_NOT_A_NUMBER;
 
-  /* the number without its underscores, for strtod in the C locale */
+  /* the number alone (without the surrounding blanks), for strtod in the C locale */
   size_t n = (size_t)(end - body);
   char local[64];
   char* buf = n < sizeof(local) ? local : (char*)malloc(n + 1);
   if (!buf) return NUM_NOT_A_NUMBER;
   size_t k = 0;
-  for (const char* p = body; p < end; p++) {
-    if (*p != '_') buf[k++] = *p;
-  }
+  for (const char* p = body; p < end; p++) buf[k++] = *p;
   buf[k] = '\0';
   char* stop = NULL;
   double v = g_c_locale ? strtod_l(buf, &stop, g_c_locale) : strtod(buf, &stop);

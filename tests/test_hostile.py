@@ -169,6 +169,10 @@ CASES: list[tuple[list[str], int, str]] = [
     (SIM + ["--max-memory-gb", "-4", "--out", "o"], 2, r"--max-memory-gb = -4.0"),
     (SIM + ["--max-memory-gb", "nan", "--out", "o"], 2, r"--max-memory-gb = nan"),
     (SIM + ["--dt", "1e-4", "--max-memory-gb", "0.1", "--out", "o"], 2, r"over --max-memory-gb 0.1"),
+    # --- a robot the plugin refuses to build (unstable current loop at this dt): bad input, before any output
+    (SIM_MJ + ["--dt", "0.1", "--out", "o"], 2, r"cannot be built .* makes the current loop unstable"),
+    (SIM_MJ + ["--set", "L=0.0005", "--out", "o"], 2, r"config attribute L = 0.0005 H makes the current loop unstable"),
+    (CMP + ["--dt", "0.1", "--out", "o"], 2, r"stable range: L > "),
     # --- --out
     (SIM + ["--out", ""], 2, r"--out is empty"),
     (SIM + ["--out", "   "], 2, r"--out is empty"),

@@ -65,9 +65,13 @@ def test_mujoco_warning_and_nan_input_detected(tmp_path, monkeypatch):
 
 
 def test_divergence_detected(tmp_path, monkeypatch):
-    """Euler at dt = 0.1 s is unstable for the current loop (L/R = 25 ms)."""
+    """Euler at dt = 0.1 s is unstable for the current loop (L/R = 25 ms).
+
+    The plugin refuses that configuration when it compiles (tests/test_plugin_config.py);
+    the Python callback motor runs it, and the runner must catch the divergence.
+    """
     monkeypatch.chdir(tmp_path)
-    tr = simulate_scenario("fig9", dt=0.1, integrator="euler", t_end=5.0)
+    tr = simulate_scenario("fig9", dt=0.1, integrator="euler", t_end=5.0, motor="callback")
     bad = failed(tr)
     assert "no divergence" in bad
     # caught at the first step a physical bound breaks, before MuJoCo's bad-qacc reset

@@ -182,12 +182,12 @@ def test_named_rejections(cparse, text, status, why):
 
 @pytest.mark.parametrize("text", ["١٠", "\u20032", "2\xa0", "２"])
 def test_non_ascii_is_refused(cparse, text):
-    # Python's float() takes these (Unicode digits and spaces); the plugin does
-    # not: an MJCF number is ASCII, and a Unicode table in C would drift from
-    # Python's. The only strings where the two sides differ.
+    # Python's float() takes these (Unicode digits and spaces); neither the plugin
+    # nor the command line does: an MJCF number is ASCII, and a Unicode table in C
+    # would drift from Python's.
     s, _, msg = cparse("R", text)
     assert s == 3 and "is not ASCII" in msg
-    assert cli_value("R", text) is not None
+    assert cli_value("R", text) is None
 
 
 LOCALE_RUN = r"""
