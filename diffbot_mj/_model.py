@@ -29,7 +29,10 @@ import numpy as np
 
 from analytic import PAPER, Params
 
-MJCF_DIR = Path(__file__).resolve().parent.parent / "mjcf" / "diffbot"
+from ._data import mjcf_dir
+
+# package data (the repository's top-level mjcf/), wherever diffbot-mj is installed
+MJCF_DIR = mjcf_dir()
 SCENE_XML = MJCF_DIR / "scene.xml"
 
 WHEEL_MASS = 0.05          # kg, a modelling choice (counted inside Params.m)

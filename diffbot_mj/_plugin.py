@@ -38,6 +38,8 @@ import mujoco
 
 from analytic import PAPER, Params
 
+from ._data import mjcf_dir
+
 PLUGIN_NAME = "diffbot.dcmotor"
 LIBRARY_NAME = "libdiffbot_dcmotor.so"
 BUILD_INFO = "build_info.json"
@@ -47,7 +49,8 @@ SITE = "B"
 #: override the library location (a path to the .so); for development only
 ENV_LIBRARY = "DIFFBOT_DCMOTOR_LIBRARY"
 
-MJCF_DIR = Path(__file__).resolve().parent.parent / "mjcf" / "diffbot"
+# package data (the repository's top-level mjcf/), wherever diffbot-mj is installed
+MJCF_DIR = mjcf_dir()
 PLUGIN_XML = MJCF_DIR / "diffbot_plugin.xml"
 
 _LOCK = threading.Lock()

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import analytic
 from analytic.params import ParameterError, Params, describe, resolve
+from analytic.trajectory import csv_stride
 
 ANALYTIC_MODELS = ("paper", "rigid", "paper-dae")
 
@@ -21,6 +22,37 @@ def _params_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--params", metavar="FILE.toml", help="parameter overrides from a TOML file (top level or [params])")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
                    help="override one parameter (SI units), repeatable; see 'diffbot params'")
+
+
+def _csv_hz_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--csv-hz", type=float, default=None, metavar="HZ",
+                   help="rows per simulated second of the CSVs: the sample rate 1/dt divided by a whole number "
+                        "(--csv-hz 1000 at dt 1 ms: every sample); default: the MCAP plot rate, and for a "
+                        "steady-state case dense during its transient, sparse once settled")
+
+
+class _Version(argparse.Action):
+    """--version: computed only when asked (no MuJoCo import for the other commands)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_text())
+        parser.exit(0)
+
+
+def version_text() -> str:
+    """``diffbot-mj X (mujoco Y)``: the installed distributions' versions (importlib.metadata)."""
+    from importlib import metadata
+
+    def v(dist: str) -> str:
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+
+    return f"diffbot-mj {v('diffbot-mj')} (mujoco {v('mujoco')})"
 
 
 def _resolve(args) -> Params:
@@ -58,6 +90,7 @@ def cmd_simulate(args) -> int:
     sc = analytic.get_scenario(args.scenario)
     params = _resolve(args)
     out = Path(args.out)
+    csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
     if args.model == "mujoco":
         import diffbot_mj
 
@@ -76,14 +109,19 @@ def cmd_simulate(args) -> int:
 
             mcaplog.write_run(out / "run.mcap", {args.model: tr}, sc.params(params),
                               {"scenario": sc.name, "dt": args.dt}, reference=None)
-    path = tr.write_csv(out / "trajectory.csv")
-    print(f"wrote {path} ({tr.data.shape[0]} rows, t = 0 .. {tr.t[-1]:g} s, dt = {args.dt:g} s, "
-          f"model {args.model}, scenario {sc.name})")
+    from diffbot_mj.run_all import csv_rows
+
+    rows = csv_rows(tr, args.dt, args.csv_hz)
+    path = tr.write_csv(out / "trajectory.csv", rows=rows)
+    print(f"wrote {path} ({len(rows)} rows, t = 0 .. {tr.t[-1]:g} s, one row per {(rows[1] - rows[0]) * args.dt:g} s"
+          f" of dt = {args.dt:g} s, model {args.model}, scenario {sc.name})" if len(rows) > 1 else f"wrote {path}")
     if not args.no_log:
-        print(f"wrote {out / 'run.mcap'} (open it in Foxglove with foxglove/diffbot-layout.json)")
+        from diffbot_mj._data import layout_path
+
+        print(f"wrote {out / 'run.mcap'} (open it in Foxglove with the layout {layout_path()})")
     if args.model == "mujoco":
         extra = ("t",) + tuple(c for c in tr.columns if c not in analytic.COLUMNS)
-        cpath = tr.write_csv(out / "contacts.csv", columns=extra)
+        cpath = tr.write_csv(out / "contacts.csv", columns=extra, rows=rows)
         print(f"wrote {cpath} (contact normal loads N_*, friction demand fd_*, slip speeds slip_*, tilt)")
         from diffbot_mj import assess
 
@@ -97,10 +135,13 @@ def cmd_simulate(args) -> int:
 def cmd_compare(args) -> int:
     import diffbot_mj
 
+    from diffbot_mj.run_all import write_compare_outputs
+
     target = args.scenario
     params = _resolve(args)
     out = Path(args.out)
-    kw = dict(dt=args.dt, integrator=args.integrator, motor=args.motor, out_dir=out)
+    csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
+    kw = dict(dt=args.dt, integrator=args.integrator, motor=args.motor)
     if args.no_log:
         res = diffbot_mj.compare(target, params, **kw)
     else:
@@ -111,6 +152,8 @@ def cmd_compare(args) -> int:
               else analytic.get_scenario(target))
         with streaming_log(out / "run.mcap", sc, params, args.dt, args.integrator, args.motor) as on_sample:
             res = diffbot_mj.compare(target, params, on_sample=on_sample, references=on_sample.references, **kw)
+    case_p = analytic.get_case(target).params(params) if target in analytic.CASES else None
+    write_compare_outputs(res, out, args.dt, args.csv_hz, case_p)
     print(res.table)
     print(f"wrote {out / 'metrics.json'}, {out / 'trajectory.csv'}" + ("" if args.no_log else f", {out / 'run.mcap'}"))
     if not res.ok:
@@ -155,11 +198,12 @@ def cmd_reproduce(args) -> int:
 def cmd_run_all(args) -> int:
     from diffbot_mj.run_all import run_all
 
-    return run_all(Path(args.out), _resolve(args), fast=args.fast)
+    return run_all(Path(args.out), _resolve(args), fast=args.fast, csv_hz=args.csv_hz)
 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="diffbot", description=__doc__.splitlines()[0])
+    ap.add_argument("--version", action=_Version, help="print the diffbot-mj and MuJoCo versions and exit")
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     p = sub.add_parser("params", help="list the parameters (SI), their source and allowed range")
@@ -181,6 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--motor", default="plugin", choices=("plugin", "callback", "builtin"), help="MuJoCo only")
     p.add_argument("--integrator", default="rk4", choices=("rk4", "implicitfast", "euler"), help="MuJoCo only")
     p.add_argument("--no-log", action="store_true", help="do not write DIR/run.mcap")
+    _csv_hz_arg(p)
     _params_args(p)
     p.set_defaults(fn=cmd_simulate)
 
@@ -192,6 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--motor", default="plugin", choices=("plugin", "callback", "builtin"))
     p.add_argument("--integrator", default="rk4", choices=("rk4", "implicitfast", "euler"))
     p.add_argument("--no-log", action="store_true", help="do not write DIR/run.mcap")
+    _csv_hz_arg(p)
     _params_args(p)
     p.set_defaults(fn=cmd_compare)
 
@@ -219,6 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run-all", help="the main job: every paper experiment, plots and a report")
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--fast", action="store_true", help="short runs, for tests")
+    _csv_hz_arg(p)
     _params_args(p)
     p.set_defaults(fn=cmd_run_all)
     return ap

@@ -11,6 +11,8 @@ of the analytic model broke, naming which.
 from __future__ import annotations
 
 import json
+import math
+import os
 import sys
 import time
 from contextlib import contextmanager
@@ -21,6 +23,7 @@ import numpy as np
 
 import analytic
 from analytic import CASES, SCENARIOS, Params
+from analytic.trajectory import csv_stride, stride_rows
 
 from . import plots, render
 from .report import ScenarioResult, SteadyResult, markdown_to_html, render_markdown, write_atomic
@@ -29,6 +32,83 @@ SIGNALS = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
 
 #: fast mode (for tests): scenario durations [s]
 FAST_T_END = {"fig8": 2.0, "fig9": 2.0, "fig10": 12.0}
+
+#: steady-state CSV grid: samples per time constant of every mode still alive, and
+#: per radian of heading. Linear interpolation between samples h apart misses an
+#: exponential of time constant tau by at most (h/tau)^2/8 of its amplitude and a
+#: circle turned at omega by R (h omega)^2/8: 20 per tau gives 3.1e-4.
+SAMPLES_PER_TAU = 20
+#: a mode is alive while exp(-t/tau) > this (after that it is below the bound above)
+MODE_ALIVE = 1e-4
+
+
+def plot_rate_hz() -> float:
+    """The MCAP log's plot rate [Hz]: the default rate of ``trajectory.csv``."""
+    from .mcaplog import Rates
+
+    return Rates().plot_hz or math.inf
+
+
+def default_stride(dt: float) -> int:
+    """Every how many samples the default CSV writes a row: the plot rate, or every sample when dt is coarser."""
+    return max(1, int(math.floor(1.0 / (dt * plot_rate_hz()) + 1e-9)))
+
+
+def steady_rows(tr, p: Params, dt: float) -> np.ndarray:
+    """Rows of a steady-state case's CSV: dense while its transient lives, sparse on the settled tail.
+
+    At time t the spacing is 1/SAMPLES_PER_TAU of the shortest time constant of
+    the reduced model (``analytic.reduced_state_space``) whose mode is still
+    alive (exp(-t/tau) > MODE_ALIVE), and at most 1/SAMPLES_PER_TAU rad of
+    heading at the run's largest |omega_B|. PAPER cases: every sample (1 ms)
+    for the first 0.23 s (electrical modes, 21 and 25 ms), then every 40 ms
+    (omega_B 1.24 rad/s in cases B-D; mechanical modes 3.1 and 4.0 s).
+    """
+    taus = np.sort(1.0 / np.abs(np.linalg.eigvals(analytic.reduced_state_space(p).A).real))
+    w = float(np.max(np.abs(tr["omega_B"]))) if len(tr.t) else 0.0
+    turn = 1.0 / (SAMPLES_PER_TAU * w) if w > 0 else math.inf
+    life = taus * math.log(1.0 / MODE_ALIVE)
+    n = len(tr.t)
+    rows, k = [], 0
+    while k < n:
+        rows.append(k)
+        t = k * dt
+        alive = taus[life > t]
+        h = min(float(alive[0]) / SAMPLES_PER_TAU if len(alive) else math.inf, turn)
+        k += max(1, int(math.floor(h / dt + 1e-9))) if math.isfinite(h) else n
+    if rows[-1] != n - 1:
+        rows.append(n - 1)
+    return np.asarray(rows, dtype=int)
+
+
+def csv_rows(tr, dt: float, csv_hz: float | None, p: Params | None = None) -> np.ndarray:
+    """The CSV rows of a run: every ``1/(dt csv_hz)``-th sample when ``csv_hz`` is given; otherwise the
+    plot rate for a scenario, :func:`steady_rows` for a steady-state case (``p`` given)."""
+    n = len(tr.t)
+    if csv_hz is not None:
+        return stride_rows(n, csv_stride(dt, csv_hz))
+    if p is not None:
+        return steady_rows(tr, p, dt)
+    return stride_rows(n, default_stride(dt))
+
+
+def write_compare_outputs(res, out: Path, dt: float, csv_hz: float | None = None, p: Params | None = None) -> list:
+    """``metrics.json`` and ``trajectory.csv`` (every column of the run) of a :func:`diffbot_mj.compare`
+    result, mode 0644; for a steady-state case pass its ``p``. Returns the CSV rows written."""
+    from ._compare import _write_json
+
+    out.mkdir(parents=True, exist_ok=True)
+    _write_json(out / "metrics.json", res.metrics)
+    os.chmod(out / "metrics.json", _file_mode())
+    rows = csv_rows(res.trajectory, dt, csv_hz, p)
+    res.trajectory.write_csv(out / "trajectory.csv", columns=res.trajectory.columns, rows=rows)
+    return rows
+
+
+def _file_mode() -> int:
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
 
 
 @dataclass
@@ -81,7 +161,8 @@ def _mujoco_cog(tr, p: Params):
 
 
 def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
-                 dt: float = 1e-3, integrator: str = "rk4", motor: str = "plugin") -> ScenarioResult:
+                 dt: float = 1e-3, integrator: str = "rk4", motor: str = "plugin",
+                 csv_hz: float | None = None) -> ScenarioResult:
     import diffbot_mj
 
     sc = analytic.get_scenario(name)
@@ -89,14 +170,15 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
     p = sc.params(params)
     d = out / name
     with timer("simulation"):
-        res = diffbot_mj.compare(name, params, dt=dt, integrator=integrator, motor=motor, out_dir=d, t_end=t_end)
+        res = diffbot_mj.compare(name, params, dt=dt, integrator=integrator, motor=motor, t_end=t_end)
         mj = res.trajectory
         n = len(mj.t)
         runs = {"mujoco": mj}
+        rows = write_compare_outputs(res, d, dt, csv_hz)
         for model in ("rigid", "paper"):
             a = res.references[model]          # compare() computed them already
             runs[model] = analytic.Trajectory(a.data[:n], a.columns, a.meta)
-            runs[model].write_csv(d / f"trajectory_{model}.csv")
+            runs[model].write_csv(d / f"trajectory_{model}.csv", rows=rows)
     progress.step(f"{name}: simulated {t_end:g} s ({'ok' if res.ok else 'FAILED'})")
 
     images, files = [], [d / "metrics.json", d / "trajectory.csv", d / "trajectory_rigid.csv",
@@ -161,15 +243,16 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
 
 
 def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
-             dt: float = 1e-3, integrator: str = "rk4", motor: str = "plugin") -> SteadyResult:
+             dt: float = 1e-3, integrator: str = "rk4", motor: str = "plugin",
+             csv_hz: float | None = None) -> SteadyResult:
     import diffbot_mj
 
     c = analytic.get_case(name)
     p = c.params(params)
     with timer("simulation"):
         kw = {"t_end": 8.0} if fast else {}
-        res = diffbot_mj.compare(name, params, dt=dt, integrator=integrator, motor=motor,
-                                 out_dir=out / f"case{name}", **kw)
+        res = diffbot_mj.compare(name, params, dt=dt, integrator=integrator, motor=motor, **kw)
+        write_compare_outputs(res, out / f"case{name}", dt, csv_hz, p)
     values = {"paper": analytic.steady_state(p, c.u_L, c.u_P, "paper"),
               "rigid": analytic.steady_state(p, c.u_L, c.u_P, "rigid")}
     mjv = dict(res.metrics["final_sample"])
@@ -189,15 +272,21 @@ def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, pro
     return SteadyResult(name, c.table, values, not failures, failures)
 
 
-def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False) -> int:
-    """Run everything; return the exit status (0: every check passed)."""
+def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_hz: float | None = None) -> int:
+    """Run everything; return the exit status (0: every check passed).
+
+    ``csv_hz``: rows per simulated second of every CSV (the sample rate divided by a
+    whole number); None: the MCAP plot rate for the scenarios, :func:`steady_rows`
+    for the steady-state cases.
+    """
     out = Path(out)
+    csv_stride(1e-3, csv_hz)                 # a bad rate fails before anything runs
     out.mkdir(parents=True, exist_ok=True)
     timer = Timer()
     t0 = time.perf_counter()
     progress = Progress(len(CASES) + 3 * len(SCENARIOS) + 1)
-    steady = [run_case(c, out, params, fast, timer, progress) for c in CASES]
-    scen = [run_scenario(s, out, params, fast, timer, progress) for s in SCENARIOS]
+    steady = [run_case(c, out, params, fast, timer, progress, csv_hz=csv_hz) for c in CASES]
+    scen = [run_scenario(s, out, params, fast, timer, progress, csv_hz=csv_hz) for s in SCENARIOS]
     with timer("report"):
         from analytic._reproduction import write_reproduction
 

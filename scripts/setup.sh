@@ -16,6 +16,8 @@ have_lib libGL.so.1 || need_apt+=(libgl1)
 command -v cc >/dev/null 2>&1 || need_apt+=(gcc libc6-dev)
 command -v node >/dev/null 2>&1 || need_apt+=(nodejs)
 command -v npm >/dev/null 2>&1 || need_apt+=(npm)
+# the report's browser test (tests/test_report_browser.py) drives Debian's chromium with playwright
+command -v chromium >/dev/null 2>&1 || need_apt+=(chromium)
 if [ ${#need_apt[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
     echo "setup: installing system packages: ${need_apt[*]}"
@@ -37,5 +39,27 @@ fi
 if [ -f tests/node/package.json ]; then
   (cd tests/node && if [ -f package-lock.json ]; then npm ci --silent --no-audit --no-fund; else npm install --silent --no-audit --no-fund; fi)
 fi
+# A wheelhouse of the project's build and runtime dependencies, so that the
+# install test (tests/test_install_wheel.py) builds the wheel and installs it
+# into a fresh virtual environment with no registry (pip --no-index). Refilled
+# only when the requirement list changes.
+wheelhouse=build/wheelhouse
+reqs=$(.venv/bin/python - <<'PY'
+import shutil, tomllib
+t = tomllib.load(open("pyproject.toml", "rb"))
+reqs = t["build-system"]["requires"] + t["project"]["dependencies"]
+# scikit-build-core takes cmake and ninja from PyPI only when the machine has none
+reqs += [n for n in ("cmake", "ninja") if shutil.which(n) is None]
+print("\n".join(r.split("#")[0].strip() for r in reqs))
+PY
+)
+if [ ! -f "$wheelhouse/requirements.txt" ] || [ "$(cat "$wheelhouse/requirements.txt")" != "$reqs" ]; then
+  echo "setup: filling $wheelhouse"
+  mkdir -p "$wheelhouse"
+  printf '%s\n' "$reqs" > "$wheelhouse/requirements.in"
+  .venv/bin/python -m pip download -q --only-binary=:all: -d "$wheelhouse" -r "$wheelhouse/requirements.in"
+  printf '%s' "$reqs" > "$wheelhouse/requirements.txt"
+fi
+
 test -x .venv/bin/diffbot
 echo "setup: ok ($(.venv/bin/python -c 'import mujoco, numpy, scipy; print("mujoco", mujoco.__version__, "numpy", numpy.__version__, "scipy", scipy.__version__)'))"

@@ -11,6 +11,7 @@ import pytest
 
 import analytic
 from analytic import COLUMNS
+from analytic.trajectory import CSV_FORMAT
 from diffbot_mj.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,6 +28,10 @@ def test_console_script_exists_and_runs():
     assert data == pytest.approx(ref, rel=1e-15)
 
 
+def _rounded(a):
+    return np.vectorize(lambda v: float(CSV_FORMAT % v))(a)
+
+
 @pytest.mark.parametrize("model", ["paper", "rigid"])
 def test_simulate_writes_the_trajectory_csv(tmp_path, capsys, model):
     assert main(["simulate", "--scenario", "fig9", "--model", model, "--out", str(tmp_path), "--dt", "0.01"]) == 0
@@ -41,14 +46,15 @@ def test_simulate_writes_the_trajectory_csv(tmp_path, capsys, model):
     assert data[0, 0] == 0.0 and data[-1, 0] == pytest.approx(20.0)
     np.testing.assert_allclose(np.diff(data[:, 0]), 0.01, rtol=1e-9)
     ref = analytic.simulate_scenario("fig9", model=model, dt=0.01)
-    np.testing.assert_array_equal(data, ref.select(COLUMNS))  # repr() round-trips floats exactly
+    # exactly the reference rounded by the CSV format (analytic.trajectory.CSV_FORMAT)
+    np.testing.assert_array_equal(data, _rounded(ref.select(COLUMNS)))
 
 
 def test_simulate_with_set_override(tmp_path):
     assert main(["simulate", "--scenario", "fig9", "--out", str(tmp_path), "--dt", "0.1", "--set", "R_z=0"]) == 0
     tr = analytic.Trajectory.read_csv(tmp_path / "trajectory.csv")
     ref = analytic.simulate_scenario("fig9", analytic.PAPER.replace(R_z=0.0), dt=0.1)
-    np.testing.assert_array_equal(tr.data, ref.select(COLUMNS))
+    np.testing.assert_array_equal(tr.data, _rounded(ref.select(COLUMNS)))
 
 
 @pytest.mark.parametrize("argv", [
@@ -86,7 +92,8 @@ def test_params_listing(capsys):
 
 def test_simulate_mujoco_and_compare(tmp_path, capsys):
     # dt = 2 ms keeps this quick (10000 RK4 steps); the agreement numbers are tested elsewhere.
-    assert main(["simulate", "--scenario", "fig8", "--model", "mujoco", "--dt", "0.002", "--out", str(tmp_path)]) == 0
+    assert main(["simulate", "--scenario", "fig8", "--model", "mujoco", "--dt", "0.002", "--out", str(tmp_path),
+                 "--csv-hz", "500"]) == 0
     tr = analytic.Trajectory.read_csv(tmp_path / "trajectory.csv")
     assert tr.columns == COLUMNS and tr.data.shape == (10001, len(COLUMNS))
     ref = analytic.simulate_scenario("fig8", model="rigid", dt=0.002)
