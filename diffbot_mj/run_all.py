@@ -26,7 +26,7 @@ from analytic import CASES, SCENARIOS, Params
 from analytic.trajectory import csv_stride, stride_rows
 
 from . import plots, render
-from .report import ScenarioResult, SteadyResult, markdown_to_html, render_markdown, write_atomic
+from .report import LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html, render_markdown, write_atomic
 
 SIGNALS = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
 
@@ -105,6 +105,19 @@ def write_compare_outputs(res, out: Path, dt: float, csv_hz: float | None = None
     return rows
 
 
+def write_scenario_outputs(res, out: Path, dt: float, csv_hz: float | None = None) -> dict:
+    """:func:`write_compare_outputs` of a scenario plus ``trajectory_rigid.csv`` and ``trajectory_paper.csv``
+    (the analytic references on the same rows). Returns the references cut to MuJoCo's length."""
+    rows = write_compare_outputs(res, out, dt, csv_hz)
+    n = len(res.trajectory.t)
+    refs = {}
+    for model in ("rigid", "paper"):
+        a = res.references[model]          # compare() computed them already
+        refs[model] = analytic.Trajectory(a.data[:n], a.columns, a.meta)
+        refs[model].write_csv(out / f"trajectory_{model}.csv", rows=rows)
+    return refs
+
+
 def _file_mode() -> int:
     umask = os.umask(0)
     os.umask(umask)
@@ -173,12 +186,7 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
         res = diffbot_mj.compare(name, params, dt=dt, integrator=integrator, motor=motor, t_end=t_end)
         mj = res.trajectory
         n = len(mj.t)
-        runs = {"mujoco": mj}
-        rows = write_compare_outputs(res, d, dt, csv_hz)
-        for model in ("rigid", "paper"):
-            a = res.references[model]          # compare() computed them already
-            runs[model] = analytic.Trajectory(a.data[:n], a.columns, a.meta)
-            runs[model].write_csv(d / f"trajectory_{model}.csv", rows=rows)
+        runs = {"mujoco": mj, **write_scenario_outputs(res, d, dt, csv_hz)}
     progress.step(f"{name}: simulated {t_end:g} s ({'ok' if res.ok else 'FAILED'})")
 
     images, files = [], [d / "metrics.json", d / "trajectory.csv", d / "trajectory_rigid.csv",
@@ -252,7 +260,8 @@ def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, pro
     with timer("simulation"):
         kw = {"t_end": 8.0} if fast else {}
         res = diffbot_mj.compare(name, params, dt=dt, integrator=integrator, motor=motor, **kw)
-        write_compare_outputs(res, out / f"case{name}", dt, csv_hz, p)
+        d = out / f"case{name}"
+        write_compare_outputs(res, d, dt, csv_hz, p)
     values = {"paper": analytic.steady_state(p, c.u_L, c.u_P, "paper"),
               "rigid": analytic.steady_state(p, c.u_L, c.u_P, "rigid")}
     mjv = dict(res.metrics["final_sample"])
@@ -269,7 +278,7 @@ def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, pro
         # 8 s is ~2 time constants: not settled; the fast mode checks the pipeline, not the numbers
         failures = [f for f in failures if not f.startswith("steady state vs rigid")]
     progress.step(f"case {name}: {'ok' if not failures else 'FAILED'}")
-    return SteadyResult(name, c.table, values, not failures, failures)
+    return SteadyResult(name, c.table, values, not failures, failures, [d / "metrics.json", d / "trajectory.csv"])
 
 
 def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_hz: float | None = None) -> int:
@@ -291,6 +300,10 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
         from analytic._reproduction import write_reproduction
 
         write_reproduction(out / "paper-reproduction.md")
+        # the report links the layout; a copy keeps the folder self-contained
+        from ._data import layout_path
+
+        write_atomic(out / LAYOUT_NAME, layout_path().read_text())
     with timer("report"):
         timings = dict(timer.phases)
         timings["total"] = time.perf_counter() - t0

@@ -63,3 +63,183 @@ def test_one_experiment_script_runs_alone(tmp_path):
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "caseB" / "metrics.json").exists()
+
+
+# ---------------------------------------------------------------- lean outputs: rates, digits, modes
+
+import os
+import stat
+from pathlib import Path
+
+import numpy as np
+
+import analytic
+from analytic.trajectory import COLUMNS, CsvRateError, csv_stride
+from diffbot_mj import run_all as ra
+
+SIG = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
+
+
+def _mode():
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+def test_every_output_file_is_readable_like_any_file(fast_run):
+    out, _ = fast_run
+    want = _mode()
+    files = [p for p in out.rglob("*") if p.is_file()]
+    assert {"report.html", "report.md", "summary.json", "diffbot-layout.json"} <= {p.name for p in files}
+    wrong = {str(p.relative_to(out)): oct(stat.S_IMODE(p.stat().st_mode)) for p in files
+             if stat.S_IMODE(p.stat().st_mode) != want}
+    assert not wrong, f"expected {oct(want)}: {wrong}"
+    assert not [p for p in files if p.name.endswith(".tmp")]
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_scenario_csvs_at_the_plot_rate_with_their_columns(fast_run, name):
+    out, _ = fast_run
+    mj = analytic.Trajectory.read_csv(out / name / "trajectory.csv")
+    from diffbot_mj import ALL_COLUMNS
+
+    assert mj.columns == tuple(ALL_COLUMNS)
+    h = 1.0 / ra.plot_rate_hz()
+    np.testing.assert_allclose(np.diff(mj.t), h, rtol=1e-9)
+    assert mj.t[-1] == pytest.approx(ra.FAST_T_END[name])
+    for model in ("rigid", "paper"):
+        a = analytic.Trajectory.read_csv(out / name / f"trajectory_{model}.csv")
+        assert a.columns == COLUMNS
+        np.testing.assert_array_equal(a.t, mj.t)
+
+
+def _recomputed(mj, refs):
+    """The agreement metrics of compare() from the written trajectories: per model, the largest
+    |MuJoCo - model| of each signal and the final distance of each point."""
+    got = {}
+    for model, a in refs.items():
+        got[(model, "max_abs")] = {s: float(np.max(np.abs(mj[s] - a[s]))) for s in SIG}
+        got[(model, "final")] = {k: float(np.hypot(mj[f"x_{k}"][-1] - a[f"x_{k}"][-1],
+                                                   mj[f"y_{k}"][-1] - a[f"y_{k}"][-1])) for k in "BLPK"}
+    return got
+
+
+def test_metrics_recomputed_from_the_csvs_equal_those_from_memory(tmp_path):
+    # Full rate (--csv-hz 1000): the CSV digits (analytic.trajectory.CSV_FORMAT) keep every metric to
+    # 4 significant digits, the report's; measured worst relative change 4.2e-6 (fig8/9/10, 20-80 s).
+    # Default rate: the final distances are the same (the last sample is always written) and the
+    # largest errors on the 200 Hz grid cannot exceed those on every sample.
+    import diffbot_mj
+
+    res = diffbot_mj.compare("fig9", dt=1e-3, t_end=ra.FAST_T_END["fig9"])
+    m = res.metrics["models"]
+    for hz, sub in ((1000.0, "full"), (None, "default")):
+        d = tmp_path / sub
+        ra.write_scenario_outputs(res, d, 1e-3, hz)
+        mj = analytic.Trajectory.read_csv(d / "trajectory.csv")
+        refs = {k: analytic.Trajectory.read_csv(d / f"trajectory_{k}.csv") for k in ("rigid", "paper")}
+        assert len(mj.t) == (len(res.trajectory.t) if hz else (len(res.trajectory.t) - 1) // 5 + 1)
+        got = _recomputed(mj, refs)
+        for model in refs:
+            for k in "BLPK":
+                assert got[(model, "final")][k] == pytest.approx(m[model]["points"][k]["final"], rel=1e-4), (sub, k)
+            for s in SIG:
+                mem = m[model]["signals"][s]["max_abs"]
+                if hz:
+                    assert got[(model, "max_abs")][s] == pytest.approx(mem, rel=1e-4), (model, s)
+                else:
+                    assert got[(model, "max_abs")][s] <= mem * (1 + 1e-4), (model, s)
+
+
+def test_steady_state_csv_dense_in_the_transient_sparse_when_settled(fast_run):
+    # Every sample while the electrical modes (21, 25 ms) live, then one per 1/20 rad of heading.
+    # Budget of linear interpolation between the rows, relative to a signal's peak: the turn
+    # (h omega_B)^2/8 = 3.06e-4, the slow modes (h/tau_slow)^2/8 = 2e-5, and the fast modes' remainder
+    # when the spacing grows (MODE_ALIVE = 1e-4): 4.3e-4. Measured on full 56 s cases B, C: 3.0e-4.
+    import diffbot_mj
+
+    out, _ = fast_run
+    res = diffbot_mj.compare("B", dt=1e-3, t_end=8.0)
+    full = res.trajectory
+    csv = analytic.Trajectory.read_csv(out / "caseB" / "trajectory.csv")
+    assert csv.columns == full.columns
+    assert csv.t[-1] == full.t[-1] and len(csv.t) < len(full.t) / 10
+    h = np.diff(csv.t)
+    assert np.all(h[csv.t[:-1] < 0.2] == pytest.approx(1e-3))       # the current's rise: every sample
+    w = np.max(np.abs(full["omega_B"]))
+    # 1/20 rad at the run's fastest turn, floored to whole 1 ms samples (43 ms in this 8 s run, 40 ms settled)
+    assert h[csv.t[:-1] > 1.0].max() == pytest.approx(np.floor(1 / (ra.SAMPLES_PER_TAU * w) / 1e-3) * 1e-3)
+    p = analytic.get_case("B").params(analytic.PAPER)
+    tau_slow = np.sort(1 / np.abs(np.linalg.eigvals(analytic.reduced_state_space(p).A).real))[2]
+    budget = ((h.max() * w) ** 2 + (h.max() / tau_slow) ** 2) / 8 + ra.MODE_ALIVE
+    for s in COLUMNS[1:]:
+        y = full[s]
+        peak = np.max(np.abs(y))
+        if peak == 0:                                                   # u_L of case B
+            assert np.all(csv[s] == 0)
+            continue
+        err = np.max(np.abs(np.interp(full.t, csv.t, csv[s]) - y)) / peak
+        assert err <= budget, (s, err, budget)
+
+
+def test_csv_rate_must_divide_the_sample_rate():
+    assert csv_stride(1e-3, 1000) == 1 and csv_stride(1e-3, 200) == 5 and csv_stride(1e-3, None) == 1
+    with pytest.raises(CsvRateError, match=r"--csv-hz = 300 Hz .* 333\.333 Hz .* 250 Hz"):
+        csv_stride(1e-3, 300)
+    for bad in (0, -5, 2000, float("nan")):
+        with pytest.raises(CsvRateError, match=r"must be in \(0, 1000\] Hz"):
+            csv_stride(1e-3, bad)
+
+
+@pytest.mark.parametrize("cmd", [["run-all"], ["compare", "--scenario", "fig9"], ["simulate", "--scenario", "fig9"]])
+def test_bad_csv_hz_exits_2_before_running(tmp_path, capsys, cmd):
+    from diffbot_mj.cli import main
+
+    out = tmp_path / "out"
+    assert main(cmd + ["--out", str(out), "--csv-hz", "300"]) == 2
+    err = capsys.readouterr().err
+    assert "--csv-hz = 300 Hz" in err and "333.333 Hz" in err and "250 Hz" in err
+    assert not out.exists()
+
+
+# ---------------------------------------------------------------- the report in a real browser
+
+@pytest.mark.slow
+def test_report_opens_in_a_headless_browser(fast_run):
+    """Debian's chromium, driven by playwright: every image loads, no console error, every link resolves."""
+    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is in the test extras")
+    chromium = Path("/usr/bin/chromium")
+    assert chromium.exists(), "chromium missing: scripts/setup.sh installs it"
+    out, _ = fast_run
+    errors, failed = [], []
+    with sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(chromium), headless=True, args=["--no-sandbox"])
+        try:
+            page = browser.new_page()
+            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.on("requestfailed", lambda r: failed.append(r.url))
+            page.goto((out / "report.html").as_uri(), wait_until="load")
+            images = page.evaluate("Array.from(document.images).map(i => [i.getAttribute('src'), i.complete,"
+                                   " i.naturalWidth])")
+            links = page.evaluate("Array.from(document.querySelectorAll('a')).map(a => a.getAttribute('href'))")
+            ids = set(page.evaluate("Array.from(document.querySelectorAll('[id]')).map(e => e.id)"))
+            captions = page.evaluate("Array.from(document.querySelectorAll('figure')).map(f =>"
+                                     " [f.querySelector('img').getAttribute('src'),"
+                                     " (f.querySelector('figcaption') || {}).textContent || ''])")
+        finally:
+            browser.close()
+    assert not errors and not failed, (errors, failed)
+    # per scenario: dynamics, trajectory, top-down frame and chase video
+    assert len(images) == 4 * len(SCENARIOS)
+    assert all(ok and width > 0 for _, ok, width in images), [i for i in images if not i[2]]
+    assert len(captions) == len(images) and all(len(c) > 40 for _, c in captions), captions
+    for href in links:
+        if href.startswith("#"):
+            assert href[1:] in ids, href
+        else:
+            target = (out / href).resolve()
+            assert target.is_relative_to(out.resolve()) and target.is_file(), href
+    for need in ("diffbot-layout.json", "#open-in-foxglove", "fig9/run.mcap", "fig9/fig9_dynamics.svg",
+                 "caseB/trajectory.csv", "summary.json"):
+        assert need in links, need
