@@ -343,17 +343,22 @@ def run_one(name: str, argv: list[str] | None = None) -> int:
     ap.add_argument("--fast", action="store_true", help="shortened run")
     ap.add_argument("--params", metavar="FILE.toml")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE")
+    ap.add_argument("--csv-hz", type=float, default=None, metavar="HZ", help="CSV rows per simulated second")
     args = ap.parse_args(argv)
+    try:
+        csv_stride(1e-3, args.csv_hz)
+    except ValueError as e:
+        ap.error(str(e))                     # exit 2, nothing run
     params = resolve(args.params, args.sets)
     out = Path(args.out)
     timer = Timer()
     if name in CASES:
         progress = Progress(1)
-        res = run_case(name, out, params, args.fast, timer, progress)
+        res = run_case(name, out, params, args.fast, timer, progress, csv_hz=args.csv_hz)
         print(f"case {name} ({res.table}): {'pass' if res.ok else 'FAIL'}; {out / f'case{name}' / 'metrics.json'}")
     else:
         progress = Progress(3)
-        res = run_scenario(name, out, params, args.fast, timer, progress)
+        res = run_scenario(name, out, params, args.fast, timer, progress, csv_hz=args.csv_hz)
         print(f"{name}: {'pass' if res.ok else 'FAIL'}; " + ", ".join(str(p) for p in res.images + res.files))
     for f in res.failures:
         print(f"FAIL: {f}", file=sys.stderr)
