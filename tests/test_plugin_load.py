@@ -138,7 +138,11 @@ def test_build_requirement_pins_the_runtime_mujoco():
     assert len(build) == 1 and len(run) == 1
     assert build[0].replace(" ", "") == run[0].replace(" ", "") == f"mujoco=={mujoco.mj_versionString()}"
     assert cfg["build-system"]["build-backend"] == "scikit_build_core.build"
-    assert set(cfg["tool"]["scikit-build"]["wheel"]["packages"]) == {"analytic", "diffbot_mj"}
+    packages = cfg["tool"]["scikit-build"]["wheel"]["packages"]
+    # the Python packages, plus the top-level data folders mapped into diffbot_mj (diffbot_mj/_data.py)
+    assert {k for k in packages if "/" not in k} == {"analytic", "diffbot_mj"}
+    assert {k: v for k, v in packages.items() if "/" in k} == {"diffbot_mj/mjcf": "mjcf",
+                                                                "diffbot_mj/foxglove": "foxglove"}
 
 
 def test_a_second_copy_of_the_library_does_not_register_twice(tmp_path):
