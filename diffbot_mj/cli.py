@@ -21,6 +21,7 @@ from pathlib import Path
 import analytic
 from analytic.params import ParameterError, Params, describe, explicit_overrides, resolve
 from analytic.scenarios import check_overrides
+from analytic.trajectory import csv_stride
 
 from .errors import CheckFailed, DiffbotError, Interrupted, UsageError
 from .outdir import OutputDir, json_safe, signals_raise
@@ -66,6 +67,37 @@ def _run_args(p: argparse.ArgumentParser, mujoco_only_note: str = "") -> None:
     p.add_argument("--no-log", action="store_true", help="do not write DIR/run.mcap")
     p.add_argument("--max-memory-gb", type=float, default=DEFAULT_MAX_MEMORY_GB,
                    help=f"refuse a run estimated to need more memory (default {DEFAULT_MAX_MEMORY_GB:g})")
+
+
+def _csv_hz_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--csv-hz", type=float, default=None, metavar="HZ",
+                   help="rows per simulated second of the CSVs: the sample rate 1/dt divided by a whole number "
+                        "(--csv-hz 1000 at dt 1 ms: every sample); default: the MCAP plot rate, and for a "
+                        "steady-state case dense during its transient, sparse once settled")
+
+
+class _Version(argparse.Action):
+    """--version: computed only when asked (no MuJoCo import for the other commands)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_text())
+        parser.exit(0)
+
+
+def version_text() -> str:
+    """``diffbot-mj X (mujoco Y)``: the installed distributions' versions (importlib.metadata)."""
+    from importlib import metadata
+
+    def v(dist: str) -> str:
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+
+    return f"diffbot-mj {v('diffbot-mj')} (mujoco {v('mujoco')})"
 
 
 def _explicit(args) -> dict[str, float]:
@@ -160,8 +192,9 @@ def _fmt_state(ss: dict[str, float]) -> str:
 
 
 def _layout_hint() -> str:
-    here = Path(__file__).resolve().parent.parent / "foxglove" / "diffbot-layout.json"
-    return f"open it in Foxglove with the layout {here}" if here.exists() else "open it in Foxglove"
+    from diffbot_mj._data import layout_path
+
+    return f"open it in Foxglove with the layout {layout_path()}"
 
 
 # ---------------------------------------------------------------------------- commands
@@ -204,6 +237,7 @@ def cmd_simulate(args) -> int:
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco" if args.model == "mujoco" else "analytic", args.max_memory_gb,
                   f"simulate {sc.name} at dt = {args.dt:g} s")
+    csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
     if args.model == "mujoco":
         _route_mujoco_warnings()
         _preflight_mujoco(sc, params, args.dt, integrator, motor)
@@ -241,16 +275,20 @@ def cmd_simulate(args) -> int:
                                   {"scenario": sc.name, "dt": args.dt}, reference=None,
                                   run_end=("failed", failures[0][1]) if failures else None)
         log_stack.close()          # the MCAP is finished before the folder is committed
-        tr.write_csv(out / "trajectory.csv")
-        print(f"wrote {final / 'trajectory.csv'} ({tr.data.shape[0]} rows, t = 0 .. {tr.t[-1]:g} s, "
-              f"dt = {args.dt:g} s, model {args.model}, scenario {sc.name})")
+        from diffbot_mj.run_all import csv_rows
+
+        rows = csv_rows(tr, args.dt, args.csv_hz)
+        tr.write_csv(out / "trajectory.csv", rows=rows)
+        every = f", one row per {(rows[1] - rows[0]) * args.dt:g} s" if len(rows) > 1 else ""
+        print(f"wrote {final / 'trajectory.csv'} ({len(rows)} rows, t = 0 .. {tr.t[-1]:g} s{every} of dt = "
+              f"{args.dt:g} s, model {args.model}, scenario {sc.name})")
         if not args.no_log:
             print(f"wrote {final / 'run.mcap'} ({_layout_hint()})")
         if args.model == "mujoco":
             from analytic import COLUMNS
 
             extra = ("t",) + tuple(c for c in tr.columns if c not in COLUMNS)
-            tr.write_csv(out / "contacts.csv", columns=extra)
+            tr.write_csv(out / "contacts.csv", columns=extra, rows=rows)
             print(f"wrote {final / 'contacts.csv'} (contact normal loads N_*, friction demand fd_*, slip speeds "
                   "slip_*, tilt)")
         if failures:
@@ -281,6 +319,7 @@ def cmd_compare(args) -> int:
     sc = _case_scenario(tgt, params) if tgt.name in analytic.CASES else tgt
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco", args.max_memory_gb, f"compare {args.scenario} at dt = {args.dt:g} s")
+    csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
     _preflight_mujoco(sc, params, args.dt, integrator, motor)
     with OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
         od.manifest.update(params=sc.params(params).as_dict(), target=args.scenario, dt=args.dt, motor=motor,
@@ -288,8 +327,12 @@ def cmd_compare(args) -> int:
         slog = None if args.no_log else log_stack.enter_context(
             streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor))
         res = diffbot_mj.compare(args.scenario, params, dt=args.dt, integrator=integrator, motor=motor,
-                                 out_dir=od.path, on_sample=None if slog is None else slog.on_sample,
+                                 on_sample=None if slog is None else slog.on_sample,
                                  references=None if slog is None else slog.references)
+        from diffbot_mj.run_all import write_compare_outputs
+
+        case_p = tgt.params(params) if tgt.name in analytic.CASES else None
+        write_compare_outputs(res, od.path, args.dt, args.csv_hz, case_p)
         if slog is not None:
             slog.findings([(None, f) for f in res.failures])
         log_stack.close()
@@ -355,10 +398,11 @@ def cmd_run_all(args) -> int:
 
     _route_mujoco_warnings()
     params = _resolve(args)
+    csv_stride(1e-3, args.csv_hz)            # a bad --csv-hz fails before anything runs
     with OutputDir(args.out, overwrite=args.overwrite) as od:
         od.manifest.update(params=params.as_dict(), fast=args.fast,
                            seeds={"note": "deterministic: no random numbers are drawn"})
-        rc = run_all(od.path, params, fast=args.fast, shown_as=od.out)
+        rc = run_all(od.path, params, fast=args.fast, csv_hz=args.csv_hz, shown_as=od.out)
         if rc:
             raise CheckFailed("run-all: checks failed (listed above and in summary.json)")
     return 0
@@ -371,6 +415,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="diffbot", description=__doc__.splitlines()[0],
                                  epilog="exit codes: 0 ran and passed, 1 a check failed (named), "
                                         "2 bad input or environment (named), 128+N ended by signal N")
+    ap.add_argument("--version", action=_Version, help="print the diffbot-mj and MuJoCo versions and exit")
     ap.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
 
@@ -391,6 +436,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", default="paper", choices=ANALYTIC_MODELS + ("mujoco",), help="default paper")
     _out_args(p)
     _run_args(p, "; --model mujoco only")
+    _csv_hz_arg(p)
     _params_args(p)
     p.set_defaults(fn=cmd_simulate)
 
@@ -399,6 +445,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a scenario, or a steady-state case A-D")
     _out_args(p)
     _run_args(p)
+    _csv_hz_arg(p)
     _params_args(p)
     p.set_defaults(fn=cmd_compare)
 
@@ -426,6 +473,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run-all", help="the main job: every paper experiment, plots and a report")
     _out_args(p)
     p.add_argument("--fast", action="store_true", help="short runs, for tests")
+    _csv_hz_arg(p)
     _params_args(p)
     p.set_defaults(fn=cmd_run_all)
     return ap
