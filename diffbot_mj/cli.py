@@ -132,15 +132,32 @@ def cmd_recover(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    from diffbot_mj import _sweep_engines as engines
     from diffbot_mj import sweep as sw
+    from diffbot_mj.errors import CheckFailed, Interrupted, UsageError
 
-    grid = sw.parse_grid(args.grid)
-    res = sw.sweep(args.scenario, grid, _resolve(args), dt=args.dt, integrator=args.integrator, t_end=args.t_end,
-                   threads=args.threads)
-    title = f"{args.scenario}: MuJoCo (plugin, {args.integrator}, dt {args.dt:g} s) over " + " x ".join(grid)
-    paths = sw.write(res, Path(args.out), title)
-    print((Path(args.out) / "sweep.md").read_text())
-    print("wrote " + ", ".join(map(str, paths)))
+    try:
+        grid = sw.parse_grid(args.grid)
+        spec = sw.make_spec(args.scenario, grid, _resolve(args), dt=args.dt, t_end=args.t_end,
+                            integrator=args.integrator)
+        if args.resume and args.overwrite:
+            raise UsageError("--resume and --overwrite exclude each other: continue the sweep in --out, or replace it")
+        engine = engines.make_engine(args.engine, threads=args.threads, address=args.address, workers=args.workers)
+        oc = sw.run(spec, args.out, engine, resume=args.resume, overwrite=args.overwrite, chunk=args.chunk)
+    except Interrupted as e:
+        print(f"diffbot sweep: {e}; the points done so far are in {args.out}/sweep.csv: continue with --resume",
+              file=sys.stderr)
+        return e.exit_code
+    if oc.already_complete:
+        print(f"{args.out}: the sweep is already complete ({oc.summary()}); nothing to do")
+    else:
+        print((Path(args.out) / "sweep.md").read_text())
+        print(f"{oc.summary()}; computed {oc.computed} point(s) in {oc.seconds:.2f} s on the {oc.engine} engine "
+              f"(start-up {oc.startup_s:.2f} s)" + (f", resumed at point {oc.resumed_from}" if oc.resumed_from else ""))
+        print(f"wrote {args.out}/sweep.csv, sweep.md, sweep.png, sweep.manifest.json")
+    if not oc.ok:
+        print(f"diffbot sweep: check failed: {oc.failure()}", file=sys.stderr)
+        return CheckFailed.exit_code
     return 0
 
 
@@ -200,15 +217,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dst")
     p.set_defaults(fn=cmd_recover)
 
-    p = sub.add_parser("sweep", help="rollouts of a scenario over a parameter grid (native plugin, threads)")
+    p = sub.add_parser("sweep", help="rollouts of a scenario over a parameter grid (native plugin; threads or Ray)")
     p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS))
     p.add_argument("--grid", action="append", default=[], metavar="NAME=V1,V2,...", required=True,
                    help="a parameter and its values, repeatable (the grid is their product)")
     p.add_argument("--out", required=True, metavar="DIR")
-    p.add_argument("--dt", type=float, default=1e-3)
-    p.add_argument("--t-end", type=float, default=None, help="shorter than the scenario [s]")
-    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--dt", type=float, default=1e-3, help="timestep [s], > 0")
+    p.add_argument("--t-end", type=float, default=None, help="rollout length [s], a whole multiple of --dt "
+                   "(default: the scenario's)")
     p.add_argument("--integrator", default="rk4", choices=("rk4", "implicitfast", "euler"))
+    p.add_argument("--engine", default="threads", choices=("threads", "ray"),
+                   help="threads: this process, this machine's cores; ray: a local Ray instance or --address")
+    p.add_argument("--threads", type=int, default=None, help="--engine threads: pool size (default: cores)")
+    p.add_argument("--address", default=None, metavar="HOST:PORT",
+                   help="--engine ray: an existing cluster (default: a local instance on 127.0.0.1)")
+    p.add_argument("--workers", type=int, default=None, help="--engine ray: CPUs (default: cores / the cluster's)")
+    p.add_argument("--chunk", type=int, default=None, help="points per chunk (default: auto, at most 64)")
+    p.add_argument("--resume", action="store_true", help="continue the sweep in --out (same grid and parameters)")
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier sweep in --out")
     _params_args(p)
     p.set_defaults(fn=cmd_sweep)
 

@@ -1,43 +1,74 @@
-"""Parameter sweeps on the native plugin with ``mujoco.rollout`` (several threads, no Python per step).
+"""Parameter sweeps on the native plugin: every point checked, engines, resumable output.
 
 ``diffbot sweep --scenario fig9 --grid R_z=0,0.1,0.2 --grid l_T=0,0.01,0.02 --out DIR``
-runs one rollout per grid point (each point its own compiled model, since the
-parameters are physical: masses, geometry, plugin configuration), from the
-runner's settled rest state, with the scenario's piecewise-constant inputs, and
-compares the final pose with both analytic models at the same point. Writes
-``DIR/sweep.csv``, ``DIR/sweep.md`` (a table) and ``DIR/sweep.png`` (the final
-distance of B from each analytic model over the grid).
+runs one rollout per grid point (each point its own compiled model and its own
+``MjData``, since the parameters are physical: masses, geometry, plugin
+configuration), from the runner's settled rest state, with the scenario's
+piecewise-constant inputs, and compares the final pose with both analytic
+models at the same point.
+
+Every point gets a ``status``:
+
+* ``ok``: the rollout ran to the end; its numbers are results;
+* ``diverged``: MuJoCo reset the state after a bad value (time jumps back, the
+  pose returns to ``qpos0``), or B moved in one step farther than any motion
+  of this robot explains;
+* ``non_finite``: a NaN or infinity in the recorded state;
+* ``mujoco_warning``: MuJoCo raised another warning (contact buffer full, ...);
+* ``error``: the point could not be built or run (the reason is named).
+
+Only ``ok`` points carry result columns; the others carry ``status_reason``.
+Physical events (slip, lift-off, tip-over) are findings, not failures.
+
+Points are grouped into chunks run by an engine (:mod:`diffbot_mj._sweep_engines`:
+threads in this process, or Ray). Chunks are appended to ``DIR/sweep.csv`` in
+grid order as they finish (flushed and fsynced), beside ``DIR/sweep.manifest.json``
+(grid, parameters, engine, versions) and under ``DIR.lock``; a killed sweep
+continues with ``--resume``. ``sweep.md`` and ``sweep.png`` are written at the
+end from ``sweep.csv``.
 """
 
 from __future__ import annotations
 
+import csv
+import io
 import itertools
+import json
 import math
+import os
 import sys
 import time
-from dataclasses import dataclass
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 
-import mujoco
 import numpy as np
-from mujoco import rollout
 
 import analytic
 from analytic import Params
-from analytic.params import parse_assignments
+from analytic.params import ParameterError, names as param_names, parse_value
 
-from ._model import build_model
-from ._runner import _controls, settle
+from .errors import CheckFailed, Interrupted, UsageError
 
-_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+STATUSES = ("ok", "diverged", "non_finite", "mujoco_warning", "error")
+RESULT_COLUMNS = ("x_B", "y_B", "alpha", "B_vs_rigid_m", "alpha_vs_rigid_rad", "B_vs_paper_m", "alpha_vs_paper_rad")
+CSV_NAME, MANIFEST_NAME = "sweep.csv", "sweep.manifest.json"
+FORMAT = 1
+INTEGRATORS = ("rk4", "implicitfast", "euler")
+SETTLE_S = 0.5          # the runner's rest settling before each rollout [s]
+
+# A MuJoCo reset shows as the recorded time not advancing by dt. Accumulating
+# t += dt in doubles drifts by at most ~n_steps * eps * t_end; at 10^7 steps of
+# 1e-3 s that is < 1e-6 dt, while a reset moves time back by a whole t.
+_TIME_TOL = 1e-6
+
+# A jump: B moving in one step farther than JUMP_MARGIN x the fastest motion of
+# this robot (its wheels' no-load rim speed U_0 / K / p_G * r, plus free fall
+# from the wheel radius, sqrt(2 g r), for tipping); 10x leaves room for impacts.
+JUMP_MARGIN = 10.0
 
 
-@dataclass(frozen=True)
-class SweepResult:
-    names: tuple[str, ...]
-    rows: list[dict]        # one per grid point: the parameters and the results
-    seconds: float
-    threads: int
+# ---------------------------------------------------------------------------- the grid
 
 
 def parse_grid(items: list[str]) -> dict[str, list[float]]:
@@ -45,13 +76,134 @@ def parse_grid(items: list[str]) -> dict[str, list[float]]:
     grid: dict[str, list[float]] = {}
     for item in items:
         name, sep, values = item.partition("=")
-        if not sep or not values:
-            raise ValueError(f"--grid {item!r}: expected name=v1,v2,... e.g. --grid R_z=0,0.1,0.2")
-        vals = [parse_assignments([f"{name.strip()}={v}"])[name.strip()] for v in values.split(",")]
-        grid[name.strip()] = vals
+        name = name.strip()
+        if not sep or not values.strip() or not name:
+            raise UsageError(f"--grid {item!r}: expected name=v1,v2,... e.g. --grid R_z=0,0.1,0.2")
+        if name not in param_names():
+            raise UsageError(f"--grid {item!r}: unknown parameter name {name!r}; known: {', '.join(param_names())}")
+        if name in grid:
+            raise UsageError(f"--grid {name} is given twice; give each parameter once, with all its values")
+        try:
+            grid[name] = [parse_value(name, v.strip()) for v in values.split(",")]
+        except ParameterError as e:
+            raise UsageError(f"--grid {item!r}: {e}") from None
     if not grid:
-        raise ValueError("a sweep needs at least one --grid name=v1,v2,...")
+        raise UsageError("a sweep needs at least one --grid name=v1,v2,...")
     return grid
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What a sweep computes (not how): the identity a resumed sweep must match.
+
+    Attributes:
+        scenario: a scenario name of :data:`analytic.SCENARIOS`.
+        grid: ``((name, (v1, v2, ...)), ...)``; points are their product, last name fastest.
+        params: the base parameters (the scenario's l_L, l_P and then the grid replace fields).
+        dt: MuJoCo timestep and output step [s].
+        n_steps: rollout length; t_end = n_steps * dt [s].
+        integrator: ``rk4`` | ``implicitfast`` | ``euler``.
+    """
+
+    scenario: str
+    grid: tuple[tuple[str, tuple[float, ...]], ...]
+    params: Params
+    dt: float
+    n_steps: int
+    integrator: str = "rk4"
+
+    def __post_init__(self):
+        if self.scenario not in analytic.SCENARIOS:
+            raise UsageError(f"--scenario {self.scenario!r}: unknown; known: {', '.join(sorted(analytic.SCENARIOS))}")
+        if self.integrator not in INTEGRATORS:
+            raise UsageError(f"--integrator {self.integrator!r}: unknown; known: {', '.join(INTEGRATORS)}")
+        if not self.grid or any(not vals for _, vals in self.grid):
+            raise UsageError("a sweep needs at least one --grid name=v1,v2,... with at least one value")
+        if not (isinstance(self.n_steps, int) and self.n_steps >= 1):
+            raise UsageError(f"n_steps = {self.n_steps!r}: a sweep needs at least one step")
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(n for n, _ in self.grid)
+
+    @property
+    def t_end(self) -> float:
+        return self.n_steps * self.dt
+
+    @property
+    def n_points(self) -> int:
+        return math.prod(len(v) for _, v in self.grid)
+
+    def point(self, index: int) -> tuple[float, ...]:
+        """The grid values of point ``index`` (itertools.product order)."""
+        out = []
+        for _, vals in reversed(self.grid):
+            index, k = divmod(index, len(vals))
+            out.append(vals[k])
+        return tuple(reversed(out))
+
+    def point_params(self, index: int) -> Params:
+        sc = analytic.get_scenario(self.scenario)
+        return sc.params(self.params).replace(**dict(zip(self.names, self.point(index))))
+
+    def identity(self) -> dict:
+        """JSON-able description; equal identities compute bit-identical rows."""
+        import mujoco
+
+        return {"format": FORMAT, "scenario": self.scenario, "grid": {n: list(v) for n, v in self.grid},
+                "params": self.params.as_dict(), "dt": self.dt, "n_steps": self.n_steps, "t_end": self.t_end,
+                "integrator": self.integrator, "mujoco": mujoco.__version__}
+
+
+def make_spec(scenario: str, grid: dict[str, list[float]], params: Params = analytic.PAPER, dt: float = 1e-3,
+              t_end: float | None = None, integrator: str = "rk4") -> SweepSpec:
+    """A checked :class:`SweepSpec` (every error a :class:`UsageError` naming option, value and range).
+
+    Args:
+        t_end: rollout length [s], a whole multiple of ``dt``; default the scenario's.
+    """
+    if scenario not in analytic.SCENARIOS:
+        raise UsageError(f"--scenario {scenario!r}: unknown; known: {', '.join(sorted(analytic.SCENARIOS))}")
+    sc = analytic.get_scenario(scenario)
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
+        raise UsageError(f"--dt {dt!r}: the timestep must be a finite number > 0 s (e.g. 0.001)")
+    dt = float(dt)
+    T = sc.t_end if t_end is None else t_end
+    if isinstance(T, bool) or not isinstance(T, (int, float)) or not math.isfinite(T) or T <= 0:
+        raise UsageError(f"--t-end {T!r}: must be a finite number > 0 s (a whole multiple of --dt {dt:g} s)")
+    T = float(T)
+    ratio = T / dt
+    n = round(ratio)
+    # a t_end typed in decimal is a multiple of dt to within a few ulps of the ratio
+    if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+        lo, hi = math.floor(ratio), math.ceil(ratio)
+        valid = sorted({k * dt for k in (lo, hi) if k >= 1} or {dt})
+        raise UsageError(f"--t-end {T:g} s is not a whole multiple of --dt {dt:g} s ({ratio:.6g} steps); "
+                         f"the nearest valid values are " + " and ".join(f"{v:.10g} s" for v in valid))
+    if integrator not in INTEGRATORS:
+        raise UsageError(f"--integrator {integrator!r}: unknown; known: {', '.join(INTEGRATORS)}")
+    base = sc.params(params)
+    for name, vals in grid.items():
+        if name not in param_names():
+            raise UsageError(f"--grid {name}: unknown parameter name {name!r}; known: {', '.join(param_names())}")
+        for v in vals:
+            try:
+                base.replace(**{name: v})
+            except ParameterError as e:
+                raise UsageError(f"--grid {name}={v!r}: {e}") from None
+    spec = SweepSpec(scenario, tuple((k, tuple(float(v) for v in vals)) for k, vals in grid.items()), params, dt,
+                     int(n), integrator)
+    # combinations (track width l_L + l_P, yaw inertia): every point, once, before anything runs
+    for i in range(spec.n_points):
+        try:
+            spec.point_params(i)
+        except ParameterError as e:
+            pt = ", ".join(f"{k}={v:g}" for k, v in zip(spec.names, spec.point(i)))
+            raise UsageError(f"--grid point {i} ({pt}): {e}") from None
+    return spec
+
+
+# ---------------------------------------------------------------------------- one point
 
 
 def _yaw(q: np.ndarray) -> float:
@@ -59,108 +211,485 @@ def _yaw(q: np.ndarray) -> float:
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
-def sweep(scenario: str, grid: dict[str, list[float]], params: Params = analytic.PAPER, dt: float = 1e-3,
-          integrator: str = "rk4", t_end: float | None = None, threads: int = 2, progress=sys.stderr) -> SweepResult:
-    """Run the grid; see the module doc."""
-    sc = analytic.get_scenario(scenario)
-    T = sc.t_end if t_end is None else float(t_end)
-    n = int(round(T / dt))
-    names = tuple(grid)
-    points = list(itertools.product(*(grid[k] for k in names)))
-    models, inits, notes = [], [], []
-    U, _ = _controls(analytic.scenarios.Scenario(sc.name, sc.u_L, sc.u_P, T, sc.l_L, sc.l_P, sc.alpha0), n, dt)
-    for pt in points:
-        p = sc.params(params).replace(**dict(zip(names, pt)))
-        bm = build_model(p, dt=dt, integrator=integrator, motor="plugin")
-        d = mujoco.MjData(bm.model)
-        settle(bm, d, sc.alpha0, 0.5)
-        s0 = np.empty(mujoco.mj_stateSize(bm.model, _STATE))
-        mujoco.mj_getState(bm.model, d, s0, _STATE)
-        models.append(bm.model)
-        inits.append(s0)
-        notes.append("; ".join(bm.notes))
-    sizes = {len(s) for s in inits}
-    if len(sizes) != 1:
-        raise ValueError("grid points compile to models of different state sizes; sweep them separately")
-    init = np.array(inits)
-    ctrl = np.broadcast_to(U[:n], (len(points), n, 2)).copy()
-    state = np.empty((len(points), n, init.shape[1]))
-    t0 = time.perf_counter()
-    # in batches, for a progress display; each batch is one multi-threaded rollout call
-    batch = max(threads, min(len(points), 4 * threads))
-    with rollout.Rollout(nthread=threads) as pool:
-        datas = [mujoco.MjData(models[0]) for _ in range(threads)]
-        for k in range(0, len(points), batch):
-            sl = slice(k, min(k + batch, len(points)))
-            pool.rollout(models[sl], datas, init[sl], ctrl[sl], state=state[sl])
-            if progress is not None:
-                done = sl.stop
-                el = time.perf_counter() - t0
-                progress.write(f"\r[{done}/{len(points)}] rollouts, {el:.1f} s" + ("\n" if done == len(points) else ""))
-                progress.flush()
-    seconds = time.perf_counter() - t0
-    rows = []
-    for i, pt in enumerate(points):
-        m = models[i]
-        p = sc.params(params).replace(**dict(zip(names, pt)))
-        qpos = state[i, -1, 1:1 + m.nq]
+def _warnings(d) -> list[tuple[str, int, int]]:
+    """MuJoCo warnings raised on ``d``: (name, count, lastinfo)."""
+    import mujoco
+
+    out = []
+    for i in range(len(d.warning)):
+        if d.warning[i].number:
+            out.append((mujoco.mjtWarning(i).name, int(d.warning[i].number), int(d.warning[i].lastinfo)))
+    return out
+
+
+_RESETTING = {"mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC"}   # mj_check* reset the state after these
+
+
+def classify(state: np.ndarray, s0: np.ndarray, dt: float, v_max: float,
+             warnings: list[tuple[str, int, int]]) -> tuple[str, str]:
+    """Status and reason of one recorded rollout.
+
+    Args:
+        state: (n_steps, nstate) mjSTATE_FULLPHYSICS after each step (column 0 time [s], then qpos,
+            whose first 3 entries are the chassis free joint's position [m]).
+        s0: (nstate,) the initial state.
+        dt: timestep [s].
+        v_max: the fastest speed of B that physics explains [m/s].
+        warnings: MuJoCo warnings on the rollout's own MjData.
+    """
+    t0 = float(s0[0])
+    if not np.isfinite(state).all():
+        k, c = np.argwhere(~np.isfinite(state))[0]
+        return "non_finite", f"state column {c} is {state[k, c]!r} after step {k + 1} (t = {t0 + (k + 1) * dt:.6g} s)"
+    t = np.concatenate([[t0], state[:, 0]])
+    bad_t = np.nonzero(np.abs(np.diff(t) - dt) > _TIME_TOL * dt)[0]
+    reset = [w for w in warnings if w[0] in _RESETTING]
+    if bad_t.size or reset:
+        what = "; ".join(f"{n} x{c} (index {i})" for n, c, i in reset) or "no warning recorded"
+        if bad_t.size:
+            k = int(bad_t[0])
+            return "diverged", (f"MuJoCo reset the state: time went from {t[k]:.6g} s to {t[k + 1]:.6g} s at step "
+                                f"{k + 1} ({what})")
+        return "diverged", f"MuJoCo flagged a bad state ({what})"
+    pos = np.concatenate([s0[None, 1:4], state[:, 1:4]])
+    step = np.linalg.norm(np.diff(pos, axis=0), axis=1)
+    lim = JUMP_MARGIN * v_max * dt
+    if step.size and step.max() > lim:
+        k = int(np.argmax(step))
+        return "diverged", (f"B jumped {step[k]:.3g} m in one step at t = {t[k + 1]:.6g} s; physics allows at most "
+                            f"{lim:.3g} m ({JUMP_MARGIN:g} x {v_max:.3g} m/s x dt)")
+    if warnings:
+        return "mujoco_warning", "; ".join(f"{n} x{c} (index {i})" for n, c, i in warnings)
+    return "ok", ""
+
+
+def run_point(spec: SweepSpec, index: int) -> dict:
+    """One grid point, on a model and an MjData of its own: its CSV row (see the module doc)."""
+    import mujoco
+    from mujoco import rollout
+
+    from ._model import build_model
+    from ._runner import _controls, settle
+
+    pt = spec.point(index)
+    row = {"index": index, **dict(zip(spec.names, pt)), "status": "error", "status_reason": "",
+           **{c: None for c in RESULT_COLUMNS}, "notes": ""}
+    sc = analytic.get_scenario(spec.scenario)
+    try:
+        p = spec.point_params(index)
+        bm = build_model(p, dt=spec.dt, integrator=spec.integrator, motor="plugin")
+        row["notes"] = "; ".join(bm.notes)
+        m = bm.model
+        d = mujoco.MjData(m)
+        settle(bm, d, sc.alpha0, SETTLE_S)
+        settle_warn = _warnings(d)
+        S = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        s0 = np.empty(mujoco.mj_stateSize(m, S))
+        mujoco.mj_getState(m, d, s0, S)
+        T = spec.t_end
+        U, _ = _controls(analytic.scenarios.Scenario(sc.name, sc.u_L, sc.u_P, T, sc.l_L, sc.l_P, sc.alpha0),
+                         spec.n_steps, spec.dt)
+        # a fresh MjData of its own: the warning counters are this point's alone
+        dr = mujoco.MjData(m)
+        state, _ = rollout.rollout(m, dr, s0[None], U[None, :spec.n_steps])
+        state = state[0]
+        v_max = p.U_0 / p.K / p.p_G * p.r + math.sqrt(2 * p.g * p.r)
+        if settle_warn:
+            status, reason = ("diverged" if any(w[0] in _RESETTING for w in settle_warn) else "mujoco_warning",
+                              "while settling at rest: " + "; ".join(f"{n} x{c}" for n, c, _ in settle_warn))
+        else:
+            status, reason = classify(state, s0, spec.dt, v_max, _warnings(dr))
+        row["status"], row["status_reason"] = status, reason
+        if status != "ok":
+            return row
+        qpos = state[-1, 1:1 + m.nq]
         xB, yB, a = float(qpos[0]), float(qpos[1]), _yaw(qpos[3:7])
-        row = dict(zip(names, pt))
-        row.update({"x_B": xB, "y_B": yB, "alpha": a})
+        res = {"x_B": xB, "y_B": yB, "alpha": a}
         for model in ("rigid", "paper"):
-            ref = analytic.simulate(p, sc.u_L, sc.u_P, n * dt, dt=dt, model=model, alpha0=sc.alpha0)
-            row[f"B_vs_{model}_m"] = float(math.hypot(xB - ref["x_B"][-1], yB - ref["y_B"][-1]))
-            row[f"alpha_vs_{model}_rad"] = float(abs(math.remainder(a - ref["alpha"][-1], 2 * math.pi)))
-        row["notes"] = notes[i]
-        rows.append(row)
-    return SweepResult(names, rows, seconds, threads)
+            ref = analytic.simulate(p, sc.u_L, sc.u_P, T, dt=spec.dt, model=model, alpha0=sc.alpha0)
+            res[f"B_vs_{model}_m"] = float(math.hypot(xB - ref["x_B"][-1], yB - ref["y_B"][-1]))
+            res[f"alpha_vs_{model}_rad"] = float(abs(math.remainder(a - ref["alpha"][-1], 2 * math.pi)))
+        if not all(math.isfinite(v) for v in res.values()):
+            row["status"], row["status_reason"] = "non_finite", "a result (MuJoCo or analytic) is not finite"
+            return row
+        row.update(res)
+    except (ValueError, RuntimeError, ArithmeticError) as e:      # build errors, analytic failures: this point only
+        row["status"], row["status_reason"] = "error", f"{type(e).__name__}: {e}"
+        for c in RESULT_COLUMNS:
+            row[c] = None
+    return row
 
 
-def write(res: SweepResult, out: Path, title: str) -> list[Path]:
-    import csv
+def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict]:
+    """Rows of points ``start .. stop-1``, one point at a time (memory: one point's trajectory)."""
+    return [run_point(spec, i) for i in range(start, stop)]
 
+
+def _drop_warning_text(msg: str) -> None:
+    """MuJoCo's warning text goes nowhere: each point's own MjData counts its warnings into its status."""
+
+
+@contextmanager
+def quiet_mujoco():
+    """While inside: MuJoCo's warnings neither print nor append to MUJOCO_LOG.TXT in the current directory."""
+    import mujoco
+
+    old = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(_drop_warning_text)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(old)
+
+
+def run_chunk_quiet(spec: SweepSpec, start: int, stop: int) -> list[dict]:
+    """:func:`run_chunk` in a worker process of its own (Ray): MuJoCo's warning text dropped."""
+    with quiet_mujoco():
+        return run_chunk(spec, start, stop)
+
+
+# ---------------------------------------------------------------------------- CSV
+
+
+def columns(spec: SweepSpec) -> list[str]:
+    return ["index", *spec.names, "status", "status_reason", *RESULT_COLUMNS, "notes"]
+
+
+def _csv_text(cols: list[str], rows: list[dict]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, cols, lineterminator="\n")
+    # repr of a float round-trips exactly: equal rows are equal bits
+    w.writerows([{k: ("" if r.get(k) is None else r.get(k)) for k in cols} for r in rows])
+    return buf.getvalue()
+
+
+def read_rows(path: Path, spec: SweepSpec, repair: bool = False) -> list[dict]:
+    """The complete rows of ``sweep.csv`` (a torn last line is dropped, and cut off the file if ``repair``).
+
+    Raises:
+        UsageError: the header is not this sweep's, or the rows are not points 0, 1, 2, ... in order.
+    """
+    cols = columns(spec)
+    data = path.read_bytes()
+    cut = data.rfind(b"\n") + 1
+    if cut != len(data) and repair:
+        with open(path, "r+b") as fh:
+            fh.truncate(cut)
+            fh.flush()
+            os.fsync(fh.fileno())
+    text = data[:cut].decode()
+    reader = csv.reader(io.StringIO(text))
+    try:
+        header = next(reader)
+    except StopIteration:
+        header = []
+    if header != cols:
+        raise UsageError(f"{path}: its header {header} is not this sweep's {cols}; start afresh with --overwrite")
+    rows = []
+    for lineno, rec in enumerate(reader, start=2):
+        if len(rec) != len(cols):
+            raise UsageError(f"{path}: line {lineno} has {len(rec)} fields, expected {len(cols)}; "
+                             "the file was changed by hand; start afresh with --overwrite")
+        r = dict(zip(cols, rec))
+        if int(r["index"]) != len(rows):
+            raise UsageError(f"{path}: line {lineno} is point {r['index']}, expected point {len(rows)}")
+        for k in (*spec.names, *RESULT_COLUMNS):
+            r[k] = float(r[k]) if r[k] != "" else None
+        r["index"] = int(r["index"])
+        rows.append(r)
+    return rows
+
+
+# ---------------------------------------------------------------------------- the sweep on disk
+
+
+@dataclass
+class SweepOutcome:
+    """What a sweep did. ``rows`` only when kept in memory (see :func:`sweep`)."""
+
+    n_points: int
+    counts: dict[str, int]
+    not_ok: list[tuple[int, str, str]]          # (index, status, reason)
+    seconds: float
+    engine: str
+    startup_s: float = 0.0
+    computed: int = 0                           # points computed by this call (the rest were on disk)
+    resumed_from: int = 0
+    already_complete: bool = False
+    rows: list[dict] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.not_ok
+
+    def summary(self) -> str:
+        c = ", ".join(f"{self.counts.get(s, 0)} {s}" for s in STATUSES if self.counts.get(s, 0))
+        return f"{self.n_points} point(s): {c}"
+
+    def failure(self) -> str:
+        shown = "; ".join(f"point {i} {s} ({r})" for i, s, r in self.not_ok[:10])
+        more = f"; and {len(self.not_ok) - 10} more (see sweep.csv)" if len(self.not_ok) > 10 else ""
+        return f"{len(self.not_ok)} of {self.n_points} point(s) not ok: {shown}{more}"
+
+
+class _Progress:
+    """Points done, rate, time left, on a terminal only."""
+
+    def __init__(self, stream, total: int, done: int):
+        self.stream = stream if (stream is not None and getattr(stream, "isatty", lambda: False)()) else None
+        self.total, self.start_done, self.t0 = total, done, time.perf_counter()
+
+    def update(self, done: int) -> None:
+        if self.stream is None:
+            return
+        el = time.perf_counter() - self.t0
+        rate = (done - self.start_done) / el if el > 0 else 0.0
+        left = (self.total - done) / rate if rate > 0 else float("nan")
+        self.stream.write(f"\r[{done}/{self.total}] points, {rate:.1f} points/s, {left:.0f} s left   "
+                          + ("\n" if done == self.total else ""))
+        self.stream.flush()
+
+
+def _manifest(spec: SweepSpec, engine: dict, status: str, command: list[str] | None, extra: dict | None = None) -> dict:
+    from .outdir import git_commit, versions
+
+    man = {"kind": "diffbot sweep", "status": status, **spec.identity(), "n_points": spec.n_points,
+           "engine": engine, "command": list(sys.argv if command is None else command),
+           "versions": versions(), "git_commit": git_commit()}
+    man.update(extra or {})
+    return man
+
+
+def _write_manifest(out: Path, man: dict) -> None:
+    from .outdir import json_safe, write_atomic
+
+    write_atomic(out / MANIFEST_NAME, json.dumps(json_safe(man), indent=2, allow_nan=False) + "\n")
+
+
+def _differences(old: dict, new: dict) -> list[str]:
+    keys = ("format", "scenario", "grid", "params", "dt", "n_steps", "integrator", "mujoco")
+    diffs = []
+    for k in keys:
+        if old.get(k) != new.get(k):
+            if isinstance(new.get(k), dict) and isinstance(old.get(k), dict):
+                sub = sorted(set(old[k]) | set(new[k]))
+                diffs += [f"{k}.{s}: was {old[k].get(s)!r}, now {new[k].get(s)!r}" for s in sub
+                          if old[k].get(s) != new[k].get(s)]
+            else:
+                diffs.append(f"{k}: was {old.get(k)!r}, now {new.get(k)!r}")
+    return diffs
+
+
+def _outcome_from_rows(rows: list[dict], n_points: int, seconds: float, engine: str) -> SweepOutcome:
+    counts = {s: 0 for s in STATUSES}
+    not_ok = []
+    for r in rows:
+        counts[r["status"]] = counts.get(r["status"], 0) + 1
+        if r["status"] != "ok":
+            not_ok.append((r["index"], r["status"], r["status_reason"]))
+    return SweepOutcome(n_points, counts, not_ok, seconds, engine)
+
+
+def default_chunk(n_points: int, workers: int) -> int:
+    """Points per chunk: at least 4 chunks per worker for balance, at most 64 points (a lost chunk costs little)."""
+    return max(1, min(64, math.ceil(n_points / (4 * max(1, workers)))))
+
+
+def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, overwrite: bool = False,
+        chunk: int | None = None, progress=sys.stderr, command: list[str] | None = None,
+        title: str | None = None) -> SweepOutcome:
+    """Run ``spec`` into ``out`` (see the module doc); the report is written when every point is done.
+
+    Args:
+        engine: an engine of :mod:`diffbot_mj._sweep_engines` (default: threads on this machine's cores),
+            entered here.
+        resume: continue the sweep in ``out`` (same spec required).
+        overwrite: replace an earlier sweep in ``out``.
+        chunk: points per chunk (default :func:`default_chunk`).
+
+    Returns:
+        The outcome; ``outcome.ok`` False when a point is not ok (the caller turns that into exit 1).
+
+    Raises:
+        UsageError: ``out`` holds something else, or the resumed sweep differs (named).
+        Interrupted: SIGINT / SIGTERM (the rows written so far stay, ready for ``--resume``).
+    """
+    from . import _sweep_engines as engines
+    from .outdir import OutputLock, signals_raise, validate_out
+
+    out = validate_out(out)
+    if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
+        raise UsageError(f"--chunk {chunk!r}: must be a whole number >= 1 (points per chunk)")
+    engine = engine if engine is not None else engines.ThreadsEngine()
+    out.absolute().parent.mkdir(parents=True, exist_ok=True)
+    lock = OutputLock(out)
+    with lock, signals_raise(), quiet_mujoco():
+        for note in lock.notes:
+            print(f"diffbot sweep: {note}", file=sys.stderr)
+        csv_path, man_path = out / CSV_NAME, out / MANIFEST_NAME
+        ident = spec.identity()
+        done_rows = 0
+        previous: dict | None = None
+        if resume:
+            if not man_path.exists():
+                raise UsageError(f"--resume: {out} holds no sweep ({MANIFEST_NAME} missing); run without --resume")
+            previous = json.loads(man_path.read_text())
+            diffs = _differences(previous, ident)
+            if diffs:
+                raise UsageError(f"--resume: {out} holds a different sweep: " + "; ".join(diffs))
+            if previous.get("status") == "complete":
+                rows = read_rows(csv_path, spec)
+                oc = _outcome_from_rows(rows, spec.n_points, 0.0, previous.get("engine", {}).get("name", "?"))
+                oc.already_complete, oc.resumed_from = True, len(rows)
+                return oc
+            if csv_path.exists():
+                done_rows = len(read_rows(csv_path, spec, repair=True))
+        elif out.exists() and any(out.iterdir()) and not overwrite:
+            raise UsageError(f"--out {out}: holds earlier results; pass --resume to continue the sweep in it, "
+                             "--overwrite to replace it, or choose another directory")
+        t0 = time.perf_counter()
+        with engine:
+            # the engine is up before --out is touched: a failed start leaves nothing behind
+            if not resume:
+                for f in (csv_path, man_path, out / "sweep.md", out / "sweep.png"):
+                    f.unlink(missing_ok=True)
+                out.mkdir(parents=True, exist_ok=True)
+            startup = engine.startup_s
+            eng_desc = engine.describe()
+            n = spec.n_points
+            size = chunk or default_chunk(n, engine.workers)
+            start_time = _now()
+            man = _manifest(spec, eng_desc, "running", command,
+                            {"chunk": size, "start": start_time, "resumed_from": done_rows,
+                             "history": (previous or {}).get("history", []) + [
+                                 {"start": start_time, "resumed_from": done_rows, "engine": eng_desc}]})
+            _write_manifest(out, man)
+            if not csv_path.exists() or done_rows == 0:
+                from .outdir import write_atomic
+                write_atomic(csv_path, _csv_text(columns(spec), [dict(zip(columns(spec), columns(spec)))]))
+            bounds = [(a, min(a + size, n)) for a in range(done_rows, n, size)]
+            prog = _Progress(progress, n, done_rows)
+            t_run = time.perf_counter()
+            cols = columns(spec)
+            with open(csv_path, "a", newline="") as fh:
+                for rows in engine.map_ordered(run_chunk, spec, bounds):
+                    fh.write(_csv_text(cols, rows))
+                    fh.flush()
+                    os.fsync(fh.fileno())
+                    prog.update(rows[-1]["index"] + 1)
+            seconds = time.perf_counter() - t_run
+        rows = read_rows(csv_path, spec)
+        if len(rows) != n:
+            raise CheckFailed(f"{csv_path}: {len(rows)} rows after the sweep, expected {n}")
+        oc = _outcome_from_rows(rows, n, seconds, eng_desc["name"])
+        oc.startup_s, oc.computed, oc.resumed_from = startup, n - done_rows, done_rows
+        write_report(out, spec, rows, title or default_title(spec), oc)
+        man.update({"status": "complete", "end": _now(), "seconds": seconds, "startup_s": startup,
+                    "wall_s": time.perf_counter() - t0, "counts": oc.counts, "verdict": "ok" if oc.ok else "failed",
+                    "not_ok": [{"index": i, "status": s, "reason": r} for i, s, r in oc.not_ok]})
+        _write_manifest(out, man)
+        return oc
+
+
+def _now() -> str:
+    import datetime as _dt
+
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")
+
+
+def default_title(spec: SweepSpec) -> str:
+    return (f"{spec.scenario}: MuJoCo (plugin, {spec.integrator}, dt {spec.dt:g} s, t_end {spec.t_end:g} s) over "
+            + " x ".join(spec.names))
+
+
+def sweep(scenario: str, grid: dict[str, list[float]], params: Params = analytic.PAPER, dt: float = 1e-3,
+          integrator: str = "rk4", t_end: float | None = None, threads: int | None = None, progress=None,
+          engine=None) -> SweepOutcome:
+    """Run the grid in memory (no files): ``outcome.rows`` in grid order. See the module doc."""
+    from . import _sweep_engines as engines
+
+    spec = make_spec(scenario, grid, params, dt=dt, t_end=t_end, integrator=integrator)
+    engine = engine if engine is not None else engines.ThreadsEngine(threads)
+    rows: list[dict] = []
+    t0 = time.perf_counter()
+    with engine, quiet_mujoco():
+        size = default_chunk(spec.n_points, engine.workers)
+        bounds = [(a, min(a + size, spec.n_points)) for a in range(0, spec.n_points, size)]
+        for r in engine.map_ordered(run_chunk, spec, bounds):
+            rows += r
+    oc = _outcome_from_rows(rows, spec.n_points, time.perf_counter() - t0, engine.describe()["name"])
+    oc.rows, oc.computed, oc.startup_s = rows, len(rows), engine.startup_s
+    return oc
+
+
+# ---------------------------------------------------------------------------- report
+
+
+MD_ROWS = 1000          # a longer table is for sweep.csv, not a page
+
+
+def write_report(out: Path, spec: SweepSpec, rows: list[dict], title: str, oc: SweepOutcome) -> list[Path]:
+    """``sweep.md`` and ``sweep.png`` from the rows of ``sweep.csv``; not-ok points are blank, never numbers."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out.mkdir(parents=True, exist_ok=True)
-    cols = list(res.rows[0])
-    with open(out / "sweep.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, cols)
-        w.writeheader()
-        w.writerows(res.rows)
-    num = [c for c in cols if c != "notes"]
-    lines = [f"# {title}\n", f"{len(res.rows)} rollouts, {res.threads} thread(s), {res.seconds:.2f} s.\n",
-             "| " + " | ".join(num) + " |", "|" + "---|" * len(num)]
-    lines += ["| " + " | ".join(f"{r[c]:.6g}" for c in num) + " |" for r in res.rows]
-    (out / "sweep.md").write_text("\n".join(lines) + "\n")
+    from .outdir import write_atomic
+
+    names = spec.names
+    num = [*names, "status", *RESULT_COLUMNS]
+    lines = [f"# {title}\n", f"{oc.summary()}; {oc.engine} engine; {oc.seconds:.2f} s of rollouts"
+             + (f" (resumed at point {oc.resumed_from})" if oc.resumed_from else "") + ".\n"]
+    if oc.not_ok:
+        lines += ["## Points that are not results\n", "| index | " + " | ".join(names) + " | status | reason |",
+                  "|" + "---|" * (len(names) + 3)]
+        lines += [f"| {i} | " + " | ".join(f"{v:.6g}" for v in spec.point(i)) + f" | {s} | {r.replace('|', '/')} |"
+                  for i, s, r in oc.not_ok[:MD_ROWS]]
+        lines.append("")
+
+    def cell(r, c):
+        v = r[c]
+        return "" if v is None else (v if isinstance(v, str) else f"{v:.6g}")
+
+    lines += ["## Results\n", "| " + " | ".join(num) + " |", "|" + "---|" * len(num)]
+    lines += ["| " + " | ".join(cell(r, c) for c in num) + " |" for r in rows[:MD_ROWS]]
+    if len(rows) > MD_ROWS:
+        lines.append(f"\n({len(rows) - MD_ROWS} more rows in {CSV_NAME}.)")
+    md = write_atomic(out / "sweep.md", "\n".join(lines) + "\n")
+
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
     for a, model in zip(ax, ("rigid", "paper")):
         key = f"B_vs_{model}_m"
-        if len(res.names) == 2:
-            xs = sorted({r[res.names[0]] for r in res.rows})
-            ys = sorted({r[res.names[1]] for r in res.rows})
-            Z = np.full((len(ys), len(xs)), np.nan)
-            for r in res.rows:
-                Z[ys.index(r[res.names[1]]), xs.index(r[res.names[0]])] = r[key] * 1e3
+        val = [np.nan if r[key] is None else r[key] * 1e3 for r in rows]
+        if len(names) == 2:
+            xs, ys = list(dict(spec.grid)[names[0]]), list(dict(spec.grid)[names[1]])
+            Z = np.asarray(val, float).reshape(len(xs), len(ys)).T
             im = a.imshow(Z, origin="lower", aspect="auto", cmap="viridis",
                           extent=(-0.5, len(xs) - 0.5, -0.5, len(ys) - 0.5))
-            a.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
-            a.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
-            a.set_xlabel(res.names[0])
-            a.set_ylabel(res.names[1])
-            for (yy, xx), v in np.ndenumerate(Z):
-                a.text(xx, yy, f"{v:.3g}", ha="center", va="center", color="w", fontsize=8)
+            if len(xs) * len(ys) <= 100:
+                a.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
+                a.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
+                for (yy, xx), v in np.ndenumerate(Z):
+                    a.text(xx, yy, "not ok" if np.isnan(v) else f"{v:.3g}", ha="center", va="center", color="w",
+                           fontsize=8)
+            a.set_xlabel(names[0])
+            a.set_ylabel(names[1])
             fig.colorbar(im, ax=a, label="mm")
         else:
-            x = [r[res.names[0]] for r in res.rows]
-            a.plot(x, [r[key] * 1e3 for r in res.rows], "o-")
-            a.set_xlabel(res.names[0])
+            x = [r[names[0]] for r in rows]
+            a.plot(x, val, "o")
+            a.set_xlabel(names[0] + ("" if len(names) == 1 else " (all other grid values)"))
             a.set_ylabel("mm")
-        a.set_title(f"final |B_MuJoCo - B_{model}|")
+        a.set_title(f"final |B_MuJoCo - B_{model}| (blank: not ok)")
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(out / "sweep.png", dpi=110)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
-    return [out / "sweep.csv", out / "sweep.md", out / "sweep.png"]
+    png = write_atomic(out / "sweep.png", buf.getvalue())
+    return [out / CSV_NAME, md, png]
+
+
+__all__ = ["STATUSES", "RESULT_COLUMNS", "SweepSpec", "SweepOutcome", "parse_grid", "make_spec", "run_point",
+           "run_chunk", "classify", "run", "sweep", "read_rows", "write_report", "default_chunk", "Interrupted"]

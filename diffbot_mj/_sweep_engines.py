@@ -1,0 +1,250 @@
+"""Engines that run a sweep's chunks: threads in this process, or Ray.
+
+An engine is a context manager with ``workers``, ``startup_s`` (seconds from
+entering to ready, measured), ``describe()`` (for the manifest) and
+``map_ordered(fn, spec, bounds)``, which calls ``fn(spec, start, stop)`` for
+every ``(start, stop)`` in ``bounds`` and yields the results in the order of
+``bounds`` while keeping at most ``window`` chunks in flight (memory is bounded
+by the chunks in flight, not by the grid).
+
+Both engines run the same pure function on the same inputs, one MjData per
+point, so their rows are bit-identical.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import shutil
+import tempfile
+import time
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+
+from .errors import UsageError
+
+MAX_THREADS_PER_CORE = 4        # oversubscription beyond this only adds switching
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def check_count(option: str, value, hi: int) -> int:
+    """A worker/thread count, checked: a whole number in 1..hi (UsageError naming the range)."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= hi:
+        raise UsageError(f"{option} {value!r}: must be a whole number from 1 to {hi} "
+                         f"(this machine has {_cores()} core(s); at most {MAX_THREADS_PER_CORE} per core)")
+    return value
+
+
+class ThreadsEngine:
+    """Chunks on a pool of threads in this process (MuJoCo releases the GIL while it steps).
+
+    Args:
+        threads: pool size, 1 .. 4 x cores (default: this machine's cores).
+        window: chunks in flight (default 2 x threads).
+    """
+
+    name = "threads"
+
+    def __init__(self, threads: int | None = None, window: int | None = None):
+        hi = MAX_THREADS_PER_CORE * _cores()
+        self.workers = check_count("--threads", _cores() if threads is None else threads, hi)
+        self.window = window or 2 * self.workers
+        self.startup_s = 0.0
+        self._pool: ThreadPoolExecutor | None = None
+
+    def describe(self) -> dict:
+        return {"name": self.name, "threads": self.workers}
+
+    def __enter__(self) -> "ThreadsEngine":
+        t0 = time.perf_counter()
+        self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="sweep")
+        self.startup_s = time.perf_counter() - t0
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._pool is not None:
+            # a running chunk finishes (a rollout cannot be stopped midway); queued ones are dropped
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def map_ordered(self, fn: Callable, spec, bounds: Sequence[tuple[int, int]]) -> Iterator[list]:
+        assert self._pool is not None, "enter the engine first"
+        pending: dict = {}
+        done: dict[int, list] = {}
+        nxt = sub = 0
+        while nxt < len(bounds):
+            while sub < len(bounds) and len(pending) + len(done) < self.window:
+                pending[self._pool.submit(fn, spec, *bounds[sub])] = sub
+                sub += 1
+            finished, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+            for f in finished:
+                done[pending.pop(f)] = f.result()
+            while nxt in done:
+                yield done.pop(nxt)
+                nxt += 1
+
+
+# ---------------------------------------------------------------------------- Ray
+
+
+def _warm() -> int:
+    """Import what a chunk needs (counted as start-up, not as sweep time); the worker's PID."""
+    import diffbot_mj.sweep  # noqa: F401
+    import mujoco  # noqa: F401
+
+    return os.getpid()
+
+
+class RayEngine:
+    """Chunks as Ray tasks (retried when a worker dies).
+
+    Without ``address`` a local Ray instance is started for the sweep and shut
+    down after it, every process bound to 127.0.0.1 (node IP, GCS, raylet,
+    workers, agents), no dashboard, no usage statistics, its temporary
+    directory a short path under /tmp (Unix socket paths are limited to 107
+    bytes) removed at the end. With ``address`` (``HOST:PORT`` or ``auto``) the
+    chunks run on that existing cluster, which is left running.
+
+    Args:
+        address: an existing cluster, or None for a local instance.
+        workers: CPUs of the local instance (default this machine's cores) or, with an
+            address, chunks in flight / 2 (default the cluster's CPUs).
+        max_retries: how often a chunk whose worker died is run again.
+    """
+
+    name = "ray"
+    # Ray resolves "127.0.0.1" to the machine's outward IP unless told it is not part of a cluster of hosts
+    _LOCAL_ENV = {"RAY_USAGE_STATS_ENABLED": "0", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
+                  "RAY_DISABLE_IMPORT_WARNING": "1"}
+
+    def __init__(self, address: str | None = None, workers: int | None = None, max_retries: int = 3,
+                 window: int | None = None):
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise UsageError("--engine ray needs Ray, an optional dependency: pip install 'diffbot-mj[ray]'") from None
+        if address is not None and (not isinstance(address, str) or not address.strip()):
+            raise UsageError(f"--address {address!r}: give HOST:PORT of a running Ray cluster's GCS, or 'auto'")
+        self.address = address
+        hi = MAX_THREADS_PER_CORE * _cores() if address is None else 100_000
+        self.workers = None if workers is None else check_count("--workers", workers, hi)
+        if self.workers is None and address is None:
+            self.workers = _cores()
+        self.max_retries = max_retries
+        self._window = window
+        self.startup_s = 0.0
+        self.temp_dir: str | None = None
+        self.worker_pids: set[int] = set()
+        self._saved_env: dict[str, str | None] = {}
+        self._remote = None
+
+    @property
+    def window(self) -> int:
+        return self._window or 2 * (self.workers or 1)
+
+    def describe(self) -> dict:
+        return {"name": self.name, "address": self.address or "local (127.0.0.1)", "workers": self.workers}
+
+    def __enter__(self) -> "RayEngine":
+        import ray
+
+        t0 = time.perf_counter()
+        if self.address is None:
+            for k, v in self._LOCAL_ENV.items():
+                self._saved_env[k] = os.environ.get(k)
+                os.environ[k] = v
+            self.temp_dir = tempfile.mkdtemp(prefix="ray-", dir="/tmp")
+            # the token authenticating this instance's processes stays inside its temp dir, not in ~/.ray
+            self._saved_env["RAY_AUTH_TOKEN_PATH"] = os.environ.get("RAY_AUTH_TOKEN_PATH")
+            token = os.path.join(self.temp_dir, "auth_token")
+            fd = os.open(token, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+            with os.fdopen(fd, "w") as fh:
+                fh.write(secrets.token_hex(32))
+            os.environ["RAY_AUTH_TOKEN_PATH"] = token
+            try:
+                ray.init(num_cpus=self.workers, _node_ip_address="127.0.0.1", include_dashboard=False,
+                         _temp_dir=self.temp_dir, log_to_driver=False, logging_level="WARNING",
+                         configure_logging=False)
+            except Exception as e:
+                self.__exit__(None, None, None)
+                raise UsageError(f"--engine ray: could not start a local Ray instance: {e}") from None
+        else:
+            try:
+                ray.init(address=self.address, log_to_driver=False, logging_level="WARNING", configure_logging=False)
+            except Exception as e:
+                raise UsageError(f"--address {self.address}: could not connect to a Ray cluster there: {e}") from None
+            if self.workers is None:
+                self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        from .sweep import run_chunk_quiet
+
+        self._remote = ray.remote(max_retries=self.max_retries, num_cpus=1)(run_chunk_quiet)
+        warm = ray.remote(num_cpus=1)(_warm)
+        self.worker_pids = set(ray.get([warm.remote() for _ in range(self.workers)]))
+        self.startup_s = time.perf_counter() - t0
+        return self
+
+    def __exit__(self, *exc) -> None:
+        import ray
+
+        if ray.is_initialized():
+            ray.shutdown()
+        for k, v in self._saved_env.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        self._saved_env = {}
+        if self.temp_dir is not None:
+            shutil.rmtree(self.temp_dir, ignore_errors=True)
+            self.temp_dir = None
+
+    def map_ordered(self, fn: Callable, spec, bounds: Sequence[tuple[int, int]]) -> Iterator[list]:
+        import ray
+
+        assert self._remote is not None, "enter the engine first"
+        from .sweep import run_chunk
+
+        remote = self._remote if fn is run_chunk else ray.remote(max_retries=self.max_retries, num_cpus=1)(fn)
+        spec_ref = ray.put(spec)
+        pending: dict = {}
+        done: dict[int, list] = {}
+        nxt = sub = 0
+        try:
+            while nxt < len(bounds):
+                while sub < len(bounds) and len(pending) + len(done) < self.window:
+                    pending[remote.remote(spec_ref, *bounds[sub])] = sub
+                    sub += 1
+                ready, _ = ray.wait(list(pending), num_returns=1)
+                for r in ready:
+                    k = pending.pop(r)
+                    try:
+                        done[k] = ray.get(r)
+                    except ray.exceptions.RayError as e:
+                        raise RuntimeError(f"chunk of points {bounds[k][0]}..{bounds[k][1] - 1} failed on Ray "
+                                           f"after {self.max_retries} retries: {e}") from None
+                while nxt in done:
+                    yield done.pop(nxt)
+                    nxt += 1
+        finally:
+            for r in pending:
+                ray.cancel(r, force=True)
+
+
+def make_engine(name: str, threads: int | None = None, address: str | None = None, workers: int | None = None):
+    """The engine of ``--engine NAME`` (options checked; UsageError names the wrong one)."""
+    if name == "threads":
+        if address is not None or workers is not None:
+            raise UsageError("--address and --workers are options of --engine ray; with --engine threads use "
+                             "--threads N")
+        return ThreadsEngine(threads)
+    if name == "ray":
+        if threads is not None:
+            raise UsageError("--threads is an option of --engine threads; with --engine ray use --workers N")
+        return RayEngine(address, workers)
+    raise UsageError(f"--engine {name!r}: unknown; known: threads, ray")
