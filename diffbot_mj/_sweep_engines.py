@@ -57,18 +57,23 @@ class ThreadsEngine:
         self.window = window or 2 * self.workers
         self.startup_s = 0.0
         self._pool: ThreadPoolExecutor | None = None
+        self._depth = 0         # re-entrant: an entered engine can be handed to several sweeps
 
     def describe(self) -> dict:
         return {"name": self.name, "threads": self.workers}
 
     def __enter__(self) -> "ThreadsEngine":
+        self._depth += 1
+        if self._depth > 1:
+            return self
         t0 = time.perf_counter()
         self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="sweep")
         self.startup_s = time.perf_counter() - t0
         return self
 
     def __exit__(self, *exc) -> None:
-        if self._pool is not None:
+        self._depth -= 1
+        if self._depth == 0 and self._pool is not None:
             # a running chunk finishes (a rollout cannot be stopped midway); queued ones are dropped
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
@@ -143,6 +148,7 @@ class RayEngine:
         self.worker_pids: set[int] = set()
         self._saved_env: dict[str, str | None] = {}
         self._remote = None
+        self._depth = 0
 
     @property
     def window(self) -> int:
@@ -154,6 +160,9 @@ class RayEngine:
     def __enter__(self) -> "RayEngine":
         import ray
 
+        self._depth += 1
+        if self._depth > 1:
+            return self
         t0 = time.perf_counter()
         if self.address is None:
             for k, v in self._LOCAL_ENV.items():
@@ -167,17 +176,35 @@ class RayEngine:
             with os.fdopen(fd, "w") as fh:
                 fh.write(secrets.token_hex(32))
             os.environ["RAY_AUTH_TOKEN_PATH"] = token
+            # ray.init turns _node_ip_address 127.0.0.1 into this machine's outward address (so other hosts
+            # could join) unless Ray believes multi-host clusters are off; its flag is read when ray is
+            # imported, which has happened by now, so it is set on the module for the start (children get
+            # the environment variable and the node address on their command lines)
+            from ray._private import ray_constants
+
+            cluster_flag = ray_constants.ENABLE_RAY_CLUSTER
+            ray_constants.ENABLE_RAY_CLUSTER = False
             try:
                 ray.init(num_cpus=self.workers, _node_ip_address="127.0.0.1", include_dashboard=False,
                          _temp_dir=self.temp_dir, log_to_driver=False, logging_level="WARNING",
                          configure_logging=False)
             except Exception as e:
+                self._depth = 1
                 self.__exit__(None, None, None)
                 raise UsageError(f"--engine ray: could not start a local Ray instance: {e}") from None
+            finally:
+                ray_constants.ENABLE_RAY_CLUSTER = cluster_flag
+            node_ip = ray.get_runtime_context().worker.node_ip_address
+            if node_ip != "127.0.0.1":
+                self._depth = 1
+                self.__exit__(None, None, None)
+                raise UsageError(f"--engine ray: the local Ray instance came up on {node_ip}, not 127.0.0.1; "
+                                 "refusing to run beyond loopback")
         else:
             try:
                 ray.init(address=self.address, log_to_driver=False, logging_level="WARNING", configure_logging=False)
             except Exception as e:
+                self._depth = 0
                 raise UsageError(f"--address {self.address}: could not connect to a Ray cluster there: {e}") from None
             if self.workers is None:
                 self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
@@ -192,6 +219,9 @@ class RayEngine:
     def __exit__(self, *exc) -> None:
         import ray
 
+        self._depth -= 1
+        if self._depth > 0:
+            return
         if ray.is_initialized():
             ray.shutdown()
         for k, v in self._saved_env.items():

@@ -263,6 +263,12 @@ def classify(state: np.ndarray, s0: np.ndarray, dt: float, v_max: float,
     return "ok", ""
 
 
+def speed_bound(p: Params) -> float:
+    """The fastest speed of B this robot's physics explains [m/s]: the wheels' no-load rim speed
+    U_0 / K / p_G * r plus the free-fall speed from the wheel radius, sqrt(2 g r) (tipping over)."""
+    return p.U_0 / p.K / p.p_G * p.r + math.sqrt(2 * p.g * p.r)
+
+
 def run_point(spec: SweepSpec, index: int) -> dict:
     """One grid point, on a model and an MjData of its own: its CSV row (see the module doc)."""
     import mujoco
@@ -293,7 +299,7 @@ def run_point(spec: SweepSpec, index: int) -> dict:
         dr = mujoco.MjData(m)
         state, _ = rollout.rollout(m, dr, s0[None], U[None, :spec.n_steps])
         state = state[0]
-        v_max = p.U_0 / p.K / p.p_G * p.r + math.sqrt(2 * p.g * p.r)
+        v_max = speed_bound(p)
         if settle_warn:
             status, reason = ("diverged" if any(w[0] in _RESETTING for w in settle_warn) else "mujoco_warning",
                               "while settling at rest: " + "; ".join(f"{n} x{c}" for n, c, _ in settle_warn))

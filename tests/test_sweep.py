@@ -1,6 +1,9 @@
-"""Parameter sweeps: rollouts over a grid on the native plugin, several threads."""
+"""Parameter sweeps: rollouts over a grid on the native plugin, every point checked, validated options."""
 
+import csv
+import json
 import math
+import os
 
 import mujoco
 import numpy as np
@@ -13,6 +16,7 @@ from diffbot_mj import sweep as sw
 from diffbot_mj._model import build_model
 from diffbot_mj._runner import settle
 from diffbot_mj.cli import main
+
 
 
 def test_each_grid_point_is_its_own_run():
@@ -62,8 +66,176 @@ def test_cli_sweep_writes_table_and_plot(tmp_path, capsys):
         assert (tmp_path / f).stat().st_size > 0
 
 
-def test_bad_grid_is_a_clear_error(capsys):
+def test_bad_grid_is_a_clear_error(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
     assert main(["sweep", "--scenario", "fig9", "--grid", "Rz=0,1", "--out", "x"]) == 2
     assert "unknown parameter name 'Rz'" in capsys.readouterr().err
     with pytest.raises(ValueError, match="expected name=v1,v2"):
         sw.parse_grid(["R_z"])
+    assert list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------------------- every point checked
+
+# L = 1e-4 H makes the motor's electrical time constant L/R = 50 us, 1/20 of the
+# 1 ms RK4 step: the explicit integration of the plugin's current blows up
+# (MuJoCo flags a huge qacc and resets). L = 0.05 H (the paper's) is fine.
+DIVERGING = ["--grid", "L=0.05,1e-4"]
+
+
+def _csv(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_a_diverging_point_is_flagged_and_carries_no_numbers(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "S"
+    rc = main(["sweep", "--scenario", "fig9", *DIVERGING, "--t-end", "0.5", "--out", str(out)])
+    cap = capsys.readouterr()
+    assert rc == 1
+    assert "1 of 2 point(s) not ok: point 1 diverged" in cap.err
+    rows = _csv(out / "sweep.csv")
+    assert [r["index"] for r in rows] == ["0", "1"]
+    good, bad = rows
+    assert good["status"] == "ok" and good["status_reason"] == ""
+    assert all(math.isfinite(float(good[c])) for c in sw.RESULT_COLUMNS)
+    assert bad["status"] == "diverged" and "mjWARN_BADQACC" in bad["status_reason"]
+    assert all(bad[c] == "" for c in sw.RESULT_COLUMNS)
+    md = (out / "sweep.md").read_text()
+    assert "| 1 | 0.0001 | diverged |" in md
+    man = json.loads((out / "sweep.manifest.json").read_text())
+    assert man["status"] == "complete" and man["verdict"] == "failed"
+    assert man["counts"] == {"ok": 1, "diverged": 1, "non_finite": 0, "mujoco_warning": 0, "error": 0}
+    # nothing beside --out but nothing at all in the current directory (no MUJOCO_LOG.TXT, no lock)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["S"]
+    assert sorted(p.name for p in out.iterdir()) == ["sweep.csv", "sweep.manifest.json", "sweep.md", "sweep.png"]
+
+
+def test_a_reset_inside_the_rollout_is_divergence():
+    """The old sweep's bug, reproduced: one MjData shared by the models of l_L = 0.05 and 0.2
+    makes MuJoCo reset the second rollout (time back to 0, pose back to qpos0) with no warning
+    left on the data. The recorded time shows it; the same point on its own data is fine."""
+    sc = get_scenario("fig9")
+    S = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    models, inits, ps = [], [], []
+    for l_L in (0.05, 0.2):
+        p = sc.params(PAPER).replace(l_L=l_L)
+        bm = build_model(p, motor="plugin")
+        d = mujoco.MjData(bm.model)
+        settle(bm, d, sc.alpha0, 0.5)
+        s = np.empty(mujoco.mj_stateSize(bm.model, S))
+        mujoco.mj_getState(bm.model, d, s, S)
+        models.append(bm.model)
+        inits.append(s)
+        ps.append(p)
+    ctrl = np.tile([0.0, 1.0], (2, 1000, 1))
+    with sw.quiet_mujoco():
+        shared = rollout.rollout(models, [mujoco.MjData(models[0])], np.array(inits), ctrl)[0]
+        own = rollout.rollout(models[1], mujoco.MjData(models[1]), inits[1][None], ctrl[1:])[0]
+    status, reason = sw.classify(shared[1], inits[1], 1e-3, sw.speed_bound(ps[1]), [])
+    assert status == "diverged" and "time went from" in reason
+    assert sw.classify(own[0], inits[1], 1e-3, sw.speed_bound(ps[1]), []) == ("ok", "")
+    assert sw.classify(shared[0], inits[0], 1e-3, sw.speed_bound(ps[0]), []) == ("ok", "")
+
+
+def test_classify_names_non_finite_jumps_and_other_warnings():
+    sc = get_scenario("fig9")
+    p = sc.params(PAPER)
+    spec = sw.make_spec("fig9", {"R_z": [0.2]}, t_end=0.2)
+    bm = build_model(spec.point_params(0), motor="plugin")
+    d = mujoco.MjData(bm.model)
+    settle(bm, d, sc.alpha0, 0.5)
+    S = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    s0 = np.empty(mujoco.mj_stateSize(bm.model, S))
+    mujoco.mj_getState(bm.model, d, s0, S)
+    st = rollout.rollout(bm.model, mujoco.MjData(bm.model), s0[None], np.tile([0.0, 1.0], (1, 200, 1)))[0][0]
+    v = sw.speed_bound(p)
+    assert sw.classify(st, s0, 1e-3, v, []) == ("ok", "")
+    nan = st.copy()
+    nan[50, 5] = np.nan
+    assert sw.classify(nan, s0, 1e-3, v, [])[0] == "non_finite"
+    jump = st.copy()
+    jump[120:, 1] += 11 * v * 1e-3          # B moved 11 x the fastest speed in one step
+    status, reason = sw.classify(jump, s0, 1e-3, v, [])
+    assert status == "diverged" and "jumped" in reason and "t = 0.121" in reason
+    assert sw.classify(st, s0, 1e-3, v, [("mjWARN_CONTACTFULL", 3, 0)])[0] == "mujoco_warning"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--threads", "-1"], "--threads -1: must be a whole number from 1 to"),
+    (["--threads", "0"], "--threads 0: must be a whole number from 1 to"),
+    (["--dt", "0"], "--dt 0.0: the timestep must be a finite number > 0 s"),
+    (["--dt", "nan"], "--dt nan: the timestep must be a finite number > 0 s"),
+    (["--t-end", "0.0001"], "not a whole multiple of --dt 0.001 s (0.1 steps); the nearest valid values are 0.001 s"),
+    (["--t-end", "0.0015"], "the nearest valid values are 0.001 s and 0.002 s"),
+    (["--t-end", "-1"], "--t-end -1.0: must be a finite number > 0 s"),
+    (["--grid", "R=-1,2"], "--grid R=-1.0: parameter R = -1.0 is outside its range (allowed: > 0 ohm)"),
+    (["--grid", "l_L=-0.06"], "the track width must be > 0 m"),
+    (["--workers", "2"], "--address and --workers are options of --engine ray"),
+    (["--chunk", "0"], "--chunk 0: must be a whole number >= 1"),
+    (["--resume", "--overwrite"], "--resume and --overwrite exclude each other"),
+])
+def test_bad_options_are_named_errors_and_write_nothing(args, message, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    rc = main(["sweep", "--scenario", "fig9", "--grid", "R_z=0.2", "--t-end", "0.01", *args, "--out", "S"])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert message in err
+    assert "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------------------- --out, --resume
+
+ARGS = ["sweep", "--scenario", "fig9", "--grid", "R_z=0,0.2", "--grid", "l_T=0,0.02", "--t-end", "0.2", "--chunk", "1"]
+
+
+def test_existing_out_is_refused_resume_of_complete_does_nothing(tmp_path, capsys):
+    out = tmp_path / "S"
+    assert main([*ARGS, "--out", str(out)]) == 0
+    first = (out / "sweep.csv").read_bytes()
+    stamp = (out / "sweep.csv").stat().st_mtime_ns
+    capsys.readouterr()
+    assert main([*ARGS, "--out", str(out)]) == 2
+    assert "holds earlier results; pass --resume" in capsys.readouterr().err
+    assert main([*ARGS, "--out", str(out), "--resume"]) == 0
+    assert "already complete (4 point(s): 4 ok); nothing to do" in capsys.readouterr().out
+    assert (out / "sweep.csv").stat().st_mtime_ns == stamp
+    changed = [a if a != "l_T=0,0.02" else "l_T=0,0.03" for a in ARGS]
+    assert main([*changed, "--out", str(out), "--resume"]) == 2
+    assert "holds a different sweep: grid.l_T: was [0.0, 0.02], now [0.0, 0.03]" in capsys.readouterr().err
+    assert main([*ARGS, "--set", "R=2.5", "--out", str(out), "--resume"]) == 2
+    assert "params.R: was 2.0, now 2.5" in capsys.readouterr().err
+    assert main([*ARGS, "--out", str(out), "--overwrite"]) == 0
+    assert (out / "sweep.csv").read_bytes() == first
+    assert not (tmp_path / "S.lock").exists()
+
+
+def test_resume_drops_a_torn_last_line_and_completes_equal(tmp_path):
+    ref = tmp_path / "ref"
+    assert main([*ARGS, "--out", str(ref)]) == 0
+    text = (ref / "sweep.csv").read_text()
+    lines = text.splitlines(keepends=True)
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    # a sweep killed while writing its third point: header, 2 rows, half a row
+    (cut / "sweep.csv").write_text("".join(lines[:3]) + lines[3][: len(lines[3]) // 2])
+    man = json.loads((ref / "sweep.manifest.json").read_text())
+    man["status"] = "running"
+    (cut / "sweep.manifest.json").write_text(json.dumps(man))
+    assert main([*ARGS, "--out", str(cut), "--resume"]) == 0
+    assert (cut / "sweep.csv").read_text() == text
+    man = json.loads((cut / "sweep.manifest.json").read_text())
+    assert man["status"] == "complete" and man["resumed_from"] == 2
+
+
+def test_threads_engine_rows_do_not_depend_on_threads_or_chunks():
+    grid = {"R_z": [0.0, 0.4], "l_T": [0.0, 0.01, 0.02]}
+    a = sw.sweep("fig9", grid, t_end=0.3, threads=1)
+    from diffbot_mj._sweep_engines import ThreadsEngine
+    spec = sw.make_spec("fig9", grid, t_end=0.3)
+    with ThreadsEngine(2) as eng:
+        b = [r for rows in eng.map_ordered(sw.run_chunk, spec, [(0, 1), (1, 4), (4, 6)]) for r in rows]
+    assert [r["index"] for r in b] == list(range(6))
+    assert a.rows == b

@@ -1,0 +1,186 @@
+"""The Ray engine: the same rows as the threads engine, a killed worker costs only its chunk, loopback only."""
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("ray")
+
+from diffbot_mj import sweep as sw  # noqa: E402
+from diffbot_mj._sweep_engines import RayEngine, ThreadsEngine  # noqa: E402
+from diffbot_mj.cli import main  # noqa: E402
+
+# one diverging point (L = 1e-4 H, see test_sweep.py) among good ones
+GRID = {"L": [0.05, 1e-4], "R_z": [0.0, 0.2, 0.4]}
+
+
+@pytest.fixture(scope="module")
+def ray_engine():
+    with RayEngine(workers=2) as eng:
+        yield eng
+    assert eng.temp_dir is None
+
+
+def test_ray_rows_are_bit_identical_to_threads(ray_engine):
+    a = sw.sweep("fig9", GRID, t_end=0.3, engine=ThreadsEngine(2))
+    b = sw.sweep("fig9", GRID, t_end=0.3, engine=ray_engine)
+    assert [r["index"] for r in b.rows] == list(range(6))
+    assert [r["status"] for r in b.rows] == ["ok"] * 3 + ["diverged"] * 3
+    assert a.rows == b.rows                 # floats compared with ==: the same bits
+    assert ray_engine.temp_dir.startswith("/tmp/ray-") and len(ray_engine.temp_dir) <= len("/tmp/ray-") + 8
+
+
+# ---------------------------------------------------------------------------- sockets
+
+def _children() -> dict[int, list[int]]:
+    kids: dict[int, list[int]] = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                ppid = int(Path(f"/proc/{d}/stat").read_text().rpartition(")")[2].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            kids.setdefault(ppid, []).append(int(d))
+    return kids
+
+
+def _descendants(pid: int) -> list[int]:
+    kids, out, todo = _children(), [], [pid]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        todo += kids.get(p, [])
+    return out
+
+
+def _listening() -> dict[int, tuple[str, str, int]]:
+    """socket inode -> (file, local address hex, port) of every listening TCP socket (state 0A)."""
+    out = {}
+    for f in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with open(f) as fh:
+            for line in fh.readlines()[1:]:
+                p = line.split()
+                if p[3] == "0A":
+                    ip, port = p[1].split(":")
+                    out[int(p[9])] = (f, ip, int(port, 16))
+    return out
+
+
+def _loopback(ip_hex: str) -> bool:
+    if len(ip_hex) == 8:                                  # IPv4, little-endian: 127.0.0.0/8
+        return ip_hex[6:8] == "7F"
+    if ip_hex == "00000000000000000000000001000000":     # ::1
+        return True
+    return ip_hex[:24] == "0000000000000000FFFF0000" and ip_hex[30:32] == "7F"   # ::ffff:127.x.y.z
+
+
+def _comm(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/comm").read_text().strip()
+    except OSError:
+        return "?"
+
+
+def test_every_ray_process_listens_on_loopback_only(ray_engine):
+    sw.sweep("fig9", {"R_z": [0.0, 0.2]}, t_end=0.05, engine=ray_engine)
+    listen = _listening()
+    seen = []
+    for pid in _descendants(os.getpid()):
+        try:
+            fds = os.listdir(f"/proc/{pid}/fd")
+        except OSError:
+            continue
+        for fd in fds:
+            try:
+                link = os.readlink(f"/proc/{pid}/fd/{fd}")
+            except OSError:
+                continue
+            if link.startswith("socket:[") and int(link[8:-1]) in listen:
+                seen.append((pid, _comm(pid), *listen[int(link[8:-1])]))
+    names = {s[1] for s in seen}
+    # the test sees Ray's servers at all: GCS, raylet, and the workers' gRPC servers
+    assert {"gcs_server", "raylet"} <= names, seen
+    assert any(s[0] in ray_engine.worker_pids for s in seen), seen
+    bad = [s for s in seen if not _loopback(s[3])]
+    assert not bad, f"Ray processes listening beyond loopback: {bad}"
+
+
+# ---------------------------------------------------------------------------- worker loss
+
+def _busy_worker() -> int | None:
+    """A Ray worker process running a sweep chunk right now (Ray titles it ray::<function>)."""
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                cmd = Path(f"/proc/{d}/cmdline").read_bytes()
+            except OSError:
+                continue
+            if cmd.startswith(b"ray::run_chunk_quiet"):
+                return int(d)
+    return None
+
+
+def test_a_killed_worker_costs_only_its_chunk(ray_engine, tmp_path):
+    grid = {"R_z": [0.0, 0.1, 0.2, 0.3, 0.4, 0.5], "l_T": [0.0, 0.02]}
+    spec = sw.make_spec("fig9", grid, t_end=2.0)
+    killed = []
+    stop = threading.Event()
+
+    def killer():
+        while not stop.is_set() and not killed:
+            pid = _busy_worker()
+            if pid is not None:
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
+            time.sleep(0.002)
+
+    th = threading.Thread(target=killer)
+    th.start()
+    try:
+        oc = sw.run(spec, tmp_path / "S", engine=ray_engine, chunk=2, progress=None)
+    finally:
+        stop.set()
+        th.join()
+    assert killed, "no busy worker was found to kill"
+    rows = sw.read_rows(tmp_path / "S" / "sweep.csv", spec)
+    assert [r["index"] for r in rows] == list(range(12))        # nothing lost, nothing twice
+    ref = sw.sweep("fig9", grid, t_end=2.0, engine=ThreadsEngine(2))
+    assert oc.ok and oc.computed == 12
+    cols = sw.RESULT_COLUMNS
+    assert [[r[c] for c in cols] for r in rows] == [[r[c] for c in cols] for r in ref.rows]
+
+
+# ---------------------------------------------------------------------------- an existing cluster
+
+def test_address_runs_on_an_existing_cluster_and_leaves_it_running(tmp_path):
+    """`ray start --head` on loopback, then `diffbot sweep --engine ray --address`; same CSV as threads."""
+    ray_bin = Path(sys.executable).with_name("ray")
+    tmp = f"/tmp/ray-t{os.getpid() % 100000}"
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0",
+               RAY_AUTH_MODE="disabled", MUJOCO_GL="osmesa", PYOPENGL_PLATFORM="osmesa")
+    port = 6390 + os.getpid() % 500
+    subprocess.run([str(ray_bin), "start", "--head", "--node-ip-address", "127.0.0.1", "--port", str(port),
+                    "--num-cpus", "2", "--include-dashboard", "false", "--temp-dir", tmp, "--disable-usage-stats"],
+                   env=env, check=True, capture_output=True, cwd=tmp_path)
+    try:
+        args = ["-m", "diffbot_mj.cli", "sweep", "--scenario", "fig9", "--grid", "R_z=0,0.2", "--t-end", "0.2"]
+        r = subprocess.run([sys.executable, *args, "--engine", "ray", "--address", f"127.0.0.1:{port}",
+                            "--out", "R"], env=env, capture_output=True, text=True, cwd=tmp_path, timeout=300)
+        assert r.returncode == 0, r.stderr
+        assert main(["sweep", "--scenario", "fig9", "--grid", "R_z=0,0.2", "--t-end", "0.2",
+                     "--out", str(tmp_path / "T")]) == 0
+        assert (tmp_path / "R" / "sweep.csv").read_bytes() == (tmp_path / "T" / "sweep.csv").read_bytes()
+        st = subprocess.run([str(ray_bin), "status", "--address", f"127.0.0.1:{port}"], env=env,
+                            capture_output=True, text=True, timeout=120)
+        assert st.returncode == 0, st.stderr              # the cluster is still up
+    finally:
+        subprocess.run([str(ray_bin), "stop", "--force"], env=env, capture_output=True, timeout=120)
+        import shutil
+        shutil.rmtree(tmp, ignore_errors=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["R", "T"]

@@ -1,0 +1,53 @@
+"""A real `diffbot sweep` process killed with SIGKILL, then resumed: no gaps, no duplicates, equal rows."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from diffbot_mj.cli import main
+
+# 16 points of ~0.1 s each on one thread: the kill lands after the third point, well before the end
+ARGS = ["sweep", "--scenario", "fig9", "--grid", "R_z=0,0.1,0.2,0.4", "--grid", "l_T=0,0.01,0.02,0.03",
+        "--t-end", "2", "--chunk", "1", "--threads", "1"]
+
+
+def _rows(path):
+    return path.read_text().splitlines() if path.exists() else []
+
+
+def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path, capsys):
+    out = tmp_path / "S"
+    env = dict(os.environ, MUJOCO_GL="osmesa", PYOPENGL_PLATFORM="osmesa")
+    proc = subprocess.Popen([sys.executable, "-m", "diffbot_mj.cli", *ARGS, "--out", str(out)], cwd=tmp_path,
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    t0 = time.monotonic()
+    while len(_rows(out / "sweep.csv")) < 1 + 3 and proc.poll() is None and time.monotonic() - t0 < 120:
+        time.sleep(0.005)
+    assert proc.poll() is None, f"the sweep ended before it could be killed: {proc.stderr.read().decode()}"
+    os.kill(proc.pid, signal.SIGKILL)
+    assert proc.wait() == -signal.SIGKILL
+    proc.stderr.close()
+    killed = _rows(out / "sweep.csv")
+    assert 4 <= len(killed) < 17
+    assert json.loads((out / "sweep.manifest.json").read_text())["status"] == "running"
+    assert (tmp_path / "S.lock").read_text().split()[0] == str(proc.pid)     # stale: its owner is dead
+
+    capsys.readouterr()
+    assert main([*ARGS, "--out", str(out), "--resume"]) == 0
+    cap = capsys.readouterr()
+    assert f"took over the stale lock {tmp_path / 'S.lock'} of PID {proc.pid}" in cap.err
+    resumed = _rows(out / "sweep.csv")
+    assert resumed[:len(killed) - 1] == killed[:-1]        # rows already done are kept, not redone
+    ref = tmp_path / "ref"
+    assert main([*ARGS, "--out", str(ref)]) == 0
+    assert resumed == _rows(ref / "sweep.csv")
+    idx = [r.split(",")[0] for r in resumed[1:]]
+    assert idx == [str(i) for i in range(16)]
+    man = json.loads((out / "sweep.manifest.json").read_text())
+    assert man["status"] == "complete" and man["verdict"] == "ok"
+    assert man["resumed_from"] >= 2
+    assert [h["resumed_from"] for h in man["history"]] == [0, man["resumed_from"]]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["S", "ref"]
