@@ -326,9 +326,49 @@ def run_point(spec: SweepSpec, index: int) -> dict:
     return row
 
 
+def _openblas_local_setters() -> list:
+    """``openblas_set_num_threads_local`` of every OpenBLAS loaded in this process (numpy's, scipy's)."""
+    import ctypes
+
+    out = []
+    try:
+        with open("/proc/self/maps") as fh:
+            libs = sorted({ln.split()[-1] for ln in fh if "openblas" in ln.rsplit("/", 1)[-1].lower()})
+    except OSError:
+        return out
+    for lib in libs:
+        try:
+            fn = ctypes.CDLL(lib).openblas_set_num_threads_local
+        except (OSError, AttributeError):
+            continue
+        fn.argtypes, fn.restype = [ctypes.c_int], ctypes.c_int
+        out.append(fn)
+    return out
+
+
+@contextmanager
+def one_blas_thread():
+    """While inside, in this thread only: OpenBLAS runs single-threaded.
+
+    The sweep already keeps every core busy with points; the analytic references' small
+    matrix exponentials then wait for OpenBLAS's own threads: on this 2-core machine under
+    load (load average 7), 16 fig9 points of 0.05 s took 2.76-3.28 s with OpenBLAS's
+    default and 1.09-1.38 s with one thread. OpenBLAS >= 0.3.27 keeps a per-thread count,
+    so other threads of the process are untouched.
+    """
+    setters = _openblas_local_setters()
+    old = [fn(1) for fn in setters]
+    try:
+        yield
+    finally:
+        for fn, n in zip(setters, old):
+            fn(n)
+
+
 def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict]:
     """Rows of points ``start .. stop-1``, one point at a time (memory: one point's trajectory)."""
-    return [run_point(spec, i) for i in range(start, stop)]
+    with one_blas_thread():
+        return [run_point(spec, i) for i in range(start, stop)]
 
 
 def _drop_warning_text(msg: str) -> None:
