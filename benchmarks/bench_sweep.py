@@ -9,10 +9,12 @@
    of the Ray engine (a local instance, as many workers), each as points per
    second of sweep time; Ray's start-up (``ray.init`` plus every worker importing
    MuJoCo and the plugin) is measured and reported separately. Ray's overhead per
-   task is measured with empty chunks, and per point with chunks of 1.
+   task is measured with empty chunks; the driver's serial work per chunk (CSV
+   rows appended and fsynced) and per point (validation) are timed apart.
 3. Peak RSS of a whole ``diffbot sweep`` process (subprocess, ``os.wait4``) for
-   100 and for 10,000 points at ``--t-end`` 0.01 s: memory is bounded by the
-   chunks in flight, so the ratio stays near 1.
+   100 and for 10,000 points at ``--t-end`` 0.01 s, and the peak before the
+   report (from the manifest): memory is bounded by the chunks in flight, so the
+   ratio stays near 1.
 
 Targets: Ray's throughput >= 0.8 x the threads engine's (1,000 points);
 peak RSS(10,000 points) <= 2 x peak RSS(100 points). Exit 0 when both are
@@ -84,6 +86,15 @@ def stage_costs(rounds: int = 3) -> dict[str, float]:
     return best
 
 
+def spec_cost(n: int) -> float:
+    """Seconds per point of make_spec (every point's parameters validated up front)."""
+    g = grid_of(n)
+    g["l_L"] = [0.04, 0.05]                 # a grid that touches the track width: combinations are checked
+    t = time.perf_counter()
+    spec = sw.make_spec("fig9", g, t_end=0.01)
+    return (time.perf_counter() - t) / spec.n_points
+
+
 def throughput(engine, spec, chunk=None) -> tuple[float, float]:
     """(points/s of sweep time, seconds) with ``engine`` already entered."""
     size = chunk or sw.default_chunk(spec.n_points, engine.workers)
@@ -107,6 +118,19 @@ def ray_task_overhead(eng: RayEngine, spec, tasks: int = 400) -> float:
     return (time.perf_counter() - t) / tasks
 
 
+def driver_chunk_cost(spec, rows_per_chunk: int, rounds: int = 50) -> float:
+    """Seconds the driver spends per chunk on sweep.csv: format the rows, append, flush, fsync."""
+    rows = sw.run_chunk(spec, 0, 1) * rows_per_chunk
+    cols = sw.columns(spec)
+    with tempfile.NamedTemporaryFile("w", dir=".", prefix=".bench-sweep-", suffix=".csv") as fh:
+        t = time.perf_counter()
+        for _ in range(rounds):
+            fh.write(sw._csv_text(cols, rows))
+            fh.flush()
+            os.fsync(fh.fileno())
+        return (time.perf_counter() - t) / rounds
+
+
 def peak_rss(n: int, t_end: float, workdir: Path) -> dict:
     """Peak RSS [MiB] and wall time of a ``diffbot sweep`` process over a k x k grid, k = sqrt(n)."""
     k = round(math.sqrt(n))
@@ -126,7 +150,9 @@ def peak_rss(n: int, t_end: float, workdir: Path) -> dict:
     if rc != 0:
         raise SystemExit(f"bench_sweep: the {n}-point sweep exited {rc}: {err[-2000:]}")
     points = math.prod(len(v) for v in g.values())
-    return {"points": points, "peak_rss_mib": ru.ru_maxrss / 1024, "wall_s": wall}
+    man = json.loads((workdir / f"S{n}" / "sweep.manifest.json").read_text())
+    return {"points": points, "peak_rss_mib": ru.ru_maxrss / 1024, "wall_s": wall,
+            "peak_rss_mib_after_points": man["peak_rss_mib_after_points"], "chunk": man["chunk"]}
 
 
 def main(argv=None) -> int:
@@ -150,16 +176,12 @@ def main(argv=None) -> int:
         res["ray_startup_s"] = eng.startup_s
         res["ray_points_per_s"], res["ray_s"] = throughput(eng, spec)
         res["ray_s_per_empty_task"] = ray_task_overhead(eng, spec)
-        small = sw.make_spec("fig9", grid_of(max(8, a.points // 8)), t_end=a.t_end)
-        res["ray_chunk1_points_per_s"], _ = throughput(eng, small, chunk=1)
-        res["ray_default_chunk_points_per_s_small"], _ = throughput(eng, small)
     res["ray_shutdown_s"] = time.perf_counter() - t - res["ray_startup_s"] - res["ray_s"]
     res["chunk"] = sw.default_chunk(spec.n_points, w)
     res["ratio_ray_vs_threads"] = res["ray_points_per_s"] / res["threads_points_per_s"]
     res["ratio_threads_vs_1_thread"] = res["threads_points_per_s"] / res["threads1_points_per_s"]
-    # per point at chunk 1 minus per point at the default chunk: what one task costs beyond its work
-    res["ray_s_per_chunk_overhead"] = (1 / res["ray_chunk1_points_per_s"]
-                                       - 1 / res["ray_default_chunk_points_per_s_small"]) * w
+    res["driver_s_per_chunk_csv"] = driver_chunk_cost(spec, res["chunk"])
+    res["make_spec_s_per_point"] = spec_cost(a.points)
     targets = {"ray_ge_0.8x_threads": res["ratio_ray_vs_threads"] >= 0.8}
     if not a.skip_memory:
         with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
@@ -180,13 +202,15 @@ def main(argv=None) -> int:
               f"{res['threads_points_per_s']:.1f} points/s = {res['ratio_threads_vs_1_thread']:.2f} x 1 thread; "
               f"ray ({w} workers) {res['ray_points_per_s']:.1f} points/s = {res['ratio_ray_vs_threads']:.3f} x threads "
               f"(start-up {res['ray_startup_s']:.2f} s, shutdown {res['ray_shutdown_s']:.2f} s, not counted)")
-        print(f"ray overhead: {res['ray_s_per_empty_task'] * 1e3:.2f} ms per empty task; "
-              f"{res['ray_s_per_chunk_overhead'] * 1e3:.2f} ms per chunk (chunk 1 vs default)")
+        print(f"ray overhead: {res['ray_s_per_empty_task'] * 1e3:.2f} ms per empty task; driver writes a chunk "
+              f"of {res['chunk']} rows to sweep.csv (fsync) in {res['driver_s_per_chunk_csv'] * 1e3:.2f} ms; "
+              f"grid validation {res['make_spec_s_per_point'] * 1e6:.1f} us per point")
         if not a.skip_memory:
             ms, ml = res["memory_small"], res["memory_large"]
             print(f"peak RSS: {ms['points']} points {ms['peak_rss_mib']:.0f} MiB ({ms['wall_s']:.1f} s), "
                   f"{ml['points']} points {ml['peak_rss_mib']:.0f} MiB ({ml['wall_s']:.1f} s): "
-                  f"ratio {res['ratio_rss_10000_vs_100']:.3f}")
+                  f"ratio {res['ratio_rss_10000_vs_100']:.3f}; before the report "
+                  f"{ms['peak_rss_mib_after_points']:.0f} vs {ml['peak_rss_mib_after_points']:.0f} MiB")
         print(f"load average {res['loadavg_1min_start']:.2f} -> {res['loadavg_1min_end']:.2f}")
         print("targets met: " + ", ".join(f"{k}: {'yes' if v else 'NO'}" for k, v in targets.items()))
     missed = [k for k, v in targets.items() if not v]

@@ -38,6 +38,7 @@ import math
 import os
 import sys
 import time
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,6 +56,7 @@ RESULT_COLUMNS = ("x_B", "y_B", "alpha", "B_vs_rigid_m", "alpha_vs_rigid_rad", "
 CSV_NAME, MANIFEST_NAME = "sweep.csv", "sweep.manifest.json"
 FORMAT = 1
 INTEGRATORS = ("rk4", "implicitfast", "euler")
+_CROSS_FIELDS = ("l_L", "l_P", "J", "J_T", "m", "l_T")      # the fields of Params' cross-field checks
 SETTLE_S = 0.5          # the runner's rest settling before each rollout [s]
 
 # A MuJoCo reset shows as the recorded time not advancing by dt. Accumulating
@@ -193,13 +195,17 @@ def make_spec(scenario: str, grid: dict[str, list[float]], params: Params = anal
                 raise UsageError(f"--grid {name}={v!r}: {e}") from None
     spec = SweepSpec(scenario, tuple((k, tuple(float(v) for v in vals)) for k, vals in grid.items()), params, dt,
                      int(n), integrator)
-    # combinations (track width l_L + l_P, yaw inertia): every point, once, before anything runs
-    for i in range(spec.n_points):
+    # combinations: Params checks l_L + l_P > 0 and J > 0 or J_T + m l_T^2 > 0 across fields; every
+    # combination of the grid's values of those fields is checked before anything runs (the other
+    # axes were checked one by one above; a point that still fails becomes an "error" row)
+    cross = [k for k in spec.names if k in _CROSS_FIELDS]
+    axes = dict(spec.grid)
+    for combo in itertools.product(*(axes[k] for k in cross)):
         try:
-            spec.point_params(i)
+            base.replace(**dict(zip(cross, combo)))
         except ParameterError as e:
-            pt = ", ".join(f"{k}={v:g}" for k, v in zip(spec.names, spec.point(i)))
-            raise UsageError(f"--grid point {i} ({pt}): {e}") from None
+            pt = ", ".join(f"{k}={v:g}" for k, v in zip(cross, combo))
+            raise UsageError(f"--grid points with {pt}: {e}") from None
     return spec
 
 
@@ -320,7 +326,8 @@ def run_point(spec: SweepSpec, index: int) -> dict:
             return row
         row.update(res)
     except (ValueError, RuntimeError, ArithmeticError) as e:      # build errors, analytic failures: this point only
-        row["status"], row["status_reason"] = "error", f"{type(e).__name__}: {e}"
+        # one line: a row is one line of sweep.csv, so a torn append is always its last line
+        row["status"], row["status_reason"] = "error", " ".join(f"{type(e).__name__}: {e}".split())
         for c in RESULT_COLUMNS:
             row[c] = None
     return row
@@ -409,41 +416,65 @@ def _csv_text(cols: list[str], rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def read_rows(path: Path, spec: SweepSpec, repair: bool = False) -> list[dict]:
-    """The complete rows of ``sweep.csv`` (a torn last line is dropped, and cut off the file if ``repair``).
+def iter_rows(path: Path, spec: SweepSpec, repair: bool = False) -> Iterator[dict]:
+    """The complete rows of ``sweep.csv``, one at a time (a torn last line is dropped, and cut off if ``repair``).
 
     Raises:
         UsageError: the header is not this sweep's, or the rows are not points 0, 1, 2, ... in order.
     """
     cols = columns(spec)
-    data = path.read_bytes()
-    cut = data.rfind(b"\n") + 1
-    if cut != len(data) and repair:
-        with open(path, "r+b") as fh:
+    with open(path, "r+b" if repair else "rb") as fh:
+        size = fh.seek(0, os.SEEK_END)
+        # find the end of the last complete line (an append is cut only at its end)
+        cut, pos = size, size
+        while pos > 0:
+            step = min(65536, pos)
+            fh.seek(pos - step)
+            block = fh.read(step)
+            k = block.rfind(b"\n")
+            if k >= 0:
+                cut = pos - step + k + 1
+                break
+            pos -= step
+        else:
+            cut = 0
+        if cut != size and repair:
             fh.truncate(cut)
             fh.flush()
             os.fsync(fh.fileno())
-    text = data[:cut].decode()
-    reader = csv.reader(io.StringIO(text))
-    try:
-        header = next(reader)
-    except StopIteration:
-        header = []
+    reader = csv.reader(_lines(path, cut))
+    header = next(reader, [])
     if header != cols:
         raise UsageError(f"{path}: its header {header} is not this sweep's {cols}; start afresh with --overwrite")
-    rows = []
-    for lineno, rec in enumerate(reader, start=2):
+    n = 0
+    for rec in reader:
         if len(rec) != len(cols):
-            raise UsageError(f"{path}: line {lineno} has {len(rec)} fields, expected {len(cols)}; "
+            raise UsageError(f"{path}: row {n} has {len(rec)} fields, expected {len(cols)}; "
                              "the file was changed by hand; start afresh with --overwrite")
         r = dict(zip(cols, rec))
-        if int(r["index"]) != len(rows):
-            raise UsageError(f"{path}: line {lineno} is point {r['index']}, expected point {len(rows)}")
+        if r["index"] != str(n):
+            raise UsageError(f"{path}: row {n} is point {r['index']}, expected point {n}")
         for k in (*spec.names, *RESULT_COLUMNS):
             r[k] = float(r[k]) if r[k] != "" else None
-        r["index"] = int(r["index"])
-        rows.append(r)
-    return rows
+        r["index"] = n
+        n += 1
+        yield r
+
+
+def _lines(path: Path, limit: int) -> Iterator[str]:
+    """The lines of ``path`` up to byte ``limit`` (the rows before a torn last line)."""
+    with open(path, "rb") as fh:
+        done = 0
+        for line in fh:
+            done += len(line)
+            if done > limit:
+                return
+            yield line.decode()
+
+
+def read_rows(path: Path, spec: SweepSpec, repair: bool = False) -> list[dict]:
+    """All complete rows of ``sweep.csv`` in a list (small sweeps, tests); see :func:`iter_rows`."""
+    return list(iter_rows(path, spec, repair))
 
 
 # ---------------------------------------------------------------------------- the sweep on disk
@@ -463,10 +494,11 @@ class SweepOutcome:
     resumed_from: int = 0
     already_complete: bool = False
     rows: list[dict] = field(default_factory=list)
+    n_not_ok: int = 0                           # not_ok keeps the first NOT_OK_KEPT of them
 
     @property
     def ok(self) -> bool:
-        return not self.not_ok
+        return self.n_not_ok == 0
 
     def summary(self) -> str:
         c = ", ".join(f"{self.counts.get(s, 0)} {s}" for s in STATUSES if self.counts.get(s, 0))
@@ -474,8 +506,8 @@ class SweepOutcome:
 
     def failure(self) -> str:
         shown = "; ".join(f"point {i} {s} ({r})" for i, s, r in self.not_ok[:10])
-        more = f"; and {len(self.not_ok) - 10} more (see sweep.csv)" if len(self.not_ok) > 10 else ""
-        return f"{len(self.not_ok)} of {self.n_points} point(s) not ok: {shown}{more}"
+        more = f"; and {self.n_not_ok - 10} more (see sweep.csv)" if self.n_not_ok > 10 else ""
+        return f"{self.n_not_ok} of {self.n_points} point(s) not ok: {shown}{more}"
 
 
 class _Progress:
@@ -526,14 +558,56 @@ def _differences(old: dict, new: dict) -> list[str]:
     return diffs
 
 
-def _outcome_from_rows(rows: list[dict], n_points: int, seconds: float, engine: str) -> SweepOutcome:
-    counts = {s: 0 for s in STATUSES}
-    not_ok = []
-    for r in rows:
-        counts[r["status"]] = counts.get(r["status"], 0) + 1
-        if r["status"] != "ok":
-            not_ok.append((r["index"], r["status"], r["status_reason"]))
-    return SweepOutcome(n_points, counts, not_ok, seconds, engine)
+NOT_OK_KEPT = 1000      # not-ok points listed in the manifest and sweep.md; all of them are in sweep.csv
+MD_ROWS = 1000          # a longer table is for sweep.csv, not a page
+
+
+class _Summary:
+    """One pass over the rows: counts, the first not-ok points and rows, the two plotted columns.
+
+    Memory: 16 bytes per point (the plotted columns) plus at most MD_ROWS + NOT_OK_KEPT rows.
+    """
+
+    def __init__(self, rows: Iterator[dict]):
+        from array import array
+
+        self.counts = {s: 0 for s in STATUSES}
+        self.not_ok: list[tuple[int, str, str]] = []
+        self.n_not_ok = 0
+        self.head: list[dict] = []
+        self.vals = {"rigid": array("d"), "paper": array("d")}
+        self.n = 0
+        for r in rows:
+            self.n += 1
+            self.counts[r["status"]] = self.counts.get(r["status"], 0) + 1
+            if r["status"] != "ok":
+                self.n_not_ok += 1
+                if len(self.not_ok) < NOT_OK_KEPT:
+                    self.not_ok.append((r["index"], r["status"], r["status_reason"]))
+            if len(self.head) < MD_ROWS:
+                self.head.append(r)
+            for m, a in self.vals.items():
+                v = r[f"B_vs_{m}_m"]
+                a.append(math.nan if v is None else v)
+
+    def outcome(self, n_points: int, seconds: float, engine: str) -> SweepOutcome:
+        return SweepOutcome(n_points, dict(self.counts), list(self.not_ok), seconds, engine, n_not_ok=self.n_not_ok)
+
+
+def _outcome_from_rows(rows, n_points: int, seconds: float, engine: str) -> SweepOutcome:
+    return _Summary(iter(rows)).outcome(n_points, seconds, engine)
+
+
+def _peak_rss_mib() -> float | None:
+    """This process's peak resident memory so far (VmHWM) [MiB], or None off Linux."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return None
 
 
 def default_chunk(n_points: int, workers: int) -> int:
@@ -584,12 +658,12 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
             if diffs:
                 raise UsageError(f"--resume: {out} holds a different sweep: " + "; ".join(diffs))
             if previous.get("status") == "complete":
-                rows = read_rows(csv_path, spec)
-                oc = _outcome_from_rows(rows, spec.n_points, 0.0, previous.get("engine", {}).get("name", "?"))
-                oc.already_complete, oc.resumed_from = True, len(rows)
+                summ = _Summary(iter_rows(csv_path, spec))
+                oc = summ.outcome(spec.n_points, 0.0, previous.get("engine", {}).get("name", "?"))
+                oc.already_complete, oc.resumed_from = True, summ.n
                 return oc
             if csv_path.exists():
-                done_rows = len(read_rows(csv_path, spec, repair=True))
+                done_rows = sum(1 for _ in iter_rows(csv_path, spec, repair=True))
         elif out.exists() and any(out.iterdir()) and not overwrite:
             raise UsageError(f"--out {out}: holds earlier results; pass --resume to continue the sweep in it, "
                              "--overwrite to replace it, or choose another directory")
@@ -624,15 +698,18 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
                     os.fsync(fh.fileno())
                     prog.update(rows[-1]["index"] + 1)
             seconds = time.perf_counter() - t_run
-        rows = read_rows(csv_path, spec)
-        if len(rows) != n:
-            raise CheckFailed(f"{csv_path}: {len(rows)} rows after the sweep, expected {n}")
-        oc = _outcome_from_rows(rows, n, seconds, eng_desc["name"])
+        rss_sweep = _peak_rss_mib()
+        summ = _Summary(iter_rows(csv_path, spec))
+        if summ.n != n:
+            raise CheckFailed(f"{csv_path}: {summ.n} rows after the sweep, expected {n}")
+        oc = summ.outcome(n, seconds, eng_desc["name"])
         oc.startup_s, oc.computed, oc.resumed_from = startup, n - done_rows, done_rows
-        write_report(out, spec, rows, title or default_title(spec), oc)
+        write_report(out, spec, summ, title or default_title(spec), oc)
         man.update({"status": "complete", "end": _now(), "seconds": seconds, "startup_s": startup,
                     "wall_s": time.perf_counter() - t0, "counts": oc.counts, "verdict": "ok" if oc.ok else "failed",
-                    "not_ok": [{"index": i, "status": s, "reason": r} for i, s, r in oc.not_ok]})
+                    "n_not_ok": oc.n_not_ok,
+                    "not_ok": [{"index": i, "status": s, "reason": r} for i, s, r in oc.not_ok],
+                    "peak_rss_mib_after_points": rss_sweep, "peak_rss_mib_after_report": _peak_rss_mib()})
         _write_manifest(out, man)
         return oc
 
@@ -671,11 +748,8 @@ def sweep(scenario: str, grid: dict[str, list[float]], params: Params = analytic
 # ---------------------------------------------------------------------------- report
 
 
-MD_ROWS = 1000          # a longer table is for sweep.csv, not a page
-
-
-def write_report(out: Path, spec: SweepSpec, rows: list[dict], title: str, oc: SweepOutcome) -> list[Path]:
-    """``sweep.md`` and ``sweep.png`` from the rows of ``sweep.csv``; not-ok points are blank, never numbers."""
+def write_report(out: Path, spec: SweepSpec, summ: "_Summary", title: str, oc: SweepOutcome) -> list[Path]:
+    """``sweep.md`` and ``sweep.png`` from one pass over ``sweep.csv``; not-ok points are blank, never numbers."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -687,8 +761,10 @@ def write_report(out: Path, spec: SweepSpec, rows: list[dict], title: str, oc: S
     num = [*names, "status", *RESULT_COLUMNS]
     lines = [f"# {title}\n", f"{oc.summary()}; {oc.engine} engine; {oc.seconds:.2f} s of rollouts"
              + (f" (resumed at point {oc.resumed_from})" if oc.resumed_from else "") + ".\n"]
+    rows = summ.head
     if oc.not_ok:
-        lines += ["## Points that are not results\n", "| index | " + " | ".join(names) + " | status | reason |",
+        lines += [f"## Points that are not results ({oc.n_not_ok}"
+                  + (f", the first {len(oc.not_ok)} listed" if oc.n_not_ok > len(oc.not_ok) else "") + ")\n", "| index | " + " | ".join(names) + " | status | reason |",
                   "|" + "---|" * (len(names) + 3)]
         lines += [f"| {i} | " + " | ".join(f"{v:.6g}" for v in spec.point(i)) + f" | {s} | {r.replace('|', '/')} |"
                   for i, s, r in oc.not_ok[:MD_ROWS]]
@@ -699,15 +775,14 @@ def write_report(out: Path, spec: SweepSpec, rows: list[dict], title: str, oc: S
         return "" if v is None else (v if isinstance(v, str) else f"{v:.6g}")
 
     lines += ["## Results\n", "| " + " | ".join(num) + " |", "|" + "---|" * len(num)]
-    lines += ["| " + " | ".join(cell(r, c) for c in num) + " |" for r in rows[:MD_ROWS]]
-    if len(rows) > MD_ROWS:
-        lines.append(f"\n({len(rows) - MD_ROWS} more rows in {CSV_NAME}.)")
+    lines += ["| " + " | ".join(cell(r, c) for c in num) + " |" for r in rows]
+    if summ.n > len(rows):
+        lines.append(f"\n({summ.n - len(rows)} more rows in {CSV_NAME}.)")
     md = write_atomic(out / "sweep.md", "\n".join(lines) + "\n")
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
     for a, model in zip(ax, ("rigid", "paper")):
-        key = f"B_vs_{model}_m"
-        val = [np.nan if r[key] is None else r[key] * 1e3 for r in rows]
+        val = np.frombuffer(summ.vals[model], dtype=float) * 1e3
         if len(names) == 2:
             xs, ys = list(dict(spec.grid)[names[0]]), list(dict(spec.grid)[names[1]])
             Z = np.asarray(val, float).reshape(len(xs), len(ys)).T
@@ -723,8 +798,9 @@ def write_report(out: Path, spec: SweepSpec, rows: list[dict], title: str, oc: S
             a.set_ylabel(names[1])
             fig.colorbar(im, ax=a, label="mm")
         else:
-            x = [r[names[0]] for r in rows]
-            a.plot(x, val, "o")
+            x0 = np.asarray(dict(spec.grid)[names[0]])
+            x = x0[(np.arange(summ.n) // (spec.n_points // len(x0))) % len(x0)]
+            a.plot(x, val, "o", ms=3)
             a.set_xlabel(names[0] + ("" if len(names) == 1 else " (all other grid values)"))
             a.set_ylabel("mm")
         a.set_title(f"final |B_MuJoCo - B_{model}| (blank: not ok)")

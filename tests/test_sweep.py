@@ -239,3 +239,19 @@ def test_threads_engine_rows_do_not_depend_on_threads_or_chunks():
         b = [r for rows in eng.map_ordered(sw.run_chunk, spec, [(0, 1), (1, 4), (4, 6)]) for r in rows]
     assert [r["index"] for r in b] == list(range(6))
     assert a.rows == b
+
+
+def test_progress_shows_on_a_terminal_only():
+    import io
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    tty, pipe = Tty(), io.StringIO()
+    for stream in (tty, pipe):
+        p = sw._Progress(stream, 10, 0)
+        p.update(4)
+        p.update(10)
+    assert "[4/10] points" in tty.getvalue() and "points/s" in tty.getvalue() and "s left" in tty.getvalue()
+    assert pipe.getvalue() == ""

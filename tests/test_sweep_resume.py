@@ -51,3 +51,22 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path, capsys):
     assert man["resumed_from"] >= 2
     assert [h["resumed_from"] for h in man["history"]] == [0, man["resumed_from"]]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["S", "ref"]
+
+
+def test_sigterm_stops_cleanly_with_128_plus_n_and_resume_finishes(tmp_path, capsys):
+    out = tmp_path / "S"
+    env = dict(os.environ, MUJOCO_GL="osmesa", PYOPENGL_PLATFORM="osmesa")
+    proc = subprocess.Popen([sys.executable, "-m", "diffbot_mj.cli", *ARGS, "--out", str(out)], cwd=tmp_path,
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    t0 = time.monotonic()
+    while len(_rows(out / "sweep.csv")) < 1 + 2 and proc.poll() is None and time.monotonic() - t0 < 120:
+        time.sleep(0.005)
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGTERM)
+    err = proc.communicate(timeout=120)[1]
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "interrupted by SIGTERM" in err and "--resume" in err and "Traceback" not in err
+    assert not (tmp_path / "S.lock").exists()
+    assert main([*ARGS, "--out", str(out), "--resume"]) == 0
+    idx = [r.split(",")[0] for r in _rows(out / "sweep.csv")[1:]]
+    assert idx == [str(i) for i in range(16)]
