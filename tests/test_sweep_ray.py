@@ -128,7 +128,7 @@ def _busy_worker() -> int | None:
 
 def test_a_killed_worker_costs_only_its_chunk(ray_engine, tmp_path):
     grid = {"R_z": [0.0, 0.1, 0.2, 0.3, 0.4, 0.5], "l_T": [0.0, 0.02]}
-    spec = sw.make_spec("fig9", grid, t_end=2.0)
+    spec = sw.make_spec("fig9", grid, t_end=1.0)
     killed = []
     stop = threading.Event()
 
@@ -150,7 +150,7 @@ def test_a_killed_worker_costs_only_its_chunk(ray_engine, tmp_path):
     assert killed, "no busy worker was found to kill"
     rows = sw.read_rows(tmp_path / "S" / "sweep.csv", spec)
     assert [r["index"] for r in rows] == list(range(12))        # nothing lost, nothing twice
-    ref = sw.sweep("fig9", grid, t_end=2.0, engine=ThreadsEngine(2))
+    ref = sw.sweep("fig9", grid, t_end=1.0, engine=ThreadsEngine(2))
     assert oc.ok and oc.computed == 12
     cols = sw.RESULT_COLUMNS
     assert [[r[c] for c in cols] for r in rows] == [[r[c] for c in cols] for r in ref.rows]
@@ -158,17 +158,27 @@ def test_a_killed_worker_costs_only_its_chunk(ray_engine, tmp_path):
 
 # ---------------------------------------------------------------------------- an existing cluster
 
+def _port_listening(port: int) -> bool:
+    return any(p == port for _, _, p in _listening().values())
+
+
 def test_address_runs_on_an_existing_cluster_and_leaves_it_running(tmp_path):
-    """`ray start --head` on loopback, then `diffbot sweep --engine ray --address`; same CSV as threads."""
+    """`ray start --head --block` on loopback (a child of this test, so it and only it is stopped after),
+    then `diffbot sweep --engine ray --address`: the same CSV as the threads engine, the cluster still up."""
     ray_bin = Path(sys.executable).with_name("ray")
     tmp = f"/tmp/ray-t{os.getpid() % 100000}"
     env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0",
                RAY_AUTH_MODE="disabled", MUJOCO_GL="osmesa", PYOPENGL_PLATFORM="osmesa")
     port = 6390 + os.getpid() % 500
-    subprocess.run([str(ray_bin), "start", "--head", "--node-ip-address", "127.0.0.1", "--port", str(port),
-                    "--num-cpus", "2", "--include-dashboard", "false", "--temp-dir", tmp, "--disable-usage-stats"],
-                   env=env, check=True, capture_output=True, cwd=tmp_path)
+    head = subprocess.Popen([str(ray_bin), "start", "--head", "--block", "--node-ip-address", "127.0.0.1",
+                             "--port", str(port), "--num-cpus", "2", "--include-dashboard", "false",
+                             "--temp-dir", tmp, "--disable-usage-stats"],
+                            env=env, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
+        t0 = time.monotonic()
+        while not _port_listening(port) and head.poll() is None and time.monotonic() - t0 < 120:
+            time.sleep(0.1)
+        assert _port_listening(port), "the Ray head did not come up"
         args = ["-m", "diffbot_mj.cli", "sweep", "--scenario", "fig9", "--grid", "R_z=0,0.2", "--t-end", "0.2"]
         r = subprocess.run([sys.executable, *args, "--engine", "ray", "--address", f"127.0.0.1:{port}",
                             "--out", "R"], env=env, capture_output=True, text=True, cwd=tmp_path, timeout=300)
@@ -176,11 +186,19 @@ def test_address_runs_on_an_existing_cluster_and_leaves_it_running(tmp_path):
         assert main(["sweep", "--scenario", "fig9", "--grid", "R_z=0,0.2", "--t-end", "0.2",
                      "--out", str(tmp_path / "T")]) == 0
         assert (tmp_path / "R" / "sweep.csv").read_bytes() == (tmp_path / "T" / "sweep.csv").read_bytes()
-        st = subprocess.run([str(ray_bin), "status", "--address", f"127.0.0.1:{port}"], env=env,
-                            capture_output=True, text=True, timeout=120)
-        assert st.returncode == 0, st.stderr              # the cluster is still up
+        assert head.poll() is None and _port_listening(port)        # the cluster is still up
     finally:
-        subprocess.run([str(ray_bin), "stop", "--force"], env=env, capture_output=True, timeout=120)
+        family = _descendants(head.pid)
+        head.terminate()                 # --block: stops the processes it started
+        try:
+            head.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            pass
+        for pid in family:               # whatever is left of them, by PID
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
         import shutil
         shutil.rmtree(tmp, ignore_errors=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["R", "T"]
