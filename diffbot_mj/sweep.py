@@ -59,9 +59,10 @@ INTEGRATORS = ("rk4", "implicitfast", "euler")
 _CROSS_FIELDS = ("l_L", "l_P", "J", "J_T", "m", "l_T")      # the fields of Params' cross-field checks
 SETTLE_S = 0.5          # the runner's rest settling before each rollout [s]
 
-# A MuJoCo reset shows as the recorded time not advancing by dt. Accumulating
-# t += dt in doubles drifts by at most ~n_steps * eps * t_end; at 10^7 steps of
-# 1e-3 s that is < 1e-6 dt, while a reset moves time back by a whole t.
+# A MuJoCo reset shows as the recorded time not advancing by dt. Each t += dt in
+# doubles rounds by at most eps * t, so a step's recorded increment is dt to
+# within eps * t_end: 2.2e-12 s = 2.2e-9 dt at t_end = 10^4 s, dt = 1e-3 s. A
+# reset moves time back by a whole t. The tolerance sits between the two.
 _TIME_TOL = 1e-6
 
 # A jump: B moving in one step farther than JUMP_MARGIN x the fastest motion of
@@ -301,16 +302,15 @@ def run_point(spec: SweepSpec, index: int) -> dict:
         T = spec.t_end
         U, _ = _controls(analytic.scenarios.Scenario(sc.name, sc.u_L, sc.u_P, T, sc.l_L, sc.l_P, sc.alpha0),
                          spec.n_steps, spec.dt)
-        # a fresh MjData of its own: the warning counters are this point's alone
-        dr = mujoco.MjData(m)
-        state, _ = rollout.rollout(m, dr, s0[None], U[None, :spec.n_steps])
-        state = state[0]
-        v_max = speed_bound(p)
         if settle_warn:
             status, reason = ("diverged" if any(w[0] in _RESETTING for w in settle_warn) else "mujoco_warning",
                               "while settling at rest: " + "; ".join(f"{n} x{c}" for n, c, _ in settle_warn))
         else:
-            status, reason = classify(state, s0, spec.dt, v_max, _warnings(dr))
+            # a fresh MjData of its own: the warning counters are this point's alone
+            dr = mujoco.MjData(m)
+            state, _ = rollout.rollout(m, dr, s0[None], U[None, :spec.n_steps])
+            state = state[0]
+            status, reason = classify(state, s0, spec.dt, speed_bound(p), _warnings(dr))
         row["status"], row["status_reason"] = status, reason
         if status != "ok":
             return row

@@ -112,6 +112,15 @@ def test_a_diverging_point_is_flagged_and_carries_no_numbers(tmp_path, capsys, m
     assert sorted(p.name for p in out.iterdir()) == ["sweep.csv", "sweep.manifest.json", "sweep.md", "sweep.png"]
 
 
+def test_a_point_that_cannot_be_built_is_an_error_row_not_a_crash():
+    oc = sw.sweep("fig9", {"m": [1.25, 0.01]}, t_end=0.05, threads=1)
+    good, bad = oc.rows
+    assert good["status"] == "ok" and bad["status"] == "error"
+    assert bad["status_reason"].startswith("ModelBuildError: m = 0.01 kg is too small")
+    assert all(bad[c] is None for c in sw.RESULT_COLUMNS)
+    assert not oc.ok and oc.n_not_ok == 1
+
+
 def test_a_reset_inside_the_rollout_is_divergence():
     """The old sweep's bug, reproduced: one MjData shared by the models of l_L = 0.05 and 0.2
     makes MuJoCo reset the second rollout (time back to 0, pose back to qpos0) with no warning
