@@ -20,6 +20,7 @@ import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+from contextlib import contextmanager
 
 from .errors import UsageError
 
@@ -98,6 +99,21 @@ class ThreadsEngine:
 # ---------------------------------------------------------------------------- Ray
 
 
+@contextmanager
+def _keep_sigterm():
+    """ray.init replaces the SIGTERM handler with sys.exit(15); the sweep's own (exit 128 + 15, rows kept) stays."""
+    import signal
+    import threading
+
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.getsignal(signal.SIGTERM) if main else None
+    try:
+        yield
+    finally:
+        if main and old is not None:
+            signal.signal(signal.SIGTERM, old)
+
+
 def _warm() -> int:
     """Import what a chunk needs (counted as start-up, not as sweep time); the worker's PID."""
     import diffbot_mj.sweep  # noqa: F401
@@ -164,6 +180,22 @@ class RayEngine:
         if self._depth > 1:
             return self
         t0 = time.perf_counter()
+        with _keep_sigterm():
+            self._start(ray)
+        from .sweep import run_chunk_quiet
+
+        try:
+            self._remote = ray.remote(max_retries=self.max_retries, num_cpus=1)(run_chunk_quiet)
+            warm = ray.remote(num_cpus=1)(_warm)
+            self.worker_pids = set(ray.get([warm.remote() for _ in range(self.workers)]))
+        except BaseException:            # SIGTERM while warming up: still shut the instance down
+            self._depth = 1
+            self.__exit__(None, None, None)
+            raise
+        self.startup_s = time.perf_counter() - t0
+        return self
+
+    def _start(self, ray) -> None:
         if self.address is None:
             for k, v in self._LOCAL_ENV.items():
                 self._saved_env[k] = os.environ.get(k)
@@ -208,13 +240,6 @@ class RayEngine:
                 raise UsageError(f"--address {self.address}: could not connect to a Ray cluster there: {e}") from None
             if self.workers is None:
                 self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
-        from .sweep import run_chunk_quiet
-
-        self._remote = ray.remote(max_retries=self.max_retries, num_cpus=1)(run_chunk_quiet)
-        warm = ray.remote(num_cpus=1)(_warm)
-        self.worker_pids = set(ray.get([warm.remote() for _ in range(self.workers)]))
-        self.startup_s = time.perf_counter() - t0
-        return self
 
     def __exit__(self, *exc) -> None:
         import ray
