@@ -171,7 +171,10 @@ class RayEngine:
         return self._window or 2 * (self.workers or 1)
 
     def describe(self) -> dict:
-        return {"name": self.name, "address": self.address or "local (127.0.0.1)", "workers": self.workers}
+        import ray
+
+        return {"name": self.name, "address": self.address or "local (127.0.0.1)", "workers": self.workers,
+                "ray": ray.__version__}
 
     def __enter__(self) -> "RayEngine":
         import ray

@@ -9,12 +9,11 @@ import time
 from pathlib import Path
 
 import pytest
+import ray  # noqa: F401  (the test extra installs it: a missing Ray fails here, it is not skipped)
 
-pytest.importorskip("ray")
-
-from diffbot_mj import sweep as sw  # noqa: E402
-from diffbot_mj._sweep_engines import RayEngine, ThreadsEngine  # noqa: E402
-from diffbot_mj.cli import main  # noqa: E402
+from diffbot_mj import sweep as sw
+from diffbot_mj._sweep_engines import RayEngine, ThreadsEngine
+from diffbot_mj.cli import main
 
 # one diverging point (L = 1e-4 H, see test_sweep.py) among good ones
 GRID = {"L": [0.05, 1e-4], "R_z": [0.0, 0.2, 0.4]}
