@@ -122,7 +122,8 @@ def driver_chunk_cost(spec, rows_per_chunk: int, rounds: int = 50) -> float:
     """Seconds the driver spends per chunk on sweep.csv: format the rows, append, flush, fsync."""
     rows = sw.run_chunk(spec, 0, 1) * rows_per_chunk
     cols = sw.columns(spec)
-    with tempfile.NamedTemporaryFile("w", dir=".", prefix=".bench-sweep-", suffix=".csv") as fh:
+    # in the temporary directory (here the same ext4 disk as the work tree), never the current one
+    with tempfile.NamedTemporaryFile("w", prefix="bench-sweep-", suffix=".csv") as fh:
         t = time.perf_counter()
         for _ in range(rounds):
             fh.write(sw._csv_text(cols, rows))
