@@ -77,10 +77,12 @@ def test_bad_grid_is_a_clear_error(capsys, tmp_path, monkeypatch):
 
 # ---------------------------------------------------------------------------- every point checked
 
-# L = 1e-4 H makes the motor's electrical time constant L/R = 50 us, 1/20 of the
-# 1 ms RK4 step: the explicit integration of the plugin's current blows up
-# (MuJoCo flags a huge qacc and resets). L = 0.05 H (the paper's) is fine.
-DIVERGING = ["--grid", "L=0.05,1e-4"]
+# k_r = 2000 N m s/rad: the wheel hinge's damping p_G^2 k_r over its inertia p_G^2 J
+# is a rate of 8e4 1/s, h*lambda = 80 at the 1 ms RK4 step (stable only down to
+# -2.79): MuJoCo flags a bad qvel while the robot settles. (An L far below the
+# current loop's stable range used to serve here; the plugin now refuses such an
+# L when the model compiles, which makes that point an `error`, tested below.)
+DIVERGING = ["--grid", "k_r=0.002,2000"]
 
 
 def _csv(path):
@@ -100,16 +102,25 @@ def test_a_diverging_point_is_flagged_and_carries_no_numbers(tmp_path, capsys, m
     good, bad = rows
     assert good["status"] == "ok" and good["status_reason"] == ""
     assert all(math.isfinite(float(good[c])) for c in sw.RESULT_COLUMNS)
-    assert bad["status"] == "diverged" and "mjWARN_BADQACC" in bad["status_reason"]
+    assert bad["status"] == "diverged" and "mjWARN_BADQ" in bad["status_reason"]
     assert all(bad[c] == "" for c in sw.RESULT_COLUMNS)
     md = (out / "sweep.md").read_text()
-    assert "| 1 | 0.0001 | diverged |" in md
+    assert "| 1 | 2000 | diverged |" in md
     man = json.loads((out / "sweep.manifest.json").read_text())
     assert man["status"] == "complete" and man["verdict"] == "failed"
     assert man["counts"] == {"ok": 1, "diverged": 1, "non_finite": 0, "mujoco_warning": 0, "error": 0}
     # nothing beside --out but nothing at all in the current directory (no MUJOCO_LOG.TXT, no lock)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["S"]
     assert sorted(p.name for p in out.iterdir()) == ["sweep.csv", "sweep.manifest.json", "sweep.md", "sweep.png"]
+
+
+def test_a_current_loop_the_plugin_refuses_is_an_error_row_naming_the_stable_range():
+    # L = 1e-4 H: -(R + 2 R_z)/L = -2.4e4 1/s, h*lambda = -24 at 1 ms, outside RK4's (-2.79, 0)
+    oc = sw.sweep("fig9", {"L": [0.05, 1e-4]}, t_end=0.05, threads=1)
+    good, bad = oc.rows
+    assert good["status"] == "ok" and bad["status"] == "error"
+    assert "makes the current loop unstable" in bad["status_reason"] and "stable range: L >" in bad["status_reason"]
+    assert all(bad[c] is None for c in sw.RESULT_COLUMNS)
 
 
 def test_a_point_that_cannot_be_built_is_an_error_row_not_a_crash():

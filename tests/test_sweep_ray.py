@@ -15,8 +15,8 @@ from diffbot_mj import sweep as sw
 from diffbot_mj._sweep_engines import RayEngine, ThreadsEngine
 from diffbot_mj.cli import main
 
-# one diverging point (L = 1e-4 H, see test_sweep.py) among good ones
-GRID = {"L": [0.05, 1e-4], "R_z": [0.0, 0.2, 0.4]}
+# one diverging point (k_r = 2000, see test_sweep.py) among good ones
+GRID = {"k_r": [0.002, 2000.0], "R_z": [0.0, 0.2, 0.4]}
 
 
 @pytest.fixture(scope="module")
