@@ -207,7 +207,7 @@ def compare(target, params: Params = PAPER, dt: float = 1e-3, integrator: str = 
     metrics["failures"] = failures
     metrics["ok"] = not failures
     table = _format(f"{sc.name}: MuJoCo ({integrator}, dt = {dt:g} s, motor {motor}) vs analytic", header, rows,
-                    feas, failures)
+                    feas, failures, metrics["notes"])
     res = CompareResult(metrics, table, not failures, failures, tr, ref if kind == "scenario" else {})
     if out_dir is not None:
         out = Path(out_dir)
@@ -228,10 +228,13 @@ def _mm(x):
     return "nan" if x is None else f"{x * 1e3:.4f}"
 
 
-def _format(title, header, rows, feas, failures) -> str:
+def _format(title, header, rows, feas, failures, notes=()) -> str:
     w = [max(len(str(r[i])) for r in [header] + rows) for i in range(len(header))]
     lines = [title, "  ".join(h.ljust(w[i]) for i, h in enumerate(header))]
     lines += ["  ".join(str(c).ljust(w[i]) for i, c in enumerate(r)) for r in rows]
+    if notes:
+        lines.append("notes:")
+        lines += [f"  - {n}" for n in notes]
     lines.append("feasibility:")
     lines += [f"  [{'ok' if f.ok else 'FAIL'}] {f.assumption}: {f.message}" for f in feas.findings]
     lines.append("verdict: " + ("OK" if not failures else "FAILED"))

@@ -419,7 +419,8 @@ def cmd_run_all(args) -> int:
     with OutputDir(args.out, overwrite=args.overwrite) as od:
         od.manifest.update(params=params.as_dict(), fast=args.fast,
                            seeds={"note": "deterministic: no random numbers are drawn"})
-        rc = run_all(od.path, params, fast=args.fast, csv_hz=args.csv_hz, shown_as=od.out)
+        rc = run_all(od.path, params, fast=args.fast, csv_hz=args.csv_hz, shown_as=od.out,
+                     only=tuple(args.only) if args.only else None)
         if rc:
             raise CheckFailed("run-all: checks failed (listed above and in summary.json)")
     return 0
@@ -499,6 +500,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run-all", help="the main job: every paper experiment, plots and a report")
     _out_args(p)
     p.add_argument("--fast", action="store_true", help="short runs, for tests")
+    p.add_argument("--only", action="append", default=[], metavar="EXP",
+                   choices=sorted(analytic.CASES) + sorted(analytic.SCENARIOS),
+                   help="run only this experiment (a case A-D or a scenario), repeatable; default: all")
     _csv_hz_arg(p)
     _params_args(p)
     p.set_defaults(fn=cmd_run_all)

@@ -15,7 +15,7 @@ analytic side's callers, the MCAP logger and the CLI, can raise and catch them.
 from __future__ import annotations
 
 __all__ = ["DiffbotError", "UsageError", "CheckFailed", "Diverged", "Interrupted", "EXIT_OK", "EXIT_CHECK_FAILED",
-           "EXIT_USAGE"]
+           "EXIT_USAGE", "deliver_signal", "critical_enter", "critical_leave"]
 
 EXIT_OK = 0
 EXIT_CHECK_FAILED = 1
@@ -65,3 +65,38 @@ class Interrupted(BaseException):
         super().__init__(f"interrupted by {name}")
         self.signum = signum
         self.exit_code = 128 + signum
+
+
+# ---------------------------------------------------------------------------- deferred signals
+#
+# The CLI turns SIGINT/SIGTERM into Interrupted (diffbot_mj.outdir.signals_raise).
+# Code that must not be cut in the middle (the MCAP logger between a batch of
+# samples and its index entries) marks itself critical: a signal arriving there
+# is held and raised when the outermost critical section ends.
+
+_critical_depth = 0
+_pending_signal: int | None = None
+
+
+def deliver_signal(signum: int) -> None:
+    """Raise :class:`Interrupted` now, or at the end of the current critical section."""
+    global _pending_signal
+    if _critical_depth:
+        _pending_signal = signum
+        return
+    raise Interrupted(signum)
+
+
+def critical_enter() -> None:
+    """Start a section that a signal must not cut (nestable)."""
+    global _critical_depth
+    _critical_depth += 1
+
+
+def critical_leave() -> None:
+    """End it; a signal that arrived inside is raised here."""
+    global _critical_depth, _pending_signal
+    _critical_depth = max(0, _critical_depth - 1)
+    if _critical_depth == 0 and _pending_signal is not None:
+        sig, _pending_signal = _pending_signal, None
+        raise Interrupted(sig)

@@ -37,7 +37,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from .errors import CheckFailed, Interrupted, UsageError
+from .errors import CheckFailed, Interrupted, UsageError, deliver_signal
 
 __all__ = ["OutputDir", "OutputLock", "write_atomic", "write_json", "versions", "git_commit", "signals_raise",
            "sibling_names", "json_safe"]
@@ -140,7 +140,7 @@ def signals_raise():
         return
 
     def handler(signum, frame):
-        raise Interrupted(signum)
+        deliver_signal(signum)               # now, or when the logger's critical section ends
 
     old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:

@@ -282,13 +282,14 @@ def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, pro
 
 
 def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_hz: float | None = None,
-            shown_as: Path | None = None) -> int:
+            shown_as: Path | None = None, only: tuple[str, ...] | None = None) -> int:
     """Run everything into ``out``; return the exit status (0: every check passed).
 
     ``csv_hz``: rows per simulated second of every CSV (the sample rate divided by a
     whole number); None: the MCAP plot rate for the scenarios, :func:`steady_rows`
     for the steady-state cases. ``shown_as``: the directory named in messages (the
     final ``--out`` when ``out`` is the transaction's temporary directory).
+    ``only``: run just these experiments (case names A-D, scenario names), default all.
     """
     out = Path(out)
     shown = Path(shown_as) if shown_as is not None else out
@@ -296,9 +297,11 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
     out.mkdir(parents=True, exist_ok=True)
     timer = Timer()
     t0 = time.perf_counter()
-    progress = Progress(len(CASES) + 3 * len(SCENARIOS) + 1)
-    steady = [run_case(c, out, params, fast, timer, progress, csv_hz=csv_hz) for c in CASES]
-    scen = [run_scenario(s, out, params, fast, timer, progress, csv_hz=csv_hz) for s in SCENARIOS]
+    cases = [c for c in CASES if only is None or c in only]
+    scenarios = [s for s in SCENARIOS if only is None or s in only]
+    progress = Progress(len(cases) + 3 * len(scenarios) + 1)
+    steady = [run_case(c, out, params, fast, timer, progress, csv_hz=csv_hz) for c in cases]
+    scen = [run_scenario(s, out, params, fast, timer, progress, csv_hz=csv_hz) for s in scenarios]
     with timer("report"):
         from analytic._reproduction import write_reproduction
 
@@ -336,33 +339,11 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
 
 def run_one(name: str, argv: list[str] | None = None) -> int:
     """Command-line entry of one experiment (``comparisons/<experiment>.py``): a scenario
-    (fig8, fig9, fig10) or a steady-state case (A-D), exactly as run-all runs it."""
-    import argparse
+    (fig8, fig9, fig10) or a steady-state case (A-D), exactly as run-all runs it.
 
-    from analytic.params import resolve
+    The same command as ``diffbot run-all --only NAME`` (its options, exit codes and
+    output transaction).
+    """
+    from .cli import main
 
-    ap = argparse.ArgumentParser(description=f"{name}: MuJoCo vs the analytic models, as in diffbot run-all")
-    ap.add_argument("--out", required=True, metavar="DIR")
-    ap.add_argument("--fast", action="store_true", help="shortened run")
-    ap.add_argument("--params", metavar="FILE.toml")
-    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE")
-    ap.add_argument("--csv-hz", type=float, default=None, metavar="HZ", help="CSV rows per simulated second")
-    args = ap.parse_args(argv)
-    try:
-        csv_stride(1e-3, args.csv_hz)
-    except ValueError as e:
-        ap.error(str(e))                     # exit 2, nothing run
-    params = resolve(args.params, args.sets)
-    out = Path(args.out)
-    timer = Timer()
-    if name in CASES:
-        progress = Progress(1)
-        res = run_case(name, out, params, args.fast, timer, progress, csv_hz=args.csv_hz)
-        print(f"case {name} ({res.table}): {'pass' if res.ok else 'FAIL'}; {out / f'case{name}' / 'metrics.json'}")
-    else:
-        progress = Progress(3)
-        res = run_scenario(name, out, params, args.fast, timer, progress, csv_hz=args.csv_hz)
-        print(f"{name}: {'pass' if res.ok else 'FAIL'}; " + ", ".join(str(p) for p in res.images + res.files))
-    for f in res.failures:
-        print(f"FAIL: {f}", file=sys.stderr)
-    return 0 if res.ok else 1
+    return main(["run-all", "--only", name] + list(sys.argv[1:] if argv is None else argv))

@@ -68,6 +68,7 @@ def _snapshot(root: Path) -> dict[str, tuple[int, int]]:
 SIM = ["simulate", "--scenario", "fig9"]
 SIM_MJ = SIM + ["--model", "mujoco"]
 CMP = ["compare", "--scenario", "fig9"]
+SWP = ["sweep", "--scenario", "fig9", "--grid", "R_z=0,0.1", "--t-end", "0.01"]
 
 #: (argv, exit code, regex the error must contain)
 CASES: list[tuple[list[str], int, str]] = [
@@ -203,6 +204,27 @@ CASES: list[tuple[list[str], int, str]] = [
     (["sweep", "--scenario", "fig9", "--grid", "Rz=0,1", "--out", "o"], 2, r"unknown parameter name 'Rz'"),
     (["sweep", "--scenario", "fig9", "--grid", "R_z=a,b", "--out", "o"], 2, r"parameter R_z = 'a' is not a number"),
     (["sweep", "--scenario", "fig9", "--grid", "R_z=", "--out", "o"], 2, r"expected name=v1,v2"),
+    # --- sweep options
+    (SWP + ["--threads", "-1", "--out", "o"], 2, r"--threads -1: must be a whole number from 1 to"),
+    (SWP + ["--threads", "0", "--out", "o"], 2, r"--threads 0: must be a whole number"),
+    (SWP + ["--threads", "abc", "--out", "o"], 2, r"argument --threads: invalid int value: 'abc'"),
+    (SWP + ["--dt", "0", "--out", "o"], 2, r"--dt 0.0: the timestep must be a finite number > 0 s"),
+    (SWP + ["--dt", "nan", "--out", "o"], 2, r"--dt nan: the timestep must be a finite number"),
+    (SWP + ["--t-end", "0.0001", "--out", "o"], 2, r"not a whole multiple of --dt 0.001 s .* nearest valid"),
+    (SWP + ["--t-end", "0.0015", "--out", "o"], 2, r"nearest valid values are 0.001 s and 0.002 s"),
+    (SWP + ["--t-end", "-1", "--out", "o"], 2, r"--t-end -1.0: must be a finite number > 0 s"),
+    (SWP + ["--t-end", "inf", "--out", "o"], 2, r"--t-end inf: must be a finite number"),
+    (SWP + ["--engine", "spark", "--out", "o"], 2, r"invalid choice: 'spark'"),
+    (SWP + ["--resume", "--overwrite", "--out", "o"], 2, r"--resume and --overwrite exclude each other"),
+    (SWP + ["--engine", "ray", "--workers", "0", "--out", "o"], 2, r"--workers 0: must be a whole number"),
+    (SWP + ["--chunk", "0", "--out", "o"], 2, r"--chunk 0: must be a whole number >= 1"),
+    (SWP + ["--address", "127.0.0.1:6379", "--out", "o"], 2, r"--address and --workers are options of --engine ray"),
+    (["sweep", "--scenario", "fig9", "--grid", "R_z=-1,0", "--out", "o"], 2,
+     r"parameter R_z = -1.0 is outside its range \(allowed: >= 0 ohm\)"),
+    (["sweep", "--scenario", "fig9", "--grid", "l_L=0.05", "--grid", "l_L=0.1", "--out", "o"], 2,
+     r"--grid l_L is given twice"),
+    (SWP + ["--out", "full"], 2, r"full"),
+    (SWP + ["--out", ""], 2, r"--out"),
     # --- results that are not finite: ran, and the check failed (exit 1)
     (SIM + ["--set", "U_0=1e100", "--dt", "0.1", "--no-log", "--out", "o"], 1,
      r"check failed: .*paper model: i_L is not finite"),

@@ -64,7 +64,8 @@ def test_simulate_mujoco_outside_the_source_tree(installed):
     r = _run([venv / "bin" / "diffbot", "simulate", "--scenario", "fig9", "--model", "mujoco", "--out", "out"],
              work, env=env)
     assert sorted(p.name for p in work.iterdir()) == ["out"]             # no stray file in the cwd
-    assert {p.name for p in (work / "out").iterdir()} == {"trajectory.csv", "contacts.csv", "run.mcap"}
+    assert {p.name for p in (work / "out").iterdir()} == {"trajectory.csv", "contacts.csv", "run.mcap",
+                                                          "manifest.json"}
     layout = [ln for ln in r.stdout.splitlines() if "layout" in ln]
     assert len(layout) == 1, r.stdout
     path = Path(layout[0].rsplit(" ", 1)[1].rstrip(")"))

@@ -45,9 +45,11 @@ def test_rollout_recorder_equals_the_per_step_recorder(kw):
 
 
 def test_divergence_is_found_at_the_same_step_by_both():
-    a = simulate_scenario("fig9", dt=0.1, recorder="python")
-    b = simulate_scenario("fig9", dt=0.1, recorder="rollout")
-    assert a.meta["diverged_at"] == b.meta["diverged_at"] == pytest.approx(0.8)
+    # the plugin refuses dt = 0.1 s (its current loop is unstable there); MuJoCo's own
+    # dcmotor runs it, and the chassis then diverges
+    a = simulate_scenario("fig9", dt=0.1, recorder="python", motor="builtin")
+    b = simulate_scenario("fig9", dt=0.1, recorder="rollout", motor="builtin")
+    assert a.meta["diverged_at"] == b.meta["diverged_at"] == pytest.approx(2.2)      # measured, both recorders
     assert a.meta["diverged_why"] == b.meta["diverged_why"]
     _same(a, b)
 

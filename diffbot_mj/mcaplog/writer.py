@@ -40,7 +40,7 @@ from analytic.trajectory import UNITS, Trajectory
 
 from . import records as R
 from . import scene as S
-from ..errors import Interrupted
+from ..errors import Interrupted, critical_enter, critical_leave
 from .mcapfile import RowPacker, RunWriter
 
 PROFILE = ""  # no MCAP profile: protobuf messages with embedded FileDescriptorSets are self-describing
@@ -238,12 +238,16 @@ class RunLogger:
         if self._closed:
             raise ValueError(f"{self.path}: the run log is closed")
         self._busy = True
+        critical_enter()          # a signal the CLI turns into Interrupted waits for _leave
 
     def _leave(self) -> None:
         self._busy = False
-        if self._pending_signal is not None:
-            sig, self._pending_signal = self._pending_signal, None
-            self._die(sig)
+        try:
+            if self._pending_signal is not None:
+                sig, self._pending_signal = self._pending_signal, None
+                self._die(sig)
+        finally:
+            critical_leave()
 
     # ------------------------------------------------------------- robots
     def add_robot(self, name: str, *, solid: bool = False, params: Params | None = None,
