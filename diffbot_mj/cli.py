@@ -221,6 +221,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fast", action="store_true", help="short runs, for tests")
     _params_args(p)
     p.set_defaults(fn=cmd_run_all)
+
+    from diffbot_mj.identify import add_parser as add_identify_parser
+
+    add_identify_parser(sub)
     return ap
 
 

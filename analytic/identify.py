@@ -1,0 +1,562 @@
+"""Fit the analytic model's parameters to a logged run, with honest confidence intervals.
+
+Weighted nonlinear least squares (:func:`scipy.optimize.least_squares`, trust
+region reflective, the parameter object's ranges as bounds) of the six signals
+:data:`SIGNALS` of a log against the ``paper`` (16-18) or ``rigid`` model driven
+by the logged inputs (held between samples). Each signal is weighted by
+1 / sigma_s, its noise level, estimated as the RMS of its own residual and
+re-estimated after every fit until it changes by less than 1 %.
+
+Identifiability comes from the SVD of the weighted Jacobian with columns scaled
+to relative changes (d r / d ln p). Directions whose singular value is below
+:data:`RANK_TOL` times the largest are not identified: the log constrains only
+the products of powers of the free parameters orthogonal to them (for example
+r and p_G enter the model only as r_G = r / p_G; U_0, R, R_z, L, K, J, k_r, m,
+J_B, k_v, k_omega only up to one common factor, since no voltage is logged).
+Such parameters get no standard error; the identified combinations do.
+
+Error budget of the rank decision: the Jacobian for the covariance is a central
+difference with relative step 1e-4, so its columns carry a truncation error
+~(1e-4)^2 = 1e-8 of their size, and roundoff of the exact (paper) or 1e-12
+tolerance (rigid) model over the step, <= 1e-12 / 1e-4 = 1e-8. A structurally
+unidentified direction thus shows up at s / s_max ~ 1e-8 (measured: r, p_G give
+~1e-10, tests/test_identify.py); RANK_TOL = 1e-6 leaves a factor 100 to that and
+still flags a direction 1e6 times weaker than the best one, which a log with
+noise at 1 % of each signal's peak could only pin to ~1e4 times its noise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ._fitmodel import FIT_MODELS, SIGNALS, signals
+from .params import ParameterError, Params, names
+
+#: Singular values below RANK_TOL * s_max count as zero (see the module's error budget).
+RANK_TOL = 1e-6
+#: Relative step of the finite differences: forward during the iterations, central for the covariance.
+FD_STEP = 1e-6
+COV_STEP = 1e-4
+#: Parameters that cannot be free: they do not enter either analytic model.
+NOT_IN_MODEL: dict[str, str] = {
+    "g": "gravity only loads the MuJoCo contacts; the planar analytic models have no g",
+    "mu": "wheel-ground friction exists only in MuJoCo; the analytic models roll without slip",
+    "l_K": "the caster position only places the caster contact; it enters no equation of motion",
+}
+#: z for a two-sided 95 % interval (the residual count is ~1e4, so the t quantile equals it to 1e-4).
+Z95 = 1.959963984540054
+
+
+class IdentifyError(ValueError):
+    """Bad input to a fit: unknown, duplicate or non-free parameter, bad log arrays."""
+
+
+@dataclass(frozen=True)
+class LogData:
+    """A run to fit: uniform samples from rest.
+
+    Attributes:
+        t: (n,) sample times [s], uniform, t[0] = 0.
+        u: (n, 2) inputs u_L, u_P [1]; sample k holds on [t_k, t_k+1).
+        y: (n, 6) the logged :data:`SIGNALS` [A, A, rad/s, rad/s, m/s, rad/s].
+        source: where it came from (for provenance).
+    """
+
+    t: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, dtype=float).reshape(-1)
+        u = np.asarray(self.u, dtype=float)
+        y = np.asarray(self.y, dtype=float)
+        n = t.size
+        if n < 3:
+            raise IdentifyError(f"log {self.source}: {n} sample(s); a fit needs at least 3")
+        if u.shape != (n, 2) or y.shape != (n, len(SIGNALS)):
+            raise IdentifyError(f"log {self.source}: u {u.shape} and y {y.shape} must be ({n}, 2) and "
+                                f"({n}, {len(SIGNALS)}) for {n} samples")
+        for name, arr in (("t", t), ("u", u), ("y", y)):
+            bad = ~np.isfinite(arr)
+            if bad.any():
+                k = int(np.argwhere(bad)[0][0])
+                raise IdentifyError(f"log {self.source}: {name} is not finite at sample {k}")
+        dt = (t[-1] - t[0]) / (n - 1)
+        if not dt > 0:
+            raise IdentifyError(f"log {self.source}: times must increase (t = {t[0]!r} .. {t[-1]!r} s)")
+        # MCAP stores integer nanoseconds: 0.5 ns off a 1 ms grid is 5e-7 of a step
+        dev = np.abs(t - t[0] - np.arange(n) * dt)
+        if dev.max() > 1e-3 * dt:
+            k = int(np.argmax(dev))
+            raise IdentifyError(f"log {self.source}: samples are not uniform: t[{k}] = {t[k]!r} s is "
+                                f"{dev[k]:.3g} s off the grid of step {dt:.6g} s (allowed 1e-3 of a step)")
+        object.__setattr__(self, "t", t - t[0])
+        object.__setattr__(self, "u", u)
+        object.__setattr__(self, "y", y)
+
+    @property
+    def dt(self) -> float:
+        """Sample interval [s]."""
+        return float(self.t[-1] / (self.t.size - 1))
+
+    @classmethod
+    def from_trajectory(cls, tr, source: str = "") -> "LogData":
+        """From an :class:`analytic.Trajectory` (or anything indexable by column name)."""
+        return cls(tr["t"], np.stack([tr["u_L"], tr["u_P"]], axis=1), np.stack([tr[s] for s in SIGNALS], axis=1),
+                   source)
+
+
+@dataclass(frozen=True)
+class Combination:
+    """prod_j p_j ** exponents[j]: a product of powers of free parameters.
+
+    Attributes:
+        exponents: {name: exponent}.
+        value: its value at the estimate (None for an unidentified direction).
+        rel_stderr: standard error of its logarithm = relative standard error (None if unidentified).
+    """
+
+    exponents: dict[str, float]
+    value: float | None = None
+    rel_stderr: float | None = None
+
+    @property
+    def text(self) -> str:
+        num, den = [], []
+        for n, e in self.exponents.items():
+            a = abs(e)
+            term = n if abs(a - 1) < 1e-9 else f"{n}^{_fmt_exp(a)}"
+            (num if e > 0 else den).append(term)
+        s = "*".join(num) if num else "1"
+        return s + ("/" + ("*".join(den) if len(den) == 1 else "(" + "*".join(den) + ")") if den else "")
+
+
+def _fmt_exp(a: float) -> str:
+    for q in (1, 2, 3, 4):
+        if abs(a * q - round(a * q)) < 1e-9:
+            return f"{round(a * q)}" if q == 1 else f"({round(a * q)}/{q})"
+    return f"{a:.4g}"
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """What a fit found, and how far to trust it.
+
+    Attributes:
+        model: ``paper`` | ``rigid``.
+        free: the free parameter names, in the order of every array here.
+        start, params: the parameters before and after the fit.
+        stderr: {name: standard error [SI]} (None: not identified alone).
+        interval95: {name: (low, high)} (None: not identified alone).
+        correlation: (p, p) correlation of the estimates (NaN where not identified).
+        sigma: {signal: the noise level used as its weight [SI]}.
+        residual_rms: {signal: RMS of model - log [SI]}.
+        singular_values: (p,) of the weighted, relatively scaled Jacobian, descending.
+        condition_number: s_max / s_min (inf if s_min is 0).
+        identified: combinations the log determines (one per free parameter if the fit has full rank).
+        unidentified: directions the log cannot see (exponents of the null-space vectors).
+        status: ``ok`` or the failed checks joined by ``+``: ``not-converged``, ``at-bound``,
+            ``rank-deficient``.
+        messages: one sentence per failed check, naming the parameters.
+        n_residuals, nfev, reweights: sizes and effort.
+        fitted: (n, 6) model signals at the estimate.
+    """
+
+    model: str
+    free: tuple[str, ...]
+    start: Params
+    params: Params
+    stderr: dict[str, float | None]
+    interval95: dict[str, tuple[float, float] | None]
+    correlation: np.ndarray
+    sigma: dict[str, float]
+    residual_rms: dict[str, float]
+    singular_values: np.ndarray
+    condition_number: float
+    identified: tuple[Combination, ...]
+    unidentified: tuple[Combination, ...]
+    status: str
+    messages: tuple[str, ...]
+    n_residuals: int
+    nfev: int
+    reweights: int
+    fitted: np.ndarray = field(repr=False)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def estimates(self) -> dict[str, float]:
+        return {n: getattr(self.params, n) for n in self.free}
+
+
+def check_free(free, model: str) -> tuple[str, ...]:
+    """Validate the free parameter list; return it as a tuple.
+
+    Raises:
+        IdentifyError: empty, duplicate, unknown or not in the model; unknown model.
+    """
+    if model not in FIT_MODELS:
+        raise IdentifyError(f"--model {model!r}: allowed {', '.join(FIT_MODELS)}")
+    free = tuple(n.strip() for n in free)
+    if not free or any(not n for n in free):
+        raise IdentifyError(f"--free {','.join(free)!r}: give one or more parameter names separated by commas, "
+                            f"e.g. --free R,L,K; known: {', '.join(names())}")
+    dup = sorted({n for n in free if free.count(n) > 1})
+    if dup:
+        raise IdentifyError(f"--free: parameter(s) {', '.join(dup)} given more than once")
+    unknown = [n for n in free if n not in names()]
+    if unknown:
+        raise IdentifyError(f"--free: unknown parameter(s) {', '.join(unknown)}; known: {', '.join(names())}")
+    for n in free:
+        if n in NOT_IN_MODEL:
+            raise IdentifyError(f"--free: parameter {n} cannot be free: {NOT_IN_MODEL[n]}; free-able: "
+                                f"{', '.join(x for x in names() if x not in NOT_IN_MODEL)}")
+    return free
+
+
+def _ranges(free) -> list[str]:
+    meta = {f.name: f.metadata["range"] for f in fields(Params)}
+    return [meta[n] for n in free]
+
+
+def _scales(start: Params, free) -> np.ndarray:
+    """One unit of the fit's variable per parameter: its start value, or the paper's value if that is 0."""
+    default = Params()
+    out = []
+    for n in free:
+        v = abs(getattr(start, n))
+        out.append(v if v > 0 else (abs(getattr(default, n)) or 1.0))
+    return np.array(out)
+
+
+class _Problem:
+    """The residual and its Jacobian over theta = p / scale."""
+
+    def __init__(self, log: LogData, start: Params, free, model: str):
+        self.log, self.start, self.free, self.model = log, start, tuple(free), model
+        self.scale = _scales(start, free)
+        self.lo = np.array([0.0 if r in (">0", ">=0") else -np.inf for r in _ranges(free)])
+        self.sigma = np.ones(len(SIGNALS))
+        self.nfev = 0
+        self.cache: tuple[bytes, np.ndarray] | None = None
+        peak = np.max(np.abs(log.y), axis=0)
+        # a signal that never moves (omega_B of fig8) carries no information but its noise; drop none:
+        # its residual is still a check, so it keeps a floor weight of its own noise.
+        self.peak = peak
+
+    def params(self, theta: np.ndarray) -> Params:
+        return self.start.replace(**{n: float(v) for n, v in zip(self.free, theta * self.scale)})
+
+    def _sims(self, thetas: list[np.ndarray]) -> np.ndarray:
+        self.nfev += len(thetas)
+        return signals(self.model, [self.params(th) for th in thetas], self.log.dt, self.log.u)
+
+    def weighted(self, Y: np.ndarray) -> np.ndarray:
+        return ((Y - self.log.y) / self.sigma).reshape(-1)
+
+    def fun(self, theta: np.ndarray) -> np.ndarray:
+        key = theta.tobytes()
+        if self.cache is None or self.cache[0] != key:
+            self.cache = (key, self._sims([theta])[0])
+        return self.weighted(self.cache[1])
+
+    def jac(self, theta: np.ndarray, step: float = FD_STEP, central: bool = False) -> np.ndarray:
+        """(N, p) d residual / d theta by finite differences (batched: one integration for the rigid model).
+
+        ``central``: second order, (f(+h) - f(-h)) / 2h, or (-3 f(0) + 4 f(h) - f(2h)) / 2h where -h would
+        leave the parameter's range (a parameter at its bound 0).
+        """
+        p = theta.size
+        h = step * np.maximum(np.abs(theta), 1e-3)
+        pts = [theta]
+        plan = []
+        for j in range(p):
+            e = np.zeros(p)
+            e[j] = h[j]
+            if not central:
+                plan.append(("fwd", len(pts)))
+                pts.append(theta + e)
+            elif theta[j] - h[j] > self.lo[j]:
+                plan.append(("cen", len(pts)))
+                pts += [theta + e, theta - e]
+            else:
+                plan.append(("one", len(pts)))
+                pts += [theta + e, theta + 2 * e]
+        Y = self._sims(pts)
+        J = np.empty((Y.shape[1] * Y.shape[2], p))
+        for j, (kind, k) in enumerate(plan):
+            if kind == "fwd":
+                d = (Y[k] - Y[0]) / h[j]
+            elif kind == "cen":
+                d = (Y[k] - Y[k + 1]) / (2 * h[j])
+            else:
+                d = (-3 * Y[0] + 4 * Y[k] - Y[k + 1]) / (2 * h[j])
+            J[:, j] = (d / self.sigma).reshape(-1)
+        return J
+
+
+def _rref_null(N: np.ndarray, tol: float = 1e-9) -> tuple[np.ndarray, list[int]]:
+    """Reduced row echelon form of N^T (k, p) and its pivot columns."""
+    A = N.T.copy()
+    k, p = A.shape
+    piv: list[int] = []
+    row = 0
+    for col in range(p):
+        if row >= k:
+            break
+        r = row + int(np.argmax(np.abs(A[row:, col])))
+        if abs(A[r, col]) < tol:
+            continue
+        A[[row, r]] = A[[r, row]]
+        A[row] /= A[row, col]
+        for i in range(k):
+            if i != row:
+                A[i] -= A[i, col] * A[row]
+        piv.append(col)
+        row += 1
+    return A[:row], piv
+
+
+def _snap(e: np.ndarray) -> np.ndarray:
+    """Exponents within 1e-6 of a multiple of 1/4 become that multiple (r/p_G, not r^1.0000003/p_G)."""
+    q = np.round(e * 4) / 4
+    return np.where(np.abs(e - q) < 1e-6, q, e)
+
+
+def fit(log: LogData, start: Params, free, model: str = "paper", *, max_reweights: int = 6,
+        max_nfev: int = 60) -> FitResult:
+    """Fit ``free`` parameters of ``model`` to ``log``, starting from ``start``.
+
+    Args:
+        log: the run.
+        start: starting values of the free parameters, and the fixed values of all others.
+        free: names of the free parameters (see :func:`check_free`).
+        model: ``paper`` or ``rigid``.
+        max_reweights: noise re-estimations at most (each followed by a refit).
+        max_nfev: least-squares iterations per fit at most.
+
+    Returns:
+        :class:`FitResult`; its ``status`` says whether the fit can be trusted.
+    """
+    free = check_free(free, model)
+    prob = _Problem(log, start, free, model)
+    rng = _ranges(free)
+    lo = prob.lo
+    hi = np.full(len(free), np.inf)
+    theta = np.array([getattr(start, n) for n in free]) / prob.scale
+    for j, r in enumerate(rng):
+        if r == ">0" and not theta[j] > 0:
+            raise IdentifyError(f"start value {free[j]} = {getattr(start, free[j])!r} must be > 0")
+    # TRF keeps iterates strictly inside; a start on a ">= 0" bound (R_z = 0) is nudged in by 1e-3 of its scale
+    theta = np.where(theta <= lo, lo + 1e-3, theta)
+
+    N = log.y.size
+    # initial weights: 1 % of each signal's peak (any positive guess works; the reweighting sets them)
+    floor = 1e-12 * np.maximum(prob.peak, 1e-300)
+    prob.sigma = np.maximum(1e-2 * prob.peak, floor)
+    messages: list[str] = []
+    codes: list[str] = []
+    res = None
+    reweights = 0
+    converged_weights = False
+    prev = None
+    for reweights in range(1, max_reweights + 1):
+        prob.cache = None
+        res = least_squares(prob.fun, theta, jac=lambda th: prob.jac(th), bounds=(lo, hi), method="trf",
+                            x_scale=1.0, xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=max_nfev)
+        theta = res.x
+        Y = prob._sims([theta])[0]
+        rms = np.sqrt(np.mean((Y - log.y) ** 2, axis=0))
+        new_sigma = np.maximum(rms, floor)
+        change = float(np.max(np.abs(new_sigma / prob.sigma - 1.0)))
+        # The weights matter only through the estimate: stop when a refit moved it by < 10 % of its
+        # standard error (this fit's Jacobian, widened for correlated residuals), or the noise levels
+        # changed by < 1 %.
+        moved = math.inf
+        if prev is not None:
+            infl = _correlation_inflation(((Y - log.y) / prob.sigma))[0]
+            s2 = 2 * res.cost / max(N - theta.size, 1) * infl
+            se = np.sqrt(np.abs(np.diag(np.linalg.pinv(res.jac.T @ res.jac))) * s2)
+            moved = float(np.max(np.abs(theta - prev) / np.maximum(se, 1e-300)))
+        prob.sigma = new_sigma
+        prev = theta.copy()
+        if res.status == 0:
+            break
+        if change < 1e-2 or moved < 0.1:
+            converged_weights = True
+            break
+    if res.status == 0:
+        codes.append("not-converged")
+        messages.append(f"not-converged: least squares stopped after {max_nfev} evaluations without meeting "
+                        f"its tolerances (parameters {', '.join(free)}): {res.message}")
+    elif not converged_weights:
+        codes.append("not-converged")
+        messages.append(f"not-converged: after {max_reweights} refits the noise levels still changed by "
+                        f"{change:.2%} and the estimate by {moved:.2g} standard errors")
+    p_hat = prob.params(theta)
+    Y = prob._sims([theta])[0]
+    rms = np.sqrt(np.mean((Y - log.y) ** 2, axis=0))
+
+    # --- covariance from the central-difference Jacobian at the estimate
+    J = prob.jac(theta, step=COV_STEP, central=True)                      # d r / d theta
+    est = np.array([getattr(p_hat, n) for n in free])
+    # relative columns d r / d ln p (absolute scale for a parameter at ~0, e.g. l_T)
+    d = np.where(np.abs(est) > 1e-3 * prob.scale, np.abs(est), prob.scale)
+    Jd = J * (d / prob.scale)
+    U, S, Vt = np.linalg.svd(Jd, full_matrices=False)
+    smax = S[0] if S.size and S[0] > 0 else 0.0
+    rank = int(np.sum(S > RANK_TOL * smax)) if smax > 0 else 0
+    cond = float(S[0] / S[-1]) if S[-1] > 0 else math.inf
+    r = prob.weighted(Y)
+    dof = max(N - rank, 1)
+    infl, rho = _correlation_inflation(r.reshape(Y.shape))
+    s2 = float(r @ r) / dof * infl
+    if infl > 1.0:
+        messages.append(f"residuals are correlated in time (lag-1 autocorrelation up to {rho:.6f}, "
+                        f"signal noise is not white): standard errors widened by sqrt((1 + rho)/(1 - rho)) = "
+                        f"{math.sqrt(infl):.3g}, and may still be optimistic: a residual made of model error is not noise")
+    V = Vt.T
+    Vr, Sr = V[:, :rank], S[:rank]
+    cov_rel = (Vr / Sr**2) @ Vr.T * s2                                  # covariance of dp / d
+    cov = cov_rel * np.outer(d, d)
+    Vn = V[:, rank:]
+    touched = np.any(np.abs(Vn) > 1e-6, axis=1) if Vn.size else np.zeros(len(free), dtype=bool)
+
+    stderr: dict[str, float | None] = {}
+    interval: dict[str, tuple[float, float] | None] = {}
+    for j, n in enumerate(free):
+        if touched[j]:
+            stderr[n] = None
+            interval[n] = None
+        else:
+            se = math.sqrt(max(cov[j, j], 0.0))
+            stderr[n] = se
+            interval[n] = (est[j] - Z95 * se, est[j] + Z95 * se)
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd, sd)
+    corr[touched, :] = np.nan
+    corr[:, touched] = np.nan
+
+    identified: list[Combination] = []
+    unidentified: list[Combination] = []
+    if rank < len(free):
+        codes.append("rank-deficient")
+        A, piv = _rref_null(Vn)
+        for row in A:
+            e = _snap(row / np.max(np.abs(row)))
+            unidentified.append(Combination({free[j]: float(e[j]) for j in range(len(free)) if abs(e[j]) > 1e-9}))
+        for j in range(len(free)):
+            if j in piv:
+                continue
+            w = np.zeros(len(free))
+            w[j] = 1.0
+            for i, pc in enumerate(piv):
+                w[pc] = -A[i, j]
+            w = _snap(w)
+            identified.append(_combination(free, w, est, cov_rel))
+        desc = "; ".join(f"{c.text} is not seen by the log" for c in unidentified)
+        messages.append(f"rank-deficient: {len(free) - rank} of {len(free)} directions not identified "
+                        f"(singular value < {RANK_TOL:g} x largest): {desc}; identified instead: "
+                        + ", ".join(c.text for c in identified))
+    else:
+        for j in range(len(free)):
+            w = np.zeros(len(free))
+            w[j] = 1.0
+            identified.append(_combination(free, w, est, cov_rel))
+
+    at_bound = [n for j, n in enumerate(free) if theta[j] <= lo[j] + 1e-9 or (res is not None and res.active_mask[j])]
+    if at_bound:
+        codes.append("at-bound")
+        messages.append("at a bound of its range: " + ", ".join(
+            f"{n} = {getattr(p_hat, n):.6g} (allowed {_range_text(n)})" for n in at_bound))
+
+    return FitResult(
+        model=model, free=free, start=start, params=p_hat, stderr=stderr, interval95=interval,
+        correlation=corr, sigma=dict(zip(SIGNALS, map(float, prob.sigma))),
+        residual_rms=dict(zip(SIGNALS, map(float, rms))), singular_values=S, condition_number=cond,
+        identified=tuple(identified), unidentified=tuple(unidentified),
+        status="+".join(codes) if codes else "ok", messages=tuple(messages), n_residuals=N,
+        nfev=prob.nfev, reweights=reweights, fitted=Y)
+
+
+def _correlation_inflation(r: np.ndarray) -> tuple[float, float]:
+    """Variance factor (1 + rho) / (1 - rho) for residuals (n, k) with lag-1 autocorrelation rho.
+
+    White noise gives |rho| ~ 1/sqrt(n); a residual made of model error (a noiseless log) gives
+    rho ~ 1, and then the white-noise covariance would claim a precision the log does not have.
+    The factor is the AR(1) variance of a mean (effective sample size n (1 - rho)/(1 + rho)),
+    applied with the largest rho of any signal, and only when rho exceeds 3 / sqrt(n).
+    """
+    num = np.sum(r[1:] * r[:-1], axis=0)
+    den = np.sum(r * r, axis=0)
+    rho_s = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+    rho = float(np.clip(np.max(rho_s), 0.0, 1.0 - 1e-12))
+    if rho < 3.0 / math.sqrt(r.shape[0]):
+        return 1.0, rho
+    return (1.0 + rho) / (1.0 - rho), rho
+
+
+def _range_text(name: str) -> str:
+    from .params import _describe
+
+    return _describe(next(f for f in fields(Params) if f.name == name))
+
+
+def _combination(free, w: np.ndarray, est: np.ndarray, cov_rel: np.ndarray) -> Combination:
+    """prod p^w with its value and the standard error of its logarithm."""
+    if np.all(est[w != 0] > 0):
+        value = float(np.prod(est[w != 0] ** w[w != 0]))
+    else:
+        value = None
+    var = float(w @ cov_rel @ w)
+    return Combination({free[j]: float(w[j]) for j in range(len(free)) if w[j] != 0}, value,
+                       math.sqrt(max(var, 0.0)))
+
+
+def fisher_information(log: LogData, p: Params, free, model: str = "paper",
+                       noise: dict[str, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Fisher information of a log's inputs about ``free`` at ``p`` (no fit).
+
+    Args:
+        log: supplies the inputs and the grid (its y only sets the default noise).
+        p: parameters where the sensitivities are taken.
+        free: parameter names.
+        model: ``paper`` | ``rigid``.
+        noise: {signal: sigma [SI]}; default 1 % of each signal's peak in the model's own output.
+
+    Returns:
+        F (p, p) in relative units (d/d ln p), and the relative Cramer-Rao standard
+        errors (p,) sqrt(diag F^-1) (inf where F is singular).
+    """
+    free = check_free(free, model)
+    prob = _Problem(log, p, free, model)
+    theta = np.ones(len(free))
+    Y0 = prob._sims([theta])[0]
+    if noise is None:
+        sig = np.maximum(1e-2 * np.max(np.abs(Y0), axis=0), 1e-300)
+    else:
+        sig = np.array([noise[s] for s in SIGNALS])
+    prob.sigma = sig
+    J = prob.jac(theta, step=COV_STEP, central=True)
+    # theta = p / p0 at p0: d/d theta = d/d ln p
+    F = J.T @ J
+    w, V = np.linalg.eigh(F)
+    good = w > RANK_TOL**2 * max(w.max(), 1e-300)
+    inv = (V[:, good] / w[good]) @ V[:, good].T
+    null = V[:, ~good]
+    se = np.sqrt(np.maximum(np.diag(inv), 0.0))
+    if null.size:
+        se = np.where(np.any(np.abs(null) > 1e-6, axis=1), np.inf, se)
+    return F, se
+
+
+__all__ = ["SIGNALS", "FIT_MODELS", "RANK_TOL", "NOT_IN_MODEL", "IdentifyError", "LogData", "Combination",
+           "FitResult", "check_free", "fit", "fisher_information", "ParameterError"]

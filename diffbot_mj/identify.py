@@ -1,0 +1,397 @@
+"""``diffbot identify``: fit the analytic model to a run log; write the estimates, their intervals and plots.
+
+Reads a ``run.mcap`` of this project (:func:`diffbot_mj.mcaplog.read_run`) or a
+CSV with the columns of ``trajectory.csv`` (t, u_L, u_P and the six fitted
+signals at least), fits with :func:`analytic.identify.fit` and writes into DIR:
+
+* ``identified.toml``: every parameter under ``[params]`` (loadable with
+  ``--params``), the provenance as comments;
+* ``identify.json``: estimates, standard errors, 95 % intervals, correlation,
+  residual RMS, condition number, status, identified combinations;
+* ``identify.md``: the same as Markdown tables;
+* ``residuals.png``: model - log for each fitted signal, with the noise band.
+
+Exit 0: the fit is trustworthy; 1: it is not (named: not-converged, at-bound,
+rank-deficient), the files are written all the same; 2: bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import hashlib
+import json
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+import analytic
+from analytic import identify as ident
+from analytic.params import ParameterError, Params, names, resolve
+
+from .errors import CheckFailed, DiffbotError, UsageError
+
+#: The CSV columns a fit needs.
+REQUIRED_COLUMNS: tuple[str, ...] = ("t", "u_L", "u_P") + ident.SIGNALS
+#: MCAP topic suffix of each needed column (diffbot_mj.mcaplog.records.GROUPS).
+_TOPIC_OF = {"u_L": "input_duty", "u_P": "input_duty", "i_L": "current_A", "i_P": "current_A",
+             "omega_L": "motor_speed_rad_s", "omega_P": "motor_speed_rad_s", "v_B": "v_B_m_s",
+             "omega_B": "omega_B_rad_s"}
+
+
+# ----------------------------------------------------------------------------- reading logs
+
+def read_log(path: str | Path, robot: str | None = None) -> tuple[ident.LogData, Params | None, dict]:
+    """A log as :class:`analytic.identify.LogData`, the parameters it was made with (MCAP only) and its run metadata.
+
+    Raises:
+        UsageError: missing file, unknown format, missing column or topic, unknown robot, bad samples.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise UsageError(f"--log {str(path)!r}: no such file (give a run.mcap or a trajectory.csv)")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".mcap":
+            return _read_mcap(path, robot)
+        if suffix == ".csv":
+            if robot is not None:
+                raise UsageError(f"--robot {robot!r}: a CSV holds one robot; --robot is for MCAP logs")
+            return _read_csv(path), None, {}
+    except ident.IdentifyError as e:
+        raise UsageError(str(e)) from None
+    raise UsageError(f"--log {str(path)!r}: unknown format {suffix!r}; allowed: .mcap (run.mcap), .csv")
+
+
+def _read_csv(path: Path) -> ident.LogData:
+    import csv
+
+    with open(path, newline="") as fh:
+        r = csv.reader(fh)
+        try:
+            header = [h.strip() for h in next(r)]
+        except StopIteration:
+            raise UsageError(f"--log {str(path)!r}: empty file; expected a header with {', '.join(REQUIRED_COLUMNS)}")
+        missing = [c for c in REQUIRED_COLUMNS if c not in header]
+        if missing:
+            raise UsageError(f"--log {str(path)!r}: missing column(s) {', '.join(missing)}; a fit needs "
+                             f"{', '.join(REQUIRED_COLUMNS)} (the columns of trajectory.csv, analytic.COLUMNS)")
+        idx = [header.index(c) for c in REQUIRED_COLUMNS]
+        rows = []
+        for line, row in enumerate(r, start=2):
+            if not row:
+                continue
+            try:
+                rows.append([float(row[k]) for k in idx])
+            except (ValueError, IndexError):
+                raise UsageError(f"--log {str(path)!r} line {line}: expected numbers in columns "
+                                 f"{', '.join(REQUIRED_COLUMNS)}, got {row!r}") from None
+    if not rows:
+        raise UsageError(f"--log {str(path)!r}: a header and no samples")
+    a = np.asarray(rows)
+    return ident.LogData(a[:, 0], a[:, 1:3], a[:, 3:], source=str(path))
+
+
+def _read_mcap(path: Path, robot: str | None) -> tuple[ident.LogData, Params | None, dict]:
+    from . import mcaplog
+
+    try:
+        run = mcaplog.read_run(path)
+    except Exception as e:   # the mcap reader raises its own types for a corrupt file
+        raise UsageError(f"--log {str(path)!r}: not a readable MCAP file ({type(e).__name__}: {e}); "
+                         "a cut-short log can be repaired with 'diffbot recover'") from None
+    robots = sorted({topic.split("/")[1] for topic in run.numeric if topic.count("/") == 2
+                     and not topic.startswith("/error/")})
+    if robot is None:
+        robot = "mujoco" if "mujoco" in robots else (robots[0] if len(robots) == 1 else None)
+        if robot is None:
+            raise UsageError(f"--log {str(path)!r} holds robots {', '.join(robots)}; choose one with --robot")
+    if robot not in robots:
+        raise UsageError(f"--robot {robot!r}: not in {str(path)!r}; it holds {', '.join(robots) or 'no robot'}")
+    cols: dict[str, np.ndarray] = {}
+    t = None
+    for c in REQUIRED_COLUMNS[1:]:
+        topic = f"/{robot}/{_TOPIC_OF[c]}"
+        data = run.numeric.get(topic)
+        if data is None or c not in data:
+            raise UsageError(f"--log {str(path)!r}: no signal {c} (topic {topic}) for robot {robot!r}")
+        tt = np.asarray(data["t"], dtype=float)
+        if t is None:
+            t = tt
+        elif tt.shape != t.shape or np.any(np.abs(tt - t) > 1e-9):
+            raise UsageError(f"--log {str(path)!r}: topic {topic} is sampled at other times than "
+                             f"/{robot}/input_duty; a fit needs every signal at the same samples")
+        cols[c] = np.asarray(data[c], dtype=float)
+    meta = dict(run.metadata.get("diffbot-mj/run", {}))
+    params = None
+    if "diffbot-mj/params" in run.metadata:
+        known = set(names())
+        vals = {k: float(v) for k, v in run.metadata["diffbot-mj/params"].items() if k in known}
+        try:
+            params = Params(**vals)
+        except ParameterError as e:
+            raise UsageError(f"--log {str(path)!r}: its parameter metadata is invalid: {e}") from None
+    log = ident.LogData(t, np.stack([cols["u_L"], cols["u_P"]], axis=1),
+                        np.stack([cols[s] for s in ident.SIGNALS], axis=1), source=str(path))
+    _check_scenario_edges(log, meta.get("scenario"), path)
+    return log, params, meta
+
+
+def _check_scenario_edges(log: ident.LogData, scenario: str | None, path: Path) -> None:
+    """Where the log names its scenario, its input edges must fall on samples (the model holds u between them)."""
+    if not scenario or scenario not in analytic.SCENARIOS:
+        return
+    sc = analytic.SCENARIOS[scenario]
+    t_end = float(log.t[-1])
+    for name, u in (("u_L", sc.u_L), ("u_P", sc.u_P)):
+        for e in u.breakpoints(0.0, t_end):
+            k = e / log.dt
+            if abs(k - round(k)) > 1e-6:
+                raise UsageError(
+                    f"--log {str(path)!r}: the {scenario} input {name} switches at t = {e:g} s, between the samples "
+                    f"{math.floor(k) * log.dt:g} s and {math.ceil(k) * log.dt:g} s (step {log.dt:g} s); the model "
+                    "holds each logged input until the next sample, so a fit would be biased. Log at a rate whose "
+                    "step divides the edge times")
+
+
+# ----------------------------------------------------------------------------- outputs
+
+def _fmt(v) -> str:
+    if v is None:
+        return "—"
+    return f"{v:.6g}"
+
+
+def result_dict(res: ident.FitResult, log_path: str) -> dict:
+    """identify.json's content."""
+    def nn(x):
+        return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else float(x)
+
+    corr = [[nn(float(v)) for v in row] for row in res.correlation]
+    return {
+        "model": res.model,
+        "free": list(res.free),
+        "estimates": res.estimates,
+        "stderr": {n: nn(v) for n, v in res.stderr.items()},
+        "interval95": {n: (None if v is None else [float(v[0]), float(v[1])]) for n, v in res.interval95.items()},
+        "correlation": corr,
+        "residual_rms": res.residual_rms,
+        "condition_number": nn(res.condition_number),
+        "status": res.status,
+        "messages": list(res.messages),
+        "noise_sigma": res.sigma,
+        "singular_values_relative": [float(s / res.singular_values[0]) if res.singular_values[0] > 0 else 0.0
+                                     for s in res.singular_values],
+        "identified": [{"combination": c.text, "exponents": c.exponents, "value": c.value,
+                        "rel_stderr": c.rel_stderr} for c in res.identified],
+        "unidentified": [{"direction": c.text, "exponents": c.exponents} for c in res.unidentified],
+        "start": {n: getattr(res.start, n) for n in res.free},
+        "n_residuals": res.n_residuals,
+        "model_evaluations": res.nfev,
+        "reweights": res.reweights,
+        "log": log_path,
+    }
+
+
+def toml_text(res: ident.FitResult, provenance: dict[str, str]) -> str:
+    """identified.toml: every parameter under [params]; provenance and caveats as comments."""
+    lines = ["# Parameters identified by 'diffbot identify' (SI units; load with --params FILE).", "#"]
+    for k, v in provenance.items():
+        lines.append(f"# {k}: {v}")
+    lines.append(f"# status: {res.status}")
+    for m in res.messages:
+        lines.append(f"# {m}")
+    lines += ["#", "# Free parameters carry their standard error; the others are the fixed values the fit used.",
+              "", "[params]"]
+    unid = {n for c in res.unidentified for n in c.exponents}
+    for n in names():
+        v = getattr(res.params, n)
+        note = ""
+        if n in res.free:
+            se = res.stderr[n]
+            note = (f"  # fitted, not identified alone (see the identified combinations in identify.json)"
+                    if n in unid or se is None else f"  # fitted, stderr {se:.3g}")
+        lines.append(f"{n} = {v!r}{note}")
+    return "\n".join(lines) + "\n"
+
+
+def markdown(res: ident.FitResult, log_path: str) -> str:
+    """identify.md: the estimates, the combinations and the residuals as tables."""
+    units = {d["name"]: d["unit"] for d in analytic.params.describe()}
+    out = [f"# Identification: {', '.join(res.free)} ({res.model} model)", "",
+           f"Log: `{log_path}`; {res.n_residuals} residuals; status **{res.status}**; "
+           f"condition number {_fmt(res.condition_number)}.", ""]
+    for m in res.messages:
+        out.append(f"- {m}")
+    if res.messages:
+        out.append("")
+    out += ["| parameter | unit | start | estimate | stderr | 95 % interval | rel. stderr |",
+            "|---|---|---|---|---|---|---|"]
+    for n in res.free:
+        est, se, iv = getattr(res.params, n), res.stderr[n], res.interval95[n]
+        rel = None if se is None or est == 0 else abs(se / est)
+        out.append(f"| {n} | {units[n]} | {_fmt(getattr(res.start, n))} | {_fmt(est)} | {_fmt(se)} | "
+                   + ("not identified alone" if iv is None else f"[{iv[0]:.6g}, {iv[1]:.6g}]")
+                   + f" | {_fmt(rel)} |")
+    out += ["", "Identified combinations (value, relative standard error):", "",
+            "| combination | value | rel. stderr |", "|---|---|---|"]
+    for c in res.identified:
+        out.append(f"| {c.text} | {_fmt(c.value)} | {_fmt(c.rel_stderr)} |")
+    if res.unidentified:
+        out += ["", "Directions the log cannot see (scaling these together leaves every signal unchanged):", ""]
+        out += [f"- {c.text}" for c in res.unidentified]
+    out += ["", "| signal | unit | residual RMS | noise sigma (weight 1/sigma) |", "|---|---|---|---|"]
+    tu = analytic.trajectory.UNITS
+    for s in ident.SIGNALS:
+        out.append(f"| {s} | {tu[s]} | {_fmt(res.residual_rms[s])} | {_fmt(res.sigma[s])} |")
+    return "\n".join(out) + "\n"
+
+
+def plot_residuals(res: ident.FitResult, log: ident.LogData, path: Path) -> None:
+    """residuals.png: model - log of each signal against time, with the +-2 sigma noise band."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tu = analytic.trajectory.UNITS
+    fig, axes = plt.subplots(len(ident.SIGNALS), 1, figsize=(9, 11), sharex=True)
+    for k, (ax, s) in enumerate(zip(axes, ident.SIGNALS)):
+        r = res.fitted[:, k] - log.y[:, k]
+        ax.plot(log.t, r, lw=0.5, color="C0")
+        sg = res.sigma[s]
+        ax.axhspan(-2 * sg, 2 * sg, color="C1", alpha=0.2, lw=0)
+        ax.set_ylabel(f"{s} [{tu[s]}]")
+    axes[0].set_title(f"model - log ({res.model} model, free {', '.join(res.free)}; band: ±2σ noise); "
+                      f"status {res.status}", fontsize=9)
+    axes[-1].set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_outputs(out: Path, res: ident.FitResult, log: ident.LogData, log_path: Path) -> list[Path]:
+    """All four files, each through a temporary file in ``out`` and a rename (never half-written)."""
+    out.mkdir(parents=True, exist_ok=True)
+    prov = {"log": str(log_path), "log sha256": _sha256(log_path), "model": res.model, "free": ",".join(res.free),
+            "written": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "diffbot-mj": _version()}
+    files = {
+        "identified.toml": toml_text(res, prov),
+        "identify.json": json.dumps(result_dict(res, str(log_path)), indent=2) + "\n",
+        "identify.md": markdown(res, str(log_path)),
+    }
+    written = []
+    for name, text in files.items():
+        written.append(_atomic(out / name, lambda fh, t=text: fh.write(t.encode())))
+    png = out / "residuals.png"
+    fd, tmp = tempfile.mkstemp(prefix=".residuals.", suffix=".png", dir=out)
+    os.close(fd)
+    try:
+        plot_residuals(res, log, Path(tmp))
+        _chmod(tmp)
+        os.replace(tmp, png)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    written.append(png)
+    return written
+
+
+def _chmod(tmp) -> None:
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+
+
+def _atomic(path: Path, write) -> Path:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+        _chmod(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+# ----------------------------------------------------------------------------- the command
+
+def run(args) -> int:
+    """The command's work; raises UsageError (2) or CheckFailed (1)."""
+    free = tuple(n.strip() for n in (args.free or "").split(",")) if args.free is not None else ()
+    try:
+        free = ident.check_free(free, args.model)
+    except ident.IdentifyError as e:
+        raise UsageError(str(e)) from None
+    log_path = Path(args.log)
+    log, logged, meta = read_log(log_path, args.robot)
+    base = logged if logged is not None else analytic.PAPER
+    try:
+        start = resolve(args.params, args.sets, base=base)
+    except (ParameterError, OSError) as e:
+        raise UsageError(f"starting values: {e}") from None
+    except Exception as e:      # tomllib.TOMLDecodeError
+        raise UsageError(f"--params {args.params!r}: {e}") from None
+    if logged is None:
+        print("note: a CSV carries no parameters; starting from the paper's values (Tables I, II) with "
+              "--params/--set on top (set the run's geometry, e.g. --set l_L=0.05 --set l_P=0.05 for fig8-10)",
+              file=sys.stderr)
+    try:
+        res = ident.fit(log, start, free, args.model)
+    except ident.IdentifyError as e:
+        raise UsageError(str(e)) from None
+    out = Path(args.out)
+    paths = write_outputs(out, res, log, log_path)
+    print((out / "identify.md").read_text())
+    print("wrote " + ", ".join(map(str, paths)))
+    if not res.ok:
+        raise CheckFailed(f"fit not trustworthy ({res.status}): " + " ".join(res.messages))
+    return 0
+
+
+def cmd_identify(args) -> int:
+    try:
+        return run(args)
+    except DiffbotError as e:
+        print(f"diffbot identify: {'FAIL' if isinstance(e, CheckFailed) else 'error'}: {e}", file=sys.stderr)
+        return e.exit_code
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    """Register ``diffbot identify`` on the CLI's subparsers."""
+    p = sub.add_parser("identify", help="fit the analytic model's parameters to a run log (run.mcap or CSV)",
+                       description=__doc__.split("\n\n")[0])
+    p.add_argument("--log", required=True, metavar="FILE", help="run.mcap of this project, or a trajectory.csv")
+    p.add_argument("--free", required=True, metavar="NAME,NAME,...",
+                   help="the parameters to fit, e.g. R,L,K,R_z,k_v,k_omega (see 'diffbot params')")
+    p.add_argument("--model", default="paper", choices=ident.FIT_MODELS,
+                   help="forward model: paper (16-18, exact ZOH, fast) or rigid (with the CoG terms; "
+                        "matches MuJoCo to ~1e-5)")
+    p.add_argument("--robot", default=None, help="MCAP only: which robot's signals (default mujoco)")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--params", metavar="FILE.toml", help="starting values over the log's own parameters")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
+                   help="a starting (or fixed) value, repeatable; applied last")
+    p.set_defaults(fn=cmd_identify)
+    return p
