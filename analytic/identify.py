@@ -302,26 +302,31 @@ class _Problem:
         return J
 
 
-def _rref_null(N: np.ndarray, tol: float = 1e-9) -> tuple[np.ndarray, list[int]]:
-    """Reduced row echelon form of N^T (k, p) and its pivot columns."""
+def _rref_null(N: np.ndarray) -> tuple[np.ndarray, list[int]]:
+    """Reduced row echelon form of the null-space basis N^T (k, p), with complete pivoting.
+
+    The pivot of each row is the parameter that moves most along the remaining
+    null directions, so the identified combinations built from the other
+    parameters carry exponents of magnitude <= 1 on the pivots (J * m^1e-4, not J^1252 * m).
+    """
     A = N.T.copy()
     k, p = A.shape
     piv: list[int] = []
-    row = 0
-    for col in range(p):
-        if row >= k:
-            break
-        r = row + int(np.argmax(np.abs(A[row:, col])))
-        if abs(A[r, col]) < tol:
-            continue
-        A[[row, r]] = A[[r, row]]
+    free_rows = list(range(k))
+    for _ in range(k):
+        sub = np.abs(A[np.ix_(free_rows, [c for c in range(p) if c not in piv])])
+        i, jj = np.unravel_index(int(np.argmax(sub)), sub.shape)
+        row = free_rows[i]
+        col = [c for c in range(p) if c not in piv][jj]
         A[row] /= A[row, col]
-        for i in range(k):
-            if i != row:
-                A[i] -= A[i, col] * A[row]
+        for o in range(k):
+            if o != row:
+                A[o] -= A[o, col] * A[row]
         piv.append(col)
-        row += 1
-    return A[:row], piv
+        free_rows.remove(row)
+    order = np.argsort(piv)
+    rows = [int(np.nonzero(np.abs(A[:, c]) > 0.5)[0][0]) for c in np.array(piv)[order]]
+    return A[rows], list(np.array(piv)[order])
 
 
 def _snap(e: np.ndarray) -> np.ndarray:
@@ -359,7 +364,8 @@ def fit(log: LogData, start: Params, free, model: str = "paper", *, max_reweight
 
     N = log.y.size
     # initial weights: 1 % of each signal's peak (any positive guess works; the reweighting sets them)
-    floor = 1e-12 * np.maximum(prob.peak, 1e-300)
+    # floor: 1e-10 of the peak, above the models' own error (roundoff; the rigid ODE's 1e-12 tolerance)
+    floor = 1e-10 * np.maximum(prob.peak, 1e-300)
     prob.sigma = np.maximum(1e-2 * prob.peak, floor)
     messages: list[str] = []
     codes: list[str] = []
@@ -379,17 +385,20 @@ def fit(log: LogData, start: Params, free, model: str = "paper", *, max_reweight
         # The weights matter only through the estimate: stop when a refit moved it by < 10 % of its
         # standard error (this fit's Jacobian, widened for correlated residuals), or the noise levels
         # changed by < 1 %.
-        moved = math.inf
+        moved = rel_moved = math.inf
         if prev is not None:
             infl = _correlation_inflation(((Y - log.y) / prob.sigma))[0]
             s2 = 2 * res.cost / max(N - theta.size, 1) * infl
             se = np.sqrt(np.abs(np.diag(np.linalg.pinv(res.jac.T @ res.jac))) * s2)
             moved = float(np.max(np.abs(theta - prev) / np.maximum(se, 1e-300)))
+            rel_moved = float(np.max(np.abs(theta - prev) / np.maximum(np.abs(prev), 1e-300)))
         prob.sigma = new_sigma
         prev = theta.copy()
         if res.status == 0:
             break
-        if change < 1e-2 or moved < 0.1:
+        # (or by < 1e-10 relative: a noiseless log's residual is roundoff or model error, whose level
+        # jumps from refit to refit while the estimate stays put)
+        if change < 1e-2 or moved < 0.1 or rel_moved < 1e-10:
             converged_weights = True
             break
     if res.status == 0:
@@ -493,13 +502,15 @@ def _correlation_inflation(r: np.ndarray) -> tuple[float, float]:
     White noise gives |rho| ~ 1/sqrt(n); a residual made of model error (a noiseless log) gives
     rho ~ 1, and then the white-noise covariance would claim a precision the log does not have.
     The factor is the AR(1) variance of a mean (effective sample size n (1 - rho)/(1 + rho)),
-    applied with the largest rho of any signal, and only when rho exceeds 3 / sqrt(n).
+    applied with the largest rho of any signal, and only when rho exceeds 4.5 / sqrt(n): white
+    noise's rho has a standard deviation of 1 / sqrt(n), so six signals pass that by chance with
+    probability 6 * 3.4e-6 = 2e-5, while model error gives rho > 0.9.
     """
     num = np.sum(r[1:] * r[:-1], axis=0)
     den = np.sum(r * r, axis=0)
     rho_s = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
     rho = float(np.clip(np.max(rho_s), 0.0, 1.0 - 1e-12))
-    if rho < 3.0 / math.sqrt(r.shape[0]):
+    if rho < 4.5 / math.sqrt(r.shape[0]):
         return 1.0, rho
     return (1.0 + rho) / (1.0 - rho), rho
 
