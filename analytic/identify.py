@@ -396,9 +396,9 @@ def fit(log: LogData, start: Params, free, model: str = "paper", *, max_reweight
         prev = theta.copy()
         if res.status == 0:
             break
-        # (or by < 1e-10 relative: a noiseless log's residual is roundoff or model error, whose level
-        # jumps from refit to refit while the estimate stays put)
-        if change < 1e-2 or moved < 0.1 or rel_moved < 1e-10:
+        # (or by < 1e-6 relative, far below any claim made of it: a noiseless log's residual is
+        # roundoff or model error, whose level jumps from refit to refit while the estimate stays put)
+        if change < 1e-2 or moved < 0.1 or rel_moved < 1e-6:
             converged_weights = True
             break
     if res.status == 0:

@@ -11,6 +11,9 @@ signals at least), fits with :func:`analytic.identify.fit` and writes into DIR:
 * ``identify.md``: the same as Markdown tables;
 * ``residuals.png``: model - log for each fitted signal, with the noise band.
 
+``--fisher`` fits nothing: it writes the Fisher information (relative
+Cramer-Rao errors) of the log's inputs at the starting values instead.
+
 Exit 0: the fit is trustworthy; 1: it is not (named: not-converged, at-bound,
 rank-deficient), the files are written all the same; 2: bad input.
 """
@@ -31,6 +34,7 @@ import numpy as np
 
 import analytic
 from analytic import identify as ident
+from analytic._fitmodel import signals as _signals
 from analytic.params import ParameterError, Params, names, resolve
 
 from .errors import CheckFailed, DiffbotError, UsageError
@@ -357,16 +361,68 @@ def run(args) -> int:
         print("note: a CSV carries no parameters; starting from the paper's values (Tables I, II) with "
               "--params/--set on top (set the run's geometry, e.g. --set l_L=0.05 --set l_P=0.05 for fig8-10)",
               file=sys.stderr)
+    out = Path(args.out)
+    if args.fisher:
+        return _fisher(args, log, start, free, out, log_path)
     try:
         res = ident.fit(log, start, free, args.model)
     except ident.IdentifyError as e:
         raise UsageError(str(e)) from None
-    out = Path(args.out)
     paths = write_outputs(out, res, log, log_path)
     print((out / "identify.md").read_text())
     print("wrote " + ", ".join(map(str, paths)))
     if not res.ok:
         raise CheckFailed(f"fit not trustworthy ({res.status}): " + " ".join(res.messages))
+    return 0
+
+
+def fisher_report(log: ident.LogData, start: Params, free, model: str, noise: float) -> dict:
+    """Fisher information of the log's inputs at ``start``, noise ``noise`` x the peak of each signal's kind.
+
+    Kinds: the two currents share one peak, the two motor speeds another; v_B and omega_B use at
+    least r_G and r_G / (l_L + l_P) times the motor speeds' peak.
+    """
+    Y0 = _signals(model, [start], log.dt, log.u)[0]
+    pk = dict(zip(ident.SIGNALS, np.max(np.abs(Y0), axis=0)))
+    # "1 % of the peak" of the signal's kind: a straight run has omega_B = 0 exactly, a spin v_B = 0,
+    # and 1 % of a zero peak would be a noiseless sensor. Chassis speeds take the scale the motor
+    # speeds give them through (14a,b).
+    w = max(pk["omega_L"], pk["omega_P"])
+    scale = {"i_L": max(pk["i_L"], pk["i_P"]), "i_P": max(pk["i_L"], pk["i_P"]), "omega_L": w, "omega_P": w,
+             "v_B": max(pk["v_B"], start.r_G * w), "omega_B": max(pk["omega_B"], start.r_G / start.track * w)}
+    sig = {k: max(noise * v, 1e-300) for k, v in scale.items()}
+    F, se_joint = ident.fisher_information(log, start, free, model, noise=sig)
+    diag = np.diag(F)
+    se_alone = np.where(diag > 0, 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0)), np.inf)
+    w = np.linalg.eigvalsh(F)
+    return {"model": model, "free": list(free), "noise_fraction_of_peak": noise, "noise_sigma": sig,
+            "samples": int(log.t.size), "dt": log.dt,
+            "fisher_relative": F.tolist(),
+            "rel_stderr_alone": dict(zip(free, map(float, se_alone))),
+            "rel_stderr_joint": {n: (None if not math.isfinite(v) else float(v)) for n, v in zip(free, se_joint)},
+            "condition_number": float(math.sqrt(w[-1] / w[0])) if w[0] > 0 else None,
+            "at": {n: getattr(start, n) for n in free}}
+
+
+def _fisher(args, log, start, free, out: Path, log_path: Path) -> int:
+    if not (math.isfinite(args.noise) and 0 < args.noise < 1):
+        raise UsageError(f"--noise {args.noise!r}: the noise level as a fraction of each signal's peak, in (0, 1)")
+    rep = fisher_report(log, start, free, args.model, args.noise)
+    rep["log"] = str(log_path)
+    lines = [f"# Fisher information: {log_path} ({args.model} model, noise {args.noise:g} x each signal's peak, "
+             f"{rep['samples']} samples at {1 / log.dt:g} Hz)", "",
+             "Relative Cramer-Rao standard errors (the best any unbiased fit of this log can do):", "",
+             "| parameter | value | alone (others known) | jointly (all listed free) |", "|---|---|---|---|"]
+    for n in free:
+        j = rep["rel_stderr_joint"][n]
+        lines.append(f"| {n} | {getattr(start, n):.6g} | {rep['rel_stderr_alone'][n]:.3g} | "
+                     + ("not identified" if j is None else f"{j:.3g}") + " |")
+    text = "\n".join(lines) + "\n"
+    out.mkdir(parents=True, exist_ok=True)
+    a = _atomic(out / "fisher.json", lambda fh: fh.write((json.dumps(rep, indent=2) + "\n").encode()))
+    b = _atomic(out / "fisher.md", lambda fh: fh.write(text.encode()))
+    print(text)
+    print(f"wrote {a}, {b}")
     return 0
 
 
@@ -393,5 +449,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--params", metavar="FILE.toml", help="starting values over the log's own parameters")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
                    help="a starting (or fixed) value, repeatable; applied last")
+    p.add_argument("--fisher", action="store_true",
+                   help="no fit: the Fisher information of the log's inputs for the --free parameters at the "
+                        "starting values (DIR/fisher.json, fisher.md)")
+    p.add_argument("--noise", type=float, default=0.01,
+                   help="with --fisher: the assumed noise, a fraction of each signal's peak (default 0.01)")
     p.set_defaults(fn=cmd_identify)
     return p

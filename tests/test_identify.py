@@ -148,7 +148,7 @@ def coverage_counts(n_seeds, free, log, start, truth):
 
 @pytest.mark.slow
 def test_95_percent_intervals_cover_the_truth_paper_model():
-    """200 seeded fits of fig9 (100 Hz, 1 % noise): coverage of each interval within 90-99 %.
+    """200 seeded fits of fig9's first 8 s (100 Hz, 1 % noise): each interval's coverage within 90-99 %.
 
     Binomial reasoning: if the intervals are right, each parameter's hit count over
     200 independent seeds is Binomial(200, 0.95): mean 190, sd 3.1. The accepted range
@@ -160,7 +160,7 @@ def test_95_percent_intervals_cover_the_truth_paper_model():
     lie within 90-99 % of 1000.
     """
     free = ["R", "L", "K", "R_z", "k_omega"]
-    log = paper_log(TRUTH, "fig9", dt=1e-2)
+    log = paper_log(TRUTH, "fig9", dt=1e-2, t_end=8.0)
     n = 200
     hits = coverage_counts(n, free, log, start_for(free), TRUTH)
     b = stats.binom(n, 0.95)

@@ -1,0 +1,94 @@
+"""Round trip through MuJoCo: logs of the MuJoCo robot with perturbed parameters, fitted back with the rigid model.
+
+The rigid-body model matches MuJoCo (the native motor plugin, RK4 at 1 ms) to
+~1e-8 of each signal's peak here (residual RMS of the noiseless fits: 6e-9 A on
+~1 A currents); the paper model would miss it by its neglected CoG terms (4e-3)
+and bias the fit. The logs are decimated to 200 Hz, the MCAP log's rate.
+"""
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import analytic
+import diffbot_mj
+from analytic import identify as I
+
+pytestmark = pytest.mark.slow
+
+BASE = analytic.PAPER
+TRUTH = BASE.replace(R=BASE.R * 1.2, L=BASE.L * 0.8, R_z=0.35, k_v=BASE.k_v * 1.5, k_omega=BASE.k_omega * 0.7)
+PERTURBED = ["R", "L", "R_z", "k_v", "k_omega"]
+
+
+def mujoco_log(scenario, t_end=None):
+    tr = diffbot_mj.simulate_scenario(scenario, TRUTH, dt=1e-3, t_end=t_end)
+    log = I.LogData.from_trajectory(tr, source=f"{scenario} MuJoCo")
+    keep = slice(None, None, 5)
+    return I.LogData(log.t[keep], log.u[keep], log.y[keep], log.source)
+
+
+@pytest.fixture(scope="module")
+def fig9_log():
+    return mujoco_log("fig9", t_end=8.0)
+
+
+def test_fig10_noiseless_all_six_back_within_1e_3():
+    """R, L, K, R_z, k_v, k_omega from the paper's values (K unperturbed: it must stay put).
+
+    Measured relative errors: R, L, K, R_z, k_omega <= 1e-6; k_v 6.6e-4. k_v moves the
+    motor-side damping by k_v r_G^2 / 2 = 1.5e-7 N m s against k_r = 2e-3: its error is
+    MuJoCo's remaining ~1e-8 mismatch magnified 1e4 times (docs/identification.md).
+    """
+    log = mujoco_log("fig10")
+    sc = analytic.get_scenario("fig10")
+    free = ["R", "L", "K", "R_z", "k_v", "k_omega"]
+    res = I.fit(log, sc.params(BASE), free, "rigid")
+    assert res.ok, res.messages
+    truth = sc.params(TRUTH)
+    for n in free:
+        assert res.estimates[n] == pytest.approx(getattr(truth, n), rel=1e-3), n
+    for n in ("R", "L", "K", "R_z", "k_omega"):
+        assert res.estimates[n] == pytest.approx(getattr(truth, n), rel=1e-5), n
+
+
+def test_fig9_noiseless_back_within_1e_3(fig9_log):
+    """fig9 (u = (0, 1)) hardly determines k_v (docs/identification.md): k_v stays fixed at its true value."""
+    sc = analytic.get_scenario("fig9")
+    free = ["R", "L", "K", "R_z", "k_omega"]
+    res = I.fit(fig9_log, sc.params(BASE.replace(k_v=TRUTH.k_v)), free, "rigid")
+    assert res.ok, res.messages
+    for n in free:
+        assert res.estimates[n] == pytest.approx(getattr(sc.params(TRUTH), n), rel=1e-5), n
+
+
+def test_fig9_noisy_95_percent_intervals_cover_the_truth(fig9_log):
+    """24 seeds x 5 parameters, 1 % noise on the six signals.
+
+    Binomial reasoning: with right intervals the pooled hit count over 24 x 5 = 120
+    checks has mean 114; were the checks independent, sd 2.4 and P(count < 108 (90 %))
+    + P(count > 118 (99 %)) = 0.007 + 0.016 (computed below). The five parameters of a
+    seed are correlated, which widens the spread; the fast paper-model test
+    (tests/test_identify.py, 200 seeds) carries the precise statement, this one that the
+    same holds through MuJoCo and the rigid model.
+    """
+    sc = analytic.get_scenario("fig9")
+    free = ["R", "L", "K", "R_z", "k_omega"]
+    truth = sc.params(TRUTH)
+    noiseless = I.fit(fig9_log, sc.params(BASE.replace(k_v=TRUTH.k_v)), free, "rigid")
+    start = noiseless.params          # warm start: the estimator's spread does not depend on it
+    peak = np.max(np.abs(fig9_log.y), axis=0)
+    n_seeds = 24
+    hits = 0
+    for seed in range(n_seeds):
+        rng = np.random.default_rng(500 + seed)
+        y = fig9_log.y + 0.01 * peak * rng.standard_normal(fig9_log.y.shape)
+        res = I.fit(I.LogData(fig9_log.t, fig9_log.u, y), start, free, "rigid")
+        assert res.ok, (seed, res.messages)
+        for n in free:
+            lo, hi = res.interval95[n]
+            hits += lo <= getattr(truth, n) <= hi
+    m = n_seeds * len(free)
+    b = stats.binom(m, 0.95)
+    assert b.cdf(107) + b.sf(118) < 0.025
+    assert 0.90 <= hits / m <= 0.99, (hits, m)
