@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 
@@ -28,18 +27,10 @@ import numpy as np
 
 import analytic
 from analytic import _fitmodel, identify
+from bench_analytic import best_of    # benchmarks/ is this script's sys.path[0]
 
 FREE = ["R", "L", "K", "R_z", "k_v", "k_omega"]
 TARGET_S = {"paper": 10.0, "rigid": 60.0}
-
-
-def best_of(fn, repeat: int) -> float:
-    best = math.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def decimate(tr, rate: float) -> identify.LogData:
