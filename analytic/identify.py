@@ -245,7 +245,8 @@ class _Problem:
         self.lo = np.array([0.0 if r in (">0", ">=0") else -np.inf for r in _ranges(free)])
         self.sigma = np.ones(len(SIGNALS))
         self.nfev = 0
-        self.cache: tuple[bytes, np.ndarray] | None = None
+        self.cache: tuple | None = None
+        self.fused = model == "rigid"
         peak = np.max(np.abs(log.y), axis=0)
         # a signal that never moves (omega_B of fig8) carries no information but its noise; drop none:
         # its residual is still a check, so it keeps a floor weight of its own noise.
@@ -261,14 +262,35 @@ class _Problem:
     def weighted(self, Y: np.ndarray) -> np.ndarray:
         return ((Y - self.log.y) / self.sigma).reshape(-1)
 
-    def fun(self, theta: np.ndarray) -> np.ndarray:
+    def signals_at(self, theta: np.ndarray) -> np.ndarray:
+        """(n, 6) model signals at theta (cached: least_squares asks for the same point twice)."""
         key = theta.tobytes()
         if self.cache is None or self.cache[0] != key:
-            self.cache = (key, self._sims([theta])[0])
-        return self.weighted(self.cache[1])
+            if self.fused:
+                # the rigid model integrates the forward-difference points with the nominal one for
+                # ~10 % more than the nominal alone, so compute the Jacobian least_squares will ask
+                # for next (after an accepted step) in the same integration
+                J, Y0 = self._jac(theta, FD_STEP, False)
+                self.cache = (key, Y0, J)
+            else:
+                self.cache = (key, self._sims([theta])[0], None)
+        return self.cache[1]
+
+    def fun(self, theta: np.ndarray) -> np.ndarray:
+        return self.weighted(self.signals_at(theta))
 
     def jac(self, theta: np.ndarray, step: float = FD_STEP, central: bool = False) -> np.ndarray:
-        """(N, p) d residual / d theta by finite differences (batched: one integration for the rigid model).
+        if (not central and step == FD_STEP and self.cache is not None and self.cache[2] is not None
+                and self.cache[0] == theta.tobytes()):
+            J = self.cache[2]
+            if J.shape[0] == self.log.y.size:
+                return J / np.tile(self.sigma, self.log.y.shape[0])[:, None]
+        return self._jac(theta, step, central)[0] / np.tile(self.sigma, self.log.y.shape[0])[:, None]
+
+    def _jac(self, theta: np.ndarray, step: float, central: bool) -> tuple[np.ndarray, np.ndarray]:
+        """(N, p) d signals / d theta (unweighted) and the signals at theta, by finite differences.
+
+        Batched: one integration for the rigid model.
 
         ``central``: second order, (f(+h) - f(-h)) / 2h, or (-3 f(0) + 4 f(h) - f(2h)) / 2h where -h would
         leave the parameter's range (a parameter at its bound 0).
@@ -298,8 +320,8 @@ class _Problem:
                 d = (Y[k] - Y[k + 1]) / (2 * h[j])
             else:
                 d = (-3 * Y[0] + 4 * Y[k] - Y[k + 1]) / (2 * h[j])
-            J[:, j] = (d / self.sigma).reshape(-1)
-        return J
+            J[:, j] = d.reshape(-1)
+        return J, Y[0]
 
 
 def _rref_null(N: np.ndarray) -> tuple[np.ndarray, list[int]]:
@@ -374,11 +396,10 @@ def fit(log: LogData, start: Params, free, model: str = "paper", *, max_reweight
     converged_weights = False
     prev = None
     for reweights in range(1, max_reweights + 1):
-        prob.cache = None
         res = least_squares(prob.fun, theta, jac=lambda th: prob.jac(th), bounds=(lo, hi), method="trf",
                             x_scale=1.0, xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=max_nfev)
         theta = res.x
-        Y = prob._sims([theta])[0]
+        Y = prob.signals_at(theta)
         rms = np.sqrt(np.mean((Y - log.y) ** 2, axis=0))
         new_sigma = np.maximum(rms, floor)
         change = float(np.max(np.abs(new_sigma / prob.sigma - 1.0)))
@@ -410,7 +431,7 @@ def fit(log: LogData, start: Params, free, model: str = "paper", *, max_reweight
         messages.append(f"not-converged: after {max_reweights} refits the noise levels still changed by "
                         f"{change:.2%} and the estimate by {moved:.2g} standard errors")
     p_hat = prob.params(theta)
-    Y = prob._sims([theta])[0]
+    Y = prob.signals_at(theta)
     rms = np.sqrt(np.mean((Y - log.y) ** 2, axis=0))
 
     # --- covariance from the central-difference Jacobian at the estimate
