@@ -168,3 +168,21 @@ def test_95_percent_intervals_cover_the_truth_paper_model():
     for j, name in enumerate(free):
         assert 180 <= hits[j] <= 198, (name, hits[j], n)
     assert 0.90 <= hits.sum() / (n * len(free)) <= 0.99
+
+
+@pytest.mark.parametrize("model, tol", [("paper", 1e-14), ("rigid", 1e-8)])
+def test_forward_models_match_analytic_simulate(model, tol):
+    """The fit's forward models against analytic.simulate, relative to each signal's peak.
+
+    paper: both exact ZOH, roundoff (measured 6e-16). rigid: two DOP853 runs at rtol 1e-12 with
+    different state vectors and step sequences; their dense-output errors ~1e-9 (measured 2e-9).
+    """
+    from analytic import _fitmodel
+
+    sc = analytic.get_scenario("fig10")
+    p = TRUTH
+    tr = analytic.simulate(p, sc.u_L, sc.u_P, 30.0, dt=5e-3, model=model, alpha0=sc.alpha0)
+    log = I.LogData.from_trajectory(tr)
+    Y = _fitmodel.signals(model, [p], log.dt, log.u)[0]
+    err = np.max(np.abs(Y - log.y), axis=0) / np.max(np.abs(log.y), axis=0)
+    assert np.all(err < tol), dict(zip(I.SIGNALS, err))

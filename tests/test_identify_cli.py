@@ -143,3 +143,16 @@ def test_an_input_edge_between_samples_is_refused(tmp_path):
         _check_scenario_edges(log, "fig10", tmp_path / "run.mcap")
     _check_scenario_edges(LogData(np.arange(n) * 0.005, np.zeros((n, 2)), np.zeros((n, 6))), "fig10",
                           tmp_path / "run.mcap")
+
+
+def test_fisher_mode_fits_nothing_and_writes_its_tables(csv_log, tmp_path, capsys):
+    out = tmp_path / "fisher"
+    rc = main(["identify", "--log", str(csv_log), "--free", "R,R_z,r,p_G", "--fisher", "--out", str(out), *GEOM])
+    assert rc == 0, capsys.readouterr()
+    assert sorted(p.name for p in out.iterdir()) == ["fisher.json", "fisher.md"]
+    d = json.loads((out / "fisher.json").read_text())
+    assert d["rel_stderr_joint"]["r"] is None and d["rel_stderr_joint"]["p_G"] is None
+    assert 0 < d["rel_stderr_alone"]["R"] < 1e-2 and d["rel_stderr_joint"]["R"] > 0
+    assert main(["identify", "--log", str(csv_log), "--free", "R", "--fisher", "--noise", "2", "--out",
+                 str(tmp_path / "x"), *GEOM]) == 2
+    assert "--noise 2.0" in capsys.readouterr().err
