@@ -432,18 +432,22 @@ def cmd_identify(args) -> int:
     except DiffbotError as e:
         print(f"diffbot identify: {'FAIL' if isinstance(e, CheckFailed) else 'error'}: {e}", file=sys.stderr)
         return e.exit_code
+    except KeyboardInterrupt:
+        # every output file is written through a temporary file and a rename: none is half-written
+        print("diffbot identify: interrupted by SIGINT", file=sys.stderr)
+        return 128 + 2
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
     """Register ``diffbot identify`` on the CLI's subparsers."""
     p = sub.add_parser("identify", help="fit the analytic model's parameters to a run log (run.mcap or CSV)",
-                       description=__doc__.split("\n\n")[0])
+                       description=__doc__.split("\n\n")[0].replace("``", ""))
     p.add_argument("--log", required=True, metavar="FILE", help="run.mcap of this project, or a trajectory.csv")
     p.add_argument("--free", required=True, metavar="NAME,NAME,...",
                    help="the parameters to fit, e.g. R,L,K,R_z,k_v,k_omega (see 'diffbot params')")
     p.add_argument("--model", default="paper", choices=ident.FIT_MODELS,
                    help="forward model: paper (16-18, exact ZOH, fast) or rigid (with the CoG terms; "
-                        "matches MuJoCo to ~1e-5)")
+                        "matches MuJoCo to 1e-5 or better)")
     p.add_argument("--robot", default=None, help="MCAP only: which robot's signals (default mujoco)")
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--params", metavar="FILE.toml", help="starting values over the log's own parameters")

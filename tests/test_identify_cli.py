@@ -156,3 +156,21 @@ def test_fisher_mode_fits_nothing_and_writes_its_tables(csv_log, tmp_path, capsy
     assert main(["identify", "--log", str(csv_log), "--free", "R", "--fisher", "--noise", "2", "--out",
                  str(tmp_path / "x"), *GEOM]) == 2
     assert "--noise 2.0" in capsys.readouterr().err
+
+
+def test_sigint_exits_130_leaving_no_partial_file(csv_log, tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "out"
+    proc = subprocess.Popen([str(DIFFBOT), "identify", "--log", str(csv_log), "--free", "R,L,K,R_z,k_omega",
+                             "--model", "rigid", "--out", str(out), *GEOM], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = proc.stderr.readline()          # the CSV note, printed just before the (~10 s) rigid fit starts
+    assert first.startswith("note: a CSV carries no parameters"), first
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted by SIGINT" in err and "Traceback" not in err
+    assert not out.exists() or not any(p.name.startswith(".") for p in out.iterdir())
