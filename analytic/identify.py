@@ -55,6 +55,10 @@ class IdentifyError(ValueError):
     """Bad input to a fit: unknown, duplicate or non-free parameter, bad log arrays."""
 
 
+class FitFailed(RuntimeError):
+    """The fit could not go on: an iterate left the parameters' valid region, or the model failed there."""
+
+
 @dataclass(frozen=True)
 class LogData:
     """A run to fit: uniform samples from rest.
@@ -253,7 +257,12 @@ class _Problem:
         self.peak = peak
 
     def params(self, theta: np.ndarray) -> Params:
-        return self.start.replace(**{n: float(v) for n, v in zip(self.free, theta * self.scale)})
+        try:
+            return self.start.replace(**{n: float(v) for n, v in zip(self.free, theta * self.scale)})
+        except ParameterError as e:
+            # the bounds keep each parameter in its own range; this is a joint condition
+            # (l_L + l_P > 0, or J and J_B both 0)
+            raise FitFailed(f"the fit left the valid parameter region: {e}") from None
 
     def _sims(self, thetas: list[np.ndarray]) -> np.ndarray:
         self.nfev += len(thetas)
@@ -591,4 +600,4 @@ def fisher_information(log: LogData, p: Params, free, model: str = "paper",
 
 
 __all__ = ["SIGNALS", "FIT_MODELS", "RANK_TOL", "NOT_IN_MODEL", "IdentifyError", "LogData", "Combination",
-           "FitResult", "check_free", "fit", "fisher_information", "ParameterError"]
+           "FitResult", "FitFailed", "check_free", "fit", "fisher_information"]

@@ -368,6 +368,8 @@ def run(args) -> int:
         res = ident.fit(log, start, free, args.model)
     except ident.IdentifyError as e:
         raise UsageError(str(e)) from None
+    except (ident.FitFailed, RuntimeError) as e:     # RuntimeError: the rigid model's ODE solver gave up
+        raise CheckFailed(f"fit failed ({', '.join(free)}): {e}") from None
     paths = write_outputs(out, res, log, log_path)
     print((out / "identify.md").read_text())
     print("wrote " + ", ".join(map(str, paths)))
