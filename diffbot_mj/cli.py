@@ -506,6 +506,10 @@ def build_parser() -> argparse.ArgumentParser:
     _csv_hz_arg(p)
     _params_args(p)
     p.set_defaults(fn=cmd_run_all)
+
+    from diffbot_mj.identify import add_parser as add_identify_parser
+
+    add_identify_parser(sub)
     return ap
 
 
