@@ -5,7 +5,9 @@ Every physical number of diffbot-mj lives here, in SI units. The preset
 (the paper's symbols are kept as field names; ``k_omega`` is the paper's k_ω).
 
 Two numbers are not in the paper because the paper's model is planar and has no
-contacts; the MuJoCo robot needs them: ``g`` and ``mu``.
+contacts; the MuJoCo robot needs them: ``g`` and ``mu``. Four more describe the
+robot of real parts (``physics="real"``, docs/limits.md): ``rotor_mass``,
+``rotor_radius``, ``gear_sense`` and ``h_T``; the paper's world ignores them.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ _RANGES = {
     ">0": lambda v: v > 0,
     ">=0": lambda v: v >= 0,
     "finite": lambda v: True,
+    "sign": lambda v: v in (-1.0, 1.0),
 }
 
 
@@ -85,6 +88,23 @@ class Params:
         "wheel-ground friction coefficient of the MuJoCo robot; the paper's drag forces demand up to 11.5 "
         "(cases C, D) on a 1.25 kg robot, far beyond real tyres (~1): see mjcf/diffbot/README.md"))
 
+    # --- the robot of real parts (physics="real"; docs/limits.md) ----------
+    rotor_mass: float = field(default=0.1, metadata=_meta(
+        "kg", "m_r", "not in the paper (a choice: a small geared DC motor's rotor)", ">0",
+        "mass of each rotor body, counted inside m (taken out of the chassis); physics='real' only"))
+    rotor_radius: float = field(default=0.015, metadata=_meta(
+        "m", "r_r", "not in the paper (a choice)", ">0",
+        "outer radius of each rotor (its geometry); its axial inertia is the paper's J, not 0.5 m_r r_r^2 "
+        "(which is 1.1e-5 kg*m^2 at the defaults, 2200x less): physics='real' only"))
+    gear_sense: float = field(default=1.0, metadata=_meta(
+        "1", "s_G", "not in the paper (a choice)", "sign",
+        "rotation sense of the gearbox: +1 the rotor turns with its wheel, -1 against it; sets the sign of "
+        "the rotors' reaction and gyroscopic moments on the chassis; physics='real' only"))
+    h_T: float = field(default=0.05, metadata=_meta(
+        "m", "h_T", "not in the paper (planar); default = the wheel radius r of Table I", ">0",
+        "height of the centre of gravity T above the ground; physics='real' places it there exactly "
+        "(the paper's world has its own, 0.0497 m: the caster sits below the axle)"))
+
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
@@ -135,7 +155,7 @@ class Params:
 
 def _describe(f: dataclasses.Field) -> str:
     rng = f.metadata["range"]
-    text = {">0": "> 0", ">=0": ">= 0", "finite": "any finite value"}[rng]
+    text = {">0": "> 0", ">=0": ">= 0", "finite": "any finite value", "sign": "+1 or -1"}[rng]
     unit = f.metadata["unit"]
     return f"{text}" + ("" if unit == "1" else f" {unit}")
 
