@@ -16,6 +16,18 @@ wheel and caster bodies are counted inside them):
 * wheel hinge: armature p_G^2 J minus the wheel's own spin inertia (so the
   hinge's total inertia is p_G^2 J, the rotor+gearbox inertia reflected to
   the wheel), damping p_G^2 k_r.
+
+Two physics variants (docs/limits.md):
+
+* ``"paper"`` -- the world that makes the paper's assumptions true (mu from
+  Params, stiff contacts, an outrigger caster where the robot would tip, the
+  rotor inertia as a hinge armature that pushes nothing back on the chassis).
+* ``"real"`` -- a robot of real parts: each rotor is a body on its own hinge in
+  the chassis, geared to its wheel by a joint equality (ratio gear_sense p_G),
+  so its reaction (J dw/dt, pitch) and gyroscopic (J w w_B, roll) moments act on
+  the chassis; MuJoCo's default contact softness and impratio, no outrigger, the
+  CoG at height h_T, and a chassis collision box so a tipped robot lands.
+  The total inertia about each wheel axle is the paper's p_G^2 J either way.
 """
 
 from __future__ import annotations
@@ -42,6 +54,7 @@ INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER,
                "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
                "rk4": mujoco.mjtIntegrator.mjINT_RK4}
 MOTORS = ("plugin", "callback", "builtin")
+PHYSICS = ("paper", "real")
 
 
 class ModelBuildError(ValueError):
@@ -59,21 +72,41 @@ class MassLayout:
     caster_inertia: float
     armature: float
     damping: float
+    physics: str = "paper"
+    rotor_positions: tuple = ()      # ((x, y), ...) body frame, at axle height; physics="real" only
+    rotor_inertia: np.ndarray | None = None   # (3,) (transverse, axial, transverse); physics="real" only
 
 
-def mass_layout(p: Params, outrigger: bool = False) -> MassLayout:
-    """Distribute m, T and J_T over chassis, wheels and caster(s); raises :class:`ModelBuildError`."""
+def rotor_positions(p: Params) -> tuple:
+    """Rotor centres (body frame xy, at axle height): half way from B to each wheel."""
+    return ((0.0, 0.5 * p.l_L), (0.0, -0.5 * p.l_P))
+
+
+def mass_layout(p: Params, outrigger: bool = False, physics: str = "paper") -> MassLayout:
+    """Distribute m, T and J_T over chassis, wheels, caster(s) (and rotors); raises :class:`ModelBuildError`.
+
+    ``physics="real"``: two rotor bodies of ``p.rotor_mass`` with axial inertia
+    J - I_spin(wheel) / p_G^2 (so the reflected inertia about each axle,
+    wheel spin + p_G^2 x rotor axial, is the paper's p_G^2 J) and transverse
+    inertia half of that, the least the triangle inequality allows (a thin disc:
+    J = 0.025 kg m^2 cannot be a small solid cylinder). The chassis CoG is
+    lowered or raised so the whole robot's CoG is h_T above the ground.
+    """
     n_cast = 2 if outrigger else 1
-    m_c = p.m - 2 * WHEEL_MASS - n_cast * CASTER_MASS
+    real = physics == "real"
+    n_rot_mass = 2 * p.rotor_mass if real else 0.0
+    m_c = p.m - 2 * WHEEL_MASS - n_cast * CASTER_MASS - n_rot_mass
     if m_c <= 0.1 * p.m:
         raise ModelBuildError(
-            f"m = {p.m} kg is too small for wheels of {WHEEL_MASS} kg and casters of {CASTER_MASS} kg "
-            "(chassis would keep < 10 % of the mass)")
+            f"m = {p.m} kg is too small for wheels of {WHEEL_MASS} kg and casters of {CASTER_MASS} kg"
+            + (f" and rotors of rotor_mass = {p.rotor_mass} kg" if real else "")
+            + " (chassis would keep < 10 % of the mass)")
     a = 0.5 * (p.l_P - p.l_L)
     casters = [np.array([p.l_K, -a])] + ([outrigger_position(p)] if outrigger else [])
     wheels = [np.array([0.0, p.l_L]), np.array([0.0, -p.l_P])]
+    rotors = [np.array(xy) for xy in rotor_positions(p)] if real else []
     # whole-robot CoG at T = (l_T, 0)
-    first = WHEEL_MASS * sum(wheels) + CASTER_MASS * sum(casters)
+    first = WHEEL_MASS * sum(wheels) + CASTER_MASS * sum(casters) + p.rotor_mass * sum(rotors, np.zeros(2))
     com_xy = (p.m * np.array([p.l_T, 0.0]) - first) / m_c
     T = np.array([p.l_T, 0.0])
     I_d = 0.25 * WHEEL_MASS * p.r**2
@@ -81,18 +114,33 @@ def mass_layout(p: Params, outrigger: bool = False) -> MassLayout:
     I_k = 0.4 * CASTER_MASS * CASTER_RADIUS**2
     others = sum(I_d + WHEEL_MASS * float(np.sum((w - T) ** 2)) for w in wheels)
     others += sum(I_k + CASTER_MASS * float(np.sum((c - T) ** 2)) for c in casters)
+    rotor_inertia = None
+    if real:
+        j_ax = p.J - I_s / p.p_G**2
+        if j_ax <= 0:
+            raise ModelBuildError(
+                f"J = {p.J} kg m^2 is smaller than the wheel's own spin inertia reflected to the motor "
+                f"({I_s / p.p_G**2:.3g} kg m^2); the rotor would need a negative inertia")
+        rotor_inertia = np.array([0.5 * j_ax, j_ax, 0.5 * j_ax])
+        others += sum(rotor_inertia[2] + p.rotor_mass * float(np.sum((c - T) ** 2)) for c in rotors)
     izz = p.J_T - others - m_c * float(np.sum((com_xy - T) ** 2))
     if izz <= 0:
         raise ModelBuildError(
-            f"J_T = {p.J_T} kg m^2 is smaller than the yaw inertia the wheels, casters and the chassis' "
+            f"J_T = {p.J_T} kg m^2 is smaller than the yaw inertia the wheels, casters"
+            + (", rotors" if real else "") + " and the chassis' "
             f"offset CoG already contribute about T ({p.J_T - izz:.3g} kg m^2)")
-    armature = p.p_G**2 * p.J - I_s
+    armature = 0.0 if real else p.p_G**2 * p.J - I_s
     if armature < 0:
         raise ModelBuildError(
             f"p_G^2 J = {p.p_G**2 * p.J} kg m^2 is smaller than the wheel's own spin inertia {I_s} kg m^2")
+    com_z = 0.0
+    if real:
+        # the wheels and rotors sit at axle height (z = 0), the casters' centres at r_c - r
+        com_z = (p.m * (p.h_T - p.r) - n_cast * CASTER_MASS * (CASTER_RADIUS - p.r)) / m_c
     f = ROLL_PITCH_FACTOR
-    return MassLayout(m_c, np.array([com_xy[0], com_xy[1], 0.0]), np.array([f * izz, f * izz, izz]),
-                      np.array([I_d, I_s, I_d]), I_k, armature, p.p_G**2 * p.k_r)
+    return MassLayout(m_c, np.array([com_xy[0], com_xy[1], com_z]), np.array([f * izz, f * izz, izz]),
+                      np.array([I_d, I_s, I_d]), I_k, armature, p.p_G**2 * p.k_r,
+                      physics, tuple(tuple(map(float, c)) for c in rotors), rotor_inertia)
 
 
 MIN_SUPPORT_MARGIN = 0.005   # m: below this static margin "auto" adds the outrigger caster
@@ -169,22 +217,29 @@ class BuiltModel:
     ids: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
     contact_timeconst: float = 0.0
+    physics: str = "paper"
 
 
 STAND_HEIGHT = 0.1   # m: on the test stand the wheels hang this far above the floor
 
 
 def build_spec(p: Params = PAPER, motor: str = "callback", outrigger: bool = False,
-               stand: bool = False) -> mujoco.MjSpec:
+               stand: bool = False, physics: str = "paper", gear_timeconst: float = 0.002) -> mujoco.MjSpec:
     """The MjSpec of scene.xml with every Params-dependent number set.
 
     ``stand=True``: the chassis is fixed to the world (free joint deleted) with
     the wheels in the air: each motor then drives only its own wheel, eq. (11)
     and (12) with M = 0, a linear ODE with an exact solution (motor tests).
+    ``physics``: ``"paper"`` | ``"real"`` (module docstring); ``gear_timeconst``:
+    solref time constant of the rotor-wheel gear equality [s] (``"real"`` only).
     """
     if motor not in MOTORS:
         raise ValueError(f"unknown motor {motor!r}; known: {', '.join(MOTORS)}")
-    lay = mass_layout(p, outrigger)
+    if physics not in PHYSICS:
+        raise ValueError(f"unknown physics {physics!r}; known: {', '.join(PHYSICS)}")
+    if physics == "real" and outrigger:
+        raise ValueError("physics='real' has no outrigger caster (where the robot tips, it tips)")
+    lay = mass_layout(p, outrigger, physics)
     s = mujoco.MjSpec.from_file(str(SCENE_XML))
     s.option.gravity = [0.0, 0.0, -p.g]
     a = 0.5 * (p.l_P - p.l_L)
@@ -256,12 +311,46 @@ def build_spec(p: Params = PAPER, motor: str = "callback", outrigger: bool = Fal
         from . import _plugin
 
         _plugin.apply_to_spec(s, p)
+    if physics == "real":
+        _make_real(s, p, lay, gear_timeconst)
     return s
+
+
+def _make_real(s: mujoco.MjSpec, p: Params, lay: MassLayout, gear_timeconst: float) -> None:
+    """Rotor bodies geared to the wheels, MuJoCo's default contact, a chassis that can land."""
+    ch = s.body("chassis")
+    fresh = mujoco.MjSpec()           # MuJoCo's own defaults, not numbers written here
+    for side, xy in zip(("left", "right"), lay.rotor_positions):
+        rb = ch.add_body(name=f"{side}_rotor", pos=[xy[0], xy[1], 0.0])
+        rb.mass = p.rotor_mass
+        rb.ipos = [0.0, 0.0, 0.0]
+        rb.iquat = [1.0, 0.0, 0.0, 0.0]
+        rb.inertia = lay.rotor_inertia
+        rb.explicitinertial = True
+        rb.add_joint(name=f"{side}_rotor_joint", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0])
+        rb.add_geom(default=s.find_default("visual"), name=f"{side}_rotor_visual",
+                    type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[p.rotor_radius, 0.005, 0],
+                    quat=[math.sqrt(0.5), math.sqrt(0.5), 0, 0], rgba=[0.8, 0.5, 0.2, 1])
+        # rotor angle = gear_sense * p_G * wheel angle: the gearbox as a joint equality
+        data = np.zeros(len(fresh.add_equality().data))
+        data[1] = p.gear_sense * p.p_G
+        s.add_equality(name=f"{side}_gear", type=mujoco.mjtEq.mjEQ_JOINT, objtype=mujoco.mjtObj.mjOBJ_JOINT,
+                       name1=f"{side}_rotor_joint", name2=f"{side}_wheel_joint", data=data,
+                       solref=[gear_timeconst, 1.0], solimp=[0.9999, 0.9999, 0.001, 0.5, 2.0])
+    vis = s.geom("chassis_visual")
+    ch.add_geom(default=s.find_default("collision"), name="chassis_collision", type=mujoco.mjtGeom.mjGEOM_BOX,
+                pos=list(vis.pos), size=list(vis.size), condim=3, friction=[p.mu, 0.0, 0.0])
+    for g in s.geoms:
+        if g.name.endswith("_collision"):
+            g.solref = fresh.default.geom.solref.copy()
+            g.solimp = fresh.default.geom.solimp.copy()
+    s.option.impratio = fresh.option.impratio
 
 
 def build_model(p: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", motor: str = "callback",
                 outrigger: bool | str = "auto", contact_timeconst: float | None = None,
-                stand: bool = False) -> BuiltModel:
+                stand: bool = False, physics: str = "paper", refsafe: bool | str = "auto",
+                cone: str | None = None) -> BuiltModel:
     """Compile the robot for ``p``.
 
     Args:
@@ -269,15 +358,34 @@ def build_model(p: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", mo
             is outside the paper's L-P-K support triangle (cases C, D), ``True``
             / ``False`` force it. The addition is recorded in ``notes``.
         contact_timeconst: solref time constant of the wheel and caster contacts
-            [s]; default 2 dt, the smallest value MuJoCo accepts as stable (its
-            velocity feedback gain is 2 / timeconst = 1 / dt). See README.md "Contacts".
+            [s]; default 2 dt under ``"paper"`` (below it MuJoCo's ``refsafe`` clamp
+            silently raises it to 2 dt), MuJoCo's default solref (0.02 s) under ``"real"``.
+            See README.md "Contacts".
+        physics: ``"paper"`` (default) | ``"real"``; see the module docstring and
+            docs/limits.md. Under ``"real"`` ``outrigger`` must be ``"auto"`` or
+            ``False`` (there is none).
+        refsafe: ``"auto"`` disables MuJoCo's refsafe clamp exactly when the contact
+            time constant is below 2 dt (otherwise a rerun with a smaller one would be
+            silently identical); ``True`` / ``False`` force it.
+        cone: ``None`` (the scene's elliptic cone) | ``"elliptic"`` | ``"pyramidal"``.
     """
+    if physics not in PHYSICS:
+        raise ValueError(f"unknown physics {physics!r}; known: {', '.join(PHYSICS)}")
+    if cone not in (None, "elliptic", "pyramidal"):
+        raise ValueError(f"unknown cone {cone!r}; known: elliptic, pyramidal")
     if integrator not in INTEGRATORS:
         raise ValueError(f"unknown integrator {integrator!r}; known: {', '.join(INTEGRATORS)}")
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt = {dt!r} s must be > 0 s")
     notes = []
     inside, margin = cog_inside_support(p)
+    if physics == "real":
+        if outrigger is True:
+            raise ValueError("physics='real' has no outrigger caster (where the robot tips, it tips)")
+        outrigger = False
+        if margin < MIN_SUPPORT_MARGIN:
+            notes.append(f"support: CoG T is {'outside' if not inside else 'inside'} the L-P-K support triangle "
+                         f"(margin {margin * 1e3:.1f} mm); physics='real' adds no outrigger: the robot may tip")
     if outrigger == "auto":
         outrigger = margin < MIN_SUPPORT_MARGIN
     outrigger = bool(outrigger)
@@ -286,13 +394,24 @@ def build_model(p: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", mo
             f"support: CoG T is {'outside' if not inside else 'inside'} the L-P-K support triangle "
             f"(margin {margin * 1e3:.1f} mm); a second frictionless caster (outrigger) at "
             f"{outrigger_position(p).tolist()} m (body frame) was added so the robot can stand")
-    s = build_spec(p, motor, outrigger, stand)
+    s = build_spec(p, motor, outrigger, stand, physics, gear_timeconst=2.0 * dt)
     s.option.timestep = dt
     s.option.integrator = INTEGRATORS[integrator]
-    tc = 2.0 * dt if contact_timeconst is None else float(contact_timeconst)
-    for g in s.geoms:
-        if g.name.endswith("_collision") and g.name != "chassis_collision":
-            g.solref = [tc, 1.0]
+    if physics == "real" and contact_timeconst is None:
+        tc = float(mujoco.MjSpec().default.geom.solref[0])
+    else:
+        tc = 2.0 * dt if contact_timeconst is None else float(contact_timeconst)
+        if not (math.isfinite(tc) and tc > 0):
+            raise ValueError(f"contact_timeconst = {contact_timeconst!r} s must be > 0 s")
+        for g in s.geoms:
+            if g.name.endswith("_collision") and g.name != "chassis_collision":
+                g.solref = [tc, 1.0]
+    if refsafe == "auto":
+        refsafe = not tc < 2.0 * dt
+    if not refsafe:
+        s.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)
+    if cone is not None:
+        s.option.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL)
     m = s.compile()
     ids = {
         "chassis": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "chassis"),
@@ -310,7 +429,14 @@ def build_model(p: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", mo
         "jnt_L": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "left_wheel_joint"),
         "jnt_P": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "right_wheel_joint"),
     }
-    bm = BuiltModel(m, p, motor, integrator, outrigger, mass_layout(p, outrigger), ids, notes)
+    if physics == "real":
+        ids.update({
+            "jnt_rotor_L": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "left_rotor_joint"),
+            "jnt_rotor_P": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "right_rotor_joint"),
+            "geom_chassis": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "chassis_collision"),
+        })
+    bm = BuiltModel(m, p, motor, integrator, outrigger, mass_layout(p, outrigger, physics), ids, notes,
+                    physics=physics)
     bm.contact_timeconst = tc
     return bm
 

@@ -1,0 +1,262 @@
+"""Events that emerge in MuJoCo, set beside the analytic prediction; physics-or-artifact verdicts.
+
+* :func:`emergent` times, from the recorded contact forces of a MuJoCo run, the
+  first friction saturation of each wheel, the first lift-off of each contact and
+  the tip (thresholds and hysteresis: docs/limits.md, "Emergent events").
+* :func:`compare_events` pairs them with :class:`analytic.limits.Prediction`
+  events in the ``metrics.json`` ``"events"`` format.
+* :func:`convergence` reruns a case at dt/2, with the contact time constant
+  halved (refsafe off where it drops below 2 dt) and with the other friction
+  cone, and calls a quantity converged only if it moves less than a tolerance.
+* :func:`richardson` extrapolates runs at dt and dt/2 to dt -> 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from analytic import Params, Trajectory
+from analytic import limits as _limits
+from analytic.limits import CONTACTS, Event, Prediction, tip_pair
+
+from ._model import WHEEL_MASS, build_model, inertia_report
+
+#: A contact is unloaded below this fraction of the robot's weight.
+LIFT_FRACTION = 0.01
+#: A wheel saturates when its friction demand |F| / N reaches this fraction of mu.
+SATURATION_FRACTION = 0.999
+#: An unloaded or saturated state must hold this long to count (hysteresis) [s].
+HOLD = 0.005
+#: The robot has tipped when its tilt exceeds this [rad].
+TIP_ANGLE = 0.1
+
+_KEYS = {"left_wheel": "L", "right_wheel": "P", "caster": "K"}
+
+
+def wheel_spin_inertia(p: Params) -> float:
+    """The MuJoCo wheel body's own spin inertia [kg m^2] (thin disc)."""
+    return 0.5 * WHEEL_MASS * p.r**2
+
+
+def compiled_cog_height(p: Params, physics: str = "paper") -> float:
+    """Height of the compiled robot's CoG above the ground [m] (``h_T`` of the world that is built)."""
+    bm = build_model(p, physics=physics, outrigger=False if physics == "real" else "auto")
+    return p.r + inertia_report(bm.model, bm.ids["chassis"])["z_T"]
+
+
+def predict_for(sc, base: Params, physics: str = "paper", dt: float = 1e-3, t_end: float | None = None,
+                tip_hold: float = 0.05) -> Prediction:
+    """The analytic prediction for a scenario as the MuJoCo robot of ``physics`` is built.
+
+    Under ``paper`` the predictor uses the compiled robot's CoG height (its caster
+    sits below the axle); under ``real`` the robot is built with its CoG at h_T.
+    """
+    import analytic
+
+    sc = analytic.get_scenario(sc) if isinstance(sc, str) else sc
+    p = sc.params(base)
+    if physics == "paper":
+        p = p.replace(h_T=compiled_cog_height(p, "paper"))
+    T = sc.t_end if t_end is None else float(t_end)
+    rig = analytic.simulate(p, sc.u_L, sc.u_P, T, dt=dt, model="rigid", alpha0=sc.alpha0)
+    return _limits.predict(p, rig, physics, wheel_spin_inertia(p), tip_hold)
+
+
+def _first_run(mask: np.ndarray, n_hold: int) -> int | None:
+    return _limits._first_run(mask, n_hold)
+
+
+def emergent(tr: Trajectory, p: Params, hold: float = HOLD, lift_fraction: float = LIFT_FRACTION,
+             saturation: float = SATURATION_FRACTION, tip_angle: float = TIP_ANGLE) -> list[Event]:
+    """Events timed from a MuJoCo run's own contact forces (sorted by onset time).
+
+    Args:
+        tr: a run of :func:`diffbot_mj.simulate_scenario` (columns N_L, N_P, N_K,
+            fd_L, fd_P, tilt).
+        p: its parameters (mu, m, g).
+        hold: a state must last this long [s] (or to the end of the run) to count;
+            the event's time is the onset of that run, to the step.
+        lift_fraction: unloaded below ``lift_fraction * m g``.
+        saturation: saturated at friction demand >= ``saturation * mu`` on a loaded wheel.
+        tip_angle: tipped at tilt >= this [rad]; the event's time is the onset of the
+            lift-off the tilt grew out of (comparable with the predicted onset).
+    """
+    t = tr.t
+    dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
+    n_hold = max(1, int(round(hold / dt)))
+    n_min = lift_fraction * p.m * p.g
+    out = []
+    unloaded = {}
+    for name, k in _KEYS.items():
+        unloaded[name] = np.asarray(tr[f"N_{k}"]) < n_min
+        i = _first_run(unloaded[name], n_hold)
+        if i is not None:
+            out.append(Event("lift_off", name, float(t[i]),
+                             f"N < {lift_fraction:g} m g for >= {hold * 1e3:g} ms"))
+    for name in CONTACTS[:2]:
+        k = _KEYS[name]
+        sat = (np.asarray(tr[f"fd_{k}"]) >= saturation * p.mu) & ~unloaded[name]
+        i = _first_run(sat, n_hold)
+        if i is not None:
+            out.append(Event("slip", name, float(t[i]),
+                             f"|F| / N >= {saturation:g} mu on a loaded wheel for >= {hold * 1e3:g} ms"))
+    j = np.flatnonzero(np.asarray(tr["tilt"]) >= tip_angle)
+    if j.size:
+        jt = int(j[0])
+        lifted = [nm for nm in CONTACTS if unloaded[nm][jt]]
+        onset, who = float(t[jt]), None
+        for nm in lifted:
+            # the lift-off run that reaches the tilt crossing
+            i = jt
+            while i > 0 and unloaded[nm][i - 1]:
+                i -= 1
+            if who is None or t[i] < onset:
+                onset, who = float(t[i]), nm
+        pair = tip_pair(who) if who else "unknown"
+        out.append(Event("tip", pair, onset, f"tilt reaches {tip_angle:g} rad at t = {t[jt]:.4g} s; "
+                         "timed at the onset of the lift-off it grew from"))
+    return sorted(out, key=lambda e: (e.t, _limits.KINDS.index(e.kind)))
+
+
+def onset_tolerance(t: float, abs_tol: float = 5e-3, rel_tol: float = 0.02) -> float:
+    """max(5 ms, 2 %) of the onset time [s]."""
+    return max(abs_tol, rel_tol * abs(t))
+
+
+def compare_events(prediction: Prediction | list, emergent_events: list[Event]) -> list[dict]:
+    """Predicted and emergent events side by side, in the ``metrics.json`` ``"events"`` format.
+
+    Returns one dict per (kind, contact) seen on either side, sorted by the earlier
+    time: ``{"kind", "contact", "predicted_t", "mujoco_t", "note"}``; the first
+    event also carries ``"first": True`` and ``"agrees"`` (onsets within
+    max(5 ms, 2 %) and the same kind and contact).
+    """
+    pred = list(prediction.events) if isinstance(prediction, Prediction) else list(prediction)
+    pmap = {(e.kind, e.contact): e for e in pred}
+    emap = {(e.kind, e.contact): e for e in emergent_events}
+    keys = sorted(set(pmap) | set(emap), key=lambda k: min(x.t for x in (pmap.get(k), emap.get(k)) if x))
+    first_p = pred[0] if pred else None
+    first_e = emergent_events[0] if emergent_events else None
+    t_first = min([x.t for x in (first_p, first_e) if x], default=None)
+    rows = []
+    for key in keys:
+        ep, em = pmap.get(key), emap.get(key)
+        row = {"kind": key[0], "contact": key[1], "predicted_t": ep.t if ep else None,
+               "mujoco_t": em.t if em else None}
+        is_first = (first_p is not None and key == (first_p.kind, first_p.contact)) or \
+                   (first_e is not None and key == (first_e.kind, first_e.contact))
+        if ep and em:
+            d = em.t - ep.t
+            tol = onset_tolerance(ep.t)
+            within = abs(d) <= tol
+            row["note"] = (f"MuJoCo {d * 1e3:+.1f} ms from the prediction (tolerance {tol * 1e3:.1f} ms: "
+                           f"{'within' if within else 'OUTSIDE'})")
+        elif ep:
+            row["note"] = f"predicted only ({ep.note}); MuJoCo shows no such event"
+        else:
+            row["note"] = f"MuJoCo only ({em.note}); the rigid-body prediction has none"
+        if is_first:
+            row["first"] = True
+            row["agrees"] = bool(ep and em and first_p and first_e and
+                                 (first_p.kind, first_p.contact) == (first_e.kind, first_e.contact) and
+                                 abs(em.t - ep.t) <= onset_tolerance(ep.t))
+            row["note"] += "; first event: ends the prediction's validity, must agree"
+        elif t_first is not None:
+            row["note"] += (f"; later than the first event at {t_first:.4g} s: the rigid trajectory no longer "
+                            "describes the robot there, no agreement is required")
+        rows.append(row)
+    return rows
+
+
+def first_event_agrees(rows: list[dict]) -> bool:
+    """True when no event on either side, or the first event agrees (see :func:`compare_events`)."""
+    firsts = [r for r in rows if r.get("first")]
+    return all(r["agrees"] for r in firsts) if firsts else True
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """Physics or artifact: a quantity's change under the simulator's own refinements.
+
+    Attributes:
+        quantity: name.
+        value: at the base settings.
+        changes: variant name -> |value_variant - value| (absolute, the quantity's units).
+        tolerance: allowed change (absolute).
+        converged: every change <= tolerance.
+    """
+
+    quantity: str
+    value: float
+    changes: dict = field(default_factory=dict)
+    tolerance: float = 0.0
+    converged: bool = False
+
+    @property
+    def label(self) -> str:
+        return "converged" if self.converged else "simulator-dependent"
+
+
+def convergence(run: Callable[..., Trajectory], quantities: Callable[[Trajectory], dict],
+                tolerances: dict, dt: float = 1e-3, contact_timeconst: float | None = None,
+                cone: str = "elliptic") -> list[Verdict]:
+    """Rerun at dt/2, with the contact time constant halved and with the other cone.
+
+    Args:
+        run: ``run(dt=..., contact_timeconst=..., cone=...) -> Trajectory``, e.g. a
+            lambda around :func:`diffbot_mj.simulate_scenario` passing the last two
+            through ``model_kwargs`` / ``contact_timeconst``.
+        quantities: ``f(trajectory) -> {name: value}``.
+        tolerances: name -> allowed absolute change.
+        dt: base timestep [s]; contact_timeconst: base time constant [s] (None: 2 dt
+            at every dt, the paper world's default); cone: base cone.
+
+    Returns:
+        one :class:`Verdict` per quantity. The halved time constant below 2 dt runs
+        with MuJoCo's refsafe clamp off (``build_model(refsafe="auto")``).
+    """
+    tc = 2.0 * dt if contact_timeconst is None else contact_timeconst
+    other = "pyramidal" if cone == "elliptic" else "elliptic"
+    variants = {
+        "base": dict(dt=dt, contact_timeconst=contact_timeconst, cone=cone),
+        "dt/2": dict(dt=0.5 * dt, contact_timeconst=contact_timeconst, cone=cone),
+        "timeconst/2": dict(dt=dt, contact_timeconst=0.5 * tc, cone=cone),
+        other: dict(dt=dt, contact_timeconst=contact_timeconst, cone=other),
+    }
+    values = {k: quantities(run(**kw)) for k, kw in variants.items()}
+    out = []
+    for q, v0 in values["base"].items():
+        ch = {k: float(abs(values[k][q] - v0)) for k in variants if k != "base"}
+        tol = float(tolerances[q])
+        out.append(Verdict(q, float(v0), ch, tol, all(c <= tol for c in ch.values())))
+    return out
+
+
+def richardson(coarse: Trajectory, fine: Trajectory, reference: Trajectory,
+               signals: tuple = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")) -> dict:
+    """Richardson extrapolation of runs at dt and dt/2 (error linear in dt) against a reference.
+
+    The extrapolation 2 y(dt/2) - y(dt) is formed on the coarse grid (every other
+    fine sample). Returns, per signal, the relative error max|y - ref| / peak|ref|
+    of the coarse run, the fine run and the extrapolation; for the contact points
+    (x_L ... y_K) the absolute error [m].
+    """
+    n = min(len(coarse.t), (len(fine.t) + 1) // 2, len(reference.t))
+    if not np.allclose(fine.t[:2 * n - 1:2], coarse.t[:n], atol=1e-12):
+        raise ValueError("fine run must have half the coarse step on the same time axis")
+    out = {}
+    for s in signals + ("x_L", "y_L", "x_P", "y_P", "x_K", "y_K"):
+        if s not in coarse or s not in reference:
+            continue
+        c = np.asarray(coarse[s][:n])
+        f = np.asarray(fine[s][:2 * n - 1:2])
+        r = np.asarray(reference[s][:n])
+        ex = 2.0 * f - c
+        ok = np.isfinite(c) & np.isfinite(f) & np.isfinite(r)
+        scale = 1.0 if s.startswith(("x_", "y_")) else float(np.max(np.abs(r[ok])))
+        out[s] = {k: float(np.max(np.abs(y[ok] - r[ok])) / scale)
+                  for k, y in (("coarse", c), ("fine", f), ("extrapolated", ex))}
+    return out
