@@ -48,6 +48,7 @@ WHEEL_MASS = 0.05          # kg, a modelling choice (counted inside Params.m)
 CASTER_MASS = 0.01         # kg, a modelling choice (counted inside Params.m)
 CASTER_RADIUS = 0.015      # m, a modelling choice (the caster has no influence on the motion)
 ROLL_PITCH_FACTOR = 0.6    # chassis roll/pitch inertia = factor * its yaw inertia (not in the paper)
+WHEEL_HALF_WIDTH = 0.006   # m, a modelling choice: the visual disc, and the real variant's collision ellipsoid
 
 INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER,
                "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
@@ -273,7 +274,7 @@ def build_spec(p: Params = PAPER, motor: str = "callback", outrigger: bool = Fal
         g = s.geom(f"{side}_wheel_collision")
         g.size = [p.r, 0.0, 0.0]
         g.friction = [p.mu, 0.0, 0.0]
-        s.geom(f"{side}_wheel_visual").size = [p.r, 0.006, 0.0]
+        s.geom(f"{side}_wheel_visual").size = [p.r, WHEEL_HALF_WIDTH, 0.0]
 
     def place_caster(body, xy):
         body.pos = [xy[0], xy[1], CASTER_RADIUS - p.r]
@@ -337,6 +338,14 @@ def _make_real(s: mujoco.MjSpec, p: Params, lay: MassLayout, gear_timeconst: flo
         s.add_equality(name=f"{side}_gear", type=mujoco.mjtEq.mjEQ_JOINT, objtype=mujoco.mjtObj.mjOBJ_JOINT,
                        name1=f"{side}_rotor_joint", name2=f"{side}_wheel_joint", data=data,
                        solref=[gear_timeconst, 1.0], solimp=[0.9999, 0.9999, 0.001, 0.5, 2.0])
+    for side in ("left", "right"):
+        # A sphere of radius r is a knife-edge wheel only while upright: rolled by phi it
+        # still touches below its centre, so a CoG at axle height balances on one wheel
+        # (measured: case C resting on the left wheel alone). A thin ellipsoid (r, w, r)
+        # rolls on the same circle but, tilted, touches near its rim like a disc.
+        g = s.geom(f"{side}_wheel_collision")
+        g.type = mujoco.mjtGeom.mjGEOM_ELLIPSOID
+        g.size = [p.r, WHEEL_HALF_WIDTH, p.r]
     vis = s.geom("chassis_visual")
     ch.add_geom(default=s.find_default("collision"), name="chassis_collision", type=mujoco.mjtGeom.mjGEOM_BOX,
                 pos=list(vis.pos), size=list(vis.size), condim=3, friction=[p.mu, 0.0, 0.0])

@@ -210,7 +210,8 @@ def convergence(run: Callable[..., Trajectory], quantities: Callable[[Trajectory
             lambda around :func:`diffbot_mj.simulate_scenario` passing the last two
             through ``model_kwargs`` / ``contact_timeconst``.
         quantities: ``f(trajectory) -> {name: value}``.
-        tolerances: name -> allowed absolute change.
+        tolerances: name -> allowed absolute change, or a function of the base value
+            returning it (e.g. :func:`onset_tolerance` for an event time).
         dt: base timestep [s]; contact_timeconst: base time constant [s] (None: 2 dt
             at every dt, the paper world's default); cone: base cone.
 
@@ -229,24 +230,127 @@ def convergence(run: Callable[..., Trajectory], quantities: Callable[[Trajectory
     values = {k: quantities(run(**kw)) for k, kw in variants.items()}
     out = []
     for q, v0 in values["base"].items():
-        ch = {k: float(abs(values[k][q] - v0)) for k in variants if k != "base"}
-        tol = float(tolerances[q])
+        # equal values (an event absent in both runs: inf == inf) have not changed
+        ch = {k: 0.0 if values[k][q] == v0 else float(abs(values[k][q] - v0)) for k in variants if k != "base"}
+        tol = tolerances[q]
+        tol = float(tol(v0) if callable(tol) else tol)
         out.append(Verdict(q, float(v0), ch, tol, all(c <= tol for c in ch.values())))
     return out
 
 
+#: Stated convergence tolerances of :func:`verdicts` (docs/limits.md, "Physics or artifact").
+MAGNITUDE_REL_TOL = 0.05      # peak slip speed, peak tilt: 5 % of the base value
+FRACTION_ABS_TOL = 0.02       # fractions of samples: 2 percentage points
+
+
+def standard_quantities(p: Params) -> tuple[Callable[[Trajectory], dict], dict]:
+    """The quantities a result outside the no-slip regime is judged by, and their tolerances.
+
+    Event onsets (first slip per wheel, first lift-off per contact, tip) with the onset
+    tolerance max(5 ms, 2 %); peak slip speed per wheel and peak tilt with 5 %; the
+    fraction of samples with some contact unloaded and with the robot airborne (no load
+    anywhere) with 0.02. An event missing in a run counts as t = inf.
+    """
+    names = [f"t_slip_{c}" for c in CONTACTS[:2]] + [f"t_lift_off_{c}" for c in CONTACTS] + ["t_tip"]
+
+    def q(tr: Trajectory) -> dict:
+        ev = emergent(tr, p)
+        out = {n: np.inf for n in names}
+        for e in ev:
+            key = "t_tip" if e.kind == "tip" else f"t_{e.kind}_{e.contact}"
+            out[key] = min(out[key], e.t)
+        N = np.column_stack([tr["N_L"], tr["N_P"], tr["N_K"]])
+        n_min = LIFT_FRACTION * p.m * p.g
+        out["max_slip_L"] = float(np.max(tr["slip_L"]))
+        out["max_slip_P"] = float(np.max(tr["slip_P"]))
+        out["max_tilt"] = float(np.max(tr["tilt"]))
+        out["unloaded_fraction"] = float(np.mean(np.any(N < n_min, axis=1)))
+        out["airborne_fraction"] = float(np.mean((N.sum(axis=1) + tr["N_K2"] < n_min) & (tr["n_other_contacts"] == 0)))
+        return out
+
+    def onset(v0: float) -> float:
+        return onset_tolerance(v0) if np.isfinite(v0) else 0.0
+
+    tol = {n: onset for n in names}
+    tol.update({k: (lambda v0: MAGNITUDE_REL_TOL * abs(v0)) for k in ("max_slip_L", "max_slip_P", "max_tilt")})
+    tol.update({k: FRACTION_ABS_TOL for k in ("unloaded_fraction", "airborne_fraction")})
+    return q, tol
+
+
+def verdicts(sc, base: Params, physics: str = "paper", dt: float = 1e-3, t_end: float | None = None,
+             contact_timeconst: float | None = None, motor: str = "plugin") -> list[Verdict]:
+    """Convergence verdicts of :func:`standard_quantities` for a scenario (4 MuJoCo runs).
+
+    A quantity is a prediction only if it is ``converged``; otherwise it is reported
+    as ``simulator-dependent``. ``contact_timeconst`` None: 2 dt (paper) or MuJoCo's
+    default 0.02 s (real), halved in the rerun.
+    """
+    import analytic
+
+    sc = analytic.get_scenario(sc) if isinstance(sc, str) else sc
+    p = sc.params(base)
+    if contact_timeconst is None and physics == "real":
+        contact_timeconst = float(build_model(p, dt=dt, physics="real").contact_timeconst)
+    from ._runner import simulate_scenario
+
+    def run(dt, contact_timeconst, cone):
+        return simulate_scenario(sc, base, dt=dt, t_end=t_end, motor=motor, contact_timeconst=contact_timeconst,
+                                 model_kwargs={"physics": physics, "cone": cone})
+
+    q, tol = standard_quantities(p)
+    return convergence(run, q, tol, dt=dt, contact_timeconst=contact_timeconst)
+
+
+#: The settled robot carries its weight: |sum of normal loads - m g| at t = 0, relative.
+SETTLED_LOAD_TOL = 0.01
+
+
+def contact_trust(tr: Trajectory, p: Params) -> tuple[bool, str]:
+    """Can the run's contacts be trusted? A check the runner's divergence tests miss.
+
+    A contact time constant below MuJoCo's stable range (tc = 0.5 ms at dt = 1 ms with
+    refsafe off) makes the contacts chatter without any warning, NaN or runaway speed:
+    the settled robot at t = 0 then does not carry its weight (measured 26.9 N against
+    12.26 N). Measured on sound runs: |sum N - m g| / m g <= 1e-4 (paper and real
+    worlds, fig9); tolerance :data:`SETTLED_LOAD_TOL`. A robot already resting on its
+    chassis (tipped while settling) is judged by the same sum plus its other contacts'
+    presence: then the check is skipped and says so.
+    """
+    if len(tr.t) == 0:
+        return False, "empty run"
+    if tr["n_other_contacts"][0] > 0:
+        return True, "settled on other contacts (chassis): load balance not checked"
+    total = float(tr["N_L"][0] + tr["N_P"][0] + tr["N_K"][0] + tr["N_K2"][0])
+    mg = p.m * p.g
+    err = abs(total - mg) / mg
+    if not err <= SETTLED_LOAD_TOL:
+        return False, (f"settled robot carries {total:.4g} N at t = 0, not its weight m g = {mg:.4g} N "
+                       f"(off by {err:.2%} > {SETTLED_LOAD_TOL:.0%}): the contacts chatter (time constant too "
+                       f"small for dt?)")
+    return True, f"settled load balance within {err:.1e} of m g"
+
+
 def richardson(coarse: Trajectory, fine: Trajectory, reference: Trajectory,
-               signals: tuple = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")) -> dict:
+               signals: tuple = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B"),
+               finest: Trajectory | None = None) -> dict:
     """Richardson extrapolation of runs at dt and dt/2 (error linear in dt) against a reference.
 
     The extrapolation 2 y(dt/2) - y(dt) is formed on the coarse grid (every other
-    fine sample). Returns, per signal, the relative error max|y - ref| / peak|ref|
-    of the coarse run, the fine run and the extrapolation; for the contact points
-    (x_L ... y_K) the absolute error [m].
+    fine sample). With ``finest`` (a run at dt/4) also the second-order one,
+    (y(dt) - 6 y(dt/2) + 8 y(dt/4)) / 3, which removes an error a dt + b dt^2.
+
+    Returns:
+        per signal ``{"coarse", "fine", "extrapolated"[, "finest", "extrapolated2"]}``:
+        max|y - ref| / peak|ref| for the signals, the absolute error [m] for the
+        contact points x_L ... y_K.
     """
     n = min(len(coarse.t), (len(fine.t) + 1) // 2, len(reference.t))
+    if finest is not None:
+        n = min(n, (len(finest.t) + 3) // 4)
     if not np.allclose(fine.t[:2 * n - 1:2], coarse.t[:n], atol=1e-12):
         raise ValueError("fine run must have half the coarse step on the same time axis")
+    if finest is not None and not np.allclose(finest.t[:4 * n - 3:4], coarse.t[:n], atol=1e-12):
+        raise ValueError("finest run must have a quarter of the coarse step on the same time axis")
     out = {}
     for s in signals + ("x_L", "y_L", "x_P", "y_P", "x_K", "y_K"):
         if s not in coarse or s not in reference:
@@ -254,9 +358,13 @@ def richardson(coarse: Trajectory, fine: Trajectory, reference: Trajectory,
         c = np.asarray(coarse[s][:n])
         f = np.asarray(fine[s][:2 * n - 1:2])
         r = np.asarray(reference[s][:n])
-        ex = 2.0 * f - c
-        ok = np.isfinite(c) & np.isfinite(f) & np.isfinite(r)
+        series = [("coarse", c), ("fine", f), ("extrapolated", 2.0 * f - c)]
+        if finest is not None:
+            q = np.asarray(finest[s][:4 * n - 3:4])
+            series += [("finest", q), ("extrapolated2", (c - 6.0 * f + 8.0 * q) / 3.0)]
+        ok = np.isfinite(r)
+        for _, y in series:
+            ok &= np.isfinite(y)
         scale = 1.0 if s.startswith(("x_", "y_")) else float(np.max(np.abs(r[ok])))
-        out[s] = {k: float(np.max(np.abs(y[ok] - r[ok])) / scale)
-                  for k, y in (("coarse", c), ("fine", f), ("extrapolated", ex))}
+        out[s] = {k: float(np.max(np.abs(y[ok] - r[ok])) / scale) for k, y in series}
     return out

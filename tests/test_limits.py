@@ -1,0 +1,251 @@
+"""Predicted limits (analytic.limits) against the events that emerge in MuJoCo (diffbot_mj.events)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import analytic
+import diffbot_mj
+from analytic import PAPER, get_scenario
+from analytic.limits import Event, Prediction, base_params, events_of, predict
+from diffbot_mj.events import (compare_events, contact_trust, convergence, emergent, first_event_agrees,
+                               onset_tolerance, predict_for, richardson, verdicts)
+
+FIG9 = get_scenario("fig9")
+
+
+@pytest.fixture(scope="module")
+def fig9_paper():
+    """Fig. 9 in the paper's world (mu = 20: no event), MuJoCo and prediction, 20 s."""
+    tr = diffbot_mj.simulate_scenario(FIG9, PAPER)
+    return tr, predict_for(FIG9, PAPER, "paper")
+
+
+def test_predicted_loads_and_demand_match_mujoco_in_the_paper_world(fig9_paper):
+    tr, pr = fig9_paper
+    n = len(tr.t)
+    assert n == len(pr.t)
+    # Budget (measured, fig9, dt = 1 ms, 20 s): |N_pred - N_mujoco| <= 2.2e-4 N on the
+    # wheels, 4.3e-4 N on the caster (of 3.1 N and 6.2 N: the soft-contact residual
+    # that grows with the 7.7e-6 kinematic residual); friction demand within 4.3e-4
+    # (of 5.59) with the lateral force split in proportion to the normal loads.
+    # Tolerances: 2x the measured maxima.
+    for c, k, tol in ((0, "L", 4.4e-4), (1, "P", 4.4e-4), (2, "K", 8.6e-4)):
+        assert np.max(np.abs(pr.normal[:, c] - tr[f"N_{k}"])) <= tol, k
+    for w, k in enumerate("LP"):
+        assert np.max(np.abs(pr.demand[1:, w] - tr[f"fd_{k}"][1:])) <= 8.6e-4, k
+    # the issue's figure: fig9 needs mu = 5.59 at the wheels
+    assert pr.demand.max() == pytest.approx(5.586, abs=1e-3)
+    assert pr.events == () and emergent(tr, FIG9.params(PAPER)) == []
+    assert compare_events(pr, []) == []
+
+
+@pytest.mark.parametrize("mu,expect", [(5.5, "slip"), (5.7, "valid")])
+def test_slip_boundary_of_fig9_over_mu(mu, expect):
+    """The peak demand is 5.586: prediction and MuJoCo put the boundary in (5.5, 5.7)."""
+    base = PAPER.replace(mu=mu)
+    pr = predict_for(FIG9, base, "paper")
+    tr = diffbot_mj.simulate_scenario(FIG9, base)
+    em = emergent(tr, FIG9.params(base))
+    assert pr.verdict() == expect
+    assert (em[0].kind if em else "valid") == expect
+    rows = compare_events(pr, em)
+    assert first_event_agrees(rows), rows
+
+
+def test_slip_onset_agrees_in_a_slow_approach():
+    """mu = 5: the demand creeps up in the turn; measured onsets 6.814 s (predicted) and
+    6.789 s (MuJoCo, -25 ms); the issue's tolerance max(5 ms, 2 %) = 136 ms."""
+    base = PAPER.replace(mu=5.0)
+    pr = predict_for(FIG9, base, "paper", t_end=8.0)
+    tr = diffbot_mj.simulate_scenario(FIG9, base, t_end=8.0)
+    em = emergent(tr, FIG9.params(base))
+    assert pr.first.kind == em[0].kind == "slip" and pr.first.contact == em[0].contact == "left_wheel"
+    assert abs(em[0].t - pr.first.t) <= onset_tolerance(pr.first.t)
+    rows = compare_events(pr, em)
+    assert rows[0]["first"] and rows[0]["agrees"]
+    later = [r for r in rows if not r.get("first")]
+    assert later and all("later than the first event" in r["note"] for r in later)
+
+
+@pytest.mark.parametrize("sense", [1.0, -1.0])
+def test_gear_sense_sets_the_sign_of_the_pitch_reaction(sense):
+    """+1: the rotors spin up with the wheels and pitch the nose up (caster unloads);
+    -1: against them, nose down (caster loaded). Prediction and MuJoCo agree in sign."""
+    base = base_params("real").replace(gear_sense=sense)
+    pr = predict_for(FIG9, base, "real", t_end=0.03)
+    tr = diffbot_mj.simulate_scenario(FIG9, base, t_end=0.03, model_kwargs={"physics": "real"})
+    assert tr.meta["diverged_at"] is None
+    k = 20                                     # 20 ms: current at 2.7 A
+    d_pred = pr.normal[k, 2] - pr.normal[0, 2]
+    d_mj = tr["N_K"][k] - tr["N_K"][0]
+    assert np.sign(d_pred) == np.sign(d_mj) == -sense
+    # the paper's world has no such reaction: caster load barely moves
+    pp = predict_for(FIG9, PAPER, "paper", t_end=0.03)
+    assert abs(pp.normal[k, 2] - pp.normal[0, 2]) < 0.05 * abs(d_pred)
+
+
+def test_real_fig9_runs_are_trusted_and_events_are_named():
+    """Real physics, fig9: the caster lifts at start-up and the robot pitches back; the
+    runner's trust checks must not fire on a robot that tips."""
+    base = base_params("real")
+    tr = diffbot_mj.simulate_scenario(FIG9, base, t_end=1.0, model_kwargs={"physics": "real"})
+    assert tr.meta["diverged_at"] is None and tr.meta["warnings"] == {}
+    pr = predict_for(FIG9, base, "real", t_end=1.0)
+    em = emergent(tr, FIG9.params(base))
+    assert pr.first.kind == "lift_off" and pr.first.contact == "caster"
+    assert em[0].kind == "lift_off" and em[0].contact == "caster"
+    assert any(e.kind == "tip" and e.contact == "left_wheel+right_wheel" for e in em)
+
+
+def test_events_of_thresholds_and_tip_hold():
+    t = np.arange(0, 0.2, 1e-3)
+    n = len(t)
+    normal = np.tile([3.0, 3.0, 6.0], (n, 1))
+    normal[50:55, 2] = -1.0                    # a 5 ms hop: lift-off, no tip
+    normal[120:, 0] = -0.5                     # lasting: tip over right wheel + caster
+    demand = np.zeros((n, 2))
+    demand[100:, 1] = 1.2
+    ev = events_of(t, normal, demand, mu=1.0, tip_hold=0.05)
+    kinds = [(e.kind, e.contact, round(e.t, 6)) for e in ev]
+    assert kinds == [("lift_off", "caster", 0.05), ("slip", "right_wheel", 0.1),
+                     ("lift_off", "left_wheel", 0.12), ("tip", "right_wheel+caster", 0.12)]
+
+
+def test_compare_events_flags_a_disagreeing_first_event():
+    pred = [Event("lift_off", "caster", 0.019)]
+    em = [Event("lift_off", "caster", 0.108), Event("tip", "left_wheel+right_wheel", 0.108)]
+    rows = compare_events(pred, em)
+    first = [r for r in rows if r.get("first")]
+    assert len(first) == 1 and first[0]["agrees"] is False and "OUTSIDE" in first[0]["note"]
+    assert not first_event_agrees(rows)
+    tip = [r for r in rows if r["kind"] == "tip"][0]
+    assert tip["predicted_t"] is None and "MuJoCo only" in tip["note"]
+    assert set(rows[0]) >= {"kind", "contact", "predicted_t", "mujoco_t", "note"}
+
+
+def _runner(sc, base, t_end, physics):
+    def run(dt, contact_timeconst, cone):
+        return diffbot_mj.simulate_scenario(sc, base, dt=dt, t_end=t_end, contact_timeconst=contact_timeconst,
+                                            model_kwargs={"physics": physics, "cone": cone})
+    return run
+
+
+def test_convergence_verdict_converged_friction_demand():
+    """Paper world, fig9 (mu = 20, no slip), 3 s: the wheels' friction demand is set by the
+    dynamics, not by the contact model. Tolerance 1e-3 of the value: the resolution the
+    saturation event needs (SATURATION_FRACTION = 0.999)."""
+    def q(tr):
+        return {"fd_L": float(tr["fd_L"][-1]), "fd_P": float(tr["fd_P"][-1])}
+    tr0 = diffbot_mj.simulate_scenario(FIG9, PAPER, t_end=3.0)
+    tol = {k: 1e-3 * abs(v) for k, v in q(tr0).items()}
+    verdicts = convergence(_runner(FIG9, PAPER, 3.0, "paper"), q, tol)
+    assert all(v.converged for v in verdicts), verdicts
+    assert {v.label for v in verdicts} == {"converged"}
+
+
+def test_slip_onset_converges_in_dt_and_timeconst_but_depends_on_the_cone():
+    """Paper world, fig9, mu = 5: the left wheel's slip onset (6.789 s) moves by 1 ms at
+    dt/2 and with the time constant halved (within the onset tolerance, 136 ms), but by
+    -3.0 s with the pyramidal cone: that cone is another friction law (|F_x| + |F_y| <=
+    mu N, the square inscribed in Coulomb's circle), so the onset is simulator-dependent
+    and reported as such; the prediction (Coulomb's circle) matches the elliptic cone."""
+    base = PAPER.replace(mu=5.0)
+    p = FIG9.params(base)
+
+    def q(tr):
+        ev = [e for e in emergent(tr, p) if e.kind == "slip" and e.contact == "left_wheel"]
+        return {"t_slip_left": ev[0].t if ev else np.inf}
+
+    tol = onset_tolerance(6.789)
+    v = convergence(_runner(FIG9, base, 8.0, "paper"), q, {"t_slip_left": tol})[0]
+    assert v.changes["dt/2"] <= tol and v.changes["timeconst/2"] <= tol, v
+    assert v.changes["pyramidal"] > tol and not v.converged and v.label == "simulator-dependent", v
+
+
+def test_convergence_verdict_unconverged_lift_off_under_default_contacts():
+    """Real world, fig9: the caster's lift-off time under MuJoCo's default soft contact
+    (solref 0.02 s) lags the rigid prediction (19 ms) by ~90 ms and moves when the time
+    constant is halved: simulator-dependent, not a prediction. Tolerance 5 ms (the
+    issue's onset tolerance)."""
+    base = base_params("real")
+    p = FIG9.params(base)
+
+    def q(tr):
+        ev = [e for e in emergent(tr, p) if e.kind == "lift_off" and e.contact == "caster"]
+        return {"t_lift_off_caster": ev[0].t if ev else np.inf}
+
+    verdicts = convergence(_runner(FIG9, base, 0.3, "real"), q, {"t_lift_off_caster": 5e-3},
+                           contact_timeconst=0.02)
+    v = verdicts[0]
+    assert not v.converged and v.label == "simulator-dependent"
+    assert v.changes["timeconst/2"] > 5e-3
+
+
+def test_richardson_extrapolates_to_the_rigid_model():
+    """Fig9 (5 s), dt = 1, 0.5, 0.25 ms, tc = 2 dt. Linear extrapolation 2 y(dt/2) - y(dt)
+    meets the rigid model to <= 1e-7 relative and <= 1 um on the contact points (measured:
+    i_L 3.4e-8, i_P 1.1e-8, omega_L 1.4e-8, omega_P 4.7e-10, omega_B 4.1e-9; points <= 2.4e-8 m).
+    v_B does not (4.97e-7): its error halves by 3.6 per halving, an O(dt^2) part -- v_B falls
+    short of r_G (omega_L + omega_P) / 2 by 5.9e-7 at 1 ms, 1.5e-7 at 0.5 ms (ratio 4.0): a
+    longitudinal creep quadratic in dt. The three-level extrapolation (y(dt) - 6 y(dt/2) +
+    8 y(dt/4)) / 3 removes it: v_B 1.4e-9, every signal <= 8.6e-9, points <= 6e-12 m."""
+    runs = [diffbot_mj.simulate_scenario(FIG9, PAPER, dt=h, t_end=5.0) for h in (1e-3, 5e-4, 2.5e-4)]
+    p = FIG9.params(PAPER)
+    ref = analytic.simulate(p, FIG9.u_L, FIG9.u_P, 5.0, dt=1e-3, model="rigid", alpha0=FIG9.alpha0)
+    r = richardson(runs[0], runs[1], ref, finest=runs[2])
+    for s in ("i_L", "i_P", "omega_L", "omega_P", "omega_B"):
+        assert r[s]["extrapolated"] <= 1e-7, (s, r[s])
+        assert r[s]["extrapolated"] < r[s]["coarse"], s
+    for s in ("x_L", "y_L", "x_P", "y_P", "x_K", "y_K"):
+        assert r[s]["extrapolated"] <= 1e-6, (s, r[s])
+    assert r["v_B"]["extrapolated"] > 1e-7 and r["v_B"]["coarse"] / r["v_B"]["fine"] > 3.0
+    for s, v in r.items():
+        assert v["extrapolated2"] <= 1e-7, (s, v)
+    kin = [float((tr["v_B"][-1] - p.r_G * (tr["omega_L"][-1] + tr["omega_P"][-1]) / 2) / tr["v_B"][-1])
+           for tr in runs[:2]]
+    assert kin[0] / kin[1] == pytest.approx(4.0, rel=0.05)
+
+
+def test_fig9_mu1_paper_world_verdicts():
+    """The issue's mu = 1 fig9 run (paper world), first second. Prediction: the right wheel
+    saturates first at 0.226 s, the left at 0.228 s. MuJoCo (measured): right 0.225 s
+    (agrees), left 0.243 s. Under dt/2, timeconst/2 and the pyramidal cone the onsets
+    move by 6-19 ms (> the 5 ms tolerance), peak slip speeds by up to 40 %: all
+    simulator-dependent. The fraction of samples with some contact unloaded (0.75, the
+    issue's 76 %) moves by <= 0.01: converged -- it does not shrink with a stiffer contact."""
+    base = PAPER.replace(mu=1.0)
+    p = FIG9.params(base)
+    pr = predict_for(FIG9, base, "paper", t_end=1.0)
+    tr = diffbot_mj.simulate_scenario(FIG9, base, t_end=1.0)
+    rows = compare_events(pr, emergent(tr, p))
+    assert first_event_agrees(rows), rows
+    assert pr.first.kind == "slip" and pr.first.contact == "right_wheel"
+    vs = {v.quantity: v for v in verdicts(FIG9, base, t_end=1.0)}
+    for q in ("t_slip_left_wheel", "t_slip_right_wheel", "t_lift_off_left_wheel", "max_slip_L"):
+        assert vs[q].label == "simulator-dependent", vs[q]
+    assert vs["t_tip"].converged and vs["t_tip"].value == np.inf        # no tip at any setting
+    assert vs["unloaded_fraction"].converged and vs["unloaded_fraction"].value > 0.7, vs["unloaded_fraction"]
+
+
+def test_contact_trust_catches_the_silent_chatter_below_the_stable_time_constant():
+    """refsafe off: tc = dt (1 ms) is stable and halves the residual against the rigid model
+    (measured over 3 s of fig9: 1.08e-6 -> 5.38e-7 relative, worst signal); tc = 0.5 ms
+    chatters with no MuJoCo warning, no NaN and no runaway speed (the runner's checks pass),
+    and contact_trust names it."""
+    p = FIG9.params(PAPER)
+    ref = analytic.simulate(p, FIG9.u_L, FIG9.u_P, 3.0, dt=1e-3, model="rigid", alpha0=FIG9.alpha0)
+
+    def worst(tr):
+        return max(np.max(np.abs(tr[s] - ref[s])) / np.max(np.abs(ref[s]))
+                   for s in ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B"))
+
+    runs = {tc: diffbot_mj.simulate_scenario(FIG9, PAPER, t_end=3.0, contact_timeconst=tc)
+            for tc in (2e-3, 1e-3, 5e-4)}
+    assert all(tr.meta["diverged_at"] is None and tr.meta["warnings"] == {} for tr in runs.values())
+    assert contact_trust(runs[2e-3], p)[0] and contact_trust(runs[1e-3], p)[0]
+    # halving: the residual is linear in tc; 0.5 +- 0.05 (measured 0.496)
+    assert worst(runs[1e-3]) / worst(runs[2e-3]) == pytest.approx(0.5, abs=0.05)
+    ok, why = contact_trust(runs[5e-4], p)
+    assert not ok and "chatter" in why

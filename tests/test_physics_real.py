@@ -1,0 +1,129 @@
+"""The robot of real parts (physics="real") against its parameters; the paper's world unchanged."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+
+import mujoco
+import numpy as np
+import pytest
+
+from analytic import PAPER, get_case, get_scenario
+from analytic.limits import base_params
+from diffbot_mj._model import WHEEL_MASS, build_model, inertia_report
+
+
+def _fingerprint(bm) -> str:
+    with tempfile.TemporaryDirectory() as d:
+        f = os.path.join(d, "m.mjb")
+        mujoco.mj_saveModel(bm.model, f, None)
+        with open(f, "rb") as fh:
+            return hashlib.sha256(fh.read()).hexdigest()
+
+
+# SHA-256 of mj_saveModel of the paper-physics model, produced by build_model at the
+# commit before the physics variant existed (b61f7fe), MuJoCo 4.0.1. The binary
+# format is MuJoCo-version specific, hence the guard.
+PAPER_FINGERPRINTS = {
+    "table1": (lambda: build_model(PAPER),
+               "6df0cfe4f921b5bee630a7408ff6046b57b3657ff114ef4c0b1357fd521f0ad7"),
+    "fig9": (lambda: build_model(get_scenario("fig9").params(PAPER)),
+             "633a425e0da4d95a4f34f7e231f5c3ad5d82879c64debc94c225b686ec9a3e94"),
+    "caseC": (lambda: build_model(get_case("C").params(PAPER)),
+              "97ee3777c11ddbc9ea93d22173c761b02f058039e2a34eae6049edb682a04146"),
+    "fig9_dt5e-4_plugin": (lambda: build_model(get_scenario("fig9").params(PAPER), dt=5e-4, motor="plugin"),
+                           "0fa5cffbea8870b40b810f539609e15eccd74e012d8d209eda1bb0d1d31433c8"),
+}
+
+
+@pytest.mark.skipif(mujoco.__version__ != "4.0.1", reason="fingerprints are of MuJoCo 4.0.1's binary format")
+@pytest.mark.parametrize("name", sorted(PAPER_FINGERPRINTS))
+def test_paper_physics_model_is_byte_identical_to_before(name):
+    make, digest = PAPER_FINGERPRINTS[name]
+    assert _fingerprint(make()) == digest
+
+
+def test_paper_physics_ignores_the_real_parameters():
+    p = get_scenario("fig9").params(PAPER)
+    q = p.replace(rotor_mass=0.3, rotor_radius=0.04, gear_sense=-1.0, h_T=0.09)
+    assert _fingerprint(build_model(p, physics="paper")) == _fingerprint(build_model(q, physics="paper"))
+
+
+def _real(p, **kw):
+    return build_model(p, physics="real", **kw)
+
+
+@pytest.mark.parametrize("sense", [1.0, -1.0])
+@pytest.mark.parametrize("geom", ["fig9", "C"])
+def test_real_model_masses_inertias_and_reflected_inertia(sense, geom):
+    base = base_params("real").replace(gear_sense=sense, h_T=0.062, rotor_mass=0.12)
+    p = get_scenario(geom).params(base) if geom == "fig9" else get_case(geom).params(base)
+    bm = _real(p)
+    m, ids = bm.model, bm.ids
+    rep = inertia_report(m, ids["chassis"])
+    # float sums of a few terms: 1e-12 relative
+    assert rep["m"] == pytest.approx(p.m, rel=1e-12)
+    assert rep["x_T"] == pytest.approx(p.l_T, abs=1e-12)
+    assert rep["y_T"] == pytest.approx(0.0, abs=1e-12)
+    assert rep["z_T"] + p.r == pytest.approx(p.h_T, abs=1e-12)
+    assert rep["J_T"] == pytest.approx(p.J_T, rel=1e-12)
+    I_s = 0.5 * WHEEL_MASS * p.r**2
+    for side, key in (("left", "L"), ("right", "P")):
+        rb = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{side}_rotor")
+        wb = ids[f"{'left' if key == 'L' else 'right'}_wheel"]
+        assert m.body_mass[rb] == pytest.approx(p.rotor_mass, rel=1e-15)
+        j_ax = m.body_inertia[rb][1]
+        assert j_ax == pytest.approx(p.J - I_s / p.p_G**2, rel=1e-15)
+        # the least transverse inertia the triangle inequality allows
+        assert m.body_inertia[rb][0] == pytest.approx(0.5 * j_ax, rel=1e-15)
+        jw = ids[f"jnt_{key}"]
+        assert m.dof_armature[m.jnt_dofadr[jw]] == 0.0
+        assert m.dof_damping[m.jnt_dofadr[jw]] == pytest.approx(p.p_G**2 * p.k_r, rel=1e-15)
+        eq = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"{side}_gear")
+        assert m.eq_type[eq] == mujoco.mjtEq.mjEQ_JOINT
+        assert m.eq_obj1id[eq] == ids[f"jnt_rotor_{key}"] and m.eq_obj2id[eq] == jw
+        ratio = m.eq_data[eq][1]
+        assert ratio == sense * p.p_G
+        # reflected inertia about the axle: wheel spin + ratio^2 x rotor axial = the paper's p_G^2 J
+        reflected = m.body_inertia[wb][1] + ratio**2 * j_ax
+        assert reflected == pytest.approx(p.p_G**2 * p.J, rel=1e-12)
+    # MuJoCo's default contact softness and impratio, no outrigger
+    fresh = mujoco.MjSpec()
+    for g in ("geom_L", "geom_P", "geom_K"):
+        np.testing.assert_array_equal(m.geom_solref[ids[g]], fresh.default.geom.solref)
+        np.testing.assert_array_equal(m.geom_solimp[ids[g]], fresh.default.geom.solimp)
+    assert m.opt.impratio == fresh.option.impratio
+    assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    assert m.geom_friction[ids["geom_L"]][0] == p.mu == 1.0
+    assert not bm.outrigger and ids["geom_K2"] == -1
+
+
+def test_real_model_matches_paper_reflected_inertia():
+    p = get_scenario("fig9").params(base_params("real"))
+    paper = build_model(p)
+    real = _real(p)
+    jw = paper.ids["jnt_L"]
+    total_paper = paper.model.dof_armature[paper.model.jnt_dofadr[jw]] + paper.model.body_inertia[paper.ids["left_wheel"]][1]
+    rb = mujoco.mj_name2id(real.model, mujoco.mjtObj.mjOBJ_BODY, "left_rotor")
+    total_real = real.model.body_inertia[real.ids["left_wheel"]][1] + p.p_G**2 * real.model.body_inertia[rb][1]
+    assert total_real == pytest.approx(total_paper, rel=1e-12)
+
+
+def test_real_refuses_an_outrigger_and_unknown_physics():
+    p = get_case("C").params(base_params("real"))
+    with pytest.raises(ValueError, match="no outrigger"):
+        _real(p, outrigger=True)
+    bm = _real(p)
+    assert any("may tip" in n for n in bm.notes)
+    with pytest.raises(ValueError, match="physics"):
+        build_model(p, physics="planar")
+
+
+def test_refsafe_is_disabled_exactly_below_two_dt():
+    p = get_scenario("fig9").params(PAPER)
+    flag = int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)
+    assert not build_model(p, dt=1e-3).model.opt.disableflags & flag
+    assert not build_model(p, dt=1e-3, contact_timeconst=2e-3).model.opt.disableflags & flag
+    assert build_model(p, dt=1e-3, contact_timeconst=1e-3).model.opt.disableflags & flag
