@@ -22,7 +22,7 @@ from analytic import Params, Trajectory
 from analytic import limits as _limits
 from analytic.limits import CONTACTS, Event, Prediction, tip_pair
 
-from ._model import WHEEL_MASS, build_model, inertia_report
+from ._model import MIN_SUPPORT_MARGIN, WHEEL_MASS, build_model, cog_inside_support, inertia_report
 
 #: A contact is unloaded below this fraction of the robot's weight.
 LIFT_FRACTION = 0.01
@@ -34,6 +34,10 @@ HOLD = 0.005
 TIP_ANGLE = 0.1
 
 _KEYS = {"left_wheel": "L", "right_wheel": "P", "caster": "K"}
+
+
+class PredictionUnavailable(ValueError):
+    """The three-contact load balance does not apply to this world (named reason)."""
 
 
 def wheel_spin_inertia(p: Params) -> float:
@@ -53,12 +57,22 @@ def predict_for(sc, base: Params, physics: str = "paper", dt: float = 1e-3, t_en
 
     Under ``paper`` the predictor uses the compiled robot's CoG height (its caster
     sits below the axle); under ``real`` the robot is built with its CoG at h_T.
+
+    Raises:
+        PredictionUnavailable: under ``paper`` where the world adds its outrigger caster
+            (cases C, D, l_T = 0): four contacts are statically indeterminate, and the
+            three-contact balance of docs/limits.md does not apply.
     """
     import analytic
 
     sc = analytic.get_scenario(sc) if isinstance(sc, str) else sc
     p = sc.params(base)
     if physics == "paper":
+        if cog_inside_support(p)[1] < MIN_SUPPORT_MARGIN:
+            raise PredictionUnavailable(
+                f"physics='paper' adds an outrigger caster for {sc.name} (CoG margin "
+                f"{cog_inside_support(p)[1] * 1e3:.1f} mm < {MIN_SUPPORT_MARGIN * 1e3:g} mm): four contacts are "
+                "statically indeterminate, no load prediction; use physics='real'")
         p = p.replace(h_T=compiled_cog_height(p, "paper"))
     T = sc.t_end if t_end is None else float(t_end)
     rig = analytic.simulate(p, sc.u_L, sc.u_P, T, dt=dt, model="rigid", alpha0=sc.alpha0)
@@ -169,6 +183,16 @@ def compare_events(prediction: Prediction | list, emergent_events: list[Event]) 
                             "describes the robot there, no agreement is required")
         rows.append(row)
     return rows
+
+
+def sweep_columns(prediction: Prediction, emergent_events: list[Event]) -> dict:
+    """The validity-map columns of one grid point: ``predicted``, ``emergent`` (``valid`` or the
+    first event's kind), ``first_event_t_predicted``, ``first_event_t_mujoco`` (seconds or None)."""
+    first_e = emergent_events[0] if emergent_events else None
+    return {"predicted": prediction.verdict(),
+            "emergent": "valid" if first_e is None else first_e.kind,
+            "first_event_t_predicted": prediction.first.t if prediction.first else None,
+            "first_event_t_mujoco": first_e.t if first_e else None}
 
 
 def first_event_agrees(rows: list[dict]) -> bool:

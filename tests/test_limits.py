@@ -10,7 +10,8 @@ import diffbot_mj
 from analytic import PAPER, get_scenario
 from analytic.limits import Event, Prediction, base_params, events_of, predict
 from diffbot_mj.events import (compare_events, contact_trust, convergence, emergent, first_event_agrees,
-                               onset_tolerance, predict_for, richardson, verdicts)
+                               onset_tolerance, predict_for, PredictionUnavailable, richardson, sweep_columns,
+                               verdicts)
 
 FIG9 = get_scenario("fig9")
 
@@ -52,6 +53,9 @@ def test_slip_boundary_of_fig9_over_mu(mu, expect):
     assert (em[0].kind if em else "valid") == expect
     rows = compare_events(pr, em)
     assert first_event_agrees(rows), rows
+    cols = sweep_columns(pr, em)
+    assert cols["predicted"] == cols["emergent"] == expect
+    assert (cols["first_event_t_predicted"] is None) == (cols["first_event_t_mujoco"] is None) == (expect == "valid")
 
 
 def test_slip_onset_agrees_in_a_slow_approach():
@@ -249,3 +253,13 @@ def test_contact_trust_catches_the_silent_chatter_below_the_stable_time_constant
     assert worst(runs[1e-3]) / worst(runs[2e-3]) == pytest.approx(0.5, abs=0.05)
     ok, why = contact_trust(runs[5e-4], p)
     assert not ok and "chatter" in why
+
+
+def test_no_load_prediction_where_the_paper_world_adds_its_outrigger():
+    from analytic import Constant, Scenario, get_case
+    c = get_case("C")
+    sc = Scenario("C", Constant(c.u_L), Constant(c.u_P), 0.1, l_L=c.l_L, l_P=c.l_P)
+    with pytest.raises(PredictionUnavailable, match="outrigger"):
+        predict_for(sc, PAPER, "paper")
+    pr = predict_for(sc, base_params("real"), "real")      # the real world has three contacts
+    assert pr.first.kind == "lift_off" and pr.first.contact == "right_wheel" and pr.first.t == 0.0
