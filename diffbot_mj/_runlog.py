@@ -24,10 +24,10 @@ from . import mcaplog
 from ._runner import ALL_COLUMNS
 
 
-def _mjcf_xml(p: Params, dt: float, integrator: str, motor: str) -> str:
+def _mjcf_xml(p: Params, dt: float, integrator: str, motor: str, physics: str = "paper") -> str:
     from ._model import INTEGRATORS, build_spec
 
-    s = build_spec(p, motor=motor)
+    s = build_spec(p, motor=motor, physics=physics)
     s.option.timestep = dt
     s.option.integrator = INTEGRATORS[integrator]
     return s.to_xml()
@@ -49,17 +49,24 @@ class StreamingLog:
     logger: mcaplog.RunLogger
     last_t: float = 0.0
 
-    def findings(self, failures: list[tuple[float | None, str]], status_reason: str | None = None) -> None:
-        """Put failed checks on /log (at the end of the run: the log's times only move forward) and mark the end."""
-        for t_first, msg in failures:
-            at = "" if t_first is None else f" (first at t = {t_first:.6g} s)"
-            self.logger.log(self.last_t, "ERROR", msg + at, name="checks")
+    def findings(self, failures: list[tuple[float | None, str]], status_reason: str | None = None,
+                 findings: list[tuple[float | None, str]] = ()) -> None:
+        """Put failed checks (ERROR) and findings (WARNING) on /log and mark the end.
+
+        They are logged at the end of the run (the log's times only move forward),
+        each naming the time it first happened.
+        """
+        for level, items in (("WARNING", findings), ("ERROR", failures)):
+            for t_first, msg in items:
+                at = "" if t_first is None else f" (first at t = {t_first:.6g} s)"
+                self.logger.log(self.last_t, level, msg + at, name="checks" if level == "ERROR" else "findings")
         if failures:
             self.logger.end("failed", status_reason or failures[0][1])
 
 
 @contextmanager
-def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, integrator: str, motor: str):
+def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, integrator: str, motor: str,
+                  physics: str = "paper"):
     """Yield a :class:`StreamingLog` for one MuJoCo run of ``sc`` (see the module doc).
 
     The file says how the run ended (``diffbot.run_end``): ``complete``;
@@ -79,7 +86,8 @@ def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, int
     ia = ALL_COLUMNS.index("alpha") - 1
     state = {"alpha": None}
     with mcaplog.RunLogger(path, params=p, scenario=sc.name, integrator=integrator, dt=dt,
-                           mjcf_xml=_mjcf_xml(p, dt, integrator, motor), meta={"motor": motor},
+                           mjcf_xml=_mjcf_xml(p, dt, integrator, motor, physics),
+                           meta={"motor": motor, "physics": physics},
                            handle_signals=False) as log:
         log.add_robot("mujoco", solid=True, columns=mj_cols, meta={"model": "mujoco", "motor": motor})
         for m in ("paper", "rigid"):

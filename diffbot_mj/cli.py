@@ -27,6 +27,10 @@ from .errors import CheckFailed, DiffbotError, Interrupted, UsageError
 from .outdir import OutputDir, json_safe, signals_raise
 
 ANALYTIC_MODELS = ("paper", "rigid", "paper-dae")
+PHYSICS = ("paper", "real")
+#: feasibility checks that say whether a run can be trusted at all (failures under every physics);
+#: the others test the paper's assumptions: claims under --physics paper, findings under real
+TRUST_CHECKS = ("no MuJoCo warnings", "no divergence")
 MOTORS = ("plugin", "callback", "builtin")
 INTEGRATORS = ("rk4", "implicitfast", "euler")
 DEFAULT_DT = 1e-3
@@ -64,6 +68,10 @@ def _run_args(p: argparse.ArgumentParser, mujoco_only_note: str = "") -> None:
                    help=f"MuJoCo motor model (default {DEFAULT_MOTOR}){mujoco_only_note}")
     p.add_argument("--integrator", default=None, choices=INTEGRATORS,
                    help=f"MuJoCo integrator (default {DEFAULT_INTEGRATOR}){mujoco_only_note}")
+    p.add_argument("--physics", default=None, choices=PHYSICS,
+                   help="MuJoCo world: paper (the paper's assumptions forced: mu 20, outrigger caster, rotors "
+                        "without reaction; broken assumptions fail the run) or real (rotor bodies, mu 1, default "
+                        f"contacts; slip, lift-off, tipping are findings) (default paper){mujoco_only_note}")
     p.add_argument("--no-log", action="store_true", help="do not write DIR/run.mcap")
     p.add_argument("--max-memory-gb", type=float, default=DEFAULT_MAX_MEMORY_GB,
                    help=f"refuse a run estimated to need more memory (default {DEFAULT_MAX_MEMORY_GB:g})")
@@ -104,8 +112,47 @@ def _explicit(args) -> dict[str, float]:
     return explicit_overrides(args.params, args.sets)
 
 
+def _physics(args) -> str:
+    return getattr(args, "physics", None) or "paper"
+
+
 def _resolve(args) -> Params:
-    return resolve(args.params, args.sets)
+    """The parameters: the physics variant's preset, then --params, then --set."""
+    from analytic.limits import base_params
+
+    return resolve(args.params, args.sets, base=base_params(_physics(args)))
+
+
+def _judge(tr, p: Params, physics: str):
+    """(failures, findings, feasibility) of a MuJoCo run: each entry (first time [s] or None, text)."""
+    from diffbot_mj import assess
+    from diffbot_mj.events import contact_trust
+
+    feas = assess(tr, p.mu)
+    fails, finds = [], []
+    for f in feas.findings:
+        if not f.ok:
+            entry = (f.t_first, f"{f.assumption}: {f.message}")
+            (fails if physics == "paper" or f.assumption in TRUST_CHECKS else finds).append(entry)
+    ok, why = contact_trust(tr, p)
+    if not ok:
+        fails.append((0.0, f"contacts carry the robot's weight: {why}"))
+    return fails, finds, feas
+
+
+def _events(sc, params: Params, physics: str, tr, dt: float) -> dict:
+    """Predicted and emergent events side by side (metrics.json ``events``), or why there is no prediction."""
+    from diffbot_mj import events as ev
+
+    p = sc.params(params)
+    em = ev.emergent(tr, p)
+    try:
+        pr = ev.predict_for(sc, params, physics, dt=dt, t_end=float(tr.t[-1]) if len(tr.t) > 1 else None)
+    except ev.PredictionUnavailable as e:
+        rows = ev.compare_events([], em)
+        return {"events": rows, "events_note": str(e), "first_event_agrees": None}
+    rows = ev.compare_events(pr, em)
+    return {"events": rows, "events_note": "", "first_event_agrees": ev.first_event_agrees(rows)}
 
 
 def _check_dt(dt: float, t_end: float, option: str = "--dt") -> int:
@@ -138,14 +185,15 @@ def _check_memory(n_samples: int, kind: str, max_gb: float, what: str) -> None:
 def _mujoco_options(args, model: str) -> tuple[str, str]:
     """(motor, integrator); refused when given for a model they do not apply to."""
     if model != "mujoco":
-        given = [o for o, v in (("--motor", args.motor), ("--integrator", args.integrator)) if v is not None]
+        given = [o for o, v in (("--motor", args.motor), ("--integrator", args.integrator),
+                                ("--physics", getattr(args, "physics", None))) if v is not None]
         if given:
             raise UsageError(f"{' and '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to --model mujoco only; --model {model} is analytic "
                              "(drop the option, or use --model mujoco)")
     return args.motor or DEFAULT_MOTOR, args.integrator or DEFAULT_INTEGRATOR
 
 
-def _preflight_mujoco(sc, params: Params, dt: float, integrator: str, motor: str) -> None:
+def _preflight_mujoco(sc, params: Params, dt: float, integrator: str, motor: str, physics: str = "paper") -> None:
     """Compile the robot once before anything is written: a configuration MuJoCo or the
     plugin refuses (e.g. an inductance whose current loop is unstable at this dt) is bad
     input (exit 2), not a failed run."""
@@ -154,11 +202,11 @@ def _preflight_mujoco(sc, params: Params, dt: float, integrator: str, motor: str
     from diffbot_mj import build_model
 
     try:
-        build_model(sc.params(params), dt=dt, integrator=integrator, motor=motor)
+        build_model(sc.params(params), dt=dt, integrator=integrator, motor=motor, physics=physics)
     except (ValueError, mujoco.FatalError) as e:
         msg = str(e).replace("Error: engine error: ", "")
         raise UsageError(f"the MuJoCo robot cannot be built for these settings (--dt {dt:g}, --integrator "
-                         f"{integrator}, --motor {motor}): {msg}") from None
+                         f"{integrator}, --motor {motor}, --physics {physics}): {msg}") from None
 
 
 def _finite_check(tr, columns, what: str) -> None:
@@ -238,29 +286,33 @@ def cmd_simulate(args) -> int:
     _check_memory(n + 1, "mujoco" if args.model == "mujoco" else "analytic", args.max_memory_gb,
                   f"simulate {sc.name} at dt = {args.dt:g} s")
     csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
+    physics = _physics(args)
     if args.model == "mujoco":
         _route_mujoco_warnings()
-        _preflight_mujoco(sc, params, args.dt, integrator, motor)
+        _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
     with OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
         od.manifest.update(params=sc.params(params).as_dict(), scenario=sc.name, model=args.model, dt=args.dt,
                            motor=motor if args.model == "mujoco" else None,
                            integrator=integrator if args.model == "mujoco" else None,
+                           physics=physics if args.model == "mujoco" else None,
                            seeds={"note": "deterministic: no random numbers are drawn"})
         out, final = od.path, od.out
+        findings: list[tuple[float | None, str]] = []
         failures: list[tuple[float | None, str]] = []      # (first time [s], what failed)
         if args.model == "mujoco":
             import diffbot_mj
             from diffbot_mj._runlog import streaming_log
 
             slog = None if args.no_log else log_stack.enter_context(
-                streaming_log(out / "run.mcap", sc, params, args.dt, integrator, motor))
+                streaming_log(out / "run.mcap", sc, params, args.dt, integrator, motor, physics))
             tr = diffbot_mj.simulate_scenario(sc, params, dt=args.dt, integrator=integrator, motor=motor,
-                                              on_sample=None if slog is None else slog.on_sample)
-            feas = diffbot_mj.assess(tr, tr.meta["params"]["mu"])
-            failures = [(f.t_first, f"{f.assumption}: {f.message}") for f in feas.findings if not f.ok]
-            od.manifest["findings"] = [f.__dict__ for f in feas.findings]
+                                              on_sample=None if slog is None else slog.on_sample,
+                                              model_kwargs={"physics": physics})
+            failures, findings, feas = _judge(tr, sc.params(params), physics)
+            od.manifest["feasibility"] = feas.as_dict()
+            od.manifest["findings"] = [{"t_first": t, "finding": m} for t, m in findings]
             if slog is not None:
-                slog.findings(failures)
+                slog.findings(failures, findings=findings)
         else:
             tr = analytic.simulate_scenario(sc, params, model=args.model, dt=args.dt)
             try:
@@ -291,6 +343,8 @@ def cmd_simulate(args) -> int:
             tr.write_csv(out / "contacts.csv", columns=extra, rows=rows)
             print(f"wrote {final / 'contacts.csv'} (contact normal loads N_*, friction demand fd_*, slip speeds "
                   "slip_*, tilt)")
+        for _, f in findings:
+            print(f"FINDING: {f}")
         if failures:
             for _, f in failures:
                 print(f"FAIL: {f}", file=sys.stderr)
@@ -311,6 +365,7 @@ def cmd_compare(args) -> int:
     check_overrides(what, tgt.fixed(), _explicit(args))
     params = _resolve(args)
     motor, integrator = _mujoco_options(args, "mujoco")
+    physics = _physics(args)
     import diffbot_mj
     from diffbot_mj._compare import _case_scenario
     from diffbot_mj._runlog import streaming_log
@@ -320,23 +375,44 @@ def cmd_compare(args) -> int:
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco", args.max_memory_gb, f"compare {args.scenario} at dt = {args.dt:g} s")
     csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
-    _preflight_mujoco(sc, params, args.dt, integrator, motor)
+    _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
     with OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
         od.manifest.update(params=sc.params(params).as_dict(), target=args.scenario, dt=args.dt, motor=motor,
-                           integrator=integrator, seeds={"note": "deterministic: no random numbers are drawn"})
+                           integrator=integrator, physics=physics,
+                           seeds={"note": "deterministic: no random numbers are drawn"})
         slog = None if args.no_log else log_stack.enter_context(
-            streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor))
+            streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor, physics))
         res = diffbot_mj.compare(args.scenario, params, dt=args.dt, integrator=integrator, motor=motor,
                                  on_sample=None if slog is None else slog.on_sample,
-                                 references=None if slog is None else slog.references)
+                                 references=None if slog is None else slog.references,
+                                 model_kwargs={"physics": physics})
+        res.metrics["physics"] = physics
+        res.metrics.update(_events(sc, params, physics, res.trajectory, args.dt))
+        if physics == "real":
+            # the paper's assumptions are findings here: only a run that cannot be trusted fails
+            fails, finds, _ = _judge(res.trajectory, sc.params(params), physics)
+            res.metrics["findings"] = [m for _, m in finds] + [f for f in res.failures
+                                                               if not any(f.startswith(c) for c in TRUST_CHECKS)]
+            res.failures[:] = [m for _, m in fails]
+            res.metrics["failures"] = list(res.failures)
+            res.metrics["ok"] = res.ok = not res.failures
+            res.table = (res.table.split("\nverdict:")[0] + "\nverdict: "
+                         + ("OK: the run can be trusted; the paper's assumptions that broke are findings (below)"
+                            if res.ok else "FAILED") + "".join(f"\n  - {m}" for m in res.failures))
         from diffbot_mj.run_all import write_compare_outputs
 
         case_p = tgt.params(params) if tgt.name in analytic.CASES else None
         write_compare_outputs(res, od.path, args.dt, args.csv_hz, case_p)
         if slog is not None:
-            slog.findings([(None, f) for f in res.failures])
+            slog.findings([(None, f) for f in res.failures],
+                          findings=[(None, f) for f in res.metrics.get("findings", [])])
         log_stack.close()
         print(res.table)
+        for f in res.metrics.get("findings", []):
+            print(f"FINDING: {f}")
+        for e in res.metrics["events"]:
+            print(f"event {e['kind']} {e['contact']}: predicted t = {e['predicted_t']}, MuJoCo t = {e['mujoco_t']}; "
+                  f"{e['note']}")
         final = od.out
         print(f"wrote {final / 'metrics.json'}, {final / 'trajectory.csv'}"
               + ("" if args.no_log else f", {final / 'run.mcap'}"))

@@ -152,6 +152,8 @@ CASES: list[tuple[list[str], int, str]] = [
     (SIM + ["--model", "rigid", "--motor", "plugin", "--integrator", "rk4", "--out", "o"], 2,
      r"--motor and --integrator apply to --model mujoco only"),
     (SIM + ["--model", "paper-dae", "--motor", "callback", "--out", "o"], 2, r"--motor applies"),
+    (SIM + ["--physics", "real", "--out", "o"], 2, r"--physics applies to --model mujoco only"),
+    (SIM_MJ + ["--physics", "wild", "--out", "o"], 2, r"invalid choice: 'wild'"),
     # --- --dt, the memory guard
     (SIM + ["--dt", "0", "--out", "o"], 2, r"--dt = 0.0: must be a finite number of seconds > 0"),
     (SIM + ["--dt", "-0.001", "--out", "o"], 2, r"--dt = -0.001: must be a finite number"),
