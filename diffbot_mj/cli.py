@@ -124,20 +124,9 @@ def _resolve(args) -> Params:
 
 
 def _judge(tr, p: Params, physics: str):
-    """(failures, findings, feasibility) of a MuJoCo run: each entry (first time [s] or None, text)."""
-    from diffbot_mj import assess
-    from diffbot_mj.events import contact_trust
+    from diffbot_mj.holds import judge
 
-    feas = assess(tr, p.mu)
-    fails, finds = [], []
-    for f in feas.findings:
-        if not f.ok:
-            entry = (f.t_first, f"{f.assumption}: {f.message}")
-            (fails if physics == "paper" or f.assumption in TRUST_CHECKS else finds).append(entry)
-    ok, why = contact_trust(tr, p)
-    if not ok:
-        fails.append((0.0, f"contacts carry the robot's weight: {why}"))
-    return fails, finds, feas
+    return judge(tr, p, physics)
 
 
 def _events(sc, params: Params, physics: str, tr, dt: float) -> dict:
@@ -577,8 +566,9 @@ def build_parser() -> argparse.ArgumentParser:
     _out_args(p)
     p.add_argument("--fast", action="store_true", help="short runs, for tests")
     p.add_argument("--only", action="append", default=[], metavar="EXP",
-                   choices=sorted(analytic.CASES) + sorted(analytic.SCENARIOS),
-                   help="run only this experiment (a case A-D or a scenario), repeatable; default: all")
+                   choices=sorted(analytic.CASES) + sorted(analytic.SCENARIOS) + ["holds"],
+                   help="run only this experiment (a case A-D, a scenario, or 'holds': the section where the "
+                        "paper's model holds), repeatable; default: all")
     _csv_hz_arg(p)
     _params_args(p)
     p.set_defaults(fn=cmd_run_all)

@@ -299,9 +299,13 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
     t0 = time.perf_counter()
     cases = [c for c in CASES if only is None or c in only]
     scenarios = [s for s in SCENARIOS if only is None or s in only]
-    progress = Progress(len(cases) + 3 * len(scenarios) + 1)
+    with_holds = only is None or "holds" in only
+    progress = Progress(len(cases) + 3 * len(scenarios) + 1 + (3 if with_holds else 0))
     steady = [run_case(c, out, params, fast, timer, progress, csv_hz=csv_hz) for c in cases]
     scen = [run_scenario(s, out, params, fast, timer, progress, csv_hz=csv_hz) for s in scenarios]
+    from .holds import holds_markdown, run_holds
+
+    holds = run_holds(out, params, fast, timer, progress) if with_holds else None
     with timer("report"):
         from analytic._reproduction import write_reproduction
 
@@ -314,13 +318,26 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
         timings = dict(timer.phases)
         timings["total"] = time.perf_counter() - t0
         md = render_markdown(out, scen, steady, params.as_dict(), timings, fast)
+        if holds is not None:
+            md = md.rstrip("\n") + "\n\n" + holds_markdown(holds, out)
         write_atomic(out / "report.md", md)
         write_atomic(out / "report.html", markdown_to_html(md))
         failures = [f"case {s.case}: {f}" for s in steady for f in s.failures]
         failures += [f"{s.name}: {f}" for s in scen for f in s.failures]
+        if holds is not None:
+            failures += holds.failures
         summary = {"ok": not failures, "failures": failures, "timings_s": timings, "fast": fast,
                    "scenarios": {s.name: s.ok for s in scen}, "cases": {s.case: s.ok for s in steady}}
-        write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+        if holds is not None:
+            summary["holds"] = {
+                "real": {r.name: {"events": r.events, "findings": r.findings, "trusted": not r.failures}
+                         for r in holds.real},
+                "verdicts": {k: [{"quantity": v.quantity, "value": v.value, "changes": v.changes,
+                                  "tolerance": v.tolerance, "converged": v.converged} for v in vs]
+                             for k, vs in holds.verdicts.items()}}
+        from .outdir import json_safe
+
+        write_atomic(out / "summary.json", json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
     progress.step("report")
     print(f"\nrun-all: {shown}/report.md, report.html, summary.json")
     print("  " + "  ".join(f"{k} {v:.1f} s" for k, v in timings.items()))
@@ -328,6 +345,13 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
         print(f"  case {s.case} ({s.table}): {'pass' if s.ok else 'FAIL'}")
     for s in scen:
         print(f"  {s.name} ({s.figure}): {'pass' if s.ok else 'FAIL'}")
+    if holds is not None:
+        for r in holds.real:
+            first = next((e for e in r.events if e.get("first")), None)
+            what = ("no event" if first is None else
+                    f"first event {first['kind']} {first['contact']} predicted {first['predicted_t']} s, MuJoCo "
+                    f"{first['mujoco_t']} s ({'agrees' if first.get('agrees') else 'does not agree'})")
+            print(f"  holds: {r.name} on --physics real: {what}; {'trusted' if not r.failures else 'FAIL'}")
     if failures:
         print(f"\n{len(failures)} check(s) failed:")
         for f in failures:

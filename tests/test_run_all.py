@@ -53,16 +53,38 @@ def test_report(fast_run):
     assert md.count("| i_L | rigid |") == len(SCENARIOS)
 
 
+def test_where_the_paper_model_holds_section(fast_run):
+    """The real-physics runs are findings: trusted, with events predicted beside MuJoCo's, and verdicts."""
+    out, _ = fast_run
+    summary = json.loads((out / "summary.json").read_text())
+    h = summary["holds"]
+    assert set(h["real"]) == {"fig9", "C"}
+    for name, r in h["real"].items():
+        assert r["trusted"], (name, r)
+        first = [e for e in r["events"] if e.get("first")]
+        assert first, name                                 # the real robot leaves the paper's regime at once
+    fig9 = [e for e in h["real"]["fig9"]["events"] if e.get("first")][0]
+    assert (fig9["kind"], fig9["contact"]) == ("lift_off", "caster") and fig9["predicted_t"] < 0.05
+    assert set(h["verdicts"]) == {"fig9, mu = 1, --physics paper", "fig9, --physics real"}
+    for vs in h["verdicts"].values():
+        assert vs and all(isinstance(v["converged"], bool) for v in vs)
+    md = (out / "report.md").read_text()
+    assert "## Where the paper's model holds" in md and "holds/fig9_real_loads.png" in md
+    assert (out / "holds" / "fig9_real_loads.png").stat().st_size > 0
+
+
 def test_one_experiment_script_runs_alone(tmp_path):
     import subprocess
     import sys
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
-    out = subprocess.run([sys.executable, str(root / "comparisons" / "table_iv.py"), "--out", str(tmp_path), "--fast"],
-                         capture_output=True, text=True, timeout=300)
+    out = subprocess.run([sys.executable, str(root / "comparisons" / "table_iv.py"), "--out", str(tmp_path / "o"),
+                          "--fast"], capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    assert (tmp_path / "caseB" / "metrics.json").exists()
+    assert (tmp_path / "o" / "caseB" / "metrics.json").exists()
+    assert not (tmp_path / "o" / "fig9").exists()                    # that experiment alone
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
 
 
 # ---------------------------------------------------------------- lean outputs: rates, digits, modes
@@ -230,8 +252,9 @@ def test_report_opens_in_a_headless_browser(fast_run):
         finally:
             browser.close()
     assert not errors and not failed, (errors, failed)
-    # per scenario: dynamics, trajectory, top-down frame and chase video
-    assert len(images) == 4 * len(SCENARIOS)
+    # per scenario: dynamics, trajectory, top-down frame and chase video; plus the normal loads of the two
+    # real-physics runs in "Where the paper's model holds"
+    assert len(images) == 4 * len(SCENARIOS) + 2
     assert all(ok and width > 0 for _, ok, width in images), [i for i in images if not i[2]]
     assert len(captions) == len(images) and all(len(c) > 40 for _, c in captions), captions
     for href in links:

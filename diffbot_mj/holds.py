@@ -1,0 +1,212 @@
+"""The main job's section "Where the paper's model holds".
+
+Three pieces, each a finding (run-all fails on them only when a run cannot be
+trusted: a MuJoCo warning, divergence, contacts that do not carry the weight):
+
+* fig9 and case C on the robot of real parts (``--physics real``): what happens,
+  when, the predicted events (rigid-body loads, :mod:`analytic.limits`) beside the
+  ones MuJoCo shows (:func:`diffbot_mj.events.emergent`), with a plot of the
+  normal loads;
+* convergence verdicts (physics or artifact) of fig9 at mu = 1 on the paper's
+  world and of fig9 on the real one (:func:`diffbot_mj.events.verdicts`);
+* a validity map of fig9 over mu and U_0 on the paper's world, when the sweep
+  provides it (:func:`validity_map`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import analytic
+from analytic import Params
+
+__all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge", "REAL_T_END", "VERDICT_T_END"]
+
+#: simulated time of the real-physics runs [s]: the first events come within 0.1 s (fig9: the caster lifts at
+#: 19 ms predicted, 108 ms in MuJoCo at default softness) and case C tips while it settles; 5 s shows the aftermath
+REAL_T_END = {"fig9": 5.0, "C": 5.0}
+#: simulated time of each convergence run [s] (4 runs each; the mu = 1 slip starts at 0.226 s)
+VERDICT_T_END = 1.0
+TRUST_CHECKS = ("no MuJoCo warnings", "no divergence")
+
+
+def judge(tr, p: Params, physics: str) -> tuple[list, list, object]:
+    """(failures, findings, feasibility) of a MuJoCo run; entries (first time [s] or None, text).
+
+    Under ``paper`` every broken assumption is a failure (the paper's claims); under
+    ``real`` only the trust checks are (:data:`TRUST_CHECKS`, and that the settled
+    contacts carry the robot's weight), the rest are findings.
+    """
+    from ._feasibility import assess
+    from .events import contact_trust
+
+    feas = assess(tr, p.mu)
+    fails, finds = [], []
+    for f in feas.findings:
+        if not f.ok:
+            entry = (f.t_first, f"{f.assumption}: {f.message}")
+            (fails if physics == "paper" or f.assumption in TRUST_CHECKS else finds).append(entry)
+    ok, why = contact_trust(tr, p)
+    if not ok:
+        fails.append((0.0, f"contacts carry the robot's weight: {why}"))
+    return fails, finds, feas
+
+
+@dataclass
+class RealRun:
+    name: str
+    t_end: float
+    events: list
+    events_note: str
+    failures: list
+    findings: list
+    images: list = field(default_factory=list)
+
+
+@dataclass
+class HoldsResult:
+    real: list
+    verdicts: dict
+    failures: list
+    images: list = field(default_factory=list)
+    map_md: str = ""
+
+
+def _scenario(name: str, params: Params):
+    from ._compare import _case_scenario
+
+    return _case_scenario(analytic.get_case(name), params) if name in analytic.CASES else analytic.get_scenario(name)
+
+
+def _plot_loads(tr, pred, p: Params, path: Path, title: str) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for k, (col, name) in enumerate((("N_L", "left wheel"), ("N_P", "right wheel"), ("N_K", "caster"))):
+        (line,) = ax[0].plot(tr.t, tr[col], lw=1.2, label=f"MuJoCo {name}")
+        if pred is not None:
+            ax[0].plot(pred.t, pred.normal[:, k], "--", color=line.get_color(), lw=1, label=f"predicted {name}")
+    ax[0].axhline(0, color="k", lw=0.5)
+    ax[0].set_ylabel("normal load [N]")
+    ax[0].legend(fontsize=7, ncol=2)
+    ax[1].plot(tr.t, tr["tilt"], color="tab:red", lw=1.2, label="MuJoCo tilt")
+    ax[1].set_ylabel("tilt [rad]")
+    ax[1].set_xlabel("t [s]")
+    if pred is not None:
+        for e in pred.events:
+            for a in ax:
+                a.axvline(e.t, color="0.5", lw=0.6, ls=":")
+            ax[1].annotate(f"{e.kind} {e.contact} (pred.)", (e.t, 0), fontsize=7, rotation=90, va="bottom")
+    ax[1].legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    out = []
+    for ext in ("png", "svg"):
+        f = path.with_suffix(f".{ext}")
+        fig.savefig(f, dpi=110)
+        out.append(f)
+    plt.close(fig)
+    return out
+
+
+def run_holds(out: Path, params: Params, fast: bool, timer, progress) -> HoldsResult:
+    """Run the section into ``out/holds/`` (see the module doc)."""
+    from analytic.limits import REAL_DEFAULTS
+
+    from . import events as ev
+    from ._runner import simulate_scenario
+
+    d = out / "holds"
+    d.mkdir(parents=True, exist_ok=True)
+    real_p = params.replace(**REAL_DEFAULTS)
+    runs, failures, images = [], [], []
+    for name in ("fig9", "C"):
+        sc = _scenario(name, real_p)
+        T = 1.0 if fast else REAL_T_END[name]
+        p = sc.params(real_p)
+        with timer("simulation"):
+            tr = simulate_scenario(sc, real_p, t_end=T, model_kwargs={"physics": "real"})
+            fails, finds, _ = judge(tr, p, "real")
+            em = ev.emergent(tr, p)
+            try:
+                pred = ev.predict_for(sc, real_p, "real", t_end=float(tr.t[-1]))
+                rows, note = ev.compare_events(pred, em), ""
+            except ev.PredictionUnavailable as e:
+                pred, rows, note = None, ev.compare_events([], em), str(e)
+        with timer("plotting"):
+            imgs = _plot_loads(tr, pred, p, d / f"{name}_real_loads",
+                               f"{name} on the robot of real parts (--physics real, mu = {p.mu:g}): "
+                               "normal loads, predicted (dashed) and MuJoCo")
+        failures += [f"holds {name} (real): {m}" for _, m in fails]
+        runs.append(RealRun(name, T, rows, note, [m for _, m in fails], [m for _, m in finds], imgs))
+        images += imgs
+        progress.step(f"holds: {name} on --physics real")
+    verdict_runs = {}
+    with timer("simulation"):
+        T = 0.3 if fast else VERDICT_T_END
+        verdict_runs["fig9, mu = 1, --physics paper"] = ev.verdicts("fig9", params.replace(mu=1.0), "paper", t_end=T)
+        verdict_runs["fig9, --physics real"] = ev.verdicts("fig9", real_p, "real", t_end=T)
+    progress.step("holds: convergence verdicts")
+    return HoldsResult(runs, verdict_runs, failures, images)
+
+
+def _g(x) -> str:
+    if x is None:
+        return "—"
+    if x == float("inf"):
+        return "never"
+    return f"{x:.4g}"
+
+
+def holds_markdown(h: HoldsResult, out: Path) -> str:
+    """The report section (Markdown), links relative to ``out``."""
+    lines = ["## Where the paper's model holds", "",
+             "The experiments above run in the paper's world (`--physics paper`: mu = 20, an outrigger caster where "
+             "the robot would tip, rotors without reaction), where its assumptions are forced true. Here the same "
+             "inputs drive the robot of real parts (`--physics real`: rotor bodies geared to the wheels, mu = 1, "
+             "MuJoCo's default contact softness, no outrigger). Slip, lift-off and tipping are findings, not "
+             "failures; the first event ends the paper model's validity, so prediction and MuJoCo must agree on it "
+             "(onsets within max(5 ms, 2 %)). Derivations and thresholds: `docs/limits.md`.", ""]
+    for r in h.real:
+        lines += [f"### {r.name} on the robot of real parts ({r.t_end:g} s)", ""]
+        if r.events_note:
+            lines += [f"No load prediction: {r.events_note}", ""]
+        if r.events:
+            lines += ["| event | contact | predicted t [s] | MuJoCo t [s] | note |", "|---|---|---|---|---|"]
+            for e in r.events:
+                lines.append(f"| {e['kind']}{' (first)' if e.get('first') else ''} | {e['contact']} | "
+                             f"{_g(e['predicted_t'])} | {_g(e['mujoco_t'])} | {e['note']} |")
+            lines.append("")
+        else:
+            lines += ["No event on either side: the paper's model holds over this run.", ""]
+        if r.findings:
+            lines += ["What happened (findings):", ""] + [f"- {m}" for m in r.findings] + [""]
+        lines += [f"Trust: {'the run can be trusted' if not r.failures else 'FAILED: ' + '; '.join(r.failures)}", ""]
+        png = [i for i in r.images if i.suffix == ".png"]
+        for i in png:
+            rel = i.relative_to(out)
+            svg = rel.with_suffix(".svg")
+            lines += [f"![{r.name}: normal loads on the real robot]({rel})", "",
+                      f"*{r.name}: normal loads, predicted (dashed) against MuJoCo, and the tilt. "
+                      f"[SVG]({svg})*", ""]
+    lines += ["### Physics or artifact: convergence verdicts", "",
+              "Each quantity is rerun at dt/2, with the contact time constant halved (MuJoCo's refsafe clamp off "
+              "where it would bind) and with the other friction cone; it is a prediction only if every change is "
+              "within its tolerance, otherwise it is simulator-dependent.", ""]
+    for what, vs in h.verdicts.items():
+        lines += [f"**{what}**", "", "| quantity | value | largest change | tolerance | verdict |", "|---|---|---|---|---|"]
+        for v in vs:
+            big = max(v.changes.values()) if v.changes else float("nan")
+            lines.append(f"| {v.quantity} | {_g(v.value)} | {_g(big)} | {_g(v.tolerance)} | {v.label} |")
+        lines.append("")
+    if h.map_md:
+        lines += [h.map_md, ""]
+    lines += ["A larger map is one command away, e.g. `diffbot sweep --scenario fig9 --grid mu=1,2,4,5,5.5,5.7,6,8 "
+              "--grid U_0=5,10,15,20 --out runs/map` (see `docs/scaling.md`).", ""]
+    return "\n".join(lines)
