@@ -46,6 +46,10 @@ NOT_IN_MODEL: dict[str, str] = {
     "g": "gravity only loads the MuJoCo contacts; the planar analytic models have no g",
     "mu": "wheel-ground friction exists only in MuJoCo; the analytic models roll without slip",
     "l_K": "the caster position only places the caster contact; it enters no equation of motion",
+    "rotor_mass": "a parameter of the MuJoCo robot of real parts (--physics real) only",
+    "rotor_radius": "a parameter of the MuJoCo robot of real parts (--physics real) only",
+    "gear_sense": "a parameter of the MuJoCo robot of real parts (--physics real) only",
+    "h_T": "the CoG height enters the contact loads (analytic.limits), not the planar motion the models fit",
 }
 #: z for a two-sided 95 % interval (the residual count is ~1e4, so the t quantile equals it to 1e-4).
 Z95 = 1.959963984540054

@@ -361,20 +361,26 @@ def run(args) -> int:
         print("note: a CSV carries no parameters; starting from the paper's values (Tables I, II) with "
               "--params/--set on top (set the run's geometry, e.g. --set l_L=0.05 --set l_P=0.05 for fig8-10)",
               file=sys.stderr)
-    out = Path(args.out)
-    if args.fisher:
-        return _fisher(args, log, start, free, out, log_path)
-    try:
-        res = ident.fit(log, start, free, args.model)
-    except ident.IdentifyError as e:
-        raise UsageError(str(e)) from None
-    except (ident.FitFailed, RuntimeError) as e:     # RuntimeError: the rigid model's ODE solver gave up
-        raise CheckFailed(f"fit failed ({', '.join(free)}): {e}") from None
-    paths = write_outputs(out, res, log, log_path)
-    print((out / "identify.md").read_text())
-    print("wrote " + ", ".join(map(str, paths)))
-    if not res.ok:
-        raise CheckFailed(f"fit not trustworthy ({res.status}): " + " ".join(res.messages))
+    from .outdir import OutputDir
+
+    # --out is a transaction (diffbot_mj.outdir): the previous complete result or the new one, never a mix
+    with OutputDir(args.out, overwrite=args.overwrite) as od:
+        od.manifest.update(params=start.as_dict(), log=str(log_path), free=list(free), model=args.model,
+                           seeds={"note": "deterministic: no random numbers are drawn"})
+        out = od.path
+        if args.fisher:
+            return _fisher(args, log, start, free, out, log_path, shown=od.out)
+        try:
+            res = ident.fit(log, start, free, args.model)
+        except ident.IdentifyError as e:
+            raise UsageError(str(e)) from None
+        except (ident.FitFailed, RuntimeError) as e:     # RuntimeError: the rigid model's ODE solver gave up
+            raise CheckFailed(f"fit failed ({', '.join(free)}): {e}") from None
+        paths = write_outputs(out, res, log, log_path)
+        print((out / "identify.md").read_text())
+        print("wrote " + ", ".join(str(od.out / p.name) for p in paths))
+        if not res.ok:
+            raise CheckFailed(f"fit not trustworthy ({res.status}): " + " ".join(res.messages))
     return 0
 
 
@@ -406,7 +412,7 @@ def fisher_report(log: ident.LogData, start: Params, free, model: str, noise: fl
             "at": {n: getattr(start, n) for n in free}}
 
 
-def _fisher(args, log, start, free, out: Path, log_path: Path) -> int:
+def _fisher(args, log, start, free, out: Path, log_path: Path, shown: Path | None = None) -> int:
     if not (math.isfinite(args.noise) and 0 < args.noise < 1):
         raise UsageError(f"--noise {args.noise!r}: the noise level as a fraction of each signal's peak, in (0, 1)")
     rep = fisher_report(log, start, free, args.model, args.noise)
@@ -424,7 +430,8 @@ def _fisher(args, log, start, free, out: Path, log_path: Path) -> int:
     a = _atomic(out / "fisher.json", lambda fh: fh.write((json.dumps(rep, indent=2) + "\n").encode()))
     b = _atomic(out / "fisher.md", lambda fh: fh.write(text.encode()))
     print(text)
-    print(f"wrote {a}, {b}")
+    shown = out if shown is None else shown
+    print(f"wrote {shown / a.name}, {shown / b.name}")
     return 0
 
 
@@ -451,7 +458,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="forward model: paper (16-18, exact ZOH, fast) or rigid (with the CoG terms; "
                         "matches MuJoCo to 1e-5 or better)")
     p.add_argument("--robot", default=None, help="MCAP only: which robot's signals (default mujoco)")
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory, written as a whole when the fit ends")
+    p.add_argument("--overwrite", action="store_true", help="replace an --out that holds earlier results")
     p.add_argument("--params", metavar="FILE.toml", help="starting values over the log's own parameters")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
                    help="a starting (or fixed) value, repeatable; applied last")

@@ -227,6 +227,14 @@ CASES: list[tuple[list[str], int, str]] = [
      r"--grid l_L is given twice"),
     (SWP + ["--out", "full"], 2, r"full"),
     (SWP + ["--out", ""], 2, r"--out"),
+    # --- identify
+    (["identify", "--log", "nope.csv", "--free", "R", "--out", "o"], 2, r"nope.csv"),
+    (["identify", "--log", "afile", "--free", "R", "--out", "o"], 2, r"afile"),
+    (["identify", "--log", "notmcap.mcap", "--free", "R", "--out", "o"], 2, r"notmcap.mcap"),
+    (["identify", "--log", "afile", "--free", "", "--out", "o"], 2, r"--free"),
+    (["identify", "--log", "afile", "--free", "Rz", "--out", "o"], 2, r"Rz"),
+    (["identify", "--log", "afile", "--free", "mu", "--out", "o"], 2, r"mu"),
+    (["identify", "--log", "afile", "--free", "R", "--model", "bicycle", "--out", "o"], 2, r"invalid choice"),
     # --- results that are not finite: ran, and the check failed (exit 1)
     (SIM + ["--set", "U_0=1e100", "--dt", "0.1", "--no-log", "--out", "o"], 1,
      r"check failed: .*paper model: i_L is not finite"),

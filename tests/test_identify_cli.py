@@ -45,7 +45,7 @@ def test_csv_fit_writes_four_files_loadable_and_nothing_else(csv_log, tmp_path, 
     rc = run(["identify", "--log", str(csv_log), "--free", "R,R_z", "--out", str(out), *GEOM], cwd)
     assert rc == 0, capsys.readouterr()
     assert sorted(p.name for p in out.iterdir()) == ["identified.toml", "identify.json", "identify.md",
-                                                       "residuals.png"]
+                                                       "manifest.json", "residuals.png"]
     assert list(cwd.iterdir()) == []
     d = json.loads((out / "identify.json").read_text())
     assert SPEC_KEYS <= set(d)
@@ -149,7 +149,7 @@ def test_fisher_mode_fits_nothing_and_writes_its_tables(csv_log, tmp_path, capsy
     out = tmp_path / "fisher"
     rc = main(["identify", "--log", str(csv_log), "--free", "R,R_z,r,p_G", "--fisher", "--out", str(out), *GEOM])
     assert rc == 0, capsys.readouterr()
-    assert sorted(p.name for p in out.iterdir()) == ["fisher.json", "fisher.md"]
+    assert sorted(p.name for p in out.iterdir()) == ["fisher.json", "fisher.md", "manifest.json"]
     d = json.loads((out / "fisher.json").read_text())
     assert d["rel_stderr_joint"]["r"] is None and d["rel_stderr_joint"]["p_G"] is None
     assert 0 < d["rel_stderr_alone"]["R"] < 1e-2 and d["rel_stderr_joint"]["R"] > 0
