@@ -17,6 +17,9 @@ COLUMNS: tuple[str, ...] = (
     "x_B", "y_B", "x_L", "y_L", "x_P", "y_P", "x_K", "y_K",
 )
 
+#: The six signals the models are compared and fitted on (currents, motor-side speeds, chassis speeds).
+SIGNALS: tuple[str, ...] = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
+
 UNITS: dict[str, str] = {
     "t": "s", "u_L": "1", "u_P": "1", "i_L": "A", "i_P": "A", "omega_L": "rad/s", "omega_P": "rad/s",
     "v_B": "m/s", "omega_B": "rad/s", "alpha": "rad", "x_B": "m", "y_B": "m", "x_L": "m", "y_L": "m",

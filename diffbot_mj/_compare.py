@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 import analytic
+from analytic.trajectory import SIGNALS
 from analytic import PAPER, Params, get_case, get_scenario
 from analytic.inputs import Constant
 from analytic.scenarios import CASES, Case, Scenario
@@ -31,7 +32,6 @@ from analytic.scenarios import CASES, Case, Scenario
 from ._feasibility import Limits, assess
 from ._runner import simulate_scenario
 
-SIGNALS = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
 POINTS = ("B", "L", "P", "K")
 MODELS = ("rigid", "paper")
 

@@ -22,13 +22,13 @@ from pathlib import Path
 import numpy as np
 
 import analytic
+from analytic.trajectory import SIGNALS
 from analytic import CASES, SCENARIOS, Params
 from analytic.trajectory import csv_stride, stride_rows
 
 from . import plots, render
 from .report import LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html, render_markdown, write_atomic
 
-SIGNALS = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
 
 #: fast mode (for tests): scenario durations [s]
 FAST_T_END = {"fig8": 2.0, "fig9": 2.0, "fig10": 12.0}
