@@ -96,7 +96,7 @@ def settle(bm: BuiltModel, d: mujoco.MjData, alpha0: float, seconds: float) -> N
 
 def _record(bm: BuiltModel, d: mujoco.MjData, row: np.ndarray, col: dict, fbuf: np.ndarray,
             vbuf: np.ndarray) -> None:
-    m, ids, p = bm.model, bm.ids, bm.params
+    m, ids = bm.model, bm.ids
     b = ids["chassis"]
     R = d.xmat[b].reshape(3, 3)
     hx, hy = R[0, 0], R[1, 0]

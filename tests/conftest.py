@@ -1,6 +1,8 @@
 import math
+import os
 
 import numpy as np
+import pytest
 from hypothesis import strategies as st
 
 import analytic
@@ -59,3 +61,11 @@ def energy_balance(tr, p):
     f2 = np.where(same, f2, 0.0)
     budget = np.concatenate([[0.0, 0.0], np.cumsum(h[0] ** 3 / 12 * f2)])
     return stored - stored[0], cum, budget
+
+
+def missing(reason: str) -> None:
+    """Something scripts/setup.sh installs is absent: a failure under CI (a skip would hide the broken
+    install step), a skip with the reason on a developer's partial setup."""
+    if os.environ.get("CI"):
+        pytest.fail(f"{reason} (CI runs scripts/setup.sh, which installs it: the install step is broken)")
+    pytest.skip(reason)

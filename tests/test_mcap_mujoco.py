@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import missing
 
-import diffbot_mj
 from diffbot_mj.mcaplog import check_file, read_run, write_run
 from test_mcap_demo import mujoco_trajectories
 
@@ -20,8 +20,6 @@ NODE_DIR = Path(__file__).resolve().parent / "node"
 
 @pytest.fixture(scope="module")
 def logged(tmp_path_factory):
-    if not hasattr(diffbot_mj, "simulate_scenario"):
-        pytest.skip("the MuJoCo runner (diffbot_mj.simulate_scenario) is not there yet")
     trajs, p, xml = mujoco_trajectories("fig10", t_end=T_END)
     mj = trajs["mujoco"]
     path = tmp_path_factory.mktemp("mj") / "fig10_mujoco.mcap"
@@ -51,7 +49,7 @@ def test_a_mujoco_run_logs_and_reads_back(logged):
 def test_a_mujoco_run_passes_the_node_client(logged):
     node = shutil.which("node")
     if node is None or not (NODE_DIR / "node_modules" / "@mcap" / "core").is_dir():
-        pytest.skip("node or tests/node/node_modules absent: run `npm ci` in tests/node")
+        missing("node or tests/node/node_modules absent: run `npm ci` in tests/node")
     res = subprocess.run([node, str(NODE_DIR / "check_mcap.mjs"), str(logged[0])], capture_output=True, text=True,
                          timeout=300, cwd=NODE_DIR)
     assert res.returncode == 0, res.stderr

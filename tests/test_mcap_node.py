@@ -12,6 +12,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from conftest import missing
 
 from diffbot_mj.mcaplog import check_file
 from test_mcap_demo import write_broken_tf_file, write_demo
@@ -22,9 +23,9 @@ NODE = shutil.which("node")
 
 def _need_node():
     if NODE is None:
-        pytest.skip("node is not installed (Node >= 20 is needed for the JavaScript client check)")
+        missing("node is not installed (Node >= 20 is needed for the JavaScript client check)")
     if not (NODE_DIR / "node_modules" / "@mcap" / "core").is_dir():
-        pytest.skip("tests/node/node_modules is absent: run `npm ci` in tests/node")
+        missing("tests/node/node_modules is absent: run `npm ci` in tests/node")
 
 
 def _node_check(path) -> subprocess.CompletedProcess:

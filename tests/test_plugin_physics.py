@@ -116,10 +116,7 @@ def test_stand_matches_the_linear_motor_model():
     from scipy.linalg import expm
 
     p = PAPER
-    try:
-        bm = _plugin.build_model(p, 1e-3, "rk4", stand=True)
-    except TypeError:
-        pytest.skip("this _model has no test stand")
+    bm = _plugin.build_model(p, 1e-3, "rk4", stand=True)
     A = np.array([[-(p.R + p.R_z) / p.L, -p.R_z / p.L, -p.K / p.L, 0],
                   [-p.R_z / p.L, -(p.R + p.R_z) / p.L, 0, -p.K / p.L],
                   [p.K / p.J, 0, -p.k_r / p.J, 0],

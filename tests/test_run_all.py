@@ -229,7 +229,12 @@ def test_bad_csv_hz_exits_2_before_running(tmp_path, capsys, cmd):
 @pytest.mark.slow
 def test_report_opens_in_a_headless_browser(fast_run):
     """Debian's chromium, driven by playwright: every image loads, no console error, every link resolves."""
-    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is in the test extras")
+    try:
+        from playwright import sync_api
+    except ImportError:
+        from conftest import missing
+
+        missing("playwright is not installed (it is in the test extras)")
     chromium = Path("/usr/bin/chromium")
     assert chromium.exists(), "chromium missing: scripts/setup.sh installs it"
     out, _ = fast_run
