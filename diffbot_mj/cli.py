@@ -453,7 +453,7 @@ def cmd_sweep(args) -> int:
     try:
         grid = sw.parse_grid(args.grid)
         spec = sw.make_spec(args.scenario, grid, _resolve(args), dt=args.dt, t_end=args.t_end,
-                            integrator=args.integrator)
+                            integrator=args.integrator, physics=_physics(args), converge=args.converge)
         if args.resume and args.overwrite:
             raise UsageError("--resume and --overwrite exclude each other: continue the sweep in --out, or replace it")
         engine = engines.make_engine(args.engine, threads=args.threads, address=args.address, workers=args.workers)
@@ -468,7 +468,8 @@ def cmd_sweep(args) -> int:
         print((Path(args.out) / "sweep.md").read_text())
         print(f"{oc.summary()}; computed {oc.computed} point(s) in {oc.seconds:.2f} s on the {oc.engine} engine "
               f"(start-up {oc.startup_s:.2f} s)" + (f", resumed at point {oc.resumed_from}" if oc.resumed_from else ""))
-        print(f"wrote {args.out}/sweep.csv, sweep.md, sweep.png, sweep.manifest.json")
+        maps = ", validity.png, validity.svg" if len(spec.names) <= 2 else ""
+        print(f"wrote {args.out}/sweep.csv, sweep.md, sweep.png{maps}, sweep.manifest.json")
     if not oc.ok:
         print(f"diffbot sweep: check failed: {oc.failure()}", file=sys.stderr)
         return CheckFailed.exit_code
@@ -551,12 +552,20 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="rollouts of a scenario over a parameter grid (native plugin; threads or Ray)")
     p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS), help="the experiment")
     p.add_argument("--grid", action="append", default=[], metavar="NAME=V1,V2,...", required=True,
-                   help="a parameter and its values, repeatable (the grid is their product)")
+                   help="a parameter and its values, repeatable (the grid is their product); u_L and u_P "
+                        "replace the scenario's input by a constant duty in -1..1")
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--dt", type=float, default=1e-3, help="timestep [s], > 0")
     p.add_argument("--t-end", type=float, default=None, help="rollout length [s], a whole multiple of --dt "
                    "(default: the scenario's)")
     p.add_argument("--integrator", default="rk4", choices=("rk4", "implicitfast", "euler"))
+    p.add_argument("--physics", default=None, choices=PHYSICS,
+                   help="MuJoCo world and base parameters: paper (the paper's assumptions forced) or real (rotor "
+                        "bodies, mu 1, default contacts) (default paper); every point gets the predicted and the "
+                        "emergent verdict (valid, slip, lift_off, tip)")
+    p.add_argument("--converge", action="store_true",
+                   help="also judge every ok point physics or artifact (reruns at dt/2, contact time constant/2, "
+                        "the other cone: 4 more runs per point); fills the converged column")
     p.add_argument("--engine", default="threads", choices=("threads", "ray"),
                    help="threads: this process, this machine's cores; ray: a local Ray instance or --address")
     p.add_argument("--threads", type=int, default=None, help="--engine threads: pool size (default: cores)")

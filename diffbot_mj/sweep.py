@@ -5,7 +5,19 @@ runs one rollout per grid point (each point its own compiled model and its own
 ``MjData``, since the parameters are physical: masses, geometry, plugin
 configuration), from the runner's settled rest state, with the scenario's
 piecewise-constant inputs, and compares the final pose with both analytic
-models at the same point.
+models at the same point. Besides the parameters, ``u_L`` and ``u_P`` are grid
+names: the scenario's input replaced by that constant duty (-1 .. 1).
+
+The sweep is a validity map: ``--physics paper | real`` chooses the MuJoCo
+world (and its base parameters, :func:`analytic.limits.base_params`), and every
+point gets the analytic model's predicted verdict (``valid`` or the first event:
+``slip``, ``lift_off``, ``tip``; :func:`diffbot_mj.events.predict_for`) beside
+the verdict that emerges from MuJoCo's own contact forces
+(:func:`diffbot_mj.events.emergent`), both first-event times, and the largest
+error of MuJoCo against the rigid-body model relative to each signal's peak.
+The per-step trajectory those need lives only inside the worker: a point
+returns its row. ``--converge`` adds the physics-or-artifact verdict of
+:func:`diffbot_mj.events.verdicts` (four more runs per point).
 
 Every point gets a ``status``:
 
@@ -24,8 +36,8 @@ Points are grouped into chunks run by an engine (:mod:`diffbot_mj._sweep_engines
 threads in this process, or Ray). Chunks are appended to ``DIR/sweep.csv`` in
 grid order as they finish (flushed and fsynced), beside ``DIR/sweep.manifest.json``
 (grid, parameters, engine, versions) and under ``DIR.lock``; a killed sweep
-continues with ``--resume``. ``sweep.md`` and ``sweep.png`` are written at the
-end from ``sweep.csv``.
+continues with ``--resume``. ``sweep.md``, ``sweep.png`` and the validity map
+``validity.png`` / ``validity.svg`` are written at the end from ``sweep.csv``.
 """
 
 from __future__ import annotations
@@ -53,8 +65,20 @@ from .errors import CheckFailed, Interrupted, UsageError
 
 STATUSES = ("ok", "diverged", "non_finite", "mujoco_warning", "error")
 RESULT_COLUMNS = ("x_B", "y_B", "alpha", "B_vs_rigid_m", "alpha_vs_rigid_rad", "B_vs_paper_m", "alpha_vs_paper_rad")
+#: the validity map's columns (after the ones above and ``notes``); empty where the point is not ok
+VALIDITY_COLUMNS = ("predicted", "emergent", "first_event_t_predicted", "first_event_t_mujoco",
+                    "max_rel_error_vs_rigid", "converged")
+_FLOAT_VALIDITY = ("first_event_t_predicted", "first_event_t_mujoco", "max_rel_error_vs_rigid")
+VERDICTS = ("valid", "slip", "lift_off", "tip")
+#: the signals of max_rel_error_vs_rigid (the README's measure, as ``diffbot compare`` computes it)
+ERROR_SIGNALS = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
+#: constant inputs as grid names: the scenario's input replaced by this duty (the motor gets u U_0 volts)
+INPUT_NAMES = ("u_L", "u_P")
+INPUT_RANGE = (-1.0, 1.0)
+PHYSICS = ("paper", "real")
 CSV_NAME, MANIFEST_NAME = "sweep.csv", "sweep.manifest.json"
-FORMAT = 1
+MAP_NAMES = ("validity.png", "validity.svg")
+FORMAT = 2
 INTEGRATORS = ("rk4", "implicitfast", "euler")
 _CROSS_FIELDS = ("l_L", "l_P", "J", "J_T", "m", "l_T")      # the fields of Params' cross-field checks
 SETTLE_S = 0.5          # the runner's rest settling before each rollout [s]
@@ -82,17 +106,28 @@ def parse_grid(items: list[str]) -> dict[str, list[float]]:
         name = name.strip()
         if not sep or not values.strip() or not name:
             raise UsageError(f"--grid {item!r}: expected name=v1,v2,... e.g. --grid R_z=0,0.1,0.2")
-        if name not in param_names():
-            raise UsageError(f"--grid {item!r}: unknown parameter name {name!r}; known: {', '.join(param_names())}")
+        if name not in param_names() and name not in INPUT_NAMES:
+            raise UsageError(f"--grid {item!r}: unknown parameter name {name!r}; known: {', '.join(param_names())} "
+                             f"and the constant inputs {', '.join(INPUT_NAMES)}")
         if name in grid:
             raise UsageError(f"--grid {name} is given twice; give each parameter once, with all its values")
         try:
             grid[name] = [parse_value(name, v.strip()) for v in values.split(",")]
         except ParameterError as e:
             raise UsageError(f"--grid {item!r}: {e}") from None
+        if name in INPUT_NAMES:
+            _check_inputs(name, grid[name])
     if not grid:
         raise UsageError("a sweep needs at least one --grid name=v1,v2,...")
     return grid
+
+
+def _check_inputs(name: str, values) -> None:
+    lo, hi = INPUT_RANGE
+    for v in values:
+        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and lo <= v <= hi):
+            raise UsageError(f"--grid {name}={v!r}: a constant input is a duty, allowed {lo:g} .. {hi:g} "
+                             "(the motor gets u U_0 volts)")
 
 
 @dataclass(frozen=True)
@@ -106,6 +141,8 @@ class SweepSpec:
         dt: MuJoCo timestep and output step [s].
         n_steps: rollout length; t_end = n_steps * dt [s].
         integrator: ``rk4`` | ``implicitfast`` | ``euler``.
+        physics: the MuJoCo world, ``paper`` | ``real`` (and the predictor's).
+        converge: run :func:`diffbot_mj.events.verdicts` at every ok point (``converged`` column).
     """
 
     scenario: str
@@ -114,6 +151,8 @@ class SweepSpec:
     dt: float
     n_steps: int
     integrator: str = "rk4"
+    physics: str = "paper"
+    converge: bool = False
 
     def __post_init__(self):
         if self.scenario not in analytic.SCENARIOS:
@@ -124,6 +163,11 @@ class SweepSpec:
             raise UsageError("a sweep needs at least one --grid name=v1,v2,... with at least one value")
         if not (isinstance(self.n_steps, int) and self.n_steps >= 1):
             raise UsageError(f"n_steps = {self.n_steps!r}: a sweep needs at least one step")
+        if self.physics not in PHYSICS:
+            raise UsageError(f"--physics {self.physics!r}: unknown; known: {', '.join(PHYSICS)}")
+        if self.converge and self.integrator != "rk4":
+            raise UsageError(f"--converge with --integrator {self.integrator}: the convergence verdicts rerun "
+                             "the rk4 robot only; drop one of the two")
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -147,7 +191,20 @@ class SweepSpec:
 
     def point_params(self, index: int) -> Params:
         sc = analytic.get_scenario(self.scenario)
-        return sc.params(self.params).replace(**dict(zip(self.names, self.point(index))))
+        return sc.params(self.params).replace(**{k: v for k, v in zip(self.names, self.point(index))
+                                                 if k not in INPUT_NAMES})
+
+    def point_scenario(self, index: int) -> "analytic.scenarios.Scenario":
+        """The scenario of point ``index``: its geometry the point's (a gridded l_L, l_P stays), its
+        inputs constants where ``u_L`` / ``u_P`` are grid names, its length :attr:`t_end`."""
+        import dataclasses
+
+        from analytic.inputs import Constant
+
+        sc = analytic.get_scenario(self.scenario)
+        p = self.point_params(index)
+        inputs = {k: Constant(float(v)) for k, v in zip(self.names, self.point(index)) if k in INPUT_NAMES}
+        return dataclasses.replace(sc, l_L=p.l_L, l_P=p.l_P, t_end=self.t_end, **inputs)
 
     def identity(self) -> dict:
         """JSON-able description; equal identities compute bit-identical rows."""
@@ -155,16 +212,26 @@ class SweepSpec:
 
         return {"format": FORMAT, "scenario": self.scenario, "grid": {n: list(v) for n, v in self.grid},
                 "params": self.params.as_dict(), "dt": self.dt, "n_steps": self.n_steps, "t_end": self.t_end,
-                "integrator": self.integrator, "mujoco": mujoco.__version__}
+                "integrator": self.integrator, "physics": self.physics, "converge": self.converge,
+                "mujoco": mujoco.__version__}
 
 
-def make_spec(scenario: str, grid: dict[str, list[float]], params: Params = analytic.PAPER, dt: float = 1e-3,
-              t_end: float | None = None, integrator: str = "rk4") -> SweepSpec:
+def make_spec(scenario: str, grid: dict[str, list[float]], params: Params | None = None, dt: float = 1e-3,
+              t_end: float | None = None, integrator: str = "rk4", physics: str = "paper",
+              converge: bool = False) -> SweepSpec:
     """A checked :class:`SweepSpec` (every error a :class:`UsageError` naming option, value and range).
 
     Args:
+        params: base parameters (default: the physics variant's, :func:`analytic.limits.base_params`).
         t_end: rollout length [s], a whole multiple of ``dt``; default the scenario's.
+        physics: ``paper`` | ``real``.
+        converge: add the convergence verdict of every ok point (4 more runs each).
     """
+    from analytic.limits import base_params
+
+    if physics not in PHYSICS:
+        raise UsageError(f"--physics {physics!r}: unknown; known: {', '.join(PHYSICS)}")
+    params = base_params(physics) if params is None else params
     if scenario not in analytic.SCENARIOS:
         raise UsageError(f"--scenario {scenario!r}: unknown; known: {', '.join(sorted(analytic.SCENARIOS))}")
     sc = analytic.get_scenario(scenario)
@@ -187,15 +254,19 @@ def make_spec(scenario: str, grid: dict[str, list[float]], params: Params = anal
         raise UsageError(f"--integrator {integrator!r}: unknown; known: {', '.join(INTEGRATORS)}")
     base = sc.params(params)
     for name, vals in grid.items():
+        if name in INPUT_NAMES:
+            _check_inputs(name, vals)
+            continue
         if name not in param_names():
-            raise UsageError(f"--grid {name}: unknown parameter name {name!r}; known: {', '.join(param_names())}")
+            raise UsageError(f"--grid {name}: unknown parameter name {name!r}; known: {', '.join(param_names())} "
+                             f"and the constant inputs {', '.join(INPUT_NAMES)}")
         for v in vals:
             try:
                 base.replace(**{name: v})
             except ParameterError as e:
                 raise UsageError(f"--grid {name}={v!r}: {e}") from None
     spec = SweepSpec(scenario, tuple((k, tuple(float(v) for v in vals)) for k, vals in grid.items()), params, dt,
-                     int(n), integrator)
+                     int(n), integrator, physics, bool(converge))
     # combinations: Params checks l_L + l_P > 0 and J > 0 or J_T + m l_T^2 > 0 across fields; every
     # combination of the grid's values of those fields is checked before anything runs (the other
     # axes were checked one by one above; a point that still fails becomes an "error" row)
@@ -211,11 +282,6 @@ def make_spec(scenario: str, grid: dict[str, list[float]], params: Params = anal
 
 
 # ---------------------------------------------------------------------------- one point
-
-
-def _yaw(q: np.ndarray) -> float:
-    w, x, y, z = q
-    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
 def _warnings(d) -> list[tuple[str, int, int]]:
@@ -276,60 +342,154 @@ def speed_bound(p: Params) -> float:
     return p.U_0 / p.K / p.p_G * p.r + math.sqrt(2 * p.g * p.r)
 
 
-def run_point(spec: SweepSpec, index: int) -> dict:
-    """One grid point, on a model and an MjData of its own: its CSV row (see the module doc)."""
-    import mujoco
-    from mujoco import rollout
+def max_rel_error(tr, ref, p: Params) -> float | None:
+    """The README's measure of MuJoCo against a reference: the largest over :data:`ERROR_SIGNALS` of
+    max |mujoco - ref| / peak |ref| (as ``diffbot compare``: a signal that is zero by symmetry, omega_B
+    in fig8, is measured against what the wheel speeds would give it). None when every reference
+    signal is zero (the robot is not driven).
 
-    from ._model import build_model
-    from ._runner import _controls, settle
+    Args:
+        tr, ref: trajectories on the same time grid (the shorter length is compared).
+    """
+    n = min(len(tr.t), len(ref.t))
+    peaks = {s: float(np.max(np.abs(ref[s][:n]))) for s in ERROR_SIGNALS}
+    w_pk = max(peaks["omega_L"], peaks["omega_P"])
+    floors = {"omega_B": p.r_G * w_pk / p.track, "v_B": p.r_G * w_pk * min(p.l_L, p.l_P) / p.track}
+    worst = None
+    for s in ERROR_SIGNALS:
+        peak, floor = peaks[s], floors.get(s, 0.0)
+        scale = max(peak, floor) if peak < 1e-6 * max(floor, 1e-300) or peak == 0 else peak
+        if scale == 0:
+            continue
+        e = float(np.max(np.abs(np.asarray(tr[s][:n]) - np.asarray(ref[s][:n])))) / scale
+        worst = e if worst is None else max(worst, e)
+    return worst
+
+
+def _names(counts: dict) -> str:
+    return "; ".join(f"{k} x{v}" for k, v in counts.items())
+
+
+def trajectory_status(tr, p: Params, dt: float) -> tuple[str, str]:
+    """Status and reason of one run of :func:`diffbot_mj.simulate_scenario` (see the module doc).
+
+    The runner ends a run at its first anomaly (a warning, a non-finite value, time not advancing,
+    a runaway speed) and says why in ``meta``; on top of that, B's recorded path is checked for a
+    jump (:func:`classify`) and the settled robot for carrying its weight
+    (:func:`diffbot_mj.events.contact_trust`: contacts that chatter raise nothing else).
+    """
+    from .events import contact_trust
+
+    meta = tr.meta
+    settle = meta.get("settle_warnings") or {}
+    if settle:
+        return ("diverged" if set(settle) & _RESETTING else "mujoco_warning",
+                "while settling at rest: " + _names(settle))
+    warn = meta.get("warnings") or {}
+    if meta.get("diverged_at") is not None:
+        why = str(meta.get("diverged_why"))
+        if why.startswith("MuJoCo warning"):
+            status = "diverged" if set(warn) & _RESETTING else "mujoco_warning"
+        elif why.startswith("non-finite"):
+            status = "non_finite"
+        else:
+            status = "diverged"
+        return status, f"at t = {meta['diverged_at']:.6g} s: {why}"
+    if warn:
+        return "mujoco_warning", _names(warn)
+    path = np.column_stack([tr.t, tr["x_B"], tr["y_B"], tr["z_B"]])
+    status, reason = classify(path[1:], path[0], dt, speed_bound(p), [])
+    if status != "ok":
+        return status, reason
+    ok, why = contact_trust(tr, p)
+    if not ok:
+        return "diverged", f"contacts do not carry the robot: {why}"
+    return "ok", ""
+
+
+def validity_columns(spec: SweepSpec, sc, p: Params, tr, rigid) -> tuple[dict, list[str]]:
+    """The validity-map columns of one ok point (:data:`VALIDITY_COLUMNS`) and notes for its row.
+
+    Args:
+        sc: the point's scenario (:meth:`SweepSpec.point_scenario`); p: its parameters.
+        tr: its MuJoCo run; rigid: the rigid-body model on the same time grid.
+    """
+    from . import events as ev
+
+    notes: list[str] = []
+    em = ev.emergent(tr, p)
+    try:
+        pr = ev.predict_for(sc, p, spec.physics, dt=spec.dt, t_end=spec.t_end)
+    except ev.PredictionUnavailable as e:
+        pr = None
+        notes.append(f"no prediction: {e}")
+    if pr is not None:
+        cols = ev.sweep_columns(pr, em)
+        for r in ev.compare_events(pr, em):
+            if r.get("first"):
+                notes.append(f"first event {r['kind']} {r['contact']}: {r['note']}")
+    else:
+        first = em[0] if em else None
+        cols = {"predicted": None, "emergent": "valid" if first is None else first.kind,
+                "first_event_t_predicted": None, "first_event_t_mujoco": first.t if first else None}
+    cols["max_rel_error_vs_rigid"] = max_rel_error(tr, rigid, p)
+    if cols["max_rel_error_vs_rigid"] is None:
+        notes.append("every rigid-body signal is zero: no relative error")
+    cols["converged"] = None
+    if spec.converge:
+        vs = ev.verdicts(sc, p, spec.physics, dt=spec.dt, t_end=spec.t_end)
+        cols["converged"] = "true" if all(v.converged for v in vs) else "false"
+        bad = [v.quantity for v in vs if not v.converged]
+        if bad:
+            notes.append("simulator-dependent (changes beyond tolerance at dt/2, time constant/2 or the other "
+                         "cone): " + ", ".join(bad))
+    return cols, notes
+
+
+def run_point(spec: SweepSpec, index: int) -> dict:
+    """One grid point, on a model and an MjData of its own: its CSV row (see the module doc).
+
+    The run's trajectory (every step's contact loads, for the emergent events) lives only
+    here: the row keeps its summary.
+    """
+    from ._runner import simulate_scenario
 
     pt = spec.point(index)
     row = {"index": index, **dict(zip(spec.names, pt)), "status": "error", "status_reason": "",
-           **{c: None for c in RESULT_COLUMNS}, "notes": ""}
-    sc = analytic.get_scenario(spec.scenario)
+           **{c: None for c in RESULT_COLUMNS}, "notes": "", **{c: None for c in VALIDITY_COLUMNS}}
     try:
         p = spec.point_params(index)
-        bm = build_model(p, dt=spec.dt, integrator=spec.integrator, motor="plugin")
-        row["notes"] = "; ".join(bm.notes)
-        m = bm.model
-        d = mujoco.MjData(m)
-        settle(bm, d, sc.alpha0, SETTLE_S)
-        settle_warn = _warnings(d)
-        S = mujoco.mjtState.mjSTATE_FULLPHYSICS
-        s0 = np.empty(mujoco.mj_stateSize(m, S))
-        mujoco.mj_getState(m, d, s0, S)
-        T = spec.t_end
-        U, _ = _controls(analytic.scenarios.Scenario(sc.name, sc.u_L, sc.u_P, T, sc.l_L, sc.l_P, sc.alpha0),
-                         spec.n_steps, spec.dt)
-        if settle_warn:
-            status, reason = ("diverged" if any(w[0] in _RESETTING for w in settle_warn) else "mujoco_warning",
-                              "while settling at rest: " + "; ".join(f"{n} x{c}" for n, c, _ in settle_warn))
-        else:
-            # a fresh MjData of its own: the warning counters are this point's alone
-            dr = mujoco.MjData(m)
-            state, _ = rollout.rollout(m, dr, s0[None], U[None, :spec.n_steps])
-            state = state[0]
-            status, reason = classify(state, s0, spec.dt, speed_bound(p), _warnings(dr))
+        sc = spec.point_scenario(index)
+        tr = simulate_scenario(sc, p, dt=spec.dt, integrator=spec.integrator, motor="plugin", t_end=spec.t_end,
+                               settle_time=SETTLE_S, model_kwargs={"physics": spec.physics})
+        notes = list(tr.meta.get("notes") or [])
+        row["notes"] = "; ".join(notes)
+        status, reason = trajectory_status(tr, p, spec.dt)
         row["status"], row["status_reason"] = status, reason
         if status != "ok":
             return row
-        qpos = state[-1, 1:1 + m.nq]
-        xB, yB, a = float(qpos[0]), float(qpos[1]), _yaw(qpos[3:7])
-        res = {"x_B": xB, "y_B": yB, "alpha": a}
+        xB, yB, a = float(tr["x_B"][-1]), float(tr["y_B"][-1]), float(tr["alpha"][-1])
+        res = {"x_B": xB, "y_B": yB, "alpha": math.remainder(a, 2 * math.pi)}
+        refs = {}
         for model in ("rigid", "paper"):
-            ref = analytic.simulate(p, sc.u_L, sc.u_P, T, dt=spec.dt, model=model, alpha0=sc.alpha0)
+            ref = refs[model] = analytic.simulate(p, sc.u_L, sc.u_P, spec.t_end, dt=spec.dt, model=model,
+                                                  alpha0=sc.alpha0)
             res[f"B_vs_{model}_m"] = float(math.hypot(xB - ref["x_B"][-1], yB - ref["y_B"][-1]))
             res[f"alpha_vs_{model}_rad"] = float(abs(math.remainder(a - ref["alpha"][-1], 2 * math.pi)))
         if not all(math.isfinite(v) for v in res.values()):
             row["status"], row["status_reason"] = "non_finite", "a result (MuJoCo or analytic) is not finite"
             return row
+        cols, more = validity_columns(spec, sc, p, tr, refs["rigid"])
         row.update(res)
+        row.update(cols)
+        row["notes"] = "; ".join(notes + more)
     except (ValueError, RuntimeError, ArithmeticError) as e:      # build errors, analytic failures: this point only
         # one line: a row is one line of sweep.csv, so a torn append is always its last line
         row["status"], row["status_reason"] = "error", " ".join(f"{type(e).__name__}: {e}".split())
-        for c in RESULT_COLUMNS:
+        for c in (*RESULT_COLUMNS, *VALIDITY_COLUMNS):
             row[c] = None
+    # one line per row: notes may quote MuJoCo's multi-line text
+    row["notes"] = " ".join(row["notes"].split())
     return row
 
 
@@ -405,7 +565,7 @@ def run_chunk_quiet(spec: SweepSpec, start: int, stop: int) -> list[dict]:
 
 
 def columns(spec: SweepSpec) -> list[str]:
-    return ["index", *spec.names, "status", "status_reason", *RESULT_COLUMNS, "notes"]
+    return ["index", *spec.names, "status", "status_reason", *RESULT_COLUMNS, "notes", *VALIDITY_COLUMNS]
 
 
 def _csv_text(cols: list[str], rows: list[dict]) -> str:
@@ -454,8 +614,10 @@ def iter_rows(path: Path, spec: SweepSpec, repair: bool = False) -> Iterator[dic
         r = dict(zip(cols, rec))
         if r["index"] != str(n):
             raise UsageError(f"{path}: row {n} is point {r['index']}, expected point {n}")
-        for k in (*spec.names, *RESULT_COLUMNS):
+        for k in (*spec.names, *RESULT_COLUMNS, *_FLOAT_VALIDITY):
             r[k] = float(r[k]) if r[k] != "" else None
+        for k in ("predicted", "emergent", "converged"):
+            r[k] = r[k] or None
         r["index"] = n
         n += 1
         yield r
@@ -545,7 +707,7 @@ def _write_manifest(out: Path, man: dict) -> None:
 
 
 def _differences(old: dict, new: dict) -> list[str]:
-    keys = ("format", "scenario", "grid", "params", "dt", "n_steps", "integrator", "mujoco")
+    keys = ("format", "scenario", "grid", "params", "dt", "n_steps", "integrator", "physics", "converge", "mujoco")
     diffs = []
     for k in keys:
         if old.get(k) != new.get(k):
@@ -563,9 +725,10 @@ MD_ROWS = 1000          # a longer table is for sweep.csv, not a page
 
 
 class _Summary:
-    """One pass over the rows: counts, the first not-ok points and rows, the two plotted columns.
+    """One pass over the rows: counts, the first not-ok points and rows, the plotted columns.
 
-    Memory: 16 bytes per point (the plotted columns) plus at most MD_ROWS + NOT_OK_KEPT rows.
+    Memory: 26 bytes per point (three plotted columns, two verdict codes) plus at most
+    MD_ROWS + NOT_OK_KEPT rows.
     """
 
     def __init__(self, rows: Iterator[dict]):
@@ -575,7 +738,9 @@ class _Summary:
         self.not_ok: list[tuple[int, str, str]] = []
         self.n_not_ok = 0
         self.head: list[dict] = []
-        self.vals = {"rigid": array("d"), "paper": array("d")}
+        self.vals = {"rigid": array("d"), "paper": array("d"), "err": array("d")}
+        # verdict codes: -1 none (not ok, or no prediction), else the index in VERDICTS
+        self.codes = {"predicted": array("b"), "emergent": array("b")}
         self.n = 0
         for r in rows:
             self.n += 1
@@ -586,9 +751,13 @@ class _Summary:
                     self.not_ok.append((r["index"], r["status"], r["status_reason"]))
             if len(self.head) < MD_ROWS:
                 self.head.append(r)
-            for m, a in self.vals.items():
+            for m in ("rigid", "paper"):
                 v = r[f"B_vs_{m}_m"]
-                a.append(math.nan if v is None else v)
+                self.vals[m].append(math.nan if v is None else v)
+            v = r.get("max_rel_error_vs_rigid")
+            self.vals["err"].append(math.nan if v is None else v)
+            for k, a in self.codes.items():
+                a.append(VERDICTS.index(r[k]) if r.get(k) in VERDICTS else -1)
 
     def outcome(self, n_points: int, seconds: float, engine: str) -> SweepOutcome:
         return SweepOutcome(n_points, dict(self.counts), list(self.not_ok), seconds, engine, n_not_ok=self.n_not_ok)
@@ -671,7 +840,7 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
         with engine:
             # the engine is up before --out is touched: a failed start leaves nothing behind
             if not resume:
-                for f in (csv_path, man_path, out / "sweep.md", out / "sweep.png"):
+                for f in (csv_path, man_path, out / "sweep.md", out / "sweep.png", *(out / m for m in MAP_NAMES)):
                     f.unlink(missing_ok=True)
                 out.mkdir(parents=True, exist_ok=True)
             startup = engine.startup_s
@@ -721,17 +890,20 @@ def _now() -> str:
 
 
 def default_title(spec: SweepSpec) -> str:
-    return (f"{spec.scenario}: MuJoCo (plugin, {spec.integrator}, dt {spec.dt:g} s, t_end {spec.t_end:g} s) over "
-            + " x ".join(spec.names))
+    return (f"{spec.scenario}: MuJoCo ({spec.physics} physics, plugin, {spec.integrator}, dt {spec.dt:g} s, "
+            f"t_end {spec.t_end:g} s) over " + " x ".join(spec.names))
 
 
-def sweep(scenario: str, grid: dict[str, list[float]], params: Params = analytic.PAPER, dt: float = 1e-3,
+def sweep(scenario: str, grid: dict[str, list[float]], params: Params | None = None, dt: float = 1e-3,
           integrator: str = "rk4", t_end: float | None = None, threads: int | None = None, progress=None,
-          engine=None) -> SweepOutcome:
-    """Run the grid in memory (no files): ``outcome.rows`` in grid order. See the module doc."""
+          engine=None, physics: str = "paper", converge: bool = False) -> SweepOutcome:
+    """Run the grid in memory (no files): ``outcome.rows`` in grid order. See the module doc.
+
+    ``params`` None: the physics variant's base parameters."""
     from . import _sweep_engines as engines
 
-    spec = make_spec(scenario, grid, params, dt=dt, t_end=t_end, integrator=integrator)
+    spec = make_spec(scenario, grid, params, dt=dt, t_end=t_end, integrator=integrator, physics=physics,
+                     converge=converge)
     engine = engine if engine is not None else engines.ThreadsEngine(threads)
     rows: list[dict] = []
     t0 = time.perf_counter()
@@ -758,9 +930,10 @@ def write_report(out: Path, spec: SweepSpec, summ: "_Summary", title: str, oc: S
     from .outdir import write_atomic
 
     names = spec.names
-    num = [*names, "status", *RESULT_COLUMNS]
+    num = [*names, "status", *RESULT_COLUMNS, *VALIDITY_COLUMNS]
     lines = [f"# {title}\n", f"{oc.summary()}; {oc.engine} engine; {oc.seconds:.2f} s of rollouts"
              + (f" (resumed at point {oc.resumed_from})" if oc.resumed_from else "") + ".\n"]
+    lines += validity_lines(spec, summ)
     rows = summ.head
     if oc.not_ok:
         lines += [f"## Points that are not results ({oc.n_not_ok}"
@@ -810,8 +983,139 @@ def write_report(out: Path, spec: SweepSpec, summ: "_Summary", title: str, oc: S
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
     png = write_atomic(out / "sweep.png", buf.getvalue())
-    return [out / CSV_NAME, md, png]
+    return [out / CSV_NAME, md, png, *write_validity_map(out, spec, summ, title)]
 
 
-__all__ = ["STATUSES", "RESULT_COLUMNS", "SweepSpec", "SweepOutcome", "parse_grid", "make_spec", "run_point",
-           "run_chunk", "classify", "run", "sweep", "read_rows", "write_report", "default_chunk", "Interrupted"]
+def _boundaries(values, codes) -> list[tuple[float, float, str, str]]:
+    """(a, b, left, right): neighbouring grid values a < b whose verdicts differ (1-parameter grids)."""
+    out = []
+    for k in range(len(values) - 1):
+        c0, c1 = int(codes[k]), int(codes[k + 1])
+        if c0 >= 0 and c1 >= 0 and (c0 == 0) != (c1 == 0):
+            out.append((values[k], values[k + 1], VERDICTS[c0], VERDICTS[c1]))
+    return out
+
+
+def validity_lines(spec: SweepSpec, summ: "_Summary") -> list[str]:
+    """The validity map's summary for sweep.md: agreement counts, and the boundaries of a 1-parameter grid."""
+    pred = np.frombuffer(summ.codes["predicted"], dtype=np.int8)
+    em = np.frombuffer(summ.codes["emergent"], dtype=np.int8)
+    have = em >= 0
+    both = have & (pred >= 0)
+    agree = both & (pred == em)
+    lines = [f"## Where the {spec.physics}-physics model holds\n",
+             f"Predicted (rigid-body loads and friction demand) and emergent (MuJoCo's own contact forces) "
+             f"first-event verdicts agree at {int(agree.sum())} of {int(both.sum())} ok point(s) with a "
+             f"prediction; {int((have & (pred < 0)).sum())} ok point(s) have no prediction (reason in notes).\n"]
+    bad = np.flatnonzero(both & (pred != em))
+    if bad.size:
+        lines.append("They differ at point(s) " + ", ".join(
+            f"{i} ({', '.join(f'{n}={v:g}' for n, v in zip(spec.names, spec.point(int(i))))}: predicted "
+            f"{VERDICTS[pred[i]]}, MuJoCo {VERDICTS[em[i]]})" for i in bad[:20])
+            + (f" and {bad.size - 20} more" if bad.size > 20 else "") + ".\n")
+    if len(spec.names) == 1:
+        vals = list(spec.grid[0][1])
+        for who, codes in (("predicted", pred), ("MuJoCo", em)):
+            b = _boundaries(vals, codes)
+            lines.append(f"{who}: " + ("; ".join(f"{l} at {spec.names[0]} = {x0:g}, {r} at {x1:g}"
+                                                  for x0, x1, l, r in b) or "no boundary inside the grid") + ".")
+        lines.append("")
+    return lines
+
+
+def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str) -> list[Path]:
+    """``validity.png`` and ``validity.svg``: max_rel_error_vs_rigid (log scale) with the predicted boundary.
+
+    A 2-parameter grid is a heat map (grey: not ok), the cells the prediction calls not
+    valid hatched and the boundary between predicted valid and not valid drawn in red,
+    the cells where MuJoCo's own contacts show an event marked x; a 1-parameter grid is a
+    line plot with the same marks. Other grids get no map (returns []).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from .outdir import write_atomic
+
+    names = spec.names
+    if len(names) not in (1, 2):
+        return []
+    err = np.frombuffer(summ.vals["err"], dtype=float)
+    pred = np.frombuffer(summ.codes["predicted"], dtype=np.int8)
+    em = np.frombuffer(summ.codes["emergent"], dtype=np.int8)
+    pos = err[np.isfinite(err) & (err > 0)]
+    fig, ax = plt.subplots(figsize=(7.5, 5.2))
+    handles = [Line2D([], [], color="red", lw=2.5, label="predicted boundary (valid | event)"),
+               Patch(facecolor="none", edgecolor="red", hatch="//", label="predicted: not valid"),
+               Line2D([], [], color="k", marker="x", ls="none", ms=8, label="MuJoCo: not valid")]
+    if len(names) == 2:
+        xs, ys = list(dict(spec.grid)[names[0]]), list(dict(spec.grid)[names[1]])
+        nx, ny = len(xs), len(ys)
+        Z = err.reshape(nx, ny).T
+        P = pred.reshape(nx, ny).T
+        E = em.reshape(nx, ny).T
+        norm = LogNorm(vmin=pos.min(), vmax=max(pos.max(), pos.min() * 1.0001)) if pos.size else None
+        cmap = plt.get_cmap("viridis").copy()
+        cmap.set_bad("0.8")
+        im = ax.pcolormesh(np.arange(nx + 1) - 0.5, np.arange(ny + 1) - 0.5, np.ma.masked_invalid(Z),
+                           norm=norm, cmap=cmap)
+        fig.colorbar(im, ax=ax, label="max |MuJoCo - rigid| / peak |rigid| (log)")
+        for (j, i), c in np.ndenumerate(P):
+            if c > 0:
+                ax.add_patch(plt.Rectangle((i - 0.5, j - 0.5), 1, 1, fill=False, hatch="//", edgecolor="red",
+                                           lw=0))
+            if E[j, i] > 0:
+                ax.plot(i, j, "kx", ms=8)
+            if i + 1 < nx and c >= 0 and P[j, i + 1] >= 0 and (c == 0) != (P[j, i + 1] == 0):
+                ax.plot([i + 0.5, i + 0.5], [j - 0.5, j + 0.5], color="red", lw=2.5)
+            if j + 1 < ny and c >= 0 and P[j + 1, i] >= 0 and (c == 0) != (P[j + 1, i] == 0):
+                ax.plot([i - 0.5, i + 0.5], [j + 0.5, j + 0.5], color="red", lw=2.5)
+        step_x, step_y = max(1, nx // 12), max(1, ny // 12)
+        ax.set_xticks(range(0, nx, step_x), [f"{v:g}" for v in xs[::step_x]])
+        ax.set_yticks(range(0, ny, step_y), [f"{v:g}" for v in ys[::step_y]])
+        ax.set_xlim(-0.5, nx - 0.5)
+        ax.set_ylim(-0.5, ny - 0.5)
+        ax.set_xlabel(names[0])
+        ax.set_ylabel(names[1])
+        handles.append(Patch(facecolor="0.8", label="not ok (no result)"))
+    else:
+        x = np.asarray(spec.grid[0][1], float)
+        ok = np.isfinite(err) & (err > 0)
+        ax.plot(x[ok], err[ok], "o-", color="C0", ms=4, label="max rel. error vs rigid")
+        # a grid cell reaches halfway to its neighbours
+        mid = 0.5 * (x[1:] + x[:-1])
+        lo = np.concatenate([[x[0] - (mid[0] - x[0]) if len(x) > 1 else x[0] - 0.5], mid])
+        hi = np.concatenate([mid, [x[-1] + (x[-1] - mid[-1]) if len(x) > 1 else x[-1] + 0.5]])
+        for k in range(len(x)):
+            if pred[k] > 0:
+                ax.axvspan(lo[k], hi[k], facecolor="none", edgecolor="red", hatch="//", lw=0)
+            if em[k] > 0 and ok[k]:
+                ax.plot(x[k], err[k], "kx", ms=8)
+        for x0, x1, _, _ in _boundaries(list(x), pred):
+            ax.axvline(0.5 * (x0 + x1), color="red", lw=2.5)
+        if pos.size:
+            ax.set_yscale("log")
+        ax.set_xlabel(names[0])
+        ax.set_ylabel("max |MuJoCo - rigid| / peak |rigid|")
+        handles.insert(0, Line2D([], [], color="C0", marker="o", label="max rel. error vs rigid"))
+    ax.legend(handles=handles, loc="best", fontsize=8, framealpha=0.85)
+    ax.set_title("validity map: MuJoCo against the rigid-body model", fontsize=10)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    paths = []
+    for name, fmt in zip(MAP_NAMES, ("png", "svg")):
+        buf = io.BytesIO()
+        # an SVG carries its creation date unless told not to: equal sweeps, equal files
+        fig.savefig(buf, format=fmt, dpi=110, metadata={"Date": None} if fmt == "svg" else None)
+        paths.append(write_atomic(out / name, buf.getvalue()))
+    plt.close(fig)
+    return paths
+
+
+__all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "VERDICTS", "SweepSpec", "SweepOutcome", "parse_grid", "make_spec", "run_point",
+           "run_chunk", "classify", "trajectory_status", "max_rel_error", "validity_columns", "run", "sweep", "read_rows",
+           "write_report", "write_validity_map", "default_chunk", "Interrupted"]
