@@ -17,7 +17,8 @@ the verdict that emerges from MuJoCo's own contact forces
 error of MuJoCo against the rigid-body model relative to each signal's peak.
 The per-step trajectory those need lives only inside the worker: a point
 returns its row. ``--converge`` adds the physics-or-artifact verdict of
-:func:`diffbot_mj.events.verdicts` (four more runs per point).
+:func:`diffbot_mj.events.verdicts` (four more runs per point) at every ok point
+outside the no-slip regime (an event predicted or emergent).
 
 Every point gets a ``status``:
 
@@ -142,7 +143,8 @@ class SweepSpec:
         n_steps: rollout length; t_end = n_steps * dt [s].
         integrator: ``rk4`` | ``implicitfast`` | ``euler``.
         physics: the MuJoCo world, ``paper`` | ``real`` (and the predictor's).
-        converge: run :func:`diffbot_mj.events.verdicts` at every ok point (``converged`` column).
+        converge: run :func:`diffbot_mj.events.verdicts` at every ok point with an event on either side
+            (``converged`` column; empty inside the no-slip regime).
     """
 
     scenario: str
@@ -225,7 +227,7 @@ def make_spec(scenario: str, grid: dict[str, list[float]], params: Params | None
         params: base parameters (default: the physics variant's, :func:`analytic.limits.base_params`).
         t_end: rollout length [s], a whole multiple of ``dt``; default the scenario's.
         physics: ``paper`` | ``real``.
-        converge: add the convergence verdict of every ok point (4 more runs each).
+        converge: add the convergence verdict of every ok point with an event (4 more runs each).
     """
     from analytic.limits import base_params
 
@@ -436,7 +438,13 @@ def validity_columns(spec: SweepSpec, sc, p: Params, tr, rigid) -> tuple[dict, l
     if cols["max_rel_error_vs_rigid"] is None:
         notes.append("every rigid-body signal is zero: no relative error")
     cols["converged"] = None
-    if spec.converge:
+    inside = cols["emergent"] == "valid" and cols["predicted"] in ("valid", None)
+    if spec.converge and inside:
+        # the verdicts judge event times, slip speeds and tilts; inside the no-slip regime those are
+        # residuals of order dt (peak slip speed 1e-6 m/s, fig9 mu = 20) whose 5 % tolerance is
+        # meaningless: that residual is the Richardson part of docs/limits.md
+        notes.append("converged not checked: no event on either side (inside the no-slip regime)")
+    elif spec.converge:
         vs = ev.verdicts(sc, p, spec.physics, dt=spec.dt, t_end=spec.t_end)
         cols["converged"] = "true" if all(v.converged for v in vs) else "false"
         bad = [v.quantity for v in vs if not v.converged]
@@ -1059,8 +1067,7 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
         P = pred.reshape(nx, ny).T
         E = em.reshape(nx, ny).T
         norm = LogNorm(vmin=pos.min(), vmax=max(pos.max(), pos.min() * 1.0001)) if pos.size else None
-        cmap = plt.get_cmap("viridis").copy()
-        cmap.set_bad("0.8")
+        cmap = plt.get_cmap("viridis").with_extremes(bad="0.8")
         im = ax.pcolormesh(np.arange(nx + 1) - 0.5, np.arange(ny + 1) - 0.5, np.ma.masked_invalid(Z),
                            norm=norm, cmap=cmap)
         fig.colorbar(im, ax=ax, label="max |MuJoCo - rigid| / peak |rigid| (log)")
@@ -1109,8 +1116,9 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
     paths = []
     for name, fmt in zip(MAP_NAMES, ("png", "svg")):
         buf = io.BytesIO()
-        # an SVG carries its creation date unless told not to: equal sweeps, equal files
-        fig.savefig(buf, format=fmt, dpi=110, metadata={"Date": None} if fmt == "svg" else None)
+        # an SVG carries its creation date and random element ids unless told not to: equal sweeps, equal files
+        with matplotlib.rc_context({"svg.hashsalt": "diffbot-sweep-validity"}):
+            fig.savefig(buf, format=fmt, dpi=110, metadata={"Date": None} if fmt == "svg" else None)
         paths.append(write_atomic(out / name, buf.getvalue()))
     plt.close(fig)
     return paths

@@ -111,7 +111,8 @@ def test_a_diverging_point_is_flagged_and_carries_no_numbers(tmp_path, capsys, m
     assert man["counts"] == {"ok": 1, "diverged": 1, "non_finite": 0, "mujoco_warning": 0, "error": 0}
     # nothing beside --out but nothing at all in the current directory (no MUJOCO_LOG.TXT, no lock)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["S"]
-    assert sorted(p.name for p in out.iterdir()) == ["sweep.csv", "sweep.manifest.json", "sweep.md", "sweep.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["sweep.csv", "sweep.manifest.json", "sweep.md", "sweep.png",
+                                                    "validity.png", "validity.svg"]
 
 
 def test_a_current_loop_the_plugin_refuses_is_an_error_row_naming_the_stable_range():

@@ -1,0 +1,177 @@
+"""The sweep as a validity map: predicted and emergent verdicts per grid point, the error against
+the rigid-body model, constant inputs as grid names, --physics, --converge, the heat map."""
+
+import csv
+import json
+import math
+import time
+
+import pytest
+
+import diffbot_mj
+from analytic import PAPER, Constant, get_scenario
+from analytic.limits import base_params
+from diffbot_mj import sweep as sw
+from diffbot_mj.cli import main
+from diffbot_mj.events import onset_tolerance
+
+FIG9 = get_scenario("fig9")
+
+# Budget of max_rel_error_vs_rigid inside the no-slip regime (fig9, paper world, dt = 1 ms, 20 s):
+# measured 7.726e-6 (the soft-contact sideslip residual, linear in dt: docs/limits.md); the bound
+# leaves 30 %. Outside it the robot's path departs from the rigid one entirely: measured 1.47
+# (mu = 5.5) and 1.68 (mu = 5.0), so > 0.5 separates the two by five decades.
+VALID_ERROR_MAX = 1e-5
+SLIP_ERROR_MIN = 0.5
+
+
+def _csv(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_slip_boundary_of_fig9_over_mu_lies_in_the_same_grid_interval(capsys):
+    """Peak friction demand 5.586: prediction and MuJoCo both say slip, slip, valid, valid."""
+    t0 = time.perf_counter()
+    oc = sw.sweep("fig9", {"mu": [5.0, 5.5, 5.7, 6.0]}, threads=2)
+    seconds = time.perf_counter() - t0
+    rows = oc.rows
+    assert oc.ok, oc.failure()
+    assert [r["predicted"] for r in rows] == ["slip", "slip", "valid", "valid"]
+    assert [r["emergent"] for r in rows] == ["slip", "slip", "valid", "valid"]
+    for r in rows[:2]:
+        # onsets measured: 6.814 / 6.789 s (mu 5) and 12.637 / 12.472 s (mu 5.5): within max(5 ms, 2 %)
+        assert abs(r["first_event_t_mujoco"] - r["first_event_t_predicted"]) <= onset_tolerance(
+            r["first_event_t_predicted"]), r
+        assert r["max_rel_error_vs_rigid"] > SLIP_ERROR_MIN, r
+        assert "first event slip left_wheel" in r["notes"] and "within" in r["notes"]
+    for r in rows[2:]:
+        assert r["first_event_t_predicted"] is None and r["first_event_t_mujoco"] is None
+        assert 0 < r["max_rel_error_vs_rigid"] <= VALID_ERROR_MAX, r
+    assert all(r["converged"] is None for r in rows)          # not asked for
+    with capsys.disabled():
+        print(f"\nfig9 mu grid: {seconds / len(rows):.2f} s per point (20 s each, 2 threads, wall)")
+
+
+def test_cli_writes_the_validity_columns_and_a_heat_map(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "S"
+    rc = main(["sweep", "--scenario", "fig9", "--grid", "mu=1,20", "--grid", "u_P=0.5,1", "--t-end", "2",
+               "--out", str(out)])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert "validity.png, validity.svg" in cap.out
+    with open(out / "sweep.csv", newline="") as fh:
+        header = next(csv.reader(fh))
+    assert header == ["index", "mu", "u_P", "status", "status_reason", *sw.RESULT_COLUMNS, "notes",
+                      "predicted", "emergent", "first_event_t_predicted", "first_event_t_mujoco",
+                      "max_rel_error_vs_rigid", "converged"]
+    rows = _csv(out / "sweep.csv")
+    by = {(float(r["mu"]), float(r["u_P"])): r for r in rows}
+    # mu = 1 slips within the first second (measured onsets, predicted / MuJoCo: 1.023 / 1.022 s at
+    # u_P = 0.5, 0.226 / 0.225 s at u_P = 1); mu = 20 holds
+    for u in (0.5, 1.0):
+        assert by[(1.0, u)]["predicted"] == by[(1.0, u)]["emergent"] == "slip"
+        assert by[(20.0, u)]["predicted"] == by[(20.0, u)]["emergent"] == "valid"
+        assert by[(20.0, u)]["first_event_t_mujoco"] == ""
+    assert float(by[(1.0, 1.0)]["first_event_t_mujoco"]) < float(by[(1.0, 0.5)]["first_event_t_mujoco"])
+    assert all(r["converged"] == "" for r in rows)
+    png, svg = (out / "validity.png").read_bytes(), (out / "validity.svg").read_text()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    assert svg.lstrip().startswith("<?xml") and "<svg" in svg
+    md = (out / "sweep.md").read_text()
+    assert "agree at 4 of 4 ok point(s)" in md
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["S"]
+
+
+def test_map_files_are_reproducible_and_a_one_parameter_map_marks_the_boundary(tmp_path):
+    spec = sw.make_spec("fig9", {"mu": [1.0, 20.0]}, t_end=0.5)
+    oc = sw.run(spec, tmp_path / "a", progress=None)
+    assert oc.ok
+    md = (tmp_path / "a" / "sweep.md").read_text()
+    assert "predicted: slip at mu = 1, valid at 20." in md and "MuJoCo: slip at mu = 1, valid at 20." in md
+    sw.run(spec, tmp_path / "b", progress=None)
+    # the SVG carries no date: equal sweeps give equal maps
+    assert (tmp_path / "a" / "validity.svg").read_bytes() == (tmp_path / "b" / "validity.svg").read_bytes()
+
+
+def test_constant_inputs_replace_the_scenarios_inputs():
+    oc = sw.sweep("fig9", {"u_L": [0.5], "u_P": [-0.5]}, t_end=1.0, threads=1)
+    (row,) = oc.rows
+    assert row["status"] == "ok"
+    sc = FIG9.__class__("spin", Constant(0.5), Constant(-0.5), 1.0, FIG9.l_L, FIG9.l_P, FIG9.alpha0)
+    tr = diffbot_mj.simulate_scenario(sc, PAPER)
+    assert row["x_B"] == tr["x_B"][-1] and row["y_B"] == tr["y_B"][-1]
+    # a spin on the spot (B at the axle's middle): B stays put, the heading turns clockwise (left
+    # wheel forward; measured -0.170 rad in the first second, the rotors' inertia J makes it slow)
+    assert math.hypot(row["x_B"] - tr["x_B"][0], row["y_B"] - tr["y_B"][0]) < 1e-3
+    assert math.remainder(row["alpha"] - FIG9.alpha0, 2 * math.pi) < -0.1
+    assert row["predicted"] == row["emergent"] == "valid"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--grid", "u_L=1.5"], "--grid u_L=1.5: a constant input is a duty, allowed -1 .. 1"),
+    (["--grid", "u_P=x"], "parameter u_P = 'x' is not a number"),
+    (["--grid", "uL=0.5"], "unknown parameter name 'uL'"),
+    (["--grid", "mu=1", "--physics", "sim"], "invalid choice: 'sim'"),
+    (["--grid", "mu=1", "--converge", "--integrator", "euler"], "--converge with --integrator euler"),
+])
+def test_bad_validity_options_are_named_errors_and_write_nothing(args, message, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["sweep", "--scenario", "fig9", *args, "--out", "x"]) == 2
+    assert message in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_no_prediction_where_the_paper_world_adds_its_outrigger():
+    """l_T = 0: the paper world adds a second caster; four contacts, no load prediction."""
+    oc = sw.sweep("fig9", {"l_T": [0.0, 0.02]}, t_end=1.0, threads=1)
+    off, on = oc.rows
+    assert off["status"] == on["status"] == "ok"
+    assert off["predicted"] is None and "no prediction: physics='paper' adds an outrigger caster" in off["notes"]
+    assert off["emergent"] == "valid" and off["max_rel_error_vs_rigid"] <= VALID_ERROR_MAX
+    assert on["predicted"] == on["emergent"] == "valid"
+
+
+def test_real_physics_starts_from_its_own_base_and_finds_the_caster_lift_off(tmp_path, capsys):
+    """--physics real: mu 1 by default; fig9's start lifts the caster (predicted at 0.019 s, in MuJoCo
+    0.108 s under default contacts: docs/limits.md explains the lag; the note says OUTSIDE)."""
+    out = tmp_path / "R"
+    assert main(["sweep", "--scenario", "fig9", "--physics", "real", "--grid", "gear_sense=-1,1",
+                 "--t-end", "0.5", "--out", str(out)]) == 0, capsys.readouterr().err
+    man = json.loads((out / "sweep.manifest.json").read_text())
+    assert man["physics"] == "real" and man["params"]["mu"] == base_params("real").mu == 1.0
+    rows = _csv(out / "sweep.csv")
+    assert all(r["status"] == "ok" for r in rows)
+    assert all(r["predicted"] in sw.VERDICTS and r["emergent"] in sw.VERDICTS for r in rows)
+    plus = [r for r in rows if float(r["gear_sense"]) == 1.0][0]
+    assert plus["predicted"] == plus["emergent"] == "lift_off"
+    assert "first event lift_off caster" in plus["notes"]
+
+
+def test_converge_judges_the_points_outside_the_no_slip_regime():
+    """fig9 mu = 1 (paper world): slip onset moves 10 ms at dt/2 (tolerance 5 ms): simulator-
+    dependent, 'false'. mu = 20: no event, not checked (its slip speeds are residuals of order dt)."""
+    oc = sw.sweep("fig9", {"mu": [1.0, 20.0]}, t_end=1.0, threads=2, converge=True)
+    slip, held = oc.rows
+    assert slip["emergent"] == "slip" and slip["converged"] == "false"
+    assert "simulator-dependent" in slip["notes"] and "t_slip_right_wheel" in slip["notes"]
+    assert held["emergent"] == "valid" and held["converged"] is None
+    assert "converged not checked" in held["notes"]
+
+
+def test_not_ok_points_carry_no_verdicts():
+    oc = sw.sweep("fig9", {"k_r": [0.002, 2000.0]}, t_end=0.5, threads=1)
+    good, bad = oc.rows
+    assert good["status"] == "ok" and good["emergent"] == "valid"
+    assert bad["status"] == "diverged" and all(bad[c] is None for c in sw.VALIDITY_COLUMNS)
+
+
+def test_resume_refuses_a_sweep_of_the_other_physics(tmp_path, capsys):
+    out = tmp_path / "S"
+    assert main(["sweep", "--scenario", "fig9", "--grid", "mu=1", "--t-end", "0.1", "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["sweep", "--scenario", "fig9", "--grid", "mu=1", "--t-end", "0.1", "--physics", "real",
+                 "--resume", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "holds a different sweep" in err and "physics: was 'paper', now 'real'" in err
