@@ -742,6 +742,8 @@ class _Summary:
     def __init__(self, rows: Iterator[dict]):
         from array import array
 
+        from .events import onset_tolerance
+
         self.counts = {s: 0 for s in STATUSES}
         self.not_ok: list[tuple[int, str, str]] = []
         self.n_not_ok = 0
@@ -749,6 +751,8 @@ class _Summary:
         self.vals = {"rigid": array("d"), "paper": array("d"), "err": array("d")}
         # verdict codes: -1 none (not ok, or no prediction), else the index in VERDICTS
         self.codes = {"predicted": array("b"), "emergent": array("b")}
+        # points whose first events are of the same kind on both sides, and those timed apart
+        self.n_timed, self.n_late, self.late = 0, 0, []
         self.n = 0
         for r in rows:
             self.n += 1
@@ -766,6 +770,13 @@ class _Summary:
             self.vals["err"].append(math.nan if v is None else v)
             for k, a in self.codes.items():
                 a.append(VERDICTS.index(r[k]) if r.get(k) in VERDICTS else -1)
+            tp, tm = r.get("first_event_t_predicted"), r.get("first_event_t_mujoco")
+            if tp is not None and tm is not None and r.get("predicted") == r.get("emergent"):
+                self.n_timed += 1
+                if abs(tm - tp) > onset_tolerance(tp):
+                    self.n_late += 1
+                    if len(self.late) < 20:
+                        self.late.append((r["index"], tp, tm))
 
     def outcome(self, n_points: int, seconds: float, engine: str) -> SweepOutcome:
         return SweepOutcome(n_points, dict(self.counts), list(self.not_ok), seconds, engine, n_not_ok=self.n_not_ok)
@@ -1021,6 +1032,13 @@ def validity_lines(spec: SweepSpec, summ: "_Summary") -> list[str]:
             f"{i} ({', '.join(f'{n}={v:g}' for n, v in zip(spec.names, spec.point(int(i))))}: predicted "
             f"{VERDICTS[pred[i]]}, MuJoCo {VERDICTS[em[i]]})" for i in bad[:20])
             + (f" and {bad.size - 20} more" if bad.size > 20 else "") + ".\n")
+    if summ.n_timed:
+        lines.append(f"Where both sides see the same first event, its onsets agree within max(5 ms, 2 %) at "
+                     f"{summ.n_timed - summ.n_late} of {summ.n_timed} point(s)"
+                     + ("; apart at " + ", ".join(f"point {i} (predicted {tp:.4g} s, MuJoCo {tm:.4g} s)"
+                                                  for i, tp, tm in summ.late)
+                        + (f" and {summ.n_late - len(summ.late)} more" if summ.n_late > len(summ.late) else "")
+                        if summ.n_late else "") + ".\n")
     if len(spec.names) == 1:
         vals = list(spec.grid[0][1])
         for who, codes in (("predicted", pred), ("MuJoCo", em)):
