@@ -286,17 +286,6 @@ def make_spec(scenario: str, grid: dict[str, list[float]], params: Params | None
 # ---------------------------------------------------------------------------- one point
 
 
-def _warnings(d) -> list[tuple[str, int, int]]:
-    """MuJoCo warnings raised on ``d``: (name, count, lastinfo)."""
-    import mujoco
-
-    out = []
-    for i in range(len(d.warning)):
-        if d.warning[i].number:
-            out.append((mujoco.mjtWarning(i).name, int(d.warning[i].number), int(d.warning[i].lastinfo)))
-    return out
-
-
 _RESETTING = {"mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC"}   # mj_check* reset the state after these
 
 
