@@ -24,8 +24,9 @@ Every point gets a ``status``:
 
 * ``ok``: the rollout ran to the end; its numbers are results;
 * ``diverged``: MuJoCo reset the state after a bad value (time jumps back, the
-  pose returns to ``qpos0``), or B moved in one step farther than any motion
-  of this robot explains;
+  pose returns to ``qpos0``), B moved in one step farther than any motion
+  of this robot explains, or the settled robot does not carry its weight (the
+  contacts chatter without any warning: :func:`diffbot_mj.events.contact_trust`);
 * ``non_finite``: a NaN or infinity in the recorded state;
 * ``mujoco_warning``: MuJoCo raised another warning (contact buffer full, ...);
 * ``error``: the point could not be built or run (the reason is named).
