@@ -29,6 +29,9 @@ __all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge", "RE
 REAL_T_END = {"fig9": 5.0, "C": 5.0}
 #: simulated time of each convergence run [s] (4 runs each; the mu = 1 slip starts at 0.226 s)
 VERDICT_T_END = 1.0
+#: the validity map of fig9 on the paper's world: mu across fig9's peak friction demand (5.586) and the
+#: supply voltage around the paper's 10 V (the demand grows with U_0); 9 points, ~1.1 s each on 2 threads
+MAP_GRID = {"mu": [5.0, 5.7, 8.0], "U_0": [8.0, 10.0, 12.0]}
 TRUST_CHECKS = ("no MuJoCo warnings", "no divergence")
 
 
@@ -152,7 +155,51 @@ def run_holds(out: Path, params: Params, fast: bool, timer, progress) -> HoldsRe
         verdict_runs["fig9, mu = 1, --physics paper"] = ev.verdicts("fig9", params.replace(mu=1.0), "paper", t_end=T)
         verdict_runs["fig9, --physics real"] = ev.verdicts("fig9", real_p, "real", t_end=T)
     progress.step("holds: convergence verdicts")
-    return HoldsResult(runs, verdict_runs, failures, images)
+    map_md, map_imgs, map_fail = validity_map(d / "map", params, fast, timer)
+    failures += map_fail
+    progress.step("holds: validity map")
+    return HoldsResult(runs, verdict_runs, failures, images + map_imgs, map_md)
+
+
+def validity_map(out: Path, params: Params, fast: bool, timer) -> tuple[str, list, list]:
+    """fig9 over :data:`MAP_GRID` on the paper's world through ``diffbot sweep``'s own code.
+
+    Returns (Markdown, images, failures): a point whose simulation cannot be trusted is a
+    failure; a point where the paper's model does not hold is a finding, drawn on the map.
+    """
+    import csv
+
+    from . import sweep as sw
+
+    with timer("simulation"):
+        spec = sw.make_spec("fig9", {k: list(v) for k, v in MAP_GRID.items()}, params, t_end=2.0 if fast else None,
+                            physics="paper")
+        oc = sw.run(spec, out, progress=None, title="fig9 validity map (--physics paper)")
+    with open(out / "sweep.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    lines = ["### Validity map: fig9 over mu and U_0 (--physics paper)", "",
+             "Each cell is a MuJoCo run of fig9 in the paper's world with that friction coefficient and supply "
+             "voltage; `predicted` is the first event the rigid-body loads predict (`valid`: none), `emergent` "
+             "the first one MuJoCo's contacts show.", "",
+             "| mu | U_0 [V] | predicted | emergent | first event t predicted / MuJoCo [s] | "
+             "max rel. error vs rigid | status |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['mu']} | {r['U_0']} | {r['predicted'] or '—'} | {r['emergent'] or '—'} | "
+                     f"{r['first_event_t_predicted'] or '—'} / {r['first_event_t_mujoco'] or '—'} | "
+                     f"{_g(float(r['max_rel_error_vs_rigid'])) if r['max_rel_error_vs_rigid'] else '—'} | "
+                     f"{r['status']} |")
+    agree = sum(r["predicted"] == r["emergent"] for r in rows if r["status"] == "ok")
+    lines += ["", f"Prediction and MuJoCo give the same verdict at {agree} of {len(rows)} points.", ""]
+    imgs = [out / f for f in ("validity.png", "validity.svg") if (out / f).exists()]
+    for i in imgs:
+        if i.suffix == ".png":
+            lines += [f"![fig9 validity map]({i.relative_to(out.parent.parent)})", "",
+                      "*fig9 validity map: the largest relative error of MuJoCo against the rigid-body model (log "
+                      "colour scale), the cells the prediction calls not valid hatched, the predicted boundary in "
+                      f"red, MuJoCo's own events marked x. [SVG]({i.with_suffix('.svg').relative_to(out.parent.parent)})*",
+                      ""]
+    fails = [] if oc.ok else [f"holds map: {oc.failure()}"]
+    return "\n".join(lines), imgs, fails
 
 
 def _g(x) -> str:

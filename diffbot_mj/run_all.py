@@ -300,7 +300,7 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
     cases = [c for c in CASES if only is None or c in only]
     scenarios = [s for s in SCENARIOS if only is None or s in only]
     with_holds = only is None or "holds" in only
-    progress = Progress(len(cases) + 3 * len(scenarios) + 1 + (3 if with_holds else 0))
+    progress = Progress(len(cases) + 3 * len(scenarios) + 1 + (4 if with_holds else 0))
     steady = [run_case(c, out, params, fast, timer, progress, csv_hz=csv_hz) for c in cases]
     scen = [run_scenario(s, out, params, fast, timer, progress, csv_hz=csv_hz) for s in scenarios]
     from .holds import holds_markdown, run_holds

@@ -71,6 +71,10 @@ def test_where_the_paper_model_holds_section(fast_run):
     md = (out / "report.md").read_text()
     assert "## Where the paper's model holds" in md and "holds/fig9_real_loads.png" in md
     assert (out / "holds" / "fig9_real_loads.png").stat().st_size > 0
+    # the validity map: every point trusted, prediction and MuJoCo on the same verdict (fast mode: 2 s of fig9,
+    # before any slip onset, so every cell is valid on both sides)
+    assert "### Validity map: fig9 over mu and U_0" in md and "holds/map/validity.png" in md
+    assert "same verdict at 9 of 9 points" in md
 
 
 def test_one_experiment_script_runs_alone(tmp_path):
@@ -259,7 +263,7 @@ def test_report_opens_in_a_headless_browser(fast_run):
     assert not errors and not failed, (errors, failed)
     # per scenario: dynamics, trajectory, top-down frame and chase video; plus the normal loads of the two
     # real-physics runs in "Where the paper's model holds"
-    assert len(images) == 4 * len(SCENARIOS) + 2
+    assert len(images) == 4 * len(SCENARIOS) + 3      # + the validity map
     assert all(ok and width > 0 for _, ok, width in images), [i for i in images if not i[2]]
     assert len(captions) == len(images) and all(len(c) > 40 for _, c in captions), captions
     for href in links:
