@@ -2,8 +2,8 @@
 
 ``diffbot run-all --out runs/NAME`` runs the steady states A-D (Tables III-VI)
 and the scenarios fig8, fig9, fig10 (Figs. 8-11), and writes per experiment the
-trajectories, metrics, plots (PNG + SVG), an OSMesa top-down frame and chase
-video, an MCAP log, and at the top ``report.md``, ``report.html`` and
+trajectories, metrics, plots (PNG + SVG), an orthographic OSMesa top-down still,
+for a scenario an MP4 video (and its last frame), an MCAP log, and at the top ``report.md``, ``report.html`` and
 ``summary.json``. Exit status 1 when any agreement check fails or an assumption
 of the analytic model broke, naming which.
 """
@@ -159,23 +159,34 @@ class Progress:
         self.stream.flush()
 
 
-def _traces(tr, rgba_wheels, rgba_cog=None, cog=True):
-    out = [(tr.select((f"x_{k}", f"y_{k}")), rgba_wheels) for k in "LPK"]
-    if cog and "x_T" in tr:
-        out.append((tr.select(("x_T", "y_T")), rgba_cog or render.COG_TRACE))
-    return out
+def _render(job: render.RenderJob, renders: tuple | None, timer: Timer, images: list, files: list) -> None:
+    """Render ``job`` here, or queue it when ``renders`` is (a :class:`render.RenderPool`, a list of pending
+    (result, images, files)); its images and files join the lists when it is done (:func:`_collect_renders`)."""
+    if renders is None:
+        r = render.render_experiment(job)
+        timer.phases["rendering"] += r.seconds
+        images += r.images
+        files += r.files
+    else:
+        pool, pending = renders
+        pending.append((pool.submit(job), images, files))
 
 
-def _mujoco_cog(tr, p: Params):
-    """CoG trace of a MuJoCo run from its B pose (T = B + l_T h; the chassis is rigid)."""
-    xT = tr["x_B"] + p.l_T * np.cos(tr["alpha"])
-    yT = tr["y_B"] + p.l_T * np.sin(tr["alpha"])
-    return np.column_stack([xT, yT])
+def _collect_renders(pending: list, timer: Timer) -> None:
+    """Wait for the queued renders; the rendering phase is the worker's busy time, "render wait" the main
+    process's wait for it after everything else."""
+    t0 = time.perf_counter()
+    for fut, images, files in pending:
+        r = fut.get()
+        timer.phases["rendering"] += r.seconds
+        images += r.images
+        files += r.files
+    timer.phases["render wait"] = time.perf_counter() - t0
 
 
 def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
                  dt: float = 1e-3, integrator: str = "rk4", motor: str = "plugin",
-                 csv_hz: float | None = None) -> ScenarioResult:
+                 csv_hz: float | None = None, renders: tuple | None = None) -> ScenarioResult:
     import diffbot_mj
 
     sc = analytic.get_scenario(name)
@@ -196,26 +207,10 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
         images += plots.plot_dynamics(runs, p, d / f"{name}_dynamics", title)
         mj_plot = dict(runs)
         images += plots.plot_trajectory(mj_plot, d / f"{name}_trajectory", f"{name}: wheel, caster and CoG traces")
-    with timer("rendering"):
-        from ._model import build_model
-
-        model = build_model(p, dt=dt, integrator=integrator).model
-        q0 = render.qpos_from_pose(model, mj, 0, p)
-        q1 = render.qpos_from_pose(model, mj, n - 1, p)
-        traces = _traces(mj, render.MUJOCO_TRACE, cog=False) + [(_mujoco_cog(mj, p), render.COG_TRACE)]
-        traces += _traces(runs["rigid"], render.ANALYTIC_TRACE, cog=False)
-        img, _ = render.topdown(model, q0, q1, traces, width=640, height=640)
-        from PIL import Image
-
-        top = d / f"{name}_topdown.png"
-        Image.fromarray(img).save(top)
-        images.append(top)
-        n_frames = 25 if fast else 60
-        idx = np.linspace(0, n - 1, n_frames).round().astype(int)
-        spins = render.wheel_angles(mj, p)
-        qs = np.array([render.qpos_from_pose(model, mj, int(k), p, spins) for k in idx])
-        gif = render.chase_video(model, qs, d / f"{name}_chase.gif", fps=n_frames / max(t_end, 1e-9) * 4)
-        images.append(gif)
+    tracks = {m: render.Track.from_trajectory(runs[m], p) for m in ("mujoco", "rigid", "paper")}
+    job = render.RenderJob(name, d, tracks, p, dt, integrator, t_end,
+                           title=f"{name} ({sc.figure}): MuJoCo vs the analytic models")
+    _render(job, renders, timer, images, files)
     progress.step(f"{name}: plots and renders")
     with timer("logging"):
         from . import mcaplog
@@ -252,7 +247,7 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
 
 def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
              dt: float = 1e-3, integrator: str = "rk4", motor: str = "plugin",
-             csv_hz: float | None = None) -> SteadyResult:
+             csv_hz: float | None = None, renders: tuple | None = None) -> SteadyResult:
     import diffbot_mj
 
     c = analytic.get_case(name)
@@ -278,7 +273,10 @@ def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, pro
         # 8 s is ~2 time constants: not settled; the fast mode checks the pipeline, not the numbers
         failures = [f for f in failures if not f.startswith("steady state vs rigid")]
     progress.step(f"case {name}: {'ok' if not failures else 'FAILED'}")
-    return SteadyResult(name, c.table, values, not failures, failures, [d / "metrics.json", d / "trajectory.csv"])
+    files = [d / "metrics.json", d / "trajectory.csv"]
+    _render(render.RenderJob(f"case{name}", d, {"mujoco": render.Track.from_trajectory(res.trajectory, p)}, p, dt,
+                             integrator, float(res.trajectory.t[-1]), video=False), renders, timer, [], files)
+    return SteadyResult(name, c.table, values, not failures, failures, files)
 
 
 def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_hz: float | None = None,
@@ -300,8 +298,13 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
     cases = [c for c in CASES if only is None or c in only]
     scenarios = [s for s in SCENARIOS if only is None or s in only]
     progress = Progress(len(cases) + 3 * len(scenarios) + 1)
-    steady = [run_case(c, out, params, fast, timer, progress, csv_hz=csv_hz) for c in cases]
-    scen = [run_scenario(s, out, params, fast, timer, progress, csv_hz=csv_hz) for s in scenarios]
+    # renders run in a worker process while this one simulates, plots and logs
+    with render.RenderPool() as pool:
+        renders = (pool, [])
+        steady = [run_case(c, out, params, fast, timer, progress, csv_hz=csv_hz, renders=renders) for c in cases]
+        scen = [run_scenario(s, out, params, fast, timer, progress, csv_hz=csv_hz, renders=renders)
+                for s in scenarios]
+        _collect_renders(renders[1], timer)
     with timer("report"):
         from analytic._reproduction import write_reproduction
 
