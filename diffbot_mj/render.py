@@ -447,7 +447,7 @@ def annotate(img: np.ndarray, proj: Projector | None, legend: list[tuple[str, tu
         u, v = corners[where]
         box = Box(u, v, u + lw, v + lh)
         boxes.append(box)
-        dr.rectangle([box.u0, box.v0, box.u1 - 1, box.v1 - 1], fill=(255, 255, 255, 215), outline=(60, 60, 60, 255))
+        dr.rectangle([box.u0, box.v0, box.u1 - 1, box.v1 - 1], fill=(255, 255, 255, 255), outline=(60, 60, 60, 255))
         y = v + pad
         for label, rgba in legend:
             c = tuple(int(round(255 * x)) for x in rgba[:3])
@@ -458,16 +458,30 @@ def annotate(img: np.ndarray, proj: Projector | None, legend: list[tuple[str, tu
             yb = y + pad
             dr.rectangle([u + pad, yb, u + pad + bar_px, yb + max(3, fs // 4)], fill=(0, 0, 0, 255))
             dr.text((u + pad, yb + max(3, fs // 4) + pad // 2), _fmt_m(bar_m), fill=(0, 0, 0, 255), font=font)
+    out = np.asarray(im).copy()
     if clock is not None or title is not None:
-        lines = [s for s in (title, clock) if s is not None]
-        tw = max(int(font.getlength(s)) for s in lines) + 2 * pad
-        th = len(lines) * (fs + pad) + pad
-        box = Box(pad, pad, pad + tw, pad + th)
+        patch = text_patch([s for s in (title, clock) if s is not None], fs)
+        box = Box(pad, pad, pad + patch.shape[1], pad + patch.shape[0])
         boxes.append(box)
-        dr.rectangle([box.u0, box.v0, box.u1 - 1, box.v1 - 1], fill=(255, 255, 255, 215), outline=(60, 60, 60, 255))
-        for i, s in enumerate(lines):
-            dr.text((2 * pad, 2 * pad + i * (fs + pad)), s, fill=(0, 0, 0, 255), font=font, anchor="lt")
-    return np.asarray(im), Overlay(tuple(boxes), bar_m, bar_px)
+        out[box.v0:box.v1, box.u0:box.u1] = patch
+    return out, Overlay(tuple(boxes), bar_m, bar_px)
+
+
+def text_patch(lines: list[str], font_px: int, width: int | None = None) -> np.ndarray:
+    """(h, w, 3) uint8 white box with a grey border holding ``lines`` of black text (the clock and title);
+    ``width`` [pixels] fixes its width (a clock's box keeps its size while the digits change)."""
+    from PIL import Image, ImageDraw
+
+    font = _font(font_px)
+    pad = font_px // 2
+    tw = width or max(int(font.getlength(s)) for s in lines) + 2 * pad
+    th = len(lines) * (font_px + pad) + pad
+    im = Image.new("RGB", (tw, th), (255, 255, 255))
+    dr = ImageDraw.Draw(im)
+    dr.rectangle([0, 0, tw - 1, th - 1], outline=(60, 60, 60))
+    for i, s in enumerate(lines):
+        dr.text((pad, pad + i * (font_px + pad)), s, fill=(0, 0, 0), font=font, anchor="lt")
+    return np.asarray(im)
 
 
 @dataclass(frozen=True)
@@ -555,6 +569,59 @@ def video_frames(t_end: float, fps: int = VIDEO_FPS, seconds: tuple[float, float
     return np.linspace(0.0, t_end, n)
 
 
+#: a pixel of a box render counts as the robot's when a channel differs from the full-frame floor by more
+#: than this (measured: the box's sub-frustum rasterises the floor to within 1 level of the full frame's,
+#: on 0.006 % of its pixels)
+FLOOR_NOISE = 3
+
+
+class _Offscreen:
+    """MuJoCo's offscreen buffer in its own GL context (OSMesa here), rendering any pixel box of the full
+    frame through a sub-frustum of the scene's camera: what lies outside the box costs nothing."""
+
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, max_geom: int = 2000):
+        self.model, self.width, self.height = model, width, height
+        self.gl = mujoco.GLContext(width, height)
+        self.gl.make_current()
+        self.con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100.value)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.con)
+        self.scene = mujoco.MjvScene(model, maxgeom=max_geom)
+        self._frustum = None
+
+    def __enter__(self) -> "_Offscreen":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.con.free()
+        self.gl.free()
+
+    def update(self, data: mujoco.MjData, opt: mujoco.MjvOption, cam: mujoco.MjvCamera,
+               settings: RenderSettings) -> None:
+        mujoco.mjv_updateScene(self.model, data, opt, mujoco.MjvPerturb(), cam, mujoco.mjtCatBit.mjCAT_ALL,
+                               self.scene)
+        settings.apply_scene(self.scene)
+        c = self.scene.camera[0]
+        self._frustum = (float(c.frustum_bottom), float(c.frustum_top), float(c.frustum_center))
+
+    def render_box(self, u0: int, v0: int, u1: int, v1: int) -> np.ndarray:
+        """(v1 - v0, u1 - u0, 3) uint8 pixels [v0, v1) x [u0, u1) of the full frame (row 0 at the top)."""
+        bottom, top, centre = self._frustum
+        half_w = 0.5 * (top - bottom) * self.width / self.height
+        left = lambda u: centre - half_w + 2 * half_w * u / self.width   # noqa: E731
+        down = lambda v: top - (top - bottom) * v / self.height           # noqa: E731
+        for c in (self.scene.camera[0], self.scene.camera[1]):
+            c.frustum_center = 0.5 * (left(u0) + left(u1))
+            c.frustum_width = 0.5 * (left(u1) - left(u0))
+            c.frustum_top, c.frustum_bottom = down(v0), down(v1)
+        rect = mujoco.MjrRect(0, 0, u1 - u0, v1 - v0)
+        mujoco.mjr_render(rect, self.scene, self.con)
+        buf = np.empty((v1 - v0, u1 - u0, 3), np.uint8)
+        mujoco.mjr_readPixels(buf, None, rect, self.con)
+        for c in (self.scene.camera[0], self.scene.camera[1]):
+            c.frustum_center, c.frustum_width, c.frustum_top, c.frustum_bottom = centre, 0.0, top, bottom
+        return np.flipud(buf)
+
+
 def _floor_only(model: mujoco.MjModel, d: mujoco.MjData) -> None:
     """Move the robot of ``d`` far outside any view (the floor is infinite and lit the same everywhere)."""
     d.qpos[:] = model.qpos0
@@ -562,16 +629,25 @@ def _floor_only(model: mujoco.MjModel, d: mujoco.MjData) -> None:
     mujoco.mj_forward(model, d)
 
 
-#: a robot lies within this distance [m] of B and below this height [m] (chassis, wheels, caster)
-ROBOT_REACH = 0.25
-ROBOT_HEIGHT = 0.25
+def robot_reach(model: mujoco.MjModel, r: float) -> tuple[float, float]:
+    """(reach, height) [m]: the robot's geoms lie within ``reach`` of B in the plane and below ``height``
+    (their bounding spheres at qpos0 with B at the wheel radius ``r``, ghosts' 4 % included)."""
+    d = mujoco.MjData(model)
+    d.qpos[:] = model.qpos0
+    d.qpos[0:3] = [0.0, 0.0, r]
+    mujoco.mj_kinematics(model, d)
+    moving = model.geom_bodyid != 0
+    c, rb = d.geom_xpos[moving], model.geom_rbound[moving] * GHOST_SCALE
+    return float(np.max(np.hypot(c[:, 0], c[:, 1]) + rb)), float(np.max(c[:, 2] + rb))
 
 
-def _robots_box(proj: Projector, rows: list[np.ndarray], width: int, height: int) -> tuple[int, int, int, int]:
-    """Pixel box (u0, v0, u1, v1) holding every robot drawn at these :class:`Track` rows."""
+def _robots_box(proj: Projector, rows: list[np.ndarray], width: int, height: int,
+                reach: tuple[float, float]) -> tuple[int, int, int, int]:
+    """Pixel box (u0, v0, u1, v1) holding every robot drawn at these :class:`Track` rows (``reach`` from
+    :func:`robot_reach`)."""
     i = TRACK_COLUMNS.index
-    c = np.array([[dx, dy, z] for dx in (-ROBOT_REACH, ROBOT_REACH) for dy in (-ROBOT_REACH, ROBOT_REACH)
-                  for z in (0.0, ROBOT_HEIGHT)])
+    rr, hh = reach
+    c = np.array([[dx, dy, z] for dx in (-rr, rr) for dy in (-rr, rr) for z in (0.0, hh)])
     pts = np.vstack([c + [row[i("x_B")], row[i("y_B")], 0.0] for row in rows])
     uv = proj(pts)
     u0, v0 = np.floor(uv.min(0)).astype(int) - 2
@@ -582,7 +658,7 @@ def _robots_box(proj: Projector, rows: list[np.ndarray], width: int, height: int
 def video(model: mujoco.MjModel, actors: list[Actor], path: str | Path, t_end: float, r: float, *,
           fps: int = VIDEO_FPS, size: tuple[int, int] = VIDEO_SIZE, seconds: tuple[float, float] = VIDEO_SECONDS,
           settings: RenderSettings = FAST, title: str | None = None,
-          crf: int = 20) -> VideoInfo:
+          crf: int = 20, preset: str = "veryfast") -> VideoInfo:
     """Render the actors over [0, t_end] into an H.264 MP4 (yuv420p, +faststart: plays in browsers).
 
     The first actor that is not a ghost is drawn with its own materials; ghosts
@@ -622,15 +698,14 @@ def video(model: mujoco.MjModel, actors: list[Actor], path: str | Path, t_end: f
     writer = imageio_ffmpeg.write_frames(
         str(part), (width, height), fps=fps, codec="libx264", pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
         macro_block_size=16, ffmpeg_log_level="error", quality=None,
-        output_params=["-preset", "veryfast", "-crf", str(crf), "-movflags", "+faststart"])
+        output_params=["-preset", preset, "-crf", str(crf), "-movflags", "+faststart"])
     writer.send(None)
     ok = False
     try:
-        with mujoco.Renderer(model, height, width, max_geom=2000) as rnd:
+        with _Offscreen(model, width, height, max_geom=2000) as rnd:
             _floor_only(model, d)
-            rnd.update_scene(d, camera=cam, scene_option=opt)
-            settings.apply_scene(rnd.scene)
-            floor = rnd.render().copy()
+            rnd.update(d, opt, cam, settings)
+            floor = rnd.render_box(0, 0, width, height)
             proj = _projector(rnd.scene, width, height)
             painted = Image.fromarray(floor)
             pen = ImageDraw.Draw(painted)
@@ -638,32 +713,47 @@ def video(model: mujoco.MjModel, actors: list[Actor], path: str | Path, t_end: f
                                             rw[:, TRACK_COLUMNS.index(f"y_{k}")], np.full(n, 0.002)]))
                    for k, _ in TRAILS} for rw in rows]
             colours = [tuple(int(round(255 * c)) for c in a.rgba[:3]) for a in actors]
+            clock = lambda j: f"t = {ft[j]:6.2f} s   (x{speed:.2g} real time)"   # noqa: E731
+            fs = max(12, height // 40)
+            reach = robot_reach(model, r)
+            # the overlay's boxes (legend, clock) are fixed: drawn once, pasted onto each frame
+            base, overlay = annotate(floor, None, legend, title=title, clock=clock(n - 1), font_px=fs)
+            lb, cb = overlay.boxes
+            legend_patch = base[lb.v0:lb.v1, lb.u0:lb.u1].copy()
             for j in range(n):
                 for dd, rw in zip(datas, rows):
                     dd.qpos[:] = qpos_from_row(model, rw[j], r)
                     mujoco.mj_forward(model, dd)
-                rnd.update_scene(datas[solid] if solid is not None else d, camera=cam, scene_option=opt)
-                settings.apply_scene(rnd.scene)
+                rnd.update(datas[solid] if solid is not None else d, opt, cam, settings)
                 for i, (a, dd) in enumerate(zip(actors, datas)):
                     if i != solid:
                         _add_robot(model, dd, rnd.scene, a.rgba, alpha=0.3)
-                img = rnd.render()
                 if j > 0:
                     for a, a_uv, c in zip(actors, uv, colours):
                         for k, wscale in TRAILS:
                             seg = a_uv[k][j - 1:j + 1]
-                            pen.line([tuple(seg[0]), tuple(seg[1])], fill=c,
-                                     width=max(1, int(round(a.trail_px * wscale))))
-                # MuJoCo's pixels where they differ from the bare floor, only inside the robots' boxes
-                # (the floor is bit-identical elsewhere: no shadows, no reflections)
-                frame = np.array(painted)
-                u0, v0, u1, v1 = _robots_box(proj, [rw[j] for rw in rows], width, height)
-                sub = img[v0:v1, u0:u1]
-                robot = np.any(sub != floor[v0:v1, u0:u1], axis=2, keepdims=True)
-                frame[v0:v1, u0:u1] = np.where(robot, sub, frame[v0:v1, u0:u1])
-                frame, overlay = annotate(frame, None, legend, title=title,
-                                          clock=f"t = {ft[j]:6.2f} s   (x{speed:.2g} real time)")
-                writer.send(np.ascontiguousarray(frame).tobytes())
+                            lw = max(1, int(round(a.trail_px * wscale)))
+                            pen.line([tuple(seg[0]), tuple(seg[1])], fill=c, width=lw)
+                            # the painted floor's pixels change only around the new segment
+                            bu0, bv0 = np.maximum(np.floor(seg.min(0)).astype(int) - lw, 0)
+                            bu1, bv1 = np.ceil(seg.max(0)).astype(int) + lw + 1
+                            bu1, bv1 = min(bu1, width), min(bv1, height)
+                            if bu1 > bu0 and bv1 > bv0:
+                                base[bv0:bv1, bu0:bu1] = np.asarray(painted.crop((bu0, bv0, bu1, bv1)))
+                # only the robots' box is rendered (the camera is fixed: everything else is the floor),
+                # and MuJoCo's pixels are taken where they differ from the bare floor
+                frame = base.copy()
+                u0, v0, u1, v1 = _robots_box(proj, [rw[j] for rw in rows], width, height, reach)
+                if u1 > u0 and v1 > v0:
+                    sub = rnd.render_box(u0, v0, u1, v1)
+                    diff = np.abs(sub.astype(np.int16) - floor[v0:v1, u0:u1])
+                    robot = np.max(diff, axis=2, keepdims=True) > FLOOR_NOISE
+                    frame[v0:v1, u0:u1] = np.where(robot, sub, frame[v0:v1, u0:u1])
+                # the legend and clock stay on top of trails and robots
+                frame[lb.v0:lb.v1, lb.u0:lb.u1] = legend_patch
+                frame[cb.v0:cb.v1, cb.u0:cb.u1] = text_patch([title, clock(j)] if title else [clock(j)], fs,
+                                                             width=cb.u1 - cb.u0)
+                writer.send(frame.tobytes())
         ok = True
     finally:
         writer.close()
@@ -712,6 +802,7 @@ class RenderJob:
     integrator: str
     t_end: float
     video: bool = True
+    video_seconds: tuple[float, float] = VIDEO_SECONDS
     still_size: int = 640
     settings: RenderSettings = FAST
     title: str | None = None
@@ -772,7 +863,7 @@ def render_experiment(job: RenderJob) -> RenderResult:
         actors += [Actor(job.tracks[m], ROBOTS[m][1], f"{ROBOTS[m][0]} (ghost)", trail_px=w)
                    for m, w in (("rigid", 5), ("paper", 2)) if m in job.tracks]
         info = video(model, actors, job.out / f"{job.name}_chase.mp4", job.t_end, job.params.r,
-                     settings=job.settings, title=job.title or job.name)
+                     settings=job.settings, title=job.title or job.name, seconds=job.video_seconds)
         poster = job.out / f"{job.name}_chase.png"
         _save_png(info.poster, poster)
         images.append(poster)

@@ -42,6 +42,13 @@ SAMPLES_PER_TAU = 20
 MODE_ALIVE = 1e-4
 
 
+#: scenarios with a video (the others, and every case, get the top-down still only)
+VIDEOS = ("fig9", "fig10")
+#: their length [s of video] at render.VIDEO_FPS: 10 s, the short end of the range, because a frame of the
+#: video pipeline costs ~45 ms here (benchmarks/bench_render.py) and the worker must finish with the rest
+VIDEO_SECONDS = (10.0, 10.0)
+
+
 def plot_rate_hz() -> float:
     """The MCAP log's plot rate [Hz]: the default rate of ``trajectory.csv``."""
     from .mcaplog import Rates
@@ -208,8 +215,8 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
         mj_plot = dict(runs)
         images += plots.plot_trajectory(mj_plot, d / f"{name}_trajectory", f"{name}: wheel, caster and CoG traces")
     tracks = {m: render.Track.from_trajectory(runs[m], p) for m in ("mujoco", "rigid", "paper")}
-    job = render.RenderJob(name, d, tracks, p, dt, integrator, t_end,
-                           title=f"{name} ({sc.figure}): MuJoCo vs the analytic models")
+    job = render.RenderJob(name, d, tracks, p, dt, integrator, t_end, video=name in VIDEOS,
+                           video_seconds=VIDEO_SECONDS, title=f"{name} ({sc.figure}): MuJoCo vs the analytic models")
     _render(job, renders, timer, images, files)
     progress.step(f"{name}: plots and renders")
     with timer("logging"):
