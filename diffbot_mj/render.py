@@ -54,9 +54,11 @@ class RenderSettings:
     """OpenGL features of a frame (MuJoCo's mjtRndFlag and offscreen multisampling).
 
     Defaults are what ``benchmarks/bench_render.py`` measured fastest at 1280x720
-    under OSMesa with no visible loss for these flat-floor scenes: shadows
-    (2.4 x the cost of a frame without), reflections, skybox and 4 x
-    multisampling off (see the benchmark for the numbers).
+    under OSMesa, with nothing lost that these flat-floor scenes need: shadows,
+    reflections, skybox and 4 x multisampling off, fog and haze off. Measured
+    (load 6 on 2 cores): MuJoCo's defaults 344 ms a frame; shadows off 0.45 x,
+    multisampling off 0.61 x, skybox off 0.78 x, reflections off 0.81 x, all
+    off 0.068 x (23.5 ms); fog or haze on over all-off costs 1.7-1.9 x that.
     """
 
     shadows: bool = False
@@ -667,9 +669,12 @@ def video(model: mujoco.MjModel, actors: list[Actor], path: str | Path, t_end: f
     is rendered once; trails are painted onto that floor image (Pillow, in the
     camera's own projection) and every frame takes MuJoCo's pixels where they
     differ from the bare floor (the robots) and the painted floor elsewhere:
-    trails pass under the robots at a cost independent of their length (MuJoCo
-    geoms for trails cost ~0.04 ms each per frame; 1,350 of them took 3 x a
-    frame's time). The file is written next to ``path`` and renamed when complete.
+    trails pass under the robots at a cost independent of their length (as
+    MuJoCo capsules, 1,350 trail segments made a 1280x720 frame 281 ms against
+    ~25 ms without). Only the robots' pixel box is rendered per frame
+    (:class:`_Offscreen`): 0.027 x MuJoCo's default frame in the benchmark,
+    against 0.068 x for the whole frame. The file is written next to ``path``
+    and renamed when complete.
 
     Args:
         r: wheel radius [m] (the height of B).

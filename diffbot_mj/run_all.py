@@ -45,7 +45,8 @@ MODE_ALIVE = 1e-4
 #: scenarios with a video (the others, and every case, get the top-down still only)
 VIDEOS = ("fig9", "fig10")
 #: their length [s of video] at render.VIDEO_FPS: 10 s, the short end of the range, because a frame of the
-#: video pipeline costs ~45 ms here (benchmarks/bench_render.py) and the worker must finish with the rest
+#: video pipeline costs 36 ms here at load 6 on 2 cores (benchmarks/bench_render.py), 300 frames ~11 s
+#: each, and the render worker must finish with the rest of the job
 VIDEO_SECONDS = (10.0, 10.0)
 
 
