@@ -28,16 +28,21 @@ def test_exit_status_and_summary(fast_run):
 
 @pytest.mark.parametrize("name", list(SCENARIOS))
 def test_every_scenario_artifact(fast_run, name):
+    from diffbot_mj import render
+    from diffbot_mj.run_all import VIDEOS
+
     out, _ = fast_run
     d = out / name
     for f in (f"{name}_dynamics.png", f"{name}_dynamics.svg", f"{name}_trajectory.png", f"{name}_trajectory.svg",
-              f"{name}_topdown.png", f"{name}_chase.gif", "run.mcap", "metrics.json", "trajectory.csv",
+              f"{name}_topdown.png", "run.mcap", "metrics.json", "trajectory.csv",
               "trajectory_rigid.csv", "trajectory_paper.csv"):
         assert (d / f).stat().st_size > 0, f
-    gif = Image.open(d / f"{name}_chase.gif")
-    assert gif.n_frames >= 20
     top = Image.open(d / f"{name}_topdown.png")
     assert top.size == (640, 640)
+    if name in VIDEOS:
+        meta, frames = render.read_video(d / f"{name}_chase.mp4")
+        assert tuple(meta["size"]) == (1280, 720) and meta["fps"] == 30 and len(frames) == 300, meta
+        assert Image.open(d / f"{name}_chase.png").size == (1280, 720)
 
 
 def test_report(fast_run):
@@ -263,7 +268,11 @@ def test_report_opens_in_a_headless_browser(fast_run):
     assert not errors and not failed, (errors, failed)
     # per scenario: dynamics, trajectory, top-down frame and chase video; plus the normal loads of the two
     # real-physics runs in "Where the paper's model holds"
-    assert len(images) == 4 * len(SCENARIOS) + 3      # + the validity map
+    from diffbot_mj.run_all import VIDEOS
+
+    # per scenario: dynamics, trajectory, top-down still, and a video poster for each video; plus the normal
+    # loads of the two real-physics runs and the validity map in "Where the paper's model holds"
+    assert len(images) == 3 * len(SCENARIOS) + len(VIDEOS) + 3
     assert all(ok and width > 0 for _, ok, width in images), [i for i in images if not i[2]]
     assert len(captions) == len(images) and all(len(c) > 40 for _, c in captions), captions
     for href in links:
