@@ -66,7 +66,7 @@ class StreamingLog:
 
 @contextmanager
 def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, integrator: str, motor: str,
-                  physics: str = "paper"):
+                  physics: str = "paper", sinks: tuple = ()):
     """Yield a :class:`StreamingLog` for one MuJoCo run of ``sc`` (see the module doc).
 
     The file says how the run ended (``diffbot.run_end``): ``complete``;
@@ -78,6 +78,8 @@ def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, int
         path: the .mcap file.
         sc: the scenario (a paper scenario, or a steady-state case's run).
         params: base parameters (the scenario's geometry is applied).
+        sinks: receivers of the same channels and messages besides the file
+            (:class:`diffbot_mj.live.LiveSink`).
     """
     p = sc.params(params)
     refs = {m: analytic.simulate_scenario(sc, params, model=m, dt=dt) for m in ("paper", "rigid")}
@@ -88,7 +90,7 @@ def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, int
     with mcaplog.RunLogger(path, params=p, scenario=sc.name, integrator=integrator, dt=dt,
                            mjcf_xml=_mjcf_xml(p, dt, integrator, motor, physics),
                            meta={"motor": motor, "physics": physics},
-                           handle_signals=False) as log:
+                           handle_signals=False, sinks=sinks) as log:
         log.add_robot("mujoco", solid=True, columns=mj_cols, meta={"model": "mujoco", "motor": motor})
         for m in ("paper", "rigid"):
             log.add_robot(m, columns=an_cols, meta={"model": m})

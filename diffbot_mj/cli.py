@@ -77,6 +77,39 @@ def _run_args(p: argparse.ArgumentParser, mujoco_only_note: str = "") -> None:
                    help=f"refuse a run estimated to need more memory (default {DEFAULT_MAX_MEMORY_GB:g})")
 
 
+def _live_args(p: argparse.ArgumentParser) -> None:
+    from .live import DEFAULT_HOST, DEFAULT_PORT      # no foxglove import: only LiveSink needs it
+
+    p.add_argument("--live", nargs="?", type=int, const=DEFAULT_PORT, default=None, metavar="PORT",
+                   help=f"also stream the run to Foxglove (Open connection, Foxglove WebSocket) on this port "
+                        f"(default: off; --live alone: {DEFAULT_PORT}; 0: any free port)")
+    p.add_argument("--live-host", default=None, metavar="ADDR",
+                   help=f"--live: the address to listen on (default {DEFAULT_HOST}, this machine only; "
+                        "0.0.0.0 lets any host that reaches this one watch the run)")
+    p.add_argument("--speed", type=float, default=None, metavar="X",
+                   help="--live: simulated time at X times real time, finite > 0 (default 1)")
+
+
+def _start_live(args) -> tuple[contextlib.AbstractContextManager, tuple]:
+    """(context that stops the live stream, the run log's sinks); the server listens from here on."""
+    given = [o for o, v in (("--live-host", args.live_host), ("--speed", args.speed)) if v is not None]
+    if args.live is None:
+        if given:
+            raise UsageError(f"{' and '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to --live only "
+                             "(add --live [PORT], or drop the option)")
+        return contextlib.nullcontext(), ()
+    from .live import DEFAULT_HOST, LiveSink, check_port, check_speed
+
+    speed = check_speed(1.0 if args.speed is None else args.speed)
+    check_port(args.live)
+    if args.no_log:
+        raise UsageError("--live streams the run's log: it cannot go with --no-log (drop one of them)")
+    sink = LiveSink(args.live, host=args.live_host or DEFAULT_HOST, speed=speed)
+    print(f"live: {sink.url} (Foxglove: Open connection, Foxglove WebSocket; {speed:g} times real time)",
+          flush=True)
+    return sink, (sink,)
+
+
 def _csv_hz_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--csv-hz", type=float, default=None, metavar="HZ",
                    help="rows per simulated second of the CSVs: the sample rate 1/dt divided by a whole number "
@@ -290,7 +323,8 @@ def cmd_simulate(args) -> int:
     if args.model == "mujoco":
         _route_mujoco_warnings()
         _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
-    with OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
+    live, sinks = _start_live(args)
+    with live, OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
         od.manifest.update(params=sc.params(params).as_dict(), scenario=sc.name, model=args.model, dt=args.dt,
                            motor=motor if args.model == "mujoco" else None,
                            integrator=integrator if args.model == "mujoco" else None,
@@ -304,7 +338,7 @@ def cmd_simulate(args) -> int:
             from diffbot_mj._runlog import streaming_log
 
             slog = None if args.no_log else log_stack.enter_context(
-                streaming_log(out / "run.mcap", sc, params, args.dt, integrator, motor, physics))
+                streaming_log(out / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
             tr = diffbot_mj.simulate_scenario(sc, params, dt=args.dt, integrator=integrator, motor=motor,
                                               on_sample=None if slog is None else slog.on_sample,
                                               model_kwargs={"physics": physics})
@@ -325,7 +359,8 @@ def cmd_simulate(args) -> int:
 
                 mcaplog.write_run(out / "run.mcap", {args.model: tr}, sc.params(params),
                                   {"scenario": sc.name, "dt": args.dt}, reference=None,
-                                  run_end=("failed", failures[0][1]) if failures else None)
+                                  run_end=("failed", failures[0][1]) if failures else None,
+                                  sinks=sinks, handle_signals=not sinks)   # live: the CLI's Interrupted ends the pacing
         log_stack.close()          # the MCAP is finished before the folder is committed
         from diffbot_mj.run_all import csv_rows
 
@@ -376,12 +411,13 @@ def cmd_compare(args) -> int:
     _check_memory(n + 1, "mujoco", args.max_memory_gb, f"compare {args.scenario} at dt = {args.dt:g} s")
     csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
     _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
-    with OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
+    live, sinks = _start_live(args)
+    with live, OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
         od.manifest.update(params=sc.params(params).as_dict(), target=args.scenario, dt=args.dt, motor=motor,
                            integrator=integrator, physics=physics,
                            seeds={"note": "deterministic: no random numbers are drawn"})
         slog = None if args.no_log else log_stack.enter_context(
-            streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor, physics))
+            streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
         res = diffbot_mj.compare(args.scenario, params, dt=args.dt, integrator=integrator, motor=motor,
                                  on_sample=None if slog is None else slog.on_sample,
                                  references=None if slog is None else slog.references,
@@ -530,6 +566,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", default="paper", choices=ANALYTIC_MODELS + ("mujoco",), help="default paper")
     _out_args(p)
     _run_args(p, "; --model mujoco only")
+    _live_args(p)
     _csv_hz_arg(p)
     _params_args(p)
     p.set_defaults(fn=cmd_simulate)
@@ -539,6 +576,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a scenario, or a steady-state case A-D")
     _out_args(p)
     _run_args(p)
+    _live_args(p)
     _csv_hz_arg(p)
     _params_args(p)
     p.set_defaults(fn=cmd_compare)

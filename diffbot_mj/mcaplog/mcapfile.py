@@ -18,13 +18,16 @@
   (pinned, ``mcap==1.6.0``); if they are missing, every row goes through
   ``Writer.add_message`` instead: the file is byte for byte the same
   (tests/test_mcap_writer.py), only slower.
+* Sinks (:class:`Sink`, e.g. the live WebSocket stream of :mod:`diffbot_mj.live`) get every
+  schema, channel and message after the file has them: the same channels and the same
+  message bytes, and nothing they do changes the file.
 """
 
 from __future__ import annotations
 
 import os
 import struct
-from typing import Mapping
+from typing import Mapping, Protocol, Sequence
 
 import numpy as np
 from mcap.opcode import Opcode
@@ -118,6 +121,23 @@ class _RowIndex(MessageIndex):
         stream.finish_record()
 
 
+class Sink(Protocol):
+    """What else receives a run log's records besides the MCAP file (in file order)."""
+
+    def add_schema(self, schema_id: int, name: str, encoding: str, data: bytes) -> None: ...
+
+    def add_channel(self, channel_id: int, topic: str, message_encoding: str, schema_id: int,
+                    metadata: Mapping[str, str]) -> None: ...
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes) -> None: ...
+
+    def add_rows(self, log_times: np.ndarray, rows: np.ndarray, packer: "RowPacker") -> None:
+        """``rows[k]``: Message records (:class:`RowPacker`); payload j is ``rows[k, a + MESSAGE_HEAD.size:b]``
+        with ``a, b = packer.msg_offsets[j], packer.msg_ends[j]``."""
+
+    def finish(self) -> None: ...
+
+
 class RunWriter:
     """An MCAP file written by ``mcap.writer.Writer`` (zstd chunks, CRCs, summary, statistics, indexes).
 
@@ -128,10 +148,12 @@ class RunWriter:
         profile, library: Header fields.
         batch: use the batch path of :meth:`add_rows` if this mcap version allows it
             (False: every message through ``Writer.add_message``; for tests and the benchmark).
+        sinks: more receivers of every schema, channel and message (:class:`Sink`).
     """
 
     def __init__(self, path, *, chunk_size: int = 1 << 20, chunk_span_ns: int | None = 1_000_000_000,
-                 profile: str = "", library: str = "diffbot-mj", batch: bool = True) -> None:
+                 profile: str = "", library: str = "diffbot-mj", batch: bool = True,
+                 sinks: Sequence[Sink] = ()) -> None:
         if not chunk_size > 0:
             raise ValueError(f"chunk_size = {chunk_size!r} bytes: must be > 0")
         if chunk_span_ns is not None and not chunk_span_ns > 0:
@@ -160,6 +182,7 @@ class RunWriter:
         self._n_messages = 0
         self._n_chunks = 0
         self._finished = False
+        self._sinks = tuple(sinks)
 
     # ------------------------------------------------------------------ state
     @property
@@ -197,6 +220,8 @@ class RunWriter:
         self._check_open()
         sid = self._w.register_schema(name, encoding, bytes(data))
         self._schemas[sid] = name
+        for k in self._sinks:
+            k.add_schema(sid, name, encoding, bytes(data))
         return sid
 
     def add_channel(self, topic: str, message_encoding: str, schema_id: int,
@@ -206,6 +231,8 @@ class RunWriter:
             raise ValueError(f"channel {topic!r}: unknown schema id {schema_id}")
         cid = self._w.register_channel(topic, message_encoding, int(schema_id), dict(metadata or {}))
         self._channels[cid] = topic
+        for k in self._sinks:
+            k.add_channel(cid, topic, message_encoding, int(schema_id), dict(metadata or {}))
         return cid
 
     # ------------------------------------------------------------ messages
@@ -231,6 +258,8 @@ class RunWriter:
         self._single_channels.add(channel_id)
         self._w.add_message(channel_id, log_time, data, log_time)
         self._after(MESSAGE_HEAD.size + len(data), 1)
+        for k in self._sinks:
+            k.add_message(channel_id, log_time, data)
 
     def add_rows(self, log_times: np.ndarray, rows: np.ndarray, packer: "RowPacker") -> None:
         """``rows[k]`` (from :meth:`RowPacker.pack`): one message of every channel of ``packer`` at ``log_times[k]``."""
@@ -253,6 +282,8 @@ class RunWriter:
                 for cid, a, b in zip(cids, packer.msg_offsets, packer.msg_ends):
                     self._w.add_message(cid, tk, row[a + MESSAGE_HEAD.size:b].tobytes(), tk)
         self._after(rows.nbytes, n * len(cids))
+        for k in self._sinks:
+            k.add_rows(t, rows, packer)
 
     def _append_rows(self, t: np.ndarray, rows: np.ndarray, packer: "RowPacker") -> None:
         """What ``Writer.add_message`` does for each message of each row, in bulk (same bytes).
@@ -311,6 +342,8 @@ class RunWriter:
             self._w.finish()
         finally:
             self._file.close()
+            for k in self._sinks:
+                k.finish()
 
     def abandon(self) -> None:
         """Close the file without finishing it (what a crash leaves; for tests of recover)."""

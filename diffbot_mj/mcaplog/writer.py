@@ -153,6 +153,8 @@ class RunLogger:
         batch_rows: numeric rows in bulk into the Writer's chunk (False: one
             ``Writer.add_message`` per message, the same bytes, ~25 times slower; for the
             benchmark and tests).
+        sinks: receivers of the same channels and messages besides the file (e.g.
+            :class:`diffbot_mj.live.LiveSink`); the file is the same with or without them.
 
     How the file ends (the ``diffbot.run_end`` metadata record, the last before the
     summary): ``complete`` when the ``with`` block ends normally (unless :meth:`end`
@@ -165,7 +167,7 @@ class RunLogger:
                  mjcf_xml: str | bytes | None = None, meta: Mapping[str, Any] | None = None,
                  reference: str | None = "mujoco", rates: Rates = Rates(), units: Mapping[str, str] | None = None,
                  handle_signals: bool = True, chunk_size: int = 1 << 20, chunk_span_s: float = 1.0,
-                 batch: int = 256, batch_rows: bool = True) -> None:
+                 batch: int = 256, batch_rows: bool = True, sinks: tuple = ()) -> None:
         self.path = Path(path)
         self.params = params
         self.reference = reference
@@ -196,7 +198,8 @@ class RunLogger:
         self._t_written = 0  # the latest log time written [ns]: log times never decrease in file order
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._f = RunWriter(self.path, chunk_size=chunk_size, chunk_span_ns=int(round(chunk_span_s * 1e9)),
-                            profile=PROFILE, library=f"diffbot-mj mcaplog/{FORMAT_VERSION}", batch=batch_rows)
+                            profile=PROFILE, library=f"diffbot-mj mcaplog/{FORMAT_VERSION}", batch=batch_rows,
+                            sinks=sinks)
         # metadata and the attachment first: they survive any crash (see recover)
         run = {"scenario": scenario, "integrator": integrator, "dt_s": None if dt is None else repr(float(dt)),
                "reference": reference, "time": "log time = publish time = simulated time [ns] from t = 0",
@@ -776,11 +779,12 @@ class RunLogger:
 def write_run(path, trajectories: Mapping[str, Trajectory], params: Params, meta: Mapping[str, Any] | None = None,
               mjcf_xml: str | bytes | None = None, *, rates: Rates = Rates(), reference: str | None = None,
               solid: tuple[str, ...] | None = None, versions: Mapping[str, str] | None = None,
-              run_end: tuple[str, str] | None = None) -> Path:
+              run_end: tuple[str, str] | None = None, sinks: tuple = (), handle_signals: bool = True) -> Path:
     """Write a finished run: ``{robot: Trajectory}`` (e.g. ``mujoco``, ``paper``, ``rigid``).
 
     ``run_end``: ``(status, reason)`` for the ``diffbot.run_end`` record (see
     :meth:`RunLogger.end`; default ``complete``, or ``failed`` if writing raises).
+    ``sinks``, ``handle_signals``: as for :class:`RunLogger`.
 
     ``meta`` may carry ``scenario``, ``integrator``, ``dt``, ``versions`` (used as such) and
     anything else (recorded in the run metadata). The reference for the error channels is
@@ -800,7 +804,8 @@ def write_run(path, trajectories: Mapping[str, Trajectory], params: Params, meta
     if solid is None:
         solid = (reference,) if reference else (names[0],)
     with RunLogger(path, params=params, scenario=scenario, integrator=integrator, dt=dt, versions=versions,
-                   mjcf_xml=mjcf_xml, meta=meta, reference=reference, rates=rates) as log:
+                   mjcf_xml=mjcf_xml, meta=meta, reference=reference, rates=rates, sinks=sinks,
+                   handle_signals=handle_signals) as log:
         for n in names:
             tm = {k: v for k, v in trajectories[n].meta.items() if isinstance(v, (str, int, float, bool))}
             log.add_robot(n, solid=n in solid, meta=tm)
