@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import logging
 import math
 import sys
 from pathlib import Path
@@ -25,6 +26,8 @@ from analytic.trajectory import csv_stride
 
 from .errors import CheckFailed, DiffbotError, Interrupted, UsageError
 from .outdir import OutputDir, json_safe, signals_raise
+
+log = logging.getLogger("diffbot_mj")
 
 ANALYTIC_MODELS = ("paper", "rigid", "paper-dae")
 PHYSICS = ("paper", "real")
@@ -263,7 +266,7 @@ def _route_mujoco_warnings() -> None:
     """
     import mujoco
 
-    mujoco.set_mju_user_warning(lambda msg: print(f"MuJoCo warning: {msg}", file=sys.stderr))
+    mujoco.set_mju_user_warning(lambda msg: log.warning("MuJoCo warning: %s", msg))
 
 
 def _fmt_state(ss: dict[str, float]) -> str:
@@ -451,7 +454,7 @@ def cmd_compare(args) -> int:
                   f"{e['note']}")
         final = od.out
         print(f"wrote {final / 'metrics.json'}, {final / 'trajectory.csv'}"
-              + ("" if args.no_log else f", {final / 'run.mcap'}"))
+              + ("" if args.no_log else f", {final / 'run.mcap'} ({_layout_hint()})"))
         if not res.ok:
             for f in res.failures:
                 print(f"FAIL: {f}", file=sys.stderr)
@@ -533,6 +536,7 @@ def cmd_run_all(args) -> int:
                            seeds={"note": "deterministic: no random numbers are drawn"})
         rc = run_all(od.path, params, fast=args.fast, csv_hz=args.csv_hz, shown_as=od.out,
                      only=tuple(args.only) if args.only else None)
+        print(f"run logs: {od.out}/*/run.mcap ({_layout_hint()})")
         if rc:
             raise CheckFailed("run-all: checks failed (listed above and in summary.json)")
     return 0
@@ -541,12 +545,53 @@ def cmd_run_all(args) -> int:
 # ---------------------------------------------------------------------------- parser
 
 
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Every option's default in its help, unless the help already says it; flags and required options have none."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        d = action.default
+        if ("default" in text or not action.option_strings or action.required or d is None or d is False
+                or d is argparse.SUPPRESS or d == [] or isinstance(action, argparse._CountAction)):
+            return text
+        return f"{text} (default {d:g})" if isinstance(d, float) else f"{text} (default {d})"
+
+
+def _plain_help(ap: argparse.ArgumentParser) -> None:
+    """The formatter on every (sub)parser; a subcommand without a description gets its one-line help."""
+    ap.formatter_class = _HelpFormatter
+    for a in ap._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            helps = {c.dest: c.help for c in a._choices_actions}
+            for name, sp in a.choices.items():
+                if not sp.description:
+                    sp.description = helps.get(name)
+                _plain_help(sp)
+
+
+def _setup_logging(verbose: int, quiet: bool) -> None:
+    """Diagnostics (progress, notes, warnings) on stderr through ``logging``; results stay on stdout."""
+    level = logging.WARNING if quiet else logging.DEBUG if verbose else logging.INFO
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("diffbot: %(message)s"))
+    for name in ("diffbot_mj", "analytic"):
+        lg = logging.getLogger(name)
+        lg.handlers[:] = [handler]
+        lg.setLevel(level)
+        lg.propagate = False
+
+
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="diffbot", description=__doc__.splitlines()[0],
+    ap = argparse.ArgumentParser(prog="diffbot", description=__doc__.splitlines()[0].replace("``", ""),
                                  epilog="exit codes: 0 ran and passed, 1 a check failed (named), "
                                         "2 bad input or environment (named), 128+N ended by signal N")
     ap.add_argument("--version", action=_Version, help="print the diffbot-mj and MuJoCo versions and exit")
     ap.add_argument("--debug", action="store_true", help="show the traceback of an error")
+    talk = ap.add_mutually_exclusive_group()
+    talk.add_argument("-v", "--verbose", action="count", default=0,
+                      help="more diagnostics on stderr (debug messages); results stay on stdout")
+    talk.add_argument("-q", "--quiet", action="store_true",
+                      help="only warnings and errors on stderr; results stay on stdout")
     sub = ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
 
     p = sub.add_parser("params", help="list the parameters (SI), their source and allowed range")
@@ -555,7 +600,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("steady-state", help="the 8 steady-state values of a case of Tables III-VI")
     p.add_argument("--case", required=True, choices=sorted(analytic.CASES), help="the case (Tables III-VI)")
-    p.add_argument("--model", default="paper", choices=("paper", "rigid"), help="analytic model (default paper)")
+    p.add_argument("--model", default="paper", choices=("paper", "rigid"), help="analytic model")
     p.add_argument("--json", action="store_true", help="JSON with keys i_L i_P omega_L omega_P M_L M_P v_B omega_B")
     _params_args(p)
     p.set_defaults(fn=cmd_steady_state)
@@ -563,7 +608,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="run a scenario, write DIR/trajectory.csv and DIR/run.mcap")
     p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS),
                    help="the experiment (Figs. 8-11)")
-    p.add_argument("--model", default="paper", choices=ANALYTIC_MODELS + ("mujoco",), help="default paper")
+    p.add_argument("--model", default="paper", choices=ANALYTIC_MODELS + ("mujoco",),
+                   help="which model runs: an analytic one, or the MuJoCo robot")
     _out_args(p)
     _run_args(p, "; --model mujoco only")
     _live_args(p)
@@ -590,11 +636,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS), help="the experiment")
     p.add_argument("--grid", action="append", default=[], metavar="NAME=V1,V2,...", required=True,
                    help="a parameter and its values, repeatable (the grid is their product)")
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory: sweep.csv, sweep.md, sweep.png")
     p.add_argument("--dt", type=float, default=1e-3, help="timestep [s], > 0")
     p.add_argument("--t-end", type=float, default=None, help="rollout length [s], a whole multiple of --dt "
                    "(default: the scenario's)")
-    p.add_argument("--integrator", default="rk4", choices=("rk4", "implicitfast", "euler"))
+    p.add_argument("--integrator", default="rk4", choices=("rk4", "implicitfast", "euler"), help="MuJoCo integrator")
     p.add_argument("--engine", default="threads", choices=("threads", "ray"),
                    help="threads: this process, this machine's cores; ray: a local Ray instance or --address")
     p.add_argument("--threads", type=int, default=None, help="--engine threads: pool size (default: cores)")
@@ -624,6 +670,7 @@ def build_parser() -> argparse.ArgumentParser:
     from diffbot_mj.identify import add_parser as add_identify_parser
 
     add_identify_parser(sub)
+    _plain_help(ap)
     return ap
 
 
@@ -639,6 +686,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as e:                     # argparse: --help (0) or a usage error (2), already printed
         return int(e.code or 0)
     cmd = args.cmd
+    _setup_logging(args.verbose, args.quiet)
     if not args.debug:
         # numpy's overflow warnings are not for the user: a non-finite result is a named failure
         import warnings

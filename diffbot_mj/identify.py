@@ -451,7 +451,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="forward model: paper (16-18, exact ZOH, fast) or rigid (with the CoG terms; "
                         "matches MuJoCo to 1e-5 or better)")
     p.add_argument("--robot", default=None, help="MCAP only: which robot's signals (default mujoco)")
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output directory: identified.toml, identify.json, identify.md, residuals.png")
     p.add_argument("--params", metavar="FILE.toml", help="starting values over the log's own parameters")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
                    help="a starting (or fixed) value, repeatable; applied last")
