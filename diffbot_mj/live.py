@@ -199,6 +199,10 @@ class LiveSink:
         # only the channels someone listens to are cut out of the rows (checked once per batch)
         live = [(ch, a + MESSAGE_HEAD.size, b) for ch, a, b in zip(chans, packer.msg_offsets, packer.msg_ends)
                 if ch.has_sinks()]
+        if not live:          # nobody listens to these rows: the other messages (/tf at 100 Hz) pace the run
+            self._pace(int(log_times[-1]))
+            self._n += len(chans) * len(log_times)
+            return
         for k in range(len(log_times)):
             t = int(log_times[k])
             self._pace(t)
