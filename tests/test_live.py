@@ -275,3 +275,37 @@ def test_cli_live_streams_tf_a_numeric_channel_and_log(tmp_path, cmd):
                    capture_output=True, check=False, timeout=300)
     assert _messages(tmp_path / "plain" / "run.mcap") == mcap
     assert sorted(os.listdir(tmp_path)) == ["live", "plain"], "nothing written outside --out"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model", ["paper", "mujoco"])
+def test_sigint_ends_the_pacing_at_once(tmp_path, model):
+    """At --speed 0.5 fig9's 20 s would stream for 40 s; SIGINT 4 s in ends the run with 130 and a finished log.
+
+    The analytic run's log is written in slices of 20 000 samples inside the logger's critical section
+    (20 s simulated, 40 s of pacing at 0.5): without the pacing's check for a pending signal the
+    command would exit only after them. The bound, 15 s, is the 0.5 s drain and the log's finishing
+    with a wide margin for a busy machine, and well short of 36 s.
+    """
+    import signal
+
+    from diffbot_mj.mcaplog import read_run
+
+    env = dict(os.environ, MUJOCO_GL="osmesa", PYOPENGL_PLATFORM="osmesa")
+    proc = subprocess.Popen(DIFFBOT + ["simulate", "--scenario", "fig9", "--model", model, "--out", "o", "--live", "0",
+                                       "--speed", "0.5"], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().startswith("live: ws://127.0.0.1:")
+        time.sleep(4)
+        t = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+        took = time.monotonic() - t
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert took < 15, f"the command took {took:.1f} s to end after SIGINT"
+    assert "Traceback" not in err
+    run = read_run(tmp_path / "o.interrupted" / "run.mcap")
+    assert run.run_end["status"] == "interrupted"
