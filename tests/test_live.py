@@ -20,9 +20,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import pytest
-
-pytest.importorskip("foxglove")
-websockets = pytest.importorskip("websockets")
+import websockets   # the test extra installs it and foxglove-sdk: a missing one is a failed set-up, not a skip
 
 import analytic
 from analytic import PAPER
