@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import logging
 import math
 import sys
 from pathlib import Path
@@ -25,6 +26,8 @@ from analytic.trajectory import csv_stride
 
 from .errors import CheckFailed, DiffbotError, Interrupted, UsageError
 from .outdir import OutputDir, json_safe, signals_raise
+
+log = logging.getLogger("diffbot_mj")
 
 ANALYTIC_MODELS = ("paper", "rigid", "paper-dae")
 PHYSICS = ("paper", "real")
@@ -75,6 +78,39 @@ def _run_args(p: argparse.ArgumentParser, mujoco_only_note: str = "") -> None:
     p.add_argument("--no-log", action="store_true", help="do not write DIR/run.mcap")
     p.add_argument("--max-memory-gb", type=float, default=DEFAULT_MAX_MEMORY_GB,
                    help=f"refuse a run estimated to need more memory (default {DEFAULT_MAX_MEMORY_GB:g})")
+
+
+def _live_args(p: argparse.ArgumentParser) -> None:
+    from .live import DEFAULT_HOST, DEFAULT_PORT      # no foxglove import: only LiveSink needs it
+
+    p.add_argument("--live", nargs="?", type=int, const=DEFAULT_PORT, default=None, metavar="PORT",
+                   help=f"also stream the run to Foxglove (Open connection, Foxglove WebSocket) on this port "
+                        f"(default: off; --live alone: {DEFAULT_PORT}; 0: any free port)")
+    p.add_argument("--live-host", default=None, metavar="ADDR",
+                   help=f"--live: the address to listen on (default {DEFAULT_HOST}, this machine only; "
+                        "0.0.0.0 lets any host that reaches this one watch the run)")
+    p.add_argument("--speed", type=float, default=None, metavar="X",
+                   help="--live: simulated time at X times real time, finite > 0 (default 1)")
+
+
+def _start_live(args) -> tuple[contextlib.AbstractContextManager, tuple]:
+    """(context that stops the live stream, the run log's sinks); the server listens from here on."""
+    given = [o for o, v in (("--live-host", args.live_host), ("--speed", args.speed)) if v is not None]
+    if args.live is None:
+        if given:
+            raise UsageError(f"{' and '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to --live only "
+                             "(add --live [PORT], or drop the option)")
+        return contextlib.nullcontext(), ()
+    from .live import DEFAULT_HOST, LiveSink, check_port, check_speed
+
+    speed = check_speed(1.0 if args.speed is None else args.speed)
+    check_port(args.live)
+    if args.no_log:
+        raise UsageError("--live streams the run's log: it cannot go with --no-log (drop one of them)")
+    sink = LiveSink(args.live, host=args.live_host or DEFAULT_HOST, speed=speed)
+    print(f"live: {sink.url} (Foxglove: Open connection, Foxglove WebSocket; {speed:g} times real time)",
+          flush=True)
+    return sink, (sink,)
 
 
 def _csv_hz_arg(p: argparse.ArgumentParser) -> None:
@@ -219,7 +255,7 @@ def _route_mujoco_warnings() -> None:
     """
     import mujoco
 
-    mujoco.set_mju_user_warning(lambda msg: print(f"MuJoCo warning: {msg}", file=sys.stderr))
+    mujoco.set_mju_user_warning(lambda msg: log.warning("MuJoCo warning: %s", msg))
 
 
 def _fmt_state(ss: dict[str, float]) -> str:
@@ -279,7 +315,8 @@ def cmd_simulate(args) -> int:
     if args.model == "mujoco":
         _route_mujoco_warnings()
         _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
-    with OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
+    live, sinks = _start_live(args)
+    with live, OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
         od.manifest.update(params=sc.params(params).as_dict(), scenario=sc.name, model=args.model, dt=args.dt,
                            motor=motor if args.model == "mujoco" else None,
                            integrator=integrator if args.model == "mujoco" else None,
@@ -293,7 +330,7 @@ def cmd_simulate(args) -> int:
             from diffbot_mj._runlog import streaming_log
 
             slog = None if args.no_log else log_stack.enter_context(
-                streaming_log(out / "run.mcap", sc, params, args.dt, integrator, motor, physics))
+                streaming_log(out / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
             tr = diffbot_mj.simulate_scenario(sc, params, dt=args.dt, integrator=integrator, motor=motor,
                                               on_sample=None if slog is None else slog.on_sample,
                                               model_kwargs={"physics": physics})
@@ -314,7 +351,8 @@ def cmd_simulate(args) -> int:
 
                 mcaplog.write_run(out / "run.mcap", {args.model: tr}, sc.params(params),
                                   {"scenario": sc.name, "dt": args.dt}, reference=None,
-                                  run_end=("failed", failures[0][1]) if failures else None)
+                                  run_end=("failed", failures[0][1]) if failures else None,
+                                  sinks=sinks, handle_signals=not sinks)   # live: the CLI's Interrupted ends the pacing
         log_stack.close()          # the MCAP is finished before the folder is committed
         from diffbot_mj.run_all import csv_rows
 
@@ -365,12 +403,13 @@ def cmd_compare(args) -> int:
     _check_memory(n + 1, "mujoco", args.max_memory_gb, f"compare {args.scenario} at dt = {args.dt:g} s")
     csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
     _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
-    with OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
+    live, sinks = _start_live(args)
+    with live, OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
         od.manifest.update(params=sc.params(params).as_dict(), target=args.scenario, dt=args.dt, motor=motor,
                            integrator=integrator, physics=physics,
                            seeds={"note": "deterministic: no random numbers are drawn"})
         slog = None if args.no_log else log_stack.enter_context(
-            streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor, physics))
+            streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
         res = diffbot_mj.compare(args.scenario, params, dt=args.dt, integrator=integrator, motor=motor,
                                  on_sample=None if slog is None else slog.on_sample,
                                  references=None if slog is None else slog.references,
@@ -404,7 +443,7 @@ def cmd_compare(args) -> int:
                   f"{e['note']}")
         final = od.out
         print(f"wrote {final / 'metrics.json'}, {final / 'trajectory.csv'}"
-              + ("" if args.no_log else f", {final / 'run.mcap'}"))
+              + ("" if args.no_log else f", {final / 'run.mcap'} ({_layout_hint()})"))
         if not res.ok:
             for f in res.failures:
                 print(f"FAIL: {f}", file=sys.stderr)
@@ -487,6 +526,7 @@ def cmd_run_all(args) -> int:
                            seeds={"note": "deterministic: no random numbers are drawn"})
         rc = run_all(od.path, params, fast=args.fast, csv_hz=args.csv_hz, shown_as=od.out,
                      only=tuple(args.only) if args.only else None)
+        print(f"run logs: {od.out}/*/run.mcap ({_layout_hint()})")
         if rc:
             raise CheckFailed("run-all: checks failed (listed above and in summary.json)")
     return 0
@@ -495,12 +535,53 @@ def cmd_run_all(args) -> int:
 # ---------------------------------------------------------------------------- parser
 
 
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Every option's default in its help, unless the help already says it; flags and required options have none."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        d = action.default
+        if ("default" in text or not action.option_strings or action.required or d is None or d is False
+                or d is argparse.SUPPRESS or d == [] or isinstance(action, argparse._CountAction)):
+            return text
+        return f"{text} (default {d:g})" if isinstance(d, float) else f"{text} (default {d})"
+
+
+def _plain_help(ap: argparse.ArgumentParser) -> None:
+    """The formatter on every (sub)parser; a subcommand without a description gets its one-line help."""
+    ap.formatter_class = _HelpFormatter
+    for a in ap._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            helps = {c.dest: c.help for c in a._choices_actions}
+            for name, sp in a.choices.items():
+                if not sp.description:
+                    sp.description = helps.get(name)
+                _plain_help(sp)
+
+
+def _setup_logging(verbose: int, quiet: bool) -> None:
+    """Diagnostics (progress, notes, warnings) on stderr through ``logging``; results stay on stdout."""
+    level = logging.WARNING if quiet else logging.DEBUG if verbose else logging.INFO
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("diffbot: %(message)s"))
+    for name in ("diffbot_mj", "analytic"):
+        lg = logging.getLogger(name)
+        lg.handlers[:] = [handler]
+        lg.setLevel(level)
+        lg.propagate = False
+
+
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="diffbot", description=__doc__.splitlines()[0],
+    ap = argparse.ArgumentParser(prog="diffbot", description=__doc__.splitlines()[0].replace("``", ""),
                                  epilog="exit codes: 0 ran and passed, 1 a check failed (named), "
                                         "2 bad input or environment (named), 128+N ended by signal N")
     ap.add_argument("--version", action=_Version, help="print the diffbot-mj and MuJoCo versions and exit")
     ap.add_argument("--debug", action="store_true", help="show the traceback of an error")
+    talk = ap.add_mutually_exclusive_group()
+    talk.add_argument("-v", "--verbose", action="count", default=0,
+                      help="more diagnostics on stderr (debug messages); results stay on stdout")
+    talk.add_argument("-q", "--quiet", action="store_true",
+                      help="only warnings and errors on stderr; results stay on stdout")
     sub = ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
 
     p = sub.add_parser("params", help="list the parameters (SI), their source and allowed range")
@@ -509,7 +590,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("steady-state", help="the 8 steady-state values of a case of Tables III-VI")
     p.add_argument("--case", required=True, choices=sorted(analytic.CASES), help="the case (Tables III-VI)")
-    p.add_argument("--model", default="paper", choices=("paper", "rigid"), help="analytic model (default paper)")
+    p.add_argument("--model", default="paper", choices=("paper", "rigid"), help="analytic model")
     p.add_argument("--json", action="store_true", help="JSON with keys i_L i_P omega_L omega_P M_L M_P v_B omega_B")
     _params_args(p)
     p.set_defaults(fn=cmd_steady_state)
@@ -517,9 +598,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="run a scenario, write DIR/trajectory.csv and DIR/run.mcap")
     p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS),
                    help="the experiment (Figs. 8-11)")
-    p.add_argument("--model", default="paper", choices=ANALYTIC_MODELS + ("mujoco",), help="default paper")
+    p.add_argument("--model", default="paper", choices=ANALYTIC_MODELS + ("mujoco",),
+                   help="which model runs: an analytic one, or the MuJoCo robot")
     _out_args(p)
     _run_args(p, "; --model mujoco only")
+    _live_args(p)
     _csv_hz_arg(p)
     _params_args(p)
     p.set_defaults(fn=cmd_simulate)
@@ -529,6 +612,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a scenario, or a steady-state case A-D")
     _out_args(p)
     _run_args(p)
+    _live_args(p)
     _csv_hz_arg(p)
     _params_args(p)
     p.set_defaults(fn=cmd_compare)
@@ -543,11 +627,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grid", action="append", default=[], metavar="NAME=V1,V2,...", required=True,
                    help="a parameter and its values, repeatable (the grid is their product); u_L and u_P "
                         "replace the scenario's input by a constant duty in -1..1")
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output directory: sweep.csv, sweep.md, sweep.png, validity.png/svg")
     p.add_argument("--dt", type=float, default=1e-3, help="timestep [s], > 0")
     p.add_argument("--t-end", type=float, default=None, help="rollout length [s], a whole multiple of --dt "
                    "(default: the scenario's)")
-    p.add_argument("--integrator", default="rk4", choices=("rk4", "implicitfast", "euler"))
+    p.add_argument("--integrator", default="rk4", choices=("rk4", "implicitfast", "euler"), help="MuJoCo integrator")
     p.add_argument("--physics", default=None, choices=PHYSICS,
                    help="MuJoCo world and base parameters: paper (the paper's assumptions forced) or real (rotor "
                         "bodies, mu 1, default contacts) (default paper); every point gets the predicted and the "
@@ -585,6 +670,7 @@ def build_parser() -> argparse.ArgumentParser:
     from diffbot_mj.identify import add_parser as add_identify_parser
 
     add_identify_parser(sub)
+    _plain_help(ap)
     return ap
 
 
@@ -600,6 +686,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as e:                     # argparse: --help (0) or a usage error (2), already printed
         return int(e.code or 0)
     cmd = args.cmd
+    _setup_logging(args.verbose, args.quiet)
     if not args.debug:
         # numpy's overflow warnings are not for the user: a non-finite result is a named failure
         import warnings

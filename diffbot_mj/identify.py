@@ -458,7 +458,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="forward model: paper (16-18, exact ZOH, fast) or rigid (with the CoG terms; "
                         "matches MuJoCo to 1e-5 or better)")
     p.add_argument("--robot", default=None, help="MCAP only: which robot's signals (default mujoco)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory, written as a whole when the fit ends")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output directory, written as a whole when the fit ends: identified.toml, identify.json, "
+                        "identify.md, residuals.png")
     p.add_argument("--overwrite", action="store_true", help="replace an --out that holds earlier results")
     p.add_argument("--params", metavar="FILE.toml", help="starting values over the log's own parameters")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
