@@ -69,9 +69,11 @@ CAPTIONS = {
     "_dynamics": "currents i_L, i_P, motor speeds omega_L, omega_P, v_B and omega_B over time: MuJoCo, the "
                  "rigid-body model and the paper's model, and MuJoCo's error against each",
     "_trajectory": "paths of the wheel contacts L, P, the caster K and the centre of gravity T in the plane",
-    "_topdown": "MuJoCo render from above (camera top): the robot at the start and the end, its wheel, caster "
-                "and CoG traces (MuJoCo) beside the rigid-body model's",
-    "_chase": "MuJoCo render following the robot (camera chase), the whole run sped up",
+    "_topdown": "orthographic MuJoCo render from above, with a scale bar and a legend: the robot at the end (solid) "
+                "and the start (faint), the analytic models as ghosts at their end poses, and the wheel, caster and "
+                "CoG traces of MuJoCo beside the rigid-body model's",
+    "_chase": "the last frame of the run's video (1280x720, 30 fps, H.264, linked under Files): the MuJoCo robot "
+              "solid, the analytic models as ghosts, the trails of both wheels and the caster, a clock and a legend",
 }
 
 #: where a run's MCAP log and the Foxglove layout are described

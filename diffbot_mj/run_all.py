@@ -183,9 +183,16 @@ def _render(job: render.RenderJob, renders: tuple | None, timer: Timer, images: 
 def _collect_renders(pending: list, timer: Timer) -> None:
     """Wait for the queued renders; the rendering phase is the worker's busy time, "render wait" the main
     process's wait for it after everything else."""
+    from .errors import UsageError
+
     t0 = time.perf_counter()
     for fut, images, files in pending:
-        r = fut.get()
+        try:
+            r = fut.get()
+        except (OSError, RuntimeError) as e:
+            # the worker could not start ffmpeg or OpenGL: the machine lacks a part the setup installs
+            raise UsageError(f"rendering failed in the render worker ({type(e).__name__}: {e}); OSMesa "
+                             "(libosmesa6) and imageio-ffmpeg are installed by scripts/setup.sh") from None
         timer.phases["rendering"] += r.seconds
         images += r.images
         files += r.files
