@@ -24,7 +24,6 @@ chunked rollout is bit-identical to stepping: tested against the per-step path.
 
 from __future__ import annotations
 
-import math
 
 import mujoco
 import numpy as np
@@ -192,7 +191,3 @@ def first_anomaly(states: np.ndarray, t_expected: np.ndarray, o_qvel: int, vmax:
         return j, f"MuJoCo reset its state (time went from {prev:.6g} s to {states[j, 0]:.6g} s)"
     return j, (f"chassis speed {speed[j]:.3g} m/s exceeds {vmax:.3g} m/s, 10x what the motors can drive "
                "(a jump no physics explains)")
-
-
-def _isfinite(x: float) -> bool:
-    return math.isfinite(x)

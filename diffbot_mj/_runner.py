@@ -19,6 +19,7 @@ current is zeroed and the clock starts at t = 0.
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 
 import mujoco
@@ -164,6 +165,34 @@ def _record(bm: BuiltModel, d: mujoco.MjData, row: np.ndarray, col: dict, fbuf: 
     row[col["n_other_contacts"]] = other
 
 
+_log = logging.getLogger("diffbot_mj")
+
+
+def _log_warning(msg: str) -> None:
+    _log.warning("MuJoCo warning: %s", msg)
+
+
+@contextlib.contextmanager
+def mujoco_warnings(handler=None):
+    """While inside, MuJoCo's warning text goes to ``handler``, never to MUJOCO_LOG.TXT in the working directory.
+
+    MuJoCo's default handler appends every warning to that file: a stray file
+    outside --out. A run still records and judges every warning through MuJoCo's
+    warning counters; the text is only for people. ``handler`` None: the
+    ``diffbot_mj`` logger, unless a handler is installed already (the CLI's), which
+    is kept.
+    """
+    old = mujoco.get_mju_user_warning()
+    if handler is None and old is not None:
+        yield
+        return
+    mujoco.set_mju_user_warning(handler or _log_warning)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(old)
+
+
 def warnings_of(d: mujoco.MjData) -> dict[str, int]:
     """MuJoCo's warning counters that are non-zero, by name."""
     out = {}
@@ -243,7 +272,7 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
     diverged_why = None
     # the plugin computes motors and drag natively: no Python callback at all
     callbacks = contextlib.nullcontext() if motor == "plugin" else motor_callbacks(m, handler)
-    with callbacks:
+    with callbacks, mujoco_warnings():
         settle(bm, d, sc.alpha0, settle_time)
         settle_warnings = warnings_of(d)
         for w in range(len(d.warning)):

@@ -31,9 +31,6 @@ log = logging.getLogger("diffbot_mj")
 
 ANALYTIC_MODELS = ("paper", "rigid", "paper-dae")
 PHYSICS = ("paper", "real")
-#: feasibility checks that say whether a run can be trusted at all (failures under every physics);
-#: the others test the paper's assumptions: claims under --physics paper, findings under real
-TRUST_CHECKS = ("no MuJoCo warnings", "no divergence")
 MOTORS = ("plugin", "callback", "builtin")
 INTEGRATORS = ("rk4", "implicitfast", "euler")
 DEFAULT_DT = 1e-3
@@ -165,19 +162,14 @@ def _judge(tr, p: Params, physics: str):
     return judge(tr, p, physics)
 
 
-def _events(sc, params: Params, physics: str, tr, dt: float) -> dict:
+def _events(sc, params: Params, physics: str, tr, dt: float, rigid=None) -> dict:
     """Predicted and emergent events side by side (metrics.json ``events``), or why there is no prediction."""
-    from diffbot_mj import events as ev
+    from diffbot_mj.events import first_event_agrees
+    from diffbot_mj.holds import events_side_by_side
 
-    p = sc.params(params)
-    em = ev.emergent(tr, p)
-    try:
-        pr = ev.predict_for(sc, params, physics, dt=dt, t_end=float(tr.t[-1]) if len(tr.t) > 1 else None)
-    except ev.PredictionUnavailable as e:
-        rows = ev.compare_events([], em)
-        return {"events": rows, "events_note": str(e), "first_event_agrees": None}
-    rows = ev.compare_events(pr, em)
-    return {"events": rows, "events_note": "", "first_event_agrees": ev.first_event_agrees(rows)}
+    pred, rows, note = events_side_by_side(sc, params, physics, tr, dt, rigid=rigid)
+    return {"events": rows, "events_note": note, "first_event_agrees": None if pred is None else
+            first_event_agrees(rows)}
 
 
 def _check_dt(dt: float, t_end: float, option: str = "--dt") -> int:
@@ -247,15 +239,16 @@ def _finite_check(tr, columns, what: str) -> None:
 
 
 def _route_mujoco_warnings() -> None:
-    """MuJoCo's warnings to stderr, not to MUJOCO_LOG.TXT in the current directory.
+    """MuJoCo's warnings to stderr (the diffbot_mj logger) for the whole command, not to MUJOCO_LOG.TXT.
 
-    MuJoCo's default handler appends every warning to ``MUJOCO_LOG.TXT`` in the
-    working directory: a stray file outside --out. The run still records and
-    judges every warning through MuJoCo's warning counters.
+    Each run does the same for itself (``diffbot_mj._runner.mujoco_warnings``); this
+    covers what the command compiles and steps outside a run (the preflight build).
     """
     import mujoco
 
-    mujoco.set_mju_user_warning(lambda msg: log.warning("MuJoCo warning: %s", msg))
+    from diffbot_mj._runner import _log_warning
+
+    mujoco.set_mju_user_warning(_log_warning)
 
 
 def _fmt_state(ss: dict[str, float]) -> str:
@@ -415,12 +408,16 @@ def cmd_compare(args) -> int:
                                  references=None if slog is None else slog.references,
                                  model_kwargs={"physics": physics})
         res.metrics["physics"] = physics
-        res.metrics.update(_events(sc, params, physics, res.trajectory, args.dt))
+        res.metrics.update(_events(sc, params, physics, res.trajectory, args.dt,
+                               rigid=res.references.get("rigid")))
         if physics == "real":
+            from diffbot_mj import holds
+
             # the paper's assumptions are findings here: only a run that cannot be trusted fails
             fails, finds, _ = _judge(res.trajectory, sc.params(params), physics)
             res.metrics["findings"] = [m for _, m in finds] + [f for f in res.failures
-                                                               if not any(f.startswith(c) for c in TRUST_CHECKS)]
+                                                               if not any(f.startswith(c) for c in
+                                                                          holds.TRUST_CHECKS)]
             res.failures[:] = [m for _, m in fails]
             res.metrics["failures"] = list(res.failures)
             res.metrics["ok"] = res.ok = not res.failures

@@ -52,7 +52,7 @@ def compiled_cog_height(p: Params, physics: str = "paper") -> float:
 
 
 def predict_for(sc, base: Params, physics: str = "paper", dt: float = 1e-3, t_end: float | None = None,
-                tip_hold: float = 0.05) -> Prediction:
+                tip_hold: float = 0.05, rigid: Trajectory | None = None) -> Prediction:
     """The analytic prediction for a scenario as the MuJoCo robot of ``physics`` is built.
 
     Under ``paper`` the predictor uses the compiled robot's CoG height (its caster
@@ -75,7 +75,13 @@ def predict_for(sc, base: Params, physics: str = "paper", dt: float = 1e-3, t_en
                 "statically indeterminate, no load prediction; use physics='real'")
         p = p.replace(h_T=compiled_cog_height(p, "paper"))
     T = sc.t_end if t_end is None else float(t_end)
-    rig = analytic.simulate(p, sc.u_L, sc.u_P, T, dt=dt, model="rigid", alpha0=sc.alpha0)
+    n = int(round(T / dt)) + 1
+    if rigid is not None and len(rigid.t) >= n:
+        # the caller's rigid-body reference of this scenario on this grid (h_T, changed above, enters only
+        # the loads, not the planar motion): not integrated a second time
+        rig = Trajectory(rigid.data[:n], rigid.columns, rigid.meta)
+    else:
+        rig = analytic.simulate(p, sc.u_L, sc.u_P, T, dt=dt, model="rigid", alpha0=sc.alpha0)
     return _limits.predict(p, rig, physics, wheel_spin_inertia(p), tip_hold)
 
 

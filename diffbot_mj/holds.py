@@ -22,7 +22,8 @@ from pathlib import Path
 import analytic
 from analytic import Params
 
-__all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge", "REAL_T_END", "VERDICT_T_END"]
+__all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge", "events_side_by_side", "TRUST_CHECKS",
+           "REAL_T_END", "VERDICT_T_END"]
 
 #: simulated time of the real-physics runs [s]: the first events come within 0.1 s (fig9: the caster lifts at
 #: 19 ms predicted, 108 ms in MuJoCo at default softness) and case C tips while it settles; 5 s shows the aftermath
@@ -55,6 +56,19 @@ def judge(tr, p: Params, physics: str) -> tuple[list, list, object]:
     if not ok:
         fails.append((0.0, f"contacts carry the robot's weight: {why}"))
     return fails, finds, feas
+
+
+def events_side_by_side(sc, params: Params, physics: str, tr, dt: float = 1e-3, rigid=None):
+    """(prediction or None, metrics.json ``events`` rows, why there is no prediction or "") of a MuJoCo run."""
+    from . import events as ev
+
+    em = ev.emergent(tr, sc.params(params))
+    try:
+        pred = ev.predict_for(sc, params, physics, dt=dt, t_end=float(tr.t[-1]) if len(tr.t) > 1 else None,
+                              rigid=rigid)
+    except ev.PredictionUnavailable as e:
+        return None, ev.compare_events([], em), str(e)
+    return pred, ev.compare_events(pred, em), ""
 
 
 @dataclass
@@ -135,12 +149,7 @@ def run_holds(out: Path, params: Params, fast: bool, timer, progress) -> HoldsRe
         with timer("simulation"):
             tr = simulate_scenario(sc, real_p, t_end=T, model_kwargs={"physics": "real"})
             fails, finds, _ = judge(tr, p, "real")
-            em = ev.emergent(tr, p)
-            try:
-                pred = ev.predict_for(sc, real_p, "real", t_end=float(tr.t[-1]))
-                rows, note = ev.compare_events(pred, em), ""
-            except ev.PredictionUnavailable as e:
-                pred, rows, note = None, ev.compare_events([], em), str(e)
+            pred, rows, note = events_side_by_side(sc, real_p, "real", tr)
         with timer("plotting"):
             imgs = _plot_loads(tr, pred, p, d / f"{name}_real_loads",
                                f"{name} on the robot of real parts (--physics real, mu = {p.mu:g}): "

@@ -95,32 +95,41 @@ def write_json(path: str | Path, obj: Any) -> Path:
 # ---------------------------------------------------------------------------- provenance
 
 
-def versions() -> dict[str, str]:
-    """Versions of the packages a result depends on (missing ones omitted)."""
+#: the distributions a result depends on (manifests, MCAP metadata and the report name these)
+DISTRIBUTIONS = ("diffbot-mj", "mujoco", "numpy", "scipy", "mcap", "protobuf", "matplotlib")
+
+
+def versions(dists: tuple[str, ...] = DISTRIBUTIONS, missing: str | None = None) -> dict[str, str]:
+    """Python's and the given distributions' versions (a missing one omitted, or given as ``missing``)."""
+    import platform
     from importlib import metadata
 
-    out = {"python": sys.version.split()[0]}
-    for name in ("diffbot-mj", "mujoco", "numpy", "scipy", "mcap", "protobuf", "matplotlib"):
+    out = {"python": platform.python_version()}
+    for name in dists:
         try:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
-            pass
+            if missing is not None:
+                out[name] = missing
     return out
 
 
 def git_commit() -> str | None:
-    """The source tree's commit (with ``-dirty``), or None outside a git checkout. Never prints."""
+    """The source tree's commit (``-dirty`` with uncommitted changes to tracked files), or None outside a
+    git checkout or where git cannot tell. Never prints."""
     import subprocess
 
     src = Path(__file__).resolve().parent.parent
     if not (src / ".git").exists():
         return None
     try:
-        r = subprocess.run(["git", "-C", str(src), "describe", "--always", "--dirty", "--abbrev=40"],
-                           capture_output=True, text=True, timeout=10)
+        head = subprocess.run(["git", "-C", str(src), "rev-parse", "HEAD"], capture_output=True, text=True,
+                              timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(src), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return None
-    return r.stdout.strip() or None
+    return (head + ("-dirty" if dirty else "")) or None
 
 
 def _now() -> str:

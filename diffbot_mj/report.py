@@ -6,9 +6,7 @@ from __future__ import annotations
 import html
 import json
 import os
-import platform
 import re
-import subprocess
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,24 +37,12 @@ class SteadyResult:
 
 
 def versions() -> dict[str, str]:
-    import matplotlib
-    import mujoco
-    import numpy
-    import scipy
+    """The versions the report names (:func:`diffbot_mj.outdir.versions`) and the git commit."""
+    from .outdir import git_commit, versions as _versions
 
-    import diffbot_mj
-
-    v = {"diffbot-mj": diffbot_mj.__version__, "mujoco": mujoco.__version__, "numpy": numpy.__version__,
-         "scipy": scipy.__version__, "matplotlib": matplotlib.__version__, "python": platform.python_version()}
-    try:
-        root = Path(__file__).resolve().parents[1]
-        sha = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
-                             timeout=5).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain"], capture_output=True, text=True,
-                               timeout=5).stdout.strip()
-        v["git commit"] = (sha or "unknown") + (" (uncommitted changes)" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
-        v["git commit"] = "unknown"
+    v = _versions(("diffbot-mj", "mujoco", "numpy", "scipy", "matplotlib"), missing="not installed")
+    sha = git_commit()
+    v["git commit"] = "unknown" if sha is None else (sha.replace("-dirty", " (uncommitted changes)"))
     return v
 
 

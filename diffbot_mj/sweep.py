@@ -540,17 +540,11 @@ def _drop_warning_text(msg: str) -> None:
     """MuJoCo's warning text goes nowhere: each point's own MjData counts its warnings into its status."""
 
 
-@contextmanager
 def quiet_mujoco():
     """While inside: MuJoCo's warnings neither print nor append to MUJOCO_LOG.TXT in the current directory."""
-    import mujoco
+    from ._runner import mujoco_warnings
 
-    old = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(_drop_warning_text)
-    try:
-        yield
-    finally:
-        mujoco.set_mju_user_warning(old)
+    return mujoco_warnings(_drop_warning_text)
 
 
 def run_chunk_quiet(spec: SweepSpec, start: int, stop: int) -> list[dict]:

@@ -57,3 +57,17 @@ def test_divergence_is_found_at_the_same_step_by_both():
 def test_callback_motor_cannot_use_the_rollout_recorder():
     with pytest.raises(ValueError, match="callback"):
         simulate_scenario("fig9", motor="callback", recorder="rollout", t_end=0.1)
+
+
+def test_a_library_run_writes_no_mujoco_log_in_the_working_directory(tmp_path, monkeypatch, caplog):
+    # MuJoCo's default warning handler appends to MUJOCO_LOG.TXT in the cwd; a run routes the text to the
+    # diffbot_mj logger instead and restores the handler it found
+    import mujoco
+
+    monkeypatch.chdir(tmp_path)
+    assert mujoco.get_mju_user_warning() is None
+    tr = simulate_scenario("fig9", dt=0.1, motor="builtin")            # warns mjWARN_BADQACC at 2.3 s
+    assert tr.meta["warnings"].get("mjWARN_BADQACC")
+    assert list(tmp_path.iterdir()) == []
+    assert any("MuJoCo warning: Nan, Inf or huge value in QACC" in r.getMessage() for r in caplog.records)
+    assert mujoco.get_mju_user_warning() is None
