@@ -65,7 +65,17 @@ def test_a_library_run_writes_no_mujoco_log_in_the_working_directory(tmp_path, m
     import mujoco
 
     monkeypatch.chdir(tmp_path)
-    assert mujoco.get_mju_user_warning() is None
+    old = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(None)             # MuJoCo's default handler, whatever ran before in this process
+    try:
+        _run_without_handler(tmp_path, caplog)
+    finally:
+        mujoco.set_mju_user_warning(old)
+
+
+def _run_without_handler(tmp_path, caplog):
+    import mujoco
+
     tr = simulate_scenario("fig9", dt=0.1, motor="builtin")            # warns mjWARN_BADQACC at 2.3 s
     assert tr.meta["warnings"].get("mjWARN_BADQACC")
     assert list(tmp_path.iterdir()) == []
