@@ -4,11 +4,11 @@ Public API; the modules starting with ``_`` are private.
 """
 
 from . import geometry, inputs
-from ._linear import (DAE_STATES, REDUCED_STATES, IndexReducedDAE, StateSpace, descriptor, index_reduced,
+from .linear import (DAE_STATES, REDUCED_STATES, IndexReducedDAE, StateSpace, descriptor, index_reduced,
                       kinematic_rows, reduced_coefficients, reduced_rhs_17, reduced_state_space,
                       steady_state_15, steady_state_matrix)
-from ._rigid import RigidModel, mass_matrix, steady_state_rigid
-from ._simulate import EXTRA_COLUMNS, MODELS, ModelError, SolverError, simulate, steady_state
+from .rigid import RigidModel, mass_matrix, steady_state_rigid
+from .solvers import EXTRA_COLUMNS, MODELS, ModelError, SolverError, simulate, steady_state
 from .inputs import Constant, Function, PulseTrain, Samples
 from .params import PAPER, ParameterError, Params
 from .scenarios import CASES, SCENARIOS, Case, Scenario, get_case, get_scenario

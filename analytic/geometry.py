@@ -21,6 +21,10 @@ import numpy as np
 from .params import Params
 
 
+
+__all__ = ["heading", "left_normal", "contact_points", "contact_points_as_printed", "body_offsets"]
+
+
 def heading(alpha):
     """Unit heading (n, 2) for alpha (n,)."""
     alpha = np.asarray(alpha, dtype=float)

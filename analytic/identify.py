@@ -33,7 +33,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 from scipy.optimize import least_squares
 
-from ._fitmodel import FIT_MODELS, SIGNALS, signals
+from .fitmodels import FIT_MODELS, SIGNALS, signals
 from .params import ParameterError, Params, names
 
 #: Singular values below RANK_TOL * s_max count as zero (see the module's error budget).
@@ -244,7 +244,7 @@ def _scales(start: Params, free) -> np.ndarray:
     return np.array(out)
 
 
-class _Problem:
+class FitProblem:
     """The residual and its Jacobian over theta = p / scale."""
 
     def __init__(self, log: LogData, start: Params, free, model: str):
@@ -386,7 +386,7 @@ def fit(log: LogData, start: Params, free, model: str = "paper", *, max_reweight
         :class:`FitResult`; its ``status`` says whether the fit can be trusted.
     """
     free = check_free(free, model)
-    prob = _Problem(log, start, free, model)
+    prob = FitProblem(log, start, free, model)
     rng = _ranges(free)
     lo = prob.lo
     hi = np.full(len(free), np.inf)
@@ -550,9 +550,9 @@ def _correlation_inflation(r: np.ndarray) -> tuple[float, float]:
 
 
 def _range_text(name: str) -> str:
-    from .params import _describe
+    from .params import describe_range
 
-    return _describe(next(f for f in fields(Params) if f.name == name))
+    return describe_range(next(f for f in fields(Params) if f.name == name))
 
 
 def _combination(free, w: np.ndarray, est: np.ndarray, cov_rel: np.ndarray) -> Combination:
@@ -582,7 +582,7 @@ def fisher_information(log: LogData, p: Params, free, model: str = "paper",
         errors (p,) sqrt(diag F^-1) (inf where F is singular).
     """
     free = check_free(free, model)
-    prob = _Problem(log, p, free, model)
+    prob = FitProblem(log, p, free, model)
     theta = np.ones(len(free))
     Y0 = prob._sims([theta])[0]
     if noise is None:

@@ -14,6 +14,10 @@ from typing import Callable
 import numpy as np
 
 
+
+__all__ = ["InputError", "Constant", "PulseTrain", "Samples", "Function", "Input", "as_input", "segments"]
+
+
 class InputError(ValueError):
     """An input definition is invalid."""
 

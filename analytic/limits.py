@@ -22,10 +22,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._linear import kinematic_rows
-from ._rigid import RigidModel
+from .linear import kinematic_rows
+from .rigid import RigidModel
 from .params import PAPER, Params
 from .trajectory import Trajectory
+
+
+__all__ = ["PHYSICS", "CONTACTS", "KINDS", "REAL_DEFAULTS", "base_params", "tip_pair", "Event", "Prediction", "loads",
+           "demand_of", "first_run", "events_of", "predict"]
+
 
 PHYSICS = ("paper", "real")
 CONTACTS = ("left_wheel", "right_wheel", "caster")
@@ -181,7 +186,7 @@ def _first_true(mask: np.ndarray) -> int | None:
     return int(idx[0]) if idx.size else None
 
 
-def _first_run(mask: np.ndarray, n_hold: int) -> int | None:
+def first_run(mask: np.ndarray, n_hold: int) -> int | None:
     """Index of the first sample that starts a run of >= n_hold True samples (or runs to the end)."""
     m = np.asarray(mask, bool)
     k = 0
@@ -218,7 +223,7 @@ def events_of(t: np.ndarray, normal: np.ndarray, demand: np.ndarray, mu: float,
         k = _first_true(normal[:, c] <= 0)
         if k is not None:
             out.append(Event("lift_off", name, float(t[k]), "predicted normal load reaches 0 N"))
-        k = _first_run(normal[:, c] <= 0, n_hold)
+        k = first_run(normal[:, c] <= 0, n_hold)
         if k is not None:
             tips.append((float(t[k]), name))
     if tips:

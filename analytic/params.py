@@ -21,6 +21,11 @@ from pathlib import Path
 from typing import Any, Mapping
 
 
+
+__all__ = ["ParameterError", "Params", "describe_range", "names", "describe", "PAPER", "NUMBER_RE", "parse_value",
+           "parse_assignments", "read_toml", "load_toml", "explicit_overrides", "resolve"]
+
+
 class ParameterError(ValueError):
     """A parameter value is outside its physical range, or its name is unknown."""
 
@@ -110,11 +115,11 @@ class Params:
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ParameterError(
-                    f"parameter {f.name} = {value!r} is not a number (allowed: {_describe(f)})")
+                    f"parameter {f.name} = {value!r} is not a number (allowed: {describe_range(f)})")
             if not math.isfinite(value):
-                raise ParameterError(f"parameter {f.name} = {value!r} is not finite (allowed: {_describe(f)})")
+                raise ParameterError(f"parameter {f.name} = {value!r} is not finite (allowed: {describe_range(f)})")
             if not _RANGES[f.metadata["range"]](value):
-                raise ParameterError(f"parameter {f.name} = {value!r} is outside its range (allowed: {_describe(f)})")
+                raise ParameterError(f"parameter {f.name} = {value!r} is outside its range (allowed: {describe_range(f)})")
             object.__setattr__(self, f.name, float(value))
         if not self.l_L + self.l_P > 0:
             raise ParameterError(
@@ -153,7 +158,7 @@ class Params:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-def _describe(f: dataclasses.Field) -> str:
+def describe_range(f: dataclasses.Field) -> str:
     rng = f.metadata["range"]
     text = {">0": "> 0", ">=0": ">= 0", "finite": "any finite value", "sign": "+1 or -1"}[rng]
     unit = f.metadata["unit"]
@@ -167,7 +172,7 @@ def names() -> list[str]:
 
 def describe() -> list[dict[str, str]]:
     """One row per parameter: name, unit, symbol, source, allowed range, meaning."""
-    return [{"name": f.name, **f.metadata, "range": _describe(f), "default": repr(f.default)} for f in fields(Params)]
+    return [{"name": f.name, **f.metadata, "range": describe_range(f), "default": repr(f.default)} for f in fields(Params)]
 
 
 PAPER = Params()

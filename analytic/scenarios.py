@@ -15,6 +15,10 @@ from .inputs import Constant, Input, PulseTrain
 from .params import PAPER, ParameterError, Params
 
 
+
+__all__ = ["Case", "check_overrides", "CASES", "Scenario", "SCENARIOS", "get_case", "get_scenario"]
+
+
 @dataclass(frozen=True)
 class Case:
     """A steady-state case: constant inputs and the position of B on the axle."""

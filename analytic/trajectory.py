@@ -11,6 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
+
+__all__ = ["COLUMNS", "SIGNALS", "UNITS", "CSV_FORMAT", "EXTRA_FORMAT", "CsvRateError", "csv_stride", "stride_rows",
+           "two_rate_rows", "Trajectory"]
+
+
 #: The columns of ``trajectory.csv`` (SI units; speeds omega_L, omega_P motor side).
 COLUMNS: tuple[str, ...] = (
     "t", "u_L", "u_P", "i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B", "alpha",

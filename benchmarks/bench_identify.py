@@ -10,7 +10,7 @@ R x1.2, L x0.8, R_z = 0.35, k_v x1.5, k_omega x0.7, sampled at ``--rate`` Hz
 * ``rigid`` model on the MuJoCo robot's log (plugin motor, RK4, 1 ms): target < 60 s.
 
 The baseline, measured in the same run, is one forward simulation of the same
-model over the same log (the fit's unit of work, ``analytic._fitmodel``), and
+model over the same log (the fit's unit of work, ``analytic.fitmodels``), and
 ``analytic.simulate`` of the scenario; the fit is printed as a ratio to them, so
 the numbers mean the same on a faster machine. Exit 0 if both targets are met,
 1 if one is missed (named).
@@ -26,7 +26,7 @@ import time
 import numpy as np
 
 import analytic
-from analytic import _fitmodel, identify
+from analytic import fitmodels, identify
 from bench_analytic import best_of    # benchmarks/ is this script's sys.path[0]
 
 FREE = ["R", "L", "K", "R_z", "k_v", "k_omega"]
@@ -62,8 +62,8 @@ def main() -> int:
     failed = []
     for model in ("paper", "rigid"):
         log = logs[model]
-        t_sim = best_of(lambda: _fitmodel.signals(model, [base], log.dt, log.u), 3)
-        t_sim_batch = best_of(lambda: _fitmodel.signals(model, [base] * (len(FREE) + 1), log.dt, log.u), 2)
+        t_sim = best_of(lambda: fitmodels.signals(model, [base], log.dt, log.u), 3)
+        t_sim_batch = best_of(lambda: fitmodels.signals(model, [base] * (len(FREE) + 1), log.dt, log.u), 2)
         t_simulate = best_of(lambda: analytic.simulate_scenario(sc, base, model=model, dt=log.dt), 1)
         t0 = time.perf_counter()
         res = identify.fit(log, base, FREE, model)

@@ -71,7 +71,7 @@ def bench_batch(pkg, trajs, p, rates, path, kw) -> float:
 
 def bench_stream(pkg, trajs, p, rates, path, kw) -> float:
     names = list(trajs)
-    # the row a runner has: its values in column order (diffbot_mj._runlog streams so)
+    # the row a runner has: its values in column order (diffbot_mj.runlog streams so)
     data = {n: trajs[n].data[:, [j for j, c in enumerate(trajs[n].columns) if c != "t"]] for n in names}
     t = trajs["mujoco"].t.tolist()
     t0 = time.perf_counter()

@@ -11,7 +11,7 @@ robot settled on the floor, RK4, dt = 1 ms, bare mj_step (no recording):
   coupling), no callback at all: the plain native baseline;
 * ``builtin_drag_callback``: the builtin motor with the chassis drag as the
   Python mjcb_passive (how the runner drives ``--motor builtin``);
-* ``callback``: motor and drag as Python callbacks (diffbot_mj._motor).
+* ``callback``: motor and drag as Python callbacks (diffbot_mj.motors).
 
 Configurations are timed in alternating rounds and the best round counts (the
 least disturbed by other load on this 2-core machine); ratios are of numbers
@@ -54,8 +54,8 @@ import numpy as np
 from mujoco import rollout
 
 from analytic import PAPER, get_scenario
-from diffbot_mj import _model, _motor, _plugin
-from diffbot_mj._runner import settle
+from diffbot_mj import robot, motors, native
+from diffbot_mj.runner import settle
 
 SCENARIO = "fig9"
 DT = 1e-3
@@ -65,19 +65,19 @@ def setup(kind: str, integrator: str):
     sc = get_scenario(SCENARIO)
     p = sc.params(PAPER)
     if kind.startswith("plugin"):
-        bm = _plugin.build_model(p, DT, integrator, drag=(kind == "plugin"))
+        bm = robot.build_model(p, DT, integrator, "plugin", plugin_drag=(kind == "plugin"))
         handler = None
     else:
         motor = "builtin" if kind.startswith("builtin") else "callback"
-        bm = _model.build_model(p, DT, integrator, motor)
+        bm = robot.build_model(p, DT, integrator, motor)
         handler = None
         if kind != "builtin":
-            handler = _motor.MotorHandler(bm.model, p, bm.ids, motor_dyn=(motor == "callback"))
+            handler = motors.MotorHandler(bm.model, p, bm.ids, motor_dyn=(motor == "callback"))
     d = mujoco.MjData(bm.model)
     if handler is None:
         settle(bm, d, sc.alpha0, 0.05)
     else:
-        with _motor.motor_callbacks(bm.model, handler):
+        with motors.motor_callbacks(bm.model, handler):
             settle(bm, d, sc.alpha0, 0.05)
     u = np.array([sc.u_L(0.0), sc.u_P(0.0)], float)
     # the builtin dcmotor's control is the terminal voltage u U_0
@@ -96,7 +96,7 @@ def time_steps(bm, d, handler, steps: int) -> float:
 
     if handler is None:
         return run()
-    with _motor.motor_callbacks(m, handler):
+    with motors.motor_callbacks(m, handler):
         return run()
 
 
@@ -113,7 +113,7 @@ def bench_steps(integrator: str, steps: int, rounds: int) -> dict[str, float]:
 def bench_rollout(nroll: int, seconds: float, rounds: int) -> dict[str, float]:
     sc = get_scenario(SCENARIO)
     p = sc.params(PAPER)
-    bm = _plugin.build_model(p, DT, "rk4")
+    bm = robot.build_model(p, DT, "rk4", "plugin")
     m = bm.model
     d = mujoco.MjData(m)
     settle(bm, d, sc.alpha0, 0.05)
@@ -158,19 +158,19 @@ def bench_rollout(nroll: int, seconds: float, rounds: int) -> dict[str, float]:
 def floor_model(p, dt: float = DT, integrator: str = "rk4"):
     """The plugin robot with its wheel actuators as plain motors (gear 1, no dynamics): a BuiltModel.
 
-    Built as :func:`diffbot_mj._plugin.build_model` builds the plugin robot
+    Built as :func:`diffbot_mj.robot.build_model` (``motor="plugin"``) builds the plugin robot
     (same spec, outrigger decision, contact solref), then each wheel actuator
     becomes ``set_to_motor`` with gear 1 and no control range: its ctrl IS the
     wheel torque [N m].
     """
-    ref = _model.build_model(p, dt, integrator, "callback")
-    s = _model.build_spec(p, "callback", ref.outrigger)
+    ref = robot.build_model(p, dt, integrator, "callback")
+    s = robot.build_spec(p, "callback", ref.outrigger)
     s.option.timestep = dt
-    s.option.integrator = _model.INTEGRATORS[integrator]
+    s.option.integrator = robot.INTEGRATORS[integrator]
     for g in s.geoms:
         if g.name.endswith("_collision") and g.name != "chassis_collision":
             g.solref = [ref.contact_timeconst, 1.0]
-    for name in _plugin.ACTUATORS:
+    for name in native.ACTUATORS:
         a = s.actuator(name)
         a.set_to_motor()
         a.gear = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
@@ -200,7 +200,7 @@ def same_robot(a: mujoco.MjModel, b: mujoco.MjModel) -> list[str]:
 def floor_models():
     """(plugin BuiltModel, floor BuiltModel) of fig9, RK4, 1 ms; checked to be the same robot."""
     p = get_scenario(SCENARIO).params(PAPER)
-    bp = _plugin.build_model(p, DT, "rk4")
+    bp = robot.build_model(p, DT, "rk4", "plugin")
     bf = floor_model(p)
     diffs = same_robot(bp.model, bf.model)
     if diffs:
@@ -216,7 +216,7 @@ def floor_setup(steps: int):
     sc = get_scenario(SCENARIO)
     p = sc.params(PAPER)
     bp, bf = floor_models()
-    bn = _plugin.build_model(p, DT, "rk4", drag=False)   # the same plugin without drag: isolates the drag force
+    bn = robot.build_model(p, DT, "rk4", "plugin", plugin_drag=False)   # the same plugin without drag: isolates the drag force
     mp, mn, mf = bp.model, bn.model, bf.model
     dp = mujoco.MjData(mp)
     settle(bp, dp, sc.alpha0, 0.05)
@@ -318,8 +318,8 @@ import mujoco
 import numpy as np
 sys.path.insert(0, sys.argv[1])
 import bench_plugin as b
-from diffbot_mj import _plugin
-_plugin.load()
+from diffbot_mj import native
+native.load()
 kind, rec = sys.argv[2], np.load(sys.argv[3])
 bp, bf = b.floor_models()
 full = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -387,7 +387,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--callgrind", type=int, default=0, metavar="STEPS",
                     help="also count instructions per step with valgrind over STEPS steps (slow; 0: no)")
     a = ap.parse_args(argv)
-    _plugin.load()
+    native.load()
     load_before = os.getloadavg()[0]
     rk4 = bench_steps("rk4", a.steps, a.rounds) if not a.no_steps else dict.fromkeys(
         ("plugin", "plugin_motor_only", "builtin", "builtin_drag_callback", "callback"), float("nan"))

@@ -10,7 +10,7 @@ reflections, skybox on; 4 x multisampling): the ratios mean the same on another 
 
 Rows: each feature turned off alone, each of fog and haze turned on over all-off, all off
 (render.FAST, the main job's), all off rendering only the robots' box (what the video
-renders per frame, render._Offscreen.render_box), and the whole video pipeline per frame
+renders per frame, render.Offscreen.render_box), and the whole video pipeline per frame
 (render, composite over the painted floor, overlay, H.264 encoding by the bundled ffmpeg).
 """
 
@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 
 import analytic  # noqa: E402
 from diffbot_mj import render  # noqa: E402
-from diffbot_mj._model import build_model  # noqa: E402
+from diffbot_mj.robot import build_model  # noqa: E402
 
 W, H = render.VIDEO_SIZE
 
@@ -54,7 +54,7 @@ def scene():
 
 def frame_ms(model, actors, p, settings: render.RenderSettings, frames: int, box: bool = False) -> float:
     """Median ms of ``frames`` renders (scene update, ghosts, render, read back) along the run."""
-    render._ensure_framebuffer(model, W, H)
+    render.ensure_framebuffer(model, W, H)
     settings.apply_model(model)
     cam = render.video_camera(actors, W, H, model.vis.global_.fovy)
     opt = mujoco.MjvOption()
@@ -63,9 +63,9 @@ def frame_ms(model, actors, p, settings: render.RenderSettings, frames: int, box
     rows = [a.track.at(np.linspace(0, t_end, frames + 1)) for a in actors]
     reach = render.robot_reach(model, p.r)
     ts = []
-    with render._Offscreen(model, W, H) as o:
+    with render.Offscreen(model, W, H) as o:
         o.update(datas[0], opt, cam, settings)
-        proj = render._projector(o.scene, W, H)
+        proj = render.projector(o.scene, W, H)
         for j in range(frames + 1):
             t0 = time.perf_counter()
             for dd, rw in zip(datas, rows):
@@ -73,8 +73,8 @@ def frame_ms(model, actors, p, settings: render.RenderSettings, frames: int, box
                 mujoco.mj_forward(model, dd)
             o.update(datas[0], opt, cam, settings)
             for a, dd in zip(actors[1:], datas[1:]):
-                render._add_robot(model, dd, o.scene, a.rgba, alpha=0.3)
-            b = render._robots_box(proj, [rw[j] for rw in rows], W, H, reach) if box else (0, 0, W, H)
+                render.add_robot(model, dd, o.scene, a.rgba, alpha=0.3)
+            b = render.robots_box(proj, [rw[j] for rw in rows], W, H, reach) if box else (0, 0, W, H)
             o.render_box(*b)
             if j:                               # the first frame warms the context up
                 ts.append(time.perf_counter() - t0)

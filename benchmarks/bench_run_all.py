@@ -26,7 +26,7 @@ from mujoco import rollout
 
 import analytic
 from diffbot_mj import build_model
-from diffbot_mj._runner import _controls, settle
+from diffbot_mj.runner import scenario_controls, settle
 from diffbot_mj.run_all import run_all
 
 TARGET_S = 40.0
@@ -41,7 +41,7 @@ def workload_seconds(repeat: int) -> float:
     settle(bm, d, sc.alpha0, 0.5)
     s0 = np.empty(mujoco.mj_stateSize(bm.model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
     mujoco.mj_getState(bm.model, d, s0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    U, _ = _controls(sc, 20000, 1e-3)
+    U, _ = scenario_controls(sc, 20000, 1e-3)
     ctrl = np.zeros((1, 20000, bm.model.nu))
     ctrl[0, :, bm.ids["act_L"]], ctrl[0, :, bm.ids["act_P"]] = U[:20000, 0], U[:20000, 1]
     times = []

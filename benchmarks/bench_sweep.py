@@ -38,7 +38,7 @@ import numpy as np
 
 import analytic
 from diffbot_mj import sweep as sw
-from diffbot_mj._sweep_engines import RayEngine, ThreadsEngine, _cores
+from diffbot_mj.sweep_engines import RayEngine, ThreadsEngine, usable_cores
 
 
 def grid_of(n: int) -> dict[str, list[float]]:
@@ -54,8 +54,8 @@ def stage_costs(rounds: int = 3) -> dict[str, float]:
     import mujoco
     from mujoco import rollout
 
-    from diffbot_mj._model import build_model
-    from diffbot_mj._runner import _controls, settle
+    from diffbot_mj.robot import build_model
+    from diffbot_mj.runner import scenario_controls, settle
 
     sc = analytic.get_scenario("fig9")
     p = sc.params(analytic.PAPER)
@@ -71,7 +71,7 @@ def stage_costs(rounds: int = 3) -> dict[str, float]:
         S = mujoco.mjtState.mjSTATE_FULLPHYSICS
         s0 = np.empty(mujoco.mj_stateSize(bm.model, S))
         mujoco.mj_getState(bm.model, d, s0, S)
-        U, _ = _controls(sc, n, 1e-3)
+        U, _ = scenario_controls(sc, n, 1e-3)
         t3 = time.perf_counter()
         rollout.rollout(bm.model, mujoco.MjData(bm.model), s0[None], U[None, :n])
         t4 = time.perf_counter()
@@ -126,7 +126,7 @@ def driver_chunk_cost(spec, rows_per_chunk: int, rounds: int = 50) -> float:
     with tempfile.NamedTemporaryFile("w", prefix="bench-sweep-", suffix=".csv") as fh:
         t = time.perf_counter()
         for _ in range(rounds):
-            fh.write(sw._csv_text(cols, rows))
+            fh.write(sw.csv_text(cols, rows))
             fh.flush()
             os.fsync(fh.fileno())
         return (time.perf_counter() - t) / rounds
@@ -163,11 +163,11 @@ def main(argv=None) -> int:
     ap.add_argument("--t-end", type=float, default=0.05, help="seconds simulated per point in the throughput runs")
     ap.add_argument("--skip-memory", action="store_true")
     a = ap.parse_args(argv)
-    res: dict = {"cores": _cores(), "loadavg_1min_start": os.getloadavg()[0]}
+    res: dict = {"cores": usable_cores(), "loadavg_1min_start": os.getloadavg()[0]}
     res["stage_s"] = stage_costs()
     spec = sw.make_spec("fig9", grid_of(a.points), t_end=a.t_end)
     res["points"], res["t_end"] = spec.n_points, spec.t_end
-    w = _cores()
+    w = usable_cores()
     with ThreadsEngine(1) as eng:
         res["threads1_points_per_s"], _ = throughput(eng, sw.make_spec("fig9", grid_of(a.points // 4), t_end=a.t_end))
     with ThreadsEngine(w) as eng:

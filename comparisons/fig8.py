@@ -9,7 +9,7 @@ and run.mcap. The same code as `diffbot run-all`.
 
 import sys
 
-from diffbot_mj.run_all import run_one
+from diffbot_mj.cli import run_one
 
 if __name__ == "__main__":
     sys.exit(run_one("fig8"))

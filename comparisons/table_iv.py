@@ -7,7 +7,7 @@ Writes DIR/caseB/metrics.json and trajectory.csv. The same code as `diffbot run-
 
 import sys
 
-from diffbot_mj.run_all import run_one
+from diffbot_mj.cli import run_one
 
 if __name__ == "__main__":
     sys.exit(run_one("B"))

@@ -1,31 +1,58 @@
 """diffbot-mj, the MuJoCo side.
 
-Public API: :func:`simulate_scenario` (a paper scenario on the MuJoCo robot),
-:func:`compare` (MuJoCo vs the analytic models), :func:`build_model` (the
-MjModel built from a :class:`analytic.Params` via MjSpec),
-:func:`motor_callbacks` (the per-model callback context), :func:`assess`
-(feasibility findings).
+Public API (each name lives in the module given; importing the package imports none of
+them, so ``import mujoco``, which loads this package's plugin through the
+``mujoco.plugins`` entry point, stays cheap):
+
+* :func:`simulate_scenario` (:mod:`.runner`): a paper scenario on the MuJoCo robot.
+* :func:`compare`, :class:`CompareResult` (:mod:`.comparison`): MuJoCo against both
+  analytic models, one experiment's result (trajectory, references, steady states,
+  metrics, verdict).
+* :func:`build_model`, :func:`build_spec` (:mod:`.robot`): the MjModel of a
+  :class:`analytic.Params`, with the callback, builtin or native-plugin motors.
+* :func:`motor_callbacks` (:mod:`.motors`), :func:`assess` (:mod:`.feasibility`).
 """
 
 import os as _os
+import sys as _sys
 
-# MuJoCo picks its OpenGL backend when it is first imported. Without a display
-# (CI, servers) the only one that works is OSMesa, so make it the default here,
-# before anything below imports mujoco. An explicit MUJOCO_GL always wins.
-if "MUJOCO_GL" not in _os.environ and not _os.environ.get("DISPLAY") and not _os.environ.get("WAYLAND_DISPLAY"):
+# MuJoCo picks its OpenGL backend when it is first imported. Without a display (CI,
+# servers) the only one that works is OSMesa, so make it the default before anything
+# here imports mujoco. An explicit MUJOCO_GL always wins; once mujoco is imported
+# (e.g. this package is being loaded by mujoco's plugin entry point) the choice is
+# made and the environment is left alone.
+if ("mujoco" not in _sys.modules and "MUJOCO_GL" not in _os.environ and not _os.environ.get("DISPLAY")
+        and not _os.environ.get("WAYLAND_DISPLAY")):
     _os.environ["MUJOCO_GL"] = "osmesa"
     _os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
 __version__ = "0.1.0"
 
-from ._compare import STEADY_TOLERANCES, TOLERANCES, CompareResult, compare, settle_time
-from ._feasibility import Feasibility, Finding, Limits, assess
-from ._model import (MJCF_DIR, SCENE_XML, BuiltModel, ModelBuildError, build_model, build_spec, cog_inside_support,
-                     inertia_report, mass_layout)
-from ._motor import MotorHandler, installed, motor_callbacks, registered_models
-from ._runner import ALL_COLUMNS, EXTRA, simulate_scenario
+#: public name -> the module that owns it
+_EXPORTS = {
+    "simulate_scenario": "runner", "ALL_COLUMNS": "runner", "EXTRA": "runner",
+    "compare": "comparison", "CompareResult": "comparison", "TOLERANCES": "comparison",
+    "STEADY_TOLERANCES": "comparison", "settle_time": "comparison", "case_scenario": "comparison",
+    "Feasibility": "feasibility", "Finding": "feasibility", "Limits": "feasibility", "assess": "feasibility",
+    "MJCF_DIR": "robot", "SCENE_XML": "robot", "BuiltModel": "robot", "ModelBuildError": "robot",
+    "build_model": "robot", "build_spec": "robot", "cog_inside_support": "robot", "inertia_report": "robot",
+    "mass_layout": "robot",
+    "MotorHandler": "motors", "installed": "motors", "motor_callbacks": "motors", "registered_models": "motors",
+}
 
-__all__ = ["__version__", "simulate_scenario", "compare", "CompareResult", "TOLERANCES", "STEADY_TOLERANCES",
-           "settle_time", "Feasibility", "Finding", "Limits", "assess", "MJCF_DIR", "SCENE_XML", "BuiltModel",
-           "ModelBuildError", "build_model", "build_spec", "cog_inside_support", "inertia_report", "mass_layout",
-           "MotorHandler", "installed", "motor_callbacks", "registered_models", "ALL_COLUMNS", "EXTRA"]
+__all__ = ["__version__", *_EXPORTS]
+
+
+def __getattr__(name: str):
+    mod = _EXPORTS.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'diffbot_mj' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f".{mod}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

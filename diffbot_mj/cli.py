@@ -27,6 +27,12 @@ from analytic.trajectory import csv_stride
 from .errors import CheckFailed, DiffbotError, Interrupted, UsageError
 from .outdir import OutputDir, json_safe, signals_raise
 
+
+__all__ = ["run_one", "ANALYTIC_MODELS", "PHYSICS", "MOTORS", "INTEGRATORS", "DEFAULT_DT", "DEFAULT_MOTOR", "DEFAULT_INTEGRATOR",
+           "DEFAULT_MAX_MEMORY_GB", "version_text", "cmd_params", "cmd_steady_state", "cmd_simulate", "cmd_compare",
+           "cmd_recover", "cmd_sweep", "cmd_reproduce", "cmd_run_all", "build_parser", "main"]
+
+
 log = logging.getLogger("diffbot_mj")
 
 ANALYTIC_MODELS = ("paper", "rigid", "paper-dae")
@@ -241,14 +247,14 @@ def _finite_check(tr, columns, what: str) -> None:
 def _route_mujoco_warnings() -> None:
     """MuJoCo's warnings to stderr (the diffbot_mj logger) for the whole command, not to MUJOCO_LOG.TXT.
 
-    Each run does the same for itself (``diffbot_mj._runner.mujoco_warnings``); this
+    Each run does the same for itself (``diffbot_mj.runner.mujoco_warnings``); this
     covers what the command compiles and steps outside a run (the preflight build).
     """
     import mujoco
 
-    from diffbot_mj._runner import _log_warning
+    from diffbot_mj.runner import log_mujoco_warning
 
-    mujoco.set_mju_user_warning(_log_warning)
+    mujoco.set_mju_user_warning(log_mujoco_warning)
 
 
 def _fmt_state(ss: dict[str, float]) -> str:
@@ -258,7 +264,7 @@ def _fmt_state(ss: dict[str, float]) -> str:
 
 
 def _layout_hint() -> str:
-    from diffbot_mj._data import layout_path
+    from diffbot_mj.resources import layout_path
 
     return f"open it in Foxglove with the layout {layout_path()}"
 
@@ -320,7 +326,7 @@ def cmd_simulate(args) -> int:
         failures: list[tuple[float | None, str]] = []      # (first time [s], what failed)
         if args.model == "mujoco":
             import diffbot_mj
-            from diffbot_mj._runlog import streaming_log
+            from diffbot_mj.runlog import streaming_log
 
             slog = None if args.no_log else log_stack.enter_context(
                 streaming_log(out / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
@@ -387,11 +393,11 @@ def cmd_compare(args) -> int:
     motor, integrator = _mujoco_options(args, "mujoco")
     physics = _physics(args)
     import diffbot_mj
-    from diffbot_mj._compare import _case_scenario
-    from diffbot_mj._runlog import streaming_log
+    from diffbot_mj.comparison import case_scenario
+    from diffbot_mj.runlog import streaming_log
 
     _route_mujoco_warnings()
-    sc = _case_scenario(tgt, params) if tgt.name in analytic.CASES else tgt
+    sc = case_scenario(tgt, params) if tgt.name in analytic.CASES else tgt
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco", args.max_memory_gb, f"compare {args.scenario} at dt = {args.dt:g} s")
     csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
@@ -471,7 +477,7 @@ def cmd_recover(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from diffbot_mj import _sweep_engines as engines
+    from diffbot_mj import sweep_engines as engines
     from diffbot_mj import sweep as sw
     from diffbot_mj.errors import CheckFailed, Interrupted, UsageError
 
@@ -502,7 +508,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from analytic._reproduction import write_reproduction
+    from analytic.reproduction import write_reproduction
 
     out = Path(args.out)
     if out.is_dir():
@@ -731,3 +737,13 @@ def _report(cmd: str, e: BaseException) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+def run_one(name: str, argv: list[str] | None = None) -> int:
+    """Command-line entry of one experiment (``comparisons/<experiment>.py``): a scenario
+    (fig8, fig9, fig10) or a steady-state case (A-D), exactly as run-all runs it.
+
+    The same command as ``diffbot run-all --only NAME`` (its options, exit codes and
+    output transaction).
+    """
+    return main(["run-all", "--only", name] + list(sys.argv[1:] if argv is None else argv))

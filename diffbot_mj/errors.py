@@ -78,6 +78,11 @@ _critical_depth = 0
 _pending_signal: int | None = None
 
 
+def signal_pending() -> bool:
+    """Whether a signal arrived inside a critical section and waits to be raised at its end."""
+    return _pending_signal is not None
+
+
 def deliver_signal(signum: int) -> None:
     """Raise :class:`Interrupted` now, or at the end of the current critical section."""
     global _pending_signal

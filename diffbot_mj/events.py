@@ -20,9 +20,10 @@ import numpy as np
 
 from analytic import Params, Trajectory
 from analytic import limits as _limits
+from analytic.limits import first_run
 from analytic.limits import CONTACTS, Event, Prediction, tip_pair
 
-from ._model import MIN_SUPPORT_MARGIN, WHEEL_MASS, build_model, cog_inside_support, inertia_report
+from .robot import MIN_SUPPORT_MARGIN, WHEEL_MASS, build_model, cog_inside_support, inertia_report
 
 #: A contact is unloaded below this fraction of the robot's weight.
 LIFT_FRACTION = 0.01
@@ -85,10 +86,6 @@ def predict_for(sc, base: Params, physics: str = "paper", dt: float = 1e-3, t_en
     return _limits.predict(p, rig, physics, wheel_spin_inertia(p), tip_hold)
 
 
-def _first_run(mask: np.ndarray, n_hold: int) -> int | None:
-    return _limits._first_run(mask, n_hold)
-
-
 def emergent(tr: Trajectory, p: Params, hold: float = HOLD, lift_fraction: float = LIFT_FRACTION,
              saturation: float = SATURATION_FRACTION, tip_angle: float = TIP_ANGLE) -> list[Event]:
     """Events timed from a MuJoCo run's own contact forces (sorted by onset time).
@@ -112,14 +109,14 @@ def emergent(tr: Trajectory, p: Params, hold: float = HOLD, lift_fraction: float
     unloaded = {}
     for name, k in _KEYS.items():
         unloaded[name] = np.asarray(tr[f"N_{k}"]) < n_min
-        i = _first_run(unloaded[name], n_hold)
+        i = first_run(unloaded[name], n_hold)
         if i is not None:
             out.append(Event("lift_off", name, float(t[i]),
                              f"N < {lift_fraction:g} m g for >= {hold * 1e3:g} ms"))
     for name in CONTACTS[:2]:
         k = _KEYS[name]
         sat = (np.asarray(tr[f"fd_{k}"]) >= saturation * p.mu) & ~unloaded[name]
-        i = _first_run(sat, n_hold)
+        i = first_run(sat, n_hold)
         if i is not None:
             out.append(Event("slip", name, float(t[i]),
                              f"|F| / N >= {saturation:g} mu on a loaded wheel for >= {hold * 1e3:g} ms"))
@@ -321,7 +318,7 @@ def verdicts(sc, base: Params, physics: str = "paper", dt: float = 1e-3, t_end: 
     p = sc.params(base)
     if contact_timeconst is None and physics == "real":
         contact_timeconst = float(build_model(p, dt=dt, physics="real").contact_timeconst)
-    from ._runner import simulate_scenario
+    from .runner import simulate_scenario
 
     def run(dt, contact_timeconst, cone):
         return simulate_scenario(sc, base, dt=dt, t_end=t_end, motor=motor, contact_timeconst=contact_timeconst,

@@ -43,7 +43,7 @@ def judge(tr, p: Params, physics: str) -> tuple[list, list, object]:
     ``real`` only the trust checks are (:data:`TRUST_CHECKS`, and that the settled
     contacts carry the robot's weight), the rest are findings.
     """
-    from ._feasibility import assess
+    from .feasibility import assess
     from .events import contact_trust
 
     feas = assess(tr, p.mu)
@@ -92,9 +92,9 @@ class HoldsResult:
 
 
 def _scenario(name: str, params: Params):
-    from ._compare import _case_scenario
+    from .comparison import case_scenario
 
-    return _case_scenario(analytic.get_case(name), params) if name in analytic.CASES else analytic.get_scenario(name)
+    return case_scenario(analytic.get_case(name), params) if name in analytic.CASES else analytic.get_scenario(name)
 
 
 def _plot_loads(tr, pred, p: Params, path: Path, title: str) -> list[Path]:
@@ -136,7 +136,7 @@ def run_holds(out: Path, params: Params, fast: bool, timer, progress) -> HoldsRe
     from analytic.limits import REAL_DEFAULTS
 
     from . import events as ev
-    from ._runner import simulate_scenario
+    from .runner import simulate_scenario
 
     d = out / "holds"
     d.mkdir(parents=True, exist_ok=True)

@@ -25,19 +25,23 @@ import datetime as _dt
 import hashlib
 import json
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 import analytic
 from analytic import identify as ident
-from analytic._fitmodel import signals as _signals
+from analytic.fitmodels import signals as _signals
 from analytic.params import ParameterError, Params, names, resolve
 
 from .errors import CheckFailed, DiffbotError, UsageError
+from .outdir import write_atomic
+
+
+__all__ = ["REQUIRED_COLUMNS", "read_log", "check_scenario_edges", "result_dict", "toml_text", "markdown",
+           "plot_residuals", "write_outputs", "run", "fisher_report", "cmd_identify", "add_parser"]
+
 
 #: The CSV columns a fit needs.
 REQUIRED_COLUMNS: tuple[str, ...] = ("t", "u_L", "u_P") + ident.SIGNALS
@@ -141,11 +145,11 @@ def _read_mcap(path: Path, robot: str | None) -> tuple[ident.LogData, Params | N
             raise UsageError(f"--log {str(path)!r}: its parameter metadata is invalid: {e}") from None
     log = ident.LogData(t, np.stack([cols["u_L"], cols["u_P"]], axis=1),
                         np.stack([cols[s] for s in ident.SIGNALS], axis=1), source=str(path))
-    _check_scenario_edges(log, meta.get("scenario"), path)
+    check_scenario_edges(log, meta.get("scenario"), path)
     return log, params, meta
 
 
-def _check_scenario_edges(log: ident.LogData, scenario: str | None, path: Path) -> None:
+def check_scenario_edges(log: ident.LogData, scenario: str | None, path: Path) -> None:
     """Where the log names its scenario, its input edges must fall on samples (the model holds u between them)."""
     if not scenario or scenario not in analytic.SCENARIOS:
         return
@@ -255,7 +259,7 @@ def markdown(res: ident.FitResult, log_path: str) -> str:
     return "\n".join(out) + "\n"
 
 
-def plot_residuals(res: ident.FitResult, log: ident.LogData, path: Path) -> None:
+def plot_residuals(res: ident.FitResult, log: ident.LogData, path) -> None:
     """residuals.png: model - log of each signal against time, with the +-2 sigma noise band."""
     import matplotlib
 
@@ -274,7 +278,7 @@ def plot_residuals(res: ident.FitResult, log: ident.LogData, path: Path) -> None
                       f"status {res.status}", fontsize=9)
     axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=90, format="png")
     plt.close(fig)
 
 
@@ -299,38 +303,16 @@ def write_outputs(out: Path, res: ident.FitResult, log: ident.LogData, log_path:
     }
     written = []
     for name, text in files.items():
-        written.append(_atomic(out / name, lambda fh, t=text: fh.write(t.encode())))
-    png = out / "residuals.png"
-    fd, tmp = tempfile.mkstemp(prefix=".residuals.", suffix=".png", dir=out)
-    os.close(fd)
-    try:
-        plot_residuals(res, log, Path(tmp))
-        _chmod(tmp)
-        os.replace(tmp, png)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        written.append(write_atomic(out / name, text))
+    import io
+
+    buf = io.BytesIO()
+    plot_residuals(res, log, buf)
+    png = write_atomic(out / "residuals.png", buf.getvalue())
     written.append(png)
     return written
 
 
-def _chmod(tmp) -> None:
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-
-
-def _atomic(path: Path, write) -> Path:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        _chmod(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def _version() -> str:
@@ -427,8 +409,8 @@ def _fisher(args, log, start, free, out: Path, log_path: Path, shown: Path | Non
                      + ("not identified" if j is None else f"{j:.3g}") + " |")
     text = "\n".join(lines) + "\n"
     out.mkdir(parents=True, exist_ok=True)
-    a = _atomic(out / "fisher.json", lambda fh: fh.write((json.dumps(rep, indent=2) + "\n").encode()))
-    b = _atomic(out / "fisher.md", lambda fh: fh.write(text.encode()))
+    a = write_atomic(out / "fisher.json", json.dumps(rep, indent=2) + "\n")
+    b = write_atomic(out / "fisher.md", text)
     print(text)
     shown = out if shown is None else shown
     print(f"wrote {shown / a.name}, {shown / b.name}")

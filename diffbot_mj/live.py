@@ -78,7 +78,7 @@ def _signal_pending() -> bool:
     """
     from . import errors
 
-    return errors._pending_signal is not None
+    return errors.signal_pending()
 
 
 @dataclass(frozen=True)

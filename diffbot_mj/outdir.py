@@ -46,12 +46,18 @@ __all__ = ["OutputDir", "OutputLock", "write_atomic", "write_json", "versions", 
 # ---------------------------------------------------------------------------- atomic files
 
 
-def write_atomic(path: str | Path, data: str | bytes, mode: int = 0o644) -> Path:
+def write_atomic(path: str | Path, data: str | bytes, mode: int | None = None) -> Path:
     """Write ``data`` to ``path`` through a temporary file beside it and a rename.
 
-    The file gets ``mode`` (mkstemp would leave 0600). A reader sees the old
-    file or the new one, never a part.
+    The project's one atomic writer (the analytic side's CSV writer is its own: ``analytic``
+    imports nothing of ``diffbot_mj``). The file gets ``mode``, default 0666 less the umask
+    (0644 usually; mkstemp would leave 0600). A reader sees the old file or the new one,
+    never a part.
     """
+    if mode is None:
+        umask = os.umask(0)
+        os.umask(umask)
+        mode = 0o666 & ~umask
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     b = data.encode() if isinstance(data, str) else data

@@ -12,6 +12,10 @@ import numpy as np  # noqa: E402
 
 from analytic import Params, Trajectory  # noqa: E402
 
+
+__all__ = ["STYLE", "BUCKETS", "lod", "plot_dynamics", "plot_trajectory"]
+
+
 STYLE = {
     "mujoco": dict(color="black", lw=1.6, ls="-", label="MuJoCo"),
     "rigid": dict(color="tab:blue", lw=1.2, ls="--", label="rigid body (analytic)"),

@@ -10,26 +10,32 @@
 * :func:`render_experiment` — the main job's renders of one experiment, run in
   a worker process by :class:`RenderPool` while the main process simulates.
 
-``MUJOCO_GL`` defaults to ``osmesa`` here when no display is set; the caller
-may set it (``egl``, ``glfw``) before importing mujoco.
+``MUJOCO_GL`` defaults to ``osmesa`` when no display is set (the package's
+``__init__``, which runs before this module); the caller may set it (``egl``,
+``glfw``) before importing mujoco.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
-    os.environ["MUJOCO_GL"] = "osmesa"
-    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+import mujoco
+import numpy as np
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
+from analytic import Trajectory
 
-from analytic import Trajectory  # noqa: E402
+
+__all__ = ["MUJOCO_TRACE", "COG_TRACE", "ANALYTIC_TRACE", "MUJOCO_COLOUR", "RIGID_COLOUR", "PAPER_COLOUR",
+           "GHOST_SCALE", "VIDEO_SIZE", "VIDEO_FPS", "VIDEO_SECONDS", "RenderSettings", "MUJOCO_DEFAULTS", "FAST",
+           "Projector", "projector", "wheel_angles", "qpos_from_pose", "TRACK_COLUMNS", "Track", "qpos_from_row",
+           "light_gain", "add_robot", "ensure_framebuffer", "topdown", "nice_length", "Box", "Overlay", "annotate",
+           "text_patch", "Actor", "TRAILS", "video_camera", "VideoInfo", "video_frames", "FLOOR_NOISE", "Offscreen",
+           "robot_reach", "robots_box", "video", "read_video", "ROBOTS", "RenderJob", "RenderResult",
+           "render_experiment", "RenderPool"]
+
 
 MUJOCO_TRACE = (0.10, 0.10, 0.45, 1.0)
 COG_TRACE = (0.85, 0.05, 0.05, 1.0)
@@ -129,7 +135,7 @@ class Projector:
         return span / self.height
 
 
-def _projector(scene: mujoco.MjvScene, width: int, height: int) -> Projector:
+def projector(scene: mujoco.MjvScene, width: int, height: int) -> Projector:
     cams = [scene.camera[0], scene.camera[1]]
     pos = 0.5 * (np.array(cams[0].pos) + np.array(cams[1].pos))
     fwd = np.array(cams[0].forward, float)
@@ -268,7 +274,7 @@ def _add_polyline(scene: mujoco.MjvScene, pts: np.ndarray, rgba, radius: float, 
     _add_segments(scene, np.vstack([pts[::step], pts[-1:]]), rgba, radius, z, gain)
 
 
-def _add_robot(model: mujoco.MjModel, data: mujoco.MjData, scene: mujoco.MjvScene, rgba=None,
+def add_robot(model: mujoco.MjModel, data: mujoco.MjData, scene: mujoco.MjvScene, rgba=None,
                alpha: float = 1.0) -> None:
     """Add the robot's geoms at ``data``'s pose; ``rgba`` tints them (a ghost), ``alpha`` its opacity."""
     opt = mujoco.MjvOption()
@@ -284,7 +290,7 @@ def _add_robot(model: mujoco.MjModel, data: mujoco.MjData, scene: mujoco.MjvScen
         g.rgba[3] = alpha
 
 
-def _ensure_framebuffer(model: mujoco.MjModel, width: int, height: int) -> None:
+def ensure_framebuffer(model: mujoco.MjModel, width: int, height: int) -> None:
     # The offscreen buffer size is a model setting (visual/global offwidth);
     # raise it for large frames rather than asking every MJCF to carry it.
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
@@ -337,19 +343,19 @@ def topdown(model: mujoco.MjModel, qpos_start: np.ndarray, qpos_final: np.ndarra
         ds.append(dd)
     radius = span / height * 1.6
     gain = light_gain(model)
-    _ensure_framebuffer(model, width, height)
+    ensure_framebuffer(model, width, height)
     try:
         with mujoco.Renderer(model, height, width, max_geom=20000) as r:
             r.update_scene(ds[0], camera=cam, scene_option=opt)
             settings.apply_scene(r.scene)
-            _add_robot(model, ds[1], r.scene, alpha=0.35)
+            add_robot(model, ds[1], r.scene, alpha=0.35)
             for dd, (_, rgba) in zip(ds[2:], ghosts):
-                _add_robot(model, dd, r.scene, rgba, alpha=0.45)
+                add_robot(model, dd, r.scene, rgba, alpha=0.45)
             budget = max(200, (r.scene.maxgeom - r.scene.ngeom - 10) // max(len(traces), 1))
             for pts, rgba in traces:
                 _add_polyline(r.scene, pts, rgba, radius, z=0.002, budget=min(budget, max_segments), gain=gain)
             img = r.render().copy()
-            proj = _projector(r.scene, width, height)
+            proj = projector(r.scene, width, height)
     finally:
         model.vis.global_.fovy = fovy
     return img, proj
@@ -577,7 +583,7 @@ def video_frames(t_end: float, fps: int = VIDEO_FPS, seconds: tuple[float, float
 FLOOR_NOISE = 3
 
 
-class _Offscreen:
+class Offscreen:
     """MuJoCo's offscreen buffer in its own GL context (OSMesa here), rendering any pixel box of the full
     frame through a sub-frustum of the scene's camera: what lies outside the box costs nothing."""
 
@@ -590,7 +596,7 @@ class _Offscreen:
         self.scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self._frustum = None
 
-    def __enter__(self) -> "_Offscreen":
+    def __enter__(self) -> "Offscreen":
         return self
 
     def __exit__(self, *exc) -> None:
@@ -643,7 +649,7 @@ def robot_reach(model: mujoco.MjModel, r: float) -> tuple[float, float]:
     return float(np.max(np.hypot(c[:, 0], c[:, 1]) + rb)), float(np.max(c[:, 2] + rb))
 
 
-def _robots_box(proj: Projector, rows: list[np.ndarray], width: int, height: int,
+def robots_box(proj: Projector, rows: list[np.ndarray], width: int, height: int,
                 reach: tuple[float, float]) -> tuple[int, int, int, int]:
     """Pixel box (u0, v0, u1, v1) holding every robot drawn at these :class:`Track` rows (``reach`` from
     :func:`robot_reach`)."""
@@ -672,7 +678,7 @@ def video(model: mujoco.MjModel, actors: list[Actor], path: str | Path, t_end: f
     trails pass under the robots at a cost independent of their length (as
     MuJoCo capsules, 1,350 trail segments made a 1280x720 frame 281 ms against
     ~25 ms without). Only the robots' pixel box is rendered per frame
-    (:class:`_Offscreen`): 0.027 x MuJoCo's default frame in the benchmark,
+    (:class:`Offscreen`): 0.027 x MuJoCo's default frame in the benchmark,
     against 0.068 x for the whole frame. The file is written next to ``path``
     and renamed when complete.
 
@@ -693,7 +699,7 @@ def video(model: mujoco.MjModel, actors: list[Actor], path: str | Path, t_end: f
     rows = [a.track.at(ft) for a in actors]
     cam = video_camera(actors, width, height, model.vis.global_.fovy)
     d, opt = _static_scene(model, settings)
-    _ensure_framebuffer(model, width, height)
+    ensure_framebuffer(model, width, height)
     datas = [mujoco.MjData(model) for _ in actors]
     solid = next((i for i, a in enumerate(actors) if not a.ghost), None)
     legend = [(a.label, a.rgba) for a in actors]
@@ -707,11 +713,11 @@ def video(model: mujoco.MjModel, actors: list[Actor], path: str | Path, t_end: f
     writer.send(None)
     ok = False
     try:
-        with _Offscreen(model, width, height, max_geom=2000) as rnd:
+        with Offscreen(model, width, height, max_geom=2000) as rnd:
             _floor_only(model, d)
             rnd.update(d, opt, cam, settings)
             floor = rnd.render_box(0, 0, width, height)
-            proj = _projector(rnd.scene, width, height)
+            proj = projector(rnd.scene, width, height)
             painted = Image.fromarray(floor)
             pen = ImageDraw.Draw(painted)
             uv = [{k: proj(np.column_stack([rw[:, TRACK_COLUMNS.index(f"x_{k}")],
@@ -732,7 +738,7 @@ def video(model: mujoco.MjModel, actors: list[Actor], path: str | Path, t_end: f
                 rnd.update(datas[solid] if solid is not None else d, opt, cam, settings)
                 for i, (a, dd) in enumerate(zip(actors, datas)):
                     if i != solid:
-                        _add_robot(model, dd, rnd.scene, a.rgba, alpha=0.3)
+                        add_robot(model, dd, rnd.scene, a.rgba, alpha=0.3)
                 if j > 0:
                     for a, a_uv, c in zip(actors, uv, colours):
                         for k, wscale in TRAILS:
@@ -748,7 +754,7 @@ def video(model: mujoco.MjModel, actors: list[Actor], path: str | Path, t_end: f
                 # only the robots' box is rendered (the camera is fixed: everything else is the floor),
                 # and MuJoCo's pixels are taken where they differ from the bare floor
                 frame = base.copy()
-                u0, v0, u1, v1 = _robots_box(proj, [rw[j] for rw in rows], width, height, reach)
+                u0, v0, u1, v1 = robots_box(proj, [rw[j] for rw in rows], width, height, reach)
                 if u1 > u0 and v1 > v0:
                     sub = rnd.render_box(u0, v0, u1, v1)
                     diff = np.abs(sub.astype(np.int16) - floor[v0:v1, u0:u1])
@@ -855,7 +861,7 @@ def _save_png(img: np.ndarray, path: Path) -> None:
 
 def render_experiment(job: RenderJob) -> RenderResult:
     """Write the job's still (and video with its poster frame); return the images, files and wall time [s]."""
-    from ._model import build_model
+    from .robot import build_model
 
     t0 = time.perf_counter()
     model = build_model(job.params, dt=job.dt, integrator=job.integrator).model

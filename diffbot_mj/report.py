@@ -7,11 +7,15 @@ import html
 import json
 import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from analytic._reproduction import KEYS, PRINTED, UNITS
+from analytic.reproduction import KEYS, PRINTED, UNITS
+
+
+
+__all__ = ["ScenarioResult", "SteadyResult", "versions", "CAPTIONS", "FOXGLOVE_DOC", "LAYOUT_NAME", "slug", "SECTIONS",
+           "render_markdown", "markdown_to_html"]
 
 
 @dataclass
@@ -254,21 +258,3 @@ def markdown_to_html(md: str, title: str = "diffbot-mj report") -> str:
     return "\n".join(out)
 
 
-def write_atomic(path: Path, text: str) -> Path:
-    """Write ``text`` to a temporary file beside ``path`` and rename it: never half-written.
-
-    Mode 0644 (0666 less the umask), not mkstemp's 0600: a report is for reading.
-    """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path

@@ -27,7 +27,14 @@ from analytic import CASES, SCENARIOS, Params
 from analytic.trajectory import csv_stride, stride_rows
 
 from . import plots, render
-from .report import LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html, render_markdown, write_atomic
+from .outdir import write_atomic, write_json
+from .report import LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html, render_markdown
+
+
+
+__all__ = ["FAST_T_END", "SAMPLES_PER_TAU", "MODE_ALIVE", "VIDEOS", "VIDEO_SECONDS", "plot_rate_hz", "default_stride",
+           "steady_rows", "csv_rows", "write_compare_outputs", "write_scenario_outputs", "Timer", "Progress",
+           "run_scenario", "run_case", "run_all"]
 
 
 #: fast mode (for tests): scenario durations [s]
@@ -103,10 +110,8 @@ def csv_rows(tr, dt: float, csv_hz: float | None, p: Params | None = None) -> np
 def write_compare_outputs(res, out: Path, dt: float, csv_hz: float | None = None, p: Params | None = None) -> list:
     """``metrics.json`` and ``trajectory.csv`` (every column of the run) of a :func:`diffbot_mj.compare`
     result, mode 0644; for a steady-state case pass its ``p``. Returns the CSV rows written."""
-    from ._compare import _write_json
-
     out.mkdir(parents=True, exist_ok=True)
-    _write_json(out / "metrics.json", res.metrics)
+    write_json(out / "metrics.json", res.metrics)
     os.chmod(out / "metrics.json", _file_mode())
     rows = csv_rows(res.trajectory, dt, csv_hz, p)
     res.trajectory.write_csv(out / "trajectory.csv", columns=res.trajectory.columns, rows=rows)
@@ -231,10 +236,10 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
         from . import mcaplog
 
         mcap = d / "run.mcap"
-        from ._runlog import _mjcf_xml
+        from .runlog import model_xml
 
         mcaplog.write_run(mcap, runs, p, {"scenario": name, "integrator": integrator, "dt": dt, "motor": motor},
-                          mjcf_xml=_mjcf_xml(p, dt, integrator, motor))
+                          mjcf_xml=model_xml(p, dt, integrator, motor))
         files.append(mcap)
     progress.step(f"{name}: MCAP log")
 
@@ -325,11 +330,11 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
         holds = run_holds(out, params, fast, timer, progress) if with_holds else None
         _collect_renders(renders[1], timer)
     with timer("report"):
-        from analytic._reproduction import write_reproduction
+        from analytic.reproduction import write_reproduction
 
         write_reproduction(out / "paper-reproduction.md")
         # the report links the layout; a copy keeps the folder self-contained
-        from ._data import layout_path
+        from .resources import layout_path
 
         write_atomic(out / LAYOUT_NAME, layout_path().read_text())
     with timer("report"):
@@ -377,15 +382,3 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
         return 1
     print("\nall checks passed")
     return 0
-
-
-def run_one(name: str, argv: list[str] | None = None) -> int:
-    """Command-line entry of one experiment (``comparisons/<experiment>.py``): a scenario
-    (fig8, fig9, fig10) or a steady-state case (A-D), exactly as run-all runs it.
-
-    The same command as ``diffbot run-all --only NAME`` (its options, exit codes and
-    output transaction).
-    """
-    from .cli import main
-
-    return main(["run-all", "--only", name] + list(sys.argv[1:] if argv is None else argv))

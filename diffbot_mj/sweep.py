@@ -34,7 +34,7 @@ Every point gets a ``status``:
 Only ``ok`` points carry result columns; the others carry ``status_reason``.
 Physical events (slip, lift-off, tip-over) are findings, not failures.
 
-Points are grouped into chunks run by an engine (:mod:`diffbot_mj._sweep_engines`:
+Points are grouped into chunks run by an engine (:mod:`diffbot_mj.sweep_engines`:
 threads in this process, or Ray). Chunks are appended to ``DIR/sweep.csv`` in
 grid order as they finish (flushed and fsynced), beside ``DIR/sweep.manifest.json``
 (grid, parameters, engine, versions) and under ``DIR.lock``; a killed sweep
@@ -450,7 +450,7 @@ def run_point(spec: SweepSpec, index: int) -> dict:
     The run's trajectory (every step's contact loads, for the emergent events) lives only
     here: the row keeps its summary.
     """
-    from ._runner import simulate_scenario
+    from .runner import simulate_scenario
 
     pt = spec.point(index)
     row = {"index": index, **dict(zip(spec.names, pt)), "status": "error", "status_reason": "",
@@ -542,7 +542,7 @@ def _drop_warning_text(msg: str) -> None:
 
 def quiet_mujoco():
     """While inside: MuJoCo's warnings neither print nor append to MUJOCO_LOG.TXT in the current directory."""
-    from ._runner import mujoco_warnings
+    from .runner import mujoco_warnings
 
     return mujoco_warnings(_drop_warning_text)
 
@@ -560,7 +560,7 @@ def columns(spec: SweepSpec) -> list[str]:
     return ["index", *spec.names, "status", "status_reason", *RESULT_COLUMNS, "notes", *VALIDITY_COLUMNS]
 
 
-def _csv_text(cols: list[str], rows: list[dict]) -> str:
+def csv_text(cols: list[str], rows: list[dict]) -> str:
     buf = io.StringIO()
     w = csv.DictWriter(buf, cols, lineterminator="\n")
     # repr of a float round-trips exactly: equal rows are equal bits
@@ -664,7 +664,7 @@ class SweepOutcome:
         return f"{self.n_not_ok} of {self.n_points} point(s) not ok: {shown}{more}"
 
 
-class _Progress:
+class SweepProgress:
     """Points done, rate, time left, on a terminal only."""
 
     def __init__(self, stream, total: int, done: int):
@@ -793,7 +793,7 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
     """Run ``spec`` into ``out`` (see the module doc); the report is written when every point is done.
 
     Args:
-        engine: an engine of :mod:`diffbot_mj._sweep_engines` (default: threads on this machine's cores),
+        engine: an engine of :mod:`diffbot_mj.sweep_engines` (default: threads on this machine's cores),
             entered here.
         resume: continue the sweep in ``out`` (same spec required).
         overwrite: replace an earlier sweep in ``out``.
@@ -806,7 +806,7 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
         UsageError: ``out`` holds something else, or the resumed sweep differs (named).
         Interrupted: SIGINT / SIGTERM (the rows written so far stay, ready for ``--resume``).
     """
-    from . import _sweep_engines as engines
+    from . import sweep_engines as engines
     from .outdir import OutputLock, signals_raise, validate_out
 
     out = validate_out(out)
@@ -858,14 +858,14 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
             _write_manifest(out, man)
             if not csv_path.exists() or done_rows == 0:
                 from .outdir import write_atomic
-                write_atomic(csv_path, _csv_text(columns(spec), [dict(zip(columns(spec), columns(spec)))]))
+                write_atomic(csv_path, csv_text(columns(spec), [dict(zip(columns(spec), columns(spec)))]))
             bounds = [(a, min(a + size, n)) for a in range(done_rows, n, size)]
-            prog = _Progress(progress, n, done_rows)
+            prog = SweepProgress(progress, n, done_rows)
             t_run = time.perf_counter()
             cols = columns(spec)
             with open(csv_path, "a", newline="") as fh:
-                for rows in engine.map_ordered(run_chunk, spec, bounds):
-                    fh.write(_csv_text(cols, rows))
+                for rows in engine.map_ordered(run_chunk if engine.in_process else run_chunk_quiet, spec, bounds):
+                    fh.write(csv_text(cols, rows))
                     fh.flush()
                     os.fsync(fh.fileno())
                     prog.update(rows[-1]["index"] + 1)
@@ -903,7 +903,7 @@ def sweep(scenario: str, grid: dict[str, list[float]], params: Params | None = N
     """Run the grid in memory (no files): ``outcome.rows`` in grid order. See the module doc.
 
     ``params`` None: the physics variant's base parameters."""
-    from . import _sweep_engines as engines
+    from . import sweep_engines as engines
 
     spec = make_spec(scenario, grid, params, dt=dt, t_end=t_end, integrator=integrator, physics=physics,
                      converge=converge)
@@ -913,7 +913,7 @@ def sweep(scenario: str, grid: dict[str, list[float]], params: Params | None = N
     with engine, quiet_mujoco():
         size = default_chunk(spec.n_points, engine.workers)
         bounds = [(a, min(a + size, spec.n_points)) for a in range(0, spec.n_points, size)]
-        for r in engine.map_ordered(run_chunk, spec, bounds):
+        for r in engine.map_ordered(run_chunk if engine.in_process else run_chunk_quiet, spec, bounds):
             rows += r
     oc = _outcome_from_rows(rows, spec.n_points, time.perf_counter() - t0, engine.describe()["name"])
     oc.rows, oc.computed, oc.startup_s = rows, len(rows), engine.startup_s

@@ -77,7 +77,7 @@ if(DIFFBOT_SANITIZE)
   target_link_options(diffbot_dcmotor PRIVATE -fsanitize=${DIFFBOT_SANITIZE})
 endif()
 
-# what it was built against, read by diffbot_mj._plugin before loading it
+# what it was built against, read by diffbot_mj.native before loading it
 configure_file(build_info.json.in "${CMAKE_CURRENT_BINARY_DIR}/build_info.json" @ONLY)
 
 install(TARGETS diffbot_dcmotor LIBRARY DESTINATION diffbot_mj/_native)

@@ -647,7 +647,7 @@ static void dcm_compute(const mjModel* m, mjData* d, int instance, int capabilit
 
 /* ------------------------------------------------------------------ registration */
 
-/* Registration status, read by diffbot_mj._plugin (the constructor cannot raise,
+/* Registration status, read by diffbot_mj.native (the constructor cannot raise,
  * and mju_warning would write MUJOCO_LOG.TXT into the working directory):
  *   0  registered
  *   1  not registered: the running MuJoCo is not the one of the headers

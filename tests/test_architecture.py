@@ -42,6 +42,151 @@ def test_analytic_never_imports_mujoco_and_the_log_package_never_imports_the_sim
     for f in (ROOT / "analytic").glob("*.py"):
         assert not any(i == "mujoco" or i.startswith("mujoco.") or "diffbot_mj" in i for i in _imports(f)), f
     for f in (ROOT / "diffbot_mj" / "mcaplog").glob("*.py"):
-        bad = [i for i in _imports(f) if any(k in i for k in ("_runner", "_compare", "_model", "run_all", "sweep"))]
+        bad = [i for i in _imports(f) if any(k in i for k in ("runner", "comparison", "robot", "native", "motors",
+                                                              "recording", "run_all", "sweep", "mujoco"))]
         assert not bad, (f, bad)
     assert _imports(ROOT / "diffbot_mj" / "errors.py") <= {"__future__", "signal"}
+
+
+# ---------------------------------------------------------------------------- private names stay private
+
+OURS = ("diffbot_mj", "analytic")
+CHECKED = ("diffbot_mj", "analytic", "comparisons", "benchmarks", "scripts", "tests")
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def _private_uses(path: Path) -> list[str]:
+    """Every place ``path`` reaches into a private module or name of this project."""
+    tree = ast.parse(path.read_text())
+    bad, aliases = [], set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            mod = node.module or ""
+            if not (node.level > 0 or mod.split(".")[0] in OURS):
+                continue
+            if any(_private(c) for c in mod.split(".") if c):
+                bad.append(f"{path.name}:{node.lineno}: from {'.' * node.level}{mod}")
+            for a in node.names:
+                if _private(a.name):
+                    bad.append(f"{path.name}:{node.lineno}: {a.name} from {'.' * node.level}{mod}")
+                aliases.add(a.asname or a.name)
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.split(".")[0] in OURS:
+                    if any(_private(c) for c in a.name.split(".")):
+                        bad.append(f"{path.name}:{node.lineno}: import {a.name}")
+                    aliases.add(a.asname or a.name.split(".")[0])
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and _private(node.attr):
+            v = node.value
+            while isinstance(v, ast.Attribute):
+                v = v.value
+            if isinstance(v, ast.Name) and v.id in aliases:
+                bad.append(f"{path.name}:{node.lineno}: {ast.unparse(node)}")
+    return bad
+
+
+def _py_files(*dirs: str):
+    for d in dirs:
+        for f in sorted((ROOT / d).rglob("*.py")):
+            if "node_modules" not in f.parts:
+                yield f
+
+
+def test_no_module_reaches_into_another_modules_private_names():
+    bad = [b for f in _py_files(*CHECKED) for b in _private_uses(f)]
+    assert not bad, "\n".join(bad)
+
+
+def test_the_private_name_check_can_fail(tmp_path):
+    f = tmp_path / "x.py"
+    f.write_text("from diffbot_mj.runner import _secret\nfrom analytic import rigid\nrigid._hidden()\n"
+                 "from ._inner import y\nimport diffbot_mj._native\n")
+    assert len(_private_uses(f)) == 4, _private_uses(f)
+
+
+# ---------------------------------------------------------------------------- no import circle
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def _edges(path: Path) -> set[str]:
+    """The project modules ``path`` imports anywhere in it (module level or inside functions)."""
+    me = _module_name(path)
+    pkg = me if path.name == "__init__.py" else me.rpartition(".")[0]
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names if a.name.split(".")[0] in OURS}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            if mod.split(".")[0] not in OURS:
+                continue
+            out.add(mod)
+            out |= {f"{mod}.{a.name}" for a in node.names}     # `from pkg import module`
+    return out
+
+
+def test_the_package_has_no_import_circle():
+    files = list(_py_files("diffbot_mj", "analytic"))
+    mods = {_module_name(f): f for f in files}
+    graph = {m: {e for e in _edges(f) if e in mods and e != m} for m, f in mods.items()}
+    # a package's __init__ is imported before any of its modules: importing `diffbot_mj` (or
+    # `analytic`) is not an edge back into a module that imports it
+    for m in graph:
+        graph[m] -= {"diffbot_mj", "analytic", "diffbot_mj.mcaplog"} - ({m} if m.count(".") == 0 else set())
+    state: dict[str, int] = {}
+
+    def visit(m, stack):
+        state[m] = 1
+        for e in sorted(graph[m]):
+            if state.get(e) == 1:
+                raise AssertionError("import circle: " + " -> ".join(stack[stack.index(e):] + [e]))
+            if e not in state:
+                visit(e, stack + [e])
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])
+
+
+# ---------------------------------------------------------------------------- public modules say what is public
+
+
+def test_every_module_declares_its_public_names():
+    import importlib
+
+    missing, wrong, unlisted = [], [], []
+    for f in _py_files("diffbot_mj", "analytic"):
+        name = _module_name(f)
+        if f.name in ("__main__.py",) or ".mjcf" in name or ".foxglove" in name:
+            continue
+        mod = importlib.import_module(name)
+        listed = getattr(mod, "__all__", None)
+        if listed is None:
+            missing.append(name)
+            continue
+        wrong += [f"{name}.{n}" for n in listed if not hasattr(mod, n)]
+        if f.name == "__init__.py":
+            continue
+        for node in ast.parse(f.read_text()).body:
+            if isinstance(node, (ast.FunctionDef, ast.ClassDef)) and not node.name.startswith("_") \
+                    and node.name not in listed:
+                unlisted.append(f"{name}.{node.name}")
+    assert not missing, f"modules without __all__: {missing}"
+    assert not wrong, f"__all__ names that do not exist: {wrong}"
+    assert not unlisted, f"public functions/classes missing from __all__ (list them or make them private): {unlisted}"

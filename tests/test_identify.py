@@ -177,19 +177,19 @@ def test_forward_models_match_analytic_simulate(model, tol):
     paper: both exact ZOH, roundoff (measured 6e-16). rigid: two DOP853 runs at rtol 1e-12 with
     different state vectors and step sequences; their dense-output errors ~1e-9 (measured 2e-9).
     """
-    from analytic import _fitmodel
+    from analytic import fitmodels
 
     sc = analytic.get_scenario("fig10")
     p = TRUTH
     tr = analytic.simulate(p, sc.u_L, sc.u_P, 30.0, dt=5e-3, model=model, alpha0=sc.alpha0)
     log = I.LogData.from_trajectory(tr)
-    Y = _fitmodel.signals(model, [p], log.dt, log.u)[0]
+    Y = fitmodels.signals(model, [p], log.dt, log.u)[0]
     err = np.max(np.abs(Y - log.y), axis=0) / np.max(np.abs(log.y), axis=0)
     assert np.all(err < tol), dict(zip(I.SIGNALS, err))
 
 
 def test_leaving_the_valid_region_is_a_named_failure():
     """l_L, l_P may be any finite value alone, but the track l_L + l_P must stay > 0."""
-    prob = I._Problem(paper_log(TRUTH, "fig9", dt=1e-2, t_end=2.0), TRUTH, ("l_L", "l_P"), "paper")
+    prob = I.FitProblem(paper_log(TRUTH, "fig9", dt=1e-2, t_end=2.0), TRUTH, ("l_L", "l_P"), "paper")
     with pytest.raises(I.FitFailed, match="track width must be > 0"):
         prob.params(np.array([-1.0, -1.0]))

@@ -134,14 +134,14 @@ def test_console_script_exit_code_and_no_traceback(tmp_path):
 def test_an_input_edge_between_samples_is_refused(tmp_path):
     """fig10 switches u_L at t = 10 s; at a 3 ms step that edge falls between two samples."""
     from diffbot_mj.errors import UsageError
-    from diffbot_mj.identify import _check_scenario_edges
+    from diffbot_mj.identify import check_scenario_edges
     from analytic.identify import LogData
 
     n = 4001
     log = LogData(np.arange(n) * 0.003, np.zeros((n, 2)), np.zeros((n, 6)))
     with pytest.raises(UsageError, match=r"switches at t = 10 s, between the samples 9.999 s and 10.002 s"):
-        _check_scenario_edges(log, "fig10", tmp_path / "run.mcap")
-    _check_scenario_edges(LogData(np.arange(n) * 0.005, np.zeros((n, 2)), np.zeros((n, 6))), "fig10",
+        check_scenario_edges(log, "fig10", tmp_path / "run.mcap")
+    check_scenario_edges(LogData(np.arange(n) * 0.005, np.zeros((n, 2)), np.zeros((n, 6))), "fig10",
                           tmp_path / "run.mcap")
 
 

@@ -8,30 +8,30 @@ from pathlib import Path
 
 import pytest
 
-from diffbot_mj import _data
+from diffbot_mj import resources
 from diffbot_mj.errors import UsageError
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_package_data_found_through_importlib_resources():
-    from diffbot_mj import _model, _plugin
+    from diffbot_mj import robot, native
 
-    d = _data.mjcf_dir()
+    d = resources.mjcf_dir()
     assert d == (ROOT / "mjcf" / "diffbot")            # editable: the source folder, not a copy
-    assert _model.MJCF_DIR == _plugin.MJCF_DIR == d
+    assert robot.MJCF_DIR == native.MJCF_DIR == d
     assert {"scene.xml", "diffbot.xml", "diffbot_plugin.xml"} <= {p.name for p in d.iterdir()}
-    lay = _data.layout_path()
+    lay = resources.layout_path()
     assert lay == ROOT / "foxglove" / "diffbot-layout.json"
     assert json.loads(lay.read_text())
 
 
 def test_missing_package_data_is_a_named_usage_error():
-    with pytest.raises(_data.DataError, match=r"diffbot_mj/mjcf/diffbot/nothing\.xml is missing") as e:
-        _data.data_path("mjcf", "diffbot", "nothing.xml")
+    with pytest.raises(resources.DataError, match=r"diffbot_mj/mjcf/diffbot/nothing\.xml is missing") as e:
+        resources.data_path("mjcf", "diffbot", "nothing.xml")
     assert isinstance(e.value, UsageError)
-    with pytest.raises(_data.DataError, match=r"diffbot_mj/nowhere is not installed"):
-        _data.data_path("nowhere")
+    with pytest.raises(resources.DataError, match=r"diffbot_mj/nowhere is not installed"):
+        resources.data_path("nowhere")
 
 
 def test_py_typed_markers():
@@ -51,7 +51,7 @@ def test_python_dash_m_is_the_diffbot_command(tmp_path):
     r = subprocess.run([sys.executable, "-m", "diffbot_mj", "simulate", "--scenario", "fig9", "--dt", "0.01",
                         "--out", str(tmp_path)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    assert f"with the layout {_data.layout_path()})" in r.stdout
+    assert f"with the layout {resources.layout_path()})" in r.stdout
     bad = subprocess.run([sys.executable, "-m", "diffbot_mj", "simulate", "--scenario", "fig99", "--out", "x"],
                          capture_output=True, text=True, timeout=60, cwd=tmp_path)
     assert bad.returncode == 2 and "invalid choice" in bad.stderr

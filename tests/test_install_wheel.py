@@ -71,7 +71,12 @@ def test_simulate_mujoco_outside_the_source_tree(installed):
     path = Path(layout[0].rsplit(" ", 1)[1].rstrip(")"))
     assert path.is_file() and path.is_relative_to(venv) and path.name == "diffbot-layout.json", layout[0]
     # the plugin robot: the native library loads and the generated plugin MJCF compiles and steps
-    chk = _run([venv / "bin" / "python", "-m", "diffbot_mj.view", "--check"], work, env=env)
+    # (through the mujoco.plugins entry point: `import mujoco` alone loads the installed library)
+    code = ("import mujoco\nfrom diffbot_mj import native\n"
+            "m = mujoco.MjModel.from_xml_path(str(native.PLUGIN_XML)); d = mujoco.MjData(m)\n"
+            "d.ctrl[:] = [0.0, 1.0]\n[mujoco.mj_step(m, d) for _ in range(1000)]\n"
+            "print('ok:', native.library_path(), m.nplugin, 'plugin instance(s)', float(d.act[1]))\n")
+    chk = _run([venv / "bin" / "python", "-c", code], work, env=env)
     assert chk.stdout.startswith("ok: ") and "1 plugin instance(s)" in chk.stdout, chk.stdout
     assert str(venv) in chk.stdout
 

@@ -118,7 +118,7 @@ def test_log_messages_are_foxglove_logs_in_time_order(tmp_path, demo):
     with _logger(path, p) as log:
         log.log(0.0, "INFO", "start", name="cli")
         _stream(log, trajs["paper"], 50)  # 0 .. 0.049 s
-        log.log(0.05, "warning", "friction demand 0.93 > 0.9", name="feasibility", file="_feasibility.py", line=7)
+        log.log(0.05, "warning", "friction demand 0.93 > 0.9", name="feasibility", file="feasibility.py", line=7)
         _stream(log, trajs["paper"], 150, start=50)
         with pytest.raises(ValueError, match="before what is already logged"):
             log.log(0.15, "INFO", "too late")
@@ -138,5 +138,5 @@ def test_log_messages_are_foxglove_logs_in_time_order(tmp_path, demo):
         (_, ch, m, dec), = [x for x in make_reader(fh, decoder_factories=[__import__(
             "mcap_protobuf.decoder", fromlist=["DecoderFactory"]).DecoderFactory()]).iter_decoded_messages(
             topics=[LOG_TOPIC]) if x[2].log_time == 50_000_000]
-    assert (dec.timestamp.seconds, dec.timestamp.nanos, dec.file, dec.line) == (0, 50_000_000, "_feasibility.py", 7)
+    assert (dec.timestamp.seconds, dec.timestamp.nanos, dec.file, dec.line) == (0, 50_000_000, "feasibility.py", 7)
     check_file(path)

@@ -25,7 +25,7 @@ import pytest
 
 from analytic import PAPER
 from diffbot_mj import compare, simulate_scenario
-from diffbot_mj._compare import POINTS, SIGNALS
+from diffbot_mj.comparison import POINTS, SIGNALS
 
 REL = 2e-5
 POS = 1e-4

@@ -81,8 +81,12 @@ def test_divergence_detected(tmp_path, monkeypatch):
 
 
 def test_compare_fails_naming_the_assumption(tmp_path):
-    res = compare("fig9", PAPER.replace(mu=2.0), dt=2e-3, out_dir=tmp_path)
+    from diffbot_mj.run_all import write_compare_outputs
+
+    res = compare("fig9", PAPER.replace(mu=2.0), dt=2e-3)
     assert not res.ok
+    assert not any(tmp_path.iterdir())      # compare measures; writing is the caller's job
+    write_compare_outputs(res, tmp_path, 2e-3)
     assert any(f.startswith("friction demand within mu") for f in res.failures)
     assert (tmp_path / "metrics.json").exists() and (tmp_path / "trajectory.csv").exists()
     import json

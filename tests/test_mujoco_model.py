@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from analytic import PAPER, get_case, get_scenario
 from diffbot_mj import MJCF_DIR, ModelBuildError, build_model, cog_inside_support, inertia_report
-from diffbot_mj._model import CASTER_RADIUS, STAND_HEIGHT
+from diffbot_mj.robot import CASTER_RADIUS, STAND_HEIGHT
 
 RT = 1e-12
 

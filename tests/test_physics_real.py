@@ -12,7 +12,7 @@ import pytest
 
 from analytic import PAPER, get_case, get_scenario
 from analytic.limits import base_params
-from diffbot_mj._model import WHEEL_MASS, build_model, inertia_report
+from diffbot_mj.robot import WHEEL_MASS, build_model, inertia_report
 
 
 def _fingerprint(bm) -> str:

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from diffbot_mj import _plugin
+from diffbot_mj import native, robot
 
 GOOD = {"R": "2", "L": "0.05", "K": "0.1", "R_z": "0.2", "U0": "10", "site": "B", "k_v": "0.1", "k_omega": "1.35"}
 ACTS = ('<plugin name="left" joint="jl" instance="m" actdim="1" gear="25"/>'
@@ -17,7 +17,7 @@ ACTS = ('<plugin name="left" joint="jl" instance="m" actdim="1" gear="25"/>'
 
 @pytest.fixture(scope="module", autouse=True)
 def _loaded():
-    _plugin.load()
+    native.load()
 
 
 def robot_xml(cfg=GOOD, acts=ACTS, extra=""):
@@ -306,22 +306,22 @@ def test_changing_the_timestep_after_making_mjdata_is_checked_again():
 def test_the_bound_is_where_mujoco_really_goes_unstable(integrator, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # a diverging MuJoCo writes MUJOCO_LOG.TXT into the working directory
     # The same current loop in MuJoCo without the plugin's guard: the Python
-    # callback motor (diffbot_mj._motor) on the full robot. Within 10 % of the
+    # callback motor (diffbot_mj.motors) on the full robot. Within 10 % of the
     # bound on either side the current decays or blows up within 300 steps
     # (growth per step |factor| >= 1.2 below, <= 0.85 above, for all three).
     from analytic import PAPER
-    from diffbot_mj import _model, _motor
+    from diffbot_mj import robot, motors
 
     peak, final = {}, {}
     for scale in (0.9, 1.1):
         p = PAPER.replace(L=scale * DT * (PAPER.R + 2 * PAPER.R_z) / z_limit(integrator))
-        bm = _model.build_model(p, DT, "euler" if integrator == "discrete" else integrator, "callback")
+        bm = robot.build_model(p, DT, "euler" if integrator == "discrete" else integrator, "callback")
         if integrator == "discrete":   # not a _model option; MuJoCo 4's discrete step map
             bm.model.opt.integrator = mujoco.mjtIntegrator.mjINT_DISCRETE
         d = mujoco.MjData(bm.model)
         d.act[:] = [1.0, 1.0]                 # a common-mode current disturbance, ctrl = 0
         peak[scale] = 0.0
-        with _motor.motor_callbacks(bm.model, _motor.MotorHandler(bm.model, p, bm.ids)):
+        with motors.motor_callbacks(bm.model, motors.MotorHandler(bm.model, p, bm.ids)):
             for _ in range(300):
                 mujoco.mj_step(bm.model, d)
                 a = np.max(np.abs(d.act)) if np.all(np.isfinite(d.act)) else float("inf")
@@ -339,7 +339,7 @@ def test_the_bound_is_where_mujoco_really_goes_unstable(integrator, tmp_path, mo
     for scale, ok in ((0.9, False), (1.1, True)):
         p = PAPER.replace(L=scale * DT * (PAPER.R + 2 * PAPER.R_z) / z_limit(integrator))
         if ok:
-            _plugin.build_model(p, DT, integrator)
+            robot.build_model(p, DT, integrator, "plugin")
         else:
             with pytest.raises(ValueError, match="makes the current loop unstable"):
-                _plugin.build_model(p, DT, integrator)
+                robot.build_model(p, DT, integrator, "plugin")

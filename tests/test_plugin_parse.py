@@ -33,7 +33,7 @@ from hypothesis import strategies as st
 
 from analytic import PAPER
 from analytic.params import ParameterError, describe, parse_assignments
-from diffbot_mj import _plugin
+from diffbot_mj import native
 
 ROOT = Path(__file__).resolve().parent.parent
 SEED = 20261215
@@ -74,7 +74,7 @@ class CParser:
 
 @pytest.fixture(scope="module")
 def cparse() -> CParser:
-    return CParser(_plugin.load())
+    return CParser(native.load())
 
 
 def bits(x: float) -> bytes:
@@ -192,7 +192,7 @@ def test_non_ascii_is_refused(cparse, text):
 
 LOCALE_RUN = r"""
 import ctypes, ctypes.util, locale, sys
-from diffbot_mj import _plugin
+from diffbot_mj import native
 sys.path.insert(0, sys.argv[1])
 from test_plugin_parse import CParser
 locale.setlocale(locale.LC_NUMERIC, "de_DE.UTF-8")
@@ -202,7 +202,7 @@ libc.strtod.restype = ctypes.c_double
 libc.strtod.argtypes = [ctypes.c_char_p, ctypes.c_void_p]
 # the locale is in effect for the C library: plain strtod reads a decimal comma
 print("strtod", libc.strtod(b"1,5", None), libc.strtod(b"1.5", None))
-p = CParser(_plugin.load())
+p = CParser(native.load())
 print("plugin", p("R", "1.5")[:2], p("R", "1,5")[0])
 """
 
@@ -273,10 +273,10 @@ SANITIZED_RUN = r"""
 import ctypes, json, struct, sys
 import mujoco
 sys.path.insert(0, sys.argv[2])
-from diffbot_mj import _plugin
+from diffbot_mj import native
 from test_plugin_parse import CParser
 from test_plugin_config import GOOD, robot_xml
-lib = _plugin.load()
+lib = native.load()
 assert lib == __import__("pathlib").Path(sys.argv[3]), lib
 cases = json.load(open(sys.argv[1]))
 parse = CParser(lib)
@@ -332,8 +332,8 @@ def test_parser_and_model_paths_under_address_and_ub_sanitizer(tmp_path):
     assert cfg.returncode == 0, cfg.stdout + cfg.stderr
     b = subprocess.run([cmake, "--build", str(build)], capture_output=True, text=True)
     assert b.returncode == 0, b.stdout + b.stderr
-    lib = build / _plugin.LIBRARY_NAME
-    assert lib.is_file() and (build / _plugin.BUILD_INFO).is_file()
+    lib = build / native.LIBRARY_NAME
+    assert lib.is_file() and (build / native.BUILD_INFO).is_file()
 
     rng = random.Random(SEED)
     texts = corpus(3000, rng)
@@ -343,7 +343,7 @@ def test_parser_and_model_paths_under_address_and_ub_sanitizer(tmp_path):
     env = dict(os.environ)
     env.update({
         "LD_PRELOAD": asan,
-        _plugin.ENV_LIBRARY: str(lib),
+        native.ENV_LIBRARY: str(lib),
         # CPython's allocations are not freed at exit by design: leaks are not what this looks for
         "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1:halt_on_error=1",
         "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1",

@@ -1,7 +1,7 @@
 """diffbot.dcmotor on the diffbot robot: parity with the Python callbacks, state handling, rollout.
 
-Reference: the other engineer's callback motor (diffbot_mj._motor, mjcb_act_dyn +
-mjcb_passive) on the same robot (diffbot_mj._model.build_model(motor="callback")).
+Reference: the other engineer's callback motor (diffbot_mj.motors, mjcb_act_dyn +
+mjcb_passive) on the same robot (diffbot_mj.robot.build_model(motor="callback")).
 Scenario: fig. 9 of the paper, u_L = 0, u_P = 1 from rest, dt = 1 ms.
 """
 
@@ -13,7 +13,7 @@ import pytest
 from mujoco import rollout
 
 from analytic import PAPER
-from diffbot_mj import _model, _motor, _plugin
+from diffbot_mj import robot, motors, native
 
 FIG9 = (0.0, 1.0)
 PARITY_RTOL = 1e-12
@@ -22,7 +22,7 @@ QUANTITIES = ("x_B", "y_B", "alpha", "omega_wheel_L", "omega_wheel_P", "i_L", "i
 
 @pytest.fixture(scope="module", autouse=True)
 def _loaded():
-    _plugin.load()
+    native.load()
 
 
 def _record(m, d, n, callback=None):
@@ -42,21 +42,21 @@ def _record(m, d, n, callback=None):
     if callback is None:
         run()
     else:
-        with _motor.motor_callbacks(m, callback):
+        with motors.motor_callbacks(m, callback):
             run()
     X[:, 2] = np.unwrap(X[:, 2])
     return X, S
 
 
 def _callback_run(integrator, n, drag=True):
-    bm = _model.build_model(PAPER, 1e-3, integrator, "callback")
+    bm = robot.build_model(PAPER, 1e-3, integrator, "callback")
     d = mujoco.MjData(bm.model)
     d.ctrl[:] = FIG9
-    return _record(bm.model, d, n, _motor.MotorHandler(bm.model, PAPER, bm.ids, drag=drag))
+    return _record(bm.model, d, n, motors.MotorHandler(bm.model, PAPER, bm.ids, drag=drag))
 
 
 def _plugin_run(integrator, n, drag=True):
-    bm = _plugin.build_model(PAPER, 1e-3, integrator, drag=drag)
+    bm = robot.build_model(PAPER, 1e-3, integrator, "plugin", plugin_drag=drag)
     d = mujoco.MjData(bm.model)
     d.ctrl[:] = FIG9
     return _record(bm.model, d, n)
@@ -89,8 +89,8 @@ def test_motor_alone_is_bit_identical_to_callback(integrator):
 
 
 def test_plugin_model_differs_from_callback_model_only_in_the_actuators():
-    a = _model.build_model(PAPER, 1e-3, "rk4", "callback").model
-    b = _plugin.build_model(PAPER, 1e-3, "rk4").model
+    a = robot.build_model(PAPER, 1e-3, "rk4", "callback").model
+    b = robot.build_model(PAPER, 1e-3, "rk4", "plugin").model
     allowed = {"actuator_dyntype", "actuator_plugin", "nplugin", "plugin", "plugin_stateadr", "plugin_statenum",
                "plugin_attr", "plugin_attradr", "name_pluginadr", "names", "names_map", "npluginattr",
                "plugin_actuator", "actuator_gaintype", "actuator_biastype", "nbuffer", "nnames", "nnames_map"}
@@ -116,7 +116,7 @@ def test_stand_matches_the_linear_motor_model():
     from scipy.linalg import expm
 
     p = PAPER
-    bm = _plugin.build_model(p, 1e-3, "rk4", stand=True)
+    bm = robot.build_model(p, 1e-3, "rk4", "plugin", stand=True)
     A = np.array([[-(p.R + p.R_z) / p.L, -p.R_z / p.L, -p.K / p.L, 0],
                   [-p.R_z / p.L, -(p.R + p.R_z) / p.L, 0, -p.K / p.L],
                   [p.K / p.J, 0, -p.k_r / p.J, 0],
@@ -150,7 +150,7 @@ def _steps(m, d, n):
 
 
 def test_mjdata_copy_and_reset():
-    m = _plugin.build_model(PAPER, 1e-3, "rk4").model
+    m = robot.build_model(PAPER, 1e-3, "rk4", "plugin").model
     d = mujoco.MjData(m)
     d.ctrl[:] = FIG9
     first = _steps(m, d, 300)
@@ -172,13 +172,13 @@ def test_mjdata_copy_and_reset():
 
 
 def test_keyframe_carries_the_currents():
-    bm = _plugin.build_model(PAPER, 1e-3, "rk4")
+    bm = robot.build_model(PAPER, 1e-3, "rk4", "plugin")
     m = bm.model
     d = mujoco.MjData(m)
     d.ctrl[:] = FIG9
     _steps(m, d, 400)
     assert d.act[1] > 1.0
-    s = _plugin.build_spec(PAPER, bm.outrigger)
+    s = robot.build_spec(PAPER, "plugin", bm.outrigger)
     s.option.timestep = m.opt.timestep
     s.option.integrator = m.opt.integrator
     for g in s.geoms:
@@ -200,7 +200,7 @@ def test_keyframe_carries_the_currents():
 
 
 def test_rollout_threads_match_serial_stepping_bit_for_bit():
-    m = _plugin.build_model(PAPER, 1e-3, "rk4").model
+    m = robot.build_model(PAPER, 1e-3, "rk4", "plugin").model
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
@@ -235,7 +235,7 @@ def test_finite_difference_derivatives_see_the_motor_coupling():
     #   d i_x' / d u_x = dt U0 / L,   d i_x' / d u_y = 0,
     #   d i_L' / d i_P = d i_P' / d i_L = -dt R_z / L   (the shared supply),
     #   d i_x' / d i_x = 1 - dt (R + R_z) / L
-    bm = _plugin.build_model(PAPER, 1e-3, "implicitfast")
+    bm = robot.build_model(PAPER, 1e-3, "implicitfast", "plugin")
     m = bm.model
     d = mujoco.MjData(m)
     d.ctrl[:] = FIG9

@@ -5,23 +5,23 @@ import numpy as np
 import pytest
 
 from analytic import PAPER
-from diffbot_mj import _plugin
+from diffbot_mj import native, robot
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _loaded():
-    _plugin.load()
+    native.load()
 
 
 def test_plugin_xml_is_up_to_date():
-    assert _plugin.PLUGIN_XML.read_text() == _plugin.plugin_xml_text(PAPER), (
+    assert native.PLUGIN_XML.read_text() == native.plugin_xml_text(PAPER), (
         "mjcf/diffbot/diffbot_plugin.xml is stale (scene.xml, diffbot.xml or the plugin config changed): "
-        "regenerate it with `.venv/bin/python -m diffbot_mj._plugin`")
+        "regenerate it with `.venv/bin/python -m diffbot_mj.native`")
 
 
 def test_plugin_xml_equals_the_built_plugin_model():
-    a = mujoco.MjModel.from_xml_path(str(_plugin.PLUGIN_XML))
-    b = _plugin.build_model(PAPER, 1e-3, "rk4").model
+    a = mujoco.MjModel.from_xml_path(str(native.PLUGIN_XML))
+    b = robot.build_model(PAPER, 1e-3, "rk4", "plugin").model
     differ = []
     for name in dir(a):
         if name.startswith("_"):
@@ -45,21 +45,21 @@ def test_plugin_xml_equals_the_built_plugin_model():
 
 
 def test_plugin_xml_declares_one_instance_for_both_motors():
-    m = mujoco.MjModel.from_xml_path(str(_plugin.PLUGIN_XML))
+    m = mujoco.MjModel.from_xml_path(str(native.PLUGIN_XML))
     assert m.nplugin == 1
-    assert [m.actuator(i).name for i in range(m.nu)] == list(_plugin.ACTUATORS)
+    assert [m.actuator(i).name for i in range(m.nu)] == list(native.ACTUATORS)
     assert list(m.actuator_plugin) == [0, 0]
     assert list(m.actuator_actnum) == [1, 1]
     np.testing.assert_array_equal(m.actuator_gear[:, 0], [PAPER.p_G, PAPER.p_G])
     # plugin_attr: the instance's values, NUL-separated, in the plugin's attribute order
     values = bytes(m.plugin_attr).decode().split("\0")
     order = ("R", "L", "K", "R_z", "U0", "site", "k_v", "k_omega")
-    cfg = _plugin.plugin_config(PAPER)
+    cfg = native.plugin_config(PAPER)
     assert values[:len(order)] == [cfg[k] for k in order]
 
 
 def test_plugin_xml_steps_fig9():
-    m = mujoco.MjModel.from_xml_path(str(_plugin.PLUGIN_XML))
+    m = mujoco.MjModel.from_xml_path(str(native.PLUGIN_XML))
     d = mujoco.MjData(m)
     d.ctrl[:] = [0.0, 1.0]
     for _ in range(2000):

@@ -6,7 +6,7 @@ import pytest
 
 import analytic
 from diffbot_mj import render
-from diffbot_mj._model import build_model
+from diffbot_mj.robot import build_model
 
 SIZE = 480
 

@@ -7,7 +7,7 @@ import pytest
 
 import analytic
 from diffbot_mj import render
-from diffbot_mj._model import build_model
+from diffbot_mj.robot import build_model
 
 T_END = 12.0          # simulated [s]: fig10's first 12 s
 SHIFT = 0.7           # the ghost's copy of the path runs this far [m] beside the solid robot's

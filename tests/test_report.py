@@ -5,7 +5,8 @@ import stat
 
 import pytest
 
-from diffbot_mj.report import markdown_to_html, slug, write_atomic
+from diffbot_mj.outdir import write_atomic
+from diffbot_mj.report import markdown_to_html, slug
 
 
 def test_headings_get_the_anchors_the_links_use():

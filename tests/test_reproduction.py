@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from analytic import CASES, steady_state_15
-from analytic import _reproduction as rep
+from analytic import reproduction as rep
 
 ROOT = Path(__file__).resolve().parents[1]
 

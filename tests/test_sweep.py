@@ -13,8 +13,8 @@ from mujoco import rollout
 import diffbot_mj
 from analytic import PAPER, get_scenario
 from diffbot_mj import sweep as sw
-from diffbot_mj._model import build_model
-from diffbot_mj._runner import settle
+from diffbot_mj.robot import build_model
+from diffbot_mj.runner import settle
 from diffbot_mj.cli import main
 
 
@@ -254,7 +254,7 @@ def test_resume_drops_a_torn_last_line_and_completes_equal(tmp_path):
 def test_threads_engine_rows_do_not_depend_on_threads_or_chunks():
     grid = {"R_z": [0.0, 0.4], "l_T": [0.0, 0.01, 0.02]}
     a = sw.sweep("fig9", grid, t_end=0.3, threads=1)
-    from diffbot_mj._sweep_engines import ThreadsEngine
+    from diffbot_mj.sweep_engines import ThreadsEngine
     spec = sw.make_spec("fig9", grid, t_end=0.3)
     with ThreadsEngine(2) as eng:
         b = [r for rows in eng.map_ordered(sw.run_chunk, spec, [(0, 1), (1, 4), (4, 6)]) for r in rows]
@@ -271,7 +271,7 @@ def test_progress_shows_on_a_terminal_only():
 
     tty, pipe = Tty(), io.StringIO()
     for stream in (tty, pipe):
-        p = sw._Progress(stream, 10, 0)
+        p = sw.SweepProgress(stream, 10, 0)
         p.update(4)
         p.update(10)
     assert "[4/10] points" in tty.getvalue() and "points/s" in tty.getvalue() and "s left" in tty.getvalue()

@@ -12,7 +12,7 @@ import pytest
 import ray  # noqa: F401  (the test extra installs it: a missing Ray fails here, it is not skipped)
 
 from diffbot_mj import sweep as sw
-from diffbot_mj._sweep_engines import RayEngine, ThreadsEngine
+from diffbot_mj.sweep_engines import RayEngine, ThreadsEngine
 from diffbot_mj.cli import main
 
 # one diverging point (k_r = 2000, see test_sweep.py) among good ones

@@ -34,6 +34,10 @@ from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
+
+__all__ = ["MESSAGE_HEAD", "DirectFile", "Sink", "RunWriter", "RowPacker"]
+
+
 MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel id, sequence, log time, publish time
 _NEVER = 1 << 62  # the Writer's own chunk size: chunks are cut by RunWriter
 

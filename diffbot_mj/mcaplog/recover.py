@@ -39,6 +39,10 @@ from ..errors import UsageError
 from .mcapfile import RunWriter
 from .records import RUN_END, format_time_s
 
+
+__all__ = ["MAGIC", "RecoveryReport", "recover"]
+
+
 MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEAD = struct.Struct("<BQ")
 _CHUNK_FIXED = struct.Struct("<QQQI")  # message start, message end, uncompressed size, uncompressed CRC

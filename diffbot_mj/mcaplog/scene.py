@@ -35,6 +35,11 @@ from analytic.params import Params
 
 from .records import WORLD, frame
 
+
+__all__ = ["ROBOT_COLORS", "GHOST_ALPHA", "TRACE_POINTS", "robot_color", "Geometry", "robot_entities", "scene_update",
+           "Traces", "TransformsMessage"]
+
+
 #: Colours (r, g, b) of the robots; others cycle through _MORE.
 ROBOT_COLORS = {"mujoco": (0.20, 0.42, 0.85), "paper": (0.95, 0.55, 0.10), "paper-dae": (0.80, 0.25, 0.60),
                 "rigid": (0.15, 0.70, 0.35)}

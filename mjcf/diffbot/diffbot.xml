@@ -5,7 +5,7 @@
   Robot only (no floor): include it from scene.xml. Every number below is the
   paper's preset (analytic.PAPER = Tables I and II as printed) or a documented
   modelling choice; see README.md next to this file for the source of each one.
-  diffbot_mj._model.build_model() loads this file through mujoco.MjSpec and
+  diffbot_mj.robot.build_model() loads this file through mujoco.MjSpec and
   overwrites every Params-dependent number (masses, inertias, positions,
   armature, damping, gear, gain), so this file is also a correct stand-alone
   model of the PAPER preset with the Table I geometry (l_L = 0.04, l_P = 0.06).
@@ -52,7 +52,7 @@
         <joint type="hinge" axis="0 1 0" armature="15.6249375" damping="1.25"/>
       </default>
       <default class="motor">
-        <!-- Callback DC motor (diffbot_mj._motor): activation = armature current
+        <!-- Callback DC motor (diffbot_mj.motors): activation = armature current
              i [A], act_dot from eq. (11a,b) incl. the shared supply resistance
              R_z (mjcb_act_dyn); force = K i (gainprm = K = 0.1, Table II),
              joint torque = gear * K i with gear = p_G = 25. ctrl = duty u

@@ -1,5 +1,5 @@
 <!-- diffbot on a flat floor. Contact/solver options: see README.md
-     ("Contacts"); diffbot_mj._model.build_model() overrides timestep and
+     ("Contacts"); diffbot_mj.robot.build_model() overrides timestep and
      integrator per run. -->
 <mujoco model="diffbot scene">
   <include file="diffbot.xml"/>

@@ -21,11 +21,15 @@ from analytic import Params
 from analytic.scenarios import Scenario
 
 from . import mcaplog
-from ._runner import ALL_COLUMNS
+from .runner import ALL_COLUMNS
 
 
-def _mjcf_xml(p: Params, dt: float, integrator: str, motor: str, physics: str = "paper") -> str:
-    from ._model import INTEGRATORS, build_spec
+
+__all__ = ["model_xml", "StreamingLog", "streaming_log"]
+
+
+def model_xml(p: Params, dt: float, integrator: str, motor: str, physics: str = "paper") -> str:
+    from .robot import INTEGRATORS, build_spec
 
     s = build_spec(p, motor=motor, physics=physics)
     s.option.timestep = dt
@@ -88,7 +92,7 @@ def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, int
     ia = ALL_COLUMNS.index("alpha") - 1
     state = {"alpha": None}
     with mcaplog.RunLogger(path, params=p, scenario=sc.name, integrator=integrator, dt=dt,
-                           mjcf_xml=_mjcf_xml(p, dt, integrator, motor, physics),
+                           mjcf_xml=model_xml(p, dt, integrator, motor, physics),
                            meta={"motor": motor, "physics": physics},
                            handle_signals=False, sinks=sinks) as log:
         log.add_robot("mujoco", solid=True, columns=mj_cols, meta={"model": "mujoco", "motor": motor})

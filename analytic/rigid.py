@@ -25,8 +25,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import fsolve
 
-from ._linear import kinematic_rows, steady_state_15
+from .linear import kinematic_rows, steady_state_15
 from .params import Params
+
+
+
+__all__ = ["mass_matrix", "RigidModel", "steady_state_rigid"]
 
 
 def mass_matrix(p: Params) -> np.ndarray:

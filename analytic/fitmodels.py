@@ -8,7 +8,7 @@ input samples (piecewise constant: sample k holds on [t_k, t_k+1)):
 * ``paper`` (linear, eqs. 16-18): exact zero-order hold. One matrix exponential
   per parameter set gives the one-step map z_k+1 = Phi z_k + Gamma u_k; each run
   of equal input samples is advanced by repeated squaring
-  (:func:`analytic._simulate._uniform_sequence`). Exact up to roundoff.
+  (:func:`analytic.solvers.uniform_sequence`). Exact up to roundoff.
 * ``rigid`` (nonlinear, the CoG terms): DOP853 on the four states, restarted at
   every input change, with several parameter sets integrated as one batch so the
   finite-difference Jacobian shares one step sequence (its columns then differ
@@ -23,10 +23,14 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from ._linear import kinematic_rows, reduced_state_space
-from ._rigid import mass_matrix
-from ._simulate import _uniform_sequence
+from .linear import kinematic_rows, reduced_state_space
+from .rigid import mass_matrix
+from .solvers import uniform_sequence
 from .params import Params
+
+
+__all__ = ["SIGNALS", "FIT_MODELS", "input_runs", "paper_signals", "rigid_signals", "signals"]
+
 
 #: The signals a fit compares, in this order (columns of the arrays returned here).
 SIGNALS: tuple[str, ...] = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
@@ -81,7 +85,7 @@ def paper_signals(p: Params, dt: float, u: np.ndarray) -> np.ndarray:
     z = np.zeros(4)
     X[0] = z
     for k0, k1 in input_runs(u):
-        seq = _uniform_sequence(Phi, Gam @ u[k0], z, k1 - k0)
+        seq = uniform_sequence(Phi, Gam @ u[k0], z, k1 - k0)
         X[k0:k1 + 1] = seq
         z = seq[-1]
     return X @ _output_matrix(p).T

@@ -32,6 +32,12 @@ import numpy as np
 
 from .params import Params
 
+
+__all__ = ["DAE_STATES", "REDUCED_STATES", "INPUTS", "OUTPUTS", "StateSpace", "kinematic_rows", "reduced_coefficients",
+           "reduced_state_space", "reduced_rhs_17", "descriptor", "steady_state_matrix", "steady_state_15",
+           "IndexReducedDAE", "index_reduced"]
+
+
 DAE_STATES = ("i_L", "i_P", "omega_L", "omega_P", "M_L", "M_P", "v_B", "omega_B")
 REDUCED_STATES = ("i_L", "i_P", "omega_L", "omega_P")
 INPUTS = ("u_L", "u_P")

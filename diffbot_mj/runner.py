@@ -29,9 +29,14 @@ from analytic import PAPER, COLUMNS, Params, Trajectory, get_scenario
 from analytic.inputs import as_input, segments
 from analytic.scenarios import Scenario
 
-from . import _recording
-from ._model import BuiltModel, build_model
-from ._motor import MotorHandler, motor_callbacks
+from . import recording
+from .robot import BuiltModel, build_model
+from .motors import MotorHandler, motor_callbacks
+
+
+__all__ = ["CONTACTS", "EXTRA", "ALL_COLUMNS", "scenario_controls", "settle", "log_mujoco_warning", "mujoco_warnings",
+           "warnings_of", "simulate_scenario"]
+
 
 CONTACTS = ("L", "P", "K")
 EXTRA = ("N_L", "N_P", "N_K", "fd_L", "fd_P", "slip_L", "slip_P", "slip_K",
@@ -51,7 +56,7 @@ def _as_scenario(scenario) -> Scenario:
     return get_scenario(scenario) if isinstance(scenario, str) else scenario
 
 
-def _controls(sc: Scenario, n: int, dt: float) -> tuple[np.ndarray, list[str]]:
+def scenario_controls(sc: Scenario, n: int, dt: float) -> tuple[np.ndarray, list[str]]:
     """(n+1, 2) duty of each step (row k: step from t_k), and notes on off-grid edges."""
     ins = (as_input(sc.u_L), as_input(sc.u_P))
     t = np.arange(n + 1) * dt
@@ -168,7 +173,7 @@ def _record(bm: BuiltModel, d: mujoco.MjData, row: np.ndarray, col: dict, fbuf: 
 _log = logging.getLogger("diffbot_mj")
 
 
-def _log_warning(msg: str) -> None:
+def log_mujoco_warning(msg: str) -> None:
     _log.warning("MuJoCo warning: %s", msg)
 
 
@@ -186,7 +191,7 @@ def mujoco_warnings(handler=None):
     if handler is None and old is not None:
         yield
         return
-    mujoco.set_mju_user_warning(handler or _log_warning)
+    mujoco.set_mju_user_warning(handler or log_mujoco_warning)
     try:
         yield
     finally:
@@ -222,7 +227,7 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
             equations as mjcb_act_dyn / mjcb_passive callbacks) or ``builtin``
             (MuJoCo's dcmotor actuator: no R_z).
         t_end: duration [s] (default: the scenario's).
-        outrigger: see :func:`diffbot_mj._model.build_model`.
+        outrigger: see :func:`diffbot_mj.robot.build_model`.
         settle_time: settling on the contacts before t = 0 [s].
         model_options: optional ``{"attribute": value}`` applied to ``model.opt`` after
             compiling (for experiments, e.g. ``{"noslip_iterations": 0}``).
@@ -231,7 +236,7 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
         model_kwargs: further keyword arguments of :func:`diffbot_mj.build_model`
             (for example a physics variant).
         recorder: ``rollout`` (MuJoCo's rollout in chunks plus sensors, no Python per
-            step; see :mod:`diffbot_mj._recording`), ``python`` (mj_forward and a
+            step; see :mod:`diffbot_mj.recording`), ``python`` (mj_forward and a
             contact loop every step) or ``auto`` (rollout, except for the Python
             callback motor, whose callbacks must run in this thread). Both record
             the same numbers (tested bit for bit).
@@ -255,12 +260,12 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integr
         raise ValueError("recorder = 'rollout' cannot run the Python callback motor (its callbacks need this thread)")
     bm = build_model(p, dt=dt, integrator=integrator, motor=motor, outrigger=outrigger,
                      contact_timeconst=contact_timeconst,
-                     spec_hook=_recording.add_sensors if recorder == "rollout" else None, **(model_kwargs or {}))
+                     spec_hook=recording.add_sensors if recorder == "rollout" else None, **(model_kwargs or {}))
     m = bm.model
     for k, v in (model_options or {}).items():
         setattr(m.opt, k, v)
     d = mujoco.MjData(m)
-    U, notes = _controls(sc, n, dt)
+    U, notes = scenario_controls(sc, n, dt)
     notes = bm.notes + notes
     col = {c: k for k, c in enumerate(ALL_COLUMNS)}
     data = np.full((n + 1, len(ALL_COLUMNS)), np.nan)
@@ -334,12 +339,12 @@ def _warning_total(d: mujoco.MjData) -> int:
 
 def _run_rollout(bm: BuiltModel, d: mujoco.MjData, U: np.ndarray, n: int, dt: float, scale: float, on_sample,
                  vmax: float, data: np.ndarray):
-    """Samples 0..n through chunked rollouts (see :mod:`diffbot_mj._recording`).
+    """Samples 0..n through chunked rollouts (see :mod:`diffbot_mj.recording`).
 
     Returns (data, diverged_at, why); ``data`` is cut after the last trustworthy sample.
     """
     m = bm.model
-    rec = _recording.Recorder(bm, d, ALL_COLUMNS)
+    rec = recording.Recorder(bm, d, ALL_COLUMNS)
     ctrl = np.zeros((n + 1, m.nu))
     ctrl[:, bm.ids["act_L"]] = U[:, 0] * scale
     ctrl[:, bm.ids["act_P"]] = U[:, 1] * scale
@@ -348,13 +353,13 @@ def _run_rollout(bm: BuiltModel, d: mujoco.MjData, U: np.ndarray, n: int, dt: fl
     col_t, col_uL, col_uP = ALL_COLUMNS.index("t"), ALL_COLUMNS.index("u_L"), ALL_COLUMNS.index("u_P")
     k0 = 0
     while k0 <= n:
-        k1 = min(n + 1, k0 + _recording.CHUNK_STEPS)
+        k1 = min(n + 1, k0 + recording.CHUNK_STEPS)
         warn0 = _warning_total(d)
         st, sd, warm_next = rec.run_chunk(state, warm, ctrl[k0:k1])
         # the state at each sample of the chunk: its start, then the output of each step but the last
         at = np.vstack([state[None], st[:-1]])
         texp = (np.arange(k0, k1) + 1) * dt
-        j, why = _recording.first_anomaly(st, texp, rec.o_qvel, vmax, m.nq, m.nv, m.na)
+        j, why = recording.first_anomaly(st, texp, rec.o_qvel, vmax, m.nq, m.nv, m.na)
         if _warning_total(d) != warn0:
             jw = _locate_warning(m, d, state, warm, ctrl[k0:k1])
             if j is None or jw <= j:

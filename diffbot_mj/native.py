@@ -2,7 +2,7 @@
 
 The plugin (``native/diffbot_dcmotor.c``, built by ``pip install -e .`` into
 ``diffbot_mj/_native/libdiffbot_dcmotor.so``) is the C twin of the Python
-callbacks of :mod:`diffbot_mj._motor`: ONE instance drives both wheel
+callbacks of :mod:`diffbot_mj.motors`: ONE instance drives both wheel
 actuators, because the supply resistance R_z couples their currents
 (eq. 11a,b)::
 
@@ -16,13 +16,13 @@ No Python runs inside ``mj_step``.
 
 Use::
 
-    from diffbot_mj import _plugin
-    _plugin.load()                         # once per process (idempotent)
-    bm = _plugin.build_model(params, dt=1e-3, integrator="rk4")   # like _model.build_model
-    # or convert any spec of the robot:  _plugin.apply_to_spec(spec, params)
+    from diffbot_mj import native
+    bm = diffbot_mj.robot.build_model(params, motor="plugin")   # the robot driven by it
+    native.apply_to_spec(spec, params)    # or convert any spec of the robot (loads the library)
 
-Viewer: ``python -m diffbot_mj.view`` (loads the plugin, then MuJoCo's viewer on
-``mjcf/diffbot/diffbot_plugin.xml``).
+Installed, the package registers :func:`register` under the ``mujoco.plugins`` entry
+point group, so ``import mujoco`` loads the library by itself and MuJoCo's own viewer
+opens the plugin robot: ``python -m mujoco.viewer --mjcf=mjcf/diffbot/diffbot_plugin.xml``.
 """
 
 from __future__ import annotations
@@ -34,11 +34,22 @@ import re
 import threading
 from pathlib import Path
 
-import mujoco
+from typing import TYPE_CHECKING
 
-from analytic import PAPER, Params
+from .resources import mjcf_dir
 
-from ._data import mjcf_dir
+
+__all__ = ["PLUGIN_NAME", "LIBRARY_NAME", "BUILD_INFO", "INSTANCE", "ACTUATORS", "SITE", "ENV_LIBRARY", "ENV_AUTOLOAD",
+           "MJCF_DIR", "PLUGIN_XML", "PluginError", "library_path", "build_info", "check_version", "load", "is_loaded",
+           "register", "plugin_config", "apply_to_spec", "plugin_xml_text", "write_plugin_xml"]
+
+
+# mujoco and analytic are imported where they are used: register() runs inside
+# ``import mujoco`` (the mujoco.plugins entry point) and must load nothing but the library
+if TYPE_CHECKING:
+    import mujoco
+
+    from analytic import Params
 
 PLUGIN_NAME = "diffbot.dcmotor"
 LIBRARY_NAME = "libdiffbot_dcmotor.so"
@@ -48,6 +59,8 @@ ACTUATORS = ("left_motor", "right_motor")
 SITE = "B"
 #: override the library location (a path to the .so); for development only
 ENV_LIBRARY = "DIFFBOT_DCMOTOR_LIBRARY"
+#: ``0`` turns off loading the library on ``import mujoco`` (the entry point)
+ENV_AUTOLOAD = "DIFFBOT_DCMOTOR_AUTOLOAD"
 
 # package data (the repository's top-level mjcf/), wherever diffbot-mj is installed
 MJCF_DIR = mjcf_dir()
@@ -104,6 +117,8 @@ def build_info(lib: Path | None = None) -> dict:
 
 def check_version(info: dict, version: int | None = None, version_string: str | None = None) -> None:
     """Raise :class:`PluginError` unless the library was built for the running MuJoCo."""
+    import mujoco
+
     version = mujoco.mj_version() if version is None else version
     version_string = mujoco.mj_versionString() if version_string is None else version_string
     built = info.get("mujoco_version_header")
@@ -121,6 +136,8 @@ def load() -> Path:
     anything) a library built for another MuJoCo version.
     """
     global _LOADED
+    import mujoco
+
     with _LOCK:
         if _LOADED is not None:
             return _LOADED
@@ -147,7 +164,27 @@ def is_loaded() -> bool:
     return _LOADED is not None
 
 
+def register() -> None:
+    """Entry point of the ``mujoco.plugins`` group: load the library into the MuJoCo being imported.
+
+    MuJoCo calls it at the end of ``import mujoco`` (its ``_load_all_bundled_plugins``),
+    so MuJoCo's own tools (``python -m mujoco.viewer --mjcf=...``) know ``diffbot.dcmotor``
+    without importing this project. It loads the shared library only (no numpy, scipy
+    or analytic model). ``DIFFBOT_DCMOTOR_AUTOLOAD=0`` turns it off; a failure is
+    reported by MuJoCo as a RuntimeWarning naming this entry point and the reason.
+    """
+    if os.environ.get(ENV_AUTOLOAD, "1").strip() == "0":
+        return
+    load()
+
+
 # --------------------------------------------------------------------------- MjSpec
+
+def _paper() -> Params:
+    from analytic import PAPER
+
+    return PAPER
+
 
 def _num(x: float) -> str:
     # repr round-trips a float exactly through the plugin's strtod
@@ -157,15 +194,16 @@ def _num(x: float) -> str:
     return repr(x)
 
 
-def plugin_config(p: Params = PAPER, drag: bool = True, site: str = SITE) -> dict[str, str]:
-    """The instance's config attributes for ``p`` (strings that parse back to the exact floats)."""
+def plugin_config(p: Params | None = None, drag: bool = True, site: str = SITE) -> dict[str, str]:
+    """The instance's config attributes for ``p`` (default: the paper's; strings that parse back to the exact floats)."""
+    p = _paper() if p is None else p
     cfg = {"R": _num(p.R), "L": _num(p.L), "K": _num(p.K), "R_z": _num(p.R_z), "U0": _num(p.U_0)}
     if drag:
         cfg.update(site=site, k_v=_num(p.k_v), k_omega=_num(p.k_omega))
     return cfg
 
 
-def apply_to_spec(spec: mujoco.MjSpec, p: Params = PAPER, actuators: tuple[str, str] = ACTUATORS,
+def apply_to_spec(spec: mujoco.MjSpec, p: Params | None = None, actuators: tuple[str, str] = ACTUATORS,
                   site: str = SITE, drag: bool = True, instance: str = INSTANCE) -> mujoco.MjSpec:
     """Turn the robot's two motor actuators of ``spec`` into ONE ``diffbot.dcmotor`` instance (in place).
 
@@ -174,6 +212,9 @@ def apply_to_spec(spec: mujoco.MjSpec, p: Params = PAPER, actuators: tuple[str, 
     ``p``. ``drag=True`` also makes the instance apply the chassis drag at
     ``site`` (then no Python passive callback is needed). Loads the plugin.
     """
+    import mujoco
+
+    p = _paper() if p is None else p
     load()
     spec.activate_plugin(PLUGIN_NAME)
     plg = spec.add_plugin(name=instance, plugin_name=PLUGIN_NAME, active=True)
@@ -192,48 +233,11 @@ def apply_to_spec(spec: mujoco.MjSpec, p: Params = PAPER, actuators: tuple[str, 
     return spec
 
 
-def build_spec(p: Params = PAPER, outrigger: bool = False, drag: bool = True, **kw) -> mujoco.MjSpec:
-    """The other engineer's robot spec (:func:`diffbot_mj._model.build_spec`) driven by the plugin."""
-    from . import _model
-
-    return apply_to_spec(_model.build_spec(p, "callback", outrigger, **kw), p, drag=drag)
-
-
-def build_model(p: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", outrigger: bool | str = "auto",
-                contact_timeconst: float | None = None, drag: bool = True, stand: bool = False):
-    """Like :func:`diffbot_mj._model.build_model` with ``motor="plugin"``: returns its ``BuiltModel``.
-
-    Stand-in until ``_model.build_model`` accepts ``motor="plugin"`` (calling
-    :func:`apply_to_spec` on its spec): the options below are applied exactly
-    as ``_model.build_model`` applies them, and the tests check that the
-    result equals the callback model in everything but the actuators.
-    """
-    from . import _model
-
-    if integrator not in _model.INTEGRATORS:
-        raise ValueError(f"unknown integrator {integrator!r}; known: {', '.join(_model.INTEGRATORS)}")
-    if not (math.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt = {dt!r} s must be > 0 s")
-    # the reference model: same outrigger decision, notes, ids and layout
-    kw = {"stand": stand} if stand else {}
-    ref = _model.build_model(p, dt, integrator, "callback", outrigger, contact_timeconst, **kw)
-    s = build_spec(p, ref.outrigger, drag, **kw)
-    s.option.timestep = dt
-    s.option.integrator = _model.INTEGRATORS[integrator]
-    tc = ref.contact_timeconst
-    for g in s.geoms:
-        if g.name.endswith("_collision") and g.name != "chassis_collision":
-            g.solref = [tc, 1.0]
-    ref.model = s.compile()
-    ref.motor = "plugin"
-    return ref
-
-
 _ACTUATOR_BLOCK = re.compile(r"<actuator>.*?</actuator>", re.S)
 _INCLUDE = '<include file="diffbot.xml"/>'
 
 
-def plugin_xml_text(p: Params = PAPER) -> str:
+def plugin_xml_text(p: Params | None = None) -> str:
     """The text of ``diffbot_plugin.xml``: scene.xml with diffbot.xml inlined, its motors on the plugin.
 
     A text transformation (not ``MjSpec.to_xml``, which rounds numbers to 6
@@ -261,7 +265,7 @@ def plugin_xml_text(p: Params = PAPER) -> str:
            f"{cfg}\n      </instance>\n    </plugin>\n  </extension>\n")
     header = (
         "<!--\n"
-        "  GENERATED by `python -m diffbot_mj._plugin` (diffbot_mj._plugin.write_plugin_xml) from\n"
+        "  GENERATED by `python -m diffbot_mj.native` (diffbot_mj.native.write_plugin_xml) from\n"
         "  scene.xml + diffbot.xml and analytic.PAPER: do not edit, regenerate (a test checks it).\n\n"
         "  The diffbot robot on its floor (the PAPER preset, dt and integrator of scene.xml), both\n"
         "  motors and the chassis drag computed by ONE instance of the native MuJoCo plugin\n"
@@ -270,16 +274,17 @@ def plugin_xml_text(p: Params = PAPER) -> str:
         "    x in {left_motor, right_motor}; act = current i_x [A], ctrl = duty u_x in [-1, 1]\n"
         "    (the motor gets u_x U0 volts), gear = p_G, w_x = p_G * wheel speed;\n"
         "    drag -k_v v_B at site B along the heading and -k_omega w_B about the vertical.\n\n"
-        "  The plugin library must be loaded before MuJoCo parses this file. Interactive viewer:\n"
-        "    .venv/bin/python -m diffbot_mj.view\n"
-        "  (= diffbot_mj._plugin.load(), then mujoco.viewer.launch_from_path(this file)).\n"
+        "  MuJoCo knows the plugin once its library is loaded; with diffbot-mj installed,\n"
+        "  `import mujoco` loads it (the mujoco.plugins entry point, diffbot_mj.native.register).\n"
+        "  Interactive viewer, the motors working (set the two duties in its Control panel):\n"
+        "    .venv/bin/python -m mujoco.viewer --mjcf=mjcf/diffbot/diffbot_plugin.xml\n"
         "-->\n")
     scene_body = scene.replace(_INCLUDE, ext + "\n  <!-- ===== inlined from diffbot.xml ===== -->" + body.rstrip()
                                + "\n  <!-- ===== end of diffbot.xml ===== -->")
     return header + scene_body
 
 
-def write_plugin_xml(path: str | Path = PLUGIN_XML, p: Params = PAPER) -> Path:
+def write_plugin_xml(path: str | Path = PLUGIN_XML, p: Params | None = None) -> Path:
     """(Re)generate ``mjcf/diffbot/diffbot_plugin.xml`` (see :func:`plugin_xml_text`)."""
     path = Path(path)
     path.write_text(plugin_xml_text(p))

@@ -29,11 +29,15 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
 from . import geometry
-from ._linear import index_reduced, kinematic_rows, reduced_state_space
-from ._rigid import RigidModel
+from .linear import index_reduced, kinematic_rows, reduced_state_space
+from .rigid import RigidModel
 from .inputs import as_input, segments
 from .params import Params
 from .trajectory import COLUMNS, Trajectory
+
+
+__all__ = ["MODELS", "EXTRA_COLUMNS", "ModelError", "SolverError", "uniform_sequence", "simulate", "steady_state"]
+
 
 MODELS = ("paper", "paper-dae", "rigid")
 EXTRA_COLUMNS = ("M_L", "M_P", "x_T", "y_T")
@@ -109,7 +113,7 @@ def _affine_flow(Az: np.ndarray, bz: np.ndarray, h: float) -> tuple[np.ndarray, 
     return E[:d, :d], E[:d, d]
 
 
-def _uniform_sequence(Phi: np.ndarray, gam: np.ndarray, z0: np.ndarray, n: int) -> np.ndarray:
+def uniform_sequence(Phi: np.ndarray, gam: np.ndarray, z0: np.ndarray, n: int) -> np.ndarray:
     """z_0 ... z_n of z_{j+1} = Phi z_j + gam, (n+1, d), by doubling."""
     d = z0.size
     Psi = np.eye(d + 1)
@@ -183,7 +187,7 @@ def _simulate_zoh(p: Params, model: str, ins, t: np.ndarray, alpha0: float, xy0)
             nodes = [_affine_flow(Az, bz, c * dt) for c in _GL_C]
             node_cache[key] = (_affine_flow(Az, bz, dt), nodes)
         (Phi, gam), nodes = node_cache[key]
-        seq = _uniform_sequence(Phi, gam, z, m)
+        seq = uniform_sequence(Phi, gam, z, m)
         if m > 0:
             acc = np.zeros((m, 2))
             for (Pq, gq), w in zip(nodes, _GL_W):
@@ -349,8 +353,8 @@ def steady_state(p: Params, u_L: float, u_P: float, model: str = "paper") -> dic
     ``paper``: eq. (15) (row 6 corrected, errata E2); ``rigid``: the rigid-body
     model's own (nonlinear) steady state.
     """
-    from ._linear import steady_state_15
-    from ._rigid import steady_state_rigid
+    from .linear import steady_state_15
+    from .rigid import steady_state_rigid
 
     if model in ("paper", "paper-dae"):
         return steady_state_15(p, u_L, u_P)

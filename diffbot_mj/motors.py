@@ -39,6 +39,10 @@ import numpy as np
 from analytic import Params
 
 
+
+__all__ = ["MotorHandler", "installed", "registered_models", "motor_callbacks"]
+
+
 class MotorHandler:
     """Callbacks of one compiled diffbot model."""
 

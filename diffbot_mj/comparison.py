@@ -14,12 +14,8 @@ linearly with dt (see README.md "Error budget" and tests/test_mujoco_agreement.p
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -29,8 +25,13 @@ from analytic import PAPER, Params, get_case, get_scenario
 from analytic.inputs import Constant
 from analytic.scenarios import CASES, Case, Scenario
 
-from ._feasibility import Limits, assess
-from ._runner import simulate_scenario
+from .feasibility import Limits, assess
+from .runner import simulate_scenario
+
+
+__all__ = ["POINTS", "MODELS", "TOLERANCES", "STEADY_TOLERANCES", "CompareResult", "settle_time", "case_scenario",
+           "compare"]
+
 
 POINTS = ("B", "L", "P", "K")
 MODELS = ("rigid", "paper")
@@ -68,7 +69,7 @@ def settle_time(p: Params, rel: float = 1e-6) -> float:
     return float(math.ceil(math.log(1.0 / rel) / slow))
 
 
-def _case_scenario(c: Case, p: Params) -> Scenario:
+def case_scenario(c: Case, p: Params) -> Scenario:
     T = settle_time(c.params(p))
     return Scenario(f"case{c.name}", Constant(c.u_L), Constant(c.u_P), T, l_L=c.l_L, l_P=c.l_P,
                     figure=f"{c.table} (steady state, run {T:.0f} s from rest)")
@@ -87,7 +88,7 @@ def _resolve(target):
 
 
 def compare(target, params: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", motor: str = "plugin",
-            out_dir: str | Path | None = None, tolerances: dict | None = None, limits: Limits = Limits(),
+            tolerances: dict | None = None, limits: Limits = Limits(),
             references: dict | None = None, **run_kwargs) -> CompareResult:
     """Run ``target`` (``fig8`` | ``fig9`` | ``fig10`` | ``A``..``D`` or an object) on MuJoCo and compare.
 
@@ -112,7 +113,7 @@ def compare(target, params: Params = PAPER, dt: float = 1e-3, integrator: str = 
     tol = {k: v * scale for k, v in tol.items()}
     if tolerances:
         tol.update(tolerances)
-    sc = _case_scenario(obj, params) if kind == "case" else obj
+    sc = case_scenario(obj, params) if kind == "case" else obj
     p = sc.params(params)
     tr = simulate_scenario(sc, params=params, dt=dt, integrator=integrator, motor=motor, **run_kwargs)
     feas = assess(tr, p.mu, limits)
@@ -209,13 +210,6 @@ def compare(target, params: Params = PAPER, dt: float = 1e-3, integrator: str = 
     table = _format(f"{sc.name}: MuJoCo ({integrator}, dt = {dt:g} s, motor {motor}) vs analytic", header, rows,
                     feas, failures, metrics["notes"])
     res = CompareResult(metrics, table, not failures, failures, tr, ref if kind == "scenario" else {})
-    if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        _write_json(out / "metrics.json", metrics)
-        tr.write_csv(out / "trajectory.csv", columns=tr.columns)
-        for f in ("metrics.json", "trajectory.csv"):
-            os.chmod(out / f, 0o644)
     return res
 
 
@@ -240,20 +234,3 @@ def _format(title, header, rows, feas, failures, notes=()) -> str:
     lines.append("verdict: " + ("OK" if not failures else "FAILED"))
     lines += [f"  - {m}" for m in failures]
     return "\n".join(lines)
-
-
-def _write_json(path: Path, obj) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(obj, fh, indent=2, default=_json_default)
-    os.replace(tmp, path)
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, tuple):
-        return list(o)
-    return str(o)

@@ -16,6 +16,10 @@ import numpy as np
 from analytic import Trajectory
 
 
+
+__all__ = ["Limits", "Finding", "Feasibility", "assess"]
+
+
 @dataclass(frozen=True)
 class Limits:
     """Thresholds of the feasibility checks (SI).

@@ -24,10 +24,14 @@ from contextlib import contextmanager
 
 from .errors import UsageError
 
+
+__all__ = ["MAX_THREADS_PER_CORE", "usable_cores", "check_count", "ThreadsEngine", "RayEngine", "make_engine"]
+
+
 MAX_THREADS_PER_CORE = 4        # oversubscription beyond this only adds switching
 
 
-def _cores() -> int:
+def usable_cores() -> int:
     try:
         return len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
@@ -38,7 +42,7 @@ def check_count(option: str, value, hi: int) -> int:
     """A worker/thread count, checked: a whole number in 1..hi (UsageError naming the range)."""
     if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= hi:
         raise UsageError(f"{option} {value!r}: must be a whole number from 1 to {hi} "
-                         f"(this machine has {_cores()} core(s); at most {MAX_THREADS_PER_CORE} per core)")
+                         f"(this machine has {usable_cores()} core(s); at most {MAX_THREADS_PER_CORE} per core)")
     return value
 
 
@@ -51,10 +55,12 @@ class ThreadsEngine:
     """
 
     name = "threads"
+    #: chunks run in this process (the caller's MuJoCo warning routing applies to them)
+    in_process = True
 
     def __init__(self, threads: int | None = None, window: int | None = None):
-        hi = MAX_THREADS_PER_CORE * _cores()
-        self.workers = check_count("--threads", _cores() if threads is None else threads, hi)
+        hi = MAX_THREADS_PER_CORE * usable_cores()
+        self.workers = check_count("--threads", usable_cores() if threads is None else threads, hi)
         self.window = window or 2 * self.workers
         self.startup_s = 0.0
         self._pool: ThreadPoolExecutor | None = None
@@ -114,11 +120,16 @@ def _keep_sigterm():
             signal.signal(signal.SIGTERM, old)
 
 
-def _warm() -> int:
-    """Import what a chunk needs (counted as start-up, not as sweep time); the worker's PID."""
-    import diffbot_mj.sweep  # noqa: F401
-    import mujoco  # noqa: F401
+#: what a Ray worker imports before the sweep's clock starts (the modules of the chunk function)
+WARM_MODULES = ("mujoco", "diffbot_mj.sweep")
 
+
+def _warm(modules: Sequence[str]) -> int:
+    """Import what a chunk needs (counted as start-up, not as sweep time); the worker's PID."""
+    import importlib
+
+    for m in modules:
+        importlib.import_module(m)
     return os.getpid()
 
 
@@ -140,12 +151,14 @@ class RayEngine:
     """
 
     name = "ray"
+    #: chunks run in worker processes of their own
+    in_process = False
     # Ray resolves "127.0.0.1" to the machine's outward IP unless told it is not part of a cluster of hosts
     _LOCAL_ENV = {"RAY_USAGE_STATS_ENABLED": "0", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
                   "RAY_DISABLE_IMPORT_WARNING": "1"}
 
     def __init__(self, address: str | None = None, workers: int | None = None, max_retries: int = 3,
-                 window: int | None = None):
+                 window: int | None = None, warm_modules: Sequence[str] = WARM_MODULES):
         try:
             import ray  # noqa: F401
         except ImportError:
@@ -153,17 +166,18 @@ class RayEngine:
         if address is not None and (not isinstance(address, str) or not address.strip()):
             raise UsageError(f"--address {address!r}: give HOST:PORT of a running Ray cluster's GCS, or 'auto'")
         self.address = address
-        hi = MAX_THREADS_PER_CORE * _cores() if address is None else 100_000
+        hi = MAX_THREADS_PER_CORE * usable_cores() if address is None else 100_000
         self.workers = None if workers is None else check_count("--workers", workers, hi)
         if self.workers is None and address is None:
-            self.workers = _cores()
+            self.workers = usable_cores()
         self.max_retries = max_retries
         self._window = window
         self.startup_s = 0.0
         self.temp_dir: str | None = None
         self.worker_pids: set[int] = set()
         self._saved_env: dict[str, str | None] = {}
-        self._remote = None
+        self._remotes: dict = {}
+        self._warm_modules = tuple(warm_modules)
         self._depth = 0
 
     @property
@@ -185,12 +199,9 @@ class RayEngine:
         t0 = time.perf_counter()
         with _keep_sigterm():
             self._start(ray)
-        from .sweep import run_chunk_quiet
-
         try:
-            self._remote = ray.remote(max_retries=self.max_retries, num_cpus=1)(run_chunk_quiet)
             warm = ray.remote(num_cpus=1)(_warm)
-            self.worker_pids = set(ray.get([warm.remote() for _ in range(self.workers)]))
+            self.worker_pids = set(ray.get([warm.remote(self._warm_modules) for _ in range(self.workers)]))
         except BaseException:            # SIGTERM while warming up: still shut the instance down
             self._depth = 1
             self.__exit__(None, None, None)
@@ -250,6 +261,7 @@ class RayEngine:
         self._depth -= 1
         if self._depth > 0:
             return
+        self._remotes = {}              # bound to this instance of Ray
         if ray.is_initialized():
             ray.shutdown()
         for k, v in self._saved_env.items():
@@ -265,10 +277,10 @@ class RayEngine:
     def map_ordered(self, fn: Callable, spec, bounds: Sequence[tuple[int, int]]) -> Iterator[list]:
         import ray
 
-        assert self._remote is not None, "enter the engine first"
-        from .sweep import run_chunk
-
-        remote = self._remote if fn is run_chunk else ray.remote(max_retries=self.max_retries, num_cpus=1)(fn)
+        assert self._depth > 0, "enter the engine first"
+        remote = self._remotes.get(fn)
+        if remote is None:
+            remote = self._remotes[fn] = ray.remote(max_retries=self.max_retries, num_cpus=1)(fn)
         spec_ref = ray.put(spec)
         pending: dict = {}
         done: dict[int, list] = {}

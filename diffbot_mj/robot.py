@@ -34,14 +34,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from analytic import PAPER, Params
 
-from ._data import mjcf_dir
+from .resources import mjcf_dir
+
+
+__all__ = ["MJCF_DIR", "SCENE_XML", "WHEEL_MASS", "CASTER_MASS", "CASTER_RADIUS", "ROLL_PITCH_FACTOR",
+           "WHEEL_HALF_WIDTH", "INTEGRATORS", "MOTORS", "PHYSICS", "ModelBuildError", "MassLayout", "rotor_positions",
+           "mass_layout", "MIN_SUPPORT_MARGIN", "outrigger_position", "cog_inside_support", "BuiltModel",
+           "STAND_HEIGHT", "build_spec", "build_model", "inertia_report"]
+
 
 # package data (the repository's top-level mjcf/), wherever diffbot-mj is installed
 MJCF_DIR = mjcf_dir()
@@ -228,14 +234,17 @@ STAND_HEIGHT = 0.1   # m: on the test stand the wheels hang this far above the f
 
 
 def build_spec(p: Params = PAPER, motor: str = "callback", outrigger: bool = False,
-               stand: bool = False, physics: str = "paper", gear_timeconst: float = 0.002) -> mujoco.MjSpec:
+               stand: bool = False, physics: str = "paper", gear_timeconst: float = 0.002,
+               plugin_drag: bool = True) -> mujoco.MjSpec:
     """The MjSpec of scene.xml with every Params-dependent number set.
 
     ``stand=True``: the chassis is fixed to the world (free joint deleted) with
     the wheels in the air: each motor then drives only its own wheel, eq. (11)
     and (12) with M = 0, a linear ODE with an exact solution (motor tests).
     ``physics``: ``"paper"`` | ``"real"`` (module docstring); ``gear_timeconst``:
-    solref time constant of the rotor-wheel gear equality [s] (``"real"`` only).
+    solref time constant of the rotor-wheel gear equality [s] (``"real"`` only);
+    ``plugin_drag``: under ``motor="plugin"``, whether the plugin instance also applies the
+    chassis drag (``False``: no drag at all, for tests that isolate it).
     """
     if motor not in MOTORS:
         raise ValueError(f"unknown motor {motor!r}; known: {', '.join(MOTORS)}")
@@ -312,9 +321,9 @@ def build_spec(p: Params = PAPER, motor: str = "callback", outrigger: bool = Fal
             act.set_to_dcmotor(motorconst=[p.K, p.K], resistance=p.R, inductance=[p.L, 0.0])
     if motor == "plugin":
         # the native diffbot.dcmotor: ONE instance for both actuators, drag included
-        from . import _plugin
+        from . import native
 
-        _plugin.apply_to_spec(s, p)
+        native.apply_to_spec(s, p, drag=plugin_drag)
     if physics == "real":
         _make_real(s, p, lay, gear_timeconst)
     return s
@@ -362,7 +371,7 @@ def _make_real(s: mujoco.MjSpec, p: Params, lay: MassLayout, gear_timeconst: flo
 def build_model(p: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", motor: str = "callback",
                 outrigger: bool | str = "auto", contact_timeconst: float | None = None,
                 stand: bool = False, physics: str = "paper", refsafe: bool | str = "auto",
-                cone: str | None = None, spec_hook=None) -> BuiltModel:
+                cone: str | None = None, spec_hook=None, plugin_drag: bool = True) -> BuiltModel:
     """Compile the robot for ``p``.
 
     Args:
@@ -409,7 +418,7 @@ def build_model(p: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", mo
             f"support: CoG T is {'outside' if not inside else 'inside'} the L-P-K support triangle "
             f"(margin {margin * 1e3:.1f} mm); a second frictionless caster (outrigger) at "
             f"{outrigger_position(p).tolist()} m (body frame) was added so the robot can stand")
-    s = build_spec(p, motor, outrigger, stand, physics, gear_timeconst=2.0 * dt)
+    s = build_spec(p, motor, outrigger, stand, physics, gear_timeconst=2.0 * dt, plugin_drag=plugin_drag)
     s.option.timestep = dt
     s.option.integrator = INTEGRATORS[integrator]
     if physics == "real" and contact_timeconst is None:
