@@ -23,6 +23,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
+from .conventions import SIGNALS as _SIGNALS
 from .linear import kinematic_rows, reduced_state_space
 from .rigid import mass_matrix
 from .solvers import uniform_sequence
@@ -33,7 +34,7 @@ __all__ = ["SIGNALS", "FIT_MODELS", "input_runs", "paper_signals", "rigid_signal
 
 
 #: The signals a fit compares, in this order (columns of the arrays returned here).
-SIGNALS: tuple[str, ...] = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
+SIGNALS: tuple[str, ...] = _SIGNALS
 FIT_MODELS: tuple[str, ...] = ("paper", "rigid")
 
 _RTOL = 1e-12

@@ -10,7 +10,7 @@ centre of gravity T is l_T ahead of B.
     K = B + l_K h - a n,   a = (l_P - l_L) / 2
     T = B + l_T h
 
-The printed eq. (10) differs (see docs/errata.md, E5/E6);
+The printed eq. (10) differs (see docs/errata.md, E8/E9);
 :func:`contact_points_as_printed` keeps it for the record and its tests.
 """
 
@@ -57,7 +57,7 @@ def contact_points(p: Params, x_B, y_B, alpha) -> dict[str, np.ndarray]:
 
 
 def contact_points_as_printed(p: Params, x_B, y_B, alpha) -> dict[str, np.ndarray]:
-    """Eq. (10a-c) exactly as printed (wrong except at alpha = pi/2 + k*pi; errata E5, E6)."""
+    """Eq. (10a-c) exactly as printed (wrong except at alpha = pi/2 + k*pi; errata E8, E9)."""
     x_B, y_B, alpha = (np.asarray(v, dtype=float) for v in (x_B, y_B, alpha))
     a = 0.5 * (p.l_P - p.l_L)
     gamma = np.arctan(a / p.l_K) if p.l_K != 0 else np.sign(a) * np.pi / 2

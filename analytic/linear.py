@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .conventions import REDUCED_STATES as _REDUCED, SIGNALS, STATES
 from .params import Params
 
 
@@ -38,8 +39,8 @@ __all__ = ["DAE_STATES", "REDUCED_STATES", "INPUTS", "OUTPUTS", "StateSpace", "k
            "IndexReducedDAE", "index_reduced"]
 
 
-DAE_STATES = ("i_L", "i_P", "omega_L", "omega_P", "M_L", "M_P", "v_B", "omega_B")
-REDUCED_STATES = ("i_L", "i_P", "omega_L", "omega_P")
+DAE_STATES = STATES
+REDUCED_STATES = _REDUCED
 INPUTS = ("u_L", "u_P")
 OUTPUTS = ("v_B", "omega_B")
 
@@ -205,7 +206,7 @@ class IndexReducedDAE:
     DM: np.ndarray
     gv: np.ndarray
     gw: np.ndarray
-    states: tuple[str, ...] = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
+    states: tuple[str, ...] = SIGNALS
 
     def constraint(self, y: np.ndarray) -> np.ndarray:
         y = np.atleast_2d(y)

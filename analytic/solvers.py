@@ -29,6 +29,7 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
 from . import geometry
+from .conventions import ANALYTIC_MODELS, EXTRA_COLUMNS, SIGNALS
 from .linear import index_reduced, kinematic_rows, reduced_state_space
 from .rigid import RigidModel
 from .inputs import as_input, segments
@@ -39,9 +40,8 @@ from .trajectory import COLUMNS, Trajectory
 __all__ = ["MODELS", "EXTRA_COLUMNS", "ModelError", "SolverError", "uniform_sequence", "simulate", "steady_state"]
 
 
-MODELS = ("paper", "paper-dae", "rigid")
-EXTRA_COLUMNS = ("M_L", "M_P", "x_T", "y_T")
-_SIG = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B", "M_L", "M_P")
+MODELS = ANALYTIC_MODELS
+_SIG = SIGNALS + ("M_L", "M_P")
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(4)
 _GL_C = 0.5 * (_GL_X + 1.0)   # nodes on [0, 1]

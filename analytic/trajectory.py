@@ -11,25 +11,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .conventions import COLUMNS, SIGNALS, UNITS
+
 
 __all__ = ["COLUMNS", "SIGNALS", "UNITS", "CSV_FORMAT", "EXTRA_FORMAT", "CsvRateError", "csv_stride", "stride_rows",
            "two_rate_rows", "Trajectory"]
 
-
-#: The columns of ``trajectory.csv`` (SI units; speeds omega_L, omega_P motor side).
-COLUMNS: tuple[str, ...] = (
-    "t", "u_L", "u_P", "i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B", "alpha",
-    "x_B", "y_B", "x_L", "y_L", "x_P", "y_P", "x_K", "y_K",
-)
-
-#: The six signals the models are compared and fitted on (currents, motor-side speeds, chassis speeds).
-SIGNALS: tuple[str, ...] = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
-
-UNITS: dict[str, str] = {
-    "t": "s", "u_L": "1", "u_P": "1", "i_L": "A", "i_P": "A", "omega_L": "rad/s", "omega_P": "rad/s",
-    "v_B": "m/s", "omega_B": "rad/s", "alpha": "rad", "x_B": "m", "y_B": "m", "x_L": "m", "y_L": "m",
-    "x_P": "m", "y_P": "m", "x_K": "m", "y_K": "m", "M_L": "N*m", "M_P": "N*m", "x_T": "m", "y_T": "m",
-}
 
 #: printf format of a CSV value. The agreement metrics are differences of two
 #: signals as small as 3e-8 of the signals themselves (fig8: v_B against the paper

@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_analytic.py [--json]
 
-Target (issue 2): a 20 s scenario at 1 ms output in under 20 ms with the exact
+Target: a 20 s scenario at 1 ms output in under 20 ms with the exact
 path on this 2-core machine. The baseline is solve_ivp(RK45, rtol=1e-9) on the
 same model, output grid and pose integration, measured in the same run; the
 result is printed as a ratio so that it means the same on a faster machine.

@@ -6,7 +6,7 @@ The workload unit W is one 20 s fig9 run of the plugin robot (RK4, 1 ms: 20,000
 steps) through ``mujoco.rollout``, no recording, the median of ``--repeat`` runs
 timed right before and after the main job. A phase of ``k W`` costs k such runs,
 on this machine or any other; that is the figure to compare across machines.
-The targets are stated for this 2-core machine (issue: 30 s for today's outputs,
+The targets are stated for this 2-core machine (30 s for today's outputs,
 40 s with the videos and the limits section) and converted to W with the W
 measured here.
 """

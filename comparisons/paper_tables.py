@@ -5,7 +5,7 @@
 
 import argparse
 
-from analytic.reproduction import write_reproduction
+from diffbot_mj.report import write_reproduction
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

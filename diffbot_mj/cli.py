@@ -20,6 +20,8 @@ import sys
 from pathlib import Path
 
 import analytic
+from analytic.conventions import (ANALYTIC_MODELS, DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, INTEGRATORS, MOTORS,
+                                  PHYSICS)
 from analytic.params import ParameterError, Params, describe, explicit_overrides, resolve
 from analytic.scenarios import check_overrides
 from analytic.trajectory import csv_stride
@@ -28,20 +30,13 @@ from .errors import CheckFailed, DiffbotError, Interrupted, UsageError
 from .outdir import OutputDir, json_safe, signals_raise
 
 
-__all__ = ["run_one", "ANALYTIC_MODELS", "PHYSICS", "MOTORS", "INTEGRATORS", "DEFAULT_DT", "DEFAULT_MOTOR", "DEFAULT_INTEGRATOR",
-           "DEFAULT_MAX_MEMORY_GB", "version_text", "cmd_params", "cmd_steady_state", "cmd_simulate", "cmd_compare",
+__all__ = ["run_one", "DEFAULT_MAX_MEMORY_GB", "version_text", "cmd_params", "cmd_steady_state", "cmd_simulate", "cmd_compare",
            "cmd_recover", "cmd_sweep", "cmd_reproduce", "cmd_run_all", "build_parser", "main"]
+
 
 
 log = logging.getLogger("diffbot_mj")
 
-ANALYTIC_MODELS = ("paper", "rigid", "paper-dae")
-PHYSICS = ("paper", "real")
-MOTORS = ("plugin", "callback", "builtin")
-INTEGRATORS = ("rk4", "implicitfast", "euler")
-DEFAULT_DT = 1e-3
-DEFAULT_MOTOR = "plugin"
-DEFAULT_INTEGRATOR = "rk4"
 DEFAULT_MAX_MEMORY_GB = 4.0
 
 #: measured peak memory per recorded sample [bytes] (fig9, dt 1e-3 vs 1e-4, /usr/bin/time):
@@ -508,7 +503,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from analytic.reproduction import write_reproduction
+    from diffbot_mj.report import write_reproduction
 
     out = Path(args.out)
     if out.is_dir():
@@ -632,10 +627,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "replace the scenario's input by a constant duty in -1..1")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output directory: sweep.csv, sweep.md, sweep.png, validity.png/svg")
-    p.add_argument("--dt", type=float, default=1e-3, help="timestep [s], > 0")
+    p.add_argument("--dt", type=float, default=DEFAULT_DT, help="timestep [s], > 0")
     p.add_argument("--t-end", type=float, default=None, help="rollout length [s], a whole multiple of --dt "
                    "(default: the scenario's)")
-    p.add_argument("--integrator", default="rk4", choices=("rk4", "implicitfast", "euler"), help="MuJoCo integrator")
+    p.add_argument("--integrator", default=DEFAULT_INTEGRATOR, choices=INTEGRATORS, help="MuJoCo integrator")
     p.add_argument("--physics", default=None, choices=PHYSICS,
                    help="MuJoCo world and base parameters: paper (the paper's assumptions forced) or real (rotor "
                         "bodies, mu 1, default contacts) (default paper); every point gets the predicted and the "

@@ -6,8 +6,9 @@ linearly with dt (see README.md "Error budget" and tests/test_mujoco_agreement.p
 * ``rk4``: the integrator's own error is negligible (4th order); the budget is
   MuJoCo's soft contact: its velocity feedback 2/timeconst (timeconst = 2 dt)
   lets the wheels slide sideways at v_B omega_B timeconst / 2 while turning, so
-  the robot drifts on a circle of radius v_B timeconst / 2 around the rigid
-  path (0.07 mm in fig9) and the wheel speeds pick up ~1e-5 relative. Linear in dt.
+  B strays from the rigid path by a distance of scale v_B timeconst / 2 (0.068 mm
+  in fig9; measured 0.030 to 0.096 mm over the turn) and the wheel speeds pick up
+  ~1e-5 relative. Linear in dt.
 * ``euler`` / ``implicitfast``: first order in dt; the current loop (L/R = 25 ms)
   dominates: ~1e-2 relative at dt = 1 ms.
 """
@@ -15,11 +16,13 @@ linearly with dt (see README.md "Error budget" and tests/test_mujoco_agreement.p
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 import analytic
+from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR
 from analytic.trajectory import SIGNALS
 from analytic import PAPER, Params, get_case, get_scenario
 from analytic.inputs import Constant
@@ -50,13 +53,37 @@ STEADY_TOLERANCES = {"rk4": 2e-5, "implicitfast": 2e-2, "implicit": 2e-2, "euler
 
 @dataclass
 class CompareResult:
+    """One experiment's result: what every consumer (CLI, run-all, the log, plots, renders) reads.
+
+    Attributes:
+        metrics: everything measured, JSON-ready (``metrics.json``): agreement per model and
+            signal, tolerances, feasibility, notes, MuJoCo's warnings.
+        table: the printed comparison (notes, feasibility and verdict included).
+        ok: feasibility holds and MuJoCo agrees with the rigid model within the tolerances.
+        failures: the named checks that failed.
+        trajectory: the MuJoCo run (:class:`analytic.Trajectory`, time-first; its extra
+            columns carry the contacts: normal loads N_*, friction demand fd_*, slip_*).
+        references: the analytic trajectories of a scenario on the same grid,
+            ``{"rigid": ..., "paper": ...}`` (computed once per experiment; empty for a case).
+        steady_states: a case's analytic steady states ``{"rigid": {...}, "paper": {...}}``
+            (eq. 15 and the rigid model's; computed once; empty for a scenario).
+        scenario: the :class:`analytic.Scenario` that ran (a case's run from rest included).
+        params: the parameters of the run (the scenario's geometry applied).
+        feasibility: the paper's assumptions checked on the run (:class:`Feasibility`).
+        timings: wall seconds of ``simulation``, ``references`` and ``comparison``.
+    """
+
     metrics: dict
     table: str
     ok: bool
     failures: list = field(default_factory=list)
     trajectory: object = None
-    #: the analytic trajectories compared against (scenarios): {"rigid": ..., "paper": ...}
     references: dict = field(default_factory=dict)
+    steady_states: dict = field(default_factory=dict)
+    scenario: Scenario | None = None
+    params: Params | None = None
+    feasibility: object = None
+    timings: dict = field(default_factory=dict)
 
     def __str__(self) -> str:
         return self.table
@@ -87,7 +114,7 @@ def _resolve(target):
     raise TypeError(f"compare: expected a scenario/case name or object, got {target!r}")
 
 
-def compare(target, params: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", motor: str = "plugin",
+def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR, motor: str = DEFAULT_MOTOR,
             tolerances: dict | None = None, limits: Limits = Limits(),
             references: dict | None = None, **run_kwargs) -> CompareResult:
     """Run ``target`` (``fig8`` | ``fig9`` | ``fig10`` | ``A``..``D`` or an object) on MuJoCo and compare.
@@ -115,7 +142,11 @@ def compare(target, params: Params = PAPER, dt: float = 1e-3, integrator: str = 
         tol.update(tolerances)
     sc = case_scenario(obj, params) if kind == "case" else obj
     p = sc.params(params)
+    timings = {}
+    t0 = time.perf_counter()
     tr = simulate_scenario(sc, params=params, dt=dt, integrator=integrator, motor=motor, **run_kwargs)
+    timings["simulation"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
     feas = assess(tr, p.mu, limits)
     failures = list(feas.failures)
     metrics = {"target": sc.name, "kind": kind, "dt": dt, "integrator": integrator, "motor": motor,
@@ -130,9 +161,11 @@ def compare(target, params: Params = PAPER, dt: float = 1e-3, integrator: str = 
     if kind == "scenario":
         # the caller may already have them (a streaming log computes them before the run)
         ref = dict(references or {})
+        t1 = time.perf_counter()
         for mod in MODELS:
             if mod not in ref:
                 ref[mod] = analytic.simulate_scenario(sc, params, model=mod, dt=dt)
+        timings["references"] = time.perf_counter() - t1
         n = len(tr.t)
         for mod in MODELS:
             a = ref[mod]
@@ -186,8 +219,11 @@ def compare(target, params: Params = PAPER, dt: float = 1e-3, integrator: str = 
         c = obj
         last = {s: float(tr[s][-1]) for s in SIGNALS}
         metrics["final_sample"] = last
+        t1 = time.perf_counter()
+        steady = {mod: analytic.steady_state(p, c.u_L, c.u_P, model=mod) for mod in MODELS}
+        timings["references"] = time.perf_counter() - t1
         for mod in MODELS:
-            ss = analytic.steady_state(p, c.u_L, c.u_P, model=mod)
+            ss = steady[mod]
             sc_i = max(abs(ss["i_L"]), abs(ss["i_P"]))
             sc_w = max(abs(ss["omega_L"]), abs(ss["omega_P"]))
             scales = {"i_L": sc_i, "i_P": sc_i, "omega_L": sc_w, "omega_P": sc_w,
@@ -209,7 +245,9 @@ def compare(target, params: Params = PAPER, dt: float = 1e-3, integrator: str = 
     metrics["ok"] = not failures
     table = _format(f"{sc.name}: MuJoCo ({integrator}, dt = {dt:g} s, motor {motor}) vs analytic", header, rows,
                     feas, failures, metrics["notes"])
-    res = CompareResult(metrics, table, not failures, failures, tr, ref if kind == "scenario" else {})
+    timings["comparison"] = time.perf_counter() - t0 - timings["references"]
+    res = CompareResult(metrics, table, not failures, failures, tr, ref if kind == "scenario" else {},
+                        steady if kind == "case" else {}, sc, p, feas, timings)
     return res
 
 

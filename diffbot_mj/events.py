@@ -18,6 +18,7 @@ from typing import Callable
 
 import numpy as np
 
+from analytic.conventions import DEFAULT_DT, DEFAULT_MOTOR, DEFAULT_PHYSICS
 from analytic import Params, Trajectory
 from analytic import limits as _limits
 from analytic.limits import first_run
@@ -46,13 +47,13 @@ def wheel_spin_inertia(p: Params) -> float:
     return 0.5 * WHEEL_MASS * p.r**2
 
 
-def compiled_cog_height(p: Params, physics: str = "paper") -> float:
+def compiled_cog_height(p: Params, physics: str = DEFAULT_PHYSICS) -> float:
     """Height of the compiled robot's CoG above the ground [m] (``h_T`` of the world that is built)."""
     bm = build_model(p, physics=physics, outrigger=False if physics == "real" else "auto")
     return p.r + inertia_report(bm.model, bm.ids["chassis"])["z_T"]
 
 
-def predict_for(sc, base: Params, physics: str = "paper", dt: float = 1e-3, t_end: float | None = None,
+def predict_for(sc, base: Params, physics: str = DEFAULT_PHYSICS, dt: float = DEFAULT_DT, t_end: float | None = None,
                 tip_hold: float = 0.05, rigid: Trajectory | None = None) -> Prediction:
     """The analytic prediction for a scenario as the MuJoCo robot of ``physics`` is built.
 
@@ -228,7 +229,7 @@ class Verdict:
 
 
 def convergence(run: Callable[..., Trajectory], quantities: Callable[[Trajectory], dict],
-                tolerances: dict, dt: float = 1e-3, contact_timeconst: float | None = None,
+                tolerances: dict, dt: float = DEFAULT_DT, contact_timeconst: float | None = None,
                 cone: str = "elliptic") -> list[Verdict]:
     """Rerun at dt/2, with the contact time constant halved and with the other cone.
 
@@ -304,8 +305,8 @@ def standard_quantities(p: Params) -> tuple[Callable[[Trajectory], dict], dict]:
     return q, tol
 
 
-def verdicts(sc, base: Params, physics: str = "paper", dt: float = 1e-3, t_end: float | None = None,
-             contact_timeconst: float | None = None, motor: str = "plugin") -> list[Verdict]:
+def verdicts(sc, base: Params, physics: str = DEFAULT_PHYSICS, dt: float = DEFAULT_DT, t_end: float | None = None,
+             contact_timeconst: float | None = None, motor: str = DEFAULT_MOTOR) -> list[Verdict]:
     """Convergence verdicts of :func:`standard_quantities` for a scenario (4 MuJoCo runs).
 
     A quantity is a prediction only if it is ``converged``; otherwise it is reported

@@ -20,6 +20,7 @@ from pathlib import Path
 
 
 import analytic
+from analytic.conventions import DEFAULT_DT
 from analytic import Params
 
 __all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge", "events_side_by_side", "TRUST_CHECKS",
@@ -58,7 +59,7 @@ def judge(tr, p: Params, physics: str) -> tuple[list, list, object]:
     return fails, finds, feas
 
 
-def events_side_by_side(sc, params: Params, physics: str, tr, dt: float = 1e-3, rigid=None):
+def events_side_by_side(sc, params: Params, physics: str, tr, dt: float = DEFAULT_DT, rigid=None):
     """(prediction or None, metrics.json ``events`` rows, why there is no prediction or "") of a MuJoCo run."""
     from . import events as ev
 

@@ -38,6 +38,8 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_PHYSICS
+from analytic.conventions import INTEGRATORS as _INTEGRATOR_NAMES, MOTORS, PHYSICS
 from analytic import PAPER, Params
 
 from .resources import mjcf_dir
@@ -59,12 +61,8 @@ CASTER_RADIUS = 0.015      # m, a modelling choice (the caster has no influence 
 ROLL_PITCH_FACTOR = 0.6    # chassis roll/pitch inertia = factor * its yaw inertia (not in the paper)
 WHEEL_HALF_WIDTH = 0.006   # m, a modelling choice: the visual disc, and the real variant's collision ellipsoid
 
-INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER,
-               "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
-               "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-               "rk4": mujoco.mjtIntegrator.mjINT_RK4}
-MOTORS = ("plugin", "callback", "builtin")
-PHYSICS = ("paper", "real")
+#: analytic.conventions.INTEGRATORS -> MuJoCo's enum
+INTEGRATORS = {name: getattr(mujoco.mjtIntegrator, f"mjINT_{name.upper()}") for name in _INTEGRATOR_NAMES}
 
 
 class ModelBuildError(ValueError):
@@ -82,7 +80,7 @@ class MassLayout:
     caster_inertia: float
     armature: float
     damping: float
-    physics: str = "paper"
+    physics: str = DEFAULT_PHYSICS
     rotor_positions: tuple = ()      # ((x, y), ...) body frame, at axle height; physics="real" only
     rotor_inertia: np.ndarray | None = None   # (3,) (transverse, axial, transverse); physics="real" only
 
@@ -92,7 +90,7 @@ def rotor_positions(p: Params) -> tuple:
     return ((0.0, 0.5 * p.l_L), (0.0, -0.5 * p.l_P))
 
 
-def mass_layout(p: Params, outrigger: bool = False, physics: str = "paper") -> MassLayout:
+def mass_layout(p: Params, outrigger: bool = False, physics: str = DEFAULT_PHYSICS) -> MassLayout:
     """Distribute m, T and J_T over chassis, wheels, caster(s) (and rotors); raises :class:`ModelBuildError`.
 
     ``physics="real"``: two rotor bodies of ``p.rotor_mass`` with axial inertia
@@ -227,14 +225,14 @@ class BuiltModel:
     ids: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
     contact_timeconst: float = 0.0
-    physics: str = "paper"
+    physics: str = DEFAULT_PHYSICS
 
 
 STAND_HEIGHT = 0.1   # m: on the test stand the wheels hang this far above the floor
 
 
 def build_spec(p: Params = PAPER, motor: str = "callback", outrigger: bool = False,
-               stand: bool = False, physics: str = "paper", gear_timeconst: float = 0.002,
+               stand: bool = False, physics: str = DEFAULT_PHYSICS, gear_timeconst: float = 0.002,
                plugin_drag: bool = True) -> mujoco.MjSpec:
     """The MjSpec of scene.xml with every Params-dependent number set.
 
@@ -368,9 +366,9 @@ def _make_real(s: mujoco.MjSpec, p: Params, lay: MassLayout, gear_timeconst: flo
     s.option.impratio = fresh.option.impratio
 
 
-def build_model(p: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4", motor: str = "callback",
+def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR, motor: str = "callback",
                 outrigger: bool | str = "auto", contact_timeconst: float | None = None,
-                stand: bool = False, physics: str = "paper", refsafe: bool | str = "auto",
+                stand: bool = False, physics: str = DEFAULT_PHYSICS, refsafe: bool | str = "auto",
                 cone: str | None = None, spec_hook=None, plugin_drag: bool = True) -> BuiltModel:
     """Compile the robot for ``p``.
 

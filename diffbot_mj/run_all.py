@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 import analytic
+from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR
 from analytic.trajectory import SIGNALS
 from analytic import CASES, SCENARIOS, Params
 from analytic.trajectory import csv_stride, stride_rows
@@ -205,7 +206,7 @@ def _collect_renders(pending: list, timer: Timer) -> None:
 
 
 def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
-                 dt: float = 1e-3, integrator: str = "rk4", motor: str = "plugin",
+                 dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR, motor: str = DEFAULT_MOTOR,
                  csv_hz: float | None = None, renders: tuple | None = None) -> ScenarioResult:
     import diffbot_mj
 
@@ -233,13 +234,9 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
     _render(job, renders, timer, images, files)
     progress.step(f"{name}: plots and renders")
     with timer("logging"):
-        from . import mcaplog
+        from .runlog import write_log
 
-        mcap = d / "run.mcap"
-        from .runlog import model_xml
-
-        mcaplog.write_run(mcap, runs, p, {"scenario": name, "integrator": integrator, "dt": dt, "motor": motor},
-                          mjcf_xml=model_xml(p, dt, integrator, motor))
+        mcap = write_log(d / "run.mcap", res, dt, integrator, motor)
         files.append(mcap)
     progress.step(f"{name}: MCAP log")
 
@@ -266,7 +263,7 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
 
 
 def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
-             dt: float = 1e-3, integrator: str = "rk4", motor: str = "plugin",
+             dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR, motor: str = DEFAULT_MOTOR,
              csv_hz: float | None = None, renders: tuple | None = None) -> SteadyResult:
     import diffbot_mj
 
@@ -277,8 +274,7 @@ def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, pro
         res = diffbot_mj.compare(name, params, dt=dt, integrator=integrator, motor=motor, **kw)
         d = out / f"case{name}"
         write_compare_outputs(res, d, dt, csv_hz, p)
-    values = {"paper": analytic.steady_state(p, c.u_L, c.u_P, "paper"),
-              "rigid": analytic.steady_state(p, c.u_L, c.u_P, "rigid")}
+    values = {"paper": res.steady_states["paper"], "rigid": res.steady_states["rigid"]}   # compare's, not again
     mjv = dict(res.metrics["final_sample"])
     # MuJoCo's load torques by (12a,b) from its own currents and speeds:
     # M = K i - k_r w - J dw/dt, dw/dt by the backward difference of the last two samples.
@@ -330,7 +326,7 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
         holds = run_holds(out, params, fast, timer, progress) if with_holds else None
         _collect_renders(renders[1], timer)
     with timer("report"):
-        from analytic.reproduction import write_reproduction
+        from .report import write_reproduction
 
         write_reproduction(out / "paper-reproduction.md")
         # the report links the layout; a copy keeps the folder self-contained

@@ -1,4 +1,5 @@
-"""Stream a MuJoCo run into DIR/run.mcap while it simulates (with both analytic models beside it).
+"""A MuJoCo run's MCAP, with both analytic models beside it: streamed while it simulates
+(:func:`streaming_log`) or written after it (:func:`write_log`), through one opening.
 
 The analytic trajectories are computed first (exact or DOP853, ~1 s); every
 MuJoCo sample is then logged as soon as the runner records it, so a run killed
@@ -25,7 +26,7 @@ from .runner import ALL_COLUMNS
 
 
 
-__all__ = ["model_xml", "StreamingLog", "streaming_log"]
+__all__ = ["write_log", "model_xml", "StreamingLog", "streaming_log"]
 
 
 def model_xml(p: Params, dt: float, integrator: str, motor: str, physics: str = "paper") -> str:
@@ -69,6 +70,36 @@ class StreamingLog:
 
 
 @contextmanager
+def _open_log(path: str | Path, sc: Scenario, p: Params, dt: float, integrator: str, motor: str, physics: str,
+              sinks: tuple = (), columns: tuple[str, ...] | None = None, analytic_columns: tuple[str, ...] = ()):
+    """The one place a MuJoCo run's MCAP is opened: metadata, model.xml, the three robots."""
+    mj_cols = tuple(c for c in ALL_COLUMNS if c != "t") if columns is None else columns
+    with mcaplog.RunLogger(path, params=p, scenario=sc.name, integrator=integrator, dt=dt,
+                           mjcf_xml=model_xml(p, dt, integrator, motor, physics),
+                           meta={"motor": motor, "physics": physics},
+                           handle_signals=False, sinks=sinks) as log:
+        log.add_robot("mujoco", solid=True, columns=mj_cols, meta={"model": "mujoco", "motor": motor})
+        for m in ("paper", "rigid"):
+            log.add_robot(m, columns=analytic_columns, meta={"model": m})
+        yield log
+
+
+def write_log(path: str | Path, res, dt: float, integrator: str, motor: str, physics: str = "paper",
+              sinks: tuple = ()) -> Path:
+    """The MCAP of a finished experiment (a :class:`diffbot_mj.comparison.CompareResult` of a
+    scenario), through the same opening as :func:`streaming_log`: the same channels, metadata
+    and messages as if it had been streamed while it ran."""
+    refs = res.references
+    n = len(res.trajectory.t)
+    cut = {m: analytic.Trajectory(refs[m].data[:n], refs[m].columns, refs[m].meta) for m in ("paper", "rigid")}
+    an_cols = tuple(c for c in refs["paper"].columns if c != "t")
+    mj_cols = tuple(c for c in res.trajectory.columns if c != "t")
+    with _open_log(path, res.scenario, res.params, dt, integrator, motor, physics, sinks, mj_cols, an_cols) as log:
+        log.log_trajectories({"mujoco": res.trajectory, **cut})
+    return Path(path)
+
+
+@contextmanager
 def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, integrator: str, motor: str,
                   physics: str = "paper", sinks: tuple = ()):
     """Yield a :class:`StreamingLog` for one MuJoCo run of ``sc`` (see the module doc).
@@ -87,17 +118,10 @@ def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, int
     """
     p = sc.params(params)
     refs = {m: analytic.simulate_scenario(sc, params, model=m, dt=dt) for m in ("paper", "rigid")}
-    mj_cols = tuple(c for c in ALL_COLUMNS if c != "t")
     an_cols = tuple(c for c in refs["paper"].columns if c != "t")
     ia = ALL_COLUMNS.index("alpha") - 1
     state = {"alpha": None}
-    with mcaplog.RunLogger(path, params=p, scenario=sc.name, integrator=integrator, dt=dt,
-                           mjcf_xml=model_xml(p, dt, integrator, motor, physics),
-                           meta={"motor": motor, "physics": physics},
-                           handle_signals=False, sinks=sinks) as log:
-        log.add_robot("mujoco", solid=True, columns=mj_cols, meta={"model": "mujoco", "motor": motor})
-        for m in ("paper", "rigid"):
-            log.add_robot(m, columns=an_cols, meta={"model": m})
+    with _open_log(path, sc, p, dt, integrator, motor, physics, sinks, None, an_cols) as log:
         slog = StreamingLog(None, refs, log)
 
         def on_sample(k: int, row: np.ndarray) -> None:

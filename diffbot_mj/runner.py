@@ -25,7 +25,9 @@ import math
 import mujoco
 import numpy as np
 
+from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR
 from analytic import PAPER, COLUMNS, Params, Trajectory, get_scenario
+from analytic.conventions import MUJOCO_COLUMNS
 from analytic.inputs import as_input, segments
 from analytic.scenarios import Scenario
 
@@ -39,13 +41,9 @@ __all__ = ["CONTACTS", "EXTRA", "ALL_COLUMNS", "scenario_controls", "settle", "l
 
 
 CONTACTS = ("L", "P", "K")
-EXTRA = ("N_L", "N_P", "N_K", "fd_L", "fd_P", "slip_L", "slip_P", "slip_K",
-         "z_L", "z_P", "z_K", "tilt", "roll", "pitch", "z_B", "n_other_contacts", "N_K2")
+EXTRA = MUJOCO_COLUMNS
 ALL_COLUMNS = COLUMNS + EXTRA
 
-_UNITS = {"N_L": "N", "N_P": "N", "N_K": "N", "N_K2": "N", "fd_L": "1", "fd_P": "1", "slip_L": "m/s",
-          "slip_P": "m/s", "slip_K": "m/s", "z_L": "m", "z_P": "m", "z_K": "m", "tilt": "rad",
-          "roll": "rad", "pitch": "rad", "z_B": "m", "n_other_contacts": "1"}
 
 
 def _quat_yaw(a: float) -> np.ndarray:
@@ -210,8 +208,8 @@ def warnings_of(d: mujoco.MjData) -> dict[str, int]:
     return out
 
 
-def simulate_scenario(scenario, params: Params = PAPER, dt: float = 1e-3, integrator: str = "rk4",
-                      motor: str = "plugin", t_end: float | None = None, outrigger: bool | str = "auto",
+def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR,
+                      motor: str = DEFAULT_MOTOR, t_end: float | None = None, outrigger: bool | str = "auto",
                       settle_time: float = 0.5, model_options: dict | None = None,
                       contact_timeconst: float | None = None, on_sample=None,
                       model_kwargs: dict | None = None, recorder: str = "auto") -> Trajectory:

@@ -60,6 +60,7 @@ from pathlib import Path
 import numpy as np
 
 import analytic
+from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, DEFAULT_PHYSICS, INTEGRATORS, PHYSICS, SIGNALS
 from analytic import Params
 from analytic.params import ParameterError, names as param_names, parse_value
 
@@ -73,15 +74,13 @@ VALIDITY_COLUMNS = ("predicted", "emergent", "first_event_t_predicted", "first_e
 _FLOAT_VALIDITY = ("first_event_t_predicted", "first_event_t_mujoco", "max_rel_error_vs_rigid")
 VERDICTS = ("valid", "slip", "lift_off", "tip")
 #: the signals of max_rel_error_vs_rigid (the README's measure, as ``diffbot compare`` computes it)
-ERROR_SIGNALS = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
+ERROR_SIGNALS = SIGNALS
 #: constant inputs as grid names: the scenario's input replaced by this duty (the motor gets u U_0 volts)
 INPUT_NAMES = ("u_L", "u_P")
 INPUT_RANGE = (-1.0, 1.0)
-PHYSICS = ("paper", "real")
 CSV_NAME, MANIFEST_NAME = "sweep.csv", "sweep.manifest.json"
 MAP_NAMES = ("validity.png", "validity.svg")
 FORMAT = 2
-INTEGRATORS = ("rk4", "implicitfast", "euler")
 _CROSS_FIELDS = ("l_L", "l_P", "J", "J_T", "m", "l_T")      # the fields of Params' cross-field checks
 SETTLE_S = 0.5          # the runner's rest settling before each rollout [s]
 
@@ -153,8 +152,8 @@ class SweepSpec:
     params: Params
     dt: float
     n_steps: int
-    integrator: str = "rk4"
-    physics: str = "paper"
+    integrator: str = DEFAULT_INTEGRATOR
+    physics: str = DEFAULT_PHYSICS
     converge: bool = False
 
     def __post_init__(self):
@@ -219,8 +218,8 @@ class SweepSpec:
                 "mujoco": mujoco.__version__}
 
 
-def make_spec(scenario: str, grid: dict[str, list[float]], params: Params | None = None, dt: float = 1e-3,
-              t_end: float | None = None, integrator: str = "rk4", physics: str = "paper",
+def make_spec(scenario: str, grid: dict[str, list[float]], params: Params | None = None, dt: float = DEFAULT_DT,
+              t_end: float | None = None, integrator: str = DEFAULT_INTEGRATOR, physics: str = DEFAULT_PHYSICS,
               converge: bool = False) -> SweepSpec:
     """A checked :class:`SweepSpec` (every error a :class:`UsageError` naming option, value and range).
 
@@ -458,7 +457,7 @@ def run_point(spec: SweepSpec, index: int) -> dict:
     try:
         p = spec.point_params(index)
         sc = spec.point_scenario(index)
-        tr = simulate_scenario(sc, p, dt=spec.dt, integrator=spec.integrator, motor="plugin", t_end=spec.t_end,
+        tr = simulate_scenario(sc, p, dt=spec.dt, integrator=spec.integrator, motor=DEFAULT_MOTOR, t_end=spec.t_end,
                                settle_time=SETTLE_S, model_kwargs={"physics": spec.physics})
         notes = list(tr.meta.get("notes") or [])
         row["notes"] = "; ".join(notes)
@@ -897,9 +896,9 @@ def default_title(spec: SweepSpec) -> str:
             f"t_end {spec.t_end:g} s) over " + " x ".join(spec.names))
 
 
-def sweep(scenario: str, grid: dict[str, list[float]], params: Params | None = None, dt: float = 1e-3,
-          integrator: str = "rk4", t_end: float | None = None, threads: int | None = None, progress=None,
-          engine=None, physics: str = "paper", converge: bool = False) -> SweepOutcome:
+def sweep(scenario: str, grid: dict[str, list[float]], params: Params | None = None, dt: float = DEFAULT_DT,
+          integrator: str = DEFAULT_INTEGRATOR, t_end: float | None = None, threads: int | None = None, progress=None,
+          engine=None, physics: str = DEFAULT_PHYSICS, converge: bool = False) -> SweepOutcome:
     """Run the grid in memory (no files): ``outcome.rows`` in grid order. See the module doc.
 
     ``params`` None: the physics variant's base parameters."""

@@ -319,7 +319,7 @@ def test_contact_points_fit_the_pose(scenario_runs):
 
 
 def test_printed_contact_points_fail_the_pose_checks():
-    """Errata E5/E6: eq. (10) as printed moves the wheels sideways and puts K on the axle line."""
+    """Errata E8/E9: eq. (10) as printed moves the wheels sideways and puts K on the axle line."""
     p = PAPER.replace(l_L=0.05, l_P=0.05)
     alpha = np.linspace(0, 2 * np.pi, 73)
     pr = analytic.geometry.contact_points_as_printed(p, 0 * alpha, 0 * alpha, alpha)

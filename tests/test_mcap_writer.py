@@ -1,4 +1,4 @@
-"""MCAP run logs (issue 5): content, as a Python client reads it back.
+"""MCAP run logs: content, as a Python client reads it back.
 
 Stand-in data until the MuJoCo runner exists: analytic paper and rigid runs of fig10, and a
 "mujoco" that is rigid slightly perturbed, with contact-load and friction-demand extras.

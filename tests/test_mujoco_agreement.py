@@ -9,9 +9,9 @@ Error budget at RK4, dt = 1 ms (measured, README.md "Error budget"):
   ignores the curvature term of the rotating contact frame, so while the robot
   turns the wheels slide sideways at v_lat = v_B omega_B timeconst / 2
   (fig9 steady state: 0.0676 * 1.237 * 1 ms = 8.4e-5 m/s, measured 8.29e-5).
-  B then circles the rigid-model path at radius v_B timeconst / 2 = 0.068 mm:
-  the position error is <= 2 * 0.068 = 0.135 mm, 0.067 mm at t = 20 s
-  (measured: max 0.096 mm, final 0.0675 mm). The same sliding costs the wheel
+  B then strays from the rigid-model path by a distance of scale
+  v_B timeconst / 2 = 0.068 mm, at most 2 * 0.068 = 0.135 mm (measured: it swings
+  between 0.030 and 0.096 mm over the turn, final 0.0675 mm). The same sliding costs the wheel
   speeds up to 7.7e-6 of the peak (omega_L). Both halve with dt (measured at
   dt = 0.5 ms: 3.85e-6, 0.034 mm final): linear in timeconst, not the integrator.
 * neglected terms of the paper model: exactly rigid - paper (checked below).

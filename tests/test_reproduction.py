@@ -65,6 +65,8 @@ def test_computed_steady_states_are_self_consistent():
 
 
 def test_reproduction_document_is_current(tmp_path):
-    out = rep.write_reproduction(tmp_path / "r.md")
+    from diffbot_mj.report import write_reproduction
+
+    out = write_reproduction(tmp_path / "r.md")
     committed = (ROOT / "docs" / "paper-reproduction.md").read_text()
     assert out.read_text() == committed, "docs/paper-reproduction.md is stale: run python comparisons/paper_tables.py"

@@ -1,4 +1,4 @@
-"""MCAP logs of a run that open in Foxglove (issue 5).
+"""MCAP logs of a run that open in Foxglove.
 
 * :class:`RunLogger`: stream a run (context manager; always finishes the file, also on
   SIGINT / SIGTERM); :func:`write_run`: a finished run of ``analytic.Trajectory`` objects.

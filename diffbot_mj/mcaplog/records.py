@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 from google.protobuf import descriptor_pb2
 
+from analytic.conventions import MUJOCO_COLUMNS, UNITS
+
 #: Topic of the transforms (foxglove.FrameTransforms).
 TF_TOPIC = "/tf"
 #: Robot geometry, published once at t = 0 (foxglove.SceneUpdate, frame-locked entities).
@@ -54,10 +56,7 @@ GROUPS: dict[str, tuple[str, ...]] = {
 }
 
 #: Units of the MuJoCo extras (channel metadata; analytic.trajectory.UNITS has the others).
-EXTRA_UNITS: dict[str, str] = {
-    "N_L": "N", "N_P": "N", "N_K": "N", "N_K2": "N", "fd_L": "1", "fd_P": "1", "slip_L": "m/s", "slip_P": "m/s",
-    "slip_K": "m/s", "z_L": "m", "z_P": "m", "z_K": "m", "tilt": "rad", "roll": "rad", "pitch": "rad", "z_B": "m",
-    "n_other_contacts": "1"}
+EXTRA_UNITS: dict[str, str] = {c: UNITS[c] for c in MUJOCO_COLUMNS}
 
 #: Groups whose error (reference - model) is logged under ``/error/<ref>_minus_<model>/<suffix>``.
 #: Inputs are not compared (they are the same by construction).
