@@ -20,7 +20,7 @@ from .outdir import write_atomic
 
 
 
-__all__ = ["reproduction_markdown", "write_reproduction", "ScenarioResult", "SteadyResult", "versions", "CAPTIONS", "FOXGLOVE_DOC", "LAYOUT_NAME", "slug", "SECTIONS",
+__all__ = ["ROUNDOFF_ZERO", "reproduction_markdown", "write_reproduction", "ScenarioResult", "SteadyResult", "versions", "CAPTIONS", "FOXGLOVE_DOC", "LAYOUT_NAME", "slug", "SECTIONS",
            "render_markdown", "markdown_to_html"]
 
 
@@ -267,10 +267,14 @@ def markdown_to_html(md: str, title: str = "diffbot-mj report") -> str:
 # ---------------------------------------------------------------------------- the paper's tables
 
 
+#: below this (SI: 1 nA, 1 nrad/s, 1 nm, 1 nN*m) a computed value is the roundoff of an exact zero
+#: (case A's omega_B ~1e-16, fig8's x_B ~1e-12 m after 20 s): its digits change with the BLAS code
+#: path (threads, CPU), so it is printed as 0. No value the tables print legitimately is below 1e-5.
+ROUNDOFF_ZERO = 1e-9
+
+
 def _fmt6(v: float) -> str:
-    # below 1e-12 (SI) a value is the roundoff of an exact zero (case A's omega_B): its digits
-    # change with the BLAS code path (threads, CPU), so it is printed as 0
-    return "0" if abs(v) < 1e-12 else f"{v:.6g}"
+    return "0" if abs(v) < ROUNDOFF_ZERO else f"{v:.6g}"
 
 
 def reproduction_markdown() -> str:
@@ -423,7 +427,7 @@ def reproduction_markdown() -> str:
     w("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name, model, t_end, last in scenario_final_states():
         w(f"| {name} | {model} | {t_end:g} | " + " | ".join(
-            f"{last[k]:.6g}" for k in ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B", "x_B", "y_B",
+            _fmt6(last[k]) for k in ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B", "x_B", "y_B",
                                        "alpha")) + " |")
     w("")
     return "\n".join(L) + "\n"
