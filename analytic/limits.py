@@ -10,8 +10,10 @@ this module computes, with the full force and moment balance of docs/limits.md:
   as in that world (only the wheels' own spin inertia does);
 * the friction demand |F| / N of each wheel, with the statically indeterminate
   lateral force split between the wheels in proportion to their normal loads;
-* the predicted first time of each event: ``slip`` (demand reaching mu),
-  ``lift_off`` (a normal load reaching zero) and ``tip`` (a lift-off that lasts).
+* the predicted first time of each event: ``slip`` (demand reaching
+  :data:`SATURATION_FRACTION` mu on a loaded wheel), ``lift_off`` (a normal load below
+  :data:`LIFT_FRACTION` m g) and ``tip`` (a lift-off that lasts), each held for
+  :data:`HOLD` -- the same thresholds and hysteresis MuJoCo's events are timed by.
 
 No MuJoCo here: numpy and the analytic model only.
 """
@@ -33,6 +35,19 @@ KINDS = ("slip", "lift_off", "tip")
 
 #: What the real robot's world changes in the defaults (docs/limits.md): a tyre's friction.
 REAL_DEFAULTS = {"mu": 1.0}
+
+# One definition of each event for the prediction and for MuJoCo (diffbot_mj.events.emergent uses these
+# same constants), so that predicted and emergent onsets are comparable (docs/limits.md, "Thresholds").
+#: A wheel saturates when its friction demand |F| / N reaches this fraction of mu. MuJoCo's elliptic cone
+#: holds a sliding contact at |f_t| / f_n = mu only to rounding (measured: 1.00000000 mu), so a threshold at
+#: mu itself would hinge on the last bit; below saturation MuJoCo's demand stays within 4e-4 (of ~5) of the
+#: predicted one in fig9, 1/14 of the 0.1 % margin.
+SATURATION_FRACTION = 0.999
+#: A contact is unloaded below this fraction of the robot's weight m g.
+LIFT_FRACTION = 0.01
+#: An unloaded or saturated state must hold this long to count (hysteresis) [s]; the event is timed at the
+#: onset of that run.
+HOLD = 0.005
 
 
 def base_params(physics: str = "paper") -> Params:
@@ -200,25 +215,38 @@ def _first_run(mask: np.ndarray, n_hold: int) -> int | None:
 
 
 def events_of(t: np.ndarray, normal: np.ndarray, demand: np.ndarray, mu: float,
-              tip_hold: float = 0.05) -> tuple:
+              tip_hold: float = 0.05, weight: float = 0.0, hold: float = HOLD,
+              saturation: float = SATURATION_FRACTION, lift_fraction: float = LIFT_FRACTION) -> tuple:
     """Predicted events (sorted by time): first saturation per wheel, first lift-off per contact, tip.
 
-    A tip is predicted at the onset of the first lift-off that lasts ``tip_hold``
-    seconds (or to the end of the run): a shorter one is a hop, the load returns.
+    The thresholds and hysteresis are those of :func:`diffbot_mj.events.emergent`: a wheel
+    saturates at demand >= ``saturation * mu`` while it carries >= ``lift_fraction * weight``;
+    a contact is unloaded below ``lift_fraction * weight``; either state must last ``hold``
+    seconds (or to the end of the run) and is timed at its onset. A tip is predicted at the
+    onset of the first lift-off that lasts ``tip_hold`` seconds (or to the end of the run):
+    a shorter one is a hop, the load returns.
+
+    Args:
+        weight: the robot's weight m g [N] (0: unloaded means a load <= 0).
     """
     out = []
-    for w, name in enumerate(CONTACTS[:2]):
-        k = _first_true((demand[:, w] >= mu) & (normal[:, w] > 0))
-        if k is not None:
-            out.append(Event("slip", name, float(t[k]), f"friction demand reaches mu = {mu:g}"))
     dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
-    n_hold = max(1, int(round(tip_hold / dt)))
+    n_hold = max(1, int(round(hold / dt)))
+    n_min = lift_fraction * weight
+    unloaded = normal < n_min if n_min > 0 else normal <= 0
+    for w, name in enumerate(CONTACTS[:2]):
+        k = _first_run((demand[:, w] >= saturation * mu) & ~unloaded[:, w], n_hold)
+        if k is not None:
+            out.append(Event("slip", name, float(t[k]), f"friction demand reaches {saturation:g} mu = "
+                             f"{saturation * mu:.4g} on a loaded wheel for >= {hold * 1e3:g} ms"))
+    n_tip = max(1, int(round(tip_hold / dt)))
     tips = []
     for c, name in enumerate(CONTACTS):
-        k = _first_true(normal[:, c] <= 0)
+        k = _first_run(unloaded[:, c], n_hold)
         if k is not None:
-            out.append(Event("lift_off", name, float(t[k]), "predicted normal load reaches 0 N"))
-        k = _first_run(normal[:, c] <= 0, n_hold)
+            out.append(Event("lift_off", name, float(t[k]), f"predicted normal load < {lift_fraction:g} m g for "
+                             f">= {hold * 1e3:g} ms"))
+        k = _first_run(unloaded[:, c], n_tip)
         if k is not None:
             tips.append((float(t[k]), name))
     if tips:
@@ -245,5 +273,5 @@ def predict(p: Params, traj: Trajectory, physics: str = "paper", wheel_spin_iner
     notes = ("lateral force split between the wheels in proportion to their normal loads (statically "
              "indeterminate: both wheels' lateral forces act on the axle line)",
              f"CoG height h_T = {p.h_T:g} m; rotors {'geared, reacting on the chassis' if physics == 'real' else 'without reaction (paper world)'}")
-    return Prediction(t, normal, traction, demand, events_of(t, normal, demand, p.mu, tip_hold), physics, p.mu,
+    return Prediction(t, normal, traction, demand, events_of(t, normal, demand, p.mu, tip_hold, p.m * p.g), physics, p.mu,
                       notes)

@@ -20,16 +20,12 @@ import numpy as np
 
 from analytic import Params, Trajectory
 from analytic import limits as _limits
-from analytic.limits import CONTACTS, Event, Prediction, tip_pair
+from analytic.limits import CONTACTS, HOLD, LIFT_FRACTION, SATURATION_FRACTION, Event, Prediction, tip_pair
 
 from ._model import MIN_SUPPORT_MARGIN, WHEEL_MASS, build_model, cog_inside_support, inertia_report
 
-#: A contact is unloaded below this fraction of the robot's weight.
-LIFT_FRACTION = 0.01
-#: A wheel saturates when its friction demand |F| / N reaches this fraction of mu.
-SATURATION_FRACTION = 0.999
-#: An unloaded or saturated state must hold this long to count (hysteresis) [s].
-HOLD = 0.005
+# LIFT_FRACTION, SATURATION_FRACTION and HOLD (imported above) are analytic.limits': the prediction
+# and MuJoCo's events share one threshold and one hysteresis for each event.
 #: The robot has tipped when its tilt exceeds this [rad].
 TIP_ANGLE = 0.1
 

@@ -59,8 +59,10 @@ def test_slip_boundary_of_fig9_over_mu(mu, expect):
 
 
 def test_slip_onset_agrees_in_a_slow_approach():
-    """mu = 5: the demand creeps up in the turn; measured onsets 6.814 s (predicted) and
-    6.789 s (MuJoCo, -25 ms); the issue's tolerance max(5 ms, 2 %) = 136 ms."""
+    """mu = 5: the demand creeps up in the turn; both sides time saturation at 0.999 mu held
+    5 ms: measured onsets 6.787 s (predicted) and 6.789 s (MuJoCo, +2 ms); the issue's
+    tolerance max(5 ms, 2 %) = 136 ms. (With the prediction at demand = mu and MuJoCo at
+    0.999 mu they were 6.814 s and 6.789 s.)"""
     base = PAPER.replace(mu=5.0)
     pr = predict_for(FIG9, base, "paper", t_end=8.0)
     tr = diffbot_mj.simulate_scenario(FIG9, base, t_end=8.0)
@@ -71,6 +73,40 @@ def test_slip_onset_agrees_in_a_slow_approach():
     assert rows[0]["first"] and rows[0]["agrees"]
     later = [r for r in rows if not r.get("first")]
     assert later and all("later than the first event" in r["note"] for r in later)
+
+
+def test_prediction_and_mujoco_share_one_threshold_and_hysteresis():
+    """One definition per event on both sides (docs/limits.md, "Thresholds")."""
+    from analytic import limits
+    from diffbot_mj import events
+    assert (events.SATURATION_FRACTION, events.LIFT_FRACTION, events.HOLD) == \
+           (limits.SATURATION_FRACTION, limits.LIFT_FRACTION, limits.HOLD) == (0.999, 0.01, 0.005)
+    t = np.arange(0, 0.1, 1e-3)
+    normal = np.tile([3.0, 3.0, 6.0], (len(t), 1))
+    demand = np.zeros((len(t), 2))
+    demand[10:14, 0] = 1.0                      # 4 ms at mu: shorter than the hold, no event
+    demand[30:, 0] = 0.9995                     # within 0.1 % of mu and lasting: saturated
+    demand[20:, 1] = 0.998                      # below the threshold: never
+    normal[60:70, 2] = 0.05                     # 0.4 % of m g = 12.26 N for 10 ms: unloaded
+    ev = events_of(t, normal, demand, mu=1.0, weight=12.26)
+    assert [(e.kind, e.contact, round(e.t, 6)) for e in ev] == [("slip", "left_wheel", 0.03),
+                                                                 ("lift_off", "caster", 0.06)]
+
+
+def test_a_tangent_slip_onset_is_timed_alike_on_both_sides():
+    """mu = 5, U_0 = 9 V: the demand creeps up at 0.0041 per second to a peak of 5.0025, a
+    tangent crossing. With the prediction at demand = mu and MuJoCo at 0.999 mu the onsets
+    were 1.15 s apart (19.16 s against 18.01 s; 2 % is 0.38 s); on the one threshold
+    0.999 mu they are 17.949 s and 18.009 s (+60 ms, tolerance 359 ms). The demands
+    themselves differ by <= 2.9e-4 before the onset."""
+    base = PAPER.replace(mu=5.0, U_0=9.0)
+    pr = predict_for(FIG9, base, "paper")
+    tr = diffbot_mj.simulate_scenario(FIG9, base)
+    em = emergent(tr, FIG9.params(base))
+    assert pr.demand.max() == pytest.approx(5.0025, abs=1e-4)
+    assert (pr.first.kind, pr.first.contact) == (em[0].kind, em[0].contact) == ("slip", "left_wheel")
+    assert abs(em[0].t - pr.first.t) <= onset_tolerance(pr.first.t), (pr.first, em[0])
+    assert first_event_agrees(compare_events(pr, em))
 
 
 @pytest.mark.parametrize("sense", [1.0, -1.0])
@@ -214,8 +250,8 @@ def test_richardson_extrapolates_to_the_rigid_model():
 
 def test_fig9_mu1_paper_world_verdicts():
     """The issue's mu = 1 fig9 run (paper world), first second. Prediction: the right wheel
-    saturates first at 0.226 s, the left at 0.228 s. MuJoCo (measured): right 0.225 s
-    (agrees), left 0.243 s. Under dt/2, timeconst/2 and the pyramidal cone the onsets
+    saturates first at 0.225 s, the left at 0.227 s (0.999 mu held 5 ms, as MuJoCo's events).
+    MuJoCo (measured): right 0.225 s (agrees), left 0.243 s. Under dt/2, timeconst/2 and the pyramidal cone the onsets
     move by 6-19 ms (> the 5 ms tolerance), peak slip speeds by up to 40 %: all
     simulator-dependent. The fraction of samples with some contact unloaded (0.75, the
     issue's 76 %) moves by <= 0.01: converged -- it does not shrink with a stiffer contact."""

@@ -40,7 +40,8 @@ def test_slip_boundary_of_fig9_over_mu_lies_in_the_same_grid_interval(capsys):
     assert [r["predicted"] for r in rows] == ["slip", "slip", "valid", "valid"]
     assert [r["emergent"] for r in rows] == ["slip", "slip", "valid", "valid"]
     for r in rows[:2]:
-        # onsets measured: 6.814 / 6.789 s (mu 5) and 12.637 / 12.472 s (mu 5.5): within max(5 ms, 2 %)
+        # onsets measured (0.999 mu held 5 ms on both sides): 6.787 / 6.789 s (mu 5) and 12.459 / 12.472 s
+        # (mu 5.5): within max(5 ms, 2 %)
         assert abs(r["first_event_t_mujoco"] - r["first_event_t_predicted"]) <= onset_tolerance(
             r["first_event_t_predicted"]), r
         assert r["max_rel_error_vs_rigid"] > SLIP_ERROR_MIN, r
