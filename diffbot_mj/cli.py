@@ -162,14 +162,20 @@ def _judge(tr, p: Params, physics: str):
     return judge(tr, p, physics)
 
 
-def _events(sc, params: Params, physics: str, tr, dt: float, rigid=None) -> dict:
-    """Predicted and emergent events side by side (metrics.json ``events``), or why there is no prediction."""
-    from diffbot_mj.events import first_event_agrees
+def _events(sc, params: Params, physics: str, tr, dt: float, rigid=None, motor: str = "plugin") -> dict:
+    """Predicted and emergent events side by side (metrics.json ``events``), or why there is no prediction.
+
+    A first event that disagrees gets the convergence verdict of its MuJoCo onset (4 short MuJoCo runs,
+    :func:`diffbot_mj.events.judge_first_event`): ``first_event`` is then ``simulator-dependent`` where
+    that onset moves under dt/2, half the contact time constant or the other cone."""
+    from diffbot_mj.events import first_event_agrees, first_event_status, judge_first_event
     from diffbot_mj.holds import events_side_by_side
 
     pred, rows, note = events_side_by_side(sc, params, physics, tr, dt, rigid=rigid)
+    if pred is not None and len(tr.t) > 1:
+        judge_first_event(sc, params, physics, rows, dt=dt, motor=motor, t_end=float(tr.t[-1]))
     return {"events": rows, "events_note": note, "first_event_agrees": None if pred is None else
-            first_event_agrees(rows)}
+            first_event_agrees(rows), "first_event": first_event_status(rows)}
 
 
 def _check_dt(dt: float, t_end: float, option: str = "--dt") -> int:
@@ -409,7 +415,7 @@ def cmd_compare(args) -> int:
                                  model_kwargs={"physics": physics})
         res.metrics["physics"] = physics
         res.metrics.update(_events(sc, params, physics, res.trajectory, args.dt,
-                               rigid=res.references.get("rigid")))
+                                   rigid=res.references.get("rigid"), motor=motor))
         if physics == "real":
             from diffbot_mj import holds
 

@@ -8,7 +8,7 @@
 * :func:`convergence` reruns a case at dt/2, with the contact time constant
   halved (refsafe off where it drops below 2 dt) and with the other friction
   cone, and calls a quantity converged only if it moves less than a tolerance.
-* :func:`richardson` extrapolates runs at dt and dt/2 to dt -> 0.
+* :func:`richardson` extrapolates runs at dt, dt/2 (and dt/4) to dt -> 0.
 """
 
 from __future__ import annotations
@@ -359,11 +359,17 @@ def contact_trust(tr: Trajectory, p: Params) -> tuple[bool, str]:
 def richardson(coarse: Trajectory, fine: Trajectory, reference: Trajectory,
                signals: tuple = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B"),
                finest: Trajectory | None = None) -> dict:
-    """Richardson extrapolation of runs at dt and dt/2 (error linear in dt) against a reference.
+    """Richardson extrapolation of runs at dt, dt/2 (and dt/4) against a reference.
 
     The extrapolation 2 y(dt/2) - y(dt) is formed on the coarse grid (every other
     fine sample). With ``finest`` (a run at dt/4) also the second-order one,
     (y(dt) - 6 y(dt/2) + 8 y(dt/4)) / 3, which removes an error a dt + b dt^2.
+
+    With the paper world's tc = 2 dt the residual against the rigid model is the soft
+    contact's (docs/limits.md section 7): a sideslip linear in tc on every signal, plus
+    on v_B a creep (tc/2)^2 omega_B^2 v_B quadratic in tc, of which the linear
+    extrapolation leaves (dt omega_B)^2 v_B / 2 (7.8e-7 over fig9); the three-level one
+    meets the rigid model to <= 8.6e-9 on every signal.
 
     Returns:
         per signal ``{"coarse", "fine", "extrapolated"[, "finest", "extrapolated2"]}``:
@@ -394,3 +400,59 @@ def richardson(coarse: Trajectory, fine: Trajectory, reference: Trajectory,
         scale = 1.0 if s.startswith(("x_", "y_")) else float(np.max(np.abs(r[ok])))
         out[s] = {k: float(np.max(np.abs(y[ok] - r[ok])) / scale) for k, y in series}
     return out
+
+
+def onset_quantity(kind: str, contact: str) -> str:
+    """The :func:`standard_quantities` name of an event's onset (``t_slip_left_wheel``, ``t_tip``, ...)."""
+    return "t_tip" if kind == "tip" else f"t_{kind}_{contact}"
+
+
+def attach_verdict(rows: list[dict], verdicts_: list[Verdict]) -> list[dict]:
+    """Mark the first event of ``rows`` (:func:`compare_events`) with the convergence verdict of its
+    MuJoCo onset (``verdicts_`` of :func:`verdicts` on the same run), in place; returns ``rows``.
+
+    The first-event row gains ``"verdict"``: ``converged`` or ``simulator-dependent`` (its onset moves
+    by more than the onset tolerance under dt/2, half the contact time constant or the other cone), and
+    ``"status"`` (:func:`first_event_status`). A disagreement whose MuJoCo onset is simulator-dependent
+    is not a disagreement of the physics: the note says so, with the changes.
+    """
+    by_name = {v.quantity: v for v in verdicts_}
+    for r in rows:
+        if not r.get("first"):
+            continue
+        v = by_name.get(onset_quantity(r["kind"], r["contact"]))
+        if v is None or r["mujoco_t"] is None:
+            continue
+        r["verdict"] = v.label
+        ch = ", ".join(f"{k} {f'{c * 1e3:.1f} ms' if np.isfinite(c) else '(event gone)'}"
+                       for k, c in v.changes.items())
+        r["note"] += (f"; MuJoCo's onset moves by {ch} (tolerance {v.tolerance * 1e3:.1f} ms): {v.label}")
+        r["status"] = first_event_status([r])
+    return rows
+
+
+def first_event_status(rows: list[dict]) -> str | None:
+    """``agrees``, ``simulator-dependent`` (disagrees, and MuJoCo's onset does not converge under the
+    simulator's refinements, so the disagreement is the simulator's), ``does not agree``, or None (no
+    event on either side)."""
+    first = next((r for r in rows if r.get("first")), None)
+    if first is None:
+        return None
+    if first.get("agrees"):
+        return "agrees"
+    return "simulator-dependent" if first.get("verdict") == "simulator-dependent" else "does not agree"
+
+
+def judge_first_event(sc, base: Params, physics: str, rows: list[dict], dt: float = 1e-3,
+                      motor: str = "plugin", t_end: float | None = None, margin: float = 0.1) -> list[dict]:
+    """Where the first event disagrees, run :func:`verdicts` (4 MuJoCo runs) long enough to time it
+    (``margin`` past the later of the two onsets, at most ``t_end``) and :func:`attach_verdict`."""
+    first = next((r for r in rows if r.get("first")), None)
+    if first is None or first.get("agrees") or first["mujoco_t"] is None:
+        return rows
+    ts = [t for t in (first["predicted_t"], first["mujoco_t"]) if t is not None]
+    T = max(ts) + margin
+    if t_end is not None:
+        T = min(T, float(t_end))
+    T = max(dt, round(T / dt) * dt)
+    return attach_verdict(rows, verdicts(sc, base, physics, dt=dt, t_end=T, motor=motor))

@@ -26,7 +26,7 @@ __all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge", "ev
            "REAL_T_END", "VERDICT_T_END"]
 
 #: simulated time of the real-physics runs [s]: the first events come within 0.1 s (fig9: the caster lifts at
-#: 19 ms predicted, 108 ms in MuJoCo at default softness) and case C tips while it settles; 5 s shows the aftermath
+#: 18 ms predicted, 108 ms in MuJoCo at default softness) and case C tips while it settles; 5 s shows the aftermath
 REAL_T_END = {"fig9": 5.0, "C": 5.0}
 #: simulated time of each convergence run [s] (4 runs each; the mu = 1 slip starts at 0.226 s)
 VERDICT_T_END = 1.0
@@ -163,6 +163,11 @@ def run_holds(out: Path, params: Params, fast: bool, timer, progress) -> HoldsRe
         T = 0.3 if fast else VERDICT_T_END
         verdict_runs["fig9, mu = 1, --physics paper"] = ev.verdicts("fig9", params.replace(mu=1.0), "paper", t_end=T)
         verdict_runs["fig9, --physics real"] = ev.verdicts("fig9", real_p, "real", t_end=T)
+    # the real fig9 run's first event gets the verdict of its MuJoCo onset (same dt, contacts, cone): a
+    # disagreement whose onset moves under the simulator's refinements is the simulator's, and is named so
+    for r in runs:
+        if r.name == "fig9":
+            ev.attach_verdict(r.events, verdict_runs["fig9, --physics real"])
     progress.step("holds: convergence verdicts")
     map_md, map_imgs, map_fail = validity_map(d / "map", params, fast, timer)
     failures += map_fail
@@ -211,6 +216,12 @@ def validity_map(out: Path, params: Params, fast: bool, timer) -> tuple[str, lis
     return "\n".join(lines), imgs, fails
 
 
+def ev_status(rows):
+    from .events import first_event_status
+
+    return first_event_status(rows)
+
+
 def _g(x) -> str:
     if x is None:
         return "—"
@@ -238,6 +249,13 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
                 lines.append(f"| {e['kind']}{' (first)' if e.get('first') else ''} | {e['contact']} | "
                              f"{_g(e['predicted_t'])} | {_g(e['mujoco_t'])} | {e['note']} |")
             lines.append("")
+            status = ev_status(r.events)
+            if status:
+                lines += [f"First event: **{status}**" + (
+                    " (the prediction and MuJoCo disagree, and MuJoCo's onset moves by more than its tolerance "
+                    "under dt/2, half the contact time constant or the other cone: the difference is the "
+                    "simulator's contact softness, not a prediction of either side; docs/limits.md section 6)"
+                    if status == "simulator-dependent" else "") + ".", ""]
         else:
             lines += ["No event on either side: the paper's model holds over this run.", ""]
         if r.findings:

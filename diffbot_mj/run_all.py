@@ -347,8 +347,11 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
         summary = {"ok": not failures, "failures": failures, "timings_s": timings, "fast": fast,
                    "scenarios": {s.name: s.ok for s in scen}, "cases": {s.case: s.ok for s in steady}}
         if holds is not None:
+            from .events import first_event_status
+
             summary["holds"] = {
-                "real": {r.name: {"events": r.events, "findings": r.findings, "trusted": not r.failures}
+                "real": {r.name: {"events": r.events, "findings": r.findings, "trusted": not r.failures,
+                                  "first_event": first_event_status(r.events)}
                          for r in holds.real},
                 "verdicts": {k: [{"quantity": v.quantity, "value": v.value, "changes": v.changes,
                                   "tolerance": v.tolerance, "converged": v.converged} for v in vs]
@@ -367,8 +370,8 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
         for r in holds.real:
             first = next((e for e in r.events if e.get("first")), None)
             what = ("no event" if first is None else
-                    f"first event {first['kind']} {first['contact']} predicted {first['predicted_t']} s, MuJoCo "
-                    f"{first['mujoco_t']} s ({'agrees' if first.get('agrees') else 'does not agree'})")
+                    f"first event {first['kind']} {first['contact']} predicted {_s(first['predicted_t'])}, MuJoCo "
+                    f"{_s(first['mujoco_t'])} ({first_event_status(r.events)})")
             print(f"  holds: {r.name} on --physics real: {what}; {'trusted' if not r.failures else 'FAIL'}")
     if failures:
         print(f"\n{len(failures)} check(s) failed:")
@@ -377,6 +380,10 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
         return 1
     print("\nall checks passed")
     return 0
+
+
+def _s(t) -> str:
+    return "none" if t is None else f"{t:.4g} s"
 
 
 def run_one(name: str, argv: list[str] | None = None) -> int:

@@ -9,9 +9,9 @@ import analytic
 import diffbot_mj
 from analytic import PAPER, get_scenario
 from analytic.limits import Event, Prediction, base_params, events_of, predict
-from diffbot_mj.events import (compare_events, contact_trust, convergence, emergent, first_event_agrees,
-                               onset_tolerance, predict_for, PredictionUnavailable, richardson, sweep_columns,
-                               verdicts)
+from diffbot_mj.events import (Verdict, attach_verdict, compare_events, contact_trust, convergence, emergent,
+                               first_event_agrees, first_event_status, judge_first_event, onset_tolerance,
+                               predict_for, PredictionUnavailable, richardson, sweep_columns, verdicts)
 
 FIG9 = get_scenario("fig9")
 
@@ -206,8 +206,8 @@ def test_slip_onset_converges_in_dt_and_timeconst_but_depends_on_the_cone():
 
 def test_convergence_verdict_unconverged_lift_off_under_default_contacts():
     """Real world, fig9: the caster's lift-off time under MuJoCo's default soft contact
-    (solref 0.02 s) lags the rigid prediction (19 ms) by ~90 ms and moves when the time
-    constant is halved: simulator-dependent, not a prediction. Tolerance 5 ms (the
+    (solref 0.02 s, 108 ms) lags the rigid prediction (18 ms) by 90 ms and moves by 43 ms when
+    the time constant is halved: simulator-dependent, not a prediction. Tolerance 5 ms (the
     issue's onset tolerance)."""
     base = base_params("real")
     p = FIG9.params(base)
@@ -223,29 +223,101 @@ def test_convergence_verdict_unconverged_lift_off_under_default_contacts():
     assert v.changes["timeconst/2"] > 5e-3
 
 
+def test_real_fig9_first_event_is_named_simulator_dependent_at_default_contacts():
+    """Real world, fig9 (gear +1, MuJoCo's default contact, solref 0.02 s): the caster's
+    lift-off is predicted at 18 ms, MuJoCo's at 108 ms: outside max(5 ms, 2 %), but MuJoCo's
+    onset moves by 0.5 ms at dt/2, 0 ms with the pyramidal cone and 43 ms with half the time
+    constant: the disagreement is the soft contact's, the status "simulator-dependent", not
+    "does not agree" (run-all and compare report it so)."""
+    base = base_params("real")
+    p = FIG9.params(base)
+    pr = predict_for(FIG9, base, "real", t_end=0.3)
+    tr = diffbot_mj.simulate_scenario(FIG9, base, t_end=0.3, model_kwargs={"physics": "real"})
+    rows = compare_events(pr, emergent(tr, p))
+    first = [r for r in rows if r.get("first")][0]
+    assert (first["kind"], first["contact"]) == ("lift_off", "caster") and not first["agrees"]
+    assert first["predicted_t"] == pytest.approx(0.018) and first["mujoco_t"] == pytest.approx(0.108)
+    assert first_event_status(rows) == "does not agree"           # before the verdict is known
+    judge_first_event(FIG9, base, "real", rows, t_end=0.3)        # 4 runs of 0.2 s
+    assert first["verdict"] == "simulator-dependent" and first_event_status(rows) == "simulator-dependent"
+    assert "timeconst/2 43.0 ms" in first["note"], first["note"]
+
+
+def test_real_fig9_lift_off_converges_to_the_prediction_with_a_stiff_contact():
+    """The prediction (rotor reaction J dw/dt, the inertial moment at h_T, gear_sense, the
+    caster's load from the pitch balance) is what MuJoCo converges to as its contact stiffens.
+    Caster lift-off, measured (MuJoCo's onset [ms] at contact time constant tc, refsafe off
+    below 2 dt): 108 (20 ms, default), 65 (10), 40 (5), 23 (2), 16 (1), 18.7 (0.5, dt 0.25 ms),
+    18.0 (0.25, dt 0.25 ms); predicted 18.0. Caster load at 10 ms: predicted 2.153 N; MuJoCo
+    5.906 N (20 ms), 4.784 (2), 3.283 (1), 1.648 (0.5), 2.262 (0.25). Tolerances: the onset
+    within max(5 ms, 2 %); the load at 10 ms within 0.2 N (measured 0.109 N), against 3.75 N
+    at the default softness."""
+    base = base_params("real")
+    p = FIG9.params(base)
+    pr = predict_for(FIG9, base, "real", t_end=0.05)
+    tr = diffbot_mj.simulate_scenario(FIG9, base, dt=2.5e-4, t_end=0.05, contact_timeconst=2.5e-4,
+                                      model_kwargs={"physics": "real"})
+    assert tr.meta["diverged_at"] is None and contact_trust(tr, p)[0]
+    em = [e for e in emergent(tr, p) if e.kind == "lift_off" and e.contact == "caster"]
+    assert pr.first.kind == "lift_off" and pr.first.contact == "caster" and pr.first.t == pytest.approx(0.018)
+    assert em and abs(em[0].t - pr.first.t) <= onset_tolerance(pr.first.t), em
+    assert abs(tr["N_K"][40] - pr.normal[10, 2]) <= 0.2
+
+
+def test_attach_verdict_names_a_disagreement_by_its_convergence():
+    pred = [Event("lift_off", "caster", 0.018)]
+    em = [Event("lift_off", "caster", 0.108)]
+    moved = Verdict("t_lift_off_caster", 0.108, {"dt/2": 5e-4, "timeconst/2": 0.043, "pyramidal": 0.0}, 5e-3, False)
+    still = Verdict("t_lift_off_caster", 0.108, {"dt/2": 5e-4, "timeconst/2": 1e-3, "pyramidal": 0.0}, 5e-3, True)
+    rows = attach_verdict(compare_events(pred, em), [moved])
+    assert first_event_status(rows) == "simulator-dependent" and "timeconst/2 43.0 ms" in rows[0]["note"]
+    rows = attach_verdict(compare_events(pred, em), [still])
+    assert first_event_status(rows) == "does not agree" and rows[0]["verdict"] == "converged"
+    rows = compare_events([Event("slip", "left_wheel", 1.0)], [Event("slip", "left_wheel", 1.001)])
+    assert first_event_status(attach_verdict(rows, [moved])) == "agrees"
+    assert first_event_status(compare_events([], [])) is None
+
+
 def test_richardson_extrapolates_to_the_rigid_model():
-    """Fig9 (5 s), dt = 1, 0.5, 0.25 ms, tc = 2 dt. Linear extrapolation 2 y(dt/2) - y(dt)
-    meets the rigid model to <= 1e-7 relative and <= 1 um on the contact points (measured:
-    i_L 3.4e-8, i_P 1.1e-8, omega_L 1.4e-8, omega_P 4.7e-10, omega_B 4.1e-9; points <= 2.4e-8 m).
-    v_B does not (4.97e-7): its error halves by 3.6 per halving, an O(dt^2) part -- v_B falls
-    short of r_G (omega_L + omega_P) / 2 by 5.9e-7 at 1 ms, 1.5e-7 at 0.5 ms (ratio 4.0): a
-    longitudinal creep quadratic in dt. The three-level extrapolation (y(dt) - 6 y(dt/2) +
-    8 y(dt/4)) / 3 removes it: v_B 1.4e-9, every signal <= 8.6e-9, points <= 6e-12 m."""
+    """Fig9 (5 s), dt = 1, 0.5, 0.25 ms, tc = 2 dt (docs/limits.md section 7).
+
+    Measured, max over the run, relative to each signal's peak (points absolute):
+    * at a fixed tc = 2 ms, halving dt moves every signal by <= 3.7e-8 (i_L: RK4's motor error)
+      and v_B by 1.5e-8, against a residual of 1.13e-6 on v_B and 3.0e-6 on omega_L: the residual
+      is the contact time constant's, not the integrator's, the plugin's or the input sampling's;
+    * the linear extrapolation 2 y(dt/2) - y(dt) meets the rigid model to i_L 3.4e-8, i_P 1.1e-8,
+      omega_L 1.4e-8, omega_P 4.7e-10, omega_B 4.1e-9, points <= 2.4e-8 m, but v_B to only
+      4.97e-7: v_B also carries the creep (tc/2)^2 omega_B^2 v_B, quadratic in tc, which the linear
+      extrapolation leaves as (dt omega_B)^2 v_B / 2 -- that term accounts for v_B's linear
+      residual to 1.25e-8 (it falls by 4.0 per halving: 4.97e-7, 1.24e-7, 3.11e-8 measured at 1,
+      0.5 and 0.25 ms);
+    * the three-level extrapolation (y(dt) - 6 y(dt/2) + 8 y(dt/4)) / 3, which removes a dt + b dt^2,
+      meets the rigid model to <= 8.6e-9 on every signal (v_B 1.4e-9), points <= 6e-12 m.
+    Tolerances: the issue's 1e-7 relative for the three-level extrapolation (also 1e-7 m on the
+    points) and for the linear one on every signal but v_B, 1 um on the linear one's points; 5e-8 (4x the measured 1.25e-8) for v_B's linear residual
+    against (dt omega_B)^2 v_B / 2; 5e-8 (3x the measured 1.5e-8) for v_B's dt dependence at fixed tc.
+    """
     runs = [diffbot_mj.simulate_scenario(FIG9, PAPER, dt=h, t_end=5.0) for h in (1e-3, 5e-4, 2.5e-4)]
     p = FIG9.params(PAPER)
     ref = analytic.simulate(p, FIG9.u_L, FIG9.u_P, 5.0, dt=1e-3, model="rigid", alpha0=FIG9.alpha0)
     r = richardson(runs[0], runs[1], ref, finest=runs[2])
+    for s, v in r.items():
+        assert v["extrapolated2"] <= 1e-7, (s, v)               # points: 1e-7 m, 10x inside the issue's 1 um
     for s in ("i_L", "i_P", "omega_L", "omega_P", "omega_B"):
         assert r[s]["extrapolated"] <= 1e-7, (s, r[s])
         assert r[s]["extrapolated"] < r[s]["coarse"], s
     for s in ("x_L", "y_L", "x_P", "y_P", "x_K", "y_K"):
         assert r[s]["extrapolated"] <= 1e-6, (s, r[s])
-    assert r["v_B"]["extrapolated"] > 1e-7 and r["v_B"]["coarse"] / r["v_B"]["fine"] > 3.0
-    for s, v in r.items():
-        assert v["extrapolated2"] <= 1e-7, (s, v)
-    kin = [float((tr["v_B"][-1] - p.r_G * (tr["omega_L"][-1] + tr["omega_P"][-1]) / 2) / tr["v_B"][-1])
-           for tr in runs[:2]]
-    assert kin[0] / kin[1] == pytest.approx(4.0, rel=0.05)
+    # v_B: the linear extrapolation leaves half the quadratic creep, (dt omega_B)^2 v_B / 2
+    peak = float(np.max(np.abs(ref["v_B"])))
+    lin = 2.0 * runs[1]["v_B"][::2] - runs[0]["v_B"] - ref["v_B"]
+    creep = 0.5 * (1e-3 * ref["omega_B"]) ** 2 * ref["v_B"]
+    assert r["v_B"]["extrapolated"] > 1e-7
+    assert np.max(np.abs(lin - creep)) / peak <= 5e-8
+    # the residual belongs to the contact's time constant: dt halved at a fixed tc = 2 ms barely moves v_B
+    fixed = diffbot_mj.simulate_scenario(FIG9, PAPER, dt=5e-4, t_end=5.0, contact_timeconst=2e-3)
+    assert np.max(np.abs(fixed["v_B"][::2] - runs[0]["v_B"])) / peak <= 5e-8
+    assert r["v_B"]["coarse"] > 20 * 5e-8
 
 
 def test_fig9_mu1_paper_world_verdicts():

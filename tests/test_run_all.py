@@ -70,11 +70,16 @@ def test_where_the_paper_model_holds_section(fast_run):
         assert first, name                                 # the real robot leaves the paper's regime at once
     fig9 = [e for e in h["real"]["fig9"]["events"] if e.get("first")][0]
     assert (fig9["kind"], fig9["contact"]) == ("lift_off", "caster") and fig9["predicted_t"] < 0.05
+    # 18 ms predicted, 108 ms in MuJoCo's default soft contact; the onset moves 43 ms with half the time
+    # constant: the report names it simulator-dependent (docs/limits.md section 5), not a disagreement
+    assert h["real"]["fig9"]["first_event"] == "simulator-dependent" and fig9["verdict"] == "simulator-dependent"
+    assert h["real"]["C"]["first_event"] == "agrees"
     assert set(h["verdicts"]) == {"fig9, mu = 1, --physics paper", "fig9, --physics real"}
     for vs in h["verdicts"].values():
         assert vs and all(isinstance(v["converged"], bool) for v in vs)
     md = (out / "report.md").read_text()
     assert "## Where the paper's model holds" in md and "holds/fig9_real_loads.png" in md
+    assert "First event: **simulator-dependent**" in md and "does not agree" not in md
     assert (out / "holds" / "fig9_real_loads.png").stat().st_size > 0
     # the validity map: every point trusted, prediction and MuJoCo on the same verdict (fast mode: 2 s of fig9,
     # before any slip onset, so every cell is valid on both sides)

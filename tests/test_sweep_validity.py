@@ -135,7 +135,7 @@ def test_no_prediction_where_the_paper_world_adds_its_outrigger():
 
 
 def test_real_physics_starts_from_its_own_base_and_finds_the_caster_lift_off(tmp_path, capsys):
-    """--physics real: mu 1 by default; fig9's start lifts the caster (predicted at 0.019 s, in MuJoCo
+    """--physics real: mu 1 by default; fig9's start lifts the caster (predicted at 0.018 s, in MuJoCo
     0.108 s under default contacts: docs/limits.md explains the lag; the note says OUTSIDE)."""
     out = tmp_path / "R"
     assert main(["sweep", "--scenario", "fig9", "--physics", "real", "--grid", "gear_sense=-1,1",
