@@ -40,7 +40,8 @@ def test_slip_boundary_of_fig9_over_mu_lies_in_the_same_grid_interval(capsys):
     assert [r["predicted"] for r in rows] == ["slip", "slip", "valid", "valid"]
     assert [r["emergent"] for r in rows] == ["slip", "slip", "valid", "valid"]
     for r in rows[:2]:
-        # onsets measured: 6.814 / 6.789 s (mu 5) and 12.637 / 12.472 s (mu 5.5): within max(5 ms, 2 %)
+        # onsets measured (0.999 mu held 5 ms on both sides): 6.787 / 6.789 s (mu 5) and 12.459 / 12.472 s
+        # (mu 5.5): within max(5 ms, 2 %)
         assert abs(r["first_event_t_mujoco"] - r["first_event_t_predicted"]) <= onset_tolerance(
             r["first_event_t_predicted"]), r
         assert r["max_rel_error_vs_rigid"] > SLIP_ERROR_MIN, r
@@ -134,7 +135,7 @@ def test_no_prediction_where_the_paper_world_adds_its_outrigger():
 
 
 def test_real_physics_starts_from_its_own_base_and_finds_the_caster_lift_off(tmp_path, capsys):
-    """--physics real: mu 1 by default; fig9's start lifts the caster (predicted at 0.019 s, in MuJoCo
+    """--physics real: mu 1 by default; fig9's start lifts the caster (predicted at 0.018 s, in MuJoCo
     0.108 s under default contacts: docs/limits.md explains the lag; the note says OUTSIDE)."""
     out = tmp_path / "R"
     assert main(["sweep", "--scenario", "fig9", "--physics", "real", "--grid", "gear_sense=-1,1",
