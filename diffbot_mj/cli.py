@@ -163,7 +163,7 @@ def _judge(tr, p: Params, physics: str):
     return judge(tr, p, physics)
 
 
-def _events(sc, params: Params, physics: str, tr, dt: float, rigid=None, motor: str = "plugin") -> dict:
+def _events(sc, params: Params, physics: str, tr, dt: float, rigid=None, motor: str = DEFAULT_MOTOR) -> dict:
     """Predicted and emergent events side by side (metrics.json ``events``), or why there is no prediction.
 
     A first event that disagrees gets the convergence verdict of its MuJoCo onset (4 short MuJoCo runs,

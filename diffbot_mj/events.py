@@ -449,8 +449,8 @@ def first_event_status(rows: list[dict]) -> str | None:
     return "simulator-dependent" if first.get("verdict") == "simulator-dependent" else "does not agree"
 
 
-def judge_first_event(sc, base: Params, physics: str, rows: list[dict], dt: float = 1e-3,
-                      motor: str = "plugin", t_end: float | None = None, margin: float = 0.1) -> list[dict]:
+def judge_first_event(sc, base: Params, physics: str, rows: list[dict], dt: float = DEFAULT_DT,
+                      motor: str = DEFAULT_MOTOR, t_end: float | None = None, margin: float = 0.1) -> list[dict]:
     """Where the first event disagrees, run :func:`verdicts` (4 MuJoCo runs) long enough to time it
     (``margin`` past the later of the two onsets, at most ``t_end``) and :func:`attach_verdict`."""
     first = next((r for r in rows if r.get("first")), None)
