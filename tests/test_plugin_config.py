@@ -316,7 +316,7 @@ def test_the_bound_is_where_mujoco_really_goes_unstable(integrator, tmp_path, mo
     for scale in (0.9, 1.1):
         p = PAPER.replace(L=scale * DT * (PAPER.R + 2 * PAPER.R_z) / z_limit(integrator))
         bm = robot.build_model(p, DT, "euler" if integrator == "discrete" else integrator, "callback")
-        if integrator == "discrete":   # not a _model option; MuJoCo 4's discrete step map
+        if integrator == "discrete":   # not a robot.build_model option; MuJoCo 4's discrete step map
             bm.model.opt.integrator = mujoco.mjtIntegrator.mjINT_DISCRETE
         d = mujoco.MjData(bm.model)
         d.act[:] = [1.0, 1.0]                 # a common-mode current disturbance, ctrl = 0
