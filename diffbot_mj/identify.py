@@ -41,7 +41,7 @@ from .errors import CheckFailed, DiffbotError, UsageError
 
 #: The CSV columns a fit needs.
 REQUIRED_COLUMNS: tuple[str, ...] = ("t", "u_L", "u_P") + ident.SIGNALS
-#: MCAP topic suffix of each needed column (diffbot_mj.mcaplog.records.GROUPS).
+#: MCAP group of each needed column (diffbot_mj.mcaplog.records.GROUPS): ``/<robot>/state.<group>``.
 _TOPIC_OF = {"u_L": "input_duty", "u_P": "input_duty", "i_L": "current_A", "i_P": "current_A",
              "omega_L": "motor_speed_rad_s", "omega_P": "motor_speed_rad_s", "v_B": "v_B_m_s",
              "omega_B": "omega_B_rad_s"}
@@ -108,8 +108,11 @@ def _read_mcap(path: Path, robot: str | None) -> tuple[ident.LogData, Params | N
     except Exception as e:   # the mcap reader raises its own types for a corrupt file
         raise UsageError(f"--log {str(path)!r}: not a readable MCAP file ({type(e).__name__}: {e}); "
                          "a cut-short log can be repaired with 'diffbot recover'") from None
-    robots = sorted({topic.split("/")[1] for topic in run.numeric if topic.count("/") == 2
-                     and not topic.startswith("/error/")})
+    from .mcaplog.records import message_path, state_topic
+
+    # run.numeric is keyed by message path: /<robot>/state.<group>
+    robots = sorted({key.split("/")[1] for key in run.numeric if key.count("/") == 2
+                     and not key.startswith("/error/")})
     if robot is None:
         robot = "mujoco" if "mujoco" in robots else (robots[0] if len(robots) == 1 else None)
         if robot is None:
@@ -118,17 +121,18 @@ def _read_mcap(path: Path, robot: str | None) -> tuple[ident.LogData, Params | N
         raise UsageError(f"--robot {robot!r}: not in {str(path)!r}; it holds {', '.join(robots) or 'no robot'}")
     cols: dict[str, np.ndarray] = {}
     t = None
+    first = None
     for c in REQUIRED_COLUMNS[1:]:
-        topic = f"/{robot}/{_TOPIC_OF[c]}"
-        data = run.numeric.get(topic)
+        where = message_path(state_topic(robot), _TOPIC_OF[c])
+        data = run.numeric.get(where)
         if data is None or c not in data:
-            raise UsageError(f"--log {str(path)!r}: no signal {c} (topic {topic}) for robot {robot!r}")
+            raise UsageError(f"--log {str(path)!r}: no signal {c} ({where}) for robot {robot!r}")
         tt = np.asarray(data["t"], dtype=float)
         if t is None:
-            t = tt
+            t, first = tt, where
         elif tt.shape != t.shape or np.any(np.abs(tt - t) > 1e-9):
-            raise UsageError(f"--log {str(path)!r}: topic {topic} is sampled at other times than "
-                             f"/{robot}/input_duty; a fit needs every signal at the same samples")
+            raise UsageError(f"--log {str(path)!r}: {where} is sampled at other times than "
+                             f"{first}; a fit needs every signal at the same samples")
         cols[c] = np.asarray(data[c], dtype=float)
     meta = dict(run.metadata.get("diffbot-mj/run", {}))
     params = None

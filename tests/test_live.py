@@ -148,7 +148,7 @@ def fig9():
 def test_client_receives_the_run_logs_messages_and_the_file_is_unchanged(tmp_path, fig9):
     trajs, p = fig9
     speed = 20.0                       # fig9's 20 s in 1 s
-    wanted = {TF_TOPIC, "/paper/current_A", "/error/paper_minus_rigid/v_B_m_s", LOG_TOPIC, SCENE_TOPIC}
+    wanted = {TF_TOPIC, "/paper/state", "/error/paper_minus_rigid", LOG_TOPIC, SCENE_TOPIC}
     with LiveSink(0, speed=speed) as sink:
         assert sink.url == f"ws://127.0.0.1:{sink.port}"
         client = Client(sink.port, wanted).start()
@@ -167,7 +167,7 @@ def test_client_receives_the_run_logs_messages_and_the_file_is_unchanged(tmp_pat
         assert ad["encoding"] == "protobuf" and ad["schemaEncoding"] == "protobuf"
     # the robots' channels are advertised at their first sample (t = 0): from the client's subscription on,
     # every message of these topics, same times, same bytes; only messages at t = 0 may come before it
-    for topic in (TF_TOPIC, "/paper/current_A", "/error/paper_minus_rigid/v_B_m_s", LOG_TOPIC):
+    for topic in (TF_TOPIC, "/paper/state", "/error/paper_minus_rigid", LOG_TOPIC):
         got = client.received[topic]
         assert got, topic
         i = plain[topic].index(got[0])
@@ -250,7 +250,7 @@ def test_cli_live_streams_tf_a_numeric_channel_and_log(tmp_path, cmd):
         first = proc.stdout.readline()
         assert first.startswith("live: ws://127.0.0.1:"), first + proc.stderr.read()
         port = int(first.split()[1].rsplit(":", 1)[1])
-        client = Client(port, {TF_TOPIC, "/mujoco/current_A", LOG_TOPIC}).start()
+        client = Client(port, {TF_TOPIC, "/mujoco/state", LOG_TOPIC}).start()
         out, err = proc.communicate(timeout=300)
     finally:
         proc.kill()
@@ -258,7 +258,7 @@ def test_cli_live_streams_tf_a_numeric_channel_and_log(tmp_path, cmd):
     assert proc.returncode in (0, 1), err
     assert client.server_info is not None
     mcap = _messages(tmp_path / "live" / "run.mcap")
-    for topic in (TF_TOPIC, "/mujoco/current_A", LOG_TOPIC):
+    for topic in (TF_TOPIC, "/mujoco/state", LOG_TOPIC):
         got = client.received[topic]
         assert got, f"nothing received on {topic}"
         # what arrived is what the file has, from the first received message on, none lost

@@ -38,16 +38,16 @@ def test_layout_panels_and_config_match():
     assert kinds == {"3D", "Plot", "RosOut"}
 
 
-def test_every_plotted_path_is_a_field_of_a_logged_topic(run):
+def test_every_plotted_path_is_a_field_of_a_logged_group(run):
     doc = json.loads(LAYOUT.read_text())
     n = 0
     for pid, cfg in doc["configById"].items():
         if not pid.startswith("Plot!"):
             continue
         for s in cfg["paths"]:
-            topic, _, fld = s["value"].partition(".")
-            assert topic in run.numeric, s["value"]
-            assert fld in run.numeric[topic], s["value"]
+            group, _, fld = s["value"].rpartition(".")     # /mujoco/state.current_A . i_L
+            assert group in run.numeric, s["value"]
+            assert fld in run.numeric[group], s["value"]
             n += 1
     assert n >= 30
 

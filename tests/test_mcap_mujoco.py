@@ -36,14 +36,15 @@ def test_a_mujoco_run_logs_and_reads_back(logged):
     assert run.attachments["model.xml"] == xml.encode()
     assert run.metadata["diffbot-mj/versions"]["mujoco"] == "4.0.1"
     assert run.metadata["diffbot-mj/run"]["integrator"] == trajs["mujoco"].meta["integrator"]
-    for topic in ("/mujoco/contact_normal_N", "/mujoco/friction_demand", "/mujoco/slip_m_s",
-                  "/mujoco/attitude_rad", "/error/mujoco_minus_paper/current_A", "/error/mujoco_minus_rigid/v_B_m_s"):
-        assert topic in run.numeric, topic
+    for path in ("/mujoco/state.contact_normal_N", "/mujoco/state.friction_demand", "/mujoco/state.slip_m_s",
+                 "/mujoco/state.attitude_rad", "/error/mujoco_minus_paper.current_A",
+                 "/error/mujoco_minus_rigid.v_B_m_s"):
+        assert path in run.numeric, path
     mj, pa = trajs["mujoco"], trajs["paper"]
-    got = run.numeric["/error/mujoco_minus_paper/current_A"]
+    got = run.numeric["/error/mujoco_minus_paper.current_A"]
     k = np.searchsorted(mj.t, got["t"][-1] - 1e-9)
     assert got["i_L"][-1] == pytest.approx(mj["i_L"][k] - pa["i_L"][k], abs=1e-12)
-    assert not any(c.startswith("/mujoco/extra") for c in run.channels)  # every MuJoCo column has its topic
+    assert not any(c.startswith("/mujoco/state.extra") for c in run.numeric)  # every MuJoCo column has its group
 
 
 def test_a_mujoco_run_passes_the_node_client(logged):

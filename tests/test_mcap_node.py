@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from conftest import missing
 
-from diffbot_mj.mcaplog import check_file
+from diffbot_mj.mcaplog import check_file, read_run
 from test_mcap_demo import write_broken_tf_file, write_demo
 
 NODE_DIR = Path(__file__).resolve().parent / "node"
@@ -58,6 +58,15 @@ def test_node_client_decodes_validates_and_counts_everything(fresh):
     assert "diffbot.run_end" in out["metadata"]
     assert out["attachments"] == ["model.xml"]
     assert "diffbot-mj/versions" in out["metadata"]
+    # the numeric message paths Foxglove's plots use are those the Python reader and the layout name
+    want: dict[str, list[str]] = {}
+    for path, cols in read_run(fresh).numeric.items():
+        topic = path.split(".")[0]
+        want.setdefault(topic, []).extend(f"{path}.{c}" for c in cols if c != "t")
+    assert out["paths"] == want
+    assert set(want) == {"/mujoco/state", "/paper/state", "/rigid/state", "/error/mujoco_minus_paper",
+                         "/error/mujoco_minus_rigid"}
+    assert "/mujoco/state.current_A.i_L" in want["/mujoco/state"]
 
 
 def test_node_client_finds_a_broken_tf_tree(tmp_path):

@@ -73,7 +73,7 @@ def test_an_exception_in_the_block_is_failed_with_its_text_and_the_file_is_finis
             1 / 0
     run = read_run(tmp_path / "exc.mcap")
     assert run.run_end == {"status": "failed", "reason": "ZeroDivisionError: division by zero", "t_end_s": "0.049"}
-    assert run.counts["/paper/current_A"] == 10  # 200 Hz: 0, 5, ..., 45 ms: the buffered samples were written
+    assert run.counts["/paper/state"] == 10  # 200 Hz: 0, 5, ..., 45 ms: the buffered samples were written
     check_file(tmp_path / "exc.mcap")
 
 

@@ -57,15 +57,22 @@ def test_schema_names_are_foxglove_and_numeric_topics_carry_units(logged):
     assert run.channels[TF_TOPIC] == "foxglove.FrameTransforms"
     for topic in (SCENE_TOPIC, TRACE_TOPIC, TRACE_TAIL_TOPIC):
         assert run.channels[topic] == "foxglove.SceneUpdate"
+    # one numeric topic per robot and one per compared robot, one message per sample
+    numeric = {t: s for t, s in run.channels.items() if s.startswith("diffbot_mj.")}
+    assert numeric == {"/mujoco/state": "diffbot_mj.state_mujoco", "/paper/state": "diffbot_mj.state_paper",
+                       "/rigid/state": "diffbot_mj.state_rigid",
+                       "/error/mujoco_minus_paper": "diffbot_mj.error_mujoco_minus_paper",
+                       "/error/mujoco_minus_rigid": "diffbot_mj.error_mujoco_minus_rigid"}
+    assert len({run.counts[t] for t in numeric}) == 1
+    # every group's message path ends with the unit of its fields
     units = ("_A", "_rad_s", "_m_s", "_Nm", "_rad", "_m", "_N", "_duty", "friction_demand", "_count", "_W")
-    for topic, schema in run.channels.items():
-        if schema.startswith("diffbot_mj."):
-            assert topic.endswith(units), topic
-    assert run.numeric["/mujoco/current_A"].keys() == {"t", "i_L", "i_P"}
-    assert run.numeric["/mujoco/contact_normal_N"].keys() == {"t", "N_L", "N_P", "N_K"}
-    assert run.numeric["/mujoco/slip_m_s"].keys() == {"t", "slip_L", "slip_P", "slip_K"}
-    assert run.numeric["/mujoco/friction_demand"].keys() == {"t", "fd_L", "fd_P"}
-    assert "/paper/contact_normal_N" not in run.numeric  # analytic models have no contacts
+    for path in run.numeric:
+        assert path.split(".")[0] in numeric and path.endswith(units), path
+    assert run.numeric["/mujoco/state.current_A"].keys() == {"t", "i_L", "i_P"}
+    assert run.numeric["/mujoco/state.contact_normal_N"].keys() == {"t", "N_L", "N_P", "N_K"}
+    assert run.numeric["/mujoco/state.slip_m_s"].keys() == {"t", "slip_L", "slip_P", "slip_K"}
+    assert run.numeric["/mujoco/state.friction_demand"].keys() == {"t", "fd_L", "fd_P"}
+    assert "/paper/state.contact_normal_N" not in run.numeric  # analytic models have no contacts
 
 
 def test_numeric_values_are_the_trajectory_values_bit_for_bit(logged):
@@ -74,7 +81,7 @@ def test_numeric_values_are_the_trajectory_values_bit_for_bit(logged):
         sel = _plot_rows(tr.t, Rates().plot_hz)
         groups = dict(GROUPS, **(MUJOCO_GROUPS if robot == "mujoco" else {}))
         for suffix, cols in groups.items():
-            topic = f"/{robot}/{suffix}"
+            topic = f"/{robot}/state.{suffix}"
             present = [c for c in cols if c in tr.columns]
             if not present:
                 assert topic not in run.numeric
@@ -91,7 +98,7 @@ def test_errors_are_mujoco_minus_each_analytic_model(logged):
     sel = _plot_rows(mj.t, Rates().plot_hz)
     for other in ("paper", "rigid"):
         for suffix in ERROR_GROUPS:
-            topic = f"/error/mujoco_minus_{other}/{suffix}"
+            topic = f"/error/mujoco_minus_{other}.{suffix}"
             got = run.numeric[topic]
             for c in GROUPS[suffix]:
                 if c not in mj.columns:
@@ -100,7 +107,7 @@ def test_errors_are_mujoco_minus_each_analytic_model(logged):
                 if c == "alpha":
                     want = (want + math.pi) % (2 * math.pi) - math.pi
                 np.testing.assert_allclose(got[c], want, rtol=0, atol=1e-15, err_msg=topic)
-    assert not any(t.startswith("/error/mujoco_minus_paper/input") for t in run.numeric)
+    assert not any(t.startswith("/error/mujoco_minus_paper.input") for t in run.numeric)
 
 
 def test_metadata_and_attachment_are_there(logged):
@@ -236,7 +243,7 @@ def test_explicit_errors_override_the_computed_ones(tmp_path, demo):
         for k in range(3):
             rows = {n: dict(zip(trajs[n].columns, trajs[n].data[k])) for n in ("mujoco", "paper")}
             log.step(trajs["mujoco"].t[k], rows, errors={"paper": {"i_L": 42.0}} if k == 1 else None)
-    got = read_run(path).numeric["/error/mujoco_minus_paper/current_A"]
+    got = read_run(path).numeric["/error/mujoco_minus_paper.current_A"]
     assert got["i_L"][1] == 42.0
     assert got["i_L"][2] == trajs["mujoco"]["i_L"][2] - trajs["paper"]["i_L"][2]
 
@@ -246,8 +253,8 @@ def test_every_sample_when_plot_hz_is_none(tmp_path, demo):
     short = {k: Trajectory(v.data[:50], v.columns) for k, v in trajs.items()}
     path = write_run(tmp_path / "all.mcap", short, p, {"scenario": "fig10"}, rates=Rates(plot_hz=None, tf_hz=None))
     run = read_run(path)
-    assert run.counts["/paper/current_A"] == 50 and run.counts[TF_TOPIC] == 50
-    np.testing.assert_array_equal(run.numeric["/paper/current_A"]["i_P"], short["paper"]["i_P"])
+    assert run.counts["/paper/state"] == 50 and run.counts[TF_TOPIC] == 50
+    np.testing.assert_array_equal(run.numeric["/paper/state.current_A"]["i_P"], short["paper"]["i_P"])
 
 
 def test_analytic_only_run_has_no_error_channels(tmp_path, demo):
@@ -282,7 +289,7 @@ def test_misuse_is_refused_with_a_message(tmp_path, demo):
 def test_log_time_is_integer_nanoseconds_of_simulated_time(logged):
     path = logged[0]
     with open(path, "rb") as fh:
-        times = sorted({m.log_time for _, c, m in make_reader(fh).iter_messages() if c.topic == "/paper/current_A"})
+        times = sorted({m.log_time for _, c, m in make_reader(fh).iter_messages() if c.topic == "/paper/state"})
     assert times[:3] == [0, 5_000_000, 10_000_000] and times[-1] == 3_000_000_000
 
 
@@ -303,9 +310,9 @@ def test_extra_columns_without_a_group_go_to_extra_by_unit_and_custom_groups_wor
         log.add_robot("paper", solid=True, groups={"wheel_loads_N": ("M_L",)})
         log.log_arrays(tr.t[:n], {"paper": data})
     run = read_run(path)
-    assert run.numeric["/paper/extra_W"]["P_el"].tolist() == [3.0] * n
-    assert run.numeric["/paper/extra_1"]["mystery"].tolist() == [7.0] * n
-    assert run.numeric["/paper/wheel_loads_N"]["M_L"].tolist() == tr["M_L"][:n].tolist()
+    assert run.numeric["/paper/state.extra_W"]["P_el"].tolist() == [3.0] * n
+    assert run.numeric["/paper/state.extra_1"]["mystery"].tolist() == [7.0] * n
+    assert run.numeric["/paper/state.wheel_loads_N"]["M_L"].tolist() == tr["M_L"][:n].tolist()
     check_file(path)
 
 
@@ -334,7 +341,7 @@ def test_a_diverged_run_with_nan_rows_still_gives_a_valid_file(tmp_path, demo):
     path = write_demo(tmp_path / "nan.mcap", trajs, p)
     check_file(path)
     run = read_run(path)
-    assert np.isnan(run.numeric["/mujoco/current_A"]["i_L"][-1])
+    assert np.isnan(run.numeric["/mujoco/state.current_A"]["i_L"][-1])
     parent, xyz, q = run.transforms["mujoco/base_link"]
     k = 1999
     assert xyz[:2] == pytest.approx((bad[k, trajs["mujoco"].columns.index("x_B")],
@@ -361,26 +368,44 @@ def test_the_batch_path_writes_the_same_bytes_as_one_writer_add_message_per_mess
 
 
 def test_packed_payloads_are_protobufs_own_encoding(tmp_path, demo):
-    """Every field present (nonzero values): the packed bytes equal SerializeToString of the schema's class."""
+    """Every field present (nonzero values): the packed bytes equal SerializeToString of the schema's class,
+    for flat messages and for grouped ones (one submessage per group, as /<robot>/state)."""
     from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
     from diffbot_mj.mcaplog.mcapfile import MESSAGE_HEAD, RowPacker
-    from diffbot_mj.mcaplog.records import numeric_schema
+    from diffbot_mj.mcaplog.records import grouped_schema, numeric_schema
+
+    def message_class(name, fds_bytes):
+        pool = descriptor_pool.DescriptorPool()
+        for f in descriptor_pb2.FileDescriptorSet.FromString(fds_bytes).file:
+            pool.Add(f)
+        return message_factory.GetMessageClass(pool.FindMessageTypeByName(name))
 
     fields = tuple(f"f{k}" for k in range(17))  # past 15 fields the tag is two bytes
-    fds = descriptor_pb2.FileDescriptorSet.FromString(numeric_schema("diffbot_mj.test_many", fields))
-    pool = descriptor_pool.DescriptorPool()
-    for f in fds.file:
-        pool.Add(f)
-    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName("diffbot_mj.test_many"))
-    packer = RowPacker([(3, 2), (5, len(fields))])
+    flat = message_class("diffbot_mj.test_many", numeric_schema("diffbot_mj.test_many", fields))
+    # past 15 groups the tag is two bytes; a 17-field group is longer than 127 bytes: a two-byte length
+    groups = {f"g{k}_m": tuple(f"x{j}" for j in range(1 + k % 3)) for k in range(16)}
+    groups["big_A"] = fields
+    nested = message_class("diffbot_mj.test_state", grouped_schema("diffbot_mj.test_state", groups))
+    packer = RowPacker([(3, 2), (5, len(fields)), (7, tuple(len(v) for v in groups.values()))])
+    n_grouped = sum(len(v) for v in groups.values())
     rng = np.random.default_rng(1)
-    values = rng.normal(size=(4, 2 + len(fields)))
+    values = rng.normal(size=(4, 2 + len(fields) + n_grouped))
+    assert packer.n_values == values.shape[1]
     rows = packer.pack(np.array([0, 1, 2, 10**12], dtype=np.uint64), values)
     for k in range(4):
         a, b = packer.msg_offsets[1], packer.msg_ends[1]
         payload = rows[k, a + MESSAGE_HEAD.size:b].tobytes()
-        assert payload == cls(**dict(zip(fields, values[k, 2:]))).SerializeToString()
+        assert payload == flat(**dict(zip(fields, values[k, 2:2 + len(fields)]))).SerializeToString()
+        a, b = packer.msg_offsets[2], packer.msg_ends[2]
+        payload = rows[k, a + MESSAGE_HEAD.size:b].tobytes()
+        v = iter(values[k, 2 + len(fields):])
+        want = nested()
+        for g, cs in groups.items():
+            for c in cs:
+                setattr(getattr(want, g), c, next(v))
+        assert payload == want.SerializeToString()
+        assert nested.FromString(payload) == want
 
 
 def test_mcaplog_is_a_leaf_it_imports_no_simulator():

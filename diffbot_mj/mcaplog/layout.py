@@ -82,14 +82,14 @@ def layout(robots: tuple[str, ...] = ("mujoco", "paper", "rigid"), reference: st
         out = []
         for r in robots:
             for j, f in enumerate(fields):
-                out.append(_series(f"{R.robot_topic(r, suffix)}.{f}", f"{r} {f}", _hex(colors[r], -0.35 * j)))
+                out.append(_series(R.message_path(R.state_topic(r), suffix, f), f"{r} {f}", _hex(colors[r], -0.35 * j)))
         return out
 
     def errors(items: list[tuple[str, str]]) -> list[dict]:
         out = []
         for r in others:
             for j, (suffix, f) in enumerate(items):
-                out.append(_series(f"{R.error_topic(reference, r, suffix)}.{f}", f"{reference}-{r} {f}",
+                out.append(_series(R.message_path(R.error_topic(reference, r), suffix, f), f"{reference}-{r} {f}",
                                    _hex(colors[r], -0.6 * j / max(1, len(items) - 1))))
         return out
 

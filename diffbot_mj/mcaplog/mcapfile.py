@@ -12,7 +12,7 @@
 * :meth:`RunWriter.add_rows` takes fixed-size numeric messages packed by numpy
   (:class:`RowPacker`) for many log times at once. ``Writer.add_message`` costs ~5 us a
   message (benchmarks/bench_mcap.py measures it), which for the ~680 000 messages of a
-  fig10 log is more than half of the MuJoCo simulation time; the batch path appends the
+  fig10 log of one topic per group was more than half of the MuJoCo simulation time; the batch path appends the
   packed rows to the Writer's open chunk and updates its message indexes and statistics
   in bulk (~0.2 us a message). It uses two private attributes of ``mcap.writer.Writer``
   (pinned, ``mcap==1.6.0``); if they are missing, every row goes through
@@ -354,31 +354,40 @@ class RunWriter:
 class RowPacker:
     """Packs rows of float64 values into fixed-size MCAP Message records of protobuf messages.
 
-    Every message is a protobuf message whose fields are all ``double`` (wire type 1,
-    8 bytes), written in field-number order, every field present: its size is fixed, so
-    a whole row of messages (one per channel, same log time) is a fixed byte pattern into
-    which times and values are scattered by numpy, for one row or for n rows at once.
-    Decoders read it as protobuf's own encoding (tests/test_mcap_writer.py compares the
-    payloads with ``SerializeToString`` of the message class built from the schema).
+    A message is either flat (every field ``double``, wire type 1, 8 bytes) or grouped (every
+    field a submessage of ``double`` fields, wire type 2 with a fixed length), written in
+    field-number order, every field present: its size is fixed, so a whole row of messages
+    (one per channel, same log time) is a fixed byte pattern into which times and values are
+    scattered by numpy, for one row or for n rows at once. Decoders read it as protobuf's own
+    encoding (tests/test_mcap_writer.py compares the payloads with ``SerializeToString`` of
+    the message class built from the schema).
 
     Args:
-        channels: ``[(channel_id, n_fields), ...]`` in row order.
+        channels: ``[(channel_id, layout), ...]`` in row order; ``layout`` is the number of
+            ``double`` fields of a flat message, or a sequence of them, one per submessage of
+            a grouped message (:func:`diffbot_mj.mcaplog.records.grouped_schema`). A row's
+            values are the channels' values in that order.
     """
 
-    def __init__(self, channels: list[tuple[int, int]]) -> None:
+    def __init__(self, channels: list[tuple[int, int | Sequence[int]]]) -> None:
         self.channel_ids = [c for c, _ in channels]
         template = bytearray()
         t_pos: list[int] = []
         v_pos: list[int] = []
         self.msg_offsets: list[int] = []
         self.msg_ends: list[int] = []
-        for cid, nf in channels:
+        for cid, layout in channels:
             payload = bytearray()
-            value_at = []
-            for f in range(1, nf + 1):
-                payload += _varint((f << 3) | 1)  # field f, wire type 1 (64-bit)
-                value_at.append(len(payload))
-                payload += b"\0" * 8
+            value_at: list[int] = []
+            if isinstance(layout, (int, np.integer)):
+                payload += _doubles(int(layout), value_at)
+            else:
+                for g, nf in enumerate(layout, start=1):
+                    sub_at: list[int] = []
+                    sub = _doubles(int(nf), sub_at)
+                    payload += _varint((g << 3) | 2) + _varint(len(sub))  # field g, wire type 2 (length-delimited)
+                    value_at += [len(payload) + a for a in sub_at]
+                    payload += sub
             start = len(template)
             self.msg_offsets.append(start)
             template += MESSAGE_HEAD.pack(Opcode.MESSAGE, 22 + len(payload), cid, 0, 0, 0)
@@ -402,6 +411,16 @@ class RowPacker:
         rows[:, self._t_pos] = tb
         rows[:, self._v_pos] = v.view(np.uint8).reshape(len(t), -1)
         return rows
+
+
+def _doubles(n: int, value_at: list[int]) -> bytearray:
+    """Fields 1..n of wire type 1 (64-bit), zero-valued; appends each value's offset to ``value_at``."""
+    out = bytearray()
+    for f in range(1, n + 1):
+        out += _varint((f << 3) | 1)
+        value_at.append(len(out))
+        out += b"\0" * 8
+    return out
 
 
 def _varint(n: int) -> bytes:

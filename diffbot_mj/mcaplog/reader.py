@@ -30,7 +30,9 @@ class RunData:
         attachments: ``{name: bytes}``.
         channels: ``{topic: schema name}`` of every channel (with or without messages).
         counts: messages per topic, as read.
-        numeric: ``{topic: {"t": (n,) s, field: (n,) ...}}`` of the ``diffbot_mj.*`` channels.
+        numeric: ``{path: {"t": (n,) s, column: (n,) ...}}`` of the ``diffbot_mj.*`` channels, one entry
+            per group keyed by its Foxglove message path, e.g. ``run.numeric["/mujoco/state.current_A"]["i_L"]``
+            (``records.message_path``); a flat message (no groups) is keyed by its topic.
         transforms: the last transform of every child frame: ``{child: (parent, (x, y, z), (qx, qy, qz, qw))}``.
         scene: the decoded SceneUpdate messages ``[(topic, log_time_ns, message)]`` if asked for.
         logs: the ``/log`` messages ``[(log_time_ns, level name, name, message)]``.
@@ -71,10 +73,20 @@ def read_run(path, *, topics=None, keep_scene: bool = False) -> RunData:
             out.channels[topic] = schema.name
             counts[topic] += 1
             if schema.name.startswith("diffbot_mj."):
-                c = cols[topic]
-                c["t"].append(message.log_time * 1e-9)
+                t = message.log_time * 1e-9
+                flat = None
                 for fd in decoded.DESCRIPTOR.fields:
-                    c[fd.name].append(getattr(decoded, fd.name))
+                    if fd.message_type is not None:      # a group: its own entry, /robot/state.group
+                        c = cols[R.message_path(topic, fd.name)]
+                        c["t"].append(t)
+                        sub = getattr(decoded, fd.name)
+                        for sf in fd.message_type.fields:
+                            c[sf.name].append(getattr(sub, sf.name))
+                    else:
+                        if flat is None:
+                            flat = cols[topic]
+                            flat["t"].append(t)
+                        flat[fd.name].append(getattr(decoded, fd.name))
             elif schema.name == "foxglove.FrameTransforms":
                 for tf in decoded.transforms:
                     out.transforms[tf.child_frame_id] = (

@@ -1,10 +1,17 @@
 """What goes into a run's MCAP file: topic names, numeric channel groups, their protobuf schemas.
 
-Numeric channels are protobuf messages whose fields are all ``double``; the schema
-(a ``google.protobuf.FileDescriptorSet``, message ``diffbot_mj.<name>``) is built here
-and embedded in the file, so Foxglove (and any MCAP reader) decodes and plots them
-with no extra files. Topic names carry the unit: ``/<robot>/current_A`` has fields
-``i_L``, ``i_P`` in amperes.
+Numeric data: one message per robot per sample on ``/<robot>/state``, and one per compared
+robot on ``/error/<reference>_minus_<robot>``. Each is a protobuf message with one
+submessage per group (:data:`GROUPS`) whose fields are all ``double``; the schema (a
+``google.protobuf.FileDescriptorSet``, message ``diffbot_mj.state_<robot>`` or
+``diffbot_mj.error_<reference>_minus_<robot>``) is built here and embedded in the file, so
+Foxglove (and any MCAP reader) decodes and plots them with no extra files. The group
+name carries the unit: the Foxglove message path ``/mujoco/state.current_A.i_L`` is
+MuJoCo's left motor current in amperes.
+
+One message for all groups, not one topic per group: every MCAP message costs 31 bytes
+of record header and 16 of message index besides its values, so 47 topics at 200 Hz
+made fig10's log 29 MB, against 12 MB of numeric data this way (issue 13).
 """
 
 from __future__ import annotations
@@ -32,8 +39,10 @@ RECOVERED = "recovered"
 #: The world frame (x east, y north, z up; the paper's plane is z = 0).
 WORLD = "world"
 
-#: Numeric groups of a robot: topic suffix -> the columns (present ones are logged).
-#: Suffixes end with the unit of every field of the group.
+#: Last part of a robot's numeric topic: ``/<robot>/state``.
+STATE = "state"
+#: Numeric groups of a robot: group (submessage field) name -> the columns (present ones are logged).
+#: Names end with the unit of every field of the group.
 GROUPS: dict[str, tuple[str, ...]] = {
     "input_duty": ("u_L", "u_P"),
     "current_A": ("i_L", "i_P"),
@@ -59,7 +68,7 @@ EXTRA_UNITS: dict[str, str] = {
     "slip_K": "m/s", "z_L": "m", "z_P": "m", "z_K": "m", "tilt": "rad", "roll": "rad", "pitch": "rad", "z_B": "m",
     "n_other_contacts": "1"}
 
-#: Groups whose error (reference - model) is logged under ``/error/<ref>_minus_<model>/<suffix>``.
+#: Groups whose error (reference - model) is logged on ``/error/<ref>_minus_<model>`` (``.<group>.<field>``).
 #: Inputs are not compared (they are the same by construction).
 ERROR_GROUPS: tuple[str, ...] = ("current_A", "motor_speed_rad_s", "motor_torque_Nm", "v_B_m_s",
                                  "omega_B_rad_s", "heading_rad", "position_m")
@@ -67,7 +76,7 @@ ERROR_GROUPS: tuple[str, ...] = ("current_A", "motor_speed_rad_s", "motor_torque
 #: Columns that are angles: their errors are wrapped to [-pi, pi).
 ANGLES: frozenset[str] = frozenset({"alpha"})
 
-#: unit -> topic suffix for extra columns not in a group (MuJoCo's contact loads, slip, ...).
+#: unit -> group name suffix for extra columns not in a group (MuJoCo's contact loads, slip, ...).
 _UNIT_SLUG = {"N": "N", "N*m": "Nm", "m/s": "m_s", "rad/s": "rad_s", "m": "m", "rad": "rad", "A": "A",
               "V": "V", "1": "1", "W": "W", "s": "s"}
 
@@ -94,12 +103,19 @@ def ident(text: str) -> str:
     return s if s and not s[0].isdigit() else "_" + s
 
 
-def robot_topic(robot: str, suffix: str) -> str:
-    return f"/{robot}/{suffix}"
+def state_topic(robot: str) -> str:
+    """``/<robot>/state``: every numeric group of one robot, one message per sample."""
+    return f"/{robot}/{STATE}"
 
 
-def error_topic(reference: str, robot: str, suffix: str) -> str:
-    return f"/error/{reference}_minus_{robot}/{suffix}"
+def error_topic(reference: str, robot: str) -> str:
+    """``/error/<reference>_minus_<robot>``: reference - robot of every :data:`ERROR_GROUPS` group."""
+    return f"/error/{reference}_minus_{robot}"
+
+
+def message_path(topic: str, group: str, column: str | None = None) -> str:
+    """Foxglove message path of a group (or of one of its columns): ``/mujoco/state.current_A.i_L``."""
+    return f"{topic}.{group}" if column is None else f"{topic}.{group}.{column}"
 
 
 def frame(robot: str, link: str) -> str:
@@ -109,12 +125,18 @@ def frame(robot: str, link: str) -> str:
 
 @dataclass(frozen=True)
 class NumericChannel:
-    """One numeric topic: its fields (protobuf field k+1 = fields[k]) and where each value comes from."""
+    """One numeric topic: its groups (protobuf field k+1 = groups[k], a submessage whose field j+1 is
+    its j-th column) with their columns and units."""
 
     topic: str
     type_name: str          # full protobuf name, diffbot_mj.<...>
-    fields: tuple[str, ...]
-    units: tuple[str, ...]
+    groups: dict[str, tuple[str, ...]]
+    units: dict[str, tuple[str, ...]]
+
+    @property
+    def paths(self) -> tuple[str, ...]:
+        """Every value's Foxglove message path, in packing order."""
+        return tuple(message_path(self.topic, g, c) for g, cs in self.groups.items() for c in cs)
 
 
 def numeric_schema(type_name: str, fields: tuple[str, ...]) -> bytes:
@@ -126,6 +148,28 @@ def numeric_schema(type_name: str, fields: tuple[str, ...]) -> bytes:
     for k, f in enumerate(fields, start=1):
         msg.field.add(name=ident(f), number=k, type=descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE,
                       label=descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL, json_name=ident(f))
+    return descriptor_pb2.FileDescriptorSet(file=[fdp]).SerializeToString()
+
+
+def grouped_schema(type_name: str, groups) -> bytes:
+    """Serialized FileDescriptorSet of a message with one submessage field per group (field k+1 = the
+    k-th group, named as the group), each of ``double`` fields (proto3): ``{group: (column, ...)}``.
+
+    The submessage types are nested in the message, named ``<group>_group`` (a field and a type of
+    the same message may not share a name).
+    """
+    package, _, name = type_name.rpartition(".")
+    fdp = descriptor_pb2.FileDescriptorProto(name=f"{type_name.replace('.', '/')}.proto", package=package,
+                                             syntax="proto3")
+    msg = fdp.message_type.add(name=name)
+    for k, (group, fields) in enumerate(groups.items(), start=1):
+        sub = msg.nested_type.add(name=f"{ident(group)}_group")
+        for j, f in enumerate(fields, start=1):
+            sub.field.add(name=ident(f), number=j, type=descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE,
+                          label=descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL, json_name=ident(f))
+        msg.field.add(name=ident(group), number=k, type=descriptor_pb2.FieldDescriptorProto.TYPE_MESSAGE,
+                      type_name=f".{type_name}.{sub.name}", label=descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL,
+                      json_name=ident(group))
     return descriptor_pb2.FileDescriptorSet(file=[fdp]).SerializeToString()
 
 

@@ -141,10 +141,10 @@ class RunLogger:
         mjcf_xml: the compiled MJCF (str or bytes), attached as ``model.xml``.
         meta: more ``diffbot-mj/run`` metadata (values made strings).
         reference: robot whose differences to every other robot are logged as errors
-            (``/error/<reference>_minus_<robot>/...``); None or absent: no error channels.
+            (``/error/<reference>_minus_<robot>``, one message per sample); None or absent: no error channels.
         rates: see :class:`Rates`.
         units: units of extra columns (default: analytic's UNITS); extras not in a group
-            are logged as ``/<robot>/extra_<unit>``.
+            are logged in the group ``extra_<unit>`` of ``/<robot>/state``.
         handle_signals: finish the file on SIGINT / SIGTERM (main thread only).
         chunk_size, chunk_span_s: chunks close at this many uncompressed bytes or this
             span of simulated time, whichever comes first.
@@ -259,11 +259,11 @@ class RunLogger:
         """Declare a robot (before the first step).
 
         Args:
-            name: frame and topic prefix (``mujoco`` -> ``mujoco/base_link``, ``/mujoco/current_A``).
+            name: frame and topic prefix (``mujoco`` -> ``mujoco/base_link``, ``/mujoco/state``).
             solid: drawn solid (the MuJoCo robot) or as a translucent ghost (analytic models).
             params: its own parameters (default: the run's).
             columns: its signals; default: the keys of its first row.
-            groups: more numeric topics, ``{"contact_normal_N": ("N_L", "N_P", "N_K")}``; the suffix
+            groups: more groups of ``/<robot>/state``, ``{"contact_normal_N": ("N_L", "N_P", "N_K")}``; the name
                 should end with the unit.
             meta: recorded in the ``diffbot-mj/robot/<name>`` metadata.
         """
@@ -289,26 +289,25 @@ class RunLogger:
     def _freeze(self, first_columns: Mapping[str, tuple[str, ...]]) -> None:
         """Fix every robot's columns, register schemas and channels, publish the static scene."""
         f = self._f
-        schemas: dict[tuple[str, tuple[str, ...]], int] = {}
-        type_names: dict[str, int] = {}
-
-        def schema_for(suffix: str, fields: tuple[str, ...]) -> int:
-            key = (suffix, fields)
-            if key not in schemas:
-                base = "diffbot_mj." + R.ident(suffix)
-                k = type_names.get(base, 0)
-                type_names[base] = k + 1
-                name = base if k == 0 else f"{base}_{k + 1}"
-                schemas[key] = f.add_schema(name, "protobuf", R.numeric_schema(name, fields))
-            return schemas[key]
-
         self._gather: list[int] = []  # column index into the stacked (n, total) matrix, robot channels
         self._err_a: list[int] = []
         self._err_b: list[int] = []
         self._err_angle: list[bool] = []
-        packer_channels: list[tuple[int, int]] = []
+        packer_channels: list[tuple[int, tuple[int, ...]]] = []
         self._offset: dict[str, int] = {}
         self._numeric: list[R.NumericChannel] = []
+
+        def numeric_channel(topic: str, type_name: str, groups: dict[str, tuple[str, ...]],
+                            meta: dict[str, str]) -> int:
+            sid = f.add_schema(type_name, "protobuf", R.grouped_schema(type_name, groups))
+            units = {g: tuple(self.units.get(c, "") for c in cs) for g, cs in groups.items()}
+            cid = f.add_channel(topic, "protobuf", sid, {
+                **meta, "groups": " ".join(groups),
+                **{f"fields.{g}": " ".join(cs) for g, cs in groups.items()},
+                **{f"units.{g}": " ".join(u) for g, u in units.items()}})
+            self._numeric.append(R.NumericChannel(topic, type_name, dict(groups), units))
+            return cid
+
         col0 = 0
         for rob in self._robots.values():
             if rob.columns is None:
@@ -327,7 +326,7 @@ class RunLogger:
             for suffix, wanted in groups.items():
                 present = tuple(c for c in wanted if c in cols)
                 if present:
-                    rob_groups[suffix] = present
+                    rob_groups[R.ident(suffix)] = present
                     used.update(present)
             by_unit: dict[str, list[str]] = {}
             for c in cols:
@@ -336,33 +335,29 @@ class RunLogger:
             for slug, cs in by_unit.items():
                 rob_groups[f"extra_{slug}"] = tuple(cs)
             rob.channel_groups = rob_groups
-            for suffix, present in rob_groups.items():
-                topic = R.robot_topic(rob.name, suffix)
-                sid = schema_for(suffix, present)
-                units = tuple(self.units.get(c, "") for c in present)
-                cid = f.add_channel(topic, "protobuf", sid, {"robot": rob.name, "fields": " ".join(present),
-                                                             "units": " ".join(units)})
-                packer_channels.append((cid, len(present)))
-                self._numeric.append(R.NumericChannel(topic, f.schema_name(sid), present, units))
-                self._gather += [self._offset[rob.name] + cols.index(c) for c in present]
+            cid = numeric_channel(R.state_topic(rob.name), "diffbot_mj." + R.ident(f"state_{rob.name}"), rob_groups,
+                                  {"robot": rob.name})
+            packer_channels.append((cid, tuple(len(cs) for cs in rob_groups.values())))
+            self._gather += [self._offset[rob.name] + cols.index(c) for cs in rob_groups.values() for c in cs]
         ref = self._robots.get(self.reference) if self.reference else None
         if ref is not None:
             for rob in self._robots.values():
                 if rob is ref:
                     continue
-                for suffix in R.ERROR_GROUPS + tuple(ref.groups):
+                err_groups = {}
+                for suffix in R.ERROR_GROUPS + tuple(R.ident(g) for g in ref.groups):
                     a_fields = ref.channel_groups.get(suffix, ())
                     b_fields = rob.channel_groups.get(suffix, ())
                     present = tuple(c for c in a_fields if c in b_fields)
-                    if not present:
-                        continue
-                    topic = R.error_topic(ref.name, rob.name, suffix)
-                    sid = schema_for(suffix, present)
-                    units = tuple(self.units.get(c, "") for c in present)
-                    cid = f.add_channel(topic, "protobuf", sid, {
-                        "error": f"{ref.name} - {rob.name}", "fields": " ".join(present), "units": " ".join(units)})
-                    err_channels.append((cid, len(present)))
-                    self._numeric.append(R.NumericChannel(topic, f.schema_name(sid), present, units))
+                    if present:
+                        err_groups[suffix] = present
+                if not err_groups:
+                    continue
+                cid = numeric_channel(R.error_topic(ref.name, rob.name),
+                                      "diffbot_mj." + R.ident(f"error_{ref.name}_minus_{rob.name}"), err_groups,
+                                      {"error": f"{ref.name} - {rob.name}"})
+                err_channels.append((cid, tuple(len(cs) for cs in err_groups.values())))
+                for present in err_groups.values():
                     for c in present:
                         self._err_map[(rob.name, c)] = len(self._err_a) + present.index(c)
                     self._err_a += [self._offset[ref.name] + ref.columns.index(c) for c in present]
@@ -412,7 +407,7 @@ class RunLogger:
 
     @property
     def numeric_channels(self) -> list[R.NumericChannel]:
-        """The numeric topics (known after the first step)."""
+        """The numeric topics, ``/<robot>/state`` and ``/error/...`` (known after the first step)."""
         return list(self._numeric) if self._frozen else []
 
     # ------------------------------------------------------------- logging

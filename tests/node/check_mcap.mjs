@@ -10,9 +10,11 @@
 //    against Foxglove's JSON schema from @foxglove/schemas, made strict: no unknown and no
 //    missing fields.
 // 5. Every TF child frame and every SceneEntity frame reaches "world"; log times never
-//    decrease in file order; publish time = log time; numeric fields are numbers (NaN and
-//    inf are counted per topic in the summary, not refused: MuJoCo's friction demand is inf
-//    where a contact carries no load).
+//    decrease in file order; publish time = log time; numeric messages (diffbot_mj.*: one
+//    submessage per group, e.g. /mujoco/state.current_A.i_L) have every group present and
+//    every leaf a number (NaN and inf are counted per topic in the summary, not refused:
+//    MuJoCo's friction demand is inf where a contact carries no load); the summary lists
+//    every topic's leaf message paths ("paths"), as Foxglove's plot panel names them.
 import { open, readFile } from "node:fs/promises";
 import { McapIndexedReader, McapStreamReader } from "@mcap/core";
 import { FileHandleReadable } from "@mcap/nodejs";
@@ -119,6 +121,23 @@ async function main(path) {
   let footer = false;
   let numericValues = 0;
   const nonFinite = {}; // topic -> count of NaN / inf values (allowed: e.g. friction demand at zero load)
+  const paths = {}; // topic -> the message paths of its numbers ("/mujoco/state.current_A.i_L", ...)
+  // every leaf of a numeric message: a number; every submessage (group): present
+  const numericLeaves = (type, obj, prefix, topic, where, out) => {
+    for (const f of type.fieldsArray) {
+      const path = `${prefix}.${f.name}`;
+      if (f.resolvedType instanceof protobuf.Type) {
+        if (obj[f.name] == null) fail(`${where}: group ${path} is missing`);
+        numericLeaves(f.resolvedType, obj[f.name], path, topic, where, out);
+      } else {
+        if (typeof obj[f.name] !== "number") fail(`${where}: field ${path} = ${obj[f.name]} is not a number`);
+        if (!Number.isFinite(obj[f.name])) nonFinite[topic] = (nonFinite[topic] ?? 0) + 1;
+        numericValues++;
+        out.push(path);
+      }
+    }
+    return out;
+  };
   for (let rec; (rec = stream.nextRecord()); ) {
     if (rec.type === "Schema") schemas.set(rec.id, rec);
     else if (rec.type === "Channel") channels.set(rec.id, rec);
@@ -156,13 +175,8 @@ async function main(path) {
           for (const e of obj.entities) sceneFrames.add(e.frame_id);
         }
       } else if (schema.name.startsWith("diffbot_mj.")) {
-        for (const f of type.fieldsArray) {
-          if (typeof obj[f.name] !== "number") {
-            fail(`${ch.topic} @ ${rec.logTime}: field ${f.name} = ${obj[f.name]} is not a number`);
-          }
-          if (!Number.isFinite(obj[f.name])) nonFinite[ch.topic] = (nonFinite[ch.topic] ?? 0) + 1;
-          numericValues++;
-        }
+        const leaves = numericLeaves(type, obj, ch.topic, ch.topic, `${ch.topic} @ ${rec.logTime}`, []);
+        if (!(ch.topic in paths)) paths[ch.topic] = leaves;
       } else {
         fail(`${ch.topic}: unexpected schema ${schema.name}`);
       }
@@ -206,7 +220,7 @@ async function main(path) {
     console.log(JSON.stringify({
       ok: true, messages: total, chunks: reader.chunkIndexes.length, channels: channels.size,
       schemas: [...schemas.values()].map((s) => s.name), validated: Object.fromEntries(validated),
-      numericValues, nonFinite, frames: [...parents.keys()].sort(), metadata,
+      numericValues, nonFinite, paths, frames: [...parents.keys()].sort(), metadata,
       attachments: reader.attachmentIndexes.map((a) => a.name),
     }, null, 1));
   } finally {
