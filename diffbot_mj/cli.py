@@ -522,7 +522,7 @@ def cmd_run_all(args) -> int:
         od.manifest.update(params=params.as_dict(), fast=args.fast,
                            seeds={"note": "deterministic: no random numbers are drawn"})
         rc = run_all(od.path, params, fast=args.fast, csv_hz=args.csv_hz, shown_as=od.out,
-                     only=tuple(args.only) if args.only else None)
+                     only=tuple(args.only) if args.only else None, reference_csv=args.reference_csv)
         print(f"run logs: {od.out}/*/run.mcap ({_layout_hint()})")
         if rc:
             raise CheckFailed("run-all: checks failed (listed above and in summary.json)")
@@ -661,6 +661,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run only this experiment (a case A-D, a scenario, or 'holds': the section where the "
                         "paper's model holds), repeatable; default: all")
     _csv_hz_arg(p)
+    p.add_argument("--reference-csv", action="store_true",
+                   help="also write each scenario's trajectory_rigid.csv and trajectory_paper.csv (the analytic "
+                        "models on trajectory.csv's rows); default: only in run.mcap (/rigid/state, /paper/state), "
+                        "at the same rate and full precision")
     _params_args(p)
     p.set_defaults(fn=cmd_run_all)
 

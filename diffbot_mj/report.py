@@ -121,6 +121,11 @@ def render_markdown(out: Path, scenarios: list[ScenarioResult], steady: list[Ste
     w("The printed tables are off by the factors explained in docs/paper-reproduction.md (speeds, torques and "
       "v_B x1/10, omega_B x2π/10, plus three transcription errors).\n")
     w("## Scenarios\n")
+    if scenarios and not any(Path(f).name == "trajectory_rigid.csv" for s in scenarios for f in s.files):
+        w("Each scenario's `trajectory.csv` is the MuJoCo run. The analytic models on the same time grid, at "
+          "full precision, are in its `run.mcap` (topics `/rigid/state`, `/paper/state`); as CSV files beside "
+          "it: `diffbot run-all --reference-csv` (`trajectory_rigid.csv`, `trajectory_paper.csv`), or one "
+          "model alone: `diffbot simulate --scenario NAME --model rigid --out DIR`.\n")
     for s in scenarios:
         w(f"### {s.name} ({s.figure}) — {'pass' if s.ok else 'FAIL'}\n")
         if s.agreement:

@@ -113,16 +113,27 @@ def write_compare_outputs(res, out: Path, dt: float, csv_hz: float | None = None
     return rows
 
 
-def write_scenario_outputs(res, out: Path, dt: float, csv_hz: float | None = None) -> dict:
-    """:func:`write_compare_outputs` of a scenario plus ``trajectory_rigid.csv`` and ``trajectory_paper.csv``
-    (the analytic references on the same rows). Returns the references cut to MuJoCo's length."""
+#: The analytic references' CSVs of a scenario (``--reference-csv``).
+REFERENCE_CSVS = ("trajectory_rigid.csv", "trajectory_paper.csv")
+
+
+def write_scenario_outputs(res, out: Path, dt: float, csv_hz: float | None = None,
+                           reference_csv: bool = False) -> dict:
+    """:func:`write_compare_outputs` of a scenario, plus, if ``reference_csv``, ``trajectory_rigid.csv`` and
+    ``trajectory_paper.csv`` (the analytic references on the same rows). Returns the references cut to
+    MuJoCo's length.
+
+    The references are not written by default: ``run.mcap`` carries them (``/rigid/state``,
+    ``/paper/state``) at the same rate and full precision, and ``diffbot simulate --model rigid``
+    writes the same CSV; at 200 Hz they were 13 of the main job's 71 MB (issue 13)."""
     rows = write_compare_outputs(res, out, dt, csv_hz)
     n = len(res.trajectory.t)
     refs = {}
     for model in ("rigid", "paper"):
         a = res.references[model]          # compare() computed them already
         refs[model] = analytic.Trajectory(a.data[:n], a.columns, a.meta)
-        refs[model].write_csv(out / f"trajectory_{model}.csv", rows=rows)
+        if reference_csv:
+            refs[model].write_csv(out / f"trajectory_{model}.csv", rows=rows)
     return refs
 
 
@@ -201,7 +212,8 @@ def _collect_renders(pending: list, timer: Timer) -> None:
 
 def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
                  dt: float = 1e-3, integrator: str = "rk4", motor: str = "plugin",
-                 csv_hz: float | None = None, renders: tuple | None = None) -> ScenarioResult:
+                 csv_hz: float | None = None, renders: tuple | None = None,
+                 reference_csv: bool = False) -> ScenarioResult:
     import diffbot_mj
 
     sc = analytic.get_scenario(name)
@@ -212,11 +224,11 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
         res = diffbot_mj.compare(name, params, dt=dt, integrator=integrator, motor=motor, t_end=t_end)
         mj = res.trajectory
         n = len(mj.t)
-        runs = {"mujoco": mj, **write_scenario_outputs(res, d, dt, csv_hz)}
+        runs = {"mujoco": mj, **write_scenario_outputs(res, d, dt, csv_hz, reference_csv)}
     progress.step(f"{name}: simulated {t_end:g} s ({'ok' if res.ok else 'FAILED'})")
 
-    images, files = [], [d / "metrics.json", d / "trajectory.csv", d / "trajectory_rigid.csv",
-                         d / "trajectory_paper.csv"]
+    images, files = [], [d / "metrics.json", d / "trajectory.csv"] + ([d / f for f in REFERENCE_CSVS]
+                                                                      if reference_csv else [])
     with timer("plotting"):
         title = f"{name} ({sc.figure}): MuJoCo ({integrator}, dt {dt:g} s) vs analytic"
         images += plots.plot_dynamics(runs, p, d / f"{name}_dynamics", title)
@@ -295,7 +307,7 @@ def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, pro
 
 
 def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_hz: float | None = None,
-            shown_as: Path | None = None, only: tuple[str, ...] | None = None) -> int:
+            shown_as: Path | None = None, only: tuple[str, ...] | None = None, reference_csv: bool = False) -> int:
     """Run everything into ``out``; return the exit status (0: every check passed).
 
     ``csv_hz``: rows per simulated second of every CSV (the sample rate divided by a
@@ -303,6 +315,8 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
     for the steady-state cases. ``shown_as``: the directory named in messages (the
     final ``--out`` when ``out`` is the transaction's temporary directory).
     ``only``: run just these experiments (case names A-D, scenario names), default all.
+    ``reference_csv``: also write each scenario's ``trajectory_rigid.csv`` and ``trajectory_paper.csv``
+    (:func:`write_scenario_outputs`).
     """
     out = Path(out)
     shown = Path(shown_as) if shown_as is not None else out
@@ -320,8 +334,8 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
     with render.RenderPool() as pool:
         renders = (pool, [])
         steady = [run_case(c, out, params, fast, timer, progress, csv_hz=csv_hz, renders=renders) for c in cases]
-        scen = [run_scenario(s, out, params, fast, timer, progress, csv_hz=csv_hz, renders=renders)
-                for s in scenarios]
+        scen = [run_scenario(s, out, params, fast, timer, progress, csv_hz=csv_hz, renders=renders,
+                             reference_csv=reference_csv) for s in scenarios]
         holds = run_holds(out, params, fast, timer, progress) if with_holds else None
         _collect_renders(renders[1], timer)
     with timer("report"):

@@ -34,9 +34,10 @@ def test_every_scenario_artifact(fast_run, name):
     out, _ = fast_run
     d = out / name
     for f in (f"{name}_dynamics.png", f"{name}_dynamics.svg", f"{name}_trajectory.png", f"{name}_trajectory.svg",
-              f"{name}_topdown.png", "run.mcap", "metrics.json", "trajectory.csv",
-              "trajectory_rigid.csv", "trajectory_paper.csv"):
+              f"{name}_topdown.png", "run.mcap", "metrics.json", "trajectory.csv"):
         assert (d / f).stat().st_size > 0, f
+    for f in ra.REFERENCE_CSVS:            # only with --reference-csv: run.mcap carries the references
+        assert not (d / f).exists(), f
     top = Image.open(d / f"{name}_topdown.png")
     assert top.size == (640, 640)
     if name in VIDEOS:
@@ -56,6 +57,7 @@ def test_report(fast_run):
         assert f"{s}/run.mcap" in md
     assert "mujoco:" in md and "git commit" in md and '"k_omega"' in md
     assert md.count("| i_L | rigid |") == len(SCENARIOS)
+    assert "--reference-csv" in md and "/rigid/state" in md  # where the analytic references are, how to get CSVs
 
 
 def test_where_the_paper_model_holds_section(fast_run):
@@ -138,10 +140,37 @@ def test_scenario_csvs_at_the_plot_rate_with_their_columns(fast_run, name):
     h = 1.0 / ra.plot_rate_hz()
     np.testing.assert_allclose(np.diff(mj.t), h, rtol=1e-9)
     assert mj.t[-1] == pytest.approx(ra.FAST_T_END[name])
+    # the analytic references are in run.mcap on the same rows, at full precision
+    from diffbot_mj.mcaplog import read_run
+
+    run = read_run(out / name / "run.mcap", topics=["/rigid/state", "/paper/state"])
     for model in ("rigid", "paper"):
-        a = analytic.Trajectory.read_csv(out / name / f"trajectory_{model}.csv")
+        pos = run.numeric[f"/{model}/state.position_m"]
+        np.testing.assert_allclose(pos["t"], mj.t, rtol=0, atol=1e-9)
+        assert {"x_B", "y_B", "x_L", "y_L", "x_P", "y_P", "x_K", "y_K"} <= pos.keys()
+
+
+def test_reference_csvs_on_request_equal_the_logged_references(tmp_path):
+    """--reference-csv writes trajectory_rigid.csv and trajectory_paper.csv on trajectory.csv's rows: the
+    trajectories of /rigid/state and /paper/state in run.mcap, to the CSV's 14 digits."""
+    from diffbot_mj.cli import main
+    from diffbot_mj.mcaplog import read_run
+
+    out = tmp_path / "o"
+    assert main(["run-all", "--fast", "--only", "fig8", "--reference-csv", "--out", str(out)]) == 0
+    d = out / "fig8"
+    mj = analytic.Trajectory.read_csv(d / "trajectory.csv")
+    run = read_run(d / "run.mcap", topics=["/rigid/state", "/paper/state"])
+    for model in ("rigid", "paper"):
+        a = analytic.Trajectory.read_csv(d / f"trajectory_{model}.csv")
         assert a.columns == COLUMNS
         np.testing.assert_array_equal(a.t, mj.t)
+        for group, cols in (("current_A", ("i_L", "i_P")), ("motor_speed_rad_s", ("omega_L", "omega_P")),
+                            ("position_m", ("x_B", "y_B", "x_K", "y_K"))):
+            g = run.numeric[f"/{model}/state.{group}"]
+            for c in cols:
+                np.testing.assert_allclose(a[c], g[c], rtol=1e-13, atol=1e-300, err_msg=(model, c))
+    assert "trajectory_rigid.csv" in (out / "report.md").read_text()
 
 
 def _recomputed(mj, refs):
@@ -166,7 +195,7 @@ def test_metrics_recomputed_from_the_csvs_equal_those_from_memory(tmp_path):
     m = res.metrics["models"]
     for hz, sub in ((1000.0, "full"), (None, "default")):
         d = tmp_path / sub
-        ra.write_scenario_outputs(res, d, 1e-3, hz)
+        ra.write_scenario_outputs(res, d, 1e-3, hz, reference_csv=True)
         mj = analytic.Trajectory.read_csv(d / "trajectory.csv")
         refs = {k: analytic.Trajectory.read_csv(d / f"trajectory_{k}.csv") for k in ("rigid", "paper")}
         assert len(mj.t) == (len(res.trajectory.t) if hz else (len(res.trajectory.t) - 1) // 5 + 1)
@@ -180,6 +209,35 @@ def test_metrics_recomputed_from_the_csvs_equal_those_from_memory(tmp_path):
                     assert got[(model, "max_abs")][s] == pytest.approx(mem, rel=1e-4), (model, s)
                 else:
                     assert got[(model, "max_abs")][s] <= mem * (1 + 1e-4), (model, s)
+
+
+#: The main job's output budget (issue 13, "Lean outputs"), in MB of 10^6 bytes. Measured (full
+#: `diffbot run-all`, this machine): MAIN_JOB_MEASURED; it was 73.4 MB before (one MCAP topic per numeric
+#: group, reference CSVs by default).
+MAIN_JOB_BUDGET_MB = 40.0
+
+
+@pytest.mark.slow
+def test_the_main_jobs_output_is_within_its_budget(tmp_path):
+    """`diffbot run-all` as scripts/main.sh runs it (full length, ~1 min): every file it writes together
+    is at most MAIN_JOB_BUDGET_MB, and every file has the mode of any file (0644 under umask 022)."""
+    from diffbot_mj.cli import main
+
+    out = tmp_path / "default"
+    assert main(["run-all", "--overwrite", "--out", str(out)]) == 0
+    files = [p for p in out.rglob("*") if p.is_file()]
+    total = sum(p.stat().st_size for p in files)
+    by_type: dict[str, int] = {}
+    for p in files:
+        by_type[p.suffix] = by_type.get(p.suffix, 0) + p.stat().st_size
+    sizes = {k: round(v / 1e6, 2) for k, v in sorted(by_type.items(), key=lambda kv: -kv[1])}
+    assert total <= MAIN_JOB_BUDGET_MB * 1e6, f"{total / 1e6:.1f} MB > {MAIN_JOB_BUDGET_MB} MB: {sizes}"
+    want = _mode()
+    wrong = {str(p.relative_to(out)): oct(stat.S_IMODE(p.stat().st_mode)) for p in files
+             if stat.S_IMODE(p.stat().st_mode) != want}
+    assert not wrong, f"expected {oct(want)}: {wrong}"
+    for name in SCENARIOS:
+        assert not any((out / name / f).exists() for f in ra.REFERENCE_CSVS)
 
 
 def test_steady_state_csv_dense_in_the_transient_sparse_when_settled(fast_run):
