@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from google.protobuf import descriptor_pb2
 from mcap.reader import make_reader
 from mcap.records import Metadata
 from mcap.stream_reader import StreamReader
@@ -88,8 +89,10 @@ def test_numeric_values_are_the_trajectory_values_bit_for_bit(logged):
                 continue
             got = run.numeric[topic]
             np.testing.assert_array_equal(got["t"], np.rint(tr.t[sel] * 1e9) * 1e-9)
+            single = robot != "mujoco"      # the robots compared with the reference: float32
             for c in present:
-                np.testing.assert_array_equal(got[c], tr[c][sel], err_msg=f"{topic}.{c}")
+                want = tr[c][sel].astype(np.float32) if single else tr[c][sel]
+                np.testing.assert_array_equal(got[c], want, err_msg=f"{topic}.{c}")
 
 
 def test_errors_are_mujoco_minus_each_analytic_model(logged):
@@ -106,7 +109,8 @@ def test_errors_are_mujoco_minus_each_analytic_model(logged):
                 want = mj[c][sel] - trajs[other][c][sel]
                 if c == "alpha":
                     want = (want + math.pi) % (2 * math.pi) - math.pi
-                np.testing.assert_allclose(got[c], want, rtol=0, atol=1e-15, err_msg=topic)
+                # float32 of the error computed in double (7 digits of the error itself)
+                np.testing.assert_allclose(got[c], want.astype(np.float32), rtol=1e-7, atol=1e-37, err_msg=topic)
     assert not any(t.startswith("/error/mujoco_minus_paper.input") for t in run.numeric)
 
 
@@ -188,7 +192,8 @@ def test_traces_complete_plus_tail_cover_the_run(logged):
     _, run, trajs, _ = logged
     full = [(t, m) for topic, t, m in run.scene if topic == TRACE_TOPIC]
     tail = [(t, m) for topic, t, m in run.scene if topic == TRACE_TAIL_TOPIC]
-    assert [t for t, _ in full] == [0, 2_000_000_000, 3_000_000_000]  # every 2 s, and the end
+    assert Rates().trace_full_period_s == 10.0
+    assert [t for t, _ in full] == [0, 3_000_000_000]  # at the start, every 10 s, and the end
     assert len(tail) == 32  # 10 Hz over 3 s, both ends included, and the reset after the final complete trace
     assert tail[-1][0] == 3_000_000_000 and len(tail[-1][1].entities[0].lines[0].points) == 1
     last = {e.id: e for e in full[-1][1].entities}
@@ -245,7 +250,7 @@ def test_explicit_errors_override_the_computed_ones(tmp_path, demo):
             log.step(trajs["mujoco"].t[k], rows, errors={"paper": {"i_L": 42.0}} if k == 1 else None)
     got = read_run(path).numeric["/error/mujoco_minus_paper.current_A"]
     assert got["i_L"][1] == 42.0
-    assert got["i_L"][2] == trajs["mujoco"]["i_L"][2] - trajs["paper"]["i_L"][2]
+    assert got["i_L"][2] == np.float32(trajs["mujoco"]["i_L"][2] - trajs["paper"]["i_L"][2])  # errors: float32
 
 
 def test_every_sample_when_plot_hz_is_none(tmp_path, demo):
@@ -254,7 +259,7 @@ def test_every_sample_when_plot_hz_is_none(tmp_path, demo):
     path = write_run(tmp_path / "all.mcap", short, p, {"scenario": "fig10"}, rates=Rates(plot_hz=None, tf_hz=None))
     run = read_run(path)
     assert run.counts["/paper/state"] == 50 and run.counts[TF_TOPIC] == 50
-    np.testing.assert_array_equal(run.numeric["/paper/state.current_A"]["i_P"], short["paper"]["i_P"])
+    np.testing.assert_array_equal(run.numeric["/paper/state.current_A"]["i_P"], short["paper"]["i_P"].astype(np.float32))
 
 
 def test_analytic_only_run_has_no_error_channels(tmp_path, demo):
@@ -406,6 +411,50 @@ def test_packed_payloads_are_protobufs_own_encoding(tmp_path, demo):
                 setattr(getattr(want, g), c, next(v))
         assert payload == want.SerializeToString()
         assert nested.FromString(payload) == want
+    # single precision (float, wire type 5): the same for float32 values
+    single = message_class("diffbot_mj.test_single", grouped_schema("diffbot_mj.test_single", groups, single=True))
+    packer = RowPacker([(3, 2), (7, tuple(len(v) for v in groups.values()), "float")])
+    values = rng.normal(size=(4, 2 + n_grouped))
+    rows = packer.pack(np.arange(4, dtype=np.uint64), values)
+    for k in range(4):
+        a, b = packer.msg_offsets[1], packer.msg_ends[1]
+        v = iter(values[k, 2:])
+        want = single()
+        for g, cs in groups.items():
+            for c in cs:
+                setattr(getattr(want, g), c, next(v))
+        assert rows[k, a + MESSAGE_HEAD.size:b].tobytes() == want.SerializeToString()
+        assert rows[k, packer.msg_offsets[0] + MESSAGE_HEAD.size:packer.msg_ends[0]].tobytes() == flat_pair(
+            values[k, :2])
+
+
+def flat_pair(v) -> bytes:
+    """Two doubles as fields 1, 2 (protobuf's encoding)."""
+    import struct
+
+    return b"\x09" + struct.pack("<d", v[0]) + b"\x11" + struct.pack("<d", v[1])
+
+
+def test_the_reference_in_double_the_compared_robots_and_errors_in_float(logged, tmp_path, demo):
+    """Default precision: MuJoCo's state as double (bit for bit), the analytic models and the errors as float
+    (the float32 nearest each value); single_precision=False: everything double."""
+    from google.protobuf.descriptor_pb2 import FieldDescriptorProto as F
+
+    path, run, trajs, _ = logged
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    kinds = {}
+    for ch in summary.channels.values():
+        sc = summary.schemas[ch.schema_id]
+        if sc.name.startswith("diffbot_mj."):
+            fds = descriptor_pb2.FileDescriptorSet.FromString(sc.data)
+            kinds[ch.topic] = {f.type for m in fds.file[0].message_type for sub in m.nested_type for f in sub.field}
+    assert kinds["/mujoco/state"] == {F.TYPE_DOUBLE}
+    for topic in ("/paper/state", "/rigid/state", "/error/mujoco_minus_paper", "/error/mujoco_minus_rigid"):
+        assert kinds[topic] == {F.TYPE_FLOAT}, topic
+    short = {k: Trajectory(v.data[:20], v.columns) for k, v in demo[0].items()}
+    full = read_run(write_run(tmp_path / "d.mcap", short, demo[1], {}, rates=Rates(plot_hz=None), single_precision=False))
+    np.testing.assert_array_equal(full.numeric["/paper/state.current_A"]["i_L"], short["paper"]["i_L"])
 
 
 def test_mcaplog_is_a_leaf_it_imports_no_simulator():

@@ -152,7 +152,7 @@ def test_scenario_csvs_at_the_plot_rate_with_their_columns(fast_run, name):
 
 def test_reference_csvs_on_request_equal_the_logged_references(tmp_path):
     """--reference-csv writes trajectory_rigid.csv and trajectory_paper.csv on trajectory.csv's rows: the
-    trajectories of /rigid/state and /paper/state in run.mcap, to the CSV's 14 digits."""
+    trajectories of /rigid/state and /paper/state in run.mcap (float32 there, 14 digits in the CSVs)."""
     from diffbot_mj.cli import main
     from diffbot_mj.mcaplog import read_run
 
@@ -169,7 +169,9 @@ def test_reference_csvs_on_request_equal_the_logged_references(tmp_path):
                             ("position_m", ("x_B", "y_B", "x_K", "y_K"))):
             g = run.numeric[f"/{model}/state.{group}"]
             for c in cols:
-                np.testing.assert_allclose(a[c], g[c], rtol=1e-13, atol=1e-300, err_msg=(model, c))
+                # the logged analytic models are float32 (mcaplog.RunLogger single_precision): 7 digits
+                np.testing.assert_allclose(g[c], a[c].astype(np.float32), rtol=2.0**-23, atol=1e-37,
+                                           err_msg=(model, c))
     assert "trajectory_rigid.csv" in (out / "report.md").read_text()
 
 
@@ -212,8 +214,9 @@ def test_metrics_recomputed_from_the_csvs_equal_those_from_memory(tmp_path):
 
 
 #: The main job's output budget (issue 13, "Lean outputs"), in MB of 10^6 bytes. Measured (full
-#: `diffbot run-all`, this machine): MAIN_JOB_MEASURED; it was 73.4 MB before (one MCAP topic per numeric
-#: group, reference CSVs by default).
+#: `diffbot run-all`, default parameters): 34.9 MB = MCAP 16.4 (fig10 11.6, fig9 2.8, fig8 2.0), CSV 13.7,
+#: PNG 2.1, SVG 1.5, MP4 1.0, the rest 0.14. Before issue 13: 73.4 MB (MCAP 41.8 with one topic per numeric
+#: group, CSV 26.8 with the reference CSVs).
 MAIN_JOB_BUDGET_MB = 40.0
 
 

@@ -369,22 +369,26 @@ class RowPacker:
             values are the channels' values in that order.
     """
 
-    def __init__(self, channels: list[tuple[int, int | Sequence[int]]]) -> None:
-        self.channel_ids = [c for c, _ in channels]
+    def __init__(self, channels: list[tuple]) -> None:
+        self.channel_ids = [c[0] for c in channels]
         template = bytearray()
         t_pos: list[int] = []
-        v_pos: list[int] = []
+        v8: list[int] = []   # byte offset of each float64 value in a row
+        v4: list[int] = []   # and of each float32 value
+        kinds: list[bool] = []  # per value: float32?
         self.msg_offsets: list[int] = []
         self.msg_ends: list[int] = []
-        for cid, layout in channels:
+        for ch in channels:
+            cid, layout = ch[0], ch[1]
+            single = len(ch) > 2 and ch[2] == "float"
             payload = bytearray()
             value_at: list[int] = []
             if isinstance(layout, (int, np.integer)):
-                payload += _doubles(int(layout), value_at)
+                payload += _values(int(layout), single, value_at)
             else:
                 for g, nf in enumerate(layout, start=1):
                     sub_at: list[int] = []
-                    sub = _doubles(int(nf), sub_at)
+                    sub = _values(int(nf), single, sub_at)
                     payload += _varint((g << 3) | 2) + _varint(len(sub))  # field g, wire type 2 (length-delimited)
                     value_at += [len(payload) + a for a in sub_at]
                     payload += sub
@@ -392,14 +396,20 @@ class RowPacker:
             self.msg_offsets.append(start)
             template += MESSAGE_HEAD.pack(Opcode.MESSAGE, 22 + len(payload), cid, 0, 0, 0)
             t_pos += [start + 15 + i for i in range(16)]  # log time, then publish time
-            v_pos += [start + MESSAGE_HEAD.size + a + i for a in value_at for i in range(8)]
+            width = 4 if single else 8
+            (v4 if single else v8).extend(start + MESSAGE_HEAD.size + a + i for a in value_at for i in range(width))
+            kinds += [single] * len(value_at)
             template += payload
             self.msg_ends.append(len(template))
         self.width = len(template)
-        self.n_values = len(v_pos) // 8
+        self.n_values = len(kinds)
+        k = np.asarray(kinds, dtype=bool)
+        self._i8 = np.flatnonzero(~k)     # value columns packed as float64, as float32
+        self._i4 = np.flatnonzero(k) if k.any() else None
         self._template = np.frombuffer(bytes(template), dtype=np.uint8)
         self._t_pos = np.asarray(t_pos, dtype=np.intp)
-        self._v_pos = np.asarray(v_pos, dtype=np.intp)
+        self._v8 = np.asarray(v8, dtype=np.intp)
+        self._v4 = np.asarray(v4, dtype=np.intp)
         self._n_msgs = len(channels)
 
     def pack(self, t_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -409,17 +419,22 @@ class RowPacker:
         rows = np.repeat(self._template[None, :], len(t), axis=0)
         tb = np.repeat(t.view(np.uint8).reshape(-1, 1, 8), 2 * self._n_msgs, axis=1).reshape(len(t), -1)
         rows[:, self._t_pos] = tb
-        rows[:, self._v_pos] = v.view(np.uint8).reshape(len(t), -1)
+        if self._i4 is None:
+            rows[:, self._v8] = v.view(np.uint8).reshape(len(t), -1)
+        else:
+            rows[:, self._v8] = np.ascontiguousarray(v[:, self._i8]).view(np.uint8).reshape(len(t), -1)
+            rows[:, self._v4] = np.ascontiguousarray(v[:, self._i4], dtype="<f4").view(np.uint8).reshape(len(t), -1)
         return rows
 
 
-def _doubles(n: int, value_at: list[int]) -> bytearray:
-    """Fields 1..n of wire type 1 (64-bit), zero-valued; appends each value's offset to ``value_at``."""
+def _values(n: int, single: bool, value_at: list[int]) -> bytearray:
+    """Fields 1..n, zero-valued: ``double`` (wire type 1, 8 bytes) or, if ``single``, ``float`` (wire type 5,
+    4 bytes); appends each value's offset to ``value_at``."""
     out = bytearray()
     for f in range(1, n + 1):
-        out += _varint((f << 3) | 1)
+        out += _varint((f << 3) | (5 if single else 1))
         value_at.append(len(out))
-        out += b"\0" * 8
+        out += b"\0" * (4 if single else 8)
     return out
 
 

@@ -151,9 +151,10 @@ def numeric_schema(type_name: str, fields: tuple[str, ...]) -> bytes:
     return descriptor_pb2.FileDescriptorSet(file=[fdp]).SerializeToString()
 
 
-def grouped_schema(type_name: str, groups) -> bytes:
+def grouped_schema(type_name: str, groups, single: bool = False) -> bytes:
     """Serialized FileDescriptorSet of a message with one submessage field per group (field k+1 = the
-    k-th group, named as the group), each of ``double`` fields (proto3): ``{group: (column, ...)}``.
+    k-th group, named as the group), each of ``double`` fields (``float`` if ``single``; proto3):
+    ``{group: (column, ...)}``.
 
     The submessage types are nested in the message, named ``<group>_group`` (a field and a type of
     the same message may not share a name).
@@ -165,7 +166,8 @@ def grouped_schema(type_name: str, groups) -> bytes:
     for k, (group, fields) in enumerate(groups.items(), start=1):
         sub = msg.nested_type.add(name=f"{ident(group)}_group")
         for j, f in enumerate(fields, start=1):
-            sub.field.add(name=ident(f), number=j, type=descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE,
+            sub.field.add(name=ident(f), number=j, type=descriptor_pb2.FieldDescriptorProto.TYPE_FLOAT if single
+                          else descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE,
                           label=descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL, json_name=ident(f))
         msg.field.add(name=ident(group), number=k, type=descriptor_pb2.FieldDescriptorProto.TYPE_MESSAGE,
                       type_name=f".{type_name}.{sub.name}", label=descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL,

@@ -52,19 +52,20 @@ class Rates:
     """How often each kind of message is written, in simulated time.
 
     Attributes:
-        plot_hz: numeric channels; None: every sample given to the logger (fig10 at 1 ms:
-            ~1.6 MB per simulated second, against ~0.35 MB at 200 Hz: every message costs
-            47 bytes of header and index besides its values).
-        tf_hz: /tf (and so the 3D motion); None: every sample.
+        plot_hz: numeric channels; None: every sample given to the logger.
+        tf_hz: /tf (and so the 3D motion; Foxglove interpolates between transforms); None:
+            every sample. 50 Hz: at 100 Hz /tf was 1.6 of fig10's 15 MB (zstd).
         trace_hz: trace samples and /scene/traces_tail updates.
         trace_full_period_s: period of the complete /scene/traces republication (after a
-            seek, Foxglove shows the last complete trace plus the last tail).
+            seek, Foxglove shows the last complete trace plus the last tail). Measured on
+            run-all's three logs: 2 s 23.9 MB, 5 s 22.3, 10 s 22.2, 20 s 23.0, 40 s 24.8 (a
+            complete trace grows with the run, a tail with the period).
     """
 
     plot_hz: float | None = 200.0
-    tf_hz: float | None = 100.0
+    tf_hz: float | None = 50.0
     trace_hz: float = 10.0
-    trace_full_period_s: float = 2.0
+    trace_full_period_s: float = 10.0
 
 
 def collect_versions() -> dict[str, str]:
@@ -155,6 +156,11 @@ class RunLogger:
             benchmark and tests).
         sinks: receivers of the same channels and messages besides the file (e.g.
             :class:`diffbot_mj.live.LiveSink`); the file is the same with or without them.
+        single_precision: the robots compared with the reference and the errors are logged as
+            ``float`` (32 bits: 7 significant digits, of the error itself on ``/error/...``), the
+            reference as ``double``; False: everything as ``double``. Without a reference every
+            robot is ``double``. The analytic models are reproduced exactly by ``diffbot simulate``;
+            at 200 Hz float32 saves 3.6 of the 24 MB of run-all's three logs (issue 13).
 
     How the file ends (the ``diffbot.run_end`` metadata record, the last before the
     summary): ``complete`` when the ``with`` block ends normally (unless :meth:`end`
@@ -167,11 +173,12 @@ class RunLogger:
                  mjcf_xml: str | bytes | None = None, meta: Mapping[str, Any] | None = None,
                  reference: str | None = "mujoco", rates: Rates = Rates(), units: Mapping[str, str] | None = None,
                  handle_signals: bool = True, chunk_size: int = 1 << 20, chunk_span_s: float = 1.0,
-                 batch: int = 256, batch_rows: bool = True, sinks: tuple = ()) -> None:
+                 batch: int = 256, batch_rows: bool = True, sinks: tuple = (), single_precision: bool = True) -> None:
         self.path = Path(path)
         self.params = params
         self.reference = reference
         self.rates = rates
+        self.single_precision = bool(single_precision)
         self.units = dict(UNITS)
         self.units.update(R.EXTRA_UNITS)
         self.units.update(units or {})
@@ -293,20 +300,21 @@ class RunLogger:
         self._err_a: list[int] = []
         self._err_b: list[int] = []
         self._err_angle: list[bool] = []
-        packer_channels: list[tuple[int, tuple[int, ...]]] = []
+        packer_channels: list[tuple] = []  # (channel id, group sizes[, "float"]): RowPacker
         self._offset: dict[str, int] = {}
         self._numeric: list[R.NumericChannel] = []
 
         def numeric_channel(topic: str, type_name: str, groups: dict[str, tuple[str, ...]],
-                            meta: dict[str, str]) -> int:
-            sid = f.add_schema(type_name, "protobuf", R.grouped_schema(type_name, groups))
+                            meta: dict[str, str]) -> tuple:
+            single = self.single_precision and self.reference in self._robots and meta.get("robot") != self.reference
+            sid = f.add_schema(type_name, "protobuf", R.grouped_schema(type_name, groups, single))
             units = {g: tuple(self.units.get(c, "") for c in cs) for g, cs in groups.items()}
             cid = f.add_channel(topic, "protobuf", sid, {
                 **meta, "groups": " ".join(groups),
                 **{f"fields.{g}": " ".join(cs) for g, cs in groups.items()},
                 **{f"units.{g}": " ".join(u) for g, u in units.items()}})
             self._numeric.append(R.NumericChannel(topic, type_name, dict(groups), units))
-            return cid
+            return (cid, tuple(len(cs) for cs in groups.values())) + (("float",) if single else ())
 
         col0 = 0
         for rob in self._robots.values():
@@ -335,9 +343,8 @@ class RunLogger:
             for slug, cs in by_unit.items():
                 rob_groups[f"extra_{slug}"] = tuple(cs)
             rob.channel_groups = rob_groups
-            cid = numeric_channel(R.state_topic(rob.name), "diffbot_mj." + R.ident(f"state_{rob.name}"), rob_groups,
-                                  {"robot": rob.name})
-            packer_channels.append((cid, tuple(len(cs) for cs in rob_groups.values())))
+            packer_channels.append(numeric_channel(R.state_topic(rob.name), "diffbot_mj." + R.ident(f"state_{rob.name}"),
+                                                   rob_groups, {"robot": rob.name}))
             self._gather += [self._offset[rob.name] + cols.index(c) for cs in rob_groups.values() for c in cs]
         ref = self._robots.get(self.reference) if self.reference else None
         if ref is not None:
@@ -353,10 +360,9 @@ class RunLogger:
                         err_groups[suffix] = present
                 if not err_groups:
                     continue
-                cid = numeric_channel(R.error_topic(ref.name, rob.name),
-                                      "diffbot_mj." + R.ident(f"error_{ref.name}_minus_{rob.name}"), err_groups,
-                                      {"error": f"{ref.name} - {rob.name}"})
-                err_channels.append((cid, tuple(len(cs) for cs in err_groups.values())))
+                err_channels.append(numeric_channel(R.error_topic(ref.name, rob.name),
+                                                    "diffbot_mj." + R.ident(f"error_{ref.name}_minus_{rob.name}"),
+                                                    err_groups, {"error": f"{ref.name} - {rob.name}"}))
                 for present in err_groups.values():
                     for c in present:
                         self._err_map[(rob.name, c)] = len(self._err_a) + present.index(c)
@@ -774,12 +780,16 @@ class RunLogger:
 def write_run(path, trajectories: Mapping[str, Trajectory], params: Params, meta: Mapping[str, Any] | None = None,
               mjcf_xml: str | bytes | None = None, *, rates: Rates = Rates(), reference: str | None = None,
               solid: tuple[str, ...] | None = None, versions: Mapping[str, str] | None = None,
-              run_end: tuple[str, str] | None = None, sinks: tuple = (), handle_signals: bool = True) -> Path:
+              run_end: tuple[str, str] | None = None, sinks: tuple = (), handle_signals: bool = True,
+              chunk_size: int = 4 << 20, chunk_span_s: float = 4.0, single_precision: bool = True) -> Path:
     """Write a finished run: ``{robot: Trajectory}`` (e.g. ``mujoco``, ``paper``, ``rigid``).
 
     ``run_end``: ``(status, reason)`` for the ``diffbot.run_end`` record (see
     :meth:`RunLogger.end`; default ``complete``, or ``failed`` if writing raises).
-    ``sinks``, ``handle_signals``: as for :class:`RunLogger`.
+    ``sinks``, ``handle_signals``, ``single_precision``: as for :class:`RunLogger`. ``chunk_size``, ``chunk_span_s``: as
+    there, but 4 MB / 4 s by default: a finished run is written at once (no simulated second
+    waits for the disk), and the longer chunks compress better (run-all's three logs: 21.0 MB
+    at 1 s, 20.1 MB at 4 s, 19.9 MB at 16 s).
 
     ``meta`` may carry ``scenario``, ``integrator``, ``dt``, ``versions`` (used as such) and
     anything else (recorded in the run metadata). The reference for the error channels is
@@ -800,7 +810,8 @@ def write_run(path, trajectories: Mapping[str, Trajectory], params: Params, meta
         solid = (reference,) if reference else (names[0],)
     with RunLogger(path, params=params, scenario=scenario, integrator=integrator, dt=dt, versions=versions,
                    mjcf_xml=mjcf_xml, meta=meta, reference=reference, rates=rates, sinks=sinks,
-                   handle_signals=handle_signals) as log:
+                   handle_signals=handle_signals, chunk_size=chunk_size, chunk_span_s=chunk_span_s,
+                   single_precision=single_precision) as log:
         for n in names:
             tm = {k: v for k, v in trajectories[n].meta.items() if isinstance(v, (str, int, float, bool))}
             log.add_robot(n, solid=n in solid, meta=tm)
