@@ -118,7 +118,10 @@ def main() -> int:
         results = {"before": a.before, "simulation_s": {"mujoco fig10": round(sim_mj, 3),
                                                         "rigid fig10 (analytic)": round(sim_rigid, 3)},
                    "batch_path_available": batch_ok, "target": "log_s / mujoco simulation_s <= 0.25", "cases": []}
-        print(f"fig10, 80 s simulated at 1 ms, robots mujoco + paper + rigid, default rates (plots 200 Hz, tf 100 Hz)")
+        r_new, r_old = after.Rates(), before.Rates()
+        print(f"fig10, 80 s simulated at 1 ms, robots mujoco + paper + rigid, each writer's default rates "
+              f"(after: plots {r_new.plot_hz:g} Hz, tf {r_new.tf_hz:g} Hz; before: plots {r_old.plot_hz:g} Hz, "
+              f"tf {r_old.tf_hz:g} Hz)")
         print(f"simulation (same run, best of {a.repeat}): MuJoCo {sim_mj:.3f} s; analytic rigid {sim_rigid:.3f} s")
         print(f"{'run':15s} {'writer':16s} {'way':7s} {'log s':>7s} {'/ MuJoCo sim':>12s} {'/ before':>8s} "
               f"{'MB':>6s} {'messages':>9s}")

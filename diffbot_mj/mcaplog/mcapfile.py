@@ -12,7 +12,8 @@
 * :meth:`RunWriter.add_rows` takes fixed-size numeric messages packed by numpy
   (:class:`RowPacker`) for many log times at once. ``Writer.add_message`` costs ~5 us a
   message (benchmarks/bench_mcap.py measures it), which for the ~680 000 messages of a
-  fig10 log of one topic per group was more than half of the MuJoCo simulation time; the batch path appends the
+  fig10 log with one topic per group was more than half of the MuJoCo simulation time (now
+  ~85 000: one message per robot per sample); the batch path appends the
   packed rows to the Writer's open chunk and updates its message indexes and statistics
   in bulk (~0.2 us a message). It uses two private attributes of ``mcap.writer.Writer``
   (pinned, ``mcap==1.6.0``); if they are missing, every row goes through

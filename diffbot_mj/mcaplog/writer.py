@@ -160,7 +160,8 @@ class RunLogger:
             ``float`` (32 bits: 7 significant digits, of the error itself on ``/error/...``), the
             reference as ``double``; False: everything as ``double``. Without a reference every
             robot is ``double``. The analytic models are reproduced exactly by ``diffbot simulate``;
-            at 200 Hz float32 saves 3.6 of the 24 MB of run-all's three logs (issue 13).
+            float32 made run-all's three logs 17.3 MB instead of 21.0 (issue 13; MuJoCo stays double:
+            float32 there made the intervals of ``diffbot identify`` overconfident).
 
     How the file ends (the ``diffbot.run_end`` metadata record, the last before the
     summary): ``complete`` when the ``with`` block ends normally (unless :meth:`end`
@@ -789,7 +790,7 @@ def write_run(path, trajectories: Mapping[str, Trajectory], params: Params, meta
     ``sinks``, ``handle_signals``, ``single_precision``: as for :class:`RunLogger`. ``chunk_size``, ``chunk_span_s``: as
     there, but 4 MB / 4 s by default: a finished run is written at once (no simulated second
     waits for the disk), and the longer chunks compress better (run-all's three logs: 21.0 MB
-    at 1 s, 20.1 MB at 4 s, 19.9 MB at 16 s).
+    at 1 s, 20.1 MB at 4 s, 19.9 MB at 16 s, measured all in double).
 
     ``meta`` may carry ``scenario``, ``integrator``, ``dt``, ``versions`` (used as such) and
     anything else (recorded in the run metadata). The reference for the error channels is
