@@ -52,12 +52,11 @@ def load_before(rev: str, tmp: Path):
 
 
 def _logger(pkg, path, p, rates, trajs, **kw):
-    from test_mcap_demo import MUJOCO_GROUPS, MUJOCO_UNITS
-
-    log = pkg.RunLogger(path, params=p, scenario="fig10", dt=1e-3, rates=rates, units=MUJOCO_UNITS,
+    
+    log = pkg.RunLogger(path, params=p, scenario="fig10", dt=1e-3, rates=rates,
                         versions=VERSIONS, handle_signals=False, **kw)
     for n in ("mujoco", "paper", "rigid"):
-        log.add_robot(n, solid=n == "mujoco", groups=MUJOCO_GROUPS if n == "mujoco" else None,
+        log.add_robot(n, solid=n == "mujoco",
                       columns=tuple(c for c in trajs[n].columns if c != "t"))
     return log
 
@@ -118,7 +117,10 @@ def main() -> int:
         results = {"before": a.before, "simulation_s": {"mujoco fig10": round(sim_mj, 3),
                                                         "rigid fig10 (analytic)": round(sim_rigid, 3)},
                    "batch_path_available": batch_ok, "target": "log_s / mujoco simulation_s <= 0.25", "cases": []}
-        print(f"fig10, 80 s simulated at 1 ms, robots mujoco + paper + rigid, default rates (plots 200 Hz, tf 100 Hz)")
+        r_new, r_old = after.Rates(), before.Rates()
+        print(f"fig10, 80 s simulated at 1 ms, robots mujoco + paper + rigid, each writer's default rates "
+              f"(after: plots {r_new.plot_hz:g} Hz, tf {r_new.tf_hz:g} Hz; before: plots {r_old.plot_hz:g} Hz, "
+              f"tf {r_old.tf_hz:g} Hz)")
         print(f"simulation (same run, best of {a.repeat}): MuJoCo {sim_mj:.3f} s; analytic rigid {sim_rigid:.3f} s")
         print(f"{'run':15s} {'writer':16s} {'way':7s} {'log s':>7s} {'/ MuJoCo sim':>12s} {'/ before':>8s} "
               f"{'MB':>6s} {'messages':>9s}")

@@ -24,7 +24,7 @@ from analytic.conventions import DEFAULT_DT
 from analytic import Params
 
 __all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge", "events_side_by_side", "TRUST_CHECKS",
-           "REAL_T_END", "VERDICT_T_END"]
+           "REAL_T_END", "VERDICT_T_END", "validity_map", "ev_status"]
 
 #: simulated time of the real-physics runs [s]: the first events come within 0.1 s (fig9: the caster lifts at
 #: 18 ms predicted, 108 ms in MuJoCo at default softness) and case C tips while it settles; 5 s shows the aftermath

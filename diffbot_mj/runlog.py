@@ -26,7 +26,7 @@ from .runner import ALL_COLUMNS
 
 
 
-__all__ = ["write_log", "model_xml", "StreamingLog", "streaming_log"]
+__all__ = ["FINISHED_CHUNK_SIZE", "FINISHED_CHUNK_SPAN_S", "write_log", "model_xml", "StreamingLog", "streaming_log"]
 
 
 def model_xml(p: Params, dt: float, integrator: str, motor: str, physics: str = "paper") -> str:
@@ -69,15 +69,27 @@ class StreamingLog:
             self.logger.end("failed", status_reason or failures[0][1])
 
 
+#: chunking of a finished run's log: mcaplog.write_run's (measured on run-all's logs: 4 s chunks
+#: instead of 1 s save 0.86 MB of 21 MB)
+FINISHED_CHUNK_SIZE = 4 << 20
+FINISHED_CHUNK_SPAN_S = 4.0
+
+
 @contextmanager
 def _open_log(path: str | Path, sc: Scenario, p: Params, dt: float, integrator: str, motor: str, physics: str,
-              sinks: tuple = (), columns: tuple[str, ...] | None = None, analytic_columns: tuple[str, ...] = ()):
-    """The one place a MuJoCo run's MCAP is opened: metadata, model.xml, the three robots."""
+              sinks: tuple = (), columns: tuple[str, ...] | None = None, analytic_columns: tuple[str, ...] = (),
+              **chunking):
+    """The one place a MuJoCo run's MCAP is opened: metadata, model.xml, the three robots.
+
+    ``chunking``: ``chunk_size``, ``chunk_span_s`` of :class:`mcaplog.RunLogger` (a streamed run
+    closes a chunk every simulated second, so a killed run loses at most that; a finished one
+    is written in the larger chunks of :func:`mcaplog.write_run`, which compress better).
+    """
     mj_cols = tuple(c for c in ALL_COLUMNS if c != "t") if columns is None else columns
     with mcaplog.RunLogger(path, params=p, scenario=sc.name, integrator=integrator, dt=dt,
                            mjcf_xml=model_xml(p, dt, integrator, motor, physics),
                            meta={"motor": motor, "physics": physics},
-                           handle_signals=False, sinks=sinks) as log:
+                           handle_signals=False, sinks=sinks, **chunking) as log:
         log.add_robot("mujoco", solid=True, columns=mj_cols, meta={"model": "mujoco", "motor": motor})
         for m in ("paper", "rigid"):
             log.add_robot(m, columns=analytic_columns, meta={"model": m})
@@ -94,7 +106,8 @@ def write_log(path: str | Path, res, dt: float, integrator: str, motor: str, phy
     cut = {m: analytic.Trajectory(refs[m].data[:n], refs[m].columns, refs[m].meta) for m in ("paper", "rigid")}
     an_cols = tuple(c for c in refs["paper"].columns if c != "t")
     mj_cols = tuple(c for c in res.trajectory.columns if c != "t")
-    with _open_log(path, res.scenario, res.params, dt, integrator, motor, physics, sinks, mj_cols, an_cols) as log:
+    with _open_log(path, res.scenario, res.params, dt, integrator, motor, physics, sinks, mj_cols, an_cols,
+                   chunk_size=FINISHED_CHUNK_SIZE, chunk_span_s=FINISHED_CHUNK_SPAN_S) as log:
         log.log_trajectories({"mujoco": res.trajectory, **cut})
     return Path(path)
 

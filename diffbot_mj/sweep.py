@@ -1125,6 +1125,8 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
     return paths
 
 
-__all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "VERDICTS", "SweepSpec", "SweepOutcome", "parse_grid", "make_spec", "run_point",
-           "run_chunk", "classify", "trajectory_status", "max_rel_error", "validity_columns", "run", "sweep", "read_rows",
-           "write_report", "write_validity_map", "default_chunk", "Interrupted"]
+__all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "VERDICTS", "SweepSpec", "SweepOutcome", "parse_grid",
+           "make_spec", "run_point", "run_chunk", "classify", "trajectory_status", "max_rel_error",
+           "validity_columns", "run", "sweep", "read_rows", "write_report", "write_validity_map", "default_chunk",
+           "Interrupted", "speed_bound", "one_blas_thread", "quiet_mujoco", "run_chunk_quiet", "columns", "csv_text",
+           "iter_rows", "SweepProgress", "default_title", "validity_lines"]

@@ -42,10 +42,6 @@ def demo_trajectories(scenario: str = "fig10", dt: float = 1e-3, t_end: float | 
     return out, p
 
 
-#: Extra groups and units a runner may pass (the stand-in's columns are all in the default groups:
-#: these only show how; an unknown column without a group goes to /<robot>/extra_<unit>).
-MUJOCO_GROUPS: dict[str, tuple[str, ...]] = {}
-MUJOCO_UNITS: dict[str, str] = {}
 
 
 def write_demo(path, trajectories=None, params=None, *, scenario: str = "fig10", t_end: float | None = None,
@@ -60,8 +56,8 @@ def write_demo(path, trajectories=None, params=None, *, scenario: str = "fig10",
         trajectories, params = demo_trajectories(scenario, t_end=t_end)
     kw.setdefault("versions", {"diffbot-mj": "test", "mujoco": "none (stand-in)", "git_commit": "test"})
     with RunLogger(path, params=params, scenario=scenario, integrator="analytic (stand-in)", dt=1e-3,
-                   rates=rates or Rates(), units=MUJOCO_UNITS, mjcf_xml=mjcf_xml, **kw) as log:
-        log.add_robot("mujoco", solid=True, groups=MUJOCO_GROUPS)
+                   rates=rates or Rates(), mjcf_xml=mjcf_xml, **kw) as log:
+        log.add_robot("mujoco", solid=True)
         log.add_robot("paper")
         log.add_robot("rigid")
         log.log_trajectories(trajectories)

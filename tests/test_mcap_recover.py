@@ -17,7 +17,7 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
-from test_mcap_demo import MUJOCO_GROUPS, MUJOCO_UNITS, demo_trajectories, write_demo
+from test_mcap_demo import demo_trajectories, write_demo
 
 from diffbot_mj.errors import UsageError
 from diffbot_mj.mcaplog import RUN_END, RunLogger, check_file, read_run, recover
@@ -200,8 +200,8 @@ def test_16_flipped_bytes_in_the_middle_of_the_file_lose_one_chunk(original, tmp
 def test_an_abandoned_logger_recovers(tmp_path):
     trajs, p = demo_trajectories("fig10", t_end=2.0)
     path = tmp_path / "abandoned.mcap"
-    log = RunLogger(path, params=p, versions={}, units=MUJOCO_UNITS, chunk_span_s=0.2, handle_signals=False)
-    log.add_robot("mujoco", solid=True, groups=MUJOCO_GROUPS)
+    log = RunLogger(path, params=p, versions={}, chunk_span_s=0.2, handle_signals=False)
+    log.add_robot("mujoco", solid=True)
     log.add_robot("paper")
     log.add_robot("rigid")
     log.log_trajectories(trajs)  # every chunk but the last is on disk

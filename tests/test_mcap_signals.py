@@ -28,14 +28,14 @@ READY_AT = 1500  # samples (1.5 s of simulated time, ~15 chunks of 0.1 s) before
 SCRIPT = textwrap.dedent(f"""
     import sys, time
     from diffbot_mj.mcaplog import RunLogger
-    from test_mcap_demo import MUJOCO_GROUPS, MUJOCO_UNITS, demo_trajectories
+    from test_mcap_demo import demo_trajectories
 
     trajs, p = demo_trajectories("fig10")  # 80 s; streamed slowly: would take > 30 s
     names = list(trajs)
     cols = {{n: trajs[n].columns for n in names}}
-    with RunLogger(sys.argv[1], params=p, scenario="fig10", integrator="test", dt=1e-3, units=MUJOCO_UNITS,
+    with RunLogger(sys.argv[1], params=p, scenario="fig10", integrator="test", dt=1e-3,
                    versions={{"diffbot-mj": "test"}}, mjcf_xml="<mujoco model='slow'/>", chunk_span_s=0.1) as log:
-        log.add_robot("mujoco", solid=True, groups=MUJOCO_GROUPS)
+        log.add_robot("mujoco", solid=True)
         log.add_robot("paper")
         log.add_robot("rigid")
         t = trajs["mujoco"].t

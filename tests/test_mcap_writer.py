@@ -1,7 +1,8 @@
 """MCAP run logs: content, as a Python client reads it back.
 
-Stand-in data until the MuJoCo runner exists: analytic paper and rigid runs of fig10, and a
-"mujoco" that is rigid slightly perturbed, with contact-load and friction-demand extras.
+Data (tests/test_mcap_demo.py): analytic paper and rigid runs of fig10, and a "mujoco" that is
+rigid slightly perturbed, with contact-load and friction-demand extras: known values to read back
+(real MuJoCo runs are logged in tests/test_runlog.py, test_live.py and the run-all tests).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from google.protobuf import descriptor_pb2
 from mcap.reader import make_reader
 from mcap.records import Metadata
 from mcap.stream_reader import StreamReader
@@ -17,7 +19,7 @@ from mcap.stream_reader import StreamReader
 from analytic.trajectory import Trajectory
 from diffbot_mj.mcaplog import (ERROR_GROUPS, GROUPS, RUN_END, SCENE_TOPIC, TF_TOPIC, TRACE_TAIL_TOPIC, TRACE_TOPIC, Rates,
                                 RunLogger, check_file, read_run, write_run)
-from test_mcap_demo import MUJOCO_GROUPS, MUJOCO_UNITS, demo_trajectories, write_broken_tf_file, write_demo
+from test_mcap_demo import demo_trajectories, write_broken_tf_file, write_demo
 from diffbot_mj.mcaplog.reader import CheckError
 
 T_END = 3.0  # s of fig10: the first pulses of both inputs
@@ -57,32 +59,41 @@ def test_schema_names_are_foxglove_and_numeric_topics_carry_units(logged):
     assert run.channels[TF_TOPIC] == "foxglove.FrameTransforms"
     for topic in (SCENE_TOPIC, TRACE_TOPIC, TRACE_TAIL_TOPIC):
         assert run.channels[topic] == "foxglove.SceneUpdate"
+    # one numeric topic per robot and one per compared robot, one message per sample
+    numeric = {t: s for t, s in run.channels.items() if s.startswith("diffbot_mj.")}
+    assert numeric == {"/mujoco/state": "diffbot_mj.state_mujoco", "/paper/state": "diffbot_mj.state_paper",
+                       "/rigid/state": "diffbot_mj.state_rigid",
+                       "/error/mujoco_minus_paper": "diffbot_mj.error_mujoco_minus_paper",
+                       "/error/mujoco_minus_rigid": "diffbot_mj.error_mujoco_minus_rigid"}
+    assert len({run.counts[t] for t in numeric}) == 1
+    # every group's message path ends with the unit of its fields
     units = ("_A", "_rad_s", "_m_s", "_Nm", "_rad", "_m", "_N", "_duty", "friction_demand", "_count", "_W")
-    for topic, schema in run.channels.items():
-        if schema.startswith("diffbot_mj."):
-            assert topic.endswith(units), topic
-    assert run.numeric["/mujoco/current_A"].keys() == {"t", "i_L", "i_P"}
-    assert run.numeric["/mujoco/contact_normal_N"].keys() == {"t", "N_L", "N_P", "N_K"}
-    assert run.numeric["/mujoco/slip_m_s"].keys() == {"t", "slip_L", "slip_P", "slip_K"}
-    assert run.numeric["/mujoco/friction_demand"].keys() == {"t", "fd_L", "fd_P"}
-    assert "/paper/contact_normal_N" not in run.numeric  # analytic models have no contacts
+    for path in run.numeric:
+        assert path.split(".")[0] in numeric and path.endswith(units), path
+    assert run.numeric["/mujoco/state.current_A"].keys() == {"t", "i_L", "i_P"}
+    assert run.numeric["/mujoco/state.contact_normal_N"].keys() == {"t", "N_L", "N_P", "N_K"}
+    assert run.numeric["/mujoco/state.slip_m_s"].keys() == {"t", "slip_L", "slip_P", "slip_K"}
+    assert run.numeric["/mujoco/state.friction_demand"].keys() == {"t", "fd_L", "fd_P"}
+    assert "/paper/state.contact_normal_N" not in run.numeric  # analytic models have no contacts
 
 
 def test_numeric_values_are_the_trajectory_values_bit_for_bit(logged):
     _, run, trajs, _ = logged
     for robot, tr in trajs.items():
         sel = _plot_rows(tr.t, Rates().plot_hz)
-        groups = dict(GROUPS, **(MUJOCO_GROUPS if robot == "mujoco" else {}))
+        groups = dict(GROUPS)
         for suffix, cols in groups.items():
-            topic = f"/{robot}/{suffix}"
+            topic = f"/{robot}/state.{suffix}"
             present = [c for c in cols if c in tr.columns]
             if not present:
                 assert topic not in run.numeric
                 continue
             got = run.numeric[topic]
             np.testing.assert_array_equal(got["t"], np.rint(tr.t[sel] * 1e9) * 1e-9)
+            single = robot != "mujoco"      # the robots compared with the reference: float32
             for c in present:
-                np.testing.assert_array_equal(got[c], tr[c][sel], err_msg=f"{topic}.{c}")
+                want = tr[c][sel].astype(np.float32) if single else tr[c][sel]
+                np.testing.assert_array_equal(got[c], want, err_msg=f"{topic}.{c}")
 
 
 def test_errors_are_mujoco_minus_each_analytic_model(logged):
@@ -91,7 +102,7 @@ def test_errors_are_mujoco_minus_each_analytic_model(logged):
     sel = _plot_rows(mj.t, Rates().plot_hz)
     for other in ("paper", "rigid"):
         for suffix in ERROR_GROUPS:
-            topic = f"/error/mujoco_minus_{other}/{suffix}"
+            topic = f"/error/mujoco_minus_{other}.{suffix}"
             got = run.numeric[topic]
             for c in GROUPS[suffix]:
                 if c not in mj.columns:
@@ -99,8 +110,9 @@ def test_errors_are_mujoco_minus_each_analytic_model(logged):
                 want = mj[c][sel] - trajs[other][c][sel]
                 if c == "alpha":
                     want = (want + math.pi) % (2 * math.pi) - math.pi
-                np.testing.assert_allclose(got[c], want, rtol=0, atol=1e-15, err_msg=topic)
-    assert not any(t.startswith("/error/mujoco_minus_paper/input") for t in run.numeric)
+                # float32 of the error computed in double (7 digits of the error itself)
+                np.testing.assert_allclose(got[c], want.astype(np.float32), rtol=1e-7, atol=1e-37, err_msg=topic)
+    assert not any(t.startswith("/error/mujoco_minus_paper.input") for t in run.numeric)
 
 
 def test_metadata_and_attachment_are_there(logged):
@@ -181,7 +193,8 @@ def test_traces_complete_plus_tail_cover_the_run(logged):
     _, run, trajs, _ = logged
     full = [(t, m) for topic, t, m in run.scene if topic == TRACE_TOPIC]
     tail = [(t, m) for topic, t, m in run.scene if topic == TRACE_TAIL_TOPIC]
-    assert [t for t, _ in full] == [0, 2_000_000_000, 3_000_000_000]  # every 2 s, and the end
+    assert Rates().trace_full_period_s == 10.0
+    assert [t for t, _ in full] == [0, 3_000_000_000]  # at the start, every 10 s, and the end
     assert len(tail) == 32  # 10 Hz over 3 s, both ends included, and the reset after the final complete trace
     assert tail[-1][0] == 3_000_000_000 and len(tail[-1][1].entities[0].lines[0].points) == 1
     last = {e.id: e for e in full[-1][1].entities}
@@ -209,10 +222,10 @@ def test_streaming_step_by_step_gives_the_same_messages_as_whole_trajectories(tm
     short = {k: Trajectory(v.data[:700], v.columns) for k, v in trajs.items()}
     a = write_demo(tmp_path / "batch.mcap", short, p, meta={"created_utc": "x"})
     b = tmp_path / "stream.mcap"
-    with RunLogger(b, params=p, scenario="fig10", integrator="analytic (stand-in)", dt=1e-3, units=MUJOCO_UNITS,
+    with RunLogger(b, params=p, scenario="fig10", integrator="analytic (stand-in)", dt=1e-3,
                    versions={"diffbot-mj": "test", "mujoco": "none (stand-in)", "git_commit": "test"},
                    meta={"created_utc": "x"}) as log:
-        log.add_robot("mujoco", solid=True, groups=MUJOCO_GROUPS)
+        log.add_robot("mujoco", solid=True)
         log.add_robot("paper")
         log.add_robot("rigid")
         for k in range(700):
@@ -236,9 +249,9 @@ def test_explicit_errors_override_the_computed_ones(tmp_path, demo):
         for k in range(3):
             rows = {n: dict(zip(trajs[n].columns, trajs[n].data[k])) for n in ("mujoco", "paper")}
             log.step(trajs["mujoco"].t[k], rows, errors={"paper": {"i_L": 42.0}} if k == 1 else None)
-    got = read_run(path).numeric["/error/mujoco_minus_paper/current_A"]
+    got = read_run(path).numeric["/error/mujoco_minus_paper.current_A"]
     assert got["i_L"][1] == 42.0
-    assert got["i_L"][2] == trajs["mujoco"]["i_L"][2] - trajs["paper"]["i_L"][2]
+    assert got["i_L"][2] == np.float32(trajs["mujoco"]["i_L"][2] - trajs["paper"]["i_L"][2])  # errors: float32
 
 
 def test_every_sample_when_plot_hz_is_none(tmp_path, demo):
@@ -246,8 +259,8 @@ def test_every_sample_when_plot_hz_is_none(tmp_path, demo):
     short = {k: Trajectory(v.data[:50], v.columns) for k, v in trajs.items()}
     path = write_run(tmp_path / "all.mcap", short, p, {"scenario": "fig10"}, rates=Rates(plot_hz=None, tf_hz=None))
     run = read_run(path)
-    assert run.counts["/paper/current_A"] == 50 and run.counts[TF_TOPIC] == 50
-    np.testing.assert_array_equal(run.numeric["/paper/current_A"]["i_P"], short["paper"]["i_P"])
+    assert run.counts["/paper/state"] == 50 and run.counts[TF_TOPIC] == 50
+    np.testing.assert_array_equal(run.numeric["/paper/state.current_A"]["i_P"], short["paper"]["i_P"].astype(np.float32))
 
 
 def test_analytic_only_run_has_no_error_channels(tmp_path, demo):
@@ -282,7 +295,7 @@ def test_misuse_is_refused_with_a_message(tmp_path, demo):
 def test_log_time_is_integer_nanoseconds_of_simulated_time(logged):
     path = logged[0]
     with open(path, "rb") as fh:
-        times = sorted({m.log_time for _, c, m in make_reader(fh).iter_messages() if c.topic == "/paper/current_A"})
+        times = sorted({m.log_time for _, c, m in make_reader(fh).iter_messages() if c.topic == "/paper/state"})
     assert times[:3] == [0, 5_000_000, 10_000_000] and times[-1] == 3_000_000_000
 
 
@@ -303,9 +316,9 @@ def test_extra_columns_without_a_group_go_to_extra_by_unit_and_custom_groups_wor
         log.add_robot("paper", solid=True, groups={"wheel_loads_N": ("M_L",)})
         log.log_arrays(tr.t[:n], {"paper": data})
     run = read_run(path)
-    assert run.numeric["/paper/extra_W"]["P_el"].tolist() == [3.0] * n
-    assert run.numeric["/paper/extra_1"]["mystery"].tolist() == [7.0] * n
-    assert run.numeric["/paper/wheel_loads_N"]["M_L"].tolist() == tr["M_L"][:n].tolist()
+    assert run.numeric["/paper/state.extra_W"]["P_el"].tolist() == [3.0] * n
+    assert run.numeric["/paper/state.extra_1"]["mystery"].tolist() == [7.0] * n
+    assert run.numeric["/paper/state.wheel_loads_N"]["M_L"].tolist() == tr["M_L"][:n].tolist()
     check_file(path)
 
 
@@ -334,7 +347,7 @@ def test_a_diverged_run_with_nan_rows_still_gives_a_valid_file(tmp_path, demo):
     path = write_demo(tmp_path / "nan.mcap", trajs, p)
     check_file(path)
     run = read_run(path)
-    assert np.isnan(run.numeric["/mujoco/current_A"]["i_L"][-1])
+    assert np.isnan(run.numeric["/mujoco/state.current_A"]["i_L"][-1])
     parent, xyz, q = run.transforms["mujoco/base_link"]
     k = 1999
     assert xyz[:2] == pytest.approx((bad[k, trajs["mujoco"].columns.index("x_B")],
@@ -348,11 +361,11 @@ def test_the_batch_path_writes_the_same_bytes_as_one_writer_add_message_per_mess
     paths = []
     for fast in (True, False):
         path = tmp_path / f"fast{fast}.mcap"
-        with RunLogger(path, params=p, versions={"diffbot-mj": "x"}, meta={"created_utc": "x"}, units=MUJOCO_UNITS,
+        with RunLogger(path, params=p, versions={"diffbot-mj": "x"}, meta={"created_utc": "x"},
                        handle_signals=False, chunk_span_s=0.3, batch_rows=fast) as log:
             assert log._f.batch is fast  # the pinned mcap has what the batch path needs
             for n in short:
-                log.add_robot(n, solid=n == "mujoco", groups=MUJOCO_GROUPS if n == "mujoco" else None)
+                log.add_robot(n, solid=n == "mujoco")
             log.log_trajectories(short)
         paths.append(path)
     a, b = (x.read_bytes() for x in paths)
@@ -361,26 +374,88 @@ def test_the_batch_path_writes_the_same_bytes_as_one_writer_add_message_per_mess
 
 
 def test_packed_payloads_are_protobufs_own_encoding(tmp_path, demo):
-    """Every field present (nonzero values): the packed bytes equal SerializeToString of the schema's class."""
+    """Every field present (nonzero values): the packed bytes equal SerializeToString of the schema's class,
+    for flat messages and for grouped ones (one submessage per group, as /<robot>/state)."""
     from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
     from diffbot_mj.mcaplog.mcapfile import MESSAGE_HEAD, RowPacker
-    from diffbot_mj.mcaplog.records import numeric_schema
+    from diffbot_mj.mcaplog.records import grouped_schema, numeric_schema
+
+    def message_class(name, fds_bytes):
+        pool = descriptor_pool.DescriptorPool()
+        for f in descriptor_pb2.FileDescriptorSet.FromString(fds_bytes).file:
+            pool.Add(f)
+        return message_factory.GetMessageClass(pool.FindMessageTypeByName(name))
 
     fields = tuple(f"f{k}" for k in range(17))  # past 15 fields the tag is two bytes
-    fds = descriptor_pb2.FileDescriptorSet.FromString(numeric_schema("diffbot_mj.test_many", fields))
-    pool = descriptor_pool.DescriptorPool()
-    for f in fds.file:
-        pool.Add(f)
-    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName("diffbot_mj.test_many"))
-    packer = RowPacker([(3, 2), (5, len(fields))])
+    flat = message_class("diffbot_mj.test_many", numeric_schema("diffbot_mj.test_many", fields))
+    # past 15 groups the tag is two bytes; a 17-field group is longer than 127 bytes: a two-byte length
+    groups = {f"g{k}_m": tuple(f"x{j}" for j in range(1 + k % 3)) for k in range(16)}
+    groups["big_A"] = fields
+    nested = message_class("diffbot_mj.test_state", grouped_schema("diffbot_mj.test_state", groups))
+    packer = RowPacker([(3, 2), (5, len(fields)), (7, tuple(len(v) for v in groups.values()))])
+    n_grouped = sum(len(v) for v in groups.values())
     rng = np.random.default_rng(1)
-    values = rng.normal(size=(4, 2 + len(fields)))
+    values = rng.normal(size=(4, 2 + len(fields) + n_grouped))
+    assert packer.n_values == values.shape[1]
     rows = packer.pack(np.array([0, 1, 2, 10**12], dtype=np.uint64), values)
     for k in range(4):
         a, b = packer.msg_offsets[1], packer.msg_ends[1]
         payload = rows[k, a + MESSAGE_HEAD.size:b].tobytes()
-        assert payload == cls(**dict(zip(fields, values[k, 2:]))).SerializeToString()
+        assert payload == flat(**dict(zip(fields, values[k, 2:2 + len(fields)]))).SerializeToString()
+        a, b = packer.msg_offsets[2], packer.msg_ends[2]
+        payload = rows[k, a + MESSAGE_HEAD.size:b].tobytes()
+        v = iter(values[k, 2 + len(fields):])
+        want = nested()
+        for g, cs in groups.items():
+            for c in cs:
+                setattr(getattr(want, g), c, next(v))
+        assert payload == want.SerializeToString()
+        assert nested.FromString(payload) == want
+    # single precision (float, wire type 5): the same for float32 values
+    single = message_class("diffbot_mj.test_single", grouped_schema("diffbot_mj.test_single", groups, single=True))
+    packer = RowPacker([(3, 2), (7, tuple(len(v) for v in groups.values()), "float")])
+    values = rng.normal(size=(4, 2 + n_grouped))
+    rows = packer.pack(np.arange(4, dtype=np.uint64), values)
+    for k in range(4):
+        a, b = packer.msg_offsets[1], packer.msg_ends[1]
+        v = iter(values[k, 2:])
+        want = single()
+        for g, cs in groups.items():
+            for c in cs:
+                setattr(getattr(want, g), c, next(v))
+        assert rows[k, a + MESSAGE_HEAD.size:b].tobytes() == want.SerializeToString()
+        assert rows[k, packer.msg_offsets[0] + MESSAGE_HEAD.size:packer.msg_ends[0]].tobytes() == flat_pair(
+            values[k, :2])
+
+
+def flat_pair(v) -> bytes:
+    """Two doubles as fields 1, 2 (protobuf's encoding)."""
+    import struct
+
+    return b"\x09" + struct.pack("<d", v[0]) + b"\x11" + struct.pack("<d", v[1])
+
+
+def test_the_reference_in_double_the_compared_robots_and_errors_in_float(logged, tmp_path, demo):
+    """Default precision: MuJoCo's state as double (bit for bit), the analytic models and the errors as float
+    (the float32 nearest each value); single_precision=False: everything double."""
+    from google.protobuf.descriptor_pb2 import FieldDescriptorProto as F
+
+    path, run, trajs, _ = logged
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    kinds = {}
+    for ch in summary.channels.values():
+        sc = summary.schemas[ch.schema_id]
+        if sc.name.startswith("diffbot_mj."):
+            fds = descriptor_pb2.FileDescriptorSet.FromString(sc.data)
+            kinds[ch.topic] = {f.type for m in fds.file[0].message_type for sub in m.nested_type for f in sub.field}
+    assert kinds["/mujoco/state"] == {F.TYPE_DOUBLE}
+    for topic in ("/paper/state", "/rigid/state", "/error/mujoco_minus_paper", "/error/mujoco_minus_rigid"):
+        assert kinds[topic] == {F.TYPE_FLOAT}, topic
+    short = {k: Trajectory(v.data[:20], v.columns) for k, v in demo[0].items()}
+    full = read_run(write_run(tmp_path / "d.mcap", short, demo[1], {}, rates=Rates(plot_hz=None), single_precision=False))
+    np.testing.assert_array_equal(full.numeric["/paper/state.current_A"]["i_L"], short["paper"]["i_L"])
 
 
 def test_mcaplog_is_a_leaf_it_imports_no_simulator():

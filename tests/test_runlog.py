@@ -26,7 +26,7 @@ def test_streamed_and_after_the_fact_logs_carry_the_same_messages(tmp_path):
         res = compare("fig9", PAPER, dt=DT, t_end=1.5, on_sample=slog.on_sample, references=slog.references)
     write_log(tmp_path / "after.mcap", res, DT, "rk4", "plugin")
     a, b = _messages(tmp_path / "streamed.mcap"), _messages(tmp_path / "after.mcap")
-    assert len(a) > 10_000
+    assert len(a) > 1000          # 1.5 s: the numeric topics at 200 Hz, /tf at 50 Hz, the scene
     topics = {t for t, *_ in a}
     assert {"/tf", "/log"} & topics and any(t.startswith("/mujoco/") for t in topics)
     assert len(a) == len(b)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from . import records as R
+from . import records
 from .scene import ROBOT_COLORS, robot_color
 
 
@@ -59,22 +59,22 @@ def layout(robots: tuple[str, ...] = ("mujoco", "paper", "rigid"), reference: st
                         "target": [0, 0, 0], "targetOffset": [0, 0, 0], "targetOrientation": [0, 0, 0, 1],
                         "fovy": 45, "near": 0.01, "far": 5000},
         "followMode": "follow-position",
-        "followTf": R.frame(reference, "base_link"),
+        "followTf": records.frame(reference, "base_link"),
         "scene": {"enableStats": False, "backgroundColor": "#f4f4f4",
                   "transforms": {"showLabel": False, "axisScale": 0.25, "lineWidth": 1, "editable": False}},
-        "transforms": {f"frame:{R.frame(r, link)}": {"visible": link == "base_link" and r == reference}
+        "transforms": {f"frame:{records.frame(r, link)}": {"visible": link == "base_link" and r == reference}
                        for r in robots for link in ("base_link", "left_wheel", "right_wheel")},
-        "topics": {R.SCENE_TOPIC: {"visible": True}, R.TRACE_TOPIC: {"visible": True},
-                   R.TRACE_TAIL_TOPIC: {"visible": True}},
+        "topics": {records.SCENE_TOPIC: {"visible": True}, records.TRACE_TOPIC: {"visible": True},
+                   records.TRACE_TAIL_TOPIC: {"visible": True}},
         "layers": {"grid": {"visible": True, "frameLocked": True, "label": "Grid (0.1 m)", "instanceId": "grid",
-                            "layerId": "foxglove.Grid", "frameId": R.WORLD, "size": 4, "divisions": 40,
+                            "layerId": "foxglove.Grid", "frameId": records.WORLD, "size": 4, "divisions": 40,
                             "lineWidth": 1, "color": "#9aa0a6", "position": [0, 0, 0], "rotation": [0, 0, 0],
                             "order": 1}},
         "publish": {"type": "point", "poseTopic": "/move_base_simple/goal", "pointTopic": "/clicked_point",
                     "poseEstimateTopic": "/initialpose", "poseEstimateXDeviation": 0.5,
                     "poseEstimateYDeviation": 0.5, "poseEstimateThetaDeviation": 0.26179939},
         "imageMode": {},
-        "foxglovePanelTitle": f"3D (following {R.frame(reference, 'base_link')}; solid: {reference}, "
+        "foxglovePanelTitle": f"3D (following {records.frame(reference, 'base_link')}; solid: {reference}, "
                               f"ghosts: {', '.join(others)})",
     }
 
@@ -82,14 +82,14 @@ def layout(robots: tuple[str, ...] = ("mujoco", "paper", "rigid"), reference: st
         out = []
         for r in robots:
             for j, f in enumerate(fields):
-                out.append(_series(f"{R.robot_topic(r, suffix)}.{f}", f"{r} {f}", _hex(colors[r], -0.35 * j)))
+                out.append(_series(records.message_path(records.state_topic(r), suffix, f), f"{r} {f}", _hex(colors[r], -0.35 * j)))
         return out
 
     def errors(items: list[tuple[str, str]]) -> list[dict]:
         out = []
         for r in others:
             for j, (suffix, f) in enumerate(items):
-                out.append(_series(f"{R.error_topic(reference, r, suffix)}.{f}", f"{reference}-{r} {f}",
+                out.append(_series(records.message_path(records.error_topic(reference, r), suffix, f), f"{reference}-{r} {f}",
                                    _hex(colors[r], -0.6 * j / max(1, len(items) - 1))))
         return out
 
@@ -108,8 +108,8 @@ def layout(robots: tuple[str, ...] = ("mujoco", "paper", "rigid"), reference: st
     for pid, c in plots:
         cfg[pid] = c
     log_panel = "RosOut!log"  # Foxglove's Log panel (it reads foxglove.Log messages)
-    cfg[log_panel] = {"foxglovePanelTitle": f"Log ({R.LOG_TOPIC}: findings, failures, how the run ended)",
-                      "searchTerms": [], "minLogLevel": 1, "topicToRender": R.LOG_TOPIC}
+    cfg[log_panel] = {"foxglovePanelTitle": f"Log ({records.LOG_TOPIC}: findings, failures, how the run ended)",
+                      "searchTerms": [], "minLogLevel": 1, "topicToRender": records.LOG_TOPIC}
     return {"configById": cfg, "globalVariables": {}, "userNodes": {}, "linkedGlobalVariables": [],
             "playbackConfig": {"speed": 1.0, "messageOrder": "receiveTime"},
             "layout": _split("row", _split("column", three_d, log_panel, 75.0), _stack([p for p, _ in plots]), 50.0)}

@@ -12,7 +12,8 @@
 * :meth:`RunWriter.add_rows` takes fixed-size numeric messages packed by numpy
   (:class:`RowPacker`) for many log times at once. ``Writer.add_message`` costs ~5 us a
   message (benchmarks/bench_mcap.py measures it), which for the ~680 000 messages of a
-  fig10 log is more than half of the MuJoCo simulation time; the batch path appends the
+  fig10 log with one topic per group was more than half of the MuJoCo simulation time (now
+  ~85 000: one message per robot per sample); the batch path appends the
   packed rows to the Writer's open chunk and updates its message indexes and statistics
   in bulk (~0.2 us a message). It uses two private attributes of ``mcap.writer.Writer``
   (pinned, ``mcap==1.6.0``); if they are missing, every row goes through
@@ -358,43 +359,62 @@ class RunWriter:
 class RowPacker:
     """Packs rows of float64 values into fixed-size MCAP Message records of protobuf messages.
 
-    Every message is a protobuf message whose fields are all ``double`` (wire type 1,
-    8 bytes), written in field-number order, every field present: its size is fixed, so
-    a whole row of messages (one per channel, same log time) is a fixed byte pattern into
-    which times and values are scattered by numpy, for one row or for n rows at once.
-    Decoders read it as protobuf's own encoding (tests/test_mcap_writer.py compares the
-    payloads with ``SerializeToString`` of the message class built from the schema).
+    A message is either flat (every field ``double``, wire type 1, 8 bytes) or grouped (every
+    field a submessage of ``double`` fields, wire type 2 with a fixed length), written in
+    field-number order, every field present: its size is fixed, so a whole row of messages
+    (one per channel, same log time) is a fixed byte pattern into which times and values are
+    scattered by numpy, for one row or for n rows at once. Decoders read it as protobuf's own
+    encoding (tests/test_mcap_writer.py compares the payloads with ``SerializeToString`` of
+    the message class built from the schema).
 
     Args:
-        channels: ``[(channel_id, n_fields), ...]`` in row order.
+        channels: ``[(channel_id, layout), ...]`` in row order; ``layout`` is the number of
+            ``double`` fields of a flat message, or a sequence of them, one per submessage of
+            a grouped message (:func:`diffbot_mj.mcaplog.records.grouped_schema`). A row's
+            values are the channels' values in that order.
     """
 
-    def __init__(self, channels: list[tuple[int, int]]) -> None:
-        self.channel_ids = [c for c, _ in channels]
+    def __init__(self, channels: list[tuple]) -> None:
+        self.channel_ids = [c[0] for c in channels]
         template = bytearray()
         t_pos: list[int] = []
-        v_pos: list[int] = []
+        v8: list[int] = []   # byte offset of each float64 value in a row
+        v4: list[int] = []   # and of each float32 value
+        kinds: list[bool] = []  # per value: float32?
         self.msg_offsets: list[int] = []
         self.msg_ends: list[int] = []
-        for cid, nf in channels:
+        for ch in channels:
+            cid, layout = ch[0], ch[1]
+            single = len(ch) > 2 and ch[2] == "float"
             payload = bytearray()
-            value_at = []
-            for f in range(1, nf + 1):
-                payload += _varint((f << 3) | 1)  # field f, wire type 1 (64-bit)
-                value_at.append(len(payload))
-                payload += b"\0" * 8
+            value_at: list[int] = []
+            if isinstance(layout, (int, np.integer)):
+                payload += _values(int(layout), single, value_at)
+            else:
+                for g, nf in enumerate(layout, start=1):
+                    sub_at: list[int] = []
+                    sub = _values(int(nf), single, sub_at)
+                    payload += _varint((g << 3) | 2) + _varint(len(sub))  # field g, wire type 2 (length-delimited)
+                    value_at += [len(payload) + a for a in sub_at]
+                    payload += sub
             start = len(template)
             self.msg_offsets.append(start)
             template += MESSAGE_HEAD.pack(Opcode.MESSAGE, 22 + len(payload), cid, 0, 0, 0)
             t_pos += [start + 15 + i for i in range(16)]  # log time, then publish time
-            v_pos += [start + MESSAGE_HEAD.size + a + i for a in value_at for i in range(8)]
+            width = 4 if single else 8
+            (v4 if single else v8).extend(start + MESSAGE_HEAD.size + a + i for a in value_at for i in range(width))
+            kinds += [single] * len(value_at)
             template += payload
             self.msg_ends.append(len(template))
         self.width = len(template)
-        self.n_values = len(v_pos) // 8
+        self.n_values = len(kinds)
+        k = np.asarray(kinds, dtype=bool)
+        self._i8 = np.flatnonzero(~k)     # value columns packed as float64, as float32
+        self._i4 = np.flatnonzero(k) if k.any() else None
         self._template = np.frombuffer(bytes(template), dtype=np.uint8)
         self._t_pos = np.asarray(t_pos, dtype=np.intp)
-        self._v_pos = np.asarray(v_pos, dtype=np.intp)
+        self._v8 = np.asarray(v8, dtype=np.intp)
+        self._v4 = np.asarray(v4, dtype=np.intp)
         self._n_msgs = len(channels)
 
     def pack(self, t_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -404,8 +424,23 @@ class RowPacker:
         rows = np.repeat(self._template[None, :], len(t), axis=0)
         tb = np.repeat(t.view(np.uint8).reshape(-1, 1, 8), 2 * self._n_msgs, axis=1).reshape(len(t), -1)
         rows[:, self._t_pos] = tb
-        rows[:, self._v_pos] = v.view(np.uint8).reshape(len(t), -1)
+        if self._i4 is None:
+            rows[:, self._v8] = v.view(np.uint8).reshape(len(t), -1)
+        else:
+            rows[:, self._v8] = np.ascontiguousarray(v[:, self._i8]).view(np.uint8).reshape(len(t), -1)
+            rows[:, self._v4] = np.ascontiguousarray(v[:, self._i4], dtype="<f4").view(np.uint8).reshape(len(t), -1)
         return rows
+
+
+def _values(n: int, single: bool, value_at: list[int]) -> bytearray:
+    """Fields 1..n, zero-valued: ``double`` (wire type 1, 8 bytes) or, if ``single``, ``float`` (wire type 5,
+    4 bytes); appends each value's offset to ``value_at``."""
+    out = bytearray()
+    for f in range(1, n + 1):
+        out += _varint((f << 3) | (5 if single else 1))
+        value_at.append(len(out))
+        out += b"\0" * (4 if single else 8)
+    return out
 
 
 def _varint(n: int) -> bytes:

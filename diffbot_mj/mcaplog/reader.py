@@ -12,13 +12,17 @@ from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap_protobuf.decoder import DecoderFactory
 
-from . import records as R
+from . import records
+
+
+__all__ = ["FOXGLOVE_TOPICS", "REQUIRED_METADATA", "RunData", "read_run", "CheckError", "check_file"]
+
 
 #: The Foxglove schema each Foxglove topic must have.
-FOXGLOVE_TOPICS = {R.TF_TOPIC: "foxglove.FrameTransforms", R.SCENE_TOPIC: "foxglove.SceneUpdate",
-                   R.TRACE_TOPIC: "foxglove.SceneUpdate", R.TRACE_TAIL_TOPIC: "foxglove.SceneUpdate",
-                   R.LOG_TOPIC: "foxglove.Log"}
-REQUIRED_METADATA = ("diffbot-mj/run", "diffbot-mj/params", "diffbot-mj/versions", R.RUN_END)
+FOXGLOVE_TOPICS = {records.TF_TOPIC: "foxglove.FrameTransforms", records.SCENE_TOPIC: "foxglove.SceneUpdate",
+                   records.TRACE_TOPIC: "foxglove.SceneUpdate", records.TRACE_TAIL_TOPIC: "foxglove.SceneUpdate",
+                   records.LOG_TOPIC: "foxglove.Log"}
+REQUIRED_METADATA = ("diffbot-mj/run", "diffbot-mj/params", "diffbot-mj/versions", records.RUN_END)
 
 
 @dataclass
@@ -30,7 +34,9 @@ class RunData:
         attachments: ``{name: bytes}``.
         channels: ``{topic: schema name}`` of every channel (with or without messages).
         counts: messages per topic, as read.
-        numeric: ``{topic: {"t": (n,) s, field: (n,) ...}}`` of the ``diffbot_mj.*`` channels.
+        numeric: ``{path: {"t": (n,) s, column: (n,) ...}}`` of the ``diffbot_mj.*`` channels, one entry
+            per group keyed by its Foxglove message path, e.g. ``run.numeric["/mujoco/state.current_A"]["i_L"]``
+            (``records.message_path``); a flat message (no groups) is keyed by its topic.
         transforms: the last transform of every child frame: ``{child: (parent, (x, y, z), (qx, qy, qz, qw))}``.
         scene: the decoded SceneUpdate messages ``[(topic, log_time_ns, message)]`` if asked for.
         logs: the ``/log`` messages ``[(log_time_ns, level name, name, message)]``.
@@ -71,10 +77,20 @@ def read_run(path, *, topics=None, keep_scene: bool = False) -> RunData:
             out.channels[topic] = schema.name
             counts[topic] += 1
             if schema.name.startswith("diffbot_mj."):
-                c = cols[topic]
-                c["t"].append(message.log_time * 1e-9)
+                t = message.log_time * 1e-9
+                flat = None
                 for fd in decoded.DESCRIPTOR.fields:
-                    c[fd.name].append(getattr(decoded, fd.name))
+                    if fd.message_type is not None:      # a group: its own entry, /robot/state.group
+                        c = cols[records.message_path(topic, fd.name)]
+                        c["t"].append(t)
+                        sub = getattr(decoded, fd.name)
+                        for sf in fd.message_type.fields:
+                            c[sf.name].append(getattr(sub, sf.name))
+                    else:
+                        if flat is None:
+                            flat = cols[topic]
+                            flat["t"].append(t)
+                        flat[fd.name].append(getattr(decoded, fd.name))
             elif schema.name == "foxglove.FrameTransforms":
                 for tf in decoded.transforms:
                     out.transforms[tf.child_frame_id] = (
@@ -86,7 +102,7 @@ def read_run(path, *, topics=None, keep_scene: bool = False) -> RunData:
                 out.logs.append((message.log_time, type(decoded).Level.Name(decoded.level), decoded.name,
                                  decoded.message))
         out.counts = dict(counts)
-    out.run_end = dict(out.metadata.get(R.RUN_END, {}))
+    out.run_end = dict(out.metadata.get(records.RUN_END, {}))
     out.numeric = {t: {k: np.asarray(v) for k, v in c.items()} for t, c in cols.items()}
     return out
 
@@ -97,7 +113,7 @@ class CheckError(AssertionError):
 
 def _resolve(frame: str, parents: dict[str, str]) -> bool:
     seen = set()
-    while frame != R.WORLD:
+    while frame != records.WORLD:
         if frame in seen or frame not in parents:
             return False
         seen.add(frame)
@@ -201,16 +217,16 @@ def check_file(path) -> dict:
             raise CheckError(f"{topic}: unexpected schema {name!r}")
     bad = sorted(f for f in parents if not _resolve(f, parents))
     if bad:
-        raise CheckError(f"TF frames not reaching {R.WORLD!r}: {bad}")
-    bad = sorted(f for f in scene_frames if f != R.WORLD and not _resolve(f, parents))
+        raise CheckError(f"TF frames not reaching {records.WORLD!r}: {bad}")
+    bad = sorted(f for f in scene_frames if f != records.WORLD and not _resolve(f, parents))
     if bad:
-        raise CheckError(f"scene entity frames not reaching {R.WORLD!r}: {bad}")
+        raise CheckError(f"scene entity frames not reaching {records.WORLD!r}: {bad}")
     for name in REQUIRED_METADATA:
         if name not in metadata:
             raise CheckError(f"metadata {name!r} missing")
-    end = metadata[R.RUN_END]
-    if end.get("status") not in R.RUN_END_STATUSES + (R.RECOVERED,) or not {"reason", "t_end_s"} <= end.keys():
-        raise CheckError(f"{R.RUN_END} {dict(end)}: want status in {R.RUN_END_STATUSES + (R.RECOVERED,)}, "
+    end = metadata[records.RUN_END]
+    if end.get("status") not in records.RUN_END_STATUSES + (records.RECOVERED,) or not {"reason", "t_end_s"} <= end.keys():
+        raise CheckError(f"{records.RUN_END} {dict(end)}: want status in {records.RUN_END_STATUSES + (records.RECOVERED,)}, "
                          "reason and t_end_s")
     return {"messages": total, "chunks": n_chunks, "channels": len(channels), "schemas": len(schemas),
             "metadata": sorted(metadata), "attachments": attachments, "frames": sorted(parents),

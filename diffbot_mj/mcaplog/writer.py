@@ -38,10 +38,14 @@ from analytic import geometry as _geometry
 from analytic.params import Params
 from analytic.trajectory import UNITS, Trajectory
 
-from . import records as R
-from . import scene as S
+from . import records
+from . import scene
 from ..errors import Interrupted, critical_enter, critical_leave
 from .mcapfile import RowPacker, RunWriter
+
+
+__all__ = ["PROFILE", "FORMAT_VERSION", "Rates", "collect_versions", "RunLogger", "write_run"]
+
 
 PROFILE = ""  # no MCAP profile: protobuf messages with embedded FileDescriptorSets are self-describing
 FORMAT_VERSION = "1"
@@ -52,19 +56,20 @@ class Rates:
     """How often each kind of message is written, in simulated time.
 
     Attributes:
-        plot_hz: numeric channels; None: every sample given to the logger (fig10 at 1 ms:
-            ~1.6 MB per simulated second, against ~0.35 MB at 200 Hz: every message costs
-            47 bytes of header and index besides its values).
-        tf_hz: /tf (and so the 3D motion); None: every sample.
+        plot_hz: numeric channels; None: every sample given to the logger.
+        tf_hz: /tf (and so the 3D motion; Foxglove interpolates between transforms); None:
+            every sample. 50 Hz: at 100 Hz /tf was 1.6 of fig10's 15 MB (zstd).
         trace_hz: trace samples and /scene/traces_tail updates.
         trace_full_period_s: period of the complete /scene/traces republication (after a
-            seek, Foxglove shows the last complete trace plus the last tail).
+            seek, Foxglove shows the last complete trace plus the last tail). Measured on
+            run-all's three logs: 2 s 23.9 MB, 5 s 22.3, 10 s 22.2, 20 s 23.0, 40 s 24.8 (a
+            complete trace grows with the run, a tail with the period).
     """
 
     plot_hz: float | None = 200.0
-    tf_hz: float | None = 100.0
+    tf_hz: float | None = 50.0
     trace_hz: float = 10.0
-    trace_full_period_s: float = 2.0
+    trace_full_period_s: float = 10.0
 
 
 def collect_versions() -> dict[str, str]:
@@ -112,7 +117,7 @@ class _Robot:
     name: str
     solid: bool
     index: int
-    geom: S.Geometry
+    geom: scene.Geometry
     params: Params
     columns: tuple[str, ...] | None
     groups: dict[str, tuple[str, ...]]
@@ -141,10 +146,10 @@ class RunLogger:
         mjcf_xml: the compiled MJCF (str or bytes), attached as ``model.xml``.
         meta: more ``diffbot-mj/run`` metadata (values made strings).
         reference: robot whose differences to every other robot are logged as errors
-            (``/error/<reference>_minus_<robot>/...``); None or absent: no error channels.
+            (``/error/<reference>_minus_<robot>``, one message per sample); None or absent: no error channels.
         rates: see :class:`Rates`.
         units: units of extra columns (default: analytic's UNITS); extras not in a group
-            are logged as ``/<robot>/extra_<unit>``.
+            are logged in the group ``extra_<unit>`` of ``/<robot>/state``.
         handle_signals: finish the file on SIGINT / SIGTERM (main thread only).
         chunk_size, chunk_span_s: chunks close at this many uncompressed bytes or this
             span of simulated time, whichever comes first.
@@ -155,6 +160,12 @@ class RunLogger:
             benchmark and tests).
         sinks: receivers of the same channels and messages besides the file (e.g.
             :class:`diffbot_mj.live.LiveSink`); the file is the same with or without them.
+        single_precision: the robots compared with the reference and the errors are logged as
+            ``float`` (32 bits: 7 significant digits, of the error itself on ``/error/...``), the
+            reference as ``double``; False: everything as ``double``. Without a reference every
+            robot is ``double``. The analytic models are reproduced exactly by ``diffbot simulate``;
+            float32 made run-all's three logs 17.3 MB instead of 21.0 (issue 13; MuJoCo stays double:
+            float32 there made the intervals of ``diffbot identify`` overconfident).
 
     How the file ends (the ``diffbot.run_end`` metadata record, the last before the
     summary): ``complete`` when the ``with`` block ends normally (unless :meth:`end`
@@ -167,13 +178,14 @@ class RunLogger:
                  mjcf_xml: str | bytes | None = None, meta: Mapping[str, Any] | None = None,
                  reference: str | None = "mujoco", rates: Rates = Rates(), units: Mapping[str, str] | None = None,
                  handle_signals: bool = True, chunk_size: int = 1 << 20, chunk_span_s: float = 1.0,
-                 batch: int = 256, batch_rows: bool = True, sinks: tuple = ()) -> None:
+                 batch: int = 256, batch_rows: bool = True, sinks: tuple = (), single_precision: bool = True) -> None:
         self.path = Path(path)
         self.params = params
         self.reference = reference
         self.rates = rates
+        self.single_precision = bool(single_precision)
         self.units = dict(UNITS)
-        self.units.update(R.EXTRA_UNITS)
+        self.units.update(records.EXTRA_UNITS)
         self.units.update(units or {})
         self._robots: dict[str, _Robot] = {}
         self._batch = max(1, int(batch))
@@ -216,8 +228,8 @@ class RunLogger:
             data = mjcf_xml.encode() if isinstance(mjcf_xml, str) else bytes(mjcf_xml)
             self._f.add_attachment("model.xml", "application/xml", data)
         from foxglove_schemas_protobuf.Log_pb2 import Log
-        name, data = R.foxglove_schema(Log)
-        self._ch_log = self._f.add_channel(R.LOG_TOPIC, "protobuf", self._f.add_schema(name, "protobuf", data))
+        name, data = records.foxglove_schema(Log)
+        self._ch_log = self._f.add_channel(records.LOG_TOPIC, "protobuf", self._f.add_schema(name, "protobuf", data))
         self._logmsg = Log()
         if handle_signals and threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
@@ -259,11 +271,11 @@ class RunLogger:
         """Declare a robot (before the first step).
 
         Args:
-            name: frame and topic prefix (``mujoco`` -> ``mujoco/base_link``, ``/mujoco/current_A``).
+            name: frame and topic prefix (``mujoco`` -> ``mujoco/base_link``, ``/mujoco/state``).
             solid: drawn solid (the MuJoCo robot) or as a translucent ghost (analytic models).
             params: its own parameters (default: the run's).
             columns: its signals; default: the keys of its first row.
-            groups: more numeric topics, ``{"contact_normal_N": ("N_L", "N_P", "N_K")}``; the suffix
+            groups: more groups of ``/<robot>/state``, ``{"contact_normal_N": ("N_L", "N_P", "N_K")}``; the name
                 should end with the unit.
             meta: recorded in the ``diffbot-mj/robot/<name>`` metadata.
         """
@@ -272,10 +284,10 @@ class RunLogger:
         if name in self._robots or not name or "/" in name:
             raise ValueError(f"robot name {name!r}: must be unique, non-empty, without '/'")
         p = params or self.params
-        rob = _Robot(name=name, solid=solid, index=len(self._robots), geom=S.Geometry.from_params(p), params=p,
+        rob = _Robot(name=name, solid=solid, index=len(self._robots), geom=scene.Geometry.from_params(p), params=p,
                      columns=tuple(columns) if columns is not None else None, groups=dict(groups or {}),
                      meta={k: str(v) for k, v in (meta or {}).items()})
-        rob.rgb = S.robot_color(name, rob.index)
+        rob.rgb = scene.robot_color(name, rob.index)
         self._robots[name] = rob
         self._enter()
         try:
@@ -289,26 +301,26 @@ class RunLogger:
     def _freeze(self, first_columns: Mapping[str, tuple[str, ...]]) -> None:
         """Fix every robot's columns, register schemas and channels, publish the static scene."""
         f = self._f
-        schemas: dict[tuple[str, tuple[str, ...]], int] = {}
-        type_names: dict[str, int] = {}
-
-        def schema_for(suffix: str, fields: tuple[str, ...]) -> int:
-            key = (suffix, fields)
-            if key not in schemas:
-                base = "diffbot_mj." + R.ident(suffix)
-                k = type_names.get(base, 0)
-                type_names[base] = k + 1
-                name = base if k == 0 else f"{base}_{k + 1}"
-                schemas[key] = f.add_schema(name, "protobuf", R.numeric_schema(name, fields))
-            return schemas[key]
-
         self._gather: list[int] = []  # column index into the stacked (n, total) matrix, robot channels
         self._err_a: list[int] = []
         self._err_b: list[int] = []
         self._err_angle: list[bool] = []
-        packer_channels: list[tuple[int, int]] = []
+        packer_channels: list[tuple] = []  # (channel id, group sizes[, "float"]): RowPacker
         self._offset: dict[str, int] = {}
-        self._numeric: list[R.NumericChannel] = []
+        self._numeric: list[records.NumericChannel] = []
+
+        def numeric_channel(topic: str, type_name: str, groups: dict[str, tuple[str, ...]],
+                            meta: dict[str, str]) -> tuple:
+            single = self.single_precision and self.reference in self._robots and meta.get("robot") != self.reference
+            sid = f.add_schema(type_name, "protobuf", records.grouped_schema(type_name, groups, single))
+            units = {g: tuple(self.units.get(c, "") for c in cs) for g, cs in groups.items()}
+            cid = f.add_channel(topic, "protobuf", sid, {
+                **meta, "groups": " ".join(groups),
+                **{f"fields.{g}": " ".join(cs) for g, cs in groups.items()},
+                **{f"units.{g}": " ".join(u) for g, u in units.items()}})
+            self._numeric.append(records.NumericChannel(topic, type_name, dict(groups), units))
+            return (cid, tuple(len(cs) for cs in groups.values())) + (("float",) if single else ())
+
         col0 = 0
         for rob in self._robots.values():
             if rob.columns is None:
@@ -321,53 +333,47 @@ class RunLogger:
         for rob in self._robots.values():
             cols = rob.columns
             used: set[str] = {"t"}
-            groups = dict(R.GROUPS)
+            groups = dict(records.GROUPS)
             groups.update(rob.groups)
             rob_groups = {}
             for suffix, wanted in groups.items():
                 present = tuple(c for c in wanted if c in cols)
                 if present:
-                    rob_groups[suffix] = present
+                    rob_groups[records.ident(suffix)] = present
                     used.update(present)
             by_unit: dict[str, list[str]] = {}
             for c in cols:
                 if c not in used:
-                    by_unit.setdefault(R.unit_slug(self.units.get(c, "1")), []).append(c)
+                    by_unit.setdefault(records.unit_slug(self.units.get(c, "1")), []).append(c)
             for slug, cs in by_unit.items():
                 rob_groups[f"extra_{slug}"] = tuple(cs)
             rob.channel_groups = rob_groups
-            for suffix, present in rob_groups.items():
-                topic = R.robot_topic(rob.name, suffix)
-                sid = schema_for(suffix, present)
-                units = tuple(self.units.get(c, "") for c in present)
-                cid = f.add_channel(topic, "protobuf", sid, {"robot": rob.name, "fields": " ".join(present),
-                                                             "units": " ".join(units)})
-                packer_channels.append((cid, len(present)))
-                self._numeric.append(R.NumericChannel(topic, f.schema_name(sid), present, units))
-                self._gather += [self._offset[rob.name] + cols.index(c) for c in present]
+            packer_channels.append(numeric_channel(records.state_topic(rob.name), "diffbot_mj." + records.ident(f"state_{rob.name}"),
+                                                   rob_groups, {"robot": rob.name}))
+            self._gather += [self._offset[rob.name] + cols.index(c) for cs in rob_groups.values() for c in cs]
         ref = self._robots.get(self.reference) if self.reference else None
         if ref is not None:
             for rob in self._robots.values():
                 if rob is ref:
                     continue
-                for suffix in R.ERROR_GROUPS + tuple(ref.groups):
+                err_groups = {}
+                for suffix in records.ERROR_GROUPS + tuple(records.ident(g) for g in ref.groups):
                     a_fields = ref.channel_groups.get(suffix, ())
                     b_fields = rob.channel_groups.get(suffix, ())
                     present = tuple(c for c in a_fields if c in b_fields)
-                    if not present:
-                        continue
-                    topic = R.error_topic(ref.name, rob.name, suffix)
-                    sid = schema_for(suffix, present)
-                    units = tuple(self.units.get(c, "") for c in present)
-                    cid = f.add_channel(topic, "protobuf", sid, {
-                        "error": f"{ref.name} - {rob.name}", "fields": " ".join(present), "units": " ".join(units)})
-                    err_channels.append((cid, len(present)))
-                    self._numeric.append(R.NumericChannel(topic, f.schema_name(sid), present, units))
+                    if present:
+                        err_groups[suffix] = present
+                if not err_groups:
+                    continue
+                err_channels.append(numeric_channel(records.error_topic(ref.name, rob.name),
+                                                    "diffbot_mj." + records.ident(f"error_{ref.name}_minus_{rob.name}"),
+                                                    err_groups, {"error": f"{ref.name} - {rob.name}"}))
+                for present in err_groups.values():
                     for c in present:
                         self._err_map[(rob.name, c)] = len(self._err_a) + present.index(c)
                     self._err_a += [self._offset[ref.name] + ref.columns.index(c) for c in present]
                     self._err_b += [self._offset[rob.name] + rob.columns.index(c) for c in present]
-                    self._err_angle += [c in R.ANGLES for c in present]
+                    self._err_angle += [c in records.ANGLES for c in present]
         self._packer = RowPacker(packer_channels + err_channels)
         self._gather_a = np.asarray(self._gather, dtype=np.intp)
         self._err_a_a = np.asarray(self._err_a, dtype=np.intp)
@@ -376,14 +382,14 @@ class RunLogger:
         # Foxglove channels
         from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
         from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
-        tf_name, tf_data = R.foxglove_schema(FrameTransforms)
-        su_name, su_data = R.foxglove_schema(SceneUpdate)
+        tf_name, tf_data = records.foxglove_schema(FrameTransforms)
+        su_name, su_data = records.foxglove_schema(SceneUpdate)
         tf_sid = f.add_schema(tf_name, "protobuf", tf_data)
         su_sid = f.add_schema(su_name, "protobuf", su_data)
-        self._ch_tf = f.add_channel(R.TF_TOPIC, "protobuf", tf_sid)
-        self._ch_scene = f.add_channel(R.SCENE_TOPIC, "protobuf", su_sid)
-        self._ch_trace = f.add_channel(R.TRACE_TOPIC, "protobuf", su_sid)
-        self._ch_tail = f.add_channel(R.TRACE_TAIL_TOPIC, "protobuf", su_sid)
+        self._ch_tf = f.add_channel(records.TF_TOPIC, "protobuf", tf_sid)
+        self._ch_scene = f.add_channel(records.SCENE_TOPIC, "protobuf", su_sid)
+        self._ch_trace = f.add_channel(records.TRACE_TOPIC, "protobuf", su_sid)
+        self._ch_tail = f.add_channel(records.TRACE_TAIL_TOPIC, "protobuf", su_sid)
         # point columns for traces and wheel speeds
         for rob in self._robots.values():
             c = rob.columns
@@ -396,9 +402,9 @@ class RunLogger:
             rob.getter = operator.itemgetter(*c) if len(c) > 1 else (lambda row, _c=c: tuple(row[k] for k in _c))
             rob.i_w = [o + c.index(n) if n in c else -1 for n in ("omega_L", "omega_P")]
             rob.i_pts = {k: ([o + c.index(f"x_{k}"), o + c.index(f"y_{k}")]
-                             if f"x_{k}" in c and f"y_{k}" in c else None) for k in S.TRACE_POINTS}
-        self._tfmsg = S.TransformsMessage([(r.name, r.geom) for r in self._robots.values()])
-        self._traces = S.Traces([(r.name, r.rgb, r.solid, 1e-3 * r.index) for r in self._robots.values()])
+                             if f"x_{k}" in c and f"y_{k}" in c else None) for k in scene.TRACE_POINTS}
+        self._tfmsg = scene.TransformsMessage([(r.name, r.geom) for r in self._robots.values()])
+        self._traces = scene.Traces([(r.name, r.rgb, r.solid, 1e-3 * r.index) for r in self._robots.values()])
         self._pend_X = np.empty((self._batch, self._width))
         self._pend_t: list[float] = []
         self._pend_err: list = []
@@ -411,8 +417,8 @@ class RunLogger:
         return self._f.chunk_count
 
     @property
-    def numeric_channels(self) -> list[R.NumericChannel]:
-        """The numeric topics (known after the first step)."""
+    def numeric_channels(self) -> list[records.NumericChannel]:
+        """The numeric topics, ``/<robot>/state`` and ``/error/...`` (known after the first step)."""
         return list(self._numeric) if self._frozen else []
 
     # ------------------------------------------------------------- logging
@@ -600,8 +606,8 @@ class RunLogger:
     def _write_static(self, t_ns: int) -> None:
         ents = []
         for rob in self._robots.values():
-            ents += S.robot_entities(rob.name, rob.geom, rob.rgb, rob.solid, t_ns)
-        self._f.add_message(self._ch_scene, t_ns, S.scene_update(ents).SerializeToString())
+            ents += scene.robot_entities(rob.name, rob.geom, rob.rgb, rob.solid, t_ns)
+        self._f.add_message(self._ch_scene, t_ns, scene.scene_update(ents).SerializeToString())
 
     def _write_tf(self, t_ns: int, x: np.ndarray, phis: Mapping[str, np.ndarray]) -> None:
         poses = {}
@@ -650,8 +656,8 @@ class RunLogger:
             status: ``complete``, ``interrupted`` or ``failed``.
             reason: free text (empty when complete).
         """
-        if status not in R.RUN_END_STATUSES:
-            raise ValueError(f"run end status {status!r}: must be one of {', '.join(R.RUN_END_STATUSES)}")
+        if status not in records.RUN_END_STATUSES:
+            raise ValueError(f"run end status {status!r}: must be one of {', '.join(records.RUN_END_STATUSES)}")
         self._end = (status, str(reason))
 
     @property
@@ -661,7 +667,7 @@ class RunLogger:
         t = self._last_t_ns
         if self._frozen and self._pend_t:
             t = int(round(self._pend_t[-1] * 1e9))
-        return {"status": status, "reason": reason, "t_end_s": "" if t is None else R.format_time_s(t)}
+        return {"status": status, "reason": reason, "t_end_s": "" if t is None else records.format_time_s(t)}
 
     def log(self, t_s: float, level: str | int, message: str, *, name: str = "diffbot", file: str = "",
             line: int = 0) -> None:
@@ -739,7 +745,7 @@ class RunLogger:
                 t = self._t_written if self._last_t_ns is None else max(self._last_t_ns, self._t_written)
                 self._write_log(t, self._logmsg.Level.Value(level), f"run {end['status']}: {end['reason']}",
                                 "diffbot.run_end")
-            self._f.finish(last_metadata=(R.RUN_END, end))
+            self._f.finish(last_metadata=(records.RUN_END, end))
         finally:
             self._closed = True
             self._busy = False
@@ -779,12 +785,16 @@ class RunLogger:
 def write_run(path, trajectories: Mapping[str, Trajectory], params: Params, meta: Mapping[str, Any] | None = None,
               mjcf_xml: str | bytes | None = None, *, rates: Rates = Rates(), reference: str | None = None,
               solid: tuple[str, ...] | None = None, versions: Mapping[str, str] | None = None,
-              run_end: tuple[str, str] | None = None, sinks: tuple = (), handle_signals: bool = True) -> Path:
+              run_end: tuple[str, str] | None = None, sinks: tuple = (), handle_signals: bool = True,
+              chunk_size: int = 4 << 20, chunk_span_s: float = 4.0, single_precision: bool = True) -> Path:
     """Write a finished run: ``{robot: Trajectory}`` (e.g. ``mujoco``, ``paper``, ``rigid``).
 
     ``run_end``: ``(status, reason)`` for the ``diffbot.run_end`` record (see
     :meth:`RunLogger.end`; default ``complete``, or ``failed`` if writing raises).
-    ``sinks``, ``handle_signals``: as for :class:`RunLogger`.
+    ``sinks``, ``handle_signals``, ``single_precision``: as for :class:`RunLogger`. ``chunk_size``, ``chunk_span_s``: as
+    there, but 4 MB / 4 s by default: a finished run is written at once (no simulated second
+    waits for the disk), and the longer chunks compress better (run-all's three logs: 21.0 MB
+    at 1 s, 20.1 MB at 4 s, 19.9 MB at 16 s, measured all in double).
 
     ``meta`` may carry ``scenario``, ``integrator``, ``dt``, ``versions`` (used as such) and
     anything else (recorded in the run metadata). The reference for the error channels is
@@ -805,7 +815,8 @@ def write_run(path, trajectories: Mapping[str, Trajectory], params: Params, meta
         solid = (reference,) if reference else (names[0],)
     with RunLogger(path, params=params, scenario=scenario, integrator=integrator, dt=dt, versions=versions,
                    mjcf_xml=mjcf_xml, meta=meta, reference=reference, rates=rates, sinks=sinks,
-                   handle_signals=handle_signals) as log:
+                   handle_signals=handle_signals, chunk_size=chunk_size, chunk_span_s=chunk_span_s,
+                   single_precision=single_precision) as log:
         for n in names:
             tm = {k: v for k, v in trajectories[n].meta.items() if isinstance(v, (str, int, float, bool))}
             log.add_robot(n, solid=n in solid, meta=tm)
