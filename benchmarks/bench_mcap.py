@@ -10,8 +10,9 @@ Three writers side by side, in the same process, on the same runs:
 * ``after, no batch``: this package with ``batch_rows=False``: one ``Writer.add_message``
   per message (what the batch path saves).
 
-Each is timed two ways in: ``log_trajectories`` (a finished run, vectorised: write_run)
-and ``step`` (one sample at a time, as ``diffbot simulate`` streams). Every time is printed
+Each is timed three ways in: ``log_trajectories`` (a finished run, vectorised: write_run),
+``chunks`` (``log_arrays`` per 2000 samples, the runner's chunk: how ``diffbot simulate`` and
+``compare`` stream, diffbot_mj.runlog) and ``step`` (one sample at a time, the per-sample API). Every time is printed
 as a ratio to the simulation it records, measured in the same run: the real MuJoCo run
 of fig10 (``diffbot_mj.simulate_scenario("fig10")``, default options), and, for the
 stand-in runs, ``analytic.simulate_scenario("fig10", model="rigid")``. The target is
@@ -80,6 +81,20 @@ def bench_stream(pkg, trajs, p, rates, path, kw) -> float:
     return time.perf_counter() - t0
 
 
+def bench_chunks(pkg, trajs, p, rates, path, kw) -> float:
+    from diffbot_mj.recording import CHUNK_STEPS
+
+    names = list(trajs)
+    n = len(trajs["mujoco"].t)
+    cols = {m: [c for c in trajs[m].columns if c != "t"] for m in names}
+    t0 = time.perf_counter()
+    with _logger(pkg, path, p, rates, trajs, **kw) as log:
+        for k0 in range(0, n, CHUNK_STEPS):
+            k1 = min(n, k0 + CHUNK_STEPS)
+            log.log_arrays(trajs["mujoco"].t[k0:k1], {m: {c: trajs[m][c][k0:k1] for c in cols[m]} for m in names})
+    return time.perf_counter() - t0
+
+
 def _best(fn, n):
     return min(fn() for _ in range(n))
 
@@ -124,7 +139,7 @@ def main() -> int:
         print(f"simulation (same run, best of {a.repeat}): MuJoCo {sim_mj:.3f} s; analytic rigid {sim_rigid:.3f} s")
         print(f"{'run':15s} {'writer':16s} {'way':7s} {'log s':>7s} {'/ MuJoCo sim':>12s} {'/ before':>8s} "
               f"{'MB':>6s} {'messages':>9s}")
-        ways = [("batch", bench_batch)] + ([] if a.no_stream else [("stream", bench_stream)])
+        ways = [("batch", bench_batch), ("chunks", bench_chunks)] + ([] if a.no_stream else [("stream", bench_stream)])
         for run_name, (trajs, p) in runs.items():
             sim_ref = sim_mj
             for way, fn in ways:

@@ -332,7 +332,7 @@ def cmd_simulate(args) -> int:
             slog = None if args.no_log else log_stack.enter_context(
                 streaming_log(out / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
             tr = diffbot_mj.simulate_scenario(sc, params, dt=args.dt, integrator=integrator, motor=motor,
-                                              on_sample=None if slog is None else slog.on_sample,
+                                              on_chunk=None if slog is None else slog.on_chunk,
                                               model_kwargs={"physics": physics})
             failures, findings, feas = _judge(tr, sc.params(params), physics)
             od.manifest["feasibility"] = feas.as_dict()
@@ -411,7 +411,7 @@ def cmd_compare(args) -> int:
         slog = None if args.no_log else log_stack.enter_context(
             streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
         res = diffbot_mj.compare(args.scenario, params, dt=args.dt, integrator=integrator, motor=motor,
-                                 on_sample=None if slog is None else slog.on_sample,
+                                 on_chunk=None if slog is None else slog.on_chunk,
                                  references=None if slog is None else slog.references,
                                  model_kwargs={"physics": physics})
         res.metrics["physics"] = physics

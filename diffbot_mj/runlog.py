@@ -43,16 +43,21 @@ class StreamingLog:
     """A run's MCAP while MuJoCo runs.
 
     Attributes:
-        on_sample: ``f(k, row)`` for :func:`diffbot_mj.simulate_scenario`.
+        on_chunk: ``f(k0, rows)`` for :func:`diffbot_mj.simulate_scenario`: each chunk of recorded
+            samples as the runner records it, logged in one vectorised call.
         references: the analytic trajectories logged beside MuJoCo,
             ``{"paper": ..., "rigid": ...}`` (pass them on to :func:`diffbot_mj.compare`).
         logger: the :class:`mcaplog.RunLogger` (``end``, ``log``).
     """
 
-    on_sample: Callable[[int, np.ndarray], None]
+    on_chunk: Callable[[int, np.ndarray], None]
     references: dict
     logger: mcaplog.RunLogger
     last_t: float = 0.0
+
+    def on_sample(self, k: int, row: np.ndarray) -> None:
+        """One recorded sample (``f(k, row)``): :attr:`on_chunk` of one row."""
+        self.on_chunk(k, np.asarray(row)[None, :])
 
     def findings(self, failures: list[tuple[float | None, str]], status_reason: str | None = None,
                  findings: list[tuple[float | None, str]] = ()) -> None:
@@ -132,23 +137,56 @@ def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, int
     p = sc.params(params)
     refs = {m: analytic.simulate_scenario(sc, params, model=m, dt=dt) for m in ("paper", "rigid")}
     an_cols = tuple(c for c in refs["paper"].columns if c != "t")
-    ia = ALL_COLUMNS.index("alpha") - 1
-    state = {"alpha": None}
-    with _open_log(path, sc, p, dt, integrator, motor, physics, sinks, None, an_cols) as log:
+    mj_cols = tuple(c for c in ALL_COLUMNS if c != "t")
+    ia = ALL_COLUMNS.index("alpha")
+    n_ref = refs["paper"].data.shape[0]
+    unwrap = Unwrap()
+    with _open_log(path, sc, p, dt, integrator, motor, physics, sinks, mj_cols, an_cols) as log:
         slog = StreamingLog(None, refs, log)
 
-        def on_sample(k: int, row: np.ndarray) -> None:
-            vals = np.array(row[1:], dtype=float)
-            a = vals[ia]
-            if state["alpha"] is not None and math.isfinite(a):      # unwrap as it streams
-                a = state["alpha"] + math.remainder(a - state["alpha"], 2 * math.pi)
-                vals[ia] = a
-            if math.isfinite(a):
-                state["alpha"] = a
-            kk = min(k, refs["paper"].data.shape[0] - 1)
-            slog.last_t = k * dt
-            log.step(k * dt, {"mujoco": vals, "paper": refs["paper"].data[kk, 1:],
-                              "rigid": refs["rigid"].data[kk, 1:]})
+        def on_chunk(k0: int, rows: np.ndarray) -> None:
+            m = len(rows)
+            if m == 0:
+                return
+            k = np.arange(k0, k0 + m)
+            alpha = unwrap(rows[:, ia])
+            kk = np.minimum(k, n_ref - 1)
+            data = {"mujoco": {c: (alpha if c == "alpha" else rows[:, j + 1]) for j, c in enumerate(mj_cols)}}
+            for name in ("paper", "rigid"):
+                d = refs[name].data
+                data[name] = {c: d[kk, j + 1] for j, c in enumerate(an_cols)}
+            slog.last_t = (k0 + m - 1) * dt
+            log.log_arrays(k * dt, data)
 
-        slog.on_sample = on_sample
+        slog.on_chunk = on_chunk
         yield slog
+
+
+class Unwrap:
+    """``np.unwrap`` of a signal given in consecutive pieces, bit for bit the unwrap of the whole
+    (the runner unwraps the finished heading with ``np.unwrap`` over its finite samples; the
+    streamed log must carry the same numbers as one written after the run)."""
+
+    def __init__(self) -> None:
+        self.last: float | None = None     # the last finite raw value
+        self.correction = 0.0               # the running sum of np.unwrap's corrections
+
+    def __call__(self, a: np.ndarray) -> np.ndarray:
+        out = np.array(a, dtype=float)
+        ok = np.isfinite(out)
+        p = out[ok]
+        if not len(p):
+            return out
+        seq = p if self.last is None else np.concatenate([[self.last], p])
+        dd = np.diff(seq)
+        # np.unwrap's own steps (period 2 pi, discontinuity pi)
+        ddmod = np.mod(dd + np.pi, 2 * np.pi) - np.pi
+        ddmod[(ddmod == -np.pi) & (dd > 0)] = np.pi
+        corr = ddmod - dd
+        corr[np.abs(dd) < np.pi] = 0.0
+        run = np.cumsum(np.concatenate([[self.correction], corr]))
+        fixed = seq + (run if self.last is not None else np.concatenate([[0.0], run[1:]]))
+        out[ok] = fixed[1:] if self.last is not None else fixed
+        self.last = float(p[-1])
+        self.correction = float(run[-1])
+        return out

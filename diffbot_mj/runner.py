@@ -211,7 +211,7 @@ def warnings_of(d: mujoco.MjData) -> dict[str, int]:
 def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR,
                       motor: str = DEFAULT_MOTOR, t_end: float | None = None, outrigger: bool | str = "auto",
                       settle_time: float = 0.5, model_options: dict | None = None,
-                      contact_timeconst: float | None = None, on_sample=None,
+                      contact_timeconst: float | None = None, on_sample=None, on_chunk=None,
                       model_kwargs: dict | None = None, recorder: str = "auto") -> Trajectory:
     """Simulate a scenario (name or :class:`analytic.Scenario`) on the MuJoCo robot.
 
@@ -231,6 +231,9 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, 
             compiling (for experiments, e.g. ``{"noslip_iterations": 0}``).
         on_sample: optional ``f(k, row)`` called with every recorded sample (row in
             :data:`ALL_COLUMNS` order) as soon as it exists — for streaming logs.
+        on_chunk: optional ``f(k0, rows)`` called with each run of consecutive recorded
+            samples ``k0 .. k0 + len(rows) - 1`` (``rows`` (m, len(ALL_COLUMNS)), heading not yet
+            unwrapped; a view: copy what you keep) — the vectorised form of ``on_sample``.
         model_kwargs: further keyword arguments of :func:`diffbot_mj.build_model`
             (for example a physics variant).
         recorder: ``rollout`` (MuJoCo's rollout in chunks plus sensors, no Python per
@@ -283,7 +286,7 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, 
         vmax = _speed_bound(p)
         warn_total = 0
         if recorder == "rollout":
-            data, diverged_at, diverged_why = _run_rollout(bm, d, U, n, dt, scale, on_sample, vmax, data)
+            data, diverged_at, diverged_why = _run_rollout(bm, d, U, n, dt, scale, on_sample, vmax, data, on_chunk)
         for k in (range(n + 1) if recorder == "python" else ()):
             d.ctrl[aL] = U[k, 0] * scale
             d.ctrl[aP] = U[k, 1] * scale
@@ -294,6 +297,8 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, 
             _record(bm, d, row, col, fbuf, vbuf)
             if on_sample is not None:
                 on_sample(k, row)
+            if on_chunk is not None:
+                on_chunk(k, data[k:k + 1])
             if k == n:
                 break
             mujoco.mj_step(m, d)
@@ -336,7 +341,7 @@ def _warning_total(d: mujoco.MjData) -> int:
 
 
 def _run_rollout(bm: BuiltModel, d: mujoco.MjData, U: np.ndarray, n: int, dt: float, scale: float, on_sample,
-                 vmax: float, data: np.ndarray):
+                 vmax: float, data: np.ndarray, on_chunk=None):
     """Samples 0..n through chunked rollouts (see :mod:`diffbot_mj.recording`).
 
     Returns (data, diverged_at, why); ``data`` is cut after the last trustworthy sample.
@@ -373,6 +378,8 @@ def _run_rollout(bm: BuiltModel, d: mujoco.MjData, U: np.ndarray, n: int, dt: fl
         if on_sample is not None:
             for k in range(k0, last):
                 on_sample(k, data[k])
+        if on_chunk is not None:
+            on_chunk(k0, data[k0:last])
         if j is not None:
             return data[:last], (k0 + j + 1) * dt, why
         state, warm, k0 = st[-1], warm_next, k1
