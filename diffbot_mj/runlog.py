@@ -26,7 +26,7 @@ from .runner import ALL_COLUMNS
 
 
 
-__all__ = ["FINISHED_CHUNK_SIZE", "FINISHED_CHUNK_SPAN_S", "write_log", "model_xml", "StreamingLog", "streaming_log"]
+__all__ = ["Unwrap", "FINISHED_CHUNK_SIZE", "FINISHED_CHUNK_SPAN_S", "write_log", "model_xml", "StreamingLog", "streaming_log"]
 
 
 def model_xml(p: Params, dt: float, integrator: str, motor: str, physics: str = "paper") -> str:

@@ -449,7 +449,7 @@ def run_point(spec: SweepSpec, index: int) -> dict:
     The run's trajectory (every step's contact loads, for the emergent events) lives only
     here: the row keeps its summary.
     """
-    from .runner import simulate_scenario
+    from .comparison import compare
 
     pt = spec.point(index)
     row = {"index": index, **dict(zip(spec.names, pt)), "status": "error", "status_reason": "",
@@ -457,8 +457,11 @@ def run_point(spec: SweepSpec, index: int) -> dict:
     try:
         p = spec.point_params(index)
         sc = spec.point_scenario(index)
-        tr = simulate_scenario(sc, p, dt=spec.dt, integrator=spec.integrator, motor=DEFAULT_MOTOR, t_end=spec.t_end,
-                               settle_time=SETTLE_S, model_kwargs={"physics": spec.physics})
+        # the point is one experiment: compare's result carries its run and both references
+        # (the sweep reads them; its verdict is the sweep's own columns, not compare's tolerances)
+        exp = compare(sc, p, dt=spec.dt, integrator=spec.integrator, motor=DEFAULT_MOTOR, t_end=spec.t_end,
+                      settle_time=SETTLE_S, model_kwargs={"physics": spec.physics})
+        tr = exp.trajectory
         notes = list(tr.meta.get("notes") or [])
         row["notes"] = "; ".join(notes)
         status, reason = trajectory_status(tr, p, spec.dt)
@@ -467,10 +470,9 @@ def run_point(spec: SweepSpec, index: int) -> dict:
             return row
         xB, yB, a = float(tr["x_B"][-1]), float(tr["y_B"][-1]), float(tr["alpha"][-1])
         res = {"x_B": xB, "y_B": yB, "alpha": math.remainder(a, 2 * math.pi)}
-        refs = {}
+        refs = exp.references
         for model in ("rigid", "paper"):
-            ref = refs[model] = analytic.simulate(p, sc.u_L, sc.u_P, spec.t_end, dt=spec.dt, model=model,
-                                                  alpha0=sc.alpha0)
+            ref = refs[model]
             res[f"B_vs_{model}_m"] = float(math.hypot(xB - ref["x_B"][-1], yB - ref["y_B"][-1]))
             res[f"alpha_vs_{model}_rad"] = float(abs(math.remainder(a - ref["alpha"][-1], 2 * math.pi)))
         if not all(math.isfinite(v) for v in res.values()):
