@@ -418,19 +418,9 @@ def cmd_compare(args) -> int:
         res.metrics.update(_events(sc, params, physics, res.trajectory, args.dt,
                                    rigid=res.references.get("rigid"), motor=motor))
         if physics == "real":
-            from diffbot_mj import holds
+            from diffbot_mj.holds import real_physics_verdict
 
-            # the paper's assumptions are findings here: only a run that cannot be trusted fails
-            fails, finds, _ = _judge(res.trajectory, sc.params(params), physics)
-            res.metrics["findings"] = [m for _, m in finds] + [f for f in res.failures
-                                                               if not any(f.startswith(c) for c in
-                                                                          holds.TRUST_CHECKS)]
-            res.failures[:] = [m for _, m in fails]
-            res.metrics["failures"] = list(res.failures)
-            res.metrics["ok"] = res.ok = not res.failures
-            res.table = (res.table.split("\nverdict:")[0] + "\nverdict: "
-                         + ("OK: the run can be trusted; the paper's assumptions that broke are findings (below)"
-                            if res.ok else "FAILED") + "".join(f"\n  - {m}" for m in res.failures))
+            real_physics_verdict(res)
         from diffbot_mj.run_all import write_compare_outputs
 
         case_p = tgt.params(params) if tgt.name in analytic.CASES else None

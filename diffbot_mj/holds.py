@@ -23,7 +23,7 @@ import analytic
 from analytic.conventions import DEFAULT_DT
 from analytic import Params
 
-__all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge", "events_side_by_side", "TRUST_CHECKS",
+__all__ = ["real_physics_verdict", "RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge", "events_side_by_side", "TRUST_CHECKS",
            "REAL_T_END", "VERDICT_T_END", "validity_map", "ev_status"]
 
 #: simulated time of the real-physics runs [s]: the first events come within 0.1 s (fig9: the caster lifts at
@@ -57,6 +57,23 @@ def judge(tr, p: Params, physics: str) -> tuple[list, list, object]:
     if not ok:
         fails.append((0.0, f"contacts carry the robot's weight: {why}"))
     return fails, finds, feas
+
+
+def real_physics_verdict(res) -> None:
+    """The verdict of a :func:`diffbot_mj.compare` result of a ``--physics real`` run, in place.
+
+    The paper's assumptions that broke are findings there (``metrics["findings"]``); only a run
+    that cannot be trusted fails (:func:`judge`: the trust checks and the settled contacts).
+    """
+    fails, finds, _ = judge(res.trajectory, res.params, "real")
+    res.metrics["findings"] = [m for _, m in finds] + [f for f in res.failures
+                                                       if not any(f.startswith(c) for c in TRUST_CHECKS)]
+    res.failures[:] = [m for _, m in fails]
+    res.metrics["failures"] = list(res.failures)
+    res.metrics["ok"] = res.ok = not res.failures
+    res.table = (res.table.split("\nverdict:")[0] + "\nverdict: "
+                 + ("OK: the run can be trusted; the paper's assumptions that broke are findings (below)"
+                    if res.ok else "FAILED") + "".join(f"\n  - {m}" for m in res.failures))
 
 
 def events_side_by_side(sc, params: Params, physics: str, tr, dt: float = DEFAULT_DT, rigid=None):
