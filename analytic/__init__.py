@@ -26,3 +26,5 @@ def simulate_scenario(scenario: Scenario | str, params: Params = PAPER, model: s
 
 
 __all__ = [n for n in dir() if not n.startswith("_")]
+
+

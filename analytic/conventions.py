@@ -11,9 +11,11 @@ the integrator names onto MuJoCo's enums).
 
 from __future__ import annotations
 
-__all__ = ["STATES", "REDUCED_STATES", "INPUTS", "OUTPUTS", "SIGNALS", "COLUMNS", "EXTRA_COLUMNS",
-           "MUJOCO_COLUMNS", "UNITS", "ANALYTIC_MODELS", "INTEGRATORS", "MOTORS", "PHYSICS", "DEFAULT_DT",
-           "DEFAULT_INTEGRATOR", "DEFAULT_MOTOR", "DEFAULT_PHYSICS"]
+
+__all__ = ["STATES", "REDUCED_STATES", "INPUTS", "OUTPUTS", "SIGNALS", "COLUMNS", "EXTRA_COLUMNS", "MUJOCO_COLUMNS",
+           "UNITS", "ANALYTIC_MODELS", "INTEGRATORS", "MOTORS", "PHYSICS", "DEFAULT_DT", "DEFAULT_INTEGRATOR",
+           "DEFAULT_MOTOR", "DEFAULT_PHYSICS"]
+
 
 #: The paper's 8-state model (11-14): motor currents, motor-side speeds, load torques, chassis speeds.
 STATES: tuple[str, ...] = ("i_L", "i_P", "omega_L", "omega_P", "M_L", "M_P", "v_B", "omega_B")

@@ -21,7 +21,6 @@ import numpy as np
 from .params import Params
 
 
-
 __all__ = ["heading", "left_normal", "contact_points", "contact_points_as_printed", "body_offsets"]
 
 

@@ -605,3 +605,5 @@ def fisher_information(log: LogData, p: Params, free, model: str = "paper",
 
 __all__ = ["SIGNALS", "FIT_MODELS", "RANK_TOL", "NOT_IN_MODEL", "IdentifyError", "LogData", "Combination",
            "FitResult", "FitFailed", "check_free", "fit", "fisher_information", "FitProblem"]
+
+

@@ -14,7 +14,6 @@ from typing import Callable
 import numpy as np
 
 
-
 __all__ = ["InputError", "Constant", "PulseTrain", "Samples", "Function", "Input", "as_input", "segments"]
 
 

@@ -34,9 +34,9 @@ from .conventions import REDUCED_STATES as _REDUCED, SIGNALS, STATES
 from .params import Params
 
 
-__all__ = ["DAE_STATES", "REDUCED_STATES", "INPUTS", "OUTPUTS", "StateSpace", "kinematic_rows", "reduced_coefficients",
-           "reduced_state_space", "reduced_rhs_17", "descriptor", "steady_state_matrix", "steady_state_15",
-           "IndexReducedDAE", "index_reduced"]
+__all__ = ["DAE_STATES", "REDUCED_STATES", "INPUTS", "OUTPUTS", "StateSpace", "kinematic_rows",
+           "reduced_coefficients", "reduced_state_space", "reduced_rhs_17", "descriptor", "steady_state_matrix",
+           "steady_state_15", "IndexReducedDAE", "index_reduced"]
 
 
 DAE_STATES = STATES

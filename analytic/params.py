@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import Any, Mapping
 
 
-
 __all__ = ["ParameterError", "Params", "describe_range", "names", "describe", "PAPER", "NUMBER_RE", "parse_value",
            "parse_assignments", "read_toml", "load_toml", "explicit_overrides", "resolve"]
 

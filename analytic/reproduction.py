@@ -19,8 +19,8 @@ from .params import PAPER, names
 from .scenarios import CASES, SCENARIOS, get_scenario
 
 
-__all__ = ["KEYS", "UNITS", "PRINTED", "half_ulp", "printed_matches", "printed_truncates", "match_mark", "case_tables",
-           "own_balance_residuals", "rounding_budget", "single_parameter_search", "claims",
+__all__ = ["KEYS", "UNITS", "PRINTED", "half_ulp", "printed_matches", "printed_truncates", "match_mark",
+           "case_tables", "own_balance_residuals", "rounding_budget", "single_parameter_search", "claims",
            "scenario_final_states"]
 
 

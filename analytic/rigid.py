@@ -29,7 +29,6 @@ from .linear import kinematic_rows, steady_state_15
 from .params import Params
 
 
-
 __all__ = ["mass_matrix", "RigidModel", "steady_state_rigid"]
 
 

@@ -15,7 +15,6 @@ from .inputs import Constant, Input, PulseTrain
 from .params import PAPER, ParameterError, Params
 
 
-
 __all__ = ["Case", "check_overrides", "CASES", "Scenario", "SCENARIOS", "get_case", "get_scenario"]
 
 

@@ -40,6 +40,7 @@ _EXPORTS = {
     "MotorHandler": "motors", "installed": "motors", "motor_callbacks": "motors", "registered_models": "motors",
 }
 
+
 __all__ = ["__version__", *_EXPORTS]
 
 

@@ -30,9 +30,8 @@ from .errors import CheckFailed, DiffbotError, Interrupted, UsageError
 from .outdir import OutputDir, json_safe, signals_raise
 
 
-__all__ = ["run_one", "DEFAULT_MAX_MEMORY_GB", "version_text", "cmd_params", "cmd_steady_state", "cmd_simulate", "cmd_compare",
-           "cmd_recover", "cmd_sweep", "cmd_reproduce", "cmd_run_all", "build_parser", "main"]
-
+__all__ = ["run_one", "DEFAULT_MAX_MEMORY_GB", "version_text", "cmd_params", "cmd_steady_state", "cmd_simulate",
+           "cmd_compare", "cmd_recover", "cmd_sweep", "cmd_reproduce", "cmd_run_all", "build_parser", "main"]
 
 
 log = logging.getLogger("diffbot_mj")
@@ -155,12 +154,6 @@ def _resolve(args) -> Params:
     from analytic.limits import base_params
 
     return resolve(args.params, args.sets, base=base_params(_physics(args)))
-
-
-def _judge(tr, p: Params, physics: str):
-    from diffbot_mj.holds import judge
-
-    return judge(tr, p, physics)
 
 
 def _events(sc, params: Params, physics: str, tr, dt: float, rigid=None, motor: str = DEFAULT_MOTOR) -> dict:
@@ -334,7 +327,9 @@ def cmd_simulate(args) -> int:
             tr = diffbot_mj.simulate_scenario(sc, params, dt=args.dt, integrator=integrator, motor=motor,
                                               on_chunk=None if slog is None else slog.on_chunk,
                                               model_kwargs={"physics": physics})
-            failures, findings, feas = _judge(tr, sc.params(params), physics)
+            from diffbot_mj.holds import judge
+
+            failures, findings, feas = judge(tr, sc.params(params), physics)
             od.manifest["feasibility"] = feas.as_dict()
             od.manifest["findings"] = [{"t_first": t, "finding": m} for t, m in findings]
             if slog is not None:
@@ -660,8 +655,8 @@ def build_parser() -> argparse.ArgumentParser:
     _csv_hz_arg(p)
     p.add_argument("--reference-csv", action="store_true",
                    help="also write each scenario's trajectory_rigid.csv and trajectory_paper.csv (the analytic "
-                        "models on trajectory.csv's rows); default: only in run.mcap (/rigid/state, /paper/state), "
-                        "at the same rate and full precision")
+                        "models on trajectory.csv's rows, 14 digits); default: only in run.mcap (/rigid/state, "
+                        "/paper/state) at the same rate, as float32 (7 digits)")
     _params_args(p)
     p.set_defaults(fn=cmd_run_all)
 

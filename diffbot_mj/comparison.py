@@ -32,7 +32,7 @@ from .feasibility import Limits, assess
 from .runner import simulate_scenario
 
 
-__all__ = ["POINTS", "MODELS", "TOLERANCES", "STEADY_TOLERANCES", "CompareResult", "settle_time", "case_scenario",
+__all__ = ["POINTS", "MODELS", "TOLERANCES", "STEADY_TOLERANCES", "CompareResult", "settle_time", "case_scenario", "signal_errors",
            "compare"]
 
 
@@ -102,6 +102,30 @@ def case_scenario(c: Case, p: Params) -> Scenario:
                     figure=f"{c.table} (steady state, run {T:.0f} s from rest)")
 
 
+def signal_errors(tr, ref, p: Params) -> dict[str, dict]:
+    """MuJoCo against one reference on the same grid, per signal of :data:`SIGNALS`: ``max_abs``,
+    ``max_rel`` (max |tr - ref| / scale; None if not finite), ``peak`` (max |ref|), ``scale``, ``t_worst``.
+
+    The scale is the reference's peak, except for a signal that is zero by symmetry (omega_B in
+    fig8): it has no peak of its own and is measured against what the wheel speeds would give it.
+    ``tr`` may be shorter than ``ref`` (a run that stopped): its samples are compared.
+    """
+    n = len(tr.t)
+    peaks = {s: float(np.max(np.abs(ref[s][:n]))) for s in SIGNALS}
+    w_pk = max(peaks["omega_L"], peaks["omega_P"])
+    floors = {"omega_B": p.r_G * w_pk / p.track, "v_B": p.r_G * w_pk * min(p.l_L, p.l_P) / p.track,
+              "i_L": 0.0, "i_P": 0.0, "omega_L": 0.0, "omega_P": 0.0}
+    out = {}
+    for s in SIGNALS:
+        e = np.abs(tr[s] - ref[s][:n])
+        peak = peaks[s]
+        sc_s = max(peak, floors[s]) if peak < 1e-6 * max(floors[s], 1e-300) or peak == 0 else peak
+        out[s] = {"max_abs": _f(np.max(e)), "max_rel": _f(np.max(e) / sc_s if sc_s else np.inf),
+                  "peak": peak, "scale": sc_s, "t_worst": float(tr.t[int(np.nanargmax(e))])
+                  if np.any(np.isfinite(e)) else None}
+    return out
+
+
 def _resolve(target):
     if isinstance(target, Case):
         return "case", target
@@ -114,8 +138,8 @@ def _resolve(target):
     raise TypeError(f"compare: expected a scenario/case name or object, got {target!r}")
 
 
-def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR, motor: str = DEFAULT_MOTOR,
-            tolerances: dict | None = None, limits: Limits = Limits(),
+def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR,
+            motor: str = DEFAULT_MOTOR, tolerances: dict | None = None, limits: Limits = Limits(),
             references: dict | None = None, **run_kwargs) -> CompareResult:
     """Run ``target`` (``fig8`` | ``fig9`` | ``fig10`` | ``A``..``D`` or an object) on MuJoCo and compare.
 
@@ -169,20 +193,7 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
         n = len(tr.t)
         for mod in MODELS:
             a = ref[mod]
-            mm = {"signals": {}, "points": {}}
-            peaks = {s: float(np.max(np.abs(a[s][:n]))) for s in SIGNALS}
-            w_pk = max(peaks["omega_L"], peaks["omega_P"])
-            # a signal that is zero by symmetry (omega_B in fig8) has no peak of its
-            # own: it is measured against what the wheel speeds would give it
-            floors = {"omega_B": p.r_G * w_pk / p.track, "v_B": p.r_G * w_pk * min(p.l_L, p.l_P) / p.track,
-                      "i_L": 0.0, "i_P": 0.0, "omega_L": 0.0, "omega_P": 0.0}
-            for s in SIGNALS:
-                e = np.abs(tr[s] - a[s][:n])
-                peak = peaks[s]
-                sc_s = max(peak, floors[s]) if peak < 1e-6 * max(floors[s], 1e-300) or peak == 0 else peak
-                mm["signals"][s] = {"max_abs": _f(np.max(e)), "max_rel": _f(np.max(e) / sc_s if sc_s else np.inf),
-                                    "peak": peak, "scale": sc_s, "t_worst": float(tr.t[int(np.nanargmax(e))])
-                                    if np.any(np.isfinite(e)) else None}
+            mm = {"signals": signal_errors(tr, a, p), "points": {}}
             for k in POINTS:
                 dist = np.hypot(tr[f"x_{k}"] - a[f"x_{k}"][:n], tr[f"y_{k}"] - a[f"y_{k}"][:n])
                 mm["points"][k] = {"max": _f(np.max(dist)), "final": _f(dist[-1])}

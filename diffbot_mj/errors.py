@@ -14,8 +14,10 @@ analytic side's callers, the MCAP logger and the CLI, can raise and catch them.
 
 from __future__ import annotations
 
+
 __all__ = ["DiffbotError", "UsageError", "CheckFailed", "Diverged", "Interrupted", "EXIT_OK", "EXIT_CHECK_FAILED",
            "EXIT_USAGE", "deliver_signal", "critical_enter", "critical_leave", "signal_pending"]
+
 
 EXIT_OK = 0
 EXIT_CHECK_FAILED = 1

@@ -30,8 +30,8 @@ from .robot import MIN_SUPPORT_MARGIN, WHEEL_MASS, build_model, cog_inside_suppo
 __all__ = ["TIP_ANGLE", "PredictionUnavailable", "wheel_spin_inertia", "compiled_cog_height", "predict_for",
            "emergent", "onset_tolerance", "compare_events", "sweep_columns", "first_event_agrees", "Verdict",
            "convergence", "MAGNITUDE_REL_TOL", "FRACTION_ABS_TOL", "standard_quantities", "verdicts",
-           "SETTLED_LOAD_TOL", "contact_trust", "richardson", "onset_quantity", "attach_verdict", "first_event_status",
-           "judge_first_event"]
+           "SETTLED_LOAD_TOL", "contact_trust", "richardson", "onset_quantity", "attach_verdict",
+           "first_event_status", "judge_first_event"]
 
 
 # LIFT_FRACTION, SATURATION_FRACTION and HOLD (imported above) are analytic.limits': the prediction

@@ -16,7 +16,6 @@ import numpy as np
 from analytic import Trajectory
 
 
-
 __all__ = ["Limits", "Finding", "Feasibility", "assess"]
 
 

@@ -23,8 +23,10 @@ import analytic
 from analytic.conventions import DEFAULT_DT
 from analytic import Params
 
-__all__ = ["real_physics_verdict", "RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge", "events_side_by_side", "TRUST_CHECKS",
-           "REAL_T_END", "VERDICT_T_END", "validity_map", "ev_status"]
+
+__all__ = ["real_physics_verdict", "RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge",
+           "events_side_by_side", "TRUST_CHECKS", "REAL_T_END", "VERDICT_T_END", "validity_map"]
+
 
 #: simulated time of the real-physics runs [s]: the first events come within 0.1 s (fig9: the caster lifts at
 #: 18 ms predicted, 108 ms in MuJoCo at default softness) and case C tips while it settles; 5 s shows the aftermath
@@ -234,12 +236,6 @@ def validity_map(out: Path, params: Params, fast: bool, timer) -> tuple[str, lis
     return "\n".join(lines), imgs, fails
 
 
-def ev_status(rows):
-    from .events import first_event_status
-
-    return first_event_status(rows)
-
-
 def _g(x) -> str:
     if x is None:
         return "—"
@@ -267,7 +263,9 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
                 lines.append(f"| {e['kind']}{' (first)' if e.get('first') else ''} | {e['contact']} | "
                              f"{_g(e['predicted_t'])} | {_g(e['mujoco_t'])} | {e['note']} |")
             lines.append("")
-            status = ev_status(r.events)
+            from .events import first_event_status
+
+            status = first_event_status(r.events)
             if status:
                 lines += [f"First event: **{status}**" + (
                     " (the prediction and MuJoCo disagree, and MuJoCo's onset moves by more than its tolerance "

@@ -35,7 +35,9 @@ from .errors import UsageError
 from .mcaplog.mcapfile import MESSAGE_HEAD, RowPacker
 from .mcaplog.records import SCENE_TOPIC, TRACE_TOPIC
 
+
 __all__ = ["DEFAULT_PORT", "DEFAULT_HOST", "LiveSink", "LiveStats", "check_port", "check_speed"]
+
 
 DEFAULT_PORT = 8765          # Foxglove's default connection string
 DEFAULT_HOST = "127.0.0.1"   # loopback: nothing outside this machine can connect

@@ -39,7 +39,6 @@ import numpy as np
 from analytic import Params
 
 
-
 __all__ = ["MotorHandler", "installed", "registered_models", "motor_callbacks"]
 
 

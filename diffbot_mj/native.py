@@ -39,9 +39,9 @@ from typing import TYPE_CHECKING
 from .resources import mjcf_dir
 
 
-__all__ = ["PLUGIN_NAME", "LIBRARY_NAME", "BUILD_INFO", "INSTANCE", "ACTUATORS", "SITE", "ENV_LIBRARY", "ENV_AUTOLOAD",
-           "MJCF_DIR", "PLUGIN_XML", "PluginError", "library_path", "build_info", "check_version", "load", "is_loaded",
-           "register", "plugin_config", "apply_to_spec", "plugin_xml_text", "write_plugin_xml"]
+__all__ = ["PLUGIN_NAME", "LIBRARY_NAME", "BUILD_INFO", "INSTANCE", "ACTUATORS", "SITE", "ENV_LIBRARY",
+           "ENV_AUTOLOAD", "MJCF_DIR", "PLUGIN_XML", "PluginError", "library_path", "build_info", "check_version",
+           "load", "is_loaded", "register", "plugin_config", "apply_to_spec", "plugin_xml_text", "write_plugin_xml"]
 
 
 # mujoco and analytic are imported where they are used: register() runs inside

@@ -39,6 +39,7 @@ from typing import Any
 
 from .errors import CheckFailed, Interrupted, UsageError, deliver_signal
 
+
 __all__ = ["OutputDir", "OutputLock", "write_atomic", "write_json", "versions", "git_commit", "signals_raise",
            "sibling_names", "json_safe", "validate_out"]
 

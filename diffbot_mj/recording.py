@@ -29,7 +29,9 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+
 __all__ = ["add_sensors", "Recorder", "first_anomaly"]
+
 
 _CONTACT_DATA = 1 | 2 | 16          # mjtConDataField bits: found, force, pos
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS

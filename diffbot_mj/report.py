@@ -19,9 +19,9 @@ from analytic.reproduction import (KEYS, PRINTED, UNITS, case_tables, claims, ha
 from .outdir import write_atomic
 
 
-
-__all__ = ["ROUNDOFF_ZERO", "reproduction_markdown", "write_reproduction", "ScenarioResult", "SteadyResult", "versions", "CAPTIONS", "FOXGLOVE_DOC", "LAYOUT_NAME", "slug", "SECTIONS",
-           "render_markdown", "markdown_to_html"]
+__all__ = ["ROUNDOFF_ZERO", "reproduction_markdown", "write_reproduction", "ScenarioResult", "SteadyResult",
+           "versions", "CAPTIONS", "FOXGLOVE_DOC", "LAYOUT_NAME", "slug", "SECTIONS", "render_markdown",
+           "markdown_to_html"]
 
 
 @dataclass
@@ -132,8 +132,8 @@ def render_markdown(out: Path, scenarios: list[ScenarioResult], steady: list[Ste
       "v_B x1/10, omega_B x2π/10, plus three transcription errors).\n")
     w("## Scenarios\n")
     if scenarios and not any(Path(f).name == "trajectory_rigid.csv" for s in scenarios for f in s.files):
-        w("Each scenario's `trajectory.csv` is the MuJoCo run. The analytic models on the same time grid, at "
-          "full precision, are in its `run.mcap` (topics `/rigid/state`, `/paper/state`); as CSV files beside "
+        w("Each scenario's `trajectory.csv` is the MuJoCo run. The analytic models on the same time grid are "
+          "in its `run.mcap` (topics `/rigid/state`, `/paper/state`, float32: 7 digits); as 14-digit CSV files beside "
           "it: `diffbot run-all --reference-csv` (`trajectory_rigid.csv`, `trajectory_paper.csv`), or one "
           "model alone: `diffbot simulate --scenario NAME --model rigid --out DIR`.\n")
     for s in scenarios:

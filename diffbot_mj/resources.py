@@ -15,6 +15,7 @@ from pathlib import Path
 
 from .errors import UsageError
 
+
 __all__ = ["DataError", "data_path", "mjcf_dir", "layout_path"]
 
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 import time
 from contextlib import contextmanager
@@ -32,10 +31,9 @@ from .outdir import write_atomic, write_json
 from .report import LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html, render_markdown
 
 
-
-__all__ = ["FAST_T_END", "SAMPLES_PER_TAU", "MODE_ALIVE", "VIDEOS", "VIDEO_SECONDS", "plot_rate_hz", "default_stride",
-           "steady_rows", "csv_rows", "write_compare_outputs", "write_scenario_outputs", "Timer", "Progress",
-           "run_scenario", "run_case", "run_all"]
+__all__ = ["REFERENCE_CSV", "REFERENCE_CSVS", "FAST_T_END", "SAMPLES_PER_TAU", "MODE_ALIVE", "VIDEOS",
+           "VIDEO_SECONDS", "plot_rate_hz", "default_stride", "steady_rows", "csv_rows", "write_compare_outputs",
+           "write_scenario_outputs", "Timer", "Progress", "run_scenario", "run_case", "run_all"]
 
 
 #: fast mode (for tests): scenario durations [s]
@@ -112,15 +110,15 @@ def write_compare_outputs(res, out: Path, dt: float, csv_hz: float | None = None
     """``metrics.json`` and ``trajectory.csv`` (every column of the run) of a :func:`diffbot_mj.compare`
     result, mode 0644; for a steady-state case pass its ``p``. Returns the CSV rows written."""
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "metrics.json", res.metrics)
-    os.chmod(out / "metrics.json", _file_mode())
+    write_json(out / "metrics.json", res.metrics)          # mode 0666 less the umask, like every output
     rows = csv_rows(res.trajectory, dt, csv_hz, p)
     res.trajectory.write_csv(out / "trajectory.csv", columns=res.trajectory.columns, rows=rows)
     return rows
 
 
-#: The analytic references' CSVs of a scenario (``--reference-csv``).
-REFERENCE_CSVS = ("trajectory_rigid.csv", "trajectory_paper.csv")
+#: The analytic references' CSVs of a scenario (``--reference-csv``), by model.
+REFERENCE_CSV = {"rigid": "trajectory_rigid.csv", "paper": "trajectory_paper.csv"}
+REFERENCE_CSVS = tuple(REFERENCE_CSV.values())
 
 
 def write_scenario_outputs(res, out: Path, dt: float, csv_hz: float | None = None,
@@ -130,8 +128,8 @@ def write_scenario_outputs(res, out: Path, dt: float, csv_hz: float | None = Non
     MuJoCo's length.
 
     The references are not written by default: ``run.mcap`` carries them (``/rigid/state``,
-    ``/paper/state``) at the same rate and full precision, and ``diffbot simulate --model rigid``
-    writes the same CSV; at 200 Hz they were 13 of the main job's 71 MB (issue 13)."""
+    ``/paper/state``) at the same rate (float32: 7 digits), and ``diffbot simulate --model rigid``
+    writes the same CSV; at 200 Hz they were 13 of the main job's 71 MB."""
     rows = write_compare_outputs(res, out, dt, csv_hz)
     n = len(res.trajectory.t)
     refs = {}
@@ -139,14 +137,8 @@ def write_scenario_outputs(res, out: Path, dt: float, csv_hz: float | None = Non
         a = res.references[model]          # compare() computed them already
         refs[model] = analytic.Trajectory(a.data[:n], a.columns, a.meta)
         if reference_csv:
-            refs[model].write_csv(out / f"trajectory_{model}.csv", rows=rows)
+            refs[model].write_csv(out / REFERENCE_CSV[model], rows=rows)
     return refs
-
-
-def _file_mode() -> int:
-    umask = os.umask(0)
-    os.umask(umask)
-    return 0o666 & ~umask
 
 
 @dataclass
@@ -229,7 +221,6 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
     with timer("simulation"):
         res = diffbot_mj.compare(name, params, dt=dt, integrator=integrator, motor=motor, t_end=t_end)
         mj = res.trajectory
-        n = len(mj.t)
         runs = {"mujoco": mj, **write_scenario_outputs(res, d, dt, csv_hz, reference_csv)}
     progress.step(f"{name}: simulated {t_end:g} s ({'ok' if res.ok else 'FAILED'})")
 
@@ -248,7 +239,7 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
     with timer("logging"):
         from .runlog import write_log
 
-        mcap = write_log(d / "run.mcap", res, dt, integrator, motor)
+        mcap = write_log(d / "run.mcap", res)
         files.append(mcap)
     progress.step(f"{name}: MCAP log")
 

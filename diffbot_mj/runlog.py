@@ -9,7 +9,6 @@ SIGTERM finish the file (the CLI turns them into ``Interrupted``).
 
 from __future__ import annotations
 
-import math
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Callable
@@ -21,15 +20,16 @@ import analytic
 from analytic import Params
 from analytic.scenarios import Scenario
 
+from analytic.conventions import DEFAULT_PHYSICS
+
 from . import mcaplog
 from .runner import ALL_COLUMNS
 
 
+__all__ = ["Unwrap", "write_log", "model_xml", "StreamingLog", "streaming_log"]
 
-__all__ = ["Unwrap", "FINISHED_CHUNK_SIZE", "FINISHED_CHUNK_SPAN_S", "write_log", "model_xml", "StreamingLog", "streaming_log"]
 
-
-def model_xml(p: Params, dt: float, integrator: str, motor: str, physics: str = "paper") -> str:
+def model_xml(p: Params, dt: float, integrator: str, motor: str, physics: str = DEFAULT_PHYSICS) -> str:
     from .robot import INTEGRATORS, build_spec
 
     s = build_spec(p, motor=motor, physics=physics)
@@ -74,12 +74,6 @@ class StreamingLog:
             self.logger.end("failed", status_reason or failures[0][1])
 
 
-#: chunking of a finished run's log: mcaplog.write_run's (measured on run-all's logs: 4 s chunks
-#: instead of 1 s save 0.86 MB of 21 MB)
-FINISHED_CHUNK_SIZE = 4 << 20
-FINISHED_CHUNK_SPAN_S = 4.0
-
-
 @contextmanager
 def _open_log(path: str | Path, sc: Scenario, p: Params, dt: float, integrator: str, motor: str, physics: str,
               sinks: tuple = (), columns: tuple[str, ...] | None = None, analytic_columns: tuple[str, ...] = (),
@@ -101,25 +95,28 @@ def _open_log(path: str | Path, sc: Scenario, p: Params, dt: float, integrator: 
         yield log
 
 
-def write_log(path: str | Path, res, dt: float, integrator: str, motor: str, physics: str = "paper",
-              sinks: tuple = ()) -> Path:
+def write_log(path: str | Path, res, sinks: tuple = ()) -> Path:
     """The MCAP of a finished experiment (a :class:`diffbot_mj.comparison.CompareResult` of a
     scenario), through the same opening as :func:`streaming_log`: the same channels, metadata
-    and messages as if it had been streamed while it ran."""
+    and messages as if it had been streamed while it ran. Timestep, integrator, motor and
+    physics are the run's own (its trajectory's ``meta``)."""
+    meta = res.trajectory.meta
+    dt, integrator, motor = meta["dt"], meta["integrator"], meta["motor"]
+    physics = meta.get("physics", DEFAULT_PHYSICS)
     refs = res.references
     n = len(res.trajectory.t)
     cut = {m: analytic.Trajectory(refs[m].data[:n], refs[m].columns, refs[m].meta) for m in ("paper", "rigid")}
     an_cols = tuple(c for c in refs["paper"].columns if c != "t")
     mj_cols = tuple(c for c in res.trajectory.columns if c != "t")
     with _open_log(path, res.scenario, res.params, dt, integrator, motor, physics, sinks, mj_cols, an_cols,
-                   chunk_size=FINISHED_CHUNK_SIZE, chunk_span_s=FINISHED_CHUNK_SPAN_S) as log:
+                   chunk_size=mcaplog.FINISHED_CHUNK_SIZE, chunk_span_s=mcaplog.FINISHED_CHUNK_SPAN_S) as log:
         log.log_trajectories({"mujoco": res.trajectory, **cut})
     return Path(path)
 
 
 @contextmanager
 def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, integrator: str, motor: str,
-                  physics: str = "paper", sinks: tuple = ()):
+                  physics: str = DEFAULT_PHYSICS, sinks: tuple = ()):
     """Yield a :class:`StreamingLog` for one MuJoCo run of ``sc`` (see the module doc).
 
     The file says how the run ended (``diffbot.run_end``): ``complete``;

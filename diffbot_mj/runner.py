@@ -327,7 +327,7 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, 
                 break
     data[:, col["alpha"]] = _unwrap_nan(data[:, col["alpha"]])
     meta = {"model": "mujoco", "scenario": sc.name, "dt": dt, "t_end": T, "integrator": integrator,
-            "motor": motor, "outrigger": bm.outrigger, "params": p.as_dict(), "warnings": warnings_of(d),
+            "motor": motor, "physics": bm.physics, "outrigger": bm.outrigger, "params": p.as_dict(), "warnings": warnings_of(d),
             "settle_warnings": settle_warnings, "diverged_at": diverged_at, "diverged_why": diverged_why, "notes": notes,
             "mujoco": mujoco.__version__, "callback_calls": dict(handler.calls),
             "contact_timeconst": bm.contact_timeconst,

@@ -60,7 +60,7 @@ from pathlib import Path
 import numpy as np
 
 import analytic
-from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, DEFAULT_PHYSICS, INTEGRATORS, PHYSICS, SIGNALS
+from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, DEFAULT_PHYSICS, INTEGRATORS, PHYSICS
 from analytic import Params
 from analytic.params import ParameterError, names as param_names, parse_value
 
@@ -73,8 +73,6 @@ VALIDITY_COLUMNS = ("predicted", "emergent", "first_event_t_predicted", "first_e
                     "max_rel_error_vs_rigid", "converged")
 _FLOAT_VALIDITY = ("first_event_t_predicted", "first_event_t_mujoco", "max_rel_error_vs_rigid")
 VERDICTS = ("valid", "slip", "lift_off", "tip")
-#: the signals of max_rel_error_vs_rigid (the README's measure, as ``diffbot compare`` computes it)
-ERROR_SIGNALS = SIGNALS
 #: constant inputs as grid names: the scenario's input replaced by this duty (the motor gets u U_0 volts)
 INPUT_NAMES = ("u_L", "u_P")
 INPUT_RANGE = (-1.0, 1.0)
@@ -334,27 +332,18 @@ def speed_bound(p: Params) -> float:
 
 
 def max_rel_error(tr, ref, p: Params) -> float | None:
-    """The README's measure of MuJoCo against a reference: the largest over :data:`ERROR_SIGNALS` of
-    max |mujoco - ref| / peak |ref| (as ``diffbot compare``: a signal that is zero by symmetry, omega_B
-    in fig8, is measured against what the wheel speeds would give it). None when every reference
-    signal is zero (the robot is not driven).
+    """The README's measure of MuJoCo against a reference: the largest over the signals of
+    max |mujoco - ref| / peak |ref|, exactly as ``diffbot compare`` measures each signal
+    (:func:`diffbot_mj.comparison.signal_errors`). None when every reference signal is zero
+    (the robot is not driven).
 
     Args:
-        tr, ref: trajectories on the same time grid (the shorter length is compared).
+        tr, ref: trajectories on the same time grid (``tr`` may be the shorter).
     """
-    n = min(len(tr.t), len(ref.t))
-    peaks = {s: float(np.max(np.abs(ref[s][:n]))) for s in ERROR_SIGNALS}
-    w_pk = max(peaks["omega_L"], peaks["omega_P"])
-    floors = {"omega_B": p.r_G * w_pk / p.track, "v_B": p.r_G * w_pk * min(p.l_L, p.l_P) / p.track}
-    worst = None
-    for s in ERROR_SIGNALS:
-        peak, floor = peaks[s], floors.get(s, 0.0)
-        scale = max(peak, floor) if peak < 1e-6 * max(floor, 1e-300) or peak == 0 else peak
-        if scale == 0:
-            continue
-        e = float(np.max(np.abs(np.asarray(tr[s][:n]) - np.asarray(ref[s][:n])))) / scale
-        worst = e if worst is None else max(worst, e)
-    return worst
+    from .comparison import signal_errors
+
+    rel = [e["max_rel"] for e in signal_errors(tr, ref, p).values() if e["scale"] > 0 and e["max_rel"] is not None]
+    return max(rel) if rel else None
 
 
 def _names(counts: dict) -> str:
@@ -410,7 +399,7 @@ def validity_columns(spec: SweepSpec, sc, p: Params, tr, rigid) -> tuple[dict, l
     notes: list[str] = []
     em = ev.emergent(tr, p)
     try:
-        pr = ev.predict_for(sc, p, spec.physics, dt=spec.dt, t_end=spec.t_end)
+        pr = ev.predict_for(sc, p, spec.physics, dt=spec.dt, t_end=spec.t_end, rigid=rigid)
     except ev.PredictionUnavailable as e:
         pr = None
         notes.append(f"no prediction: {e}")
@@ -1132,3 +1121,5 @@ __all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "VERDICTS", "SweepS
            "validity_columns", "run", "sweep", "read_rows", "write_report", "write_validity_map", "default_chunk",
            "Interrupted", "speed_bound", "one_blas_thread", "quiet_mujoco", "run_chunk_quiet", "columns", "csv_text",
            "iter_rows", "SweepProgress", "default_title", "validity_lines"]
+
+

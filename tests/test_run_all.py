@@ -145,7 +145,7 @@ def test_scenario_csvs_at_the_plot_rate_with_their_columns(fast_run, name):
     h = 1.0 / ra.plot_rate_hz()
     np.testing.assert_allclose(np.diff(mj.t), h, rtol=1e-9)
     assert mj.t[-1] == pytest.approx(ra.FAST_T_END[name])
-    # the analytic references are in run.mcap on the same rows, at full precision
+    # the analytic references are in run.mcap on the same rows (float32)
     from diffbot_mj.mcaplog import read_run
 
     run = read_run(out / name / "run.mcap", topics=["/rigid/state", "/paper/state"])

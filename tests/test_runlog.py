@@ -25,7 +25,7 @@ def test_streamed_and_after_the_fact_logs_carry_the_same_messages(tmp_path):
     sc = analytic.get_scenario("fig9")
     with streaming_log(tmp_path / "streamed.mcap", sc, PAPER, DT, "rk4", "plugin") as slog:
         res = compare("fig9", PAPER, dt=DT, on_chunk=slog.on_chunk, references=slog.references)
-    write_log(tmp_path / "after.mcap", res, DT, "rk4", "plugin")
+    write_log(tmp_path / "after.mcap", res)
     a, b = _messages(tmp_path / "streamed.mcap"), _messages(tmp_path / "after.mcap")
     assert len(a) > 20_000        # 20 s: the numeric topics at 200 Hz, /tf at 50 Hz, the scene
     topics = {t for t, *_ in a}

@@ -18,8 +18,12 @@ from .reader import RunData, check_file, read_run
 from .records import (ERROR_GROUPS, GROUPS, LOG_TOPIC, RUN_END, SCENE_TOPIC, TF_TOPIC, TRACE_TAIL_TOPIC, TRACE_TOPIC,
                       WORLD)
 from .recover import RecoveryReport, recover
-from .writer import Rates, RunLogger, collect_versions, write_run
+from .writer import FINISHED_CHUNK_SIZE, FINISHED_CHUNK_SPAN_S, Rates, RunLogger, collect_versions, write_run
 
-__all__ = ["RunLogger", "Rates", "write_run", "collect_versions", "recover", "RecoveryReport", "read_run",
-           "RunData", "check_file", "layout", "write_layout", "GROUPS", "ERROR_GROUPS", "TF_TOPIC", "SCENE_TOPIC",
-           "TRACE_TOPIC", "TRACE_TAIL_TOPIC", "WORLD", "LOG_TOPIC", "RUN_END"]
+
+__all__ = ["RunLogger", "Rates", "write_run", "FINISHED_CHUNK_SIZE", "FINISHED_CHUNK_SPAN_S", "collect_versions",
+           "recover", "RecoveryReport", "read_run", "RunData", "check_file", "layout", "write_layout", "GROUPS",
+           "ERROR_GROUPS", "TF_TOPIC", "SCENE_TOPIC", "TRACE_TOPIC", "TRACE_TAIL_TOPIC", "WORLD", "LOG_TOPIC",
+           "RUN_END"]
+
+

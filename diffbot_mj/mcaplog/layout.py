@@ -123,3 +123,5 @@ def write_layout(path, **kw) -> Path:
 
 
 __all__ = ["layout", "write_layout", "ROBOT_COLORS"]
+
+

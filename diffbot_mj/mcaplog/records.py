@@ -11,7 +11,7 @@ MuJoCo's left motor current in amperes.
 
 One message for all groups, not one topic per group: every MCAP message costs 31 bytes
 of record header and 16 of message index besides its values, so 47 topics at 200 Hz
-made fig10's log 29 MB, against 12 MB of numeric data this way (issue 13).
+made fig10's log 29 MB, against 12 MB of numeric data this way.
 """
 
 from __future__ import annotations

@@ -44,7 +44,8 @@ from ..errors import Interrupted, critical_enter, critical_leave
 from .mcapfile import RowPacker, RunWriter
 
 
-__all__ = ["PROFILE", "FORMAT_VERSION", "Rates", "collect_versions", "RunLogger", "write_run"]
+__all__ = ["PROFILE", "FORMAT_VERSION", "Rates", "collect_versions", "RunLogger", "FINISHED_CHUNK_SIZE",
+           "FINISHED_CHUNK_SPAN_S", "write_run"]
 
 
 PROFILE = ""  # no MCAP profile: protobuf messages with embedded FileDescriptorSets are self-describing
@@ -164,7 +165,7 @@ class RunLogger:
             ``float`` (32 bits: 7 significant digits, of the error itself on ``/error/...``), the
             reference as ``double``; False: everything as ``double``. Without a reference every
             robot is ``double``. The analytic models are reproduced exactly by ``diffbot simulate``;
-            float32 made run-all's three logs 17.3 MB instead of 21.0 (issue 13; MuJoCo stays double:
+            float32 made run-all's three logs 17.3 MB instead of 21.0 (MuJoCo stays double:
             float32 there made the intervals of ``diffbot identify`` overconfident).
 
     How the file ends (the ``diffbot.run_end`` metadata record, the last before the
@@ -782,11 +783,17 @@ class RunLogger:
         self.close()
 
 
+#: chunking of a finished run (:func:`write_run`; see its doc for the measurement)
+FINISHED_CHUNK_SIZE = 4 << 20
+FINISHED_CHUNK_SPAN_S = 4.0
+
+
 def write_run(path, trajectories: Mapping[str, Trajectory], params: Params, meta: Mapping[str, Any] | None = None,
               mjcf_xml: str | bytes | None = None, *, rates: Rates = Rates(), reference: str | None = None,
               solid: tuple[str, ...] | None = None, versions: Mapping[str, str] | None = None,
               run_end: tuple[str, str] | None = None, sinks: tuple = (), handle_signals: bool = True,
-              chunk_size: int = 4 << 20, chunk_span_s: float = 4.0, single_precision: bool = True) -> Path:
+              chunk_size: int = FINISHED_CHUNK_SIZE, chunk_span_s: float = FINISHED_CHUNK_SPAN_S,
+              single_precision: bool = True) -> Path:
     """Write a finished run: ``{robot: Trajectory}`` (e.g. ``mujoco``, ``paper``, ``rigid``).
 
     ``run_end``: ``(status, reason)`` for the ``diffbot.run_end`` record (see
