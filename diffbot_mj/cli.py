@@ -509,7 +509,11 @@ def cmd_run_all(args) -> int:
 
     _route_mujoco_warnings()
     params = _resolve(args)
-    csv_stride(1e-3, args.csv_hz)            # a bad --csv-hz fails before anything runs
+    csv_stride(DEFAULT_DT, args.csv_hz)      # a bad --csv-hz fails before anything runs
+    if args.reference_csv and args.only and not any(n in analytic.SCENARIOS for n in args.only):
+        raise UsageError(f"--reference-csv: --only {' '.join(args.only)} runs no scenario, so there is no reference "
+                         f"trajectory to write (allowed with: {', '.join(sorted(analytic.SCENARIOS))}; a case's "
+                         "analytic steady states are in its metrics.json)")
     with OutputDir(args.out, overwrite=args.overwrite) as od:
         od.manifest.update(params=params.as_dict(), fast=args.fast,
                            seeds={"note": "deterministic: no random numbers are drawn"})

@@ -171,9 +171,14 @@ def register() -> None:
     so MuJoCo's own tools (``python -m mujoco.viewer --mjcf=...``) know ``diffbot.dcmotor``
     without importing this project. It loads the shared library only (no numpy, scipy
     or analytic model). ``DIFFBOT_DCMOTOR_AUTOLOAD=0`` turns it off; a failure is
-    reported by MuJoCo as a RuntimeWarning naming this entry point and the reason.
+    reported by MuJoCo as a RuntimeWarning naming this entry point and the reason (also a value
+    of ``DIFFBOT_DCMOTOR_AUTOLOAD`` other than 0 or 1: then nothing is loaded).
     """
-    if os.environ.get(ENV_AUTOLOAD, "1").strip() == "0":
+    value = os.environ.get(ENV_AUTOLOAD, "1")
+    if value.strip() not in ("0", "1"):
+        raise PluginError(f"{ENV_AUTOLOAD}={value!r}: allowed 0 (do not load the {PLUGIN_NAME} library on "
+                          "`import mujoco`) or 1 (load it, the default); nothing was loaded")
+    if value.strip() == "0":
         return
     load()
 

@@ -249,6 +249,15 @@ CASES: list[tuple[list[str], int, str]] = [
     (SIM + ["--live", "0", "--no-log", "--out", "o"], 2, r"it cannot go with --no-log"),
     (["-q", "-v", "params"], 2, r"-v/--verbose: not allowed with argument -q/--quiet"),
     (["run-all", "--only", "fig11", "--out", "o"], 2, r"argument --only: invalid choice: 'fig11'"),
+    # --- options added in the lean-outputs and architecture work: --reference-csv, --integrator implicit
+    (["run-all", "--reference-csv=yes", "--out", "o"], 2, r"--reference-csv: ignored explicit argument 'yes'"),
+    (["run-all", "--only", "A", "--reference-csv", "--out", "o"], 2,
+     r"--reference-csv: --only A runs no scenario, so there is no reference trajectory .*allowed with: fig10, fig8, "
+     r"fig9"),
+    (CMP + ["--reference-csv", "--out", "o"], 2, r"unrecognized arguments: --reference-csv"),
+    (SIM + ["--model", "mujoco", "--integrator", "implicit-fast", "--out", "o"], 2,
+     r"argument --integrator: invalid choice: 'implicit-fast' \(choose from '?rk4'?, '?implicitfast'?, '?implicit'?, "
+     r"'?euler'?\)"),
     (["sweep", "--scenario", "fig9", "--grid", "mu=5", "--physics", "wild", "--out", "o"], 2,
      r"argument --physics: invalid choice: 'wild'"),
     (["sweep", "--scenario", "fig9", "--grid", "u_L=2", "--out", "o"], 2, r"--grid u_L=2.0: a constant input is a duty"),

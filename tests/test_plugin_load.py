@@ -118,6 +118,18 @@ def test_autoload_off_needs_the_loader_in_a_fresh_process():
     assert "NEEDS-PLUGIN" in r.stdout and "NPLUGIN 1" in r.stdout
 
 
+@pytest.mark.parametrize("value", ["off", "false", "", "2", "0 1"])
+def test_a_bad_autoload_value_is_named_and_loads_nothing(value):
+    code = ("import mujoco\nfrom diffbot_mj import native\n"
+            "try:\n    mujoco.MjModel.from_xml_path(str(native.PLUGIN_XML)); print('LOADED')\n"
+            "except ValueError:\n    print('NOT-LOADED')\n")
+    r = _run(code, env={native.ENV_AUTOLOAD: value})
+    assert r.returncode == 0, r.stderr
+    assert "NOT-LOADED" in r.stdout, r.stdout
+    assert f"{native.ENV_AUTOLOAD}={value!r}: allowed 0" in r.stderr and "nothing was loaded" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+
+
 def test_mujocos_own_viewer_opens_the_plugin_robot_with_the_motors_working():
     # `python -m mujoco.viewer --mjcf=FILE` is launch_from_path(FILE). The window cannot open
     # here: its internal launcher is replaced by a stand-in that calls the viewer's own file
