@@ -37,7 +37,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from .errors import CheckFailed, Interrupted, UsageError, deliver_signal
+from .errors import CheckFailed, Interrupted, UsageError, critical_enter, critical_leave, deliver_signal
 
 
 __all__ = ["OutputDir", "OutputLock", "write_atomic", "write_json", "versions", "git_commit", "signals_raise",
@@ -337,23 +337,36 @@ class OutputDir:
             parent.mkdir(parents=True, exist_ok=True)
         except OSError as e:
             raise UsageError(f"{self.option} {self.out}: cannot create its parent {parent}: {e.strerror}") from None
-        self.lock.acquire()
+        # A signal between taking the lock and making the temporary folder would leave neither a
+        # result nor OUT.interrupted: it is held until both exist, then ends the run like any other.
+        critical_enter()
+        ready = False
         try:
-            self.notes += self.lock.notes
-            self._clean_killed()
-            if self.out.exists() and any(self.out.iterdir()) and not self.overwrite:
-                raise UsageError(f"{self.option} {self.out}: holds earlier results; pass --overwrite to replace "
-                                 "them, or choose another directory")
-            if self.path.exists():
-                shutil.rmtree(self.path)
+            self.lock.acquire()
             try:
-                self.path.mkdir(mode=0o755)
-            except OSError as e:
-                raise UsageError(f"{self.option} {self.out}: cannot create {self.path}: {e.strerror}") from None
-        except BaseException:
-            self.lock.release()
-            raise
-        self._start = _now()
+                self.notes += self.lock.notes
+                self._clean_killed()
+                if self.out.exists() and any(self.out.iterdir()) and not self.overwrite:
+                    raise UsageError(f"{self.option} {self.out}: holds earlier results; pass --overwrite to replace "
+                                     "them, or choose another directory")
+                if self.path.exists():
+                    shutil.rmtree(self.path)
+                try:
+                    self.path.mkdir(mode=0o755)
+                except OSError as e:
+                    raise UsageError(f"{self.option} {self.out}: cannot create {self.path}: {e.strerror}") from None
+            except BaseException:
+                self.lock.release()
+                raise
+            self._start = _now()
+            ready = True
+        finally:
+            try:
+                critical_leave()
+            except Interrupted as e:
+                if ready:
+                    self.__exit__(type(e), e, e.__traceback__)
+                raise
         return self
 
     def _clean_killed(self) -> None:

@@ -122,3 +122,26 @@ def test_full_filesystem_is_a_named_error_and_leaves_no_half_result(tmp_path):
         names = sorted(p.name for p in full.iterdir())
         assert "x" not in names                      # never a half-written --out
         assert set(names) <= {"x.interrupted"}       # what it wrote, for inspection; no lock, no temporaries
+
+
+def test_a_signal_while_the_transaction_opens_still_ends_in_out_interrupted(tmp_path, monkeypatch):
+    """The window between taking OUT.lock and making the temporary folder (where a subprocess test
+    once landed its SIGTERM): the signal is held until both exist, then ends the run as any other."""
+    from diffbot_mj import errors, outdir
+
+    real = outdir.OutputLock.acquire
+
+    def acquire_then_signal(self):
+        got = real(self)
+        errors.deliver_signal(signal.SIGTERM)      # arrives right after the lock file exists
+        return got
+
+    monkeypatch.setattr(outdir.OutputLock, "acquire", acquire_then_signal)
+    ran = []
+    with pytest.raises(errors.Interrupted):
+        with outdir.OutputDir(tmp_path / "R", overwrite=True):
+            ran.append(True)
+    assert not ran                                   # the run itself never started
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["R.interrupted"]     # lock released, nothing else
+    man = json.loads((tmp_path / "R.interrupted" / "manifest.json").read_text())
+    assert man["status"] == "interrupted"
