@@ -48,6 +48,7 @@ NOT_IN_MODEL: dict[str, str] = {
     "l_K": "the caster position only places the caster contact; it enters no equation of motion",
     "rotor_mass": "a parameter of the MuJoCo robot of real parts (--physics real) only",
     "rotor_radius": "a parameter of the MuJoCo robot of real parts (--physics real) only",
+    "T_s": "the controller's sample period: no open-loop log depends on it",
     "gear_sense": "a parameter of the MuJoCo robot of real parts (--physics real) only",
     "h_T": "the CoG height enters the contact loads (analytic.limits), not the planar motion the models fit",
 }

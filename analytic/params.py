@@ -8,6 +8,8 @@ Two numbers are not in the paper because the paper's model is planar and has no
 contacts; the MuJoCo robot needs them: ``g`` and ``mu``. Four more describe the
 robot of real parts (``physics="real"``, docs/limits.md): ``rotor_mass``,
 ``rotor_radius``, ``gear_sense`` and ``h_T``; the paper's world ignores them.
+``T_s`` is the sample period of the discrete controller of the closed-loop
+scenarios (:mod:`analytic.control`); open-loop experiments ignore it.
 """
 
 from __future__ import annotations
@@ -108,6 +110,12 @@ class Params:
         "m", "h_T", "not in the paper (planar); default = the wheel radius r of Table I", ">0",
         "height of the centre of gravity T above the ground; physics='real' places it there exactly "
         "(the paper's world has its own, 0.0497 m: the caster sits below the axle)"))
+
+    # --- the controller (closed-loop scenarios; analytic.control) ---------
+    T_s: float = field(default=0.010, metadata=_meta(
+        "s", "T_s", "not in the paper (a design choice)", ">0",
+        "sample period of the discrete controller (zero-order hold); a whole multiple of the run's dt, "
+        "checked where a closed-loop run starts; open-loop experiments ignore it"))
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -111,7 +111,7 @@ def single_parameter_search(name: str = "B", n: int = 1201) -> list[tuple[str, f
               "omega_L": 10 * float(PRINTED[name]["omega_L"]), "omega_P": 10 * float(PRINTED[name]["omega_P"])}
     rows = []
     for pname in names():
-        if pname in ("g", "mu", "l_T", "l_K"):     # do not enter (15)
+        if pname in ("g", "mu", "l_T", "l_K", "T_s"):     # do not enter (15)
             continue
         v0 = getattr(base, pname)
         best = (math.inf, v0)

@@ -15,7 +15,8 @@ from .inputs import Constant, Input, PulseTrain
 from .params import PAPER, ParameterError, Params
 
 
-__all__ = ["Case", "check_overrides", "CASES", "Scenario", "SCENARIOS", "get_case", "get_scenario"]
+__all__ = ["Case", "check_overrides", "CASES", "Scenario", "SCENARIOS", "get_case", "get_scenario", "ClosedLoopScenario",
+           "CLOSED_LOOP_SCENARIOS", "get_closed_loop"]
 
 
 @dataclass(frozen=True)
@@ -107,3 +108,66 @@ def get_scenario(name: str) -> Scenario:
         return SCENARIOS[name]
     except KeyError:
         raise KeyError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}") from None
+
+
+@dataclass(frozen=True)
+class ClosedLoopScenario:
+    """An experiment of the designed controller (:mod:`analytic.control`) beside the paper's.
+
+    Attributes:
+        name: ``step_v`` | ``step_w`` | ``square`` | ``lemniscate``.
+        reference: what the controller is asked to do (:mod:`analytic.references`).
+        t_end: duration [s]: the reference's, plus time to settle.
+        l_L, l_P: the position of B on the axle [m] (as the paper's dynamic scenarios: the middle).
+        alpha0: initial heading [rad]; the robot starts at rest at B = (0, 0).
+        feedforward: the inner loop feeds the model's steady state of the reference forward
+            (the paths); off for the steps, whose response is the servo's own.
+        figure: what it shows.
+    """
+
+    name: str
+    reference: object
+    t_end: float
+    l_L: float = 0.05
+    l_P: float = 0.05
+    alpha0: float = 0.0
+    feedforward: bool = True
+    figure: str = ""
+
+    @property
+    def velocity_only(self) -> bool:
+        return bool(self.reference.velocity_only)
+
+    def params(self, base: Params = PAPER) -> Params:
+        return base.replace(l_L=self.l_L, l_P=self.l_P)
+
+    def fixed(self) -> dict[str, float]:
+        """The parameters this scenario fixes (its geometry) [m]."""
+        return {"l_L": self.l_L, "l_P": self.l_P}
+
+
+def _closed_loop_scenarios() -> dict[str, ClosedLoopScenario]:
+    from .references import Lemniscate, Square, VelocityStep
+
+    sq, lem = Square(), Lemniscate()
+    return {
+        "step_v": ClosedLoopScenario("step_v", VelocityStep(v=0.05), 10.0, feedforward=False,
+                                     figure="velocity loop: v_B step 0.05 m/s"),
+        "step_w": ClosedLoopScenario("step_w", VelocityStep(omega=0.5), 10.0, feedforward=False,
+                                     figure="velocity loop: omega_B step 0.5 rad/s (on the spot)"),
+        "square": ClosedLoopScenario("square", sq, math.ceil(sq.duration()) + 3.0,
+                                     figure="path follower: 1 m square at 0.08 m/s, turning on the spot"),
+        "lemniscate": ClosedLoopScenario("lemniscate", lem, math.ceil(lem.duration()) + 3.0, alpha0=math.pi / 4,
+                                         figure="path follower: lemniscate of Gerono, 1 m x 0.5 m, 0.08 m/s peak"),
+    }
+
+
+#: The closed-loop scenarios (the designed controller drives every model).
+CLOSED_LOOP_SCENARIOS: dict[str, ClosedLoopScenario] = _closed_loop_scenarios()
+
+
+def get_closed_loop(name: str) -> ClosedLoopScenario:
+    try:
+        return CLOSED_LOOP_SCENARIOS[name]
+    except KeyError:
+        raise KeyError(f"unknown closed-loop scenario {name!r}; known: {', '.join(CLOSED_LOOP_SCENARIOS)}") from None

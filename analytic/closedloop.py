@@ -1,0 +1,309 @@
+"""The designed controller in the loop with any plant: the analytic models here, MuJoCo in diffbot_mj.
+
+One :class:`Controller` object (design, inner loop, path follower, odometry) drives
+every model, so differences between closed-loop runs are physics, not code. A plant
+is anything with the small protocol :class:`Plant` (measure, hold a duty for n steps,
+finish into a :class:`~analytic.Trajectory`); :func:`run` alternates the two: at each
+sample t_k = k T_s the controller reads the plant's measurements and the duty it
+returns is held (zero-order hold) for the next T_s / dt steps of the plant. A second
+simulator plugs in by implementing :class:`Plant`.
+
+The analytic plants (:class:`AnalyticPlant`) integrate the paper's reduced model
+(16)-(18) or the rigid-body model with the pose kinematics (9) by classical RK4 at
+the run's dt, restarted at every sample (the duty is constant in between). Its
+error at dt = 1 ms is (dt / tau)^4 / 120 ~ 1e-8 relative on the fastest mode
+(tau = L / (R + R_z) = 23 ms): far below the 1e-4 the comparisons resolve.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from . import geometry
+from .control import Design, Kanayama, Odometry, VelocityLoop, check_sample_period, design
+from .conventions import COLUMNS, EXTRA_COLUMNS
+from .linear import kinematic_rows, reduced_state_space
+from .params import Params
+from .rigid import RigidModel
+from .scenarios import ClosedLoopScenario
+from .trajectory import Trajectory
+
+
+__all__ = ["LOG_COLUMNS", "POSE_SOURCES", "Plant", "Controller", "ClosedLoopRun", "AnalyticPlant", "run",
+           "simulate_closed_loop"]
+
+
+#: The controller's log, one row per sample (time-first): reference, odometry, commands, internals.
+LOG_COLUMNS: tuple[str, ...] = (
+    "t", "x_ref", "y_ref", "alpha_ref", "v_ref", "omega_ref", "x_odo", "y_odo", "alpha_odo",
+    "v_cmd", "omega_cmd", "v_meas", "omega_meas", "u_L_free", "u_P_free", "u_L", "u_P", "z_v", "z_omega",
+    "saturated", "e_x", "e_y", "e_alpha")
+#: Where the pose the path follower steers by comes from.
+POSE_SOURCES: tuple[str, ...] = ("odometry", "truth")
+
+
+class Plant(Protocol):
+    """What the loop needs of a simulated robot (every dt-step recorded by the plant itself)."""
+
+    def measure(self) -> tuple[float, float, float, float, float, float]:
+        """(i_L, i_P, omega_L, omega_P, phi_L, phi_P) now: currents [A], motor speeds [rad/s], motor angles [rad]."""
+
+    def pose(self) -> tuple[float, float, float]:
+        """Ground truth (x_B, y_B, alpha) [m, m, rad]: only scores, unless the pose source is 'truth'."""
+
+    def hold(self, u: np.ndarray, n: int) -> bool:
+        """Apply duty u (2,) for n steps; False if the run cannot go on (the plant says why in its meta)."""
+
+    def finish(self, u_last: np.ndarray) -> Trajectory:
+        """The recorded run on the dt grid (the last sample's u is ``u_last``)."""
+
+
+class Controller:
+    """The controller of a closed-loop scenario, as it runs on a robot (mutable state: integrators, odometry).
+
+    Args:
+        sc: the scenario (reference, feedforward).
+        p: parameters of the run (the design is made on them: T_s and the reduced model).
+        pose_source: ``odometry`` (the wheels' motor angles) or ``truth`` (ground truth fed back).
+        encoder_cpr: 0: exact speeds and angles; N > 0: motor angles quantised to 2 pi / N
+            and the speeds estimated from them (difference over T_s).
+        anti_windup: conditional integration (default) or none.
+    """
+
+    def __init__(self, sc: ClosedLoopScenario, p: Params, pose_source: str = "odometry", encoder_cpr: int = 0,
+                 anti_windup: bool = True, follower: Kanayama = Kanayama(), design_: Design | None = None):
+        if pose_source not in POSE_SOURCES:
+            raise ValueError(f"pose source {pose_source!r}; allowed: {', '.join(POSE_SOURCES)}")
+        if isinstance(encoder_cpr, bool) or not isinstance(encoder_cpr, int) or encoder_cpr < 0:
+            raise ValueError(f"encoder counts per motor revolution = {encoder_cpr!r}: must be an integer >= 0 "
+                             "(0: exact speeds)")
+        self.sc, self.p = sc, p
+        self.design = design_ if design_ is not None else design(p)
+        self.loop = VelocityLoop(self.design, feedforward=sc.feedforward, anti_windup=anti_windup)
+        self.follower = follower
+        self.pose_source, self.cpr = pose_source, encoder_cpr
+        self.q = 2.0 * math.pi / encoder_cpr if encoder_cpr else 0.0
+        gv, gw = kinematic_rows(p)
+        self.gv, self.gw = gv, gw
+        self.T = self.design.T_s
+        self.odo: Odometry | None = None
+        self.phi_prev = None
+
+    def _angles(self, phi0, phi1):
+        if not self.q:
+            return phi0, phi1
+        return math.floor(phi0 / self.q) * self.q, math.floor(phi1 / self.q) * self.q
+
+    def step(self, t: float, meas, truth, row: np.ndarray) -> np.ndarray:
+        """The duty for the sample at t from the measurements; fills ``row`` (LOG_COLUMNS)."""
+        iL, iP, wL, wP, f0, f1 = meas
+        f0, f1 = self._angles(f0, f1)
+        if self.odo is None:
+            self.odo = Odometry(self.p, 0.0, 0.0, self.sc.alpha0, (f0, f1))
+            self.phi_prev = (f0, f1)
+            if self.q:
+                wL = wP = 0.0              # no difference yet: the robot starts at rest
+        elif self.q:
+            wL, wP = (f0 - self.phi_prev[0]) / self.T, (f1 - self.phi_prev[1]) / self.T
+        self.phi_prev = (f0, f1)
+        ox, oy, oa = self.odo.update((f0, f1))
+        ref = self.sc.reference.at(t)
+        if self.sc.velocity_only:
+            v_c, w_c, ex, ey, ea = ref[3], ref[4], 0.0, 0.0, 0.0
+        else:
+            pose = (ox, oy, oa) if self.pose_source == "odometry" else truth
+            v_c, w_c, ex, ey, ea = self.follower.command(ref, pose)
+        x = np.array([iL, iP, wL, wP])
+        u, u_free, sat = self.loop.update(x, np.array([v_c, w_c]))
+        v_m = self.gv[0] * wL + self.gv[1] * wP
+        w_m = self.gw[0] * wL + self.gw[1] * wP
+        row[:] = (t, ref[0], ref[1], ref[2], ref[3], ref[4], ox, oy, oa, v_c, w_c, v_m, w_m,
+                  u_free[0], u_free[1], u[0], u[1], self.loop.z[0], self.loop.z[1], float(sat), ex, ey, ea)
+        return u
+
+
+@dataclass
+class ClosedLoopRun:
+    """One closed-loop run: the plant's trajectory (dt grid) and the controller's log (T_s grid).
+
+    Attributes:
+        trajectory: :class:`Trajectory` of the plant (analytic.COLUMNS and the plant's extras).
+        log: (n_samples, len(LOG_COLUMNS)) the controller's log, time-first.
+        design: the controller design that ran.
+        meta: the plant's metadata plus the controller's settings.
+    """
+
+    trajectory: Trajectory
+    log: np.ndarray
+    design: Design
+    meta: dict = field(default_factory=dict)
+
+    def col(self, name: str) -> np.ndarray:
+        return self.log[:, LOG_COLUMNS.index(name)]
+
+
+def run(plant: Plant, controller: Controller, t_end: float, dt: float) -> ClosedLoopRun:
+    """Alternate controller and plant for ``t_end`` seconds (a whole number of samples T_s)."""
+    sub = check_sample_period(controller.T, dt)
+    n_samp = int(round(t_end / controller.T))
+    if n_samp < 1 or abs(n_samp * controller.T - t_end) > 1e-9 * controller.T:
+        raise ValueError(f"t_end = {t_end!r} s is not a whole number of samples T_s = {controller.T!r} s")
+    log = np.full((n_samp + 1, len(LOG_COLUMNS)), np.nan)
+    u = np.zeros(2)
+    stopped = None
+    for k in range(n_samp + 1):
+        u = controller.step(k * controller.T, plant.measure(), plant.pose(), log[k])
+        if k == n_samp:
+            break
+        if not plant.hold(u, sub):
+            stopped = k
+            break
+    if stopped is not None:
+        log = log[:stopped + 1]
+    tr = plant.finish(u)
+    meta = {"T_s": controller.T, "steps_per_sample": sub, "pose_source": controller.pose_source,
+            "encoder_cpr": controller.cpr, "anti_windup": controller.loop.anti_windup,
+            "feedforward": controller.loop.feedforward, "follower": controller.follower.__dict__ | {}}
+    tr.meta.update({"controller": meta})
+    return ClosedLoopRun(tr, log, controller.design, meta)
+
+
+class AnalyticPlant:
+    """The paper's reduced model (``paper``) or the rigid-body model (``rigid``) as a plant.
+
+    State s = (i_L, i_P, omega_L, omega_P, phi_L, phi_P, alpha, x_B, y_B). ``paper``: the linear part
+    (the first seven) is propagated exactly (the ZOH flow e^{A h} at every half step), x_B, y_B by
+    Simpson's rule on those half steps (error ~ dt^4 v omega^4 / 2880: 1e-14 m per step at the
+    defaults). ``rigid``: classical RK4 at dt on all nine (module doc).
+    """
+
+    def __init__(self, p: Params, model: str, dt: float, alpha0: float, n_steps: int):
+        if model not in ("paper", "rigid"):
+            raise ValueError(f"closed-loop analytic model {model!r}; allowed: paper, rigid")
+        self.p, self.model, self.dt = p, model, dt
+        gv, gw = kinematic_rows(p)
+        self.gv, self.gw = gv, gw
+        self.gvt, self.gwt = (float(gv[0]), float(gv[1])), (float(gw[0]), float(gw[1]))
+        self.s = np.zeros(9)
+        self.s[6] = alpha0
+        self.S = np.empty((n_steps + 1, 9))
+        self.U = np.empty((n_steps + 1, 2))
+        self.k = 0
+        if model == "paper":
+            ss = reduced_state_space(p)
+            self.A, self.B = ss.A, ss.B
+            A7 = np.zeros((7, 7))
+            A7[:4, :4] = ss.A
+            A7[4, 2] = A7[5, 3] = 1.0
+            A7[6, 2:4] = gw
+            B7 = np.zeros((7, 2))
+            B7[:4] = ss.B
+            self.A7, self.B7 = A7, B7
+            self._stacks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        else:
+            self.rm = RigidModel(p)
+
+    def measure(self):
+        s = self.s
+        return (float(s[0]), float(s[1]), float(s[2]), float(s[3]), float(s[4]), float(s[5]))
+
+    def pose(self):
+        return (float(self.s[7]), float(self.s[8]), float(self.s[6]))
+
+    def _stack(self, n: int):
+        """Phi_j, Gamma_j (2n, 7, 7), (2n, 7, 2) for the half steps j = 1 .. 2n."""
+        if n not in self._stacks:
+            from .control import zoh
+
+            Ph, Gh = zoh(self.A7, self.B7, 0.5 * self.dt)
+            P = np.empty((2 * n, 7, 7))
+            G = np.empty((2 * n, 7, 2))
+            P[0], G[0] = Ph, Gh
+            for j in range(1, 2 * n):
+                P[j] = Ph @ P[j - 1]
+                G[j] = Ph @ G[j - 1] + Gh
+            self._stacks[n] = (P, G)
+        return self._stacks[n]
+
+    def hold(self, u, n):
+        u = np.asarray(u, float)
+        k = self.k
+        if self.model == "paper":
+            P, G = self._stack(n)
+            s7 = self.s[:7]
+            Z = np.vstack([s7[None], P @ s7 + G @ u])            # (2n + 1, 7): every half step
+            v = Z[:, 2:4] @ self.gv
+            f = np.stack([v * np.cos(Z[:, 6]), v * np.sin(Z[:, 6])], axis=1)
+            inc = (self.dt / 6.0) * (f[0:-1:2] + 4.0 * f[1::2] + f[2::2])
+            pos = self.s[7:9] + np.vstack([np.zeros((1, 2)), np.cumsum(inc, axis=0)])
+            self.S[k:k + n, :7] = Z[0:-1:2]
+            self.S[k:k + n, 7:9] = pos[:-1]
+            self.U[k:k + n] = u
+            s = np.empty(9)
+            s[:7], s[7:9] = Z[-1], pos[-1]
+            self.s = s
+            self.k = k + n
+            return True
+        h = self.dt
+        rhs = self.rm.rhs
+        (gv0, gv1), (gw0, gw1) = self.gvt, self.gwt
+        uu = (float(u[0]), float(u[1]))
+        s = [float(v) for v in self.s]
+        cos, sin = math.cos, math.sin
+
+        def f(s):
+            d = rhs(s, uu)
+            w0, w1 = s[2], s[3]
+            v = gv0 * w0 + gv1 * w1
+            return (d[0], d[1], d[2], d[3], w0, w1, gw0 * w0 + gw1 * w1, v * cos(s[6]), v * sin(s[6]))
+
+        for j in range(n):
+            self.S[k + j] = s
+            k1 = f(s)
+            k2 = f([a + 0.5 * h * b for a, b in zip(s, k1)])
+            k3 = f([a + 0.5 * h * b for a, b in zip(s, k2)])
+            k4 = f([a + h * b for a, b in zip(s, k3)])
+            s = [a + (h / 6.0) * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+        self.U[k:k + n] = u
+        self.s = np.array(s)
+        self.k = k + n
+        return True
+
+    def finish(self, u_last):
+        self.S[self.k] = self.s
+        self.U[self.k] = u_last
+        n = self.k + 1
+        S, U, p = self.S[:n], self.U[:n], self.p
+        X = S[:, :4]
+        if self.model == "paper":
+            dw = (X @ self.A.T + U @ self.B.T)[:, 2:4]
+        else:
+            dw = np.asarray(self.rm.rhs(X.T, U.T)[2:4], float).T
+        M = p.K * X[:, :2] - p.k_r * X[:, 2:4] - p.J * dw
+        cp = geometry.contact_points(p, S[:, 7], S[:, 8], S[:, 6])
+        cols = {"t": np.arange(n) * self.dt, "u_L": U[:, 0], "u_P": U[:, 1], "i_L": X[:, 0], "i_P": X[:, 1],
+                "omega_L": X[:, 2], "omega_P": X[:, 3], "v_B": X[:, 2:4] @ self.gv, "omega_B": X[:, 2:4] @ self.gw,
+                "alpha": S[:, 6], "x_B": S[:, 7], "y_B": S[:, 8], "M_L": M[:, 0], "M_P": M[:, 1],
+                "x_L": cp["L"][:, 0], "y_L": cp["L"][:, 1], "x_P": cp["P"][:, 0], "y_P": cp["P"][:, 1],
+                "x_K": cp["K"][:, 0], "y_K": cp["K"][:, 1], "x_T": cp["T"][:, 0], "y_T": cp["T"][:, 1]}
+        names = COLUMNS + EXTRA_COLUMNS
+        data = np.column_stack([cols[c] for c in names])
+        return Trajectory(data, names, {"model": self.model, "method": "closed-loop " + (
+            "exact ZOH" if self.model == "paper" else "RK4"), "dt": self.dt, "params": p.as_dict()})
+
+
+def simulate_closed_loop(sc: ClosedLoopScenario, params: Params, model: str = "paper", dt: float = 1e-3,
+                         t_end: float | None = None, **controller_options) -> ClosedLoopRun:
+    """Run the closed-loop scenario ``sc`` on an analytic model (``paper`` | ``rigid``)."""
+    p = sc.params(params)
+    T = sc.t_end if t_end is None else float(t_end)
+    check_sample_period(p.T_s, dt)
+    n = int(round(T / dt))
+    plant = AnalyticPlant(p, model, dt, sc.alpha0, n)
+    res = run(plant, Controller(sc, p, **controller_options), T, dt)
+    res.trajectory.meta["scenario"] = sc.name
+    return res

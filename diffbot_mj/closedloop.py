@@ -1,0 +1,171 @@
+"""The designed controller in the loop with the MuJoCo robot (the native plugin motor).
+
+:class:`MujocoPlant` implements :class:`analytic.closedloop.Plant`: between two
+samples of the controller the robot runs T_s / dt steps in one ``mujoco.rollout``
+call (no Python per step; the duty written into the plugin's control input is
+held), the states and sensors of every step go into preallocated buffers, and
+the recording (:class:`diffbot_mj.recording.Recorder`) and the divergence checks
+run on those buffers every :data:`diffbot_mj.recording.CHUNK_STEPS` steps and at
+the end, exactly as the open-loop runner does. The controller reads what a real
+robot measures from the state after the block: both motor currents (the plugin's
+activations), the motor speeds and motor angles (the wheel joints times the gear).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from analytic.closedloop import ClosedLoopRun, Controller, run
+from analytic.control import check_sample_period
+from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR
+from analytic.params import PAPER, Params
+from analytic.scenarios import ClosedLoopScenario
+
+from . import recording
+from .robot import build_model
+from .runner import ALL_COLUMNS, mujoco_warnings, settle, warnings_of
+
+
+__all__ = ["MujocoPlant", "simulate_closed_loop"]
+
+
+class MujocoPlant:
+    """The MuJoCo robot as a closed-loop plant (see the module doc)."""
+
+    def __init__(self, sc: ClosedLoopScenario, p: Params, dt: float, n_steps: int, integrator: str, physics: str,
+                 settle_time: float = 0.5, model_kwargs: dict | None = None):
+        self.bm = build_model(p, dt=dt, integrator=integrator, motor="plugin", physics=physics,
+                              spec_hook=recording.add_sensors, **(model_kwargs or {}))
+        self.p, self.dt, self.n = p, dt, n_steps
+        m = self.m = self.bm.model
+        self.d = mujoco.MjData(m)
+        settle(self.bm, self.d, sc.alpha0, settle_time)
+        self.settle_warnings = warnings_of(self.d)
+        for w in range(len(self.d.warning)):
+            self.d.warning[w].number = 0
+        self.rec = recording.Recorder(self.bm, self.d, ALL_COLUMNS)
+        self.state = self.rec.initial_state()
+        self.warm = self.d.qacc_warmstart.copy()
+        nst, nsd = self.state.size, m.nsensordata
+        # row j: the state AT step j's start and the sensors of step j (recording's convention)
+        self.ST = np.empty((n_steps + 1, nst))
+        self.SD = np.empty((n_steps + 1, nsd))
+        self.OUT = np.empty((n_steps + 1, nst))          # the state after step j
+        self.U = np.zeros((n_steps + 1, 2))
+        self.k = 0
+        self.checked = 0
+        ids = self.bm.ids
+        self.aL, self.aP = ids["act_L"], ids["act_P"]
+        o_q, o_v, o_a = self.rec.o_qpos, self.rec.o_qvel, self.rec.o_act
+        self.i_idx = (o_a + self.rec.act_adr[0], o_a + self.rec.act_adr[1])
+        self.w_idx = (o_v + self.rec.dof[0], o_v + self.rec.dof[1])
+        self.f_idx = (o_q + int(m.jnt_qposadr[ids["jnt_L"]]), o_q + int(m.jnt_qposadr[ids["jnt_P"]]))
+        self.gear = self.rec.gear
+        site = ids["site_B"]
+        if int(m.site_bodyid[site]) != int(m.jnt_bodyid[0]):
+            raise ValueError("site B is not on the free-floating chassis body")
+        self.site_local = m.site_pos[site].copy()
+        self.ctrl = np.zeros((1, 1, m.nu))
+        self.vmax = 10.0 * p.U_0 / p.K * p.r_G + 10.0
+        self.diverged_at = None
+        self.diverged_why = None
+        self.warn_total = 0
+
+    def measure(self):
+        s, g = self.state, self.gear
+        return (float(s[self.i_idx[0]]), float(s[self.i_idx[1]]), g[0] * float(s[self.w_idx[0]]),
+                g[1] * float(s[self.w_idx[1]]), g[0] * float(s[self.f_idx[0]]), g[1] * float(s[self.f_idx[1]]))
+
+    def pose(self):
+        o = self.rec.o_qpos
+        w, x, y, z = self.state[o + 3:o + 7]
+        R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)]])
+        B = self.state[o:o + 2] + R @ self.site_local          # site B on the chassis (the free joint's body)
+        return (float(B[0]), float(B[1]), float(np.arctan2(R[1, 0], R[0, 0])))
+
+    def hold(self, u, n):
+        k = self.k
+        if k + n > self.n:
+            n = self.n - k
+        if n <= 0:
+            return True
+        ctrl = np.zeros((1, n, self.m.nu))
+        ctrl[0, :, self.aL] = u[0]
+        ctrl[0, :, self.aP] = u[1]
+        st = self.OUT[k:k + n][None]
+        sd = self.SD[k:k + n][None]
+        # skip_checks: the shapes are this plant's own buffers (checked once, in __init__'s sizes)
+        rollout.rollout([self.m], [self.d], self.state[None], ctrl, initial_warmstart=self.warm[None], state=st,
+                        sensordata=sd, skip_checks=True, nstep=n)
+        self.ST[k] = self.state
+        self.ST[k + 1:k + n] = self.OUT[k:k + n - 1]
+        self.U[k:k + n] = u
+        self.state = self.OUT[k + n - 1].copy()
+        self.warm = self.d.qacc_warmstart.copy()
+        self.k = k + n
+        if self.k - self.checked >= recording.CHUNK_STEPS or self.k == self.n:
+            return self._check()
+        return True
+
+    def _check(self) -> bool:
+        k0, k1 = self.checked, self.k
+        texp = (np.arange(k0, k1) + 1) * self.dt
+        j, why = recording.first_anomaly(self.OUT[k0:k1], texp, self.rec.o_qvel, self.vmax, self.m.nq, self.m.nv,
+                                         self.m.na)
+        wt = sum(int(w.number) for w in self.d.warning)
+        if wt != self.warn_total and j is None:
+            j, why = k1 - k0 - 1, "MuJoCo warning " + ", ".join(f"{a} (x{b})" for a, b in warnings_of(self.d).items())
+        self.warn_total = wt
+        self.checked = k1
+        if j is not None:
+            self.diverged_at = (k0 + j + 1) * self.dt
+            self.diverged_why = why
+            self.k = k0 + j + 1
+            return False
+        return True
+
+    def finish(self, u_last):
+        if self.diverged_at is None:
+            # the last sample's sensors need one more step (its result is not recorded)
+            k = self.k
+            ctrl = np.zeros((1, 1, self.m.nu))
+            ctrl[0, 0, self.aL], ctrl[0, 0, self.aP] = u_last
+            st, sd = rollout.rollout(self.m, self.d, self.state[None], ctrl, initial_warmstart=self.warm[None])
+            self.ST[k], self.SD[k], self.U[k] = self.state, sd[0, 0], u_last
+            n = k + 1
+        else:
+            n = self.k
+        data = np.full((n, len(ALL_COLUMNS)), np.nan)
+        self.rec.fill(data, self.ST[:n], self.SD[:n])
+        c = {name: i for i, name in enumerate(ALL_COLUMNS)}
+        data[:, c["t"]] = np.arange(n) * self.dt
+        data[:, c["u_L"]], data[:, c["u_P"]] = self.U[:n, 0], self.U[:n, 1]
+        a = data[:, c["alpha"]]
+        data[:, c["alpha"]] = np.unwrap(a)
+        from analytic import Trajectory
+
+        return Trajectory(data, ALL_COLUMNS, {
+            "model": "mujoco", "dt": self.dt, "motor": "plugin", "physics": self.bm.physics,
+            "params": self.p.as_dict(), "warnings": warnings_of(self.d), "settle_warnings": self.settle_warnings,
+            "diverged_at": self.diverged_at, "diverged_why": self.diverged_why, "notes": list(self.bm.notes),
+            "mujoco": mujoco.__version__, "contact_timeconst": self.bm.contact_timeconst,
+            "integrator": str(self.m.opt.integrator)})
+
+
+def simulate_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: float = DEFAULT_DT,
+                         integrator: str = DEFAULT_INTEGRATOR, physics: str = "paper", t_end: float | None = None,
+                         model_kwargs: dict | None = None, **controller_options) -> ClosedLoopRun:
+    """Run the closed-loop scenario ``sc`` on the MuJoCo robot (native plugin motor)."""
+    p = sc.params(params)
+    T = sc.t_end if t_end is None else float(t_end)
+    check_sample_period(p.T_s, dt)
+    n = int(round(T / dt))
+    with mujoco_warnings():
+        plant = MujocoPlant(sc, p, dt, n, integrator, physics, model_kwargs=model_kwargs)
+        res = run(plant, Controller(sc, p, **controller_options), T, dt)
+    res.trajectory.meta["scenario"] = sc.name
+    res.trajectory.meta["integrator"] = integrator
+    return res
