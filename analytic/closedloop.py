@@ -25,7 +25,7 @@ import numpy as np
 
 from . import geometry
 from .control import Design, Kanayama, Odometry, VelocityLoop, check_sample_period, design
-from .conventions import COLUMNS, EXTRA_COLUMNS
+from .conventions import COLUMNS, EXTRA_COLUMNS, POSE_SOURCES
 from .linear import kinematic_rows, reduced_state_space
 from .params import Params
 from .rigid import RigidModel
@@ -42,8 +42,6 @@ LOG_COLUMNS: tuple[str, ...] = (
     "t", "x_ref", "y_ref", "alpha_ref", "v_ref", "omega_ref", "x_odo", "y_odo", "alpha_odo",
     "v_cmd", "omega_cmd", "v_meas", "omega_meas", "u_L_free", "u_P_free", "u_L", "u_P", "z_v", "z_omega",
     "saturated", "e_x", "e_y", "e_alpha")
-#: Where the pose the path follower steers by comes from.
-POSE_SOURCES: tuple[str, ...] = ("odometry", "truth")
 
 
 class Plant(Protocol):

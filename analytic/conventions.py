@@ -14,7 +14,7 @@ from __future__ import annotations
 
 __all__ = ["STATES", "REDUCED_STATES", "INPUTS", "OUTPUTS", "SIGNALS", "COLUMNS", "EXTRA_COLUMNS", "MUJOCO_COLUMNS",
            "UNITS", "ANALYTIC_MODELS", "INTEGRATORS", "MOTORS", "PHYSICS", "DEFAULT_DT", "DEFAULT_INTEGRATOR",
-           "DEFAULT_MOTOR", "DEFAULT_PHYSICS"]
+           "DEFAULT_MOTOR", "DEFAULT_PHYSICS", "POSE_SOURCES"]
 
 
 #: The paper's 8-state model (11-14): motor currents, motor-side speeds, load torques, chassis speeds.
@@ -68,3 +68,6 @@ DEFAULT_DT = 1e-3
 DEFAULT_INTEGRATOR = "rk4"
 DEFAULT_MOTOR = "plugin"
 DEFAULT_PHYSICS = "paper"
+
+#: Where the closed loop's path follower takes the pose it steers by: wheel odometry, or ground truth.
+POSE_SOURCES: tuple[str, ...] = ("odometry", "truth")

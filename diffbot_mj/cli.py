@@ -23,7 +23,7 @@ import analytic
 from analytic.conventions import (ANALYTIC_MODELS, DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, INTEGRATORS, MOTORS,
                                   PHYSICS)
 from analytic.params import ParameterError, Params, describe, explicit_overrides, resolve
-from analytic.scenarios import check_overrides
+from analytic.scenarios import CLOSED_LOOP_SCENARIOS, check_overrides
 from analytic.trajectory import csv_stride
 
 from .errors import CheckFailed, DiffbotError, Interrupted, UsageError
@@ -296,6 +296,11 @@ def cmd_steady_state(args) -> int:
 
 
 def cmd_simulate(args) -> int:
+    from diffbot_mj import closedloop_cli
+
+    if args.scenario in CLOSED_LOOP_SCENARIOS:
+        return closedloop_cli.cmd_simulate(args, sys.modules[__name__])
+    closedloop_cli.check_not_given(args, args.scenario)
     sc = analytic.get_scenario(args.scenario)
     check_overrides(f"scenario {sc.name}", sc.fixed(), _explicit(args))
     params = _resolve(args)
@@ -382,6 +387,11 @@ def _target(name: str):
 
 
 def cmd_compare(args) -> int:
+    from diffbot_mj import closedloop_cli
+
+    if args.scenario in CLOSED_LOOP_SCENARIOS:
+        return closedloop_cli.cmd_compare(args, sys.modules[__name__])
+    closedloop_cli.check_not_given(args, args.scenario)
     tgt = _target(args.scenario)
     what = f"case {tgt.name}" if tgt.name in analytic.CASES else f"scenario {tgt.name}"
     check_overrides(what, tgt.fixed(), _explicit(args))
@@ -565,6 +575,8 @@ def _setup_logging(verbose: int, quiet: bool) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from diffbot_mj import closedloop_cli
+
     ap = argparse.ArgumentParser(prog="diffbot", description=__doc__.splitlines()[0].replace("``", ""),
                                  epilog="exit codes: 0 ran and passed, 1 a check failed (named), "
                                         "2 bad input or environment (named), 128+N ended by signal N")
@@ -589,8 +601,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_steady_state)
 
     p = sub.add_parser("simulate", help="run a scenario, write DIR/trajectory.csv and DIR/run.mcap")
-    p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS),
-                   help="the experiment (Figs. 8-11)")
+    p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS) + sorted(CLOSED_LOOP_SCENARIOS),
+                   help="the experiment (Figs. 8-11), or a closed-loop one (the controller designed on (16)-(18))")
     p.add_argument("--model", default="paper", choices=ANALYTIC_MODELS + ("mujoco",),
                    help="which model runs: an analytic one, or the MuJoCo robot")
     _out_args(p)
@@ -598,16 +610,19 @@ def build_parser() -> argparse.ArgumentParser:
     _live_args(p)
     _csv_hz_arg(p)
     _params_args(p)
+    closedloop_cli.add_arguments(p)
     p.set_defaults(fn=cmd_simulate)
 
     p = sub.add_parser("compare", help="MuJoCo against both analytic models; DIR/metrics.json")
-    p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS) + sorted(analytic.CASES),
-                   help="a scenario, or a steady-state case A-D")
+    p.add_argument("--scenario", required=True,
+                   choices=sorted(analytic.SCENARIOS) + sorted(analytic.CASES) + sorted(CLOSED_LOOP_SCENARIOS),
+                   help="a scenario, a steady-state case A-D, or a closed-loop scenario")
     _out_args(p)
     _run_args(p)
     _live_args(p)
     _csv_hz_arg(p)
     _params_args(p)
+    closedloop_cli.add_arguments(p)
     p.set_defaults(fn=cmd_compare)
 
     p = sub.add_parser("recover", help="restore every complete chunk of a cut MCAP log into a valid file")

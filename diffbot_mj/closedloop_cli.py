@@ -1,0 +1,188 @@
+"""``diffbot simulate`` and ``diffbot compare`` of a closed-loop scenario (step_v, step_w, square, lemniscate).
+
+The closed-loop options (``--controller``, ``--pose-source``, ``--encoder-cpr``) are refused for the
+paper's open-loop scenarios and bad values exit 2, named. Outputs in ``--out``: ``metrics.json``
+(compare), ``trajectory.csv`` (every dt, the plant's columns), ``controller.csv`` (every T_s: reference,
+odometry, commands, duties, integrators, saturation; :data:`analytic.closedloop.LOG_COLUMNS`) and
+``run.mcap`` (the models' runs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from analytic.conventions import POSE_SOURCES
+from analytic.scenarios import CLOSED_LOOP_SCENARIOS
+
+from .errors import CheckFailed, UsageError
+
+
+__all__ = ["CONTROLLERS", "add_arguments", "check_not_given", "controller_options", "write_controller_csv",
+           "cmd_simulate", "cmd_compare"]
+
+
+#: The inner-loop variants: the designed LQR with conditional-integration anti-windup, or without it.
+CONTROLLERS = ("lqr", "lqr-no-antiwindup")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The closed-loop options of ``simulate`` and ``compare``."""
+    p.add_argument("--controller", default=None, choices=CONTROLLERS,
+                   help="closed-loop scenarios only: the velocity loop designed on (16)-(18) with anti-windup "
+                        "(lqr, default) or without it")
+    p.add_argument("--pose-source", default=None, choices=POSE_SOURCES,
+                   help="closed-loop scenarios only: the pose the path follower steers by: wheel odometry "
+                        "(default) or ground truth")
+    p.add_argument("--encoder-cpr", type=int, default=None, metavar="N",
+                   help="closed-loop scenarios only: quantise the motor angles to N counts per motor revolution "
+                        "and estimate the speeds from them (default 0: exact speeds)")
+
+
+def check_not_given(args, scenario: str) -> None:
+    """Exit 2 if a closed-loop option was given for an open-loop scenario."""
+    given = [o for o, v in (("--controller", getattr(args, "controller", None)),
+                            ("--pose-source", getattr(args, "pose_source", None)),
+                            ("--encoder-cpr", getattr(args, "encoder_cpr", None))) if v is not None]
+    if given:
+        raise UsageError(f"{' and '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to the closed-loop scenarios "
+                         f"({', '.join(CLOSED_LOOP_SCENARIOS)}) only; scenario {scenario} is open loop")
+
+
+def controller_options(args) -> dict:
+    cpr = 0 if args.encoder_cpr is None else args.encoder_cpr
+    if cpr < 0:
+        raise UsageError(f"--encoder-cpr = {cpr}: must be an integer >= 0 (0: exact speeds)")
+    return {"pose_source": args.pose_source or "odometry", "encoder_cpr": cpr,
+            "anti_windup": (args.controller or "lqr") == "lqr"}
+
+
+def write_controller_csv(path, log: np.ndarray) -> None:
+    """The controller's log, one row per sample (%.10g)."""
+    from analytic.closedloop import LOG_COLUMNS
+
+    from .outdir import write_atomic
+
+    lines = [",".join(LOG_COLUMNS)] + [",".join(f"{v:.10g}" for v in row) for row in log]
+    write_atomic(path, "\n".join(lines) + "\n")
+
+
+def _prepare(args, cli):
+    sc = CLOSED_LOOP_SCENARIOS[args.scenario]
+    from analytic.control import check_sample_period
+    from analytic.scenarios import check_overrides
+
+    check_overrides(f"scenario {sc.name}", sc.fixed(), cli._explicit(args))
+    params = cli._resolve(args)
+    p = sc.params(params)
+    cli._check_dt(args.dt, sc.t_end)
+    try:
+        check_sample_period(p.T_s, args.dt)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    n_samp = round(sc.t_end / p.T_s)
+    if abs(n_samp * p.T_s - sc.t_end) > 1e-9 * sc.t_end:
+        raise UsageError(f"parameter T_s = {p.T_s!r} s: the scenario's {sc.t_end:g} s is not a whole number of "
+                         "samples (allowed: T_s = t_end / n, a whole multiple of --dt)")
+    if args.motor not in (None, "plugin"):
+        raise UsageError(f"--motor {args.motor}: the closed loop runs on the native plugin motor only "
+                         "(its control input is written between blocks of steps); drop --motor")
+    return sc, params, p, controller_options(args)
+
+
+def _write_log(args, out, trajectories: dict, p, sc, failures) -> None:
+    if args.no_log:
+        return
+    from . import mcaplog
+
+    mcaplog.write_run(out / "run.mcap", trajectories, p,
+                      {"scenario": sc.name, "dt": args.dt}, reference="mujoco" if "mujoco" in trajectories else None,
+                      run_end=("failed", failures[0]) if failures else None)
+
+
+def cmd_simulate(args, cli) -> int:
+    """``diffbot simulate --scenario <closed-loop> --model paper|rigid|mujoco``."""
+    from .outdir import OutputDir, write_json
+
+    sc, params, p, opts = _prepare(args, cli)
+    if args.model == "paper-dae":
+        raise UsageError("--model paper-dae has no closed loop; use paper, rigid or mujoco")
+    physics = cli._physics(args)
+    if args.model != "mujoco" and args.physics is not None:
+        raise UsageError("--physics applies to --model mujoco only")
+    integrator = args.integrator or "rk4"
+    if args.model == "mujoco":
+        cli._route_mujoco_warnings()
+        cli._preflight_mujoco(sc, params, args.dt, integrator, "plugin", physics)
+    with OutputDir(args.out, overwrite=args.overwrite) as od:
+        od.manifest.update(params=p.as_dict(), scenario=sc.name, model=args.model, dt=args.dt, controller=opts,
+                           seeds={"note": "deterministic: no random numbers are drawn"})
+        out, final = od.path, od.out
+        if args.model == "mujoco":
+            from .closedloop import scores, simulate_closed_loop
+
+            res = simulate_closed_loop(sc, params, dt=args.dt, integrator=integrator, physics=physics, **opts)
+        else:
+            from analytic.closedloop import simulate_closed_loop
+
+            from .closedloop import scores
+            res = simulate_closed_loop(sc, params, model=args.model, dt=args.dt, **opts)
+        failures = []
+        if res.trajectory.meta.get("diverged_at") is not None:
+            failures.append(f"the run stopped at t = {res.trajectory.meta['diverged_at']:g} s: "
+                            f"{res.trajectory.meta['diverged_why']}")
+        sc_ = scores(res, sc, p)
+        write_json(out / "scores.json", {"scenario": sc.name, "model": args.model, "controller": res.meta,
+                                         "scores": sc_, "prediction": res.design.predictions()})
+        from .run_all import csv_rows
+
+        rows = csv_rows(res.trajectory, args.dt, args.csv_hz)
+        res.trajectory.write_csv(out / "trajectory.csv", rows=rows)
+        write_controller_csv(out / "controller.csv", res.log)
+        _write_log(args, out, {args.model: res.trajectory}, p, sc, failures)
+        t = sc_.get("tracking")
+        print(f"wrote {final / 'trajectory.csv'}, {final / 'controller.csv'}, {final / 'scores.json'}"
+              + ("" if args.no_log else f", {final / 'run.mcap'}") + f" (closed loop {sc.name}, model {args.model})")
+        if t:
+            print(f"tracking: position RMS {t['position_rms'] * 1e3:.3f} mm, max {t['position_max'] * 1e3:.3f} mm; "
+                  f"heading max {t['heading_max'] * 1e3:.3f} mrad; saturated {sc_['saturation']['time']:.2f} s")
+        if failures:
+            for f in failures:
+                print(f"FAIL: {f}", file=sys.stderr)
+            raise CheckFailed(f"simulate {sc.name}: {failures[0]}")
+    return 0
+
+
+def cmd_compare(args, cli) -> int:
+    """``diffbot compare --scenario <closed-loop>``: MuJoCo, rigid and paper closed loops, scored."""
+    from .closedloop import compare_closed_loop
+    from .outdir import OutputDir, write_json
+
+    sc, params, p, opts = _prepare(args, cli)
+    physics = cli._physics(args)
+    integrator = args.integrator or "rk4"
+    cli._route_mujoco_warnings()
+    cli._preflight_mujoco(sc, params, args.dt, integrator, "plugin", physics)
+    with OutputDir(args.out, overwrite=args.overwrite) as od:
+        od.manifest.update(params=p.as_dict(), target=sc.name, dt=args.dt, motor="plugin", integrator=integrator,
+                           physics=physics, controller=opts,
+                           seeds={"note": "deterministic: no random numbers are drawn"})
+        out, final = od.path, od.out
+        res = compare_closed_loop(sc, params, dt=args.dt, integrator=integrator, physics=physics, **opts)
+        write_json(out / "metrics.json", res.metrics)
+        from .run_all import csv_rows
+
+        rows = csv_rows(res.trajectory, args.dt, args.csv_hz)
+        res.trajectory.write_csv(out / "trajectory.csv", columns=res.trajectory.columns, rows=rows)
+        write_controller_csv(out / "controller.csv", res.logs["mujoco"])
+        _write_log(args, out, {"mujoco": res.trajectory, **res.references}, p, sc, res.failures)
+        print(res.table)
+        print(f"wrote {final / 'metrics.json'}, {final / 'trajectory.csv'}, {final / 'controller.csv'}"
+              + ("" if args.no_log else f", {final / 'run.mcap'}"))
+        if not res.ok:
+            for f in res.failures:
+                print(f"FAIL: {f}", file=sys.stderr)
+            raise CheckFailed(f"compare {sc.name}: {len(res.failures)} check(s) failed (listed above)")
+    return 0
