@@ -97,7 +97,10 @@ class Controller:
         return math.floor(phi0 / self.q) * self.q, math.floor(phi1 / self.q) * self.q
 
     def step(self, t: float, meas, truth, row: np.ndarray) -> np.ndarray:
-        """The duty for the sample at t from the measurements; fills ``row`` (LOG_COLUMNS)."""
+        """The duty for the sample at t from the measurements; fills ``row`` (LOG_COLUMNS).
+
+        ``truth``: the ground-truth pose (x_B, y_B, alpha), used only with pose source ``truth``.
+        """
         iL, iP, wL, wP, f0, f1 = meas
         f0, f1 = self._angles(f0, f1)
         if self.odo is None:
@@ -115,8 +118,7 @@ class Controller:
         else:
             pose = (ox, oy, oa) if self.pose_source == "odometry" else truth
             v_c, w_c, ex, ey, ea = self.follower.command(ref, pose)
-        x = np.array([iL, iP, wL, wP])
-        u, u_free, sat = self.loop.update(x, np.array([v_c, w_c]))
+        u, u_free, sat = self.loop.update((iL, iP, wL, wP), (v_c, w_c))
         v_m = self.gv[0] * wL + self.gv[1] * wP
         w_m = self.gw[0] * wL + self.gw[1] * wP
         row[:] = (t, ref[0], ref[1], ref[2], ref[3], ref[4], ox, oy, oa, v_c, w_c, v_m, w_m,
@@ -154,7 +156,9 @@ def run(plant: Plant, controller: Controller, t_end: float, dt: float) -> Closed
     u = np.zeros(2)
     stopped = None
     for k in range(n_samp + 1):
-        u = controller.step(k * controller.T, plant.measure(), plant.pose(), log[k])
+        # ground truth is read only when it is fed back (MuJoCo's needs the chassis kinematics)
+        truth = plant.pose() if controller.pose_source == "truth" else None
+        u = controller.step(k * controller.T, plant.measure(), truth, log[k])
         if k == n_samp:
             break
         if not plant.hold(u, sub):

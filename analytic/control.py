@@ -377,23 +377,37 @@ class VelocityLoop:
         self.X_r = np.linalg.solve(-d.A, d.B @ Gi)               # x_ss = X_r r
         self.F_r = self.U_r + self.Kx @ self.X_r                 # u = F_r r - Kx x - Kz z
         self.z = np.zeros(2)
+        # the per-sample arithmetic in Python floats: 2x6 products cost less than numpy's call overhead
+        self._kx = tuple(tuple(float(v) for v in row) for row in self.Kx)
+        self._kz = tuple(tuple(float(v) for v in row) for row in self.Kz)
+        self._fr = tuple(tuple(float(v) for v in row) for row in self.F_r)
+        self._c = tuple(tuple(float(v) for v in row) for row in self.C)
 
     def reset(self) -> None:
         self.z = np.zeros(2)
 
-    def update(self, x: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    def update(self, x, r) -> tuple[np.ndarray, np.ndarray, bool]:
         """Duty for the next sample from the measured state x (4,) and the reference r (2,).
 
         Returns (u clipped to [-1, 1], u before clipping, saturated).
         """
-        u_free = -self.Kx @ x - self.Kz @ self.z
-        if self.feedforward:
-            u_free = u_free + self.F_r @ r
-        sat = bool(abs(u_free[0]) > 1.0 or abs(u_free[1]) > 1.0)
-        u = np.clip(u_free, -1.0, 1.0)
+        x0, x1, x2, x3 = (float(v) for v in x)
+        r0, r1 = float(r[0]), float(r[1])
+        z0, z1 = float(self.z[0]), float(self.z[1])
+        uf = []
+        for i in (0, 1):
+            k, kz = self._kx[i], self._kz[i]
+            v = -(k[0] * x0 + k[1] * x1 + k[2] * x2 + k[3] * x3) - (kz[0] * z0 + kz[1] * z1)
+            if self.feedforward:
+                v += self._fr[i][0] * r0 + self._fr[i][1] * r1
+            uf.append(v)
+        sat = abs(uf[0]) > 1.0 or abs(uf[1]) > 1.0
+        u = np.array([min(1.0, max(-1.0, uf[0])), min(1.0, max(-1.0, uf[1]))])
         if not (sat and self.anti_windup):
-            self.z = self.z + self.T * (r - self.C @ x)
-        return u, u_free, sat
+            c0, c1 = self._c
+            self.z = np.array([z0 + self.T * (r0 - (c0[0] * x0 + c0[1] * x1 + c0[2] * x2 + c0[3] * x3)),
+                               z1 + self.T * (r1 - (c1[0] * x0 + c1[1] * x1 + c1[2] * x2 + c1[3] * x3))])
+        return u, np.array(uf), sat
 
 
 @dataclass(frozen=True)

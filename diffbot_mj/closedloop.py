@@ -68,7 +68,10 @@ class MujocoPlant:
         if int(m.site_bodyid[site]) != int(m.jnt_bodyid[0]):
             raise ValueError("site B is not on the free-floating chassis body")
         self.site_local = m.site_pos[site].copy()
-        self.ctrl = np.zeros((1, 1, m.nu))
+        self.ctrl = np.zeros((1, n_steps + 1, m.nu))
+        # one persistent rollout object: the module function builds and closes one per call
+        self.roller = rollout.Rollout(nthread=0)
+        self.models, self.datas = [m], [self.d]
         self.vmax = 10.0 * p.U_0 / p.K * p.r_G + 10.0
         self.diverged_at = None
         self.diverged_why = None
@@ -93,14 +96,14 @@ class MujocoPlant:
             n = self.n - k
         if n <= 0:
             return True
-        ctrl = np.zeros((1, n, self.m.nu))
+        ctrl = self.ctrl[:, k:k + n]
         ctrl[0, :, self.aL] = u[0]
         ctrl[0, :, self.aP] = u[1]
         st = self.OUT[k:k + n][None]
         sd = self.SD[k:k + n][None]
-        # skip_checks: the shapes are this plant's own buffers (checked once, in __init__'s sizes)
-        rollout.rollout([self.m], [self.d], self.state[None], ctrl, initial_warmstart=self.warm[None], state=st,
-                        sensordata=sd, skip_checks=True, nstep=n)
+        # skip_checks: the shapes are this plant's own buffers (sized in __init__)
+        self.roller.rollout(self.models, self.datas, self.state[None], ctrl, initial_warmstart=self.warm[None],
+                            state=st, sensordata=sd, skip_checks=True, nstep=n)
         self.ST[k] = self.state
         self.ST[k + 1:k + n] = self.OUT[k:k + n - 1]
         self.U[k:k + n] = u
@@ -134,11 +137,12 @@ class MujocoPlant:
             k = self.k
             ctrl = np.zeros((1, 1, self.m.nu))
             ctrl[0, 0, self.aL], ctrl[0, 0, self.aP] = u_last
-            st, sd = rollout.rollout(self.m, self.d, self.state[None], ctrl, initial_warmstart=self.warm[None])
+            st, sd = self.roller.rollout(self.m, self.d, self.state[None], ctrl, initial_warmstart=self.warm[None])
             self.ST[k], self.SD[k], self.U[k] = self.state, sd[0, 0], u_last
             n = k + 1
         else:
             n = self.k
+        self.roller.close()
         data = np.full((n, len(ALL_COLUMNS)), np.nan)
         self.rec.fill(data, self.ST[:n], self.SD[:n])
         c = {name: i for i, name in enumerate(ALL_COLUMNS)}
