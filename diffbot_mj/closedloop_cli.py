@@ -20,7 +20,7 @@ from analytic.scenarios import CLOSED_LOOP_SCENARIOS
 from .errors import CheckFailed, UsageError
 
 
-__all__ = ["CONTROLLERS", "add_arguments", "check_not_given", "controller_options", "write_controller_csv",
+__all__ = ["CONTROLLERS", "CONTROLLER_GROUPS", "CONTROLLER_UNITS", "log_trajectories", "add_arguments", "check_not_given", "controller_options", "write_controller_csv",
            "cmd_simulate", "cmd_compare"]
 
 
@@ -92,14 +92,63 @@ def _prepare(args, cli):
     return sc, params, p, controller_options(args)
 
 
-def _write_log(args, out, trajectories: dict, p, sc, failures) -> None:
+#: The controller's signals logged with the robot it drove (``/<robot>/state``, group by group) and their units.
+CONTROLLER_GROUPS = {"controller_cmd_m_s": ("v_cmd", "v_meas"), "controller_cmd_rad_s": ("omega_cmd", "omega_meas"),
+                     "controller_duty_1": ("u_L_free", "u_P_free", "saturated"),
+                     "controller_integrator_m": ("z_v",), "controller_integrator_rad": ("z_omega",),
+                     "controller_error_m": ("e_x", "e_y"), "controller_error_rad": ("e_alpha",)}
+CONTROLLER_UNITS = {"v_cmd": "m/s", "v_meas": "m/s", "omega_cmd": "rad/s", "omega_meas": "rad/s", "u_L_free": "1",
+                    "u_P_free": "1", "saturated": "1", "z_v": "m", "z_omega": "rad", "e_x": "m", "e_y": "m",
+                    "e_alpha": "rad"}
+
+
+def log_trajectories(trajectory, log: np.ndarray, dt: float) -> dict:
+    """The robot's trajectory with the controller's signals (held between samples), and the ``reference`` and
+    ``odometry`` poses as robots of their own (drawn as ghosts with their traces: the path in the 3D scene;
+    ``/reference/state``, ``/odometry/state``, and the errors ``/error/<robot>_minus_reference``, ``..._odometry``)."""
+    from analytic import Trajectory
+    from analytic.closedloop import LOG_COLUMNS
+
+    c = {n: i for i, n in enumerate(LOG_COLUMNS)}
+    n = len(trajectory.t)
+    sub = max(1, int(round((log[1, 0] - log[0, 0]) / dt))) if len(log) > 1 else 1
+    held = np.minimum(np.arange(n) // sub, len(log) - 1)
+    extra = np.column_stack([log[held, c[k]] for k in CONTROLLER_UNITS])
+    robot = Trajectory(np.column_stack([trajectory.data, extra]), tuple(trajectory.columns) + tuple(CONTROLLER_UNITS),
+                       dict(trajectory.meta))
+    t = log[:, 0]
+
+    def pose(prefix, v, w):
+        return Trajectory(np.column_stack([t, log[:, c[f"x_{prefix}"]], log[:, c[f"y_{prefix}"]],
+                                           np.unwrap(log[:, c[f"alpha_{prefix}"]]), log[:, c[v]], log[:, c[w]]]),
+                          ("t", "x_B", "y_B", "alpha", "v_B", "omega_B"), {"model": prefix})
+
+    return {"robot": robot, "reference": pose("ref", "v_ref", "omega_ref"),
+            "odometry": pose("odo", "v_meas", "omega_meas")}
+
+
+def _write_log(args, out, trajectories: dict, p, sc, failures, log: np.ndarray | None = None,
+               robot: str | None = None) -> None:
     if args.no_log:
         return
     from . import mcaplog
 
-    mcaplog.write_run(out / "run.mcap", trajectories, p,
-                      {"scenario": sc.name, "dt": args.dt}, reference="mujoco" if "mujoco" in trajectories else None,
+    trajs = dict(trajectories)
+    groups = {}
+    if log is not None:
+        lt = log_trajectories(trajs[robot], log, args.dt)
+        trajs[robot] = lt["robot"]
+        trajs["reference"], trajs["odometry"] = lt["reference"], lt["odometry"]
+        groups[robot] = CONTROLLER_GROUPS
+    mcaplog.write_run(out / "run.mcap", trajs, p, {"scenario": sc.name, "dt": args.dt},
+                      reference=robot, solid=(robot,) if robot else None, units=CONTROLLER_UNITS, groups=groups,
                       run_end=("failed", failures[0]) if failures else None)
+
+
+def _layout_hint() -> str:
+    from .resources import closed_loop_layout_path
+
+    return f"open run.mcap in Foxglove with the layout {closed_loop_layout_path()}"
 
 
 def cmd_simulate(args, cli) -> int:
@@ -141,10 +190,12 @@ def cmd_simulate(args, cli) -> int:
         rows = csv_rows(res.trajectory, args.dt, args.csv_hz)
         res.trajectory.write_csv(out / "trajectory.csv", rows=rows)
         write_controller_csv(out / "controller.csv", res.log)
-        _write_log(args, out, {args.model: res.trajectory}, p, sc, failures)
+        _write_log(args, out, {args.model: res.trajectory}, p, sc, failures, res.log, args.model)
         t = sc_.get("tracking")
         print(f"wrote {final / 'trajectory.csv'}, {final / 'controller.csv'}, {final / 'scores.json'}"
               + ("" if args.no_log else f", {final / 'run.mcap'}") + f" (closed loop {sc.name}, model {args.model})")
+        if not args.no_log:
+            print(_layout_hint())
         if t:
             print(f"tracking: position RMS {t['position_rms'] * 1e3:.3f} mm, max {t['position_max'] * 1e3:.3f} mm; "
                   f"heading max {t['heading_max'] * 1e3:.3f} mrad; saturated {sc_['saturation']['time']:.2f} s")
@@ -177,10 +228,13 @@ def cmd_compare(args, cli) -> int:
         rows = csv_rows(res.trajectory, args.dt, args.csv_hz)
         res.trajectory.write_csv(out / "trajectory.csv", columns=res.trajectory.columns, rows=rows)
         write_controller_csv(out / "controller.csv", res.logs["mujoco"])
-        _write_log(args, out, {"mujoco": res.trajectory, **res.references}, p, sc, res.failures)
+        _write_log(args, out, {"mujoco": res.trajectory, **res.references}, p, sc, res.failures, res.logs["mujoco"],
+                   "mujoco")
         print(res.table)
         print(f"wrote {final / 'metrics.json'}, {final / 'trajectory.csv'}, {final / 'controller.csv'}"
               + ("" if args.no_log else f", {final / 'run.mcap'}"))
+        if not args.no_log:
+            print(_layout_hint())
         if not res.ok:
             for f in res.failures:
                 print(f"FAIL: {f}", file=sys.stderr)

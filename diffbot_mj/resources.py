@@ -16,7 +16,7 @@ from pathlib import Path
 from .errors import UsageError
 
 
-__all__ = ["DataError", "data_path", "mjcf_dir", "layout_path"]
+__all__ = ["DataError", "data_path", "mjcf_dir", "layout_path", "closed_loop_layout_path"]
 
 
 class DataError(UsageError):
@@ -56,3 +56,8 @@ def mjcf_dir() -> Path:
 def layout_path() -> Path:
     """The Foxglove layout file of a run (``diffbot-layout.json``), where it is installed."""
     return data_path("foxglove", "diffbot-layout.json")
+
+
+def closed_loop_layout_path() -> Path:
+    """The Foxglove layout of a closed-loop run (``diffbot-closed-loop-layout.json``), where it is installed."""
+    return data_path("foxglove", "diffbot-closed-loop-layout.json")

@@ -10,10 +10,11 @@
 
 A leaf on the ``mcap`` package: nothing here imports the simulator.
 * :func:`read_run`, :func:`check_file`: read a log back as a client would, and check it.
-* :func:`layout`: the Foxglove layout (``foxglove/diffbot-layout.json``).
+* :func:`layout`: the Foxglove layout (``foxglove/diffbot-layout.json``); :func:`closed_loop_layout` the
+  closed-loop runs' (``foxglove/diffbot-closed-loop-layout.json``).
 """
 
-from .layout import layout, write_layout
+from .layout import closed_loop_layout, layout, write_closed_loop_layout, write_layout
 from .reader import RunData, check_file, read_run
 from .records import (ERROR_GROUPS, GROUPS, LOG_TOPIC, RUN_END, SCENE_TOPIC, TF_TOPIC, TRACE_TAIL_TOPIC, TRACE_TOPIC,
                       WORLD)
@@ -22,7 +23,8 @@ from .writer import FINISHED_CHUNK_SIZE, FINISHED_CHUNK_SPAN_S, Rates, RunLogger
 
 
 __all__ = ["RunLogger", "Rates", "write_run", "FINISHED_CHUNK_SIZE", "FINISHED_CHUNK_SPAN_S", "collect_versions",
-           "recover", "RecoveryReport", "read_run", "RunData", "check_file", "layout", "write_layout", "GROUPS",
+           "recover", "RecoveryReport", "read_run", "RunData", "check_file", "layout", "write_layout",
+           "closed_loop_layout", "write_closed_loop_layout", "GROUPS",
            "ERROR_GROUPS", "TF_TOPIC", "SCENE_TOPIC", "TRACE_TOPIC", "TRACE_TAIL_TOPIC", "WORLD", "LOG_TOPIC",
            "RUN_END"]
 

@@ -3,6 +3,7 @@
     python -m diffbot_mj.mcaplog check runs/fig10/run.mcap
     python -m diffbot_mj.mcaplog recover cut.mcap fixed.mcap
     python -m diffbot_mj.mcaplog layout foxglove/diffbot-layout.json
+    python -m diffbot_mj.mcaplog layout --closed-loop foxglove/diffbot-closed-loop-layout.json
 
 Runs to log come from ``diffbot simulate`` / ``diffbot compare`` (this package does not
 import the simulator). Exit codes: 0 ok; 1 a check failed or recover lost chunks; 2 bad input.
@@ -17,7 +18,7 @@ import sys
 
 def main(argv=None) -> int:
     from ..errors import UsageError
-    from . import check_file, recover, write_layout
+    from . import check_file, recover, write_closed_loop_layout, write_layout
     from .reader import CheckError
 
     ap = argparse.ArgumentParser(prog="python -m diffbot_mj.mcaplog", description=__doc__,
@@ -30,6 +31,7 @@ def main(argv=None) -> int:
     r.add_argument("dst")
     lay = sub.add_parser("layout")
     lay.add_argument("out")
+    lay.add_argument("--closed-loop", action="store_true", help="the closed-loop runs' layout")
     a = ap.parse_args(argv)
     try:
         if a.cmd == "check":
@@ -39,7 +41,7 @@ def main(argv=None) -> int:
             print(rep)
             return 1 if rep.chunks_lost else 0
         elif a.cmd == "layout":
-            print(write_layout(a.out))
+            print(write_closed_loop_layout(a.out) if a.closed_loop else write_layout(a.out))
     except UsageError as e:
         print(f"mcaplog {a.cmd}: error: {e}", file=sys.stderr)
         return 2

@@ -115,6 +115,62 @@ def layout(robots: tuple[str, ...] = ("mujoco", "paper", "rigid"), reference: st
             "layout": _split("row", _split("column", three_d, log_panel, 75.0), _stack([p for p, _ in plots]), 50.0)}
 
 
+#: The closed-loop log's robots (``diffbot compare --scenario square``): MuJoCo, both analytic closed loops,
+#: the reference and the odometry pose (the last two drawn as ghosts with their traces: the paths).
+CLOSED_LOOP_ROBOTS = ("mujoco", "rigid", "paper", "reference", "odometry")
+
+
+def closed_loop_layout(robots: tuple[str, ...] = CLOSED_LOOP_ROBOTS, reference: str = "mujoco") -> dict:
+    """:func:`layout` of a closed-loop log, with the controller's panels below the plots: tracking error
+    (``reference``'s pose minus the reference), odometry drift, commanded against measured speeds, duties
+    and saturation, the integrators."""
+    doc = layout(robots, reference)
+    cfg = doc["configById"]
+    # the reference and the odometry are poses and speeds only: no currents or motor speeds, and their
+    # errors have their own panels below
+    poses = ("reference", "odometry")
+    for pid in ("Plot!currents", "Plot!speeds", "Plot!err_motor", "Plot!err_body"):
+        cfg[pid]["paths"] = [s for s in cfg[pid]["paths"]
+                             if not any(s["value"].startswith(records.state_topic(r) + ".")
+                                        or s["value"].startswith(records.error_topic(reference, r) + ".")
+                                        for r in poses)]
+    colors = {r: robot_color(r, i) for i, r in enumerate(robots)}
+    st = records.state_topic(reference)
+
+    def own(items):
+        return [_series(records.message_path(st, g, f), f"{reference} {f}", _hex(colors[reference], -0.3 * j))
+                for j, (g, f) in enumerate(items)]
+
+    def err(other, items):
+        return [_series(records.message_path(records.error_topic(reference, other), g, f), f"{reference}-{other} {f}",
+                        _hex(colors[other], -0.4 * j)) for j, (g, f) in enumerate(items)]
+
+    plots = [
+        ("Plot!cl_tracking", _plot(f"Tracking: {reference} - reference, x_B, y_B [m], alpha [rad]",
+                                   err("reference", [("position_m", "x_B"), ("position_m", "y_B"),
+                                                     ("heading_rad", "alpha")]))),
+        ("Plot!cl_odometry", _plot(f"Odometry drift: {reference} - odometry, x_B, y_B [m], alpha [rad]",
+                                   err("odometry", [("position_m", "x_B"), ("position_m", "y_B"),
+                                                    ("heading_rad", "alpha")]))),
+        ("Plot!cl_commands", _plot("Commanded and measured v_B [m/s], omega_B [rad/s]",
+                                   own([("controller_cmd_m_s", "v_cmd"), ("controller_cmd_m_s", "v_meas"),
+                                        ("controller_cmd_rad_s", "omega_cmd"), ("controller_cmd_rad_s", "omega_meas")]))),
+        ("Plot!cl_duty", _plot("Duty before clipping u_L, u_P and saturated (1) [1]",
+                               own([("controller_duty_1", "u_L_free"), ("controller_duty_1", "u_P_free"),
+                                    ("controller_duty_1", "saturated")]))),
+        ("Plot!cl_integrators", _plot("Integrators z_v [m], z_omega [rad]",
+                                      own([("controller_integrator_m", "z_v"), ("controller_integrator_rad", "z_omega")]))),
+    ]
+    for pid, c in plots:
+        cfg[pid] = c
+    cfg["3D!diffbot"]["foxglovePanelTitle"] = (f"3D (following {records.frame(reference, 'base_link')}; solid: "
+                                               f"{reference}, ghosts: {', '.join(r for r in robots if r != reference)}; "
+                                               "the reference's trace is the path asked for)")
+    old_right = doc["layout"]["second"]
+    doc["layout"]["second"] = _split("column", old_right, _stack([p for p, _ in plots]), 50.0)
+    return doc
+
+
 def write_layout(path, **kw) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -122,6 +178,14 @@ def write_layout(path, **kw) -> Path:
     return path
 
 
-__all__ = ["layout", "write_layout", "ROBOT_COLORS"]
+__all__ = ["layout", "write_layout", "ROBOT_COLORS", "CLOSED_LOOP_ROBOTS", "closed_loop_layout",
+           "write_closed_loop_layout"]
+
+
+def write_closed_loop_layout(path, **kw) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(closed_loop_layout(**kw), indent=2) + "\n")
+    return path
 
 

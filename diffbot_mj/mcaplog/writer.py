@@ -793,12 +793,14 @@ def write_run(path, trajectories: Mapping[str, Trajectory], params: Params, meta
               solid: tuple[str, ...] | None = None, versions: Mapping[str, str] | None = None,
               run_end: tuple[str, str] | None = None, sinks: tuple = (), handle_signals: bool = True,
               chunk_size: int = FINISHED_CHUNK_SIZE, chunk_span_s: float = FINISHED_CHUNK_SPAN_S,
-              single_precision: bool = True) -> Path:
+              single_precision: bool = True, units: Mapping[str, str] | None = None,
+              groups: Mapping[str, Mapping[str, tuple[str, ...]]] | None = None) -> Path:
     """Write a finished run: ``{robot: Trajectory}`` (e.g. ``mujoco``, ``paper``, ``rigid``).
 
     ``run_end``: ``(status, reason)`` for the ``diffbot.run_end`` record (see
     :meth:`RunLogger.end`; default ``complete``, or ``failed`` if writing raises).
-    ``sinks``, ``handle_signals``, ``single_precision``: as for :class:`RunLogger`. ``chunk_size``, ``chunk_span_s``: as
+    ``sinks``, ``handle_signals``, ``single_precision``, ``units``: as for :class:`RunLogger`; ``groups``: per
+    robot, its further groups (:meth:`RunLogger.add_robot`). ``chunk_size``, ``chunk_span_s``: as
     there, but 4 MB / 4 s by default: a finished run is written at once (no simulated second
     waits for the disk), and the longer chunks compress better (run-all's three logs: 21.0 MB
     at 1 s, 20.1 MB at 4 s, 19.9 MB at 16 s, measured all in double).
@@ -823,10 +825,10 @@ def write_run(path, trajectories: Mapping[str, Trajectory], params: Params, meta
     with RunLogger(path, params=params, scenario=scenario, integrator=integrator, dt=dt, versions=versions,
                    mjcf_xml=mjcf_xml, meta=meta, reference=reference, rates=rates, sinks=sinks,
                    handle_signals=handle_signals, chunk_size=chunk_size, chunk_span_s=chunk_span_s,
-                   single_precision=single_precision) as log:
+                   single_precision=single_precision, units=units) as log:
         for n in names:
             tm = {k: v for k, v in trajectories[n].meta.items() if isinstance(v, (str, int, float, bool))}
-            log.add_robot(n, solid=n in solid, meta=tm)
+            log.add_robot(n, solid=n in solid, meta=tm, groups=(groups or {}).get(n))
         log.log_trajectories(trajectories)
         if run_end is not None:
             log.end(*run_end)

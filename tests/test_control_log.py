@@ -1,0 +1,68 @@
+"""The closed-loop log: /reference, /odometry and the controller's groups in the MCAP (official reader), and
+foxglove/diffbot-closed-loop-layout.json (generated; every plotted path exists in such a log). About 3 s."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+import analytic
+from analytic.closedloop import simulate_closed_loop
+from analytic.scenarios import CLOSED_LOOP_SCENARIOS
+
+LAYOUT = Path(__file__).resolve().parents[1] / "foxglove" / "diffbot-closed-loop-layout.json"
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    from diffbot_mj import mcaplog
+    from diffbot_mj.closedloop import simulate_closed_loop as simulate_mujoco
+    from diffbot_mj.closedloop_cli import CONTROLLER_GROUPS, CONTROLLER_UNITS, log_trajectories
+
+    sc = CLOSED_LOOP_SCENARIOS["square"]
+    mj = simulate_mujoco(sc, analytic.PAPER, t_end=2.0)
+    lt = log_trajectories(mj.trajectory, mj.log, 1e-3)
+    trajs = {"mujoco": lt["robot"], **{m: simulate_closed_loop(sc, analytic.PAPER, model=m, t_end=2.0).trajectory
+                                       for m in ("rigid", "paper")},
+             "reference": lt["reference"], "odometry": lt["odometry"]}
+    path = tmp_path_factory.mktemp("cl") / "run.mcap"
+    mcaplog.write_run(path, trajs, sc.params(analytic.PAPER), {"scenario": sc.name, "dt": 1e-3}, reference="mujoco",
+                      solid=("mujoco",), units=CONTROLLER_UNITS, groups={"mujoco": CONTROLLER_GROUPS})
+    return mcaplog.read_run(path), mj
+
+
+def test_the_checked_in_closed_loop_layout_is_the_generated_one():
+    from diffbot_mj.mcaplog import closed_loop_layout
+
+    assert json.loads(LAYOUT.read_text()) == closed_loop_layout(), (
+        "regenerate: python -m diffbot_mj.mcaplog layout --closed-loop foxglove/diffbot-closed-loop-layout.json")
+
+
+def test_every_plotted_path_of_the_closed_loop_layout_is_logged(run):
+    data, _ = run
+    n = 0
+    for pid, cfg in json.loads(LAYOUT.read_text())["configById"].items():
+        if not pid.startswith("Plot!"):
+            continue
+        for s in cfg["paths"]:
+            group, _, fld = s["value"].rpartition(".")
+            assert group in data.numeric, s["value"]
+            assert fld in data.numeric[group], s["value"]
+            n += 1
+    assert n >= 40
+
+
+def test_reference_and_odometry_are_robots_of_the_log(run):
+    data, mj = run
+    assert "reference/base_link" in data.transforms and "odometry/base_link" in data.transforms
+    assert data.channels["/reference/state"] and data.channels["/odometry/state"]
+    err = data.numeric["/error/mujoco_minus_reference.position_m"]
+    ref = data.numeric["/reference/state.position_m"]
+    assert err["t"][-1] == pytest.approx(2.0)
+    # the logged tracking error is truth minus the reference (float32 for the ghost robots: 1e-7 relative)
+    assert err["x_B"][-1] == pytest.approx(mj.trajectory["x_B"][-1] - ref["x_B"][-1], abs=1e-7)
+    duty = data.numeric["/mujoco/state.controller_duty_1"]
+    k = int(round(duty["t"][50] / 0.01))                       # the sample held at that row
+    assert duty["u_L_free"][50] == mj.col("u_L_free")[k]
