@@ -208,6 +208,7 @@ class AnalyticPlant:
             self._stacks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         else:
             self.rm = RigidModel(p)
+            self._scalar = self.rm.scalar_rhs()
 
     def measure(self):
         s = self.s
@@ -251,27 +252,41 @@ class AnalyticPlant:
             self.k = k + n
             return True
         h = self.dt
-        rhs = self.rm.rhs
-        (gv0, gv1), (gw0, gw1) = self.gvt, self.gwt
-        uu = (float(u[0]), float(u[1]))
-        s = [float(v) for v in self.s]
+        h2, h6 = 0.5 * h, h / 6.0
+        f = self._scalar
+        (g0, g1), (k0, k1) = self.gvt, self.gwt
+        uL, uP = float(u[0]), float(u[1])
         cos, sin = math.cos, math.sin
-
-        def f(s):
-            d = rhs(s, uu)
-            w0, w1 = s[2], s[3]
-            v = gv0 * w0 + gv1 * w1
-            return (d[0], d[1], d[2], d[3], w0, w1, gw0 * w0 + gw1 * w1, v * cos(s[6]), v * sin(s[6]))
-
+        iL, iP, wL, wP, fL, fP, a, x, y = (float(v) for v in self.s)
+        S = self.S
         for j in range(n):
-            self.S[k + j] = s
-            k1 = f(s)
-            k2 = f([a + 0.5 * h * b for a, b in zip(s, k1)])
-            k3 = f([a + 0.5 * h * b for a, b in zip(s, k2)])
-            k4 = f([a + h * b for a, b in zip(s, k3)])
-            s = [a + (h / 6.0) * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+            S[k + j] = (iL, iP, wL, wP, fL, fP, a, x, y)
+            # stage 1..4 of classical RK4, unrolled over the nine states (plain floats)
+            d1 = f(iL, iP, wL, wP, uL, uP)
+            v1, o1, a1 = g0 * wL + g1 * wP, k0 * wL + k1 * wP, a
+            iL2, iP2, wL2, wP2 = iL + h2 * d1[0], iP + h2 * d1[1], wL + h2 * d1[2], wP + h2 * d1[3]
+            a2 = a + h2 * o1
+            d2 = f(iL2, iP2, wL2, wP2, uL, uP)
+            v2, o2 = g0 * wL2 + g1 * wP2, k0 * wL2 + k1 * wP2
+            iL3, iP3, wL3, wP3 = iL + h2 * d2[0], iP + h2 * d2[1], wL + h2 * d2[2], wP + h2 * d2[3]
+            a3 = a + h2 * o2
+            d3 = f(iL3, iP3, wL3, wP3, uL, uP)
+            v3, o3 = g0 * wL3 + g1 * wP3, k0 * wL3 + k1 * wP3
+            iL4, iP4, wL4, wP4 = iL + h * d3[0], iP + h * d3[1], wL + h * d3[2], wP + h * d3[3]
+            a4 = a + h * o3
+            d4 = f(iL4, iP4, wL4, wP4, uL, uP)
+            v4, o4 = g0 * wL4 + g1 * wP4, k0 * wL4 + k1 * wP4
+            x += h6 * (v1 * cos(a1) + 2.0 * v2 * cos(a2) + 2.0 * v3 * cos(a3) + v4 * cos(a4))
+            y += h6 * (v1 * sin(a1) + 2.0 * v2 * sin(a2) + 2.0 * v3 * sin(a3) + v4 * sin(a4))
+            a += h6 * (o1 + 2.0 * o2 + 2.0 * o3 + o4)
+            fL += h6 * (wL + 2.0 * wL2 + 2.0 * wL3 + wL4)
+            fP += h6 * (wP + 2.0 * wP2 + 2.0 * wP3 + wP4)
+            iL += h6 * (d1[0] + 2.0 * d2[0] + 2.0 * d3[0] + d4[0])
+            iP += h6 * (d1[1] + 2.0 * d2[1] + 2.0 * d3[1] + d4[1])
+            wL += h6 * (d1[2] + 2.0 * d2[2] + 2.0 * d3[2] + d4[2])
+            wP += h6 * (d1[3] + 2.0 * d2[3] + 2.0 * d3[3] + d4[3])
         self.U[k:k + n] = u
-        self.s = np.array(s)
+        self.s = np.array([iL, iP, wL, wP, fL, fP, a, x, y])
         self.k = k + n
         return True
 

@@ -60,6 +60,32 @@ class RigidModel:
         Mi = self.Minv
         return np.array([di_L, di_P, Mi[0, 0] * q0 + Mi[0, 1] * q1, Mi[1, 0] * q0 + Mi[1, 1] * q1])
 
+    def scalar_rhs(self):
+        """:meth:`rhs` as a function of plain floats, ``f(i_L, i_P, w_L, w_P, u_L, u_P) -> 4-tuple``.
+
+        The same equations with every constant bound once: ~10x cheaper per call than :meth:`rhs`
+        for the closed loop's step-by-step integration (equal to it to roundoff, tested).
+        """
+        p = self.p
+        g0, g1 = float(self.gv[0]), float(self.gv[1])
+        h0, h1 = float(self.gw[0]), float(self.gw[1])
+        (m00, m01), (m10, m11) = ((float(v) for v in row) for row in self.Minv)
+        U0L, KL, RL, RzL = p.U_0 / p.L, p.K / p.L, p.R / p.L, p.R_z / p.L
+        K, kr, kv, kw, mlT = p.K, p.k_r, p.k_v, p.k_omega, p.m * p.l_T
+
+        def f(iL, iP, wL, wP, uL, uP):
+            v = g0 * wL + g1 * wP
+            w = h0 * wL + h1 * wP
+            s = RzL * (iL + iP)
+            fv = kv * v - mlT * w * w
+            fw = kw * w + mlT * v * w
+            q0 = K * iL - kr * wL - fv * g0 - fw * h0
+            q1 = K * iP - kr * wP - fv * g1 - fw * h1
+            return (uL * U0L - KL * wL - RL * iL - s, uP * U0L - KL * wP - RL * iP - s,
+                    m00 * q0 + m01 * q1, m10 * q0 + m11 * q1)
+
+        return f
+
     def torques(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """(M_L, M_P) from (12a,b): M = K i - k_r w - J dw/dt, (2,) or (n, 2) [N m]."""
         x = np.atleast_2d(x)

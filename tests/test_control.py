@@ -108,6 +108,18 @@ def test_odometry_is_exact_on_a_constant_arc():
     assert y == pytest.approx(-R * (math.cos(0.3 + om * t) - math.cos(0.3)), abs=1e-12)
 
 
+def test_the_rigid_models_scalar_rhs_is_its_rhs():
+    from analytic.rigid import RigidModel
+
+    rm = RigidModel(P.replace(l_T=0.03, l_L=0.02, l_P=0.07))
+    f = rm.scalar_rhs()
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        x, u = rng.normal(size=4) * [2, 2, 40, 40], rng.uniform(-1, 1, size=2)
+        b = rm.rhs(x, u)
+        assert np.allclose(f(*x, *u), b, rtol=1e-13, atol=1e-13 * np.max(np.abs(b)))
+
+
 def test_sample_period_must_be_a_multiple_of_dt():
     assert check_sample_period(0.01, 1e-3) == 10
     with pytest.raises(ControlError, match="T_s = 0.0015"):
