@@ -668,9 +668,10 @@ def build_parser() -> argparse.ArgumentParser:
     _out_args(p)
     p.add_argument("--fast", action="store_true", help="short runs, for tests")
     p.add_argument("--only", action="append", default=[], metavar="EXP",
-                   choices=sorted(analytic.CASES) + sorted(analytic.SCENARIOS) + ["holds"],
-                   help="run only this experiment (a case A-D, a scenario, or 'holds': the section where the "
-                        "paper's model holds), repeatable; default: all")
+                   choices=sorted(analytic.CASES) + sorted(analytic.SCENARIOS) + ["holds", "closed-loop"],
+                   help="run only this experiment (a case A-D, a scenario, 'holds': the section where the "
+                        "paper's model holds, or 'closed-loop': the designed controller's section), repeatable; "
+                        "default: all")
     _csv_hz_arg(p)
     p.add_argument("--reference-csv", action="store_true",
                    help="also write each scenario's trajectory_rigid.csv and trajectory_paper.csv (the analytic "

@@ -34,7 +34,8 @@ __all__ = ["MUJOCO_TRACE", "COG_TRACE", "ANALYTIC_TRACE", "MUJOCO_COLOUR", "RIGI
            "light_gain", "add_robot", "ensure_framebuffer", "topdown", "nice_length", "Box", "Overlay", "annotate",
            "text_patch", "Actor", "TRAILS", "video_camera", "VideoInfo", "video_frames", "FLOOR_NOISE", "Offscreen",
            "robot_reach", "robots_box", "video", "read_video", "ROBOTS", "RenderJob", "RenderResult",
-           "render_experiment", "RenderPool"]
+           "render_experiment", "RenderPool", "REFERENCE_COLOUR", "reference_track", "closed_loop_job",
+           "render_closed_loop"]
 
 
 MUJOCO_TRACE = (0.10, 0.10, 0.45, 1.0)
@@ -883,6 +884,50 @@ def render_experiment(job: RenderJob) -> RenderResult:
     return RenderResult(images, files, time.perf_counter() - t0, frames)
 
 
+#: the reference robot's colour in a closed-loop video (a ghost whose trails all run along B's reference path)
+REFERENCE_COLOUR = (0.45, 0.45, 0.45, 1.0)
+
+
+def reference_track(log: np.ndarray, columns: tuple[str, ...], p) -> Track:
+    """A :class:`Track` of a closed-loop controller's reference pose (``log`` time-first, ``columns`` its names):
+    every trail point (L, P, K, T) is B, so its trail is the path the controller was asked to follow; no wheel
+    spin (a reference has no wheels)."""
+    c = {n: i for i, n in enumerate(columns)}
+    t, x, y = log[:, c["t"]], log[:, c["x_ref"]], log[:, c["y_ref"]]
+    a = np.unwrap(log[:, c["alpha_ref"]])
+    z = np.zeros_like(t)
+    return Track(np.column_stack([t, x, y, a, x, y, x, y, x, y, x, y, z, z]))
+
+
+def closed_loop_job(name: str, out: Path, trajectory: Trajectory, log: np.ndarray, p, dt: float, integrator: str,
+                    title: str | None = None, video_seconds: tuple[float, float] = (10.0, 10.0)) -> RenderJob:
+    """A :class:`RenderJob` of a closed-loop run: the MuJoCo robot and the reference as a ghost (its trail the
+    reference path); rendered by :func:`render_closed_loop`."""
+    from analytic.closedloop import LOG_COLUMNS
+
+    return RenderJob(name, Path(out), {"mujoco": Track.from_trajectory(trajectory, p),
+                                       "reference": reference_track(log, LOG_COLUMNS, p)},
+                     p, dt, integrator, float(trajectory.t[-1]), video=True, video_seconds=video_seconds, title=title)
+
+
+def render_closed_loop(job: RenderJob) -> RenderResult:
+    """The video of a closed-loop run (``NAME_chase.mp4`` and its last frame): the MuJoCo robot with its
+    wheel and caster trails, and the reference ghost drawing the reference path of B beneath it."""
+    from .robot import build_model
+
+    t0 = time.perf_counter()
+    model = build_model(job.params, dt=job.dt, integrator=job.integrator).model
+    actors = [Actor(job.tracks["mujoco"], MUJOCO_COLOUR, "MuJoCo robot (wheels L, P, caster K)", ghost=False,
+                    trail_px=7),
+              Actor(job.tracks["reference"], REFERENCE_COLOUR, "reference (ghost; its trail: the path of B asked for)",
+                    trail_px=3)]
+    info = video(model, actors, job.out / f"{job.name}_chase.mp4", job.t_end, job.params.r, settings=job.settings,
+                 title=job.title or job.name, seconds=job.video_seconds)
+    poster = job.out / f"{job.name}_chase.png"
+    _save_png(info.poster, poster)
+    return RenderResult([poster], [info.path], time.perf_counter() - t0, len(info.frame_t))
+
+
 def _worker_init() -> None:
     import signal
 
@@ -908,6 +953,10 @@ class RenderPool:
     def submit(self, job: RenderJob):
         """Queue a job; returns an AsyncResult whose ``get()`` is its :class:`RenderResult`."""
         return self._pool.apply_async(render_experiment, (job,))
+
+    def submit_closed_loop(self, job: RenderJob):
+        """Queue a closed-loop video (:func:`render_closed_loop`); an AsyncResult like :meth:`submit`."""
+        return self._pool.apply_async(render_closed_loop, (job,))
 
     def __enter__(self) -> "RenderPool":
         return self

@@ -319,7 +319,8 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
     cases = [c for c in CASES if only is None or c in only]
     scenarios = [s for s in SCENARIOS if only is None or s in only]
     with_holds = only is None or "holds" in only
-    progress = Progress(len(cases) + 3 * len(scenarios) + 1 + (4 if with_holds else 0))
+    with_closed = only is None or "closed-loop" in only
+    progress = Progress(len(cases) + 3 * len(scenarios) + 1 + (4 if with_holds else 0) + (4 if with_closed else 0))
     from .holds import holds_markdown, run_holds
 
     # renders run in a worker process while this one simulates, plots and logs (the holds section included)
@@ -329,6 +330,11 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
         scen = [run_scenario(s, out, params, fast, timer, progress, csv_hz=csv_hz, renders=renders,
                              reference_csv=reference_csv) for s in scenarios]
         holds = run_holds(out, params, fast, timer, progress) if with_holds else None
+        closed = None
+        if with_closed:
+            from .closedloop_section import run_closed_loop
+
+            closed = run_closed_loop(out, params, fast, timer, progress, renders=renders)
         _collect_renders(renders[1], timer)
     with timer("report"):
         from .report import write_reproduction
@@ -344,14 +350,22 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
         md = render_markdown(out, scen, steady, params.as_dict(), timings, fast)
         if holds is not None:
             md = md.rstrip("\n") + "\n\n" + holds_markdown(holds, out)
+        if closed is not None:
+            from .closedloop_section import closed_loop_markdown
+
+            md = md.rstrip("\n") + "\n\n" + closed_loop_markdown(closed, out)
         write_atomic(out / "report.md", md)
         write_atomic(out / "report.html", markdown_to_html(md))
         failures = [f"case {s.case}: {f}" for s in steady for f in s.failures]
         failures += [f"{s.name}: {f}" for s in scen for f in s.failures]
         if holds is not None:
             failures += holds.failures
+        if closed is not None:
+            failures += [f"closed loop {f}" for f in closed.failures]
         summary = {"ok": not failures, "failures": failures, "timings_s": timings, "fast": fast,
                    "scenarios": {s.name: s.ok for s in scen}, "cases": {s.case: s.ok for s in steady}}
+        if closed is not None:
+            summary["closed_loop"] = {"ok": not closed.failures, "failures": closed.failures}
         if holds is not None:
             from .events import first_event_status
 
@@ -379,6 +393,8 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
                     f"first event {first['kind']} {first['contact']} predicted {_s(first['predicted_t'])}, MuJoCo "
                     f"{_s(first['mujoco_t'])} ({first_event_status(r.events)})")
             print(f"  holds: {r.name} on --physics real: {what}; {'trusted' if not r.failures else 'FAIL'}")
+    if closed is not None:
+        print(f"  closed loop (steps, square on paper and real parts): {'pass' if not closed.failures else 'FAIL'}")
     if failures:
         print(f"\n{len(failures)} check(s) failed:")
         for f in failures:

@@ -1,0 +1,251 @@
+"""The main job's section "Closed loop": the controller designed on (16)-(18) on the robot.
+
+Step responses of v_B and omega_B predicted by the linear model against MuJoCo; the square in the
+paper's world (MuJoCo, rigid and paper closed loops, which must agree: the targets of
+:data:`diffbot_mj.closedloop.TARGETS`) and on the robot of real parts (what breaks, where, why).
+Files under ``OUT/closed_loop/``: per experiment ``metrics.json`` and ``controller.csv``, the plots
+``steps.png/svg`` and ``square_paths.png/svg``, and (rendered in the worker) ``square_chase.mp4``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import analytic
+from analytic.closedloop import LOG_COLUMNS
+from analytic.scenarios import CLOSED_LOOP_SCENARIOS
+
+
+__all__ = ["FAST_T_END", "REAL_T_END", "ClosedLoopSection", "run_closed_loop", "closed_loop_markdown"]
+
+
+#: fast mode (tests): durations [s]
+FAST_T_END = {"step_v": 3.0, "step_w": 3.0, "square": 6.0}
+#: the square on the robot of real parts: long enough for every event it provokes (the first at 0.6 s, the
+#: wheels' slip by 22.6 s: measured on the whole 100 s run), short enough for the main job's budget
+REAL_T_END = 25.0
+
+
+@dataclass
+class ClosedLoopSection:
+    """What the section shows: per experiment its metrics, failures and files."""
+
+    metrics: dict = field(default_factory=dict)
+    failures: list = field(default_factory=list)
+    files: list = field(default_factory=list)
+    images: list = field(default_factory=list)
+    renders: list = field(default_factory=list)
+
+
+def _plot_steps(results: dict, stem: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for ax, (name, sig, unit) in zip(axes, (("step_v", "v_B", "m/s"), ("step_w", "omega_B", "rad/s"))):
+        res = results.get(name)
+        if res is None:
+            continue
+        d = res.metrics["closed_loop"]
+        t_end = float(res.trajectory.t[-1])
+        tp, Y, _ = res.design_step
+        j = 0 if sig == "v_B" else 1
+        ax.plot(tp, Y[:, j], color="0.2", lw=2.5, label="linear prediction (16)-(18), ZOH")
+        ax.plot(res.trajectory.t, res.trajectory[sig], color="tab:blue", lw=1.0, label="MuJoCo (plugin, rk4)")
+        pm = d["prediction"]["steps"][sig]
+        ax.axhline(pm["step"], color="0.6", lw=0.8, ls=":")
+        ax.set_xlim(0, t_end)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(f"{sig} [{unit}]")
+        rel = d.get("step_vs_prediction", {}).get("relative_difference", {})
+        ax.set_title(f"{sig} step {pm['step']:g} {unit}: rise {pm['rise']:.3f} s predicted"
+                     + (f", MuJoCo differs {max(v for v in rel.values() if v is not None):.1e}" if rel else ""),
+                     fontsize=9)
+        ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    return _save_fig(fig, stem)
+
+
+def _plot_paths(paper_res, real_run, stem: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.8))
+    log = paper_res.logs["mujoco"]
+    c = {n: i for i, n in enumerate(LOG_COLUMNS)}
+    for ax, title in zip(axes, ("paper world: every model", "robot of real parts (--physics real)")):
+        ax.plot(log[:, c["x_ref"]], log[:, c["y_ref"]], color="0.6", lw=4, label="reference")
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_title(title, fontsize=9)
+    ax = axes[0]
+    for name, tr, col, lw in (("MuJoCo", paper_res.trajectory, "tab:blue", 2.0),
+                              ("rigid", paper_res.references["rigid"], "tab:orange", 1.2),
+                              ("paper", paper_res.references["paper"], "tab:green", 0.6)):
+        ax.plot(tr["x_B"], tr["y_B"], color=col, lw=lw, label=f"{name} (B)")
+    ax.legend(fontsize=8)
+    if real_run is not None:
+        tr = real_run.trajectory
+        axes[1].plot(tr["x_B"], tr["y_B"], color="tab:red", lw=1.2, label="MuJoCo, real parts (B)")
+        axes[1].plot(real_run.col("x_odo"), real_run.col("y_odo"), color="tab:purple", lw=0.8, ls="--",
+                     label="its odometry")
+        axes[1].legend(fontsize=8)
+    fig.tight_layout()
+    return _save_fig(fig, stem)
+
+
+def run_closed_loop(out: Path, params, fast: bool, timer, progress, renders=None) -> ClosedLoopSection:
+    """Run the section into ``out/closed_loop``; ``renders``: the main job's (pool, pending) for the video."""
+    from .closedloop import compare_closed_loop, scores, simulate_closed_loop
+    from .closedloop_cli import write_controller_csv
+    from .outdir import write_json
+
+    d = Path(out) / "closed_loop"
+    d.mkdir(parents=True, exist_ok=True)
+    sec = ClosedLoopSection()
+    results = {}
+    for name in ("step_v", "step_w", "square"):
+        sc = CLOSED_LOOP_SCENARIOS[name]
+        with timer("closed loop"):
+            res = compare_closed_loop(sc, params, t_end=FAST_T_END[name] if fast else None)
+            res.design_step = None
+            if name.startswith("step"):
+                pm = res.metrics["closed_loop"]["prediction"]["steps"]
+                r = (pm["v_B"]["step"], 0.0) if name == "step_v" else (0.0, pm["omega_B"]["step"])
+                # the prediction on the run's own grid: for the plot
+                from analytic.control import design
+
+                res.design_step = design(sc.params(params)).step_response(r, float(res.trajectory.t[-1]), 1e-3)
+            write_json(d / f"{name}_metrics.json", res.metrics)
+            write_controller_csv(d / f"{name}_controller.csv", res.logs["mujoco"])
+        sec.files += [d / f"{name}_metrics.json", d / f"{name}_controller.csv"]
+        failures = list(res.failures)
+        if fast:
+            # short runs check the pipeline: a step cut before it settles has no settling time
+            failures = [f for f in failures if not f.startswith("step metrics")]
+        sec.failures += [f"{name}: {f}" for f in failures]
+        sec.metrics[name] = res.metrics
+        results[name] = res
+        progress.step(f"closed loop {name}: {'ok' if not failures else 'FAILED'}")
+    sq = CLOSED_LOOP_SCENARIOS["square"]
+    with timer("closed loop"):
+        real = simulate_closed_loop(sq, params, physics="real", t_end=FAST_T_END["square"] if fast else REAL_T_END)
+        from .events import emergent
+
+        p = sq.params(params)
+        ev = emergent(real.trajectory, p)
+        sec.metrics["square_real"] = {"scores": scores(real, sq, p), "t_end": float(real.trajectory.t[-1]),
+                                      "events": [{"kind": e.kind, "contact": e.contact, "t": e.t, "note": e.note}
+                                                 for e in ev],
+                                      "max_tilt": float(np.nanmax(real.trajectory["tilt"])),
+                                      "t_tilt_01": _first(real.trajectory, "tilt", 0.1),
+                                      "diverged_at": real.trajectory.meta.get("diverged_at")}
+        write_json(d / "square_real_metrics.json", sec.metrics["square_real"])
+        write_controller_csv(d / "square_real_controller.csv", real.log)
+        sec.files += [d / "square_real_metrics.json", d / "square_real_controller.csv"]
+    progress.step("closed loop square on real parts")
+    with timer("plots"):
+        sec.images += _plot_steps(results, d / "steps")
+        sec.images += _plot_paths(results["square"], real, d / "square_paths")
+    if renders is not None:
+        from . import render
+
+        res = results["square"]
+        job = render.closed_loop_job("square", d, res.trajectory, res.logs["mujoco"], p, 1e-3, "rk4",
+                                     title="square: the controller designed on (16)-(18), MuJoCo (paper world)")
+        renders[1].append((renders[0].submit_closed_loop(job), sec.images, sec.files))
+    return sec
+
+
+def _save_fig(fig, stem: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    paths = [stem.with_suffix(".png"), stem.with_suffix(".svg")]
+    fig.savefig(paths[0], dpi=110)
+    fig.savefig(paths[1])
+    plt.close(fig)
+    return paths
+
+
+def _first(tr, col: str, level: float):
+    k = np.flatnonzero(np.asarray(tr[col]) >= level)
+    return float(tr.t[k[0]]) if k.size else None
+
+
+def _mm(x) -> str:
+    return "–" if x is None else f"{x * 1e3:.3f}"
+
+
+def closed_loop_markdown(sec: ClosedLoopSection, out: Path) -> str:
+    """The report section (Markdown), links relative to ``out``."""
+    m = sec.metrics
+    pr = m["step_v"]["closed_loop"]["prediction"]
+    lines = ["## Closed loop: the controller designed on the paper's model", "",
+             "A discrete LQR with integral action on (v_B, omega_B), designed on the exact zero-order-hold "
+             f"discretisation of (16)-(18) at T_s = {pr['T_s'] * 1e3:g} ms, with |u| <= 1 and anti-windup, under a "
+             "Kanayama path follower on (9) steering by wheel odometry; one controller object drives MuJoCo (native "
+             "plugin, a rollout of T_s between samples), the rigid model and the paper's (derivation and budgets: "
+             "`docs/control.md`).", "",
+             f"Predicted: spectral radius {pr['spectral_radius']:.5f}; loop-at-a-time margins at the plant input "
+             f"{pr['margins']['u_L']['gain_margin_db']:.1f} dB / {pr['margins']['u_L']['phase_margin_deg']:.1f} deg; "
+             f"largest step without saturation v_B {pr['steps']['v_B']['largest_step_unsaturated']:.4f} m/s, "
+             f"omega_B {pr['steps']['omega_B']['largest_step_unsaturated']:.3f} rad/s.", "",
+             "| step | rise predicted [s] | rise MuJoCo [s] | settling predicted [s] | settling MuJoCo [s] | "
+             "worst relative difference | MuJoCo vs rigid loop (worst signal / peak) |", "|---|---|---|---|---|---|---|"]
+    for name in ("step_v", "step_w"):
+        cl = m[name]["closed_loop"]
+        sv = cl.get("step_vs_prediction", {})
+        rel = [v for v in sv.get("relative_difference", {}).values() if v is not None]
+        worst = max(e["max_rel"] or 0.0 for e in cl["mujoco_vs"]["rigid"]["signals"].values())
+        lines.append(f"| {name} | {sv['predicted']['rise']:.4f} | {sv['mujoco']['rise']:.4f} | "
+                     f"{_f(sv['predicted']['settling'])} | {_f(sv['mujoco']['settling'])} | "
+                     f"{max(rel) if rel else float('nan'):.2e} | {worst:.2e} |")
+    lines += ["", "![step responses](closed_loop/steps.png)", ""]
+    cl = m["square"]["closed_loop"]
+    lines += ["### The square in the paper's world", "",
+              "| model | position RMS [mm] | position max [mm] | heading max [mrad] | u RMS | saturated [s] | "
+              "odometry drift [mm] |", "|---|---|---|---|---|---|---|"]
+    for k, s in cl["models"].items():
+        t, o = s.get("tracking", {}), s.get("odometry_drift", {})
+        lines.append(f"| {k} | {_mm(t.get('position_rms'))} | {_mm(t.get('position_max'))} | "
+                     f"{_mm(t.get('heading_max'))} | {s['effort']['u_rms']:.3f} | {s['saturation']['time']:.2f} | "
+                     f"{_mm(o.get('position_max'))} |")
+    vs = cl["mujoco_vs"]["rigid"]
+    worst = max(vs["signals"].items(), key=lambda kv: kv[1]["max_rel"] or 0.0)
+    lines += ["", f"MuJoCo against the rigid closed loop: worst signal {worst[0]} {worst[1]['max_rel']:.2e} of its "
+              f"peak (target 1e-4), B's paths at most {_mm(vs['path_max'])} mm apart (target 0.5 mm). The loop does "
+              "not amplify MuJoCo's open-loop contact residual (2e-5 of the peak in fig9): the integral action "
+              "rejects it as a disturbance.", "",
+              "![square paths](closed_loop/square_paths.png)", ""]
+    r = m["square_real"]
+    lines += [f"### The square on the robot of real parts ({r['t_end']:g} s)", ""]
+    if r["events"]:
+        lines += ["| event | contact | MuJoCo t [s] | note |", "|---|---|---|---|"]
+        lines += [f"| {e['kind']} | {e['contact']} | {e['t']:.3f} | {e['note']} |" for e in r["events"]]
+        lines.append("")
+    tilt = r["t_tilt_01"]
+    lines += [("What breaks: " + (f"the chassis tips (tilt 0.1 rad at t = {tilt:.3f} s, up to {r['max_tilt']:.2f} rad). "
+                                  if tilt is not None else "nothing tips. ")
+               + "The first samples ask for duties near 0.8: about 4 A, 0.4 N m per motor, 10 N m at each wheel "
+               "through the gearbox; its reaction on the chassis exceeds the weight's restoring moment m g l_K "
+               "(0.49 N m) twenty times, so the caster lifts and the robot rears up. The reduced model (16)-(18) "
+               "has no pitch: nothing in the design can see it (docs/limits.md: the open-loop runs break the same "
+               "way)."), ""]
+    tr = r["scores"].get("tracking", {})
+    if tr:
+        lines += [f"Tracking on real parts: position RMS {_mm(tr['position_rms'])} mm, max {_mm(tr['position_max'])} "
+                  f"mm; odometry drift {_mm(r['scores']['odometry_drift']['position_max'])} mm (the wheels turn but "
+                  "the robot does not follow them).", ""]
+    return "\n".join(lines) + "\n"
+
+
+def _f(x) -> str:
+    return "–" if x is None or not np.isfinite(x) else f"{x:.4f}"
