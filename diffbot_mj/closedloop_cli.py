@@ -20,8 +20,8 @@ from analytic.scenarios import CLOSED_LOOP_SCENARIOS
 from .errors import CheckFailed, UsageError
 
 
-__all__ = ["CONTROLLERS", "CONTROLLER_GROUPS", "CONTROLLER_UNITS", "log_trajectories", "add_arguments", "check_not_given", "controller_options", "write_controller_csv",
-           "cmd_simulate", "cmd_compare"]
+__all__ = ["CONTROLLERS", "CONTROLLER_GROUPS", "CONTROLLER_UNITS", "log_trajectories", "add_arguments",
+           "check_not_given", "controller_options", "cmd_simulate", "cmd_compare"]
 
 
 #: The inner-loop variants: the designed LQR with conditional-integration anti-windup, or without it.
@@ -57,16 +57,6 @@ def controller_options(args) -> dict:
         raise UsageError(f"--encoder-cpr = {cpr}: must be an integer >= 0 (0: exact speeds)")
     return {"pose_source": args.pose_source or "odometry", "encoder_cpr": cpr,
             "anti_windup": (args.controller or "lqr") == "lqr"}
-
-
-def write_controller_csv(path, log: np.ndarray) -> None:
-    """The controller's log, one row per sample (%.10g)."""
-    from analytic.closedloop import LOG_COLUMNS
-
-    from .outdir import write_atomic
-
-    lines = [",".join(LOG_COLUMNS)] + [",".join(f"{v:.10g}" for v in row) for row in log]
-    write_atomic(path, "\n".join(lines) + "\n")
 
 
 def _prepare(args, cli):
@@ -189,6 +179,8 @@ def cmd_simulate(args, cli) -> int:
 
         rows = csv_rows(res.trajectory, args.dt, args.csv_hz)
         res.trajectory.write_csv(out / "trajectory.csv", rows=rows)
+        from .closedloop_section import write_controller_csv
+
         write_controller_csv(out / "controller.csv", res.log)
         _write_log(args, out, {args.model: res.trajectory}, p, sc, failures, res.log, args.model)
         t = sc_.get("tracking")
@@ -227,6 +219,8 @@ def cmd_compare(args, cli) -> int:
 
         rows = csv_rows(res.trajectory, args.dt, args.csv_hz)
         res.trajectory.write_csv(out / "trajectory.csv", columns=res.trajectory.columns, rows=rows)
+        from .closedloop_section import write_controller_csv
+
         write_controller_csv(out / "controller.csv", res.logs["mujoco"])
         _write_log(args, out, {"mujoco": res.trajectory, **res.references}, p, sc, res.failures, res.logs["mujoco"],
                    "mujoco")

@@ -19,7 +19,8 @@ from analytic.closedloop import LOG_COLUMNS
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS
 
 
-__all__ = ["FAST_T_END", "REAL_T_END", "ClosedLoopSection", "run_closed_loop", "closed_loop_markdown"]
+__all__ = ["FAST_T_END", "REAL_T_END", "ClosedLoopSection", "write_controller_csv", "run_closed_loop",
+           "closed_loop_markdown"]
 
 
 #: fast mode (tests): durations [s]
@@ -102,10 +103,17 @@ def _plot_paths(paper_res, real_run, stem: Path) -> list[Path]:
     return _save_fig(fig, stem)
 
 
+def write_controller_csv(path, log: np.ndarray) -> None:
+    """The controller's log, one row per sample (%.10g)."""
+    from .outdir import write_atomic
+
+    lines = [",".join(LOG_COLUMNS)] + [",".join(f"{v:.10g}" for v in row) for row in log]
+    write_atomic(path, "\n".join(lines) + "\n")
+
+
 def run_closed_loop(out: Path, params, fast: bool, timer, progress, renders=None) -> ClosedLoopSection:
     """Run the section into ``out/closed_loop``; ``renders``: the main job's (pool, pending) for the video."""
     from .closedloop import compare_closed_loop, scores, simulate_closed_loop
-    from .closedloop_cli import write_controller_csv
     from .outdir import write_json
 
     d = Path(out) / "closed_loop"
