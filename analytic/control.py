@@ -185,7 +185,7 @@ class Margin:
                 "w_gain_crossover": self.w_phase}
 
 
-def scalar_margins(L, T: float, n: int = 4000) -> Margin:
+def scalar_margins(L, T: float, n: int = 1500) -> Margin:
     """Gain and phase margins of a scalar discrete loop ``L(z)`` (callable on complex z) sampled at ``T``.
 
     Frequencies from 1e-4 rad/s to the Nyquist frequency pi/T, log-spaced; each crossing is refined
@@ -303,19 +303,25 @@ class Design:
         """
         sub = check_sample_period(self.T_s, dt)
         Ph, Gh = zoh(self.A, self.B, dt)
+        # the flow over j = 0 .. sub-1 steps within a sample, stacked: one product per sample
+        P = np.empty((sub, 4, 4))
+        G = np.empty((sub, 4, 2))
+        P[0], G[0] = np.eye(4), np.zeros((4, 2))
+        for j in range(1, sub):
+            P[j], G[j] = Ph @ P[j - 1], Ph @ G[j - 1] + Gh
         r = np.asarray(r, float)
         u_ss, x_ss = self.steady(r)
         n = int(round(t_end / dt))
         x, zi = np.zeros(4), np.zeros(2)
-        Y, U = np.empty((n + 1, 2)), np.empty((n + 1, 2))
-        u = np.zeros(2)
-        for k in range(n + 1):
-            if k % sub == 0:
-                u = -self.K_x @ x - self.K_z @ zi + ((u_ss + self.K_x @ x_ss) if feedforward else 0.0)
-                zi = zi + self.T_s * (r - self.C @ x)
-            Y[k], U[k] = self.C @ x, u
-            x = Ph @ x + Gh @ u
-        return np.arange(n + 1) * dt, Y, U
+        X, U = np.empty((n + sub, 4)), np.empty((n + sub, 2))
+        ff = (u_ss + self.K_x @ x_ss) if feedforward else np.zeros(2)
+        for k in range(0, n + 1, sub):
+            u = -self.K_x @ x - self.K_z @ zi + ff
+            zi = zi + self.T_s * (r - self.C @ x)
+            X[k:k + sub] = P @ x + G @ u
+            U[k:k + sub] = u
+            x = self.Ad @ x + self.Bd @ u
+        return np.arange(n + 1) * dt, X[:n + 1] @ self.C.T, U[:n + 1]
 
     def predictions(self, v_step: float = 0.05, w_step: float = 0.5, t_end: float = 10.0, dt: float = 1e-3) -> dict:
         """What the linear model predicts, JSON-ready: eigenvalues, margins, step metrics, saturation limits."""

@@ -241,13 +241,14 @@ def _table(rows: list[list[str]], header: list[str]) -> list[str]:
 
 def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: float = DEFAULT_DT,
                         integrator: str = DEFAULT_INTEGRATOR, physics: str = "paper", t_end: float | None = None,
-                        **controller_options):
+                        prediction: dict | None = None, **controller_options):
     """The designed controller on MuJoCo, the rigid model and the paper's model; scores and verdict.
 
     Returns a :class:`diffbot_mj.comparison.CompareResult` (``references``: the analytic closed loops'
     trajectories; ``metrics["closed_loop"]``: the design's predictions, every model's scores, MuJoCo
     against each analytic closed loop, the targets checked; the controller logs in
-    ``metrics``-free form on the result's ``logs`` attribute).
+    ``metrics``-free form on the result's ``logs`` attribute). ``prediction``: the design's
+    :meth:`~analytic.control.Design.predictions` if the caller has them (the same parameters).
     """
     import time
 
@@ -271,7 +272,7 @@ def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: floa
     t0 = time.perf_counter()
     tr = mj.trajectory
     n = len(tr.t)
-    pred = mj.design.predictions()
+    pred = prediction if prediction is not None else mj.design.predictions()
     cl = {"scenario": sc.name, "figure": sc.figure, "physics": physics, "controller": mj.meta,
           "prediction": pred, "models": {k: scores(r, sc, p) for k, r in runs.items()}, "mujoco_vs": {}}
     failures, findings = [], []
@@ -348,9 +349,12 @@ def format_table(metrics: dict) -> str:
                      f"path of B apart by at most {r['path_max'] * 1e3:.4f} mm")
     if "step_vs_prediction" in cl:
         sv = cl["step_vs_prediction"]
-        lines.append("step: " + ", ".join(f"{k} predicted {sv['predicted'][k]:.4g}, MuJoCo {sv['mujoco'][k]:.4g}"
-                                          for k in ("rise", "settling", "peak"))
-                     + " (relative differences " + ", ".join(f"{k} {v:.2e}" for k, v in
+        def g(x, f):
+            return "nan" if x is None or not np.isfinite(x) else format(x, f)
+
+        lines.append("step: " + ", ".join(f"{k} predicted {g(sv['predicted'][k], '.4g')}, MuJoCo "
+                                          f"{g(sv['mujoco'][k], '.4g')}" for k in ("rise", "settling", "peak"))
+                     + " (relative differences " + ", ".join(f"{k} {g(v, '.2e')}" for k, v in
                                                              sv["relative_difference"].items()) + ")")
     for e in cl["events"]:
         lines.append(f"event {e['kind']} {e['contact']} at t = {e['t']:.3f} s ({e['note']})")

@@ -19,15 +19,18 @@ from analytic.closedloop import LOG_COLUMNS
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS
 
 
-__all__ = ["FAST_T_END", "REAL_T_END", "ClosedLoopSection", "write_controller_csv", "run_closed_loop",
+__all__ = ["FAST_T_END", "T_END", "REAL_T_END", "SECTION_CSV", "ClosedLoopSection", "write_controller_csv", "run_closed_loop",
            "closed_loop_markdown"]
 
 
 #: fast mode (tests): durations [s]
 FAST_T_END = {"step_v": 3.0, "step_w": 3.0, "square": 6.0}
-#: the square on the robot of real parts: long enough for every event it provokes (the first at 0.6 s, the
-#: wheels' slip by 22.6 s: measured on the whole 100 s run), short enough for the main job's budget
-REAL_T_END = 25.0
+#: the main job's durations [s]: the steps until twice the predicted 2 % settling time (4.24 s), the whole square
+T_END = {"step_v": 8.0, "step_w": 8.0, "square": None}
+#: the square on the robot of real parts: long enough for what breaks first (the caster lifts at 0.59 s and the
+#: chassis rears up; both wheels leave the ground at 6.58 s; the wheels' slip at 21.4 s, measured on the whole
+#: 100 s run, is left to ``diffbot compare --scenario square --physics real``), short for the main job's budget
+REAL_T_END = 10.0
 
 
 @dataclass
@@ -56,8 +59,9 @@ def _plot_steps(results: dict, stem: Path) -> list[Path]:
         t_end = float(res.trajectory.t[-1])
         tp, Y, _ = res.design_step
         j = 0 if sig == "v_B" else 1
-        ax.plot(tp, Y[:, j], color="0.2", lw=2.5, label="linear prediction (16)-(18), ZOH")
-        ax.plot(res.trajectory.t, res.trajectory[sig], color="tab:blue", lw=1.0, label="MuJoCo (plugin, rk4)")
+        k = slice(None, None, 10)         # every T_s: the curves are smooth at 10 ms
+        ax.plot(tp[k], Y[k, j], color="0.2", lw=2.5, label="linear prediction (16)-(18), ZOH")
+        ax.plot(res.trajectory.t[k], res.trajectory[sig][k], color="tab:blue", lw=1.0, label="MuJoCo (plugin, rk4)")
         pm = d["prediction"]["steps"][sig]
         ax.axhline(pm["step"], color="0.6", lw=0.8, ls=":")
         ax.set_xlim(0, t_end)
@@ -82,7 +86,7 @@ def _plot_paths(paper_res, real_run, stem: Path) -> list[Path]:
     log = paper_res.logs["mujoco"]
     c = {n: i for i, n in enumerate(LOG_COLUMNS)}
     for ax, title in zip(axes, ("paper world: every model", "robot of real parts (--physics real)")):
-        ax.plot(log[:, c["x_ref"]], log[:, c["y_ref"]], color="0.6", lw=4, label="reference")
+        ax.plot(log[::5, c["x_ref"]], log[::5, c["y_ref"]], color="0.6", lw=4, label="reference")
         ax.set_aspect("equal")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
@@ -91,11 +95,11 @@ def _plot_paths(paper_res, real_run, stem: Path) -> list[Path]:
     for name, tr, col, lw in (("MuJoCo", paper_res.trajectory, "tab:blue", 2.0),
                               ("rigid", paper_res.references["rigid"], "tab:orange", 1.2),
                               ("paper", paper_res.references["paper"], "tab:green", 0.6)):
-        ax.plot(tr["x_B"], tr["y_B"], color=col, lw=lw, label=f"{name} (B)")
+        ax.plot(tr["x_B"][::50], tr["y_B"][::50], color=col, lw=lw, label=f"{name} (B)")   # 4 mm apart at 0.08 m/s
     ax.legend(fontsize=8)
     if real_run is not None:
         tr = real_run.trajectory
-        axes[1].plot(tr["x_B"], tr["y_B"], color="tab:red", lw=1.2, label="MuJoCo, real parts (B)")
+        axes[1].plot(tr["x_B"][::50], tr["y_B"][::50], color="tab:red", lw=1.2, label="MuJoCo, real parts (B)")
         axes[1].plot(real_run.col("x_odo"), real_run.col("y_odo"), color="tab:purple", lw=0.8, ls="--",
                      label="its odometry")
         axes[1].legend(fontsize=8)
@@ -103,12 +107,20 @@ def _plot_paths(paper_res, real_run, stem: Path) -> list[Path]:
     return _save_fig(fig, stem)
 
 
-def write_controller_csv(path, log: np.ndarray) -> None:
-    """The controller's log, one row per sample (%.10g)."""
+def write_controller_csv(path, log: np.ndarray, stride: int = 1, digits: int = 10) -> None:
+    """The controller's log (:data:`analytic.closedloop.LOG_COLUMNS`), every ``stride``-th sample and the last,
+    ``digits`` significant digits."""
     from .outdir import write_atomic
 
-    lines = [",".join(LOG_COLUMNS)] + [",".join(f"{v:.10g}" for v in row) for row in log]
+    rows = np.unique(np.r_[np.arange(0, len(log), stride), len(log) - 1]) if len(log) else np.arange(0)
+    fmt = f"{{:.{digits}g}}"
+    lines = [",".join(LOG_COLUMNS)] + [",".join(fmt.format(v) for v in log[k]) for k in rows]
     write_atomic(path, "\n".join(lines) + "\n")
+
+
+#: the main job's controller CSVs: every 2nd sample (50 Hz at T_s = 10 ms), 8 digits (the square's was 2.7 MB
+#: at every sample and 10 digits, 8 % of the main job's output budget)
+SECTION_CSV = {"stride": 2, "digits": 8}
 
 
 def run_closed_loop(out: Path, params, fast: bool, timer, progress, renders=None) -> ClosedLoopSection:
@@ -120,20 +132,25 @@ def run_closed_loop(out: Path, params, fast: bool, timer, progress, renders=None
     d.mkdir(parents=True, exist_ok=True)
     sec = ClosedLoopSection()
     results = {}
+    from analytic.control import design
+
+    predictions = {}              # by the scenario's parameters: the three share their geometry
     for name in ("step_v", "step_w", "square"):
         sc = CLOSED_LOOP_SCENARIOS[name]
         with timer("closed loop"):
-            res = compare_closed_loop(sc, params, t_end=FAST_T_END[name] if fast else None)
+            key = tuple(sorted(sc.params(params).as_dict().items()))
+            if key not in predictions:
+                predictions[key] = design(sc.params(params)).predictions()
+            res = compare_closed_loop(sc, params, t_end=FAST_T_END[name] if fast else T_END[name],
+                                      prediction=predictions[key])
             res.design_step = None
             if name.startswith("step"):
                 pm = res.metrics["closed_loop"]["prediction"]["steps"]
                 r = (pm["v_B"]["step"], 0.0) if name == "step_v" else (0.0, pm["omega_B"]["step"])
                 # the prediction on the run's own grid: for the plot
-                from analytic.control import design
-
                 res.design_step = design(sc.params(params)).step_response(r, float(res.trajectory.t[-1]), 1e-3)
             write_json(d / f"{name}_metrics.json", res.metrics)
-            write_controller_csv(d / f"{name}_controller.csv", res.logs["mujoco"])
+            write_controller_csv(d / f"{name}_controller.csv", res.logs["mujoco"], **SECTION_CSV)
         sec.files += [d / f"{name}_metrics.json", d / f"{name}_controller.csv"]
         failures = list(res.failures)
         if fast:
@@ -157,7 +174,7 @@ def run_closed_loop(out: Path, params, fast: bool, timer, progress, renders=None
                                       "t_tilt_01": _first(real.trajectory, "tilt", 0.1),
                                       "diverged_at": real.trajectory.meta.get("diverged_at")}
         write_json(d / "square_real_metrics.json", sec.metrics["square_real"])
-        write_controller_csv(d / "square_real_controller.csv", real.log)
+        write_controller_csv(d / "square_real_controller.csv", real.log, **SECTION_CSV)
         sec.files += [d / "square_real_metrics.json", d / "square_real_controller.csv"]
     progress.step("closed loop square on real parts")
     with timer("plots"):

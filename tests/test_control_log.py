@@ -66,3 +66,22 @@ def test_reference_and_odometry_are_robots_of_the_log(run):
     duty = data.numeric["/mujoco/state.controller_duty_1"]
     k = int(round(duty["t"][50] / 0.01))                       # the sample held at that row
     assert duty["u_L_free"][50] == mj.col("u_L_free")[k]
+
+
+def test_the_run_all_section_in_fast_mode(tmp_path):
+    """The main job's "Closed loop" section, fast (3 s steps, 6 s squares; no video): files, report, verdict."""
+    from diffbot_mj.closedloop_section import closed_loop_markdown, run_closed_loop
+    from diffbot_mj.run_all import Progress, Timer
+
+    sec = run_closed_loop(tmp_path, analytic.PAPER, True, Timer(), Progress(5), renders=None)
+    assert not sec.failures, sec.failures
+    d = tmp_path / "closed_loop"
+    for f in ("steps.png", "square_paths.png", "square_metrics.json", "square_real_metrics.json",
+              "step_v_controller.csv"):
+        assert (d / f).stat().st_size > 0, f
+    md = closed_loop_markdown(sec, tmp_path)
+    assert "## Closed loop" in md and "closed_loop/steps.png" in md and "robot of real parts" in md
+    # the real robot rears up within the first second (docs/control.md)
+    assert sec.metrics["square_real"]["t_tilt_01"] is not None and sec.metrics["square_real"]["t_tilt_01"] < 2.0
+    rows = (d / "square_controller.csv").read_text().splitlines()
+    assert rows[0].startswith("t,x_ref,y_ref") and len(rows) == 1 + 301     # 6 s: 601 samples, every 2nd
