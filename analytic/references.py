@@ -123,7 +123,9 @@ class Lemniscate:
 
     A: float = 0.5
     v_peak: float = 0.08
-    ramp: float = 4.0
+    #: 8 s: 0.01 m/s^2 at B, what the square uses; over a 4 s ramp the designed loop saturated 2.3 s
+    #: (free duty up to 1.35, paper model) and followed to 10.5 mm instead of 6.2 mm
+    ramp: float = 8.0
     velocity_only: bool = False
 
     def __post_init__(self) -> None:

@@ -76,6 +76,11 @@ def _prepare(args, cli):
     if abs(n_samp * p.T_s - sc.t_end) > 1e-9 * sc.t_end:
         raise UsageError(f"parameter T_s = {p.T_s!r} s: the scenario's {sc.t_end:g} s is not a whole number of "
                          "samples (allowed: T_s = t_end / n, a whole multiple of --dt)")
+    live = [o for o, v in (("--live", getattr(args, "live", None)), ("--live-host", getattr(args, "live_host", None)),
+                           ("--speed", getattr(args, "speed", None))) if v is not None]
+    if live:
+        raise UsageError(f"{' and '.join(live)}: a closed-loop run is not streamed live yet; drop the option and open "
+                         "DIR/run.mcap in Foxglove after the run")
     if args.motor not in (None, "plugin"):
         raise UsageError(f"--motor {args.motor}: the closed loop runs on the native plugin motor only "
                          "(its control input is written between blocks of steps); drop --motor")

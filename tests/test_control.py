@@ -177,6 +177,9 @@ def test_mujoco_square_in_the_paper_world_follows_the_rigid_loop():
     (["compare", "--scenario", "square", "--motor", "builtin"], ["--motor builtin", "plugin"]),
     (["simulate", "--scenario", "square", "--model", "rigid", "--physics", "real"], ["--physics"]),
     (["simulate", "--scenario", "square", "--set", "l_L=0.02"], ["l_L", "square"]),
+    (["compare", "--scenario", "square", "--live"], ["--live", "closed-loop"]),
+    (["simulate", "--scenario", "lemniscate", "--speed", "2"], ["--speed"]),
+    (["sweep", "--scenario", "square", "--grid", "T_s=0.01,0.02"], ["square"]),
 ])
 def test_bad_closed_loop_inputs_exit_2_named(tmp_path, capsys, argv, words):
     from diffbot_mj.cli import main
