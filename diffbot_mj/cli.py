@@ -631,7 +631,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_recover)
 
     p = sub.add_parser("sweep", help="rollouts of a scenario over a parameter grid (native plugin; threads or Ray)")
-    p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS), help="the experiment")
+    p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS) + sorted(CLOSED_LOOP_SCENARIOS),
+                   help="the experiment (a closed-loop one: where the controller designed on the paper's model "
+                        "stops working, e.g. --grid T_s=0.01,0.05 or mu=0.3,1)")
     p.add_argument("--grid", action="append", default=[], metavar="NAME=V1,V2,...", required=True,
                    help="a parameter and its values, repeatable (the grid is their product); u_L and u_P "
                         "replace the scenario's input by a constant duty in -1..1")

@@ -60,6 +60,7 @@ from pathlib import Path
 import numpy as np
 
 import analytic
+from analytic.scenarios import CLOSED_LOOP_SCENARIOS
 from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, DEFAULT_PHYSICS, INTEGRATORS, PHYSICS
 from analytic import Params
 from analytic.params import ParameterError, names as param_names, parse_value
@@ -75,6 +76,9 @@ _FLOAT_VALIDITY = ("first_event_t_predicted", "first_event_t_mujoco", "max_rel_e
 VERDICTS = ("valid", "slip", "lift_off", "tip")
 #: constant inputs as grid names: the scenario's input replaced by this duty (the motor gets u U_0 volts)
 INPUT_NAMES = ("u_L", "u_P")
+#: what a closed-loop point adds (analytic.CLOSED_LOOP_SCENARIOS): B's tracking error against the reference
+#: (max and RMS over the samples) [m], time in saturation [s], odometry drift against ground truth [m]
+CLOSED_LOOP_COLUMNS = ("tracking_max_m", "tracking_rms_m", "saturated_s", "odometry_drift_m")
 INPUT_RANGE = (-1.0, 1.0)
 CSV_NAME, MANIFEST_NAME = "sweep.csv", "sweep.manifest.json"
 MAP_NAMES = ("validity.png", "validity.svg")
@@ -155,8 +159,8 @@ class SweepSpec:
     converge: bool = False
 
     def __post_init__(self):
-        if self.scenario not in analytic.SCENARIOS:
-            raise UsageError(f"--scenario {self.scenario!r}: unknown; known: {', '.join(sorted(analytic.SCENARIOS))}")
+        if self.scenario not in _scenario_names():
+            raise UsageError(f"--scenario {self.scenario!r}: unknown; known: {', '.join(_scenario_names())}")
         if self.integrator not in INTEGRATORS:
             raise UsageError(f"--integrator {self.integrator!r}: unknown; known: {', '.join(INTEGRATORS)}")
         if not self.grid or any(not vals for _, vals in self.grid):
@@ -172,6 +176,11 @@ class SweepSpec:
     @property
     def names(self) -> tuple[str, ...]:
         return tuple(n for n, _ in self.grid)
+
+    @property
+    def closed_loop(self) -> bool:
+        """A closed-loop scenario: the controller designed on (16)-(18) drives every point."""
+        return self.scenario in CLOSED_LOOP_SCENARIOS
 
     @property
     def t_end(self) -> float:
@@ -190,7 +199,7 @@ class SweepSpec:
         return tuple(reversed(out))
 
     def point_params(self, index: int) -> Params:
-        sc = analytic.get_scenario(self.scenario)
+        sc = _get_scenario(self.scenario)
         return sc.params(self.params).replace(**{k: v for k, v in zip(self.names, self.point(index))
                                                  if k not in INPUT_NAMES})
 
@@ -201,8 +210,10 @@ class SweepSpec:
 
         from analytic.inputs import Constant
 
-        sc = analytic.get_scenario(self.scenario)
+        sc = _get_scenario(self.scenario)
         p = self.point_params(index)
+        if self.closed_loop:
+            return dataclasses.replace(sc, l_L=p.l_L, l_P=p.l_P, t_end=self.t_end)
         inputs = {k: Constant(float(v)) for k, v in zip(self.names, self.point(index)) if k in INPUT_NAMES}
         return dataclasses.replace(sc, l_L=p.l_L, l_P=p.l_P, t_end=self.t_end, **inputs)
 
@@ -232,9 +243,9 @@ def make_spec(scenario: str, grid: dict[str, list[float]], params: Params | None
     if physics not in PHYSICS:
         raise UsageError(f"--physics {physics!r}: unknown; known: {', '.join(PHYSICS)}")
     params = base_params(physics) if params is None else params
-    if scenario not in analytic.SCENARIOS:
-        raise UsageError(f"--scenario {scenario!r}: unknown; known: {', '.join(sorted(analytic.SCENARIOS))}")
-    sc = analytic.get_scenario(scenario)
+    if scenario not in _scenario_names():
+        raise UsageError(f"--scenario {scenario!r}: unknown; known: {', '.join(_scenario_names())}")
+    sc = _get_scenario(scenario)
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
         raise UsageError(f"--dt {dt!r}: the timestep must be a finite number > 0 s (e.g. 0.001)")
     dt = float(dt)
@@ -253,7 +264,11 @@ def make_spec(scenario: str, grid: dict[str, list[float]], params: Params | None
     if integrator not in INTEGRATORS:
         raise UsageError(f"--integrator {integrator!r}: unknown; known: {', '.join(INTEGRATORS)}")
     base = sc.params(params)
+    closed = scenario in CLOSED_LOOP_SCENARIOS
     for name, vals in grid.items():
+        if name in INPUT_NAMES and closed:
+            raise UsageError(f"--grid {name}: scenario {scenario} is closed loop, its controller sets the inputs; "
+                             "grid a parameter instead (e.g. T_s, mu, U_0)")
         if name in INPUT_NAMES:
             _check_inputs(name, vals)
             continue
@@ -265,6 +280,10 @@ def make_spec(scenario: str, grid: dict[str, list[float]], params: Params | None
                 base.replace(**{name: v})
             except ParameterError as e:
                 raise UsageError(f"--grid {name}={v!r}: {e}") from None
+            if closed and name == "T_s":
+                _check_closed_loop_timing(float(v), dt, T, f"--grid T_s={v!r}")
+    if closed and "T_s" not in grid:
+        _check_closed_loop_timing(base.T_s, dt, T, f"parameter T_s = {base.T_s!r} s")
     spec = SweepSpec(scenario, tuple((k, tuple(float(v) for v in vals)) for k, vals in grid.items()), params, dt,
                      int(n), integrator, physics, bool(converge))
     # combinations: Params checks l_L + l_P > 0 and J > 0 or J_T + m l_T^2 > 0 across fields; every
@@ -279,6 +298,28 @@ def make_spec(scenario: str, grid: dict[str, list[float]], params: Params | None
             pt = ", ".join(f"{k}={v:g}" for k, v in zip(cross, combo))
             raise UsageError(f"--grid points with {pt}: {e}") from None
     return spec
+
+
+def _scenario_names() -> list[str]:
+    return sorted(analytic.SCENARIOS) + sorted(CLOSED_LOOP_SCENARIOS)
+
+
+def _get_scenario(name: str):
+    return CLOSED_LOOP_SCENARIOS[name] if name in CLOSED_LOOP_SCENARIOS else analytic.get_scenario(name)
+
+
+def _check_closed_loop_timing(T_s: float, dt: float, t_end: float, what: str) -> None:
+    """A closed-loop sweep's sample period: a whole multiple of --dt, and the run a whole number of samples."""
+    from analytic.control import check_sample_period
+
+    try:
+        check_sample_period(T_s, dt)
+    except ValueError as e:
+        raise UsageError(f"{what}: {e}") from None
+    n = round(t_end / T_s)
+    if n < 1 or abs(n * T_s - t_end) > 1e-9 * t_end:
+        raise UsageError(f"{what}: the run's {t_end:g} s is not a whole number of controller samples T_s = "
+                         f"{T_s:g} s (allowed: --t-end a multiple of T_s)")
 
 
 # ---------------------------------------------------------------------------- one point
@@ -443,6 +484,9 @@ def run_point(spec: SweepSpec, index: int) -> dict:
     pt = spec.point(index)
     row = {"index": index, **dict(zip(spec.names, pt)), "status": "error", "status_reason": "",
            **{c: None for c in RESULT_COLUMNS}, "notes": "", **{c: None for c in VALIDITY_COLUMNS}}
+    if spec.closed_loop:
+        row.update({c: None for c in CLOSED_LOOP_COLUMNS})
+        return _closed_loop_point(spec, index, row)
     try:
         p = spec.point_params(index)
         sc = spec.point_scenario(index)
@@ -477,6 +521,56 @@ def run_point(spec: SweepSpec, index: int) -> dict:
         for c in (*RESULT_COLUMNS, *VALIDITY_COLUMNS):
             row[c] = None
     # one line per row: notes may quote MuJoCo's multi-line text
+    row["notes"] = " ".join(row["notes"].split())
+    return row
+
+
+def _closed_loop_point(spec: SweepSpec, index: int, row: dict) -> dict:
+    """A closed-loop point: the controller designed on the sweep's base parameters (the paper's model, the
+    point's T_s) drives the point's robot on MuJoCo and on both analytic models, so a gridded U_0, R, m ... is a
+    plant the design does not know. The validity columns carry
+    MuJoCo's emergent events (no load prediction: the duties come from the loop); the closed-loop columns
+    the tracking, saturation and odometry of the MuJoCo run."""
+    from analytic.closedloop import simulate_closed_loop as simulate_analytic
+
+    from . import events as ev
+    from .closedloop import scores, simulate_closed_loop
+
+    try:
+        p = spec.point_params(index)
+        sc = spec.point_scenario(index)
+        from analytic.control import design
+
+        nominal = design(sc.params(spec.params).replace(T_s=p.T_s))
+        mj = simulate_closed_loop(sc, p, dt=spec.dt, integrator=spec.integrator, physics=spec.physics,
+                                  t_end=spec.t_end, design_=nominal)
+        tr = mj.trajectory
+        status, reason = trajectory_status(tr, p, spec.dt)
+        row["status"], row["status_reason"] = status, reason
+        row["notes"] = "; ".join(tr.meta.get("notes") or [])
+        if status != "ok":
+            return row
+        refs = {m: simulate_analytic(sc, p, model=m, dt=spec.dt, t_end=spec.t_end, design_=nominal).trajectory
+                for m in ("rigid", "paper")}
+        xB, yB, a = float(tr["x_B"][-1]), float(tr["y_B"][-1]), float(tr["alpha"][-1])
+        res = {"x_B": xB, "y_B": yB, "alpha": math.remainder(a, 2 * math.pi)}
+        for model, ref in refs.items():
+            res[f"B_vs_{model}_m"] = float(math.hypot(xB - ref["x_B"][-1], yB - ref["y_B"][-1]))
+            res[f"alpha_vs_{model}_rad"] = float(abs(math.remainder(a - ref["alpha"][-1], 2 * math.pi)))
+        em = ev.emergent(tr, p)
+        first = em[0] if em else None
+        cols = {"predicted": None, "emergent": "valid" if first is None else first.kind,
+                "first_event_t_predicted": None, "first_event_t_mujoco": first.t if first else None,
+                "max_rel_error_vs_rigid": max_rel_error(tr, refs["rigid"], p), "converged": None}
+        s = scores(mj, sc, p)
+        tk, od = s.get("tracking", {}), s.get("odometry_drift", {})
+        row.update(res)
+        row.update(cols)
+        row.update({"tracking_max_m": tk.get("position_max"), "tracking_rms_m": tk.get("position_rms"),
+                    "saturated_s": s["saturation"]["time"], "odometry_drift_m": od.get("position_max")})
+        row["notes"] = "; ".join(([row["notes"]] if row["notes"] else []) + ["closed loop: no load prediction"])
+    except (ValueError, RuntimeError, ArithmeticError) as e:
+        row["status"], row["status_reason"] = "error", " ".join(f"{type(e).__name__}: {e}".split())
     row["notes"] = " ".join(row["notes"].split())
     return row
 
@@ -547,7 +641,8 @@ def run_chunk_quiet(spec: SweepSpec, start: int, stop: int) -> list[dict]:
 
 
 def columns(spec: SweepSpec) -> list[str]:
-    return ["index", *spec.names, "status", "status_reason", *RESULT_COLUMNS, "notes", *VALIDITY_COLUMNS]
+    return ["index", *spec.names, "status", "status_reason", *RESULT_COLUMNS, "notes", *VALIDITY_COLUMNS] + (
+        list(CLOSED_LOOP_COLUMNS) if spec.closed_loop else [])
 
 
 def csv_text(cols: list[str], rows: list[dict]) -> str:
@@ -1120,6 +1215,6 @@ __all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "VERDICTS", "SweepS
            "make_spec", "run_point", "run_chunk", "classify", "trajectory_status", "max_rel_error",
            "validity_columns", "run", "sweep", "read_rows", "write_report", "write_validity_map", "default_chunk",
            "Interrupted", "speed_bound", "one_blas_thread", "quiet_mujoco", "run_chunk_quiet", "columns", "csv_text",
-           "iter_rows", "SweepProgress", "default_title", "validity_lines"]
+           "iter_rows", "SweepProgress", "default_title", "validity_lines", "CLOSED_LOOP_COLUMNS"]
 
 

@@ -179,7 +179,9 @@ def test_mujoco_square_in_the_paper_world_follows_the_rigid_loop():
     (["simulate", "--scenario", "square", "--set", "l_L=0.02"], ["l_L", "square"]),
     (["compare", "--scenario", "square", "--live"], ["--live", "closed-loop"]),
     (["simulate", "--scenario", "lemniscate", "--speed", "2"], ["--speed"]),
-    (["sweep", "--scenario", "square", "--grid", "T_s=0.01,0.02"], ["square"]),
+    (["sweep", "--scenario", "square", "--grid", "u_L=0.5"], ["--grid u_L", "closed loop"]),
+    (["sweep", "--scenario", "step_v", "--grid", "T_s=0.0015"], ["--grid T_s=0.0015", "dt"]),
+    (["sweep", "--scenario", "step_v", "--grid", "T_s=0.03"], ["--grid T_s=0.03", "samples"]),
 ])
 def test_bad_closed_loop_inputs_exit_2_named(tmp_path, capsys, argv, words):
     from diffbot_mj.cli import main
@@ -198,3 +200,15 @@ def test_bad_closed_loop_choices_exit_2(tmp_path, capsys, argv):
 
     assert main(["simulate", "--scenario", "square", "--out", str(tmp_path / "o")] + argv) == 2
     assert argv[0] in capsys.readouterr().err
+
+
+def test_a_closed_loop_sweep_maps_where_the_nominal_design_saturates(tmp_path):
+    """The controller designed on the paper's U_0 = 10 V on robots with 10 V and 5 V (2 s of step_v)."""
+    from diffbot_mj.sweep import make_spec, run_point
+
+    spec = make_spec("step_v", {"U_0": [10.0, 5.0]}, t_end=2.0)
+    rows = [run_point(spec, i) for i in range(spec.n_points)]
+    assert [r["status"] for r in rows] == ["ok", "ok"], rows
+    # the design's first duty (0.82 at 10 V) would need 1.64 at 5 V: the 5 V robot saturates, the 10 V one not
+    assert rows[0]["saturated_s"] == 0.0 and rows[1]["saturated_s"] > 0.1
+    assert rows[0]["max_rel_error_vs_rigid"] < 1e-6 and rows[1]["emergent"] == "valid"
