@@ -28,8 +28,7 @@ from .robot import build_model
 from .runner import ALL_COLUMNS, mujoco_warnings, settle, warnings_of
 
 
-__all__ = ["MujocoPlant", "simulate_closed_loop", "TARGETS", "STEP_SIGNAL", "scores", "compare_closed_loop",
-           "format_table"]
+__all__ = ["MujocoPlant", "simulate_closed_loop", "STEP_SIGNAL", "scores"]
 
 
 class MujocoPlant:
@@ -176,11 +175,7 @@ def simulate_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: flo
     return res
 
 
-#: Targets of the paper world (measured budgets in docs/control.md): MuJoCo's closed loop against the
-#: rigid model's, relative to each signal's peak, and the distance of B's paths [m]; step metrics of
-#: MuJoCo against the linear prediction on the straight-line step [1].
-TARGETS = {"signal_rel": 1e-4, "path": 5e-4, "step_rel": 0.02}
-#: The step metrics compared, and the signal each step scenario is about.
+#: The signal each step scenario is about, and its index in (v_B, omega_B).
 STEP_SIGNAL = {"step_v": ("v_B", 0), "step_w": ("omega_B", 1)}
 
 
@@ -232,134 +227,3 @@ def scores(res: ClosedLoopRun, sc: ClosedLoopScenario, p: Params) -> dict:
         out["step"] = {"signal": name, "step": r, **step_metrics(tr.t, tr[name], r).as_dict(),
                        "other_peak": _f(np.max(np.abs(tr["omega_B" if j == 0 else "v_B"])))}
     return out
-
-
-def _table(rows: list[list[str]], header: list[str]) -> list[str]:
-    w = [max(len(str(r[i])) for r in [header] + rows) for i in range(len(header))]
-    return ["  ".join(str(c).ljust(w[i]) for i, c in enumerate(r)) for r in [header] + rows]
-
-
-def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: float = DEFAULT_DT,
-                        integrator: str = DEFAULT_INTEGRATOR, physics: str = "paper", t_end: float | None = None,
-                        prediction: dict | None = None, **controller_options):
-    """The designed controller on MuJoCo, the rigid model and the paper's model; scores and verdict.
-
-    Returns a :class:`diffbot_mj.comparison.CompareResult` (``references``: the analytic closed loops'
-    trajectories; ``metrics["closed_loop"]``: the design's predictions, every model's scores, MuJoCo
-    against each analytic closed loop, the targets checked; the controller logs in
-    ``metrics``-free form on the result's ``logs`` attribute). ``prediction``: the design's
-    :meth:`~analytic.control.Design.predictions` if the caller has them (the same parameters).
-    """
-    import time
-
-    from analytic.closedloop import simulate_closed_loop as simulate_analytic
-
-    from .comparison import CompareResult, signal_errors
-    from .events import emergent
-    from .holds import judge
-
-    p = sc.params(params)
-    timings = {}
-    t0 = time.perf_counter()
-    mj = simulate_closed_loop(sc, params, dt=dt, integrator=integrator, physics=physics, t_end=t_end,
-                              **controller_options)
-    timings["simulation"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    runs = {"mujoco": mj}
-    for model in ("rigid", "paper"):
-        runs[model] = simulate_analytic(sc, params, model=model, dt=dt, t_end=t_end, **controller_options)
-    timings["references"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    tr = mj.trajectory
-    n = len(tr.t)
-    pred = prediction if prediction is not None else mj.design.predictions()
-    cl = {"scenario": sc.name, "figure": sc.figure, "physics": physics, "controller": mj.meta,
-          "prediction": pred, "models": {k: scores(r, sc, p) for k, r in runs.items()}, "mujoco_vs": {}}
-    failures, findings = [], []
-    for model in ("rigid", "paper"):
-        ref = runs[model].trajectory
-        d = np.hypot(tr["x_B"] - ref["x_B"][:n], tr["y_B"] - ref["y_B"][:n])
-        cl["mujoco_vs"][model] = {"signals": signal_errors(tr, ref, p), "path_max": _f(np.max(d)),
-                                  "path_final": _f(d[-1])}
-    if sc.name in STEP_SIGNAL:
-        name = STEP_SIGNAL[sc.name][0]
-        pm = pred["steps"][name]
-        got = cl["models"]["mujoco"]["step"]
-        rel = {k: _f(abs(got[k] - pm[k]) / abs(pm[k])) if pm[k] else None for k in ("rise", "settling")}
-        rel["peak"] = _f(abs(got["peak"] - pm["peak"]) / abs(pm["step"]))
-        cl["step_vs_prediction"] = {"predicted": {k: pm[k] for k in ("rise", "overshoot", "settling", "peak")},
-                                    "mujoco": {k: got[k] for k in ("rise", "overshoot", "settling", "peak")},
-                                    "relative_difference": rel}
-    if physics == "paper":
-        r = cl["mujoco_vs"]["rigid"]
-        for s, e in r["signals"].items():
-            if e["max_rel"] is None or not e["max_rel"] <= TARGETS["signal_rel"]:
-                failures.append(f"closed loop MuJoCo vs rigid: {s} max relative error {e['max_rel']} > "
-                                f"{TARGETS['signal_rel']:g}")
-        if r["path_max"] is None or not r["path_max"] <= TARGETS["path"]:
-            failures.append(f"closed loop MuJoCo vs rigid: path of B apart by {r['path_max']} m > {TARGETS['path']:g} m")
-        if sc.name == "step_v":
-            for k, v in cl["step_vs_prediction"]["relative_difference"].items():
-                if v is None or not v <= TARGETS["step_rel"]:
-                    failures.append(f"step metrics: MuJoCo's {k} differs from the linear prediction by {v} > "
-                                    f"{TARGETS['step_rel']:g}")
-    if tr.meta.get("diverged_at") is not None:
-        failures.append(f"MuJoCo run stopped at t = {tr.meta['diverged_at']:g} s: {tr.meta['diverged_why']}")
-    fails, finds, feas = judge(tr, p, physics)
-    failures += [m for _, m in fails]
-    findings += [m for _, m in finds]
-    ev = emergent(tr, p)
-    cl["events"] = [{"kind": e.kind, "contact": e.contact, "t": e.t, "note": e.note} for e in ev]
-    metrics = {"target": sc.name, "kind": "closed_loop", "dt": dt, "integrator": integrator, "motor": "plugin",
-               "physics": physics, "t_end": float(tr.t[-1]), "params": p.as_dict(), "targets": TARGETS,
-               "notes": tr.meta.get("notes", []), "mujoco_warnings": tr.meta.get("warnings", {}),
-               "feasibility": feas.as_dict(), "closed_loop": cl, "findings": findings, "failures": failures,
-               "ok": not failures}
-    timings["comparison"] = time.perf_counter() - t0
-    table = format_table(metrics)
-    res = CompareResult(metrics, table, not failures, failures, tr, {k: runs[k].trajectory for k in ("rigid", "paper")},
-                        {}, sc, p, feas, timings)
-    res.logs = {k: r.log for k, r in runs.items()}
-    return res
-
-
-def format_table(metrics: dict) -> str:
-    """The printed closed-loop table: scores per model, MuJoCo against both closed loops, verdict."""
-    cl = metrics["closed_loop"]
-    pr = cl["prediction"]
-    lines = [f"{cl['scenario']}: the controller designed on (16)-(18) (T_s = {pr['T_s'] * 1e3:g} ms) on MuJoCo "
-             f"({metrics['integrator']}, dt = {metrics['dt']:g} s, physics {cl['physics']}) and the analytic models",
-             f"prediction: spectral radius {pr['spectral_radius']:.5f}; input margins (loop at a time) u_L "
-             f"{pr['margins']['u_L']['gain_margin_db']:.1f} dB / {pr['margins']['u_L']['phase_margin_deg']:.1f} deg, "
-             f"u_P {pr['margins']['u_P']['gain_margin_db']:.1f} dB / {pr['margins']['u_P']['phase_margin_deg']:.1f} deg"]
-    header = ["model", "pos RMS [mm]", "pos max [mm]", "head max [mrad]", "u RMS", "sat [s]", "odo drift [mm]"]
-    rows = []
-    for k, s in cl["models"].items():
-        t = s.get("tracking", {})
-        o = s.get("odometry_drift", {})
-
-        def mm(x):
-            return "-" if x is None else f"{x * 1e3:.3f}"
-        rows.append([k, mm(t.get("position_rms")), mm(t.get("position_max")), mm(t.get("heading_max")),
-                     f"{s['effort']['u_rms']:.3f}", f"{s['saturation']['time']:.2f}", mm(o.get("position_max"))])
-    lines += _table(rows, header)
-    for model, r in cl["mujoco_vs"].items():
-        worst = max(r["signals"].items(), key=lambda kv: -1 if kv[1]["max_rel"] is None else kv[1]["max_rel"])
-        lines.append(f"MuJoCo vs {model} closed loop: worst signal {worst[0]} {worst[1]['max_rel']:.2e} of its peak; "
-                     f"path of B apart by at most {r['path_max'] * 1e3:.4f} mm")
-    if "step_vs_prediction" in cl:
-        sv = cl["step_vs_prediction"]
-        def g(x, f):
-            return "nan" if x is None or not np.isfinite(x) else format(x, f)
-
-        lines.append("step: " + ", ".join(f"{k} predicted {g(sv['predicted'][k], '.4g')}, MuJoCo "
-                                          f"{g(sv['mujoco'][k], '.4g')}" for k in ("rise", "settling", "peak"))
-                     + " (relative differences " + ", ".join(f"{k} {g(v, '.2e')}" for k, v in
-                                                             sv["relative_difference"].items()) + ")")
-    for e in cl["events"]:
-        lines.append(f"event {e['kind']} {e['contact']} at t = {e['t']:.3f} s ({e['note']})")
-    for f in metrics["findings"]:
-        lines.append(f"finding: {f}")
-    lines.append("verdict: " + ("OK" if metrics["ok"] else "FAILED"))
-    lines += [f"  - {f}" for f in metrics["failures"]]
-    return "\n".join(lines)

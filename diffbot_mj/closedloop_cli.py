@@ -205,7 +205,7 @@ def cmd_simulate(args, cli) -> int:
 
 def cmd_compare(args, cli) -> int:
     """``diffbot compare --scenario <closed-loop>``: MuJoCo, rigid and paper closed loops, scored."""
-    from .closedloop import compare_closed_loop
+    from .closedloop_compare import compare_closed_loop
     from .outdir import OutputDir, write_json
 
     sc, params, p, opts = _prepare(args, cli)

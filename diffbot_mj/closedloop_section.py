@@ -125,7 +125,8 @@ SECTION_CSV = {"stride": 2, "digits": 8}
 
 def run_closed_loop(out: Path, params, fast: bool, timer, progress, renders=None) -> ClosedLoopSection:
     """Run the section into ``out/closed_loop``; ``renders``: the main job's (pool, pending) for the video."""
-    from .closedloop import compare_closed_loop, scores, simulate_closed_loop
+    from .closedloop import scores, simulate_closed_loop
+    from .closedloop_compare import compare_closed_loop
     from .outdir import write_json
 
     d = Path(out) / "closed_loop"

@@ -142,7 +142,7 @@ def test_the_square_reference_is_continuous_and_closed():
 
 
 def test_mujoco_step_v_matches_the_rigid_loop_and_the_prediction():
-    from diffbot_mj.closedloop import TARGETS, compare_closed_loop
+    from diffbot_mj.closedloop_compare import TARGETS, compare_closed_loop
 
     res = compare_closed_loop(CLOSED_LOOP_SCENARIOS["step_v"], analytic.PAPER)
     assert res.ok, res.failures
@@ -153,7 +153,7 @@ def test_mujoco_step_v_matches_the_rigid_loop_and_the_prediction():
 
 def test_mujoco_square_in_the_paper_world_follows_the_rigid_loop():
     """25 s of the square (the first side and the start of the first turn)."""
-    from diffbot_mj.closedloop import TARGETS, compare_closed_loop
+    from diffbot_mj.closedloop_compare import TARGETS, compare_closed_loop
 
     res = compare_closed_loop(CLOSED_LOOP_SCENARIOS["square"], analytic.PAPER, t_end=25.0)
     assert res.ok, res.failures
