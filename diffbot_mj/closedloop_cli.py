@@ -173,10 +173,19 @@ def cmd_simulate(args, cli) -> int:
 
             from .closedloop import scores
             res = simulate_closed_loop(sc, params, model=args.model, dt=args.dt, **opts)
-        failures = []
+        failures, findings = [], []
         if res.trajectory.meta.get("diverged_at") is not None:
             failures.append(f"the run stopped at t = {res.trajectory.meta['diverged_at']:g} s: "
                             f"{res.trajectory.meta['diverged_why']}")
+        if args.model == "mujoco":
+            # the paper's assumptions on the run, as for an open-loop simulate: failures in the paper's world,
+            # findings on real parts (only the trust checks fail there)
+            from .holds import judge
+
+            fails, finds, feas = judge(res.trajectory, p, physics)
+            failures += [m for _, m in fails]
+            findings += [m for _, m in finds]
+            od.manifest["feasibility"] = feas.as_dict()
         sc_ = scores(res, sc, p)
         write_json(out / "scores.json", {"scenario": sc.name, "model": args.model, "controller": res.meta,
                                          "scores": sc_, "prediction": res.design.predictions()})
@@ -196,10 +205,13 @@ def cmd_simulate(args, cli) -> int:
         if t:
             print(f"tracking: position RMS {t['position_rms'] * 1e3:.3f} mm, max {t['position_max'] * 1e3:.3f} mm; "
                   f"heading max {t['heading_max'] * 1e3:.3f} mrad; saturated {sc_['saturation']['time']:.2f} s")
+        for f in findings:
+            print(f"FINDING: {f}")
         if failures:
             for f in failures:
                 print(f"FAIL: {f}", file=sys.stderr)
-            raise CheckFailed(f"simulate {sc.name}: {failures[0]}")
+            raise CheckFailed(f"simulate {sc.name}: {len(failures)} check(s) failed (listed above), the first: "
+                              f"{failures[0]}")
     return 0
 
 

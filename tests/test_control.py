@@ -212,3 +212,19 @@ def test_a_closed_loop_sweep_maps_where_the_nominal_design_saturates(tmp_path):
     # the design's first duty (0.82 at 10 V) would need 1.64 at 5 V: the 5 V robot saturates, the 10 V one not
     assert rows[0]["saturated_s"] == 0.0 and rows[1]["saturated_s"] > 0.1
     assert rows[0]["max_rel_error_vs_rigid"] < 1e-6 and rows[1]["emergent"] == "valid"
+
+
+def test_quantised_encoders_keep_the_square_and_the_odometry():
+    """20 s of the square on the paper model with 512 counts per motor revolution: the speed estimate's
+    quantum is 2 pi / 512 / T_s = 1.2 rad/s (motor side); measured over the whole square: 5.5 mm tracking,
+    25 um odometry drift."""
+    exact = simulate_closed_loop(CLOSED_LOOP_SCENARIOS["square"], analytic.PAPER, model="paper", t_end=20.0)
+    enc = simulate_closed_loop(CLOSED_LOOP_SCENARIOS["square"], analytic.PAPER, model="paper", t_end=20.0,
+                               encoder_cpr=512)
+    q = 2 * math.pi / 512
+    odo = np.hypot(enc.col("x_odo") - enc.trajectory["x_B"][::10], enc.col("y_odo") - enc.trajectory["y_B"][::10])
+    gv = analytic.kinematic_rows(P)[0]
+    # the plant is exact, the controller sees quantised angles: its odometry is at most a count per wheel behind
+    assert np.max(odo) <= 2 * q * float(np.sum(gv)) + 1e-9
+    e = np.hypot(enc.trajectory["x_B"] - exact.trajectory["x_B"], enc.trajectory["y_B"] - exact.trajectory["y_B"])
+    assert 0 < np.max(e) < 1e-3
