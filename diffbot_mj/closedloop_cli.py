@@ -87,19 +87,21 @@ def _prepare(args, cli):
     return sc, params, p, controller_options(args)
 
 
-#: The controller's signals logged with the robot it drove (``/<robot>/state``, group by group) and their units.
-CONTROLLER_GROUPS = {"controller_cmd_m_s": ("v_cmd", "v_meas"), "controller_cmd_rad_s": ("omega_cmd", "omega_meas"),
-                     "controller_duty_1": ("u_L_free", "u_P_free", "saturated"),
-                     "controller_integrator_m": ("z_v",), "controller_integrator_rad": ("z_omega",),
-                     "controller_error_m": ("e_x", "e_y"), "controller_error_rad": ("e_alpha",)}
+#: The controller's signals as the numbers-only robot ``controller`` of run.mcap (``/controller/state``), by
+#: group (the name ends with the unit), and their units.
+CONTROLLER_GROUPS = {"command_m_s": ("v_cmd", "v_meas"), "command_rad_s": ("omega_cmd", "omega_meas"),
+                     "duty_1": ("u_L_free", "u_P_free", "saturated"),
+                     "integrator_m": ("z_v",), "integrator_rad": ("z_omega",),
+                     "path_error_m": ("e_x", "e_y"), "path_error_rad": ("e_alpha",)}
 CONTROLLER_UNITS = {"v_cmd": "m/s", "v_meas": "m/s", "omega_cmd": "rad/s", "omega_meas": "rad/s", "u_L_free": "1",
                     "u_P_free": "1", "saturated": "1", "z_v": "m", "z_omega": "rad", "e_x": "m", "e_y": "m",
                     "e_alpha": "rad"}
 
 
 def log_trajectories(trajectory, log: np.ndarray, dt: float) -> dict:
-    """The robot's trajectory with the controller's signals (held between samples), and the ``reference`` and
-    ``odometry`` poses as robots of their own (drawn as ghosts with their traces: the path in the 3D scene;
+    """What a closed-loop run adds to its log, on the robot's grid: ``controller`` (the controller's signals,
+    held between samples as the robot saw them: numbers only, ``/controller/state``), and the ``reference`` and
+    ``odometry`` poses as robots of their own (drawn as ghosts with their traces: the paths in the 3D scene;
     ``/reference/state``, ``/odometry/state``, and the errors ``/error/<robot>_minus_reference``, ``..._odometry``)."""
     from analytic import Trajectory
     from analytic.closedloop import LOG_COLUMNS
@@ -108,9 +110,8 @@ def log_trajectories(trajectory, log: np.ndarray, dt: float) -> dict:
     n = len(trajectory.t)
     sub = max(1, int(round((log[1, 0] - log[0, 0]) / dt))) if len(log) > 1 else 1
     held = np.minimum(np.arange(n) // sub, len(log) - 1)
-    extra = np.column_stack([log[held, c[k]] for k in CONTROLLER_UNITS])
-    robot = Trajectory(np.column_stack([trajectory.data, extra]), tuple(trajectory.columns) + tuple(CONTROLLER_UNITS),
-                       dict(trajectory.meta))
+    controller = Trajectory(np.column_stack([trajectory.t] + [log[held, c[k]] for k in CONTROLLER_UNITS]),
+                            ("t",) + tuple(CONTROLLER_UNITS), {"model": "controller"})
     t = log[:, 0]
 
     def pose(prefix, v, w):
@@ -118,7 +119,7 @@ def log_trajectories(trajectory, log: np.ndarray, dt: float) -> dict:
                                            np.unwrap(log[:, c[f"alpha_{prefix}"]]), log[:, c[v]], log[:, c[w]]]),
                           ("t", "x_B", "y_B", "alpha", "v_B", "omega_B"), {"model": prefix})
 
-    return {"robot": robot, "reference": pose("ref", "v_ref", "omega_ref"),
+    return {"controller": controller, "reference": pose("ref", "v_ref", "omega_ref"),
             "odometry": pose("odo", "v_meas", "omega_meas")}
 
 
@@ -129,14 +130,11 @@ def _write_log(args, out, trajectories: dict, p, sc, failures, log: np.ndarray |
     from . import mcaplog
 
     trajs = dict(trajectories)
-    groups = {}
     if log is not None:
-        lt = log_trajectories(trajs[robot], log, args.dt)
-        trajs[robot] = lt["robot"]
-        trajs["reference"], trajs["odometry"] = lt["reference"], lt["odometry"]
-        groups[robot] = CONTROLLER_GROUPS
+        trajs.update(log_trajectories(trajs[robot], log, args.dt))
     mcaplog.write_run(out / "run.mcap", trajs, p, {"scenario": sc.name, "dt": args.dt},
-                      reference=robot, solid=(robot,) if robot else None, units=CONTROLLER_UNITS, groups=groups,
+                      reference=robot, solid=(robot,) if robot else None, units=CONTROLLER_UNITS,
+                      groups={"controller": CONTROLLER_GROUPS}, numbers_only=("controller",),
                       run_end=("failed", failures[0]) if failures else None)
 
 

@@ -24,12 +24,12 @@ def run(tmp_path_factory):
     sc = CLOSED_LOOP_SCENARIOS["square"]
     mj = simulate_mujoco(sc, analytic.PAPER, t_end=2.0)
     lt = log_trajectories(mj.trajectory, mj.log, 1e-3)
-    trajs = {"mujoco": lt["robot"], **{m: simulate_closed_loop(sc, analytic.PAPER, model=m, t_end=2.0).trajectory
-                                       for m in ("rigid", "paper")},
-             "reference": lt["reference"], "odometry": lt["odometry"]}
+    trajs = {"mujoco": mj.trajectory, **{m: simulate_closed_loop(sc, analytic.PAPER, model=m, t_end=2.0).trajectory
+                                         for m in ("rigid", "paper")}, **lt}
     path = tmp_path_factory.mktemp("cl") / "run.mcap"
     mcaplog.write_run(path, trajs, sc.params(analytic.PAPER), {"scenario": sc.name, "dt": 1e-3}, reference="mujoco",
-                      solid=("mujoco",), units=CONTROLLER_UNITS, groups={"mujoco": CONTROLLER_GROUPS})
+                      solid=("mujoco",), units=CONTROLLER_UNITS, groups={"controller": CONTROLLER_GROUPS},
+                      numbers_only=("controller",))
     return mcaplog.read_run(path), mj
 
 
@@ -63,9 +63,11 @@ def test_reference_and_odometry_are_robots_of_the_log(run):
     assert err["t"][-1] == pytest.approx(2.0)
     # the logged tracking error is truth minus the reference (float32 for the ghost robots: 1e-7 relative)
     assert err["x_B"][-1] == pytest.approx(mj.trajectory["x_B"][-1] - ref["x_B"][-1], abs=1e-7)
-    duty = data.numeric["/mujoco/state.controller_duty_1"]
+    duty = data.numeric["/controller/state.duty_1"]
     k = int(round(duty["t"][50] / 0.01))                       # the sample held at that row
-    assert duty["u_L_free"][50] == mj.col("u_L_free")[k]
+    assert duty["u_L_free"][50] == pytest.approx(mj.col("u_L_free")[k], rel=1e-7)   # float32
+    # the controller is numbers only: no frame, nothing in the scene
+    assert not any(f.startswith("controller/") for f in data.transforms)
 
 
 def test_the_run_all_section_in_fast_mode(tmp_path):

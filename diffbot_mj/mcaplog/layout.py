@@ -122,8 +122,8 @@ CLOSED_LOOP_ROBOTS = ("mujoco", "rigid", "paper", "reference", "odometry")
 
 def closed_loop_layout(robots: tuple[str, ...] = CLOSED_LOOP_ROBOTS, reference: str = "mujoco") -> dict:
     """:func:`layout` of a closed-loop log, with the controller's panels below the plots: tracking error
-    (``reference``'s pose minus the reference), odometry drift, commanded against measured speeds, duties
-    and saturation, the integrators."""
+    (``reference``'s pose minus the reference), odometry drift, and from ``/controller/state`` the commanded
+    against the measured speeds, the duties and saturation, the integrators."""
     doc = layout(robots, reference)
     cfg = doc["configById"]
     # the reference and the odometry are poses and speeds only: no currents or motor speeds, and their
@@ -135,10 +135,10 @@ def closed_loop_layout(robots: tuple[str, ...] = CLOSED_LOOP_ROBOTS, reference: 
                                         or s["value"].startswith(records.error_topic(reference, r) + ".")
                                         for r in poses)]
     colors = {r: robot_color(r, i) for i, r in enumerate(robots)}
-    st = records.state_topic(reference)
+    st = records.state_topic("controller")         # the numbers-only robot of the controller's signals
 
     def own(items):
-        return [_series(records.message_path(st, g, f), f"{reference} {f}", _hex(colors[reference], -0.3 * j))
+        return [_series(records.message_path(st, g, f), f"controller {f}", _hex(colors[reference], -0.3 * j))
                 for j, (g, f) in enumerate(items)]
 
     def err(other, items):
@@ -153,13 +153,12 @@ def closed_loop_layout(robots: tuple[str, ...] = CLOSED_LOOP_ROBOTS, reference: 
                                    err("odometry", [("position_m", "x_B"), ("position_m", "y_B"),
                                                     ("heading_rad", "alpha")]))),
         ("Plot!cl_commands", _plot("Commanded and measured v_B [m/s], omega_B [rad/s]",
-                                   own([("controller_cmd_m_s", "v_cmd"), ("controller_cmd_m_s", "v_meas"),
-                                        ("controller_cmd_rad_s", "omega_cmd"), ("controller_cmd_rad_s", "omega_meas")]))),
+                                   own([("command_m_s", "v_cmd"), ("command_m_s", "v_meas"),
+                                        ("command_rad_s", "omega_cmd"), ("command_rad_s", "omega_meas")]))),
         ("Plot!cl_duty", _plot("Duty before clipping u_L, u_P and saturated (1) [1]",
-                               own([("controller_duty_1", "u_L_free"), ("controller_duty_1", "u_P_free"),
-                                    ("controller_duty_1", "saturated")]))),
+                               own([("duty_1", "u_L_free"), ("duty_1", "u_P_free"), ("duty_1", "saturated")]))),
         ("Plot!cl_integrators", _plot("Integrators z_v [m], z_omega [rad]",
-                                      own([("controller_integrator_m", "z_v"), ("controller_integrator_rad", "z_omega")]))),
+                                      own([("integrator_m", "z_v"), ("integrator_rad", "z_omega")]))),
     ]
     for pid, c in plots:
         cfg[pid] = c

@@ -124,6 +124,7 @@ class _Robot:
     groups: dict[str, tuple[str, ...]]
     meta: dict[str, str]
     rgb: tuple[float, float, float] = (0.5, 0.5, 0.5)
+    drawn: bool = True                                 # False: numbers only (no /tf, scene, traces)
     # streaming state
     last_t: float | None = None
     last_w: tuple[float, float] = (0.0, 0.0)
@@ -268,7 +269,7 @@ class RunLogger:
     # ------------------------------------------------------------- robots
     def add_robot(self, name: str, *, solid: bool = False, params: Params | None = None,
                   columns: tuple[str, ...] | None = None, groups: Mapping[str, tuple[str, ...]] | None = None,
-                  meta: Mapping[str, Any] | None = None) -> None:
+                  meta: Mapping[str, Any] | None = None, drawn: bool = True) -> None:
         """Declare a robot (before the first step).
 
         Args:
@@ -279,21 +280,27 @@ class RunLogger:
             groups: more groups of ``/<robot>/state``, ``{"contact_normal_N": ("N_L", "N_P", "N_K")}``; the name
                 should end with the unit.
             meta: recorded in the ``diffbot-mj/robot/<name>`` metadata.
+            drawn: False for a source of numbers only (``/<name>/state``, no pose, no /tf, scene or traces:
+                e.g. a controller); declared after every drawn robot.
         """
         if self._frozen:
             raise ValueError(f"add_robot({name!r}) after the first step: declare every robot first")
         if name in self._robots or not name or "/" in name:
             raise ValueError(f"robot name {name!r}: must be unique, non-empty, without '/'")
+        if drawn and any(not r.drawn for r in self._robots.values()):
+            raise ValueError(f"add_robot({name!r}): declare the drawn robots before the numbers-only ones")
+        if solid and not drawn:
+            raise ValueError(f"add_robot({name!r}): a numbers-only robot cannot be drawn solid")
         p = params or self.params
         rob = _Robot(name=name, solid=solid, index=len(self._robots), geom=scene.Geometry.from_params(p), params=p,
                      columns=tuple(columns) if columns is not None else None, groups=dict(groups or {}),
-                     meta={k: str(v) for k, v in (meta or {}).items()})
+                     meta={k: str(v) for k, v in (meta or {}).items()}, drawn=drawn)
         rob.rgb = scene.robot_color(name, rob.index)
         self._robots[name] = rob
         self._enter()
         try:
             self._f.add_metadata(f"diffbot-mj/robot/{name}", {
-                "drawn": "solid" if solid else "ghost", "params": "run" if params is None else "own",
+                "drawn": ("solid" if solid else "ghost") if drawn else "no", "params": "run" if params is None else "own",
                 **({"params." + k: repr(v) for k, v in p.as_dict().items()} if params is not None else {}),
                 **rob.meta})
         finally:
@@ -395,17 +402,19 @@ class RunLogger:
         for rob in self._robots.values():
             c = rob.columns
             o = self._offset[rob.name]
+            rob.getter = operator.itemgetter(*c) if len(c) > 1 else (lambda row, _c=c: tuple(row[k] for k in _c))
+            if not rob.drawn:
+                continue
             need = ("x_B", "y_B", "alpha")
             missing = [n for n in need if n not in c]
             if missing:
                 raise ValueError(f"robot {rob.name!r} has no column(s) {missing}: the pose is needed for /tf")
             rob.i_pose = [o + c.index(n) for n in need]
-            rob.getter = operator.itemgetter(*c) if len(c) > 1 else (lambda row, _c=c: tuple(row[k] for k in _c))
             rob.i_w = [o + c.index(n) if n in c else -1 for n in ("omega_L", "omega_P")]
             rob.i_pts = {k: ([o + c.index(f"x_{k}"), o + c.index(f"y_{k}")]
                              if f"x_{k}" in c and f"y_{k}" in c else None) for k in scene.TRACE_POINTS}
-        self._tfmsg = scene.TransformsMessage([(r.name, r.geom) for r in self._robots.values()])
-        self._traces = scene.Traces([(r.name, r.rgb, r.solid, 1e-3 * r.index) for r in self._robots.values()])
+        self._tfmsg = scene.TransformsMessage([(r.name, r.geom) for r in self._drawn()])
+        self._traces = scene.Traces([(r.name, r.rgb, r.solid, 1e-3 * r.index) for r in self._drawn()])
         self._pend_X = np.empty((self._batch, self._width))
         self._pend_t: list[float] = []
         self._pend_err: list = []
@@ -551,7 +560,7 @@ class RunLogger:
             self._write_static(int(t_ns[0]))
         # wheel angles at every row (trapezoid, carried across calls)
         phis = {}
-        for rob in self._robots.values():
+        for rob in self._drawn():
             w = np.stack([X[:, i] if i >= 0 else np.zeros(n) for i in rob.i_w], axis=1) / rob.params.p_G
             w = np.nan_to_num(w)
             tt = t
@@ -604,15 +613,18 @@ class RunLogger:
         self._last_phi = {k: v[-1] for k, v in phis.items()}
         self._n_samples += n
 
+    def _drawn(self) -> list[_Robot]:
+        return [r for r in self._robots.values() if r.drawn]
+
     def _write_static(self, t_ns: int) -> None:
         ents = []
-        for rob in self._robots.values():
+        for rob in self._drawn():
             ents += scene.robot_entities(rob.name, rob.geom, rob.rgb, rob.solid, t_ns)
         self._f.add_message(self._ch_scene, t_ns, scene.scene_update(ents).SerializeToString())
 
     def _write_tf(self, t_ns: int, x: np.ndarray, phis: Mapping[str, np.ndarray]) -> None:
         poses = {}
-        for rob in self._robots.values():
+        for rob in self._drawn():
             xb, yb, a = (float(x[i]) for i in rob.i_pose)
             if not (math.isfinite(xb) and math.isfinite(yb) and math.isfinite(a)):
                 continue  # no pose in this row: the previous transform stays
@@ -635,7 +647,7 @@ class RunLogger:
         return out
 
     def _write_traces(self, t_ns: int, x: np.ndarray) -> None:
-        for rob in self._robots.values():
+        for rob in self._drawn():
             pts = self._points(rob, x)
             if all(math.isfinite(v) for xy in pts.values() for v in xy):
                 self._traces.add(rob.index, pts)
@@ -794,13 +806,15 @@ def write_run(path, trajectories: Mapping[str, Trajectory], params: Params, meta
               run_end: tuple[str, str] | None = None, sinks: tuple = (), handle_signals: bool = True,
               chunk_size: int = FINISHED_CHUNK_SIZE, chunk_span_s: float = FINISHED_CHUNK_SPAN_S,
               single_precision: bool = True, units: Mapping[str, str] | None = None,
-              groups: Mapping[str, Mapping[str, tuple[str, ...]]] | None = None) -> Path:
+              groups: Mapping[str, Mapping[str, tuple[str, ...]]] | None = None,
+              numbers_only: tuple[str, ...] = ()) -> Path:
     """Write a finished run: ``{robot: Trajectory}`` (e.g. ``mujoco``, ``paper``, ``rigid``).
 
     ``run_end``: ``(status, reason)`` for the ``diffbot.run_end`` record (see
     :meth:`RunLogger.end`; default ``complete``, or ``failed`` if writing raises).
     ``sinks``, ``handle_signals``, ``single_precision``, ``units``: as for :class:`RunLogger`; ``groups``: per
-    robot, its further groups (:meth:`RunLogger.add_robot`). ``chunk_size``, ``chunk_span_s``: as
+    robot, its further groups (:meth:`RunLogger.add_robot`); ``numbers_only``: robots logged as numbers only
+    (``drawn=False``, after the others). ``chunk_size``, ``chunk_span_s``: as
     there, but 4 MB / 4 s by default: a finished run is written at once (no simulated second
     waits for the disk), and the longer chunks compress better (run-all's three logs: 21.0 MB
     at 1 s, 20.1 MB at 4 s, 19.9 MB at 16 s, measured all in double).
@@ -826,9 +840,10 @@ def write_run(path, trajectories: Mapping[str, Trajectory], params: Params, meta
                    mjcf_xml=mjcf_xml, meta=meta, reference=reference, rates=rates, sinks=sinks,
                    handle_signals=handle_signals, chunk_size=chunk_size, chunk_span_s=chunk_span_s,
                    single_precision=single_precision, units=units) as log:
-        for n in names:
+        for n in [n for n in names if n not in numbers_only] + [n for n in names if n in numbers_only]:
             tm = {k: v for k, v in trajectories[n].meta.items() if isinstance(v, (str, int, float, bool))}
-            log.add_robot(n, solid=n in solid, meta=tm, groups=(groups or {}).get(n))
+            log.add_robot(n, solid=n in solid and n not in numbers_only, meta=tm, groups=(groups or {}).get(n),
+                          drawn=n not in numbers_only)
         log.log_trajectories(trajectories)
         if run_end is not None:
             log.end(*run_end)
