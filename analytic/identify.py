@@ -50,6 +50,11 @@ NOT_IN_MODEL: dict[str, str] = {
     "rotor_radius": "a parameter of the MuJoCo robot of real parts (--physics real) only",
     "gear_sense": "a parameter of the MuJoCo robot of real parts (--physics real) only",
     "h_T": "the CoG height enters the contact loads (analytic.limits), not the planar motion the models fit",
+    "k_wheel": "a parameter of the contact law of the robot of real parts (--physics real) only",
+    "c_wheel": "a parameter of the contact law of the robot of real parts (--physics real) only",
+    "k_caster": "a parameter of the contact law of the robot of real parts (--physics real) only",
+    "c_caster": "a parameter of the contact law of the robot of real parts (--physics real) only",
+    "mu_caster": "a parameter of the contact law of the robot of real parts (--physics real) only",
 }
 #: z for a two-sided 95 % interval (the residual count is ~1e4, so the t quantile equals it to 1e-4).
 Z95 = 1.959963984540054

@@ -7,7 +7,8 @@ Every physical number of diffbot-mj lives here, in SI units. The preset
 Two numbers are not in the paper because the paper's model is planar and has no
 contacts; the MuJoCo robot needs them: ``g`` and ``mu``. Four more describe the
 robot of real parts (``physics="real"``, docs/limits.md): ``rotor_mass``,
-``rotor_radius``, ``gear_sense`` and ``h_T``; the paper's world ignores them.
+``rotor_radius``, ``gear_sense`` and ``h_T``; five its contact law (``k_wheel``,
+``c_wheel``, ``k_caster``, ``c_caster``, ``mu_caster``); the paper's world ignores them.
 """
 
 from __future__ import annotations
@@ -108,6 +109,30 @@ class Params:
         "m", "h_T", "not in the paper (planar); default = the wheel radius r of Table I", ">0",
         "height of the centre of gravity T above the ground; physics='real' places it there exactly "
         "(the paper's world has its own, 0.0497 m: the caster sits below the axle)"))
+
+    # --- the contact law of the robot of real parts (physics="real", contact="law"; docs/limits.md) ----
+    # F_n = k delta + c d(delta)/dt per contact, delta the penetration; defaults: docs/limits.md "Contact law"
+    k_wheel: float = field(default=6.0e4, metadata=_meta(
+        "N/m", "k_w", "not in the paper: a Winkler tread of Shore-60A rubber (E 4.4 MPa, Gent 1958), 5 mm "
+        "thick, 12 mm wide, on the wheel radius r, linearised at the resting load (docs/limits.md)", ">0",
+        "normal contact stiffness of each driving wheel against the floor; physics='real' with contact='law' only"))
+    c_wheel: float = field(default=26.0, metadata=_meta(
+        "N*s/m", "c_w", "not in the paper: damping ratio 0.1 of rubber (loss factor ~0.2) at the resting "
+        "load share (docs/limits.md)", ">=0",
+        "normal contact damping of each driving wheel; physics='real' with contact='law' only"))
+    k_caster: float = field(default=2.0e6, metadata=_meta(
+        "N/m", "k_c", "not in the paper: Hertz contact of a 15 mm nylon ball (E 3 GPa, nu 0.4) on a rigid "
+        "floor, linearised at the resting load (docs/limits.md)", ">0",
+        "normal contact stiffness of the caster (and of the chassis box, should it land); "
+        "physics='real' with contact='law' only"))
+    c_caster: float = field(default=46.0, metadata=_meta(
+        "N*s/m", "c_c", "not in the paper: damping ratio 0.02 of a hard polymer at the resting load share "
+        "(docs/limits.md)", ">=0",
+        "normal contact damping of the caster (and of the chassis box); physics='real' with contact='law' only"))
+    mu_caster: float = field(default=0.0, metadata=_meta(
+        "1", "mu_c", "not in the paper: the paper's caster has no influence on the motion (Sec. II)", ">=0",
+        "caster-floor friction coefficient (0: a frictionless ball, as in the paper's world); "
+        "physics='real' with contact='law' only"))
 
     def __post_init__(self) -> None:
         for f in fields(self):

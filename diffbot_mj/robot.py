@@ -48,7 +48,8 @@ from .resources import mjcf_dir
 __all__ = ["MJCF_DIR", "SCENE_XML", "WHEEL_MASS", "CASTER_MASS", "CASTER_RADIUS", "ROLL_PITCH_FACTOR",
            "WHEEL_HALF_WIDTH", "INTEGRATORS", "MOTORS", "PHYSICS", "ModelBuildError", "MassLayout", "rotor_positions",
            "mass_layout", "MIN_SUPPORT_MARGIN", "outrigger_position", "cog_inside_support", "BuiltModel",
-           "STAND_HEIGHT", "build_spec", "build_model", "inertia_report"]
+           "STAND_HEIGHT", "CONTACTS", "LAW_IMPEDANCE", "LAW_IMPRATIO", "contact_law_of", "build_spec", "build_model",
+           "inertia_report"]
 
 
 # package data (the repository's top-level mjcf/), wherever diffbot-mj is installed
@@ -230,6 +231,34 @@ class BuiltModel:
 
 STAND_HEIGHT = 0.1   # m: on the test stand the wheels hang this far above the floor
 
+#: ``build_model(contact=...)``: ``"solver"`` the world's solver setting (paper: stiff, 2 dt;
+#: real: MuJoCo's defaults), ``"law"`` the physical contact law of Params (physics="real" only)
+CONTACTS = ("solver", "law")
+#: Constant impedance d of the law's contacts. MuJoCo's soft constraint obeys
+#: f = (a_ref - a_1) / R with R = (1 - d)/d * A_hat: besides the stiffness and damping it adds a
+#: virtual mass 1/R = d / ((1 - d) A_hat) to the contact (A_hat ~ 1/m of the robot body): at
+#: d = 1e-3 that is 0.1 % of the robot's mass per contact (0.15 % on the heave frequency).
+LAW_IMPEDANCE = 1e-3
+#: impratio of the law's world: the friction rows get R_t = R_n / impratio = 1e-3 A_hat, as stiff as
+#: a normal row at d = 0.999, so the wheels roll (the law says nothing about a tangential compliance)
+LAW_IMPRATIO = 1e6
+
+
+def contact_law_of(p: Params, kind: str) -> tuple[float, float, float]:
+    """The stated law of a contact kind: (stiffness [N/m], damping [N s/m], friction coefficient [1]).
+
+    ``kind``: ``"wheel"`` | ``"caster"`` | ``"chassis"`` (the chassis box lands with the caster's law).
+    """
+    if kind == "wheel":
+        return p.k_wheel, p.c_wheel, p.mu
+    if kind in ("caster", "chassis"):
+        return p.k_caster, p.c_caster, (p.mu_caster if kind == "caster" else p.mu)
+    raise ValueError(f"unknown contact kind {kind!r}; known: wheel, caster, chassis")
+
+
+def _kind_of(geom_name: str) -> str:
+    return geom_name.split("_")[-2] if geom_name.endswith("_wheel_collision") else geom_name.split("_")[0]
+
 
 def build_spec(p: Params = PAPER, motor: str = "callback", outrigger: bool = False,
                stand: bool = False, physics: str = DEFAULT_PHYSICS, gear_timeconst: float = 0.002,
@@ -369,7 +398,7 @@ def _make_real(s: mujoco.MjSpec, p: Params, lay: MassLayout, gear_timeconst: flo
 def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR, motor: str = "callback",
                 outrigger: bool | str = "auto", contact_timeconst: float | None = None,
                 stand: bool = False, physics: str = DEFAULT_PHYSICS, refsafe: bool | str = "auto",
-                cone: str | None = None, spec_hook=None, plugin_drag: bool = True) -> BuiltModel:
+                cone: str | None = None, spec_hook=None, plugin_drag: bool = True, contact: str = "solver") -> BuiltModel:
     """Compile the robot for ``p``.
 
     Args:
@@ -390,6 +419,11 @@ def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEF
         spec_hook: optional ``f(spec)`` applied to the finished MjSpec before it is
             compiled (the runner adds its recording sensors there: they read the
             physics, they do not change it).
+        contact: ``"solver"`` (default: the world's solver setting, as ``contact_timeconst``
+            says) | ``"law"``: every robot-floor pair obeys the contact law of ``p``
+            (:func:`contact_law_of`), F_n = k delta + c d(delta)/dt, Coulomb friction mu;
+            ``physics="real"`` only, and not together with ``contact_timeconst``.
+            docs/limits.md "Contact law" derives the mapping.
     """
     if physics not in PHYSICS:
         raise ValueError(f"unknown physics {physics!r}; known: {', '.join(PHYSICS)}")
@@ -399,6 +433,14 @@ def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEF
         raise ValueError(f"unknown integrator {integrator!r}; known: {', '.join(INTEGRATORS)}")
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt = {dt!r} s must be > 0 s")
+    if contact not in CONTACTS:
+        raise ValueError(f"unknown contact {contact!r}; known: {', '.join(CONTACTS)}")
+    if contact == "law" and physics != "real":
+        raise ValueError("contact='law' is the robot of real parts' contact (physics='real'); the paper's world "
+                         "keeps its stiff solver contact")
+    if contact == "law" and contact_timeconst is not None:
+        raise ValueError(f"contact='law' sets the contacts from Params; contact_timeconst = {contact_timeconst!r} s "
+                         "would override them: give one of the two")
     notes = []
     inside, margin = cog_inside_support(p)
     if physics == "real":
@@ -419,7 +461,10 @@ def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEF
     s = build_spec(p, motor, outrigger, stand, physics, gear_timeconst=2.0 * dt, plugin_drag=plugin_drag)
     s.option.timestep = dt
     s.option.integrator = INTEGRATORS[integrator]
-    if physics == "real" and contact_timeconst is None:
+    if contact == "law":
+        tc = float("nan")       # no time constant: a stiffness and a damping per pair
+        _law_pairs(s, p)
+    elif physics == "real" and contact_timeconst is None:
         tc = float(mujoco.MjSpec().default.geom.solref[0])
     else:
         tc = 2.0 * dt if contact_timeconst is None else float(contact_timeconst)
@@ -429,7 +474,7 @@ def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEF
             if g.name.endswith("_collision") and g.name != "chassis_collision":
                 g.solref = [tc, 1.0]
     if refsafe == "auto":
-        refsafe = not tc < 2.0 * dt
+        refsafe = contact == "law" or not tc < 2.0 * dt
     if not refsafe:
         s.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)
     if cone is not None:
@@ -437,6 +482,8 @@ def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEF
     if spec_hook is not None:
         spec_hook(s)
     m = s.compile()
+    if contact == "law":
+        _law_solref(m, p, dt)
     ids = {
         "chassis": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "chassis"),
         "left_wheel": mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "left_wheel"),
@@ -463,6 +510,46 @@ def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEF
                     physics=physics)
     bm.contact_timeconst = tc
     return bm
+
+
+def _law_pairs(s: mujoco.MjSpec, p: Params) -> None:
+    """One explicit floor pair per robot collision geom, carrying its kind's law (numbers: :func:`_law_solref`).
+
+    Explicit pairs take their solref, solimp, friction and condim from the pair alone, so no
+    mixing rule of MuJoCo's (solmix average, larger friction, priority) stands between the law and
+    the contact; the geoms' dynamic floor contacts are switched off (conaffinity 0).
+    """
+    d = LAW_IMPEDANCE
+    for g in list(s.geoms):
+        if not g.name.endswith("_collision"):
+            continue
+        _, _, mu = contact_law_of(p, _kind_of(g.name))
+        g.conaffinity = 0
+        g.contype = 0
+        condim = 3 if mu > 0 else 1
+        s.add_pair(name=f"floor_{g.name}", geomname1="floor", geomname2=g.name, condim=condim,
+                   friction=[mu, mu, 0.0, 0.0, 0.0], solimp=[d, d, 0.001, 0.5, 2.0],
+                   solref=[-1.0, -1.0], solreffriction=[-1.0, -1.0], margin=0.0, gap=0.0)
+    s.option.impratio = LAW_IMPRATIO
+
+
+def _law_solref(m: mujoco.MjModel, p: Params, dt: float) -> None:
+    """Direct (negative) solref of each law pair, from its kind's stiffness and damping.
+
+    MuJoCo's direct reference is a_ref = -(B v + K d r) with K = -solref[0]/d^2, B = -solref[1]/d,
+    and a row's force f = (a_ref - a_1)/R, R = (1 - d)/d A_hat, A_hat = body_invweight0 (the floor's
+    is 0). At rest (a_1 = 0) f = -(solref[0] r + solref[1] v)/((1 - d) A_hat): solref = -(k, c)(1 - d) A_hat
+    gives F = k delta + c d(delta)/dt (delta = -r), the virtual mass of LAW_IMPEDANCE aside.
+    Friction rows: a_ref = -v_t/dt (B = 1/dt, the paper world's stiff rolling contact).
+    """
+    d = LAW_IMPEDANCE
+    for i in range(m.npair):
+        g = int(m.pair_geom2[i])
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g)
+        k, c, _ = contact_law_of(p, _kind_of(name))
+        a_hat = float(m.body_invweight0[m.geom_bodyid[g], 0] + m.body_invweight0[m.geom_bodyid[m.pair_geom1[i]], 0])
+        m.pair_solref[i] = [-k * (1.0 - d) * a_hat, -c * (1.0 - d) * a_hat]
+        m.pair_solreffriction[i] = [-1.0, -d / dt]
 
 
 def inertia_report(m: mujoco.MjModel, chassis: int = 1) -> dict[str, float]:

@@ -1,0 +1,176 @@
+"""The contact law of the robot of real parts, predicted and measured (docs/limits.md "Contact law").
+
+Each contact kind has F_n = k delta + c d(delta)/dt (``Params.k_wheel``, ``c_wheel``, ``k_caster``,
+``c_caster``) and Coulomb friction. Two consequences a simulator must reproduce:
+
+* **static sag**: the resting loads are statically determinate (three contacts, three equilibrium
+  equations), so each contact sinks by delta_i = N_i / k_i, independent of any solver setting;
+* **heave frequency**: with the damping set to zero the resting robot is a linear vibrating system,
+  mass matrix M (of the bodies that ``robot.mass_layout`` builds from Params) and stiffness
+  K = J_n^T diag(k) J_n (the contacts' normal Jacobians), constrained by the gearboxes and by the
+  wheels' tangential grip. Its heave mode is the generalised eigenvector of (N^T K N, N^T M N), N
+  the null space of the constraints, with the largest vertical share.
+
+:func:`measure_mujoco` times both in MuJoCo; ``diffbot_mj.drake_sim.measure_drake`` in Drake.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import scipy.linalg as sla
+
+from analytic import Params
+
+from .robot import BuiltModel, build_model, contact_law_of
+
+
+__all__ = ["SAG_TOL", "FREQ_TOL", "static_loads", "predicted_sag", "HeaveMode", "rest", "heave_mode",
+           "modal_frequency", "LawMeasurement", "measure_mujoco"]
+
+
+#: Both are the specification's acceptance bands (2 %); the measured errors are 1e-5 (sag) and
+#: 0.15 % (frequency: MuJoCo's virtual contact mass, robot.LAW_IMPEDANCE) in MuJoCo.
+SAG_TOL = 0.02
+FREQ_TOL = 0.02
+
+
+def static_loads(p: Params) -> dict[str, float]:
+    """Normal loads [N] of the robot at rest on L, P, K: force, roll and pitch balance about B_0."""
+    a = 0.5 * (p.l_P - p.l_L)
+    A = np.array([[1.0, 1.0, 1.0], [p.l_L, -p.l_P, -a], [0.0, 0.0, p.l_K]])
+    b = np.array([p.m * p.g, 0.0, p.l_T * p.m * p.g])
+    n = np.linalg.solve(A, b)
+    return {"L": float(n[0]), "P": float(n[1]), "K": float(n[2])}
+
+
+def predicted_sag(p: Params) -> dict[str, float]:
+    """Penetration [m] of each contact at rest, N_i / k_i."""
+    n = static_loads(p)
+    return {"L": n["L"] / p.k_wheel, "P": n["P"] / p.k_wheel, "K": n["K"] / p.k_caster}
+
+
+@dataclass(frozen=True)
+class HeaveMode:
+    """The predicted heave mode of the resting robot (MuJoCo's generalised coordinates)."""
+
+    frequency: float          # Hz
+    qvel: np.ndarray          # (nv,) mode shape as a velocity, vertical chassis speed 1 m/s
+    modal_row: np.ndarray     # (nv,) row that maps qvel to this mode's (mass-normalised) velocity
+    all_frequencies: np.ndarray
+
+
+def rest(bm: BuiltModel, d: mujoco.MjData, seconds: float = 1.5, rate: float = 40.0) -> None:
+    """Put the robot at its static equilibrium: settle under an added velocity decay of ``rate`` [1/s].
+
+    The runner's settle zeroes velocities once; this robot's pitch mode (the rotors' 14 kg m^2
+    about the axle on the caster's spring, ~4 Hz) is damped with a ratio of ~2e-4 and would rock for
+    minutes. 40/s damps it near critically (a much larger rate overdamps it: it would creep).
+    """
+    from .runner import settle
+
+    settle(bm, d, 0.0, 0.05)
+    decay = float(np.exp(-rate * bm.model.opt.timestep))
+    for _ in range(int(round(seconds / bm.model.opt.timestep))):
+        mujoco.mj_step(bm.model, d)
+        d.qvel[:] *= decay
+    d.qvel[:] = 0.0
+    d.time = 0.0
+    mujoco.mj_forward(bm.model, d)
+
+
+def _contacts(bm: BuiltModel, d: mujoco.MjData) -> dict[str, int]:
+    keys = {bm.ids["geom_L"]: "L", bm.ids["geom_P"]: "P", bm.ids["geom_K"]: "K"}
+    out = {}
+    for i in range(d.ncon):
+        c = d.contact[i]
+        for g in (c.geom1, c.geom2):
+            if g in keys:
+                out[keys[g]] = i
+    return out
+
+
+def heave_mode(bm: BuiltModel, d: mujoco.MjData) -> HeaveMode:
+    """The linear model's heave mode at the rest state ``d`` (module docstring)."""
+    m, p = bm.model, bm.params
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    rows_n, k, grip = [], [], []
+    for key, i in sorted(_contacts(bm, d).items()):
+        c = d.contact[i]
+        g = c.geom2 if c.geom1 == bm.ids["floor"] else c.geom1
+        jp = np.zeros((3, m.nv))
+        mujoco.mj_jac(m, d, jp, None, c.pos, m.geom_bodyid[g])
+        fr = c.frame.reshape(3, 3)
+        rows_n.append(fr[0] @ jp)
+        k.append(contact_law_of(p, "wheel" if key in "LP" else "caster")[0])
+        if key in "LP" or p.mu_caster > 0:
+            grip += [fr[1] @ jp, fr[2] @ jp]
+    for side in ("L", "P"):
+        r = np.zeros(m.nv)
+        r[m.jnt_dofadr[bm.ids[f"jnt_rotor_{side}"]]] = 1.0
+        r[m.jnt_dofadr[bm.ids[f"jnt_{side}"]]] = -p.gear_sense * p.p_G
+        grip.append(r)
+    Jn = np.array(rows_n)
+    N = sla.null_space(np.array(grip))
+    K = Jn.T @ np.diag(k) @ Jn
+    w2, X = sla.eigh(N.T @ K @ N, N.T @ M @ N)
+    shapes = N @ X
+    share = np.abs(shapes[2]) / np.linalg.norm(shapes, axis=0)
+    j = int(np.argmax(share))
+    v = shapes[:, j] / shapes[2, j]
+    return HeaveMode(float(np.sqrt(w2[j]) / (2 * np.pi)), v, X[:, j] @ N.T @ M,
+                     np.sqrt(np.clip(w2, 0, None)) / (2 * np.pi))
+
+
+def modal_frequency(t: np.ndarray, y: np.ndarray) -> float:
+    """Frequency [Hz] of an oscillating signal from its interpolated zero crossings (>= 4 needed)."""
+    s = np.signbit(y)
+    idx = np.flatnonzero(s[:-1] != s[1:])
+    if idx.size < 4:
+        raise ValueError(f"{idx.size} zero crossings: too few to time an oscillation")
+    tc = t[idx] - y[idx] * (t[idx + 1] - t[idx]) / (y[idx + 1] - y[idx])
+    return float((idx.size - 1) / (2.0 * (tc[-1] - tc[0])))
+
+
+@dataclass(frozen=True)
+class LawMeasurement:
+    """Sag [m] per contact (measured, predicted), heave frequency [Hz] (measured, predicted)."""
+
+    sag: dict
+    sag_predicted: dict
+    frequency: float
+    frequency_predicted: float
+
+    def sag_errors(self) -> dict[str, float]:
+        return {k: self.sag[k] / self.sag_predicted[k] - 1.0 for k in self.sag_predicted}
+
+    @property
+    def frequency_error(self) -> float:
+        return self.frequency / self.frequency_predicted - 1.0
+
+
+def measure_mujoco(p: Params, dt: float = 1e-4, periods: int = 20, amplitude: float = 1e-3) -> LawMeasurement:
+    """Sag at rest and undamped heave frequency of the MuJoCo robot under ``contact="law"``.
+
+    The heave run starts at rest with the contact damping set to zero and the velocity of the
+    predicted heave mode (``amplitude`` m/s vertically, ~5 um of travel); its frequency is timed on
+    that mode's velocity. ``dt`` resolves the law (at 1e-4 s RK4's phase error is < 1e-6).
+    """
+    bm = build_model(p, physics="real", contact="law", dt=dt)
+    m = bm.model
+    d = mujoco.MjData(m)
+    rest(bm, d)
+    sag = {key: -float(d.contact[i].dist) for key, i in _contacts(bm, d).items()}
+    mode = heave_mode(bm, d)
+    m.pair_solref[:, 1] = 0.0                 # undamped: only the springs and the masses
+    d.qvel[:] = amplitude * mode.qvel
+    n = int(round(periods / mode.frequency / dt))
+    y = np.empty(n)
+    for i in range(n):
+        mujoco.mj_step(m, d)
+        y[i] = mode.modal_row @ d.qvel
+    f = modal_frequency((np.arange(n) + 1) * dt, y)
+    return LawMeasurement(sag, predicted_sag(p), f, mode.frequency)
