@@ -27,7 +27,7 @@ from analytic import Params
 from .robot import BuiltModel, build_model, contact_law_of
 
 
-__all__ = ["SAG_TOL", "FREQ_TOL", "static_loads", "predicted_sag", "HeaveMode", "rest", "heave_mode",
+__all__ = ["SAG_TOL", "FREQ_TOL", "static_loads", "predicted_sag", "HeaveMode", "rest", "heave_of", "heave_mode",
            "modal_frequency", "LawMeasurement", "measure_mujoco"]
 
 
@@ -113,14 +113,22 @@ def heave_mode(bm: BuiltModel, d: mujoco.MjData) -> HeaveMode:
         r[m.jnt_dofadr[bm.ids[f"jnt_rotor_{side}"]]] = 1.0
         r[m.jnt_dofadr[bm.ids[f"jnt_{side}"]]] = -p.gear_sense * p.p_G
         grip.append(r)
-    Jn = np.array(rows_n)
-    N = sla.null_space(np.array(grip))
+    return heave_of(M, np.array(rows_n), np.array(k), np.array(grip), vertical=2)
+
+
+def heave_of(M: np.ndarray, Jn: np.ndarray, k: np.ndarray, G: np.ndarray, vertical: int) -> HeaveMode:
+    """Heave mode of mass matrix M (nv, nv), contact normals Jn (nc, nv) with stiffnesses k (nc,), constraints G.
+
+    ``vertical``: the index of the chassis' vertical speed in the velocity vector (the mode is the one
+    with the largest share of it, scaled to 1 m/s there).
+    """
+    N = sla.null_space(G)
     K = Jn.T @ np.diag(k) @ Jn
     w2, X = sla.eigh(N.T @ K @ N, N.T @ M @ N)
     shapes = N @ X
-    share = np.abs(shapes[2]) / np.linalg.norm(shapes, axis=0)
+    share = np.abs(shapes[vertical]) / np.linalg.norm(shapes, axis=0)
     j = int(np.argmax(share))
-    v = shapes[:, j] / shapes[2, j]
+    v = shapes[:, j] / shapes[vertical, j]
     return HeaveMode(float(np.sqrt(w2[j]) / (2 * np.pi)), v, X[:, j] @ N.T @ M,
                      np.sqrt(np.clip(w2, 0, None)) / (2 * np.pi))
 

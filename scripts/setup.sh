@@ -35,6 +35,10 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e ".[test]"
+# the second simulator (diffbot simulate --model drake); optional: without it those commands exit 2
+# and say how to install it. 1.51.1 is the newest release with a wheel for Python 3.11.
+drake_req=$(.venv/bin/python -c 'import tomllib; print(*tomllib.load(open("pyproject.toml", "rb"))["project"]["optional-dependencies"]["drake"])')
+.venv/bin/python -m pip install -q $drake_req || echo "setup: the optional extra diffbot-mj[drake] ($drake_req) is not installed" >&2
 
 if [ -f tests/node/package.json ]; then
   (cd tests/node && if [ -f package-lock.json ]; then npm ci --silent --no-audit --no-fund; else npm install --silent --no-audit --no-fund; fi)

@@ -75,3 +75,18 @@ def test_bad_contact_inputs_are_named():
     for name, value in (("k_wheel", 0.0), ("k_caster", -1.0), ("c_wheel", -0.1), ("mu_caster", -1.0)):
         with pytest.raises(ParameterError, match=f"parameter {name} = {value!r} is outside its range"):
             PAPER.replace(**{name: value})
+
+
+def test_drake_meets_the_contact_law():
+    """Drake (SAP, point contact, tau = c/k): sag within 1.1e-3 (the same statics residual as MuJoCo's),
+    heave -0.14 % at dt = 5e-5 s (SAP's dt^2 error: -0.56 % at 1e-4 s, -0.035 % at 2.5e-5 s). ~3 s."""
+    pytest.importorskip("pydrake")
+    from diffbot_mj.drake_sim import measure_drake
+
+    r = measure_drake(FIG9_REAL)
+    for key, err in r.sag_errors().items():
+        assert abs(err) < SAG_TOL, (key, err)
+    assert max(abs(e) for e in r.sag_errors().values()) < 2e-3
+    assert abs(r.frequency_error) < FREQ_TOL, (r.frequency, r.frequency_predicted)
+    # Drake's own mass matrix and Jacobians give MuJoCo's prediction: the two robots have one mass layout
+    assert r.frequency_predicted == pytest.approx(measure_mujoco(FIG9_REAL).frequency_predicted, rel=1e-6)
