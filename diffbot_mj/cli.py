@@ -199,8 +199,26 @@ def _check_memory(n_samples: int, kind: str, max_gb: float, what: str) -> None:
             "Use a larger --dt, or raise --max-memory-gb if the machine has the memory")
 
 
+def _drake_options(args) -> None:
+    """``--model drake``: the extra is installed (else exit 2 with the install command); no MuJoCo-only option."""
+    given = [o for o, v in (("--motor", args.motor), ("--integrator", args.integrator)) if v is not None]
+    if given:
+        raise UsageError(f"{' and '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to --model mujoco only; "
+                         "--model drake runs the paper's motors as its own Drake system and steps with SAP "
+                         "(drop the option)")
+    from diffbot_mj.drake_sim import DrakeMissing, require_drake
+
+    try:
+        require_drake()
+    except DrakeMissing as e:
+        raise UsageError(f"--model drake: {e}") from None
+
+
 def _mujoco_options(args, model: str) -> tuple[str, str]:
     """(motor, integrator); refused when given for a model they do not apply to."""
+    if model == "drake":
+        _drake_options(args)
+        return DEFAULT_MOTOR, DEFAULT_INTEGRATOR
     if model != "mujoco":
         given = [o for o, v in (("--motor", args.motor), ("--integrator", args.integrator),
                                 ("--physics", getattr(args, "physics", None))) if v is not None]
@@ -301,7 +319,7 @@ def cmd_simulate(args) -> int:
     params = _resolve(args)
     motor, integrator = _mujoco_options(args, args.model)
     n = _check_dt(args.dt, sc.t_end)
-    _check_memory(n + 1, "mujoco" if args.model == "mujoco" else "analytic", args.max_memory_gb,
+    _check_memory(n + 1, "mujoco" if args.model in ("mujoco", "drake") else "analytic", args.max_memory_gb,
                   f"simulate {sc.name} at dt = {args.dt:g} s")
     csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
     physics = _physics(args)
@@ -313,7 +331,7 @@ def cmd_simulate(args) -> int:
         od.manifest.update(params=sc.params(params).as_dict(), scenario=sc.name, model=args.model, dt=args.dt,
                            motor=motor if args.model == "mujoco" else None,
                            integrator=integrator if args.model == "mujoco" else None,
-                           physics=physics if args.model == "mujoco" else None,
+                           physics=physics if args.model in ("mujoco", "drake") else None,
                            seeds={"note": "deterministic: no random numbers are drawn"})
         out, final = od.path, od.out
         findings: list[tuple[float | None, str]] = []
@@ -334,6 +352,20 @@ def cmd_simulate(args) -> int:
             od.manifest["findings"] = [{"t_first": t, "finding": m} for t, m in findings]
             if slog is not None:
                 slog.findings(failures, findings=findings)
+        elif args.model == "drake":
+            from diffbot_mj.drake_sim import simulate_drake
+            from diffbot_mj.holds import judge
+
+            tr = simulate_drake(sc, params, dt=args.dt, physics=physics)
+            failures, findings, feas = judge(tr, sc.params(params), physics)
+            od.manifest["feasibility"] = feas.as_dict()
+            od.manifest["findings"] = [{"t_first": t, "finding": m} for t, m in findings]
+            if not args.no_log:
+                from diffbot_mj import mcaplog
+
+                mcaplog.write_run(out / "run.mcap", {"drake": tr}, sc.params(params),
+                                  {"scenario": sc.name, "dt": args.dt, "physics": physics}, reference=None,
+                                  run_end=("failed", failures[0][1]) if failures else None)
         else:
             tr = analytic.simulate_scenario(sc, params, model=args.model, dt=args.dt)
             try:
@@ -358,7 +390,7 @@ def cmd_simulate(args) -> int:
               f"{args.dt:g} s, model {args.model}, scenario {sc.name})")
         if not args.no_log:
             print(f"wrote {final / 'run.mcap'} ({_layout_hint()})")
-        if args.model == "mujoco":
+        if args.model in ("mujoco", "drake"):
             from analytic import COLUMNS
 
             extra = ("t",) + tuple(c for c in tr.columns if c not in COLUMNS)
@@ -591,8 +623,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="run a scenario, write DIR/trajectory.csv and DIR/run.mcap")
     p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS),
                    help="the experiment (Figs. 8-11)")
-    p.add_argument("--model", default="paper", choices=ANALYTIC_MODELS + ("mujoco",),
-                   help="which model runs: an analytic one, or the MuJoCo robot")
+    p.add_argument("--model", default="paper", choices=ANALYTIC_MODELS + ("mujoco", "drake"),
+                   help="which model runs: an analytic one, the MuJoCo robot, or the same robot in Drake "
+                        "(optional extra diffbot-mj[drake])")
     _out_args(p)
     _run_args(p, "; --model mujoco only")
     _live_args(p)

@@ -1,0 +1,96 @@
+"""The robot in Drake (diffbot_mj.drake_sim) against the rigid model, and through the CLI.
+
+Measured (Drake 1.51.1, SAP, fig9 on the paper world, 5 s; benchmarks/bench_drake.py runs 20 s and
+the other scenarios): every signal's error against the rigid model halves with dt (first order:
+omega_L 5.79e-4, 2.88e-4, 1.44e-4 of its peak at dt = 1, 0.5, 0.25 ms), the two-level extrapolation
+2 y(dt/2) - y(dt) leaves <= 2.7e-6 (omega_L) and <= 2.9e-7 m on the contact points, inside MuJoCo's
+tolerances (2e-5 of each peak, 0.1 mm). The first second measured here: ratios 1.98 ... 2.01 (i_P 2.26),
+extrapolated <= 3.9e-6 (v_B), points <= 6.4e-8 m; at rest N_L = 3.06562 N, N_K = 6.13126 N (statics 3.065625, 6.13125).
+Cost: ~12 s (two Drake runs of 1 s, a CLI run at dt = 10 ms, two refusals).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+import analytic
+from analytic import PAPER, get_scenario
+from diffbot_mj.cli import main
+from diffbot_mj.events import richardson
+from diffbot_mj.runner import ALL_COLUMNS
+
+FIG9 = get_scenario("fig9")
+
+
+@pytest.fixture(scope="module")
+def drake_sim():
+    pytest.importorskip("pydrake")
+    from diffbot_mj import drake_sim
+
+    return drake_sim
+
+
+@pytest.fixture(scope="module")
+def fig9_runs(drake_sim):
+    T = 1.0
+    runs = [drake_sim.simulate_drake(FIG9, PAPER, dt=h, t_end=T) for h in (1e-3, 5e-4)]
+    ref = analytic.simulate(FIG9.params(PAPER), FIG9.u_L, FIG9.u_P, T, dt=1e-3, model="rigid", alpha0=FIG9.alpha0)
+    return runs, ref
+
+
+def test_drake_is_first_order_and_extrapolates_to_the_rigid_model(fig9_runs):
+    (coarse, fine), ref = fig9_runs
+    r = richardson(coarse, fine, ref)
+    for s in ("i_L", "omega_L", "omega_P", "v_B", "omega_B"):
+        # first order: the error halves with dt (i_P, nearly constant in fig9's first second, is
+        # excluded from the ratio: its error is the 1e-6 start transient of a constant)
+        assert 1.8 < r[s]["coarse"] / r[s]["fine"] < 2.2, (s, r[s])
+    for s in ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B"):
+        assert r[s]["extrapolated"] <= 2e-5, (s, r[s])        # MuJoCo's signal tolerance
+        assert r[s]["extrapolated"] < r[s]["coarse"], s
+    for s in ("x_L", "y_L", "x_P", "y_P", "x_K", "y_K"):
+        assert r[s]["extrapolated"] <= 1e-4, (s, r[s])        # MuJoCo's 0.1 mm on contact points
+
+
+def test_drake_records_mujoco_s_columns_and_the_static_loads(fig9_runs):
+    from diffbot_mj.contact_law import static_loads
+
+    (coarse, _), _ = fig9_runs
+    assert coarse.columns == ALL_COLUMNS
+    n = static_loads(FIG9.params(PAPER))
+    for k in "LPK":
+        # the paper world at rest: statics, to the settle's residual motion
+        assert coarse[f"N_{k}"][0] == pytest.approx(n[k], rel=1e-4), k
+    assert coarse.meta["model"] == "drake" and coarse.meta["contact_approximation"] == "sap"
+
+
+def test_simulate_model_drake_writes_the_same_files(drake_sim, tmp_path):
+    out = tmp_path / "d"
+    assert main(["simulate", "--scenario", "fig9", "--model", "drake", "--dt", "0.01", "--out", str(out)]) == 0
+    tr = analytic.Trajectory.read_csv(out / "trajectory.csv")
+    assert np.all(np.isfinite(tr["v_B"])) and tr.t[-1] == pytest.approx(20.0)
+    from mcap.reader import make_reader
+
+    with open(out / "run.mcap", "rb") as fh:
+        topics = {c.topic for c in make_reader(fh).get_summary().channels.values()}
+    assert "/drake/state" in topics
+    assert (out / "contacts.csv").exists()
+
+
+def test_model_drake_refuses_mujoco_options(drake_sim, tmp_path, capsys):
+    rc = main(["simulate", "--scenario", "fig9", "--model", "drake", "--motor", "plugin", "--out", str(tmp_path / "x")])
+    assert rc == 2
+    assert "--motor applies to --model mujoco only" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_without_drake_the_command_exits_2_saying_how_to_install(monkeypatch, tmp_path, capsys):
+    monkeypatch.setitem(sys.modules, "pydrake", None)        # import pydrake raises ImportError
+    rc = main(["simulate", "--scenario", "fig9", "--model", "drake", "--out", str(tmp_path / "x")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "pip install 'diffbot-mj[drake]'" in err and "--model drake" in err
+    assert not (tmp_path / "x").exists()
