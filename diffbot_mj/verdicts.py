@@ -1,0 +1,190 @@
+"""Physics or simulator: a verdict on the first event from two simulators and the prediction.
+
+At the stated contact law (``physics="real"``, ``contact="law"``) each simulator's first event is
+timed from its own contact forces (:func:`diffbot_mj.events.emergent`, the thresholds the
+prediction uses) and **converged in dt**: dt is halved until the onset moves less than the
+tolerance max(5 ms, 2 %) (:func:`diffbot_mj.events.onset_tolerance`), or the study says it did not
+converge. The same is done over a stiffness sweep (every contact's k scaled by s, its damping by
+sqrt(s), so each damping ratio stays the law's) and set beside the rigid-body prediction. Labels:
+
+* ``physics``: both simulators agree with each other and with the prediction;
+* ``contact-dependent``: both agree with each other at the law but not with the rigid prediction,
+  and approach it as the contact stiffens (the answer depends on the wheel: the curve is reported);
+* ``model-disagrees``: both agree with each other at the law and do not approach the prediction as
+  the contact stiffens (the rigid prediction misses something both simulators do);
+* ``simulators-disagree``: the simulators disagree at the same law (the note names the one that
+  approaches the prediction in the stiff limit);
+* ``unresolved``: a simulator is not converged in dt at the law.
+
+Without Drake the verdict is MuJoCo's alone: ``converged`` or ``unresolved`` beside the prediction,
+and the result says the second opinion is missing. Only the first ``t_end`` seconds are simulated
+(the event's neighbourhood): these studies never need the whole run.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from analytic import Params
+from analytic.limits import Event
+
+from .events import emergent, onset_tolerance, predict_for
+
+
+__all__ = ["SIMULATORS", "LABELS", "STIFFNESS_SCALES", "MAX_HALVINGS", "run_simulator", "first_event",
+           "converged_first_event", "stiffness_curve", "same_event", "approaches", "label_of", "event_verdict"]
+
+
+SIMULATORS = ("mujoco", "drake")
+LABELS = ("physics", "contact-dependent", "model-disagrees", "simulators-disagree", "unresolved")
+#: Stiffness scales of the sweep: two decades from the law upward, five points
+STIFFNESS_SCALES = (1.0, 3.0, 10.0, 30.0, 100.0)
+#: dt is halved at most this often (1 ms -> 0.125 ms)
+MAX_HALVINGS = 3
+
+
+def _scaled(base: Params, scale: float) -> Params:
+    r = math.sqrt(scale)
+    return base.replace(k_wheel=base.k_wheel * scale, k_caster=base.k_caster * scale,
+                        c_wheel=base.c_wheel * r, c_caster=base.c_caster * r)
+
+
+def run_simulator(sim: str, sc, base: Params, dt: float, t_end: float):
+    """One run of ``sc`` on ``sim`` under ``physics="real"``, ``contact="law"``."""
+    if sim == "mujoco":
+        from .runner import simulate_scenario
+
+        return simulate_scenario(sc, base, dt=dt, t_end=t_end, model_kwargs={"physics": "real", "contact": "law"})
+    if sim == "drake":
+        from .drake_sim import simulate_drake
+
+        return simulate_drake(sc, base, dt=dt, t_end=t_end, physics="real", contact="law")
+    raise ValueError(f"unknown simulator {sim!r}; known: {', '.join(SIMULATORS)}")
+
+
+def first_event(sim: str, sc, base: Params, dt: float, t_end: float) -> Event | None:
+    tr = run_simulator(sim, sc, base, dt, t_end)
+    ev = emergent(tr, sc.params(base))
+    return ev[0] if ev else None
+
+
+def same_event(a: Event | None, b: Event | None, t_ref: float | None = None) -> bool:
+    """Same kind and contact, onsets within max(5 ms, 2 %) of ``t_ref`` (default: the later onset)."""
+    if a is None or b is None:
+        return a is None and b is None
+    tol = onset_tolerance(max(a.t, b.t) if t_ref is None else t_ref)
+    return (a.kind, a.contact) == (b.kind, b.contact) and abs(a.t - b.t) <= tol
+
+
+def _ev(e: Event | None) -> dict | None:
+    return None if e is None else {"kind": e.kind, "contact": e.contact, "t": e.t}
+
+
+def converged_first_event(sim: str, sc, base: Params, dt: float, t_end: float,
+                          max_halvings: int = MAX_HALVINGS) -> dict:
+    """The first event at dt, dt/2, ... until two successive ones are the same event (:func:`same_event`).
+
+    Returns ``{"converged", "event" (the finest run's), "dt" (its step), "runs": [{"dt", "event"}]}``.
+    """
+    runs, prev = [], None
+    h = dt
+    for k in range(max_halvings + 1):
+        e = first_event(sim, sc, base, h, t_end)
+        runs.append({"dt": h, "event": _ev(e)})
+        if k > 0 and same_event(prev, e):
+            return {"converged": True, "event": _ev(e), "dt": h, "runs": runs}
+        prev = e
+        h *= 0.5
+    return {"converged": False, "event": runs[-1]["event"], "dt": runs[-1]["dt"], "runs": runs}
+
+
+def stiffness_curve(sim: str, sc, base: Params, dt: float, t_end: float,
+                    scales: tuple = STIFFNESS_SCALES) -> list[dict]:
+    """The converged first event at each stiffness scale (k x s, c x sqrt(s))."""
+    out = []
+    for s in scales:
+        b = _scaled(base, s)
+        c = converged_first_event(sim, sc, b, dt, t_end)
+        out.append({"scale": s, "k_wheel": b.k_wheel, "k_caster": b.k_caster, **c})
+    return out
+
+
+def _as_event(d: dict | None) -> Event | None:
+    return None if d is None else Event(d["kind"], d["contact"], d["t"])
+
+
+def approaches(curve: list[dict], pred: Event | None) -> bool:
+    """Does the stiffest converged point come at least halfway closer to the prediction than the law's (or agree)?"""
+    pts = [c for c in curve if c["converged"]]
+    if not pts or pred is None:
+        return False
+    law, stiff = _as_event(pts[0]["event"]), _as_event(pts[-1]["event"])
+    if same_event(stiff, pred, pred.t):
+        return True
+    if stiff is None or law is None or (stiff.kind, stiff.contact) != (pred.kind, pred.contact):
+        return False
+    return abs(stiff.t - pred.t) <= 0.5 * abs(law.t - pred.t)
+
+
+def label_of(pred: Event | None, law: dict, curves: dict) -> tuple[str, str]:
+    """(label, note) from the prediction, each simulator's converged onset at the law and its stiffness curve."""
+    sims = list(law)
+    if any(not law[s]["converged"] for s in sims):
+        bad = [s for s in sims if not law[s]["converged"]]
+        return "unresolved", f"{', '.join(bad)} not converged in dt at the contact law (down to dt = " \
+                             f"{min(law[s]['dt'] for s in bad) * 1e3:g} ms)"
+    ev = {s: _as_event(law[s]["event"]) for s in sims}
+    if len(sims) == 1:
+        s = sims[0]
+        agrees = same_event(ev[s], pred, pred.t if pred else None)
+        return "converged", (f"{s} converged in dt, {'agrees' if agrees else 'disagrees'} with the prediction; "
+                             "the second opinion (Drake) is missing: pip install 'diffbot-mj[drake]'")
+    a, b = sims[:2]
+    if not same_event(ev[a], ev[b]):
+        near = [s for s in sims if approaches(curves.get(s, []), pred)]
+        who = (f"{' and '.join(near)} approach{'es' if len(near) == 1 else ''} the prediction in the stiff limit"
+               if near else "neither approaches the prediction in the stiff limit")
+        return "simulators-disagree", f"{a} {_fmt(ev[a])}, {b} {_fmt(ev[b])} at the same law; {who}"
+    if same_event(ev[a], pred, pred.t if pred else None) and same_event(ev[b], pred, pred.t if pred else None):
+        return "physics", f"both simulators {_fmt(ev[a])} / {_fmt(ev[b])}, the prediction {_fmt(pred)}"
+    if all(approaches(curves.get(s, []), pred) for s in sims):
+        return "contact-dependent", (f"both simulators {_fmt(ev[a])} / {_fmt(ev[b])} at the law, the rigid prediction "
+                                     f"{_fmt(pred)}; both approach it as the contact stiffens")
+    return "model-disagrees", (f"both simulators {_fmt(ev[a])} / {_fmt(ev[b])} at the law, the rigid prediction "
+                               f"{_fmt(pred)}; they do not approach it as the contact stiffens")
+
+
+def _fmt(e: Event | None) -> str:
+    return "no event" if e is None else f"{e.kind} {e.contact} at {e.t * 1e3:.2f} ms"
+
+
+def event_verdict(sc, base: Params, t_end: float, dt: float = 1e-3, simulators: tuple = SIMULATORS,
+                  scales: tuple = STIFFNESS_SCALES, curve_dt: float | None = None) -> dict:
+    """The first event's verdict (metrics.json ``"first_event_verdict"``), Drake dropped if not installed.
+
+    ``curve_dt``: the first step of each stiffness point's dt halving (default ``dt``).
+    """
+    t0 = time.perf_counter()
+    sims = list(simulators)
+    missing = None
+    if "drake" in sims:
+        from .drake_sim import DrakeMissing, require_drake
+
+        try:
+            require_drake()
+        except DrakeMissing as e:
+            sims.remove("drake")
+            missing = str(e)
+    pr = predict_for(sc, base, "real", dt=dt, t_end=t_end)
+    pred = pr.first
+    law = {s: converged_first_event(s, sc, base, dt, t_end) for s in sims}
+    curves = {s: stiffness_curve(s, sc, base, curve_dt or dt, t_end, scales) for s in sims} if len(sims) > 1 else {}
+    label, note = label_of(pred, law, curves)
+    out = {"scenario": sc.name, "t_end": t_end, "prediction": _ev(pred), "label": label, "note": note,
+           "tolerance": "max(5 ms, 2 %)", "law": {s: law[s] for s in sims}, "stiffness_curve": curves,
+           "contact_law": {k: getattr(base, k) for k in ("k_wheel", "c_wheel", "k_caster", "c_caster", "mu", "mu_caster")},
+           "wall_s": time.perf_counter() - t0}
+    if missing:
+        out["second_opinion"] = f"missing: {missing}"
+    return out
