@@ -129,7 +129,7 @@ class Prediction:
 
 
 def loads(p: Params, traj: Trajectory, physics: str = "paper",
-          wheel_spin_inertia: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+          wheel_spin_inertia: float = 0.0, products: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
     """Normal loads and wheel traction along a rigid-body trajectory.
 
     Args:
@@ -140,6 +140,10 @@ def loads(p: Params, traj: Trajectory, physics: str = "paper",
             by ``p.gear_sense``).
         wheel_spin_inertia: each wheel's own spin inertia [kg m^2] (a body in both
             worlds; the MuJoCo robot's is 0.5 m_w r^2).
+        products: the whole robot's products of inertia about its CoG (I_xz, I_yz) [kg m^2],
+            tensor elements in the body frame (a caster below the axle makes I_xz != 0); the
+            yawing robot's angular momentum (I_xz, I_yz, J_T) omega_B adds the moments
+            (I_xz dw_B - I_yz w_B^2) about x and (I_yz dw_B + I_xz w_B^2) about y.
 
     Returns:
         normal (n, 3) [N] in :data:`CONTACTS` order, traction (n, 2, 2) [N].
@@ -162,8 +166,9 @@ def loads(p: Params, traj: Trajectory, physics: str = "paper",
         j_ax = p.J - wheel_spin_inertia / p.p_G**2         # the rotor body's axial inertia
         H = H + p.gear_sense * j_ax * w.sum(axis=1)
         dH = dH + p.gear_sense * j_ax * dw.sum(axis=1)
-    dH_x = -w_B * H                                       # z x y = -x: gyroscopic roll moment
-    dH_y = dH
+    I_xz, I_yz = products
+    dH_x = -w_B * H + I_xz * dw_B - I_yz * w_B**2          # z x y = -x: gyroscopic roll moment
+    dH_y = dH + I_yz * dw_B + I_xz * w_B**2
     a = 0.5 * (p.l_P - p.l_L)
     mg = p.m * p.g
     # moments about the ground point below B (docs/limits.md, eq. L1-L3)
@@ -262,7 +267,7 @@ def events_of(t: np.ndarray, normal: np.ndarray, demand: np.ndarray, mu: float,
 
 
 def predict(p: Params, traj: Trajectory, physics: str = "paper", wheel_spin_inertia: float = 0.0,
-            tip_hold: float = 0.05) -> Prediction:
+            tip_hold: float = 0.05, products: tuple[float, float] = (0.0, 0.0)) -> Prediction:
     """Predicted limits of the paper's model along ``traj`` (see the module docstring).
 
     Args:
@@ -271,8 +276,9 @@ def predict(p: Params, traj: Trajectory, physics: str = "paper", wheel_spin_iner
         physics: ``paper`` | ``real``.
         wheel_spin_inertia: each wheel's own spin inertia [kg m^2].
         tip_hold: how long a lift-off must last to be a tip [s].
+        products: (I_xz, I_yz) about the CoG [kg m^2] (:func:`loads`).
     """
-    normal, traction = loads(p, traj, physics, wheel_spin_inertia)
+    normal, traction = loads(p, traj, physics, wheel_spin_inertia, products)
     demand = demand_of(normal, traction)
     t = np.asarray(traj.t, float)
     notes = ("lateral force split between the wheels in proportion to their normal loads (statically "

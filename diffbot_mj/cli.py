@@ -413,6 +413,35 @@ def _target(name: str):
     return analytic.get_scenario(name)
 
 
+def _simulators(text: str) -> tuple[str, ...]:
+    """``--simulators``: a comma list of mujoco (always, first) and drake."""
+    from diffbot_mj.verdicts import SIMULATORS
+
+    names = [t.strip() for t in str(text).split(",")]
+    bad = [n for n in names if n not in SIMULATORS]
+    if bad or not names:
+        raise UsageError(f"--simulators {text!r}: unknown simulator(s) {bad}; allowed: a comma list of "
+                         f"{', '.join(SIMULATORS)} (e.g. mujoco,drake)")
+    if len(set(names)) != len(names):
+        raise UsageError(f"--simulators {text!r}: a simulator is named twice; name each once")
+    if "mujoco" not in names:
+        raise UsageError(f"--simulators {text!r}: compare always runs MuJoCo; allowed: mujoco or mujoco,drake")
+    return tuple(names)
+
+
+def _print_drake(metrics: dict) -> None:
+    d = metrics.get("simulators", {}).get("drake", {})
+    if "signals" in d:
+        worst = max(d["signals"].items(), key=lambda kv: -1 if kv[1]["max_rel"] is None else kv[1]["max_rel"])
+        print(f"Drake vs rigid model: worst signal {worst[0]} max relative error {worst[1]['max_rel']:.3g}; "
+              f"final contact points within {max(d['points'].values()) * 1e3:.4g} mm ({d['contact']} contact, SAP)")
+    if "steady_rel" in d:
+        print(f"Drake final sample vs rigid steady state: worst relative {max(d['steady_rel'].values()):.3g}")
+    v = metrics.get("first_event_verdict")
+    if v:
+        print(f"first event verdict: {v['label']}: {v['note']}")
+
+
 def cmd_compare(args) -> int:
     tgt = _target(args.scenario)
     what = f"case {tgt.name}" if tgt.name in analytic.CASES else f"scenario {tgt.name}"
@@ -420,6 +449,14 @@ def cmd_compare(args) -> int:
     params = _resolve(args)
     motor, integrator = _mujoco_options(args, "mujoco")
     physics = _physics(args)
+    sims = _simulators(args.simulators)
+    if "drake" in sims:
+        from diffbot_mj.drake_sim import DrakeMissing, require_drake
+
+        try:
+            require_drake()
+        except DrakeMissing as e:
+            raise UsageError(f"--simulators {args.simulators}: {e}") from None
     import diffbot_mj
     from diffbot_mj.comparison import case_scenario
     from diffbot_mj.runlog import streaming_log
@@ -448,6 +485,10 @@ def cmd_compare(args) -> int:
             from diffbot_mj.holds import real_physics_verdict
 
             real_physics_verdict(res)
+        if "drake" in sims:
+            from diffbot_mj.verdicts import drake_beside
+
+            drake_beside(res, args.dt, physics)
         from diffbot_mj.run_all import write_compare_outputs
 
         case_p = tgt.params(params) if tgt.name in analytic.CASES else None
@@ -460,8 +501,10 @@ def cmd_compare(args) -> int:
         for f in res.metrics.get("findings", []):
             print(f"FINDING: {f}")
         for e in res.metrics["events"]:
-            print(f"event {e['kind']} {e['contact']}: predicted t = {e['predicted_t']}, MuJoCo t = {e['mujoco_t']}; "
-                  f"{e['note']}")
+            print(f"event {e['kind']} {e['contact']}: predicted t = {e['predicted_t']}, MuJoCo t = {e['mujoco_t']}"
+                  + (f", Drake t = {e['drake_t']}" if "drake_t" in e else "") + f"; {e['note']}")
+        if "drake" in sims:
+            _print_drake(res.metrics)
         final = od.out
         print(f"wrote {final / 'metrics.json'}, {final / 'trajectory.csv'}"
               + ("" if args.no_log else f", {final / 'run.mcap'} ({_layout_hint()})"))
@@ -636,6 +679,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("compare", help="MuJoCo against both analytic models; DIR/metrics.json")
     p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS) + sorted(analytic.CASES),
                    help="a scenario, or a steady-state case A-D")
+    p.add_argument("--simulators", default="mujoco", metavar="LIST",
+                   help="mujoco, or mujoco,drake: also run the same robot in Drake (optional extra "
+                        "diffbot-mj[drake]) against the rigid model and, on --physics real, give the first event "
+                        "a verdict from both simulators and the prediction (default mujoco)")
     _out_args(p)
     _run_args(p)
     _live_args(p)

@@ -27,11 +27,12 @@ from analytic.limits import (CONTACTS, HOLD, LIFT_FRACTION, SATURATION_FRACTION,
 from .robot import MIN_SUPPORT_MARGIN, WHEEL_MASS, build_model, cog_inside_support, inertia_report
 
 
-__all__ = ["TIP_ANGLE", "PredictionUnavailable", "wheel_spin_inertia", "compiled_cog_height", "predict_for",
+__all__ = ["TIP_ANGLE", "PredictionUnavailable", "wheel_spin_inertia", "compiled_cog_height", "compiled_products",
+           "predict_for",
            "emergent", "onset_tolerance", "compare_events", "sweep_columns", "first_event_agrees", "Verdict",
            "convergence", "MAGNITUDE_REL_TOL", "FRACTION_ABS_TOL", "standard_quantities", "verdicts",
            "SETTLED_LOAD_TOL", "contact_trust", "richardson", "onset_quantity", "attach_verdict",
-           "first_event_status", "judge_first_event"]
+           "first_event_status", "judge_first_event", "crossings", "predicted_crossings", "first_by_crossing"]
 
 
 # LIFT_FRACTION, SATURATION_FRACTION and HOLD (imported above) are analytic.limits': the prediction
@@ -55,6 +56,13 @@ def compiled_cog_height(p: Params, physics: str = DEFAULT_PHYSICS) -> float:
     """Height of the compiled robot's CoG above the ground [m] (``h_T`` of the world that is built)."""
     bm = build_model(p, physics=physics, outrigger=False if physics == "real" else "auto")
     return p.r + inertia_report(bm.model, bm.ids["chassis"])["z_T"]
+
+
+def compiled_products(p: Params, physics: str = DEFAULT_PHYSICS) -> tuple[float, float]:
+    """The compiled robot's products of inertia (I_xz, I_yz) about its CoG [kg m^2] (the caster below the axle)."""
+    bm = build_model(p, physics=physics, outrigger=False if physics == "real" else "auto")
+    rep = inertia_report(bm.model, bm.ids["chassis"])
+    return rep["I_xz"], rep["I_yz"]
 
 
 def predict_for(sc, base: Params, physics: str = DEFAULT_PHYSICS, dt: float = DEFAULT_DT, t_end: float | None = None,
@@ -88,7 +96,7 @@ def predict_for(sc, base: Params, physics: str = DEFAULT_PHYSICS, dt: float = DE
         rig = Trajectory(rigid.data[:n], rigid.columns, rigid.meta)
     else:
         rig = analytic.simulate(p, sc.u_L, sc.u_P, T, dt=dt, model="rigid", alpha0=sc.alpha0)
-    return _limits.predict(p, rig, physics, wheel_spin_inertia(p), tip_hold)
+    return _limits.predict(p, rig, physics, wheel_spin_inertia(p), tip_hold, compiled_products(p, physics))
 
 
 def emergent(tr: Trajectory, p: Params, hold: float = HOLD, lift_fraction: float = LIFT_FRACTION,
@@ -444,6 +452,8 @@ def first_event_status(rows: list[dict]) -> str | None:
     first = next((r for r in rows if r.get("first")), None)
     if first is None:
         return None
+    if first.get("tips_at_rest"):
+        return "tips at rest"
     if first.get("agrees"):
         return "agrees"
     return "simulator-dependent" if first.get("verdict") == "simulator-dependent" else "does not agree"
@@ -454,7 +464,7 @@ def judge_first_event(sc, base: Params, physics: str, rows: list[dict], dt: floa
     """Where the first event disagrees, run :func:`verdicts` (4 MuJoCo runs) long enough to time it
     (``margin`` past the later of the two onsets, at most ``t_end``) and :func:`attach_verdict`."""
     first = next((r for r in rows if r.get("first")), None)
-    if first is None or first.get("agrees") or first["mujoco_t"] is None:
+    if first is None or first.get("agrees") or first.get("tips_at_rest") or first["mujoco_t"] is None:
         return rows
     ts = [t for t in (first["predicted_t"], first["mujoco_t"]) if t is not None]
     T = max(ts) + margin
@@ -462,3 +472,86 @@ def judge_first_event(sc, base: Params, physics: str, rows: list[dict], dt: floa
         T = min(T, float(t_end))
     T = max(dt, round(T / dt) * dt)
     return attach_verdict(rows, verdicts(sc, base, physics, dt=dt, t_end=T, motor=motor))
+
+
+def crossings(tr: Trajectory, p: Params) -> list[Event]:
+    """MuJoCo's (or Drake's) first crossing of each event's threshold: :func:`emergent` without the hold."""
+    return emergent(tr, p, hold=0.0)
+
+
+def predicted_crossings(pred: Prediction, p: Params, tip_hold: float = 0.05) -> list[Event]:
+    """The prediction's first crossing of each threshold (:func:`analytic.limits.events_of` without the hold)."""
+    return list(_limits.events_of(pred.t, pred.normal, pred.demand, pred.mu, tip_hold, p.m * p.g, hold=0.0))
+
+
+def _tie(events: list[Event]) -> list[Event]:
+    """The first event and every other one within max(5 ms, 2 %) of it: near-simultaneous firsts are one tie."""
+    if not events:
+        return []
+    t0 = min(e.t for e in events)
+    return [e for e in events if e.t <= t0 + onset_tolerance(t0)]
+
+
+def first_by_crossing(rows: list[dict], pred_x: list[Event], em_x: list[Event], p: Params, physics: str,
+                      pred: Prediction | None = None, tr: Trajectory | None = None) -> list[dict]:
+    """Judge the first event by first crossings, in place (docs/limits.md "Event definitions").
+
+    Every row gains ``predicted_t_first`` and ``mujoco_t_first`` (the first sample beyond the threshold,
+    however briefly) beside ``predicted_t`` / ``mujoco_t`` (the first episode that persists for the
+    hold). The first event of each side is its earliest crossing; crossings within max(5 ms, 2 %) of
+    it form one ``tie`` (a race of near-simultaneous events is not a disagreement). It ``agrees`` when
+    the two ties share an event whose crossings are within the tolerance. Slip rows gain the wheel's
+    peak friction demand on each side and the slip boundary in mu (peak / 0.999): the well-conditioned
+    quantity where the demand approaches mu slowly. A robot whose CoG is outside its support triangle
+    under ``physics="real"`` ``tips at rest``: reported with its static margin, never as an agreement.
+    """
+    px = {(e.kind, e.contact): e for e in pred_x}
+    ex = {(e.kind, e.contact): e for e in em_x}
+    keyed = {(r["kind"], r["contact"]): r for r in rows}
+    for key in set(px) | set(ex):
+        if key not in keyed:
+            r = {"kind": key[0], "contact": key[1], "predicted_t": None, "mujoco_t": None,
+                 "note": "a crossing that never persists for the hold"}
+            rows.append(r)
+            keyed[key] = r
+    for key, r in keyed.items():
+        r["predicted_t_first"] = px[key].t if key in px else None
+        r["mujoco_t_first"] = ex[key].t if key in ex else None
+        r.pop("first", None)
+        r.pop("agrees", None)
+    tp, te = _tie(pred_x), _tie(em_x)
+    agrees = any((e.kind, e.contact) in ex and abs(ex[(e.kind, e.contact)].t - e.t) <= onset_tolerance(e.t)
+                 for e in tp if (e.kind, e.contact) in {(x.kind, x.contact) for x in te})
+    tie = sorted({(e.kind, e.contact) for e in tp} | {(e.kind, e.contact) for e in te})
+    for key in tie:
+        r = keyed[key]
+        r["first"] = True
+        r["agrees"] = bool(agrees)
+        if len(tie) > 1:
+            r["tie"] = [f"{k} {c}" for k, c in tie]
+        r["note"] += "; first event (by first crossing" + (", a tie of " + ", ".join(r["tie"]) if len(tie) > 1 else "") + ")"
+    inside, margin = cog_inside_support(p)
+    if physics == "real" and not inside:
+        for key in tie:
+            keyed[key]["agrees"] = None
+            keyed[key]["tips_at_rest"] = True
+            keyed[key]["note"] += (f"; tips at rest: the CoG is {-margin * 1e3:.1f} mm outside the support triangle "
+                                   "(static margin), the robot falls before t = 0: not an agreement")
+    if pred is not None:
+        for w, name in enumerate(CONTACTS[:2]):
+            r = keyed.get(("slip", name))
+            if r is None:
+                continue
+            loaded = pred.normal[:, w] >= LIFT_FRACTION * p.m * p.g
+            pk = float(np.max(np.where(loaded, pred.demand[:, w], 0.0)))
+            r["peak_demand_predicted"] = pk
+            r["mu_boundary_predicted"] = pk / SATURATION_FRACTION
+            if tr is not None:
+                k = _KEYS[name]
+                ok = np.asarray(tr[f"N_{k}"]) >= LIFT_FRACTION * p.m * p.g
+                pm = float(np.max(np.where(ok, np.asarray(tr[f"fd_{k}"]), 0.0)))
+                r["peak_demand_mujoco"] = pm
+                r["mu_boundary_mujoco"] = pm / SATURATION_FRACTION
+    rows.sort(key=lambda r: min([t for t in (r.get("predicted_t_first"), r.get("mujoco_t_first"), r["predicted_t"],
+                                            r["mujoco_t"]) if t is not None], default=np.inf))
+    return rows

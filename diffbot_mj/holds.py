@@ -88,7 +88,10 @@ def events_side_by_side(sc, params: Params, physics: str, tr, dt: float = DEFAUL
                               rigid=rigid)
     except ev.PredictionUnavailable as e:
         return None, ev.compare_events([], em), str(e)
-    return pred, ev.compare_events(pred, em), ""
+    p = sc.params(params)
+    rows = ev.first_by_crossing(ev.compare_events(pred, em), ev.predicted_crossings(pred, p), ev.crossings(tr, p), p,
+                                physics, pred, tr)
+    return pred, rows, ""
 
 
 @dataclass

@@ -33,7 +33,8 @@ from .events import emergent, onset_tolerance, predict_for
 
 
 __all__ = ["SIMULATORS", "LABELS", "STIFFNESS_SCALES", "MAX_HALVINGS", "run_simulator", "first_event",
-           "converged_first_event", "stiffness_curve", "same_event", "approaches", "label_of", "event_verdict"]
+           "converged_first_event", "stiffness_curve", "same_event", "approaches", "label_of", "event_verdict",
+           "verdict_window", "drake_beside"]
 
 
 SIMULATORS = ("mujoco", "drake")
@@ -188,3 +189,67 @@ def event_verdict(sc, base: Params, t_end: float, dt: float = 1e-3, simulators: 
     if missing:
         out["second_opinion"] = f"missing: {missing}"
     return out
+
+
+def verdict_window(pred: Event | None, t_end: float) -> float:
+    """How much of the run the event studies simulate [s]: 0.1 s or 4x the predicted first onset, within the run."""
+    return float(min(t_end, max(0.1, 4.0 * (pred.t if pred else 0.0))))
+
+
+def drake_beside(res, dt: float, physics: str) -> dict:
+    """Drake's run of a :func:`diffbot_mj.compare` result's experiment, set beside MuJoCo's (in place and returned).
+
+    Adds ``metrics["simulators"]["drake"]``: Drake against the rigid model (the same per-signal
+    measure, :func:`diffbot_mj.comparison.signal_errors`, and final contact-point distances) for a
+    scenario, or its final sample against the rigid steady state for a case; ``drake_t`` on every
+    ``metrics["events"]`` row (Drake's own events, rows for Drake-only events added); under
+    ``physics="real"`` the first event's :func:`event_verdict` (``metrics["first_event_verdict"]``) and its
+    ``label`` on the first-event row. Under ``real`` Drake runs the contact law (its only compliant
+    contact); under ``paper`` its stiff contact.
+    """
+    import numpy as np
+
+    from .comparison import POINTS, signal_errors
+    from .drake_sim import simulate_drake
+
+    sc, p = res.scenario, res.params
+    t0 = time.perf_counter()
+    tr = simulate_drake(sc, res.params, dt=dt, physics=physics, contact="law" if physics == "real" else "solver")
+    block = {"contact": tr.meta["contact"], "contact_approximation": "sap", "drake": tr.meta["drake"],
+             "wall_s": time.perf_counter() - t0}
+    rigid = res.references.get("rigid")
+    if rigid is not None:
+        block["signals"] = signal_errors(tr, rigid, p)
+        n = len(tr.t)
+        block["points"] = {k: float(np.hypot(tr[f"x_{k}"][-1] - rigid[f"x_{k}"][n - 1],
+                                             tr[f"y_{k}"][-1] - rigid[f"y_{k}"][n - 1])) for k in POINTS}
+    elif res.steady_states:
+        ss = res.steady_states["rigid"]
+        block["steady_rel"] = {s: abs(float(tr[s][-1]) - ss[s]) / max(abs(ss[s]), 1e-300)
+                               for s in ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")}
+    res.metrics.setdefault("simulators", {})["drake"] = block
+    rows = res.metrics.get("events") or []
+    if rows or physics == "real":
+        dev = {(e.kind, e.contact): e for e in emergent(tr, p)}
+        seen = set()
+        for r in rows:
+            e = dev.get((r["kind"], r["contact"]))
+            r["drake_t"] = e.t if e else None
+            seen.add((r["kind"], r["contact"]))
+        for key, e in dev.items():
+            if key not in seen:
+                rows.append({"kind": e.kind, "contact": e.contact, "predicted_t": None, "mujoco_t": None,
+                             "drake_t": e.t, "note": f"Drake only ({e.note})"})
+        res.metrics["events"] = rows
+    if physics == "real":
+        try:
+            pred = predict_for(sc, res.params, "real", dt=dt).first
+        except ValueError:
+            pred = None
+        if pred is not None:
+            v = event_verdict(sc, res.params, verdict_window(pred, float(res.trajectory.t[-1])), dt=dt)
+            res.metrics["first_event_verdict"] = v
+            for r in rows:
+                if r.get("first"):
+                    r["label"] = v["label"]
+    return block

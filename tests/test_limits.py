@@ -27,12 +27,13 @@ def test_predicted_loads_and_demand_match_mujoco_in_the_paper_world(fig9_paper):
     tr, pr = fig9_paper
     n = len(tr.t)
     assert n == len(pr.t)
-    # Budget (measured, fig9, dt = 1 ms, 20 s): |N_pred - N_mujoco| <= 2.2e-4 N on the
-    # wheels, 4.3e-4 N on the caster (of 3.1 N and 6.2 N: the soft-contact residual
-    # that grows with the 7.7e-6 kinematic residual); friction demand within 4.3e-4
+    # Budget (measured, fig9, dt = 1 ms, 20 s): |N_pred - N_mujoco| <= 8.1e-5 N on the
+    # wheels, 1.6e-4 N on the caster (of 3.1 N and 6.2 N: the soft-contact residual
+    # that grows with the 7.7e-6 kinematic residual; without the caster's product of inertia
+    # I_xz = 7e-6 kg m^2 in the prediction they were 2.2e-4 and 4.3e-4); friction demand within 4.3e-4
     # (of 5.59) with the lateral force split in proportion to the normal loads.
     # Tolerances: 2x the measured maxima.
-    for c, k, tol in ((0, "L", 4.4e-4), (1, "P", 4.4e-4), (2, "K", 8.6e-4)):
+    for c, k, tol in ((0, "L", 1.7e-4), (1, "P", 1.7e-4), (2, "K", 3.3e-4)):
         assert np.max(np.abs(pr.normal[:, c] - tr[f"N_{k}"])) <= tol, k
     for w, k in enumerate("LP"):
         assert np.max(np.abs(pr.demand[1:, w] - tr[f"fd_{k}"][1:])) <= 8.6e-4, k
