@@ -32,7 +32,7 @@ __all__ = ["TIP_ANGLE", "PredictionUnavailable", "wheel_spin_inertia", "compiled
            "emergent", "onset_tolerance", "compare_events", "sweep_columns", "first_event_agrees", "Verdict",
            "convergence", "MAGNITUDE_REL_TOL", "FRACTION_ABS_TOL", "standard_quantities", "verdicts",
            "SETTLED_LOAD_TOL", "contact_trust", "richardson", "onset_quantity", "attach_verdict",
-           "first_event_status", "judge_first_event", "crossings", "predicted_crossings", "first_by_crossing"]
+           "first_event_status", "judge_first_event", "crossings", "predicted_crossings", "first_tie", "first_by_crossing"]
 
 
 # LIFT_FRACTION, SATURATION_FRACTION and HOLD (imported above) are analytic.limits': the prediction
@@ -484,7 +484,7 @@ def predicted_crossings(pred: Prediction, p: Params, tip_hold: float = 0.05) -> 
     return list(_limits.events_of(pred.t, pred.normal, pred.demand, pred.mu, tip_hold, p.m * p.g, hold=0.0))
 
 
-def _tie(events: list[Event]) -> list[Event]:
+def first_tie(events: list[Event]) -> list[Event]:
     """The first event and every other one within max(5 ms, 2 %) of it: near-simultaneous firsts are one tie."""
     if not events:
         return []
@@ -519,7 +519,7 @@ def first_by_crossing(rows: list[dict], pred_x: list[Event], em_x: list[Event], 
         r["mujoco_t_first"] = ex[key].t if key in ex else None
         r.pop("first", None)
         r.pop("agrees", None)
-    tp, te = _tie(pred_x), _tie(em_x)
+    tp, te = first_tie(pred_x), first_tie(em_x)
     agrees = any((e.kind, e.contact) in ex and abs(ex[(e.kind, e.contact)].t - e.t) <= onset_tolerance(e.t)
                  for e in tp if (e.kind, e.contact) in {(x.kind, x.contact) for x in te})
     tie = sorted({(e.kind, e.contact) for e in tp} | {(e.kind, e.contact) for e in te})

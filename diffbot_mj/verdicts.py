@@ -29,7 +29,8 @@ import time
 from analytic import Params
 from analytic.limits import Event
 
-from .events import emergent, onset_tolerance, predict_for
+from .robot import cog_inside_support
+from .events import first_tie, contact_trust, crossings, emergent, onset_tolerance, predict_for, predicted_crossings
 
 
 __all__ = ["SIMULATORS", "LABELS", "STIFFNESS_SCALES", "MAX_HALVINGS", "run_simulator", "first_event",
@@ -64,38 +65,67 @@ def run_simulator(sim: str, sc, base: Params, dt: float, t_end: float):
     raise ValueError(f"unknown simulator {sim!r}; known: {', '.join(SIMULATORS)}")
 
 
-def first_event(sim: str, sc, base: Params, dt: float, t_end: float) -> Event | None:
+def first_event(sim: str, sc, base: Params, dt: float, t_end: float) -> tuple[list[Event], bool]:
+    """(the first event's tie by first crossing, whether the run can be trusted) of one run.
+
+    Trusted: no divergence, and the settled contacts carry the robot's weight
+    (:func:`diffbot_mj.events.contact_trust`): a contact too stiff for the step chatters silently.
+    """
     tr = run_simulator(sim, sc, base, dt, t_end)
-    ev = emergent(tr, sc.params(base))
-    return ev[0] if ev else None
+    p = sc.params(base)
+    ok, _ = contact_trust(tr, p)
+    ok = ok and tr.meta.get("diverged_at") is None
+    return first_tie(crossings(tr, p)), bool(ok)
 
 
-def same_event(a: Event | None, b: Event | None, t_ref: float | None = None) -> bool:
-    """Same kind and contact, onsets within max(5 ms, 2 %) of ``t_ref`` (default: the later onset)."""
-    if a is None or b is None:
-        return a is None and b is None
-    tol = onset_tolerance(max(a.t, b.t) if t_ref is None else t_ref)
-    return (a.kind, a.contact) == (b.kind, b.contact) and abs(a.t - b.t) <= tol
+def _key_times(tie) -> dict:
+    return {(e.kind, e.contact): e.t for e in tie}
 
 
-def _ev(e: Event | None) -> dict | None:
-    return None if e is None else {"kind": e.kind, "contact": e.contact, "t": e.t}
+def same_event(a, b, t_ref: float | None = None) -> bool:
+    """Two first events (each an :class:`Event` or a tie, a list of them, or None) are the same: they share
+    a kind and contact whose onsets are within max(5 ms, 2 %) of ``t_ref`` (default: the later onset)."""
+    a = [] if a is None else ([a] if isinstance(a, Event) else list(a))
+    b = [] if b is None else ([b] if isinstance(b, Event) else list(b))
+    if not a or not b:
+        return not a and not b
+    ta, tb = _key_times(a), _key_times(b)
+    for key in set(ta) & set(tb):
+        tol = onset_tolerance(max(ta[key], tb[key]) if t_ref is None else t_ref)
+        if abs(ta[key] - tb[key]) <= tol:
+            return True
+    return False
+
+
+def _ev(tie) -> dict | None:
+    """JSON of a first event: its earliest member, and the whole tie."""
+    if not tie:
+        return None
+    e = min(tie, key=lambda x: x.t)
+    return {"kind": e.kind, "contact": e.contact, "t": e.t,
+            "tie": [{"kind": x.kind, "contact": x.contact, "t": x.t} for x in tie]}
+
+
+def _tie_of(d: dict | None) -> list[Event]:
+    if d is None:
+        return []
+    return [Event(x["kind"], x["contact"], x["t"]) for x in d.get("tie", [d])]
 
 
 def converged_first_event(sim: str, sc, base: Params, dt: float, t_end: float,
                           max_halvings: int = MAX_HALVINGS) -> dict:
-    """The first event at dt, dt/2, ... until two successive ones are the same event (:func:`same_event`).
+    """The first event at dt, dt/2, ... until two successive trusted runs give the same event (:func:`same_event`).
 
-    Returns ``{"converged", "event" (the finest run's), "dt" (its step), "runs": [{"dt", "event"}]}``.
+    Returns ``{"converged", "event" (the finest run's), "dt" (its step), "runs": [{"dt", "event", "trusted"}]}``.
     """
     runs, prev = [], None
     h = dt
     for k in range(max_halvings + 1):
-        e = first_event(sim, sc, base, h, t_end)
-        runs.append({"dt": h, "event": _ev(e)})
-        if k > 0 and same_event(prev, e):
-            return {"converged": True, "event": _ev(e), "dt": h, "runs": runs}
-        prev = e
+        tie, ok = first_event(sim, sc, base, h, t_end)
+        runs.append({"dt": h, "event": _ev(tie), "trusted": ok})
+        if ok and prev is not None and same_event(prev, tie):
+            return {"converged": True, "event": _ev(tie), "dt": h, "runs": runs}
+        prev = tie if ok else None
         h *= 0.5
     return {"converged": False, "event": runs[-1]["event"], "dt": runs[-1]["dt"], "runs": runs}
 
@@ -115,39 +145,44 @@ def _as_event(d: dict | None) -> Event | None:
     return None if d is None else Event(d["kind"], d["contact"], d["t"])
 
 
-def approaches(curve: list[dict], pred: Event | None) -> bool:
-    """Does the stiffest converged point come at least halfway closer to the prediction than the law's (or agree)?"""
+def approaches(curve: list[dict], pred) -> bool:
+    """Does the stiffest converged point agree with the prediction, or come at least halfway closer to it than
+    the law's point (on an event they share)?"""
+    pred = [] if pred is None else ([pred] if isinstance(pred, Event) else list(pred))
     pts = [c for c in curve if c["converged"]]
-    if not pts or pred is None:
+    if not pts or not pred:
         return False
-    law, stiff = _as_event(pts[0]["event"]), _as_event(pts[-1]["event"])
-    if same_event(stiff, pred, pred.t):
+    law, stiff = _tie_of(pts[0]["event"]), _tie_of(pts[-1]["event"])
+    if same_event(stiff, pred, min(e.t for e in pred)):
         return True
-    if stiff is None or law is None or (stiff.kind, stiff.contact) != (pred.kind, pred.contact):
-        return False
-    return abs(stiff.t - pred.t) <= 0.5 * abs(law.t - pred.t)
+    tp, tl, ts = _key_times(pred), _key_times(law), _key_times(stiff)
+    return any(abs(ts[k] - tp[k]) <= 0.5 * abs(tl[k] - tp[k]) for k in set(tp) & set(tl) & set(ts))
 
 
-def label_of(pred: Event | None, law: dict, curves: dict) -> tuple[str, str]:
-    """(label, note) from the prediction, each simulator's converged onset at the law and its stiffness curve."""
+def label_of(pred, law: dict, curves: dict) -> tuple[str, str]:
+    """(label, note) from the prediction (an Event or a tie), each simulator's converged onset at the law and
+    its stiffness curve."""
+    pred = [] if pred is None else ([pred] if isinstance(pred, Event) else list(pred))
+    t_ref = min((e.t for e in pred), default=None)
     sims = list(law)
     if any(not law[s]["converged"] for s in sims):
         bad = [s for s in sims if not law[s]["converged"]]
         return "unresolved", f"{', '.join(bad)} not converged in dt at the contact law (down to dt = " \
                              f"{min(law[s]['dt'] for s in bad) * 1e3:g} ms)"
-    ev = {s: _as_event(law[s]["event"]) for s in sims}
+    ev = {s: _tie_of(law[s]["event"]) for s in sims}
     if len(sims) == 1:
         s = sims[0]
-        agrees = same_event(ev[s], pred, pred.t if pred else None)
-        return "converged", (f"{s} converged in dt, {'agrees' if agrees else 'disagrees'} with the prediction; "
-                             "the second opinion (Drake) is missing: pip install 'diffbot-mj[drake]'")
+        agrees = same_event(ev[s], pred, t_ref)
+        return "converged", (f"{s} {_fmt(ev[s])} converged in dt, {'agrees' if agrees else 'disagrees'} with the "
+                             f"prediction {_fmt(pred)}; the second opinion (Drake) is missing: "
+                             "pip install 'diffbot-mj[drake]'")
     a, b = sims[:2]
     if not same_event(ev[a], ev[b]):
         near = [s for s in sims if approaches(curves.get(s, []), pred)]
         who = (f"{' and '.join(near)} approach{'es' if len(near) == 1 else ''} the prediction in the stiff limit"
                if near else "neither approaches the prediction in the stiff limit")
         return "simulators-disagree", f"{a} {_fmt(ev[a])}, {b} {_fmt(ev[b])} at the same law; {who}"
-    if same_event(ev[a], pred, pred.t if pred else None) and same_event(ev[b], pred, pred.t if pred else None):
+    if same_event(ev[a], pred, t_ref) and same_event(ev[b], pred, t_ref):
         return "physics", f"both simulators {_fmt(ev[a])} / {_fmt(ev[b])}, the prediction {_fmt(pred)}"
     if all(approaches(curves.get(s, []), pred) for s in sims):
         return "contact-dependent", (f"both simulators {_fmt(ev[a])} / {_fmt(ev[b])} at the law, the rigid prediction "
@@ -156,8 +191,11 @@ def label_of(pred: Event | None, law: dict, curves: dict) -> tuple[str, str]:
                                f"{_fmt(pred)}; they do not approach it as the contact stiffens")
 
 
-def _fmt(e: Event | None) -> str:
-    return "no event" if e is None else f"{e.kind} {e.contact} at {e.t * 1e3:.2f} ms"
+def _fmt(e) -> str:
+    tie = [] if e is None else ([e] if isinstance(e, Event) else list(e))
+    if not tie:
+        return "no event"
+    return " = ".join(f"{x.kind} {x.contact} at {x.t * 1e3:.2f} ms" for x in sorted(tie, key=lambda x: x.t))
 
 
 def event_verdict(sc, base: Params, t_end: float, dt: float = 1e-3, simulators: tuple = SIMULATORS,
@@ -177,12 +215,20 @@ def event_verdict(sc, base: Params, t_end: float, dt: float = 1e-3, simulators: 
         except DrakeMissing as e:
             sims.remove("drake")
             missing = str(e)
+    p = sc.params(base)
+    inside, margin = cog_inside_support(p)
+    if not inside:
+        return {"scenario": sc.name, "t_end": t_end, "prediction": None, "label": "tips at rest",
+                "note": f"the CoG is {-margin * 1e3:.1f} mm outside the support triangle: the robot falls before "
+                        "t = 0 in every simulator and the rigid prediction does not apply (no event to time)",
+                "static_margin_m": margin, "law": {}, "stiffness_curve": {}, "wall_s": time.perf_counter() - t0}
     pr = predict_for(sc, base, "real", dt=dt, t_end=t_end)
-    pred = pr.first
+    pred = first_tie(predicted_crossings(pr, p))
     law = {s: converged_first_event(s, sc, base, dt, t_end) for s in sims}
     curves = {s: stiffness_curve(s, sc, base, curve_dt or dt, t_end, scales) for s in sims} if len(sims) > 1 else {}
     label, note = label_of(pred, law, curves)
     out = {"scenario": sc.name, "t_end": t_end, "prediction": _ev(pred), "label": label, "note": note,
+           "first_by": "first crossing (no hold); near-simultaneous events within the tolerance are one tie",
            "tolerance": "max(5 ms, 2 %)", "law": {s: law[s] for s in sims}, "stiffness_curve": curves,
            "contact_law": {k: getattr(base, k) for k in ("k_wheel", "c_wheel", "k_caster", "c_caster", "mu", "mu_caster")},
            "wall_s": time.perf_counter() - t0}
@@ -243,11 +289,14 @@ def drake_beside(res, dt: float, physics: str) -> dict:
         res.metrics["events"] = rows
     if physics == "real":
         try:
-            pred = predict_for(sc, res.params, "real", dt=dt).first
+            pr = predict_for(sc, res.params, "real", dt=dt)
+            pred = first_tie(predicted_crossings(pr, sc.params(res.params)))
         except ValueError:
-            pred = None
-        if pred is not None:
-            v = event_verdict(sc, res.params, verdict_window(pred, float(res.trajectory.t[-1])), dt=dt)
+            pred = []
+        if pred or not cog_inside_support(sc.params(res.params))[0]:
+            t_first = min((e.t for e in pred), default=0.0)
+            v = event_verdict(sc, res.params, verdict_window(Event("tip", "", t_first) if pred else None,
+                                                             float(res.trajectory.t[-1])), dt=dt)
             res.metrics["first_event_verdict"] = v
             for r in rows:
                 if r.get("first"):

@@ -17,7 +17,7 @@ import diffbot_mj
 from analytic import PAPER, get_case, get_scenario
 from analytic.limits import Event, base_params
 from diffbot_mj.comparison import case_scenario
-from diffbot_mj.events import _tie, compiled_products, first_event_status, predict_for
+from diffbot_mj.events import first_tie, compiled_products, first_event_status, predict_for
 from diffbot_mj.holds import events_side_by_side
 
 FIG9 = get_scenario("fig9")
@@ -55,8 +55,8 @@ def test_the_gear_minus_one_saturation_counts_by_its_first_crossing():
 
 def test_near_simultaneous_first_events_are_one_tie():
     ev = [Event("slip", "right_wheel", 0.225), Event("slip", "left_wheel", 0.227), Event("lift_off", "caster", 0.4)]
-    assert [(e.contact) for e in _tie(ev)] == ["right_wheel", "left_wheel"]
-    assert _tie([Event("slip", "right_wheel", 1.0), Event("slip", "left_wheel", 1.03)])[1:] == []
+    assert [(e.contact) for e in first_tie(ev)] == ["right_wheel", "left_wheel"]
+    assert first_tie([Event("slip", "right_wheel", 1.0), Event("slip", "left_wheel", 1.03)])[1:] == []
 
 
 def test_case_c_tips_at_rest_on_real_physics():

@@ -58,7 +58,8 @@ def test_fig9_real_first_event_is_contact_dependent():
 
     v = event_verdict(get_scenario("fig9"), base_params("real"), t_end=0.08, dt=1e-3, scales=(1.0, 10.0),
                       curve_dt=5e-4)
-    assert v["prediction"] == {"kind": "lift_off", "contact": "caster", "t": pytest.approx(0.018)}
+    assert (v["prediction"]["kind"], v["prediction"]["contact"]) == ("lift_off", "caster")
+    assert v["prediction"]["t"] == pytest.approx(0.018)
     for s in ("mujoco", "drake"):
         assert v["law"][s]["converged"]
         assert v["law"][s]["event"]["t"] == pytest.approx(0.065, abs=1e-3)
