@@ -449,14 +449,16 @@ def first_event_status(rows: list[dict]) -> str | None:
     """``agrees``, ``simulator-dependent`` (disagrees, and MuJoCo's onset does not converge under the
     simulator's refinements, so the disagreement is the simulator's), ``does not agree``, or None (no
     event on either side)."""
-    first = next((r for r in rows if r.get("first")), None)
-    if first is None:
+    firsts = [r for r in rows if r.get("first")]
+    if not firsts:
         return None
-    if first.get("tips_at_rest"):
+    if any(r.get("tips_at_rest") for r in firsts):
         return "tips at rest"
-    if first.get("agrees"):
+    if any(r.get("agrees") for r in firsts):
         return "agrees"
-    return "simulator-dependent" if first.get("verdict") == "simulator-dependent" else "does not agree"
+    # a tie's members share one verdict: a simulator-dependent onset makes the tie's disagreement the simulator's
+    return ("simulator-dependent" if any(r.get("verdict") == "simulator-dependent" for r in firsts)
+            else "does not agree")
 
 
 def judge_first_event(sc, base: Params, physics: str, rows: list[dict], dt: float = DEFAULT_DT,
@@ -552,6 +554,7 @@ def first_by_crossing(rows: list[dict], pred_x: list[Event], em_x: list[Event], 
                 pm = float(np.max(np.where(ok, np.asarray(tr[f"fd_{k}"]), 0.0)))
                 r["peak_demand_mujoco"] = pm
                 r["mu_boundary_mujoco"] = pm / SATURATION_FRACTION
-    rows.sort(key=lambda r: min([t for t in (r.get("predicted_t_first"), r.get("mujoco_t_first"), r["predicted_t"],
-                                            r["mujoco_t"]) if t is not None], default=np.inf))
+    rows.sort(key=lambda r: (min([t for t in (r.get("predicted_t_first"), r.get("mujoco_t_first"), r["predicted_t"],
+                                             r["mujoco_t"]) if t is not None], default=np.inf),
+                             _limits.KINDS.index(r["kind"])))
     return rows

@@ -25,7 +25,8 @@ from analytic import Params
 
 
 __all__ = ["real_physics_verdict", "RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge",
-           "events_side_by_side", "TRUST_CHECKS", "REAL_T_END", "VERDICT_T_END", "validity_map"]
+           "events_side_by_side", "TRUST_CHECKS", "REAL_T_END", "VERDICT_T_END", "THREE_WAY_T_END", "validity_map",
+           "three_way_markdown"]
 
 
 #: simulated time of the real-physics runs [s]: the first events come within 0.1 s (fig9: the caster lifts at
@@ -37,6 +38,9 @@ VERDICT_T_END = 1.0
 #: supply voltage around the paper's 10 V (the demand grows with U_0); 9 points, ~1.1 s each on 2 threads
 MAP_GRID = {"mu": [5.0, 5.7, 8.0], "U_0": [8.0, 10.0, 12.0]}
 TRUST_CHECKS = ("no MuJoCo warnings", "no divergence")
+#: simulated time of each run of the three-way verdict at the contact law [s]: the first crossings come
+#: within 0.07 s at every stiffness (fig9: 65 ms at the law, 10-25 ms stiffer); ~6 s of CPU with Drake
+THREE_WAY_T_END = 0.08
 
 
 def judge(tr, p: Params, physics: str) -> tuple[list, list, object]:
@@ -112,6 +116,7 @@ class HoldsResult:
     failures: list
     images: list = field(default_factory=list)
     map_md: str = ""
+    three_way: dict = field(default_factory=dict)     # name -> diffbot_mj.verdicts.event_verdict result
 
 
 def _scenario(name: str, params: Params):
@@ -192,10 +197,97 @@ def run_holds(out: Path, params: Params, fast: bool, timer, progress) -> HoldsRe
         if r.name == "fig9":
             ev.attach_verdict(r.events, verdict_runs["fig9, --physics real"])
     progress.step("holds: convergence verdicts")
+    from .verdicts import event_verdict
+
+    three_way = {}
+    with timer("simulation"):
+        for name in ("fig9", "C"):
+            three_way[name] = event_verdict(_scenario(name, real_p), real_p, t_end=THREE_WAY_T_END)
+    with timer("plotting"):
+        for name, v in three_way.items():
+            if v["stiffness_curve"]:
+                imgs = _plot_stiffness(v, d / f"{name}_onset_vs_stiffness")
+                v["images"] = [str(i.relative_to(out)) for i in imgs]
+                images += imgs
+    progress.step("holds: three-way verdicts (prediction, MuJoCo, Drake)")
     map_md, map_imgs, map_fail = validity_map(d / "map", params, fast, timer)
     failures += map_fail
     progress.step("holds: validity map")
-    return HoldsResult(runs, verdict_runs, failures, images + map_imgs, map_md)
+    return HoldsResult(runs, verdict_runs, failures, images + map_imgs, map_md, three_way)
+
+
+def _plot_stiffness(v: dict, path: Path) -> list[Path]:
+    """Each simulator's converged first crossing against the stiffness scale, the prediction as a line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for (sim, curve), mk in zip(v["stiffness_curve"].items(), ("o-", "s--")):
+        xs = [c["scale"] for c in curve if c["event"]]
+        ys = [c["event"]["t"] * 1e3 for c in curve if c["event"]]
+        ax.plot(xs, ys, mk, label=sim)
+        for c in curve:
+            if c["event"] and not c["converged"]:
+                ax.plot(c["scale"], c["event"]["t"] * 1e3, "x", color="k", ms=9)
+    if v["prediction"]:
+        ax.axhline(v["prediction"]["t"] * 1e3, color="tab:red", lw=1, label="rigid prediction")
+    ax.set_xscale("log")
+    ax.set_xlabel("contact stiffness / the law's (damping ratio kept)")
+    ax.set_ylabel("first event onset [ms]")
+    ax.set_title(f"{v['scenario']} (--physics real): first event against contact stiffness ({v['label']})",
+                 fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out = []
+    for ext in ("png", "svg"):
+        f = path.with_suffix(f".{ext}")
+        fig.savefig(f, dpi=110)
+        out.append(f)
+    plt.close(fig)
+    return out
+
+
+def three_way_markdown(h: HoldsResult) -> list[str]:
+    """The report's three-way table: prediction, MuJoCo and Drake at the contact law, the label, the curve."""
+    from .verdicts import LABELS
+
+    lines = ["### Physics or simulator: prediction, MuJoCo and Drake at the contact law", "",
+             "Both simulators run the same robot with the contact law of `Params` (wheel k = "
+             f"{_g(next(iter(h.three_way.values()), {}).get('contact_law', {}).get('k_wheel'))} N/m, caster k = "
+             f"{_g(next(iter(h.three_way.values()), {}).get('contact_law', {}).get('k_caster'))} N/m; "
+             "docs/limits.md \"Contact law\"). Each first event is timed by its first crossing, converged in dt "
+             "(halved until it moves less than max(5 ms, 2 %)), and over a stiffness sweep (k x s, damping ratio kept). "
+             f"Labels ({', '.join(LABELS)}): docs/limits.md \"Event verdicts\". The full study: "
+             "`.venv/bin/python benchmarks/bench_drake_events.py`.", ""]
+    for name, v in h.three_way.items():
+        lines += [f"**{name}**: **{v['label']}**: {v['note']}", ""]
+        if v.get("second_opinion"):
+            lines += [f"The second opinion is missing ({v['second_opinion']}).", ""]
+        if not v["law"]:
+            continue
+        sims = list(v["law"])
+        lines += ["| | prediction | " + " | ".join(sims) + " |", "|---|---|" + "---|" * len(sims)]
+
+        def cell(c):
+            e = c["event"]
+            t = "none" if e is None else f"{e['kind']} {e['contact']} {e['t'] * 1e3:.2f} ms"
+            return t + ("" if c["converged"] else f" (not converged at dt = {c['dt'] * 1e3:g} ms)")
+
+        pe = v["prediction"]
+        ptxt = "none" if pe is None else f"{pe['kind']} {pe['contact']} {pe['t'] * 1e3:.2f} ms"
+        lines.append("| at the law | " + ptxt + " | " + " | ".join(cell(v["law"][s]) for s in sims) + " |")
+        for i, pt in enumerate(next(iter(v["stiffness_curve"].values()), [])):
+            lines.append(f"| stiffness x{pt['scale']:g} | | " + " | ".join(cell(v["stiffness_curve"][s][i])
+                                                                           for s in sims) + " |")
+        lines.append("")
+        for img in v.get("images", []):
+            if img.endswith(".png"):
+                lines += [f"![{name}: first event against contact stiffness]({img})", "",
+                          f"*{name}: each simulator's converged first onset against the contact stiffness (x: not "
+                          f"converged in dt), the rigid prediction in red.*", ""]
+    return lines
 
 
 def validity_map(out: Path, params: Params, fast: bool, timer) -> tuple[str, list, list]:
@@ -297,6 +389,8 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
             big = max(v.changes.values()) if v.changes else float("nan")
             lines.append(f"| {v.quantity} | {_g(v.value)} | {_g(big)} | {_g(v.tolerance)} | {v.label} |")
         lines.append("")
+    if h.three_way:
+        lines += three_way_markdown(h)
     if h.map_md:
         lines += [h.map_md, ""]
     lines += ["A larger map is one command away, e.g. `diffbot sweep --scenario fig9 --grid mu=1,2,4,5,5.5,5.7,6,8 "

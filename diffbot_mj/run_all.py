@@ -319,7 +319,7 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
     cases = [c for c in CASES if only is None or c in only]
     scenarios = [s for s in SCENARIOS if only is None or s in only]
     with_holds = only is None or "holds" in only
-    progress = Progress(len(cases) + 3 * len(scenarios) + 1 + (4 if with_holds else 0))
+    progress = Progress(len(cases) + 3 * len(scenarios) + 1 + (5 if with_holds else 0))
     from .holds import holds_markdown, run_holds
 
     # renders run in a worker process while this one simulates, plots and logs (the holds section included)
@@ -361,7 +361,8 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
                          for r in holds.real},
                 "verdicts": {k: [{"quantity": v.quantity, "value": v.value, "changes": v.changes,
                                   "tolerance": v.tolerance, "converged": v.converged} for v in vs]
-                             for k, vs in holds.verdicts.items()}}
+                             for k, vs in holds.verdicts.items()},
+                "three_way": holds.three_way}
         from .outdir import json_safe
 
         write_atomic(out / "summary.json", json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
@@ -379,6 +380,10 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
                     f"first event {first['kind']} {first['contact']} predicted {_s(first['predicted_t'])}, MuJoCo "
                     f"{_s(first['mujoco_t'])} ({first_event_status(r.events)})")
             print(f"  holds: {r.name} on --physics real: {what}; {'trusted' if not r.failures else 'FAIL'}")
+        for name, v in holds.three_way.items():
+            print(f"  holds: {name} at the contact law (prediction, {', '.join(v['law']) or 'no simulator'}): "
+                  f"{v['label']}" + (" (second opinion missing: Drake not installed)" if v.get("second_opinion")
+                                     else ""))
     if failures:
         print(f"\n{len(failures)} check(s) failed:")
         for f in failures:

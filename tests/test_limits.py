@@ -95,16 +95,17 @@ def test_prediction_and_mujoco_share_one_threshold_and_hysteresis():
 
 
 def test_a_tangent_slip_onset_is_timed_alike_on_both_sides():
-    """mu = 5, U_0 = 9 V: the demand creeps up at 0.0041 per second to a peak of 5.0025, a
+    """mu = 5, U_0 = 9 V: the demand creeps up at 0.0041 per second to a peak of 5.0023, a
     tangent crossing. With the prediction at demand = mu and MuJoCo at 0.999 mu the onsets
     were 1.15 s apart (19.16 s against 18.01 s; 2 % is 0.38 s); on the one threshold
-    0.999 mu they are 17.949 s and 18.009 s (+60 ms, tolerance 359 ms). The demands
+    0.999 mu they are 17.985 s and 18.009 s (+24 ms, tolerance 360 ms; 17.949 s and a peak of
+    5.0025 before the predicted loads had the robot's product of inertia I_xz). The demands
     themselves differ by <= 2.9e-4 before the onset."""
     base = PAPER.replace(mu=5.0, U_0=9.0)
     pr = predict_for(FIG9, base, "paper")
     tr = diffbot_mj.simulate_scenario(FIG9, base)
     em = emergent(tr, FIG9.params(base))
-    assert pr.demand.max() == pytest.approx(5.0025, abs=1e-4)
+    assert pr.demand.max() == pytest.approx(5.0023, abs=1e-4)
     assert (pr.first.kind, pr.first.contact) == (em[0].kind, em[0].contact) == ("slip", "left_wheel")
     assert abs(em[0].t - pr.first.t) <= onset_tolerance(pr.first.t), (pr.first, em[0])
     assert first_event_agrees(compare_events(pr, em))

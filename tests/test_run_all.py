@@ -75,7 +75,13 @@ def test_where_the_paper_model_holds_section(fast_run):
     # 18 ms predicted, 108 ms in MuJoCo's default soft contact; the onset moves 43 ms with half the time
     # constant: the report names it simulator-dependent (docs/limits.md section 5), not a disagreement
     assert h["real"]["fig9"]["first_event"] == "simulator-dependent" and fig9["verdict"] == "simulator-dependent"
-    assert h["real"]["C"]["first_event"] == "agrees"
+    # case C's CoG is 15.6 mm outside its support triangle: it tips at rest, reported as such, not as an agreement
+    assert h["real"]["C"]["first_event"] == "tips at rest"
+    # the three-way verdict at the contact law (prediction, MuJoCo, Drake where installed)
+    tw = h["three_way"]
+    assert tw["C"]["label"] == "tips at rest"
+    assert tw["fig9"]["label"] in ("contact-dependent", "converged"), tw["fig9"]["note"]
+    assert "### Physics or simulator: prediction, MuJoCo and Drake at the contact law" in (out / "report.md").read_text()
     assert set(h["verdicts"]) == {"fig9, mu = 1, --physics paper", "fig9, --physics real"}
     for vs in h["verdicts"].values():
         assert vs and all(isinstance(v["converged"], bool) for v in vs)
