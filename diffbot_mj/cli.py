@@ -156,7 +156,8 @@ def _resolve(args) -> Params:
     return resolve(args.params, args.sets, base=base_params(_physics(args)))
 
 
-def _events(sc, params: Params, physics: str, tr, dt: float, rigid=None, motor: str = DEFAULT_MOTOR) -> dict:
+def _events(sc, params: Params, physics: str, tr, dt: float, rigid=None, motor: str = DEFAULT_MOTOR,
+            judge: bool = True) -> dict:
     """Predicted and emergent events side by side (metrics.json ``events``), or why there is no prediction.
 
     A first event that disagrees gets the convergence verdict of its MuJoCo onset (4 short MuJoCo runs,
@@ -166,7 +167,7 @@ def _events(sc, params: Params, physics: str, tr, dt: float, rigid=None, motor: 
     from diffbot_mj.holds import events_side_by_side
 
     pred, rows, note = events_side_by_side(sc, params, physics, tr, dt, rigid=rigid)
-    if pred is not None and len(tr.t) > 1:
+    if judge and pred is not None and len(tr.t) > 1:
         judge_first_event(sc, params, physics, rows, dt=dt, motor=motor, t_end=float(tr.t[-1]))
     return {"events": rows, "events_note": note, "first_event_agrees": None if pred is None else
             first_event_agrees(rows), "first_event": first_event_status(rows)}
@@ -474,13 +475,18 @@ def cmd_compare(args) -> int:
                            seeds={"note": "deterministic: no random numbers are drawn"})
         slog = None if args.no_log else log_stack.enter_context(
             streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
+        # both simulators on the same stated contact law where the world is real (docs/limits.md section 9)
+        law = physics == "real" and "drake" in sims
         res = diffbot_mj.compare(args.scenario, params, dt=args.dt, integrator=integrator, motor=motor,
                                  on_chunk=None if slog is None else slog.on_chunk,
                                  references=None if slog is None else slog.references,
-                                 model_kwargs={"physics": physics})
+                                 model_kwargs={"physics": physics, **({"contact": "law"} if law else {})})
         res.metrics["physics"] = physics
+        if law:
+            res.metrics["contact"] = "law"
+        # with Drake the first event gets the three-way verdict (drake_beside), not MuJoCo's solver reruns
         res.metrics.update(_events(sc, params, physics, res.trajectory, args.dt,
-                                   rigid=res.references.get("rigid"), motor=motor))
+                                   rigid=res.references.get("rigid"), motor=motor, judge=not law))
         if physics == "real":
             from diffbot_mj.holds import real_physics_verdict
 
@@ -545,7 +551,15 @@ def cmd_sweep(args) -> int:
     try:
         grid = sw.parse_grid(args.grid)
         spec = sw.make_spec(args.scenario, grid, _resolve(args), dt=args.dt, t_end=args.t_end,
-                            integrator=args.integrator, physics=_physics(args), converge=args.converge)
+                            integrator=args.integrator, physics=_physics(args), converge=args.converge,
+                            simulators=_simulators(args.simulators))
+        if "drake" in spec.simulators:
+            from diffbot_mj.drake_sim import DrakeMissing, require_drake
+
+            try:
+                require_drake()
+            except DrakeMissing as e:
+                raise UsageError(f"--simulators {args.simulators}: {e}") from None
         if args.resume and args.overwrite:
             raise UsageError("--resume and --overwrite exclude each other: continue the sweep in --out, or replace it")
         engine = engines.make_engine(args.engine, threads=args.threads, address=args.address, workers=args.workers)
@@ -710,6 +724,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="MuJoCo world and base parameters: paper (the paper's assumptions forced) or real (rotor "
                         "bodies, mu 1, default contacts) (default paper); every point gets the predicted and the "
                         "emergent verdict (valid, slip, lift_off, tip)")
+    p.add_argument("--simulators", default="mujoco", metavar="LIST",
+                   help="mujoco, or mujoco,drake: also Drake's first event at every point (columns emergent_drake, "
+                        "first_event_t_drake; with --converge on --physics real the three-way verdict) (default mujoco)")
     p.add_argument("--converge", action="store_true",
                    help="also judge every ok point physics or artifact (reruns at dt/2, contact time constant/2, "
                         "the other cone: 4 more runs per point); fills the converged column")

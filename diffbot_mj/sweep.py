@@ -60,6 +60,7 @@ from pathlib import Path
 import numpy as np
 
 import analytic
+import analytic.limits
 from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, DEFAULT_PHYSICS, INTEGRATORS, PHYSICS
 from analytic import Params
 from analytic.params import ParameterError, names as param_names, parse_value
@@ -72,6 +73,10 @@ RESULT_COLUMNS = ("x_B", "y_B", "alpha", "B_vs_rigid_m", "alpha_vs_rigid_rad", "
 VALIDITY_COLUMNS = ("predicted", "emergent", "first_event_t_predicted", "first_event_t_mujoco",
                     "max_rel_error_vs_rigid", "converged")
 _FLOAT_VALIDITY = ("first_event_t_predicted", "first_event_t_mujoco", "max_rel_error_vs_rigid")
+#: added after them when the sweep runs Drake too (``simulators=("mujoco", "drake")``): Drake's first event
+#: (by first crossing) and, with ``converge`` on ``physics="real"``, the three-way verdict's label
+#: (:func:`diffbot_mj.verdicts.event_verdict`)
+DRAKE_COLUMNS = ("emergent_drake", "first_event_t_drake", "verdict")
 VERDICTS = ("valid", "slip", "lift_off", "tip")
 #: constant inputs as grid names: the scenario's input replaced by this duty (the motor gets u U_0 volts)
 INPUT_NAMES = ("u_L", "u_P")
@@ -153,6 +158,7 @@ class SweepSpec:
     integrator: str = DEFAULT_INTEGRATOR
     physics: str = DEFAULT_PHYSICS
     converge: bool = False
+    simulators: tuple[str, ...] = ("mujoco",)
 
     def __post_init__(self):
         if self.scenario not in analytic.SCENARIOS:
@@ -165,6 +171,8 @@ class SweepSpec:
             raise UsageError(f"n_steps = {self.n_steps!r}: a sweep needs at least one step")
         if self.physics not in PHYSICS:
             raise UsageError(f"--physics {self.physics!r}: unknown; known: {', '.join(PHYSICS)}")
+        if tuple(self.simulators) not in (("mujoco",), ("mujoco", "drake")):
+            raise UsageError(f"--simulators {','.join(self.simulators)}: allowed: mujoco or mujoco,drake")
         if self.converge and self.integrator != "rk4":
             raise UsageError(f"--converge with --integrator {self.integrator}: the convergence verdicts rerun "
                              "the rk4 robot only; drop one of the two")
@@ -213,12 +221,14 @@ class SweepSpec:
         return {"format": FORMAT, "scenario": self.scenario, "grid": {n: list(v) for n, v in self.grid},
                 "params": self.params.as_dict(), "dt": self.dt, "n_steps": self.n_steps, "t_end": self.t_end,
                 "integrator": self.integrator, "physics": self.physics, "converge": self.converge,
-                "mujoco": mujoco.__version__}
+                "mujoco": mujoco.__version__,
+                # only when Drake runs: a MuJoCo-only sweep keeps the identity (and resumes) it had
+                **({"simulators": list(self.simulators)} if self.simulators != ("mujoco",) else {})}
 
 
 def make_spec(scenario: str, grid: dict[str, list[float]], params: Params | None = None, dt: float = DEFAULT_DT,
               t_end: float | None = None, integrator: str = DEFAULT_INTEGRATOR, physics: str = DEFAULT_PHYSICS,
-              converge: bool = False) -> SweepSpec:
+              converge: bool = False, simulators: tuple[str, ...] = ("mujoco",)) -> SweepSpec:
     """A checked :class:`SweepSpec` (every error a :class:`UsageError` naming option, value and range).
 
     Args:
@@ -226,6 +236,8 @@ def make_spec(scenario: str, grid: dict[str, list[float]], params: Params | None
         t_end: rollout length [s], a whole multiple of ``dt``; default the scenario's.
         physics: ``paper`` | ``real``.
         converge: add the convergence verdict of every ok point with an event (4 more runs each).
+        simulators: ``("mujoco",)`` or ``("mujoco", "drake")``: also Drake's first event at every ok point
+            (:data:`DRAKE_COLUMNS`; needs the optional extra diffbot-mj[drake]).
     """
     from analytic.limits import base_params
 
@@ -266,7 +278,7 @@ def make_spec(scenario: str, grid: dict[str, list[float]], params: Params | None
             except ParameterError as e:
                 raise UsageError(f"--grid {name}={v!r}: {e}") from None
     spec = SweepSpec(scenario, tuple((k, tuple(float(v) for v in vals)) for k, vals in grid.items()), params, dt,
-                     int(n), integrator, physics, bool(converge))
+                     int(n), integrator, physics, bool(converge), tuple(simulators))
     # combinations: Params checks l_L + l_P > 0 and J > 0 or J_T + m l_T^2 > 0 across fields; every
     # combination of the grid's values of those fields is checked before anything runs (the other
     # axes were checked one by one above; a point that still fails becomes an "error" row)
@@ -429,6 +441,36 @@ def validity_columns(spec: SweepSpec, sc, p: Params, tr, rigid) -> tuple[dict, l
         if bad:
             notes.append("simulator-dependent (changes beyond tolerance at dt/2, time constant/2 or the other "
                          "cone): " + ", ".join(bad))
+    if "drake" in spec.simulators:
+        more_cols, more_notes = drake_columns(spec, sc, p, pr)
+        cols.update(more_cols)
+        notes += more_notes
+    return cols, notes
+
+
+def drake_columns(spec: SweepSpec, sc, p: Params, pr) -> tuple[dict, list[str]]:
+    """:data:`DRAKE_COLUMNS` of one ok point: Drake's run of it (the contact law on ``real``, its stiff contact
+    on ``paper``), its first event by first crossing, and with ``converge`` on ``real`` the verdict's label."""
+    from . import events as ev
+    from .drake_sim import simulate_drake
+    from .verdicts import event_verdict, verdict_window
+
+    notes = []
+    td = simulate_drake(sc, p, dt=spec.dt, t_end=spec.t_end, physics=spec.physics,
+                        contact="law" if spec.physics == "real" else "solver", settle_time=SETTLE_S)
+    tie = ev.first_tie(ev.crossings(td, p))
+    first = min(tie, key=lambda e: e.t) if tie else None
+    cols = {"emergent_drake": "valid" if first is None else first.kind,
+            "first_event_t_drake": first.t if first else None, "verdict": None}
+    if spec.converge and spec.physics == "real" and (first is not None or (pr is not None and pr.first)):
+        pt = min([e.t for e in ev.first_tie(ev.predicted_crossings(pr, p))], default=0.0) if pr is not None else 0.0
+        v = event_verdict(sc, p, verdict_window(analytic.limits.Event("tip", "", pt), spec.t_end), dt=spec.dt)
+        cols["verdict"] = v["label"]
+        notes.append(f"verdict: {v['note']}")
+    elif spec.converge and spec.physics == "real":
+        notes.append("verdict not judged: no event on either side")
+    else:
+        notes.append("verdict: --converge on --physics real runs the three-way verdict (docs/limits.md section 11)")
     return cols, notes
 
 
@@ -442,14 +484,16 @@ def run_point(spec: SweepSpec, index: int) -> dict:
 
     pt = spec.point(index)
     row = {"index": index, **dict(zip(spec.names, pt)), "status": "error", "status_reason": "",
-           **{c: None for c in RESULT_COLUMNS}, "notes": "", **{c: None for c in VALIDITY_COLUMNS}}
+           **{c: None for c in RESULT_COLUMNS}, "notes": "", **{c: None for c in _validity(spec)}}
     try:
         p = spec.point_params(index)
         sc = spec.point_scenario(index)
         # the point is one experiment: compare's result carries its run and both references
         # (the sweep reads them; its verdict is the sweep's own columns, not compare's tolerances)
+        # with Drake on the robot of real parts both simulators run the stated contact law (docs/limits.md 9)
+        law = {"contact": "law"} if spec.physics == "real" and "drake" in spec.simulators else {}
         exp = compare(sc, p, dt=spec.dt, integrator=spec.integrator, motor=DEFAULT_MOTOR, t_end=spec.t_end,
-                      settle_time=SETTLE_S, model_kwargs={"physics": spec.physics})
+                      settle_time=SETTLE_S, model_kwargs={"physics": spec.physics, **law})
         tr = exp.trajectory
         notes = list(tr.meta.get("notes") or [])
         row["notes"] = "; ".join(notes)
@@ -474,7 +518,7 @@ def run_point(spec: SweepSpec, index: int) -> dict:
     except (ValueError, RuntimeError, ArithmeticError) as e:      # build errors, analytic failures: this point only
         # one line: a row is one line of sweep.csv, so a torn append is always its last line
         row["status"], row["status_reason"] = "error", " ".join(f"{type(e).__name__}: {e}".split())
-        for c in (*RESULT_COLUMNS, *VALIDITY_COLUMNS):
+        for c in (*RESULT_COLUMNS, *_validity(spec)):
             row[c] = None
     # one line per row: notes may quote MuJoCo's multi-line text
     row["notes"] = " ".join(row["notes"].split())
@@ -546,8 +590,12 @@ def run_chunk_quiet(spec: SweepSpec, start: int, stop: int) -> list[dict]:
 # ---------------------------------------------------------------------------- CSV
 
 
+def _validity(spec: SweepSpec) -> tuple[str, ...]:
+    return VALIDITY_COLUMNS + (DRAKE_COLUMNS if "drake" in spec.simulators else ())
+
+
 def columns(spec: SweepSpec) -> list[str]:
-    return ["index", *spec.names, "status", "status_reason", *RESULT_COLUMNS, "notes", *VALIDITY_COLUMNS]
+    return ["index", *spec.names, "status", "status_reason", *RESULT_COLUMNS, "notes", *_validity(spec)]
 
 
 def csv_text(cols: list[str], rows: list[dict]) -> str:
@@ -596,9 +644,10 @@ def iter_rows(path: Path, spec: SweepSpec, repair: bool = False) -> Iterator[dic
         r = dict(zip(cols, rec))
         if r["index"] != str(n):
             raise UsageError(f"{path}: row {n} is point {r['index']}, expected point {n}")
-        for k in (*spec.names, *RESULT_COLUMNS, *_FLOAT_VALIDITY):
+        drake = ("first_event_t_drake",) if "drake" in spec.simulators else ()
+        for k in (*spec.names, *RESULT_COLUMNS, *_FLOAT_VALIDITY, *drake):
             r[k] = float(r[k]) if r[k] != "" else None
-        for k in ("predicted", "emergent", "converged"):
+        for k in ("predicted", "emergent", "converged") + (("emergent_drake", "verdict") if drake else ()):
             r[k] = r[k] or None
         r["index"] = n
         n += 1
@@ -1116,7 +1165,8 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
     return paths
 
 
-__all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "VERDICTS", "SweepSpec", "SweepOutcome", "parse_grid",
+__all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "DRAKE_COLUMNS", "drake_columns", "VERDICTS",
+           "SweepSpec", "SweepOutcome", "parse_grid",
            "make_spec", "run_point", "run_chunk", "classify", "trajectory_status", "max_rel_error",
            "validity_columns", "run", "sweep", "read_rows", "write_report", "write_validity_map", "default_chunk",
            "Interrupted", "speed_bound", "one_blas_thread", "quiet_mujoco", "run_chunk_quiet", "columns", "csv_text",
