@@ -424,7 +424,7 @@ def _simulators(text: str) -> tuple[str, ...]:
         raise UsageError(f"--simulators {text!r}: unknown simulator(s) {bad}; allowed: a comma list of "
                          f"{', '.join(SIMULATORS)} (e.g. mujoco,drake)")
     if len(set(names)) != len(names):
-        raise UsageError(f"--simulators {text!r}: a simulator is named twice; name each once")
+        raise UsageError(f"--simulators {text!r}: a simulator is named twice; allowed: mujoco or mujoco,drake")
     if "mujoco" not in names:
         raise UsageError(f"--simulators {text!r}: compare always runs MuJoCo; allowed: mujoco or mujoco,drake")
     return tuple(names)

@@ -94,3 +94,21 @@ def test_without_drake_the_command_exits_2_saying_how_to_install(monkeypatch, tm
     err = capsys.readouterr().err
     assert "pip install 'diffbot-mj[drake]'" in err and "--model drake" in err
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("value,needle", [("bullet", "unknown simulator(s) ['bullet']"),
+                                          ("drake", "compare always runs MuJoCo"),
+                                          ("mujoco,mujoco", "named twice"),
+                                          ("mujoco,", "unknown simulator(s) ['']")])
+def test_bad_simulators_are_named(value, needle, tmp_path, capsys):
+    rc = main(["compare", "--scenario", "fig9", "--simulators", value, "--out", str(tmp_path / "x")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert needle in err and "allowed" in err
+    assert not (tmp_path / "x").exists()
+
+
+def test_sweep_refuses_bad_simulators(tmp_path, capsys):
+    rc = main(["sweep", "--scenario", "fig9", "--grid", "mu=1", "--simulators", "ode", "--out", str(tmp_path / "s")])
+    assert rc == 2 and "unknown simulator(s) ['ode']" in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()
