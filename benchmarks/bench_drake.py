@@ -61,7 +61,8 @@ def study_scenario(name: str, t_end: float | None, dt: float = 1e-3) -> dict:
     p = sc.params(PAPER)
     ref = analytic.simulate(p, sc.u_L, sc.u_P, T, dt=dt, model="rigid", alpha0=sc.alpha0)
     r = richardson(runs[0], runs[1], ref, finest=runs[2])
-    return {"scenario": name, "t_end": T, "dt": dt, "wall_s": wall, "errors": r}
+    return {"scenario": name, "t_end": T, "dt": dt, "wall_s": wall, "errors": r,
+            "stalled_at": [tr.meta["stalled_at"] for tr in runs]}
 
 
 def study_case(name: str, dt: float = 1e-3) -> dict:
@@ -113,7 +114,10 @@ def cost(t_end: float = 5.0, dt: float = 1e-3, repeat: int = 3) -> dict:
 
 
 def _table(res: dict) -> str:
-    lines = [f"{res.get('scenario', res.get('case'))} ({res['t_end']:g} s, dt = {res['dt'] * 1e3:g} ms)",
+    stall = res.get("stalled_at")
+    lines = [f"{res.get('scenario', res.get('case'))} ({res['t_end']:g} s, dt = {res['dt'] * 1e3:g} ms)"
+             + (f"; SAP stalled at dt, dt/2, dt/4 from t = {stall} s" if stall and any(x is not None for x in stall)
+                else ""),
              "| signal | dt | dt/2 | dt/4 | ratio dt/(dt/2) | 2 y(dt/2) - y(dt) | three-level |",
              "|---|---|---|---|---|---|---|"]
     for s, v in res["errors"].items():

@@ -436,6 +436,8 @@ def _print_drake(metrics: dict) -> None:
         worst = max(d["signals"].items(), key=lambda kv: -1 if kv[1]["max_rel"] is None else kv[1]["max_rel"])
         print(f"Drake vs rigid model: worst signal {worst[0]} max relative error {worst[1]['max_rel']:.3g}; "
               f"final contact points within {max(d['points'].values()) * 1e3:.4g} mm ({d['contact']} contact, SAP)")
+    if d.get("stalled_at") is not None:
+        print(f"Drake: SAP stalled from t = {d['stalled_at']:g} s (the speeds stop changing; docs/limits.md section 10)")
     if "steady_rel" in d:
         print(f"Drake final sample vs rigid steady state: worst relative {max(d['steady_rel'].values()):.3g}")
     v = metrics.get("first_event_verdict")

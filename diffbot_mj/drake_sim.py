@@ -52,7 +52,8 @@ from .robot import (CASTER_MASS, CASTER_RADIUS, CONTACTS, WHEEL_HALF_WIDTH, WHEE
 
 
 __all__ = ["DRAKE_VERSION", "INSTALL_HINT", "DrakeMissing", "require_drake", "FLOOR_STIFFNESS", "PAPER_STIFFNESS",
-           "geometry_law", "DrakeRobot", "build", "settle", "simulate_drake", "measure_drake"]
+           "geometry_law", "DrakeRobot", "build", "settle", "STALL_STEPS", "sap_stall", "simulate_drake",
+           "measure_drake"]
 
 
 DRAKE_VERSION = "1.51.1"
@@ -457,6 +458,27 @@ def _record_contacts(s: _Session, row: np.ndarray, col: dict) -> None:
     row[col["n_other_contacts"]] = other
 
 
+#: this many steps with bit-identical wheel speeds and v_B while a current changes: SAP has stalled
+STALL_STEPS = 100
+
+
+def sap_stall(data: np.ndarray, col: dict, dt: float) -> float | None:
+    """The first time [s] from which SAP has stalled (:data:`STALL_STEPS`), or None."""
+    if len(data) <= STALL_STEPS:
+        return None
+    same = np.ones(len(data) - 1, bool)
+    for c in ("omega_L", "omega_P", "v_B"):
+        same &= np.diff(data[:, col[c]]) == 0.0
+    moving = (np.diff(data[:, col["i_L"]]) != 0.0) | (np.diff(data[:, col["i_P"]]) != 0.0)
+    stuck = same & moving & (np.abs(data[1:, col["omega_L"]]) + np.abs(data[1:, col["omega_P"]]) > 0)
+    run = 0
+    for k, v in enumerate(stuck):
+        run = run + 1 if v else 0
+        if run >= STALL_STEPS:
+            return float((k - STALL_STEPS + 1) * dt)
+    return None
+
+
 def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_end: float | None = None,
                    physics: str = DEFAULT_PHYSICS, contact: str = "solver", outrigger: bool | str = "auto",
                    settle_time: float = 0.5) -> Trajectory:
@@ -490,20 +512,29 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
         row[col["u_L"]], row[col["u_P"]] = U[k]
         _record(s, row, col, q, v, s.currents())
         s.set_duty(U[k])
-        s.advance((k + 1) * dt)
+        # to the middle of the step: Drake handles the periodic update at t_k inside this call, and one at
+        # t_{k+1} only in the next; a target on the event time itself would hinge on its last bit (measured:
+        # fig8 at dt = 0.25 ms stopped updating after 16.8 s, every later target landing just short of its event)
+        s.advance((k + 0.5) * dt)
         _record_contacts(s, row, col)
         if not np.all(np.isfinite(row[[col["v_B"], col["omega_B"], col["i_L"], col["i_P"]]])):
             diverged_at, diverged_why = k * dt, "non-finite state"
             data = data[:k + 1]
             break
     data[:, col["alpha"]] = np.unwrap(data[:, col["alpha"]])
+    stalled_at = sap_stall(data, col, dt)
+    if stalled_at is not None:
+        notes.append(f"SAP stalled from t = {stalled_at:.6g} s: the wheel speeds and v_B stop changing (bit for bit, "
+                     f"{STALL_STEPS} steps) while the currents still do; SAP's relative stopping tolerance (1e-6 of the "
+                     "generalised momentum, not settable from Python) swallows a per-step change that small "
+                     "(docs/limits.md section 10)")
     from importlib.metadata import version
 
     dv = version("drake")
     meta = {"model": "drake", "scenario": sc.name, "dt": dt, "t_end": T, "physics": physics, "contact": contact,
             "outrigger": robot.outrigger, "params": p.as_dict(), "notes": robot.notes + notes, "drake": dv,
             "diverged_at": diverged_at, "diverged_why": diverged_why, "warnings": {},
-            "contact_approximation": "sap", "wall_s": time.perf_counter() - t_wall}
+            "contact_approximation": "sap", "wall_s": time.perf_counter() - t_wall, "stalled_at": stalled_at}
     return Trajectory(data, ALL_COLUMNS, meta)
 
 
@@ -513,10 +544,8 @@ def _rest(s: _Session, seconds: float = 1.5, rate: float = 40.0, chunk: int = 10
     dt = s.robot.dt
     decay = math.exp(-rate * dt * chunk)
     plant = s.robot.plant
-    t = 0.0
-    for _ in range(int(round(seconds / (dt * chunk)))):
-        t += chunk * dt
-        s.advance(t)
+    for i in range(int(round(seconds / (dt * chunk)))):
+        s.advance(((i + 1) * chunk - 0.5) * dt)          # mid-step targets (simulate_drake)
         plant.SetVelocities(s.pctx, decay * plant.GetVelocities(s.pctx))
     plant.SetVelocities(s.pctx, np.zeros(plant.num_velocities()))
 
@@ -565,7 +594,7 @@ def measure_drake(p: Params, dt: float = 5e-5, periods: int = 20, amplitude: flo
     s = _Session(build(p, rest_dt, "real", "law"))
     _rest(s)
     q, _ = s.state()
-    s.advance(s.ctx.get_time() + rest_dt)   # one step at rest: its contact results are the resting loads
+    s.advance(s.ctx.get_time() + rest_dt)   # one more step at rest (mid-step to mid-step): its contact results are the resting loads
     sag = {key: depth for key, _, _, _, depth in s.contacts() if key in ("L", "P", "K")}
     mode = _heave_mode(s)
     u = _Session(build(p.replace(c_wheel=0.0, c_caster=0.0), dt, "real", "law"))
@@ -577,7 +606,7 @@ def measure_drake(p: Params, dt: float = 5e-5, periods: int = 20, amplitude: flo
     n = int(round(periods / mode.frequency / dt))
     y = np.empty(n)
     for i in range(n):
-        u.advance((i + 1) * dt)
+        u.advance((i + 0.5) * dt)
         y[i] = mode.modal_row @ u.robot.plant.GetVelocities(u.pctx)
     f = modal_frequency((np.arange(n) + 1) * dt, y)
     return LawMeasurement(sag, predicted_sag(p), f, mode.frequency)

@@ -262,7 +262,7 @@ def drake_beside(res, dt: float, physics: str) -> dict:
     t0 = time.perf_counter()
     tr = simulate_drake(sc, res.params, dt=dt, physics=physics, contact="law" if physics == "real" else "solver")
     block = {"contact": tr.meta["contact"], "contact_approximation": "sap", "drake": tr.meta["drake"],
-             "wall_s": time.perf_counter() - t0}
+             "stalled_at": tr.meta["stalled_at"], "wall_s": time.perf_counter() - t0}
     rigid = res.references.get("rigid")
     if rigid is not None:
         block["signals"] = signal_errors(tr, rigid, p)

@@ -112,3 +112,19 @@ def test_sweep_refuses_bad_simulators(tmp_path, capsys):
     rc = main(["sweep", "--scenario", "fig9", "--grid", "mu=1", "--simulators", "ode", "--out", str(tmp_path / "s")])
     assert rc == 2 and "unknown simulator(s) ['ode']" in capsys.readouterr().err
     assert not (tmp_path / "s").exists()
+
+
+def test_a_sap_stall_is_detected():
+    """SAP stops a slowly accelerating state when the per-step change falls under its stopping tolerance
+    (measured: fig8, dt = 0.25 ms, from t = 16.75 s): bit-identical speeds while a current changes."""
+    from diffbot_mj.drake_sim import STALL_STEPS, sap_stall
+
+    col = {c: k for k, c in enumerate(ALL_COLUMNS)}
+    data = np.zeros((400, len(ALL_COLUMNS)))
+    data[:, col["i_L"]] = np.linspace(2.0, 1.0, 400)
+    data[:, col["omega_L"]] = data[:, col["omega_P"]] = np.minimum(np.arange(400), 150) * 0.1
+    data[:, col["v_B"]] = np.minimum(np.arange(400), 150) * 1e-3
+    assert sap_stall(data, col, 1e-3) == pytest.approx(0.150)
+    data[:, col["omega_L"]] = np.arange(400) * 0.1           # still moving: no stall
+    assert sap_stall(data, col, 1e-3) is None
+    assert STALL_STEPS == 100
