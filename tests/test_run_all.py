@@ -343,8 +343,11 @@ def test_report_opens_in_a_headless_browser(fast_run):
     from diffbot_mj.run_all import VIDEOS
 
     # per scenario: dynamics, trajectory, top-down still, and a video poster for each video; plus the normal
-    # loads of the two real-physics runs and the validity map in "Where the paper's model holds"
-    assert len(images) == 3 * len(SCENARIOS) + len(VIDEOS) + 3
+    # loads of the two real-physics runs and the validity map in "Where the paper's model holds", and the
+    # onset-against-stiffness plot of each three-way verdict that has a stiffness curve (fig9 with Drake)
+    three_way = json.loads((out / "summary.json").read_text())["holds"]["three_way"]
+    curves = sum(1 for v in three_way.values() if any(i.endswith(".png") for i in v.get("images", [])))
+    assert len(images) == 3 * len(SCENARIOS) + len(VIDEOS) + 3 + curves
     assert all(ok and width > 0 for _, ok, width in images), [i for i in images if not i[2]]
     assert len(captions) == len(images) and all(len(c) > 40 for _, c in captions), captions
     for href in links:
