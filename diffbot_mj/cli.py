@@ -156,7 +156,8 @@ def _resolve(args) -> Params:
     return resolve(args.params, args.sets, base=base_params(_physics(args)))
 
 
-def _events(sc, params: Params, physics: str, tr, dt: float, rigid=None, motor: str = DEFAULT_MOTOR) -> dict:
+def _events(sc, params: Params, physics: str, tr, dt: float, rigid=None, motor: str = DEFAULT_MOTOR,
+            judge: bool = True) -> dict:
     """Predicted and emergent events side by side (metrics.json ``events``), or why there is no prediction.
 
     A first event that disagrees gets the convergence verdict of its MuJoCo onset (4 short MuJoCo runs,
@@ -166,7 +167,7 @@ def _events(sc, params: Params, physics: str, tr, dt: float, rigid=None, motor: 
     from diffbot_mj.holds import events_side_by_side
 
     pred, rows, note = events_side_by_side(sc, params, physics, tr, dt, rigid=rigid)
-    if pred is not None and len(tr.t) > 1:
+    if judge and pred is not None and len(tr.t) > 1:
         judge_first_event(sc, params, physics, rows, dt=dt, motor=motor, t_end=float(tr.t[-1]))
     return {"events": rows, "events_note": note, "first_event_agrees": None if pred is None else
             first_event_agrees(rows), "first_event": first_event_status(rows)}
@@ -199,8 +200,26 @@ def _check_memory(n_samples: int, kind: str, max_gb: float, what: str) -> None:
             "Use a larger --dt, or raise --max-memory-gb if the machine has the memory")
 
 
+def _drake_options(args) -> None:
+    """``--model drake``: the extra is installed (else exit 2 with the install command); no MuJoCo-only option."""
+    given = [o for o, v in (("--motor", args.motor), ("--integrator", args.integrator)) if v is not None]
+    if given:
+        raise UsageError(f"{' and '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to --model mujoco only; "
+                         "--model drake runs the paper's motors as its own Drake system and steps with SAP "
+                         "(drop the option)")
+    from diffbot_mj.drake_sim import DrakeMissing, require_drake
+
+    try:
+        require_drake()
+    except DrakeMissing as e:
+        raise UsageError(f"--model drake: {e}") from None
+
+
 def _mujoco_options(args, model: str) -> tuple[str, str]:
     """(motor, integrator); refused when given for a model they do not apply to."""
+    if model == "drake":
+        _drake_options(args)
+        return DEFAULT_MOTOR, DEFAULT_INTEGRATOR
     if model != "mujoco":
         given = [o for o, v in (("--motor", args.motor), ("--integrator", args.integrator),
                                 ("--physics", getattr(args, "physics", None))) if v is not None]
@@ -306,7 +325,7 @@ def cmd_simulate(args) -> int:
     params = _resolve(args)
     motor, integrator = _mujoco_options(args, args.model)
     n = _check_dt(args.dt, sc.t_end)
-    _check_memory(n + 1, "mujoco" if args.model == "mujoco" else "analytic", args.max_memory_gb,
+    _check_memory(n + 1, "mujoco" if args.model in ("mujoco", "drake") else "analytic", args.max_memory_gb,
                   f"simulate {sc.name} at dt = {args.dt:g} s")
     csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
     physics = _physics(args)
@@ -318,7 +337,7 @@ def cmd_simulate(args) -> int:
         od.manifest.update(params=sc.params(params).as_dict(), scenario=sc.name, model=args.model, dt=args.dt,
                            motor=motor if args.model == "mujoco" else None,
                            integrator=integrator if args.model == "mujoco" else None,
-                           physics=physics if args.model == "mujoco" else None,
+                           physics=physics if args.model in ("mujoco", "drake") else None,
                            seeds={"note": "deterministic: no random numbers are drawn"})
         out, final = od.path, od.out
         findings: list[tuple[float | None, str]] = []
@@ -339,6 +358,20 @@ def cmd_simulate(args) -> int:
             od.manifest["findings"] = [{"t_first": t, "finding": m} for t, m in findings]
             if slog is not None:
                 slog.findings(failures, findings=findings)
+        elif args.model == "drake":
+            from diffbot_mj.drake_sim import simulate_drake
+            from diffbot_mj.holds import judge
+
+            tr = simulate_drake(sc, params, dt=args.dt, physics=physics)
+            failures, findings, feas = judge(tr, sc.params(params), physics)
+            od.manifest["feasibility"] = feas.as_dict()
+            od.manifest["findings"] = [{"t_first": t, "finding": m} for t, m in findings]
+            if not args.no_log:
+                from diffbot_mj import mcaplog
+
+                mcaplog.write_run(out / "run.mcap", {"drake": tr}, sc.params(params),
+                                  {"scenario": sc.name, "dt": args.dt, "physics": physics}, reference=None,
+                                  run_end=("failed", failures[0][1]) if failures else None)
         else:
             tr = analytic.simulate_scenario(sc, params, model=args.model, dt=args.dt)
             try:
@@ -363,7 +396,7 @@ def cmd_simulate(args) -> int:
               f"{args.dt:g} s, model {args.model}, scenario {sc.name})")
         if not args.no_log:
             print(f"wrote {final / 'run.mcap'} ({_layout_hint()})")
-        if args.model == "mujoco":
+        if args.model in ("mujoco", "drake"):
             from analytic import COLUMNS
 
             extra = ("t",) + tuple(c for c in tr.columns if c not in COLUMNS)
@@ -386,6 +419,37 @@ def _target(name: str):
     return analytic.get_scenario(name)
 
 
+def _simulators(text: str) -> tuple[str, ...]:
+    """``--simulators``: a comma list of mujoco (always, first) and drake."""
+    from diffbot_mj.verdicts import SIMULATORS
+
+    names = [t.strip() for t in str(text).split(",")]
+    bad = [n for n in names if n not in SIMULATORS]
+    if bad or not names:
+        raise UsageError(f"--simulators {text!r}: unknown simulator(s) {bad}; allowed: a comma list of "
+                         f"{', '.join(SIMULATORS)} (e.g. mujoco,drake)")
+    if len(set(names)) != len(names):
+        raise UsageError(f"--simulators {text!r}: a simulator is named twice; allowed: mujoco or mujoco,drake")
+    if "mujoco" not in names:
+        raise UsageError(f"--simulators {text!r}: compare always runs MuJoCo; allowed: mujoco or mujoco,drake")
+    return tuple(names)
+
+
+def _print_drake(metrics: dict) -> None:
+    d = metrics.get("simulators", {}).get("drake", {})
+    if "signals" in d:
+        worst = max(d["signals"].items(), key=lambda kv: -1 if kv[1]["max_rel"] is None else kv[1]["max_rel"])
+        print(f"Drake vs rigid model: worst signal {worst[0]} max relative error {worst[1]['max_rel']:.3g}; "
+              f"final contact points within {max(d['points'].values()) * 1e3:.4g} mm ({d['contact']} contact, SAP)")
+    if d.get("stalled_at") is not None:
+        print(f"Drake: SAP stalled from t = {d['stalled_at']:g} s (the speeds stop changing; docs/limits.md section 10)")
+    if "steady_rel" in d:
+        print(f"Drake final sample vs rigid steady state: worst relative {max(d['steady_rel'].values()):.3g}")
+    v = metrics.get("first_event_verdict")
+    if v:
+        print(f"first event verdict: {v['label']}: {v['note']}")
+
+
 def cmd_compare(args) -> int:
     from diffbot_mj import closedloop_cli
 
@@ -398,6 +462,14 @@ def cmd_compare(args) -> int:
     params = _resolve(args)
     motor, integrator = _mujoco_options(args, "mujoco")
     physics = _physics(args)
+    sims = _simulators(args.simulators)
+    if "drake" in sims:
+        from diffbot_mj.drake_sim import DrakeMissing, require_drake
+
+        try:
+            require_drake()
+        except DrakeMissing as e:
+            raise UsageError(f"--simulators {args.simulators}: {e}") from None
     import diffbot_mj
     from diffbot_mj.comparison import case_scenario
     from diffbot_mj.runlog import streaming_log
@@ -415,17 +487,26 @@ def cmd_compare(args) -> int:
                            seeds={"note": "deterministic: no random numbers are drawn"})
         slog = None if args.no_log else log_stack.enter_context(
             streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
+        # both simulators on the same stated contact law where the world is real (docs/limits.md section 9)
+        law = physics == "real" and "drake" in sims
         res = diffbot_mj.compare(args.scenario, params, dt=args.dt, integrator=integrator, motor=motor,
                                  on_chunk=None if slog is None else slog.on_chunk,
                                  references=None if slog is None else slog.references,
-                                 model_kwargs={"physics": physics})
+                                 model_kwargs={"physics": physics, **({"contact": "law"} if law else {})})
         res.metrics["physics"] = physics
+        if law:
+            res.metrics["contact"] = "law"
+        # with Drake the first event gets the three-way verdict (drake_beside), not MuJoCo's solver reruns
         res.metrics.update(_events(sc, params, physics, res.trajectory, args.dt,
-                                   rigid=res.references.get("rigid"), motor=motor))
+                                   rigid=res.references.get("rigid"), motor=motor, judge=not law))
         if physics == "real":
             from diffbot_mj.holds import real_physics_verdict
 
             real_physics_verdict(res)
+        if "drake" in sims:
+            from diffbot_mj.verdicts import drake_beside
+
+            drake_beside(res, args.dt, physics)
         from diffbot_mj.run_all import write_compare_outputs
 
         case_p = tgt.params(params) if tgt.name in analytic.CASES else None
@@ -438,8 +519,10 @@ def cmd_compare(args) -> int:
         for f in res.metrics.get("findings", []):
             print(f"FINDING: {f}")
         for e in res.metrics["events"]:
-            print(f"event {e['kind']} {e['contact']}: predicted t = {e['predicted_t']}, MuJoCo t = {e['mujoco_t']}; "
-                  f"{e['note']}")
+            print(f"event {e['kind']} {e['contact']}: predicted t = {e['predicted_t']}, MuJoCo t = {e['mujoco_t']}"
+                  + (f", Drake t = {e['drake_t']}" if "drake_t" in e else "") + f"; {e['note']}")
+        if "drake" in sims:
+            _print_drake(res.metrics)
         final = od.out
         print(f"wrote {final / 'metrics.json'}, {final / 'trajectory.csv'}"
               + ("" if args.no_log else f", {final / 'run.mcap'} ({_layout_hint()})"))
@@ -480,7 +563,15 @@ def cmd_sweep(args) -> int:
     try:
         grid = sw.parse_grid(args.grid)
         spec = sw.make_spec(args.scenario, grid, _resolve(args), dt=args.dt, t_end=args.t_end,
-                            integrator=args.integrator, physics=_physics(args), converge=args.converge)
+                            integrator=args.integrator, physics=_physics(args), converge=args.converge,
+                            simulators=_simulators(args.simulators))
+        if "drake" in spec.simulators:
+            from diffbot_mj.drake_sim import DrakeMissing, require_drake
+
+            try:
+                require_drake()
+            except DrakeMissing as e:
+                raise UsageError(f"--simulators {args.simulators}: {e}") from None
         if args.resume and args.overwrite:
             raise UsageError("--resume and --overwrite exclude each other: continue the sweep in --out, or replace it")
         engine = engines.make_engine(args.engine, threads=args.threads, address=args.address, workers=args.workers)
@@ -603,8 +694,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="run a scenario, write DIR/trajectory.csv and DIR/run.mcap")
     p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS) + sorted(CLOSED_LOOP_SCENARIOS),
                    help="the experiment (Figs. 8-11), or a closed-loop one (the controller designed on (16)-(18))")
-    p.add_argument("--model", default="paper", choices=ANALYTIC_MODELS + ("mujoco",),
-                   help="which model runs: an analytic one, or the MuJoCo robot")
+    p.add_argument("--model", default="paper", choices=ANALYTIC_MODELS + ("mujoco", "drake"),
+                   help="which model runs: an analytic one, the MuJoCo robot, or the same robot in Drake "
+                        "(optional extra diffbot-mj[drake])")
     _out_args(p)
     _run_args(p, "; --model mujoco only")
     _live_args(p)
@@ -617,6 +709,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", required=True,
                    choices=sorted(analytic.SCENARIOS) + sorted(analytic.CASES) + sorted(CLOSED_LOOP_SCENARIOS),
                    help="a scenario, a steady-state case A-D, or a closed-loop scenario")
+    p.add_argument("--simulators", default="mujoco", metavar="LIST",
+                   help="mujoco, or mujoco,drake: also run the same robot in Drake (optional extra "
+                        "diffbot-mj[drake]) against the rigid model and, on --physics real, give the first event "
+                        "a verdict from both simulators and the prediction (default mujoco)")
     _out_args(p)
     _run_args(p)
     _live_args(p)
@@ -647,6 +743,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="MuJoCo world and base parameters: paper (the paper's assumptions forced) or real (rotor "
                         "bodies, mu 1, default contacts) (default paper); every point gets the predicted and the "
                         "emergent verdict (valid, slip, lift_off, tip)")
+    p.add_argument("--simulators", default="mujoco", metavar="LIST",
+                   help="mujoco, or mujoco,drake: also Drake's first event at every point (columns emergent_drake, "
+                        "first_event_t_drake; with --converge on --physics real the three-way verdict) (default mujoco)")
     p.add_argument("--converge", action="store_true",
                    help="also judge every ok point physics or artifact (reruns at dt/2, contact time constant/2, "
                         "the other cone: 4 more runs per point); fills the converged column")

@@ -27,12 +27,13 @@ def test_predicted_loads_and_demand_match_mujoco_in_the_paper_world(fig9_paper):
     tr, pr = fig9_paper
     n = len(tr.t)
     assert n == len(pr.t)
-    # Budget (measured, fig9, dt = 1 ms, 20 s): |N_pred - N_mujoco| <= 2.2e-4 N on the
-    # wheels, 4.3e-4 N on the caster (of 3.1 N and 6.2 N: the soft-contact residual
-    # that grows with the 7.7e-6 kinematic residual); friction demand within 4.3e-4
+    # Budget (measured, fig9, dt = 1 ms, 20 s): |N_pred - N_mujoco| <= 8.1e-5 N on the
+    # wheels, 1.6e-4 N on the caster (of 3.1 N and 6.2 N: the soft-contact residual
+    # that grows with the 7.7e-6 kinematic residual; without the caster's product of inertia
+    # I_xz = 7e-6 kg m^2 in the prediction they were 2.2e-4 and 4.3e-4); friction demand within 4.3e-4
     # (of 5.59) with the lateral force split in proportion to the normal loads.
     # Tolerances: 2x the measured maxima.
-    for c, k, tol in ((0, "L", 4.4e-4), (1, "P", 4.4e-4), (2, "K", 8.6e-4)):
+    for c, k, tol in ((0, "L", 1.7e-4), (1, "P", 1.7e-4), (2, "K", 3.3e-4)):
         assert np.max(np.abs(pr.normal[:, c] - tr[f"N_{k}"])) <= tol, k
     for w, k in enumerate("LP"):
         assert np.max(np.abs(pr.demand[1:, w] - tr[f"fd_{k}"][1:])) <= 8.6e-4, k
@@ -94,16 +95,17 @@ def test_prediction_and_mujoco_share_one_threshold_and_hysteresis():
 
 
 def test_a_tangent_slip_onset_is_timed_alike_on_both_sides():
-    """mu = 5, U_0 = 9 V: the demand creeps up at 0.0041 per second to a peak of 5.0025, a
+    """mu = 5, U_0 = 9 V: the demand creeps up at 0.0041 per second to a peak of 5.0023, a
     tangent crossing. With the prediction at demand = mu and MuJoCo at 0.999 mu the onsets
     were 1.15 s apart (19.16 s against 18.01 s; 2 % is 0.38 s); on the one threshold
-    0.999 mu they are 17.949 s and 18.009 s (+60 ms, tolerance 359 ms). The demands
+    0.999 mu they are 17.985 s and 18.009 s (+24 ms, tolerance 360 ms; 17.949 s and a peak of
+    5.0025 before the predicted loads had the robot's product of inertia I_xz). The demands
     themselves differ by <= 2.9e-4 before the onset."""
     base = PAPER.replace(mu=5.0, U_0=9.0)
     pr = predict_for(FIG9, base, "paper")
     tr = diffbot_mj.simulate_scenario(FIG9, base)
     em = emergent(tr, FIG9.params(base))
-    assert pr.demand.max() == pytest.approx(5.0025, abs=1e-4)
+    assert pr.demand.max() == pytest.approx(5.0023, abs=1e-4)
     assert (pr.first.kind, pr.first.contact) == (em[0].kind, em[0].contact) == ("slip", "left_wheel")
     assert abs(em[0].t - pr.first.t) <= onset_tolerance(pr.first.t), (pr.first, em[0])
     assert first_event_agrees(compare_events(pr, em))

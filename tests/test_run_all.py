@@ -75,7 +75,13 @@ def test_where_the_paper_model_holds_section(fast_run):
     # 18 ms predicted, 108 ms in MuJoCo's default soft contact; the onset moves 43 ms with half the time
     # constant: the report names it simulator-dependent (docs/limits.md section 5), not a disagreement
     assert h["real"]["fig9"]["first_event"] == "simulator-dependent" and fig9["verdict"] == "simulator-dependent"
-    assert h["real"]["C"]["first_event"] == "agrees"
+    # case C's CoG is 15.6 mm outside its support triangle: it tips at rest, reported as such, not as an agreement
+    assert h["real"]["C"]["first_event"] == "tips at rest"
+    # the three-way verdict at the contact law (prediction, MuJoCo, Drake where installed)
+    tw = h["three_way"]
+    assert tw["C"]["label"] == "tips at rest"
+    assert tw["fig9"]["label"] in ("contact-dependent", "converged"), tw["fig9"]["note"]
+    assert "### Physics or simulator: prediction, MuJoCo and Drake at the contact law" in (out / "report.md").read_text()
     assert set(h["verdicts"]) == {"fig9, mu = 1, --physics paper", "fig9, --physics real"}
     for vs in h["verdicts"].values():
         assert vs and all(isinstance(v["converged"], bool) for v in vs)
@@ -337,8 +343,11 @@ def test_report_opens_in_a_headless_browser(fast_run):
     from diffbot_mj.run_all import VIDEOS
 
     # per scenario: dynamics, trajectory, top-down still, and a video poster for each video; plus the normal
-    # loads of the two real-physics runs and the validity map in "Where the paper's model holds"
-    assert len(images) == 3 * len(SCENARIOS) + len(VIDEOS) + 3
+    # loads of the two real-physics runs and the validity map in "Where the paper's model holds", and the
+    # onset-against-stiffness plot of each three-way verdict that has a stiffness curve (fig9 with Drake)
+    three_way = json.loads((out / "summary.json").read_text())["holds"]["three_way"]
+    curves = sum(1 for v in three_way.values() if any(i.endswith(".png") for i in v.get("images", [])))
+    assert len(images) == 3 * len(SCENARIOS) + len(VIDEOS) + 3 + curves
     assert all(ok and width > 0 for _, ok, width in images), [i for i in images if not i[2]]
     assert len(captions) == len(images) and all(len(c) > 40 for _, c in captions), captions
     for href in links:

@@ -1,0 +1,304 @@
+"""Physics or simulator: a verdict on the first event from two simulators and the prediction.
+
+At the stated contact law (``physics="real"``, ``contact="law"``) each simulator's first event is
+timed from its own contact forces (:func:`diffbot_mj.events.emergent`, the thresholds the
+prediction uses) and **converged in dt**: dt is halved until the onset moves less than the
+tolerance max(5 ms, 2 %) (:func:`diffbot_mj.events.onset_tolerance`), or the study says it did not
+converge. The same is done over a stiffness sweep (every contact's k scaled by s, its damping by
+sqrt(s), so each damping ratio stays the law's) and set beside the rigid-body prediction. Labels:
+
+* ``physics``: both simulators agree with each other and with the prediction;
+* ``contact-dependent``: both agree with each other at the law but not with the rigid prediction,
+  and approach it as the contact stiffens (the answer depends on the wheel: the curve is reported);
+* ``model-disagrees``: both agree with each other at the law and do not approach the prediction as
+  the contact stiffens (the rigid prediction misses something both simulators do);
+* ``simulators-disagree``: the simulators disagree at the same law (the note names the one that
+  approaches the prediction in the stiff limit);
+* ``unresolved``: a simulator is not converged in dt at the law.
+
+Without Drake the verdict is MuJoCo's alone: ``converged`` or ``unresolved`` beside the prediction,
+and the result says the second opinion is missing. Only the first ``t_end`` seconds are simulated
+(the event's neighbourhood): these studies never need the whole run.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from analytic import Params
+from analytic.limits import Event
+
+from .robot import cog_inside_support
+from .events import first_tie, contact_trust, crossings, emergent, onset_tolerance, predict_for, predicted_crossings
+
+
+__all__ = ["SIMULATORS", "LABELS", "STIFFNESS_SCALES", "MAX_HALVINGS", "run_simulator", "first_event",
+           "converged_first_event", "stiffness_curve", "same_event", "approaches", "label_of", "event_verdict",
+           "verdict_window", "drake_beside"]
+
+
+SIMULATORS = ("mujoco", "drake")
+LABELS = ("physics", "contact-dependent", "model-disagrees", "simulators-disagree", "unresolved")
+#: Stiffness scales of the sweep: two decades from the law upward, five points
+STIFFNESS_SCALES = (1.0, 3.0, 10.0, 30.0, 100.0)
+#: dt is halved at most this often (1 ms -> 0.125 ms)
+MAX_HALVINGS = 3
+
+
+def _scaled(base: Params, scale: float) -> Params:
+    r = math.sqrt(scale)
+    return base.replace(k_wheel=base.k_wheel * scale, k_caster=base.k_caster * scale,
+                        c_wheel=base.c_wheel * r, c_caster=base.c_caster * r)
+
+
+def run_simulator(sim: str, sc, base: Params, dt: float, t_end: float):
+    """One run of ``sc`` on ``sim`` under ``physics="real"``, ``contact="law"``."""
+    if sim == "mujoco":
+        from .runner import simulate_scenario
+
+        return simulate_scenario(sc, base, dt=dt, t_end=t_end, model_kwargs={"physics": "real", "contact": "law"})
+    if sim == "drake":
+        from .drake_sim import simulate_drake
+
+        return simulate_drake(sc, base, dt=dt, t_end=t_end, physics="real", contact="law")
+    raise ValueError(f"unknown simulator {sim!r}; known: {', '.join(SIMULATORS)}")
+
+
+def first_event(sim: str, sc, base: Params, dt: float, t_end: float) -> tuple[list[Event], bool]:
+    """(the first event's tie by first crossing, whether the run can be trusted) of one run.
+
+    Trusted: no divergence, and the settled contacts carry the robot's weight
+    (:func:`diffbot_mj.events.contact_trust`): a contact too stiff for the step chatters silently.
+    """
+    tr = run_simulator(sim, sc, base, dt, t_end)
+    p = sc.params(base)
+    ok, _ = contact_trust(tr, p)
+    ok = ok and tr.meta.get("diverged_at") is None
+    return first_tie(crossings(tr, p)), bool(ok)
+
+
+def _key_times(tie) -> dict:
+    return {(e.kind, e.contact): e.t for e in tie}
+
+
+def same_event(a, b, t_ref: float | None = None) -> bool:
+    """Two first events (each an :class:`Event` or a tie, a list of them, or None) are the same: they share
+    a kind and contact whose onsets are within max(5 ms, 2 %) of ``t_ref`` (default: the later onset)."""
+    a = [] if a is None else ([a] if isinstance(a, Event) else list(a))
+    b = [] if b is None else ([b] if isinstance(b, Event) else list(b))
+    if not a or not b:
+        return not a and not b
+    ta, tb = _key_times(a), _key_times(b)
+    for key in set(ta) & set(tb):
+        tol = onset_tolerance(max(ta[key], tb[key]) if t_ref is None else t_ref)
+        if abs(ta[key] - tb[key]) <= tol:
+            return True
+    return False
+
+
+def _ev(tie) -> dict | None:
+    """JSON of a first event: its earliest member, and the whole tie."""
+    if not tie:
+        return None
+    e = min(tie, key=lambda x: x.t)
+    return {"kind": e.kind, "contact": e.contact, "t": e.t,
+            "tie": [{"kind": x.kind, "contact": x.contact, "t": x.t} for x in tie]}
+
+
+def _tie_of(d: dict | None) -> list[Event]:
+    if d is None:
+        return []
+    return [Event(x["kind"], x["contact"], x["t"]) for x in d.get("tie", [d])]
+
+
+def converged_first_event(sim: str, sc, base: Params, dt: float, t_end: float,
+                          max_halvings: int = MAX_HALVINGS) -> dict:
+    """The first event at dt, dt/2, ... until two successive trusted runs give the same event (:func:`same_event`).
+
+    Returns ``{"converged", "event" (the finest run's), "dt" (its step), "runs": [{"dt", "event", "trusted"}]}``.
+    """
+    runs, prev = [], None
+    h = dt
+    for k in range(max_halvings + 1):
+        tie, ok = first_event(sim, sc, base, h, t_end)
+        runs.append({"dt": h, "event": _ev(tie), "trusted": ok})
+        if ok and prev is not None and same_event(prev, tie):
+            return {"converged": True, "event": _ev(tie), "dt": h, "runs": runs}
+        prev = tie if ok else None
+        h *= 0.5
+    return {"converged": False, "event": runs[-1]["event"], "dt": runs[-1]["dt"], "runs": runs}
+
+
+def stiffness_curve(sim: str, sc, base: Params, dt: float, t_end: float,
+                    scales: tuple = STIFFNESS_SCALES) -> list[dict]:
+    """The converged first event at each stiffness scale (k x s, c x sqrt(s))."""
+    out = []
+    for s in scales:
+        b = _scaled(base, s)
+        c = converged_first_event(sim, sc, b, dt, t_end)
+        out.append({"scale": s, "k_wheel": b.k_wheel, "k_caster": b.k_caster, **c})
+    return out
+
+
+def _as_event(d: dict | None) -> Event | None:
+    return None if d is None else Event(d["kind"], d["contact"], d["t"])
+
+
+def approaches(curve: list[dict], pred) -> bool:
+    """Does the stiffest converged point agree with the prediction, or come at least halfway closer to it than
+    the law's point (on an event they share)?"""
+    pred = [] if pred is None else ([pred] if isinstance(pred, Event) else list(pred))
+    pts = [c for c in curve if c["converged"]]
+    if not pts or not pred:
+        return False
+    law, stiff = _tie_of(pts[0]["event"]), _tie_of(pts[-1]["event"])
+    if same_event(stiff, pred, min(e.t for e in pred)):
+        return True
+    tp, tl, ts = _key_times(pred), _key_times(law), _key_times(stiff)
+    return any(abs(ts[k] - tp[k]) <= 0.5 * abs(tl[k] - tp[k]) for k in set(tp) & set(tl) & set(ts))
+
+
+def label_of(pred, law: dict, curves: dict) -> tuple[str, str]:
+    """(label, note) from the prediction (an Event or a tie), each simulator's converged onset at the law and
+    its stiffness curve."""
+    pred = [] if pred is None else ([pred] if isinstance(pred, Event) else list(pred))
+    t_ref = min((e.t for e in pred), default=None)
+    sims = list(law)
+    if any(not law[s]["converged"] for s in sims):
+        bad = [s for s in sims if not law[s]["converged"]]
+        return "unresolved", f"{', '.join(bad)} not converged in dt at the contact law (down to dt = " \
+                             f"{min(law[s]['dt'] for s in bad) * 1e3:g} ms)"
+    ev = {s: _tie_of(law[s]["event"]) for s in sims}
+    if len(sims) == 1:
+        s = sims[0]
+        agrees = same_event(ev[s], pred, t_ref)
+        return "converged", (f"{s} {_fmt(ev[s])} converged in dt, {'agrees' if agrees else 'disagrees'} with the "
+                             f"prediction {_fmt(pred)}; the second opinion (Drake) is missing: "
+                             "pip install 'diffbot-mj[drake]'")
+    a, b = sims[:2]
+    if not same_event(ev[a], ev[b]):
+        near = [s for s in sims if approaches(curves.get(s, []), pred)]
+        who = (f"{' and '.join(near)} approach{'es' if len(near) == 1 else ''} the prediction in the stiff limit"
+               if near else "neither approaches the prediction in the stiff limit")
+        return "simulators-disagree", f"{a} {_fmt(ev[a])}, {b} {_fmt(ev[b])} at the same law; {who}"
+    if same_event(ev[a], pred, t_ref) and same_event(ev[b], pred, t_ref):
+        return "physics", f"both simulators {_fmt(ev[a])} / {_fmt(ev[b])}, the prediction {_fmt(pred)}"
+    if all(approaches(curves.get(s, []), pred) for s in sims):
+        return "contact-dependent", (f"both simulators {_fmt(ev[a])} / {_fmt(ev[b])} at the law, the rigid prediction "
+                                     f"{_fmt(pred)}; both approach it as the contact stiffens")
+    return "model-disagrees", (f"both simulators {_fmt(ev[a])} / {_fmt(ev[b])} at the law, the rigid prediction "
+                               f"{_fmt(pred)}; they do not approach it as the contact stiffens")
+
+
+def _fmt(e) -> str:
+    tie = [] if e is None else ([e] if isinstance(e, Event) else list(e))
+    if not tie:
+        return "no event"
+    return " = ".join(f"{x.kind} {x.contact} at {x.t * 1e3:.2f} ms" for x in sorted(tie, key=lambda x: x.t))
+
+
+def event_verdict(sc, base: Params, t_end: float, dt: float = 1e-3, simulators: tuple = SIMULATORS,
+                  scales: tuple = STIFFNESS_SCALES, curve_dt: float | None = None) -> dict:
+    """The first event's verdict (metrics.json ``"first_event_verdict"``), Drake dropped if not installed.
+
+    ``curve_dt``: the first step of each stiffness point's dt halving (default ``dt``).
+    """
+    t0 = time.perf_counter()
+    sims = list(simulators)
+    missing = None
+    if "drake" in sims:
+        from .drake_sim import DrakeMissing, require_drake
+
+        try:
+            require_drake()
+        except DrakeMissing as e:
+            sims.remove("drake")
+            missing = str(e)
+    p = sc.params(base)
+    inside, margin = cog_inside_support(p)
+    if not inside:
+        return {"scenario": sc.name, "t_end": t_end, "prediction": None, "label": "tips at rest",
+                "note": f"the CoG is {-margin * 1e3:.1f} mm outside the support triangle: the robot falls before "
+                        "t = 0 in every simulator and the rigid prediction does not apply (no event to time)",
+                "static_margin_m": margin, "law": {}, "stiffness_curve": {}, "wall_s": time.perf_counter() - t0}
+    pr = predict_for(sc, base, "real", dt=dt, t_end=t_end)
+    pred = first_tie(predicted_crossings(pr, p))
+    law = {s: converged_first_event(s, sc, base, dt, t_end) for s in sims}
+    curves = {s: stiffness_curve(s, sc, base, curve_dt or dt, t_end, scales) for s in sims} if len(sims) > 1 else {}
+    label, note = label_of(pred, law, curves)
+    out = {"scenario": sc.name, "t_end": t_end, "prediction": _ev(pred), "label": label, "note": note,
+           "first_by": "first crossing (no hold); near-simultaneous events within the tolerance are one tie",
+           "tolerance": "max(5 ms, 2 %)", "law": {s: law[s] for s in sims}, "stiffness_curve": curves,
+           "contact_law": {k: getattr(base, k) for k in ("k_wheel", "c_wheel", "k_caster", "c_caster", "mu", "mu_caster")},
+           "wall_s": time.perf_counter() - t0}
+    if missing:
+        out["second_opinion"] = f"missing: {missing}"
+    return out
+
+
+def verdict_window(pred: Event | None, t_end: float) -> float:
+    """How much of the run the event studies simulate [s]: 0.1 s or 4x the predicted first onset, within the run."""
+    return float(min(t_end, max(0.1, 4.0 * (pred.t if pred else 0.0))))
+
+
+def drake_beside(res, dt: float, physics: str) -> dict:
+    """Drake's run of a :func:`diffbot_mj.compare` result's experiment, set beside MuJoCo's (in place and returned).
+
+    Adds ``metrics["simulators"]["drake"]``: Drake against the rigid model (the same per-signal
+    measure, :func:`diffbot_mj.comparison.signal_errors`, and final contact-point distances) for a
+    scenario, or its final sample against the rigid steady state for a case; ``drake_t`` on every
+    ``metrics["events"]`` row (Drake's own events, rows for Drake-only events added); under
+    ``physics="real"`` the first event's :func:`event_verdict` (``metrics["first_event_verdict"]``) and its
+    ``label`` on the first-event row. Under ``real`` Drake runs the contact law (its only compliant
+    contact); under ``paper`` its stiff contact.
+    """
+    import numpy as np
+
+    from .comparison import POINTS, signal_errors
+    from .drake_sim import simulate_drake
+
+    sc, p = res.scenario, res.params
+    t0 = time.perf_counter()
+    tr = simulate_drake(sc, res.params, dt=dt, physics=physics, contact="law" if physics == "real" else "solver")
+    block = {"contact": tr.meta["contact"], "contact_approximation": "sap", "drake": tr.meta["drake"],
+             "stalled_at": tr.meta["stalled_at"], "wall_s": time.perf_counter() - t0}
+    rigid = res.references.get("rigid")
+    if rigid is not None:
+        block["signals"] = signal_errors(tr, rigid, p)
+        n = len(tr.t)
+        block["points"] = {k: float(np.hypot(tr[f"x_{k}"][-1] - rigid[f"x_{k}"][n - 1],
+                                             tr[f"y_{k}"][-1] - rigid[f"y_{k}"][n - 1])) for k in POINTS}
+    elif res.steady_states:
+        ss = res.steady_states["rigid"]
+        block["steady_rel"] = {s: abs(float(tr[s][-1]) - ss[s]) / max(abs(ss[s]), 1e-300)
+                               for s in ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")}
+    res.metrics.setdefault("simulators", {})["drake"] = block
+    rows = res.metrics.get("events") or []
+    if rows or physics == "real":
+        dev = {(e.kind, e.contact): e for e in emergent(tr, p)}
+        seen = set()
+        for r in rows:
+            e = dev.get((r["kind"], r["contact"]))
+            r["drake_t"] = e.t if e else None
+            seen.add((r["kind"], r["contact"]))
+        for key, e in dev.items():
+            if key not in seen:
+                rows.append({"kind": e.kind, "contact": e.contact, "predicted_t": None, "mujoco_t": None,
+                             "drake_t": e.t, "note": f"Drake only ({e.note})"})
+        res.metrics["events"] = rows
+    if physics == "real":
+        try:
+            pr = predict_for(sc, res.params, "real", dt=dt)
+            pred = first_tie(predicted_crossings(pr, sc.params(res.params)))
+        except ValueError:
+            pred = []
+        if pred or not cog_inside_support(sc.params(res.params))[0]:
+            t_first = min((e.t for e in pred), default=0.0)
+            v = event_verdict(sc, res.params, verdict_window(Event("tip", "", t_first) if pred else None,
+                                                             float(res.trajectory.t[-1])), dt=dt)
+            res.metrics["first_event_verdict"] = v
+            for r in rows:
+                if r.get("first"):
+                    r["label"] = v["label"]
+    return block
