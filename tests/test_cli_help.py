@@ -47,7 +47,8 @@ def test_every_option_has_help_and_its_default(name, capsys):
     text = ap.format_help()
     assert not MARKUP.search(text), f"{name} --help shows markup: {MARKUP.search(text).group(0)!r}"
     assert name == "diffbot" or ap.description, f"{name} --help has no description"
-    flat = re.sub(r"\s+", " ", text)
+    # argparse wraps at hyphens too ("diffbot-" / "mj[drake]"), at a column that depends on the other options
+    flat = re.sub(r"-\s+", "-", re.sub(r"\s+", " ", text))
     for a in ap._actions:
         if isinstance(a, (argparse._HelpAction, argparse._SubParsersAction)):
             continue
@@ -56,7 +57,7 @@ def test_every_option_has_help_and_its_default(name, capsys):
         if not _shows_default(a):
             continue
         # the option's own block of the help, as --help prints it
-        entry = " ".join(ap._get_formatter()._format_action(a).split())
+        entry = re.sub(r"-\s+", "-", " ".join(ap._get_formatter()._format_action(a).split()))
         assert entry in flat
         assert "default" in entry, f"{name}: {what} has default {a.default!r} but its help does not say it: {entry}"
         shown = f"{a.default:g}" if isinstance(a.default, float) else str(a.default)
