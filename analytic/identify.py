@@ -32,8 +32,12 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.signal import lfilter
+
+from scipy import stats
 
 from .fitmodels import FIT_MODELS, SIGNALS, signals
+from .residuals import FAMILY_ALPHA, NOISELESS, SignalCheck, ar_fit, check_signals
 from .params import ParameterError, Params, names
 
 #: Singular values below RANK_TOL * s_max count as zero (see the module's error budget).
@@ -169,10 +173,20 @@ class FitResult:
         identified: combinations the log determines (one per free parameter if the fit has full rank).
         unidentified: directions the log cannot see (exponents of the null-space vectors).
         status: ``ok`` or the failed checks joined by ``+``: ``not-converged``, ``at-bound``,
-            ``rank-deficient``.
+            ``rank-deficient``, ``interval-outside-range``, ``model_error`` (the residual is not noise
+            independent of the inputs), ``noiseless`` (no noise in the log: the intervals mean nothing).
         messages: one sentence per failed check, naming the parameters.
         n_residuals, nfev, reweights: sizes and effort.
-        fitted: (n, 6) model signals at the estimate.
+        fitted: (n, 6) model signals at the estimate (nuisance terms applied).
+        nuisance: names of the fitted sensor nuisance parameters (``offset_<signal>`` [SI],
+            ``gain_<signal>`` [1], relative gain error), reported apart from the physical ones.
+        nuisance_estimates, nuisance_stderr, nuisance_interval95: as for the physical parameters.
+        checks: the residual checks per signal (:mod:`analytic.residuals`).
+        holdout: the fit of the first part of the log predicting the rest (empty if not made):
+            ``signals``: {signal: {fit_percent, rms_ratio}}; ``stat``, ``dof``, ``p``, ``failed``: the
+            test that the two fits' estimates differ by no more than their covariances allow.
+        noiseless: the residual is below :data:`analytic.residuals.NOISELESS` of every signal's peak.
+        covariance: (q, q) of the free then the nuisance parameters [SI] (NaN where not identified).
     """
 
     model: str
@@ -194,6 +208,14 @@ class FitResult:
     nfev: int
     reweights: int
     fitted: np.ndarray = field(repr=False)
+    nuisance: tuple[str, ...] = ()
+    nuisance_estimates: dict[str, float] = field(default_factory=dict)
+    nuisance_stderr: dict[str, float | None] = field(default_factory=dict)
+    nuisance_interval95: dict[str, tuple[float, float] | None] = field(default_factory=dict)
+    checks: tuple[SignalCheck, ...] = ()
+    holdout: dict = field(default_factory=dict)
+    noiseless: bool = False
+    covariance: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def ok(self) -> bool:
@@ -247,33 +269,81 @@ def _scales(start: Params, free) -> np.ndarray:
 class FitProblem:
     """The residual and its Jacobian over theta = p / scale."""
 
-    def __init__(self, log: LogData, start: Params, free, model: str):
+    def __init__(self, log: LogData, start: Params, free, model: str, nuisance=()):
         self.log, self.start, self.free, self.model = log, start, tuple(free), model
-        self.scale = _scales(start, free)
-        self.lo = np.array([0.0 if r in (">0", ">=0") else -np.inf for r in _ranges(free)])
-        self.sigma = np.ones(len(SIGNALS))
-        self.nfev = 0
-        self.cache: tuple | None = None
-        self.fused = model == "rigid"
+        self.nuisance = tuple(nuisance)
+        self.names = self.free + self.nuisance
+        self.n_phys = len(self.free)
         peak = np.max(np.abs(log.y), axis=0)
         # a signal that never moves (omega_B of fig8) carries no information but its noise; drop none:
         # its residual is still a check, so it keeps a floor weight of its own noise.
         self.peak = peak
+        # one unit of a nuisance variable: 1 % of the signal's peak (offset), a 1 % gain error
+        nscale = [0.01 * (peak[SIGNALS.index(n[7:])] or 1.0) if n.startswith("offset_") else 0.01
+                  for n in self.nuisance]
+        self.scale = np.concatenate([_scales(start, free), nscale])
+        self.lo = np.array([0.0 if r in (">0", ">=0") else -np.inf for r in _ranges(free)]
+                           + [-np.inf] * len(self.nuisance))
+        self._off = np.array([SIGNALS.index(n[7:]) if n.startswith("offset_") else -1 for n in self.nuisance])
+        self._gain = np.array([SIGNALS.index(n[5:]) if n.startswith("gain_") else -1 for n in self.nuisance])
+        self.sigma = np.ones(len(SIGNALS))
+        #: per signal, the AR coefficients of its noise model (empty: white), set by the fit
+        self.ar: list[np.ndarray] = [np.zeros(0) for _ in SIGNALS]
+        self.nfev = 0
+        self.cache: tuple | None = None
+        self.fused = model == "rigid"
 
     def params(self, theta: np.ndarray) -> Params:
         try:
-            return self.start.replace(**{n: float(v) for n, v in zip(self.free, theta * self.scale)})
+            return self.start.replace(**{n: float(v) for n, v in zip(self.free, theta[:self.n_phys]
+                                                                       * self.scale[:self.n_phys])})
         except ParameterError as e:
             # the bounds keep each parameter in its own range; this is a joint condition
             # (l_L + l_P > 0, or J and J_B both 0)
             raise FitFailed(f"the fit left the valid parameter region: {e}") from None
 
+    def sensor(self, theta: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        """The nuisance terms on model signals Y (n, 6): (1 + gain) Y + offset."""
+        if not self.nuisance:
+            return Y
+        v = theta[self.n_phys:] * self.scale[self.n_phys:]
+        g = np.ones(len(SIGNALS))
+        b = np.zeros(len(SIGNALS))
+        for j in range(len(v)):
+            if self._gain[j] >= 0:
+                g[self._gain[j]] += v[j]
+            if self._off[j] >= 0:
+                b[self._off[j]] += v[j]
+        return Y * g + b
+
     def _sims(self, thetas: list[np.ndarray]) -> np.ndarray:
-        self.nfev += len(thetas)
-        return signals(self.model, [self.params(th) for th in thetas], self.log.dt, self.log.u)
+        # a nuisance parameter changes no integration: simulate each distinct physical point once
+        keys: dict[bytes, int] = {}
+        phys = []
+        for th in thetas:
+            k = th[:self.n_phys].tobytes()
+            if k not in keys:
+                keys[k] = len(phys)
+                phys.append(self.params(th))
+        self.nfev += len(phys)
+        Yp = signals(self.model, phys, self.log.dt, self.log.u)
+        return np.stack([self.sensor(th, Yp[keys[th[:self.n_phys].tobytes()]]) for th in thetas])
+
+    def whiten(self, X: np.ndarray) -> np.ndarray:
+        """X (n, 6, ...) filtered along time by each signal's noise model, e_t = x_t - sum_k a_k x_(t-k).
+
+        Samples before the log count as 0: the run starts from rest, so the model part is exact there.
+        """
+        if not any(a.size for a in self.ar):
+            return X
+        X = np.array(X, dtype=float, copy=True)
+        for s, a in enumerate(self.ar):
+            if a.size:
+                X[:, s] = lfilter(np.concatenate([[1.0], -a]), [1.0], X[:, s], axis=0)
+        return X
 
     def weighted(self, Y: np.ndarray) -> np.ndarray:
-        return ((Y - self.log.y) / self.sigma).reshape(-1)
+        return (self.whiten(Y - self.log.y) / self.sigma).reshape(-1)
 
     def signals_at(self, theta: np.ndarray) -> np.ndarray:
         """(n, 6) model signals at theta (cached: least_squares asks for the same point twice)."""
@@ -297,8 +367,13 @@ class FitProblem:
                 and self.cache[0] == theta.tobytes()):
             J = self.cache[2]
             if J.shape[0] == self.log.y.size:
-                return J / np.tile(self.sigma, self.log.y.shape[0])[:, None]
-        return self._jac(theta, step, central)[0] / np.tile(self.sigma, self.log.y.shape[0])[:, None]
+                return self._weigh_jac(J)
+        return self._weigh_jac(self._jac(theta, step, central)[0])
+
+    def _weigh_jac(self, J: np.ndarray) -> np.ndarray:
+        n, k = self.log.y.shape
+        Jw = self.whiten(J.reshape(n, k, -1)) / self.sigma[None, :, None]
+        return Jw.reshape(n * k, -1)
 
     def _jac(self, theta: np.ndarray, step: float, central: bool) -> tuple[np.ndarray, np.ndarray]:
         """(N, p) d signals / d theta (unweighted) and the signals at theta, by finite differences.
@@ -370,8 +445,33 @@ def _snap(e: np.ndarray) -> np.ndarray:
     return np.where(np.abs(e - q) < 1e-6, q, e)
 
 
-def fit(log: LogData, start: Params, free, model: str = "paper", *, max_reweights: int = 6,
-        max_nfev: int = 60) -> FitResult:
+#: Kinds of sensor nuisance parameters a fit can add (``nuisance=``).
+NUISANCE_KINDS: tuple[str, ...] = ("offsets", "gains")
+#: Fraction of the log kept back by the holdout check (fitted on the rest, predicted).
+HOLDOUT = 0.3
+
+
+def check_nuisance(kinds) -> tuple[str, ...]:
+    """Nuisance parameter names for the kinds asked: ``offset_<signal>`` and/or ``gain_<signal>``.
+
+    Raises:
+        IdentifyError: unknown or repeated kind.
+    """
+    kinds = tuple(k.strip() for k in kinds)
+    bad = [k for k in kinds if k not in NUISANCE_KINDS]
+    if bad or any(kinds.count(k) > 1 for k in kinds):
+        raise IdentifyError(f"--nuisance {','.join(kinds)!r}: allowed a comma-separated subset of "
+                            f"{', '.join(NUISANCE_KINDS)}, each once"
+                            + (f" ({', '.join(repr(b) for b in bad)} unknown)" if bad else ""))
+    out: list[str] = []
+    for k in NUISANCE_KINDS:
+        if k in kinds:
+            out += [f"{k[:-1]}_{s}" for s in SIGNALS]
+    return tuple(out)
+
+
+def fit(log: LogData, start: Params, free, model: str = "paper", *, nuisance=(), max_reweights: int = 6,
+        max_nfev: int = 60, holdout: float = HOLDOUT, checks: bool = True, noise_model: bool = True) -> FitResult:
     """Fit ``free`` parameters of ``model`` to ``log``, starting from ``start``.
 
     Args:
@@ -379,18 +479,26 @@ def fit(log: LogData, start: Params, free, model: str = "paper", *, max_reweight
         start: starting values of the free parameters, and the fixed values of all others.
         free: names of the free parameters (see :func:`check_free`).
         model: ``paper`` or ``rigid``.
+        nuisance: kinds of sensor nuisance parameters fitted jointly (:data:`NUISANCE_KINDS`).
         max_reweights: noise re-estimations at most (each followed by a refit).
         max_nfev: least-squares iterations per fit at most.
+        holdout: fraction of the log at its end predicted by a fit of the rest (0: no holdout check).
+        checks: run the residual checks (whitened Ljung-Box, input correlation, holdout).
+        noise_model: weigh each signal's residual by a fitted AR(p) noise model (else white noise).
 
     Returns:
         :class:`FitResult`; its ``status`` says whether the fit can be trusted.
     """
     free = check_free(free, model)
-    prob = FitProblem(log, start, free, model)
+    nz = check_nuisance(nuisance)
+    if not (math.isfinite(holdout) and 0.0 <= holdout < 1.0):
+        raise IdentifyError(f"holdout = {holdout!r}: a fraction of the log in [0, 1)")
+    prob = FitProblem(log, start, free, model, nz)
+    allnames = prob.names
     rng = _ranges(free)
     lo = prob.lo
-    hi = np.full(len(free), np.inf)
-    theta = np.array([getattr(start, n) for n in free]) / prob.scale
+    hi = np.full(len(allnames), np.inf)
+    theta = np.concatenate([np.array([getattr(start, n) for n in free]), np.zeros(len(nz))]) / prob.scale
     for j, r in enumerate(rng):
         if r == ">0" and not theta[j] > 0:
             raise IdentifyError(f"start value {free[j]} = {getattr(start, free[j])!r} must be > 0")
@@ -413,7 +521,14 @@ def fit(log: LogData, start: Params, free, model: str = "paper", *, max_reweight
                             x_scale=1.0, xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=max_nfev)
         theta = res.x
         Y = prob.signals_at(theta)
-        rms = np.sqrt(np.mean((Y - log.y) ** 2, axis=0))
+        raw = Y - log.y
+        # the noise model: per signal an AR(p) fitted to its residual (prediction-error weighting, so
+        # coloured noise is weighed as what it is); none for a residual at roundoff or model-error level
+        # (a noiseless log), whose "noise model" would be a fit to the misfit
+        if noise_model:
+            quiet = np.sqrt(np.mean(raw**2, axis=0)) < NOISELESS * np.maximum(prob.peak, 1e-300)
+            prob.ar = [np.zeros(0) if quiet[s] else ar_fit(raw[:, s]) for s in range(len(SIGNALS))]
+        rms = np.sqrt(np.mean(prob.whiten(raw) ** 2, axis=0))
         new_sigma = np.maximum(rms, floor)
         change = float(np.max(np.abs(new_sigma / prob.sigma - 1.0)))
         # The weights matter only through the estimate: stop when a refit moved it by < 10 % of its
@@ -421,11 +536,11 @@ def fit(log: LogData, start: Params, free, model: str = "paper", *, max_reweight
         # changed by < 1 %.
         moved = rel_moved = math.inf
         if prev is not None:
-            infl = _correlation_inflation(((Y - log.y) / prob.sigma))[0]
+            infl = _correlation_inflation(prob.whiten(raw) / prob.sigma)[0]
             s2 = 2 * res.cost / max(N - theta.size, 1) * infl
             se = np.sqrt(np.abs(np.diag(np.linalg.pinv(res.jac.T @ res.jac))) * s2)
             moved = float(np.max(np.abs(theta - prev) / np.maximum(se, 1e-300)))
-            rel_moved = float(np.max(np.abs(theta - prev) / np.maximum(np.abs(prev), 1e-300)))
+            rel_moved = float(np.max(np.abs(theta - prev) / np.maximum(np.abs(prev), 1e-3)))
         prob.sigma = new_sigma
         prev = theta.copy()
         if res.status == 0:
@@ -449,9 +564,10 @@ def fit(log: LogData, start: Params, free, model: str = "paper", *, max_reweight
 
     # --- covariance from the central-difference Jacobian at the estimate
     J = prob.jac(theta, step=COV_STEP, central=True)                      # d r / d theta
-    est = np.array([getattr(p_hat, n) for n in free])
-    # relative columns d r / d ln p (absolute scale for a parameter at ~0, e.g. l_T)
+    est = theta * prob.scale
+    # relative columns d r / d ln p (absolute scale for a parameter at ~0, e.g. l_T, and every nuisance term)
     d = np.where(np.abs(est) > 1e-3 * prob.scale, np.abs(est), prob.scale)
+    d[prob.n_phys:] = prob.scale[prob.n_phys:]
     Jd = J * (d / prob.scale)
     U, S, Vt = np.linalg.svd(Jd, full_matrices=False)
     smax = S[0] if S.size and S[0] > 0 else 0.0
@@ -464,17 +580,17 @@ def fit(log: LogData, start: Params, free, model: str = "paper", *, max_reweight
     if infl > 1.0:
         messages.append(f"residuals are correlated in time (lag-1 autocorrelation up to {rho:.6f}, "
                         f"signal noise is not white): standard errors widened by sqrt((1 + rho)/(1 - rho)) = "
-                        f"{math.sqrt(infl):.3g}, and may still be optimistic: a residual made of model error is not noise")
+                        f"{math.sqrt(infl):.3g}")
     V = Vt.T
     Vr, Sr = V[:, :rank], S[:rank]
     cov_rel = (Vr / Sr**2) @ Vr.T * s2                                  # covariance of dp / d
     cov = cov_rel * np.outer(d, d)
     Vn = V[:, rank:]
-    touched = np.any(np.abs(Vn) > 1e-6, axis=1) if Vn.size else np.zeros(len(free), dtype=bool)
+    touched = np.any(np.abs(Vn) > 1e-6, axis=1) if Vn.size else np.zeros(len(allnames), dtype=bool)
 
     stderr: dict[str, float | None] = {}
     interval: dict[str, tuple[float, float] | None] = {}
-    for j, n in enumerate(free):
+    for j, n in enumerate(allnames):
         if touched[j]:
             stderr[n] = None
             interval[n] = None
@@ -487,47 +603,156 @@ def fit(log: LogData, start: Params, free, model: str = "paper", *, max_reweight
         corr = cov / np.outer(sd, sd)
     corr[touched, :] = np.nan
     corr[:, touched] = np.nan
+    cov_nan = cov.copy()
+    cov_nan[touched, :] = np.nan
+    cov_nan[:, touched] = np.nan
 
     identified: list[Combination] = []
     unidentified: list[Combination] = []
-    if rank < len(free):
+    if rank < len(allnames):
         codes.append("rank-deficient")
         A, piv = _rref_null(Vn)
         for row in A:
             e = _snap(row / np.max(np.abs(row)))
-            unidentified.append(Combination({free[j]: float(e[j]) for j in range(len(free)) if abs(e[j]) > 1e-9}))
-        for j in range(len(free)):
+            unidentified.append(Combination({allnames[j]: float(e[j]) for j in range(len(allnames))
+                                             if abs(e[j]) > 1e-9}))
+        for j in range(len(allnames)):
             if j in piv:
                 continue
-            w = np.zeros(len(free))
+            w = np.zeros(len(allnames))
             w[j] = 1.0
             for i, pc in enumerate(piv):
                 w[pc] = -A[i, j]
             w = _snap(w)
-            identified.append(_combination(free, w, est, cov_rel))
+            identified.append(_combination(allnames, w, est, cov_rel))
         desc = "; ".join(f"{c.text} is not seen by the log" for c in unidentified)
-        messages.append(f"rank-deficient: {len(free) - rank} of {len(free)} directions not identified "
+        messages.append(f"rank-deficient: {len(allnames) - rank} of {len(allnames)} directions not identified "
                         f"(singular value < {RANK_TOL:g} x largest): {desc}; identified instead: "
                         + ", ".join(c.text for c in identified))
     else:
-        for j in range(len(free)):
-            w = np.zeros(len(free))
+        for j in range(len(allnames)):
+            w = np.zeros(len(allnames))
             w[j] = 1.0
-            identified.append(_combination(free, w, est, cov_rel))
+            identified.append(_combination(allnames, w, est, cov_rel))
 
     at_bound = [n for j, n in enumerate(free) if theta[j] <= lo[j] + 1e-9 or (res is not None and res.active_mask[j])]
     if at_bound:
         codes.append("at-bound")
         messages.append("at a bound of its range: " + ", ".join(
             f"{n} = {getattr(p_hat, n):.6g} (allowed {_range_text(n)})" for n in at_bound))
+    # a linearised interval that leaves the parameter's range says the log does not determine it to
+    # +-51 % (1.96 standard errors reach 0): the interval is meaningless there, not a finding
+    outside = [n for j, n in enumerate(free) if rng[j] in (">0", ">=0") and n not in at_bound
+               and interval[n] is not None and interval[n][0] < 0]
+    if outside:
+        codes.append("interval-outside-range")
+        messages.append("interval-outside-range: the 95 % interval reaches below 0 for " + ", ".join(
+            f"{n} [{interval[n][0]:.4g}, {interval[n][1]:.4g}] (allowed {_range_text(n)})" for n in outside)
+            + ": the log does not determine it; fix it from another measurement or use an input that excites it")
 
+    sig_checks: tuple[SignalCheck, ...] = ()
+    hold: dict[str, dict[str, float]] = {}
+    resid = Y - log.y
+    noiseless = bool(np.all(np.sqrt(np.mean(resid**2, axis=0)) < NOISELESS * np.maximum(prob.peak, 1e-300)))
+    if checks:
+        sig_checks = tuple(check_signals(resid, log.u, SIGNALS, prob.peak))
+        if noiseless:
+            codes.append("noiseless")
+            worst = max(c.rel_rms for c in sig_checks)
+            messages.append(f"noiseless: the residual is at most {worst:.2g} of each signal's peak (below "
+                            f"{NOISELESS:g}, no sensor's noise): it is roundoff or model error, not noise, so the "
+                            "intervals and the residual checks mean nothing; the estimates are only as good as the "
+                            "model")
+        else:
+            alpha = FAMILY_ALPHA / (3 * len(SIGNALS))
+            failing = [(c, c.failed(alpha)) for c in sig_checks]
+            if holdout > 0:
+                hold = _holdout(log, prob, theta, cov_nan, free, model, nuisance, holdout, alpha)
+                if hold.get("failed"):
+                    # the test is on the estimates; name the signal the part's prediction misses most
+                    worst = max(hold["signals"], key=lambda s_: hold["signals"][s_]["rms_ratio"] or 0.0)
+                    next(f for c, f in failing if c.signal == worst).append("holdout")
+            bad = [(c, f) for c, f in failing if f]
+            if bad:
+                codes.append("model_error")
+                messages.append(
+                    "model_error: the residual is not noise independent of the inputs (per-test level "
+                    f"{alpha:.2g}, {FAMILY_ALPHA:g} for all together): " + "; ".join(
+                        f"{c.signal} fails {', '.join(f)} (Ljung-Box p = {c.ljung_box_p:.2g} over the "
+                        f"AR({len(c.ar)})-whitened residual, input correlation p = {c.cross_p:.2g}"
+                        + (f"; holdout: the first {1 - holdout:.0%} of the log gives estimates that differ from "
+                           f"the whole log's by up to {math.sqrt(hold['stat']):.3g} standard errors of the difference "
+                           f"(p = {hold['p']:.2g} over {hold['dof']} parameters), "
+                           f"predicting the rest with {hold['signals'][c.signal]['rms_ratio']:.3g} x the fit's "
+                           "residual RMS" if "holdout" in f else "") + ")"
+                        for c, f in bad)
+                    + "; the intervals assume the model is right, so they are not to be trusted: "
+                    "check sensor offsets and gains (--nuisance), the geometry and the model")
+    nuis_est = {n: float(est[prob.n_phys + j]) for j, n in enumerate(nz)}
+    keep = np.arange(prob.n_phys)
     return FitResult(
-        model=model, free=free, start=start, params=p_hat, stderr=stderr, interval95=interval,
-        correlation=corr, sigma=dict(zip(SIGNALS, map(float, prob.sigma))),
+        model=model, free=free, start=start, params=p_hat, stderr={n: stderr[n] for n in free},
+        interval95={n: interval[n] for n in free},
+        correlation=corr[np.ix_(keep, keep)], sigma=dict(zip(SIGNALS, map(float, prob.sigma))),
         residual_rms=dict(zip(SIGNALS, map(float, rms))), singular_values=S, condition_number=cond,
         identified=tuple(identified), unidentified=tuple(unidentified),
         status="+".join(codes) if codes else "ok", messages=tuple(messages), n_residuals=N,
-        nfev=prob.nfev, reweights=reweights, fitted=Y)
+        nfev=prob.nfev, reweights=reweights, fitted=Y, nuisance=nz, nuisance_estimates=nuis_est,
+        nuisance_stderr={n: stderr[n] for n in nz}, nuisance_interval95={n: interval[n] for n in nz},
+        checks=sig_checks, holdout=hold, noiseless=noiseless, covariance=cov_nan)
+
+
+def _holdout(log: LogData, prob: FitProblem, theta: np.ndarray, cov: np.ndarray, free, model: str, nuisance,
+             frac: float, alpha: float) -> dict:
+    """Fit the first 1 - frac of the log (warm start at the estimate), predict the rest.
+
+    Per signal, ``fit_percent`` = 100 (1 - |y - y_model| / |y - mean y|) over the held-out part
+    (NRMSE fit) and ``rms_ratio``, the prediction's residual RMS there over the full fit's on the
+    same samples (the same noise enters both, coloured or not). The test: for a right model the
+    part's estimate differs from the full log's by a vector whose covariance is the difference of
+    the two covariances (the full fit contains the part): each parameter's d_j^2 / (C_part - C_full)_jj
+    is chi^2(1); ``stat`` is the largest, ``p`` its Bonferroni p-value over the ``dof`` parameters (the
+    full matrix difference is too noisy in its small directions to invert). A model that fits the first
+    part with other parameters than the whole fails it (``failed``: p < alpha).
+    """
+    n = log.t.size
+    k = int(round(n * (1.0 - frac)))
+    if k < 10 or n - k < 10:
+        return {}
+    sub = LogData(log.t[:k], log.u[:k], log.y[:k], log.source)
+    try:
+        part = fit(sub, prob.params(theta), free, model, nuisance=nuisance, holdout=0.0, checks=False,
+                   max_reweights=3)
+    except (FitFailed, RuntimeError):
+        return {}
+    est_p = np.concatenate([[getattr(part.params, n_) for n_ in free],
+                            [part.nuisance_estimates[n_] for n_ in prob.nuisance]])
+    th = est_p / prob.scale
+    e = prob._sims([th])[0][k:] - log.y[k:]
+    full = prob.signals_at(theta)[k:] - log.y[k:]
+    sig: dict[str, dict[str, float | None]] = {}
+    for j, s in enumerate(SIGNALS):
+        ref = float(np.sqrt(np.mean(full[:, j] ** 2)))
+        yt = log.y[k:, j] - log.y[k:, j].mean()
+        nrm = float(np.linalg.norm(yt))
+        sig[s] = {"fit_percent": float(100.0 * (1.0 - np.linalg.norm(e[:, j]) / nrm)) if nrm > 0 else None,
+                  "rms_ratio": float(np.sqrt(np.mean(e[:, j] ** 2)) / ref) if ref > 0 else None}
+    out: dict = {"signals": sig, "fraction": frac}
+    D = part.covariance - cov if part.covariance is not None else None
+    if D is None or not np.all(np.isfinite(D)):
+        return out                                # not identified: no test of the estimates
+    d = est_p - theta * prob.scale
+    var = np.diag(D)
+    use = var > 1e-12 * np.maximum(np.abs(np.diag(cov)), 1e-300)
+    if not use.any():
+        return out
+    z2 = d[use] ** 2 / var[use]
+    stat = float(z2.max())
+    dof = int(use.sum())
+    # the largest of the per-parameter chi^2(1) statistics, Bonferroni over the parameters
+    p = float(min(1.0, dof * stats.chi2.sf(stat, 1)))
+    out.update(stat=stat, dof=dof, p=p, failed=bool(p < alpha))
+    return out
 
 
 def _correlation_inflation(r: np.ndarray) -> tuple[float, float]:
@@ -604,6 +829,6 @@ def fisher_information(log: LogData, p: Params, free, model: str = "paper",
 
 
 __all__ = ["SIGNALS", "FIT_MODELS", "RANK_TOL", "NOT_IN_MODEL", "IdentifyError", "LogData", "Combination",
-           "FitResult", "FitFailed", "check_free", "fit", "fisher_information", "FitProblem"]
+           "FitResult", "FitFailed", "check_free", "check_nuisance", "NUISANCE_KINDS", "HOLDOUT", "fit", "fisher_information", "FitProblem"]
 
 

@@ -34,17 +34,23 @@ import analytic
 from analytic import identify as ident
 from analytic.fitmodels import signals as _signals
 from analytic.params import ParameterError, Params, names, resolve
+from analytic.residuals import LB_LAGS
 
 from .errors import CheckFailed, DiffbotError, UsageError
-from .outdir import write_atomic
+from .outdir import json_safe, write_atomic, write_json
 
 
-__all__ = ["REQUIRED_COLUMNS", "read_log", "check_scenario_edges", "result_dict", "toml_text", "markdown",
+__all__ = ["REQUIRED_COLUMNS", "KNOWN_COLUMNS", "MAX_ABS", "check_values", "default_model", "read_log", "check_scenario_edges", "result_dict", "toml_text", "markdown",
            "plot_residuals", "write_outputs", "run", "fisher_report", "cmd_identify", "add_parser"]
 
 
 #: The CSV columns a fit needs.
 REQUIRED_COLUMNS: tuple[str, ...] = ("t", "u_L", "u_P") + ident.SIGNALS
+#: Every column a log of this project may hold (trajectory.csv, with the analytic and MuJoCo extras).
+KNOWN_COLUMNS: tuple[str, ...] = analytic.conventions.COLUMNS + analytic.conventions.EXTRA_COLUMNS + \
+    analytic.conventions.MUJOCO_COLUMNS
+#: |value| above this [SI] is refused: 1e100 squared still fits a float, and no robot logs it.
+MAX_ABS = 1e100
 #: MCAP group of each needed column (diffbot_mj.mcaplog.records.GROUPS): ``/<robot>/state.<group>``.
 _TOPIC_OF = {"u_L": "input_duty", "u_P": "input_duty", "i_L": "current_A", "i_P": "current_A",
              "omega_L": "motor_speed_rad_s", "omega_P": "motor_speed_rad_s", "v_B": "v_B_m_s",
@@ -84,6 +90,14 @@ def _read_csv(path: Path) -> ident.LogData:
             header = [h.strip() for h in next(r)]
         except StopIteration:
             raise UsageError(f"--log {str(path)!r}: empty file; expected a header with {', '.join(REQUIRED_COLUMNS)}")
+        dup = sorted({h for h in header if header.count(h) > 1})
+        if dup:
+            raise UsageError(f"--log {str(path)!r}: column(s) {', '.join(dup)} appear more than once in the header; "
+                             "which one is the signal is ambiguous: keep one")
+        unknown = [h for h in header if h not in KNOWN_COLUMNS]
+        if unknown:
+            raise UsageError(f"--log {str(path)!r}: unknown column(s) {', '.join(repr(u) for u in unknown)}; a log's "
+                             f"columns are those of trajectory.csv: {', '.join(KNOWN_COLUMNS)}")
         missing = [c for c in REQUIRED_COLUMNS if c not in header]
         if missing:
             raise UsageError(f"--log {str(path)!r}: missing column(s) {', '.join(missing)}; a fit needs "
@@ -101,7 +115,29 @@ def _read_csv(path: Path) -> ident.LogData:
     if not rows:
         raise UsageError(f"--log {str(path)!r}: a header and no samples")
     a = np.asarray(rows)
+    check_values(a, REQUIRED_COLUMNS, str(path))
     return ident.LogData(a[:, 0], a[:, 1:3], a[:, 3:], source=str(path))
+
+
+def check_values(a: np.ndarray, columns, source: str) -> None:
+    """Refuse values no run can log: |x| > :data:`MAX_ABS` (non-finite ones LogData names).
+
+    Args:
+        a: (n, len(columns)) the log's values.
+        columns: their names.
+        source: the file, for the message.
+
+    Raises:
+        UsageError: naming the column, the sample, the value and the allowed range.
+    """
+    for j, c in enumerate(columns):
+        col = a[:, j]
+        bad = np.isfinite(col) & (np.abs(col) > MAX_ABS)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise UsageError(f"--log {source!r}: column {c} sample {k} (t = {float(a[k, 0])!r} s) is {float(col[k])!r}; allowed "
+                             f"|{c}| <= {MAX_ABS:g} (SI: larger values overflow the residual's squares, and no robot "
+                             "logs them)")
 
 
 def _read_mcap(path: Path, robot: str | None) -> tuple[ident.LogData, Params | None, dict]:
@@ -147,10 +183,23 @@ def _read_mcap(path: Path, robot: str | None) -> tuple[ident.LogData, Params | N
             params = Params(**vals)
         except ParameterError as e:
             raise UsageError(f"--log {str(path)!r}: its parameter metadata is invalid: {e}") from None
+    check_values(np.stack([t] + [cols[c] for c in REQUIRED_COLUMNS[1:]], axis=1), REQUIRED_COLUMNS, str(path))
+    meta["robot"] = robot
     log = ident.LogData(t, np.stack([cols["u_L"], cols["u_P"]], axis=1),
                         np.stack([cols[s] for s in ident.SIGNALS], axis=1), source=str(path))
     check_scenario_edges(log, meta.get("scenario"), path)
     return log, params, meta
+
+
+def default_model(meta: dict) -> tuple[str, str]:
+    """The forward model a log's metadata calls for, and why: MuJoCo's robot is a rigid body (the CoG
+    terms the paper drops are in it), an analytic robot of an MCAP log is its own model, a CSV says nothing."""
+    robot = meta.get("robot")
+    if robot == "mujoco":
+        return "rigid", "the log is MuJoCo's robot, a rigid body with the CoG terms the paper model drops"
+    if robot in ident.FIT_MODELS:
+        return robot, f"the log is the analytic {robot} model's robot"
+    return "paper", "a CSV carries no simulator metadata; the paper's model (16-18)"
 
 
 def check_scenario_edges(log: ident.LogData, scenario: str | None, path: Path) -> None:
@@ -206,6 +255,16 @@ def result_dict(res: ident.FitResult, log_path: str) -> dict:
         "model_evaluations": res.nfev,
         "reweights": res.reweights,
         "log": log_path,
+        "nuisance": {n: {"estimate": res.nuisance_estimates[n], "stderr": nn(res.nuisance_stderr[n]),
+                         "interval95": None if res.nuisance_interval95[n] is None
+                         else [float(v) for v in res.nuisance_interval95[n]]} for n in res.nuisance},
+        "noiseless": res.noiseless,
+        "residual_checks": {c.signal: {"ar_noise_model": list(c.ar), "ljung_box": c.ljung_box,
+                                       "ljung_box_lags": LB_LAGS, "ljung_box_p": c.ljung_box_p,
+                                       "input_correlation": c.cross, "input_correlation_dof": c.cross_dof,
+                                       "input_correlation_p": c.cross_p, "residual_rms_over_peak": c.rel_rms}
+                            for c in res.checks},
+        "holdout": res.holdout,
     }
 
 
@@ -256,10 +315,32 @@ def markdown(res: ident.FitResult, log_path: str) -> str:
     if res.unidentified:
         out += ["", "Directions the log cannot see (scaling these together leaves every signal unchanged):", ""]
         out += [f"- {c.text}" for c in res.unidentified]
-    out += ["", "| signal | unit | residual RMS | noise sigma (weight 1/sigma) |", "|---|---|---|---|"]
     tu = analytic.trajectory.UNITS
+    if res.nuisance:
+        out += ["", "Sensor nuisance parameters (fitted with the physical ones, not physics):", "",
+                "| nuisance | unit | estimate | stderr | 95 % interval |", "|---|---|---|---|---|"]
+        for n in res.nuisance:
+            sig = n.split("_", 1)[1]
+            iv = res.nuisance_interval95[n]
+            out.append(f"| {n} | {tu[sig] if n.startswith('offset_') else '1'} | "
+                       f"{_fmt(res.nuisance_estimates[n])} | {_fmt(res.nuisance_stderr[n])} | "
+                       + ("not identified alone" if iv is None else f"[{iv[0]:.6g}, {iv[1]:.6g}]") + " |")
+    out += ["", "| signal | unit | residual RMS | noise sigma (innovation, weight 1/sigma) | noise model | "
+            f"Ljung-Box p ({LB_LAGS} lags) | input-correlation p | holdout fit % | holdout RMS / fit's |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    checks = {c.signal: c for c in res.checks}
+    hold = res.holdout.get("signals", {})
     for s in ident.SIGNALS:
-        out.append(f"| {s} | {tu[s]} | {_fmt(res.residual_rms[s])} | {_fmt(res.sigma[s])} |")
+        c = checks.get(s)
+        h = hold.get(s, {})
+        out.append(f"| {s} | {tu[s]} | {_fmt(res.residual_rms[s])} | {_fmt(res.sigma[s])} | "
+                   + (("white" if not c.ar else f"AR({len(c.ar)})") if c else "—") + " | "
+                   + (f"{c.ljung_box_p:.3g} | {c.cross_p:.3g}" if c else "— | —") + " | "
+                   + f"{_fmt(h.get('fit_percent'))} | {_fmt(h.get('rms_ratio'))} |")
+    if res.holdout.get("dof"):
+        out += ["", f"Holdout: the first {1 - res.holdout['fraction']:.0%} of the log fitted alone; its estimates "
+                f"differ from the whole log's by up to {math.sqrt(res.holdout['stat']):.3g} standard errors of "
+                f"the difference (p = {res.holdout['p']:.3g} over {res.holdout['dof']} parameters)."]
     return "\n".join(out) + "\n"
 
 
@@ -302,7 +383,7 @@ def write_outputs(out: Path, res: ident.FitResult, log: ident.LogData, log_path:
             "diffbot-mj": _version()}
     files = {
         "identified.toml": toml_text(res, prov),
-        "identify.json": json.dumps(result_dict(res, str(log_path)), indent=2) + "\n",
+        "identify.json": json.dumps(json_safe(result_dict(res, str(log_path))), indent=2, allow_nan=False) + "\n",
         "identify.md": markdown(res, str(log_path)),
     }
     written = []
@@ -330,12 +411,17 @@ def _version() -> str:
 def run(args) -> int:
     """The command's work; raises UsageError (2) or CheckFailed (1)."""
     free = tuple(n.strip() for n in (args.free or "").split(",")) if args.free is not None else ()
+    log_path = Path(args.log)
     try:
-        free = ident.check_free(free, args.model)
+        ident.check_free(free, args.model or "paper")
+        nuisance = ident.check_nuisance(tuple(args.nuisance.split(",")) if args.nuisance is not None else ())
     except ident.IdentifyError as e:
         raise UsageError(str(e)) from None
-    log_path = Path(args.log)
     log, logged, meta = read_log(log_path, args.robot)
+    if args.model is None:
+        args.model, why = default_model(meta)
+        print(f"note: --model {args.model} ({why}; --model chooses another)", file=sys.stderr)
+    free = ident.check_free(free, args.model)
     base = logged if logged is not None else analytic.PAPER
     try:
         start = resolve(args.params, args.sets, base=base)
@@ -352,12 +438,14 @@ def run(args) -> int:
     # --out is a transaction (diffbot_mj.outdir): the previous complete result or the new one, never a mix
     with OutputDir(args.out, overwrite=args.overwrite) as od:
         od.manifest.update(params=start.as_dict(), log=str(log_path), free=list(free), model=args.model,
+                           nuisance=list(nuisance),
                            seeds={"note": "deterministic: no random numbers are drawn"})
         out = od.path
         if args.fisher:
             return _fisher(args, log, start, free, out, log_path, shown=od.out)
         try:
-            res = ident.fit(log, start, free, args.model)
+            res = ident.fit(log, start, free, args.model, nuisance=tuple(args.nuisance.split(","))
+                            if args.nuisance is not None else ())
         except ident.IdentifyError as e:
             raise UsageError(str(e)) from None
         except (ident.FitFailed, RuntimeError) as e:     # RuntimeError: the rigid model's ODE solver gave up
@@ -413,7 +501,7 @@ def _fisher(args, log, start, free, out: Path, log_path: Path, shown: Path | Non
                      + ("not identified" if j is None else f"{j:.3g}") + " |")
     text = "\n".join(lines) + "\n"
     out.mkdir(parents=True, exist_ok=True)
-    a = write_atomic(out / "fisher.json", json.dumps(rep, indent=2) + "\n")
+    a = write_json(out / "fisher.json", rep)
     b = write_atomic(out / "fisher.md", text)
     print(text)
     shown = out if shown is None else shown
@@ -440,9 +528,13 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--log", required=True, metavar="FILE", help="run.mcap of this project, or a trajectory.csv")
     p.add_argument("--free", required=True, metavar="NAME,NAME,...",
                    help="the parameters to fit, e.g. R,L,K,R_z,k_v,k_omega (see 'diffbot params')")
-    p.add_argument("--model", default="paper", choices=ident.FIT_MODELS,
+    p.add_argument("--model", default=None, choices=ident.FIT_MODELS,
                    help="forward model: paper (16-18, exact ZOH, fast) or rigid (with the CoG terms; "
-                        "matches MuJoCo to 1e-5 or better)")
+                        "matches MuJoCo to 1e-5 or better). Default from the log: rigid for MuJoCo's robot "
+                        "in a run.mcap, the analytic robot's own model, paper for a CSV")
+    p.add_argument("--nuisance", default=None, metavar="KIND,KIND",
+                   help="sensor nuisance parameters fitted jointly and reported apart: offsets (one additive "
+                        "offset per signal), gains (one relative gain error per signal), or offsets,gains")
     p.add_argument("--robot", default=None, help="MCAP only: which robot's signals (default mujoco)")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output directory, written as a whole when the fit ends: identified.toml, identify.json, "

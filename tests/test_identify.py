@@ -40,7 +40,9 @@ def start_for(free, factor=0.8):
 
 def test_noiseless_round_trip_recovers_six_parameters_to_roundoff():
     res = I.fit(paper_log(TRUTH), START, SIX, "paper")     # START: the paper's values, K included
-    assert res.ok, res.messages
+    # no noise: the estimate is exact and the tool says its intervals mean nothing
+    assert res.status == "noiseless" and res.noiseless, res.messages
+    assert any("intervals and the residual checks mean nothing" in m for m in res.messages)
     for n in SIX:
         # measured: k_v 3e-9 (its effect on the signals is ~1e-4 of k_r's), the others <= 1e-14
         assert res.estimates[n] == pytest.approx(getattr(TRUTH, n), rel=1e-7), n
@@ -51,14 +53,14 @@ def test_fit_converges_from_the_other_side_and_at_another_rate():
     """100 Hz, start above the truth: any uniform rate works."""
     start = TRUTH.replace(R=3.0, L=0.07, K=0.15, R_z=0.1, k_omega=2.0)
     res = I.fit(paper_log(TRUTH, "fig9", dt=1e-2), start, ["R", "L", "K", "R_z", "k_omega"], "paper")
-    assert res.ok, res.messages
+    assert res.status == "noiseless", res.messages
     for n in ["R", "L", "K", "R_z", "k_omega"]:
         assert res.estimates[n] == pytest.approx(getattr(TRUTH, n), rel=1e-8), n
 
 
 def test_r_and_p_G_enter_only_as_their_ratio():
     res = I.fit(paper_log(TRUTH), start_for(["r"]), ["r", "p_G"], "paper")
-    assert res.status == "rank-deficient"
+    assert res.status == "rank-deficient+noiseless"
     assert res.stderr == {"r": None, "p_G": None} and res.interval95 == {"r": None, "p_G": None}
     # the null direction is exact: its singular value is the finite-difference error, ~1e-9 (measured 2e-9)
     assert res.singular_values[-1] / res.singular_values[0] < 1e-7
@@ -72,7 +74,7 @@ def test_r_and_p_G_enter_only_as_their_ratio():
 def test_symmetric_geometry_cannot_separate_the_inertias():
     """l_L = l_P: J I, m g_v g_v^T and J_B g_w g_w^T are linearly dependent 2x2 matrices."""
     res = I.fit(paper_log(TRUTH), start_for(["J", "m", "J_T"]), ["J", "m", "J_T"], "paper")
-    assert res.status == "rank-deficient"
+    assert res.status == "rank-deficient+noiseless"
     assert len(res.unidentified) == 1 and len(res.identified) == 2
     assert all(v is None for v in res.stderr.values())
     assert np.all(np.isnan(res.correlation))
@@ -81,7 +83,7 @@ def test_symmetric_geometry_cannot_separate_the_inertias():
 def test_without_a_voltage_everything_but_the_geometry_scales_together():
     free = ["R", "L", "K", "R_z", "U_0", "J", "k_r", "m", "J_T", "k_v", "k_omega"]
     res = I.fit(paper_log(TRUTH), start_for(free, 1.1), free, "paper")
-    assert res.status == "rank-deficient"
+    assert res.status == "rank-deficient+noiseless"
     # common scale; m vs J, J_T (inertias); k_v vs k_r, k_omega (drags): three directions
     assert len(res.unidentified) == 3
     basis = np.array([[c.exponents.get(n, 0.0) for n in free] for c in res.unidentified])

@@ -19,11 +19,31 @@ SPEC_KEYS = {"model", "free", "estimates", "stderr", "interval95", "correlation"
 
 
 @pytest.fixture(scope="module")
-def csv_log(tmp_path_factory):
-    """fig9 on the paper model with R = 2.4, at 100 Hz (a lower rate than the 1 kHz default)."""
+def clean_log(tmp_path_factory):
+    """fig9 on the paper model with R = 2.4, at 100 Hz (a lower rate than the 1 kHz default), noiseless."""
     d = tmp_path_factory.mktemp("log")
     tr = analytic.simulate_scenario("fig9", analytic.PAPER.replace(R=2.4, R_z=0.3), dt=0.01)
     return tr.write_csv(d / "trajectory.csv")
+
+
+def with_noise(path, out, level=0.01, seed=3, offsets=None):
+    """The CSV at ``path`` with Gaussian noise of ``level`` x each fitted signal's peak (and offsets) added."""
+    lines = path.read_text().splitlines()
+    header = lines[0].split(",")
+    a = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
+    rng = np.random.default_rng(seed)
+    for s in ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B"):
+        k = header.index(s)
+        peak = np.max(np.abs(a[:, k]))
+        a[:, k] += level * peak * rng.standard_normal(a.shape[0]) + (offsets or {}).get(s, 0.0) * peak
+    out.write_text(lines[0] + "\n" + "\n".join(",".join(repr(float(v)) for v in row) for row in a) + "\n")
+    return out
+
+
+@pytest.fixture(scope="module")
+def csv_log(clean_log, tmp_path_factory):
+    """clean_log with 1 % noise: what a sensor gives."""
+    return with_noise(clean_log, tmp_path_factory.mktemp("noisy") / "trajectory.csv")
 
 
 def run(argv, cwd):
@@ -50,16 +70,18 @@ def test_csv_fit_writes_four_files_loadable_and_nothing_else(csv_log, tmp_path, 
     d = json.loads((out / "identify.json").read_text())
     assert SPEC_KEYS <= set(d)
     assert d["status"] == "ok" and d["model"] == "paper" and d["free"] == ["R", "R_z"]
-    assert d["estimates"]["R"] == pytest.approx(2.4, rel=1e-9)
-    assert d["estimates"]["R_z"] == pytest.approx(0.3, rel=1e-9)
-    for n in ("R", "R_z"):
+    assert d["noiseless"] is False and set(d["residual_checks"]) == set(d["residual_rms"])
+    assert d["holdout"]["dof"] == 2 and d["holdout"]["failed"] is False
+    for n, truth in (("R", 2.4), ("R_z", 0.3)):
         lo, hi = d["interval95"][n]
         assert lo <= d["estimates"][n] <= hi
+        assert lo <= truth <= hi            # seed 3: inside; a wrong fit or interval would miss
     assert np.array(d["correlation"]).shape == (2, 2)
     assert set(d["residual_rms"]) == {"i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B"}
     # the TOML loads with --params: every name known, the fitted values exact
     p = resolve(out / "identified.toml")
     assert p.R == d["estimates"]["R"] and p.R_z == d["estimates"]["R_z"] and p.l_L == 0.05
+    assert "NaN" not in (out / "identify.json").read_text() and "Infinity" not in (out / "identify.json").read_text()
     toml = (out / "identified.toml").read_text()
     assert f"# log: {csv_log}" in toml and "# status: ok" in toml
     md = (out / "identify.md").read_text()
@@ -73,21 +95,25 @@ def test_mcap_log_starts_from_its_own_parameters(tmp_path, capsys):
     out = tmp_path / "out"
     # the log's metadata gives l_L = l_P = 0.05 and K = 0.12; --set moves K's start away
     rc = main(["identify", "--log", str(log_dir / "run.mcap"), "--free", "K", "--set", "K=0.1", "--out", str(out)])
-    assert rc == 0, capsys.readouterr()
+    err = capsys.readouterr().err
+    # a simulated log has no noise: the estimate is exact, its interval means nothing, and the tool says so
+    assert rc == 1, err
+    assert "note: --model paper (the log is the analytic paper model's robot" in err
     d = json.loads((out / "identify.json").read_text())
+    assert d["status"] == "noiseless" and d["noiseless"] is True and d["model"] == "paper"
     assert d["start"]["K"] == 0.1
     assert d["estimates"]["K"] == pytest.approx(0.12, rel=1e-9)
 
 
-def test_rank_deficient_fit_exits_1_and_still_writes_its_report(csv_log, tmp_path, capsys):
+def test_rank_deficient_fit_exits_1_and_still_writes_its_report(clean_log, tmp_path, capsys):
     out = tmp_path / "out"
-    rc = main(["identify", "--log", str(csv_log), "--free", "r,p_G", "--out", str(out), *GEOM,
+    rc = main(["identify", "--log", str(clean_log), "--free", "r,p_G", "--out", str(out), *GEOM,
                "--set", "R=2.4", "--set", "R_z=0.3"])
     err = capsys.readouterr().err
     assert rc == 1
     assert "rank-deficient" in err and "r*p_G is not seen" in err
     d = json.loads((out / "identify.json").read_text())
-    assert d["status"] == "rank-deficient"
+    assert d["status"] == "rank-deficient+noiseless"
     assert d["stderr"] == {"r": None, "p_G": None} and d["interval95"] == {"r": None, "p_G": None}
     assert d["identified"][0]["combination"] == "p_G/r"
     assert d["identified"][0]["value"] == pytest.approx(25 / 0.05, rel=1e-9)

@@ -1,0 +1,191 @@
+"""identify stays honest on logs that are not the model plus white noise.
+
+Garbage in (duplicated, unknown or absurd columns) is exit 2; a fit the
+residual checks reject (a sensor offset below the noise, a wrong geometry) is
+``model_error``, exit 1; coloured noise alone is not flagged; with the offsets
+as nuisance parameters the intervals cover the truth again; every JSON written
+is strict. The benchmark with the full replicate counts is
+benchmarks/bench_identify_coverage.py; here a few fixed seeds of each case.
+
+Cost (measured on the shared 2-core machine): about 60 s in all, most of it
+the 24 paper-model fits of the replicate tests (~1-3 s each with the holdout
+refit).
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+import analytic
+from analytic import identify as I
+from analytic import residuals
+from diffbot_mj.cli import main
+
+FREE = ["R", "L", "K", "R_z", "k_omega"]
+SC = analytic.get_scenario("fig9")
+TRUTH = SC.params().replace(R=2.4, L=0.04, R_z=0.35, k_v=0.15, k_omega=0.945, K=0.11)
+START = TRUTH.replace(**{n: 0.8 * getattr(TRUTH, n) for n in FREE})
+GEOM = ["--set", "l_L=0.05", "--set", "l_P=0.05"]
+
+
+@pytest.fixture(scope="module")
+def clean():
+    """fig9 on the paper model, 20 s at 100 Hz (2001 samples a signal)."""
+    tr = analytic.simulate(TRUTH, SC.u_L, SC.u_P, 20.0, dt=1e-2, model="paper", alpha0=SC.alpha0)
+    return I.LogData.from_trajectory(tr)
+
+
+def ar1(rng, n, rho):
+    """(n, 6) AR(1) noise of unit variance, started in its stationary distribution."""
+    from scipy.signal import lfilter
+
+    e = rng.standard_normal((n, 6)) * np.sqrt(1 - rho**2)
+    e[0] /= np.sqrt(1 - rho**2)
+    return lfilter([1.0], [1.0, -rho], e, axis=0)
+
+
+def replicate(log, case, seed):
+    """``white``: 1 % of each signal's peak; ``ar1``: the same level, AR(1) rho = 0.95; ``offset``: white plus
+    0.3 % of the peak on both currents (smaller than the noise, like a Hall sensor's)."""
+    rng = np.random.default_rng(seed)
+    peak = np.max(np.abs(log.y), axis=0)
+    noise = ar1(rng, log.t.size, 0.95) if case == "ar1" else rng.standard_normal(log.y.shape)
+    y = log.y + 0.01 * peak * noise
+    if case == "offset":
+        y[:, :2] += 0.003 * peak[:2]
+    return I.LogData(log.t, log.u, y)
+
+
+def covers(res):
+    return [res.interval95[n][0] <= getattr(TRUTH, n) <= res.interval95[n][1] for n in FREE]
+
+
+SEEDS = range(3)
+
+
+@pytest.mark.parametrize("case", ["white", "ar1"])
+def test_noise_alone_white_or_coloured_is_ok_and_covered(clean, case):
+    """Measured over 20 seeds: ok 20/20 for white and AR(1); coverage 18-20/20 per parameter. Three seeds
+    here: all ok, and at most one miss per parameter (a 95 % interval misses 2 of 3 with probability 0.7 %)."""
+    results = [I.fit(replicate(clean, case, s), START, FREE, "paper") for s in SEEDS]
+    assert [r.status for r in results] == ["ok"] * len(SEEDS), [r.messages for r in results]
+    hits = np.sum([covers(r) for r in results], axis=0)
+    assert np.all(hits >= len(SEEDS) - 1), dict(zip(FREE, hits))
+    if case == "ar1":
+        # the noise model found the colour: AR(p >= 1) on every signal, so the checks are on its innovations
+        assert all(len(c.ar) >= 1 for r in results for c in r.checks)
+
+
+def test_an_offset_below_the_noise_is_model_error_and_nuisance_offsets_recover_it(clean):
+    """0.3 % current offsets under 1 % noise: without nuisance terms the residual checks flag every seed
+    (measured 20/20 on this log, the currents named); with --nuisance offsets the fit is ok and covers."""
+    hits = np.zeros(len(FREE))
+    off_hits = np.zeros(2)
+    for s in SEEDS:
+        log = replicate(clean, "offset", s)
+        bad = I.fit(log, START, FREE, "paper")
+        assert bad.status == "model_error", (s, bad.status)
+        assert any("i_L fails" in m or "i_P fails" in m for m in bad.messages)
+        good = I.fit(log, START, FREE, "paper", nuisance=("offsets",))
+        assert good.ok, (s, good.messages)
+        peak = np.max(np.abs(clean.y), axis=0)
+        for j, sig in enumerate(("i_L", "i_P")):
+            lo, hi = good.nuisance_interval95[f"offset_{sig}"]
+            off_hits[j] += lo <= 0.003 * peak[j] <= hi
+        hits += covers(good)
+    # each interval misses 2 of 3 with probability 0.7 % (a seed's misses come together: the estimates
+    # are correlated, so this is per parameter)
+    assert np.all(off_hits >= len(SEEDS) - 1), off_hits
+    assert np.all(hits >= len(SEEDS) - 1), dict(zip(FREE, hits))
+
+
+def test_a_wrong_geometry_is_not_called_ok(tmp_path, capsys):
+    """fig8's CSV fitted without its l_L = l_P = 0.05 (the paper's Table I geometry is assumed): R = 146 and
+    K = 1.04 used to come out 'ok'. Now exit 1, a named check."""
+    tr = analytic.simulate_scenario("fig8", analytic.get_scenario("fig8").params(), dt=0.02)
+    log = I.LogData.from_trajectory(tr)
+    noisy = replicate(log, "white", 1)
+    path = tmp_path / "fig8.csv"
+    cols = ["t", "u_L", "u_P", *I.SIGNALS]
+    a = np.column_stack([noisy.t, noisy.u, noisy.y])
+    path.write_text(",".join(cols) + "\n" + "\n".join(",".join(repr(float(v)) for v in row) for row in a) + "\n")
+    out = tmp_path / "fit"
+    rc = main(["identify", "--log", str(path), "--free", "R,K", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 1, err
+    d = json.loads((out / "identify.json").read_text())
+    assert d["status"] != "ok" and "model_error" in d["status"].split("+"), d["status"]
+
+
+def _csv(tmp_path, header, rows):
+    p = tmp_path / "log.csv"
+    p.write_text(",".join(header) + "\n" + "\n".join(",".join(map(str, r)) for r in rows) + "\n")
+    return p
+
+
+@pytest.mark.parametrize("header, value, text", [
+    (["t", "u_L", "u_P", "i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B", "i_L"], None,
+     "column(s) i_L appear more than once"),
+    (["t", "u_L", "u_P", "i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B", "speed"], None,
+     "unknown column(s) 'speed'"),
+    (["t", "u_L", "u_P", "i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B"], 1e300,
+     "column i_L sample 3 (t = 0.03 s) is 1e+300; allowed |i_L| <= 1e+100"),
+])
+def test_garbage_columns_and_values_exit_2_naming_them(tmp_path, capsys, header, value, text):
+    rows = [[k * 0.01] + [0.0] * (len(header) - 1) for k in range(20)]
+    if value is not None:
+        rows[3][3] = value
+    out = tmp_path / "o"
+    assert main(["identify", "--log", str(_csv(tmp_path, header, rows)), "--free", "R", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert text in err and "Traceback" not in err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("value, text", [("bias", "'bias' unknown"), ("offsets,offsets", "each once"),
+                                         ("", "allowed a comma-separated subset of offsets, gains")])
+def test_bad_nuisance_is_exit_2(tmp_path, capsys, value, text):
+    rows = [[k * 0.01] + [0.0] * 8 for k in range(20)]
+    header = ["t", "u_L", "u_P", *I.SIGNALS]
+    out = tmp_path / "o"
+    assert main(["identify", "--log", str(_csv(tmp_path, header, rows)), "--free", "R", "--nuisance", value,
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--nuisance" in err and text in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_fisher_json_is_strict_where_a_parameter_is_unseen(tmp_path):
+    """fig8 (u_L = u_P) does not see k_omega: its Cramer-Rao error is infinite, written as null."""
+    tr = analytic.simulate_scenario("fig8", analytic.get_scenario("fig8").params(), dt=0.02)
+    p = tr.write_csv(tmp_path / "trajectory.csv")
+    out = tmp_path / "f"
+    assert main(["identify", "--log", str(p), "--free", "R,R_z,k_omega", "--fisher", "--out", str(out), *GEOM]) == 0
+    text = (out / "fisher.json").read_text()
+    assert "Infinity" not in text and "NaN" not in text
+    d = json.loads(text)
+    assert d["rel_stderr_joint"]["k_omega"] is None
+
+
+def test_the_checks_are_calibrated_on_pure_noise():
+    """The tests' null distributions: on AR(1) rho = 0.95 noise alone (no fit), 20 seeds x 6 signals, each
+    p-value below 0.01 in about 1 % of cases (measured over 200 seeds: 0.6 % input correlation, 1.7 %
+    Ljung-Box), never below the per-test level a fit uses (1e-3 / 18)."""
+    from scipy import stats
+
+    tr = analytic.simulate(TRUTH, SC.u_L, SC.u_P, 20.0, dt=1e-2, model="paper", alpha0=SC.alpha0)
+    u = np.column_stack([tr["u_L"], tr["u_P"]])
+    lb, xc = [], []
+    for seed in range(20):
+        x = ar1(np.random.default_rng(seed), u.shape[0], 0.95)
+        for c in residuals.check_signals(x, u, I.SIGNALS, np.ones(6)):
+            lb.append(c.ljung_box_p)
+            xc.append(c.cross_p)
+    lb, xc = np.array(lb), np.array(xc)
+    # 120 p-values each: more than 6 below 0.01 has probability 4e-4 for a calibrated test
+    assert stats.binom(120, 0.01).sf(6) < 5e-4
+    assert np.sum(lb < 0.01) <= 6 and np.sum(xc < 0.01) <= 6
+    assert lb.min() > residuals.FAMILY_ALPHA / 18 and xc.min() > residuals.FAMILY_ALPHA / 18
+    # and they are not vacuous: uniform p-values have a median of 0.5
+    assert 0.3 < np.median(lb) < 0.7 and 0.3 < np.median(xc) < 0.7
