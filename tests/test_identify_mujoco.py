@@ -44,7 +44,8 @@ def test_fig10_noiseless_all_six_back_within_1e_3():
     sc = analytic.get_scenario("fig10")
     free = ["R", "L", "K", "R_z", "k_v", "k_omega"]
     res = I.fit(log, sc.params(BASE), free, "rigid")
-    assert res.ok, res.messages
+    # noiseless: the estimate is checked against the truth below, the intervals mean nothing and it says so
+    assert res.status == "noiseless", res.messages
     truth = sc.params(TRUTH)
     for n in free:
         assert res.estimates[n] == pytest.approx(getattr(truth, n), rel=1e-3), n
@@ -57,7 +58,7 @@ def test_fig9_noiseless_back_within_1e_3(fig9_log):
     sc = analytic.get_scenario("fig9")
     free = ["R", "L", "K", "R_z", "k_omega"]
     res = I.fit(fig9_log, sc.params(BASE.replace(k_v=TRUTH.k_v)), free, "rigid")
-    assert res.ok, res.messages
+    assert res.status == "noiseless", res.messages
     for n in free:
         assert res.estimates[n] == pytest.approx(getattr(sc.params(TRUTH), n), rel=1e-5), n
 
@@ -81,11 +82,13 @@ def test_fig9_noisy_95_percent_intervals_cover_the_truth(fig9_log):
     peak = np.max(np.abs(fig9_log.y), axis=0)
     n_seeds = 80
     hits = 0
+    n_ok = 0
     for seed in range(n_seeds):
         rng = np.random.default_rng(500 + seed)
         y = fig9_log.y + 0.01 * peak * rng.standard_normal(fig9_log.y.shape)
         res = I.fit(I.LogData(fig9_log.t, fig9_log.u, y), start, free, "rigid")
-        assert res.ok, (seed, res.messages)
+        # the residual checks hold their false alarms to 1e-3 a fit; the target is ok in >= 90 %
+        n_ok += res.ok
         for n in free:
             lo, hi = res.interval95[n]
             hits += lo <= getattr(truth, n) <= hi
@@ -93,3 +96,4 @@ def test_fig9_noisy_95_percent_intervals_cover_the_truth(fig9_log):
     b = stats.binom(m, 0.95)
     assert b.cdf(359) + b.sf(396) < 2e-5
     assert 0.90 <= hits / m <= 0.99, (hits, m)
+    assert n_ok >= 0.9 * n_seeds, n_ok

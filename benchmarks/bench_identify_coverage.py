@@ -1,0 +1,187 @@
+"""Does ``identify`` say ok when, and only when, its 95 % intervals can be trusted? Replicates by case.
+
+    .venv/bin/python benchmarks/bench_identify_coverage.py [--n-paper 200] [--n-rigid 50] [--workers 2] [--json]
+
+fig9 (20 s at 100 Hz) with R = 2.4, L = 0.04, K = 0.11, R_z = 0.35, k_omega = 0.945
+(k_v = 0.15 fixed: fig9 hardly sees it); R, L, K, R_z, k_omega free from 0.8 x the
+truth. Noise is 1 % of each signal's peak. Cases:
+
+* ``white``: white Gaussian noise;
+* ``ar1``: AR(1) noise, rho = 0.95, same level;
+* ``offset``: white plus 0.3 % of the peak on both currents (below the noise), no nuisance terms;
+* ``offset+nuisance``: the same fitted with ``nuisance=("offsets",)``;
+* ``model_error``: white noise on a log of another model: the rigid model's (paper part) or
+  MuJoCo's (rigid part) log fitted with the paper model.
+
+Paper part: ``--n-paper`` replicates of each case on the paper model's own (exact ZOH) log.
+Rigid part: ``--n-rigid`` on the MuJoCo robot's log (plugin motor, RK4, 1 ms, decimated to
+100 Hz) with the rigid model. Targets: ok in >= 90 % of white and AR(1); where ok, every
+parameter's interval covers the truth in 90-98 %; offsets without nuisance not ok in >= 95 %;
+with nuisance, coverage in 90-98 % again; model_error flagged (``model_error`` in the status)
+in >= 95 %. Prints the table, the wall time and one fit's time as a multiple of one forward
+run measured in the same run. Exit 0 if every target is met, 1 if one is missed (named).
+Replicates run in ``--workers`` processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+from scipy.signal import lfilter
+
+import analytic
+from analytic import fitmodels
+from analytic import identify as I
+
+FREE = ["R", "L", "K", "R_z", "k_omega"]
+SC = analytic.get_scenario("fig9")
+TRUTH = SC.params().replace(R=2.4, L=0.04, R_z=0.35, k_v=0.15, k_omega=0.945, K=0.11)
+START = TRUTH.replace(**{n: 0.8 * getattr(TRUTH, n) for n in FREE})
+CASES = ("white", "ar1", "offset", "offset+nuisance", "model_error")
+T_END, RATE = 20.0, 100.0
+
+_LOGS: dict = {}
+
+
+def _logs(part: str) -> tuple[I.LogData, I.LogData]:
+    """(the log the fitted model should explain, the log of another model) for a part, made once per process."""
+    if part not in _LOGS:
+        if part == "paper":
+            own = analytic.simulate(TRUTH, SC.u_L, SC.u_P, T_END, dt=1 / RATE, model="paper", alpha0=SC.alpha0)
+            other = analytic.simulate(TRUTH, SC.u_L, SC.u_P, T_END, dt=1 / RATE, model="rigid", alpha0=SC.alpha0)
+            _LOGS[part] = (I.LogData.from_trajectory(own), I.LogData.from_trajectory(other))
+        else:
+            import diffbot_mj
+
+            tr = diffbot_mj.simulate_scenario("fig9", TRUTH, dt=1e-3, t_end=T_END)
+            log = I.LogData.from_trajectory(tr)
+            k = slice(None, None, int(round(1 / (RATE * log.dt))))
+            mj = I.LogData(log.t[k], log.u[k], log.y[k])
+            _LOGS[part] = (mj, mj)
+    return _LOGS[part]
+
+
+def replicate(part: str, case: str, seed: int) -> dict:
+    own, other = _logs(part)
+    log = other if case == "model_error" else own
+    rng = np.random.default_rng(seed)
+    peak = np.max(np.abs(log.y), axis=0)
+    e = rng.standard_normal(log.y.shape)
+    if case == "ar1":
+        rho = 0.95
+        e *= np.sqrt(1 - rho**2)
+        e[0] /= np.sqrt(1 - rho**2)
+        e = lfilter([1.0], [1.0, -rho], e, axis=0)
+    y = log.y + 0.01 * peak * e
+    if case.startswith("offset"):
+        y[:, :2] += 0.003 * peak[:2]
+    model = "paper" if (part == "paper" or case == "model_error") else "rigid"
+    t0 = time.perf_counter()
+    res = I.fit(I.LogData(log.t, log.u, y), START, FREE, model,
+                nuisance=("offsets",) if case == "offset+nuisance" else ())
+    dt = time.perf_counter() - t0
+    cover = {n: (None if res.interval95[n] is None else
+                 bool(res.interval95[n][0] <= getattr(TRUTH, n) <= res.interval95[n][1])) for n in FREE}
+    return {"part": part, "case": case, "seed": seed, "status": res.status, "cover": cover, "seconds": dt}
+
+
+def summarise(rows: list[dict]) -> dict:
+    out: dict = {}
+    for part in ("paper", "rigid"):
+        for case in CASES:
+            rs = [r for r in rows if r["part"] == part and r["case"] == case]
+            if not rs:
+                continue
+            ok = [r for r in rs if r["status"] == "ok"]
+            statuses: dict[str, int] = {}
+            for r in rs:
+                statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+            out[f"{part}/{case}"] = {
+                "n": len(rs), "ok": len(ok), "ok_fraction": len(ok) / len(rs),
+                "model_error": sum("model_error" in r["status"].split("+") for r in rs),
+                "coverage_among_ok": {n: (sum(bool(r["cover"][n]) for r in ok) / len(ok) if ok else None)
+                                      for n in FREE},
+                "coverage_all": {n: sum(bool(r["cover"][n]) for r in rs) / len(rs) for n in FREE},
+                "statuses": statuses, "seconds_per_fit": float(np.mean([r["seconds"] for r in rs]))}
+    return out
+
+
+def targets(summary: dict) -> list[str]:
+    """The missed targets, each named."""
+    miss = []
+    for key, s in summary.items():
+        case = key.split("/")[1]
+        if case in ("white", "ar1"):
+            if s["ok_fraction"] < 0.90:
+                miss.append(f"{key}: ok in {s['ok_fraction']:.0%} (target >= 90 %)")
+        if case in ("white", "ar1", "offset+nuisance") and s["ok"]:
+            bad = {n: v for n, v in s["coverage_among_ok"].items() if v is not None and not 0.90 <= v <= 0.98}
+            if bad:
+                miss.append(f"{key}: coverage among ok " + ", ".join(f"{n} {v:.0%}" for n, v in bad.items())
+                            + " (target 90-98 %)")
+        if case == "offset+nuisance" and s["ok_fraction"] < 0.90:
+            miss.append(f"{key}: ok in {s['ok_fraction']:.0%} (target >= 90 %)")
+        if case == "offset" and 1 - s["ok_fraction"] < 0.95:
+            miss.append(f"{key}: not ok in {1 - s['ok_fraction']:.0%} (target >= 95 %)")
+        if case == "model_error" and s["model_error"] / s["n"] < 0.95:
+            miss.append(f"{key}: model_error in {s['model_error'] / s['n']:.0%} (target >= 95 %)")
+    return miss
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n-paper", type=int, default=200)
+    ap.add_argument("--n-rigid", type=int, default=50)
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    for name in ("n_paper", "n_rigid", "workers"):
+        v = getattr(args, name)
+        if v < 0 or (name == "workers" and v < 1):
+            raise SystemExit(f"--{name.replace('_', '-')} {v}: must be >= {1 if name == 'workers' else 0}")
+    t0 = time.perf_counter()
+    own = _logs("paper")[0]
+    t1 = time.perf_counter()
+    for _ in range(5):
+        fitmodels.signals("paper", [TRUTH], own.dt, own.u)
+    forward_paper = (time.perf_counter() - t1) / 5
+    # interleaved, so an interrupted run still has every case (its progress lines on stderr)
+    jobs = [(part, c, s + (10_000 if part == "rigid" else 0)) for s in range(max(args.n_paper, args.n_rigid))
+            for part, n in (("rigid", args.n_rigid), ("paper", args.n_paper)) if s < n for c in CASES]
+    rows = []
+    with ProcessPoolExecutor(args.workers) as ex:
+        for row in (ex.map(replicate, *zip(*jobs), chunksize=1) if jobs else []):
+            rows.append(row)
+            print(json.dumps(row), file=sys.stderr, flush=True)     # progress, one replicate a line
+    wall = time.perf_counter() - t0
+    summary = summarise(rows)
+    miss = targets(summary)
+    if args.json:
+        print(json.dumps({"summary": summary, "wall_s": wall, "forward_paper_s": forward_paper,
+                          "missed": miss}, indent=2))
+    else:
+        print(f"# identify coverage: {args.n_paper} paper-model and {args.n_rigid} rigid-model (MuJoCo log) "
+              f"replicates per case, {args.workers} workers, wall {wall:.0f} s")
+        print()
+        print("| part/case | n | ok | model_error | " + " | ".join(f"cov {n} (ok)" for n in FREE)
+              + " | s/fit | fit / forward run |")
+        print("|---|---|---|---|" + "---|" * len(FREE) + "---|---|")
+        for key, s in summary.items():
+            cov = " | ".join("—" if v is None else f"{v:.0%}" for v in s["coverage_among_ok"].values())
+            ratio = f"{s['seconds_per_fit'] / forward_paper:.0f}" if key.startswith("paper/") else "—"
+            print(f"| {key} | {s['n']} | {s['ok']} | {s['model_error']} | {cov} | {s['seconds_per_fit']:.2f} | "
+                  f"{ratio} |")
+        print()
+        print("statuses: " + "; ".join(f"{k}: {s['statuses']}" for k, s in summary.items()))
+        print("targets: " + ("all met" if not miss else "MISSED: " + "; ".join(miss)))
+    return 1 if miss else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
