@@ -189,3 +189,12 @@ def test_the_checks_are_calibrated_on_pure_noise():
     assert lb.min() > residuals.FAMILY_ALPHA / 18 and xc.min() > residuals.FAMILY_ALPHA / 18
     # and they are not vacuous: uniform p-values have a median of 0.5
     assert 0.3 < np.median(lb) < 0.7 and 0.3 < np.median(xc) < 0.7
+
+
+def test_an_interval_reaching_below_zero_is_not_ok(clean):
+    """fig9 hardly sees k_v (relative Cramer-Rao error 7.1 alone at 1 % noise, docs/identification.md): its
+    linearised interval reaches below 0, which a positive parameter cannot; the fit says so, exit-1 status."""
+    res = I.fit(replicate(clean, "white", 5), TRUTH, ["R", "k_v"], "paper")
+    assert "interval-outside-range" in res.status.split("+"), res.status
+    assert res.interval95["k_v"][0] < 0
+    assert any("k_v [" in m and "does not determine it" in m for m in res.messages)
