@@ -1,11 +1,14 @@
-"""Hostile input: the real ``diffbot`` console script, fed bad input on every subcommand.
+"""Hostile input: the ``diffbot`` command, fed bad input on every subcommand.
 
 Each case asserts the exit code (2 for bad input, usage or environment; 1 for a
 run whose result fails a named check), a message that names the problem, no
 traceback, and that nothing changed in the working directory (no stray
 ``MUJOCO_LOG.TXT``, no half-made --out).
 
-The fixed cases below cover every subcommand; the generated ones (hypothesis,
+Every case runs in this process (``diffbot_run.run_in_process``: ``cli.main`` with
+the case's argv); a subset, one of each kind of refusal and each exit code, runs
+again as the real console script, a process of its own (signals and faults:
+tests/test_faults.py, tests/test_mcap_signals.py). The generated ones (hypothesis,
 derandomized so CI sees the same inputs every run) throw arbitrary text at
 ``--set`` and check the CLI against its own oracle: a plain decimal in the
 parameter's range is accepted, anything else is refused with exit 2.
@@ -13,10 +16,7 @@ parameter's range is accepted, anything else is refused with exit 2.
 
 from __future__ import annotations
 
-import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -24,46 +24,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from analytic.params import NUMBER_RE, PAPER, ParameterError, Params
-
-DIFFBOT = str(Path(sys.executable).with_name("diffbot"))
-
-FILES = {
-    "bad.toml": "R = = 2\n",
-    "table.toml": "[motor]\nR = 2.0\n",
-    "beside.toml": "R = 3.0\n[params]\nL = 0.1\n",
-    "unknown.toml": "Rz = 0.1\n",
-    "str.toml": 'R = "2.0"\n',
-    "bool.toml": "R = true\n",
-    "neg.toml": "R = -1.0\n",
-    "nan.toml": "R = nan\n",
-    "inf.toml": "L = inf\n",
-    "nested.toml": "[params]\n[params.motor]\nR = 2\n",
-    "params_not_table.toml": "params = 3\n",
-    "latin1.toml": b"R = 2 # \xe9\n",
-    "afile": "just a file\n",
-    "notmcap.mcap": "this is not an MCAP file\n",
-    "full/old.txt": "an earlier result\n",
-}
-
-
-def _make_world(root: Path) -> None:
-    for rel, text in FILES.items():
-        p = root / rel
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_bytes(text if isinstance(text, bytes) else text.encode())
-    (root / "dir.toml").mkdir()
-    (root / "adir").mkdir()
-
-
-def _snapshot(root: Path) -> dict[str, tuple[int, int]]:
-    out = {}
-    for dirpath, dirnames, filenames in os.walk(root):
-        for n in dirnames + filenames:
-            p = Path(dirpath) / n
-            st_ = p.lstat()
-            out[str(p.relative_to(root))] = (st_.st_size, st_.st_mtime_ns)
-    return out
-
+from diffbot_run import check_case, run_in_process, run_subprocess
 
 SIM = ["simulate", "--scenario", "fig9"]
 SIM_MJ = SIM + ["--model", "mujoco"]
@@ -261,6 +222,17 @@ CASES: list[tuple[list[str], int, str]] = [
     (["sweep", "--scenario", "fig9", "--grid", "mu=5", "--physics", "wild", "--out", "o"], 2,
      r"argument --physics: invalid choice: 'wild'"),
     (["sweep", "--scenario", "fig9", "--grid", "u_L=2", "--out", "o"], 2, r"--grid u_L=2.0: a constant input is a duty"),
+    # --- options of compare, sweep and run-all that simulate's cases above cover
+    (CMP + ["--integrator", "leapfrog", "--out", "o"], 2, r"argument --integrator: invalid choice: 'leapfrog'"),
+    (CMP + ["--motor", "stepper", "--out", "o"], 2, r"argument --motor: invalid choice: 'stepper'"),
+    (CMP + ["--physics", "wild", "--out", "o"], 2, r"argument --physics: invalid choice: 'wild'"),
+    (CMP + ["--max-memory-gb", "0", "--out", "o"], 2, r"--max-memory-gb = 0.0: must be a finite number > 0"),
+    (CMP + ["--live", "70000", "--out", "o"], 2, r"--live = 70000: must be a TCP port 0..65535"),
+    (CMP + ["--speed", "2", "--out", "o"], 2, r"--speed applies to --live only"),
+    (SWP + ["--integrator", "leapfrog", "--out", "o"], 2, r"argument --integrator: invalid choice: 'leapfrog'"),
+    (SWP + ["--params", "nope.toml", "--out", "o"], 2, r"--params nope.toml: no such file"),
+    (SWP + ["--set", "Rz=1", "--out", "o"], 2, r"unknown parameter name 'Rz' in --set 'Rz=1'"),
+    (["run-all", "--set", "R=-1", "--out", "o"], 2, r"parameter R = -1.0 is outside its range \(allowed: > 0 ohm\)"),
     # --- results that are not finite: ran, and the check failed (exit 1)
     (SIM + ["--set", "U_0=1e100", "--dt", "0.1", "--no-log", "--out", "o"], 1,
      r"check failed: .*paper model: i_L is not finite"),
@@ -268,39 +240,80 @@ CASES: list[tuple[list[str], int, str]] = [
     (["steady-state", "--case", "A", "--set", "U_0=1e308"], 1, r"not finite"),
 ]
 
-#: cases whose run produces a result directory (exit 1: the result is kept, its manifest says failed)
-WRITES_OUT = {i for i, c in enumerate(CASES) if c[1] == 1 and "--out" in c[0]}
+#: the cases that also run as the real console script: argparse's usage error, a --params file, a
+#: --set value, --out holding earlier results, MuJoCo's compiler refusing the plugin's robot, recover's
+#: byte check, a run that fails a check with its --out kept (exit 1), and one without --out
+IN_A_PROCESS = [
+    [],
+    ["params", "--params", "bad.toml"],
+    ["params", "--set", "R=1e999"],
+    SIM + ["--out", "full"],
+    SIM_MJ + ["--set", "L=0.0005", "--out", "o"],
+    ["recover", "notmcap.mcap", "o.mcap"],
+    SIM + ["--set", "U_0=1e100", "--dt", "0.1", "--no-log", "--out", "o"],
+    ["steady-state", "--case", "B", "--set", "U_0=1e308", "--json"],
+]
 
 
-def _run(argv: list[str], cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
-    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"} | {"MUJOCO_GL": "osmesa",
-                                                                         "PYOPENGL_PLATFORM": "osmesa"}
-    return subprocess.run([DIFFBOT, *argv], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env,
-                          stdin=subprocess.DEVNULL)
+def _id(argv: list[str]) -> str:
+    return " ".join(argv)[:80] or "(nothing)"
 
 
-@pytest.mark.parametrize("i", range(len(CASES)), ids=[" ".join(c[0])[:80] or "(nothing)" for c in CASES])
-def test_bad_input_is_named_with_its_exit_code(i, tmp_path):
-    argv, code, pattern = CASES[i]
-    _make_world(tmp_path)
-    before = _snapshot(tmp_path)
-    r = _run(argv, tmp_path)
-    assert "Traceback" not in r.stderr and "Traceback" not in r.stdout, r.stderr
-    assert r.returncode == code, f"exit {r.returncode}, expected {code}\nstderr: {r.stderr}"
-    assert re.search(pattern, r.stderr), f"no /{pattern}/ in: {r.stderr}"
-    after = _snapshot(tmp_path)
-    if i in WRITES_OUT:
-        new = set(after) - set(before)
-        assert new and all(p == "o" or p.startswith("o/") for p in new), sorted(new)
-        assert "o/manifest.json" in new
-        assert '"status": "failed"' in (tmp_path / "o" / "manifest.json").read_text()
-    else:
-        assert after == before, f"the working directory changed: {sorted(set(after) ^ set(before))}"
+@pytest.mark.parametrize("case", CASES, ids=[_id(c[0]) for c in CASES])
+def test_bad_input_is_named_with_its_exit_code(case, tmp_path):
+    check_case(*case, tmp_path)
 
 
-def test_there_are_at_least_150_hostile_inputs():
-    # the fixed table plus the generated --set values below
-    assert len(CASES) + GENERATED >= 150
+@pytest.mark.parametrize("argv", IN_A_PROCESS, ids=[_id(a) for a in IN_A_PROCESS])
+def test_the_console_script_in_a_process_of_its_own_agrees(argv, tmp_path):
+    (case,) = [c for c in CASES if c[0] == argv]            # the subset is made of table cases
+    r = check_case(*case, tmp_path / "proc", run=run_subprocess)
+    assert r == check_case(*case, tmp_path / "here")         # the same exit code, stdout and stderr
+
+
+def test_a_valid_value_runs_in_a_process_of_its_own(tmp_path):
+    r = run_subprocess(["params", "--set", "R=2.5"], tmp_path)
+    assert (r.returncode, r.stderr) == (0, "") and re.search(r"\bR\b.*2\.5", r.stdout), r
+    assert r == run_in_process(["params", "--set", "R=2.5"], tmp_path)
+    assert list(tmp_path.iterdir()) == []
+
+
+#: options that take a value without a case here, and why: --live-host serves on any address the user
+#: names; a cluster --address is only known bad once connected (tests/test_sweep_ray.py); identify reads
+#: the log before its other options, so their cases need a real log (tests/test_identify_cli.py);
+#: identify --noise has no range check yet
+WITHOUT_A_CASE = {"simulate": {"--live-host"}, "compare": {"--live-host"}, "sweep": {"--address"},
+                  "identify": {"--set", "--robot", "--params", "--noise"}}
+
+
+def _help(argv: list[str], tmp: Path) -> str:
+    r = run_in_process(argv + ["--help"], tmp)
+    assert r.returncode == 0, r
+    return r.stdout
+
+
+def _options_with_a_value(tmp: Path) -> dict[str, set[str]]:
+    """Subcommand -> its options that take a value, read from its usage line (``--dt DT``, ``--live [PORT]``)."""
+    top = _help([], tmp)
+    commands = re.findall(r"^    (\S+)", top.split("\n  COMMAND\n")[1].split("\n\n")[0], re.M)
+    out = {}
+    for cmd in commands:
+        usage = _help([cmd], tmp).split("\n\n")[0]
+        out[cmd] = set(re.findall(r"(--[\w-]+)[ =]\[?[A-Z{]", usage))
+    return out
+
+
+def test_every_option_that_takes_a_value_has_a_hostile_case(tmp_path):
+    given_: dict[str, set[str]] = {}
+    for argv, _, _ in CASES:
+        cmd = next((a for a in argv if not a.startswith("-")), None)
+        given_.setdefault(cmd, set()).update(a.split("=")[0] for a in argv if a.startswith("--"))
+    options = _options_with_a_value(tmp_path)
+    assert {"simulate", "sweep", "identify"} <= set(options) and "--dt" in options["simulate"], options
+    missing = {cmd: sorted(opts - given_.get(cmd, set()) - WITHOUT_A_CASE.get(cmd, set()))
+               for cmd, opts in options.items()}
+    missing = {cmd: opts for cmd, opts in missing.items() if opts}
+    assert not missing, f"options without a hostile case (add one to CASES): {missing}"
 
 
 GENERATED = 60
@@ -335,7 +348,7 @@ def test_generated_set_values_follow_the_oracle(tmp_path_factory, name, text):
     if "\x00" in text:            # a NUL cannot be passed through execve; the OS refuses it before diffbot
         return
     cwd = tmp_path_factory.mktemp("gen")
-    r = _run(["params", "--set", f"{name}={text}"], cwd, timeout=60)
+    r = run_in_process(["params", "--set", f"{name}={text}"], cwd)
     assert "Traceback" not in r.stderr, r.stderr
     want = 0 if _oracle(name, text) else 2
     assert r.returncode == want, (name, text, r.returncode, r.stderr)

@@ -101,6 +101,7 @@ def test_rank_deficient_fit_exits_1_and_still_writes_its_report(csv_log, tmp_pat
     (["--log", "{csv}", "--free", "mu"], "parameter mu cannot be free"),
     (["--log", "{csv}", "--free", "R", "--set", "R=-1"], "outside its range"),
     (["--log", "{csv}", "--free", "R", "--robot", "mujoco"], "--robot"),
+    (["--log", "{csv}", "--free", "R", "--params", "{missing}"], "no such file"),
     (["--log", "{bad}", "--free", "R"], "missing column(s) i_P, omega_B"),
     (["--log", "{txt}", "--free", "R"], "unknown format '.txt'"),
     (["--log", "{empty}", "--free", "R"], "empty file"),
