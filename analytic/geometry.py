@@ -21,7 +21,7 @@ import numpy as np
 from .params import Params
 
 
-__all__ = ["heading", "left_normal", "contact_points", "contact_points_as_printed", "body_offsets"]
+__all__ = ["heading", "left_normal", "contact_points", "contact_points_as_printed"]
 
 
 def heading(alpha):
@@ -65,15 +65,4 @@ def contact_points_as_printed(p: Params, x_B, y_B, alpha) -> dict[str, np.ndarra
         "L": np.stack([x_B - p.l_L * np.sin(alpha), y_B - p.l_L * np.cos(alpha)], -1),
         "P": np.stack([x_B + p.l_P * np.sin(alpha), y_B + p.l_P * np.cos(alpha)], -1),
         "K": np.stack([x_B - c * np.sin(alpha - gamma), y_B + c * np.cos(alpha - gamma)], -1),
-    }
-
-
-def body_offsets(p: Params) -> dict[str, np.ndarray]:
-    """Positions of L, P, K, T in the body frame of B (x forward, y left) [m]."""
-    a = 0.5 * (p.l_P - p.l_L)
-    return {
-        "L": np.array([0.0, p.l_L]),
-        "P": np.array([0.0, -p.l_P]),
-        "K": np.array([p.l_K, -a]),
-        "T": np.array([p.l_T, 0.0]),
     }

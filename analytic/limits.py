@@ -196,11 +196,6 @@ def demand_of(normal: np.ndarray, traction: np.ndarray) -> np.ndarray:
     return d
 
 
-def _first_true(mask: np.ndarray) -> int | None:
-    idx = np.flatnonzero(mask)
-    return int(idx[0]) if idx.size else None
-
-
 def first_run(mask: np.ndarray, n_hold: int) -> int | None:
     """Index of the first sample that starts a run of >= n_hold True samples (or runs to the end)."""
     m = np.asarray(mask, bool)

@@ -15,7 +15,7 @@ analytic side's callers, the MCAP logger and the CLI, can raise and catch them.
 from __future__ import annotations
 
 
-__all__ = ["DiffbotError", "UsageError", "CheckFailed", "Diverged", "Interrupted", "EXIT_OK", "EXIT_CHECK_FAILED",
+__all__ = ["DiffbotError", "UsageError", "CheckFailed", "Interrupted", "EXIT_OK", "EXIT_CHECK_FAILED",
            "EXIT_USAGE", "deliver_signal", "critical_enter", "critical_leave", "signal_pending"]
 
 
@@ -40,15 +40,6 @@ class CheckFailed(DiffbotError):
     """The run finished but a named check failed (exit 1)."""
 
     exit_code = EXIT_CHECK_FAILED
-
-
-class Diverged(CheckFailed):
-    """The simulation cannot be trusted past ``t`` [s]: a MuJoCo warning, a non-finite value or a jump."""
-
-    def __init__(self, message: str, t: float | None = None, warning: str | None = None):
-        super().__init__(message)
-        self.t = t
-        self.warning = warning
 
 
 class Interrupted(BaseException):

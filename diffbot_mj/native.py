@@ -41,7 +41,7 @@ from .resources import mjcf_dir
 
 __all__ = ["PLUGIN_NAME", "LIBRARY_NAME", "BUILD_INFO", "INSTANCE", "ACTUATORS", "SITE", "ENV_LIBRARY",
            "ENV_AUTOLOAD", "MJCF_DIR", "PLUGIN_XML", "PluginError", "library_path", "build_info", "check_version",
-           "load", "is_loaded", "register", "plugin_config", "apply_to_spec", "plugin_xml_text", "write_plugin_xml"]
+           "load", "register", "plugin_config", "apply_to_spec", "plugin_xml_text", "write_plugin_xml"]
 
 
 # mujoco and analytic are imported where they are used: register() runs inside
@@ -158,10 +158,6 @@ def load() -> Path:
             raise PluginError(f"{lib} loaded but did not register the plugin {PLUGIN_NAME}: {why}")
         _LOADED = lib
         return lib
-
-
-def is_loaded() -> bool:
-    return _LOADED is not None
 
 
 def register() -> None:

@@ -30,10 +30,10 @@ from analytic import Trajectory
 
 __all__ = ["MUJOCO_TRACE", "COG_TRACE", "ANALYTIC_TRACE", "MUJOCO_COLOUR", "RIGID_COLOUR", "PAPER_COLOUR",
            "GHOST_SCALE", "VIDEO_SIZE", "VIDEO_FPS", "VIDEO_SECONDS", "RenderSettings", "MUJOCO_DEFAULTS", "FAST",
-           "Projector", "projector", "wheel_angles", "qpos_from_pose", "TRACK_COLUMNS", "Track", "qpos_from_row",
+           "Projector", "projector", "wheel_angles", "TRACK_COLUMNS", "Track", "qpos_from_row",
            "light_gain", "add_robot", "ensure_framebuffer", "topdown", "nice_length", "Box", "Overlay", "annotate",
            "text_patch", "Actor", "TRAILS", "video_camera", "VideoInfo", "video_frames", "FLOOR_NOISE", "Offscreen",
-           "robot_reach", "robots_box", "video", "read_video", "ROBOTS", "RenderJob", "RenderResult",
+           "robot_reach", "robots_box", "video", "ROBOTS", "RenderJob", "RenderResult",
            "render_experiment", "RenderPool"]
 
 
@@ -151,17 +151,6 @@ def wheel_angles(tr: Trajectory, p) -> np.ndarray:
     w = tr.select(("omega_L", "omega_P")) / p.p_G
     dt = np.diff(tr.t)[:, None]
     return np.vstack([np.zeros((1, 2)), np.cumsum(0.5 * dt * (w[1:] + w[:-1]), axis=0)])
-
-
-def qpos_from_pose(model: mujoco.MjModel, tr: Trajectory, k: int, p, wheels: np.ndarray | None = None) -> np.ndarray:
-    """A qpos that draws sample k of a run at its recorded planar pose.
-
-    Used for MuJoCo runs too: their recorded tilt is < 1e-7 rad (see the model
-    card), invisible in a frame, and the planar pose is MuJoCo's own.
-    ``wheels`` (n, 2) spin angles turn the wheels (see :func:`wheel_angles`).
-    """
-    return _qpos(model, float(tr["x_B"][k]), float(tr["y_B"][k]), float(tr["alpha"][k]), p.r,
-                 None if wheels is None else wheels[k])
 
 
 def _qpos(model: mujoco.MjModel, x: float, y: float, alpha: float, r: float, spins=None) -> np.ndarray:
@@ -773,17 +762,6 @@ def video(model: mujoco.MjModel, actors: list[Actor], path: str | Path, t_end: f
         else:
             part.unlink(missing_ok=True)
     return VideoInfo(path, width, height, fps, ft, proj, overlay, frame, time.perf_counter() - t0)
-
-
-def read_video(path: str | Path) -> tuple[dict, list[np.ndarray]]:
-    """Decode an MP4 with imageio-ffmpeg's ffmpeg: (its metadata: size, fps, duration; every frame (h, w, 3))."""
-    import imageio_ffmpeg
-
-    gen = imageio_ffmpeg.read_frames(str(path))
-    meta = gen.__next__()
-    w, h = meta["size"]
-    frames = [np.frombuffer(b, np.uint8).reshape(h, w, 3) for b in gen]
-    return meta, frames
 
 
 # --- the main job's renders ------------------------------------------------------------------------------

@@ -55,10 +55,6 @@ class StreamingLog:
     logger: mcaplog.RunLogger
     last_t: float = 0.0
 
-    def on_sample(self, k: int, row: np.ndarray) -> None:
-        """One recorded sample (``f(k, row)``): :attr:`on_chunk` of one row."""
-        self.on_chunk(k, np.asarray(row)[None, :])
-
     def findings(self, failures: list[tuple[float | None, str]], status_reason: str | None = None,
                  findings: list[tuple[float | None, str]] = ()) -> None:
         """Put failed checks (ERROR) and findings (WARNING) on /log and mark the end.

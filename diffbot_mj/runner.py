@@ -211,7 +211,7 @@ def warnings_of(d: mujoco.MjData) -> dict[str, int]:
 def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR,
                       motor: str = DEFAULT_MOTOR, t_end: float | None = None, outrigger: bool | str = "auto",
                       settle_time: float = 0.5, model_options: dict | None = None,
-                      contact_timeconst: float | None = None, on_sample=None, on_chunk=None,
+                      contact_timeconst: float | None = None, on_chunk=None,
                       model_kwargs: dict | None = None, recorder: str = "auto") -> Trajectory:
     """Simulate a scenario (name or :class:`analytic.Scenario`) on the MuJoCo robot.
 
@@ -229,11 +229,10 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, 
         settle_time: settling on the contacts before t = 0 [s].
         model_options: optional ``{"attribute": value}`` applied to ``model.opt`` after
             compiling (for experiments, e.g. ``{"noslip_iterations": 0}``).
-        on_sample: optional ``f(k, row)`` called with every recorded sample (row in
-            :data:`ALL_COLUMNS` order) as soon as it exists — for streaming logs.
         on_chunk: optional ``f(k0, rows)`` called with each run of consecutive recorded
-            samples ``k0 .. k0 + len(rows) - 1`` (``rows`` (m, len(ALL_COLUMNS)), heading not yet
-            unwrapped; a view: copy what you keep) — the vectorised form of ``on_sample``.
+            samples ``k0 .. k0 + len(rows) - 1`` as soon as they exist (``rows`` (m, len(ALL_COLUMNS)),
+            :data:`ALL_COLUMNS` order, heading not yet unwrapped; a view: copy what you keep) — for
+            streaming logs.
         model_kwargs: further keyword arguments of :func:`diffbot_mj.build_model`
             (for example a physics variant).
         recorder: ``rollout`` (MuJoCo's rollout in chunks plus sensors, no Python per
@@ -286,7 +285,7 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, 
         vmax = _speed_bound(p)
         warn_total = 0
         if recorder == "rollout":
-            data, diverged_at, diverged_why = _run_rollout(bm, d, U, n, dt, scale, on_sample, vmax, data, on_chunk)
+            data, diverged_at, diverged_why = _run_rollout(bm, d, U, n, dt, scale, vmax, data, on_chunk)
         for k in (range(n + 1) if recorder == "python" else ()):
             d.ctrl[aL] = U[k, 0] * scale
             d.ctrl[aP] = U[k, 1] * scale
@@ -295,8 +294,6 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, 
             row[col["t"]] = k * dt
             row[col["u_L"]], row[col["u_P"]] = U[k]
             _record(bm, d, row, col, fbuf, vbuf)
-            if on_sample is not None:
-                on_sample(k, row)
             if on_chunk is not None:
                 on_chunk(k, data[k:k + 1])
             if k == n:
@@ -340,7 +337,7 @@ def _warning_total(d: mujoco.MjData) -> int:
     return sum(int(w.number) for w in d.warning)
 
 
-def _run_rollout(bm: BuiltModel, d: mujoco.MjData, U: np.ndarray, n: int, dt: float, scale: float, on_sample,
+def _run_rollout(bm: BuiltModel, d: mujoco.MjData, U: np.ndarray, n: int, dt: float, scale: float,
                  vmax: float, data: np.ndarray, on_chunk=None):
     """Samples 0..n through chunked rollouts (see :mod:`diffbot_mj.recording`).
 
@@ -375,9 +372,6 @@ def _run_rollout(bm: BuiltModel, d: mujoco.MjData, U: np.ndarray, n: int, dt: fl
         rec.fill(rows, at[:last - k0], sd[:last - k0])
         rows[:, col_t] = np.arange(k0, last) * dt
         rows[:, col_uL], rows[:, col_uP] = U[k0:last, 0], U[k0:last, 1]
-        if on_sample is not None:
-            for k in range(k0, last):
-                on_sample(k, data[k])
         if on_chunk is not None:
             on_chunk(k0, data[k0:last])
         if j is not None:

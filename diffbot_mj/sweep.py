@@ -616,11 +616,6 @@ def _lines(path: Path, limit: int) -> Iterator[str]:
             yield line.decode()
 
 
-def read_rows(path: Path, spec: SweepSpec, repair: bool = False) -> list[dict]:
-    """All complete rows of ``sweep.csv`` in a list (small sweeps, tests); see :func:`iter_rows`."""
-    return list(iter_rows(path, spec, repair))
-
-
 # ---------------------------------------------------------------------------- the sweep on disk
 
 
@@ -1118,7 +1113,7 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
 
 __all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "VERDICTS", "SweepSpec", "SweepOutcome", "parse_grid",
            "make_spec", "run_point", "run_chunk", "classify", "trajectory_status", "max_rel_error",
-           "validity_columns", "run", "sweep", "read_rows", "write_report", "write_validity_map", "default_chunk",
+           "validity_columns", "run", "sweep", "write_report", "write_validity_map", "default_chunk",
            "Interrupted", "speed_bound", "one_blas_thread", "quiet_mujoco", "run_chunk_quiet", "columns", "csv_text",
            "iter_rows", "SweepProgress", "default_title", "validity_lines"]
 

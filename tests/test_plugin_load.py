@@ -43,7 +43,6 @@ def test_load_is_idempotent_and_registers():
     a = native.load()
     b = native.load()
     assert a == b == native.library_path()
-    assert native.is_loaded()
     h = ctypes.CDLL(str(a))
     assert h.diffbot_dcmotor_registered() == 1
     assert h.diffbot_dcmotor_version_header() == mujoco.mj_version()

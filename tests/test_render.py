@@ -22,7 +22,8 @@ def scene():
 @pytest.fixture(scope="module")
 def frame(scene):
     p, m, tr = scene
-    q0, q1 = render.qpos_from_pose(m, tr, 0, p), render.qpos_from_pose(m, tr, -1, p)
+    track = render.Track.from_trajectory(tr, p)
+    q0, q1 = render.qpos_from_row(m, track.data[0], p.r), render.qpos_from_row(m, track.data[-1], p.r)
     traces = [(tr.select(("x_L", "y_L")), render.MUJOCO_COLOUR), (tr.select(("x_P", "y_P")), render.MUJOCO_COLOUR),
               (tr.select(("x_T", "y_T")), render.COG_TRACE)]
     # a ghost 0.6 m beside the final pose, alone on the floor

@@ -8,6 +8,7 @@ import pytest
 import analytic
 from diffbot_mj import render
 from diffbot_mj.robot import build_model
+from video import read_video
 
 T_END = 12.0          # simulated [s]: fig10's first 12 s
 SHIFT = 0.7           # the ghost's copy of the path runs this far [m] beside the solid robot's
@@ -28,7 +29,7 @@ def made(tmp_path_factory):
               render.Actor(ghost, render.RIGID_COLOUR, "ghost", trail_px=5)]
     path = tmp_path_factory.mktemp("video") / "v.mp4"
     info = render.video(m, actors, path, T_END, p.r, title="test")
-    meta, frames = render.read_video(path)
+    meta, frames = read_video(path)
     return track, ghost, info, meta, frames
 
 

@@ -1,19 +1,27 @@
 """The main job in its fast mode: every plot, render, log and the report are produced."""
 
 import json
+import time
 
 import pytest
 from PIL import Image
 
 from analytic import CASES, SCENARIOS
 from diffbot_mj.run_all import run_all
+from video import read_video
 
 
 @pytest.fixture(scope="module")
 def fast_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("runall")
+    t0 = time.perf_counter()
     rc = run_all(out, fast=True)
+    WALL_S["run_all"] = time.perf_counter() - t0
     return out, rc
+
+
+#: the wall time of the fixture's run_all [s], measured around the call
+WALL_S: dict[str, float] = {}
 
 
 def test_exit_status_and_summary(fast_run):
@@ -22,13 +30,17 @@ def test_exit_status_and_summary(fast_run):
     assert rc == (0 if summary["ok"] else 1)
     assert set(summary["scenarios"]) == set(SCENARIOS) and set(summary["cases"]) == set(CASES)
     assert summary["ok"], summary["failures"]
-    for phase in ("simulation", "rendering", "plotting", "logging", "total"):
-        assert summary["timings_s"][phase] >= 0
+    # every phase did work; the phases of this process fit in the total, and the total in the wall time
+    # measured around the call (rendering is summed over the render workers, so it may exceed the total)
+    t = summary["timings_s"]
+    assert 0 < t["total"] <= WALL_S["run_all"], (t, WALL_S)
+    for phase in ("simulation", "plotting", "logging", "report"):
+        assert 0 < t[phase] <= t["total"], (phase, t)
+    assert t["rendering"] > 0, t
 
 
 @pytest.mark.parametrize("name", list(SCENARIOS))
 def test_every_scenario_artifact(fast_run, name):
-    from diffbot_mj import render
     from diffbot_mj.run_all import VIDEOS
 
     out, _ = fast_run
@@ -41,7 +53,7 @@ def test_every_scenario_artifact(fast_run, name):
     top = Image.open(d / f"{name}_topdown.png")
     assert top.size == (640, 640)
     if name in VIDEOS:
-        meta, frames = render.read_video(d / f"{name}_chase.mp4")
+        meta, frames = read_video(d / f"{name}_chase.mp4")
         assert tuple(meta["size"]) == (1280, 720) and meta["fps"] == 30 and len(frames) == 300, meta
         assert Image.open(d / f"{name}_chase.png").size == (1280, 720)
 

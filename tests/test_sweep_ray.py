@@ -2,6 +2,7 @@
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -147,7 +148,7 @@ def test_a_killed_worker_costs_only_its_chunk(ray_engine, tmp_path):
         stop.set()
         th.join()
     assert killed, "no busy worker was found to kill"
-    rows = sw.read_rows(tmp_path / "S" / "sweep.csv", spec)
+    rows = list(sw.iter_rows(tmp_path / "S" / "sweep.csv", spec))
     assert [r["index"] for r in rows] == list(range(12))        # nothing lost, nothing twice
     ref = sw.sweep("fig9", grid, t_end=1.0, engine=ThreadsEngine(2))
     assert oc.ok and oc.computed == 12
@@ -168,7 +169,9 @@ def test_address_runs_on_an_existing_cluster_and_leaves_it_running(tmp_path):
     tmp = f"/tmp/ray-t{os.getpid() % 100000}"
     env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0",
                RAY_AUTH_MODE="disabled", MUJOCO_GL="osmesa", PYOPENGL_PLATFORM="osmesa")
-    port = 6390 + os.getpid() % 500
+    with socket.socket() as s:        # a port nobody listens on now (another Ray may run on this machine)
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
     head = subprocess.Popen([str(ray_bin), "start", "--head", "--block", "--node-ip-address", "127.0.0.1",
                              "--port", str(port), "--num-cpus", "2", "--include-dashboard", "false",
                              "--temp-dir", tmp, "--disable-usage-stats"],

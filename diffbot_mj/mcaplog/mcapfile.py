@@ -203,9 +203,6 @@ class RunWriter:
         """Chunks closed so far (on disk)."""
         return self._n_chunks
 
-    def schema_name(self, schema_id: int) -> str:
-        return self._schemas[schema_id]
-
     def _check_open(self) -> None:
         if self._finished:
             raise ValueError(f"{self.path}: the MCAP file is already finished")

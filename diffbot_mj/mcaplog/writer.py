@@ -417,11 +417,6 @@ class RunLogger:
         """Chunks closed so far: in the file (a SIGKILL from now on keeps them)."""
         return self._f.chunk_count
 
-    @property
-    def numeric_channels(self) -> list[records.NumericChannel]:
-        """The numeric topics, ``/<robot>/state`` and ``/error/...`` (known after the first step)."""
-        return list(self._numeric) if self._frozen else []
-
     # ------------------------------------------------------------- logging
     def step(self, t: float, rows: Mapping[str, Mapping[str, float] | Any],
              errors: Mapping[str, Mapping[str, float]] | None = None) -> None:
