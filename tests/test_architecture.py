@@ -7,23 +7,43 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_every_module_the_architecture_names_exists():
-    text = (ROOT / "docs" / "architecture.md").read_text()
-    names = set()
-    for line in text.splitlines():
-        if line.startswith("| `"):
-            names |= set(re.findall(r"`([A-Za-z_/]+)`", line.split("|")[1]))
-    assert len(names) > 20, names
+def _named_modules(text: str) -> dict[str, set[str]]:
+    """Package -> the modules named in the first column of its table in docs/architecture.md."""
+    named: dict[str, set[str]] = {}
     section = None
     for line in text.splitlines():
-        if line.startswith("`analytic/`"):
-            section = "analytic"
-        elif line.startswith("`diffbot_mj/`"):
-            section = "diffbot_mj"
+        m = re.match(r"`(analytic|diffbot_mj)/`", line)
+        if m:
+            section = m.group(1)
         elif line.startswith("| `") and section:
-            for n in re.findall(r"`([A-Za-z_/]+)`", line.split("|")[1]):
-                p = ROOT / section / n.rstrip("/")
-                assert p.with_suffix(".py").exists() or p.is_dir(), f"{section}/{n} named but missing"
+            named.setdefault(section, set()).update(n.rstrip("/") for n in
+                                                    re.findall(r"`([A-Za-z_/]+)`", line.split("|")[1]))
+    return named
+
+
+def _table_problems(text: str, root: Path = ROOT) -> list[str]:
+    """What the tables get wrong: a named module that does not exist, a module or package that is not named."""
+    named = _named_modules(text)
+    problems = []
+    for pkg in ("analytic", "diffbot_mj"):
+        have = {f.stem for f in (root / pkg).glob("*.py") if f.name != "__init__.py"}
+        have |= {d.name for d in (root / pkg).iterdir() if (d / "__init__.py").is_file()}
+        problems += [f"{pkg}/{n} named but missing" for n in sorted(named.get(pkg, set()) - have)]
+        problems += [f"{pkg}/{n} exists but the table does not name it" for n in sorted(have - named.get(pkg, set()))]
+    return problems
+
+
+def test_the_architecture_tables_name_every_module_and_only_real_ones():
+    problems = _table_problems((ROOT / "docs" / "architecture.md").read_text())
+    assert not problems, "\n".join(problems)
+
+
+def test_the_table_check_fails_on_a_wrong_table():
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    assert _table_problems(text.replace("| `live` |", "| `livestream` |")) == [
+        "diffbot_mj/livestream named but missing", "diffbot_mj/live exists but the table does not name it"]
+    dropped = "\n".join(line for line in text.splitlines() if not line.startswith("| `limits` |"))
+    assert _table_problems(dropped) == ["analytic/limits exists but the table does not name it"]
 
 
 def _imports(path: Path) -> set[str]:
@@ -42,8 +62,10 @@ def test_analytic_never_imports_mujoco_and_the_log_package_never_imports_the_sim
     for f in (ROOT / "analytic").glob("*.py"):
         assert not any(i == "mujoco" or i.startswith("mujoco.") or "diffbot_mj" in i for i in _imports(f)), f
     for f in (ROOT / "diffbot_mj" / "mcaplog").glob("*.py"):
-        bad = [i for i in _imports(f) if any(k in i for k in ("runner", "comparison", "robot", "native", "motors",
-                                                              "recording", "run_all", "sweep", "mujoco"))]
+        # a leaf of the MuJoCo side: mcap, protobuf, numpy, analytic, diffbot_mj.errors and itself
+        bad = [i for i in _edges(f) if i.startswith("diffbot_mj")
+               and not (i == "diffbot_mj" or i.startswith(("diffbot_mj.errors", "diffbot_mj.mcaplog")))]
+        bad += [i for i in _imports(f) if i == "mujoco" or i.startswith("mujoco.")]
         assert not bad, (f, bad)
     assert _imports(ROOT / "diffbot_mj" / "errors.py") <= {"__future__", "signal"}
 

@@ -456,25 +456,3 @@ def test_the_reference_in_double_the_compared_robots_and_errors_in_float(logged,
     short = {k: Trajectory(v.data[:20], v.columns) for k, v in demo[0].items()}
     full = read_run(write_run(tmp_path / "d.mcap", short, demo[1], {}, rates=Rates(plot_hz=None), single_precision=False))
     np.testing.assert_array_equal(full.numeric["/paper/state.current_A"]["i_L"], short["paper"]["i_L"])
-
-
-def test_mcaplog_is_a_leaf_it_imports_no_simulator():
-    """Only mcap, protobuf, numpy, analytic, diffbot_mj.errors and itself."""
-    import ast
-    from pathlib import Path
-
-    import diffbot_mj.mcaplog as pkg
-
-    allowed_diffbot = {"diffbot_mj.errors"}
-    for src in Path(pkg.__file__).parent.glob("*.py"):
-        tree = ast.parse(src.read_text())
-        for node in ast.walk(tree):
-            if isinstance(node, ast.ImportFrom):
-                if node.level == 2:
-                    assert node.module == "errors", f"{src.name}: from ..{node.module}"
-                elif node.level == 0 and node.module and node.module.startswith("diffbot_mj"):
-                    assert node.module in allowed_diffbot, f"{src.name}: from {node.module}"
-            elif isinstance(node, ast.Import):
-                for a in node.names:
-                    assert not a.name.startswith("diffbot_mj") or a.name in allowed_diffbot, f"{src.name}: {a.name}"
-                    assert a.name.split(".")[0] not in ("mujoco",), f"{src.name}: {a.name}"

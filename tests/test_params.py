@@ -79,9 +79,15 @@ def test_non_number():
         Params(R=True)
 
 
-def test_frozen():
-    with pytest.raises(AttributeError):
-        PAPER.R = 3.0  # type: ignore[misc]
+def test_replace_is_a_validated_copy_and_the_shared_preset_stays_the_papers():
+    # PAPER is the one source both models read: a run's changes never reach it
+    before = PAPER.as_dict()
+    q = PAPER.replace(R=3.0, R_z=0.0)
+    assert (q.R, q.R_z) == (3.0, 0.0) and PAPER.as_dict() == before and q != PAPER
+    assert q.replace(R=PAPER.R, R_z=PAPER.R_z) == PAPER
+    with pytest.raises(ParameterError, match=r"parameter R = -3.0 is outside its range"):
+        q.replace(R=-3.0)
+    assert PAPER.as_dict() == before
 
 
 def test_toml_then_set(tmp_path):
