@@ -729,10 +729,6 @@ def _report(cmd: str, e: BaseException) -> int:
     return 1
 
 
-if __name__ == "__main__":
-    sys.exit(main())
-
-
 def run_one(name: str, argv: list[str] | None = None) -> int:
     """Command-line entry of one experiment (``comparisons/<experiment>.py``): a scenario
     (fig8, fig9, fig10) or a steady-state case (A-D), exactly as run-all runs it.
@@ -741,3 +737,7 @@ def run_one(name: str, argv: list[str] | None = None) -> int:
     output transaction).
     """
     return main(["run-all", "--only", name] + list(sys.argv[1:] if argv is None else argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -48,7 +48,7 @@ PAPER_COLOUR = (0.05, 0.80, 0.15, 1.0)
 
 #: size of a ghost robot's geoms relative to the robot's
 GHOST_SCALE = 1.04
-#: video defaults (the issue's brief): 1280x720 at 30 frames per second
+#: video defaults: 1280x720 at 30 frames per second
 VIDEO_SIZE = (1280, 720)
 VIDEO_FPS = 30
 #: a video lasts the simulated time, clamped to this range [s] of video time

@@ -506,9 +506,9 @@ def one_blas_thread():
     """While inside, in this thread only: OpenBLAS runs single-threaded.
 
     The sweep already keeps every core busy with points; the analytic references' small
-    matrix exponentials then wait for OpenBLAS's own threads: on this 2-core machine under
-    load (load average 7), 16 fig9 points of 0.05 s took 2.76-3.28 s with OpenBLAS's
-    default and 1.09-1.38 s with one thread. OpenBLAS >= 0.3.27 keeps a per-thread count,
+    matrix exponentials then wait for OpenBLAS's own threads, which compete with the points
+    for the same cores (16 fig9 points of 0.05 s on 2 busy cores: 2.76-3.28 s with OpenBLAS's
+    default, 1.09-1.38 s with one thread). OpenBLAS >= 0.3.27 keeps a per-thread count,
     so other threads of the process are untouched.
     """
     setters = _openblas_local_setters()
