@@ -120,6 +120,43 @@ def _keep_sigterm():
             signal.signal(signal.SIGTERM, old)
 
 
+#: Ray's switch for clusters of several hosts: "0" keeps a local instance's node address 127.0.0.1 (otherwise
+#: Ray turns 127.0.0.1 into this machine's outward address so that other hosts could join); Ray reads it once,
+#: when ray is imported
+RAY_CLUSTER_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+#: not empty once this module imported ray with that setting
+_RAY_ON_LOOPBACK: list[bool] = []
+
+
+def _import_ray_on_loopback() -> None:
+    """Import ray with multi-host clusters off (:data:`RAY_CLUSTER_ENV` = 0 while it is imported).
+
+    Raises:
+        UsageError: Ray is not installed, or this process imported it earlier without that setting
+            (a local instance would then listen beyond loopback).
+    """
+    import sys
+
+    if "ray" in sys.modules:
+        if not _RAY_ON_LOOPBACK and os.environ.get(RAY_CLUSTER_ENV) != "0":
+            raise UsageError(f"--engine ray: this process imported ray before diffbot_mj without {RAY_CLUSTER_ENV}=0, "
+                             "so a local Ray instance would listen beyond 127.0.0.1; set it before importing ray")
+        return
+    old = os.environ.get(RAY_CLUSTER_ENV)
+    os.environ[RAY_CLUSTER_ENV] = "0"
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        raise UsageError("--engine ray needs Ray, an optional dependency: pip install 'diffbot-mj[ray]'") from None
+    else:
+        _RAY_ON_LOOPBACK.append(True)
+    finally:
+        if old is None:
+            os.environ.pop(RAY_CLUSTER_ENV, None)
+        else:
+            os.environ[RAY_CLUSTER_ENV] = old
+
+
 #: what a Ray worker imports before the sweep's clock starts (the modules of the chunk function)
 WARM_MODULES = ("mujoco", "diffbot_mj.sweep")
 
@@ -159,10 +196,7 @@ class RayEngine:
 
     def __init__(self, address: str | None = None, workers: int | None = None, max_retries: int = 3,
                  window: int | None = None, warm_modules: Sequence[str] = WARM_MODULES):
-        try:
-            import ray  # noqa: F401
-        except ImportError:
-            raise UsageError("--engine ray needs Ray, an optional dependency: pip install 'diffbot-mj[ray]'") from None
+        _import_ray_on_loopback()
         if address is not None and (not isinstance(address, str) or not address.strip()):
             raise UsageError(f"--address {address!r}: give HOST:PORT of a running Ray cluster's GCS, or 'auto'")
         self.address = address
@@ -222,30 +256,24 @@ class RayEngine:
             with os.fdopen(fd, "w") as fh:
                 fh.write(secrets.token_hex(32))
             os.environ["RAY_AUTH_TOKEN_PATH"] = token
-            # ray.init turns _node_ip_address 127.0.0.1 into this machine's outward address (so other hosts
-            # could join) unless Ray believes multi-host clusters are off; its flag is read when ray is
-            # imported, which has happened by now, so it is set on the module for the start (children get
-            # the environment variable and the node address on their command lines)
-            from ray._private import ray_constants
-
-            cluster_flag = ray_constants.ENABLE_RAY_CLUSTER
-            ray_constants.ENABLE_RAY_CLUSTER = False
+            # Ray's temporary root (its sessions, sockets, address file) is this short folder
+            self._saved_env["RAY_TMPDIR"] = os.environ.get("RAY_TMPDIR")
+            os.environ["RAY_TMPDIR"] = self.temp_dir
             try:
-                ray.init(num_cpus=self.workers, _node_ip_address="127.0.0.1", include_dashboard=False,
-                         _temp_dir=self.temp_dir, log_to_driver=False, logging_level="WARNING",
-                         configure_logging=False)
+                # "local": a new instance even when RAY_ADDRESS names a cluster; its node address is
+                # 127.0.0.1 because ray was imported with multi-host clusters off (_import_ray_on_loopback)
+                ray.init(address="local", num_cpus=self.workers, include_dashboard=False, log_to_driver=False,
+                         logging_level="WARNING", configure_logging=False)
             except Exception as e:
                 self._depth = 1
                 self.__exit__(None, None, None)
                 raise UsageError(f"--engine ray: could not start a local Ray instance: {e}") from None
-            finally:
-                ray_constants.ENABLE_RAY_CLUSTER = cluster_flag
-            node_ip = ray.get_runtime_context().worker.node_ip_address
-            if node_ip != "127.0.0.1":
+            beyond = sorted({n["NodeManagerAddress"] for n in ray.nodes()} - {"127.0.0.1"})
+            if beyond:
                 self._depth = 1
                 self.__exit__(None, None, None)
-                raise UsageError(f"--engine ray: the local Ray instance came up on {node_ip}, not 127.0.0.1; "
-                                 "refusing to run beyond loopback")
+                raise UsageError(f"--engine ray: the local Ray instance came up on {', '.join(beyond)}, not "
+                                 "127.0.0.1; refusing to run beyond loopback")
         else:
             try:
                 ray.init(address=self.address, log_to_driver=False, logging_level="WARNING", configure_logging=False)

@@ -1,5 +1,6 @@
 """The Ray engine: the same rows as the threads engine, a killed worker costs only its chunk, loopback only."""
 
+import importlib.util
 import os
 import signal
 import socket
@@ -10,7 +11,6 @@ import time
 from pathlib import Path
 
 import pytest
-import ray  # noqa: F401  (the test extra installs it: a missing Ray fails here, it is not skipped)
 
 from diffbot_mj import sweep as sw
 from diffbot_mj.sweep_engines import RayEngine, ThreadsEngine
@@ -18,6 +18,12 @@ from diffbot_mj.cli import main
 
 # one diverging point (k_r = 2000, see test_sweep.py) among good ones
 GRID = {"k_r": [0.002, 2000.0], "R_z": [0.0, 0.2, 0.4]}
+
+
+def test_ray_is_installed():
+    # the test extra installs it: a missing Ray fails, it is not skipped (the engine imports it itself, so
+    # that multi-host clusters are off while it is imported)
+    assert importlib.util.find_spec("ray") is not None
 
 
 @pytest.fixture(scope="module")
@@ -204,3 +210,15 @@ def test_address_runs_on_an_existing_cluster_and_leaves_it_running(tmp_path):
         import shutil
         shutil.rmtree(tmp, ignore_errors=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["R", "T"]
+
+
+def test_ray_imported_before_with_multi_host_clusters_on_is_refused_before_it_starts(tmp_path):
+    """A process that imported ray itself (the cluster switch on): the engine names the setting and starts nothing."""
+    code = ("import ray\nfrom diffbot_mj.errors import UsageError\nfrom diffbot_mj.sweep_engines import RayEngine\n"
+            "try:\n    RayEngine(workers=1)\nexcept UsageError as e:\n    print(e)\n")
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "imported ray before diffbot_mj without RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0" in r.stdout, r.stdout
+    assert list(tmp_path.iterdir()) == []
