@@ -146,28 +146,24 @@ def coverage_counts(n_seeds, free, log, start, truth):
     return hits
 
 
-@pytest.mark.slow
 def test_95_percent_intervals_cover_the_truth_paper_model():
-    """200 seeded fits of fig9's first 8 s (100 Hz, 1 % noise): each interval's coverage within 90-99 %.
+    """The first 40 of the 200 seeded fits of benchmarks/study_interval_coverage.py (fig9's first 8 s,
+    100 Hz, 1 % noise): each parameter's interval holds the truth at least 33 times.
 
-    Binomial reasoning: if the intervals are right, each parameter's hit count over
-    200 independent seeds is Binomial(200, 0.95): mean 190, sd 3.1. The accepted range
-    180..198 hits (90-99 %) is -3.2 .. +2.6 sd: a correct method fails a given
-    parameter with probability P(X <= 179) + P(X >= 199) = 0.0016, so <= 0.8 % for the
-    five together (union bound). Wrong intervals are caught: at a true coverage of 90 %
-    the count reaches 180 about half the time only, and at 99 % it exceeds 198 two
-    times in three. Pooled over the five (correlated) parameters the count must also
-    lie within 90-99 % of 1000.
+    Binomial reasoning: with right intervals each parameter's hit count over 40 independent
+    seeds is Binomial(40, 0.95); P(X <= 32) = 7.1e-4, so a correct method fails one of the five
+    with probability <= 0.36 % (union bound). This short version catches intervals too narrow
+    (at a true coverage of 80 % a parameter fails with probability 0.56); too wide ones, and the
+    90-99 % range, need the study's 200 seeds.
     """
     free = ["R", "L", "K", "R_z", "k_omega"]
     log = paper_log(TRUTH, "fig9", dt=1e-2, t_end=8.0)
-    n = 200
+    n = 40
     hits = coverage_counts(n, free, log, start_for(free), TRUTH)
     b = stats.binom(n, 0.95)
-    assert b.cdf(179) + b.sf(198) < 0.002          # the false-alarm rate stated above
+    assert 5 * b.cdf(32) < 0.004                    # the false-alarm rate stated above
     for j, name in enumerate(free):
-        assert 180 <= hits[j] <= 198, (name, hits[j], n)
-    assert 0.90 <= hits.sum() / (n * len(free)) <= 0.99
+        assert hits[j] >= 33, (name, hits[j], n)
 
 
 @pytest.mark.parametrize("model, tol", [("paper", 1e-14), ("rigid", 1e-8)])

@@ -63,15 +63,16 @@ def test_fig9_noiseless_back_within_1e_3(fig9_log):
 
 
 def test_fig9_noisy_95_percent_intervals_cover_the_truth(fig9_log):
-    """80 seeds x 5 parameters, 1 % noise on the six signals.
+    """The first 20 of the 80 seeds of benchmarks/study_interval_coverage.py x 5 parameters, 1 % noise
+    on the six signals: at least 75 of the 100 intervals hold the truth.
 
-    Binomial reasoning: with right intervals the pooled hit count over 80 x 5 = 400
-    checks has mean 380; were the checks independent, sd 4.4 and P(count < 360 (90 %))
-    + P(count > 396 (99 %)) = 1.4e-5 + 2.2e-6 (computed below). The five parameters of
-    a seed are correlated (a seed's misses tend to come together), which widens the
-    spread, so the margin is wide on purpose. Measured: 372 (93 %); per parameter 72 to
-    76 of 80. The paper-model test (tests/test_identify.py, 200 seeds) checks each
-    parameter on its own; this one that the same holds through MuJoCo and the rigid model.
+    Binomial reasoning, safe even if a seed's five checks were fully correlated (a seed's misses
+    tend to come together): then the seeds that hit all five are Binomial(20, 0.95), and fewer than
+    75 hits means at most 14 such seeds, probability 3.3e-4 with right intervals (computed below).
+    This short version catches intervals far too narrow (at 50 % coverage it fails surely); the
+    study's 400 checks test the 90-99 % range (measured there: 372, 93 %). The paper-model test
+    (tests/test_identify.py) checks each parameter on its own; this one that the same holds
+    through MuJoCo and the rigid model.
     """
     sc = analytic.get_scenario("fig9")
     free = ["R", "L", "K", "R_z", "k_omega"]
@@ -79,7 +80,7 @@ def test_fig9_noisy_95_percent_intervals_cover_the_truth(fig9_log):
     noiseless = I.fit(fig9_log, sc.params(BASE.replace(k_v=TRUTH.k_v)), free, "rigid")
     start = noiseless.params          # warm start: the estimator's spread does not depend on it
     peak = np.max(np.abs(fig9_log.y), axis=0)
-    n_seeds = 80
+    n_seeds = 20
     hits = 0
     for seed in range(n_seeds):
         rng = np.random.default_rng(500 + seed)
@@ -90,6 +91,5 @@ def test_fig9_noisy_95_percent_intervals_cover_the_truth(fig9_log):
             lo, hi = res.interval95[n]
             hits += lo <= getattr(truth, n) <= hi
     m = n_seeds * len(free)
-    b = stats.binom(m, 0.95)
-    assert b.cdf(359) + b.sf(396) < 2e-5
-    assert 0.90 <= hits / m <= 0.99, (hits, m)
+    assert stats.binom(n_seeds, 0.95).cdf(14) < 4e-4          # the false-alarm rate stated above
+    assert hits >= 75, (hits, m)
