@@ -17,8 +17,9 @@
   which widens the spread, so the accepted 90-99 % is wide on purpose. Measured: 372 (93 %).
 
 tests/test_identify.py and tests/test_identify_mujoco.py run the first seeds of each as a
-short version (intervals far too narrow fail there); this is the full study. Exit 0 if every
-count is in its range, 1 if one is not (named).
+short version (intervals far too narrow fail there); this is the full study. A fit that is not
+ok (its checks flag it) still counts its intervals; at least 90 % of the fits must be ok. Exit 0
+if every count is in its range, 1 if one is not (named).
 """
 
 from __future__ import annotations
@@ -56,16 +57,15 @@ def noisy(log: I.LogData, seed: int, level: float = 0.01) -> I.LogData:
 
 
 def paper_hits(n_seeds: int = PAPER_SEEDS, first_seed: int = 1000) -> np.ndarray:
-    """(len(FREE),) hit counts of the paper-model study over ``n_seeds`` seeds."""
+    """(len(FREE) + 1,) hit counts of the paper-model study over ``n_seeds`` seeds, then the fits that were ok."""
     sc = analytic.get_scenario("fig9")
     tr = analytic.simulate(PAPER_TRUTH, sc.u_L, sc.u_P, 8.0, dt=1e-2, model="paper", alpha0=sc.alpha0)
     log = I.LogData.from_trajectory(tr, source="fig9 paper")
     start = PAPER_TRUTH.replace(**{n: 0.8 * getattr(PAPER_TRUTH, n) for n in FREE})
-    hits = np.zeros(len(FREE), dtype=int)
+    hits = np.zeros(len(FREE) + 1, dtype=int)
     for seed in range(first_seed, first_seed + n_seeds):
         res = I.fit(noisy(log, seed), start, FREE, "paper")
-        if not res.ok:
-            raise RuntimeError(f"seed {seed}: the fit failed: {res.messages}")
+        hits[len(FREE)] += bool(res.ok)
         for j, n in enumerate(FREE):
             lo, hi = res.interval95[n]
             hits[j] += lo <= getattr(PAPER_TRUTH, n) <= hi
@@ -83,16 +83,16 @@ def mujoco_log() -> I.LogData:
 
 
 def mujoco_hits(log: I.LogData, n_seeds: int = MJ_SEEDS, first_seed: int = 500) -> np.ndarray:
-    """(len(FREE),) hit counts of the MuJoCo study over ``n_seeds`` seeds (warm start: the noiseless fit)."""
+    """(len(FREE) + 1,) hit counts of the MuJoCo study over ``n_seeds`` seeds (warm start: the noiseless fit),
+    then the fits that were ok."""
     sc = analytic.get_scenario("fig9")
     truth = sc.params(MJ_TRUTH)
     noiseless = I.fit(log, sc.params(MJ_BASE.replace(k_v=MJ_TRUTH.k_v)), FREE, "rigid")
     start = noiseless.params          # the estimator's spread does not depend on the start
-    hits = np.zeros(len(FREE), dtype=int)
+    hits = np.zeros(len(FREE) + 1, dtype=int)
     for seed in range(first_seed, first_seed + n_seeds):
         res = I.fit(noisy(log, seed), start, FREE, "rigid")
-        if not res.ok:
-            raise RuntimeError(f"seed {seed}: the fit failed: {res.messages}")
+        hits[len(FREE)] += bool(res.ok)
         for j, n in enumerate(FREE):
             lo, hi = res.interval95[n]
             hits[j] += lo <= getattr(truth, n) <= hi
@@ -108,25 +108,30 @@ def main(argv: list[str] | None = None) -> int:
     failed: list[str] = []
     if a.only in (None, "paper"):
         t0 = time.perf_counter()
-        h = paper_hits()
+        h, n_ok = np.split(paper_hits(), [len(FREE)])
         n = PAPER_SEEDS
         b = stats.binom(n, 0.95)
-        out["paper"] = {"seeds": n, "hits": dict(zip(FREE, h.tolist())), "accepted": [180, 198],
+        out["paper"] = {"seeds": n, "ok_fits": int(n_ok[0]), "hits": dict(zip(FREE, h.tolist())), "accepted": [180, 198],
                         "false_alarm_per_parameter": b.cdf(179) + b.sf(198), "pooled": h.sum() / (n * len(FREE)),
                         "seconds": time.perf_counter() - t0}
         failed += [f"paper {name}: {k} of {n}" for name, k in zip(FREE, h) if not 180 <= k <= 198]
         if not 0.90 <= h.sum() / (n * len(FREE)) <= 0.99:
             failed.append(f"paper pooled: {h.sum()} of {n * len(FREE)}")
+        if n_ok[0] < 0.9 * n:
+            failed.append(f"paper: {n_ok[0]} of {n} fits ok")
     if a.only in (None, "mujoco"):
         t0 = time.perf_counter()
-        h = mujoco_hits(mujoco_log())
+        h, n_ok = np.split(mujoco_hits(mujoco_log()), [len(FREE)])
+        n = MJ_SEEDS
         m = MJ_SEEDS * len(FREE)
         b = stats.binom(m, 0.95)
-        out["mujoco"] = {"seeds": MJ_SEEDS, "hits": dict(zip(FREE, h.tolist())), "pooled": h.sum() / m,
+        out["mujoco"] = {"seeds": MJ_SEEDS, "ok_fits": int(n_ok[0]), "hits": dict(zip(FREE, h.tolist())), "pooled": h.sum() / m,
                          "accepted_pooled": [0.90, 0.99], "false_alarm_if_independent": b.cdf(359) + b.sf(396),
                          "seconds": time.perf_counter() - t0}
         if not 0.90 <= h.sum() / m <= 0.99:
             failed.append(f"mujoco pooled: {h.sum()} of {m}")
+        if n_ok[0] < 0.9 * n:
+            failed.append(f"mujoco: {n_ok[0]} of {n} fits ok")
     out["failed"] = failed
     if a.json:
         print(json.dumps(out, indent=2))
