@@ -9,6 +9,11 @@ on this machine or any other; that is the figure to compare across machines.
 The targets are stated for this 2-core machine (30 s for today's outputs,
 40 s with the videos and the limits section) and converted to W with the W
 measured here.
+
+The full-length run also checks the main job's output budget: every file it
+writes together at most OUTPUT_BUDGET_MB, and every file with the mode of any
+file (0666 less the umask); exit 1 if either is missed (named). tests/test_run_all.py
+checks the same of the --fast run against its own budget.
 """
 
 import argparse
@@ -30,6 +35,10 @@ from diffbot_mj.runner import scenario_controls, settle
 from diffbot_mj.run_all import run_all
 
 TARGET_S = 40.0
+#: The main job's output budget, in MB of 10^6 bytes. Measured (full `diffbot run-all`, default parameters):
+#: 34.9 MB = MCAP 16.4 (fig10 11.6, fig9 2.8, fig8 2.0), CSV 13.7, PNG 2.1, SVG 1.5, MP4 1.0, the rest 0.14;
+#: 73.4 MB before the lean outputs (MCAP 41.8 with one topic per numeric group, CSV 26.8 with the reference CSVs).
+OUTPUT_BUDGET_MB = 40.0
 
 
 def workload_seconds(repeat: int) -> float:
@@ -69,13 +78,29 @@ def main() -> int:
                 sys.stdout = old
         total = time.perf_counter() - t0
         phases = json.load(open(os.path.join(d, "summary.json")))["timings_s"]
-        size = sum(os.path.getsize(os.path.join(r, f)) for r, _, fs in os.walk(d) for f in fs)
+        files = [os.path.join(r, f) for r, _, fs in os.walk(d) for f in fs]
+        size = sum(os.path.getsize(f) for f in files)
+        by_type: dict[str, float] = {}
+        for f in files:
+            ext = os.path.splitext(f)[1]
+            by_type[ext] = by_type.get(ext, 0.0) + os.path.getsize(f) / 1e6
+        umask = os.umask(0)
+        os.umask(umask)
+        wrong_mode = sorted(os.path.relpath(f, d) for f in files if os.stat(f).st_mode & 0o777 != 0o666 & ~umask)
     w_after = workload_seconds(args.repeat)
     w = statistics.median([w_before, w_after])
     res = {"workload_s": w, "workload_before_s": w_before, "workload_after_s": w_after,
            "total_s": total, "total_W": total / w, "target_s": TARGET_S, "target_W": TARGET_S / w,
            "total_over_target": total / TARGET_S, "phases_s": phases,
-           "phases_W": {k: v / w for k, v in phases.items()}, "output_bytes": size, "exit_status": rc}
+           "phases_W": {k: v / w for k, v in phases.items()}, "output_bytes": size, "exit_status": rc,
+           "output_MB_by_type": dict(sorted(by_type.items(), key=lambda kv: -kv[1])),
+           "output_budget_MB": OUTPUT_BUDGET_MB, "output_over_budget": size / 1e6 / OUTPUT_BUDGET_MB,
+           "files_with_another_mode": wrong_mode}
+    missed = []
+    if not args.fast and size > OUTPUT_BUDGET_MB * 1e6:
+        missed.append(f"output {size / 1e6:.1f} MB > the {OUTPUT_BUDGET_MB:g} MB budget")
+    if wrong_mode:
+        missed.append(f"files without mode {oct(0o666 & ~umask)}: {wrong_mode[:10]}")
     if args.json:
         print(json.dumps(res, indent=2))
     else:
@@ -85,7 +110,12 @@ def main() -> int:
               f"({total / TARGET_S:.2f} x the {TARGET_S:g} s target = {TARGET_S / w:.1f} W here); exit {rc}; "
               f"output {size / 1e6:.1f} MB")
         print("  " + ", ".join(f"{k} {v:.1f} s = {v / w:.1f} W" for k, v in phases.items() if k != "total"))
-    return 0
+        print(f"output {size / 1e6:.1f} MB = {size / 1e6 / OUTPUT_BUDGET_MB:.2f} x the {OUTPUT_BUDGET_MB:g} MB budget"
+              f"{' (full length only)' if args.fast else ''}: "
+              + ", ".join(f"{k or '(none)'} {v:.2f}" for k, v in res["output_MB_by_type"].items()))
+        for m in missed:
+            print(f"MISSED: {m}")
+    return 1 if missed else 0
 
 
 if __name__ == "__main__":

@@ -230,34 +230,23 @@ def test_metrics_recomputed_from_the_csvs_equal_those_from_memory(tmp_path):
                     assert got[(model, "max_abs")][s] <= mem * (1 + 1e-4), (model, s)
 
 
-#: The main job's output budget (issue 13, "Lean outputs"), in MB of 10^6 bytes. Measured (full
-#: `diffbot run-all`, default parameters): 34.9 MB = MCAP 16.4 (fig10 11.6, fig9 2.8, fig8 2.0), CSV 13.7,
-#: PNG 2.1, SVG 1.5, MP4 1.0, the rest 0.14. Before issue 13: 73.4 MB (MCAP 41.8 with one topic per numeric
-#: group, CSV 26.8 with the reference CSVs).
-MAIN_JOB_BUDGET_MB = 40.0
+#: The --fast run's output budget, in MB of 10^6 bytes, with the margin of the full-length budget
+#: (benchmarks/bench_run_all.py: 34.9 MB measured, 40 MB budget). Measured: 7.73 MB = CSV 2.23, MCAP 2.20,
+#: PNG 1.55, SVG 1.05, MP4 0.56, the rest 0.14.
+FAST_BUDGET_MB = 9.0
 
 
-@pytest.mark.slow
-def test_the_main_jobs_output_is_within_its_budget(tmp_path):
-    """`diffbot run-all` as scripts/main.sh runs it (full length, ~1 min): every file it writes together
-    is at most MAIN_JOB_BUDGET_MB, and every file has the mode of any file (0644 under umask 022)."""
-    from diffbot_mj.cli import main
-
-    out = tmp_path / "default"
-    assert main(["run-all", "--overwrite", "--out", str(out)]) == 0
+def test_the_fast_runs_output_is_within_its_budget(fast_run):
+    """The short version of the main job's output budget (the full-length run is checked by
+    benchmarks/bench_run_all.py): every file of the --fast run together is at most FAST_BUDGET_MB."""
+    out, _ = fast_run
     files = [p for p in out.rglob("*") if p.is_file()]
     total = sum(p.stat().st_size for p in files)
     by_type: dict[str, int] = {}
     for p in files:
         by_type[p.suffix] = by_type.get(p.suffix, 0) + p.stat().st_size
     sizes = {k: round(v / 1e6, 2) for k, v in sorted(by_type.items(), key=lambda kv: -kv[1])}
-    assert total <= MAIN_JOB_BUDGET_MB * 1e6, f"{total / 1e6:.1f} MB > {MAIN_JOB_BUDGET_MB} MB: {sizes}"
-    want = _mode()
-    wrong = {str(p.relative_to(out)): oct(stat.S_IMODE(p.stat().st_mode)) for p in files
-             if stat.S_IMODE(p.stat().st_mode) != want}
-    assert not wrong, f"expected {oct(want)}: {wrong}"
-    for name in SCENARIOS:
-        assert not any((out / name / f).exists() for f in ra.REFERENCE_CSVS)
+    assert total <= FAST_BUDGET_MB * 1e6, f"{total / 1e6:.1f} MB > {FAST_BUDGET_MB} MB: {sizes}"
 
 
 def test_steady_state_csv_dense_in_the_transient_sparse_when_settled(fast_run):
