@@ -1,7 +1,20 @@
 #!/usr/bin/env bash
-# Set up, then run the test suite.
-set -euo pipefail
+# Set up, then run the test suite: in parallel (pytest-xdist, one worker per core; all tests of a file
+# run on one worker, so a module's expensive fixture runs once) with line coverage of diffbot_mj and
+# analytic measured in the same run, subprocesses included (coverage's patch = ["subprocess"], see
+# pyproject.toml). Ends with the coverage table; its last line is the TOTAL. Arguments go to pytest
+# (e.g. scripts/test.sh tests/test_cli.py -x); the whole suite also fails below 90 % coverage.
+set -uo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
+bash scripts/setup.sh || exit $?
 export MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa
-exec .venv/bin/python -m pytest "$@"
+# every process's coverage data goes here, never into a test's working directory
+cov_dir="$PWD/build/coverage"
+rm -rf "$cov_dir" && mkdir -p "$cov_dir"
+export COVERAGE_FILE="$cov_dir/.coverage"
+.venv/bin/python -m pytest -n "${DIFFBOT_TEST_WORKERS:-auto}" --dist loadfile --cov --cov-report= "$@"
+rc=$?
+fail_under=()
+[ $# -eq 0 ] && fail_under=(--fail-under=90)
+.venv/bin/python -m coverage report --skip-covered --sort=cover "${fail_under[@]}" || { [ $rc -ne 0 ] || rc=$?; }
+exit $rc
