@@ -644,9 +644,9 @@ def one_blas_thread():
     """While inside, in this thread only: OpenBLAS runs single-threaded.
 
     The sweep already keeps every core busy with points; the analytic references' small
-    matrix exponentials then wait for OpenBLAS's own threads: on this 2-core machine under
-    load (load average 7), 16 fig9 points of 0.05 s took 2.76-3.28 s with OpenBLAS's
-    default and 1.09-1.38 s with one thread. OpenBLAS >= 0.3.27 keeps a per-thread count,
+    matrix exponentials then wait for OpenBLAS's own threads, which compete with the points
+    for the same cores (16 fig9 points of 0.05 s on 2 busy cores: 2.76-3.28 s with OpenBLAS's
+    default, 1.09-1.38 s with one thread). OpenBLAS >= 0.3.27 keeps a per-thread count,
     so other threads of the process are untouched.
     """
     setters = _openblas_local_setters()
@@ -758,11 +758,6 @@ def _lines(path: Path, limit: int) -> Iterator[str]:
             if done > limit:
                 return
             yield line.decode()
-
-
-def read_rows(path: Path, spec: SweepSpec, repair: bool = False) -> list[dict]:
-    """All complete rows of ``sweep.csv`` in a list (small sweeps, tests); see :func:`iter_rows`."""
-    return list(iter_rows(path, spec, repair))
 
 
 # ---------------------------------------------------------------------------- the sweep on disk
@@ -1263,7 +1258,7 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
 __all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "DRAKE_COLUMNS", "drake_columns", "VERDICTS",
            "SweepSpec", "SweepOutcome", "parse_grid",
            "make_spec", "run_point", "run_chunk", "classify", "trajectory_status", "max_rel_error",
-           "validity_columns", "run", "sweep", "read_rows", "write_report", "write_validity_map", "default_chunk",
+           "validity_columns", "run", "sweep", "write_report", "write_validity_map", "default_chunk",
            "Interrupted", "speed_bound", "one_blas_thread", "quiet_mujoco", "run_chunk_quiet", "columns", "csv_text",
            "iter_rows", "SweepProgress", "default_title", "validity_lines", "CLOSED_LOOP_COLUMNS"]
 

@@ -1,7 +1,9 @@
 """The Ray engine: the same rows as the threads engine, a killed worker costs only its chunk, loopback only."""
 
+import importlib.util
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -9,7 +11,6 @@ import time
 from pathlib import Path
 
 import pytest
-import ray  # noqa: F401  (the test extra installs it: a missing Ray fails here, it is not skipped)
 
 from diffbot_mj import sweep as sw
 from diffbot_mj.sweep_engines import RayEngine, ThreadsEngine
@@ -17,6 +18,12 @@ from diffbot_mj.cli import main
 
 # one diverging point (k_r = 2000, see test_sweep.py) among good ones
 GRID = {"k_r": [0.002, 2000.0], "R_z": [0.0, 0.2, 0.4]}
+
+
+def test_ray_is_installed():
+    # the test extra installs it: a missing Ray fails, it is not skipped (the engine imports it itself, so
+    # that multi-host clusters are off while it is imported)
+    assert importlib.util.find_spec("ray") is not None
 
 
 @pytest.fixture(scope="module")
@@ -147,7 +154,7 @@ def test_a_killed_worker_costs_only_its_chunk(ray_engine, tmp_path):
         stop.set()
         th.join()
     assert killed, "no busy worker was found to kill"
-    rows = sw.read_rows(tmp_path / "S" / "sweep.csv", spec)
+    rows = list(sw.iter_rows(tmp_path / "S" / "sweep.csv", spec))
     assert [r["index"] for r in rows] == list(range(12))        # nothing lost, nothing twice
     ref = sw.sweep("fig9", grid, t_end=1.0, engine=ThreadsEngine(2))
     assert oc.ok and oc.computed == 12
@@ -168,7 +175,9 @@ def test_address_runs_on_an_existing_cluster_and_leaves_it_running(tmp_path):
     tmp = f"/tmp/ray-t{os.getpid() % 100000}"
     env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0",
                RAY_AUTH_MODE="disabled", MUJOCO_GL="osmesa", PYOPENGL_PLATFORM="osmesa")
-    port = 6390 + os.getpid() % 500
+    with socket.socket() as s:        # a port nobody listens on now (another Ray may run on this machine)
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
     head = subprocess.Popen([str(ray_bin), "start", "--head", "--block", "--node-ip-address", "127.0.0.1",
                              "--port", str(port), "--num-cpus", "2", "--include-dashboard", "false",
                              "--temp-dir", tmp, "--disable-usage-stats"],
@@ -201,3 +210,15 @@ def test_address_runs_on_an_existing_cluster_and_leaves_it_running(tmp_path):
         import shutil
         shutil.rmtree(tmp, ignore_errors=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["R", "T"]
+
+
+def test_ray_imported_before_with_multi_host_clusters_on_is_refused_before_it_starts(tmp_path):
+    """A process that imported ray itself (the cluster switch on): the engine names the setting and starts nothing."""
+    code = ("import ray\nfrom diffbot_mj.errors import UsageError\nfrom diffbot_mj.sweep_engines import RayEngine\n"
+            "try:\n    RayEngine(workers=1)\nexcept UsageError as e:\n    print(e)\n")
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "imported ray before diffbot_mj without RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0" in r.stdout, r.stdout
+    assert list(tmp_path.iterdir()) == []
