@@ -112,7 +112,7 @@ def _read_mcap(path: Path, robot: str | None) -> tuple[ident.LogData, Params | N
     except Exception as e:   # the mcap reader raises its own types for a corrupt file
         raise UsageError(f"--log {str(path)!r}: not a readable MCAP file ({type(e).__name__}: {e}); "
                          "a cut-short log can be repaired with 'diffbot recover'") from None
-    from .mcaplog.records import message_path, state_topic
+    from .mcaplog.records import META_PARAMS, META_RUN, message_path, state_topic
 
     # run.numeric is keyed by message path: /<robot>/state.<group>
     robots = sorted({key.split("/")[1] for key in run.numeric if key.count("/") == 2
@@ -138,11 +138,11 @@ def _read_mcap(path: Path, robot: str | None) -> tuple[ident.LogData, Params | N
             raise UsageError(f"--log {str(path)!r}: {where} is sampled at other times than "
                              f"{first}; a fit needs every signal at the same samples")
         cols[c] = np.asarray(data[c], dtype=float)
-    meta = dict(run.metadata.get("diffbot-mj/run", {}))
+    meta = dict(run.metadata.get(META_RUN, {}))
     params = None
-    if "diffbot-mj/params" in run.metadata:
+    if META_PARAMS in run.metadata:
         known = set(names())
-        vals = {k: float(v) for k, v in run.metadata["diffbot-mj/params"].items() if k in known}
+        vals = {k: float(v) for k, v in run.metadata[META_PARAMS].items() if k in known}
         try:
             params = Params(**vals)
         except ParameterError as e:

@@ -37,6 +37,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from . import provenance
 from .errors import CheckFailed, Interrupted, UsageError, critical_enter, critical_leave, deliver_signal
 
 
@@ -102,41 +103,9 @@ def write_json(path: str | Path, obj: Any) -> Path:
 # ---------------------------------------------------------------------------- provenance
 
 
-#: the distributions a result depends on (manifests, MCAP metadata and the report name these)
-DISTRIBUTIONS = ("diffbot-mj", "mujoco", "numpy", "scipy", "mcap", "protobuf", "matplotlib")
-
-
-def versions(dists: tuple[str, ...] = DISTRIBUTIONS, missing: str | None = None) -> dict[str, str]:
-    """Python's and the given distributions' versions (a missing one omitted, or given as ``missing``)."""
-    import platform
-    from importlib import metadata
-
-    out = {"python": platform.python_version()}
-    for name in dists:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            if missing is not None:
-                out[name] = missing
-    return out
-
-
-def git_commit() -> str | None:
-    """The source tree's commit (``-dirty`` with uncommitted changes to tracked files), or None outside a
-    git checkout or where git cannot tell. Never prints."""
-    import subprocess
-
-    src = Path(__file__).resolve().parent.parent
-    if not (src / ".git").exists():
-        return None
-    try:
-        head = subprocess.run(["git", "-C", str(src), "rev-parse", "HEAD"], capture_output=True, text=True,
-                              timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(src), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return (head + ("-dirty" if dirty else "")) or None
+# the one collector (shared with the MCAP metadata and the report); re-exported here for callers of outdir
+versions = provenance.versions
+git_commit = provenance.git_commit
 
 
 def _now() -> str:

@@ -47,8 +47,8 @@ class SteadyResult:
 
 
 def versions() -> dict[str, str]:
-    """The versions the report names (:func:`diffbot_mj.outdir.versions`) and the git commit."""
-    from .outdir import git_commit, versions as _versions
+    """The versions the report names and the git commit (:mod:`diffbot_mj.provenance`)."""
+    from .provenance import git_commit, versions as _versions
 
     v = _versions(("diffbot-mj", "mujoco", "numpy", "scipy", "matplotlib"), missing="not installed")
     sha = git_commit()

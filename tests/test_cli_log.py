@@ -65,7 +65,7 @@ def test_sigkill_leaves_a_recoverable_file_that_the_next_run_keeps(tmp_path):
     assert "cut short" in rec.stdout
     summary = mcaplog.check_file(fixed)   # a valid file: every message decodes, counts match statistics
     data = mcaplog.read_run(fixed)
-    assert data.metadata["diffbot-mj/run"]["scenario"] == "fig10"
+    assert data.metadata["diffbot.run"]["scenario"] == "fig10"
     assert "model.xml" in data.attachments
     assert summary["messages"] > 1000
 

@@ -77,7 +77,7 @@ def write_broken_tf_file(path):
                                             foxglove_schema)
 
     f = RunWriter(path)
-    for name in ("diffbot-mj/run", "diffbot-mj/params", "diffbot-mj/versions"):
+    for name in ("diffbot.run", "diffbot.params", "diffbot.versions"):
         f.add_metadata(name, {})
     name, data = foxglove_schema(FrameTransforms)
     cid = f.add_channel(TF_TOPIC, "protobuf", f.add_schema(name, "protobuf", data))

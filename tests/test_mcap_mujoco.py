@@ -34,8 +34,8 @@ def test_a_mujoco_run_logs_and_reads_back(logged):
     assert summary["attachments"] == ["model.xml"]
     run = read_run(path)
     assert run.attachments["model.xml"] == xml.encode()
-    assert run.metadata["diffbot-mj/versions"]["mujoco"] == "4.0.1"
-    assert run.metadata["diffbot-mj/run"]["integrator"] == trajs["mujoco"].meta["integrator"]
+    assert run.metadata["diffbot.versions"]["mujoco"] == "4.0.1"
+    assert run.metadata["diffbot.run"]["integrator"] == trajs["mujoco"].meta["integrator"]
     for path in ("/mujoco/state.contact_normal_N", "/mujoco/state.friction_demand", "/mujoco/state.slip_m_s",
                  "/mujoco/state.attitude_rad", "/error/mujoco_minus_paper.current_A",
                  "/error/mujoco_minus_rigid.v_B_m_s"):

@@ -57,7 +57,7 @@ def test_node_client_decodes_validates_and_counts_everything(fresh):
     assert out["frames"] == py["frames"]
     assert "diffbot.run_end" in out["metadata"]
     assert out["attachments"] == ["model.xml"]
-    assert "diffbot-mj/versions" in out["metadata"]
+    assert "diffbot.versions" in out["metadata"]
     # the numeric message paths Foxglove's plots use are those the Python reader and the layout name
     want: dict[str, list[str]] = {}
     for path, cols in read_run(fresh).numeric.items():

@@ -95,7 +95,7 @@ def test_every_cut_recovers_to_a_valid_file_with_every_complete_chunk(original, 
         summary = check_file(dst)
         assert summary["attachments"] == ["model.xml"]
         run = read_run(dst, topics=["/none"])
-        assert {"diffbot-mj/run", "diffbot-mj/params", "diffbot-mj/versions", "diffbot-mj/robot/mujoco",
+        assert {"diffbot.run", "diffbot.params", "diffbot.versions", "diffbot.robot.mujoco",
                 RUN_END} <= run.metadata.keys()
         end = run.run_end
         assert end["status"] == "recovered"

@@ -91,7 +91,7 @@ def test_sigterm_and_sigint_leave_a_finished_file(tmp_path, sig, codes):
     assert 1.5e9 <= summary["t_end_ns"] < 70e9
     run = read_run(out, topics=["/none"])
     assert run.attachments["model.xml"] == b"<mujoco model='slow'/>"
-    assert run.metadata["diffbot-mj/run"]["scenario"] == "fig10"
+    assert run.metadata["diffbot.run"]["scenario"] == "fig10"
     name = signal.Signals(sig).name
     assert run.run_end["status"] == "interrupted" and run.run_end["reason"].startswith(name), run.run_end
     assert float(run.run_end["t_end_s"]) * 1e9 == summary["t_end_ns"]
@@ -116,7 +116,7 @@ def test_sigkill_leaves_a_file_that_recover_restores_chunk_by_chunk(tmp_path):
     assert summary["messages"] == msgs and summary["t_end_ns"] >= 1.1e9
     run = read_run(tmp_path / "fixed.mcap", topics=["/none"])
     assert run.attachments["model.xml"] == b"<mujoco model='slow'/>"
-    assert {"diffbot-mj/run", "diffbot-mj/params", "diffbot-mj/versions", RUN_END} <= run.metadata.keys()
+    assert {"diffbot.run", "diffbot.params", "diffbot.versions", RUN_END} <= run.metadata.keys()
     # killed: the writer never said how it ended; recover says so
     assert (run.run_end["status"], run.run_end["original_status"]) == ("recovered", "")
     assert (run.run_end["chunks_kept"], run.run_end["chunks_lost"]) == (str(chunks), "0")

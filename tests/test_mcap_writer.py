@@ -117,14 +117,14 @@ def test_errors_are_mujoco_minus_each_analytic_model(logged):
 
 def test_metadata_and_attachment_are_there(logged):
     _, run, _, p = logged
-    assert run.metadata["diffbot-mj/run"]["scenario"] == "fig10"
-    assert run.metadata["diffbot-mj/run"]["dt_s"] == "0.001"
-    assert run.metadata["diffbot-mj/run"]["reference"] == "mujoco"
-    assert {k: float(v) for k, v in run.metadata["diffbot-mj/params"].items()} == p.as_dict()
-    assert run.metadata["diffbot-mj/param_units"]["R"] == "ohm"
-    assert {"diffbot-mj", "mujoco", "git_commit"} <= run.metadata["diffbot-mj/versions"].keys()
-    assert run.metadata["diffbot-mj/robot/mujoco"]["drawn"] == "solid"
-    assert run.metadata["diffbot-mj/robot/paper"]["drawn"] == "ghost"
+    assert run.metadata["diffbot.run"]["scenario"] == "fig10"
+    assert run.metadata["diffbot.run"]["dt_s"] == "0.001"
+    assert run.metadata["diffbot.run"]["reference"] == "mujoco"
+    assert {k: float(v) for k, v in run.metadata["diffbot.params"].items()} == p.as_dict()
+    assert run.metadata["diffbot.param_units"]["R"] == "ohm"
+    assert {"diffbot-mj", "mujoco", "git_commit"} <= run.metadata["diffbot.versions"].keys()
+    assert run.metadata["diffbot.robot.mujoco"]["drawn"] == "solid"
+    assert run.metadata["diffbot.robot.paper"]["drawn"] == "ghost"
     assert run.attachments["model.xml"] == MJCF.encode()
 
 
@@ -148,7 +148,7 @@ def test_versions_are_collected_by_default(tmp_path, demo):
     trajs, p = demo
     short = {k: Trajectory(v.data[:5], v.columns) for k, v in trajs.items()}
     path = write_run(tmp_path / "v.mcap", short, p, {"scenario": "fig10"})
-    v = read_run(path).metadata["diffbot-mj/versions"]
+    v = read_run(path).metadata["diffbot.versions"]
     assert v["diffbot-mj"] == "0.1.0" and v["mujoco"] != "" and v["git_commit"] != ""
 
 
@@ -269,7 +269,7 @@ def test_analytic_only_run_has_no_error_channels(tmp_path, demo):
     path = write_run(tmp_path / "an.mcap", short, p, {"scenario": "fig10"})
     run = read_run(path)
     assert not any(t.startswith("/error/") for t in run.channels)
-    assert run.metadata["diffbot-mj/robot/paper"]["drawn"] == "solid"  # no MuJoCo: the first is drawn solid
+    assert run.metadata["diffbot.robot.paper"]["drawn"] == "solid"  # no MuJoCo: the first is drawn solid
     check_file(path)
 
 
@@ -459,19 +459,19 @@ def test_the_reference_in_double_the_compared_robots_and_errors_in_float(logged,
 
 
 def test_mcaplog_is_a_leaf_it_imports_no_simulator():
-    """Only mcap, protobuf, numpy, analytic, diffbot_mj.errors and itself."""
+    """Only mcap, protobuf, numpy, analytic, diffbot_mj.errors, diffbot_mj.provenance (both leaves) and itself."""
     import ast
     from pathlib import Path
 
     import diffbot_mj.mcaplog as pkg
 
-    allowed_diffbot = {"diffbot_mj.errors"}
+    allowed_diffbot = {"diffbot_mj.errors", "diffbot_mj.provenance"}
     for src in Path(pkg.__file__).parent.glob("*.py"):
         tree = ast.parse(src.read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.ImportFrom):
                 if node.level == 2:
-                    assert node.module == "errors", f"{src.name}: from ..{node.module}"
+                    assert node.module in ("errors", "provenance"), f"{src.name}: from ..{node.module}"
                 elif node.level == 0 and node.module and node.module.startswith("diffbot_mj"):
                     assert node.module in allowed_diffbot, f"{src.name}: from {node.module}"
             elif isinstance(node, ast.Import):

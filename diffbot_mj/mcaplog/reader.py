@@ -22,7 +22,7 @@ __all__ = ["FOXGLOVE_TOPICS", "REQUIRED_METADATA", "RunData", "read_run", "Check
 FOXGLOVE_TOPICS = {records.TF_TOPIC: "foxglove.FrameTransforms", records.SCENE_TOPIC: "foxglove.SceneUpdate",
                    records.TRACE_TOPIC: "foxglove.SceneUpdate", records.TRACE_TAIL_TOPIC: "foxglove.SceneUpdate",
                    records.LOG_TOPIC: "foxglove.Log"}
-REQUIRED_METADATA = ("diffbot-mj/run", "diffbot-mj/params", "diffbot-mj/versions", records.RUN_END)
+REQUIRED_METADATA = (records.META_RUN, records.META_PARAMS, records.META_VERSIONS, records.RUN_END)
 
 
 @dataclass
@@ -30,7 +30,8 @@ class RunData:
     """A decoded run log.
 
     Attributes:
-        metadata: ``{name: {key: value}}``.
+        metadata: ``{name: {key: value}}`` under the ``diffbot.*`` names (:class:`records.MetadataView`:
+            a log written under the old ``diffbot-mj/...`` names reads the same).
         attachments: ``{name: bytes}``.
         channels: ``{topic: schema name}`` of every channel (with or without messages).
         counts: messages per topic, as read.
@@ -45,7 +46,7 @@ class RunData:
             {} if the file has none.
     """
 
-    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = field(default_factory=records.MetadataView)
     attachments: dict[str, bytes] = field(default_factory=dict)
     channels: dict[str, str] = field(default_factory=dict)
     counts: dict[str, int] = field(default_factory=dict)
@@ -190,7 +191,7 @@ def check_file(path) -> dict:
         fh.seek(0)
         reader = make_reader(fh)
         summary = reader.get_summary()
-        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+        metadata = records.MetadataView({m.name: m.metadata for m in reader.iter_metadata()})
         attachments = [a.name for a in reader.iter_attachments()]
     if summary is None or summary.statistics is None:
         raise CheckError("no summary / statistics")

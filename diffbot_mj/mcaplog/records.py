@@ -24,7 +24,9 @@ from google.protobuf import descriptor_pb2
 from analytic.conventions import MUJOCO_COLUMNS, UNITS
 
 
-__all__ = ["TF_TOPIC", "SCENE_TOPIC", "TRACE_TOPIC", "TRACE_TAIL_TOPIC", "LOG_TOPIC", "RUN_END", "RUN_END_STATUSES",
+__all__ = ["TF_TOPIC", "SCENE_TOPIC", "TRACE_TOPIC", "TRACE_TAIL_TOPIC", "LOG_TOPIC", "RUN_END", "META_RUN",
+           "META_PARAMS", "META_PARAM_UNITS", "META_VERSIONS", "ROBOT_META_PREFIX", "robot_meta", "metadata_name",
+           "MetadataView", "RUN_END_STATUSES",
            "RECOVERED", "WORLD", "STATE", "GROUPS", "EXTRA_UNITS", "ERROR_GROUPS", "ANGLES", "format_time_s",
            "unit_slug", "ident", "state_topic", "error_topic", "message_path", "frame", "NumericChannel",
            "numeric_schema", "grouped_schema", "foxglove_schema"]
@@ -42,6 +44,59 @@ TRACE_TAIL_TOPIC = "/scene/traces_tail"
 LOG_TOPIC = "/log"
 #: Metadata record that says how the file ended (the last record before DataEnd).
 RUN_END = "diffbot.run_end"
+#: The other metadata records, one naming scheme ``diffbot.*``: the run (scenario, integrator, dt, ...),
+#: the parameters (SI, repr), their units, the provenance, and one record per robot (``diffbot.robot.<name>``).
+META_RUN = "diffbot.run"
+META_PARAMS = "diffbot.params"
+META_PARAM_UNITS = "diffbot.param_units"
+META_VERSIONS = "diffbot.versions"
+ROBOT_META_PREFIX = "diffbot.robot."
+#: Logs written before the one scheme called them ``diffbot-mj/run``, ``diffbot-mj/robot/<name>``, ...
+_OLD_PREFIX = "diffbot-mj/"
+
+
+def robot_meta(robot: str) -> str:
+    """The metadata record of a robot: ``diffbot.robot.<robot>``."""
+    return ROBOT_META_PREFIX + robot
+
+
+def metadata_name(name: str) -> str:
+    """A metadata record's name in the ``diffbot.*`` scheme (an old ``diffbot-mj/...`` name translated;
+    any other name unchanged)."""
+    if name.startswith(_OLD_PREFIX):
+        rest = name[len(_OLD_PREFIX):]
+        return ROBOT_META_PREFIX + rest[len("robot/"):] if rest.startswith("robot/") else "diffbot." + rest
+    return name
+
+
+class MetadataView(dict):
+    """A log's metadata ``{name: {key: value}}`` under the ``diffbot.*`` names, whatever the file used.
+
+    Reading code written against the old names (``"diffbot-mj/run"``) still finds its record: a
+    lookup by an old name is translated; iteration shows each record once, under its new name.
+    """
+
+    def __init__(self, records_: dict[str, dict[str, str]] | None = None) -> None:
+        super().__init__()
+        for k, v in (records_ or {}).items():
+            self[k] = v
+
+    def __setitem__(self, key: str, value) -> None:
+        super().__setitem__(metadata_name(key), value)
+
+    def __missing__(self, key: str):
+        new = metadata_name(key)
+        if new != key and dict.__contains__(self, new):
+            return dict.__getitem__(self, new)
+        raise KeyError(key)
+
+    def __contains__(self, key) -> bool:
+        return dict.__contains__(self, metadata_name(key) if isinstance(key, str) else key)
+
+    def get(self, key, default=None):
+        return self[key] if key in self else default
+
+
 #: Its ``status`` values: written by the logger, and by recover().
 RUN_END_STATUSES = ("complete", "interrupted", "failed")
 RECOVERED = "recovered"

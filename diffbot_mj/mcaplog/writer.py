@@ -25,10 +25,8 @@ import datetime as _dt
 import math
 import operator
 import signal
-import subprocess
 import threading
 from dataclasses import asdict, dataclass, field
-from importlib import metadata as _im
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -40,6 +38,7 @@ from analytic.trajectory import UNITS, Trajectory
 
 from . import records
 from . import scene
+from ..provenance import collect as _collect_provenance
 from ..errors import Interrupted, critical_enter, critical_leave
 from .mcapfile import RowPacker, RunWriter
 
@@ -74,26 +73,9 @@ class Rates:
 
 
 def collect_versions() -> dict[str, str]:
-    """diffbot-mj, MuJoCo, git commit (``-dirty`` if the work tree has changes), and the writing libraries."""
-    out: dict[str, str] = {}
-    for dist in ("diffbot-mj", "mujoco", "mcap", "foxglove-schemas-protobuf", "mcap-protobuf-support",
-                 "protobuf", "numpy", "zstandard"):
-        try:
-            out[dist] = _im.version(dist)
-        except _im.PackageNotFoundError:
-            out[dist] = "not installed"
-    import platform
-    out["python"] = platform.python_version()
-    repo = Path(__file__).resolve().parents[2]
-    try:
-        head = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True,
-                              timeout=5, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=5).stdout.strip()
-        out["git_commit"] = head + ("-dirty" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
-        out["git_commit"] = "unknown"
-    return out
+    """The run's provenance (:func:`diffbot_mj.provenance.collect`): installed versions and the source tree's
+    git commit, never that of a repository that merely encloses the installed package."""
+    return _collect_provenance()
 
 
 def _period_ns(hz: float | None) -> int | None:
@@ -142,10 +124,10 @@ class RunLogger:
     Args:
         path: the .mcap file to write (replaced).
         params: the physical parameters of the run (geometry of the drawn robots too).
-        scenario, integrator, dt: recorded in the ``diffbot-mj/run`` metadata.
+        scenario, integrator, dt: recorded in the ``diffbot.run`` metadata.
         versions: ``{name: version}``; default :func:`collect_versions`.
         mjcf_xml: the compiled MJCF (str or bytes), attached as ``model.xml``.
-        meta: more ``diffbot-mj/run`` metadata (values made strings).
+        meta: more ``diffbot.run`` metadata (values made strings).
         reference: robot whose differences to every other robot are logged as errors
             (``/error/<reference>_minus_<robot>``, one message per sample); None or absent: no error channels.
         rates: see :class:`Rates`.
@@ -220,11 +202,11 @@ class RunLogger:
                "format": f"diffbot-mj mcaplog {FORMAT_VERSION}",
                **{f"rates.{k}": v for k, v in asdict(rates).items()}}
         run.update(meta or {})
-        self._f.add_metadata("diffbot-mj/run", {k: "" if v is None else str(v) for k, v in run.items()})
-        self._f.add_metadata("diffbot-mj/params", {k: repr(v) for k, v in params.as_dict().items()})
+        self._f.add_metadata(records.META_RUN, {k: "" if v is None else str(v) for k, v in run.items()})
+        self._f.add_metadata(records.META_PARAMS, {k: repr(v) for k, v in params.as_dict().items()})
         from analytic.params import describe
-        self._f.add_metadata("diffbot-mj/param_units", {d["name"]: d["unit"] for d in describe()})
-        self._f.add_metadata("diffbot-mj/versions", dict(versions) if versions is not None else collect_versions())
+        self._f.add_metadata(records.META_PARAM_UNITS, {d["name"]: d["unit"] for d in describe()})
+        self._f.add_metadata(records.META_VERSIONS, dict(versions) if versions is not None else collect_versions())
         if mjcf_xml is not None:
             data = mjcf_xml.encode() if isinstance(mjcf_xml, str) else bytes(mjcf_xml)
             self._f.add_attachment("model.xml", "application/xml", data)
@@ -278,7 +260,7 @@ class RunLogger:
             columns: its signals; default: the keys of its first row.
             groups: more groups of ``/<robot>/state``, ``{"contact_normal_N": ("N_L", "N_P", "N_K")}``; the name
                 should end with the unit.
-            meta: recorded in the ``diffbot-mj/robot/<name>`` metadata.
+            meta: recorded in the ``diffbot.robot.<name>`` metadata.
         """
         if self._frozen:
             raise ValueError(f"add_robot({name!r}) after the first step: declare every robot first")
@@ -292,7 +274,7 @@ class RunLogger:
         self._robots[name] = rob
         self._enter()
         try:
-            self._f.add_metadata(f"diffbot-mj/robot/{name}", {
+            self._f.add_metadata(records.robot_meta(name), {
                 "drawn": "solid" if solid else "ghost", "params": "run" if params is None else "own",
                 **({"params." + k: repr(v) for k, v in p.as_dict().items()} if params is not None else {}),
                 **rob.meta})
