@@ -27,7 +27,7 @@ from analytic.scenarios import check_overrides
 from analytic.trajectory import csv_stride
 
 from .errors import CheckFailed, DiffbotError, Interrupted, UsageError
-from .outdir import OutputDir, json_safe, signals_raise
+from .outdir import OutputDir, json_safe, signals_raise, write_atomic
 
 
 __all__ = ["run_one", "DEFAULT_MAX_MEMORY_GB", "version_text", "cmd_params", "cmd_steady_state", "cmd_simulate",
@@ -257,10 +257,12 @@ def _fmt_state(ss: dict[str, float]) -> str:
     return "\n".join(f"  {k:8s} {v: .7g} {UNITS.get(k, '')}" for k, v in ss.items())
 
 
-def _layout_hint() -> str:
-    from diffbot_mj.resources import layout_path
+def _layout_hint(mcap: Path, final: Path) -> str:
+    """Write the log's own layout beside it (built from its channels) and say how to open both."""
+    from diffbot_mj.mcaplog.layout import write_layout_for_log
 
-    return f"open it in Foxglove with the layout {layout_path()}"
+    lay = write_layout_for_log(mcap, writer=write_atomic)
+    return f"open it in Foxglove with its layout {final / lay.name}"
 
 
 # ---------------------------------------------------------------------------- commands
@@ -333,7 +335,11 @@ def cmd_simulate(args) -> int:
             od.manifest["feasibility"] = feas.as_dict()
             od.manifest["findings"] = [{"t_first": t, "finding": m} for t, m in findings]
             if slog is not None:
-                slog.findings(failures, findings=findings)
+                from diffbot_mj.runlog import check_entries
+
+                slog.outcome(check_entries(feas.as_dict()["findings"], [m for _, m in failures],
+                                           [m for _, m in findings]),
+                             failed=bool(failures), status_reason=failures[0][1] if failures else None)
         else:
             tr = analytic.simulate_scenario(sc, params, model=args.model, dt=args.dt)
             try:
@@ -357,7 +363,7 @@ def cmd_simulate(args) -> int:
         print(f"wrote {final / 'trajectory.csv'} ({len(rows)} rows, t = 0 .. {tr.t[-1]:g} s{every} of dt = "
               f"{args.dt:g} s, model {args.model}, scenario {sc.name})")
         if not args.no_log:
-            print(f"wrote {final / 'run.mcap'} ({_layout_hint()})")
+            print(f"wrote {final / 'run.mcap'} ({_layout_hint(out / 'run.mcap', final)})")
         if args.model == "mujoco":
             from analytic import COLUMNS
 
@@ -421,8 +427,10 @@ def cmd_compare(args) -> int:
         case_p = tgt.params(params) if tgt.name in analytic.CASES else None
         write_compare_outputs(res, od.path, args.dt, args.csv_hz, case_p)
         if slog is not None:
-            slog.findings([(None, f) for f in res.failures],
-                          findings=[(None, f) for f in res.metrics.get("findings", [])])
+            from diffbot_mj.runlog import compare_entries
+
+            slog.outcome(compare_entries(res), failed=bool(res.failures),
+                         status_reason=res.failures[0] if res.failures else None)
         log_stack.close()
         print(res.table)
         for f in res.metrics.get("findings", []):
@@ -432,7 +440,7 @@ def cmd_compare(args) -> int:
                   f"{e['note']}")
         final = od.out
         print(f"wrote {final / 'metrics.json'}, {final / 'trajectory.csv'}"
-              + ("" if args.no_log else f", {final / 'run.mcap'} ({_layout_hint()})"))
+              + ("" if args.no_log else f", {final / 'run.mcap'} ({_layout_hint(od.path / 'run.mcap', final)})"))
         if not res.ok:
             for f in res.failures:
                 print(f"FAIL: {f}", file=sys.stderr)
@@ -519,7 +527,7 @@ def cmd_run_all(args) -> int:
                            seeds={"note": "deterministic: no random numbers are drawn"})
         rc = run_all(od.path, params, fast=args.fast, csv_hz=args.csv_hz, shown_as=od.out,
                      only=tuple(args.only) if args.only else None, reference_csv=args.reference_csv)
-        print(f"run logs: {od.out}/*/run.mcap ({_layout_hint()})")
+        print(f"run logs: {od.out}/*/run.mcap (open one in Foxglove with the layout.json beside it)")
         if rc:
             raise CheckFailed("run-all: checks failed (listed above and in summary.json)")
     return 0

@@ -237,10 +237,12 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
     _render(job, renders, timer, images, files)
     progress.step(f"{name}: plots and renders")
     with timer("logging"):
-        from .runlog import write_log
+        from .runlog import compare_entries, write_log
 
-        mcap = write_log(d / "run.mcap", res)
-        files.append(mcap)
+        mcap = write_log(d / "run.mcap", res, entries=compare_entries(res))
+        from .mcaplog.layout import write_layout_for_log
+
+        files += [mcap, write_layout_for_log(mcap, writer=write_atomic)]
     progress.step(f"{name}: MCAP log")
 
     agreement = []

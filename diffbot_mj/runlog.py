@@ -26,7 +26,8 @@ from . import mcaplog
 from .runner import ALL_COLUMNS
 
 
-__all__ = ["Unwrap", "write_log", "model_xml", "StreamingLog", "streaming_log"]
+__all__ = ["Unwrap", "write_log", "model_xml", "StreamingLog", "streaming_log", "LogEntry", "start_entry",
+           "check_entries", "compare_entries", "log_entries"]
 
 
 def model_xml(p: Params, dt: float, integrator: str, motor: str, physics: str = DEFAULT_PHYSICS) -> str:
@@ -36,6 +37,137 @@ def model_xml(p: Params, dt: float, integrator: str, motor: str, physics: str = 
     s.option.timestep = dt
     s.option.integrator = INTEGRATORS[integrator]
     return s.to_xml()
+
+
+@dataclass(frozen=True)
+class LogEntry:
+    """One line of the run's ``/log`` (Foxglove's Log panel).
+
+    Attributes:
+        t_s: when it first happened [s of simulated time]; None: a statement about the whole run
+            (a check that held, the verdict), logged at the run's end.
+        level: ``INFO`` (the start, a check that held, an event, a passing verdict), ``WARNING`` (a
+            finding: a broken assumption that does not fail the run), ``ERROR`` (a failed check).
+        name: the source shown beside it: ``run``, ``checks``, ``findings``, ``events``, ``verdict``.
+        message: the text.
+    """
+
+    t_s: float | None
+    level: str
+    name: str
+    message: str
+
+    def __post_init__(self) -> None:
+        if self.level not in ("DEBUG", "INFO", "WARNING", "ERROR", "FATAL"):
+            raise ValueError(f"LogEntry.level = {self.level!r}: must be DEBUG, INFO, WARNING, ERROR or FATAL")
+        if self.t_s is not None and not (np.isfinite(self.t_s) and self.t_s >= 0):
+            raise ValueError(f"LogEntry.t_s = {self.t_s!r} s: must be None or finite and >= 0")
+
+
+def _num(x) -> str:
+    if x is None:
+        return "none"
+    if isinstance(x, str):
+        return x
+    return f"{float(x):.4g}"
+
+
+def _at(t) -> str:
+    return "none" if t is None else f"t = {float(t):.4g} s"
+
+
+def start_entry(sc: Scenario, dt: float, integrator: str, motor: str, physics: str,
+                others: tuple[str, ...] = ("paper", "rigid")) -> LogEntry:
+    """The run's first line: what runs, on what settings, against what."""
+    what = f"{sc.name} ({sc.figure})" if getattr(sc, "figure", "") else sc.name
+    return LogEntry(0.0, "INFO", "run", f"start: {what}, {sc.t_end:g} s; MuJoCo (motor {motor}, integrator "
+                                        f"{integrator}, dt {dt:g} s, physics {physics})"
+                                        + (f" against {' and '.join(others)}" if others else ""))
+
+
+def check_entries(feasibility: list[dict], failures: list[str], findings: list[str] = (),
+                  checks: list[tuple[str, float | None, float, bool, str]] = (), events: list[dict] = ()
+                  ) -> list[LogEntry]:
+    """Every check with its value and tolerance, each finding at its own first time, the events, the verdict.
+
+    Args:
+        feasibility: the paper's assumptions checked on the run (``Finding.as_dict()`` rows: assumption,
+            ok, value, limit, t_first, message).
+        failures: what failed the run (texts as in ``metrics["failures"]``).
+        findings: broken assumptions that do not fail it (``metrics["findings"]``).
+        checks: further checks ``(name, value, tolerance, ok, failure prefix)``: a failed one is an
+            ERROR if a failure starts with its prefix, else a finding.
+        events: ``metrics["events"]`` rows (kind, contact, predicted_t, mujoco_t, note).
+    """
+    out: list[LogEntry] = []
+    said: set[str] = set()
+    for f in feasibility:
+        text = f"{f['assumption']}: {f['message']}"
+        val = f"value {_num(f['value'])}, limit {_num(f['limit'])}"
+        if f["ok"]:
+            out.append(LogEntry(None, "INFO", "checks", f"check ok: {f['assumption']} ({val}): {f['message']}"))
+            continue
+        failed = text in failures
+        said.add(text)
+        out.append(LogEntry(f.get("t_first"), "ERROR" if failed else "WARNING", "checks" if failed else "findings",
+                            f"{'check FAILED' if failed else 'finding'}: {f['assumption']} ({val}): {f['message']}"))
+    for name, value, tol, ok, prefix in checks:
+        val = f"value {_num(value)}, tolerance {_num(tol)}"
+        if ok:
+            out.append(LogEntry(None, "INFO", "checks", f"check ok: {name} ({val})"))
+            continue
+        hit = [m for m in failures if m.startswith(prefix)]
+        said.update(hit)
+        said.update(m for m in findings if m.startswith(prefix))
+        out.append(LogEntry(None, "ERROR" if hit else "WARNING", "checks" if hit else "findings",
+                            f"{'check FAILED' if hit else 'finding'}: {name} ({val})"))
+    out += [LogEntry(None, "ERROR", "checks", f"check FAILED: {m}") for m in failures if m not in said]
+    out += [LogEntry(None, "WARNING", "findings", f"finding: {m}") for m in findings if m not in said]
+    for e in events:
+        t = e.get("mujoco_t") if e.get("mujoco_t") is not None else e.get("predicted_t")
+        out.append(LogEntry(t, "INFO", "events",
+                            f"event: {e['kind']} {e['contact']}: MuJoCo {_at(e.get('mujoco_t'))}, "
+                            f"predicted {_at(e.get('predicted_t'))}; {e.get('note', '')}".rstrip("; ")))
+    n_checks = len(feasibility) + len(checks)
+    out.append(LogEntry(None, "ERROR", "verdict", f"verdict: FAILED, {len(failures)} check(s) failed: {failures[0]}")
+               if failures else
+               LogEntry(None, "INFO", "verdict", f"verdict: PASS ({n_checks} checks"
+                                                 + (f"; {len(findings)} finding(s))" if findings else ")")))
+    return out
+
+
+def compare_entries(res) -> list[LogEntry]:
+    """:func:`check_entries` of a :func:`diffbot_mj.compare` result (its feasibility, its agreement or steady-state
+    checks against the rigid model, its events if the caller added them to ``metrics``)."""
+    from .comparison import POINTS
+
+    m = res.metrics
+    tol = m["tolerances"]
+    checks = []
+    rigid = m["models"].get("rigid", {})
+    if "signals" in rigid:
+        for sig, e in rigid["signals"].items():
+            v = e["max_rel"]
+            checks.append((f"{sig} vs rigid, max relative error", v, tol["signal_rel"],
+                           v is not None and v <= tol["signal_rel"], f"agreement with rigid model: {sig} "))
+        for k in POINTS:
+            v = rigid["points"][k]["final"]
+            checks.append((f"point {k} vs rigid, final distance [m]", v, tol["position"],
+                           v is not None and v <= tol["position"], f"agreement with rigid model: point {k} "))
+    elif "rel_error" in rigid:
+        for sig, v in rigid["rel_error"].items():
+            checks.append((f"{sig} steady state vs rigid, relative error", v, tol["steady_rel"],
+                           v is not None and v <= tol["steady_rel"], f"steady state vs rigid model: {sig} "))
+    return check_entries(m["feasibility"]["findings"], list(res.failures), list(m.get("findings", [])), checks,
+                         list(m.get("events", [])))
+
+
+def log_entries(logger, entries: list[LogEntry], t_end: float) -> None:
+    """Log ``entries`` at the end of a run (``t_end`` [s]), in the order of their own times, each stamped at
+    its own time (a statement about the whole run at ``t_end``)."""
+    for e in sorted(entries, key=lambda e: t_end if e.t_s is None else min(e.t_s, t_end)):
+        stamp = t_end if e.t_s is None else e.t_s
+        logger.log(t_end, e.level, e.message, name=e.name, stamp_s=stamp)
 
 
 @dataclass
@@ -66,12 +198,18 @@ class StreamingLog:
         They are logged at the end of the run (the log's times only move forward),
         each naming the time it first happened.
         """
-        for level, items in (("WARNING", findings), ("ERROR", failures)):
-            for t_first, msg in items:
-                at = "" if t_first is None else f" (first at t = {t_first:.6g} s)"
-                self.logger.log(self.last_t, level, msg + at, name="checks" if level == "ERROR" else "findings")
-        if failures:
-            self.logger.end("failed", status_reason or failures[0][1])
+        entries = [LogEntry(t_first, level, "checks" if level == "ERROR" else "findings",
+                            msg + ("" if t_first is None else f" (first at t = {t_first:.6g} s)"))
+                   for level, items in (("WARNING", findings), ("ERROR", failures)) for t_first, msg in items]
+        self.outcome(entries, failed=bool(failures), status_reason=status_reason or (failures[0][1] if failures
+                                                                                        else None))
+
+    def outcome(self, entries: list[LogEntry], failed: bool = False, status_reason: str | None = None) -> None:
+        """Put the run's checks, findings, events and verdict on /log (:func:`log_entries`: at the end of the run,
+        each stamped at its own first time) and, if ``failed``, mark the file's end ``failed``."""
+        log_entries(self.logger, entries, self.last_t)
+        if failed:
+            self.logger.end("failed", status_reason or "a check failed")
 
 
 @contextmanager
@@ -92,14 +230,19 @@ def _open_log(path: str | Path, sc: Scenario, p: Params, dt: float, integrator: 
         log.add_robot("mujoco", solid=True, columns=mj_cols, meta={"model": "mujoco", "motor": motor})
         for m in ("paper", "rigid"):
             log.add_robot(m, columns=analytic_columns, meta={"model": m})
+        start = start_entry(sc, dt, integrator, motor, physics)
+        log.log(0.0, start.level, start.message, name=start.name)
         yield log
 
 
-def write_log(path: str | Path, res, sinks: tuple = ()) -> Path:
+def write_log(path: str | Path, res, sinks: tuple = (), entries: list[LogEntry] = ()) -> Path:
     """The MCAP of a finished experiment (a :class:`diffbot_mj.comparison.CompareResult` of a
     scenario), through the same opening as :func:`streaming_log`: the same channels, metadata
     and messages as if it had been streamed while it ran. Timestep, integrator, motor and
-    physics are the run's own (its trajectory's ``meta``)."""
+    physics are the run's own (its trajectory's ``meta``).
+
+    ``entries`` (e.g. :func:`compare_entries`) go on /log: one with a time at that log time, among
+    the samples (played back, a finding appears when it happens), the others at the end."""
     meta = res.trajectory.meta
     dt, integrator, motor = meta["dt"], meta["integrator"], meta["motor"]
     physics = meta.get("physics", DEFAULT_PHYSICS)
@@ -110,7 +253,23 @@ def write_log(path: str | Path, res, sinks: tuple = ()) -> Path:
     mj_cols = tuple(c for c in res.trajectory.columns if c != "t")
     with _open_log(path, res.scenario, res.params, dt, integrator, motor, physics, sinks, mj_cols, an_cols,
                    chunk_size=mcaplog.FINISHED_CHUNK_SIZE, chunk_span_s=mcaplog.FINISHED_CHUNK_SPAN_S) as log:
-        log.log_trajectories({"mujoco": res.trajectory, **cut})
+        if not entries:
+            log.log_trajectories({"mujoco": res.trajectory, **cut})
+            return Path(path)
+        t = res.trajectory.t
+        t_end = float(t[-1])
+        timed = sorted((e for e in entries if e.t_s is not None and e.t_s <= t_end), key=lambda e: e.t_s)
+        runs = {"mujoco": res.trajectory, **cut}
+        k0 = 0
+        for e in timed + [None]:
+            k1 = n if e is None else int(np.searchsorted(t, e.t_s, side="left"))
+            if k1 > k0:
+                log.log_arrays(t[k0:k1], {name: {c: tr.data[k0:k1, j] for j, c in enumerate(tr.columns) if c != "t"}
+                                          for name, tr in runs.items()})
+                k0 = k1
+            if e is not None:
+                log.log(e.t_s, e.level, e.message, name=e.name)
+        log_entries(log, [e for e in entries if e not in timed], t_end)
     return Path(path)
 
 

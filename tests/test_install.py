@@ -51,7 +51,7 @@ def test_python_dash_m_is_the_diffbot_command(tmp_path):
     r = subprocess.run([sys.executable, "-m", "diffbot_mj", "simulate", "--scenario", "fig9", "--dt", "0.01",
                         "--out", str(tmp_path)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    assert f"with the layout {resources.layout_path()})" in r.stdout
+    assert f"with its layout {tmp_path / 'layout.json'})" in r.stdout and (tmp_path / "layout.json").is_file()
     bad = subprocess.run([sys.executable, "-m", "diffbot_mj", "simulate", "--scenario", "fig99", "--out", "x"],
                          capture_output=True, text=True, timeout=60, cwd=tmp_path)
     assert bad.returncode == 2 and "invalid choice" in bad.stderr

@@ -65,11 +65,11 @@ def test_simulate_mujoco_outside_the_source_tree(installed):
              work, env=env)
     assert sorted(p.name for p in work.iterdir()) == ["out"]             # no stray file in the cwd
     assert {p.name for p in (work / "out").iterdir()} == {"trajectory.csv", "contacts.csv", "run.mcap",
-                                                          "manifest.json"}
+                                                          "manifest.json", "layout.json"}
     layout = [ln for ln in r.stdout.splitlines() if "layout" in ln]
     assert len(layout) == 1, r.stdout
     path = Path(layout[0].rsplit(" ", 1)[1].rstrip(")"))
-    assert path.is_file() and path.is_relative_to(venv) and path.name == "diffbot-layout.json", layout[0]
+    assert path == work / "out" / "layout.json" and path.is_file(), layout[0]
     # the plugin robot: the native library loads and the generated plugin MJCF compiles and steps
     # (through the mujoco.plugins entry point: `import mujoco` alone loads the installed library)
     code = ("import mujoco\nfrom diffbot_mj import native\n"

@@ -265,9 +265,7 @@ def test_cli_live_streams_tf_a_numeric_channel_and_log(tmp_path, cmd):
         i = mcap[topic].index(got[0])
         assert got == mcap[topic][i:], topic
     assert any(b"findings" in d for _, d in client.received[LOG_TOPIC])
-    from diffbot_mj.resources import layout_path
-
-    assert f"layout {layout_path()}" in out, "the command says where the installed Foxglove layout is"
+    assert f"layout {tmp_path / 'live' / 'layout.json'}" in out, "the command says where the log's own layout is"
     # 20 s simulated at 10 times real time: the MuJoCo run is slowed to the stream, the file as without --live
     subprocess.run(DIFFBOT + [cmd, *args, "--out", str(tmp_path / "plain")], cwd=tmp_path, env=env,
                    capture_output=True, check=False, timeout=300)

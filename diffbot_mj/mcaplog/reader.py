@@ -41,6 +41,8 @@ class RunData:
         transforms: the last transform of every child frame: ``{child: (parent, (x, y, z), (qx, qy, qz, qw))}``.
         scene: the decoded SceneUpdate messages ``[(topic, log_time_ns, message)]`` if asked for.
         logs: the ``/log`` messages ``[(log_time_ns, level name, name, message)]``.
+        log_stamps: each ``/log`` message's own timestamp [ns] (the time a finding first happened;
+            the log time of a finding of a streamed run is the run's end), in the order of ``logs``.
         run_end: the ``diffbot.run_end`` record: ``status``, ``reason``, ``t_end_s`` (and,
             for a recovered file, ``chunks_kept``, ``chunks_lost``, ``original_status``, ...);
             {} if the file has none.
@@ -54,6 +56,7 @@ class RunData:
     transforms: dict[str, tuple] = field(default_factory=dict)
     scene: list = field(default_factory=list)
     logs: list = field(default_factory=list)
+    log_stamps: list = field(default_factory=list)
     run_end: dict[str, str] = field(default_factory=dict)
 
 
@@ -102,6 +105,7 @@ def read_run(path, *, topics=None, keep_scene: bool = False) -> RunData:
             elif schema.name == "foxglove.Log":
                 out.logs.append((message.log_time, type(decoded).Level.Name(decoded.level), decoded.name,
                                  decoded.message))
+                out.log_stamps.append(decoded.timestamp.ToNanoseconds())
         out.counts = dict(counts)
     out.run_end = dict(out.metadata.get(records.RUN_END, {}))
     out.numeric = {t: {k: np.asarray(v) for k, v in c.items()} for t, c in cols.items()}

@@ -653,11 +653,14 @@ class RunLogger:
         return {"status": status, "reason": reason, "t_end_s": "" if t is None else records.format_time_s(t)}
 
     def log(self, t_s: float, level: str | int, message: str, *, name: str = "diffbot", file: str = "",
-            line: int = 0) -> None:
+            line: int = 0, stamp_s: float | None = None) -> None:
         """A finding or failure on the ``/log`` channel (foxglove.Log), at simulated time ``t_s`` [s].
 
         Args:
             t_s: log time [s]; not before anything already logged (samples are written first).
+            stamp_s: the message's own timestamp [s] (what Foxglove's Log panel shows), when it is
+                not the log time: a finding known only at the end of a streamed run is logged then,
+                stamped at the time it first happened. Finite and >= 0; default ``t_s``.
             level: ``DEBUG``, ``INFO``, ``WARNING``, ``ERROR``, ``FATAL`` (or foxglove.Log's number).
             message: the text.
             name: the source (shown beside the message), e.g. ``feasibility``.
@@ -674,6 +677,8 @@ class RunLogger:
         t_s = float(t_s)
         if not (math.isfinite(t_s) and t_s >= 0):
             raise ValueError(f"log time t_s = {t_s!r} s: must be finite and >= 0 (simulated time from t = 0)")
+        if stamp_s is not None and not (math.isfinite(float(stamp_s)) and float(stamp_s) >= 0):
+            raise ValueError(f"log stamp stamp_s = {stamp_s!r} s: must be finite and >= 0 (simulated time)")
         self._enter()
         try:
             if self._frozen:
@@ -682,14 +687,16 @@ class RunLogger:
             if t_ns < self._t_written:
                 raise ValueError(f"log time t_s = {t_s!r} s is before what is already logged "
                                  f"({self._t_written * 1e-9!r} s): log times must not decrease")
-            self._write_log(t_ns, int(level), str(message), str(name), str(file), int(line))
+            self._write_log(t_ns, int(level), str(message), str(name), str(file), int(line),
+                            None if stamp_s is None else int(round(float(stamp_s) * 1e9)))
         finally:
             self._leave()
 
-    def _write_log(self, t_ns: int, level: int, message: str, name: str, file: str = "", line: int = 0) -> None:
+    def _write_log(self, t_ns: int, level: int, message: str, name: str, file: str = "", line: int = 0,
+                   stamp_ns: int | None = None) -> None:
         m = self._logmsg
         m.Clear()
-        m.timestamp.FromNanoseconds(t_ns)
+        m.timestamp.FromNanoseconds(t_ns if stamp_ns is None else stamp_ns)
         m.level, m.message, m.name, m.file, m.line = level, message, name, file, line
         self._f.add_message(self._ch_log, t_ns, m.SerializeToString())
         self._t_written = max(self._t_written, t_ns)
