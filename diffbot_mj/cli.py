@@ -31,7 +31,7 @@ from .outdir import OutputDir, json_safe, signals_raise, write_atomic
 
 
 __all__ = ["run_one", "DEFAULT_MAX_MEMORY_GB", "version_text", "cmd_params", "cmd_steady_state", "cmd_simulate",
-           "cmd_compare", "cmd_recover", "cmd_sweep", "cmd_reproduce", "cmd_run_all", "build_parser", "main"]
+           "cmd_compare", "cmd_info", "cmd_recover", "cmd_sweep", "cmd_reproduce", "cmd_run_all", "build_parser", "main"]
 
 
 log = logging.getLogger("diffbot_mj")
@@ -257,6 +257,23 @@ def _fmt_state(ss: dict[str, float]) -> str:
     return "\n".join(f"  {k:8s} {v: .7g} {UNITS.get(k, '')}" for k, v in ss.items())
 
 
+@contextlib.contextmanager
+def _stage(what: str):
+    """A stage of a command: with -v, its start and its wall time on stderr."""
+    import time
+
+    t0 = time.perf_counter()
+    log.debug("stage: %s ...", what)
+    yield
+    log.debug("stage: %s: %.2f s", what, time.perf_counter() - t0)
+
+
+def _debug_checks(entries) -> None:
+    """With -v, every check with its value and tolerance, the findings and the verdict (as on /log)."""
+    for e in entries:
+        log.debug("%s%s", e.message, "" if e.t_s is None or e.name == "events" else f" [t = {e.t_s:.6g} s]")
+
+
 def _layout_hint(mcap: Path, final: Path) -> str:
     """Write the log's own layout beside it (built from its channels) and say how to open both."""
     from diffbot_mj.mcaplog.layout import write_layout_for_log
@@ -309,7 +326,8 @@ def cmd_simulate(args) -> int:
     physics = _physics(args)
     if args.model == "mujoco":
         _route_mujoco_warnings()
-        _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
+        with _stage("preflight (the model compiles and steps)"):
+            _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
     live, sinks = _start_live(args)
     with live, OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
         od.manifest.update(params=sc.params(params).as_dict(), scenario=sc.name, model=args.model, dt=args.dt,
@@ -324,22 +342,24 @@ def cmd_simulate(args) -> int:
             import diffbot_mj
             from diffbot_mj.runlog import streaming_log
 
-            slog = None if args.no_log else log_stack.enter_context(
-                streaming_log(out / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
-            tr = diffbot_mj.simulate_scenario(sc, params, dt=args.dt, integrator=integrator, motor=motor,
-                                              on_chunk=None if slog is None else slog.on_chunk,
-                                              model_kwargs={"physics": physics})
+            with _stage("analytic references for the log"):
+                slog = None if args.no_log else log_stack.enter_context(
+                    streaming_log(out / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
+            with _stage(f"MuJoCo run of {sc.t_end:g} s" + ("" if slog is None else ", logged as it runs")):
+                tr = diffbot_mj.simulate_scenario(sc, params, dt=args.dt, integrator=integrator, motor=motor,
+                                                  on_chunk=None if slog is None else slog.on_chunk,
+                                                  model_kwargs={"physics": physics})
             from diffbot_mj.holds import judge
+            from diffbot_mj.runlog import check_entries
 
-            failures, findings, feas = judge(tr, sc.params(params), physics)
+            with _stage("checks"):
+                failures, findings, feas = judge(tr, sc.params(params), physics)
             od.manifest["feasibility"] = feas.as_dict()
             od.manifest["findings"] = [{"t_first": t, "finding": m} for t, m in findings]
+            entries = check_entries(feas.as_dict()["findings"], [m for _, m in failures], [m for _, m in findings])
+            _debug_checks(entries)
             if slog is not None:
-                from diffbot_mj.runlog import check_entries
-
-                slog.outcome(check_entries(feas.as_dict()["findings"], [m for _, m in failures],
-                                           [m for _, m in findings]),
-                             failed=bool(failures), status_reason=failures[0][1] if failures else None)
+                slog.outcome(entries, failed=bool(failures), status_reason=failures[0][1] if failures else None)
         else:
             tr = analytic.simulate_scenario(sc, params, model=args.model, dt=args.dt)
             try:
@@ -403,21 +423,26 @@ def cmd_compare(args) -> int:
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco", args.max_memory_gb, f"compare {args.scenario} at dt = {args.dt:g} s")
     csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
-    _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
+    with _stage("preflight (the model compiles and steps)"):
+        _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
     live, sinks = _start_live(args)
     with live, OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
         od.manifest.update(params=sc.params(params).as_dict(), target=args.scenario, dt=args.dt, motor=motor,
                            integrator=integrator, physics=physics,
                            seeds={"note": "deterministic: no random numbers are drawn"})
-        slog = None if args.no_log else log_stack.enter_context(
-            streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
-        res = diffbot_mj.compare(args.scenario, params, dt=args.dt, integrator=integrator, motor=motor,
-                                 on_chunk=None if slog is None else slog.on_chunk,
-                                 references=None if slog is None else slog.references,
-                                 model_kwargs={"physics": physics})
+        with _stage("analytic references" + ("" if args.no_log else ", the log opened")):
+            slog = None if args.no_log else log_stack.enter_context(
+                streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
+        with _stage(f"MuJoCo run of {sc.t_end:g} s and its comparison"):
+            res = diffbot_mj.compare(args.scenario, params, dt=args.dt, integrator=integrator, motor=motor,
+                                     on_chunk=None if slog is None else slog.on_chunk,
+                                     references=None if slog is None else slog.references,
+                                     model_kwargs={"physics": physics})
+        log.debug("timings: %s", ", ".join(f"{k} {v:.2f} s" for k, v in res.timings.items()))
         res.metrics["physics"] = physics
-        res.metrics.update(_events(sc, params, physics, res.trajectory, args.dt,
-                                   rigid=res.references.get("rigid"), motor=motor))
+        with _stage("events: predicted and emergent"):
+            res.metrics.update(_events(sc, params, physics, res.trajectory, args.dt,
+                                       rigid=res.references.get("rigid"), motor=motor))
         if physics == "real":
             from diffbot_mj.holds import real_physics_verdict
 
@@ -426,11 +451,12 @@ def cmd_compare(args) -> int:
 
         case_p = tgt.params(params) if tgt.name in analytic.CASES else None
         write_compare_outputs(res, od.path, args.dt, args.csv_hz, case_p)
-        if slog is not None:
-            from diffbot_mj.runlog import compare_entries
+        from diffbot_mj.runlog import compare_entries
 
-            slog.outcome(compare_entries(res), failed=bool(res.failures),
-                         status_reason=res.failures[0] if res.failures else None)
+        entries = compare_entries(res)
+        _debug_checks(entries)
+        if slog is not None:
+            slog.outcome(entries, failed=bool(res.failures), status_reason=res.failures[0] if res.failures else None)
         log_stack.close()
         print(res.table)
         for f in res.metrics.get("findings", []):
@@ -445,6 +471,26 @@ def cmd_compare(args) -> int:
             for f in res.failures:
                 print(f"FAIL: {f}", file=sys.stderr)
             raise CheckFailed(f"compare {args.scenario}: {len(res.failures)} check(s) failed (listed above)")
+    return 0
+
+
+def cmd_info(args) -> int:
+    from diffbot_mj.mcaplog.info import format_info, log_info
+    from diffbot_mj.mcaplog.layout import LAYOUT_FILE, layout_for_log
+
+    info = log_info(args.file)        # UsageError (exit 2) naming a missing, unreadable or cut file
+    layout = None
+    if args.layout is not None:
+        target = Path(args.layout)
+        if target.suffix != ".json" or target.is_dir():
+            raise UsageError(f"--layout {args.layout!r}: must name a .json file to write (e.g. --layout layout.json)")
+        if not target.parent.is_dir():
+            raise UsageError(f"--layout {args.layout!r}: the folder {str(target.parent)!r} does not exist")
+        write_atomic(target, json.dumps(layout_for_log(info.path), indent=2) + "\n")
+        layout = target
+    elif (info.path.parent / LAYOUT_FILE).is_file():
+        layout = info.path.parent / LAYOUT_FILE
+    print(format_info(info, layout))
     return 0
 
 
@@ -622,6 +668,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("src", help="the cut .mcap file")
     p.add_argument("dst", help="the file to write")
     p.set_defaults(fn=cmd_recover)
+
+    p = sub.add_parser("info", help="what a run log holds: channels, message counts, time range, parameters, "
+                                    "how it ended, how to open it")
+    p.add_argument("file", metavar="FILE.mcap", help="a run's MCAP log")
+    p.add_argument("--layout", default=None, metavar="PATH.json",
+                   help="also write the Foxglove layout built from this log's channels to PATH.json")
+    p.set_defaults(fn=cmd_info)
 
     p = sub.add_parser("sweep", help="rollouts of a scenario over a parameter grid (native plugin; threads or Ray)")
     p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS), help="the experiment")

@@ -156,24 +156,66 @@ class Timer:
 
 
 class Progress:
-    """One line per step on stderr; on a terminal, the line is rewritten in place."""
+    """One line per step on stderr; on a terminal, the line is rewritten in place.
 
-    def __init__(self, total: int, stream=sys.stderr):
+    Elsewhere (a log file, a CI job) a step that takes longer than ``heartbeat_s`` gets a line
+    every ``heartbeat_s`` saying what is still running and for how long, so that the output is
+    never silent for longer (the render wait included). A context manager (ends that clock).
+    """
+
+    def __init__(self, total: int, stream=sys.stderr, heartbeat_s: float = 5.0):
+        import threading
+
         self.total, self.done, self.stream = total, 0, stream
         self.t0 = time.perf_counter()
         self.tty = hasattr(stream, "isatty") and stream.isatty()
+        self.doing = "starting"
+        self._last = self.t0
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._beat = None
+        if not self.tty and heartbeat_s > 0:
+            self._beat = threading.Thread(target=self._heartbeat, args=(heartbeat_s,), daemon=True,
+                                          name="run-all progress")
+            self._beat.start()
+
+    def _write(self, msg: str) -> None:
+        with self._lock:
+            if self.tty:
+                self.stream.write("\r\033[K" + msg)
+                if self.done == self.total:
+                    self.stream.write("\n")
+            else:
+                self.stream.write(msg + "\n")
+            self.stream.flush()
+            self._last = time.perf_counter()
+
+    def _heartbeat(self, every: float) -> None:
+        while not self._stop.wait(min(1.0, every / 4)):
+            now = time.perf_counter()
+            if now - self._last >= every:
+                self._write(f"[{self.done}/{self.total}] {now - self.t0:6.1f} s  ... still {self.doing}")
+
+    def now(self, what: str) -> None:
+        """Say what runs next (the heartbeat names it)."""
+        self.doing = what
 
     def step(self, what: str) -> None:
         self.done += 1
         el = time.perf_counter() - self.t0
-        msg = f"[{self.done}/{self.total}] {el:6.1f} s  {what}"
-        if self.tty:
-            self.stream.write("\r\033[K" + msg)
-            if self.done == self.total:
-                self.stream.write("\n")
-        else:
-            self.stream.write(msg + "\n")
-        self.stream.flush()
+        self.doing = f"working (the last step: {what})"
+        self._write(f"[{self.done}/{self.total}] {el:6.1f} s  {what}")
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._beat is not None:
+            self._beat.join(timeout=2)
+
+    def __enter__(self) -> "Progress":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def _render(job: render.RenderJob, renders: tuple | None, timer: Timer, images: list, files: list) -> None:
@@ -189,13 +231,15 @@ def _render(job: render.RenderJob, renders: tuple | None, timer: Timer, images: 
         pending.append((pool.submit(job), images, files))
 
 
-def _collect_renders(pending: list, timer: Timer) -> None:
+def _collect_renders(pending: list, timer: Timer, progress: Progress | None = None) -> None:
     """Wait for the queued renders; the rendering phase is the worker's busy time, "render wait" the main
     process's wait for it after everything else."""
     from .errors import UsageError
 
     t0 = time.perf_counter()
-    for fut, images, files in pending:
+    for k, (fut, images, files) in enumerate(pending):
+        if progress is not None:
+            progress.now(f"rendering (waiting for the render worker: job {k + 1} of {len(pending)})")
         try:
             r = fut.get()
         except (OSError, RuntimeError) as e:
@@ -321,7 +365,13 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
     cases = [c for c in CASES if only is None or c in only]
     scenarios = [s for s in SCENARIOS if only is None or s in only]
     with_holds = only is None or "holds" in only
-    progress = Progress(len(cases) + 3 * len(scenarios) + 1 + (4 if with_holds else 0))
+    with Progress(len(cases) + 3 * len(scenarios) + 1 + (4 if with_holds else 0)) as progress:
+        return _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, reference_csv, timer, t0,
+                        progress)
+
+
+def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, reference_csv, timer, t0,
+             progress) -> int:
     from .holds import holds_markdown, run_holds
 
     # renders run in a worker process while this one simulates, plots and logs (the holds section included)
@@ -331,7 +381,7 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
         scen = [run_scenario(s, out, params, fast, timer, progress, csv_hz=csv_hz, renders=renders,
                              reference_csv=reference_csv) for s in scenarios]
         holds = run_holds(out, params, fast, timer, progress) if with_holds else None
-        _collect_renders(renders[1], timer)
+        _collect_renders(renders[1], timer, progress)
     with timer("report"):
         from .report import write_reproduction
 

@@ -655,20 +655,32 @@ class SweepOutcome:
 
 
 class SweepProgress:
-    """Points done, rate, time left, on a terminal only."""
+    """Points done, rate, time left: on a terminal one line rewritten in place; elsewhere (a log file, a CI
+    job) a line with the elapsed time at the first update, at most every :attr:`every_s` after, and at the end."""
+
+    every_s = 5.0
 
     def __init__(self, stream, total: int, done: int):
-        self.stream = stream if (stream is not None and getattr(stream, "isatty", lambda: False)()) else None
+        self.stream = stream
+        self.tty = stream is not None and getattr(stream, "isatty", lambda: False)()
         self.total, self.start_done, self.t0 = total, done, time.perf_counter()
+        self._last: float | None = None
 
     def update(self, done: int) -> None:
         if self.stream is None:
             return
-        el = time.perf_counter() - self.t0
+        now = time.perf_counter()
+        el = now - self.t0
         rate = (done - self.start_done) / el if el > 0 else 0.0
         left = (self.total - done) / rate if rate > 0 else float("nan")
-        self.stream.write(f"\r[{done}/{self.total}] points, {rate:.1f} points/s, {left:.0f} s left   "
-                          + ("\n" if done == self.total else ""))
+        text = f"[{done}/{self.total}] points, {rate:.1f} points/s, {left:.0f} s left"
+        if self.tty:
+            self.stream.write(f"\r{text}   " + ("\n" if done == self.total else ""))
+        elif done == self.total or self._last is None or now - self._last >= self.every_s:
+            self.stream.write(f"sweep: {el:6.1f} s  {text}\n")
+            self._last = now
+        else:
+            return
         self.stream.flush()
 
 

@@ -262,7 +262,7 @@ def test_threads_engine_rows_do_not_depend_on_threads_or_chunks():
     assert a.rows == b
 
 
-def test_progress_shows_on_a_terminal_only():
+def test_progress_in_place_on_a_terminal_a_line_at_a_time_elsewhere():
     import io
 
     class Tty(io.StringIO):
@@ -275,4 +275,6 @@ def test_progress_shows_on_a_terminal_only():
         p.update(4)
         p.update(10)
     assert "[4/10] points" in tty.getvalue() and "points/s" in tty.getvalue() and "s left" in tty.getvalue()
-    assert pipe.getvalue() == ""
+    lines = pipe.getvalue().splitlines()      # the first update and the end; the one between within 5 s
+    assert "\r" not in pipe.getvalue() and len(lines) == 2, lines
+    assert "[4/10] points" in lines[0] and "[10/10] points" in lines[1] and lines[1].startswith("sweep: ")
