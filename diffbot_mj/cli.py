@@ -88,23 +88,28 @@ def _live_args(p: argparse.ArgumentParser) -> None:
                         "0.0.0.0 lets any host that reaches this one watch the run)")
     p.add_argument("--speed", type=float, default=None, metavar="X",
                    help="--live: simulated time at X times real time, finite > 0 (default 1)")
+    p.add_argument("--live-wait", nargs="?", type=float, const=math.inf, default=None, metavar="SECONDS",
+                   help="--live: before the first sample, wait until a client subscribes (at most SECONDS > 0; "
+                        "--live-wait alone: as long as it takes; Ctrl-C ends the wait and the run)")
 
 
 def _start_live(args) -> tuple[contextlib.AbstractContextManager, tuple]:
     """(context that stops the live stream, the run log's sinks); the server listens from here on."""
-    given = [o for o, v in (("--live-host", args.live_host), ("--speed", args.speed)) if v is not None]
+    given = [o for o, v in (("--live-host", args.live_host), ("--speed", args.speed),
+                            ("--live-wait", args.live_wait)) if v is not None]
     if args.live is None:
         if given:
             raise UsageError(f"{' and '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to --live only "
                              "(add --live [PORT], or drop the option)")
         return contextlib.nullcontext(), ()
-    from .live import DEFAULT_HOST, LiveSink, check_port, check_speed
+    from .live import DEFAULT_HOST, LiveSink, check_port, check_speed, check_wait
 
     speed = check_speed(1.0 if args.speed is None else args.speed)
     check_port(args.live)
+    wait = check_wait(args.live_wait)
     if args.no_log:
         raise UsageError("--live streams the run's log: it cannot go with --no-log (drop one of them)")
-    sink = LiveSink(args.live, host=args.live_host or DEFAULT_HOST, speed=speed)
+    sink = LiveSink(args.live, host=args.live_host or DEFAULT_HOST, speed=speed, wait_s=wait)
     print(f"live: {sink.url} (Foxglove: Open connection, Foxglove WebSocket; {speed:g} times real time)",
           flush=True)
     return sink, (sink,)

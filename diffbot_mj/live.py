@@ -12,9 +12,16 @@ time is streamed as fast as it runs (:attr:`LiveSink.stats` says what was reache
 SIGINT or SIGTERM that arrives while the writer waits ends the pacing at once, so that
 the run finishes its log and ends (exit 128 + N) without waiting for the stream.
 
-Messages published once (the robots' scene at t = 0, the complete traces) are published
-again to a client that subscribes later, so a Foxglove that connects mid-run still draws
-the robots.
+No client can connect before every channel exists: the port is reserved (bound, not listening)
+when the sink is made, so a busy port or an unknown address is an error before anything runs,
+and the server starts listening at the run log's first sample, when the logger has made all of
+its channels (a connection attempt before that is refused; Foxglove retries). With ``wait_s``
+(``--live-wait [SECONDS]``) the run then waits until a client has subscribed.
+
+A client that subscribes later gets, at once and to it alone, the last message of each channel
+it subscribed to (the robots' scene, the complete traces, the latest state, transform and log
+line), stamped with the current log time. foxglove-sdk's own log lines go through this
+project's logging (``diffbot: live: foxglove-sdk: ...``), not bare onto stderr.
 
 foxglove-sdk is an optional dependency (``pip install 'diffbot-mj[live]'``); nothing else
 in the package imports it.
@@ -24,6 +31,7 @@ from __future__ import annotations
 
 import logging
 import math
+import queue
 import threading
 import time
 from dataclasses import dataclass
@@ -33,21 +41,21 @@ import numpy as np
 
 from .errors import UsageError
 from .mcaplog.mcapfile import MESSAGE_HEAD, RowPacker
-from .mcaplog.records import SCENE_TOPIC, TRACE_TOPIC
+from .mcaplog.records import LOG_TOPIC
 
 
-__all__ = ["DEFAULT_PORT", "DEFAULT_HOST", "LiveSink", "LiveStats", "check_port", "check_speed"]
+__all__ = ["DEFAULT_PORT", "DEFAULT_HOST", "LiveSink", "LiveStats", "check_port", "check_speed", "check_wait"]
 
 
 DEFAULT_PORT = 8765          # Foxglove's default connection string
 DEFAULT_HOST = "127.0.0.1"   # loopback: nothing outside this machine can connect
-#: topics whose last message a late subscriber gets at once (published once, or seldom)
-LATCHED = (SCENE_TOPIC, TRACE_TOPIC)
 #: longest single wait of the pacing [s]: how late a pending signal is seen at worst
 _WAIT_SLICE_S = 0.05
 #: after the last message, how long the server stays up so clients receive what is queued [s]
 #: (loopback delivers the queue in milliseconds; this is the margin for a busy machine)
 _DRAIN_S = 0.5
+#: --live-wait: a client's subscriptions come in one burst; the wait ends this long after its last one [s]
+_SETTLE_S = 0.3
 
 log = logging.getLogger(__name__)
 
@@ -70,6 +78,57 @@ def check_port(port: int, option: str = "--live") -> int:
         raise UsageError(f"{option} = {port!r}: must be a TCP port 0..65535 (0: any free port; default "
                          f"{DEFAULT_PORT})")
     return port
+
+
+def check_wait(wait_s, option: str = "--live-wait") -> float | None:
+    """``wait_s`` [s] if None (no wait), ``inf`` (until a client comes) or finite > 0, else :class:`UsageError`."""
+    if wait_s is None:
+        return None
+    try:
+        x = float(wait_s)
+    except (TypeError, ValueError):
+        raise UsageError(f"{option} = {wait_s!r}: must be a number of seconds > 0 (or {option} alone: until a "
+                         "client subscribes)") from None
+    if math.isnan(x) or not x > 0:
+        raise UsageError(f"{option} = {wait_s!r}: must be a number of seconds > 0 (or {option} alone: until a "
+                         f"client subscribes; e.g. {option} 30)")
+    return x
+
+
+class _ToProjectLog(logging.Handler):
+    """foxglove-sdk's Python loggers (``foxglove.*``) into this module's logger, named as the SDK's."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        log.log(record.levelno, "live: foxglove-sdk: %s", record.getMessage())
+
+
+def _route_sdk_logging() -> None:
+    fox = logging.getLogger("foxglove")
+    if not any(isinstance(h, _ToProjectLog) for h in fox.handlers):
+        fox.addHandler(_ToProjectLog())
+    fox.propagate = False           # not to Python's last-resort handler (bare lines on stderr)
+    fox.setLevel(logging.DEBUG if log.isEnabledFor(logging.DEBUG) else logging.WARNING)
+
+
+def _reserve(host: str, port: int, where: str):
+    """A socket bound to (host, port), not listening: the port is ours, connections are refused."""
+    import socket
+
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except (socket.gaierror, UnicodeError) as e:
+        raise UsageError(f"{where}: cannot listen there ({e}); choose an address of this machine (--live-host, "
+                         f"default {DEFAULT_HOST})") from None
+    fam, _, _, _, addr = infos[0]
+    s = socket.socket(fam, socket.SOCK_STREAM)
+    try:
+        s.bind(addr)
+    except OSError as e:
+        s.close()
+        raise UsageError(f"{where}: cannot listen there ({e.strerror or e}); choose a free port (--live PORT, "
+                         f"0..65535, 0: any free one) or an address of this machine (--live-host, default "
+                         f"{DEFAULT_HOST})") from None
+    return s
 
 
 def _signal_pending() -> bool:
@@ -110,21 +169,24 @@ class LiveStats:
 class LiveSink:
     """The run log's channels on a foxglove-sdk WebSocket server (see the module doc).
 
-    A context manager: the server listens from construction until :meth:`close`.
+    A context manager: the port is held from construction; the server listens from the run log's
+    first sample until :meth:`close`.
 
     Args:
         port: TCP port (0: any free one; :attr:`port` says which).
         host: address to listen on; the default (loopback) admits only this machine.
         speed: simulated seconds per wall-clock second (finite, > 0).
         name: the server's name, shown by Foxglove.
+        wait_s: at the first sample, wait until a client has subscribed, at most this long [s]
+            (``math.inf``: as long as it takes; None: do not wait). A SIGINT/SIGTERM ends the wait.
 
     Raises:
-        UsageError: a bad speed or port, or the address cannot be listened on (busy port,
-            unknown host), naming ``--live`` / ``--live-host``.
+        UsageError: a bad speed, port or wait, or the address cannot be listened on (busy port,
+            unknown host), naming ``--live`` / ``--live-host`` / ``--live-wait``.
     """
 
     def __init__(self, port: int = DEFAULT_PORT, host: str = DEFAULT_HOST, speed: float = 1.0,
-                 name: str = "diffbot-mj") -> None:
+                 name: str = "diffbot-mj", wait_s: float | None = None) -> None:
         try:
             import foxglove
         except ImportError:
@@ -132,32 +194,25 @@ class LiveSink:
                              ) from None
         self.speed = check_speed(speed)
         check_port(port)
+        self.wait_s = check_wait(wait_s)
         self.host = host
+        self.name = name
         self._fg = foxglove
+        _route_sdk_logging()
+        self._reserved = _reserve(host, port, f"--live {port} --live-host {host}")
+        self.port = int(self._reserved.getsockname()[1])
         self._ctx = foxglove.Context()
-        self._late: set[int] = set()        # channel ids a client subscribed to since the last message
-        self._lock = threading.Lock()
-        sink = self
-
-        class _Listener(foxglove.ServerListener):
-            def on_subscribe(self, client, channel) -> None:      # the server's thread
-                with sink._lock:
-                    sink._late.add(int(channel.id))
-
-        try:
-            self._server = foxglove.start_server(name=name, host=host, port=port, context=self._ctx,
-                                                 server_listener=_Listener())
-        except RuntimeError as e:
-            why = str(e).replace("FoxgloveError: ", "")
-            raise UsageError(f"--live {port} --live-host {host}: cannot listen there ({why}); choose a free port "
-                             f"(--live PORT, 0..65535, 0: any free one) or an address of this machine "
-                             f"(--live-host, default {DEFAULT_HOST})") from None
-        self.port = int(self._server.port)
+        self._lock = threading.Lock()            # a channel's message and its "last message" change together
+        self._sendq: queue.SimpleQueue = queue.SimpleQueue()   # (client id, foxglove channel id) to bring up to date
+        self._sender: threading.Thread | None = None
+        self._subscribed = threading.Event()
+        self._last_subscribe = 0.0
+        self._server = None
         self._schemas: dict[int, object] = {}
         self._channels: dict[int, object] = {}
         self._by_fg_id: dict[int, int] = {}     # foxglove channel id -> MCAP channel id
-        self._last: dict[int, tuple[int, bytes]] = {}   # latched channels: last (log time, payload)
-        self._latched: set[int] = set()
+        self._last: dict[int, tuple[int, bytes]] = {}   # every channel: its last (log time, payload)
+        self._log_channels: set[int] = set()     # /log: written before the first sample (the run's start)
         self._t0_ns: int | None = None
         self._wall0 = 0.0
         self._wall_last = 0.0
@@ -165,7 +220,50 @@ class LiveSink:
         self._n = 0
         self._paced = True
         self._closed = False
-        log.info("live: streaming on %s at %g times real time", self.url, self.speed)
+        log.info("live: %s is held; the server listens from the first sample, at %g times real time",
+                 self.url, self.speed)
+
+    def _start(self) -> None:
+        """Listen (every channel of the log exists now), then wait for a client if asked to."""
+        sink = self
+
+        class _Listener(self._fg.ServerListener):
+            def on_subscribe(self, client, channel) -> None:      # the server's thread: hand over, never block
+                sink._last_subscribe = time.monotonic()
+                sink._sendq.put((int(client.id), int(channel.id)))
+                sink._subscribed.set()
+
+        self._reserved.close()
+        try:
+            self._server = self._fg.start_server(name=self.name, host=self.host, port=self.port, context=self._ctx,
+                                                 server_listener=_Listener())
+        except RuntimeError as e:
+            why = str(e).replace("FoxgloveError: ", "")
+            raise UsageError(f"--live {self.port} --live-host {self.host}: cannot listen there ({why}); another "
+                             "program took the port while the run was starting: choose another (--live PORT)"
+                             ) from None
+        self._sender = threading.Thread(target=self._send_latest, daemon=True, name="live: latest to new subscribers")
+        self._sender.start()
+        log.info("live: listening on %s with %d channels", self.url, len(self._channels))
+        if self.wait_s is not None:
+            self._wait_for_client()
+        self._t0_ns = None          # the pacing's clock starts at the first sample, after any wait
+
+    def _wait_for_client(self) -> None:
+        limit = "" if math.isinf(self.wait_s) else f" (at most {self.wait_s:g} s)"
+        log.info("live: waiting for a client to subscribe%s: Foxglove, Open connection, %s", limit, self.url)
+        t0 = time.monotonic()
+        while True:
+            now = time.monotonic()
+            if self._subscribed.is_set() and now - self._last_subscribe >= _SETTLE_S:
+                log.info("live: a client subscribed after %.1f s; the run goes on", now - t0)
+                return
+            if now - t0 >= self.wait_s:
+                log.info("live: no client subscribed within %g s; the run goes on", self.wait_s)
+                return
+            if _signal_pending():
+                return
+            time.sleep(_WAIT_SLICE_S)
 
     @property
     def url(self) -> str:
@@ -189,19 +287,25 @@ class LiveSink:
                               context=self._ctx, metadata={str(k): str(v) for k, v in metadata.items()})
         self._channels[channel_id] = ch
         self._by_fg_id[int(ch.id())] = channel_id
-        if topic in LATCHED:
-            self._latched.add(channel_id)
+        if topic == LOG_TOPIC:
+            self._log_channels.add(channel_id)
 
     def add_message(self, channel_id: int, log_time: int, data: bytes) -> None:
+        if self._server is None and channel_id not in self._log_channels:
+            self._start()
         self._pace(int(log_time))
         self._publish(channel_id, int(log_time), bytes(data))
 
     def add_rows(self, log_times: np.ndarray, rows: np.ndarray, packer: RowPacker) -> None:
-        chans = [self._channels[c] for c in packer.channel_ids]
+        if self._server is None:
+            self._start()
+        cids = packer.channel_ids
+        chans = [self._channels[c] for c in cids]
         # only the channels someone listens to are cut out of the rows (checked once per batch)
-        live = [(ch, a + MESSAGE_HEAD.size, b) for ch, a, b in zip(chans, packer.msg_offsets, packer.msg_ends)
-                if ch.has_sinks()]
+        live = [(cid, ch, a + MESSAGE_HEAD.size, b)
+                for cid, ch, a, b in zip(cids, chans, packer.msg_offsets, packer.msg_ends) if ch.has_sinks()]
         if not live:          # nobody listens to these rows: the other messages (/tf at 100 Hz) pace the run
+            self._keep_last(log_times, rows, packer)       # a subscriber from now on gets the batch's last row
             self._pace(int(log_times[-1]))
             self._n += len(chans) * len(log_times)
             return
@@ -209,30 +313,47 @@ class LiveSink:
             t = int(log_times[k])
             self._pace(t)
             row = rows[k]
-            for ch, a, b in live:
-                ch.log(row[a:b].tobytes(), log_time=t)
+            with self._lock:
+                for cid, ch, a, b in live:
+                    data = row[a:b].tobytes()
+                    ch.log(data, log_time=t)
+                    self._last[cid] = (t, data)
             self._n += len(chans)
+        self._keep_last(log_times, rows, packer)
+
+    def _keep_last(self, log_times: np.ndarray, rows: np.ndarray, packer: RowPacker) -> None:
+        """The batch's last row is each of its channels' latest message (for a client that subscribes later)."""
+        t_end, last = int(log_times[-1]), rows[-1]
+        with self._lock:
+            for c, a, b in zip(packer.channel_ids, packer.msg_offsets, packer.msg_ends):
+                self._last[c] = (t_end, last[a + MESSAGE_HEAD.size:b].tobytes())
 
     def finish(self) -> None:
         """The file is finished; the server stays up until :meth:`close`."""
 
     # ------------------------------------------------------------- internals
     def _publish(self, channel_id: int, t: int, data: bytes) -> None:
-        self._channels[channel_id].log(data, log_time=t)
-        if channel_id in self._latched:
+        with self._lock:
+            self._channels[channel_id].log(data, log_time=t)
             self._last[channel_id] = (t, data)
         self._n += 1
 
-    def _resend_latched(self, t: int) -> None:
-        if not self._late:
-            return
-        with self._lock:
-            late, self._late = self._late, set()
-        for fid in late:
+    def _send_latest(self) -> None:
+        """At once, to a client that subscribed, the last message of that channel (stamped at the latest log
+        time); the sender thread's loop, until :meth:`close`.
+
+        foxglove-sdk 0.30's Python ``Client`` names only its client id; each connected client is a sink of
+        its own, and the SDK numbers both from the same counters, one of each per connection (no other sink
+        is made in this process), so the client id addresses the client's sink: the message goes to that
+        client only.
+        """
+        while (item := self._sendq.get()) is not None:
+            client_id, fid = item
             cid = self._by_fg_id.get(fid)
-            if cid in self._last:
-                # to every subscriber: a scene update replaces entities by id, so the others see no change
-                self._channels[cid].log(self._last[cid][1], log_time=t)
+            with self._lock:
+                if cid in self._last:
+                    self._channels[cid].log(self._last[cid][1], log_time=max(self._t_last, self._last[cid][0]),
+                                            sink_id=client_id)
 
     def _pace(self, t_ns: int) -> None:
         now = time.monotonic()
@@ -248,8 +369,6 @@ class LiveSink:
                     break
                 time.sleep(min(wait, _WAIT_SLICE_S))
                 now = time.monotonic()
-        if self._late:
-            self._resend_latched(t_ns)
         self._wall_last = now
 
     # ------------------------------------------------------------- lifetime
@@ -265,7 +384,13 @@ class LiveSink:
             log.info("live: %d messages, %.3g s simulated in %.3g s (%.3g times real time; asked %g)%s",
                      s.messages, s.sim_s, s.wall_s, s.reached, s.speed, "" if s.paced else ", pacing ended by a signal")
         finally:
-            self._server.stop()
+            if self._sender is not None:
+                self._sendq.put(None)
+                self._sender.join(timeout=5)
+            if self._server is not None:
+                self._server.stop()
+            else:
+                self._reserved.close()
 
     def __enter__(self) -> "LiveSink":
         return self

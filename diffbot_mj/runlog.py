@@ -64,6 +64,10 @@ class LogEntry:
             raise ValueError(f"LogEntry.t_s = {self.t_s!r} s: must be None or finite and >= 0")
 
 
+#: the order of the log's sources within one instant
+_ORDER = {"run": 0, "checks": 1, "findings": 2, "events": 3, "verdict": 4}
+
+
 def _num(x) -> str:
     if x is None:
         return "none"
@@ -165,7 +169,9 @@ def compare_entries(res) -> list[LogEntry]:
 def log_entries(logger, entries: list[LogEntry], t_end: float) -> None:
     """Log ``entries`` at the end of a run (``t_end`` [s]), in the order of their own times, each stamped at
     its own time (a statement about the whole run at ``t_end``)."""
-    for e in sorted(entries, key=lambda e: t_end if e.t_s is None else min(e.t_s, t_end)):
+    # ties in time in a fixed order (the events of one instant come from a set: their order is not)
+    for e in sorted(entries, key=lambda e: (t_end if e.t_s is None else min(e.t_s, t_end), e.t_s is None,
+                                            _ORDER.get(e.name, 9), e.message)):
         stamp = t_end if e.t_s is None else e.t_s
         logger.log(t_end, e.level, e.message, name=e.name, stamp_s=stamp)
 
@@ -258,7 +264,8 @@ def write_log(path: str | Path, res, sinks: tuple = (), entries: list[LogEntry] 
             return Path(path)
         t = res.trajectory.t
         t_end = float(t[-1])
-        timed = sorted((e for e in entries if e.t_s is not None and e.t_s <= t_end), key=lambda e: e.t_s)
+        timed = sorted((e for e in entries if e.t_s is not None and e.t_s <= t_end),
+                       key=lambda e: (e.t_s, _ORDER.get(e.name, 9), e.message))
         runs = {"mujoco": res.trajectory, **cut}
         k0 = 0
         for e in timed + [None]:

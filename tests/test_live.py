@@ -52,6 +52,8 @@ class Client:
         self.subscribed = threading.Event()     # every wanted topic subscribed
         self.error: BaseException | None = None
         self.retries = 0                         # subscriptions sent again (see _run)
+        self.refused = 0                         # connection attempts refused (the server not listening yet)
+        self.connected = threading.Event()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=lambda: asyncio.run(self._run()), daemon=True)
 
@@ -65,10 +67,22 @@ class Client:
         if self.error is not None:
             raise self.error
 
+    async def _connect(self):
+        """Connect, retrying while the server does not listen yet (as Foxglove does)."""
+        while True:
+            try:
+                return await websockets.connect(self.url, subprotocols=[SUBPROTOCOL], max_size=None)
+            except OSError:             # refused: the run has not reached its first sample
+                self.refused += 1
+                if self._stop.is_set():
+                    raise
+                await asyncio.sleep(0.02)
+
     async def _run(self) -> None:
         try:
-            async with websockets.connect(self.url, subprotocols=[SUBPROTOCOL], max_size=None) as ws:
+            async with await self._connect() as ws:
                 assert ws.subprotocol == SUBPROTOCOL
+                self.connected.set()
                 by_sub: dict[int, str] = {}
                 by_channel: dict[int, int] = {}     # subscription id -> channel id
                 next_sub = 1
@@ -121,6 +135,18 @@ def _messages(path: Path) -> dict[str, list[tuple[int, bytes]]]:
     return out
 
 
+def _latest_then_the_rest(got: list, file: list, topic: str) -> int:
+    """Assert ``got`` is what a subscriber gets: perhaps first the channel's latest message at once (its
+    payload, stamped at the current log time), then every message of ``file`` from some index on, none lost;
+    return that index."""
+    k = 0 if got[0] in file else 1
+    i = file.index(got[k])
+    assert got[k:] == file[i:], topic
+    if k:
+        assert i > 0 and got[0][1] == file[i - 1][1] and got[0][0] >= file[i - 1][0], f"{topic}: the latest first"
+    return i
+
+
 def _write(path: Path, trajs, p, sinks=(), wait_for=None):
     """One run log of ``trajs`` (finished analytic runs, robots paper + rigid), a finding on /log at the end."""
     with RunLogger(path, params=p, scenario="fig9", dt=1e-3, versions={}, meta={"created_utc": "fixed"},
@@ -165,13 +191,13 @@ def test_client_receives_the_run_logs_messages_and_the_file_is_unchanged(tmp_pat
     for topic in plain:
         ad = client.advertised[topic]
         assert ad["encoding"] == "protobuf" and ad["schemaEncoding"] == "protobuf"
-    # the robots' channels are advertised at their first sample (t = 0): from the client's subscription on,
-    # every message of these topics, same times, same bytes; only messages at t = 0 may come before it
+    # the server listens from the first sample (t = 0) on: from the client's subscription on, every message of
+    # these topics, same times, same bytes; before them, at once, the channel's last message (stamped now)
     for topic in (TF_TOPIC, "/paper/state", "/error/paper_minus_rigid", LOG_TOPIC):
         got = client.received[topic]
         assert got, topic
-        i = plain[topic].index(got[0])
-        assert got == plain[topic][i:] and all(t == 0 for t, _ in plain[topic][:i]), topic
+        i = _latest_then_the_rest(got, plain[topic], topic)
+        assert all(t == 0 for t, _ in plain[topic][:i]), topic
     assert client.received[LOG_TOPIC] == plain[LOG_TOPIC]    # advertised when the log opens, before any message
     assert len(client.received[LOG_TOPIC]) == 2
     # the robots' scene (published once, at t = 0): the same bytes, also to a client that came after it
@@ -262,8 +288,7 @@ def test_cli_live_streams_tf_a_numeric_channel_and_log(tmp_path, cmd):
         got = client.received[topic]
         assert got, f"nothing received on {topic}"
         # what arrived is what the file has, from the first received message on, none lost
-        i = mcap[topic].index(got[0])
-        assert got == mcap[topic][i:], topic
+        _latest_then_the_rest(got, mcap[topic], topic)
     assert any(b"findings" in d for _, d in client.received[LOG_TOPIC])
     assert f"layout {tmp_path / 'live' / 'layout.json'}" in out, "the command says where the log's own layout is"
     # 20 s simulated at 10 times real time: the MuJoCo run is slowed to the stream, the file as without --live
