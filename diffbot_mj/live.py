@@ -54,6 +54,9 @@ _WAIT_SLICE_S = 0.05
 #: after the last message, how long the server stays up so clients receive what is queued [s]
 #: (loopback delivers the queue in milliseconds; this is the margin for a busy machine)
 _DRAIN_S = 0.5
+#: messages queued per client before foxglove-sdk drops the oldest (its default, 1024, is 0.5 s of this
+#: log's 2 000 messages per simulated second at 1x: a client busy for a moment lost messages)
+_BACKLOG = 1 << 16
 #: --live-wait: a client's subscriptions come in one burst; the wait ends this long after its last one [s]
 _SETTLE_S = 0.3
 
@@ -236,7 +239,7 @@ class LiveSink:
         self._reserved.close()
         try:
             self._server = self._fg.start_server(name=self.name, host=self.host, port=self.port, context=self._ctx,
-                                                 server_listener=_Listener())
+                                                 server_listener=_Listener(), message_backlog_size=_BACKLOG)
         except RuntimeError as e:
             why = str(e).replace("FoxgloveError: ", "")
             raise UsageError(f"--live {self.port} --live-host {self.host}: cannot listen there ({why}); another "

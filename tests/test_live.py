@@ -54,6 +54,7 @@ class Client:
         self.retries = 0                         # subscriptions sent again (see _run)
         self.refused = 0                         # connection attempts refused (the server not listening yet)
         self.connected = threading.Event()
+        self.first_advertised: set[str] | None = None   # the topics of the server's first advertisement
         self._stop = threading.Event()
         self._thread = threading.Thread(target=lambda: asyncio.run(self._run()), daemon=True)
 
@@ -110,6 +111,8 @@ class Client:
                     elif msg["op"] == "serverInfo":
                         self.server_info = msg
                     elif msg["op"] == "advertise":
+                        if self.first_advertised is None:
+                            self.first_advertised = {ch["topic"] for ch in msg["channels"]}
                         subs = []
                         for ch in msg["channels"]:
                             self.advertised[ch["topic"]] = ch
@@ -135,16 +138,46 @@ def _messages(path: Path) -> dict[str, list[tuple[int, bytes]]]:
     return out
 
 
+def received_as_a_subscriber_should(got: list, file: list) -> bool:
+    """``got``: from some message of ``file`` on, all of them in order, and at most one more, sent to this
+    client alone: the channel's last message when the server handled its subscription, stamped at the log
+    time then. That one comes first (the stream had not reached the client yet: it is the message before the
+    first streamed one), or, when the stream reached the client before the server handled the subscription
+    (a busy machine: up to ~0.1 s later here), right after the message it repeats."""
+    if not got:
+        return False
+    if got[0] in file and got == file[file.index(got[0]):]:
+        return True
+    if len(got) == 1:                   # it came after the channel's last message: that one, at once
+        return got[0][1] == file[-1][1]
+    for skip in range(len(got)):
+        g = got[:skip] + got[skip + 1:]
+        if g[0] not in file:
+            continue
+        i = file.index(g[0])
+        if g != file[i:]:
+            continue
+        payload = got[skip][1]
+        if skip == 0 and i > 0 and payload == file[i - 1][1]:
+            return True
+        if skip > 0 and payload == got[skip - 1][1] and got[skip][0] >= got[skip - 1][0]:
+            return True
+    return False
+
+
 def _latest_then_the_rest(got: list, file: list, topic: str) -> int:
-    """Assert ``got`` is what a subscriber gets: perhaps first the channel's latest message at once (its
-    payload, stamped at the current log time), then every message of ``file`` from some index on, none lost;
-    return that index."""
-    k = 0 if got[0] in file else 1
-    i = file.index(got[k])
-    assert got[k:] == file[i:], topic
-    if k:
-        assert i > 0 and got[0][1] == file[i - 1][1] and got[0][0] >= file[i - 1][0], f"{topic}: the latest first"
-    return i
+    """Assert ``got`` is what a subscriber gets (:func:`received_as_a_subscriber_should`); return the index in
+    ``file`` of the first message the stream brought."""
+    assert received_as_a_subscriber_should(got, file), topic
+    return file.index(next(g for g in got if g in file)) if any(g in file for g in got) else len(file)
+
+
+def _until_every_client_has_the_last_message(clients, plain, timeout_s: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if all(c.received[t] and c.received[t][-1][1] == plain[t][-1][1] for c in clients for t in c.topics):
+            return
+        time.sleep(0.05)
 
 
 def _write(path: Path, trajs, p, sinks=(), wait_for=None):
@@ -181,6 +214,8 @@ def test_client_receives_the_run_logs_messages_and_the_file_is_unchanged(tmp_pat
         t0 = time.monotonic()
         _write(tmp_path / "live.mcap", trajs, p, sinks=(sink,), wait_for=lambda: client.subscribed.wait(10))
         wall = time.monotonic() - t0
+        # the server stops when the sink closes (after its 0.5 s drain): on a busy machine, wait for the client
+        _until_every_client_has_the_last_message([client], _messages(tmp_path / "live.mcap"))
     client.stop()
     _write(tmp_path / "plain.mcap", trajs, p)
 
