@@ -553,8 +553,11 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from diffbot_mj.report import write_reproduction
+    from diffbot_mj.report import reproduction_markdown, write_reproduction
 
+    if args.out is None:               # never a file the user did not name (no ./docs/ in the cwd)
+        sys.stdout.write(reproduction_markdown())
+        return 0
     out = Path(args.out)
     if out.is_dir():
         raise UsageError(f"--out {out} is a directory; name the Markdown file to write, e.g. {out / 'reproduction.md'}")
@@ -712,7 +715,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_sweep)
 
     p = sub.add_parser("reproduce", help="regenerate the paper-reproduction document")
-    p.add_argument("--out", default="docs/paper-reproduction.md", help="the Markdown file to write")
+    p.add_argument("--out", default=None, metavar="FILE.md",
+                   help="the Markdown file to write (default: printed; the repository keeps it as "
+                        "docs/paper-reproduction.md)")
     p.set_defaults(fn=cmd_reproduce)
 
     p = sub.add_parser("run-all", help="the main job: every paper experiment, plots and a report")

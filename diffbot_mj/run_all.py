@@ -242,10 +242,11 @@ def _collect_renders(pending: list, timer: Timer, progress: Progress | None = No
             progress.now(f"rendering (waiting for the render worker: job {k + 1} of {len(pending)})")
         try:
             r = fut.get()
-        except (OSError, RuntimeError) as e:
-            # the worker could not start ffmpeg or OpenGL: the machine lacks a part the setup installs
-            raise UsageError(f"rendering failed in the render worker ({type(e).__name__}: {e}); OSMesa "
-                             "(libosmesa6) and imageio-ffmpeg are installed by scripts/setup.sh") from None
+        except (OSError, RuntimeError, ImportError) as e:
+            # the worker could not start ffmpeg or OpenGL: the machine lacks a system part
+            raise UsageError(f"rendering failed in the render worker ({type(e).__name__}: {e}); it needs OSMesa, "
+                             "a system library: on Debian or Ubuntu 'apt-get install libosmesa6' (Fedora: "
+                             "mesa-libOSMesa); from a source checkout scripts/setup.sh installs it") from None
         timer.phases["rendering"] += r.seconds
         images += r.images
         files += r.files

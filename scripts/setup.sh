@@ -61,5 +61,14 @@ if [ ! -f "$wheelhouse/requirements.txt" ] || [ "$(cat "$wheelhouse/requirements
   printf '%s' "$reqs" > "$wheelhouse/requirements.txt"
 fi
 
+# The wheel a package index accepts (manylinux, libmujoco not vendored), in build/dist; rebuilt only
+# when a source file is newer than it.
+wheel=$(ls build/dist/diffbot_mj-*.whl 2>/dev/null | head -n 1 || true)
+if [ -z "$wheel" ] || [ -n "$(find pyproject.toml LICENSE analytic diffbot_mj native mjcf foxglove -newer "$wheel" \
+     -type f ! -path '*/__pycache__/*' 2>/dev/null | head -n 1)" ]; then
+  echo "setup: building the wheel into build/dist"
+  .venv/bin/python scripts/build_wheel.py --out build/dist
+fi
+
 test -x .venv/bin/diffbot
 echo "setup: ok ($(.venv/bin/python -c 'import mujoco, numpy, scipy; print("mujoco", mujoco.__version__, "numpy", numpy.__version__, "scipy", scipy.__version__)'))"

@@ -1,7 +1,8 @@
 """diffbot info FILE.mcap; -v shows the stages and checks; progress lines when stderr is not a terminal;
 the bad inputs of these options (exit 2, named, nothing written).
 
-Cost: about 5 s (an analytic fig9 log written once, two compares of fig9 at dt = 0.01 s, in-process).
+Cost: about 10 s of CPU (an analytic fig9 log written once, two compares of fig9 at dt = 0.01 s, one
+reproduction document (5 s), in-process).
 """
 
 from __future__ import annotations
@@ -102,3 +103,11 @@ def test_run_all_progress_is_never_silent_when_not_a_terminal():
     assert lines[-1].startswith("[2/3]") and lines[-1].endswith("second")
     t = [float(ln.split("]")[1].split("s")[0]) for ln in lines]
     assert t == sorted(t) and max(b - a for a, b in zip(t, t[1:])) < 0.5
+
+
+def test_reproduce_prints_by_default_and_writes_only_where_told(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["reproduce"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("# ") and "Table IV" in out
+    assert list(tmp_path.iterdir()) == [], "nothing written into the current folder (no ./docs/)"

@@ -1,10 +1,14 @@
 """A non-editable install works outside the source tree: the wheel carries the MJCF robot, the
-Foxglove layout, py.typed and the native plugin, and finds them through importlib.resources.
+Foxglove layout, py.typed, the LICENSE and the native plugin, and finds them through importlib.resources.
 
-The wheel is built and installed with no registry: its build and runtime dependencies come
-from the wheelhouse that scripts/setup.sh fills (build/wheelhouse, pip --no-index).
+The wheel is the one a package index accepts (scripts/build_wheel.py: tagged manylinux by auditwheel,
+libmujoco not vendored) and is built and installed with no registry: its build and runtime
+dependencies come from the wheelhouse that scripts/setup.sh fills (build/wheelhouse, pip --no-index).
+It is installed inside another git repository (a user's project with its virtual environment in it):
+no file it writes names that repository's commit.
 """
 
+import json
 import os
 import subprocess
 import sys
@@ -29,11 +33,14 @@ def _run(cmd, cwd, timeout=900, env=None):
 def installed(tmp_path_factory):
     assert (WHEELHOUSE / "requirements.txt").is_file(), f"no wheelhouse at {WHEELHOUSE}: run scripts/setup.sh"
     tmp = tmp_path_factory.mktemp("wheel")
+    # a user's project, a git repository, with the virtual environment inside it
+    for args in (["init", "-q"], ["-c", "user.name=u", "-c", "user.email=u@u", "commit", "-q", "--allow-empty",
+                                  "-m", "the user's own work"]):
+        _run(["git", "-C", tmp, *args], cwd=tmp)
     dist = tmp / "dist"
     offline = ["--no-index", "--find-links", WHEELHOUSE]
     # its own build folder: the editable install's build/ stays untouched
-    _run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", *offline, "-w", dist,
-          "-C", f"build-dir={tmp / 'build'}", ROOT], cwd=tmp)
+    _run([sys.executable, ROOT / "scripts" / "build_wheel.py", "--out", dist, "--build-dir", tmp / "build"], cwd=tmp)
     wheels = list(dist.glob("diffbot_mj-*.whl"))
     assert len(wheels) == 1, wheels
     venv = tmp / "venv"
@@ -57,6 +64,61 @@ def test_wheel_carries_the_package_data(installed):
     assert not any(n.startswith(("tests/", "mjcf/", "foxglove/")) for n in names)
 
 
+def test_the_wheel_is_manylinux_without_libmujoco_and_with_its_license(installed):
+    wheel, *_ = installed
+    tag = wheel.name.removesuffix(".whl").split("-", 4)[4]           # python-abi-platform
+    assert "manylinux_2_" in tag and "linux_x86_64" != tag, wheel.name
+    z = zipfile.ZipFile(wheel)
+    meta = z.read(next(n for n in z.namelist() if n.endswith(".dist-info/WHEEL"))).decode()
+    tags = [ln.split(": ", 1)[1] for ln in meta.splitlines() if ln.startswith("Tag: ")]
+    assert tags and all("manylinux" in t for t in tags), meta
+    assert not [n for n in z.namelist() if "libmujoco" in n or n.endswith(".libs/")], "libmujoco vendored"
+    lic = [n for n in z.namelist() if n.endswith("/LICENSE") and ".dist-info/" in n]
+    assert lic and b"Apache License" in z.read(lic[0]) and b"Version 2.0, January 2004" in z.read(lic[0])
+    md = z.read(next(n for n in z.namelist() if n.endswith(".dist-info/METADATA"))).decode()
+    assert "License-Expression: Apache-2.0" in md or "License: Apache-2.0" in md, md[:800]
+    # the runtime MuJoCo pin equals the build pin (MuJoCo's ABI is per version)
+    import tomllib
+
+    pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    build_pin = next(r for r in pyproject["build-system"]["requires"] if r.startswith("mujoco"))
+    assert build_pin in pyproject["project"]["dependencies"], build_pin
+    assert f"Requires-Dist: {build_pin}" in md
+
+
+def test_the_sdist_carries_the_license(installed, tmp_path):
+    _, venv, _, env = installed
+    _run([venv / "bin" / "python", "-m", "pip", "install", "-q", "--no-index", "--find-links", WHEELHOUSE,
+          "scikit-build-core"], tmp_path, env=env)
+    r = _run([venv / "bin" / "python", "-c", "import sys; from scikit_build_core.build import build_sdist; "
+              "print(build_sdist(sys.argv[1]))", tmp_path], ROOT, env=env)
+    import tarfile
+
+    (sdist,) = tmp_path.glob("diffbot_mj-*.tar.gz")
+    with tarfile.open(sdist) as t:
+        names = t.getnames()
+        lic = [n for n in names if n.endswith("/LICENSE")]
+        assert lic, names[:40]
+        assert b"Apache License" in t.extractfile(lic[0]).read()
+    assert r.stdout.strip().endswith(".tar.gz")
+
+
+def test_no_foreign_commit_is_recorded(installed):
+    _, venv, _, env = installed
+    work = venv.parent                 # the user's repository itself (the other tests keep their own folder)
+    out = work / "prov"
+    _run([venv / "bin" / "diffbot", "simulate", "--scenario", "fig9", "--model", "rigid", "--dt", "0.01",
+          "--out", out], work, env=env)
+    foreign = _run(["git", "-C", venv, "rev-parse", "HEAD"], work).stdout.strip()   # the user's repository
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["git_commit"] is None, man["git_commit"]
+    code = ("import sys; from diffbot_mj.mcaplog import read_run; "
+            "print(read_run(sys.argv[1]).metadata['diffbot.versions']['git_commit'])")
+    got = _run([venv / "bin" / "python", "-c", code, out / "run.mcap"], work, env=env).stdout.strip()
+    assert got == "none (not a git checkout)" and foreign not in got
+    assert foreign not in (out / "manifest.json").read_text()
+
+
 def test_simulate_mujoco_outside_the_source_tree(installed):
     _, venv, work, env = installed
     site = _run([venv / "bin" / "python", "-c", "import diffbot_mj; print(diffbot_mj.__file__)"], work, env=env)
@@ -69,7 +131,7 @@ def test_simulate_mujoco_outside_the_source_tree(installed):
     layout = [ln for ln in r.stdout.splitlines() if "layout" in ln]
     assert len(layout) == 1, r.stdout
     path = Path(layout[0].rsplit(" ", 1)[1].rstrip(")"))
-    assert path == work / "out" / "layout.json" and path.is_file(), layout[0]
+    assert work / path == work / "out" / "layout.json" and (work / path).is_file(), layout[0]
     # the plugin robot: the native library loads and the generated plugin MJCF compiles and steps
     # (through the mujoco.plugins entry point: `import mujoco` alone loads the installed library)
     code = ("import mujoco\nfrom diffbot_mj import native\n"
