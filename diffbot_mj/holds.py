@@ -261,7 +261,7 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
             lines += ["| event | contact | predicted t [s] | MuJoCo t [s] | note |", "|---|---|---|---|---|"]
             for e in r.events:
                 lines.append(f"| {e['kind']}{' (first)' if e.get('first') else ''} | {e['contact']} | "
-                             f"{_g(e['predicted_t'])} | {_g(e['mujoco_t'])} | {e['note']} |")
+                             f"{_g(e['predicted_t'])} | {_g(e['mujoco_t'])} | {e['note'].replace('|', chr(92) + '|')} |")
             lines.append("")
             from .events import first_event_status
 

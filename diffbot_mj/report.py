@@ -20,7 +20,8 @@ from .outdir import write_atomic
 
 
 __all__ = ["ROUNDOFF_ZERO", "reproduction_markdown", "write_reproduction", "ScenarioResult", "SteadyResult",
-           "versions", "CAPTIONS", "FOXGLOVE_DOC", "LAYOUT_NAME", "slug", "SECTIONS", "render_markdown",
+           "versions", "CAPTIONS", "FOXGLOVE_DOC", "LAYOUT_NAME", "slug", "render_markdown", "md_cell",
+           "CONTENTS", "with_contents",
            "markdown_to_html"]
 
 
@@ -56,7 +57,10 @@ def versions() -> dict[str, str]:
     return v
 
 
-def _g(x: float) -> str:
+def _g(x: float | None) -> str:
+    """4 significant digits; a value that does not exist (None, nan) as a dash, never ``nan``."""
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
     return f"{x:.4g}"
 
 
@@ -93,17 +97,37 @@ def slug(title: str) -> str:
     return re.sub(r"[^\w\- ]", "", title.strip().lower()).replace(" ", "-")
 
 
-SECTIONS = ("Steady states", "Scenarios", "Open in Foxglove", "Time", "Versions", "Parameters")
+
+
+def _verdict(ok: bool) -> str:
+    return "pass" if ok else "**FAIL**"
 
 
 def render_markdown(out: Path, scenarios: list[ScenarioResult], steady: list[SteadyResult], params: dict,
-                    timings: dict[str, float], fast: bool) -> str:
-    """report.md of a run-all in ``out``: every link relative to ``out``, so the folder is the report."""
+                    timings: dict[str, float], fast: bool, summary_extra: list[str] = ()) -> str:
+    """report.md of a run-all in ``out``: every link relative to ``out``, so the folder is the report.
+
+    It opens with the verdicts (each experiment, pass or fail and why; ``summary_extra``: more lines of
+    that list, e.g. where the paper's model holds), then the details. The contents line is
+    :data:`CONTENTS` until :func:`with_contents` fills it (after every section is appended).
+    """
     L: list[str] = []
     w = L.append
     ok = all(s.ok for s in scenarios) and all(s.ok for s in steady)
     w("# diffbot-mj run-all report\n")
     w(f"**Overall: {'PASS' if ok else 'FAIL'}**" + (" (fast mode: shortened runs)" if fast else "") + "\n")
+    w("## Summary\n")
+    for st in steady:
+        w(f"- Case {st.case} ({st.table}), steady state against both models: {_verdict(st.ok)}"
+          + (f": {st.failures[0]}" if st.failures else " (the rigid model within its tolerance)"))
+    for sc in scenarios:
+        w(f"- {sc.name} ({sc.figure}), MuJoCo against the rigid-body model over the run: {_verdict(sc.ok)}"
+          + (f": {sc.failures[0]}" + (f" (and {len(sc.failures) - 1} more)" if len(sc.failures) > 1 else "")
+             if sc.failures else " (every signal within its tolerance)"))
+    for line in summary_extra:
+        w(f"- {line}")
+    w("")
+    w(CONTENTS + "\n")
     w("MuJoCo, given the robot's parts, against the paper's model and the rigid-body model "
       "(the paper's plus the centre-of-gravity terms it drops). Tolerances and the error budgets behind them: "
       "the project README, section *Agreement*.\n")
@@ -111,11 +135,14 @@ def render_markdown(out: Path, scenarios: list[ScenarioResult], steady: list[Ste
       "report.html with its subfolders when copying it. Also here: "
       + ", ".join(f"[{n}]({n})" for n in ("report.md", "summary.json", "paper-reproduction.md", LAYOUT_NAME)
                   if (out / n).exists() or n in ("report.md", "summary.json")) + ".\n")
-    w("Contents: " + " · ".join(f"[{t}](#{slug(t)})" for t in SECTIONS) + "\n")
     w("## Steady states\n")
     w("Tables III-VI: each case run from rest until its slowest mode decayed to 1e-6"
       + (" (fast mode: 8 s, not settled)" if fast else "") + ", the final sample against both models' "
       "steady states.\n")
+    w("Why the *printed* column differs from the computed ones, by 10 to 100 times in places: the paper "
+      "prints speeds, torques and v_B divided by 10 and omega_B by 10/(2π), and three values are "
+      "transcription errors; the computed columns are the paper's own equations (row 6 of eq. 15 with the "
+      "r_G k_omega it needs, errata E2). The derivation and each factor: paper-reproduction.md.\n")
     for s in steady:
         w(f"### {s.table}: case {s.case} — {'pass' if s.ok else 'FAIL'}\n")
         models = list(s.values)
@@ -128,8 +155,6 @@ def render_markdown(out: Path, scenarios: list[ScenarioResult], steady: list[Ste
         if s.files:
             w("\nFiles: " + ", ".join(_link(f, out) for f in s.files))
         w("")
-    w("The printed tables are off by the factors explained in docs/paper-reproduction.md (speeds, torques and "
-      "v_B x1/10, omega_B x2π/10, plus three transcription errors).\n")
     w("## Scenarios\n")
     if scenarios and not any(Path(f).name == "trajectory_rigid.csv" for s in scenarios for f in s.files):
         w("Each scenario's `trajectory.csv` is the MuJoCo run. The analytic models on the same time grid are "
@@ -143,13 +168,20 @@ def render_markdown(out: Path, scenarios: list[ScenarioResult], steady: list[Ste
             w("|---|---|---|---|---|---|")
             for r in s.agreement:
                 tol = r.get("tol")
-                w(f"| {r['signal']} | {r['model']} | {_g(r['max_abs'])} | {_g(r['max_rel'])} | "
-                  f"{_g(tol) if tol is not None else '-'} | {'✓' if r.get('passed', True) else '✗'} |")
+                gone = "final distance" in r["signal"] and not math.isfinite(r["max_abs"])
+                w(f"| {md_cell(r['signal'])} | {r['model']} | {'not reached (no contact)' if gone else _g(r['max_abs'])} | "
+                  f"{_g(r['max_rel'])} | {_g(tol) if tol is not None else '—'} | {'✓' if r.get('passed', True) else '✗'} |")
             w("")
         for f in s.findings:
             w(f"- {f}")
         for f in s.failures:
             w(f"- **FAIL**: {f}")
+        for video in (f for f in s.files if Path(f).suffix == ".mp4"):
+            poster = next((i for i in s.images if i.suffix == ".png" and i.stem.endswith("_chase")), None)
+            rel = html.escape(os.path.relpath(video, out), quote=True)
+            w(f"\n<video controls preload='auto' width='1280' height='720'"
+              + (f" poster='{html.escape(os.path.relpath(poster, out), quote=True)}'" if poster else "")
+              + f"><source src='{rel}' type='video/mp4'><a href='{rel}'>{Path(video).name}</a></video>\n")
         vectors = {img.stem: img for img in s.images if img.suffix == ".svg"}
         for img in s.images:
             if img.suffix not in (".png", ".gif"):
@@ -190,83 +222,59 @@ def render_markdown(out: Path, scenarios: list[ScenarioResult], steady: list[Ste
     return "\n".join(L) + "\n"
 
 
-_IMAGE_LINE = re.compile(r"^!\[([^\]]*)\]\(([^)]+)\)$")
+#: an image alone in its paragraph, then an italic paragraph: a figure with that caption
+_FIGURE = re.compile(r"<p>(<img [^>]*>)</p>\s*<p><em>(.*?)</em></p>", re.S)
+#: what a table is wrapped in, so that a wide one scrolls instead of widening the page
+_TABLE_OPEN, _TABLE_CLOSE = "<div class='scroll'><table>", "</table></div>"
+
+_CSS = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;line-height:1.4}"
+        "div.scroll{overflow-x:auto;max-width:100%}table{border-collapse:collapse;margin:.5em 0}"
+        "td,th{border:1px solid #ccc;padding:2px 6px;font-size:90%;vertical-align:top}"
+        "img,video{max-width:100%;height:auto}pre{background:#f4f4f4;padding:.5em;overflow:auto}"
+        "code{overflow-wrap:anywhere}p,li{overflow-wrap:anywhere}"
+        "figure{margin:1em 0}figcaption{font-size:90%;color:#333}.pass{color:#0a6b2d}.fail{color:#b00020}")
+
+
+def md_cell(text) -> str:
+    """``text`` for a Markdown table cell: a ``|`` in it would start a new column."""
+    return str(text).replace("|", "\\|")
 
 
 def markdown_to_html(md: str, title: str = "diffbot-mj report") -> str:
-    """A small, dependency-free converter for the subset of Markdown the report uses.
+    """The report's HTML: CommonMark with GitHub's tables (markdown-it-py), raw HTML kept (the videos).
 
-    Headings get GitHub's anchors (:func:`slug`), so ``#section`` links work in both;
-    an image alone on its line followed by an ``*italic*`` line becomes a figure with
-    that caption.
+    Headings get GitHub's anchors (:func:`slug`), so ``#section`` links work in both; an image alone
+    in its paragraph followed by an ``*italic*`` paragraph becomes a figure with that caption; tables
+    scroll sideways on a narrow screen instead of widening the page.
     """
-    out = [f"<!doctype html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
-           # no favicon request: a report opened from disk has none
-           "<link rel='icon' href='data:,'>",
-           "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
-           "table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:2px 6px;"
-           "font-size:90%}img{max-width:100%}pre{background:#f4f4f4;padding:.5em;overflow:auto}"
-           "figure{margin:1em 0}figcaption{font-size:90%;color:#333}</style>",
-           "</head><body>"]
-    lines = md.splitlines()
-    i = 0
+    from markdown_it import MarkdownIt
 
-    def inline(s: str) -> str:
-        s = html.escape(s)
-        s = re.sub(r"!\[([^\]]*)\]\(([^)]+)\)", r"<img alt='\1' src='\2'>", s)
-        s = re.sub(r"\[([^\]]+)\]\(([^)]+)\)", r"<a href='\2'>\1</a>", s)
-        s = re.sub(r"\*\*([^*]+)\*\*", r"<b>\1</b>", s)
-        s = re.sub(r"(?<![\w*])\*([^*]+)\*(?![\w*])", r"<em>\1</em>", s)
-        s = re.sub(r"`([^`]+)`", r"<code>\1</code>", s)
-        return s
+    mdi = MarkdownIt("commonmark", {"html": True}).enable("table")
 
-    while i < len(lines):
-        ln = lines[i]
-        if ln.startswith("```"):
-            j = i + 1
-            block = []
-            while j < len(lines) and not lines[j].startswith("```"):
-                block.append(lines[j])
-                j += 1
-            out.append("<pre>" + html.escape("\n".join(block)) + "</pre>")
-            i = j + 1
-            continue
-        if ln.startswith("|"):
-            rows = []
-            while i < len(lines) and lines[i].startswith("|"):
-                rows.append([c.strip() for c in lines[i].strip("|").split("|")])
-                i += 1
-            out.append("<table>")
-            for r_i, r in enumerate(rows):
-                if r_i == 1 and all(set(c) <= set("-: ") for c in r):
-                    continue
-                tag = "th" if r_i == 0 else "td"
-                out.append("<tr>" + "".join(f"<{tag}>{inline(c)}</{tag}>" for c in r) + "</tr>")
-            out.append("</table>")
-            continue
-        m = _IMAGE_LINE.match(ln.strip())
-        if m:
-            j = i + 1
-            while j < len(lines) and not lines[j].strip():
-                j += 1
-            cap = lines[j].strip() if j < len(lines) else ""
-            if len(cap) > 2 and cap.startswith("*") and cap.endswith("*") and not cap.startswith("**"):
-                out.append(f"<figure>{inline(ln.strip())}<figcaption>{inline(cap[1:-1])}</figcaption></figure>")
-                i = j + 1
-                continue
-        if ln.startswith("#"):
-            n = len(ln) - len(ln.lstrip("#"))
-            text = ln[n:].strip()
-            out.append(f"<h{n} id='{html.escape(slug(text))}'>{inline(text)}</h{n}>")
-        elif ln.startswith("- "):
-            out.append(f"<ul><li>{inline(ln[2:])}</li></ul>")
-        elif re.match(r"^\d+\. ", ln):
-            out.append(f"<ol start='{ln.split('.')[0]}'><li>{inline(ln.split('. ', 1)[1])}</li></ol>")
-        elif ln.strip():
-            out.append(f"<p>{inline(ln)}</p>")
-        i += 1
-    out.append("</body></html>")
-    return "\n".join(out)
+    def heading_open(renderer, tokens, idx, options, env):
+        tokens[idx].attrSet("id", slug(tokens[idx + 1].content))
+        return renderer.renderToken(tokens, idx, options, env)
+
+    mdi.add_render_rule("heading_open", heading_open)
+    body = mdi.render(md)
+    body = _FIGURE.sub(lambda m: f"<figure>{m.group(1)}<figcaption>{m.group(2)}</figcaption></figure>", body)
+    body = body.replace("<table>", _TABLE_OPEN).replace("</table>", _TABLE_CLOSE)
+    return ("<!doctype html><html lang='en'><head><meta charset='utf-8'>"
+            "<meta name='viewport' content='width=device-width, initial-scale=1'>"
+            f"<title>{html.escape(title)}</title>"
+            # no favicon request: a report opened from disk has none
+            "<link rel='icon' href='data:,'>"
+            f"<style>{_CSS}</style></head><body>\n{body}</body></html>\n")
+
+
+#: where the report's contents go (:func:`with_contents`)
+CONTENTS = "<!-- contents -->"
+
+
+def with_contents(md: str) -> str:
+    """``md`` with :data:`CONTENTS` replaced by links to every second-level section, in order."""
+    heads = [ln[3:].strip() for ln in md.splitlines() if ln.startswith("## ")]
+    return md.replace(CONTENTS, "Contents: " + " · ".join(f"[{t}](#{slug(t)})" for t in heads), 1)
 
 
 # ---------------------------------------------------------------------------- the paper's tables

@@ -394,9 +394,24 @@ def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, ref
     with timer("report"):
         timings = dict(timer.phases)
         timings["total"] = time.perf_counter() - t0
-        md = render_markdown(out, scen, steady, params.as_dict(), timings, fast)
+        extra = []
+        if holds is not None:
+            from .events import first_event_status
+
+            for r in holds.real:
+                first = next((e for e in r.events if e.get("first")), None)
+                extra.append(f"{r.name} on the robot of real parts (--physics real): "
+                             + ("no event, the paper's model holds over the run" if first is None else
+                                f"the paper's model holds until its first event, {first['kind']} {first['contact']} "
+                                f"(predicted {_s(first['predicted_t'])}, MuJoCo {_s(first['mujoco_t'])}: "
+                                f"{first_event_status(r.events) or 'compared'})")
+                             + ("; the run can be trusted" if not r.failures else f"; **FAIL**: {r.failures[0]}"))
+        md = render_markdown(out, scen, steady, params.as_dict(), timings, fast, summary_extra=extra)
         if holds is not None:
             md = md.rstrip("\n") + "\n\n" + holds_markdown(holds, out)
+        from .report import with_contents
+
+        md = with_contents(md)
         write_atomic(out / "report.md", md)
         write_atomic(out / "report.html", markdown_to_html(md))
         failures = [f"case {s.case}: {f}" for s in steady for f in s.failures]

@@ -53,11 +53,22 @@ def test_report(fast_run):
     for c in CASES.values():
         assert c.table in md
     for s in SCENARIOS:
-        assert f"{s}/{s}_topdown.png" in md and f"src='{s}/{s}_topdown.png'" in html
+        assert f"{s}/{s}_topdown.png" in md and f'src="{s}/{s}_topdown.png"' in html
         assert f"{s}/run.mcap" in md
     assert "mujoco:" in md and "git commit" in md and '"k_omega"' in md
     assert md.count("| i_L | rigid |") == len(SCENARIOS)
     assert "--reference-csv" in md and "/rigid/state" in md  # where the analytic references are, how to get CSVs
+    # the verdicts first, every section in the contents, no nan cell, the printed tables explained before them
+    assert md.index("## Summary") < md.index("## Steady states") < md.index("## Scenarios")
+    heads = [ln[3:] for ln in md.splitlines() if ln.startswith("## ")]
+    contents = next(ln for ln in md.splitlines() if ln.startswith("Contents: "))
+    from diffbot_mj.report import slug
+
+    assert all(f"(#{slug(h)})" in contents for h in heads), (heads, contents)
+    assert "| nan" not in md and "nan |" not in md
+    assert md.index("Why the *printed* column differs") < md.index("| signal | unit | printed |")
+    for s in SCENARIOS:
+        assert f"{s}/layout.json" in [str(p.relative_to(out)) for p in out.glob("*/layout.json")]
 
 
 def test_where_the_paper_model_holds_section(fast_run):
@@ -329,9 +340,25 @@ def test_report_opens_in_a_headless_browser(fast_run):
             captions = page.evaluate("Array.from(document.querySelectorAll('figure')).map(f =>"
                                      " [f.querySelector('img').getAttribute('src'),"
                                      " (f.querySelector('figcaption') || {}).textContent || ''])")
+            # every row of a table has its header's number of cells (a '|' in a cell makes no extra column)
+            columns = page.evaluate("Array.from(document.querySelectorAll('table')).map(t =>"
+                                    " Array.from(t.rows).map(r => r.cells.length))")
+            # every video decodes its first frame (readyState >= 2: HAVE_CURRENT_DATA)
+            page.wait_for_function("Array.from(document.querySelectorAll('video')).every(v => v.readyState >= 2)",
+                                   timeout=60_000)
+            videos = page.evaluate("Array.from(document.querySelectorAll('video')).map(v =>"
+                                   " [v.currentSrc, v.readyState, v.getAttribute('poster')])")
+            # on a phone (390 px wide) nothing widens the page: wide tables scroll inside themselves
+            page.set_viewport_size({"width": 390, "height": 844})
+            widths = page.evaluate("[document.documentElement.scrollWidth, document.documentElement.clientWidth]")
         finally:
             browser.close()
     assert not errors and not failed, (errors, failed)
+    assert columns and all(len(set(rows)) == 1 for rows in columns), columns
+    from diffbot_mj.run_all import VIDEOS as _videos
+
+    assert len(videos) == len(_videos) and all(v[1] >= 2 and v[2] for v in videos), videos
+    assert widths[0] <= widths[1], f"the page is {widths[0]} px wide at {widths[1]} px"
     # per scenario: dynamics, trajectory, top-down frame and chase video; plus the normal loads of the two
     # real-physics runs in "Where the paper's model holds"
     from diffbot_mj.run_all import VIDEOS
