@@ -134,11 +134,21 @@ def _plot_loads(tr, pred, p: Params, path: Path, title: str) -> list[Path]:
     ax[1].plot(tr.t, tr["tilt"], color="tab:red", lw=1.2, label="MuJoCo tilt")
     ax[1].set_ylabel("tilt [rad]")
     ax[1].set_xlabel("t [s]")
-    if pred is not None:
-        for e in pred.events:
+    if pred is not None and pred.events:
+        # events closer than 2 % of the time axis share one line and one label (they would print on top of
+        # each other: fig9's lift-off and tip both at t = 0.018 s)
+        span = max(float(tr.t[-1] - tr.t[0]), 1e-9)
+        groups: list[list] = []
+        for e in sorted(pred.events, key=lambda e: e.t):
+            if groups and e.t - groups[-1][0].t <= 0.02 * span:
+                groups[-1].append(e)
+            else:
+                groups.append([e])
+        for g in groups:
             for a in ax:
-                a.axvline(e.t, color="0.5", lw=0.6, ls=":")
-            ax[1].annotate(f"{e.kind} {e.contact} (pred.)", (e.t, 0), fontsize=7, rotation=90, va="bottom")
+                a.axvline(g[0].t, color="0.5", lw=0.6, ls=":")
+            ax[1].annotate(", ".join(f"{e.kind} {e.contact}" for e in g) + f" (pred., t = {g[0].t:.3g} s)",
+                           (g[0].t, 0), fontsize=7, rotation=90, va="bottom")
     ax[1].legend(fontsize=7)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()

@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from analytic import Params, Trajectory  # noqa: E402
+from analytic.conventions import SIGNALS  # noqa: E402
 
 
 __all__ = ["STYLE", "BUCKETS", "lod", "plot_dynamics", "plot_trajectory"]
@@ -111,18 +112,37 @@ def plot_dynamics(runs: dict[str, Trajectory], p: Params, stem: Path, title: str
     ax[1, 1].legend(loc="best", fontsize=8)
     ea = ax[2, 1]
     if others:
-        for o in others:
-            for sig, ls in (("i_L", "-"), ("i_P", "--"), ("omega_L", "-."), ("omega_P", ":"), ("v_B", "-"),
-                            ("omega_B", "--")):
+        # one colour per signal, one line style per model: every line its own (colour, style), and each
+        # labelled at its right end instead of a legend of twelve near-identical entries
+        colours = dict(zip(SIGNALS, ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple",
+                                           "tab:brown")))
+        styles = ("-", "--", ":", "-.")
+        ends = []
+        for j, o in enumerate(others):
+            for sig in SIGNALS:
                 d = np.abs(runs[ref][sig] - runs[o][sig])
                 peak = max(np.max(np.abs(runs[o][sig])), 1e-12)
-                ea.semilogy(*lod(tr0.t, np.maximum(d / peak, 1e-12)), ls=ls, lw=0.9, color=_style(o).get("color"),
-                            label=f"{sig} vs {o}")
+                y = np.maximum(d / peak, 1e-12)
+                ea.semilogy(*lod(tr0.t, y), ls=styles[j % len(styles)], lw=1.0, color=colours[sig])
+                ends.append((float(np.log10(y[-1])), f"{sig} vs {o}", colours[sig]))
         # a log scale: the gap to the paper model (~1e-3) and the agreement with the
         # rigid model (~1e-6) are both visible
         ea.set_ylim(1e-10, None)
-        ea.set_ylabel(f"|{ref} - model| / peak")
-        ea.legend(loc="best", fontsize=6, ncol=2)
+        lo, hi = np.log10(ea.get_ylim())
+        gap = (hi - lo) / 24          # labels at least this far apart (decades), top to bottom in order
+        placed: list[float] = []
+        t0, span = float(tr0.t[0]), float(tr0.t[-1] - tr0.t[0]) or 1.0
+        ea.set_xlim(t0, t0 + 1.32 * span)       # room on the right for the labels, inside the panel
+        for y_end, text, colour in sorted(ends, reverse=True):
+            y = min(max(y_end, lo + gap / 2), hi - gap / 2)
+            if placed and placed[-1] - y < gap:
+                y = placed[-1] - gap
+            placed.append(y)
+            ea.annotate(text, (tr0.t[-1], 10 ** y_end), xytext=(t0 + 1.04 * span, 10 ** y), textcoords="data",
+                        fontsize=6, color=colour, va="center",
+                        arrowprops=dict(arrowstyle="-", color=colour, lw=0.5, alpha=0.7))
+        ea.set_ylabel(f"|{ref} - model| / peak   (" + ", ".join(
+            f"{o}: {styles[j % len(styles)]}" for j, o in enumerate(others)) + ")")
     else:
         ea.set_visible(False)
     for a in ax[-1]:
