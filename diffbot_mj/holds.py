@@ -147,8 +147,9 @@ def _plot_loads(tr, pred, p: Params, path: Path, title: str) -> list[Path]:
         for g in groups:
             for a in ax:
                 a.axvline(g[0].t, color="0.5", lw=0.6, ls=":")
-            ax[1].annotate(", ".join(f"{e.kind} {e.contact}" for e in g) + f" (pred., t = {g[0].t:.3g} s)",
-                           (g[0].t, 0), fontsize=7, rotation=90, va="bottom")
+            # one event a line (the lines of a rotated label stack sideways), kept out of the layout's bounds
+            ax[1].annotate("\n".join([f"{e.kind} {e.contact}" for e in g] + [f"(pred., t = {g[0].t:.3g} s)"]),
+                           (g[0].t, 0), fontsize=7, rotation=90, va="bottom", ha="left", in_layout=False)
     ax[1].legend(fontsize=7)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
