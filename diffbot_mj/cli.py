@@ -27,11 +27,11 @@ from analytic.scenarios import CLOSED_LOOP_SCENARIOS, check_overrides
 from analytic.trajectory import csv_stride
 
 from .errors import CheckFailed, DiffbotError, Interrupted, UsageError
-from .outdir import OutputDir, json_safe, signals_raise
+from .outdir import OutputDir, json_safe, signals_raise, write_atomic
 
 
 __all__ = ["run_one", "DEFAULT_MAX_MEMORY_GB", "version_text", "cmd_params", "cmd_steady_state", "cmd_simulate",
-           "cmd_compare", "cmd_recover", "cmd_sweep", "cmd_reproduce", "cmd_run_all", "build_parser", "main"]
+           "cmd_compare", "cmd_info", "cmd_recover", "cmd_sweep", "cmd_reproduce", "cmd_run_all", "build_parser", "main"]
 
 
 log = logging.getLogger("diffbot_mj")
@@ -88,23 +88,28 @@ def _live_args(p: argparse.ArgumentParser) -> None:
                         "0.0.0.0 lets any host that reaches this one watch the run)")
     p.add_argument("--speed", type=float, default=None, metavar="X",
                    help="--live: simulated time at X times real time, finite > 0 (default 1)")
+    p.add_argument("--live-wait", nargs="?", type=float, const=math.inf, default=None, metavar="SECONDS",
+                   help="--live: before the first sample, wait until a client subscribes (at most SECONDS > 0; "
+                        "--live-wait alone: as long as it takes; Ctrl-C ends the wait and the run)")
 
 
 def _start_live(args) -> tuple[contextlib.AbstractContextManager, tuple]:
     """(context that stops the live stream, the run log's sinks); the server listens from here on."""
-    given = [o for o, v in (("--live-host", args.live_host), ("--speed", args.speed)) if v is not None]
+    given = [o for o, v in (("--live-host", args.live_host), ("--speed", args.speed),
+                            ("--live-wait", args.live_wait)) if v is not None]
     if args.live is None:
         if given:
             raise UsageError(f"{' and '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to --live only "
                              "(add --live [PORT], or drop the option)")
         return contextlib.nullcontext(), ()
-    from .live import DEFAULT_HOST, LiveSink, check_port, check_speed
+    from .live import DEFAULT_HOST, LiveSink, check_port, check_speed, check_wait
 
     speed = check_speed(1.0 if args.speed is None else args.speed)
     check_port(args.live)
+    wait = check_wait(args.live_wait)
     if args.no_log:
         raise UsageError("--live streams the run's log: it cannot go with --no-log (drop one of them)")
-    sink = LiveSink(args.live, host=args.live_host or DEFAULT_HOST, speed=speed)
+    sink = LiveSink(args.live, host=args.live_host or DEFAULT_HOST, speed=speed, wait_s=wait)
     print(f"live: {sink.url} (Foxglove: Open connection, Foxglove WebSocket; {speed:g} times real time)",
           flush=True)
     return sink, (sink,)
@@ -276,10 +281,29 @@ def _fmt_state(ss: dict[str, float]) -> str:
     return "\n".join(f"  {k:8s} {v: .7g} {UNITS.get(k, '')}" for k, v in ss.items())
 
 
-def _layout_hint() -> str:
-    from diffbot_mj.resources import layout_path
+@contextlib.contextmanager
+def _stage(what: str):
+    """A stage of a command: with -v, its start and its wall time on stderr."""
+    import time
 
-    return f"open it in Foxglove with the layout {layout_path()}"
+    t0 = time.perf_counter()
+    log.debug("stage: %s ...", what)
+    yield
+    log.debug("stage: %s: %.2f s", what, time.perf_counter() - t0)
+
+
+def _debug_checks(entries) -> None:
+    """With -v, every check with its value and tolerance, the findings and the verdict (as on /log)."""
+    for e in entries:
+        log.debug("%s%s", e.message, "" if e.t_s is None or e.name == "events" else f" [t = {e.t_s:.6g} s]")
+
+
+def _layout_hint(mcap: Path, final: Path) -> str:
+    """Write the log's own layout beside it (built from its channels) and say how to open both."""
+    from diffbot_mj.mcaplog.layout import write_layout_for_log
+
+    lay = write_layout_for_log(mcap, writer=write_atomic)
+    return f"open it in Foxglove with its layout {final / lay.name}"
 
 
 # ---------------------------------------------------------------------------- commands
@@ -331,7 +355,8 @@ def cmd_simulate(args) -> int:
     physics = _physics(args)
     if args.model == "mujoco":
         _route_mujoco_warnings()
-        _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
+        with _stage("preflight (the model compiles and steps)"):
+            _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
     live, sinks = _start_live(args)
     with live, OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
         od.manifest.update(params=sc.params(params).as_dict(), scenario=sc.name, model=args.model, dt=args.dt,
@@ -346,18 +371,24 @@ def cmd_simulate(args) -> int:
             import diffbot_mj
             from diffbot_mj.runlog import streaming_log
 
-            slog = None if args.no_log else log_stack.enter_context(
-                streaming_log(out / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
-            tr = diffbot_mj.simulate_scenario(sc, params, dt=args.dt, integrator=integrator, motor=motor,
-                                              on_chunk=None if slog is None else slog.on_chunk,
-                                              model_kwargs={"physics": physics})
+            with _stage("analytic references for the log"):
+                slog = None if args.no_log else log_stack.enter_context(
+                    streaming_log(out / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
+            with _stage(f"MuJoCo run of {sc.t_end:g} s" + ("" if slog is None else ", logged as it runs")):
+                tr = diffbot_mj.simulate_scenario(sc, params, dt=args.dt, integrator=integrator, motor=motor,
+                                                  on_chunk=None if slog is None else slog.on_chunk,
+                                                  model_kwargs={"physics": physics})
             from diffbot_mj.holds import judge
+            from diffbot_mj.runlog import check_entries
 
-            failures, findings, feas = judge(tr, sc.params(params), physics)
+            with _stage("checks"):
+                failures, findings, feas = judge(tr, sc.params(params), physics)
             od.manifest["feasibility"] = feas.as_dict()
             od.manifest["findings"] = [{"t_first": t, "finding": m} for t, m in findings]
+            entries = check_entries(feas.as_dict()["findings"], [m for _, m in failures], [m for _, m in findings])
+            _debug_checks(entries)
             if slog is not None:
-                slog.findings(failures, findings=findings)
+                slog.outcome(entries, failed=bool(failures), status_reason=failures[0][1] if failures else None)
         elif args.model == "drake":
             from diffbot_mj.drake_sim import simulate_drake
             from diffbot_mj.holds import judge
@@ -395,7 +426,7 @@ def cmd_simulate(args) -> int:
         print(f"wrote {final / 'trajectory.csv'} ({len(rows)} rows, t = 0 .. {tr.t[-1]:g} s{every} of dt = "
               f"{args.dt:g} s, model {args.model}, scenario {sc.name})")
         if not args.no_log:
-            print(f"wrote {final / 'run.mcap'} ({_layout_hint()})")
+            print(f"wrote {final / 'run.mcap'} ({_layout_hint(out / 'run.mcap', final)})")
         if args.model in ("mujoco", "drake"):
             from analytic import COLUMNS
 
@@ -479,26 +510,31 @@ def cmd_compare(args) -> int:
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco", args.max_memory_gb, f"compare {args.scenario} at dt = {args.dt:g} s")
     csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
-    _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
+    with _stage("preflight (the model compiles and steps)"):
+        _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
     live, sinks = _start_live(args)
     with live, OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
         od.manifest.update(params=sc.params(params).as_dict(), target=args.scenario, dt=args.dt, motor=motor,
                            integrator=integrator, physics=physics,
                            seeds={"note": "deterministic: no random numbers are drawn"})
-        slog = None if args.no_log else log_stack.enter_context(
-            streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
+        with _stage("analytic references" + ("" if args.no_log else ", the log opened")):
+            slog = None if args.no_log else log_stack.enter_context(
+                streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
         # both simulators on the same stated contact law where the world is real (docs/limits.md section 9)
         law = physics == "real" and "drake" in sims
-        res = diffbot_mj.compare(args.scenario, params, dt=args.dt, integrator=integrator, motor=motor,
-                                 on_chunk=None if slog is None else slog.on_chunk,
-                                 references=None if slog is None else slog.references,
-                                 model_kwargs={"physics": physics, **({"contact": "law"} if law else {})})
+        with _stage(f"MuJoCo run of {sc.t_end:g} s and its comparison"):
+            res = diffbot_mj.compare(args.scenario, params, dt=args.dt, integrator=integrator, motor=motor,
+                                     on_chunk=None if slog is None else slog.on_chunk,
+                                     references=None if slog is None else slog.references,
+                                     model_kwargs={"physics": physics, **({"contact": "law"} if law else {})})
+        log.debug("timings: %s", ", ".join(f"{k} {v:.2f} s" for k, v in res.timings.items()))
         res.metrics["physics"] = physics
         if law:
             res.metrics["contact"] = "law"
         # with Drake the first event gets the three-way verdict (drake_beside), not MuJoCo's solver reruns
-        res.metrics.update(_events(sc, params, physics, res.trajectory, args.dt,
-                                   rigid=res.references.get("rigid"), motor=motor, judge=not law))
+        with _stage("events: predicted and emergent"):
+            res.metrics.update(_events(sc, params, physics, res.trajectory, args.dt,
+                                       rigid=res.references.get("rigid"), motor=motor, judge=not law))
         if physics == "real":
             from diffbot_mj.holds import real_physics_verdict
 
@@ -511,9 +547,12 @@ def cmd_compare(args) -> int:
 
         case_p = tgt.params(params) if tgt.name in analytic.CASES else None
         write_compare_outputs(res, od.path, args.dt, args.csv_hz, case_p)
+        from diffbot_mj.runlog import compare_entries
+
+        entries = compare_entries(res)
+        _debug_checks(entries)
         if slog is not None:
-            slog.findings([(None, f) for f in res.failures],
-                          findings=[(None, f) for f in res.metrics.get("findings", [])])
+            slog.outcome(entries, failed=bool(res.failures), status_reason=res.failures[0] if res.failures else None)
         log_stack.close()
         print(res.table)
         for f in res.metrics.get("findings", []):
@@ -525,11 +564,31 @@ def cmd_compare(args) -> int:
             _print_drake(res.metrics)
         final = od.out
         print(f"wrote {final / 'metrics.json'}, {final / 'trajectory.csv'}"
-              + ("" if args.no_log else f", {final / 'run.mcap'} ({_layout_hint()})"))
+              + ("" if args.no_log else f", {final / 'run.mcap'} ({_layout_hint(od.path / 'run.mcap', final)})"))
         if not res.ok:
             for f in res.failures:
                 print(f"FAIL: {f}", file=sys.stderr)
             raise CheckFailed(f"compare {args.scenario}: {len(res.failures)} check(s) failed (listed above)")
+    return 0
+
+
+def cmd_info(args) -> int:
+    from diffbot_mj.mcaplog.info import format_info, log_info
+    from diffbot_mj.mcaplog.layout import LAYOUT_FILE, layout_for_log
+
+    info = log_info(args.file)        # UsageError (exit 2) naming a missing, unreadable or cut file
+    layout = None
+    if args.layout is not None:
+        target = Path(args.layout)
+        if target.suffix != ".json" or target.is_dir():
+            raise UsageError(f"--layout {args.layout!r}: must name a .json file to write (e.g. --layout layout.json)")
+        if not target.parent.is_dir():
+            raise UsageError(f"--layout {args.layout!r}: the folder {str(target.parent)!r} does not exist")
+        write_atomic(target, json.dumps(layout_for_log(info.path), indent=2) + "\n")
+        layout = target
+    elif (info.path.parent / LAYOUT_FILE).is_file():
+        layout = info.path.parent / LAYOUT_FILE
+    print(format_info(info, layout))
     return 0
 
 
@@ -595,8 +654,11 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from diffbot_mj.report import write_reproduction
+    from diffbot_mj.report import reproduction_markdown, write_reproduction
 
+    if args.out is None:               # never a file the user did not name (no ./docs/ in the cwd)
+        sys.stdout.write(reproduction_markdown())
+        return 0
     out = Path(args.out)
     if out.is_dir():
         raise UsageError(f"--out {out} is a directory; name the Markdown file to write, e.g. {out / 'reproduction.md'}")
@@ -620,7 +682,7 @@ def cmd_run_all(args) -> int:
                            seeds={"note": "deterministic: no random numbers are drawn"})
         rc = run_all(od.path, params, fast=args.fast, csv_hz=args.csv_hz, shown_as=od.out,
                      only=tuple(args.only) if args.only else None, reference_csv=args.reference_csv)
-        print(f"run logs: {od.out}/*/run.mcap ({_layout_hint()})")
+        print(f"run logs: {od.out}/*/run.mcap (open one in Foxglove with the layout.json beside it)")
         if rc:
             raise CheckFailed("run-all: checks failed (listed above and in summary.json)")
     return 0
@@ -726,6 +788,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dst", help="the file to write")
     p.set_defaults(fn=cmd_recover)
 
+    p = sub.add_parser("info", help="what a run log holds: channels, message counts, time range, parameters, "
+                                    "how it ended, how to open it")
+    p.add_argument("file", metavar="FILE.mcap", help="a run's MCAP log")
+    p.add_argument("--layout", default=None, metavar="PATH.json",
+                   help="also write the Foxglove layout built from this log's channels to PATH.json")
+    p.set_defaults(fn=cmd_info)
+
     p = sub.add_parser("sweep", help="rollouts of a scenario over a parameter grid (native plugin; threads or Ray)")
     p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS) + sorted(CLOSED_LOOP_SCENARIOS),
                    help="the experiment (a closed-loop one: where the controller designed on the paper's model "
@@ -762,7 +831,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_sweep)
 
     p = sub.add_parser("reproduce", help="regenerate the paper-reproduction document")
-    p.add_argument("--out", default="docs/paper-reproduction.md", help="the Markdown file to write")
+    p.add_argument("--out", default=None, metavar="FILE.md",
+                   help="the Markdown file to write (default: printed; the repository keeps it as "
+                        "docs/paper-reproduction.md)")
     p.set_defaults(fn=cmd_reproduce)
 
     p = sub.add_parser("run-all", help="the main job: every paper experiment, plots and a report")

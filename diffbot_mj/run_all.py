@@ -156,24 +156,66 @@ class Timer:
 
 
 class Progress:
-    """One line per step on stderr; on a terminal, the line is rewritten in place."""
+    """One line per step on stderr; on a terminal, the line is rewritten in place.
 
-    def __init__(self, total: int, stream=sys.stderr):
+    Elsewhere (a log file, a CI job) a step that takes longer than ``heartbeat_s`` gets a line
+    every ``heartbeat_s`` saying what is still running and for how long, so that the output is
+    never silent for longer (the render wait included). A context manager (ends that clock).
+    """
+
+    def __init__(self, total: int, stream=sys.stderr, heartbeat_s: float = 5.0):
+        import threading
+
         self.total, self.done, self.stream = total, 0, stream
         self.t0 = time.perf_counter()
         self.tty = hasattr(stream, "isatty") and stream.isatty()
+        self.doing = "starting"
+        self._last = self.t0
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._beat = None
+        if not self.tty and heartbeat_s > 0:
+            self._beat = threading.Thread(target=self._heartbeat, args=(heartbeat_s,), daemon=True,
+                                          name="run-all progress")
+            self._beat.start()
+
+    def _write(self, msg: str) -> None:
+        with self._lock:
+            if self.tty:
+                self.stream.write("\r\033[K" + msg)
+                if self.done == self.total:
+                    self.stream.write("\n")
+            else:
+                self.stream.write(msg + "\n")
+            self.stream.flush()
+            self._last = time.perf_counter()
+
+    def _heartbeat(self, every: float) -> None:
+        while not self._stop.wait(min(1.0, every / 4)):
+            now = time.perf_counter()
+            if now - self._last >= every:
+                self._write(f"[{self.done}/{self.total}] {now - self.t0:6.1f} s  ... still {self.doing}")
+
+    def now(self, what: str) -> None:
+        """Say what runs next (the heartbeat names it)."""
+        self.doing = what
 
     def step(self, what: str) -> None:
         self.done += 1
         el = time.perf_counter() - self.t0
-        msg = f"[{self.done}/{self.total}] {el:6.1f} s  {what}"
-        if self.tty:
-            self.stream.write("\r\033[K" + msg)
-            if self.done == self.total:
-                self.stream.write("\n")
-        else:
-            self.stream.write(msg + "\n")
-        self.stream.flush()
+        self.doing = f"working (the last step: {what})"
+        self._write(f"[{self.done}/{self.total}] {el:6.1f} s  {what}")
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._beat is not None:
+            self._beat.join(timeout=2)
+
+    def __enter__(self) -> "Progress":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def _render(job: render.RenderJob, renders: tuple | None, timer: Timer, images: list, files: list) -> None:
@@ -189,19 +231,22 @@ def _render(job: render.RenderJob, renders: tuple | None, timer: Timer, images: 
         pending.append((pool.submit(job), images, files))
 
 
-def _collect_renders(pending: list, timer: Timer) -> None:
+def _collect_renders(pending: list, timer: Timer, progress: Progress | None = None) -> None:
     """Wait for the queued renders; the rendering phase is the worker's busy time, "render wait" the main
     process's wait for it after everything else."""
     from .errors import UsageError
 
     t0 = time.perf_counter()
-    for fut, images, files in pending:
+    for k, (fut, images, files) in enumerate(pending):
+        if progress is not None:
+            progress.now(f"rendering (waiting for the render worker: job {k + 1} of {len(pending)})")
         try:
             r = fut.get()
-        except (OSError, RuntimeError) as e:
-            # the worker could not start ffmpeg or OpenGL: the machine lacks a part the setup installs
-            raise UsageError(f"rendering failed in the render worker ({type(e).__name__}: {e}); OSMesa "
-                             "(libosmesa6) and imageio-ffmpeg are installed by scripts/setup.sh") from None
+        except (OSError, RuntimeError, ImportError) as e:
+            # the worker could not start ffmpeg or OpenGL: the machine lacks a system part
+            raise UsageError(f"rendering failed in the render worker ({type(e).__name__}: {e}); it needs OSMesa, "
+                             "a system library: on Debian or Ubuntu 'apt-get install libosmesa6' (Fedora: "
+                             "mesa-libOSMesa); from a source checkout scripts/setup.sh installs it") from None
         timer.phases["rendering"] += r.seconds
         images += r.images
         files += r.files
@@ -237,10 +282,12 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
     _render(job, renders, timer, images, files)
     progress.step(f"{name}: plots and renders")
     with timer("logging"):
-        from .runlog import write_log
+        from .runlog import compare_entries, write_log
 
-        mcap = write_log(d / "run.mcap", res)
-        files.append(mcap)
+        mcap = write_log(d / "run.mcap", res, entries=compare_entries(res))
+        from .mcaplog.layout import write_layout_for_log
+
+        files += [mcap, write_layout_for_log(mcap, writer=write_atomic)]
     progress.step(f"{name}: MCAP log")
 
     agreement = []
@@ -320,7 +367,13 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
     scenarios = [s for s in SCENARIOS if only is None or s in only]
     with_holds = only is None or "holds" in only
     with_closed = only is None or "closed-loop" in only
-    progress = Progress(len(cases) + 3 * len(scenarios) + 1 + (5 if with_holds else 0) + (4 if with_closed else 0))
+    with Progress(len(cases) + 3 * len(scenarios) + 1 + (5 if with_holds else 0) + (4 if with_closed else 0)) as progress:
+        return _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, with_closed, reference_csv,
+                        timer, t0, progress)
+
+
+def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, with_closed, reference_csv, timer, t0,
+             progress) -> int:
     from .holds import holds_markdown, run_holds
 
     # renders run in a worker process while this one simulates, plots and logs (the holds section included)
@@ -335,7 +388,7 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
             from .closedloop_section import run_closed_loop
 
             closed = run_closed_loop(out, params, fast, timer, progress, renders=renders)
-        _collect_renders(renders[1], timer)
+        _collect_renders(renders[1], timer, progress)
     with timer("report"):
         from .report import write_reproduction
 
@@ -347,13 +400,28 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
     with timer("report"):
         timings = dict(timer.phases)
         timings["total"] = time.perf_counter() - t0
-        md = render_markdown(out, scen, steady, params.as_dict(), timings, fast)
+        extra = []
+        if holds is not None:
+            from .events import first_event_status
+
+            for r in holds.real:
+                first = next((e for e in r.events if e.get("first")), None)
+                extra.append(f"{r.name} on the robot of real parts (--physics real): "
+                             + ("no event, the paper's model holds over the run" if first is None else
+                                f"the paper's model holds until its first event, {first['kind']} {first['contact']} "
+                                f"(predicted {_s(first['predicted_t'])}, MuJoCo {_s(first['mujoco_t'])}: "
+                                f"{first_event_status(r.events) or 'compared'})")
+                             + ("; the run can be trusted" if not r.failures else f"; **FAIL**: {r.failures[0]}"))
+        md = render_markdown(out, scen, steady, params.as_dict(), timings, fast, summary_extra=extra)
         if holds is not None:
             md = md.rstrip("\n") + "\n\n" + holds_markdown(holds, out)
         if closed is not None:
             from .closedloop_section import closed_loop_markdown
 
             md = md.rstrip("\n") + "\n\n" + closed_loop_markdown(closed, out)
+        from .report import with_contents
+
+        md = with_contents(md)
         write_atomic(out / "report.md", md)
         write_atomic(out / "report.html", markdown_to_html(md))
         failures = [f"case {s.case}: {f}" for s in steady for f in s.failures]

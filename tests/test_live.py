@@ -52,6 +52,9 @@ class Client:
         self.subscribed = threading.Event()     # every wanted topic subscribed
         self.error: BaseException | None = None
         self.retries = 0                         # subscriptions sent again (see _run)
+        self.refused = 0                         # connection attempts refused (the server not listening yet)
+        self.connected = threading.Event()
+        self.first_advertised: set[str] | None = None   # the topics of the server's first advertisement
         self._stop = threading.Event()
         self._thread = threading.Thread(target=lambda: asyncio.run(self._run()), daemon=True)
 
@@ -65,10 +68,22 @@ class Client:
         if self.error is not None:
             raise self.error
 
+    async def _connect(self):
+        """Connect, retrying while the server does not listen yet (as Foxglove does)."""
+        while True:
+            try:
+                return await websockets.connect(self.url, subprotocols=[SUBPROTOCOL], max_size=None)
+            except OSError:             # refused: the run has not reached its first sample
+                self.refused += 1
+                if self._stop.is_set():
+                    raise
+                await asyncio.sleep(0.02)
+
     async def _run(self) -> None:
         try:
-            async with websockets.connect(self.url, subprotocols=[SUBPROTOCOL], max_size=None) as ws:
+            async with await self._connect() as ws:
                 assert ws.subprotocol == SUBPROTOCOL
+                self.connected.set()
                 by_sub: dict[int, str] = {}
                 by_channel: dict[int, int] = {}     # subscription id -> channel id
                 next_sub = 1
@@ -96,6 +111,8 @@ class Client:
                     elif msg["op"] == "serverInfo":
                         self.server_info = msg
                     elif msg["op"] == "advertise":
+                        if self.first_advertised is None:
+                            self.first_advertised = {ch["topic"] for ch in msg["channels"]}
                         subs = []
                         for ch in msg["channels"]:
                             self.advertised[ch["topic"]] = ch
@@ -119,6 +136,48 @@ def _messages(path: Path) -> dict[str, list[tuple[int, bytes]]]:
         for _, ch, m in make_reader(fh).iter_messages(log_time_order=False):
             out[ch.topic].append((m.log_time, bytes(m.data)))
     return out
+
+
+def received_as_a_subscriber_should(got: list, file: list) -> bool:
+    """``got``: from some message of ``file`` on, all of them in order, and at most one more, sent to this
+    client alone: the channel's last message when the server handled its subscription, stamped at the log
+    time then. That one comes first (the stream had not reached the client yet: it is the message before the
+    first streamed one), or, when the stream reached the client before the server handled the subscription
+    (a busy machine: up to ~0.1 s later here), right after the message it repeats."""
+    if not got:
+        return False
+    if got[0] in file and got == file[file.index(got[0]):]:
+        return True
+    if len(got) == 1:                   # it came after the channel's last message: that one, at once
+        return got[0][1] == file[-1][1]
+    for skip in range(len(got)):
+        g = got[:skip] + got[skip + 1:]
+        if g[0] not in file:
+            continue
+        i = file.index(g[0])
+        if g != file[i:]:
+            continue
+        payload = got[skip][1]
+        if skip == 0 and i > 0 and payload == file[i - 1][1]:
+            return True
+        if skip > 0 and payload == got[skip - 1][1] and got[skip][0] >= got[skip - 1][0]:
+            return True
+    return False
+
+
+def _latest_then_the_rest(got: list, file: list, topic: str) -> int:
+    """Assert ``got`` is what a subscriber gets (:func:`received_as_a_subscriber_should`); return the index in
+    ``file`` of the first message the stream brought."""
+    assert received_as_a_subscriber_should(got, file), topic
+    return file.index(next(g for g in got if g in file)) if any(g in file for g in got) else len(file)
+
+
+def _until_every_client_has_the_last_message(clients, plain, timeout_s: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if all(c.received[t] and c.received[t][-1][1] == plain[t][-1][1] for c in clients for t in c.topics):
+            return
+        time.sleep(0.05)
 
 
 def _write(path: Path, trajs, p, sinks=(), wait_for=None):
@@ -155,6 +214,8 @@ def test_client_receives_the_run_logs_messages_and_the_file_is_unchanged(tmp_pat
         t0 = time.monotonic()
         _write(tmp_path / "live.mcap", trajs, p, sinks=(sink,), wait_for=lambda: client.subscribed.wait(10))
         wall = time.monotonic() - t0
+        # the server stops when the sink closes (after its 0.5 s drain): on a busy machine, wait for the client
+        _until_every_client_has_the_last_message([client], _messages(tmp_path / "live.mcap"))
     client.stop()
     _write(tmp_path / "plain.mcap", trajs, p)
 
@@ -165,13 +226,13 @@ def test_client_receives_the_run_logs_messages_and_the_file_is_unchanged(tmp_pat
     for topic in plain:
         ad = client.advertised[topic]
         assert ad["encoding"] == "protobuf" and ad["schemaEncoding"] == "protobuf"
-    # the robots' channels are advertised at their first sample (t = 0): from the client's subscription on,
-    # every message of these topics, same times, same bytes; only messages at t = 0 may come before it
+    # the server listens from the first sample (t = 0) on: from the client's subscription on, every message of
+    # these topics, same times, same bytes; before them, at once, the channel's last message (stamped now)
     for topic in (TF_TOPIC, "/paper/state", "/error/paper_minus_rigid", LOG_TOPIC):
         got = client.received[topic]
         assert got, topic
-        i = plain[topic].index(got[0])
-        assert got == plain[topic][i:] and all(t == 0 for t, _ in plain[topic][:i]), topic
+        i = _latest_then_the_rest(got, plain[topic], topic)
+        assert all(t == 0 for t, _ in plain[topic][:i]), topic
     assert client.received[LOG_TOPIC] == plain[LOG_TOPIC]    # advertised when the log opens, before any message
     assert len(client.received[LOG_TOPIC]) == 2
     # the robots' scene (published once, at t = 0): the same bytes, also to a client that came after it
@@ -262,12 +323,9 @@ def test_cli_live_streams_tf_a_numeric_channel_and_log(tmp_path, cmd):
         got = client.received[topic]
         assert got, f"nothing received on {topic}"
         # what arrived is what the file has, from the first received message on, none lost
-        i = mcap[topic].index(got[0])
-        assert got == mcap[topic][i:], topic
+        _latest_then_the_rest(got, mcap[topic], topic)
     assert any(b"findings" in d for _, d in client.received[LOG_TOPIC])
-    from diffbot_mj.resources import layout_path
-
-    assert f"layout {layout_path()}" in out, "the command says where the installed Foxglove layout is"
+    assert f"layout {tmp_path / 'live' / 'layout.json'}" in out, "the command says where the log's own layout is"
     # 20 s simulated at 10 times real time: the MuJoCo run is slowed to the stream, the file as without --live
     subprocess.run(DIFFBOT + [cmd, *args, "--out", str(tmp_path / "plain")], cwd=tmp_path, env=env,
                    capture_output=True, check=False, timeout=300)

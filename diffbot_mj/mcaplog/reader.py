@@ -22,7 +22,7 @@ __all__ = ["FOXGLOVE_TOPICS", "REQUIRED_METADATA", "RunData", "read_run", "Check
 FOXGLOVE_TOPICS = {records.TF_TOPIC: "foxglove.FrameTransforms", records.SCENE_TOPIC: "foxglove.SceneUpdate",
                    records.TRACE_TOPIC: "foxglove.SceneUpdate", records.TRACE_TAIL_TOPIC: "foxglove.SceneUpdate",
                    records.LOG_TOPIC: "foxglove.Log"}
-REQUIRED_METADATA = ("diffbot-mj/run", "diffbot-mj/params", "diffbot-mj/versions", records.RUN_END)
+REQUIRED_METADATA = (records.META_RUN, records.META_PARAMS, records.META_VERSIONS, records.RUN_END)
 
 
 @dataclass
@@ -30,7 +30,8 @@ class RunData:
     """A decoded run log.
 
     Attributes:
-        metadata: ``{name: {key: value}}``.
+        metadata: ``{name: {key: value}}`` under the ``diffbot.*`` names (:class:`records.MetadataView`:
+            a log written under the old ``diffbot-mj/...`` names reads the same).
         attachments: ``{name: bytes}``.
         channels: ``{topic: schema name}`` of every channel (with or without messages).
         counts: messages per topic, as read.
@@ -40,12 +41,14 @@ class RunData:
         transforms: the last transform of every child frame: ``{child: (parent, (x, y, z), (qx, qy, qz, qw))}``.
         scene: the decoded SceneUpdate messages ``[(topic, log_time_ns, message)]`` if asked for.
         logs: the ``/log`` messages ``[(log_time_ns, level name, name, message)]``.
+        log_stamps: each ``/log`` message's own timestamp [ns] (the time a finding first happened;
+            the log time of a finding of a streamed run is the run's end), in the order of ``logs``.
         run_end: the ``diffbot.run_end`` record: ``status``, ``reason``, ``t_end_s`` (and,
             for a recovered file, ``chunks_kept``, ``chunks_lost``, ``original_status``, ...);
             {} if the file has none.
     """
 
-    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = field(default_factory=records.MetadataView)
     attachments: dict[str, bytes] = field(default_factory=dict)
     channels: dict[str, str] = field(default_factory=dict)
     counts: dict[str, int] = field(default_factory=dict)
@@ -53,6 +56,7 @@ class RunData:
     transforms: dict[str, tuple] = field(default_factory=dict)
     scene: list = field(default_factory=list)
     logs: list = field(default_factory=list)
+    log_stamps: list = field(default_factory=list)
     run_end: dict[str, str] = field(default_factory=dict)
 
 
@@ -101,6 +105,7 @@ def read_run(path, *, topics=None, keep_scene: bool = False) -> RunData:
             elif schema.name == "foxglove.Log":
                 out.logs.append((message.log_time, type(decoded).Level.Name(decoded.level), decoded.name,
                                  decoded.message))
+                out.log_stamps.append(decoded.timestamp.ToNanoseconds())
         out.counts = dict(counts)
     out.run_end = dict(out.metadata.get(records.RUN_END, {}))
     out.numeric = {t: {k: np.asarray(v) for k, v in c.items()} for t, c in cols.items()}
@@ -190,7 +195,7 @@ def check_file(path) -> dict:
         fh.seek(0)
         reader = make_reader(fh)
         summary = reader.get_summary()
-        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+        metadata = records.MetadataView({m.name: m.metadata for m in reader.iter_metadata()})
         attachments = [a.name for a in reader.iter_attachments()]
     if summary is None or summary.statistics is None:
         raise CheckError("no summary / statistics")

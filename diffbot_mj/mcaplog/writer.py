@@ -25,10 +25,8 @@ import datetime as _dt
 import math
 import operator
 import signal
-import subprocess
 import threading
 from dataclasses import asdict, dataclass, field
-from importlib import metadata as _im
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -40,6 +38,7 @@ from analytic.trajectory import UNITS, Trajectory
 
 from . import records
 from . import scene
+from ..provenance import collect as _collect_provenance
 from ..errors import Interrupted, critical_enter, critical_leave
 from .mcapfile import RowPacker, RunWriter
 
@@ -74,26 +73,9 @@ class Rates:
 
 
 def collect_versions() -> dict[str, str]:
-    """diffbot-mj, MuJoCo, git commit (``-dirty`` if the work tree has changes), and the writing libraries."""
-    out: dict[str, str] = {}
-    for dist in ("diffbot-mj", "mujoco", "mcap", "foxglove-schemas-protobuf", "mcap-protobuf-support",
-                 "protobuf", "numpy", "zstandard"):
-        try:
-            out[dist] = _im.version(dist)
-        except _im.PackageNotFoundError:
-            out[dist] = "not installed"
-    import platform
-    out["python"] = platform.python_version()
-    repo = Path(__file__).resolve().parents[2]
-    try:
-        head = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True,
-                              timeout=5, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=5).stdout.strip()
-        out["git_commit"] = head + ("-dirty" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
-        out["git_commit"] = "unknown"
-    return out
+    """The run's provenance (:func:`diffbot_mj.provenance.collect`): installed versions and the source tree's
+    git commit, never that of a repository that merely encloses the installed package."""
+    return _collect_provenance()
 
 
 def _period_ns(hz: float | None) -> int | None:
@@ -143,10 +125,10 @@ class RunLogger:
     Args:
         path: the .mcap file to write (replaced).
         params: the physical parameters of the run (geometry of the drawn robots too).
-        scenario, integrator, dt: recorded in the ``diffbot-mj/run`` metadata.
+        scenario, integrator, dt: recorded in the ``diffbot.run`` metadata.
         versions: ``{name: version}``; default :func:`collect_versions`.
         mjcf_xml: the compiled MJCF (str or bytes), attached as ``model.xml``.
-        meta: more ``diffbot-mj/run`` metadata (values made strings).
+        meta: more ``diffbot.run`` metadata (values made strings).
         reference: robot whose differences to every other robot are logged as errors
             (``/error/<reference>_minus_<robot>``, one message per sample); None or absent: no error channels.
         rates: see :class:`Rates`.
@@ -221,11 +203,11 @@ class RunLogger:
                "format": f"diffbot-mj mcaplog {FORMAT_VERSION}",
                **{f"rates.{k}": v for k, v in asdict(rates).items()}}
         run.update(meta or {})
-        self._f.add_metadata("diffbot-mj/run", {k: "" if v is None else str(v) for k, v in run.items()})
-        self._f.add_metadata("diffbot-mj/params", {k: repr(v) for k, v in params.as_dict().items()})
+        self._f.add_metadata(records.META_RUN, {k: "" if v is None else str(v) for k, v in run.items()})
+        self._f.add_metadata(records.META_PARAMS, {k: repr(v) for k, v in params.as_dict().items()})
         from analytic.params import describe
-        self._f.add_metadata("diffbot-mj/param_units", {d["name"]: d["unit"] for d in describe()})
-        self._f.add_metadata("diffbot-mj/versions", dict(versions) if versions is not None else collect_versions())
+        self._f.add_metadata(records.META_PARAM_UNITS, {d["name"]: d["unit"] for d in describe()})
+        self._f.add_metadata(records.META_VERSIONS, dict(versions) if versions is not None else collect_versions())
         if mjcf_xml is not None:
             data = mjcf_xml.encode() if isinstance(mjcf_xml, str) else bytes(mjcf_xml)
             self._f.add_attachment("model.xml", "application/xml", data)
@@ -279,7 +261,7 @@ class RunLogger:
             columns: its signals; default: the keys of its first row.
             groups: more groups of ``/<robot>/state``, ``{"contact_normal_N": ("N_L", "N_P", "N_K")}``; the name
                 should end with the unit.
-            meta: recorded in the ``diffbot-mj/robot/<name>`` metadata.
+            meta: recorded in the ``diffbot.robot.<name>`` metadata.
             drawn: False for a source of numbers only (``/<name>/state``, no pose, no /tf, scene or traces:
                 e.g. a controller); declared after every drawn robot.
         """
@@ -299,7 +281,7 @@ class RunLogger:
         self._robots[name] = rob
         self._enter()
         try:
-            self._f.add_metadata(f"diffbot-mj/robot/{name}", {
+            self._f.add_metadata(records.robot_meta(name), {
                 "drawn": ("solid" if solid else "ghost") if drawn else "no", "params": "run" if params is None else "own",
                 **({"params." + k: repr(v) for k, v in p.as_dict().items()} if params is not None else {}),
                 **rob.meta})
@@ -678,11 +660,14 @@ class RunLogger:
         return {"status": status, "reason": reason, "t_end_s": "" if t is None else records.format_time_s(t)}
 
     def log(self, t_s: float, level: str | int, message: str, *, name: str = "diffbot", file: str = "",
-            line: int = 0) -> None:
+            line: int = 0, stamp_s: float | None = None) -> None:
         """A finding or failure on the ``/log`` channel (foxglove.Log), at simulated time ``t_s`` [s].
 
         Args:
             t_s: log time [s]; not before anything already logged (samples are written first).
+            stamp_s: the message's own timestamp [s] (what Foxglove's Log panel shows), when it is
+                not the log time: a finding known only at the end of a streamed run is logged then,
+                stamped at the time it first happened. Finite and >= 0; default ``t_s``.
             level: ``DEBUG``, ``INFO``, ``WARNING``, ``ERROR``, ``FATAL`` (or foxglove.Log's number).
             message: the text.
             name: the source (shown beside the message), e.g. ``feasibility``.
@@ -699,6 +684,8 @@ class RunLogger:
         t_s = float(t_s)
         if not (math.isfinite(t_s) and t_s >= 0):
             raise ValueError(f"log time t_s = {t_s!r} s: must be finite and >= 0 (simulated time from t = 0)")
+        if stamp_s is not None and not (math.isfinite(float(stamp_s)) and float(stamp_s) >= 0):
+            raise ValueError(f"log stamp stamp_s = {stamp_s!r} s: must be finite and >= 0 (simulated time)")
         self._enter()
         try:
             if self._frozen:
@@ -707,14 +694,16 @@ class RunLogger:
             if t_ns < self._t_written:
                 raise ValueError(f"log time t_s = {t_s!r} s is before what is already logged "
                                  f"({self._t_written * 1e-9!r} s): log times must not decrease")
-            self._write_log(t_ns, int(level), str(message), str(name), str(file), int(line))
+            self._write_log(t_ns, int(level), str(message), str(name), str(file), int(line),
+                            None if stamp_s is None else int(round(float(stamp_s) * 1e9)))
         finally:
             self._leave()
 
-    def _write_log(self, t_ns: int, level: int, message: str, name: str, file: str = "", line: int = 0) -> None:
+    def _write_log(self, t_ns: int, level: int, message: str, name: str, file: str = "", line: int = 0,
+                   stamp_ns: int | None = None) -> None:
         m = self._logmsg
         m.Clear()
-        m.timestamp.FromNanoseconds(t_ns)
+        m.timestamp.FromNanoseconds(t_ns if stamp_ns is None else stamp_ns)
         m.level, m.message, m.name, m.file, m.line = level, message, name, file, line
         self._f.add_message(self._ch_log, t_ns, m.SerializeToString())
         self._t_written = max(self._t_written, t_ns)
