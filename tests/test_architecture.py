@@ -62,12 +62,14 @@ def test_analytic_never_imports_mujoco_and_the_log_package_never_imports_the_sim
     for f in (ROOT / "analytic").glob("*.py"):
         assert not any(i == "mujoco" or i.startswith("mujoco.") or "diffbot_mj" in i for i in _imports(f)), f
     for f in (ROOT / "diffbot_mj" / "mcaplog").glob("*.py"):
-        # a leaf of the MuJoCo side: mcap, protobuf, numpy, analytic, diffbot_mj.errors and itself
+        # a leaf of the MuJoCo side: mcap, protobuf, numpy, analytic, the leaves errors and provenance, itself
         bad = [i for i in _edges(f) if i.startswith("diffbot_mj")
-               and not (i == "diffbot_mj" or i.startswith(("diffbot_mj.errors", "diffbot_mj.mcaplog")))]
+               and not (i == "diffbot_mj"
+                        or i.startswith(("diffbot_mj.errors", "diffbot_mj.provenance", "diffbot_mj.mcaplog")))]
         bad += [i for i in _imports(f) if i == "mujoco" or i.startswith("mujoco.")]
         assert not bad, (f, bad)
     assert _imports(ROOT / "diffbot_mj" / "errors.py") <= {"__future__", "signal"}
+    assert not [i for i in _imports(ROOT / "diffbot_mj" / "provenance.py") if "diffbot_mj" in i or "mujoco" in i]
 
 
 # ---------------------------------------------------------------------------- private names stay private

@@ -256,6 +256,12 @@ CASES: list[tuple[list[str], int, str]] = [
      r"--nuisance 'wobble': allowed a comma-separated subset of offsets, gains"),
     (["identify", "--log", "afile", "--free", "R", "--nuisance", "offsets,offsets", "--out", "o"], 2,
      r"--nuisance 'offsets,offsets': allowed .* each once"),
+    # --- --live-wait, info --layout
+    (SIM + ["--live-wait", "5", "--out", "o"], 2, r"--live-wait applies to --live only"),
+    (CMP + ["--live", "--live-wait", "-1", "--out", "o"], 2, r"--live-wait = -1.0: must be a number of seconds > 0"),
+    (CMP + ["--live", "--live-wait", "x", "--out", "o"], 2, r"argument --live-wait: invalid float value: 'x'"),
+    (["info", "nope.mcap", "--layout", "l.json"], 2, r"FILE 'nope.mcap': no such file"),
+    (["info", "afile", "--layout", "l.json"], 2, r"FILE 'afile': not a readable MCAP file"),
     # --- results that are not finite: ran, and the check failed (exit 1)
     (SIM + ["--set", "U_0=1e100", "--dt", "0.1", "--no-log", "--out", "o"], 1,
      r"check failed: .*paper model: i_L is not finite"),
