@@ -103,6 +103,15 @@ def _plot_paths(paper_res, real_run, stem: Path) -> list[Path]:
         axes[1].plot(real_run.col("x_odo"), real_run.col("y_odo"), color="tab:purple", lw=0.8, ls="--",
                      label="its odometry")
         axes[1].legend(fontsize=8)
+    for ax in axes:
+        # a path along one axis (the first side of the square, as in a --fast run) would otherwise get a
+        # span of 1e-17 m there: give each axis at least 40 % of the other's span, centred on the path
+        (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+        span = 0.4 * max(x1 - x0, y1 - y0)
+        if x1 - x0 < span:
+            ax.set_xlim((x0 + x1) / 2 - span / 2, (x0 + x1) / 2 + span / 2)
+        if y1 - y0 < span:
+            ax.set_ylim((y0 + y1) / 2 - span / 2, (y0 + y1) / 2 + span / 2)
     fig.tight_layout()
     return _save_fig(fig, stem)
 
@@ -233,8 +242,10 @@ def closed_loop_markdown(sec: ClosedLoopSection, out: Path) -> str:
         worst = max(e["max_rel"] or 0.0 for e in cl["mujoco_vs"]["rigid"]["signals"].values())
         lines.append(f"| {name} | {sv['predicted']['rise']:.4f} | {sv['mujoco']['rise']:.4f} | "
                      f"{_f(sv['predicted']['settling'])} | {_f(sv['mujoco']['settling'])} | "
-                     f"{max(rel) if rel else float('nan'):.2e} | {worst:.2e} |")
-    lines += ["", "![step responses](closed_loop/steps.png)", ""]
+                     f"{f'{max(rel):.2e}' if rel else 'not defined'} | {worst:.2e} |")
+    lines += ["", "![step responses](closed_loop/steps.png)", "",
+              "*Closed-loop steps of v_B and omega_B: the linear model's prediction from (16)-(18) against MuJoCo, "
+              "with the duties the controller commands.*", ""]
     cl = m["square"]["closed_loop"]
     lines += ["### The square in the paper's world", "",
               "| model | position RMS [mm] | position max [mm] | heading max [mrad] | u RMS | saturated [s] | "
@@ -250,7 +261,9 @@ def closed_loop_markdown(sec: ClosedLoopSection, out: Path) -> str:
               f"peak (target 1e-4), B's paths at most {_mm(vs['path_max'])} mm apart (target 0.5 mm). The loop does "
               "not amplify MuJoCo's open-loop contact residual (2e-5 of the peak in fig9): the integral action "
               "rejects it as a disturbance.", "",
-              "![square paths](closed_loop/square_paths.png)", ""]
+              "![square paths](closed_loop/square_paths.png)", "",
+              "*The paths of B: left, the paper's world, the reference against MuJoCo and both analytic closed "
+              "loops; right, the robot of real parts, MuJoCo's path against the odometry it steered by.*", ""]
     r = m["square_real"]
     lines += [f"### The square on the robot of real parts ({r['t_end']:g} s)", ""]
     if r["events"]:

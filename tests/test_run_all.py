@@ -375,7 +375,10 @@ def test_report_opens_in_a_headless_browser(fast_run):
     # onset-against-stiffness plot of each three-way verdict that has a stiffness curve (fig9 with Drake)
     three_way = json.loads((out / "summary.json").read_text())["holds"]["three_way"]
     curves = sum(1 for v in three_way.values() if any(i.endswith(".png") for i in v.get("images", [])))
-    assert len(images) == 3 * len(SCENARIOS) + len(VIDEOS) + 3 + curves
+    # and the "Closed loop" section's step responses and square paths
+    closed = ("closed_loop/steps.png", "closed_loop/square_paths.png")
+    assert all(any(src.endswith(c) for src, _, _ in images) for c in closed), images
+    assert len(images) == 3 * len(SCENARIOS) + len(VIDEOS) + 3 + curves + len(closed)
     assert all(ok and width > 0 for _, ok, width in images), [i for i in images if not i[2]]
     assert len(captions) == len(images) and all(len(c) > 40 for _, c in captions), captions
     for href in links:
