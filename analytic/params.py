@@ -225,6 +225,19 @@ def read_toml(path: str | Path) -> dict[str, float]:
     other than ``[params]``, top-level keys beside a ``[params]`` table, unknown
     names, and values that are not numbers.
     """
+    import os
+    import stat
+
+    if str(path) == "":
+        raise ParameterError("--params is empty: name a TOML file, or drop the option")
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        mode = None                          # open() below names the reason
+    if mode is not None and not stat.S_ISDIR(mode) and not stat.S_ISREG(mode):
+        # a FIFO or a device would block, or never end: only a file on disk is read
+        raise ParameterError(f"--params {path}: is {'a FIFO' if stat.S_ISFIFO(mode) else 'a device or socket'}, "
+                             "not a regular file; give a TOML file on disk")
     try:
         with open(path, "rb") as fh:
             data = tomllib.load(fh)
@@ -236,6 +249,8 @@ def read_toml(path: str | Path) -> dict[str, float]:
         raise ParameterError(f"--params {path}: cannot read it: {e.strerror}") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise ParameterError(f"--params {path}: not valid TOML: {e}") from None
+    except ValueError as e:                  # e.g. an integer longer than Python converts (4300 digits)
+        raise ParameterError(f"--params {path}: a value cannot be read: {e}") from None
     tables = [k for k, v in data.items() if isinstance(v, Mapping)]
     if "params" in data:
         if not isinstance(data["params"], Mapping):
@@ -256,7 +271,16 @@ def read_toml(path: str | Path) -> dict[str, float]:
     for key, value in data.items():
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParameterError(f"--params {path}: parameter {key} = {value!r} is not a number")
-        out[key] = float(value)
+        try:
+            v = float(value)
+        except OverflowError:
+            v = math.inf
+        if not math.isfinite(v):
+            shown = (f"an integer of about {int(value.bit_length() * 0.30103) + 1} digits" if isinstance(value, int)
+                     else repr(value))
+            raise ParameterError(f"--params {path}: parameter {key} = {shown} is not a finite double; "
+                                 "give a value in the range 'diffbot params' lists")
+        out[key] = v
     return out
 
 
@@ -268,7 +292,7 @@ def load_toml(path: str | Path, base: Params = PAPER) -> Params:
 def explicit_overrides(toml: str | Path | None = None,
                        assignments: list[str] | tuple[str, ...] = ()) -> dict[str, float]:
     """What the user set, by name: the TOML file's values, then ``--set`` (which wins)."""
-    changes = dict(read_toml(toml)) if toml else {}
+    changes = dict(read_toml(toml)) if toml is not None else {}
     changes.update(parse_assignments(list(assignments)))
     return changes
 

@@ -675,8 +675,89 @@ def _error_line(cmd: str, msg: str) -> None:
     print(f"diffbot {cmd}: error: {msg}", file=sys.stderr)
 
 
+class _Stdout:
+    """stdout for one command: a closed pipe (``diffbot params | head``) or a full device does not end the run.
+
+    Results are committed before they are reported, so a failing write to stdout is remembered and
+    reported once the command is done (a closed pipe is the reader's choice, not an error); an
+    unencodable character prints escaped.
+    """
+
+    def __init__(self, stream):
+        self._stream = stream
+        self.error: OSError | None = None
+        self.closed_pipe = False
+
+    def write(self, text: str) -> int:
+        if self.closed_pipe or self.error is not None:
+            return len(text)
+        try:
+            return self._stream.write(text)
+        except UnicodeEncodeError:
+            enc = getattr(self._stream, "encoding", None) or "ascii"
+            return self._stream.write(text.encode(enc, "backslashreplace").decode(enc))
+        except BrokenPipeError:
+            self.closed_pipe = True
+        except OSError as e:
+            self.error = e
+        return len(text)
+
+    def flush(self) -> None:
+        if self.closed_pipe or self.error is not None:
+            return
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self.closed_pipe = True
+        except OSError as e:
+            self.error = e
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _escape_stderr() -> None:
+    """Unencodable characters on stderr print escaped (a message must never fail on the path it names)."""
+    for s in (sys.stderr,):
+        try:
+            s.reconfigure(errors="backslashreplace")
+        except (AttributeError, ValueError, OSError):
+            pass
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one command; returns the exit code (see the module doc)."""
+    from .outdir import command_line
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    _escape_stderr()
+    real_stdout = sys.stdout
+    out = _Stdout(real_stdout)
+    sys.stdout = out
+    try:
+        with command_line(["diffbot", *argv]):
+            rc = _main(argv)
+    finally:
+        sys.stdout = real_stdout
+    if out.closed_pipe and real_stdout is sys.__stdout__:
+        # the reader went away: nothing more can reach it, and Python's own flush at exit must not complain
+        import os
+
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, real_stdout.fileno())
+        except (OSError, ValueError):
+            pass
+    if out.error is not None:
+        _error_line(argv[0] if argv and not argv[0].startswith("-") else "",
+                    f"could not write to stdout ({out.error.strerror or out.error})"
+                    + ("; the results were written to --out before" if any(a == "--out" or a.startswith("--out=")
+                                                                            for a in argv) else ""))
+        return rc or 2
+    return rc
+
+
+def _main(argv: list[str]) -> int:
     ap = build_parser()
     try:
         args = ap.parse_args(argv)

@@ -27,6 +27,7 @@ project's version and git commit, seeds, start and end times, and the status.
 from __future__ import annotations
 
 import ctypes
+import re
 import datetime as _dt
 import json
 import os
@@ -41,7 +42,8 @@ from .errors import CheckFailed, Interrupted, UsageError, critical_enter, critic
 
 
 __all__ = ["OutputDir", "OutputLock", "write_atomic", "write_json", "versions", "git_commit", "signals_raise",
-           "sibling_names", "json_safe", "validate_out"]
+           "sibling_names", "json_safe", "validate_out", "check_not_nested", "check_inputs_outside", "command_line",
+           "current_command", "regular_input"]
 
 
 # ---------------------------------------------------------------------------- atomic files
@@ -286,11 +288,171 @@ def validate_out(out: str | Path | None, option: str = "--out") -> Path:
     if p.name in ("", ".", ".."):
         raise UsageError(f"{option} {str(out)!r}: name a directory of its own (not '.', '..' or '/'); "
                          f"results go into it as a whole, e.g. {option} runs/mine")
+    if p.is_symlink():
+        # the transaction renames OUT as a whole: through a link it would replace the link by a folder and
+        # leave the target untouched (or move the target's files), so the real folder must be named
+        target = os.path.realpath(p)
+        raise UsageError(f"{option} {out}: is a symbolic link (to {target}); results replace {option} as a "
+                         f"whole, which a link cannot take: pass the target itself, {option} {target}")
+    if len(os.fsencode(p.name)) + 24 > 255:
+        raise UsageError(f"{option} {out}: its last name is {len(os.fsencode(p.name))} bytes; the run's "
+                         f"temporary folder beside it (.NAME.tmp-PID) must fit the file system's 255-byte limit, "
+                         f"so use a name of at most 231 bytes")
     if p.exists() and not p.is_dir():
         raise UsageError(f"{option} {out}: exists and is not a directory")
     parent = p.absolute().parent
     if parent.exists() and not parent.is_dir():
         raise UsageError(f"{option} {out}: its parent {parent} is not a directory")
+    return p
+
+
+_TMP_NAME = re.compile(r"^\.(.+)\.tmp-\d+(-old)?$")
+
+
+def _run_folder_mark(d: Path) -> str | None:
+    """Why ``d`` is (part of) another run's output: its manifest, its live lock, or a run's temporary name."""
+    for m in ("manifest.json", "sweep.manifest.json"):
+        if (d / m).is_file():
+            return f"holds {m}"
+    lock = d.with_name(d.name + ".lock")
+    if lock.exists() or lock.is_symlink():
+        return f"is locked by {lock}"
+    if _TMP_NAME.match(d.name):
+        return "is a run's temporary folder"
+    if d.name.endswith(".interrupted") and (d / "manifest.json").is_file():
+        return "holds an interrupted run"
+    return None
+
+
+def check_not_nested(out: str | Path, option: str = "--out", own: Path | None = None) -> None:
+    """Refuse an output folder inside, or around, another run's output, lock or temporary folder.
+
+    A run replaces its ``--out`` as a whole: a run writing inside another's folder is deleted when that one
+    is replaced, and a run replacing a folder around another's deletes it. Checked after this run took its
+    own lock, so of two runs started together at least one sees the other.
+
+    Args:
+        own: this run's own temporary folder (not counted as another's).
+
+    Raises:
+        UsageError: naming the other folder and why it is another run's.
+    """
+    p = Path(os.path.abspath(out))
+    for anc in p.parents:
+        if anc == anc.parent:
+            break
+        why = _run_folder_mark(anc)
+        if why:
+            raise UsageError(f"{option} {out}: is inside {anc}, which {why} (another run's output); a run "
+                             f"replaces its folder as a whole, so nested outputs would delete each other: choose "
+                             f"a folder outside {anc}")
+    if not p.is_dir():
+        return
+    seen = 0
+    for root, dirs, files in os.walk(p):
+        r = Path(root)
+        for f in files:
+            if f.endswith(".lock"):
+                raise UsageError(f"{option} {out}: holds {r / f}, the lock of another run writing inside it; "
+                                 "replacing the folder would delete that run's output: wait for it, or choose "
+                                 "another folder")
+        for d in list(dirs):
+            sub = r / d
+            if own is not None and sub == own:
+                dirs.remove(d)
+                continue
+            if _TMP_NAME.match(d) or (sub / "manifest.json").is_file() or (sub / "sweep.manifest.json").is_file():
+                if sub.is_symlink():
+                    continue
+                raise UsageError(f"{option} {out}: holds {sub}, another run's output or temporary folder; "
+                                 "replacing the folder would delete it: move it out first, or choose another folder")
+            if os.path.islink(sub):
+                dirs.remove(d)           # a link's target is not part of this folder
+        seen += 1
+        if seen > 100_000:               # a huge tree is no run's output folder: stop looking
+            break
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    try:
+        Path(os.path.realpath(path)).relative_to(os.path.realpath(folder))
+    except ValueError:
+        return False
+    return True
+
+
+def check_inputs_outside(out: str | Path, inputs, option: str = "--out") -> None:
+    """Refuse an input file inside ``OUT`` or ``OUT.interrupted`` (both are replaced as a whole)."""
+    out = Path(out)
+    _, intr, _ = sibling_names(out)
+    for name, path in inputs:
+        if path is None or str(path) == "":
+            continue
+        for folder in (out, out.with_name(intr)):
+            if folder.exists() and Path(path).exists() and _inside(Path(path), folder):
+                raise UsageError(f"{name} {path}: is inside {folder}, which this run replaces as a whole "
+                                 f"({option} {out}): the input would be deleted; copy it out of {folder} first, "
+                                 "or choose another " + option)
+
+
+_COMMAND: list[list[str]] = []
+
+
+@contextmanager
+def command_line(argv: list[str]):
+    """While inside: ``argv`` is the command line of the run (manifests, the inputs-inside-OUT check)."""
+    _COMMAND.append(list(argv))
+    try:
+        yield
+    finally:
+        _COMMAND.pop()
+
+
+def current_command() -> list[str]:
+    """The command line set by :func:`command_line` (program name first), else ``sys.argv``."""
+    return list(_COMMAND[-1]) if _COMMAND else list(sys.argv)
+
+
+def _command_inputs(argv: list[str]) -> list[tuple[str, str]]:
+    """(option, value) of every argument after the program name that names an existing file (the run's inputs)."""
+    out, prev = [], "argument"
+    for a in argv[1:]:
+        if a.startswith("--") and "=" in a:
+            name, val = a.split("=", 1)
+        else:
+            name, val = prev, a
+        prev = a if a.startswith("-") else "argument"
+        try:
+            if val and os.path.isfile(val):
+                out.append((name, val))
+        except (OSError, ValueError):
+            pass
+    return out
+
+
+def regular_input(path: str | Path, option: str) -> Path:
+    """``path`` checked to be a readable regular file (a FIFO or device would block or never end).
+
+    Raises:
+        UsageError: missing, a directory, or not a regular file (named).
+    """
+    import stat as _stat
+
+    p = Path(path)
+    if str(path) == "":
+        raise UsageError(f"{option} is empty: name a file")
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        raise UsageError(f"{option} {path}: no such file") from None
+    except OSError as e:
+        raise UsageError(f"{option} {path}: cannot read it: {e.strerror}") from None
+    if _stat.S_ISDIR(st.st_mode):
+        raise UsageError(f"{option} {path}: is a directory, expected a file")
+    if not _stat.S_ISREG(st.st_mode):
+        kind = ("a FIFO" if _stat.S_ISFIFO(st.st_mode) else "a device" if _stat.S_ISCHR(st.st_mode) or
+                _stat.S_ISBLK(st.st_mode) else "a socket" if _stat.S_ISSOCK(st.st_mode) else "not a regular file")
+        raise UsageError(f"{option} {path}: is {kind}, not a regular file; give a file on disk")
     return p
 
 
@@ -316,10 +478,11 @@ class OutputDir:
     """
 
     def __init__(self, out: str | Path, overwrite: bool = False, command: list[str] | None = None,
-                 option: str = "--out"):
+                 option: str = "--out", inputs: list[tuple[str, str | Path | None]] | None = None):
         self.out = validate_out(out, option)
         self.overwrite = overwrite
-        self.command = list(sys.argv if command is None else command)
+        self.command = list(current_command() if command is None else command)
+        self.inputs = list(inputs or []) + _command_inputs(self.command)
         self.option = option
         self.lock = OutputLock(self.out)
         lock_name, intr_name, tmp_prefix = sibling_names(self.out)
@@ -333,6 +496,8 @@ class OutputDir:
     # -- entering
     def __enter__(self) -> "OutputDir":
         parent = self.out.absolute().parent
+        check_not_nested(self.out, self.option, own=self.path.absolute())      # before anything is made
+        check_inputs_outside(self.out, self.inputs, self.option)
         try:
             parent.mkdir(parents=True, exist_ok=True)
         except OSError as e:
@@ -345,10 +510,20 @@ class OutputDir:
             self.lock.acquire()
             try:
                 self.notes += self.lock.notes
+                check_not_nested(self.out, self.option, own=self.path.absolute())
+                check_inputs_outside(self.out, self.inputs, self.option)
+                ip = self.interrupted_path
+                if ip.is_symlink() or (ip.exists() and not ip.is_dir()):
+                    raise UsageError(f"{self.option} {self.out}: {ip} is "
+                                     f"{'a symbolic link' if ip.is_symlink() else 'not a directory'}; an "
+                                     "interrupted run is kept there, so it must be a folder or absent: move it away")
                 self._clean_killed()
                 if self.out.exists() and any(self.out.iterdir()) and not self.overwrite:
                     raise UsageError(f"{self.option} {self.out}: holds earlier results; pass --overwrite to replace "
                                      "them, or choose another directory")
+                if (self.out / "sweep.manifest.json").is_file() and not (self.out / "manifest.json").is_file():
+                    raise UsageError(f"{self.option} {self.out}: holds a sweep (sweep.manifest.json); --overwrite "
+                                     "replaces results of the same command only: choose another directory")
                 if self.path.exists():
                     shutil.rmtree(self.path)
                 try:
@@ -379,7 +554,10 @@ class OutputDir:
                 continue
             if pid != os.getpid() and _alive(pid, None) and pid != self.lock.stale_pid:
                 continue                     # a live process's: not ours to touch (it holds no lock on OUT though)
-            logs = sorted(tmp.rglob("*.mcap"))
+            if tmp.is_symlink() or not tmp.is_dir():
+                tmp.unlink()             # never a run's own folder: nothing it points at is touched
+                continue
+            logs = sorted(f for f in tmp.rglob("*.mcap") if f.is_file() and not f.is_symlink())
             if logs:
                 if self.interrupted_path.exists():
                     shutil.rmtree(self.interrupted_path)
@@ -395,7 +573,11 @@ class OutputDir:
 
     # -- leaving
     def _write_manifest(self, status: str, reason: str) -> None:
-        man = {"command": self.command, "cwd": os.getcwd(), "status": status, "reason": reason,
+        try:
+            cwd: str | None = os.getcwd()
+        except OSError:
+            cwd = None                       # the working directory was deleted while the run ran
+        man = {"command": self.command, "cwd": cwd, "status": status, "reason": reason,
                "version": versions().get("diffbot-mj"), "git_commit": git_commit(), "versions": versions(),
                "start": self._start, "end": _now(), "notes": self.notes}
         man.update(self.manifest)
@@ -406,12 +588,23 @@ class OutputDir:
         write_atomic(self.path / "manifest.json", json.dumps(man, indent=2, allow_nan=False) + "\n")
 
     def __exit__(self, etype, exc, tb) -> bool:
+        # Commit first, then report: a signal arriving now is held until the result is in OUT (or in
+        # OUT.interrupted), and a manifest that cannot be written does not keep a finished result out of OUT.
+        critical_enter()
+        problem: BaseException | None = None
         try:
             if etype is None or issubclass(etype, CheckFailed):
                 status = "complete" if etype is None else "failed"
-                self._write_manifest(status, "" if exc is None else str(exc))
-                self._commit()
-                self.status = status
+                try:
+                    self._write_manifest(status, "" if exc is None else str(exc))
+                except OSError as e:
+                    problem = e
+                try:
+                    self._commit()
+                    self.status = status
+                except OSError:
+                    self._to_interrupted(status, "the result could not be moved into place")
+                    raise
             elif issubclass(etype, UsageError):
                 shutil.rmtree(self.path, ignore_errors=True)      # nothing ran: nothing to keep
                 self.status = "refused"
@@ -422,17 +615,32 @@ class OutputDir:
                 # SystemExit: a library's own signal handler ended the process (128 + N)
                 status = ("interrupted" if issubclass(etype, (Interrupted, KeyboardInterrupt, SystemExit))
                           else "failed")
-                try:
-                    self._write_manifest(status, reason)
-                except OSError:
-                    pass
-                if self.interrupted_path.exists():
-                    shutil.rmtree(self.interrupted_path)
-                os.rename(self.path, self.interrupted_path)
-                self.status = status
+                self._to_interrupted(status, reason)
         finally:
             self.lock.release()
+            try:
+                critical_leave()
+            except Interrupted:
+                if etype is None and problem is None:
+                    raise                    # the result is committed; the run still ends as the signal asks
+        if problem is not None and etype is None:
+            where = getattr(problem, "filename", None) or self.out / "manifest.json"
+            raise UsageError(f"the result is in {self.out}, but its manifest could not be written ({where}: "
+                             f"{getattr(problem, 'strerror', None) or problem})") from None
         return False
+
+    def _to_interrupted(self, status: str, reason: str) -> None:
+        try:
+            self._write_manifest(status, reason)
+        except OSError:
+            pass
+        ip = self.interrupted_path
+        if ip.is_symlink() or (ip.exists() and not ip.is_dir()):
+            return                           # refused at the start; made since: leave the temporary folder
+        if ip.exists():
+            shutil.rmtree(ip)
+        os.rename(self.path, ip)
+        self.status = status
 
     def _commit(self) -> None:
         if self.out.exists():

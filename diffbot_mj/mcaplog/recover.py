@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import io
 import os
+import stat
 import struct
 import tempfile
 import zlib
@@ -131,13 +132,33 @@ def _next_chunk(data: bytes, start: int) -> int | None:
         pos += 1
 
 
+def _kind(mode: int) -> str:
+    return ("a directory" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode) else "a device"
+            if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "a socket" if stat.S_ISSOCK(mode)
+            else "not a regular file")
+
+
 def _check_paths(src: Path, dst: Path) -> bytes:
-    if src.resolve() == dst.resolve():
-        raise UsageError(f"DST {str(dst)!r} is SRC: DST must differ from SRC (the source is never modified)")
     if not src.exists():
         raise UsageError(f"SRC {str(src)!r} does not exist (want an MCAP file)")
     if src.is_dir():
         raise UsageError(f"SRC {str(src)!r} is a directory (want an MCAP file)")
+    mode = os.stat(src).st_mode
+    if not stat.S_ISREG(mode):
+        # a FIFO or a device never ends (or blocks): only a file on disk can be read as a whole
+        raise UsageError(f"SRC {str(src)!r} is {_kind(mode)}, not a regular file (want an MCAP file on disk)")
+    if dst.is_symlink():
+        raise UsageError(f"DST {str(dst)!r} is a symbolic link (to {os.path.realpath(dst)}); recover replaces "
+                         "DST as a whole and never writes through a link: name a new file")
+    if dst.exists():
+        dmode = os.stat(dst).st_mode
+        if stat.S_ISDIR(dmode):
+            raise UsageError(f"DST {str(dst)!r} is a directory (want a file path)")
+        if not stat.S_ISREG(dmode):
+            raise UsageError(f"DST {str(dst)!r} is {_kind(dmode)}; recover replaces DST by a regular file, "
+                             "so it must be a regular file or not exist: name a new file")
+    if src.resolve() == dst.resolve():
+        raise UsageError(f"DST {str(dst)!r} is SRC: DST must differ from SRC (the source is never modified)")
     try:
         data = src.read_bytes()
     except OSError as e:
@@ -145,8 +166,6 @@ def _check_paths(src: Path, dst: Path) -> bytes:
     if not data.startswith(MAGIC):
         raise UsageError(f"SRC {str(src)!r} is not an MCAP file (its first 8 bytes are not the MCAP "
                          f"magic {MAGIC!r})")
-    if dst.exists() and dst.is_dir():
-        raise UsageError(f"DST {str(dst)!r} is a directory (want a file path)")
     if not dst.parent.is_dir():
         raise UsageError(f"DST {str(dst)!r}: its directory {str(dst.parent)!r} does not exist")
     return data
