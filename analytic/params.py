@@ -22,7 +22,8 @@ from typing import Any, Mapping
 
 
 __all__ = ["ParameterError", "Params", "describe_range", "names", "describe", "PAPER", "NUMBER_RE", "parse_value",
-           "parse_assignments", "read_toml", "load_toml", "explicit_overrides", "resolve"]
+           "parse_assignments", "read_toml", "load_toml", "explicit_overrides", "resolve", "REAL_ONLY",
+           "check_used"]
 
 
 class ParameterError(ValueError):
@@ -287,6 +288,27 @@ def read_toml(path: str | Path) -> dict[str, float]:
 def load_toml(path: str | Path, base: Params = PAPER) -> Params:
     """``base`` with the overrides of a TOML file (see :func:`read_toml`)."""
     return base.replace(**read_toml(path))
+
+
+#: the parameters only the robot of real parts uses (``physics="real"``); every other world ignores them
+REAL_ONLY = ("rotor_mass", "rotor_radius", "gear_sense", "h_T")
+
+
+def check_used(explicit, world: str) -> None:
+    """Refuse a parameter the user set that ``world`` ignores (a value that changes nothing is a mistake).
+
+    Args:
+        explicit: the names the user set (``--params``, ``--set``, ``--grid``).
+        world: what runs them, e.g. ``"--physics paper"`` or ``"--model rigid"`` (anything but the real world).
+
+    Raises:
+        ParameterError: naming the parameters and the world that ignores them.
+    """
+    unused = [n for n in REAL_ONLY if n in explicit]
+    if unused:
+        raise ParameterError(f"{', '.join(unused)} {'is' if len(unused) == 1 else 'are'} used by the robot of real "
+                             f"parts only (--physics real); {world} ignores {'it' if len(unused) == 1 else 'them'}, "
+                             "so the value would change nothing: drop it, or add --physics real")
 
 
 def explicit_overrides(toml: str | Path | None = None,

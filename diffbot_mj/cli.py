@@ -22,7 +22,7 @@ from pathlib import Path
 import analytic
 from analytic.conventions import (ANALYTIC_MODELS, DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, INTEGRATORS, MOTORS,
                                   PHYSICS)
-from analytic.params import ParameterError, Params, describe, explicit_overrides, resolve
+from analytic.params import ParameterError, Params, check_used, describe, explicit_overrides, resolve
 from analytic.scenarios import check_overrides
 from analytic.trajectory import csv_stride
 
@@ -277,6 +277,7 @@ def cmd_params(args) -> int:
 def cmd_steady_state(args) -> int:
     case = analytic.get_case(args.case)
     check_overrides(f"case {case.name}", case.fixed(), _explicit(args))
+    check_used(_explicit(args), f"the analytic {args.model} model")
     p = case.params(_resolve(args))
     ss = analytic.steady_state(p, case.u_L, case.u_P, model=args.model)
     bad = {k: f"not finite ({v!r}): the parameters leave the model's range of numbers"
@@ -300,6 +301,8 @@ def cmd_simulate(args) -> int:
     check_overrides(f"scenario {sc.name}", sc.fixed(), _explicit(args))
     params = _resolve(args)
     motor, integrator = _mujoco_options(args, args.model)
+    if args.model != "mujoco" or _physics(args) != "real":
+        check_used(_explicit(args), f"--model {args.model}" if args.model != "mujoco" else "--physics paper")
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco" if args.model == "mujoco" else "analytic", args.max_memory_gb,
                   f"simulate {sc.name} at dt = {args.dt:g} s")
@@ -388,6 +391,8 @@ def cmd_compare(args) -> int:
     params = _resolve(args)
     motor, integrator = _mujoco_options(args, "mujoco")
     physics = _physics(args)
+    if physics != "real":
+        check_used(_explicit(args), "--physics paper")
     import diffbot_mj
     from diffbot_mj.comparison import case_scenario
     from diffbot_mj.runlog import streaming_log
@@ -467,6 +472,12 @@ def cmd_sweep(args) -> int:
     from diffbot_mj import sweep as sw
     from diffbot_mj.errors import CheckFailed, Interrupted, UsageError
 
+    sc = analytic.get_scenario(args.scenario)
+    fixed = {k: v for k, v in sc.fixed().items() if not any(g.partition("=")[0].strip() == k for g in args.grid)}
+    # the scenario fixes its geometry: a --set of it would be replaced at every point (a gridded one is swept)
+    check_overrides(f"scenario {sc.name}", fixed, _explicit(args))
+    if _physics(args) != "real":
+        check_used(set(_explicit(args)) | {g.partition("=")[0].strip() for g in args.grid}, "--physics paper")
     try:
         grid = sw.parse_grid(args.grid)
         spec = sw.make_spec(args.scenario, grid, _resolve(args), dt=args.dt, t_end=args.t_end,
@@ -475,9 +486,17 @@ def cmd_sweep(args) -> int:
             raise UsageError("--resume and --overwrite exclude each other: continue the sweep in --out, or replace it")
         engine = engines.make_engine(args.engine, threads=args.threads, address=args.address, workers=args.workers)
         oc = sw.run(spec, args.out, engine, resume=args.resume, overwrite=args.overwrite, chunk=args.chunk)
+    except sw.SweepInterrupted as e:
+        if e.kept is None:
+            print(f"diffbot sweep: {e}; no point was kept", file=sys.stderr)
+        else:
+            print(f"diffbot sweep: {e}; the points done so far are in {e.kept / sw.CSV_NAME}: continue with "
+                  f"--resume --out {e.resume_out}"
+                  + (f" (the previous sweep in {args.out} is unchanged)" if e.kept != Path(args.out) else ""),
+                  file=sys.stderr)
+        return e.exit_code
     except Interrupted as e:
-        print(f"diffbot sweep: {e}; the points done so far are in {args.out}/sweep.csv: continue with --resume",
-              file=sys.stderr)
+        print(f"diffbot sweep: {e}; no point was kept", file=sys.stderr)
         return e.exit_code
     if oc.already_complete:
         print(f"{args.out}: the sweep is already complete ({oc.summary()}); nothing to do")

@@ -43,7 +43,7 @@ from .errors import CheckFailed, Interrupted, UsageError, critical_enter, critic
 
 __all__ = ["OutputDir", "OutputLock", "write_atomic", "write_json", "versions", "git_commit", "signals_raise",
            "sibling_names", "json_safe", "validate_out", "check_not_nested", "check_inputs_outside", "command_line",
-           "current_command", "regular_input"]
+           "current_command", "regular_input", "exchange_into"]
 
 
 # ---------------------------------------------------------------------------- atomic files
@@ -643,13 +643,18 @@ class OutputDir:
         self.status = status
 
     def _commit(self) -> None:
-        if self.out.exists():
-            if not _exchange(self.path, self.out):
-                old = self.path.with_name(self.path.name + "-old")
-                os.rename(self.out, old)
-                os.rename(self.path, self.out)
-                shutil.rmtree(old, ignore_errors=True)
-                return
-            shutil.rmtree(self.path, ignore_errors=True)        # now holds the previous result
-        else:
-            os.rename(self.path, self.out)
+        exchange_into(self.path, self.out)
+
+
+def exchange_into(new: Path, out: Path) -> None:
+    """Put the complete folder ``new`` at ``out`` in one step (the previous ``out``, if any, removed after)."""
+    if out.exists():
+        if not _exchange(new, out):
+            old = new.with_name(new.name + "-old")
+            os.rename(out, old)
+            os.rename(new, out)
+            shutil.rmtree(old, ignore_errors=True)
+            return
+        shutil.rmtree(new, ignore_errors=True)        # now holds the previous result
+    else:
+        os.rename(new, out)

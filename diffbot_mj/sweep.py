@@ -597,7 +597,11 @@ def iter_rows(path: Path, spec: SweepSpec, repair: bool = False) -> Iterator[dic
         if r["index"] != str(n):
             raise UsageError(f"{path}: row {n} is point {r['index']}, expected point {n}")
         for k in (*spec.names, *RESULT_COLUMNS, *_FLOAT_VALIDITY):
-            r[k] = float(r[k]) if r[k] != "" else None
+            try:
+                r[k] = float(r[k]) if r[k] != "" else None
+            except ValueError:
+                raise UsageError(f"{path}: row {n}, column {k}: {r[k]!r} is not a number; the file was changed "
+                                 "by hand: start afresh with --overwrite") from None
         for k in ("predicted", "emergent", "converged"):
             r[k] = r[k] or None
         r["index"] = n
@@ -613,7 +617,11 @@ def _lines(path: Path, limit: int) -> Iterator[str]:
             done += len(line)
             if done > limit:
                 return
-            yield line.decode()
+            try:
+                yield line.decode()
+            except UnicodeDecodeError:
+                raise UsageError(f"{path}: byte {done - len(line)} onwards is not UTF-8 text, so not a sweep's "
+                                 "rows; the file was changed or damaged: start afresh with --overwrite") from None
 
 
 def read_rows(path: Path, spec: SweepSpec, repair: bool = False) -> list[dict]:
@@ -777,15 +785,148 @@ def default_chunk(n_points: int, workers: int) -> int:
     return max(1, min(64, math.ceil(n_points / (4 * max(1, workers)))))
 
 
+class SweepInterrupted(Interrupted):
+    """A signal ended the sweep; ``kept`` is the folder holding the rows done so far (None: nothing was kept)."""
+
+    def __init__(self, signum: int, kept: Path | None, resume_out: Path | None):
+        super().__init__(signum)
+        self.kept = kept
+        self.resume_out = resume_out
+
+
+def load_manifest(path: Path) -> dict:
+    """``sweep.manifest.json`` read and its shape checked (exit 2 naming the file for anything else)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise UsageError(f"{path}: is not UTF-8 text, so not a sweep manifest; the folder was changed by hand: "
+                         "start afresh with --overwrite") from None
+    except OSError as e:
+        raise UsageError(f"{path}: cannot read it: {e.strerror}") from None
+    try:
+        man = json.loads(text)
+    except ValueError as e:
+        raise UsageError(f"{path}: is not valid JSON ({e}): the manifest is damaged; start afresh with "
+                         "--overwrite") from None
+    shapes = {"history": list, "engine": dict, "grid": dict, "params": dict, "status": str}
+    if not isinstance(man, dict):
+        raise UsageError(f"{path}: holds {type(man).__name__}, not a sweep manifest (a JSON object): the manifest "
+                         "is damaged; start afresh with --overwrite")
+    for k, t in shapes.items():
+        if k in man and not isinstance(man[k], t):
+            raise UsageError(f"{path}: its {k!r} is {man[k]!r}, not a JSON {'array' if t is list else 'object' if t is dict else 'string'}: "
+                             "the manifest is damaged; start afresh with --overwrite")
+    for k in ("rows", "csv_bytes"):
+        if k in man and (isinstance(man[k], bool) or not isinstance(man[k], int) or man[k] < 0):
+            raise UsageError(f"{path}: its {k!r} is {man[k]!r}, not a count: the manifest is damaged; start afresh "
+                             "with --overwrite")
+    return man
+
+
+def _hash_file(path: Path, limit: int | None = None) -> tuple["hashlib._Hash", int]:
+    """(sha256 of the first ``limit`` bytes of ``path`` (all if None), bytes hashed)."""
+    import hashlib
+
+    h, done = hashlib.sha256(), 0
+    with open(path, "rb") as fh:
+        while limit is None or done < limit:
+            block = fh.read(1 << 20 if limit is None else min(1 << 20, limit - done))
+            if not block:
+                break
+            h.update(block)
+            done += len(block)
+    return h, done
+
+
+def verify_rows(out: Path, spec: SweepSpec, man: dict, complete: bool) -> int:
+    """Check ``sweep.csv`` against its manifest (row count, the grid's values, a checksum); the rows kept.
+
+    Raises:
+        UsageError: naming the file and what differs.
+    """
+    csv_path, man_path = out / CSV_NAME, out / MANIFEST_NAME
+    if not csv_path.is_file():
+        if complete or man.get("rows"):
+            raise UsageError(f"{csv_path}: missing, but {man_path} records {man.get('rows', spec.n_points)} row(s); "
+                             "start afresh with --overwrite")
+        return 0
+    rows = 0
+    for r in iter_rows(csv_path, spec, repair=not complete):
+        if r["index"] >= spec.n_points:
+            raise UsageError(f"{csv_path}: row {r['index']} is beyond the grid's {spec.n_points} point(s); "
+                             "the file was changed by hand: start afresh with --overwrite")
+        want = spec.point(r["index"])
+        got = tuple(r[k] for k in spec.names)
+        if got != want:
+            raise UsageError(f"{csv_path}: row {r['index']} holds " + ", ".join(
+                f"{k}={g!r}" for k, g in zip(spec.names, got)) + " but the grid's point there is " + ", ".join(
+                f"{k}={w!r}" for k, w in zip(spec.names, want)) + "; start afresh with --overwrite")
+        rows += 1
+    recorded, nbytes, digest = man.get("rows"), man.get("csv_bytes"), man.get("csv_sha256")
+    if complete and rows != spec.n_points:
+        raise UsageError(f"{csv_path}: {rows} row(s), but {man_path} says the sweep of {spec.n_points} point(s) is "
+                         "complete: the file was cut or changed; start afresh with --overwrite")
+    if recorded is not None and rows < recorded:
+        raise UsageError(f"{csv_path}: {rows} row(s), but {man_path} records {recorded}: the file was cut; start "
+                         "afresh with --overwrite")
+    if nbytes is not None and digest is not None:
+        h, done = _hash_file(csv_path, nbytes)
+        if done != nbytes or h.hexdigest() != digest or (complete and csv_path.stat().st_size != nbytes):
+            raise UsageError(f"{csv_path}: its checksum differs from the one {man_path} records (sha256 of the "
+                             f"first {nbytes} bytes): the rows were changed; start afresh with --overwrite")
+    return rows
+
+
+def _clean_killed_sweeps(out: Path) -> list[str]:
+    """Temporary folders of killed sweeps beside ``out``: kept as ``OUT.interrupted`` when they hold rows."""
+    import shutil
+
+    from .outdir import sibling_names
+
+    _, intr, prefix = sibling_names(out)
+    notes = []
+    for tmp in sorted(out.absolute().parent.glob(prefix + "*")):
+        try:
+            pid = int(tmp.name[len(prefix):])
+        except ValueError:
+            continue
+        try:
+            os.kill(pid, 0)
+            if pid != os.getpid():
+                continue                     # a live process's
+        except ProcessLookupError:
+            pass
+        except PermissionError:
+            continue
+        if tmp.is_symlink() or not tmp.is_dir():
+            tmp.unlink()
+            continue
+        if (tmp / CSV_NAME).is_file():
+            dst = out.with_name(intr)
+            if dst.is_dir() and not dst.is_symlink():
+                shutil.rmtree(dst)
+            if not dst.exists():
+                os.rename(tmp, dst)
+                notes.append(f"a sweep (PID {pid}) was killed before it finished; its rows are kept in {dst} "
+                             f"(continue it with --resume --out {dst})")
+                continue
+        shutil.rmtree(tmp, ignore_errors=True)
+    return notes
+
+
 def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, overwrite: bool = False,
         chunk: int | None = None, progress=sys.stderr, command: list[str] | None = None,
         title: str | None = None) -> SweepOutcome:
     """Run ``spec`` into ``out`` (see the module doc); the report is written when every point is done.
 
+    A new sweep into an absent or empty ``out`` writes there (resumable); ``overwrite`` of an earlier sweep is a
+    transaction: the new sweep is written beside ``out`` and replaces it only when complete (interrupted, its
+    rows go to ``OUT.interrupted``, resumable there), so ``out`` holds the previous complete sweep or the new one.
+
     Args:
         engine: an engine of :mod:`diffbot_mj.sweep_engines` (default: threads on this machine's cores),
             entered here.
-        resume: continue the sweep in ``out`` (same spec required).
+        resume: continue the sweep in ``out`` (same spec, and rows that match its manifest, required).
         overwrite: replace an earlier sweep in ``out``.
         chunk: points per chunk (default :func:`default_chunk`).
 
@@ -794,85 +935,142 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
 
     Raises:
         UsageError: ``out`` holds something else, or the resumed sweep differs (named).
-        Interrupted: SIGINT / SIGTERM (the rows written so far stay, ready for ``--resume``).
+        SweepInterrupted: SIGINT / SIGTERM (the rows written so far stay, ready for ``--resume``).
     """
+    import shutil
+
     from . import sweep_engines as engines
-    from .outdir import OutputLock, signals_raise, validate_out
+    from .outdir import OutputLock, check_not_nested, current_command, sibling_names, signals_raise, validate_out
 
     out = validate_out(out)
     if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
         raise UsageError(f"--chunk {chunk!r}: must be a whole number >= 1 (points per chunk)")
+    command = current_command() if command is None else command
+    check_not_nested(out)
     engine = engine if engine is not None else engines.ThreadsEngine()
     out.absolute().parent.mkdir(parents=True, exist_ok=True)
     lock = OutputLock(out)
     with lock, signals_raise(), quiet_mujoco():
-        for note in lock.notes:
+        check_not_nested(out)
+        for note in lock.notes + _clean_killed_sweeps(out):
             print(f"diffbot sweep: {note}", file=sys.stderr)
-        csv_path, man_path = out / CSV_NAME, out / MANIFEST_NAME
         ident = spec.identity()
         done_rows = 0
         previous: dict | None = None
+        held = out.exists() and any(out.iterdir())
         if resume:
-            if not man_path.exists():
+            man_path = out / MANIFEST_NAME
+            if not man_path.is_file():
                 raise UsageError(f"--resume: {out} holds no sweep ({MANIFEST_NAME} missing); run without --resume")
-            previous = json.loads(man_path.read_text())
+            previous = load_manifest(man_path)
             diffs = _differences(previous, ident)
             if diffs:
                 raise UsageError(f"--resume: {out} holds a different sweep: " + "; ".join(diffs))
-            if previous.get("status") == "complete":
-                summ = _Summary(iter_rows(csv_path, spec))
+            complete = previous.get("status") == "complete"
+            done_rows = verify_rows(out, spec, previous, complete)
+            if complete:
+                summ = _Summary(iter_rows(out / CSV_NAME, spec))
                 oc = summ.outcome(spec.n_points, 0.0, previous.get("engine", {}).get("name", "?"))
                 oc.already_complete, oc.resumed_from = True, summ.n
                 return oc
-            if csv_path.exists():
-                done_rows = sum(1 for _ in iter_rows(csv_path, spec, repair=True))
-        elif out.exists() and any(out.iterdir()) and not overwrite:
+        elif held and not overwrite:
             raise UsageError(f"--out {out}: holds earlier results; pass --resume to continue the sweep in it, "
                              "--overwrite to replace it, or choose another directory")
+        elif held and not (out / MANIFEST_NAME).is_file():
+            raise UsageError(f"--out {out}: holds results of another command (no {MANIFEST_NAME}); --overwrite "
+                             "replaces an earlier sweep only: choose another directory")
+        # where the rows go: OUT itself (new or resumed), or beside it until the new sweep is complete
+        work = out.with_name(f"{sibling_names(out)[2]}{os.getpid()}") if held and not resume else out
+        interrupted_dir = out.with_name(sibling_names(out)[1])
+        csv_path, man_path = work / CSV_NAME, work / MANIFEST_NAME
         t0 = time.perf_counter()
-        with engine:
-            # the engine is up before --out is touched: a failed start leaves nothing behind
-            if not resume:
-                for f in (csv_path, man_path, out / "sweep.md", out / "sweep.png", *(out / m for m in MAP_NAMES)):
-                    f.unlink(missing_ok=True)
-                out.mkdir(parents=True, exist_ok=True)
-            startup = engine.startup_s
-            eng_desc = engine.describe()
-            n = spec.n_points
-            size = chunk or default_chunk(n, engine.workers)
-            start_time = _now()
-            man = _manifest(spec, eng_desc, "running", command,
-                            {"chunk": size, "start": start_time, "resumed_from": done_rows,
-                             "history": (previous or {}).get("history", []) + [
-                                 {"start": start_time, "resumed_from": done_rows, "engine": eng_desc}]})
-            _write_manifest(out, man)
-            if not csv_path.exists() or done_rows == 0:
-                from .outdir import write_atomic
-                write_atomic(csv_path, csv_text(columns(spec), [dict(zip(columns(spec), columns(spec)))]))
-            bounds = [(a, min(a + size, n)) for a in range(done_rows, n, size)]
-            prog = SweepProgress(progress, n, done_rows)
-            t_run = time.perf_counter()
-            cols = columns(spec)
-            with open(csv_path, "a", newline="") as fh:
-                for rows in engine.map_ordered(run_chunk if engine.in_process else run_chunk_quiet, spec, bounds):
-                    fh.write(csv_text(cols, rows))
-                    fh.flush()
-                    os.fsync(fh.fileno())
-                    prog.update(rows[-1]["index"] + 1)
-            seconds = time.perf_counter() - t_run
+        man: dict = {}
+        try:
+            with engine:
+                # the engine is up before --out is touched: a failed start leaves nothing behind
+                if work != out:
+                    if work.exists():
+                        shutil.rmtree(work)
+                    work.mkdir()
+                else:
+                    out.mkdir(parents=True, exist_ok=True)
+                startup = engine.startup_s
+                eng_desc = engine.describe()
+                n = spec.n_points
+                size = chunk or default_chunk(n, engine.workers)
+                start_time = _now()
+                if done_rows == 0:
+                    from .outdir import write_atomic
+                    write_atomic(csv_path, csv_text(columns(spec), [dict(zip(columns(spec), columns(spec)))]))
+                hasher, nbytes = _hash_file(csv_path)
+                man = _manifest(spec, eng_desc, "running", command,
+                                {"chunk": size, "start": start_time, "resumed_from": done_rows,
+                                 "rows": done_rows, "csv_bytes": nbytes, "csv_sha256": hasher.hexdigest(),
+                                 "history": (previous or {}).get("history", []) + [
+                                     {"start": start_time, "resumed_from": done_rows, "engine": eng_desc}]})
+                _write_manifest(work, man)
+                bounds = [(a, min(a + size, n)) for a in range(done_rows, n, size)]
+                prog = SweepProgress(progress, n, done_rows)
+                t_run = time.perf_counter()
+                cols = columns(spec)
+                with open(csv_path, "a", newline="") as fh:
+                    for rows in engine.map_ordered(run_chunk if engine.in_process else run_chunk_quiet, spec, bounds):
+                        text = csv_text(cols, rows).encode()
+                        fh.write(text.decode())
+                        fh.flush()
+                        os.fsync(fh.fileno())
+                        hasher.update(text)
+                        nbytes += len(text)
+                        # the manifest follows the rows: --resume checks the rows it records against it
+                        man.update(rows=rows[-1]["index"] + 1, csv_bytes=nbytes, csv_sha256=hasher.hexdigest())
+                        _write_manifest(work, man)
+                        prog.update(rows[-1]["index"] + 1)
+                seconds = time.perf_counter() - t_run
+        except Interrupted as e:
+            kept = resume_out = None
+            if man and csv_path.is_file():
+                man.update(status="interrupted", end=_now(), reason=str(e))
+                try:
+                    _write_manifest(work, man)
+                except OSError:
+                    pass
+                if work != out:
+                    if interrupted_dir.is_dir() and not interrupted_dir.is_symlink():
+                        shutil.rmtree(interrupted_dir)
+                    if not interrupted_dir.exists():
+                        os.rename(work, interrupted_dir)
+                        kept = resume_out = interrupted_dir
+                else:
+                    kept = resume_out = out
+            elif work != out:
+                shutil.rmtree(work, ignore_errors=True)
+            raise SweepInterrupted(e.signum, kept, resume_out) from None
+        except BaseException:
+            if work != out:
+                shutil.rmtree(work, ignore_errors=True)     # the previous sweep stays in OUT
+            raise
         rss_sweep = _peak_rss_mib()
         summ = _Summary(iter_rows(csv_path, spec))
         if summ.n != n:
             raise CheckFailed(f"{csv_path}: {summ.n} rows after the sweep, expected {n}")
         oc = summ.outcome(n, seconds, eng_desc["name"])
         oc.startup_s, oc.computed, oc.resumed_from = startup, n - done_rows, done_rows
-        write_report(out, spec, summ, title or default_title(spec), oc)
-        man.update({"status": "complete", "end": _now(), "seconds": seconds, "startup_s": startup,
-                    "wall_s": time.perf_counter() - t0, "counts": oc.counts, "verdict": "ok" if oc.ok else "failed",
-                    "n_not_ok": oc.n_not_ok,
-                    "not_ok": [{"index": i, "status": s, "reason": r} for i, s, r in oc.not_ok],
-                    "peak_rss_mib_after_points": rss_sweep, "peak_rss_mib_after_report": _peak_rss_mib()})
-        _write_manifest(out, man)
+        from .errors import critical_enter, critical_leave
+        critical_enter()                 # the report, the manifest and the exchange are not cut by a signal
+        try:
+            write_report(work, spec, summ, title or default_title(spec), oc)
+            man.update({"status": "complete", "end": _now(), "seconds": seconds, "startup_s": startup,
+                        "wall_s": time.perf_counter() - t0, "counts": oc.counts,
+                        "verdict": "ok" if oc.ok else "failed", "n_not_ok": oc.n_not_ok,
+                        "not_ok": [{"index": i, "status": s, "reason": r} for i, s, r in oc.not_ok],
+                        "peak_rss_mib_after_points": rss_sweep, "peak_rss_mib_after_report": _peak_rss_mib()})
+            _write_manifest(work, man)
+            if work != out:
+                from .outdir import exchange_into
+
+                exchange_into(work, out)
+        finally:
+            critical_leave()
         return oc
 
 
@@ -1119,7 +1317,7 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
 __all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "VERDICTS", "SweepSpec", "SweepOutcome", "parse_grid",
            "make_spec", "run_point", "run_chunk", "classify", "trajectory_status", "max_rel_error",
            "validity_columns", "run", "sweep", "read_rows", "write_report", "write_validity_map", "default_chunk",
-           "Interrupted", "speed_bound", "one_blas_thread", "quiet_mujoco", "run_chunk_quiet", "columns", "csv_text",
+           "Interrupted", "SweepInterrupted", "load_manifest", "verify_rows", "speed_bound", "one_blas_thread", "quiet_mujoco", "run_chunk_quiet", "columns", "csv_text",
            "iter_rows", "SweepProgress", "default_title", "validity_lines"]
 
 

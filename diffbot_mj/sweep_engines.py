@@ -21,11 +21,12 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from contextlib import contextmanager
+from pathlib import Path
 
 from .errors import UsageError
 
 
-__all__ = ["MAX_THREADS_PER_CORE", "usable_cores", "check_count", "ThreadsEngine", "RayEngine", "make_engine"]
+__all__ = ["stop_processes_using", "clean_dead_instances", "MAX_THREADS_PER_CORE", "usable_cores", "check_count", "ThreadsEngine", "RayEngine", "make_engine"]
 
 
 MAX_THREADS_PER_CORE = 4        # oversubscription beyond this only adds switching
@@ -133,6 +134,73 @@ def _warm(modules: Sequence[str]) -> int:
     return os.getpid()
 
 
+_DRIVER_FILE = "diffbot-driver.pid"
+
+
+def _processes_using(path: str) -> list[int]:
+    """PIDs (not this one) whose command line names ``path``: a local Ray instance's processes all do
+    (``--temp-dir``, ``--session-dir``, its sockets), and no other process has a reason to."""
+    pids = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit() or int(d) == os.getpid():
+            continue
+        try:
+            with open(f"/proc/{d}/cmdline", "rb") as fh:
+                if os.fsencode(path) in fh.read():
+                    pids.append(int(d))
+        except OSError:
+            continue
+    return pids
+
+
+def stop_processes_using(path: str, grace_s: float = 2.0) -> int:
+    """End every process of the Ray instance living in ``path`` (SIGTERM, then SIGKILL for those that
+    ignore it, as Ray's agents do); the number that had to be ended."""
+    import signal
+
+    pids = _processes_using(path)
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGTERM)
+        except OSError:
+            pass
+    t_end = time.monotonic() + grace_s
+    while time.monotonic() < t_end and _processes_using(path):
+        time.sleep(0.05)
+    for pid in _processes_using(path):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+    t_end = time.monotonic() + grace_s
+    while time.monotonic() < t_end and _processes_using(path):
+        time.sleep(0.05)
+    return len(pids)
+
+
+def clean_dead_instances(root: str = "/tmp") -> list[str]:
+    """Local Ray instances of sweeps whose driver died (SIGKILL cannot clean up): their processes ended and
+    their temporary folders removed. Only folders marked with this package's driver file are touched."""
+    done = []
+    for d in sorted(Path(root).glob("ray-*")):
+        marker = d / _DRIVER_FILE
+        try:
+            pid = int(marker.read_text().split()[0])
+        except (OSError, ValueError, IndexError):
+            continue
+        try:
+            os.kill(pid, 0)
+            continue                         # its driver still runs
+        except ProcessLookupError:
+            pass
+        except PermissionError:
+            continue
+        stop_processes_using(str(d), grace_s=1.0)
+        shutil.rmtree(d, ignore_errors=True)
+        done.append(str(d))
+    return done
+
+
 class RayEngine:
     """Chunks as Ray tasks (retried when a worker dies).
 
@@ -214,7 +282,10 @@ class RayEngine:
             for k, v in self._LOCAL_ENV.items():
                 self._saved_env[k] = os.environ.get(k)
                 os.environ[k] = v
+            clean_dead_instances()
             self.temp_dir = tempfile.mkdtemp(prefix="ray-", dir="/tmp")
+            with open(os.path.join(self.temp_dir, _DRIVER_FILE), "w") as fh:
+                fh.write(f"{os.getpid()}\n")
             # the token authenticating this instance's processes stays inside its temp dir, not in ~/.ray
             self._saved_env["RAY_AUTH_TOKEN_PATH"] = os.environ.get("RAY_AUTH_TOKEN_PATH")
             token = os.path.join(self.temp_dir, "auth_token")
@@ -256,6 +327,19 @@ class RayEngine:
                 self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
 
     def __exit__(self, *exc) -> None:
+        from .errors import Interrupted, critical_enter, critical_leave
+
+        critical_enter()                # a second signal must not cut the shutdown short (orphans)
+        try:
+            self._shutdown()
+        finally:
+            try:
+                critical_leave()
+            except Interrupted:
+                if exc[0] is None:
+                    raise
+
+    def _shutdown(self) -> None:
         import ray
 
         self._depth -= 1
@@ -263,7 +347,14 @@ class RayEngine:
             return
         self._remotes = {}              # bound to this instance of Ray
         if ray.is_initialized():
-            ray.shutdown()
+            try:
+                ray.shutdown()
+            except Exception:           # noqa: BLE001 - the processes are ended below in any case
+                pass
+        if self.temp_dir is not None:
+            # ray.shutdown leaves agents that ignore SIGTERM (and, when interrupted, more): end every process
+            # of this instance before its folder goes
+            stop_processes_using(self.temp_dir)
         for k, v in self._saved_env.items():
             if v is None:
                 os.environ.pop(k, None)

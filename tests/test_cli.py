@@ -90,13 +90,13 @@ def test_params_listing(capsys):
 
 def test_simulate_mujoco_and_compare(tmp_path, capsys):
     # dt = 2 ms keeps this quick (10000 RK4 steps); the agreement numbers are tested elsewhere.
-    assert main(["simulate", "--scenario", "fig8", "--model", "mujoco", "--dt", "0.002", "--out", str(tmp_path),
+    assert main(["simulate", "--scenario", "fig8", "--model", "mujoco", "--dt", "0.002", "--out", str(tmp_path / "s"),
                  "--csv-hz", "500"]) == 0
-    tr = analytic.Trajectory.read_csv(tmp_path / "trajectory.csv")
+    tr = analytic.Trajectory.read_csv(tmp_path / "s" / "trajectory.csv")
     assert tr.columns == COLUMNS and tr.data.shape == (10001, len(COLUMNS))
     ref = analytic.simulate_scenario("fig8", model="rigid", dt=0.002)
     assert np.max(np.abs(tr["y_B"] - ref["y_B"])) < 1e-4
-    contacts = analytic.Trajectory.read_csv(tmp_path / "contacts.csv")
+    contacts = analytic.Trajectory.read_csv(tmp_path / "s" / "contacts.csv")
     assert {"N_L", "N_P", "N_K", "fd_L", "fd_P", "slip_L", "slip_P"} <= set(contacts.columns)
     assert main(["compare", "--scenario", "fig8", "--dt", "0.002", "--out", str(tmp_path / "c")]) == 0
     out = capsys.readouterr().out

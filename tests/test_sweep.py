@@ -243,7 +243,10 @@ def test_resume_drops_a_torn_last_line_and_completes_equal(tmp_path):
     # a sweep killed while writing its third point: header, 2 rows, half a row
     (cut / "sweep.csv").write_text("".join(lines[:3]) + lines[3][: len(lines[3]) // 2])
     man = json.loads((ref / "sweep.manifest.json").read_text())
-    man["status"] = "running"
+    # what the sweep recorded after its second point was fsynced: the rows and the checksum of their bytes
+    import hashlib
+    kept = "".join(lines[:3]).encode()
+    man.update(status="running", rows=2, csv_bytes=len(kept), csv_sha256=hashlib.sha256(kept).hexdigest())
     (cut / "sweep.manifest.json").write_text(json.dumps(man))
     assert main([*ARGS, "--out", str(cut), "--resume"]) == 0
     assert (cut / "sweep.csv").read_text() == text
