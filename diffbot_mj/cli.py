@@ -450,19 +450,39 @@ def cmd_recover(args) -> int:
 
     src, dst = Path(args.src), Path(args.dst)
     rep = mcaplog.recover(src, dst)  # UsageError (exit 2) naming a bad SRC or DST
-    if rep.complete:
+    if rep.intact:
         state = "was complete, copied"
     elif rep.stopped_because.startswith("cut short"):
         state = f"was cut short ({rep.stopped_because})"
+    elif rep.altered and not rep.chunks_lost and not rep.skipped:
+        state = "was altered"
     else:
         state = f"was damaged ({rep.stopped_because})"
+    lost = "" if rep.messages_lost is None else f", {rep.messages_lost} message(s) lost"
     print(f"{args.src} {state}: wrote {args.dst} with {rep.chunks} intact chunk(s), {rep.messages} message(s), "
-          f"{rep.metadata} metadata and {rep.attachments} attachment record(s); {rep.chunks_lost} chunk(s) lost, "
-          f"{rep.bytes_dropped} byte(s) skipped"
+          f"{rep.metadata} metadata and {rep.attachments} attachment record(s); {rep.chunks_lost} chunk(s) lost"
+          f"{lost}, {rep.bytes_dropped} byte(s) skipped"
           + ("" if rep.last_log_time_ns is None else f"; last log time {rep.last_log_time_ns * 1e-9:.3f} s"))
-    if rep.chunks_lost:
-        print(f"diffbot recover: check failed: {rep.chunks_lost} chunk(s) of {args.src} could not be recovered "
-              f"(skipped byte ranges {list(rep.skipped)})", file=sys.stderr)
+    for a in rep.altered:
+        print(f"ALTERED: {a}")
+    for m in rep.metadata_lost:
+        print(f"LOST: metadata record {m!r} (in the source's index, not kept intact)")
+    for m in rep.attachments_lost:
+        print(f"LOST: attachment {m!r} (in the source's index, not kept intact)")
+    if rep.messages_unknown_channel:
+        print(f"LOST: {rep.messages_unknown_channel} message(s) whose channel record survives nowhere")
+    for u in rep.unverified:
+        print(f"UNVERIFIED: {u}")
+    if not rep.intact:
+        why = [f"{rep.chunks_lost} chunk(s) lost"] if rep.chunks_lost else []
+        why += [f"{len(rep.altered)} CRC check(s) failed"] if rep.altered else []
+        why += [f"{rep.bytes_dropped} byte(s) unreadable"] if rep.bytes_dropped and not rep.chunks_lost else []
+        why += [f"{len(rep.metadata_lost) + len(rep.attachments_lost)} indexed record(s) lost"] if (
+            rep.metadata_lost or rep.attachments_lost) else []
+        why += ["the source ends before its DataEnd, summary and footer"] if not why and not rep.complete else []
+        why += [f"{rep.messages_lost} message(s) lost"] if rep.messages_lost and not rep.chunks_lost else []
+        print(f"diffbot recover: check failed: {args.src} was not recovered whole: {'; '.join(why) or 'see above'}"
+              + (f" (skipped byte ranges {list(rep.skipped)})" if rep.skipped else ""), file=sys.stderr)
         return 1
     return 0
 

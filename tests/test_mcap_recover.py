@@ -150,12 +150,9 @@ def test_a_chunk_with_damaged_data_is_skipped_and_every_later_chunk_kept(origina
     src.write_bytes(bytes(bad))
     rep = recover(src, tmp_path / "fixed.mcap")
     assert (rep.chunks, rep.chunks_lost) == (len(chunks) - 1, 1)
-    if k == 0:
-        # the first chunk carries every schema and channel record (mcap's Writer puts them in the
-        # chunk that is open): the messages of the others cannot be decoded without them
-        assert rep.messages == 0 and rep.messages_unknown_channel == len(msgs) - per_chunk[0]
-        return
-    assert rep.messages_unknown_channel == 0
+    # k = 0: the first chunk carries every schema and channel record (mcap's Writer puts them in the chunk
+    # that is open); the summary's copies rebuild them, so the other chunks' messages are all kept
+    assert rep.messages_unknown_channel == 0 and rep.messages_lost == per_chunk[k]
     assert _messages(tmp_path / "fixed.mcap") == _without_chunk(msgs, per_chunk, k)
     check_file(tmp_path / "fixed.mcap")
     end = read_run(tmp_path / "fixed.mcap", topics=["/none"]).run_end

@@ -167,7 +167,10 @@ class RunWriter:
         self.chunk_size = int(chunk_size)
         self.chunk_span_ns = None if chunk_span_ns is None else int(chunk_span_ns)
         self._file = DirectFile(self.path)
-        self._w = Writer(self._file, chunk_size=_NEVER, compression=CompressionType.ZSTD, enable_crcs=True)
+        # enable_data_crcs: DataEnd carries the CRC of the whole data section, the one check that covers
+        # records without a CRC of their own (Header, Metadata, Attachments: this library writes their CRC as 0)
+        self._w = Writer(self._file, chunk_size=_NEVER, compression=CompressionType.ZSTD, enable_crcs=True,
+                         enable_data_crcs=True)
         self._w.start(profile=profile, library=library)
         # the batch path's view of the Writer's open chunk and statistics (see the module doc)
         cb = getattr(self._w, "_Writer__chunk_builder", None)

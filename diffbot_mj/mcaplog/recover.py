@@ -71,6 +71,12 @@ class RecoveryReport:
         last_log_time_ns: the last log time kept [ns] (None: no message).
         stopped_because: why reading ended (``footer``, ``data end``, ``cut short ...``).
         original_run_end: the source's own ``diffbot.run_end`` ({} if none survived).
+        altered: records a CRC says were changed, or possibly changed (a failed data-section or summary CRC
+            covers every record without a CRC of its own).
+        unverified: records kept that no CRC covers (a cut file has no DataEnd; a CRC of 0 means none).
+        messages_lost: messages of the source not kept, where its summary's statistics tell (else None).
+        metadata_lost, attachments_lost: names of the records the source's indexes list but that were not
+            kept intact.
     """
 
     complete: bool
@@ -86,10 +92,22 @@ class RecoveryReport:
     last_log_time_ns: int | None
     stopped_because: str
     original_run_end: dict = field(default_factory=dict)
+    altered: tuple[str, ...] = ()
+    unverified: tuple[str, ...] = ()
+    messages_lost: int | None = None
+    metadata_lost: tuple[str, ...] = ()
+    attachments_lost: tuple[str, ...] = ()
 
     @property
     def chunks_kept(self) -> int:
         return self.chunks
+
+    @property
+    def intact(self) -> bool:
+        """Nothing was lost or altered: every record of the source was kept, and every CRC it has is right."""
+        return (self.complete and not self.chunks_lost and not self.skipped and not self.messages_unknown_channel
+                and not self.altered and not self.metadata_lost and not self.attachments_lost
+                and not self.messages_lost)
 
 
 def _record_at(data: bytes, pos: int) -> tuple[int, int] | None:
@@ -171,15 +189,58 @@ def _check_paths(src: Path, dst: Path) -> bytes:
     return data
 
 
-def _indexed_chunk_count(data: bytes) -> int | None:
-    """Chunks in the source's own summary (None: no readable summary, e.g. a cut file)."""
-    from mcap.reader import make_reader
+_FOOTER = struct.Struct("<BQQQI")     # opcode, length (20), summary start, summary offset start, summary CRC
 
+
+@dataclass
+class _Summary:
+    """What the source's summary section says (empty where it has none, or it does not parse)."""
+
+    crc: str = "absent"                   # ok | mismatch | none (a CRC of 0) | absent (no footer or summary)
+    schemas: list = field(default_factory=list)
+    channels: list = field(default_factory=list)
+    chunks: int | None = None
+    messages: int | None = None
+    metadata: list = field(default_factory=list)       # (offset, name)
+    attachments: list = field(default_factory=list)    # (offset, name)
+
+
+def _read_summary(data: bytes) -> _Summary:
+    """The summary section through mcap's own records, its CRC checked against the footer's."""
+    from mcap.records import AttachmentIndex, ChunkIndex, MetadataIndex, Statistics
+
+    out = _Summary()
+    n = len(data)
+    pos = n - len(MAGIC) - _FOOTER.size
+    if pos < len(MAGIC) or data[-len(MAGIC):] != MAGIC:
+        return out
+    op, length, start, offset_start, crc = _FOOTER.unpack_from(data, pos)
+    if op != Opcode.FOOTER or length != 20 or start == 0 or not len(MAGIC) <= start <= pos:
+        return out
+    if crc == 0:
+        out.crc = "none"
+    else:
+        out.crc = "ok" if zlib.crc32(data[start:pos + 25]) == crc else "mismatch"
     try:
-        summary = make_reader(io.BytesIO(data)).get_summary()
-    except Exception:  # noqa: BLE001 - a damaged or absent summary: count without it
-        return None
-    return None if summary is None else len(summary.chunk_indexes)
+        for r in StreamReader(io.BytesIO(data[start:]), skip_magic=True).records:
+            if isinstance(r, Footer):
+                break
+            if isinstance(r, Schema):
+                out.schemas.append(r)
+            elif isinstance(r, Channel):
+                out.channels.append(r)
+            elif isinstance(r, ChunkIndex):
+                out.chunks = (out.chunks or 0) + 1
+            elif isinstance(r, Statistics):
+                out.messages = r.message_count
+            elif isinstance(r, MetadataIndex):
+                out.metadata.append((r.offset, r.name))
+            elif isinstance(r, AttachmentIndex):
+                out.attachments.append((r.offset, r.name))
+    except Exception:  # noqa: BLE001 - a damaged summary: what parsed before the damage
+        if out.crc == "ok":
+            out.crc = "mismatch"
+    return out
 
 
 def recover(src, dst) -> RecoveryReport:
@@ -211,6 +272,13 @@ def recover(src, dst) -> RecoveryReport:
         channel_map: dict[int, int] = {}   # source channel id -> output channel id
         schema_map: dict[int, int] = {0: 0}
         pending_channels: dict[int, Channel] = {}
+        pending_messages: dict[int, list] = {}     # source channel id -> messages waiting for its channel
+        kept_at: dict[int, tuple[str, str]] = {}   # source offset -> (kind, name) of a kept metadata/attachment
+        altered: list[str] = []
+        outside = {"header": 0, "metadata": 0, "attachments": 0, "definitions": 0}   # top-level, no CRC of their own
+        unverified_chunks = 0
+        data_crc = "absent"
+        summ = _read_summary(data)
         counts = {"chunks": 0, "lost": 0, "messages": 0, "metadata": 0, "attachments": 0, "unknown": 0}
         original: dict[str, str] = {}
         last_t: int | None = None
@@ -235,6 +303,8 @@ def recover(src, dst) -> RecoveryReport:
                     return
                 channel_map[r.id] = out.add_channel(r.topic, r.message_encoding, schema_map[r.schema_id],
                                                     dict(r.metadata))
+                for m in pending_messages.pop(r.id, []):
+                    emit(m)
             elif isinstance(r, Metadata):
                 if r.name == RUN_END:
                     original.update(r.metadata)  # replaced by the recovered one
@@ -247,7 +317,7 @@ def recover(src, dst) -> RecoveryReport:
             elif isinstance(r, Message):
                 cid = channel_map.get(r.channel_id)
                 if cid is None:
-                    counts["unknown"] += 1  # its channel record was lost: it cannot be decoded
+                    pending_messages.setdefault(r.channel_id, []).append(r)   # its channel may come later
                     return
                 out.add_message(cid, r.log_time, r.data)
                 counts["messages"] += 1
@@ -262,6 +332,14 @@ def recover(src, dst) -> RecoveryReport:
             skipped.append((start, n if nxt is None else nxt))
             return nxt
 
+        # schemas and channels of the summary first: a message whose channel record was in a lost chunk is
+        # still decodable (a later intact copy in the data section, if any, is used the same way)
+        for r in summ.schemas:
+            emit(r)
+        for r in summ.channels:
+            emit(r)
+        if head is not None and head[0] == Opcode.HEADER:
+            outside["header"] = 1
         pos: int | None = len(MAGIC)
         while pos is not None and not complete:
             bio = io.BytesIO(data)
@@ -311,27 +389,80 @@ def recover(src, dst) -> RecoveryReport:
                     for r in inner:
                         emit(r)
                     counts["chunks"] += 1
+                    unverified_chunks += rec.uncompressed_crc == 0
                 elif isinstance(rec, (DataEnd, Footer)):
                     complete = True
                     stopped = "data end" if isinstance(rec, DataEnd) else "footer"
+                    if isinstance(rec, DataEnd):
+                        if rec.data_section_crc == 0:
+                            data_crc = "none"
+                        else:
+                            data_crc = "ok" if zlib.crc32(data[:start]) == rec.data_section_crc else "mismatch"
                     bytes_read += end - start
                     break
+                elif isinstance(rec, Attachment):
+                    stored = struct.unpack_from("<I", data, end - 4)[0]
+                    if stored and zlib.crc32(data[start + 9:end - 4]) != stored:
+                        altered.append(f"attachment {rec.name!r} at byte {start}: its CRC does not match (not kept)")
+                    else:
+                        emit(rec)
+                        kept_at[start] = ("attachment", rec.name)
+                        outside["attachments"] += stored == 0
+                elif isinstance(rec, Metadata):
+                    emit(rec)
+                    kept_at[start] = ("metadata", rec.name)
+                    outside["metadata"] += 1
                 else:
+                    outside["definitions"] += isinstance(rec, (Schema, Channel))
                     emit(rec)
                 bytes_read += end - start
                 start = end
-        indexed = _indexed_chunk_count(data) if complete else None
+        counts["unknown"] = sum(len(v) for v in pending_messages.values())
+        indexed = summ.chunks
         lost = counts["lost"] if indexed is None else max(counts["lost"], indexed - counts["chunks"])
+        # what the checks say about records without a CRC of their own (header, metadata, attachments, top-level
+        # schemas and channels)
+        parts = [f"{v} {k}" for k, v in (("header", outside["header"]), ("metadata record(s)", outside["metadata"]),
+                                          ("attachment(s) without a CRC", outside["attachments"]),
+                                          ("schema/channel record(s) outside chunks", outside["definitions"])) if v]
+        covered = ", ".join(parts) or "no record"
+        unverified: list[str] = []
+        if data_crc == "mismatch":
+            altered.append(f"the data section's CRC (DataEnd) does not match: {covered} possibly altered")
+        elif data_crc in ("none", "absent"):
+            why = ("the source has no DataEnd record (it was cut)" if data_crc == "absent" and not complete
+                   else "the source's DataEnd carries no CRC" if data_crc == "none" else "the source has no DataEnd")
+            if parts:
+                unverified.append(f"{covered}: {why}, so no CRC covers them")
+        if unverified_chunks:
+            unverified.append(f"{unverified_chunks} chunk(s) written without a CRC")
+        if summ.crc == "mismatch":
+            altered.append("the summary's CRC (footer) does not match: its schemas, channels and indexes possibly "
+                           "altered" + (" (channels were rebuilt from it)" if summ.channels else ""))
+        trusted_index = summ.crc in ("ok", "none")
+        metadata_lost = tuple(nm for off, nm in summ.metadata if kept_at.get(off) != ("metadata", nm)) \
+            if trusted_index else ()
+        attachments_lost = tuple(nm for off, nm in summ.attachments if kept_at.get(off) != ("attachment", nm)) \
+            if trusted_index else ()
+        messages_lost = (max(0, summ.messages - counts["messages"]) if summ.messages is not None and trusted_index
+                         else None)
+        intact_so_far = not (lost or skipped or counts["unknown"] or altered or metadata_lost or attachments_lost
+                             or messages_lost)
         report = RecoveryReport(
-            complete=complete and lost == 0, chunks=counts["chunks"], chunks_lost=lost, messages=counts["messages"],
+            complete=complete and intact_so_far, chunks=counts["chunks"], chunks_lost=lost,
+            messages=counts["messages"],
             metadata=counts["metadata"], attachments=counts["attachments"],
             messages_unknown_channel=counts["unknown"], bytes_read=bytes_read,
             bytes_dropped=sum(b - a for a, b in skipped), skipped=tuple(skipped), last_log_time_ns=last_t,
-            stopped_because=stopped, original_run_end=dict(original))
+            stopped_because=stopped, original_run_end=dict(original), altered=tuple(altered),
+            unverified=tuple(unverified), messages_lost=messages_lost, metadata_lost=metadata_lost,
+            attachments_lost=attachments_lost)
         out.finish(last_metadata=(RUN_END, {
             "status": "recovered",
-            "reason": ("" if complete and lost == 0 else
-                       f"{lost} chunk(s) lost; {stopped}" + (f"; skipped bytes {skipped}" if skipped else "")),
+            "reason": ("" if report.intact else
+                       f"{lost} chunk(s) lost; {stopped}" + (f"; skipped bytes {skipped}" if skipped else "")
+                       + "".join(f"; {a}" for a in altered)),
+            "unverified": "; ".join(unverified),
             "t_end_s": "" if last_t is None else format_time_s(last_t),
             "chunks_kept": str(report.chunks), "chunks_lost": str(lost),
             "messages": str(report.messages), "messages_unknown_channel": str(report.messages_unknown_channel),
