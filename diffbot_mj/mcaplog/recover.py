@@ -197,6 +197,7 @@ class _Summary:
     """What the source's summary section says (empty where it has none, or it does not parse)."""
 
     crc: str = "absent"                   # ok | mismatch | none (a CRC of 0) | absent (no footer or summary)
+    start: int | None = None              # the summary's first byte, as the footer says
     schemas: list = field(default_factory=list)
     channels: list = field(default_factory=list)
     chunks: int | None = None
@@ -217,6 +218,7 @@ def _read_summary(data: bytes) -> _Summary:
     op, length, start, offset_start, crc = _FOOTER.unpack_from(data, pos)
     if op != Opcode.FOOTER or length != 20 or start == 0 or not len(MAGIC) <= start <= pos:
         return out
+    out.start = start
     if crc == 0:
         out.crc = "none"
     else:
@@ -278,6 +280,7 @@ def recover(src, dst) -> RecoveryReport:
         outside = {"header": 0, "metadata": 0, "attachments": 0, "definitions": 0}   # top-level, no CRC of their own
         unverified_chunks = 0
         data_crc = "absent"
+        data_end_at: int | None = None
         summ = _read_summary(data)
         counts = {"chunks": 0, "lost": 0, "messages": 0, "metadata": 0, "attachments": 0, "unknown": 0}
         original: dict[str, str] = {}
@@ -394,6 +397,7 @@ def recover(src, dst) -> RecoveryReport:
                     complete = True
                     stopped = "data end" if isinstance(rec, DataEnd) else "footer"
                     if isinstance(rec, DataEnd):
+                        data_end_at = end
                         if rec.data_section_crc == 0:
                             data_crc = "none"
                         else:
@@ -439,6 +443,14 @@ def recover(src, dst) -> RecoveryReport:
         if summ.crc == "mismatch":
             altered.append("the summary's CRC (footer) does not match: its schemas, channels and indexes possibly "
                            "altered" + (" (channels were rebuilt from it)" if summ.channels else ""))
+        if data_end_at is not None and summ.start is not None and summ.start != data_end_at:
+            altered.append(f"DataEnd ends at byte {data_end_at} but the footer puts the summary at byte {summ.start}: "
+                           "a record length between them is damaged")
+        if data_end_at is not None and summ.crc == "absent":
+            bare = struct.pack("<BQQQI", Opcode.FOOTER, 20, 0, 0, 0) + MAGIC     # a file without a summary
+            if data[data_end_at:] != bare:
+                altered.append(f"the summary and footer after DataEnd (bytes {data_end_at}..{n}) do not parse: "
+                               "the file's end is damaged")
         trusted_index = summ.crc in ("ok", "none")
         metadata_lost = tuple(nm for off, nm in summ.metadata if kept_at.get(off) != ("metadata", nm)) \
             if trusted_index else ()
