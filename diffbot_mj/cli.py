@@ -30,13 +30,20 @@ from .errors import CheckFailed, DiffbotError, Interrupted, UsageError
 from .outdir import OutputDir, json_safe, signals_raise
 
 
-__all__ = ["run_one", "DEFAULT_MAX_MEMORY_GB", "version_text", "cmd_params", "cmd_steady_state", "cmd_simulate",
+__all__ = ["run_one", "DEFAULT_MAX_MEMORY_GB", "DEFAULT_MAX_STEPS", "STEPS_PER_S", "version_text", "cmd_params", "cmd_steady_state", "cmd_simulate",
            "cmd_compare", "cmd_recover", "cmd_sweep", "cmd_reproduce", "cmd_run_all", "build_parser", "main"]
 
 
 log = logging.getLogger("diffbot_mj")
 
 DEFAULT_MAX_MEMORY_GB = 4.0
+#: a recorded MuJoCo run goes at about 12,500 steps/s on this 2-core machine (README "Speed": fig9's 20,000
+#: steps in 1.6 s); the default --max-steps is an hour of that
+STEPS_PER_S = 12_500
+DEFAULT_MAX_STEPS = float(3600 * STEPS_PER_S)
+#: MuJoCo runs per step of the run itself: compare and --converge rerun the convergence variants (dt/2
+#: counts twice, the halved contact time constant and the other cone once each) after the run
+_CONVERGE_RUNS = 1 + 2 + 1 + 1
 
 #: measured peak memory per recorded sample [bytes] (fig9, dt 1e-3 vs 1e-4, /usr/bin/time):
 #: compare (MuJoCo row + both analytic references + CSV) 1.05 kB; an analytic simulate 0.7 kB
@@ -73,8 +80,36 @@ def _run_args(p: argparse.ArgumentParser, mujoco_only_note: str = "") -> None:
                         "without reaction; broken assumptions fail the run) or real (rotor bodies, mu 1, default "
                         f"contacts; slip, lift-off, tipping are findings) (default paper){mujoco_only_note}")
     p.add_argument("--no-log", action="store_true", help="do not write DIR/run.mcap")
+    _limit_args(p)
+
+
+def _limit_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-memory-gb", type=float, default=DEFAULT_MAX_MEMORY_GB,
                    help=f"refuse a run estimated to need more memory (default {DEFAULT_MAX_MEMORY_GB:g})")
+    p.add_argument("--max-steps", type=float, default=DEFAULT_MAX_STEPS, metavar="N",
+                   help=f"refuse a run estimated to take more MuJoCo steps (default {DEFAULT_MAX_STEPS:g}: about "
+                        f"an hour at the {STEPS_PER_S:,} recorded steps/s of this 2-core machine)")
+
+
+def _check_steps(steps: float, max_steps: float, what: str, hint: str = "use a larger --dt or a shorter run") -> None:
+    """Refuse work estimated beyond ``--max-steps`` (exit 2, with the estimate)."""
+    if isinstance(max_steps, int) and not isinstance(max_steps, bool):
+        max_steps = float(max_steps)
+    if not (isinstance(max_steps, float) and math.isfinite(max_steps) and max_steps > 0):
+        raise UsageError(f"--max-steps = {max_steps!r}: must be a finite number of steps > 0")
+    log.debug("%s: estimated %.3g MuJoCo steps (about %.3g s at %d steps/s)", what, steps, steps / STEPS_PER_S,
+              STEPS_PER_S)
+    if steps > max_steps:
+        raise UsageError(f"{what}: estimated {steps:.3g} MuJoCo steps, about {_duration(steps / STEPS_PER_S)} at "
+                         f"{STEPS_PER_S:,} steps/s; over --max-steps {max_steps:.3g}. {hint[0].upper() + hint[1:]}, "
+                         "or raise --max-steps if it is meant")
+
+
+def _duration(s: float) -> str:
+    for unit, n in (("years", 3.15e7), ("days", 86400), ("hours", 3600), ("minutes", 60)):
+        if s >= n:
+            return f"{s / n:.3g} {unit}"
+    return f"{s:.3g} s"
 
 
 def _live_args(p: argparse.ArgumentParser) -> None:
@@ -92,6 +127,9 @@ def _live_args(p: argparse.ArgumentParser) -> None:
 
 def _start_live(args) -> tuple[contextlib.AbstractContextManager, tuple]:
     """(context that stops the live stream, the run log's sinks); the server listens from here on."""
+    if args.live_host is not None and not args.live_host.strip():
+        raise UsageError("--live-host is empty: give an address to listen on, e.g. 127.0.0.1 (the default), "
+                         "or drop the option")
     given = [o for o, v in (("--live-host", args.live_host), ("--speed", args.speed)) if v is not None]
     if args.live is None:
         if given:
@@ -210,6 +248,30 @@ def _mujoco_options(args, model: str) -> tuple[str, str]:
     return args.motor or DEFAULT_MOTOR, args.integrator or DEFAULT_INTEGRATOR
 
 
+def _preflight_numbers(args, sc, params: Params) -> None:
+    """The parameters checked against the range of a double before anything runs: the analytic steady
+    state at full duty and the motor's electrical time constant must be finite numbers (exit 2 naming the
+    parameters the user set), else the run would end in an overflow blamed on something else."""
+    p = sc.params(params)
+    given = _explicit(args)
+    named = ", ".join(f"{k} = {v!r}" for k, v in given.items()) or "the defaults"
+    tau = p.L / (p.R + 2 * p.R_z)
+    if not (math.isfinite(p.R + 2 * p.R_z) and tau > 0 and math.isfinite(tau)):
+        raise UsageError(f"R = {p.R!r}, R_z = {p.R_z!r}, L = {p.L!r}: the motor's electrical time constant "
+                         f"L / (R + 2 R_z) = {tau!r} s is not a positive finite number; the parameters set "
+                         f"({named}) leave the range of numbers (see 'diffbot params')")
+    try:
+        ss = analytic.steady_state(p, 1.0, 1.0)
+    except Exception as e:  # noqa: BLE001 - the model cannot even be solved: the parameters are the cause
+        raise UsageError(f"the analytic model's steady state at full duty cannot be computed with {named}: {e}") \
+            from None
+    bad = {k: v for k, v in ss.items() if not math.isfinite(v)}
+    if bad:
+        raise UsageError(f"with {named} the analytic model's steady state at full duty is not finite ("
+                         + ", ".join(f"{k} = {v!r}" for k, v in bad.items()) + "): the parameters leave the range "
+                         "of numbers a run can hold (see 'diffbot params' for the defaults)")
+
+
 def _preflight_mujoco(sc, params: Params, dt: float, integrator: str, motor: str, physics: str = "paper") -> None:
     """Compile the robot once before anything is written: a configuration MuJoCo or the
     plugin refuses (e.g. an inductance whose current loop is unstable at this dt) is bad
@@ -306,8 +368,11 @@ def cmd_simulate(args) -> int:
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco" if args.model == "mujoco" else "analytic", args.max_memory_gb,
                   f"simulate {sc.name} at dt = {args.dt:g} s")
+    _check_steps(float(n) if args.model == "mujoco" else 0.0, args.max_steps,
+                 f"simulate {sc.name} at dt = {args.dt:g} s")
     csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
     physics = _physics(args)
+    _preflight_numbers(args, sc, params)
     if args.model == "mujoco":
         _route_mujoco_warnings()
         _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
@@ -401,7 +466,10 @@ def cmd_compare(args) -> int:
     sc = case_scenario(tgt, params) if tgt.name in analytic.CASES else tgt
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco", args.max_memory_gb, f"compare {args.scenario} at dt = {args.dt:g} s")
+    _check_steps(float(n) * (1 + _CONVERGE_RUNS), args.max_steps, f"compare {args.scenario} at dt = {args.dt:g} s "
+                 "(the run and its first event's convergence reruns)")
     csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
+    _preflight_numbers(args, sc, params)
     _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
     live, sinks = _start_live(args)
     with live, OutputDir(args.out, overwrite=args.overwrite) as od, contextlib.ExitStack() as log_stack:
@@ -504,6 +572,7 @@ def cmd_sweep(args) -> int:
                             integrator=args.integrator, physics=_physics(args), converge=args.converge)
         if args.resume and args.overwrite:
             raise UsageError("--resume and --overwrite exclude each other: continue the sweep in --out, or replace it")
+        _check_sweep_work(spec, args)
         engine = engines.make_engine(args.engine, threads=args.threads, address=args.address, workers=args.workers)
         oc = sw.run(spec, args.out, engine, resume=args.resume, overwrite=args.overwrite, chunk=args.chunk)
     except sw.SweepInterrupted as e:
@@ -530,6 +599,36 @@ def cmd_sweep(args) -> int:
         print(f"diffbot sweep: check failed: {oc.failure()}", file=sys.stderr)
         return CheckFailed.exit_code
     return 0
+
+
+def _check_sweep_work(spec, args) -> None:
+    """A sweep's physics steps and memory, estimated before anything starts (exit 2 beyond the limits)."""
+    from diffbot_mj.sweep import SETTLE_S
+
+    def count(n: int) -> str:
+        return f"{n:,}" if n < 10**12 else f"{n:.3g}"
+
+    what = f"sweep of {count(spec.n_points)} point(s) x {count(spec.n_steps)} steps (dt = {spec.dt:g} s)"
+    per_point = (spec.n_steps + SETTLE_S / spec.dt) * (1 + (_CONVERGE_RUNS if spec.converge else 0))
+    _check_steps(spec.n_points * per_point, args.max_steps, what, "use fewer grid values, a larger --dt or a "
+                 "shorter --t-end")
+    max_gb = args.max_memory_gb
+    if not (math.isfinite(max_gb) and max_gb > 0):
+        raise UsageError(f"--max-memory-gb = {max_gb!r}: must be a finite number > 0")
+    from diffbot_mj.sweep_engines import usable_cores
+
+    workers = args.threads or args.workers or usable_cores()
+    # each worker records its point's trajectory; the sweep keeps ~26 bytes a point (the summary) and a
+    # chunk list (~100 bytes a chunk of >= 1 point)
+    need = (_BASE_BYTES + workers * (spec.n_steps + 1) * _BYTES_PER_SAMPLE["mujoco"]
+            + spec.n_points * (26 + 100))
+    log.debug("%s: estimated %.3g GB of memory", what, need / 1e9)
+    if need > max_gb * 1e9:
+        raise UsageError(f"{what}: estimated {need / 1e9:.3g} GB of memory ({workers} worker(s) x "
+                         f"{count(spec.n_steps + 1)} samples x {_BYTES_PER_SAMPLE['mujoco'] / 1e3:.1f} kB, plus "
+                         f"{count(spec.n_points)} points x 126 bytes, plus {_BASE_BYTES / 1e9:.1f} GB); over "
+                         f"--max-memory-gb {max_gb:g}. Use fewer points or a shorter --t-end, or raise "
+                         "--max-memory-gb")
 
 
 def cmd_reproduce(args) -> int:
@@ -579,10 +678,24 @@ class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
         return f"{text} (default {d:g})" if isinstance(d, float) else f"{text} (default {d})"
 
 
+class _Once(argparse._StoreAction):
+    """A single-valued option given twice is refused (argparse would keep the last one silently)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        seen = namespace.__dict__.setdefault("_given_once", {})
+        if self.dest in seen:
+            parser.error(f"{option_string} is given twice ({seen[self.dest]!r} and {values!r}); give it once")
+        seen[self.dest] = values
+        super().__call__(parser, namespace, values, option_string)
+
+
 def _plain_help(ap: argparse.ArgumentParser) -> None:
-    """The formatter on every (sub)parser; a subcommand without a description gets its one-line help."""
+    """The formatter on every (sub)parser; a subcommand without a description gets its one-line help;
+    every single-valued option refuses to be given twice."""
     ap.formatter_class = _HelpFormatter
     for a in ap._actions:
+        if type(a) is argparse._StoreAction and a.option_strings:
+            a.__class__ = _Once
         if isinstance(a, argparse._SubParsersAction):
             helps = {c.dest: c.help for c in a._choices_actions}
             for name, sp in a.choices.items():
@@ -681,6 +794,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--chunk", type=int, default=None, help="points per chunk (default: auto, at most 64)")
     p.add_argument("--resume", action="store_true", help="continue the sweep in --out (same grid and parameters)")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier sweep in --out")
+    _limit_args(p)
     _params_args(p)
     p.set_defaults(fn=cmd_sweep)
 

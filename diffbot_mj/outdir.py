@@ -567,8 +567,14 @@ class OutputDir:
                     dst = self.interrupted_path / rel
                     dst.parent.mkdir(parents=True, exist_ok=True)
                     os.replace(f, dst)
-                self.notes.append(f"a run (PID {pid}) was killed before it finished; its log is kept in "
-                                  f"{self.interrupted_path} (restore it with 'diffbot recover')")
+                note = (f"a run (PID {pid}) was killed before it finished; its log is kept in "
+                        f"{self.interrupted_path} (restore it with 'diffbot recover')")
+                self.notes.append(note)
+                # what is known of the killed run: it left no manifest of its own
+                write_json(self.interrupted_path / "manifest.json", {
+                    "status": "killed", "reason": f"PID {pid} ended without cleaning up (SIGKILL, power loss)",
+                    "pid": pid, "kept": [str(f.relative_to(tmp)) for f in logs], "found_by": self.command,
+                    "found": _now()})
             shutil.rmtree(tmp, ignore_errors=True)
 
     # -- leaving

@@ -883,11 +883,21 @@ def render_experiment(job: RenderJob) -> RenderResult:
     return RenderResult(images, files, time.perf_counter() - t0, frames)
 
 
-def _worker_init() -> None:
+def _worker_init(parent: int | None = None) -> None:
+    import ctypes
+    import os
     import signal
 
     # the parent owns the signals (it ends this worker); a terminal's Ctrl-C reaches the whole group
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # a parent that is killed (SIGKILL: it cannot end its workers) takes this worker with it at once,
+    # instead of leaving it to render on and fail on the closed pipe (PR_SET_PDEATHSIG, Linux)
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+    if parent is not None and os.getppid() != parent:
+        os._exit(1)                      # the parent died before the line above took effect
 
 
 class RenderPool:
@@ -903,7 +913,10 @@ class RenderPool:
 
         if workers < 1:
             raise ValueError(f"RenderPool: workers is {workers}; must be >= 1")
-        self._pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_worker_init)
+        import os
+
+        self._pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_worker_init,
+                                                               initargs=(os.getpid(),))
 
     def submit(self, job: RenderJob):
         """Queue a job; returns an AsyncResult whose ``get()`` is its :class:`RenderResult`."""

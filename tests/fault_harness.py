@@ -1,0 +1,192 @@
+"""Random-signal fault injection over the whole life of a command (used by tests/test_fault_harness.py and
+benchmarks/bench_faults.py).
+
+A *chain* runs one command again and again with ``--overwrite --out OUT`` on the same OUT. Each trial sends
+SIGINT, SIGTERM or SIGKILL (seeded choice) at a uniformly random time between the start and 1.1 times the
+command's clean running time, and then checks:
+
+* the exit code: the command's own (it finished first, or the signal came after the commit) or 128 + N;
+* OUT holds a complete result: its manifest says ``complete`` (or ``failed``: a named check of a finished
+  run) and it has exactly the files of a clean run; an interrupted trial left the previous result in place,
+  a finished one the new result;
+* ``OUT.interrupted``, if there, has its manifest; no ``.OUT.tmp-*`` and no ``OUT.lock`` remain;
+* no process of the trial remains (every process it started inherits a marker in its environment, found in
+  ``/proc/*/environ``).
+
+SIGKILL cannot clean up: after one, the checks are made after the next trial (or a final clean run) on the
+same OUT, which must have removed what the killed one left.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+DIFFBOT = str(Path(sys.executable).with_name("diffbot"))
+MARKER = "DIFFBOT_FAULT_TRIAL"
+SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
+
+
+@dataclass
+class Chain:
+    """One command under fault injection and what the trials found."""
+
+    name: str
+    argv: list[str]
+    manifest: str = "manifest.json"
+    life_s: float = 0.0
+    rc_clean: int | None = None
+    files: frozenset = frozenset()
+    outcomes: collections.Counter = field(default_factory=collections.Counter)
+    failures: list[str] = field(default_factory=list)
+
+
+def _files(out: Path) -> frozenset:
+    return frozenset(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+
+
+def _manifest(out: Path, name: str) -> dict | None:
+    try:
+        return json.loads((out / name).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def marked_processes(marker: str) -> list[int]:
+    """PIDs whose environment holds ``MARKER=marker`` (a trial's processes, its children included)."""
+    needle = f"{MARKER}={marker}".encode()
+    found = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/environ", "rb") as fh:
+                if needle in fh.read().split(b"\0"):
+                    found.append(int(d))
+        except OSError:
+            continue
+    return found
+
+
+def _wait_gone(marker: str, timeout: float = 5.0) -> list[int]:
+    t_end = time.monotonic() + timeout
+    while True:
+        left = marked_processes(marker)
+        if not left or time.monotonic() > t_end:
+            return left
+        time.sleep(0.05)
+
+
+def _start(argv: list[str], out: Path, marker: str, cwd: Path) -> subprocess.Popen:
+    env = dict(os.environ, **{MARKER: marker, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"})
+    return subprocess.Popen([DIFFBOT, *argv, "--overwrite", "--out", str(out)], cwd=cwd, env=env,
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+def _check(ch: Chain, out: Path, rc: int | None, sig: int | None, before_end: str | None, what: str) -> str | None:
+    """The state after a trial (or after the run that follows a SIGKILL); the new manifest's end time."""
+    parent = out.parent
+    name = out.name
+    if rc is not None and rc not in (ch.rc_clean, 128 + (sig or 0)):
+        ch.failures.append(f"{what}: exit {rc}, expected {ch.rc_clean} or {128 + (sig or 0)}")
+    man = _manifest(out, ch.manifest)
+    if man is None or man.get("status") not in ("complete", "failed"):
+        ch.failures.append(f"{what}: {out} holds no complete result (manifest {man and man.get('status')!r})")
+    elif _files(out) != ch.files:
+        ch.failures.append(f"{what}: {out} holds a mixed result: {sorted(_files(out) ^ ch.files)}")
+    leftovers = sorted(p.name for p in parent.iterdir() if p.name.startswith(f".{name}.tmp-") or p.name == f"{name}.lock")
+    if leftovers:
+        ch.failures.append(f"{what}: left {leftovers}")
+    intr = parent / f"{name}.interrupted"
+    if intr.exists() and _manifest(intr, ch.manifest) is None:
+        ch.failures.append(f"{what}: {intr} has no {ch.manifest}")
+    return None if man is None else man.get("end")
+
+
+def calibrate(ch: Chain, work: Path) -> None:
+    """One clean run: its running time, exit code and files are what every trial is checked against."""
+    out = work / ch.name
+    marker = uuid.uuid4().hex
+    t0 = time.monotonic()
+    p = _start(ch.argv, out, marker, work)
+    _, err = p.communicate(timeout=600)
+    ch.life_s = time.monotonic() - t0
+    ch.rc_clean = p.returncode
+    if p.returncode not in (0, 1):
+        raise RuntimeError(f"{ch.name}: the clean run failed ({p.returncode}): {err.decode()[-2000:]}")
+    ch.files = _files(out)
+
+
+def run_chain(ch: Chain, work: Path, trials: int, seed: int, timeout_s: float = 300.0) -> Chain:
+    """``trials`` random signals over the life of ``ch`` (calibrated first if not yet)."""
+    if not ch.files:
+        calibrate(ch, work)
+    rnd = random.Random(seed)
+    out = work / ch.name
+    killed: list[str] = []                    # markers of SIGKILLed trials, checked after the next run
+    for i in range(trials):
+        sig = rnd.choice(SIGNALS)
+        delay = rnd.uniform(0.0, 1.1 * ch.life_s)
+        if killed:
+            delay = float("inf")              # the run after a SIGKILL runs to its end: it must clean up
+        marker = uuid.uuid4().hex
+        before = (_manifest(out, ch.manifest) or {}).get("end")
+        p = _start(ch.argv, out, marker, work)
+        try:
+            p.wait(timeout=None if delay == float("inf") else delay)
+            sent = False
+        except subprocess.TimeoutExpired:
+            p.send_signal(sig)
+            sent = True
+        try:
+            _, err = p.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.communicate()
+            ch.failures.append(f"trial {i}: hung {timeout_s:g} s after {signal.Signals(sig).name}")
+            continue
+        what = (f"trial {i} ({signal.Signals(sig).name} at {delay:.2f} s, exit {p.returncode})" if sent else
+                f"trial {i} (no signal: it ended first, exit {p.returncode})")
+        if b"Traceback" in err:
+            ch.failures.append(f"{what}: a traceback: {err.decode()[-1500:]}")
+        if sent and sig == signal.SIGKILL:
+            killed.append(marker)
+            ch.outcomes["SIGKILL (checked after the next run)"] += 1
+            continue
+        n_fail = len(ch.failures)
+        end = _check(ch, out, p.returncode, sig if sent else None, before, what)
+        if len(ch.failures) > n_fail:
+            ch.failures[-1] += f"\n    stderr: {err.decode(errors='replace')[-600:]}"
+        for m in killed:                      # what the SIGKILLed runs before left must be gone now
+            if _wait_gone(m, 10.0):
+                ch.failures.append(f"{what}: processes of an earlier SIGKILLed trial remain: {marked_processes(m)}")
+        killed.clear()
+        left = _wait_gone(marker)
+        if left:
+            ch.failures.append(f"{what}: stray processes {left}")
+        if delay == float("inf"):
+            ch.outcomes["clean run after a SIGKILL (cleaned up)"] += 1
+        elif not sent or p.returncode == ch.rc_clean:
+            ch.outcomes["finished (new result)"] += 1
+        elif end == before:
+            ch.outcomes[f"{signal.Signals(sig).name} (previous result kept)"] += 1
+        else:
+            ch.outcomes[f"{signal.Signals(sig).name} after the commit (new result, exit 128+N)"] += 1
+    if killed:                                # a final clean run cleans what the last SIGKILL left
+        marker = uuid.uuid4().hex
+        p = _start(ch.argv, out, marker, work)
+        p.communicate(timeout=600)
+        _check(ch, out, p.returncode, None, None, "the run after the last SIGKILL")
+        for m in killed:
+            if _wait_gone(m, 10.0):
+                ch.failures.append(f"processes of a SIGKILLed trial remain after the next run: {marked_processes(m)}")
+    return ch
