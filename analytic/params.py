@@ -322,6 +322,15 @@ def explicit_overrides(toml: str | Path | None = None,
 def resolve(toml: str | Path | None = None, assignments: list[str] | tuple[str, ...] = (),
             base: Params = PAPER, **overrides: float) -> Params:
     """Base preset, then the TOML file, then ``--set`` items, then keyword overrides."""
-    changes = explicit_overrides(toml, assignments)
+    from_file = dict(read_toml(toml)) if toml is not None else {}
+    changes = dict(from_file)
+    changes.update(parse_assignments(list(assignments)))
     changes.update(overrides)
-    return base.replace(**changes) if changes else base
+    try:
+        return base.replace(**changes) if changes else base
+    except ParameterError as e:
+        # a value of the file that is out of range: name the file it came from
+        m = re.match(r"parameter (\w+) =", str(e))
+        if m and m.group(1) in from_file and changes.get(m.group(1)) == from_file[m.group(1)]:
+            raise ParameterError(f"--params {toml}: {e}") from None
+        raise

@@ -642,7 +642,24 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def _check_gl_environment() -> None:
+    """MUJOCO_GL checked before anything runs (MuJoCo's renderer reads it when the first frame is drawn)."""
+    import os
+
+    try:
+        import mujoco.rendering.classic.gl_context  # noqa: F401 - it validates MUJOCO_GL on import
+    except ImportError:
+        return                                    # another MuJoCo layout: render names the problem itself
+    except RuntimeError as e:
+        if "MUJOCO_GL" not in str(e):
+            raise
+        raise UsageError(f"environment: MUJOCO_GL = {os.environ.get('MUJOCO_GL')!r} is not a value MuJoCo "
+                         "accepts (on Linux: osmesa or egl for off-screen renders, glx or glfw with a display); "
+                         "e.g. MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa") from None
+
+
 def cmd_run_all(args) -> int:
+    _check_gl_environment()                   # before run_all's imports, which load the renderer
     from diffbot_mj.run_all import run_all
 
     _route_mujoco_warnings()
@@ -931,6 +948,12 @@ def _main(argv: list[str]) -> int:
         print(f"diffbot {cmd}: {e if isinstance(e, Interrupted) else 'interrupted by SIGINT'}", file=sys.stderr)
         return code
     except BaseException as e:                  # noqa: BLE001 - every error gets a named exit code
+        from .errors import interrupt_in
+
+        sig = interrupt_in(e)
+        if sig is not None:                     # a signal during a lazy import surfaces as an ImportError
+            print(f"diffbot {cmd}: {sig}", file=sys.stderr)
+            return sig.exit_code
         if args.debug:
             raise
         return _report(cmd, e)

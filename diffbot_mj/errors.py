@@ -16,7 +16,7 @@ from __future__ import annotations
 
 
 __all__ = ["DiffbotError", "UsageError", "CheckFailed", "Diverged", "Interrupted", "EXIT_OK", "EXIT_CHECK_FAILED",
-           "EXIT_USAGE", "deliver_signal", "critical_enter", "critical_leave", "signal_pending"]
+           "EXIT_USAGE", "deliver_signal", "critical_enter", "critical_leave", "signal_pending", "interrupt_in"]
 
 
 EXIT_OK = 0
@@ -107,3 +107,19 @@ def critical_leave() -> None:
     if _critical_depth == 0 and _pending_signal is not None:
         sig, _pending_signal = _pending_signal, None
         raise Interrupted(sig)
+
+
+def interrupt_in(exc: BaseException | None) -> Interrupted | None:
+    """The :class:`Interrupted` behind ``exc``, if a signal caused it.
+
+    A signal that arrives while a C extension module initialises (numpy, scipy, MuJoCo load lazily inside a
+    command) raises in the middle of its import, which Python reports as ``ImportError: initialization
+    failed`` with the interrupt as its context.
+    """
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, Interrupted):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None

@@ -38,7 +38,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from .errors import CheckFailed, Interrupted, UsageError, critical_enter, critical_leave, deliver_signal
+from .errors import (CheckFailed, Interrupted, UsageError, critical_enter, critical_leave, deliver_signal,
+                     interrupt_in)
 
 
 __all__ = ["OutputDir", "OutputLock", "write_atomic", "write_json", "versions", "git_commit", "signals_raise",
@@ -618,9 +619,12 @@ class OutputDir:
                 reason = str(exc) or etype.__name__
                 if issubclass(etype, KeyboardInterrupt):
                     reason = "interrupted by SIGINT"
+                behind = interrupt_in(exc)
+                if behind is not None:
+                    reason = str(behind)
                 # SystemExit: a library's own signal handler ended the process (128 + N)
                 status = ("interrupted" if issubclass(etype, (Interrupted, KeyboardInterrupt, SystemExit))
-                          else "failed")
+                          or behind is not None else "failed")
                 self._to_interrupted(status, reason)
         finally:
             self.lock.release()

@@ -1026,29 +1026,39 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
                         _write_manifest(work, man)
                         prog.update(rows[-1]["index"] + 1)
                 seconds = time.perf_counter() - t_run
-        except Interrupted as e:
-            kept = resume_out = None
-            if man and csv_path.is_file():
-                man.update(status="interrupted", end=_now(), reason=str(e))
-                try:
-                    _write_manifest(work, man)
-                except OSError:
-                    pass
+        except BaseException as e0:
+            from .errors import critical_enter, critical_leave, interrupt_in
+
+            e = interrupt_in(e0)            # a signal, also one that cut a lazy import short
+            if e is None:
                 if work != out:
-                    if interrupted_dir.is_dir() and not interrupted_dir.is_symlink():
-                        shutil.rmtree(interrupted_dir)
-                    if not interrupted_dir.exists():
-                        os.rename(work, interrupted_dir)
-                        kept = resume_out = interrupted_dir
-                else:
-                    kept = resume_out = out
-            elif work != out:
-                shutil.rmtree(work, ignore_errors=True)
+                    shutil.rmtree(work, ignore_errors=True)     # the previous sweep stays in OUT
+                raise
+            kept = resume_out = None
+            critical_enter()                # a second signal must not cut the keeping of the rows
+            try:
+                if man and csv_path.is_file():
+                    man.update(status="interrupted", end=_now(), reason=str(e))
+                    try:
+                        _write_manifest(work, man)
+                    except OSError:
+                        pass
+                    if work != out:
+                        if interrupted_dir.is_dir() and not interrupted_dir.is_symlink():
+                            shutil.rmtree(interrupted_dir)
+                        if not interrupted_dir.exists():
+                            os.rename(work, interrupted_dir)
+                            kept = resume_out = interrupted_dir
+                    else:
+                        kept = resume_out = out
+                elif work != out:
+                    shutil.rmtree(work, ignore_errors=True)
+            finally:
+                try:
+                    critical_leave()
+                except Interrupted:
+                    pass
             raise SweepInterrupted(e.signum, kept, resume_out) from None
-        except BaseException:
-            if work != out:
-                shutil.rmtree(work, ignore_errors=True)     # the previous sweep stays in OUT
-            raise
         rss_sweep = _peak_rss_mib()
         summ = _Summary(iter_rows(csv_path, spec))
         if summ.n != n:

@@ -318,6 +318,7 @@ class RayEngine:
                 raise UsageError(f"--engine ray: the local Ray instance came up on {node_ip}, not 127.0.0.1; "
                                  "refusing to run beyond loopback")
         else:
+            self._check_reachable()
             try:
                 ray.init(address=self.address, log_to_driver=False, logging_level="WARNING", configure_logging=False)
             except Exception as e:
@@ -338,6 +339,25 @@ class RayEngine:
             except Interrupted:
                 if exc[0] is None:
                     raise
+
+    def _check_reachable(self) -> None:
+        """A HOST:PORT address must answer before Ray is asked (its own message for a closed port speaks of
+        token authentication)."""
+        import socket
+
+        host, sep, port = self.address.rpartition(":")
+        if not sep or self.address in ("auto", "local"):
+            return
+        if not port.isdigit() or not 0 < int(port) < 65536 or not host:
+            raise UsageError(f"--address {self.address!r}: expected HOST:PORT of a Ray cluster's GCS (PORT 1..65535), "
+                             "or 'auto'")
+        try:
+            with socket.create_connection((host.strip("[]"), int(port)), timeout=5.0):
+                pass
+        except OSError as e:
+            self._depth = 0
+            raise UsageError(f"--address {self.address}: no Ray cluster answers there ({e.strerror or e}); start "
+                             "one (ray start --head) or leave --address out for a local instance") from None
 
     def _shutdown(self) -> None:
         import ray

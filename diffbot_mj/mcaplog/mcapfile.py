@@ -59,7 +59,10 @@ class DirectFile:
         view = memoryview(data).cast("B")
         n_total = len(view)
         while view:
-            n = os.write(self._fd, view)
+            try:
+                n = os.write(self._fd, view)
+            except OSError as e:             # name the file (a full disk's ENOSPC carries no path)
+                raise OSError(e.errno, e.strerror, self.path) from None
             view = view[n:]
         self._pos += n_total
         return n_total

@@ -1,0 +1,181 @@
+"""Input a run would have ignored, misreported or failed on inside: each is exit 2 naming the value, before
+anything runs. Generated TOML files for --params (hypothesis). A signal in the first tenths of a second.
+
+In-process (``diffbot_mj.cli.main``) except the early signal, which is the console script's own behaviour.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from analytic.params import names
+from diffbot_mj.cli import main
+
+DIFFBOT = str(Path(sys.executable).with_name("diffbot"))
+QUICK = ["simulate", "--scenario", "fig9", "--dt", "0.01"]
+
+
+def _err(capsys) -> str:
+    return capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv,says", [
+    ([*QUICK, "--dt", "0.02"], "--dt is given twice"),
+    (["simulate", "--scenario", "fig9", "--scenario", "fig8"], "--scenario is given twice"),
+    ([*QUICK, "--params", "a.toml", "--params", "b.toml"], "--params is given twice"),
+    ([*QUICK, "--params", ""], "--params is empty"),
+    (["compare", "--scenario", "fig9", "--live", "--live-host", ""], "--live-host is empty"),
+    (["compare", "--scenario", "fig9", "--set", "U_0=1e308"], "U_0 = 1e+308"),
+    (["compare", "--scenario", "fig9", "--set", "R_z=1e308"], "R_z = 1e+308"),
+    (["compare", "--scenario", "fig9", "--set", "rotor_mass=0.2"], "--physics real"),
+    ([*QUICK, "--set", "h_T=0.1"], "h_T"),
+    (["steady-state", "--case", "A", "--set", "gear_sense=-1"], "gear_sense"),
+    (["simulate", "--scenario", "fig9", "--model", "mujoco", "--dt", "1e-7"], "GB of memory"),
+    (["compare", "--scenario", "fig10", "--max-steps", "1000"], "over --max-steps 1e+03"),
+    (["sweep", "--scenario", "fig9", "--grid", "R_z=0", "--dt", "1e-300"], "over --max-steps"),
+    (["sweep", "--scenario", "fig9", "--grid", "R_z=0", "--t-end", "1e5"], "over --max-steps"),
+    (["sweep", "--scenario", "fig9", "--grid", "R_z=" + ",".join(str(i) for i in range(100)),
+      "--grid", "l_T=" + ",".join(str(i * 1e-4) for i in range(100)),
+      "--grid", "m=" + ",".join(str(1 + i) for i in range(100))], "over --max-steps"),
+    (["sweep", "--scenario", "fig9", "--grid", "R_z=0", "--t-end", "2000", "--max-memory-gb", "1"], "GB of memory"),
+    (["sweep", "--scenario", "fig9", "--grid", "R_z=0", "--max-steps", "nan"], "--max-steps"),
+    (["sweep", "--scenario", "fig9", "--grid", "R_z=0", "--engine", "ray", "--address", "127.0.0.1:1"],
+     "no Ray cluster answers"),
+])
+def test_refused_before_anything_runs(tmp_path, capsys, monkeypatch, argv, says):
+    (tmp_path / "a.toml").write_text("R = 2\n")
+    (tmp_path / "b.toml").write_text("R = 3\n")
+    monkeypatch.chdir(tmp_path)
+    rc = main([*argv] + ([] if argv[0] == "steady-state" else ["--out", str(tmp_path / "O")]))
+    err = _err(capsys)
+    assert rc == 2 and says in err and "internal error" not in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.toml", "b.toml"]
+
+
+def test_a_bad_mujoco_gl_is_named(tmp_path, monkeypatch, capsys):
+    import importlib
+    import sys as _sys
+
+    monkeypatch.setenv("MUJOCO_GL", "bogus")
+    monkeypatch.delitem(_sys.modules, "mujoco.rendering.classic.gl_context", raising=False)
+    rc = main(["run-all", "--only", "A", "--fast", "--out", str(tmp_path / "O")])
+    err = _err(capsys)
+    monkeypatch.delenv("MUJOCO_GL")
+    _sys.modules.pop("mujoco.rendering.classic.gl_context", None)
+    importlib.import_module("mujoco.rendering.classic.gl_context")
+    assert rc == 2 and "MUJOCO_GL = 'bogus'" in err, err
+    assert not (tmp_path / "O").exists()
+
+
+def test_a_full_disk_names_the_file(tmp_path, monkeypatch):
+    import errno
+
+    from diffbot_mj.mcaplog.mcapfile import DirectFile
+
+    f = DirectFile(tmp_path / "x.mcap")
+
+    def full(fd, data):
+        raise OSError(errno.ENOSPC, "No space left on device")
+    monkeypatch.setattr(os, "write", full)
+    with pytest.raises(OSError) as e:
+        f.write(b"abc")
+    monkeypatch.undo()
+    f.close()
+    assert e.value.filename == str(tmp_path / "x.mcap") and e.value.errno == errno.ENOSPC
+
+
+# ---------------------------------------------------------------------------- a signal while starting
+
+
+# from 0.15 s: before that the interpreter itself starts (site, and an editable install's import hook) and no
+# code of this project has run yet
+@pytest.mark.parametrize("delay", [0.15, 0.3, 0.6])
+def test_a_signal_in_the_first_tenths_of_a_second_ends_quietly(tmp_path, delay):
+    p = subprocess.Popen([DIFFBOT, *QUICK, "--out", str(tmp_path / "O")], cwd=tmp_path, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, stdin=subprocess.DEVNULL)
+    time.sleep(delay)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode in (0, 130) and b"Traceback" not in err, err.decode()
+    assert not any(n.name.startswith(".O.tmp-") or n.name == "O.lock" for n in tmp_path.iterdir())
+
+
+def test_a_signal_during_a_lazy_import_is_an_interrupt_not_an_import_error(capsys, monkeypatch):
+    from diffbot_mj import cli, errors
+
+    def cut(args):
+        try:
+            raise errors.Interrupted(signal.SIGTERM)
+        except errors.Interrupted:
+            raise ImportError("initialization failed")
+    monkeypatch.setattr(cli, "cmd_params", cut)
+    assert main(["params"]) == 143
+    assert "interrupted by SIGTERM" in _err(capsys)
+
+
+# ---------------------------------------------------------------------------- generated TOML for --params
+
+_names = st.sampled_from(list(names()) + ["bogus", "r ", "params", "R_Z"])
+_values = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True), st.integers(min_value=-10**500, max_value=10**500),
+    st.text(max_size=8), st.booleans(), st.lists(st.integers(), max_size=3), st.just({"x": 1}))
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return "nan" if v != v else ("inf" if v > 0 else "-inf") if v in (float("inf"), float("-inf")) else repr(v)
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').encode("unicode_escape").decode() + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(map(str, v)) + "]"
+    return "{ x = 1 }"
+
+
+@st.composite
+def toml_files(draw):
+    body = "\n".join(f"{k} = {_toml_value(v)}" for k, v in draw(st.lists(st.tuples(_names, _values), max_size=4)))
+    if draw(st.booleans()):
+        body = "[params]\n" + body
+    if draw(st.booleans()):
+        body += "\n" + draw(st.sampled_from(["[other]\nx = 1", "R = 2", "R = 2\nR = 3", "= 1", "\x00"]))
+    enc = draw(st.sampled_from(["utf-8", "latin-1", "utf-16"]))
+    return body.encode(enc, errors="replace")
+
+
+OUTCOMES: dict[str, int] = {}
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=toml_files())
+def test_generated_toml_is_read_or_refused_naming_the_file(tmp_path, capsys, data):
+    f = tmp_path / "gen.toml"
+    f.write_bytes(data)
+    rc = main(["params", "--params", str(f)])
+    out = capsys.readouterr()
+    assert rc in (0, 2), (rc, out.err)
+    assert "internal error" not in out.err
+    if rc == 2:
+        assert str(f) in out.err, out.err
+        OUTCOMES["refused, naming the file"] = OUTCOMES.get("refused, naming the file", 0) + 1
+    else:
+        assert out.out.startswith("R ")
+        OUTCOMES["read"] = OUTCOMES.get("read", 0) + 1
+
+
+def test_generated_toml_outcomes_are_both_kinds():
+    # runs after the generated test in file order: both outcomes occurred
+    assert OUTCOMES.get("read", 0) >= 1 and OUTCOMES.get("refused, naming the file", 0) >= 50, OUTCOMES
+    print(f"generated TOML: {OUTCOMES}")
