@@ -2,7 +2,11 @@
 
 import sys
 
-__all__ = ["entry"]
+__all__ = ["entry", "MIN_ADDRESS_SPACE"]
+
+#: the smallest address-space limit (ulimit -v) a command was seen to run in: a fig9 compare loads numpy,
+#: scipy, matplotlib and MuJoCo and ran at 450 MB (one BLAS thread), not at 300 MB
+MIN_ADDRESS_SPACE = 450e6
 
 
 def entry() -> int:
@@ -21,6 +25,17 @@ def entry() -> int:
 
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, early)
+    import resource
+
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft != resource.RLIM_INFINITY:
+        # each OpenBLAS thread reserves buffers of its own; under a limit their start spins in retries
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+        if soft < MIN_ADDRESS_SPACE:
+            sys.stderr.write(f"diffbot: error: environment: the address-space limit (ulimit -v) is "
+                             f"{soft / 1e6:.0f} MB, below the {MIN_ADDRESS_SPACE / 1e6:.0f} MB diffbot needs to "
+                             "load numpy, scipy and MuJoCo; raise it (ulimit -v) or run without it\n")
+            return 2
     from .cli import main
 
     rc = main()

@@ -959,6 +959,16 @@ def _main(argv: list[str]) -> int:
         return _report(cmd, e)
 
 
+def _address_limit() -> str:
+    """``; the address-space limit ...`` when one is set (ulimit -v), else empty."""
+    import resource
+
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft == resource.RLIM_INFINITY:
+        return ""
+    return f"; the address-space limit (ulimit -v) is {soft / 1e6:.0f} MB: raise it, or run a smaller job"
+
+
 def _report(cmd: str, e: BaseException) -> int:
     from analytic import SolverError
 
@@ -976,7 +986,11 @@ def _report(cmd: str, e: BaseException) -> int:
         _error_line(cmd, msg)
         return 2
     if isinstance(e, MemoryError):
-        _error_line(cmd, "out of memory; use a larger --dt or a shorter run")
+        _error_line(cmd, "out of memory; use a larger --dt or a shorter run" + _address_limit())
+        return 2
+    if isinstance(e, SystemError) and _address_limit():
+        # a C extension whose allocation failed under the limit returns an error without saying so
+        _error_line(cmd, f"a library failed ({e}), most likely for memory{_address_limit()}")
         return 2
     if isinstance(e, OSError):
         where = f"{e.filename}: " if e.filename else ""

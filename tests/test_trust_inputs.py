@@ -179,3 +179,13 @@ def test_generated_toml_outcomes_are_both_kinds():
     # runs after the generated test in file order: both outcomes occurred
     assert OUTCOMES.get("read", 0) >= 1 and OUTCOMES.get("refused, naming the file", 0) >= 50, OUTCOMES
     print(f"generated TOML: {OUTCOMES}")
+
+
+def test_a_small_address_space_limit_is_named_not_a_hang():
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (200_000_000, resource.RLIM_INFINITY))
+
+    r = subprocess.run([DIFFBOT, "params"], capture_output=True, text=True, timeout=60, preexec_fn=limit)
+    assert r.returncode == 2 and "address-space limit" in r.stderr and "Traceback" not in r.stderr, r.stderr
