@@ -46,3 +46,42 @@ def test_random_signals_never_orphan_or_mix_a_result(tmp_path):
     assert total >= 60
     failures = [f"{ch.name}: {f}" for ch, _, _ in CHAINS for f in ch.failures]
     assert not failures, "\n".join(failures)
+
+
+def test_a_ray_sweep_interrupted_leaves_no_process_and_no_folder(tmp_path):
+    """SIGINT once the local Ray instance is up: exit 130, every Ray process of it gone (its agents ignore
+    SIGTERM), its temporary folder removed, and the message names only what exists."""
+    import os
+    import signal
+    import subprocess
+    import time
+    import uuid
+    from pathlib import Path
+
+    marker = uuid.uuid4().hex
+    env = dict(os.environ, **{fh.MARKER: marker})
+    p = subprocess.Popen([fh.DIFFBOT, "sweep", "--scenario", "fig9", "--grid", "R_z=0,0.1,0.2,0.3", "--dt", "0.01",
+                          "--engine", "ray", "--workers", "1", "--out", str(tmp_path / "S")], cwd=tmp_path, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL)
+    t0 = time.monotonic()
+    mine = None
+    while mine is None and time.monotonic() - t0 < 240 and p.poll() is None:
+        for d in Path("/tmp").glob("ray-*"):
+            try:
+                if (d / "diffbot-driver.pid").read_text().split()[0] == str(p.pid):
+                    mine = d
+            except (OSError, IndexError):
+                pass
+        time.sleep(0.1)
+    assert mine is not None, "the local Ray instance did not start"
+    while time.monotonic() - t0 < 240 and p.poll() is None and len(fh.marked_processes(marker)) < 4:
+        time.sleep(0.1)                   # the instance's daemons are up
+    time.sleep(1.0)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err.decode()
+    assert b"Traceback" not in err
+    if not (tmp_path / "S" / "sweep.csv").exists():
+        assert b"sweep.csv" not in err, err.decode()
+    assert not fh._wait_gone(marker, 10.0), "Ray processes outlived their driver"
+    assert not mine.exists()

@@ -199,7 +199,9 @@ def test_classify_names_non_finite_jumps_and_other_warnings():
 ])
 def test_bad_options_are_named_errors_and_write_nothing(args, message, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    rc = main(["sweep", "--scenario", "fig9", "--grid", "R_z=0.2", "--t-end", "0.01", *args, "--out", "S"])
+    # an option is given once (a second --t-end is refused on its own)
+    t_end = [] if "--t-end" in args else ["--t-end", "0.01"]
+    rc = main(["sweep", "--scenario", "fig9", "--grid", "R_z=0.2", *t_end, *args, "--out", "S"])
     err = capsys.readouterr().err
     assert rc == 2, err
     assert message in err
