@@ -265,8 +265,14 @@ class RayEngine:
         if self._depth > 1:
             return self
         t0 = time.perf_counter()
-        with _keep_sigterm():
-            self._start(ray)
+        try:
+            with _keep_sigterm():
+                self._start(ray)
+        except BaseException:            # a signal during ray.init: the half-started instance goes too
+            if self._depth > 0:
+                self._depth = 1
+                self.__exit__(None, None, None)
+            raise
         try:
             warm = ray.remote(num_cpus=1)(_warm)
             self.worker_pids = set(ray.get([warm.remote(self._warm_modules) for _ in range(self.workers)]))
