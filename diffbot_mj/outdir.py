@@ -318,7 +318,8 @@ def _run_folder_mark(d: Path) -> str | None:
     lock = d.with_name(d.name + ".lock")
     if lock.exists() or lock.is_symlink():
         return f"is locked by {lock}"
-    if _TMP_NAME.match(d.name):
+    # this process's own temporary folder holds its own parts (run-all's validity-map sweep)
+    if _TMP_NAME.match(d.name) and d.name.rpartition("-")[2] != str(os.getpid()):
         return "is a run's temporary folder"
     if d.name.endswith(".interrupted") and (d / "manifest.json").is_file():
         return "holds an interrupted run"

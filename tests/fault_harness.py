@@ -31,6 +31,8 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
+__all__ = ["Chain", "marked_processes", "wait_gone", "calibrate", "run_chain", "DIFFBOT", "MARKER", "SIGNALS"]
+
 DIFFBOT = str(Path(sys.executable).with_name("diffbot"))
 MARKER = "DIFFBOT_FAULT_TRIAL"
 SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
@@ -77,7 +79,7 @@ def marked_processes(marker: str) -> list[int]:
     return found
 
 
-def _wait_gone(marker: str, timeout: float = 5.0) -> list[int]:
+def wait_gone(marker: str, timeout: float = 5.0) -> list[int]:
     t_end = time.monotonic() + timeout
     while True:
         left = marked_processes(marker)
@@ -167,10 +169,10 @@ def run_chain(ch: Chain, work: Path, trials: int, seed: int, timeout_s: float = 
         if len(ch.failures) > n_fail:
             ch.failures[-1] += f"\n    stderr: {err.decode(errors='replace')[-600:]}"
         for m in killed:                      # what the SIGKILLed runs before left must be gone now
-            if _wait_gone(m, 10.0):
+            if wait_gone(m, 10.0):
                 ch.failures.append(f"{what}: processes of an earlier SIGKILLed trial remain: {marked_processes(m)}")
         killed.clear()
-        left = _wait_gone(marker)
+        left = wait_gone(marker)
         if left:
             ch.failures.append(f"{what}: stray processes {left}")
         if delay == float("inf"):
@@ -187,6 +189,6 @@ def run_chain(ch: Chain, work: Path, trials: int, seed: int, timeout_s: float = 
         p.communicate(timeout=600)
         _check(ch, out, p.returncode, None, None, "the run after the last SIGKILL")
         for m in killed:
-            if _wait_gone(m, 10.0):
+            if wait_gone(m, 10.0):
                 ch.failures.append(f"processes of a SIGKILLed trial remain after the next run: {marked_processes(m)}")
     return ch

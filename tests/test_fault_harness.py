@@ -83,5 +83,5 @@ def test_a_ray_sweep_interrupted_leaves_no_process_and_no_folder(tmp_path):
     assert b"Traceback" not in err
     if not (tmp_path / "S" / "sweep.csv").exists():
         assert b"sweep.csv" not in err, err.decode()
-    assert not fh._wait_gone(marker, 10.0), "Ray processes outlived their driver"
+    assert not fh.wait_gone(marker, 10.0), "Ray processes outlived their driver"
     assert not mine.exists()

@@ -257,3 +257,12 @@ def test_params_from_a_fifo_is_refused(tmp_path, capsys):
     os.mkfifo(tmp_path / "F")
     rc, err = _run(["params", "--params", str(tmp_path / "F")], capsys)
     assert rc == 2 and "FIFO" in err
+
+
+def test_a_run_may_write_parts_inside_its_own_temporary_folder(tmp_path):
+    # run-all writes its validity-map sweep inside its own .OUT.tmp-PID; another run's is refused
+    with outdir.OutputDir(tmp_path / "default") as od:
+        outdir.check_not_nested(od.path / "holds" / "map")
+        (tmp_path / ".other.tmp-1").mkdir()
+        with pytest.raises(errors.UsageError, match="temporary folder"):
+            outdir.check_not_nested(tmp_path / ".other.tmp-1" / "x")
