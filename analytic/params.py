@@ -279,8 +279,8 @@ def read_toml(path: str | Path) -> dict[str, float]:
         if not math.isfinite(v):
             shown = (f"an integer of about {int(value.bit_length() * 0.30103) + 1} digits" if isinstance(value, int)
                      else repr(value))
-            raise ParameterError(f"--params {path}: parameter {key} = {shown} is not a finite double; "
-                                 "give a value in the range 'diffbot params' lists")
+            raise ParameterError(f"--params {path}: parameter {key} = {shown} is not finite (a double cannot "
+                                 "hold it); give a value in the range 'diffbot params' lists")
         out[key] = v
     return out
 

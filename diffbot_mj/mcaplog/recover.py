@@ -165,6 +165,15 @@ def _check_paths(src: Path, dst: Path) -> bytes:
     if not stat.S_ISREG(mode):
         # a FIFO or a device never ends (or blocks): only a file on disk can be read as a whole
         raise UsageError(f"SRC {str(src)!r} is {_kind(mode)}, not a regular file (want an MCAP file on disk)")
+    if not dst.is_symlink() and dst.exists() and src.resolve() == dst.resolve():
+        raise UsageError(f"DST {str(dst)!r} is SRC: DST must differ from SRC (the source is never modified)")
+    try:
+        data = src.read_bytes()
+    except OSError as e:
+        raise UsageError(f"SRC {str(src)!r} is not readable: {e.strerror}") from e
+    if not data.startswith(MAGIC):
+        raise UsageError(f"SRC {str(src)!r} is not an MCAP file (its first 8 bytes are not the MCAP "
+                         f"magic {MAGIC!r})")
     if dst.is_symlink():
         raise UsageError(f"DST {str(dst)!r} is a symbolic link (to {os.path.realpath(dst)}); recover replaces "
                          "DST as a whole and never writes through a link: name a new file")
@@ -175,15 +184,6 @@ def _check_paths(src: Path, dst: Path) -> bytes:
         if not stat.S_ISREG(dmode):
             raise UsageError(f"DST {str(dst)!r} is {_kind(dmode)}; recover replaces DST by a regular file, "
                              "so it must be a regular file or not exist: name a new file")
-    if src.resolve() == dst.resolve():
-        raise UsageError(f"DST {str(dst)!r} is SRC: DST must differ from SRC (the source is never modified)")
-    try:
-        data = src.read_bytes()
-    except OSError as e:
-        raise UsageError(f"SRC {str(src)!r} is not readable: {e.strerror}") from e
-    if not data.startswith(MAGIC):
-        raise UsageError(f"SRC {str(src)!r} is not an MCAP file (its first 8 bytes are not the MCAP "
-                         f"magic {MAGIC!r})")
     if not dst.parent.is_dir():
         raise UsageError(f"DST {str(dst)!r}: its directory {str(dst.parent)!r} does not exist")
     return data
