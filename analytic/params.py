@@ -25,7 +25,8 @@ from typing import Any, Mapping
 
 
 __all__ = ["ParameterError", "Params", "describe_range", "names", "describe", "PAPER", "NUMBER_RE", "parse_value",
-           "parse_assignments", "read_toml", "load_toml", "explicit_overrides", "resolve"]
+           "parse_assignments", "read_toml", "load_toml", "explicit_overrides", "resolve", "REAL_ONLY",
+           "check_used"]
 
 
 class ParameterError(ValueError):
@@ -258,6 +259,19 @@ def read_toml(path: str | Path) -> dict[str, float]:
     other than ``[params]``, top-level keys beside a ``[params]`` table, unknown
     names, and values that are not numbers.
     """
+    import os
+    import stat
+
+    if str(path) == "":
+        raise ParameterError("--params is empty: name a TOML file, or drop the option")
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        mode = None                          # open() below names the reason
+    if mode is not None and not stat.S_ISDIR(mode) and not stat.S_ISREG(mode):
+        # a FIFO or a device would block, or never end: only a file on disk is read
+        raise ParameterError(f"--params {path}: is {'a FIFO' if stat.S_ISFIFO(mode) else 'a device or socket'}, "
+                             "not a regular file; give a TOML file on disk")
     try:
         with open(path, "rb") as fh:
             data = tomllib.load(fh)
@@ -269,6 +283,8 @@ def read_toml(path: str | Path) -> dict[str, float]:
         raise ParameterError(f"--params {path}: cannot read it: {e.strerror}") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise ParameterError(f"--params {path}: not valid TOML: {e}") from None
+    except ValueError as e:                  # e.g. an integer longer than Python converts (4300 digits)
+        raise ParameterError(f"--params {path}: a value cannot be read: {e}") from None
     tables = [k for k, v in data.items() if isinstance(v, Mapping)]
     if "params" in data:
         if not isinstance(data["params"], Mapping):
@@ -289,7 +305,16 @@ def read_toml(path: str | Path) -> dict[str, float]:
     for key, value in data.items():
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParameterError(f"--params {path}: parameter {key} = {value!r} is not a number")
-        out[key] = float(value)
+        try:
+            v = float(value)
+        except OverflowError:
+            v = math.inf
+        if not math.isfinite(v):
+            shown = (f"an integer of about {int(value.bit_length() * 0.30103) + 1} digits" if isinstance(value, int)
+                     else repr(value))
+            raise ParameterError(f"--params {path}: parameter {key} = {shown} is not finite (a double cannot "
+                                 "hold it); give a value in the range 'diffbot params' lists")
+        out[key] = v
     return out
 
 
@@ -298,10 +323,32 @@ def load_toml(path: str | Path, base: Params = PAPER) -> Params:
     return base.replace(**read_toml(path))
 
 
+#: the parameters only the robot of real parts uses (``physics="real"``); every other world ignores them
+REAL_ONLY = ("rotor_mass", "rotor_radius", "gear_sense", "h_T", "k_wheel", "c_wheel", "k_caster", "c_caster",
+             "mu_caster")
+
+
+def check_used(explicit, world: str) -> None:
+    """Refuse a parameter the user set that ``world`` ignores (a value that changes nothing is a mistake).
+
+    Args:
+        explicit: the names the user set (``--params``, ``--set``, ``--grid``).
+        world: what runs them, e.g. ``"--physics paper"`` or ``"--model rigid"`` (anything but the real world).
+
+    Raises:
+        ParameterError: naming the parameters and the world that ignores them.
+    """
+    unused = [n for n in REAL_ONLY if n in explicit]
+    if unused:
+        raise ParameterError(f"{', '.join(unused)} {'is' if len(unused) == 1 else 'are'} used by the robot of real "
+                             f"parts only (--physics real); {world} ignores {'it' if len(unused) == 1 else 'them'}, "
+                             "so the value would change nothing: drop it, or add --physics real")
+
+
 def explicit_overrides(toml: str | Path | None = None,
                        assignments: list[str] | tuple[str, ...] = ()) -> dict[str, float]:
     """What the user set, by name: the TOML file's values, then ``--set`` (which wins)."""
-    changes = dict(read_toml(toml)) if toml else {}
+    changes = dict(read_toml(toml)) if toml is not None else {}
     changes.update(parse_assignments(list(assignments)))
     return changes
 
@@ -309,6 +356,15 @@ def explicit_overrides(toml: str | Path | None = None,
 def resolve(toml: str | Path | None = None, assignments: list[str] | tuple[str, ...] = (),
             base: Params = PAPER, **overrides: float) -> Params:
     """Base preset, then the TOML file, then ``--set`` items, then keyword overrides."""
-    changes = explicit_overrides(toml, assignments)
+    from_file = dict(read_toml(toml)) if toml is not None else {}
+    changes = dict(from_file)
+    changes.update(parse_assignments(list(assignments)))
     changes.update(overrides)
-    return base.replace(**changes) if changes else base
+    try:
+        return base.replace(**changes) if changes else base
+    except ParameterError as e:
+        # a value of the file that is out of range: name the file it came from
+        m = re.match(r"parameter (\w+) =", str(e))
+        if m and m.group(1) in from_file and changes.get(m.group(1)) == from_file[m.group(1)]:
+            raise ParameterError(f"--params {toml}: {e}") from None
+        raise

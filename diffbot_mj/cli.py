@@ -22,7 +22,7 @@ from pathlib import Path
 import analytic
 from analytic.conventions import (ANALYTIC_MODELS, DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, INTEGRATORS, MOTORS,
                                   PHYSICS)
-from analytic.params import ParameterError, Params, describe, explicit_overrides, resolve
+from analytic.params import ParameterError, Params, check_used, describe, explicit_overrides, resolve
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS, check_overrides
 from analytic.trajectory import csv_stride
 
@@ -30,13 +30,21 @@ from .errors import CheckFailed, DiffbotError, Interrupted, UsageError
 from .outdir import OutputDir, json_safe, signals_raise, write_atomic
 
 
-__all__ = ["run_one", "DEFAULT_MAX_MEMORY_GB", "version_text", "cmd_params", "cmd_steady_state", "cmd_simulate",
-           "cmd_compare", "cmd_info", "cmd_recover", "cmd_sweep", "cmd_reproduce", "cmd_run_all", "build_parser", "main"]
+__all__ = ["run_one", "DEFAULT_MAX_MEMORY_GB", "DEFAULT_MAX_STEPS", "STEPS_PER_S", "version_text", "cmd_params",
+           "cmd_steady_state", "cmd_simulate", "cmd_compare", "cmd_info", "cmd_recover", "cmd_sweep", "cmd_reproduce",
+           "cmd_run_all", "build_parser", "main"]
 
 
 log = logging.getLogger("diffbot_mj")
 
 DEFAULT_MAX_MEMORY_GB = 4.0
+#: a recorded MuJoCo run goes at about 12,500 steps/s on this 2-core machine (README "Speed": fig9's 20,000
+#: steps in 1.6 s); the default --max-steps is an hour of that
+STEPS_PER_S = 12_500
+DEFAULT_MAX_STEPS = float(3600 * STEPS_PER_S)
+#: MuJoCo runs per step of the run itself: compare and --converge rerun the convergence variants (dt/2
+#: counts twice, the halved contact time constant and the other cone once each) after the run
+_CONVERGE_RUNS = 1 + 2 + 1 + 1
 
 #: measured peak memory per recorded sample [bytes] (fig9, dt 1e-3 vs 1e-4, /usr/bin/time):
 #: compare (MuJoCo row + both analytic references + CSV) 1.05 kB; an analytic simulate 0.7 kB
@@ -73,8 +81,36 @@ def _run_args(p: argparse.ArgumentParser, mujoco_only_note: str = "") -> None:
                         "without reaction; broken assumptions fail the run) or real (rotor bodies, mu 1, default "
                         f"contacts; slip, lift-off, tipping are findings) (default paper){mujoco_only_note}")
     p.add_argument("--no-log", action="store_true", help="do not write DIR/run.mcap")
+    _limit_args(p)
+
+
+def _limit_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-memory-gb", type=float, default=DEFAULT_MAX_MEMORY_GB,
                    help=f"refuse a run estimated to need more memory (default {DEFAULT_MAX_MEMORY_GB:g})")
+    p.add_argument("--max-steps", type=float, default=DEFAULT_MAX_STEPS, metavar="N",
+                   help=f"refuse a run estimated to take more MuJoCo steps (default {DEFAULT_MAX_STEPS:g}: about "
+                        f"an hour at the {STEPS_PER_S:,} recorded steps/s of this 2-core machine)")
+
+
+def _check_steps(steps: float, max_steps: float, what: str, hint: str = "use a larger --dt or a shorter run") -> None:
+    """Refuse work estimated beyond ``--max-steps`` (exit 2, with the estimate)."""
+    if isinstance(max_steps, int) and not isinstance(max_steps, bool):
+        max_steps = float(max_steps)
+    if not (isinstance(max_steps, float) and math.isfinite(max_steps) and max_steps > 0):
+        raise UsageError(f"--max-steps = {max_steps!r}: must be a finite number of steps > 0")
+    log.debug("%s: estimated %.3g MuJoCo steps (about %.3g s at %d steps/s)", what, steps, steps / STEPS_PER_S,
+              STEPS_PER_S)
+    if steps > max_steps:
+        raise UsageError(f"{what}: estimated {steps:.3g} MuJoCo steps, about {_duration(steps / STEPS_PER_S)} at "
+                         f"{STEPS_PER_S:,} steps/s; over --max-steps {max_steps:.3g}. {hint[0].upper() + hint[1:]}, "
+                         "or raise --max-steps if it is meant")
+
+
+def _duration(s: float) -> str:
+    for unit, n in (("years", 3.15e7), ("days", 86400), ("hours", 3600), ("minutes", 60)):
+        if s >= n:
+            return f"{s / n:.3g} {unit}"
+    return f"{s:.3g} s"
 
 
 def _live_args(p: argparse.ArgumentParser) -> None:
@@ -95,6 +131,9 @@ def _live_args(p: argparse.ArgumentParser) -> None:
 
 def _start_live(args) -> tuple[contextlib.AbstractContextManager, tuple]:
     """(context that stops the live stream, the run log's sinks); the server listens from here on."""
+    if args.live_host is not None and not args.live_host.strip():
+        raise UsageError("--live-host is empty: give an address to listen on, e.g. 127.0.0.1 (the default), "
+                         "or drop the option")
     given = [o for o, v in (("--live-host", args.live_host), ("--speed", args.speed),
                             ("--live-wait", args.live_wait)) if v is not None]
     if args.live is None:
@@ -234,6 +273,30 @@ def _mujoco_options(args, model: str) -> tuple[str, str]:
     return args.motor or DEFAULT_MOTOR, args.integrator or DEFAULT_INTEGRATOR
 
 
+def _preflight_numbers(args, sc, params: Params) -> None:
+    """The parameters checked against the range of a double before anything runs: the analytic steady
+    state at full duty and the motor's electrical time constant must be finite numbers (exit 2 naming the
+    parameters the user set), else the run would end in an overflow blamed on something else."""
+    p = sc.params(params)
+    given = _explicit(args)
+    named = ", ".join(f"{k} = {v!r}" for k, v in given.items()) or "the defaults"
+    tau = p.L / (p.R + 2 * p.R_z)
+    if not (math.isfinite(p.R + 2 * p.R_z) and tau > 0 and math.isfinite(tau)):
+        raise UsageError(f"R = {p.R!r}, R_z = {p.R_z!r}, L = {p.L!r}: the motor's electrical time constant "
+                         f"L / (R + 2 R_z) = {tau!r} s is not a positive finite number; the parameters set "
+                         f"({named}) leave the range of numbers (see 'diffbot params')")
+    try:
+        ss = analytic.steady_state(p, 1.0, 1.0)
+    except Exception as e:  # noqa: BLE001 - the model cannot even be solved: the parameters are the cause
+        raise UsageError(f"the analytic model's steady state at full duty cannot be computed with {named}: {e}") \
+            from None
+    bad = {k: v for k, v in ss.items() if not math.isfinite(v)}
+    if bad:
+        raise UsageError(f"with {named} the analytic model's steady state at full duty is not finite ("
+                         + ", ".join(f"{k} = {v!r}" for k, v in bad.items()) + "): the parameters leave the range "
+                         "of numbers a run can hold (see 'diffbot params' for the defaults)")
+
+
 def _preflight_mujoco(sc, params: Params, dt: float, integrator: str, motor: str, physics: str = "paper") -> None:
     """Compile the robot once before anything is written: a configuration MuJoCo or the
     plugin refuses (e.g. an inductance whose current loop is unstable at this dt) is bad
@@ -320,6 +383,7 @@ def cmd_params(args) -> int:
 def cmd_steady_state(args) -> int:
     case = analytic.get_case(args.case)
     check_overrides(f"case {case.name}", case.fixed(), _explicit(args))
+    check_used(_explicit(args), f"the analytic {args.model} model")
     p = case.params(_resolve(args))
     ss = analytic.steady_state(p, case.u_L, case.u_P, model=args.model)
     bad = {k: f"not finite ({v!r}): the parameters leave the model's range of numbers"
@@ -348,11 +412,16 @@ def cmd_simulate(args) -> int:
     check_overrides(f"scenario {sc.name}", sc.fixed(), _explicit(args))
     params = _resolve(args)
     motor, integrator = _mujoco_options(args, args.model)
+    if args.model != "mujoco" or _physics(args) != "real":
+        check_used(_explicit(args), f"--model {args.model}" if args.model != "mujoco" else "--physics paper")
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco" if args.model in ("mujoco", "drake") else "analytic", args.max_memory_gb,
                   f"simulate {sc.name} at dt = {args.dt:g} s")
+    _check_steps(float(n) if args.model == "mujoco" else 0.0, args.max_steps,
+                 f"simulate {sc.name} at dt = {args.dt:g} s")
     csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
     physics = _physics(args)
+    _preflight_numbers(args, sc, params)
     if args.model == "mujoco":
         _route_mujoco_warnings()
         with _stage("preflight (the model compiles and steps)"):
@@ -501,6 +570,8 @@ def cmd_compare(args) -> int:
             require_drake()
         except DrakeMissing as e:
             raise UsageError(f"--simulators {args.simulators}: {e}") from None
+    if physics != "real":
+        check_used(_explicit(args), "--physics paper")
     import diffbot_mj
     from diffbot_mj.comparison import case_scenario
     from diffbot_mj.runlog import streaming_log
@@ -509,7 +580,10 @@ def cmd_compare(args) -> int:
     sc = case_scenario(tgt, params) if tgt.name in analytic.CASES else tgt
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco", args.max_memory_gb, f"compare {args.scenario} at dt = {args.dt:g} s")
+    _check_steps(float(n) * (1 + _CONVERGE_RUNS), args.max_steps, f"compare {args.scenario} at dt = {args.dt:g} s "
+                 "(the run and its first event's convergence reruns)")
     csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
+    _preflight_numbers(args, sc, params)
     with _stage("preflight (the model compiles and steps)"):
         _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
     live, sinks = _start_live(args)
@@ -597,19 +671,39 @@ def cmd_recover(args) -> int:
 
     src, dst = Path(args.src), Path(args.dst)
     rep = mcaplog.recover(src, dst)  # UsageError (exit 2) naming a bad SRC or DST
-    if rep.complete:
+    if rep.intact:
         state = "was complete, copied"
     elif rep.stopped_because.startswith("cut short"):
         state = f"was cut short ({rep.stopped_because})"
+    elif rep.altered and not rep.chunks_lost and not rep.skipped:
+        state = "was altered"
     else:
         state = f"was damaged ({rep.stopped_because})"
+    lost = "" if rep.messages_lost is None else f", {rep.messages_lost} message(s) lost"
     print(f"{args.src} {state}: wrote {args.dst} with {rep.chunks} intact chunk(s), {rep.messages} message(s), "
-          f"{rep.metadata} metadata and {rep.attachments} attachment record(s); {rep.chunks_lost} chunk(s) lost, "
-          f"{rep.bytes_dropped} byte(s) skipped"
+          f"{rep.metadata} metadata and {rep.attachments} attachment record(s); {rep.chunks_lost} chunk(s) lost"
+          f"{lost}, {rep.bytes_dropped} byte(s) skipped"
           + ("" if rep.last_log_time_ns is None else f"; last log time {rep.last_log_time_ns * 1e-9:.3f} s"))
-    if rep.chunks_lost:
-        print(f"diffbot recover: check failed: {rep.chunks_lost} chunk(s) of {args.src} could not be recovered "
-              f"(skipped byte ranges {list(rep.skipped)})", file=sys.stderr)
+    for a in rep.altered:
+        print(f"ALTERED: {a}")
+    for m in rep.metadata_lost:
+        print(f"LOST: metadata record {m!r} (in the source's index, not kept intact)")
+    for m in rep.attachments_lost:
+        print(f"LOST: attachment {m!r} (in the source's index, not kept intact)")
+    if rep.messages_unknown_channel:
+        print(f"LOST: {rep.messages_unknown_channel} message(s) whose channel record survives nowhere")
+    for u in rep.unverified:
+        print(f"UNVERIFIED: {u}")
+    if not rep.intact:
+        why = [f"{rep.chunks_lost} chunk(s) lost"] if rep.chunks_lost else []
+        why += [f"{len(rep.altered)} CRC check(s) failed"] if rep.altered else []
+        why += [f"{rep.bytes_dropped} byte(s) unreadable"] if rep.bytes_dropped and not rep.chunks_lost else []
+        why += [f"{len(rep.metadata_lost) + len(rep.attachments_lost)} indexed record(s) lost"] if (
+            rep.metadata_lost or rep.attachments_lost) else []
+        why += ["the source ends before its DataEnd, summary and footer"] if not why and not rep.complete else []
+        why += [f"{rep.messages_lost} message(s) lost"] if rep.messages_lost and not rep.chunks_lost else []
+        print(f"diffbot recover: check failed: {args.src} was not recovered whole: {'; '.join(why) or 'see above'}"
+              + (f" (skipped byte ranges {list(rep.skipped)})" if rep.skipped else ""), file=sys.stderr)
         return 1
     return 0
 
@@ -619,6 +713,12 @@ def cmd_sweep(args) -> int:
     from diffbot_mj import sweep as sw
     from diffbot_mj.errors import CheckFailed, Interrupted, UsageError
 
+    sc = analytic.get_scenario(args.scenario)
+    fixed = {k: v for k, v in sc.fixed().items() if not any(g.partition("=")[0].strip() == k for g in args.grid)}
+    # the scenario fixes its geometry: a --set of it would be replaced at every point (a gridded one is swept)
+    check_overrides(f"scenario {sc.name}", fixed, _explicit(args))
+    if _physics(args) != "real":
+        check_used(set(_explicit(args)) | {g.partition("=")[0].strip() for g in args.grid}, "--physics paper")
     try:
         grid = sw.parse_grid(args.grid)
         spec = sw.make_spec(args.scenario, grid, _resolve(args), dt=args.dt, t_end=args.t_end,
@@ -633,11 +733,20 @@ def cmd_sweep(args) -> int:
                 raise UsageError(f"--simulators {args.simulators}: {e}") from None
         if args.resume and args.overwrite:
             raise UsageError("--resume and --overwrite exclude each other: continue the sweep in --out, or replace it")
+        _check_sweep_work(spec, args)
         engine = engines.make_engine(args.engine, threads=args.threads, address=args.address, workers=args.workers)
         oc = sw.run(spec, args.out, engine, resume=args.resume, overwrite=args.overwrite, chunk=args.chunk)
+    except sw.SweepInterrupted as e:
+        if e.kept is None:
+            print(f"diffbot sweep: {e}; no point was kept", file=sys.stderr)
+        else:
+            print(f"diffbot sweep: {e}; the points done so far are in {e.kept / sw.CSV_NAME}: continue with "
+                  f"--resume --out {e.resume_out}"
+                  + (f" (the previous sweep in {args.out} is unchanged)" if e.kept != Path(args.out) else ""),
+                  file=sys.stderr)
+        return e.exit_code
     except Interrupted as e:
-        print(f"diffbot sweep: {e}; the points done so far are in {args.out}/sweep.csv: continue with --resume",
-              file=sys.stderr)
+        print(f"diffbot sweep: {e}; no point was kept", file=sys.stderr)
         return e.exit_code
     if oc.already_complete:
         print(f"{args.out}: the sweep is already complete ({oc.summary()}); nothing to do")
@@ -651,6 +760,36 @@ def cmd_sweep(args) -> int:
         print(f"diffbot sweep: check failed: {oc.failure()}", file=sys.stderr)
         return CheckFailed.exit_code
     return 0
+
+
+def _check_sweep_work(spec, args) -> None:
+    """A sweep's physics steps and memory, estimated before anything starts (exit 2 beyond the limits)."""
+    from diffbot_mj.sweep import SETTLE_S
+
+    def count(n: int) -> str:
+        return f"{n:,}" if n < 10**12 else f"{n:.3g}"
+
+    what = f"sweep of {count(spec.n_points)} point(s) x {count(spec.n_steps)} steps (dt = {spec.dt:g} s)"
+    per_point = (spec.n_steps + SETTLE_S / spec.dt) * (1 + (_CONVERGE_RUNS if spec.converge else 0))
+    _check_steps(spec.n_points * per_point, args.max_steps, what, "use fewer grid values, a larger --dt or a "
+                 "shorter --t-end")
+    max_gb = args.max_memory_gb
+    if not (math.isfinite(max_gb) and max_gb > 0):
+        raise UsageError(f"--max-memory-gb = {max_gb!r}: must be a finite number > 0")
+    from diffbot_mj.sweep_engines import usable_cores
+
+    workers = args.threads or args.workers or usable_cores()
+    # each worker records its point's trajectory; the sweep keeps ~26 bytes a point (the summary) and a
+    # chunk list (~100 bytes a chunk of >= 1 point)
+    need = (_BASE_BYTES + workers * (spec.n_steps + 1) * _BYTES_PER_SAMPLE["mujoco"]
+            + spec.n_points * (26 + 100))
+    log.debug("%s: estimated %.3g GB of memory", what, need / 1e9)
+    if need > max_gb * 1e9:
+        raise UsageError(f"{what}: estimated {need / 1e9:.3g} GB of memory ({workers} worker(s) x "
+                         f"{count(spec.n_steps + 1)} samples x {_BYTES_PER_SAMPLE['mujoco'] / 1e3:.1f} kB, plus "
+                         f"{count(spec.n_points)} points x 126 bytes, plus {_BASE_BYTES / 1e9:.1f} GB); over "
+                         f"--max-memory-gb {max_gb:g}. Use fewer points or a shorter --t-end, or raise "
+                         "--max-memory-gb")
 
 
 def cmd_reproduce(args) -> int:
@@ -667,7 +806,24 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def _check_gl_environment() -> None:
+    """MUJOCO_GL checked before anything runs (MuJoCo's renderer reads it when the first frame is drawn)."""
+    import os
+
+    try:
+        import mujoco.rendering.classic.gl_context  # noqa: F401 - it validates MUJOCO_GL on import
+    except ImportError:
+        return                                    # another MuJoCo layout: render names the problem itself
+    except RuntimeError as e:
+        if "MUJOCO_GL" not in str(e):
+            raise
+        raise UsageError(f"environment: MUJOCO_GL = {os.environ.get('MUJOCO_GL')!r} is not a value MuJoCo "
+                         "accepts (on Linux: osmesa or egl for off-screen renders, glx or glfw with a display); "
+                         "e.g. MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa") from None
+
+
 def cmd_run_all(args) -> int:
+    _check_gl_environment()                   # before run_all's imports, which load the renderer
     from diffbot_mj.run_all import run_all
 
     _route_mujoco_warnings()
@@ -703,10 +859,24 @@ class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
         return f"{text} (default {d:g})" if isinstance(d, float) else f"{text} (default {d})"
 
 
+class _Once(argparse._StoreAction):
+    """A single-valued option given twice is refused (argparse would keep the last one silently)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        seen = namespace.__dict__.setdefault("_given_once", {})
+        if self.dest in seen:
+            parser.error(f"{option_string} is given twice ({seen[self.dest]!r} and {values!r}); give it once")
+        seen[self.dest] = values
+        super().__call__(parser, namespace, values, option_string)
+
+
 def _plain_help(ap: argparse.ArgumentParser) -> None:
-    """The formatter on every (sub)parser; a subcommand without a description gets its one-line help."""
+    """The formatter on every (sub)parser; a subcommand without a description gets its one-line help;
+    every single-valued option refuses to be given twice."""
     ap.formatter_class = _HelpFormatter
     for a in ap._actions:
+        if type(a) is argparse._StoreAction and a.option_strings:
+            a.__class__ = _Once
         if isinstance(a, argparse._SubParsersAction):
             helps = {c.dest: c.help for c in a._choices_actions}
             for name, sp in a.choices.items():
@@ -827,6 +997,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--chunk", type=int, default=None, help="points per chunk (default: auto, at most 64)")
     p.add_argument("--resume", action="store_true", help="continue the sweep in --out (same grid and parameters)")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier sweep in --out")
+    _limit_args(p)
     _params_args(p)
     p.set_defaults(fn=cmd_sweep)
 
@@ -863,8 +1034,89 @@ def _error_line(cmd: str, msg: str) -> None:
     print(f"diffbot {cmd}: error: {msg}", file=sys.stderr)
 
 
+class _Stdout:
+    """stdout for one command: a closed pipe (``diffbot params | head``) or a full device does not end the run.
+
+    Results are committed before they are reported, so a failing write to stdout is remembered and
+    reported once the command is done (a closed pipe is the reader's choice, not an error); an
+    unencodable character prints escaped.
+    """
+
+    def __init__(self, stream):
+        self._stream = stream
+        self.error: OSError | None = None
+        self.closed_pipe = False
+
+    def write(self, text: str) -> int:
+        if self.closed_pipe or self.error is not None:
+            return len(text)
+        try:
+            return self._stream.write(text)
+        except UnicodeEncodeError:
+            enc = getattr(self._stream, "encoding", None) or "ascii"
+            return self._stream.write(text.encode(enc, "backslashreplace").decode(enc))
+        except BrokenPipeError:
+            self.closed_pipe = True
+        except OSError as e:
+            self.error = e
+        return len(text)
+
+    def flush(self) -> None:
+        if self.closed_pipe or self.error is not None:
+            return
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self.closed_pipe = True
+        except OSError as e:
+            self.error = e
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _escape_stderr() -> None:
+    """Unencodable characters on stderr print escaped (a message must never fail on the path it names)."""
+    for s in (sys.stderr,):
+        try:
+            s.reconfigure(errors="backslashreplace")
+        except (AttributeError, ValueError, OSError):
+            pass
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one command; returns the exit code (see the module doc)."""
+    from .outdir import command_line
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    _escape_stderr()
+    real_stdout = sys.stdout
+    out = _Stdout(real_stdout)
+    sys.stdout = out
+    try:
+        with command_line(["diffbot", *argv]):
+            rc = _main(argv)
+    finally:
+        sys.stdout = real_stdout
+    if out.closed_pipe and real_stdout is sys.__stdout__:
+        # the reader went away: nothing more can reach it, and Python's own flush at exit must not complain
+        import os
+
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, real_stdout.fileno())
+        except (OSError, ValueError):
+            pass
+    if out.error is not None:
+        _error_line(argv[0] if argv and not argv[0].startswith("-") else "",
+                    f"could not write to stdout ({out.error.strerror or out.error})"
+                    + ("; the results were written to --out before" if any(a == "--out" or a.startswith("--out=")
+                                                                            for a in argv) else ""))
+        return rc or 2
+    return rc
+
+
+def _main(argv: list[str]) -> int:
     ap = build_parser()
     try:
         args = ap.parse_args(argv)
@@ -885,9 +1137,25 @@ def main(argv: list[str] | None = None) -> int:
         print(f"diffbot {cmd}: {e if isinstance(e, Interrupted) else 'interrupted by SIGINT'}", file=sys.stderr)
         return code
     except BaseException as e:                  # noqa: BLE001 - every error gets a named exit code
+        from .errors import interrupt_in
+
+        sig = interrupt_in(e)
+        if sig is not None:                     # a signal during a lazy import surfaces as an ImportError
+            print(f"diffbot {cmd}: {sig}", file=sys.stderr)
+            return sig.exit_code
         if args.debug:
             raise
         return _report(cmd, e)
+
+
+def _address_limit() -> str:
+    """``; the address-space limit ...`` when one is set (ulimit -v), else empty."""
+    import resource
+
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft == resource.RLIM_INFINITY:
+        return ""
+    return f"; the address-space limit (ulimit -v) is {soft / 1e6:.0f} MB: raise it, or run a smaller job"
 
 
 def _report(cmd: str, e: BaseException) -> int:
@@ -907,7 +1175,11 @@ def _report(cmd: str, e: BaseException) -> int:
         _error_line(cmd, msg)
         return 2
     if isinstance(e, MemoryError):
-        _error_line(cmd, "out of memory; use a larger --dt or a shorter run")
+        _error_line(cmd, "out of memory; use a larger --dt or a shorter run" + _address_limit())
+        return 2
+    if isinstance(e, SystemError) and _address_limit():
+        # a C extension whose allocation failed under the limit returns an error without saying so
+        _error_line(cmd, f"a library failed ({e}), most likely for memory{_address_limit()}")
         return 2
     if isinstance(e, OSError):
         where = f"{e.filename}: " if e.filename else ""

@@ -21,11 +21,12 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from contextlib import contextmanager
+from pathlib import Path
 
 from .errors import UsageError
 
 
-__all__ = ["MAX_THREADS_PER_CORE", "usable_cores", "check_count", "ThreadsEngine", "RayEngine", "make_engine"]
+__all__ = ["stop_processes_using", "clean_dead_instances", "MAX_THREADS_PER_CORE", "usable_cores", "check_count", "ThreadsEngine", "RayEngine", "make_engine"]
 
 
 MAX_THREADS_PER_CORE = 4        # oversubscription beyond this only adds switching
@@ -170,6 +171,73 @@ def _warm(modules: Sequence[str]) -> int:
     return os.getpid()
 
 
+_DRIVER_FILE = "diffbot-driver.pid"
+
+
+def _processes_using(path: str) -> list[int]:
+    """PIDs (not this one) whose command line names ``path``: a local Ray instance's processes all do
+    (``--temp-dir``, ``--session-dir``, its sockets), and no other process has a reason to."""
+    pids = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit() or int(d) == os.getpid():
+            continue
+        try:
+            with open(f"/proc/{d}/cmdline", "rb") as fh:
+                if os.fsencode(path) in fh.read():
+                    pids.append(int(d))
+        except OSError:
+            continue
+    return pids
+
+
+def stop_processes_using(path: str, grace_s: float = 2.0) -> int:
+    """End every process of the Ray instance living in ``path`` (SIGTERM, then SIGKILL for those that
+    ignore it, as Ray's agents do); the number that had to be ended."""
+    import signal
+
+    pids = _processes_using(path)
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGTERM)
+        except OSError:
+            pass
+    t_end = time.monotonic() + grace_s
+    while time.monotonic() < t_end and _processes_using(path):
+        time.sleep(0.05)
+    for pid in _processes_using(path):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+    t_end = time.monotonic() + grace_s
+    while time.monotonic() < t_end and _processes_using(path):
+        time.sleep(0.05)
+    return len(pids)
+
+
+def clean_dead_instances(root: str = "/tmp") -> list[str]:
+    """Local Ray instances of sweeps whose driver died (SIGKILL cannot clean up): their processes ended and
+    their temporary folders removed. Only folders marked with this package's driver file are touched."""
+    done = []
+    for d in sorted(Path(root).glob("ray-*")):
+        marker = d / _DRIVER_FILE
+        try:
+            pid = int(marker.read_text().split()[0])
+        except (OSError, ValueError, IndexError):
+            continue
+        try:
+            os.kill(pid, 0)
+            continue                         # its driver still runs
+        except ProcessLookupError:
+            pass
+        except PermissionError:
+            continue
+        stop_processes_using(str(d), grace_s=1.0)
+        shutil.rmtree(d, ignore_errors=True)
+        done.append(str(d))
+    return done
+
+
 class RayEngine:
     """Chunks as Ray tasks (retried when a worker dies).
 
@@ -231,8 +299,14 @@ class RayEngine:
         if self._depth > 1:
             return self
         t0 = time.perf_counter()
-        with _keep_sigterm():
-            self._start(ray)
+        try:
+            with _keep_sigterm():
+                self._start(ray)
+        except BaseException:            # a signal during ray.init: the half-started instance goes too
+            if self._depth > 0:
+                self._depth = 1
+                self.__exit__(None, None, None)
+            raise
         try:
             warm = ray.remote(num_cpus=1)(_warm)
             self.worker_pids = set(ray.get([warm.remote(self._warm_modules) for _ in range(self.workers)]))
@@ -248,7 +322,10 @@ class RayEngine:
             for k, v in self._LOCAL_ENV.items():
                 self._saved_env[k] = os.environ.get(k)
                 os.environ[k] = v
+            clean_dead_instances()
             self.temp_dir = tempfile.mkdtemp(prefix="ray-", dir="/tmp")
+            with open(os.path.join(self.temp_dir, _DRIVER_FILE), "w") as fh:
+                fh.write(f"{os.getpid()}\n")
             # the token authenticating this instance's processes stays inside its temp dir, not in ~/.ray
             self._saved_env["RAY_AUTH_TOKEN_PATH"] = os.environ.get("RAY_AUTH_TOKEN_PATH")
             token = os.path.join(self.temp_dir, "auth_token")
@@ -275,6 +352,7 @@ class RayEngine:
                 raise UsageError(f"--engine ray: the local Ray instance came up on {', '.join(beyond)}, not "
                                  "127.0.0.1; refusing to run beyond loopback")
         else:
+            self._check_reachable()
             try:
                 ray.init(address=self.address, log_to_driver=False, logging_level="WARNING", configure_logging=False)
             except Exception as e:
@@ -284,6 +362,38 @@ class RayEngine:
                 self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
 
     def __exit__(self, *exc) -> None:
+        from .errors import Interrupted, critical_enter, critical_leave
+
+        critical_enter()                # a second signal must not cut the shutdown short (orphans)
+        try:
+            self._shutdown()
+        finally:
+            try:
+                critical_leave()
+            except Interrupted:
+                if exc[0] is None:
+                    raise
+
+    def _check_reachable(self) -> None:
+        """A HOST:PORT address must answer before Ray is asked (its own message for a closed port speaks of
+        token authentication)."""
+        import socket
+
+        host, sep, port = self.address.rpartition(":")
+        if not sep or self.address in ("auto", "local"):
+            return
+        if not port.isdigit() or not 0 < int(port) < 65536 or not host:
+            raise UsageError(f"--address {self.address!r}: expected HOST:PORT of a Ray cluster's GCS (PORT 1..65535), "
+                             "or 'auto'")
+        try:
+            with socket.create_connection((host.strip("[]"), int(port)), timeout=5.0):
+                pass
+        except OSError as e:
+            self._depth = 0
+            raise UsageError(f"--address {self.address}: no Ray cluster answers there ({e.strerror or e}); start "
+                             "one (ray start --head) or leave --address out for a local instance") from None
+
+    def _shutdown(self) -> None:
         import ray
 
         self._depth -= 1
@@ -291,7 +401,14 @@ class RayEngine:
             return
         self._remotes = {}              # bound to this instance of Ray
         if ray.is_initialized():
-            ray.shutdown()
+            try:
+                ray.shutdown()
+            except Exception:           # noqa: BLE001 - the processes are ended below in any case
+                pass
+        if self.temp_dir is not None:
+            # ray.shutdown leaves agents that ignore SIGTERM (and, when interrupted, more): end every process
+            # of this instance before its folder goes
+            stop_processes_using(self.temp_dir)
         for k, v in self._saved_env.items():
             if v is None:
                 os.environ.pop(k, None)
