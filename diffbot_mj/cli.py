@@ -713,7 +713,7 @@ def cmd_sweep(args) -> int:
     from diffbot_mj import sweep as sw
     from diffbot_mj.errors import CheckFailed, Interrupted, UsageError
 
-    sc = analytic.get_scenario(args.scenario)
+    sc = CLOSED_LOOP_SCENARIOS.get(args.scenario) or analytic.get_scenario(args.scenario)
     fixed = {k: v for k, v in sc.fixed().items() if not any(g.partition("=")[0].strip() == k for g in args.grid)}
     # the scenario fixes its geometry: a --set of it would be replaced at every point (a gridded one is swept)
     check_overrides(f"scenario {sc.name}", fixed, _explicit(args))

@@ -175,19 +175,30 @@ _DRIVER_FILE = "diffbot-driver.pid"
 
 
 def _processes_using(path: str) -> list[int]:
-    """PIDs (not this one) whose command line names ``path``: a local Ray instance's processes all do
-    (``--temp-dir``, ``--session-dir``, its sockets), and no other process has a reason to."""
-    pids = []
+    """PIDs (not this one) whose command line names ``path``, and their descendants: a local Ray
+    instance's daemons all name it (``--temp-dir``, ``--session-dir``, its sockets), and no other process
+    has a reason to; its workers (``ray::IDLE``, ``ray::run_chunk_quiet``) rewrite their command line, but
+    they are the raylet's children."""
+    needle, me = os.fsencode(path), os.getpid()
+    pids, parent = set(), {}
     for d in os.listdir("/proc"):
-        if not d.isdigit() or int(d) == os.getpid():
+        if not d.isdigit() or int(d) == me:
             continue
         try:
             with open(f"/proc/{d}/cmdline", "rb") as fh:
-                if os.fsencode(path) in fh.read():
-                    pids.append(int(d))
-        except OSError:
+                if needle in fh.read():
+                    pids.add(int(d))
+            with open(f"/proc/{d}/stat", "rb") as fh:
+                # "pid (comm) state ppid ...": comm may hold spaces and parentheses, so split after the last ")"
+                parent[int(d)] = int(fh.read().rsplit(b")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
             continue
-    return pids
+    grown = True
+    while grown:
+        more = {c for c, pp in parent.items() if pp in pids and c not in pids and c != me}
+        pids |= more
+        grown = bool(more)
+    return sorted(pids)
 
 
 def stop_processes_using(path: str, grace_s: float = 2.0) -> int:

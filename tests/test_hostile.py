@@ -29,7 +29,8 @@ from diffbot_run import check_case, run_in_process, run_subprocess
 SIM = ["simulate", "--scenario", "fig9"]
 SIM_MJ = SIM + ["--model", "mujoco"]
 CMP = ["compare", "--scenario", "fig9"]
-SWP = ["sweep", "--scenario", "fig9", "--grid", "R_z=0,0.1", "--t-end", "0.01"]
+SWP0 = ["sweep", "--scenario", "fig9", "--grid", "R_z=0,0.1"]          # each option once: a repeat is refused
+SWP = SWP0 + ["--t-end", "0.01"]
 
 #: (argv, exit code, regex the error must contain)
 CASES: list[tuple[list[str], int, str]] = [
@@ -173,10 +174,10 @@ CASES: list[tuple[list[str], int, str]] = [
     (SWP + ["--threads", "abc", "--out", "o"], 2, r"argument --threads: invalid int value: 'abc'"),
     (SWP + ["--dt", "0", "--out", "o"], 2, r"--dt 0.0: the timestep must be a finite number > 0 s"),
     (SWP + ["--dt", "nan", "--out", "o"], 2, r"--dt nan: the timestep must be a finite number"),
-    (SWP + ["--t-end", "0.0001", "--out", "o"], 2, r"not a whole multiple of --dt 0.001 s .* nearest valid"),
-    (SWP + ["--t-end", "0.0015", "--out", "o"], 2, r"nearest valid values are 0.001 s and 0.002 s"),
-    (SWP + ["--t-end", "-1", "--out", "o"], 2, r"--t-end -1.0: must be a finite number > 0 s"),
-    (SWP + ["--t-end", "inf", "--out", "o"], 2, r"--t-end inf: must be a finite number"),
+    (SWP0 + ["--t-end", "0.0001", "--out", "o"], 2, r"not a whole multiple of --dt 0.001 s .* nearest valid"),
+    (SWP0 + ["--t-end", "0.0015", "--out", "o"], 2, r"nearest valid values are 0.001 s and 0.002 s"),
+    (SWP0 + ["--t-end", "-1", "--out", "o"], 2, r"--t-end -1.0: must be a finite number > 0 s"),
+    (SWP0 + ["--t-end", "inf", "--out", "o"], 2, r"--t-end inf: must be a finite number"),
     (SWP + ["--engine", "spark", "--out", "o"], 2, r"invalid choice: 'spark'"),
     (SWP + ["--resume", "--overwrite", "--out", "o"], 2, r"--resume and --overwrite exclude each other"),
     (SWP + ["--engine", "ray", "--workers", "0", "--out", "o"], 2, r"--workers 0: must be a whole number"),
@@ -262,6 +263,13 @@ CASES: list[tuple[list[str], int, str]] = [
     (CMP + ["--live", "--live-wait", "x", "--out", "o"], 2, r"argument --live-wait: invalid float value: 'x'"),
     (["info", "nope.mcap", "--layout", "l.json"], 2, r"FILE 'nope.mcap': no such file"),
     (["info", "afile", "--layout", "l.json"], 2, r"FILE 'afile': not a readable MCAP file"),
+    # --- up-front work and memory estimates (--max-steps, sweep --max-memory-gb)
+    (SIM_MJ + ["--max-steps", "10", "--out", "o"], 2, r"estimated 2e\+04 MuJoCo steps, .* over --max-steps 10"),
+    (CMP + ["--max-steps", "0", "--out", "o"], 2, r"--max-steps = 0.0: must be a finite number of steps > 0"),
+    (CMP + ["--max-steps", "x", "--out", "o"], 2, r"argument --max-steps: invalid float value: 'x'"),
+    (SWP0 + ["--max-steps", "100", "--out", "o"], 2, r"sweep of 2 point\(s\) x 20,000 steps .* over --max-steps 100"),
+    (SWP0 + ["--max-memory-gb", "0", "--out", "o"], 2, r"--max-memory-gb = 0.0: must be a finite number > 0"),
+    (SWP0 + ["--max-memory-gb", "1e-6", "--out", "o"], 2, r"GB of memory .* over --max-memory-gb 1e-06"),
     # --- results that are not finite: ran, and the check failed (exit 1)
     (SIM + ["--set", "U_0=1e100", "--dt", "0.1", "--no-log", "--out", "o"], 1,
      r"check failed: .*paper model: i_L is not finite"),
