@@ -1,19 +1,25 @@
 """Drake beside MuJoCo: the paper world's order and extrapolated error, and the cost per simulated second.
 
-    .venv/bin/python benchmarks/bench_drake.py [--study fig9,fig8,fig10,A,B,C,D] [--t-end S] [--json]
+    .venv/bin/python benchmarks/bench_drake.py [--study fig9,fig8,fig10,A,B,C,D] [--levels 2|3] [--t-end S]
+                                               [--no-cost] [--json]
     .venv/bin/python benchmarks/bench_drake.py --cost-only
 
 Needs the optional extra diffbot-mj[drake] (exit 2 without it).
 
-*Study* (docs/limits.md "Drake in the paper world"): each scenario on the Drake robot at dt, dt/2 and
-dt/4 (dt = 1 ms) against the rigid model: the raw error of each signal relative to its peak (contact
-points in m), the ratio of successive errors (2 for a first-order method), the two-level Richardson
-extrapolation 2 y(dt/2) - y(dt) and the three-level one. Steady-state cases: the final sample of
-each run against analytic.steady_state(model="rigid"), relative to its magnitude.
+*Study* (docs/limits.md "Drake in the paper world"): each scenario on the Drake robot at dt, dt/2
+(and dt/4 with ``--levels 3``; dt = 1 ms) against the rigid model over the whole run: the raw error
+of each signal relative to its peak (a signal zero by symmetry against what the wheel speeds give
+it, as the MuJoCo comparison does; contact points in m), the ratio of successive errors (2 for a
+first-order method), the two-level Richardson extrapolation 2 y(dt/2) - y(dt) and the three-level
+one. The steady-state cases A-D run from rest for their settle time (56 s on the paper's numbers)
+the same way. A run in which SAP stalls (drake_sim.sap_stall) is named with its stall time, and the
+errors are also given over the time before the first stall. Its cost is (1 + 2 + 4) times Drake's
+cost per simulated second at dt (the cost line) per simulated second of study; ``--levels 2`` is
+(1 + 2) times.
 
 *Cost*: the same robot (fig9, paper world), the same dt = 1 ms, 5 simulated seconds, on MuJoCo
 (native plugin, rollout recorder) and on Drake (SAP), wall time per simulated second, best of 3;
-printed as the ratio Drake / MuJoCo measured in the same run.
+printed as the ratio Drake / MuJoCo measured in the same run (skipped with ``--no-cost``).
 """
 
 from __future__ import annotations
@@ -47,44 +53,77 @@ def _drake():
     return drake_sim
 
 
-def study_scenario(name: str, t_end: float | None, dt: float = 1e-3) -> dict:
+def _errors_before(runs, ref, t_stop: float, dt: float) -> dict:
+    """The same errors over [0, t_stop): the part of a study before a SAP stall."""
+    from diffbot_mj.events import richardson
+
+    n = int(t_stop / dt)
+    if n < 2:
+        return {}
+    cut = [_head(tr, (n - 1) * f + 1) for tr, f in zip(runs, (1, 2, 4))]
+    return richardson(cut[0], cut[1], _head(ref, n), finest=cut[2] if len(cut) > 2 else None)
+
+
+def _rescale(errs: dict, tr, ref, p) -> dict:
+    """A signal zero by symmetry (omega_B on a straight run) has no peak of its own: measure it, as the
+    MuJoCo comparison does, against what the wheel speeds would give it (comparison.signal_errors)."""
+    from diffbot_mj.comparison import signal_errors
+
+    n = min(len(tr.t), len(ref.t))
+    se = signal_errors(_head(tr, n), _head(ref, n), p)
+    for s, e in se.items():
+        if s in errs and e["peak"] and e["scale"] != e["peak"]:
+            errs[s] = {k: v * e["peak"] / e["scale"] for k, v in errs[s].items()}
+    return errs
+
+
+def _head(tr, n: int):
+    return analytic.Trajectory(tr.data[:n], tr.columns, dict(tr.meta))
+
+
+def study_scenario(name, t_end: float | None, dt: float = 1e-3, levels: int = 3) -> dict:
+    """Drake at dt, dt/2 (and dt/4 with ``levels`` = 3) against the rigid model over the whole run.
+
+    ``name`` is a scenario's name or a :class:`analytic.Scenario` (a steady-state case from rest).
+    If SAP stalls in any run, the errors are also given over the time before the earliest stall
+    (``errors_before_stall``), where the dt -> 0 study still means something.
+    """
     from diffbot_mj.events import richardson
 
     ds = _drake()
-    sc = analytic.get_scenario(name)
+    sc = analytic.get_scenario(name) if isinstance(name, str) else name
     T = sc.t_end if t_end is None else t_end
     runs, wall = [], []
-    for h in (dt, dt / 2, dt / 4):
+    for h in (dt, dt / 2, dt / 4)[:levels]:
         t0 = time.perf_counter()
         runs.append(ds.simulate_drake(sc, PAPER, dt=h, t_end=T))
         wall.append(time.perf_counter() - t0)
+        print(f"  {sc.name} dt = {h * 1e3:g} ms: {wall[-1]:.0f} s wall, stalled_at {runs[-1].meta['stalled_at']}",
+              file=sys.stderr, flush=True)
     p = sc.params(PAPER)
     ref = analytic.simulate(p, sc.u_L, sc.u_P, T, dt=dt, model="rigid", alpha0=sc.alpha0)
-    r = richardson(runs[0], runs[1], ref, finest=runs[2])
-    return {"scenario": name, "t_end": T, "dt": dt, "wall_s": wall, "errors": r,
-            "stalled_at": [tr.meta["stalled_at"] for tr in runs]}
+    r = _rescale(richardson(runs[0], runs[1], ref, finest=runs[2] if levels > 2 else None), runs[0], ref, p)
+    stalls = [tr.meta["stalled_at"] for tr in runs]
+    out = {"scenario": sc.name, "t_end": T, "dt": dt, "levels": levels, "wall_s": wall, "errors": r,
+           "stalled_at": stalls}
+    if any(x is not None for x in stalls):
+        t_stop = min(x for x in stalls if x is not None)
+        out["errors_before_stall"] = {"t_stop": t_stop,
+                                      "errors": _rescale(_errors_before(runs, ref, t_stop, dt), runs[0], ref, p)}
+    return out
 
 
-def study_case(name: str, dt: float = 1e-3) -> dict:
+def study_case(name: str, dt: float = 1e-3, levels: int = 3, t_end: float | None = None) -> dict:
+    """A steady-state case from rest (56 s on the paper's numbers): the whole run against the rigid
+    model as :func:`study_scenario`, plus the final sample against analytic.steady_state(model="rigid")
+    relative to its magnitude (``final``)."""
     from diffbot_mj.comparison import case_scenario
 
-    ds = _drake()
     case = analytic.get_case(name)
     sc = case_scenario(case, PAPER)
-    p = sc.params(PAPER)
-    ss = analytic.steady_state(p, case.u_L, case.u_P, model="rigid")
-    finals = []
-    for h in (dt, dt / 2, dt / 4):
-        tr = ds.simulate_drake(sc, PAPER, dt=h)
-        finals.append({s: float(tr[s][-1]) for s in SIGNALS})
-    out = {}
-    for s in SIGNALS:
-        scale = max(abs(ss[s]), 1e-300)
-        c, f, q = (fin[s] for fin in finals)
-        out[s] = {"coarse": abs(c - ss[s]) / scale, "fine": abs(f - ss[s]) / scale, "finest": abs(q - ss[s]) / scale,
-                  "extrapolated": abs(2 * f - c - ss[s]) / scale,
-                  "extrapolated2": abs((c - 6 * f + 8 * q) / 3 - ss[s]) / scale}
-    return {"case": name, "t_end": sc.t_end, "dt": dt, "errors": out}
+    out = study_scenario(sc, t_end, dt, levels)
+    out["case"] = name
+    return out
 
 
 def cost(t_end: float = 5.0, dt: float = 1e-3, repeat: int = 3) -> dict:
@@ -116,14 +155,22 @@ def cost(t_end: float = 5.0, dt: float = 1e-3, repeat: int = 3) -> dict:
 def _table(res: dict) -> str:
     stall = res.get("stalled_at")
     lines = [f"{res.get('scenario', res.get('case'))} ({res['t_end']:g} s, dt = {res['dt'] * 1e3:g} ms)"
-             + (f"; SAP stalled at dt, dt/2, dt/4 from t = {stall} s" if stall and any(x is not None for x in stall)
-                else ""),
-             "| signal | dt | dt/2 | dt/4 | ratio dt/(dt/2) | 2 y(dt/2) - y(dt) | three-level |",
-             "|---|---|---|---|---|---|---|"]
-    for s, v in res["errors"].items():
-        ratio = v["coarse"] / v["fine"] if v["fine"] else math.inf
-        lines.append(f"| {s} | {v['coarse']:.3g} | {v['fine']:.3g} | {v['finest']:.3g} | {ratio:.3f} | "
-                     f"{v['extrapolated']:.3g} | {v['extrapolated2']:.3g} |")
+             + (f"; SAP stalled at dt, dt/2[, dt/4] from t = {stall} s" if stall and any(x is not None for x in stall)
+                else "")]
+    blocks = [("whole run", res["errors"])]
+    if "errors_before_stall" in res:
+        blocks.append((f"before the first stall (t < {res['errors_before_stall']['t_stop']:g} s)",
+                       res["errors_before_stall"]["errors"]))
+    for title, errs in blocks:
+        lines += [title, "| signal | dt | dt/2 | dt/4 | ratio dt/(dt/2) | ratio dt/2/(dt/4) | 2 y(dt/2) - y(dt) "
+                         "| three-level |", "|---|---|---|---|---|---|---|---|"]
+        for s, v in errs.items():
+            ratio = v["coarse"] / v["fine"] if v["fine"] else math.inf
+            q = v.get("finest")
+            ratio2 = v["fine"] / q if q else math.nan
+            lines.append(f"| {s} | {v['coarse']:.3g} | {v['fine']:.3g} | {q if q is None else format(q, '.3g')} | "
+                         f"{ratio:.3f} | {ratio2:.3f} | {v['extrapolated']:.3g} | "
+                         f"{v.get('extrapolated2', math.nan):.3g} |")
     return "\n".join(lines)
 
 
@@ -132,18 +179,23 @@ def main(argv=None) -> int:
     ap.add_argument("--study", default="fig9,fig8,fig10,A,B,C,D")
     ap.add_argument("--t-end", type=float, default=None, help="scenario duration [s] (default: each scenario's)")
     ap.add_argument("--cost-only", action="store_true")
+    ap.add_argument("--no-cost", action="store_true", help="skip the cost measurement (study only)")
+    ap.add_argument("--levels", type=int, default=3, choices=(2, 3),
+                    help="dt, dt/2 (2) or dt, dt/2, dt/4 (3, the default)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
-    out = {"cost": cost()}
-    c = out["cost"]
-    print(f"cost per simulated second, fig9, dt = 1 ms: paper world MuJoCo {c['paper']['mujoco_s_per_s'] * 1e3:.1f} ms, "
+    out = {}
+    if not a.no_cost:
+        out["cost"] = c = cost()
+        print(f"cost per simulated second, fig9, dt = 1 ms: paper world MuJoCo {c['paper']['mujoco_s_per_s'] * 1e3:.1f} ms, "
           f"Drake {c['paper']['drake_s_per_s'] * 1e3:.1f} ms (x{c['paper']['ratio']:.1f}); real world, contact law: "
           f"MuJoCo {c['real_law']['mujoco_s_per_s'] * 1e3:.1f} ms, Drake {c['real_law']['drake_s_per_s'] * 1e3:.1f} ms "
-          f"(x{c['real_law']['ratio']:.1f})", flush=True)
+              f"(x{c['real_law']['ratio']:.1f})", flush=True)
     if not a.cost_only:
         out["study"] = []
         for name in a.study.split(","):
-            res = study_case(name) if name in analytic.CASES else study_scenario(name, a.t_end)
+            res = (study_case(name, levels=a.levels, t_end=a.t_end) if name in analytic.CASES
+                   else study_scenario(name, a.t_end, levels=a.levels))
             out["study"].append(res)
             print(_table(res), flush=True)
     if a.json:

@@ -6,7 +6,8 @@ omega_L 5.79e-4, 2.88e-4, 1.44e-4 of its peak at dt = 1, 0.5, 0.25 ms), the two-
 2 y(dt/2) - y(dt) leaves <= 2.7e-6 (omega_L) and <= 2.9e-7 m on the contact points, inside MuJoCo's
 tolerances (2e-5 of each peak, 0.1 mm). The first second measured here: ratios 1.98 ... 2.01 (i_P 2.26),
 extrapolated <= 3.9e-6 (v_B), points <= 6.4e-8 m; at rest N_L = 3.06562 N, N_K = 6.13126 N (statics 3.065625, 6.13125).
-Cost: ~12 s (two Drake runs of 1 s, a CLI run at dt = 10 ms, two refusals).
+Cost: ~12 s (two Drake runs of 1 s, a CLI run at dt = 10 ms, two refusals), and ~5 s for the
+pulses and case D from rest (four runs of 1 s).
 """
 
 from __future__ import annotations
@@ -128,3 +129,37 @@ def test_a_sap_stall_is_detected():
     data[:, col["omega_L"]] = np.arange(400) * 0.1           # still moving: no stall
     assert sap_stall(data, col, 1e-3) is None
     assert STALL_STEPS == 100
+
+
+def _pulses_and_a_case():
+    from analytic.inputs import PulseTrain
+    from diffbot_mj.comparison import case_scenario
+
+    # fig10's amplitudes with periods 20x shorter, so that a pulse edge (left off at 0.5 s) falls in
+    # the first second; and case D from rest (l_L = 0: the outrigger caster), its first second
+    pulses = analytic.Scenario("fig10-fast", PulseTrain(0.3, 1.0), PulseTrain(0.4, 2.0), 1.0,
+                               figure="fig10's pulses, periods / 20")
+    return pulses, case_scenario(analytic.get_case("D"), PAPER)
+
+
+@pytest.mark.parametrize("which", [0, 1], ids=["fig10-pulses", "caseD-from-rest"])
+def test_drake_is_first_order_on_pulses_and_from_rest(drake_sim, which):
+    """The short form of ``benchmarks/bench_drake.py --study fig10,A,B,C,D`` (80 s and 56 s there).
+
+    Measured over 1 s (dt = 1 ms, 0.5 ms): the speeds' errors halve (ratios 1.999 ... 2.008), the
+    two-level extrapolation leaves <= 5.0e-6 (pulses, v_B) and <= 1.0e-5 (case D, v_B) of each peak,
+    and <= 5.8e-8 m on the contact points; the currents' error is the start transient (6.6e-7,
+    ratio 2.2-2.3), left out of the ratio. No SAP stall within the second. ~5 s of CPU.
+    """
+    sc = _pulses_and_a_case()[which]
+    T = 1.0
+    runs = [drake_sim.simulate_drake(sc, PAPER, dt=h, t_end=T) for h in (1e-3, 5e-4)]
+    assert [tr.meta["stalled_at"] for tr in runs] == [None, None]
+    ref = analytic.simulate(sc.params(PAPER), sc.u_L, sc.u_P, T, dt=1e-3, model="rigid", alpha0=sc.alpha0)
+    r = richardson(runs[0], runs[1], ref)
+    for s in ("omega_L", "omega_P", "v_B", "omega_B"):
+        assert 1.9 < r[s]["coarse"] / r[s]["fine"] < 2.1, (s, r[s])     # first order
+    for s in ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B"):
+        assert r[s]["extrapolated"] <= 2e-5, (s, r[s])                  # MuJoCo's signal tolerance
+    for s in ("x_L", "y_L", "x_P", "y_P", "x_K", "y_K"):
+        assert r[s]["extrapolated"] <= 1e-4, (s, r[s])                  # and 0.1 mm on contact points
