@@ -114,9 +114,8 @@ def study_scenario(name, t_end: float | None, dt: float = 1e-3, levels: int = 3)
 
 
 def study_case(name: str, dt: float = 1e-3, levels: int = 3, t_end: float | None = None) -> dict:
-    """A steady-state case from rest (56 s on the paper's numbers): the whole run against the rigid
-    model as :func:`study_scenario`, plus the final sample against analytic.steady_state(model="rigid")
-    relative to its magnitude (``final``)."""
+    """A steady-state case from rest (its settle time, 56 s on the paper's numbers): the whole run
+    against the rigid model's run from rest, as :func:`study_scenario`."""
     from diffbot_mj.comparison import case_scenario
 
     case = analytic.get_case(name)
