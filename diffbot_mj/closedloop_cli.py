@@ -150,10 +150,12 @@ def cmd_simulate(args, cli) -> int:
 
     sc, params, p, opts = _prepare(args, cli)
     if args.model == "paper-dae":
-        raise UsageError("--model paper-dae has no closed loop; use paper, rigid or mujoco")
+        raise UsageError("--model paper-dae has no closed loop; use paper, rigid, mujoco or drake")
     physics = cli._physics(args)
-    if args.model != "mujoco" and args.physics is not None:
-        raise UsageError("--physics applies to --model mujoco only")
+    if args.model not in ("mujoco", "drake") and args.physics is not None:
+        raise UsageError("--physics applies to --model mujoco or drake only")
+    if args.model == "drake":
+        cli._drake_options(args)          # the extra installed, no MuJoCo-only option
     integrator = args.integrator or "rk4"
     if args.model == "mujoco":
         cli._route_mujoco_warnings()
@@ -166,6 +168,11 @@ def cmd_simulate(args, cli) -> int:
             from .closedloop import scores, simulate_closed_loop
 
             res = simulate_closed_loop(sc, params, dt=args.dt, integrator=integrator, physics=physics, **opts)
+        elif args.model == "drake":
+            from .closedloop import scores
+            from .closedloop_drake import simulate_closed_loop_drake
+
+            res = simulate_closed_loop_drake(sc, params, dt=args.dt, physics=physics, **opts)
         else:
             from analytic.closedloop import simulate_closed_loop
 
@@ -175,7 +182,7 @@ def cmd_simulate(args, cli) -> int:
         if res.trajectory.meta.get("diverged_at") is not None:
             failures.append(f"the run stopped at t = {res.trajectory.meta['diverged_at']:g} s: "
                             f"{res.trajectory.meta['diverged_why']}")
-        if args.model == "mujoco":
+        if args.model in ("mujoco", "drake"):
             # the paper's assumptions on the run, as for an open-loop simulate: failures in the paper's world,
             # findings on real parts (only the trust checks fail there)
             from .holds import judge
@@ -221,14 +228,23 @@ def cmd_compare(args, cli) -> int:
     sc, params, p, opts = _prepare(args, cli)
     physics = cli._physics(args)
     integrator = args.integrator or "rk4"
+    sims = cli._simulators(args.simulators)
+    if "drake" in sims:
+        from .drake_sim import DrakeMissing, require_drake
+
+        try:
+            require_drake()
+        except DrakeMissing as e:
+            raise UsageError(f"--simulators {args.simulators}: {e}") from None
     cli._route_mujoco_warnings()
     cli._preflight_mujoco(sc, params, args.dt, integrator, "plugin", physics)
     with OutputDir(args.out, overwrite=args.overwrite) as od:
         od.manifest.update(params=p.as_dict(), target=sc.name, dt=args.dt, motor="plugin", integrator=integrator,
-                           physics=physics, controller=opts,
+                           physics=physics, controller=opts, simulators=list(sims),
                            seeds={"note": "deterministic: no random numbers are drawn"})
         out, final = od.path, od.out
-        res = compare_closed_loop(sc, params, dt=args.dt, integrator=integrator, physics=physics, **opts)
+        res = compare_closed_loop(sc, params, dt=args.dt, integrator=integrator, physics=physics, simulators=sims,
+                                  **opts)
         write_json(out / "metrics.json", res.metrics)
         from .run_all import csv_rows
 
@@ -237,8 +253,11 @@ def cmd_compare(args, cli) -> int:
         from .closedloop_section import write_controller_csv
 
         write_controller_csv(out / "controller.csv", res.logs["mujoco"])
-        _write_log(args, out, {"mujoco": res.trajectory, **res.references}, p, sc, res.failures, res.logs["mujoco"],
-                   "mujoco")
+        if res.drake is not None:
+            write_controller_csv(out / "controller_drake.csv", res.logs["drake"])
+        _write_log(args, out, {"mujoco": res.trajectory, **res.references,
+                               **({"drake": res.drake} if res.drake is not None else {})}, p, sc, res.failures,
+                   res.logs["mujoco"], "mujoco")
         print(res.table)
         print(f"wrote {final / 'metrics.json'}, {final / 'trajectory.csv'}, {final / 'controller.csv'}"
               + ("" if args.no_log else f", {final / 'run.mcap'}"))

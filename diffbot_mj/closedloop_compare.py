@@ -37,7 +37,8 @@ def _table(rows: list[list[str]], header: list[str]) -> list[str]:
 
 def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: float = DEFAULT_DT,
                         integrator: str = DEFAULT_INTEGRATOR, physics: str = "paper", t_end: float | None = None,
-                        prediction: dict | None = None, **controller_options):
+                        prediction: dict | None = None, simulators: tuple[str, ...] = ("mujoco",),
+                        **controller_options):
     """The designed controller on MuJoCo, the rigid model and the paper's model; scores and verdict.
 
     Returns a :class:`diffbot_mj.comparison.CompareResult` (``references``: the analytic closed loops'
@@ -45,6 +46,10 @@ def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: floa
     against each analytic closed loop, the targets checked; the controller logs in
     ``metrics``-free form on the result's ``logs`` attribute). ``prediction``: the design's
     :meth:`~analytic.control.Design.predictions` if the caller has them (the same parameters).
+    ``simulators``: with ``drake`` also the same controller on the Drake robot
+    (:mod:`diffbot_mj.closedloop_drake`), scored (``models["drake"]``) and against both analytic closed
+    loops (``drake_vs``); its trajectory on the result's ``drake`` attribute. Drake's step is first order
+    in dt, so its raw error at the run's dt is reported, not judged by MuJoCo's targets (docs/control.md).
     """
     import time
 
@@ -65,6 +70,13 @@ def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: floa
     for model in ("rigid", "paper"):
         runs[model] = simulate_analytic(sc, params, model=model, dt=dt, t_end=t_end, **controller_options)
     timings["references"] = time.perf_counter() - t0
+    if "drake" in simulators:
+        from .closedloop_drake import simulate_closed_loop_drake
+
+        t0 = time.perf_counter()
+        runs["drake"] = simulate_closed_loop_drake(sc, params, dt=dt, physics=physics, t_end=t_end,
+                                                   **controller_options)
+        timings["drake"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     tr = mj.trajectory
     n = len(tr.t)
@@ -77,6 +89,13 @@ def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: floa
         d = np.hypot(tr["x_B"] - ref["x_B"][:n], tr["y_B"] - ref["y_B"][:n])
         cl["mujoco_vs"][model] = {"signals": signal_errors(tr, ref, p), "path_max": _f(np.max(d)),
                                   "path_final": _f(d[-1])}
+    if "drake" in runs:
+        cl["drake_vs"] = _versus(runs["drake"].trajectory, runs, p)
+        dm = runs["drake"].trajectory.meta
+        if dm.get("diverged_at") is not None:
+            failures.append(f"Drake run stopped at t = {dm['diverged_at']:g} s: {dm['diverged_why']}")
+        if dm.get("stalled_at") is not None:
+            findings.append(f"Drake: SAP stalled from t = {dm['stalled_at']:g} s (docs/limits.md section 10)")
     if sc.name in STEP_SIGNAL:
         name = STEP_SIGNAL[sc.name][0]
         pm = pred["steps"][name]
@@ -116,7 +135,22 @@ def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: floa
     res = CompareResult(metrics, table, not failures, failures, tr, {k: runs[k].trajectory for k in ("rigid", "paper")},
                         {}, sc, p, feas, timings)
     res.logs = {k: r.log for k, r in runs.items()}
+    res.drake = runs["drake"].trajectory if "drake" in runs else None
     return res
+
+
+def _versus(tr, runs: dict, p: Params) -> dict:
+    """A simulator's closed loop against both analytic closed loops: signal errors and B's path distance."""
+    from .comparison import signal_errors
+
+    out = {}
+    n = len(tr.t)
+    for model in ("rigid", "paper"):
+        ref = runs[model].trajectory
+        m = min(n, len(ref.t))
+        d = np.hypot(tr["x_B"][:m] - ref["x_B"][:m], tr["y_B"][:m] - ref["y_B"][:m])
+        out[model] = {"signals": signal_errors(tr, ref, p), "path_max": _f(np.max(d)), "path_final": _f(d[-1])}
+    return out
 
 
 def format_table(metrics: dict) -> str:
@@ -143,6 +177,10 @@ def format_table(metrics: dict) -> str:
         worst = max(r["signals"].items(), key=lambda kv: -1 if kv[1]["max_rel"] is None else kv[1]["max_rel"])
         lines.append(f"MuJoCo vs {model} closed loop: worst signal {worst[0]} {worst[1]['max_rel']:.2e} of its peak; "
                      f"path of B apart by at most {r['path_max'] * 1e3:.4f} mm")
+    for model, r in cl.get("drake_vs", {}).items():
+        worst = max(r["signals"].items(), key=lambda kv: -1 if kv[1]["max_rel"] is None else kv[1]["max_rel"])
+        lines.append(f"Drake vs {model} closed loop (first-order step, not judged): worst signal {worst[0]} "
+                     f"{worst[1]['max_rel']:.2e} of its peak; path of B apart by at most {r['path_max'] * 1e3:.4f} mm")
     if "step_vs_prediction" in cl:
         sv = cl["step_vs_prediction"]
         def g(x, f):
