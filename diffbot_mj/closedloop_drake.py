@@ -54,7 +54,7 @@ class DrakePlant:
         self.t_wall = time.perf_counter()
         self._ds = drake_sim
         self.robot = drake_sim.build(p, dt, physics, contact)
-        self.s = drake_sim._Session(self.robot)
+        self.s = drake_sim.Session(self.robot)
         drake_sim.settle(self.s, sc.alpha0, settle_time)
         self.p, self.dt, self.n, self.physics, self.contact = p, dt, n_steps, physics, contact
         self.col = {c: k for k, c in enumerate(ALL_COLUMNS)}
@@ -75,7 +75,7 @@ class DrakePlant:
 
     def pose(self):
         q, _ = self.s.state()
-        R = self._ds._rot(q[self.s.q0:self.s.q0 + 4])
+        R = self._ds.rotation(q[self.s.q0:self.s.q0 + 4])
         return (float(q[self.s.q0 + 4]), float(q[self.s.q0 + 5]), math.atan2(R[1, 0], R[0, 0]))
 
     def _step(self, u) -> bool:
@@ -85,11 +85,11 @@ class DrakePlant:
         q, v = s.state()
         row[col["t"]] = k * self.dt
         row[col["u_L"]], row[col["u_P"]] = u
-        self._ds._record(s, row, col, q, v, s.currents())
+        self._ds.record_state(s, row, col, q, v, s.currents())
         s.set_duty(u)
         # to the middle of the step, as simulate_drake does (the periodic update at t_k is handled in this call)
         s.advance((k + 0.5) * self.dt)
-        self._ds._record_contacts(s, row, col)
+        self._ds.record_contacts(s, row, col)
         if not np.all(np.isfinite(row[[col["v_B"], col["omega_B"], col["i_L"], col["i_P"]]])):
             self.diverged_at, self.diverged_why = k * self.dt, "non-finite state"
             return False

@@ -53,7 +53,7 @@ from .robot import (CASTER_MASS, CASTER_RADIUS, CONTACTS, WHEEL_HALF_WIDTH, WHEE
 
 __all__ = ["DRAKE_VERSION", "INSTALL_HINT", "DrakeMissing", "require_drake", "FLOOR_STIFFNESS", "PAPER_STIFFNESS",
            "geometry_law", "DrakeRobot", "build", "settle", "STALL_STEPS", "sap_stall", "simulate_drake",
-           "measure_drake"]
+           "measure_drake", "Session", "record_state", "record_contacts", "rotation"]
 
 
 DRAKE_VERSION = "1.51.1"
@@ -610,3 +610,11 @@ def measure_drake(p: Params, dt: float = 5e-5, periods: int = 20, amplitude: flo
         y[i] = mode.modal_row @ u.robot.plant.GetVelocities(u.pctx)
     f = modal_frequency((np.arange(n) + 1) * dt, y)
     return LawMeasurement(sag, predicted_sag(p), f, mode.frequency)
+
+
+# The session and the per-step recording, public for the closed-loop plant (diffbot_mj.closedloop_drake),
+# which steps the same robot between the controller's samples and records as simulate_drake does.
+Session = _Session
+record_state = _record
+record_contacts = _record_contacts
+rotation = _rot

@@ -52,7 +52,7 @@ def test_compare_runs_drake_beside_mujoco(tmp_path):
     cl = json.loads((out / "metrics.json").read_text())["closed_loop"]
     assert set(cl["models"]) == {"mujoco", "rigid", "paper", "drake"}
     r = cl["drake_vs"]["rigid"]
-    # first order at dt = 10 ms: ~10x the 1.7e-4 measured at 1 ms on v_B (the first 2 s; the stall later adds)
-    assert 0 < r["signals"]["v_B"]["max_rel"] < 2e-2, r["signals"]["v_B"]
+    # first order: at dt = 10 ms ~10 x the 1.74e-4 measured at 1 ms on v_B (measured 1.36e-3, at t = 0.42 s)
+    assert 0 < r["signals"]["v_B"]["max_rel"] < 3e-3, r["signals"]["v_B"]
     assert (out / "controller_drake.csv").exists()
     assert json.loads((out / "manifest.json").read_text())["simulators"] == ["mujoco", "drake"]
