@@ -25,6 +25,10 @@ def entry() -> int:
 
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, early)
+    # a launcher may start the command with the two blocked, so that one sent while the interpreter itself
+    # starts (site packages, coverage's start-up hook: no line of this package has run) waits for these
+    # handlers instead of meeting Python's default; the fault harness (tests/fault_harness.py) does
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     import resource
 
     soft, _ = resource.getrlimit(resource.RLIMIT_AS)
