@@ -40,7 +40,7 @@ from .errors import CheckFailed, DiffbotError, UsageError
 from .outdir import json_safe, write_atomic, write_json
 
 
-__all__ = ["REQUIRED_COLUMNS", "KNOWN_COLUMNS", "MAX_ABS", "check_values", "default_model", "read_log", "check_scenario_edges", "result_dict", "toml_text", "markdown",
+__all__ = ["DEFAULT_FISHER_NOISE", "REQUIRED_COLUMNS", "KNOWN_COLUMNS", "MAX_ABS", "check_values", "default_model", "read_log", "check_scenario_edges", "result_dict", "toml_text", "markdown",
            "plot_residuals", "write_outputs", "run", "fisher_report", "cmd_identify", "add_parser"]
 
 
@@ -51,6 +51,8 @@ KNOWN_COLUMNS: tuple[str, ...] = analytic.conventions.COLUMNS + analytic.convent
     analytic.conventions.MUJOCO_COLUMNS
 #: |value| above this [SI] is refused: 1e100 squared still fits a float, and no robot logs it.
 MAX_ABS = 1e100
+#: the Fisher report's assumed noise when --noise is not given, a fraction of each signal's peak
+DEFAULT_FISHER_NOISE = 0.01
 #: MCAP group of each needed column (diffbot_mj.mcaplog.records.GROUPS): ``/<robot>/state.<group>``.
 _TOPIC_OF = {"u_L": "input_duty", "u_P": "input_duty", "i_L": "current_A", "i_P": "current_A",
              "omega_L": "motor_speed_rad_s", "omega_P": "motor_speed_rad_s", "v_B": "v_B_m_s",
@@ -412,6 +414,12 @@ def run(args) -> int:
     """The command's work; raises UsageError (2) or CheckFailed (1)."""
     free = tuple(n.strip() for n in (args.free or "").split(",")) if args.free is not None else ()
     log_path = Path(args.log)
+    # --noise is the Fisher report's assumed noise; a fit measures its own, so there it would change nothing
+    if args.noise is not None and not args.fisher:
+        raise UsageError(f"--noise {args.noise!r} applies to --fisher only (a fit estimates the noise from the "
+                         "log's residuals): add --fisher, or drop --noise")
+    if args.noise is not None and not (math.isfinite(args.noise) and 0 < args.noise < 1):
+        raise UsageError(f"--noise {args.noise!r}: the noise level as a fraction of each signal's peak, in (0, 1)")
     try:
         ident.check_free(free, args.model or "paper")
         nuisance = ident.check_nuisance(tuple(args.nuisance.split(",")) if args.nuisance is not None else ())
@@ -487,11 +495,10 @@ def fisher_report(log: ident.LogData, start: Params, free, model: str, noise: fl
 
 
 def _fisher(args, log, start, free, out: Path, log_path: Path, shown: Path | None = None) -> int:
-    if not (math.isfinite(args.noise) and 0 < args.noise < 1):
-        raise UsageError(f"--noise {args.noise!r}: the noise level as a fraction of each signal's peak, in (0, 1)")
-    rep = fisher_report(log, start, free, args.model, args.noise)
+    noise = DEFAULT_FISHER_NOISE if args.noise is None else args.noise
+    rep = fisher_report(log, start, free, args.model, noise)
     rep["log"] = str(log_path)
-    lines = [f"# Fisher information: {log_path} ({args.model} model, noise {args.noise:g} x each signal's peak, "
+    lines = [f"# Fisher information: {log_path} ({args.model} model, noise {noise:g} x each signal's peak, "
              f"{rep['samples']} samples at {1 / log.dt:g} Hz)", "",
              "Relative Cramer-Rao standard errors (the best any unbiased fit of this log can do):", "",
              "| parameter | value | alone (others known) | jointly (all listed free) |", "|---|---|---|---|"]
@@ -546,7 +553,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--fisher", action="store_true",
                    help="no fit: the Fisher information of the log's inputs for the --free parameters at the "
                         "starting values (DIR/fisher.json, fisher.md)")
-    p.add_argument("--noise", type=float, default=0.01,
-                   help="with --fisher: the assumed noise, a fraction of each signal's peak (default 0.01)")
+    p.add_argument("--noise", type=float, default=None,
+                   help=f"with --fisher: the assumed noise, a fraction of each signal's peak in (0, 1) "
+                        f"(default {DEFAULT_FISHER_NOISE:g})")
     p.set_defaults(fn=cmd_identify)
     return p

@@ -276,6 +276,13 @@ CASES: list[tuple[list[str], int, str]] = [
     (SWP0 + ["--max-steps", "100", "--out", "o"], 2, r"sweep of 2 point\(s\) x 20,000 steps .* over --max-steps 100"),
     (SWP0 + ["--max-memory-gb", "0", "--out", "o"], 2, r"--max-memory-gb = 0.0: must be a finite number > 0"),
     (SWP0 + ["--max-memory-gb", "1e-6", "--out", "o"], 2, r"GB of memory .* over --max-memory-gb 1e-06"),
+    # --- identify --noise: the Fisher report's assumed noise only, in (0, 1)
+    (["identify", "--log", "afile", "--free", "R", "--noise", "-5", "--out", "o"], 2,
+     r"--noise -5.0 applies to --fisher only"),
+    (["identify", "--log", "afile", "--free", "R", "--fisher", "--noise", "-5", "--out", "o"], 2,
+     r"--noise -5.0: the noise level as a fraction of each signal's peak, in \(0, 1\)"),
+    (["identify", "--log", "afile", "--free", "R", "--fisher", "--noise", "nan", "--out", "o"], 2,
+     r"--noise nan: the noise level"),
     # --- results that are not finite: ran, and the check failed (exit 1)
     (SIM + ["--set", "U_0=1e100", "--dt", "0.1", "--no-log", "--out", "o"], 1,
      r"check failed: .*paper model: i_L is not finite"),
@@ -323,10 +330,9 @@ def test_a_valid_value_runs_in_a_process_of_its_own(tmp_path):
 
 #: options that take a value without a case here, and why: --live-host serves on any address the user
 #: names; a cluster --address is only known bad once connected (tests/test_sweep_ray.py); identify reads
-#: the log before its other options, so their cases need a real log (tests/test_identify_cli.py);
-#: identify --noise has no range check yet
+#: the log before its other options, so their cases need a real log (tests/test_identify_cli.py)
 WITHOUT_A_CASE = {"simulate": {"--live-host"}, "compare": {"--live-host"}, "sweep": {"--address"},
-                  "identify": {"--set", "--robot", "--params", "--noise"}}
+                  "identify": {"--set", "--robot", "--params"}}
 
 
 def _help(argv: list[str], tmp: Path) -> str:
