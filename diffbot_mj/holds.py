@@ -161,13 +161,7 @@ def _plot_loads(tr, pred, p: Params, path: Path, title: str) -> list[Path]:
     ax[1].legend(fontsize=7)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    out = []
-    for ext in ("png", "svg"):
-        f = path.with_suffix(f".{ext}")
-        fig.savefig(f, dpi=110)
-        out.append(f)
-    plt.close(fig)
-    return out
+    return _save_png_svg(fig, path)
 
 
 def run_holds(out: Path, params: Params, fast: bool, timer, progress) -> HoldsResult:
@@ -251,13 +245,7 @@ def _plot_stiffness(v: dict, path: Path) -> list[Path]:
                  fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    out = []
-    for ext in ("png", "svg"):
-        f = path.with_suffix(f".{ext}")
-        fig.savefig(f, dpi=110)
-        out.append(f)
-    plt.close(fig)
-    return out
+    return _save_png_svg(fig, path)
 
 
 def three_way_markdown(h: HoldsResult) -> list[str]:
@@ -407,3 +395,16 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
     lines += ["A larger map is one command away, e.g. `diffbot sweep --scenario fig9 --grid mu=1,2,4,5,5.5,5.7,6,8 "
               "--grid U_0=5,10,15,20 --out runs/map` (see `docs/scaling.md`).", ""]
     return "\n".join(lines)
+
+
+def _save_png_svg(fig, path: Path) -> list[Path]:
+    """``path.png`` and ``path.svg`` of ``fig`` (110 dpi), the figure closed."""
+    import matplotlib.pyplot as plt
+
+    out = []
+    for ext in ("png", "svg"):
+        f = path.with_suffix(f".{ext}")
+        fig.savefig(f, dpi=110)
+        out.append(f)
+    plt.close(fig)
+    return out

@@ -207,22 +207,15 @@ def stop_processes_using(path: str, grace_s: float = 2.0) -> int:
     import signal
 
     pids = _processes_using(path)
-    for pid in pids:
-        try:
-            os.kill(pid, signal.SIGTERM)
-        except OSError:
-            pass
-    t_end = time.monotonic() + grace_s
-    while time.monotonic() < t_end and _processes_using(path):
-        time.sleep(0.05)
-    for pid in _processes_using(path):
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except OSError:
-            pass
-    t_end = time.monotonic() + grace_s
-    while time.monotonic() < t_end and _processes_using(path):
-        time.sleep(0.05)
+    for sig, targets in ((signal.SIGTERM, pids), (signal.SIGKILL, None)):
+        for pid in _processes_using(path) if targets is None else targets:
+            try:
+                os.kill(pid, sig)
+            except OSError:
+                pass
+        t_end = time.monotonic() + grace_s
+        while time.monotonic() < t_end and _processes_using(path):
+            time.sleep(0.05)
     return len(pids)
 
 
