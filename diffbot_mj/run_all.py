@@ -194,7 +194,12 @@ class Progress:
         while not self._stop.wait(min(1.0, every / 4)):
             now = time.perf_counter()
             if now - self._last >= every:
-                self._write(f"[{self.done}/{self.total}] {now - self.t0:6.1f} s  ... still {self.doing}")
+                try:
+                    self._write(f"[{self.done}/{self.total}] {now - self.t0:6.1f} s  ... still {self.doing}")
+                except (ValueError, OSError):
+                    # the stream was closed (or its pipe's reader left) under a Progress nobody closed: there
+                    # is no one left to tell that the run is alive, and the run's own output is not this
+                    return
 
     def now(self, what: str) -> None:
         """Say what runs next (the heartbeat names it)."""

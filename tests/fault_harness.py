@@ -4,7 +4,7 @@ benchmarks/bench_faults.py).
 A *chain* runs one command again and again with ``--overwrite --out OUT`` on the same OUT. Each trial sends
 SIGINT, SIGTERM or SIGKILL (seeded choice) at a uniformly random time between the start and 1.1 times the
 command's clean running time (SIGINT and SIGTERM are held pending through the interpreter's own start-up,
-before any line of diffbot runs: see ``_hold_signals``), and then checks:
+before any line of diffbot runs: see ``hold_signals``), and then checks:
 
 * the exit code: the command's own (it finished first, or the signal came after the commit) or 128 + N;
 * OUT holds a complete result: its manifest says ``complete`` (or ``failed``: a named check of a finished
@@ -32,7 +32,7 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["Chain", "marked_processes", "wait_gone", "calibrate", "run_chain", "DIFFBOT", "MARKER", "SIGNALS"]
+__all__ = ["Chain", "marked_processes", "wait_gone", "calibrate", "run_chain", "hold_signals", "DIFFBOT", "MARKER", "SIGNALS"]
 
 DIFFBOT = str(Path(sys.executable).with_name("diffbot"))
 MARKER = "DIFFBOT_FAULT_TRIAL"
@@ -89,7 +89,7 @@ def wait_gone(marker: str, timeout: float = 5.0) -> list[int]:
         time.sleep(0.05)
 
 
-def _hold_signals() -> None:
+def hold_signals() -> None:
     # in the child before exec: SIGINT and SIGTERM stay pending through the interpreter's own start-up
     # (site packages and, in the tests, coverage's subprocess hook: measured up to about 0.2 s, and no line
     # of diffbot runs there) until diffbot's entry point has its handlers and unblocks them
@@ -100,7 +100,7 @@ def _start(argv: list[str], out: Path, marker: str, cwd: Path) -> subprocess.Pop
     env = dict(os.environ, **{MARKER: marker, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"})
     return subprocess.Popen([DIFFBOT, *argv, "--overwrite", "--out", str(out)], cwd=cwd, env=env,
                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            preexec_fn=_hold_signals)
+                            preexec_fn=hold_signals)
 
 
 def _check(ch: Chain, out: Path, rc: int | None, sig: int | None, before_end: str | None, what: str) -> str | None:

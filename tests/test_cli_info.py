@@ -111,3 +111,22 @@ def test_reproduce_prints_by_default_and_writes_only_where_told(tmp_path, monkey
     out = capsys.readouterr().out
     assert out.startswith("# ") and "Table IV" in out
     assert list(tmp_path.iterdir()) == [], "nothing written into the current folder (no ./docs/)"
+
+
+def test_a_heartbeat_whose_stream_was_closed_ends_without_a_thread_traceback(monkeypatch):
+    import io
+    import threading
+    import time
+
+    from diffbot_mj.run_all import Progress
+
+    raised = []
+    monkeypatch.setattr(threading, "excepthook", lambda a: raised.append(a.exc_type))
+    s = io.StringIO()
+    p = Progress(3, stream=s, heartbeat_s=0.2)     # never closed, as a caller that forgot would leave it
+    p.step("first")
+    s.close()
+    t_end = time.monotonic() + 5
+    while p._beat.is_alive() and time.monotonic() < t_end:
+        time.sleep(0.05)
+    assert not p._beat.is_alive() and not raised, raised

@@ -75,7 +75,8 @@ def test_the_run_all_section_in_fast_mode(tmp_path):
     from diffbot_mj.closedloop_section import closed_loop_markdown, run_closed_loop
     from diffbot_mj.run_all import Progress, Timer
 
-    sec = run_closed_loop(tmp_path, analytic.PAPER, True, Timer(), Progress(5), renders=None)
+    with Progress(5) as progress:
+        sec = run_closed_loop(tmp_path, analytic.PAPER, True, Timer(), progress, renders=None)
     assert not sec.failures, sec.failures
     d = tmp_path / "closed_loop"
     for f in ("steps.png", "square_paths.png", "square_metrics.json", "square_real_metrics.json",

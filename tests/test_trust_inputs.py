@@ -96,12 +96,17 @@ def test_a_full_disk_names_the_file(tmp_path, monkeypatch):
 # ---------------------------------------------------------------------------- a signal while starting
 
 
-# from 0.15 s: before that the interpreter itself starts (site, and an editable install's import hook) and no
-# code of this project has run yet
-@pytest.mark.parametrize("delay", [0.15, 0.3, 0.6])
+# Before diffbot's entry point runs, the interpreter starts: site packages, an editable install's import hook
+# and, in this suite, coverage's subprocess hook (measured 0.18-0.2 s on a loaded 2-core run; about 40 ms
+# without coverage). No line of this project runs there, so the child starts the way a launcher that wants a
+# quiet stop does (tests/fault_harness.py): SIGINT and SIGTERM blocked, held pending until the entry point's
+# handlers are up and it unblocks them. 0.05 s falls in the interpreter's start, 0.3-0.6 s in the imports.
+@pytest.mark.parametrize("delay", [0.05, 0.15, 0.3, 0.6])
 def test_a_signal_in_the_first_tenths_of_a_second_ends_quietly(tmp_path, delay):
+    from fault_harness import hold_signals
+
     p = subprocess.Popen([DIFFBOT, *QUICK, "--out", str(tmp_path / "O")], cwd=tmp_path, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, stdin=subprocess.DEVNULL)
+                         stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, preexec_fn=hold_signals)
     time.sleep(delay)
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=60)
