@@ -215,6 +215,8 @@ class LiveSink:
         self._channels: dict[int, object] = {}
         self._by_fg_id: dict[int, int] = {}     # foxglove channel id -> MCAP channel id
         self._last: dict[int, tuple[int, bytes]] = {}   # every channel: its last (log time, payload)
+        self._row = None            # in add_rows: (log time, packed row, channel -> byte span) last published
+        self._sub_gen = 0           # counts subscriptions and unsubscriptions (the server's thread)
         self._log_channels: set[int] = set()     # /log: written before the first sample (the run's start)
         self._t0_ns: int | None = None
         self._wall0 = 0.0
@@ -233,8 +235,12 @@ class LiveSink:
         class _Listener(self._fg.ServerListener):
             def on_subscribe(self, client, channel) -> None:      # the server's thread: hand over, never block
                 sink._last_subscribe = time.monotonic()
+                sink._sub_gen += 1
                 sink._sendq.put((int(client.id), int(channel.id)))
                 sink._subscribed.set()
+
+            def on_unsubscribe(self, client, channel) -> None:
+                sink._sub_gen += 1
 
         self._reserved.close()
         try:
@@ -304,32 +310,29 @@ class LiveSink:
             self._start()
         cids = packer.channel_ids
         chans = [self._channels[c] for c in cids]
-        # only the channels someone listens to are cut out of the rows (checked once per batch)
-        live = [(cid, ch, a + MESSAGE_HEAD.size, b)
-                for cid, ch, a, b in zip(cids, chans, packer.msg_offsets, packer.msg_ends) if ch.has_sinks()]
-        if not live:          # nobody listens to these rows: the other messages (/tf at 100 Hz) pace the run
-            self._keep_last(log_times, rows, packer)       # a subscriber from now on gets the batch's last row
-            self._pace(int(log_times[-1]))
-            self._n += len(chans) * len(log_times)
-            return
+        spans = {cid: (a + MESSAGE_HEAD.size, b) for cid, a, b in zip(cids, packer.msg_offsets, packer.msg_ends)}
+        gen, live = None, []
         for k in range(len(log_times)):
             t = int(log_times[k])
             self._pace(t)
             row = rows[k]
             with self._lock:
-                for cid, ch, a, b in live:
-                    data = row[a:b].tobytes()
-                    ch.log(data, log_time=t)
-                    self._last[cid] = (t, data)
+                # which channels someone listens to is asked again only when a client (un)subscribed: the
+                # server calls its listener after the client is a sink of the channel, so a subscription made
+                # in the middle of a batch is streamed from the next row on, and the row before it is what
+                # _send_latest gives that client (self._row), never a row older than the stream's next one
+                if gen != self._sub_gen:
+                    gen = self._sub_gen
+                    live = [(ch, *spans[cid]) for cid, ch in zip(cids, chans) if ch.has_sinks()]
+                for ch, a, b in live:
+                    ch.log(row[a:b].tobytes(), log_time=t)
+                self._row = (t, row, spans)
             self._n += len(chans)
-        self._keep_last(log_times, rows, packer)
-
-    def _keep_last(self, log_times: np.ndarray, rows: np.ndarray, packer: RowPacker) -> None:
-        """The batch's last row is each of its channels' latest message (for a client that subscribes later)."""
-        t_end, last = int(log_times[-1]), rows[-1]
         with self._lock:
-            for c, a, b in zip(packer.channel_ids, packer.msg_offsets, packer.msg_ends):
-                self._last[c] = (t_end, last[a + MESSAGE_HEAD.size:b].tobytes())
+            t_end, last = int(log_times[-1]), rows[-1]
+            for c, (a, b) in spans.items():
+                self._last[c] = (t_end, last[a:b].tobytes())
+            self._row = None
 
     def finish(self) -> None:
         """The file is finished; the server stays up until :meth:`close`."""
@@ -354,8 +357,14 @@ class LiveSink:
             client_id, fid = item
             cid = self._by_fg_id.get(fid)
             with self._lock:
-                if cid in self._last:
-                    self._channels[cid].log(self._last[cid][1], log_time=max(self._t_last, self._last[cid][0]),
+                if self._row is not None and cid in self._row[2]:      # in the middle of a batch of rows
+                    t, row, spans = self._row
+                    a, b = spans[cid]
+                    latest = (t, row[a:b].tobytes())
+                else:
+                    latest = self._last.get(cid)
+                if latest is not None:
+                    self._channels[cid].log(latest[1], log_time=max(self._t_last, latest[0]),
                                             sink_id=client_id)
 
     def _pace(self, t_ns: int) -> None:

@@ -31,6 +31,18 @@ def fig9():
     return {m: analytic.simulate_scenario(sc, PAPER, model=m, dt=1e-3) for m in ("paper", "rigid")}, sc.params(PAPER)
 
 
+def _where(got: list, file: list, n: int = 6) -> str:
+    """Where each of the first ``n`` received messages is in the file: its index, or the indices of the
+    messages with its payload (a repeat stamped at a later log time), for a failure to show its cause."""
+    at = []
+    for t, data in got[:n]:
+        if (t, data) in file:
+            at.append(str(file.index((t, data))))
+        else:
+            at.append("repeat of " + ",".join(str(i) for i, m in enumerate(file) if m[1] == data)[:40] + f" at {t}")
+    return f"{len(got)} received of {len(file)}; the first at file index: " + "; ".join(at)
+
+
 @pytest.mark.xfail(strict=False, reason=(
     "flaky under a loaded 2-core suite run: failed 1 of 3 fresh-clone runs (client 0, /error/paper_minus_rigid: "
     "what it received was not the file's messages in order plus one repeat), passed alone and in 2 reruns with "
@@ -70,7 +82,8 @@ def test_ten_clients_at_random_moments_of_start_up_get_every_channel(tmp_path, f
         for topic in c.topics:
             got = c.received[topic]
             assert got, f"client {k} ({starts[k]:.2f} s): nothing on {topic}"
-            assert received_as_a_subscriber_should(got, plain[topic]), f"client {k}: {topic}"
+            assert received_as_a_subscriber_should(got, plain[topic]), (
+                f"client {k} ({starts[k]:.2f} s): {topic}: {_where(got, plain[topic])}")
         # the scene of t = 0 reached even the clients that came later
         if SCENE_TOPIC in c.topics:
             assert c.received[SCENE_TOPIC][0][1] == plain[SCENE_TOPIC][0][1]
