@@ -200,23 +200,6 @@ def _resolve(args) -> Params:
     return resolve(args.params, args.sets, base=base_params(_physics(args)))
 
 
-def _events(sc, params: Params, physics: str, tr, dt: float, rigid=None, motor: str = DEFAULT_MOTOR,
-            judge: bool = True) -> dict:
-    """Predicted and emergent events side by side (metrics.json ``events``), or why there is no prediction.
-
-    A first event that disagrees gets the convergence verdict of its MuJoCo onset (4 short MuJoCo runs,
-    :func:`diffbot_mj.events.judge_first_event`): ``first_event`` is then ``simulator-dependent`` where
-    that onset moves under dt/2, half the contact time constant or the other cone."""
-    from diffbot_mj.events import first_event_agrees, first_event_status, judge_first_event
-    from diffbot_mj.holds import events_side_by_side
-
-    pred, rows, note = events_side_by_side(sc, params, physics, tr, dt, rigid=rigid)
-    if judge and pred is not None and len(tr.t) > 1:
-        judge_first_event(sc, params, physics, rows, dt=dt, motor=motor, t_end=float(tr.t[-1]))
-    return {"events": rows, "events_note": note, "first_event_agrees": None if pred is None else
-            first_event_agrees(rows), "first_event": first_event_status(rows)}
-
-
 def _check_dt(dt: float, t_end: float, option: str = "--dt") -> int:
     """The number of steps of a run of ``t_end`` at ``dt`` (exit 2 for a dt that does not fit)."""
     if not (isinstance(dt, float) and math.isfinite(dt) and dt > 0):
@@ -572,8 +555,8 @@ def cmd_compare(args) -> int:
             raise UsageError(f"--simulators {args.simulators}: {e}") from None
     if physics != "real":
         check_used(_explicit(args), "--physics paper")
-    import diffbot_mj
     from diffbot_mj.comparison import case_scenario
+    from diffbot_mj.experiment import run_experiment
     from diffbot_mj.runlog import streaming_log
 
     _route_mujoco_warnings()
@@ -596,27 +579,13 @@ def cmd_compare(args) -> int:
                 streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
         # both simulators on the same stated contact law where the world is real (docs/limits.md section 9)
         law = physics == "real" and "drake" in sims
-        with _stage(f"MuJoCo run of {sc.t_end:g} s and its comparison"):
-            res = diffbot_mj.compare(args.scenario, params, dt=args.dt, integrator=integrator, motor=motor,
-                                     on_chunk=None if slog is None else slog.on_chunk,
-                                     references=None if slog is None else slog.references,
-                                     model_kwargs={"physics": physics, **({"contact": "law"} if law else {})})
+        with _stage(f"MuJoCo run of {sc.t_end:g} s, its checks and events" + (", Drake beside it" if "drake" in sims
+                                                                               else "")):
+            res = run_experiment(args.scenario, params, dt=args.dt, integrator=integrator, motor=motor,
+                                 physics=physics, simulators=sims, contact="law" if law else None,
+                                 on_chunk=None if slog is None else slog.on_chunk,
+                                 references=None if slog is None else slog.references)
         log.debug("timings: %s", ", ".join(f"{k} {v:.2f} s" for k, v in res.timings.items()))
-        res.metrics["physics"] = physics
-        if law:
-            res.metrics["contact"] = "law"
-        # with Drake the first event gets the three-way verdict (drake_beside), not MuJoCo's solver reruns
-        with _stage("events: predicted and emergent"):
-            res.metrics.update(_events(sc, params, physics, res.trajectory, args.dt,
-                                       rigid=res.references.get("rigid"), motor=motor, judge=not law))
-        if physics == "real":
-            from diffbot_mj.holds import real_physics_verdict
-
-            real_physics_verdict(res)
-        if "drake" in sims:
-            from diffbot_mj.verdicts import drake_beside
-
-            drake_beside(res, args.dt, physics)
         from diffbot_mj.run_all import write_compare_outputs
 
         case_p = tgt.params(params) if tgt.name in analytic.CASES else None

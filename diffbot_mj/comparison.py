@@ -28,13 +28,18 @@ from analytic import PAPER, Params, get_case, get_scenario
 from analytic.inputs import Constant
 from analytic.scenarios import CASES, Case, Scenario
 
+from .checks import Check, failures_of, findings_of, severity_for, verdict_lines
 from .feasibility import Limits, assess
 from .runner import simulate_scenario
 
 
-__all__ = ["POINTS", "MODELS", "TOLERANCES", "STEADY_TOLERANCES", "CompareResult", "settle_time", "case_scenario", "signal_errors",
+__all__ = ["SCHEMA_VERSION", "POINTS", "MODELS", "TOLERANCES", "STEADY_TOLERANCES", "CompareResult", "settle_time", "case_scenario", "signal_errors",
            "compare"]
 
+
+#: the version of ``metrics.json``'s layout: 2 added ``schema_version``, ``physics``, ``checks`` (every
+#: check with its value, tolerance and severity) and ``findings`` to every experiment, run-all's included
+SCHEMA_VERSION = 2
 
 POINTS = ("B", "L", "P", "K")
 MODELS = ("rigid", "paper")
@@ -60,7 +65,11 @@ class CompareResult:
             signal, tolerances, feasibility, notes, MuJoCo's warnings.
         table: the printed comparison (notes, feasibility and verdict included).
         ok: feasibility holds and MuJoCo agrees with the rigid model within the tolerances.
-        failures: the named checks that failed.
+        failures: the messages of the checks that failed it (:func:`checks.failures_of`).
+        checks: every check, passed or not, each with its value, tolerance and severity
+            (:class:`diffbot_mj.checks.Check`): the verdict, ``failures``, ``metrics["findings"]``,
+            ``metrics["checks"]``, the table and the log's ``/log`` lines all come from these.
+        physics: the world the run simulated, ``paper`` or ``real`` (what the checks' severities follow).
         trajectory: the MuJoCo run (:class:`analytic.Trajectory`, time-first; its extra
             columns carry the contacts: normal loads N_*, friction demand fd_*, slip_*).
         references: the analytic trajectories of a scenario on the same grid,
@@ -84,9 +93,22 @@ class CompareResult:
     params: Params | None = None
     feasibility: object = None
     timings: dict = field(default_factory=dict)
+    checks: list = field(default_factory=list)
+    physics: str = "paper"
 
     def __str__(self) -> str:
         return self.table
+
+    def rejudge(self, checks: list) -> None:
+        """Replace the checks (a caller that measured more, e.g. a second simulator) and everything read
+        from them: ``ok``, ``failures``, ``metrics`` (``checks``, ``failures``, ``findings``, ``ok``) and
+        the table's verdict."""
+        self.checks = list(checks)
+        self.failures[:] = failures_of(self.checks)
+        self.ok = not self.failures
+        self.metrics.update(checks=[c.to_dict() for c in self.checks], failures=list(self.failures),
+                            findings=findings_of(self.checks), ok=self.ok)
+        self.table = "\n".join([self.table.split("\nverdict:")[0], *verdict_lines(self.checks, self.physics)])
 
 
 def settle_time(p: Params, rel: float = 1e-6) -> float:
@@ -151,6 +173,9 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
     ``ok`` means: feasibility holds AND MuJoCo agrees with the ``rigid`` model
     within the tolerances. The paper model's gap is reported, not required to be
     small: it should equal the gap of its neglected CoG-offset terms (rigid - paper).
+    Under ``model_kwargs={"physics": "real"}`` the paper's assumptions and the agreement are
+    findings, and only what says the run cannot be trusted fails it (:mod:`diffbot_mj.checks`).
+    A case run shorter than its settle time (``t_end``) shows its steady-state errors unjudged.
     """
     kind, obj = _resolve(target)
     # MuJoCo's builtin dcmotor integrates its current as an exact exponential
@@ -166,21 +191,31 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
         tol.update(tolerances)
     sc = case_scenario(obj, params) if kind == "case" else obj
     p = sc.params(params)
+    physics = (run_kwargs.get("model_kwargs") or {}).get("physics", "paper")
     timings = {}
     t0 = time.perf_counter()
     tr = simulate_scenario(sc, params=params, dt=dt, integrator=integrator, motor=motor, **run_kwargs)
     timings["simulation"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     feas = assess(tr, p.mu, limits)
-    failures = list(feas.failures)
+    checks = [Check(f.assumption, f.ok, f.value, f.limit, "", None if f.ok else f.t_first,
+                    severity_for(f.assumption, physics), f"{f.assumption}: {f.message}") for f in feas.findings]
     metrics = {"target": sc.name, "kind": kind, "dt": dt, "integrator": integrator, "motor": motor,
                "t_end": sc.t_end, "params": p.as_dict(), "tolerances": tol, "notes": tr.meta["notes"],
                "mujoco_warnings": tr.meta["warnings"], "contact_timeconst": tr.meta["contact_timeconst"],
                "feasibility": feas.as_dict(), "models": {}}
     if motor == "builtin" and p.R_z != 0:
-        failures.append(
+        checks.append(Check(
+            "motor model", False, p.R_z, 0.0, "ohm", None, severity_for("motor model", physics),
             f"motor model: MuJoCo's builtin dcmotor has no shared supply resistance; R_z = {p.R_z} ohm "
-            "(eq. 11a,b coupling -R_z (i_L + i_P)) is missing")
+            "(eq. 11a,b coupling -R_z (i_L + i_P)) is missing"))
+    if physics == "real":
+        from .events import contact_trust
+
+        ok, why = contact_trust(tr, p)
+        name = "contacts carry the robot's weight"
+        checks.append(Check(name, ok, None, None, "", None if ok else 0.0, severity_for(name, physics),
+                            f"{name}: {why}"))
     rows = []
     if kind == "scenario":
         # the caller may already have them (a streaming log computes them before the run)
@@ -211,14 +246,19 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
                       "excess": _f(got - pred) if got is not None else None}
         metrics["paper_gap"] = gap
         r = metrics["models"]["rigid"]
+        sev = severity_for("agreement with rigid model", physics)
         for s in SIGNALS:
             v = r["signals"][s]["max_rel"]
-            if v is None or not v <= tol["signal_rel"]:
-                failures.append(f"agreement with rigid model: {s} max relative error {v} > {tol['signal_rel']:.3g}")
+            ok = v is not None and v <= tol["signal_rel"]
+            checks.append(Check(f"agreement with rigid model: {s}", ok, v, tol["signal_rel"], "relative", None, sev,
+                                f"agreement with rigid model: {s} max relative error {v} "
+                                f"{'<=' if ok else '>'} {tol['signal_rel']:.3g}"))
         for k in POINTS:
             v = r["points"][k]["final"]
-            if v is None or not v <= tol["position"]:
-                failures.append(f"agreement with rigid model: point {k} final distance {v} m > {tol['position']:.3g} m")
+            ok = v is not None and v <= tol["position"]
+            checks.append(Check(f"agreement with rigid model: point {k}", ok, v, tol["position"], "m", None, sev,
+                                f"agreement with rigid model: point {k} final distance {v} m "
+                                f"{'<=' if ok else '>'} {tol['position']:.3g} m"))
         for s in SIGNALS:
             rows.append([s] + [f"{metrics['models'][m]['signals'][s]['max_rel']:.2e}"
                                if metrics['models'][m]['signals'][s]['max_rel'] is not None else "nan"
@@ -242,23 +282,31 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
                       "omega_B": max(abs(ss["omega_B"]), p.r_G * sc_w / p.track)}
             metrics["models"][mod] = {"steady_state": ss, "rel_error": {
                 s: _f(abs(last[s] - ss[s]) / scales[s]) for s in SIGNALS}}
+        # a run that stops before its settle time (run-all's fast mode: ~2 time constants) is not settled:
+        # its final sample is shown beside the steady state, not judged against it
+        settled = float(tr.t[-1]) >= sc.t_end - 0.5 * dt
+        sev = severity_for("steady state vs rigid model", physics) if settled else "info"
+        why = "" if settled else f" (not judged: the run ends at {float(tr.t[-1]):g} s, before its settle time {sc.t_end:.3g} s)"
         for s in SIGNALS:
             v = metrics["models"]["rigid"]["rel_error"][s]
-            if v is None or not v <= tol["steady_rel"]:
-                failures.append(f"steady state vs rigid model: {s} relative error {v} > {tol['steady_rel']:.3g}")
+            ok = v is not None and v <= tol["steady_rel"]
+            checks.append(Check(f"steady state vs rigid model: {s}", ok, v, tol["steady_rel"], "relative", None, sev,
+                                f"steady state vs rigid model: {s} relative error {v} "
+                                f"{'<=' if ok else '>'} {tol['steady_rel']:.3g}{why}"))
         for s in SIGNALS:
             rows.append([s, f"{last[s]:.6g}", f"{metrics['models']['rigid']['steady_state'][s]:.6g}",
                          f"{metrics['models']['paper']['steady_state'][s]:.6g}",
                          f"{metrics['models']['rigid']['rel_error'][s]:.2e}",
                          f"{metrics['models']['paper']['rel_error'][s]:.2e}"])
         header = ["signal", "MuJoCo final", "rigid ss", "paper ss", "rel err rigid", "rel err paper"]
-    metrics["failures"] = failures
-    metrics["ok"] = not failures
+    failures = failures_of(checks)
+    metrics.update(schema_version=SCHEMA_VERSION, physics=physics, checks=[c.to_dict() for c in checks],
+                   failures=failures, findings=findings_of(checks), ok=not failures)
     table = _format(f"{sc.name}: MuJoCo ({integrator}, dt = {dt:g} s, motor {motor}) vs analytic", header, rows,
-                    feas, failures, metrics["notes"])
+                    feas, verdict_lines(checks, physics), metrics["notes"])
     timings["comparison"] = time.perf_counter() - t0 - timings["references"]
     res = CompareResult(metrics, table, not failures, failures, tr, ref if kind == "scenario" else {},
-                        steady if kind == "case" else {}, sc, p, feas, timings)
+                        steady if kind == "case" else {}, sc, p, feas, timings, checks, physics)
     return res
 
 
@@ -271,7 +319,7 @@ def _mm(x):
     return "nan" if x is None else f"{x * 1e3:.4f}"
 
 
-def _format(title, header, rows, feas, failures, notes=()) -> str:
+def _format(title, header, rows, feas, verdict: list[str], notes=()) -> str:
     w = [max(len(str(r[i])) for r in [header] + rows) for i in range(len(header))]
     lines = [title, "  ".join(h.ljust(w[i]) for i, h in enumerate(header))]
     lines += ["  ".join(str(c).ljust(w[i]) for i, c in enumerate(r)) for r in rows]
@@ -280,6 +328,5 @@ def _format(title, header, rows, feas, failures, notes=()) -> str:
         lines += [f"  - {n}" for n in notes]
     lines.append("feasibility:")
     lines += [f"  [{'ok' if f.ok else 'FAIL'}] {f.assumption}: {f.message}" for f in feas.findings]
-    lines.append("verdict: " + ("OK" if not failures else "FAILED"))
-    lines += [f"  - {m}" for m in failures]
+    lines += verdict
     return "\n".join(lines)

@@ -23,9 +23,11 @@ import analytic
 from analytic.conventions import DEFAULT_DT
 from analytic import Params
 
+from .checks import severity_for
 
-__all__ = ["real_physics_verdict", "RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge",
-           "events_side_by_side", "TRUST_CHECKS", "REAL_T_END", "VERDICT_T_END", "THREE_WAY_T_END", "validity_map",
+
+__all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge",
+           "events_side_by_side", "REAL_T_END", "VERDICT_T_END", "THREE_WAY_T_END", "validity_map",
            "three_way_markdown"]
 
 
@@ -37,7 +39,6 @@ VERDICT_T_END = 1.0
 #: the validity map of fig9 on the paper's world: mu across fig9's peak friction demand (5.586) and the
 #: supply voltage around the paper's 10 V (the demand grows with U_0); 9 points, ~1.1 s each on 2 threads
 MAP_GRID = {"mu": [5.0, 5.7, 8.0], "U_0": [8.0, 10.0, 12.0]}
-TRUST_CHECKS = ("no MuJoCo warnings", "no divergence")
 #: simulated time of each run of the three-way verdict at the contact law [s]: the first crossings come
 #: within 0.07 s at every stiffness (fig9: 65 ms at the law, 10-25 ms stiffer); ~6 s of CPU with Drake
 THREE_WAY_T_END = 0.08
@@ -47,7 +48,7 @@ def judge(tr, p: Params, physics: str) -> tuple[list, list, object]:
     """(failures, findings, feasibility) of a MuJoCo run; entries (first time [s] or None, text).
 
     Under ``paper`` every broken assumption is a failure (the paper's claims); under
-    ``real`` only the trust checks are (:data:`TRUST_CHECKS`, and that the settled
+    ``real`` only the trust checks are (:data:`diffbot_mj.checks.TRUST_CHECKS`, and that the settled
     contacts carry the robot's weight), the rest are findings.
     """
     from .feasibility import assess
@@ -58,28 +59,11 @@ def judge(tr, p: Params, physics: str) -> tuple[list, list, object]:
     for f in feas.findings:
         if not f.ok:
             entry = (f.t_first, f"{f.assumption}: {f.message}")
-            (fails if physics == "paper" or f.assumption in TRUST_CHECKS else finds).append(entry)
+            (fails if severity_for(f.assumption, physics) == "error" else finds).append(entry)
     ok, why = contact_trust(tr, p)
     if not ok:
         fails.append((0.0, f"contacts carry the robot's weight: {why}"))
     return fails, finds, feas
-
-
-def real_physics_verdict(res) -> None:
-    """The verdict of a :func:`diffbot_mj.compare` result of a ``--physics real`` run, in place.
-
-    The paper's assumptions that broke are findings there (``metrics["findings"]``); only a run
-    that cannot be trusted fails (:func:`judge`: the trust checks and the settled contacts).
-    """
-    fails, finds, _ = judge(res.trajectory, res.params, "real")
-    res.metrics["findings"] = [m for _, m in finds] + [f for f in res.failures
-                                                       if not any(f.startswith(c) for c in TRUST_CHECKS)]
-    res.failures[:] = [m for _, m in fails]
-    res.metrics["failures"] = list(res.failures)
-    res.metrics["ok"] = res.ok = not res.failures
-    res.table = (res.table.split("\nverdict:")[0] + "\nverdict: "
-                 + ("OK: the run can be trusted; the paper's assumptions that broke are findings (below)"
-                    if res.ok else "FAILED") + "".join(f"\n  - {m}" for m in res.failures))
 
 
 def events_side_by_side(sc, params: Params, physics: str, tr, dt: float = DEFAULT_DT, rigid=None):

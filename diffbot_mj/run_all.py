@@ -27,6 +27,7 @@ from analytic import CASES, SCENARIOS, Params
 from analytic.trajectory import csv_stride, stride_rows
 
 from . import plots, render
+from .experiment import run_experiment
 from .outdir import write_atomic, write_json
 from .report import LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html, render_markdown
 
@@ -262,14 +263,12 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
                  dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR, motor: str = DEFAULT_MOTOR,
                  csv_hz: float | None = None, renders: tuple | None = None,
                  reference_csv: bool = False) -> ScenarioResult:
-    import diffbot_mj
-
     sc = analytic.get_scenario(name)
     t_end = FAST_T_END[name] if fast else sc.t_end
     p = sc.params(params)
     d = out / name
     with timer("simulation"):
-        res = diffbot_mj.compare(name, params, dt=dt, integrator=integrator, motor=motor, t_end=t_end)
+        res = run_experiment(name, params, dt=dt, integrator=integrator, motor=motor, t_end=t_end)
         mj = res.trajectory
         runs = {"mujoco": mj, **write_scenario_outputs(res, d, dt, csv_hz, reference_csv)}
     progress.step(f"{name}: simulated {t_end:g} s ({'ok' if res.ok else 'FAILED'})")
@@ -320,13 +319,11 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
 def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
              dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR, motor: str = DEFAULT_MOTOR,
              csv_hz: float | None = None, renders: tuple | None = None) -> SteadyResult:
-    import diffbot_mj
-
     c = analytic.get_case(name)
     p = c.params(params)
     with timer("simulation"):
-        kw = {"t_end": 8.0} if fast else {}
-        res = diffbot_mj.compare(name, params, dt=dt, integrator=integrator, motor=motor, **kw)
+        # fast: 8 s is ~2 time constants, not settled: the steady-state checks are shown, not judged (compare)
+        res = run_experiment(name, params, dt=dt, integrator=integrator, motor=motor, t_end=8.0 if fast else None)
         d = out / f"case{name}"
         write_compare_outputs(res, d, dt, csv_hz, p)
     values = {"paper": res.steady_states["paper"], "rigid": res.steady_states["rigid"]}   # compare's, not again
@@ -340,9 +337,6 @@ def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, pro
         mjv[f"M_{side}"] = p.K * tr[f"i_{side}"][-1] - p.k_r * tr[f"omega_{side}"][-1] - p.J * wdot
     values["mujoco (final sample)"] = mjv
     failures = list(res.failures)
-    if fast:
-        # 8 s is ~2 time constants: not settled; the fast mode checks the pipeline, not the numbers
-        failures = [f for f in failures if not f.startswith("steady state vs rigid")]
     progress.step(f"case {name}: {'ok' if not failures else 'FAILED'}")
     files = [d / "metrics.json", d / "trajectory.csv"]
     _render(render.RenderJob(f"case{name}", d, {"mujoco": render.Track.from_trajectory(res.trajectory, p)}, p, dt,

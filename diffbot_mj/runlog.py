@@ -127,12 +127,16 @@ def check_entries(feasibility: list[dict], failures: list[str], findings: list[s
                             f"{'check FAILED' if hit else 'finding'}: {name} ({val})"))
     out += [LogEntry(None, "ERROR", "checks", f"check FAILED: {m}") for m in failures if m not in said]
     out += [LogEntry(None, "WARNING", "findings", f"finding: {m}") for m in findings if m not in said]
+    return _events_and_verdict(out, events, failures, findings, len(feasibility) + len(checks))
+
+
+def _events_and_verdict(out: list[LogEntry], events: list[dict], failures: list[str], findings: list[str],
+                        n_checks: int) -> list[LogEntry]:
     for e in events:
         t = e.get("mujoco_t") if e.get("mujoco_t") is not None else e.get("predicted_t")
         out.append(LogEntry(t, "INFO", "events",
                             f"event: {e['kind']} {e['contact']}: MuJoCo {_at(e.get('mujoco_t'))}, "
                             f"predicted {_at(e.get('predicted_t'))}; {e.get('note', '')}".rstrip("; ")))
-    n_checks = len(feasibility) + len(checks)
     out.append(LogEntry(None, "ERROR", "verdict", f"verdict: FAILED, {len(failures)} check(s) failed: {failures[0]}")
                if failures else
                LogEntry(None, "INFO", "verdict", f"verdict: PASS ({n_checks} checks"
@@ -141,29 +145,26 @@ def check_entries(feasibility: list[dict], failures: list[str], findings: list[s
 
 
 def compare_entries(res) -> list[LogEntry]:
-    """:func:`check_entries` of a :func:`diffbot_mj.compare` result (its feasibility, its agreement or steady-state
-    checks against the rigid model, its events if the caller added them to ``metrics``)."""
-    from .comparison import POINTS
-
-    m = res.metrics
-    tol = m["tolerances"]
-    checks = []
-    rigid = m["models"].get("rigid", {})
-    if "signals" in rigid:
-        for sig, e in rigid["signals"].items():
-            v = e["max_rel"]
-            checks.append((f"{sig} vs rigid, max relative error", v, tol["signal_rel"],
-                           v is not None and v <= tol["signal_rel"], f"agreement with rigid model: {sig} "))
-        for k in POINTS:
-            v = rigid["points"][k]["final"]
-            checks.append((f"point {k} vs rigid, final distance [m]", v, tol["position"],
-                           v is not None and v <= tol["position"], f"agreement with rigid model: point {k} "))
-    elif "rel_error" in rigid:
-        for sig, v in rigid["rel_error"].items():
-            checks.append((f"{sig} steady state vs rigid, relative error", v, tol["steady_rel"],
-                           v is not None and v <= tol["steady_rel"], f"steady state vs rigid model: {sig} "))
-    return check_entries(m["feasibility"]["findings"], list(res.failures), list(m.get("findings", [])), checks,
-                         list(m.get("events", [])))
+    """The ``/log`` lines of a judged experiment (:func:`diffbot_mj.experiment.run_experiment`): each of its
+    checks (:class:`diffbot_mj.checks.Check`) with its value and tolerance, a failure or finding at its own
+    first time, the events (``metrics["events"]``), the verdict."""
+    out: list[LogEntry] = []
+    for c in res.checks:
+        # "name (value v, tolerance t)" and, for a paper assumption, what it says ("name: text" messages)
+        detail = c.message[len(c.name) + 2:] if c.message.startswith(c.name + ": ") else ""
+        text = f"{c.name} (value {_num(c.value)}, {'tolerance' if c.unit else 'limit'} {_num(c.tolerance)})"
+        if detail or c.severity == "info":
+            text += f": {detail or c.message}"
+        if c.passed:
+            out.append(LogEntry(None, "INFO", "checks", f"check ok: {text}"))
+        elif c.severity == "error":
+            out.append(LogEntry(c.first_time, "ERROR", "checks", f"check FAILED: {text}"))
+        elif c.severity == "finding":
+            out.append(LogEntry(c.first_time, "WARNING", "findings", f"finding: {text}"))
+        else:
+            out.append(LogEntry(None, "INFO", "checks", f"check shown, not judged: {text}"))
+    return _events_and_verdict(out, list(res.metrics.get("events", [])), list(res.failures),
+                               list(res.metrics.get("findings", [])), len(res.checks))
 
 
 def log_entries(logger, entries: list[LogEntry], t_end: float) -> None:

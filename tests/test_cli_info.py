@@ -81,7 +81,7 @@ def test_verbose_shows_stages_and_checks(tmp_path, capsys):
     stages = [ln for ln in err.splitlines() if ln.startswith("diffbot: stage: ") and ln.endswith(" s")]
     assert len(stages) >= 3, err
     assert "check ok: no divergence (value 0, limit 0)" in err
-    assert "v_B vs rigid, max relative error (value " in err and "tolerance " in err
+    assert "agreement with rigid model: v_B (value " in err and "tolerance " in err
     assert "diffbot: verdict: " in err
     assert main(["compare", "--scenario", "fig9", "--dt", "0.01", "--out", str(tmp_path / "p")]) in (0, 1)
     assert "stage:" not in capsys.readouterr().err

@@ -177,14 +177,12 @@ def test_log_says_start_each_check_with_value_and_tolerance_and_the_verdict(comp
 def test_each_finding_at_its_own_first_time_streamed_and_after_the_fact(tmp_path):
     """--physics real: the broken assumptions are findings, each first happening at another time."""
     from diffbot_mj import compare
-    from diffbot_mj.holds import real_physics_verdict
     from diffbot_mj.runlog import compare_entries, streaming_log, write_log
 
     sc = analytic.get_scenario("fig9")
     with streaming_log(tmp_path / "s.mcap", sc, PAPER, 1e-3, "rk4", "plugin", physics="real") as slog:
         res = compare("fig9", PAPER, on_chunk=slog.on_chunk, references=slog.references, t_end=T_END,
                       model_kwargs={"physics": "real"})
-        real_physics_verdict(res)
         slog.outcome(compare_entries(res), failed=bool(res.failures))
     write_log(tmp_path / "a.mcap", res, entries=compare_entries(res))
     firsts = sorted({f.t_first for f in res.feasibility.findings if not f.ok and f.t_first is not None})

@@ -390,3 +390,23 @@ def test_report_opens_in_a_headless_browser(fast_run):
     for need in ("diffbot-layout.json", "#open-in-foxglove", "fig9/run.mcap", "fig9/fig9_dynamics.svg",
                  "caseB/trajectory.csv", "summary.json"):
         assert need in links, need
+
+
+def test_metrics_json_has_one_schema_from_compare_and_from_run_all(fast_run, tmp_path):
+    """Both write what run_experiment judged: the same keys (events, physics, checks included), and checks
+    whose failures are the listed failures."""
+    from diffbot_mj.cli import main
+
+    out, _ = fast_run
+    assert main(["compare", "--scenario", "fig9", "--no-log", "--out", str(tmp_path / "c")]) == 0
+    a = json.loads((out / "fig9" / "metrics.json").read_text())
+    b = json.loads((tmp_path / "c" / "metrics.json").read_text())
+    assert set(a) == set(b), set(a) ^ set(b)
+    for m in (a, b):
+        assert m["schema_version"] == 2 and m["physics"] == "paper" and "events" in m
+        assert [c["message"] for c in m["checks"] if not c["passed"] and c["severity"] == "error"] == m["failures"]
+        assert len(m["checks"]) == len(m["feasibility"]["findings"]) + 6 + 4
+    # the fast mode's cases stop before they settle: their steady-state checks are shown, not judged
+    case = json.loads((out / "caseA" / "metrics.json").read_text())
+    steady = [c for c in case["checks"] if c["name"].startswith("steady state vs rigid model")]
+    assert len(steady) == 6 and all(c["severity"] == "info" and "not judged" in c["message"] for c in steady)

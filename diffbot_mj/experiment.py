@@ -1,0 +1,81 @@
+"""One experiment, run and judged once: what ``diffbot compare`` and every experiment of run-all produce.
+
+:func:`run_experiment` runs the target on MuJoCo (:func:`diffbot_mj.comparison.compare`: the agreement with
+both analytic models and every check, judged for the world it ran in), sets the predicted and emergent events
+beside each other (:func:`events_of_run`) and, when asked, runs the second simulator beside it
+(:func:`diffbot_mj.verdicts.drake_beside`). The caller writes what it returns: ``metrics.json`` is its
+``metrics`` (``schema_version`` 2, the same keys from ``compare`` and from run-all), the table its ``table``,
+the log's ``/log`` lines its checks (:func:`diffbot_mj.runlog.compare_entries`); nobody judges it again.
+"""
+
+from __future__ import annotations
+
+from analytic import Params
+from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR
+
+from .comparison import CompareResult, compare
+from .events import first_event_agrees, first_event_status, judge_first_event
+from .holds import events_side_by_side
+from .verdicts import SIMULATORS, drake_beside
+
+__all__ = ["run_experiment", "events_of_run"]
+
+
+def events_of_run(sc, params: Params, physics: str, tr, dt: float, rigid=None, motor: str = DEFAULT_MOTOR,
+                  judge: bool = True) -> dict:
+    """Predicted and emergent events side by side (metrics.json ``events``), or why there is no prediction.
+
+    A first event that disagrees gets the convergence verdict of its MuJoCo onset (4 short MuJoCo runs,
+    :func:`diffbot_mj.events.judge_first_event`) when ``judge``: ``first_event`` is then
+    ``simulator-dependent`` where that onset moves under dt/2, half the contact time constant or the other
+    cone.
+
+    Returns:
+        ``{"events": rows, "events_note": why there is no prediction or "", "first_event_agrees": bool or
+        None (no prediction), "first_event": the first event's status or None}``.
+    """
+    pred, rows, note = events_side_by_side(sc, params, physics, tr, dt, rigid=rigid)
+    if judge and pred is not None and len(tr.t) > 1:
+        judge_first_event(sc, params, physics, rows, dt=dt, motor=motor, t_end=float(tr.t[-1]))
+    return {"events": rows, "events_note": note, "first_event_agrees": None if pred is None else
+            first_event_agrees(rows), "first_event": first_event_status(rows)}
+
+
+def run_experiment(target, params: Params, *, dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR,
+                   motor: str = DEFAULT_MOTOR, physics: str = "paper", simulators: tuple = ("mujoco",),
+                   contact: str | None = None, t_end: float | None = None, on_chunk=None,
+                   references: dict | None = None) -> CompareResult:
+    """Run ``target`` (a scenario or case name, or its object) and judge it, once.
+
+    Args:
+        target: ``fig8`` | ``fig9`` | ``fig10`` | ``A``..``D`` or an :class:`analytic.Scenario`.
+        params: the parameters (the target's own inputs and geometry are applied on top).
+        dt: the MuJoCo timestep and sample interval [s].
+        integrator, motor: MuJoCo's integrator and the motor model (``plugin`` | ``callback`` | ``builtin``).
+        physics: ``paper`` (the paper's world) or ``real`` (rotor inertia, the real chassis, contact).
+        simulators: ``("mujoco",)`` or ``("mujoco", "drake")``: Drake's run set beside MuJoCo's.
+        contact: MuJoCo's contact, ``"law"`` for the stated physical contact law (None: its default).
+        t_end: a shorter run than the target's own [s] (None: the target's).
+        on_chunk: ``f(k0, rows)`` for each chunk of samples as MuJoCo records them (a streaming log).
+        references: the analytic trajectories if the caller has them already ``{"rigid", "paper"}``.
+
+    Returns:
+        The judged :class:`~diffbot_mj.comparison.CompareResult`: its ``metrics`` carry ``events`` (and
+        ``simulators`` with Drake), its checks decide ``ok``.
+    """
+    unknown = [s for s in simulators if s not in SIMULATORS]
+    if unknown or "mujoco" not in simulators:
+        raise ValueError(f"simulators = {simulators!r}: must name mujoco and may add drake ({SIMULATORS})")
+    model_kwargs = {"physics": physics, **({"contact": contact} if contact else {})}
+    run_kwargs = {"t_end": t_end} if t_end is not None else {}
+    res = compare(target, params, dt=dt, integrator=integrator, motor=motor, on_chunk=on_chunk,
+                  references=references, model_kwargs=model_kwargs, **run_kwargs)
+    if contact:
+        res.metrics["contact"] = contact
+    # with Drake the first event gets the three-way verdict (drake_beside), not MuJoCo's solver reruns
+    res.metrics.update(events_of_run(res.scenario, params, physics, res.trajectory, dt,
+                                     rigid=res.references.get("rigid"), motor=motor, judge="drake" not in simulators))
+    if "drake" in simulators:
+        drake_beside(res, dt, physics)
+    return res
+
