@@ -78,8 +78,8 @@ def _run_args(p: argparse.ArgumentParser, mujoco_only_note: str = "") -> None:
                    help=f"MuJoCo integrator (default {DEFAULT_INTEGRATOR}){mujoco_only_note}")
     p.add_argument("--physics", default=None, choices=PHYSICS,
                    help="MuJoCo world: paper (the paper's assumptions forced: mu 20, outrigger caster, rotors "
-                        "without reaction; broken assumptions fail the run) or real (rotor bodies, mu 1, default "
-                        f"contacts; slip, lift-off, tipping are findings) (default paper){mujoco_only_note}")
+                        "without reaction; broken assumptions fail the run) or real (rotor bodies, mu 1, the stated "
+                        f"contact law of the parameters k_wheel ... mu_caster; slip, lift-off, tipping are findings) (default paper){mujoco_only_note}")
     p.add_argument("--no-log", action="store_true", help="do not write DIR/run.mcap")
     _limit_args(p)
 
@@ -594,18 +594,19 @@ def cmd_compare(args) -> int:
         with _stage("analytic references" + ("" if args.no_log else ", the log opened")):
             slog = None if args.no_log else log_stack.enter_context(
                 streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
-        # both simulators on the same stated contact law where the world is real (docs/limits.md section 9)
-        law = physics == "real" and "drake" in sims
+        # the world of real parts runs the stated contact law in every simulator (docs/limits.md section 9)
+        law = physics == "real"
         with _stage(f"MuJoCo run of {sc.t_end:g} s and its comparison"):
             res = diffbot_mj.compare(args.scenario, params, dt=args.dt, integrator=integrator, motor=motor,
                                      on_chunk=None if slog is None else slog.on_chunk,
                                      references=None if slog is None else slog.references,
-                                     model_kwargs={"physics": physics, **({"contact": "law"} if law else {})})
+                                     model_kwargs={"physics": physics})
         log.debug("timings: %s", ", ".join(f"{k} {v:.2f} s" for k, v in res.timings.items()))
         res.metrics["physics"] = physics
         if law:
             res.metrics["contact"] = "law"
-        # with Drake the first event gets the three-way verdict (drake_beside), not MuJoCo's solver reruns
+        # at the law the first event gets the verdict converged in dt (verdicts.event_verdict: with Drake the
+        # three-way one), not MuJoCo's solver reruns, which only the paper's world judges by
         with _stage("events: predicted and emergent"):
             res.metrics.update(_events(sc, params, physics, res.trajectory, args.dt,
                                        rigid=res.references.get("rigid"), motor=motor, judge=not law))
@@ -617,6 +618,11 @@ def cmd_compare(args) -> int:
             from diffbot_mj.verdicts import drake_beside
 
             drake_beside(res, args.dt, physics)
+        elif law:
+            from diffbot_mj.verdicts import attach_first_event_verdict
+
+            with _stage("events: the first event converged in dt at the contact law"):
+                attach_first_event_verdict(res, args.dt, ("mujoco",))
         from diffbot_mj.run_all import write_compare_outputs
 
         case_p = tgt.params(params) if tgt.name in analytic.CASES else None
@@ -980,14 +986,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--integrator", default=DEFAULT_INTEGRATOR, choices=INTEGRATORS, help="MuJoCo integrator")
     p.add_argument("--physics", default=None, choices=PHYSICS,
                    help="MuJoCo world and base parameters: paper (the paper's assumptions forced) or real (rotor "
-                        "bodies, mu 1, default contacts) (default paper); every point gets the predicted and the "
+                        "bodies, mu 1, the stated contact law) (default paper); every point gets the predicted and the "
                         "emergent verdict (valid, slip, lift_off, tip)")
     p.add_argument("--simulators", default="mujoco", metavar="LIST",
                    help="mujoco, or mujoco,drake: also Drake's first event at every point (columns emergent_drake, "
                         "first_event_t_drake; with --converge on --physics real the three-way verdict) (default mujoco)")
     p.add_argument("--converge", action="store_true",
-                   help="also judge every ok point physics or artifact (reruns at dt/2, contact time constant/2, "
-                        "the other cone: 4 more runs per point); fills the converged column")
+                   help="also time MuJoCo's first event at every ok point with one at dt, dt/2, ... until it moves "
+                        "less than max(5 ms, 2 %%) (at most 3 halvings of the event's window); fills the converged "
+                        "column (true/false)")
     p.add_argument("--engine", default="threads", choices=("threads", "ray"),
                    help="threads: this process, this machine's cores; ray: a local Ray instance or --address")
     p.add_argument("--threads", type=int, default=None, help="--engine threads: pool size (default: cores)")

@@ -42,12 +42,12 @@ class DrakePlant:
         dt: Drake's discrete step [s].
         n_steps: steps of the run (the buffers' size).
         physics: ``paper`` or ``real`` (drake_sim.build).
-        contact: ``solver`` or ``law`` (drake_sim.build).
+        contact: ``solver`` or ``law``; None: drake_sim.build's default (the law under ``real``).
         settle_time: seconds at rest on the floor before t = 0 [s].
     """
 
     def __init__(self, sc: ClosedLoopScenario, p: Params, dt: float, n_steps: int, physics: str = "paper",
-                 contact: str = "solver", settle_time: float = 0.5):
+                 contact: str | None = None, settle_time: float = 0.5):
         from . import drake_sim
         from .runner import ALL_COLUMNS
 
@@ -56,7 +56,7 @@ class DrakePlant:
         self.robot = drake_sim.build(p, dt, physics, contact)
         self.s = drake_sim.Session(self.robot)
         drake_sim.settle(self.s, sc.alpha0, settle_time)
-        self.p, self.dt, self.n, self.physics, self.contact = p, dt, n_steps, physics, contact
+        self.p, self.dt, self.n, self.physics, self.contact = p, dt, n_steps, physics, self.robot.contact
         self.col = {c: k for k, c in enumerate(ALL_COLUMNS)}
         self.columns = ALL_COLUMNS
         self.data = np.full((n_steps + 1, len(ALL_COLUMNS)), np.nan)
@@ -127,7 +127,7 @@ class DrakePlant:
 
 
 def simulate_closed_loop_drake(sc: ClosedLoopScenario, params: Params = PAPER, dt: float = DEFAULT_DT,
-                               physics: str = "paper", contact: str = "solver", t_end: float | None = None,
+                               physics: str = "paper", contact: str | None = None, t_end: float | None = None,
                                **controller_options) -> ClosedLoopRun:
     """Run the closed-loop scenario ``sc`` on the Drake robot; raises drake_sim.DrakeMissing without pydrake."""
     p = sc.params(params)

@@ -48,7 +48,7 @@ from analytic import PAPER, Params, Trajectory, get_scenario
 from analytic.conventions import DEFAULT_DT, DEFAULT_PHYSICS, PHYSICS
 
 from .robot import (CASTER_MASS, CASTER_RADIUS, CONTACTS, WHEEL_HALF_WIDTH, WHEEL_MASS, ModelBuildError,
-                    cog_inside_support, contact_law_of, mass_layout, outrigger_position, MIN_SUPPORT_MARGIN)
+                    cog_inside_support, contact_law_of, default_contact, mass_layout, outrigger_position, MIN_SUPPORT_MARGIN)
 
 
 __all__ = ["DRAKE_VERSION", "INSTALL_HINT", "DrakeMissing", "require_drake", "FLOOR_STIFFNESS", "PAPER_STIFFNESS",
@@ -176,7 +176,7 @@ def _drive_class():
     return Drive
 
 
-def build(p: Params = PAPER, dt: float = DEFAULT_DT, physics: str = DEFAULT_PHYSICS, contact: str = "solver",
+def build(p: Params = PAPER, dt: float = DEFAULT_DT, physics: str = DEFAULT_PHYSICS, contact: str | None = None,
           outrigger: bool | str = "auto") -> DrakeRobot:
     """The Drake robot for ``p`` (module docstring); raises :class:`DrakeMissing` without pydrake."""
     require_drake()
@@ -190,6 +190,8 @@ def build(p: Params = PAPER, dt: float = DEFAULT_DT, physics: str = DEFAULT_PHYS
 
     if physics not in PHYSICS:
         raise ValueError(f"unknown physics {physics!r}; known: {', '.join(PHYSICS)}")
+    if contact is None:
+        contact = default_contact(physics)
     if contact not in CONTACTS:
         raise ValueError(f"unknown contact {contact!r}; known: {', '.join(CONTACTS)}")
     if contact == "law" and physics != "real":
@@ -480,7 +482,7 @@ def sap_stall(data: np.ndarray, col: dict, dt: float) -> float | None:
 
 
 def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_end: float | None = None,
-                   physics: str = DEFAULT_PHYSICS, contact: str = "solver", outrigger: bool | str = "auto",
+                   physics: str = DEFAULT_PHYSICS, contact: str | None = None, outrigger: bool | str = "auto",
                    settle_time: float = 0.5) -> Trajectory:
     """A scenario on the Drake robot, recorded in MuJoCo's columns (``runner.ALL_COLUMNS``).
 
@@ -531,7 +533,7 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
     from importlib.metadata import version
 
     dv = version("drake")
-    meta = {"model": "drake", "scenario": sc.name, "dt": dt, "t_end": T, "physics": physics, "contact": contact,
+    meta = {"model": "drake", "scenario": sc.name, "dt": dt, "t_end": T, "physics": physics, "contact": robot.contact,
             "outrigger": robot.outrigger, "params": p.as_dict(), "notes": robot.notes + notes, "drake": dv,
             "diverged_at": diverged_at, "diverged_why": diverged_why, "warnings": {},
             "contact_approximation": "sap", "wall_s": time.perf_counter() - t_wall, "stalled_at": stalled_at}

@@ -242,8 +242,8 @@ class Verdict:
 
 def convergence(run: Callable[..., Trajectory], quantities: Callable[[Trajectory], dict],
                 tolerances: dict, dt: float = DEFAULT_DT, contact_timeconst: float | None = None,
-                cone: str = "elliptic") -> list[Verdict]:
-    """Rerun at dt/2, with the contact time constant halved and with the other cone.
+                cone: str = "elliptic", vary_timeconst: bool = True) -> list[Verdict]:
+    """Rerun at dt/2, with the contact time constant halved (``vary_timeconst``) and with the other cone.
 
     Args:
         run: ``run(dt=..., contact_timeconst=..., cone=...) -> Trajectory``, e.g. a
@@ -254,6 +254,9 @@ def convergence(run: Callable[..., Trajectory], quantities: Callable[[Trajectory
             returning it (e.g. :func:`onset_tolerance` for an event time).
         dt: base timestep [s]; contact_timeconst: base time constant [s] (None: 2 dt
             at every dt, the paper world's default); cone: base cone.
+        vary_timeconst: False where the contact is the stated law (physics="real"): its
+            stiffness is a property of the wheel, not a solver setting to refine (the
+            stiffness curve of :func:`diffbot_mj.verdicts.stiffness_curve` studies it).
 
     Returns:
         one :class:`Verdict` per quantity. The halved time constant below 2 dt runs
@@ -267,6 +270,8 @@ def convergence(run: Callable[..., Trajectory], quantities: Callable[[Trajectory
         "timeconst/2": dict(dt=dt, contact_timeconst=0.5 * tc, cone=cone),
         other: dict(dt=dt, contact_timeconst=contact_timeconst, cone=other),
     }
+    if not vary_timeconst:
+        del variants["timeconst/2"]
     values = {k: quantities(run(**kw)) for k, kw in variants.items()}
     out = []
     for q, v0 in values["base"].items():
@@ -319,26 +324,28 @@ def standard_quantities(p: Params) -> tuple[Callable[[Trajectory], dict], dict]:
 
 def verdicts(sc, base: Params, physics: str = DEFAULT_PHYSICS, dt: float = DEFAULT_DT, t_end: float | None = None,
              contact_timeconst: float | None = None, motor: str = DEFAULT_MOTOR) -> list[Verdict]:
-    """Convergence verdicts of :func:`standard_quantities` for a scenario (4 MuJoCo runs).
+    """Convergence verdicts of :func:`standard_quantities` for a scenario (4 MuJoCo runs; 3 at the law).
 
     A quantity is a prediction only if it is ``converged``; otherwise it is reported
-    as ``simulator-dependent``. ``contact_timeconst`` None: 2 dt (paper) or MuJoCo's
-    default 0.02 s (real), halved in the rerun.
+    as ``simulator-dependent``. ``contact_timeconst`` None: 2 dt (paper), halved in the
+    rerun; on ``real`` None is the stated contact law (``build_model``'s default there),
+    rerun at dt/2 and with the other cone only; a time constant given on ``real`` studies
+    MuJoCo's solver contact and is halved as on ``paper``.
     """
     import analytic
 
     sc = analytic.get_scenario(sc) if isinstance(sc, str) else sc
     p = sc.params(base)
-    if contact_timeconst is None and physics == "real":
-        contact_timeconst = float(build_model(p, dt=dt, physics="real").contact_timeconst)
+    law = physics == "real" and contact_timeconst is None
     from .runner import simulate_scenario
 
     def run(dt, contact_timeconst, cone):
-        return simulate_scenario(sc, base, dt=dt, t_end=t_end, motor=motor, contact_timeconst=contact_timeconst,
+        return simulate_scenario(sc, base, dt=dt, t_end=t_end, motor=motor,
+                                 contact_timeconst=None if law else contact_timeconst,
                                  model_kwargs={"physics": physics, "cone": cone})
 
     q, tol = standard_quantities(p)
-    return convergence(run, q, tol, dt=dt, contact_timeconst=contact_timeconst)
+    return convergence(run, q, tol, dt=dt, contact_timeconst=contact_timeconst, vary_timeconst=not law)
 
 
 #: The settled robot carries its weight: |sum of normal loads - m g| at t = 0, relative.
@@ -354,12 +361,19 @@ def contact_trust(tr: Trajectory, p: Params) -> tuple[bool, str]:
     12.26 N). Measured on sound runs: |sum N - m g| / m g <= 1e-4 (paper and real
     worlds, fig9); tolerance :data:`SETTLED_LOAD_TOL`. A robot already resting on its
     chassis (tipped while settling) is judged by the same sum plus its other contacts'
-    presence: then the check is skipped and says so.
+    presence: then the check is skipped and says so. So is a robot that tips at rest (its CoG
+    outside the L-P-K support triangle, no outrigger carrying it): it is mid-fall at t = 0, its
+    contacts carry m (g + a_z), not m g (case C on the robot of real parts at the contact law:
+    11.93 N on the left wheel alone, roll -0.049 rad, pitch -0.056 rad).
     """
     if len(tr.t) == 0:
         return False, "empty run"
     if tr["n_other_contacts"][0] > 0:
         return True, "settled on other contacts (chassis): load balance not checked"
+    inside, margin = cog_inside_support(p)
+    if not inside and not tr["N_K2"][0] > 0:
+        return True, (f"tips at rest (CoG {-margin * 1e3:.1f} mm outside the support triangle): mid-fall at t = 0, "
+                      "load balance not checked")
     total = float(tr["N_L"][0] + tr["N_P"][0] + tr["N_K"][0] + tr["N_K2"][0])
     mg = p.m * p.g
     err = abs(total - mg) / mg
@@ -448,12 +462,17 @@ def attach_verdict(rows: list[dict], verdicts_: list[Verdict]) -> list[dict]:
 def first_event_status(rows: list[dict]) -> str | None:
     """``agrees``, ``simulator-dependent`` (disagrees, and MuJoCo's onset does not converge under the
     simulator's refinements, so the disagreement is the simulator's), ``does not agree``, or None (no
-    event on either side)."""
+    event on either side). A first event labelled at the contact law (``label``,
+    :func:`diffbot_mj.verdicts.event_verdict`) has that label, except MuJoCo's own ``converged``,
+    which says no more than that the agreement or disagreement below stands."""
     firsts = [r for r in rows if r.get("first")]
     if not firsts:
         return None
     if any(r.get("tips_at_rest") for r in firsts):
         return "tips at rest"
+    label = next((r["label"] for r in firsts if r.get("label") not in (None, "converged")), None)
+    if label is not None:
+        return label
     if any(r.get("agrees") for r in firsts):
         return "agrees"
     # a tie's members share one verdict: a simulator-dependent onset makes the tie's disagreement the simulator's
@@ -462,9 +481,11 @@ def first_event_status(rows: list[dict]) -> str | None:
 
 
 def judge_first_event(sc, base: Params, physics: str, rows: list[dict], dt: float = DEFAULT_DT,
-                      motor: str = DEFAULT_MOTOR, t_end: float | None = None, margin: float = 0.1) -> list[dict]:
+                      motor: str = DEFAULT_MOTOR, t_end: float | None = None, margin: float = 0.1,
+                      contact_timeconst: float | None = None) -> list[dict]:
     """Where the first event disagrees, run :func:`verdicts` (4 MuJoCo runs) long enough to time it
-    (``margin`` past the later of the two onsets, at most ``t_end``) and :func:`attach_verdict`."""
+    (``margin`` past the later of the two onsets, at most ``t_end``) and :func:`attach_verdict`.
+    ``contact_timeconst``: as :func:`verdicts` (on ``real`` a value studies MuJoCo's solver contact)."""
     first = next((r for r in rows if r.get("first")), None)
     if first is None or first.get("agrees") or first.get("tips_at_rest") or first["mujoco_t"] is None:
         return rows
@@ -473,7 +494,8 @@ def judge_first_event(sc, base: Params, physics: str, rows: list[dict], dt: floa
     if t_end is not None:
         T = min(T, float(t_end))
     T = max(dt, round(T / dt) * dt)
-    return attach_verdict(rows, verdicts(sc, base, physics, dt=dt, t_end=T, motor=motor))
+    return attach_verdict(rows, verdicts(sc, base, physics, dt=dt, t_end=T, motor=motor,
+                                         contact_timeconst=contact_timeconst))
 
 
 def crossings(tr: Trajectory, p: Params) -> list[Event]:

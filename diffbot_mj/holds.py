@@ -23,6 +23,8 @@ import analytic
 from analytic.conventions import DEFAULT_DT
 from analytic import Params
 
+from .verdicts import LABELS
+
 
 __all__ = ["real_physics_verdict", "RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge",
            "events_side_by_side", "TRUST_CHECKS", "REAL_T_END", "VERDICT_T_END", "THREE_WAY_T_END", "validity_map",
@@ -30,7 +32,7 @@ __all__ = ["real_physics_verdict", "RealRun", "HoldsResult", "run_holds", "holds
 
 
 #: simulated time of the real-physics runs [s]: the first events come within 0.1 s (fig9: the caster lifts at
-#: 18 ms predicted, 108 ms in MuJoCo at default softness) and case C tips while it settles; 5 s shows the aftermath
+#: 18 ms predicted, 65 ms in MuJoCo at the contact law) and case C tips while it settles; 5 s shows the aftermath
 REAL_T_END = {"fig9": 5.0, "C": 5.0}
 #: simulated time of each convergence run [s] (4 runs each; the mu = 1 slip starts at 0.226 s)
 VERDICT_T_END = 1.0
@@ -208,6 +210,12 @@ def run_holds(out: Path, params: Params, fast: bool, timer, progress) -> HoldsRe
     with timer("simulation"):
         for name in ("fig9", "C"):
             three_way[name] = event_verdict(_scenario(name, real_p), real_p, t_end=THREE_WAY_T_END)
+    # the real runs' first events carry the label at the contact law they ran (the three-way verdict)
+    for r in runs:
+        v = three_way.get(r.name)
+        for e in r.events:
+            if v is not None and e.get("first"):
+                e["label"] = v["label"]
     with timer("plotting"):
         for name, v in three_way.items():
             if v["stiffness_curve"]:
@@ -344,7 +352,7 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
              "The experiments above run in the paper's world (`--physics paper`: mu = 20, an outrigger caster where "
              "the robot would tip, rotors without reaction), where its assumptions are forced true. Here the same "
              "inputs drive the robot of real parts (`--physics real`: rotor bodies geared to the wheels, mu = 1, "
-             "MuJoCo's default contact softness, no outrigger). Slip, lift-off and tipping are findings, not "
+             "the stated contact law of `Params` for every contact, no outrigger). Slip, lift-off and tipping are findings, not "
              "failures; the first event ends the paper model's validity, so prediction and MuJoCo must agree on it "
              "(onsets within max(5 ms, 2 %)). Derivations and thresholds: `docs/limits.md`.", ""]
     for r in h.real:
@@ -365,7 +373,9 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
                     " (the prediction and MuJoCo disagree, and MuJoCo's onset moves by more than its tolerance "
                     "under dt/2, half the contact time constant or the other cone: the difference is the "
                     "simulator's contact softness, not a prediction of either side; docs/limits.md section 6)"
-                    if status == "simulator-dependent" else "") + ".", ""]
+                    if status == "simulator-dependent" else
+                    " (the label at the contact law from the simulators and the prediction: the table "
+                    "\"Physics or simulator\" below)" if status in LABELS else "") + ".", ""]
         else:
             lines += ["No event on either side: the paper's model holds over this run.", ""]
         if r.findings:
@@ -380,8 +390,10 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
                       f"[SVG]({svg})*", ""]
     lines += ["### Physics or artifact: convergence verdicts", "",
               "Each quantity is rerun at dt/2, with the contact time constant halved (MuJoCo's refsafe clamp off "
-              "where it would bind) and with the other friction cone; it is a prediction only if every change is "
-              "within its tolerance, otherwise it is simulator-dependent.", ""]
+              "where it would bind; in the paper's world only: on the robot of real parts the contact is the "
+              "stated law, a property of the wheel, whose stiffness the three-way verdict below varies) and with "
+              "the other friction cone; it is a prediction only if every change is within its tolerance, "
+              "otherwise it is simulator-dependent.", ""]
     for what, vs in h.verdicts.items():
         lines += [f"**{what}**", "", "| quantity | value | largest change | tolerance | verdict |", "|---|---|---|---|---|"]
         for v in vs:

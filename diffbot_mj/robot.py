@@ -25,8 +25,10 @@ Two physics variants (docs/limits.md):
 * ``"real"`` -- a robot of real parts: each rotor is a body on its own hinge in
   the chassis, geared to its wheel by a joint equality (ratio gear_sense p_G),
   so its reaction (J dw/dt, pitch) and gyroscopic (J w w_B, roll) moments act on
-  the chassis; MuJoCo's default contact softness and impratio, no outrigger, the
-  CoG at height h_T, and a chassis collision box so a tipped robot lands.
+  the chassis; every robot-floor contact obeys the stated contact law of Params
+  (``contact="law"``, the default here; ``contact="solver"`` keeps MuJoCo's default
+  contact softness and impratio), no outrigger, the CoG at height h_T, and a
+  chassis collision box so a tipped robot lands.
   The total inertia about each wheel axle is the paper's p_G^2 J either way.
 """
 
@@ -48,7 +50,7 @@ from .resources import mjcf_dir
 __all__ = ["MJCF_DIR", "SCENE_XML", "WHEEL_MASS", "CASTER_MASS", "CASTER_RADIUS", "ROLL_PITCH_FACTOR",
            "WHEEL_HALF_WIDTH", "INTEGRATORS", "MOTORS", "PHYSICS", "ModelBuildError", "MassLayout", "rotor_positions",
            "mass_layout", "MIN_SUPPORT_MARGIN", "outrigger_position", "cog_inside_support", "BuiltModel",
-           "STAND_HEIGHT", "CONTACTS", "LAW_IMPEDANCE", "LAW_IMPRATIO", "contact_law_of", "build_spec", "build_model",
+           "STAND_HEIGHT", "CONTACTS", "default_contact", "LAW_IMPEDANCE", "LAW_IMPRATIO", "contact_law_of", "build_spec", "build_model",
            "inertia_report"]
 
 
@@ -227,12 +229,14 @@ class BuiltModel:
     notes: list = field(default_factory=list)
     contact_timeconst: float = 0.0
     physics: str = DEFAULT_PHYSICS
+    contact: str = "solver"           # CONTACTS: what build_model resolved
 
 
 STAND_HEIGHT = 0.1   # m: on the test stand the wheels hang this far above the floor
 
 #: ``build_model(contact=...)``: ``"solver"`` the world's solver setting (paper: stiff, 2 dt;
-#: real: MuJoCo's defaults), ``"law"`` the physical contact law of Params (physics="real" only)
+#: real: MuJoCo's defaults), ``"law"`` the physical contact law of Params (physics="real" only);
+#: the default (None) is :func:`default_contact`'s
 CONTACTS = ("solver", "law")
 #: Constant impedance d of the law's contacts. MuJoCo's soft constraint obeys
 #: f = (a_ref - a_1) / R with R = (1 - d)/d * A_hat: besides the stiffness and damping it adds a
@@ -242,6 +246,13 @@ LAW_IMPEDANCE = 1e-3
 #: impratio of the law's world: the friction rows get R_t = R_n / impratio = 1e-3 A_hat, as stiff as
 #: a normal row at d = 0.999, so the wheels roll (the law says nothing about a tangential compliance)
 LAW_IMPRATIO = 1e6
+
+
+def default_contact(physics: str, contact_timeconst: float | None = None) -> str:
+    """The contact a world gets unless told: the robot of real parts obeys the stated law of Params
+    (``"law"``, the same in both simulators), unless a solver time constant is asked for (a study of
+    MuJoCo's own soft contact); the paper's world keeps its stiff solver contact (``"solver"``)."""
+    return "law" if physics == "real" and contact_timeconst is None else "solver"
 
 
 def contact_law_of(p: Params, kind: str) -> tuple[float, float, float]:
@@ -357,7 +368,8 @@ def build_spec(p: Params = PAPER, motor: str = "callback", outrigger: bool = Fal
 
 
 def _make_real(s: mujoco.MjSpec, p: Params, lay: MassLayout, gear_timeconst: float) -> None:
-    """Rotor bodies geared to the wheels, MuJoCo's default contact, a chassis that can land."""
+    """Rotor bodies geared to the wheels, MuJoCo's default contact (build_model replaces it by the law unless
+    ``contact="solver"``), a chassis that can land."""
     ch = s.body("chassis")
     fresh = mujoco.MjSpec()           # MuJoCo's own defaults, not numbers written here
     for side, xy in zip(("left", "right"), lay.rotor_positions):
@@ -398,7 +410,7 @@ def _make_real(s: mujoco.MjSpec, p: Params, lay: MassLayout, gear_timeconst: flo
 def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR, motor: str = "callback",
                 outrigger: bool | str = "auto", contact_timeconst: float | None = None,
                 stand: bool = False, physics: str = DEFAULT_PHYSICS, refsafe: bool | str = "auto",
-                cone: str | None = None, spec_hook=None, plugin_drag: bool = True, contact: str = "solver") -> BuiltModel:
+                cone: str | None = None, spec_hook=None, plugin_drag: bool = True, contact: str | None = None) -> BuiltModel:
     """Compile the robot for ``p``.
 
     Args:
@@ -407,7 +419,8 @@ def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEF
             / ``False`` force it. The addition is recorded in ``notes``.
         contact_timeconst: solref time constant of the wheel and caster contacts
             [s]; default 2 dt under ``"paper"`` (below it MuJoCo's ``refsafe`` clamp
-            silently raises it to 2 dt), MuJoCo's default solref (0.02 s) under ``"real"``.
+            silently raises it to 2 dt); under ``"real"`` giving one selects the solver
+            contact, ``contact="solver"`` without one MuJoCo's default solref (0.02 s).
             See README.md "Contacts".
         physics: ``"paper"`` (default) | ``"real"``; see the module docstring and
             docs/limits.md. Under ``"real"`` ``outrigger`` must be ``"auto"`` or
@@ -419,8 +432,9 @@ def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEF
         spec_hook: optional ``f(spec)`` applied to the finished MjSpec before it is
             compiled (the runner adds its recording sensors there: they read the
             physics, they do not change it).
-        contact: ``"solver"`` (default: the world's solver setting, as ``contact_timeconst``
-            says) | ``"law"``: every robot-floor pair obeys the contact law of ``p``
+        contact: ``None`` (default: :func:`default_contact`, the law under ``"real"``) |
+            ``"solver"`` (the world's solver setting, as ``contact_timeconst`` says) |
+            ``"law"``: every robot-floor pair obeys the contact law of ``p``
             (:func:`contact_law_of`), F_n = k delta + c d(delta)/dt, Coulomb friction mu;
             ``physics="real"`` only, and not together with ``contact_timeconst``.
             docs/limits.md "Contact law" derives the mapping.
@@ -433,6 +447,8 @@ def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEF
         raise ValueError(f"unknown integrator {integrator!r}; known: {', '.join(INTEGRATORS)}")
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt = {dt!r} s must be > 0 s")
+    if contact is None:
+        contact = default_contact(physics, contact_timeconst)
     if contact not in CONTACTS:
         raise ValueError(f"unknown contact {contact!r}; known: {', '.join(CONTACTS)}")
     if contact == "law" and physics != "real":
@@ -509,6 +525,7 @@ def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEF
     bm = BuiltModel(m, p, motor, integrator, outrigger, mass_layout(p, outrigger, physics), ids, notes,
                     physics=physics)
     bm.contact_timeconst = tc
+    bm.contact = contact
     return bm
 
 

@@ -327,7 +327,7 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, 
             "motor": motor, "physics": bm.physics, "outrigger": bm.outrigger, "params": p.as_dict(), "warnings": warnings_of(d),
             "settle_warnings": settle_warnings, "diverged_at": diverged_at, "diverged_why": diverged_why, "notes": notes,
             "mujoco": mujoco.__version__, "callback_calls": dict(handler.calls),
-            "contact_timeconst": bm.contact_timeconst,
+            "contact_timeconst": bm.contact_timeconst, "contact": bm.contact,
             "options": {"cone": int(m.opt.cone), "impratio": float(m.opt.impratio),
                         "noslip_iterations": int(m.opt.noslip_iterations), "solver": int(m.opt.solver)}}
     return Trajectory(data, ALL_COLUMNS, meta)

@@ -150,8 +150,10 @@ class SweepSpec:
         n_steps: rollout length; t_end = n_steps * dt [s].
         integrator: ``rk4`` | ``implicitfast`` | ``euler``.
         physics: the MuJoCo world, ``paper`` | ``real`` (and the predictor's).
-        converge: run :func:`diffbot_mj.events.verdicts` at every ok point with an event on either side
-            (``converged`` column; empty inside the no-slip regime).
+        converge: time MuJoCo's first event (first crossing) at dt, dt/2, ... until it moves less than
+            max(5 ms, 2 %) (:func:`diffbot_mj.verdicts.converged_first_event`) at every ok point with an
+            event on either side (``converged`` column; empty inside the no-slip regime); on ``real``
+            with Drake the three-way verdict (``verdict``), whose MuJoCo study is the same.
     """
 
     scenario: str
@@ -469,50 +471,76 @@ def validity_columns(spec: SweepSpec, sc, p: Params, tr, rigid) -> tuple[dict, l
     if cols["max_rel_error_vs_rigid"] is None:
         notes.append("every rigid-body signal is zero: no relative error")
     cols["converged"] = None
-    inside = cols["emergent"] == "valid" and cols["predicted"] in ("valid", None)
-    if spec.converge and inside:
-        # the verdicts judge event times, slip speeds and tilts; inside the no-slip regime those are
-        # residuals of order dt (peak slip speed 1e-6 m/s, fig9 mu = 20) whose 5 % tolerance is
-        # meaningless: that residual is the Richardson part of docs/limits.md
-        notes.append("converged not checked: no event on either side (inside the no-slip regime)")
-    elif spec.converge:
-        vs = ev.verdicts(sc, p, spec.physics, dt=spec.dt, t_end=spec.t_end)
-        cols["converged"] = "true" if all(v.converged for v in vs) else "false"
-        bad = [v.quantity for v in vs if not v.converged]
-        if bad:
-            notes.append("simulator-dependent (changes beyond tolerance at dt/2, time constant/2 or the other "
-                         "cone): " + ", ".join(bad))
+    # the studies judge the first event by first crossing (docs/limits.md "Event definitions"), so "no event"
+    # is judged so too: a brief crossing the hold discards still has an onset to converge
+    first_mj = ev.first_tie(ev.crossings(tr, p))
+    first_pred = ev.first_tie(ev.predicted_crossings(pr, p)) if pr is not None else []
+    t_first = max([e.t for e in first_mj + first_pred], default=None)
+    window = None if t_first is None else first_event_window(t_first, spec.t_end)
+    verdict = None
     if "drake" in spec.simulators:
-        more_cols, more_notes = drake_columns(spec, sc, p, pr)
+        more_cols, more_notes, verdict = drake_columns(spec, sc, p, pr, t_first)
         cols.update(more_cols)
         notes += more_notes
+    if spec.converge and t_first is None:
+        # inside the no-slip regime there is no onset to converge; its residual is docs/limits.md section 7's
+        notes.append("converged not checked: no event on either side (inside the no-slip regime)")
+    elif spec.converge:
+        from .verdicts import converged_first_event
+
+        # MuJoCo's first event converged in dt at the point's own contact (the law on real); where the
+        # three-way verdict ran, its MuJoCo study is this one (the same runs), so the two columns cannot differ
+        c = (verdict["law"]["mujoco"] if verdict is not None and "mujoco" in verdict.get("law", {}) else
+             converged_first_event("mujoco", sc, p, spec.dt, window, physics=spec.physics))
+        cols["converged"] = "true" if c["converged"] else "false"
+        notes.append(f"MuJoCo's first event {'converged' if c['converged'] else 'not converged'} in dt: "
+                     + ", ".join(f"{_onset(r['event'])} at dt = {r['dt'] * 1e3:g} ms"
+                                 + ("" if r["trusted"] else " (not trusted)") for r in c["runs"]))
     return cols, notes
 
 
-def drake_columns(spec: SweepSpec, sc, p: Params, pr) -> tuple[dict, list[str]]:
+def first_event_window(t_first: float, t_end: float) -> float:
+    """The simulated time of a point's first-event studies [s]: :func:`diffbot_mj.verdicts.verdict_window` of the
+    later of the two first onsets (prediction, MuJoCo), so that both fall inside it."""
+    from .verdicts import verdict_window
+
+    return verdict_window(analytic.limits.Event("tip", "", t_first), t_end)
+
+
+def _onset(e: dict | None) -> str:
+    return "no event" if e is None else f"{e['kind']} {e['contact']} {e['t'] * 1e3:.2f} ms"
+
+
+def drake_columns(spec: SweepSpec, sc, p: Params, pr, t_first: float | None = None) -> tuple[dict, list[str], dict | None]:
     """:data:`DRAKE_COLUMNS` of one ok point: Drake's run of it (the contact law on ``real``, its stiff contact
-    on ``paper``), its first event by first crossing, and with ``converge`` on ``real`` the verdict's label."""
+    on ``paper``), its first event by first crossing, and with ``converge`` on ``real`` the verdict's label.
+
+    ``t_first``: the later of MuJoCo's and the prediction's first onsets [s] (None: neither has one); the
+    verdict's studies simulate :func:`first_event_window` of it and Drake's. Returns (columns, notes, the
+    verdict or None).
+    """
     from . import events as ev
     from .drake_sim import simulate_drake
-    from .verdicts import event_verdict, verdict_window
+    from .verdicts import event_verdict
 
     notes = []
-    td = simulate_drake(sc, p, dt=spec.dt, t_end=spec.t_end, physics=spec.physics,
-                        contact="law" if spec.physics == "real" else "solver", settle_time=SETTLE_S)
+    td = simulate_drake(sc, p, dt=spec.dt, t_end=spec.t_end, physics=spec.physics, settle_time=SETTLE_S)
     tie = ev.first_tie(ev.crossings(td, p))
     first = min(tie, key=lambda e: e.t) if tie else None
     cols = {"emergent_drake": "valid" if first is None else first.kind,
             "first_event_t_drake": first.t if first else None, "verdict": None}
-    if spec.converge and spec.physics == "real" and (first is not None or (pr is not None and pr.first)):
-        pt = min([e.t for e in ev.first_tie(ev.predicted_crossings(pr, p))], default=0.0) if pr is not None else 0.0
-        v = event_verdict(sc, p, verdict_window(analytic.limits.Event("tip", "", pt), spec.t_end), dt=spec.dt)
+    onsets = [t for t in (t_first, first.t if first else None) if t is not None]
+    window = first_event_window(max(onsets), spec.t_end) if onsets else None
+    v = None
+    if spec.converge and spec.physics == "real" and window is not None:
+        v = event_verdict(sc, p, window, dt=spec.dt)
         cols["verdict"] = v["label"]
         notes.append(f"verdict: {v['note']}")
     elif spec.converge and spec.physics == "real":
         notes.append("verdict not judged: no event on either side")
     else:
         notes.append("verdict: --converge on --physics real runs the three-way verdict (docs/limits.md section 11)")
-    return cols, notes
+    return cols, notes, v
 
 
 def run_point(spec: SweepSpec, index: int) -> dict:
@@ -534,10 +562,9 @@ def run_point(spec: SweepSpec, index: int) -> dict:
         sc = spec.point_scenario(index)
         # the point is one experiment: compare's result carries its run and both references
         # (the sweep reads them; its verdict is the sweep's own columns, not compare's tolerances)
-        # with Drake on the robot of real parts both simulators run the stated contact law (docs/limits.md 9)
-        law = {"contact": "law"} if spec.physics == "real" and "drake" in spec.simulators else {}
+        # on the robot of real parts every simulator runs the stated contact law (build_model's default there)
         exp = compare(sc, p, dt=spec.dt, integrator=spec.integrator, motor=DEFAULT_MOTOR, t_end=spec.t_end,
-                      settle_time=SETTLE_S, model_kwargs={"physics": spec.physics, **law})
+                      settle_time=SETTLE_S, model_kwargs={"physics": spec.physics})
         tr = exp.trajectory
         notes = list(tr.meta.get("notes") or [])
         row["notes"] = "; ".join(notes)
@@ -1248,14 +1275,15 @@ def default_title(spec: SweepSpec) -> str:
 
 def sweep(scenario: str, grid: dict[str, list[float]], params: Params | None = None, dt: float = DEFAULT_DT,
           integrator: str = DEFAULT_INTEGRATOR, t_end: float | None = None, threads: int | None = None, progress=None,
-          engine=None, physics: str = DEFAULT_PHYSICS, converge: bool = False) -> SweepOutcome:
+          engine=None, physics: str = DEFAULT_PHYSICS, converge: bool = False,
+          simulators: tuple[str, ...] = ("mujoco",)) -> SweepOutcome:
     """Run the grid in memory (no files): ``outcome.rows`` in grid order. See the module doc.
 
-    ``params`` None: the physics variant's base parameters."""
+    ``params`` None: the physics variant's base parameters; ``simulators``: as :func:`make_spec`."""
     from . import sweep_engines as engines
 
     spec = make_spec(scenario, grid, params, dt=dt, t_end=t_end, integrator=integrator, physics=physics,
-                     converge=converge)
+                     converge=converge, simulators=tuple(simulators))
     engine = engine if engine is not None else engines.ThreadsEngine(threads)
     rows: list[dict] = []
     t0 = time.perf_counter()
@@ -1475,7 +1503,7 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
     return paths
 
 
-__all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "DRAKE_COLUMNS", "drake_columns", "VERDICTS",
+__all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "DRAKE_COLUMNS", "drake_columns", "first_event_window", "VERDICTS",
            "SweepSpec", "SweepOutcome", "parse_grid",
            "make_spec", "run_point", "run_chunk", "classify", "trajectory_status", "max_rel_error",
            "validity_columns", "run", "sweep", "write_report", "write_validity_map", "default_chunk",

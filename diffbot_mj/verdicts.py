@@ -30,12 +30,12 @@ from analytic import Params
 from analytic.limits import Event
 
 from .robot import cog_inside_support
-from .events import first_tie, contact_trust, crossings, emergent, onset_tolerance, predict_for, predicted_crossings
+from .events import first_event_status, first_tie, contact_trust, crossings, emergent, onset_tolerance, predict_for, predicted_crossings
 
 
 __all__ = ["SIMULATORS", "LABELS", "STIFFNESS_SCALES", "MAX_HALVINGS", "run_simulator", "first_event",
            "converged_first_event", "stiffness_curve", "same_event", "approaches", "label_of", "event_verdict",
-           "verdict_window", "drake_beside"]
+           "verdict_window", "drake_beside", "attach_first_event_verdict"]
 
 
 SIMULATORS = ("mujoco", "drake")
@@ -52,26 +52,28 @@ def _scaled(base: Params, scale: float) -> Params:
                         c_wheel=base.c_wheel * r, c_caster=base.c_caster * r)
 
 
-def run_simulator(sim: str, sc, base: Params, dt: float, t_end: float):
-    """One run of ``sc`` on ``sim`` under ``physics="real"``, ``contact="law"``."""
+def run_simulator(sim: str, sc, base: Params, dt: float, t_end: float, physics: str = "real"):
+    """One run of ``sc`` on ``sim``: under ``physics="real"`` at the stated contact law, under ``"paper"`` at
+    the paper world's stiff contact (each simulator's default contact of that world)."""
     if sim == "mujoco":
         from .runner import simulate_scenario
 
-        return simulate_scenario(sc, base, dt=dt, t_end=t_end, model_kwargs={"physics": "real", "contact": "law"})
+        return simulate_scenario(sc, base, dt=dt, t_end=t_end, model_kwargs={"physics": physics})
     if sim == "drake":
         from .drake_sim import simulate_drake
 
-        return simulate_drake(sc, base, dt=dt, t_end=t_end, physics="real", contact="law")
+        return simulate_drake(sc, base, dt=dt, t_end=t_end, physics=physics)
     raise ValueError(f"unknown simulator {sim!r}; known: {', '.join(SIMULATORS)}")
 
 
-def first_event(sim: str, sc, base: Params, dt: float, t_end: float) -> tuple[list[Event], bool]:
+def first_event(sim: str, sc, base: Params, dt: float, t_end: float,
+                physics: str = "real") -> tuple[list[Event], bool]:
     """(the first event's tie by first crossing, whether the run can be trusted) of one run.
 
     Trusted: no divergence, and the settled contacts carry the robot's weight
     (:func:`diffbot_mj.events.contact_trust`): a contact too stiff for the step chatters silently.
     """
-    tr = run_simulator(sim, sc, base, dt, t_end)
+    tr = run_simulator(sim, sc, base, dt, t_end, physics)
     p = sc.params(base)
     ok, _ = contact_trust(tr, p)
     ok = ok and tr.meta.get("diverged_at") is None
@@ -113,15 +115,16 @@ def _tie_of(d: dict | None) -> list[Event]:
 
 
 def converged_first_event(sim: str, sc, base: Params, dt: float, t_end: float,
-                          max_halvings: int = MAX_HALVINGS) -> dict:
+                          max_halvings: int = MAX_HALVINGS, physics: str = "real") -> dict:
     """The first event at dt, dt/2, ... until two successive trusted runs give the same event (:func:`same_event`).
 
+    ``physics``: ``"real"`` (the contact law, default) or ``"paper"`` (its stiff contact).
     Returns ``{"converged", "event" (the finest run's), "dt" (its step), "runs": [{"dt", "event", "trusted"}]}``.
     """
     runs, prev = [], None
     h = dt
     for k in range(max_halvings + 1):
-        tie, ok = first_event(sim, sc, base, h, t_end)
+        tie, ok = first_event(sim, sc, base, h, t_end, physics)
         runs.append({"dt": h, "event": _ev(tie), "trusted": ok})
         if ok and prev is not None and same_event(prev, tie):
             return {"converged": True, "event": _ev(tie), "dt": h, "runs": runs}
@@ -288,17 +291,35 @@ def drake_beside(res, dt: float, physics: str) -> dict:
                              "drake_t": e.t, "note": f"Drake only ({e.note})"})
         res.metrics["events"] = rows
     if physics == "real":
-        try:
-            pr = predict_for(sc, res.params, "real", dt=dt)
-            pred = first_tie(predicted_crossings(pr, sc.params(res.params)))
-        except ValueError:
-            pred = []
-        if pred or not cog_inside_support(sc.params(res.params))[0]:
-            t_first = min((e.t for e in pred), default=0.0)
-            v = event_verdict(sc, res.params, verdict_window(Event("tip", "", t_first) if pred else None,
-                                                             float(res.trajectory.t[-1])), dt=dt)
-            res.metrics["first_event_verdict"] = v
-            for r in rows:
-                if r.get("first"):
-                    r["label"] = v["label"]
+        attach_first_event_verdict(res, dt, SIMULATORS)
     return block
+
+
+def attach_first_event_verdict(res, dt: float, simulators: tuple = SIMULATORS) -> dict | None:
+    """The first event's :func:`event_verdict` on a ``physics="real"`` :func:`diffbot_mj.compare` result, in place.
+
+    Sets ``metrics["first_event_verdict"]`` and the ``label`` of the first-event rows; with
+    ``simulators=("mujoco",)`` (no Drake asked for, or none installed) the label is MuJoCo's alone,
+    ``converged`` or ``unresolved``, and the verdict says the second opinion is missing. Returns the
+    verdict, or None where there is neither a predicted event nor a robot that tips at rest.
+    """
+    sc = res.scenario
+    try:
+        pr = predict_for(sc, res.params, "real", dt=dt)
+        pred = first_tie(predicted_crossings(pr, sc.params(res.params)))
+    except ValueError:
+        pred = []
+    if not pred and cog_inside_support(sc.params(res.params))[0]:
+        return None
+    t_first = min((e.t for e in pred), default=0.0)
+    v = event_verdict(sc, res.params, verdict_window(Event("tip", "", t_first) if pred else None,
+                                                     float(res.trajectory.t[-1])), dt=dt, simulators=simulators)
+    if "drake" not in simulators:
+        v.setdefault("second_opinion", "missing: not asked for (--simulators mujoco,drake)")
+    res.metrics["first_event_verdict"] = v
+    rows = res.metrics.get("events") or []
+    for r in rows:
+        if r.get("first"):
+            r["label"] = v["label"]
+    res.metrics["first_event"] = first_event_status(rows)
+    return v

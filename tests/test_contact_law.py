@@ -57,6 +57,25 @@ def test_every_law_pair_carries_its_kind_s_stiffness():
         assert m.geom_conaffinity[g] == 0 and m.geom_contype[g] == 0
 
 
+def test_the_law_is_the_default_contact_of_the_real_world_in_both_simulators():
+    """--physics real means the stated law in MuJoCo and Drake alike; a time constant given asks for the solver's."""
+    from diffbot_mj.robot import default_contact
+
+    assert build_model(FIG9_REAL, physics="real").contact == "law"
+    assert build_model(FIG9_REAL, physics="real", contact_timeconst=2e-3).contact == "solver"
+    assert build_model(FIG9_REAL).contact == "solver"
+    assert (default_contact("real"), default_contact("real", 1e-3), default_contact("paper")) == ("law", "solver", "solver")
+    a = build_model(FIG9_REAL, physics="real").model
+    b = build_model(FIG9_REAL, physics="real", contact="law").model
+    np.testing.assert_array_equal(a.pair_solref, b.pair_solref)
+    np.testing.assert_array_equal(a.pair_solimp, b.pair_solimp)
+    pytest.importorskip("pydrake")
+    from diffbot_mj.drake_sim import build
+
+    assert build(FIG9_REAL, physics="real").contact == "law"
+    assert build(FIG9_REAL).contact == "solver"
+
+
 def test_the_paper_world_ignores_the_contact_law():
     from tests.test_physics_real import PAPER_FINGERPRINTS, _fingerprint
 

@@ -68,3 +68,9 @@ def test_case_c_tips_at_rest_on_real_physics():
     assert first and all(r.get("tips_at_rest") for r in first)
     assert "tips at rest: the CoG is 15.6 mm outside the support triangle" in first[0]["note"]
     assert first_event_status(rows) == "tips at rest"
+    # mid-fall at t = 0 at the contact law (11.93 N on the left wheel alone, not m g = 12.26 N): trusted, the
+    # load balance is no test of a robot that tips at rest
+    from diffbot_mj.events import contact_trust
+
+    ok, why = contact_trust(tr, sc.params(base))
+    assert ok and why.startswith("tips at rest (CoG 15.6 mm outside"), why

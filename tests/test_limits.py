@@ -114,17 +114,24 @@ def test_a_tangent_slip_onset_is_timed_alike_on_both_sides():
 @pytest.mark.parametrize("sense", [1.0, -1.0])
 def test_gear_sense_sets_the_sign_of_the_pitch_reaction(sense):
     """+1: the rotors spin up with the wheels and pitch the nose up (caster unloads);
-    -1: against them, nose down (caster loaded). Prediction and MuJoCo agree in sign."""
+    -1: against them, nose down (caster loaded). Prediction and MuJoCo agree in sign.
+
+    At the contact law (the real world's default) the loads follow the chassis' pitch, and the pitch
+    mode is slow (the rotors' reflected inertia about the axle on the contacts' springs): measured
+    caster load change at 20 / 40 / 60 ms, +1: -0.83 / -3.74 / -8.67 N; -1: -0.16 / +0.19 / +1.53 N
+    (the first 30 ms share a gear-independent dip of <= 0.2 N; the prediction: -/+6.4 N at 20 ms).
+    So the sign is read at 60 ms, when the reaction has built up in both senses.
+    """
     base = base_params("real").replace(gear_sense=sense)
-    pr = predict_for(FIG9, base, "real", t_end=0.03)
-    tr = diffbot_mj.simulate_scenario(FIG9, base, t_end=0.03, model_kwargs={"physics": "real"})
+    pr = predict_for(FIG9, base, "real", t_end=0.08)
+    tr = diffbot_mj.simulate_scenario(FIG9, base, t_end=0.08, model_kwargs={"physics": "real"})
     assert tr.meta["diverged_at"] is None
-    k = 20                                     # 20 ms: current at 2.7 A
+    k = 60                                     # 60 ms (index at dt = 1 ms)
     d_pred = pr.normal[k, 2] - pr.normal[0, 2]
     d_mj = tr["N_K"][k] - tr["N_K"][0]
     assert np.sign(d_pred) == np.sign(d_mj) == -sense
     # the paper's world has no such reaction: caster load barely moves
-    pp = predict_for(FIG9, PAPER, "paper", t_end=0.03)
+    pp = predict_for(FIG9, PAPER, "paper", t_end=0.08)
     assert abs(pp.normal[k, 2] - pp.normal[0, 2]) < 0.05 * abs(d_pred)
 
 
@@ -230,17 +237,19 @@ def test_real_fig9_first_event_is_named_simulator_dependent_at_default_contacts(
     lift-off is predicted at 18 ms, MuJoCo's at 108 ms: outside max(5 ms, 2 %), but MuJoCo's
     onset moves by 0.5 ms at dt/2, 0 ms with the pyramidal cone and 43 ms with half the time
     constant: the disagreement is the soft contact's, the status "simulator-dependent", not
-    "does not agree" (run-all and compare report it so)."""
+    "does not agree". MuJoCo's default contact is asked for explicitly (``contact="solver"``,
+    time constant 0.02 s): the real world's default is the stated contact law
+    (tests/test_verdicts.py judges the first event there)."""
     base = base_params("real")
     p = FIG9.params(base)
     pr = predict_for(FIG9, base, "real", t_end=0.3)
-    tr = diffbot_mj.simulate_scenario(FIG9, base, t_end=0.3, model_kwargs={"physics": "real"})
+    tr = diffbot_mj.simulate_scenario(FIG9, base, t_end=0.3, model_kwargs={"physics": "real", "contact": "solver"})
     rows = compare_events(pr, emergent(tr, p))
     first = [r for r in rows if r.get("first")][0]
     assert (first["kind"], first["contact"]) == ("lift_off", "caster") and not first["agrees"]
     assert first["predicted_t"] == pytest.approx(0.018) and first["mujoco_t"] == pytest.approx(0.108)
     assert first_event_status(rows) == "does not agree"           # before the verdict is known
-    judge_first_event(FIG9, base, "real", rows, t_end=0.3)        # 4 runs of 0.2 s
+    judge_first_event(FIG9, base, "real", rows, t_end=0.3, contact_timeconst=0.02)        # 4 runs of 0.2 s
     assert first["verdict"] == "simulator-dependent" and first_event_status(rows) == "simulator-dependent"
     assert "timeconst/2 43.0 ms" in first["note"], first["note"]
 

@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from diffbot_mj.cli import main
 
 
@@ -16,6 +18,12 @@ def test_compare_real_physics_is_trusted_with_findings_and_events(tmp_path, caps
     first = [e for e in m["events"] if e.get("first")]
     assert first and first[0]["kind"] == "lift_off" and first[0]["contact"] == "caster"
     assert first[0]["predicted_t"] is not None and first[0]["mujoco_t"] is not None
+    # the real world runs the stated contact law (caster lift-off 65 ms, 18 ms predicted for a rigid contact);
+    # without --simulators mujoco,drake the first event's verdict is MuJoCo's alone, converged in dt, and says so
+    assert m["contact"] == "law" and first[0]["mujoco_t"] == pytest.approx(0.065)
+    v = m["first_event_verdict"]
+    assert v["label"] == first[0]["label"] == "converged" and set(v["law"]) == {"mujoco"}
+    assert v["second_opinion"].startswith("missing") and m["first_event"] == "does not agree"
     man = json.loads((out / "manifest.json").read_text())
     assert man["physics"] == "real" and man["params"]["mu"] == 1.0
     printed = capsys.readouterr().out

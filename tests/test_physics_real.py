@@ -89,14 +89,20 @@ def test_real_model_masses_inertias_and_reflected_inertia(sense, geom):
         # reflected inertia about the axle: wheel spin + ratio^2 x rotor axial = the paper's p_G^2 J
         reflected = m.body_inertia[wb][1] + ratio**2 * j_ax
         assert reflected == pytest.approx(p.p_G**2 * p.J, rel=1e-12)
-    # MuJoCo's default contact softness and impratio, no outrigger
+    # the stated contact law by default (test_contact_law checks its numbers); asked for, the solver
+    # contact is MuJoCo's default softness and impratio; no outrigger either way
+    assert bm.contact == "law" and m.npair == 4
+    assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    solver = _real(p, contact="solver")
+    ms = solver.model
+    assert solver.contact == "solver" and ms.npair == 0
     fresh = mujoco.MjSpec()
     for g in ("geom_L", "geom_P", "geom_K"):
-        np.testing.assert_array_equal(m.geom_solref[ids[g]], fresh.default.geom.solref)
-        np.testing.assert_array_equal(m.geom_solimp[ids[g]], fresh.default.geom.solimp)
-    assert m.opt.impratio == fresh.option.impratio
-    assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
-    assert m.geom_friction[ids["geom_L"]][0] == p.mu == 1.0
+        np.testing.assert_array_equal(ms.geom_solref[ids[g]], fresh.default.geom.solref)
+        np.testing.assert_array_equal(ms.geom_solimp[ids[g]], fresh.default.geom.solimp)
+    assert ms.opt.impratio == fresh.option.impratio
+    assert ms.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    assert ms.geom_friction[ids["geom_L"]][0] == p.mu == 1.0
     assert not bm.outrigger and ids["geom_K2"] == -1
 
 

@@ -95,9 +95,13 @@ def test_where_the_paper_model_holds_section(fast_run):
         assert first, name                                 # the real robot leaves the paper's regime at once
     fig9 = [e for e in h["real"]["fig9"]["events"] if e.get("first")][0]
     assert (fig9["kind"], fig9["contact"]) == ("lift_off", "caster") and fig9["predicted_t"] < 0.05
-    # 18 ms predicted, 108 ms in MuJoCo's default soft contact; the onset moves 43 ms with half the time
-    # constant: the report names it simulator-dependent (docs/limits.md section 5), not a disagreement
-    assert h["real"]["fig9"]["first_event"] == "simulator-dependent" and fig9["verdict"] == "simulator-dependent"
+    # at the stated contact law (the real world's default): 18 ms predicted, 65 ms in MuJoCo (converged in dt
+    # and under the other cone), falling toward 18 ms as the contact stiffens in both simulators: the row
+    # carries the three-way label, contact-dependent (with Drake; MuJoCo alone: converged, so it does not agree)
+    assert fig9["mujoco_t"] == pytest.approx(0.065) and fig9["verdict"] == "converged"
+    drake = "drake" in h["three_way"]["fig9"]["law"]
+    assert fig9["label"] == ("contact-dependent" if drake else "converged")
+    assert h["real"]["fig9"]["first_event"] == ("contact-dependent" if drake else "does not agree")
     # case C's CoG is 15.6 mm outside its support triangle: it tips at rest, reported as such, not as an agreement
     assert h["real"]["C"]["first_event"] == "tips at rest"
     # the three-way verdict at the contact law (prediction, MuJoCo, Drake where installed)
@@ -110,7 +114,7 @@ def test_where_the_paper_model_holds_section(fast_run):
         assert vs and all(isinstance(v["converged"], bool) for v in vs)
     md = (out / "report.md").read_text()
     assert "## Where the paper's model holds" in md and "holds/fig9_real_loads.png" in md
-    assert "First event: **simulator-dependent**" in md and "does not agree" not in md
+    assert ("First event: **contact-dependent**" if drake else "First event: **does not agree**") in md
     assert (out / "holds" / "fig9_real_loads.png").stat().st_size > 0
     # the validity map: every point trusted, prediction and MuJoCo on the same verdict (fast mode: 2 s of fig9,
     # before any slip onset, so every cell is valid on both sides)

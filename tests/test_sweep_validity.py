@@ -151,14 +151,62 @@ def test_real_physics_starts_from_its_own_base_and_finds_the_caster_lift_off(tmp
 
 
 def test_converge_judges_the_points_outside_the_no_slip_regime():
-    """fig9 mu = 1 (paper world): slip onset moves 10 ms at dt/2 (tolerance 5 ms): simulator-
-    dependent, 'false'. mu = 20: no event, not checked (its slip speeds are residuals of order dt)."""
+    """fig9 mu = 1 (paper world): ``converged`` is MuJoCo's first event by first crossing converged in dt
+    (verdicts.converged_first_event), as the verdicts define it. Measured: the right wheel's slip crosses at
+    225.00 ms at dt = 1 ms and at dt/2 (the held onset moved 10 ms, 0.225 -> 0.235 s: the old column judged
+    it, and every other quantity, under dt/2, half the time constant and the other cone, and said 'false').
+    mu = 20: no event, not checked (its slip speeds are residuals of order dt)."""
+    from diffbot_mj.verdicts import converged_first_event
+
     oc = sw.sweep("fig9", {"mu": [1.0, 20.0]}, t_end=1.0, threads=2, converge=True)
     slip, held = oc.rows
-    assert slip["emergent"] == "slip" and slip["converged"] == "false"
-    assert "simulator-dependent" in slip["notes"] and "t_slip_right_wheel" in slip["notes"]
+    assert slip["emergent"] == "slip" and slip["converged"] == "true"
+    assert ("MuJoCo's first event converged in dt: slip right_wheel 225.00 ms at dt = 1 ms, slip right_wheel "
+            "225.00 ms at dt = 0.5 ms") in slip["notes"], slip["notes"]
+    # the column is that study, at the point's own contact and window
+    c = converged_first_event("mujoco", FIG9, PAPER.replace(mu=1.0), 1e-3, sw.first_event_window(0.225, 1.0),
+                              physics="paper")
+    assert c["converged"] and [r["event"]["t"] for r in c["runs"]] == pytest.approx([0.225, 0.225])
     assert held["emergent"] == "valid" and held["converged"] is None
     assert "converged not checked" in held["notes"]
+
+
+def test_converged_is_judged_at_the_point_s_own_contact_law(monkeypatch):
+    """--physics real: the point runs the stated contact law and its first event is converged at that law
+    (before, with Drake the point ran the law and its ``converged`` reran MuJoCo's solver contact, whose
+    onset is 108 ms, not 65). Measured: caster lift-off 65.00 ms at dt and dt/2 (k_wheel 6e4 N/m), 32.00 /
+    31.50 ms (6e5 N/m). An onset that does not settle is 'false' (the study's answer stubbed here: no
+    point of this robot that MuJoCo can step at 1 ms fails to converge in three halvings)."""
+    from diffbot_mj import verdicts
+
+    oc = sw.sweep("fig9", {"k_wheel": [6e4, 6e5]}, base_params("real"), t_end=0.3, threads=2, physics="real",
+                  converge=True)
+    soft, stiff = oc.rows
+    assert (soft["converged"], soft["first_event_t_mujoco"]) == ("true", pytest.approx(0.065))
+    assert "lift_off caster 65.00 ms at dt = 1 ms, lift_off caster 65.00 ms at dt = 0.5 ms" in soft["notes"]
+    assert (stiff["converged"], stiff["first_event_t_mujoco"]) == ("true", pytest.approx(0.032))
+    assert "lift_off caster 32.00 ms at dt = 1 ms, lift_off caster 31.50 ms at dt = 0.5 ms" in stiff["notes"]
+
+    def unsettled(sim, sc, base, dt, t_end, max_halvings=verdicts.MAX_HALVINGS, physics="real"):
+        runs = [{"dt": dt / 2**k, "event": {"kind": "lift_off", "contact": "caster", "t": 0.06 + 0.01 * k},
+                 "trusted": True} for k in range(max_halvings + 1)]
+        return {"converged": False, "event": runs[-1]["event"], "dt": runs[-1]["dt"], "runs": runs}
+
+    monkeypatch.setattr(verdicts, "converged_first_event", unsettled)
+    row = sw.sweep("fig9", {"k_wheel": [6e4]}, base_params("real"), t_end=0.3, threads=1, physics="real",
+                   converge=True).rows[0]
+    assert row["converged"] == "false" and "MuJoCo's first event not converged in dt" in row["notes"]
+
+
+@pytest.mark.skipif(not __import__("importlib").util.find_spec("pydrake"), reason="Drake not installed")
+def test_converged_and_the_verdict_are_one_study_with_drake():
+    """With Drake the three-way verdict's MuJoCo study at the law is the ``converged`` column (one set of runs):
+    they cannot disagree. fig9 real, k_wheel 6e4 N/m: contact-dependent, converged 'true' (65.00 ms)."""
+    oc = sw.sweep("fig9", {"k_wheel": [6e4]}, base_params("real"), t_end=0.3, threads=1, physics="real",
+                  converge=True, simulators=("mujoco", "drake"))
+    row = oc.rows[0]
+    assert row["verdict"] == "contact-dependent" and row["converged"] == "true", row["notes"]
+    assert row["first_event_t_drake"] == pytest.approx(0.065)
 
 
 def test_not_ok_points_carry_no_verdicts():
