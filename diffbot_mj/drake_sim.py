@@ -47,7 +47,7 @@ import scipy.linalg as sla
 from analytic import PAPER, Params, Trajectory, get_scenario
 from analytic.conventions import DEFAULT_DT, DEFAULT_PHYSICS, PHYSICS
 
-from .robot import (CASTER_MASS, CASTER_RADIUS, CONTACTS, WHEEL_HALF_WIDTH, WHEEL_MASS, ModelBuildError,
+from .robot import (CASTER_MASS, CASTER_RADIUS, CONTACTS, LAW_SETTLE_RATE, WHEEL_HALF_WIDTH, WHEEL_MASS, ModelBuildError,
                     cog_inside_support, contact_law_of, default_contact, mass_layout, outrigger_position, MIN_SUPPORT_MARGIN)
 
 
@@ -399,7 +399,9 @@ def settle(s: _Session, alpha0: float, seconds: float, z0: float | None = None) 
     s.set_duty([0.0, 0.0])
     s.ctx.SetTime(0.0)
     s.sim.Initialize()
-    if seconds > 0:
+    if seconds > 0 and s.robot.contact == "law":
+        _bleed(s, seconds, LAW_SETTLE_RATE)        # its pitch mode would still swing (robot.LAW_SETTLE_RATE)
+    elif seconds > 0:
         s.advance(seconds)
     q, _ = s.state()
     quat = q[s.q0:s.q0 + 4] / np.linalg.norm(q[s.q0:s.q0 + 4])
@@ -543,13 +545,21 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
 def _rest(s: _Session, seconds: float = 1.5, rate: float = 40.0, chunk: int = 10) -> None:
     """Static equilibrium: settle while bleeding velocity at ``rate`` [1/s] every ``chunk`` steps (contact_law.rest)."""
     settle(s, 0.0, 0.0)
+    _bleed(s, seconds, rate, chunk)
+    s.robot.plant.SetVelocities(s.pctx, np.zeros(s.robot.plant.num_velocities()))
+
+
+def _bleed(s: _Session, seconds: float, rate: float, chunk: int = 10) -> None:
+    """Advance ``seconds`` from the session's time, scaling the velocities by exp(-rate dt chunk) every ``chunk`` steps."""
     dt = s.robot.dt
     decay = math.exp(-rate * dt * chunk)
     plant = s.robot.plant
-    for i in range(int(round(seconds / (dt * chunk)))):
-        s.advance(((i + 1) * chunk - 0.5) * dt)          # mid-step targets (simulate_drake)
+    t0 = s.ctx.get_time()
+    n = int(round(seconds / (dt * chunk)))
+    for i in range(n):
+        s.advance(t0 + ((i + 1) * chunk - 0.5) * dt)          # mid-step targets (simulate_drake)
         plant.SetVelocities(s.pctx, decay * plant.GetVelocities(s.pctx))
-    plant.SetVelocities(s.pctx, np.zeros(plant.num_velocities()))
+    s.advance(t0 + seconds)
 
 
 def _heave_mode(s: _Session):

@@ -242,8 +242,9 @@ class Verdict:
 
 def convergence(run: Callable[..., Trajectory], quantities: Callable[[Trajectory], dict],
                 tolerances: dict, dt: float = DEFAULT_DT, contact_timeconst: float | None = None,
-                cone: str = "elliptic", vary_timeconst: bool = True) -> list[Verdict]:
-    """Rerun at dt/2, with the contact time constant halved (``vary_timeconst``) and with the other cone.
+                cone: str = "elliptic", vary_timeconst: bool = True, vary_cone: bool = True) -> list[Verdict]:
+    """Rerun at dt/2, with the contact time constant halved (``vary_timeconst``) and with the other cone
+    (``vary_cone``).
 
     Args:
         run: ``run(dt=..., contact_timeconst=..., cone=...) -> Trajectory``, e.g. a
@@ -257,6 +258,8 @@ def convergence(run: Callable[..., Trajectory], quantities: Callable[[Trajectory
         vary_timeconst: False where the contact is the stated law (physics="real"): its
             stiffness is a property of the wheel, not a solver setting to refine (the
             stiffness curve of :func:`diffbot_mj.verdicts.stiffness_curve` studies it).
+        vary_cone: False there too: the law states Coulomb's friction circle (the elliptic cone), and
+            ``build_model`` refuses the pyramidal cone with it.
 
     Returns:
         one :class:`Verdict` per quantity. The halved time constant below 2 dt runs
@@ -272,6 +275,8 @@ def convergence(run: Callable[..., Trajectory], quantities: Callable[[Trajectory
     }
     if not vary_timeconst:
         del variants["timeconst/2"]
+    if not vary_cone:
+        del variants[other]
     values = {k: quantities(run(**kw)) for k, kw in variants.items()}
     out = []
     for q, v0 in values["base"].items():
@@ -324,13 +329,13 @@ def standard_quantities(p: Params) -> tuple[Callable[[Trajectory], dict], dict]:
 
 def verdicts(sc, base: Params, physics: str = DEFAULT_PHYSICS, dt: float = DEFAULT_DT, t_end: float | None = None,
              contact_timeconst: float | None = None, motor: str = DEFAULT_MOTOR) -> list[Verdict]:
-    """Convergence verdicts of :func:`standard_quantities` for a scenario (4 MuJoCo runs; 3 at the law).
+    """Convergence verdicts of :func:`standard_quantities` for a scenario (4 MuJoCo runs; 2 at the law).
 
     A quantity is a prediction only if it is ``converged``; otherwise it is reported
     as ``simulator-dependent``. ``contact_timeconst`` None: 2 dt (paper), halved in the
     rerun; on ``real`` None is the stated contact law (``build_model``'s default there),
-    rerun at dt/2 and with the other cone only; a time constant given on ``real`` studies
-    MuJoCo's solver contact and is halved as on ``paper``.
+    rerun at dt/2 only (its stiffness is the wheel's, its friction Coulomb's circle); a time
+    constant given on ``real`` studies MuJoCo's solver contact and is halved as on ``paper``.
     """
     import analytic
 
@@ -345,7 +350,8 @@ def verdicts(sc, base: Params, physics: str = DEFAULT_PHYSICS, dt: float = DEFAU
                                  model_kwargs={"physics": physics, "cone": cone})
 
     q, tol = standard_quantities(p)
-    return convergence(run, q, tol, dt=dt, contact_timeconst=contact_timeconst, vary_timeconst=not law)
+    return convergence(run, q, tol, dt=dt, contact_timeconst=contact_timeconst, vary_timeconst=not law,
+                       vary_cone=not law)
 
 
 #: The settled robot carries its weight: |sum of normal loads - m g| at t = 0, relative.

@@ -211,11 +211,11 @@ def run_holds(out: Path, params: Params, fast: bool, timer, progress) -> HoldsRe
         for name in ("fig9", "C"):
             three_way[name] = event_verdict(_scenario(name, real_p), real_p, t_end=THREE_WAY_T_END)
     # the real runs' first events carry the label at the contact law they ran (the three-way verdict)
+    from .verdicts import label_rows
+
     for r in runs:
-        v = three_way.get(r.name)
-        for e in r.events:
-            if v is not None and e.get("first"):
-                e["label"] = v["label"]
+        if r.name in three_way:
+            label_rows(r.events, three_way[r.name])
     with timer("plotting"):
         for name, v in three_way.items():
             if v["stiffness_curve"]:
@@ -289,6 +289,16 @@ def three_way_markdown(h: HoldsResult) -> list[str]:
             lines.append(f"| stiffness x{pt['scale']:g} | | " + " | ".join(cell(v["stiffness_curve"][s][i])
                                                                            for s in sims) + " |")
         lines.append("")
+        if v.get("events"):
+            lines += [f"Every event in the studies' first {v['t_end']:g} s, each judged as the first one (its own first "
+                      "crossing in the same runs):", "",
+                      "| event | contact | prediction [ms] | " + " | ".join(f"{s} [ms]" for s in sims) + " | label |",
+                      "|---|---|---|" + "---|" * len(sims) + "---|"]
+            for e in v["events"]:
+                ms = [_ms(e.get(f"{s}_t")) + ("" if e["converged"].get(s, True) else " (not converged)") for s in sims]
+                lines.append(f"| {e['kind']} | {e['contact']} | {_ms(e['predicted_t'])} | " + " | ".join(ms)
+                             + f" | {e['label'] or '— (' + e['note'] + ')'} |")
+            lines.append("")
         for img in v.get("images", []):
             if img.endswith(".png"):
                 lines += [f"![{name}: first event against contact stiffness]({img})", "",
@@ -336,6 +346,10 @@ def validity_map(out: Path, params: Params, fast: bool, timer) -> tuple[str, lis
                       ""]
     fails = [] if oc.ok else [f"holds map: {oc.failure()}"]
     return "\n".join(lines), imgs, fails
+
+
+def _ms(t) -> str:
+    return "none" if t is None else f"{t * 1e3:.2f}"
 
 
 def _g(x) -> str:

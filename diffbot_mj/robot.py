@@ -50,7 +50,7 @@ from .resources import mjcf_dir
 __all__ = ["MJCF_DIR", "SCENE_XML", "WHEEL_MASS", "CASTER_MASS", "CASTER_RADIUS", "ROLL_PITCH_FACTOR",
            "WHEEL_HALF_WIDTH", "INTEGRATORS", "MOTORS", "PHYSICS", "ModelBuildError", "MassLayout", "rotor_positions",
            "mass_layout", "MIN_SUPPORT_MARGIN", "outrigger_position", "cog_inside_support", "BuiltModel",
-           "STAND_HEIGHT", "CONTACTS", "default_contact", "LAW_IMPEDANCE", "LAW_IMPRATIO", "contact_law_of", "build_spec", "build_model",
+           "STAND_HEIGHT", "CONTACTS", "LAW_SETTLE_RATE", "default_contact", "LAW_IMPEDANCE", "LAW_IMPRATIO", "contact_law_of", "build_spec", "build_model",
            "inertia_report"]
 
 
@@ -246,6 +246,14 @@ LAW_IMPEDANCE = 1e-3
 #: impratio of the law's world: the friction rows get R_t = R_n / impratio = 1e-3 A_hat, as stiff as
 #: a normal row at d = 0.999, so the wheels roll (the law says nothing about a tangential compliance)
 LAW_IMPRATIO = 1e6
+
+
+#: Velocity bleed [1/s] of the settle before t = 0 under the contact law. The law's damping leaves the
+#: resting robot's pitch mode (the rotors' reflected inertia about the axle on the contacts' springs,
+#: ~4 Hz) with a damping ratio of ~2e-4: a plain 0.5 s settle stops mid-swing (fig9: caster 10.24 N at
+#: t = 0 against its static 6.13 N in MuJoCo, 9.67 N in Drake). 40/s damps that mode near critically;
+#: the settle is not part of the run, so how it gets to rest does not matter, only that it does.
+LAW_SETTLE_RATE = 40.0
 
 
 def default_contact(physics: str, contact_timeconst: float | None = None) -> str:
@@ -454,6 +462,10 @@ def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEF
     if contact == "law" and physics != "real":
         raise ValueError("contact='law' is the robot of real parts' contact (physics='real'); the paper's world "
                          "keeps its stiff solver contact")
+    if contact == "law" and cone == "pyramidal":
+        raise ValueError("contact='law' states Coulomb friction, the elliptic cone; with cone='pyramidal' MuJoCo's "
+                         "pyramid rows do not carry the law's normal stiffness (measured: the settled fig9 robot "
+                         "carries 0 N): use cone='elliptic', or contact='solver'")
     if contact == "law" and contact_timeconst is not None:
         raise ValueError(f"contact='law' sets the contacts from Params; contact_timeconst = {contact_timeconst!r} s "
                          "would override them: give one of the two")

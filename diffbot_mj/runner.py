@@ -32,7 +32,7 @@ from analytic.inputs import as_input, segments
 from analytic.scenarios import Scenario
 
 from . import recording
-from .robot import BuiltModel, build_model
+from .robot import LAW_SETTLE_RATE, BuiltModel, build_model
 from .motors import MotorHandler, motor_callbacks
 
 
@@ -79,8 +79,12 @@ def settle(bm: BuiltModel, d: mujoco.MjData, alpha0: float, seconds: float) -> N
     d.qpos[0:3] = [0.0, 0.0, p.r]
     d.qpos[3:7] = _quat_yaw(alpha0)
     d.ctrl[:] = 0.0
+    # under the contact law the velocities bleed (robot.LAW_SETTLE_RATE): its pitch mode would still swing
+    decay = math.exp(-LAW_SETTLE_RATE * m.opt.timestep) if bm.contact == "law" else 1.0
     for _ in range(int(round(seconds / m.opt.timestep))):
         mujoco.mj_step(m, d)
+        if decay != 1.0:
+            d.qvel[:] *= decay
     q = d.qpos[3:7].copy()
     R = np.empty(9)
     mujoco.mju_quat2Mat(R, q)

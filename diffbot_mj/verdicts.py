@@ -35,7 +35,7 @@ from .events import first_event_status, first_tie, contact_trust, crossings, eme
 
 __all__ = ["SIMULATORS", "LABELS", "STIFFNESS_SCALES", "MAX_HALVINGS", "run_simulator", "first_event",
            "converged_first_event", "stiffness_curve", "same_event", "approaches", "label_of", "event_verdict",
-           "verdict_window", "drake_beside", "attach_first_event_verdict"]
+           "verdict_window", "drake_beside", "attach_first_event_verdict", "event_labels", "label_rows"]
 
 
 SIMULATORS = ("mujoco", "drake")
@@ -73,11 +73,18 @@ def first_event(sim: str, sc, base: Params, dt: float, t_end: float,
     Trusted: no divergence, and the settled contacts carry the robot's weight
     (:func:`diffbot_mj.events.contact_trust`): a contact too stiff for the step chatters silently.
     """
+    tie, ok, _ = _run_events(sim, sc, base, dt, t_end, physics)
+    return tie, ok
+
+
+def _run_events(sim: str, sc, base: Params, dt: float, t_end: float, physics: str = "real"):
+    """(first tie, trusted, every event's first crossing) of one run (:func:`first_event`)."""
     tr = run_simulator(sim, sc, base, dt, t_end, physics)
     p = sc.params(base)
     ok, _ = contact_trust(tr, p)
     ok = ok and tr.meta.get("diverged_at") is None
-    return first_tie(crossings(tr, p)), bool(ok)
+    x = crossings(tr, p)
+    return first_tie(x), bool(ok), x
 
 
 def _key_times(tie) -> dict:
@@ -124,8 +131,10 @@ def converged_first_event(sim: str, sc, base: Params, dt: float, t_end: float,
     runs, prev = [], None
     h = dt
     for k in range(max_halvings + 1):
-        tie, ok = first_event(sim, sc, base, h, t_end, physics)
-        runs.append({"dt": h, "event": _ev(tie), "trusted": ok})
+        tie, ok, every = _run_events(sim, sc, base, h, t_end, physics)
+        # every event's first crossing too: the per-event labels (:func:`event_labels`) reuse these runs
+        runs.append({"dt": h, "event": _ev(tie), "trusted": ok,
+                     "events": [{"kind": e.kind, "contact": e.contact, "t": e.t} for e in every]})
         if ok and prev is not None and same_event(prev, tie):
             return {"converged": True, "event": _ev(tie), "dt": h, "runs": runs}
         prev = tie if ok else None
@@ -226,17 +235,76 @@ def event_verdict(sc, base: Params, t_end: float, dt: float = 1e-3, simulators: 
                         "t = 0 in every simulator and the rigid prediction does not apply (no event to time)",
                 "static_margin_m": margin, "law": {}, "stiffness_curve": {}, "wall_s": time.perf_counter() - t0}
     pr = predict_for(sc, base, "real", dt=dt, t_end=t_end)
-    pred = first_tie(predicted_crossings(pr, p))
+    pred_x = predicted_crossings(pr, p)
+    pred = first_tie(pred_x)
     law = {s: converged_first_event(s, sc, base, dt, t_end) for s in sims}
     curves = {s: stiffness_curve(s, sc, base, curve_dt or dt, t_end, scales) for s in sims} if len(sims) > 1 else {}
     label, note = label_of(pred, law, curves)
     out = {"scenario": sc.name, "t_end": t_end, "prediction": _ev(pred), "label": label, "note": note,
+           "events": event_labels(pred_x, law, curves),
            "first_by": "first crossing (no hold); near-simultaneous events within the tolerance are one tie",
            "tolerance": "max(5 ms, 2 %)", "law": {s: law[s] for s in sims}, "stiffness_curve": curves,
            "contact_law": {k: getattr(base, k) for k in ("k_wheel", "c_wheel", "k_caster", "c_caster", "mu", "mu_caster")},
            "wall_s": time.perf_counter() - t0}
     if missing:
         out["second_opinion"] = f"missing: {missing}"
+    return out
+
+
+def _keyed(runs: list[dict], key: tuple) -> dict:
+    """One event's convergence in dt (the converged_first_event dict of the event ``key``) from a study's runs:
+    converged where the last two trusted runs time it alike (or both lack it)."""
+    def ev(r):
+        m = [e for e in r.get("events", []) if (e["kind"], e["contact"]) == key]
+        return None if not m else {**m[0], "tie": [m[0]]}
+
+    trusted = [r for r in runs if r["trusted"]]
+    last = runs[-1]
+    if len(trusted) >= 2 and trusted[-1] is last:
+        a, b = ev(trusted[-2]), ev(trusted[-1])
+        ok = same_event(_tie_of(a), _tie_of(b))
+    else:
+        ok = False
+    return {"converged": ok, "event": ev(last), "dt": last["dt"],
+            "runs": [{"dt": r["dt"], "event": ev(r), "trusted": r["trusted"]} for r in runs]}
+
+
+def event_labels(pred_x: list[Event], law: dict, curves: dict) -> list[dict]:
+    """A label per event (every kind and contact that the prediction or a simulator crosses in the window;
+    None, with the reason in ``note``, where a simulator does not show it within the window).
+
+    Each event is judged as the first one is (:func:`label_of`), on its own first crossing in the same
+    runs: its convergence in dt from the study's last two trusted runs (a later event may need more
+    halvings than the first one got: then it is ``unresolved``), its stiffness curve from the curve's
+    runs. Past the first predicted event the rigid prediction describes a robot that did not have it,
+    so a later label against it says only whether the simulators still meet the rigid model there.
+    """
+    keys = {(e.kind, e.contact) for e in pred_x}
+    for s in law:
+        for r in law[s]["runs"]:
+            keys |= {(e["kind"], e["contact"]) for e in r.get("events", [])}
+    first_pred = {(e.kind, e.contact): e for e in sorted(pred_x, key=lambda e: e.t, reverse=True)}
+    out = []
+    for key in keys:
+        p = first_pred.get(key)
+        lk = {s: _keyed(law[s]["runs"], key) for s in law}
+        ck = {s: [{"scale": c["scale"], **_keyed(c["runs"], key)} for c in curves.get(s, [])] for s in curves}
+        missing = [s for s in lk if lk[s]["event"] is None]
+        if missing:
+            # a later event may simply come after the window: its absence there decides nothing
+            label, note = None, (f"not judged: {', '.join(missing)} shows no {key[0]} {key[1]} within the studies' "
+                                 "window (an onset after it is not seen)")
+        else:
+            label, note = label_of(p, lk, ck)
+        t = [x for x in [p.t if p else None] + [lk[s]["event"]["t"] if lk[s]["event"] else None for s in lk]
+             if x is not None]
+        out.append({"kind": key[0], "contact": key[1], "predicted_t": p.t if p else None,
+                    **{f"{s}_t": lk[s]["event"]["t"] if lk[s]["event"] else None for s in lk},
+                    "converged": {s: lk[s]["converged"] for s in lk},
+                    "stiffness_curve": {s: [(c["scale"], c["event"]["t"] if c["event"] else None, c["converged"])
+                                            for c in ck[s]] for s in ck},
+                    "label": label, "note": note, "_t": min(t, default=float("inf"))})
+    out.sort(key=lambda r: (r.pop("_t"), r["kind"], r["contact"]))
     return out
 
 
@@ -318,8 +386,26 @@ def attach_first_event_verdict(res, dt: float, simulators: tuple = SIMULATORS) -
         v.setdefault("second_opinion", "missing: not asked for (--simulators mujoco,drake)")
     res.metrics["first_event_verdict"] = v
     rows = res.metrics.get("events") or []
-    for r in rows:
-        if r.get("first"):
-            r["label"] = v["label"]
+    label_rows(rows, v)
     res.metrics["first_event"] = first_event_status(rows)
     return v
+
+
+def label_rows(rows: list[dict], v: dict) -> list[dict]:
+    """Put :func:`event_verdict`'s labels on event rows (metrics.json ``events``), in place: the first event's
+    row(s) the verdict's label, every other row its own (:func:`event_labels`) or None with ``label_note``;
+    a row the studies saw also gains ``converged_in_dt`` and ``stiffness_curve`` per simulator."""
+    per = {(e["kind"], e["contact"]): e for e in v.get("events", [])}
+    for r in rows:
+        e = per.get((r["kind"], r["contact"]))
+        if e is not None:
+            # each simulator's onset converged in dt, and against stiffness: (scale, onset [s] or None, converged)
+            r["converged_in_dt"], r["stiffness_curve"] = e["converged"], e["stiffness_curve"]
+        if r.get("first"):
+            r["label"] = v["label"]
+        elif e is not None:
+            r["label"], r["label_note"] = e["label"], e["note"]
+        else:
+            r["label"] = None
+            r["label_note"] = f"not judged: no crossing within the verdict's first {v['t_end']:g} s"
+    return rows

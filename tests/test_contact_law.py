@@ -91,6 +91,9 @@ def test_bad_contact_inputs_are_named():
         build_model(FIG9_REAL, contact="law")
     with pytest.raises(ValueError, match="contact_timeconst"):
         build_model(FIG9_REAL, physics="real", contact="law", contact_timeconst=1e-3)
+    with pytest.raises(ValueError, match="cone='pyramidal'"):
+        build_model(FIG9_REAL, physics="real", cone="pyramidal")
+    assert build_model(FIG9_REAL, physics="real", contact="solver", cone="pyramidal").contact == "solver"
     for name, value in (("k_wheel", 0.0), ("k_caster", -1.0), ("c_wheel", -0.1), ("mu_caster", -1.0)):
         with pytest.raises(ParameterError, match=f"parameter {name} = {value!r} is outside its range"):
             PAPER.replace(**{name: value})

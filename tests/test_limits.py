@@ -116,22 +116,20 @@ def test_gear_sense_sets_the_sign_of_the_pitch_reaction(sense):
     """+1: the rotors spin up with the wheels and pitch the nose up (caster unloads);
     -1: against them, nose down (caster loaded). Prediction and MuJoCo agree in sign.
 
-    At the contact law (the real world's default) the loads follow the chassis' pitch, and the pitch
-    mode is slow (the rotors' reflected inertia about the axle on the contacts' springs): measured
-    caster load change at 20 / 40 / 60 ms, +1: -0.83 / -3.74 / -8.67 N; -1: -0.16 / +0.19 / +1.53 N
-    (the first 30 ms share a gear-independent dip of <= 0.2 N; the prediction: -/+6.4 N at 20 ms).
-    So the sign is read at 60 ms, when the reaction has built up in both senses.
+    At the contact law (the real world's default) the loads follow the chassis' pitch, which the rotors'
+    reflected inertia about the axle makes slow: measured caster load change at 20 ms -0.333 N (+1) and
+    +0.331 N (-1), against -/+6.4 N predicted for a rigid contact (at MuJoCo's default contact -0.56 / +0.56 N).
     """
     base = base_params("real").replace(gear_sense=sense)
-    pr = predict_for(FIG9, base, "real", t_end=0.08)
-    tr = diffbot_mj.simulate_scenario(FIG9, base, t_end=0.08, model_kwargs={"physics": "real"})
+    pr = predict_for(FIG9, base, "real", t_end=0.03)
+    tr = diffbot_mj.simulate_scenario(FIG9, base, t_end=0.03, model_kwargs={"physics": "real"})
     assert tr.meta["diverged_at"] is None
-    k = 60                                     # 60 ms (index at dt = 1 ms)
+    k = 20                                     # 20 ms: current at 2.7 A
     d_pred = pr.normal[k, 2] - pr.normal[0, 2]
     d_mj = tr["N_K"][k] - tr["N_K"][0]
     assert np.sign(d_pred) == np.sign(d_mj) == -sense
     # the paper's world has no such reaction: caster load barely moves
-    pp = predict_for(FIG9, PAPER, "paper", t_end=0.08)
+    pp = predict_for(FIG9, PAPER, "paper", t_end=0.03)
     assert abs(pp.normal[k, 2] - pp.normal[0, 2]) < 0.05 * abs(d_pred)
 
 

@@ -174,8 +174,8 @@ def test_converge_judges_the_points_outside_the_no_slip_regime():
 def test_converged_is_judged_at_the_point_s_own_contact_law(monkeypatch):
     """--physics real: the point runs the stated contact law and its first event is converged at that law
     (before, with Drake the point ran the law and its ``converged`` reran MuJoCo's solver contact, whose
-    onset is 108 ms, not 65). Measured: caster lift-off 65.00 ms at dt and dt/2 (k_wheel 6e4 N/m), 32.00 /
-    31.50 ms (6e5 N/m). An onset that does not settle is 'false' (the study's answer stubbed here: no
+    onset is 108 ms, not 65). Measured: caster lift-off 65.00 ms at dt and dt/2 (k_wheel 6e4 N/m), 33.00 /
+    32.50 ms (6e5 N/m). An onset that does not settle is 'false' (the study's answer stubbed here: no
     point of this robot that MuJoCo can step at 1 ms fails to converge in three halvings)."""
     from diffbot_mj import verdicts
 
@@ -184,8 +184,8 @@ def test_converged_is_judged_at_the_point_s_own_contact_law(monkeypatch):
     soft, stiff = oc.rows
     assert (soft["converged"], soft["first_event_t_mujoco"]) == ("true", pytest.approx(0.065))
     assert "lift_off caster 65.00 ms at dt = 1 ms, lift_off caster 65.00 ms at dt = 0.5 ms" in soft["notes"]
-    assert (stiff["converged"], stiff["first_event_t_mujoco"]) == ("true", pytest.approx(0.032))
-    assert "lift_off caster 32.00 ms at dt = 1 ms, lift_off caster 31.50 ms at dt = 0.5 ms" in stiff["notes"]
+    assert (stiff["converged"], stiff["first_event_t_mujoco"]) == ("true", pytest.approx(0.033))
+    assert "lift_off caster 33.00 ms at dt = 1 ms, lift_off caster 32.50 ms at dt = 0.5 ms" in stiff["notes"]
 
     def unsettled(sim, sc, base, dt, t_end, max_halvings=verdicts.MAX_HALVINGS, physics="real"):
         runs = [{"dt": dt / 2**k, "event": {"kind": "lift_off", "contact": "caster", "t": 0.06 + 0.01 * k},
@@ -201,12 +201,13 @@ def test_converged_is_judged_at_the_point_s_own_contact_law(monkeypatch):
 @pytest.mark.skipif(not __import__("importlib").util.find_spec("pydrake"), reason="Drake not installed")
 def test_converged_and_the_verdict_are_one_study_with_drake():
     """With Drake the three-way verdict's MuJoCo study at the law is the ``converged`` column (one set of runs):
-    they cannot disagree. fig9 real, k_wheel 6e4 N/m: contact-dependent, converged 'true' (65.00 ms)."""
+    they cannot disagree. fig9 real, k_wheel 6e4 N/m: contact-dependent, converged 'true' (65.00 ms; Drake's
+    own run at dt = 1 ms 64.00 ms)."""
     oc = sw.sweep("fig9", {"k_wheel": [6e4]}, base_params("real"), t_end=0.3, threads=1, physics="real",
                   converge=True, simulators=("mujoco", "drake"))
     row = oc.rows[0]
     assert row["verdict"] == "contact-dependent" and row["converged"] == "true", row["notes"]
-    assert row["first_event_t_drake"] == pytest.approx(0.065)
+    assert row["first_event_t_drake"] == pytest.approx(0.064)
 
 
 def test_not_ok_points_carry_no_verdicts():
