@@ -156,7 +156,7 @@ class MujocoPlant:
             "params": self.p.as_dict(), "warnings": warnings_of(self.d), "settle_warnings": self.settle_warnings,
             "diverged_at": self.diverged_at, "diverged_why": self.diverged_why, "notes": list(self.bm.notes),
             "mujoco": mujoco.__version__, "contact_timeconst": self.bm.contact_timeconst,
-            "integrator": str(self.m.opt.integrator)})
+            "contact": self.bm.contact, "integrator": str(self.m.opt.integrator)})
 
 
 def simulate_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: float = DEFAULT_DT,
