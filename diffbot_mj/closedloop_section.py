@@ -28,7 +28,7 @@ FAST_T_END = {"step_v": 3.0, "step_w": 3.0, "square": 6.0}
 #: the main job's durations [s]: the steps until twice the predicted 2 % settling time (4.24 s), the whole square
 T_END = {"step_v": 8.0, "step_w": 8.0, "square": None}
 #: the square on the robot of real parts: long enough for what breaks first (at the contact law the caster lifts at
-#: 0.67 s and the chassis rears up; both wheels leave the ground at 6.60 s; the wheels' slip at 21.4 s, measured on the whole
+#: 0.67 s and the chassis rears up; both wheels leave the ground at 6.60 s; the wheels' slip at 21.6 s, measured on the whole
 #: 100 s run, is left to ``diffbot compare --scenario square --physics real``), short for the main job's budget
 REAL_T_END = 10.0
 

@@ -79,6 +79,10 @@ _FLOAT_VALIDITY = ("first_event_t_predicted", "first_event_t_mujoco", "max_rel_e
 #: (:func:`diffbot_mj.verdicts.event_verdict`)
 DRAKE_COLUMNS = ("emergent_drake", "first_event_t_drake", "verdict")
 VERDICTS = ("valid", "slip", "lift_off", "tip")
+#: the three-way labels (``verdict`` column, diffbot_mj.verdicts.LABELS and "tips at rest") as the validity map
+#: letters them
+MAP_LABELS = (("physics", "P"), ("contact-dependent", "C"), ("model-disagrees", "M"), ("simulators-disagree", "S"),
+              ("unresolved", "U"), ("tips at rest", "T"))
 #: constant inputs as grid names: the scenario's input replaced by this duty (the motor gets u U_0 volts)
 INPUT_NAMES = ("u_L", "u_P")
 #: what a closed-loop point adds (analytic.CLOSED_LOOP_SCENARIOS): B's tracking error against the reference
@@ -895,7 +899,7 @@ MD_ROWS = 1000          # a longer table is for sweep.csv, not a page
 class _Summary:
     """One pass over the rows: counts, the first not-ok points and rows, the plotted columns.
 
-    Memory: 26 bytes per point (three plotted columns, two verdict codes) plus at most
+    Memory: 27 bytes per point (three plotted columns, two verdict codes, the label) plus at most
     MD_ROWS + NOT_OK_KEPT rows.
     """
 
@@ -911,6 +915,9 @@ class _Summary:
         self.vals = {"rigid": array("d"), "paper": array("d"), "err": array("d")}
         # verdict codes: -1 none (not ok, or no prediction), else the index in VERDICTS
         self.codes = {"predicted": array("b"), "emergent": array("b")}
+        # the three-way label: -1 none, else the index in MAP_LABELS
+        self.labels = array("b")
+        names = [n for n, _ in MAP_LABELS]
         # points whose first events are of the same kind on both sides, and those timed apart
         self.n_timed, self.n_late, self.late = 0, 0, []
         self.n = 0
@@ -930,6 +937,7 @@ class _Summary:
             self.vals["err"].append(math.nan if v is None else v)
             for k, a in self.codes.items():
                 a.append(VERDICTS.index(r[k]) if r.get(k) in VERDICTS else -1)
+            self.labels.append(names.index(r["verdict"]) if r.get("verdict") in names else -1)
             tp, tm = r.get("first_event_t_predicted"), r.get("first_event_t_mujoco")
             if tp is not None and tm is not None and r.get("predicted") == r.get("emergent"):
                 self.n_timed += 1
@@ -1416,7 +1424,8 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
     A 2-parameter grid is a heat map (grey: not ok), the cells the prediction calls not
     valid hatched and the boundary between predicted valid and not valid drawn in red,
     the cells where MuJoCo's own contacts show an event marked x; a 1-parameter grid is a
-    line plot with the same marks. Other grids get no map (returns []).
+    line plot with the same marks. Where the sweep ran the three-way verdict (``verdict``), each point is
+    lettered with its label (:data:`MAP_LABELS`). Other grids get no map (returns []).
     """
     import matplotlib
 
@@ -1434,6 +1443,8 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
     err = np.frombuffer(summ.vals["err"], dtype=float)
     pred = np.frombuffer(summ.codes["predicted"], dtype=np.int8)
     em = np.frombuffer(summ.codes["emergent"], dtype=np.int8)
+    lab = np.frombuffer(summ.labels, dtype=np.int8)
+    letters = [c for _, c in MAP_LABELS]
     pos = err[np.isfinite(err) & (err > 0)]
     fig, ax = plt.subplots(figsize=(7.5, 5.2))
     handles = [Line2D([], [], color="red", lw=2.5, label="predicted boundary (valid | event)"),
@@ -1445,6 +1456,7 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
         Z = err.reshape(nx, ny).T
         P = pred.reshape(nx, ny).T
         E = em.reshape(nx, ny).T
+        L = lab.reshape(nx, ny).T
         norm = LogNorm(vmin=pos.min(), vmax=max(pos.max(), pos.min() * 1.0001)) if pos.size else None
         cmap = plt.get_cmap("viridis").with_extremes(bad="0.8")
         im = ax.pcolormesh(np.arange(nx + 1) - 0.5, np.arange(ny + 1) - 0.5, np.ma.masked_invalid(Z),
@@ -1456,6 +1468,9 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
                                            lw=0))
             if E[j, i] > 0:
                 ax.plot(i, j, "kx", ms=8)
+            if L[j, i] >= 0:
+                ax.text(i, j + 0.3, letters[L[j, i]], ha="center", va="center", fontsize=9, fontweight="bold",
+                        color="black", bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8})
             if i + 1 < nx and c >= 0 and P[j, i + 1] >= 0 and (c == 0) != (P[j, i + 1] == 0):
                 ax.plot([i + 0.5, i + 0.5], [j - 0.5, j + 0.5], color="red", lw=2.5)
             if j + 1 < ny and c >= 0 and P[j + 1, i] >= 0 and (c == 0) != (P[j + 1, i] == 0):
@@ -1481,6 +1496,9 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
                 ax.axvspan(lo[k], hi[k], facecolor="none", edgecolor="red", hatch="//", lw=0)
             if em[k] > 0 and ok[k]:
                 ax.plot(x[k], err[k], "kx", ms=8)
+            if lab[k] >= 0 and ok[k]:
+                ax.annotate(letters[lab[k]], (x[k], err[k]), xytext=(0, 9), textcoords="offset points", ha="center",
+                            fontsize=9, fontweight="bold")
         for x0, x1, _, _ in _boundaries(list(x), pred):
             ax.axvline(0.5 * (x0 + x1), color="red", lw=2.5)
         if pos.size:
@@ -1488,6 +1506,10 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
         ax.set_xlabel(names[0])
         ax.set_ylabel("max |MuJoCo - rigid| / peak |rigid|")
         handles.insert(0, Line2D([], [], color="C0", marker="o", label="max rel. error vs rigid"))
+    used = sorted({int(c) for c in lab if c >= 0})
+    if used:
+        handles.append(Line2D([], [], ls="none", label="label (MuJoCo, Drake, prediction): "
+                              + ", ".join(f"{MAP_LABELS[c][1]} {MAP_LABELS[c][0]}" for c in used)))
     ax.legend(handles=handles, loc="best", fontsize=8, framealpha=0.85)
     ax.set_title("validity map: MuJoCo against the rigid-body model", fontsize=10)
     fig.suptitle(title, fontsize=9)
@@ -1503,7 +1525,7 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
     return paths
 
 
-__all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "DRAKE_COLUMNS", "drake_columns", "first_event_window", "VERDICTS",
+__all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "DRAKE_COLUMNS", "drake_columns", "first_event_window", "VERDICTS", "MAP_LABELS",
            "SweepSpec", "SweepOutcome", "parse_grid",
            "make_spec", "run_point", "run_chunk", "classify", "trajectory_status", "max_rel_error",
            "validity_columns", "run", "sweep", "write_report", "write_validity_map", "default_chunk",

@@ -225,3 +225,32 @@ def test_resume_refuses_a_sweep_of_the_other_physics(tmp_path, capsys):
                  "--resume", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "holds a different sweep" in err and "physics: was 'paper', now 'real'" in err
+
+
+def test_the_validity_map_letters_each_point_with_its_label(tmp_path):
+    """A sweep with the three-way verdict: the map letters every labelled point (sweep.MAP_LABELS) and says so in its
+    legend; without labels the same rows draw the same map as before."""
+    spec = sw.make_spec("fig9", {"k_wheel": [6e4, 6e5, 6e6]}, base_params("real"), t_end=0.3, physics="real",
+                        converge=True, simulators=("mujoco", "drake"))
+    cols = {c: None for c in sw.RESULT_COLUMNS}
+
+    def rows(labels):
+        for i, (lab, err) in enumerate(zip(labels, (0.4, 0.2, 0.1))):
+            yield {"index": i, "status": "ok", "status_reason": "", **cols, "B_vs_rigid_m": 1e-3, "B_vs_paper_m": 1e-3,
+                   "max_rel_error_vs_rigid": err, "predicted": "lift_off", "emergent": "lift_off",
+                   "first_event_t_predicted": 0.018, "first_event_t_mujoco": 0.065, "verdict": lab}
+
+    summ = sw._Summary(rows(["contact-dependent", "physics", None]))
+    assert list(summ.labels) == [1, 0, -1]
+    out_a, out_b = tmp_path / "a", tmp_path / "b"
+    out_a.mkdir(), out_b.mkdir()
+    sw.write_validity_map(out_a, spec, summ, "labelled")
+    sw.write_validity_map(out_b, spec, sw._Summary(rows([None, None, None])), "labelled")
+    assert (out_a / "validity.png").read_bytes() != (out_b / "validity.png").read_bytes()
+    import re
+
+    # matplotlib's SVG keeps each text as a comment beside its glyph paths
+    texts = re.findall(r"<!-- (.*?) -->", (out_a / "validity.svg").read_text())
+    assert "C" in texts and "P" in texts
+    assert "label (MuJoCo, Drake, prediction): P physics, C contact-dependent" in texts
+    assert not any(t.startswith("label (") for t in re.findall(r"<!-- (.*?) -->", (out_b / "validity.svg").read_text()))
