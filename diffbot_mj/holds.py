@@ -374,10 +374,15 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
         if r.events_note:
             lines += [f"No load prediction: {r.events_note}", ""]
         if r.events:
-            lines += ["| event | contact | predicted t [s] | MuJoCo t [s] | note |", "|---|---|---|---|---|"]
+            # the label at the contact law (three-way verdict) where the studies judged the event
+            labelled = any("label" in e for e in r.events)
+            lines += ["| event | contact | predicted t [s] | MuJoCo t [s] | note |" + (" label |" if labelled else ""),
+                      "|---|---|---|---|---|" + ("---|" if labelled else "")]
             for e in r.events:
+                lab = (f" {e.get('label') or '— (' + e.get('label_note', '') + ')'} |" if labelled else "")
                 lines.append(f"| {e['kind']}{' (first)' if e.get('first') else ''} | {e['contact']} | "
-                             f"{_g(e['predicted_t'])} | {_g(e['mujoco_t'])} | {e['note'].replace('|', chr(92) + '|')} |")
+                             f"{_g(e['predicted_t'])} | {_g(e['mujoco_t'])} | {e['note'].replace('|', chr(92) + '|')} |"
+                             + lab)
             lines.append("")
             from .events import first_event_status
 

@@ -950,6 +950,12 @@ class _Summary:
         return SweepOutcome(n_points, dict(self.counts), list(self.not_ok), seconds, engine, n_not_ok=self.n_not_ok)
 
 
+def summarise(rows: Iterator[dict]) -> _Summary:
+    """One pass over ``rows`` (dicts as :func:`iter_rows` yields them): what :func:`write_report` and
+    :func:`write_validity_map` draw."""
+    return _Summary(rows)
+
+
 def _outcome_from_rows(rows, n_points: int, seconds: float, engine: str) -> SweepOutcome:
     return _Summary(iter(rows)).outcome(n_points, seconds, engine)
 
@@ -1528,7 +1534,7 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
 __all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "DRAKE_COLUMNS", "drake_columns", "first_event_window", "VERDICTS", "MAP_LABELS",
            "SweepSpec", "SweepOutcome", "parse_grid",
            "make_spec", "run_point", "run_chunk", "classify", "trajectory_status", "max_rel_error",
-           "validity_columns", "run", "sweep", "write_report", "write_validity_map", "default_chunk",
+           "validity_columns", "run", "sweep", "write_report", "write_validity_map", "summarise", "default_chunk",
            "Interrupted", "SweepInterrupted", "load_manifest", "verify_rows", "speed_bound", "one_blas_thread",
            "quiet_mujoco", "run_chunk_quiet", "columns", "csv_text", "iter_rows", "SweepProgress", "default_title",
            "validity_lines", "CLOSED_LOOP_COLUMNS"]

@@ -292,7 +292,8 @@ def event_labels(pred_x: list[Event], law: dict, curves: dict) -> list[dict]:
         missing = [s for s in lk if lk[s]["event"] is None]
         if missing:
             # a later event may simply come after the window: its absence there decides nothing
-            label, note = None, (f"not judged: {', '.join(missing)} shows no {key[0]} {key[1]} within the studies' "
+            label, note = None, (f"not judged: {', '.join(missing)} show{'s' if len(missing) == 1 else ''} no "
+                                 f"{key[0]} {key[1]} within the studies' "
                                  "window (an onset after it is not seen)")
         else:
             label, note = label_of(p, lk, ck)

@@ -115,6 +115,9 @@ def test_where_the_paper_model_holds_section(fast_run):
     md = (out / "report.md").read_text()
     assert "## Where the paper's model holds" in md and "holds/fig9_real_loads.png" in md
     assert ("First event: **contact-dependent**" if drake else "First event: **does not agree**") in md
+    # every event row of the real runs carries its label at the law (or why it was not judged)
+    assert "| predicted t [s] | MuJoCo t [s] | note | label |" in md
+    assert all("label" in e for r in h["real"].values() for e in r["events"])
     assert (out / "holds" / "fig9_real_loads.png").stat().st_size > 0
     # the validity map: every point trusted, prediction and MuJoCo on the same verdict (fast mode: 2 s of fig9,
     # before any slip onset, so every cell is valid on both sides)

@@ -240,12 +240,12 @@ def test_the_validity_map_letters_each_point_with_its_label(tmp_path):
                    "max_rel_error_vs_rigid": err, "predicted": "lift_off", "emergent": "lift_off",
                    "first_event_t_predicted": 0.018, "first_event_t_mujoco": 0.065, "verdict": lab}
 
-    summ = sw._Summary(rows(["contact-dependent", "physics", None]))
+    summ = sw.summarise(rows(["contact-dependent", "physics", None]))
     assert list(summ.labels) == [1, 0, -1]
     out_a, out_b = tmp_path / "a", tmp_path / "b"
     out_a.mkdir(), out_b.mkdir()
     sw.write_validity_map(out_a, spec, summ, "labelled")
-    sw.write_validity_map(out_b, spec, sw._Summary(rows([None, None, None])), "labelled")
+    sw.write_validity_map(out_b, spec, sw.summarise(rows([None, None, None])), "labelled")
     assert (out_a / "validity.png").read_bytes() != (out_b / "validity.png").read_bytes()
     import re
 
