@@ -409,10 +409,10 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
                       f"[SVG]({svg})*", ""]
     lines += ["### Physics or artifact: convergence verdicts", "",
               "Each quantity is rerun at dt/2, with the contact time constant halved (MuJoCo's refsafe clamp off "
-              "where it would bind; in the paper's world only: on the robot of real parts the contact is the "
-              "stated law, a property of the wheel, whose stiffness the three-way verdict below varies) and with "
-              "the other friction cone; it is a prediction only if every change is within its tolerance, "
-              "otherwise it is simulator-dependent.", ""]
+              "where it would bind) and with the other friction cone; it is a prediction only if every change is "
+              "within its tolerance, otherwise it is simulator-dependent. On the robot of real parts only dt is "
+              "halved: its contact is the stated law, a property of the wheel whose stiffness the three-way "
+              "verdict below varies, and its friction Coulomb's circle (the elliptic cone).", ""]
     for what, vs in h.verdicts.items():
         lines += [f"**{what}**", "", "| quantity | value | largest change | tolerance | verdict |", "|---|---|---|---|---|"]
         for v in vs:
