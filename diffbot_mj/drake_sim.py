@@ -47,8 +47,8 @@ import scipy.linalg as sla
 from analytic import PAPER, Params, Trajectory, get_scenario
 from analytic.conventions import DEFAULT_DT, DEFAULT_PHYSICS, PHYSICS
 
-from .robot import (CASTER_MASS, CASTER_RADIUS, CONTACTS, WHEEL_HALF_WIDTH, WHEEL_MASS, ModelBuildError,
-                    cog_inside_support, contact_law_of, mass_layout, outrigger_position, MIN_SUPPORT_MARGIN)
+from .robot import (CASTER_MASS, CASTER_RADIUS, CONTACTS, LAW_SETTLE_RATE, WHEEL_HALF_WIDTH, WHEEL_MASS, ModelBuildError,
+                    cog_inside_support, contact_law_of, default_contact, mass_layout, outrigger_position, MIN_SUPPORT_MARGIN)
 
 
 __all__ = ["DRAKE_VERSION", "INSTALL_HINT", "DrakeMissing", "require_drake", "FLOOR_STIFFNESS", "PAPER_STIFFNESS",
@@ -176,7 +176,7 @@ def _drive_class():
     return Drive
 
 
-def build(p: Params = PAPER, dt: float = DEFAULT_DT, physics: str = DEFAULT_PHYSICS, contact: str = "solver",
+def build(p: Params = PAPER, dt: float = DEFAULT_DT, physics: str = DEFAULT_PHYSICS, contact: str | None = None,
           outrigger: bool | str = "auto") -> DrakeRobot:
     """The Drake robot for ``p`` (module docstring); raises :class:`DrakeMissing` without pydrake."""
     require_drake()
@@ -190,6 +190,8 @@ def build(p: Params = PAPER, dt: float = DEFAULT_DT, physics: str = DEFAULT_PHYS
 
     if physics not in PHYSICS:
         raise ValueError(f"unknown physics {physics!r}; known: {', '.join(PHYSICS)}")
+    if contact is None:
+        contact = default_contact(physics)
     if contact not in CONTACTS:
         raise ValueError(f"unknown contact {contact!r}; known: {', '.join(CONTACTS)}")
     if contact == "law" and physics != "real":
@@ -397,7 +399,9 @@ def settle(s: _Session, alpha0: float, seconds: float, z0: float | None = None) 
     s.set_duty([0.0, 0.0])
     s.ctx.SetTime(0.0)
     s.sim.Initialize()
-    if seconds > 0:
+    if seconds > 0 and s.robot.contact == "law":
+        _bleed(s, seconds, LAW_SETTLE_RATE)        # its pitch mode would still swing (robot.LAW_SETTLE_RATE)
+    elif seconds > 0:
         s.advance(seconds)
     q, _ = s.state()
     quat = q[s.q0:s.q0 + 4] / np.linalg.norm(q[s.q0:s.q0 + 4])
@@ -480,7 +484,7 @@ def sap_stall(data: np.ndarray, col: dict, dt: float) -> float | None:
 
 
 def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_end: float | None = None,
-                   physics: str = DEFAULT_PHYSICS, contact: str = "solver", outrigger: bool | str = "auto",
+                   physics: str = DEFAULT_PHYSICS, contact: str | None = None, outrigger: bool | str = "auto",
                    settle_time: float = 0.5) -> Trajectory:
     """A scenario on the Drake robot, recorded in MuJoCo's columns (``runner.ALL_COLUMNS``).
 
@@ -531,7 +535,7 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
     from importlib.metadata import version
 
     dv = version("drake")
-    meta = {"model": "drake", "scenario": sc.name, "dt": dt, "t_end": T, "physics": physics, "contact": contact,
+    meta = {"model": "drake", "scenario": sc.name, "dt": dt, "t_end": T, "physics": physics, "contact": robot.contact,
             "outrigger": robot.outrigger, "params": p.as_dict(), "notes": robot.notes + notes, "drake": dv,
             "diverged_at": diverged_at, "diverged_why": diverged_why, "warnings": {},
             "contact_approximation": "sap", "wall_s": time.perf_counter() - t_wall, "stalled_at": stalled_at}
@@ -541,13 +545,21 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
 def _rest(s: _Session, seconds: float = 1.5, rate: float = 40.0, chunk: int = 10) -> None:
     """Static equilibrium: settle while bleeding velocity at ``rate`` [1/s] every ``chunk`` steps (contact_law.rest)."""
     settle(s, 0.0, 0.0)
+    _bleed(s, seconds, rate, chunk)
+    s.robot.plant.SetVelocities(s.pctx, np.zeros(s.robot.plant.num_velocities()))
+
+
+def _bleed(s: _Session, seconds: float, rate: float, chunk: int = 10) -> None:
+    """Advance ``seconds`` from the session's time, scaling the velocities by exp(-rate dt chunk) every ``chunk`` steps."""
     dt = s.robot.dt
     decay = math.exp(-rate * dt * chunk)
     plant = s.robot.plant
-    for i in range(int(round(seconds / (dt * chunk)))):
-        s.advance(((i + 1) * chunk - 0.5) * dt)          # mid-step targets (simulate_drake)
+    t0 = s.ctx.get_time()
+    n = int(round(seconds / (dt * chunk)))
+    for i in range(n):
+        s.advance(t0 + ((i + 1) * chunk - 0.5) * dt)          # mid-step targets (simulate_drake)
         plant.SetVelocities(s.pctx, decay * plant.GetVelocities(s.pctx))
-    plant.SetVelocities(s.pctx, np.zeros(plant.num_velocities()))
+    s.advance(t0 + seconds)
 
 
 def _heave_mode(s: _Session):

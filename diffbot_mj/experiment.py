@@ -16,7 +16,7 @@ from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR
 from .comparison import CompareResult, compare
 from .events import first_event_agrees, first_event_status, judge_first_event
 from .holds import events_side_by_side
-from .verdicts import SIMULATORS, drake_beside
+from .verdicts import SIMULATORS, attach_first_event_verdict, drake_beside
 
 __all__ = ["run_experiment", "events_of_run"]
 
@@ -54,7 +54,9 @@ def run_experiment(target, params: Params, *, dt: float = DEFAULT_DT, integrator
         integrator, motor: MuJoCo's integrator and the motor model (``plugin`` | ``callback`` | ``builtin``).
         physics: ``paper`` (the paper's world) or ``real`` (rotor inertia, the real chassis, contact).
         simulators: ``("mujoco",)`` or ``("mujoco", "drake")``: Drake's run set beside MuJoCo's.
-        contact: MuJoCo's contact, ``"law"`` for the stated physical contact law (None: its default).
+        contact: MuJoCo's contact, ``"law"`` (the stated physical contact law) or ``"solver"`` (MuJoCo's own
+            soft contact); None: the world's default (:func:`diffbot_mj.robot.default_contact`: the law
+            under ``real``).
         t_end: a shorter run than the target's own [s] (None: the target's).
         on_chunk: ``f(k0, rows)`` for each chunk of samples as MuJoCo records them (a streaming log).
         references: the analytic trajectories if the caller has them already ``{"rigid", "paper"}``.
@@ -70,12 +72,16 @@ def run_experiment(target, params: Params, *, dt: float = DEFAULT_DT, integrator
     run_kwargs = {"t_end": t_end} if t_end is not None else {}
     res = compare(target, params, dt=dt, integrator=integrator, motor=motor, on_chunk=on_chunk,
                   references=references, model_kwargs=model_kwargs, **run_kwargs)
-    if contact:
-        res.metrics["contact"] = contact
-    # with Drake the first event gets the three-way verdict (drake_beside), not MuJoCo's solver reruns
+    # the world of real parts runs the stated contact law unless told otherwise (robot.default_contact)
+    law = res.trajectory.meta.get("contact") == "law"
+    if law:
+        res.metrics["contact"] = "law"
+    # at the law the first event gets the verdict converged in dt (verdicts.event_verdict: with Drake the
+    # three-way one), not MuJoCo's solver reruns, which only the paper's world judges by
     res.metrics.update(events_of_run(res.scenario, params, physics, res.trajectory, dt,
-                                     rigid=res.references.get("rigid"), motor=motor, judge="drake" not in simulators))
+                                     rigid=res.references.get("rigid"), motor=motor, judge=not law))
     if "drake" in simulators:
         drake_beside(res, dt, physics)
+    elif law and physics == "real":
+        attach_first_event_verdict(res, dt, ("mujoco",))
     return res
-

@@ -24,6 +24,7 @@ from analytic.conventions import DEFAULT_DT
 from analytic import Params
 
 from .checks import severity_for
+from .verdicts import LABELS
 
 
 __all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge",
@@ -32,7 +33,7 @@ __all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge",
 
 
 #: simulated time of the real-physics runs [s]: the first events come within 0.1 s (fig9: the caster lifts at
-#: 18 ms predicted, 108 ms in MuJoCo at default softness) and case C tips while it settles; 5 s shows the aftermath
+#: 18 ms predicted, 65 ms in MuJoCo at the contact law) and case C tips while it settles; 5 s shows the aftermath
 REAL_T_END = {"fig9": 5.0, "C": 5.0}
 #: simulated time of each convergence run [s] (4 runs each; the mu = 1 slip starts at 0.226 s)
 VERDICT_T_END = 1.0
@@ -192,6 +193,12 @@ def run_holds(out: Path, params: Params, fast: bool, timer, progress) -> HoldsRe
     with timer("simulation"):
         for name in ("fig9", "C"):
             three_way[name] = event_verdict(_scenario(name, real_p), real_p, t_end=THREE_WAY_T_END)
+    # the real runs' first events carry the label at the contact law they ran (the three-way verdict)
+    from .verdicts import label_rows
+
+    for r in runs:
+        if r.name in three_way:
+            label_rows(r.events, three_way[r.name])
     with timer("plotting"):
         for name, v in three_way.items():
             if v["stiffness_curve"]:
@@ -265,6 +272,16 @@ def three_way_markdown(h: HoldsResult) -> list[str]:
             lines.append(f"| stiffness x{pt['scale']:g} | | " + " | ".join(cell(v["stiffness_curve"][s][i])
                                                                            for s in sims) + " |")
         lines.append("")
+        if v.get("events"):
+            lines += [f"Every event in the studies' first {v['t_end']:g} s, each judged as the first one (its own first "
+                      "crossing in the same runs):", "",
+                      "| event | contact | prediction [ms] | " + " | ".join(f"{s} [ms]" for s in sims) + " | label |",
+                      "|---|---|---|" + "---|" * len(sims) + "---|"]
+            for e in v["events"]:
+                ms = [_ms(e.get(f"{s}_t")) + ("" if e["converged"].get(s, True) else " (not converged)") for s in sims]
+                lines.append(f"| {e['kind']} | {e['contact']} | {_ms(e['predicted_t'])} | " + " | ".join(ms)
+                             + f" | {e['label'] or '— (' + e['note'] + ')'} |")
+            lines.append("")
         for img in v.get("images", []):
             if img.endswith(".png"):
                 lines += [f"![{name}: first event against contact stiffness]({img})", "",
@@ -314,6 +331,10 @@ def validity_map(out: Path, params: Params, fast: bool, timer) -> tuple[str, lis
     return "\n".join(lines), imgs, fails
 
 
+def _ms(t) -> str:
+    return "none" if t is None else f"{t * 1e3:.2f}"
+
+
 def _g(x) -> str:
     if x is None:
         return "—"
@@ -328,7 +349,7 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
              "The experiments above run in the paper's world (`--physics paper`: mu = 20, an outrigger caster where "
              "the robot would tip, rotors without reaction), where its assumptions are forced true. Here the same "
              "inputs drive the robot of real parts (`--physics real`: rotor bodies geared to the wheels, mu = 1, "
-             "MuJoCo's default contact softness, no outrigger). Slip, lift-off and tipping are findings, not "
+             "the stated contact law of `Params` for every contact, no outrigger). Slip, lift-off and tipping are findings, not "
              "failures; the first event ends the paper model's validity, so prediction and MuJoCo must agree on it "
              "(onsets within max(5 ms, 2 %)). Derivations and thresholds: `docs/limits.md`.", ""]
     for r in h.real:
@@ -336,10 +357,15 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
         if r.events_note:
             lines += [f"No load prediction: {r.events_note}", ""]
         if r.events:
-            lines += ["| event | contact | predicted t [s] | MuJoCo t [s] | note |", "|---|---|---|---|---|"]
+            # the label at the contact law (three-way verdict) where the studies judged the event
+            labelled = any("label" in e for e in r.events)
+            lines += ["| event | contact | predicted t [s] | MuJoCo t [s] | note |" + (" label |" if labelled else ""),
+                      "|---|---|---|---|---|" + ("---|" if labelled else "")]
             for e in r.events:
+                lab = (f" {e.get('label') or '— (' + e.get('label_note', '') + ')'} |" if labelled else "")
                 lines.append(f"| {e['kind']}{' (first)' if e.get('first') else ''} | {e['contact']} | "
-                             f"{_g(e['predicted_t'])} | {_g(e['mujoco_t'])} | {e['note'].replace('|', chr(92) + '|')} |")
+                             f"{_g(e['predicted_t'])} | {_g(e['mujoco_t'])} | {e['note'].replace('|', chr(92) + '|')} |"
+                             + lab)
             lines.append("")
             from .events import first_event_status
 
@@ -349,7 +375,9 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
                     " (the prediction and MuJoCo disagree, and MuJoCo's onset moves by more than its tolerance "
                     "under dt/2, half the contact time constant or the other cone: the difference is the "
                     "simulator's contact softness, not a prediction of either side; docs/limits.md section 6)"
-                    if status == "simulator-dependent" else "") + ".", ""]
+                    if status == "simulator-dependent" else
+                    " (the label at the contact law from the simulators and the prediction: the table "
+                    "\"Physics or simulator\" below)" if status in LABELS else "") + ".", ""]
         else:
             lines += ["No event on either side: the paper's model holds over this run.", ""]
         if r.findings:
@@ -365,7 +393,9 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
     lines += ["### Physics or artifact: convergence verdicts", "",
               "Each quantity is rerun at dt/2, with the contact time constant halved (MuJoCo's refsafe clamp off "
               "where it would bind) and with the other friction cone; it is a prediction only if every change is "
-              "within its tolerance, otherwise it is simulator-dependent.", ""]
+              "within its tolerance, otherwise it is simulator-dependent. On the robot of real parts only dt is "
+              "halved: its contact is the stated law, a property of the wheel whose stiffness the three-way "
+              "verdict below varies, and its friction Coulomb's circle (the elliptic cone).", ""]
     for what, vs in h.verdicts.items():
         lines += [f"**{what}**", "", "| quantity | value | largest change | tolerance | verdict |", "|---|---|---|---|---|"]
         for v in vs:

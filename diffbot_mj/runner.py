@@ -32,7 +32,7 @@ from analytic.inputs import as_input, segments
 from analytic.scenarios import Scenario
 
 from . import recording
-from .robot import BuiltModel, build_model
+from .robot import LAW_SETTLE_RATE, BuiltModel, build_model
 from .motors import MotorHandler, motor_callbacks
 
 
@@ -79,8 +79,12 @@ def settle(bm: BuiltModel, d: mujoco.MjData, alpha0: float, seconds: float) -> N
     d.qpos[0:3] = [0.0, 0.0, p.r]
     d.qpos[3:7] = _quat_yaw(alpha0)
     d.ctrl[:] = 0.0
+    # under the contact law the velocities bleed (robot.LAW_SETTLE_RATE): its pitch mode would still swing
+    decay = math.exp(-LAW_SETTLE_RATE * m.opt.timestep) if bm.contact == "law" else 1.0
     for _ in range(int(round(seconds / m.opt.timestep))):
         mujoco.mj_step(m, d)
+        if decay != 1.0:
+            d.qvel[:] *= decay
     q = d.qpos[3:7].copy()
     R = np.empty(9)
     mujoco.mju_quat2Mat(R, q)
@@ -327,7 +331,7 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, 
             "motor": motor, "physics": bm.physics, "outrigger": bm.outrigger, "params": p.as_dict(), "warnings": warnings_of(d),
             "settle_warnings": settle_warnings, "diverged_at": diverged_at, "diverged_why": diverged_why, "notes": notes,
             "mujoco": mujoco.__version__, "callback_calls": dict(handler.calls),
-            "contact_timeconst": bm.contact_timeconst,
+            "contact_timeconst": bm.contact_timeconst, "contact": bm.contact,
             "options": {"cone": int(m.opt.cone), "impratio": float(m.opt.impratio),
                         "noslip_iterations": int(m.opt.noslip_iterations), "solver": int(m.opt.solver)}}
     return Trajectory(data, ALL_COLUMNS, meta)

@@ -57,6 +57,25 @@ def test_every_law_pair_carries_its_kind_s_stiffness():
         assert m.geom_conaffinity[g] == 0 and m.geom_contype[g] == 0
 
 
+def test_the_law_is_the_default_contact_of_the_real_world_in_both_simulators():
+    """--physics real means the stated law in MuJoCo and Drake alike; a time constant given asks for the solver's."""
+    from diffbot_mj.robot import default_contact
+
+    assert build_model(FIG9_REAL, physics="real").contact == "law"
+    assert build_model(FIG9_REAL, physics="real", contact_timeconst=2e-3).contact == "solver"
+    assert build_model(FIG9_REAL).contact == "solver"
+    assert (default_contact("real"), default_contact("real", 1e-3), default_contact("paper")) == ("law", "solver", "solver")
+    a = build_model(FIG9_REAL, physics="real").model
+    b = build_model(FIG9_REAL, physics="real", contact="law").model
+    np.testing.assert_array_equal(a.pair_solref, b.pair_solref)
+    np.testing.assert_array_equal(a.pair_solimp, b.pair_solimp)
+    pytest.importorskip("pydrake")
+    from diffbot_mj.drake_sim import build
+
+    assert build(FIG9_REAL, physics="real").contact == "law"
+    assert build(FIG9_REAL).contact == "solver"
+
+
 def test_the_paper_world_ignores_the_contact_law():
     from tests.test_physics_real import PAPER_FINGERPRINTS, _fingerprint
 
@@ -72,6 +91,9 @@ def test_bad_contact_inputs_are_named():
         build_model(FIG9_REAL, contact="law")
     with pytest.raises(ValueError, match="contact_timeconst"):
         build_model(FIG9_REAL, physics="real", contact="law", contact_timeconst=1e-3)
+    with pytest.raises(ValueError, match="cone='pyramidal'"):
+        build_model(FIG9_REAL, physics="real", cone="pyramidal")
+    assert build_model(FIG9_REAL, physics="real", contact="solver", cone="pyramidal").contact == "solver"
     for name, value in (("k_wheel", 0.0), ("k_caster", -1.0), ("c_wheel", -0.1), ("mu_caster", -1.0)):
         with pytest.raises(ParameterError, match=f"parameter {name} = {value!r} is outside its range"):
             PAPER.replace(**{name: value})
