@@ -152,7 +152,7 @@ def loads(p: Params, traj: Trajectory, physics: str = "paper",
     x = np.column_stack([traj["i_L"], traj["i_P"], traj["omega_L"], traj["omega_P"]])
     u = np.column_stack([traj["u_L"], traj["u_P"]])
     model = RigidModel(p)
-    dx = np.array([model.rhs(xi, ui) for xi, ui in zip(x, u)])
+    dx = model.rhs(x.T, u.T).T                              # every sample at once (elementwise)
     w, dw = x[:, 2:4], dx[:, 2:4]                          # motor side
     gv, gw = kinematic_rows(p)
     v_B, w_B = w @ gv, w @ gw
@@ -203,20 +203,13 @@ def demand_of(normal: np.ndarray, traction: np.ndarray) -> np.ndarray:
 
 def first_run(mask: np.ndarray, n_hold: int) -> int | None:
     """Index of the first sample that starts a run of >= n_hold True samples (or runs to the end)."""
-    m = np.asarray(mask, bool)
-    k = 0
+    m = np.asarray(mask, bool).ravel()
     n = len(m)
-    while k < n:
-        if m[k]:
-            j = k
-            while j < n and m[j]:
-                j += 1
-            if j - k >= n_hold or j == n:
-                return k
-            k = j
-        else:
-            k += 1
-    return None
+    # runs of True as [start, end) from the edges of the padded mask
+    edge = np.diff(np.concatenate(([False], m, [False])).astype(np.int8))
+    start, end = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1)
+    hit = np.flatnonzero((end - start >= n_hold) | (end == n))
+    return int(start[hit[0]]) if hit.size else None
 
 
 def events_of(t: np.ndarray, normal: np.ndarray, demand: np.ndarray, mu: float,

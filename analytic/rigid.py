@@ -60,6 +60,32 @@ class RigidModel:
         Mi = self.Minv
         return np.array([di_L, di_P, Mi[0, 0] * q0 + Mi[0, 1] * q1, Mi[1, 0] * q0 + Mi[1, 1] * q1])
 
+    def float_rhs(self):
+        """:meth:`rhs` on plain floats, ``f(i_L, i_P, w_L, w_P, u_L, u_P) -> 4-tuple``, bit for bit.
+
+        The same operations in the same order as :meth:`rhs` (IEEE doubles either way), without numpy's
+        per-call overhead: the ODE solver's path (tests/test_analytic.py checks the bits).
+        """
+        p = self.p
+        g0, g1 = float(self.gv[0]), float(self.gv[1])
+        h0, h1 = float(self.gw[0]), float(self.gw[1])
+        (m00, m01), (m10, m11) = ((float(v) for v in row) for row in self.Minv)
+        U_0, K, R, R_z, L = p.U_0, p.K, p.R, p.R_z, p.L
+        k_v, m, l_T, k_omega, k_r = p.k_v, p.m, p.l_T, p.k_omega, p.k_r
+
+        def f(iL, iP, wL, wP, uL, uP):
+            v = g0 * wL + g1 * wP
+            w = h0 * wL + h1 * wP
+            di_L = (uL * U_0 - K * wL - R * iL - R_z * (iL + iP)) / L
+            di_P = (uP * U_0 - K * wP - R * iP - R_z * (iL + iP)) / L
+            fv = k_v * v - m * l_T * w * w
+            fw = k_omega * w + m * l_T * v * w
+            q0 = K * iL - k_r * wL - fv * g0 - fw * h0
+            q1 = K * iP - k_r * wP - fv * g1 - fw * h1
+            return (di_L, di_P, m00 * q0 + m01 * q1, m10 * q0 + m11 * q1)
+
+        return f
+
     def scalar_rhs(self):
         """:meth:`rhs` as a function of plain floats, ``f(i_L, i_P, w_L, w_P, u_L, u_P) -> 4-tuple``.
 
@@ -90,7 +116,9 @@ class RigidModel:
         """(M_L, M_P) from (12a,b): M = K i - k_r w - J dw/dt, (2,) or (n, 2) [N m]."""
         x = np.atleast_2d(x)
         u = np.broadcast_to(np.atleast_2d(u), (x.shape[0], 2))
-        d = np.array([self.rhs(xi, ui) for xi, ui in zip(x, u)])
+        # rhs is elementwise: on the (4, n) transposes it computes every sample at once, bit for bit the
+        # numbers a per-sample loop gives (the same IEEE operations in the same order)
+        d = self.rhs(x.T, u.T).T
         return self.p.K * x[:, :2] - self.p.k_r * x[:, 2:4] - self.p.J * d[:, 2:4]
 
 

@@ -254,6 +254,23 @@ def _simulate_ode(p: Params, model: str, ins, t: np.ndarray, alpha0: float, xy0,
         a = s[n]
         return np.concatenate([dyn(s[:n], u), [w, v * math.cos(a), v * math.sin(a)]])
 
+    if model == "rigid":
+        # the same arithmetic on plain floats (RigidModel.float_rhs, bit for bit rhs): the solver calls this
+        # some 330 times per simulated second, and numpy's per-call overhead on 4-vectors was most of its cost
+        f = rm.float_rhs()
+        in_L, in_P = ins
+        cos, sin = math.cos, math.sin
+
+        def rhs(tt, s):                     # noqa: F811 (the rigid model's fast path of the one above)
+            count[0] += 1
+            if count[0] > budget:
+                raise _BudgetExceeded(tt)
+            x = s[:4]
+            v, w = gv @ x[2:4], gw @ x[2:4]
+            a = s[4]
+            return np.array((*f(float(s[0]), float(s[1]), float(s[2]), float(s[3]), in_L(tt), in_P(tt)),
+                             w, v * cos(a), v * sin(a)))
+
     knots = segments(ins, 0.0, float(t[-1]))
     s = np.zeros(n + 3)
     s[n] = alpha0

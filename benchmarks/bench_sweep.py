@@ -1,6 +1,7 @@
 """Sweep engines side by side, and the memory of a sweep against its size.
 
     .venv/bin/python benchmarks/bench_sweep.py [--json] [--points 1000] [--t-end 0.05] [--skip-memory]
+        [--breakdown] [--drake] [--maps] [--maps-ray] [--map-points 32] [--only-new]
 
 1. Per-point cost of a full-length fig9 point (20 s, RK4, 1 ms), by stage: model
    build, settling, rollout, the two analytic references (one process, one thread).
@@ -16,10 +17,31 @@
    report (from the manifest): memory is bounded by the chunks in flight, so the
    ratio stays near 1.
 
+4. Where a full-length point's time goes (``--breakdown``, one thread, a real
+   ``diffbot sweep`` run into a temporary folder with the stage clocks of
+   :mod:`diffbot_mj.stageclock` on): MuJoCo's rollout (physics), the rest of the
+   MuJoCo run (build, settle, recording), the rigid and paper references, the
+   comparison's metrics, the predicted loads and events, classification
+   (status, emergent events, the error measure), the convergence reruns, Drake,
+   writing sweep.csv and the manifest, the report, the floor's own rollout, and
+   what is left (the engine, Python glue): each as a share of the sweep's wall
+   time, for paper and real physics, real also with ``--converge`` and with Drake
+   as the second simulator (``--drake``; its cost per point against MuJoCo's alone).
+5. The maps against the floor (``--maps``): fig9 maps of ``--map-points`` full-length
+   points on the threads engine (and Ray with ``--maps-ray``), each one's MuJoCo
+   steps/s/core over the plugin's own rollout steps/s on one core measured in the
+   same run (:mod:`diffbot_mj.sweep_cost`): over mu x U_0 (references shared
+   across mu), the same with sharing off (the per-point path), and over R_z x l_T
+   (one reference per point).
+
 Targets: Ray's throughput >= 0.8 x the threads engine's (1,000 points);
-peak RSS(10,000 points) <= 2 x peak RSS(100 points). Exit 0 when both are
-met, 1 naming the one missed. The machine has 2 cores shared with others:
-the load average is recorded with the numbers.
+peak RSS(10,000 points) <= 2 x peak RSS(100 points); with ``--maps``: mu x U_0
+>= 0.8 x the floor, R_z x l_T >= 0.6 x (and Ray's mu x U_0 >= 0.8 x with
+``--maps-ray``). Exit 0 when every target run is met, 1 naming the one missed.
+The machine has 2 cores shared with others: the load average is recorded with
+the numbers.
+
+    .venv/bin/python benchmarks/bench_sweep.py --only-new --breakdown --maps    # ~2 min on 2 quiet cores
 """
 
 from __future__ import annotations
@@ -38,6 +60,8 @@ import numpy as np
 
 import analytic
 from diffbot_mj import sweep as sw
+from diffbot_mj import sweep_cost
+from diffbot_mj.stageclock import clocking
 from diffbot_mj.sweep_engines import RayEngine, ThreadsEngine, usable_cores
 
 
@@ -156,14 +180,145 @@ def peak_rss(n: int, t_end: float, workdir: Path) -> dict:
             "peak_rss_mib_after_points": man["peak_rss_mib_after_points"], "chunk": man["chunk"]}
 
 
+#: the top-level stages of a sweep point (diffbot_mj.sweep marks them); "compare" holds the MuJoCo run
+TOP = ("references", "compare", "predictions", "classification", "convergence", "drake", "writing", "report", "floor")
+
+
+def shares(clock, wall: float) -> dict[str, float]:
+    """The breakdown of a sweep's wall time: seconds per stage, nested stages split out, and the rest."""
+    sec = clock.seconds
+    g = sec.get
+    out = {"physics": g("compare/physics", 0.0),
+           "mujoco_build_settle_record": g("mujoco", 0.0) - g("compare/physics", 0.0),
+           "compare_metrics": g("compare", 0.0) - g("mujoco", 0.0),
+           "references": g("references", 0.0), "predictions": g("predictions", 0.0),
+           "classification": g("classification", 0.0),
+           "convergence_physics": g("convergence/physics", 0.0),
+           "convergence_rest": g("convergence", 0.0) - g("convergence/physics", 0.0),
+           "drake": g("drake", 0.0), "writing": g("writing", 0.0), "report": g("report", 0.0),
+           "floor": g("floor", 0.0)}
+    out["other"] = wall - sum(g(k, 0.0) for k in TOP)
+    return out
+
+
+def breakdown(physics: str, grid: dict, converge: bool = False, simulators=("mujoco",), workdir: Path = None) -> dict:
+    """One thread, a real sweep into ``workdir``: seconds per stage (:func:`shares`) and per point."""
+    spec = sw.make_spec("fig9", grid, physics=physics, converge=converge, simulators=simulators)
+    sweep_cost.clear_references()
+    out = workdir / f"B-{physics}-{int(converge)}-{len(simulators)}-{len(list(workdir.iterdir()))}"
+    with clocking() as clock:
+        t = time.perf_counter()
+        oc = sw.run(spec, out, ThreadsEngine(1), progress=None, command=["bench_sweep"])
+        wall = time.perf_counter() - t
+    sh = shares(clock, wall)
+    return {"physics": physics, "converge": converge, "simulators": list(simulators), "points": spec.n_points,
+            "n_steps": spec.n_steps, "wall_s": wall, "s_per_point": wall / spec.n_points, "seconds": sh,
+            "share": {k: v / wall for k, v in sh.items()}, "counts": oc.counts,
+            "throughput": oc.throughput.as_dict() if oc.throughput else None}
+
+
+def map_grid(kind: str, n: int) -> dict:
+    """A fig9 grid of >= n points: ``mu_U0`` (8 mu values x U_0) or ``Rz_lT`` (R_z x l_T, 4 l_T values)."""
+    if kind == "mu_U0":
+        k = max(1, math.ceil(n / 8))
+        return {"mu": list(np.linspace(5.0, 6.0, 8)), "U_0": list(np.linspace(9.0, 12.0, k))}
+    k = max(1, math.ceil(n / 4))
+    return {"R_z": list(np.linspace(0.0, 0.5, k)), "l_T": list(np.linspace(0.0, 0.03, 4))}
+
+
+def map_run(engine, grid: dict, workdir: Path, share: bool = True) -> dict:
+    """A full-length fig9 map written by ``sw.run``: its seconds and its throughput against the floor."""
+    spec = sw.make_spec("fig9", grid)
+    sweep_cost.clear_references()
+    keep = sweep_cost.CACHE_BYTES
+    if not share:
+        sweep_cost.CACHE_BYTES = 0          # every reference computed for its point: the per-point path
+    try:
+        out = workdir / f"M{len(list(workdir.iterdir()))}"
+        oc = sw.run(spec, out, engine, progress=None, command=["bench_sweep"])
+    finally:
+        sweep_cost.CACHE_BYTES = keep
+    return {"points": spec.n_points, "seconds": oc.seconds, "s_per_point": oc.seconds / spec.n_points,
+            "counts": oc.counts, "shared_references": share, **oc.throughput.as_dict()}
+
+
+def _print_breakdown(b: dict) -> None:
+    what = f"{b['physics']} physics" + (", --converge" if b["converge"] else "") + (
+        ", with Drake" if "drake" in b["simulators"] else "")
+    print(f"breakdown, {what}: {b['points']} full-length fig9 points on 1 thread, {b['s_per_point']:.3f} s a point"
+          f" (wall {b['wall_s']:.2f} s); counts {b['counts']}")
+    items = sorted(b["share"].items(), key=lambda kv: -kv[1])
+    print("  " + ", ".join(f"{k} {v * 100:.1f} %" for k, v in items if abs(v) >= 0.0005))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--points", type=int, default=1000)
     ap.add_argument("--t-end", type=float, default=0.05, help="seconds simulated per point in the throughput runs")
     ap.add_argument("--skip-memory", action="store_true")
+    ap.add_argument("--only-new", action="store_true", help="skip sections 1-3 (engines, memory)")
+    ap.add_argument("--breakdown", action="store_true", help="section 4: where a point's time goes")
+    ap.add_argument("--drake", action="store_true", help="section 4 also with Drake as the second simulator")
+    ap.add_argument("--maps", action="store_true", help="section 5: the maps against the floor")
+    ap.add_argument("--maps-ray", action="store_true", help="section 5 also on a local Ray instance")
+    ap.add_argument("--map-points", type=int, default=32)
     a = ap.parse_args(argv)
     res: dict = {"cores": usable_cores(), "loadavg_1min_start": os.getloadavg()[0]}
+    targets: dict[str, bool] = {}
+    w = usable_cores()
+    if not a.only_new:
+        _engines_and_memory(a, res, targets)
+    with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
+        tmp = Path(tmp)
+        if a.breakdown:
+            g = {"mu": [5.0, 6.0], "U_0": [9.0, 12.0]}
+            res["breakdown"] = [breakdown("paper", g, workdir=tmp), breakdown("real", g, workdir=tmp),
+                                breakdown("real", g, converge=True, workdir=tmp)]
+            if a.drake:
+                res["breakdown"].append(breakdown("real", g, simulators=("mujoco", "drake"), workdir=tmp))
+                alone, both = res["breakdown"][1], res["breakdown"][-1]
+                res["drake_point_cost_vs_mujoco_alone"] = both["s_per_point"] / alone["s_per_point"]
+            for b in res["breakdown"]:
+                if not a.json:
+                    _print_breakdown(b)
+        if a.maps:
+            n = a.map_points
+            maps = res["maps"] = {}
+            with ThreadsEngine(w) as eng:
+                maps["mu_U0_threads"] = map_run(eng, map_grid("mu_U0", n), tmp)
+                maps["mu_U0_threads_unshared"] = map_run(eng, map_grid("mu_U0", n), tmp, share=False)
+                maps["Rz_lT_threads"] = map_run(eng, map_grid("Rz_lT", n), tmp)
+            if a.maps_ray:
+                with RayEngine(workers=w) as eng:
+                    maps["mu_U0_ray"] = map_run(eng, map_grid("mu_U0", n), tmp)
+                    maps["mu_U0_ray"]["ray_startup_s"] = eng.startup_s
+            targets["mu_U0_threads_ge_0.8x_floor"] = maps["mu_U0_threads"]["ratio_to_floor"] >= 0.8
+            targets["Rz_lT_threads_ge_0.6x_floor"] = maps["Rz_lT_threads"]["ratio_to_floor"] >= 0.6
+            if a.maps_ray:
+                targets["mu_U0_ray_ge_0.8x_floor"] = maps["mu_U0_ray"]["ratio_to_floor"] >= 0.8
+            if not a.json:
+                for k, m in maps.items():
+                    print(f"map {k}: {m['points']} full-length fig9 points in {m['seconds']:.2f} s "
+                          f"({m['s_per_point']:.3f} s a point): {m['steps_per_s_per_core']:,.0f} steps/s/core on "
+                          f"{m['workers']} worker(s) = {m['ratio_to_floor']:.2f} x the floor "
+                          f"({m['floor_steps_per_s']:,.0f} steps/s on one core, measured in that map's run)")
+    res["targets_met"] = targets
+    res["loadavg_1min_end"] = os.getloadavg()[0]
+    if a.json:
+        print(json.dumps(res, indent=2))
+    else:
+        print(f"load average {res['loadavg_1min_start']:.2f} -> {res['loadavg_1min_end']:.2f}")
+        print("targets met: " + ", ".join(f"{k}: {'yes' if v else 'NO'}" for k, v in targets.items()))
+    missed = [k for k, v in targets.items() if not v]
+    if missed:
+        print("bench_sweep: target missed: " + ", ".join(missed), file=sys.stderr)
+        return 1
+    return 0
+
+
+def _engines_and_memory(a, res: dict, targets: dict) -> None:
+    """Sections 1-3 (the engines side by side, memory against the sweep's size), printed unless --json."""
     res["stage_s"] = stage_costs()
     spec = sw.make_spec("fig9", grid_of(a.points), t_end=a.t_end)
     res["points"], res["t_end"] = spec.n_points, spec.t_end
@@ -183,42 +338,32 @@ def main(argv=None) -> int:
     res["ratio_threads_vs_1_thread"] = res["threads_points_per_s"] / res["threads1_points_per_s"]
     res["driver_s_per_chunk_csv"] = driver_chunk_cost(spec, res["chunk"])
     res["make_spec_s_per_point"] = spec_cost(a.points)
-    targets = {"ray_ge_0.8x_threads": res["ratio_ray_vs_threads"] >= 0.8}
+    targets["ray_ge_0.8x_threads"] = res["ratio_ray_vs_threads"] >= 0.8
     if not a.skip_memory:
         with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
             res["memory_small"] = peak_rss(100, 0.01, Path(tmp))
             res["memory_large"] = peak_rss(10_000, 0.01, Path(tmp))
         res["ratio_rss_10000_vs_100"] = res["memory_large"]["peak_rss_mib"] / res["memory_small"]["peak_rss_mib"]
         targets["rss_10000_le_2x_100"] = res["ratio_rss_10000_vs_100"] <= 2.0
-    res["targets_met"] = targets
-    res["loadavg_1min_end"] = os.getloadavg()[0]
     if a.json:
-        print(json.dumps(res, indent=2))
-    else:
-        st = res["stage_s"]
-        print(f"one fig9 point (20 s): build {st['build'] * 1e3:.1f} ms, settle {st['settle'] * 1e3:.1f} ms, "
-              f"rollout {st['rollout']:.3f} s ({st['rollout_us_per_step']:.1f} us/step), analytic x2 "
-              f"{st['analytic']:.3f} s; total {st['total']:.3f} s")
-        print(f"{res['points']} points x {res['t_end']:g} s, chunk {res['chunk']}: threads ({w}) "
-              f"{res['threads_points_per_s']:.1f} points/s = {res['ratio_threads_vs_1_thread']:.2f} x 1 thread; "
-              f"ray ({w} workers) {res['ray_points_per_s']:.1f} points/s = {res['ratio_ray_vs_threads']:.3f} x threads "
-              f"(start-up {res['ray_startup_s']:.2f} s, shutdown {res['ray_shutdown_s']:.2f} s, not counted)")
-        print(f"ray overhead: {res['ray_s_per_empty_task'] * 1e3:.2f} ms per empty task; driver writes a chunk "
-              f"of {res['chunk']} rows to sweep.csv (fsync) in {res['driver_s_per_chunk_csv'] * 1e3:.2f} ms; "
-              f"grid validation {res['make_spec_s_per_point'] * 1e6:.1f} us per point")
-        if not a.skip_memory:
-            ms, ml = res["memory_small"], res["memory_large"]
-            print(f"peak RSS: {ms['points']} points {ms['peak_rss_mib']:.0f} MiB ({ms['wall_s']:.1f} s), "
-                  f"{ml['points']} points {ml['peak_rss_mib']:.0f} MiB ({ml['wall_s']:.1f} s): "
-                  f"ratio {res['ratio_rss_10000_vs_100']:.3f}; before the report "
-                  f"{ms['peak_rss_mib_after_points']:.0f} vs {ml['peak_rss_mib_after_points']:.0f} MiB")
-        print(f"load average {res['loadavg_1min_start']:.2f} -> {res['loadavg_1min_end']:.2f}")
-        print("targets met: " + ", ".join(f"{k}: {'yes' if v else 'NO'}" for k, v in targets.items()))
-    missed = [k for k, v in targets.items() if not v]
-    if missed:
-        print("bench_sweep: target missed: " + ", ".join(missed), file=sys.stderr)
-        return 1
-    return 0
+        return
+    st = res["stage_s"]
+    print(f"one fig9 point (20 s): build {st['build'] * 1e3:.1f} ms, settle {st['settle'] * 1e3:.1f} ms, "
+          f"rollout {st['rollout']:.3f} s ({st['rollout_us_per_step']:.1f} us/step), analytic x2 "
+          f"{st['analytic']:.3f} s; total {st['total']:.3f} s")
+    print(f"{res['points']} points x {res['t_end']:g} s, chunk {res['chunk']}: threads ({w}) "
+          f"{res['threads_points_per_s']:.1f} points/s = {res['ratio_threads_vs_1_thread']:.2f} x 1 thread; "
+          f"ray ({w} workers) {res['ray_points_per_s']:.1f} points/s = {res['ratio_ray_vs_threads']:.3f} x threads "
+          f"(start-up {res['ray_startup_s']:.2f} s, shutdown {res['ray_shutdown_s']:.2f} s, not counted)")
+    print(f"ray overhead: {res['ray_s_per_empty_task'] * 1e3:.2f} ms per empty task; driver writes a chunk "
+          f"of {res['chunk']} rows to sweep.csv (fsync) in {res['driver_s_per_chunk_csv'] * 1e3:.2f} ms; "
+          f"grid validation {res['make_spec_s_per_point'] * 1e6:.1f} us per point")
+    if not a.skip_memory:
+        ms, ml = res["memory_small"], res["memory_large"]
+        print(f"peak RSS: {ms['points']} points {ms['peak_rss_mib']:.0f} MiB ({ms['wall_s']:.1f} s), "
+              f"{ml['points']} points {ml['peak_rss_mib']:.0f} MiB ({ml['wall_s']:.1f} s): "
+              f"ratio {res['ratio_rss_10000_vs_100']:.3f}; before the report "
+              f"{ms['peak_rss_mib_after_points']:.0f} vs {ml['peak_rss_mib_after_points']:.0f} MiB")
 
 
 if __name__ == "__main__":

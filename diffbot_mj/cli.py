@@ -754,6 +754,8 @@ def cmd_sweep(args) -> int:
         print((Path(args.out) / "sweep.md").read_text())
         print(f"{oc.summary()}; computed {oc.computed} point(s) in {oc.seconds:.2f} s on the {oc.engine} engine "
               f"(start-up {oc.startup_s:.2f} s)" + (f", resumed at point {oc.resumed_from}" if oc.resumed_from else ""))
+        if oc.throughput is not None:
+            print(oc.throughput.line())
         maps = ", validity.png, validity.svg" if len(spec.names) <= 2 else ""
         print(f"wrote {args.out}/sweep.csv, sweep.md, sweep.png{maps}, sweep.manifest.json")
     if not oc.ok:

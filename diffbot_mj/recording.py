@@ -29,6 +29,8 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from .stageclock import stage
+
 
 __all__ = ["add_sensors", "Recorder", "first_anomaly"]
 
@@ -110,7 +112,8 @@ class Recorder:
 
     def run_chunk(self, state0: np.ndarray, warm0: np.ndarray, ctrl: np.ndarray):
         """Roll ``len(ctrl)`` steps from ``state0``; returns (states, sensordata, warmstart after)."""
-        st, sd = rollout.rollout(self.m, self.d, state0[None], ctrl[None], initial_warmstart=warm0[None])
+        with stage("physics"):
+            st, sd = rollout.rollout(self.m, self.d, state0[None], ctrl[None], initial_warmstart=warm0[None])
         return st[0], sd[0], self.d.qacc_warmstart.copy()
 
     def fill(self, rows: np.ndarray, states: np.ndarray, sens: np.ndarray) -> None:

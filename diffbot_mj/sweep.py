@@ -67,6 +67,8 @@ from analytic import Params
 from analytic.params import ParameterError, names as param_names, parse_value
 
 from .errors import CheckFailed, Interrupted, UsageError
+from .stageclock import add as add_stage, stage
+from .sweep_cost import floor_rate, shared_references, throughput
 
 STATUSES = ("ok", "diverged", "non_finite", "mujoco_warning", "error")
 RESULT_COLUMNS = ("x_B", "y_B", "alpha", "B_vs_rigid_m", "alpha_vs_rigid_rad", "B_vs_paper_m", "alpha_vs_paper_rad")
@@ -450,9 +452,11 @@ def validity_columns(spec: SweepSpec, sc, p: Params, tr, rigid) -> tuple[dict, l
     from . import events as ev
 
     notes: list[str] = []
-    em = ev.emergent(tr, p)
+    with stage("classification"):
+        em = ev.emergent(tr, p)
     try:
-        pr = ev.predict_for(sc, p, spec.physics, dt=spec.dt, t_end=spec.t_end, rigid=rigid)
+        with stage("predictions"):
+            pr = ev.predict_for(sc, p, spec.physics, dt=spec.dt, t_end=spec.t_end, rigid=rigid)
     except ev.PredictionUnavailable as e:
         pr = None
         notes.append(f"no prediction: {e}")
@@ -465,7 +469,8 @@ def validity_columns(spec: SweepSpec, sc, p: Params, tr, rigid) -> tuple[dict, l
         first = em[0] if em else None
         cols = {"predicted": None, "emergent": "valid" if first is None else first.kind,
                 "first_event_t_predicted": None, "first_event_t_mujoco": first.t if first else None}
-    cols["max_rel_error_vs_rigid"] = max_rel_error(tr, rigid, p)
+    with stage("classification"):
+        cols["max_rel_error_vs_rigid"] = max_rel_error(tr, rigid, p)
     if cols["max_rel_error_vs_rigid"] is None:
         notes.append("every rigid-body signal is zero: no relative error")
     cols["converged"] = None
@@ -476,14 +481,16 @@ def validity_columns(spec: SweepSpec, sc, p: Params, tr, rigid) -> tuple[dict, l
         # meaningless: that residual is the Richardson part of docs/limits.md
         notes.append("converged not checked: no event on either side (inside the no-slip regime)")
     elif spec.converge:
-        vs = ev.verdicts(sc, p, spec.physics, dt=spec.dt, t_end=spec.t_end)
+        with stage("convergence"):
+            vs = ev.verdicts(sc, p, spec.physics, dt=spec.dt, t_end=spec.t_end)
         cols["converged"] = "true" if all(v.converged for v in vs) else "false"
         bad = [v.quantity for v in vs if not v.converged]
         if bad:
             notes.append("simulator-dependent (changes beyond tolerance at dt/2, time constant/2 or the other "
                          "cone): " + ", ".join(bad))
     if "drake" in spec.simulators:
-        more_cols, more_notes = drake_columns(spec, sc, p, pr)
+        with stage("drake"):
+            more_cols, more_notes = drake_columns(spec, sc, p, pr)
         cols.update(more_cols)
         notes += more_notes
     return cols, notes
@@ -536,26 +543,33 @@ def run_point(spec: SweepSpec, index: int) -> dict:
         # (the sweep reads them; its verdict is the sweep's own columns, not compare's tolerances)
         # with Drake on the robot of real parts both simulators run the stated contact law (docs/limits.md 9)
         law = {"contact": "law"} if spec.physics == "real" and "drake" in spec.simulators else {}
-        exp = compare(sc, p, dt=spec.dt, integrator=spec.integrator, motor=DEFAULT_MOTOR, t_end=spec.t_end,
-                      settle_time=SETTLE_S, model_kwargs={"physics": spec.physics, **law})
+        with stage("references"):
+            # once per distinct parameter set of this process (sweep_cost.shared_references): a grid over mu
+            # or h_T has as many references as it has other parameter sets
+            refs = shared_references(sc, p, spec.dt, lambda: {
+                m: analytic.simulate_scenario(sc, p, model=m, dt=spec.dt) for m in ("rigid", "paper")})
+        with stage("compare"):
+            exp = compare(sc, p, dt=spec.dt, integrator=spec.integrator, motor=DEFAULT_MOTOR, t_end=spec.t_end,
+                          settle_time=SETTLE_S, model_kwargs={"physics": spec.physics, **law}, references=refs)
+        add_stage("mujoco", exp.timings["simulation"])
         tr = exp.trajectory
         notes = list(tr.meta.get("notes") or [])
         row["notes"] = "; ".join(notes)
-        status, reason = trajectory_status(tr, p, spec.dt)
+        with stage("classification"):
+            status, reason = trajectory_status(tr, p, spec.dt)
         row["status"], row["status_reason"] = status, reason
         if status != "ok":
             return row
         xB, yB, a = float(tr["x_B"][-1]), float(tr["y_B"][-1]), float(tr["alpha"][-1])
         res = {"x_B": xB, "y_B": yB, "alpha": math.remainder(a, 2 * math.pi)}
-        refs = exp.references
         for model in ("rigid", "paper"):
-            ref = refs[model]
+            ref = exp.references[model]
             res[f"B_vs_{model}_m"] = float(math.hypot(xB - ref["x_B"][-1], yB - ref["y_B"][-1]))
             res[f"alpha_vs_{model}_rad"] = float(abs(math.remainder(a - ref["alpha"][-1], 2 * math.pi)))
         if not all(math.isfinite(v) for v in res.values()):
             row["status"], row["status_reason"] = "non_finite", "a result (MuJoCo or analytic) is not finite"
             return row
-        cols, more = validity_columns(spec, sc, p, tr, refs["rigid"])
+        cols, more = validity_columns(spec, sc, p, tr, exp.references["rigid"])
         row.update(res)
         row.update(cols)
         row["notes"] = "; ".join(notes + more)
@@ -786,6 +800,9 @@ class SweepOutcome:
     already_complete: bool = False
     rows: list[dict] = field(default_factory=list)
     n_not_ok: int = 0                           # not_ok keeps the first NOT_OK_KEPT of them
+    #: the map's MuJoCo stepping against the plugin's own rollout rate (sweep_cost.Throughput); None when no
+    #: point was computed or point 0's robot could not be built
+    throughput: object = None
 
     @property
     def ok(self) -> bool:
@@ -1162,19 +1179,21 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
                 _write_manifest(work, man)
                 bounds = [(a, min(a + size, n)) for a in range(done_rows, n, size)]
                 prog = SweepProgress(progress, n, done_rows)
+                floor = _floor(spec) if bounds else None
                 t_run = time.perf_counter()
                 cols = columns(spec)
                 with open(csv_path, "a", newline="") as fh:
                     for rows in engine.map_ordered(run_chunk if engine.in_process else run_chunk_quiet, spec, bounds):
-                        text = csv_text(cols, rows).encode()
-                        fh.write(text.decode())
-                        fh.flush()
-                        os.fsync(fh.fileno())
-                        hasher.update(text)
-                        nbytes += len(text)
-                        # the manifest follows the rows: --resume checks the rows it records against it
-                        man.update(rows=rows[-1]["index"] + 1, csv_bytes=nbytes, csv_sha256=hasher.hexdigest())
-                        _write_manifest(work, man)
+                        with stage("writing"):
+                            text = csv_text(cols, rows).encode()
+                            fh.write(text.decode())
+                            fh.flush()
+                            os.fsync(fh.fileno())
+                            hasher.update(text)
+                            nbytes += len(text)
+                            # the manifest follows the rows: --resume checks the rows it records against it
+                            man.update(rows=rows[-1]["index"] + 1, csv_bytes=nbytes, csv_sha256=hasher.hexdigest())
+                            _write_manifest(work, man)
                         prog.update(rows[-1]["index"] + 1)
                 seconds = time.perf_counter() - t_run
         except BaseException as e0:
@@ -1216,15 +1235,19 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
             raise CheckFailed(f"{csv_path}: {summ.n} rows after the sweep, expected {n}")
         oc = summ.outcome(n, seconds, eng_desc["name"])
         oc.startup_s, oc.computed, oc.resumed_from = startup, n - done_rows, done_rows
+        if floor is not None:
+            oc.throughput = throughput(spec, oc.computed, seconds, engine.workers, floor)
         from .errors import critical_enter, critical_leave
         critical_enter()                 # the report, the manifest and the exchange are not cut by a signal
         try:
-            write_report(work, spec, summ, title or default_title(spec), oc)
+            with stage("report"):
+                write_report(work, spec, summ, title or default_title(spec), oc)
             man.update({"status": "complete", "end": _now(), "seconds": seconds, "startup_s": startup,
                         "wall_s": time.perf_counter() - t0, "counts": oc.counts,
                         "verdict": "ok" if oc.ok else "failed", "n_not_ok": oc.n_not_ok,
                         "not_ok": [{"index": i, "status": s, "reason": r} for i, s, r in oc.not_ok],
-                        "peak_rss_mib_after_points": rss_sweep, "peak_rss_mib_after_report": _peak_rss_mib()})
+                        "peak_rss_mib_after_points": rss_sweep, "peak_rss_mib_after_report": _peak_rss_mib(),
+                        **({"throughput": oc.throughput.as_dict()} if oc.throughput is not None else {})})
             _write_manifest(work, man)
             if work != out:
                 from .outdir import exchange_into
@@ -1233,6 +1256,18 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
         finally:
             critical_leave()
         return oc
+
+
+def _floor(spec: SweepSpec) -> float | None:
+    """The floor's rollout rate (:func:`diffbot_mj.sweep_cost.floor_rate`) before the points, on this thread:
+    None where point 0's robot cannot be built or the scenario has no open-loop inputs (its points say why)."""
+    if spec.closed_loop:
+        return None
+    try:
+        with one_blas_thread(), stage("floor"):
+            return floor_rate(spec)
+    except (ValueError, RuntimeError, ArithmeticError):
+        return None
 
 
 def _now() -> str:
@@ -1258,14 +1293,18 @@ def sweep(scenario: str, grid: dict[str, list[float]], params: Params | None = N
                      converge=converge)
     engine = engine if engine is not None else engines.ThreadsEngine(threads)
     rows: list[dict] = []
-    t0 = time.perf_counter()
     with engine, quiet_mujoco():
+        floor = _floor(spec)
+        t0 = time.perf_counter()
         size = default_chunk(spec.n_points, engine.workers)
         bounds = [(a, min(a + size, spec.n_points)) for a in range(0, spec.n_points, size)]
         for r in engine.map_ordered(run_chunk if engine.in_process else run_chunk_quiet, spec, bounds):
             rows += r
-    oc = _outcome_from_rows(rows, spec.n_points, time.perf_counter() - t0, engine.describe()["name"])
+        seconds = time.perf_counter() - t0
+    oc = _outcome_from_rows(rows, spec.n_points, seconds, engine.describe()["name"])
     oc.rows, oc.computed, oc.startup_s = rows, len(rows), engine.startup_s
+    if floor is not None:
+        oc.throughput = throughput(spec, len(rows), seconds, engine.workers, floor)
     return oc
 
 

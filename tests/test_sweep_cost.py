@@ -1,0 +1,241 @@
+"""A sweep's cost: the stage clocks, the floor and its throughput figure, the shared references, and the
+vectorised analytic paths that must not change a bit of the results."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import analytic
+from analytic import limits
+from analytic.rigid import RigidModel
+from diffbot_mj import sweep as sw
+from diffbot_mj import sweep_cost
+from diffbot_mj.stageclock import add, clocking, stage
+
+
+# ---------------------------------------------------------------------------- the analytic fast paths
+
+
+def _rigid_run(name="fig9", **kw):
+    sc = analytic.get_scenario(name)
+    p = sc.params(analytic.PAPER.replace(**kw))
+    return p, analytic.simulate(p, sc.u_L, sc.u_P, sc.t_end, model="rigid", alpha0=sc.alpha0)
+
+
+def test_float_rhs_is_rhs_bit_for_bit():
+    rng = np.random.default_rng(3)
+    for l_T, R_z in ((0.02, 0.2), (0.0, 0.0), (0.05, 1.0)):
+        rm = RigidModel(analytic.PAPER.replace(l_T=l_T, R_z=R_z))
+        f = rm.float_rhs()
+        for _ in range(500):
+            x = rng.standard_normal(4) * rng.uniform(0.01, 300.0)
+            u = rng.uniform(-1.0, 1.0, 2)
+            want = rm.rhs(x, u)
+            got = np.array(f(*(float(v) for v in x), float(u[0]), float(u[1])))
+            assert np.array_equal(got, want), (x, u, got - want)
+
+
+def test_vectorised_torques_and_loads_are_the_per_sample_loop_bit_for_bit():
+    p, tr = _rigid_run(l_T=0.02)
+    rm = RigidModel(p)
+    X = np.column_stack([tr["i_L"], tr["i_P"], tr["omega_L"], tr["omega_P"]])
+    U = np.column_stack([tr["u_L"], tr["u_P"]])
+    d = np.array([rm.rhs(xi, ui) for xi, ui in zip(X, U)])
+    want = p.K * X[:, :2] - p.k_r * X[:, 2:4] - p.J * d[:, 2:4]
+    assert np.array_equal(rm.torques(X, U), want)
+    # the trajectory's own M_L, M_P come from the same vectorised call
+    assert np.array_equal(np.column_stack([tr["M_L"], tr["M_P"]]), want)
+
+
+def _first_run_loop(mask, n_hold):
+    """The specification: a scan for the first run of >= n_hold True (or one reaching the end)."""
+    m = list(np.asarray(mask, bool))
+    k, n = 0, len(m)
+    while k < n:
+        if m[k]:
+            j = k
+            while j < n and m[j]:
+                j += 1
+            if j - k >= n_hold or j == n:
+                return k
+            k = j
+        else:
+            k += 1
+    return None
+
+
+def test_first_run_is_the_scan():
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        n = int(rng.integers(0, 50))
+        m = rng.random(n) < rng.random()
+        h = int(rng.integers(0, 10))
+        assert limits.first_run(m, h) == _first_run_loop(m, h), (m.astype(int), h)
+
+
+# ---------------------------------------------------------------------------- the stage clocks
+
+
+def test_stages_nest_by_name_and_cost_nothing_without_a_clock():
+    with stage("x"):                        # no clock: nothing to record, no error
+        pass
+    with clocking() as c:
+        with stage("outer"):
+            with stage("inner"):
+                time.sleep(0.01)
+            add("given", 2.5)
+        with stage("inner"):
+            pass
+    assert set(c.seconds) == {"outer", "outer/inner", "outer/given", "inner"}
+    assert c.seconds["outer/given"] == 2.5
+    assert c.seconds["outer"] >= c.seconds["outer/inner"] >= 0.01
+    assert c.calls["inner"] == 1 and c.calls["outer/inner"] == 1
+
+
+# ---------------------------------------------------------------------------- shared references
+
+
+def _alt(p, name):
+    """Another valid value of field ``name``."""
+    v = getattr(p, name)
+    if name == "gear_sense":
+        return -v
+    if name == "mu_caster":
+        return v + 0.1
+    return v * 1.5 if v else 0.1
+
+
+@pytest.mark.parametrize("name", sweep_cost.UNUSED_BY_REFERENCES)
+def test_the_references_do_not_read_the_fields_they_share(name):
+    sc = dataclasses.replace(analytic.get_scenario("fig9"), t_end=0.3)
+    p = sc.params(analytic.limits.base_params("real"))
+    q = p.replace(**{name: _alt(p, name)})
+    assert getattr(q, name) != getattr(p, name)
+    assert sweep_cost.reference_key(sc, p, 1e-3) == sweep_cost.reference_key(sc, q, 1e-3)
+    for model in ("rigid", "paper"):
+        a = analytic.simulate_scenario(sc, p, model=model, dt=1e-3)
+        b = analytic.simulate_scenario(sc, q, model=model, dt=1e-3)
+        assert np.array_equal(a.data, b.data), (name, model)
+
+
+def test_a_used_field_makes_another_key():
+    sc = analytic.get_scenario("fig9")
+    p = sc.params(analytic.PAPER)
+    assert sweep_cost.reference_key(sc, p, 1e-3) != sweep_cost.reference_key(sc, p.replace(U_0=12.0), 1e-3)
+    assert sweep_cost.reference_key(sc, p, 1e-3) != sweep_cost.reference_key(sc, p, 5e-4)
+
+
+def _refs(n=4):
+    tr = analytic.simulate_scenario(dataclasses.replace(analytic.get_scenario("fig9"), t_end=0.01 * n), model="paper")
+    return {"rigid": tr, "paper": tr}
+
+
+def test_shared_references_compute_once_wait_for_each_other_and_keep_nothing_failed():
+    sweep_cost.clear_references()
+    sc = analytic.get_scenario("fig9")
+    p = sc.params(analytic.PAPER)
+    calls = []
+    gate = threading.Event()
+
+    def slow():
+        calls.append(1)
+        gate.wait(5)
+        return _refs()
+
+    out = []
+    th = [threading.Thread(target=lambda: out.append(sweep_cost.shared_references(sc, p, 1e-3, slow)))
+          for _ in range(3)]
+    for t in th:
+        t.start()
+    time.sleep(0.2)
+    gate.set()
+    for t in th:
+        t.join(10)
+    assert len(calls) == 1 and len(out) == 3 and all(o is out[0] for o in out)
+    assert not out[0]["rigid"].data.flags.writeable           # one point cannot change another's reference
+    q = p.replace(U_0=11.0)
+
+    def boom():
+        raise RuntimeError("solver failed")
+
+    with pytest.raises(RuntimeError, match="solver failed"):
+        sweep_cost.shared_references(sc, q, 1e-3, boom)
+    assert sweep_cost.shared_references(sc, q, 1e-3, _refs) is not None      # the failure was not kept
+    sweep_cost.clear_references()
+
+
+def test_the_cache_keeps_to_its_budget(monkeypatch):
+    sweep_cost.clear_references()
+    sc = analytic.get_scenario("fig9")
+    one = sum(tr.data.nbytes for tr in _refs().values())
+    monkeypatch.setattr(sweep_cost, "CACHE_BYTES", 2 * one)
+    counts = []
+    for U_0 in (9.0, 10.0, 11.0, 9.0):          # the first one was dropped for the third: computed again
+        p = sc.params(analytic.PAPER.replace(U_0=U_0))
+        sweep_cost.shared_references(sc, p, 1e-3, lambda: counts.append(U_0) or _refs())
+    assert counts == [9.0, 10.0, 11.0, 9.0]
+    p = sc.params(analytic.PAPER.replace(U_0=11.0))
+    sweep_cost.shared_references(sc, p, 1e-3, lambda: counts.append("again") or _refs())
+    assert "again" not in counts                # the most recent ones stay
+    monkeypatch.setattr(sweep_cost, "CACHE_BYTES", 0)
+    sweep_cost.clear_references()
+    for _ in range(2):
+        sweep_cost.shared_references(sc, p, 1e-3, lambda: counts.append("none kept") or _refs())
+    assert counts[-2:] == ["none kept", "none kept"]
+
+
+def test_shared_references_change_no_bit_of_the_rows(monkeypatch):
+    """A mu x U_0 map with its references shared across mu against the per-point path (every point
+    computing its own references, the cache off): every column, MuJoCo's and the analytic ones, equal."""
+    grid = {"mu": [5.0, 6.0], "U_0": [9.0, 12.0]}
+    spec = sw.make_spec("fig9", grid, t_end=1.0)
+    sweep_cost.clear_references()
+    with sw.quiet_mujoco():
+        shared = sw.run_chunk(spec, 0, spec.n_points)
+        monkeypatch.setattr(sweep_cost, "CACHE_BYTES", 0)
+        sweep_cost.clear_references()
+        alone = sw.run_chunk(spec, 0, spec.n_points)
+    assert [r["status"] for r in shared] == ["ok"] * 4
+    cols = sw.columns(spec)
+    for a, b in zip(shared, alone):
+        for c in cols:
+            assert a[c] == b[c] or (isinstance(a[c], float) and math.isnan(a[c]) and math.isnan(b[c])), (c, a[c], b[c])
+    # and the rows do differ between U_0 values: the test can see a wrong share
+    assert shared[0]["B_vs_rigid_m"] != shared[1]["B_vs_rigid_m"]
+
+
+# ---------------------------------------------------------------------------- the floor and the throughput figure
+
+
+def test_throughput_against_the_floor_is_arithmetic_on_its_inputs():
+    spec = sw.make_spec("fig9", {"mu": [5.0, 6.0]}, t_end=2.0)
+    tp = sweep_cost.throughput(spec, 8, 4.0, 2, 5000.0)
+    assert tp.steps == 8 * 2000
+    assert tp.steps_per_s_per_core == pytest.approx(2000.0)
+    assert tp.ratio == pytest.approx(0.4)
+    assert "0.40 x the floor" in tp.line() and "5,000 steps/s" in tp.line()
+    with pytest.raises(ValueError, match="a floor > 0"):
+        sweep_cost.Throughput(1, 1.0, 1, 0.0)
+
+
+def test_a_sweep_records_its_throughput_against_a_floor_measured_in_the_run(tmp_path):
+    spec = sw.make_spec("fig9", {"mu": [5.0, 6.0]}, t_end=0.2)
+    with clocking() as c:
+        oc = sw.run(spec, tmp_path / "S", progress=None, command=["test"])
+    tp = oc.throughput
+    assert tp is not None and tp.steps == 2 * 200 and tp.workers >= 1
+    assert tp.floor_steps_per_s > 0 and 0 < tp.ratio < 10
+    man = json.loads((tmp_path / "S" / sw.MANIFEST_NAME).read_text())
+    assert man["throughput"]["ratio_to_floor"] == pytest.approx(tp.ratio)
+    # the stages the benchmark's breakdown reads were all clocked
+    for k in ("floor", "references", "compare", "compare/physics", "mujoco", "predictions", "classification",
+              "writing", "report"):
+        assert c.seconds.get(k, 0) > 0, k
+    assert c.seconds["compare/physics"] < c.seconds["mujoco"] < c.seconds["compare"]
