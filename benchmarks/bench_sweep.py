@@ -276,12 +276,18 @@ def main(argv=None) -> int:
             res["breakdown"] = [breakdown("paper", g, workdir=tmp), breakdown("real", g, workdir=tmp),
                                 breakdown("real", g, converge=True, workdir=tmp)]
             if a.drake:
-                res["breakdown"].append(breakdown("real", g, simulators=("mujoco", "drake"), workdir=tmp))
-                alone, both = res["breakdown"][1], res["breakdown"][-1]
+                # Drake's point is some ten times MuJoCo's: two points, and MuJoCo alone on the same two
+                g2 = {"mu": [5.0, 6.0]}
+                alone = breakdown("real", g2, workdir=tmp)
+                both = breakdown("real", g2, simulators=("mujoco", "drake"), workdir=tmp)
+                res["breakdown"] += [alone, both]
                 res["drake_point_cost_vs_mujoco_alone"] = both["s_per_point"] / alone["s_per_point"]
             for b in res["breakdown"]:
                 if not a.json:
                     _print_breakdown(b)
+            if a.drake and not a.json:
+                print(f"a real-physics point with Drake as the second simulator costs "
+                      f"{res['drake_point_cost_vs_mujoco_alone']:.2f} x the point on MuJoCo alone")
         if a.maps:
             n = a.map_points
             maps = res["maps"] = {}
@@ -302,7 +308,8 @@ def main(argv=None) -> int:
                     print(f"map {k}: {m['points']} full-length fig9 points in {m['seconds']:.2f} s "
                           f"({m['s_per_point']:.3f} s a point): {m['steps_per_s_per_core']:,.0f} steps/s/core on "
                           f"{m['workers']} worker(s) = {m['ratio_to_floor']:.2f} x the floor "
-                          f"({m['floor_steps_per_s']:,.0f} steps/s on one core, measured in that map's run)")
+                          f"({m['floor_steps_per_s']:,.0f} steps/s on one core, measured in that map's run); per "
+                          f"CPU second " + (f"{m['cpu_ratio_to_floor']:.2f} x" if m["cpu_ratio_to_floor"] else "n/a"))
     res["targets_met"] = targets
     res["loadavg_1min_end"] = os.getloadavg()[0]
     if a.json:

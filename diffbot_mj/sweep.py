@@ -68,7 +68,7 @@ from analytic.params import ParameterError, names as param_names, parse_value
 
 from .errors import CheckFailed, Interrupted, UsageError
 from .stageclock import add as add_stage, stage
-from .sweep_cost import floor_rate, shared_references, throughput
+from .sweep_cost import cpu_seconds, floor_rate, shared_references, throughput
 
 STATUSES = ("ok", "diverged", "non_finite", "mujoco_warning", "error")
 RESULT_COLUMNS = ("x_B", "y_B", "alpha", "B_vs_rigid_m", "alpha_vs_rigid_rad", "B_vs_paper_m", "alpha_vs_paper_rad")
@@ -1180,7 +1180,7 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
                 bounds = [(a, min(a + size, n)) for a in range(done_rows, n, size)]
                 prog = SweepProgress(progress, n, done_rows)
                 floor = _floor(spec) if bounds else None
-                t_run = time.perf_counter()
+                t_run, cpu0 = time.perf_counter(), cpu_seconds()
                 cols = columns(spec)
                 with open(csv_path, "a", newline="") as fh:
                     for rows in engine.map_ordered(run_chunk if engine.in_process else run_chunk_quiet, spec, bounds):
@@ -1196,6 +1196,7 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
                             _write_manifest(work, man)
                         prog.update(rows[-1]["index"] + 1)
                 seconds = time.perf_counter() - t_run
+                cpu = cpu_seconds() - cpu0 if engine.in_process else None
         except BaseException as e0:
             from .errors import critical_enter, critical_leave, interrupt_in
 
@@ -1236,7 +1237,7 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
         oc = summ.outcome(n, seconds, eng_desc["name"])
         oc.startup_s, oc.computed, oc.resumed_from = startup, n - done_rows, done_rows
         if floor is not None:
-            oc.throughput = throughput(spec, oc.computed, seconds, engine.workers, floor)
+            oc.throughput = throughput(spec, oc.computed, seconds, engine.workers, floor, cpu)
         from .errors import critical_enter, critical_leave
         critical_enter()                 # the report, the manifest and the exchange are not cut by a signal
         try:
@@ -1258,7 +1259,7 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
         return oc
 
 
-def _floor(spec: SweepSpec) -> float | None:
+def _floor(spec: SweepSpec):
     """The floor's rollout rate (:func:`diffbot_mj.sweep_cost.floor_rate`) before the points, on this thread:
     None where point 0's robot cannot be built or the scenario has no open-loop inputs (its points say why)."""
     if spec.closed_loop:
@@ -1295,16 +1296,17 @@ def sweep(scenario: str, grid: dict[str, list[float]], params: Params | None = N
     rows: list[dict] = []
     with engine, quiet_mujoco():
         floor = _floor(spec)
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), cpu_seconds()
         size = default_chunk(spec.n_points, engine.workers)
         bounds = [(a, min(a + size, spec.n_points)) for a in range(0, spec.n_points, size)]
         for r in engine.map_ordered(run_chunk if engine.in_process else run_chunk_quiet, spec, bounds):
             rows += r
         seconds = time.perf_counter() - t0
+        cpu = cpu_seconds() - cpu0 if engine.in_process else None
     oc = _outcome_from_rows(rows, spec.n_points, seconds, engine.describe()["name"])
     oc.rows, oc.computed, oc.startup_s = rows, len(rows), engine.startup_s
     if floor is not None:
-        oc.throughput = throughput(spec, len(rows), seconds, engine.workers, floor)
+        oc.throughput = throughput(spec, len(rows), seconds, engine.workers, floor, cpu)
     return oc
 
 

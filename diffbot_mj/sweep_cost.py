@@ -20,6 +20,7 @@
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections import OrderedDict
@@ -30,7 +31,7 @@ import numpy as np
 from analytic import Params
 
 __all__ = ["UNUSED_BY_REFERENCES", "CACHE_BYTES", "FLOOR_STEPS", "reference_key", "shared_references",
-           "clear_references", "floor_rate", "Throughput", "throughput"]
+           "clear_references", "Floor", "floor_rate", "cpu_seconds", "Throughput", "throughput"]
 
 #: Params fields neither analytic model reads (tests/test_sweep_cost.py changes each and checks the references
 #: bit for bit): friction and gravity enter only the load predictions and MuJoCo; the rotor bodies, h_T and the
@@ -111,9 +112,26 @@ def clear_references() -> None:
         _CACHE.clear()
 
 
-def floor_rate(spec, index: int = 0, steps: int | None = None) -> float:
-    """The plugin robot's rollout rate on this thread [steps/s]: point ``index``'s robot settled at rest,
-    then ``steps`` (default ``min(n_steps, FLOOR_STEPS)``) steps of its inputs in one ``mujoco.rollout``."""
+@dataclass(frozen=True)
+class Floor:
+    """The floor's rollout: ``steps`` MuJoCo steps in ``wall_s`` seconds, ``cpu_s`` of them on this thread's CPU."""
+
+    steps: int
+    wall_s: float
+    cpu_s: float
+
+    @property
+    def steps_per_s(self) -> float:
+        return self.steps / self.wall_s
+
+    @property
+    def steps_per_cpu_s(self) -> float:
+        return self.steps / self.cpu_s if self.cpu_s > 0 else float("nan")
+
+
+def floor_rate(spec, index: int = 0, steps: int | None = None) -> Floor:
+    """The plugin robot's rollout on this thread: point ``index``'s robot settled at rest, then ``steps``
+    (default ``min(n_steps, FLOOR_STEPS)``) steps of its inputs in one ``mujoco.rollout``."""
     import mujoco
     from mujoco import rollout
 
@@ -131,9 +149,18 @@ def floor_rate(spec, index: int = 0, steps: int | None = None) -> float:
     U, _ = scenario_controls(sc, n, spec.dt)
     ctrl = np.zeros((n, bm.model.nu))
     ctrl[:, bm.ids["act_L"]], ctrl[:, bm.ids["act_P"]] = U[:n, 0], U[:n, 1]
-    t0 = time.perf_counter()
-    rollout.rollout(bm.model, mujoco.MjData(bm.model), s0[None], ctrl[None])
-    return n / (time.perf_counter() - t0)
+    d1 = mujoco.MjData(bm.model)
+    c0, t0 = time.thread_time(), time.perf_counter()
+    rollout.rollout(bm.model, d1, s0[None], ctrl[None])      # one thread: this one
+    return Floor(n, time.perf_counter() - t0, time.thread_time() - c0)
+
+
+def cpu_seconds() -> float:
+    """User + system CPU seconds of this process so far (every thread; not Ray's worker processes)."""
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime + ru.ru_stime
 
 
 @dataclass(frozen=True)
@@ -143,13 +170,19 @@ class Throughput:
     Attributes:
         steps: MuJoCo rollout steps of the points computed (n_steps each; settling not counted).
         seconds: sweep time of those points [s]; workers: the engine's threads or Ray workers.
-        floor_steps_per_s: :func:`floor_rate` of the same run [steps/s/core].
+        floor_steps_per_s: the floor's rollout rate on one core in the same run [steps/s].
+        cpu_seconds: CPU seconds this process got while the points ran (None: they ran in other
+            processes, Ray); floor_steps_per_cpu_s: the floor's steps per CPU second of its thread.
+            On a machine shared with other work, wall seconds x workers overstates the cores the map
+            had; per CPU second the two rates compare what each got.
     """
 
     steps: int
     seconds: float
     workers: int
     floor_steps_per_s: float
+    cpu_seconds: float | None = None
+    floor_steps_per_cpu_s: float | None = None
 
     def __post_init__(self):
         if self.steps < 0 or self.workers < 1 or not self.seconds >= 0 or not self.floor_steps_per_s > 0:
@@ -165,17 +198,28 @@ class Throughput:
         """Achieved steps/s/core over the floor's (1: every worker only steps)."""
         return self.steps_per_s_per_core / self.floor_steps_per_s
 
+    @property
+    def cpu_ratio(self) -> float | None:
+        """Steps per CPU second of the map over the floor's (None without both CPU times)."""
+        if not self.cpu_seconds or not self.floor_steps_per_cpu_s or not math.isfinite(self.floor_steps_per_cpu_s):
+            return None
+        return self.steps / self.cpu_seconds / self.floor_steps_per_cpu_s
+
     def line(self) -> str:
+        cpu = self.cpu_ratio
         return (f"throughput {self.steps_per_s_per_core:,.0f} MuJoCo steps/s per core on {self.workers} worker(s) "
                 f"= {self.ratio:.2f} x the floor (the plugin's own rollout: {self.floor_steps_per_s:,.0f} steps/s "
-                "on one core, this run)")
+                "on one core, this run)" + (f"; per CPU second this process got, {cpu:.2f} x" if cpu else ""))
 
     def as_dict(self) -> dict:
         return {"steps": self.steps, "seconds": self.seconds, "workers": self.workers,
                 "floor_steps_per_s": self.floor_steps_per_s, "steps_per_s_per_core": self.steps_per_s_per_core,
-                "ratio_to_floor": self.ratio}
+                "ratio_to_floor": self.ratio, "cpu_seconds": self.cpu_seconds,
+                "floor_steps_per_cpu_s": self.floor_steps_per_cpu_s, "cpu_ratio_to_floor": self.cpu_ratio}
 
 
-def throughput(spec, points: int, seconds: float, workers: int, floor_steps_per_s: float) -> Throughput:
+def throughput(spec, points: int, seconds: float, workers: int, floor: Floor,
+               cpu_seconds: float | None = None) -> Throughput:
     """The :class:`Throughput` of ``points`` points of ``spec`` computed in ``seconds`` on ``workers``."""
-    return Throughput(int(points) * spec.n_steps, float(seconds), int(workers), float(floor_steps_per_s))
+    return Throughput(int(points) * spec.n_steps, float(seconds), int(workers), floor.steps_per_s,
+                      cpu_seconds, floor.steps_per_cpu_s if cpu_seconds is not None else None)

@@ -216,11 +216,16 @@ def test_shared_references_change_no_bit_of_the_rows(monkeypatch):
 
 def test_throughput_against_the_floor_is_arithmetic_on_its_inputs():
     spec = sw.make_spec("fig9", {"mu": [5.0, 6.0]}, t_end=2.0)
-    tp = sweep_cost.throughput(spec, 8, 4.0, 2, 5000.0)
+    floor = sweep_cost.Floor(steps=1000, wall_s=0.2, cpu_s=0.1)          # 5,000 steps/s, 10,000 per CPU s
+    tp = sweep_cost.throughput(spec, 8, 4.0, 2, floor)
     assert tp.steps == 8 * 2000
     assert tp.steps_per_s_per_core == pytest.approx(2000.0)
     assert tp.ratio == pytest.approx(0.4)
-    assert "0.40 x the floor" in tp.line() and "5,000 steps/s" in tp.line()
+    assert tp.cpu_ratio is None
+    assert "0.40 x the floor" in tp.line() and "5,000 steps/s" in tp.line() and "CPU" not in tp.line()
+    tp = sweep_cost.throughput(spec, 8, 4.0, 2, floor, cpu_seconds=3.2)   # 5,000 steps per CPU s
+    assert tp.cpu_ratio == pytest.approx(0.5)
+    assert "per CPU second this process got, 0.50 x" in tp.line()
     with pytest.raises(ValueError, match="a floor > 0"):
         sweep_cost.Throughput(1, 1.0, 1, 0.0)
 
@@ -231,7 +236,7 @@ def test_a_sweep_records_its_throughput_against_a_floor_measured_in_the_run(tmp_
         oc = sw.run(spec, tmp_path / "S", progress=None, command=["test"])
     tp = oc.throughput
     assert tp is not None and tp.steps == 2 * 200 and tp.workers >= 1
-    assert tp.floor_steps_per_s > 0 and 0 < tp.ratio < 10
+    assert tp.floor_steps_per_s > 0 and 0 < tp.ratio < 10 and 0 < tp.cpu_ratio < 10
     man = json.loads((tmp_path / "S" / sw.MANIFEST_NAME).read_text())
     assert man["throughput"]["ratio_to_floor"] == pytest.approx(tp.ratio)
     # the stages the benchmark's breakdown reads were all clocked
