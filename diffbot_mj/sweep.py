@@ -1197,6 +1197,7 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
                         prog.update(rows[-1]["index"] + 1)
                 seconds = time.perf_counter() - t_run
                 cpu = cpu_seconds() - cpu0 if engine.in_process else None
+                floor = _floor(spec, floor)
         except BaseException as e0:
             from .errors import critical_enter, critical_leave, interrupt_in
 
@@ -1259,16 +1260,19 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
         return oc
 
 
-def _floor(spec: SweepSpec):
-    """The floor's rollout rate (:func:`diffbot_mj.sweep_cost.floor_rate`) before the points, on this thread:
-    None where point 0's robot cannot be built or the scenario has no open-loop inputs (its points say why)."""
+def _floor(spec: SweepSpec, before=None):
+    """The floor's rollout (:func:`diffbot_mj.sweep_cost.floor_rate`) on this thread, measured before the points
+    and again after them (``before`` given: the two together, so that a load that changes during the map
+    weighs on both sides): None where point 0's robot cannot be built or the scenario has no open-loop
+    inputs (its points say why)."""
     if spec.closed_loop:
         return None
     try:
         with one_blas_thread(), stage("floor"):
-            return floor_rate(spec)
+            now = floor_rate(spec)
     except (ValueError, RuntimeError, ArithmeticError):
-        return None
+        return before
+    return now if before is None else before.combined(now)
 
 
 def _now() -> str:
@@ -1303,6 +1307,7 @@ def sweep(scenario: str, grid: dict[str, list[float]], params: Params | None = N
             rows += r
         seconds = time.perf_counter() - t0
         cpu = cpu_seconds() - cpu0 if engine.in_process else None
+        floor = _floor(spec, floor)
     oc = _outcome_from_rows(rows, spec.n_points, seconds, engine.describe()["name"])
     oc.rows, oc.computed, oc.startup_s = rows, len(rows), engine.startup_s
     if floor is not None:

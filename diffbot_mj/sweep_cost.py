@@ -4,9 +4,9 @@
   floor is the plugin robot's own ``mujoco.rollout`` rate on one core, in steps
   per second, measured in the same run (:func:`floor_rate`: point 0's robot,
   settled, rolled out on the calling thread with nothing else of the sweep
-  running). A sweep's throughput is the MuJoCo steps its points took per second
-  of sweep time per worker; their ratio (:func:`throughput`) is 1 when every
-  worker does nothing but step, and the rest of a point (building, settling,
+  running, once before the points and once after them). A sweep's throughput
+  is the MuJoCo steps its points took per second of sweep time per worker;
+  their ratio (:func:`throughput`) is 1 when every worker does nothing but step, and the rest of a point (building, settling,
   recording, the references, predictions, classification, writing) is what
   keeps it below.
 * **Shared references**: the rigid-body and paper models do not read the fields
@@ -123,6 +123,10 @@ class Floor:
     @property
     def steps_per_s(self) -> float:
         return self.steps / self.wall_s
+
+    def combined(self, other: "Floor") -> "Floor":
+        """Both rollouts as one (their steps and seconds added)."""
+        return Floor(self.steps + other.steps, self.wall_s + other.wall_s, self.cpu_s + other.cpu_s)
 
     @property
     def steps_per_cpu_s(self) -> float:

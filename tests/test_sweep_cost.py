@@ -226,6 +226,8 @@ def test_throughput_against_the_floor_is_arithmetic_on_its_inputs():
     tp = sweep_cost.throughput(spec, 8, 4.0, 2, floor, cpu_seconds=3.2)   # 5,000 steps per CPU s
     assert tp.cpu_ratio == pytest.approx(0.5)
     assert "per CPU second this process got, 0.50 x" in tp.line()
+    both = floor.combined(sweep_cost.Floor(steps=1000, wall_s=0.3, cpu_s=0.3))
+    assert (both.steps, both.steps_per_s, both.steps_per_cpu_s) == (2000, pytest.approx(4000.0), pytest.approx(5000.0))
     with pytest.raises(ValueError, match="a floor > 0"):
         sweep_cost.Throughput(1, 1.0, 1, 0.0)
 
@@ -236,6 +238,7 @@ def test_a_sweep_records_its_throughput_against_a_floor_measured_in_the_run(tmp_
         oc = sw.run(spec, tmp_path / "S", progress=None, command=["test"])
     tp = oc.throughput
     assert tp is not None and tp.steps == 2 * 200 and tp.workers >= 1
+    assert c.calls["floor"] == 2                # before and after the points
     assert tp.floor_steps_per_s > 0 and 0 < tp.ratio < 10 and 0 < tp.cpu_ratio < 10
     man = json.loads((tmp_path / "S" / sw.MANIFEST_NAME).read_text())
     assert man["throughput"]["ratio_to_floor"] == pytest.approx(tp.ratio)
