@@ -583,6 +583,7 @@ def cmd_compare(args) -> int:
     _check_steps(float(n) * (1 + _CONVERGE_RUNS), args.max_steps, f"compare {args.scenario} at dt = {args.dt:g} s "
                  "(the run and its first event's convergence reruns)")
     csv_stride(args.dt, args.csv_hz)         # a bad --csv-hz fails before anything runs
+    video_seconds(args)                      # and a bad --video length
     _preflight_numbers(args, sc, params)
     with _stage("preflight (the model compiles and steps)"):
         _preflight_mujoco(sc, params, args.dt, integrator, motor, physics)
@@ -621,6 +622,7 @@ def cmd_compare(args) -> int:
 
         case_p = tgt.params(params) if tgt.name in analytic.CASES else None
         write_compare_outputs(res, od.path, args.dt, args.csv_hz, case_p)
+        videos = _compare_video(args, res, tgt, od.path, integrator, physics)
         from diffbot_mj.runlog import compare_entries
 
         entries = compare_entries(res)
@@ -638,12 +640,53 @@ def cmd_compare(args) -> int:
             _print_drake(res.metrics)
         final = od.out
         print(f"wrote {final / 'metrics.json'}, {final / 'trajectory.csv'}"
+              + "".join(f", {final / f.name}" for f in videos)
               + ("" if args.no_log else f", {final / 'run.mcap'} ({_layout_hint(od.path / 'run.mcap', final)})"))
         if not res.ok:
             for f in res.failures:
                 print(f"FAIL: {f}", file=sys.stderr)
             raise CheckFailed(f"compare {args.scenario}: {len(res.failures)} check(s) failed (listed above)")
     return 0
+
+
+#: allowed lengths of ``compare --video SECONDS`` [s of video]
+VIDEO_LENGTH = (1.0, 60.0)
+
+
+def video_seconds(args) -> tuple[float, float] | None:
+    """``--video [SECONDS]`` as the (min, max) video length [s] of render.video; None without ``--video``
+    (exit 2 for a length that is not a number in :data:`VIDEO_LENGTH`)."""
+    v = getattr(args, "video", None)
+    if v is None:
+        return None
+    from diffbot_mj import render
+
+    if v == "auto":
+        return render.VIDEO_SECONDS
+    try:
+        x = float(v)
+    except ValueError:
+        x = math.nan
+    if not VIDEO_LENGTH[0] <= x <= VIDEO_LENGTH[1]:
+        raise UsageError(f"--video {v!r}: the video's length in seconds; allowed {VIDEO_LENGTH[0]:g} <= SECONDS <= "
+                         f"{VIDEO_LENGTH[1]:g} (or no value: the run's length clamped to 10-20 s)")
+    return (x, x)
+
+
+def _compare_video(args, res, tgt, out: Path, integrator: str, physics: str) -> list[Path]:
+    """``compare --video``: the chase video, its poster and the top-down still into ``out``; [] without it."""
+    seconds = video_seconds(args)
+    if seconds is None:
+        return []
+    from diffbot_mj import render
+
+    figure = getattr(tgt, "figure", "") or getattr(tgt, "table", "")
+    name = f"case{tgt.name}" if tgt.name in analytic.CASES else tgt.name
+    with _stage("video (render and encode)"):
+        r = render.render_experiment(render.compare_job(res, name, figure, out, args.dt, integrator, physics,
+                                                        video_seconds=seconds))
+    log.debug("video: %d frames in %.1f s", r.frames, r.seconds)
+    return r.files + r.images
 
 
 def cmd_info(args) -> int:
@@ -949,6 +992,12 @@ def build_parser() -> argparse.ArgumentParser:
     _run_args(p)
     _live_args(p)
     _csv_hz_arg(p)
+    p.add_argument("--video", nargs="?", const="auto", default=None, metavar="SECONDS",
+                   help="also write DIR/NAME_chase.mp4 (960x544 at 30 fps: a camera following the MuJoCo robot, "
+                        "the analytic models or the closed loop's reference as outlined ghosts, an overview of the "
+                        "path), its last frame NAME_chase.png and, open loop, a top-down still NAME_topdown.png; "
+                        f"SECONDS: its length, {VIDEO_LENGTH[0]:g}-{VIDEO_LENGTH[1]:g} (default: the run's length "
+                        "clamped to 10-20 s)")
     _params_args(p)
     closedloop_cli.add_arguments(p)
     p.set_defaults(fn=cmd_compare)

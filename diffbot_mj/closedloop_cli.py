@@ -226,6 +226,7 @@ def cmd_compare(args, cli) -> int:
     from .outdir import OutputDir, write_json
 
     sc, params, p, opts = _prepare(args, cli)
+    cli.video_seconds(args)                  # a bad --video length fails before anything runs
     physics = cli._physics(args)
     integrator = args.integrator or "rk4"
     sims = cli._simulators(args.simulators)
@@ -258,8 +259,20 @@ def cmd_compare(args, cli) -> int:
         _write_log(args, out, {"mujoco": res.trajectory, **res.references,
                                **({"drake": res.drake} if res.drake is not None else {})}, p, sc, res.failures,
                    res.logs["mujoco"], "mujoco")
+        videos = []
+        seconds = cli.video_seconds(args)
+        if seconds is not None:
+            from . import render
+
+            with cli._stage("video (render and encode)"):
+                job = render.closed_loop_job(sc.name, out, res.trajectory, res.logs["mujoco"], p, args.dt, integrator,
+                                             title=render.video_title(sc.name, sc.figure, f"MuJoCo (--physics {physics})"),
+                                             video_seconds=seconds, physics=physics)
+                r = render.render_closed_loop(job)
+            videos = r.files + r.images
         print(res.table)
         print(f"wrote {final / 'metrics.json'}, {final / 'trajectory.csv'}, {final / 'controller.csv'}"
+              + "".join(f", {final / f.name}" for f in videos)
               + ("" if args.no_log else f", {final / 'run.mcap'}"))
         if not args.no_log:
             print(_layout_hint())

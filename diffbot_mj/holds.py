@@ -15,17 +15,18 @@ trusted: a MuJoCo warning, divergence, contacts that do not carry the weight):
 
 from __future__ import annotations
 
+import html
 from dataclasses import dataclass, field
 from pathlib import Path
 
 
 import analytic
-from analytic.conventions import DEFAULT_DT
+from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR
 from analytic import Params
 
 
 __all__ = ["real_physics_verdict", "RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge",
-           "events_side_by_side", "TRUST_CHECKS", "REAL_T_END", "VERDICT_T_END", "THREE_WAY_T_END", "validity_map",
+           "events_side_by_side", "TRUST_CHECKS", "REAL_T_END", "REAL_VIDEOS", "VERDICT_T_END", "THREE_WAY_T_END", "validity_map",
            "three_way_markdown"]
 
 
@@ -164,8 +165,30 @@ def _plot_loads(tr, pred, p: Params, path: Path, title: str) -> list[Path]:
     return _save_png_svg(fig, path)
 
 
-def run_holds(out: Path, params: Params, fast: bool, timer, progress) -> HoldsResult:
-    """Run the section into ``out/holds/`` (see the module doc)."""
+#: the real-physics runs with a video (``holds/NAME_real_chase.mp4``): fig9's robot rises onto its wheels
+#: and somersaults, the paper's model (a ghost) stays flat
+REAL_VIDEOS = ("fig9",)
+
+
+def _real_video(name: str, sc, p: Params, tr, T: float, d: Path, renders, images: list) -> None:
+    """Queue the video of a real-physics run on the main job's render worker: the MuJoCo robot of real parts
+    and the paper's model (its prediction for the same inputs) as a ghost."""
+    from . import render
+    from .run_all import VIDEO_SECONDS
+
+    paper = analytic.simulate(p, sc.u_L, sc.u_P, T, dt=1e-3, model="paper", alpha0=sc.alpha0)
+    job = render.RenderJob(f"{name}_real", d, {"mujoco": render.Track.from_trajectory(tr, p),
+                                                "paper": render.Track.from_trajectory(paper, p)},
+                           p, float(tr.t[1] - tr.t[0]), DEFAULT_INTEGRATOR, float(tr.t[-1]), video_seconds=VIDEO_SECONDS,
+                           title=render.video_title(name, sc.figure, "the robot of real parts (--physics real)"),
+                           physics="real", still=False)
+    pool, pending = renders
+    pending.append((pool.submit(job), images, []))
+
+
+def run_holds(out: Path, params: Params, fast: bool, timer, progress, renders=None) -> HoldsResult:
+    """Run the section into ``out/holds/`` (see the module doc); ``renders``: the main job's (pool, pending)
+    for the videos of :data:`REAL_VIDEOS`."""
     from analytic.limits import REAL_DEFAULTS
 
     from . import events as ev
@@ -188,8 +211,11 @@ def run_holds(out: Path, params: Params, fast: bool, timer, progress) -> HoldsRe
                                f"{name} on the robot of real parts (--physics real, mu = {p.mu:g}): "
                                "normal loads, predicted (dashed) and MuJoCo")
         failures += [f"holds {name} (real): {m}" for _, m in fails]
-        runs.append(RealRun(name, T, rows, note, [m for _, m in fails], [m for _, m in finds], imgs))
+        runs.append(RealRun(name, T, rows, note, [m for _, m in fails], [m for _, m in finds], list(imgs)))
         images += imgs
+        if renders is not None and name in REAL_VIDEOS:
+            # the poster joins the run's images when the worker is done (the report shows the video with it)
+            _real_video(name, sc, p, tr, T, d, renders, runs[-1].images)
         progress.step(f"holds: {name} on --physics real")
     verdict_runs = {}
     with timer("simulation"):
@@ -371,7 +397,15 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
         if r.findings:
             lines += ["What happened (findings):", ""] + [f"- {m}" for m in r.findings] + [""]
         lines += [f"Trust: {'the run can be trusted' if not r.failures else 'FAILED: ' + '; '.join(r.failures)}", ""]
-        png = [i for i in r.images if i.suffix == ".png"]
+        for i in (i for i in r.images if i.stem.endswith("_chase")):
+            mp4 = html.escape(str(i.with_suffix(".mp4").relative_to(out)), quote=True)
+            lines += [f"<video controls preload='metadata' width='960' height='544' "
+                      f"poster='{html.escape(str(i.relative_to(out)), quote=True)}'><source src='{mp4}' "
+                      f"type='video/mp4'><a href='{mp4}'>{i.with_suffix('.mp4').name}</a></video>", "",
+                      f"*{r.name} on the robot of real parts: the MuJoCo robot (solid blue) and the paper's model "
+                      "for the same inputs (green outline, dashed trails), the camera following the robot; the "
+                      "wheels' and caster's trails stop where they leave the floor.*", ""]
+        png = [i for i in r.images if i.suffix == ".png" and not i.stem.endswith("_chase")]
         for i in png:
             rel = i.relative_to(out)
             svg = rel.with_suffix(".svg")

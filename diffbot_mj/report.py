@@ -70,10 +70,12 @@ CAPTIONS = {
                  "rigid-body model and the paper's model, and MuJoCo's error against each",
     "_trajectory": "paths of the wheel contacts L, P, the caster K and the centre of gravity T in the plane",
     "_topdown": "orthographic MuJoCo render from above, with a scale bar and a legend: the robot at the end (solid) "
-                "and the start (faint), the analytic models as ghosts at their end poses, and the wheel, caster and "
-                "CoG traces of MuJoCo beside the rigid-body model's",
-    "_chase": "the last frame of the run's video (1280x720, 30 fps, H.264, linked under Files): the MuJoCo robot "
-              "solid, the analytic models as ghosts, the trails of both wheels and the caster, a clock and a legend",
+                "and the start (faint), the analytic models as outlines at their end poses (never over the robot), "
+                "and the wheel, caster and CoG traces of MuJoCo under the analytic models' narrower ones",
+    "_chase": "the last frame of the run's video (960x544, 30 fps, H.264, linked under Files): a camera following "
+              "the MuJoCo robot (solid blue), the analytic models as outlined ghosts around it, anti-aliased trails "
+              "of both wheels and the caster (the models' dashed), an overview of the whole path, each model's "
+              "distance from the robot, a clock and a legend",
 }
 
 #: where a run's MCAP log and the Foxglove layout are described
@@ -179,7 +181,7 @@ def render_markdown(out: Path, scenarios: list[ScenarioResult], steady: list[Ste
         for video in (f for f in s.files if Path(f).suffix == ".mp4"):
             poster = next((i for i in s.images if i.suffix == ".png" and i.stem.endswith("_chase")), None)
             rel = html.escape(os.path.relpath(video, out), quote=True)
-            w(f"\n<video controls preload='auto' width='1280' height='720'"
+            w(f"\n<video controls preload='auto' width='960' height='544'"
               + (f" poster='{html.escape(os.path.relpath(poster, out), quote=True)}'" if poster else "")
               + f"><source src='{rel}' type='video/mp4'><a href='{rel}'>{Path(video).name}</a></video>\n")
         vectors = {img.stem: img for img in s.images if img.suffix == ".svg"}

@@ -278,7 +278,8 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
         images += plots.plot_trajectory(mj_plot, d / f"{name}_trajectory", f"{name}: wheel, caster and CoG traces")
     tracks = {m: render.Track.from_trajectory(runs[m], p) for m in ("mujoco", "rigid", "paper")}
     job = render.RenderJob(name, d, tracks, p, dt, integrator, t_end, video=name in VIDEOS,
-                           video_seconds=VIDEO_SECONDS, title=f"{name} ({sc.figure}): MuJoCo vs the analytic models")
+                           video_seconds=VIDEO_SECONDS, title=render.video_title(name, sc.figure, "MuJoCo (solid) "
+                                                                                 "vs the analytic models"))
     _render(job, renders, timer, images, files)
     progress.step(f"{name}: plots and renders")
     with timer("logging"):
@@ -382,7 +383,7 @@ def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, wit
         steady = [run_case(c, out, params, fast, timer, progress, csv_hz=csv_hz, renders=renders) for c in cases]
         scen = [run_scenario(s, out, params, fast, timer, progress, csv_hz=csv_hz, renders=renders,
                              reference_csv=reference_csv) for s in scenarios]
-        holds = run_holds(out, params, fast, timer, progress) if with_holds else None
+        holds = run_holds(out, params, fast, timer, progress, renders=renders) if with_holds else None
         closed = None
         if with_closed:
             from .closedloop_section import run_closed_loop
