@@ -1,17 +1,18 @@
-"""Cost of a 1280x720 OSMesa frame per render setting, and of the video pipeline per frame.
+"""Cost of an OSMesa frame per render setting, and of the video pipeline per frame.
 
     MUJOCO_GL=osmesa .venv/bin/python benchmarks/bench_render.py [--frames 20] [--repeat 3] [--json out.json]
 
 The scene is the main job's video of fig10: the robot (solid) and two ghosts (the analytic
-models, translucent) on the floor, seen by the video's fixed camera (render.video_camera),
-1280x720. Every row is ms per frame (median of ``--frames`` frames, best of ``--repeat``)
+models) on the floor, seen by the video's chase camera (render.chase_camera) at its size
+(render.VIDEO_SIZE, 960x544). Every row is ms per frame (median of ``--frames`` frames, best of ``--repeat``)
 and its ratio to the baseline measured in the same run, MuJoCo's defaults (shadows,
 reflections, skybox on; 4 x multisampling): the ratios mean the same on another machine.
 
 Rows: each feature turned off alone, each of fog and haze turned on over all-off, all off
 (render.FAST, the main job's), all off rendering only the robots' box (what the video
-renders per frame, render.Offscreen.render_box), and the whole video pipeline per frame
-(render, composite over the painted floor, overlay, H.264 encoding by the bundled ffmpeg).
+renders per frame, render.Offscreen.render_box, render.geoms_box), and the whole video pipeline
+per frame (floor, grid and anti-aliased trails drawn, the robot rendered, the ghosts' outlines,
+overlays and inset, H.264 encoding by the bundled ffmpeg).
 """
 
 from __future__ import annotations
@@ -46,9 +47,7 @@ def scene():
     model = build_model(p).model
     tracks = {m: render.Track.from_trajectory(analytic.simulate_scenario("fig10", model=m, dt=0.01), p)
               for m in ("rigid", "paper")}
-    actors = [render.Actor(tracks["rigid"], render.MUJOCO_COLOUR, "MuJoCo", ghost=False),
-              render.Actor(tracks["rigid"], render.RIGID_COLOUR, "rigid"),
-              render.Actor(tracks["paper"], render.PAPER_COLOUR, "paper")]
+    actors = render.comparison_actors({"mujoco": tracks["rigid"], **tracks})
     return p, model, actors
 
 
@@ -56,24 +55,25 @@ def frame_ms(model, actors, p, settings: render.RenderSettings, frames: int, box
     """Median ms of ``frames`` renders (scene update, ghosts, render, read back) along the run."""
     render.ensure_framebuffer(model, W, H)
     settings.apply_model(model)
-    cam = render.video_camera(actors, W, H, model.vis.global_.fovy)
+    reach = render.robot_reach(model, p.r)
+    dist = render.chase_distance(reach[0], model.vis.global_.fovy)
     opt = mujoco.MjvOption()
     datas = [mujoco.MjData(model) for _ in actors]
     t_end = float(actors[0].track.col("t")[-1])
     rows = [a.track.at(np.linspace(0, t_end, frames + 1)) for a in actors]
-    reach = render.robot_reach(model, p.r)
     ts = []
+    iB = render.TRACK_COLUMNS.index("x_B")
     with render.Offscreen(model, W, H) as o:
-        o.update(datas[0], opt, cam, settings)
-        proj = render.projector(o.scene, W, H)
         for j in range(frames + 1):
             t0 = time.perf_counter()
             for dd, rw in zip(datas, rows):
                 dd.qpos[:] = render.qpos_from_row(model, rw[j], p.r)
                 mujoco.mj_forward(model, dd)
+            cam = render.chase_camera(np.r_[rows[0][j, iB:iB + 2], 0.05], dist)
             o.update(datas[0], opt, cam, settings)
             for a, dd in zip(actors[1:], datas[1:]):
                 render.add_robot(model, dd, o.scene, a.rgba, alpha=0.3)
+            proj = render.projector(o.scene, W, H)
             b = render.robots_box(proj, [rw[j] for rw in rows], W, H, reach) if box else (0, 0, W, H)
             o.render_box(*b)
             if j:                               # the first frame warms the context up
@@ -118,7 +118,7 @@ def main(argv=None) -> int:
                                                               for _ in range(a.repeat))
     ref = results[rows[0][0]]
     load = os.getloadavg()
-    print(f"1280x720 OSMesa, fig10 scene (robot + 2 ghosts); load average {load[0]:.2f} on {os.cpu_count()} cores")
+    print(f"{W}x{H} OSMesa, fig10 scene (robot + 2 ghosts); load average {load[0]:.2f} on {os.cpu_count()} cores")
     print(f"{'setting':45s} {'ms/frame':>9s} {'x baseline':>11s}")
     for k, v in results.items():
         print(f"{k:45s} {v:9.1f} {v / ref:11.3f}")

@@ -32,7 +32,7 @@ from .report import LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html,
 
 
 __all__ = ["REFERENCE_CSV", "REFERENCE_CSVS", "FAST_T_END", "SAMPLES_PER_TAU", "MODE_ALIVE", "VIDEOS",
-           "VIDEO_SECONDS", "plot_rate_hz", "default_stride", "steady_rows", "csv_rows", "write_compare_outputs",
+           "VIDEO_SECONDS", "EXTRA_VIDEO_SECONDS", "plot_rate_hz", "default_stride", "steady_rows", "csv_rows", "write_compare_outputs",
            "write_scenario_outputs", "Timer", "Progress", "run_scenario", "run_case", "run_all"]
 
 
@@ -48,12 +48,17 @@ SAMPLES_PER_TAU = 20
 MODE_ALIVE = 1e-4
 
 
-#: scenarios with a video (the others, and every case, get the top-down still only)
+#: scenarios with a video (the others, and every case, get the top-down still only; ``diffbot compare
+#: --scenario NAME --video`` makes any of them); the main job's other videos: the robot of real parts in
+#: fig9 (holds.REAL_VIDEOS) and the closed loop's square
 VIDEOS = ("fig9", "fig10")
-#: their length [s of video] at render.VIDEO_FPS: 10 s, the short end of the range, because a frame of the
-#: video pipeline costs 36 ms here at load 6 on 2 cores (benchmarks/bench_render.py), 300 frames ~11 s
-#: each, and the render worker must finish with the rest of the job
+#: their length [s of video] at render.VIDEO_FPS: 10 s, the short end of the range, because the render
+#: worker must finish with the rest of the job (benchmarks/bench_render.py: a frame of the chase video
+#: costs 1.2 x the old fixed camera's at 1280x720)
 VIDEO_SECONDS = (10.0, 10.0)
+#: the length of the main job's two other videos [s]: 8 s (240 frames) each, which the render worker
+#: pays for while the holds and closed-loop sections simulate
+EXTRA_VIDEO_SECONDS = (8.0, 8.0)
 
 
 def plot_rate_hz() -> float:

@@ -217,6 +217,13 @@ CASES: list[tuple[list[str], int, str]] = [
      r"--reference-csv: --only A runs no scenario, so there is no reference trajectory .*allowed with: fig10, fig8, "
      r"fig9"),
     (CMP + ["--reference-csv", "--out", "o"], 2, r"unrecognized arguments: --reference-csv"),
+    # --- compare --video [SECONDS]: a length in [1, 60] s, checked before anything runs; compare only
+    (CMP + ["--video", "0", "--out", "o"], 2, r"--video '0': the video's length in seconds; allowed 1 <= SECONDS <= 60"),
+    (CMP + ["--video=nan", "--out", "o"], 2, r"--video 'nan': .*allowed 1 <= SECONDS <= 60"),
+    (CMP + ["--video", "61", "--out", "o"], 2, r"--video '61': .*allowed 1 <= SECONDS <= 60"),
+    (["compare", "--scenario", "square", "--video", "abc", "--out", "o"], 2, r"--video 'abc': .*allowed 1 <= SECONDS"),
+    (CMP + ["--video", "5", "--video", "6", "--out", "o"], 2, r"--video is given twice"),
+    (SIM + ["--video", "--out", "o"], 2, r"unrecognized arguments: --video"),
     (SIM + ["--model", "mujoco", "--integrator", "implicit-fast", "--out", "o"], 2,
      r"argument --integrator: invalid choice: 'implicit-fast' \(choose from '?rk4'?, '?implicitfast'?, '?implicit'?, "
      r"'?euler'?\)"),

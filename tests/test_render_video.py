@@ -233,3 +233,26 @@ def test_a_somersault_is_drawn_the_way_it_turned(pitch):
     G = np.empty(9)
     mujoco.mju_quat2Mat(G, got)
     assert np.allclose(G, R, atol=1e-9), (pitch, G.reshape(3, 3), R.reshape(3, 3))
+
+
+def test_any_experiment_is_one_command_away(tmp_path):
+    """``diffbot compare --scenario NAME --video [SECONDS]``: the chase video, its poster and the still
+    (open loop: fig8, which the main job renders no video of; a closed loop: step_v, its reference the ghost)."""
+    from diffbot_run import run_in_process
+
+    r = run_in_process(["compare", "--scenario", "fig8", "--video", "2", "--no-log", "--out", "o"], tmp_path)
+    assert r.returncode == 0, r
+    out = tmp_path / "o"
+    for f in ("fig8_chase.mp4", "fig8_chase.png", "fig8_topdown.png"):
+        assert (out / f).stat().st_size > 0 and f"o/{f}" in r.stdout, (f, r.stdout)
+    meta, frames = read_video(out / "fig8_chase.mp4")
+    assert tuple(meta["size"]) == render.VIDEO_SIZE and len(frames) == 60, meta
+    boxes = list(render.video_layout(*meta["size"]).values())
+    for j in range(30, 60, 10):
+        rep = frame_report(frames[j], boxes, ("rigid", "paper"))
+        assert rep.robot_span >= 0.25 and rep.uncovered >= 0.5, (j, rep)
+        assert all(px >= TRAIL_MIN_PX for px in rep.trail_px.values()), (j, rep)
+    r = run_in_process(["compare", "--scenario", "step_v", "--video", "1", "--no-log", "--out", "c"], tmp_path)
+    assert r.returncode == 0, r
+    meta, frames = read_video(tmp_path / "c" / "step_v_chase.mp4")
+    assert len(frames) == 30 and frame_report(frames[-1], boxes, ("reference",)).robot_span >= 0.25

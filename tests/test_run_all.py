@@ -54,8 +54,40 @@ def test_every_scenario_artifact(fast_run, name):
     assert top.size == (640, 640)
     if name in VIDEOS:
         meta, frames = read_video(d / f"{name}_chase.mp4")
-        assert tuple(meta["size"]) == (1280, 720) and meta["fps"] == 30 and len(frames) == 300, meta
-        assert Image.open(d / f"{name}_chase.png").size == (1280, 720)
+        assert tuple(meta["size"]) == (960, 544) and meta["fps"] == 30 and len(frames) == 300, meta
+        assert Image.open(d / f"{name}_chase.png").size == (960, 544)
+
+
+#: the main job's videos and the colour classes of their ghosts (tests/video.py)
+MAIN_VIDEOS = {"fig9/fig9_chase.mp4": ("rigid", "paper"), "fig10/fig10_chase.mp4": ("rigid", "paper"),
+               "holds/fig9_real_chase.mp4": ("paper",), "closed_loop/square_chase.mp4": ("reference",)}
+
+
+@pytest.mark.parametrize("rel", list(MAIN_VIDEOS))
+def test_the_frame_test_on_the_main_jobs_videos(fast_run, rel):
+    """Every 10th frame: the MuJoCo robot, in its blue, spans at least a quarter of the frame height and at
+    least half of it is uncovered by any ghost; in every sampled frame of the second half (before it a
+    trail may still lie under the robot that leaves it) every trail colour is present. The robot of real
+    parts runs 1 s here (fast mode) and hardly leaves its first footprint: its own trail is judged on the
+    union of those frames (docs: a lifted wheel leaves no trail)."""
+    from diffbot_mj import render
+    from video import TRAIL_MIN_PX, frame_report
+
+    out, _ = fast_run
+    meta, frames = read_video(out / rel)
+    ghosts = MAIN_VIDEOS[rel]
+    boxes = list(render.video_layout(*meta["size"]).values())
+    assert tuple(meta["size"]) == render.VIDEO_SIZE and len(frames) >= 240, meta
+    reports = {j: frame_report(frames[j], boxes, ghosts) for j in range(0, len(frames), 10)}
+    for j, r in reports.items():
+        assert r.robot_span >= 0.25, (rel, j, r)
+        assert r.uncovered >= 0.5 and r.covered <= 0.5, (rel, j, r)
+    late = [r for j, r in reports.items() if j >= len(frames) // 2]
+    for c in ("robot",) + ghosts:
+        if rel.startswith("holds/") and c == "robot":
+            assert sum(r.trail_px[c] for r in late) >= TRAIL_MIN_PX, (rel, c, [r.trail_px for r in late])
+        else:
+            assert all(r.trail_px[c] >= TRAIL_MIN_PX for r in late), (rel, c, [r.trail_px for r in late])
 
 
 def test_report(fast_run):
@@ -364,7 +396,9 @@ def test_report_opens_in_a_headless_browser(fast_run):
     assert columns and all(len(set(rows)) == 1 for rows in columns), columns
     from diffbot_mj.run_all import VIDEOS as _videos
 
-    assert len(videos) == len(_videos) and all(v[1] >= 2 and v[2] for v in videos), videos
+    from diffbot_mj.holds import REAL_VIDEOS
+
+    assert len(videos) == len(_videos) + len(REAL_VIDEOS) and all(v[1] >= 2 and v[2] for v in videos), videos
     assert widths[0] <= widths[1], f"the page is {widths[0]} px wide at {widths[1]} px"
     # per scenario: dynamics, trajectory, top-down frame and chase video; plus the normal loads of the two
     # real-physics runs in "Where the paper's model holds"
