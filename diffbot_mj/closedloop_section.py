@@ -196,8 +196,7 @@ def run_closed_loop(out: Path, params, fast: bool, timer, progress, renders=None
 
         res = results["square"]
         job = render.closed_loop_job("square", d, res.trajectory, res.logs["mujoco"], p, 1e-3, "rk4",
-                                     title=render.video_title("square", sq.figure, "the controller designed on "
-                                                              "(16)-(18), MuJoCo (paper world)"),
+                                     title=render.video_title("square", sq.figure),
                                      video_seconds=EXTRA_VIDEO_SECONDS)
         renders[1].append((renders[0].submit_closed_loop(job), sec.images, sec.files))
     return sec

@@ -1083,8 +1083,9 @@ def _fmt_off(d: float) -> str:
 def video(model: mujoco.MjModel, actors: list[Actor], path: str | Path, t_end: float, r: float, *,
           fps: int = VIDEO_FPS, size: tuple[int, int] = VIDEO_SIZE, seconds: tuple[float, float] = VIDEO_SECONDS,
           settings: RenderSettings = FAST, title: str | None = None, elevation: float = CHASE_ELEVATION,
-          crf: int = 23, preset: str = "veryfast") -> VideoInfo:
-    """Render the actors over [0, t_end] into an H.264 MP4 (yuv420p, +faststart: plays in browsers).
+          crf: int = 27, preset: str = "veryfast") -> VideoInfo:
+    """Render the actors over [0, t_end] into an H.264 MP4 (yuv420p, +faststart: plays in browsers; crf 27:
+    a moving camera makes every frame new, and the flat colours stay clean at 0.52 x the bytes of crf 23).
 
     The camera follows the first actor that is not a ghost (the solid robot, drawn in its legend colour)
     at a distance where the robot spans about a third of the frame height (:data:`CHASE_FILL`). Per

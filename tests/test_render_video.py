@@ -55,7 +55,7 @@ def test_file_is_what_was_asked(made):
 
 
 def test_frames_from_the_file_match_the_render(made):
-    # the poster is the last frame as rendered; H.264 at crf 23 keeps it within a few levels on average
+    # the poster is the last frame as rendered; H.264 at crf 27 keeps it within a few levels on average
     _, _, info, _, frames = made
     err = np.abs(frames[-1].astype(int) - info.poster.astype(int))
     # measured: mean 1.2 levels (the grid lines and the text ring); 3 leaves room for another x264 build

@@ -58,36 +58,39 @@ def test_every_scenario_artifact(fast_run, name):
         assert Image.open(d / f"{name}_chase.png").size == (960, 544)
 
 
-#: the main job's videos and the colour classes of their ghosts (tests/video.py)
-MAIN_VIDEOS = {"fig9/fig9_chase.mp4": ("rigid", "paper"), "fig10/fig10_chase.mp4": ("rigid", "paper"),
-               "holds/fig9_real_chase.mp4": ("paper",), "closed_loop/square_chase.mp4": ("reference",)}
+#: the main job's videos, the colour classes of their ghosts (tests/video.py), and whether the fast run is
+#: long enough for every trail to leave the robot's footprint in each frame of its last third: fig10 (12 s)
+#: and the square (6 s) are; fig9 (2 s; turning on the spot) and the robot of real parts (1 s, rising onto
+#: its wheels) hardly leave it, so their trails are judged on those frames together
+MAIN_VIDEOS = {"fig9/fig9_chase.mp4": (("rigid", "paper"), False),
+               "fig10/fig10_chase.mp4": (("rigid", "paper"), True),
+               "holds/fig9_real_chase.mp4": (("paper",), False),
+               "closed_loop/square_chase.mp4": (("reference",), True)}
 
 
 @pytest.mark.parametrize("rel", list(MAIN_VIDEOS))
 def test_the_frame_test_on_the_main_jobs_videos(fast_run, rel):
     """Every 10th frame: the MuJoCo robot, in its blue, spans at least a quarter of the frame height and at
-    least half of it is uncovered by any ghost; in every sampled frame of the second half (before it a
-    trail may still lie under the robot that leaves it) every trail colour is present. The robot of real
-    parts runs 1 s here (fast mode) and hardly leaves its first footprint: its own trail is judged on the
-    union of those frames (docs: a lifted wheel leaves no trail)."""
+    least half of it is uncovered by any ghost; every trail colour is present in the frames of the last
+    third (see MAIN_VIDEOS)."""
     from diffbot_mj import render
     from video import TRAIL_MIN_PX, frame_report
 
     out, _ = fast_run
     meta, frames = read_video(out / rel)
-    ghosts = MAIN_VIDEOS[rel]
+    ghosts, per_frame = MAIN_VIDEOS[rel]
     boxes = list(render.video_layout(*meta["size"]).values())
     assert tuple(meta["size"]) == render.VIDEO_SIZE and len(frames) >= 240, meta
     reports = {j: frame_report(frames[j], boxes, ghosts) for j in range(0, len(frames), 10)}
     for j, r in reports.items():
         assert r.robot_span >= 0.25, (rel, j, r)
         assert r.uncovered >= 0.5 and r.covered <= 0.5, (rel, j, r)
-    late = [r for j, r in reports.items() if j >= len(frames) // 2]
+    late = [r.trail_px for j, r in reports.items() if j >= 2 * len(frames) // 3]
     for c in ("robot",) + ghosts:
-        if rel.startswith("holds/") and c == "robot":
-            assert sum(r.trail_px[c] for r in late) >= TRAIL_MIN_PX, (rel, c, [r.trail_px for r in late])
+        if per_frame:
+            assert all(t[c] >= TRAIL_MIN_PX for t in late), (rel, c, late)
         else:
-            assert all(r.trail_px[c] >= TRAIL_MIN_PX for r in late), (rel, c, [r.trail_px for r in late])
+            assert sum(t[c] for t in late) >= TRAIL_MIN_PX, (rel, c, late)
 
 
 def test_report(fast_run):

@@ -7,8 +7,11 @@ its neighbours, so each class asks for a lead of one channel group over the rest
 * robot blue (the MuJoCo robot and its trails): blue leads red and green by > 50. Measured on the main
   job's videos: the robot's darkest lit face leads by 95, the floor and grid by 0-6.
 * rigid orange: red leads blue by > 120 and green by > 50 (the colour is 255, 140, 0).
-* paper green: green leads red and blue by > 80 (13, 204, 38).
-* reference magenta: red and blue lead green by > 80 (204, 26, 179).
+* paper green: green leads red and blue by > 50 (13, 204, 38).
+* reference magenta: red and blue lead green by > 50 (204, 26, 179).
+
+No other colour of a frame comes near these: the floor and grid lead by 0-6, the robot's blue and the
+rigid orange lead the other way, and a blur of the two (their mean, 140, 108, 128) leads by none.
 """
 
 from __future__ import annotations
@@ -43,17 +46,17 @@ def colour_mask(img: np.ndarray, cls: str) -> np.ndarray:
     if cls == "rigid":
         return (r - b > 120) & (r - g > 50)
     if cls == "paper":
-        return g - np.maximum(r, b) > 80
+        return g - np.maximum(r, b) > 50
     if cls == "reference":
-        return np.minimum(r, b) - g > 80
+        return np.minimum(r, b) - g > 50
     raise ValueError(f"colour class {cls!r}; known: {', '.join(CLASSES)}")
 
 
 #: a trail colour counts as present with at least this many pixels of its class in the main view, off the
-#: robot and the ghosts' outlines around it. Measured: the fewest in a sampled frame of the main job's
-#: videos was 211 (fig9's paper trail, 3 px wide and dashed 6 mm on, 18 mm off); outlines add none, as
-#: they lie within OUTLINE_PX of the robot where the models agree
-TRAIL_MIN_PX = 40
+#: robot and the ghosts' outlines around it. Nothing else makes them: in frames where every trail still
+#: lies under the robot each class counts 0 (fig9's fast run, frames 170-190); a 4-pixel dashed trail
+#: leaving the robot counts 40-60 in its first frames and hundreds after
+TRAIL_MIN_PX = 20
 #: how far around the robot's silhouette a ghost's outline may reach [pixels] (its halo is at most 5)
 OUTLINE_PX = 12
 
