@@ -32,7 +32,7 @@ from .outdir import OutputDir, json_safe, signals_raise, write_atomic
 
 __all__ = ["run_one", "DEFAULT_MAX_MEMORY_GB", "DEFAULT_MAX_STEPS", "STEPS_PER_S", "version_text", "cmd_params",
            "cmd_steady_state", "cmd_simulate", "cmd_compare", "cmd_info", "cmd_recover", "cmd_sweep", "cmd_reproduce",
-           "cmd_run_all", "build_parser", "main"]
+           "cmd_run_all", "build_parser", "main", "VIDEO_LENGTH", "video_seconds"]
 
 
 log = logging.getLogger("diffbot_mj")

@@ -192,12 +192,11 @@ def run_closed_loop(out: Path, params, fast: bool, timer, progress, renders=None
         sec.images += _plot_paths(results["square"], real, d / "square_paths")
     if renders is not None:
         from . import render
-        from .run_all import EXTRA_VIDEO_SECONDS
 
         res = results["square"]
         job = render.closed_loop_job("square", d, res.trajectory, res.logs["mujoco"], p, 1e-3, "rk4",
                                      title=render.video_title("square", sq.figure),
-                                     video_seconds=EXTRA_VIDEO_SECONDS)
+                                     video_seconds=render.EXTRA_VIDEO_SECONDS)
         renders[1].append((renders[0].submit_closed_loop(job), sec.images, sec.files))
     return sec
 

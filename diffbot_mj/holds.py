@@ -174,12 +174,11 @@ def _real_video(name: str, sc, p: Params, tr, T: float, d: Path, renders, images
     """Queue the video of a real-physics run on the main job's render worker: the MuJoCo robot of real parts
     and the paper's model (its prediction for the same inputs) as a ghost."""
     from . import render
-    from .run_all import EXTRA_VIDEO_SECONDS
 
     paper = analytic.simulate(p, sc.u_L, sc.u_P, T, dt=1e-3, model="paper", alpha0=sc.alpha0)
     job = render.RenderJob(f"{name}_real", d, {"mujoco": render.Track.from_trajectory(tr, p),
                                                 "paper": render.Track.from_trajectory(paper, p)},
-                           p, float(tr.t[1] - tr.t[0]), DEFAULT_INTEGRATOR, float(tr.t[-1]), video_seconds=EXTRA_VIDEO_SECONDS,
+                           p, float(tr.t[1] - tr.t[0]), DEFAULT_INTEGRATOR, float(tr.t[-1]), video_seconds=render.EXTRA_VIDEO_SECONDS,
                            title=render.video_title(name, sc.figure, "the robot of real parts (--physics real)"),
                            physics="real", still=False)
     pool, pending = renders

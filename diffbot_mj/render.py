@@ -29,7 +29,7 @@ from analytic import Trajectory
 
 
 __all__ = ["MUJOCO_TRACE", "COG_TRACE", "ANALYTIC_TRACE", "MUJOCO_COLOUR", "RIGID_COLOUR", "PAPER_COLOUR",
-           "GHOST_SCALE", "VIDEO_SIZE", "VIDEO_FPS", "VIDEO_SECONDS", "RenderSettings", "MUJOCO_DEFAULTS", "FAST",
+           "GHOST_SCALE", "VIDEO_SIZE", "VIDEO_FPS", "VIDEO_SECONDS", "EXTRA_VIDEO_SECONDS", "RenderSettings", "MUJOCO_DEFAULTS", "FAST",
            "Projector", "projector", "wheel_angles", "TRACK_COLUMNS", "Track", "qpos_from_row",
            "light_gain", "add_robot", "ensure_framebuffer", "topdown", "nice_length", "Box", "Overlay", "annotate",
            "text_patch", "Actor", "TRAILS", "CHASE_ELEVATION", "CHASE_FILL", "FLOOR_RGB", "GRID_RGB", "SHADOW_RGB",
@@ -58,6 +58,9 @@ VIDEO_SIZE = (960, 544)
 VIDEO_FPS = 30
 #: a video lasts the simulated time, clamped to this range [s] of video time
 VIDEO_SECONDS = (10.0, 20.0)
+#: the length of the main job's videos beyond the comparisons' (the robot of real parts, the closed loop's
+#: square) [s]: 8 s (240 frames) each, which the render worker pays for while those sections simulate
+EXTRA_VIDEO_SECONDS = (8.0, 8.0)
 
 
 @dataclass(frozen=True)

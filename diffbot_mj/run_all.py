@@ -32,7 +32,7 @@ from .report import LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html,
 
 
 __all__ = ["REFERENCE_CSV", "REFERENCE_CSVS", "FAST_T_END", "SAMPLES_PER_TAU", "MODE_ALIVE", "VIDEOS",
-           "VIDEO_SECONDS", "EXTRA_VIDEO_SECONDS", "plot_rate_hz", "default_stride", "steady_rows", "csv_rows", "write_compare_outputs",
+           "VIDEO_SECONDS", "plot_rate_hz", "default_stride", "steady_rows", "csv_rows", "write_compare_outputs",
            "write_scenario_outputs", "Timer", "Progress", "run_scenario", "run_case", "run_all"]
 
 
@@ -56,9 +56,7 @@ VIDEOS = ("fig9", "fig10")
 #: worker must finish with the rest of the job (benchmarks/bench_render.py: a frame of the chase video
 #: costs 1.2 x the old fixed camera's at 1280x720)
 VIDEO_SECONDS = (10.0, 10.0)
-#: the length of the main job's two other videos [s]: 8 s (240 frames) each, which the render worker
-#: pays for while the holds and closed-loop sections simulate
-EXTRA_VIDEO_SECONDS = (8.0, 8.0)
+#: the main job's two other videos last render.EXTRA_VIDEO_SECONDS
 
 
 def plot_rate_hz() -> float:
