@@ -398,7 +398,7 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
         lines += [f"Trust: {'the run can be trusted' if not r.failures else 'FAILED: ' + '; '.join(r.failures)}", ""]
         for i in (i for i in r.images if i.stem.endswith("_chase")):
             mp4 = html.escape(str(i.with_suffix(".mp4").relative_to(out)), quote=True)
-            lines += [f"<video controls preload='metadata' width='960' height='544' "
+            lines += [f"<video controls preload='auto' width='960' height='544' "
                       f"poster='{html.escape(str(i.relative_to(out)), quote=True)}'><source src='{mp4}' "
                       f"type='video/mp4'><a href='{mp4}'>{i.with_suffix('.mp4').name}</a></video>", "",
                       f"*{r.name} on the robot of real parts: the MuJoCo robot (solid blue) and the paper's model "

@@ -1,12 +1,15 @@
 """Offscreen renders with MuJoCo's own renderer (OSMesa on a machine without a display).
 
 * :func:`topdown` — an orthographic top view like the paper's trajectory figures:
-  the MuJoCo robot at its final pose (solid) and start pose (translucent), the
-  analytic models as tinted ghosts at their final poses, and every trace;
-  :func:`annotate` adds a scale bar, a legend and a clock (Pillow).
+  the MuJoCo robot at its final pose (solid, in its legend blue) and start pose
+  (translucent), the analytic models as outlines around it at their final poses,
+  and every trace (the models' narrower, on top); :func:`annotate` adds a scale
+  bar, a legend and a clock (Pillow).
 * :func:`video` — an H.264 MP4 (the ffmpeg bundled by ``imageio-ffmpeg``) of
-  several :class:`Actor` s at once: the MuJoCo robot solid, the analytic models
-  as ghosts, each with growing trails of both wheels and the caster.
+  several :class:`Actor` s at once, seen by a camera that follows the MuJoCo
+  robot (solid, blue); the analytic models as outlined ghosts that never cover
+  it, each with growing anti-aliased trails of both wheels and the caster (the
+  models' dashed), an overview inset of the whole path and a legend.
 * :func:`render_experiment` — the main job's renders of one experiment, run in
   a worker process by :class:`RenderPool` while the main process simulates.
 
