@@ -49,12 +49,15 @@ SAMPLES_PER_TAU = 20
 MODE_ALIVE = 1e-4
 
 
-#: scenarios with a video (the others, and every case, get the top-down still only)
+#: scenarios with a video (the others, and every case, get the top-down still only; ``diffbot compare
+#: --scenario NAME --video`` makes any of them); the main job's other videos: the robot of real parts in
+#: fig9 (holds.REAL_VIDEOS) and the closed loop's square
 VIDEOS = ("fig9", "fig10")
-#: their length [s of video] at render.VIDEO_FPS: 10 s, the short end of the range, because a frame of the
-#: video pipeline costs 36 ms here at load 6 on 2 cores (benchmarks/bench_render.py), 300 frames ~11 s
-#: each, and the render worker must finish with the rest of the job
+#: their length [s of video] at render.VIDEO_FPS: 10 s, the short end of the range, because the render
+#: worker must finish with the rest of the job (benchmarks/bench_render.py: a frame of the chase video
+#: costs 1.2 x the old fixed camera's at 1280x720)
 VIDEO_SECONDS = (10.0, 10.0)
+#: the main job's two other videos last render.EXTRA_VIDEO_SECONDS
 
 
 def plot_rate_hz() -> float:
@@ -282,7 +285,8 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
         images += plots.plot_trajectory(mj_plot, d / f"{name}_trajectory", f"{name}: wheel, caster and CoG traces")
     tracks = {m: render.Track.from_trajectory(runs[m], p) for m in ("mujoco", "rigid", "paper")}
     job = render.RenderJob(name, d, tracks, p, dt, integrator, t_end, video=name in VIDEOS,
-                           video_seconds=VIDEO_SECONDS, title=f"{name} ({sc.figure}): MuJoCo vs the analytic models")
+                           video_seconds=VIDEO_SECONDS, title=render.video_title(name, sc.figure, "MuJoCo (solid) "
+                                                                                 "vs the analytic models"))
     _render(job, renders, timer, images, files)
     progress.step(f"{name}: plots and renders")
     with timer("logging"):
@@ -381,7 +385,7 @@ def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, wit
         steady = [run_case(c, out, params, fast, timer, progress, csv_hz=csv_hz, renders=renders) for c in cases]
         scen = [run_scenario(s, out, params, fast, timer, progress, csv_hz=csv_hz, renders=renders,
                              reference_csv=reference_csv) for s in scenarios]
-        holds = run_holds(out, params, fast, timer, progress) if with_holds else None
+        holds = run_holds(out, params, fast, timer, progress, renders=renders) if with_holds else None
         closed = None
         if with_closed:
             from .closedloop_section import run_closed_loop

@@ -54,8 +54,43 @@ def test_every_scenario_artifact(fast_run, name):
     assert top.size == (640, 640)
     if name in VIDEOS:
         meta, frames = read_video(d / f"{name}_chase.mp4")
-        assert tuple(meta["size"]) == (1280, 720) and meta["fps"] == 30 and len(frames) == 300, meta
-        assert Image.open(d / f"{name}_chase.png").size == (1280, 720)
+        assert tuple(meta["size"]) == (960, 544) and meta["fps"] == 30 and len(frames) == 300, meta
+        assert Image.open(d / f"{name}_chase.png").size == (960, 544)
+
+
+#: the main job's videos, the colour classes of their ghosts (tests/video.py), and whether the fast run is
+#: long enough for every trail to leave the robot's footprint in each frame of its last third: fig10 (12 s)
+#: and the square (6 s) are; fig9 (2 s; turning on the spot) and the robot of real parts (1 s, rising onto
+#: its wheels) hardly leave it, so their trails are judged on those frames together
+MAIN_VIDEOS = {"fig9/fig9_chase.mp4": (("rigid", "paper"), False),
+               "fig10/fig10_chase.mp4": (("rigid", "paper"), True),
+               "holds/fig9_real_chase.mp4": (("paper",), False),
+               "closed_loop/square_chase.mp4": (("reference",), True)}
+
+
+@pytest.mark.parametrize("rel", list(MAIN_VIDEOS))
+def test_the_frame_test_on_the_main_jobs_videos(fast_run, rel):
+    """Every 10th frame: the MuJoCo robot, in its blue, spans at least a quarter of the frame height and at
+    least half of it is uncovered by any ghost; every trail colour is present in the frames of the last
+    third (see MAIN_VIDEOS)."""
+    from diffbot_mj import render
+    from video import TRAIL_MIN_PX, frame_report
+
+    out, _ = fast_run
+    meta, frames = read_video(out / rel)
+    ghosts, per_frame = MAIN_VIDEOS[rel]
+    boxes = list(render.video_layout(*meta["size"]).values())
+    assert tuple(meta["size"]) == render.VIDEO_SIZE and len(frames) >= 240, meta
+    reports = {j: frame_report(frames[j], boxes, ghosts) for j in range(0, len(frames), 10)}
+    for j, r in reports.items():
+        assert r.robot_span >= 0.25, (rel, j, r)
+        assert r.uncovered >= 0.5 and r.covered <= 0.5, (rel, j, r)
+    late = [r.trail_px for j, r in reports.items() if j >= 2 * len(frames) // 3]
+    for c in ("robot",) + ghosts:
+        if per_frame:
+            assert all(t[c] >= TRAIL_MIN_PX for t in late), (rel, c, late)
+        else:
+            assert sum(t[c] for t in late) >= TRAIL_MIN_PX, (rel, c, late)
 
 
 def test_report(fast_run):
@@ -371,7 +406,9 @@ def test_report_opens_in_a_headless_browser(fast_run):
     assert columns and all(len(set(rows)) == 1 for rows in columns), columns
     from diffbot_mj.run_all import VIDEOS as _videos
 
-    assert len(videos) == len(_videos) and all(v[1] >= 2 and v[2] for v in videos), videos
+    from diffbot_mj.holds import REAL_VIDEOS
+
+    assert len(videos) == len(_videos) + len(REAL_VIDEOS) and all(v[1] >= 2 and v[2] for v in videos), videos
     assert widths[0] <= widths[1], f"the page is {widths[0]} px wide at {widths[1]} px"
     # per scenario: dynamics, trajectory, top-down frame and chase video; plus the normal loads of the two
     # real-physics runs in "Where the paper's model holds"
