@@ -31,7 +31,7 @@ import math
 from dataclasses import dataclass, field, fields
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import brentq, least_squares
 from scipy.signal import lfilter
 
 from scipy import stats
@@ -63,6 +63,20 @@ NOT_IN_MODEL: dict[str, str] = {
 }
 #: z for a two-sided 95 % interval (the residual count is ~1e4, so the t quantile equals it to 1e-4).
 Z95 = 1.959963984540054
+
+
+def _coverage_at_bias(b: float) -> float:
+    """Coverage of a +-Z95 standard-error interval whose centre is b standard errors off the truth."""
+    return float(stats.norm.cdf(Z95 - b) - stats.norm.cdf(-Z95 - b))
+
+
+#: Coverage a 95 % interval must keep under a known model simplification (the low end of the 90-98 % band
+#: the intervals are held to over replicates).
+MIN_COVERAGE = 0.90
+#: The largest shift of an estimate [standard errors] that keeps its 95 % interval's coverage at
+#: MIN_COVERAGE: 0.652 (solved here, not written in). A paper-model fit whose omitted centre-of-gravity
+#: terms move an estimate by more is ``model_error``.
+MAX_BIAS_SE = float(brentq(lambda b: _coverage_at_bias(b) - MIN_COVERAGE, 0.0, Z95))
 
 
 class IdentifyError(ValueError):
@@ -193,6 +207,9 @@ class FitResult:
             test that the two fits' estimates differ by no more than their covariances allow.
         noiseless: the residual is below :data:`analytic.residuals.NOISELESS` of every signal's peak.
         covariance: (q, q) of the free then the nuisance parameters [SI] (NaN where not identified).
+        omitted: a paper-model fit with m l_T != 0: how far the centre-of-gravity terms the model drops
+            move each estimate on this log, in standard errors (``shift_se``), and the most powerful
+            residual test's chance to see them (``detect_power``); empty otherwise (:func:`_omitted_cog`).
     """
 
     model: str
@@ -222,6 +239,7 @@ class FitResult:
     holdout: dict = field(default_factory=dict)
     noiseless: bool = False
     covariance: np.ndarray | None = field(default=None, repr=False)
+    omitted: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -694,6 +712,25 @@ def fit(log: LogData, start: Params, free, model: str = "paper", *, nuisance=(),
                         for c, f in bad)
                     + "; the intervals assume the model is right, so they are not to be trusted: "
                     "check sensor offsets and gains (--nuisance), the geometry and the model")
+    omitted: dict = {}
+    if checks and not noiseless:
+        omitted = _omitted_cog(prob, theta, p_hat, U, S, Vt, rank, d, stderr)
+        if omitted.get("failed"):
+            if "model_error" not in codes:
+                codes.append("model_error")
+            worst = max(omitted["shift_se"], key=lambda n_: abs(omitted["shift_se"][n_]))
+            messages.append(
+                f"model_error: the paper model leaves out the centre-of-gravity terms of m*l_T = "
+                f"{omitted['m_l_T']:.4g} kg m (m = {p_hat.m:.4g} kg, l_T = {p_hat.l_T:.4g} m in the parameters); on "
+                "this log they move " + ", ".join(
+                    f"{n_} by {z:+.3g}" for n_, z in omitted["shift_se"].items() if abs(z) > MAX_BIAS_SE)
+                + f" standard errors (allowed {MAX_BIAS_SE:.3g}, where a 95 % interval still covers the truth "
+                f"{MIN_COVERAGE:.0%} of the time; at {abs(omitted['shift_se'][worst]):.3g} it covers "
+                f"{_coverage_at_bias(abs(omitted['shift_se'][worst])):.1%}). The residual cannot show it: the part "
+                f"of it no parameter absorbs is {math.sqrt(omitted['noncentrality']):.3g} noise standard "
+                f"deviations over the whole log, which the most powerful test at level {FAMILY_ALPHA:g} detects "
+                f"with probability {omitted['detect_power']:.2g}. Fit with --model rigid (or set l_T = 0 if "
+                "the centre of gravity is on the wheel axle)")
     nuis_est = {n: float(est[prob.n_phys + j]) for j, n in enumerate(nz)}
     keep = np.arange(prob.n_phys)
     return FitResult(
@@ -705,7 +742,49 @@ def fit(log: LogData, start: Params, free, model: str = "paper", *, nuisance=(),
         status="+".join(codes) if codes else "ok", messages=tuple(messages), n_residuals=N,
         nfev=prob.nfev, reweights=reweights, fitted=Y, nuisance=nz, nuisance_estimates=nuis_est,
         nuisance_stderr={n: stderr[n] for n in nz}, nuisance_interval95={n: interval[n] for n in nz},
-        checks=sig_checks, holdout=hold, noiseless=noiseless, covariance=cov_nan)
+        checks=sig_checks, holdout=hold, noiseless=noiseless, covariance=cov_nan, omitted=omitted)
+
+
+def _omitted_cog(prob: FitProblem, theta: np.ndarray, p_hat: Params, U: np.ndarray,
+                 S: np.ndarray, Vt: np.ndarray, rank: int, d: np.ndarray, stderr: dict) -> dict:
+    """How far the centre-of-gravity terms the paper model drops move a paper-model estimate on this log.
+
+    The paper model is the rigid one at l_T = 0 (analytic.rigid): with m l_T != 0 in the parameters it is
+    a known simplification. If the log follows the rigid model, the paper fit's data carry, on top of
+    the paper signals, the difference D = rigid - paper at the estimate; linearised, the estimate
+    moves by J^+ D (J: the weighted Jacobian of the covariance, D weighted and whitened the same way),
+    which here is compared with each standard error. What no parameter can absorb,
+    lambda = |(I - J J^+) D|^2, is the noncentrality any residual test of the log has against this
+    alternative: by Neyman-Pearson no test at level alpha detects it with probability above
+    Phi(sqrt(lambda) - z_(1 - alpha)). The shift, not lambda, decides: a simplification the parameters
+    absorb is invisible in the residual but still biases the intervals.
+
+    Returns:
+        {} for the rigid model or m l_T = 0; else ``m_l_T`` [kg m], ``shift`` {name: [SI]},
+        ``shift_se`` {name: shift / stderr} (identified parameters only), ``max_bias_se``,
+        ``noncentrality``, ``detect_power``, ``failed`` (a shift above :data:`MAX_BIAS_SE`).
+    """
+    mlt = p_hat.m * p_hat.l_T
+    if prob.model != "paper" or mlt == 0:
+        return {}
+    # D from one batched integration of the rigid model with and without the CoG terms (l_T = 0 with J_T
+    # set to keep J_B, so the mass matrix is the paper's): the two share every ODE step, so D holds the
+    # dropped terms alone, not the ODE's 1e-12 tolerance against the paper model's exact ZOH (which, divided
+    # by the noise of a signal that never moves, omega_B of a straight run, would be a huge false shift)
+    try:
+        Yr, Y0 = signals("rigid", [p_hat, p_hat.replace(l_T=0.0, J_T=p_hat.J_B)], prob.log.dt, prob.log.u)
+    except (RuntimeError, ParameterError) as e:
+        return {"m_l_T": mlt, "error": str(e), "failed": False}
+    Dw = (prob.whiten(prob.sensor(theta, Yr) - prob.sensor(theta, Y0)) / prob.sigma).reshape(-1)
+    coef = U[:, :rank].T @ Dw
+    shift = (Vt[:rank].T @ (coef / S[:rank])) * d
+    lam = max(float(Dw @ Dw - coef @ coef), 0.0)
+    names_ = prob.names
+    z = {n: float(shift[j] / stderr[n]) for j, n in enumerate(names_) if stderr[n]}
+    power = float(stats.norm.cdf(math.sqrt(lam) - stats.norm.isf(FAMILY_ALPHA)))
+    return {"m_l_T": mlt, "shift": {n: float(shift[j]) for j, n in enumerate(names_)}, "shift_se": z,
+            "max_bias_se": MAX_BIAS_SE, "noncentrality": lam, "detect_power": power,
+            "failed": bool(any(abs(v) > MAX_BIAS_SE for v in z.values()))}
 
 
 def _holdout(log: LogData, prob: FitProblem, theta: np.ndarray, cov: np.ndarray, free, model: str, nuisance,
@@ -835,6 +914,6 @@ def fisher_information(log: LogData, p: Params, free, model: str = "paper",
 
 
 __all__ = ["SIGNALS", "FIT_MODELS", "RANK_TOL", "NOT_IN_MODEL", "IdentifyError", "LogData", "Combination",
-           "FitResult", "FitFailed", "check_free", "check_nuisance", "NUISANCE_KINDS", "HOLDOUT", "fit", "fisher_information", "FitProblem"]
+           "FitResult", "FitFailed", "MAX_BIAS_SE", "MIN_COVERAGE", "check_free", "check_nuisance", "NUISANCE_KINDS", "HOLDOUT", "fit", "fisher_information", "FitProblem"]
 
 

@@ -4,14 +4,16 @@
 
 fig9 (20 s at 100 Hz) with R = 2.4, L = 0.04, K = 0.11, R_z = 0.35, k_omega = 0.945
 (k_v = 0.15 fixed: fig9 hardly sees it); R, L, K, R_z, k_omega free from 0.8 x the
-truth. Noise is 1 % of each signal's peak. Cases:
+truth. Noise is 1 % of each signal's peak. The paper model's own logs are of the robot it
+describes exactly, the centre of gravity on the axle (l_T = 0); every other log (the rigid
+model's, MuJoCo's) has it 2 cm ahead (l_T = 0.02, the paper's). Cases:
 
 * ``white``: white Gaussian noise;
 * ``ar1``: AR(1) noise, rho = 0.95, same level;
 * ``offset``: white plus 0.3 % of the peak on both currents (below the noise), no nuisance terms;
 * ``offset+nuisance``: the same fitted with ``nuisance=("offsets",)``;
 * ``model_error``: white noise on a log of another model: the rigid model's (paper part) or
-  MuJoCo's (rigid part) log fitted with the paper model.
+  MuJoCo's (rigid part) log fitted with the paper model, which drops the CoG terms of l_T.
 
 Paper part: ``--n-paper`` replicates of each case on the paper model's own (exact ZOH) log.
 Rigid part: ``--n-rigid`` on the MuJoCo robot's log (plugin motor, RK4, 1 ms, decimated to
@@ -20,7 +22,7 @@ parameter's interval covers the truth in 90-98 %; offsets without nuisance not o
 with nuisance, coverage in 90-98 % again; model_error flagged (``model_error`` in the status)
 in >= 95 %. Prints the table, the wall time and one fit's time as a multiple of one forward
 run measured in the same run. Exit 0 if every target is met, 1 if one is missed (named).
-Replicates run in ``--workers`` processes.
+Replicates run in ``--workers`` processes; ``--cases`` runs a subset.
 """
 
 from __future__ import annotations
@@ -38,11 +40,22 @@ from scipy.signal import lfilter
 import analytic
 from analytic import fitmodels
 from analytic import identify as I
+from analytic import residuals
 
 FREE = ["R", "L", "K", "R_z", "k_omega"]
 SC = analytic.get_scenario("fig9")
 TRUTH = SC.params().replace(R=2.4, L=0.04, R_z=0.35, k_v=0.15, k_omega=0.945, K=0.11)
-START = TRUTH.replace(**{n: 0.8 * getattr(TRUTH, n) for n in FREE})
+PAPER_TRUTH = TRUTH.replace(l_T=0.0)
+
+
+def truth_of(part: str, case: str):
+    """The parameters of the log a replicate fits (and the truth its intervals should cover)."""
+    return PAPER_TRUTH if part == "paper" and case != "model_error" else TRUTH
+
+
+def start_of(part: str, case: str):
+    t = truth_of(part, case)
+    return t.replace(**{n: 0.8 * getattr(t, n) for n in FREE})
 CASES = ("white", "ar1", "offset", "offset+nuisance", "model_error")
 T_END, RATE = 20.0, 100.0
 
@@ -53,7 +66,8 @@ def _logs(part: str) -> tuple[I.LogData, I.LogData]:
     """(the log the fitted model should explain, the log of another model) for a part, made once per process."""
     if part not in _LOGS:
         if part == "paper":
-            own = analytic.simulate(TRUTH, SC.u_L, SC.u_P, T_END, dt=1 / RATE, model="paper", alpha0=SC.alpha0)
+            own = analytic.simulate(PAPER_TRUTH, SC.u_L, SC.u_P, T_END, dt=1 / RATE, model="paper",
+                                    alpha0=SC.alpha0)
             other = analytic.simulate(TRUTH, SC.u_L, SC.u_P, T_END, dt=1 / RATE, model="rigid", alpha0=SC.alpha0)
             _LOGS[part] = (I.LogData.from_trajectory(own), I.LogData.from_trajectory(other))
         else:
@@ -83,12 +97,23 @@ def replicate(part: str, case: str, seed: int) -> dict:
         y[:, :2] += 0.003 * peak[:2]
     model = "paper" if (part == "paper" or case == "model_error") else "rigid"
     t0 = time.perf_counter()
-    res = I.fit(I.LogData(log.t, log.u, y), START, FREE, model,
+    truth = truth_of(part, case)
+    res = I.fit(I.LogData(log.t, log.u, y), start_of(part, case), FREE, model,
                 nuisance=("offsets",) if case == "offset+nuisance" else ())
     dt = time.perf_counter() - t0
     cover = {n: (None if res.interval95[n] is None else
-                 bool(res.interval95[n][0] <= getattr(TRUTH, n) <= res.interval95[n][1])) for n in FREE}
-    return {"part": part, "case": case, "seed": seed, "status": res.status, "cover": cover, "seconds": dt}
+                 bool(res.interval95[n][0] <= getattr(truth, n) <= res.interval95[n][1])) for n in FREE}
+    om = res.omitted
+    return {"part": part, "case": case, "seed": seed, "status": res.status, "cover": cover, "seconds": dt,
+            "residual_checks_failed": any(c.failed(residuals.FAMILY_ALPHA / (3 * len(I.SIGNALS))) for c in res.checks)
+            or bool(res.holdout.get("failed")),
+            "cog_shift_se": max((abs(v) for v in om.get("shift_se", {}).values()), default=None),
+            "cog_detect_power": om.get("detect_power")}
+
+
+def _median(xs) -> float | None:
+    xs = [x for x in xs if x is not None]
+    return float(np.median(xs)) if xs else None
 
 
 def summarise(rows: list[dict]) -> dict:
@@ -108,7 +133,10 @@ def summarise(rows: list[dict]) -> dict:
                 "coverage_among_ok": {n: (sum(bool(r["cover"][n]) for r in ok) / len(ok) if ok else None)
                                       for n in FREE},
                 "coverage_all": {n: sum(bool(r["cover"][n]) for r in rs) / len(rs) for n in FREE},
-                "statuses": statuses, "seconds_per_fit": float(np.mean([r["seconds"] for r in rs]))}
+                "statuses": statuses, "seconds_per_fit": float(np.mean([r["seconds"] for r in rs])),
+                "residual_checks_failed": sum(bool(r.get("residual_checks_failed")) for r in rs),
+                "cog_shift_se_median": _median([r.get("cog_shift_se") for r in rs]),
+                "cog_detect_power_median": _median([r.get("cog_detect_power") for r in rs])}
     return out
 
 
@@ -140,7 +168,11 @@ def main() -> int:
     ap.add_argument("--n-rigid", type=int, default=50)
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated subset of {', '.join(CASES)}")
     args = ap.parse_args()
+    cases = tuple(c.strip() for c in args.cases.split(","))
+    if not cases or any(c not in CASES for c in cases) or len(set(cases)) != len(cases):
+        raise SystemExit(f"--cases {args.cases!r}: a comma-separated subset of {', '.join(CASES)}, each once")
     for name in ("n_paper", "n_rigid", "workers"):
         v = getattr(args, name)
         if v < 0 or (name == "workers" and v < 1):
@@ -153,7 +185,7 @@ def main() -> int:
     forward_paper = (time.perf_counter() - t1) / 5
     # interleaved, so an interrupted run still has every case (its progress lines on stderr)
     jobs = [(part, c, s + (10_000 if part == "rigid" else 0)) for s in range(max(args.n_paper, args.n_rigid))
-            for part, n in (("rigid", args.n_rigid), ("paper", args.n_paper)) if s < n for c in CASES]
+            for part, n in (("rigid", args.n_rigid), ("paper", args.n_paper)) if s < n for c in cases]
     rows = []
     with ProcessPoolExecutor(args.workers) as ex:
         for row in (ex.map(replicate, *zip(*jobs), chunksize=1) if jobs else []):
@@ -177,6 +209,14 @@ def main() -> int:
             ratio = f"{s['seconds_per_fit'] / forward_paper:.0f}" if key.startswith("paper/") else "—"
             print(f"| {key} | {s['n']} | {s['ok']} | {s['model_error']} | {cov} | {s['seconds_per_fit']:.2f} | "
                   f"{ratio} |")
+        print()
+        print("| part/case | residual checks failed | median max CoG shift [se] | median power of the best "
+              "residual test against it |")
+        print("|---|---|---|---|")
+        for key, s in summary.items():
+            sh, pw = s["cog_shift_se_median"], s["cog_detect_power_median"]
+            print(f"| {key} | {s['residual_checks_failed']} | {'—' if sh is None else f'{sh:.3g}'} | "
+                  f"{'—' if pw is None else f'{pw:.2g}'} |")
         print()
         print("statuses: " + "; ".join(f"{k}: {s['statuses']}" for k, s in summary.items()))
         print("targets: " + ("all met" if not miss else "MISSED: " + "; ".join(miss)))

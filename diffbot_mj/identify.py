@@ -267,6 +267,7 @@ def result_dict(res: ident.FitResult, log_path: str) -> dict:
                                        "input_correlation_p": c.cross_p, "residual_rms_over_peak": c.rel_rms}
                             for c in res.checks},
         "holdout": res.holdout,
+        "omitted_cog_terms": res.omitted,
     }
 
 
@@ -343,6 +344,12 @@ def markdown(res: ident.FitResult, log_path: str) -> str:
         out += ["", f"Holdout: the first {1 - res.holdout['fraction']:.0%} of the log fitted alone; its estimates "
                 f"differ from the whole log's by up to {math.sqrt(res.holdout['stat']):.3g} standard errors of "
                 f"the difference (p = {res.holdout['p']:.3g} over {res.holdout['dof']} parameters)."]
+    om = res.omitted
+    if om.get("shift_se"):
+        out += ["", f"Centre-of-gravity terms the paper model leaves out (m*l_T = {om['m_l_T']:.4g} kg m): on this log "
+                "they move the estimates by " + ", ".join(f"{n} {z:+.3g}" for n, z in om["shift_se"].items())
+                + f" standard errors (allowed {om['max_bias_se']:.3g}); the residual tests see them with probability "
+                f"at most {om['detect_power']:.2g}."]
     return "\n".join(out) + "\n"
 
 

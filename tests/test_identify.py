@@ -29,7 +29,9 @@ def noisy(log, seed, level=0.01):
     return I.LogData(log.t, log.u, log.y + level * peak * rng.standard_normal(log.y.shape), log.source)
 
 
-START = analytic.get_scenario("fig10").params()
+# l_T = 0: the robot the paper model describes exactly (the rigid model's centre-of-gravity terms vanish);
+# with l_T != 0 a paper fit of a turning run is model_error (tests/test_identify_honest.py)
+START = analytic.get_scenario("fig10").params().replace(l_T=0.0)
 TRUTH = START.replace(R=2.4, L=0.04, R_z=0.35, k_v=0.15, k_omega=0.945, K=0.11)
 
 

@@ -13,16 +13,18 @@ from analytic.params import resolve
 from diffbot_mj.cli import main
 
 DIFFBOT = Path(sys.executable).with_name("diffbot")
-GEOM = ["--set", "l_L=0.05", "--set", "l_P=0.05"]          # fig8-10's geometry (a CSV has no parameters)
+# fig8-10's geometry (a CSV has no parameters), with the centre of gravity on the axle (l_T = 0): the robot
+# the paper model describes exactly, as clean_log is (else the paper fit of a turning run is model_error)
+GEOM = ["--set", "l_L=0.05", "--set", "l_P=0.05", "--set", "l_T=0"]
 SPEC_KEYS = {"model", "free", "estimates", "stderr", "interval95", "correlation", "residual_rms",
              "condition_number", "status"}
 
 
 @pytest.fixture(scope="module")
 def clean_log(tmp_path_factory):
-    """fig9 on the paper model with R = 2.4, at 100 Hz (a lower rate than the 1 kHz default), noiseless."""
+    """fig9 on the paper model with R = 2.4, l_T = 0, at 100 Hz (a lower rate than the 1 kHz default), noiseless."""
     d = tmp_path_factory.mktemp("log")
-    tr = analytic.simulate_scenario("fig9", analytic.PAPER.replace(R=2.4, R_z=0.3), dt=0.01)
+    tr = analytic.simulate_scenario("fig9", analytic.PAPER.replace(R=2.4, R_z=0.3, l_T=0.0), dt=0.01)
     return tr.write_csv(d / "trajectory.csv")
 
 

@@ -24,7 +24,10 @@ from diffbot_mj.cli import main
 
 FREE = ["R", "L", "K", "R_z", "k_omega"]
 SC = analytic.get_scenario("fig9")
-TRUTH = SC.params().replace(R=2.4, L=0.04, R_z=0.35, k_v=0.15, k_omega=0.945, K=0.11)
+# the paper model's own robot has its centre of gravity on the axle (l_T = 0, where the rigid model's
+# extra terms vanish); RIGID_TRUTH is the same robot with the CoG 2 cm ahead, which the paper model misses
+RIGID_TRUTH = SC.params().replace(R=2.4, L=0.04, R_z=0.35, k_v=0.15, k_omega=0.945, K=0.11)
+TRUTH = RIGID_TRUTH.replace(l_T=0.0)
 START = TRUTH.replace(**{n: 0.8 * getattr(TRUTH, n) for n in FREE})
 GEOM = ["--set", "l_L=0.05", "--set", "l_P=0.05"]
 
@@ -198,3 +201,49 @@ def test_an_interval_reaching_below_zero_is_not_ok(clean):
     assert "interval-outside-range" in res.status.split("+"), res.status
     assert res.interval95["k_v"][0] < 0
     assert any("k_v [" in m and "does not determine it" in m for m in res.messages)
+
+
+def test_the_paper_model_on_a_robot_with_its_cog_ahead_is_model_error_with_the_shift_it_causes():
+    """fig9 of the rigid model (CoG 2 cm ahead of the axle), 1 % white noise, fitted with the paper model:
+    k_omega comes out 6.7-6.8 standard errors high (its 95 % interval covered the truth 0 of 40 times)
+    while the residual tests pass, because what the parameters cannot absorb is 1.7 noise standard
+    deviations over the whole log (the most powerful test at 1e-3 sees it 8 % of the time). Flagged from
+    the omitted terms: every seed model_error naming k_omega. The predicted shift is checked against
+    the paired truth: the same noise on the paper model's log, the two fits' difference (measured:
+    within 2.6 % of the prediction for every parameter over 3 seeds; 5 % allowed). ~20 s."""
+    rigid = I.LogData.from_trajectory(analytic.simulate(RIGID_TRUTH, SC.u_L, SC.u_P, 20.0, dt=1e-2, model="rigid",
+                                                        alpha0=SC.alpha0))
+    paper = I.LogData.from_trajectory(analytic.simulate(RIGID_TRUTH, SC.u_L, SC.u_P, 20.0, dt=1e-2, model="paper",
+                                                        alpha0=SC.alpha0))
+    start = RIGID_TRUTH.replace(**{n: 0.8 * getattr(RIGID_TRUTH, n) for n in FREE})
+    peak = np.max(np.abs(rigid.y), axis=0)
+    for s in SEEDS:
+        e = 0.01 * peak * np.random.default_rng(s).standard_normal(rigid.y.shape)
+        res = I.fit(I.LogData(rigid.t, rigid.u, rigid.y + e), start, FREE, "paper")
+        assert "model_error" in res.status.split("+"), (s, res.status)
+        assert any("centre-of-gravity" in m and "k_omega by +" in m for m in res.messages), res.messages
+        om = res.omitted
+        assert om["shift_se"]["k_omega"] > I.MAX_BIAS_SE and om["detect_power"] < 0.5
+        # the residual tests alone pass: the flag comes from the omitted terms, not the residual
+        assert all(not c.failed(residuals.FAMILY_ALPHA / 18) for c in res.checks)
+        twin = I.fit(I.LogData(paper.t, paper.u, paper.y + e), start, FREE, "paper", checks=False)
+        for n in FREE:
+            moved = res.estimates[n] - twin.estimates[n]
+            assert moved == pytest.approx(om["shift"][n], rel=0.05), (s, n, moved, om["shift"][n])
+
+
+def test_a_straight_run_does_not_see_the_cog_terms_and_stays_ok():
+    """fig8 (u_L = u_P, symmetric geometry): omega_B = 0, so the dropped terms m l_T omega_B^2 and
+    m l_T v_B omega_B are 0 and the paper model is exact for the robot with l_T = 0.02: no shift, ok."""
+    sc = analytic.get_scenario("fig8")
+    assert RIGID_TRUTH.l_T * RIGID_TRUTH.m > 0
+    tr = analytic.simulate(RIGID_TRUTH, sc.u_L, sc.u_P, 20.0, dt=1e-2, model="rigid", alpha0=sc.alpha0)
+    log = I.LogData.from_trajectory(tr)
+    sigma = 0.01 * np.max(np.abs(log.y), axis=0)
+    # a gyro's noise does not vanish on a straight run (1 % of omega_B's peak would be 1e-18 rad/s, below
+    # the models' roundoff, which the fit would then chase): 0.01 rad/s, 1 % of a 1 rad/s turn
+    sigma[I.SIGNALS.index("omega_B")] = 0.01
+    y = log.y + sigma * np.random.default_rng(2).standard_normal(log.y.shape)
+    res = I.fit(I.LogData(log.t, log.u, y), RIGID_TRUTH.replace(R=2.0, K=0.09), ["R", "K"], "paper")
+    assert res.ok, res.messages
+    assert max(abs(z) for z in res.omitted["shift_se"].values()) < 1e-6, res.omitted
