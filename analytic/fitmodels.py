@@ -64,23 +64,43 @@ def _output_matrix(p: Params) -> np.ndarray:
     return C
 
 
-def paper_signals(p: Params, dt: float, u: np.ndarray) -> np.ndarray:
+def _delay_split(delay: float, dt: float) -> tuple[int, float]:
+    """delay = (d + f) dt with integer d >= 0 and 0 <= f < 1 (f below 1e-12 counts as 0)."""
+    if not (np.isfinite(delay) and delay >= 0):
+        raise ValueError(f"delay = {delay!r} s: a transport delay is finite and >= 0")
+    q = delay / dt
+    d = int(np.floor(q))
+    f = q - d
+    if f > 1 - 1e-12:
+        d, f = d + 1, 0.0
+    return d, (0.0 if f < 1e-12 else float(f))
+
+
+def _zoh(ss, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    M = np.zeros((6, 6))
+    M[:4, :4] = ss.A * dt
+    M[:4, 4:] = ss.B * dt
+    E = expm(M)
+    return E[:4, :4], E[:4, 4:]
+
+
+def paper_signals(p: Params, dt: float, u: np.ndarray, delay: float = 0.0) -> np.ndarray:
     """The reduced model from rest, exact for inputs held between samples.
 
     Args:
         p: parameters.
         dt: sample interval [s].
         u: (n, 2) inputs u_L, u_P at t_k = k dt.
+        delay: transport delay [s] between the inputs and the signals: the robot sees the input of
+            sample k from t_k + delay on (at rest before). Exact for any delay, not only whole samples:
+            the signals at t_k are the undelayed states at t_k - delay = t_j + s, j = k - d - 1,
+            s = (1 - f) dt, advanced from the sample j by a second zero-order hold of length s.
 
     Returns:
         (n, 6) SIGNALS at the samples.
     """
     ss = reduced_state_space(p)
-    M = np.zeros((6, 6))
-    M[:4, :4] = ss.A * dt
-    M[:4, 4:] = ss.B * dt
-    E = expm(M)
-    Phi, Gam = E[:4, :4], E[:4, 4:]
+    Phi, Gam = _zoh(ss, dt)
     n = u.shape[0]
     X = np.empty((n, 4))
     z = np.zeros(4)
@@ -89,6 +109,15 @@ def paper_signals(p: Params, dt: float, u: np.ndarray) -> np.ndarray:
         seq = uniform_sequence(Phi, Gam @ u[k0], z, k1 - k0)
         X[k0:k1 + 1] = seq
         z = seq[-1]
+    d, f = _delay_split(delay, dt)
+    if d or f:
+        Xd = np.zeros_like(X)
+        if f == 0.0:
+            Xd[d:] = X[:n - d]
+        elif n - d - 1 > 0:
+            Phs, Gas = _zoh(ss, (1.0 - f) * dt)
+            Xd[d + 1:] = X[:n - d - 1] @ Phs.T + u[:n - d - 1] @ Gas.T
+        X = Xd
     return X @ _output_matrix(p).T
 
 
@@ -148,13 +177,15 @@ class _RigidBatch:
         return out
 
 
-def rigid_signals(ps: list[Params], dt: float, u: np.ndarray) -> np.ndarray:
+def rigid_signals(ps: list[Params], dt: float, u: np.ndarray, delay: float = 0.0) -> np.ndarray:
     """The rigid-body model from rest for several parameter sets in one integration.
 
     Args:
         ps: nb parameter sets.
         dt: sample interval [s].
         u: (n, 2) inputs at t_k = k dt, each held until the next sample.
+        delay: transport delay [s] (as :func:`paper_signals`): the signals at t_k are the undelayed
+            states at t_k - delay, taken from the same integration (the ODE's t_eval), 0 before the start.
 
     Returns:
         (nb, n, 6) SIGNALS at the samples.
@@ -162,26 +193,33 @@ def rigid_signals(ps: list[Params], dt: float, u: np.ndarray) -> np.ndarray:
     f = _RigidBatch(ps)
     n = u.shape[0]
     t = np.arange(n) * dt
-    X = np.empty((n, f.nb * 4))
+    _delay_split(delay, dt)                                    # validates it
+    te = t - delay                                             # where each sample looks into the run
+    X = np.zeros((n, f.nb * 4))
     s = np.zeros(f.nb * 4)
-    X[0] = s
     for k0, k1 in input_runs(u):
         f.set_input(u[k0])
+        # the samples whose delayed time falls in (t_k0, t_k1], plus the run's end for the next start
+        idx = np.nonzero((te > t[k0]) & (te <= t[k1]))[0] if delay else np.arange(k0 + 1, k1 + 1)
+        ev = np.unique(np.concatenate([te[idx], [t[k1]]]))
         sol = solve_ivp(f, (t[k0], t[k1]), s, method="DOP853", rtol=_RTOL, atol=_ATOL, max_step=_MAX_STEP,
-                        t_eval=t[k0 + 1:k1 + 1])
+                        t_eval=ev)
         if not sol.success:
             raise RuntimeError(f"rigid model: ODE solver failed on [{t[k0]}, {t[k1]}] s: {sol.message}")
-        X[k0 + 1:k1 + 1] = sol.y.T
+        X[idx] = sol.y.T[np.searchsorted(ev, te[idx])]
         s = sol.y[:, -1]
     X = X.reshape(n, f.nb, 4).transpose(1, 0, 2)            # (nb, n, 4)
     C = np.array([_output_matrix(p) for p in ps])           # (nb, 6, 4)
     return np.einsum("bnk,bsk->bns", X, C)
 
 
-def signals(model: str, ps: list[Params], dt: float, u: np.ndarray) -> np.ndarray:
-    """(nb, n, 6) SIGNALS of ``model`` (``paper`` | ``rigid``) for every parameter set in ``ps``."""
+def signals(model: str, ps: list[Params], dt: float, u: np.ndarray, delay: float = 0.0) -> np.ndarray:
+    """(nb, n, 6) SIGNALS of ``model`` (``paper`` | ``rigid``) for every parameter set in ``ps``.
+
+    ``delay`` [s]: transport delay from the inputs to the signals (:func:`paper_signals`).
+    """
     if model == "paper":
-        return np.stack([paper_signals(p, dt, u) for p in ps])
+        return np.stack([paper_signals(p, dt, u, delay) for p in ps])
     if model == "rigid":
-        return rigid_signals(ps, dt, u)
+        return rigid_signals(ps, dt, u, delay)
     raise ValueError(f"model {model!r}: a fit uses one of {', '.join(FIT_MODELS)}")

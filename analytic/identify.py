@@ -199,7 +199,8 @@ class FitResult:
         n_residuals, nfev, reweights: sizes and effort.
         fitted: (n, 6) model signals at the estimate (nuisance terms applied).
         nuisance: names of the fitted sensor nuisance parameters (``offset_<signal>`` [SI],
-            ``gain_<signal>`` [1], relative gain error), reported apart from the physical ones.
+            ``gain_<signal>`` [1], relative gain error; ``delay`` [s], the transport delay from the
+            inputs to the signals, >= 0), reported apart from the physical ones.
         nuisance_estimates, nuisance_stderr, nuisance_interval95: as for the physical parameters.
         checks: the residual checks per signal (:mod:`analytic.residuals`).
         holdout: the fit of the first part of the log predicting the rest (empty if not made):
@@ -303,11 +304,13 @@ class FitProblem:
         # its residual is still a check, so it keeps a floor weight of its own noise.
         self.peak = peak
         # one unit of a nuisance variable: 1 % of the signal's peak (offset), a 1 % gain error
-        nscale = [0.01 * (peak[SIGNALS.index(n[7:])] or 1.0) if n.startswith("offset_") else 0.01
-                  for n in self.nuisance]
+        # and of the transport delay: one sample
+        nscale = [0.01 * (peak[SIGNALS.index(n[7:])] or 1.0) if n.startswith("offset_")
+                  else log.dt if n == "delay" else 0.01 for n in self.nuisance]
         self.scale = np.concatenate([_scales(start, free), nscale])
         self.lo = np.array([0.0 if r in (">0", ">=0") else -np.inf for r in _ranges(free)]
-                           + [-np.inf] * len(self.nuisance))
+                           + [0.0 if n == "delay" else -np.inf for n in self.nuisance])
+        self._delay = self.n_phys + self.nuisance.index("delay") if "delay" in self.nuisance else -1
         self._off = np.array([SIGNALS.index(n[7:]) if n.startswith("offset_") else -1 for n in self.nuisance])
         self._gain = np.array([SIGNALS.index(n[5:]) if n.startswith("gain_") else -1 for n in self.nuisance])
         self.sigma = np.ones(len(SIGNALS))
@@ -340,18 +343,29 @@ class FitProblem:
                 b[self._off[j]] += v[j]
         return Y * g + b
 
+    def delay_of(self, theta: np.ndarray) -> float:
+        """The transport delay [s] at theta (0 unless ``delay`` is a nuisance parameter)."""
+        return max(float(theta[self._delay] * self.scale[self._delay]), 0.0) if self._delay >= 0 else 0.0
+
     def _sims(self, thetas: list[np.ndarray]) -> np.ndarray:
-        # a nuisance parameter changes no integration: simulate each distinct physical point once
-        keys: dict[bytes, int] = {}
-        phys = []
+        # an offset or a gain changes no integration: simulate each distinct physical point (and delay,
+        # which moves where the model is sampled) once, one batch per delay
+        keys: dict[tuple[bytes, float], tuple[float, int]] = {}
+        groups: dict[float, list[Params]] = {}
         for th in thetas:
-            k = th[:self.n_phys].tobytes()
+            tau = self.delay_of(th)
+            k = (th[:self.n_phys].tobytes(), tau)
             if k not in keys:
-                keys[k] = len(phys)
-                phys.append(self.params(th))
-        self.nfev += len(phys)
-        Yp = signals(self.model, phys, self.log.dt, self.log.u)
-        return np.stack([self.sensor(th, Yp[keys[th[:self.n_phys].tobytes()]]) for th in thetas])
+                g = groups.setdefault(tau, [])
+                keys[k] = (tau, len(g))
+                g.append(self.params(th))
+        self.nfev += len(keys)
+        Yp = {tau: signals(self.model, ps, self.log.dt, self.log.u, tau) for tau, ps in groups.items()}
+        out = []
+        for th in thetas:
+            tau, i = keys[(th[:self.n_phys].tobytes(), self.delay_of(th))]
+            out.append(self.sensor(th, Yp[tau][i]))
+        return np.stack(out)
 
     def whiten(self, X: np.ndarray) -> np.ndarray:
         """X (n, 6, ...) filtered along time by each signal's noise model, e_t = x_t - sum_k a_k x_(t-k).
@@ -469,14 +483,15 @@ def _snap(e: np.ndarray) -> np.ndarray:
     return np.where(np.abs(e - q) < 1e-6, q, e)
 
 
-#: Kinds of sensor nuisance parameters a fit can add (``nuisance=``).
-NUISANCE_KINDS: tuple[str, ...] = ("offsets", "gains")
+#: Kinds of sensor nuisance parameters a fit can add (``nuisance=``): per-signal offsets and gain
+#: errors, and one transport delay between the inputs and all the signals.
+NUISANCE_KINDS: tuple[str, ...] = ("offsets", "gains", "delay")
 #: Fraction of the log kept back by the holdout check (fitted on the rest, predicted).
 HOLDOUT = 0.3
 
 
 def check_nuisance(kinds) -> tuple[str, ...]:
-    """Nuisance parameter names for the kinds asked: ``offset_<signal>`` and/or ``gain_<signal>``.
+    """Nuisance parameter names for the kinds asked: ``offset_<signal>``, ``gain_<signal>``, ``delay``.
 
     Raises:
         IdentifyError: unknown or repeated kind.
@@ -489,7 +504,9 @@ def check_nuisance(kinds) -> tuple[str, ...]:
                             + (f" ({', '.join(repr(b) for b in bad)} unknown)" if bad else ""))
     out: list[str] = []
     for k in NUISANCE_KINDS:
-        if k in kinds:
+        if k == "delay" and k in kinds:
+            out.append("delay")
+        elif k in kinds:
             out += [f"{k[:-1]}_{s}" for s in SIGNALS]
     return tuple(out)
 
@@ -772,7 +789,8 @@ def _omitted_cog(prob: FitProblem, theta: np.ndarray, p_hat: Params, U: np.ndarr
     # dropped terms alone, not the ODE's 1e-12 tolerance against the paper model's exact ZOH (which, divided
     # by the noise of a signal that never moves, omega_B of a straight run, would be a huge false shift)
     try:
-        Yr, Y0 = signals("rigid", [p_hat, p_hat.replace(l_T=0.0, J_T=p_hat.J_B)], prob.log.dt, prob.log.u)
+        Yr, Y0 = signals("rigid", [p_hat, p_hat.replace(l_T=0.0, J_T=p_hat.J_B)], prob.log.dt, prob.log.u,
+                         prob.delay_of(theta))
     except (RuntimeError, ParameterError) as e:
         return {"m_l_T": mlt, "error": str(e), "failed": False}
     Dw = (prob.whiten(prob.sensor(theta, Yr) - prob.sensor(theta, Y0)) / prob.sigma).reshape(-1)

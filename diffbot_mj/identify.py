@@ -323,9 +323,9 @@ def markdown(res: ident.FitResult, log_path: str) -> str:
         out += ["", "Sensor nuisance parameters (fitted with the physical ones, not physics):", "",
                 "| nuisance | unit | estimate | stderr | 95 % interval |", "|---|---|---|---|---|"]
         for n in res.nuisance:
-            sig = n.split("_", 1)[1]
+            unit = "s" if n == "delay" else tu[n.split("_", 1)[1]] if n.startswith("offset_") else "1"
             iv = res.nuisance_interval95[n]
-            out.append(f"| {n} | {tu[sig] if n.startswith('offset_') else '1'} | "
+            out.append(f"| {n} | {unit} | "
                        f"{_fmt(res.nuisance_estimates[n])} | {_fmt(res.nuisance_stderr[n])} | "
                        + ("not identified alone" if iv is None else f"[{iv[0]:.6g}, {iv[1]:.6g}]") + " |")
     out += ["", "| signal | unit | residual RMS | noise sigma (innovation, weight 1/sigma) | noise model | "
@@ -548,7 +548,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         "in a run.mcap, the analytic robot's own model, paper for a CSV")
     p.add_argument("--nuisance", default=None, metavar="KIND,KIND",
                    help="sensor nuisance parameters fitted jointly and reported apart: offsets (one additive "
-                        "offset per signal), gains (one relative gain error per signal), or offsets,gains")
+                        "offset per signal), gains (one relative gain error per signal), delay (one transport delay "
+                        ">= 0 s from the inputs to every signal), any comma-separated subset, e.g. offsets,delay")
     p.add_argument("--robot", default=None, help="MCAP only: which robot's signals (default mujoco)")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output directory, written as a whole when the fit ends: identified.toml, identify.json, "

@@ -263,6 +263,8 @@ CASES: list[tuple[list[str], int, str]] = [
      r"--nuisance 'wobble': allowed a comma-separated subset of offsets, gains"),
     (["identify", "--log", "afile", "--free", "R", "--nuisance", "offsets,offsets", "--out", "o"], 2,
      r"--nuisance 'offsets,offsets': allowed .* each once"),
+    (["identify", "--log", "afile", "--free", "R", "--nuisance", "delay,offsets,delay", "--out", "o"], 2,
+     r"--nuisance 'delay,offsets,delay': allowed a comma-separated subset of offsets, gains, delay, each once"),
     # --- --live-wait, info --layout
     (SIM + ["--live-wait", "5", "--out", "o"], 2, r"--live-wait applies to --live only"),
     (CMP + ["--live", "--live-wait", "-1", "--out", "o"], 2, r"--live-wait = -1.0: must be a number of seconds > 0"),
