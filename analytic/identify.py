@@ -211,6 +211,9 @@ class FitResult:
         omitted: a paper-model fit with m l_T != 0: how far the centre-of-gravity terms the model drops
             move each estimate on this log, in standard errors (``shift_se``), and the most powerful
             residual test's chance to see them (``detect_power``); empty otherwise (:func:`_omitted_cog`).
+        noise_ar: per signal, the AR coefficients of the noise model the weights used (empty: white).
+        variance_factor: s^2, the weighted residual's variance per degree of freedom times the
+            lag-1 widening: the covariance is s^2 (J^T J)^-1 (and a profile's deviance is over it).
     """
 
     model: str
@@ -241,6 +244,8 @@ class FitResult:
     noiseless: bool = False
     covariance: np.ndarray | None = field(default=None, repr=False)
     omitted: dict = field(default_factory=dict)
+    noise_ar: tuple[tuple[float, ...], ...] = ()
+    variance_factor: float = 1.0
 
     @property
     def ok(self) -> bool:
@@ -759,7 +764,8 @@ def fit(log: LogData, start: Params, free, model: str = "paper", *, nuisance=(),
         status="+".join(codes) if codes else "ok", messages=tuple(messages), n_residuals=N,
         nfev=prob.nfev, reweights=reweights, fitted=Y, nuisance=nz, nuisance_estimates=nuis_est,
         nuisance_stderr={n: stderr[n] for n in nz}, nuisance_interval95={n: interval[n] for n in nz},
-        checks=sig_checks, holdout=hold, noiseless=noiseless, covariance=cov_nan, omitted=omitted)
+        checks=sig_checks, holdout=hold, noiseless=noiseless, covariance=cov_nan, omitted=omitted,
+        noise_ar=tuple(tuple(map(float, a)) for a in prob.ar), variance_factor=s2)
 
 
 def _omitted_cog(prob: FitProblem, theta: np.ndarray, p_hat: Params, U: np.ndarray,

@@ -32,6 +32,11 @@ import json
 import os
 import sys
 import time
+
+# one BLAS thread per process: the fits' matrices are 6 x 6 to 12 x 12, and OpenBLAS's threads on a busy
+# machine made one scipy.linalg.expm of 6 x 6 take 80 ms instead of ~0.1 ms (a paper-model fit 7.9 s
+# instead of 0.67 s, measured at a load average of 15); set before numpy loads
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np

@@ -384,8 +384,38 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def write_outputs(out: Path, res: ident.FitResult, log: ident.LogData, log_path: Path) -> list[Path]:
-    """All four files, each through a temporary file in ``out`` and a rename (never half-written)."""
+def _nuisance_kinds(args) -> tuple[str, ...]:
+    return tuple(args.nuisance.split(",")) if args.nuisance is not None else ()
+
+
+def _uncertainty_markdown(unc) -> list[str]:
+    """identify.md's section for the profile and bootstrap intervals (or why there are none)."""
+    if isinstance(unc, str):
+        return ["", f"No profile or bootstrap intervals: {unc}."]
+    out = ["", f"95 % intervals three ways: the covariance, the profile likelihood ({unc.points} points over "
+           f"+-3 standard errors), a moving-block bootstrap ({unc.bootstrap_estimates.shape[0]} refits, blocks of "
+           f"{unc.block} samples); {unc.refits} refits in {unc.seconds:.1f} s.", "",
+           "| parameter | covariance | profile | bootstrap | widths max / min |", "|---|---|---|---|---|"]
+
+    def iv(v):
+        return "—" if v is None or None in v else f"[{v[0]:.6g}, {v[1]:.6g}]"
+
+    for n in unc.free:
+        ws = [w[1] - w[0] for w in (unc.covariance[n], unc.profile[n], unc.bootstrap[n])
+              if w is not None and None not in w]
+        ratio = max(ws) / min(ws) if ws and min(ws) > 0 else math.inf
+        out.append(f"| {n} | {iv(unc.covariance[n])} | {iv(unc.profile[n])} | {iv(unc.bootstrap[n])} | {ratio:.3g}"
+                   + (" (disagree)" if n in unc.disagree else "") + " |")
+    if unc.messages:
+        out += [""] + [f"- {m}" for m in unc.messages]
+    else:
+        out += ["", f"They agree within a factor {unc.factor:g} for every parameter."]
+    return out
+
+
+def write_outputs(out: Path, res: ident.FitResult, log: ident.LogData, log_path: Path, unc=None) -> list[Path]:
+    """All four files (five with the uncertainty report), each through a temporary file in ``out`` and a
+    rename (never half-written)."""
     out.mkdir(parents=True, exist_ok=True)
     prov = {"log": str(log_path), "log sha256": _sha256(log_path), "model": res.model, "free": ",".join(res.free),
             "written": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
@@ -393,8 +423,11 @@ def write_outputs(out: Path, res: ident.FitResult, log: ident.LogData, log_path:
     files = {
         "identified.toml": toml_text(res, prov),
         "identify.json": json.dumps(json_safe(result_dict(res, str(log_path))), indent=2, allow_nan=False) + "\n",
-        "identify.md": markdown(res, str(log_path)),
+        "identify.md": markdown(res, str(log_path)) + ("\n".join(_uncertainty_markdown(unc)) + "\n"
+                                                        if unc is not None else ""),
     }
+    if unc is not None and not isinstance(unc, str):
+        files["uncertainty.json"] = json.dumps(json_safe(unc.as_dict()), indent=2, allow_nan=False) + "\n"
     written = []
     for name, text in files.items():
         written.append(write_atomic(out / name, text))
@@ -425,6 +458,10 @@ def run(args) -> int:
     if args.noise is not None and not args.fisher:
         raise UsageError(f"--noise {args.noise!r} applies to --fisher only (a fit estimates the noise from the "
                          "log's residuals): add --fisher, or drop --noise")
+    if args.bootstrap is not None and args.fisher:
+        raise UsageError(f"--bootstrap {args.bootstrap!r} applies to a fit, and --fisher fits nothing: drop one")
+    if args.bootstrap is not None and not 100 <= args.bootstrap <= 100_000:
+        raise UsageError(f"--bootstrap {args.bootstrap!r}: the number of bootstrap refits, allowed 100 .. 100000")
     if args.noise is not None and not (math.isfinite(args.noise) and 0 < args.noise < 1):
         raise UsageError(f"--noise {args.noise!r}: the noise level as a fraction of each signal's peak, in (0, 1)")
     try:
@@ -454,7 +491,8 @@ def run(args) -> int:
     with OutputDir(args.out, overwrite=args.overwrite) as od:
         od.manifest.update(params=start.as_dict(), log=str(log_path), free=list(free), model=args.model,
                            nuisance=list(nuisance),
-                           seeds={"note": "deterministic: no random numbers are drawn"})
+                           seeds={"note": "deterministic: no random numbers are drawn"} if args.bootstrap is None
+                           else {"bootstrap": 0, "note": "the bootstrap's block starts come from this seed"})
         out = od.path
         if args.fisher:
             return _fisher(args, log, start, free, out, log_path, shown=od.out)
@@ -465,7 +503,15 @@ def run(args) -> int:
             raise UsageError(str(e)) from None
         except (ident.FitFailed, RuntimeError) as e:     # RuntimeError: the rigid model's ODE solver gave up
             raise CheckFailed(f"fit failed ({', '.join(free)}): {e}") from None
-        paths = write_outputs(out, res, log, log_path)
+        unc = None
+        if args.bootstrap is not None:
+            from analytic import uncertainty as U
+
+            try:
+                unc = U.uncertainty(log, res, nuisance=_nuisance_kinds(args), refits=args.bootstrap)
+            except ident.IdentifyError as e:
+                unc = str(e)
+        paths = write_outputs(out, res, log, log_path, unc)
         print((out / "identify.md").read_text())
         print("wrote " + ", ".join(str(od.out / p.name) for p in paths))
         if not res.ok:
@@ -561,6 +607,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--fisher", action="store_true",
                    help="no fit: the Fisher information of the log's inputs for the --free parameters at the "
                         "starting values (DIR/fisher.json, fisher.md)")
+    p.add_argument("--bootstrap", type=int, default=None, metavar="N",
+                   help="also the profile likelihood of every free parameter (11 points) and a moving-block "
+                        "bootstrap of N >= 100 refits, on all cores; their 95 % intervals beside the covariance's "
+                        "in identify.md and DIR/uncertainty.json")
     p.add_argument("--noise", type=float, default=None,
                    help=f"with --fisher: the assumed noise, a fraction of each signal's peak in (0, 1) "
                         f"(default {DEFAULT_FISHER_NOISE:g})")

@@ -263,6 +263,10 @@ CASES: list[tuple[list[str], int, str]] = [
      r"--nuisance 'wobble': allowed a comma-separated subset of offsets, gains"),
     (["identify", "--log", "afile", "--free", "R", "--nuisance", "offsets,offsets", "--out", "o"], 2,
      r"--nuisance 'offsets,offsets': allowed .* each once"),
+    (["identify", "--log", "afile", "--free", "R", "--bootstrap", "50", "--out", "o"], 2,
+     r"--bootstrap 50: the number of bootstrap refits, allowed 100 \.\. 100000"),
+    (["identify", "--log", "afile", "--free", "R", "--bootstrap", "100", "--fisher", "--out", "o"], 2,
+     r"--bootstrap 100 applies to a fit, and --fisher fits nothing"),
     (["identify", "--log", "afile", "--free", "R", "--nuisance", "delay,offsets,delay", "--out", "o"], 2,
      r"--nuisance 'delay,offsets,delay': allowed a comma-separated subset of offsets, gains, delay, each once"),
     # --- --live-wait, info --layout
