@@ -73,8 +73,9 @@ def test_cli_bootstrap_report_the_three_intervals_agree_on_a_well_determined_fit
 
 
 def test_a_parameter_the_log_hardly_sees_gets_intervals_that_disagree_and_says_so():
-    """k_v on fig9 (relative standard error ~0.7 over 5 s): the profile's grid of +-3 standard errors leaves
-    k_v >= 0, so its lower end does not close there, and the linearised interval is said not to be trusted."""
+    """k_v on 5 s of fig9 (truth 0.15; measured estimate 0.58 +- 0.76, relative standard error 1.3): the
+    covariance interval [-0.91, 2.07] reaches below 0, the profile's lower end does not close on its grid
+    (k_v < 0 is off the range), the bootstrap's [0, 1.20] is 2.5 times narrower: said, per parameter."""
     log = noisy_log(seed=5)
     res = I.fit(log, TRUTH, ["R", "k_v"], "paper", checks=False)
     unc = U.uncertainty(log, res, refits=100, workers=2)
