@@ -609,7 +609,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         "starting values (DIR/fisher.json, fisher.md)")
     p.add_argument("--bootstrap", type=int, default=None, metavar="N",
                    help="also the profile likelihood of every free parameter (11 points) and a moving-block "
-                        "bootstrap of N >= 100 refits, on all cores; their 95 % intervals beside the covariance's "
+                        "bootstrap of N >= 100 refits, on all cores; their 95 %% intervals beside the covariance's "
                         "in identify.md and DIR/uncertainty.json")
     p.add_argument("--noise", type=float, default=None,
                    help=f"with --fisher: the assumed noise, a fraction of each signal's peak in (0, 1) "
