@@ -10,7 +10,7 @@ minimises the same criterion):
   at the estimate); the deviance D = (SSR - SSR_min) / s^2, and the interval where
   D <= chi^2_1(0.95) = 3.84, its ends interpolated linearly between grid points. For a
   model linear in the parameter it equals the covariance interval exactly.
-* **Moving-block bootstrap**: the residual resampled in circular blocks (all six
+* **Moving-block bootstrap**: the residual, centred per signal, resampled in circular blocks (all six
   signals with the same blocks, so their cross-correlation stays) added to the fitted
   signals, refitted :data:`BOOTSTRAP_REFITS` (>= 100) times from the estimate; the
   interval is the 2.5-97.5 % percentiles. The block length is
@@ -228,7 +228,11 @@ def uncertainty(log: LogData, res: FitResult, *, nuisance=(), refits: int = BOOT
     # bootstrap: circular blocks of the residual on the fitted signals
     fitted_prob = _problem(log, res.params, free, res.model, nz, common[2], common[3])
     Y = fitted_prob._sims([x_hat / fitted_prob.scale])[0]
+    # centred per signal, as residual bootstraps are: a resampled residual keeps the mean but not the
+    # orthogonality to the Jacobian that the fit gave the original, so an uncentred mean would shift
+    # every refit the same way
     resid = log.y - Y
+    resid = resid - resid.mean(axis=0)
     b = block_length(resid)
     n_s = log.t.size
     rng = np.random.default_rng(seed)

@@ -41,7 +41,7 @@ from .outdir import json_safe, write_atomic, write_json
 
 
 __all__ = ["DEFAULT_FISHER_NOISE", "REQUIRED_COLUMNS", "KNOWN_COLUMNS", "MAX_ABS", "check_values", "default_model", "read_log", "check_scenario_edges", "result_dict", "toml_text", "markdown",
-           "plot_residuals", "write_outputs", "run", "fisher_report", "cmd_identify", "add_parser"]
+           "plot_residuals", "plot_uncertainty", "write_outputs", "run", "fisher_report", "cmd_identify", "add_parser"]
 
 
 #: The CSV columns a fit needs.
@@ -376,6 +376,46 @@ def plot_residuals(res: ident.FitResult, log: ident.LogData, path) -> None:
     plt.close(fig)
 
 
+def plot_uncertainty(unc, path) -> None:
+    """uncertainty.png: per free parameter, its profile deviance (top) and the bootstrap histogram (bottom),
+    with the three 95 % intervals marked (covariance, profile, bootstrap)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker
+    from scipy import stats
+
+    p = len(unc.free)
+    fig, axes = plt.subplots(2, p, figsize=(max(3.2 * p, 6), 6), squeeze=False)
+    kinds = (("covariance", unc.covariance, "C0"), ("profile", unc.profile, "C1"), ("bootstrap", unc.bootstrap, "C2"))
+    for j, n in enumerate(unc.free):
+        vals, dev = unc.profile_grid[n]
+        ax = axes[0, j]
+        ax.plot(vals, dev, "o-", ms=3, color="C1")
+        ax.axhline(float(stats.chi2.ppf(0.95, 1)), color="0.5", lw=0.8, ls="--")
+        ax.set_title(n, fontsize=9)
+        ax.set_ylabel("profile deviance" if j == 0 else "")
+        hx = axes[1, j]
+        hx.hist(unc.bootstrap_estimates[:, j], bins=20, color="C2", alpha=0.6)
+        hx.set_ylabel("bootstrap refits" if j == 0 else "")
+        for row, a in ((0, ax), (1, hx)):
+            for label, ivs, colour in kinds:
+                iv = ivs[n]
+                for x in (iv or ()):
+                    if x is not None:
+                        a.axvline(x, color=colour, lw=0.9, label=label if (row == 1 and x == iv[0]) else None)
+        for a in (ax, hx):
+            a.tick_params(axis="x", labelsize=7)
+            a.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(4))
+    axes[1, 0].legend(fontsize=7, loc="upper left")
+    fig.suptitle(f"95 % intervals: covariance, profile (dashed: chi2 level 3.84),\nbootstrap of "
+                 f"{unc.bootstrap_estimates.shape[0]} refits (blocks of {unc.block} samples)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90, format="png")
+    plt.close(fig)
+
+
 def _sha256(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as fh:
@@ -437,6 +477,10 @@ def write_outputs(out: Path, res: ident.FitResult, log: ident.LogData, log_path:
     plot_residuals(res, log, buf)
     png = write_atomic(out / "residuals.png", buf.getvalue())
     written.append(png)
+    if unc is not None and not isinstance(unc, str):
+        buf = io.BytesIO()
+        plot_uncertainty(unc, buf)
+        written.append(write_atomic(out / "uncertainty.png", buf.getvalue()))
     return written
 
 

@@ -70,12 +70,14 @@ def test_cli_bootstrap_report_the_three_intervals_agree_on_a_well_determined_fit
     md = (out / "identify.md").read_text()
     assert "| parameter | covariance | profile | bootstrap |" in md and "agree within a factor 1.5" in md
     assert json.loads((out / "manifest.json").read_text())["seeds"]["bootstrap"] == 0
+    png = (out / "uncertainty.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
 
 
 def test_a_parameter_the_log_hardly_sees_gets_intervals_that_disagree_and_says_so():
     """k_v on 5 s of fig9 (truth 0.15; measured estimate 0.58 +- 0.76, relative standard error 1.3): the
     covariance interval [-0.91, 2.07] reaches below 0, the profile's lower end does not close on its grid
-    (k_v < 0 is off the range), the bootstrap's [0, 1.20] is 2.5 times narrower: said, per parameter."""
+    (k_v < 0 is off the range), the bootstrap's is [0, 2.01]: said, per parameter."""
     log = noisy_log(seed=5)
     res = I.fit(log, TRUTH, ["R", "k_v"], "paper", checks=False)
     unc = U.uncertainty(log, res, refits=100, workers=2)
