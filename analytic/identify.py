@@ -31,7 +31,7 @@ import math
 from dataclasses import dataclass, field, fields
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import brentq, least_squares
 from scipy.signal import lfilter
 
 from scipy import stats
@@ -63,6 +63,20 @@ NOT_IN_MODEL: dict[str, str] = {
 }
 #: z for a two-sided 95 % interval (the residual count is ~1e4, so the t quantile equals it to 1e-4).
 Z95 = 1.959963984540054
+
+
+def _coverage_at_bias(b: float) -> float:
+    """Coverage of a +-Z95 standard-error interval whose centre is b standard errors off the truth."""
+    return float(stats.norm.cdf(Z95 - b) - stats.norm.cdf(-Z95 - b))
+
+
+#: Coverage a 95 % interval must keep under a known model simplification (the low end of the 90-98 % band
+#: the intervals are held to over replicates).
+MIN_COVERAGE = 0.90
+#: The largest shift of an estimate [standard errors] that keeps its 95 % interval's coverage at
+#: MIN_COVERAGE: 0.652 (solved here, not written in). A paper-model fit whose omitted centre-of-gravity
+#: terms move an estimate by more is ``model_error``.
+MAX_BIAS_SE = float(brentq(lambda b: _coverage_at_bias(b) - MIN_COVERAGE, 0.0, Z95))
 
 
 class IdentifyError(ValueError):
@@ -185,7 +199,8 @@ class FitResult:
         n_residuals, nfev, reweights: sizes and effort.
         fitted: (n, 6) model signals at the estimate (nuisance terms applied).
         nuisance: names of the fitted sensor nuisance parameters (``offset_<signal>`` [SI],
-            ``gain_<signal>`` [1], relative gain error), reported apart from the physical ones.
+            ``gain_<signal>`` [1], relative gain error; ``delay`` [s], the transport delay from the
+            inputs to the signals, >= 0), reported apart from the physical ones.
         nuisance_estimates, nuisance_stderr, nuisance_interval95: as for the physical parameters.
         checks: the residual checks per signal (:mod:`analytic.residuals`).
         holdout: the fit of the first part of the log predicting the rest (empty if not made):
@@ -193,6 +208,12 @@ class FitResult:
             test that the two fits' estimates differ by no more than their covariances allow.
         noiseless: the residual is below :data:`analytic.residuals.NOISELESS` of every signal's peak.
         covariance: (q, q) of the free then the nuisance parameters [SI] (NaN where not identified).
+        omitted: a paper-model fit with m l_T != 0: how far the centre-of-gravity terms the model drops
+            move each estimate on this log, in standard errors (``shift_se``), and the most powerful
+            residual test's chance to see them (``detect_power``); empty otherwise (:func:`_omitted_cog`).
+        noise_ar: per signal, the AR coefficients of the noise model the weights used (empty: white).
+        variance_factor: s^2, the weighted residual's variance per degree of freedom times the
+            lag-1 widening: the covariance is s^2 (J^T J)^-1 (and a profile's deviance is over it).
     """
 
     model: str
@@ -222,6 +243,9 @@ class FitResult:
     holdout: dict = field(default_factory=dict)
     noiseless: bool = False
     covariance: np.ndarray | None = field(default=None, repr=False)
+    omitted: dict = field(default_factory=dict)
+    noise_ar: tuple[tuple[float, ...], ...] = ()
+    variance_factor: float = 1.0
 
     @property
     def ok(self) -> bool:
@@ -285,11 +309,13 @@ class FitProblem:
         # its residual is still a check, so it keeps a floor weight of its own noise.
         self.peak = peak
         # one unit of a nuisance variable: 1 % of the signal's peak (offset), a 1 % gain error
-        nscale = [0.01 * (peak[SIGNALS.index(n[7:])] or 1.0) if n.startswith("offset_") else 0.01
-                  for n in self.nuisance]
+        # and of the transport delay: one sample
+        nscale = [0.01 * (peak[SIGNALS.index(n[7:])] or 1.0) if n.startswith("offset_")
+                  else log.dt if n == "delay" else 0.01 for n in self.nuisance]
         self.scale = np.concatenate([_scales(start, free), nscale])
         self.lo = np.array([0.0 if r in (">0", ">=0") else -np.inf for r in _ranges(free)]
-                           + [-np.inf] * len(self.nuisance))
+                           + [0.0 if n == "delay" else -np.inf for n in self.nuisance])
+        self._delay = self.n_phys + self.nuisance.index("delay") if "delay" in self.nuisance else -1
         self._off = np.array([SIGNALS.index(n[7:]) if n.startswith("offset_") else -1 for n in self.nuisance])
         self._gain = np.array([SIGNALS.index(n[5:]) if n.startswith("gain_") else -1 for n in self.nuisance])
         self.sigma = np.ones(len(SIGNALS))
@@ -322,18 +348,29 @@ class FitProblem:
                 b[self._off[j]] += v[j]
         return Y * g + b
 
+    def delay_of(self, theta: np.ndarray) -> float:
+        """The transport delay [s] at theta (0 unless ``delay`` is a nuisance parameter)."""
+        return max(float(theta[self._delay] * self.scale[self._delay]), 0.0) if self._delay >= 0 else 0.0
+
     def _sims(self, thetas: list[np.ndarray]) -> np.ndarray:
-        # a nuisance parameter changes no integration: simulate each distinct physical point once
-        keys: dict[bytes, int] = {}
-        phys = []
+        # an offset or a gain changes no integration: simulate each distinct physical point (and delay,
+        # which moves where the model is sampled) once, one batch per delay
+        keys: dict[tuple[bytes, float], tuple[float, int]] = {}
+        groups: dict[float, list[Params]] = {}
         for th in thetas:
-            k = th[:self.n_phys].tobytes()
+            tau = self.delay_of(th)
+            k = (th[:self.n_phys].tobytes(), tau)
             if k not in keys:
-                keys[k] = len(phys)
-                phys.append(self.params(th))
-        self.nfev += len(phys)
-        Yp = signals(self.model, phys, self.log.dt, self.log.u)
-        return np.stack([self.sensor(th, Yp[keys[th[:self.n_phys].tobytes()]]) for th in thetas])
+                g = groups.setdefault(tau, [])
+                keys[k] = (tau, len(g))
+                g.append(self.params(th))
+        self.nfev += len(keys)
+        Yp = {tau: signals(self.model, ps, self.log.dt, self.log.u, tau) for tau, ps in groups.items()}
+        out = []
+        for th in thetas:
+            tau, i = keys[(th[:self.n_phys].tobytes(), self.delay_of(th))]
+            out.append(self.sensor(th, Yp[tau][i]))
+        return np.stack(out)
 
     def whiten(self, X: np.ndarray) -> np.ndarray:
         """X (n, 6, ...) filtered along time by each signal's noise model, e_t = x_t - sum_k a_k x_(t-k).
@@ -451,14 +488,15 @@ def _snap(e: np.ndarray) -> np.ndarray:
     return np.where(np.abs(e - q) < 1e-6, q, e)
 
 
-#: Kinds of sensor nuisance parameters a fit can add (``nuisance=``).
-NUISANCE_KINDS: tuple[str, ...] = ("offsets", "gains")
+#: Kinds of sensor nuisance parameters a fit can add (``nuisance=``): per-signal offsets and gain
+#: errors, and one transport delay between the inputs and all the signals.
+NUISANCE_KINDS: tuple[str, ...] = ("offsets", "gains", "delay")
 #: Fraction of the log kept back by the holdout check (fitted on the rest, predicted).
 HOLDOUT = 0.3
 
 
 def check_nuisance(kinds) -> tuple[str, ...]:
-    """Nuisance parameter names for the kinds asked: ``offset_<signal>`` and/or ``gain_<signal>``.
+    """Nuisance parameter names for the kinds asked: ``offset_<signal>``, ``gain_<signal>``, ``delay``.
 
     Raises:
         IdentifyError: unknown or repeated kind.
@@ -471,7 +509,9 @@ def check_nuisance(kinds) -> tuple[str, ...]:
                             + (f" ({', '.join(repr(b) for b in bad)} unknown)" if bad else ""))
     out: list[str] = []
     for k in NUISANCE_KINDS:
-        if k in kinds:
+        if k == "delay" and k in kinds:
+            out.append("delay")
+        elif k in kinds:
             out += [f"{k[:-1]}_{s}" for s in SIGNALS]
     return tuple(out)
 
@@ -694,6 +734,25 @@ def fit(log: LogData, start: Params, free, model: str = "paper", *, nuisance=(),
                         for c, f in bad)
                     + "; the intervals assume the model is right, so they are not to be trusted: "
                     "check sensor offsets and gains (--nuisance), the geometry and the model")
+    omitted: dict = {}
+    if checks and not noiseless:
+        omitted = _omitted_cog(prob, theta, p_hat, U, S, Vt, rank, d, stderr)
+        if omitted.get("failed"):
+            if "model_error" not in codes:
+                codes.append("model_error")
+            worst = max(omitted["shift_se"], key=lambda n_: abs(omitted["shift_se"][n_]))
+            messages.append(
+                f"model_error: the paper model leaves out the centre-of-gravity terms of m*l_T = "
+                f"{omitted['m_l_T']:.4g} kg m (m = {p_hat.m:.4g} kg, l_T = {p_hat.l_T:.4g} m in the parameters); on "
+                "this log they move " + ", ".join(
+                    f"{n_} by {z:+.3g}" for n_, z in omitted["shift_se"].items() if abs(z) > MAX_BIAS_SE)
+                + f" standard errors (allowed {MAX_BIAS_SE:.3g}, where a 95 % interval still covers the truth "
+                f"{MIN_COVERAGE:.0%} of the time; at {abs(omitted['shift_se'][worst]):.3g} it covers "
+                f"{_coverage_at_bias(abs(omitted['shift_se'][worst])):.1%}). The residual cannot show it: the part "
+                f"of it no parameter absorbs is {math.sqrt(omitted['noncentrality']):.3g} noise standard "
+                f"deviations over the whole log, which the most powerful test at level {FAMILY_ALPHA:g} detects "
+                f"with probability {omitted['detect_power']:.2g}. Fit with --model rigid (or set l_T = 0 if "
+                "the centre of gravity is on the wheel axle)")
     nuis_est = {n: float(est[prob.n_phys + j]) for j, n in enumerate(nz)}
     keep = np.arange(prob.n_phys)
     return FitResult(
@@ -705,7 +764,51 @@ def fit(log: LogData, start: Params, free, model: str = "paper", *, nuisance=(),
         status="+".join(codes) if codes else "ok", messages=tuple(messages), n_residuals=N,
         nfev=prob.nfev, reweights=reweights, fitted=Y, nuisance=nz, nuisance_estimates=nuis_est,
         nuisance_stderr={n: stderr[n] for n in nz}, nuisance_interval95={n: interval[n] for n in nz},
-        checks=sig_checks, holdout=hold, noiseless=noiseless, covariance=cov_nan)
+        checks=sig_checks, holdout=hold, noiseless=noiseless, covariance=cov_nan, omitted=omitted,
+        noise_ar=tuple(tuple(map(float, a)) for a in prob.ar), variance_factor=s2)
+
+
+def _omitted_cog(prob: FitProblem, theta: np.ndarray, p_hat: Params, U: np.ndarray,
+                 S: np.ndarray, Vt: np.ndarray, rank: int, d: np.ndarray, stderr: dict) -> dict:
+    """How far the centre-of-gravity terms the paper model drops move a paper-model estimate on this log.
+
+    The paper model is the rigid one at l_T = 0 (analytic.rigid): with m l_T != 0 in the parameters it is
+    a known simplification. If the log follows the rigid model, the paper fit's data carry, on top of
+    the paper signals, the difference D = rigid - paper at the estimate; linearised, the estimate
+    moves by J^+ D (J: the weighted Jacobian of the covariance, D weighted and whitened the same way),
+    which here is compared with each standard error. What no parameter can absorb,
+    lambda = |(I - J J^+) D|^2, is the noncentrality any residual test of the log has against this
+    alternative: by Neyman-Pearson no test at level alpha detects it with probability above
+    Phi(sqrt(lambda) - z_(1 - alpha)). The shift, not lambda, decides: a simplification the parameters
+    absorb is invisible in the residual but still biases the intervals.
+
+    Returns:
+        {} for the rigid model or m l_T = 0; else ``m_l_T`` [kg m], ``shift`` {name: [SI]},
+        ``shift_se`` {name: shift / stderr} (identified parameters only), ``max_bias_se``,
+        ``noncentrality``, ``detect_power``, ``failed`` (a shift above :data:`MAX_BIAS_SE`).
+    """
+    mlt = p_hat.m * p_hat.l_T
+    if prob.model != "paper" or mlt == 0:
+        return {}
+    # D from one batched integration of the rigid model with and without the CoG terms (l_T = 0 with J_T
+    # set to keep J_B, so the mass matrix is the paper's): the two share every ODE step, so D holds the
+    # dropped terms alone, not the ODE's 1e-12 tolerance against the paper model's exact ZOH (which, divided
+    # by the noise of a signal that never moves, omega_B of a straight run, would be a huge false shift)
+    try:
+        Yr, Y0 = signals("rigid", [p_hat, p_hat.replace(l_T=0.0, J_T=p_hat.J_B)], prob.log.dt, prob.log.u,
+                         prob.delay_of(theta))
+    except (RuntimeError, ParameterError) as e:
+        return {"m_l_T": mlt, "error": str(e), "failed": False}
+    Dw = (prob.whiten(prob.sensor(theta, Yr) - prob.sensor(theta, Y0)) / prob.sigma).reshape(-1)
+    coef = U[:, :rank].T @ Dw
+    shift = (Vt[:rank].T @ (coef / S[:rank])) * d
+    lam = max(float(Dw @ Dw - coef @ coef), 0.0)
+    names_ = prob.names
+    z = {n: float(shift[j] / stderr[n]) for j, n in enumerate(names_) if stderr[n]}
+    power = float(stats.norm.cdf(math.sqrt(lam) - stats.norm.isf(FAMILY_ALPHA)))
+    return {"m_l_T": mlt, "shift": {n: float(shift[j]) for j, n in enumerate(names_)}, "shift_se": z,
+            "max_bias_se": MAX_BIAS_SE, "noncentrality": lam, "detect_power": power,
+            "failed": bool(any(abs(v) > MAX_BIAS_SE for v in z.values()))}
 
 
 def _holdout(log: LogData, prob: FitProblem, theta: np.ndarray, cov: np.ndarray, free, model: str, nuisance,
@@ -835,6 +938,6 @@ def fisher_information(log: LogData, p: Params, free, model: str = "paper",
 
 
 __all__ = ["SIGNALS", "FIT_MODELS", "RANK_TOL", "NOT_IN_MODEL", "IdentifyError", "LogData", "Combination",
-           "FitResult", "FitFailed", "check_free", "check_nuisance", "NUISANCE_KINDS", "HOLDOUT", "fit", "fisher_information", "FitProblem"]
+           "FitResult", "FitFailed", "MAX_BIAS_SE", "MIN_COVERAGE", "check_free", "check_nuisance", "NUISANCE_KINDS", "HOLDOUT", "fit", "fisher_information", "FitProblem"]
 
 

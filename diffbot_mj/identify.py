@@ -41,7 +41,7 @@ from .outdir import json_safe, write_atomic, write_json
 
 
 __all__ = ["DEFAULT_FISHER_NOISE", "REQUIRED_COLUMNS", "KNOWN_COLUMNS", "MAX_ABS", "check_values", "default_model", "read_log", "check_scenario_edges", "result_dict", "toml_text", "markdown",
-           "plot_residuals", "write_outputs", "run", "fisher_report", "cmd_identify", "add_parser"]
+           "plot_residuals", "plot_uncertainty", "write_outputs", "run", "fisher_report", "cmd_identify", "add_parser"]
 
 
 #: The CSV columns a fit needs.
@@ -267,6 +267,7 @@ def result_dict(res: ident.FitResult, log_path: str) -> dict:
                                        "input_correlation_p": c.cross_p, "residual_rms_over_peak": c.rel_rms}
                             for c in res.checks},
         "holdout": res.holdout,
+        "omitted_cog_terms": res.omitted,
     }
 
 
@@ -322,9 +323,9 @@ def markdown(res: ident.FitResult, log_path: str) -> str:
         out += ["", "Sensor nuisance parameters (fitted with the physical ones, not physics):", "",
                 "| nuisance | unit | estimate | stderr | 95 % interval |", "|---|---|---|---|---|"]
         for n in res.nuisance:
-            sig = n.split("_", 1)[1]
+            unit = "s" if n == "delay" else tu[n.split("_", 1)[1]] if n.startswith("offset_") else "1"
             iv = res.nuisance_interval95[n]
-            out.append(f"| {n} | {tu[sig] if n.startswith('offset_') else '1'} | "
+            out.append(f"| {n} | {unit} | "
                        f"{_fmt(res.nuisance_estimates[n])} | {_fmt(res.nuisance_stderr[n])} | "
                        + ("not identified alone" if iv is None else f"[{iv[0]:.6g}, {iv[1]:.6g}]") + " |")
     out += ["", "| signal | unit | residual RMS | noise sigma (innovation, weight 1/sigma) | noise model | "
@@ -343,6 +344,12 @@ def markdown(res: ident.FitResult, log_path: str) -> str:
         out += ["", f"Holdout: the first {1 - res.holdout['fraction']:.0%} of the log fitted alone; its estimates "
                 f"differ from the whole log's by up to {math.sqrt(res.holdout['stat']):.3g} standard errors of "
                 f"the difference (p = {res.holdout['p']:.3g} over {res.holdout['dof']} parameters)."]
+    om = res.omitted
+    if om.get("shift_se"):
+        out += ["", f"Centre-of-gravity terms the paper model leaves out (m*l_T = {om['m_l_T']:.4g} kg m): on this log "
+                "they move the estimates by " + ", ".join(f"{n} {z:+.3g}" for n, z in om["shift_se"].items())
+                + f" standard errors (allowed {om['max_bias_se']:.3g}); the residual tests see them with probability "
+                f"at most {om['detect_power']:.2g}."]
     return "\n".join(out) + "\n"
 
 
@@ -369,6 +376,46 @@ def plot_residuals(res: ident.FitResult, log: ident.LogData, path) -> None:
     plt.close(fig)
 
 
+def plot_uncertainty(unc, path) -> None:
+    """uncertainty.png: per free parameter, its profile deviance (top) and the bootstrap histogram (bottom),
+    with the three 95 % intervals marked (covariance, profile, bootstrap)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker
+    from scipy import stats
+
+    p = len(unc.free)
+    fig, axes = plt.subplots(2, p, figsize=(max(3.2 * p, 6), 6), squeeze=False)
+    kinds = (("covariance", unc.covariance, "C0"), ("profile", unc.profile, "C1"), ("bootstrap", unc.bootstrap, "C2"))
+    for j, n in enumerate(unc.free):
+        vals, dev = unc.profile_grid[n]
+        ax = axes[0, j]
+        ax.plot(vals, dev, "o-", ms=3, color="C1")
+        ax.axhline(float(stats.chi2.ppf(0.95, 1)), color="0.5", lw=0.8, ls="--")
+        ax.set_title(n, fontsize=9)
+        ax.set_ylabel("profile deviance" if j == 0 else "")
+        hx = axes[1, j]
+        hx.hist(unc.bootstrap_estimates[:, j], bins=20, color="C2", alpha=0.6)
+        hx.set_ylabel("bootstrap refits" if j == 0 else "")
+        for row, a in ((0, ax), (1, hx)):
+            for label, ivs, colour in kinds:
+                iv = ivs[n]
+                for x in (iv or ()):
+                    if x is not None:
+                        a.axvline(x, color=colour, lw=0.9, label=label if (row == 1 and x == iv[0]) else None)
+        for a in (ax, hx):
+            a.tick_params(axis="x", labelsize=7)
+            a.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(4))
+    axes[1, 0].legend(fontsize=7, loc="upper left")
+    fig.suptitle(f"95 % intervals: covariance, profile (dashed: chi2 level 3.84),\nbootstrap of "
+                 f"{unc.bootstrap_estimates.shape[0]} refits (blocks of {unc.block} samples)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90, format="png")
+    plt.close(fig)
+
+
 def _sha256(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as fh:
@@ -377,8 +424,38 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def write_outputs(out: Path, res: ident.FitResult, log: ident.LogData, log_path: Path) -> list[Path]:
-    """All four files, each through a temporary file in ``out`` and a rename (never half-written)."""
+def _nuisance_kinds(args) -> tuple[str, ...]:
+    return tuple(args.nuisance.split(",")) if args.nuisance is not None else ()
+
+
+def _uncertainty_markdown(unc) -> list[str]:
+    """identify.md's section for the profile and bootstrap intervals (or why there are none)."""
+    if isinstance(unc, str):
+        return ["", f"No profile or bootstrap intervals: {unc}."]
+    out = ["", f"95 % intervals three ways: the covariance, the profile likelihood ({unc.points} points over "
+           f"+-3 standard errors), a moving-block bootstrap ({unc.bootstrap_estimates.shape[0]} refits, blocks of "
+           f"{unc.block} samples); {unc.refits} refits in {unc.seconds:.1f} s.", "",
+           "| parameter | covariance | profile | bootstrap | widths max / min |", "|---|---|---|---|---|"]
+
+    def iv(v):
+        return "—" if v is None or None in v else f"[{v[0]:.6g}, {v[1]:.6g}]"
+
+    for n in unc.free:
+        ws = [w[1] - w[0] for w in (unc.covariance[n], unc.profile[n], unc.bootstrap[n])
+              if w is not None and None not in w]
+        ratio = max(ws) / min(ws) if ws and min(ws) > 0 else math.inf
+        out.append(f"| {n} | {iv(unc.covariance[n])} | {iv(unc.profile[n])} | {iv(unc.bootstrap[n])} | {ratio:.3g}"
+                   + (" (disagree)" if n in unc.disagree else "") + " |")
+    if unc.messages:
+        out += [""] + [f"- {m}" for m in unc.messages]
+    else:
+        out += ["", f"They agree within a factor {unc.factor:g} for every parameter."]
+    return out
+
+
+def write_outputs(out: Path, res: ident.FitResult, log: ident.LogData, log_path: Path, unc=None) -> list[Path]:
+    """All four files (five with the uncertainty report), each through a temporary file in ``out`` and a
+    rename (never half-written)."""
     out.mkdir(parents=True, exist_ok=True)
     prov = {"log": str(log_path), "log sha256": _sha256(log_path), "model": res.model, "free": ",".join(res.free),
             "written": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
@@ -386,8 +463,11 @@ def write_outputs(out: Path, res: ident.FitResult, log: ident.LogData, log_path:
     files = {
         "identified.toml": toml_text(res, prov),
         "identify.json": json.dumps(json_safe(result_dict(res, str(log_path))), indent=2, allow_nan=False) + "\n",
-        "identify.md": markdown(res, str(log_path)),
+        "identify.md": markdown(res, str(log_path)) + ("\n".join(_uncertainty_markdown(unc)) + "\n"
+                                                        if unc is not None else ""),
     }
+    if unc is not None and not isinstance(unc, str):
+        files["uncertainty.json"] = json.dumps(json_safe(unc.as_dict()), indent=2, allow_nan=False) + "\n"
     written = []
     for name, text in files.items():
         written.append(write_atomic(out / name, text))
@@ -397,6 +477,10 @@ def write_outputs(out: Path, res: ident.FitResult, log: ident.LogData, log_path:
     plot_residuals(res, log, buf)
     png = write_atomic(out / "residuals.png", buf.getvalue())
     written.append(png)
+    if unc is not None and not isinstance(unc, str):
+        buf = io.BytesIO()
+        plot_uncertainty(unc, buf)
+        written.append(write_atomic(out / "uncertainty.png", buf.getvalue()))
     return written
 
 
@@ -418,6 +502,10 @@ def run(args) -> int:
     if args.noise is not None and not args.fisher:
         raise UsageError(f"--noise {args.noise!r} applies to --fisher only (a fit estimates the noise from the "
                          "log's residuals): add --fisher, or drop --noise")
+    if args.bootstrap is not None and args.fisher:
+        raise UsageError(f"--bootstrap {args.bootstrap!r} applies to a fit, and --fisher fits nothing: drop one")
+    if args.bootstrap is not None and not 100 <= args.bootstrap <= 100_000:
+        raise UsageError(f"--bootstrap {args.bootstrap!r}: the number of bootstrap refits, allowed 100 .. 100000")
     if args.noise is not None and not (math.isfinite(args.noise) and 0 < args.noise < 1):
         raise UsageError(f"--noise {args.noise!r}: the noise level as a fraction of each signal's peak, in (0, 1)")
     try:
@@ -447,7 +535,8 @@ def run(args) -> int:
     with OutputDir(args.out, overwrite=args.overwrite) as od:
         od.manifest.update(params=start.as_dict(), log=str(log_path), free=list(free), model=args.model,
                            nuisance=list(nuisance),
-                           seeds={"note": "deterministic: no random numbers are drawn"})
+                           seeds={"note": "deterministic: no random numbers are drawn"} if args.bootstrap is None
+                           else {"bootstrap": 0, "note": "the bootstrap's block starts come from this seed"})
         out = od.path
         if args.fisher:
             return _fisher(args, log, start, free, out, log_path, shown=od.out)
@@ -458,7 +547,15 @@ def run(args) -> int:
             raise UsageError(str(e)) from None
         except (ident.FitFailed, RuntimeError) as e:     # RuntimeError: the rigid model's ODE solver gave up
             raise CheckFailed(f"fit failed ({', '.join(free)}): {e}") from None
-        paths = write_outputs(out, res, log, log_path)
+        unc = None
+        if args.bootstrap is not None:
+            from analytic import uncertainty as U
+
+            try:
+                unc = U.uncertainty(log, res, nuisance=_nuisance_kinds(args), refits=args.bootstrap)
+            except ident.IdentifyError as e:
+                unc = str(e)
+        paths = write_outputs(out, res, log, log_path, unc)
         print((out / "identify.md").read_text())
         print("wrote " + ", ".join(str(od.out / p.name) for p in paths))
         if not res.ok:
@@ -541,7 +638,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         "in a run.mcap, the analytic robot's own model, paper for a CSV")
     p.add_argument("--nuisance", default=None, metavar="KIND,KIND",
                    help="sensor nuisance parameters fitted jointly and reported apart: offsets (one additive "
-                        "offset per signal), gains (one relative gain error per signal), or offsets,gains")
+                        "offset per signal), gains (one relative gain error per signal), delay (one transport delay "
+                        ">= 0 s from the inputs to every signal), any comma-separated subset, e.g. offsets,delay")
     p.add_argument("--robot", default=None, help="MCAP only: which robot's signals (default mujoco)")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output directory, written as a whole when the fit ends: identified.toml, identify.json, "
@@ -553,6 +651,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--fisher", action="store_true",
                    help="no fit: the Fisher information of the log's inputs for the --free parameters at the "
                         "starting values (DIR/fisher.json, fisher.md)")
+    p.add_argument("--bootstrap", type=int, default=None, metavar="N",
+                   help="also the profile likelihood of every free parameter (11 points) and a moving-block "
+                        "bootstrap of N >= 100 refits, on all cores; their 95 %% intervals beside the covariance's "
+                        "in identify.md and DIR/uncertainty.json")
     p.add_argument("--noise", type=float, default=None,
                    help=f"with --fisher: the assumed noise, a fraction of each signal's peak in (0, 1) "
                         f"(default {DEFAULT_FISHER_NOISE:g})")
