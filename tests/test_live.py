@@ -353,6 +353,11 @@ def test_sigint_ends_the_pacing_at_once(tmp_path, model):
                             stderr=subprocess.PIPE, text=True)
     try:
         assert proc.stdout.readline().startswith("live: ws://127.0.0.1:")
+        # the pacing starts at the first sample, after the model is built and settled (seconds on a loaded
+        # machine, and a signal before it finds no log yet): 4 s from when the run's log exists
+        t_end = time.monotonic() + 60
+        while not list(tmp_path.glob(".o.tmp-*/run.mcap")) and time.monotonic() < t_end and proc.poll() is None:
+            time.sleep(0.05)
         time.sleep(4)
         t = time.monotonic()
         proc.send_signal(signal.SIGINT)

@@ -125,8 +125,10 @@ def test_live_wait_holds_the_run_until_a_client_subscribes(tmp_path, fig9):
         t0 = time.monotonic()
         _write(tmp_path / "live.mcap", trajs, p, sinks=(sink,))
         wall = time.monotonic() - t0
+        plain = _messages(tmp_path / "live.mcap")
+        # the server stops when the sink closes: give the client (a Python thread here) its queue first
+        _until_every_client_has_the_last_message([client], plain)
     client.stop()
-    plain = _messages(tmp_path / "live.mcap")
     # it waited (0.8 s) and then streamed everything from the first sample on to the client
     assert wall >= 0.8 + 20.0 / SPEED * 0.95
     assert client.received[TF_TOPIC] == plain[TF_TOPIC] or client.received[TF_TOPIC][1:] == plain[TF_TOPIC]
