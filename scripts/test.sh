@@ -8,6 +8,10 @@ set -uo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh || exit $?
 export MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa
+# one xdist worker per core already: OpenBLAS's own threads (one per core by default) on the models' 6x6
+# and 8x8 matrices only compete with the other worker (measured under load: a paper-model fit 7.9 s with
+# them, 0.67 s without; one matrix exponential 80 ms against 0.02 ms). A test that wants more sets it.
+export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
 # every process's coverage data goes here, never into a test's working directory
 cov_dir="$PWD/build/coverage"
 rm -rf "$cov_dir" && mkdir -p "$cov_dir"
