@@ -167,7 +167,9 @@ def compare_events(prediction: Prediction | list, emergent_events: list[Event]) 
     pred = list(prediction.events) if isinstance(prediction, Prediction) else list(prediction)
     pmap = {(e.kind, e.contact): e for e in pred}
     emap = {(e.kind, e.contact): e for e in emergent_events}
-    keys = sorted(set(pmap) | set(emap), key=lambda k: min(x.t for x in (pmap.get(k), emap.get(k)) if x))
+    # ties in time by kind and contact: a set's order of strings changes with every process (hash seed),
+    # and metrics.json must not
+    keys = sorted(set(pmap) | set(emap), key=lambda k: (min(x.t for x in (pmap.get(k), emap.get(k)) if x), k))
     first_p = pred[0] if pred else None
     first_e = emergent_events[0] if emergent_events else None
     t_first = min([x.t for x in (first_p, first_e) if x], default=None)

@@ -380,3 +380,18 @@ def test_no_load_prediction_where_the_paper_world_adds_its_outrigger():
         predict_for(sc, PAPER, "paper")
     pr = predict_for(sc, base_params("real"), "real")      # the real world has three contacts
     assert pr.first.kind == "lift_off" and pr.first.contact == "right_wheel" and pr.first.t == 0.0
+
+
+def test_events_of_one_instant_are_ordered_by_kind_and_contact_in_every_process():
+    """metrics.json's event rows do not depend on the hash seed: two events at one instant, in a subprocess
+    per seed, come out in one order."""
+    import subprocess
+    import sys
+
+    code = ("from analytic.limits import Event; from diffbot_mj.events import compare_events; "
+            "rows = compare_events([Event('tip', 'left_wheel+right_wheel', 0.018), Event('lift_off', 'caster', 0.018)],"
+            " [Event('lift_off', 'caster', 0.108), Event('tip', 'left_wheel+right_wheel', 0.108)]); "
+            "print([(r['kind'], r['contact']) for r in rows])")
+    outs = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                           env={**__import__("os").environ, "PYTHONHASHSEED": str(seed)}).stdout for seed in range(6)}
+    assert outs == {"[('lift_off', 'caster'), ('tip', 'left_wheel+right_wheel')]\n"}, outs
