@@ -214,3 +214,76 @@ def test_every_module_declares_its_public_names():
     assert not missing, f"modules without __all__: {missing}"
     assert not wrong, f"__all__ names that do not exist: {wrong}"
     assert not unlisted, f"public functions/classes missing from __all__ (list them or make them private): {unlisted}"
+
+
+# ---------------------------------------------------------------------------- the "may import" table
+
+def _rows(text: str) -> dict[str, list[tuple[list[str], str]]]:
+    """Package -> its table's rows in order: (the row's modules, its last cell: what they may import)."""
+    rows: dict[str, list] = {}
+    section = None
+    for line in text.splitlines():
+        m = re.match(r"`(analytic|diffbot_mj)/`", line)
+        if m:
+            section = m.group(1)
+        elif line.startswith("| `") and section:
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            rows.setdefault(section, []).append(([n.rstrip("/") for n in re.findall(r"`([A-Za-z_/]+)`", cells[0])],
+                                                 cells[-1]))
+    return rows
+
+
+def _project_imports(path: Path, root: Path) -> set[str]:
+    """Every import of ``analytic`` or ``diffbot_mj`` in ``path`` (in functions too), as absolute dotted names."""
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = path.relative_to(root).with_suffix("").parts[:-node.level]
+                names = ([".".join(base + (node.module,))] if node.module else
+                         [".".join(base + (a.name,)) for a in node.names])
+            else:
+                names = [node.module or ""]
+        else:
+            continue
+        out |= {n for n in names if n.split(".")[0] in ("analytic", "diffbot_mj")}
+    return out
+
+
+def _import_problems(text: str, root: Path = ROOT) -> list[str]:
+    """Each import the table's "may import" column does not allow (the rule in docs/architecture.md)."""
+    problems = []
+    for pkg, rows in _rows(text).items():
+        leaves = {m for mods, cell in rows if cell.startswith("—") for m in mods}
+        for i, (mods, cell) in enumerate(rows):
+            allowed = {n.rstrip("/") for n in re.findall(r"`([A-Za-z_./]+)`", cell)} | set(mods) | leaves
+            if "above" in cell:
+                allowed |= {m for ms, _ in rows[:i] for m in ms}
+            for m in mods:
+                files = [root / pkg / f"{m}.py"] if (root / pkg / f"{m}.py").exists() else \
+                    sorted((root / pkg / m).glob("*.py"))
+                for f in files:
+                    for imp in sorted(_project_imports(f, root)):
+                        parts = imp.split(".")
+                        if parts[0] != pkg:
+                            continue            # diffbot_mj on analytic: always allowed; analytic on diffbot_mj: tested apart
+                        if len(parts) == 1 or parts[1] == "__version__" or parts[1] in allowed:
+                            continue
+                        problems.append(f"{pkg}/{f.relative_to(root / pkg)} imports {imp}, which its row does not allow "
+                                        f"({cell})")
+    return problems
+
+
+def test_every_import_is_one_the_may_import_table_allows():
+    problems = _import_problems((ROOT / "docs" / "architecture.md").read_text())
+    assert not problems, "\n".join(problems)
+
+
+def test_the_import_check_fails_on_an_edge_the_table_does_not_have():
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    old = "| `runner`, `feasibility`, `checks`, `events` (the settled-contact trust check) |"
+    assert old in text
+    got = _import_problems(text.replace(old, "| `runner`, `feasibility`, `checks` |"))
+    assert got and all(g.startswith("diffbot_mj/comparison.py imports diffbot_mj.events") for g in got), got
