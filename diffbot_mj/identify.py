@@ -9,7 +9,11 @@ signals at least), fits with :func:`analytic.identify.fit` and writes into DIR:
 * ``identify.json``: estimates, standard errors, 95 % intervals, correlation,
   residual RMS, condition number, status, identified combinations;
 * ``identify.md``: the same as Markdown tables;
-* ``residuals.png``: model - log for each fitted signal, with the noise band.
+* ``residuals.png``: model - log for each fitted signal, with the noise band;
+* ``fit.png``, ``acf.png`` (and with ``--bootstrap`` ``intervals.png``): the fit over the log, the
+  residuals' autocorrelation with the check's levels, the three intervals side by side
+  (:mod:`diffbot_mj.identify_report`);
+* ``identify.html``: identify.md with every figure, for a browser.
 
 ``--fisher`` fits nothing: it writes the Fisher information (relative
 Cramer-Rao errors) of the log's inputs at the starting values instead.
@@ -206,9 +210,12 @@ def default_model(meta: dict) -> tuple[str, str]:
 
 def check_scenario_edges(log: ident.LogData, scenario: str | None, path: Path) -> None:
     """Where the log names its scenario, its input edges must fall on samples (the model holds u between them)."""
-    if not scenario or scenario not in analytic.SCENARIOS:
+    try:
+        sc = analytic.get_scenario(scenario) if scenario else None
+    except KeyError:
+        sc = None
+    if sc is None:
         return
-    sc = analytic.SCENARIOS[scenario]
     t_end = float(log.t[-1])
     for name, u in (("u_L", sc.u_L), ("u_P", sc.u_P)):
         for e in u.breakpoints(0.0, t_end):
@@ -454,33 +461,43 @@ def _uncertainty_markdown(unc) -> list[str]:
 
 
 def write_outputs(out: Path, res: ident.FitResult, log: ident.LogData, log_path: Path, unc=None) -> list[Path]:
-    """All four files (five with the uncertainty report), each through a temporary file in ``out`` and a
-    rename (never half-written)."""
+    """Every file (the figures, identified.toml, identify.json, identify.md, identify.html; uncertainty.json with
+    the uncertainty report), each through a temporary file in ``out`` and a rename (never half-written)."""
     out.mkdir(parents=True, exist_ok=True)
     prov = {"log": str(log_path), "log sha256": _sha256(log_path), "model": res.model, "free": ",".join(res.free),
             "written": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             "diffbot-mj": _version()}
+    md = markdown(res, str(log_path)) + ("\n".join(_uncertainty_markdown(unc)) + "\n" if unc is not None else "")
+    full = unc is not None and not isinstance(unc, str)
+    import io
+
+    from . import identify_report as IR
+
+    pngs = {}
+    for name, draw in (("fit.png", lambda b: IR.plot_fit(res, log, b)),
+                       ("residuals.png", lambda b: plot_residuals(res, log, b)),
+                       ("acf.png", lambda b: pngs.setdefault("acf", IR.plot_acf(res, log, b))),
+                       *((("intervals.png", lambda b: IR.plot_intervals(res, unc, b)),
+                          ("uncertainty.png", lambda b: plot_uncertainty(unc, b))) if full else ())):
+        buf = io.BytesIO()
+        draw(buf)
+        pngs[name] = buf.getvalue()
+    acf_drawn = pngs.pop("acf")
+    md += "\n".join(IR.figures_markdown(acf_drawn, full)) + "\n"
     files = {
         "identified.toml": toml_text(res, prov),
         "identify.json": json.dumps(json_safe(result_dict(res, str(log_path))), indent=2, allow_nan=False) + "\n",
-        "identify.md": markdown(res, str(log_path)) + ("\n".join(_uncertainty_markdown(unc)) + "\n"
-                                                        if unc is not None else ""),
+        "identify.md": md,
+        "identify.html": IR.html_page(md, f"diffbot identify: {', '.join(res.free)} ({res.model} model)"),
     }
-    if unc is not None and not isinstance(unc, str):
+    if full:
         files["uncertainty.json"] = json.dumps(json_safe(unc.as_dict()), indent=2, allow_nan=False) + "\n"
     written = []
+    # the images first: the page that shows them is written after them
+    for name, data in pngs.items():
+        written.append(write_atomic(out / name, data))
     for name, text in files.items():
         written.append(write_atomic(out / name, text))
-    import io
-
-    buf = io.BytesIO()
-    plot_residuals(res, log, buf)
-    png = write_atomic(out / "residuals.png", buf.getvalue())
-    written.append(png)
-    if unc is not None and not isinstance(unc, str):
-        buf = io.BytesIO()
-        plot_uncertainty(unc, buf)
-        written.append(write_atomic(out / "uncertainty.png", buf.getvalue()))
     return written
 
 
@@ -556,7 +573,8 @@ def run(args) -> int:
             except ident.IdentifyError as e:
                 unc = str(e)
         paths = write_outputs(out, res, log, log_path, unc)
-        print((out / "identify.md").read_text())
+        # the terminal gets the tables; the figures are for identify.html
+        print((out / "identify.md").read_text().split("\n## Figures\n")[0])
         print("wrote " + ", ".join(str(od.out / p.name) for p in paths))
         if not res.ok:
             raise CheckFailed(f"fit not trustworthy ({res.status}): " + " ".join(res.messages))
@@ -643,7 +661,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--robot", default=None, help="MCAP only: which robot's signals (default mujoco)")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output directory, written as a whole when the fit ends: identified.toml, identify.json, "
-                        "identify.md, residuals.png")
+                        "identify.md, identify.html and its figures (fit.png, residuals.png, acf.png)")
     p.add_argument("--overwrite", action="store_true", help="replace an --out that holds earlier results")
     p.add_argument("--params", metavar="FILE.toml", help="starting values over the log's own parameters")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",

@@ -60,14 +60,15 @@ def run(argv, cwd):
         os.chdir(old)
 
 
-def test_csv_fit_writes_four_files_loadable_and_nothing_else(csv_log, tmp_path, capsys):
+def test_csv_fit_writes_its_files_loadable_and_nothing_else(csv_log, tmp_path, capsys):
     cwd = tmp_path / "cwd"
     cwd.mkdir()
     out = tmp_path / "out"
     rc = run(["identify", "--log", str(csv_log), "--free", "R,R_z", "--out", str(out), *GEOM], cwd)
     assert rc == 0, capsys.readouterr()
-    assert sorted(p.name for p in out.iterdir()) == ["identified.toml", "identify.json", "identify.md",
-                                                       "manifest.json", "residuals.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["acf.png", "fit.png", "identified.toml", "identify.html",
+                                                       "identify.json", "identify.md", "manifest.json",
+                                                       "residuals.png"]
     assert list(cwd.iterdir()) == []
     d = json.loads((out / "identify.json").read_text())
     assert SPEC_KEYS <= set(d)
