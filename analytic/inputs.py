@@ -14,7 +14,7 @@ from typing import Callable
 import numpy as np
 
 
-__all__ = ["InputError", "Constant", "PulseTrain", "Samples", "Function", "Input", "as_input", "segments"]
+__all__ = ["InputError", "Constant", "PulseTrain", "Samples", "Function", "Input", "as_input", "segments", "PRBS_TAPS", "prbs_bits", "prbs"]
 
 
 class InputError(ValueError):
@@ -176,3 +176,41 @@ def segments(inputs: tuple[Input, Input], t0: float, t1: float) -> np.ndarray:
     """Sorted times t0 < b_1 < ... < t1 between which both inputs are smooth."""
     b = np.concatenate([inputs[0].breakpoints(t0, t1), inputs[1].breakpoints(t0, t1)])
     return np.unique(np.concatenate([[t0], b, [t1]]))
+
+
+#: Feedback taps of a maximal-length Fibonacci shift register by order (x^n + x^a + ... + 1): period 2^n - 1.
+PRBS_TAPS: dict[int, tuple[int, ...]] = {5: (5, 3), 6: (6, 5), 7: (7, 6), 8: (8, 6, 5, 4), 9: (9, 5),
+                                         10: (10, 7), 11: (11, 9)}
+
+
+def prbs_bits(order: int, seed: int = 1) -> np.ndarray:
+    """One period (2^order - 1,) of the maximal-length binary sequence of :data:`PRBS_TAPS` [order], as 0/1.
+
+    Args:
+        order: register length, a key of :data:`PRBS_TAPS`.
+        seed: the register's start state, 1 .. 2^order - 1 (another seed is the same sequence shifted).
+    """
+    if order not in PRBS_TAPS:
+        raise InputError(f"prbs order = {order!r}: allowed {', '.join(map(str, PRBS_TAPS))}")
+    if not (isinstance(seed, int) and 1 <= seed < 2**order):
+        raise InputError(f"prbs seed = {seed!r}: the register's start state, allowed 1 .. {2**order - 1}")
+    state, out = seed, []
+    for _ in range(2**order - 1):
+        out.append(state & 1)
+        fb = 0
+        for tap in PRBS_TAPS[order]:
+            fb ^= (state >> (order - tap)) & 1
+        state = (state >> 1) | (fb << (order - 1))
+    return np.asarray(out, dtype=float)
+
+
+def prbs(order: int, bit_time: float, low: float, high: float, seed: int = 1) -> Samples:
+    """A pseudo-random binary input: one period of :func:`prbs_bits`, each bit held ``bit_time`` [s], 0 -> ``low``,
+    1 -> ``high`` (duty); it holds its last bit after the period, (2^order - 1) * bit_time."""
+    _check_finite("prbs bit_time", bit_time)
+    if not bit_time > 0:
+        raise InputError(f"prbs bit_time = {bit_time!r} s must be > 0 s")
+    for n, v in (("low", low), ("high", high)):
+        _check_finite(f"prbs {n}", v)
+    bits = prbs_bits(order, seed)
+    return Samples(np.arange(bits.size) * float(bit_time), np.where(bits > 0, float(high), float(low)))

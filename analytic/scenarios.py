@@ -11,11 +11,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .inputs import Constant, Input, PulseTrain
+from .inputs import Constant, Input, PulseTrain, prbs
 from .params import PAPER, ParameterError, Params
 
 
-__all__ = ["Case", "check_overrides", "CASES", "Scenario", "SCENARIOS", "get_case", "get_scenario", "ClosedLoopScenario",
+__all__ = ["Case", "check_overrides", "CASES", "Scenario", "SCENARIOS", "IDENTIFICATION_SCENARIOS", "PRBS_DESIGN", "get_case", "get_scenario", "ClosedLoopScenario",
            "CLOSED_LOOP_SCENARIOS", "get_closed_loop"]
 
 
@@ -64,7 +64,7 @@ class Scenario:
     """A dynamic experiment of the paper.
 
     Attributes:
-        name: ``fig8`` | ``fig9`` | ``fig10``.
+        name: ``fig8`` | ``fig9`` | ``fig10`` (the paper's) | ``prbs`` (for identification).
         u_L, u_P: the inputs (duty, motor gets u * U_0 volts).
         t_end: duration [s].
         l_L, l_P: the position of B on the axle [m] for this experiment.
@@ -96,6 +96,26 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 
+#: The prbs scenario's design (register order, bit time [s], duty levels, the two motors' register seeds), chosen
+#: by the Fisher information of the candidates in :mod:`analytic.design` (docs/identification.md has the numbers).
+PRBS_DESIGN: dict = {"order": 5, "bit_time": 4.0, "low": -1.0, "high": 1.0, "seeds": (1, 16)}
+
+#: Experiments for identification, not from the paper: run with ``diffbot simulate --scenario NAME``, fitted with
+#: ``diffbot identify``. Kept apart from :data:`SCENARIOS` (the paper's, which the main job runs).
+IDENTIFICATION_SCENARIOS: dict[str, Scenario] = {
+    "prbs": Scenario(
+        "prbs",
+        prbs(PRBS_DESIGN["order"], PRBS_DESIGN["bit_time"], PRBS_DESIGN["low"], PRBS_DESIGN["high"],
+             PRBS_DESIGN["seeds"][0]),
+        prbs(PRBS_DESIGN["order"], PRBS_DESIGN["bit_time"], PRBS_DESIGN["low"], PRBS_DESIGN["high"],
+             PRBS_DESIGN["seeds"][1]),
+        (2 ** PRBS_DESIGN["order"] - 1) * PRBS_DESIGN["bit_time"],
+        figure=f"identification input: two pseudo-random binary sequences (order {PRBS_DESIGN['order']}, "
+               f"bits of {PRBS_DESIGN['bit_time']:g} s, duty {PRBS_DESIGN['low']:g} / {PRBS_DESIGN['high']:g}, "
+               "one per motor, shifted)"),
+}
+
+
 def get_case(name: str) -> Case:
     try:
         return CASES[name]
@@ -104,10 +124,12 @@ def get_case(name: str) -> Case:
 
 
 def get_scenario(name: str) -> Scenario:
+    """A paper scenario (:data:`SCENARIOS`) or an identification one (:data:`IDENTIFICATION_SCENARIOS`)."""
     try:
-        return SCENARIOS[name]
+        return SCENARIOS[name] if name in SCENARIOS else IDENTIFICATION_SCENARIOS[name]
     except KeyError:
-        raise KeyError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}") from None
+        raise KeyError(f"unknown scenario {name!r}; known: {', '.join([*SCENARIOS, *IDENTIFICATION_SCENARIOS])}") \
+            from None
 
 
 @dataclass(frozen=True)

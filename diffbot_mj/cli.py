@@ -23,7 +23,7 @@ import analytic
 from analytic.conventions import (ANALYTIC_MODELS, DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, INTEGRATORS, MOTORS,
                                   PHYSICS)
 from analytic.params import ParameterError, Params, check_used, describe, explicit_overrides, resolve
-from analytic.scenarios import CLOSED_LOOP_SCENARIOS, check_overrides
+from analytic.scenarios import CLOSED_LOOP_SCENARIOS, IDENTIFICATION_SCENARIOS, check_overrides
 from analytic.trajectory import csv_stride
 
 from .errors import CheckFailed, DiffbotError, Interrupted, UsageError
@@ -937,8 +937,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_steady_state)
 
     p = sub.add_parser("simulate", help="run a scenario, write DIR/trajectory.csv and DIR/run.mcap")
-    p.add_argument("--scenario", required=True, choices=sorted(analytic.SCENARIOS) + sorted(CLOSED_LOOP_SCENARIOS),
-                   help="the experiment (Figs. 8-11), or a closed-loop one (the controller designed on (16)-(18))")
+    p.add_argument("--scenario", required=True,
+                   choices=sorted(analytic.SCENARIOS) + sorted(IDENTIFICATION_SCENARIOS) + sorted(CLOSED_LOOP_SCENARIOS),
+                   help="the experiment (Figs. 8-11), prbs (an input for 'diffbot identify', chosen by its Fisher "
+                        "information), or a closed-loop one (the controller designed on (16)-(18))")
     p.add_argument("--model", default="paper", choices=ANALYTIC_MODELS + ("mujoco", "drake"),
                    help="which model runs: an analytic one, the MuJoCo robot, or the same robot in Drake "
                         "(optional extra diffbot-mj[drake])")

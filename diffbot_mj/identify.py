@@ -45,7 +45,7 @@ from .outdir import json_safe, write_atomic, write_json
 
 
 __all__ = ["DEFAULT_FISHER_NOISE", "REQUIRED_COLUMNS", "KNOWN_COLUMNS", "MAX_ABS", "check_values", "default_model", "read_log", "check_scenario_edges", "result_dict", "toml_text", "markdown",
-           "plot_residuals", "plot_uncertainty", "write_outputs", "run", "fisher_report", "cmd_identify", "add_parser"]
+           "plot_residuals", "plot_uncertainty", "write_outputs", "run", "fisher_report", "inputs_markdown", "cmd_identify", "add_parser"]
 
 
 #: The CSV columns a fit needs.
@@ -523,6 +523,11 @@ def run(args) -> int:
         raise UsageError(f"--bootstrap {args.bootstrap!r} applies to a fit, and --fisher fits nothing: drop one")
     if args.bootstrap is not None and not 100 <= args.bootstrap <= 100_000:
         raise UsageError(f"--bootstrap {args.bootstrap!r}: the number of bootstrap refits, allowed 100 .. 100000")
+    if args.inputs is not None and not args.fisher:
+        raise UsageError(f"--inputs {args.inputs!r} applies to --fisher only (it scores candidate inputs, fitting "
+                         "nothing): add --fisher, or drop --inputs")
+    if args.inputs is not None:
+        _candidates(args.inputs)
     if args.noise is not None and not (math.isfinite(args.noise) and 0 < args.noise < 1):
         raise UsageError(f"--noise {args.noise!r}: the noise level as a fraction of each signal's peak, in (0, 1)")
     try:
@@ -609,6 +614,49 @@ def fisher_report(log: ident.LogData, start: Params, free, model: str, noise: fl
             "at": {n: getattr(start, n) for n in free}}
 
 
+def _candidates(text: str) -> tuple[str, ...]:
+    """--inputs: ``all`` or a comma-separated subset of analytic.design.CANDIDATES, each once."""
+    from analytic.design import CANDIDATES
+
+    names_ = tuple(CANDIDATES) if text == "all" else tuple(n.strip() for n in text.split(","))
+    if not names_ or any(n not in CANDIDATES for n in names_) or len(set(names_)) != len(names_):
+        raise UsageError(f"--inputs {text!r}: allowed 'all' or a comma-separated subset of "
+                         f"{', '.join(CANDIDATES)}, each once")
+    return names_
+
+
+def inputs_markdown(scores, free) -> list[str]:
+    """fisher.md's table of candidate inputs: per input the relative Cramer-Rao errors (all free jointly), the
+    worst of them, the D-criterion, and how many times smaller its worst error is than the log's own."""
+    from analytic.design import CANDIDATES
+
+    own = next(s for s in scores if s.name == "this log")
+    out = ["", "Candidate inputs on this log's grid (same duration, rate, parameter values and absolute noise per "
+           "signal), best first: relative Cramer-Rao standard errors with every listed parameter free.", "",
+           "| input | " + " | ".join(free) + " | worst | log det F / p | worst: this log's / the input's |",
+           "|---|" + "---|" * (len(free) + 3)]
+
+    def g(v):
+        return "not identified" if not math.isfinite(v) else f"{v:.3g}"
+
+    for s in scores:
+        gain = own.worst / s.worst if math.isfinite(s.worst) and s.worst > 0 else 0.0
+        out.append(f"| {s.name} | " + " | ".join(g(s.rel_stderr[n]) for n in free) + f" | {g(s.worst)} | "
+                   + (f"{s.d_criterion:.3g}" if math.isfinite(s.d_criterion) else "singular") + f" | {gain:.3g} |")
+    best = scores[0]
+    out += [""] + [f"- {n}: {CANDIDATES[n]}" for n in CANDIDATES if any(s.name == n for s in scores)]
+    if best.name == "this log":
+        out += ["", "No candidate determines the parameters better than this log's own inputs."]
+    else:
+        worst_n = max(free, key=lambda n: own.rel_stderr[n])
+        out += ["", f"Best: **{best.name}**; its worst relative error is {g(best.worst)} against this log's "
+                f"{g(own.worst)} ({worst_n} here: {g(own.rel_stderr[worst_n])} -> {g(best.rel_stderr[worst_n])})"
+                + (f", still above 1: no candidate determines {max(free, key=lambda n: best.rel_stderr[n])} at "
+                   "this noise and length; fix it from another measurement or log longer" if best.worst > 1 else "")
+                + "."]
+    return out
+
+
 def _fisher(args, log, start, free, out: Path, log_path: Path, shown: Path | None = None) -> int:
     noise = DEFAULT_FISHER_NOISE if args.noise is None else args.noise
     rep = fisher_report(log, start, free, args.model, noise)
@@ -621,6 +669,16 @@ def _fisher(args, log, start, free, out: Path, log_path: Path, shown: Path | Non
         j = rep["rel_stderr_joint"][n]
         lines.append(f"| {n} | {getattr(start, n):.6g} | {rep['rel_stderr_alone'][n]:.3g} | "
                      + ("not identified" if j is None else f"{j:.3g}") + " |")
+    if args.inputs is not None:
+        from analytic.design import rank_inputs
+
+        scores = rank_inputs(log, start, free, args.model, rep["noise_sigma"], candidates=_candidates(args.inputs))
+        lines += inputs_markdown(scores, free)
+        rep["inputs"] = [{"input": s.name, "rel_stderr_joint": {n: (v if math.isfinite(v) else None)
+                                                                  for n, v in s.rel_stderr.items()},
+                          "worst": s.worst if math.isfinite(s.worst) else None,
+                          "log_det_F_per_parameter": s.d_criterion if math.isfinite(s.d_criterion) else None}
+                         for s in scores]
     text = "\n".join(lines) + "\n"
     out.mkdir(parents=True, exist_ok=True)
     a = write_json(out / "fisher.json", rep)
@@ -673,6 +731,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="also the profile likelihood of every free parameter (11 points) and a moving-block "
                         "bootstrap of N >= 100 refits, on all cores; their 95 %% intervals beside the covariance's "
                         "in identify.md and DIR/uncertainty.json")
+    p.add_argument("--inputs", default=None, metavar="all|NAME,NAME",
+                   help="with --fisher: also score candidate inputs (fig8, fig9, fig10, steps, chirp, prbs, or all) "
+                        "on the log's grid at the same noise, best first, in fisher.md and fisher.json; "
+                        "'diffbot simulate --scenario prbs' runs the prbs one")
     p.add_argument("--noise", type=float, default=None,
                    help=f"with --fisher: the assumed noise, a fraction of each signal's peak in (0, 1) "
                         f"(default {DEFAULT_FISHER_NOISE:g})")

@@ -24,6 +24,7 @@ import analytic
 from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR
 from analytic.trajectory import SIGNALS
 from analytic import CASES, SCENARIOS, Params
+from analytic.scenarios import IDENTIFICATION_SCENARIOS
 from analytic.trajectory import csv_stride, stride_rows
 
 from . import plots, render
@@ -34,8 +35,12 @@ from .report import LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html,
 
 __all__ = ["REFERENCE_CSV", "REFERENCE_CSVS", "FAST_T_END", "SAMPLES_PER_TAU", "MODE_ALIVE", "VIDEOS",
            "VIDEO_SECONDS", "plot_rate_hz", "default_stride", "steady_rows", "csv_rows", "write_compare_outputs",
-           "write_scenario_outputs", "Timer", "Progress", "run_scenario", "run_case", "run_all"]
+           "write_scenario_outputs", "Timer", "Progress", "run_scenario", "run_case", "run_all", "MAIN_JOB_SCENARIOS"]
 
+
+#: the scenarios the main job runs: the paper's. The identification inputs (prbs, 124 s) are for a user's
+#: robot and 'diffbot identify', not the paper's reproduction, and the job has no time for them.
+MAIN_JOB_SCENARIOS: tuple[str, ...] = tuple(s for s in SCENARIOS if s not in IDENTIFICATION_SCENARIOS)
 
 #: fast mode (for tests): scenario durations [s]
 FAST_T_END = {"fig8": 2.0, "fig9": 2.0, "fig10": 12.0}
@@ -367,7 +372,7 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
     timer = Timer()
     t0 = time.perf_counter()
     cases = [c for c in CASES if only is None or c in only]
-    scenarios = [s for s in SCENARIOS if only is None or s in only]
+    scenarios = [s for s in MAIN_JOB_SCENARIOS if only is None or s in only]
     with_holds = only is None or "holds" in only
     with_closed = only is None or "closed-loop" in only
     with Progress(len(cases) + 3 * len(scenarios) + 1 + (5 if with_holds else 0) + (4 if with_closed else 0)) as progress:

@@ -276,6 +276,12 @@ CASES: list[tuple[list[str], int, str]] = [
      r"--bootstrap 100 applies to a fit, and --fisher fits nothing"),
     (["identify", "--log", "afile", "--free", "R", "--nuisance", "delay,offsets,delay", "--out", "o"], 2,
      r"--nuisance 'delay,offsets,delay': allowed a comma-separated subset of offsets, gains, delay, each once"),
+    (["identify", "--log", "afile", "--free", "R", "--inputs", "prbs", "--out", "o"], 2,
+     r"--inputs 'prbs' applies to --fisher only"),
+    (["identify", "--log", "afile", "--free", "R", "--fisher", "--inputs", "wobble", "--out", "o"], 2,
+     r"--inputs 'wobble': allowed 'all' or a comma-separated subset of fig8, fig9, fig10, steps, chirp, prbs"),
+    (["identify", "--log", "afile", "--free", "R", "--fisher", "--inputs", "prbs,prbs", "--out", "o"], 2,
+     r"--inputs 'prbs,prbs': allowed .* each once"),
     # --- --live-wait, info --layout
     (SIM + ["--live-wait", "5", "--out", "o"], 2, r"--live-wait applies to --live only"),
     (CMP + ["--live", "--live-wait", "-1", "--out", "o"], 2, r"--live-wait = -1.0: must be a number of seconds > 0"),
