@@ -126,7 +126,7 @@ def test_identify_fisher_inputs_prints_the_table_and_writes_it(tmp_path, capsys)
         assert main(["simulate", "--scenario", "prbs", "--dt", "0.01", "--out", str(d)]) == 0
         capsys.readouterr()
         rc = main(["identify", "--log", str(d / "run.mcap"), "--free", "R,K,J_T", "--fisher", "--inputs",
-                   "fig9,prbs", "--out", str(tmp_path / "f")])
+                   "all", "--out", str(tmp_path / "f")])
     finally:
         os.chdir(old)
     text = capsys.readouterr().out
@@ -134,7 +134,9 @@ def test_identify_fisher_inputs_prints_the_table_and_writes_it(tmp_path, capsys)
     assert "| input | R | K | J_T | worst |" in text
     rep = json.loads((tmp_path / "f" / "fisher.json").read_text())
     rows = {r["input"]: r for r in rep["inputs"]}
-    assert set(rows) == {"this log", "fig9", "prbs"}
-    # the log is the prbs run itself: its own inputs and the candidate are the same experiment
+    assert set(rows) == {"this log", *D.CANDIDATES}
+    # the log is the prbs run itself: its own inputs and the candidate are the same experiment, and none is better
     assert rows["this log"]["worst"] == pytest.approx(rows["prbs"]["worst"], rel=1e-9)
-    assert rows["prbs"]["worst"] < rows["fig9"]["worst"]
+    assert rep["inputs"][0]["input"] == "this log" and rep["inputs"][1]["input"] == "prbs"
+    assert "No candidate determines the parameters better than this log's own inputs." in text
+    assert rows["fig8"]["worst"] is None          # fig8 cannot see R_z, J_T: strict JSON, no inf

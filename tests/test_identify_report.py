@@ -140,3 +140,16 @@ def test_the_report_opens_in_a_headless_browser_and_fits_a_phone(report):
     assert len(captions) == len(images) and all(len(c) > 40 for c in captions), captions
     assert len(columns) >= 4 and all(len(set(rows)) == 1 for rows in columns), columns
     assert widths[0] <= widths[1], f"the page is {widths[0]} px wide at {widths[1]} px"
+
+
+def test_intervals_plot_marks_an_open_interval_and_a_parameter_without_a_standard_error():
+    """A profile that never crosses the chi^2 level gives an open interval, a rank-deficient parameter no
+    standard error: the plot says so in words instead of drawing a bar."""
+    from types import SimpleNamespace
+
+    res = SimpleNamespace(params=analytic.PAPER, stderr={"R": 0.01, "k_v": None})
+    unc = SimpleNamespace(free=("R", "k_v"), covariance={"R": (1.98, 2.02), "k_v": None},
+                          profile={"R": (1.97, None), "k_v": None}, bootstrap={"R": (1.99, 2.01), "k_v": (0.0, 2.0)})
+    buf = io.BytesIO()
+    IR.plot_intervals(res, unc, buf)
+    assert buf.getvalue()[:8] == b"\x89PNG\r\n\x1a\n"
