@@ -302,7 +302,8 @@ def toml_text(res: ident.FitResult, provenance: dict[str, str]) -> str:
 
 def markdown(res: ident.FitResult, log_path: str) -> str:
     """identify.md: the estimates, the combinations and the residuals as tables."""
-    units = {d["name"]: d["unit"] for d in analytic.params.describe()}
+    # a '*' in a unit (N*m/A) would open Markdown emphasis: escaped, it shows as written
+    units = {d["name"]: d["unit"].replace("*", "\\*") for d in analytic.params.describe()}
     out = [f"# Identification: {', '.join(res.free)} ({res.model} model)", "",
            f"Log: `{log_path}`; {res.n_residuals} residuals; status **{res.status}**; "
            f"condition number {_fmt(res.condition_number)}.", ""]

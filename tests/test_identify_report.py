@@ -100,6 +100,8 @@ def test_the_report_names_every_figure_and_writes_it(report):
         assert f"]({png})" in md
         assert (report / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert json.loads((report / "identify.json").read_text())["status"] == "ok"
+    # K's unit N*m/A = V*s/rad shows as written, not as emphasis
+    assert "| K | N\\*m/A = V\\*s/rad |" in md and "<em>" not in (report / "identify.html").read_text()
 
 
 @pytest.mark.slow
