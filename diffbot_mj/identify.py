@@ -9,7 +9,11 @@ signals at least), fits with :func:`analytic.identify.fit` and writes into DIR:
 * ``identify.json``: estimates, standard errors, 95 % intervals, correlation,
   residual RMS, condition number, status, identified combinations;
 * ``identify.md``: the same as Markdown tables;
-* ``residuals.png``: model - log for each fitted signal, with the noise band.
+* ``residuals.png``: model - log for each fitted signal, with the noise band;
+* ``fit.png``, ``acf.png`` (and with ``--bootstrap`` ``intervals.png``): the fit over the log, the
+  residuals' autocorrelation with the check's levels, the three intervals side by side
+  (:mod:`diffbot_mj.identify_report`);
+* ``identify.html``: identify.md with every figure, for a browser.
 
 ``--fisher`` fits nothing: it writes the Fisher information (relative
 Cramer-Rao errors) of the log's inputs at the starting values instead.
@@ -41,7 +45,7 @@ from .outdir import json_safe, write_atomic, write_json
 
 
 __all__ = ["DEFAULT_FISHER_NOISE", "REQUIRED_COLUMNS", "KNOWN_COLUMNS", "MAX_ABS", "check_values", "default_model", "read_log", "check_scenario_edges", "result_dict", "toml_text", "markdown",
-           "plot_residuals", "plot_uncertainty", "write_outputs", "run", "fisher_report", "cmd_identify", "add_parser"]
+           "plot_residuals", "plot_uncertainty", "write_outputs", "run", "fisher_report", "inputs_markdown", "cmd_identify", "add_parser"]
 
 
 #: The CSV columns a fit needs.
@@ -206,9 +210,12 @@ def default_model(meta: dict) -> tuple[str, str]:
 
 def check_scenario_edges(log: ident.LogData, scenario: str | None, path: Path) -> None:
     """Where the log names its scenario, its input edges must fall on samples (the model holds u between them)."""
-    if not scenario or scenario not in analytic.SCENARIOS:
+    try:
+        sc = analytic.get_scenario(scenario) if scenario else None
+    except KeyError:
+        sc = None
+    if sc is None:
         return
-    sc = analytic.SCENARIOS[scenario]
     t_end = float(log.t[-1])
     for name, u in (("u_L", sc.u_L), ("u_P", sc.u_P)):
         for e in u.breakpoints(0.0, t_end):
@@ -295,7 +302,8 @@ def toml_text(res: ident.FitResult, provenance: dict[str, str]) -> str:
 
 def markdown(res: ident.FitResult, log_path: str) -> str:
     """identify.md: the estimates, the combinations and the residuals as tables."""
-    units = {d["name"]: d["unit"] for d in analytic.params.describe()}
+    # a '*' in a unit (N*m/A) would open Markdown emphasis: escaped, it shows as written
+    units = {d["name"]: d["unit"].replace("*", "\\*") for d in analytic.params.describe()}
     out = [f"# Identification: {', '.join(res.free)} ({res.model} model)", "",
            f"Log: `{log_path}`; {res.n_residuals} residuals; status **{res.status}**; "
            f"condition number {_fmt(res.condition_number)}.", ""]
@@ -454,33 +462,43 @@ def _uncertainty_markdown(unc) -> list[str]:
 
 
 def write_outputs(out: Path, res: ident.FitResult, log: ident.LogData, log_path: Path, unc=None) -> list[Path]:
-    """All four files (five with the uncertainty report), each through a temporary file in ``out`` and a
-    rename (never half-written)."""
+    """Every file (the figures, identified.toml, identify.json, identify.md, identify.html; uncertainty.json with
+    the uncertainty report), each through a temporary file in ``out`` and a rename (never half-written)."""
     out.mkdir(parents=True, exist_ok=True)
     prov = {"log": str(log_path), "log sha256": _sha256(log_path), "model": res.model, "free": ",".join(res.free),
             "written": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             "diffbot-mj": _version()}
+    md = markdown(res, str(log_path)) + ("\n".join(_uncertainty_markdown(unc)) + "\n" if unc is not None else "")
+    full = unc is not None and not isinstance(unc, str)
+    import io
+
+    from . import identify_report as IR
+
+    pngs = {}
+    for name, draw in (("fit.png", lambda b: IR.plot_fit(res, log, b)),
+                       ("residuals.png", lambda b: plot_residuals(res, log, b)),
+                       ("acf.png", lambda b: pngs.setdefault("acf", IR.plot_acf(res, log, b))),
+                       *((("intervals.png", lambda b: IR.plot_intervals(res, unc, b)),
+                          ("uncertainty.png", lambda b: plot_uncertainty(unc, b))) if full else ())):
+        buf = io.BytesIO()
+        draw(buf)
+        pngs[name] = buf.getvalue()
+    acf_drawn = pngs.pop("acf")
+    md += "\n".join(IR.figures_markdown(acf_drawn, full)) + "\n"
     files = {
         "identified.toml": toml_text(res, prov),
         "identify.json": json.dumps(json_safe(result_dict(res, str(log_path))), indent=2, allow_nan=False) + "\n",
-        "identify.md": markdown(res, str(log_path)) + ("\n".join(_uncertainty_markdown(unc)) + "\n"
-                                                        if unc is not None else ""),
+        "identify.md": md,
+        "identify.html": IR.html_page(md, f"diffbot identify: {', '.join(res.free)} ({res.model} model)"),
     }
-    if unc is not None and not isinstance(unc, str):
+    if full:
         files["uncertainty.json"] = json.dumps(json_safe(unc.as_dict()), indent=2, allow_nan=False) + "\n"
     written = []
+    # the images first: the page that shows them is written after them
+    for name, data in pngs.items():
+        written.append(write_atomic(out / name, data))
     for name, text in files.items():
         written.append(write_atomic(out / name, text))
-    import io
-
-    buf = io.BytesIO()
-    plot_residuals(res, log, buf)
-    png = write_atomic(out / "residuals.png", buf.getvalue())
-    written.append(png)
-    if unc is not None and not isinstance(unc, str):
-        buf = io.BytesIO()
-        plot_uncertainty(unc, buf)
-        written.append(write_atomic(out / "uncertainty.png", buf.getvalue()))
     return written
 
 
@@ -506,6 +524,11 @@ def run(args) -> int:
         raise UsageError(f"--bootstrap {args.bootstrap!r} applies to a fit, and --fisher fits nothing: drop one")
     if args.bootstrap is not None and not 100 <= args.bootstrap <= 100_000:
         raise UsageError(f"--bootstrap {args.bootstrap!r}: the number of bootstrap refits, allowed 100 .. 100000")
+    if args.inputs is not None and not args.fisher:
+        raise UsageError(f"--inputs {args.inputs!r} applies to --fisher only (it scores candidate inputs, fitting "
+                         "nothing): add --fisher, or drop --inputs")
+    if args.inputs is not None:
+        _candidates(args.inputs)
     if args.noise is not None and not (math.isfinite(args.noise) and 0 < args.noise < 1):
         raise UsageError(f"--noise {args.noise!r}: the noise level as a fraction of each signal's peak, in (0, 1)")
     try:
@@ -556,7 +579,8 @@ def run(args) -> int:
             except ident.IdentifyError as e:
                 unc = str(e)
         paths = write_outputs(out, res, log, log_path, unc)
-        print((out / "identify.md").read_text())
+        # the terminal gets the tables; the figures are for identify.html
+        print((out / "identify.md").read_text().split("\n## Figures\n")[0])
         print("wrote " + ", ".join(str(od.out / p.name) for p in paths))
         if not res.ok:
             raise CheckFailed(f"fit not trustworthy ({res.status}): " + " ".join(res.messages))
@@ -591,6 +615,49 @@ def fisher_report(log: ident.LogData, start: Params, free, model: str, noise: fl
             "at": {n: getattr(start, n) for n in free}}
 
 
+def _candidates(text: str) -> tuple[str, ...]:
+    """--inputs: ``all`` or a comma-separated subset of analytic.design.CANDIDATES, each once."""
+    from analytic.design import CANDIDATES
+
+    names_ = tuple(CANDIDATES) if text == "all" else tuple(n.strip() for n in text.split(","))
+    if not names_ or any(n not in CANDIDATES for n in names_) or len(set(names_)) != len(names_):
+        raise UsageError(f"--inputs {text!r}: allowed 'all' or a comma-separated subset of "
+                         f"{', '.join(CANDIDATES)}, each once")
+    return names_
+
+
+def inputs_markdown(scores, free) -> list[str]:
+    """fisher.md's table of candidate inputs: per input the relative Cramer-Rao errors (all free jointly), the
+    worst of them, the D-criterion, and how many times smaller its worst error is than the log's own."""
+    from analytic.design import CANDIDATES
+
+    own = next(s for s in scores if s.name == "this log")
+    out = ["", "Candidate inputs on this log's grid (same duration, rate, parameter values and absolute noise per "
+           "signal), best first: relative Cramer-Rao standard errors with every listed parameter free.", "",
+           "| input | " + " | ".join(free) + " | worst | log det F / p | worst: this log's / the input's |",
+           "|---|" + "---|" * (len(free) + 3)]
+
+    def g(v):
+        return "not identified" if not math.isfinite(v) else f"{v:.3g}"
+
+    for s in scores:
+        gain = own.worst / s.worst if math.isfinite(s.worst) and s.worst > 0 else 0.0
+        out.append(f"| {s.name} | " + " | ".join(g(s.rel_stderr[n]) for n in free) + f" | {g(s.worst)} | "
+                   + (f"{s.d_criterion:.3g}" if math.isfinite(s.d_criterion) else "singular") + f" | {gain:.3g} |")
+    best = scores[0]
+    out += [""] + [f"- {n}: {CANDIDATES[n]}" for n in CANDIDATES if any(s.name == n for s in scores)]
+    if best.name == "this log":
+        out += ["", "No candidate determines the parameters better than this log's own inputs."]
+    else:
+        worst_n = max(free, key=lambda n: own.rel_stderr[n])
+        out += ["", f"Best: **{best.name}**; its worst relative error is {g(best.worst)} against this log's "
+                f"{g(own.worst)} ({worst_n} here: {g(own.rel_stderr[worst_n])} -> {g(best.rel_stderr[worst_n])})"
+                + (f", still above 1: no candidate determines {max(free, key=lambda n: best.rel_stderr[n])} at "
+                   "this noise and length; fix it from another measurement or log longer" if best.worst > 1 else "")
+                + "."]
+    return out
+
+
 def _fisher(args, log, start, free, out: Path, log_path: Path, shown: Path | None = None) -> int:
     noise = DEFAULT_FISHER_NOISE if args.noise is None else args.noise
     rep = fisher_report(log, start, free, args.model, noise)
@@ -603,6 +670,16 @@ def _fisher(args, log, start, free, out: Path, log_path: Path, shown: Path | Non
         j = rep["rel_stderr_joint"][n]
         lines.append(f"| {n} | {getattr(start, n):.6g} | {rep['rel_stderr_alone'][n]:.3g} | "
                      + ("not identified" if j is None else f"{j:.3g}") + " |")
+    if args.inputs is not None:
+        from analytic.design import rank_inputs
+
+        scores = rank_inputs(log, start, free, args.model, rep["noise_sigma"], candidates=_candidates(args.inputs))
+        lines += inputs_markdown(scores, free)
+        rep["inputs"] = [{"input": s.name, "rel_stderr_joint": {n: (v if math.isfinite(v) else None)
+                                                                  for n, v in s.rel_stderr.items()},
+                          "worst": s.worst if math.isfinite(s.worst) else None,
+                          "log_det_F_per_parameter": s.d_criterion if math.isfinite(s.d_criterion) else None}
+                         for s in scores]
     text = "\n".join(lines) + "\n"
     out.mkdir(parents=True, exist_ok=True)
     a = write_json(out / "fisher.json", rep)
@@ -643,7 +720,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--robot", default=None, help="MCAP only: which robot's signals (default mujoco)")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output directory, written as a whole when the fit ends: identified.toml, identify.json, "
-                        "identify.md, residuals.png")
+                        "identify.md, identify.html and its figures (fit.png, residuals.png, acf.png)")
     p.add_argument("--overwrite", action="store_true", help="replace an --out that holds earlier results")
     p.add_argument("--params", metavar="FILE.toml", help="starting values over the log's own parameters")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
@@ -655,6 +732,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="also the profile likelihood of every free parameter (11 points) and a moving-block "
                         "bootstrap of N >= 100 refits, on all cores; their 95 %% intervals beside the covariance's "
                         "in identify.md and DIR/uncertainty.json")
+    p.add_argument("--inputs", default=None, metavar="all|NAME,NAME",
+                   help="with --fisher: also score candidate inputs (fig8, fig9, fig10, steps, chirp, prbs, or all) "
+                        "on the log's grid at the same noise, best first, in fisher.md and fisher.json; "
+                        "'diffbot simulate --scenario prbs' runs the prbs one")
     p.add_argument("--noise", type=float, default=None,
                    help=f"with --fisher: the assumed noise, a fraction of each signal's peak in (0, 1) "
                         f"(default {DEFAULT_FISHER_NOISE:g})")
