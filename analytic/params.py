@@ -26,7 +26,7 @@ from typing import Any, Mapping
 
 __all__ = ["ParameterError", "Params", "describe_range", "names", "describe", "PAPER", "NUMBER_RE", "parse_value",
            "parse_assignments", "read_toml", "load_toml", "explicit_overrides", "resolve", "REAL_ONLY",
-           "check_used"]
+           "check_used", "LAW_ONLY", "check_ignored"]
 
 
 class ParameterError(ValueError):
@@ -183,12 +183,17 @@ class Params:
         """A copy with some fields changed (validated like a new object)."""
         unknown = sorted(set(changes) - set(names()))
         if unknown:
-            raise ParameterError(f"unknown parameter name(s) {unknown}; known: {', '.join(names())}")
+            raise ParameterError(f"unknown parameter name(s) {_some(unknown)}; known: {', '.join(names())}")
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict[str, float]:
         """Field name -> value [SI]."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def _some(items: list, shown: int = 10) -> str:
+    """The first ``shown`` items and how many more (a file of a million unknown keys is one line of message)."""
+    return str(items[:shown])[:-1] + f", ... and {len(items) - shown:,} more]" if len(items) > shown else str(items)
 
 
 def describe_range(f: dataclasses.Field) -> str:
@@ -300,7 +305,8 @@ def read_toml(path: str | Path) -> dict[str, float]:
                              "use top-level name = value or one [params] table")
     unknown = sorted(set(data) - set(names()))
     if unknown:
-        raise ParameterError(f"--params {path}: unknown parameter name(s) {unknown}; known: {', '.join(names())}")
+        raise ParameterError(f"--params {path}: unknown parameter name(s) {_some(unknown)}; known: "
+                             f"{', '.join(names())}")
     out = {}
     for key, value in data.items():
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -343,6 +349,31 @@ def check_used(explicit, world: str) -> None:
         raise ParameterError(f"{', '.join(unused)} {'is' if len(unused) == 1 else 'are'} used by the robot of real "
                              f"parts only (--physics real); {world} ignores {'it' if len(unused) == 1 else 'them'}, "
                              "so the value would change nothing: drop it, or add --physics real")
+
+
+#: the parameters only the stated contact law uses (``physics="real"``, ``contact="law"``): the runs that
+#: put both simulators on it (compare or sweep with Drake beside MuJoCo on the robot of real parts)
+LAW_ONLY = ("k_wheel", "c_wheel", "k_caster", "c_caster", "mu_caster")
+
+
+def check_ignored(explicit, ignored, world: str, why: str) -> None:
+    """Refuse a parameter the user set that this run ignores (a value that changes nothing is a mistake).
+
+    Args:
+        explicit: the names the user set (``--params``, ``--set``, ``--grid``).
+        ignored: the names this run does not use.
+        world: what runs, e.g. ``"simulate --model mujoco --physics real"``.
+        why: where the names are used, e.g. ``"used by the closed-loop controller only"``.
+
+    Raises:
+        ParameterError: naming the parameters, where they are used and the run that ignores them.
+    """
+    unused = [n for n in ignored if n in explicit]
+    if unused:
+        one = len(unused) == 1
+        raise ParameterError(f"{', '.join(unused)} {'is' if one else 'are'} {why}; {world} ignores "
+                             f"{'it' if one else 'them'}, so the value would change nothing: drop "
+                             f"{'it' if one else 'them'}")
 
 
 def explicit_overrides(toml: str | Path | None = None,

@@ -22,10 +22,15 @@ from pathlib import Path
 import analytic
 from analytic.conventions import (ANALYTIC_MODELS, DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, INTEGRATORS, MOTORS,
                                   PHYSICS)
-from analytic.params import ParameterError, Params, check_used, describe, explicit_overrides, resolve
+from analytic.params import (LAW_ONLY, ParameterError, Params, check_ignored, check_used, describe,
+                             explicit_overrides, resolve)
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS, check_overrides
 from analytic.trajectory import csv_stride
 
+from .budget import (BASE_BYTES as _BASE_BYTES, DEFAULT_MAX_MEMORY_GB, DEFAULT_MAX_STEPS, STEPS_PER_S,
+                     add_limit_args as _limit_args, add_memory_arg, check_memory, check_params_file, check_recover,
+                     check_steps as _check_steps)
+from .errors import regular_input
 from .errors import CheckFailed, DiffbotError, Interrupted, UsageError
 from .outdir import OutputDir, json_safe, signals_raise, write_atomic
 
@@ -37,11 +42,6 @@ __all__ = ["run_one", "DEFAULT_MAX_MEMORY_GB", "DEFAULT_MAX_STEPS", "STEPS_PER_S
 
 log = logging.getLogger("diffbot_mj")
 
-DEFAULT_MAX_MEMORY_GB = 4.0
-#: a recorded MuJoCo run goes at about 12,500 steps/s on this 2-core machine (README "Speed": fig9's 20,000
-#: steps in 1.6 s); the default --max-steps is an hour of that
-STEPS_PER_S = 12_500
-DEFAULT_MAX_STEPS = float(3600 * STEPS_PER_S)
 #: MuJoCo runs per step of the run itself: compare and --converge rerun the convergence variants (dt/2
 #: counts twice, the halved contact time constant and the other cone once each) after the run
 _CONVERGE_RUNS = 1 + 2 + 1 + 1
@@ -49,7 +49,6 @@ _CONVERGE_RUNS = 1 + 2 + 1 + 1
 #: measured peak memory per recorded sample [bytes] (fig9, dt 1e-3 vs 1e-4, /usr/bin/time):
 #: compare (MuJoCo row + both analytic references + CSV) 1.05 kB; an analytic simulate 0.7 kB
 _BYTES_PER_SAMPLE = {"mujoco": 1100, "analytic": 800}
-_BASE_BYTES = 0.3e9           # the interpreter with numpy, scipy, mujoco, matplotlib loaded
 _CSV_BYTES_PER_SAMPLE = 18 * 24
 
 
@@ -82,35 +81,6 @@ def _run_args(p: argparse.ArgumentParser, mujoco_only_note: str = "") -> None:
                         f"contacts; slip, lift-off, tipping are findings) (default paper){mujoco_only_note}")
     p.add_argument("--no-log", action="store_true", help="do not write DIR/run.mcap")
     _limit_args(p)
-
-
-def _limit_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--max-memory-gb", type=float, default=DEFAULT_MAX_MEMORY_GB,
-                   help=f"refuse a run estimated to need more memory (default {DEFAULT_MAX_MEMORY_GB:g})")
-    p.add_argument("--max-steps", type=float, default=DEFAULT_MAX_STEPS, metavar="N",
-                   help=f"refuse a run estimated to take more MuJoCo steps (default {DEFAULT_MAX_STEPS:g}: about "
-                        f"an hour at the {STEPS_PER_S:,} recorded steps/s of this 2-core machine)")
-
-
-def _check_steps(steps: float, max_steps: float, what: str, hint: str = "use a larger --dt or a shorter run") -> None:
-    """Refuse work estimated beyond ``--max-steps`` (exit 2, with the estimate)."""
-    if isinstance(max_steps, int) and not isinstance(max_steps, bool):
-        max_steps = float(max_steps)
-    if not (isinstance(max_steps, float) and math.isfinite(max_steps) and max_steps > 0):
-        raise UsageError(f"--max-steps = {max_steps!r}: must be a finite number of steps > 0")
-    log.debug("%s: estimated %.3g MuJoCo steps (about %.3g s at %d steps/s)", what, steps, steps / STEPS_PER_S,
-              STEPS_PER_S)
-    if steps > max_steps:
-        raise UsageError(f"{what}: estimated {steps:.3g} MuJoCo steps, about {_duration(steps / STEPS_PER_S)} at "
-                         f"{STEPS_PER_S:,} steps/s; over --max-steps {max_steps:.3g}. {hint[0].upper() + hint[1:]}, "
-                         "or raise --max-steps if it is meant")
-
-
-def _duration(s: float) -> str:
-    for unit, n in (("years", 3.15e7), ("days", 86400), ("hours", 3600), ("minutes", 60)):
-        if s >= n:
-            return f"{s / n:.3g} {unit}"
-    return f"{s:.3g} s"
 
 
 def _live_args(p: argparse.ArgumentParser) -> None:
@@ -189,6 +159,18 @@ def _explicit(args) -> dict[str, float]:
     return explicit_overrides(args.params, args.sets)
 
 
+_LAW_WHY = ("used by the stated contact law only (compare or sweep with --simulators mujoco,drake on "
+            "--physics real)")
+_T_S_WHY = f"the controller's sample period, used by the closed-loop scenarios only ({', '.join(sorted(CLOSED_LOOP_SCENARIOS))})"
+
+
+def _check_open_loop_use(explicit, world: str, law: bool) -> None:
+    """An open-loop run ignores T_s, and the contact law's parameters unless it runs the law (exit 2)."""
+    check_ignored(explicit, ("T_s",), world, _T_S_WHY)
+    if not law:
+        check_ignored(explicit, LAW_ONLY, world, _LAW_WHY)
+
+
 def _physics(args) -> str:
     return getattr(args, "physics", None) or "paper"
 
@@ -233,15 +215,10 @@ def _check_dt(dt: float, t_end: float, option: str = "--dt") -> int:
 
 
 def _check_memory(n_samples: int, kind: str, max_gb: float, what: str) -> None:
-    if not (math.isfinite(max_gb) and max_gb > 0):
-        raise UsageError(f"--max-memory-gb = {max_gb!r}: must be a finite number > 0")
-    need = _BASE_BYTES + n_samples * _BYTES_PER_SAMPLE[kind]
-    if need > max_gb * 1e9:
-        raise UsageError(
-            f"{what}: estimated {need / 1e9:.1f} GB of memory ({n_samples} samples x "
-            f"{_BYTES_PER_SAMPLE[kind] / 1e3:.1f} kB, plus {_BASE_BYTES / 1e9:.1f} GB), CSV about "
-            f"{n_samples * _CSV_BYTES_PER_SAMPLE / 1e9:.2f} GB; over --max-memory-gb {max_gb:g}. "
-            "Use a larger --dt, or raise --max-memory-gb if the machine has the memory")
+    """A run's memory: its recorded samples (and the references beside them) over the interpreter's own."""
+    check_memory(_BASE_BYTES + n_samples * _BYTES_PER_SAMPLE[kind], max_gb, what,
+                 f"{n_samples} samples x {_BYTES_PER_SAMPLE[kind] / 1e3:.1f} kB, plus {_BASE_BYTES / 1e9:.1f} GB; "
+                 f"CSV about {n_samples * _CSV_BYTES_PER_SAMPLE / 1e9:.2f} GB", "use a larger --dt")
 
 
 def _drake_options(args) -> None:
@@ -384,6 +361,7 @@ def cmd_steady_state(args) -> int:
     case = analytic.get_case(args.case)
     check_overrides(f"case {case.name}", case.fixed(), _explicit(args))
     check_used(_explicit(args), f"the analytic {args.model} model")
+    _check_open_loop_use(_explicit(args), f"steady-state --case {case.name}", law=False)
     p = case.params(_resolve(args))
     ss = analytic.steady_state(p, case.u_L, case.u_P, model=args.model)
     bad = {k: f"not finite ({v!r}): the parameters leave the model's range of numbers"
@@ -414,6 +392,8 @@ def cmd_simulate(args) -> int:
     motor, integrator = _mujoco_options(args, args.model)
     if args.model != "mujoco" or _physics(args) != "real":
         check_used(_explicit(args), f"--model {args.model}" if args.model != "mujoco" else "--physics paper")
+    _check_open_loop_use(_explicit(args), f"simulate {sc.name} --model {args.model} --physics {_physics(args)}",
+                         law=False)
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco" if args.model in ("mujoco", "drake") else "analytic", args.max_memory_gb,
                   f"simulate {sc.name} at dt = {args.dt:g} s")
@@ -572,6 +552,8 @@ def cmd_compare(args) -> int:
             raise UsageError(f"--simulators {args.simulators}: {e}") from None
     if physics != "real":
         check_used(_explicit(args), "--physics paper")
+    _check_open_loop_use(_explicit(args), f"compare {args.scenario} --physics {physics} --simulators "
+                         f"{','.join(sims)}", law=physics == "real" and "drake" in sims)
     import diffbot_mj
     from diffbot_mj.comparison import case_scenario
     from diffbot_mj.runlog import streaming_log
@@ -658,7 +640,7 @@ def cmd_info(args) -> int:
             raise UsageError(f"--layout {args.layout!r}: must name a .json file to write (e.g. --layout layout.json)")
         if not target.parent.is_dir():
             raise UsageError(f"--layout {args.layout!r}: the folder {str(target.parent)!r} does not exist")
-        write_atomic(target, json.dumps(layout_for_log(info.path), indent=2) + "\n")
+        write_atomic(target, json.dumps(layout_for_log(info.path), indent=2, allow_nan=False) + "\n")
         layout = target
     elif (info.path.parent / LAYOUT_FILE).is_file():
         layout = info.path.parent / LAYOUT_FILE
@@ -670,6 +652,7 @@ def cmd_recover(args) -> int:
     from diffbot_mj import mcaplog
 
     src, dst = Path(args.src), Path(args.dst)
+    check_recover(regular_input(src, "SRC", "an MCAP file on disk"), args.max_memory_gb)
     rep = mcaplog.recover(src, dst)  # UsageError (exit 2) naming a bad SRC or DST
     if rep.intact:
         state = "was complete, copied"
@@ -719,6 +702,11 @@ def cmd_sweep(args) -> int:
     check_overrides(f"scenario {sc.name}", fixed, _explicit(args))
     if _physics(args) != "real":
         check_used(set(_explicit(args)) | {g.partition("=")[0].strip() for g in args.grid}, "--physics paper")
+    if args.scenario not in CLOSED_LOOP_SCENARIOS:
+        sims = {s.strip() for s in (args.simulators or "").split(",")}
+        _check_open_loop_use(set(_explicit(args)) | {g.partition("=")[0].strip() for g in args.grid},
+                             f"sweep {args.scenario} --physics {_physics(args)} --simulators {args.simulators}",
+                             law=_physics(args) == "real" and "drake" in sims)
     try:
         grid = sw.parse_grid(args.grid)
         spec = sw.make_spec(args.scenario, grid, _resolve(args), dt=args.dt, t_end=args.t_end,
@@ -773,9 +761,6 @@ def _check_sweep_work(spec, args) -> None:
     per_point = (spec.n_steps + SETTLE_S / spec.dt) * (1 + (_CONVERGE_RUNS if spec.converge else 0))
     _check_steps(spec.n_points * per_point, args.max_steps, what, "use fewer grid values, a larger --dt or a "
                  "shorter --t-end")
-    max_gb = args.max_memory_gb
-    if not (math.isfinite(max_gb) and max_gb > 0):
-        raise UsageError(f"--max-memory-gb = {max_gb!r}: must be a finite number > 0")
     from diffbot_mj.sweep_engines import usable_cores
 
     workers = args.threads or args.workers or usable_cores()
@@ -783,13 +768,9 @@ def _check_sweep_work(spec, args) -> None:
     # chunk list (~100 bytes a chunk of >= 1 point)
     need = (_BASE_BYTES + workers * (spec.n_steps + 1) * _BYTES_PER_SAMPLE["mujoco"]
             + spec.n_points * (26 + 100))
-    log.debug("%s: estimated %.3g GB of memory", what, need / 1e9)
-    if need > max_gb * 1e9:
-        raise UsageError(f"{what}: estimated {need / 1e9:.3g} GB of memory ({workers} worker(s) x "
-                         f"{count(spec.n_steps + 1)} samples x {_BYTES_PER_SAMPLE['mujoco'] / 1e3:.1f} kB, plus "
-                         f"{count(spec.n_points)} points x 126 bytes, plus {_BASE_BYTES / 1e9:.1f} GB); over "
-                         f"--max-memory-gb {max_gb:g}. Use fewer points or a shorter --t-end, or raise "
-                         "--max-memory-gb")
+    check_memory(need, args.max_memory_gb, what, f"{workers} worker(s) x {count(spec.n_steps + 1)} samples x "
+                 f"{_BYTES_PER_SAMPLE['mujoco'] / 1e3:.1f} kB, plus {count(spec.n_points)} points x 126 bytes, plus "
+                 f"{_BASE_BYTES / 1e9:.1f} GB", "use fewer points or a shorter --t-end")
 
 
 def cmd_reproduce(args) -> int:
@@ -956,6 +937,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("recover", help="restore every complete chunk of a cut MCAP log into a valid file")
     p.add_argument("src", help="the cut .mcap file")
     p.add_argument("dst", help="the file to write")
+    add_memory_arg(p)
     p.set_defaults(fn=cmd_recover)
 
     p = sub.add_parser("info", help="what a run log holds: channels, message counts, time range, parameters, "
@@ -1131,6 +1113,8 @@ def _main(argv: list[str]) -> int:
         warnings.simplefilter("ignore", RuntimeWarning)
     try:
         with signals_raise():
+            # every command that reads --params: its parse estimated before anything reads it
+            check_params_file(getattr(args, "params", None), getattr(args, "max_memory_gb", DEFAULT_MAX_MEMORY_GB))
             return int(args.fn(args) or 0)
     except (Interrupted, KeyboardInterrupt) as e:
         code = e.exit_code if isinstance(e, Interrupted) else 130

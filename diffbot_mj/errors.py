@@ -16,12 +16,60 @@ from __future__ import annotations
 
 
 __all__ = ["DiffbotError", "UsageError", "CheckFailed", "Interrupted", "EXIT_OK", "EXIT_CHECK_FAILED",
-           "EXIT_USAGE", "deliver_signal", "critical_enter", "critical_leave", "signal_pending", "interrupt_in"]
+           "EXIT_USAGE", "deliver_signal", "critical_enter", "critical_leave", "signal_pending", "interrupt_in", "regular_input"]
 
 
 EXIT_OK = 0
 EXIT_CHECK_FAILED = 1
 EXIT_USAGE = 2
+
+
+def regular_input(path, option: str, want: str = "a file on disk"):
+    """``path`` checked to be a non-empty regular file before it is read: the one check of every input file
+    (``info FILE``, ``identify --log``, ``recover SRC``, ``--params``).
+
+    A FIFO or a device would block or never end (``/dev/null`` reads as an empty log), a folder is not a
+    log. A symbolic link is followed: reading through one changes nothing, but what it points at must
+    itself be a regular file (the message names the target).
+
+    Args:
+        path: the path the user gave.
+        option: how the user gave it, e.g. ``"--log"`` or ``"FILE"`` (named in the message).
+        want: what the file should be, e.g. ``"a run's .mcap, e.g. OUT/run.mcap"``.
+
+    Returns:
+        pathlib.Path: ``path``.
+
+    Raises:
+        UsageError: empty string, missing, unreadable, a directory, a FIFO, device or socket, or 0 bytes.
+    """
+    import os
+    import stat
+    from pathlib import Path
+
+    if str(path) == "":
+        raise UsageError(f"{option} is empty: name {want}")
+    p = Path(path)
+    shown = repr(str(path))
+    if p.is_symlink():
+        shown += f" (a symbolic link to {os.path.realpath(p)!r})"
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        raise UsageError(f"{option} {shown}: no such file (want {want})") from None
+    except OSError as e:
+        raise UsageError(f"{option} {shown}: cannot be read: {e.strerror} (want {want})") from None
+    mode = st.st_mode
+    if not stat.S_ISREG(mode):
+        kind = ("a directory" if stat.S_ISDIR(mode) else "a FIFO (named pipe)" if stat.S_ISFIFO(mode)
+                else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "a socket"
+                if stat.S_ISSOCK(mode) else "not a regular file")
+        raise UsageError(f"{option} {shown} is {kind}, not a regular file (want {want})")
+    if st.st_size == 0:
+        raise UsageError(f"{option} {shown} is empty (0 bytes; want {want})")
+    if not os.access(p, os.R_OK):
+        raise UsageError(f"{option} {shown}: cannot be read: permission denied (want {want})")
+    return p
 
 
 class DiffbotError(Exception):

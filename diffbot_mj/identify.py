@@ -36,12 +36,13 @@ from analytic.fitmodels import signals as _signals
 from analytic.params import ParameterError, Params, names, resolve
 from analytic.residuals import LB_LAGS
 
-from .errors import CheckFailed, DiffbotError, UsageError
+from . import budget
+from .errors import CheckFailed, DiffbotError, UsageError, regular_input
 from .outdir import json_safe, write_atomic, write_json
 
 
 __all__ = ["DEFAULT_FISHER_NOISE", "REQUIRED_COLUMNS", "KNOWN_COLUMNS", "MAX_ABS", "check_values", "default_model", "read_log", "check_scenario_edges", "result_dict", "toml_text", "markdown",
-           "plot_residuals", "write_outputs", "run", "fisher_report", "cmd_identify", "add_parser"]
+           "plot_residuals", "write_outputs", "run", "fisher_report", "cmd_identify", "add_parser", "log_samples", "check_log_memory"]
 
 
 #: The CSV columns a fit needs.
@@ -67,9 +68,7 @@ def read_log(path: str | Path, robot: str | None = None) -> tuple[ident.LogData,
     Raises:
         UsageError: missing file, unknown format, missing column or topic, unknown robot, bad samples.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise UsageError(f"--log {str(path)!r}: no such file (give a run.mcap or a trajectory.csv)")
+    path = regular_input(path, "--log", "a run.mcap or a trajectory.csv")
     suffix = path.suffix.lower()
     try:
         if suffix == ".mcap":
@@ -83,10 +82,77 @@ def read_log(path: str | Path, robot: str | None = None) -> tuple[ident.LogData,
     raise UsageError(f"--log {str(path)!r}: unknown format {suffix!r}; allowed: .mcap (run.mcap), .csv")
 
 
+#: measured peak memory of a fit (identify --free R,K of fig9's trajectory.csv with 4,001 and 200,001 rows,
+#: /usr/bin/time: 168 and 410 MB): 1.23 kB a sample over 0.16 GB; and its CPU time, 23 us a sample (3.3 and
+#: 7.8 s user time). A fit's evaluations are bounded (max_nfev), so both grow with the log's samples only
+_FIT_BYTES_PER_SAMPLE = 1230
+_FIT_BASE_BYTES = 0.16e9
+_FIT_S_PER_SAMPLE = 23e-6
+#: the smallest MCAP Message record [bytes]: opcode 1, length 8, channel 2, sequence 4, two times 8 each
+_MIN_MESSAGE_BYTES = 31
+
+
+def log_samples(path: Path) -> tuple[int, str]:
+    """An upper bound of the samples a log holds, read without loading it: a CSV's lines; an MCAP's message
+    count from its summary (every channel's, so at least the state's), else its size over the smallest
+    message record. Returns (samples, how they were counted)."""
+    if path.suffix.lower() == ".csv":
+        lines = 0
+        with open(path, "rb") as fh:
+            while block := fh.read(1 << 20):
+                lines += block.count(b"\n")
+        return lines, "lines of the CSV"
+    try:
+        from mcap.reader import make_reader
+
+        with open(path, "rb") as fh:
+            summary = make_reader(fh).get_summary()
+        if summary is not None and summary.statistics is not None:
+            return int(summary.statistics.message_count), "messages in the MCAP's summary"
+    except Exception:  # noqa: BLE001 - a damaged file: read_log names what is wrong with it
+        pass
+    return budget.input_bytes(path) // _MIN_MESSAGE_BYTES, "bytes of the MCAP / 31 (it has no summary)"
+
+
+def check_log_memory(path, max_gb: float) -> None:
+    """identify's memory and time, estimated from the log's samples before it is read (exit 2 beyond
+    ``--max-memory-gb``)."""
+    path = regular_input(path, "--log", "a run.mcap or a trajectory.csv")   # never count a FIFO's lines
+    n, how = log_samples(path)
+    budget.log.debug("identify of %s: about %s at %.0f us a sample", path,
+                     budget.duration(n * _FIT_S_PER_SAMPLE), _FIT_S_PER_SAMPLE * 1e6)
+    budget.check_memory(_FIT_BASE_BYTES + n * _FIT_BYTES_PER_SAMPLE, max_gb, f"identify of --log {str(path)!r}",
+                        f"{n:,} samples ({how}) x {_FIT_BYTES_PER_SAMPLE / 1e3:.2f} kB, plus "
+                        f"{_FIT_BASE_BYTES / 1e9:.2f} GB", "fit a shorter log (or every n-th row of it)")
+
+
 def _read_csv(path: Path) -> ident.LogData:
     import csv
 
-    with open(path, newline="") as fh:
+    try:
+        return _read_csv_text(path)
+    except UnicodeDecodeError:
+        # trajectory.csv is ASCII; a spreadsheet's latin-1 or UTF-16 export, or a binary file, is not.
+        # The decoder's offset is within its buffer: the file's own is found again to name the line
+        data = path.read_bytes()
+        try:
+            data.decode("utf-8")
+            where = "somewhere"
+        except UnicodeDecodeError as e:
+            line = data.count(b"\n", 0, e.start) + 1
+            where = f"{data[e.start]:#04x} at offset {e.start}, line {line},"
+        raise UsageError(f"--log {str(path)!r}: not UTF-8 text (byte {where} cannot be decoded; a binary file, "
+                         "or a CSV saved as latin-1 or UTF-16?): save it as UTF-8 (trajectory.csv is plain "
+                         "ASCII)") from None
+    except csv.Error as e:               # e.g. a NUL byte: a binary file named .csv
+        raise UsageError(f"--log {str(path)!r}: not a CSV file the reader accepts ({e}); a binary file named "
+                         ".csv? give a trajectory.csv") from None
+
+
+def _read_csv_text(path: Path) -> ident.LogData:
+    import csv
+
+    with open(path, newline="", encoding="utf-8") as fh:
         r = csv.reader(fh)
         try:
             header = [h.strip() for h in next(r)]
@@ -157,6 +223,10 @@ def _read_mcap(path: Path, robot: str | None) -> tuple[ident.LogData, Params | N
                      and not key.startswith("/error/")})
     if robot is None:
         robot = "mujoco" if "mujoco" in robots else (robots[0] if len(robots) == 1 else None)
+        if robot is None and not robots:
+            raise UsageError(f"--log {str(path)!r} holds no robot's state (no /<robot>/state topic with messages): "
+                             "not a diffbot run log, or one cut before its first sample; give a run.mcap of "
+                             "simulate or compare")
         if robot is None:
             raise UsageError(f"--log {str(path)!r} holds robots {', '.join(robots)}; choose one with --robot")
     if robot not in robots:
@@ -425,6 +495,7 @@ def run(args) -> int:
         nuisance = ident.check_nuisance(tuple(args.nuisance.split(",")) if args.nuisance is not None else ())
     except ident.IdentifyError as e:
         raise UsageError(str(e)) from None
+    check_log_memory(log_path, args.max_memory_gb)
     log, logged, meta = read_log(log_path, args.robot)
     if args.model is None:
         args.model, why = default_model(meta)
@@ -556,5 +627,6 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--noise", type=float, default=None,
                    help=f"with --fisher: the assumed noise, a fraction of each signal's peak in (0, 1) "
                         f"(default {DEFAULT_FISHER_NOISE:g})")
+    budget.add_memory_arg(p)
     p.set_defaults(fn=cmd_identify)
     return p

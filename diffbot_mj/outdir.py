@@ -45,7 +45,7 @@ from .errors import (CheckFailed, Interrupted, UsageError, critical_enter, criti
 
 __all__ = ["OutputDir", "OutputLock", "write_atomic", "write_json", "versions", "git_commit", "signals_raise",
            "sibling_names", "json_safe", "validate_out", "check_not_nested", "check_inputs_outside", "command_line",
-           "current_command", "regular_input", "exchange_into"]
+           "current_command", "exchange_into"]
 
 
 # ---------------------------------------------------------------------------- atomic files
@@ -399,32 +399,6 @@ def _command_inputs(argv: list[str]) -> list[tuple[str, str]]:
         except (OSError, ValueError):
             pass
     return out
-
-
-def regular_input(path: str | Path, option: str) -> Path:
-    """``path`` checked to be a readable regular file (a FIFO or device would block or never end).
-
-    Raises:
-        UsageError: missing, a directory, or not a regular file (named).
-    """
-    import stat as _stat
-
-    p = Path(path)
-    if str(path) == "":
-        raise UsageError(f"{option} is empty: name a file")
-    try:
-        st = os.stat(p)
-    except FileNotFoundError:
-        raise UsageError(f"{option} {path}: no such file") from None
-    except OSError as e:
-        raise UsageError(f"{option} {path}: cannot read it: {e.strerror}") from None
-    if _stat.S_ISDIR(st.st_mode):
-        raise UsageError(f"{option} {path}: is a directory, expected a file")
-    if not _stat.S_ISREG(st.st_mode):
-        kind = ("a FIFO" if _stat.S_ISFIFO(st.st_mode) else "a device" if _stat.S_ISCHR(st.st_mode) or
-                _stat.S_ISBLK(st.st_mode) else "a socket" if _stat.S_ISSOCK(st.st_mode) else "not a regular file")
-        raise UsageError(f"{option} {path}: is {kind}, not a regular file; give a file on disk")
-    return p
 
 
 class OutputDir:

@@ -218,7 +218,7 @@ def render_markdown(out: Path, scenarios: list[ScenarioResult], steady: list[Ste
         w(f"- {k}: {v}")
     w("\n## Parameters\n")
     w("SI units, the base set (each experiment sets its own l_L, l_P):\n")
-    w("```json\n" + json.dumps(params, indent=1) + "\n```\n")
+    w("```json\n" + json.dumps(params, indent=1, allow_nan=False) + "\n```\n")
     return "\n".join(L) + "\n"
 
 

@@ -94,6 +94,48 @@ def rotor_positions(p: Params) -> tuple:
 def mass_layout(p: Params, outrigger: bool = False, physics: str = DEFAULT_PHYSICS) -> MassLayout:
     """Distribute m, T and J_T over chassis, wheels, caster(s) (and rotors); raises :class:`ModelBuildError`.
 
+    A layout whose arithmetic overflows a double (e.g. ``r = 1e300``: the wheel's inertia m_w r^2) is a
+    :class:`ModelBuildError` naming the parameter that causes it: the one whose paper value, put back,
+    makes the layout computable.
+    """
+    try:
+        with np.errstate(over="raise", invalid="raise"):
+            lay = _mass_layout(p, outrigger, physics)
+            if not all(np.all(np.isfinite(np.asarray(v, dtype=float))) for v in (
+                    lay.m_chassis, lay.chassis_com, lay.chassis_inertia, lay.wheel_inertia, lay.armature,
+                    lay.damping, 0.0 if lay.rotor_inertia is None else lay.rotor_inertia)):
+                raise FloatingPointError("a mass or inertia is not finite")
+        return lay
+    except ArithmeticError as e:
+        cause = e
+    culprits = []
+    for name in LAYOUT_PARAMS:
+        if getattr(p, name) == getattr(PAPER, name):
+            continue
+        try:
+            with np.errstate(over="raise", invalid="raise"):
+                _mass_layout(p.replace(**{name: getattr(PAPER, name)}), outrigger, physics)
+        except ModelBuildError:
+            culprits.append(name)            # computable without it: refused for another, named reason
+        except ArithmeticError:
+            continue
+        else:
+            culprits.append(name)
+    named = ", ".join(f"{n} = {getattr(p, n):g}" for n in culprits) or ", ".join(
+        f"{n} = {getattr(p, n):g}" for n in LAYOUT_PARAMS if getattr(p, n) != getattr(PAPER, n))
+    raise ModelBuildError(f"{named}: the robot's masses and inertias (products like m r^2) overflow a double "
+                          f"({cause}); the MuJoCo robot is built for lengths and masses whose squares and products "
+                          f"stay below {np.finfo(float).max:.3g} (see 'diffbot params' for the paper's values)") \
+        from None
+
+
+#: the parameters :func:`mass_layout` computes with (for naming the one that overflows)
+LAYOUT_PARAMS = ("r", "l_L", "l_P", "l_T", "l_K", "m", "J_T", "J", "p_G", "k_r", "rotor_mass", "h_T")
+
+
+def _mass_layout(p: Params, outrigger: bool, physics: str) -> MassLayout:
+    """:func:`mass_layout` without the overflow guard.
+
     ``physics="real"``: two rotor bodies of ``p.rotor_mass`` with axial inertia
     J - I_spin(wheel) / p_G^2 (so the reflected inertia about each axle,
     wheel spin + p_G^2 x rotor axial, is the paper's p_G^2 J) and transverse
@@ -131,6 +173,12 @@ def mass_layout(p: Params, outrigger: bool = False, physics: str = DEFAULT_PHYSI
                 f"J = {p.J} kg m^2 is smaller than the wheel's own spin inertia reflected to the motor "
                 f"({I_s / p.p_G**2:.3g} kg m^2); the rotor would need a negative inertia")
         rotor_inertia = np.array([0.5 * j_ax, j_ax, 0.5 * j_ax])
+        if not p.rotor_radius < p.r:
+            # the rotors sit on the wheel axle, at its height r above the floor: its geometry only, but a
+            # rotor wider than the wheel would be drawn through the floor (and say nothing about J)
+            raise ModelBuildError(f"rotor_radius = {p.rotor_radius:g} m: a rotor sits on the wheel axle, r = {p.r:g} m "
+                                  f"above the floor; allowed 0 < rotor_radius < r = {p.r:g} m (its inertia is "
+                                  "the paper's J whatever its radius)")
         others += sum(rotor_inertia[2] + p.rotor_mass * float(np.sum((c - T) ** 2)) for c in rotors)
     izz = p.J_T - others - m_c * float(np.sum((com_xy - T) ** 2))
     if izz <= 0:

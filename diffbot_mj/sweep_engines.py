@@ -112,10 +112,18 @@ def _keep_sigterm():
     import signal
     import threading
 
+    from .errors import Interrupted
+
     main = threading.current_thread() is threading.main_thread()
     old = signal.getsignal(signal.SIGTERM) if main else None
     try:
         yield
+    except SystemExit as e:
+        # a SIGTERM while ray.init runs meets Ray's handler (sys.exit(15)): it is the signal, exit 128 + 15
+        # with the instance shut down, as a SIGTERM at any other moment (a loaded machine: init took 20 s)
+        if main and e.code == signal.SIGTERM and signal.getsignal(signal.SIGTERM) is not old:
+            raise Interrupted(signal.SIGTERM) from None
+        raise
     finally:
         if main and old is not None:
             signal.signal(signal.SIGTERM, old)

@@ -100,19 +100,30 @@ FILES = {
     "params_not_table.toml": "params = 3\n",
     "latin1.toml": b"R = 2 # \xe9\n",
     "afile": "just a file\n",
+    "latin1.csv": b"t,u_L,u_P,i_L,i_P,omega_L,omega_P,v_B,omega_B\n0,0,0,0,0,0,0,0,0 # \xe9\n",
+    "empty.mcap": b"",
     "notmcap.mcap": "this is not an MCAP file\n",
     "full/old.txt": "an earlier result\n",
 }
 
 
 def make_world(root: Path) -> None:
-    """The files of :data:`FILES` under ``root``, plus the folders ``dir.toml`` and ``adir``."""
+    """The files of :data:`FILES` under ``root``, plus the folders ``dir.toml`` and ``adir``, a FIFO
+    ``fifo.mcap``, a link ``null.mcap`` to /dev/null and ``nomsgs.mcap``: a valid MCAP without a message."""
+    from mcap.writer import Writer
+
     for rel, text in FILES.items():
         p = root / rel
         p.parent.mkdir(parents=True, exist_ok=True)
         p.write_bytes(text if isinstance(text, bytes) else text.encode())
     (root / "dir.toml").mkdir()
     (root / "adir").mkdir()
+    os.mkfifo(root / "fifo.mcap")
+    (root / "null.mcap").symlink_to("/dev/null")
+    with open(root / "nomsgs.mcap", "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="", library="tests")
+        w.finish()
 
 
 def snapshot(root: Path) -> dict[str, tuple[int, int]]:

@@ -68,7 +68,7 @@ def test_analytic_never_imports_mujoco_and_the_log_package_never_imports_the_sim
                         or i.startswith(("diffbot_mj.errors", "diffbot_mj.provenance", "diffbot_mj.mcaplog")))]
         bad += [i for i in _imports(f) if i == "mujoco" or i.startswith("mujoco.")]
         assert not bad, (f, bad)
-    assert _imports(ROOT / "diffbot_mj" / "errors.py") <= {"__future__", "signal"}
+    assert _imports(ROOT / "diffbot_mj" / "errors.py") <= {"__future__", "signal", "os", "stat", "pathlib"}
     assert not [i for i in _imports(ROOT / "diffbot_mj" / "provenance.py") if "diffbot_mj" in i or "mujoco" in i]
 
 

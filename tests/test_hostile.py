@@ -157,7 +157,7 @@ CASES: list[tuple[list[str], int, str]] = [
     (["run-all", "--out", "."], 2, r"name a directory of its own"),
     (["reproduce", "--out", "adir"], 2, r"--out adir is a directory"),
     # --- recover
-    (["recover", "nope.mcap", "o.mcap"], 2, r"SRC 'nope.mcap' does not exist"),
+    (["recover", "nope.mcap", "o.mcap"], 2, r"SRC 'nope.mcap': no such file"),
     (["recover", "adir", "o.mcap"], 2, r"SRC 'adir' is a directory"),
     (["recover", "notmcap.mcap", "o.mcap"], 2, r"SRC 'notmcap.mcap' is not an MCAP file"),
     (["recover", "notmcap.mcap", "adir"], 2, r"SRC 'notmcap.mcap' is not an MCAP file"),
@@ -269,6 +269,24 @@ CASES: list[tuple[list[str], int, str]] = [
     (CMP + ["--live", "--live-wait", "x", "--out", "o"], 2, r"argument --live-wait: invalid float value: 'x'"),
     (["info", "nope.mcap", "--layout", "l.json"], 2, r"FILE 'nope.mcap': no such file"),
     (["info", "afile", "--layout", "l.json"], 2, r"FILE 'afile': not a readable MCAP file"),
+    # --- input files that are not regular files on disk: one check for info, identify and recover
+    (["info", "fifo.mcap"], 2, r"FILE 'fifo.mcap' is a FIFO \(named pipe\), not a regular file"),
+    (["info", "/dev/null"], 2, r"FILE '/dev/null' is a device, not a regular file"),
+    (["info", "null.mcap"], 2, r"FILE 'null.mcap' \(a symbolic link to '/dev/null'\) is a device"),
+    (["info", "adir"], 2, r"FILE 'adir' is a directory, not a regular file"),
+    (["info", "empty.mcap"], 2, r"FILE 'empty.mcap' is empty \(0 bytes"),
+    (["recover", "null.mcap", "o.mcap"], 2, r"SRC 'null.mcap' \(a symbolic link to '/dev/null'\) is a device"),
+    (["recover", "fifo.mcap", "o.mcap"], 2, r"SRC 'fifo.mcap' is a FIFO"),
+    (["identify", "--log", "fifo.mcap", "--free", "R", "--out", "o"], 2, r"--log 'fifo.mcap' is a FIFO"),
+    (["identify", "--log", "/dev/null", "--free", "R", "--out", "o"], 2, r"--log '/dev/null' is a device"),
+    (["identify", "--log", "null.mcap", "--free", "R", "--out", "o"], 2,
+     r"--log 'null.mcap' \(a symbolic link to '/dev/null'\) is a device"),
+    (["identify", "--log", "adir", "--free", "R", "--out", "o"], 2, r"--log 'adir' is a directory"),
+    (["identify", "--log", "empty.mcap", "--free", "R", "--out", "o"], 2, r"--log 'empty.mcap' is empty \(0 bytes"),
+    (["identify", "--log", "nomsgs.mcap", "--free", "R", "--out", "o"], 2,
+     r"--log 'nomsgs.mcap' holds no robot's state .*not a diffbot run log"),
+    (["identify", "--log", "latin1.csv", "--free", "R", "--out", "o"], 2,
+     r"--log 'latin1.csv': not UTF-8 text \(byte 0xe9 at offset 66, line 2, cannot"),
     # --- up-front work and memory estimates (--max-steps, sweep --max-memory-gb)
     (SIM_MJ + ["--max-steps", "10", "--out", "o"], 2, r"estimated 2e\+04 MuJoCo steps, .* over --max-steps 10"),
     (CMP + ["--max-steps", "0", "--out", "o"], 2, r"--max-steps = 0.0: must be a finite number of steps > 0"),
@@ -276,6 +294,29 @@ CASES: list[tuple[list[str], int, str]] = [
     (SWP0 + ["--max-steps", "100", "--out", "o"], 2, r"sweep of 2 point\(s\) x 20,000 steps .* over --max-steps 100"),
     (SWP0 + ["--max-memory-gb", "0", "--out", "o"], 2, r"--max-memory-gb = 0.0: must be a finite number > 0"),
     (SWP0 + ["--max-memory-gb", "1e-6", "--out", "o"], 2, r"GB of memory .* over --max-memory-gb 1e-06"),
+    # --- parameters the run would ignore: T_s outside the closed loop, the contact law's where no law runs
+    (SIM_MJ + ["--physics", "real", "--set", "k_wheel=1e4", "--out", "o"], 2,
+     r"k_wheel is used by the stated contact law only .*; simulate fig9 --model mujoco --physics real ignores it"),
+    (CMP + ["--physics", "real", "--set", "mu_caster=0.5", "--set", "c_wheel=3", "--out", "o"], 2,
+     r"c_wheel, mu_caster are used by the stated contact law only .*; compare fig9 --physics real --simulators "
+     r"mujoco ignores them"),
+    (SIM + ["--set", "T_s=0.05", "--out", "o"], 2, r"T_s is the controller's sample period, used by the closed-loop "
+     r"scenarios only \(lemniscate, square, step_v, step_w\); simulate fig9 --model paper"),
+    (SWP + ["--grid", "T_s=0.01,0.02", "--out", "o"], 2, r"T_s is the controller's sample period.*; sweep fig9"),
+    (SWP + ["--physics", "real", "--grid", "k_caster=1e5,1e6", "--out", "o"], 2,
+     r"k_caster is used by the stated contact law only"),
+    (["steady-state", "--case", "A", "--set", "T_s=0.02"], 2, r"T_s is .*; steady-state --case A ignores it"),
+    # --- the memory of recover, identify and a --params file, estimated from the input's size before it is read
+    (["recover", "notmcap.mcap", "o.mcap", "--max-memory-gb", "0"], 2, r"--max-memory-gb = 0.0: must be a finite"),
+    (["recover", "notmcap.mcap", "o.mcap", "--max-memory-gb", "1e-9"], 2,
+     r"recover of SRC 'notmcap.mcap': estimated 0.125 GB of memory \(25 bytes x 2 \(the file and a copy\).* over "
+     r"--max-memory-gb 1e-09"),
+    (["identify", "--log", "afile", "--free", "R", "--max-memory-gb", "nan", "--out", "o"], 2,
+     r"--max-memory-gb = nan: must be a finite number > 0"),
+    (["identify", "--log", "latin1.csv", "--free", "R", "--max-memory-gb", "1e-9", "--out", "o"], 2,
+     r"identify of --log 'latin1.csv': estimated 0.16 GB of memory \(2 samples \(lines of the CSV\) x 1.23 kB"),
+    (SIM + ["--params", "neg.toml", "--max-memory-gb", "1e-9", "--out", "o"], 2,
+     r"--params neg.toml: estimated 0.3 GB of memory \(9 bytes of TOML x 4.7"),
     # --- identify --noise: the Fisher report's assumed noise only, in (0, 1)
     (["identify", "--log", "afile", "--free", "R", "--noise", "-5", "--out", "o"], 2,
      r"--noise -5.0 applies to --fisher only"),

@@ -130,7 +130,7 @@ def test_rank_deficient_fit_exits_1_and_still_writes_its_report(clean_log, tmp_p
     (["--log", "{csv}", "--free", "R", "--params", "{missing}"], "no such file"),
     (["--log", "{bad}", "--free", "R"], "missing column(s) i_P, omega_B"),
     (["--log", "{txt}", "--free", "R"], "unknown format '.txt'"),
-    (["--log", "{empty}", "--free", "R"], "empty file"),
+    (["--log", "{empty}", "--free", "R"], "is empty (0 bytes"),
 ])
 def test_bad_input_exits_2_naming_it(argv, text, csv_log, tmp_path, capsys):
     bad = tmp_path / "bad.csv"

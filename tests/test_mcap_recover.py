@@ -217,7 +217,7 @@ def test_recover_refuses_bad_paths_naming_them(tmp_path, original):
         recover(junk, tmp_path / "out.mcap")
     with pytest.raises(UsageError, match="must differ"):
         recover(junk, junk)
-    with pytest.raises(UsageError, match="SRC .*missing.mcap.* does not exist"):
+    with pytest.raises(UsageError, match="SRC .*missing.mcap.*: no such file"):
         recover(tmp_path / "missing.mcap", tmp_path / "out.mcap")
     with pytest.raises(UsageError, match="DST .* is a directory"):
         recover(original[0], tmp_path)
@@ -244,7 +244,7 @@ def test_cli_exit_codes_and_no_stray_files(original, tmp_path):
     res = _cli(tmp_path / "bad.mcap", work / "fixed.mcap", cwd=work)
     assert res.returncode == 1 and "1 chunk(s) lost" in res.stdout and "check failed" in res.stderr
     check_file(work / "fixed.mcap")  # written all the same
-    for args, what in (((tmp_path / "none.mcap", work / "x.mcap"), "does not exist"),
+    for args, what in (((tmp_path / "none.mcap", work / "x.mcap"), "no such file"),
                        ((work, work / "x.mcap"), "is a directory"),
                        ((tmp_path / "bad.mcap", work), "is a directory")):
         res = _cli(*args, cwd=work)

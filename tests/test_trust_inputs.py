@@ -7,6 +7,7 @@ In-process (``diffbot_mj.cli.main``) except the early signal, which is the conso
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -50,6 +51,15 @@ def _err(capsys) -> str:
     (["sweep", "--scenario", "fig9", "--grid", "R_z=0", "--max-steps", "nan"], "--max-steps"),
     (["sweep", "--scenario", "fig9", "--grid", "R_z=0", "--engine", "ray", "--address", "127.0.0.1:1"],
      "no Ray cluster answers"),
+    # absurd but finite: named with the parameter and its range or the overflow, never a run or a traceback
+    ([*QUICK, "--model", "mujoco", "--physics", "real", "--set", "rotor_radius=1e300"],
+     "rotor_radius = 1e+300 m: a rotor sits on the wheel axle, r = 0.05 m above the floor; allowed 0 < "
+     "rotor_radius < r = 0.05 m"),
+    (["compare", "--scenario", "fig10", "--physics", "real", "--set", "rotor_radius=0.05"],
+     "allowed 0 < rotor_radius < r = 0.05 m"),
+    ([*QUICK, "--model", "mujoco", "--set", "r=1e300"], "r = 1e+300: the robot's masses and inertias"),
+    (["compare", "--scenario", "fig10", "--set", "l_K=-1e300"], "l_K = -1e+300: the robot's masses and inertias"),
+    (["simulate", "--scenario", "fig10", "--model", "mujoco", "--set", "l_T=1e300"], "l_T = 1e+300: the robot's"),
 ])
 def test_refused_before_anything_runs(tmp_path, capsys, monkeypatch, argv, says):
     (tmp_path / "a.toml").write_text("R = 2\n")
@@ -189,3 +199,42 @@ def test_a_small_address_space_limit_is_named_not_a_hang():
 
     r = subprocess.run([DIFFBOT, "params"], capture_output=True, text=True, timeout=60, preexec_fn=limit)
     assert r.returncode == 2 and "address-space limit" in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("name,value", [("r", 1e300), ("l_K", 1e300), ("l_T", -1e300), ("l_P", 1e300)])
+def test_an_overflowing_layout_names_the_parameter_that_causes_it(name, value):
+    from diffbot_mj.robot import ModelBuildError, mass_layout
+    from analytic import PAPER
+
+    p = PAPER.replace(**{name: value}, R=3.0)         # R is set too, and is not named: it does not overflow
+    with pytest.raises(ModelBuildError, match="^" + re.escape(f"{name} = {value:g}: the robot's masses and inertias")
+                       + ".* overflow a double"):
+        mass_layout(p, physics="real")
+
+
+def test_identify_counts_a_logs_samples_without_loading_it(tmp_path):
+    from mcap.writer import Writer
+
+    from diffbot_mj.identify import log_samples
+
+    (tmp_path / "a.csv").write_text("t,i_L\n" + "".join(f"{i},0\n" for i in range(7)))
+    assert log_samples(tmp_path / "a.csv") == (8, "lines of the CSV")
+    with open(tmp_path / "a.mcap", "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="", library="tests")
+        ch = w.register_channel("/x", "json", w.register_schema("x", "jsonschema", b"{}"))
+        for i in range(5):
+            w.add_message(ch, log_time=i, publish_time=i, data=b"{}")
+        w.finish()
+    assert log_samples(tmp_path / "a.mcap") == (5, "messages in the MCAP's summary")
+    cut = (tmp_path / "a.mcap").read_bytes()[:-40]          # no footer: no summary to count from
+    (tmp_path / "cut.mcap").write_bytes(cut)
+    assert log_samples(tmp_path / "cut.mcap") == (len(cut) // 31, "bytes of the MCAP / 31 (it has no summary)")
+
+
+def test_a_file_of_many_unknown_names_is_named_in_one_short_line(tmp_path, capsys):
+    (tmp_path / "many.toml").write_text("".join(f"k{i} = 1\n" for i in range(5000)))
+    assert main(["params", "--params", str(tmp_path / "many.toml")]) == 2
+    err = _err(capsys)
+    assert "unknown parameter name(s) ['k0', 'k1', 'k10', 'k100', 'k1000', 'k1001', 'k1002', 'k1003', 'k1004', " \
+           "'k1005', ... and 4,990 more]; known: R, L," in err and len(err) < 500, err

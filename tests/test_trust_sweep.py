@@ -173,3 +173,27 @@ def test_a_real_physics_parameter_under_paper_physics_is_refused(tmp_path, capsy
     rc = main(["compare", "--scenario", "fig9", "--set", f"{name}={value}", "--out", str(tmp_path / "C")])
     assert rc == 2 and "--physics real" in capsys.readouterr().err
     assert not (tmp_path / "S").exists() and not (tmp_path / "C").exists()
+
+
+def test_a_sigterm_while_ray_starts_is_the_signal_not_rays_exit_15(monkeypatch):
+    """ray.init installs its own SIGTERM handler (sys.exit(15)) while it starts a local instance (20 s and more
+    on a loaded machine: the fault benchmark caught exit 15 twice); the engine turns that exit into the signal
+    (exit 128 + 15), shuts the half-started instance down and puts the sweep's handler back."""
+    import os
+    import sys
+
+    monkeypatch.setenv(sweep_engines.RAY_CLUSTER_ENV, "0")        # as the engine imports it: loopback only
+    import ray
+
+    def init(**kw):
+        signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(signum))     # what ray.init installs
+        os.kill(os.getpid(), signal.SIGTERM)
+        raise AssertionError("the signal did not arrive")
+
+    monkeypatch.setattr(ray, "init", init)
+    ours = signal.getsignal(signal.SIGTERM)
+    eng = sweep_engines.RayEngine(workers=1)
+    with pytest.raises(errors.Interrupted) as e:
+        eng.__enter__()
+    assert e.value.exit_code == 128 + signal.SIGTERM
+    assert signal.getsignal(signal.SIGTERM) is ours and eng.temp_dir is None

@@ -35,7 +35,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     try:
         if a.cmd == "check":
-            print(json.dumps(check_file(a.path), indent=1))
+            print(json.dumps(check_file(a.path), indent=1, allow_nan=False))
         elif a.cmd == "recover":
             rep = recover(a.src, a.dst)
             print(rep)

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import UsageError
+from ..errors import UsageError, regular_input
 from . import records
 
 
@@ -59,9 +59,7 @@ def log_info(path) -> LogInfo:
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
-    path = Path(path)
-    if not path.is_file():
-        raise UsageError(f"FILE {str(path)!r}: no such file (give a run's .mcap, e.g. OUT/run.mcap)")
+    path = regular_input(path, "FILE", "a run's .mcap, e.g. OUT/run.mcap")
     try:
         with open(path, "rb") as fh:
             reader = make_reader(fh)

@@ -301,7 +301,7 @@ def write_layout_for_log(mcap_path, writer=None) -> Path:
     ``writer(path, text)``: how to write it (the caller's atomic writer); default a plain write.
     """
     target = Path(mcap_path).with_name(LAYOUT_FILE)
-    text = json.dumps(layout_for_log(mcap_path), indent=2) + "\n"
+    text = json.dumps(layout_for_log(mcap_path), indent=2, allow_nan=False) + "\n"
     if writer is None:
         target.write_text(text)
     else:
@@ -367,7 +367,7 @@ def closed_loop_layout(robots: tuple[str, ...] = CLOSED_LOOP_ROBOTS, reference: 
 def write_layout(path, **kw) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(layout(**kw), indent=2) + "\n")
+    path.write_text(json.dumps(layout(**kw), indent=2, allow_nan=False) + "\n")
     return path
 
 
@@ -378,7 +378,7 @@ __all__ = ["layout", "write_layout", "ROBOT_COLORS", "log_contents", "layout_for
 def write_closed_loop_layout(path, **kw) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(closed_loop_layout(**kw), indent=2) + "\n")
+    path.write_text(json.dumps(closed_loop_layout(**kw), indent=2, allow_nan=False) + "\n")
     return path
 
 

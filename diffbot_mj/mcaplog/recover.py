@@ -36,7 +36,7 @@ from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from ..errors import UsageError
+from ..errors import UsageError, regular_input
 from .mcapfile import RunWriter
 from .records import RUN_END, format_time_s
 
@@ -157,14 +157,7 @@ def _kind(mode: int) -> str:
 
 
 def _check_paths(src: Path, dst: Path) -> bytes:
-    if not src.exists():
-        raise UsageError(f"SRC {str(src)!r} does not exist (want an MCAP file)")
-    if src.is_dir():
-        raise UsageError(f"SRC {str(src)!r} is a directory (want an MCAP file)")
-    mode = os.stat(src).st_mode
-    if not stat.S_ISREG(mode):
-        # a FIFO or a device never ends (or blocks): only a file on disk can be read as a whole
-        raise UsageError(f"SRC {str(src)!r} is {_kind(mode)}, not a regular file (want an MCAP file on disk)")
+    regular_input(src, "SRC", "an MCAP file on disk")
     if not dst.is_symlink() and dst.exists() and src.resolve() == dst.resolve():
         raise UsageError(f"DST {str(dst)!r} is SRC: DST must differ from SRC (the source is never modified)")
     try:
