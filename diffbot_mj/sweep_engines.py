@@ -414,7 +414,11 @@ class RayEngine:
         self._remotes = {}              # bound to this instance of Ray
         if ray.is_initialized():
             try:
-                ray.shutdown()
+                # ray.shutdown leaves SIGTERM at SIG_DFL in C while Python still names the sweep's handler
+                # (measured: /proc/self/status SigCgt loses bit 15): a SIGTERM after it killed the driver
+                # before its commit (exit -15, .OUT.tmp and OUT.lock left); the handler is set again
+                with _keep_sigterm():
+                    ray.shutdown()
             except Exception:           # noqa: BLE001 - the processes are ended below in any case
                 pass
         if self.temp_dir is not None:

@@ -197,3 +197,37 @@ def test_a_sigterm_while_ray_starts_is_the_signal_not_rays_exit_15(monkeypatch):
         eng.__enter__()
     assert e.value.exit_code == 128 + signal.SIGTERM
     assert signal.getsignal(signal.SIGTERM) is ours and eng.temp_dir is None
+
+
+def _catches_sigterm() -> bool:
+    """The kernel's view (SigCgt of /proc/self/status), not Python's cached handler."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("SigCgt:"):
+            return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    raise AssertionError("no SigCgt line")
+
+
+def test_ray_shutdown_leaves_the_sweeps_sigterm_handler_in_place(monkeypatch):
+    """ray.shutdown sets SIGTERM to SIG_DFL in C behind Python's back (a SIGTERM after it killed the driver
+    before its commit in the fault benchmark, twice in 100 trials); the engine sets its handler again."""
+    import ctypes
+
+    monkeypatch.setenv(sweep_engines.RAY_CLUSTER_ENV, "0")
+    import ray
+
+    libc = ctypes.CDLL(None)
+    libc.signal.restype = ctypes.c_void_p
+    libc.signal.argtypes = (ctypes.c_int, ctypes.c_void_p)
+    monkeypatch.setattr(ray, "is_initialized", lambda: True)
+    monkeypatch.setattr(ray, "shutdown", lambda: libc.signal(signal.SIGTERM, 0))     # 0: SIG_DFL, as Ray leaves it
+    ours = signal.getsignal(signal.SIGTERM)
+    old = signal.signal(signal.SIGTERM, lambda *a: None) if ours in (signal.SIG_DFL, None) else None
+    try:
+        assert _catches_sigterm()
+        eng = sweep_engines.RayEngine(workers=1)
+        eng._depth = 1
+        eng.__exit__(None, None, None)
+        assert _catches_sigterm()
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
