@@ -322,6 +322,10 @@ class RayEngine:
         try:
             warm = ray.remote(num_cpus=1)(_warm)
             self.worker_pids = set(ray.get([warm.remote(self._warm_modules) for _ in range(self.workers)]))
+            # Ray's core worker can put its own C-level SIGTERM handler in place after ray.init returned
+            # (abseil's failure handler: abort, exit -6, seen once in 8 fault trials at 6 s): set ours again
+            with _keep_sigterm():
+                pass
         except BaseException:            # SIGTERM while warming up: still shut the instance down
             self._depth = 1
             self.__exit__(None, None, None)
