@@ -112,10 +112,18 @@ def _keep_sigterm():
     import signal
     import threading
 
+    from .errors import Interrupted
+
     main = threading.current_thread() is threading.main_thread()
     old = signal.getsignal(signal.SIGTERM) if main else None
     try:
         yield
+    except SystemExit as e:
+        # a SIGTERM while ray.init runs meets Ray's handler (sys.exit(15)): it is the signal, exit 128 + 15
+        # with the instance shut down, as a SIGTERM at any other moment (a loaded machine: init took 20 s)
+        if main and e.code == signal.SIGTERM and signal.getsignal(signal.SIGTERM) is not old:
+            raise Interrupted(signal.SIGTERM) from None
+        raise
     finally:
         if main and old is not None:
             signal.signal(signal.SIGTERM, old)
@@ -314,6 +322,10 @@ class RayEngine:
         try:
             warm = ray.remote(num_cpus=1)(_warm)
             self.worker_pids = set(ray.get([warm.remote(self._warm_modules) for _ in range(self.workers)]))
+            # Ray's core worker can put its own C-level SIGTERM handler in place after ray.init returned
+            # (abseil's failure handler: abort, exit -6, seen once in 8 fault trials at 6 s): set ours again
+            with _keep_sigterm():
+                pass
         except BaseException:            # SIGTERM while warming up: still shut the instance down
             self._depth = 1
             self.__exit__(None, None, None)
@@ -406,7 +418,11 @@ class RayEngine:
         self._remotes = {}              # bound to this instance of Ray
         if ray.is_initialized():
             try:
-                ray.shutdown()
+                # ray.shutdown leaves SIGTERM at SIG_DFL in C while Python still names the sweep's handler
+                # (measured: /proc/self/status SigCgt loses bit 15): a SIGTERM after it killed the driver
+                # before its commit (exit -15, .OUT.tmp and OUT.lock left); the handler is set again
+                with _keep_sigterm():
+                    ray.shutdown()
             except Exception:           # noqa: BLE001 - the processes are ended below in any case
                 pass
         if self.temp_dir is not None:

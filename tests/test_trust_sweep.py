@@ -173,3 +173,61 @@ def test_a_real_physics_parameter_under_paper_physics_is_refused(tmp_path, capsy
     rc = main(["compare", "--scenario", "fig9", "--set", f"{name}={value}", "--out", str(tmp_path / "C")])
     assert rc == 2 and "--physics real" in capsys.readouterr().err
     assert not (tmp_path / "S").exists() and not (tmp_path / "C").exists()
+
+
+def test_a_sigterm_while_ray_starts_is_the_signal_not_rays_exit_15(monkeypatch):
+    """ray.init installs its own SIGTERM handler (sys.exit(15)) while it starts a local instance (20 s and more
+    on a loaded machine: the fault benchmark caught exit 15 twice); the engine turns that exit into the signal
+    (exit 128 + 15), shuts the half-started instance down and puts the sweep's handler back."""
+    import os
+    import sys
+
+    monkeypatch.setenv(sweep_engines.RAY_CLUSTER_ENV, "0")        # as the engine imports it: loopback only
+    import ray
+
+    def init(**kw):
+        signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(signum))     # what ray.init installs
+        os.kill(os.getpid(), signal.SIGTERM)
+        raise AssertionError("the signal did not arrive")
+
+    monkeypatch.setattr(ray, "init", init)
+    ours = signal.getsignal(signal.SIGTERM)
+    eng = sweep_engines.RayEngine(workers=1)
+    with pytest.raises(errors.Interrupted) as e:
+        eng.__enter__()
+    assert e.value.exit_code == 128 + signal.SIGTERM
+    assert signal.getsignal(signal.SIGTERM) is ours and eng.temp_dir is None
+
+
+def _catches_sigterm() -> bool:
+    """The kernel's view (SigCgt of /proc/self/status), not Python's cached handler."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("SigCgt:"):
+            return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    raise AssertionError("no SigCgt line")
+
+
+def test_ray_shutdown_leaves_the_sweeps_sigterm_handler_in_place(monkeypatch):
+    """ray.shutdown sets SIGTERM to SIG_DFL in C behind Python's back (a SIGTERM after it killed the driver
+    before its commit in the fault benchmark, twice in 100 trials); the engine sets its handler again."""
+    import ctypes
+
+    monkeypatch.setenv(sweep_engines.RAY_CLUSTER_ENV, "0")
+    import ray
+
+    libc = ctypes.CDLL(None)
+    libc.signal.restype = ctypes.c_void_p
+    libc.signal.argtypes = (ctypes.c_int, ctypes.c_void_p)
+    monkeypatch.setattr(ray, "is_initialized", lambda: True)
+    monkeypatch.setattr(ray, "shutdown", lambda: libc.signal(signal.SIGTERM, 0))     # 0: SIG_DFL, as Ray leaves it
+    ours = signal.getsignal(signal.SIGTERM)
+    old = signal.signal(signal.SIGTERM, lambda *a: None) if ours in (signal.SIG_DFL, None) else None
+    try:
+        assert _catches_sigterm()
+        eng = sweep_engines.RayEngine(workers=1)
+        eng._depth = 1
+        eng.__exit__(None, None, None)
+        assert _catches_sigterm()
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
