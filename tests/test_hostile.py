@@ -313,17 +313,11 @@ CASES: list[tuple[list[str], int, str]] = [
     (SWP0 + ["--max-steps", "100", "--out", "o"], 2, r"sweep of 2 point\(s\) x 20,000 steps .* over --max-steps 100"),
     (SWP0 + ["--max-memory-gb", "0", "--out", "o"], 2, r"--max-memory-gb = 0.0: must be a finite number > 0"),
     (SWP0 + ["--max-memory-gb", "1e-6", "--out", "o"], 2, r"GB of memory .* over --max-memory-gb 1e-06"),
-    # --- parameters the run would ignore: T_s outside the closed loop, the contact law's where no law runs
-    (SIM_MJ + ["--physics", "real", "--set", "k_wheel=1e4", "--out", "o"], 2,
-     r"k_wheel is used by the stated contact law only .*; simulate fig9 --model mujoco --physics real ignores it"),
-    (CMP + ["--physics", "real", "--set", "mu_caster=0.5", "--set", "c_wheel=3", "--out", "o"], 2,
-     r"c_wheel, mu_caster are used by the stated contact law only .*; compare fig9 --physics real --simulators "
-     r"mujoco ignores them"),
+    # --- parameters the run would ignore: T_s outside the closed loop (the contact law's: every robot of real
+    # parts runs the law, and --physics paper refuses them with the real-only parameters)
     (SIM + ["--set", "T_s=0.05", "--out", "o"], 2, r"T_s is the controller's sample period, used by the closed-loop "
      r"scenarios only \(lemniscate, square, step_v, step_w\); simulate fig9 --model paper"),
     (SWP + ["--grid", "T_s=0.01,0.02", "--out", "o"], 2, r"T_s is the controller's sample period.*; sweep fig9"),
-    (SWP + ["--physics", "real", "--grid", "k_caster=1e5,1e6", "--out", "o"], 2,
-     r"k_caster is used by the stated contact law only"),
     (["steady-state", "--case", "A", "--set", "T_s=0.02"], 2, r"T_s is .*; steady-state --case A ignores it"),
     # --- the memory of recover, identify and a --params file, estimated from the input's size before it is read
     (["recover", "notmcap.mcap", "o.mcap", "--max-memory-gb", "0"], 2, r"--max-memory-gb = 0.0: must be a finite"),
