@@ -173,16 +173,12 @@ class _Version(argparse.Action):
 
 
 def version_text() -> str:
-    """``diffbot-mj X (mujoco Y)``: the installed distributions' versions (importlib.metadata)."""
-    from importlib import metadata
+    """``diffbot-mj X (mujoco Y)``: the installed distributions' versions (provenance.versions: MuJoCo's
+    is mujoco-core's)."""
+    from .provenance import versions
 
-    def v(dist: str) -> str:
-        try:
-            return metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            return "not installed"
-
-    return f"diffbot-mj {v('diffbot-mj')} (mujoco {v('mujoco')})"
+    v = versions(("diffbot-mj", "mujoco"), missing="not installed")
+    return f"diffbot-mj {v['diffbot-mj']} (mujoco {v['mujoco']})"
 
 
 def _explicit(args) -> dict[str, float]:

@@ -29,6 +29,10 @@ __all__ = ["DISTRIBUTIONS", "NO_COMMIT", "versions", "git_commit", "collect", "s
 #: the distributions a result depends on (manifests, MCAP metadata and the report name these)
 DISTRIBUTIONS = ("diffbot-mj", "mujoco", "numpy", "scipy", "matplotlib", "mcap", "mcap-protobuf-support",
                  "foxglove-schemas-protobuf", "protobuf", "zstandard")
+#: a record's name -> the distributions that may provide it, first found wins. MuJoCo's engine,
+#: bindings and libmujoco are the mujoco-core distribution (what this project installs); ``mujoco``
+#: is the meta-package that adds Studio, and the whole of MuJoCo before the split
+_PROVIDERS = {"mujoco": ("mujoco-core", "mujoco")}
 #: what a string-only record (MCAP metadata) says when there is no commit to name
 NO_COMMIT = "none (not a git checkout)"
 #: git is asked at most this long [s] (a network file system can stall it)
@@ -39,7 +43,7 @@ def versions(dists: tuple[str, ...] = DISTRIBUTIONS, missing: str | None = None)
     """Python's and the given distributions' versions, from installed package metadata.
 
     Args:
-        dists: distribution names.
+        dists: distribution names (``"mujoco"``: the version of mujoco-core, else of mujoco).
         missing: the value of a distribution that is not installed; None leaves it out.
 
     Returns:
@@ -47,9 +51,13 @@ def versions(dists: tuple[str, ...] = DISTRIBUTIONS, missing: str | None = None)
     """
     out = {"python": platform.python_version()}
     for name in dists:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
+        for dist in _PROVIDERS.get(name, (name,)):
+            try:
+                out[name] = metadata.version(dist)
+                break
+            except metadata.PackageNotFoundError:
+                pass
+        else:
             if missing is not None:
                 out[name] = missing
     return out

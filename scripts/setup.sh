@@ -34,6 +34,16 @@ if [ ! -x .venv/bin/python ]; then
   python3 -m venv .venv
 fi
 .venv/bin/python -m pip install -q --upgrade pip
+# The project depends on mujoco-core alone. A venv made for an older release holds the `mujoco`
+# meta-package (mujoco-core + mujoco-studio), which owns mujoco/__init__.py too: upgrading only
+# mujoco-core would leave it pinned to the old core, and uninstalling it later would delete that file.
+# Remove the stale set first so that mujoco-core is installed whole.
+core_pin=$(.venv/bin/python -c 'import tomllib; print(*[r for r in tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"] if r.startswith("mujoco-core==")])')
+if .venv/bin/python -m pip show -q mujoco >/dev/null 2>&1 \
+   && [ "mujoco-core==$(.venv/bin/python -m pip show mujoco-core 2>/dev/null | sed -n 's/^Version: //p')" != "$core_pin" ]; then
+  echo "setup: replacing the mujoco meta-package by $core_pin"
+  .venv/bin/python -m pip uninstall -q -y mujoco mujoco-studio mujoco-studio-wasm mujoco-core
+fi
 .venv/bin/python -m pip install -q -e ".[test]"
 # the second simulator (diffbot simulate --model drake); optional: without it those commands exit 2
 # and say how to install it. 1.51.1 is the newest release with a wheel for Python 3.11.

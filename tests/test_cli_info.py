@@ -11,6 +11,7 @@ import io
 import json
 import time
 
+import mujoco
 import pytest
 
 from diffbot_mj.cli import main
@@ -37,7 +38,7 @@ def test_info_names_channels_counts_time_range_parameters_and_the_end(log_file, 
     assert "parameters (SI): R = 2.0 ohm" in out and "run: scenario fig9" in out
     assert "run_end: complete at t = 20.0 s" in out
     assert f"Import from file -> {log_file.with_name('layout.json')}" in out
-    assert "git_commit" in out and "mujoco 4.0.1" in out
+    assert "git_commit" in out and f"mujoco {mujoco.__version__}" in out
 
 
 def test_info_writes_a_layout_on_request(log_file, tmp_path, capsys):

@@ -41,7 +41,7 @@ def test_py_typed_markers():
 def test_version_from_the_installed_metadata(capsys):
     from diffbot_mj.cli import main
 
-    want = f"diffbot-mj {metadata.version('diffbot-mj')} (mujoco {metadata.version('mujoco')})"
+    want = f"diffbot-mj {metadata.version('diffbot-mj')} (mujoco {metadata.version('mujoco-core')})"
     assert main(["--version"]) == 0 and capsys.readouterr().out.strip() == want
     r = subprocess.run([sys.executable, "-m", "diffbot_mj", "--version"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and r.stdout.strip() == want

@@ -149,7 +149,7 @@ def test_version_and_python_dash_m(installed):
     b = _run([venv / "bin" / "python", "-m", "diffbot_mj", "--version"], work, env=env).stdout.strip()
     from importlib import metadata
 
-    assert a == b == f"diffbot-mj {metadata.version('diffbot-mj')} (mujoco {metadata.version('mujoco')})"
+    assert a == b == f"diffbot-mj {metadata.version('diffbot-mj')} (mujoco {metadata.version('mujoco-core')})"
     bad = subprocess.run([venv / "bin" / "python", "-m", "diffbot_mj", "simulate", "--scenario", "fig9",
                           "--out", "x", "--csv-hz", "300"], cwd=work, env=env, capture_output=True, text=True)
     assert bad.returncode == 2 and "333.333 Hz" in bad.stderr and "250 Hz" in bad.stderr, bad.stderr

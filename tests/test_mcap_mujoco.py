@@ -7,6 +7,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 from conftest import missing
@@ -34,7 +35,7 @@ def test_a_mujoco_run_logs_and_reads_back(logged):
     assert summary["attachments"] == ["model.xml"]
     run = read_run(path)
     assert run.attachments["model.xml"] == xml.encode()
-    assert run.metadata["diffbot.versions"]["mujoco"] == "4.0.1"
+    assert run.metadata["diffbot.versions"]["mujoco"] == mujoco.__version__
     assert run.metadata["diffbot.run"]["integrator"] == trajs["mujoco"].meta["integrator"]
     for path in ("/mujoco/state.contact_normal_N", "/mujoco/state.friction_demand", "/mujoco/state.slip_m_s",
                  "/mujoco/state.attitude_rad", "/error/mujoco_minus_paper.current_A",

@@ -23,26 +23,39 @@ def _fingerprint(bm) -> str:
             return hashlib.sha256(fh.read()).hexdigest()
 
 
-# SHA-256 of mj_saveModel of the paper-physics model, produced by build_model at the
-# commit before the physics variant existed (b61f7fe), MuJoCo 4.0.1. The binary
-# format is MuJoCo-version specific, hence the guard.
+# SHA-256 of mj_saveModel of the paper-physics model, per MuJoCo version (the binary format is
+# version specific). 4.0.1: produced by build_model at the commit before the physics variant existed
+# (b61f7fe). 4.1.0: the same models at the first commit on 4.1.0, whose 4.0.1 digests were still those
+# above; mj_printModel of the two differs only in the fields 4.1.0 reorganised (geom_solmix gone for
+# mjOption.solmix/fricmix, whose defaults are 4.0.1's rules: solref/solimp averaged, larger friction)
+# and the new cam_distortion.
+PAPER_MODELS = {
+    "table1": lambda: build_model(PAPER),
+    "fig9": lambda: build_model(get_scenario("fig9").params(PAPER)),
+    "caseC": lambda: build_model(get_case("C").params(PAPER)),
+    "fig9_dt5e-4_plugin": lambda: build_model(get_scenario("fig9").params(PAPER), dt=5e-4, motor="plugin"),
+}
 PAPER_FINGERPRINTS = {
-    "table1": (lambda: build_model(PAPER),
-               "6df0cfe4f921b5bee630a7408ff6046b57b3657ff114ef4c0b1357fd521f0ad7"),
-    "fig9": (lambda: build_model(get_scenario("fig9").params(PAPER)),
-             "633a425e0da4d95a4f34f7e231f5c3ad5d82879c64debc94c225b686ec9a3e94"),
-    "caseC": (lambda: build_model(get_case("C").params(PAPER)),
-              "97ee3777c11ddbc9ea93d22173c761b02f058039e2a34eae6049edb682a04146"),
-    "fig9_dt5e-4_plugin": (lambda: build_model(get_scenario("fig9").params(PAPER), dt=5e-4, motor="plugin"),
-                           "0fa5cffbea8870b40b810f539609e15eccd74e012d8d209eda1bb0d1d31433c8"),
+    "4.0.1": {"table1": "6df0cfe4f921b5bee630a7408ff6046b57b3657ff114ef4c0b1357fd521f0ad7",
+              "fig9": "633a425e0da4d95a4f34f7e231f5c3ad5d82879c64debc94c225b686ec9a3e94",
+              "caseC": "97ee3777c11ddbc9ea93d22173c761b02f058039e2a34eae6049edb682a04146",
+              "fig9_dt5e-4_plugin": "0fa5cffbea8870b40b810f539609e15eccd74e012d8d209eda1bb0d1d31433c8"},
+    "4.1.0": {"table1": "cd139c2a39fd70bff853e7030c208c2c3af1ca4dce4f15efd7e41cdcc2fc3750",
+              "fig9": "4ee5cc5f8bf039b9ceb9130138e90fe344d95da7acc5417cf6fcdf13368a596f",
+              "caseC": "00305d6e737f184a6507a0364c58dfc0ebc3437f6d3376ae0d9d3d9b2842d1d0",
+              "fig9_dt5e-4_plugin": "08be991df2130902e4a7094c49a3bc95bc63d746c13c4dfcc7cb3ece1f280845"},
 }
 
 
-@pytest.mark.skipif(mujoco.__version__ != "4.0.1", reason="fingerprints are of MuJoCo 4.0.1's binary format")
-@pytest.mark.parametrize("name", sorted(PAPER_FINGERPRINTS))
+def test_the_pinned_mujoco_has_paper_fingerprints():
+    # without this, a MuJoCo upgrade would skip the byte-identity test below instead of failing it
+    assert mujoco.__version__ in PAPER_FINGERPRINTS, sorted(PAPER_FINGERPRINTS)
+
+
+@pytest.mark.skipif(mujoco.__version__ not in PAPER_FINGERPRINTS, reason="no fingerprints for this MuJoCo's format")
+@pytest.mark.parametrize("name", sorted(PAPER_MODELS))
 def test_paper_physics_model_is_byte_identical_to_before(name):
-    make, digest = PAPER_FINGERPRINTS[name]
-    assert _fingerprint(make()) == digest
+    assert _fingerprint(PAPER_MODELS[name]()) == PAPER_FINGERPRINTS[mujoco.__version__][name]
 
 
 def test_paper_physics_ignores_the_real_parameters():

@@ -8,6 +8,7 @@ the plugin" can only be observed in a new process.
 import ctypes
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -51,8 +52,9 @@ def test_load_is_idempotent_and_registers():
 def test_version_mismatch_is_a_clear_error():
     info = native.build_info()
     native.check_version(info)  # the running MuJoCo: fine
-    with pytest.raises(native.PluginError, match=r"built against MuJoCo 4\.0\.1 .*runs MuJoCo 4\.1\.0.*pip install -e"):
-        native.check_version(info, version=4001000, version_string="4.1.0")
+    built = re.escape(mujoco.mj_versionString())
+    with pytest.raises(native.PluginError, match=rf"built against MuJoCo {built} .*runs MuJoCo 9\.9\.9.*pip install -e"):
+        native.check_version(info, version=9009009, version_string="9.9.9")
 
 
 def test_library_built_for_another_mujoco_is_refused_before_loading(tmp_path):
@@ -76,7 +78,7 @@ def test_library_built_for_another_mujoco_is_refused_before_loading(tmp_path):
         "    print('UNKNOWN', e)\n",
         env={native.ENV_LIBRARY: str(tmp_path / lib.name)})
     assert r.returncode == 0, r.stderr
-    assert "REFUSED" in r.stdout and "built against MuJoCo 3.9.9" in r.stdout and "4.0.1" in r.stdout
+    assert "REFUSED" in r.stdout and "built against MuJoCo 3.9.9" in r.stdout and mujoco.mj_versionString() in r.stdout
     assert "UNKNOWN" in r.stdout and "diffbot.dcmotor" in r.stdout
 
 
@@ -158,10 +160,15 @@ def test_build_requirement_pins_the_runtime_mujoco():
     import tomllib
 
     cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())
-    build = [r for r in cfg["build-system"]["requires"] if r.replace(" ", "").startswith("mujoco==")]
-    run = [r for r in cfg["project"]["dependencies"] if r.replace(" ", "").startswith("mujoco==")]
+    # MuJoCo comes as mujoco-core alone (bindings, libmujoco, headers; no Studio): neither list may
+    # name the `mujoco` meta-package, which would pull Studio back in
+    def pins(reqs, name):
+        return [r.replace(" ", "") for r in reqs if r.replace(" ", "").split("=")[0].split("[")[0] == name]
+    build_reqs, run_reqs = cfg["build-system"]["requires"], cfg["project"]["dependencies"]
+    assert pins(build_reqs, "mujoco") == pins(run_reqs, "mujoco") == []
+    build, run = pins(build_reqs, "mujoco-core"), pins(run_reqs, "mujoco-core")
     assert len(build) == 1 and len(run) == 1
-    assert build[0].replace(" ", "") == run[0].replace(" ", "") == f"mujoco=={mujoco.mj_versionString()}"
+    assert build[0] == run[0] == f"mujoco-core=={mujoco.mj_versionString()}"
     assert cfg["build-system"]["build-backend"] == "scikit_build_core.build"
     packages = cfg["tool"]["scikit-build"]["wheel"]["packages"]
     # the Python packages, plus the top-level data folders mapped into diffbot_mj (diffbot_mj/resources.py)

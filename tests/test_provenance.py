@@ -37,7 +37,7 @@ def _repo(path: Path, files: dict[str, str]) -> str:
 
 def test_versions_come_from_installed_metadata():
     v = provenance.versions()
-    assert v["diffbot-mj"] == metadata.version("diffbot-mj") and v["mujoco"] == metadata.version("mujoco")
+    assert v["diffbot-mj"] == metadata.version("diffbot-mj") and v["mujoco"] == metadata.version("mujoco-core")
     assert provenance.collect(("no-such-distribution-x",))["no-such-distribution-x"] == "not installed"
     assert "no-such-distribution-x" not in provenance.versions(("no-such-distribution-x",))
 
@@ -99,7 +99,7 @@ def test_every_metadata_record_is_named_diffbot_dot(tmp_path):
             records.RUN_END} <= set(names)
     v = read_run(path).metadata[records.META_VERSIONS]
     assert v["git_commit"] == (provenance.git_commit() or provenance.NO_COMMIT)
-    assert v["mujoco"] == metadata.version("mujoco")
+    assert v["mujoco"] == metadata.version("mujoco-core")
 
 
 def test_a_log_under_the_old_names_still_reads(tmp_path):
