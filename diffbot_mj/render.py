@@ -358,8 +358,10 @@ def topdown(model: mujoco.MjModel, qpos_start: np.ndarray, qpos_final: np.ndarra
     cam.azimuth = 90.0
     cam.distance = 3.0            # above everything; an orthographic view's scale does not depend on it
     fovy = model.vis.global_.fovy
-    # MuJoCo's orthographic free camera reads global/fovy as the view's height in metres
-    model.vis.global_.fovy = span
+    # MuJoCo 4.1's orthographic free camera frames what the perspective one would at the lookat
+    # distance: view height 2 distance tan(global/fovy / 2), fovy in degrees (4.0 read global/fovy as
+    # the height in metres); checked against the scene's frustum below
+    model.vis.global_.fovy = 2.0 * math.degrees(math.atan(0.5 * span / cam.distance))
     d, opt = _static_scene(model, settings)
     ds = []
     for q in [qpos_final, qpos_start] + [q for q, _ in ghosts]:
@@ -373,6 +375,10 @@ def topdown(model: mujoco.MjModel, qpos_start: np.ndarray, qpos_final: np.ndarra
     try:
         with mujoco.Renderer(model, height, width, max_geom=20000) as r:
             r.update_scene(ds[0], camera=cam, scene_option=opt)
+            top = float(r.scene.camera[0].frustum_top)
+            if not math.isclose(top, 0.5 * span, rel_tol=1e-5):
+                raise RuntimeError(f"topdown: MuJoCo {mujoco.__version__} framed the orthographic view "
+                                   f"{2 * top:.6g} m high instead of {span:.6g} m (its free-camera rule changed)")
             settings.apply_scene(r.scene)
             _tint_solid(r.scene, _part_colours(model))
             add_robot(model, ds[1], r.scene, alpha=0.35)
