@@ -77,11 +77,10 @@ def test_the_law_is_the_default_contact_of_the_real_world_in_both_simulators():
 
 
 def test_the_paper_world_ignores_the_contact_law():
-    from tests.test_physics_real import PAPER_FINGERPRINTS, _fingerprint
+    from tests.test_physics_real import PAPER_MODELS, _fingerprint
 
     q = PAPER.replace(k_wheel=1e3, c_wheel=0.0, k_caster=7e5, c_caster=1.0, mu_caster=0.3)
-    make, digest = PAPER_FINGERPRINTS["table1"]
-    assert _fingerprint(build_model(q)) == _fingerprint(make())
+    assert _fingerprint(build_model(q)) == _fingerprint(PAPER_MODELS["table1"]())
 
 
 def test_bad_contact_inputs_are_named():
