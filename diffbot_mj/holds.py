@@ -30,7 +30,7 @@ from .verdicts import LABELS
 
 __all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge",
            "events_side_by_side", "REAL_T_END", "REAL_VIDEOS", "VERDICT_T_END", "THREE_WAY_T_END", "validity_map",
-           "three_way_markdown"]
+           "three_way_markdown", "drake_track", "render_real_video"]
 
 
 #: simulated time of the real-physics runs [s]: the first events come within 0.1 s (fig9: the caster lifts at
@@ -93,6 +93,7 @@ class RealRun:
     failures: list
     findings: list
     images: list = field(default_factory=list)
+    videos: list = field(default_factory=list)        # the render worker's RenderResults of its videos
 
 
 @dataclass
@@ -151,13 +152,55 @@ def _plot_loads(tr, pred, p: Params, path: Path, title: str) -> list[Path]:
 
 
 #: the real-physics runs with a video (``holds/NAME_real_chase.mp4``): fig9's robot rises onto its wheels
-#: and somersaults, the paper's model (a ghost) stays flat
+#: and somersaults, the paper's model (a ghost) stays flat, Drake's robot of the same parts (a ghost) tilts
+#: at its own pace
 REAL_VIDEOS = ("fig9",)
 
 
-def _real_video(name: str, sc, p: Params, tr, T: float, d: Path, renders, images: list) -> None:
-    """Queue the video of a real-physics run on the main job's render worker: the MuJoCo robot of real parts
-    and the paper's model (its prediction for the same inputs) as a ghost."""
+def drake_track(name: str, params: Params, dt: float, t_end: float):
+    """(the :class:`render.Track` of Drake's run of ``name`` on the robot of real parts at the contact law
+    over [0, t_end] at ``dt`` [s], or None; notes for the report: why there is none, or what went wrong)."""
+    from . import render
+    from .drake_sim import DrakeMissing, require_drake, simulate_drake
+
+    try:
+        require_drake()
+    except DrakeMissing as e:
+        return None, [f"the second simulator is missing from the video: {e}"]
+    sc = _scenario(name, params)
+    tr = simulate_drake(sc, params, dt=dt, t_end=t_end, physics="real", contact="law")
+    notes = []
+    if tr.meta.get("diverged_at") is not None:
+        notes.append(f"Drake's run diverged at t = {tr.meta['diverged_at']:.4g} s ({tr.meta['diverged_why']}): "
+                     "its robot stops there in the video")
+    if tr.meta.get("stalled_at") is not None:
+        notes.append(f"Drake's SAP solver stalled from t = {tr.meta['stalled_at']:.4g} s (docs/limits.md section 10)")
+    return render.Track.from_trajectory(tr, sc.params(params)), notes
+
+
+def render_real_video(job, name: str, params: Params):
+    """In the render worker: Drake's run of the same experiment over the video's span (:func:`drake_track`)
+    joins ``job``'s tracks, then the video is rendered; without Drake it is rendered without it and the
+    result's notes say so. Returns the :class:`render.RenderResult`, its ``seconds`` Drake's run included."""
+    import time
+    from dataclasses import replace
+
+    from . import render
+
+    t0 = time.perf_counter()
+    track, notes = drake_track(name, params, job.dt, job.t_end)
+    if track is not None:
+        job = replace(job, tracks={"mujoco": job.tracks["mujoco"], "drake": track,
+                                   **{k: v for k, v in job.tracks.items() if k != "mujoco"}})
+    r = render.render_experiment(job)
+    return replace(r, seconds=time.perf_counter() - t0, notes=tuple(notes))
+
+
+def _real_video(name: str, sc, p: Params, tr, T: float, d: Path, renders, images: list, real_p: Params,
+                videos: list) -> None:
+    """Queue the video of a real-physics run on the main job's render worker: the MuJoCo robot of real parts,
+    Drake's robot of the same parts (run there, :func:`render_real_video`) and the paper's model (its
+    prediction for the same inputs) as ghosts; the worker's result joins ``videos``."""
     from . import render
 
     paper = analytic.simulate(p, sc.u_L, sc.u_P, T, dt=1e-3, model="paper", alpha0=sc.alpha0)
@@ -167,7 +210,7 @@ def _real_video(name: str, sc, p: Params, tr, T: float, d: Path, renders, images
                            title=render.video_title(name, sc.figure, "the robot of real parts (--physics real)"),
                            physics="real", still=False)
     pool, pending = renders
-    pending.append((pool.submit(job), images, []))
+    pending.append((pool.call(render_real_video, job, name, real_p), images, [], videos))
 
 
 def run_holds(out: Path, params: Params, fast: bool, timer, progress, renders=None) -> HoldsResult:
@@ -199,7 +242,7 @@ def run_holds(out: Path, params: Params, fast: bool, timer, progress, renders=No
         images += imgs
         if renders is not None and name in REAL_VIDEOS:
             # the poster joins the run's images when the worker is done (the report shows the video with it)
-            _real_video(name, sc, p, tr, T, d, renders, runs[-1].images)
+            _real_video(name, sc, p, tr, T, d, renders, runs[-1].images, real_p, runs[-1].videos)
         progress.step(f"holds: {name} on --physics real")
     verdict_runs = {}
     with timer("simulation"):
@@ -408,14 +451,21 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
         if r.findings:
             lines += ["What happened (findings):", ""] + [f"- {m}" for m in r.findings] + [""]
         lines += [f"Trust: {'the run can be trusted' if not r.failures else 'FAILED: ' + '; '.join(r.failures)}", ""]
+        drawn = {m for v in r.videos for m in v.drawn}
         for i in (i for i in r.images if i.stem.endswith("_chase")):
             mp4 = html.escape(str(i.with_suffix(".mp4").relative_to(out)), quote=True)
             lines += [f"<video controls preload='auto' width='960' height='544' "
                       f"poster='{html.escape(str(i.relative_to(out)), quote=True)}'><source src='{mp4}' "
                       f"type='video/mp4'><a href='{mp4}'>{i.with_suffix('.mp4').name}</a></video>", "",
-                      f"*{r.name} on the robot of real parts: the MuJoCo robot (solid blue) and the paper's model "
-                      "for the same inputs (green outline, dashed trails), the camera following the robot; the "
-                      "wheels' and caster's trails stop where they leave the floor.*", ""]
+                      f"*{r.name} on the robot of real parts: the MuJoCo robot (solid blue), "
+                      + ("Drake's robot of the same parts and contact law (dark grey outline at its own pose and "
+                         "tilt, dashed trails), " if "drake" in drawn else "")
+                      + "and the paper's model for the same inputs (green outline, dashed trails), the camera "
+                      "following the MuJoCo robot; the wheels' and caster's trails stop where they leave the "
+                      "floor.*", ""]
+            notes = [n for v in r.videos for n in v.notes]
+            if notes:
+                lines += ["Video: " + "; ".join(notes) + ".", ""]
         png = [i for i in r.images if i.suffix == ".png" and not i.stem.endswith("_chase")]
         for i in png:
             rel = i.relative_to(out)

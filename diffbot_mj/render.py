@@ -39,7 +39,7 @@ __all__ = ["MUJOCO_TRACE", "COG_TRACE", "ANALYTIC_TRACE", "MUJOCO_COLOUR", "RIGI
            "GRID_M", "SUPERSAMPLE", "TRAIL_STEP", "GHOST_FILL", "GHOST_SHRINK", "chase_distance", "chase_camera", "video_layout",
            "VideoInfo", "video_frames", "BACKGROUND_LEVEL", "ROBOT_PARTS", "ROBOT_EMISSION", "Offscreen",
            "robot_reach", "robots_box", "geoms_box", "video", "video_title", "ROBOTS", "RenderJob", "RenderResult",
-           "render_experiment", "comparison_actors", "compare_job", "RenderPool", "REFERENCE_COLOUR", "reference_track", "closed_loop_job",
+           "render_experiment", "comparison_actors", "DRAKE_COLOUR", "compare_job", "RenderPool", "REFERENCE_COLOUR", "reference_track", "closed_loop_job",
            "render_closed_loop"]
 
 
@@ -51,6 +51,10 @@ ANALYTIC_TRACE = (1.0, 0.55, 0.0, 1.0)
 MUJOCO_COLOUR = (0.10, 0.30, 1.0, 1.0)
 RIGID_COLOUR = ANALYTIC_TRACE
 PAPER_COLOUR = (0.05, 0.80, 0.15, 1.0)
+#: the second simulator's robot (an outlined ghost): a neutral dark grey, a colour no blend of the others
+#: gives (every mix of the blue, green, orange and magenta with the light floor is brighter than 90 levels or
+#: hued), and one that H.264's 4:2:0 chroma cannot smear (it lives in the full-resolution luma)
+DRAKE_COLOUR = (0.15, 0.15, 0.15, 1.0)
 
 #: size of a ghost robot's geoms relative to the robot's
 GHOST_SCALE = 1.04
@@ -1253,7 +1257,7 @@ def video(model: mujoco.MjModel, actors: list[Actor], path: str | Path, t_end: f
 
 #: labels and colours of the three robots of a comparison
 ROBOTS = {"mujoco": ("MuJoCo", MUJOCO_COLOUR), "rigid": ("rigid-body model", RIGID_COLOUR),
-          "paper": ("paper's model", PAPER_COLOUR)}
+          "paper": ("paper's model", PAPER_COLOUR), "drake": ("Drake", DRAKE_COLOUR)}
 
 def video_title(name: str, figure: str = "", what: str | None = None) -> str:
     """A video's title from the experiment's own name and what it redraws, e.g. ``fig9: Fig. 9, Table IV
@@ -1294,10 +1298,15 @@ class RenderJob:
 
 @dataclass(frozen=True)
 class RenderResult:
+    """What a render job made: ``images``, ``files``, the worker's busy time [s] (simulations it ran for the
+    job included), video ``frames``, the ``drawn`` tracks of its video and ``notes`` for the report."""
+
     images: list
     files: list
     seconds: float
     frames: int = 0
+    drawn: tuple = ()
+    notes: tuple = ()
 
 
 def _still(model, job: RenderJob) -> Path:
@@ -1341,13 +1350,19 @@ def comparison_actors(tracks: dict) -> list[Actor]:
     """The actors of a comparison's video: the MuJoCo robot solid with solid trails; the analytic models
     as outlined ghosts whose trails are dashed out of step (rigid 12 mm on, 12 off; paper 8 on, 16 off,
     inside the rigid model's gaps), narrower than the robot's, so where all three paths coincide every
-    colour still shows."""
+    colour still shows. A ``drake`` track (the same robot in Drake) is a dark grey outlined ghost drawn at
+    its own pose, tilt included, dashed 16 on, 8 off (at most three tracks: the legend has three rows)."""
     actors = [Actor(tracks["mujoco"], MUJOCO_COLOUR, "MuJoCo robot (solid): trails of wheels L, P and caster K",
                     ghost=False, trail_px=8, caster_px=6)]
     style = {"rigid": dict(trail_px=5, caster_px=4, dash=(0.012, 0.012), phase=0.0, halo_px=5),
-             "paper": dict(trail_px=4, caster_px=3, dash=(0.008, 0.016), phase=0.010, halo_px=2)}
-    actors += [Actor(tracks[m], ROBOTS[m][1], f"{ROBOTS[m][0]} (outline, dashed)", **style[m])
-               for m in ("rigid", "paper") if m in tracks]
+             "paper": dict(trail_px=4, caster_px=3, dash=(0.008, 0.016), phase=0.010, halo_px=2),
+             "drake": dict(trail_px=4, caster_px=3, dash=(0.016, 0.008), phase=0.004, halo_px=5)}
+    labels = {"drake": "Drake robot, same parts and contact law (dark outline, dashed)"}
+    actors += [Actor(tracks[m], ROBOTS[m][1], labels.get(m, f"{ROBOTS[m][0]} (outline, dashed)"), **style[m])
+               for m in ("drake", "rigid", "paper") if m in tracks]
+    if len(actors) > 3:
+        raise ValueError(f"comparison_actors: {len(actors)} tracks ({', '.join(tracks)}); a video's legend has "
+                         "three rows")
     return actors
 
 
@@ -1372,7 +1387,7 @@ def render_experiment(job: RenderJob) -> RenderResult:
         images.append(poster)
         files.append(info.path)
         frames = len(info.frame_t)
-    return RenderResult(images, files, time.perf_counter() - t0, frames)
+    return RenderResult(images, files, time.perf_counter() - t0, frames, tuple(job.tracks) if job.video else ())
 
 
 def compare_job(res, name: str, figure: str, out: Path, dt: float, integrator: str, physics: str = "paper",
@@ -1384,7 +1399,7 @@ def compare_job(res, name: str, figure: str, out: Path, dt: float, integrator: s
     tr = res.trajectory
     tracks = {"mujoco": Track.from_trajectory(tr, p)}
     for m, ref in (res.references or {}).items():
-        if m in ROBOTS:
+        if m in ("rigid", "paper"):
             tracks[m] = Track.from_trajectory(Trajectory(ref.data[:len(tr.t)], ref.columns, ref.meta), p)
     what = "MuJoCo (solid) vs the analytic models" if len(tracks) > 1 else "MuJoCo"
     if physics == "real":
@@ -1475,6 +1490,11 @@ class RenderPool:
     def submit(self, job: RenderJob):
         """Queue a job; returns an AsyncResult whose ``get()`` is its :class:`RenderResult`."""
         return self._pool.apply_async(render_experiment, (job,))
+
+    def call(self, fn, *args):
+        """Queue ``fn(*args)`` (a module-level function returning a :class:`RenderResult`: the worker imports
+        it by name); an AsyncResult like :meth:`submit`."""
+        return self._pool.apply_async(fn, args)
 
     def submit_closed_loop(self, job: RenderJob):
         """Queue a closed-loop video (:func:`render_closed_loop`); an AsyncResult like :meth:`submit`."""

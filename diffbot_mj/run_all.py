@@ -251,7 +251,7 @@ def _collect_renders(pending: list, timer: Timer, progress: Progress | None = No
     from .errors import UsageError
 
     t0 = time.perf_counter()
-    for k, (fut, images, files) in enumerate(pending):
+    for k, (fut, images, files, *results) in enumerate(pending):
         if progress is not None:
             progress.now(f"rendering (waiting for the render worker: job {k + 1} of {len(pending)})")
         try:
@@ -264,6 +264,8 @@ def _collect_renders(pending: list, timer: Timer, progress: Progress | None = No
         timer.phases["rendering"] += r.seconds
         images += r.images
         files += r.files
+        for res in results:             # a fourth element, a list, receives the RenderResult itself
+            res.append(r)
     timer.phases["render wait"] = time.perf_counter() - t0
 
 

@@ -89,6 +89,65 @@ def test_the_frame_test_fails_on_a_covered_robot(made):
     assert r.robot_span < 0.25 or r.uncovered < 0.5, r
 
 
+def _tilted(track: render.Track, dx: float, pitch: float) -> render.Track:
+    """The track beside the robot by ``dx`` [m], nose up by ``pitch`` [rad] (B raised to keep the wheels on the
+    floor is not needed: the render draws any pose)."""
+    d = _shifted(track, dx).data.copy()
+    d[:, I("pitch")] = pitch
+    return render.Track(d)
+
+
+@pytest.fixture(scope="module")
+def made_drake(made, tmp_path_factory):
+    """A second simulator's robot beside the solid one, tilted (nose up 0.5 rad), with the paper ghost on
+    the robot: 2 s of video (60 frames) of fig10's first 12 s."""
+    track = made[0]
+    p = analytic.get_scenario("fig10").params()
+    m = build_model(p).model
+    actors = render.comparison_actors({"mujoco": track, "drake": _tilted(track, -SHIFT, 0.5), "paper": track})
+    path = tmp_path_factory.mktemp("video") / "d.mp4"
+    info = render.video(m, actors, path, T_END, p.r, title="test", seconds=(2.0, 2.0))
+    meta, frames = read_video(path)
+    return actors, info, meta, frames
+
+
+def test_the_frame_test_with_a_second_simulator(made_drake):
+    """The Drake robot (a dark outlined ghost at its own, tilted pose) never covers the MuJoCo robot; its
+    trail colour is present in every sampled frame past the first quarter, its outline around its own B
+    and its swatch in the legend."""
+    actors, info, meta, frames = made_drake
+    assert [a.rgba for a in actors] == [render.MUJOCO_COLOUR, render.DRAKE_COLOUR, render.PAPER_COLOUR]
+    w, h = meta["size"]
+    layout = render.video_layout(w, h)
+    boxes = list(layout.values())
+    for j in range(len(frames) // 4, len(frames), 5):
+        r = frame_report(frames[j], boxes, ("drake", "paper"))
+        # measured: span 0.28-0.41 as without it, 0.99 of the robot blue, the Drake trail hundreds of pixels
+        assert r.robot_span >= 0.25, (j, r)
+        assert r.uncovered >= 0.5 and r.covered <= 0.5, (j, r)
+        assert r.trail_px["drake"] >= TRAIL_MIN_PX and r.trail_px["robot"] >= TRAIL_MIN_PX, (j, r)
+        img, proj = frames[j], info.projectors[j]
+        row = actors[1].track.at(info.frame_t[j:j + 1])[0]
+        uv = proj(np.array([[row[I("x_B")], row[I("y_B")], 0.05]]))[0]
+        assert np.count_nonzero(colour_mask(_near(img, uv, 60), "drake")) > 100, j
+    lb = layout["legend"]
+    assert np.count_nonzero(colour_mask(frames[-1][lb.v0:lb.v1, lb.u0:lb.u1], "drake")) > 50
+
+
+def test_the_drake_colour_is_absent_without_drake(made):
+    # the class counts nothing in a video with every other colour (the robot, the rigid and paper ghosts)
+    _, _, info, meta, frames = made
+    boxes = list(info.overlay.boxes)
+    for j in range(len(frames) // 4, len(frames), 10):
+        assert frame_report(frames[j], boxes, ("rigid", "paper", "drake")).trail_px["drake"] < TRAIL_MIN_PX // 4, j
+
+
+def test_a_legend_holds_three_tracks(made):
+    track = made[0]
+    with pytest.raises(ValueError, match="three rows"):
+        render.comparison_actors({"mujoco": track, "drake": track, "rigid": track, "paper": track})
+
+
 def _on_dash(actor: render.Actor, xy: np.ndarray) -> np.ndarray:
     """(n,) whether each point of a path lies in the middle half of one of its trail's dashes."""
     s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]

@@ -9,6 +9,9 @@ its neighbours, so each class asks for a lead of one channel group over the rest
 * rigid orange: red leads blue by > 120 and green by > 50 (the colour is 255, 140, 0).
 * paper green: green leads red and blue by > 50 (13, 204, 38).
 * reference magenta: red and blue lead green by > 50 (204, 26, 179).
+* Drake dark grey: every channel below 100 and within 30 of the others (38, 38, 38). A neutral dark lives in
+  the full-resolution luma, which 4:2:0 does not blur; no blend of the light floor with the other colours is
+  that dark and grey (the robot's darkest blue face: max 61, spread 54 in fig9's real-physics video).
 
 No other colour of a frame comes near these: the floor and grid lead by 0-6, the robot's blue and the
 rigid orange lead the other way, and a blur of the two (their mean, 140, 108, 128) leads by none.
@@ -35,7 +38,7 @@ def read_video(path: str | Path) -> tuple[dict, list[np.ndarray]]:
     return meta, frames
 
 
-CLASSES = ("robot", "rigid", "paper", "reference")
+CLASSES = ("robot", "rigid", "paper", "reference", "drake")
 
 
 def colour_mask(img: np.ndarray, cls: str) -> np.ndarray:
@@ -49,6 +52,9 @@ def colour_mask(img: np.ndarray, cls: str) -> np.ndarray:
         return g - np.maximum(r, b) > 50
     if cls == "reference":
         return np.minimum(r, b) - g > 50
+    if cls == "drake":
+        hi, lo = np.maximum(np.maximum(r, g), b), np.minimum(np.minimum(r, g), b)
+        return (hi < 100) & (hi - lo < 30)
     raise ValueError(f"colour class {cls!r}; known: {', '.join(CLASSES)}")
 
 
