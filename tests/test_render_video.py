@@ -90,8 +90,8 @@ def test_the_frame_test_fails_on_a_covered_robot(made):
 
 
 def _tilted(track: render.Track, dx: float, pitch: float) -> render.Track:
-    """The track beside the robot by ``dx`` [m], nose up by ``pitch`` [rad] (B raised to keep the wheels on the
-    floor is not needed: the render draws any pose)."""
+    """The track beside the robot by ``dx`` [m], nose up by ``pitch`` [rad] (B stays at the wheel radius:
+    the render draws any pose)."""
     d = _shifted(track, dx).data.copy()
     d[:, I("pitch")] = pitch
     return render.Track(d)
@@ -99,8 +99,8 @@ def _tilted(track: render.Track, dx: float, pitch: float) -> render.Track:
 
 @pytest.fixture(scope="module")
 def made_drake(made, tmp_path_factory):
-    """A second simulator's robot beside the solid one, tilted (nose up 0.5 rad), with the paper ghost on
-    the robot: 2 s of video (60 frames) of fig10's first 12 s."""
+    """A second simulator's robot 5 cm beside the solid one, tilted (nose up 0.5 rad), with the paper ghost
+    on the robot: 2 s of video (60 frames) of fig10's first 12 s."""
     track = made[0]
     p = analytic.get_scenario("fig10").params()
     m = build_model(p).model
@@ -129,7 +129,8 @@ def test_the_frame_test_with_a_second_simulator(made_drake):
         img, proj = frames[j], info.projectors[j]
         row = actors[1].track.at(info.frame_t[j:j + 1])[0]
         uv = proj(np.array([[row[I("x_B")], row[I("y_B")], 0.05]]))[0]
-        assert np.count_nonzero(colour_mask(_near(img, uv, 60), "drake")) > 100, j
+        # its outline and trail within 120 px of its B (the pitched body rises away from B; measured 2500-4000)
+        assert np.count_nonzero(colour_mask(_near(img, uv, 120), "drake")) > 1000, j
     lb = layout["legend"]
     assert np.count_nonzero(colour_mask(frames[-1][lb.v0:lb.v1, lb.u0:lb.u1], "drake")) > 50
 

@@ -1,5 +1,6 @@
 """The main job in its fast mode: every plot, render, log and the report are produced."""
 
+import importlib.util
 import json
 import time
 
@@ -58,13 +59,16 @@ def test_every_scenario_artifact(fast_run, name):
         assert Image.open(d / f"{name}_chase.png").size == (960, 544)
 
 
+#: whether Drake is installed: the real-physics video then has Drake's robot as a ghost too
+DRAKE = importlib.util.find_spec("pydrake") is not None
 #: the main job's videos, the colour classes of their ghosts (tests/video.py), and whether the fast run is
 #: long enough for every trail to leave the robot's footprint in each frame of its last third: fig10 (12 s)
 #: and the square (6 s) are; fig9 (2 s; turning on the spot) and the robot of real parts (1 s, rising onto
-#: its wheels) hardly leave it, so their trails are judged on those frames together
+#: its wheels) hardly leave it, so their trails are judged on those frames together (the Drake trail:
+#: measured 670-740 pixels a frame in them)
 MAIN_VIDEOS = {"fig9/fig9_chase.mp4": (("rigid", "paper"), False),
                "fig10/fig10_chase.mp4": (("rigid", "paper"), True),
-               "holds/fig9_real_chase.mp4": (("paper",), False),
+               "holds/fig9_real_chase.mp4": (("paper", "drake") if DRAKE else ("paper",), False),
                "closed_loop/square_chase.mp4": (("reference",), True)}
 
 
@@ -91,6 +95,16 @@ def test_the_frame_test_on_the_main_jobs_videos(fast_run, rel):
             assert all(t[c] >= TRAIL_MIN_PX for t in late), (rel, c, late)
         else:
             assert sum(t[c] for t in late) >= TRAIL_MIN_PX, (rel, c, late)
+
+
+def test_the_real_physics_video_says_which_simulators_it_shows(fast_run):
+    out, _ = fast_run
+    md = (out / "report.md").read_text()
+    assert "holds/fig9_real_chase.mp4" in md
+    if DRAKE:
+        assert "Drake's robot of the same parts and contact law (dark grey outline" in md
+    else:
+        assert "the second simulator is missing from the video" in md and "Drake's robot" not in md
 
 
 def test_report(fast_run):
