@@ -49,3 +49,19 @@ def test_the_worker_renders_the_video_without_drake_and_says_so(monkeypatch, tmp
     md = holds.holds_markdown(holds.HoldsResult([holds.RealRun("fig9", 0.5, [], "", [], [], r.images, [r])],
                                                 {}, []), tmp_path)
     assert "second simulator is missing" in md and "Drake's robot" not in md
+
+
+def test_a_diverged_or_stalled_drake_run_is_named(monkeypatch):
+    # Drake's own run, its record marked as a divergence and a SAP stall would mark it (drake_sim.simulate_drake)
+    pytest.importorskip("pydrake")
+    real = drake_sim.simulate_drake
+
+    def marked(*a, **kw):
+        tr = real(*a, **kw)
+        tr.meta.update(diverged_at=0.015, diverged_why="non-finite state", stalled_at=0.01)
+        return tr
+
+    monkeypatch.setattr(drake_sim, "simulate_drake", marked)
+    track, notes = holds.drake_track("fig9", REAL, 1e-3, 0.02)
+    assert track is not None and len(notes) == 2, notes
+    assert "diverged at t = 0.015 s (non-finite state)" in notes[0] and "stalled from t = 0.01 s" in notes[1]
