@@ -168,7 +168,13 @@ def drake_track(name: str, params: Params, dt: float, t_end: float):
     except DrakeMissing as e:
         return None, [f"the second simulator is missing from the video: {e}"]
     sc = _scenario(name, params)
-    tr = simulate_drake(sc, params, dt=dt, t_end=t_end, physics="real", contact="law")
+    try:
+        tr = simulate_drake(sc, params, dt=dt, t_end=t_end, physics="real", contact="law")
+    except (RuntimeError, ValueError) as e:
+        # Drake's own failure (its solver, a model it refuses) is not the render worker's: the video is made
+        # without it and says why, instead of the run-all error that blames a missing OSMesa
+        return None, [f"the second simulator is missing from the video: Drake's run failed ({type(e).__name__}: "
+                      f"{e})"]
     notes = []
     if tr.meta.get("diverged_at") is not None:
         notes.append(f"Drake's run diverged at t = {tr.meta['diverged_at']:.4g} s ({tr.meta['diverged_why']}): "

@@ -65,3 +65,17 @@ def test_a_diverged_or_stalled_drake_run_is_named(monkeypatch):
     track, notes = holds.drake_track("fig9", REAL, 1e-3, 0.02)
     assert track is not None and len(notes) == 2, notes
     assert "diverged at t = 0.015 s (non-finite state)" in notes[0] and "stalled from t = 0.01 s" in notes[1]
+
+
+def test_a_drake_run_that_fails_leaves_the_video_without_it_and_says_why(monkeypatch):
+    # pydrake's own error (its solver or a model it refuses) must not reach run-all as "rendering failed ...
+    # it needs OSMesa": the video is made without Drake and the note names Drake's error
+    monkeypatch.setattr(drake_sim, "require_drake", lambda: None)
+
+    def fails(*a, **kw):
+        raise RuntimeError("SAP: the solver did not converge")
+
+    monkeypatch.setattr(drake_sim, "simulate_drake", fails)
+    track, notes = holds.drake_track("fig9", REAL, 1e-3, 0.02)
+    assert track is None and len(notes) == 1, notes
+    assert "Drake's run failed (RuntimeError: SAP: the solver did not converge)" in notes[0]
