@@ -45,8 +45,10 @@ def _where(got: list, file: list, n: int = 6) -> str:
 
 @pytest.mark.xfail(strict=False, reason=(
     "flaky under a loaded 2-core suite run: failed 1 of 3 fresh-clone runs (client 0, /error/paper_minus_rigid: "
-    "what it received was not the file's messages in order plus one repeat), passed alone and in 2 reruns with "
-    "-n 2; cause not found yet (the SDK's per-client send and its broadcast have no order between them)"))
+    "what it received was not the file's messages in order plus one repeat) before a client subscribing in the "
+    "middle of a batch of rows got the row last published; passed in the 3 fresh-clone suite runs since, in 6 "
+    "reruns and 52 probe subscriptions; kept non-strict until more runs show the cause is gone (a failure now "
+    "prints where each received message sits in the file)"))
 def test_ten_clients_at_random_moments_of_start_up_get_every_channel(tmp_path, fig9):
     trajs, p = fig9
     _write(tmp_path / "plain.mcap", trajs, p)
