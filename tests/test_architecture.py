@@ -9,16 +9,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _named_modules(text: str) -> dict[str, set[str]]:
     """Package -> the modules named in the first column of its table in docs/architecture.md."""
-    named: dict[str, set[str]] = {}
-    section = None
-    for line in text.splitlines():
-        m = re.match(r"`(analytic|diffbot_mj)/`", line)
-        if m:
-            section = m.group(1)
-        elif line.startswith("| `") and section:
-            named.setdefault(section, set()).update(n.rstrip("/") for n in
-                                                    re.findall(r"`([A-Za-z_/]+)`", line.split("|")[1]))
-    return named
+    return {pkg: {m for mods, _ in rows for m in mods} for pkg, rows in _rows(text).items()}
 
 
 def _table_problems(text: str, root: Path = ROOT) -> list[str]:

@@ -108,33 +108,15 @@ def test_the_report_names_every_figure_and_writes_it(report):
 def test_the_report_opens_in_a_headless_browser_and_fits_a_phone(report):
     """Debian's chromium, driven by playwright: every image loads with a caption, no console error, and at 390 px
     nothing widens the page (the tables scroll inside themselves)."""
-    try:
-        from playwright import sync_api
-    except ImportError:
-        from conftest import missing
+    from browser import COLUMNS_JS, IMAGES_JS, WIDTHS_JS, open_page
 
-        missing("playwright is not installed (it is in the test extras)")
-    chromium = Path("/usr/bin/chromium")
-    assert chromium.exists(), "chromium missing: scripts/setup.sh installs it"
-    errors, failed = [], []
-    with sync_api.sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=str(chromium), headless=True, args=["--no-sandbox"])
-        try:
-            page = browser.new_page()
-            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-            page.on("pageerror", lambda e: errors.append(str(e)))
-            page.on("requestfailed", lambda r: failed.append(r.url))
-            page.goto((report / "identify.html").as_uri(), wait_until="load")
-            images = page.evaluate("Array.from(document.images).map(i => [i.getAttribute('src'), i.complete,"
-                                   " i.naturalWidth])")
-            captions = page.evaluate("Array.from(document.querySelectorAll('figure')).map(f =>"
-                                     " (f.querySelector('figcaption') || {}).textContent || '')")
-            columns = page.evaluate("Array.from(document.querySelectorAll('table')).map(t =>"
-                                    " Array.from(t.rows).map(r => r.cells.length))")
-            page.set_viewport_size({"width": 390, "height": 844})
-            widths = page.evaluate("[document.documentElement.scrollWidth, document.documentElement.clientWidth]")
-        finally:
-            browser.close()
+    with open_page(report / "identify.html") as (page, errors, failed):
+        images = page.evaluate(IMAGES_JS)
+        captions = page.evaluate("Array.from(document.querySelectorAll('figure')).map(f =>"
+                                 " (f.querySelector('figcaption') || {}).textContent || '')")
+        columns = page.evaluate(COLUMNS_JS)
+        page.set_viewport_size({"width": 390, "height": 844})
+        widths = page.evaluate(WIDTHS_JS)
     assert not errors and not failed, (errors, failed)
     assert sorted(src for src, _, _ in images) == ["acf.png", "fit.png", "intervals.png", "residuals.png",
                                                    "uncertainty.png"]

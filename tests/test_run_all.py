@@ -378,44 +378,26 @@ def test_bad_csv_hz_exits_2_before_running(tmp_path, capsys, cmd):
 @pytest.mark.slow
 def test_report_opens_in_a_headless_browser(fast_run):
     """Debian's chromium, driven by playwright: every image loads, no console error, every link resolves."""
-    try:
-        from playwright import sync_api
-    except ImportError:
-        from conftest import missing
+    from browser import COLUMNS_JS, IMAGES_JS, WIDTHS_JS, open_page
 
-        missing("playwright is not installed (it is in the test extras)")
-    chromium = Path("/usr/bin/chromium")
-    assert chromium.exists(), "chromium missing: scripts/setup.sh installs it"
     out, _ = fast_run
-    errors, failed = [], []
-    with sync_api.sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=str(chromium), headless=True, args=["--no-sandbox"])
-        try:
-            page = browser.new_page()
-            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-            page.on("pageerror", lambda e: errors.append(str(e)))
-            page.on("requestfailed", lambda r: failed.append(r.url))
-            page.goto((out / "report.html").as_uri(), wait_until="load")
-            images = page.evaluate("Array.from(document.images).map(i => [i.getAttribute('src'), i.complete,"
-                                   " i.naturalWidth])")
-            links = page.evaluate("Array.from(document.querySelectorAll('a')).map(a => a.getAttribute('href'))")
-            ids = set(page.evaluate("Array.from(document.querySelectorAll('[id]')).map(e => e.id)"))
-            captions = page.evaluate("Array.from(document.querySelectorAll('figure')).map(f =>"
-                                     " [f.querySelector('img').getAttribute('src'),"
-                                     " (f.querySelector('figcaption') || {}).textContent || ''])")
-            # every row of a table has its header's number of cells (a '|' in a cell makes no extra column)
-            columns = page.evaluate("Array.from(document.querySelectorAll('table')).map(t =>"
-                                    " Array.from(t.rows).map(r => r.cells.length))")
-            # every video decodes its first frame (readyState >= 2: HAVE_CURRENT_DATA)
-            page.wait_for_function("Array.from(document.querySelectorAll('video')).every(v => v.readyState >= 2)",
-                                   timeout=60_000)
-            videos = page.evaluate("Array.from(document.querySelectorAll('video')).map(v =>"
-                                   " [v.currentSrc, v.readyState, v.getAttribute('poster')])")
-            # on a phone (390 px wide) nothing widens the page: wide tables scroll inside themselves
-            page.set_viewport_size({"width": 390, "height": 844})
-            widths = page.evaluate("[document.documentElement.scrollWidth, document.documentElement.clientWidth]")
-        finally:
-            browser.close()
+    with open_page(out / "report.html") as (page, errors, failed):
+        images = page.evaluate(IMAGES_JS)
+        links = page.evaluate("Array.from(document.querySelectorAll('a')).map(a => a.getAttribute('href'))")
+        ids = set(page.evaluate("Array.from(document.querySelectorAll('[id]')).map(e => e.id)"))
+        captions = page.evaluate("Array.from(document.querySelectorAll('figure')).map(f =>"
+                                 " [f.querySelector('img').getAttribute('src'),"
+                                 " (f.querySelector('figcaption') || {}).textContent || ''])")
+        # every row of a table has its header's number of cells (a '|' in a cell makes no extra column)
+        columns = page.evaluate(COLUMNS_JS)
+        # every video decodes its first frame (readyState >= 2: HAVE_CURRENT_DATA)
+        page.wait_for_function("Array.from(document.querySelectorAll('video')).every(v => v.readyState >= 2)",
+                               timeout=60_000)
+        videos = page.evaluate("Array.from(document.querySelectorAll('video')).map(v =>"
+                               " [v.currentSrc, v.readyState, v.getAttribute('poster')])")
+        # on a phone (390 px wide) nothing widens the page: wide tables scroll inside themselves
+        page.set_viewport_size({"width": 390, "height": 844})
+        widths = page.evaluate(WIDTHS_JS)
     assert not errors and not failed, (errors, failed)
     assert columns and all(len(set(rows)) == 1 for rows in columns), columns
     from diffbot_mj.run_all import VIDEOS as _videos
