@@ -99,17 +99,6 @@ class CompareResult:
     def __str__(self) -> str:
         return self.table
 
-    def rejudge(self, checks: list) -> None:
-        """Replace the checks (a caller that measured more, e.g. a second simulator) and everything read
-        from them: ``ok``, ``failures``, ``metrics`` (``checks``, ``failures``, ``findings``, ``ok``) and
-        the table's verdict."""
-        self.checks = list(checks)
-        self.failures[:] = failures_of(self.checks)
-        self.ok = not self.failures
-        self.metrics.update(checks=[c.to_dict() for c in self.checks], failures=list(self.failures),
-                            findings=findings_of(self.checks), ok=self.ok)
-        self.table = "\n".join([self.table.split("\nverdict:")[0], *verdict_lines(self.checks, self.physics)])
-
 
 def settle_time(p: Params, rel: float = 1e-6) -> float:
     """Time for the slowest mode of the paper model to decay to ``rel`` [s], rounded up to 1 s."""
