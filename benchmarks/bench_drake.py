@@ -81,7 +81,7 @@ def _head(tr, n: int):
     return analytic.Trajectory(tr.data[:n], tr.columns, dict(tr.meta))
 
 
-def study_scenario(name, t_end: float | None, dt: float = 1e-3, levels: int = 3) -> dict:
+def study_scenario(name, t_end: float | None, dt: float = 1e-3, levels: int = 3, solver: str = "sap") -> dict:
     """Drake at dt, dt/2 (and dt/4 with ``levels`` = 3) against the rigid model over the whole run.
 
     ``name`` is a scenario's name or a :class:`analytic.Scenario` (a steady-state case from rest).
@@ -96,7 +96,7 @@ def study_scenario(name, t_end: float | None, dt: float = 1e-3, levels: int = 3)
     runs, wall = [], []
     for h in (dt, dt / 2, dt / 4)[:levels]:
         t0 = time.perf_counter()
-        runs.append(ds.simulate_drake(sc, PAPER, dt=h, t_end=T))
+        runs.append(ds.simulate_drake(sc, PAPER, dt=h, t_end=T, solver=solver))
         wall.append(time.perf_counter() - t0)
         print(f"  {sc.name} dt = {h * 1e3:g} ms: {wall[-1]:.0f} s wall, stalled_at {runs[-1].meta['stalled_at']}",
               file=sys.stderr, flush=True)
@@ -104,7 +104,7 @@ def study_scenario(name, t_end: float | None, dt: float = 1e-3, levels: int = 3)
     ref = analytic.simulate(p, sc.u_L, sc.u_P, T, dt=dt, model="rigid", alpha0=sc.alpha0)
     r = _rescale(richardson(runs[0], runs[1], ref, finest=runs[2] if levels > 2 else None), runs[0], ref, p)
     stalls = [tr.meta["stalled_at"] for tr in runs]
-    out = {"scenario": sc.name, "t_end": T, "dt": dt, "levels": levels, "wall_s": wall, "errors": r,
+    out = {"scenario": sc.name, "t_end": T, "dt": dt, "levels": levels, "solver": solver, "wall_s": wall, "errors": r,
            "stalled_at": stalls}
     if any(x is not None for x in stalls):
         t_stop = min(x for x in stalls if x is not None)
@@ -113,14 +113,14 @@ def study_scenario(name, t_end: float | None, dt: float = 1e-3, levels: int = 3)
     return out
 
 
-def study_case(name: str, dt: float = 1e-3, levels: int = 3, t_end: float | None = None) -> dict:
+def study_case(name: str, dt: float = 1e-3, levels: int = 3, t_end: float | None = None, solver: str = "sap") -> dict:
     """A steady-state case from rest (its settle time, 56 s on the paper's numbers): the whole run
     against the rigid model's run from rest, as :func:`study_scenario`."""
     from diffbot_mj.comparison import case_scenario
 
     case = analytic.get_case(name)
     sc = case_scenario(case, PAPER)
-    out = study_scenario(sc, t_end, dt, levels)
+    out = study_scenario(sc, t_end, dt, levels, solver)
     out["case"] = name
     return out
 
@@ -153,7 +153,8 @@ def cost(t_end: float = 5.0, dt: float = 1e-3, repeat: int = 3) -> dict:
 
 def _table(res: dict) -> str:
     stall = res.get("stalled_at")
-    lines = [f"{res.get('scenario', res.get('case'))} ({res['t_end']:g} s, dt = {res['dt'] * 1e3:g} ms)"
+    lines = [f"{res.get('scenario', res.get('case'))} ({res['t_end']:g} s, dt = {res['dt'] * 1e3:g} ms, "
+             f"{res.get('solver', 'sap').upper()})"
              + (f"; SAP stalled at dt, dt/2[, dt/4] from t = {stall} s" if stall and any(x is not None for x in stall)
                 else "")]
     blocks = [("whole run", res["errors"])]
@@ -181,6 +182,9 @@ def main(argv=None) -> int:
     ap.add_argument("--no-cost", action="store_true", help="skip the cost measurement (study only)")
     ap.add_argument("--levels", type=int, default=3, choices=(2, 3),
                     help="dt, dt/2 (2) or dt, dt/2, dt/4 (3, the default)")
+    ap.add_argument("--solver", default="sap", choices=("sap", "tamsi"),
+                    help="Drake's discrete solver for the study: sap (what every command runs) or tamsi (the "
+                         "reference that does not stall where SAP does: its Newton step is always taken)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     out = {}
@@ -193,8 +197,8 @@ def main(argv=None) -> int:
     if not a.cost_only:
         out["study"] = []
         for name in a.study.split(","):
-            res = (study_case(name, levels=a.levels, t_end=a.t_end) if name in analytic.CASES
-                   else study_scenario(name, a.t_end, levels=a.levels))
+            res = (study_case(name, levels=a.levels, t_end=a.t_end, solver=a.solver) if name in analytic.CASES
+                   else study_scenario(name, a.t_end, levels=a.levels, solver=a.solver))
             out["study"].append(res)
             print(_table(res), flush=True)
     if a.json:

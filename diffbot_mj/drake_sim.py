@@ -52,7 +52,7 @@ from .robot import (CASTER_MASS, CASTER_RADIUS, CONTACTS, LAW_SETTLE_RATE, WHEEL
 
 
 __all__ = ["DRAKE_VERSION", "INSTALL_HINT", "DrakeMissing", "require_drake", "FLOOR_STIFFNESS", "PAPER_STIFFNESS",
-           "geometry_law", "DrakeRobot", "build", "settle", "STALL_STEPS", "sap_stall", "simulate_drake",
+           "SOLVERS", "TAMSI_STICTION", "geometry_law", "DrakeRobot", "build", "settle", "STALL_STEPS", "sap_stall", "simulate_drake",
            "measure_drake", "Session", "record_state", "record_contacts", "rotation"]
 
 
@@ -64,6 +64,12 @@ INSTALL_HINT = ("Drake is not installed: pip install 'diffbot-mj[drake]' (drake=
 FLOOR_STIFFNESS = 1e13
 #: The paper's world: a stiff contact, resolved by SAP's near-rigid limit at every dt used here
 PAPER_STIFFNESS = 1e9
+#: Drake's discrete solvers: SAP (every command) and TAMSI (the paper world's stall-free reference, benchmarks only:
+#: it always takes a Newton step, so a slow approach does not stall it; deprecated in Drake, kept in 1.51.1)
+SOLVERS = ("sap", "tamsi")
+#: TAMSI's regularised friction creeps at (F_t / 2 mu N) x this speed [m/s]: at fig9's peak demand 5.6 of mu = 20,
+#: 1.4e-7 m/s, 2.3e-7 of v_B's peak (Drake's default 1e-4 m/s would creep 2.3e-5, beyond the 2e-5 tolerance)
+TAMSI_STICTION = 1e-6
 
 
 class DrakeMissing(RuntimeError):
@@ -177,8 +183,12 @@ def _drive_class():
 
 
 def build(p: Params = PAPER, dt: float = DEFAULT_DT, physics: str = DEFAULT_PHYSICS, contact: str | None = None,
-          outrigger: bool | str = "auto") -> DrakeRobot:
-    """The Drake robot for ``p`` (module docstring); raises :class:`DrakeMissing` without pydrake."""
+          outrigger: bool | str = "auto", solver: str = "sap") -> DrakeRobot:
+    """The Drake robot for ``p`` (module docstring); raises :class:`DrakeMissing` without pydrake.
+
+    ``solver``: ``"sap"`` (the default, every command) or ``"tamsi"`` (:data:`SOLVERS`; the paper world only: TAMSI
+    has no coupler constraints), the reference that does not stall (docs/limits.md section 10).
+    """
     require_drake()
     from pydrake.geometry import (Box, CollisionFilterDeclaration, Ellipsoid, GeometrySet, HalfSpace,
                                   ProximityProperties, Sphere, AddContactMaterial)
@@ -198,6 +208,11 @@ def build(p: Params = PAPER, dt: float = DEFAULT_DT, physics: str = DEFAULT_PHYS
         raise ValueError("contact='law' is the robot of real parts' contact (physics='real')")
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt = {dt!r} s must be > 0 s")
+    if solver not in SOLVERS:
+        raise ValueError(f"solver = {solver!r}: must be one of {', '.join(SOLVERS)}")
+    if solver == "tamsi" and (physics != "paper" or contact == "law"):
+        raise ValueError(f"solver = 'tamsi' is for the paper world (physics='paper'), not physics={physics!r}: the "
+                         "rotor bodies' coupler constraints need SAP")
     real = physics == "real"
     inside, margin = cog_inside_support(p)
     notes = []
@@ -213,7 +228,9 @@ def build(p: Params = PAPER, dt: float = DEFAULT_DT, physics: str = DEFAULT_PHYS
 
     config = MultibodyPlantConfig()
     config.time_step = dt
-    config.discrete_contact_approximation = "sap"
+    config.discrete_contact_approximation = solver
+    if solver == "tamsi":
+        config.stiction_tolerance = TAMSI_STICTION
     config.contact_model = "point"
     config.sap_near_rigid_threshold = 0.0 if contact == "law" else 1.0
     builder = DiagramBuilder()
@@ -239,12 +256,12 @@ def build(p: Params = PAPER, dt: float = DEFAULT_DT, physics: str = DEFAULT_PHYS
         k, c, mu = kinds[kind]
         kx, tau, mux = geometry_law(k, c, mu, mu_floor)
         pp = ProximityProperties()
-        AddContactMaterial(dissipation=None, point_stiffness=kx, friction=CoulombFriction(mux, mux), properties=pp)
+        AddContactMaterial(dissipation=0.0 if solver == "tamsi" else None, point_stiffness=kx, friction=CoulombFriction(mux, mux), properties=pp)
         pp.AddProperty("material", "relaxation_time", tau)
         return pp
 
     floor = ProximityProperties()
-    AddContactMaterial(dissipation=None, point_stiffness=FLOOR_STIFFNESS,
+    AddContactMaterial(dissipation=0.0 if solver == "tamsi" else None, point_stiffness=FLOOR_STIFFNESS,
                        friction=CoulombFriction(mu_floor, mu_floor), properties=floor)
     floor.AddProperty("material", "relaxation_time", 0.0)
     plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(), HalfSpace(), "floor", floor)
@@ -485,8 +502,10 @@ def sap_stall(data: np.ndarray, col: dict, dt: float) -> float | None:
 
 def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_end: float | None = None,
                    physics: str = DEFAULT_PHYSICS, contact: str | None = None, outrigger: bool | str = "auto",
-                   settle_time: float = 0.5) -> Trajectory:
+                   settle_time: float = 0.5, solver: str = "sap") -> Trajectory:
     """A scenario on the Drake robot, recorded in MuJoCo's columns (``runner.ALL_COLUMNS``).
+
+    ``solver``: as :func:`build` (``"tamsi"``: the paper world's stall-free reference of the benchmark).
 
     Same inputs and conventions as :func:`diffbot_mj.simulate_scenario`: row k is the state at
     t_k = k dt with the duty of the step that starts there; the contact loads of row k are those
@@ -502,7 +521,7 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
     if n < 1 or abs(n * dt - T) > 1e-9 * dt:
         raise ValueError(f"t_end = {T!r} s is not a whole (>= 1) number of steps dt = {dt!r} s")
     t_wall = time.perf_counter()
-    robot = build(p, dt, physics, contact, outrigger)
+    robot = build(p, dt, physics, contact, outrigger, solver)
     s = _Session(robot)
     U, notes = scenario_controls(sc, n, dt)
     settle(s, sc.alpha0, settle_time)
@@ -526,7 +545,7 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
             data = data[:k + 1]
             break
     data[:, col["alpha"]] = np.unwrap(data[:, col["alpha"]])
-    stalled_at = sap_stall(data, col, dt)
+    stalled_at = sap_stall(data, col, dt) if solver == "sap" else None
     if stalled_at is not None:
         notes.append(f"SAP stalled from t = {stalled_at:.6g} s: the wheel speeds and v_B stop changing (bit for bit, "
                      f"{STALL_STEPS} steps) while the currents still do; SAP's relative stopping tolerance (1e-6 of the "
@@ -538,7 +557,7 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
     meta = {"model": "drake", "scenario": sc.name, "dt": dt, "t_end": T, "physics": physics, "contact": robot.contact,
             "outrigger": robot.outrigger, "params": p.as_dict(), "notes": robot.notes + notes, "drake": dv,
             "diverged_at": diverged_at, "diverged_why": diverged_why, "warnings": {},
-            "contact_approximation": "sap", "wall_s": time.perf_counter() - t_wall, "stalled_at": stalled_at}
+            "contact_approximation": solver, "wall_s": time.perf_counter() - t_wall, "stalled_at": stalled_at}
     return Trajectory(data, ALL_COLUMNS, meta)
 
 
