@@ -427,8 +427,10 @@ def cmd_simulate(args) -> int:
             if not args.no_log:
                 from diffbot_mj import mcaplog
 
-                mcaplog.write_run(out / "run.mcap", {"drake": tr}, sc.params(params),
-                                  {"scenario": sc.name, "dt": args.dt, "physics": physics}, reference=None,
+                # the analytic models beside it as ghosts, as beside MuJoCo's robot (errors Drake - each)
+                refs = {m: analytic.simulate_scenario(sc, params, model=m, dt=args.dt) for m in ("paper", "rigid")}
+                mcaplog.write_run(out / "run.mcap", {"drake": tr, **refs}, sc.params(params),
+                                  {"scenario": sc.name, "dt": args.dt, "physics": physics}, reference="drake",
                                   run_end=("failed", failures[0][1]) if failures else None)
         else:
             tr = analytic.simulate_scenario(sc, params, model=args.model, dt=args.dt)
@@ -553,16 +555,24 @@ def cmd_compare(args) -> int:
         od.manifest.update(params=sc.params(params).as_dict(), target=args.scenario, dt=args.dt, motor=motor,
                            integrator=integrator, physics=physics,
                            seeds={"note": "deterministic: no random numbers are drawn"})
+        drake = None
+        if "drake" in sims:
+            from diffbot_mj.verdicts import drake_run
+
+            # first, so that the streamed log draws Drake's robot beside MuJoCo's as MuJoCo runs
+            with _stage(f"Drake run of {sc.t_end:g} s"):
+                drake = drake_run(sc, params, args.dt, physics)
         with _stage("analytic references" + ("" if args.no_log else ", the log opened")):
             slog = None if args.no_log else log_stack.enter_context(
-                streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks))
+                streaming_log(od.path / "run.mcap", sc, params, args.dt, integrator, motor, physics, sinks=sinks,
+                              simulations=None if drake is None else {"drake": drake}))
         # the world of real parts runs the stated contact law in every simulator (docs/limits.md section 9)
         with _stage(f"MuJoCo run of {sc.t_end:g} s, its checks and events" + (", Drake beside it" if "drake" in sims
                                                                                else "")):
             res = run_experiment(args.scenario, params, dt=args.dt, integrator=integrator, motor=motor,
                                  physics=physics, simulators=sims,
                                  on_chunk=None if slog is None else slog.on_chunk,
-                                 references=None if slog is None else slog.references)
+                                 references=None if slog is None else slog.references, drake=drake)
         log.debug("timings: %s", ", ".join(f"{k} {v:.2f} s" for k, v in res.timings.items()))
         from diffbot_mj.run_all import write_compare_outputs
 

@@ -80,6 +80,8 @@ class CompareResult:
         params: the parameters of the run (the scenario's geometry applied).
         feasibility: the paper's assumptions checked on the run (:class:`Feasibility`).
         timings: wall seconds of ``simulation``, ``references`` and ``comparison``.
+        simulations: the other simulators' runs of the same experiment, ``{"drake": Trajectory}`` (in MuJoCo's
+            columns; empty without ``--simulators mujoco,drake``): the log draws them beside MuJoCo.
     """
 
     metrics: dict
@@ -95,6 +97,7 @@ class CompareResult:
     timings: dict = field(default_factory=dict)
     checks: list = field(default_factory=list)
     physics: str = "paper"
+    simulations: dict = field(default_factory=dict)
 
     def __str__(self) -> str:
         return self.table

@@ -44,7 +44,7 @@ def events_of_run(sc, params: Params, physics: str, tr, dt: float, rigid=None, m
 def run_experiment(target, params: Params, *, dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR,
                    motor: str = DEFAULT_MOTOR, physics: str = "paper", simulators: tuple = ("mujoco",),
                    contact: str | None = None, t_end: float | None = None, on_chunk=None,
-                   references: dict | None = None) -> CompareResult:
+                   references: dict | None = None, drake=None) -> CompareResult:
     """Run ``target`` (a scenario or case name, or its object) and judge it, once.
 
     Args:
@@ -60,6 +60,8 @@ def run_experiment(target, params: Params, *, dt: float = DEFAULT_DT, integrator
         t_end: a shorter run than the target's own [s] (None: the target's).
         on_chunk: ``f(k0, rows)`` for each chunk of samples as MuJoCo records them (a streaming log).
         references: the analytic trajectories if the caller has them already ``{"rigid", "paper"}``.
+        drake: Drake's run if the caller has it already (:func:`diffbot_mj.verdicts.drake_run`, e.g. to draw it
+            in a streamed log); None: run here when ``simulators`` names drake.
 
     Returns:
         The judged :class:`~diffbot_mj.comparison.CompareResult`: its ``metrics`` carry ``events`` (and
@@ -81,7 +83,7 @@ def run_experiment(target, params: Params, *, dt: float = DEFAULT_DT, integrator
     res.metrics.update(events_of_run(res.scenario, params, physics, res.trajectory, dt,
                                      rigid=res.references.get("rigid"), motor=motor, judge=not law))
     if "drake" in simulators:
-        drake_beside(res, dt, physics)
+        drake_beside(res, dt, physics, drake)
     elif law and physics == "real":
         attach_first_event_verdict(res, dt, ("mujoco",))
     return res

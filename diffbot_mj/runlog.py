@@ -218,8 +218,9 @@ class StreamingLog:
 @contextmanager
 def _open_log(path: str | Path, sc: Scenario, p: Params, dt: float, integrator: str, motor: str, physics: str,
               sinks: tuple = (), columns: tuple[str, ...] | None = None, analytic_columns: tuple[str, ...] = (),
-              **chunking):
-    """The one place a MuJoCo run's MCAP is opened: metadata, model.xml, the three robots.
+              simulations: dict | None = None, **chunking):
+    """The one place a MuJoCo run's MCAP is opened: metadata, model.xml, the three robots, and another simulator's
+    run of the same experiment as a further ghost (``simulations``: ``{"drake": its columns}``, channels ``/drake/...``).
 
     ``chunking``: ``chunk_size``, ``chunk_span_s`` of :class:`mcaplog.RunLogger` (a streamed run
     closes a chunk every simulated second, so a killed run loses at most that; a finished one
@@ -231,6 +232,8 @@ def _open_log(path: str | Path, sc: Scenario, p: Params, dt: float, integrator: 
                            meta={"motor": motor, "physics": physics},
                            handle_signals=False, sinks=sinks, **chunking) as log:
         log.add_robot("mujoco", solid=True, columns=mj_cols, meta={"model": "mujoco", "motor": motor})
+        for m, cols in (simulations or {}).items():
+            log.add_robot(m, columns=cols, meta={"model": m})
         for m in ("paper", "rigid"):
             log.add_robot(m, columns=analytic_columns, meta={"model": m})
         start = start_entry(sc, dt, integrator, motor, physics)
@@ -254,16 +257,18 @@ def write_log(path: str | Path, res, sinks: tuple = (), entries: list[LogEntry] 
     cut = {m: analytic.Trajectory(refs[m].data[:n], refs[m].columns, refs[m].meta) for m in ("paper", "rigid")}
     an_cols = tuple(c for c in refs["paper"].columns if c != "t")
     mj_cols = tuple(c for c in res.trajectory.columns if c != "t")
+    sims = {m: _on_grid(tr, n) for m, tr in res.simulations.items()}
     with _open_log(path, res.scenario, res.params, dt, integrator, motor, physics, sinks, mj_cols, an_cols,
+                   simulations={m: tuple(c for c in tr.columns if c != "t") for m, tr in sims.items()},
                    chunk_size=mcaplog.FINISHED_CHUNK_SIZE, chunk_span_s=mcaplog.FINISHED_CHUNK_SPAN_S) as log:
         if not entries:
-            log.log_trajectories({"mujoco": res.trajectory, **cut})
+            log.log_trajectories({"mujoco": res.trajectory, **sims, **cut})
             return Path(path)
         t = res.trajectory.t
         t_end = float(t[-1])
         timed = sorted((e for e in entries if e.t_s is not None and e.t_s <= t_end),
                        key=lambda e: (e.t_s, _ORDER.get(e.name, 9), e.message))
-        runs = {"mujoco": res.trajectory, **cut}
+        runs = {"mujoco": res.trajectory, **sims, **cut}
         k0 = 0
         for e in timed + [None]:
             k1 = n if e is None else int(np.searchsorted(t, e.t_s, side="left"))
@@ -277,9 +282,18 @@ def write_log(path: str | Path, res, sinks: tuple = (), entries: list[LogEntry] 
     return Path(path)
 
 
+def _on_grid(tr: analytic.Trajectory, n: int) -> analytic.Trajectory:
+    """``tr`` on MuJoCo's first ``n`` samples: cut, or (a run that ended early, e.g. diverged) padded with NaN rows."""
+    d = tr.data[:n]
+    if len(d) < n:
+        pad = np.full((n - len(d), d.shape[1]), np.nan)
+        d = np.vstack([d, pad])
+    return analytic.Trajectory(d, tr.columns, tr.meta)
+
+
 @contextmanager
 def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, integrator: str, motor: str,
-                  physics: str = DEFAULT_PHYSICS, sinks: tuple = ()):
+                  physics: str = DEFAULT_PHYSICS, sinks: tuple = (), simulations: dict | None = None):
     """Yield a :class:`StreamingLog` for one MuJoCo run of ``sc`` (see the module doc).
 
     The file says how the run ended (``diffbot.run_end``): ``complete``;
@@ -293,6 +307,8 @@ def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, int
         params: base parameters (the scenario's geometry is applied).
         sinks: receivers of the same channels and messages besides the file
             (:class:`diffbot_mj.live.LiveSink`).
+        simulations: another simulator's finished run of the same experiment, ``{"drake": Trajectory}``
+            (:func:`diffbot_mj.verdicts.drake_run`): logged beside each MuJoCo chunk, sample for sample.
     """
     p = sc.params(params)
     refs = {m: analytic.simulate_scenario(sc, params, model=m, dt=dt) for m in ("paper", "rigid")}
@@ -301,7 +317,10 @@ def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, int
     ia = ALL_COLUMNS.index("alpha")
     n_ref = refs["paper"].data.shape[0]
     unwrap = Unwrap()
-    with _open_log(path, sc, p, dt, integrator, motor, physics, sinks, mj_cols, an_cols) as log:
+    n_run = int(round(sc.t_end / dt)) + 1
+    sims = {m: _on_grid(tr, n_run) for m, tr in (simulations or {}).items()}
+    sim_cols = {m: tuple(c for c in tr.columns if c != "t") for m, tr in sims.items()}
+    with _open_log(path, sc, p, dt, integrator, motor, physics, sinks, mj_cols, an_cols, simulations=sim_cols) as log:
         slog = StreamingLog(None, refs, log)
 
         def on_chunk(k0: int, rows: np.ndarray) -> None:
@@ -312,6 +331,9 @@ def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, int
             alpha = unwrap(rows[:, ia])
             kk = np.minimum(k, n_ref - 1)
             data = {"mujoco": {c: (alpha if c == "alpha" else rows[:, j + 1]) for j, c in enumerate(mj_cols)}}
+            for name, tr in sims.items():
+                ks = np.minimum(k, len(tr.data) - 1)
+                data[name] = {c: tr.data[ks, j + 1] for j, c in enumerate(sim_cols[name])}
             for name in ("paper", "rigid"):
                 d = refs[name].data
                 data[name] = {c: d[kk, j + 1] for j, c in enumerate(an_cols)}

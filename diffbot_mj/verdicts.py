@@ -35,7 +35,7 @@ from .events import first_event_status, first_tie, contact_trust, crossings, eme
 
 __all__ = ["SIMULATORS", "LABELS", "STIFFNESS_SCALES", "MAX_HALVINGS", "run_simulator", "first_event",
            "converged_first_event", "stiffness_curve", "same_event", "approaches", "label_of", "event_verdict",
-           "verdict_window", "drake_beside", "attach_first_event_verdict", "event_labels", "label_rows"]
+           "verdict_window", "drake_run", "drake_beside", "attach_first_event_verdict", "event_labels", "label_rows"]
 
 
 SIMULATORS = ("mujoco", "drake")
@@ -314,7 +314,15 @@ def verdict_window(pred: Event | None, t_end: float) -> float:
     return float(min(t_end, max(0.1, 4.0 * (pred.t if pred else 0.0))))
 
 
-def drake_beside(res, dt: float, physics: str) -> dict:
+def drake_run(sc, params, dt: float, physics: str):
+    """Drake's run of an experiment's scenario: the contact law under ``real`` (its only compliant contact), the
+    stiff contact under ``paper`` (:func:`drake_beside` sets it beside MuJoCo's; a streamed log draws it)."""
+    from .drake_sim import simulate_drake
+
+    return simulate_drake(sc, params, dt=dt, physics=physics, contact="law" if physics == "real" else "solver")
+
+
+def drake_beside(res, dt: float, physics: str, trajectory=None) -> dict:
     """Drake's run of a :func:`diffbot_mj.compare` result's experiment, set beside MuJoCo's (in place and returned).
 
     Adds ``metrics["simulators"]["drake"]``: Drake against the rigid model (the same per-signal
@@ -323,18 +331,18 @@ def drake_beside(res, dt: float, physics: str) -> dict:
     ``metrics["events"]`` row (Drake's own events, rows for Drake-only events added); under
     ``physics="real"`` the first event's :func:`event_verdict` (``metrics["first_event_verdict"]``) and its
     ``label`` on the first-event row. Under ``real`` Drake runs the contact law (its only compliant
-    contact); under ``paper`` its stiff contact.
+    contact); under ``paper`` its stiff contact. ``trajectory``: Drake's run if the caller has it already
+    (:func:`drake_run`; a streamed log draws it while MuJoCo runs); it is kept in ``res.simulations["drake"]``.
     """
     import numpy as np
 
     from .comparison import POINTS, signal_errors
-    from .drake_sim import simulate_drake
 
     sc, p = res.scenario, res.params
-    t0 = time.perf_counter()
-    tr = simulate_drake(sc, res.params, dt=dt, physics=physics, contact="law" if physics == "real" else "solver")
-    block = {"contact": tr.meta["contact"], "contact_approximation": "sap", "drake": tr.meta["drake"],
-             "stalled_at": tr.meta["stalled_at"], "wall_s": time.perf_counter() - t0}
+    tr = drake_run(sc, res.params, dt, physics) if trajectory is None else trajectory
+    res.simulations["drake"] = tr
+    block = {"contact": tr.meta["contact"], "contact_approximation": tr.meta["contact_approximation"],
+             "drake": tr.meta["drake"], "stalled_at": tr.meta["stalled_at"], "wall_s": tr.meta["wall_s"]}
     rigid = res.references.get("rigid")
     if rigid is not None:
         block["signals"] = signal_errors(tr, rigid, p)

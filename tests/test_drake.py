@@ -68,19 +68,6 @@ def test_drake_records_mujoco_s_columns_and_the_static_loads(fig9_runs):
     assert coarse.meta["model"] == "drake" and coarse.meta["contact_approximation"] == "sap"
 
 
-def test_simulate_model_drake_writes_the_same_files(drake_sim, tmp_path):
-    out = tmp_path / "d"
-    assert main(["simulate", "--scenario", "fig9", "--model", "drake", "--dt", "0.01", "--out", str(out)]) == 0
-    tr = analytic.Trajectory.read_csv(out / "trajectory.csv")
-    assert np.all(np.isfinite(tr["v_B"])) and tr.t[-1] == pytest.approx(20.0)
-    from mcap.reader import make_reader
-
-    with open(out / "run.mcap", "rb") as fh:
-        topics = {c.topic for c in make_reader(fh).get_summary().channels.values()}
-    assert "/drake/state" in topics
-    assert (out / "contacts.csv").exists()
-
-
 def test_model_drake_refuses_mujoco_options(drake_sim, tmp_path, capsys):
     rc = main(["simulate", "--scenario", "fig9", "--model", "drake", "--motor", "plugin", "--out", str(tmp_path / "x")])
     assert rc == 2

@@ -42,7 +42,7 @@ __all__ = ["ROBOT_COLORS", "GHOST_ALPHA", "TRACE_POINTS", "robot_color", "Geomet
 
 #: Colours (r, g, b) of the robots; others cycle through _MORE.
 ROBOT_COLORS = {"mujoco": (0.20, 0.42, 0.85), "paper": (0.95, 0.55, 0.10), "paper-dae": (0.80, 0.25, 0.60),
-                "rigid": (0.15, 0.70, 0.35)}
+                "rigid": (0.15, 0.70, 0.35), "drake": (0.15, 0.15, 0.15)}
 _MORE = [(0.55, 0.35, 0.80), (0.85, 0.20, 0.20), (0.10, 0.65, 0.70), (0.50, 0.50, 0.50)]
 GHOST_ALPHA = 0.35
 #: The points traced, with the shade of the robot colour each gets (0 = the colour, +: lighter, -: darker).
