@@ -150,3 +150,50 @@ def test_drake_is_first_order_on_pulses_and_from_rest(drake_sim, which):
         assert r[s]["extrapolated"] <= 2e-5, (s, r[s])                  # MuJoCo's signal tolerance
     for s in ("x_L", "y_L", "x_P", "y_P", "x_K", "y_K"):
         assert r[s]["extrapolated"] <= 1e-4, (s, r[s])                  # and 0.1 mm on contact points
+
+
+def _wheel_steps(drake_sim, solver: str, deficit: float, n: int = 30, dt: float = 1e-3) -> np.ndarray:
+    """The left wheel's speed over ``n`` steps from fig8's rigid steady state with the speeds short by ``deficit``."""
+    from analytic.rigid import steady_state_rigid
+
+    p = get_scenario("fig8").params(PAPER)
+    ss = steady_state_rigid(p, 1.0, 1.0)
+    s = drake_sim.Session(drake_sim.build(p, dt, "paper", solver=solver))
+    drake_sim.settle(s, 0.0, 0.05)
+    _, v = s.state()
+    v[s.wheel_v[0]] = v[s.wheel_v[1]] = (1 - deficit) * ss["omega_L"] / p.p_G      # rolling, along heading 0
+    v[s.v0 + 3] = (1 - deficit) * ss["v_B"]
+    s.robot.plant.SetVelocities(s.pctx, v)
+    s.dctx.get_mutable_discrete_state(0).SetFromVector(np.array([ss["i_L"], ss["i_P"]]))
+    s.set_duty([1.0, 1.0])
+    w = []
+    for k in range(n):
+        s.advance((k + 0.5) * dt)
+        w.append(s.state()[1][s.wheel_v[0]])
+    return np.array(w)
+
+
+def test_sap_keeps_the_previous_velocities_when_a_step_changes_them_by_less_than_1e_6(drake_sim):
+    """Why SAP stalls (fig8 at dt/4 from 16.75 s, dt/2 from 19.5 s, case A at dt from 22.3 s): its Newton
+    iteration starts from the previous velocities and stops at once when the momentum residual is below
+    rel_tolerance 1e-6 of the momentum (D-scaled; the wheels' reflected inertia dominates it), i.e. when the
+    step's relative velocity change is below ~1e-6. Measured on fig8's run at dt = 1 ms: the change per step,
+    scaled to dt/4, dt/2 and dt, reaches 1.0e-6 at 16.75 s, 19.5 s and (extrapolated) 22.3 s, the three
+    stall times. Here, from the steady state with the speeds 3 % short (2.7e-6 ... 6.3e-6 per step, rising
+    with the currents) both solvers move, alike to 1e-4; 0.1 % short (8.8e-8 ... 2.0e-7 per step) SAP returns
+    the same velocities, bit for bit, while TAMSI (which always takes its Newton step) moves them.
+    pydrake 1.51.1 does not expose SAP's tolerance. ~2 s of CPU (four 80-step runs)."""
+    sap, tamsi = (np.diff(w) / w[1:] for w in (_wheel_steps(drake_sim, s, 3e-2) for s in ("sap", "tamsi")))
+    assert np.all(sap > 2e-6) and np.all(sap < 7e-6), sap                # above the tolerance: every step moves
+    assert np.allclose(sap, tamsi, rtol=1e-3), (sap, tamsi)
+    stuck = _wheel_steps(drake_sim, "sap", 1e-3)
+    assert np.all(np.diff(stuck) == 0.0)                                 # below it: SAP keeps them
+    moving = np.diff(_wheel_steps(drake_sim, "tamsi", 1e-3)) / stuck[1:]
+    assert np.all(moving > 5e-8) and np.all(moving < 1e-6), moving
+
+
+def test_the_tamsi_reference_is_for_the_paper_world_only(drake_sim):
+    with pytest.raises(ValueError, match="coupler constraints need SAP"):
+        drake_sim.build(PAPER, 1e-3, "real", solver="tamsi")
+    with pytest.raises(ValueError, match="solver = 'pgs': must be one of sap, tamsi"):
+        drake_sim.build(PAPER, 1e-3, "paper", solver="pgs")
