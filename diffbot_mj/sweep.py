@@ -510,6 +510,14 @@ def validity_columns(spec: SweepSpec, sc, p: Params, tr, rigid) -> tuple[dict, l
     return cols, notes
 
 
+def stiffness_note(curves: dict) -> str:
+    """A verdict's stiffness curves as one note of the point: each simulator's first event converged in dt at every
+    stiffness scale (k x s, c x sqrt(s)), ``not converged`` where the dt halving did not settle it."""
+    return "stiffness curve (k x s: first event converged in dt): " + "; ".join(
+        f"{sim} " + ", ".join(f"x{c['scale']:g} {_onset(c['event']) if c['converged'] else 'not converged'}"
+                              for c in curve) for sim, curve in curves.items())
+
+
 def first_event_window(t_first: float, t_end: float) -> float:
     """The simulated time of a point's first-event studies [s]: :func:`diffbot_mj.verdicts.verdict_window` of the
     later of the two first onsets (prediction, MuJoCo), so that both fall inside it."""
@@ -547,6 +555,8 @@ def drake_columns(spec: SweepSpec, sc, p: Params, pr, t_first: float | None = No
         v = event_verdict(sc, p, window, dt=spec.dt)
         cols["verdict"] = v["label"]
         notes.append(f"verdict: {v['note']}")
+        if v.get("stiffness_curve"):
+            notes.append(stiffness_note(v["stiffness_curve"]))
     elif spec.converge and spec.physics == "real":
         notes.append("verdict not judged: no event on either side")
     else:
@@ -1577,7 +1587,7 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
     return paths
 
 
-__all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "DRAKE_COLUMNS", "drake_columns", "first_event_window", "VERDICTS", "MAP_LABELS",
+__all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "DRAKE_COLUMNS", "drake_columns", "stiffness_note", "first_event_window", "VERDICTS", "MAP_LABELS",
            "SweepSpec", "SweepOutcome", "parse_grid",
            "make_spec", "run_point", "run_chunk", "classify", "trajectory_status", "max_rel_error",
            "validity_columns", "run", "sweep", "write_report", "write_validity_map", "summarise", "default_chunk",

@@ -208,6 +208,10 @@ def test_converged_and_the_verdict_are_one_study_with_drake():
     row = oc.rows[0]
     assert row["verdict"] == "contact-dependent" and row["converged"] == "true", row["notes"]
     assert row["first_event_t_drake"] == pytest.approx(0.064)
+    # the point carries the curves the label stands on (docs/limits.md section 11: 65.00 / 64.50 ms at the law)
+    curve = row["notes"][row["notes"].index("stiffness curve"):]
+    assert "mujoco x1 lift_off caster 65.00 ms" in curve and "drake x1 lift_off caster 64.50 ms" in curve, curve
+    assert all(f"x{s:g} " in curve for s in (1, 3, 10, 30, 100)), curve
 
 
 def test_not_ok_points_carry_no_verdicts():
