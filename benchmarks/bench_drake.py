@@ -1,7 +1,7 @@
 """Drake beside MuJoCo: the paper world's order and extrapolated error, and the cost per simulated second.
 
-    .venv/bin/python benchmarks/bench_drake.py [--study fig9,fig8,fig10,A,B,C,D] [--levels 2|3] [--t-end S]
-                                               [--no-cost] [--json]
+    .venv/bin/python benchmarks/bench_drake.py [--study fig9,fig8,fig10,A,B,C,D,mu] [--levels 2|3] [--t-end S]
+                                               [--solver sap|tamsi] [--no-cost] [--json]
     .venv/bin/python benchmarks/bench_drake.py --cost-only
 
 Needs the optional extra diffbot-mj[drake] (exit 2 without it).
@@ -16,6 +16,14 @@ the same way. A run in which SAP stalls (drake_sim.sap_stall) is named with its 
 errors are also given over the time before the first stall. Its cost is (1 + 2 + 4) times Drake's
 cost per simulated second at dt (the cost line) per simulated second of study; ``--levels 2`` is
 (1 + 2) times.
+
+``--solver tamsi`` runs the study on Drake's TAMSI solver instead of SAP (the paper world only): SAP keeps a
+step's previous velocities when they would change by less than its relative tolerance (1e-6; pydrake does not
+expose it), so a slow approach to a steady speed stalls it (fig8 from 16.75 s at dt/4, case A from 22.3 s at
+dt); TAMSI always takes its Newton step and does not stall, the same robot, plant and drive otherwise.
+
+*Slip boundary* (``--study mu``): fig9 at mu = 5.5 and 5.7 (paper world, 20 s, dt = 1 ms) on MuJoCo and on
+Drake: the first event and the peak friction demand on a loaded wheel, beside the prediction's.
 
 *Cost*: the same robot (fig9, paper world), the same dt = 1 ms, 5 simulated seconds, on MuJoCo
 (native plugin, rollout recorder) and on Drake (SAP), wall time per simulated second, best of 3;
@@ -125,6 +133,40 @@ def study_case(name: str, dt: float = 1e-3, levels: int = 3, t_end: float | None
     return out
 
 
+def slip_boundary(mus: tuple = (5.5, 5.7), dt: float = 1e-3) -> dict:
+    """fig9 (paper world, 20 s) on Drake at each friction coefficient: its first event (the emergent events of
+    MuJoCo's definition, diffbot_mj.events) and the peak friction demand on a loaded wheel, beside the
+    prediction's (analytic.limits) and MuJoCo's; the boundary mu = peak / 0.999 lies in the grid interval
+    where the verdict turns from slip to valid."""
+    import diffbot_mj
+    from analytic.limits import LIFT_FRACTION, SATURATION_FRACTION
+    from diffbot_mj.events import emergent, predict_for
+
+    ds = _drake()
+    sc = analytic.get_scenario("fig9")
+    rows = []
+    for mu in mus:
+        base = PAPER.replace(mu=mu)
+        p = sc.params(base)
+        pr = predict_for(sc, base, "paper")
+        row = {"mu": mu, "predicted": pr.verdict(), "predicted_t": pr.first.t if pr.first else None}
+        for name, tr in (("mujoco", diffbot_mj.simulate_scenario(sc, base, dt=dt)),
+                         ("drake", ds.simulate_drake(sc, base, dt=dt))):
+            em = emergent(tr, p)
+            peak = max(float(np.max(np.where(np.asarray(tr[f"N_{k}"]) >= LIFT_FRACTION * p.m * p.g,
+                                             np.asarray(tr[f"fd_{k}"]), 0.0))) for k in ("L", "P"))
+            row[name] = em[0].kind if em else "valid"
+            row[f"{name}_t"] = em[0].t if em else None
+            row[f"{name}_contact"] = em[0].contact if em else None
+            row[f"{name}_peak_demand"] = peak
+            row[f"{name}_mu_boundary"] = peak / SATURATION_FRACTION
+        rows.append(row)
+        print(f"  mu = {mu:g}: predicted {row['predicted']} {row['predicted_t']}, MuJoCo {row['mujoco']} "
+              f"{row['mujoco_t']} (peak demand {row['mujoco_peak_demand']:.4f}), Drake {row['drake']} {row['drake_t']} "
+              f"(peak demand {row['drake_peak_demand']:.4f})", file=sys.stderr, flush=True)
+    return {"scenario": "fig9", "dt": dt, "rows": rows}
+
+
 def cost(t_end: float = 5.0, dt: float = 1e-3, repeat: int = 3) -> dict:
     import diffbot_mj
 
@@ -176,7 +218,9 @@ def _table(res: dict) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--study", default="fig9,fig8,fig10,A,B,C,D")
+    ap.add_argument("--study", default="fig9,fig8,fig10,A,B,C,D",
+                    help="scenarios and cases (comma list), or mu: fig9's slip boundary in mu (5.5, 5.7) on "
+                         "MuJoCo and Drake")
     ap.add_argument("--t-end", type=float, default=None, help="scenario duration [s] (default: each scenario's)")
     ap.add_argument("--cost-only", action="store_true")
     ap.add_argument("--no-cost", action="store_true", help="skip the cost measurement (study only)")
@@ -197,6 +241,13 @@ def main(argv=None) -> int:
     if not a.cost_only:
         out["study"] = []
         for name in a.study.split(","):
+            if name == "mu":
+                out["study"].append(res := slip_boundary())
+                print("| mu | predicted | MuJoCo | Drake | peak demand MuJoCo / Drake |\n|---|---|---|---|---|\n" + "\n".join(
+                    f"| {r['mu']:g} | {r['predicted']} {r['predicted_t']} | {r['mujoco']} {r['mujoco_t']} | "
+                    f"{r['drake']} {r['drake_t']} | {r['mujoco_peak_demand']:.4f} / {r['drake_peak_demand']:.4f} |"
+                    for r in res["rows"]), flush=True)
+                continue
             res = (study_case(name, levels=a.levels, t_end=a.t_end, solver=a.solver) if name in analytic.CASES
                    else study_scenario(name, a.t_end, levels=a.levels, solver=a.solver))
             out["study"].append(res)
