@@ -85,6 +85,13 @@ def test_a_streamed_compare_log_draws_drake_beside_mujoco(short_fig9, tmp_path):
     after = write_log(tmp_path / "after.mcap", res, entries=compare_entries(res))
     assert set(read_run(after).channels) == set(run.channels)
     _check_drake_is_drawn(after, "mujoco")
+    # a Drake run that ended early (diverged) is padded: no sample invented after its end
+    res.simulations["drake"] = analytic.Trajectory(drake.data[:100], drake.columns, drake.meta)
+    cut = read_run(write_log(tmp_path / "cut.mcap", res))
+    assert cut.counts[records.state_topic("drake")] == cut.counts[records.state_topic("mujoco")]
+    (g,) = [g for k, g in cut.numeric.items() if k.startswith(records.state_topic("drake") + ".") and "v_B" in g]
+    late = g["t"] > 99 * DT + 1e-9
+    assert late.any() and np.all(np.isnan(g["v_B"][late])) and np.all(np.isfinite(g["v_B"][~late]))
 
 
 def test_simulate_model_drake_writes_the_same_files_and_logs_drake_with_the_analytic_ghosts(tmp_path):
