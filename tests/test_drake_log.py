@@ -6,8 +6,10 @@ state channel, its error channel against the reference robot, its transforms and
 layout built for the file resolves against it (every plotted path a field the file carries, the followed
 frame a transform in it, every shown topic a channel with messages), and plots Drake's signals.
 
-Cost: about 6 s under load (0.3 s of fig9 on MuJoCo and Drake, logged twice; one 20 s Drake run at
-dt = 0.01 s through the CLI, 2000 steps, which also checks that it writes MuJoCo's files).
+Cost, measured at load average ~20 on the shared 2 cores: the streamed compare ~9 s (0.3 s of fig9 on MuJoCo and
+Drake, logged three times); the CLI's 20 s Drake run at dt = 0.01 s (2000 steps) ~26 s, the test that
+test_drake.py ran before (moved here: it also checks that the command writes MuJoCo's files); the CLI's compare
+at dt = 20 ms (1000 steps each) 43 s wall, 8.5 s of CPU with the imports.
 """
 
 from __future__ import annotations
@@ -109,3 +111,16 @@ def test_simulate_model_drake_writes_the_same_files_and_logs_drake_with_the_anal
     assert records.error_topic("drake", "rigid") in run.channels
     _check_drake_is_drawn(path, "drake")
     assert layout_for_log(path)["configById"]["3D!diffbot"]["foxglovePanelTitle"].endswith("ghosts: paper, rigid)")
+
+
+def test_compare_with_drake_streams_drake_into_its_log(tmp_path, capsys):
+    """The command end to end, at a coarse step (dt = 20 ms, 1000 steps: the agreement check fails there, exit 1,
+    as it should, and the log is still written whole): Drake's robot is in the file and in its layout."""
+    from diffbot_mj.cli import main
+
+    out = tmp_path / "c"
+    rc = main(["compare", "--scenario", "fig9", "--simulators", "mujoco,drake", "--dt", "0.02", "--out", str(out)])
+    assert rc == 1 and "agreement with rigid model" in capsys.readouterr().err
+    path = out / "run.mcap"
+    assert read_run(path).run_end["status"] == "failed"
+    _check_drake_is_drawn(path, "mujoco")
