@@ -16,7 +16,8 @@ import os
 from .errors import UsageError
 
 __all__ = ["DEFAULT_MAX_MEMORY_GB", "DEFAULT_MAX_STEPS", "STEPS_PER_S", "BASE_BYTES", "add_limit_args",
-           "add_memory_arg", "check_limit", "check_steps", "check_memory", "duration", "input_bytes", "check_params_file", "check_recover"]
+           "add_memory_arg", "check_limit", "check_steps", "check_memory", "duration", "input_bytes", "check_params_file", "check_recover",
+           "check_info"]
 
 log = logging.getLogger("diffbot_mj")
 
@@ -124,3 +125,20 @@ def check_recover(path, max_gb: float) -> None:
     check_memory(_RECOVER_BASE_BYTES + n * _RECOVER_BYTES_PER_BYTE, max_gb, f"recover of SRC {str(path)!r}",
                  f"{n:,} bytes x {_RECOVER_BYTES_PER_BYTE:g} (the file and a copy), plus "
                  f"{_RECOVER_BASE_BYTES / 1e9:.3g} GB", "recover on a machine with more memory")
+
+
+#: measured: ``diffbot info`` holds about 5 bytes per byte of the log over 0.12 GB (peak RSS 119, 181 and 214 MB for
+#: MCAP files of 0.001, 11.6 and 19.8 MB: 5.4 and 4.8 bytes per byte) and takes about 70 ms of CPU per MB (0.82 and
+#: 1.29 s more than for the small file)
+_INFO_BYTES_PER_BYTE = 5.5
+_INFO_BASE_BYTES = 0.125e9
+_INFO_S_PER_BYTE = 70e-3 / 1e6
+
+
+def check_info(path, max_gb: float) -> None:
+    """``info``'s memory, estimated from the log's size before it is read (exit 2 beyond the limit)."""
+    n = input_bytes(path)
+    log.debug("info of %s: about %s of CPU", path, duration(n * _INFO_S_PER_BYTE))
+    check_memory(_INFO_BASE_BYTES + n * _INFO_BYTES_PER_BYTE, max_gb, f"info of FILE {str(path)!r}",
+                 f"{n:,} bytes x {_INFO_BYTES_PER_BYTE:g} (the reader's buffers), plus {_INFO_BASE_BYTES / 1e9:.3g} GB",
+                 "read the log on a machine with more memory")

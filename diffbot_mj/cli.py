@@ -28,8 +28,10 @@ from analytic.scenarios import CLOSED_LOOP_SCENARIOS, IDENTIFICATION_SCENARIOS, 
 from analytic.trajectory import csv_stride
 
 from .budget import (BASE_BYTES as _BASE_BYTES, DEFAULT_MAX_MEMORY_GB, DEFAULT_MAX_STEPS, STEPS_PER_S,
-                     add_limit_args as _limit_args, add_memory_arg, check_memory, check_params_file, check_recover,
+                     add_limit_args as _limit_args, add_memory_arg, check_info, check_memory, check_params_file,
+                     check_recover,
                      check_steps as _check_steps)
+from .computable import probe_analytic, probe_mujoco
 from .errors import regular_input
 from .errors import CheckFailed, DiffbotError, Interrupted, UsageError
 from .outdir import OutputDir, json_safe, signals_raise, write_atomic
@@ -250,6 +252,25 @@ def _preflight_numbers(args, sc, params: Params) -> None:
         raise UsageError(f"with {named} the analytic model's steady state at full duty is not finite ("
                          + ", ".join(f"{k} = {v!r}" for k, v in bad.items()) + "): the parameters leave the range "
                          "of numbers a run can hold (see 'diffbot params' for the defaults)")
+    model = "rigid" if getattr(args, "model", "paper") == "rigid" else "paper"
+    _check_computable(sc, params, _physics(args), probe_analytic((model,), args.dt, _inputs(sc)),
+                      f"the analytic {model} model at --dt {args.dt:g}")
+
+
+def _inputs(sc) -> tuple | None:
+    """An open-loop experiment's inputs (u_L, u_P); None for a closed loop's (its controller sets them)."""
+    return (sc.u_L, sc.u_P) if hasattr(sc, "u_L") else None
+
+
+def _check_computable(sc, params: Params, physics: str, probe, what: str) -> None:
+    """The parameters the user changed from the preset, probed where they run (diffbot_mj.computable)."""
+    from analytic.limits import base_params
+
+    from .computable import check_computable
+
+    base = base_params(physics)
+    changed = [f for f in Params.__dataclass_fields__ if getattr(params, f) != getattr(base, f)]
+    check_computable(sc.params(params), sc.params(base), changed, probe, what)
 
 
 def _preflight_mujoco(sc, params: Params, dt: float, integrator: str, motor: str, physics: str = "paper") -> None:
@@ -260,12 +281,24 @@ def _preflight_mujoco(sc, params: Params, dt: float, integrator: str, motor: str
 
     from diffbot_mj import build_model
 
-    try:
-        build_model(sc.params(params), dt=dt, integrator=integrator, motor=motor, physics=physics)
-    except (ValueError, mujoco.FatalError) as e:
-        msg = str(e).replace("Error: engine error: ", "")
-        raise UsageError(f"the MuJoCo robot cannot be built for these settings (--dt {dt:g}, --integrator "
-                         f"{integrator}, --motor {motor}, --physics {physics}): {msg}") from None
+    settings = f"--dt {dt:g}, --integrator {integrator}, --motor {motor}, --physics {physics}"
+    import warnings
+
+    with warnings.catch_warnings(record=True) as compiler_said:
+        warnings.simplefilter("always")
+        try:
+            build_model(sc.params(params), dt=dt, integrator=integrator, motor=motor, physics=physics)
+        except (ValueError, mujoco.FatalError) as e:
+            msg = str(e).replace("Error: engine error: ", "")
+        else:
+            msg = None
+    # a value the user set that the robot cannot be computed with is named, with the range that computes
+    _check_computable(sc, params, physics, probe_mujoco(dt, integrator, motor, physics, _inputs(sc)),
+                      f"the MuJoCo robot ({settings})")
+    for w in compiler_said:
+        log.warning("MuJoCo's compiler: %s", w.message)
+    if msg is not None:
+        raise UsageError(f"the MuJoCo robot cannot be built for these settings ({settings}): {msg}") from None
 
 
 def _finite_check(tr, columns, what: str) -> None:
@@ -639,6 +672,7 @@ def cmd_info(args) -> int:
     from diffbot_mj.mcaplog.info import format_info, log_info
     from diffbot_mj.mcaplog.layout import LAYOUT_FILE, layout_for_log
 
+    check_info(regular_input(args.file, "FILE", "a run's .mcap, e.g. OUT/run.mcap"), args.max_memory_gb)
     info = log_info(args.file)        # UsageError (exit 2) naming a missing, unreadable or cut file
     layout = None
     if args.layout is not None:
@@ -822,6 +856,7 @@ def cmd_run_all(args) -> int:
         raise UsageError(f"--reference-csv: --only {' '.join(args.only)} runs no scenario, so there is no reference "
                          f"trajectory to write (allowed with: {', '.join(sorted(analytic.SCENARIOS))}; a case's "
                          "analytic steady states are in its metrics.json)")
+    _check_run_all_work(args, params)
     with OutputDir(args.out, overwrite=args.overwrite) as od:
         od.manifest.update(params=params.as_dict(), fast=args.fast,
                            seeds={"note": "deterministic: no random numbers are drawn"})
@@ -831,6 +866,59 @@ def cmd_run_all(args) -> int:
         if rc:
             raise CheckFailed("run-all: checks failed (listed above and in summary.json)")
     return 0
+
+
+def _run_all_plan(params: Params, fast: bool, only) -> list[tuple[str, float, int]]:
+    """The main job's MuJoCo runs, section by section: (what, simulated seconds of one run, how many runs).
+
+    Read from the constants the sections run with (durations, the convergence reruns of a first event, the
+    validity map's grid, the contact stiffnesses of the three-way verdicts); Drake's runs are not MuJoCo steps.
+    """
+    from diffbot_mj import closedloop_section as cls
+    from diffbot_mj import holds
+    from diffbot_mj.comparison import case_scenario
+    from diffbot_mj.run_all import FAST_T_END, MAIN_JOB_SCENARIOS
+    from diffbot_mj.verdicts import STIFFNESS_SCALES
+
+    plan = []
+    for c in sorted(analytic.CASES):
+        if not only or c in only:
+            plan.append((f"case {c}", 8.0 if fast else case_scenario(analytic.get_case(c), params).t_end,
+                         1 + _CONVERGE_RUNS))
+    for n in MAIN_JOB_SCENARIOS:
+        if not only or n in only:
+            plan.append((n, FAST_T_END[n] if fast else analytic.get_scenario(n).t_end, 1 + _CONVERGE_RUNS))
+    if not only or "holds" in only:
+        for n in ("fig9", "C"):
+            plan.append((f"holds {n} (real)", 1.0 if fast else holds.REAL_T_END[n], 1))
+        plan.append(("holds: convergence verdicts", 0.3 if fast else holds.VERDICT_T_END, 2 * (1 + _CONVERGE_RUNS)))
+        plan.append(("holds: three-way verdicts", holds.THREE_WAY_T_END, 2 * (1 + _CONVERGE_RUNS + len(STIFFNESS_SCALES))))
+        grid = math.prod(len(v) for v in holds.MAP_GRID.values())
+        plan.append(("holds: validity map", 2.0 if fast else analytic.get_scenario("fig9").t_end, grid))
+    if not only or "closed-loop" in only:
+        for n in ("step_v", "step_w", "square"):
+            t = cls.FAST_T_END[n] if fast else cls.T_END[n]
+            plan.append((f"closed loop {n}", CLOSED_LOOP_SCENARIOS[n].t_end if t is None else t, 1))
+        plan.append(("closed loop square (real)", cls.FAST_T_END["square"] if fast else cls.REAL_T_END, 1))
+    return plan
+
+
+def _check_run_all_work(args, params: Params) -> None:
+    """run-all's MuJoCo steps and memory, estimated from its plan before anything runs (exit 2 beyond the limits;
+    with -v, the estimate)."""
+    plan = _run_all_plan(params, args.fast, args.only)
+    steps = sum(round(t / DEFAULT_DT) * k for _, t, k in plan)
+    what = f"run-all{' --fast' if args.fast else ''}" + "".join(f" --only {o}" for o in args.only)
+    log.debug("%s: %s", what, ", ".join(f"{w} {t:g} s x {k}" for w, t, k in plan))
+    _check_steps(float(steps), args.max_steps, f"{what} ({len(plan)} run group(s) at dt = {DEFAULT_DT:g} s; the convergence reruns counted at full length, so an upper bound)",
+                 "run fewer experiments (--only) or --fast")
+    longest = max((t for _, t, _ in plan), default=0.0)
+    n = round(longest / DEFAULT_DT) + 1
+    # one run's samples are held at a time; the render worker is an interpreter of its own
+    check_memory(2 * _BASE_BYTES + n * _BYTES_PER_SAMPLE["mujoco"], args.max_memory_gb, what,
+                 f"the longest run's {n:,} samples x {_BYTES_PER_SAMPLE['mujoco'] / 1e3:.1f} kB, plus "
+                 f"{_BASE_BYTES / 1e9:.1f} GB each for this process and its render worker",
+                 "run fewer experiments (--only) or --fast")
 
 
 # ---------------------------------------------------------------------------- parser
@@ -961,6 +1049,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", metavar="FILE.mcap", help="a run's MCAP log")
     p.add_argument("--layout", default=None, metavar="PATH.json",
                    help="also write the Foxglove layout built from this log's channels to PATH.json")
+    add_memory_arg(p)
     p.set_defaults(fn=cmd_info)
 
     p = sub.add_parser("sweep", help="rollouts of a scenario over a parameter grid (native plugin; threads or Ray)")
@@ -1019,6 +1108,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write each scenario's trajectory_rigid.csv and trajectory_paper.csv (the analytic "
                         "models on trajectory.csv's rows, 14 digits); default: only in run.mcap (/rigid/state, "
                         "/paper/state) at the same rate, as float32 (7 digits)")
+    _limit_args(p)
     _params_args(p)
     p.set_defaults(fn=cmd_run_all)
 

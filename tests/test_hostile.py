@@ -313,6 +313,19 @@ CASES: list[tuple[list[str], int, str]] = [
     (SWP0 + ["--max-steps", "100", "--out", "o"], 2, r"sweep of 2 point\(s\) x 20,000 steps .* over --max-steps 100"),
     (SWP0 + ["--max-memory-gb", "0", "--out", "o"], 2, r"--max-memory-gb = 0.0: must be a finite number > 0"),
     (SWP0 + ["--max-memory-gb", "1e-6", "--out", "o"], 2, r"GB of memory .* over --max-memory-gb 1e-06"),
+    (["run-all", "--max-steps", "1e3", "--out", "o"], 2,
+     r"run-all \(16 run group\(s\) at dt = 0.001 s; .*\): estimated 2.\d+e\+06 MuJoCo steps, .* over --max-steps 1e\+03"),
+    (["run-all", "--fast", "--only", "fig9", "--max-steps", "1e4", "--out", "o"], 2,
+     r"run-all --fast --only fig9 \(1 run group\(s\) .*\): estimated 1.2e\+04 MuJoCo steps"),
+    (["run-all", "--max-steps", "-1", "--out", "o"], 2, r"--max-steps = -1.0: must be a finite number of steps > 0"),
+    (["run-all", "--only", "A", "--max-memory-gb", "0.5", "--out", "o"], 2,
+     r"run-all --only A: estimated 0.6\d* GB of memory \(the longest run's .* samples x 1.1 kB, plus 0.3 GB each for "
+     r"this process and its render worker\); over --max-memory-gb 0.5"),
+    (["run-all", "--max-memory-gb", "nan", "--out", "o"], 2, r"--max-memory-gb = nan: must be a finite number > 0"),
+    (["info", "notmcap.mcap", "--max-memory-gb", "1e-9"], 2,
+     r"info of FILE 'notmcap.mcap': estimated 0.125 GB of memory \(25 bytes x 5.5 \(the reader's buffers\), plus "
+     r"0.125 GB\); over --max-memory-gb 1e-09"),
+    (["info", "notmcap.mcap", "--max-memory-gb", "0"], 2, r"--max-memory-gb = 0.0: must be a finite number > 0"),
     # --- parameters the run would ignore: T_s outside the closed loop (the contact law's: every robot of real
     # parts runs the law, and --physics paper refuses them with the real-only parameters)
     (SIM + ["--set", "T_s=0.05", "--out", "o"], 2, r"T_s is the controller's sample period, used by the closed-loop "
@@ -337,9 +350,22 @@ CASES: list[tuple[list[str], int, str]] = [
      r"--noise -5.0: the noise level as a fraction of each signal's peak, in \(0, 1\)"),
     (["identify", "--log", "afile", "--free", "R", "--fisher", "--noise", "nan", "--out", "o"], 2,
      r"--noise nan: the noise level"),
+    # --- a value the model cannot compute with (its first steps probed before anything runs): bad input, named
+    # with the range that computes
+    (SIM + ["--set", "U_0=1e100", "--dt", "0.1", "--no-log", "--out", "o"], 2,
+     r"the analytic paper model at --dt 0.1: U_0 = 1e\+100 V \(computable here: about U_0 <= \d.*e\+\d+ V, found by "
+     r"this probe with the other parameters as given; physically allowed > 0 V, the preset's 10\): the paper model's "
+     r"i_L, .* are not finite"),
+    (SIM_MJ + ["--set", "m=1e300", "--dt", "0.01", "--out", "o"], 2,
+     r"the MuJoCo robot \(--dt 0.01, .*\): m = 1e\+300 kg \(computable here: about m <= .* kg, .*physically allowed "
+     r"> 0 kg, the preset's 1.25\): MuJoCo warns mjWARN_INERTIA"),
+    (SIM_MJ + ["--set", "r=1e-30", "--out", "o"], 2,
+     r"r = 1e-30 m \(computable here: about r >= .* m, .*\): the MuJoCo robot cannot be built \(mass and inertia of "
+     r"moving bodies must be larger than mjMINVAL"),
+    # --- a run whose physics check fails: ran, and the check failed (exit 1); mu = 1 slips in the paper's world
+    (SIM_MJ + ["--set", "mu=1", "--dt", "0.01", "--no-log", "--out", "o"], 1,
+     r"check failed: simulate fig9: \d+ check\(s\) failed .*the first: "),
     # --- results that are not finite: ran, and the check failed (exit 1)
-    (SIM + ["--set", "U_0=1e100", "--dt", "0.1", "--no-log", "--out", "o"], 1,
-     r"check failed: .*paper model: i_L is not finite"),
     (["steady-state", "--case", "B", "--set", "U_0=1e308", "--json"], 1, r"check failed: steady state: i_L not finite"),
     (["steady-state", "--case", "A", "--set", "U_0=1e308"], 1, r"not finite"),
 ]
@@ -354,7 +380,7 @@ IN_A_PROCESS = [
     SIM + ["--out", "full"],
     SIM_MJ + ["--set", "L=0.0005", "--out", "o"],
     ["recover", "notmcap.mcap", "o.mcap"],
-    SIM + ["--set", "U_0=1e100", "--dt", "0.1", "--no-log", "--out", "o"],
+    SIM_MJ + ["--set", "mu=1", "--dt", "0.01", "--no-log", "--out", "o"],
     ["steady-state", "--case", "B", "--set", "U_0=1e308", "--json"],
 ]
 

@@ -57,9 +57,10 @@ def _err(capsys) -> str:
      "rotor_radius < r = 0.05 m"),
     (["compare", "--scenario", "fig10", "--physics", "real", "--set", "rotor_radius=0.05"],
      "allowed 0 < rotor_radius < r = 0.05 m"),
-    ([*QUICK, "--model", "mujoco", "--set", "r=1e300"], "r = 1e+300: the robot's masses and inertias"),
+    # (the analytic reference's probe refuses these before the MuJoCo robot's layout would overflow)
+    ([*QUICK, "--model", "mujoco", "--set", "r=1e300"], "r = 1e+300 m (computable here: about r <= "),
     (["compare", "--scenario", "fig10", "--set", "l_K=-1e300"], "l_K = -1e+300: the robot's masses and inertias"),
-    (["simulate", "--scenario", "fig10", "--model", "mujoco", "--set", "l_T=1e300"], "l_T = 1e+300: the robot's"),
+    (["simulate", "--scenario", "fig10", "--model", "mujoco", "--set", "l_T=1e300"], "l_T = 1e+300 m (computable here"),
 ])
 def test_refused_before_anything_runs(tmp_path, capsys, monkeypatch, argv, says):
     (tmp_path / "a.toml").write_text("R = 2\n")
