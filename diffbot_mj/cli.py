@@ -257,6 +257,32 @@ def _preflight_numbers(args, sc, params: Params) -> None:
                       f"the analytic {model} model at --dt {args.dt:g}")
 
 
+def _case_scenario(case, params: Params, physics: str, dt: float):
+    """A steady-state case's run (its length from the model's slowest time constant); parameters whose time
+    constants cannot be computed are probed, and named (exit 2)."""
+    from diffbot_mj.comparison import case_scenario
+
+    try:
+        return case_scenario(case, params)
+    except (ArithmeticError, ValueError):
+        from analytic.inputs import Constant
+        from analytic.scenarios import Scenario
+
+        sc = Scenario(f"case{case.name}", Constant(case.u_L), Constant(case.u_P), 1.0, l_L=case.l_L, l_P=case.l_P)
+        _check_computable(sc, params, physics, probe_analytic(("paper",), dt, _inputs(sc)),
+                          f"case {case.name}: the analytic paper model at --dt {dt:g}")
+
+        def settles(p: Params) -> str | None:
+            try:
+                t = case_scenario(case, p).t_end
+            except (ArithmeticError, ValueError) as e:
+                return f"its run's length (until the slowest mode settles) cannot be computed ({type(e).__name__}: {e})"
+            return None if math.isfinite(t) else f"its run's length is {t!r} s"
+
+        _check_computable(sc, params, physics, settles, f"case {case.name}")
+        raise
+
+
 def _inputs(sc) -> tuple | None:
     """An open-loop experiment's inputs (u_L, u_P); None for a closed loop's (its controller sets them)."""
     return (sc.u_L, sc.u_P) if hasattr(sc, "u_L") else None
@@ -571,7 +597,7 @@ def cmd_compare(args) -> int:
     from diffbot_mj.runlog import streaming_log
 
     _route_mujoco_warnings()
-    sc = case_scenario(tgt, params) if tgt.name in analytic.CASES else tgt
+    sc = _case_scenario(tgt, params, physics, args.dt) if tgt.name in analytic.CASES else tgt
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco", args.max_memory_gb, f"compare {args.scenario} at dt = {args.dt:g} s")
     _check_steps(float(n) * (1 + _CONVERGE_RUNS), args.max_steps, f"compare {args.scenario} at dt = {args.dt:g} s "
@@ -856,6 +882,7 @@ def cmd_run_all(args) -> int:
         raise UsageError(f"--reference-csv: --only {' '.join(args.only)} runs no scenario, so there is no reference "
                          f"trajectory to write (allowed with: {', '.join(sorted(analytic.SCENARIOS))}; a case's "
                          "analytic steady states are in its metrics.json)")
+    _probe_run_all(args, params)              # first: the plan's case lengths need computable parameters
     _check_run_all_work(args, params)
     with OutputDir(args.out, overwrite=args.overwrite) as od:
         od.manifest.update(params=params.as_dict(), fast=args.fast,
@@ -901,6 +928,23 @@ def _run_all_plan(params: Params, fast: bool, only) -> list[tuple[str, float, in
             plan.append((f"closed loop {n}", CLOSED_LOOP_SCENARIOS[n].t_end if t is None else t, 1))
         plan.append(("closed loop square (real)", cls.FAST_T_END["square"] if fast else cls.REAL_T_END, 1))
     return plan
+
+
+def _probe_run_all(args, params: Params) -> None:
+    """The parameters the user changed, probed in each experiment run-all runs open loop (its geometry and
+    inputs; the analytic reference, then the MuJoCo robot): a value they cannot compute with is exit 2 before
+    anything runs (diffbot_mj.computable). Nothing runs for the preset."""
+    from diffbot_mj.run_all import MAIN_JOB_SCENARIOS
+
+    only = args.only
+    exps = [_case_scenario(analytic.get_case(c), params, "paper", DEFAULT_DT) for c in sorted(analytic.CASES)
+            if not only or c in only]
+    exps += [analytic.get_scenario(n) for n in MAIN_JOB_SCENARIOS if not only or n in only or "holds" in only]
+    for sc in exps:
+        what = f"run-all ({sc.name}): the analytic paper model at --dt {DEFAULT_DT:g}"
+        _check_computable(sc, params, "paper", probe_analytic(("paper",), DEFAULT_DT, _inputs(sc)), what)
+        _check_computable(sc, params, "paper", probe_mujoco(DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, "paper",
+                                                            _inputs(sc)), f"run-all ({sc.name}): the MuJoCo robot")
 
 
 def _check_run_all_work(args, params: Params) -> None:

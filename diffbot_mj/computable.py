@@ -11,7 +11,7 @@ that refuses a value also finds, by bisection of its logarithm between the prese
 and the given one, the range that computes with the other parameters as given.
 
 A probe is cheap (the analytic models over a few steps; the MuJoCo robot compiled, settled and stepped a few
-times, about 0.1 s); the bisection runs only on the way to an error (11 probes).
+times, about 0.1 s); the bisection runs only on the way to an error (13 probes).
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ __all__ = ["PROBE_STEPS", "probe_analytic", "probe_mujoco", "culprits", "computa
 
 #: steps of a probe run after settling: the motors' current rises in L / R = 25 ms, 25 steps of the default dt
 PROBE_STEPS = 25
-#: bisection steps of the log of a refused value: a factor 10^(600 / 2^10) = 3.9 over the doubles' whole range, 1.01 over six decades
-_BISECT = 10
+#: bisection steps of the log of a refused value: a factor 10^(600 / 2^12) = 1.4 over the doubles' whole range
+_BISECT = 12
 
 Probe = Callable[[Params], "str | None"]
 
@@ -196,9 +196,9 @@ def check_computable(p: Params, base: Params, explicit, probe: Probe, what: str)
         if probe(base) is not None:
             return                                      # the preset fails too: not the user's values
         shown = ", ".join(f"{n} = {getattr(p, n):g}" for n in changed)
-        raise UsageError(f"{what}: with {shown} {why}; together these values leave the range of numbers the "
-                         "model computes with (each alone computes): bring them nearer to the values 'diffbot params' "
-                         "lists")
+        raise UsageError(f"{what}: with {shown} {why}; these values leave the range of numbers the model computes "
+                         "with, and putting back the preset's value of any one of them does not help: bring them "
+                         "nearer to the values 'diffbot params' lists")
     fields = {f.name: f for f in _fields(Params)}
     parts = []
     for n in names:
