@@ -69,3 +69,21 @@ def missing(reason: str) -> None:
     if os.environ.get("CI"):
         pytest.fail(f"{reason} (CI runs scripts/setup.sh, which installs it: the install step is broken)")
     pytest.skip(reason)
+
+
+#: the outcome a hostile-input test records for each input it feeds the command (``record_property``)
+HOSTILE = "hostile input"
+OUTCOME = {0: "exit 0 (ran)", 1: "exit 1 (ran, a check failed, named)", 2: "exit 2 (refused, named)"}
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The hostile inputs of this run counted by outcome (every test that records :data:`HOSTILE`; with
+    xdist the reports carry the properties to the controller)."""
+    from collections import Counter
+
+    counts = Counter(v for key in ("passed", "failed") for rep in terminalreporter.stats.get(key, [])
+                     if getattr(rep, "when", None) == "call" for k, v in getattr(rep, "user_properties", ())
+                     if k == HOSTILE)
+    if counts:
+        terminalreporter.write_line(f"hostile inputs by outcome: {', '.join(f'{k}: {v}' for k, v in sorted(counts.items()))}"
+                                    f"; total {sum(counts.values())}")

@@ -24,6 +24,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from analytic.params import NUMBER_RE, PAPER, ParameterError, Params
+from conftest import HOSTILE, OUTCOME
 from diffbot_run import check_case, run_in_process, run_subprocess
 
 SIM = ["simulate", "--scenario", "fig9"]
@@ -98,6 +99,17 @@ CASES: list[tuple[list[str], int, str]] = [
     (["params", "--set", "g=-9.81"], 2, r"parameter g = -9.81 is outside its range"),
     (["params", "--set", "k_v=-1"], 2, r"parameter k_v = -1.0 is outside its range"),
     (["params", "--set", "m=0"], 2, r"parameter m = 0.0 is outside its range"),
+    # --- absurd but finite: where the model cannot compute with the value, named with the range that computes
+    # (every parameter at 1e-300, 1e300, a subnormal and -0.0: tests/test_trust_numbers.py)
+    (["run-all", "--only", "A", "--fast", "--set", "p_G=1e-300", "--out", "o"], 2,
+     r"case A: the analytic paper model at --dt 0.001: p_G = 1e-300 \(computable here: about p_G >= "),
+    (["run-all", "--only", "A", "--fast", "--set", "l_T=1e308", "--out", "o"], 2,
+     r"l_T = 1e\+308 m \(computable here: about l_T <= .*physically allowed any finite value m"),
+    (["run-all", "--only", "A", "--fast", "--set", "m=1e300", "--out", "o"], 2,
+     r"case A: m = 1e\+300 kg \(computable here: .*\): its run's length \(until the slowest mode settles\) cannot"),
+    (["compare", "--scenario", "A", "--set", "p_G=1e-300", "--out", "o"], 2, r"case A: .* p_G = 1e-300 \(computable"),
+    (["run-all", "--only", "fig9", "--fast", "--set", "J_T=1e300", "--out", "o"], 2,
+     r"run-all \(fig9\): the MuJoCo robot: J_T = 1e\+300 kg\*m\^2 \(computable here: about J_T <= "),
     # --- a value that the experiment fixes
     (SIM + ["--set", "l_L=0.2", "--out", "o"], 2, r"l_L = 0.2 conflicts with scenario fig9, which fixes l_L = 0.05"),
     (SIM + ["--set", "l_P=0.07", "--out", "o"], 2, r"l_P = 0.07 conflicts with scenario fig9"),
@@ -145,6 +157,8 @@ CASES: list[tuple[list[str], int, str]] = [
     (SIM + ["--out", ".."], 2, r"name a directory of its own"),
     (SIM + ["--out", "/"], 2, r"name a directory of its own"),
     (SIM + ["--out", "afile"], 2, r"--out afile: exists and is not a directory"),
+    (SIM + ["--out", "a", "--out", "b"], 2, r"--out is given twice \('a' and 'b'\); give it once"),
+    (["run-all", "--out", "a", "--out", "b"], 2, r"--out is given twice"),
     (SIM + ["--out", "afile/sub"], 2, r"its parent .*afile is not a directory"),
     (SIM + ["--out", "full"], 2, r"--out full: holds earlier results; pass --overwrite"),
     (SIM_MJ + ["--out", "full"], 2, r"holds earlier results"),
@@ -390,15 +404,17 @@ def _id(argv: list[str]) -> str:
 
 
 @pytest.mark.parametrize("case", CASES, ids=[_id(c[0]) for c in CASES])
-def test_bad_input_is_named_with_its_exit_code(case, tmp_path):
+def test_bad_input_is_named_with_its_exit_code(case, tmp_path, record_property):
     check_case(*case, tmp_path)
+    record_property(HOSTILE, OUTCOME[case[1]])
 
 
 @pytest.mark.parametrize("argv", IN_A_PROCESS, ids=[_id(a) for a in IN_A_PROCESS])
-def test_the_console_script_in_a_process_of_its_own_agrees(argv, tmp_path):
+def test_the_console_script_in_a_process_of_its_own_agrees(argv, tmp_path, record_property):
     (case,) = [c for c in CASES if c[0] == argv]            # the subset is made of table cases
     r = check_case(*case, tmp_path / "proc", run=run_subprocess)
     assert r == check_case(*case, tmp_path / "here")         # the same exit code, stdout and stderr
+    record_property(HOSTILE, OUTCOME[case[1]] + " as a process")
 
 
 def test_a_valid_value_runs_in_a_process_of_its_own(tmp_path):
@@ -473,7 +489,7 @@ def _oracle(name: str, text: str) -> bool:
 @settings(max_examples=GENERATED, derandomize=True, deadline=None, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(name=st.sampled_from([f for f in Params.__dataclass_fields__]), text=_VALUE_TEXT)
-def test_generated_set_values_follow_the_oracle(tmp_path_factory, name, text):
+def test_generated_set_values_follow_the_oracle(tmp_path_factory, record_property, name, text):
     if "\x00" in text:            # a NUL cannot be passed through execve; the OS refuses it before diffbot
         return
     cwd = tmp_path_factory.mktemp("gen")
@@ -484,3 +500,29 @@ def test_generated_set_values_follow_the_oracle(tmp_path_factory, name, text):
     if want == 2:
         assert re.search(rf"parameters? .*\b{name}\b|--set", r.stderr), r.stderr
     assert list(cwd.iterdir()) == []
+    record_property(HOSTILE, OUTCOME[want] + " generated")
+
+
+#: the hostile inputs of the other files that feed the command bad input (each records its outcome too)
+OTHER_FILES = {
+    "test_trust_numbers": lambda m: len(m.CASES),
+    "test_trust_inputs": lambda m: (len(m.test_refused_before_anything_runs.pytestmark[0].args[1])
+                                    + m.test_generated_toml_is_read_or_refused_naming_the_file
+                                    ._hypothesis_internal_use_settings.max_examples),
+}
+
+
+def test_the_hostile_inputs_number_past_500():
+    """The inputs of this file and of the other hostile files, counted from their tables (each test records its
+    outcome; the run's summary line prints them by outcome: conftest.pytest_terminal_summary)."""
+    import collections
+    import importlib
+
+    here = collections.Counter(OUTCOME[c] for _, c, _ in CASES)
+    here["generated --set values"] = GENERATED
+    here["as a process of its own"] = len(IN_A_PROCESS)
+    others = {name: count(importlib.import_module(name)) for name, count in OTHER_FILES.items()}
+    total = sum(here.values()) + sum(others.values())
+    print(f"hostile inputs: {dict(here)}, {others}; total {total}")
+    assert total > 500, (here, others)
+

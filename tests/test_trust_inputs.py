@@ -19,6 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from analytic.params import names
+from conftest import HOSTILE, OUTCOME
 from diffbot_mj.cli import main
 
 DIFFBOT = str(Path(sys.executable).with_name("diffbot"))
@@ -62,7 +63,7 @@ def _err(capsys) -> str:
     (["compare", "--scenario", "fig10", "--set", "l_K=-1e300"], "l_K = -1e+300: the robot's masses and inertias"),
     (["simulate", "--scenario", "fig10", "--model", "mujoco", "--set", "l_T=1e300"], "l_T = 1e+300 m (computable here"),
 ])
-def test_refused_before_anything_runs(tmp_path, capsys, monkeypatch, argv, says):
+def test_refused_before_anything_runs(tmp_path, capsys, monkeypatch, record_property, argv, says):
     (tmp_path / "a.toml").write_text("R = 2\n")
     (tmp_path / "b.toml").write_text("R = 3\n")
     monkeypatch.chdir(tmp_path)
@@ -70,6 +71,7 @@ def test_refused_before_anything_runs(tmp_path, capsys, monkeypatch, argv, says)
     err = _err(capsys)
     assert rc == 2 and says in err and "internal error" not in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.toml", "b.toml"]
+    record_property(HOSTILE, OUTCOME[2])
 
 
 def test_a_bad_mujoco_gl_is_named(tmp_path, monkeypatch, capsys):
@@ -176,7 +178,7 @@ OUTCOMES: dict[str, int] = {}
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=toml_files())
-def test_generated_toml_is_read_or_refused_naming_the_file(tmp_path, capsys, data):
+def test_generated_toml_is_read_or_refused_naming_the_file(tmp_path, capsys, record_property, data):
     f = tmp_path / "gen.toml"
     f.write_bytes(data)
     rc = main(["params", "--params", str(f)])
@@ -189,6 +191,7 @@ def test_generated_toml_is_read_or_refused_naming_the_file(tmp_path, capsys, dat
     else:
         assert out.out.startswith("R ")
         OUTCOMES["read"] = OUTCOMES.get("read", 0) + 1
+    record_property(HOSTILE, OUTCOME[rc] + " generated")
 
 
 def test_generated_toml_outcomes_are_both_kinds():

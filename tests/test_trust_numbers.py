@@ -16,6 +16,7 @@ from dataclasses import fields
 import pytest
 
 from analytic.params import PAPER, Params
+from conftest import HOSTILE, OUTCOME
 from diffbot_run import run_in_process
 
 #: the absurd but finite values of every parameter: tiny, huge, a subnormal, negative zero; and the negative
@@ -40,7 +41,7 @@ def test_the_case_list_covers_every_parameter():
 
 
 @pytest.mark.parametrize("name,value", CASES, ids=[f"{n}={v}" for n, v in CASES])
-def test_an_absurd_value_is_refused_by_name_or_runs(tmp_path, name, value):
+def test_an_absurd_value_is_refused_by_name_or_runs(tmp_path, record_property, name, value):
     r = run_in_process(RUN[:-2] + ["--set", f"{name}={value}"] + RUN[-2:], tmp_path)
     assert "Traceback" not in r.stderr and "internal error" not in r.stderr, r.stderr
     assert r.returncode in (0, 1, 2), r
@@ -54,6 +55,7 @@ def test_an_absurd_value_is_refused_by_name_or_runs(tmp_path, name, value):
     elif r.returncode == 1:
         first = _first_failure(r.stderr)
         assert not first.startswith(BROKEN), f"{name}={value}: a run whose numbers broke is exit 1: {first}"
+    record_property(HOSTILE, OUTCOME[r.returncode])
 
 
 @pytest.mark.parametrize("argv,says", [
@@ -65,11 +67,12 @@ def test_an_absurd_value_is_refused_by_name_or_runs(tmp_path, name, value):
     (["--physics", "real", "--set", "h_T=1e300"],
      r"--physics real\): h_T = 1e\+300 m \(computable here: about h_T <= \S+ m"),
 ])
-def test_the_named_inputs(tmp_path, argv, says):
+def test_the_named_inputs(tmp_path, record_property, argv, says):
     # the robot of real parts at its contact law needs the default dt (at 20 ms the preset itself chatters)
     run = [a for a in RUN if a not in ("--dt", "0.02")] if "real" in argv else RUN
     r = run_in_process(run + argv, tmp_path)
     assert r.returncode == 2 and re.search(says, r.stderr), r.stderr
+    record_property(HOSTILE, OUTCOME[2])
 
 
 def test_the_range_found_computes_and_a_value_beyond_it_does_not():
