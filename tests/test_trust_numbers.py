@@ -101,6 +101,8 @@ def test_values_that_each_break_the_numbers_are_named_together(tmp_path):
     # the limit: the bisection of log K from the preset's 0.1 to 1e4 in 12 halvings, within 10^(5 / 4096)
     assert 1e3 * 10 ** (-5 / 4096) <= computable_limit(PAPER.replace(K=1e4), PAPER, "K", probe) < 1e3
     check_computable(PAPER.replace(R=999.0), PAPER, ["R"], probe, "a test")                # computes: nothing raised
+    # a probe the preset fails too (the run's dt, not the user's values): left to the run's own checks
+    check_computable(PAPER.replace(R=1e4), PAPER, ["R"], lambda p: "fails whatever the values", "a test")
 
 
 # ---------------------------------------------------------------------------- up-front estimates
