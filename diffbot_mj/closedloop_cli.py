@@ -68,6 +68,10 @@ def _prepare(args, cli):
     params = cli._resolve(args)
     p = sc.params(params)
     cli._check_dt(args.dt, sc.t_end)
+    # the controller is designed on the paper model: a value it cannot compute with is named before the design
+    model = "rigid" if getattr(args, "model", "paper") == "rigid" else "paper"
+    cli._check_computable(sc, params, cli._physics(args), cli.probe_analytic((model,), args.dt),
+                          f"the analytic {model} model at --dt {args.dt:g}")
     try:
         check_sample_period(p.T_s, args.dt)
     except ValueError as e:

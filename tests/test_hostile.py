@@ -108,6 +108,8 @@ CASES: list[tuple[list[str], int, str]] = [
     (["run-all", "--only", "A", "--fast", "--set", "m=1e300", "--out", "o"], 2,
      r"case A: m = 1e\+300 kg \(computable here: .*\): its run's length \(until the slowest mode settles\) cannot"),
     (["compare", "--scenario", "A", "--set", "p_G=1e-300", "--out", "o"], 2, r"case A: .* p_G = 1e-300 \(computable"),
+    (["simulate", "--scenario", "square", "--set", "k_v=1e300", "--out", "o"], 2,
+     r"the analytic paper model at --dt 0.001: k_v = 1e\+300 kg/s \(computable here: about k_v <= "),
     (["run-all", "--only", "fig9", "--fast", "--set", "J_T=1e300", "--out", "o"], 2,
      r"run-all \(fig9\): the MuJoCo robot: J_T = 1e\+300 kg\*m\^2 \(computable here: about J_T <= "),
     # --- a value that the experiment fixes
