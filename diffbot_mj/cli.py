@@ -399,7 +399,19 @@ def cmd_steady_state(args) -> int:
     check_overrides(f"case {case.name}", case.fixed(), _explicit(args))
     check_used(_explicit(args), f"the analytic {args.model} model")
     _check_open_loop_use(_explicit(args), f"steady-state --case {case.name}", law=False)
-    p = case.params(_resolve(args))
+    params = _resolve(args)
+
+    def steady(q: Params) -> str | None:
+        try:
+            bad = [k for k, v in analytic.steady_state(q, case.u_L, case.u_P, model=args.model).items()
+                   if not math.isfinite(v)]
+        except (ArithmeticError, ValueError, RuntimeError, analytic.ModelError) as e:   # the rigid solver's
+            return f"the {args.model} model's steady state cannot be computed ({type(e).__name__}: {e})"
+        return f"the {args.model} model's steady state is not finite ({', '.join(bad)})" if bad else None
+
+    # a value the steady state cannot be computed with is named, with the range that computes (exit 2)
+    _check_computable(case, params, "paper", steady, f"steady-state --case {case.name}")
+    p = case.params(params)
     ss = analytic.steady_state(p, case.u_L, case.u_P, model=args.model)
     bad = {k: f"not finite ({v!r}): the parameters leave the model's range of numbers"
            for k, v in ss.items() if not math.isfinite(v)}

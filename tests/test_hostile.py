@@ -381,9 +381,13 @@ CASES: list[tuple[list[str], int, str]] = [
     # --- a run whose physics check fails: ran, and the check failed (exit 1); mu = 1 slips in the paper's world
     (SIM_MJ + ["--set", "mu=1", "--dt", "0.01", "--no-log", "--out", "o"], 1,
      r"check failed: simulate fig9: \d+ check\(s\) failed .*the first: "),
-    # --- results that are not finite: ran, and the check failed (exit 1)
-    (["steady-state", "--case", "B", "--set", "U_0=1e308", "--json"], 1, r"check failed: steady state: i_L not finite"),
-    (["steady-state", "--case", "A", "--set", "U_0=1e308"], 1, r"not finite"),
+    # --- a steady state that is not finite: the parameter named with the range whose steady state is
+    (["steady-state", "--case", "B", "--set", "U_0=1e308", "--json"], 2,
+     r"steady-state --case B: U_0 = 1e\+308 V \(computable here: about U_0 <= \S+ V, .*\): the paper model's steady "
+     r"state is not finite \(i_L, "),
+    (["steady-state", "--case", "A", "--set", "U_0=1e308"], 2, r"U_0 = 1e\+308 V .*steady state is not finite"),
+    (["steady-state", "--case", "A", "--model", "rigid", "--set", "U_0=1e308"], 2,
+     r"the rigid model's steady state (is not finite|cannot be computed)"),
 ]
 
 #: the cases that also run as the real console script: argparse's usage error, a --params file, a
@@ -507,7 +511,7 @@ def test_generated_set_values_follow_the_oracle(tmp_path_factory, record_propert
 
 #: the hostile inputs of the other files that feed the command bad input (each records its outcome too)
 OTHER_FILES = {
-    "test_trust_numbers": lambda m: len(m.CASES),
+    "test_trust_numbers": lambda m: 3 * len(m.CASES),           # simulate, and both models' steady state
     "test_trust_inputs": lambda m: (len(m.test_refused_before_anything_runs.pytestmark[0].args[1])
                                     + m.test_generated_toml_is_read_or_refused_naming_the_file
                                     ._hypothesis_internal_use_settings.max_examples),

@@ -58,6 +58,23 @@ def test_an_absurd_value_is_refused_by_name_or_runs(tmp_path, record_property, n
     record_property(HOSTILE, OUTCOME[r.returncode])
 
 
+def test_every_absurd_value_in_a_steady_state_is_refused_by_name_or_finite(tmp_path, record_property):
+    """The same values in both analytic models' steady state of case C (the CoG ahead of the axle: the rigid
+    model's own terms): exit 2 naming the parameter, or 0 with finite values (the rigid model's solver used to
+    end U_0 = 1e308 in 'internal error'). One loop: 240 inputs, about 3 s of CPU."""
+    for model in ("paper", "rigid"):
+        for name, value in CASES:
+            r = run_in_process(["steady-state", "--case", "C", "--model", model, "--set", f"{name}={value}", "--json"],
+                               tmp_path)
+            what = f"{model} {name}={value}: exit {r.returncode}: {r.stderr[-400:]}"
+            assert r.returncode in (0, 2) and "internal error" not in r.stderr and "Traceback" not in r.stderr, what
+            if r.returncode == 2:
+                assert re.search(rf"\b{name}\b", r.stderr), what
+            else:
+                assert "null" not in r.stdout and "errors" not in r.stdout, what
+            record_property(HOSTILE, OUTCOME[r.returncode])
+
+
 @pytest.mark.parametrize("argv,says", [
     # the issue's inputs: each one used to be exit 1 (a check failed) or MuJoCo's own text
     (["--set", "m=1e300"], r"m = 1e\+300 kg \(computable here: about m <= \d\S* kg.*MuJoCo warns mjWARN_INERTIA"),
