@@ -150,3 +150,12 @@ def test_run_all_estimates_its_plan_under_v(tmp_path):
     fast = run_in_process(["-v", "run-all", "--fast", "--only", "fig9", "--max-steps", "1e5", "--max-memory-gb",
                            "0.5", "--out", "o"], tmp_path)
     assert fast.returncode == 2 and "estimated 0.602 GB of memory (the longest run's 2,001 samples" in fast.stderr
+
+
+def test_an_integer_of_400_digits_in_a_parameter_file_is_named(tmp_path, record_property):
+    """tomllib reads it as a Python int; float() of it overflows (it was 'internal error')."""
+    (tmp_path / "big.toml").write_text("R = " + "1" * 400 + "\n")
+    r = run_in_process(["params", "--params", "big.toml"], tmp_path)
+    assert r.returncode == 2 and "--params big.toml: parameter R = an integer of about 400 digits is not finite" \
+        in r.stderr, r
+    record_property(HOSTILE, OUTCOME[2])
