@@ -28,8 +28,10 @@ from analytic.scenarios import CLOSED_LOOP_SCENARIOS, IDENTIFICATION_SCENARIOS, 
 from analytic.trajectory import csv_stride
 
 from .budget import (BASE_BYTES as _BASE_BYTES, DEFAULT_MAX_MEMORY_GB, DEFAULT_MAX_STEPS, STEPS_PER_S,
-                     add_limit_args as _limit_args, add_memory_arg, check_memory, check_params_file, check_recover,
+                     add_limit_args as _limit_args, add_memory_arg, check_info, check_memory, check_params_file,
+                     check_recover,
                      check_steps as _check_steps)
+from .computable import probe_analytic, probe_mujoco
 from .errors import regular_input
 from .errors import CheckFailed, DiffbotError, Interrupted, UsageError
 from .outdir import OutputDir, json_safe, signals_raise, write_atomic
@@ -250,6 +252,51 @@ def _preflight_numbers(args, sc, params: Params) -> None:
         raise UsageError(f"with {named} the analytic model's steady state at full duty is not finite ("
                          + ", ".join(f"{k} = {v!r}" for k, v in bad.items()) + "): the parameters leave the range "
                          "of numbers a run can hold (see 'diffbot params' for the defaults)")
+    model = "rigid" if getattr(args, "model", "paper") == "rigid" else "paper"
+    _check_computable(sc, params, _physics(args), probe_analytic((model,), args.dt, _inputs(sc)),
+                      f"the analytic {model} model at --dt {args.dt:g}")
+
+
+def _case_scenario(case, params: Params, physics: str, dt: float):
+    """A steady-state case's run (its length from the model's slowest time constant); parameters whose time
+    constants cannot be computed are probed, and named (exit 2)."""
+    from diffbot_mj.comparison import case_scenario
+
+    try:
+        return case_scenario(case, params)
+    except (ArithmeticError, ValueError):
+        from analytic.inputs import Constant
+        from analytic.scenarios import Scenario
+
+        sc = Scenario(f"case{case.name}", Constant(case.u_L), Constant(case.u_P), 1.0, l_L=case.l_L, l_P=case.l_P)
+        _check_computable(sc, params, physics, probe_analytic(("paper",), dt, _inputs(sc)),
+                          f"case {case.name}: the analytic paper model at --dt {dt:g}")
+
+        def settles(p: Params) -> str | None:
+            try:
+                t = case_scenario(case, p).t_end
+            except (ArithmeticError, ValueError) as e:
+                return f"its run's length (until the slowest mode settles) cannot be computed ({type(e).__name__}: {e})"
+            return None if math.isfinite(t) else f"its run's length is {t!r} s"
+
+        _check_computable(sc, params, physics, settles, f"case {case.name}")
+        raise
+
+
+def _inputs(sc) -> tuple | None:
+    """An open-loop experiment's inputs (u_L, u_P); None for a closed loop's (its controller sets them)."""
+    return (sc.u_L, sc.u_P) if hasattr(sc, "u_L") else None
+
+
+def _check_computable(sc, params: Params, physics: str, probe, what: str) -> None:
+    """The parameters the user changed from the preset, probed where they run (diffbot_mj.computable)."""
+    from analytic.limits import base_params
+
+    from .computable import check_computable
+
+    base = base_params(physics)
+    changed = [f for f in Params.__dataclass_fields__ if getattr(params, f) != getattr(base, f)]
+    check_computable(sc.params(params), sc.params(base), changed, probe, what)
 
 
 def _preflight_mujoco(sc, params: Params, dt: float, integrator: str, motor: str, physics: str = "paper") -> None:
@@ -260,12 +307,24 @@ def _preflight_mujoco(sc, params: Params, dt: float, integrator: str, motor: str
 
     from diffbot_mj import build_model
 
-    try:
-        build_model(sc.params(params), dt=dt, integrator=integrator, motor=motor, physics=physics)
-    except (ValueError, mujoco.FatalError) as e:
-        msg = str(e).replace("Error: engine error: ", "")
-        raise UsageError(f"the MuJoCo robot cannot be built for these settings (--dt {dt:g}, --integrator "
-                         f"{integrator}, --motor {motor}, --physics {physics}): {msg}") from None
+    settings = f"--dt {dt:g}, --integrator {integrator}, --motor {motor}, --physics {physics}"
+    import warnings
+
+    with warnings.catch_warnings(record=True) as compiler_said:
+        warnings.simplefilter("always")
+        try:
+            build_model(sc.params(params), dt=dt, integrator=integrator, motor=motor, physics=physics)
+        except (ValueError, mujoco.FatalError) as e:
+            msg = str(e).replace("Error: engine error: ", "")
+        else:
+            msg = None
+    # a value the user set that the robot cannot be computed with is named, with the range that computes
+    _check_computable(sc, params, physics, probe_mujoco(dt, integrator, motor, physics, _inputs(sc)),
+                      f"the MuJoCo robot ({settings})")
+    for w in compiler_said:
+        log.warning("MuJoCo's compiler: %s", w.message)
+    if msg is not None:
+        raise UsageError(f"the MuJoCo robot cannot be built for these settings ({settings}): {msg}") from None
 
 
 def _finite_check(tr, columns, what: str) -> None:
@@ -340,7 +399,19 @@ def cmd_steady_state(args) -> int:
     check_overrides(f"case {case.name}", case.fixed(), _explicit(args))
     check_used(_explicit(args), f"the analytic {args.model} model")
     _check_open_loop_use(_explicit(args), f"steady-state --case {case.name}", law=False)
-    p = case.params(_resolve(args))
+    params = _resolve(args)
+
+    def steady(q: Params) -> str | None:
+        try:
+            bad = [k for k, v in analytic.steady_state(q, case.u_L, case.u_P, model=args.model).items()
+                   if not math.isfinite(v)]
+        except (ArithmeticError, ValueError, RuntimeError, analytic.ModelError) as e:   # the rigid solver's
+            return f"the {args.model} model's steady state cannot be computed ({type(e).__name__}: {e})"
+        return f"the {args.model} model's steady state is not finite ({', '.join(bad)})" if bad else None
+
+    # a value the steady state cannot be computed with is named, with the range that computes (exit 2)
+    _check_computable(case, params, "paper", steady, f"steady-state --case {case.name}")
+    p = case.params(params)
     ss = analytic.steady_state(p, case.u_L, case.u_P, model=args.model)
     bad = {k: f"not finite ({v!r}): the parameters leave the model's range of numbers"
            for k, v in ss.items() if not math.isfinite(v)}
@@ -540,7 +611,7 @@ def cmd_compare(args) -> int:
     from diffbot_mj.runlog import streaming_log
 
     _route_mujoco_warnings()
-    sc = case_scenario(tgt, params) if tgt.name in analytic.CASES else tgt
+    sc = _case_scenario(tgt, params, physics, args.dt) if tgt.name in analytic.CASES else tgt
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco", args.max_memory_gb, f"compare {args.scenario} at dt = {args.dt:g} s")
     _check_steps(float(n) * (1 + _CONVERGE_RUNS), args.max_steps, f"compare {args.scenario} at dt = {args.dt:g} s "
@@ -649,6 +720,7 @@ def cmd_info(args) -> int:
     from diffbot_mj.mcaplog.info import format_info, log_info
     from diffbot_mj.mcaplog.layout import LAYOUT_FILE, layout_for_log
 
+    check_info(regular_input(args.file, "FILE", "a run's .mcap, e.g. OUT/run.mcap"), args.max_memory_gb)
     info = log_info(args.file)        # UsageError (exit 2) naming a missing, unreadable or cut file
     layout = None
     if args.layout is not None:
@@ -832,6 +904,8 @@ def cmd_run_all(args) -> int:
         raise UsageError(f"--reference-csv: --only {' '.join(args.only)} runs no scenario, so there is no reference "
                          f"trajectory to write (allowed with: {', '.join(sorted(analytic.SCENARIOS))}; a case's "
                          "analytic steady states are in its metrics.json)")
+    _probe_run_all(args, params)              # first: the plan's case lengths need computable parameters
+    _check_run_all_work(args, params)
     with OutputDir(args.out, overwrite=args.overwrite) as od:
         od.manifest.update(params=params.as_dict(), fast=args.fast,
                            seeds={"note": "deterministic: no random numbers are drawn"})
@@ -841,6 +915,76 @@ def cmd_run_all(args) -> int:
         if rc:
             raise CheckFailed("run-all: checks failed (listed above and in summary.json)")
     return 0
+
+
+def _run_all_plan(params: Params, fast: bool, only) -> list[tuple[str, float, int]]:
+    """The main job's MuJoCo runs, section by section: (what, simulated seconds of one run, how many runs).
+
+    Read from the constants the sections run with (durations, the convergence reruns of a first event, the
+    validity map's grid, the contact stiffnesses of the three-way verdicts); Drake's runs are not MuJoCo steps.
+    """
+    from diffbot_mj import closedloop_section as cls
+    from diffbot_mj import holds
+    from diffbot_mj.comparison import case_scenario
+    from diffbot_mj.run_all import FAST_T_END, MAIN_JOB_SCENARIOS
+    from diffbot_mj.verdicts import STIFFNESS_SCALES
+
+    plan = []
+    for c in sorted(analytic.CASES):
+        if not only or c in only:
+            plan.append((f"case {c}", 8.0 if fast else case_scenario(analytic.get_case(c), params).t_end,
+                         1 + _CONVERGE_RUNS))
+    for n in MAIN_JOB_SCENARIOS:
+        if not only or n in only:
+            plan.append((n, FAST_T_END[n] if fast else analytic.get_scenario(n).t_end, 1 + _CONVERGE_RUNS))
+    if not only or "holds" in only:
+        for n in ("fig9", "C"):
+            plan.append((f"holds {n} (real)", 1.0 if fast else holds.REAL_T_END[n], 1))
+        plan.append(("holds: convergence verdicts", 0.3 if fast else holds.VERDICT_T_END, 2 * (1 + _CONVERGE_RUNS)))
+        plan.append(("holds: three-way verdicts", holds.THREE_WAY_T_END, 2 * (1 + _CONVERGE_RUNS + len(STIFFNESS_SCALES))))
+        grid = math.prod(len(v) for v in holds.MAP_GRID.values())
+        plan.append(("holds: validity map", 2.0 if fast else analytic.get_scenario("fig9").t_end, grid))
+    if not only or "closed-loop" in only:
+        for n in ("step_v", "step_w", "square"):
+            t = cls.FAST_T_END[n] if fast else cls.T_END[n]
+            plan.append((f"closed loop {n}", CLOSED_LOOP_SCENARIOS[n].t_end if t is None else t, 1))
+        plan.append(("closed loop square (real)", cls.FAST_T_END["square"] if fast else cls.REAL_T_END, 1))
+    return plan
+
+
+def _probe_run_all(args, params: Params) -> None:
+    """The parameters the user changed, probed in each experiment run-all runs open loop (its geometry and
+    inputs; the analytic reference, then the MuJoCo robot): a value they cannot compute with is exit 2 before
+    anything runs (diffbot_mj.computable). Nothing runs for the preset."""
+    from diffbot_mj.run_all import MAIN_JOB_SCENARIOS
+
+    only = args.only
+    exps = [_case_scenario(analytic.get_case(c), params, "paper", DEFAULT_DT) for c in sorted(analytic.CASES)
+            if not only or c in only]
+    exps += [analytic.get_scenario(n) for n in MAIN_JOB_SCENARIOS if not only or n in only or "holds" in only]
+    for sc in exps:
+        what = f"run-all ({sc.name}): the analytic paper model at --dt {DEFAULT_DT:g}"
+        _check_computable(sc, params, "paper", probe_analytic(("paper",), DEFAULT_DT, _inputs(sc)), what)
+        _check_computable(sc, params, "paper", probe_mujoco(DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, "paper",
+                                                            _inputs(sc)), f"run-all ({sc.name}): the MuJoCo robot")
+
+
+def _check_run_all_work(args, params: Params) -> None:
+    """run-all's MuJoCo steps and memory, estimated from its plan before anything runs (exit 2 beyond the limits;
+    with -v, the estimate)."""
+    plan = _run_all_plan(params, args.fast, args.only)
+    steps = sum(round(t / DEFAULT_DT) * k for _, t, k in plan)
+    what = f"run-all{' --fast' if args.fast else ''}" + "".join(f" --only {o}" for o in args.only)
+    log.debug("%s: %s", what, ", ".join(f"{w} {t:g} s x {k}" for w, t, k in plan))
+    _check_steps(float(steps), args.max_steps, f"{what} ({len(plan)} run group(s) at dt = {DEFAULT_DT:g} s; the convergence reruns counted at full length, so an upper bound)",
+                 "run fewer experiments (--only) or --fast")
+    longest = max((t for _, t, _ in plan), default=0.0)
+    n = round(longest / DEFAULT_DT) + 1
+    # one run's samples are held at a time; the render worker is an interpreter of its own
+    check_memory(2 * _BASE_BYTES + n * _BYTES_PER_SAMPLE["mujoco"], args.max_memory_gb, what,
+                 f"the longest run's {n:,} samples x {_BYTES_PER_SAMPLE['mujoco'] / 1e3:.1f} kB, plus "
+                 f"{_BASE_BYTES / 1e9:.1f} GB each for this process and its render worker",
+                 "run fewer experiments (--only) or --fast")
 
 
 # ---------------------------------------------------------------------------- parser
@@ -971,6 +1115,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", metavar="FILE.mcap", help="a run's MCAP log")
     p.add_argument("--layout", default=None, metavar="PATH.json",
                    help="also write the Foxglove layout built from this log's channels to PATH.json")
+    add_memory_arg(p)
     p.set_defaults(fn=cmd_info)
 
     p = sub.add_parser("sweep", help="rollouts of a scenario over a parameter grid (native plugin; threads or Ray)")
@@ -1029,6 +1174,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write each scenario's trajectory_rigid.csv and trajectory_paper.csv (the analytic "
                         "models on trajectory.csv's rows, 14 digits); default: only in run.mcap (/rigid/state, "
                         "/paper/state) at the same rate, as float32 (7 digits)")
+    _limit_args(p)
     _params_args(p)
     p.set_defaults(fn=cmd_run_all)
 

@@ -24,6 +24,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from analytic.params import NUMBER_RE, PAPER, ParameterError, Params
+from conftest import HOSTILE, OUTCOME
 from diffbot_run import check_case, run_in_process, run_subprocess
 
 SIM = ["simulate", "--scenario", "fig9"]
@@ -98,6 +99,19 @@ CASES: list[tuple[list[str], int, str]] = [
     (["params", "--set", "g=-9.81"], 2, r"parameter g = -9.81 is outside its range"),
     (["params", "--set", "k_v=-1"], 2, r"parameter k_v = -1.0 is outside its range"),
     (["params", "--set", "m=0"], 2, r"parameter m = 0.0 is outside its range"),
+    # --- absurd but finite: where the model cannot compute with the value, named with the range that computes
+    # (every parameter at 1e-300, 1e300, a subnormal and -0.0: tests/test_trust_numbers.py)
+    (["run-all", "--only", "A", "--fast", "--set", "p_G=1e-300", "--out", "o"], 2,
+     r"case A: the analytic paper model at --dt 0.001: p_G = 1e-300 \(computable here: about p_G >= "),
+    (["run-all", "--only", "A", "--fast", "--set", "l_T=1e308", "--out", "o"], 2,
+     r"l_T = 1e\+308 m \(computable here: about l_T <= .*physically allowed any finite value m"),
+    (["run-all", "--only", "A", "--fast", "--set", "m=1e300", "--out", "o"], 2,
+     r"case A: m = 1e\+300 kg \(computable here: .*\): its run's length \(until the slowest mode settles\) cannot"),
+    (["compare", "--scenario", "A", "--set", "p_G=1e-300", "--out", "o"], 2, r"case A: .* p_G = 1e-300 \(computable"),
+    (["simulate", "--scenario", "square", "--set", "k_v=1e300", "--out", "o"], 2,
+     r"the analytic paper model at --dt 0.001: k_v = 1e\+300 kg/s \(computable here: about k_v <= "),
+    (["run-all", "--only", "fig9", "--fast", "--set", "J_T=1e300", "--out", "o"], 2,
+     r"run-all \(fig9\): the MuJoCo robot: J_T = 1e\+300 kg\*m\^2 \(computable here: about J_T <= "),
     # --- a value that the experiment fixes
     (SIM + ["--set", "l_L=0.2", "--out", "o"], 2, r"l_L = 0.2 conflicts with scenario fig9, which fixes l_L = 0.05"),
     (SIM + ["--set", "l_P=0.07", "--out", "o"], 2, r"l_P = 0.07 conflicts with scenario fig9"),
@@ -145,6 +159,8 @@ CASES: list[tuple[list[str], int, str]] = [
     (SIM + ["--out", ".."], 2, r"name a directory of its own"),
     (SIM + ["--out", "/"], 2, r"name a directory of its own"),
     (SIM + ["--out", "afile"], 2, r"--out afile: exists and is not a directory"),
+    (SIM + ["--out", "a", "--out", "b"], 2, r"--out is given twice \('a' and 'b'\); give it once"),
+    (["run-all", "--out", "a", "--out", "b"], 2, r"--out is given twice"),
     (SIM + ["--out", "afile/sub"], 2, r"its parent .*afile is not a directory"),
     (SIM + ["--out", "full"], 2, r"--out full: holds earlier results; pass --overwrite"),
     (SIM_MJ + ["--out", "full"], 2, r"holds earlier results"),
@@ -313,6 +329,19 @@ CASES: list[tuple[list[str], int, str]] = [
     (SWP0 + ["--max-steps", "100", "--out", "o"], 2, r"sweep of 2 point\(s\) x 20,000 steps .* over --max-steps 100"),
     (SWP0 + ["--max-memory-gb", "0", "--out", "o"], 2, r"--max-memory-gb = 0.0: must be a finite number > 0"),
     (SWP0 + ["--max-memory-gb", "1e-6", "--out", "o"], 2, r"GB of memory .* over --max-memory-gb 1e-06"),
+    (["run-all", "--max-steps", "1e3", "--out", "o"], 2,
+     r"run-all \(16 run group\(s\) at dt = 0.001 s; .*\): estimated 2.\d+e\+06 MuJoCo steps, .* over --max-steps 1e\+03"),
+    (["run-all", "--fast", "--only", "fig9", "--max-steps", "1e4", "--out", "o"], 2,
+     r"run-all --fast --only fig9 \(1 run group\(s\) .*\): estimated 1.2e\+04 MuJoCo steps"),
+    (["run-all", "--max-steps", "-1", "--out", "o"], 2, r"--max-steps = -1.0: must be a finite number of steps > 0"),
+    (["run-all", "--only", "A", "--max-memory-gb", "0.5", "--out", "o"], 2,
+     r"run-all --only A: estimated 0.6\d* GB of memory \(the longest run's .* samples x 1.1 kB, plus 0.3 GB each for "
+     r"this process and its render worker\); over --max-memory-gb 0.5"),
+    (["run-all", "--max-memory-gb", "nan", "--out", "o"], 2, r"--max-memory-gb = nan: must be a finite number > 0"),
+    (["info", "notmcap.mcap", "--max-memory-gb", "1e-9"], 2,
+     r"info of FILE 'notmcap.mcap': estimated 0.125 GB of memory \(25 bytes x 5.5 \(the reader's buffers\), plus "
+     r"0.125 GB\); over --max-memory-gb 1e-09"),
+    (["info", "notmcap.mcap", "--max-memory-gb", "0"], 2, r"--max-memory-gb = 0.0: must be a finite number > 0"),
     # --- parameters the run would ignore: T_s outside the closed loop (the contact law's: every robot of real
     # parts runs the law, and --physics paper refuses them with the real-only parameters)
     (SIM + ["--set", "T_s=0.05", "--out", "o"], 2, r"T_s is the controller's sample period, used by the closed-loop "
@@ -337,11 +366,28 @@ CASES: list[tuple[list[str], int, str]] = [
      r"--noise -5.0: the noise level as a fraction of each signal's peak, in \(0, 1\)"),
     (["identify", "--log", "afile", "--free", "R", "--fisher", "--noise", "nan", "--out", "o"], 2,
      r"--noise nan: the noise level"),
-    # --- results that are not finite: ran, and the check failed (exit 1)
-    (SIM + ["--set", "U_0=1e100", "--dt", "0.1", "--no-log", "--out", "o"], 1,
-     r"check failed: .*paper model: i_L is not finite"),
-    (["steady-state", "--case", "B", "--set", "U_0=1e308", "--json"], 1, r"check failed: steady state: i_L not finite"),
-    (["steady-state", "--case", "A", "--set", "U_0=1e308"], 1, r"not finite"),
+    # --- a value the model cannot compute with (its first steps probed before anything runs): bad input, named
+    # with the range that computes
+    (SIM + ["--set", "U_0=1e100", "--dt", "0.1", "--no-log", "--out", "o"], 2,
+     r"the analytic paper model at --dt 0.1: U_0 = 1e\+100 V \(computable here: about U_0 <= \d.*e\+\d+ V, found by "
+     r"this probe with the other parameters as given; physically allowed > 0 V, the preset's 10\): the paper model's "
+     r"i_L, .* are not finite"),
+    (SIM_MJ + ["--set", "m=1e300", "--dt", "0.01", "--out", "o"], 2,
+     r"the MuJoCo robot \(--dt 0.01, .*\): m = 1e\+300 kg \(computable here: about m <= .* kg, .*physically allowed "
+     r"> 0 kg, the preset's 1.25\): MuJoCo warns mjWARN_INERTIA"),
+    (SIM_MJ + ["--set", "r=1e-30", "--out", "o"], 2,
+     r"r = 1e-30 m \(computable here: about r >= .* m, .*\): the MuJoCo robot cannot be built \(mass and inertia of "
+     r"moving bodies must be larger than mjMINVAL"),
+    # --- a run whose physics check fails: ran, and the check failed (exit 1); mu = 1 slips in the paper's world
+    (SIM_MJ + ["--set", "mu=1", "--dt", "0.01", "--no-log", "--out", "o"], 1,
+     r"check failed: simulate fig9: \d+ check\(s\) failed .*the first: "),
+    # --- a steady state that is not finite: the parameter named with the range whose steady state is
+    (["steady-state", "--case", "B", "--set", "U_0=1e308", "--json"], 2,
+     r"steady-state --case B: U_0 = 1e\+308 V \(computable here: about U_0 <= \S+ V, .*\): the paper model's steady "
+     r"state is not finite \(i_L, "),
+    (["steady-state", "--case", "A", "--set", "U_0=1e308"], 2, r"U_0 = 1e\+308 V .*steady state is not finite"),
+    (["steady-state", "--case", "A", "--model", "rigid", "--set", "U_0=1e308"], 2,
+     r"the rigid model's steady state (is not finite|cannot be computed)"),
 ]
 
 #: the cases that also run as the real console script: argparse's usage error, a --params file, a
@@ -354,7 +400,7 @@ IN_A_PROCESS = [
     SIM + ["--out", "full"],
     SIM_MJ + ["--set", "L=0.0005", "--out", "o"],
     ["recover", "notmcap.mcap", "o.mcap"],
-    SIM + ["--set", "U_0=1e100", "--dt", "0.1", "--no-log", "--out", "o"],
+    SIM_MJ + ["--set", "mu=1", "--dt", "0.01", "--no-log", "--out", "o"],
     ["steady-state", "--case", "B", "--set", "U_0=1e308", "--json"],
 ]
 
@@ -364,15 +410,17 @@ def _id(argv: list[str]) -> str:
 
 
 @pytest.mark.parametrize("case", CASES, ids=[_id(c[0]) for c in CASES])
-def test_bad_input_is_named_with_its_exit_code(case, tmp_path):
+def test_bad_input_is_named_with_its_exit_code(case, tmp_path, record_property):
     check_case(*case, tmp_path)
+    record_property(HOSTILE, OUTCOME[case[1]])
 
 
 @pytest.mark.parametrize("argv", IN_A_PROCESS, ids=[_id(a) for a in IN_A_PROCESS])
-def test_the_console_script_in_a_process_of_its_own_agrees(argv, tmp_path):
+def test_the_console_script_in_a_process_of_its_own_agrees(argv, tmp_path, record_property):
     (case,) = [c for c in CASES if c[0] == argv]            # the subset is made of table cases
     r = check_case(*case, tmp_path / "proc", run=run_subprocess)
     assert r == check_case(*case, tmp_path / "here")         # the same exit code, stdout and stderr
+    record_property(HOSTILE, OUTCOME[case[1]] + " as a process")
 
 
 def test_a_valid_value_runs_in_a_process_of_its_own(tmp_path):
@@ -447,7 +495,7 @@ def _oracle(name: str, text: str) -> bool:
 @settings(max_examples=GENERATED, derandomize=True, deadline=None, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(name=st.sampled_from([f for f in Params.__dataclass_fields__]), text=_VALUE_TEXT)
-def test_generated_set_values_follow_the_oracle(tmp_path_factory, name, text):
+def test_generated_set_values_follow_the_oracle(tmp_path_factory, record_property, name, text):
     if "\x00" in text:            # a NUL cannot be passed through execve; the OS refuses it before diffbot
         return
     cwd = tmp_path_factory.mktemp("gen")
@@ -458,3 +506,29 @@ def test_generated_set_values_follow_the_oracle(tmp_path_factory, name, text):
     if want == 2:
         assert re.search(rf"parameters? .*\b{name}\b|--set", r.stderr), r.stderr
     assert list(cwd.iterdir()) == []
+    record_property(HOSTILE, OUTCOME[want] + " generated")
+
+
+#: the hostile inputs of the other files that feed the command bad input (each records its outcome too)
+OTHER_FILES = {
+    "test_trust_numbers": lambda m: 3 * len(m.CASES),           # simulate, and both models' steady state
+    "test_trust_inputs": lambda m: (len(m.test_refused_before_anything_runs.pytestmark[0].args[1])
+                                    + m.test_generated_toml_is_read_or_refused_naming_the_file
+                                    ._hypothesis_internal_use_settings.max_examples),
+}
+
+
+def test_the_hostile_inputs_number_past_500():
+    """The inputs of this file and of the other hostile files, counted from their tables (each test records its
+    outcome; the run's summary line prints them by outcome: conftest.pytest_terminal_summary)."""
+    import collections
+    import importlib
+
+    here = collections.Counter(OUTCOME[c] for _, c, _ in CASES)
+    here["generated --set values"] = GENERATED
+    here["as a process of its own"] = len(IN_A_PROCESS)
+    others = {name: count(importlib.import_module(name)) for name, count in OTHER_FILES.items()}
+    total = sum(here.values()) + sum(others.values())
+    print(f"hostile inputs: {dict(here)}, {others}; total {total}")
+    assert total > 500, (here, others)
+
