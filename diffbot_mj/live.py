@@ -40,7 +40,7 @@ from typing import Mapping
 import numpy as np
 
 from .errors import UsageError
-from .mcaplog.mcapfile import MESSAGE_HEAD, RowPacker
+from .mcaplog.mcapfile import RowPacker
 from .mcaplog.records import LOG_TOPIC
 
 
@@ -310,7 +310,7 @@ class LiveSink:
             self._start()
         cids = packer.channel_ids
         chans = [self._channels[c] for c in cids]
-        spans = {cid: (a + MESSAGE_HEAD.size, b) for cid, a, b in zip(cids, packer.msg_offsets, packer.msg_ends)}
+        spans = dict(zip(cids, packer.payload_spans))
         gen, live = None, []
         for k in range(len(log_times)):
             t = int(log_times[k])

@@ -354,23 +354,52 @@ def test_a_diverged_run_with_nan_rows_still_gives_a_valid_file(tmp_path, demo):
                                      bad[k, trajs["mujoco"].columns.index("y_B")]), abs=1e-3)
 
 
-def test_the_batch_path_writes_the_same_bytes_as_one_writer_add_message_per_message(tmp_path, demo):
-    """RunWriter.add_rows fills mcap.Writer's open chunk in bulk; without it, Writer.add_message per message."""
+def test_run_writer_writes_the_bytes_mcap_writer_writes_for_the_same_records(tmp_path, demo):
+    """RunWriter lays the file out as mcap.writer.Writer does: every record of a run log (rows in bulk, single
+    messages, metadata, the attachment, chunks cut by span), fed to the Writer through its public calls in file
+    order, with a Writer.flush() where a chunk ends, gives the same bytes."""
+    import io
+
+    from mcap.records import Attachment, Channel, Chunk, DataEnd, Header, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader, breakup_chunk
+    from mcap.writer import CompressionType, Writer
+
     trajs, p = demo
     short = {k: Trajectory(v.data[:1500], v.columns, dict(v.meta)) for k, v in trajs.items()}
-    paths = []
-    for fast in (True, False):
-        path = tmp_path / f"fast{fast}.mcap"
-        with RunLogger(path, params=p, versions={"diffbot-mj": "x"}, meta={"created_utc": "x"},
-                       handle_signals=False, chunk_span_s=0.3, batch_rows=fast) as log:
-            assert log._f.batch is fast  # the pinned mcap has what the batch path needs
-            for n in short:
-                log.add_robot(n, solid=n == "mujoco")
-            log.log_trajectories(short)
-        paths.append(path)
-    a, b = (x.read_bytes() for x in paths)
-    assert len(a) > 100_000 and a == b
-    check_file(paths[0])
+    path = tmp_path / "run.mcap"
+    with RunLogger(path, params=p, versions={"diffbot-mj": "x"}, meta={"created_utc": "x"},
+                   handle_signals=False, chunk_span_s=0.3) as log:
+        for n in short:
+            log.add_robot(n, solid=n == "mujoco")
+        log.log_trajectories(short)
+    ours = path.read_bytes()
+    out = io.BytesIO()
+    w = Writer(out, chunk_size=1 << 62, compression=CompressionType.ZSTD, enable_crcs=True, enable_data_crcs=True)
+    kinds = set()
+    with open(path, "rb") as fh:
+        for r in StreamReader(fh, emit_chunks=True, validate_crcs=True).records:
+            if isinstance(r, Header):
+                w.start(profile=r.profile, library=r.library)
+            elif isinstance(r, Metadata):
+                w.add_metadata(r.name, r.metadata)
+            elif isinstance(r, Attachment):
+                w.add_attachment(r.create_time, r.log_time, r.name, r.media_type, r.data)
+            elif isinstance(r, Chunk):
+                for c in breakup_chunk(r, validate_crc=True):
+                    kinds.add(type(c).__name__)
+                    if isinstance(c, Schema):
+                        assert w.register_schema(c.name, c.encoding, c.data) == c.id
+                    elif isinstance(c, Channel):
+                        assert w.register_channel(c.topic, c.message_encoding, c.schema_id, c.metadata) == c.id
+                    elif isinstance(c, Message):
+                        w.add_message(c.channel_id, c.log_time, c.data, c.publish_time, c.sequence)
+                w.flush()
+            elif isinstance(r, DataEnd):
+                break
+    w.finish()
+    assert kinds == {"Schema", "Channel", "Message"}
+    assert len(ours) > 100_000 and out.getvalue() == ours
+    check_file(path)
 
 
 def test_packed_payloads_are_protobufs_own_encoding(tmp_path, demo):
@@ -378,7 +407,7 @@ def test_packed_payloads_are_protobufs_own_encoding(tmp_path, demo):
     for flat messages and for grouped ones (one submessage per group, as /<robot>/state)."""
     from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
-    from diffbot_mj.mcaplog.mcapfile import MESSAGE_HEAD, RowPacker
+    from diffbot_mj.mcaplog.mcapfile import RowPacker
     from diffbot_mj.mcaplog.records import grouped_schema, numeric_schema
 
     def message_class(name, fds_bytes):
@@ -400,11 +429,11 @@ def test_packed_payloads_are_protobufs_own_encoding(tmp_path, demo):
     assert packer.n_values == values.shape[1]
     rows = packer.pack(np.array([0, 1, 2, 10**12], dtype=np.uint64), values)
     for k in range(4):
-        a, b = packer.msg_offsets[1], packer.msg_ends[1]
-        payload = rows[k, a + MESSAGE_HEAD.size:b].tobytes()
+        a, b = packer.payload_spans[1]
+        payload = rows[k, a:b].tobytes()
         assert payload == flat(**dict(zip(fields, values[k, 2:2 + len(fields)]))).SerializeToString()
-        a, b = packer.msg_offsets[2], packer.msg_ends[2]
-        payload = rows[k, a + MESSAGE_HEAD.size:b].tobytes()
+        a, b = packer.payload_spans[2]
+        payload = rows[k, a:b].tobytes()
         v = iter(values[k, 2 + len(fields):])
         want = nested()
         for g, cs in groups.items():
@@ -418,14 +447,14 @@ def test_packed_payloads_are_protobufs_own_encoding(tmp_path, demo):
     values = rng.normal(size=(4, 2 + n_grouped))
     rows = packer.pack(np.arange(4, dtype=np.uint64), values)
     for k in range(4):
-        a, b = packer.msg_offsets[1], packer.msg_ends[1]
+        a, b = packer.payload_spans[1]
         v = iter(values[k, 2:])
         want = single()
         for g, cs in groups.items():
             for c in cs:
                 setattr(getattr(want, g), c, next(v))
-        assert rows[k, a + MESSAGE_HEAD.size:b].tobytes() == want.SerializeToString()
-        assert rows[k, packer.msg_offsets[0] + MESSAGE_HEAD.size:packer.msg_ends[0]].tobytes() == flat_pair(
+        assert rows[k, a:b].tobytes() == want.SerializeToString()
+        assert rows[k, slice(*packer.payload_spans[0])].tobytes() == flat_pair(
             values[k, :2])
 
 

@@ -1,24 +1,24 @@
-"""The run log's MCAP file: ``mcap.writer.Writer``, made crash-safe, with a batch path for numeric rows.
+"""The run log's MCAP file, written from ``mcap.records`` (the mcap library's own record definitions), crash-safe,
+with a batch path for numeric rows.
 
-* The Writer writes to a :class:`DirectFile`: no user-space buffer, so every record the
-  Writer hands its stream (Header, Metadata, Attachments, each closed chunk and its
-  message indexes) is in the OS the moment ``write`` returns. A SIGKILL loses only the
-  chunk the Writer is still building in memory (``diffbot recover`` keeps the rest).
-* Chunks are cut here with ``Writer.flush()``, not by the Writer's own size check (it is
-  given an unreachable ``chunk_size``): at ``chunk_size`` uncompressed message bytes or
-  ``chunk_span_ns`` of log time, whichever comes first. The cut points depend only on
-  the messages, not on how they arrive, so the same run gives the same file, and a run
-  streamed slowly still reaches the disk every ``chunk_span_ns`` of simulated time.
-* :meth:`RunWriter.add_rows` takes fixed-size numeric messages packed by numpy
-  (:class:`RowPacker`) for many log times at once. ``Writer.add_message`` costs ~5 us a
-  message (benchmarks/bench_mcap.py measures it), which for the ~680 000 messages of a
-  fig10 log with one topic per group was more than half of the MuJoCo simulation time (now
-  ~85 000: one message per robot per sample); the batch path appends the
-  packed rows to the Writer's open chunk and updates its message indexes and statistics
-  in bulk (~0.2 us a message). It uses two private attributes of ``mcap.writer.Writer``
-  (pinned, ``mcap==1.6.0``); if they are missing, every row goes through
-  ``Writer.add_message`` instead: the file is byte for byte the same
-  (tests/test_mcap_writer.py), only slower.
+* :class:`RunWriter` lays out the file as ``mcap.writer.Writer`` does (zstd chunks with CRCs, message
+  indexes, a data-section CRC, the summary with its statistics, indexes and offsets) and writes every
+  record with the record classes' own ``write``: the bytes are the Writer's, call for call
+  (tests/test_mcap_writer.py writes the same calls through ``mcap.writer.Writer`` and compares).
+  It is written here rather than through the Writer because the Writer has one public way in for
+  a message, ``add_message``, at 5-6 us a message (benchmarks/bench_mcap.py prints it), which for the
+  ~85 000 messages of a fig10 log is about a sixth of the MuJoCo simulation time on its own.
+* The file is a :class:`DirectFile`: no user-space buffer, so every record written outside a chunk
+  (Header, Metadata, Attachments, each closed chunk and its message indexes) is in the OS the moment
+  it is written. A SIGKILL loses only the open chunk (``diffbot recover`` keeps the rest).
+* Chunks are cut at ``chunk_size`` uncompressed message bytes or ``chunk_span_ns`` of log time,
+  whichever comes first. The cut points depend only on the messages, not on how they arrive, so the
+  same run gives the same file, and a run streamed slowly still reaches the disk every
+  ``chunk_span_ns`` of simulated time.
+* :meth:`RunWriter.add_rows` takes fixed-size numeric Message records packed by numpy
+  (:class:`RowPacker`) for many log times at once: one write of the rows into the open chunk and one
+  block of (time, offset) entries shared by the packer's channels, written as each channel's
+  ``MessageIndex`` when the chunk closes.
 * Sinks (:class:`Sink`, e.g. the live WebSocket stream of :mod:`diffbot_mj.live`) get every
   schema, channel and message after the file has them: the same channels and the same
   message bytes, and nothing they do changes the file.
@@ -27,24 +27,29 @@
 from __future__ import annotations
 
 import os
-import struct
+import zlib
 from typing import Mapping, Protocol, Sequence
 
 import numpy as np
+import zstandard
+from google.protobuf import descriptor_pool, message_factory
+from google.protobuf.descriptor_pb2 import FileDescriptorSet
+from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
-from mcap.records import MessageIndex
-from mcap.writer import CompressionType, Writer
+from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Message,
+                          MessageIndex, Metadata, MetadataIndex, Schema, Statistics, SummaryOffset)
+
+from .records import grouped_schema, numeric_schema
 
 
-__all__ = ["MESSAGE_HEAD", "DirectFile", "Sink", "RunWriter", "RowPacker"]
+__all__ = ["MAGIC", "DirectFile", "Sink", "RunWriter", "RowPacker"]
 
 
-MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel id, sequence, log time, publish time
-_NEVER = 1 << 62  # the Writer's own chunk size: chunks are cut by RunWriter
+MAGIC = b"\x89MCAP0\r\n"  # the MCAP specification's magic, at both ends of the file
 
 
 class DirectFile:
-    """A write-only file without a user-space buffer (what ``mcap.writer.Writer`` writes to).
+    """A write-only file without a user-space buffer (what :class:`RunWriter` writes to).
 
     Args:
         path: truncated or created.
@@ -83,52 +88,6 @@ class DirectFile:
         return self._fd < 0
 
 
-class _RowBlocks:
-    """The (log time, row offset) blocks of one packer in the open chunk, shared by its channels' indexes."""
-
-    def __init__(self) -> None:
-        self.parts: list[tuple[np.ndarray, np.ndarray]] = []
-        self.rows = 0
-        self._joined: tuple[np.ndarray, np.ndarray] | None = None
-
-    def add(self, log_times: np.ndarray, row_offsets: np.ndarray) -> None:
-        self.parts.append((log_times, row_offsets))
-        self.rows += len(log_times)
-        self._joined = None
-
-    def joined(self) -> tuple[np.ndarray, np.ndarray]:
-        if self._joined is None:
-            self._joined = (np.concatenate([t for t, _ in self.parts]), np.concatenate([o for _, o in self.parts]))
-        return self._joined
-
-
-class _RowIndex(MessageIndex):
-    """The message index of a channel fed by :meth:`RunWriter.add_rows`.
-
-    Written with the same bytes as ``MessageIndex.write`` (one (time, offset) entry per
-    message, in the order added), from the packer's shared blocks plus this channel's
-    offset in a row, in one ``tobytes`` instead of two ``struct.pack`` calls per entry.
-    """
-
-    def __init__(self, channel_id: int, blocks: _RowBlocks, msg_offset: int) -> None:
-        super().__init__(channel_id=channel_id, records=[])
-        self.blocks = blocks
-        self.msg_offset = np.uint64(msg_offset)
-
-    def write(self, stream) -> None:
-        if self.records:
-            raise RuntimeError(f"channel {self.channel_id}: single messages and rows on one channel")
-        t, off = self.blocks.joined()
-        pairs = np.empty((len(t), 2), dtype="<u8")
-        pairs[:, 0] = t
-        pairs[:, 1] = off + self.msg_offset
-        stream.start_record(Opcode.MESSAGE_INDEX)
-        stream.write2(self.channel_id)
-        stream.write4(pairs.nbytes)
-        stream.write(pairs.tobytes())
-        stream.finish_record()
-
-
 class Sink(Protocol):
     """What else receives a run log's records besides the MCAP file (in file order)."""
 
@@ -140,28 +99,42 @@ class Sink(Protocol):
     def add_message(self, channel_id: int, log_time: int, data: bytes) -> None: ...
 
     def add_rows(self, log_times: np.ndarray, rows: np.ndarray, packer: "RowPacker") -> None:
-        """``rows[k]``: Message records (:class:`RowPacker`); payload j is ``rows[k, a + MESSAGE_HEAD.size:b]``
-        with ``a, b = packer.msg_offsets[j], packer.msg_ends[j]``."""
+        """``rows[k]``: Message records (:class:`RowPacker`); channel j's payload is ``rows[k, a:b]`` with
+        ``a, b = packer.payload_spans[j]``."""
 
     def finish(self) -> None: ...
 
 
+class _OpenIndex:
+    """One channel's message index in the open chunk: single (time, offset) entries or blocks of rows."""
+
+    def __init__(self, channel_id: int) -> None:
+        self.channel_id = channel_id
+        self.single: list[tuple[int, int]] = []
+        self.blocks: list[tuple[np.ndarray, np.ndarray]] | None = None  # shared by a packer's channels
+        self.msg_offset = 0
+
+    def record(self) -> MessageIndex:
+        if self.blocks is None:
+            return MessageIndex(channel_id=self.channel_id, records=self.single)
+        t = np.concatenate([b[0] for b in self.blocks]).tolist()
+        off = (np.concatenate([b[1] for b in self.blocks]) + np.uint64(self.msg_offset)).tolist()
+        return MessageIndex(channel_id=self.channel_id, records=list(zip(t, off)))
+
+
 class RunWriter:
-    """An MCAP file written by ``mcap.writer.Writer`` (zstd chunks, CRCs, summary, statistics, indexes).
+    """An MCAP file as ``mcap.writer.Writer`` writes it (zstd chunks, CRCs, summary, statistics, indexes).
 
     Args:
         path: output file (truncated).
         chunk_size: uncompressed message bytes after which a chunk is closed.
         chunk_span_ns: log-time span after which a chunk is closed (None: size only).
         profile, library: Header fields.
-        batch: use the batch path of :meth:`add_rows` if this mcap version allows it
-            (False: every message through ``Writer.add_message``; for tests and the benchmark).
         sinks: more receivers of every schema, channel and message (:class:`Sink`).
     """
 
     def __init__(self, path, *, chunk_size: int = 1 << 20, chunk_span_ns: int | None = 1_000_000_000,
-                 profile: str = "", library: str = "diffbot-mj", batch: bool = True,
-                 sinks: Sequence[Sink] = ()) -> None:
+                 profile: str = "", library: str = "diffbot-mj", sinks: Sequence[Sink] = ()) -> None:
         if not chunk_size > 0:
             raise ValueError(f"chunk_size = {chunk_size!r} bytes: must be > 0")
         if chunk_span_ns is not None and not chunk_span_ns > 0:
@@ -170,30 +143,30 @@ class RunWriter:
         self.chunk_size = int(chunk_size)
         self.chunk_span_ns = None if chunk_span_ns is None else int(chunk_span_ns)
         self._file = DirectFile(self.path)
-        # enable_data_crcs: DataEnd carries the CRC of the whole data section, the one check that covers
-        # records without a CRC of their own (Header, Metadata, Attachments: this library writes their CRC as 0)
-        self._w = Writer(self._file, chunk_size=_NEVER, compression=CompressionType.ZSTD, enable_crcs=True,
-                         enable_data_crcs=True)
-        self._w.start(profile=profile, library=library)
-        # the batch path's view of the Writer's open chunk and statistics (see the module doc)
-        cb = getattr(self._w, "_Writer__chunk_builder", None)
-        st = getattr(self._w, "_Writer__statistics", None)
-        self.batch = bool(batch) and all(hasattr(cb, a) for a in (
-            "record_writer", "message_indices", "num_messages", "message_start_time", "message_end_time")) and all(
-            hasattr(st, a) for a in ("message_count", "channel_message_counts", "message_start_time",
-                                     "message_end_time"))
-        self._cb, self._st = cb, st
-        self._schemas: dict[int, str] = {}
-        self._channels: dict[int, str] = {}
+        # DataEnd carries the CRC of the whole data section, the one check that covers records without a
+        # CRC of their own (Header, Metadata, Channels outside chunks)
+        self._data_crc = 0
+        self._schemas: dict[int, Schema] = {}
+        self._channels: dict[int, Channel] = {}
         self._row_channels: set[int] = set()
         self._single_channels: set[int] = set()
+        self._chunk = RecordBuilder()          # the open chunk's records, uncompressed
+        self._index: dict[int, _OpenIndex] = {}  # its message indexes, in the order of each channel's first message
+        self._chunk_msgs = 0
+        self._chunk_t = (0, 0)
         self._open_bytes = 0
         self._open_t0: int | None = None
-        self._open_blocks: list[tuple[list[int], _RowBlocks]] = []
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._attachment_indexes: list[AttachmentIndex] = []
+        self._counts: dict[int, int] = {}      # messages per channel, in the order of each channel's first message
         self._n_messages = 0
+        self._t_range = (0, 0)
         self._n_chunks = 0
         self._finished = False
         self._sinks = tuple(sinks)
+        self._write(MAGIC)
+        self._records(Header(profile=profile, library=library))
 
     # ------------------------------------------------------------------ state
     @property
@@ -213,21 +186,45 @@ class RunWriter:
         if self._finished:
             raise ValueError(f"{self.path}: the MCAP file is already finished")
 
+    def _write(self, data: bytes) -> None:
+        """Into the data section (and its CRC)."""
+        self._data_crc = zlib.crc32(data, self._data_crc)
+        self._file.write(data)
+
+    def _records(self, *recs) -> int:
+        """Write records to the file now; returns the length written [bytes]."""
+        rb = RecordBuilder()
+        for r in recs:
+            r.write(rb)
+        data = rb.end()
+        self._write(data)
+        return len(data)
+
     # -------------------------------------------------- records outside chunks
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         self._check_open()
-        self._w.add_metadata(name, {str(k): str(v) for k, v in data.items()})
+        offset = self._file.tell()
+        n = self._records(Metadata(name=name, metadata={str(k): str(v) for k, v in data.items()}))
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=n, name=name))
 
     def add_attachment(self, name: str, media_type: str, data: bytes, log_time: int = 0,
                        create_time: int = 0) -> None:
         self._check_open()
-        self._w.add_attachment(create_time=int(create_time), log_time=int(log_time), name=name,
-                               media_type=media_type, data=bytes(data))
+        offset = self._file.tell()
+        rec = Attachment(create_time=int(create_time), log_time=int(log_time), name=name, media_type=media_type,
+                         data=bytes(data))
+        n = self._records(rec)
+        self._attachment_indexes.append(AttachmentIndex(
+            offset=offset, length=n, create_time=rec.create_time, log_time=rec.log_time, data_size=len(rec.data),
+            name=name, media_type=media_type))
 
+    # ---------------------------------------------- schemas and channels (in the open chunk)
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
         self._check_open()
-        sid = self._w.register_schema(name, encoding, bytes(data))
-        self._schemas[sid] = name
+        sid = len(self._schemas) + 1
+        rec = Schema(id=sid, name=name, encoding=encoding, data=bytes(data))
+        self._schemas[sid] = rec
+        rec.write(self._chunk)
         for k in self._sinks:
             k.add_schema(sid, name, encoding, bytes(data))
         return sid
@@ -237,8 +234,11 @@ class RunWriter:
         self._check_open()
         if schema_id and schema_id not in self._schemas:
             raise ValueError(f"channel {topic!r}: unknown schema id {schema_id}")
-        cid = self._w.register_channel(topic, message_encoding, int(schema_id), dict(metadata or {}))
-        self._channels[cid] = topic
+        cid = len(self._channels) + 1
+        rec = Channel(id=cid, topic=topic, message_encoding=message_encoding, schema_id=int(schema_id),
+                      metadata=dict(metadata or {}))
+        self._channels[cid] = rec
+        rec.write(self._chunk)
         for k in self._sinks:
             k.add_channel(cid, topic, message_encoding, int(schema_id), dict(metadata or {}))
         return cid
@@ -251,21 +251,34 @@ class RunWriter:
             self.flush_chunk()
         self._open_t0 = t_first if self._open_t0 is None else min(self._open_t0, t_first)
 
-    def _after(self, nbytes: int, n: int) -> None:
-        self._open_bytes += nbytes
+    def _after(self, nbytes: int, n: int, t0: int, t1: int) -> None:
+        self._chunk_t = (t0, t1) if self._chunk_msgs == 0 else (min(self._chunk_t[0], t0), max(self._chunk_t[1], t1))
+        self._t_range = (t0, t1) if self._n_messages == 0 else (min(self._t_range[0], t0), max(self._t_range[1], t1))
+        self._chunk_msgs += n
         self._n_messages += n
+        self._open_bytes += nbytes
         if self._open_bytes >= self.chunk_size:
             self.flush_chunk()
 
     def add_message(self, channel_id: int, log_time: int, data: bytes) -> None:
-        """One message (any size); publish time = log time."""
+        """One message (any size); publish time = log time, sequence 0."""
         if channel_id in self._row_channels:
             raise ValueError(f"channel {channel_id} takes rows (add_rows), not single messages")
+        if channel_id not in self._channels:
+            raise ValueError(f"unknown channel id {channel_id}")
         log_time = int(log_time)
         self._before(log_time, log_time)
         self._single_channels.add(channel_id)
-        self._w.add_message(channel_id, log_time, data, log_time)
-        self._after(MESSAGE_HEAD.size + len(data), 1)
+        idx = self._index.get(channel_id)
+        if idx is None:
+            idx = self._index[channel_id] = _OpenIndex(channel_id)
+            self._counts.setdefault(channel_id, 0)
+        start = self._chunk.count
+        idx.single.append((log_time, start))
+        Message(channel_id=channel_id, log_time=log_time, data=data, publish_time=log_time, sequence=0).write(
+            self._chunk)
+        self._counts[channel_id] += 1
+        self._after(self._chunk.count - start, 1, log_time, log_time)
         for k in self._sinks:
             k.add_message(channel_id, log_time, data)
 
@@ -275,64 +288,61 @@ class RunWriter:
         if n == 0:
             return
         t = np.ascontiguousarray(log_times, dtype=np.uint64)
-        self._before(int(t[0]), int(t[-1]))
+        t0, t1 = int(t[0]), int(t[-1])
+        self._before(t0, t1)
         cids = packer.channel_ids
         if not self._row_channels.issuperset(cids):
             if self._single_channels.intersection(cids):
                 raise ValueError("a channel takes either rows or single messages")
+            unknown = [c for c in cids if c not in self._channels]
+            if unknown:
+                raise ValueError(f"unknown channel ids {unknown}")
             self._row_channels.update(cids)
-        if self.batch:
-            self._append_rows(t, rows, packer)
+        width = rows.shape[1]
+        base = self._chunk.count
+        self._chunk.write(np.ascontiguousarray(rows).data)
+        row_off = np.uint64(base) + np.arange(n, dtype=np.uint64) * np.uint64(width)
+        first = self._index.get(cids[0])
+        if first is None:  # the packer's first rows in this chunk: its channels' indexes, in row order
+            blocks: list = []
+            for cid, mo in zip(cids, packer.msg_offsets):
+                idx = self._index[cid] = _OpenIndex(cid)
+                idx.blocks, idx.msg_offset = blocks, mo
+                self._counts.setdefault(cid, 0)
         else:
-            for k in range(n):
-                tk = int(t[k])
-                row = rows[k]
-                for cid, a, b in zip(cids, packer.msg_offsets, packer.msg_ends):
-                    self._w.add_message(cid, tk, row[a + MESSAGE_HEAD.size:b].tobytes(), tk)
-        self._after(rows.nbytes, n * len(cids))
+            blocks = first.blocks
+        blocks.append((t, row_off))
+        for cid in cids:
+            self._counts[cid] += n
+        self._after(rows.nbytes, n * len(cids), t0, t1)
         for k in self._sinks:
             k.add_rows(t, rows, packer)
-
-    def _append_rows(self, t: np.ndarray, rows: np.ndarray, packer: "RowPacker") -> None:
-        """What ``Writer.add_message`` does for each message of each row, in bulk (same bytes).
-
-        Per call, whatever the number of channels: one write of the rows, one block of
-        (time, row offset) shared by the packer's channels; their per-channel message
-        counts go into the Writer's statistics when the chunk closes (:meth:`flush_chunk`).
-        """
-        cb, st = self._cb, self._st
-        n, width = rows.shape
-        t0, t1 = int(t[0]), int(t[-1])
-        base = cb.record_writer.count
-        cb.record_writer.write(np.ascontiguousarray(rows).data)
-        row_off = np.uint64(base) + np.arange(n, dtype=np.uint64) * np.uint64(width)
-        first = cb.message_indices.get(packer.channel_ids[0])
-        if isinstance(first, _RowIndex):
-            blocks = first.blocks
-        else:  # the packer's first rows in this chunk: its channels' indexes, in row order (as add_message would)
-            blocks = _RowBlocks()
-            for cid, mo in zip(packer.channel_ids, packer.msg_offsets):
-                cb.message_indices[cid] = _RowIndex(cid, blocks, mo)
-                st.channel_message_counts[cid] += 0  # its place in the Statistics record: first seen, first
-            self._open_blocks.append((packer.channel_ids, blocks))
-        blocks.add(t, row_off)
-        m = n * len(packer.channel_ids)
-        cb.message_start_time = t0 if cb.num_messages == 0 else min(cb.message_start_time, t0)
-        cb.message_end_time = max(cb.message_end_time, t1)
-        cb.num_messages += m
-        st.message_start_time = t0 if st.message_count == 0 else min(st.message_start_time, t0)
-        st.message_end_time = max(st.message_end_time, t1)
-        st.message_count += m
 
     def flush_chunk(self) -> None:
         """Close the open chunk (if it has messages): it and its message indexes go to the file now."""
         if self._open_t0 is None:
             return
-        for cids, blocks in self._open_blocks:
-            for cid in cids:
-                self._st.channel_message_counts[cid] += blocks.rows
-        self._open_blocks = []
-        self._w.flush()
+        data = self._chunk.end()
+        compressed = zstandard.compress(data)
+        chunk = Chunk(compression="zstd", data=compressed, message_start_time=self._chunk_t[0],
+                      message_end_time=self._chunk_t[1], uncompressed_crc=zlib.crc32(data),
+                      uncompressed_size=len(data))
+        start = self._file.tell()
+        rb = RecordBuilder()
+        chunk.write(rb)
+        chunk_len = rb.count
+        offsets = {}
+        for cid, idx in self._index.items():
+            offsets[cid] = start + rb.count
+            idx.record().write(rb)
+        self._write(rb.end())
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
+            chunk_start_offset=start, chunk_length=chunk_len, message_index_offsets=offsets,
+            message_index_length=self._file.tell() - start - chunk_len, compression=chunk.compression,
+            compressed_size=len(compressed), uncompressed_size=chunk.uncompressed_size))
+        self._index = {}
+        self._chunk_msgs = 0
         self._n_chunks += 1
         self._open_bytes = 0
         self._open_t0 = None
@@ -347,11 +357,48 @@ class RunWriter:
             self.add_metadata(*last_metadata)
         self._finished = True
         try:
-            self._w.finish()
+            self._records(DataEnd(data_section_crc=self._data_crc))
+            self._summary()
         finally:
             self._file.close()
             for k in self._sinks:
                 k.finish()
+
+    def _summary(self) -> None:
+        """The summary section (schemas, channels, statistics, chunk/attachment/metadata indexes, their offsets)
+        and the footer, as ``mcap.writer.Writer.finish`` lays them out."""
+        start = self._file.tell()
+        rb = RecordBuilder()
+        groups = []
+
+        def group(opcode, recs) -> None:
+            g0 = rb.count
+            for r in recs:
+                r.write(rb)
+            groups.append(SummaryOffset(group_opcode=opcode, group_start=start + g0, group_length=rb.count - g0))
+
+        stats = Statistics(message_count=self._n_messages, schema_count=len(self._schemas),
+                           channel_count=len(self._channels), attachment_count=len(self._attachment_indexes),
+                           metadata_count=len(self._metadata_indexes), chunk_count=self._n_chunks,
+                           message_start_time=self._t_range[0], message_end_time=self._t_range[1],
+                           channel_message_counts=dict(self._counts))
+        group(Opcode.SCHEMA, self._schemas.values())
+        group(Opcode.CHANNEL, self._channels.values())
+        group(Opcode.STATISTICS, [stats])
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.ATTACHMENT_INDEX, self._attachment_indexes)
+        group(Opcode.METADATA_INDEX, self._metadata_indexes)
+        offsets_start = start + rb.count
+        for g in groups:
+            g.write(rb)
+        summary = rb.end()
+        # the footer's CRC covers the summary and the footer's own fields before the CRC
+        probe = RecordBuilder()
+        Footer(summary_start=start, summary_offset_start=offsets_start, summary_crc=0).write(probe)
+        crc = zlib.crc32(probe.end()[:-4], zlib.crc32(summary))
+        rb = RecordBuilder()
+        Footer(summary_start=start, summary_offset_start=offsets_start, summary_crc=crc).write(rb)
+        self._file.write(summary + rb.end() + MAGIC)
 
     def abandon(self) -> None:
         """Close the file without finishing it (what a crash leaves; for tests of recover)."""
@@ -362,20 +409,32 @@ class RunWriter:
 class RowPacker:
     """Packs rows of float64 values into fixed-size MCAP Message records of protobuf messages.
 
-    A message is either flat (every field ``double``, wire type 1, 8 bytes) or grouped (every
-    field a submessage of ``double`` fields, wire type 2 with a fixed length), written in
-    field-number order, every field present: its size is fixed, so a whole row of messages
-    (one per channel, same log time) is a fixed byte pattern into which times and values are
-    scattered by numpy, for one row or for n rows at once. Decoders read it as protobuf's own
-    encoding (tests/test_mcap_writer.py compares the payloads with ``SerializeToString`` of
-    the message class built from the schema).
+    A message is either flat (every field ``double``) or grouped (every field a submessage of ``double``
+    fields, or ``float`` ones), every field present: its size is fixed, so a whole row of messages (one
+    per channel, same log time) is a fixed byte pattern into which times and values are scattered by
+    numpy, for one row or for n rows at once. The pattern is made by the libraries themselves: each
+    payload by protobuf (``SerializeToString`` of the message class of the channel's schema, with every
+    value set), each record around it by ``mcap.records.Message.write``; where the times and values
+    sit in it is found by writing it twice with different times and values (every byte of them
+    differs) and comparing.
 
     Args:
         channels: ``[(channel_id, layout), ...]`` in row order; ``layout`` is the number of
             ``double`` fields of a flat message, or a sequence of them, one per submessage of
-            a grouped message (:func:`diffbot_mj.mcaplog.records.grouped_schema`). A row's
-            values are the channels' values in that order.
+            a grouped message (:func:`diffbot_mj.mcaplog.records.grouped_schema`); a third item
+            ``"float"`` makes the fields ``float``. A row's values are the channels' values in that order.
+
+    Attributes:
+        channel_ids: in row order.
+        msg_offsets, msg_ends: each channel's Message record in a row [byte offsets].
+        payload_spans: ``(start, end)`` of each channel's protobuf payload in a row [byte offsets].
+        width: bytes of a row; n_values: values of a row.
     """
+
+    # two values whose 8 (4) bytes all differ from each other's: where a pattern written with one and
+    # with the other differs is where the value sits
+    _A8, _B8 = np.frombuffer(bytes(range(1, 9)), "<f8")[0], np.frombuffer(bytes(range(17, 25)), "<f8")[0]
+    _A4, _B4 = np.frombuffer(bytes(range(1, 5)), "<f4")[0], np.frombuffer(bytes(range(17, 21)), "<f4")[0]
 
     def __init__(self, channels: list[tuple]) -> None:
         self.channel_ids = [c[0] for c in channels]
@@ -386,29 +445,29 @@ class RowPacker:
         kinds: list[bool] = []  # per value: float32?
         self.msg_offsets: list[int] = []
         self.msg_ends: list[int] = []
+        self.payload_spans: list[tuple[int, int]] = []
         for ch in channels:
             cid, layout = ch[0], ch[1]
             single = len(ch) > 2 and ch[2] == "float"
-            payload = bytearray()
-            value_at: list[int] = []
-            if isinstance(layout, (int, np.integer)):
-                payload += _values(int(layout), single, value_at)
-            else:
-                for g, nf in enumerate(layout, start=1):
-                    sub_at: list[int] = []
-                    sub = _values(int(nf), single, sub_at)
-                    payload += _varint((g << 3) | 2) + _varint(len(sub))  # field g, wire type 2 (length-delimited)
-                    value_at += [len(payload) + a for a in sub_at]
-                    payload += sub
+            a, b = (self._A4, self._B4) if single else (self._A8, self._B8)
+            fill = _payload_filler(layout, single)
+            pa, pb = fill(a), fill(b)
+            value_pos = _differing(pa, pb)
+            width = 4 if single else 8
+            if len(pa) != len(pb) or len(value_pos) % width:
+                raise RuntimeError(f"channel {cid}: protobuf's encoding of layout {layout!r} is not of fixed size")
+            ra, rb_ = _message_record(cid, 0, pa), _message_record(cid, (1 << 64) - 1, pa)
+            head = len(ra) - len(pa)
             start = len(template)
             self.msg_offsets.append(start)
-            template += MESSAGE_HEAD.pack(Opcode.MESSAGE, 22 + len(payload), cid, 0, 0, 0)
-            t_pos += [start + 15 + i for i in range(16)]  # log time, then publish time
-            width = 4 if single else 8
-            (v4 if single else v8).extend(start + MESSAGE_HEAD.size + a + i for a in value_at for i in range(width))
-            kinds += [single] * len(value_at)
-            template += payload
+            t_pos += [start + i for i in _differing(ra, rb_)]  # log time, then publish time
+            (v4 if single else v8).extend(start + head + i for i in value_pos)
+            kinds += [single] * (len(value_pos) // width)
+            self.payload_spans.append((start + head, start + len(ra)))
+            template += ra
             self.msg_ends.append(len(template))
+        if len(t_pos) != 16 * len(channels):
+            raise RuntimeError("mcap's Message record does not hold two 8-byte times")
         self.width = len(template)
         self.n_values = len(kinds)
         k = np.asarray(kinds, dtype=bool)
@@ -435,23 +494,44 @@ class RowPacker:
         return rows
 
 
-def _values(n: int, single: bool, value_at: list[int]) -> bytearray:
-    """Fields 1..n, zero-valued: ``double`` (wire type 1, 8 bytes) or, if ``single``, ``float`` (wire type 5,
-    4 bytes); appends each value's offset to ``value_at``."""
-    out = bytearray()
-    for f in range(1, n + 1):
-        out += _varint((f << 3) | (5 if single else 1))
-        value_at.append(len(out))
-        out += b"\0" * (4 if single else 8)
-    return out
+def _differing(a: bytes, b: bytes) -> list[int]:
+    return [i for i, (x, y) in enumerate(zip(a, b)) if x != y]
 
 
-def _varint(n: int) -> bytes:
-    out = bytearray()
-    while True:
-        b = n & 0x7F
-        n >>= 7
-        if not n:
-            out.append(b)
-            return bytes(out)
-        out.append(b | 0x80)
+def _message_record(channel_id: int, t: int, data: bytes) -> bytes:
+    rb = RecordBuilder()
+    Message(channel_id=channel_id, log_time=t, data=data, publish_time=t, sequence=0).write(rb)
+    return rb.end()
+
+
+def _payload_filler(layout, single: bool):
+    """``fill(x)``: the protobuf payload of a message of ``layout`` with every value ``x`` (its schema built by
+    :mod:`.records`, as the run log's channels are; field numbers decide the encoding, names do not)."""
+    if isinstance(layout, (int, np.integer)):
+        fields = tuple(f"f{j}" for j in range(1, int(layout) + 1))
+        cls = _message_class("diffbot_mj.row_flat", numeric_schema("diffbot_mj.row_flat", fields))
+
+        def fill(x):
+            return cls(**{f: float(x) for f in fields}).SerializeToString()
+        if single:
+            raise ValueError("a flat message of float fields is not a layout of the run log")
+        return fill
+    groups = {f"g{g}": tuple(f"f{j}" for j in range(1, int(nf) + 1)) for g, nf in enumerate(layout, start=1)}
+    name = "diffbot_mj.row_" + ("float" if single else "double")
+    cls = _message_class(name, grouped_schema(name, groups, single))
+
+    def fill(x):
+        m = cls()
+        for g, fs in groups.items():
+            sub = getattr(m, g)
+            for f in fs:
+                setattr(sub, f, float(x))
+        return m.SerializeToString()
+    return fill
+
+
+def _message_class(name: str, fds: bytes):
+    pool = descriptor_pool.DescriptorPool()
+    for f in FileDescriptorSet.FromString(fds).file:
+        pool.Add(f)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(name))

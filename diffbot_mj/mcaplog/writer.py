@@ -139,9 +139,6 @@ class RunLogger:
             span of simulated time, whichever comes first.
         batch: samples :meth:`step` buffers before writing them (at most this many are
             lost to a SIGKILL besides the chunk being filled).
-        batch_rows: numeric rows in bulk into the Writer's chunk (False: one
-            ``Writer.add_message`` per message, the same bytes, ~25 times slower; for the
-            benchmark and tests).
         sinks: receivers of the same channels and messages besides the file (e.g.
             :class:`diffbot_mj.live.LiveSink`); the file is the same with or without them.
         single_precision: the robots compared with the reference and the errors are logged as
@@ -162,7 +159,7 @@ class RunLogger:
                  mjcf_xml: str | bytes | None = None, meta: Mapping[str, Any] | None = None,
                  reference: str | None = "mujoco", rates: Rates = Rates(), units: Mapping[str, str] | None = None,
                  handle_signals: bool = True, chunk_size: int = 1 << 20, chunk_span_s: float = 1.0,
-                 batch: int = 256, batch_rows: bool = True, sinks: tuple = (), single_precision: bool = True) -> None:
+                 batch: int = 256, sinks: tuple = (), single_precision: bool = True) -> None:
         self.path = Path(path)
         self.params = params
         self.reference = reference
@@ -194,8 +191,7 @@ class RunLogger:
         self._t_written = 0  # the latest log time written [ns]: log times never decrease in file order
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._f = RunWriter(self.path, chunk_size=chunk_size, chunk_span_ns=int(round(chunk_span_s * 1e9)),
-                            profile=PROFILE, library=f"diffbot-mj mcaplog/{FORMAT_VERSION}", batch=batch_rows,
-                            sinks=sinks)
+                            profile=PROFILE, library=f"diffbot-mj mcaplog/{FORMAT_VERSION}", sinks=sinks)
         # metadata and the attachment first: they survive any crash (see recover)
         run = {"scenario": scenario, "integrator": integrator, "dt_s": None if dt is None else repr(float(dt)),
                "reference": reference, "time": "log time = publish time = simulated time [ns] from t = 0",
