@@ -71,7 +71,7 @@ class MujocoPlant:
         # one persistent rollout object: the module function builds and closes one per call
         self.roller = rollout.Rollout(nthread=0)
         self.models, self.datas = [m], [self.d]
-        self.vmax = 10.0 * p.U_0 / p.K * p.r_G + 10.0
+        self.vmax = recording.RUNAWAY_MARGIN * recording.speed_bound(p)
         self.diverged_at = None
         self.diverged_why = None
         self.warn_total = 0

@@ -24,6 +24,8 @@ chunked rollout is bit-identical to stepping: tested against the per-step path.
 
 from __future__ import annotations
 
+import math
+
 
 import mujoco
 import numpy as np
@@ -32,7 +34,8 @@ from mujoco import rollout
 from .stageclock import stage
 
 
-__all__ = ["add_sensors", "Recorder", "first_anomaly"]
+__all__ = ["add_sensors", "Recorder", "first_anomaly", "speed_bound", "RUNAWAY_MARGIN",
+           "runaway_text"]
 
 
 _CONTACT_DATA = 1 | 2 | 16          # mjtConDataField bits: found, force, pos
@@ -171,6 +174,21 @@ class Recorder:
         rows[:, c["n_other_contacts"]] = found_total - ours
 
 
+#: a run whose chassis moves faster than this many times :func:`speed_bound` has run away: far outside what
+#: the motors and a fall produce, far below what a diverging integrator reaches
+RUNAWAY_MARGIN = 10.0
+
+
+def speed_bound(p) -> float:
+    """The fastest speed of B this robot's physics explains [m/s]: the wheels' no-load rim speed
+    U_0 / K * r_G plus the free-fall speed from the wheel radius, sqrt(2 g r) (tipping over).
+
+    Args:
+        p: the robot's :class:`analytic.Params`.
+    """
+    return p.U_0 / p.K * p.r_G + math.sqrt(2 * p.g * p.r)
+
+
 def first_anomaly(states: np.ndarray, t_expected: np.ndarray, o_qvel: int, vmax: float,
                   nq: int, nv: int, na: int) -> tuple[int | None, str | None]:
     """The first output row of a chunk that cannot be trusted, and why (vectorized over the chunk).
@@ -194,5 +212,10 @@ def first_anomaly(states: np.ndarray, t_expected: np.ndarray, o_qvel: int, vmax:
     if bad_time[j]:
         prev = t_expected[j] - dt
         return j, f"MuJoCo reset its state (time went from {prev:.6g} s to {states[j, 0]:.6g} s)"
-    return j, (f"chassis speed {speed[j]:.3g} m/s exceeds {vmax:.3g} m/s, 10x what the motors can drive "
-               "(a jump no physics explains)")
+    return j, runaway_text(speed[j], vmax)
+
+
+def runaway_text(speed: float, vmax: float) -> str:
+    """Why a run stopped at a chassis speed [m/s] above ``vmax`` = :data:`RUNAWAY_MARGIN` x :func:`speed_bound`."""
+    return (f"chassis speed {speed:.3g} m/s exceeds {vmax:.3g} m/s, {RUNAWAY_MARGIN:g}x the fastest speed "
+            "the robot's physics explains (a jump no physics explains)")

@@ -286,7 +286,7 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, 
         settle_warnings = warnings_of(d)
         for w in range(len(d.warning)):
             d.warning[w].number = 0
-        vmax = _speed_bound(p)
+        vmax = recording.RUNAWAY_MARGIN * recording.speed_bound(p)
         warn_total = 0
         if recorder == "rollout":
             data, diverged_at, diverged_why = _run_rollout(bm, d, U, n, dt, scale, vmax, data, on_chunk)
@@ -319,8 +319,7 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, 
             else:
                 sp = float(np.max(np.abs(d.qvel[0:3])))
                 if sp > vmax:
-                    why = (f"chassis speed {sp:.3g} m/s exceeds {vmax:.3g} m/s, 10x what the motors can drive "
-                           "(a jump no physics explains)")
+                    why = recording.runaway_text(sp, vmax)
             if why is not None:
                 diverged_at = (k + 1) * dt
                 diverged_why = why
@@ -400,17 +399,6 @@ def _locate_warning(m: mujoco.MjModel, d: mujoco.MjData, state: np.ndarray, warm
         if _warning_total(d):
             return j
     return len(ctrl) - 1
-
-
-def _speed_bound(p: Params) -> float:
-    """A chassis speed no sound run of this robot reaches [m/s].
-
-    The motors at full input (|u| = 1, both wheels) cannot drive a wheel rim
-    faster than the no-load speed U_0 / K (motor side) times r_G. Ten times that,
-    plus 10 m/s (a second of free fall), is far outside anything the physics
-    can produce, and far below what a diverging integrator reaches.
-    """
-    return 10.0 * p.U_0 / p.K * p.r_G + 10.0
 
 
 def _unwrap_nan(a: np.ndarray) -> np.ndarray:

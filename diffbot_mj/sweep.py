@@ -104,8 +104,7 @@ SETTLE_S = 0.5          # the runner's rest settling before each rollout [s]
 _TIME_TOL = 1e-6
 
 # A jump: B moving in one step farther than JUMP_MARGIN x the fastest motion of
-# this robot (its wheels' no-load rim speed U_0 / K / p_G * r, plus free fall
-# from the wheel radius, sqrt(2 g r), for tipping); 10x leaves room for impacts.
+# this robot (diffbot_mj.recording.speed_bound); 10x leaves room for impacts.
 JUMP_MARGIN = 10.0
 
 
@@ -386,12 +385,6 @@ def classify(state: np.ndarray, s0: np.ndarray, dt: float, v_max: float,
     return "ok", ""
 
 
-def speed_bound(p: Params) -> float:
-    """The fastest speed of B this robot's physics explains [m/s]: the wheels' no-load rim speed
-    U_0 / K / p_G * r plus the free-fall speed from the wheel radius, sqrt(2 g r) (tipping over)."""
-    return p.U_0 / p.K / p.p_G * p.r + math.sqrt(2 * p.g * p.r)
-
-
 def max_rel_error(tr, ref, p: Params) -> float | None:
     """The README's measure of MuJoCo against a reference: the largest over the signals of
     max |mujoco - ref| / peak |ref|, exactly as ``diffbot compare`` measures each signal
@@ -420,6 +413,7 @@ def trajectory_status(tr, p: Params, dt: float) -> tuple[str, str]:
     (:func:`diffbot_mj.events.contact_trust`: contacts that chatter raise nothing else).
     """
     from .events import contact_trust
+    from .recording import speed_bound
 
     meta = tr.meta
     settle = meta.get("settle_warnings") or {}
@@ -1581,7 +1575,7 @@ __all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "DRAKE_COLUMNS", "d
            "SweepSpec", "SweepOutcome", "parse_grid",
            "make_spec", "run_point", "run_chunk", "classify", "trajectory_status", "max_rel_error",
            "validity_columns", "run", "sweep", "write_report", "write_validity_map", "summarise", "default_chunk",
-           "Interrupted", "SweepInterrupted", "load_manifest", "verify_rows", "speed_bound", "one_blas_thread",
+           "Interrupted", "SweepInterrupted", "load_manifest", "verify_rows", "one_blas_thread",
            "quiet_mujoco", "run_chunk_quiet", "columns", "csv_text", "iter_rows", "SweepProgress", "default_title",
            "validity_lines", "CLOSED_LOOP_COLUMNS"]
 

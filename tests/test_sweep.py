@@ -14,6 +14,7 @@ import diffbot_mj
 from analytic import PAPER, get_scenario
 from diffbot_mj import sweep as sw
 from diffbot_mj.robot import build_model
+from diffbot_mj.recording import speed_bound
 from diffbot_mj.runner import settle
 from diffbot_mj.cli import main
 
@@ -154,10 +155,10 @@ def test_a_reset_inside_the_rollout_is_divergence():
     with sw.quiet_mujoco():
         shared = rollout.rollout(models, [mujoco.MjData(models[0])], np.array(inits), ctrl)[0]
         own = rollout.rollout(models[1], mujoco.MjData(models[1]), inits[1][None], ctrl[1:])[0]
-    status, reason = sw.classify(shared[1], inits[1], 1e-3, sw.speed_bound(ps[1]), [])
+    status, reason = sw.classify(shared[1], inits[1], 1e-3, speed_bound(ps[1]), [])
     assert status == "diverged" and "time went from" in reason
-    assert sw.classify(own[0], inits[1], 1e-3, sw.speed_bound(ps[1]), []) == ("ok", "")
-    assert sw.classify(shared[0], inits[0], 1e-3, sw.speed_bound(ps[0]), []) == ("ok", "")
+    assert sw.classify(own[0], inits[1], 1e-3, speed_bound(ps[1]), []) == ("ok", "")
+    assert sw.classify(shared[0], inits[0], 1e-3, speed_bound(ps[0]), []) == ("ok", "")
 
 
 def test_classify_names_non_finite_jumps_and_other_warnings():
@@ -171,7 +172,7 @@ def test_classify_names_non_finite_jumps_and_other_warnings():
     s0 = np.empty(mujoco.mj_stateSize(bm.model, S))
     mujoco.mj_getState(bm.model, d, s0, S)
     st = rollout.rollout(bm.model, mujoco.MjData(bm.model), s0[None], np.tile([0.0, 1.0], (1, 200, 1)))[0][0]
-    v = sw.speed_bound(p)
+    v = speed_bound(p)
     assert sw.classify(st, s0, 1e-3, v, []) == ("ok", "")
     nan = st.copy()
     nan[50, 5] = np.nan
