@@ -22,7 +22,7 @@ from pathlib import Path
 import analytic
 from analytic.conventions import (ANALYTIC_MODELS, DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, INTEGRATORS, MOTORS,
                                   PHYSICS)
-from analytic.params import (LAW_ONLY, ParameterError, Params, check_ignored, check_used, describe,
+from analytic.params import (ParameterError, Params, check_ignored, check_used, describe,
                              explicit_overrides, resolve)
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS, IDENTIFICATION_SCENARIOS, check_overrides
 from analytic.trajectory import csv_stride
@@ -155,15 +155,13 @@ def _explicit(args) -> dict[str, float]:
     return explicit_overrides(args.params, args.sets)
 
 
-_LAW_WHY = "used by the stated contact law only, which the robot of real parts runs (--physics real)"
 _T_S_WHY = f"the controller's sample period, used by the closed-loop scenarios only ({', '.join(sorted(CLOSED_LOOP_SCENARIOS))})"
 
 
-def _check_open_loop_use(explicit, world: str, law: bool) -> None:
-    """An open-loop run ignores T_s, and the contact law's parameters unless it runs the law (exit 2)."""
+def _check_open_loop_use(explicit, world: str) -> None:
+    """An open-loop run ignores T_s (exit 2). (The contact law's parameters are all real-only: a run without the
+    law is one without the robot of real parts, and ``check_used`` refuses them there first.)"""
     check_ignored(explicit, ("T_s",), world, _T_S_WHY)
-    if not law:
-        check_ignored(explicit, LAW_ONLY, world, _LAW_WHY)
 
 
 def _physics(args) -> str:
@@ -339,7 +337,7 @@ def cmd_steady_state(args) -> int:
     case = analytic.get_case(args.case)
     check_overrides(f"case {case.name}", case.fixed(), _explicit(args))
     check_used(_explicit(args), f"the analytic {args.model} model")
-    _check_open_loop_use(_explicit(args), f"steady-state --case {case.name}", law=False)
+    _check_open_loop_use(_explicit(args), f"steady-state --case {case.name}")
     p = case.params(_resolve(args))
     ss = analytic.steady_state(p, case.u_L, case.u_P, model=args.model)
     bad = {k: f"not finite ({v!r}): the parameters leave the model's range of numbers"
@@ -370,8 +368,7 @@ def cmd_simulate(args) -> int:
     motor, integrator = _mujoco_options(args, args.model)
     if args.model != "mujoco" or _physics(args) != "real":
         check_used(_explicit(args), f"--model {args.model}" if args.model != "mujoco" else "--physics paper")
-    _check_open_loop_use(_explicit(args), f"simulate {sc.name} --model {args.model} --physics {_physics(args)}",
-                         law=args.model in ("mujoco", "drake") and _physics(args) == "real")
+    _check_open_loop_use(_explicit(args), f"simulate {sc.name} --model {args.model} --physics {_physics(args)}")
     n = _check_dt(args.dt, sc.t_end)
     _check_memory(n + 1, "mujoco" if args.model in ("mujoco", "drake") else "analytic", args.max_memory_gb,
                   f"simulate {sc.name} at dt = {args.dt:g} s")
@@ -530,9 +527,8 @@ def cmd_compare(args) -> int:
             raise UsageError(f"--simulators {args.simulators}: {e}") from None
     if physics != "real":
         check_used(_explicit(args), "--physics paper")
-    # the contact law runs wherever the world is real (robot.default_contact), with or without Drake
     _check_open_loop_use(_explicit(args), f"compare {args.scenario} --physics {physics} --simulators "
-                         f"{','.join(sims)}", law=physics == "real")
+                         f"{','.join(sims)}")
     from diffbot_mj.comparison import case_scenario
     from diffbot_mj.experiment import run_experiment
     from diffbot_mj.runlog import streaming_log
@@ -711,8 +707,7 @@ def cmd_sweep(args) -> int:
         check_used(set(_explicit(args)) | {g.partition("=")[0].strip() for g in args.grid}, "--physics paper")
     if args.scenario not in CLOSED_LOOP_SCENARIOS:
         _check_open_loop_use(set(_explicit(args)) | {g.partition("=")[0].strip() for g in args.grid},
-                             f"sweep {args.scenario} --physics {_physics(args)} --simulators {args.simulators}",
-                             law=_physics(args) == "real")
+                             f"sweep {args.scenario} --physics {_physics(args)} --simulators {args.simulators}")
     try:
         grid = sw.parse_grid(args.grid)
         spec = sw.make_spec(args.scenario, grid, _resolve(args), dt=args.dt, t_end=args.t_end,
