@@ -144,7 +144,7 @@ class RunWriter:
         self.chunk_span_ns = None if chunk_span_ns is None else int(chunk_span_ns)
         self._file = DirectFile(self.path)
         # DataEnd carries the CRC of the whole data section, the one check that covers records without a
-        # CRC of their own (Header, Metadata, Channels outside chunks)
+        # CRC of their own (Header, Metadata)
         self._data_crc = 0
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}

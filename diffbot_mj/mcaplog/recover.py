@@ -32,19 +32,19 @@ import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from ..errors import UsageError, regular_input
-from .mcapfile import RunWriter
+from .mcapfile import MAGIC, RunWriter
 from .records import RUN_END, format_time_s
 
 
-__all__ = ["MAGIC", "RecoveryReport", "recover"]
+__all__ = ["RecoveryReport", "recover"]
 
 
-MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEAD = struct.Struct("<BQ")
 _CHUNK_FIXED = struct.Struct("<QQQI")  # message start, message end, uncompressed size, uncompressed CRC
 _KNOWN_OPCODES = frozenset(int(o) for o in Opcode)
@@ -197,6 +197,13 @@ class _Summary:
     messages: int | None = None
     metadata: list = field(default_factory=list)       # (offset, name)
     attachments: list = field(default_factory=list)    # (offset, name)
+
+
+def _record_bytes(record) -> bytes:
+    """A record as mcap's own record class writes it."""
+    rb = RecordBuilder()
+    record.write(rb)
+    return rb.end()
 
 
 def _read_summary(data: bytes) -> _Summary:
@@ -440,7 +447,7 @@ def recover(src, dst) -> RecoveryReport:
             altered.append(f"DataEnd ends at byte {data_end_at} but the footer puts the summary at byte {summ.start}: "
                            "a record length between them is damaged")
         if data_end_at is not None and summ.crc == "absent":
-            bare = struct.pack("<BQQQI", Opcode.FOOTER, 20, 0, 0, 0) + MAGIC     # a file without a summary
+            bare = _record_bytes(Footer(summary_start=0, summary_offset_start=0, summary_crc=0)) + MAGIC  # no summary
             if data[data_end_at:] != bare:
                 altered.append(f"the summary and footer after DataEnd (bytes {data_end_at}..{n}) do not parse: "
                                "the file's end is damaged")
