@@ -485,3 +485,31 @@ def test_the_reference_in_double_the_compared_robots_and_errors_in_float(logged,
     short = {k: Trajectory(v.data[:20], v.columns) for k, v in demo[0].items()}
     full = read_run(write_run(tmp_path / "d.mcap", short, demo[1], {}, rates=Rates(plot_hz=None), single_precision=False))
     np.testing.assert_array_equal(full.numeric["/paper/state.current_A"]["i_L"], short["paper"]["i_L"])
+
+
+def test_run_writer_refuses_unknown_channels_and_mixed_use_by_name(tmp_path):
+    """A message or rows on a channel the file has no record of, a channel used both ways, a flat float layout
+    (not one of the run log's): refused before anything is written into the chunk."""
+    from diffbot_mj.mcaplog.mcapfile import RowPacker, RunWriter
+
+    w = RunWriter(tmp_path / "x.mcap")
+    sid = w.add_schema("s", "protobuf", b"")
+    a, b = (w.add_channel(t, "protobuf", sid) for t in ("/a", "/b"))
+    with pytest.raises(ValueError, match="unknown channel id 9"):
+        w.add_message(9, 0, b"")
+    with pytest.raises(ValueError, match=r"unknown channel ids \[9\]"):
+        w.add_rows(np.zeros(1, np.uint64), RowPacker([(9, (1,))]).pack(np.zeros(1), np.zeros((1, 1))),
+                   RowPacker([(9, (1,))]))
+    w.add_message(a, 0, b"x")
+    with pytest.raises(ValueError, match="either rows or single messages"):
+        packer = RowPacker([(a, (1,))])
+        w.add_rows(np.ones(1, np.uint64), packer.pack(np.ones(1), np.zeros((1, 1))), packer)
+    packer = RowPacker([(b, (2,))])
+    w.add_rows(np.ones(1, np.uint64), packer.pack(np.ones(1), np.zeros((1, 2))), packer)
+    with pytest.raises(ValueError, match="takes rows"):
+        w.add_message(b, 2, b"y")
+    with pytest.raises(ValueError, match="flat message of float fields"):
+        RowPacker([(a, 2, "float")])
+    w.finish()
+    with open(tmp_path / "x.mcap", "rb") as fh:
+        assert [m.channel_id for _, _, m in make_reader(fh).iter_messages()] == [a, b]
