@@ -12,7 +12,8 @@ Two writers side by side, in the same process, on the same runs:
 Each is timed two or three ways in: ``log_trajectories`` (a finished run, vectorised: write_run),
 ``chunks`` (``log_arrays`` per 2000 samples, the runner's chunk: how ``diffbot simulate`` and
 ``compare`` stream, diffbot_mj.runlog) and ``step`` (one sample at a time, the per-sample API). Every time is
-CPU time of this process (``time.process_time``: a busy machine stretches wall times, not CPU times), printed
+CPU time of this process (``time.process_time``: a busy machine stretches wall times more than CPU times;
+the writers take turns within each repeat), printed
 as a ratio to the simulation it records, measured in the same run: the real MuJoCo run
 of fig10 (``diffbot_mj.simulate_scenario("fig10")``, default options), and, for the
 stand-in runs, ``analytic.simulate_scenario("fig10", model="rigid")``. The target is
@@ -163,9 +164,15 @@ def main() -> int:
             sim_ref = sim_mj
             for way, fn in ways:
                 base = first = None
+                paths = {label: tmp / f"{label.replace(' ', '_').replace(',', '')}.mcap" for label, _, _ in writers}
+                # the writers take turns, repeat after repeat: a change in the machine's load meets both
+                best = {label: fn(pkg, trajs, p, pkg.Rates(), paths[label], kw) for label, pkg, kw in writers}
+                for _ in range(a.repeat - 1):
+                    for label, pkg, kw in writers:
+                        best[label] = min(best[label], fn(pkg, trajs, p, pkg.Rates(), paths[label], kw))
                 for label, pkg, kw in writers:
-                    path = tmp / f"{label.replace(' ', '_').replace(',', '')}.mcap"
-                    dt = _best(lambda: fn(pkg, trajs, p, pkg.Rates(), path, kw), a.repeat)
+                    path = paths[label]
+                    dt = best[label]
                     base = dt if base is None else base
                     from mcap.reader import make_reader
                     with open(path, "rb") as fh:

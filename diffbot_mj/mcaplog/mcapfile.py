@@ -7,7 +7,7 @@ with a batch path for numeric rows.
   (tests/test_mcap_writer.py writes the same calls through ``mcap.writer.Writer`` and compares).
   It is written here rather than through the Writer because the Writer has one public way in for
   a message, ``add_message``, at 5-6 us a message (benchmarks/bench_mcap.py prints it), which for the
-  ~85 000 messages of a fig10 log is about a sixth of the MuJoCo simulation time on its own.
+  ~85 000 messages of a fig10 log is about a fifth of the MuJoCo simulation time on its own.
 * The file is a :class:`DirectFile`: no user-space buffer, so every record written outside a chunk
   (Header, Metadata, Attachments, each closed chunk and its message indexes) is in the OS the moment
   it is written. A SIGKILL loses only the open chunk (``diffbot recover`` keeps the rest).
