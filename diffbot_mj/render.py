@@ -34,7 +34,7 @@ from analytic import Trajectory
 __all__ = ["MUJOCO_TRACE", "COG_TRACE", "ANALYTIC_TRACE", "MUJOCO_COLOUR", "RIGID_COLOUR", "PAPER_COLOUR",
            "GHOST_SCALE", "VIDEO_SIZE", "VIDEO_FPS", "VIDEO_SECONDS", "EXTRA_VIDEO_SECONDS", "RenderSettings", "MUJOCO_DEFAULTS", "FAST",
            "Projector", "projector", "wheel_angles", "TRACK_COLUMNS", "Track", "qpos_from_row",
-           "light_gain", "add_robot", "ensure_framebuffer", "topdown", "nice_length", "Box", "Overlay", "annotate",
+           "light_gain", "add_robot", "ensure_framebuffer", "STILL_SLICES", "topdown", "nice_length", "Box", "Overlay", "annotate",
            "text_patch", "Actor", "TRAILS", "CHASE_ELEVATION", "CHASE_FILL", "FLOOR_RGB", "GRID_RGB", "SHADOW_RGB",
            "GRID_M", "SUPERSAMPLE", "TRAIL_STEP", "GHOST_FILL", "GHOST_SHRINK", "chase_distance", "chase_camera", "video_layout",
            "VideoInfo", "video_frames", "BACKGROUND_LEVEL", "ROBOT_PARTS", "ROBOT_EMISSION", "Offscreen",
@@ -331,6 +331,13 @@ def _static_scene(model: mujoco.MjModel, settings: RenderSettings) -> tuple[mujo
     return d, mujoco.MjvOption()
 
 
+#: (slices, stacks) of the top-down still's curved geoms (MuJoCo's default 28, 16): the still draws each trace as
+#: up to 400 capsules 3-9 pixels wide, whose triangles dominate its render on OSMesa (measured: 3,700 capsules
+#: cost 2.06 s of CPU at 28 x 16, 0.50 s at 12 x 6); at 16 x 9 a still's pixels differ from the default's only in
+#: the shading bands of the wheels (fig9: 1,418 of 409,600 pixels by more than 16 levels)
+STILL_SLICES = (16, 9)
+
+
 def topdown(model: mujoco.MjModel, qpos_start: np.ndarray, qpos_final: np.ndarray,
             traces: list[tuple[np.ndarray, tuple]], width: int = 720, height: int = 720,
             margin: float = 0.15, max_segments: int = 400, ghosts: list[tuple[np.ndarray, tuple]] = (),
@@ -362,6 +369,7 @@ def topdown(model: mujoco.MjModel, qpos_start: np.ndarray, qpos_final: np.ndarra
     cam.azimuth = 90.0
     cam.distance = 3.0            # above everything; an orthographic view's scale does not depend on it
     fovy = model.vis.global_.fovy
+    quality = (model.vis.quality.numslices, model.vis.quality.numstacks)
     # MuJoCo 4.1's orthographic free camera frames what the perspective one would at the lookat
     # distance: view height 2 distance tan(global/fovy / 2), fovy in degrees (4.0 read global/fovy as
     # the height in metres); checked against the scene's frustum below
@@ -377,6 +385,9 @@ def topdown(model: mujoco.MjModel, qpos_start: np.ndarray, qpos_final: np.ndarra
     gain = light_gain(model)
     ensure_framebuffer(model, width, height)
     try:
+        # the context tessellates every capsule of the traces (thousands, a few pixels wide) as finely as the
+        # robot's wheels: at STILL_SLICES the still costs 0.38 x (fig9: 3.0 -> 1.1 s of CPU)
+        model.vis.quality.numslices, model.vis.quality.numstacks = STILL_SLICES
         with mujoco.Renderer(model, height, width, max_geom=20000) as r:
             r.update_scene(ds[0], camera=cam, scene_option=opt)
             top = float(r.scene.camera[0].frustum_top)
@@ -411,6 +422,7 @@ def topdown(model: mujoco.MjModel, qpos_start: np.ndarray, qpos_final: np.ndarra
                 r.disable_segmentation_rendering()
     finally:
         model.vis.global_.fovy = fovy
+        model.vis.quality.numslices, model.vis.quality.numstacks = quality
     return img, proj
 
 
