@@ -143,12 +143,18 @@ def converged_first_event(sim: str, sc, base: Params, dt: float, t_end: float,
 
 
 def stiffness_curve(sim: str, sc, base: Params, dt: float, t_end: float,
-                    scales: tuple = STIFFNESS_SCALES) -> list[dict]:
-    """The converged first event at each stiffness scale (k x s, c x sqrt(s))."""
+                    scales: tuple = STIFFNESS_SCALES, at_law: dict | None = None) -> list[dict]:
+    """The converged first event at each stiffness scale (k x s, c x sqrt(s)).
+
+    ``at_law``: :func:`converged_first_event` of the same simulator, scenario, ``dt`` and ``t_end`` at the law
+    itself, if the caller has it: the scale 1 point is then that study (the same runs, not run again).
+    """
+    import copy
+
     out = []
     for s in scales:
         b = _scaled(base, s)
-        c = converged_first_event(sim, sc, b, dt, t_end)
+        c = copy.deepcopy(at_law) if s == 1.0 and at_law is not None else converged_first_event(sim, sc, b, dt, t_end)
         out.append({"scale": s, "k_wheel": b.k_wheel, "k_caster": b.k_caster, **c})
     return out
 
@@ -238,7 +244,10 @@ def event_verdict(sc, base: Params, t_end: float, dt: float = 1e-3, simulators: 
     pred_x = predicted_crossings(pr, p)
     pred = first_tie(pred_x)
     law = {s: converged_first_event(s, sc, base, dt, t_end) for s in sims}
-    curves = {s: stiffness_curve(s, sc, base, curve_dt or dt, t_end, scales) for s in sims} if len(sims) > 1 else {}
+    # the curve's scale 1 at the same dt is the law's own study: its runs are reused, not repeated
+    same = curve_dt is None or curve_dt == dt
+    curves = {s: stiffness_curve(s, sc, base, curve_dt or dt, t_end, scales, at_law=law[s] if same else None)
+              for s in sims} if len(sims) > 1 else {}
     label, note = label_of(pred, law, curves)
     out = {"scenario": sc.name, "t_end": t_end, "prediction": _ev(pred), "label": label, "note": note,
            "events": event_labels(pred_x, law, curves),
