@@ -150,13 +150,22 @@ def claims() -> dict[str, object]:
     return out
 
 
-def scenario_final_states() -> list[tuple[str, str, float, dict[str, float]]]:
-    """(scenario, model, t_end, final sample) of every dynamic scenario on both analytic models."""
+def scenario_final_states(known: dict | None = None) -> list[tuple[str, str, float, dict[str, float]]]:
+    """(scenario, model, t_end, final sample) of every dynamic scenario on both analytic models.
+
+    ``known``: ``{(scenario, model): Trajectory}`` already simulated (the main job's references); one is used
+    where its ``meta`` says it is this very run (the scenario, model, dt 1 ms, the scenario's t_end, its
+    parameters) and it has every sample, the rest are simulated here.
+    """
     out = []
     for name, sc in SCENARIOS.items():
         p = sc.params()
         for model in ("paper", "rigid"):
-            tr = simulate(p, sc.u_L, sc.u_P, sc.t_end, model=model, alpha0=sc.alpha0)
+            tr = (known or {}).get((name, model))
+            m = {} if tr is None else tr.meta
+            if not (m.get("scenario") == name and m.get("model") == model and m.get("dt") == 1e-3 and m.get("t_end") == sc.t_end
+                    and m.get("params") == p.as_dict() and len(tr.t) == int(round(sc.t_end / 1e-3)) + 1):
+                tr = simulate(p, sc.u_L, sc.u_P, sc.t_end, model=model, alpha0=sc.alpha0)
             out.append((name, model, sc.t_end, {k: float(tr[k][-1]) for k in tr.columns}))
     return out
 

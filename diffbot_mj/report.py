@@ -292,8 +292,9 @@ def _fmt6(v: float) -> str:
     return "0" if abs(v) < ROUNDOFF_ZERO else f"{v:.6g}"
 
 
-def reproduction_markdown() -> str:
-    """docs/paper-reproduction.md: the tables and checks of :mod:`analytic.reproduction` in Markdown."""
+def reproduction_markdown(known: dict | None = None) -> str:
+    """docs/paper-reproduction.md: the tables and checks of :mod:`analytic.reproduction` in Markdown;
+    ``known``: analytic runs already made (:func:`analytic.reproduction.scenario_final_states`)."""
     tabs = case_tables()
     L: list[str] = []
     w = L.append
@@ -440,7 +441,7 @@ def reproduction_markdown() -> str:
     w("| scenario | model | t_end [s] | i_L [A] | i_P [A] | omega_L [rad/s] | omega_P [rad/s] | v_B [m/s] | "
       "omega_B [rad/s] | x_B [m] | y_B [m] | alpha [rad] |")
     w("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for name, model, t_end, last in scenario_final_states():
+    for name, model, t_end, last in scenario_final_states(known):
         w(f"| {name} | {model} | {t_end:g} | " + " | ".join(
             _fmt6(last[k]) for k in ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B", "x_B", "y_B",
                                        "alpha")) + " |")
@@ -448,8 +449,8 @@ def reproduction_markdown() -> str:
     return "\n".join(L) + "\n"
 
 
-def write_reproduction(path: str | Path) -> Path:
+def write_reproduction(path: str | Path, known: dict | None = None) -> Path:
     """Write :func:`reproduction_markdown` to ``path`` (atomically)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    return write_atomic(path, reproduction_markdown())
+    return write_atomic(path, reproduction_markdown(known))
