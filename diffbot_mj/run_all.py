@@ -58,11 +58,11 @@ MODE_ALIVE = 1e-4
 #: --scenario NAME --video`` makes any of them); the main job's other videos: the robot of real parts in
 #: fig9 (holds.REAL_VIDEOS) and the closed loop's square
 VIDEOS = ("fig9", "fig10")
-#: their length [s of video] at render.VIDEO_FPS: 10 s, the short end of the range, because the render
-#: worker must finish with the rest of the job (benchmarks/bench_render.py: a frame of the chase video
-#: costs 1.2 x the old fixed camera's at 1280x720)
-VIDEO_SECONDS = (10.0, 10.0)
-#: the main job's two other videos last render.EXTRA_VIDEO_SECONDS
+#: their length [s of video] at render.VIDEO_FPS: 8 s (240 frames), as long as the main job's two other videos
+#: (render.EXTRA_VIDEO_SECONDS), because the render worker must finish with the rest of the job: a frame costs
+#: about 27 ms of the worker's CPU and 11 ms of the encoder's (fig9, 960x544), the four videos' 960 frames the
+#: largest share of the worker's time
+VIDEO_SECONDS = render.EXTRA_VIDEO_SECONDS
 
 
 def plot_rate_hz() -> float:
@@ -272,7 +272,9 @@ def _collect_renders(pending: list, timer: Timer, progress: Progress | None = No
 def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
                  dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR, motor: str = DEFAULT_MOTOR,
                  csv_hz: float | None = None, renders: tuple | None = None,
-                 reference_csv: bool = False) -> ScenarioResult:
+                 reference_csv: bool = False, analytic_runs: dict | None = None) -> ScenarioResult:
+    """One scenario into ``out/NAME``; ``analytic_runs``, if given, receives its analytic references by
+    ``(name, model)`` (the paper reproduction reuses those that are its own runs)."""
     sc = analytic.get_scenario(name)
     t_end = FAST_T_END[name] if fast else sc.t_end
     p = sc.params(params)
@@ -281,6 +283,8 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
         res = run_experiment(name, params, dt=dt, integrator=integrator, motor=motor, t_end=t_end)
         mj = res.trajectory
         runs = {"mujoco": mj, **write_scenario_outputs(res, d, dt, csv_hz, reference_csv)}
+        if analytic_runs is not None:
+            analytic_runs.update({(name, m): res.references[m] for m in ("rigid", "paper")})
     progress.step(f"{name}: simulated {t_end:g} s ({'ok' if res.ok else 'FAILED'})")
 
     images, files = [], [d / "metrics.json", d / "trajectory.csv"] + ([d / f for f in REFERENCE_CSVS]
@@ -390,8 +394,9 @@ def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, wit
     with render.RenderPool() as pool:
         renders = (pool, [])
         steady = [run_case(c, out, params, fast, timer, progress, csv_hz=csv_hz, renders=renders) for c in cases]
+        analytic_runs = {}
         scen = [run_scenario(s, out, params, fast, timer, progress, csv_hz=csv_hz, renders=renders,
-                             reference_csv=reference_csv) for s in scenarios]
+                             reference_csv=reference_csv, analytic_runs=analytic_runs) for s in scenarios]
         holds = run_holds(out, params, fast, timer, progress, renders=renders) if with_holds else None
         closed = None
         if with_closed:
@@ -399,10 +404,13 @@ def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, wit
 
             closed = run_closed_loop(out, params, fast, timer, progress, renders=renders)
         _collect_renders(renders[1], timer, progress)
+    progress.now("writing the report")
     with timer("report"):
         from .report import write_reproduction
 
-        write_reproduction(out / "paper-reproduction.md")
+        # the scenarios' analytic references are the reproduction's own final-state runs when they ran on the
+        # paper's parameters for the whole scenario (scenario_final_states checks): not simulated twice
+        write_reproduction(out / "paper-reproduction.md", analytic_runs)
         # the report links the layout; a copy keeps the folder self-contained
         from .resources import layout_path
 

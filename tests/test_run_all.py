@@ -55,7 +55,7 @@ def test_every_scenario_artifact(fast_run, name):
     assert top.size == (640, 640)
     if name in VIDEOS:
         meta, frames = read_video(d / f"{name}_chase.mp4")
-        assert tuple(meta["size"]) == (960, 544) and meta["fps"] == 30 and len(frames) == 300, meta
+        assert tuple(meta["size"]) == (960, 544) and meta["fps"] == 30 and len(frames) == 240, meta
         assert Image.open(d / f"{name}_chase.png").size == (960, 544)
 
 
