@@ -1325,6 +1325,7 @@ class RenderResult:
     frames: int = 0
     drawn: tuple = ()
     notes: tuple = ()
+    phase: str = "rendering"          # the run-all phase its seconds count in (plots drawn in the worker: plotting)
 
 
 def _still(model, job: RenderJob) -> Path:

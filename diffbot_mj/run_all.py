@@ -34,7 +34,7 @@ from .report import LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html,
 
 
 __all__ = ["REFERENCE_CSV", "REFERENCE_CSVS", "FAST_T_END", "SAMPLES_PER_TAU", "MODE_ALIVE", "VIDEOS",
-           "VIDEO_SECONDS", "plot_rate_hz", "default_stride", "steady_rows", "csv_rows", "write_compare_outputs",
+           "VIDEO_SECONDS", "PLOTS_IN_WORKER", "plot_scenario", "plot_rate_hz", "default_stride", "steady_rows", "csv_rows", "write_compare_outputs",
            "write_scenario_outputs", "Timer", "Progress", "run_scenario", "run_case", "run_all", "MAIN_JOB_SCENARIOS"]
 
 
@@ -261,12 +261,27 @@ def _collect_renders(pending: list, timer: Timer, progress: Progress | None = No
             raise UsageError(f"rendering failed in the render worker ({type(e).__name__}: {e}); it needs OSMesa, "
                              "a system library: on Debian or Ubuntu 'apt-get install libosmesa6' (Fedora: "
                              "mesa-libOSMesa); from a source checkout scripts/setup.sh installs it") from None
-        timer.phases["rendering"] += r.seconds
+        timer.phases[r.phase] = timer.phases.get(r.phase, 0.0) + r.seconds
         images += r.images
         files += r.files
         for res in results:             # a fourth element, a list, receives the RenderResult itself
             res.append(r)
     timer.phases["render wait"] = time.perf_counter() - t0
+
+
+#: the scenarios whose plots the render worker draws (when there is one): the main process simulates
+#: for longer than the worker renders, and fig8's figures (about 2.3 s of CPU, no video of its own) even
+#: the two out
+PLOTS_IN_WORKER = ("fig8",)
+
+
+def plot_scenario(runs: dict, p: Params, d: Path, name: str, titles: tuple[str, str]) -> render.RenderResult:
+    """A scenario's figures (``NAME_dynamics`` and ``NAME_trajectory``, PNG and SVG, in ``d``) from its runs
+    by model; in the render worker or here. Returns them as a :class:`render.RenderResult`."""
+    t0 = time.perf_counter()
+    images = plots.plot_dynamics(runs, p, d / f"{name}_dynamics", titles[0])
+    images += plots.plot_trajectory(dict(runs), d / f"{name}_trajectory", titles[1])
+    return render.RenderResult(images, [], time.perf_counter() - t0, phase="plotting")
 
 
 def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
@@ -289,11 +304,14 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
 
     images, files = [], [d / "metrics.json", d / "trajectory.csv"] + ([d / f for f in REFERENCE_CSVS]
                                                                       if reference_csv else [])
-    with timer("plotting"):
-        title = f"{name} ({sc.figure}): MuJoCo ({integrator}, dt {dt:g} s) vs analytic"
-        images += plots.plot_dynamics(runs, p, d / f"{name}_dynamics", title)
-        mj_plot = dict(runs)
-        images += plots.plot_trajectory(mj_plot, d / f"{name}_trajectory", f"{name}: wheel, caster and CoG traces")
+    titles = (f"{name} ({sc.figure}): MuJoCo ({integrator}, dt {dt:g} s) vs analytic",
+              f"{name}: wheel, caster and CoG traces")
+    if renders is not None and name in PLOTS_IN_WORKER:
+        # queued before the renders: the report lists the plots first, as when they are drawn here
+        renders[1].append((renders[0].call(plot_scenario, runs, p, d, name, titles), images, []))
+    else:
+        with timer("plotting"):
+            images += plot_scenario(runs, p, d, name, titles).images
     tracks = {m: render.Track.from_trajectory(runs[m], p) for m in ("mujoco", "rigid", "paper")}
     job = render.RenderJob(name, d, tracks, p, dt, integrator, t_end, video=name in VIDEOS,
                            video_seconds=VIDEO_SECONDS, title=render.video_title(name, sc.figure, "MuJoCo (solid) "
@@ -397,6 +415,12 @@ def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, wit
         analytic_runs = {}
         scen = [run_scenario(s, out, params, fast, timer, progress, csv_hz=csv_hz, renders=renders,
                              reference_csv=reference_csv, analytic_runs=analytic_runs) for s in scenarios]
+        from .report import write_reproduction
+
+        # the paper reproduction needs nothing but the scenarios' analytic references (those that are its own
+        # runs, scenario_final_states checks: not simulated twice), so the worker writes it while this process
+        # goes on
+        reproduction = pool.call(write_reproduction, out / "paper-reproduction.md", analytic_runs)
         holds = run_holds(out, params, fast, timer, progress, renders=renders) if with_holds else None
         closed = None
         if with_closed:
@@ -404,13 +428,10 @@ def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, wit
 
             closed = run_closed_loop(out, params, fast, timer, progress, renders=renders)
         _collect_renders(renders[1], timer, progress)
-    progress.now("writing the report")
+        progress.now("writing the report")
+        with timer("report"):
+            reproduction.get()        # the worker wrote it (or this raises its error)
     with timer("report"):
-        from .report import write_reproduction
-
-        # the scenarios' analytic references are the reproduction's own final-state runs when they ran on the
-        # paper's parameters for the whole scenario (scenario_final_states checks): not simulated twice
-        write_reproduction(out / "paper-reproduction.md", analytic_runs)
         # the report links the layout; a copy keeps the folder self-contained
         from .resources import layout_path
 
