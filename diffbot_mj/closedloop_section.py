@@ -171,11 +171,20 @@ def run_closed_loop(out: Path, params, fast: bool, timer, progress, renders=None
         results[name] = res
         progress.step(f"closed loop {name}: {'ok' if not failures else 'FAILED'}")
     sq = CLOSED_LOOP_SCENARIOS["square"]
+    p = sq.params(params)
+    if renders is not None:
+        # queued as soon as the square has run: the worker renders it while the rest goes on
+        from . import render
+
+        res = results["square"]
+        job = render.closed_loop_job("square", d, res.trajectory, res.logs["mujoco"], p, 1e-3, "rk4",
+                                     title=render.video_title("square", sq.figure),
+                                     video_seconds=render.EXTRA_VIDEO_SECONDS)
+        renders[1].append((renders[0].submit_closed_loop(job), sec.images, sec.files))
     with timer("closed loop"):
         real = simulate_closed_loop(sq, params, physics="real", t_end=FAST_T_END["square"] if fast else REAL_T_END)
         from .events import emergent
 
-        p = sq.params(params)
         ev = emergent(real.trajectory, p)
         sec.metrics["square_real"] = {"scores": scores(real, sq, p), "t_end": float(real.trajectory.t[-1]),
                                       "events": [{"kind": e.kind, "contact": e.contact, "t": e.t, "note": e.note}
@@ -190,14 +199,6 @@ def run_closed_loop(out: Path, params, fast: bool, timer, progress, renders=None
     with timer("plots"):
         sec.images += _plot_steps(results, d / "steps")
         sec.images += _plot_paths(results["square"], real, d / "square_paths")
-    if renders is not None:
-        from . import render
-
-        res = results["square"]
-        job = render.closed_loop_job("square", d, res.trajectory, res.logs["mujoco"], p, 1e-3, "rk4",
-                                     title=render.video_title("square", sq.figure),
-                                     video_seconds=render.EXTRA_VIDEO_SECONDS)
-        renders[1].append((renders[0].submit_closed_loop(job), sec.images, sec.files))
     return sec
 
 

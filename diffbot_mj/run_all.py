@@ -421,12 +421,14 @@ def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, wit
         # runs, scenario_final_states checks: not simulated twice), so the worker writes it while this process
         # goes on
         reproduction = pool.call(write_reproduction, out / "paper-reproduction.md", analytic_runs)
-        holds = run_holds(out, params, fast, timer, progress, renders=renders) if with_holds else None
         closed = None
         if with_closed:
             from .closedloop_section import run_closed_loop
 
+            # before the holds section: the square's video then renders while the holds studies run, instead of
+            # after everything else with this process waiting for it (the report keeps its order)
             closed = run_closed_loop(out, params, fast, timer, progress, renders=renders)
+        holds = run_holds(out, params, fast, timer, progress, renders=renders) if with_holds else None
         _collect_renders(renders[1], timer, progress)
         progress.now("writing the report")
         with timer("report"):
