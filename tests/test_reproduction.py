@@ -70,3 +70,34 @@ def test_reproduction_document_is_current(tmp_path):
     out = write_reproduction(tmp_path / "r.md")
     committed = (ROOT / "docs" / "paper-reproduction.md").read_text()
     assert out.read_text() == committed, "docs/paper-reproduction.md is stale: run python comparisons/paper_tables.py"
+
+
+def test_final_states_reuse_only_the_runs_that_are_their_own(monkeypatch):
+    """scenario_final_states(known) takes a known run where its meta says it is the same run (scenario, model,
+    dt, t_end, parameters, every sample) and simulates the rest; the main job passes its references."""
+    import numpy as np
+
+    import analytic
+    from analytic import SCENARIOS, Trajectory
+
+    calls = []
+
+    def fake(p, u_L, u_P, t_end, model="paper", alpha0=0.0, **kw):
+        calls.append(model)
+        return Trajectory(np.full((2, 2), 7.0), ("t", "v_B"), {})
+
+    def run(name, model, **meta):
+        sc = SCENARIOS[name]
+        n = int(round(sc.t_end / 1e-3)) + 1
+        m = {"scenario": name, "model": model, "dt": 1e-3, "t_end": sc.t_end, "params": sc.params().as_dict()}
+        m.update(meta)
+        return Trajectory(np.column_stack([np.arange(n) * 1e-3, np.full(n, 3.0)]), ("t", "v_B"), m)
+
+    monkeypatch.setattr(rep, "simulate", fake)
+    known = {(n, m): run(n, m) for n in SCENARIOS for m in ("paper", "rigid")}
+    known[("fig9", "rigid")] = run("fig9", "rigid", params=analytic.PAPER.replace(mu=1.0).as_dict())
+    known[("fig8", "paper")] = run("fig8", "paper", dt=5e-4)
+    rows = {(n, m): last for n, m, _, last in rep.scenario_final_states(known)}
+    assert sorted(calls) == ["paper", "rigid"]                     # the two runs that are not their own
+    assert rows[("fig9", "rigid")]["v_B"] == rows[("fig8", "paper")]["v_B"] == 7.0
+    assert all(v["v_B"] == 3.0 for k, v in rows.items() if k not in {("fig9", "rigid"), ("fig8", "paper")})

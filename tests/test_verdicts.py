@@ -116,3 +116,26 @@ def test_every_event_gets_its_own_label_from_the_same_runs():
     law2 = {"mujoco": law["mujoco"], "drake": {"runs": _runs(late, [("lift_off", "caster", 0.085), late[1]])}}
     got2 = {(e["kind"], e["contact"]): e for e in event_labels(pred, law2, curves)}
     assert got2[("lift_off", "caster")]["label"] == "unresolved"
+
+
+def test_the_stiffness_curve_reuses_the_law_study_as_its_scale_1(monkeypatch):
+    """With the law's study given, the curve's scale 1 is a copy of it (the same runs), every other scale its own
+    study; without it every scale is run."""
+    from diffbot_mj import verdicts as v
+
+    ran = []
+
+    def fake(sim, sc, base, dt, t_end, max_halvings=v.MAX_HALVINGS, physics="real"):
+        ran.append(base.k_wheel)
+        return {"converged": True, "event": {"kind": "slip", "contact": "left_wheel", "t": base.k_wheel}, "dt": dt,
+                "runs": []}
+
+    monkeypatch.setattr(v, "converged_first_event", fake)
+    base = base_params("real")
+    law = {"converged": True, "event": {"kind": "lift_off", "contact": "caster", "t": 0.065}, "dt": 1e-3, "runs": []}
+    curve = v.stiffness_curve("mujoco", get_scenario("fig9"), base, 1e-3, 0.08, (1.0, 10.0), at_law=law)
+    assert ran == [base.k_wheel * 10.0]
+    assert curve[0]["event"] == law["event"] and curve[0]["event"] is not law["event"] and curve[0]["scale"] == 1.0
+    ran.clear()
+    v.stiffness_curve("mujoco", get_scenario("fig9"), base, 1e-3, 0.08, (1.0, 10.0))
+    assert ran == [base.k_wheel, base.k_wheel * 10.0]
