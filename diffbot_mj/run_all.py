@@ -34,7 +34,7 @@ from .report import LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html,
 
 
 __all__ = ["REFERENCE_CSV", "REFERENCE_CSVS", "FAST_T_END", "SAMPLES_PER_TAU", "MODE_ALIVE", "VIDEOS",
-           "VIDEO_SECONDS", "plot_rate_hz", "default_stride", "steady_rows", "csv_rows", "write_compare_outputs",
+           "VIDEO_SECONDS", "PLOTS_IN_WORKER", "plot_scenario", "plot_rate_hz", "default_stride", "steady_rows", "csv_rows", "write_compare_outputs",
            "write_scenario_outputs", "Timer", "Progress", "run_scenario", "run_case", "run_all", "MAIN_JOB_SCENARIOS"]
 
 
@@ -58,11 +58,11 @@ MODE_ALIVE = 1e-4
 #: --scenario NAME --video`` makes any of them); the main job's other videos: the robot of real parts in
 #: fig9 (holds.REAL_VIDEOS) and the closed loop's square
 VIDEOS = ("fig9", "fig10")
-#: their length [s of video] at render.VIDEO_FPS: 10 s, the short end of the range, because the render
-#: worker must finish with the rest of the job (benchmarks/bench_render.py: a frame of the chase video
-#: costs 1.2 x the old fixed camera's at 1280x720)
-VIDEO_SECONDS = (10.0, 10.0)
-#: the main job's two other videos last render.EXTRA_VIDEO_SECONDS
+#: their length [s of video] at render.VIDEO_FPS: 8 s (240 frames), as long as the main job's two other videos
+#: (render.EXTRA_VIDEO_SECONDS), because the render worker must finish with the rest of the job: a frame costs
+#: about 27 ms of the worker's CPU and 11 ms of the encoder's (fig9, 960x544), the four videos' 960 frames the
+#: largest share of the worker's time
+VIDEO_SECONDS = render.EXTRA_VIDEO_SECONDS
 
 
 def plot_rate_hz() -> float:
@@ -261,7 +261,7 @@ def _collect_renders(pending: list, timer: Timer, progress: Progress | None = No
             raise UsageError(f"rendering failed in the render worker ({type(e).__name__}: {e}); it needs OSMesa, "
                              "a system library: on Debian or Ubuntu 'apt-get install libosmesa6' (Fedora: "
                              "mesa-libOSMesa); from a source checkout scripts/setup.sh installs it") from None
-        timer.phases["rendering"] += r.seconds
+        timer.phases[r.phase] = timer.phases.get(r.phase, 0.0) + r.seconds
         images += r.images
         files += r.files
         for res in results:             # a fourth element, a list, receives the RenderResult itself
@@ -269,10 +269,27 @@ def _collect_renders(pending: list, timer: Timer, progress: Progress | None = No
     timer.phases["render wait"] = time.perf_counter() - t0
 
 
+#: the scenarios whose plots the render worker draws (when there is one): the main process simulates
+#: for longer than the worker renders, and fig8's figures (about 2.3 s of CPU, no video of its own) even
+#: the two out
+PLOTS_IN_WORKER = ("fig8",)
+
+
+def plot_scenario(runs: dict, p: Params, d: Path, name: str, titles: tuple[str, str]) -> render.RenderResult:
+    """A scenario's figures (``NAME_dynamics`` and ``NAME_trajectory``, PNG and SVG, in ``d``) from its runs
+    by model; in the render worker or here. Returns them as a :class:`render.RenderResult`."""
+    t0 = time.perf_counter()
+    images = plots.plot_dynamics(runs, p, d / f"{name}_dynamics", titles[0])
+    images += plots.plot_trajectory(dict(runs), d / f"{name}_trajectory", titles[1])
+    return render.RenderResult(images, [], time.perf_counter() - t0, phase="plotting")
+
+
 def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
                  dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR, motor: str = DEFAULT_MOTOR,
                  csv_hz: float | None = None, renders: tuple | None = None,
-                 reference_csv: bool = False) -> ScenarioResult:
+                 reference_csv: bool = False, analytic_runs: dict | None = None) -> ScenarioResult:
+    """One scenario into ``out/NAME``; ``analytic_runs``, if given, receives its analytic references by
+    ``(name, model)`` (the paper reproduction reuses those that are its own runs)."""
     sc = analytic.get_scenario(name)
     t_end = FAST_T_END[name] if fast else sc.t_end
     p = sc.params(params)
@@ -281,15 +298,20 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
         res = run_experiment(name, params, dt=dt, integrator=integrator, motor=motor, t_end=t_end)
         mj = res.trajectory
         runs = {"mujoco": mj, **write_scenario_outputs(res, d, dt, csv_hz, reference_csv)}
+        if analytic_runs is not None:
+            analytic_runs.update({(name, m): res.references[m] for m in ("rigid", "paper")})
     progress.step(f"{name}: simulated {t_end:g} s ({'ok' if res.ok else 'FAILED'})")
 
     images, files = [], [d / "metrics.json", d / "trajectory.csv"] + ([d / f for f in REFERENCE_CSVS]
                                                                       if reference_csv else [])
-    with timer("plotting"):
-        title = f"{name} ({sc.figure}): MuJoCo ({integrator}, dt {dt:g} s) vs analytic"
-        images += plots.plot_dynamics(runs, p, d / f"{name}_dynamics", title)
-        mj_plot = dict(runs)
-        images += plots.plot_trajectory(mj_plot, d / f"{name}_trajectory", f"{name}: wheel, caster and CoG traces")
+    titles = (f"{name} ({sc.figure}): MuJoCo ({integrator}, dt {dt:g} s) vs analytic",
+              f"{name}: wheel, caster and CoG traces")
+    if renders is not None and name in PLOTS_IN_WORKER:
+        # queued before the renders: the report lists the plots first, as when they are drawn here
+        renders[1].append((renders[0].call(plot_scenario, runs, p, d, name, titles), images, []))
+    else:
+        with timer("plotting"):
+            images += plot_scenario(runs, p, d, name, titles).images
     tracks = {m: render.Track.from_trajectory(runs[m], p) for m in ("mujoco", "rigid", "paper")}
     job = render.RenderJob(name, d, tracks, p, dt, integrator, t_end, video=name in VIDEOS,
                            video_seconds=VIDEO_SECONDS, title=render.video_title(name, sc.figure, "MuJoCo (solid) "
@@ -390,19 +412,28 @@ def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, wit
     with render.RenderPool() as pool:
         renders = (pool, [])
         steady = [run_case(c, out, params, fast, timer, progress, csv_hz=csv_hz, renders=renders) for c in cases]
+        analytic_runs = {}
         scen = [run_scenario(s, out, params, fast, timer, progress, csv_hz=csv_hz, renders=renders,
-                             reference_csv=reference_csv) for s in scenarios]
-        holds = run_holds(out, params, fast, timer, progress, renders=renders) if with_holds else None
+                             reference_csv=reference_csv, analytic_runs=analytic_runs) for s in scenarios]
+        from .report import write_reproduction
+
+        # the paper reproduction needs nothing but the scenarios' analytic references (those that are its own
+        # runs, scenario_final_states checks: not simulated twice), so the worker writes it while this process
+        # goes on
+        reproduction = pool.call(write_reproduction, out / "paper-reproduction.md", analytic_runs)
         closed = None
         if with_closed:
             from .closedloop_section import run_closed_loop
 
+            # before the holds section: the square's video then renders while the holds studies run, instead of
+            # after everything else with this process waiting for it (the report keeps its order)
             closed = run_closed_loop(out, params, fast, timer, progress, renders=renders)
+        holds = run_holds(out, params, fast, timer, progress, renders=renders) if with_holds else None
         _collect_renders(renders[1], timer, progress)
+        progress.now("writing the report")
+        with timer("report"):
+            reproduction.get()        # the worker wrote it (or this raises its error)
     with timer("report"):
-        from .report import write_reproduction
-
-        write_reproduction(out / "paper-reproduction.md")
         # the report links the layout; a copy keeps the folder self-contained
         from .resources import layout_path
 
