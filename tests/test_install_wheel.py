@@ -4,6 +4,8 @@ Foxglove layout, py.typed, the LICENSE and the native plugin, and finds them thr
 The wheel is the one a package index accepts (scripts/build_wheel.py: tagged manylinux by auditwheel,
 libmujoco not vendored) and is built and installed with no registry: its build and runtime
 dependencies come from the wheelhouse that scripts/setup.sh fills (build/wheelhouse, pip --no-index).
+scripts/setup.sh builds it into build/dist; the test installs that one while no source file is newer
+(setup's own rule), and builds its own otherwise.
 It is installed inside another git repository (a user's project with its virtual environment in it):
 no file it writes names that repository's commit.
 """
@@ -19,6 +21,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 WHEELHOUSE = ROOT / "build" / "wheelhouse"
+DIST = ROOT / "build" / "dist"
 
 pytestmark = pytest.mark.slow
 
@@ -29,6 +32,25 @@ def _run(cmd, cwd, timeout=900, env=None):
     return r
 
 
+#: what scripts/setup.sh compares with build/dist's wheel: a file of these newer than it means a rebuild
+SOURCES = ("pyproject.toml", "LICENSE", "analytic", "diffbot_mj", "native", "mjcf", "foxglove")
+
+
+def _current_wheel() -> list[Path] | None:
+    """The wheel scripts/setup.sh built into build/dist with the same script (scripts/build_wheel.py), if no
+    source file is newer than it: building it again costs about a minute of CPU and tests nothing more."""
+    wheels = list(DIST.glob("diffbot_mj-*.whl"))
+    if len(wheels) != 1:
+        return None
+    built = wheels[0].stat().st_mtime
+    for top in SOURCES:
+        p = ROOT / top
+        files = [p] if p.is_file() else [f for f in p.rglob("*") if f.is_file() and "__pycache__" not in f.parts]
+        if any(f.stat().st_mtime > built for f in files):
+            return None
+    return wheels
+
+
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
     assert (WHEELHOUSE / "requirements.txt").is_file(), f"no wheelhouse at {WHEELHOUSE}: run scripts/setup.sh"
@@ -37,11 +59,14 @@ def installed(tmp_path_factory):
     for args in (["init", "-q"], ["-c", "user.name=u", "-c", "user.email=u@u", "commit", "-q", "--allow-empty",
                                   "-m", "the user's own work"]):
         _run(["git", "-C", tmp, *args], cwd=tmp)
-    dist = tmp / "dist"
     offline = ["--no-index", "--find-links", WHEELHOUSE]
-    # its own build folder: the editable install's build/ stays untouched
-    _run([sys.executable, ROOT / "scripts" / "build_wheel.py", "--out", dist, "--build-dir", tmp / "build"], cwd=tmp)
-    wheels = list(dist.glob("diffbot_mj-*.whl"))
+    wheels = _current_wheel()
+    if wheels is None:
+        dist = tmp / "dist"
+        # its own build folder: the editable install's build/ stays untouched
+        _run([sys.executable, ROOT / "scripts" / "build_wheel.py", "--out", dist, "--build-dir", tmp / "build"],
+             cwd=tmp)
+        wheels = list(dist.glob("diffbot_mj-*.whl"))
     assert len(wheels) == 1, wheels
     venv = tmp / "venv"
     _run([sys.executable, "-m", "venv", venv], cwd=tmp)
