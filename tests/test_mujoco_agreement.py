@@ -159,7 +159,10 @@ def test_case_C_with_mu_10_fails_naming_friction():
 
 
 def test_builtin_dcmotor_fig9_without_rz():
-    """motor="builtin" with R_z = 0 against the callback motor with R_z = 0.
+    """motor="builtin" with R_z = 0 against the exact motor with R_z = 0: the default plugin motor, which
+    reproduces the callback motor to roundoff (measured on this run: 8.5e-14 at most, so the numbers
+    below are the same to 15 digits against either; tests/test_plugin_physics.py checks the parity), at
+    a 20th of the callbacks' CPU time (0.65 s against 14.6 s).
 
     Budget: the builtin current is first order in dt under every integrator
     (exact exponential filter per step, speed held, actearly; see
@@ -170,7 +173,7 @@ def test_builtin_dcmotor_fig9_without_rz():
     from diffbot_mj import simulate_scenario
     p0 = PAPER.replace(R_z=0.0)
     a = simulate_scenario("fig9", p0, motor="builtin")
-    b = simulate_scenario("fig9", p0, motor="callback")
+    b = simulate_scenario("fig9", p0, motor="plugin")
     for s in SIGNALS:
         assert np.max(np.abs(a[s] - b[s])) <= 1.5e-2 * np.max(np.abs(b[s])), s
     assert np.hypot(a["x_B"] - b["x_B"], a["y_B"] - b["y_B"])[-1] < 1e-4
