@@ -17,6 +17,7 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
+from diffbot_run import run_in_process
 from test_mcap_demo import demo_trajectories, write_demo
 
 from diffbot_mj.errors import UsageError
@@ -244,12 +245,13 @@ def test_cli_exit_codes_and_no_stray_files(original, tmp_path):
     res = _cli(tmp_path / "bad.mcap", work / "fixed.mcap", cwd=work)
     assert res.returncode == 1 and "1 chunk(s) lost" in res.stdout and "check failed" in res.stderr
     check_file(work / "fixed.mcap")  # written all the same
-    for args, what in (((tmp_path / "none.mcap", work / "x.mcap"), "no such file"),
-                       ((work, work / "x.mcap"), "is a directory"),
-                       ((tmp_path / "bad.mcap", work), "is a directory")):
-        res = _cli(*args, cwd=work)
-        assert res.returncode == 2 and what in res.stderr and "Traceback" not in res.stderr, res.stderr
+    # one input error as the real console script, the others in this process (the same main(), without
+    # a process start-up each)
     (tmp_path / "text.txt").write_text("hello")
-    res = _cli(tmp_path / "text.txt", work / "x.mcap", cwd=work)
-    assert res.returncode == 2 and "not an MCAP file" in res.stderr and "Traceback" not in res.stderr
+    for i, (args, what) in enumerate((((tmp_path / "text.txt", work / "x.mcap"), "not an MCAP file"),
+                                      ((tmp_path / "none.mcap", work / "x.mcap"), "no such file"),
+                                      ((work, work / "x.mcap"), "is a directory"),
+                                      ((tmp_path / "bad.mcap", work), "is a directory"))):
+        res = _cli(*args, cwd=work) if i == 0 else run_in_process(["recover", *map(str, args)], work)
+        assert res.returncode == 2 and what in res.stderr and "Traceback" not in res.stderr, res.stderr
     assert sorted(os.listdir(work)) == ["copy.mcap", "fixed.mcap"]
