@@ -344,16 +344,15 @@ CASES: list[tuple[list[str], int, str]] = [
     (["steady-state", "--case", "A", "--set", "U_0=1e308"], 1, r"not finite"),
 ]
 
-#: the cases that also run as the real console script: argparse's usage error, a --params file, a
-#: --set value, --out holding earlier results, MuJoCo's compiler refusing the plugin's robot, recover's
-#: byte check, a run that fails a check with its --out kept (exit 1), and one without --out
+#: the cases that also run as the real console script: argparse's usage error, a --params file, --out
+#: holding earlier results, MuJoCo's compiler refusing the plugin's robot, a run that fails a check with
+#: its --out kept (exit 1), and one without --out (recover's bad input runs as a process in
+#: tests/test_mcap_recover.py, a valid --set value below, and the --set values all go through one parser)
 IN_A_PROCESS = [
     [],
     ["params", "--params", "bad.toml"],
-    ["params", "--set", "R=1e999"],
     SIM + ["--out", "full"],
     SIM_MJ + ["--set", "L=0.0005", "--out", "o"],
-    ["recover", "notmcap.mcap", "o.mcap"],
     SIM + ["--set", "U_0=1e100", "--dt", "0.1", "--no-log", "--out", "o"],
     ["steady-state", "--case", "B", "--set", "U_0=1e308", "--json"],
 ]
