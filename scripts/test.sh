@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Set up, then run the test suite: in parallel (pytest-xdist, one worker per core; all tests of a file
-# run on one worker, so a module's expensive fixture runs once) with line coverage of diffbot_mj and
+# run on one worker, so a module's expensive fixture runs once; the longest files first, see
+# tests/conftest.py LONGEST_FIRST) with line coverage of diffbot_mj and
 # analytic measured in the same run, subprocesses included (coverage's patch = ["subprocess"], see
 # pyproject.toml). Ends with the coverage table; its last line is the TOTAL. Arguments go to pytest
 # (e.g. scripts/test.sh tests/test_cli.py -x); the whole suite also fails below 90 % coverage.
@@ -16,7 +17,7 @@ export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
 cov_dir="$PWD/build/coverage"
 rm -rf "$cov_dir" && mkdir -p "$cov_dir"
 export COVERAGE_FILE="$cov_dir/.coverage"
-.venv/bin/python -m pytest -n "${DIFFBOT_TEST_WORKERS:-auto}" --dist loadfile --cov --cov-report= "$@"
+.venv/bin/python -m pytest -n "${DIFFBOT_TEST_WORKERS:-auto}" --dist loadfile --no-loadscope-reorder --cov --cov-report= "$@"
 rc=$?
 fail_under=()
 [ $# -eq 0 ] && fail_under=(--fail-under=90)
