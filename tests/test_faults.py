@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -55,8 +56,17 @@ def test_two_runs_on_one_out_the_second_is_refused_naming_the_pid(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["C.interrupted"]
 
 
-def test_a_second_run_does_not_touch_the_first_runs_complete_result(tmp_path):
-    assert subprocess.run([DIFFBOT, *QUICK, "--out", "R"], cwd=tmp_path, capture_output=True).returncode == 0
+@pytest.fixture(scope="module")
+def previous(tmp_path_factory) -> Path:
+    """One complete result of QUICK, made once; each test copies it as the previous result of its --out."""
+    work = tmp_path_factory.mktemp("previous")
+    r = subprocess.run([DIFFBOT, *QUICK, "--out", "R"], cwd=work, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return work / "R"
+
+
+def test_a_second_run_does_not_touch_the_first_runs_complete_result(tmp_path, previous):
+    shutil.copytree(previous, tmp_path / "R")
     before = (tmp_path / "R" / "trajectory.csv").read_bytes()
     r = subprocess.run([DIFFBOT, *QUICK, "--set", "R_z=0", "--out", "R"], cwd=tmp_path, capture_output=True,
                        text=True)
@@ -74,9 +84,9 @@ def test_a_second_run_does_not_touch_the_first_runs_complete_result(tmp_path):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_early_in_the_run_keeps_the_previous_result(tmp_path, sig):
+def test_a_signal_early_in_the_run_keeps_the_previous_result(tmp_path, sig, previous):
     """The signal lands while the analytic references are computed, before MuJoCo steps."""
-    assert subprocess.run([DIFFBOT, *QUICK, "--out", "R"], cwd=tmp_path, capture_output=True).returncode == 0
+    shutil.copytree(previous, tmp_path / "R")
     before = (tmp_path / "R" / "trajectory.csv").read_bytes()
     proc = _start(LONG + ["--out", "R", "--overwrite"], tmp_path)
     _wait_for(tmp_path / "R.lock", proc)
