@@ -38,7 +38,8 @@ SOURCES = ("pyproject.toml", "LICENSE", "analytic", "diffbot_mj", "native", "mjc
 
 def _current_wheel() -> list[Path] | None:
     """The wheel scripts/setup.sh built into build/dist with the same script (scripts/build_wheel.py), if no
-    source file is newer than it: building it again costs about a minute of CPU and tests nothing more."""
+    source file is newer than it: building it again tests nothing more (measured: 6.4 s of CPU, 43 s of wall
+    time on a loaded machine, mostly pip's isolated build environment)."""
     wheels = list(DIST.glob("diffbot_mj-*.whl"))
     if len(wheels) != 1:
         return None
