@@ -96,8 +96,19 @@ def hold_signals() -> None:
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
 
 
-def _start(argv: list[str], out: Path, marker: str, cwd: Path) -> subprocess.Popen:
+#: coverage's subprocess hook (scripts/test.sh: patch = ["subprocess"]) starts in every child whose environment
+#: holds one of these; it costs a trial 55-75 % more CPU (measured: compare fig9 at dt 0.01 s, 3.7 s without, 5.7-6.6 s
+#: with it)
+COVERAGE_ENV = ("COVERAGE_PROCESS_CONFIG", "COVERAGE_PROCESS_START")
+
+
+def _start(argv: list[str], out: Path, marker: str, cwd: Path, measured: bool = True) -> subprocess.Popen:
+    """``measured=False``: without line coverage (a random-signal trial: the lines it runs are those of the
+    clean runs, measured, and of the signal paths, measured by tests/test_faults.py and test_cli_log.py)."""
     env = dict(os.environ, **{MARKER: marker, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"})
+    if not measured:
+        for k in COVERAGE_ENV:
+            env.pop(k, None)
     return subprocess.Popen([DIFFBOT, *argv, "--overwrite", "--out", str(out)], cwd=cwd, env=env,
                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             preexec_fn=hold_signals)
@@ -151,7 +162,8 @@ def run_chain(ch: Chain, work: Path, trials: int, seed: int, timeout_s: float = 
             delay = float("inf")              # the run after a SIGKILL runs to its end: it must clean up
         marker = uuid.uuid4().hex
         before = (_manifest(out, ch.manifest) or {}).get("end")
-        p = _start(ch.argv, out, marker, work)
+        # a run after a SIGKILL runs to its end, measured (it cleans up what the killed one left)
+        p = _start(ch.argv, out, marker, work, measured=delay == float("inf"))
         try:
             p.wait(timeout=None if delay == float("inf") else delay)
             sent = False
