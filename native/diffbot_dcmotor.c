@@ -66,6 +66,9 @@
 #define DCM_EXPORT __attribute__((visibility("default")))
 
 enum { A_R, A_L, A_K, A_RZ, A_U0, A_SITE, A_KV, A_KW, A_COUNT };
+/* bytes of an instance's config attribute text (its values, each NUL-terminated) kept to
+ * recognise a model by content: eight values written as decimals take ~150 */
+#define DCM_ATTR_MAX 1024
 static const char* const kAttributes[A_COUNT] = {
   "R", "L", "K", "R_z", "U0", "site", "k_v", "k_omega"
 };
@@ -81,6 +84,8 @@ typedef struct {
   const mjModel* model;  /* the model this configuration was read from */
   mjtNum timestep;       /* and its timestep and integrator, which the stability check used */
   int integrator;
+  int nattr;             /* and its config attribute text (see config_for) */
+  char attr[DCM_ATTR_MAX];
 } dcmotor;
 
 /* ------------------------------------------------------------------ numbers */
@@ -370,10 +375,27 @@ static int body_is_under(const mjModel* m, int b, int anc) {
   return b == anc;
 }
 
+/* The instance's config attribute text in m (MuJoCo stores the values of all
+ * instances back to back, one NUL-terminated string per attribute). */
+static const char* attr_text(const mjModel* m, int instance, int* len) {
+  int adr = m->plugin_attradr[instance];
+  int end = instance + 1 < m->nplugin ? m->plugin_attradr[instance + 1] : m->npluginattr;
+  *len = end - adr;
+  return m->plugin_attr + adr;
+}
+
 /* Validate the model and fill `c`; every failure is an mju_error (no return). */
 static void configure(const mjModel* m, int instance, dcmotor* c) {
   const char* iname = instance_name(m, instance);
   char msg[DCM_MSG];
+  int nattr;
+  const char* attr = attr_text(m, instance, &nattr);
+  if (nattr > DCM_ATTR_MAX) {
+    mju_error(DCM_NAME " instance '%s': its config attributes take %d bytes of text (allowed: at most %d)",
+              iname, nattr, DCM_ATTR_MAX);
+  }
+  c->nattr = nattr;
+  memcpy(c->attr, attr, (size_t)nattr);
   read_number(m, instance, A_R, 1, &c->R);
   read_number(m, instance, A_L, 1, &c->L);
   read_number(m, instance, A_K, 1, &c->K);
@@ -519,10 +541,17 @@ static mjtNum duty(const mjModel* m, const mjData* d, const dcmotor* c, int k) {
  * rollout shares its per-thread mjData across them): the configuration
  * (R_z, U0, ... may differ) is then re-read from that model, once per switch.
  * So it is when the model's timestep or integrator was changed after the
- * mjData was made: the stability of the current loop depends on them. */
+ * mjData was made: the stability of the current loop depends on them.
+ * The pointer alone does not name a model: a model compiled after another was
+ * freed may get its address (a fit that recompiles a model per parameter set
+ * does exactly that), so the attribute text is compared too (memcmp of ~150
+ * bytes per call; a step calls this 2-8 times). */
 static const dcmotor* config_for(const mjModel* m, mjData* d, int instance) {
   dcmotor* c = (dcmotor*)d->plugin_data[instance];
-  if (c->model != m || c->timestep != m->opt.timestep || c->integrator != m->opt.integrator) {
+  int nattr;
+  const char* attr = attr_text(m, instance, &nattr);
+  if (c->model != m || c->timestep != m->opt.timestep || c->integrator != m->opt.integrator ||
+      c->nattr != nattr || memcmp(c->attr, attr, (size_t)nattr) != 0) {
     configure(m, instance, c);
     c->model = m;
   }
