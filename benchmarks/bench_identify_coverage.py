@@ -1,6 +1,7 @@
 """Does ``identify`` say ok when, and only when, its 95 % intervals can be trusted? Replicates by case.
 
     .venv/bin/python benchmarks/bench_identify_coverage.py [--n-paper 200] [--n-rigid 50] [--workers 2] [--json]
+        [--engines identify,sysid] [--cases white,ar1,...]
 
 fig9 (20 s at 100 Hz) with R = 2.4, L = 0.04, K = 0.11, R_z = 0.35, k_omega = 0.945
 (k_v = 0.15 fixed: fig9 hardly sees it); R, L, K, R_z, k_omega free from 0.8 x the
@@ -23,6 +24,14 @@ with nuisance, coverage in 90-98 % again; model_error flagged (``model_error`` i
 in >= 95 %. Prints the table, the wall time and one fit's time as a multiple of one forward
 run measured in the same run. Exit 0 if every target is met, 1 if one is missed (named).
 Replicates run in ``--workers`` processes; ``--cases`` runs a subset.
+
+``--engines``: ``identify`` (the targets above) and ``sysid``: the same rigid-part replicates (the same
+noisy MuJoCo logs, seed for seed) through ``mujoco.sysid`` (:mod:`diffbot_mj.mjsysid`: the MuJoCo robot
+itself rolled out, its plugin's R, L, K, R_z, k_omega free, with sysid's ``apply_bias`` on every signal
+in ``offset+nuisance``), reported beside ours as ``sysid/<case>`` with the coverage of sysid's 95 %
+intervals over all its replicates (it has no status). Its model is the log's own, so ``model_error``
+has no counterpart there and is not run; nor is the paper part (sysid fits an MjModel, not the paper's
+equations). No target is set on sysid's rows.
 """
 
 from __future__ import annotations
@@ -86,7 +95,7 @@ def _logs(part: str) -> tuple[I.LogData, I.LogData]:
     return _LOGS[part]
 
 
-def replicate(part: str, case: str, seed: int) -> dict:
+def replicate(part: str, case: str, seed: int, engine: str = "identify") -> dict:
     own, other = _logs(part)
     log = other if case == "model_error" else own
     rng = np.random.default_rng(seed)
@@ -101,19 +110,36 @@ def replicate(part: str, case: str, seed: int) -> dict:
     if case.startswith("offset"):
         y[:, :2] += 0.003 * peak[:2]
     model = "paper" if (part == "paper" or case == "model_error") else "rigid"
-    t0 = time.perf_counter()
     truth = truth_of(part, case)
+    if engine == "sysid":
+        return _replicate_sysid(I.LogData(log.t, log.u, y), case, seed, truth)
+    t0 = time.perf_counter()
     res = I.fit(I.LogData(log.t, log.u, y), start_of(part, case), FREE, model,
                 nuisance=("offsets",) if case == "offset+nuisance" else ())
     dt = time.perf_counter() - t0
     cover = {n: (None if res.interval95[n] is None else
                  bool(res.interval95[n][0] <= getattr(truth, n) <= res.interval95[n][1])) for n in FREE}
     om = res.omitted
+    half = {n: (None if res.interval95[n] is None else 0.5 * (res.interval95[n][1] - res.interval95[n][0]))
+            for n in FREE}
     return {"part": part, "case": case, "seed": seed, "status": res.status, "cover": cover, "seconds": dt,
+            "estimates": {n: float(res.estimates[n]) for n in FREE}, "half_width": half,
             "residual_checks_failed": any(c.failed(residuals.FAMILY_ALPHA / (3 * len(I.SIGNALS))) for c in res.checks)
             or bool(res.holdout.get("failed")),
             "cog_shift_se": max((abs(v) for v in om.get("shift_se", {}).values()), default=None),
             "cog_detect_power": om.get("detect_power")}
+
+
+def _replicate_sysid(log: I.LogData, case: str, seed: int, truth) -> dict:
+    from diffbot_mj import mjsysid
+
+    t0 = time.process_time()
+    f = mjsysid.fit(log, SC, start_of("rigid", case), FREE, offsets=case == "offset+nuisance")
+    cover = {n: bool(f.interval95[n][0] <= getattr(truth, n) <= f.interval95[n][1]) for n in FREE}
+    return {"part": "sysid", "case": case, "seed": seed, "status": "n/a", "cover": cover, "seconds": f.seconds,
+            "cpu_seconds": time.process_time() - t0, "residual_calls": f.residual_calls,
+            "estimates": f.estimates, "half_width": {n: 0.5 * (f.interval95[n][1] - f.interval95[n][0]) for n in FREE},
+            "residual_checks_failed": None, "cog_shift_se": None, "cog_detect_power": None}
 
 
 def _median(xs) -> float | None:
@@ -123,7 +149,7 @@ def _median(xs) -> float | None:
 
 def summarise(rows: list[dict]) -> dict:
     out: dict = {}
-    for part in ("paper", "rigid"):
+    for part in ("paper", "rigid", "sysid"):
         for case in CASES:
             rs = [r for r in rows if r["part"] == part and r["case"] == case]
             if not rs:
@@ -141,7 +167,8 @@ def summarise(rows: list[dict]) -> dict:
                 "statuses": statuses, "seconds_per_fit": float(np.mean([r["seconds"] for r in rs])),
                 "residual_checks_failed": sum(bool(r.get("residual_checks_failed")) for r in rs),
                 "cog_shift_se_median": _median([r.get("cog_shift_se") for r in rs]),
-                "cog_detect_power_median": _median([r.get("cog_detect_power") for r in rs])}
+                "cog_detect_power_median": _median([r.get("cog_detect_power") for r in rs]),
+                "half_width_median": {n: _median([(r.get("half_width") or {}).get(n) for r in rs]) for n in FREE}}
     return out
 
 
@@ -149,7 +176,9 @@ def targets(summary: dict) -> list[str]:
     """The missed targets, each named."""
     miss = []
     for key, s in summary.items():
-        case = key.split("/")[1]
+        part, case = key.split("/")
+        if part == "sysid":
+            continue
         if case in ("white", "ar1"):
             if s["ok_fraction"] < 0.90:
                 miss.append(f"{key}: ok in {s['ok_fraction']:.0%} (target >= 90 %)")
@@ -174,7 +203,18 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated subset of {', '.join(CASES)}")
+    ap.add_argument("--engines", default="identify,sysid", help="comma-separated subset of identify, sysid")
     args = ap.parse_args()
+    engines = tuple(e.strip() for e in args.engines.split(","))
+    if not engines or any(e not in ("identify", "sysid") for e in engines) or len(set(engines)) != len(engines):
+        raise SystemExit(f"--engines {args.engines!r}: a comma-separated subset of identify, sysid, each once")
+    if "sysid" in engines:
+        from diffbot_mj import mjsysid
+
+        why = mjsysid.available()
+        if why:
+            print(f"--engines sysid: {why}", file=sys.stderr)
+            return 2
     cases = tuple(c.strip() for c in args.cases.split(","))
     if not cases or any(c not in CASES for c in cases) or len(set(cases)) != len(cases):
         raise SystemExit(f"--cases {args.cases!r}: a comma-separated subset of {', '.join(CASES)}, each once")
@@ -189,8 +229,11 @@ def main() -> int:
         fitmodels.signals("paper", [TRUTH], own.dt, own.u)
     forward_paper = (time.perf_counter() - t1) / 5
     # interleaved, so an interrupted run still has every case (its progress lines on stderr)
-    jobs = [(part, c, s + (10_000 if part == "rigid" else 0)) for s in range(max(args.n_paper, args.n_rigid))
-            for part, n in (("rigid", args.n_rigid), ("paper", args.n_paper)) if s < n for c in cases]
+    # sysid: the rigid part's replicates (seeds) again, on the same noisy logs
+    runs = [("rigid", "identify", args.n_rigid), ("rigid", "sysid", args.n_rigid), ("paper", "identify", args.n_paper)]
+    jobs = [(part, c, s + (10_000 if part == "rigid" else 0), e) for s in range(max(args.n_paper, args.n_rigid))
+            for part, e, n in runs if e in engines and s < n for c in cases
+            if not (e == "sysid" and c == "model_error")]
     rows = []
     with ProcessPoolExecutor(args.workers) as ex:
         for row in (ex.map(replicate, *zip(*jobs), chunksize=1) if jobs else []):
@@ -204,16 +247,18 @@ def main() -> int:
                           "missed": miss}, indent=2))
     else:
         print(f"# identify coverage: {args.n_paper} paper-model and {args.n_rigid} rigid-model (MuJoCo log) "
-              f"replicates per case, {args.workers} workers, wall {wall:.0f} s")
+              f"replicates per case, engines {', '.join(engines)}, {args.workers} workers, wall {wall:.0f} s")
         print()
         print("| part/case | n | ok | model_error | " + " | ".join(f"cov {n} (ok)" for n in FREE)
               + " | s/fit | fit / forward run |")
         print("|---|---|---|---|" + "---|" * len(FREE) + "---|---|")
         for key, s in summary.items():
-            cov = " | ".join("—" if v is None else f"{v:.0%}" for v in s["coverage_among_ok"].values())
+            # sysid has no status: its coverage is over all its replicates
+            cv = s["coverage_all"] if key.startswith("sysid/") else s["coverage_among_ok"]
+            cov = " | ".join("—" if v is None else f"{v:.1%}" for v in cv.values())
             ratio = f"{s['seconds_per_fit'] / forward_paper:.0f}" if key.startswith("paper/") else "—"
-            print(f"| {key} | {s['n']} | {s['ok']} | {s['model_error']} | {cov} | {s['seconds_per_fit']:.2f} | "
-                  f"{ratio} |")
+            ok, me = ("—", "—") if key.startswith("sysid/") else (s["ok"], s["model_error"])
+            print(f"| {key} | {s['n']} | {ok} | {me} | {cov} | {s['seconds_per_fit']:.2f} | {ratio} |")
         print()
         print("| part/case | residual checks failed | median max CoG shift [se] | median power of the best "
               "residual test against it |")
