@@ -207,7 +207,7 @@ def main() -> int:
     args = ap.parse_args()
     engines = tuple(e.strip() for e in args.engines.split(","))
     if not engines or any(e not in ("identify", "sysid") for e in engines) or len(set(engines)) != len(engines):
-        raise SystemExit(f"--engines {args.engines!r}: a comma-separated subset of identify, sysid, each once")
+        ap.error(f"--engines {args.engines!r}: a comma-separated subset of identify, sysid, each once")
     if "sysid" in engines:
         from diffbot_mj import mjsysid
 
