@@ -27,6 +27,7 @@ times is one step later; with the state there is no ambiguity).
 
 from __future__ import annotations
 
+import importlib
 import io
 import time
 from dataclasses import dataclass, field
@@ -55,7 +56,7 @@ class SysidError(ValueError):
 def available() -> str | None:
     """None if ``mujoco.sysid.optimize`` is importable, else why not (the missing module)."""
     try:
-        from mujoco.sysid._src import optimize  # noqa: F401  (the extra's dependencies load here)
+        importlib.import_module("mujoco.sysid._src.optimize")   # the extra's dependencies (absl ...) load here
     except ModuleNotFoundError as e:
         return (f"mujoco.sysid has no optimizer: {e.name!r} is missing (install the extra: "
                 f"pip install 'mujoco-core[sysid]=={mujoco.__version__}')")

@@ -64,3 +64,12 @@ def test_unreachable(log):
         mjsysid.fit(log, SC, TRUTH, ["m"])
     with pytest.raises(mjsysid.SysidError, match="not a whole multiple"):
         mjsysid.fit(log, SC, TRUTH, ["R"], dt=3e-3)
+
+
+def test_without_the_extra(monkeypatch, log):
+    """Without the extra's modules sysid has no optimizer: said, naming the extra to install."""
+    monkeypatch.setitem(__import__("sys").modules, "mujoco.sysid._src.optimize", None)
+    why = mjsysid.available()
+    assert why and "mujoco-core[sysid]==" in why and "mujoco.sysid._src.optimize" in why
+    with pytest.raises(mjsysid.SysidError, match="no optimizer"):
+        mjsysid.fit(log, SC, TRUTH, ["R"])
