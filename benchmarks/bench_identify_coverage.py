@@ -204,6 +204,8 @@ def main() -> int:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated subset of {', '.join(CASES)}")
     ap.add_argument("--engines", default="identify,sysid", help="comma-separated subset of identify, sysid")
+    ap.add_argument("--rows", nargs="+", metavar="FILE",
+                    help="run nothing: summarise the progress lines (stderr) that earlier runs saved in FILE ...")
     args = ap.parse_args()
     engines = tuple(e.strip() for e in args.engines.split(","))
     if not engines or any(e not in ("identify", "sysid") for e in engines) or len(set(engines)) != len(engines):
@@ -222,6 +224,8 @@ def main() -> int:
         v = getattr(args, name)
         if v < 0 or (name == "workers" and v < 1):
             raise SystemExit(f"--{name.replace('_', '-')} {v}: must be >= {1 if name == 'workers' else 0}")
+    if args.rows:
+        return report(_read_rows(args.rows), None, None, args)
     t0 = time.perf_counter()
     own = _logs("paper")[0]
     t1 = time.perf_counter()
@@ -239,15 +243,40 @@ def main() -> int:
         for row in (ex.map(replicate, *zip(*jobs), chunksize=1) if jobs else []):
             rows.append(row)
             print(json.dumps(row), file=sys.stderr, flush=True)     # progress, one replicate a line
-    wall = time.perf_counter() - t0
+    return report(rows, time.perf_counter() - t0, forward_paper, args)
+
+
+def _read_rows(files) -> list[dict]:
+    rows = []
+    for f in files:
+        try:
+            lines = open(f, encoding="utf-8").read().splitlines()
+        except OSError as e:
+            print(f"--rows {f}: cannot read it ({e.strerror})", file=sys.stderr)
+            raise SystemExit(2)
+        for k, line in enumerate(lines):
+            if line.startswith("{"):
+                try:
+                    rows.append(json.loads(line))
+                except ValueError:
+                    print(f"--rows {f}: line {k + 1} is not a progress line (JSON)", file=sys.stderr)
+                    raise SystemExit(2)
+    return rows
+
+
+def report(rows: list[dict], wall: float | None, forward_paper: float | None, args) -> int:
+    """Print the summary of ``rows`` (a table, or JSON with ``--json``); 1 if a target is missed."""
     summary = summarise(rows)
     miss = targets(summary)
     if args.json:
         print(json.dumps({"summary": summary, "wall_s": wall, "forward_paper_s": forward_paper,
                           "missed": miss}, indent=2))
     else:
-        print(f"# identify coverage: {args.n_paper} paper-model and {args.n_rigid} rigid-model (MuJoCo log) "
-              f"replicates per case, engines {', '.join(engines)}, {args.workers} workers, wall {wall:.0f} s")
+        if wall is None:
+            print(f"# identify coverage: the {len(rows)} replicates saved in {', '.join(args.rows)}")
+        else:
+            print(f"# identify coverage: {args.n_paper} paper-model and {args.n_rigid} rigid-model (MuJoCo log) "
+                  f"replicates per case, engines {args.engines}, {args.workers} workers, wall {wall:.0f} s")
         print()
         print("| part/case | n | ok | model_error | " + " | ".join(f"cov {n} (ok)" for n in FREE)
               + " | s/fit | fit / forward run |")
@@ -256,7 +285,8 @@ def main() -> int:
             # sysid has no status: its coverage is over all its replicates
             cv = s["coverage_all"] if key.startswith("sysid/") else s["coverage_among_ok"]
             cov = " | ".join("—" if v is None else f"{v:.1%}" for v in cv.values())
-            ratio = f"{s['seconds_per_fit'] / forward_paper:.0f}" if key.startswith("paper/") else "—"
+            ratio = (f"{s['seconds_per_fit'] / forward_paper:.0f}" if key.startswith("paper/") and forward_paper
+                     else "—")
             ok, me = ("—", "—") if key.startswith("sysid/") else (s["ok"], s["model_error"])
             print(f"| {key} | {s['n']} | {ok} | {me} | {cov} | {s['seconds_per_fit']:.2f} | {ratio} |")
         print()
@@ -267,6 +297,12 @@ def main() -> int:
             sh, pw = s["cog_shift_se_median"], s["cog_detect_power_median"]
             print(f"| {key} | {s['residual_checks_failed']} | {'—' if sh is None else f'{sh:.3g}'} | "
                   f"{'—' if pw is None else f'{pw:.2g}'} |")
+        print()
+        print("| part/case | " + " | ".join(f"median 95 % half-width {n}" for n in FREE) + " |")
+        print("|---|" + "---|" * len(FREE))
+        for key, s in summary.items():
+            hw = s["half_width_median"]
+            print(f"| {key} | " + " | ".join("—" if hw[n] is None else f"{hw[n]:.3g}" for n in FREE) + " |")
         print()
         print("statuses: " + "; ".join(f"{k}: {s['statuses']}" for k, s in summary.items()))
         print("targets: " + ("all met" if not miss else "MISSED: " + "; ".join(miss)))
