@@ -305,7 +305,10 @@ def report(rows: list[dict], wall: float | None, forward_paper: float | None, ar
             print(f"| {key} | " + " | ".join("—" if hw[n] is None else f"{hw[n]:.3g}" for n in FREE) + " |")
         print()
         print("statuses: " + "; ".join(f"{k}: {s['statuses']}" for k, s in summary.items()))
-        print("targets: " + ("all met" if not miss else "MISSED: " + "; ".join(miss)))
+        if all(k.startswith("sysid/") for k in summary):
+            print("targets: none apply (sysid's rows only)")
+        else:
+            print("targets: " + ("all met" if not miss else "MISSED: " + "; ".join(miss)))
     return 1 if miss else 0
 
 
