@@ -27,7 +27,7 @@ times is one step later; with the state there is no ambiguity).
 
 from __future__ import annotations
 
-import importlib
+import importlib.metadata
 import io
 import time
 from dataclasses import dataclass, field
@@ -54,13 +54,27 @@ class SysidError(ValueError):
 
 
 def available() -> str | None:
-    """None if ``mujoco.sysid.optimize`` is importable, else why not (the missing module)."""
-    try:
-        importlib.import_module("mujoco.sysid._src.optimize")   # the extra's dependencies (absl ...) load here
-    except ModuleNotFoundError as e:
-        return (f"mujoco.sysid has no optimizer: {e.name!r} is missing (install the extra: "
-                f"pip install 'mujoco-core[sysid]=={mujoco.__version__}')")
-    return None
+    """None if ``mujoco.sysid.optimize`` exists, else why not (the extra's missing distributions).
+
+    mujoco.sysid imports without its extra's dependencies but then leaves its optimiser out; which of them is
+    missing is read from mujoco-core's own metadata (its ``sysid`` extra), never from sysid's private modules.
+    """
+    import mujoco.sysid as sysid
+
+    if hasattr(sysid, "optimize"):
+        return None
+    missing = []
+    for req in importlib.metadata.requires("mujoco-core") or []:
+        name, _, marker = req.partition(";")
+        if "extra" in marker and "sysid" in marker:
+            dist = name.split("[")[0].strip()
+            try:
+                importlib.metadata.distribution(dist)
+            except importlib.metadata.PackageNotFoundError:
+                missing.append(dist)
+    return (f"mujoco.sysid has no optimizer: {', '.join(missing) or 'a dependency of its extra'} "
+            f"{'is' if len(missing) == 1 else 'are'} missing (install the extra: "
+            f"pip install 'mujoco-core[sysid]=={mujoco.__version__}')")
 
 
 @dataclass(frozen=True)

@@ -67,9 +67,21 @@ def test_unreachable(log):
 
 
 def test_without_the_extra(monkeypatch, log):
-    """Without the extra's modules sysid has no optimizer: said, naming the extra to install."""
-    monkeypatch.setitem(__import__("sys").modules, "mujoco.sysid._src.optimize", None)
+    """Without the extra's modules sysid has no optimizer: said, naming what is missing and the extra to install."""
+    import importlib.metadata
+
+    import mujoco.sysid
+
+    monkeypatch.delattr(mujoco.sysid, "optimize")
+    real = importlib.metadata.distribution
+
+    def distribution(name):
+        if name == "absl-py":
+            raise importlib.metadata.PackageNotFoundError(name)
+        return real(name)
+
+    monkeypatch.setattr(importlib.metadata, "distribution", distribution)
     why = mjsysid.available()
-    assert why and "mujoco-core[sysid]==" in why and "mujoco.sysid._src.optimize" in why
+    assert why and "mujoco-core[sysid]==" in why and "absl-py is missing" in why
     with pytest.raises(mjsysid.SysidError, match="no optimizer"):
         mjsysid.fit(log, SC, TRUTH, ["R"])
