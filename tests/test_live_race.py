@@ -43,12 +43,10 @@ def _where(got: list, file: list, n: int = 6) -> str:
     return f"{len(got)} received of {len(file)}; the first at file index: " + "; ".join(at)
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "flaky under a loaded 2-core suite run: failed 1 of 3 fresh-clone runs (client 0, /error/paper_minus_rigid: "
-    "what it received was not the file's messages in order plus one repeat) before a client subscribing in the "
-    "middle of a batch of rows got the row last published; passed in the 3 fresh-clone suite runs since, in 6 "
-    "reruns and 52 probe subscriptions; kept non-strict until more runs show the cause is gone (a failure now "
-    "prints where each received message sits in the file)"))
+# Since a client subscribing in the middle of a batch of rows gets the row last published (the cause of the one
+# failure, 1 of 3 fresh-clone runs before that fix), it passed in every run: 6 fresh-clone suite runs, CI, 10
+# reruns (4 of them beside a full suite and a fault benchmark, load average 6) and 52 probe subscriptions. A
+# failure prints where each received message sits in the file.
 def test_ten_clients_at_random_moments_of_start_up_get_every_channel(tmp_path, fig9):
     trajs, p = fig9
     _write(tmp_path / "plain.mcap", trajs, p)
