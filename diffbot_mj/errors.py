@@ -16,7 +16,8 @@ from __future__ import annotations
 
 
 __all__ = ["DiffbotError", "UsageError", "CheckFailed", "Interrupted", "EXIT_OK", "EXIT_CHECK_FAILED",
-           "EXIT_USAGE", "deliver_signal", "critical_enter", "critical_leave", "signal_pending", "interrupt_in", "regular_input"]
+           "EXIT_USAGE", "deliver_signal", "critical_enter", "critical_leave", "signal_pending", "hold_swallowed", "raise_pending",
+           "interrupt_in", "regular_input"]
 
 
 EXIT_OK = 0
@@ -131,6 +132,29 @@ def deliver_signal(signum: int) -> None:
         _pending_signal = signum
         return
     raise Interrupted(signum)
+
+
+def hold_swallowed(unraisable) -> bool:
+    """For ``sys.unraisablehook``: hold an :class:`Interrupted` that Python swallowed, as if it had arrived
+    inside a critical section (raised when the next one ends); True if it was one.
+
+    A signal whose handler runs inside a finalizer or a weakref callback (matplotlib's transform tree drops
+    its children from one) raises where Python only reports exceptions: without this the run would print
+    "Exception ignored ... Interrupted" and go on to finish as if no signal had come.
+    """
+    global _pending_signal
+    if isinstance(unraisable.exc_value, Interrupted):
+        _pending_signal = unraisable.exc_value.signum
+        return True
+    return False
+
+
+def raise_pending() -> None:
+    """Raise a held signal now (outside every critical section), if one is held."""
+    global _pending_signal
+    if _critical_depth == 0 and _pending_signal is not None:
+        sig, _pending_signal = _pending_signal, None
+        raise Interrupted(sig)
 
 
 def critical_enter() -> None:

@@ -40,7 +40,7 @@ from typing import Any
 
 from . import provenance
 from .errors import (CheckFailed, Interrupted, UsageError, critical_enter, critical_leave, deliver_signal,
-                     interrupt_in)
+                     hold_swallowed, interrupt_in, raise_pending)
 
 
 __all__ = ["OutputDir", "OutputLock", "write_atomic", "write_json", "versions", "git_commit", "signals_raise",
@@ -130,10 +130,19 @@ def signals_raise():
     def handler(signum, frame):
         deliver_signal(signum)               # now, or when the logger's critical section ends
 
+    previous_hook = sys.unraisablehook
+
+    def unraisable(args):
+        if not hold_swallowed(args):     # a signal Python swallowed is held, raised at the next section end
+            previous_hook(args)
+
     old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    sys.unraisablehook = unraisable
     try:
         yield
+        raise_pending()                      # held and no critical section ended since: the run ends here
     finally:
+        sys.unraisablehook = previous_hook
         for s, h in old.items():
             signal.signal(s, h)
 
