@@ -165,11 +165,9 @@ def critical_enter() -> None:
 
 def critical_leave() -> None:
     """End it; a signal that arrived inside is raised here."""
-    global _critical_depth, _pending_signal
+    global _critical_depth
     _critical_depth = max(0, _critical_depth - 1)
-    if _critical_depth == 0 and _pending_signal is not None:
-        sig, _pending_signal = _pending_signal, None
-        raise Interrupted(sig)
+    raise_pending()
 
 
 def interrupt_in(exc: BaseException | None) -> Interrupted | None:
