@@ -308,6 +308,13 @@ def _preflight_mujoco(sc, params: Params, dt: float, integrator: str, motor: str
     settings = f"--dt {dt:g}, --integrator {integrator}, --motor {motor}, --physics {physics}"
     import warnings
 
+    if physics == "real":
+        from .contact_law import law_range_violations
+
+        outside = law_range_violations(sc.params(params))
+        if outside:
+            raise UsageError(f"the robot of real parts ({settings}): " + "; ".join(outside))
+
     with warnings.catch_warnings(record=True) as compiler_said:
         warnings.simplefilter("always")
         try:

@@ -28,6 +28,8 @@ from analytic import PAPER, Params, get_case, get_scenario
 from analytic.inputs import Constant
 from analytic.scenarios import CASES, Case, Scenario
 
+from analytic.integration_error import rk4_error
+
 from .checks import Check, failures_of, findings_of, severity_for, verdict_lines
 from .feasibility import Limits, assess
 from .runner import simulate_scenario
@@ -52,6 +54,12 @@ TOLERANCES = {
     "implicit": {"signal_rel": 2e-2, "position": 3e-4},
     "euler": {"signal_rel": 2e-2, "position": 3e-4},
 }
+#: RK4's truncation error enters the budget on top of the contacts' share above (which is first order in dt and
+#: holds at 1-2 ms, where RK4's own error is below 1e-7 of any peak): twice the error that
+#: ``analytic.integration_error.rk4_error`` computes for the paper's model at the run's dt, which equals
+#: MuJoCo's measured error against the rigid model to three digits where it dominates (i_L and i_P on fig9
+#: at 5 and 10 ms); the factor 2 covers the rigid model's centre-of-gravity terms and the contacts' share.
+INTEGRATION_MARGIN = 2.0
 #: steady states (cases A-D): relative error of the final sample
 STEADY_TOLERANCES = {"rk4": 2e-5, "implicitfast": 2e-2, "implicit": 2e-2, "euler": 2e-2}
 
@@ -239,12 +247,21 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
         metrics["paper_gap"] = gap
         r = metrics["models"]["rigid"]
         sev = severity_for("agreement with rigid model", physics)
+        integration = {s: 0.0 for s in SIGNALS}
+        if budget == "rk4" and hasattr(sc, "u_L"):          # a closed loop's inputs come from its controller
+            worst = rk4_error(p, sc.u_L, sc.u_P, sc.t_end, dt)
+            integration = {s: INTEGRATION_MARGIN * worst[s] / r["signals"][s]["scale"]
+                           if r["signals"][s]["scale"] else 0.0 for s in SIGNALS}
+        tol["integration_rel"] = integration
         for s in SIGNALS:
             v = r["signals"][s]["max_rel"]
-            ok = v is not None and v <= tol["signal_rel"]
-            checks.append(Check(f"agreement with rigid model: {s}", ok, v, tol["signal_rel"], "relative", None, sev,
+            limit = tol["signal_rel"] + integration[s]
+            ok = v is not None and v <= limit
+            checks.append(Check(f"agreement with rigid model: {s}", ok, v, limit, "relative", None, sev,
                                 f"agreement with rigid model: {s} max relative error {v} "
-                                f"{'<=' if ok else '>'} {tol['signal_rel']:.3g}"))
+                                f"{'<=' if ok else '>'} {limit:.3g}" + (
+                                    f" (contacts {tol['signal_rel']:.3g} + RK4 truncation {integration[s]:.3g})"
+                                    if integration[s] >= 0.01 * tol["signal_rel"] else "")))
         for k in POINTS:
             v = r["points"][k]["final"]
             ok = v is not None and v <= tol["position"]

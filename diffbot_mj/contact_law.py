@@ -24,17 +24,52 @@ import scipy.linalg as sla
 
 from analytic import Params
 
-from .robot import BuiltModel, build_model, contact_law_of
+from .robot import CASTER_RADIUS, BuiltModel, build_model, contact_law_of
 
 
 __all__ = ["SAG_TOL", "FREQ_TOL", "static_loads", "predicted_sag", "HeaveMode", "rest", "heave_of", "heave_mode",
-           "modal_frequency", "LawMeasurement", "measure_mujoco"]
+           "modal_frequency", "LawMeasurement", "measure_mujoco", "MAX_SAG_SHARE", "law_range_violations"]
 
 
 #: Both are the specification's acceptance bands (2 %); the measured errors are 1e-5 (sag) and
 #: 0.15 % (frequency: MuJoCo's virtual contact mass, robot.LAW_IMPEDANCE) in MuJoCo.
 SAG_TOL = 0.02
 FREQ_TOL = 0.02
+
+
+#: The largest static penetration the linear law describes, as a share of the contact's radius. The wheel's
+#: law is a 5 mm Winkler tread on r = 50 mm linearised at its resting load (docs/limits.md section 9): at
+#: delta = 0.1 r the tread is squeezed through and the rim meets the floor; the caster's is Hertz contact,
+#: whose contact radius sqrt(R delta) reaches a third of the ball's radius there. The defaults sink
+#: 7.2e-5 m (0.14 % of r) and 3.1e-6 m (0.02 % of the caster's).
+MAX_SAG_SHARE = 0.1
+
+
+def law_range_violations(p: Params) -> list[str]:
+    """The contacts whose predicted static sag leaves the linear law's range (:data:`MAX_SAG_SHARE`).
+
+    A stiffness such as ``k_wheel = 1e-300`` computes, but the robot it describes has no wheels: it sinks
+    through them and rests on its chassis, and every finding of such a run is about a robot nobody has.
+
+    Returns:
+        One sentence per offending parameter, naming its value, the sag, the limit and the allowed range
+        (empty when every contact is inside the law's range). Contacts the static balance leaves unloaded
+        or pulling (a robot that tips at rest) are judged by the run, not here.
+    """
+    loads, sag = static_loads(p), predicted_sag(p)
+    out: list[str] = []
+    for name, k, contacts, radius, what in (("k_wheel", p.k_wheel, ("L", "P"), p.r, "wheel radius r"),
+                                            ("k_caster", p.k_caster, ("K",), CASTER_RADIUS, "caster radius")):
+        worst = max(contacts, key=lambda c: sag[c])
+        limit = MAX_SAG_SHARE * radius
+        if loads[worst] > 0 and not sag[worst] <= limit:
+            k_min = loads[worst] / limit
+            out.append(f"{name} = {k:g} N/m sinks contact {worst} by {sag[worst]:.3g} m under its resting load "
+                       f"{loads[worst]:.3g} N, more than {MAX_SAG_SHARE:.0%} of the {what} ({radius:g} m), where the "
+                       f"linear contact law stops describing a wheel or ball (docs/limits.md section 9): allowed "
+                       f"{name} >= {k_min:.3g} N/m with these loads, which m, g, l_T, l_K, l_L and l_P set (the default "
+                       f"{name} is {Params.__dataclass_fields__[name].default:g} N/m)")
+    return out
 
 
 def static_loads(p: Params) -> dict[str, float]:

@@ -328,21 +328,22 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
     progress.step(f"{name}: MCAP log")
 
     agreement = []
-    tol = res.metrics["tolerances"]
+    judged = {c.name: c for c in res.checks}          # the experiment's own checks: tolerance and verdict
     for model in ("rigid", "paper"):
         mm = res.metrics["models"][model]
         for s in SIGNALS:
             e = mm["signals"][s]
+            c = judged[f"agreement with rigid model: {s}"] if model == "rigid" else None
             agreement.append({"signal": s, "model": model, "max_abs": e["max_abs"] or float("nan"),
                               "max_rel": e["max_rel"] if e["max_rel"] is not None else float("nan"),
-                              "tol": tol["signal_rel"] if model == "rigid" else None,
-                              "passed": model != "rigid" or (e["max_rel"] is not None and e["max_rel"] <= tol["signal_rel"])})
+                              "tol": c.tolerance if c else None, "passed": c.passed if c else True})
         for k in ("B", "L", "P", "K"):
             e = mm["points"][k]
+            c = judged[f"agreement with rigid model: point {k}"] if model == "rigid" else None
             agreement.append({"signal": f"{k} final distance [m]", "model": model,
                               "max_abs": e["final"] if e["final"] is not None else float("nan"),
-                              "max_rel": float("nan"), "tol": tol["position"] if model == "rigid" else None,
-                              "passed": model != "rigid" or (e["final"] is not None and e["final"] <= tol["position"])})
+                              "max_rel": float("nan"), "tol": c.tolerance if c else None,
+                              "passed": c.passed if c else True})
     findings = [f"[{'ok' if f['ok'] else 'FAIL'}] {f['assumption']}: {f['message']}"
                 for f in res.metrics["feasibility"]["findings"]]
     findings += [f"note: {m}" for m in res.metrics.get("notes", [])]

@@ -316,7 +316,27 @@ def make_spec(scenario: str, grid: dict[str, list[float]], params: Params | None
         except ParameterError as e:
             pt = ", ".join(f"{k}={v:g}" for k, v in zip(cross, combo))
             raise UsageError(f"--grid points with {pt}: {e}") from None
+    if physics == "real":
+        _check_law_range(spec, base)
     return spec
+
+
+#: the fields the contact law's static sag depends on (contact_law.static_loads, predicted_sag)
+_SAG_FIELDS = ("k_wheel", "k_caster", "m", "g", "l_T", "l_K", "l_L", "l_P", "r")
+
+
+def _check_law_range(spec: SweepSpec, base: Params) -> None:
+    """Refuse (exit 2) grid points whose contacts sink out of the contact law's range: such a robot rests on
+    its chassis, and its row would be a finding about a robot that has no wheels."""
+    from .contact_law import law_range_violations
+
+    axes = [(k, vals) for k, vals in spec.grid if k in _SAG_FIELDS]
+    for combo in itertools.product(*(vals for _, vals in axes)):
+        point = dict(zip((k for k, _ in axes), combo))
+        outside = law_range_violations(base.replace(**point))
+        if outside:
+            pt = ", ".join(f"{k}={v:g}" for k, v in point.items()) or "every point"
+            raise UsageError(f"--grid points with {pt} (--physics real): " + "; ".join(outside))
 
 
 def _scenario_names() -> list[str]:

@@ -111,3 +111,20 @@ def test_drake_meets_the_contact_law():
     assert abs(r.frequency_error) < FREQ_TOL, (r.frequency, r.frequency_predicted)
     # Drake's own mass matrix and Jacobians give MuJoCo's prediction: the two robots have one mass layout
     assert r.frequency_predicted == pytest.approx(measure_mujoco(FIG9_REAL).frequency_predicted, rel=1e-6)
+
+
+def test_the_law_s_range_refuses_a_contact_that_sinks_past_a_tenth_of_its_radius():
+    from analytic import PAPER
+    from diffbot_mj.contact_law import MAX_SAG_SHARE, law_range_violations, static_loads
+    from diffbot_mj.robot import CASTER_RADIUS
+
+    assert law_range_violations(PAPER) == []
+    loads = static_loads(PAPER)
+    k_wheel = max(loads["L"], loads["P"]) / (MAX_SAG_SHARE * PAPER.r)       # the edge of the range
+    assert law_range_violations(PAPER.replace(k_wheel=1.001 * k_wheel)) == []
+    (why,) = law_range_violations(PAPER.replace(k_wheel=0.999 * k_wheel))
+    assert why.startswith("k_wheel = ") and f"allowed k_wheel >= {k_wheel:.3g} N/m" in why
+    k_caster = loads["K"] / (MAX_SAG_SHARE * CASTER_RADIUS)
+    (why,) = law_range_violations(PAPER.replace(k_caster=0.999 * k_caster))
+    assert why.startswith("k_caster = ") and "caster radius" in why
+    assert len(law_range_violations(PAPER.replace(k_caster=0.5 * k_caster, k_wheel=0.5 * k_wheel))) == 2

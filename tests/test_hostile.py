@@ -130,6 +130,13 @@ CASES: list[tuple[list[str], int, str]] = [
     (SIM + ["--model", "paper-dae", "--motor", "callback", "--out", "o"], 2, r"--motor applies"),
     (SIM + ["--physics", "real", "--out", "o"], 2, r"--physics applies to --model mujoco only"),
     (SIM_MJ + ["--physics", "wild", "--out", "o"], 2, r"invalid choice: 'wild'"),
+    # a contact so soft the robot would sink through its wheels (the law's range, contact_law.MAX_SAG_SHARE)
+    (SIM_MJ + ["--physics", "real", "--set", "k_wheel=1e-300", "--out", "o"], 2,
+     r"k_wheel = 1e-300 N/m sinks contact P by 3.07e\+300 m .* allowed k_wheel >= 613 N/m"),
+    (CMP + ["--physics", "real", "--set", "k_caster=10", "--out", "o"], 2,
+     r"k_caster = 10 N/m sinks contact K by 0.613 m .* caster radius"),
+    (["sweep", "--scenario", "fig9", "--physics", "real", "--grid", "k_wheel=6e4,100", "--out", "o"], 2,
+     r"--grid points with k_wheel=100 \(--physics real\): k_wheel = 100 N/m sinks contact P by 0.0307 m"),
     # --- --dt, the memory guard
     (SIM + ["--dt", "0", "--out", "o"], 2, r"--dt = 0.0: must be a finite number of seconds > 0"),
     (SIM + ["--dt", "-0.001", "--out", "o"], 2, r"--dt = -0.001: must be a finite number"),

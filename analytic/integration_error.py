@@ -1,0 +1,91 @@
+"""The integrator's share of an agreement budget: RK4's truncation error on the paper's model at a step dt.
+
+MuJoCo's RK4 integrates the motors' currents (the plugin's activations) and the chassis together, with the
+duties held over each step. Against a model integrated to 1e-12, its error has two parts with different
+orders in dt:
+
+* the soft contacts' residual (their time constant is 2 dt), first order: 2.2e-6 of i_L's peak on fig9 at
+  dt = 1 ms, 4.4e-6 at 2 ms;
+* RK4's own truncation error on the linear dynamics, fourth order: 3.9e-8 of i_L's peak on fig9 at 1 ms,
+  but the electrical mode is fast (L / (R + 2 R_z) = 21 ms, h |lambda| = 0.48 at dt = 10 ms), so there it is
+  5.93e-4, thirty times
+  the contact part: MuJoCo measured 5.93e-4 (and i_P 1.71e-4 against 1.71e-4 computed here; at 5 ms,
+  2.91e-5 and 8.82e-6, both equal to three digits).
+
+This module computes the second part exactly for the paper's reduced model (16)-(18): the RK4 step of the
+linear system x' = A x + B u with u held, Phi = sum_k (hA)^k / k! for k <= 4 and
+Gamma = h sum_k (hA)^k / (k+1)! B for k <= 3, against its exact zero-order hold (one matrix exponential),
+over the experiment's own inputs. The rigid model differs from it only by the centre-of-gravity terms,
+which move its eigenvalues by parts in 1e3, so its truncation error is the same to that order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.signal as sig
+
+from .linear import reduced_state_space
+from .params import Params
+
+__all__ = ["SIGNALS", "rk4_error"]
+
+#: the condition number of a step matrix's eigenvectors above which the modal recursion's rounding
+#: (about 1e-16 times it) could reach the 1e-10 errors this module resolves: then the plain loop runs
+_MODAL_COND = 1e5
+
+#: the signals the error is given for, in the order of the comparison's table
+SIGNALS = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
+
+
+def _run(phi: np.ndarray, gam: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """States after each step of x <- phi x + gam u[k] from x = 0: (n, n_states).
+
+    Decoupled into the step matrix's modes, each a first-order recursion that ``lfilter`` runs in C
+    (fig9 at 1 ms: 20,000 steps in about 2 ms, against 0.18 s for the loop)."""
+    lam, vec = np.linalg.eig(phi)
+    if np.linalg.cond(vec) < _MODAL_COND:
+        w = np.linalg.solve(vec, (u @ gam.T).T.astype(complex))            # (n_states, n) modal inputs
+        z = np.stack([sig.lfilter([1.0], [1.0, -lk], wk) for lk, wk in zip(lam, w)])
+        return (vec @ z).real.T
+    x = np.zeros(phi.shape[0])
+    out = np.empty((len(u), phi.shape[0]))
+    for k in range(len(u)):
+        x = phi @ x + gam @ u[k]
+        out[k] = x
+    return out
+
+
+def rk4_error(p: Params, u_L, u_P, t_end: float, dt: float) -> dict[str, float]:
+    """RK4's truncation error at step ``dt`` on the paper's reduced model, per signal, relative to its peak.
+
+    Args:
+        p: the run's parameters (its geometry applied).
+        u_L, u_P: the inputs (duty; callables of t [s], held over each step as MuJoCo holds ``ctrl``).
+        t_end: the run's length [s].
+        dt: the step [s].
+
+    Returns:
+        ``{signal: max_t |x_rk4(t) - x(t)|}`` for :data:`SIGNALS`, in the signal's unit (A, rad/s, m/s):
+        the caller divides by the scale its own comparison uses (a signal that is zero by symmetry, such as
+        omega_B in fig8, has no peak of its own).
+    """
+    ss = reduced_state_space(p)
+    A, B, C = ss.A, ss.B, ss.C
+    n = int(round(t_end / dt))
+    M = dt * A
+    eye = np.eye(A.shape[0])
+    M2 = M @ M
+    M3 = M2 @ M
+    phi_rk4 = eye + M + M2 / 2 + M3 / 6 + M3 @ M / 24
+    gam_rk4 = dt * (eye + M / 2 + M2 / 6 + M3 / 24) @ B
+    aug = np.zeros((A.shape[0] + B.shape[1],) * 2)
+    aug[:A.shape[0], :A.shape[0]], aug[:A.shape[0], A.shape[0]:] = A, B
+    e = sla.expm(dt * aug)
+    phi, gam = e[:A.shape[0], :A.shape[0]], e[:A.shape[0], A.shape[0]:]
+    t = np.arange(n) * dt
+    u = np.column_stack([np.broadcast_to(u_L(t), t.shape), np.broadcast_to(u_P(t), t.shape)])
+    exact, approx = _run(phi, gam, u), _run(phi_rk4, gam_rk4, u)
+    err = approx - exact
+    err = np.column_stack([err, err @ C.T])           # (n, 6): i_L, i_P, omega_L, omega_P, v_B, omega_B
+    return {s: float(w) for s, w in zip(SIGNALS, np.max(np.abs(err), axis=0))}
