@@ -23,6 +23,7 @@ from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from contextlib import contextmanager
 from pathlib import Path
 
+from . import ray_reaper
 from .errors import UsageError
 
 
@@ -183,70 +184,42 @@ _DRIVER_FILE = "diffbot-driver.pid"
 
 
 def _processes_using(path: str) -> list[int]:
-    """PIDs (not this one) whose command line names ``path``, and their descendants: a local Ray
-    instance's daemons all name it (``--temp-dir``, ``--session-dir``, its sockets), and no other process
-    has a reason to; its workers (``ray::IDLE``, ``ray::run_chunk_quiet``) rewrite their command line, but
-    they are the raylet's children."""
-    needle, me = os.fsencode(path), os.getpid()
-    pids, parent = set(), {}
-    for d in os.listdir("/proc"):
-        if not d.isdigit() or int(d) == me:
-            continue
-        try:
-            with open(f"/proc/{d}/cmdline", "rb") as fh:
-                if needle in fh.read():
-                    pids.add(int(d))
-            with open(f"/proc/{d}/stat", "rb") as fh:
-                # "pid (comm) state ppid ...": comm may hold spaces and parentheses, so split after the last ")"
-                parent[int(d)] = int(fh.read().rsplit(b")", 1)[1].split()[1])
-        except (OSError, IndexError, ValueError):
-            continue
-    grown = True
-    while grown:
-        more = {c for c, pp in parent.items() if pp in pids and c not in pids and c != me}
-        pids |= more
-        grown = bool(more)
-    return sorted(pids)
+    """PIDs (not this one) of the local Ray instance living in ``path`` (:func:`ray_reaper.processes_in`:
+    by environment, command line, files held open under ``path``, descent)."""
+    return ray_reaper.processes_in(path)
 
 
 def stop_processes_using(path: str, grace_s: float = 2.0) -> int:
     """End every process of the Ray instance living in ``path`` (SIGTERM, then SIGKILL for those that
-    ignore it, as Ray's agents do); the number that had to be ended."""
-    import signal
+    ignore it, as Ray's agents do, again while new ones appear); the number that had to be ended."""
+    return ray_reaper.stop_instance(path, grace_s=grace_s)
 
-    pids = _processes_using(path)
-    for sig, targets in ((signal.SIGTERM, pids), (signal.SIGKILL, None)):
-        for pid in _processes_using(path) if targets is None else targets:
-            try:
-                os.kill(pid, sig)
-            except OSError:
-                pass
-        t_end = time.monotonic() + grace_s
-        while time.monotonic() < t_end and _processes_using(path):
-            time.sleep(0.05)
-    return len(pids)
+
+def _driver_file_alive(marker: Path) -> bool | None:
+    """Whether the driver named in an instance folder's driver file (``PID START``) still runs; None if
+    the folder has no readable driver file (not this package's)."""
+    try:
+        fields = marker.read_text().split()
+        pid = int(fields[0])
+        start = int(fields[1]) if len(fields) > 1 else None
+    except (OSError, ValueError, IndexError):
+        return None
+    return ray_reaper.driver_alive(f"{pid}:{start}:{marker.parent}")
 
 
 def clean_dead_instances(root: str = "/tmp") -> list[str]:
-    """Local Ray instances of sweeps whose driver died (SIGKILL cannot clean up): their processes ended and
-    their temporary folders removed. Only folders marked with this package's driver file are touched."""
-    done = []
+    """Local Ray instances of sweeps whose driver died (SIGKILL cannot clean up) and whose watchdog did not
+    end them (killed along with it): their processes ended (:func:`ray_reaper.processes_in`; by their
+    environment even where their folder is gone) and their temporary folders removed. Only folders marked
+    with this package's driver file are touched."""
+    done = [parse[2] for parse in map(ray_reaper.parse_tag, ray_reaper.reap_dead())]
     for d in sorted(Path(root).glob("ray-*")):
-        marker = d / _DRIVER_FILE
-        try:
-            pid = int(marker.read_text().split()[0])
-        except (OSError, ValueError, IndexError):
-            continue
-        try:
-            os.kill(pid, 0)
-            continue                         # its driver still runs
-        except ProcessLookupError:
-            pass
-        except PermissionError:
-            continue
+        if _driver_file_alive(d / _DRIVER_FILE) is not False:
+            continue                         # its driver still runs, or not a folder of ours
         stop_processes_using(str(d), grace_s=1.0)
         shutil.rmtree(d, ignore_errors=True)
-        done.append(str(d))
+        if str(d) not in done:
+            done.append(str(d))
     return done
 
 
@@ -288,6 +261,7 @@ class RayEngine:
         self._window = window
         self.startup_s = 0.0
         self.temp_dir: str | None = None
+        self._watchdog = None
         self.worker_pids: set[int] = set()
         self._saved_env: dict[str, str | None] = {}
         self._remotes: dict = {}
@@ -340,8 +314,12 @@ class RayEngine:
                 os.environ[k] = v
             clean_dead_instances()
             self.temp_dir = tempfile.mkdtemp(prefix="ray-", dir="/tmp")
+            tag = ray_reaper.instance_tag(self.temp_dir)
             with open(os.path.join(self.temp_dir, _DRIVER_FILE), "w") as fh:
-                fh.write(f"{os.getpid()}\n")
+                fh.write(f"{tag.split(':')[0]} {tag.split(':')[1]}\n")
+            # the instance dies with this process however it dies: a SIGKILL leaves no cleanup to this
+            # process, so the watchdog (started first, not one of the instance's processes) ends it
+            self._watchdog = ray_reaper.start_watchdog(tag)
             # the token authenticating this instance's processes stays inside its temp dir, not in ~/.ray
             self._saved_env["RAY_AUTH_TOKEN_PATH"] = os.environ.get("RAY_AUTH_TOKEN_PATH")
             token = os.path.join(self.temp_dir, "auth_token")
@@ -355,8 +333,14 @@ class RayEngine:
             try:
                 # "local": a new instance even when RAY_ADDRESS names a cluster; its node address is
                 # 127.0.0.1 because ray was imported with multi-host clusters off (_import_ray_on_loopback)
-                ray.init(address="local", num_cpus=self.workers, include_dashboard=False, log_to_driver=False,
-                         logging_level="WARNING", configure_logging=False)
+                # every process the instance starts inherits the tag (workers and agents from the raylet,
+                # which inherits it here); children this process starts later do not
+                os.environ[ray_reaper.INSTANCE_ENV] = tag
+                try:
+                    ray.init(address="local", num_cpus=self.workers, include_dashboard=False, log_to_driver=False,
+                             logging_level="WARNING", configure_logging=False)
+                finally:
+                    os.environ.pop(ray_reaper.INSTANCE_ENV, None)
             except Exception as e:
                 self._depth = 1
                 self.__exit__(None, None, None)
@@ -438,6 +422,9 @@ class RayEngine:
         if self.temp_dir is not None:
             shutil.rmtree(self.temp_dir, ignore_errors=True)
             self.temp_dir = None
+        if self._watchdog is not None:
+            ray_reaper.stop_watchdog(self._watchdog)
+            self._watchdog = None
 
     def map_ordered(self, fn: Callable, spec, bounds: Sequence[tuple[int, int]]) -> Iterator[list]:
         import ray

@@ -12,7 +12,7 @@ before any line of diffbot runs: see ``hold_signals``), and then checks:
   a finished one the new result;
 * ``OUT.interrupted``, if there, has its manifest; no ``.OUT.tmp-*`` and no ``OUT.lock`` remain;
 * no process of the trial remains (every process it started inherits a marker in its environment, found in
-  ``/proc/*/environ``).
+  ``/proc/*/environ``, and its working directory, the chain's folder: a process can blank its environment).
 
 SIGKILL cannot clean up: after one, the checks are made after the next trial (or a final clean run) on the
 same OUT, which must have removed what the killed one left.
@@ -32,7 +32,7 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["Chain", "marked_processes", "wait_gone", "calibrate", "run_chain", "hold_signals", "DIFFBOT", "MARKER", "SIGNALS"]
+__all__ = ["Chain", "marked_processes", "processes_in_dir", "wait_gone", "calibrate", "run_chain", "hold_signals", "DIFFBOT", "MARKER", "SIGNALS"]
 
 DIFFBOT = str(Path(sys.executable).with_name("diffbot"))
 MARKER = "DIFFBOT_FAULT_TRIAL"
@@ -80,13 +80,42 @@ def marked_processes(marker: str) -> list[int]:
     return found
 
 
-def wait_gone(marker: str, timeout: float = 5.0) -> list[int]:
+def processes_in_dir(path: Path) -> list[int]:
+    """PIDs (not this one) whose working directory is ``path`` or under it: a process whose environment
+    shows blank (Ray's agents, once renamed, measured) still has the cwd it inherited from its run."""
+    path, me, found = str(Path(path).resolve()), os.getpid(), []
+    for d in os.listdir("/proc"):
+        if not d.isdigit() or int(d) == me:
+            continue
+        try:
+            cwd = os.readlink(f"/proc/{d}/cwd")
+        except OSError:                       # gone, a zombie, or another user's
+            continue
+        if cwd == path or cwd.startswith(path + os.sep):
+            found.append(int(d))
+    return found
+
+
+def wait_gone(marker: str, timeout: float = 5.0, cwd: Path | None = None) -> list[int]:
+    """The processes of a run (its marker; with ``cwd``, any process working in that folder too) left
+    after ``timeout`` seconds."""
     t_end = time.monotonic() + timeout
     while True:
-        left = marked_processes(marker)
+        left = sorted(set(marked_processes(marker)) | set(processes_in_dir(cwd) if cwd is not None else ()))
         if not left or time.monotonic() > t_end:
             return left
         time.sleep(0.05)
+
+
+def _described(pids: list[int]) -> list[str]:
+    out = []
+    for pid in pids:
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").strip()[:80].decode(errors="replace")
+        except OSError:
+            cmd = "(gone)"
+        out.append(f"{pid} {cmd}")
+    return out
 
 
 def hold_signals() -> None:
@@ -190,12 +219,13 @@ def run_chain(ch: Chain, work: Path, trials: int, seed: int, timeout_s: float = 
         if len(ch.failures) > n_fail:
             ch.failures[-1] += f"\n    stderr: {err.decode(errors='replace')[-600:]}"
         for m in killed:                      # what the SIGKILLed runs before left must be gone now
-            if wait_gone(m, 10.0):
-                ch.failures.append(f"{what}: processes of an earlier SIGKILLed trial remain: {marked_processes(m)}")
+            if wait_gone(m, 10.0, cwd=work):
+                ch.failures.append(f"{what}: processes of an earlier SIGKILLed trial remain: "
+                                   f"{_described(wait_gone(m, 0.0, cwd=work))}")
         killed.clear()
-        left = wait_gone(marker)
+        left = wait_gone(marker, cwd=work)
         if left:
-            ch.failures.append(f"{what}: stray processes {left}")
+            ch.failures.append(f"{what}: stray processes {_described(left)}")
         if delay == float("inf"):
             ch.outcomes["clean run after a SIGKILL (cleaned up)"] += 1
         elif not sent or p.returncode == ch.rc_clean:
@@ -210,6 +240,7 @@ def run_chain(ch: Chain, work: Path, trials: int, seed: int, timeout_s: float = 
         p.communicate(timeout=600)
         _check(ch, out, p.returncode, None, None, "the run after the last SIGKILL")
         for m in killed:
-            if wait_gone(m, 10.0):
-                ch.failures.append(f"processes of a SIGKILLed trial remain after the next run: {marked_processes(m)}")
+            if wait_gone(m, 10.0, cwd=work):
+                ch.failures.append(f"processes of a SIGKILLed trial remain after the next run: "
+                                   f"{_described(wait_gone(m, 0.0, cwd=work))}")
     return ch

@@ -83,5 +83,47 @@ def test_a_ray_sweep_interrupted_leaves_no_process_and_no_folder(tmp_path):
     assert b"Traceback" not in err
     if not (tmp_path / "S" / "sweep.csv").exists():
         assert b"sweep.csv" not in err, err.decode()
-    assert not fh.wait_gone(marker, 10.0), "Ray processes outlived their driver"
+    assert not fh.wait_gone(marker, 10.0, cwd=tmp_path), "Ray processes outlived their driver"
     assert not mine.exists()
+
+
+def test_a_ray_sweep_sigkilled_takes_its_local_instance_with_it(tmp_path):
+    """SIGKILL once the instance's agents run (they rename themselves ``ray::DashboardAgent``, ignore SIGTERM
+    and, the raylet gone, are init's children: they outlived a killed driver by minutes): with no further
+    run, every process of the instance is gone and its folder removed within 20 s (the driver's watchdog).
+    About 6 s of CPU (one local Ray instance)."""
+    import os
+    import subprocess
+    import time
+    import uuid
+    from pathlib import Path
+
+    marker = uuid.uuid4().hex
+    env = dict(os.environ, **{fh.MARKER: marker})
+    grid = "R_z=" + ",".join(f"{0.05 * k:g}" for k in range(12))     # long enough to be killed mid-sweep
+    p = subprocess.Popen([fh.DIFFBOT, "sweep", "--scenario", "fig9", "--grid", grid, "--dt", "0.01", "--engine", "ray",
+                          "--workers", "1", "--out", str(tmp_path / "S")], cwd=tmp_path, env=env,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL)
+
+    def agents():
+        n = 0
+        for pid in set(fh.marked_processes(marker)) | set(fh.processes_in_dir(tmp_path)):
+            try:
+                # "ray::DashboardAgent", "ray::RuntimeEnvAgent" once renamed, their scripts' paths before
+                cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
+                n += b"Agent" in cmd or b"/agent" in cmd
+            except OSError:
+                pass
+        return n
+
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 240 and p.poll() is None and agents() < 2:
+        time.sleep(0.1)
+    mine = [d for d in Path("/tmp").glob("ray-*") if (d / "diffbot-driver.pid").is_file() and
+            (d / "diffbot-driver.pid").read_text().split()[:1] == [str(p.pid)]]
+    assert p.poll() is None and agents() >= 2 and len(mine) == 1, "the local Ray instance's agents did not start"
+    p.kill()
+    p.communicate()
+    left = fh.wait_gone(marker, 20.0, cwd=tmp_path)      # the agents' environment shows blank: their cwd
+    assert not left, [Path(f"/proc/{x}/cmdline").read_bytes()[:60] for x in left if Path(f"/proc/{x}").exists()]
+    assert not mine[0].exists()
