@@ -247,3 +247,29 @@ def test_a_straight_run_does_not_see_the_cog_terms_and_stays_ok():
     res = I.fit(I.LogData(log.t, log.u, y), RIGID_TRUTH.replace(R=2.0, K=0.09), ["R", "K"], "paper")
     assert res.ok, res.messages
     assert max(abs(z) for z in res.omitted["shift_se"].values()) < 1e-6, res.omitted
+
+
+def test_a_real_physics_log_fitted_for_r_and_k_is_a_named_failure(tmp_path, capsys):
+    """The MuJoCo robot of real parts (--physics real: rotor bodies, mu 1, the stated contact law; fig9's
+    start lifts the caster) is neither analytic model: fitted with --free R,K its log used to come out 'ok'.
+    Measured: the whole 20 s log is exit 1 (not-converged+model_error, the residual's lag-1 autocorrelation
+    0.994; 21 s of CPU for identify alone); its first 2 s, kept by `diffbot recover` from the log cut short,
+    the same finding (model_error, lag-1 autocorrelation 0.996, K = 0.073 against the log's 0.1) for 4.5 s.
+    This test: simulate, cut, recover, identify in this process, about 9 s of CPU."""
+    run, fit = tmp_path / "real", tmp_path / "fit"
+    assert main(["simulate", "--scenario", "fig9", "--model", "mujoco", "--physics", "real", "--out", str(run)]) == 0
+    data = (run / "run.mcap").read_bytes()
+    cut, short = tmp_path / "cut.mcap", tmp_path / "short.mcap"
+    cut.write_bytes(data[: len(data) * 13 // 100])        # about its first 2 s (2.5 MB for 20 s)
+    assert main(["recover", str(cut), str(short)]) == 1    # a chunk was lost: the cut
+    said = "".join(capsys.readouterr())
+    last = float(said.split("last log time ")[1].split(" s")[0])
+    assert 1.0 <= last <= 5.0, said
+    rc = main(["identify", "--log", str(short), "--free", "R,K", "--out", str(fit)])
+    err = capsys.readouterr().err
+    assert rc == 1, err
+    assert "FAIL: fit not trustworthy" in err and "model_error" in err and "Traceback" not in err
+    text = (fit / "identify.json").read_text()
+    assert "Infinity" not in text and "NaN" not in text
+    d = json.loads(text)
+    assert d["status"] != "ok" and "model_error" in d["status"].split("+"), d["status"]
