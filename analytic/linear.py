@@ -168,11 +168,15 @@ def steady_state_matrix(p: Params, as_printed: bool = False) -> np.ndarray:
 
     ``as_printed=True`` keeps row 6 entry -k_omega (errata E2: it must be
     -r_G k_omega, as (16c) and Tables IV-VI themselves imply).
+
+    ``p`` may also be read like a Params whose fields are arrays of one shape ``S`` (a parameter scan,
+    :func:`analytic.reproduction.single_parameter_search`): the result is then ``S + (8, 8)``, each matrix
+    entry for entry the one of the scalar call (the same floating-point operations, element-wise).
     """
     R, Rz, K, kr, rG = p.R, p.R_z, p.K, p.k_r, p.r_G
     lL, lP, l = p.l_L, p.l_P, p.track
     kw = p.k_omega if as_printed else rG * p.k_omega
-    return np.array([
+    rows = [
         [R + Rz, Rz, K, 0, 0, 0, 0, 0],
         [Rz, R + Rz, 0, K, 0, 0, 0, 0],
         [K, 0, -kr, 0, -1, 0, 0, 0],
@@ -181,7 +185,15 @@ def steady_state_matrix(p: Params, as_printed: bool = False) -> np.ndarray:
         [0, 0, 0, 0, -lL, lP, 0, -kw],
         [0, 0, lP, lL, 0, 0, -l / rG, 0],
         [0, 0, -1, 1, 0, 0, 0, -l / rG],
-    ], dtype=float)
+    ]
+    shape = np.broadcast_shapes(*(np.shape(e) for row in rows for e in row))
+    if not shape:
+        return np.array(rows, dtype=float)
+    out = np.empty(shape + (8, 8))
+    for i, row in enumerate(rows):
+        for j, e in enumerate(row):
+            out[..., i, j] = e
+    return out
 
 
 def steady_state_15(p: Params, u_L: float, u_P: float, as_printed: bool = False) -> dict[str, float]:

@@ -12,10 +12,10 @@ import numpy as np
 
 from . import geometry
 from .conventions import STATES, UNITS
-from .linear import reduced_state_space, steady_state_15, steady_state_matrix
+from .linear import DAE_STATES, reduced_state_space, steady_state_15, steady_state_matrix
 from .rigid import steady_state_rigid
 from .solvers import simulate
-from .params import PAPER, names
+from .params import PAPER, ParameterError, Params, names
 from .scenarios import CASES, SCENARIOS, get_scenario
 
 
@@ -101,27 +101,67 @@ def rounding_budget(name: str, omega_scale: float = 10.0) -> float:
             + p.K * omega_scale * half_ulp(pr["omega_P"]))
 
 
+class _Scan:
+    """``base`` read like a :class:`Params` whose parameter ``name`` is an array of candidate values (n,):
+    the derived quantities by Params' own properties, so that :func:`steady_state_matrix` builds the n
+    matrices in one go. Never validated and never handed out: the candidate that wins is checked as a
+    Params (:func:`single_parameter_search`)."""
+
+    def __init__(self, base: Params, name: str, values: np.ndarray):
+        self._base, self._name, self._values = base, name, values
+
+    def __getattr__(self, attr: str):
+        if attr == self._name:
+            return self._values
+        derived = getattr(Params, attr, None)
+        return derived.fget(self) if isinstance(derived, property) else getattr(self._base, attr)
+
+
 def single_parameter_search(name: str = "B", n: int = 1201) -> list[tuple[str, float, float]]:
     """For each parameter, the value in x0.03..x30 that best reproduces the
     printed currents and (x10) motor speeds of a table; returns
-    (parameter, best value, worst relative mismatch) sorted best first."""
+    (parameter, best value, worst relative mismatch) sorted best first.
+
+    Each parameter's n candidates are solved as one stack of (15) (the same matrices and the same LAPACK
+    solve as :func:`steady_state_15` one by one); among the smallest mismatches the smallest value wins, and
+    a value the parameter does not allow (``Params.replace`` refuses it) is passed over for the next.
+    """
     c = CASES[name]
     base = c.params()
     target = {"i_L": float(PRINTED[name]["i_L"]), "i_P": float(PRINTED[name]["i_P"]),
               "omega_L": 10 * float(PRINTED[name]["omega_L"]), "omega_P": 10 * float(PRINTED[name]["omega_P"])}
+    cols = [DAE_STATES.index(k) for k in target]
+    t = np.array(list(target.values()))
     rows = []
     for pname in names():
         if pname in ("g", "mu", "l_T", "l_K", "T_s"):     # do not enter (15)
             continue
         v0 = getattr(base, pname)
+        values = v0 * np.logspace(-1.5, 1.5, n)
+        q = _Scan(base, pname, values)
+        rhs = np.zeros((n, 8, 1))
+        rhs[:, 0, 0], rhs[:, 1, 0] = c.u_L * q.U_0, c.u_P * q.U_0
+        A = steady_state_matrix(q)
+        try:
+            x = np.linalg.solve(A, rhs)[:, cols, 0]
+        except np.linalg.LinAlgError:       # one singular candidate stops the stack: solve them one by one
+            x = np.full((n, len(cols)), np.nan)
+            for k in range(n):
+                try:
+                    x[k] = np.linalg.solve(A[k], rhs[k])[cols, 0]
+                except np.linalg.LinAlgError:
+                    pass
+        e = np.max(np.abs(x - t) / np.abs(t), axis=1)
         best = (math.inf, v0)
-        for v in v0 * np.logspace(-1.5, 1.5, n):
+        for k in np.lexsort((values, e)):   # by mismatch, then value (NaN last: never a best)
+            if np.isnan(e[k]):
+                break
             try:
-                s = steady_state_15(base.replace(**{pname: float(v)}), c.u_L, c.u_P)
-            except Exception:
+                base.replace(**{pname: float(values[k])})
+            except ParameterError:
                 continue
-            e = max(abs(s[k] - t) / abs(t) for k, t in target.items())
-            best = min(best, (e, float(v)))
+            best = (float(e[k]), float(values[k]))
+            break
         rows.append((pname, best[1], best[0]))
     return sorted(rows, key=lambda r: r[2])
 

@@ -101,3 +101,51 @@ def test_final_states_reuse_only_the_runs_that_are_their_own(monkeypatch):
     assert sorted(calls) == ["paper", "rigid"]                     # the two runs that are not their own
     assert rows[("fig9", "rigid")]["v_B"] == rows[("fig8", "paper")]["v_B"] == 7.0
     assert all(v["v_B"] == 3.0 for k, v in rows.items() if k not in {("fig9", "rigid"), ("fig8", "paper")})
+
+
+def test_the_stacked_parameter_search_is_the_one_by_one_search():
+    """single_parameter_search solves each parameter's candidates as one stack of (15); here the plain loop
+    (a validated Params and steady_state_15 per candidate, the smallest (mismatch, value) wins) on two
+    tables: the same rows, bit for bit (gear_sense allows +-1 only: the stack must pass over the 20
+    candidates below 1 that tie with it)."""
+    import math
+
+    import numpy as np
+    from analytic.params import ParameterError, names
+
+    n = 41
+    for case in ("B", "C"):            # the table the document searches, and one that (15) matches
+        c, pr = CASES[case], rep.PRINTED[case]
+        base = c.params()
+        target = {"i_L": float(pr["i_L"]), "i_P": float(pr["i_P"]),
+                  "omega_L": 10 * float(pr["omega_L"]), "omega_P": 10 * float(pr["omega_P"])}
+        rows = []
+        for pname in names():
+            if pname in ("g", "mu", "l_T", "l_K", "T_s"):
+                continue
+            best = (math.inf, getattr(base, pname))
+            for v in getattr(base, pname) * np.logspace(-1.5, 1.5, n):
+                try:
+                    s = steady_state_15(base.replace(**{pname: float(v)}), c.u_L, c.u_P)
+                except ParameterError:
+                    continue
+                best = min(best, (max(abs(s[k] - t) / abs(t) for k, t in target.items()), float(v)))
+            rows.append((pname, best[1], best[0]))
+        assert rep.single_parameter_search(case, n) == sorted(rows, key=lambda r: r[2]), case
+
+
+def test_the_matrix_of_15_over_a_stack_of_parameters_is_the_scalar_one_entry_for_entry():
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    p = CASES["B"].params()
+    f = np.array([0.5, 1.0, 3.0])
+    for name in ("R", "p_G", "l_L", "k_omega"):
+        each = [p.replace(**{name: getattr(p, name) * k}) for k in f]
+        stack = SimpleNamespace(**{a: np.array([getattr(q, a) for q in each]) for a in (*p.as_dict(), "r_G", "track")})
+        for as_printed in (False, True):
+            A = rep.steady_state_matrix(stack, as_printed)
+            assert A.shape == (3, 8, 8)
+            for k, q in enumerate(each):
+                assert np.array_equal(A[k], rep.steady_state_matrix(q, as_printed)), (name, k)
