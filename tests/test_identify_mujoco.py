@@ -36,11 +36,13 @@ def fig9_log():
 def test_fig10_noiseless_all_six_back_within_1e_3():
     """R, L, K, R_z, k_v, k_omega from the paper's values (K unperturbed: it must stay put).
 
-    Measured relative errors: R, L, K, R_z, k_omega <= 1e-6; k_v 6.6e-4. k_v moves the
+    The first 40 s of the 80 s run: one period of u_P's pulse train, two of u_L's, so every combination of
+    the two inputs. Measured relative errors: R, L, K, R_z, k_omega <= 1.9e-7; k_v 7.0e-4 (over the whole
+    80 s: <= 1.9e-7 and 6.7e-4; over 20 s k_v is 8.7e-4, too near its bound). k_v moves the
     motor-side damping by k_v r_G^2 / 2 = 1.5e-7 N m s against k_r = 2e-3: its error is
     MuJoCo's remaining ~1e-8 mismatch magnified 1e4 times (docs/identification.md).
     """
-    log = mujoco_log("fig10")
+    log = mujoco_log("fig10", t_end=40.0)
     sc = analytic.get_scenario("fig10")
     free = ["R", "L", "K", "R_z", "k_v", "k_omega"]
     res = I.fit(log, sc.params(BASE), free, "rigid")
