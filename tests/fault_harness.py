@@ -3,7 +3,7 @@ benchmarks/bench_faults.py).
 
 A *chain* runs one command again and again with ``--overwrite --out OUT`` on the same OUT. Each trial sends
 SIGINT, SIGTERM or SIGKILL (seeded choice) at a uniformly random time between the start and 1.1 times the
-command's clean running time (SIGINT and SIGTERM are held pending through the interpreter's own start-up,
+command's clean running time, measured like the trials run: without line coverage (SIGINT and SIGTERM are held pending through the interpreter's own start-up,
 before any line of diffbot runs: see ``hold_signals``), and then checks:
 
 * the exit code: the command's own (it finished first, or the signal came after the commit) or 128 + N;
@@ -32,7 +32,7 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["Chain", "marked_processes", "wait_gone", "calibrate", "run_chain", "hold_signals", "DIFFBOT", "MARKER", "SIGNALS"]
+__all__ = ["Chain", "marked_processes", "wait_gone", "calibrate", "run_chain", "run_side_by_side", "hold_signals", "DIFFBOT", "MARKER", "SIGNALS"]
 
 DIFFBOT = str(Path(sys.executable).with_name("diffbot"))
 MARKER = "DIFFBOT_FAULT_TRIAL"
@@ -135,17 +135,46 @@ def _check(ch: Chain, out: Path, rc: int | None, sig: int | None, before_end: st
 
 
 def calibrate(ch: Chain, work: Path) -> None:
-    """One clean run: its running time, exit code and files are what every trial is checked against."""
+    """Two clean runs. The first, measured (line coverage, where the suite measures it): its exit code and
+    files are what every trial is checked against. The second, unmeasured like the trials: its running
+    time is the life the signals are spread over (the measured run lasts 55-75 % longer, so that with its
+    time about 40 % of the trials would end before their signal came)."""
     out = work / ch.name
-    marker = uuid.uuid4().hex
-    t0 = time.monotonic()
-    p = _start(ch.argv, out, marker, work)
-    _, err = p.communicate(timeout=600)
-    ch.life_s = time.monotonic() - t0
-    ch.rc_clean = p.returncode
-    if p.returncode not in (0, 1):
-        raise RuntimeError(f"{ch.name}: the clean run failed ({p.returncode}): {err.decode()[-2000:]}")
-    ch.files = _files(out)
+    for measured in (True, False):
+        marker = uuid.uuid4().hex
+        t0 = time.monotonic()
+        p = _start(ch.argv, out, marker, work, measured=measured)
+        _, err = p.communicate(timeout=600)
+        ch.life_s = time.monotonic() - t0
+        if p.returncode not in (0, 1) or (not measured and p.returncode != ch.rc_clean):
+            raise RuntimeError(f"{ch.name}: the clean run failed ({p.returncode}): {err.decode()[-2000:]}")
+        if measured:
+            ch.rc_clean = p.returncode
+            ch.files = _files(out)
+        elif _files(out) != ch.files:
+            raise RuntimeError(f"{ch.name}: two clean runs wrote different files: {sorted(_files(out) ^ ch.files)}")
+
+
+def run_side_by_side(chains: list[tuple[Chain, int, int]], work: Path) -> list[str]:
+    """Each ``(chain, trials, seed)`` in a thread of its own, in ``work/<chain name>``; the errors the chains
+    raised (a chain's findings are in its ``failures``)."""
+    import threading
+
+    errors: list[str] = []
+
+    def one(ch, n, seed):
+        try:
+            (work / ch.name).mkdir()
+            run_chain(ch, work / ch.name, n, seed)
+        except Exception as e:      # noqa: BLE001 - reported, with the chain's name
+            errors.append(f"{ch.name}: {e!r}")
+
+    threads = [threading.Thread(target=one, args=c) for c in chains]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return errors
 
 
 def run_chain(ch: Chain, work: Path, trials: int, seed: int, timeout_s: float = 300.0) -> Chain:

@@ -1,49 +1,29 @@
-"""Seeded random SIGINT / SIGTERM / SIGKILL over the whole life of compare, run-all and a sweep (real
-processes: what is tested is what a process does on a signal). See tests/fault_harness.py for the checks;
-benchmarks/bench_faults.py runs 500 trials.
+"""Seeded random SIGINT / SIGTERM / SIGKILL over the whole life of compare (real processes: what is tested is
+what a process does on a signal). See tests/fault_harness.py for the checks; benchmarks/bench_faults.py runs
+500 trials; tests/test_fault_harness_batch.py runs the sweep's and run-all's chains (a file of its own, so
+that the two halves run on two test workers).
 
-The commands are the shortest of each kind whose output transaction is the same as a full run's: compare
-fig9 at dt 0.01 s (its log, CSV and metrics; its agreement check fails at that dt, so a finished run is a
-committed 'failed' result, exit 1), a one-point sweep of 0.1 s, and run-all of case A (--fast). The three
-chains run side by side.
+The command is the shortest compare whose output transaction is the same as a full run's: fig9 at dt
+0.01 s (its log, CSV and metrics; its agreement check fails at that dt, so a finished run is a committed
+'failed' result, exit 1).
 """
 
 from __future__ import annotations
-
-import threading
 
 import pytest
 
 import fault_harness as fh
 
-CHAINS = [
-    (fh.Chain("compare", ["compare", "--scenario", "fig9", "--dt", "0.01"]), 30, 11),
-    (fh.Chain("sweep", ["sweep", "--scenario", "fig9", "--grid", "R_z=0", "--dt", "0.01", "--t-end", "0.1",
-                        "--threads", "1"], manifest="sweep.manifest.json"), 24, 12),
-    (fh.Chain("run-all", ["run-all", "--only", "A", "--fast"]), 6, 13),
-]
+CHAINS = [(fh.Chain("compare", ["compare", "--scenario", "fig9", "--dt", "0.01"]), 30, 11)]
 
 
 def test_random_signals_never_orphan_or_mix_a_result(tmp_path):
-    errors = []
-
-    def one(ch, n, seed):
-        try:
-            (tmp_path / ch.name).mkdir()
-            fh.run_chain(ch, tmp_path / ch.name, n, seed)
-        except Exception as e:      # noqa: BLE001 - reported below, with the chain's name
-            errors.append(f"{ch.name}: {e!r}")
-
-    threads = [threading.Thread(target=one, args=c) for c in CHAINS]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
+    errors = fh.run_side_by_side(CHAINS, tmp_path)
     assert not errors, errors
     total = sum(sum(ch.outcomes.values()) for ch, _, _ in CHAINS)
     for ch, _, _ in CHAINS:
         print(f"{ch.name}: clean run {ch.life_s:.1f} s, exit {ch.rc_clean}; {dict(ch.outcomes)}")
-    assert total >= 60
+    assert total >= 30
     failures = [f"{ch.name}: {f}" for ch, _, _ in CHAINS for f in ch.failures]
     assert not failures, "\n".join(failures)
 
