@@ -32,7 +32,7 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["Chain", "marked_processes", "wait_gone", "calibrate", "run_chain", "run_side_by_side", "hold_signals", "DIFFBOT", "MARKER", "SIGNALS"]
+__all__ = ["Chain", "marked_processes", "wait_gone", "calibrate", "run_chain", "hold_signals", "DIFFBOT", "MARKER", "SIGNALS"]
 
 DIFFBOT = str(Path(sys.executable).with_name("diffbot"))
 MARKER = "DIFFBOT_FAULT_TRIAL"
@@ -175,6 +175,9 @@ def run_side_by_side(chains: list[tuple[Chain, int, int]], work: Path) -> list[s
     for t in threads:
         t.join()
     return errors
+
+
+__all__ += ["run_side_by_side"]
 
 
 def run_chain(ch: Chain, work: Path, trials: int, seed: int, timeout_s: float = 300.0) -> Chain:
