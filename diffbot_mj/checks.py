@@ -13,6 +13,14 @@ Severity says what a check that does not pass does:
   paper is what the run is for.
 * ``info``: measured and shown, not judged, with the reason in its message (a steady state the run stops
   short of).
+
+A check of :data:`TRUST_CHECKS` that did not pass carries a typed ``cause`` (:data:`CAUSES`), why the
+simulation itself cannot be trusted:
+``diverged`` (MuJoCo reset the state, a runaway speed, B's path jumping, contacts that do not carry the robot),
+``non_finite`` (a NaN or infinity in the state or the analytic references) or ``mujoco_warning`` (MuJoCo
+warned without resetting). :func:`status_of` reduces a list of checks to the experiment's status: ``ok``
+or the cause of its first check with a cause; a sweep row's ``status`` and ``metrics.json``'s
+``status`` are that.
 """
 
 from __future__ import annotations
@@ -20,12 +28,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["Check", "SEVERITIES", "TRUST_CHECKS", "severity_for", "failures_of", "findings_of", "verdict_lines"]
+__all__ = ["Check", "SEVERITIES", "CAUSES", "TRUST_CHECKS", "severity_for", "failures_of", "findings_of",
+           "verdict_lines", "status_of", "timed"]
 
 #: what a check that does not pass does to the experiment (module docstring)
 SEVERITIES = ("error", "finding", "info")
+#: why a run cannot be trusted (a trust check's ``cause``; the module docstring)
+CAUSES = ("diverged", "non_finite", "mujoco_warning")
 #: the checks that fail even a ``--physics real`` run: without them the simulation itself cannot be trusted
-TRUST_CHECKS = ("no MuJoCo warnings", "no divergence", "contacts carry the robot's weight")
+#: (each that did not pass carries a ``cause``)
+TRUST_CHECKS = ("no MuJoCo warnings", "no divergence", "no jump in B's path", "contacts carry the robot's weight",
+                "analytic references finite")
 
 
 @dataclass(frozen=True)
@@ -41,6 +54,9 @@ class Check:
         first_time: simulated time [s] at which it first failed (None: not timed, or it passed).
         severity: one of :data:`SEVERITIES`.
         message: one line for a person: the failure's text (``metrics.json`` ``failures``) if it failed.
+        cause: for a check of :data:`TRUST_CHECKS` that did not pass, why the run cannot be trusted (one of
+            :data:`CAUSES`); None for a check that passed and for the others (what the run measured about the
+            paper's model).
     """
 
     name: str
@@ -51,10 +67,15 @@ class Check:
     first_time: float | None
     severity: str
     message: str
+    cause: str | None = None
 
     def __post_init__(self) -> None:
         if self.severity not in SEVERITIES:
             raise ValueError(f"Check {self.name!r}: severity {self.severity!r} is not one of {SEVERITIES}")
+        if self.cause is not None and self.cause not in CAUSES:
+            raise ValueError(f"Check {self.name!r}: cause {self.cause!r} is not one of {CAUSES} (or None)")
+        if self.cause is not None and self.passed:
+            raise ValueError(f"Check {self.name!r}: passed, so it has no cause (got {self.cause!r})")
         for what in ("value", "tolerance", "first_time"):
             v = getattr(self, what)
             if v is not None and not isinstance(v, (int, float)):
@@ -71,7 +92,7 @@ class Check:
             return None if x is None or not math.isfinite(x) else float(x)
         return {"name": self.name, "passed": bool(self.passed), "value": num(self.value),
                 "tolerance": num(self.tolerance), "unit": self.unit, "first_time": num(self.first_time),
-                "severity": self.severity, "message": self.message}
+                "severity": self.severity, "message": self.message, "cause": self.cause}
 
 
 def severity_for(name: str, physics: str) -> str:
@@ -89,6 +110,12 @@ def findings_of(checks) -> list[str]:
     return [c.message for c in checks if not c.passed and c.severity == "finding"]
 
 
+def timed(checks) -> tuple[list, list]:
+    """(failures, findings) as ``(first time [s] or None, message)`` pairs, each in order."""
+    return ([(c.first_time, c.message) for c in checks if c.fails],
+            [(c.first_time, c.message) for c in checks if not c.passed and c.severity == "finding"])
+
+
 def verdict_lines(checks, physics: str) -> list[str]:
     """The printed verdict: ``verdict: OK`` or ``FAILED`` and each failure."""
     fails = failures_of(checks)
@@ -99,3 +126,13 @@ def verdict_lines(checks, physics: str) -> list[str]:
     else:
         head = "verdict: OK"
     return [head] + [f"  - {m}" for m in fails]
+
+
+def status_of(checks) -> tuple[str, str]:
+    """The run's status and its reason: ``("ok", "")``, or the ``cause`` and message of the first check in
+    ``checks`` that has a cause and did not pass (a warning ended the run: the warning check, listed first,
+    names it; a MuJoCo run that stopped without a warning: the divergence check's cause)."""
+    for c in checks:
+        if c.cause is not None:
+            return c.cause, c.message
+    return "ok", ""

@@ -473,11 +473,13 @@ def cmd_simulate(args) -> int:
                 tr = diffbot_mj.simulate_scenario(sc, params, dt=args.dt, integrator=integrator, motor=motor,
                                                   on_chunk=None if slog is None else slog.on_chunk,
                                                   model_kwargs={"physics": physics})
-            from diffbot_mj.holds import judge
+            from diffbot_mj.checks import timed
+            from diffbot_mj.comparison import judge_run
             from diffbot_mj.runlog import check_entries
 
             with _stage("checks"):
-                failures, findings, feas = judge(tr, sc.params(params), physics)
+                checks, feas = judge_run(tr, sc.params(params), physics)
+                failures, findings = timed(checks)
             od.manifest["feasibility"] = feas.as_dict()
             od.manifest["findings"] = [{"t_first": t, "finding": m} for t, m in findings]
             entries = check_entries(feas.as_dict()["findings"], [m for _, m in failures], [m for _, m in findings])
@@ -486,10 +488,12 @@ def cmd_simulate(args) -> int:
                 slog.outcome(entries, failed=bool(failures), status_reason=failures[0][1] if failures else None)
         elif args.model == "drake":
             from diffbot_mj.drake_sim import simulate_drake
-            from diffbot_mj.holds import judge
+            from diffbot_mj.checks import timed
+            from diffbot_mj.comparison import judge_run
 
             tr = simulate_drake(sc, params, dt=args.dt, physics=physics)
-            failures, findings, feas = judge(tr, sc.params(params), physics)
+            checks, feas = judge_run(tr, sc.params(params), physics)
+            failures, findings = timed(checks)
             od.manifest["feasibility"] = feas.as_dict()
             od.manifest["findings"] = [{"t_first": t, "finding": m} for t, m in findings]
             if not args.no_log:

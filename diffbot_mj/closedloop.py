@@ -73,7 +73,7 @@ class MujocoPlant:
         self.models, self.datas = [m], [self.d]
         self.vmax = recording.RUNAWAY_MARGIN * recording.speed_bound(p)
         self.diverged_at = None
-        self.diverged_why = None
+        self.diverged_why = self.diverged_cause = None
         self.warn_total = 0
 
     def measure(self):
@@ -116,16 +116,17 @@ class MujocoPlant:
     def _check(self) -> bool:
         k0, k1 = self.checked, self.k
         texp = (np.arange(k0, k1) + 1) * self.dt
-        j, why = recording.first_anomaly(self.OUT[k0:k1], texp, self.rec.o_qvel, self.vmax, self.m.nq, self.m.nv,
-                                         self.m.na)
+        j, cause, why = recording.first_anomaly(self.OUT[k0:k1], texp, self.rec.o_qvel, self.vmax, self.m.nq,
+                                                self.m.nv, self.m.na)
         wt = sum(int(w.number) for w in self.d.warning)
         if wt != self.warn_total and j is None:
-            j, why = k1 - k0 - 1, "MuJoCo warning " + ", ".join(f"{a} (x{b})" for a, b in warnings_of(self.d).items())
+            j, cause = k1 - k0 - 1, recording.warning_cause(warnings_of(self.d))
+            why = "MuJoCo warning " + ", ".join(f"{a} (x{b})" for a, b in warnings_of(self.d).items())
         self.warn_total = wt
         self.checked = k1
         if j is not None:
             self.diverged_at = (k0 + j + 1) * self.dt
-            self.diverged_why = why
+            self.diverged_why, self.diverged_cause = why, cause
             self.k = k0 + j + 1
             return False
         return True
@@ -154,7 +155,8 @@ class MujocoPlant:
         return Trajectory(data, ALL_COLUMNS, {
             "model": "mujoco", "dt": self.dt, "motor": "plugin", "physics": self.bm.physics,
             "params": self.p.as_dict(), "warnings": warnings_of(self.d), "settle_warnings": self.settle_warnings,
-            "diverged_at": self.diverged_at, "diverged_why": self.diverged_why, "notes": list(self.bm.notes),
+            "diverged_at": self.diverged_at, "diverged_why": self.diverged_why,
+            "diverged_cause": self.diverged_cause, "notes": list(self.bm.notes),
             "mujoco": mujoco.__version__, "contact_timeconst": self.bm.contact_timeconst,
             "contact": self.bm.contact, "integrator": str(self.m.opt.integrator)})
 

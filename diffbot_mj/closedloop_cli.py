@@ -189,11 +189,12 @@ def cmd_simulate(args, cli) -> int:
         if args.model in ("mujoco", "drake"):
             # the paper's assumptions on the run, as for an open-loop simulate: failures in the paper's world,
             # findings on real parts (only the trust checks fail there)
-            from .holds import judge
+            from .checks import failures_of, findings_of
+            from .comparison import judge_run
 
-            fails, finds, feas = judge(res.trajectory, p, physics)
-            failures += [m for _, m in fails]
-            findings += [m for _, m in finds]
+            run_checks, feas = judge_run(res.trajectory, p, physics)
+            failures += failures_of(run_checks)
+            findings += findings_of(run_checks)
             od.manifest["feasibility"] = feas.as_dict()
         sc_ = scores(res, sc, p)
         write_json(out / "scores.json", {"scenario": sc.name, "model": args.model, "controller": res.meta,

@@ -55,9 +55,9 @@ def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: floa
 
     from analytic.closedloop import simulate_closed_loop as simulate_analytic
 
-    from .comparison import CompareResult, signal_errors
+    from .checks import failures_of, findings_of
+    from .comparison import CompareResult, judge_run, signal_errors
     from .events import emergent
-    from .holds import judge
 
     p = sc.params(params)
     timings = {}
@@ -120,9 +120,9 @@ def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: floa
                                     f"{TARGETS['step_rel']:g}")
     if tr.meta.get("diverged_at") is not None:
         failures.append(f"MuJoCo run stopped at t = {tr.meta['diverged_at']:g} s: {tr.meta['diverged_why']}")
-    fails, finds, feas = judge(tr, p, physics)
-    failures += [m for _, m in fails]
-    findings += [m for _, m in finds]
+    run_checks, feas = judge_run(tr, p, physics)
+    failures += failures_of(run_checks)
+    findings += findings_of(run_checks)
     ev = emergent(tr, p)
     cl["events"] = [{"kind": e.kind, "contact": e.contact, "t": e.t, "note": e.note} for e in ev]
     metrics = {"target": sc.name, "kind": "closed_loop", "dt": dt, "integrator": integrator, "motor": "plugin",

@@ -64,7 +64,7 @@ class DrakePlant:
         j = self.robot.joints
         self.wq = (j["left"].position_start(), j["right"].position_start())
         self.diverged_at = None
-        self.diverged_why = None
+        self.diverged_why = self.diverged_cause = None
 
     def measure(self):
         q, v = self.s.state()
@@ -91,7 +91,7 @@ class DrakePlant:
         s.advance((k + 0.5) * self.dt)
         self._ds.record_contacts(s, row, col)
         if not np.all(np.isfinite(row[[col["v_B"], col["omega_B"], col["i_L"], col["i_P"]]])):
-            self.diverged_at, self.diverged_why = k * self.dt, "non-finite state"
+            self.diverged_at, self.diverged_why, self.diverged_cause = k * self.dt, "non-finite state", "non_finite"
             return False
         self.k = k + 1
         return True
@@ -122,7 +122,8 @@ class DrakePlant:
         return Trajectory(data, self.columns, {
             "model": "drake", "dt": self.dt, "physics": self.physics, "contact": self.contact,
             "outrigger": self.robot.outrigger, "params": self.p.as_dict(), "notes": notes, "drake": version("drake"),
-            "diverged_at": self.diverged_at, "diverged_why": self.diverged_why, "warnings": {},
+            "diverged_at": self.diverged_at, "diverged_why": self.diverged_why,
+            "diverged_cause": self.diverged_cause, "warnings": {},
             "contact_approximation": "sap", "stalled_at": stalled_at, "wall_s": time.perf_counter() - self.t_wall})
 
 

@@ -28,18 +28,26 @@ from analytic import PAPER, Params, get_case, get_scenario
 from analytic.inputs import Constant
 from analytic.scenarios import CASES, Case, Scenario
 
-from .checks import Check, failures_of, findings_of, severity_for, verdict_lines
+from .checks import Check, failures_of, findings_of, severity_for, status_of, verdict_lines
 from .feasibility import Limits, assess
+from .recording import speed_bound, warning_cause
 from .runner import simulate_scenario
 
 
-__all__ = ["SCHEMA_VERSION", "POINTS", "MODELS", "TOLERANCES", "STEADY_TOLERANCES", "CompareResult", "settle_time", "case_scenario", "signal_errors",
-           "compare"]
+__all__ = ["SCHEMA_VERSION", "POINTS", "MODELS", "TOLERANCES", "STEADY_TOLERANCES", "JUMP_MARGIN", "CompareResult",
+           "settle_time", "case_scenario", "signal_errors", "judge_run", "compare"]
 
 
 #: the version of ``metrics.json``'s layout: 2 added ``schema_version``, ``physics``, ``checks`` (every
-#: check with its value, tolerance and severity) and ``findings`` to every experiment, run-all's included
-SCHEMA_VERSION = 2
+#: check with its value, tolerance and severity) and ``findings`` to every experiment, run-all's included;
+#: 3 added each check's ``cause``, the run's ``status`` and ``status_reason`` (:func:`checks.status_of`), and
+#: the checks "no jump in B's path", "analytic references finite" and, in the paper's world too, "contacts
+#: carry the robot's weight"
+SCHEMA_VERSION = 3
+
+#: a jump: B moving in one step farther than JUMP_MARGIN x the fastest motion of this robot
+#: (:func:`diffbot_mj.recording.speed_bound`) x dt; 10x leaves room for impacts
+JUMP_MARGIN = 10.0
 
 POINTS = ("B", "L", "P", "K")
 MODELS = ("rigid", "paper")
@@ -102,6 +110,16 @@ class CompareResult:
     def __str__(self) -> str:
         return self.table
 
+    @property
+    def status(self) -> str:
+        """``ok``, or why the run cannot be trusted (:data:`diffbot_mj.checks.CAUSES`): :func:`checks.status_of`."""
+        return status_of(self.checks)[0]
+
+    @property
+    def status_reason(self) -> str:
+        """The message of the trust check that set :attr:`status` ("" when ok)."""
+        return status_of(self.checks)[1]
+
 
 def settle_time(p: Params, rel: float = 1e-6) -> float:
     """Time for the slowest mode of the paper model to decay to ``rel`` [s], rounded up to 1 s."""
@@ -138,6 +156,75 @@ def signal_errors(tr, ref, p: Params) -> dict[str, dict]:
                   "peak": peak, "scale": sc_s, "t_worst": float(tr.t[int(np.nanargmax(e))])
                   if np.any(np.isfinite(e)) else None}
     return out
+
+
+def judge_run(tr, p: Params, physics: str = "paper", limits: Limits = Limits()) -> tuple[list, object]:
+    """Every check of one simulator run on its own (no reference needed), judged for the world it ran in.
+
+    The paper's assumptions (:func:`diffbot_mj.feasibility.assess`), then the run's trust beyond the
+    runner's own stop: B's recorded path has no jump (a step farther than :data:`JUMP_MARGIN` x
+    :func:`diffbot_mj.recording.speed_bound` x dt: a trajectory from any simulator, the runner stops MuJoCo's
+    at a runaway speed already), and the settled robot carries its weight (contacts that chatter raise
+    nothing else: :func:`diffbot_mj.events.contact_trust`). The trust checks carry their ``cause``
+    (:data:`diffbot_mj.checks.CAUSES`); :func:`diffbot_mj.checks.status_of` reduces the list to the run's
+    status. :func:`compare` adds the agreement with the analytic models to these.
+
+    Args:
+        tr: the run (:class:`analytic.Trajectory` of MuJoCo, Drake or a closed loop, with the runner's ``meta``:
+            ``warnings``, ``settle_warnings``, ``diverged_at``, ``diverged_cause``, ``diverged_why``).
+        p: the run's parameters (the scenario's geometry applied).
+        physics: ``paper`` or ``real`` (the severities: :func:`diffbot_mj.checks.severity_for`).
+
+    Returns:
+        ``(checks, feasibility)``: the :class:`~diffbot_mj.checks.Check` list and the
+        :class:`~diffbot_mj.feasibility.Feasibility` it was read from.
+    """
+    from .events import contact_trust
+
+    feas = assess(tr, p.mu, limits)
+    meta = tr.meta
+    warned = {**(meta.get("settle_warnings") or {}), **(meta.get("warnings") or {})}
+    # the divergence check fails where the simulator stopped its run (its cause) or on a non-finite sample
+    stopped = meta.get("diverged_at") is not None
+    causes = {"no MuJoCo warnings": warning_cause(warned),
+              "no divergence": (meta.get("diverged_cause") or "diverged") if stopped else "non_finite"}
+    checks = [Check(f.assumption, f.ok, f.value, f.limit, "", None if f.ok else f.t_first,
+                    severity_for(f.assumption, physics), f"{f.assumption}: {f.message}",
+                    None if f.ok else causes.get(f.assumption)) for f in feas.findings]
+    name = "no jump in B's path"
+    t = np.asarray(tr.t, float)
+    dt = float(meta.get("dt") or (t[1] - t[0] if len(t) > 1 else 0.0))
+    step = np.linalg.norm(np.diff(tr.select(["x_B", "y_B", "z_B"]), axis=0), axis=1) if len(t) > 1 else np.zeros(0)
+    lim = JUMP_MARGIN * speed_bound(p) * dt
+    worst = float(np.nanmax(step)) if np.any(np.isfinite(step)) else 0.0
+    k = int(np.nanargmax(step)) if np.any(np.isfinite(step)) else 0
+    ok = not worst > lim
+    checks.append(Check(name, ok, worst, lim, "m", None if ok else float(t[k + 1]), severity_for(name, physics),
+                        f"{name}: largest step {worst:.3g} m" + ("" if ok else f" at t = {t[k + 1]:.6g} s") +
+                        f" {'<=' if ok else '>'} {lim:.3g} m ({JUMP_MARGIN:g} x {speed_bound(p):.3g} m/s x dt)",
+                        None if ok else "diverged"))
+    ok, why = contact_trust(tr, p)
+    name = "contacts carry the robot's weight"
+    checks.append(Check(name, ok, None, None, "", None if ok else 0.0, severity_for(name, physics),
+                        f"{name}: {why}", None if ok else "diverged"))
+    return checks, feas
+
+
+def _finite_check(runs: dict, n: int, physics: str) -> Check:
+    """"analytic references finite": every signal and contact point of each reference over MuJoCo's samples."""
+    name = "analytic references finite"
+    bad, first = 0, None
+    for a in runs.values():
+        rows = np.asarray(a.data[:n], float)
+        nf = ~np.all(np.isfinite(rows), axis=1)
+        bad += int(nf.sum())
+        if nf.any():
+            t0 = float(a.t[int(np.argmax(nf))])
+            first = t0 if first is None else min(first, t0)
+    return Check(name, bad == 0, float(bad), 0.0, "samples", first, severity_for(name, physics),
+                 f"{name}: " + ("every sample of both models finite" if not bad else
+                                f"{bad} sample(s) with a NaN or infinity, first at t = {first:.6g} s"),
+                 None if bad == 0 else "non_finite")
 
 
 def _resolve(target):
@@ -189,9 +276,7 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
     tr = simulate_scenario(sc, params=params, dt=dt, integrator=integrator, motor=motor, **run_kwargs)
     timings["simulation"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    feas = assess(tr, p.mu, limits)
-    checks = [Check(f.assumption, f.ok, f.value, f.limit, "", None if f.ok else f.t_first,
-                    severity_for(f.assumption, physics), f"{f.assumption}: {f.message}") for f in feas.findings]
+    checks, feas = judge_run(tr, p, physics, limits)
     metrics = {"target": sc.name, "kind": kind, "dt": dt, "integrator": integrator, "motor": motor,
                "t_end": sc.t_end, "params": p.as_dict(), "tolerances": tol, "notes": tr.meta["notes"],
                "mujoco_warnings": tr.meta["warnings"], "contact_timeconst": tr.meta["contact_timeconst"],
@@ -201,13 +286,6 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
             "motor model", False, p.R_z, 0.0, "ohm", None, severity_for("motor model", physics),
             f"motor model: MuJoCo's builtin dcmotor has no shared supply resistance; R_z = {p.R_z} ohm "
             "(eq. 11a,b coupling -R_z (i_L + i_P)) is missing"))
-    if physics == "real":
-        from .events import contact_trust
-
-        ok, why = contact_trust(tr, p)
-        name = "contacts carry the robot's weight"
-        checks.append(Check(name, ok, None, None, "", None if ok else 0.0, severity_for(name, physics),
-                            f"{name}: {why}"))
     rows = []
     if kind == "scenario":
         # the caller may already have them (a streaming log computes them before the run)
@@ -218,6 +296,7 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
                 ref[mod] = analytic.simulate_scenario(sc, params, model=mod, dt=dt)
         timings["references"] = time.perf_counter() - t1
         n = len(tr.t)
+        checks.append(_finite_check({m: ref[m] for m in MODELS}, n, physics))
         for mod in MODELS:
             a = ref[mod]
             mm = {"signals": signal_errors(tr, a, p), "points": {}}
@@ -292,8 +371,10 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
                          f"{metrics['models']['paper']['rel_error'][s]:.2e}"])
         header = ["signal", "MuJoCo final", "rigid ss", "paper ss", "rel err rigid", "rel err paper"]
     failures = failures_of(checks)
+    status, reason = status_of(checks)
     metrics.update(schema_version=SCHEMA_VERSION, physics=physics, checks=[c.to_dict() for c in checks],
-                   failures=failures, findings=findings_of(checks), ok=not failures)
+                   failures=failures, findings=findings_of(checks), ok=not failures, status=status,
+                   status_reason=reason)
     table = _format(f"{sc.name}: MuJoCo ({integrator}, dt = {dt:g} s, motor {motor}) vs analytic", header, rows,
                     feas, verdict_lines(checks, physics), metrics["notes"])
     timings["comparison"] = time.perf_counter() - t0 - timings["references"]

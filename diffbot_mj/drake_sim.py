@@ -536,7 +536,7 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
     settle(s, sc.alpha0, settle_time)
     col = {c: k for k, c in enumerate(ALL_COLUMNS)}
     data = np.full((n + 1, len(ALL_COLUMNS)), np.nan)
-    diverged_at = diverged_why = None
+    diverged_at = diverged_why = diverged_cause = None
     for k in range(n + 1):
         q, v = s.state()
         row = data[k]
@@ -550,7 +550,7 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
         s.advance((k + 0.5) * dt)
         _record_contacts(s, row, col)
         if not np.all(np.isfinite(row[[col["v_B"], col["omega_B"], col["i_L"], col["i_P"]]])):
-            diverged_at, diverged_why = k * dt, "non-finite state"
+            diverged_at, diverged_why, diverged_cause = k * dt, "non-finite state", "non_finite"
             data = data[:k + 1]
             break
     data[:, col["alpha"]] = np.unwrap(data[:, col["alpha"]])
@@ -565,7 +565,8 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
     dv = version("drake")
     meta = {"model": "drake", "scenario": sc.name, "dt": dt, "t_end": T, "physics": physics, "contact": robot.contact,
             "outrigger": robot.outrigger, "params": p.as_dict(), "notes": robot.notes + notes, "drake": dv,
-            "diverged_at": diverged_at, "diverged_why": diverged_why, "warnings": {},
+            "diverged_at": diverged_at, "diverged_why": diverged_why,
+            "diverged_cause": diverged_cause, "warnings": {},
             "contact_approximation": solver, "wall_s": time.perf_counter() - t_wall, "stalled_at": stalled_at}
     return Trajectory(data, ALL_COLUMNS, meta)
 

@@ -24,11 +24,12 @@ import analytic
 from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR
 from analytic import Params
 
-from .checks import severity_for
+from .checks import timed
+from .comparison import judge_run
 from .verdicts import LABELS
 
 
-__all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown", "judge",
+__all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown",
            "events_side_by_side", "REAL_T_END", "REAL_VIDEOS", "VERDICT_T_END", "THREE_WAY_T_END", "validity_map",
            "three_way_markdown", "drake_track", "render_real_video"]
 
@@ -44,28 +45,6 @@ MAP_GRID = {"mu": [5.0, 5.7, 8.0], "U_0": [8.0, 10.0, 12.0]}
 #: simulated time of each run of the three-way verdict at the contact law [s]: the first crossings come
 #: within 0.07 s at every stiffness (fig9: 65 ms at the law, 10-25 ms stiffer); ~6 s of CPU with Drake
 THREE_WAY_T_END = 0.08
-
-
-def judge(tr, p: Params, physics: str) -> tuple[list, list, object]:
-    """(failures, findings, feasibility) of a MuJoCo run; entries (first time [s] or None, text).
-
-    Under ``paper`` every broken assumption is a failure (the paper's claims); under
-    ``real`` only the trust checks are (:data:`diffbot_mj.checks.TRUST_CHECKS`, and that the settled
-    contacts carry the robot's weight), the rest are findings.
-    """
-    from .feasibility import assess
-    from .events import contact_trust
-
-    feas = assess(tr, p.mu)
-    fails, finds = [], []
-    for f in feas.findings:
-        if not f.ok:
-            entry = (f.t_first, f"{f.assumption}: {f.message}")
-            (fails if severity_for(f.assumption, physics) == "error" else finds).append(entry)
-    ok, why = contact_trust(tr, p)
-    if not ok:
-        fails.append((0.0, f"contacts carry the robot's weight: {why}"))
-    return fails, finds, feas
 
 
 def events_side_by_side(sc, params: Params, physics: str, tr, dt: float = DEFAULT_DT, rigid=None):
@@ -237,7 +216,7 @@ def run_holds(out: Path, params: Params, fast: bool, timer, progress, renders=No
         p = sc.params(real_p)
         with timer("simulation"):
             tr = simulate_scenario(sc, real_p, t_end=T, model_kwargs={"physics": "real"})
-            fails, finds, _ = judge(tr, p, "real")
+            fails, finds = timed(judge_run(tr, p, "real")[0])
             pred, rows, note = events_side_by_side(sc, real_p, "real", tr)
         with timer("plotting"):
             imgs = _plot_loads(tr, pred, p, d / f"{name}_real_loads",

@@ -35,7 +35,7 @@ from .stageclock import stage
 
 
 __all__ = ["add_sensors", "Recorder", "first_anomaly", "speed_bound", "RUNAWAY_MARGIN",
-           "runaway_text"]
+           "runaway_text", "RESETTING_WARNINGS", "warning_cause"]
 
 
 _CONTACT_DATA = 1 | 2 | 16          # mjtConDataField bits: found, force, pos
@@ -189,13 +189,28 @@ def speed_bound(p) -> float:
     return p.U_0 / p.K * p.r_G + math.sqrt(2 * p.g * p.r)
 
 
+#: the warnings after which MuJoCo's mj_check* reset the state (time back to 0, the pose to qpos0)
+RESETTING_WARNINGS = frozenset({"mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC"})
+
+
+def warning_cause(names) -> str:
+    """A run's cause (:data:`diffbot_mj.checks.CAUSES`) from the names of MuJoCo's warnings it raised:
+    ``diverged`` if one of them reset the state (:data:`RESETTING_WARNINGS`), else ``mujoco_warning``."""
+    return "diverged" if RESETTING_WARNINGS & set(names) else "mujoco_warning"
+
+
 def first_anomaly(states: np.ndarray, t_expected: np.ndarray, o_qvel: int, vmax: float,
-                  nq: int, nv: int, na: int) -> tuple[int | None, str | None]:
-    """The first output row of a chunk that cannot be trusted, and why (vectorized over the chunk).
+                  nq: int, nv: int, na: int) -> tuple[int | None, str | None, str | None]:
+    """The first output row of a chunk that cannot be trusted, its cause and why (vectorized over the chunk).
 
     Args:
         states: (k, nstate) rollout output (state after each step).
         t_expected: (k,) the time each row should have [s].
+
+    Returns:
+        ``(row, cause, why)``: the cause ``non_finite`` (a NaN or infinity) or ``diverged`` (MuJoCo reset the
+        state, a runaway speed) of :data:`diffbot_mj.checks.CAUSES`; ``(None, None, None)`` when every row
+        can be trusted.
     """
     core = states[:, :1 + nq + nv + na]
     bad_finite = ~np.all(np.isfinite(core), axis=1)
@@ -205,14 +220,14 @@ def first_anomaly(states: np.ndarray, t_expected: np.ndarray, o_qvel: int, vmax:
     bad_speed = speed > vmax
     bad = bad_finite | bad_time | bad_speed
     if not np.any(bad):
-        return None, None
+        return None, None, None
     j = int(np.argmax(bad))
     if bad_finite[j]:
-        return j, "non-finite state (NaN/Inf in qpos, qvel or currents)"
+        return j, "non_finite", "non-finite state (NaN/Inf in qpos, qvel or currents)"
     if bad_time[j]:
         prev = t_expected[j] - dt
-        return j, f"MuJoCo reset its state (time went from {prev:.6g} s to {states[j, 0]:.6g} s)"
-    return j, runaway_text(speed[j], vmax)
+        return j, "diverged", f"MuJoCo reset its state (time went from {prev:.6g} s to {states[j, 0]:.6g} s)"
+    return j, "diverged", runaway_text(speed[j], vmax)
 
 
 def runaway_text(speed: float, vmax: float) -> str:

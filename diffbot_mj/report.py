@@ -35,6 +35,8 @@ class ScenarioResult:
     findings: list[str] = field(default_factory=list)
     images: list[Path] = field(default_factory=list)
     files: list[Path] = field(default_factory=list)
+    status: str = "ok"               # the experiment's status: ok or why its run cannot be trusted (checks.CAUSES)
+    status_reason: str = ""
 
 
 @dataclass
@@ -45,6 +47,15 @@ class SteadyResult:
     ok: bool
     failures: list[str]
     files: list[Path] = field(default_factory=list)
+    status: str = "ok"
+    status_reason: str = ""
+
+
+def _status_line(r) -> str:
+    """The run's status (the experiment's trust checks, :func:`diffbot_mj.checks.status_of`) as a report line."""
+    if r.status == "ok":
+        return "The run: **ok** (no MuJoCo warning, no divergence, no jump in B's path, the contacts carry the robot).\n"
+    return f"The run: **{r.status}**: {md_cell(r.status_reason)}\n"
 
 
 def versions() -> dict[str, str]:
@@ -121,9 +132,11 @@ def render_markdown(out: Path, scenarios: list[ScenarioResult], steady: list[Ste
     w("## Summary\n")
     for st in steady:
         w(f"- Case {st.case} ({st.table}), steady state against both models: {_verdict(st.ok)}"
+          + ("" if st.status == "ok" else f" (the run {st.status})")
           + (f": {st.failures[0]}" if st.failures else " (the rigid model within its tolerance)"))
     for sc in scenarios:
         w(f"- {sc.name} ({sc.figure}), MuJoCo against the rigid-body model over the run: {_verdict(sc.ok)}"
+          + ("" if sc.status == "ok" else f" (the run {sc.status})")
           + (f": {sc.failures[0]}" + (f" (and {len(sc.failures) - 1} more)" if len(sc.failures) > 1 else "")
              if sc.failures else " (every signal within its tolerance)"))
     for line in summary_extra:
@@ -147,6 +160,7 @@ def render_markdown(out: Path, scenarios: list[ScenarioResult], steady: list[Ste
       "r_G k_omega it needs, errata E2). The derivation and each factor: paper-reproduction.md.\n")
     for s in steady:
         w(f"### {s.table}: case {s.case} — {'pass' if s.ok else 'FAIL'}\n")
+        w(_status_line(s))
         models = list(s.values)
         w("| signal | unit | printed | " + " | ".join(models) + " |")
         w("|---|---|---|" + "---|" * len(models))
@@ -165,6 +179,7 @@ def render_markdown(out: Path, scenarios: list[ScenarioResult], steady: list[Ste
           "model alone: `diffbot simulate --scenario NAME --model rigid --out DIR`.\n")
     for s in scenarios:
         w(f"### {s.name} ({s.figure}) — {'pass' if s.ok else 'FAIL'}\n")
+        w(_status_line(s))
         if s.agreement:
             w("| signal | against | max abs error | max rel error (of peak) | tolerance | |")
             w("|---|---|---|---|---|---|")

@@ -329,6 +329,8 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
 
     agreement = []
     tol = res.metrics["tolerances"]
+    # the rigid model's rows pass or fail by the experiment's own checks (the paper model's gap is not judged)
+    passed = {c.name: c.passed for c in res.checks}
     for model in ("rigid", "paper"):
         mm = res.metrics["models"][model]
         for s in SIGNALS:
@@ -336,17 +338,18 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
             agreement.append({"signal": s, "model": model, "max_abs": e["max_abs"] or float("nan"),
                               "max_rel": e["max_rel"] if e["max_rel"] is not None else float("nan"),
                               "tol": tol["signal_rel"] if model == "rigid" else None,
-                              "passed": model != "rigid" or (e["max_rel"] is not None and e["max_rel"] <= tol["signal_rel"])})
+                              "passed": model != "rigid" or passed[f"agreement with rigid model: {s}"]})
         for k in ("B", "L", "P", "K"):
             e = mm["points"][k]
             agreement.append({"signal": f"{k} final distance [m]", "model": model,
                               "max_abs": e["final"] if e["final"] is not None else float("nan"),
                               "max_rel": float("nan"), "tol": tol["position"] if model == "rigid" else None,
-                              "passed": model != "rigid" or (e["final"] is not None and e["final"] <= tol["position"])})
+                              "passed": model != "rigid" or passed[f"agreement with rigid model: point {k}"]})
     findings = [f"[{'ok' if f['ok'] else 'FAIL'}] {f['assumption']}: {f['message']}"
                 for f in res.metrics["feasibility"]["findings"]]
     findings += [f"note: {m}" for m in res.metrics.get("notes", [])]
-    return ScenarioResult(name, sc.figure, res.ok, list(res.failures), agreement, findings, images, files)
+    return ScenarioResult(name, sc.figure, res.ok, list(res.failures), agreement, findings, images, files,
+                          status=res.status, status_reason=res.status_reason)
 
 
 def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
@@ -374,7 +377,8 @@ def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, pro
     files = [d / "metrics.json", d / "trajectory.csv"]
     _render(render.RenderJob(f"case{name}", d, {"mujoco": render.Track.from_trajectory(res.trajectory, p)}, p, dt,
                              integrator, float(res.trajectory.t[-1]), video=False), renders, timer, [], files)
-    return SteadyResult(name, c.table, values, not failures, failures, files)
+    return SteadyResult(name, c.table, values, not failures, failures, files, status=res.status,
+                        status_reason=res.status_reason)
 
 
 def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_hz: float | None = None,

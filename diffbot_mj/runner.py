@@ -278,7 +278,7 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, 
     aL, aP = bm.ids["act_L"], bm.ids["act_P"]
     handler = MotorHandler(m, p, bm.ids, motor_dyn=(motor == "callback"))
     diverged_at = None
-    diverged_why = None
+    diverged_why = diverged_cause = None
     # the plugin computes motors and drag natively: no Python callback at all
     callbacks = contextlib.nullcontext() if motor == "plugin" else motor_callbacks(m, handler)
     with callbacks, mujoco_warnings():
@@ -289,7 +289,8 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, 
         vmax = recording.RUNAWAY_MARGIN * recording.speed_bound(p)
         warn_total = 0
         if recorder == "rollout":
-            data, diverged_at, diverged_why = _run_rollout(bm, d, U, n, dt, scale, vmax, data, on_chunk)
+            data, diverged_at, diverged_cause, diverged_why = _run_rollout(bm, d, U, n, dt, scale, vmax, data,
+                                                                           on_chunk)
         for k in (range(n + 1) if recorder == "python" else ()):
             d.ctrl[aL] = U[k, 0] * scale
             d.ctrl[aP] = U[k, 1] * scale
@@ -311,24 +312,26 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, 
             wt = sum(int(w.number) for w in d.warning)
             why = None
             if wt != warn_total:
+                cause = recording.warning_cause(warnings_of(d))
                 why = "MuJoCo warning " + ", ".join(f"{kk} (x{v})" for kk, v in warnings_of(d).items())
             elif not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)) and np.all(np.isfinite(d.act))):
-                why = "non-finite state (NaN/Inf in qpos, qvel or currents)"
+                cause, why = "non_finite", "non-finite state (NaN/Inf in qpos, qvel or currents)"
             elif abs(d.time - (k + 1) * dt) > 0.5 * dt:
-                why = f"MuJoCo reset its state (time went from {k * dt:.6g} s to {d.time:.6g} s)"
+                cause, why = "diverged", f"MuJoCo reset its state (time went from {k * dt:.6g} s to {d.time:.6g} s)"
             else:
                 sp = float(np.max(np.abs(d.qvel[0:3])))
                 if sp > vmax:
-                    why = recording.runaway_text(sp, vmax)
+                    cause, why = "diverged", recording.runaway_text(sp, vmax)
             if why is not None:
                 diverged_at = (k + 1) * dt
-                diverged_why = why
+                diverged_why, diverged_cause = why, cause
                 data = data[:k + 1]
                 break
     data[:, col["alpha"]] = _unwrap_nan(data[:, col["alpha"]])
     meta = {"model": "mujoco", "scenario": sc.name, "dt": dt, "t_end": T, "integrator": integrator,
             "motor": motor, "physics": bm.physics, "outrigger": bm.outrigger, "params": p.as_dict(), "warnings": warnings_of(d),
-            "settle_warnings": settle_warnings, "diverged_at": diverged_at, "diverged_why": diverged_why, "notes": notes,
+            "settle_warnings": settle_warnings, "diverged_at": diverged_at, "diverged_why": diverged_why,
+            "diverged_cause": diverged_cause, "notes": notes,
             "mujoco": mujoco.__version__, "callback_calls": dict(handler.calls),
             "contact_timeconst": bm.contact_timeconst, "contact": bm.contact,
             "options": {"cone": int(m.opt.cone), "impratio": float(m.opt.impratio),
@@ -344,7 +347,8 @@ def _run_rollout(bm: BuiltModel, d: mujoco.MjData, U: np.ndarray, n: int, dt: fl
                  vmax: float, data: np.ndarray, on_chunk=None):
     """Samples 0..n through chunked rollouts (see :mod:`diffbot_mj.recording`).
 
-    Returns (data, diverged_at, why); ``data`` is cut after the last trustworthy sample.
+    Returns (data, diverged_at, cause, why) (cause: :data:`diffbot_mj.checks.CAUSES`); ``data`` is cut after
+    the last trustworthy sample.
     """
     m = bm.model
     rec = recording.Recorder(bm, d, ALL_COLUMNS)
@@ -362,11 +366,11 @@ def _run_rollout(bm: BuiltModel, d: mujoco.MjData, U: np.ndarray, n: int, dt: fl
         # the state at each sample of the chunk: its start, then the output of each step but the last
         at = np.vstack([state[None], st[:-1]])
         texp = (np.arange(k0, k1) + 1) * dt
-        j, why = recording.first_anomaly(st, texp, rec.o_qvel, vmax, m.nq, m.nv, m.na)
+        j, cause, why = recording.first_anomaly(st, texp, rec.o_qvel, vmax, m.nq, m.nv, m.na)
         if _warning_total(d) != warn0:
             jw = _locate_warning(m, d, state, warm, ctrl[k0:k1])
             if j is None or jw <= j:
-                j = jw
+                j, cause = jw, recording.warning_cause(warnings_of(d))
                 why = "MuJoCo warning " + ", ".join(f"{kk} (x{v})" for kk, v in warnings_of(d).items())
         if j is not None and k0 + j == n:
             j = None          # the step after the last sample only gave its sensors; its result is not recorded
@@ -378,9 +382,9 @@ def _run_rollout(bm: BuiltModel, d: mujoco.MjData, U: np.ndarray, n: int, dt: fl
         if on_chunk is not None:
             on_chunk(k0, data[k0:last])
         if j is not None:
-            return data[:last], (k0 + j + 1) * dt, why
+            return data[:last], (k0 + j + 1) * dt, cause, why
         state, warm, k0 = st[-1], warm_next, k1
-    return data, None, None
+    return data, None, None, None
 
 
 def _locate_warning(m: mujoco.MjModel, d: mujoco.MjData, state: np.ndarray, warm: np.ndarray,

@@ -20,14 +20,15 @@ returns its row. ``--converge`` adds the physics-or-artifact verdict of
 :func:`diffbot_mj.events.verdicts` (four more runs per point) at every ok point
 outside the no-slip regime (an event predicted or emergent).
 
-Every point gets a ``status``:
+Every point is one experiment (:func:`diffbot_mj.comparison.compare`, judged once) reduced to one row; its
+``status`` is the experiment's own (:func:`diffbot_mj.checks.status_of` of its trust checks):
 
 * ``ok``: the rollout ran to the end; its numbers are results;
 * ``diverged``: MuJoCo reset the state after a bad value (time jumps back, the
-  pose returns to ``qpos0``), B moved in one step farther than any motion
+  pose returns to ``qpos0``), a runaway speed, B moved in one step farther than any motion
   of this robot explains, or the settled robot does not carry its weight (the
   contacts chatter without any warning: :func:`diffbot_mj.events.contact_trust`);
-* ``non_finite``: a NaN or infinity in the recorded state;
+* ``non_finite``: a NaN or infinity in the recorded state or the analytic references;
 * ``mujoco_warning``: MuJoCo raised another warning (contact buffer full, ...);
 * ``error``: the point could not be built or run (the reason is named).
 
@@ -66,11 +67,14 @@ from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, 
 from analytic import Params
 from analytic.params import ParameterError, names as param_names, parse_value
 
+from .checks import CAUSES, status_of
 from .errors import CheckFailed, Interrupted, UsageError
 from .stageclock import add as add_stage, stage
 from .sweep_cost import cpu_seconds, floor_rate, shared_references, throughput
 
-STATUSES = ("ok", "diverged", "non_finite", "mujoco_warning", "error")
+#: a point's status: ok, why its run cannot be trusted (the experiment's own, diffbot_mj.checks.CAUSES), or an
+#: error (the point could not be built or run)
+STATUSES = ("ok", *CAUSES, "error")
 RESULT_COLUMNS = ("x_B", "y_B", "alpha", "B_vs_rigid_m", "alpha_vs_rigid_rad", "B_vs_paper_m", "alpha_vs_paper_rad")
 #: the validity map's columns (after the ones above and ``notes``); empty where the point is not ok
 VALIDITY_COLUMNS = ("predicted", "emergent", "first_event_t_predicted", "first_event_t_mujoco",
@@ -97,15 +101,6 @@ FORMAT = 2
 _CROSS_FIELDS = ("l_L", "l_P", "J", "J_T", "m", "l_T")      # the fields of Params' cross-field checks
 SETTLE_S = 0.5          # the runner's rest settling before each rollout [s]
 
-# A MuJoCo reset shows as the recorded time not advancing by dt. Each t += dt in
-# doubles rounds by at most eps * t, so a step's recorded increment is dt to
-# within eps * t_end: 2.2e-12 s = 2.2e-9 dt at t_end = 10^4 s, dt = 1e-3 s. A
-# reset moves time back by a whole t. The tolerance sits between the two.
-_TIME_TOL = 1e-6
-
-# A jump: B moving in one step farther than JUMP_MARGIN x the fastest motion of
-# this robot (diffbot_mj.recording.speed_bound); 10x leaves room for impacts.
-JUMP_MARGIN = 10.0
 
 
 # ---------------------------------------------------------------------------- the grid
@@ -344,47 +339,6 @@ def _check_closed_loop_timing(T_s: float, dt: float, t_end: float, what: str) ->
 # ---------------------------------------------------------------------------- one point
 
 
-_RESETTING = {"mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC"}   # mj_check* reset the state after these
-
-
-def classify(state: np.ndarray, s0: np.ndarray, dt: float, v_max: float,
-             warnings: list[tuple[str, int, int]]) -> tuple[str, str]:
-    """Status and reason of one recorded rollout.
-
-    Args:
-        state: (n_steps, nstate) mjSTATE_FULLPHYSICS after each step (column 0 time [s], then qpos,
-            whose first 3 entries are the chassis free joint's position [m]).
-        s0: (nstate,) the initial state.
-        dt: timestep [s].
-        v_max: the fastest speed of B that physics explains [m/s].
-        warnings: MuJoCo warnings on the rollout's own MjData.
-    """
-    t0 = float(s0[0])
-    if not np.isfinite(state).all():
-        k, c = np.argwhere(~np.isfinite(state))[0]
-        return "non_finite", f"state column {c} is {state[k, c]!r} after step {k + 1} (t = {t0 + (k + 1) * dt:.6g} s)"
-    t = np.concatenate([[t0], state[:, 0]])
-    bad_t = np.nonzero(np.abs(np.diff(t) - dt) > _TIME_TOL * dt)[0]
-    reset = [w for w in warnings if w[0] in _RESETTING]
-    if bad_t.size or reset:
-        what = "; ".join(f"{n} x{c} (index {i})" for n, c, i in reset) or "no warning recorded"
-        if bad_t.size:
-            k = int(bad_t[0])
-            return "diverged", (f"MuJoCo reset the state: time went from {t[k]:.6g} s to {t[k + 1]:.6g} s at step "
-                                f"{k + 1} ({what})")
-        return "diverged", f"MuJoCo flagged a bad state ({what})"
-    pos = np.concatenate([s0[None, 1:4], state[:, 1:4]])
-    step = np.linalg.norm(np.diff(pos, axis=0), axis=1)
-    lim = JUMP_MARGIN * v_max * dt
-    if step.size and step.max() > lim:
-        k = int(np.argmax(step))
-        return "diverged", (f"B jumped {step[k]:.3g} m in one step at t = {t[k + 1]:.6g} s; physics allows at most "
-                            f"{lim:.3g} m ({JUMP_MARGIN:g} x {v_max:.3g} m/s x dt)")
-    if warnings:
-        return "mujoco_warning", "; ".join(f"{n} x{c} (index {i})" for n, c, i in warnings)
-    return "ok", ""
-
-
 def max_rel_error(tr, ref, p: Params) -> float | None:
     """The README's measure of MuJoCo against a reference: the largest over the signals of
     max |mujoco - ref| / peak |ref|, exactly as ``diffbot compare`` measures each signal
@@ -398,48 +352,6 @@ def max_rel_error(tr, ref, p: Params) -> float | None:
 
     rel = [e["max_rel"] for e in signal_errors(tr, ref, p).values() if e["scale"] > 0 and e["max_rel"] is not None]
     return max(rel) if rel else None
-
-
-def _names(counts: dict) -> str:
-    return "; ".join(f"{k} x{v}" for k, v in counts.items())
-
-
-def trajectory_status(tr, p: Params, dt: float) -> tuple[str, str]:
-    """Status and reason of one run of :func:`diffbot_mj.simulate_scenario` (see the module doc).
-
-    The runner ends a run at its first anomaly (a warning, a non-finite value, time not advancing,
-    a runaway speed) and says why in ``meta``; on top of that, B's recorded path is checked for a
-    jump (:func:`classify`) and the settled robot for carrying its weight
-    (:func:`diffbot_mj.events.contact_trust`: contacts that chatter raise nothing else).
-    """
-    from .events import contact_trust
-    from .recording import speed_bound
-
-    meta = tr.meta
-    settle = meta.get("settle_warnings") or {}
-    if settle:
-        return ("diverged" if set(settle) & _RESETTING else "mujoco_warning",
-                "while settling at rest: " + _names(settle))
-    warn = meta.get("warnings") or {}
-    if meta.get("diverged_at") is not None:
-        why = str(meta.get("diverged_why"))
-        if why.startswith("MuJoCo warning"):
-            status = "diverged" if set(warn) & _RESETTING else "mujoco_warning"
-        elif why.startswith("non-finite"):
-            status = "non_finite"
-        else:
-            status = "diverged"
-        return status, f"at t = {meta['diverged_at']:.6g} s: {why}"
-    if warn:
-        return "mujoco_warning", _names(warn)
-    path = np.column_stack([tr.t, tr["x_B"], tr["y_B"], tr["z_B"]])
-    status, reason = classify(path[1:], path[0], dt, speed_bound(p), [])
-    if status != "ok":
-        return status, reason
-    ok, why = contact_trust(tr, p)
-    if not ok:
-        return "diverged", f"contacts do not carry the robot: {why}"
-    return "ok", ""
 
 
 def validity_columns(spec: SweepSpec, sc, p: Params, tr, rigid) -> tuple[dict, list[str]]:
@@ -590,10 +502,10 @@ def run_point(spec: SweepSpec, index: int) -> dict:
         tr = exp.trajectory
         notes = list(tr.meta.get("notes") or [])
         row["notes"] = "; ".join(notes)
-        with stage("classification"):
-            status, reason = trajectory_status(tr, p, spec.dt)
-        row["status"], row["status_reason"] = status, reason
-        if status != "ok":
+        # the experiment's own trust checks decide the status (checks.status_of); the agreement with the
+        # analytic models is what the row's columns measure, not a reason to drop the point
+        row["status"], row["status_reason"] = exp.status, " ".join(exp.status_reason.split())
+        if exp.status != "ok":
             return row
         xB, yB, a = float(tr["x_B"][-1]), float(tr["y_B"][-1]), float(tr["alpha"][-1])
         res = {"x_B": xB, "y_B": yB, "alpha": math.remainder(a, 2 * math.pi)}
@@ -601,9 +513,6 @@ def run_point(spec: SweepSpec, index: int) -> dict:
             ref = exp.references[model]
             res[f"B_vs_{model}_m"] = float(math.hypot(xB - ref["x_B"][-1], yB - ref["y_B"][-1]))
             res[f"alpha_vs_{model}_rad"] = float(abs(math.remainder(a - ref["alpha"][-1], 2 * math.pi)))
-        if not all(math.isfinite(v) for v in res.values()):
-            row["status"], row["status_reason"] = "non_finite", "a result (MuJoCo or analytic) is not finite"
-            return row
         cols, more = validity_columns(spec, sc, p, tr, exp.references["rigid"])
         row.update(res)
         row.update(cols)
@@ -638,8 +547,10 @@ def _closed_loop_point(spec: SweepSpec, index: int, row: dict) -> dict:
         mj = simulate_closed_loop(sc, p, dt=spec.dt, integrator=spec.integrator, physics=spec.physics,
                                   t_end=spec.t_end, design_=nominal)
         tr = mj.trajectory
-        status, reason = trajectory_status(tr, p, spec.dt)
-        row["status"], row["status_reason"] = status, reason
+        from .comparison import judge_run
+
+        status, reason = status_of(judge_run(tr, p, spec.physics)[0])
+        row["status"], row["status_reason"] = status, " ".join(reason.split())
         row["notes"] = "; ".join(tr.meta.get("notes") or [])
         if status != "ok":
             return row
@@ -1583,7 +1494,7 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
 
 __all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "DRAKE_COLUMNS", "drake_columns", "stiffness_note", "first_event_window", "VERDICTS", "MAP_LABELS",
            "SweepSpec", "SweepOutcome", "parse_grid",
-           "make_spec", "run_point", "run_chunk", "classify", "trajectory_status", "max_rel_error",
+           "make_spec", "run_point", "run_chunk", "max_rel_error",
            "validity_columns", "run", "sweep", "write_report", "write_validity_map", "summarise", "default_chunk",
            "Interrupted", "SweepInterrupted", "load_manifest", "verify_rows", "one_blas_thread",
            "quiet_mujoco", "run_chunk_quiet", "columns", "csv_text", "iter_rows", "SweepProgress", "default_title",

@@ -32,7 +32,7 @@ def test_the_runaway_stop_fires_just_above_its_margin_times_the_bound_and_not_be
     states = np.zeros((10, 1 + nq + nv + na))
     states[:, 0] = t
     states[:, o_qvel] = 0.999 * vmax
-    assert first_anomaly(states, t, o_qvel, vmax, nq, nv, na) == (None, None)
+    assert first_anomaly(states, t, o_qvel, vmax, nq, nv, na) == (None, None, None)
     states[6, o_qvel + 1] = -1.001 * vmax
-    j, why = first_anomaly(states, t, o_qvel, vmax, nq, nv, na)
-    assert j == 6 and f"exceeds {vmax:.3g} m/s" in why and f"{RUNAWAY_MARGIN:g}x the fastest speed" in why
+    j, cause, why = first_anomaly(states, t, o_qvel, vmax, nq, nv, na)
+    assert j == 6 and cause == "diverged" and f"exceeds {vmax:.3g} m/s" in why and f"{RUNAWAY_MARGIN:g}x the fastest speed" in why

@@ -14,7 +14,7 @@ import diffbot_mj
 from analytic import PAPER, get_scenario
 from diffbot_mj import sweep as sw
 from diffbot_mj.robot import build_model
-from diffbot_mj.recording import speed_bound
+from diffbot_mj.recording import RUNAWAY_MARGIN, first_anomaly, speed_bound
 from diffbot_mj.runner import settle
 from diffbot_mj.cli import main
 
@@ -137,7 +137,8 @@ def test_a_point_that_cannot_be_built_is_an_error_row_not_a_crash():
 def test_a_reset_inside_the_rollout_is_divergence():
     """The old sweep's bug, reproduced: one MjData shared by the models of l_L = 0.05 and 0.2
     makes MuJoCo reset the second rollout (time back to 0, pose back to qpos0) with no warning
-    left on the data. The recorded time shows it; the same point on its own data is fine."""
+    left on the data. The runner's check of every chunk (recording.first_anomaly) stops it at or
+    before the reset; the same point on its own data is fine."""
     sc = get_scenario("fig9")
     S = mujoco.mjtState.mjSTATE_FULLPHYSICS
     models, inits, ps = [], [], []
@@ -155,33 +156,20 @@ def test_a_reset_inside_the_rollout_is_divergence():
     with sw.quiet_mujoco():
         shared = rollout.rollout(models, [mujoco.MjData(models[0])], np.array(inits), ctrl)[0]
         own = rollout.rollout(models[1], mujoco.MjData(models[1]), inits[1][None], ctrl[1:])[0]
-    status, reason = sw.classify(shared[1], inits[1], 1e-3, speed_bound(ps[1]), [])
-    assert status == "diverged" and "time went from" in reason
-    assert sw.classify(own[0], inits[1], 1e-3, speed_bound(ps[1]), []) == ("ok", "")
-    assert sw.classify(shared[0], inits[0], 1e-3, speed_bound(ps[0]), []) == ("ok", "")
+    m = models[1]
 
+    def anomaly(states, s0):
+        texp = s0[0] + (np.arange(len(states)) + 1) * 1e-3
+        return first_anomaly(states, texp, 1 + m.nq, RUNAWAY_MARGIN * speed_bound(ps[1]), m.nq, m.nv, m.na)
 
-def test_classify_names_non_finite_jumps_and_other_warnings():
-    sc = get_scenario("fig9")
-    p = sc.params(PAPER)
-    spec = sw.make_spec("fig9", {"R_z": [0.2]}, t_end=0.2)
-    bm = build_model(spec.point_params(0), motor="plugin")
-    d = mujoco.MjData(bm.model)
-    settle(bm, d, sc.alpha0, 0.5)
-    S = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    s0 = np.empty(mujoco.mj_stateSize(bm.model, S))
-    mujoco.mj_getState(bm.model, d, s0, S)
-    st = rollout.rollout(bm.model, mujoco.MjData(bm.model), s0[None], np.tile([0.0, 1.0], (1, 200, 1)))[0][0]
-    v = speed_bound(p)
-    assert sw.classify(st, s0, 1e-3, v, []) == ("ok", "")
-    nan = st.copy()
-    nan[50, 5] = np.nan
-    assert sw.classify(nan, s0, 1e-3, v, [])[0] == "non_finite"
-    jump = st.copy()
-    jump[120:, 1] += 11 * v * 1e-3          # B moved 11 x the fastest speed in one step
-    status, reason = sw.classify(jump, s0, 1e-3, v, [])
-    assert status == "diverged" and "jumped" in reason and "t = 0.121" in reason
-    assert sw.classify(st, s0, 1e-3, v, [("mjWARN_CONTACTFULL", 3, 0)])[0] == "mujoco_warning"
+    texp = inits[1][0] + np.arange(1, 1001) * 1e-3
+    late = np.abs(shared[1][:, 0] - texp) > 0.5e-3
+    assert late.any()                                   # MuJoCo did reset the shared rollout
+    # caught at the first row it runs away (B faster than physics explains), at or before the reset
+    j, cause, why = anomaly(shared[1], inits[1])
+    assert j is not None and j <= int(np.argmax(late)) and cause == "diverged", (j, why)
+    assert anomaly(own[0], inits[1]) == (None, None, None)
+    assert anomaly(shared[0], inits[0]) == (None, None, None)
 
 
 @pytest.mark.parametrize("args, message", [
