@@ -487,8 +487,8 @@ def run_point(spec: SweepSpec, index: int) -> dict:
     try:
         p = spec.point_params(index)
         sc = spec.point_scenario(index)
-        # the point is one experiment: compare's result carries its run and both references
-        # (the sweep reads them; its verdict is the sweep's own columns, not compare's tolerances)
+        # the point is one experiment: compare's result carries its run, both references and its judged
+        # checks; the row is that experiment reduced (its status, the final pose against both models)
         # on the robot of real parts every simulator runs the stated contact law (build_model's default there)
         with stage("references"):
             # once per distinct parameter set of this process (sweep_cost.shared_references): a grid over mu

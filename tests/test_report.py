@@ -49,6 +49,17 @@ def test_contents_name_every_section_and_no_cell_says_nan():
     assert md.index("## Summary") < md.index("## Steady states") and "- fig9 (Fig. 9), MuJoCo against" in md
 
 
+def test_the_runs_status_is_shown_with_its_cause():
+    """A scenario whose run cannot be trusted shows the experiment's typed status in the summary and its section."""
+    ok = ScenarioResult("fig9", "Fig. 9", True, [], [], status="ok")
+    bad = ScenarioResult("fig10", "Fig. 10", False, ["no divergence: stopped"], [], status="diverged",
+                         status_reason="no divergence: simulation diverged at t = 1.5 s | chassis speed")
+    md = render_markdown(Path("/tmp"), [ok, bad], [], {}, {"total": 1.0}, False)
+    assert "- fig10 (Fig. 10), MuJoCo against the rigid-body model over the run: **FAIL** (the run diverged)" in md
+    assert "The run: **diverged**: no divergence: simulation diverged at t = 1.5 s \\| chassis speed" in md
+    assert "The run: **ok**" in md and "fig9 (Fig. 9), MuJoCo against the rigid-body model over the run: pass (" in md
+
+
 def test_raw_html_video_passes_through():
     html = markdown_to_html("<video controls poster='a.png'><source src='a.mp4' type='video/mp4'></video>\n")
     assert "<video controls poster='a.png'><source src='a.mp4' type='video/mp4'></video>" in html

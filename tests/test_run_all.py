@@ -443,9 +443,12 @@ def test_metrics_json_has_one_schema_from_compare_and_from_run_all(fast_run, tmp
     b = json.loads((tmp_path / "c" / "metrics.json").read_text())
     assert set(a) == set(b), set(a) ^ set(b)
     for m in (a, b):
-        assert m["schema_version"] == 2 and m["physics"] == "paper" and "events" in m
+        assert m["schema_version"] == 3 and m["physics"] == "paper" and "events" in m
         assert [c["message"] for c in m["checks"] if not c["passed"] and c["severity"] == "error"] == m["failures"]
-        assert len(m["checks"]) == len(m["feasibility"]["findings"]) + 6 + 4
+        # the paper's assumptions, the run's own trust beyond them (no jump in B's path, the contacts carry the
+        # robot, finite references), 6 signals and 4 points against the rigid model
+        assert len(m["checks"]) == len(m["feasibility"]["findings"]) + 3 + 6 + 4
+        assert m["status"] == "ok" and m["status_reason"] == "" and all(c["cause"] is None for c in m["checks"])
     # the fast mode's cases stop before they settle: their steady-state checks are shown, not judged
     case = json.loads((out / "caseA" / "metrics.json").read_text())
     steady = [c for c in case["checks"] if c["name"].startswith("steady state vs rigid model")]
