@@ -35,7 +35,7 @@ from .runner import simulate_scenario
 
 
 __all__ = ["SCHEMA_VERSION", "POINTS", "MODELS", "TOLERANCES", "STEADY_TOLERANCES", "JUMP_MARGIN", "CompareResult",
-           "settle_time", "case_scenario", "signal_errors", "judge_run", "compare"]
+           "settle_time", "case_scenario", "signal_errors", "judge_run", "judge_experiment", "compare"]
 
 
 #: the version of ``metrics.json``'s layout: 2 added ``schema_version``, ``physics``, ``checks`` (every
@@ -187,20 +187,21 @@ def judge_run(tr, p: Params, physics: str = "paper", limits: Limits = Limits()) 
     # the divergence check fails where the simulator stopped its run (its cause) or on a non-finite sample
     stopped = meta.get("diverged_at") is not None
     causes = {"no MuJoCo warnings": warning_cause(warned),
-              "no divergence": (meta.get("diverged_cause") or "diverged") if stopped else "non_finite"}
+              "no divergence": meta["diverged_cause"] if stopped else "non_finite"}
     checks = [Check(f.assumption, f.ok, f.value, f.limit, "", None if f.ok else f.t_first,
                     severity_for(f.assumption, physics), f"{f.assumption}: {f.message}",
                     None if f.ok else causes.get(f.assumption)) for f in feas.findings]
     name = "no jump in B's path"
     t = np.asarray(tr.t, float)
-    dt = float(meta.get("dt") or (t[1] - t[0] if len(t) > 1 else 0.0))
-    step = np.linalg.norm(np.diff(tr.select(["x_B", "y_B", "z_B"]), axis=0), axis=1) if len(t) > 1 else np.zeros(0)
-    lim = JUMP_MARGIN * speed_bound(p) * dt
-    worst = float(np.nanmax(step)) if np.any(np.isfinite(step)) else 0.0
-    k = int(np.nanargmax(step)) if np.any(np.isfinite(step)) else 0
+    # step[k]: how far B moved into sample k (none into sample 0); a non-finite sample is the divergence check's
+    step = np.concatenate([[0.0], np.linalg.norm(np.diff(tr.select(["x_B", "y_B", "z_B"]), axis=0), axis=1)])
+    step = np.where(np.isfinite(step), step, 0.0)
+    lim = JUMP_MARGIN * speed_bound(p) * float(meta["dt"])
+    k = int(np.argmax(step))
+    worst = float(step[k])
     ok = not worst > lim
-    checks.append(Check(name, ok, worst, lim, "m", None if ok else float(t[k + 1]), severity_for(name, physics),
-                        f"{name}: largest step {worst:.3g} m" + ("" if ok else f" at t = {t[k + 1]:.6g} s") +
+    checks.append(Check(name, ok, worst, lim, "m", None if ok else float(t[k]), severity_for(name, physics),
+                        f"{name}: largest step {worst:.3g} m" + ("" if ok else f" at t = {t[k]:.6g} s") +
                         f" {'<=' if ok else '>'} {lim:.3g} m ({JUMP_MARGIN:g} x {speed_bound(p):.3g} m/s x dt)",
                         None if ok else "diverged"))
     ok, why = contact_trust(tr, p)
@@ -255,6 +256,36 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
     Under ``model_kwargs={"physics": "real"}`` the paper's assumptions and the agreement are
     findings, and only what says the run cannot be trusted fails it (:mod:`diffbot_mj.checks`).
     A case run shorter than its settle time (``t_end``) shows its steady-state errors unjudged.
+    The run is judged by :func:`judge_experiment`.
+    """
+    kind, obj = _resolve(target)
+    sc = case_scenario(obj, params) if kind == "case" else obj
+    physics = (run_kwargs.get("model_kwargs") or {}).get("physics", "paper")
+    t0 = time.perf_counter()
+    tr = simulate_scenario(sc, params=params, dt=dt, integrator=integrator, motor=motor, **run_kwargs)
+    return judge_experiment(obj, tr, params, dt=dt, integrator=integrator, motor=motor, tolerances=tolerances,
+                            limits=limits, references=references, physics=physics,
+                            simulation_s=time.perf_counter() - t0)
+
+
+def judge_experiment(target, tr, params: Params = PAPER, *, dt: float = DEFAULT_DT,
+                     integrator: str = DEFAULT_INTEGRATOR, motor: str = DEFAULT_MOTOR, tolerances: dict | None = None,
+                     limits: Limits = Limits(), references: dict | None = None, physics: str = "paper",
+                     simulation_s: float = 0.0) -> CompareResult:
+    """One MuJoCo run of ``target`` judged as :func:`compare` judges it: the experiment without its simulation.
+
+    For a run that was simulated elsewhere (e.g. a batch of rollouts): its :func:`judge_run` checks, the
+    agreement with both analytic models (or a case's steady states) and the verdict, once.
+
+    Args:
+        target: as :func:`compare` (a case's run is its run from rest, :func:`case_scenario`).
+        tr: the MuJoCo run (:class:`analytic.Trajectory` with the runner's columns and ``meta``), at ``dt``.
+        params: the parameters (the target's own inputs and geometry applied on top).
+        dt, integrator, motor: the run's timestep [s], MuJoCo integrator and motor model (its tolerances).
+        tolerances: overrides of :data:`TOLERANCES` (at this dt).
+        references: the analytic trajectories ``{"rigid", "paper"}`` on the same grid if the caller has them.
+        physics: the world it ran in, ``paper`` or ``real`` (the checks' severities).
+        simulation_s: wall seconds the simulation took (``timings["simulation"]``).
     """
     kind, obj = _resolve(target)
     # MuJoCo's builtin dcmotor integrates its current as an exact exponential
@@ -270,11 +301,7 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
         tol.update(tolerances)
     sc = case_scenario(obj, params) if kind == "case" else obj
     p = sc.params(params)
-    physics = (run_kwargs.get("model_kwargs") or {}).get("physics", "paper")
-    timings = {}
-    t0 = time.perf_counter()
-    tr = simulate_scenario(sc, params=params, dt=dt, integrator=integrator, motor=motor, **run_kwargs)
-    timings["simulation"] = time.perf_counter() - t0
+    timings = {"simulation": simulation_s}
     t0 = time.perf_counter()
     checks, feas = judge_run(tr, p, physics, limits)
     metrics = {"target": sc.name, "kind": kind, "dt": dt, "integrator": integrator, "motor": motor,

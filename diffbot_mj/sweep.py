@@ -470,25 +470,29 @@ def drake_columns(spec: SweepSpec, sc, p: Params, pr, t_first: float | None = No
     return cols, notes, v
 
 
+def blank_row(spec: SweepSpec, index: int) -> dict:
+    """Point ``index``'s row before anything ran: its grid values, status ``error``, every result empty."""
+    row = {"index": index, **dict(zip(spec.names, spec.point(index))), "status": "error", "status_reason": "",
+           **{c: None for c in RESULT_COLUMNS}, "notes": "", **{c: None for c in _validity(spec)}}
+    if spec.closed_loop:
+        row.update({c: None for c in CLOSED_LOOP_COLUMNS})
+    return row
+
+
 def run_point(spec: SweepSpec, index: int) -> dict:
     """One grid point, on a model and an MjData of its own: its CSV row (see the module doc).
 
     The run's trajectory (every step's contact loads, for the emergent events) lives only
-    here: the row keeps its summary.
+    here: the row keeps its summary (:func:`experiment_row`).
     """
     from .comparison import compare
 
-    pt = spec.point(index)
-    row = {"index": index, **dict(zip(spec.names, pt)), "status": "error", "status_reason": "",
-           **{c: None for c in RESULT_COLUMNS}, "notes": "", **{c: None for c in _validity(spec)}}
+    row = blank_row(spec, index)
     if spec.closed_loop:
-        row.update({c: None for c in CLOSED_LOOP_COLUMNS})
         return _closed_loop_point(spec, index, row)
     try:
         p = spec.point_params(index)
         sc = spec.point_scenario(index)
-        # the point is one experiment: compare's result carries its run, both references and its judged
-        # checks; the row is that experiment reduced (its status, the final pose against both models)
         # on the robot of real parts every simulator runs the stated contact law (build_model's default there)
         with stage("references"):
             # once per distinct parameter set of this process (sweep_cost.shared_references): a grid over mu
@@ -499,24 +503,7 @@ def run_point(spec: SweepSpec, index: int) -> dict:
             exp = compare(sc, p, dt=spec.dt, integrator=spec.integrator, motor=DEFAULT_MOTOR, t_end=spec.t_end,
                           settle_time=SETTLE_S, model_kwargs={"physics": spec.physics}, references=refs)
         add_stage("mujoco", exp.timings["simulation"])
-        tr = exp.trajectory
-        notes = list(tr.meta.get("notes") or [])
-        row["notes"] = "; ".join(notes)
-        # the experiment's own trust checks decide the status (checks.status_of); the agreement with the
-        # analytic models is what the row's columns measure, not a reason to drop the point
-        row["status"], row["status_reason"] = exp.status, " ".join(exp.status_reason.split())
-        if exp.status != "ok":
-            return row
-        xB, yB, a = float(tr["x_B"][-1]), float(tr["y_B"][-1]), float(tr["alpha"][-1])
-        res = {"x_B": xB, "y_B": yB, "alpha": math.remainder(a, 2 * math.pi)}
-        for model in ("rigid", "paper"):
-            ref = exp.references[model]
-            res[f"B_vs_{model}_m"] = float(math.hypot(xB - ref["x_B"][-1], yB - ref["y_B"][-1]))
-            res[f"alpha_vs_{model}_rad"] = float(abs(math.remainder(a - ref["alpha"][-1], 2 * math.pi)))
-        cols, more = validity_columns(spec, sc, p, tr, exp.references["rigid"])
-        row.update(res)
-        row.update(cols)
-        row["notes"] = "; ".join(notes + more)
+        experiment_row(spec, exp, row)
     except (ValueError, RuntimeError, ArithmeticError) as e:      # build errors, analytic failures: this point only
         # one line: a row is one line of sweep.csv, so a torn append is always its last line
         row["status"], row["status_reason"] = "error", " ".join(f"{type(e).__name__}: {e}".split())
@@ -524,6 +511,36 @@ def run_point(spec: SweepSpec, index: int) -> dict:
             row[c] = None
     # one line per row: notes may quote MuJoCo's multi-line text
     row["notes"] = " ".join(row["notes"].split())
+    return row
+
+
+def experiment_row(spec: SweepSpec, exp, row: dict) -> dict:
+    """A point's experiment reduced to its row (filled in place and returned): the experiment's own status
+    (:func:`diffbot_mj.checks.status_of` of its judged checks; the agreement with the analytic models is what
+    the row's columns measure, not a reason to drop the point), and where it is ``ok`` the final pose against
+    both models and the validity columns (:func:`validity_columns`).
+
+    Args:
+        exp: the point's judged :class:`~diffbot_mj.comparison.CompareResult` (:func:`diffbot_mj.comparison.compare`,
+            or :func:`diffbot_mj.comparison.judge_experiment` of a run simulated elsewhere) with both references.
+        row: :func:`blank_row` of the point.
+    """
+    tr = exp.trajectory
+    notes = list(tr.meta.get("notes") or [])
+    row["notes"] = "; ".join(notes)
+    row["status"], row["status_reason"] = exp.status, " ".join(exp.status_reason.split())
+    if exp.status != "ok":
+        return row
+    xB, yB, a = float(tr["x_B"][-1]), float(tr["y_B"][-1]), float(tr["alpha"][-1])
+    res = {"x_B": xB, "y_B": yB, "alpha": math.remainder(a, 2 * math.pi)}
+    for model in ("rigid", "paper"):
+        ref = exp.references[model]
+        res[f"B_vs_{model}_m"] = float(math.hypot(xB - ref["x_B"][-1], yB - ref["y_B"][-1]))
+        res[f"alpha_vs_{model}_rad"] = float(abs(math.remainder(a - ref["alpha"][-1], 2 * math.pi)))
+    cols, more = validity_columns(spec, exp.scenario, exp.params, tr, exp.references["rigid"])
+    row.update(res)
+    row.update(cols)
+    row["notes"] = "; ".join(notes + more)
     return row
 
 
@@ -1494,7 +1511,7 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
 
 __all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "DRAKE_COLUMNS", "drake_columns", "stiffness_note", "first_event_window", "VERDICTS", "MAP_LABELS",
            "SweepSpec", "SweepOutcome", "parse_grid",
-           "make_spec", "run_point", "run_chunk", "max_rel_error",
+           "make_spec", "run_point", "blank_row", "experiment_row", "run_chunk", "max_rel_error",
            "validity_columns", "run", "sweep", "write_report", "write_validity_map", "summarise", "default_chunk",
            "Interrupted", "SweepInterrupted", "load_manifest", "verify_rows", "one_blas_thread",
            "quiet_mujoco", "run_chunk_quiet", "columns", "csv_text", "iter_rows", "SweepProgress", "default_title",

@@ -22,7 +22,7 @@ from analytic.inputs import Constant, Function
 from analytic.scenarios import Scenario
 from diffbot_mj import simulate_scenario, sweep as sw
 from diffbot_mj.checks import CAUSES, Check, status_of
-from diffbot_mj.comparison import JUMP_MARGIN, SCHEMA_VERSION, compare, judge_run
+from diffbot_mj.comparison import JUMP_MARGIN, SCHEMA_VERSION, compare, judge_experiment, judge_run
 from diffbot_mj.recording import speed_bound
 
 FIG9 = get_scenario("fig9")
@@ -145,3 +145,16 @@ def test_a_check_with_a_cause_is_a_failed_one_and_the_cause_is_typed():
     # the first check with a cause in list order; a failed check without one (a finding) is not a status
     assert status_of([finding, a, b]) == ("mujoco_warning", "warned") and status_of([finding]) == ("ok", "")
     assert set(CAUSES) == {"diverged", "non_finite", "mujoco_warning"}
+
+
+def test_a_run_simulated_elsewhere_is_judged_into_the_same_row():
+    """judge_experiment of a run made outside compare (a batch of rollouts would) gives the experiment compare
+    gives, and experiment_row reduces it to the very row run_point writes."""
+    spec = sw.make_spec("fig9", {"R_z": [0.1]}, t_end=0.1)
+    row = sw.run_point(spec, 0)
+    sc, p = spec.point_scenario(0), spec.point_params(0)
+    tr = simulate_scenario(sc, p, t_end=spec.t_end, settle_time=sw.SETTLE_S, model_kwargs={"physics": "paper"})
+    exp = judge_experiment(sc, tr, p, physics="paper")
+    ran = compare(sc, p, t_end=spec.t_end, settle_time=sw.SETTLE_S, model_kwargs={"physics": "paper"})
+    assert exp.metrics == ran.metrics and [c.to_dict() for c in exp.checks] == [c.to_dict() for c in ran.checks]
+    assert sw.experiment_row(spec, exp, sw.blank_row(spec, 0)) == row and row["status"] == "ok"
