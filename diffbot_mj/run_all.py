@@ -347,7 +347,8 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
     findings = [f"[{'ok' if f['ok'] else 'FAIL'}] {f['assumption']}: {f['message']}"
                 for f in res.metrics["feasibility"]["findings"]]
     findings += [f"note: {m}" for m in res.metrics.get("notes", [])]
-    return ScenarioResult(name, sc.figure, res.ok, list(res.failures), agreement, findings, images, files)
+    return ScenarioResult(name, sc.figure, res.ok, list(res.failures), agreement, findings, images, files,
+                          status=res.status, status_reason=res.status_reason)
 
 
 def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
@@ -375,7 +376,8 @@ def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, pro
     files = [d / "metrics.json", d / "trajectory.csv"]
     _render(render.RenderJob(f"case{name}", d, {"mujoco": render.Track.from_trajectory(res.trajectory, p)}, p, dt,
                              integrator, float(res.trajectory.t[-1]), video=False), renders, timer, [], files)
-    return SteadyResult(name, c.table, values, not failures, failures, files)
+    return SteadyResult(name, c.table, values, not failures, failures, files, status=res.status,
+                        status_reason=res.status_reason)
 
 
 def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_hz: float | None = None,
