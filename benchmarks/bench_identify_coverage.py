@@ -268,7 +268,7 @@ def summarise(rows: list[dict]) -> dict:
                 # the same replicates' noise through the linearised fit at the truth (identify rows)
                 "covered_linear": ({n: sum(abs(r["z_linear"][n]) <= I.Z95 for r in judged) for n in FREE}
                                    if judged and all("z_linear" in r for r in judged) else None),
-                "z_minus_linear_max": _max_abs([r["z"][n] - r["z_linear"][n] for r in judged if "z_linear" in r
+                "z_minus_linear_max": _max_abs([r["z"][n] - r["z_linear"][n] for r in judged if "z" in r
                                                 for n in FREE if r["z"].get(n) is not None]),
                 "cover_differs_from_linear": sum(any(bool(r["cover"][n]) != (abs(r["z_linear"][n]) <= I.Z95)
                                                      for n in FREE) for r in judged if "z_linear" in r),
@@ -370,6 +370,21 @@ def main() -> int:
                   n_resumed=len(resumed))
 
 
+def add_linear_z(rows: list[dict]) -> None:
+    """Give every finished row without one (saved by an earlier version, or sysid's) its draw's linearised z.
+
+    A row's noise is its seed's, so its linearised fit is recomputed exactly; sysid's rows get the rigid
+    part's (the same noisy MuJoCo log): what the linearised weighted least squares does on the draws sysid had.
+    """
+    for r in rows:
+        if "z_linear" in r or r["status"] == "worker-died" or r["status"].startswith("error"):
+            continue
+        part = "rigid" if r["part"] == "sysid" else r["part"]
+        own, other = _logs(part)
+        log = other if r["case"] == "model_error" else own
+        r["z_linear"] = dict(zip(FREE, map(float, linear_z(part, r["case"], noisy(log, r["case"], r["seed"])))))
+
+
 def _linear_for(rows: list[dict], n: int) -> dict:
     """The linearised coverage over n draws of each identify part/case among ``rows`` (n = 0: none)."""
     keys = sorted({(r["part"], r["case"]) for r in rows if r["part"] in ("paper", "rigid")},
@@ -391,13 +406,13 @@ def _cpu_s() -> float:
 ATTEMPTS = 3
 
 
-def run_jobs(jobs: list[tuple], workers: int) -> list[dict]:
+def run_jobs(jobs: list[tuple], workers: int, fn=None) -> list[dict]:
     """Run the replicates on ``workers`` processes, one progress line (JSON, stderr) each as it finishes.
 
     A worker that dies takes the pool with it (``BrokenProcessPool`` on every pending replicate): the pool is
     restarted and the unfinished replicates run again, each at most :data:`ATTEMPTS` times, then recorded with
     status ``worker-died``; a replicate that raises is recorded with status ``error: ...``. So no replicate is
-    silently missing from the table.
+    silently missing from the table. ``fn``: what runs a job (default :func:`replicate`).
     """
     from concurrent.futures import as_completed
     from concurrent.futures.process import BrokenProcessPool
@@ -413,7 +428,7 @@ def run_jobs(jobs: list[tuple], workers: int) -> list[dict]:
     while pending:
         lost = []
         with ProcessPoolExecutor(workers) as ex:
-            futs = {ex.submit(replicate, *j): j for j in pending}
+            futs = {ex.submit(fn or replicate, *j): j for j in pending}
             for f in as_completed(futs):
                 j = futs[f]
                 try:
@@ -471,6 +486,7 @@ def _cell(s: dict, n: str) -> str:
 def report(rows: list[dict], wall: float | None, forward_paper: float | None, args, *, cpu: float | None = None,
            linear: dict | None = None, n_resumed: int = 0) -> int:
     """Print the summary of ``rows`` (a table, or JSON with ``--json``); 1 if a target is missed."""
+    add_linear_z(rows)
     summary = summarise(rows)
     miss = targets(summary)
     linear = linear or {}
