@@ -1,7 +1,7 @@
 """Does ``identify`` say ok when, and only when, its 95 % intervals can be trusted? Replicates by case.
 
     .venv/bin/python benchmarks/bench_identify_coverage.py [--n-paper 200] [--n-rigid 50] [--workers 2] [--json]
-        [--engines identify,sysid] [--cases white,ar1,...]
+        [--engines identify,sysid] [--cases white,ar1,...] [--linear 2000] [--resume FILE ...] [--rows FILE ...]
 
 fig9 (20 s at 100 Hz) with R = 2.4, L = 0.04, K = 0.11, R_z = 0.35, k_omega = 0.945
 (k_v = 0.15 fixed: fig9 hardly sees it); R, L, K, R_z, k_omega free from 0.8 x the
@@ -23,7 +23,14 @@ parameter's interval covers the truth in 90-98 %; offsets without nuisance not o
 with nuisance, coverage in 90-98 % again; model_error flagged (``model_error`` in the status)
 in >= 95 %. Prints the table, the wall time and one fit's time as a multiple of one forward
 run measured in the same run. Exit 0 if every target is met, 1 if one is missed (named).
-Replicates run in ``--workers`` processes; ``--cases`` runs a subset.
+Replicates run in ``--workers`` processes; ``--cases`` runs a subset. Each writes a progress line (JSON) to
+stderr as it finishes; ``--resume FILE ...`` keeps the replicates saved there and runs the rest, ``--rows FILE ...``
+prints the table of saved lines and runs nothing.
+
+Beside each coverage count: its two-sided binomial probability for a correct 95 % interval (``p``), and how many
+of the same noise draws the fit linearised at the truth covers (``lin``: :func:`linear_z`, the noise model known,
+exact Gaussian least squares); per case the largest difference between a replicate's fitted and linearised z, and
+the linearisation's coverage over ``--linear`` fresh draws. They tell the draw from the method.
 
 ``--engines``: ``identify`` (the targets above) and ``sysid``: the same rigid-part replicates (the same
 noisy MuJoCo logs, seed for seed) through ``mujoco.sysid`` (:mod:`diffbot_mj.mjsysid`: the MuJoCo robot
@@ -336,18 +343,18 @@ def main() -> int:
             return 2
     cases = tuple(c.strip() for c in args.cases.split(","))
     if not cases or any(c not in CASES for c in cases) or len(set(cases)) != len(cases):
-        raise SystemExit(f"--cases {args.cases!r}: a comma-separated subset of {', '.join(CASES)}, each once")
+        ap.error(f"--cases {args.cases!r}: a comma-separated subset of {', '.join(CASES)}, each once")
     if args.rows and args.resume:
         ap.error("--rows and --resume: one or the other (--rows runs nothing)")
     for name in ("n_paper", "n_rigid", "workers", "linear"):
         v = getattr(args, name)
         if v < 0 or (name == "workers" and v < 1):
-            raise SystemExit(f"--{name.replace('_', '-')} {v}: must be >= {1 if name == 'workers' else 0}")
+            ap.error(f"--{name.replace('_', '-')} {v}: must be >= {1 if name == 'workers' else 0}")
     if args.rows:
         rows = _read_rows(args.rows)
         return report(rows, None, None, args, linear=_linear_for(rows, args.linear))
     # a replicate that did not finish (worker-died, error) is run again
-    resumed = [r for r in (_read_rows(args.resume) if args.resume else [])
+    resumed = [r for r in (_read_rows(args.resume, "--resume") if args.resume else [])
                if r["status"] != "worker-died" and not r["status"].startswith("error")]
     t0, c0 = time.perf_counter(), _cpu_s()
     own = _logs("paper")[0]
@@ -456,20 +463,20 @@ def _failed_row(job: tuple, status: str) -> dict:
             "cover": {n: None for n in FREE}, "seconds": None}
 
 
-def _read_rows(files) -> list[dict]:
+def _read_rows(files, option: str = "--rows") -> list[dict]:
     rows = []
     for f in files:
         try:
             lines = open(f, encoding="utf-8").read().splitlines()
         except OSError as e:
-            print(f"--rows {f}: cannot read it ({e.strerror})", file=sys.stderr)
+            print(f"{option} {f}: cannot read it ({e.strerror})", file=sys.stderr)
             raise SystemExit(2)
         for k, line in enumerate(lines):
             if line.startswith("{"):
                 try:
                     rows.append(json.loads(line))
                 except ValueError:
-                    print(f"--rows {f}: line {k + 1} is not a progress line (JSON)", file=sys.stderr)
+                    print(f"{option} {f}: line {k + 1} is not a progress line (JSON)", file=sys.stderr)
                     raise SystemExit(2)
     return rows
 
