@@ -21,6 +21,8 @@ which move its eigenvalues by parts in 1e3, so its truncation error is the same 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import scipy.linalg as sla
 import scipy.signal as sig
@@ -57,7 +59,7 @@ def _run(phi: np.ndarray, gam: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 
 def rk4_error(p: Params, u_L, u_P, t_end: float, dt: float) -> dict[str, float]:
-    """RK4's truncation error at step ``dt`` on the paper's reduced model, per signal, relative to its peak.
+    """RK4's truncation error at step ``dt`` on the paper's reduced model, per signal: its largest excursion.
 
     Args:
         p: the run's parameters (its geometry applied).
@@ -71,7 +73,22 @@ def rk4_error(p: Params, u_L, u_P, t_end: float, dt: float) -> dict[str, float]:
         omega_B in fig8, has no peak of its own).
     """
     ss = reduced_state_space(p)
-    A, B, C = ss.A, ss.B, ss.C
+    # from rest the errors are linear in the supply voltage (B = U_0 / L): computed per volt and scaled, so
+    # a grid over U_0 or over what the model ignores (mu, the contact law) computes it once
+    key = (ss.A.tobytes(), (ss.B / p.U_0).tobytes(), ss.C.tobytes(), float(t_end), float(dt))
+    try:
+        per_volt = _per_volt(key, u_L, u_P)
+    except TypeError:                                   # inputs that cannot be hashed (sampled arrays)
+        per_volt = _per_volt.__wrapped__(key, u_L, u_P)
+    return {s: w * p.U_0 for s, w in per_volt.items()}
+
+
+@functools.lru_cache(maxsize=64)
+def _per_volt(key: tuple, u_L, u_P) -> dict[str, float]:
+    A_bytes, B_bytes, C_bytes, t_end, dt = key
+    A = np.frombuffer(A_bytes).reshape(4, 4)
+    B = np.frombuffer(B_bytes).reshape(4, 2)
+    C = np.frombuffer(C_bytes).reshape(2, 4)
     n = int(round(t_end / dt))
     M = dt * A
     eye = np.eye(A.shape[0])
