@@ -1,7 +1,7 @@
 """Sweep engines side by side, and the memory of a sweep against its size.
 
     .venv/bin/python benchmarks/bench_sweep.py [--json] [--points 1000] [--t-end 0.05] [--skip-memory]
-        [--breakdown] [--drake] [--maps] [--maps-ray] [--map-points 32] [--only-new]
+        [--breakdown] [--drake] [--maps] [--maps-ray] [--map-points 32] [--big-map N] [--only-new]
 
 1. Per-point cost of a full-length fig9 point (20 s, RK4, 1 ms), by stage: model
    build, settling, rollout, the two analytic references (one process, one thread).
@@ -29,15 +29,22 @@
    as the second simulator (``--drake``; its cost per point against MuJoCo's alone).
 5. The maps against the floor (``--maps``): fig9 maps of ``--map-points`` full-length
    points on the threads engine (and Ray with ``--maps-ray``), each one's MuJoCo
-   steps/s/core over the plugin's own rollout steps/s on one core measured in the
+   steps/s/core over the plugin's own rollout steps/s per core on as many threads at once over a whole run, measured in the
    same run (:mod:`diffbot_mj.sweep_cost`): over mu x U_0 (references shared
    across mu), the same with sharing off (the per-point path), and over R_z x l_T
    (one reference per point).
 
+6. A big map (``--big-map N``): ``diffbot sweep`` of a full-length fig9 map of N points over
+   mu x U_0 in a process of its own, and of 100 points: sweep and CPU seconds, the
+   throughput its manifest records (the floor measured in that run), and its resident
+   memory sampled against the rows written; the 10,000-point map's memory extrapolated
+   from the growth per point over the second half of the N points, only where that is flat.
+
 Targets: Ray's throughput >= 0.8 x the threads engine's (1,000 points);
 peak RSS(10,000 points) <= 2 x peak RSS(100 points); with ``--maps``: mu x U_0
 >= 0.8 x the floor, R_z x l_T >= 0.6 x (and Ray's mu x U_0 >= 0.8 x with
-``--maps-ray``). Exit 0 when every target run is met, 1 naming the one missed.
+``--maps-ray``); with ``--big-map 1000``: the map's sweep time <= 300 s, and the extrapolated
+10,000-point map's peak RSS <= 2 x the 100-point map's. Exit 0 when every target run is met, 1 naming the one missed.
 The machine has 2 cores shared with others: the load average is recorded with
 the numbers.
 
@@ -242,6 +249,59 @@ def map_run(engine, grid: dict, workdir: Path, share: bool = True) -> dict:
             "counts": oc.counts, "shared_references": share, **oc.throughput.as_dict()}
 
 
+def big_map(n: int, workdir: Path, every_s: float = 2.0) -> dict:
+    """A ``diffbot sweep`` process of a full-length fig9 map of >= n points over mu x U_0 (:func:`map_grid`) on
+    this machine's cores: wall and CPU seconds (``os.wait4``), the throughput its manifest records, and its
+    resident memory sampled every ``every_s`` against the rows written so far (from ``/proc``)."""
+    g = map_grid("mu_U0", n)
+    out = workdir / f"BIG{n}"
+    args = [sys.executable, "-m", "diffbot_mj.cli", "sweep", "--scenario", "fig9", "--out", str(out)]
+    for k, v in g.items():
+        args += ["--grid", f"{k}=" + ",".join(repr(float(x)) for x in v)]
+    load0 = os.getloadavg()[0]
+    t = time.perf_counter()
+    proc = subprocess.Popen(args, cwd=workdir, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    samples = []                       # (seconds, rows written, RSS MiB)
+    csv_path = out / sw.CSV_NAME
+    while True:
+        pid, status, ru = os.wait4(proc.pid, os.WNOHANG)      # not proc.poll(): it would reap the child's rusage
+        if pid:
+            break
+        try:
+            with open(f"/proc/{proc.pid}/status") as fh:
+                rss = next(int(ln.split()[1]) / 1024 for ln in fh if ln.startswith("VmRSS:"))
+            rows = max(0, sum(1 for _ in open(csv_path, "rb")) - 1) if csv_path.is_file() else 0
+            samples.append((time.perf_counter() - t, rows, rss))
+        except (OSError, StopIteration):
+            pass
+        time.sleep(every_s)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    wall = time.perf_counter() - t
+    err = proc.stderr.read().decode()
+    proc.stderr.close()
+    rc = proc.returncode
+    if rc != 0:
+        raise SystemExit(f"bench_sweep: the {n}-point map exited {rc}: {err[-2000:]}")
+    man = json.loads((out / sw.MANIFEST_NAME).read_text())
+    points = man["n_points"]
+    # memory against the rows done, over the second half of the points (the first chunks fill the caches)
+    late = [(r, m) for _, r, m in samples if r >= points // 2 and r < points]
+    slope = float(np.polyfit([r for r, _ in late], [m for _, m in late], 1)[0]) if len(late) >= 3 else None
+    return {"points": points, "wall_s": wall, "sweep_s": man["seconds"], "cpu_s": ru.ru_utime + ru.ru_stime,
+            "peak_rss_mib": ru.ru_maxrss / 1024, "peak_rss_mib_after_points": man["peak_rss_mib_after_points"],
+            "rss_mib_per_point_second_half": slope, "samples": samples, "loadavg_start": load0,
+            "loadavg_end": os.getloadavg()[0], "throughput": man["throughput"], "counts": man["counts"]}
+
+
+def _split_text(sp: dict | None) -> str:
+    """The workers' thread-seconds split by the scheduler (sweep_cost.Throughput.time_split)."""
+    if not sp:
+        return ""
+    return (f"; the workers' thread-seconds {sp['on_cpu'] * 100:.0f} % on a CPU, {sp['waiting'] * 100:.0f} % "
+            f"runnable waiting for one (other work on the machine), {sp['asleep'] * 100:.0f} % asleep (GIL, "
+            "waiting for work, writing)")
+
+
 def _print_breakdown(b: dict) -> None:
     what = f"{b['physics']} physics" + (", --converge" if b["converge"] else "") + (
         ", with Drake" if "drake" in b["simulators"] else "")
@@ -263,6 +323,8 @@ def main(argv=None) -> int:
     ap.add_argument("--maps", action="store_true", help="section 5: the maps against the floor")
     ap.add_argument("--maps-ray", action="store_true", help="section 5 also on a local Ray instance")
     ap.add_argument("--map-points", type=int, default=32)
+    ap.add_argument("--big-map", type=int, default=0, metavar="N",
+                    help="section 6: a full-length N-point map (diffbot sweep), and a 100-point one for its memory")
     a = ap.parse_args(argv)
     res: dict = {"cores": usable_cores(), "loadavg_1min_start": os.getloadavg()[0]}
     targets: dict[str, bool] = {}
@@ -308,8 +370,33 @@ def main(argv=None) -> int:
                     print(f"map {k}: {m['points']} full-length fig9 points in {m['seconds']:.2f} s "
                           f"({m['s_per_point']:.3f} s a point): {m['steps_per_s_per_core']:,.0f} steps/s/core on "
                           f"{m['workers']} worker(s) = {m['ratio_to_floor']:.2f} x the floor "
-                          f"({m['floor_steps_per_s']:,.0f} steps/s on one core, measured in that map's run); per "
-                          f"CPU second " + (f"{m['cpu_ratio_to_floor']:.2f} x" if m["cpu_ratio_to_floor"] else "n/a"))
+                          f"({m['floor_steps_per_s']:,.0f} steps/s per core on as many threads, measured in that map's run); per "
+                          f"CPU second " + (f"{m['cpu_ratio_to_floor']:.2f} x" if m["cpu_ratio_to_floor"] else "n/a")
+                          + _split_text(m.get("time_split")))
+        if a.big_map:
+            small, big = big_map(100, tmp), big_map(a.big_map, tmp)
+            res["big_map"] = {"small": small, "big": big}
+            slope = big["rss_mib_per_point_second_half"]
+            # extrapolated only where the growth per point over the second half is flat (< 1 KiB a point)
+            flat = slope is not None and abs(slope) < 1 / 1024
+            rss10k = big["peak_rss_mib"] + (max(slope, 0.0) * (10_000 - big["points"]) if flat else math.nan)
+            res["big_map"]["rss_10000_extrapolated_mib"] = rss10k if flat else None
+            targets[f"map_{big['points']}_points_le_300s"] = big["sweep_s"] <= 300.0
+            if flat:
+                targets["rss_10000_full_length_le_2x_100"] = rss10k <= 2.0 * small["peak_rss_mib"]
+            if not a.json:
+                for m in (small, big):
+                    tp = m["throughput"]
+                    print(f"big map: {m['points']} full-length fig9 points (mu x U_0, diffbot sweep, "
+                          f"{tp['workers']} threads): sweep {m['sweep_s']:.1f} s, process wall {m['wall_s']:.1f} s, "
+                          f"CPU {m['cpu_s']:.1f} s; {tp['ratio_to_floor']:.2f} x the floor "
+                          f"({tp['floor_steps_per_s']:,.0f} steps/s per core, this run), per CPU second "
+                          f"{tp['cpu_ratio_to_floor']:.2f} x{_split_text(tp.get('time_split'))}; peak RSS "
+                          f"{m['peak_rss_mib']:.0f} MiB; load average {m['loadavg_start']:.1f} -> {m['loadavg_end']:.1f}")
+                sl = "n/a" if slope is None else f"{slope * 1024:.2f} KiB"
+                print(f"big map memory: RSS growth per point over the second half {sl}; "
+                      + (f"10,000 points extrapolated {rss10k:.0f} MiB = {rss10k / small['peak_rss_mib']:.2f} x the "
+                         f"100-point map's {small['peak_rss_mib']:.0f} MiB" if flat else "not flat: not extrapolated"))
     res["targets_met"] = targets
     res["loadavg_1min_end"] = os.getloadavg()[0]
     if a.json:

@@ -154,7 +154,7 @@ def _resolve(target):
 
 def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR,
             motor: str = DEFAULT_MOTOR, tolerances: dict | None = None, limits: Limits = Limits(),
-            references: dict | None = None, **run_kwargs) -> CompareResult:
+            references: dict | None = None, trajectory=None, **run_kwargs) -> CompareResult:
     """Run ``target`` (``fig8`` | ``fig9`` | ``fig10`` | ``A``..``D`` or an object) on MuJoCo and compare.
 
     For a scenario: every signal against both analytic models on the same grid.
@@ -168,6 +168,8 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
     Under ``model_kwargs={"physics": "real"}`` the paper's assumptions and the agreement are
     findings, and only what says the run cannot be trusted fails it (:mod:`diffbot_mj.checks`).
     A case run shorter than its settle time (``t_end``) shows its steady-state errors unjudged.
+    ``trajectory`` (optional): the MuJoCo run of exactly these arguments, made elsewhere (a sweep's batched
+    rollout, :mod:`diffbot_mj.sweep_batch`), instead of running it here.
     """
     kind, obj = _resolve(target)
     # MuJoCo's builtin dcmotor integrates its current as an exact exponential
@@ -186,7 +188,8 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
     physics = (run_kwargs.get("model_kwargs") or {}).get("physics", "paper")
     timings = {}
     t0 = time.perf_counter()
-    tr = simulate_scenario(sc, params=params, dt=dt, integrator=integrator, motor=motor, **run_kwargs)
+    tr = trajectory if trajectory is not None else simulate_scenario(sc, params=params, dt=dt, integrator=integrator,
+                                                                     motor=motor, **run_kwargs)
     timings["simulation"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     feas = assess(tr, p.mu, limits)

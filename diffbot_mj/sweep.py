@@ -68,7 +68,7 @@ from analytic.params import ParameterError, names as param_names, parse_value
 
 from .errors import CheckFailed, Interrupted, UsageError
 from .stageclock import add as add_stage, stage
-from .sweep_cost import cpu_seconds, floor_rate, shared_references, throughput
+from .sweep_cost import FloorRun, cpu_seconds, sched_seconds, shared_references, throughput
 
 STATUSES = ("ok", "diverged", "non_finite", "mujoco_warning", "error")
 RESULT_COLUMNS = ("x_B", "y_B", "alpha", "B_vs_rigid_m", "alpha_vs_rigid_rad", "B_vs_paper_m", "alpha_vs_paper_rad")
@@ -558,11 +558,12 @@ def drake_columns(spec: SweepSpec, sc, p: Params, pr, t_first: float | None = No
     return cols, notes, v
 
 
-def run_point(spec: SweepSpec, index: int) -> dict:
+def run_point(spec: SweepSpec, index: int, trajectory=None) -> dict:
     """One grid point, on a model and an MjData of its own: its CSV row (see the module doc).
 
     The run's trajectory (every step's contact loads, for the emergent events) lives only
-    here: the row keeps its summary.
+    here: the row keeps its summary. ``trajectory``: the point's MuJoCo run made by a batched
+    rollout (:mod:`diffbot_mj.sweep_batch`, the same numbers as the run made here); None: run it here.
     """
     from .comparison import compare
 
@@ -585,7 +586,8 @@ def run_point(spec: SweepSpec, index: int) -> dict:
                 m: analytic.simulate_scenario(sc, p, model=m, dt=spec.dt) for m in ("rigid", "paper")})
         with stage("compare"):
             exp = compare(sc, p, dt=spec.dt, integrator=spec.integrator, motor=DEFAULT_MOTOR, t_end=spec.t_end,
-                          settle_time=SETTLE_S, model_kwargs={"physics": spec.physics}, references=refs)
+                          settle_time=SETTLE_S, model_kwargs={"physics": spec.physics}, references=refs,
+                          trajectory=trajectory)
         add_stage("mujoco", exp.timings["simulation"])
         tr = exp.trajectory
         notes = list(tr.meta.get("notes") or [])
@@ -708,8 +710,13 @@ def one_blas_thread():
 
 
 def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict]:
-    """Rows of points ``start .. stop-1``, one point at a time (memory: one point's trajectory)."""
+    """Rows of points ``start .. stop-1``: open-loop points rolled out a few at a time in one ``mujoco.rollout``
+    (:func:`diffbot_mj.sweep_batch.rows`; memory: a batch's trajectories), the others one at a time."""
+    from . import sweep_batch
+
     with one_blas_thread():
+        if sweep_batch.batchable(spec):
+            return sweep_batch.rows(spec, start, stop, run_point, SETTLE_S)
         return [run_point(spec, i) for i in range(start, stop)]
 
 
@@ -1224,8 +1231,8 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
                 _write_manifest(work, man)
                 bounds = [(a, min(a + size, n)) for a in range(done_rows, n, size)]
                 prog = SweepProgress(progress, n, done_rows)
-                floor = _floor(spec) if bounds else None
-                t_run, cpu0 = time.perf_counter(), cpu_seconds()
+                floor_run, floor = _floor_before(spec, engine.workers) if bounds else (None, None)
+                t_run, cpu0, sched0 = time.perf_counter(), cpu_seconds(), sched_seconds()
                 cols = columns(spec)
                 with open(csv_path, "a", newline="") as fh:
                     for rows in engine.map_ordered(run_chunk if engine.in_process else run_chunk_quiet, spec, bounds):
@@ -1242,7 +1249,8 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
                         prog.update(rows[-1]["index"] + 1)
                 seconds = time.perf_counter() - t_run
                 cpu = cpu_seconds() - cpu0 if engine.in_process else None
-                floor = _floor(spec, floor)
+                sched = _sched_since(sched0) if engine.in_process else None
+                floor = _floor_after(floor_run, floor)
         except BaseException as e0:
             from .errors import critical_enter, critical_leave, interrupt_in
 
@@ -1283,7 +1291,7 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
         oc = summ.outcome(n, seconds, eng_desc["name"])
         oc.startup_s, oc.computed, oc.resumed_from = startup, n - done_rows, done_rows
         if floor is not None:
-            oc.throughput = throughput(spec, oc.computed, seconds, engine.workers, floor, cpu)
+            oc.throughput = throughput(spec, oc.computed, seconds, engine.workers, floor, cpu, sched)
         from .errors import critical_enter, critical_leave
         critical_enter()                 # the report, the manifest and the exchange are not cut by a signal
         try:
@@ -1305,19 +1313,36 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
         return oc
 
 
-def _floor(spec: SweepSpec, before=None):
-    """The floor's rollout (:func:`diffbot_mj.sweep_cost.floor_rate`) on this thread, measured before the points
-    and again after them (``before`` given: the two together, so that a load that changes during the map
-    weighs on both sides): None where point 0's robot cannot be built or the scenario has no open-loop
-    inputs (its points say why)."""
+def _floor_before(spec: SweepSpec, workers: int):
+    """The floor's robot (:class:`diffbot_mj.sweep_cost.FloorRun` on ``workers`` threads) and the first half of its
+    run, measured before the points: (None, None) where point 0's robot cannot be built or the scenario has no
+    open-loop inputs (its points say why). :func:`_floor_after` measures the second half after them, so that a
+    load that changes during the map weighs on both sides."""
     if spec.closed_loop:
-        return None
+        return None, None
     try:
         with one_blas_thread(), stage("floor"):
-            now = floor_rate(spec)
+            fr = FloorRun(spec, threads=workers)
+            return fr, fr.measure(max(1, fr.n // 2))
+    except (ValueError, RuntimeError, ArithmeticError):
+        return None, None
+
+
+def _floor_after(fr, before):
+    """Both halves of the floor's run as one (``before`` alone where nothing is left or the second half fails)."""
+    if fr is None or fr.done >= fr.n:
+        return before
+    try:
+        with one_blas_thread(), stage("floor"):
+            return before.combined(fr.measure())
     except (ValueError, RuntimeError, ArithmeticError):
         return before
-    return now if before is None else before.combined(now)
+
+
+def _sched_since(start):
+    """(on a CPU, waiting for one) thread-seconds since ``start`` (:func:`diffbot_mj.sweep_cost.sched_seconds`)."""
+    now = sched_seconds()
+    return None if now is None or start is None else (now[0] - start[0], now[1] - start[1])
 
 
 def _now() -> str:
@@ -1345,19 +1370,20 @@ def sweep(scenario: str, grid: dict[str, list[float]], params: Params | None = N
     engine = engine if engine is not None else engines.ThreadsEngine(threads)
     rows: list[dict] = []
     with engine, quiet_mujoco():
-        floor = _floor(spec)
-        t0, cpu0 = time.perf_counter(), cpu_seconds()
+        floor_run, floor = _floor_before(spec, engine.workers)
+        t0, cpu0, sched0 = time.perf_counter(), cpu_seconds(), sched_seconds()
         size = default_chunk(spec.n_points, engine.workers)
         bounds = [(a, min(a + size, spec.n_points)) for a in range(0, spec.n_points, size)]
         for r in engine.map_ordered(run_chunk if engine.in_process else run_chunk_quiet, spec, bounds):
             rows += r
         seconds = time.perf_counter() - t0
         cpu = cpu_seconds() - cpu0 if engine.in_process else None
-        floor = _floor(spec, floor)
+        sched = _sched_since(sched0) if engine.in_process else None
+        floor = _floor_after(floor_run, floor)
     oc = _outcome_from_rows(rows, spec.n_points, seconds, engine.describe()["name"])
     oc.rows, oc.computed, oc.startup_s = rows, len(rows), engine.startup_s
     if floor is not None:
-        oc.throughput = throughput(spec, len(rows), seconds, engine.workers, floor, cpu)
+        oc.throughput = throughput(spec, len(rows), seconds, engine.workers, floor, cpu, sched)
     return oc
 
 

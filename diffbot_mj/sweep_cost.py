@@ -1,10 +1,16 @@
 """What a sweep costs against its floor, and the analytic references its points share.
 
 * **The floor**: a map can go no faster than MuJoCo stepping its points. The
-  floor is the plugin robot's own ``mujoco.rollout`` rate on one core, in steps
-  per second, measured in the same run (:func:`floor_rate`: point 0's robot,
-  settled, rolled out on the calling thread with nothing else of the sweep
-  running, once before the points and once after them). A sweep's throughput
+  floor is the plugin robot's own ``mujoco.rollout`` rate per core, in steps
+  per second, measured in the same run (:class:`FloorRun`: point 0's robot,
+  settled, rolled out with nothing else of the sweep running, the first half of
+  its run before the points and the second half after them, on as many threads
+  at once as the map has workers). The whole run, because a step's cost changes
+  along it (fig9: its first 2 s step ~9 % faster than the whole 20 s); as many
+  threads as workers, because a machine shared with other work gives a process's
+  threads together what it gives one thread alone (Linux's autogroup shares a
+  core by session, not by thread), so a one-thread floor would be measured with
+  more CPU per thread than the map's workers get. A sweep's throughput
   is the MuJoCo steps its points took per second of sweep time per worker;
   their ratio (:func:`throughput`) is 1 when every worker does nothing but step, and the rest of a point (building, settling,
   recording, the references, predictions, classification, writing) is what
@@ -16,11 +22,17 @@
   distinct other parameters. :func:`shared_references` computes each once per
   process and keeps the most recent ones (:data:`CACHE_BYTES`); their arrays are
   read-only, so a reader cannot change another point's reference.
+* **Where the workers' time went** (:func:`sched_seconds`): Linux's per-thread
+  scheduler statistics split a map's thread-seconds into on a CPU, runnable but
+  waiting for one (other work on the machine), and asleep (the GIL, waiting for
+  work, writing): the first is what the map got, the second is load, the third
+  is the map's own serial sections.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from collections import OrderedDict
@@ -31,7 +43,8 @@ import numpy as np
 from analytic import Params
 
 __all__ = ["UNUSED_BY_REFERENCES", "CACHE_BYTES", "FLOOR_STEPS", "reference_key", "shared_references",
-           "clear_references", "Floor", "floor_rate", "cpu_seconds", "Throughput", "throughput"]
+           "clear_references", "Floor", "FloorRun", "floor_rate", "cpu_seconds", "sched_seconds", "Throughput",
+           "throughput"]
 
 #: Params fields neither analytic model reads (tests/test_sweep_cost.py changes each and checks the references
 #: bit for bit): friction and gravity enter only the load predictions and MuJoCo; the rotor bodies, h_T and the
@@ -42,8 +55,9 @@ _USED = tuple(f.name for f in fields(Params) if f.name not in UNUSED_BY_REFERENC
 
 #: the references kept per process: a full-length fig9 pair is 8.6 MB (20,001 samples x 27 columns x 2 models)
 CACHE_BYTES = 64 * 2**20
-#: steps of the floor's rollout in a sweep (at most the sweep's own n_steps): 2 s of fig9, ~45 ms on a quiet core
-FLOOR_STEPS = 2000
+#: steps of the floor's rollout in a sweep (at most the sweep's own n_steps): a whole fig9 run, ~0.45 s on a
+#: quiet core, half before the points and half after them
+FLOOR_STEPS = 20_000
 
 _LOCK = threading.Lock()
 _CACHE: "OrderedDict[tuple, object]" = OrderedDict()
@@ -114,49 +128,107 @@ def clear_references() -> None:
 
 @dataclass(frozen=True)
 class Floor:
-    """The floor's rollout: ``steps`` MuJoCo steps in ``wall_s`` seconds, ``cpu_s`` of them on this thread's CPU."""
+    """The floor's rollout: ``steps`` MuJoCo steps (all threads together) in ``wall_s`` seconds on ``threads``
+    threads at once, ``cpu_s`` CPU seconds of this process during it."""
 
     steps: int
     wall_s: float
     cpu_s: float
+    threads: int = 1
 
     @property
     def steps_per_s(self) -> float:
-        return self.steps / self.wall_s
+        """Steps per second per thread (per core)."""
+        return self.steps / (self.wall_s * self.threads)
 
     def combined(self, other: "Floor") -> "Floor":
-        """Both rollouts as one (their steps and seconds added)."""
-        return Floor(self.steps + other.steps, self.wall_s + other.wall_s, self.cpu_s + other.cpu_s)
+        """Both rollouts as one (their steps and seconds added; the same thread count)."""
+        if other.threads != self.threads:
+            raise ValueError(f"Floor.combined: {self.threads} and {other.threads} threads; expected the same")
+        return Floor(self.steps + other.steps, self.wall_s + other.wall_s, self.cpu_s + other.cpu_s, self.threads)
 
     @property
     def steps_per_cpu_s(self) -> float:
         return self.steps / self.cpu_s if self.cpu_s > 0 else float("nan")
 
 
-def floor_rate(spec, index: int = 0, steps: int | None = None) -> Floor:
-    """The plugin robot's rollout on this thread: point ``index``'s robot settled at rest, then ``steps``
-    (default ``min(n_steps, FLOOR_STEPS)``) steps of its inputs in one ``mujoco.rollout``."""
-    import mujoco
-    from mujoco import rollout
+class FloorRun:
+    """The floor's robot, ready to roll out: point ``index``'s plugin robot settled at rest with its inputs for
+    ``steps`` (default ``min(n_steps, FLOOR_STEPS)``) steps; :meth:`measure` rolls out the next part of that run
+    (from where the previous part stopped, its state and warmstart carried) on ``threads`` identical copies at
+    once, one ``mujoco.rollout`` over them on MuJoCo's own thread pool.
 
-    from .robot import build_model
-    from .runner import scenario_controls, settle
+    Raises:
+        ValueError, RuntimeError: point ``index``'s robot cannot be built or settled.
+    """
 
-    n = min(spec.n_steps, FLOOR_STEPS) if steps is None else int(steps)
-    p, sc = spec.point_params(index), spec.point_scenario(index)
-    bm = build_model(p, dt=spec.dt, integrator=spec.integrator, motor="plugin", physics=spec.physics)
-    d = mujoco.MjData(bm.model)
-    settle(bm, d, sc.alpha0, 0.5)
-    kind = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    s0 = np.empty(mujoco.mj_stateSize(bm.model, kind))
-    mujoco.mj_getState(bm.model, d, s0, kind)
-    U, _ = scenario_controls(sc, n, spec.dt)
-    ctrl = np.zeros((n, bm.model.nu))
-    ctrl[:, bm.ids["act_L"]], ctrl[:, bm.ids["act_P"]] = U[:n, 0], U[:n, 1]
-    d1 = mujoco.MjData(bm.model)
-    c0, t0 = time.thread_time(), time.perf_counter()
-    rollout.rollout(bm.model, d1, s0[None], ctrl[None])      # one thread: this one
-    return Floor(n, time.perf_counter() - t0, time.thread_time() - c0)
+    def __init__(self, spec, index: int = 0, steps: int | None = None, threads: int = 1):
+        import mujoco
+
+        from .robot import build_model
+        from .runner import scenario_controls, settle
+
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"FloorRun threads = {threads!r}: a whole number >= 1 expected")
+        self.n = min(spec.n_steps, FLOOR_STEPS) if steps is None else int(steps)
+        self.threads = threads
+        p, sc = spec.point_params(index), spec.point_scenario(index)
+        self.bm = bm = build_model(p, dt=spec.dt, integrator=spec.integrator, motor="plugin", physics=spec.physics)
+        d = mujoco.MjData(bm.model)
+        settle(bm, d, sc.alpha0, 0.5)
+        kind = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.state = np.empty(mujoco.mj_stateSize(bm.model, kind))
+        mujoco.mj_getState(bm.model, d, self.state, kind)
+        self.warm = d.qacc_warmstart.copy()
+        U, _ = scenario_controls(sc, self.n, spec.dt)
+        self.ctrl = np.zeros((self.n, bm.model.nu))
+        self.ctrl[:, bm.ids["act_L"]], self.ctrl[:, bm.ids["act_P"]] = U[:self.n, 0], U[:self.n, 1]
+        self.done = 0
+        self.datas = [mujoco.MjData(bm.model) for _ in range(threads)]
+
+    def measure(self, steps: int | None = None) -> Floor:
+        """Roll out the next ``steps`` steps (default: the rest of the run) on every copy; its :class:`Floor`."""
+        from mujoco import rollout
+
+        k = self.n - self.done if steps is None else min(int(steps), self.n - self.done)
+        if k < 1:
+            raise ValueError(f"FloorRun.measure: {self.n} steps rolled out already; nothing left to measure")
+        t = self.threads
+        s0 = np.repeat(self.state[None], t, axis=0)
+        w0 = np.repeat(self.warm[None], t, axis=0)
+        ctrl = np.repeat(self.ctrl[None, self.done:self.done + k], t, axis=0)
+        c0, t0 = cpu_seconds(), time.perf_counter()
+        # one thread: the calling one; more: MuJoCo's pool, one copy each (every copy the same run)
+        st, _ = rollout.rollout(self.bm.model, self.datas, s0, ctrl, initial_warmstart=w0)
+        wall, cpu = time.perf_counter() - t0, cpu_seconds() - c0
+        self.state, self.warm = st[0, -1].copy(), self.datas[0].qacc_warmstart.copy()
+        self.done += k
+        return Floor(k * t, wall, cpu, t)
+
+
+def floor_rate(spec, index: int = 0, steps: int | None = None, threads: int = 1) -> Floor:
+    """The plugin robot's rollout (:class:`FloorRun`): point ``index``'s robot settled at rest, then ``steps``
+    (default ``min(n_steps, FLOOR_STEPS)``) steps of its inputs on ``threads`` copies at once."""
+    return FloorRun(spec, index, steps, threads).measure()
+
+
+def sched_seconds() -> tuple[float, float] | None:
+    """(on a CPU, runnable but waiting for one) [s], summed over this process's live threads, from Linux's
+    ``/proc/self/task/*/schedstat``; None where the kernel does not keep them. A thread that ended is not counted."""
+    run = wait = 0
+    try:
+        tasks = os.listdir("/proc/self/task")
+    except OSError:
+        return None
+    seen = False
+    for t in tasks:
+        try:
+            with open(f"/proc/self/task/{t}/schedstat") as fh:
+                a, b, _ = fh.read().split()
+        except (OSError, ValueError):
+            continue
+        run, wait, seen = run + int(a), wait + int(b), True
+    return (run / 1e9, wait / 1e9) if seen else None
 
 
 def cpu_seconds() -> float:
@@ -174,11 +246,14 @@ class Throughput:
     Attributes:
         steps: MuJoCo rollout steps of the points computed (n_steps each; settling not counted).
         seconds: sweep time of those points [s]; workers: the engine's threads or Ray workers.
-        floor_steps_per_s: the floor's rollout rate on one core in the same run [steps/s].
+        floor_steps_per_s: the floor's rollout rate per core (on as many threads as workers) in the same run [steps/s].
         cpu_seconds: CPU seconds this process got while the points ran (None: they ran in other
             processes, Ray); floor_steps_per_cpu_s: the floor's steps per CPU second of its thread.
             On a machine shared with other work, wall seconds x workers overstates the cores the map
             had; per CPU second the two rates compare what each got.
+        on_cpu_s, waiting_s: this process's thread-seconds on a CPU and runnable but waiting for one while the
+            points ran (:func:`sched_seconds`; None: not known, or the points ran in other processes). The rest of
+            ``seconds x workers`` the workers slept: the GIL, waiting for work, writing.
     """
 
     steps: int
@@ -187,6 +262,8 @@ class Throughput:
     floor_steps_per_s: float
     cpu_seconds: float | None = None
     floor_steps_per_cpu_s: float | None = None
+    on_cpu_s: float | None = None
+    waiting_s: float | None = None
 
     def __post_init__(self):
         if self.steps < 0 or self.workers < 1 or not self.seconds >= 0 or not self.floor_steps_per_s > 0:
@@ -209,21 +286,36 @@ class Throughput:
             return None
         return self.steps / self.cpu_seconds / self.floor_steps_per_cpu_s
 
+    def time_split(self) -> dict | None:
+        """The workers' thread-seconds (``seconds x workers``) as shares: ``on_cpu``, ``waiting`` for a CPU (other
+        work on the machine), ``asleep`` (the rest); None without the scheduler's statistics."""
+        if self.on_cpu_s is None or self.waiting_s is None or not self.seconds > 0:
+            return None
+        total = self.seconds * self.workers
+        on, wait = self.on_cpu_s / total, self.waiting_s / total
+        return {"on_cpu": on, "waiting": wait, "asleep": 1.0 - on - wait}
+
     def line(self) -> str:
         cpu = self.cpu_ratio
+        sp = self.time_split()
         return (f"throughput {self.steps_per_s_per_core:,.0f} MuJoCo steps/s per core on {self.workers} worker(s) "
                 f"= {self.ratio:.2f} x the floor (the plugin's own rollout: {self.floor_steps_per_s:,.0f} steps/s "
-                "on one core, this run)" + (f"; per CPU second this process got, {cpu:.2f} x" if cpu else ""))
+                "per core on as many threads, this run)" + (f"; per CPU second this process got, {cpu:.2f} x" if cpu else "")
+                + (f"; the workers' time {sp['on_cpu'] * 100:.0f} % on a CPU, {sp['waiting'] * 100:.0f} % waiting for "
+                   f"one (other work), {sp['asleep'] * 100:.0f} % asleep" if sp else ""))
 
     def as_dict(self) -> dict:
         return {"steps": self.steps, "seconds": self.seconds, "workers": self.workers,
                 "floor_steps_per_s": self.floor_steps_per_s, "steps_per_s_per_core": self.steps_per_s_per_core,
                 "ratio_to_floor": self.ratio, "cpu_seconds": self.cpu_seconds,
-                "floor_steps_per_cpu_s": self.floor_steps_per_cpu_s, "cpu_ratio_to_floor": self.cpu_ratio}
+                "floor_steps_per_cpu_s": self.floor_steps_per_cpu_s, "cpu_ratio_to_floor": self.cpu_ratio,
+                "on_cpu_s": self.on_cpu_s, "waiting_s": self.waiting_s, "time_split": self.time_split()}
 
 
 def throughput(spec, points: int, seconds: float, workers: int, floor: Floor,
-               cpu_seconds: float | None = None) -> Throughput:
-    """The :class:`Throughput` of ``points`` points of ``spec`` computed in ``seconds`` on ``workers``."""
+               cpu_seconds: float | None = None, sched: tuple[float, float] | None = None) -> Throughput:
+    """The :class:`Throughput` of ``points`` points of ``spec`` computed in ``seconds`` on ``workers``; ``sched``:
+    (on a CPU, waiting for one) thread-seconds while they ran (differences of :func:`sched_seconds`)."""
     return Throughput(int(points) * spec.n_steps, float(seconds), int(workers), floor.steps_per_s,
-                      cpu_seconds, floor.steps_per_cpu_s if cpu_seconds is not None else None)
+                      cpu_seconds, floor.steps_per_cpu_s if cpu_seconds is not None else None,
+                      *(sched if sched is not None else (None, None)))
