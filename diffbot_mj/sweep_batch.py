@@ -49,7 +49,8 @@ from .stageclock import add as add_stage, stage
 
 __all__ = ["BATCH", "Prepared", "batchable", "prepare", "roll_out", "trajectories", "rows"]
 
-#: points per rollout call: 4 full-length fig9 points hold 46 MB of rows at once
+#: points per rollout call (0: every point on the unbatched path): 4 full-length fig9 points hold 46 MB of rows
+#: at once
 BATCH = 4
 
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -84,7 +85,7 @@ class Prepared:
 def batchable(spec) -> bool:
     """Whether ``spec``'s points run through the batched path: open-loop scenarios on the native plugin (the
     closed loop steps its controller between rollouts; the callback motor runs Python in the step)."""
-    return not spec.closed_loop and DEFAULT_MOTOR == "plugin"
+    return BATCH >= 1 and not spec.closed_loop and DEFAULT_MOTOR == "plugin"
 
 
 def prepare(spec, index: int, settle_s: float) -> Prepared | None:

@@ -81,12 +81,16 @@ def test_the_sweep_rows_are_the_unbatched_rows_with_points_that_cannot_be_batche
     assert sb.prepare(spec, 1, sw.SETTLE_S) is None
 
 
-def test_batches_of_any_size_give_the_same_rows():
+def test_batches_of_any_size_give_the_same_rows(monkeypatch):
     spec = sw.make_spec("fig9", {"U_0": [9.0, 10.0, 11.0]}, t_end=0.2)
     one = sb.rows(spec, 0, 3, sw.run_point, sw.SETTLE_S, batch=1)
     assert sb.rows(spec, 0, 3, sw.run_point, sw.SETTLE_S, batch=3, nthread=2) == one
     assert sb.batchable(spec)
     assert not sb.batchable(sw.make_spec("square", {"T_s": [0.01]}, t_end=0.2))
+    monkeypatch.setattr(sb, "BATCH", 0)            # off: every point on the unbatched path, the same rows
+    assert not sb.batchable(spec)
+    with sw.quiet_mujoco():
+        assert sw.run_chunk(spec, 0, 3) == one
 
 
 # ---------------------------------------------------------------------------- the floor on as many threads
