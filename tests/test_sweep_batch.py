@@ -71,14 +71,15 @@ def test_a_warning_in_the_last_recorded_step_shows_in_the_extra_step():
 
 def test_the_sweep_rows_are_the_unbatched_rows_with_points_that_cannot_be_batched():
     # k_r = 2000: MuJoCo flags a bad qvel while the robot settles (tests/test_sweep.py): those points are handed
-    # back and run on the unbatched path, which names the warning
-    spec = sw.make_spec("fig9", {"k_r": [0.002, 2000.0]}, t_end=0.2)
+    # back and run on the unbatched path, which names the warning; L = 1e-4 H makes the current loop unstable at
+    # 1 ms, which the plugin refuses when the model compiles: an error point
+    spec = sw.make_spec("fig9", {"k_r": [0.002, 2000.0], "L": [0.05, 1e-4]}, t_end=0.2)
     with sw.quiet_mujoco():
         want = [sw.run_point(spec, i) for i in range(spec.n_points)]
         got = sw.run_chunk(spec, 0, spec.n_points)
     assert got == want
-    assert [r["status"] for r in got] == ["ok", "diverged"]
-    assert sb.prepare(spec, 1, sw.SETTLE_S) is None
+    assert [r["status"] for r in got] == ["ok", "error", "diverged", "error"]
+    assert [sb.prepare(spec, i, sw.SETTLE_S) is None for i in range(4)] == [False, True, True, True]
 
 
 def test_batches_of_any_size_give_the_same_rows(monkeypatch):
