@@ -117,6 +117,8 @@ def test_the_floor_in_halves_is_its_whole_run_and_counts_every_thread():
         st_whole.combined(a)
     with pytest.raises(ValueError, match="threads = 0"):
         sweep_cost.FloorRun(spec, threads=0)
+    one = sweep_cost.floor_rate(spec, steps=50, threads=2)
+    assert (one.steps, one.threads) == (100, 2) and one.steps_per_s > 0
 
 
 def test_the_time_split_is_arithmetic_on_the_scheduler_seconds():
