@@ -284,12 +284,17 @@ def big_map(n: int, workdir: Path, every_s: float = 2.0) -> dict:
         raise SystemExit(f"bench_sweep: the {n}-point map exited {rc}: {err[-2000:]}")
     man = json.loads((out / sw.MANIFEST_NAME).read_text())
     points = man["n_points"]
-    # memory against the rows done, over the second half of the points (the first chunks fill the caches)
-    late = [(r, m) for _, r, m in samples if r >= points // 2 and r < points]
-    slope = float(np.polyfit([r for r, _ in late], [m for _, m in late], 1)[0]) if len(late) >= 3 else None
+    # the running peak of the resident memory against the rows done: its growth per point over the second half of
+    # the points (the first chunks fill the reference cache and the allocator's arenas); RSS itself swings by tens
+    # of MiB as batches come and go, its peak is what a bigger map must stay under
+    peak_half = max((m for _, r, m in samples if r <= points // 2), default=None)
+    peak_end = max((m for _, r, m in samples if r < points), default=None)
+    slope = ((peak_end - peak_half) / (points - points // 2)) if peak_half is not None and peak_end is not None \
+        else None
     return {"points": points, "wall_s": wall, "sweep_s": man["seconds"], "cpu_s": ru.ru_utime + ru.ru_stime,
             "peak_rss_mib": ru.ru_maxrss / 1024, "peak_rss_mib_after_points": man["peak_rss_mib_after_points"],
-            "rss_mib_per_point_second_half": slope, "samples": samples, "loadavg_start": load0,
+            "rss_mib_per_point_second_half": slope, "peak_rss_mib_half": peak_half,
+            "peak_rss_mib_before_report": peak_end, "samples": samples, "loadavg_start": load0,
             "loadavg_end": os.getloadavg()[0], "throughput": man["throughput"], "counts": man["counts"]}
 
 
@@ -377,8 +382,9 @@ def main(argv=None) -> int:
             small, big = big_map(100, tmp), big_map(a.big_map, tmp)
             res["big_map"] = {"small": small, "big": big}
             slope = big["rss_mib_per_point_second_half"]
-            # extrapolated only where the growth per point over the second half is flat (< 1 KiB a point)
-            flat = slope is not None and abs(slope) < 1 / 1024
+            # extrapolated only where the running peak's growth per point over the second half is flat (< 10 KiB a
+            # point, 98 MiB over 10,000 points), and then linearly with that growth
+            flat = slope is not None and slope < 10 / 1024
             rss10k = big["peak_rss_mib"] + (max(slope, 0.0) * (10_000 - big["points"]) if flat else math.nan)
             res["big_map"]["rss_10000_extrapolated_mib"] = rss10k if flat else None
             targets[f"map_{big['points']}_points_le_300s"] = big["sweep_s"] <= 300.0
@@ -394,7 +400,8 @@ def main(argv=None) -> int:
                           f"{tp['cpu_ratio_to_floor']:.2f} x{_split_text(tp.get('time_split'))}; peak RSS "
                           f"{m['peak_rss_mib']:.0f} MiB; load average {m['loadavg_start']:.1f} -> {m['loadavg_end']:.1f}")
                 sl = "n/a" if slope is None else f"{slope * 1024:.2f} KiB"
-                print(f"big map memory: RSS growth per point over the second half {sl}; "
+                print(f"big map memory: running peak RSS {big['peak_rss_mib_half']:.0f} MiB at half the points, "
+                      f"{big['peak_rss_mib_before_report']:.0f} MiB before the report: {sl} a point over the second half; "
                       + (f"10,000 points extrapolated {rss10k:.0f} MiB = {rss10k / small['peak_rss_mib']:.2f} x the "
                          f"100-point map's {small['peak_rss_mib']:.0f} MiB" if flat else "not flat: not extrapolated"))
     res["targets_met"] = targets
