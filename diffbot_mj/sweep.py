@@ -1136,7 +1136,7 @@ def _clean_killed_sweeps(out: Path) -> list[str]:
 
 def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, overwrite: bool = False,
         chunk: int | None = None, progress=sys.stderr, command: list[str] | None = None,
-        title: str | None = None) -> SweepOutcome:
+        title: str | None = None, measure_floor: bool = True) -> SweepOutcome:
     """Run ``spec`` into ``out`` (see the module doc); the report is written when every point is done.
 
     A new sweep into an absent or empty ``out`` writes there (resumable); ``overwrite`` of an earlier sweep is a
@@ -1149,6 +1149,8 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
         resume: continue the sweep in ``out`` (same spec, and rows that match its manifest, required).
         overwrite: replace an earlier sweep in ``out``.
         chunk: points per chunk (default :func:`default_chunk`).
+        measure_floor: measure the floor and the map's throughput against it (one point's whole run on as many
+            threads as the engine has workers: 1.2 CPU s for fig9 on 2 threads); False: no ``throughput``.
 
     Returns:
         The outcome; ``outcome.ok`` False when a point is not ok (the caller turns that into exit 1).
@@ -1231,7 +1233,7 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
                 _write_manifest(work, man)
                 bounds = [(a, min(a + size, n)) for a in range(done_rows, n, size)]
                 prog = SweepProgress(progress, n, done_rows)
-                floor_run, floor = _floor_before(spec, engine.workers) if bounds else (None, None)
+                floor_run, floor = _floor_before(spec, engine.workers) if bounds and measure_floor else (None, None)
                 t_run, cpu0, sched0 = time.perf_counter(), cpu_seconds(), sched_seconds()
                 cols = columns(spec)
                 with open(csv_path, "a", newline="") as fh:

@@ -130,3 +130,9 @@ def test_the_time_split_is_arithmetic_on_the_scheduler_seconds():
     assert sweep_cost.throughput(spec, 8, 4.0, 2, floor).time_split() is None
     on, wait = sweep_cost.sched_seconds()
     assert on > 0 and wait >= 0
+
+
+def test_a_sweep_without_the_floor_records_no_throughput(tmp_path):
+    spec = sw.make_spec("fig9", {"mu": [5.0]}, t_end=0.05)
+    oc = sw.run(spec, tmp_path / "S", progress=None, command=["test"], measure_floor=False)
+    assert oc.throughput is None and oc.counts["ok"] == 1
