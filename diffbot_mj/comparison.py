@@ -250,7 +250,7 @@ def _resolve(target):
 
 def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR,
             motor: str = DEFAULT_MOTOR, tolerances: dict | None = None, limits: Limits = Limits(),
-            references: dict | None = None, **run_kwargs) -> CompareResult:
+            references: dict | None = None, trajectory=None, **run_kwargs) -> CompareResult:
     """Run ``target`` (``fig8`` | ``fig9`` | ``fig10`` | ``A``..``D`` or an object) on MuJoCo and compare.
 
     For a scenario: every signal against both analytic models on the same grid.
@@ -264,13 +264,16 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
     Under ``model_kwargs={"physics": "real"}`` the paper's assumptions and the agreement are
     findings, and only what says the run cannot be trusted fails it (:mod:`diffbot_mj.checks`).
     A case run shorter than its settle time (``t_end``) shows its steady-state errors unjudged.
+    ``trajectory`` (optional): the MuJoCo run of exactly these arguments, made elsewhere (a sweep's batched
+    rollout, :mod:`diffbot_mj.sweep_batch`), instead of running it here.
     The run is judged by :func:`judge_experiment`.
     """
     kind, obj = _resolve(target)
     sc = case_scenario(obj, params) if kind == "case" else obj
     physics = (run_kwargs.get("model_kwargs") or {}).get("physics", "paper")
     t0 = time.perf_counter()
-    tr = simulate_scenario(sc, params=params, dt=dt, integrator=integrator, motor=motor, **run_kwargs)
+    tr = trajectory if trajectory is not None else simulate_scenario(sc, params=params, dt=dt, integrator=integrator,
+                                                                     motor=motor, **run_kwargs)
     return judge_experiment(obj, tr, params, dt=dt, integrator=integrator, motor=motor, tolerances=tolerances,
                             limits=limits, references=references, physics=physics,
                             simulation_s=time.perf_counter() - t0)
