@@ -88,16 +88,19 @@ def pytest_terminal_summary(terminalreporter):
         terminalreporter.write_line(f"hostile inputs by outcome: {', '.join(f'{k}: {v}' for k, v in sorted(counts.items()))}"
                                     f"; total {sum(counts.values())}")
 #: The test files that cost the most, most first (summed test time of one parallel run, in s: run_all 212,
-#: fault_harness 186, sweep_ray 142, install_wheel 118, identify_mujoco 112, faults 107, mujoco_agreement
-#: 106, hostile 100, mcap_recover 71, analytic 69, live 65, sweep_validity 56, identify_cli 54, recording
-#: 54, sweep 51, plugin_parse 50, cli_log 45, limits 39, render_video 37). scripts/test.sh hands whole files
-#: to the xdist workers in collection order (--no-loadscope-reorder): longest first, so that no long file
-#: starts last while the other worker runs dry (xdist's own reorder, by number of tests, put the few-test
-#: long files last). A file not listed keeps its place after these; a stale list costs time, never a result.
-LONGEST_FIRST = ("test_run_all", "test_fault_harness", "test_sweep_ray", "test_install_wheel", "test_identify_mujoco",
-                 "test_faults", "test_mujoco_agreement", "test_hostile", "test_mcap_recover", "test_analytic",
-                 "test_live", "test_sweep_validity", "test_identify_cli", "test_recording", "test_sweep",
-                 "test_plugin_parse", "test_cli_log", "test_limits", "test_render_video")
+#: fault_harness 186 before it was split in two files of about half each (259 s of CPU for the
+#: whole; fault_harness_batch, the sweep and run-all chains, 118 s), sweep_ray 142, install_wheel 118,
+#: identify_mujoco 112, faults 107, mujoco_agreement 106, hostile 100, mcap_recover 71, analytic 69, live 65,
+#: sweep_validity 56, identify_cli 54, recording 54, sweep 51, plugin_parse 50, cli_log 45, limits 39,
+#: render_video 37). scripts/test.sh hands whole files to the xdist workers in collection order
+#: (--no-loadscope-reorder): longest first, so that no long file starts last while the other worker runs
+#: dry (xdist's own reorder, by number of tests, put the few-test long files last). A file not listed keeps
+#: its place after these; a stale list costs time, never a result.
+LONGEST_FIRST = ("test_run_all", "test_fault_harness", "test_fault_harness_batch", "test_sweep_ray",
+                 "test_install_wheel", "test_identify_mujoco", "test_faults", "test_mujoco_agreement", "test_hostile",
+                 "test_mcap_recover", "test_analytic", "test_live", "test_sweep_validity", "test_identify_cli",
+                 "test_recording", "test_sweep", "test_plugin_parse", "test_cli_log", "test_limits",
+                 "test_render_video")
 
 
 def pytest_collection_modifyitems(config, items):
