@@ -1035,6 +1035,13 @@ def _setup_logging(verbose: int, quiet: bool) -> None:
         lg.propagate = False
 
 
+def _cmd_identify(args) -> int:
+    # imported when the command runs: its scipy.stats and scipy.signal cost every other command 0.5 s of CPU
+    from diffbot_mj.identify import cmd_identify
+
+    return cmd_identify(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from diffbot_mj import closedloop_cli
 
@@ -1173,9 +1180,9 @@ def build_parser() -> argparse.ArgumentParser:
     _params_args(p)
     p.set_defaults(fn=cmd_run_all)
 
-    from diffbot_mj.identify import add_parser as add_identify_parser
+    from diffbot_mj.identify_cli import add_parser as add_identify_parser
 
-    add_identify_parser(sub)
+    add_identify_parser(sub).set_defaults(fn=_cmd_identify)
     _plain_help(ap)
     return ap
 
