@@ -153,9 +153,8 @@ def single_parameter_search(name: str = "B", n: int = 1201) -> list[tuple[str, f
                     pass
         e = np.max(np.abs(x - t) / np.abs(t), axis=1)
         best = (math.inf, v0)
-        for k in np.lexsort((values, e)):   # by mismatch, then value (NaN last: never a best)
-            if np.isnan(e[k]):
-                break
+        # by mismatch, then value; a singular candidate (NaN) is never a best
+        for k in (k for k in np.lexsort((values, e)) if not np.isnan(e[k])):
             try:
                 base.replace(**{pname: float(values[k])})
             except ParameterError:

@@ -149,3 +149,29 @@ def test_the_matrix_of_15_over_a_stack_of_parameters_is_the_scalar_one_entry_for
             assert A.shape == (3, 8, 8)
             for k, q in enumerate(each):
                 assert np.array_equal(A[k], rep.steady_state_matrix(q, as_printed)), (name, k)
+
+
+def test_a_singular_candidate_is_passed_over_not_the_whole_stack(monkeypatch):
+    """A singular matrix stops numpy's stacked solve for all n candidates: the search then solves them one by
+    one and passes over the singular one only. Here the stacked solve is made to fail, and the smallest R
+    candidate's matrix to be singular: the same rows as without (the best R is elsewhere)."""
+    import numpy as np
+
+    n = 41
+    want = rep.single_parameter_search("B", n)
+    solve = np.linalg.solve
+    p = CASES["B"].params()
+    r_min = p.R * np.logspace(-1.5, 1.5, n)[0]
+    singular = []
+
+    def failing(A, b):
+        if A.ndim == 3:
+            raise np.linalg.LinAlgError("Singular matrix")
+        if A[0, 0] == r_min + p.R_z:
+            singular.append(A[0, 0])
+            raise np.linalg.LinAlgError("Singular matrix")
+        return solve(A, b)
+
+    monkeypatch.setattr(np.linalg, "solve", failing)
+    assert rep.single_parameter_search("B", n) == want
+    assert singular == [r_min + p.R_z]
