@@ -22,6 +22,7 @@ which move its eigenvalues by parts in 1e3, so its truncation error is the same 
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 import scipy.linalg as sla
@@ -70,7 +71,8 @@ def rk4_error(p: Params, u_L, u_P, t_end: float, dt: float) -> dict[str, float]:
     Returns:
         ``{signal: max_t |x_rk4(t) - x(t)|}`` for :data:`SIGNALS`, in the signal's unit (A, rad/s, m/s):
         the caller divides by the scale its own comparison uses (a signal that is zero by symmetry, such as
-        omega_B in fig8, has no peak of its own).
+        omega_B in fig8, has no peak of its own). ``inf`` for every signal where a mode of the model lies
+        outside RK4's stability region at this dt (RK4 itself diverges there).
     """
     ss = reduced_state_space(p)
     # from rest the errors are linear in the supply voltage (B = U_0 / L): computed per volt and scaled, so
@@ -98,6 +100,10 @@ def _per_volt(key: tuple, u_L, u_P) -> dict[str, float]:
     gam_rk4 = dt * (eye + M / 2 + M2 / 6 + M3 / 24) @ B
     aug = np.zeros((A.shape[0] + B.shape[1],) * 2)
     aug[:A.shape[0], :A.shape[0]], aug[:A.shape[0], A.shape[0]:] = A, B
+    if np.max(np.abs(np.linalg.eigvals(phi_rk4))) > 1.0:
+        # a mode outside RK4's stability region (h |lambda| beyond 2.79 on the real axis, e.g. k_r = 2000 at
+        # 1 ms): RK4's recursion grows without bound, so its error has no finite budget
+        return {s: math.inf for s in SIGNALS}
     e = sla.expm(dt * aug)
     phi, gam = e[:A.shape[0], :A.shape[0]], e[:A.shape[0], A.shape[0]:]
     t = np.arange(n) * dt

@@ -250,8 +250,10 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
         integration = {s: 0.0 for s in SIGNALS}
         if budget == "rk4" and hasattr(sc, "u_L"):          # a closed loop's inputs come from its controller
             worst = rk4_error(p, sc.u_L, sc.u_P, sc.t_end, dt)
+            # RK4 unstable on the model at this dt (inf): no budget widens the tolerance; the run's divergence and
+            # agreement checks fail on their own
             integration = {s: INTEGRATION_MARGIN * worst[s] / r["signals"][s]["scale"]
-                           if r["signals"][s]["scale"] else 0.0 for s in SIGNALS}
+                           if r["signals"][s]["scale"] and math.isfinite(worst[s]) else 0.0 for s in SIGNALS}
         tol["integration_rel"] = integration
         for s in SIGNALS:
             v = r["signals"][s]["max_rel"]

@@ -65,3 +65,11 @@ def test_mujoco_at_10_ms_fails_only_by_rk4s_own_error_which_the_budget_now_holds
     c = next(c for c in res.checks if c.name == "agreement with rigid model: i_L")
     assert c.tolerance == pytest.approx(tol["signal_rel"] + INTEGRATION_MARGIN * computed / measured["scale"])
     assert "RK4 truncation" in c.message
+
+
+def test_a_mode_outside_rk4s_stability_region_has_no_finite_budget():
+    # k_r = 2000 N m s: the yaw mode's h |lambda| at 1 ms is far beyond RK4's 2.79 (MuJoCo warns a bad qvel)
+    p = P9.replace(k_r=2000.0)
+    assert np.max(np.abs(np.linalg.eigvals(reduced_state_space(p).A))) * 1e-3 > 2.79
+    got = ie.rk4_error(p, FIG9.u_L, FIG9.u_P, FIG9.t_end, 1e-3)
+    assert all(v == float("inf") for v in got.values())
