@@ -45,8 +45,15 @@ def main() -> int:
     ap.add_argument("--trials", type=int, default=500, help="trials in all (default 500)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--no-ray", action="store_true", help="leave out the Ray sweep chain")
+    ap.add_argument("--remeasure-every", type=int, default=10, metavar="N",
+                    help="measure each command's clean running time again before every N trials (default 10; 0: "
+                         "only at the start): the signals are spread over the life as it is now, not at the start")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args()
+    if args.remeasure_every < 0:
+        print(f"bench_faults: --remeasure-every {args.remeasure_every}: must be >= 0 (0: measure the life once)",
+              file=sys.stderr)
+        return 2
     todo = chains(not args.no_ray)
     total_share = sum(s for _, s in todo)
     counts = [max(1, round(args.trials * s / total_share)) for _, s in todo]
@@ -58,7 +65,7 @@ def main() -> int:
             try:
                 work = Path(tmp) / ch.name
                 work.mkdir()
-                fh.run_chain(ch, work, n, seed)
+                fh.run_chain(ch, work, n, seed, remeasure_every=args.remeasure_every)
             except Exception as e:   # noqa: BLE001 - reported with the chain's name
                 errors.append(f"{ch.name}: {e!r}")
 

@@ -209,14 +209,42 @@ def run_side_by_side(chains: list[tuple[Chain, int, int]], work: Path) -> list[s
 __all__ += ["run_side_by_side"]
 
 
-def run_chain(ch: Chain, work: Path, trials: int, seed: int, timeout_s: float = 300.0) -> Chain:
-    """``trials`` random signals over the life of ``ch`` (calibrated first if not yet)."""
+def remeasure(ch: Chain, work: Path) -> None:
+    """One more clean run, unmeasured like the trials, on the chain's OUT: its running time becomes the life the
+    next signals are spread over, and it must end as the first clean run did (exit code and files)."""
+    out = work / ch.name
+    marker = uuid.uuid4().hex
+    t0 = time.monotonic()
+    p = _start(ch.argv, out, marker, work, measured=False)
+    _, err = p.communicate(timeout=600)
+    life = time.monotonic() - t0
+    if p.returncode != ch.rc_clean or _files(out) != ch.files:
+        ch.failures.append(f"a clean run to re-measure the life ended with exit {p.returncode} and "
+                           f"{sorted(_files(out) ^ ch.files)} beside the first clean run's files: {err.decode()[-600:]}")
+        return
+    ch.life_s = life
+    ch.outcomes["clean run (life re-measured)"] += 1
+
+
+def run_chain(ch: Chain, work: Path, trials: int, seed: int, timeout_s: float = 300.0,
+              remeasure_every: int = 0) -> Chain:
+    """``trials`` random signals over the life of ``ch`` (calibrated first if not yet).
+
+    ``remeasure_every`` (> 0): before every such number of trials the life is measured again by a clean run
+    (:func:`remeasure`): a long benchmark on a shared machine sees the load, and with it a command's running
+    time, change several-fold (measured: 19 to 4.6 over one hour), and signals spread over a stale life
+    would mostly come after the end."""
     if not ch.files:
         calibrate(ch, work)
     rnd = random.Random(seed)
     out = work / ch.name
     killed: list[str] = []                    # markers of SIGKILLed trials, checked after the next run
+    since = 0                                 # trials since the life was last measured
     for i in range(trials):
+        if remeasure_every > 0 and since >= remeasure_every and not killed:   # not the run that must clean up
+            remeasure(ch, work)
+            since = 0
+        since += 1
         sig = rnd.choice(SIGNALS)
         delay = rnd.uniform(0.0, 1.1 * ch.life_s)
         if killed:
