@@ -45,7 +45,7 @@ from .params import Params
 __all__ = ["PROFILE_POINTS", "PROFILE_SPAN", "BOOTSTRAP_REFITS", "DISAGREE_FACTOR", "Uncertainty",
            "block_length", "uncertainty"]
 
-#: Grid points of each profile (the issue of resolution: 11 over +-3 standard errors is 0.6 apart).
+#: Grid points of each profile (a question of resolution: 11 over +-3 standard errors is 0.6 apart).
 PROFILE_POINTS = 11
 #: Half-width of a profile's grid [standard errors]: the 95 % level is at 1.96 for a linear model.
 PROFILE_SPAN = 3.0
@@ -144,7 +144,7 @@ def _one_blas_thread() -> None:
 
     The matrices are 6 x 6 to 12 x 12 and the workers are the parallelism; OpenBLAS's threads on an
     oversubscribed machine made one 6 x 6 expm take 80 ms instead of ~0.02 ms and a refit 1.5 s instead
-    of 0.16 s (measured at a load average of 15). Linux only (/proc/self/maps); elsewhere a no-op.
+    of 0.16 s (measured with both cores oversubscribed). Linux only (/proc/self/maps); elsewhere a no-op.
     """
     import ctypes
 
