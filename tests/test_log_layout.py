@@ -167,8 +167,12 @@ def test_log_says_start_each_check_with_value_and_tolerance_and_the_verdict(comp
     logs = run.logs
     assert logs[0][0] == 0 and logs[0][1:3] == ("INFO", "run") and logs[0][3].startswith("start: fig9")
     checks = [m for _, lv, name, m in logs if name in ("checks", "findings")]
-    # every feasibility check and every agreement check (6 signals, 4 points) is named with its numbers
-    assert len(checks) == len(res.feasibility.findings) + 6 + 4, checks
+    # every check of the experiment once, with its numbers: the paper's assumptions, the run's trust checks
+    # (warnings, divergence, B's path, the contacts' load, finite references) and the agreement of 6 signals
+    # and 4 points
+    named = [c.name for c in res.checks]
+    assert len(named) == len(set(named)) and len(named) >= len(res.feasibility.findings) + 6 + 4 + 3
+    assert sorted(m.split(": ", 1)[1].split(" (value ")[0] for m in checks) == sorted(named), checks
     assert all("value " in m and ("tolerance " in m or "limit " in m) for m in checks), checks
     verdict = logs[-1]
     assert verdict[2] == "verdict" and verdict[3].startswith("verdict: PASS" if res.ok else "verdict: FAILED")
