@@ -1047,7 +1047,8 @@ def verify_rows(out: Path, spec: SweepSpec, man: dict, complete: bool) -> int:
 
 
 def _clean_killed_sweeps(out: Path) -> list[str]:
-    """Temporary folders of killed sweeps beside ``out``: kept as ``OUT.interrupted`` when they hold rows."""
+    """Temporary folders of killed sweeps beside ``out``: kept as ``OUT.interrupted`` when they hold their
+    manifest and rows."""
     import shutil
 
     from .outdir import sibling_names
@@ -1070,7 +1071,9 @@ def _clean_killed_sweeps(out: Path) -> list[str]:
         if tmp.is_symlink() or not tmp.is_dir():
             tmp.unlink()
             continue
-        if (tmp / CSV_NAME).is_file():
+        # the manifest is written right after the CSV's header and before any row: a folder without it was
+        # killed in between and holds no row, nothing to keep (and OUT.interrupted is never without a manifest)
+        if (tmp / CSV_NAME).is_file() and (tmp / MANIFEST_NAME).is_file():
             dst = out.with_name(intr)
             if dst.is_dir() and not dst.is_symlink():
                 shutil.rmtree(dst)

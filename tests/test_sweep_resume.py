@@ -70,3 +70,20 @@ def test_sigterm_stops_cleanly_with_128_plus_n_and_resume_finishes(tmp_path, cap
     assert main([*ARGS, "--out", str(out), "--resume"]) == 0
     idx = [r.split(",")[0] for r in _rows(out / "sweep.csv")[1:]]
     assert idx == [str(i) for i in range(16)]
+
+
+def test_a_sweep_killed_before_its_manifest_leaves_no_interrupted_folder(tmp_path, capsys):
+    """SIGKILL between the CSV's header and the first manifest (found by benchmarks/bench_faults.py): the next
+    --overwrite run used to keep that folder as S.interrupted without sweep.manifest.json."""
+    out = tmp_path / "S"
+    short = ["sweep", "--scenario", "fig9", "--grid", "R_z=0,0.1", "--dt", "0.01", "--t-end", "0.1", "--threads", "1"]
+    assert main([*short, "--out", str(out)]) == 0
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()                                                           # a PID that no longer runs
+    killed = tmp_path / f".S.tmp-{dead.pid}"
+    killed.mkdir()
+    (killed / "sweep.csv").write_text((out / "sweep.csv").read_text().splitlines()[0] + "\n")
+    capsys.readouterr()
+    assert main([*short, "--out", str(out), "--overwrite"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["S"]
+    assert "was killed before it finished" not in capsys.readouterr().err
