@@ -206,7 +206,20 @@ def run_side_by_side(chains: list[tuple[Chain, int, int]], work: Path) -> list[s
     return errors
 
 
-__all__ += ["run_side_by_side"]
+__all__ += ["run_side_by_side", "check_side_by_side"]
+
+
+def check_side_by_side(chains: list[tuple[Chain, int, int]], work: Path, least: int) -> None:
+    """:func:`run_side_by_side`, then assert it: no chain raised, at least ``least`` trials in all, and no trial
+    found an orphaned or mixed output or a stray process (the outcomes are printed by chain)."""
+    errors = run_side_by_side(chains, work)
+    assert not errors, errors
+    total = sum(sum(ch.outcomes.values()) for ch, _, _ in chains)
+    for ch, _, _ in chains:
+        print(f"{ch.name}: clean run {ch.life_s:.1f} s, exit {ch.rc_clean}; {dict(ch.outcomes)}")
+    assert total >= least
+    failures = [f"{ch.name}: {f}" for ch, _, _ in chains for f in ch.failures]
+    assert not failures, "\n".join(failures)
 
 
 def remeasure(ch: Chain, work: Path) -> None:

@@ -18,11 +18,4 @@ CHAINS = [
 
 
 def test_random_signals_never_orphan_or_mix_a_result(tmp_path):
-    errors = fh.run_side_by_side(CHAINS, tmp_path)
-    assert not errors, errors
-    total = sum(sum(ch.outcomes.values()) for ch, _, _ in CHAINS)
-    for ch, _, _ in CHAINS:
-        print(f"{ch.name}: clean run {ch.life_s:.1f} s, exit {ch.rc_clean}; {dict(ch.outcomes)}")
-    assert total >= 30
-    failures = [f"{ch.name}: {f}" for ch, _, _ in CHAINS for f in ch.failures]
-    assert not failures, "\n".join(failures)
+    fh.check_side_by_side(CHAINS, tmp_path, least=30)
