@@ -134,12 +134,20 @@ def _keep_sigterm():
 #: Ray turns 127.0.0.1 into this machine's outward address so that other hosts could join); Ray reads it once,
 #: when ray is imported
 RAY_CLUSTER_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
-#: not empty once this module imported ray with that setting
+#: Ray's switch for the driver's C++ failure-signal handler (abseil's), read once, when ray is imported. On,
+#: the core worker started inside ``ray.init`` takes SIGTERM from Python: a SIGTERM in that window aborted the
+#: driver (exit -6, "*** SIGTERM received", 1 of 44 signalled Ray fault trials) instead of the sweep's exit
+#: 143 with the instance shut down. Set only while the driver imports ray: the workers, which import ray
+#: themselves, keep their crash handler.
+RAY_NO_FAILURE_HANDLER_ENV = "RAY_DISABLE_FAILURE_SIGNAL_HANDLER"
+#: not empty once this module imported ray with those settings
 _RAY_ON_LOOPBACK: list[bool] = []
 
 
 def _import_ray_on_loopback() -> None:
-    """Import ray with multi-host clusters off (:data:`RAY_CLUSTER_ENV` = 0 while it is imported).
+    """Import ray with multi-host clusters off (:data:`RAY_CLUSTER_ENV` = 0 while it is imported) and the
+    driver's C++ failure-signal handler off (:data:`RAY_NO_FAILURE_HANDLER_ENV`; a ray imported earlier by
+    someone else keeps its own, and ``_keep_sigterm`` then narrows the window it can abort in).
 
     Raises:
         UsageError: Ray is not installed, or this process imported it earlier without that setting
@@ -152,8 +160,9 @@ def _import_ray_on_loopback() -> None:
             raise UsageError(f"--engine ray: this process imported ray before diffbot_mj without {RAY_CLUSTER_ENV}=0, "
                              "so a local Ray instance would listen beyond 127.0.0.1; set it before importing ray")
         return
-    old = os.environ.get(RAY_CLUSTER_ENV)
+    saved = {k: os.environ.get(k) for k in (RAY_CLUSTER_ENV, RAY_NO_FAILURE_HANDLER_ENV)}
     os.environ[RAY_CLUSTER_ENV] = "0"
+    os.environ[RAY_NO_FAILURE_HANDLER_ENV] = "1"
     try:
         import ray  # noqa: F401
     except ImportError:
@@ -161,10 +170,11 @@ def _import_ray_on_loopback() -> None:
     else:
         _RAY_ON_LOOPBACK.append(True)
     finally:
-        if old is None:
-            os.environ.pop(RAY_CLUSTER_ENV, None)
-        else:
-            os.environ[RAY_CLUSTER_ENV] = old
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 #: what a Ray worker imports before the sweep's clock starts (the modules of the chunk function)
@@ -296,8 +306,8 @@ class RayEngine:
         try:
             warm = ray.remote(num_cpus=1)(_warm)
             self.worker_pids = set(ray.get([warm.remote(self._warm_modules) for _ in range(self.workers)]))
-            # Ray's core worker can put its own C-level SIGTERM handler in place after ray.init returned
-            # (abseil's failure handler: abort, exit -6, seen once in 8 fault trials at 6 s): set ours again
+            # where ray was imported before this module (its failure handler on), the core worker can put
+            # abseil's C-level SIGTERM handler in place after ray.init returned (abort, exit -6): set ours again
             with _keep_sigterm():
                 pass
         except BaseException:            # SIGTERM while warming up: still shut the instance down

@@ -222,3 +222,59 @@ def test_ray_imported_before_with_multi_host_clusters_on_is_refused_before_it_st
     assert r.returncode == 0, r.stderr
     assert "imported ray before diffbot_mj without RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0" in r.stdout, r.stdout
     assert list(tmp_path.iterdir()) == []
+
+
+_SIGTERM_IN_INIT = r"""
+import ctypes, os, signal, sys
+from diffbot_mj.cli import main
+from diffbot_mj.sweep_engines import RayEngine
+
+RayEngine(workers=1)                    # imports ray as the engine does, nothing started
+import ray
+
+class _Sigaction(ctypes.Structure):     # struct sigaction of glibc on Linux: the handler comes first
+    _fields_ = [("handler", ctypes.c_void_p), ("mask", ctypes.c_ulong * 16), ("flags", ctypes.c_int),
+                ("restorer", ctypes.c_void_p)]
+
+_libc = ctypes.CDLL(None, use_errno=True)
+
+def c_handler():
+    sa = _Sigaction()
+    assert _libc.sigaction(signal.SIGTERM, None, ctypes.byref(sa)) == 0
+    return sa.handler
+
+signal.signal(signal.SIGTERM, signal.default_int_handler)
+python_c_handler = c_handler()          # CPython's one C handler, whatever the Python-level one is
+_real_init = ray.init
+
+def init(*a, **k):
+    out = _real_init(*a, **k)
+    # the moment the core worker has started and ray.init has not yet returned to the engine
+    with open(sys.argv[1], "w") as fh:
+        fh.write(f"{c_handler() == python_c_handler} {os.environ['RAY_TMPDIR']}\n")
+    os.kill(os.getpid(), signal.SIGTERM)
+    return out
+
+ray.init = init
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+def test_sigterm_while_ray_init_returns_exits_143_with_the_instance_gone(tmp_path):
+    """A SIGTERM right after Ray's core worker started, inside ``ray.init``: the driver's C-level handler is
+    still CPython's (Ray's abseil failure handler is off in the driver), so the sweep exits 143 and shuts its
+    instance down. With that handler on (before the fix) the signal went through abseil's handler first
+    ("*** SIGTERM received"); in 1 of 44 signalled Ray fault trials it aborted the driver (exit -6). Here it
+    then chains to CPython's and still exits 143, so the handler and the message are what is checked. About
+    4 s of CPU (one local Ray instance)."""
+    probe = tmp_path / "probe.txt"
+    args = ["sweep", "--scenario", "fig9", "--grid", "R_z=0,0.1", "--dt", "0.01", "--t-end", "0.2", "--engine",
+            "ray", "--workers", "1", "--out", str(tmp_path / "S")]
+    r = subprocess.run([sys.executable, "-c", _SIGTERM_IN_INIT, str(probe), *args], capture_output=True,
+                       text=True, cwd=tmp_path, timeout=240)
+    same, temp_dir = probe.read_text().split()
+    assert same == "True", "Ray's core worker replaced the driver's C-level SIGTERM handler"
+    assert r.returncode == 128 + signal.SIGTERM, (r.returncode, r.stderr[-2000:])
+    assert "SIGTERM received" not in r.stderr
+    assert not Path(temp_dir).exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["probe.txt"]
