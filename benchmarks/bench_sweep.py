@@ -249,19 +249,56 @@ def map_run(engine, grid: dict, workdir: Path, share: bool = True) -> dict:
             "counts": oc.counts, "shared_references": share, **oc.throughput.as_dict()}
 
 
-def big_map(n: int, workdir: Path, every_s: float = 2.0) -> dict:
+def _tree(pid: int) -> list[int]:
+    """``pid`` and every process descending from it (from ``/proc``)."""
+    kids: dict[int, list[int]] = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as fh:
+                    ppid = int(fh.read().rpartition(")")[2].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            kids.setdefault(ppid, []).append(int(d))
+    out, todo = [], [pid]
+    while todo:
+        q = todo.pop()
+        out.append(q)
+        todo += kids.get(q, [])
+    return out
+
+
+def _tree_pss_mib(pid: int) -> float:
+    """The proportional set size of ``pid``'s whole process tree [MiB]: with the Ray engine the map's memory is
+    the driver's, the raylet's, the GCS's, the agents' and the workers' (each shared page counted once, split
+    between its sharers; the object store's shared memory included)."""
+    kib = 0
+    for q in _tree(pid):
+        try:
+            with open(f"/proc/{q}/smaps_rollup") as fh:
+                kib += next(int(ln.split()[1]) for ln in fh if ln.startswith("Pss:"))
+        except (OSError, StopIteration):
+            pass
+    return kib / 1024
+
+
+def big_map(n: int, workdir: Path, every_s: float = 2.0, engine: str = "threads") -> dict:
     """A ``diffbot sweep`` process of a full-length fig9 map of >= n points over mu x U_0 (:func:`map_grid`) on
-    this machine's cores: wall and CPU seconds (``os.wait4``), the throughput its manifest records, and its
-    resident memory sampled every ``every_s`` against the rows written so far (from ``/proc``)."""
+    this machine's cores (``engine`` "threads", or "ray": a local instance of as many workers): wall and CPU
+    seconds (``os.wait4``; with Ray the driver's alone), the throughput its manifest records, and its resident
+    memory sampled every ``every_s`` against the rows written so far (from ``/proc``; with Ray also the whole
+    process tree's proportional set size, the memory the map holds)."""
     g = map_grid("mu_U0", n)
-    out = workdir / f"BIG{n}"
+    out = workdir / f"BIG{n}-{engine}"
     args = [sys.executable, "-m", "diffbot_mj.cli", "sweep", "--scenario", "fig9", "--out", str(out)]
+    if engine == "ray":
+        args += ["--engine", "ray", "--workers", str(usable_cores())]
     for k, v in g.items():
         args += ["--grid", f"{k}=" + ",".join(repr(float(x)) for x in v)]
     load0 = os.getloadavg()[0]
     t = time.perf_counter()
     proc = subprocess.Popen(args, cwd=workdir, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    samples = []                       # (seconds, rows written, RSS MiB)
+    samples = []                       # (seconds, rows written, RSS MiB[, the tree's PSS MiB with Ray])
     csv_path = out / sw.CSV_NAME
     while True:
         pid, status, ru = os.wait4(proc.pid, os.WNOHANG)      # not proc.poll(): it would reap the child's rusage
@@ -271,7 +308,8 @@ def big_map(n: int, workdir: Path, every_s: float = 2.0) -> dict:
             with open(f"/proc/{proc.pid}/status") as fh:
                 rss = next(int(ln.split()[1]) / 1024 for ln in fh if ln.startswith("VmRSS:"))
             rows = max(0, sum(1 for _ in open(csv_path, "rb")) - 1) if csv_path.is_file() else 0
-            samples.append((time.perf_counter() - t, rows, rss))
+            samples.append((time.perf_counter() - t, rows, rss) +
+                           ((_tree_pss_mib(proc.pid),) if engine == "ray" else ()))
         except (OSError, StopIteration):
             pass
         time.sleep(every_s)
@@ -287,12 +325,17 @@ def big_map(n: int, workdir: Path, every_s: float = 2.0) -> dict:
     # the running peak of the resident memory against the rows done: its growth per point over the second half of
     # the points (the first chunks fill the reference cache and the allocator's arenas); RSS itself swings by tens
     # of MiB as batches come and go, its peak is what a bigger map must stay under
-    peak_half = max((m for _, r, m in samples if r <= points // 2), default=None)
-    peak_end = max((m for _, r, m in samples if r < points), default=None)
+    col = 3 if engine == "ray" else 2       # with Ray the tree's memory: the driver holds little of the map
+    peak_half = max((sm[col] for sm in samples if sm[1] <= points // 2), default=None)
+    peak_end = max((sm[col] for sm in samples if sm[1] < points), default=None)
     slope = ((peak_end - peak_half) / (points - points // 2)) if peak_half is not None and peak_end is not None \
         else None
-    return {"points": points, "wall_s": wall, "sweep_s": man["seconds"], "cpu_s": ru.ru_utime + ru.ru_stime,
-            "peak_rss_mib": ru.ru_maxrss / 1024, "peak_rss_mib_after_points": man["peak_rss_mib_after_points"],
+    tree_peak = max((sm[3] for sm in samples), default=None) if engine == "ray" else None
+    return {"points": points, "engine": engine, "wall_s": wall, "sweep_s": man["seconds"],
+            "cpu_s": ru.ru_utime + ru.ru_stime, "tree_peak_pss_mib": tree_peak,
+            # the memory a bigger map must stay under: the process's peak, with Ray its whole tree's sampled peak
+            "peak_rss_mib": tree_peak if engine == "ray" else ru.ru_maxrss / 1024,
+            "driver_peak_rss_mib": ru.ru_maxrss / 1024, "peak_rss_mib_after_points": man["peak_rss_mib_after_points"],
             "rss_mib_per_point_second_half": slope, "peak_rss_mib_half": peak_half,
             "peak_rss_mib_before_report": peak_end, "samples": samples, "loadavg_start": load0,
             "loadavg_end": os.getloadavg()[0], "throughput": man["throughput"], "counts": man["counts"]}
@@ -330,6 +373,8 @@ def main(argv=None) -> int:
     ap.add_argument("--map-points", type=int, default=32)
     ap.add_argument("--big-map", type=int, default=0, metavar="N",
                     help="section 6: a full-length N-point map (diffbot sweep), and a 100-point one for its memory")
+    ap.add_argument("--big-map-engine", choices=("threads", "ray"), default="threads",
+                    help="section 6 on this engine (ray: a local instance, the map's memory is its process tree's)")
     a = ap.parse_args(argv)
     res: dict = {"cores": usable_cores(), "loadavg_1min_start": os.getloadavg()[0]}
     targets: dict[str, bool] = {}
@@ -379,7 +424,7 @@ def main(argv=None) -> int:
                           f"CPU second " + (f"{m['cpu_ratio_to_floor']:.2f} x" if m["cpu_ratio_to_floor"] else "n/a")
                           + _split_text(m.get("time_split")))
         if a.big_map:
-            small, big = big_map(100, tmp), big_map(a.big_map, tmp)
+            small, big = big_map(100, tmp, engine=a.big_map_engine), big_map(a.big_map, tmp, engine=a.big_map_engine)
             res["big_map"] = {"small": small, "big": big}
             slope = big["rss_mib_per_point_second_half"]
             # extrapolated only where the running peak's growth per point over the second half is flat (< 10 KiB a
@@ -387,19 +432,29 @@ def main(argv=None) -> int:
             flat = slope is not None and slope < 10 / 1024
             rss10k = big["peak_rss_mib"] + (max(slope, 0.0) * (10_000 - big["points"]) if flat else math.nan)
             res["big_map"]["rss_10000_extrapolated_mib"] = rss10k if flat else None
-            targets[f"map_{big['points']}_points_le_300s"] = big["sweep_s"] <= 300.0
-            if flat:
+            if big["points"] <= 1000:
+                targets[f"map_{big['points']}_points_le_300s"] = big["sweep_s"] <= 300.0
+            if big["points"] >= 10_000:     # measured, not extrapolated
+                targets[f"rss_{big['points']}_full_length_le_2x_100"] = \
+                    big["peak_rss_mib"] <= 2.0 * small["peak_rss_mib"]
+            elif flat:
                 targets["rss_10000_full_length_le_2x_100"] = rss10k <= 2.0 * small["peak_rss_mib"]
             if not a.json:
                 for m in (small, big):
                     tp = m["throughput"]
                     print(f"big map: {m['points']} full-length fig9 points (mu x U_0, diffbot sweep, "
-                          f"{tp['workers']} threads): sweep {m['sweep_s']:.1f} s, process wall {m['wall_s']:.1f} s, "
+                          f"{tp['workers']} {'Ray workers' if m['engine'] == 'ray' else 'threads'}): sweep {m['sweep_s']:.1f} s, process wall {m['wall_s']:.1f} s, "
                           f"CPU {m['cpu_s']:.1f} s; {tp['ratio_to_floor']:.2f} x the floor "
                           f"({tp['floor_steps_per_s']:,.0f} steps/s per core, this run), per CPU second "
-                          f"{tp['cpu_ratio_to_floor']:.2f} x{_split_text(tp.get('time_split'))}; peak RSS "
-                          f"{m['peak_rss_mib']:.0f} MiB; load average {m['loadavg_start']:.1f} -> {m['loadavg_end']:.1f}")
+                          + (f"{tp['cpu_ratio_to_floor']:.2f} x" if tp.get("cpu_ratio_to_floor") else "n/a")
+                          + f"{_split_text(tp.get('time_split'))}; peak RSS "
+                          f"{m['peak_rss_mib']:.0f} MiB" + (f" (the process tree's PSS; the driver's RSS "
+                          f"{m['driver_peak_rss_mib']:.0f} MiB)" if m["engine"] == "ray" else "") + f"; load average {m['loadavg_start']:.1f} -> {m['loadavg_end']:.1f}")
                 sl = "n/a" if slope is None else f"{slope * 1024:.2f} KiB"
+                if big["points"] >= 10_000:
+                    print(f"big map memory, measured: {big['points']} points peaked at {big['peak_rss_mib']:.0f} MiB = "
+                          f"{big['peak_rss_mib'] / small['peak_rss_mib']:.2f} x the {small['points']}-point map's "
+                          f"{small['peak_rss_mib']:.0f} MiB")
                 print(f"big map memory: running peak RSS {big['peak_rss_mib_half']:.0f} MiB at half the points, "
                       f"{big['peak_rss_mib_before_report']:.0f} MiB before the report: {sl} a point over the second half; "
                       + (f"10,000 points extrapolated {rss10k:.0f} MiB = {rss10k / small['peak_rss_mib']:.2f} x the "

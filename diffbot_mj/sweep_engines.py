@@ -254,8 +254,13 @@ class RayEngine:
     #: chunks run in worker processes of their own
     in_process = False
     # Ray resolves "127.0.0.1" to the machine's outward IP unless told it is not part of a cluster of hosts
+    #: RAY_worker_niceness: Ray starts its workers at nice 15 unless told otherwise; beside any other work on
+    #: the machine (the driver's own, a second program) such a worker gets about 36/1024 of a core's share
+    #: (measured: 8 full-length fig9 points in 176 s, 0.04 x the floor, against 13.5 s on the threads engine
+    #: at load 6; the workers at 4 % CPU). A map's workers are its computation: they run at the driver's
+    #: priority, as the threads engine's do.
     _LOCAL_ENV = {"RAY_USAGE_STATS_ENABLED": "0", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
-                  "RAY_DISABLE_IMPORT_WARNING": "1"}
+                  "RAY_DISABLE_IMPORT_WARNING": "1", "RAY_worker_niceness": "0"}
 
     def __init__(self, address: str | None = None, workers: int | None = None, max_retries: int = 3,
                  window: int | None = None, warm_modules: Sequence[str] = WARM_MODULES):

@@ -42,6 +42,14 @@ def test_ray_rows_are_bit_identical_to_threads(ray_engine):
     assert ray_engine.temp_dir.startswith("/tmp/ray-") and len(ray_engine.temp_dir) <= len("/tmp/ray-") + 8
 
 
+def test_the_local_instance_s_workers_run_at_the_driver_s_priority(ray_engine):
+    """Ray starts its workers at nice 15 by default: beside any other work they got 4 % of a CPU and a map of 8
+    full-length points took 176 s (13.5 s on threads). The workers are the map's computation."""
+    assert ray_engine.worker_pids
+    for pid in ray_engine.worker_pids:
+        assert os.getpriority(os.PRIO_PROCESS, pid) == os.getpriority(os.PRIO_PROCESS, 0), pid
+
+
 # ---------------------------------------------------------------------------- sockets
 
 def _children() -> dict[int, list[int]]:
