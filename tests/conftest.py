@@ -87,6 +87,30 @@ def pytest_terminal_summary(terminalreporter):
     if counts:
         terminalreporter.write_line(f"hostile inputs by outcome: {', '.join(f'{k}: {v}' for k, v in sorted(counts.items()))}"
                                     f"; total {sum(counts.values())}")
+    _file_times(terminalreporter)
+
+
+#: how many of the costliest test files the run's summary names (:func:`_file_times`)
+FILES_SHOWN = 25
+
+
+def _file_times(terminalreporter) -> None:
+    """The test files by their summed time (setup, call and teardown of every test; with xdist each report
+    carries its duration to the controller), costliest first: what :data:`LONGEST_FIRST` is ordered by, and
+    where the suite's time goes."""
+    from collections import defaultdict
+
+    per_file: dict[str, float] = defaultdict(float)
+    for reps in terminalreporter.stats.values():
+        for rep in reps:
+            if isinstance(getattr(rep, "nodeid", None), str) and isinstance(getattr(rep, "duration", None), float):
+                per_file[rep.nodeid.split("::", 1)[0]] += rep.duration
+    if not per_file:
+        return
+    total = sum(per_file.values())
+    top = sorted(per_file.items(), key=lambda kv: -kv[1])[:FILES_SHOWN]
+    terminalreporter.write_line(f"test time by file (summed over tests, {total:.0f} s in all; the {len(top)} "
+                                f"costliest): " + ", ".join(f"{f.removeprefix('tests/')} {s:.0f} s" for f, s in top))
 #: The test files that cost the most, most first (summed test time of one parallel run, in s: run_all 212,
 #: fault_harness 186 before it was split in two files of about half each (259 s of CPU for the
 #: whole; fault_harness_batch, the sweep and run-all chains, 118 s), sweep_ray 142, install_wheel 118,
