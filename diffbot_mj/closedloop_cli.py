@@ -17,6 +17,8 @@ import numpy as np
 from analytic.conventions import POSE_SOURCES
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS
 
+from . import cli_common
+from .computable import probe_analytic
 from .errors import CheckFailed, UsageError
 
 
@@ -59,18 +61,18 @@ def controller_options(args) -> dict:
             "anti_windup": (args.controller or "lqr") == "lqr"}
 
 
-def _prepare(args, cli):
+def _prepare(args):
     sc = CLOSED_LOOP_SCENARIOS[args.scenario]
     from analytic.control import check_sample_period
     from analytic.scenarios import check_overrides
 
-    check_overrides(f"scenario {sc.name}", sc.fixed(), cli._explicit(args))
-    params = cli._resolve(args)
+    check_overrides(f"scenario {sc.name}", sc.fixed(), cli_common.explicit(args))
+    params = cli_common.resolve_params(args)
     p = sc.params(params)
-    cli._check_dt(args.dt, sc.t_end)
+    cli_common.check_dt(args.dt, sc.t_end)
     # the controller is designed on the paper model: a value it cannot compute with is named before the design
     model = "rigid" if getattr(args, "model", "paper") == "rigid" else "paper"
-    cli._check_computable(sc, params, cli._physics(args), cli.probe_analytic((model,), args.dt),
+    cli_common.check_changed_computable(sc, params, cli_common.physics_of(args), probe_analytic((model,), args.dt),
                           f"the analytic {model} model at --dt {args.dt:g}")
     try:
         check_sample_period(p.T_s, args.dt)
@@ -148,22 +150,22 @@ def _layout_hint() -> str:
     return f"open run.mcap in Foxglove with the layout {closed_loop_layout_path()}"
 
 
-def cmd_simulate(args, cli) -> int:
+def cmd_simulate(args) -> int:
     """``diffbot simulate --scenario <closed-loop> --model paper|rigid|mujoco``."""
     from .outdir import OutputDir, write_json
 
-    sc, params, p, opts = _prepare(args, cli)
+    sc, params, p, opts = _prepare(args)
     if args.model == "paper-dae":
         raise UsageError("--model paper-dae has no closed loop; use paper, rigid, mujoco or drake")
-    physics = cli._physics(args)
+    physics = cli_common.physics_of(args)
     if args.model not in ("mujoco", "drake") and args.physics is not None:
         raise UsageError("--physics applies to --model mujoco or drake only")
     if args.model == "drake":
-        cli._drake_options(args)          # the extra installed, no MuJoCo-only option
+        cli_common.drake_options(args)          # the extra installed, no MuJoCo-only option
     integrator = args.integrator or "rk4"
     if args.model == "mujoco":
-        cli._route_mujoco_warnings()
-        cli._preflight_mujoco(sc, params, args.dt, integrator, "plugin", physics)
+        cli_common.route_mujoco_warnings()
+        cli_common.preflight_mujoco(sc, params, args.dt, integrator, "plugin", physics)
     with OutputDir(args.out, overwrite=args.overwrite) as od:
         od.manifest.update(params=p.as_dict(), scenario=sc.name, model=args.model, dt=args.dt, controller=opts,
                            seeds={"note": "deterministic: no random numbers are drawn"})
@@ -225,16 +227,16 @@ def cmd_simulate(args, cli) -> int:
     return 0
 
 
-def cmd_compare(args, cli) -> int:
+def cmd_compare(args) -> int:
     """``diffbot compare --scenario <closed-loop>``: MuJoCo, rigid and paper closed loops, scored."""
     from .closedloop_compare import compare_closed_loop
     from .outdir import OutputDir, write_json
 
-    sc, params, p, opts = _prepare(args, cli)
-    cli.video_seconds(args)                  # a bad --video length fails before anything runs
-    physics = cli._physics(args)
+    sc, params, p, opts = _prepare(args)
+    cli_common.video_seconds(args)                  # a bad --video length fails before anything runs
+    physics = cli_common.physics_of(args)
     integrator = args.integrator or "rk4"
-    sims = cli._simulators(args.simulators)
+    sims = cli_common.simulators_of(args.simulators)
     if "drake" in sims:
         from .drake_sim import DrakeMissing, require_drake
 
@@ -242,8 +244,8 @@ def cmd_compare(args, cli) -> int:
             require_drake()
         except DrakeMissing as e:
             raise UsageError(f"--simulators {args.simulators}: {e}") from None
-    cli._route_mujoco_warnings()
-    cli._preflight_mujoco(sc, params, args.dt, integrator, "plugin", physics)
+    cli_common.route_mujoco_warnings()
+    cli_common.preflight_mujoco(sc, params, args.dt, integrator, "plugin", physics)
     with OutputDir(args.out, overwrite=args.overwrite) as od:
         od.manifest.update(params=p.as_dict(), target=sc.name, dt=args.dt, motor="plugin", integrator=integrator,
                            physics=physics, controller=opts, simulators=list(sims),
@@ -265,11 +267,11 @@ def cmd_compare(args, cli) -> int:
                                **({"drake": res.drake} if res.drake is not None else {})}, p, sc, res.failures,
                    res.logs["mujoco"], "mujoco")
         videos = []
-        seconds = cli.video_seconds(args)
+        seconds = cli_common.video_seconds(args)
         if seconds is not None:
             from . import render
 
-            with cli._stage("video (render and encode)"):
+            with cli_common.stage("video (render and encode)"):
                 job = render.closed_loop_job(sc.name, out, res.trajectory, res.logs["mujoco"], p, args.dt, integrator,
                                              title=render.video_title(sc.name, sc.figure, f"MuJoCo (--physics {physics})"),
                                              video_seconds=seconds, physics=physics)

@@ -172,10 +172,11 @@ class Progress:
     never silent for longer (the render wait included). A context manager (ends that clock).
     """
 
-    def __init__(self, total: int, stream=sys.stderr, heartbeat_s: float = 5.0):
+    def __init__(self, total: int, stream=None, heartbeat_s: float = 5.0):
         import threading
 
-        self.total, self.done, self.stream = total, 0, stream
+        # the stderr of the moment the job starts, not of run_all's import (a caller may have replaced it since)
+        self.total, self.done, self.stream = total, 0, sys.stderr if stream is None else stream
         self.t0 = time.perf_counter()
         self.tty = hasattr(stream, "isatty") and stream.isatty()
         self.doing = "starting"

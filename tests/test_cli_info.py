@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import json
+import sys
 import time
 
 import mujoco
@@ -104,6 +105,18 @@ def test_run_all_progress_is_never_silent_when_not_a_terminal():
     assert lines[-1].startswith("[2/3]") and lines[-1].endswith("second")
     t = [float(ln.split("]")[1].split("s")[0]) for ln in lines]
     assert t == sorted(t) and max(b - a for a, b in zip(t, t[1:])) < 0.5
+
+
+def test_run_all_progress_writes_to_the_stderr_of_the_moment_it_starts(monkeypatch):
+    """Not to the stderr of run_all's import: a caller (or a test's capture, since closed) may have replaced it
+    since; the job then failed at its first line ("I/O operation on closed file")."""
+    from diffbot_mj.run_all import Progress
+
+    s = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", s)
+    with Progress(2, heartbeat_s=60.0) as p:
+        p.step("first")
+    assert s.getvalue().startswith("[1/2]") and s.getvalue().rstrip().endswith("first")
 
 
 def test_reproduce_prints_by_default_and_writes_only_where_told(tmp_path, monkeypatch, capsys):

@@ -1,0 +1,393 @@
+"""What the ``diffbot`` commands share: their common options, the parameters they resolve, and the
+checks made before anything runs or is written (dt, memory, the simulators, the analytic models and the MuJoCo
+robot probed with the user's values). Every refusal is a :class:`~diffbot_mj.errors.UsageError` (exit 2)
+naming the option, its value and what is allowed."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import logging
+import math
+from pathlib import Path
+
+import analytic
+from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, INTEGRATORS, MOTORS, PHYSICS
+from analytic.params import Params, check_ignored, explicit_overrides, resolve
+from analytic.scenarios import CLOSED_LOOP_SCENARIOS
+
+from .budget import BASE_BYTES, add_limit_args, check_memory
+from .computable import probe_analytic, probe_mujoco
+from .errors import CheckFailed, UsageError
+from .outdir import write_atomic
+
+__all__ = ["CONVERGE_RUNS", "BYTES_PER_SAMPLE", "params_args", "out_args", "run_args", "live_args", "start_live",
+           "csv_hz_arg", "explicit", "check_open_loop_use", "physics_of", "resolve_params", "check_dt",
+           "check_run_memory", "drake_options", "mujoco_options", "preflight_numbers", "case_scenario_of",
+           "inputs_of", "check_changed_computable", "preflight_mujoco", "finite_check", "route_mujoco_warnings",
+           "fmt_state", "stage", "debug_checks", "layout_hint", "simulators_of", "VIDEO_LENGTH", "video_seconds"]
+
+log = logging.getLogger("diffbot_mj")
+
+
+#: MuJoCo runs per step of the run itself: compare and --converge rerun the convergence variants (dt/2
+#: counts twice, the halved contact time constant and the other cone once each) after the run
+CONVERGE_RUNS = 1 + 2 + 1 + 1
+
+#: measured peak memory per recorded sample [bytes] (fig9, dt 1e-3 vs 1e-4, /usr/bin/time):
+#: compare (MuJoCo row + both analytic references + CSV) 1.05 kB; an analytic simulate 0.7 kB
+BYTES_PER_SAMPLE = {"mujoco": 1100, "analytic": 800}
+_CSV_BYTES_PER_SAMPLE = 18 * 24
+
+
+# ---------------------------------------------------------------------------- shared options
+
+
+def params_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--params", metavar="FILE.toml",
+                   help="parameter overrides from a TOML file (top-level name = value, or one [params] table)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
+                   help="override one parameter (SI units), repeatable; see 'diffbot params'")
+
+
+def out_args(p: argparse.ArgumentParser, required: bool = True) -> None:
+    p.add_argument("--out", required=required, metavar="DIR",
+                   help="output directory, written as a whole when the run ends")
+    p.add_argument("--overwrite", action="store_true", help="replace an --out that holds earlier results")
+
+
+def run_args(p: argparse.ArgumentParser, mujoco_only_note: str = "") -> None:
+    p.add_argument("--dt", type=float, default=DEFAULT_DT,
+                   help=f"output step (and MuJoCo timestep) [s] (default {DEFAULT_DT:g})")
+    p.add_argument("--motor", default=None, choices=MOTORS,
+                   help=f"MuJoCo motor model (default {DEFAULT_MOTOR}){mujoco_only_note}")
+    p.add_argument("--integrator", default=None, choices=INTEGRATORS,
+                   help=f"MuJoCo integrator (default {DEFAULT_INTEGRATOR}){mujoco_only_note}")
+    p.add_argument("--physics", default=None, choices=PHYSICS,
+                   help="MuJoCo world: paper (the paper's assumptions forced: mu 20, outrigger caster, rotors "
+                        "without reaction; broken assumptions fail the run) or real (rotor bodies, mu 1, the stated "
+                        f"contact law of the parameters k_wheel ... mu_caster; slip, lift-off, tipping are findings) (default paper){mujoco_only_note}")
+    p.add_argument("--no-log", action="store_true", help="do not write DIR/run.mcap")
+    add_limit_args(p)
+
+
+def live_args(p: argparse.ArgumentParser) -> None:
+    from .live import DEFAULT_HOST, DEFAULT_PORT      # no foxglove import: only LiveSink needs it
+
+    p.add_argument("--live", nargs="?", type=int, const=DEFAULT_PORT, default=None, metavar="PORT",
+                   help=f"also stream the run to Foxglove (Open connection, Foxglove WebSocket) on this port "
+                        f"(default: off; --live alone: {DEFAULT_PORT}; 0: any free port)")
+    p.add_argument("--live-host", default=None, metavar="ADDR",
+                   help=f"--live: the address to listen on (default {DEFAULT_HOST}, this machine only; "
+                        "0.0.0.0 lets any host that reaches this one watch the run)")
+    p.add_argument("--speed", type=float, default=None, metavar="X",
+                   help="--live: simulated time at X times real time, finite > 0 (default 1)")
+    p.add_argument("--live-wait", nargs="?", type=float, const=math.inf, default=None, metavar="SECONDS",
+                   help="--live: before the first sample, wait until a client subscribes (at most SECONDS > 0; "
+                        "--live-wait alone: as long as it takes; Ctrl-C ends the wait and the run)")
+
+
+def start_live(args) -> tuple[contextlib.AbstractContextManager, tuple]:
+    """(context that stops the live stream, the run log's sinks); the server listens from here on."""
+    if args.live_host is not None and not args.live_host.strip():
+        raise UsageError("--live-host is empty: give an address to listen on, e.g. 127.0.0.1 (the default), "
+                         "or drop the option")
+    given = [o for o, v in (("--live-host", args.live_host), ("--speed", args.speed),
+                            ("--live-wait", args.live_wait)) if v is not None]
+    if args.live is None:
+        if given:
+            raise UsageError(f"{' and '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to --live only "
+                             "(add --live [PORT], or drop the option)")
+        return contextlib.nullcontext(), ()
+    from .live import DEFAULT_HOST, LiveSink, check_port, check_speed, check_wait
+
+    speed = check_speed(1.0 if args.speed is None else args.speed)
+    check_port(args.live)
+    wait = check_wait(args.live_wait)
+    if args.no_log:
+        raise UsageError("--live streams the run's log: it cannot go with --no-log (drop one of them)")
+    sink = LiveSink(args.live, host=args.live_host or DEFAULT_HOST, speed=speed, wait_s=wait)
+    print(f"live: {sink.url} (Foxglove: Open connection, Foxglove WebSocket; {speed:g} times real time)",
+          flush=True)
+    return sink, (sink,)
+
+
+def csv_hz_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--csv-hz", type=float, default=None, metavar="HZ",
+                   help="rows per simulated second of the CSVs: the sample rate 1/dt divided by a whole number "
+                        "(--csv-hz 1000 at dt 1 ms: every sample); default: the MCAP plot rate, and for a "
+                        "steady-state case dense during its transient, sparse once settled")
+
+
+def explicit(args) -> dict[str, float]:
+    return explicit_overrides(args.params, args.sets)
+
+
+_T_S_WHY = f"the controller's sample period, used by the closed-loop scenarios only ({', '.join(sorted(CLOSED_LOOP_SCENARIOS))})"
+
+
+def check_open_loop_use(explicit, world: str) -> None:
+    """An open-loop run ignores T_s (exit 2). (The contact law's parameters are all real-only: a run without the
+    law is one without the robot of real parts, and ``check_used`` refuses them there first.)"""
+    check_ignored(explicit, ("T_s",), world, _T_S_WHY)
+
+
+def physics_of(args) -> str:
+    return getattr(args, "physics", None) or "paper"
+
+
+def resolve_params(args) -> Params:
+    """The parameters: the physics variant's preset, then --params, then --set."""
+    from analytic.limits import base_params
+
+    return resolve(args.params, args.sets, base=base_params(physics_of(args)))
+
+
+def check_dt(dt: float, t_end: float, option: str = "--dt") -> int:
+    """The number of steps of a run of ``t_end`` at ``dt`` (exit 2 for a dt that does not fit)."""
+    if not (isinstance(dt, float) and math.isfinite(dt) and dt > 0):
+        raise UsageError(f"{option} = {dt!r}: must be a finite number of seconds > 0 (e.g. {option} 0.001)")
+    if dt > t_end:
+        raise UsageError(f"{option} = {dt!r} s is longer than the run (t_end = {t_end:g} s); allowed: 0 < {option} "
+                         f"<= {t_end:g}")
+    n = round(t_end / dt)
+    if abs(n * dt - t_end) > 1e-9 * max(dt, t_end):
+        lo, hi = t_end / math.ceil(t_end / dt), t_end / max(1, math.floor(t_end / dt))
+        raise UsageError(f"{option} = {dt!r} s: the run's {t_end:g} s is not a whole number of steps; "
+                         f"nearest valid values: {lo:.6g} s or {hi:.6g} s")
+    return int(n)
+
+
+def check_run_memory(n_samples: int, kind: str, max_gb: float, what: str) -> None:
+    """A run's memory: its recorded samples (and the references beside them) over the interpreter's own."""
+    check_memory(BASE_BYTES + n_samples * BYTES_PER_SAMPLE[kind], max_gb, what,
+                 f"{n_samples} samples x {BYTES_PER_SAMPLE[kind] / 1e3:.1f} kB, plus {BASE_BYTES / 1e9:.1f} GB; "
+                 f"CSV about {n_samples * _CSV_BYTES_PER_SAMPLE / 1e9:.2f} GB", "use a larger --dt")
+
+
+def drake_options(args) -> None:
+    """``--model drake``: the extra is installed (else exit 2 with the install command); no MuJoCo-only option."""
+    given = [o for o, v in (("--motor", args.motor), ("--integrator", args.integrator)) if v is not None]
+    if given:
+        raise UsageError(f"{' and '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to --model mujoco only; "
+                         "--model drake runs the paper's motors as its own Drake system and steps with SAP "
+                         "(drop the option)")
+    from diffbot_mj.drake_sim import DrakeMissing, require_drake
+
+    try:
+        require_drake()
+    except DrakeMissing as e:
+        raise UsageError(f"--model drake: {e}") from None
+
+
+def mujoco_options(args, model: str) -> tuple[str, str]:
+    """(motor, integrator); refused when given for a model they do not apply to."""
+    if model == "drake":
+        drake_options(args)
+        return DEFAULT_MOTOR, DEFAULT_INTEGRATOR
+    if model != "mujoco":
+        given = [o for o, v in (("--motor", args.motor), ("--integrator", args.integrator),
+                                ("--physics", getattr(args, "physics", None))) if v is not None]
+        if given:
+            raise UsageError(f"{' and '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to --model mujoco only; --model {model} is analytic "
+                             "(drop the option, or use --model mujoco)")
+    return args.motor or DEFAULT_MOTOR, args.integrator or DEFAULT_INTEGRATOR
+
+
+def preflight_numbers(args, sc, params: Params) -> None:
+    """The parameters checked against the range of a double before anything runs: the analytic steady
+    state at full duty and the motor's electrical time constant must be finite numbers (exit 2 naming the
+    parameters the user set), else the run would end in an overflow blamed on something else."""
+    p = sc.params(params)
+    given = explicit(args)
+    named = ", ".join(f"{k} = {v!r}" for k, v in given.items()) or "the defaults"
+    tau = p.L / (p.R + 2 * p.R_z)
+    if not (math.isfinite(p.R + 2 * p.R_z) and tau > 0 and math.isfinite(tau)):
+        raise UsageError(f"R = {p.R!r}, R_z = {p.R_z!r}, L = {p.L!r}: the motor's electrical time constant "
+                         f"L / (R + 2 R_z) = {tau!r} s is not a positive finite number; the parameters set "
+                         f"({named}) leave the range of numbers (see 'diffbot params')")
+    try:
+        ss = analytic.steady_state(p, 1.0, 1.0)
+    except Exception as e:  # noqa: BLE001 - the model cannot even be solved: the parameters are the cause
+        raise UsageError(f"the analytic model's steady state at full duty cannot be computed with {named}: {e}") \
+            from None
+    bad = {k: v for k, v in ss.items() if not math.isfinite(v)}
+    if bad:
+        raise UsageError(f"with {named} the analytic model's steady state at full duty is not finite ("
+                         + ", ".join(f"{k} = {v!r}" for k, v in bad.items()) + "): the parameters leave the range "
+                         "of numbers a run can hold (see 'diffbot params' for the defaults)")
+    model = "rigid" if getattr(args, "model", "paper") == "rigid" else "paper"
+    check_changed_computable(sc, params, physics_of(args), probe_analytic((model,), args.dt, inputs_of(sc)),
+                      f"the analytic {model} model at --dt {args.dt:g}")
+
+
+def case_scenario_of(case, params: Params, physics: str, dt: float):
+    """A steady-state case's run (its length from the model's slowest time constant); parameters whose time
+    constants cannot be computed are probed, and named (exit 2)."""
+    from diffbot_mj.comparison import case_scenario
+
+    try:
+        return case_scenario(case, params)
+    except (ArithmeticError, ValueError):
+        from analytic.inputs import Constant
+        from analytic.scenarios import Scenario
+
+        sc = Scenario(f"case{case.name}", Constant(case.u_L), Constant(case.u_P), 1.0, l_L=case.l_L, l_P=case.l_P)
+        check_changed_computable(sc, params, physics, probe_analytic(("paper",), dt, inputs_of(sc)),
+                          f"case {case.name}: the analytic paper model at --dt {dt:g}")
+
+        def settles(p: Params) -> str | None:
+            try:
+                t = case_scenario(case, p).t_end
+            except (ArithmeticError, ValueError) as e:
+                return f"its run's length (until the slowest mode settles) cannot be computed ({type(e).__name__}: {e})"
+            return None if math.isfinite(t) else f"its run's length is {t!r} s"
+
+        check_changed_computable(sc, params, physics, settles, f"case {case.name}")
+        raise
+
+
+def inputs_of(sc) -> tuple | None:
+    """An open-loop experiment's inputs (u_L, u_P); None for a closed loop's (its controller sets them)."""
+    return (sc.u_L, sc.u_P) if hasattr(sc, "u_L") else None
+
+
+def check_changed_computable(sc, params: Params, physics: str, probe, what: str) -> None:
+    """The parameters the user changed from the preset, probed where they run (diffbot_mj.computable)."""
+    from analytic.limits import base_params
+
+    from .computable import check_computable
+
+    base = base_params(physics)
+    changed = [f for f in Params.__dataclass_fields__ if getattr(params, f) != getattr(base, f)]
+    check_computable(sc.params(params), sc.params(base), changed, probe, what)
+
+
+def preflight_mujoco(sc, params: Params, dt: float, integrator: str, motor: str, physics: str = "paper") -> None:
+    """Compile the robot once before anything is written: a configuration MuJoCo or the
+    plugin refuses (e.g. an inductance whose current loop is unstable at this dt) is bad
+    input (exit 2), not a failed run."""
+    import mujoco
+
+    from diffbot_mj import build_model
+
+    settings = f"--dt {dt:g}, --integrator {integrator}, --motor {motor}, --physics {physics}"
+    import warnings
+
+    if physics == "real":
+        from .contact_law import law_range_violations
+
+        outside = law_range_violations(sc.params(params))
+        if outside:
+            raise UsageError(f"the robot of real parts ({settings}): " + "; ".join(outside))
+
+    with warnings.catch_warnings(record=True) as compiler_said:
+        warnings.simplefilter("always")
+        try:
+            build_model(sc.params(params), dt=dt, integrator=integrator, motor=motor, physics=physics)
+        except (ValueError, mujoco.FatalError) as e:
+            msg = str(e).replace("Error: engine error: ", "")
+        else:
+            msg = None
+    # a value the user set that the robot cannot be computed with is named, with the range that computes
+    check_changed_computable(sc, params, physics, probe_mujoco(dt, integrator, motor, physics, inputs_of(sc)),
+                      f"the MuJoCo robot ({settings})")
+    for w in compiler_said:
+        log.warning("MuJoCo's compiler: %s", w.message)
+    if msg is not None:
+        raise UsageError(f"the MuJoCo robot cannot be built for these settings ({settings}): {msg}") from None
+
+
+def finite_check(tr, columns, what: str) -> None:
+    """A named failure (exit 1) for non-finite values in the model's signals."""
+    import numpy as np
+
+    for c in columns:
+        bad = ~np.isfinite(tr[c])
+        if np.any(bad):
+            k = int(np.argmax(bad))
+            raise CheckFailed(f"{what}: {c} is not finite from t = {tr.t[k]:g} s on "
+                              f"({int(bad.sum())} of {bad.size} samples); the result cannot be used")
+
+
+def route_mujoco_warnings() -> None:
+    """MuJoCo's warnings to stderr (the diffbot_mj logger) for the whole command, not to MUJOCO_LOG.TXT.
+
+    Each run does the same for itself (``diffbot_mj.runner.mujoco_warnings``); this
+    covers what the command compiles and steps outside a run (the preflight build).
+    """
+    import mujoco
+
+    from diffbot_mj.runner import log_mujoco_warning
+
+    mujoco.set_mju_user_warning(log_mujoco_warning)
+
+
+def fmt_state(ss: dict[str, float]) -> str:
+    from analytic.trajectory import UNITS
+
+    return "\n".join(f"  {k:8s} {v: .7g} {UNITS.get(k, '')}" for k, v in ss.items())
+
+
+@contextlib.contextmanager
+def stage(what: str):
+    """A stage of a command: with -v, its start and its wall time on stderr."""
+    import time
+
+    t0 = time.perf_counter()
+    log.debug("stage: %s ...", what)
+    yield
+    log.debug("stage: %s: %.2f s", what, time.perf_counter() - t0)
+
+
+def debug_checks(entries) -> None:
+    """With -v, every check with its value and tolerance, the findings and the verdict (as on /log)."""
+    for e in entries:
+        log.debug("%s%s", e.message, "" if e.t_s is None or e.name == "events" else f" [t = {e.t_s:.6g} s]")
+
+
+def layout_hint(mcap: Path, final: Path) -> str:
+    """Write the log's own layout beside it (built from its channels) and say how to open both."""
+    from diffbot_mj.mcaplog.layout import write_layout_for_log
+
+    lay = write_layout_for_log(mcap, writer=write_atomic)
+    return f"open it in Foxglove with its layout {final / lay.name}"
+
+
+def simulators_of(text: str) -> tuple[str, ...]:
+    """``--simulators``: a comma list of mujoco (always, first) and drake."""
+    from diffbot_mj.verdicts import SIMULATORS
+
+    names = [t.strip() for t in str(text).split(",")]
+    bad = [n for n in names if n not in SIMULATORS]
+    if bad or not names:
+        raise UsageError(f"--simulators {text!r}: unknown simulator(s) {bad}; allowed: a comma list of "
+                         f"{', '.join(SIMULATORS)} (e.g. mujoco,drake)")
+    if len(set(names)) != len(names):
+        raise UsageError(f"--simulators {text!r}: a simulator is named twice; allowed: mujoco or mujoco,drake")
+    if "mujoco" not in names:
+        raise UsageError(f"--simulators {text!r}: compare always runs MuJoCo; allowed: mujoco or mujoco,drake")
+    return tuple(names)
+
+
+VIDEO_LENGTH = (1.0, 60.0)
+
+
+def video_seconds(args) -> tuple[float, float] | None:
+    """``--video [SECONDS]`` as the (min, max) video length [s] of render.video; None without ``--video``
+    (exit 2 for a length that is not a number in :data:`VIDEO_LENGTH`)."""
+    v = getattr(args, "video", None)
+    if v is None:
+        return None
+    from diffbot_mj import render
+
+    if v == "auto":
+        return render.VIDEO_SECONDS
+    try:
+        x = float(v)
+    except ValueError:
+        x = math.nan
+    if not VIDEO_LENGTH[0] <= x <= VIDEO_LENGTH[1]:
+        raise UsageError(f"--video {v!r}: the video's length in seconds; allowed {VIDEO_LENGTH[0]:g} <= SECONDS <= "
+                         f"{VIDEO_LENGTH[1]:g} (or no value: the run's length clamped to 10-20 s)")
+    return (x, x)
