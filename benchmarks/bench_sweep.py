@@ -293,6 +293,9 @@ def big_map(n: int, workdir: Path, every_s: float = 2.0, engine: str = "threads"
     args = [sys.executable, "-m", "diffbot_mj.cli", "sweep", "--scenario", "fig9", "--out", str(out)]
     if engine == "ray":
         args += ["--engine", "ray", "--workers", str(usable_cores())]
+    # a 10,000-point map is some 2e8 steps, over the command's default --max-steps (4.5e7: the guard against
+    # a mistyped grid); this one is meant
+    args += ["--max-steps", f"{max(4.5e7, 1.5 * n * 20_000):.3g}"]
     for k, v in g.items():
         args += ["--grid", f"{k}=" + ",".join(repr(float(x)) for x in v)]
     load0 = os.getloadavg()[0]
