@@ -263,6 +263,32 @@ def test_every_sample_when_plot_hz_is_none(tmp_path, demo):
     np.testing.assert_array_equal(run.numeric["/paper/state.current_A"]["i_P"], short["paper"]["i_P"].astype(np.float32))
 
 
+@pytest.mark.parametrize("stride", [2, 3])
+def test_at_a_dt_that_does_not_divide_the_plot_period_the_messages_are_evenly_spaced(tmp_path, demo, stride):
+    """dt = 2 ms (and 3 ms) against the 5 ms plot period: every plot and /tf message a whole number of samples
+    after the one before (2 ms: the plot channel 6 and 4 ms apart in turn before, so that identify refused the
+    log as not uniform), the rate the file records the one it has."""
+    trajs, p = demo
+    dt = float(np.diff(trajs["paper"].t[:2])[0]) * stride
+    coarse = {k: Trajectory(v.data[::stride], v.columns) for k, v in trajs.items()}
+    path = write_run(tmp_path / "c.mcap", coarse, p, {"scenario": "fig10", "dt": dt})
+    run = read_run(path)
+    want = {"plot": math.floor(1 / (Rates().plot_hz * dt) + 1e-9), "tf": math.floor(1 / (Rates().tf_hz * dt) + 1e-9)}
+    t = run.numeric["/paper/state.current_A"]["t"]
+    assert np.allclose(np.diff(t), max(1, want["plot"]) * dt, rtol=0, atol=1e-9), np.unique(np.round(np.diff(t), 6))
+    with open(path, "rb") as fh:
+        tf_t = np.array([m.log_time for _, ch, m in make_reader(fh).iter_messages(topics=[TF_TOPIC])]) * 1e-9
+    gaps = np.unique(np.round(np.diff(np.unique(tf_t)[:-1]), 9))     # the last sample has /tf whenever it falls
+    assert np.allclose(gaps, want["tf"] * dt, rtol=0, atol=1e-9), gaps
+    rates = {m.name: m.metadata for m in _metadata(path)}["diffbot.run"]
+    assert float(rates["rates.plot_hz"]) == pytest.approx(1 / (max(1, want["plot"]) * dt), rel=1e-12)
+
+
+def _metadata(path):
+    with open(path, "rb") as fh:
+        return list(make_reader(fh).iter_metadata())
+
+
 def test_analytic_only_run_has_no_error_channels(tmp_path, demo):
     trajs, p = demo
     short = {k: Trajectory(v.data[:20], v.columns) for k, v in trajs.items() if k != "mujoco"}

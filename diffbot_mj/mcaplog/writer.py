@@ -26,7 +26,7 @@ import math
 import operator
 import signal
 import threading
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -43,7 +43,8 @@ from ..errors import Interrupted, critical_enter, critical_leave
 from .mcapfile import RowPacker, RunWriter
 
 
-__all__ = ["PROFILE", "FORMAT_VERSION", "Rates", "collect_versions", "RunLogger", "FINISHED_CHUNK_SIZE",
+__all__ = ["PROFILE", "FORMAT_VERSION", "Rates", "on_sample_grid", "collect_versions", "RunLogger",
+           "FINISHED_CHUNK_SIZE",
            "FINISHED_CHUNK_SPAN_S", "write_run"]
 
 
@@ -84,6 +85,25 @@ def _period_ns(hz: float | None) -> int | None:
     if not hz > 0:
         raise ValueError(f"rate {hz!r} Hz: must be > 0 (or None for every sample)")
     return max(1, int(round(1e9 / hz)))
+
+
+def on_sample_grid(rates: Rates, dt: float | None) -> Rates:
+    """``rates`` with the plot and /tf rates on the run's sample grid: each period a whole number of samples
+    (the most samples within the period, at least one: the rule of the CSV's default stride), so that the
+    messages of a channel are evenly spaced. At dt = 2 ms a 5 ms plot period picked samples 6 and 4 ms apart
+    in turn, and a log read back (``diffbot identify``) was not uniform. Unchanged without ``dt``, or where a
+    period is already a whole number of samples (200 Hz and 50 Hz at dt = 1 ms)."""
+    if dt is None or not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        return rates
+
+    def snap(hz: float | None) -> float | None:
+        if hz is None:
+            return None
+        k = max(1, int(math.floor(1.0 / (hz * dt) + 1e-9)))
+        on_grid = 1.0 / (k * dt)
+        return hz if abs(on_grid - hz) <= 1e-9 * hz else on_grid
+
+    return replace(rates, plot_hz=snap(rates.plot_hz), tf_hz=snap(rates.tf_hz))
 
 
 def _ticks(t_ns: np.ndarray, period: int | None, last_tick: int) -> tuple[np.ndarray, int]:
@@ -163,7 +183,7 @@ class RunLogger:
         self.path = Path(path)
         self.params = params
         self.reference = reference
-        self.rates = rates
+        self.rates = rates = on_sample_grid(rates, dt)
         self.single_precision = bool(single_precision)
         self.units = dict(UNITS)
         self.units.update(records.EXTRA_UNITS)
@@ -182,6 +202,9 @@ class RunLogger:
         self._p_tf = _period_ns(rates.tf_hz)
         self._p_trace = _period_ns(rates.trace_hz)
         self._p_full = max(1, int(round(rates.trace_full_period_s * 1e9)))
+        # ticks counted from half a sample on: a sample a nanosecond early (simulated time summed step by step)
+        # stays in its period
+        self._half_ns = 0 if dt is None or not dt > 0 else int(round(dt * 1e9 / 2))
         self._tick = {"plot": -1, "tf": -1, "trace": -1}
         self._next_full = 0
         self._last_tf_ns: int | None = None
@@ -525,9 +548,10 @@ class RunLogger:
             raise ValueError("simulated time went backwards: log times must not decrease")
         if t_ns[0] < 0:
             raise ValueError(f"t = {t[0]!r} s < 0: log time is simulated time from t = 0")
-        plot_sel, self._tick["plot"] = _ticks(t_ns, self._p_plot, self._tick["plot"])
-        tf_sel, self._tick["tf"] = _ticks(t_ns, self._p_tf, self._tick["tf"])
-        tr_sel, self._tick["trace"] = _ticks(t_ns, self._p_trace, self._tick["trace"])
+        t_tick = t_ns + self._half_ns
+        plot_sel, self._tick["plot"] = _ticks(t_tick, self._p_plot, self._tick["plot"])
+        tf_sel, self._tick["tf"] = _ticks(t_tick, self._p_tf, self._tick["tf"])
+        tr_sel, self._tick["trace"] = _ticks(t_tick, self._p_trace, self._tick["trace"])
         if self._n_samples == 0:
             tf_sel[0] = tr_sel[0] = True
             self._write_static(int(t_ns[0]))
