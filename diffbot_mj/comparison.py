@@ -236,6 +236,16 @@ def _finite_check(runs: dict, n: int, physics: str) -> Check:
                  None if bad == 0 else "non_finite")
 
 
+def _finite_steady_check(steady: dict, physics: str) -> Check:
+    """"analytic references finite" for a case: every value of both models' steady states (a case's references)."""
+    name = "analytic references finite"
+    bad = [f"{m}.{k}" for m, ss in steady.items() for k, v in ss.items() if not math.isfinite(v)]
+    return Check(name, not bad, float(len(bad)), 0.0, "values", None, severity_for(name, physics),
+                 f"{name}: " + ("every steady-state value of both models finite" if not bad else
+                                f"{len(bad)} steady-state value(s) not finite: {', '.join(bad)}"),
+                 None if not bad else "non_finite")
+
+
 def _resolve(target):
     if isinstance(target, Case):
         return "case", target
@@ -393,6 +403,7 @@ def judge_experiment(target, tr, params: Params = PAPER, *, dt: float = DEFAULT_
         t1 = time.perf_counter()
         steady = {mod: analytic.steady_state(p, c.u_L, c.u_P, model=mod) for mod in MODELS}
         timings["references"] = time.perf_counter() - t1
+        checks.append(_finite_steady_check(steady, physics))
         for mod in MODELS:
             ss = steady[mod]
             sc_i = max(abs(ss["i_L"]), abs(ss["i_P"]))
@@ -400,7 +411,7 @@ def judge_experiment(target, tr, params: Params = PAPER, *, dt: float = DEFAULT_
             scales = {"i_L": sc_i, "i_P": sc_i, "omega_L": sc_w, "omega_P": sc_w,
                       "v_B": max(abs(ss["v_B"]), p.r_G * sc_w * max(p.l_L, p.l_P) / p.track),
                       "omega_B": max(abs(ss["omega_B"]), p.r_G * sc_w / p.track)}
-            metrics["models"][mod] = {"steady_state": ss, "rel_error": {
+            metrics["models"][mod] = {"steady_state": {k: _f(v) for k, v in ss.items()}, "rel_error": {
                 s: _f(abs(last[s] - ss[s]) / scales[s]) for s in SIGNALS}}
         # a run that stops before its settle time (run-all's fast mode: ~2 time constants) is not settled:
         # its final sample is shown beside the steady state, not judged against it
@@ -414,10 +425,8 @@ def judge_experiment(target, tr, params: Params = PAPER, *, dt: float = DEFAULT_
                                 f"steady state vs rigid model: {s} relative error {v} "
                                 f"{'<=' if ok else '>'} {tol['steady_rel']:.3g}{why}"))
         for s in SIGNALS:
-            rows.append([s, f"{last[s]:.6g}", f"{metrics['models']['rigid']['steady_state'][s]:.6g}",
-                         f"{metrics['models']['paper']['steady_state'][s]:.6g}",
-                         f"{metrics['models']['rigid']['rel_error'][s]:.2e}",
-                         f"{metrics['models']['paper']['rel_error'][s]:.2e}"])
+            rows.append([s, f"{last[s]:.6g}", f"{steady['rigid'][s]:.6g}", f"{steady['paper'][s]:.6g}",
+                         _e(metrics['models']['rigid']['rel_error'][s]), _e(metrics['models']['paper']['rel_error'][s])])
         header = ["signal", "MuJoCo final", "rigid ss", "paper ss", "rel err rigid", "rel err paper"]
     failures = failures_of(checks)
     status, reason = status_of(checks)
@@ -435,6 +444,10 @@ def judge_experiment(target, tr, params: Params = PAPER, *, dt: float = DEFAULT_
 def _f(x):
     x = float(x)
     return x if math.isfinite(x) else None
+
+
+def _e(x):
+    return "nan" if x is None else f"{x:.2e}"
 
 
 def _mm(x):

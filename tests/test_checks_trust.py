@@ -90,6 +90,24 @@ def test_non_finite_references_are_non_finite():
     json.dumps(res.metrics["checks"], allow_nan=False)       # a check's value is None where not finite
 
 
+def test_a_case_whose_steady_state_is_not_finite_is_non_finite(monkeypatch):
+    """A case's references are both models' steady states: one that is not finite is named (its values), the
+    run's status non_finite, the table and metrics still written (strict JSON)."""
+    real = analytic.steady_state
+
+    def broken(p, u_L, u_P, model="paper"):
+        ss = dict(real(p, u_L, u_P, model=model))
+        if model == "paper":
+            ss["omega_B"] = math.inf
+        return ss
+    monkeypatch.setattr(analytic, "steady_state", broken)
+    res = compare("A", PAPER, t_end=0.05)
+    c = {c.name: c for c in res.checks}["analytic references finite"]
+    assert not c.passed and c.cause == "non_finite" and c.value == 1 and "paper.omega_B" in c.message
+    assert res.status == "non_finite" and not res.ok and "paper ss" in res.table
+    json.dumps(res.metrics, allow_nan=False)
+
+
 def test_a_mujoco_warning_that_does_not_reset_is_mujoco_warning(tmp_path, monkeypatch):
     """A NaN duty: MuJoCo warns mjWARN_BADCTRL (it zeroes the control, no reset) and the runner stops."""
     monkeypatch.chdir(tmp_path)         # MuJoCo writes MUJOCO_LOG.TXT into the cwd on warnings
