@@ -192,6 +192,9 @@ def _warm(modules: Sequence[str]) -> int:
 
 _DRIVER_FILE = "diffbot-driver.pid"
 
+#: the longest the driver waits for a chunk without looking at the signals that came [s]
+_WAIT_S = 0.25
+
 
 def _processes_using(path: str) -> list[int]:
     """PIDs (not this one) of the local Ray instance living in ``path`` (:func:`ray_reaper.processes_in`:
@@ -457,7 +460,10 @@ class RayEngine:
                 while sub < len(bounds) and len(pending) + len(done) < self.window:
                     pending[remote.remote(spec_ref, *bounds[sub])] = sub
                     sub += 1
-                ready, _ = ray.wait(list(pending), num_returns=1)
+                # with a timeout, so that the interpreter runs a signal's handler within it: without one
+                # ray.wait blocks in C until a chunk ends, and a SIGINT to a map of full-length points waited
+                # for the chunk (64 points, a minute and more) before the sweep stopped
+                ready, _ = ray.wait(list(pending), num_returns=1, timeout=_WAIT_S)
                 for r in ready:
                     k = pending.pop(r)
                     try:

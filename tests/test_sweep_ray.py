@@ -286,3 +286,40 @@ def test_sigterm_while_ray_init_returns_exits_143_with_the_instance_gone(tmp_pat
     assert "SIGTERM received" not in r.stderr
     assert not Path(temp_dir).exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["probe.txt"]
+
+
+def test_sigint_during_a_long_chunk_stops_the_sweep_without_waiting_for_it(tmp_path):
+    """One chunk of 64 full-length fig9 points (about 45 s of CPU quiet, more loaded) on one worker, SIGINT once
+    the worker runs it: the sweep stops within 20 s (exit 130, nothing committed, the instance gone). The driver
+    waited in ``ray.wait`` until the chunk ended before it looked at the signal (a minute and more). About 10 s
+    of CPU (Ray's start, a few points)."""
+    grid = "mu=" + ",".join(f"{5 + k / 64:.6g}" for k in range(64))
+    p = subprocess.Popen([sys.executable, "-m", "diffbot_mj.cli", "sweep", "--scenario", "fig9", "--grid", grid,
+                          "--engine", "ray", "--workers", "1", "--chunk", "64", "--out", str(tmp_path / "S")],
+                         cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 180 and p.poll() is None and not any(
+                q != p.pid and Path(f"/proc/{q}/cmdline").exists() and
+                Path(f"/proc/{q}/cmdline").read_bytes().startswith(b"ray::run_chunk") for q in _descendants(p.pid)):
+            time.sleep(0.1)
+        assert p.poll() is None, p.stderr.read().decode()[-2000:]
+        time.sleep(1.0)                     # well inside the chunk
+        family = _descendants(p.pid)
+        p.send_signal(signal.SIGINT)
+        t_sig = time.monotonic()
+        _, err = p.communicate(timeout=120)
+        waited = time.monotonic() - t_sig
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    assert p.returncode == 130, err.decode()[-2000:]
+    assert waited < 20.0, f"the sweep stopped {waited:.1f} s after SIGINT"
+    assert not (tmp_path / "S").exists() or not (tmp_path / "S" / "sweep.manifest.json").exists() or \
+        '"complete"' not in (tmp_path / "S" / "sweep.manifest.json").read_text()
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and any(Path(f"/proc/{q}").exists() for q in family):
+        time.sleep(0.2)
+    left = [q for q in family if Path(f"/proc/{q}").exists()]
+    assert not left, [Path(f"/proc/{q}/cmdline").read_bytes()[:60] for q in left if Path(f"/proc/{q}").exists()]
