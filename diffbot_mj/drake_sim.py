@@ -53,6 +53,7 @@ from .robot import (CASTER_MASS, CASTER_RADIUS, CONTACTS, LAW_SETTLE_RATE, WHEEL
 
 __all__ = ["DRAKE_VERSION", "INSTALL_HINT", "DrakeMissing", "require_drake", "FLOOR_STIFFNESS", "PAPER_STIFFNESS",
            "SOLVERS", "TAMSI_STICTION", "geometry_law", "DrakeRobot", "build", "settle", "STALL_STEPS", "sap_stall", "simulate_drake",
+           "run_start",
            "measure_drake", "Session", "record_state", "record_contacts", "rotation"]
 
 
@@ -509,6 +510,35 @@ def sap_stall(data: np.ndarray, col: dict, dt: float) -> float | None:
     return None
 
 
+def _settled(sc, p: Params, n: int, dt: float, physics: str, contact, outrigger, settle_time: float, solver: str):
+    """(robot, session settled at rest, the duty of every step (n + 1, 2), notes): a run's start (simulate_drake)."""
+    from .runner import scenario_controls
+
+    robot = build(p, dt, physics, contact, outrigger, solver)
+    s = _Session(robot)
+    U, notes = scenario_controls(sc, n, dt)
+    settle(s, sc.alpha0, settle_time)
+    return robot, s, U, notes
+
+
+def run_start(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_end: float | None = None,
+              physics: str = DEFAULT_PHYSICS, settle_time: float = 0.5) -> tuple[Session, np.ndarray]:
+    """The start of :func:`simulate_drake`'s run with the same arguments (its default contact, outrigger and
+    solver): the session settled at rest, and the duty of each of its ``n + 1`` steps, shape (n + 1, 2).
+
+    Stepping it as that run does, ``set_duty(U[k])`` then ``advance((k + 0.5) dt)`` for k = 0..n, is the run's
+    own simulator stepping without its recording (the floor of :mod:`diffbot_mj.sweep_cost`).
+    """
+    sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    p = sc.params(params)
+    T = sc.t_end if t_end is None else float(t_end)
+    n = int(round(T / dt))
+    if n < 1 or abs(n * dt - T) > 1e-9 * dt:
+        raise ValueError(f"t_end = {T!r} s is not a whole (>= 1) number of steps dt = {dt!r} s")
+    _, s, U, _ = _settled(sc, p, n, dt, physics, None, "auto", settle_time, "sap")
+    return s, U
+
+
 def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_end: float | None = None,
                    physics: str = DEFAULT_PHYSICS, contact: str | None = None, outrigger: bool | str = "auto",
                    settle_time: float = 0.5, solver: str = "sap") -> Trajectory:
@@ -521,7 +551,7 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
     Drake's step from t_k solved (MuJoCo's row k: the forces mj_forward finds at t_k, that act
     during the same step).
     """
-    from .runner import ALL_COLUMNS, scenario_controls
+    from .runner import ALL_COLUMNS
 
     sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
     p = sc.params(params)
@@ -530,10 +560,7 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
     if n < 1 or abs(n * dt - T) > 1e-9 * dt:
         raise ValueError(f"t_end = {T!r} s is not a whole (>= 1) number of steps dt = {dt!r} s")
     t_wall = time.perf_counter()
-    robot = build(p, dt, physics, contact, outrigger, solver)
-    s = _Session(robot)
-    U, notes = scenario_controls(sc, n, dt)
-    settle(s, sc.alpha0, settle_time)
+    robot, s, U, notes = _settled(sc, p, n, dt, physics, contact, outrigger, settle_time, solver)
     col = {c: k for k, c in enumerate(ALL_COLUMNS)}
     data = np.full((n + 1, len(ALL_COLUMNS)), np.nan)
     diverged_at = diverged_why = diverged_cause = None

@@ -1186,10 +1186,14 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
                 bounds = [(a, min(a + size, n)) for a in range(done_rows, n, size)]
                 prog = SweepProgress(progress, n, done_rows)
                 floor_run, floor = _floor_before(spec, engine.workers) if bounds and measure_floor else (None, None)
+                drake_run, drake_floor = (_drake_floor_before(spec, engine.workers) if floor is not None
+                                          else (None, None))
+                drake_points = 0
                 t_run, cpu0, sched0 = time.perf_counter(), cpu_seconds(), sched_seconds()
                 cols = columns(spec)
                 with open(csv_path, "a", newline="") as fh:
                     for rows in engine.map_ordered(run_chunk if engine.in_process else run_chunk_quiet, spec, bounds):
+                        drake_points += _drake_ran(rows)
                         with stage("writing"):
                             text = csv_text(cols, rows).encode()
                             fh.write(text.decode())
@@ -1205,6 +1209,7 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
                 cpu = cpu_seconds() - cpu0 if engine.in_process else None
                 sched = _sched_since(sched0) if engine.in_process else None
                 floor = _floor_after(floor_run, floor)
+                drake_floor = _floor_after(drake_run, drake_floor)
         except BaseException as e0:
             from .errors import critical_enter, critical_leave, interrupt_in
 
@@ -1244,8 +1249,9 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
             raise CheckFailed(f"{csv_path}: {summ.n} rows after the sweep, expected {n}")
         oc = summ.outcome(n, seconds, eng_desc["name"])
         oc.startup_s, oc.computed, oc.resumed_from = startup, n - done_rows, done_rows
-        if floor is not None:
-            oc.throughput = throughput(spec, oc.computed, seconds, engine.workers, floor, cpu, sched)
+        if floor is not None and (drake_floor is not None or "drake" not in spec.simulators):
+            oc.throughput = throughput(spec, oc.computed, seconds, engine.workers, floor, cpu, sched,
+                                       drake_floor, drake_points)
         from .errors import critical_enter, critical_leave
         critical_enter()                 # the report, the manifest and the exchange are not cut by a signal
         try:
@@ -1293,6 +1299,28 @@ def _floor_after(fr, before):
         return before
 
 
+def _drake_floor_before(spec: SweepSpec, workers: int):
+    """Drake's floor (:class:`diffbot_mj.sweep_cost.DrakeFloorRun` of point 0 on ``workers`` threads) and the first
+    half of its run, as :func:`_floor_before` measures MuJoCo's: (None, None) for a MuJoCo-only sweep, or where
+    point 0's Drake robot cannot be built (the map then records no throughput: its floor is not known)."""
+    if "drake" not in spec.simulators:
+        return None, None
+    from .drake_sim import DrakeMissing
+    from .sweep_cost import DrakeFloorRun
+
+    try:
+        with one_blas_thread(), stage("floor"):
+            fr = DrakeFloorRun(spec, threads=workers)
+            return fr, fr.measure(max(1, fr.n // 2))
+    except (ValueError, RuntimeError, ArithmeticError, DrakeMissing):
+        return None, None
+
+
+def _drake_ran(rows: list[dict]) -> int:
+    """How many of ``rows`` ran Drake (the ok points of a sweep with Drake: their ``emergent_drake`` is set)."""
+    return sum(1 for r in rows if r.get("emergent_drake") is not None)
+
+
 def _sched_since(start):
     """(on a CPU, waiting for one) thread-seconds since ``start`` (:func:`diffbot_mj.sweep_cost.sched_seconds`)."""
     now = sched_seconds()
@@ -1325,6 +1353,7 @@ def sweep(scenario: str, grid: dict[str, list[float]], params: Params | None = N
     rows: list[dict] = []
     with engine, quiet_mujoco():
         floor_run, floor = _floor_before(spec, engine.workers)
+        drake_run, drake_floor = _drake_floor_before(spec, engine.workers) if floor is not None else (None, None)
         t0, cpu0, sched0 = time.perf_counter(), cpu_seconds(), sched_seconds()
         size = default_chunk(spec.n_points, engine.workers)
         bounds = [(a, min(a + size, spec.n_points)) for a in range(0, spec.n_points, size)]
@@ -1334,10 +1363,12 @@ def sweep(scenario: str, grid: dict[str, list[float]], params: Params | None = N
         cpu = cpu_seconds() - cpu0 if engine.in_process else None
         sched = _sched_since(sched0) if engine.in_process else None
         floor = _floor_after(floor_run, floor)
+        drake_floor = _floor_after(drake_run, drake_floor)
     oc = _outcome_from_rows(rows, spec.n_points, seconds, engine.describe()["name"])
     oc.rows, oc.computed, oc.startup_s = rows, len(rows), engine.startup_s
-    if floor is not None:
-        oc.throughput = throughput(spec, len(rows), seconds, engine.workers, floor, cpu, sched)
+    if floor is not None and (drake_floor is not None or "drake" not in spec.simulators):
+        oc.throughput = throughput(spec, len(rows), seconds, engine.workers, floor, cpu, sched,
+                                   drake_floor, _drake_ran(rows))
     return oc
 
 

@@ -43,7 +43,7 @@ import numpy as np
 from analytic import Params
 
 __all__ = ["UNUSED_BY_REFERENCES", "CACHE_BYTES", "FLOOR_STEPS", "reference_key", "shared_references",
-           "clear_references", "Floor", "FloorRun", "floor_rate", "cpu_seconds", "sched_seconds", "Throughput",
+           "clear_references", "Floor", "FloorRun", "DrakeFloorRun", "floor_rate", "cpu_seconds", "sched_seconds", "Throughput",
            "throughput"]
 
 #: Params fields neither analytic model reads (tests/test_sweep_cost.py changes each and checks the references
@@ -206,6 +206,71 @@ class FloorRun:
         return Floor(k * t, wall, cpu, t)
 
 
+class DrakeFloorRun:
+    """Drake's floor: point ``index``'s Drake run as the sweep's Drake column makes it
+    (:func:`diffbot_mj.drake_sim.run_start`: the same robot, contact and settling) on ``threads`` copies, each its
+    own ``Simulator`` stepped by a thread of its own; :meth:`measure` advances the next part of that run (from where
+    the previous part stopped) on every copy at once, at most ``min(n_steps + 1, FLOOR_STEPS)`` steps in all (the
+    column's run takes ``n_steps + 1``: its last step reaches t_end). A step is
+    what the column's run does to advance, the step's duty and ``Simulator.AdvanceTo`` the middle of the step,
+    without its recording (the state, the currents and the contact results read back every step).
+
+    Threads, not processes: the map's Drake runs are its workers' threads too, and pydrake's Python systems (the
+    motors' :class:`Drive`) take the GIL at every step, so the copies contend for it as the map's workers do.
+
+    Raises:
+        ValueError, RuntimeError: point ``index``'s Drake robot cannot be built or settled.
+        diffbot_mj.drake_sim.DrakeMissing: pydrake is not installed.
+    """
+
+    def __init__(self, spec, index: int = 0, threads: int = 1):
+        from .drake_sim import run_start
+
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"DrakeFloorRun threads = {threads!r}: a whole number >= 1 expected")
+        from .sweep import SETTLE_S
+
+        self.threads, self.dt = threads, spec.dt
+        p, sc = spec.point_params(index), spec.point_scenario(index)
+        self.runs = [run_start(sc, p, dt=spec.dt, t_end=spec.t_end, physics=spec.physics, settle_time=SETTLE_S)
+                     for _ in range(threads)]
+        self.n = min(len(self.runs[0][1]), FLOOR_STEPS)
+        self.done = 0
+
+    def _advance(self, k: int, j: int) -> None:
+        s, U = self.runs[j]
+        dt = self.dt
+        for i in range(self.done, self.done + k):
+            s.set_duty(U[i])
+            s.advance((i + 0.5) * dt)
+
+    def measure(self, steps: int | None = None) -> Floor:
+        """Advance the next ``steps`` steps (default: the rest of the run) on every copy at once; its :class:`Floor`."""
+        k = self.n - self.done if steps is None else min(int(steps), self.n - self.done)
+        if k < 1:
+            raise ValueError(f"DrakeFloorRun.measure: {self.n} steps advanced already; nothing left to measure")
+        errors: list[BaseException] = []
+
+        def work(j):
+            try:
+                self._advance(k, j)
+            except BaseException as e:         # noqa: BLE001 (re-raised in the calling thread)
+                errors.append(e)
+
+        workers = [threading.Thread(target=work, args=(j,), name=f"drake-floor-{j}") for j in range(1, self.threads)]
+        c0, t0 = cpu_seconds(), time.perf_counter()
+        for w in workers:
+            w.start()
+        work(0)                                 # one copy on the calling thread, as FloorRun's single thread
+        for w in workers:
+            w.join()
+        wall, cpu = time.perf_counter() - t0, cpu_seconds() - c0
+        if errors:
+            raise errors[0]
+        self.done += k
+        return Floor(k * self.threads, wall, cpu, self.threads)
+
+
 def floor_rate(spec, index: int = 0, steps: int | None = None, threads: int = 1) -> Floor:
     """The plugin robot's rollout (:class:`FloorRun`): point ``index``'s robot settled at rest, then ``steps``
     (default ``min(n_steps, FLOOR_STEPS)``) steps of its inputs on ``threads`` copies at once."""
@@ -254,6 +319,17 @@ class Throughput:
         on_cpu_s, waiting_s: this process's thread-seconds on a CPU and runnable but waiting for one while the
             points ran (:func:`sched_seconds`; None: not known, or the points ran in other processes). The rest of
             ``seconds x workers`` the workers slept: the GIL, waiting for work, writing.
+        drake_steps: Drake steps of the points' own Drake runs (None: a MuJoCo-only map); drake_floor_steps_per_s,
+            drake_floor_steps_per_cpu_s: Drake's floor (:class:`DrakeFloorRun`) per core and per CPU second.
+            With Drake the floor is the floor of the map's simulators: a point's MuJoCo steps at MuJoCo's floor
+            plus its Drake steps at Drake's, in core-seconds (:attr:`floor_core_s`).
+
+    What the floor counts: each point's own full-length runs, MuJoCo's and Drake's. The first-event studies
+    (``converge``: MuJoCo's dt halving, and with Drake the verdict's halvings and stiffness curve over a window
+    of the run) step the simulators too, but how many runs they take depends on the point (a study stops when
+    its onset settles) and at which dt and stiffness; they are counted as the map's cost above its floor, not
+    as floor (the benchmark's breakdown times them apart), so a ``converge`` map's ratio says how much of its
+    time went into the runs every map has.
     """
 
     steps: int
@@ -264,11 +340,34 @@ class Throughput:
     floor_steps_per_cpu_s: float | None = None
     on_cpu_s: float | None = None
     waiting_s: float | None = None
+    drake_steps: int | None = None
+    drake_floor_steps_per_s: float | None = None
+    drake_floor_steps_per_cpu_s: float | None = None
 
     def __post_init__(self):
         if self.steps < 0 or self.workers < 1 or not self.seconds >= 0 or not self.floor_steps_per_s > 0:
             raise ValueError(f"Throughput({self.steps}, {self.seconds}, {self.workers}, {self.floor_steps_per_s}): "
                              "steps >= 0, seconds >= 0, workers >= 1 and a floor > 0 steps/s expected")
+        if self.drake_steps is not None and (self.drake_steps < 0 or not (self.drake_floor_steps_per_s or 0) > 0):
+            raise ValueError(f"Throughput drake_steps = {self.drake_steps}, drake_floor_steps_per_s = "
+                             f"{self.drake_floor_steps_per_s}: drake_steps >= 0 and Drake's floor > 0 steps/s expected")
+
+    @property
+    def floor_core_s(self) -> dict[str, float]:
+        """Core-seconds the points' runs take at each simulator's floor: ``{"mujoco": ..., "drake": ...}`` [s]."""
+        out = {"mujoco": self.steps / self.floor_steps_per_s}
+        if self.drake_steps is not None:
+            out["drake"] = self.drake_steps / self.drake_floor_steps_per_s
+        return out
+
+    def _floor_cpu_s(self) -> dict[str, float] | None:
+        """CPU seconds the points' runs take at each simulator's floor per CPU second (None: not both known)."""
+        rates = {"mujoco": (self.steps, self.floor_steps_per_cpu_s)}
+        if self.drake_steps is not None:
+            rates["drake"] = (self.drake_steps, self.drake_floor_steps_per_cpu_s)
+        if any(not r or not math.isfinite(r) for _, r in rates.values()):
+            return None
+        return {k: n / r for k, (n, r) in rates.items()}
 
     @property
     def steps_per_s_per_core(self) -> float:
@@ -276,12 +375,20 @@ class Throughput:
 
     @property
     def ratio(self) -> float:
-        """Achieved steps/s/core over the floor's (1: every worker only steps)."""
-        return self.steps_per_s_per_core / self.floor_steps_per_s
+        """Achieved steps/s/core over the floor's (1: every worker only steps); with Drake, the floor of its
+        simulators: the core-seconds of :attr:`floor_core_s` summed over the map's ``seconds x workers``."""
+        if self.drake_steps is None:
+            return self.steps_per_s_per_core / self.floor_steps_per_s
+        total = self.seconds * self.workers
+        return sum(self.floor_core_s.values()) / total if total > 0 else float("nan")
 
     @property
     def cpu_ratio(self) -> float | None:
-        """Steps per CPU second of the map over the floor's (None without both CPU times)."""
+        """Steps per CPU second of the map over the floor's (None without both CPU times); with Drake, the CPU
+        seconds of its simulators' floors summed over the map's CPU seconds."""
+        if self.drake_steps is not None:
+            fl = self._floor_cpu_s()
+            return sum(fl.values()) / self.cpu_seconds if fl and self.cpu_seconds else None
         if not self.cpu_seconds or not self.floor_steps_per_cpu_s or not math.isfinite(self.floor_steps_per_cpu_s):
             return None
         return self.steps / self.cpu_seconds / self.floor_steps_per_cpu_s
@@ -298,24 +405,50 @@ class Throughput:
     def line(self) -> str:
         cpu = self.cpu_ratio
         sp = self.time_split()
-        return (f"throughput {self.steps_per_s_per_core:,.0f} MuJoCo steps/s per core on {self.workers} worker(s) "
-                f"= {self.ratio:.2f} x the floor (the plugin's own rollout: {self.floor_steps_per_s:,.0f} steps/s "
-                "per core on as many threads, this run)" + (f"; per CPU second this process got, {cpu:.2f} x" if cpu else "")
+        tail = ((f"; per CPU second this process got, {cpu:.2f} x" if cpu else "")
                 + (f"; the workers' time {sp['on_cpu'] * 100:.0f} % on a CPU, {sp['waiting'] * 100:.0f} % waiting for "
                    f"one (other work), {sp['asleep'] * 100:.0f} % asleep" if sp else ""))
+        if self.drake_steps is not None:
+            fc = self.floor_core_s
+            return (f"throughput {self.steps:,} MuJoCo + {self.drake_steps:,} Drake steps in {self.seconds:.2f} s on "
+                    f"{self.workers} worker(s) = {self.ratio:.2f} x the floor of its simulators (MuJoCo "
+                    f"{self.floor_steps_per_s:,.0f} + Drake {self.drake_floor_steps_per_s:,.0f} steps/s per core on "
+                    f"as many threads, this run: {fc['mujoco']:.2f} + {fc['drake']:.2f} core-s)" + tail)
+        return (f"throughput {self.steps_per_s_per_core:,.0f} MuJoCo steps/s per core on {self.workers} worker(s) "
+                f"= {self.ratio:.2f} x the floor (the plugin's own rollout: {self.floor_steps_per_s:,.0f} steps/s "
+                "per core on as many threads, this run)" + tail)
 
     def as_dict(self) -> dict:
-        return {"steps": self.steps, "seconds": self.seconds, "workers": self.workers,
-                "floor_steps_per_s": self.floor_steps_per_s, "steps_per_s_per_core": self.steps_per_s_per_core,
-                "ratio_to_floor": self.ratio, "cpu_seconds": self.cpu_seconds,
-                "floor_steps_per_cpu_s": self.floor_steps_per_cpu_s, "cpu_ratio_to_floor": self.cpu_ratio,
-                "on_cpu_s": self.on_cpu_s, "waiting_s": self.waiting_s, "time_split": self.time_split()}
+        out = {"steps": self.steps, "seconds": self.seconds, "workers": self.workers,
+               "floor_steps_per_s": self.floor_steps_per_s, "steps_per_s_per_core": self.steps_per_s_per_core,
+               "ratio_to_floor": self.ratio, "cpu_seconds": self.cpu_seconds,
+               "floor_steps_per_cpu_s": self.floor_steps_per_cpu_s, "cpu_ratio_to_floor": self.cpu_ratio,
+               "on_cpu_s": self.on_cpu_s, "waiting_s": self.waiting_s, "time_split": self.time_split()}
+        if self.drake_steps is not None:
+            # each simulator's floor, and the core-seconds (CPU seconds) the map's runs take at it: their sum over
+            # the map's seconds x workers (CPU seconds) is ratio_to_floor (cpu_ratio_to_floor)
+            fcpu = self._floor_cpu_s() or {}
+            out["floors"] = {
+                sim: {"steps": n, "floor_steps_per_s": r, "floor_steps_per_cpu_s": rc, "floor_core_s": self.floor_core_s[sim],
+                      "floor_cpu_s": fcpu.get(sim)}
+                for sim, n, r, rc in (("mujoco", self.steps, self.floor_steps_per_s, self.floor_steps_per_cpu_s),
+                                      ("drake", self.drake_steps, self.drake_floor_steps_per_s,
+                                       self.drake_floor_steps_per_cpu_s))}
+        return out
 
 
 def throughput(spec, points: int, seconds: float, workers: int, floor: Floor,
-               cpu_seconds: float | None = None, sched: tuple[float, float] | None = None) -> Throughput:
+               cpu_seconds: float | None = None, sched: tuple[float, float] | None = None,
+               drake_floor: Floor | None = None, drake_points: int | None = None) -> Throughput:
     """The :class:`Throughput` of ``points`` points of ``spec`` computed in ``seconds`` on ``workers``; ``sched``:
-    (on a CPU, waiting for one) thread-seconds while they ran (differences of :func:`sched_seconds`)."""
+    (on a CPU, waiting for one) thread-seconds while they ran (differences of :func:`sched_seconds`).
+
+    ``drake_floor``: Drake's floor (:class:`DrakeFloorRun`) for a map with Drake, whose ``drake_points`` points ran
+    Drake (its ok points), ``n_steps + 1`` steps each (its run's own steps: the last one reaches t_end)."""
+    drake = {}
+    if drake_floor is not None:
+        drake = {"drake_steps": int(drake_points) * (spec.n_steps + 1), "drake_floor_steps_per_s": drake_floor.steps_per_s,
+                 "drake_floor_steps_per_cpu_s": drake_floor.steps_per_cpu_s if cpu_seconds is not None else None}
     return Throughput(int(points) * spec.n_steps, float(seconds), int(workers), floor.steps_per_s,
                       cpu_seconds, floor.steps_per_cpu_s if cpu_seconds is not None else None,
-                      *(sched if sched is not None else (None, None)))
+                      *(sched if sched is not None else (None, None)), **drake)
