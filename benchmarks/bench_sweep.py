@@ -1,7 +1,8 @@
 """Sweep engines side by side, and the memory of a sweep against its size.
 
     .venv/bin/python benchmarks/bench_sweep.py [--json] [--points 1000] [--t-end 0.05] [--skip-memory]
-        [--breakdown] [--drake] [--maps] [--maps-ray] [--map-points 32] [--big-map N] [--only-new]
+        [--breakdown] [--drake] [--maps] [--maps-ray] [--map-points 32] [--drake-map-points 8] [--drake-map-only]
+        [--big-map N] [--only-new]
 
 1. Per-point cost of a full-length fig9 point (20 s, RK4, 1 ms), by stage: model
    build, settling, rollout, the two analytic references (one process, one thread).
@@ -32,7 +33,11 @@
    steps/s/core over the plugin's own rollout steps/s per core on as many threads at once over a whole run, measured in the
    same run (:mod:`diffbot_mj.sweep_cost`): over mu x U_0 (references shared
    across mu), the same with sharing off (the per-point path), and over R_z x l_T
-   (one reference per point).
+   (one reference per point). With ``--drake`` (or ``--drake-map-only``, which runs no other map): a real-physics
+   map of ``--drake-map-points`` full-length points over mu x U_0 with Drake as the second simulator against the
+   floor of its simulators (MuJoCo's rollout plus Drake's own stepping of point 0's run,
+   :class:`diffbot_mj.sweep_cost.DrakeFloorRun`, both on as many threads as the map's workers, in the same run),
+   and the same grid on MuJoCo alone: a point's cost with Drake against MuJoCo alone.
 
 6. A big map (``--big-map N``): ``diffbot sweep`` of a full-length fig9 map of N points over
    mu x U_0 in a process of its own, and of 100 points: sweep and CPU seconds, the
@@ -43,7 +48,8 @@
 Targets: Ray's throughput >= 0.8 x the threads engine's (1,000 points);
 peak RSS(10,000 points) <= 2 x peak RSS(100 points); with ``--maps``: mu x U_0
 >= 0.8 x the floor, R_z x l_T >= 0.6 x (and Ray's mu x U_0 >= 0.8 x with
-``--maps-ray``); with ``--big-map 1000``: the map's sweep time <= 300 s, and the extrapolated
+``--maps-ray``; with ``--drake`` the map with Drake >= 0.6 x the floor of its simulators, per CPU second, as
+the load on a shared machine makes wall seconds unfair); with ``--big-map 1000``: the map's sweep time <= 300 s, and the extrapolated
 10,000-point map's peak RSS <= 2 x the 100-point map's. Exit 0 when every target run is met, 1 naming the one missed.
 The machine has 2 cores shared with others: the load average is recorded with
 the numbers.
@@ -202,7 +208,10 @@ def shares(clock, wall: float) -> dict[str, float]:
            "classification": g("classification", 0.0),
            "convergence_physics": g("convergence/physics", 0.0),
            "convergence_rest": g("convergence", 0.0) - g("convergence/physics", 0.0),
-           "drake": g("drake", 0.0), "writing": g("writing", 0.0), "report": g("report", 0.0),
+           # Drake's Simulator.AdvanceTo of every Drake run of the point (its own and the verdict's studies), and
+           # the rest of the stage: building, settling, recording each step, the events
+           "drake_physics": g("drake/physics", 0.0), "drake_rest": g("drake", 0.0) - g("drake/physics", 0.0),
+           "writing": g("writing", 0.0), "report": g("report", 0.0),
            "floor": g("floor", 0.0)}
     out["other"] = wall - sum(g(k, 0.0) for k in TOP)
     return out
@@ -233,20 +242,66 @@ def map_grid(kind: str, n: int) -> dict:
     return {"R_z": list(np.linspace(0.0, 0.5, k)), "l_T": list(np.linspace(0.0, 0.03, 4))}
 
 
-def map_run(engine, grid: dict, workdir: Path, share: bool = True) -> dict:
-    """A full-length fig9 map written by ``sw.run``: its seconds and its throughput against the floor."""
-    spec = sw.make_spec("fig9", grid)
+def map_run(engine, grid: dict, workdir: Path, share: bool = True, physics: str | None = None,
+            simulators=("mujoco",)) -> dict:
+    """A full-length fig9 map written by ``sw.run``: its seconds and its throughput against the floor (with Drake,
+    the floor of its simulators)."""
+    spec = sw.make_spec("fig9", grid, simulators=simulators, **({"physics": physics} if physics else {}))
     sweep_cost.clear_references()
     keep = sweep_cost.CACHE_BYTES
     if not share:
         sweep_cost.CACHE_BYTES = 0          # every reference computed for its point: the per-point path
     try:
         out = workdir / f"M{len(list(workdir.iterdir()))}"
-        oc = sw.run(spec, out, engine, progress=None, command=["bench_sweep"])
+        with clocking() as clock:
+            oc = sw.run(spec, out, engine, progress=None, command=["bench_sweep"])
     finally:
         sweep_cost.CACHE_BYTES = keep
+    tp = oc.throughput.as_dict()
     return {"points": spec.n_points, "seconds": oc.seconds, "s_per_point": oc.seconds / spec.n_points,
-            "counts": oc.counts, "shared_references": share, **oc.throughput.as_dict()}
+            "cpu_s_per_point": tp["cpu_seconds"] / spec.n_points if tp["cpu_seconds"] else None,
+            "counts": oc.counts, "shared_references": share, "physics": spec.physics,
+            "simulators": list(spec.simulators), "stage_s": dict(clock.seconds), **tp}
+
+
+#: a real-physics fig9 map's grid with Drake (mu x U_0; every point inside the contact law's range)
+def drake_map_grid(n: int) -> dict:
+    """mu x U_0, 4 mu values and ceil(n / 4) supply voltages: >= n real-physics points."""
+    k = max(1, math.ceil(n / 4))
+    return {"mu": list(np.linspace(5.0, 6.0, 4)), "U_0": list(np.linspace(9.0, 12.0, k))}
+
+
+def drake_maps(n: int, workdir: Path, workers: int) -> dict:
+    """The real-physics map with Drake as the second simulator against the floor of its simulators, and the same
+    grid on MuJoCo alone: the cost per point of each (wall and CPU seconds) and their ratio."""
+    g = drake_map_grid(n)
+    with ThreadsEngine(workers) as eng:
+        alone = map_run(eng, g, workdir, physics="real")
+        both = map_run(eng, g, workdir, physics="real", simulators=("mujoco", "drake"))
+    return {"mujoco_alone": alone, "with_drake": both,
+            "cost_per_point_vs_mujoco_alone": both["s_per_point"] / alone["s_per_point"],
+            "cpu_cost_per_point_vs_mujoco_alone": (both["cpu_s_per_point"] / alone["cpu_s_per_point"]
+                                                   if both["cpu_s_per_point"] and alone["cpu_s_per_point"] else None)}
+
+
+def _print_drake_map(d: dict) -> None:
+    a, b = d["mujoco_alone"], d["with_drake"]
+    fl = b["floors"]
+    print(f"map real_drake_threads: {b['points']} full-length real-physics fig9 points with Drake in {b['seconds']:.2f} s "
+          f"({b['s_per_point']:.2f} s a point, {b['cpu_s_per_point']:.2f} CPU s) on {b['workers']} threads = "
+          f"{b['ratio_to_floor']:.2f} x the floor of its simulators (MuJoCo {fl['mujoco']['floor_steps_per_s']:,.0f} + "
+          f"Drake {fl['drake']['floor_steps_per_s']:,.0f} steps/s per core on as many threads, this run: "
+          f"{fl['mujoco']['floor_core_s']:.1f} + {fl['drake']['floor_core_s']:.1f} core-s); per CPU second "
+          + (f"{b['cpu_ratio_to_floor']:.2f} x" if b["cpu_ratio_to_floor"] else "n/a")
+          + f" (MuJoCo {fl['mujoco']['floor_steps_per_cpu_s']:,.0f} + Drake {fl['drake']['floor_steps_per_cpu_s']:,.0f} "
+          "steps per CPU s)" + _split_text(b.get("time_split")))
+    print(f"map real_mujoco_alone_threads: the same {a['points']} points on MuJoCo alone in {a['seconds']:.2f} s "
+          f"({a['s_per_point']:.3f} s a point, {a['cpu_s_per_point']:.3f} CPU s) = {a['ratio_to_floor']:.2f} x its floor; "
+          f"a point with Drake costs {d['cost_per_point_vs_mujoco_alone']:.1f} x the point on MuJoCo alone "
+          f"(per CPU second {d['cpu_cost_per_point_vs_mujoco_alone']:.1f} x)")
+    st = b["stage_s"]
+    print("  the Drake map's stage seconds (summed over threads): " + ", ".join(
+        f"{k} {v:.1f}" for k, v in sorted(st.items(), key=lambda kv: -kv[1]) if v >= 0.05))
 
 
 def _tree(pid: int) -> list[int]:
@@ -367,15 +422,21 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-memory", action="store_true")
     ap.add_argument("--only-new", action="store_true", help="skip sections 1-3 (engines, memory)")
     ap.add_argument("--breakdown", action="store_true", help="section 4: where a point's time goes")
-    ap.add_argument("--drake", action="store_true", help="section 4 also with Drake as the second simulator")
+    ap.add_argument("--drake", action="store_true", help="sections 4 and 5 also with Drake as the second simulator")
     ap.add_argument("--maps", action="store_true", help="section 5: the maps against the floor")
     ap.add_argument("--maps-ray", action="store_true", help="section 5 also on a local Ray instance")
     ap.add_argument("--map-points", type=int, default=32)
+    ap.add_argument("--drake-map-points", type=int, default=8,
+                    help="points of section 5's real-physics map with Drake (--maps --drake)")
     ap.add_argument("--big-map", type=int, default=0, metavar="N",
                     help="section 6: a full-length N-point map (diffbot sweep), and a 100-point one for its memory")
     ap.add_argument("--big-map-engine", choices=("threads", "ray"), default="threads",
                     help="section 6 on this engine (ray: a local instance, the map's memory is its process tree's)")
+    ap.add_argument("--drake-map-only", action="store_true",
+                    help="section 5's map with Drake (and the same grid on MuJoCo alone) without the MuJoCo-only maps")
     a = ap.parse_args(argv)
+    if a.drake_map_only:
+        a.maps = a.drake = True
     res: dict = {"cores": usable_cores(), "loadavg_1min_start": os.getloadavg()[0]}
     targets: dict[str, bool] = {}
     w = usable_cores()
@@ -403,18 +464,25 @@ def main(argv=None) -> int:
         if a.maps:
             n = a.map_points
             maps = res["maps"] = {}
-            with ThreadsEngine(w) as eng:
-                maps["mu_U0_threads"] = map_run(eng, map_grid("mu_U0", n), tmp)
-                maps["mu_U0_threads_unshared"] = map_run(eng, map_grid("mu_U0", n), tmp, share=False)
-                maps["Rz_lT_threads"] = map_run(eng, map_grid("Rz_lT", n), tmp)
+            if not a.drake_map_only:
+                with ThreadsEngine(w) as eng:
+                    maps["mu_U0_threads"] = map_run(eng, map_grid("mu_U0", n), tmp)
+                    maps["mu_U0_threads_unshared"] = map_run(eng, map_grid("mu_U0", n), tmp, share=False)
+                    maps["Rz_lT_threads"] = map_run(eng, map_grid("Rz_lT", n), tmp)
+                targets["mu_U0_threads_ge_0.8x_floor"] = maps["mu_U0_threads"]["ratio_to_floor"] >= 0.8
+                targets["Rz_lT_threads_ge_0.6x_floor"] = maps["Rz_lT_threads"]["ratio_to_floor"] >= 0.6
             if a.maps_ray:
                 with RayEngine(workers=w) as eng:
                     maps["mu_U0_ray"] = map_run(eng, map_grid("mu_U0", n), tmp)
                     maps["mu_U0_ray"]["ray_startup_s"] = eng.startup_s
-            targets["mu_U0_threads_ge_0.8x_floor"] = maps["mu_U0_threads"]["ratio_to_floor"] >= 0.8
-            targets["Rz_lT_threads_ge_0.6x_floor"] = maps["Rz_lT_threads"]["ratio_to_floor"] >= 0.6
             if a.maps_ray:
                 targets["mu_U0_ray_ge_0.8x_floor"] = maps["mu_U0_ray"]["ratio_to_floor"] >= 0.8
+            if a.drake:
+                res["drake_map"] = dm = drake_maps(a.drake_map_points, tmp, w)
+                # under load a process's wall seconds x workers overstate the cores it had: the target is judged
+                # per CPU second where the CPU times are known (as the MuJoCo maps' two ratios, which agree there)
+                r = dm["with_drake"]["cpu_ratio_to_floor"] or dm["with_drake"]["ratio_to_floor"]
+                targets["real_drake_threads_ge_0.6x_floor_of_its_simulators"] = r >= 0.6
             if not a.json:
                 for k, m in maps.items():
                     print(f"map {k}: {m['points']} full-length fig9 points in {m['seconds']:.2f} s "
@@ -423,6 +491,8 @@ def main(argv=None) -> int:
                           f"({m['floor_steps_per_s']:,.0f} steps/s per core on as many threads, measured in that map's run); per "
                           f"CPU second " + (f"{m['cpu_ratio_to_floor']:.2f} x" if m["cpu_ratio_to_floor"] else "n/a")
                           + _split_text(m.get("time_split")))
+                if a.drake:
+                    _print_drake_map(res["drake_map"])
         if a.big_map:
             small, big = big_map(100, tmp, engine=a.big_map_engine), big_map(a.big_map, tmp, engine=a.big_map_engine)
             res["big_map"] = {"small": small, "big": big}

@@ -47,6 +47,7 @@ import scipy.linalg as sla
 from analytic import PAPER, Params, Trajectory, get_scenario
 from analytic.conventions import DEFAULT_DT, DEFAULT_PHYSICS, PHYSICS
 
+from .stageclock import add as add_stage
 from .robot import (CASTER_MASS, CASTER_RADIUS, CONTACTS, LAW_SETTLE_RATE, WHEEL_HALF_WIDTH, WHEEL_MASS, ModelBuildError,
                     cog_inside_support, contact_law_of, default_contact, mass_layout, outrigger_position, MIN_SUPPORT_MARGIN)
 
@@ -564,6 +565,9 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
     col = {c: k for k, c in enumerate(ALL_COLUMNS)}
     data = np.full((n + 1, len(ALL_COLUMNS)), np.nan)
     diverged_at = diverged_why = diverged_cause = None
+    # Simulator.AdvanceTo's wall seconds (the stage clocks' "physics" of this run) and this thread's CPU seconds in
+    # it (the run's own stepping cost, the floor of a sweep with Drake: sweep_cost.Throughput)
+    stepping = stepping_cpu = 0.0
     for k in range(n + 1):
         q, v = s.state()
         row = data[k]
@@ -574,12 +578,16 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
         # to the middle of the step: Drake handles the periodic update at t_k inside this call, and one at
         # t_{k+1} only in the next; a target on the event time itself would hinge on its last bit (measured:
         # fig8 at dt = 0.25 ms stopped updating after 16.8 s, every later target landing just short of its event)
+        t_step, c_step = time.perf_counter(), time.thread_time()
         s.advance((k + 0.5) * dt)
+        stepping += time.perf_counter() - t_step
+        stepping_cpu += time.thread_time() - c_step
         _record_contacts(s, row, col)
         if not np.all(np.isfinite(row[[col["v_B"], col["omega_B"], col["i_L"], col["i_P"]]])):
             diverged_at, diverged_why, diverged_cause = k * dt, "non-finite state", "non_finite"
             data = data[:k + 1]
             break
+    add_stage("physics", stepping)
     data[:, col["alpha"]] = np.unwrap(data[:, col["alpha"]])
     stalled_at = sap_stall(data, col, dt) if solver == "sap" else None
     if stalled_at is not None:
@@ -594,7 +602,8 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
             "outrigger": robot.outrigger, "params": p.as_dict(), "notes": robot.notes + notes, "drake": dv,
             "diverged_at": diverged_at, "diverged_why": diverged_why,
             "diverged_cause": diverged_cause, "warnings": {},
-            "contact_approximation": solver, "wall_s": time.perf_counter() - t_wall, "stalled_at": stalled_at}
+            "contact_approximation": solver, "wall_s": time.perf_counter() - t_wall, "stalled_at": stalled_at,
+            "stepping_s": stepping, "stepping_cpu_s": stepping_cpu}
     return Trajectory(data, ALL_COLUMNS, meta)
 
 

@@ -84,6 +84,8 @@ _FLOAT_VALIDITY = ("first_event_t_predicted", "first_event_t_mujoco", "max_rel_e
 #: (by first crossing) and, with ``converge`` on ``physics="real"``, the three-way verdict's label
 #: (:func:`diffbot_mj.verdicts.event_verdict`)
 DRAKE_COLUMNS = ("emergent_drake", "first_event_t_drake", "verdict")
+#: a row's key (never a column) carrying its Drake run's own stepping CPU seconds from the worker to the driver
+DRAKE_STEPPING_KEY = "_drake_stepping_cpu_s"
 VERDICTS = ("valid", "slip", "lift_off", "tip")
 #: the three-way labels (``verdict`` column, diffbot_mj.verdicts.LABELS and "tips at rest") as the validity map
 #: letters them
@@ -473,7 +475,10 @@ def drake_columns(spec: SweepSpec, sc, p: Params, pr, t_first: float | None = No
     tie = ev.first_tie(ev.crossings(td, p))
     first = min(tie, key=lambda e: e.t) if tie else None
     cols = {"emergent_drake": "valid" if first is None else first.kind,
-            "first_event_t_drake": first.t if first else None, "verdict": None}
+            "first_event_t_drake": first.t if first else None, "verdict": None,
+            # not a column: the run's own stepping CPU seconds, Drake's floor of the point (taken off the row by
+            # the sweep's driver: _take_drake_stepping)
+            DRAKE_STEPPING_KEY: td.meta["stepping_cpu_s"]}
     onsets = [t for t in (t_first, first.t if first else None) if t is not None]
     window = first_event_window(max(onsets), spec.t_end) if onsets else None
     v = None
@@ -1102,7 +1107,8 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
         overwrite: replace an earlier sweep in ``out``.
         chunk: points per chunk (default :func:`default_chunk`).
         measure_floor: measure the floor and the map's throughput against it (one point's whole run on as many
-            threads as the engine has workers: 1.2 CPU s for fig9 on 2 threads); False: no ``throughput``.
+            threads as the engine has workers: 1.2 CPU s for fig9 on 2 threads; with Drake also Drake's stepping
+            of that run on as many, some 10 CPU s a thread for fig9's 20 s); False: no ``throughput``.
 
     Returns:
         The outcome; ``outcome.ok`` False when a point is not ok (the caller turns that into exit 1).
@@ -1188,12 +1194,12 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
                 floor_run, floor = _floor_before(spec, engine.workers) if bounds and measure_floor else (None, None)
                 drake_run, drake_floor = (_drake_floor_before(spec, engine.workers) if floor is not None
                                           else (None, None))
-                drake_points = 0
+                drake_ran = [0, 0.0]
                 t_run, cpu0, sched0 = time.perf_counter(), cpu_seconds(), sched_seconds()
                 cols = columns(spec)
                 with open(csv_path, "a", newline="") as fh:
                     for rows in engine.map_ordered(run_chunk if engine.in_process else run_chunk_quiet, spec, bounds):
-                        drake_points += _drake_ran(rows)
+                        _take_drake_stepping(rows, drake_ran)
                         with stage("writing"):
                             text = csv_text(cols, rows).encode()
                             fh.write(text.decode())
@@ -1251,7 +1257,7 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
         oc.startup_s, oc.computed, oc.resumed_from = startup, n - done_rows, done_rows
         if floor is not None and (drake_floor is not None or "drake" not in spec.simulators):
             oc.throughput = throughput(spec, oc.computed, seconds, engine.workers, floor, cpu, sched,
-                                       drake_floor, drake_points)
+                                       drake_floor, *drake_ran)
         from .errors import critical_enter, critical_leave
         critical_enter()                 # the report, the manifest and the exchange are not cut by a signal
         try:
@@ -1310,15 +1316,21 @@ def _drake_floor_before(spec: SweepSpec, workers: int):
 
     try:
         with one_blas_thread(), stage("floor"):
-            fr = DrakeFloorRun(spec, threads=workers)
+            fr = DrakeFloorRun(spec, threads=workers, settle_time=SETTLE_S)
             return fr, fr.measure(max(1, fr.n // 2))
     except (ValueError, RuntimeError, ArithmeticError, DrakeMissing):
         return None, None
 
 
-def _drake_ran(rows: list[dict]) -> int:
-    """How many of ``rows`` ran Drake (the ok points of a sweep with Drake: their ``emergent_drake`` is set)."""
-    return sum(1 for r in rows if r.get("emergent_drake") is not None)
+def _take_drake_stepping(rows: list[dict], acc: list) -> None:
+    """Add to ``acc`` = [points that ran Drake, their own stepping CPU seconds or None where one is not known] the
+    Drake runs of ``rows`` (a sweep with Drake's ok points: their ``emergent_drake`` is set), taking each row's
+    :data:`DRAKE_STEPPING_KEY` off it."""
+    for r in rows:
+        cpu = r.pop(DRAKE_STEPPING_KEY, None)
+        if r.get("emergent_drake") is not None:
+            acc[0] += 1
+            acc[1] = None if cpu is None or acc[1] is None else acc[1] + cpu
 
 
 def _sched_since(start):
@@ -1357,7 +1369,9 @@ def sweep(scenario: str, grid: dict[str, list[float]], params: Params | None = N
         t0, cpu0, sched0 = time.perf_counter(), cpu_seconds(), sched_seconds()
         size = default_chunk(spec.n_points, engine.workers)
         bounds = [(a, min(a + size, spec.n_points)) for a in range(0, spec.n_points, size)]
+        drake_ran = [0, 0.0]
         for r in engine.map_ordered(run_chunk if engine.in_process else run_chunk_quiet, spec, bounds):
+            _take_drake_stepping(r, drake_ran)
             rows += r
         seconds = time.perf_counter() - t0
         cpu = cpu_seconds() - cpu0 if engine.in_process else None
@@ -1368,7 +1382,7 @@ def sweep(scenario: str, grid: dict[str, list[float]], params: Params | None = N
     oc.rows, oc.computed, oc.startup_s = rows, len(rows), engine.startup_s
     if floor is not None and (drake_floor is not None or "drake" not in spec.simulators):
         oc.throughput = throughput(spec, len(rows), seconds, engine.workers, floor, cpu, sched,
-                                   drake_floor, _drake_ran(rows))
+                                   drake_floor, *drake_ran)
     return oc
 
 
@@ -1592,7 +1606,7 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: "_Summary", title: str)
     return paths
 
 
-__all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "DRAKE_COLUMNS", "drake_columns", "stiffness_note", "first_event_window", "VERDICTS", "MAP_LABELS",
+__all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "DRAKE_COLUMNS", "DRAKE_STEPPING_KEY", "drake_columns", "stiffness_note", "first_event_window", "VERDICTS", "MAP_LABELS",
            "SweepSpec", "SweepOutcome", "parse_grid",
            "make_spec", "run_point", "blank_row", "experiment_row", "run_chunk", "max_rel_error",
            "validity_columns", "run", "sweep", "write_report", "write_validity_map", "summarise", "default_chunk",

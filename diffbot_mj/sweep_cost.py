@@ -15,6 +15,18 @@
   their ratio (:func:`throughput`) is 1 when every worker does nothing but step, and the rest of a point (building, settling,
   recording, the references, predictions, classification, writing) is what
   keeps it below.
+* **The floor of its simulators**: a sweep with Drake (``simulators=("mujoco",
+  "drake")``) also measures Drake's own stepping of point 0's run
+  (:class:`DrakeFloorRun`: the step's duty and ``Simulator.AdvanceTo``, nothing
+  recorded, on as many threads as workers, half before the points and half
+  after); a point's floor is its MuJoCo steps at MuJoCo's floor plus its own
+  Drake run's stepping (the CPU seconds it spent in ``AdvanceTo``, at the floor
+  run's share of a core), in core-seconds, and the ratio is their sum over the
+  map's (:class:`Throughput`, which says why each point's own stepping and why
+  the first-event studies are not counted).
+  On threads the Drake copies share the GIL (the motors are a Python system
+  stepped at every step), as the map's workers do: measured, two threads of the
+  floor sleep about half their time, and the per-CPU-second ratio is the fair one.
 * **Shared references**: the rigid-body and paper models do not read the fields
   in :data:`UNUSED_BY_REFERENCES` (friction, gravity, the rotor bodies, the
   compliant contact, the sample period), so a grid over one of those (or over
@@ -208,7 +220,8 @@ class FloorRun:
 
 class DrakeFloorRun:
     """Drake's floor: point ``index``'s Drake run as the sweep's Drake column makes it
-    (:func:`diffbot_mj.drake_sim.run_start`: the same robot, contact and settling) on ``threads`` copies, each its
+    (:func:`diffbot_mj.drake_sim.run_start`: the same robot, contact and ``settle_time`` [s], the sweep's
+    ``SETTLE_S``) on ``threads`` copies, each its
     own ``Simulator`` stepped by a thread of its own; :meth:`measure` advances the next part of that run (from where
     the previous part stopped) on every copy at once, at most ``min(n_steps + 1, FLOOR_STEPS)`` steps in all (the
     column's run takes ``n_steps + 1``: its last step reaches t_end). A step is
@@ -223,16 +236,14 @@ class DrakeFloorRun:
         diffbot_mj.drake_sim.DrakeMissing: pydrake is not installed.
     """
 
-    def __init__(self, spec, index: int = 0, threads: int = 1):
+    def __init__(self, spec, index: int = 0, threads: int = 1, settle_time: float = 0.5):
         from .drake_sim import run_start
 
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"DrakeFloorRun threads = {threads!r}: a whole number >= 1 expected")
-        from .sweep import SETTLE_S
-
         self.threads, self.dt = threads, spec.dt
         p, sc = spec.point_params(index), spec.point_scenario(index)
-        self.runs = [run_start(sc, p, dt=spec.dt, t_end=spec.t_end, physics=spec.physics, settle_time=SETTLE_S)
+        self.runs = [run_start(sc, p, dt=spec.dt, t_end=spec.t_end, physics=spec.physics, settle_time=settle_time)
                      for _ in range(threads)]
         self.n = min(len(self.runs[0][1]), FLOOR_STEPS)
         self.done = 0
@@ -320,9 +331,16 @@ class Throughput:
             points ran (:func:`sched_seconds`; None: not known, or the points ran in other processes). The rest of
             ``seconds x workers`` the workers slept: the GIL, waiting for work, writing.
         drake_steps: Drake steps of the points' own Drake runs (None: a MuJoCo-only map); drake_floor_steps_per_s,
-            drake_floor_steps_per_cpu_s: Drake's floor (:class:`DrakeFloorRun`) per core and per CPU second.
-            With Drake the floor is the floor of the map's simulators: a point's MuJoCo steps at MuJoCo's floor
-            plus its Drake steps at Drake's, in core-seconds (:attr:`floor_core_s`).
+            drake_floor_steps_per_cpu_s: Drake's floor run (:class:`DrakeFloorRun`, point 0) per core and per CPU
+            second; drake_stepping_cpu_s: the CPU seconds the points' own Drake runs spent in
+            ``Simulator.AdvanceTo`` (each run's thread CPU time; None: not known).
+            With Drake the floor is the floor of the map's simulators, in core-seconds (:attr:`floor_core_s`):
+            the points' MuJoCo steps at MuJoCo's floor plus their Drake stepping. Drake's is each point's own:
+            its step's cost changes from point to point (fig9 over mu 5-6 x U_0 9-12: 1,471 to 1,691 steps per
+            CPU second, one thread) and with the load as the map runs, so point 0's run alone would misstate
+            it; the points' stepping CPU seconds are converted to core-seconds with the share of a core the floor
+            run's threads got (``wall x threads / CPU`` of :class:`DrakeFloorRun`: the load and the GIL as the
+            map's workers meet them), as MuJoCo's floor converts its steps.
 
     What the floor counts: each point's own full-length runs, MuJoCo's and Drake's. The first-event studies
     (``converge``: MuJoCo's dt halving, and with Drake the verdict's halvings and stiffness curve over a window
@@ -343,6 +361,7 @@ class Throughput:
     drake_steps: int | None = None
     drake_floor_steps_per_s: float | None = None
     drake_floor_steps_per_cpu_s: float | None = None
+    drake_stepping_cpu_s: float | None = None
 
     def __post_init__(self):
         if self.steps < 0 or self.workers < 1 or not self.seconds >= 0 or not self.floor_steps_per_s > 0:
@@ -357,8 +376,17 @@ class Throughput:
         """Core-seconds the points' runs take at each simulator's floor: ``{"mujoco": ..., "drake": ...}`` [s]."""
         out = {"mujoco": self.steps / self.floor_steps_per_s}
         if self.drake_steps is not None:
-            out["drake"] = self.drake_steps / self.drake_floor_steps_per_s
+            share = self._drake_core_per_cpu()
+            out["drake"] = (self.drake_stepping_cpu_s * share if share is not None
+                            else self.drake_steps / self.drake_floor_steps_per_s)
         return out
+
+    def _drake_core_per_cpu(self) -> float | None:
+        """Core-seconds per CPU second of Drake's floor run (None: the points' stepping or that run's CPU unknown)."""
+        r = self.drake_floor_steps_per_cpu_s
+        if self.drake_stepping_cpu_s is None or not r or not math.isfinite(r):
+            return None
+        return r / self.drake_floor_steps_per_s
 
     def _floor_cpu_s(self) -> dict[str, float] | None:
         """CPU seconds the points' runs take at each simulator's floor per CPU second (None: not both known)."""
@@ -367,7 +395,10 @@ class Throughput:
             rates["drake"] = (self.drake_steps, self.drake_floor_steps_per_cpu_s)
         if any(not r or not math.isfinite(r) for _, r in rates.values()):
             return None
-        return {k: n / r for k, (n, r) in rates.items()}
+        out = {k: n / r for k, (n, r) in rates.items()}
+        if self.drake_stepping_cpu_s is not None:
+            out["drake"] = self.drake_stepping_cpu_s
+        return out
 
     @property
     def steps_per_s_per_core(self) -> float:
@@ -410,10 +441,11 @@ class Throughput:
                    f"one (other work), {sp['asleep'] * 100:.0f} % asleep" if sp else ""))
         if self.drake_steps is not None:
             fc = self.floor_core_s
+            rate = self.drake_steps / fc["drake"] if fc["drake"] > 0 else float("nan")
             return (f"throughput {self.steps:,} MuJoCo + {self.drake_steps:,} Drake steps in {self.seconds:.2f} s on "
                     f"{self.workers} worker(s) = {self.ratio:.2f} x the floor of its simulators (MuJoCo "
-                    f"{self.floor_steps_per_s:,.0f} + Drake {self.drake_floor_steps_per_s:,.0f} steps/s per core on "
-                    f"as many threads, this run: {fc['mujoco']:.2f} + {fc['drake']:.2f} core-s)" + tail)
+                    f"{self.floor_steps_per_s:,.0f} + Drake {rate:,.0f} steps/s per core on as many threads, this run: "
+                    f"{fc['mujoco']:.2f} + {fc['drake']:.2f} core-s)" + tail)
         return (f"throughput {self.steps_per_s_per_core:,.0f} MuJoCo steps/s per core on {self.workers} worker(s) "
                 f"= {self.ratio:.2f} x the floor (the plugin's own rollout: {self.floor_steps_per_s:,.0f} steps/s "
                 "per core on as many threads, this run)" + tail)
@@ -428,27 +460,39 @@ class Throughput:
             # each simulator's floor, and the core-seconds (CPU seconds) the map's runs take at it: their sum over
             # the map's seconds x workers (CPU seconds) is ratio_to_floor (cpu_ratio_to_floor)
             fcpu = self._floor_cpu_s() or {}
+            fc = self.floor_core_s
             out["floors"] = {
-                sim: {"steps": n, "floor_steps_per_s": r, "floor_steps_per_cpu_s": rc, "floor_core_s": self.floor_core_s[sim],
-                      "floor_cpu_s": fcpu.get(sim)}
-                for sim, n, r, rc in (("mujoco", self.steps, self.floor_steps_per_s, self.floor_steps_per_cpu_s),
-                                      ("drake", self.drake_steps, self.drake_floor_steps_per_s,
-                                       self.drake_floor_steps_per_cpu_s))}
+                "mujoco": {"steps": self.steps, "floor_steps_per_s": self.floor_steps_per_s,
+                           "floor_steps_per_cpu_s": self.floor_steps_per_cpu_s, "floor_core_s": fc["mujoco"],
+                           "floor_cpu_s": fcpu.get("mujoco")},
+                # the points' own stepping (stepping_cpu_s) at the floor run's share of a core; floor_run: point 0's
+                # run on as many threads (DrakeFloorRun)
+                "drake": {"steps": self.drake_steps,
+                          "floor_steps_per_s": self.drake_steps / fc["drake"] if fc["drake"] > 0 else None,
+                          "floor_steps_per_cpu_s": (self.drake_steps / fcpu["drake"] if fcpu.get("drake") else None),
+                          "floor_core_s": fc["drake"], "floor_cpu_s": fcpu.get("drake"),
+                          "stepping_cpu_s": self.drake_stepping_cpu_s,
+                          "floor_run": {"steps_per_s": self.drake_floor_steps_per_s,
+                                        "steps_per_cpu_s": self.drake_floor_steps_per_cpu_s}}}
         return out
 
 
 def throughput(spec, points: int, seconds: float, workers: int, floor: Floor,
                cpu_seconds: float | None = None, sched: tuple[float, float] | None = None,
-               drake_floor: Floor | None = None, drake_points: int | None = None) -> Throughput:
+               drake_floor: Floor | None = None, drake_points: int | None = None,
+               drake_stepping_cpu_s: float | None = None) -> Throughput:
     """The :class:`Throughput` of ``points`` points of ``spec`` computed in ``seconds`` on ``workers``; ``sched``:
     (on a CPU, waiting for one) thread-seconds while they ran (differences of :func:`sched_seconds`).
 
     ``drake_floor``: Drake's floor (:class:`DrakeFloorRun`) for a map with Drake, whose ``drake_points`` points ran
-    Drake (its ok points), ``n_steps + 1`` steps each (its run's own steps: the last one reaches t_end)."""
+    Drake (its ok points), ``n_steps + 1`` steps each (its run's own steps: the last one reaches t_end), and whose
+    runs spent ``drake_stepping_cpu_s`` CPU seconds stepping (None: not known; then point 0's floor run stands for
+    every point)."""
     drake = {}
     if drake_floor is not None:
         drake = {"drake_steps": int(drake_points) * (spec.n_steps + 1), "drake_floor_steps_per_s": drake_floor.steps_per_s,
-                 "drake_floor_steps_per_cpu_s": drake_floor.steps_per_cpu_s if cpu_seconds is not None else None}
+                 "drake_floor_steps_per_cpu_s": drake_floor.steps_per_cpu_s,
+                 "drake_stepping_cpu_s": None if drake_stepping_cpu_s is None else float(drake_stepping_cpu_s)}
     return Throughput(int(points) * spec.n_steps, float(seconds), int(workers), floor.steps_per_s,
                       cpu_seconds, floor.steps_per_cpu_s if cpu_seconds is not None else None,
                       *(sched if sched is not None else (None, None)), **drake)

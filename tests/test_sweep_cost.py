@@ -242,8 +242,109 @@ def test_a_sweep_records_its_throughput_against_a_floor_measured_in_the_run(tmp_
     assert tp.floor_steps_per_s > 0 and 0 < tp.ratio < 10 and 0 < tp.cpu_ratio < 10
     man = json.loads((tmp_path / "S" / sw.MANIFEST_NAME).read_text())
     assert man["throughput"]["ratio_to_floor"] == pytest.approx(tp.ratio)
+    # a MuJoCo-only sweep: its own floor alone, the line and the manifest's keys as they were before Drake's floor
+    assert set(man["throughput"]) == {"steps", "seconds", "workers", "floor_steps_per_s", "steps_per_s_per_core",
+                                      "ratio_to_floor", "cpu_seconds", "floor_steps_per_cpu_s", "cpu_ratio_to_floor",
+                                      "on_cpu_s", "waiting_s", "time_split"}
+    assert tp.line().startswith("throughput ") and "x the floor (the plugin's own rollout: " in tp.line()
+    assert "Drake" not in tp.line() and tp.drake_steps is None
     # the stages the benchmark's breakdown reads were all clocked
     for k in ("floor", "references", "compare", "compare/physics", "mujoco", "predictions", "classification",
               "writing", "report"):
         assert c.seconds.get(k, 0) > 0, k
     assert c.seconds["compare/physics"] < c.seconds["mujoco"] < c.seconds["compare"]
+
+
+def test_with_drake_the_floor_is_the_sum_of_its_simulators_floors():
+    spec = sw.make_spec("fig9", {"mu": [5.0, 6.0]}, t_end=2.0, physics="real", simulators=("mujoco", "drake"))
+    mj = sweep_cost.Floor(steps=1000, wall_s=0.2, cpu_s=0.1)          # 5,000 steps/s, 10,000 per CPU s
+    dr = sweep_cost.Floor(steps=1000, wall_s=1.0, cpu_s=0.5)          # 1,000 steps/s, 2,000 per CPU s
+    tp = sweep_cost.throughput(spec, 8, 40.0, 2, mj, cpu_seconds=50.0, drake_floor=dr, drake_points=6)
+    # 8 x 2,000 MuJoCo steps at 5,000/s: 3.2 core-s; 6 x 2,001 Drake steps at 1,000/s: 12.006 core-s; over 80 core-s
+    assert (tp.steps, tp.drake_steps) == (16_000, 12_006)
+    assert tp.floor_core_s == {"mujoco": pytest.approx(3.2), "drake": pytest.approx(12.006)}
+    assert tp.ratio == pytest.approx((3.2 + 12.006) / 80.0)
+    assert tp.cpu_ratio == pytest.approx((1.6 + 6.003) / 50.0)
+    line = tp.line()
+    assert f"= {tp.ratio:.2f} x the floor of its simulators (MuJoCo 5,000 + Drake 1,000 steps/s per core" in line
+    assert f"per CPU second this process got, {tp.cpu_ratio:.2f} x" in line
+    d = tp.as_dict()
+    assert d["ratio_to_floor"] == tp.ratio
+    assert d["floors"]["drake"] == {"steps": 12_006, "floor_steps_per_s": pytest.approx(1000.0),
+                                    "floor_steps_per_cpu_s": pytest.approx(2000.0), "floor_core_s": pytest.approx(12.006),
+                                    "floor_cpu_s": pytest.approx(6.003), "stepping_cpu_s": None,
+                                    "floor_run": {"steps_per_s": 1000.0, "steps_per_cpu_s": 2000.0}}
+    assert d["floors"]["mujoco"]["floor_core_s"] == pytest.approx(3.2)
+    json.dumps(d, allow_nan=False)
+    # the points' own stepping known (9 CPU s): Drake's floor is it, in core-seconds at the floor run's share of a
+    # core (1,000 steps/s per core against 2,000 per CPU s: 2 core-s per CPU s)
+    tp = sweep_cost.throughput(spec, 8, 40.0, 2, mj, cpu_seconds=50.0, drake_floor=dr, drake_points=6,
+                               drake_stepping_cpu_s=9.0)
+    assert tp.floor_core_s == {"mujoco": pytest.approx(3.2), "drake": pytest.approx(18.0)}
+    assert tp.ratio == pytest.approx((3.2 + 18.0) / 80.0) and tp.cpu_ratio == pytest.approx((1.6 + 9.0) / 50.0)
+    fl = tp.as_dict()["floors"]["drake"]
+    assert (fl["floor_cpu_s"], fl["stepping_cpu_s"]) == (9.0, 9.0)
+    assert fl["floor_steps_per_cpu_s"] == pytest.approx(12_006 / 9.0)
+    assert "MuJoCo 5,000 + Drake 667 steps/s per core" in tp.line()
+    # without CPU times: no per-CPU ratio, the wall ratio still the sum
+    assert sweep_cost.throughput(spec, 8, 40.0, 2, mj, drake_floor=dr, drake_points=6).cpu_ratio is None
+    with pytest.raises(ValueError, match="Drake's floor > 0"):
+        sweep_cost.Throughput(1, 1.0, 1, 1.0, drake_steps=1, drake_floor_steps_per_s=0.0)
+
+
+@pytest.mark.skipif(not __import__("importlib").util.find_spec("pydrake"), reason="Drake not installed")
+def test_drakes_floor_steps_the_drake_columns_own_run():
+    """The floor advances exactly the run the sweep's Drake column simulates (the same robot, settling and duty): its
+    state after k steps is bit for bit that run's row k."""
+    from diffbot_mj.drake_sim import simulate_drake
+
+    spec = sw.make_spec("fig9", {"mu": [5.0]}, t_end=0.05, physics="real", simulators=("mujoco", "drake"))
+    fr = sweep_cost.DrakeFloorRun(spec, threads=2, settle_time=sw.SETTLE_S)
+    assert fr.n == spec.n_steps + 1
+    a = fr.measure(20)
+    b = fr.measure()
+    assert (a.steps, b.steps, a.threads) == (40, 2 * (spec.n_steps + 1 - 20), 2) and b.steps_per_s > 0
+    with pytest.raises(ValueError, match="nothing left to measure"):
+        fr.measure()
+    fr2 = sweep_cost.DrakeFloorRun(spec, settle_time=sw.SETTLE_S)
+    fr2.measure(spec.n_steps)
+    td = simulate_drake(spec.point_scenario(0), spec.point_params(0), dt=spec.dt, t_end=spec.t_end,
+                        physics="real", settle_time=sw.SETTLE_S)
+    s = fr2.runs[0][0]
+    q, v = s.state()
+    assert q[s.q0 + 4] == td["x_B"][-1] and q[s.q0 + 5] == td["y_B"][-1] and q[s.q0 + 6] == td["z_B"][-1]
+    assert np.array_equal(s.currents(), [td["i_L"][-1], td["i_P"][-1]])
+    with pytest.raises(ValueError, match="threads = 0"):
+        sweep_cost.DrakeFloorRun(spec, threads=0)
+
+
+@pytest.mark.skipif(not __import__("importlib").util.find_spec("pydrake"), reason="Drake not installed")
+def test_a_sweep_with_drake_records_both_floors_and_their_sum(tmp_path):
+    from diffbot_mj.sweep_engines import ThreadsEngine
+
+    spec = sw.make_spec("fig9", {"mu": [5.0, 6.0]}, t_end=0.05, physics="real", simulators=("mujoco", "drake"))
+    with clocking() as c:
+        oc = sw.run(spec, tmp_path / "S", ThreadsEngine(1), progress=None, command=["test"])
+    assert oc.counts["ok"] == 2
+    assert c.calls["floor"] == 4                # MuJoCo's and Drake's, each before and after the points
+    tp = oc.throughput
+    man = json.loads((tmp_path / "S" / sw.MANIFEST_NAME).read_text())["throughput"]
+    fl = man["floors"]
+    assert fl["mujoco"]["steps"] == 2 * spec.n_steps and fl["drake"]["steps"] == 2 * (spec.n_steps + 1)
+    for sim in ("mujoco", "drake"):
+        assert fl[sim]["floor_core_s"] == pytest.approx(fl[sim]["steps"] / fl[sim]["floor_steps_per_s"])
+        assert fl[sim]["floor_cpu_s"] == pytest.approx(fl[sim]["steps"] / fl[sim]["floor_steps_per_cpu_s"])
+    assert man["ratio_to_floor"] == pytest.approx((fl["mujoco"]["floor_core_s"] + fl["drake"]["floor_core_s"])
+                                                  / (man["seconds"] * man["workers"]))
+    assert man["cpu_ratio_to_floor"] == pytest.approx((fl["mujoco"]["floor_cpu_s"] + fl["drake"]["floor_cpu_s"])
+                                                      / man["cpu_seconds"])
+    # Drake's floor is the points' own stepping, at the floor run's share of a core; no row carries it as a column
+    dr = fl["drake"]
+    assert dr["floor_cpu_s"] == dr["stepping_cpu_s"] and 0 < dr["stepping_cpu_s"] < man["cpu_seconds"]
+    assert dr["floor_core_s"] == pytest.approx(dr["stepping_cpu_s"] * dr["floor_run"]["steps_per_cpu_s"]
+                                               / dr["floor_run"]["steps_per_s"])
+    header = (tmp_path / "S" / sw.CSV_NAME).read_text().splitlines()[0]
+    assert header.split(",") == sw.columns(spec) and sw.DRAKE_STEPPING_KEY not in header
+    # Drake steps some 10 times slower than MuJoCo: its floor is the larger part of the point's
+    assert fl["drake"]["floor_steps_per_cpu_s"] < fl["mujoco"]["floor_steps_per_cpu_s"]
+    assert "x the floor of its simulators (MuJoCo " in tp.line() and 0 < tp.ratio < 10
