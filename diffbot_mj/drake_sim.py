@@ -374,7 +374,10 @@ class _Session:
         self.pctx = robot.plant.GetMyMutableContextFromRoot(self.ctx)
         self.dctx = robot.drive.GetMyMutableContextFromRoot(self.ctx)
         self.duty = robot.diagram.get_input_port(0)
-        self.duty.FixValue(self.ctx, np.zeros(2))
+        # the fixed value's own vector, written in place at every step (FixValue each step built a new value:
+        # 20 us of a step's 160 us of recording)
+        self._duty = self.duty.FixValue(self.ctx, np.zeros(2))
+        self._cr_port = robot.plant.get_contact_results_output_port()
         ch = robot.bodies["chassis"]
         self.q0, self.v0 = ch.floating_positions_start(), ch.floating_velocities_start_in_v()
         self.nq = robot.plant.num_positions()
@@ -383,7 +386,7 @@ class _Session:
         self.wheel_v = (robot.joints["left"].velocity_start(), robot.joints["right"].velocity_start())
 
     def set_duty(self, u) -> None:
-        self.duty.FixValue(self.ctx, np.asarray(u, float))
+        self._duty.GetMutableData().get_mutable_value().SetFromVector(np.asarray(u, float))
 
     def advance(self, t: float) -> None:
         self.sim.AdvanceTo(t)
@@ -395,9 +398,10 @@ class _Session:
     def currents(self) -> np.ndarray:
         return self.dctx.get_discrete_state(0).get_value().copy()
 
-    def contacts(self):
-        """[(key or None, force on the robot (3,), point (3,), slip speed, depth)] of the last step."""
-        cr = self.robot.plant.get_contact_results_output_port().Eval(self.pctx)
+    def contacts(self, depth: bool = True):
+        """[(key or None, force on the robot (3,), point (3,), slip speed, depth)] of the last step (``depth``
+        False: None for the depth, whose point pair the recording does not read)."""
+        cr = self._cr_port.Eval(self.pctx)
         out = []
         for i in range(cr.num_point_pair_contacts()):
             info = cr.point_pair_contact_info(i)
@@ -410,7 +414,7 @@ class _Session:
             else:
                 key = None
             out.append((key, f, np.asarray(info.contact_point()), float(info.slip_speed()),
-                        float(info.point_pair().depth)))
+                        float(info.point_pair().depth) if depth else None))
         return out
 
 
@@ -467,13 +471,17 @@ def _record(s: _Session, row: np.ndarray, col: dict, q: np.ndarray, v: np.ndarra
     row[col["roll"]] = math.atan2(R[2, 1], R[2, 2])
 
 
+#: each contact key's recorded column names (x, y, z, N, slip, fd), built once rather than at every step
+_CONTACT_NAMES = {k: (f"x_{k}", f"y_{k}", f"z_{k}", f"N_{k}", f"slip_{k}", f"fd_{k}") for k in ("L", "P", "K")}
+
+
 def _record_contacts(s: _Session, row: np.ndarray, col: dict) -> None:
-    for k in ("L", "P", "K"):
-        row[col[f"x_{k}"]] = row[col[f"y_{k}"]] = row[col[f"z_{k}"]] = np.nan
-        row[col[f"N_{k}"]] = row[col[f"slip_{k}"]] = 0.0
+    for x, y, z, nn, sl, _ in _CONTACT_NAMES.values():
+        row[col[x]] = row[col[y]] = row[col[z]] = np.nan
+        row[col[nn]] = row[col[sl]] = 0.0
     row[col["N_K2"]] = row[col["fd_L"]] = row[col["fd_P"]] = 0.0
     other = 0
-    for key, f, pt, slip, _ in s.contacts():
+    for key, f, pt, slip, _ in s.contacts(depth=False):
         if key is None:
             other += 1
             continue
@@ -481,12 +489,13 @@ def _record_contacts(s: _Session, row: np.ndarray, col: dict) -> None:
         if key == "K2":
             row[col["N_K2"]] += n
             continue
-        row[col[f"x_{key}"]], row[col[f"y_{key}"]], row[col[f"z_{key}"]] = pt
-        row[col[f"N_{key}"]] = n
-        row[col[f"slip_{key}"]] = slip
+        x, y, z, nn, sl, fd = _CONTACT_NAMES[key]
+        row[col[x]], row[col[y]], row[col[z]] = pt
+        row[col[nn]] = n
+        row[col[sl]] = slip
         if key in ("L", "P"):
             ft = math.hypot(f[0], f[1])
-            row[col[f"fd_{key}"]] = ft / n if n > 0 else (np.inf if ft > 0 else 0.0)
+            row[col[fd]] = ft / n if n > 0 else (np.inf if ft > 0 else 0.0)
     row[col["n_other_contacts"]] = other
 
 
@@ -568,6 +577,7 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
     # Simulator.AdvanceTo's wall seconds (the stage clocks' "physics" of this run) and this thread's CPU seconds in
     # it (the run's own stepping cost, the floor of a sweep with Drake: sweep_cost.Throughput)
     stepping = stepping_cpu = 0.0
+    finite_cols = [col["v_B"], col["omega_B"], col["i_L"], col["i_P"]]
     for k in range(n + 1):
         q, v = s.state()
         row = data[k]
@@ -583,7 +593,7 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
         stepping += time.perf_counter() - t_step
         stepping_cpu += time.thread_time() - c_step
         _record_contacts(s, row, col)
-        if not np.all(np.isfinite(row[[col["v_B"], col["omega_B"], col["i_L"], col["i_P"]]])):
+        if not all(math.isfinite(row[c]) for c in finite_cols):
             diverged_at, diverged_why, diverged_cause = k * dt, "non-finite state", "non_finite"
             data = data[:k + 1]
             break
