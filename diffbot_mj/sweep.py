@@ -1108,7 +1108,7 @@ def run(spec: SweepSpec, out: str | Path, engine=None, resume: bool = False, ove
         chunk: points per chunk (default :func:`default_chunk`).
         measure_floor: measure the floor and the map's throughput against it (one point's whole run on as many
             threads as the engine has workers: 1.2 CPU s for fig9 on 2 threads; with Drake also Drake's stepping
-            of that run on as many, some 10 CPU s a thread for fig9's 20 s); False: no ``throughput``.
+            of its first 2,000 steps on as many, ~1 CPU s a thread); False: no ``throughput``.
 
     Returns:
         The outcome; ``outcome.ok`` False when a point is not ok (the caller turns that into exit 1).

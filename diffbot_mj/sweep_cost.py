@@ -18,8 +18,8 @@
 * **The floor of its simulators**: a sweep with Drake (``simulators=("mujoco",
   "drake")``) also measures Drake's own stepping of point 0's run
   (:class:`DrakeFloorRun`: the step's duty and ``Simulator.AdvanceTo``, nothing
-  recorded, on as many threads as workers, half before the points and half
-  after); a point's floor is its MuJoCo steps at MuJoCo's floor plus its own
+  recorded, on as many threads as workers, half of :data:`DRAKE_FLOOR_STEPS`
+  before the points and half after); a point's floor is its MuJoCo steps at MuJoCo's floor plus its own
   Drake run's stepping (the CPU seconds it spent in ``AdvanceTo``, at the floor
   run's share of a core), in core-seconds, and the ratio is their sum over the
   map's (:class:`Throughput`, which says why each point's own stepping and why
@@ -54,7 +54,7 @@ import numpy as np
 
 from analytic import Params
 
-__all__ = ["UNUSED_BY_REFERENCES", "CACHE_BYTES", "FLOOR_STEPS", "reference_key", "shared_references",
+__all__ = ["UNUSED_BY_REFERENCES", "CACHE_BYTES", "FLOOR_STEPS", "DRAKE_FLOOR_STEPS", "reference_key", "shared_references",
            "clear_references", "Floor", "FloorRun", "DrakeFloorRun", "floor_rate", "cpu_seconds", "sched_seconds", "Throughput",
            "throughput"]
 
@@ -70,6 +70,12 @@ CACHE_BYTES = 64 * 2**20
 #: steps of the floor's rollout in a sweep (at most the sweep's own n_steps): a whole fig9 run, ~0.45 s on a
 #: quiet core, half before the points and half after them
 FLOOR_STEPS = 20_000
+
+#: steps of Drake's floor run in a sweep with Drake (at most its run's n_steps + 1): half before the points, half
+#: after. The run measures the share of a core a thread stepping Drake gets beside the map's other work and the
+#: GIL; the cost of a step comes from each point's own run (Throughput), so a whole run (~10 CPU s for fig9's 20 s,
+#: on every worker) would buy nothing more
+DRAKE_FLOOR_STEPS = 2_000
 
 _LOCK = threading.Lock()
 _CACHE: "OrderedDict[tuple, object]" = OrderedDict()
@@ -223,8 +229,8 @@ class DrakeFloorRun:
     (:func:`diffbot_mj.drake_sim.run_start`: the same robot, contact and ``settle_time`` [s], the sweep's
     ``SETTLE_S``) on ``threads`` copies, each its
     own ``Simulator`` stepped by a thread of its own; :meth:`measure` advances the next part of that run (from where
-    the previous part stopped) on every copy at once, at most ``min(n_steps + 1, FLOOR_STEPS)`` steps in all (the
-    column's run takes ``n_steps + 1``: its last step reaches t_end). A step is
+    the previous part stopped) on every copy at once, at most ``min(n_steps + 1, DRAKE_FLOOR_STEPS)`` steps in all
+    (the column's run takes ``n_steps + 1``: its last step reaches t_end). A step is
     what the column's run does to advance, the step's duty and ``Simulator.AdvanceTo`` the middle of the step,
     without its recording (the state, the currents and the contact results read back every step).
 
@@ -245,7 +251,7 @@ class DrakeFloorRun:
         p, sc = spec.point_params(index), spec.point_scenario(index)
         self.runs = [run_start(sc, p, dt=spec.dt, t_end=spec.t_end, physics=spec.physics, settle_time=settle_time)
                      for _ in range(threads)]
-        self.n = min(len(self.runs[0][1]), FLOOR_STEPS)
+        self.n = min(len(self.runs[0][1]), DRAKE_FLOOR_STEPS)
         self.done = 0
 
     def _advance(self, k: int, j: int) -> None:
