@@ -47,12 +47,14 @@ import scipy.linalg as sla
 from analytic import PAPER, Params, Trajectory, get_scenario
 from analytic.conventions import DEFAULT_DT, DEFAULT_PHYSICS, PHYSICS
 
+from .stageclock import add as add_stage
 from .robot import (CASTER_MASS, CASTER_RADIUS, CONTACTS, LAW_SETTLE_RATE, WHEEL_HALF_WIDTH, WHEEL_MASS, ModelBuildError,
                     cog_inside_support, contact_law_of, default_contact, mass_layout, outrigger_position, MIN_SUPPORT_MARGIN)
 
 
 __all__ = ["DRAKE_VERSION", "INSTALL_HINT", "DrakeMissing", "require_drake", "FLOOR_STIFFNESS", "PAPER_STIFFNESS",
            "SOLVERS", "TAMSI_STICTION", "geometry_law", "DrakeRobot", "build", "settle", "STALL_STEPS", "sap_stall", "simulate_drake",
+           "run_start",
            "measure_drake", "Session", "record_state", "record_contacts", "rotation"]
 
 
@@ -372,7 +374,10 @@ class _Session:
         self.pctx = robot.plant.GetMyMutableContextFromRoot(self.ctx)
         self.dctx = robot.drive.GetMyMutableContextFromRoot(self.ctx)
         self.duty = robot.diagram.get_input_port(0)
-        self.duty.FixValue(self.ctx, np.zeros(2))
+        # the fixed value's own vector, written in place at every step (FixValue each step built a new value:
+        # 20 us of a step's 160 us of recording)
+        self._duty = self.duty.FixValue(self.ctx, np.zeros(2))
+        self._cr_port = robot.plant.get_contact_results_output_port()
         ch = robot.bodies["chassis"]
         self.q0, self.v0 = ch.floating_positions_start(), ch.floating_velocities_start_in_v()
         self.nq = robot.plant.num_positions()
@@ -381,7 +386,7 @@ class _Session:
         self.wheel_v = (robot.joints["left"].velocity_start(), robot.joints["right"].velocity_start())
 
     def set_duty(self, u) -> None:
-        self.duty.FixValue(self.ctx, np.asarray(u, float))
+        self._duty.GetMutableData().get_mutable_value().SetFromVector(np.asarray(u, float))
 
     def advance(self, t: float) -> None:
         self.sim.AdvanceTo(t)
@@ -393,9 +398,10 @@ class _Session:
     def currents(self) -> np.ndarray:
         return self.dctx.get_discrete_state(0).get_value().copy()
 
-    def contacts(self):
-        """[(key or None, force on the robot (3,), point (3,), slip speed, depth)] of the last step."""
-        cr = self.robot.plant.get_contact_results_output_port().Eval(self.pctx)
+    def contacts(self, depth: bool = True):
+        """[(key or None, force on the robot (3,), point (3,), slip speed, depth)] of the last step (``depth``
+        False: None for the depth, whose point pair the recording does not read)."""
+        cr = self._cr_port.Eval(self.pctx)
         out = []
         for i in range(cr.num_point_pair_contacts()):
             info = cr.point_pair_contact_info(i)
@@ -408,7 +414,7 @@ class _Session:
             else:
                 key = None
             out.append((key, f, np.asarray(info.contact_point()), float(info.slip_speed()),
-                        float(info.point_pair().depth)))
+                        float(info.point_pair().depth) if depth else None))
         return out
 
 
@@ -465,13 +471,17 @@ def _record(s: _Session, row: np.ndarray, col: dict, q: np.ndarray, v: np.ndarra
     row[col["roll"]] = math.atan2(R[2, 1], R[2, 2])
 
 
+#: each contact key's recorded column names (x, y, z, N, slip, fd), built once rather than at every step
+_CONTACT_NAMES = {k: (f"x_{k}", f"y_{k}", f"z_{k}", f"N_{k}", f"slip_{k}", f"fd_{k}") for k in ("L", "P", "K")}
+
+
 def _record_contacts(s: _Session, row: np.ndarray, col: dict) -> None:
-    for k in ("L", "P", "K"):
-        row[col[f"x_{k}"]] = row[col[f"y_{k}"]] = row[col[f"z_{k}"]] = np.nan
-        row[col[f"N_{k}"]] = row[col[f"slip_{k}"]] = 0.0
+    for x, y, z, nn, sl, _ in _CONTACT_NAMES.values():
+        row[col[x]] = row[col[y]] = row[col[z]] = np.nan
+        row[col[nn]] = row[col[sl]] = 0.0
     row[col["N_K2"]] = row[col["fd_L"]] = row[col["fd_P"]] = 0.0
     other = 0
-    for key, f, pt, slip, _ in s.contacts():
+    for key, f, pt, slip, _ in s.contacts(depth=False):
         if key is None:
             other += 1
             continue
@@ -479,12 +489,13 @@ def _record_contacts(s: _Session, row: np.ndarray, col: dict) -> None:
         if key == "K2":
             row[col["N_K2"]] += n
             continue
-        row[col[f"x_{key}"]], row[col[f"y_{key}"]], row[col[f"z_{key}"]] = pt
-        row[col[f"N_{key}"]] = n
-        row[col[f"slip_{key}"]] = slip
+        x, y, z, nn, sl, fd = _CONTACT_NAMES[key]
+        row[col[x]], row[col[y]], row[col[z]] = pt
+        row[col[nn]] = n
+        row[col[sl]] = slip
         if key in ("L", "P"):
             ft = math.hypot(f[0], f[1])
-            row[col[f"fd_{key}"]] = ft / n if n > 0 else (np.inf if ft > 0 else 0.0)
+            row[col[fd]] = ft / n if n > 0 else (np.inf if ft > 0 else 0.0)
     row[col["n_other_contacts"]] = other
 
 
@@ -509,6 +520,35 @@ def sap_stall(data: np.ndarray, col: dict, dt: float) -> float | None:
     return None
 
 
+def _settled(sc, p: Params, n: int, dt: float, physics: str, contact, outrigger, settle_time: float, solver: str):
+    """(robot, session settled at rest, the duty of every step (n + 1, 2), notes): a run's start (simulate_drake)."""
+    from .runner import scenario_controls
+
+    robot = build(p, dt, physics, contact, outrigger, solver)
+    s = _Session(robot)
+    U, notes = scenario_controls(sc, n, dt)
+    settle(s, sc.alpha0, settle_time)
+    return robot, s, U, notes
+
+
+def run_start(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_end: float | None = None,
+              physics: str = DEFAULT_PHYSICS, settle_time: float = 0.5) -> tuple[Session, np.ndarray]:
+    """The start of :func:`simulate_drake`'s run with the same arguments (its default contact, outrigger and
+    solver): the session settled at rest, and the duty of each of its ``n + 1`` steps, shape (n + 1, 2).
+
+    Stepping it as that run does, ``set_duty(U[k])`` then ``advance((k + 0.5) dt)`` for k = 0..n, is the run's
+    own simulator stepping without its recording (the floor of :mod:`diffbot_mj.sweep_cost`).
+    """
+    sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    p = sc.params(params)
+    T = sc.t_end if t_end is None else float(t_end)
+    n = int(round(T / dt))
+    if n < 1 or abs(n * dt - T) > 1e-9 * dt:
+        raise ValueError(f"t_end = {T!r} s is not a whole (>= 1) number of steps dt = {dt!r} s")
+    _, s, U, _ = _settled(sc, p, n, dt, physics, None, "auto", settle_time, "sap")
+    return s, U
+
+
 def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_end: float | None = None,
                    physics: str = DEFAULT_PHYSICS, contact: str | None = None, outrigger: bool | str = "auto",
                    settle_time: float = 0.5, solver: str = "sap") -> Trajectory:
@@ -521,7 +561,7 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
     Drake's step from t_k solved (MuJoCo's row k: the forces mj_forward finds at t_k, that act
     during the same step).
     """
-    from .runner import ALL_COLUMNS, scenario_controls
+    from .runner import ALL_COLUMNS
 
     sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
     p = sc.params(params)
@@ -530,13 +570,14 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
     if n < 1 or abs(n * dt - T) > 1e-9 * dt:
         raise ValueError(f"t_end = {T!r} s is not a whole (>= 1) number of steps dt = {dt!r} s")
     t_wall = time.perf_counter()
-    robot = build(p, dt, physics, contact, outrigger, solver)
-    s = _Session(robot)
-    U, notes = scenario_controls(sc, n, dt)
-    settle(s, sc.alpha0, settle_time)
+    robot, s, U, notes = _settled(sc, p, n, dt, physics, contact, outrigger, settle_time, solver)
     col = {c: k for k, c in enumerate(ALL_COLUMNS)}
     data = np.full((n + 1, len(ALL_COLUMNS)), np.nan)
     diverged_at = diverged_why = diverged_cause = None
+    # Simulator.AdvanceTo's wall seconds (the stage clocks' "physics" of this run) and this thread's CPU seconds in
+    # it (the run's own stepping cost, the floor of a sweep with Drake: sweep_cost.Throughput)
+    stepping = stepping_cpu = 0.0
+    finite_cols = [col["v_B"], col["omega_B"], col["i_L"], col["i_P"]]
     for k in range(n + 1):
         q, v = s.state()
         row = data[k]
@@ -547,12 +588,16 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
         # to the middle of the step: Drake handles the periodic update at t_k inside this call, and one at
         # t_{k+1} only in the next; a target on the event time itself would hinge on its last bit (measured:
         # fig8 at dt = 0.25 ms stopped updating after 16.8 s, every later target landing just short of its event)
+        t_step, c_step = time.perf_counter(), time.thread_time()
         s.advance((k + 0.5) * dt)
+        stepping += time.perf_counter() - t_step
+        stepping_cpu += time.thread_time() - c_step
         _record_contacts(s, row, col)
-        if not np.all(np.isfinite(row[[col["v_B"], col["omega_B"], col["i_L"], col["i_P"]]])):
+        if not all(math.isfinite(row[c]) for c in finite_cols):
             diverged_at, diverged_why, diverged_cause = k * dt, "non-finite state", "non_finite"
             data = data[:k + 1]
             break
+    add_stage("physics", stepping)
     data[:, col["alpha"]] = np.unwrap(data[:, col["alpha"]])
     stalled_at = sap_stall(data, col, dt) if solver == "sap" else None
     if stalled_at is not None:
@@ -567,7 +612,8 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
             "outrigger": robot.outrigger, "params": p.as_dict(), "notes": robot.notes + notes, "drake": dv,
             "diverged_at": diverged_at, "diverged_why": diverged_why,
             "diverged_cause": diverged_cause, "warnings": {},
-            "contact_approximation": solver, "wall_s": time.perf_counter() - t_wall, "stalled_at": stalled_at}
+            "contact_approximation": solver, "wall_s": time.perf_counter() - t_wall, "stalled_at": stalled_at,
+            "stepping_s": stepping, "stepping_cpu_s": stepping_cpu}
     return Trajectory(data, ALL_COLUMNS, meta)
 
 
