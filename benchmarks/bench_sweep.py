@@ -438,6 +438,12 @@ def main(argv=None) -> int:
     ap.add_argument("--drake-map-only", action="store_true",
                     help="section 5's map with Drake (and the same grid on MuJoCo alone) without the MuJoCo-only maps")
     a = ap.parse_args(argv)
+    for opt, v, lo in (("--points", a.points, 1), ("--map-points", a.map_points, 1),
+                       ("--drake-map-points", a.drake_map_points, 1), ("--big-map", a.big_map, 0)):
+        if v < lo:
+            ap.error(f"{opt} {v}: a whole number >= {lo} expected")
+    if not (math.isfinite(a.t_end) and a.t_end > 0):
+        ap.error(f"--t-end {a.t_end}: a finite number of seconds > 0 expected")
     if a.drake_map_only:
         a.maps = a.drake = True
     res: dict = {"cores": usable_cores(), "loadavg_1min_start": os.getloadavg()[0]}
