@@ -531,6 +531,17 @@ def _settled(sc, p: Params, n: int, dt: float, physics: str, contact, outrigger,
     return robot, s, U, notes
 
 
+def _run_steps(scenario, params: Params, dt: float, t_end: float | None):
+    """(the scenario, its parameters, its length [s], its number of steps); a length that is not a whole number of
+    steps is refused."""
+    sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    T = sc.t_end if t_end is None else float(t_end)
+    n = int(round(T / dt))
+    if n < 1 or abs(n * dt - T) > 1e-9 * dt:
+        raise ValueError(f"t_end = {T!r} s is not a whole (>= 1) number of steps dt = {dt!r} s")
+    return sc, sc.params(params), T, n
+
+
 def run_start(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_end: float | None = None,
               physics: str = DEFAULT_PHYSICS, settle_time: float = 0.5) -> tuple[Session, np.ndarray]:
     """The start of :func:`simulate_drake`'s run with the same arguments (its default contact, outrigger and
@@ -539,12 +550,7 @@ def run_start(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_end: f
     Stepping it as that run does, ``set_duty(U[k])`` then ``advance((k + 0.5) dt)`` for k = 0..n, is the run's
     own simulator stepping without its recording (the floor of :mod:`diffbot_mj.sweep_cost`).
     """
-    sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
-    p = sc.params(params)
-    T = sc.t_end if t_end is None else float(t_end)
-    n = int(round(T / dt))
-    if n < 1 or abs(n * dt - T) > 1e-9 * dt:
-        raise ValueError(f"t_end = {T!r} s is not a whole (>= 1) number of steps dt = {dt!r} s")
+    sc, p, T, n = _run_steps(scenario, params, dt, t_end)
     _, s, U, _ = _settled(sc, p, n, dt, physics, None, "auto", settle_time, "sap")
     return s, U
 
@@ -563,12 +569,7 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
     """
     from .runner import ALL_COLUMNS
 
-    sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
-    p = sc.params(params)
-    T = sc.t_end if t_end is None else float(t_end)
-    n = int(round(T / dt))
-    if n < 1 or abs(n * dt - T) > 1e-9 * dt:
-        raise ValueError(f"t_end = {T!r} s is not a whole (>= 1) number of steps dt = {dt!r} s")
+    sc, p, T, n = _run_steps(scenario, params, dt, t_end)
     t_wall = time.perf_counter()
     robot, s, U, notes = _settled(sc, p, n, dt, physics, contact, outrigger, settle_time, solver)
     col = {c: k for k, c in enumerate(ALL_COLUMNS)}
