@@ -185,7 +185,8 @@ def cmd_simulate(args) -> int:
             from .closedloop import scores
             res = simulate_closed_loop(sc, params, model=args.model, dt=args.dt, **opts)
         failures, findings = [], []
-        if res.trajectory.meta.get("diverged_at") is not None:
+        if args.model not in ("mujoco", "drake") and res.trajectory.meta.get("diverged_at") is not None:
+            # a simulator's run that stopped is judge_run's "no divergence" (below), named once
             failures.append(f"the run stopped at t = {res.trajectory.meta['diverged_at']:g} s: "
                             f"{res.trajectory.meta['diverged_why']}")
         if args.model in ("mujoco", "drake"):

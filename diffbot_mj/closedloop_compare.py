@@ -55,7 +55,7 @@ def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: floa
 
     from analytic.closedloop import simulate_closed_loop as simulate_analytic
 
-    from .checks import failures_of, findings_of
+    from .checks import Check, failures_of, findings_of, status_of
     from .comparison import CompareResult, judge_run, signal_errors
     from .events import emergent
 
@@ -83,19 +83,27 @@ def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: floa
     pred = prediction if prediction is not None else mj.design.predictions()
     cl = {"scenario": sc.name, "figure": sc.figure, "physics": physics, "controller": mj.meta,
           "prediction": pred, "models": {k: scores(r, sc, p) for k, r in runs.items()}, "mujoco_vs": {}}
-    failures, findings = [], []
     for model in ("rigid", "paper"):
         ref = runs[model].trajectory
         d = np.hypot(tr["x_B"] - ref["x_B"][:n], tr["y_B"] - ref["y_B"][:n])
         cl["mujoco_vs"][model] = {"signals": signal_errors(tr, ref, p), "path_max": _f(np.max(d)),
                                   "path_final": _f(d[-1])}
+    # MuJoCo's run judged as every run is (comparison.judge_run: the trust checks, with their causes, first),
+    # then Drake's run, then the targets of the paper's world: one list, from which the verdict, the failures,
+    # the findings and the status are read
+    checks, feas = judge_run(tr, p, physics)
+    checks = list(checks)
     if "drake" in runs:
         cl["drake_vs"] = _versus(runs["drake"].trajectory, runs, p)
         dm = runs["drake"].trajectory.meta
-        if dm.get("diverged_at") is not None:
-            failures.append(f"Drake run stopped at t = {dm['diverged_at']:g} s: {dm['diverged_why']}")
+        stopped = dm.get("diverged_at") is not None
+        checks.append(Check("Drake's closed loop ran to its end", not stopped, None, None, "",
+                            dm.get("diverged_at"), "error",
+                            f"Drake run stopped at t = {dm['diverged_at']:g} s: {dm['diverged_why']}" if stopped
+                            else "Drake's closed loop ran to its end"))
         if dm.get("stalled_at") is not None:
-            findings.append(f"Drake: SAP stalled from t = {dm['stalled_at']:g} s (docs/limits.md section 10)")
+            checks.append(Check("Drake: SAP did not stall", False, None, None, "", dm["stalled_at"], "finding",
+                                f"Drake: SAP stalled from t = {dm['stalled_at']:g} s (docs/limits.md section 10)"))
     if sc.name in STEP_SIGNAL:
         name = STEP_SIGNAL[sc.name][0]
         pm = pred["steps"][name]
@@ -107,33 +115,38 @@ def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: floa
                                     "relative_difference": rel}
     if physics == "paper":
         r = cl["mujoco_vs"]["rigid"]
+        tol = TARGETS["signal_rel"]
         for s, e in r["signals"].items():
-            if e["max_rel"] is None or not e["max_rel"] <= TARGETS["signal_rel"]:
-                failures.append(f"closed loop MuJoCo vs rigid: {s} max relative error {e['max_rel']} > "
-                                f"{TARGETS['signal_rel']:g}")
-        if r["path_max"] is None or not r["path_max"] <= TARGETS["path"]:
-            failures.append(f"closed loop MuJoCo vs rigid: path of B apart by {r['path_max']} m > {TARGETS['path']:g} m")
+            v = e["max_rel"]
+            ok = v is not None and v <= tol
+            checks.append(Check(f"closed loop MuJoCo vs rigid: {s}", ok, v, tol, "relative", None, "error",
+                                f"closed loop MuJoCo vs rigid: {s} max relative error {v} "
+                                f"{'<=' if ok else '>'} {tol:g}"))
+        v, tol = r["path_max"], TARGETS["path"]
+        ok = v is not None and v <= tol
+        checks.append(Check("closed loop MuJoCo vs rigid: path of B", ok, v, tol, "m", None, "error",
+                            f"closed loop MuJoCo vs rigid: path of B apart by {v} m {'<=' if ok else '>'} {tol:g} m"))
         if sc.name == "step_v":
+            tol = TARGETS["step_rel"]
             for k, v in cl["step_vs_prediction"]["relative_difference"].items():
-                if v is None or not v <= TARGETS["step_rel"]:
-                    failures.append(f"step metrics: MuJoCo's {k} differs from the linear prediction by {v} > "
-                                    f"{TARGETS['step_rel']:g}")
-    if tr.meta.get("diverged_at") is not None:
-        failures.append(f"MuJoCo run stopped at t = {tr.meta['diverged_at']:g} s: {tr.meta['diverged_why']}")
-    run_checks, feas = judge_run(tr, p, physics)
-    failures += failures_of(run_checks)
-    findings += findings_of(run_checks)
+                ok = v is not None and v <= tol
+                checks.append(Check(f"step metrics vs the linear prediction: {k}", ok, v, tol, "relative", None,
+                                    "error", f"step metrics: MuJoCo's {k} differs from the linear prediction by {v} "
+                                    f"{'<=' if ok else '>'} {tol:g}"))
+    failures, findings = failures_of(checks), findings_of(checks)
+    status, reason = status_of(checks)
     ev = emergent(tr, p)
     cl["events"] = [{"kind": e.kind, "contact": e.contact, "t": e.t, "note": e.note} for e in ev]
     metrics = {"target": sc.name, "kind": "closed_loop", "dt": dt, "integrator": integrator, "motor": "plugin",
                "physics": physics, "t_end": float(tr.t[-1]), "params": p.as_dict(), "targets": TARGETS,
                "notes": tr.meta.get("notes", []), "mujoco_warnings": tr.meta.get("warnings", {}),
-               "feasibility": feas.as_dict(), "closed_loop": cl, "findings": findings, "failures": failures,
-               "ok": not failures}
+               "feasibility": feas.as_dict(), "closed_loop": cl, "checks": [c.to_dict() for c in checks],
+               "findings": findings, "failures": failures, "ok": not failures, "status": status,
+               "status_reason": reason}
     timings["comparison"] = time.perf_counter() - t0
     table = format_table(metrics)
     res = CompareResult(metrics, table, not failures, failures, tr, {k: runs[k].trajectory for k in ("rigid", "paper")},
-                        {}, sc, p, feas, timings)
+                        {}, sc, p, feas, timings, checks, physics)
     res.logs = {k: r.log for k, r in runs.items()}
     res.drake = runs["drake"].trajectory if "drake" in runs else None
     return res

@@ -151,6 +151,34 @@ def test_mujoco_step_v_matches_the_rigid_loop_and_the_prediction():
     assert max(rel.values()) <= 1e-5 < TARGETS["step_rel"]
 
 
+def test_the_closed_loop_is_judged_by_checks_and_a_stopped_run_sets_its_status(monkeypatch):
+    """Every target is a Check with its value and tolerance; MuJoCo's run is judged as every run is
+    (comparison.judge_run), so a run that stopped is the status "diverged", not "ok". The stop is written into
+    the run's record here (Euler at 5 ms does not diverge); 2 s of step_v, about 1 s of CPU."""
+    import json
+
+    from diffbot_mj import closedloop_compare
+    from diffbot_mj.closedloop_compare import TARGETS, compare_closed_loop
+
+    real = closedloop_compare.simulate_closed_loop
+
+    def stopped(*a, **k):
+        r = real(*a, **k)
+        r.trajectory.meta.update(diverged_at=1.0, diverged_cause="diverged", diverged_why="stopped here by the test")
+        return r
+    monkeypatch.setattr(closedloop_compare, "simulate_closed_loop", stopped)
+    res = compare_closed_loop(CLOSED_LOOP_SCENARIOS["step_v"], analytic.PAPER, t_end=2.0, dt=0.005,
+                              integrator="euler")
+    assert res.status == "diverged" and res.metrics["status"] == "diverged" and not res.ok
+    assert "stopped here by the test" in res.status_reason
+    c = {c.name: c for c in res.checks}
+    i_l = c["closed loop MuJoCo vs rigid: i_L"]
+    assert i_l.tolerance == TARGETS["signal_rel"] and i_l.value > i_l.tolerance and i_l.fails    # Euler at 5 ms
+    assert c["closed loop MuJoCo vs rigid: path of B"].unit == "m"
+    assert res.failures == res.metrics["failures"] == [x.message for x in res.checks if x.fails]
+    json.dumps(res.metrics["checks"], allow_nan=False)
+
+
 def test_mujoco_square_in_the_paper_world_follows_the_rigid_loop():
     """25 s of the square (the first side and the start of the first turn)."""
     from diffbot_mj.closedloop_compare import TARGETS, compare_closed_loop
