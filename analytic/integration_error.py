@@ -26,7 +26,6 @@ import math
 
 import numpy as np
 import scipy.linalg as sla
-import scipy.signal as sig
 
 from .linear import reduced_state_space
 from .params import Params
@@ -41,15 +40,44 @@ _MODAL_COND = 1e5
 SIGNALS = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
 
 
+def _first_order(lam: complex, w: np.ndarray, block: int = 64) -> np.ndarray:
+    """y[k] = lam y[k-1] + w[k] from y[-1] = 0, for all k: (n,) complex.
+
+    In blocks of ``block`` samples: within a block a product with the lower-triangular matrix of powers
+    lam^(i-j), then one scalar recursion over the blocks' ends carries each block into the next. Every
+    power has a non-negative exponent, so for |lam| <= 1 (the only step matrices this module runs) nothing
+    grows; the rounding is a few ulp of the block's sum (about 1e-14 relative, against the 1e-10 errors
+    resolved here). The same numbers as ``scipy.signal.lfilter`` to that rounding, without importing
+    scipy.signal (and with it scipy.stats), which cost every ``diffbot compare`` 0.5 s at start."""
+    n = len(w)
+    nb = -(-n // block)
+    wb = np.zeros(nb * block, dtype=complex)
+    wb[:n] = w
+    wb = wb.reshape(nb, block)
+    pw = np.cumprod(np.full(block, lam, dtype=complex))                      # lam^1 .. lam^block
+    p0 = np.concatenate([[1.0 + 0j], pw[:-1]])                               # lam^0 .. lam^(block-1)
+    i = np.arange(block)
+    T = np.where(i[:, None] >= i[None, :], p0[np.abs(i[:, None] - i[None, :])], 0)
+    loc = wb @ T.T                                                           # (nb, block) from a zero start
+    carry = np.empty(nb, dtype=complex)                                      # y at each block's end
+    c = 0j
+    lam_b = pw[-1]
+    for b in range(nb):
+        c = loc[b, -1] + lam_b * c
+        carry[b] = c
+    start = np.concatenate([[0j], carry[:-1]])                               # y before each block
+    return (loc + start[:, None] * pw[None, :]).reshape(-1)[:n]
+
+
 def _run(phi: np.ndarray, gam: np.ndarray, u: np.ndarray) -> np.ndarray:
     """States after each step of x <- phi x + gam u[k] from x = 0: (n, n_states).
 
-    Decoupled into the step matrix's modes, each a first-order recursion that ``lfilter`` runs in C
-    (fig9 at 1 ms: 20,000 steps in about 2 ms, against 0.18 s for the loop)."""
+    Decoupled into the step matrix's modes, each a first-order recursion run in blocks
+    (:func:`_first_order`; fig9 at 1 ms: 20,000 steps in a few ms, against 0.18 s for the loop)."""
     lam, vec = np.linalg.eig(phi)
     if np.linalg.cond(vec) < _MODAL_COND:
         w = np.linalg.solve(vec, (u @ gam.T).T.astype(complex))            # (n_states, n) modal inputs
-        z = np.stack([sig.lfilter([1.0], [1.0, -lk], wk) for lk, wk in zip(lam, w)])
+        z = np.stack([_first_order(lk, wk) for lk, wk in zip(lam, w)])
         return (vec @ z).real.T
     x = np.zeros(phi.shape[0])
     out = np.empty((len(u), phi.shape[0]))

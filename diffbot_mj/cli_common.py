@@ -11,6 +11,8 @@ import logging
 import math
 from pathlib import Path
 
+import numpy as np
+
 import analytic
 from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, INTEGRATORS, MOTORS, PHYSICS
 from analytic.params import Params, check_ignored, explicit_overrides, resolve
@@ -300,7 +302,6 @@ def preflight_mujoco(sc, params: Params, dt: float, integrator: str, motor: str,
 
 def finite_check(tr, columns, what: str) -> None:
     """A named failure (exit 1) for non-finite values in the model's signals."""
-    import numpy as np
 
     for c in columns:
         bad = ~np.isfinite(tr[c])

@@ -118,7 +118,7 @@ def cmd_simulate(args) -> int:
                                   run_end=("failed", failures[0][1]) if failures else None,
                                   sinks=sinks, handle_signals=not sinks)   # live: the CLI's Interrupted ends the pacing
         log_stack.close()          # the MCAP is finished before the folder is committed
-        from diffbot_mj.run_all import csv_rows
+        from diffbot_mj.outputs import csv_rows
 
         rows = csv_rows(tr, args.dt, args.csv_hz)
         tr.write_csv(out / "trajectory.csv", rows=rows)
@@ -189,7 +189,6 @@ def cmd_compare(args) -> int:
         check_used(explicit(args), "--physics paper")
     check_open_loop_use(explicit(args), f"compare {args.scenario} --physics {physics} --simulators "
                          f"{','.join(sims)}")
-    from diffbot_mj.comparison import case_scenario
     from diffbot_mj.experiment import run_experiment
     from diffbot_mj.runlog import streaming_log
 
@@ -228,7 +227,7 @@ def cmd_compare(args) -> int:
                                  on_chunk=None if slog is None else slog.on_chunk,
                                  references=None if slog is None else slog.references, drake=drake)
         log.debug("timings: %s", ", ".join(f"{k} {v:.2f} s" for k, v in res.timings.items()))
-        from diffbot_mj.run_all import write_compare_outputs
+        from diffbot_mj.outputs import write_compare_outputs
 
         case_p = tgt.params(params) if tgt.name in analytic.CASES else None
         write_compare_outputs(res, od.path, args.dt, args.csv_hz, case_p)

@@ -202,7 +202,7 @@ def cmd_simulate(args) -> int:
         sc_ = scores(res, sc, p)
         write_json(out / "scores.json", {"scenario": sc.name, "model": args.model, "controller": res.meta,
                                          "scores": sc_, "prediction": res.design.predictions()})
-        from .run_all import csv_rows
+        from .outputs import csv_rows
 
         rows = csv_rows(res.trajectory, args.dt, args.csv_hz)
         res.trajectory.write_csv(out / "trajectory.csv", rows=rows)
@@ -255,7 +255,7 @@ def cmd_compare(args) -> int:
         res = compare_closed_loop(sc, params, dt=args.dt, integrator=integrator, physics=physics, simulators=sims,
                                   **opts)
         write_json(out / "metrics.json", res.metrics)
-        from .run_all import csv_rows
+        from .outputs import csv_rows
 
         rows = csv_rows(res.trajectory, args.dt, args.csv_hz)
         res.trajectory.write_csv(out / "trajectory.csv", columns=res.trajectory.columns, rows=rows)

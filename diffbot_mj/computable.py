@@ -21,6 +21,8 @@ import warnings
 from dataclasses import fields as _fields
 from typing import Callable
 
+import numpy as np
+
 from analytic.params import ParameterError, Params, describe_range
 
 from .errors import UsageError
@@ -43,7 +45,6 @@ def probe_analytic(models: tuple[str, ...], dt: float, inputs=None) -> Probe:
     u_L, u_P = inputs or (1.0, 0.5)
 
     def probe(p: Params) -> str | None:
-        import numpy as np
 
         from analytic import solvers
         from analytic.linear import steady_state_15

@@ -25,8 +25,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import imageio_ffmpeg
 import mujoco
 import numpy as np
+from PIL import Image, ImageDraw, ImageFont
 
 from analytic import Trajectory
 
@@ -427,7 +429,6 @@ def topdown(model: mujoco.MjModel, qpos_start: np.ndarray, qpos_final: np.ndarra
 
 
 def _font(size: int):
-    from PIL import ImageFont
 
     return ImageFont.load_default(size=size)
 
@@ -488,7 +489,6 @@ def annotate(img: np.ndarray, proj: Projector | None, legend: list[tuple[str, tu
     Returns:
         the annotated (h, w, 3) uint8 frame and an :class:`Overlay` saying where the boxes are.
     """
-    from PIL import Image, ImageDraw
 
     h, w = img.shape[:2]
     fs = font_px or max(12, h // 40)
@@ -543,7 +543,6 @@ def annotate(img: np.ndarray, proj: Projector | None, legend: list[tuple[str, tu
 def text_patch(lines: list[str], font_px: int, width: int | None = None) -> np.ndarray:
     """(h, w, 3) uint8 white box with a grey border holding ``lines`` of black text (the clock and title);
     ``width`` [pixels] fixes its width (a clock's box keeps its size while the digits change)."""
-    from PIL import Image, ImageDraw
 
     font = _font(font_px)
     pad = font_px // 2
@@ -1003,7 +1002,6 @@ class _Inset:
     travelled part in its colour and style), the robots now, and the floor the main view shows."""
 
     def __init__(self, box: Box, actors: list[Actor], font_px: int, ss: int = SUPERSAMPLE):
-        from PIL import Image, ImageDraw
 
         self.box, self.ss = box, ss
         w, h = box.u1 - box.u0, box.v1 - box.v0
@@ -1037,7 +1035,6 @@ class _Inset:
         return np.column_stack([u, v]) * self.ss
 
     def draw(self, t: float, rows: list[np.ndarray], view: np.ndarray) -> np.ndarray:
-        from PIL import ImageDraw
 
         im = self.base.copy()
         pen = ImageDraw.Draw(im)
@@ -1067,7 +1064,6 @@ class _Legend:
     once; per frame only each ghost's distance from the robot (:meth:`draw`)."""
 
     def __init__(self, box: Box, actors: list[Actor], font_px: int, ss: int = SUPERSAMPLE):
-        from PIL import Image, ImageDraw
 
         w, h = box.u1 - box.u0, box.v1 - box.v0
         im = Image.new("RGB", (w * ss, h * ss), (255, 255, 255))
@@ -1094,7 +1090,6 @@ class _Legend:
         self.font = _font(font_px)
 
     def draw(self, readouts: list[str | None]) -> np.ndarray:
-        from PIL import ImageDraw
 
         im = self.base.copy()
         pen = ImageDraw.Draw(im)
@@ -1130,8 +1125,6 @@ def video(model: mujoco.MjModel, actors: list[Actor], path: str | Path, t_end: f
         seconds: (min, max) video duration [s]; simulated time is compressed or stretched to fit.
         elevation: the camera's angle below the horizon [deg] (negative).
     """
-    import imageio_ffmpeg
-    from PIL import Image, ImageDraw
 
     t0 = time.perf_counter()
     path = Path(path)
@@ -1357,7 +1350,6 @@ def _still(model, job: RenderJob) -> Path:
 
 
 def _save_png(img: np.ndarray, path: Path) -> None:
-    from PIL import Image
 
     path.parent.mkdir(parents=True, exist_ok=True)
     part = path.with_name(path.stem + ".part.png")

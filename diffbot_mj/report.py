@@ -11,6 +11,8 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from markdown_it import MarkdownIt
+
 from analytic import PAPER
 from analytic.reproduction import (KEYS, PRINTED, UNITS, case_tables, claims, half_ulp, match_mark,
                                    own_balance_residuals, printed_matches, rounding_budget, scenario_final_states,
@@ -264,7 +266,6 @@ def markdown_to_html(md: str, title: str = "diffbot-mj report") -> str:
     in its paragraph followed by an ``*italic*`` paragraph becomes a figure with that caption; tables
     scroll sideways on a narrow screen instead of widening the page.
     """
-    from markdown_it import MarkdownIt
 
     mdi = MarkdownIt("commonmark", {"html": True}).enable("table")
 

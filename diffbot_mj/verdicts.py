@@ -26,6 +26,8 @@ from __future__ import annotations
 import math
 import time
 
+import numpy as np
+
 from analytic import Params
 from analytic.limits import Event
 
@@ -343,7 +345,6 @@ def drake_beside(res, dt: float, physics: str, trajectory=None) -> dict:
     contact); under ``paper`` its stiff contact. ``trajectory``: Drake's run if the caller has it already
     (:func:`drake_run`; a streamed log draws it while MuJoCo runs); it is kept in ``res.simulations["drake"]``.
     """
-    import numpy as np
 
     from .comparison import POINTS, signal_errors
 

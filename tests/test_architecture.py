@@ -279,3 +279,71 @@ def test_the_import_check_fails_on_an_edge_the_table_does_not_have():
     assert old in text
     got = _import_problems(text.replace(old, "| `runner`, `recording`, `feasibility`, `checks` |"))
     assert got and all(g.startswith("diffbot_mj/comparison.py imports diffbot_mj.events") for g in got), got
+
+
+def _deferred_table(text: str) -> list[tuple[list[str], list[str]]]:
+    """The rows of "Imports deferred for their cost": (packages, the modules that may import them in functions;
+    ``mcaplog/`` stands for every module of that package)."""
+    sec = text.split("## Imports deferred for their cost", 1)[1].split("\n## ", 1)[0]
+    rows = []
+    for line in sec.splitlines():
+        if line.startswith("| `"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            mods = re.findall(r"`([A-Za-z_/]+)`", re.sub(r"\([^)]*\)", "", cells[1]))      # not the (notes)
+            rows.append((re.findall(r"`([A-Za-z_.]+)`", cells[0]), mods))
+    return rows
+
+
+def _function_level_imports(root: Path = ROOT) -> set[tuple[str, str]]:
+    """(module, dotted third-party name) of every import inside a function of ``analytic`` or ``diffbot_mj``;
+    the module as ``sweep`` or ``mcaplog/info`` (``analytic.x`` for the analytic package)."""
+    import sys
+
+    found = set()
+    for pkg in ("analytic", "diffbot_mj"):
+        for f in sorted((root / pkg).rglob("*.py")):
+            rel = f.relative_to(root / pkg).with_suffix("").as_posix()
+            mod = rel if pkg == "diffbot_mj" else f"analytic.{rel}"
+            for fn in ast.walk(ast.parse(f.read_text())):
+                if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    continue
+                for node in ast.walk(fn):
+                    if isinstance(node, ast.Import):
+                        names = [a.name for a in node.names]
+                    elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+                        names = [f"{node.module}.{a.name}" for a in node.names]
+                    else:
+                        continue
+                    found |= {(mod, n) for n in names
+                              if n.split(".")[0] not in sys.stdlib_module_names | {"analytic", "diffbot_mj"}}
+    return found
+
+
+def _deferred_problems(text: str, root: Path = ROOT) -> list[str]:
+    rows = _deferred_table(text)
+
+    def listed(mod: str, name: str) -> bool:
+        return any(any(name == p or name.startswith(p + ".") for p in pkgs)
+                   and any(mod == m or (m.endswith("/") and mod.startswith(m)) for m in mods) for pkgs, mods in rows)
+
+    return [f"{mod} imports {name} inside a function, which \"Imports deferred for their cost\" does not list"
+            for mod, name in sorted(_function_level_imports(root)) if not listed(mod, name)]
+
+
+def test_a_third_party_import_inside_a_function_is_one_the_doc_lists_with_its_cost():
+    problems = _deferred_problems((ROOT / "docs" / "architecture.md").read_text())
+    assert not problems, "\n".join(problems)
+
+
+def test_the_deferred_import_check_fails_on_an_unlisted_one(tmp_path):
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    pkg = tmp_path / "diffbot_mj"
+    pkg.mkdir()
+    (tmp_path / "analytic").mkdir()
+    (pkg / "plots.py").write_text("def f():\n    import matplotlib.pyplot as plt\n    from numpy import linalg\n")
+    (pkg / "sweep.py").write_text("def f():\n    import matplotlib.pyplot as plt\n    import os\n")
+    got = _deferred_problems(text, tmp_path)
+    assert got == ["plots imports matplotlib.pyplot inside a function, which \"Imports deferred for their cost\" "
+                   "does not list",
+                   "plots imports numpy.linalg inside a function, which \"Imports deferred for their cost\" "
+                   "does not list"], got

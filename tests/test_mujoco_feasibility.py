@@ -81,7 +81,7 @@ def test_divergence_detected(tmp_path, monkeypatch):
 
 
 def test_compare_fails_naming_the_assumption(tmp_path):
-    from diffbot_mj.run_all import write_compare_outputs
+    from diffbot_mj.outputs import write_compare_outputs
 
     res = compare("fig9", PAPER.replace(mu=2.0), dt=2e-3)
     assert not res.ok
