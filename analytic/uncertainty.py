@@ -227,7 +227,7 @@ def uncertainty(log: LogData, res: FitResult, *, nuisance=(), refits: int = BOOT
             where.append((n, float(v)))
     # bootstrap: circular blocks of the residual on the fitted signals
     fitted_prob = _problem(log, res.params, free, res.model, nz, common[2], common[3])
-    Y = fitted_prob._sims([x_hat / fitted_prob.scale])[0]
+    Y = fitted_prob.sims([x_hat / fitted_prob.scale])[0]
     # centred per signal, as residual bootstraps are: a resampled residual keeps the mean but not the
     # orthogonality to the Jacobian that the fit gave the original, so an uncentred mean would shift
     # every refit the same way
