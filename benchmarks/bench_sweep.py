@@ -72,7 +72,7 @@ from pathlib import Path
 import numpy as np
 
 import analytic
-from diffbot_mj import sweep as sw
+from diffbot_mj import sweep as sw, sweep_files, sweep_point, sweep_worker
 from diffbot_mj import sweep_cost
 from diffbot_mj.stageclock import clocking
 from diffbot_mj.sweep_engines import RayEngine, ThreadsEngine, usable_cores
@@ -103,7 +103,7 @@ def stage_costs(rounds: int = 3) -> dict[str, float]:
         bm = build_model(p, motor="plugin")
         t1 = time.perf_counter()
         d = mujoco.MjData(bm.model)
-        settle(bm, d, sc.alpha0, sw.SETTLE_S)
+        settle(bm, d, sc.alpha0, sweep_point.SETTLE_S)
         t2 = time.perf_counter()
         S = mujoco.mjtState.mjSTATE_FULLPHYSICS
         s0 = np.empty(mujoco.mj_stateSize(bm.model, S))
@@ -138,8 +138,8 @@ def throughput(engine, spec, chunk=None) -> tuple[float, float]:
     bounds = [(a, min(a + size, spec.n_points)) for a in range(0, spec.n_points, size)]
     t = time.perf_counter()
     n = 0
-    with sw.quiet_mujoco():
-        for rows in engine.map_ordered(sw.run_chunk, spec, bounds):
+    with sweep_worker.quiet_mujoco():
+        for rows in engine.map_ordered(sweep_worker.run_chunk, spec, bounds):
             n += len(rows)
     s = time.perf_counter() - t
     assert n == spec.n_points
@@ -150,20 +150,20 @@ def ray_task_overhead(eng: RayEngine, spec, tasks: int = 400) -> float:
     """Seconds per empty task (no point), with the engine's window of tasks in flight."""
     bounds = [(0, 0)] * tasks
     t = time.perf_counter()
-    for _ in eng.map_ordered(sw.run_chunk, spec, bounds):
+    for _ in eng.map_ordered(sweep_worker.run_chunk, spec, bounds):
         pass
     return (time.perf_counter() - t) / tasks
 
 
 def driver_chunk_cost(spec, rows_per_chunk: int, rounds: int = 50) -> float:
     """Seconds the driver spends per chunk on sweep.csv: format the rows, append, flush, fsync."""
-    rows = sw.run_chunk(spec, 0, 1) * rows_per_chunk
-    cols = sw.columns(spec)
+    rows = sweep_worker.run_chunk(spec, 0, 1) * rows_per_chunk
+    cols = sweep_point.columns(spec)
     # in the temporary directory (here the same ext4 disk as the work tree), never the current one
     with tempfile.NamedTemporaryFile("w", prefix="bench-sweep-", suffix=".csv") as fh:
         t = time.perf_counter()
         for _ in range(rounds):
-            fh.write(sw.csv_text(cols, rows))
+            fh.write(sweep_files.csv_text(cols, rows))
             fh.flush()
             os.fsync(fh.fileno())
         return (time.perf_counter() - t) / rounds
@@ -193,7 +193,8 @@ def peak_rss(n: int, t_end: float, workdir: Path) -> dict:
             "peak_rss_mib_after_points": man["peak_rss_mib_after_points"], "chunk": man["chunk"]}
 
 
-#: the top-level stages of a sweep point (diffbot_mj.sweep marks them); "compare" holds the MuJoCo run
+#: the top-level stages of a sweep point (diffbot_mj.sweep_point and diffbot_mj.sweep mark them); "compare" holds
+#: the MuJoCo run
 TOP = ("references", "compare", "predictions", "classification", "convergence", "drake", "writing", "report", "floor")
 
 
@@ -224,7 +225,7 @@ def breakdown(physics: str, grid: dict, converge: bool = False, simulators=("muj
     out = workdir / f"B-{physics}-{int(converge)}-{len(simulators)}-{len(list(workdir.iterdir()))}"
     with clocking() as clock:
         t = time.perf_counter()
-        oc = sw.run(spec, out, ThreadsEngine(1), progress=None, command=["bench_sweep"])
+        oc = sw.run_to_folder(spec, out, ThreadsEngine(1), progress=None, command=["bench_sweep"])
         wall = time.perf_counter() - t
     sh = shares(clock, wall)
     return {"physics": physics, "converge": converge, "simulators": list(simulators), "points": spec.n_points,
@@ -244,7 +245,7 @@ def map_grid(kind: str, n: int) -> dict:
 
 def map_run(engine, grid: dict, workdir: Path, share: bool = True, physics: str | None = None,
             simulators=("mujoco",)) -> dict:
-    """A full-length fig9 map written by ``sw.run``: its seconds and its throughput against the floor (with Drake,
+    """A full-length fig9 map written by ``sw.run_to_folder``: its seconds and its throughput against the floor (with Drake,
     the floor of its simulators)."""
     spec = sw.make_spec("fig9", grid, simulators=simulators, **({"physics": physics} if physics else {}))
     sweep_cost.clear_references()
@@ -254,7 +255,7 @@ def map_run(engine, grid: dict, workdir: Path, share: bool = True, physics: str 
     try:
         out = workdir / f"M{len(list(workdir.iterdir()))}"
         with clocking() as clock:
-            oc = sw.run(spec, out, engine, progress=None, command=["bench_sweep"])
+            oc = sw.run_to_folder(spec, out, engine, progress=None, command=["bench_sweep"])
     finally:
         sweep_cost.CACHE_BYTES = keep
     tp = oc.throughput.as_dict()
@@ -357,7 +358,7 @@ def big_map(n: int, workdir: Path, every_s: float = 2.0, engine: str = "threads"
     t = time.perf_counter()
     proc = subprocess.Popen(args, cwd=workdir, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     samples = []                       # (seconds, rows written, RSS MiB[, the tree's PSS MiB with Ray])
-    csv_path = out / sw.CSV_NAME
+    csv_path = out / sweep_files.CSV_NAME
     while True:
         pid, status, ru = os.wait4(proc.pid, os.WNOHANG)      # not proc.poll(): it would reap the child's rusage
         if pid:
@@ -378,7 +379,7 @@ def big_map(n: int, workdir: Path, every_s: float = 2.0, engine: str = "threads"
     rc = proc.returncode
     if rc != 0:
         raise SystemExit(f"bench_sweep: the {n}-point map exited {rc}: {err[-2000:]}")
-    man = json.loads((out / sw.MANIFEST_NAME).read_text())
+    man = json.loads((out / sweep_files.MANIFEST_NAME).read_text())
     points = man["n_points"]
     # the running peak of the resident memory against the rows done: its growth per point over the second half of
     # the points (the first chunks fill the reference cache and the allocator's arenas); RSS itself swings by tens

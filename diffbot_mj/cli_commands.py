@@ -139,6 +139,7 @@ def cmd_recover(args) -> int:
 def cmd_sweep(args) -> int:
     from diffbot_mj import sweep_engines as engines
     from diffbot_mj import sweep as sw
+    from diffbot_mj.sweep_files import CSV_NAME
     from diffbot_mj.errors import CheckFailed, Interrupted, UsageError
 
     sc = CLOSED_LOOP_SCENARIOS.get(args.scenario) or analytic.get_scenario(args.scenario)
@@ -166,12 +167,12 @@ def cmd_sweep(args) -> int:
             raise UsageError("--resume and --overwrite exclude each other: continue the sweep in --out, or replace it")
         _check_sweep_work(spec, args)
         engine = engines.make_engine(args.engine, threads=args.threads, address=args.address, workers=args.workers)
-        oc = sw.run(spec, args.out, engine, resume=args.resume, overwrite=args.overwrite, chunk=args.chunk)
+        oc = sw.run_to_folder(spec, args.out, engine, resume=args.resume, overwrite=args.overwrite, chunk=args.chunk)
     except sw.SweepInterrupted as e:
         if e.kept is None:
             print(f"diffbot sweep: {e}; no point was kept", file=sys.stderr)
         else:
-            print(f"diffbot sweep: {e}; the points done so far are in {e.kept / sw.CSV_NAME}: continue with "
+            print(f"diffbot sweep: {e}; the points done so far are in {e.kept / CSV_NAME}: continue with "
                   f"--resume --out {e.resume_out}"
                   + (f" (the previous sweep in {args.out} is unchanged)" if e.kept != Path(args.out) else ""),
                   file=sys.stderr)
@@ -197,7 +198,7 @@ def cmd_sweep(args) -> int:
 
 def _check_sweep_work(spec, args) -> None:
     """A sweep's physics steps and memory, estimated before anything starts (exit 2 beyond the limits)."""
-    from diffbot_mj.sweep import SETTLE_S
+    from diffbot_mj.sweep_point import SETTLE_S
 
     def count(n: int) -> str:
         return f"{n:,}" if n < 10**12 else f"{n:.3g}"

@@ -357,7 +357,7 @@ def validity_map(out: Path, params: Params, fast: bool, timer) -> tuple[str, lis
         spec = sw.make_spec("fig9", {k: list(v) for k, v in MAP_GRID.items()}, params, t_end=2.0 if fast else None,
                             physics="paper")
         # the main job reads no throughput: the floor's whole-run rollout on every core would cost ~0.5 s of it
-        oc = sw.run(spec, out, progress=None, title="fig9 validity map (--physics paper)", measure_floor=False)
+        oc = sw.run_to_folder(spec, out, progress=None, title="fig9 validity map (--physics paper)", measure_floor=False)
     with open(out / "sweep.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     lines = ["### Validity map: fig9 over mu and U_0 (--physics paper)", "",

@@ -191,7 +191,7 @@ def rows(spec, start: int, stop: int, point_row, settle_s: float, nthread: int =
 
     Args:
         point_row: ``point_row(spec, index, trajectory)``: one point's row from its MuJoCo run, or from its own
-            unbatched run where ``trajectory`` is None (:func:`diffbot_mj.sweep.run_point`: the sweep's one
+            unbatched run where ``trajectory`` is None (:func:`diffbot_mj.sweep_point.run_point`: the sweep's one
             per-point path, its judging included).
         settle_s: the rest settling before each rollout [s] (the sweep's).
     """

@@ -178,7 +178,7 @@ def _import_ray_on_loopback() -> None:
 
 
 #: what a Ray worker imports before the sweep's clock starts (the modules of the chunk function)
-WARM_MODULES = ("mujoco", "diffbot_mj.sweep")
+WARM_MODULES = ("mujoco", "diffbot_mj.sweep_worker")
 
 
 def _warm(modules: Sequence[str]) -> int:

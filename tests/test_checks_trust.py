@@ -20,7 +20,7 @@ import analytic
 from analytic import PAPER, Trajectory, get_scenario
 from analytic.inputs import Constant, Function
 from analytic.scenarios import Scenario
-from diffbot_mj import simulate_scenario, sweep as sw
+from diffbot_mj import simulate_scenario, sweep as sw, sweep_point
 from diffbot_mj.checks import CAUSES, Check, status_of
 from diffbot_mj.comparison import JUMP_MARGIN, SCHEMA_VERSION, compare, judge_experiment, judge_run
 from diffbot_mj.recording import speed_bound
@@ -146,10 +146,10 @@ def test_untrusted_contacts_in_the_paper_world_are_diverged():
 
 def test_untrusted_contacts_on_real_parts_make_a_diverged_sweep_row():
     """k_wheel = 1e8 N/m on the robot of real parts: the settled robot carries 0 N (baseline of the sweep)."""
-    oc = sw.sweep("fig9", {"k_wheel": [1e8]}, physics="real", t_end=0.05, threads=1)
+    oc = sw.run_in_memory("fig9", {"k_wheel": [1e8]}, physics="real", t_end=0.05, threads=1)
     row = oc.rows[0]
     assert row["status"] == "diverged" and row["status_reason"].startswith("contacts carry the robot's weight:")
-    assert all(row[c] is None for c in sw.RESULT_COLUMNS)
+    assert all(row[c] is None for c in sweep_point.RESULT_COLUMNS)
 
 
 def test_a_check_with_a_cause_is_a_failed_one_and_the_cause_is_typed():
@@ -169,10 +169,10 @@ def test_a_run_simulated_elsewhere_is_judged_into_the_same_row():
     """judge_experiment of a run made outside compare (a batch of rollouts would) gives the experiment compare
     gives, and experiment_row reduces it to the very row run_point writes."""
     spec = sw.make_spec("fig9", {"R_z": [0.1]}, t_end=0.1)
-    row = sw.run_point(spec, 0)
+    row = sweep_point.run_point(spec, 0)
     sc, p = spec.point_scenario(0), spec.point_params(0)
-    tr = simulate_scenario(sc, p, t_end=spec.t_end, settle_time=sw.SETTLE_S, model_kwargs={"physics": "paper"})
+    tr = simulate_scenario(sc, p, t_end=spec.t_end, settle_time=sweep_point.SETTLE_S, model_kwargs={"physics": "paper"})
     exp = judge_experiment(sc, tr, p, physics="paper")
-    ran = compare(sc, p, t_end=spec.t_end, settle_time=sw.SETTLE_S, model_kwargs={"physics": "paper"})
+    ran = compare(sc, p, t_end=spec.t_end, settle_time=sweep_point.SETTLE_S, model_kwargs={"physics": "paper"})
     assert exp.metrics == ran.metrics and [c.to_dict() for c in exp.checks] == [c.to_dict() for c in ran.checks]
-    assert sw.experiment_row(spec, exp, sw.blank_row(spec, 0)) == row and row["status"] == "ok"
+    assert sweep_point.experiment_row(spec, exp, sweep_point.blank_row(spec, 0)) == row and row["status"] == "ok"

@@ -12,7 +12,7 @@ from mujoco import rollout
 
 import diffbot_mj
 from analytic import PAPER, get_scenario
-from diffbot_mj import sweep as sw
+from diffbot_mj import sweep as sw, sweep_point, sweep_worker
 from diffbot_mj.robot import build_model
 from diffbot_mj.recording import RUNAWAY_MARGIN, first_anomaly, speed_bound
 from diffbot_mj.runner import settle
@@ -22,7 +22,7 @@ from diffbot_mj.cli import main
 
 def test_each_grid_point_is_its_own_run():
     grid = {"R_z": [0.0, 0.2], "l_T": [0.0, 0.02]}
-    res = sw.sweep("fig9", grid, t_end=2.0, threads=2, progress=None)
+    res = sw.run_in_memory("fig9", grid, t_end=2.0, threads=2, progress=None)
     assert len(res.rows) == 4
     for row in res.rows:
         p = PAPER.replace(R_z=row["R_z"], l_T=row["l_T"])
@@ -102,9 +102,9 @@ def test_a_diverging_point_is_flagged_and_carries_no_numbers(tmp_path, capsys, m
     assert [r["index"] for r in rows] == ["0", "1"]
     good, bad = rows
     assert good["status"] == "ok" and good["status_reason"] == ""
-    assert all(math.isfinite(float(good[c])) for c in sw.RESULT_COLUMNS)
+    assert all(math.isfinite(float(good[c])) for c in sweep_point.RESULT_COLUMNS)
     assert bad["status"] == "diverged" and "mjWARN_BADQ" in bad["status_reason"]
-    assert all(bad[c] == "" for c in sw.RESULT_COLUMNS)
+    assert all(bad[c] == "" for c in sweep_point.RESULT_COLUMNS)
     md = (out / "sweep.md").read_text()
     assert "| 1 | 2000 | diverged |" in md
     man = json.loads((out / "sweep.manifest.json").read_text())
@@ -118,19 +118,19 @@ def test_a_diverging_point_is_flagged_and_carries_no_numbers(tmp_path, capsys, m
 
 def test_a_current_loop_the_plugin_refuses_is_an_error_row_naming_the_stable_range():
     # L = 1e-4 H: -(R + 2 R_z)/L = -2.4e4 1/s, h*lambda = -24 at 1 ms, outside RK4's (-2.79, 0)
-    oc = sw.sweep("fig9", {"L": [0.05, 1e-4]}, t_end=0.05, threads=1)
+    oc = sw.run_in_memory("fig9", {"L": [0.05, 1e-4]}, t_end=0.05, threads=1)
     good, bad = oc.rows
     assert good["status"] == "ok" and bad["status"] == "error"
     assert "makes the current loop unstable" in bad["status_reason"] and "stable range: L >" in bad["status_reason"]
-    assert all(bad[c] is None for c in sw.RESULT_COLUMNS)
+    assert all(bad[c] is None for c in sweep_point.RESULT_COLUMNS)
 
 
 def test_a_point_that_cannot_be_built_is_an_error_row_not_a_crash():
-    oc = sw.sweep("fig9", {"m": [1.25, 0.01]}, t_end=0.05, threads=1)
+    oc = sw.run_in_memory("fig9", {"m": [1.25, 0.01]}, t_end=0.05, threads=1)
     good, bad = oc.rows
     assert good["status"] == "ok" and bad["status"] == "error"
     assert bad["status_reason"].startswith("ModelBuildError: m = 0.01 kg is too small")
-    assert all(bad[c] is None for c in sw.RESULT_COLUMNS)
+    assert all(bad[c] is None for c in sweep_point.RESULT_COLUMNS)
     assert not oc.ok and oc.n_not_ok == 1
 
 
@@ -153,7 +153,7 @@ def test_a_reset_inside_the_rollout_is_divergence():
         inits.append(s)
         ps.append(p)
     ctrl = np.tile([0.0, 1.0], (2, 1000, 1))
-    with sw.quiet_mujoco():
+    with sweep_worker.quiet_mujoco():
         shared = rollout.rollout(models, [mujoco.MjData(models[0])], np.array(inits), ctrl)[0]
         own = rollout.rollout(models[1], mujoco.MjData(models[1]), inits[1][None], ctrl[1:])[0]
     m = models[1]
@@ -247,11 +247,11 @@ def test_resume_drops_a_torn_last_line_and_completes_equal(tmp_path):
 
 def test_threads_engine_rows_do_not_depend_on_threads_or_chunks():
     grid = {"R_z": [0.0, 0.4], "l_T": [0.0, 0.01, 0.02]}
-    a = sw.sweep("fig9", grid, t_end=0.3, threads=1)
+    a = sw.run_in_memory("fig9", grid, t_end=0.3, threads=1)
     from diffbot_mj.sweep_engines import ThreadsEngine
     spec = sw.make_spec("fig9", grid, t_end=0.3)
     with ThreadsEngine(2) as eng:
-        b = [r for rows in eng.map_ordered(sw.run_chunk, spec, [(0, 1), (1, 4), (4, 6)]) for r in rows]
+        b = [r for rows in eng.map_ordered(sweep_worker.run_chunk, spec, [(0, 1), (1, 4), (4, 6)]) for r in rows]
     assert [r["index"] for r in b] == list(range(6))
     assert a.rows == b
 

@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from diffbot_mj import sweep as sw
+from diffbot_mj import sweep as sw, sweep_point, sweep_worker
 from diffbot_mj import sweep_batch as sb
 from diffbot_mj import sweep_cost
 from diffbot_mj.runner import simulate_scenario
@@ -20,14 +20,14 @@ T = 0.5
 
 def _unbatched(spec, i):
     return simulate_scenario(spec.point_scenario(i), spec.point_params(i), dt=spec.dt, t_end=spec.t_end,
-                             settle_time=sw.SETTLE_S, model_kwargs={"physics": spec.physics})
+                             settle_time=sweep_point.SETTLE_S, model_kwargs={"physics": spec.physics})
 
 
 def test_batched_runs_on_two_threads_are_the_unbatched_runs_bit_for_bit():
     # four models (R_z and U_0 are the plugin's own configuration; l_T = 0 adds the outrigger caster and its contact
     # sensor, another model size) in one rollout on two threads: each thread's MjData steps several models in turn
     spec = sw.make_spec("fig9", {"R_z": [0.0, 0.4], "U_0": [9.0, 12.0], "l_T": [0.0, 0.02]}, t_end=T)
-    pre = [sb.prepare(spec, i, sw.SETTLE_S) for i in range(spec.n_points)]
+    pre = [sb.prepare(spec, i, sweep_point.SETTLE_S) for i in range(spec.n_points)]
     assert len({pp.bm.model.nsensordata for pp in pre}) == 2
     trs = sb.trajectories(spec, pre, sb.roll_out(pre, nthread=2))
     assert sorted(trs) == list(range(spec.n_points))
@@ -43,7 +43,7 @@ def test_batched_runs_on_two_threads_are_the_unbatched_runs_bit_for_bit():
 
 def test_a_rollout_warning_hands_the_point_back_and_leaves_the_others_untouched():
     spec = sw.make_spec("fig9", {"R_z": [0.0, 0.2, 0.4]}, t_end=T)
-    pre = [sb.prepare(spec, i, sw.SETTLE_S) for i in range(spec.n_points)]
+    pre = [sb.prepare(spec, i, sweep_point.SETTLE_S) for i in range(spec.n_points)]
     # point 1 starts with a speed MuJoCo refuses (mjWARN_BADQVEL and a reset at its first step): the rollout on the
     # same thread's MjData goes on to point 2
     pre[1].state0 = pre[1].state0.copy()
@@ -59,7 +59,7 @@ def test_a_rollout_warning_hands_the_point_back_and_leaves_the_others_untouched(
 
 def test_a_warning_in_the_last_recorded_step_shows_in_the_extra_step():
     spec = sw.make_spec("fig9", {"R_z": [0.0]}, t_end=T)
-    pre = [sb.prepare(spec, 0, sw.SETTLE_S)]
+    pre = [sb.prepare(spec, 0, sweep_point.SETTLE_S)]
     st, sd = sb.roll_out(pre)[0]
     assert st.shape[0] == spec.n_steps + 2
     assert sb.trajectories(spec, pre, [(st, sd)])
@@ -74,24 +74,24 @@ def test_the_sweep_rows_are_the_unbatched_rows_with_points_that_cannot_be_batche
     # back and run on the unbatched path, which names the warning; L = 1e-4 H makes the current loop unstable at
     # 1 ms, which the plugin refuses when the model compiles: an error point
     spec = sw.make_spec("fig9", {"k_r": [0.002, 2000.0], "L": [0.05, 1e-4]}, t_end=0.2)
-    with sw.quiet_mujoco():
-        want = [sw.run_point(spec, i) for i in range(spec.n_points)]
-        got = sw.run_chunk(spec, 0, spec.n_points)
+    with sweep_worker.quiet_mujoco():
+        want = [sweep_point.run_point(spec, i) for i in range(spec.n_points)]
+        got = sweep_worker.run_chunk(spec, 0, spec.n_points)
     assert got == want
     assert [r["status"] for r in got] == ["ok", "error", "diverged", "error"]
-    assert [sb.prepare(spec, i, sw.SETTLE_S) is None for i in range(4)] == [False, True, True, True]
+    assert [sb.prepare(spec, i, sweep_point.SETTLE_S) is None for i in range(4)] == [False, True, True, True]
 
 
 def test_batches_of_any_size_give_the_same_rows(monkeypatch):
     spec = sw.make_spec("fig9", {"U_0": [9.0, 10.0, 11.0]}, t_end=0.2)
-    one = sb.rows(spec, 0, 3, sw.run_point, sw.SETTLE_S, batch=1)
-    assert sb.rows(spec, 0, 3, sw.run_point, sw.SETTLE_S, batch=3, nthread=2) == one
+    one = sb.rows(spec, 0, 3, sweep_point.run_point, sweep_point.SETTLE_S, batch=1)
+    assert sb.rows(spec, 0, 3, sweep_point.run_point, sweep_point.SETTLE_S, batch=3, nthread=2) == one
     assert sb.batchable(spec)
     assert not sb.batchable(sw.make_spec("square", {"T_s": [0.01]}, t_end=0.2))
     monkeypatch.setattr(sb, "BATCH", 0)            # off: every point on the unbatched path, the same rows
     assert not sb.batchable(spec)
-    with sw.quiet_mujoco():
-        assert sw.run_chunk(spec, 0, 3) == one
+    with sweep_worker.quiet_mujoco():
+        assert sweep_worker.run_chunk(spec, 0, 3) == one
 
 
 # ---------------------------------------------------------------------------- the floor on as many threads
@@ -134,5 +134,5 @@ def test_the_time_split_is_arithmetic_on_the_scheduler_seconds():
 
 def test_a_sweep_without_the_floor_records_no_throughput(tmp_path):
     spec = sw.make_spec("fig9", {"mu": [5.0]}, t_end=0.05)
-    oc = sw.run(spec, tmp_path / "S", progress=None, command=["test"], measure_floor=False)
+    oc = sw.run_to_folder(spec, tmp_path / "S", progress=None, command=["test"], measure_floor=False)
     assert oc.throughput is None and oc.counts["ok"] == 1

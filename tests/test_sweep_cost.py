@@ -15,7 +15,7 @@ import pytest
 import analytic
 from analytic import limits
 from analytic.rigid import RigidModel
-from diffbot_mj import sweep as sw
+from diffbot_mj import sweep as sw, sweep_files, sweep_point, sweep_worker
 from diffbot_mj import sweep_cost
 from diffbot_mj.stageclock import add, clocking, stage
 
@@ -197,13 +197,13 @@ def test_shared_references_change_no_bit_of_the_rows(monkeypatch):
     grid = {"mu": [5.0, 6.0], "U_0": [9.0, 12.0]}
     spec = sw.make_spec("fig9", grid, t_end=1.0)
     sweep_cost.clear_references()
-    with sw.quiet_mujoco():
-        shared = sw.run_chunk(spec, 0, spec.n_points)
+    with sweep_worker.quiet_mujoco():
+        shared = sweep_worker.run_chunk(spec, 0, spec.n_points)
         monkeypatch.setattr(sweep_cost, "CACHE_BYTES", 0)
         sweep_cost.clear_references()
-        alone = sw.run_chunk(spec, 0, spec.n_points)
+        alone = sweep_worker.run_chunk(spec, 0, spec.n_points)
     assert [r["status"] for r in shared] == ["ok"] * 4
-    cols = sw.columns(spec)
+    cols = sweep_point.columns(spec)
     for a, b in zip(shared, alone):
         for c in cols:
             assert a[c] == b[c] or (isinstance(a[c], float) and math.isnan(a[c]) and math.isnan(b[c])), (c, a[c], b[c])
@@ -235,12 +235,12 @@ def test_throughput_against_the_floor_is_arithmetic_on_its_inputs():
 def test_a_sweep_records_its_throughput_against_a_floor_measured_in_the_run(tmp_path):
     spec = sw.make_spec("fig9", {"mu": [5.0, 6.0]}, t_end=0.2)
     with clocking() as c:
-        oc = sw.run(spec, tmp_path / "S", progress=None, command=["test"])
+        oc = sw.run_to_folder(spec, tmp_path / "S", progress=None, command=["test"])
     tp = oc.throughput
     assert tp is not None and tp.steps == 2 * 200 and tp.workers >= 1
     assert c.calls["floor"] == 2                # before and after the points
     assert tp.floor_steps_per_s > 0 and 0 < tp.ratio < 10 and 0 < tp.cpu_ratio < 10
-    man = json.loads((tmp_path / "S" / sw.MANIFEST_NAME).read_text())
+    man = json.loads((tmp_path / "S" / sweep_files.MANIFEST_NAME).read_text())
     assert man["throughput"]["ratio_to_floor"] == pytest.approx(tp.ratio)
     # a MuJoCo-only sweep: its own floor alone, the line and the manifest's keys as they were before Drake's floor
     assert set(man["throughput"]) == {"steps", "seconds", "workers", "floor_steps_per_s", "steps_per_s_per_core",
@@ -299,17 +299,17 @@ def test_drakes_floor_steps_the_drake_columns_own_run():
     from diffbot_mj.drake_sim import simulate_drake
 
     spec = sw.make_spec("fig9", {"mu": [5.0]}, t_end=0.05, physics="real", simulators=("mujoco", "drake"))
-    fr = sweep_cost.DrakeFloorRun(spec, threads=2, settle_time=sw.SETTLE_S)
+    fr = sweep_cost.DrakeFloorRun(spec, threads=2, settle_time=sweep_point.SETTLE_S)
     assert fr.n == spec.n_steps + 1
     a = fr.measure(20)
     b = fr.measure()
     assert (a.steps, b.steps, a.threads) == (40, 2 * (spec.n_steps + 1 - 20), 2) and b.steps_per_s > 0
     with pytest.raises(ValueError, match="nothing left to measure"):
         fr.measure()
-    fr2 = sweep_cost.DrakeFloorRun(spec, settle_time=sw.SETTLE_S)
+    fr2 = sweep_cost.DrakeFloorRun(spec, settle_time=sweep_point.SETTLE_S)
     fr2.measure(spec.n_steps)
     td = simulate_drake(spec.point_scenario(0), spec.point_params(0), dt=spec.dt, t_end=spec.t_end,
-                        physics="real", settle_time=sw.SETTLE_S)
+                        physics="real", settle_time=sweep_point.SETTLE_S)
     s = fr2.runs[0][0]
     q, v = s.state()
     assert q[s.q0 + 4] == td["x_B"][-1] and q[s.q0 + 5] == td["y_B"][-1] and q[s.q0 + 6] == td["z_B"][-1]
@@ -324,11 +324,11 @@ def test_a_sweep_with_drake_records_both_floors_and_their_sum(tmp_path):
 
     spec = sw.make_spec("fig9", {"mu": [5.0, 6.0]}, t_end=0.05, physics="real", simulators=("mujoco", "drake"))
     with clocking() as c:
-        oc = sw.run(spec, tmp_path / "S", ThreadsEngine(1), progress=None, command=["test"])
+        oc = sw.run_to_folder(spec, tmp_path / "S", ThreadsEngine(1), progress=None, command=["test"])
     assert oc.counts["ok"] == 2
     assert c.calls["floor"] == 4                # MuJoCo's and Drake's, each before and after the points
     tp = oc.throughput
-    man = json.loads((tmp_path / "S" / sw.MANIFEST_NAME).read_text())["throughput"]
+    man = json.loads((tmp_path / "S" / sweep_files.MANIFEST_NAME).read_text())["throughput"]
     fl = man["floors"]
     assert fl["mujoco"]["steps"] == 2 * spec.n_steps and fl["drake"]["steps"] == 2 * (spec.n_steps + 1)
     for sim in ("mujoco", "drake"):
@@ -343,8 +343,8 @@ def test_a_sweep_with_drake_records_both_floors_and_their_sum(tmp_path):
     assert dr["floor_cpu_s"] == dr["stepping_cpu_s"] and 0 < dr["stepping_cpu_s"] < man["cpu_seconds"]
     assert dr["floor_core_s"] == pytest.approx(dr["stepping_cpu_s"] * dr["floor_run"]["steps_per_cpu_s"]
                                                / dr["floor_run"]["steps_per_s"])
-    header = (tmp_path / "S" / sw.CSV_NAME).read_text().splitlines()[0]
-    assert header.split(",") == sw.columns(spec) and sw.DRAKE_STEPPING_KEY not in header
+    header = (tmp_path / "S" / sweep_files.CSV_NAME).read_text().splitlines()[0]
+    assert header.split(",") == sweep_point.columns(spec) and sweep_point.DRAKE_STEPPING_KEY not in header
     # Drake steps some 10 times slower than MuJoCo: its floor is the larger part of the point's
     assert fl["drake"]["floor_steps_per_cpu_s"] < fl["mujoco"]["floor_steps_per_cpu_s"]
     assert "x the floor of its simulators (MuJoCo " in tp.line() and 0 < tp.ratio < 10

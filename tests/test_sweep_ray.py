@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from diffbot_mj import sweep as sw
+from diffbot_mj import sweep as sw, sweep_files, sweep_point
 from diffbot_mj.sweep_engines import RayEngine, ThreadsEngine
 from diffbot_mj.cli import main
 
@@ -34,8 +34,8 @@ def ray_engine():
 
 
 def test_ray_rows_are_bit_identical_to_threads(ray_engine):
-    a = sw.sweep("fig9", GRID, t_end=0.3, engine=ThreadsEngine(2))
-    b = sw.sweep("fig9", GRID, t_end=0.3, engine=ray_engine)
+    a = sw.run_in_memory("fig9", GRID, t_end=0.3, engine=ThreadsEngine(2))
+    b = sw.run_in_memory("fig9", GRID, t_end=0.3, engine=ray_engine)
     assert [r["index"] for r in b.rows] == list(range(6))
     assert [r["status"] for r in b.rows] == ["ok"] * 3 + ["diverged"] * 3
     assert a.rows == b.rows                 # floats compared with ==: the same bits
@@ -102,7 +102,7 @@ def _comm(pid: int) -> str:
 
 
 def test_every_ray_process_listens_on_loopback_only(ray_engine):
-    sw.sweep("fig9", {"R_z": [0.0, 0.2]}, t_end=0.05, engine=ray_engine)
+    sw.run_in_memory("fig9", {"R_z": [0.0, 0.2]}, t_end=0.05, engine=ray_engine)
     listen = _listening()
     seen = []
     for pid in _descendants(os.getpid()):
@@ -157,16 +157,16 @@ def test_a_killed_worker_costs_only_its_chunk(ray_engine, tmp_path):
     th = threading.Thread(target=killer)
     th.start()
     try:
-        oc = sw.run(spec, tmp_path / "S", engine=ray_engine, chunk=2, progress=None)
+        oc = sw.run_to_folder(spec, tmp_path / "S", engine=ray_engine, chunk=2, progress=None)
     finally:
         stop.set()
         th.join()
     assert killed, "no busy worker was found to kill"
-    rows = list(sw.iter_rows(tmp_path / "S" / "sweep.csv", spec))
+    rows = list(sweep_files.iter_rows(tmp_path / "S" / "sweep.csv", spec))
     assert [r["index"] for r in rows] == list(range(12))        # nothing lost, nothing twice
-    ref = sw.sweep("fig9", grid, t_end=1.0, engine=ThreadsEngine(2))
+    ref = sw.run_in_memory("fig9", grid, t_end=1.0, engine=ThreadsEngine(2))
     assert oc.ok and oc.computed == 12
-    cols = sw.RESULT_COLUMNS
+    cols = sweep_point.RESULT_COLUMNS
     assert [[r[c] for c in cols] for r in rows] == [[r[c] for c in cols] for r in ref.rows]
 
 

@@ -11,7 +11,7 @@ import pytest
 import diffbot_mj
 from analytic import PAPER, Constant, get_scenario
 from analytic.limits import base_params
-from diffbot_mj import sweep as sw
+from diffbot_mj import sweep as sw, sweep_figures, sweep_point, sweep_report
 from diffbot_mj.cli import main
 from diffbot_mj.events import onset_tolerance
 
@@ -33,7 +33,7 @@ def _csv(path):
 def test_slip_boundary_of_fig9_over_mu_lies_in_the_same_grid_interval(capsys):
     """Peak friction demand 5.586: prediction and MuJoCo both say slip, slip, valid, valid."""
     t0 = time.perf_counter()
-    oc = sw.sweep("fig9", {"mu": [5.0, 5.5, 5.7, 6.0]}, threads=2)
+    oc = sw.run_in_memory("fig9", {"mu": [5.0, 5.5, 5.7, 6.0]}, threads=2)
     seconds = time.perf_counter() - t0
     rows = oc.rows
     assert oc.ok, oc.failure()
@@ -64,7 +64,7 @@ def test_cli_writes_the_validity_columns_and_a_heat_map(tmp_path, capsys, monkey
     assert "validity.png, validity.svg" in cap.out
     with open(out / "sweep.csv", newline="") as fh:
         header = next(csv.reader(fh))
-    assert header == ["index", "mu", "u_P", "status", "status_reason", *sw.RESULT_COLUMNS, "notes",
+    assert header == ["index", "mu", "u_P", "status", "status_reason", *sweep_point.RESULT_COLUMNS, "notes",
                       "predicted", "emergent", "first_event_t_predicted", "first_event_t_mujoco",
                       "max_rel_error_vs_rigid", "converged"]
     rows = _csv(out / "sweep.csv")
@@ -87,17 +87,17 @@ def test_cli_writes_the_validity_columns_and_a_heat_map(tmp_path, capsys, monkey
 
 def test_map_files_are_reproducible_and_a_one_parameter_map_marks_the_boundary(tmp_path):
     spec = sw.make_spec("fig9", {"mu": [1.0, 20.0]}, t_end=0.5)
-    oc = sw.run(spec, tmp_path / "a", progress=None)
+    oc = sw.run_to_folder(spec, tmp_path / "a", progress=None)
     assert oc.ok
     md = (tmp_path / "a" / "sweep.md").read_text()
     assert "predicted: slip at mu = 1, valid at 20." in md and "MuJoCo: slip at mu = 1, valid at 20." in md
-    sw.run(spec, tmp_path / "b", progress=None)
+    sw.run_to_folder(spec, tmp_path / "b", progress=None)
     # the SVG carries no date: equal sweeps give equal maps
     assert (tmp_path / "a" / "validity.svg").read_bytes() == (tmp_path / "b" / "validity.svg").read_bytes()
 
 
 def test_constant_inputs_replace_the_scenarios_inputs():
-    oc = sw.sweep("fig9", {"u_L": [0.5], "u_P": [-0.5]}, t_end=1.0, threads=1)
+    oc = sw.run_in_memory("fig9", {"u_L": [0.5], "u_P": [-0.5]}, t_end=1.0, threads=1)
     (row,) = oc.rows
     assert row["status"] == "ok"
     sc = FIG9.__class__("spin", Constant(0.5), Constant(-0.5), 1.0, FIG9.l_L, FIG9.l_P, FIG9.alpha0)
@@ -126,7 +126,7 @@ def test_bad_validity_options_are_named_errors_and_write_nothing(args, message, 
 
 def test_no_prediction_where_the_paper_world_adds_its_outrigger():
     """l_T = 0: the paper world adds a second caster; four contacts, no load prediction."""
-    oc = sw.sweep("fig9", {"l_T": [0.0, 0.02]}, t_end=1.0, threads=1)
+    oc = sw.run_in_memory("fig9", {"l_T": [0.0, 0.02]}, t_end=1.0, threads=1)
     off, on = oc.rows
     assert off["status"] == on["status"] == "ok"
     assert off["predicted"] is None and "no prediction: physics='paper' adds an outrigger caster" in off["notes"]
@@ -144,7 +144,7 @@ def test_real_physics_starts_from_its_own_base_and_finds_the_caster_lift_off(tmp
     assert man["physics"] == "real" and man["params"]["mu"] == base_params("real").mu == 1.0
     rows = _csv(out / "sweep.csv")
     assert all(r["status"] == "ok" for r in rows)
-    assert all(r["predicted"] in sw.VERDICTS and r["emergent"] in sw.VERDICTS for r in rows)
+    assert all(r["predicted"] in sweep_point.VERDICTS and r["emergent"] in sweep_point.VERDICTS for r in rows)
     plus = [r for r in rows if float(r["gear_sense"]) == 1.0][0]
     assert plus["predicted"] == plus["emergent"] == "lift_off"
     assert "first event lift_off caster" in plus["notes"]
@@ -158,13 +158,13 @@ def test_converge_judges_the_points_outside_the_no_slip_regime():
     mu = 20: no event, not checked (its slip speeds are residuals of order dt)."""
     from diffbot_mj.verdicts import converged_first_event
 
-    oc = sw.sweep("fig9", {"mu": [1.0, 20.0]}, t_end=1.0, threads=2, converge=True)
+    oc = sw.run_in_memory("fig9", {"mu": [1.0, 20.0]}, t_end=1.0, threads=2, converge=True)
     slip, held = oc.rows
     assert slip["emergent"] == "slip" and slip["converged"] == "true"
     assert ("MuJoCo's first event converged in dt: slip right_wheel 225.00 ms at dt = 1 ms, slip right_wheel "
             "225.00 ms at dt = 0.5 ms") in slip["notes"], slip["notes"]
     # the column is that study, at the point's own contact and window
-    c = converged_first_event("mujoco", FIG9, PAPER.replace(mu=1.0), 1e-3, sw.first_event_window(0.225, 1.0),
+    c = converged_first_event("mujoco", FIG9, PAPER.replace(mu=1.0), 1e-3, sweep_point.first_event_window(0.225, 1.0),
                               physics="paper")
     assert c["converged"] and [r["event"]["t"] for r in c["runs"]] == pytest.approx([0.225, 0.225])
     assert held["emergent"] == "valid" and held["converged"] is None
@@ -179,7 +179,7 @@ def test_converged_is_judged_at_the_point_s_own_contact_law(monkeypatch):
     point of this robot that MuJoCo can step at 1 ms fails to converge in three halvings)."""
     from diffbot_mj import verdicts
 
-    oc = sw.sweep("fig9", {"k_wheel": [6e4, 6e5]}, base_params("real"), t_end=0.3, threads=2, physics="real",
+    oc = sw.run_in_memory("fig9", {"k_wheel": [6e4, 6e5]}, base_params("real"), t_end=0.3, threads=2, physics="real",
                   converge=True)
     soft, stiff = oc.rows
     assert (soft["converged"], soft["first_event_t_mujoco"]) == ("true", pytest.approx(0.065))
@@ -193,7 +193,7 @@ def test_converged_is_judged_at_the_point_s_own_contact_law(monkeypatch):
         return {"converged": False, "event": runs[-1]["event"], "dt": runs[-1]["dt"], "runs": runs}
 
     monkeypatch.setattr(verdicts, "converged_first_event", unsettled)
-    row = sw.sweep("fig9", {"k_wheel": [6e4]}, base_params("real"), t_end=0.3, threads=1, physics="real",
+    row = sw.run_in_memory("fig9", {"k_wheel": [6e4]}, base_params("real"), t_end=0.3, threads=1, physics="real",
                    converge=True).rows[0]
     assert row["converged"] == "false" and "MuJoCo's first event not converged in dt" in row["notes"]
 
@@ -203,7 +203,7 @@ def test_converged_and_the_verdict_are_one_study_with_drake():
     """With Drake the three-way verdict's MuJoCo study at the law is the ``converged`` column (one set of runs):
     they cannot disagree. fig9 real, k_wheel 6e4 N/m: contact-dependent, converged 'true' (65.00 ms; Drake's
     own run at dt = 1 ms 64.00 ms)."""
-    oc = sw.sweep("fig9", {"k_wheel": [6e4]}, base_params("real"), t_end=0.3, threads=1, physics="real",
+    oc = sw.run_in_memory("fig9", {"k_wheel": [6e4]}, base_params("real"), t_end=0.3, threads=1, physics="real",
                   converge=True, simulators=("mujoco", "drake"))
     row = oc.rows[0]
     assert row["verdict"] == "contact-dependent" and row["converged"] == "true", row["notes"]
@@ -215,10 +215,10 @@ def test_converged_and_the_verdict_are_one_study_with_drake():
 
 
 def test_not_ok_points_carry_no_verdicts():
-    oc = sw.sweep("fig9", {"k_r": [0.002, 2000.0]}, t_end=0.5, threads=1)
+    oc = sw.run_in_memory("fig9", {"k_r": [0.002, 2000.0]}, t_end=0.5, threads=1)
     good, bad = oc.rows
     assert good["status"] == "ok" and good["emergent"] == "valid"
-    assert bad["status"] == "diverged" and all(bad[c] is None for c in sw.VALIDITY_COLUMNS)
+    assert bad["status"] == "diverged" and all(bad[c] is None for c in sweep_point.VALIDITY_COLUMNS)
 
 
 def test_resume_refuses_a_sweep_of_the_other_physics(tmp_path, capsys):
@@ -232,11 +232,11 @@ def test_resume_refuses_a_sweep_of_the_other_physics(tmp_path, capsys):
 
 
 def test_the_validity_map_letters_each_point_with_its_label(tmp_path):
-    """A sweep with the three-way verdict: the map letters every labelled point (sweep.MAP_LABELS) and says so in its
+    """A sweep with the three-way verdict: the map letters every labelled point (sweep_report.MAP_LABELS) and says so in its
     legend; without labels the same rows draw the same map as before."""
     spec = sw.make_spec("fig9", {"k_wheel": [6e4, 6e5, 6e6]}, base_params("real"), t_end=0.3, physics="real",
                         converge=True, simulators=("mujoco", "drake"))
-    cols = {c: None for c in sw.RESULT_COLUMNS}
+    cols = {c: None for c in sweep_point.RESULT_COLUMNS}
 
     def rows(labels):
         for i, (lab, err) in enumerate(zip(labels, (0.4, 0.2, 0.1))):
@@ -244,12 +244,12 @@ def test_the_validity_map_letters_each_point_with_its_label(tmp_path):
                    "max_rel_error_vs_rigid": err, "predicted": "lift_off", "emergent": "lift_off",
                    "first_event_t_predicted": 0.018, "first_event_t_mujoco": 0.065, "verdict": lab}
 
-    summ = sw.summarise(rows(["contact-dependent", "physics", None]))
+    summ = sweep_report.summarise(rows(["contact-dependent", "physics", None]))
     assert list(summ.labels) == [1, 0, -1]
     out_a, out_b = tmp_path / "a", tmp_path / "b"
     out_a.mkdir(), out_b.mkdir()
-    sw.write_validity_map(out_a, spec, summ, "labelled")
-    sw.write_validity_map(out_b, spec, sw.summarise(rows([None, None, None])), "labelled")
+    sweep_figures.write_validity_map(out_a, spec, summ, "labelled")
+    sweep_figures.write_validity_map(out_b, spec, sweep_report.summarise(rows([None, None, None])), "labelled")
     assert (out_a / "validity.png").read_bytes() != (out_b / "validity.png").read_bytes()
     import re
 

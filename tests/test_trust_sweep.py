@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from diffbot_mj import errors, sweep as sw, sweep_engines
+from diffbot_mj import errors, sweep as sw, sweep_engines, sweep_files
 from diffbot_mj.cli import main
 
 ARGS = ["sweep", "--scenario", "fig9", "--grid", "R_z=0,0.1,0.2", "--dt", "0.01", "--t-end", "0.2",
@@ -59,29 +59,29 @@ def _spec():
 def test_overwrite_keeps_the_previous_sweep_until_the_new_one_is_complete(done, tmp_path):
     before = _tree(done)
     with pytest.raises(sw.SweepInterrupted) as e:
-        sw.run(_spec(), done, _StopAfterFirst(1), overwrite=True, chunk=1, progress=None)
+        sw.run_to_folder(_spec(), done, _StopAfterFirst(1), overwrite=True, chunk=1, progress=None)
     assert _tree(done) == before                                    # the previous complete sweep, untouched
     intr = tmp_path / "S.interrupted"
     assert e.value.kept == intr and e.value.exit_code == 130
-    man = json.loads((intr / sw.MANIFEST_NAME).read_text())
+    man = json.loads((intr / sweep_files.MANIFEST_NAME).read_text())
     assert man["status"] == "interrupted" and man["rows"] >= 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["S", "S.interrupted"]
     # the interrupted rows continue where they stopped
     assert _sweep(intr, "--resume") == 0
-    assert len(list(sw.iter_rows(intr / sw.CSV_NAME, _spec()))) == 3
+    assert len(list(sweep_files.iter_rows(intr / sweep_files.CSV_NAME, _spec()))) == 3
 
 
 def test_a_new_sweep_interrupted_keeps_its_rows_resumable_in_place(tmp_path):
     with pytest.raises(sw.SweepInterrupted) as e:
-        sw.run(_spec(), tmp_path / "S", _StopAfterFirst(1), chunk=1, progress=None)
+        sw.run_to_folder(_spec(), tmp_path / "S", _StopAfterFirst(1), chunk=1, progress=None)
     assert e.value.kept == tmp_path / "S"
-    assert json.loads((tmp_path / "S" / sw.MANIFEST_NAME).read_text())["status"] == "interrupted"
+    assert json.loads((tmp_path / "S" / sweep_files.MANIFEST_NAME).read_text())["status"] == "interrupted"
     assert _sweep(tmp_path / "S", "--resume") == 0
 
 
 def test_overwrite_completes_by_exchange(done, tmp_path):
     assert _sweep(done, "--overwrite") == 0
-    assert json.loads((done / sw.MANIFEST_NAME).read_text())["status"] == "complete"
+    assert json.loads((done / sweep_files.MANIFEST_NAME).read_text())["status"] == "complete"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["S"]
 
 
@@ -108,7 +108,7 @@ def _cut_rows(path: Path, keep: int) -> None:
 @pytest.mark.parametrize("damage", ["cut to 2 rows", "header only", "an extra row", "a value changed",
                                     "a grid value changed"])
 def test_resume_of_a_damaged_complete_sweep_is_refused_naming_the_file(done, capsys, damage):
-    csv = done / sw.CSV_NAME
+    csv = done / sweep_files.CSV_NAME
     lines = csv.read_text().splitlines(keepends=True)
     if damage == "cut to 2 rows":
         _cut_rows(csv, 2)
@@ -128,20 +128,20 @@ def test_resume_of_a_damaged_complete_sweep_is_refused_naming_the_file(done, cap
 
 @pytest.mark.parametrize("text", ["[]", "null", '"x"', "{not json", "\xff\xfe"])
 def test_a_corrupt_manifest_is_exit_2_naming_the_file(done, capsys, text):
-    (done / sw.MANIFEST_NAME).write_bytes(text.encode("latin-1"))
+    (done / sweep_files.MANIFEST_NAME).write_bytes(text.encode("latin-1"))
     rc = _sweep(done, "--resume")
     err = capsys.readouterr().err
-    assert rc == 2 and sw.MANIFEST_NAME in err and "internal error" not in err, err
+    assert rc == 2 and sweep_files.MANIFEST_NAME in err and "internal error" not in err, err
 
 
 @pytest.mark.parametrize("key,value", [("history", "x"), ("engine", "x"), ("rows", -1), ("grid", [])])
 def test_a_manifest_entry_of_the_wrong_shape_is_exit_2(done, capsys, key, value):
-    man = json.loads((done / sw.MANIFEST_NAME).read_text())
+    man = json.loads((done / sweep_files.MANIFEST_NAME).read_text())
     man[key] = value
-    (done / sw.MANIFEST_NAME).write_text(json.dumps(man))
+    (done / sweep_files.MANIFEST_NAME).write_text(json.dumps(man))
     rc = _sweep(done, "--resume")
     err = capsys.readouterr().err
-    assert rc == 2 and sw.MANIFEST_NAME in err and "internal error" not in err, err
+    assert rc == 2 and sweep_files.MANIFEST_NAME in err and "internal error" not in err, err
 
 
 def test_resume_of_an_intact_complete_sweep_says_so(done, capsys):
@@ -161,7 +161,7 @@ def test_a_set_of_a_geometry_the_scenario_fixes_is_refused(tmp_path, capsys):
 def test_a_gridded_geometry_is_swept(tmp_path):
     assert main(["sweep", "--scenario", "fig9", "--grid", "l_L=0.05,0.2", "--dt", "0.01", "--t-end", "0.2",
                  "--threads", "1", "--out", str(tmp_path / "S")]) == 0
-    rows = list(sw.iter_rows(tmp_path / "S" / sw.CSV_NAME,
+    rows = list(sweep_files.iter_rows(tmp_path / "S" / sweep_files.CSV_NAME,
                              sw.make_spec("fig9", {"l_L": [0.05, 0.2]}, dt=0.01, t_end=0.2)))
     assert rows[0]["x_B"] != rows[1]["x_B"]
 
