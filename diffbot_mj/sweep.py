@@ -14,7 +14,7 @@ resume) :mod:`diffbot_mj.sweep_files`; the summary and ``sweep.md`` :mod:`diffbo
 figures :mod:`diffbot_mj.sweep_figures`; the floor :mod:`diffbot_mj.sweep_cost`. This module runs them:
 :func:`run_to_folder` (the command's sweep, resumable) and :func:`run_in_memory` (no files: the rows
 returned). It re-exports what a caller needs to state a sweep (:class:`SweepSpec`, :func:`make_spec`,
-:func:`parse_grid`).
+:func:`parse_grid`) and the outcome both return (:class:`SweepOutcome`): one import runs a sweep.
 
 Points are grouped into chunks run by an engine (threads in this process, or Ray). Chunks are appended to
 ``DIR/sweep.csv`` in grid order as they finish (flushed and fsynced), beside ``DIR/sweep.manifest.json``
