@@ -33,7 +33,7 @@ _EXPORTS = {
     "simulate_scenario": "runner", "ALL_COLUMNS": "runner", "EXTRA": "runner",
     "compare": "comparison", "CompareResult": "comparison", "TOLERANCES": "comparison",
     "STEADY_TOLERANCES": "comparison", "settle_time": "comparison", "case_scenario": "comparison",
-    "Feasibility": "feasibility", "Finding": "feasibility", "Limits": "feasibility", "assess": "feasibility",
+    "Feasibility": "feasibility", "Finding": "feasibility", "Thresholds": "feasibility", "assess": "feasibility",
     "MJCF_DIR": "robot", "SCENE_XML": "robot", "BuiltModel": "robot", "ModelBuildError": "robot",
     "build_model": "robot", "build_spec": "robot", "cog_inside_support": "robot", "inertia_report": "robot",
     "mass_layout": "robot",

@@ -280,7 +280,7 @@ def _run_all_plan(params: Params, fast: bool, only) -> list[tuple[str, float, in
     validity map's grid, the contact stiffnesses of the three-way verdicts); Drake's runs are not MuJoCo steps.
     """
     from diffbot_mj import closedloop_section as cls
-    from diffbot_mj import holds
+    from diffbot_mj import holds_section as holds
     from diffbot_mj.comparison import case_scenario
     from diffbot_mj.run_all import FAST_T_END, MAIN_JOB_SCENARIOS
     from diffbot_mj.verdicts import STIFFNESS_SCALES

@@ -31,7 +31,7 @@ from analytic.scenarios import CASES, Case, Scenario
 from analytic.integration_error import rk4_error
 
 from .checks import Check, failures_of, findings_of, severity_for, status_of, verdict_lines
-from .feasibility import Limits, assess
+from .feasibility import Thresholds, assess
 from .recording import speed_bound, warning_cause
 from .runner import simulate_scenario
 
@@ -166,7 +166,7 @@ def signal_errors(tr, ref, p: Params) -> dict[str, dict]:
     return out
 
 
-def judge_run(tr, p: Params, physics: str = "paper", limits: Limits = Limits()) -> tuple[list, object]:
+def judge_run(tr, p: Params, physics: str = "paper", thresholds: Thresholds = Thresholds()) -> tuple[list, object]:
     """Every check of one simulator run on its own (no reference needed), judged for the world it ran in.
 
     The paper's assumptions (:func:`diffbot_mj.feasibility.assess`), then the run's trust beyond the
@@ -189,7 +189,7 @@ def judge_run(tr, p: Params, physics: str = "paper", limits: Limits = Limits()) 
     """
     from .events import contact_trust
 
-    feas = assess(tr, p.mu, limits)
+    feas = assess(tr, p.mu, thresholds)
     meta = tr.meta
     warned = {**(meta.get("settle_warnings") or {}), **(meta.get("warnings") or {})}
     # the divergence check fails where the simulator stopped its run (its cause) or on a non-finite sample
@@ -259,7 +259,7 @@ def _resolve(target):
 
 
 def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR,
-            motor: str = DEFAULT_MOTOR, tolerances: dict | None = None, limits: Limits = Limits(),
+            motor: str = DEFAULT_MOTOR, tolerances: dict | None = None, thresholds: Thresholds = Thresholds(),
             references: dict | None = None, trajectory=None, **run_kwargs) -> CompareResult:
     """Run ``target`` (``fig8`` | ``fig9`` | ``fig10`` | ``A``..``D`` or an object) on MuJoCo and compare.
 
@@ -285,13 +285,13 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
     tr = trajectory if trajectory is not None else simulate_scenario(sc, params=params, dt=dt, integrator=integrator,
                                                                      motor=motor, **run_kwargs)
     return judge_experiment(obj, tr, params, dt=dt, integrator=integrator, motor=motor, tolerances=tolerances,
-                            limits=limits, references=references, physics=physics,
+                            thresholds=thresholds, references=references, physics=physics,
                             simulation_s=time.perf_counter() - t0)
 
 
 def judge_experiment(target, tr, params: Params = PAPER, *, dt: float = DEFAULT_DT,
                      integrator: str = DEFAULT_INTEGRATOR, motor: str = DEFAULT_MOTOR, tolerances: dict | None = None,
-                     limits: Limits = Limits(), references: dict | None = None, physics: str = "paper",
+                     thresholds: Thresholds = Thresholds(), references: dict | None = None, physics: str = "paper",
                      simulation_s: float = 0.0) -> CompareResult:
     """One MuJoCo run of ``target`` judged as :func:`compare` judges it: the experiment without its simulation.
 
@@ -324,7 +324,7 @@ def judge_experiment(target, tr, params: Params = PAPER, *, dt: float = DEFAULT_
     p = sc.params(params)
     timings = {"simulation": simulation_s}
     t0 = time.perf_counter()
-    checks, feas = judge_run(tr, p, physics, limits)
+    checks, feas = judge_run(tr, p, physics, thresholds)
     metrics = {"target": sc.name, "kind": kind, "dt": dt, "integrator": integrator, "motor": motor,
                "t_end": sc.t_end, "params": p.as_dict(), "tolerances": tol, "notes": tr.meta["notes"],
                "mujoco_warnings": tr.meta["warnings"], "contact_timeconst": tr.meta["contact_timeconst"],

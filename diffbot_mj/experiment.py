@@ -15,7 +15,7 @@ from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR
 
 from .comparison import CompareResult, compare
 from .events import first_event_agrees, first_event_status, judge_first_event
-from .holds import events_side_by_side
+from .holds_section import events_side_by_side
 from .verdicts import SIMULATORS, attach_first_event_verdict, drake_beside
 
 __all__ = ["run_experiment", "events_of_run"]

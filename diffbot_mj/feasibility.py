@@ -16,11 +16,11 @@ import numpy as np
 from analytic import Trajectory
 
 
-__all__ = ["Limits", "Finding", "Feasibility", "assess"]
+__all__ = ["Thresholds", "Finding", "Feasibility", "assess"]
 
 
 @dataclass(frozen=True)
-class Limits:
+class Thresholds:
     """Thresholds of the feasibility checks (SI).
 
     slip: wheel slip speed [m/s]. MuJoCo's soft contact has a curvature slip of
@@ -82,7 +82,7 @@ class Feasibility:
         return {"ok": self.ok, "findings": [f.as_dict() for f in self.findings]}
 
 
-def assess(tr: Trajectory, mu: float, limits: Limits = Limits()) -> Feasibility:
+def assess(tr: Trajectory, mu: float, thresholds: Thresholds = Thresholds()) -> Feasibility:
     """Check a MuJoCo trajectory (from :func:`diffbot_mj.simulate_scenario`)."""
     t = tr.t
     out = Feasibility()
@@ -112,25 +112,25 @@ def assess(tr: Trajectory, mu: float, limits: Limits = Limits()) -> Feasibility:
     for k, name in (("L", "left wheel"), ("P", "right wheel"), ("K", "caster")):
         N = np.where(ok_rows, tr[f"N_{k}"], np.inf)
         missing = (~np.isfinite(tr[f"x_{k}"])) & ok_rows
-        lifted = missing | (N < limits.load)
+        lifted = missing | (N < thresholds.load)
         out.findings.append(Finding(
-            f"{name} on the ground", not np.any(lifted), float(np.min(N)), limits.load,
+            f"{name} on the ground", not np.any(lifted), float(np.min(N)), thresholds.load,
             (f"min normal load {np.min(N):.3g} N" if not np.any(lifted) else
-             f"{name} left the ground (no contact or load < {limits.load} N) in {int(lifted.sum())} samples, "
+             f"{name} left the ground (no contact or load < {thresholds.load} N) in {int(lifted.sum())} samples, "
              f"first at t = {_first(t, lifted)} s"), _first(t, lifted)))
     # --- no slip -------------------------------------------------------------
     for k, name in (("L", "left wheel"), ("P", "right wheel")):
         s = np.where(ok_rows, tr[f"slip_{k}"], 0.0)
-        bad = s > limits.slip
+        bad = s > thresholds.slip
         out.findings.append(Finding(
-            f"{name} rolls without slip", not np.any(bad), float(np.max(s)), limits.slip,
+            f"{name} rolls without slip", not np.any(bad), float(np.max(s)), thresholds.slip,
             (f"max slip speed {np.max(s):.3g} m/s" if not np.any(bad) else
-             f"{name} slides: slip speed up to {np.max(s):.3g} m/s > {limits.slip} m/s, first at t = {_first(t, bad)} s"),
+             f"{name} slides: slip speed up to {np.max(s):.3g} m/s > {thresholds.slip} m/s, first at t = {_first(t, bad)} s"),
             _first(t, bad)))
     # --- friction demand -------------------------------------------------------
     fd = np.where(ok_rows, np.maximum(tr["fd_L"], tr["fd_P"]), 0.0)
     fd = np.where(np.isfinite(fd), fd, np.inf)
-    bad = fd > limits.friction * mu
+    bad = fd > thresholds.friction * mu
     out.findings.append(Finding(
         "friction demand within mu", not np.any(bad), float(np.max(fd)), float(mu),
         (f"max friction demand |f_t|/f_n = {np.max(fd):.3g} of mu = {mu:g} ({np.max(fd) / mu:.0%})"
@@ -139,17 +139,17 @@ def assess(tr: Trajectory, mu: float, limits: Limits = Limits()) -> Feasibility:
          f"first at t = {_first(t, bad)} s"), _first(t, bad)))
     # --- planar / no tipping ---------------------------------------------------
     tilt = np.where(ok_rows, tr["tilt"], 0.0)
-    bad = tilt > limits.tilt
+    bad = tilt > thresholds.tilt
     out.findings.append(Finding(
-        "no tipping", not np.any(bad), float(np.max(tilt)), limits.tilt,
+        "no tipping", not np.any(bad), float(np.max(tilt)), thresholds.tilt,
         (f"max tilt {np.max(tilt):.3g} rad" if not np.any(bad) else
-         f"chassis tipped: roll/pitch up to {np.max(tilt):.3g} rad > {limits.tilt} rad, first at t = {_first(t, bad)} s"),
+         f"chassis tipped: roll/pitch up to {np.max(tilt):.3g} rad > {thresholds.tilt} rad, first at t = {_first(t, bad)} s"),
         _first(t, bad)))
-    bad = tilt > limits.planar
+    bad = tilt > thresholds.planar
     out.findings.append(Finding(
-        "planar motion", not np.any(bad), float(np.max(tilt)), limits.planar,
+        "planar motion", not np.any(bad), float(np.max(tilt)), thresholds.planar,
         (f"max tilt {np.max(tilt):.3g} rad" if not np.any(bad) else
-         f"chassis not planar: tilt up to {np.max(tilt):.3g} rad > {limits.planar} rad, first at t = {_first(t, bad)} s"),
+         f"chassis not planar: tilt up to {np.max(tilt):.3g} rad > {thresholds.planar} rad, first at t = {_first(t, bad)} s"),
         _first(t, bad)))
     other = np.where(ok_rows, tr["n_other_contacts"], 0.0)
     bad = other > 0

@@ -45,7 +45,7 @@ FAST_T_END = {"fig8": 2.0, "fig9": 2.0, "fig10": 12.0}
 
 #: scenarios with a video (the others, and every case, get the top-down still only; ``diffbot compare
 #: --scenario NAME --video`` makes any of them); the main job's other videos: the robot of real parts in
-#: fig9 (holds.REAL_VIDEOS) and the closed loop's square
+#: fig9 (holds_section.REAL_VIDEOS) and the closed loop's square
 VIDEOS = ("fig9", "fig10")
 #: their length [s of video] at render.VIDEO_FPS: 8 s (240 frames), as long as the main job's two other videos
 #: (render.EXTRA_VIDEO_SECONDS), because the render worker must finish with the rest of the job: a frame costs
@@ -314,7 +314,7 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
 
 def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, with_closed, reference_csv, timer, t0,
              progress) -> int:
-    from .holds import holds_markdown, run_holds
+    from .holds_section import holds_markdown, run_holds
 
     # renders run in a worker process while this one simulates, plots and logs (the holds section included)
     with render.RenderPool() as pool:

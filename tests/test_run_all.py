@@ -402,7 +402,7 @@ def test_report_opens_in_a_headless_browser(fast_run):
     assert columns and all(len(set(rows)) == 1 for rows in columns), columns
     from diffbot_mj.run_all import VIDEOS as _videos
 
-    from diffbot_mj.holds import REAL_VIDEOS
+    from diffbot_mj.holds_section import REAL_VIDEOS
 
     assert len(videos) == len(_videos) + len(REAL_VIDEOS) and all(v[1] >= 2 and v[2] for v in videos), videos
     assert widths[0] <= widths[1], f"the page is {widths[0]} px wide at {widths[1]} px"

@@ -7,7 +7,7 @@ import pytest
 import analytic
 from analytic.conventions import DEFAULT_INTEGRATOR
 from analytic.limits import REAL_DEFAULTS
-from diffbot_mj import drake_sim, holds, render
+from diffbot_mj import drake_sim, holds_section as holds, render
 
 REAL = analytic.PAPER.replace(**REAL_DEFAULTS)
 
