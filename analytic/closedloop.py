@@ -24,7 +24,7 @@ from typing import Protocol
 import numpy as np
 
 from . import geometry
-from .control import Design, Kanayama, Odometry, VelocityLoop, check_sample_period, design
+from .control import Design, Kanayama, Odometry, VelocityLoop, check_sample_period, design, zoh
 from .conventions import COLUMNS, EXTRA_COLUMNS, POSE_SOURCES
 from .linear import kinematic_rows, reduced_state_space
 from .params import Params
@@ -220,8 +220,6 @@ class AnalyticPlant:
     def _stack(self, n: int):
         """Phi_j, Gamma_j (2n, 7, 7), (2n, 7, 2) for the half steps j = 1 .. 2n."""
         if n not in self._stacks:
-            from .control import zoh
-
             Ph, Gh = zoh(self.A7, self.B7, 0.5 * self.dt)
             P = np.empty((2 * n, 7, 7))
             G = np.empty((2 * n, 7, 2))

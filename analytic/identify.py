@@ -34,7 +34,7 @@ from .fitmodels import FIT_MODELS, SIGNALS
 from .fitproblem import (COV_STEP, NOT_IN_MODEL, NUISANCE_KINDS, RANK_TOL, FitFailed, FitProblem,
                          IdentifyError, LogData, check_free, check_nuisance, fisher_information, param_ranges)
 from .residuals import FAMILY_ALPHA, NOISELESS, SignalCheck, ar_fit, check_signals
-from .params import Params
+from .params import Params, describe_range
 
 
 @dataclass(frozen=True)
@@ -493,8 +493,6 @@ def _holdout(log: LogData, prob: FitProblem, theta: np.ndarray, cov: np.ndarray,
 
 
 def _range_text(name: str) -> str:
-    from .params import describe_range
-
     return describe_range(next(f for f in fields(Params) if f.name == name))
 
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 from .inputs import Constant, Input, PulseTrain, prbs
 from .params import PAPER, ParameterError, Params
+from .references import Lemniscate, Square, VelocityStep
 
 
 __all__ = ["Case", "check_overrides", "CASES", "Scenario", "SCENARIOS", "IDENTIFICATION_SCENARIOS", "PRBS_DESIGN", "get_case", "get_scenario", "ClosedLoopScenario",
@@ -169,8 +170,6 @@ class ClosedLoopScenario:
 
 
 def _closed_loop_scenarios() -> dict[str, ClosedLoopScenario]:
-    from .references import Lemniscate, Square, VelocityStep
-
     sq, lem = Square(), Lemniscate()
     return {
         "step_v": ClosedLoopScenario("step_v", VelocityStep(v=0.05), 10.0, feedforward=False,

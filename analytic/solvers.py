@@ -30,8 +30,8 @@ from scipy.linalg import expm
 
 from . import geometry
 from .conventions import ANALYTIC_MODELS, EXTRA_COLUMNS, SIGNALS
-from .linear import index_reduced, kinematic_rows, reduced_state_space
-from .rigid import RigidModel
+from .linear import index_reduced, kinematic_rows, reduced_state_space, steady_state_15
+from .rigid import RigidModel, steady_state_rigid
 from .inputs import as_input, segments
 from .params import Params
 from .trajectory import COLUMNS, Trajectory
@@ -370,9 +370,6 @@ def steady_state(p: Params, u_L: float, u_P: float, model: str = "paper") -> dic
     ``paper``: eq. (15) (row 6 corrected, errata E2); ``rigid``: the rigid-body
     model's own (nonlinear) steady state.
     """
-    from .linear import steady_state_15
-    from .rigid import steady_state_rigid
-
     if model in ("paper", "paper-dae"):
         return steady_state_15(p, u_L, u_P)
     if model == "rigid":

@@ -19,14 +19,18 @@ import analytic
 from analytic.conventions import ANALYTIC_MODELS, DEFAULT_DT, DEFAULT_INTEGRATOR, INTEGRATORS, PHYSICS
 from analytic.params import ParameterError
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS, IDENTIFICATION_SCENARIOS
+from analytic import SolverError
 
 from .budget import (DEFAULT_MAX_MEMORY_GB, DEFAULT_MAX_STEPS, STEPS_PER_S, add_limit_args, add_memory_arg,
                      check_params_file)
 from .cli_commands import cmd_info, cmd_params, cmd_recover, cmd_reproduce, cmd_run_all, cmd_steady_state, cmd_sweep
 from .cli_common import VIDEO_LENGTH, csv_hz_arg, live_args, out_args, params_args, run_args, video_seconds
 from .cli_runs import cmd_compare, cmd_simulate
-from .errors import CheckFailed, DiffbotError, Interrupted
-from .outdir import signals_raise
+from .errors import CheckFailed, DiffbotError, Interrupted, interrupt_in
+from .outdir import signals_raise, command_line
+from .provenance import versions
+from . import closedloop_cli
+from .identify_cli import add_parser as add_identify_parser
 
 # the commands and the shared names are re-exported: ``diffbot_mj.cli`` is where a script finds them
 __all__ = ["run_one", "DEFAULT_MAX_MEMORY_GB", "DEFAULT_MAX_STEPS", "STEPS_PER_S", "version_text", "cmd_params",
@@ -51,8 +55,6 @@ class _Version(argparse.Action):
 def version_text() -> str:
     """``diffbot-mj X (mujoco Y)``: the installed distributions' versions (provenance.versions: MuJoCo's
     is mujoco-core's)."""
-    from .provenance import versions
-
     v = versions(("diffbot-mj", "mujoco"), missing="not installed")
     return f"diffbot-mj {v['diffbot-mj']} (mujoco {v['mujoco']})"
 
@@ -117,8 +119,6 @@ def _cmd_identify(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from diffbot_mj import closedloop_cli
-
     ap = argparse.ArgumentParser(prog="diffbot", description=__doc__.splitlines()[0].replace("``", ""),
                                  epilog="exit codes: 0 ran and passed, 1 a check failed (named), "
                                         "2 bad input or environment (named), 128+N ended by signal N")
@@ -254,8 +254,6 @@ def build_parser() -> argparse.ArgumentParser:
     params_args(p)
     p.set_defaults(fn=cmd_run_all)
 
-    from diffbot_mj.identify_cli import add_parser as add_identify_parser
-
     add_identify_parser(sub).set_defaults(fn=_cmd_identify)
     _plain_help(ap)
     return ap
@@ -317,8 +315,6 @@ def _escape_stderr() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Run one command; returns the exit code (see the module doc)."""
-    from .outdir import command_line
-
     argv = list(sys.argv[1:] if argv is None else argv)
     _escape_stderr()
     real_stdout = sys.stdout
@@ -370,8 +366,6 @@ def _main(argv: list[str]) -> int:
         print(f"diffbot {cmd}: {e if isinstance(e, Interrupted) else 'interrupted by SIGINT'}", file=sys.stderr)
         return code
     except BaseException as e:                  # noqa: BLE001 - every error gets a named exit code
-        from .errors import interrupt_in
-
         sig = interrupt_in(e)
         if sig is not None:                     # a signal during a lazy import surfaces as an ImportError
             print(f"diffbot {cmd}: {sig}", file=sys.stderr)
@@ -392,8 +386,6 @@ def _address_limit() -> str:
 
 
 def _report(cmd: str, e: BaseException) -> int:
-    from analytic import SolverError
-
     if isinstance(e, SystemExit):
         return int(e.code or 0) if isinstance(e.code, int) or e.code is None else 1
     if isinstance(e, CheckFailed):

@@ -20,8 +20,12 @@ from .cli_common import (BYTES_PER_SAMPLE, CONVERGE_RUNS, case_scenario_of, chec
                          check_open_loop_use, explicit, fmt_state, inputs_of, physics_of, resolve_params,
                          route_mujoco_warnings, simulators_of)
 from .computable import probe_analytic, probe_mujoco
-from .errors import CheckFailed, UsageError, regular_input
+from .errors import CheckFailed, Interrupted, UsageError, regular_input
 from .outdir import OutputDir, json_safe, write_atomic
+from . import sweep_engines as engines, sweep as sw, closedloop_section as cls
+from .sweep_files import CSV_NAME
+from .sweep_point import SETTLE_S
+from .sweep_engines import usable_cores
 
 __all__ = ["cmd_params", "cmd_steady_state", "cmd_info", "cmd_recover", "cmd_sweep", "cmd_reproduce", "cmd_run_all"]
 
@@ -137,11 +141,6 @@ def cmd_recover(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from diffbot_mj import sweep_engines as engines
-    from diffbot_mj import sweep as sw
-    from diffbot_mj.sweep_files import CSV_NAME
-    from diffbot_mj.errors import CheckFailed, Interrupted, UsageError
-
     sc = CLOSED_LOOP_SCENARIOS.get(args.scenario) or analytic.get_scenario(args.scenario)
     fixed = {k: v for k, v in sc.fixed().items() if not any(g.partition("=")[0].strip() == k for g in args.grid)}
     # the scenario fixes its geometry: a --set of it would be replaced at every point (a gridded one is swept)
@@ -198,8 +197,6 @@ def cmd_sweep(args) -> int:
 
 def _check_sweep_work(spec, args) -> None:
     """A sweep's physics steps and memory, estimated before anything starts (exit 2 beyond the limits)."""
-    from diffbot_mj.sweep_point import SETTLE_S
-
     def count(n: int) -> str:
         return f"{n:,}" if n < 10**12 else f"{n:.3g}"
 
@@ -207,7 +204,6 @@ def _check_sweep_work(spec, args) -> None:
     per_point = (spec.n_steps + SETTLE_S / spec.dt) * (1 + (CONVERGE_RUNS if spec.converge else 0))
     check_steps(spec.n_points * per_point, args.max_steps, what, "use fewer grid values, a larger --dt or a "
                  "shorter --t-end")
-    from diffbot_mj.sweep_engines import usable_cores
 
     workers = args.threads or args.workers or usable_cores()
     # each worker records its point's trajectory; the sweep keeps ~26 bytes a point (the summary) and a
@@ -279,7 +275,6 @@ def _run_all_plan(params: Params, fast: bool, only) -> list[tuple[str, float, in
     Read from the constants the sections run with (durations, the convergence reruns of a first event, the
     validity map's grid, the contact stiffnesses of the three-way verdicts); Drake's runs are not MuJoCo steps.
     """
-    from diffbot_mj import closedloop_section as cls
     from diffbot_mj import holds_section as holds
     from diffbot_mj.comparison import case_scenario
     from diffbot_mj.run_all import FAST_T_END, MAIN_JOB_SCENARIOS

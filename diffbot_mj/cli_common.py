@@ -16,10 +16,13 @@ import numpy as np
 import analytic
 from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, INTEGRATORS, MOTORS, PHYSICS
 from analytic.params import Params, check_ignored, explicit_overrides, resolve
-from analytic.scenarios import CLOSED_LOOP_SCENARIOS
+from analytic.inputs import Constant
+from analytic.scenarios import CLOSED_LOOP_SCENARIOS, Scenario
+from analytic.limits import base_params
+from analytic.trajectory import UNITS
 
 from .budget import BASE_BYTES, add_limit_args, check_memory
-from .computable import probe_analytic, probe_mujoco
+from .computable import probe_analytic, probe_mujoco, check_computable
 from .errors import CheckFailed, UsageError
 from .outdir import write_atomic
 
@@ -140,8 +143,6 @@ def physics_of(args) -> str:
 
 def resolve_params(args) -> Params:
     """The parameters: the physics variant's preset, then --params, then --set."""
-    from analytic.limits import base_params
-
     return resolve(args.params, args.sets, base=base_params(physics_of(args)))
 
 
@@ -231,9 +232,6 @@ def case_scenario_of(case, params: Params, physics: str, dt: float):
     try:
         return case_scenario(case, params)
     except (ArithmeticError, ValueError):
-        from analytic.inputs import Constant
-        from analytic.scenarios import Scenario
-
         sc = Scenario(f"case{case.name}", Constant(case.u_L), Constant(case.u_P), 1.0, l_L=case.l_L, l_P=case.l_P)
         check_changed_computable(sc, params, physics, probe_analytic(("paper",), dt, inputs_of(sc)),
                           f"case {case.name}: the analytic paper model at --dt {dt:g}")
@@ -256,10 +254,6 @@ def inputs_of(sc) -> tuple | None:
 
 def check_changed_computable(sc, params: Params, physics: str, probe, what: str) -> None:
     """The parameters the user changed from the preset, probed where they run (diffbot_mj.computable)."""
-    from analytic.limits import base_params
-
-    from .computable import check_computable
-
     base = base_params(physics)
     changed = [f for f in Params.__dataclass_fields__ if getattr(params, f) != getattr(base, f)]
     check_computable(sc.params(params), sc.params(base), changed, probe, what)
@@ -325,8 +319,6 @@ def route_mujoco_warnings() -> None:
 
 
 def fmt_state(ss: dict[str, float]) -> str:
-    from analytic.trajectory import UNITS
-
     return "\n".join(f"  {k:8s} {v: .7g} {UNITS.get(k, '')}" for k, v in ss.items())
 
 

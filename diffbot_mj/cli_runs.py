@@ -12,6 +12,9 @@ import analytic
 from analytic.params import check_used
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS, check_overrides
 from analytic.trajectory import csv_stride
+from analytic import COLUMNS
+
+import diffbot_mj
 
 from .budget import check_steps
 from .cli_common import (CONVERGE_RUNS, case_scenario_of, check_dt, check_open_loop_use, check_run_memory,
@@ -20,6 +23,9 @@ from .cli_common import (CONVERGE_RUNS, case_scenario_of, check_dt, check_open_l
                          stage, start_live, video_seconds)
 from .errors import CheckFailed, UsageError
 from .outdir import OutputDir
+from . import closedloop_cli
+from .checks import timed
+from .outputs import csv_rows, write_compare_outputs
 
 __all__ = ["cmd_simulate", "cmd_compare"]
 
@@ -27,8 +33,6 @@ log = logging.getLogger("diffbot_mj")
 
 
 def cmd_simulate(args) -> int:
-    from diffbot_mj import closedloop_cli
-
     if args.scenario in CLOSED_LOOP_SCENARIOS:
         return closedloop_cli.cmd_simulate(args)
     closedloop_cli.check_not_given(args, args.scenario)
@@ -62,7 +66,6 @@ def cmd_simulate(args) -> int:
         findings: list[tuple[float | None, str]] = []
         failures: list[tuple[float | None, str]] = []      # (first time [s], what failed)
         if args.model == "mujoco":
-            import diffbot_mj
             from diffbot_mj.runlog import streaming_log
 
             with stage("analytic references for the log"):
@@ -72,7 +75,6 @@ def cmd_simulate(args) -> int:
                 tr = diffbot_mj.simulate_scenario(sc, params, dt=args.dt, integrator=integrator, motor=motor,
                                                   on_chunk=None if slog is None else slog.on_chunk,
                                                   model_kwargs={"physics": physics})
-            from diffbot_mj.checks import timed
             from diffbot_mj.comparison import judge_run
             from diffbot_mj.runlog import check_entries
 
@@ -87,7 +89,6 @@ def cmd_simulate(args) -> int:
                 slog.outcome(entries, failed=bool(failures), status_reason=failures[0][1] if failures else None)
         elif args.model == "drake":
             from diffbot_mj.drake_sim import simulate_drake
-            from diffbot_mj.checks import timed
             from diffbot_mj.comparison import judge_run
 
             tr = simulate_drake(sc, params, dt=args.dt, physics=physics)
@@ -118,7 +119,6 @@ def cmd_simulate(args) -> int:
                                   run_end=("failed", failures[0][1]) if failures else None,
                                   sinks=sinks, handle_signals=not sinks)   # live: the CLI's Interrupted ends the pacing
         log_stack.close()          # the MCAP is finished before the folder is committed
-        from diffbot_mj.outputs import csv_rows
 
         rows = csv_rows(tr, args.dt, args.csv_hz)
         tr.write_csv(out / "trajectory.csv", rows=rows)
@@ -128,8 +128,6 @@ def cmd_simulate(args) -> int:
         if not args.no_log:
             print(f"wrote {final / 'run.mcap'} ({layout_hint(out / 'run.mcap', final)})")
         if args.model in ("mujoco", "drake"):
-            from analytic import COLUMNS
-
             extra = ("t",) + tuple(c for c in tr.columns if c not in COLUMNS)
             tr.write_csv(out / "contacts.csv", columns=extra, rows=rows)
             print(f"wrote {final / 'contacts.csv'} (contact normal loads N_*, friction demand fd_*, slip speeds "
@@ -166,8 +164,6 @@ def _print_drake(metrics: dict) -> None:
 
 
 def cmd_compare(args) -> int:
-    from diffbot_mj import closedloop_cli
-
     if args.scenario in CLOSED_LOOP_SCENARIOS:
         return closedloop_cli.cmd_compare(args)
     closedloop_cli.check_not_given(args, args.scenario)
@@ -227,7 +223,6 @@ def cmd_compare(args) -> int:
                                  on_chunk=None if slog is None else slog.on_chunk,
                                  references=None if slog is None else slog.references, drake=drake)
         log.debug("timings: %s", ", ".join(f"{k} {v:.2f} s" for k, v in res.timings.items()))
-        from diffbot_mj.outputs import write_compare_outputs
 
         case_p = tgt.params(params) if tgt.name in analytic.CASES else None
         write_compare_outputs(res, od.path, args.dt, args.csv_hz, case_p)

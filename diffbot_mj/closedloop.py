@@ -18,10 +18,11 @@ import numpy as np
 from mujoco import rollout
 
 from analytic.closedloop import LOG_COLUMNS, ClosedLoopRun, Controller, run
-from analytic.control import check_sample_period
+from analytic.control import check_sample_period, step_metrics
 from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR
 from analytic.params import PAPER, Params
 from analytic.scenarios import ClosedLoopScenario
+from analytic import Trajectory
 
 from . import recording
 from .robot import build_model
@@ -150,7 +151,6 @@ class MujocoPlant:
         data[:, c["u_L"]], data[:, c["u_P"]] = self.U[:n, 0], self.U[:n, 1]
         a = data[:, c["alpha"]]
         data[:, c["alpha"]] = np.unwrap(a)
-        from analytic import Trajectory
 
         return Trajectory(data, ALL_COLUMNS, {
             "model": "mujoco", "dt": self.dt, "motor": "plugin", "physics": self.bm.physics,
@@ -222,8 +222,6 @@ def scores(res: ClosedLoopRun, sc: ClosedLoopScenario, p: Params) -> dict:
                                                             LOG_COLUMNS.index("u_P_free")]])))}
     out["saturation"] = {"time": float(np.sum(col("saturated")[:n]) * T), "fraction": _f(np.mean(col("saturated")[:n]))}
     if sc.name in STEP_SIGNAL:
-        from analytic.control import step_metrics
-
         name, j = STEP_SIGNAL[sc.name]
         r = sc.reference.at(0.0)[3 + j]
         out["step"] = {"signal": name, "step": r, **step_metrics(tr.t, tr[name], r).as_dict(),

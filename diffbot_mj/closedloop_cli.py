@@ -15,11 +15,20 @@ import sys
 import numpy as np
 
 from analytic.conventions import POSE_SOURCES
-from analytic.scenarios import CLOSED_LOOP_SCENARIOS
+from analytic.scenarios import CLOSED_LOOP_SCENARIOS, check_overrides
+from analytic.control import check_sample_period
+from analytic import Trajectory
+from analytic.closedloop import LOG_COLUMNS, simulate_closed_loop as simulate_analytic_closed_loop
 
 from . import cli_common
 from .computable import probe_analytic
 from .errors import CheckFailed, UsageError
+from .resources import closed_loop_layout_path
+from .outdir import OutputDir, write_json
+from .closedloop_drake import simulate_closed_loop_drake
+from .checks import failures_of, findings_of
+from .outputs import csv_rows
+from .closedloop_section import write_controller_csv
 
 
 __all__ = ["CONTROLLERS", "CONTROLLER_GROUPS", "CONTROLLER_UNITS", "log_trajectories", "add_arguments",
@@ -63,8 +72,6 @@ def controller_options(args) -> dict:
 
 def _prepare(args):
     sc = CLOSED_LOOP_SCENARIOS[args.scenario]
-    from analytic.control import check_sample_period
-    from analytic.scenarios import check_overrides
 
     check_overrides(f"scenario {sc.name}", sc.fixed(), cli_common.explicit(args))
     params = cli_common.resolve_params(args)
@@ -109,9 +116,6 @@ def log_trajectories(trajectory, log: np.ndarray, dt: float) -> dict:
     held between samples as the robot saw them: numbers only, ``/controller/state``), and the ``reference`` and
     ``odometry`` poses as robots of their own (drawn as ghosts with their traces: the paths in the 3D scene;
     ``/reference/state``, ``/odometry/state``, and the errors ``/error/<robot>_minus_reference``, ``..._odometry``)."""
-    from analytic import Trajectory
-    from analytic.closedloop import LOG_COLUMNS
-
     c = {n: i for i, n in enumerate(LOG_COLUMNS)}
     n = len(trajectory.t)
     sub = max(1, int(round((log[1, 0] - log[0, 0]) / dt))) if len(log) > 1 else 1
@@ -145,15 +149,11 @@ def _write_log(args, out, trajectories: dict, p, sc, failures, log: np.ndarray |
 
 
 def _layout_hint() -> str:
-    from .resources import closed_loop_layout_path
-
     return f"open run.mcap in Foxglove with the layout {closed_loop_layout_path()}"
 
 
 def cmd_simulate(args) -> int:
     """``diffbot simulate --scenario <closed-loop> --model paper|rigid|mujoco``."""
-    from .outdir import OutputDir, write_json
-
     sc, params, p, opts = _prepare(args)
     if args.model == "paper-dae":
         raise UsageError("--model paper-dae has no closed loop; use paper, rigid, mujoco or drake")
@@ -176,14 +176,12 @@ def cmd_simulate(args) -> int:
             res = simulate_closed_loop(sc, params, dt=args.dt, integrator=integrator, physics=physics, **opts)
         elif args.model == "drake":
             from .closedloop import scores
-            from .closedloop_drake import simulate_closed_loop_drake
 
             res = simulate_closed_loop_drake(sc, params, dt=args.dt, physics=physics, **opts)
         else:
-            from analytic.closedloop import simulate_closed_loop
-
             from .closedloop import scores
-            res = simulate_closed_loop(sc, params, model=args.model, dt=args.dt, **opts)
+
+            res = simulate_analytic_closed_loop(sc, params, model=args.model, dt=args.dt, **opts)
         failures, findings = [], []
         if args.model not in ("mujoco", "drake") and res.trajectory.meta.get("diverged_at") is not None:
             # a simulator's run that stopped is judge_run's "no divergence" (below), named once
@@ -192,7 +190,6 @@ def cmd_simulate(args) -> int:
         if args.model in ("mujoco", "drake"):
             # the paper's assumptions on the run, as for an open-loop simulate: failures in the paper's world,
             # findings on real parts (only the trust checks fail there)
-            from .checks import failures_of, findings_of
             from .comparison import judge_run
 
             run_checks, feas = judge_run(res.trajectory, p, physics)
@@ -202,11 +199,9 @@ def cmd_simulate(args) -> int:
         sc_ = scores(res, sc, p)
         write_json(out / "scores.json", {"scenario": sc.name, "model": args.model, "controller": res.meta,
                                          "scores": sc_, "prediction": res.design.predictions()})
-        from .outputs import csv_rows
 
         rows = csv_rows(res.trajectory, args.dt, args.csv_hz)
         res.trajectory.write_csv(out / "trajectory.csv", rows=rows)
-        from .closedloop_section import write_controller_csv
 
         write_controller_csv(out / "controller.csv", res.log)
         _write_log(args, out, {args.model: res.trajectory}, p, sc, failures, res.log, args.model)
@@ -231,7 +226,6 @@ def cmd_simulate(args) -> int:
 def cmd_compare(args) -> int:
     """``diffbot compare --scenario <closed-loop>``: MuJoCo, rigid and paper closed loops, scored."""
     from .closedloop_compare import compare_closed_loop
-    from .outdir import OutputDir, write_json
 
     sc, params, p, opts = _prepare(args)
     cli_common.video_seconds(args)                  # a bad --video length fails before anything runs
@@ -255,11 +249,9 @@ def cmd_compare(args) -> int:
         res = compare_closed_loop(sc, params, dt=args.dt, integrator=integrator, physics=physics, simulators=sims,
                                   **opts)
         write_json(out / "metrics.json", res.metrics)
-        from .outputs import csv_rows
 
         rows = csv_rows(res.trajectory, args.dt, args.csv_hz)
         res.trajectory.write_csv(out / "trajectory.csv", columns=res.trajectory.columns, rows=rows)
-        from .closedloop_section import write_controller_csv
 
         write_controller_csv(out / "controller.csv", res.logs["mujoco"])
         if res.drake is not None:

@@ -12,8 +12,13 @@ import numpy as np
 from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR
 from analytic.params import PAPER, Params
 from analytic.scenarios import ClosedLoopScenario
+from analytic.closedloop import simulate_closed_loop as simulate_analytic
 
 from .closedloop import STEP_SIGNAL, scores, simulate_closed_loop
+from .checks import Check, failures_of, findings_of, status_of
+from .comparison import CompareResult, judge_run, signal_errors
+from .events import emergent
+from .closedloop_drake import simulate_closed_loop_drake
 
 
 __all__ = ["TARGETS", "compare_closed_loop", "format_table"]
@@ -53,12 +58,6 @@ def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: floa
     """
     import time
 
-    from analytic.closedloop import simulate_closed_loop as simulate_analytic
-
-    from .checks import Check, failures_of, findings_of, status_of
-    from .comparison import CompareResult, judge_run, signal_errors
-    from .events import emergent
-
     p = sc.params(params)
     timings = {}
     t0 = time.perf_counter()
@@ -71,8 +70,6 @@ def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: floa
         runs[model] = simulate_analytic(sc, params, model=model, dt=dt, t_end=t_end, **controller_options)
     timings["references"] = time.perf_counter() - t0
     if "drake" in simulators:
-        from .closedloop_drake import simulate_closed_loop_drake
-
         t0 = time.perf_counter()
         runs["drake"] = simulate_closed_loop_drake(sc, params, dt=dt, physics=physics, t_end=t_end,
                                                    **controller_options)
@@ -154,8 +151,6 @@ def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: floa
 
 def _versus(tr, runs: dict, p: Params) -> dict:
     """A simulator's closed loop against both analytic closed loops: signal errors and B's path distance."""
-    from .comparison import signal_errors
-
     out = {}
     n = len(tr.t)
     for model in ("rigid", "paper"):

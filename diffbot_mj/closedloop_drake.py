@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from analytic.closedloop import ClosedLoopRun, Controller, run
+from analytic.closedloop import ClosedLoopRun, Controller, run, simulate_closed_loop
 from analytic.control import check_sample_period
 from analytic.conventions import DEFAULT_DT
 from analytic.params import PAPER, Params
@@ -151,8 +151,6 @@ def convergence(sc: ClosedLoopScenario, params: Params = PAPER, dt: float = DEFA
     observed ``order`` log2(coarse / fine) (1 for a first-order step); and ``path`` the same for B's
     position [m]. T_s must be a whole multiple of dt / 2.
     """
-    from analytic.closedloop import simulate_closed_loop
-
     from .events import richardson
 
     coarse = simulate_closed_loop_drake(sc, params, dt=dt, t_end=t_end, **controller_options).trajectory

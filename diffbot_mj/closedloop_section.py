@@ -14,9 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-import analytic
 from analytic.closedloop import LOG_COLUMNS
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS
+from analytic.control import design
+
+from .outdir import write_atomic, write_json
 
 
 __all__ = ["FAST_T_END", "T_END", "REAL_T_END", "SECTION_CSV", "ClosedLoopSection", "write_controller_csv", "run_closed_loop",
@@ -119,8 +121,6 @@ def _plot_paths(paper_res, real_run, stem: Path) -> list[Path]:
 def write_controller_csv(path, log: np.ndarray, stride: int = 1, digits: int = 10) -> None:
     """The controller's log (:data:`analytic.closedloop.LOG_COLUMNS`), every ``stride``-th sample and the last,
     ``digits`` significant digits."""
-    from .outdir import write_atomic
-
     rows = np.unique(np.r_[np.arange(0, len(log), stride), len(log) - 1]) if len(log) else np.arange(0)
     fmt = f"{{:.{digits}g}}"
     lines = [",".join(LOG_COLUMNS)] + [",".join(fmt.format(v) for v in log[k]) for k in rows]
@@ -136,13 +136,11 @@ def run_closed_loop(out: Path, params, fast: bool, timer, progress, renders=None
     """Run the section into ``out/closed_loop``; ``renders``: the main job's (pool, pending) for the video."""
     from .closedloop import scores, simulate_closed_loop
     from .closedloop_compare import compare_closed_loop
-    from .outdir import write_json
 
     d = Path(out) / "closed_loop"
     d.mkdir(parents=True, exist_ok=True)
     sec = ClosedLoopSection()
     results = {}
-    from analytic.control import design
 
     predictions = {}              # by the scenario's parameters: the three share their geometry
     for name in ("step_v", "step_w", "square"):

@@ -34,6 +34,7 @@ from .checks import Check, failures_of, findings_of, severity_for, status_of, ve
 from .feasibility import Thresholds, assess
 from .recording import speed_bound, warning_cause
 from .runner import simulate_scenario
+from .events import contact_trust
 
 
 __all__ = ["SCHEMA_VERSION", "POINTS", "MODELS", "TOLERANCES", "STEADY_TOLERANCES", "JUMP_MARGIN", "CompareResult",
@@ -187,8 +188,6 @@ def judge_run(tr, p: Params, physics: str = "paper", thresholds: Thresholds = Th
         ``(checks, feasibility)``: the :class:`~diffbot_mj.checks.Check` list and the
         :class:`~diffbot_mj.feasibility.Feasibility` it was read from.
     """
-    from .events import contact_trust
-
     feas = assess(tr, p.mu, thresholds)
     meta = tr.meta
     warned = {**(meta.get("settle_warnings") or {}), **(meta.get("warnings") or {})}

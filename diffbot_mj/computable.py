@@ -24,6 +24,10 @@ from typing import Callable
 import numpy as np
 
 from analytic.params import ParameterError, Params, describe_range
+from analytic import solvers
+from analytic.linear import steady_state_15
+from analytic.inputs import Constant
+from analytic.scenarios import Scenario
 
 from .errors import UsageError
 
@@ -45,10 +49,6 @@ def probe_analytic(models: tuple[str, ...], dt: float, inputs=None) -> Probe:
     u_L, u_P = inputs or (1.0, 0.5)
 
     def probe(p: Params) -> str | None:
-
-        from analytic import solvers
-        from analytic.linear import steady_state_15
-
         try:
             ss = steady_state_15(p, 1.0, 0.5)
         except (ArithmeticError, ValueError, np.linalg.LinAlgError) as e:
@@ -80,9 +80,6 @@ def probe_mujoco(dt: float, integrator: str, motor: str, physics: str, inputs=No
 
     def probe(p: Params) -> str | None:
         import mujoco
-
-        from analytic.inputs import Constant
-        from analytic.scenarios import Scenario
 
         from .events import contact_trust
         from .runner import simulate_scenario

@@ -23,10 +23,15 @@ from pathlib import Path
 import analytic
 from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR
 from analytic import Params
+from analytic.limits import REAL_DEFAULTS
 
 from .checks import timed
-from .comparison import judge_run
-from .verdicts import LABELS
+from .comparison import judge_run, case_scenario
+from .verdicts import LABELS, event_verdict, label_rows
+from . import events as ev, sweep as sw
+from .drake_sim import DrakeMissing, require_drake, simulate_drake
+from .runner import simulate_scenario
+from .events import first_event_status
 
 
 __all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown",
@@ -49,8 +54,6 @@ THREE_WAY_T_END = 0.08
 
 def events_side_by_side(sc, params: Params, physics: str, tr, dt: float = DEFAULT_DT, rigid=None):
     """(prediction or None, metrics.json ``events`` rows, why there is no prediction or "") of a MuJoCo run."""
-    from . import events as ev
-
     em = ev.emergent(tr, sc.params(params))
     try:
         pred = ev.predict_for(sc, params, physics, dt=dt, t_end=float(tr.t[-1]) if len(tr.t) > 1 else None,
@@ -86,8 +89,6 @@ class HoldsResult:
 
 
 def _scenario(name: str, params: Params):
-    from .comparison import case_scenario
-
     return case_scenario(analytic.get_case(name), params) if name in analytic.CASES else analytic.get_scenario(name)
 
 
@@ -140,7 +141,6 @@ def drake_track(name: str, params: Params, dt: float, t_end: float):
     """(the :class:`render.Track` of Drake's run of ``name`` on the robot of real parts at the contact law
     over [0, t_end] at ``dt`` [s], or None; notes for the report: why there is none, or what went wrong)."""
     from . import render
-    from .drake_sim import DrakeMissing, require_drake, simulate_drake
 
     try:
         require_drake()
@@ -201,11 +201,6 @@ def _real_video(name: str, sc, p: Params, tr, T: float, d: Path, renders, images
 def run_holds(out: Path, params: Params, fast: bool, timer, progress, renders=None) -> HoldsResult:
     """Run the section into ``out/holds/`` (see the module doc); ``renders``: the main job's (pool, pending)
     for the videos of :data:`REAL_VIDEOS`."""
-    from analytic.limits import REAL_DEFAULTS
-
-    from . import events as ev
-    from .runner import simulate_scenario
-
     d = out / "holds"
     d.mkdir(parents=True, exist_ok=True)
     real_p = params.replace(**REAL_DEFAULTS)
@@ -240,14 +235,12 @@ def run_holds(out: Path, params: Params, fast: bool, timer, progress, renders=No
         if r.name == "fig9":
             ev.attach_verdict(r.events, verdict_runs["fig9, --physics real"])
     progress.step("holds: convergence verdicts")
-    from .verdicts import event_verdict
 
     three_way = {}
     with timer("simulation"):
         for name in ("fig9", "C"):
             three_way[name] = event_verdict(_scenario(name, real_p), real_p, t_end=THREE_WAY_T_END)
     # the real runs' first events carry the label at the contact law they ran (the three-way verdict)
-    from .verdicts import label_rows
 
     for r in runs:
         if r.name in three_way:
@@ -294,8 +287,6 @@ def _plot_stiffness(v: dict, path: Path) -> list[Path]:
 
 def three_way_markdown(h: HoldsResult) -> list[str]:
     """The report's three-way table: prediction, MuJoCo and Drake at the contact law, the label, the curve."""
-    from .verdicts import LABELS
-
     lines = ["### Physics or simulator: prediction, MuJoCo and Drake at the contact law", "",
              "Both simulators run the same robot with the contact law of `Params` (wheel k = "
              f"{_g(next(iter(h.three_way.values()), {}).get('contact_law', {}).get('k_wheel'))} N/m, caster k = "
@@ -350,8 +341,6 @@ def validity_map(out: Path, params: Params, fast: bool, timer) -> tuple[str, lis
     failure; a point where the paper's model does not hold is a finding, drawn on the map.
     """
     import csv
-
-    from . import sweep as sw
 
     with timer("simulation"):
         spec = sw.make_spec("fig9", {k: list(v) for k, v in MAP_GRID.items()}, params, t_end=2.0 if fast else None,
@@ -421,7 +410,6 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
                              f"{_g(e['predicted_t'])} | {_g(e['mujoco_t'])} | {e['note'].replace('|', chr(92) + '|')} |"
                              + lab)
             lines.append("")
-            from .events import first_event_status
 
             status = first_event_status(r.events)
             if status:

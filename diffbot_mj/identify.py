@@ -31,15 +31,16 @@ from pathlib import Path
 import numpy as np
 
 import analytic
-from analytic import identify as ident
+from analytic import identify as ident, uncertainty as U
 from analytic.fitmodels import signals as _signals
 from analytic.params import ParameterError, Params, resolve
+from analytic.design import CANDIDATES, rank_inputs
 
 from .errors import CheckFailed, DiffbotError, UsageError
 from .identify_cli import DEFAULT_FISHER_NOISE
 from .identify_logs import check_log_memory, default_model, read_log
 from .identify_report import inputs_markdown, write_outputs
-from .outdir import write_atomic, write_json
+from .outdir import write_atomic, write_json, OutputDir
 
 
 __all__ = ["DEFAULT_FISHER_NOISE", "run", "fisher_report", "cmd_identify"]
@@ -96,7 +97,6 @@ def run(args) -> int:
         print("note: a CSV carries no parameters; starting from the paper's values (Tables I, II) with "
               "--params/--set on top (set the run's geometry, e.g. --set l_L=0.05 --set l_P=0.05 for fig8-10)",
               file=sys.stderr)
-    from .outdir import OutputDir
 
     # --out is a transaction (diffbot_mj.outdir): the previous complete result or the new one, never a mix
     with OutputDir(args.out, overwrite=args.overwrite) as od:
@@ -116,8 +116,6 @@ def run(args) -> int:
             raise CheckFailed(f"fit failed ({', '.join(free)}): {e}") from None
         unc = None
         if args.bootstrap is not None:
-            from analytic import uncertainty as U
-
             try:
                 unc = U.uncertainty(log, res, nuisance=_nuisance_kinds(args), refits=args.bootstrap)
             except ident.IdentifyError as e:
@@ -161,8 +159,6 @@ def fisher_report(log: ident.LogData, start: Params, free, model: str, noise: fl
 
 def _candidates(text: str) -> tuple[str, ...]:
     """--inputs: ``all`` or a comma-separated subset of analytic.design.CANDIDATES, each once."""
-    from analytic.design import CANDIDATES
-
     names_ = tuple(CANDIDATES) if text == "all" else tuple(n.strip() for n in text.split(","))
     if not names_ or any(n not in CANDIDATES for n in names_) or len(set(names_)) != len(names_):
         raise UsageError(f"--inputs {text!r}: allowed 'all' or a comma-separated subset of "
@@ -183,8 +179,6 @@ def _fisher(args, log, start, free, out: Path, log_path: Path, shown: Path | Non
         lines.append(f"| {n} | {getattr(start, n):.6g} | {rep['rel_stderr_alone'][n]:.3g} | "
                      + ("not identified" if j is None else f"{j:.3g}") + " |")
     if args.inputs is not None:
-        from analytic.design import rank_inputs
-
         scores = rank_inputs(log, start, free, args.model, rep["noise_sigma"], candidates=_candidates(args.inputs))
         lines += inputs_markdown(scores, free)
         rep["inputs"] = [{"input": s.name, "rel_stderr_joint": {n: (v if math.isfinite(v) else None)

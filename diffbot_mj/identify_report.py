@@ -28,7 +28,9 @@ import analytic
 from analytic import identify as ident
 from analytic.params import names
 from analytic.residuals import FAMILY_ALPHA, LB_LAGS, whiten
+from analytic.design import CANDIDATES
 
+from . import __version__
 from .outdir import json_safe, write_atomic
 
 __all__ = ["CHECK_ALPHA", "acf", "ljung_box_level", "innovations", "plot_fit", "plot_acf", "plot_intervals", "figures_markdown",
@@ -439,8 +441,6 @@ def _uncertainty_markdown(unc) -> list[str]:
 
 
 def _version() -> str:
-    from . import __version__
-
     return __version__
 
 
@@ -487,8 +487,6 @@ def write_outputs(out: Path, res: ident.FitResult, log: ident.LogData, log_path:
 def inputs_markdown(scores, free) -> list[str]:
     """fisher.md's table of candidate inputs: per input the relative Cramer-Rao errors (all free jointly), the
     worst of them, the D-criterion, and how many times smaller its worst error is than the log's own."""
-    from analytic.design import CANDIDATES
-
     own = next(s for s in scores if s.name == "this log")
     out = ["", "Candidate inputs on this log's grid (same duration, rate, parameter values and absolute noise per "
            "signal), best first: relative Cramer-Rao standard errors with every listed parameter free.", "",

@@ -42,6 +42,7 @@ import numpy as np
 from .errors import UsageError
 from .mcaplog.mcapfile import RowPacker
 from .mcaplog.records import LOG_TOPIC
+from . import errors
 
 
 __all__ = ["DEFAULT_PORT", "DEFAULT_HOST", "LiveSink", "LiveStats", "check_port", "check_speed", "check_wait"]
@@ -140,8 +141,6 @@ def _signal_pending() -> bool:
     The pacing waits inside that section (the logger is between a batch and its index
     entries); it must give up then, or the signal would wait for the whole stream.
     """
-    from . import errors
-
     return errors.signal_pending()
 
 

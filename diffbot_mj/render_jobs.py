@@ -16,12 +16,14 @@ import numpy as np
 from PIL import Image
 
 from analytic import Trajectory
+from analytic.closedloop import LOG_COLUMNS
 
 from .render_overlay import annotate
 from .render_scene import (COG_TRACE, DRAKE_COLOUR, FAST, MUJOCO_COLOUR, PAPER_COLOUR, RIGID_COLOUR, Actor,
                            RenderSettings, Track, qpos_from_row)
 from .render_still import topdown
 from .render_video import VIDEO_SECONDS, VIDEO_SIZE, video
+from .robot import build_model
 
 
 __all__ = ["EXTRA_VIDEO_SECONDS", "ROBOTS", "video_title", "RenderJob", "RenderResult", "comparison_actors",
@@ -147,8 +149,6 @@ def comparison_actors(tracks: dict) -> list[Actor]:
 
 
 def _build(job: RenderJob):
-    from .robot import build_model
-
     return build_model(job.params, dt=job.dt, integrator=job.integrator, physics=job.physics).model
 
 
@@ -208,8 +208,6 @@ def closed_loop_job(name: str, out: Path, trajectory: Trajectory, log: np.ndarra
                     video_size: tuple[int, int] = VIDEO_SIZE, physics: str = "paper") -> RenderJob:
     """A :class:`RenderJob` of a closed-loop run: the MuJoCo robot and the reference as a ghost (its trail the
     reference path); rendered by :func:`render_closed_loop`."""
-    from analytic.closedloop import LOG_COLUMNS
-
     return RenderJob(name, Path(out), {"mujoco": Track.from_trajectory(trajectory, p),
                                        "reference": reference_track(log, LOG_COLUMNS, p)},
                      p, dt, integrator, float(trajectory.t[-1]), video=True, video_seconds=video_seconds, title=title,

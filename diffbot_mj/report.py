@@ -19,6 +19,7 @@ from analytic.reproduction import (KEYS, PRINTED, UNITS, case_tables, claims, ha
                                    single_parameter_search)
 
 from .outdir import write_atomic
+from .provenance import git_commit, versions as _versions
 
 
 __all__ = ["ROUNDOFF_ZERO", "reproduction_markdown", "write_reproduction", "ScenarioResult", "SteadyResult",
@@ -62,8 +63,6 @@ def _status_line(r) -> str:
 
 def versions() -> dict[str, str]:
     """The versions the report names and the git commit (:mod:`diffbot_mj.provenance`)."""
-    from .provenance import git_commit, versions as _versions
-
     v = _versions(("diffbot-mj", "mujoco", "numpy", "scipy", "matplotlib"), missing="not installed")
     sha = git_commit()
     v["git commit"] = "unknown" if sha is None else (sha.replace("-dirty", " (uncommitted changes)"))

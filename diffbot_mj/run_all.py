@@ -27,9 +27,15 @@ from analytic.trajectory import csv_stride
 
 from . import plots, render
 from .experiment import run_experiment
-from .outdir import write_atomic
+from .outdir import write_atomic, json_safe
 from .outputs import REFERENCE_CSVS, write_compare_outputs, write_scenario_outputs
-from .report import LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html, render_markdown
+from .report import (
+    LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html, render_markdown, write_reproduction, with_contents)
+from .errors import UsageError
+from .holds_section import holds_markdown, run_holds
+from .closedloop_section import run_closed_loop, closed_loop_markdown
+from .resources import layout_path
+from .events import first_event_status
 
 
 __all__ = ["FAST_T_END", "VIDEOS", "VIDEO_SECONDS", "PLOTS_IN_WORKER", "plot_scenario", "Timer", "Progress",
@@ -153,8 +159,6 @@ def _render(job: render.RenderJob, renders: tuple | None, timer: Timer, images: 
 def _collect_renders(pending: list, timer: Timer, progress: Progress | None = None) -> None:
     """Wait for the queued renders; the rendering phase is the worker's busy time, "render wait" the main
     process's wait for it after everything else."""
-    from .errors import UsageError
-
     t0 = time.perf_counter()
     for k, (fut, images, files, *results) in enumerate(pending):
         if progress is not None:
@@ -314,8 +318,6 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
 
 def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, with_closed, reference_csv, timer, t0,
              progress) -> int:
-    from .holds_section import holds_markdown, run_holds
-
     # renders run in a worker process while this one simulates, plots and logs (the holds section included)
     with render.RenderPool() as pool:
         renders = (pool, [])
@@ -323,7 +325,6 @@ def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, wit
         analytic_runs = {}
         scen = [run_scenario(s, out, params, fast, timer, progress, csv_hz=csv_hz, renders=renders,
                              reference_csv=reference_csv, analytic_runs=analytic_runs) for s in scenarios]
-        from .report import write_reproduction
 
         # the paper reproduction needs nothing but the scenarios' analytic references (those that are its own
         # runs, scenario_final_states checks: not simulated twice), so the worker writes it while this process
@@ -331,8 +332,6 @@ def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, wit
         reproduction = pool.call(write_reproduction, out / "paper-reproduction.md", analytic_runs)
         closed = None
         if with_closed:
-            from .closedloop_section import run_closed_loop
-
             # before the holds section: the square's video then renders while the holds studies run, instead of
             # after everything else with this process waiting for it (the report keeps its order)
             closed = run_closed_loop(out, params, fast, timer, progress, renders=renders)
@@ -343,7 +342,6 @@ def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, wit
             reproduction.get()        # the worker wrote it (or this raises its error)
     with timer("report"):
         # the report links the layout; a copy keeps the folder self-contained
-        from .resources import layout_path
 
         write_atomic(out / LAYOUT_NAME, layout_path().read_text())
     with timer("report"):
@@ -351,8 +349,6 @@ def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, wit
         timings["total"] = time.perf_counter() - t0
         extra = []
         if holds is not None:
-            from .events import first_event_status
-
             for r in holds.real:
                 first = next((e for e in r.events if e.get("first")), None)
                 extra.append(f"{r.name} on the robot of real parts (--physics real): "
@@ -365,10 +361,7 @@ def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, wit
         if holds is not None:
             md = md.rstrip("\n") + "\n\n" + holds_markdown(holds, out)
         if closed is not None:
-            from .closedloop_section import closed_loop_markdown
-
             md = md.rstrip("\n") + "\n\n" + closed_loop_markdown(closed, out)
-        from .report import with_contents
 
         md = with_contents(md)
         write_atomic(out / "report.md", md)
@@ -384,8 +377,6 @@ def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, wit
         if closed is not None:
             summary["closed_loop"] = {"ok": not closed.failures, "failures": closed.failures}
         if holds is not None:
-            from .events import first_event_status
-
             summary["holds"] = {
                 "real": {r.name: {"events": r.events, "findings": r.findings, "trusted": not r.failures,
                                   "first_event": first_event_status(r.events)}
@@ -394,7 +385,6 @@ def _run_all(out, params, fast, csv_hz, shown, cases, scenarios, with_holds, wit
                                   "tolerance": v.tolerance, "converged": v.converged} for v in vs]
                              for k, vs in holds.verdicts.items()},
                 "three_way": holds.three_way}
-        from .outdir import json_safe
 
         write_atomic(out / "summary.json", json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
     progress.step("report")

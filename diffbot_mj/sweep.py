@@ -34,15 +34,18 @@ from pathlib import Path
 from analytic import Params
 from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_PHYSICS
 
-from .errors import CheckFailed, Interrupted, UsageError
+from .errors import CheckFailed, Interrupted, UsageError, critical_enter, critical_leave, interrupt_in
 from .stageclock import stage
-from .sweep_cost import FloorRun, cpu_seconds, sched_seconds, throughput
+from .sweep_cost import FloorRun, cpu_seconds, sched_seconds, throughput, DrakeFloorRun
 from .sweep_files import (CSV_NAME, MANIFEST_NAME, clean_killed_sweeps, csv_text, differences, hash_file, iter_rows,
                           load_manifest, manifest, verify_rows, write_manifest)
 from .sweep_grid import SweepSpec, make_spec, parse_grid
 from .sweep_point import DRAKE_STEPPING_KEY, SETTLE_S, columns
 from .sweep_report import SweepOutcome, summarise, write_markdown
 from .sweep_worker import one_blas_thread, quiet_mujoco, run_chunk, run_chunk_quiet
+from . import sweep_engines as engines
+from .outdir import (OutputLock, check_not_nested, current_command, exchange_into, sibling_names, signals_raise,
+                     validate_out, write_atomic)
 
 __all__ = ["SweepSpec", "make_spec", "parse_grid", "SweepOutcome", "SweepProgress", "SweepInterrupted",
            "default_chunk", "default_title", "run_to_folder", "run_in_memory"]
@@ -132,9 +135,6 @@ def run_to_folder(spec: SweepSpec, out: str | Path, engine=None, resume: bool = 
     """
     import shutil
 
-    from . import sweep_engines as engines
-    from .outdir import OutputLock, check_not_nested, current_command, sibling_names, signals_raise, validate_out
-
     out = validate_out(out)
     if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
         raise UsageError(f"--chunk {chunk!r}: must be a whole number >= 1 (points per chunk)")
@@ -193,7 +193,6 @@ def run_to_folder(spec: SweepSpec, out: str | Path, engine=None, resume: bool = 
                 size = chunk or default_chunk(n, engine.workers)
                 start_time = _now()
                 if done_rows == 0:
-                    from .outdir import write_atomic
                     write_atomic(csv_path, csv_text(columns(spec), [dict(zip(columns(spec), columns(spec)))]))
                 hasher, nbytes = hash_file(csv_path)
                 man = manifest(spec, eng_desc, "running", command,
@@ -230,8 +229,6 @@ def run_to_folder(spec: SweepSpec, out: str | Path, engine=None, resume: bool = 
                 floor = _floor_after(floor_run, floor)
                 drake_floor = _floor_after(drake_run, drake_floor)
         except BaseException as e0:
-            from .errors import critical_enter, critical_leave, interrupt_in
-
             e = interrupt_in(e0)            # a signal, also one that cut a lazy import short
             if e is None:
                 if work != out:
@@ -271,7 +268,6 @@ def run_to_folder(spec: SweepSpec, out: str | Path, engine=None, resume: bool = 
         if floor is not None and (drake_floor is not None or "drake" not in spec.simulators):
             oc.throughput = throughput(spec, oc.computed, seconds, engine.workers, floor, cpu, sched,
                                        drake_floor, *drake_ran)
-        from .errors import critical_enter, critical_leave
         critical_enter()                 # the report, the manifest and the exchange are not cut by a signal
         try:
             with stage("report"):
@@ -289,8 +285,6 @@ def run_to_folder(spec: SweepSpec, out: str | Path, engine=None, resume: bool = 
                         **({"throughput": oc.throughput.as_dict()} if oc.throughput is not None else {})})
             write_manifest(work, man)
             if work != out:
-                from .outdir import exchange_into
-
                 exchange_into(work, out)
         finally:
             critical_leave()
@@ -330,7 +324,6 @@ def _drake_floor_before(spec: SweepSpec, workers: int):
     if "drake" not in spec.simulators:
         return None, None
     from .drake_sim import DrakeMissing
-    from .sweep_cost import DrakeFloorRun
 
     try:
         with one_blas_thread(), stage("floor"):
@@ -376,8 +369,6 @@ def run_in_memory(scenario: str, grid: dict[str, list[float]], params: Params | 
     """Run the grid in memory (no files): ``outcome.rows`` in grid order. See the module doc.
 
     ``params`` None: the physics variant's base parameters; ``simulators``: as :func:`make_spec`."""
-    from . import sweep_engines as engines
-
     spec = make_spec(scenario, grid, params, dt=dt, t_end=t_end, integrator=integrator, physics=physics,
                      converge=converge, simulators=tuple(simulators))
     engine = engine if engine is not None else engines.ThreadsEngine(threads)

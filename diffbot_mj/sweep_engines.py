@@ -24,7 +24,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from . import ray_reaper
-from .errors import UsageError
+from .errors import UsageError, Interrupted, critical_enter, critical_leave
 
 
 __all__ = ["stop_processes_using", "clean_dead_instances", "MAX_THREADS_PER_CORE", "usable_cores", "check_count", "ThreadsEngine", "RayEngine", "make_engine"]
@@ -112,8 +112,6 @@ def _keep_sigterm():
     """ray.init replaces the SIGTERM handler with sys.exit(15); the sweep's own (exit 128 + 15, rows kept) stays."""
     import signal
     import threading
-
-    from .errors import Interrupted
 
     main = threading.current_thread() is threading.main_thread()
     old = signal.getsignal(signal.SIGTERM) if main else None
@@ -380,8 +378,6 @@ class RayEngine:
                 self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
 
     def __exit__(self, *exc) -> None:
-        from .errors import Interrupted, critical_enter, critical_leave
-
         critical_enter()                # a second signal must not cut the shutdown short (orphans)
         try:
             self._shutdown()

@@ -18,6 +18,7 @@ from pathlib import Path
 from .errors import UsageError
 from .sweep_grid import SweepSpec
 from .sweep_point import RESULT_COLUMNS, columns
+from .outdir import git_commit, versions, json_safe, write_atomic, sibling_names
 
 __all__ = ["CSV_NAME", "MANIFEST_NAME", "csv_text", "iter_rows", "manifest", "write_manifest", "differences",
            "load_manifest", "hash_file", "verify_rows", "clean_killed_sweeps"]
@@ -104,8 +105,6 @@ def _lines(path: Path, limit: int) -> Iterator[str]:
 
 
 def manifest(spec: SweepSpec, engine: dict, status: str, command: list[str] | None, extra: dict | None = None) -> dict:
-    from .outdir import git_commit, versions
-
     man = {"kind": "diffbot sweep", "status": status, **spec.identity(), "n_points": spec.n_points,
            "engine": engine, "command": list(sys.argv if command is None else command),
            "versions": versions(), "git_commit": git_commit()}
@@ -114,8 +113,6 @@ def manifest(spec: SweepSpec, engine: dict, status: str, command: list[str] | No
 
 
 def write_manifest(out: Path, man: dict) -> None:
-    from .outdir import json_safe, write_atomic
-
     write_atomic(out / MANIFEST_NAME, json.dumps(json_safe(man), indent=2, allow_nan=False) + "\n")
 
 
@@ -218,8 +215,6 @@ def clean_killed_sweeps(out: Path) -> list[str]:
     """Temporary folders of killed sweeps beside ``out``: kept as ``OUT.interrupted`` when they hold their
     manifest and rows."""
     import shutil
-
-    from .outdir import sibling_names
 
     _, intr, prefix = sibling_names(out)
     notes = []

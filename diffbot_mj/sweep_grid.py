@@ -18,6 +18,9 @@ from analytic import Params
 from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_PHYSICS, INTEGRATORS, PHYSICS
 from analytic.params import ParameterError, names as param_names, parse_value
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS
+from analytic.inputs import Constant
+from analytic.limits import base_params
+from analytic.control import check_sample_period
 
 from .errors import UsageError
 
@@ -143,8 +146,6 @@ class SweepSpec:
         inputs constants where ``u_L`` / ``u_P`` are grid names, its length :attr:`t_end`."""
         import dataclasses
 
-        from analytic.inputs import Constant
-
         sc = _get_scenario(self.scenario)
         p = self.point_params(index)
         if self.closed_loop:
@@ -177,8 +178,6 @@ def make_spec(scenario: str, grid: dict[str, list[float]], params: Params | None
         simulators: ``("mujoco",)`` or ``("mujoco", "drake")``: also Drake's first event at every ok point
             (:data:`DRAKE_COLUMNS`; needs the optional extra diffbot-mj[drake]).
     """
-    from analytic.limits import base_params
-
     if physics not in PHYSICS:
         raise UsageError(f"--physics {physics!r}: unknown; known: {', '.join(PHYSICS)}")
     params = base_params(physics) if params is None else params
@@ -269,8 +268,6 @@ def _get_scenario(name: str):
 
 def _check_closed_loop_timing(T_s: float, dt: float, t_end: float, what: str) -> None:
     """A closed-loop sweep's sample period: a whole multiple of --dt, and the run a whole number of samples."""
-    from analytic.control import check_sample_period
-
     try:
         check_sample_period(T_s, dt)
     except ValueError as e:

@@ -33,6 +33,8 @@ import analytic
 import analytic.limits
 from analytic import Params
 from analytic.conventions import DEFAULT_MOTOR
+from analytic.closedloop import simulate_closed_loop as simulate_analytic
+from analytic.control import design
 
 from .checks import CAUSES, status_of
 from .stageclock import add as add_stage, stage
@@ -291,16 +293,12 @@ def _closed_loop_point(spec: SweepSpec, index: int, row: dict) -> dict:
     plant the design does not know. The validity columns carry
     MuJoCo's emergent events (no load prediction: the duties come from the loop); the closed-loop columns
     the tracking, saturation and odometry of the MuJoCo run."""
-    from analytic.closedloop import simulate_closed_loop as simulate_analytic
-
     from . import events as ev
     from .closedloop import scores, simulate_closed_loop
 
     try:
         p = spec.point_params(index)
         sc = spec.point_scenario(index)
-        from analytic.control import design
-
         nominal = design(sc.params(spec.params).replace(T_s=p.T_s))
         mj = simulate_closed_loop(sc, p, dt=spec.dt, integrator=spec.integrator, physics=spec.physics,
                                   t_end=spec.t_end, design_=nominal)

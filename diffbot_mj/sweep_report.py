@@ -15,6 +15,7 @@ import numpy as np
 from .sweep_files import CSV_NAME
 from .sweep_grid import SweepSpec
 from .sweep_point import RESULT_COLUMNS, STATUSES, VALIDITY_COLUMNS, VERDICTS
+from .outdir import write_atomic
 
 __all__ = ["MAP_LABELS", "NOT_OK_KEPT", "MD_ROWS", "SweepOutcome", "Summary", "summarise", "boundaries",
            "validity_lines", "write_markdown"]
@@ -166,8 +167,6 @@ def validity_lines(spec: SweepSpec, summ: Summary) -> list[str]:
 
 def write_markdown(out: Path, spec: SweepSpec, summ: Summary, title: str, oc: SweepOutcome) -> Path:
     """``sweep.md`` from one pass over ``sweep.csv`` (:func:`summarise`); not-ok points are blank, never numbers."""
-    from .outdir import write_atomic
-
     names = spec.names
     num = [*names, "status", *RESULT_COLUMNS, *VALIDITY_COLUMNS]
     lines = [f"# {title}\n", f"{oc.summary()}; {oc.engine} engine; {oc.seconds:.2f} s of rollouts"

@@ -33,6 +33,9 @@ from analytic.limits import Event
 
 from .robot import cog_inside_support
 from .events import first_event_status, first_tie, contact_trust, crossings, emergent, onset_tolerance, predict_for, predicted_crossings
+from .runner import simulate_scenario
+from .drake_sim import simulate_drake, DrakeMissing, require_drake
+from .comparison import POINTS, signal_errors
 
 
 __all__ = ["SIMULATORS", "LABELS", "STIFFNESS_SCALES", "MAX_HALVINGS", "run_simulator", "first_event",
@@ -58,12 +61,8 @@ def run_simulator(sim: str, sc, base: Params, dt: float, t_end: float, physics: 
     """One run of ``sc`` on ``sim``: under ``physics="real"`` at the stated contact law, under ``"paper"`` at
     the paper world's stiff contact (each simulator's default contact of that world)."""
     if sim == "mujoco":
-        from .runner import simulate_scenario
-
         return simulate_scenario(sc, base, dt=dt, t_end=t_end, model_kwargs={"physics": physics})
     if sim == "drake":
-        from .drake_sim import simulate_drake
-
         return simulate_drake(sc, base, dt=dt, t_end=t_end, physics=physics)
     raise ValueError(f"unknown simulator {sim!r}; known: {', '.join(SIMULATORS)}")
 
@@ -228,8 +227,6 @@ def event_verdict(sc, base: Params, t_end: float, dt: float = 1e-3, simulators: 
     sims = list(simulators)
     missing = None
     if "drake" in sims:
-        from .drake_sim import DrakeMissing, require_drake
-
         try:
             require_drake()
         except DrakeMissing as e:
@@ -328,8 +325,6 @@ def verdict_window(pred: Event | None, t_end: float) -> float:
 def drake_run(sc, params, dt: float, physics: str):
     """Drake's run of an experiment's scenario: the contact law under ``real`` (its only compliant contact), the
     stiff contact under ``paper`` (:func:`drake_beside` sets it beside MuJoCo's; a streamed log draws it)."""
-    from .drake_sim import simulate_drake
-
     return simulate_drake(sc, params, dt=dt, physics=physics, contact="law" if physics == "real" else "solver")
 
 
@@ -345,8 +340,6 @@ def drake_beside(res, dt: float, physics: str, trajectory=None) -> dict:
     contact); under ``paper`` its stiff contact. ``trajectory``: Drake's run if the caller has it already
     (:func:`drake_run`; a streamed log draws it while MuJoCo runs); it is kept in ``res.simulations["drake"]``.
     """
-
-    from .comparison import POINTS, signal_errors
 
     sc, p = res.scenario, res.params
     tr = drake_run(sc, res.params, dt, physics) if trajectory is None else trajectory

@@ -199,6 +199,7 @@ import numpy as np
 import analytic
 from analytic.trajectory import COLUMNS, CsvRateError, csv_stride
 from diffbot_mj import run_all as ra
+from diffbot_mj import outputs
 
 SIG = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
 
@@ -227,7 +228,7 @@ def test_scenario_csvs_at_the_plot_rate_with_their_columns(fast_run, name):
     from diffbot_mj import ALL_COLUMNS
 
     assert mj.columns == tuple(ALL_COLUMNS)
-    h = 1.0 / ra.plot_rate_hz()
+    h = 1.0 / outputs.plot_rate_hz()
     np.testing.assert_allclose(np.diff(mj.t), h, rtol=1e-9)
     assert mj.t[-1] == pytest.approx(ra.FAST_T_END[name])
     # the analytic references are in run.mcap on the same rows (float32)
@@ -339,10 +340,10 @@ def test_steady_state_csv_dense_in_the_transient_sparse_when_settled(fast_run):
     assert np.all(h[csv.t[:-1] < 0.2] == pytest.approx(1e-3))       # the current's rise: every sample
     w = np.max(np.abs(full["omega_B"]))
     # 1/20 rad at the run's fastest turn, floored to whole 1 ms samples (43 ms in this 8 s run, 40 ms settled)
-    assert h[csv.t[:-1] > 1.0].max() == pytest.approx(np.floor(1 / (ra.SAMPLES_PER_TAU * w) / 1e-3) * 1e-3)
+    assert h[csv.t[:-1] > 1.0].max() == pytest.approx(np.floor(1 / (outputs.SAMPLES_PER_TAU * w) / 1e-3) * 1e-3)
     p = analytic.get_case("B").params(analytic.PAPER)
     tau_slow = np.sort(1 / np.abs(np.linalg.eigvals(analytic.reduced_state_space(p).A).real))[2]
-    budget = ((h.max() * w) ** 2 + (h.max() / tau_slow) ** 2) / 8 + ra.MODE_ALIVE
+    budget = ((h.max() * w) ** 2 + (h.max() / tau_slow) ** 2) / 8 + outputs.MODE_ALIVE
     for s in COLUMNS[1:]:
         y = full[s]
         peak = np.max(np.abs(y))

@@ -15,12 +15,12 @@ import argparse
 import json
 import sys
 
+from ..errors import UsageError
+from . import check_file, recover, write_closed_loop_layout, write_layout
+from .reader import CheckError
+
 
 def main(argv=None) -> int:
-    from ..errors import UsageError
-    from . import check_file, recover, write_closed_loop_layout, write_layout
-    from .reader import CheckError
-
     ap = argparse.ArgumentParser(prog="python -m diffbot_mj.mcaplog", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
