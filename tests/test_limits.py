@@ -79,8 +79,8 @@ def test_slip_onset_agrees_in_a_slow_approach():
 def test_prediction_and_mujoco_share_one_threshold_and_hysteresis():
     """One definition per event on both sides (docs/limits.md, "Thresholds")."""
     from analytic import limits
-    from diffbot_mj import events
-    assert (events.SATURATION_FRACTION, events.LIFT_FRACTION, events.HOLD) == \
+    from diffbot_mj import event_onsets
+    assert (event_onsets.SATURATION_FRACTION, event_onsets.LIFT_FRACTION, event_onsets.HOLD) == \
            (limits.SATURATION_FRACTION, limits.LIFT_FRACTION, limits.HOLD) == (0.999, 0.01, 0.005)
     t = np.arange(0, 0.1, 1e-3)
     normal = np.tile([3.0, 3.0, 6.0], (len(t), 1))

@@ -1,0 +1,319 @@
+"""Physics or artifact: a run's quantities under the simulator's own refinements, and the trust of its contacts.
+
+* :func:`convergence` reruns a case at dt/2, with the contact time constant
+  halved (refsafe off where it drops below 2 dt) and with the other friction
+  cone, and calls a quantity converged only if it moves less than a tolerance
+  (a :class:`Verdict`); :func:`verdicts` does so for a scenario's
+  :func:`standard_quantities` (event onsets, peaks, fractions).
+* :func:`attach_verdict` and :func:`judge_first_event` give the first event of
+  :func:`diffbot_mj.event_onsets.compare_events` its verdict, :func:`first_event_status` its status.
+* :func:`richardson` extrapolates runs at dt, dt/2 (and dt/4) to dt -> 0.
+* :func:`contact_trust`: does the settled robot's contacts carry its weight (a chatter no
+  warning shows)?
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from analytic.conventions import DEFAULT_DT, DEFAULT_MOTOR, DEFAULT_PHYSICS
+from analytic import Params, Trajectory
+from analytic.limits import CONTACTS, LIFT_FRACTION
+
+from .event_onsets import emergent, onset_tolerance
+from .robot import cog_inside_support
+
+
+__all__ = ["Verdict", "convergence", "MAGNITUDE_REL_TOL", "FRACTION_ABS_TOL", "standard_quantities", "verdicts",
+           "SETTLED_LOAD_TOL", "contact_trust", "richardson", "onset_quantity", "attach_verdict",
+           "first_event_status", "judge_first_event"]
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """Physics or artifact: a quantity's change under the simulator's own refinements.
+
+    Attributes:
+        quantity: name.
+        value: at the base settings.
+        changes: variant name -> |value_variant - value| (absolute, the quantity's units).
+        tolerance: allowed change (absolute).
+        converged: every change <= tolerance.
+    """
+
+    quantity: str
+    value: float
+    changes: dict = field(default_factory=dict)
+    tolerance: float = 0.0
+    converged: bool = False
+
+    @property
+    def label(self) -> str:
+        return "converged" if self.converged else "simulator-dependent"
+
+
+def convergence(run: Callable[..., Trajectory], quantities: Callable[[Trajectory], dict],
+                tolerances: dict, dt: float = DEFAULT_DT, contact_timeconst: float | None = None,
+                cone: str = "elliptic", vary_timeconst: bool = True, vary_cone: bool = True) -> list[Verdict]:
+    """Rerun at dt/2, with the contact time constant halved (``vary_timeconst``) and with the other cone
+    (``vary_cone``).
+
+    Args:
+        run: ``run(dt=..., contact_timeconst=..., cone=...) -> Trajectory``, e.g. a
+            lambda around :func:`diffbot_mj.simulate_scenario` passing the last two
+            through ``model_kwargs`` / ``contact_timeconst``.
+        quantities: ``f(trajectory) -> {name: value}``.
+        tolerances: name -> allowed absolute change, or a function of the base value
+            returning it (e.g. :func:`onset_tolerance` for an event time).
+        dt: base timestep [s]; contact_timeconst: base time constant [s] (None: 2 dt
+            at every dt, the paper world's default); cone: base cone.
+        vary_timeconst: False where the contact is the stated law (physics="real"): its
+            stiffness is a property of the wheel, not a solver setting to refine (the
+            stiffness curve of :func:`diffbot_mj.verdicts.stiffness_curve` studies it).
+        vary_cone: False there too: the law states Coulomb's friction circle (the elliptic cone), and
+            ``build_model`` refuses the pyramidal cone with it.
+
+    Returns:
+        one :class:`Verdict` per quantity. The halved time constant below 2 dt runs
+        with MuJoCo's refsafe clamp off (``build_model(refsafe="auto")``).
+    """
+    tc = 2.0 * dt if contact_timeconst is None else contact_timeconst
+    other = "pyramidal" if cone == "elliptic" else "elliptic"
+    variants = {
+        "base": dict(dt=dt, contact_timeconst=contact_timeconst, cone=cone),
+        "dt/2": dict(dt=0.5 * dt, contact_timeconst=contact_timeconst, cone=cone),
+        "timeconst/2": dict(dt=dt, contact_timeconst=0.5 * tc, cone=cone),
+        other: dict(dt=dt, contact_timeconst=contact_timeconst, cone=other),
+    }
+    if not vary_timeconst:
+        del variants["timeconst/2"]
+    if not vary_cone:
+        del variants[other]
+    values = {k: quantities(run(**kw)) for k, kw in variants.items()}
+    out = []
+    for q, v0 in values["base"].items():
+        # equal values (an event absent in both runs: inf == inf) have not changed
+        ch = {k: 0.0 if values[k][q] == v0 else float(abs(values[k][q] - v0)) for k in variants if k != "base"}
+        tol = tolerances[q]
+        tol = float(tol(v0) if callable(tol) else tol)
+        out.append(Verdict(q, float(v0), ch, tol, all(c <= tol for c in ch.values())))
+    return out
+
+
+#: Stated convergence tolerances of :func:`verdicts` (docs/limits.md, "Physics or artifact").
+MAGNITUDE_REL_TOL = 0.05      # peak slip speed, peak tilt: 5 % of the base value
+FRACTION_ABS_TOL = 0.02       # fractions of samples: 2 percentage points
+
+
+def standard_quantities(p: Params) -> tuple[Callable[[Trajectory], dict], dict]:
+    """The quantities a result outside the no-slip regime is judged by, and their tolerances.
+
+    Event onsets (first slip per wheel, first lift-off per contact, tip) with the onset
+    tolerance max(5 ms, 2 %); peak slip speed per wheel and peak tilt with 5 %; the
+    fraction of samples with some contact unloaded and with the robot airborne (no load
+    anywhere) with 0.02. An event missing in a run counts as t = inf.
+    """
+    names = [f"t_slip_{c}" for c in CONTACTS[:2]] + [f"t_lift_off_{c}" for c in CONTACTS] + ["t_tip"]
+
+    def q(tr: Trajectory) -> dict:
+        ev = emergent(tr, p)
+        out = {n: np.inf for n in names}
+        for e in ev:
+            key = "t_tip" if e.kind == "tip" else f"t_{e.kind}_{e.contact}"
+            out[key] = min(out[key], e.t)
+        N = np.column_stack([tr["N_L"], tr["N_P"], tr["N_K"]])
+        n_min = LIFT_FRACTION * p.m * p.g
+        out["max_slip_L"] = float(np.max(tr["slip_L"]))
+        out["max_slip_P"] = float(np.max(tr["slip_P"]))
+        out["max_tilt"] = float(np.max(tr["tilt"]))
+        out["unloaded_fraction"] = float(np.mean(np.any(N < n_min, axis=1)))
+        out["airborne_fraction"] = float(np.mean((N.sum(axis=1) + tr["N_K2"] < n_min) & (tr["n_other_contacts"] == 0)))
+        return out
+
+    def onset(v0: float) -> float:
+        return onset_tolerance(v0) if np.isfinite(v0) else 0.0
+
+    tol = {n: onset for n in names}
+    tol.update({k: (lambda v0: MAGNITUDE_REL_TOL * abs(v0)) for k in ("max_slip_L", "max_slip_P", "max_tilt")})
+    tol.update({k: FRACTION_ABS_TOL for k in ("unloaded_fraction", "airborne_fraction")})
+    return q, tol
+
+
+def verdicts(sc, base: Params, physics: str = DEFAULT_PHYSICS, dt: float = DEFAULT_DT, t_end: float | None = None,
+             contact_timeconst: float | None = None, motor: str = DEFAULT_MOTOR) -> list[Verdict]:
+    """Convergence verdicts of :func:`standard_quantities` for a scenario (4 MuJoCo runs; 2 at the law).
+
+    A quantity is a prediction only if it is ``converged``; otherwise it is reported
+    as ``simulator-dependent``. ``contact_timeconst`` None: 2 dt (paper), halved in the
+    rerun; on ``real`` None is the stated contact law (``build_model``'s default there),
+    rerun at dt/2 only (its stiffness is the wheel's, its friction Coulomb's circle); a time
+    constant given on ``real`` studies MuJoCo's solver contact and is halved as on ``paper``.
+    """
+    import analytic
+
+    sc = analytic.get_scenario(sc) if isinstance(sc, str) else sc
+    p = sc.params(base)
+    law = physics == "real" and contact_timeconst is None
+    from .runner import simulate_scenario
+
+    def run(dt, contact_timeconst, cone):
+        return simulate_scenario(sc, base, dt=dt, t_end=t_end, motor=motor,
+                                 contact_timeconst=None if law else contact_timeconst,
+                                 model_kwargs={"physics": physics, "cone": cone})
+
+    q, tol = standard_quantities(p)
+    return convergence(run, q, tol, dt=dt, contact_timeconst=contact_timeconst, vary_timeconst=not law,
+                       vary_cone=not law)
+
+
+#: The settled robot carries its weight: |sum of normal loads - m g| at t = 0, relative.
+SETTLED_LOAD_TOL = 0.01
+
+
+def contact_trust(tr: Trajectory, p: Params) -> tuple[bool, str]:
+    """Can the run's contacts be trusted? A check the runner's divergence tests miss.
+
+    A contact time constant below MuJoCo's stable range (tc = 0.5 ms at dt = 1 ms with
+    refsafe off) makes the contacts chatter without any warning, NaN or runaway speed:
+    the settled robot at t = 0 then does not carry its weight (measured 26.9 N against
+    12.26 N). Measured on sound runs: |sum N - m g| / m g <= 1e-4 (paper and real
+    worlds, fig9); tolerance :data:`SETTLED_LOAD_TOL`. A robot already resting on its
+    chassis (tipped while settling) is judged by the same sum plus its other contacts'
+    presence: then the check is skipped and says so. So is a robot that tips at rest (its CoG
+    outside the L-P-K support triangle, no outrigger carrying it): it is mid-fall at t = 0, its
+    contacts carry m (g + a_z), not m g (case C on the robot of real parts at the contact law:
+    11.93 N on the left wheel alone, roll -0.049 rad, pitch -0.056 rad).
+    """
+    if len(tr.t) == 0:
+        return False, "empty run"
+    if tr["n_other_contacts"][0] > 0:
+        return True, "settled on other contacts (chassis): load balance not checked"
+    inside, margin = cog_inside_support(p)
+    if not inside and not tr["N_K2"][0] > 0:
+        return True, (f"tips at rest (CoG {-margin * 1e3:.1f} mm outside the support triangle): mid-fall at t = 0, "
+                      "load balance not checked")
+    total = float(tr["N_L"][0] + tr["N_P"][0] + tr["N_K"][0] + tr["N_K2"][0])
+    mg = p.m * p.g
+    err = abs(total - mg) / mg
+    if not err <= SETTLED_LOAD_TOL:
+        return False, (f"settled robot carries {total:.4g} N at t = 0, not its weight m g = {mg:.4g} N "
+                       f"(off by {err:.2%} > {SETTLED_LOAD_TOL:.0%}): the contacts chatter (time constant too "
+                       f"small for dt?)")
+    return True, f"settled load balance within {err:.1e} of m g"
+
+
+def richardson(coarse: Trajectory, fine: Trajectory, reference: Trajectory,
+               signals: tuple = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B"),
+               finest: Trajectory | None = None) -> dict:
+    """Richardson extrapolation of runs at dt, dt/2 (and dt/4) against a reference.
+
+    The extrapolation 2 y(dt/2) - y(dt) is formed on the coarse grid (every other
+    fine sample). With ``finest`` (a run at dt/4) also the second-order one,
+    (y(dt) - 6 y(dt/2) + 8 y(dt/4)) / 3, which removes an error a dt + b dt^2.
+
+    With the paper world's tc = 2 dt the residual against the rigid model is the soft
+    contact's (docs/limits.md section 7): a sideslip linear in tc on every signal, plus
+    on v_B a creep (tc/2)^2 omega_B^2 v_B quadratic in tc, of which the linear
+    extrapolation leaves (dt omega_B)^2 v_B / 2 (7.8e-7 over fig9); the three-level one
+    meets the rigid model to <= 8.6e-9 on every signal.
+
+    Returns:
+        per signal ``{"coarse", "fine", "extrapolated"[, "finest", "extrapolated2"]}``:
+        max|y - ref| / peak|ref| for the signals, the absolute error [m] for the
+        contact points x_L ... y_K.
+    """
+    n = min(len(coarse.t), (len(fine.t) + 1) // 2, len(reference.t))
+    if finest is not None:
+        n = min(n, (len(finest.t) + 3) // 4)
+    if not np.allclose(fine.t[:2 * n - 1:2], coarse.t[:n], atol=1e-12):
+        raise ValueError("fine run must have half the coarse step on the same time axis")
+    if finest is not None and not np.allclose(finest.t[:4 * n - 3:4], coarse.t[:n], atol=1e-12):
+        raise ValueError("finest run must have a quarter of the coarse step on the same time axis")
+    out = {}
+    for s in signals + ("x_L", "y_L", "x_P", "y_P", "x_K", "y_K"):
+        if s not in coarse or s not in reference:
+            continue
+        c = np.asarray(coarse[s][:n])
+        f = np.asarray(fine[s][:2 * n - 1:2])
+        r = np.asarray(reference[s][:n])
+        series = [("coarse", c), ("fine", f), ("extrapolated", 2.0 * f - c)]
+        if finest is not None:
+            q = np.asarray(finest[s][:4 * n - 3:4])
+            series += [("finest", q), ("extrapolated2", (c - 6.0 * f + 8.0 * q) / 3.0)]
+        ok = np.isfinite(r)
+        for _, y in series:
+            ok &= np.isfinite(y)
+        scale = 1.0 if s.startswith(("x_", "y_")) else float(np.max(np.abs(r[ok])))
+        out[s] = {k: float(np.max(np.abs(y[ok] - r[ok])) / scale) for k, y in series}
+    return out
+
+
+def onset_quantity(kind: str, contact: str) -> str:
+    """The :func:`standard_quantities` name of an event's onset (``t_slip_left_wheel``, ``t_tip``, ...)."""
+    return "t_tip" if kind == "tip" else f"t_{kind}_{contact}"
+
+
+def attach_verdict(rows: list[dict], verdicts_: list[Verdict]) -> list[dict]:
+    """Mark the first event of ``rows`` (:func:`compare_events`) with the convergence verdict of its
+    MuJoCo onset (``verdicts_`` of :func:`verdicts` on the same run), in place; returns ``rows``.
+
+    The first-event row gains ``"verdict"``: ``converged`` or ``simulator-dependent`` (its onset moves
+    by more than the onset tolerance under dt/2, half the contact time constant or the other cone), and
+    ``"status"`` (:func:`first_event_status`). A disagreement whose MuJoCo onset is simulator-dependent
+    is not a disagreement of the physics: the note says so, with the changes.
+    """
+    by_name = {v.quantity: v for v in verdicts_}
+    for r in rows:
+        if not r.get("first"):
+            continue
+        v = by_name.get(onset_quantity(r["kind"], r["contact"]))
+        if v is None or r["mujoco_t"] is None:
+            continue
+        r["verdict"] = v.label
+        ch = ", ".join(f"{k} {f'{c * 1e3:.1f} ms' if np.isfinite(c) else '(event gone)'}"
+                       for k, c in v.changes.items())
+        r["note"] += (f"; MuJoCo's onset moves by {ch} (tolerance {v.tolerance * 1e3:.1f} ms): {v.label}")
+        r["status"] = first_event_status([r])
+    return rows
+
+
+def first_event_status(rows: list[dict]) -> str | None:
+    """``agrees``, ``simulator-dependent`` (disagrees, and MuJoCo's onset does not converge under the
+    simulator's refinements, so the disagreement is the simulator's), ``does not agree``, or None (no
+    event on either side). A first event labelled at the contact law (``label``,
+    :func:`diffbot_mj.verdicts.event_verdict`) has that label, except MuJoCo's own ``converged``,
+    which says no more than that the agreement or disagreement below stands."""
+    firsts = [r for r in rows if r.get("first")]
+    if not firsts:
+        return None
+    if any(r.get("tips_at_rest") for r in firsts):
+        return "tips at rest"
+    label = next((r["label"] for r in firsts if r.get("label") not in (None, "converged")), None)
+    if label is not None:
+        return label
+    if any(r.get("agrees") for r in firsts):
+        return "agrees"
+    # a tie's members share one verdict: a simulator-dependent onset makes the tie's disagreement the simulator's
+    return ("simulator-dependent" if any(r.get("verdict") == "simulator-dependent" for r in firsts)
+            else "does not agree")
+
+
+def judge_first_event(sc, base: Params, physics: str, rows: list[dict], dt: float = DEFAULT_DT,
+                      motor: str = DEFAULT_MOTOR, t_end: float | None = None, margin: float = 0.1,
+                      contact_timeconst: float | None = None) -> list[dict]:
+    """Where the first event disagrees, run :func:`verdicts` (4 MuJoCo runs) long enough to time it
+    (``margin`` past the later of the two onsets, at most ``t_end``) and :func:`attach_verdict`.
+    ``contact_timeconst``: as :func:`verdicts` (on ``real`` a value studies MuJoCo's solver contact)."""
+    first = next((r for r in rows if r.get("first")), None)
+    if first is None or first.get("agrees") or first.get("tips_at_rest") or first["mujoco_t"] is None:
+        return rows
+    ts = [t for t in (first["predicted_t"], first["mujoco_t"]) if t is not None]
+    T = max(ts) + margin
+    if t_end is not None:
+        T = min(T, float(t_end))
+    T = max(dt, round(T / dt) * dt)
+    return attach_verdict(rows, verdicts(sc, base, physics, dt=dt, t_end=T, motor=motor,
+                                         contact_timeconst=contact_timeconst))
