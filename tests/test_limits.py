@@ -8,7 +8,7 @@ import pytest
 import analytic
 import diffbot_mj
 from analytic import PAPER, get_scenario
-from analytic.limits import Event, Prediction, base_params, events_of, predict
+from analytic.limits import Event, base_params, events_of
 from diffbot_mj.events import (Verdict, attach_verdict, compare_events, contact_trust, convergence, emergent,
                                first_event_agrees, first_event_status, judge_first_event, onset_tolerance,
                                predict_for, PredictionUnavailable, richardson, sweep_columns, verdicts)
