@@ -342,7 +342,6 @@ def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEF
     return bm
 
 
-
 def inertia_report(m: mujoco.MjModel, chassis: int = 1) -> dict[str, float]:
     """Whole-robot mass, CoG (in B's frame) and yaw inertia about the CoG, from the COMPILED model.
 
