@@ -151,9 +151,9 @@ class RunLogger:
         if solid and not drawn:
             raise ValueError(f"add_robot({name!r}): a numbers-only robot cannot be drawn solid")
         p = params or self.params
-        rob = LoggedRobot(name=name, solid=solid, index=len(self._robots), geom=scene.Geometry.from_params(p), params=p,
-                     columns=tuple(columns) if columns is not None else None, groups=dict(groups or {}),
-                     meta={k: str(v) for k, v in (meta or {}).items()}, drawn=drawn)
+        rob = LoggedRobot(name=name, solid=solid, index=len(self._robots), geom=scene.Geometry.from_params(p),
+                          params=p, columns=tuple(columns) if columns is not None else None, groups=dict(groups or {}),
+                          meta={k: str(v) for k, v in (meta or {}).items()}, drawn=drawn)
         rob.rgb = scene.robot_color(name, rob.index)
         self._robots[name] = rob
         self._enter()
