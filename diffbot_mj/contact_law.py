@@ -25,6 +25,7 @@ import scipy.linalg as sla
 from analytic import Params
 
 from .robot import CASTER_RADIUS, BuiltModel, build_model, contact_law_of
+from .runner import settle
 
 
 __all__ = ["SAG_TOL", "FREQ_TOL", "static_loads", "predicted_sag", "HeaveMode", "rest", "heave_of", "heave_mode",
@@ -104,8 +105,6 @@ def rest(bm: BuiltModel, d: mujoco.MjData, seconds: float = 1.5, rate: float = 4
     about the axle on the caster's spring, ~4 Hz) is damped with a ratio of ~2e-4 and would rock for
     minutes. 40/s damps it near critically (a much larger rate overdamps it: it would creep).
     """
-    from .runner import settle
-
     settle(bm, d, 0.0, 0.05)
     decay = float(np.exp(-rate * bm.model.opt.timestep))
     for _ in range(int(round(seconds / bm.model.opt.timestep))):

@@ -15,6 +15,7 @@ from analytic import Params
 from .drake_robot import build
 from .drake_session import Session, bleed, settle
 from .robot import contact_law_of
+from .contact_law import heave_of, LawMeasurement, modal_frequency, predicted_sag
 
 
 __all__ = ["measure_drake"]
@@ -30,8 +31,6 @@ def _rest(s: Session, seconds: float = 1.5, rate: float = 40.0, chunk: int = 10)
 def _heave_mode(s: Session):
     """contact_law.heave_of on Drake's own mass matrix and contact Jacobians at the current state."""
     from pydrake.multibody.tree import JacobianWrtVariable
-
-    from .contact_law import heave_of
 
     plant, p = s.robot.plant, s.robot.params
     M = plant.CalcMassMatrix(s.pctx)
@@ -66,8 +65,6 @@ def measure_drake(p: Params, dt: float = 5e-5, periods: int = 20, amplitude: flo
     frequency error falls as dt^2 (measured: -0.56 % at 1e-4 s, -0.14 % at 5e-5 s, of which 0.0 % is the
     law: Drake has no virtual contact mass). Returns a :class:`diffbot_mj.contact_law.LawMeasurement`.
     """
-    from .contact_law import LawMeasurement, modal_frequency, predicted_sag
-
     s = Session(build(p, rest_dt, "real", "law"))
     _rest(s)
     q, _ = s.state()

@@ -25,6 +25,7 @@ from .drake_law import measure_drake
 from .drake_robot import (DRAKE_VERSION, FLOOR_STIFFNESS, INSTALL_HINT, PAPER_STIFFNESS, SOLVERS, TAMSI_STICTION,
                           DrakeMissing, DrakeRobot, build, geometry_law, require_drake)
 from .drake_session import Session, record_contacts, record_state, rotation, settle
+from .runner import ALL_COLUMNS, scenario_controls
 
 
 __all__ = ["DRAKE_VERSION", "INSTALL_HINT", "DrakeMissing", "require_drake", "FLOOR_STIFFNESS", "PAPER_STIFFNESS",
@@ -56,8 +57,6 @@ def sap_stall(data: np.ndarray, col: dict, dt: float) -> float | None:
 
 def _settled(sc, p: Params, n: int, dt: float, physics: str, contact, outrigger, settle_time: float, solver: str):
     """(robot, session settled at rest, the duty of every step (n + 1, 2), notes): a run's start (simulate_drake)."""
-    from .runner import scenario_controls
-
     robot = build(p, dt, physics, contact, outrigger, solver)
     s = Session(robot)
     U, notes = scenario_controls(sc, n, dt)
@@ -101,8 +100,6 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
     Drake's step from t_k solved (MuJoCo's row k: the forces mj_forward finds at t_k, that act
     during the same step).
     """
-    from .runner import ALL_COLUMNS
-
     sc, p, T, n = _run_steps(scenario, params, dt, t_end)
     t_wall = time.perf_counter()
     robot, s, U, notes = _settled(sc, p, n, dt, physics, contact, outrigger, settle_time, solver)

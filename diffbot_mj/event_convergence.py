@@ -25,6 +25,8 @@ from analytic.limits import CONTACTS, LIFT_FRACTION
 
 from .event_onsets import emergent, onset_tolerance
 from .robot import cog_inside_support
+import analytic
+from .runner import simulate_scenario
 
 
 __all__ = ["Verdict", "convergence", "MAGNITUDE_REL_TOL", "FRACTION_ABS_TOL", "standard_quantities", "verdicts",
@@ -152,12 +154,9 @@ def verdicts(sc, base: Params, physics: str = DEFAULT_PHYSICS, dt: float = DEFAU
     rerun at dt/2 only (its stiffness is the wheel's, its friction Coulomb's circle); a time
     constant given on ``real`` studies MuJoCo's solver contact and is halved as on ``paper``.
     """
-    import analytic
-
     sc = analytic.get_scenario(sc) if isinstance(sc, str) else sc
     p = sc.params(base)
     law = physics == "real" and contact_timeconst is None
-    from .runner import simulate_scenario
 
     def run(dt, contact_timeconst, cone):
         return simulate_scenario(sc, base, dt=dt, t_end=t_end, motor=motor,

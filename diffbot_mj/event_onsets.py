@@ -26,6 +26,7 @@ from analytic.limits import (CONTACTS, HOLD, LIFT_FRACTION, SATURATION_FRACTION,
                              tip_pair)
 
 from .robot import MIN_SUPPORT_MARGIN, WHEEL_MASS, build_model, cog_inside_support, inertia_report
+import analytic
 
 
 __all__ = ["TIP_ANGLE", "PredictionUnavailable", "wheel_spin_inertia", "compiled_cog_height", "compiled_products",
@@ -75,8 +76,6 @@ def predict_for(sc, base: Params, physics: str = DEFAULT_PHYSICS, dt: float = DE
             (cases C, D, l_T = 0): four contacts are statically indeterminate, and the
             three-contact balance of docs/limits.md does not apply.
     """
-    import analytic
-
     sc = analytic.get_scenario(sc) if isinstance(sc, str) else sc
     p = sc.params(base)
     if physics == "paper":

@@ -36,6 +36,7 @@ from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_PHYSICS
 from analytic.conventions import INTEGRATORS as _INTEGRATOR_NAMES, MOTORS, PHYSICS
 from analytic import PAPER, Params
 
+from . import native
 from .resources import mjcf_dir
 from .robot_contact import (CONTACTS, LAW_IMPEDANCE, LAW_IMPRATIO, LAW_SETTLE_RATE, contact_law_of, default_contact,
                             law_pairs, law_solref)
@@ -168,8 +169,6 @@ def build_spec(p: Params = PAPER, motor: str = "callback", outrigger: bool = Fal
             act.set_to_dcmotor(motorconst=[p.K, p.K], resistance=p.R, inductance=[p.L, 0.0])
     if motor == "plugin":
         # the native diffbot.dcmotor: ONE instance for both actuators, drag included
-        from . import native
-
         native.apply_to_spec(s, p, drag=plugin_drag)
     if physics == "real":
         _make_real(s, p, lay, gear_timeconst)

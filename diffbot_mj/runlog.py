@@ -24,6 +24,7 @@ from analytic.conventions import DEFAULT_PHYSICS
 
 from . import mcaplog
 from .runner import ALL_COLUMNS
+from .robot import INTEGRATORS, build_spec
 
 
 __all__ = ["Unwrap", "write_log", "model_xml", "StreamingLog", "streaming_log", "LogEntry", "start_entry",
@@ -31,8 +32,6 @@ __all__ = ["Unwrap", "write_log", "model_xml", "StreamingLog", "streaming_log", 
 
 
 def model_xml(p: Params, dt: float, integrator: str, motor: str, physics: str = DEFAULT_PHYSICS) -> str:
-    from .robot import INTEGRATORS, build_spec
-
     s = build_spec(p, motor=motor, physics=physics)
     s.option.timestep = dt
     s.option.integrator = INTEGRATORS[integrator]

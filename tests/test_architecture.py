@@ -347,3 +347,106 @@ def test_the_deferred_import_check_fails_on_an_unlisted_one(tmp_path):
                    "does not list",
                    "plots imports numpy.linalg inside a function, which \"Imports deferred for their cost\" "
                    "does not list"], got
+
+
+# ---------------------------------------------------------------------------- a project import inside a function defers a cost
+
+
+def _lazy_exports(root: Path) -> dict[str, str]:
+    """``diffbot_mj``'s lazily resolved names -> the module that owns them (its ``_EXPORTS``)."""
+    for node in ast.parse((root / "diffbot_mj" / "__init__.py").read_text()).body:
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "_EXPORTS" for t in node.targets):
+            return {k: f"diffbot_mj.{v}" for k, v in ast.literal_eval(node.value).items()}
+    return {}
+
+
+def _targets(node, me: str, is_pkg: bool, mods: set[str], lazy: dict[str, str]) -> list[str]:
+    """The dotted names an import statement loads: project modules by name, third-party names as written."""
+    if isinstance(node, ast.Import):
+        return [a.name for a in node.names]
+    if node.level:
+        pkg = me.split(".") if is_pkg else me.split(".")[:-1]
+        base = ".".join(pkg[:len(pkg) - node.level + 1] + ([node.module] if node.module else []))
+    else:
+        base = node.module or ""
+    out = []
+    for a in node.names:
+        sub = f"{base}.{a.name}"
+        out.append(sub if sub in mods else lazy.get(a.name, base) if base == "diffbot_mj" else base)
+    return out
+
+
+def _undeferred_project_imports(text: str, root: Path = ROOT) -> list[str]:
+    """Every project import inside a function whose module, imported at the top instead, would load none of the
+    packages "Imports deferred for their cost" lists that the importing module does not load already (through its
+    own top-level imports, transitively)."""
+    costly = {p for pkgs, _ in _deferred_table(text) for p in pkgs}
+    sec = text.split("Deferred through the project's own modules:", 1)[1].split("\n\n", 1)[0]
+    costly |= set(re.findall(r"`([A-Za-z_][A-Za-z_.]*)` \(", sec))
+    files = {}
+    for pkg in OURS:
+        for f in sorted((root / pkg).rglob("*.py")):
+            rel = f.relative_to(root).with_suffix("")
+            files[".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)] = f
+    mods, lazy = set(files), _lazy_exports(root)
+    top: dict[str, list[str]] = {}
+    inner: dict[str, list[tuple[int, list[str]]]] = {}
+    for m, f in files.items():
+        tree = ast.parse(f.read_text())
+        is_pkg = f.name == "__init__.py"
+        funcs = [n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))]
+        in_func = {id(n) for fn in funcs for n in ast.walk(fn) if isinstance(n, (ast.Import, ast.ImportFrom))}
+        top[m] = [t for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom)) and id(n) not in in_func
+                  for t in _targets(n, m, is_pkg, mods, lazy)]
+        inner[m] = [(n.lineno, _targets(n, m, is_pkg, mods, lazy)) for fn in funcs for n in fn.body
+                    for n in ast.walk(n) if isinstance(n, (ast.Import, ast.ImportFrom))]
+    memo: dict[str, set[str]] = {}
+
+    def loads(m: str) -> set[str]:
+        """The listed packages importing ``m`` loads (its packages' __init__ first)."""
+        if m not in memo:
+            memo[m] = set()
+            got = {p for t in top.get(m, []) for p in costly if t == p or t.startswith(p + ".")}
+            for t in top.get(m, []):
+                if t in mods:
+                    got |= loads(t)
+            parts = m.split(".")
+            got |= {x for i in range(1, len(parts)) for x in loads(".".join(parts[:i]))}
+            memo[m] = got
+        return memo[m]
+
+    problems = set()
+    for m, stmts in inner.items():
+        if m in ("diffbot_mj.__main__", "diffbot_mj.native"):
+            continue                  # their reasons are others (the doc names them)
+        for line, targets in stmts:
+            ours = [t for t in targets if t in mods]
+            if ours and not any(loads(t) - loads(m) for t in ours):
+                problems.add(f"{files[m].relative_to(root)}:{line} imports {', '.join(sorted(set(ours)))} inside a "
+                             "function, but at the top it would load nothing listed that the module does not load "
+                             "already: import it at the top")
+    return sorted(problems)
+
+
+def test_a_project_import_inside_a_function_defers_a_listed_cost():
+    """An import inside a function hides an edge of the module graph; it is there only where it keeps a listed
+    package (the table above) out of a command that does not need it."""
+    problems = _undeferred_project_imports((ROOT / "docs" / "architecture.md").read_text())
+    assert not problems, "\n".join(problems)
+
+
+def test_the_project_deferral_check_fails_on_an_import_that_defers_nothing(tmp_path):
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    (tmp_path / "analytic").mkdir()
+    (tmp_path / "analytic" / "__init__.py").write_text("")
+    pkg = tmp_path / "diffbot_mj"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("_EXPORTS = {'build': 'sim'}\n")
+    (pkg / "sim.py").write_text("import mujoco\n")
+    (pkg / "pure.py").write_text("import numpy\n")
+    (pkg / "cli.py").write_text("def f():\n    from . import sim\n\n\ndef g():\n    from .pure import x\n"
+                                "    from diffbot_mj import build\n")
+    (pkg / "runner.py").write_text("import mujoco\n\n\ndef f():\n    from . import sim\n")
+    got = _undeferred_project_imports(text, tmp_path)
+    assert [g.split(" inside")[0] for g in got] == ["diffbot_mj/cli.py:6 imports diffbot_mj.pure",
+                                                    "diffbot_mj/runner.py:5 imports diffbot_mj.sim"], got

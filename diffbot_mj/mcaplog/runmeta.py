@@ -10,7 +10,7 @@ import datetime as _dt
 from dataclasses import asdict
 from typing import Any, Mapping
 
-from analytic.params import Params
+from analytic.params import Params, describe
 
 from . import records
 from ..provenance import collect as _collect_provenance
@@ -49,7 +49,6 @@ def write_run_metadata(f: RunWriter, *, params: Params, scenario: str | None, in
     run.update(meta or {})
     f.add_metadata(records.META_RUN, {k: "" if v is None else str(v) for k, v in run.items()})
     f.add_metadata(records.META_PARAMS, {k: repr(v) for k, v in params.as_dict().items()})
-    from analytic.params import describe
     f.add_metadata(records.META_PARAM_UNITS, {d["name"]: d["unit"] for d in describe()})
     f.add_metadata(records.META_VERSIONS, dict(versions) if versions is not None else collect_versions())
     if mjcf_xml is not None:
