@@ -278,7 +278,7 @@ def _run_all_plan(params: Params, fast: bool, only) -> list[tuple[str, float, in
     from diffbot_mj import holds_section as holds
     from diffbot_mj.comparison import case_scenario
     from diffbot_mj.run_all import FAST_T_END, MAIN_JOB_SCENARIOS
-    from diffbot_mj.verdicts import STIFFNESS_SCALES
+    from diffbot_mj.physics_verdict import STIFFNESS_SCALES
 
     plan = []
     for c in sorted(analytic.CASES):

@@ -349,7 +349,7 @@ def layout_hint(mcap: Path, final: Path) -> str:
 
 def simulators_of(text: str) -> tuple[str, ...]:
     """``--simulators``: a comma list of mujoco (always, first) and drake."""
-    from diffbot_mj.verdicts import SIMULATORS
+    from diffbot_mj.physics_verdict import SIMULATORS
 
     names = [t.strip() for t in str(text).split(",")]
     bad = [n for n in names if n not in SIMULATORS]

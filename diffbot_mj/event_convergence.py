@@ -74,7 +74,7 @@ def convergence(run: Callable[..., Trajectory], quantities: Callable[[Trajectory
             at every dt, the paper world's default); cone: base cone.
         vary_timeconst: False where the contact is the stated law (physics="real"): its
             stiffness is a property of the wheel, not a solver setting to refine (the
-            stiffness curve of :func:`diffbot_mj.verdicts.stiffness_curve` studies it).
+            stiffness curve of :func:`diffbot_mj.physics_verdict.stiffness_curve` studies it).
         vary_cone: False there too: the law states Coulomb's friction circle (the elliptic cone), and
             ``build_model`` refuses the pyramidal cone with it.
 
@@ -283,7 +283,7 @@ def first_event_status(rows: list[dict]) -> str | None:
     """``agrees``, ``simulator-dependent`` (disagrees, and MuJoCo's onset does not converge under the
     simulator's refinements, so the disagreement is the simulator's), ``does not agree``, or None (no
     event on either side). A first event labelled at the contact law (``label``,
-    :func:`diffbot_mj.verdicts.event_verdict`) has that label, except MuJoCo's own ``converged``,
+    :func:`diffbot_mj.physics_verdict.event_verdict`) has that label, except MuJoCo's own ``converged``,
     which says no more than that the agreement or disagreement below stands."""
     firsts = [r for r in rows if r.get("first")]
     if not firsts:

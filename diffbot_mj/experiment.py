@@ -3,7 +3,7 @@
 :func:`run_experiment` runs the target on MuJoCo (:func:`diffbot_mj.comparison.compare`: the agreement with
 both analytic models and every check, judged for the world it ran in), sets the predicted and emergent events
 beside each other (:func:`events_of_run`) and, when asked, runs the second simulator beside it
-(:func:`diffbot_mj.verdicts.drake_beside`). The caller writes what it returns: ``metrics.json`` is its
+(:func:`diffbot_mj.physics_verdict.drake_beside`). The caller writes what it returns: ``metrics.json`` is its
 ``metrics`` (``schema_version`` 2, the same keys from ``compare`` and from run-all), the table its ``table``,
 the log's ``/log`` lines its checks (:func:`diffbot_mj.runlog.compare_entries`); nobody judges it again.
 """
@@ -16,7 +16,7 @@ from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR
 from .comparison import CompareResult, compare
 from .events import first_event_agrees, first_event_status, judge_first_event
 from .holds_section import events_side_by_side
-from .verdicts import SIMULATORS, attach_first_event_verdict, drake_beside
+from .physics_verdict import SIMULATORS, attach_first_event_verdict, drake_beside
 
 __all__ = ["run_experiment", "events_of_run"]
 
@@ -60,7 +60,7 @@ def run_experiment(target, params: Params, *, dt: float = DEFAULT_DT, integrator
         t_end: a shorter run than the target's own [s] (None: the target's).
         on_chunk: ``f(k0, rows)`` for each chunk of samples as MuJoCo records them (a streaming log).
         references: the analytic trajectories if the caller has them already ``{"rigid", "paper"}``.
-        drake: Drake's run if the caller has it already (:func:`diffbot_mj.verdicts.drake_run`, e.g. to draw it
+        drake: Drake's run if the caller has it already (:func:`diffbot_mj.physics_verdict.drake_run`, e.g. to draw it
             in a streamed log); None: run here when ``simulators`` names drake.
 
     Returns:
@@ -78,7 +78,7 @@ def run_experiment(target, params: Params, *, dt: float = DEFAULT_DT, integrator
     law = res.trajectory.meta.get("contact") == "law"
     if law:
         res.metrics["contact"] = "law"
-    # at the law the first event gets the verdict converged in dt (verdicts.event_verdict: with Drake the
+    # at the law the first event gets the verdict converged in dt (physics_verdict.event_verdict: with Drake the
     # three-way one), not MuJoCo's solver reruns, which only the paper's world judges by
     res.metrics.update(events_of_run(res.scenario, params, physics, res.trajectory, dt,
                                      rigid=res.references.get("rigid"), motor=motor, judge=not law))

@@ -27,7 +27,7 @@ from analytic.limits import REAL_DEFAULTS
 
 from .checks import timed
 from .comparison import judge_run, case_scenario
-from .verdicts import LABELS, event_verdict, label_rows
+from .physics_verdict import LABELS, event_verdict, label_rows
 from . import drake_sim, events as ev, sweep as sw
 from .runner import simulate_scenario
 from .events import first_event_status
@@ -84,7 +84,7 @@ class HoldsResult:
     failures: list
     images: list = field(default_factory=list)
     map_md: str = ""
-    three_way: dict = field(default_factory=dict)     # name -> diffbot_mj.verdicts.event_verdict result
+    three_way: dict = field(default_factory=dict)     # name -> diffbot_mj.physics_verdict.event_verdict result
 
 
 def _scenario(name: str, params: Params):

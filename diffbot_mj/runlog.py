@@ -307,7 +307,7 @@ def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, int
         sinks: receivers of the same channels and messages besides the file
             (:class:`diffbot_mj.live.LiveSink`).
         simulations: another simulator's finished run of the same experiment, ``{"drake": Trajectory}``
-            (:func:`diffbot_mj.verdicts.drake_run`): logged beside each MuJoCo chunk, sample for sample.
+            (:func:`diffbot_mj.physics_verdict.drake_run`): logged beside each MuJoCo chunk, sample for sample.
     """
     p = sc.params(params)
     refs = {m: analytic.simulate_scenario(sc, params, model=m, dt=dt) for m in ("paper", "rigid")}

@@ -22,7 +22,7 @@ the analytic model's predicted verdict (``valid`` or the first event: ``slip``, 
 :func:`diffbot_mj.events.predict_for`) beside the verdict that emerges from MuJoCo's own contact forces
 (:func:`diffbot_mj.events.emergent`), both first-event times, and the largest error of MuJoCo against the
 rigid-body model relative to each signal's peak; with ``converge`` the physics-or-artifact verdict of
-:func:`diffbot_mj.verdicts.converged_first_event` (four more runs) at every point outside the no-slip regime.
+:func:`diffbot_mj.physics_verdict.converged_first_event` (four more runs) at every point outside the no-slip regime.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ VALIDITY_COLUMNS = ("predicted", "emergent", "first_event_t_predicted", "first_e
                     "max_rel_error_vs_rigid", "converged")
 #: added after them when the sweep runs Drake too (``simulators=("mujoco", "drake")``): Drake's first event
 #: (by first crossing) and, with ``converge`` on ``physics="real"``, the three-way verdict's label
-#: (:func:`diffbot_mj.verdicts.event_verdict`)
+#: (:func:`diffbot_mj.physics_verdict.event_verdict`)
 DRAKE_COLUMNS = ("emergent_drake", "first_event_t_drake", "verdict")
 #: a row's key (never a column) carrying its Drake run's own stepping CPU seconds from the worker to the driver
 DRAKE_STEPPING_KEY = "_drake_stepping_cpu_s"
@@ -139,7 +139,7 @@ def validity_columns(spec: SweepSpec, sc, p: Params, tr, rigid) -> tuple[dict, l
         # inside the no-slip regime there is no onset to converge; its residual is docs/limits.md section 7's
         notes.append("converged not checked: no event on either side (inside the no-slip regime)")
     elif spec.converge:
-        from .verdicts import converged_first_event
+        from .physics_verdict import converged_first_event
 
         # MuJoCo's first event converged in dt at the point's own contact (the law on real); where the
         # three-way verdict ran, its MuJoCo study is this one (the same runs), so the two columns cannot differ
@@ -162,9 +162,9 @@ def stiffness_note(curves: dict) -> str:
 
 
 def first_event_window(t_first: float, t_end: float) -> float:
-    """The simulated time of a point's first-event studies [s]: :func:`diffbot_mj.verdicts.verdict_window` of the
+    """The simulated time of a point's first-event studies [s]: :func:`diffbot_mj.physics_verdict.verdict_window` of the
     later of the two first onsets (prediction, MuJoCo), so that both fall inside it."""
-    from .verdicts import verdict_window
+    from .physics_verdict import verdict_window
 
     return verdict_window(analytic.limits.Event("tip", "", t_first), t_end)
 
@@ -183,7 +183,7 @@ def drake_columns(spec: SweepSpec, sc, p: Params, pr, t_first: float | None = No
     """
     from . import events as ev
     from .drake_sim import simulate_drake
-    from .verdicts import event_verdict
+    from .physics_verdict import event_verdict
 
     notes = []
     td = simulate_drake(sc, p, dt=spec.dt, t_end=spec.t_end, physics=spec.physics, settle_time=SETTLE_S)
