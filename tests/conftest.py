@@ -1,18 +1,12 @@
 import math
 import os
 
-# the package's own default (diffbot_mj/__init__.py), set before any test module imports mujoco: a file that
-# imports mujoco before diffbot_mj (tests/test_plugin_xml.py) would otherwise leave every later render in that
-# process without an OpenGL platform when pytest runs without scripts/test.sh's MUJOCO_GL
-if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
-    os.environ["MUJOCO_GL"] = "osmesa"
-    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-
 import numpy as np
 import pytest
 from hypothesis import strategies as st
 
 import analytic
+import diffbot_mj  # noqa: F401 - first: its OpenGL default must precede any test module's import of mujoco
 from analytic import PAPER
 
 
