@@ -134,6 +134,14 @@ def _module_name(path: Path) -> str:
     return ".".join(parts)
 
 
+def _from_module(node: ast.ImportFrom, pkg: str) -> str:
+    """The absolute module a ``from ... import`` statement of a module in package ``pkg`` names."""
+    if not node.level:
+        return node.module or ""
+    base = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
 def _edges(path: Path) -> set[str]:
     """The project modules ``path`` imports anywhere in it (module level or inside functions)."""
     me = _module_name(path)
@@ -143,11 +151,7 @@ def _edges(path: Path) -> set[str]:
         if isinstance(node, ast.Import):
             out |= {a.name for a in node.names if a.name.split(".")[0] in OURS}
         elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
-                mod = ".".join(base + ([node.module] if node.module else []))
-            else:
-                mod = node.module or ""
+            mod = _from_module(node, pkg)
             if mod.split(".")[0] not in OURS:
                 continue
             out.add(mod)
@@ -364,11 +368,7 @@ def _targets(node, me: str, is_pkg: bool, mods: set[str], lazy: dict[str, str]) 
     """The dotted names an import statement loads: project modules by name, third-party names as written."""
     if isinstance(node, ast.Import):
         return [a.name for a in node.names]
-    if node.level:
-        pkg = me.split(".") if is_pkg else me.split(".")[:-1]
-        base = ".".join(pkg[:len(pkg) - node.level + 1] + ([node.module] if node.module else []))
-    else:
-        base = node.module or ""
+    base = _from_module(node, me if is_pkg else me.rpartition(".")[0])
     out = []
     for a in node.names:
         sub = f"{base}.{a.name}"
