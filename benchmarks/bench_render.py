@@ -37,9 +37,13 @@ import numpy as np  # noqa: E402
 
 import analytic  # noqa: E402
 from diffbot_mj import render  # noqa: E402
+from diffbot_mj.render import _chase as render_chase
+from diffbot_mj.render import _jobs as render_jobs
+from diffbot_mj.render import _scene as render_scene
+from diffbot_mj.render import _video as render_video
 from diffbot_mj.robot import build_model  # noqa: E402
 
-W, H = render.VIDEO_SIZE
+W, H = render_video.VIDEO_SIZE
 
 
 def scene():
@@ -47,34 +51,34 @@ def scene():
     model = build_model(p).model
     tracks = {m: render.Track.from_trajectory(analytic.simulate_scenario("fig10", model=m, dt=0.01), p)
               for m in ("rigid", "paper")}
-    actors = render.comparison_actors({"mujoco": tracks["rigid"], **tracks})
+    actors = render_jobs.comparison_actors({"mujoco": tracks["rigid"], **tracks})
     return p, model, actors
 
 
-def frame_ms(model, actors, p, settings: render.RenderSettings, frames: int, box: bool = False) -> float:
+def frame_ms(model, actors, p, settings: render_scene.RenderSettings, frames: int, box: bool = False) -> float:
     """Median ms of ``frames`` renders (scene update, ghosts, render, read back) along the run."""
-    render.ensure_framebuffer(model, W, H)
+    render_scene.ensure_framebuffer(model, W, H)
     settings.apply_model(model)
-    reach = render.robot_reach(model, p.r)
-    dist = render.chase_distance(reach[0], model.vis.global_.fovy)
+    reach = render_chase.robot_reach(model, p.r)
+    dist = render_chase.chase_distance(reach[0], model.vis.global_.fovy)
     opt = mujoco.MjvOption()
     datas = [mujoco.MjData(model) for _ in actors]
     t_end = float(actors[0].track.col("t")[-1])
     rows = [a.track.at(np.linspace(0, t_end, frames + 1)) for a in actors]
     ts = []
-    iB = render.TRACK_COLUMNS.index("x_B")
-    with render.Offscreen(model, W, H) as o:
+    iB = render_scene.TRACK_COLUMNS.index("x_B")
+    with render_chase.Offscreen(model, W, H) as o:
         for j in range(frames + 1):
             t0 = time.perf_counter()
             for dd, rw in zip(datas, rows):
-                dd.qpos[:] = render.qpos_from_row(model, rw[j], p.r)
+                dd.qpos[:] = render_scene.qpos_from_row(model, rw[j], p.r)
                 mujoco.mj_forward(model, dd)
-            cam = render.chase_camera(np.r_[rows[0][j, iB:iB + 2], 0.05], dist)
+            cam = render_chase.chase_camera(np.r_[rows[0][j, iB:iB + 2], 0.05], dist)
             o.update(datas[0], opt, cam, settings)
             for a, dd in zip(actors[1:], datas[1:]):
-                render.add_robot(model, dd, o.scene, a.rgba, alpha=0.3)
-            proj = render.projector(o.scene, W, H)
-            b = render.robots_box(proj, [rw[j] for rw in rows], W, H, reach) if box else (0, 0, W, H)
+                render_scene.add_robot(model, dd, o.scene, a.rgba, alpha=0.3)
+            proj = render_scene.projector(o.scene, W, H)
+            b = render_chase.robots_box(proj, [rw[j] for rw in rows], W, H, reach) if box else (0, 0, W, H)
             o.render_box(*b)
             if j:                               # the first frame warms the context up
                 ts.append(time.perf_counter() - t0)
@@ -85,7 +89,7 @@ def video_ms(model, actors, p, frames: int) -> float:
     """ms per frame of render.video (everything: render, composite, overlay, encoding), ``frames`` frames."""
     with tempfile.TemporaryDirectory() as tmp:
         t_end = float(actors[0].track.col("t")[-1])
-        sec = frames / render.VIDEO_FPS
+        sec = frames / render_video.VIDEO_FPS
         info = render.video(model, actors, Path(tmp) / "bench.mp4", t_end, p.r, seconds=(sec, sec), title="bench")
         return 1e3 * info.seconds / len(info.frame_t)
 
@@ -100,8 +104,8 @@ def main(argv=None) -> int:
         print(f"bench_render: --frames {a.frames} (>= 2) / --repeat {a.repeat} (>= 1) out of range", file=sys.stderr)
         return 2
     p, model, actors = scene()
-    base = render.MUJOCO_DEFAULTS
-    off = replace(render.FAST)
+    base = render_scene.MUJOCO_DEFAULTS
+    off = replace(render_scene.FAST)
     rows = [("MuJoCo defaults (baseline)", base, False),
             ("shadows off", replace(base, shadows=False), False),
             ("reflections off", replace(base, reflections=False), False),

@@ -73,20 +73,50 @@ def _private(name: str) -> bool:
     return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
 
 
-def _private_uses(path: Path) -> list[str]:
-    """Every place ``path`` reaches into a private module or name of this project."""
-    tree = ast.parse(path.read_text())
+#: who may import a package's private modules (``diffbot_mj/render/_scene.py``) besides the package's own
+#: modules: the tests and benchmarks, which test and measure the parts behind a front door
+INTERNALS_OK = ("tests", "benchmarks")
+
+
+def _private_module(mod_parts: list[str], root: Path) -> bool:
+    """Whether the dotted module ``mod_parts`` (absolute, in this project) is a package's private module."""
+    return bool(mod_parts) and _private(mod_parts[-1]) and (root.joinpath(*mod_parts).with_suffix(".py").is_file()
+                                                            or (root.joinpath(*mod_parts) / "__init__.py").is_file())
+
+
+def _private_uses(path: Path, root: Path = ROOT, source: str | None = None) -> list[str]:
+    """Every place ``path`` reaches into a private module or name of this project. A package's private module
+    (``render/_scene.py``) is imported only by the modules of its own package (``from ._scene import x``,
+    ``from . import _scene``) and by the tests and benchmarks; everything else goes through the front door.
+    ``source``: the text to check as if it were the file ``path`` (default: the file's own)."""
+    tree = ast.parse(path.read_text() if source is None else source)
     bad, aliases = [], set()
+    try:
+        rel_parts = list(path.relative_to(root).parts)
+    except ValueError:
+        rel_parts = []
+    internals_ok = bool(rel_parts) and rel_parts[0] in INTERNALS_OK
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
             mod = node.module or ""
             if not (node.level > 0 or mod.split(".")[0] in OURS):
                 continue
-            if any(_private(c) for c in mod.split(".") if c):
+            comps = [c for c in mod.split(".") if c]
+            own_package = node.level == 1
+            if node.level and not own_package or not node.level and not internals_ok:
+                # a private module reached from another package (or by a user of the package)
+                if any(_private(c) for c in comps):
+                    bad.append(f"{path.name}:{node.lineno}: from {'.' * node.level}{mod}")
+            elif any(_private(c) for c in comps[:-1]) or (comps and _private(comps[-1]) and not node.level
+                                                         and not _private_module(comps, root)):
                 bad.append(f"{path.name}:{node.lineno}: from {'.' * node.level}{mod}")
             for a in node.names:
                 if _private(a.name):
-                    bad.append(f"{path.name}:{node.lineno}: {a.name} from {'.' * node.level}{mod}")
+                    pkg_parts = comps if not node.level else rel_parts[:-node.level] + comps if rel_parts else []
+                    module_ok = (own_package or (internals_ok and not node.level)) \
+                        and _private_module(pkg_parts + [a.name], root)
+                    if not module_ok:
+                        bad.append(f"{path.name}:{node.lineno}: {a.name} from {'.' * node.level}{mod}")
                 aliases.add(a.asname or a.name)
         elif isinstance(node, ast.Import):
             for a in node.names:
@@ -119,8 +149,18 @@ def test_no_module_reaches_into_another_modules_private_names():
 def test_the_private_name_check_can_fail(tmp_path):
     f = tmp_path / "x.py"
     f.write_text("from diffbot_mj.runner import _secret\nfrom analytic import rigid\nrigid._hidden()\n"
-                 "from ._inner import y\nimport diffbot_mj._native\n")
-    assert len(_private_uses(f)) == 4, _private_uses(f)
+                 "from ._inner import _y\nimport diffbot_mj._native\nfrom ..render._scene import Track\n"
+                 "from diffbot_mj.render import _scene\nfrom diffbot_mj.render._scene import Track\n")
+    assert len(_private_uses(f)) == 7, _private_uses(f)
+    # a test may reach behind the front door, never a module of another package (nor a user's script)
+    t = ROOT / "tests" / "x.py"
+    t_src = "from diffbot_mj.render import _scene\nfrom diffbot_mj.render._scene import Track\n"
+    assert [b for b in _private_uses(t, source=t_src)] == []
+    assert len(_private_uses(ROOT / "comparisons" / "x.py", source=t_src)) == 2
+    assert len(_private_uses(ROOT / "diffbot_mj" / "cli.py", source="from .._scene import Track\n")) == 1
+    assert _private_uses(ROOT / "diffbot_mj" / "render" / "_jobs.py",
+                         source="from ._scene import Track\nfrom . import _scene\n") == []
+
 
 
 # ---------------------------------------------------------------------------- no import circle
@@ -450,3 +490,85 @@ def test_the_project_deferral_check_fails_on_an_import_that_defers_nothing(tmp_p
     got = _undeferred_project_imports(text, tmp_path)
     assert [g.split(" inside")[0] for g in got] == ["diffbot_mj/cli.py:6 imports diffbot_mj.pure",
                                                     "diffbot_mj/runner.py:5 imports diffbot_mj.sim"], got
+
+
+# ---------------------------------------------------------------------------- packages: a small front door each
+
+#: the most names a package's front door (its ``__init__``'s ``__all__``) offers
+FRONT_DOOR_MAX = 15
+
+
+def _packages(root: Path = ROOT) -> dict[str, list[str]]:
+    """``diffbot_mj``'s packages -> the names of their front door (``__all__`` of the ``__init__``)."""
+    out = {}
+    for d in sorted((root / "diffbot_mj").iterdir()):
+        init = d / "__init__.py"
+        if not init.is_file():
+            continue
+        names = []
+        for node in ast.parse(init.read_text()).body:
+            if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "__all__" for t in node.targets):
+                names = list(ast.literal_eval(node.value))
+        out[d.name] = names
+    return out
+
+
+def _door_problems(root: Path = ROOT) -> list[str]:
+    """A front door over ``FRONT_DOOR_MAX`` names; a module outside a package using a name of it that its front
+    door does not offer (``from .render import x``, ``from . import render`` then ``render.x``, and the same
+    spelled absolutely)."""
+    doors = _packages(root)
+    problems = [f"diffbot_mj/{p}/__init__.py offers {len(n)} names, more than {FRONT_DOOR_MAX}"
+                for p, n in doors.items() if len(n) > FRONT_DOOR_MAX]
+    for f in sorted((root / "diffbot_mj").rglob("*.py")):
+        rel = f.relative_to(root / "diffbot_mj").parts
+        home = rel[0] if len(rel) > 1 else None          # the package the file belongs to
+        depth = len(rel)                                  # dots that reach diffbot_mj
+        tree = ast.parse(f.read_text())
+        door_alias = {}
+        for node in ast.walk(tree):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            if node.level == depth:
+                mod = node.module or ""
+            elif not node.level and (node.module or "").startswith("diffbot_mj"):
+                mod = (node.module or "").removeprefix("diffbot_mj").lstrip(".")
+            else:
+                continue
+            pkg = mod.split(".")[0]
+            if mod and pkg in doors and pkg != home:
+                if mod != pkg:
+                    problems.append(f"{f.relative_to(root)}:{node.lineno} imports {mod} behind {pkg}'s front door")
+                problems += [f"{f.relative_to(root)}:{node.lineno} imports {a.name} from {pkg}, whose front door "
+                             "does not offer it" for a in node.names if a.name not in doors[pkg]]
+            elif not mod:
+                door_alias |= {a.asname or a.name: a.name for a in node.names if a.name in doors and a.name != home}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in door_alias:
+                pkg = door_alias[node.value.id]
+                if node.attr not in doors[pkg]:
+                    problems.append(f"{f.relative_to(root)}:{node.lineno} uses {pkg}.{node.attr}, which {pkg}'s "
+                                    "front door does not offer")
+    return sorted(set(problems))
+
+
+def test_every_package_is_used_through_its_small_front_door():
+    problems = _door_problems()
+    assert not problems, "\n".join(problems)
+
+
+def test_the_front_door_check_fails_on_a_name_behind_the_door(tmp_path):
+    pkg = tmp_path / "diffbot_mj"
+    (pkg / "render").mkdir(parents=True)
+    (pkg / "render" / "__init__.py").write_text("__all__ = ['video']\n")
+    (pkg / "render" / "_video.py").write_text("def video():\n    pass\n\ndef frames():\n    pass\n")
+    (pkg / "big").mkdir()
+    (pkg / "big" / "__init__.py").write_text(f"__all__ = {[f'n{i}' for i in range(FRONT_DOOR_MAX + 1)]}\n")
+    (pkg / "cli.py").write_text("from .render import video, frames\nfrom . import render\nrender.frames()\n"
+                                "render.video()\nfrom .render._video import frames\n")
+    assert _door_problems(tmp_path) == [
+        "diffbot_mj/big/__init__.py offers 16 names, more than 15",
+        "diffbot_mj/cli.py:1 imports frames from render, whose front door does not offer it",
+        "diffbot_mj/cli.py:3 uses render.frames, which render's front door does not offer",
+        "diffbot_mj/cli.py:5 imports frames from render, whose front door does not offer it",
+        "diffbot_mj/cli.py:5 imports render._video behind render's front door"]

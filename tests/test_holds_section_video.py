@@ -8,6 +8,7 @@ import analytic
 from analytic.conventions import DEFAULT_INTEGRATOR
 from analytic.limits import REAL_DEFAULTS
 from diffbot_mj import drake_sim, holds_section as holds, render
+from diffbot_mj.render import _scene as render_scene
 
 REAL = analytic.PAPER.replace(**REAL_DEFAULTS)
 
@@ -30,7 +31,7 @@ def test_drakes_track_records_the_tilt():
     t = track.col("t")
     assert t[0] == 0 and t[-1] == pytest.approx(0.1)
     # the pose is finite throughout (a contact point is NaN while off the floor: its trail stops there)
-    pose = [render.TRACK_COLUMNS.index(c) for c in ("x_B", "y_B", "alpha", "z_B", "pitch", "roll")]
+    pose = [render_scene.TRACK_COLUMNS.index(c) for c in ("x_B", "y_B", "alpha", "z_B", "pitch", "roll")]
     assert np.all(np.isfinite(track.data[:, pose]))
     # the rotors' reaction lifts the caster: Drake's robot pitches nose up (measured: from 1.2 mrad at rest on
     # its compliant contacts to 4.3 mrad at 0.1 s); a flat track would have pitch 0 throughout

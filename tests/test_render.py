@@ -6,6 +6,8 @@ import pytest
 
 import analytic
 from diffbot_mj import render
+from diffbot_mj.render import _overlay as render_overlay
+from diffbot_mj.render import _scene as render_scene
 from diffbot_mj.robot import build_model
 
 SIZE = 480
@@ -23,13 +25,13 @@ def scene():
 def frame(scene):
     p, m, tr = scene
     track = render.Track.from_trajectory(tr, p)
-    q0, q1 = render.qpos_from_row(m, track.data[0], p.r), render.qpos_from_row(m, track.data[-1], p.r)
-    traces = [(tr.select(("x_L", "y_L")), render.MUJOCO_COLOUR), (tr.select(("x_P", "y_P")), render.MUJOCO_COLOUR),
-              (tr.select(("x_T", "y_T")), render.COG_TRACE)]
+    q0, q1 = render_scene.qpos_from_row(m, track.data[0], p.r), render_scene.qpos_from_row(m, track.data[-1], p.r)
+    traces = [(tr.select(("x_L", "y_L")), render_scene.MUJOCO_COLOUR), (tr.select(("x_P", "y_P")), render_scene.MUJOCO_COLOUR),
+              (tr.select(("x_T", "y_T")), render_scene.COG_TRACE)]
     # a ghost 0.6 m beside the final pose, alone on the floor
     qg = q1.copy()
     qg[0] += 0.6
-    img, proj = render.topdown(m, q0, q1, traces, width=SIZE, height=SIZE, ghosts=[(qg, render.RIGID_COLOUR)])
+    img, proj = render.topdown(m, q0, q1, traces, width=SIZE, height=SIZE, ghosts=[(qg, render_scene.RIGID_COLOUR)])
     return tr, img, proj, qg
 
 
@@ -69,7 +71,7 @@ def test_traces_where_the_trajectory_says(frame, which, channel):
     assert hits >= 0.9 * len(ks), (hits, len(ks))
 
 
-@pytest.mark.parametrize("which,rgba", [("L", render.MUJOCO_COLOUR), ("T", render.COG_TRACE)])
+@pytest.mark.parametrize("which,rgba", [("L", render_scene.MUJOCO_COLOUR), ("T", render_scene.COG_TRACE)])
 def test_trace_colour_is_the_colour_asked_for(frame, which, rgba):
     # The lights' gain is divided out (render.light_gain): the trace pixel nearest the requested colour
     # near a sample. Budget: 8-bit rounding of the divided colour (1) and of the rendered pixel (1).
@@ -121,9 +123,9 @@ def test_projection_is_orthographic_top_down(frame):
 
 def test_scale_bar_measures_what_it_says(frame):
     tr, img, proj, _ = frame
-    legend = [("MuJoCo", render.MUJOCO_COLOUR), ("CoG", render.COG_TRACE)]
+    legend = [("MuJoCo", render_scene.MUJOCO_COLOUR), ("CoG", render_scene.COG_TRACE)]
     pts = np.column_stack([tr["x_L"], tr["y_L"], np.zeros(len(tr.t))])
-    out, ov = render.annotate(img, proj, legend, scale_bar=True, avoid=proj(pts))
+    out, ov = render_overlay.annotate(img, proj, legend, scale_bar=True, avoid=proj(pts))
     assert out.shape == img.shape and len(ov.boxes) == 1
     box = ov.boxes[0]
     # the legend sits where no trace point is
@@ -153,19 +155,19 @@ def _longest_run(row):
 
 @pytest.mark.parametrize("target,want", [(0.37, 0.2), (1.0, 1.0), (0.099, 0.05), (7.3, 5.0), (0.0123, 0.01)])
 def test_nice_length(target, want):
-    assert render.nice_length(target) == pytest.approx(want)
+    assert render_overlay.nice_length(target) == pytest.approx(want)
 
 
 def test_scale_bar_needs_an_orthographic_frame():
-    proj = render.Projector(np.zeros(3), np.array([0, 0, -1.0]), np.array([0, 1.0, 0]), np.array([1.0, 0, 0]),
+    proj = render_scene.Projector(np.zeros(3), np.array([0, 0, -1.0]), np.array([0, 1.0, 0]), np.array([1.0, 0, 0]),
                             0.01, -0.004, 0.004, 0.0, 64, 64, orthographic=False)
     with pytest.raises(ValueError, match="orthographic"):
-        render.annotate(np.zeros((64, 64, 3), np.uint8), proj, [], scale_bar=True)
+        render_overlay.annotate(np.zeros((64, 64, 3), np.uint8), proj, [], scale_bar=True)
 
 
 def test_track_rejects_bad_data():
     with pytest.raises(ValueError, match="shape"):
         render.Track(np.zeros((3, 4)))
-    d = np.zeros((3, len(render.TRACK_COLUMNS)))
+    d = np.zeros((3, len(render_scene.TRACK_COLUMNS)))
     with pytest.raises(ValueError, match="time must increase"):
         render.Track(d)

@@ -12,13 +12,17 @@ import pytest
 
 import analytic
 from diffbot_mj import render
+from diffbot_mj.render import _jobs as render_jobs
+from diffbot_mj.render import _overlay as render_overlay
+from diffbot_mj.render import _scene as render_scene
+from diffbot_mj.render import _video as render_video
 from diffbot_mj.robot import build_model
 from video import TRAIL_MIN_PX, colour_mask, frame_report, read_video
 
 T_END = 12.0          # simulated [s]: fig10's first 12 s
 SECONDS = 4.0         # of video: 120 frames (the length clamp has its own test below)
 SHIFT = 0.05          # the offset ghost's copy of the path runs this far [m] beside the solid robot's
-I = render.TRACK_COLUMNS.index
+I = render_scene.TRACK_COLUMNS.index
 
 
 def _shifted(track: render.Track, dx: float) -> render.Track:
@@ -36,7 +40,7 @@ def made(tmp_path_factory):
     n = int(round(T_END / 0.01)) + 1
     track = render.Track.from_trajectory(analytic.Trajectory(tr.data[:n], tr.columns, tr.meta), p)
     # the rigid ghost beside the robot, the paper ghost on it (where the models agree)
-    actors = render.comparison_actors({"mujoco": track, "rigid": _shifted(track, SHIFT), "paper": track})
+    actors = render_jobs.comparison_actors({"mujoco": track, "rigid": _shifted(track, SHIFT), "paper": track})
     path = tmp_path_factory.mktemp("video") / "v.mp4"
     info = render.video(m, actors, path, T_END, p.r, title="test", seconds=(SECONDS, SECONDS))
     meta, frames = read_video(path)
@@ -46,8 +50,8 @@ def made(tmp_path_factory):
 def test_file_is_what_was_asked(made):
     _, _, info, meta, frames = made
     assert info.path.is_file() and not list(info.path.parent.glob("*.part*"))
-    assert tuple(meta["size"]) == (960, 544) == render.VIDEO_SIZE
-    assert meta["fps"] == 30 == render.VIDEO_FPS
+    assert tuple(meta["size"]) == (960, 544) == render_video.VIDEO_SIZE
+    assert meta["fps"] == 30 == render_video.VIDEO_FPS
     assert len(info.frame_t) == len(frames) == len(info.projectors) == 120
     assert meta["duration"] == pytest.approx(120 / 30, abs=1 / 30)
     assert "h264" in meta["codec"]
@@ -66,7 +70,7 @@ def test_the_frame_test(made):
     """In every 10th frame past the first quarter (before it the trails are still under the robots)."""
     _, _, info, meta, frames = made
     w, h = meta["size"]
-    boxes = list(render.video_layout(w, h).values())
+    boxes = list(render_overlay.video_layout(w, h).values())
     assert list(info.overlay.boxes) == boxes
     for j in range(len(frames) // 4, len(frames), 10):
         r = frame_report(frames[j], boxes, ("rigid", "paper"))
@@ -104,7 +108,7 @@ def made_drake(made, tmp_path_factory):
     track = made[0]
     p = analytic.get_scenario("fig10").params()
     m = build_model(p).model
-    actors = render.comparison_actors({"mujoco": track, "drake": _tilted(track, -SHIFT, 0.5), "paper": track})
+    actors = render_jobs.comparison_actors({"mujoco": track, "drake": _tilted(track, -SHIFT, 0.5), "paper": track})
     path = tmp_path_factory.mktemp("video") / "d.mp4"
     info = render.video(m, actors, path, T_END, p.r, title="test", seconds=(2.0, 2.0))
     meta, frames = read_video(path)
@@ -116,9 +120,9 @@ def test_the_frame_test_with_a_second_simulator(made_drake):
     trail colour is present in every sampled frame past the first quarter, its outline around its own B
     and its swatch in the legend."""
     actors, info, meta, frames = made_drake
-    assert [a.rgba for a in actors] == [render.MUJOCO_COLOUR, render.DRAKE_COLOUR, render.PAPER_COLOUR]
+    assert [a.rgba for a in actors] == [render_scene.MUJOCO_COLOUR, render_scene.DRAKE_COLOUR, render_scene.PAPER_COLOUR]
     w, h = meta["size"]
-    layout = render.video_layout(w, h)
+    layout = render_overlay.video_layout(w, h)
     boxes = list(layout.values())
     for j in range(len(frames) // 4, len(frames), 5):
         r = frame_report(frames[j], boxes, ("drake", "paper"))
@@ -146,7 +150,7 @@ def test_the_drake_colour_is_absent_without_drake(made):
 def test_a_legend_holds_three_tracks(made):
     track = made[0]
     with pytest.raises(ValueError, match="three rows"):
-        render.comparison_actors({"mujoco": track, "drake": track, "rigid": track, "paper": track})
+        render_jobs.comparison_actors({"mujoco": track, "drake": track, "rigid": track, "paper": track})
 
 
 def _on_dash(actor: render.Actor, xy: np.ndarray) -> np.ndarray:
@@ -233,7 +237,7 @@ def test_ghosts_in_their_colours(made):
 
 def test_clock_runs(made):
     _, _, info, meta, frames = made
-    b = render.video_layout(*meta["size"])["title"]
+    b = render_overlay.video_layout(*meta["size"])["title"]
     a, z = frames[0][b.v0:b.v1, b.u0:b.u1].astype(int), frames[-1][b.v0:b.v1, b.u0:b.u1].astype(int)
     diff = np.abs(a - z)
     hh = b.v1 - b.v0
@@ -244,23 +248,23 @@ def test_clock_runs(made):
 
 
 def test_duration_is_clamped():
-    assert len(render.video_frames(80.0)) == 600        # 80 s -> 20 s of video, x4
-    assert len(render.video_frames(2.0)) == 300         # 2 s -> 10 s, slowed x0.2
+    assert len(render_video.video_frames(80.0)) == 600        # 80 s -> 20 s of video, x4
+    assert len(render_video.video_frames(2.0)) == 300         # 2 s -> 10 s, slowed x0.2
     with pytest.raises(ValueError, match="t_end"):
-        render.video_frames(0.0)
+        render_video.video_frames(0.0)
 
 
 def test_size_and_elevation_are_checked(made, tmp_path):
     track, _, _, _, _ = made
     p = analytic.get_scenario("fig10").params()
     m = build_model(p).model
-    solid = [render.Actor(track, render.MUJOCO_COLOUR, "x", ghost=False)]
+    solid = [render.Actor(track, render_scene.MUJOCO_COLOUR, "x", ghost=False)]
     with pytest.raises(ValueError, match="multiples of 16"):
         render.video(m, solid, tmp_path / "v.mp4", 1.0, p.r, size=(1000, 720))
     with pytest.raises(ValueError, match="elevation is 10"):
         render.video(m, solid, tmp_path / "v.mp4", 1.0, p.r, elevation=10.0)
     with pytest.raises(ValueError, match="dash"):
-        render.Actor(track, render.MUJOCO_COLOUR, "x", dash=(0.01, -1.0))
+        render.Actor(track, render_scene.MUJOCO_COLOUR, "x", dash=(0.01, -1.0))
     assert not list(tmp_path.iterdir())
 
 
@@ -287,9 +291,9 @@ def test_a_somersault_is_drawn_the_way_it_turned(pitch):
     mujoco.mju_mulQuat(q, t, qx)
     mujoco.mju_quat2Mat(R, q)
     a, pr, rr = _recorded(R.reshape(3, 3))
-    row = np.zeros(len(render.TRACK_COLUMNS))
+    row = np.zeros(len(render_scene.TRACK_COLUMNS))
     row[[I("alpha"), I("pitch"), I("roll"), I("z_B")]] = a, pr, rr, p.r
-    got = render.qpos_from_row(m, row, p.r)[3:7]
+    got = render_scene.qpos_from_row(m, row, p.r)[3:7]
     G = np.empty(9)
     mujoco.mju_quat2Mat(G, got)
     assert np.allclose(G, R, atol=1e-9), (pitch, G.reshape(3, 3), R.reshape(3, 3))
@@ -306,8 +310,8 @@ def test_any_experiment_is_one_command_away(tmp_path):
     for f in ("fig8_chase.mp4", "fig8_chase.png", "fig8_topdown.png"):
         assert (out / f).stat().st_size > 0 and f"o/{f}" in r.stdout, (f, r.stdout)
     meta, frames = read_video(out / "fig8_chase.mp4")
-    assert tuple(meta["size"]) == render.VIDEO_SIZE and len(frames) == 60, meta
-    boxes = list(render.video_layout(*meta["size"]).values())
+    assert tuple(meta["size"]) == render_video.VIDEO_SIZE and len(frames) == 60, meta
+    boxes = list(render_overlay.video_layout(*meta["size"]).values())
     for j in range(30, 60, 10):
         rep = frame_report(frames[j], boxes, ("rigid", "paper"))
         assert rep.robot_span >= 0.25 and rep.uncovered >= 0.5, (j, rep)

@@ -77,14 +77,15 @@ def test_the_frame_test_on_the_main_jobs_videos(fast_run, rel):
     """Every 10th frame: the MuJoCo robot, in its blue, spans at least a quarter of the frame height and at
     least half of it is uncovered by any ghost; every trail colour is present in the frames of the last
     third (see MAIN_VIDEOS)."""
-    from diffbot_mj import render
+    from diffbot_mj.render import _overlay as render_overlay
+    from diffbot_mj.render import _video as render_video
     from video import TRAIL_MIN_PX, frame_report
 
     out, _ = fast_run
     meta, frames = read_video(out / rel)
     ghosts, per_frame = MAIN_VIDEOS[rel]
-    boxes = list(render.video_layout(*meta["size"]).values())
-    assert tuple(meta["size"]) == render.VIDEO_SIZE and len(frames) >= 240, meta
+    boxes = list(render_overlay.video_layout(*meta["size"]).values())
+    assert tuple(meta["size"]) == render_video.VIDEO_SIZE and len(frames) >= 240, meta
     reports = {j: frame_report(frames[j], boxes, ghosts) for j in range(0, len(frames), 10)}
     for j, r in reports.items():
         assert r.robot_span >= 0.25, (rel, j, r)

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from .render_scene import TRACK_COLUMNS, Actor, Projector
+from ._scene import TRACK_COLUMNS, Actor, Projector
 
 
 __all__ = ["nice_length", "Box", "Overlay", "annotate", "text_patch", "video_layout", "video_font_px",
@@ -207,7 +207,7 @@ class OverviewInset:
 
     def draw(self, t: float, rows: list[np.ndarray], view: np.ndarray) -> np.ndarray:
         """(h, w, 3) uint8 inset at time ``t`` [s]: each actor's path travelled so far and its robot at its
-        :class:`~diffbot_mj.render_scene.Track` row of ``rows``, and ``view`` ((2, 2) world bounds [m]) outlined."""
+        :class:`~diffbot_mj.render._scene.Track` row of ``rows``, and ``view`` ((2, 2) world bounds [m]) outlined."""
         im = self.base.copy()
         pen = ImageDraw.Draw(im)
         ss = self.ss

@@ -1,5 +1,5 @@
 """The chase video: an H.264 MP4 (the ffmpeg bundled by ``imageio-ffmpeg``) of several
-:class:`~diffbot_mj.render_scene.Actor` s at once (:func:`video`).
+:class:`~diffbot_mj.render._scene.Actor` s at once (:func:`video`).
 
 A camera follows the MuJoCo robot (solid, blue); the analytic models are outlined ghosts that never cover
 it, each with growing anti-aliased trails of both wheels and the caster (the models' dashed), an overview
@@ -17,13 +17,12 @@ import mujoco
 import numpy as np
 from PIL import Image, ImageDraw
 
-from .render_chase import (BACKGROUND_LEVEL, CHASE_ELEVATION, COINCIDENT_PX, FLOOR_RGB, GHOST_SHRINK, SHADOW_RGB,
-                           TRAILS, Offscreen, Trail, chase_camera, chase_distance, draw_grid, floor_box, geoms_box,
-                           ghost_masks, robot_reach, set_segmentation, shadow_polygons, silhouette_points)
-from .render_overlay import (SUPERSAMPLE, Overlay, OverviewInset, VideoLegend, text_patch, video_font_px,
-                             video_layout)
-from .render_scene import (FAST, TRACK_COLUMNS, Actor, RenderSettings, ensure_framebuffer, outline_masks,
-                           paint_ghost, projector, qpos_from_row, robot_part_colours, tint_solid_robot)
+from ._chase import (BACKGROUND_LEVEL, CHASE_ELEVATION, COINCIDENT_PX, FLOOR_RGB, GHOST_SHRINK, SHADOW_RGB, TRAILS,
+                     Offscreen, Trail, chase_camera, chase_distance, draw_grid, floor_box, geoms_box, ghost_masks,
+                     robot_reach, set_segmentation, shadow_polygons, silhouette_points)
+from ._overlay import SUPERSAMPLE, Overlay, OverviewInset, VideoLegend, text_patch, video_font_px, video_layout
+from ._scene import (FAST, TRACK_COLUMNS, Actor, RenderSettings, ensure_framebuffer, outline_masks, paint_ghost,
+                     projector, qpos_from_row, robot_part_colours, tint_solid_robot)
 
 
 __all__ = ["VIDEO_SIZE", "VIDEO_FPS", "VIDEO_SECONDS", "VideoInfo", "video_frames", "video"]
@@ -45,7 +44,7 @@ class VideoInfo:
     Attributes:
         frame_t: (n_frames,) simulated time [s] shown by each frame.
         projectors: each frame's world -> pixel map (the camera follows the robot).
-        overlay: where the title/clock, legend and inset boxes are (:func:`~diffbot_mj.render_overlay.video_layout`).
+        overlay: where the title/clock, legend and inset boxes are (:func:`~diffbot_mj.render._overlay.video_layout`).
         poster: (height, width, 3) uint8 last frame (the whole trails).
         robot_px: (n_frames,) pixels of the solid robot drawn in each frame (a ghost's fill and outline
             are drawn only off them).
@@ -85,7 +84,7 @@ def video(model: mujoco.MjModel, actors: list[Actor], path: str | Path, t_end: f
 
     The camera follows the first actor that is not a ghost (the solid robot, drawn in its legend colour) at a
     distance where the robot spans about a third of the frame height
-    (:data:`~diffbot_mj.render_chase.CHASE_FILL`). Per frame: the floor, its 10 cm grid, the robots' shadows and
+    (:data:`~diffbot_mj.render._chase.CHASE_FILL`). Per frame: the floor, its 10 cm grid, the robots' shadows and
     every trail are drawn by Pillow at :data:`SUPERSAMPLE` x the frame size and box-filtered down
     (anti-aliased); ghost trails are dashed along the path, out of step, so coincident paths show every colour.
     MuJoCo renders only the robots' pixel boxes (:class:`Offscreen`) with the floor hidden: the solid robot lit,

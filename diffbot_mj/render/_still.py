@@ -2,7 +2,7 @@
 
 The MuJoCo robot at its final pose (solid, in its legend blue) and start pose (translucent), the analytic
 models as outlines around it at their final poses, and every trace (the models' narrower, on top);
-:func:`diffbot_mj.render_overlay.annotate` adds the scale bar and the legend.
+:func:`diffbot_mj.render._overlay.annotate` adds the scale bar and the legend.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import math
 import mujoco
 import numpy as np
 
-from .render_scene import (FAST, Projector, RenderSettings, add_robot, ensure_framebuffer, light_gain,
-                           outline_masks, paint_ghost, projector, robot_part_colours, tint_solid_robot)
+from ._scene import (FAST, Projector, RenderSettings, add_robot, ensure_framebuffer, light_gain, outline_masks,
+                     paint_ghost, projector, robot_part_colours, tint_solid_robot)
 
 
 __all__ = ["STILL_SLICES", "topdown"]

@@ -1,4 +1,4 @@
-"""The pieces of a chase-camera video frame (:func:`diffbot_mj.render_video.video` puts them together).
+"""The pieces of a chase-camera video frame (:func:`diffbot_mj.render._video.video` puts them together).
 
 * The camera: :func:`chase_camera` looking along +y at the MuJoCo robot, from :func:`chase_distance`.
 * :class:`Offscreen`: MuJoCo's offscreen buffer rendering only a pixel box of the frame, and the boxes
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from .render_scene import TRACK_COLUMNS, Actor, Projector, RenderSettings, outline_masks
+from ._scene import TRACK_COLUMNS, Actor, Projector, RenderSettings, outline_masks
 
 
 __all__ = ["TRAILS", "CHASE_ELEVATION", "CHASE_FILL", "FLOOR_RGB", "GRID_RGB", "SHADOW_RGB", "GRID_M",

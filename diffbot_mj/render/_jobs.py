@@ -18,12 +18,12 @@ from PIL import Image
 from analytic import Trajectory
 from analytic.closedloop import LOG_COLUMNS
 
-from .render_overlay import annotate
-from .render_scene import (COG_TRACE, DRAKE_COLOUR, FAST, MUJOCO_COLOUR, PAPER_COLOUR, RIGID_COLOUR, Actor,
-                           RenderSettings, Track, qpos_from_row)
-from .render_still import topdown
-from .render_video import VIDEO_SECONDS, VIDEO_SIZE, video
-from .robot import build_model
+from ._overlay import annotate
+from ._scene import (COG_TRACE, DRAKE_COLOUR, FAST, MUJOCO_COLOUR, PAPER_COLOUR, RIGID_COLOUR, Actor, RenderSettings,
+                     Track, qpos_from_row)
+from ._still import topdown
+from ._video import VIDEO_SECONDS, VIDEO_SIZE, video
+from ..robot import build_model
 
 
 __all__ = ["EXTRA_VIDEO_SECONDS", "ROBOTS", "video_title", "RenderJob", "RenderResult", "comparison_actors",
