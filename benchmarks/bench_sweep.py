@@ -31,12 +31,12 @@
 5. The maps against the floor (``--maps``): fig9 maps of ``--map-points`` full-length
    points on the threads engine (and Ray with ``--maps-ray``), each one's MuJoCo
    steps/s/core over the plugin's own rollout steps/s per core on as many threads at once over a whole run, measured in the
-   same run (:mod:`diffbot_mj.sweep_cost`): over mu x U_0 (references shared
+   same run (:mod:`diffbot_mj.sweep._cost`): over mu x U_0 (references shared
    across mu), the same with sharing off (the per-point path), and over R_z x l_T
    (one reference per point). With ``--drake`` (or ``--drake-map-only``, which runs no other map): a real-physics
    map of ``--drake-map-points`` full-length points over mu x U_0 with Drake as the second simulator against the
    floor of its simulators (MuJoCo's rollout plus Drake's own stepping of point 0's run,
-   :class:`diffbot_mj.sweep_cost.DrakeFloorRun`, both on as many threads as the map's workers, in the same run),
+   :class:`diffbot_mj.sweep._cost.DrakeFloorRun`, both on as many threads as the map's workers, in the same run),
    and the same grid on MuJoCo alone: a point's cost with Drake against MuJoCo alone.
 
 6. A big map (``--big-map N``): ``diffbot sweep`` of a full-length fig9 map of N points over
@@ -72,10 +72,15 @@ from pathlib import Path
 import numpy as np
 
 import analytic
-from diffbot_mj import sweep as sw, sweep_files, sweep_point, sweep_worker
-from diffbot_mj import sweep_cost
+from diffbot_mj import sweep as sw
+from diffbot_mj.sweep import _driver as sweep_driver
+from diffbot_mj.sweep import _files as sweep_files
+from diffbot_mj.sweep import _point as sweep_point
+from diffbot_mj.sweep import _worker as sweep_worker
+from diffbot_mj.sweep import _cost as sweep_cost
 from diffbot_mj.stageclock import clocking
-from diffbot_mj.sweep_engines import RayEngine, ThreadsEngine, usable_cores
+from diffbot_mj.sweep._engines import RayEngine, ThreadsEngine
+from diffbot_mj.sweep import usable_cores
 
 
 def grid_of(n: int) -> dict[str, list[float]]:
@@ -134,7 +139,7 @@ def spec_cost(n: int) -> float:
 
 def throughput(engine, spec, chunk=None) -> tuple[float, float]:
     """(points/s of sweep time, seconds) with ``engine`` already entered."""
-    size = chunk or sw.default_chunk(spec.n_points, engine.workers)
+    size = chunk or sweep_driver.default_chunk(spec.n_points, engine.workers)
     bounds = [(a, min(a + size, spec.n_points)) for a in range(0, spec.n_points, size)]
     t = time.perf_counter()
     n = 0
@@ -193,7 +198,7 @@ def peak_rss(n: int, t_end: float, workdir: Path) -> dict:
             "peak_rss_mib_after_points": man["peak_rss_mib_after_points"], "chunk": man["chunk"]}
 
 
-#: the top-level stages of a sweep point (diffbot_mj.sweep_point and diffbot_mj.sweep mark them); "compare" holds
+#: the top-level stages of a sweep point (diffbot_mj.sweep._point and diffbot_mj.sweep mark them); "compare" holds
 #: the MuJoCo run
 TOP = ("references", "compare", "predictions", "classification", "convergence", "drake", "writing", "report", "floor")
 
@@ -569,7 +574,7 @@ def _engines_and_memory(a, res: dict, targets: dict) -> None:
         res["ray_points_per_s"], res["ray_s"] = throughput(eng, spec)
         res["ray_s_per_empty_task"] = ray_task_overhead(eng, spec)
     res["ray_shutdown_s"] = time.perf_counter() - t - res["ray_startup_s"] - res["ray_s"]
-    res["chunk"] = sw.default_chunk(spec.n_points, w)
+    res["chunk"] = sweep_driver.default_chunk(spec.n_points, w)
     res["ratio_ray_vs_threads"] = res["ray_points_per_s"] / res["threads_points_per_s"]
     res["ratio_threads_vs_1_thread"] = res["threads_points_per_s"] / res["threads1_points_per_s"]
     res["driver_s_per_chunk_csv"] = driver_chunk_cost(spec, res["chunk"])

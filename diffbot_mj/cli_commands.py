@@ -22,10 +22,8 @@ from .cli_common import (BYTES_PER_SAMPLE, CONVERGE_RUNS, case_scenario_of, chec
 from .computable import probe_analytic, probe_mujoco
 from .errors import CheckFailed, Interrupted, UsageError, regular_input
 from .outdir import OutputDir, json_safe, write_atomic
-from . import sweep_engines as engines, sweep as sw, closedloop_section as cls
-from .sweep_files import CSV_NAME
-from .sweep_point import SETTLE_S
-from .sweep_engines import usable_cores
+from . import sweep as sw, closedloop_section as cls
+from .sweep import CSV_NAME, SETTLE_S, usable_cores
 
 __all__ = ["cmd_params", "cmd_steady_state", "cmd_info", "cmd_recover", "cmd_sweep", "cmd_reproduce", "cmd_run_all"]
 
@@ -165,7 +163,7 @@ def cmd_sweep(args) -> int:
         if args.resume and args.overwrite:
             raise UsageError("--resume and --overwrite exclude each other: continue the sweep in --out, or replace it")
         _check_sweep_work(spec, args)
-        engine = engines.make_engine(args.engine, threads=args.threads, address=args.address, workers=args.workers)
+        engine = sw.make_engine(args.engine, threads=args.threads, address=args.address, workers=args.workers)
         oc = sw.run_to_folder(spec, args.out, engine, resume=args.resume, overwrite=args.overwrite, chunk=args.chunk)
     except sw.SweepInterrupted as e:
         if e.kept is None:

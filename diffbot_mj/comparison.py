@@ -274,7 +274,7 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
     findings, and only what says the run cannot be trusted fails it (:mod:`diffbot_mj.checks`).
     A case run shorter than its settle time (``t_end``) shows its steady-state errors unjudged.
     ``trajectory`` (optional): the MuJoCo run of exactly these arguments, made elsewhere (a sweep's batched
-    rollout, :mod:`diffbot_mj.sweep_batch`), instead of running it here.
+    rollout, :mod:`diffbot_mj.sweep._batch`), instead of running it here.
     The run is judged by :func:`judge_experiment`.
     """
     kind, obj = _resolve(target)

@@ -81,7 +81,7 @@ def run_start(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_end: f
     solver): the session settled at rest, and the duty of each of its ``n + 1`` steps, shape (n + 1, 2).
 
     Stepping it as that run does, ``set_duty(U[k])`` then ``advance((k + 0.5) dt)`` for k = 0..n, is the run's
-    own simulator stepping without its recording (the floor of :mod:`diffbot_mj.sweep_cost`).
+    own simulator stepping without its recording (the floor of :mod:`diffbot_mj.sweep._cost`).
     """
     sc, p, T, n = _run_steps(scenario, params, dt, t_end)
     _, s, U, _ = _settled(sc, p, n, dt, physics, None, "auto", settle_time, "sap")

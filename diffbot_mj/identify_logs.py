@@ -200,7 +200,6 @@ def _read_mcap(path: Path, robot: str | None) -> tuple[ident.LogData, Params | N
     except Exception as e:   # the mcap reader raises its own types for a corrupt file
         raise UsageError(f"--log {str(path)!r}: not a readable MCAP file ({type(e).__name__}: {e}); "
                          "a cut-short log can be repaired with 'diffbot recover'") from None
-    from .mcaplog.records import META_PARAMS, META_RUN, message_path, state_topic
 
     # run.numeric is keyed by message path: /<robot>/state.<group>
     robots = sorted({key.split("/")[1] for key in run.numeric if key.count("/") == 2
@@ -219,7 +218,7 @@ def _read_mcap(path: Path, robot: str | None) -> tuple[ident.LogData, Params | N
     t = None
     first = None
     for c in REQUIRED_COLUMNS[1:]:
-        where = message_path(state_topic(robot), _TOPIC_OF[c])
+        where = run.state_path(robot, _TOPIC_OF[c])
         data = run.numeric.get(where)
         if data is None or c not in data:
             raise UsageError(f"--log {str(path)!r}: no signal {c} ({where}) for robot {robot!r}")
@@ -230,11 +229,11 @@ def _read_mcap(path: Path, robot: str | None) -> tuple[ident.LogData, Params | N
             raise UsageError(f"--log {str(path)!r}: {where} is sampled at other times than "
                              f"{first}; a fit needs every signal at the same samples")
         cols[c] = np.asarray(data[c], dtype=float)
-    meta = dict(run.metadata.get(META_RUN, {}))
+    meta = run.run_record
     params = None
-    if META_PARAMS in run.metadata:
+    if run.params_record is not None:
         known = set(names())
-        vals = {k: float(v) for k, v in run.metadata[META_PARAMS].items() if k in known}
+        vals = {k: float(v) for k, v in run.params_record.items() if k in known}
         try:
             params = Params(**vals)
         except ParameterError as e:

@@ -259,7 +259,7 @@ def write_log(path: str | Path, res, sinks: tuple = (), entries: list[LogEntry] 
     sims = {m: _on_grid(tr, n) for m, tr in res.simulations.items()}
     with _open_log(path, res.scenario, res.params, dt, integrator, motor, physics, sinks, mj_cols, an_cols,
                    simulations={m: tuple(c for c in tr.columns if c != "t") for m, tr in sims.items()},
-                   chunk_size=mcaplog.FINISHED_CHUNK_SIZE, chunk_span_s=mcaplog.FINISHED_CHUNK_SPAN_S) as log:
+                   **mcaplog.FINISHED_CHUNKS) as log:
         if not entries:
             log.log_trajectories({"mujoco": res.trajectory, **sims, **cut})
             return Path(path)

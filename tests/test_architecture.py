@@ -206,7 +206,7 @@ def test_the_package_has_no_import_circle():
     # a package's __init__ is imported before any of its modules: importing `diffbot_mj` (or
     # `analytic`) is not an edge back into a module that imports it
     for m in graph:
-        graph[m] -= {"diffbot_mj", "analytic", "diffbot_mj.mcaplog"} - ({m} if m.count(".") == 0 else set())
+        graph[m] -= {".".join(m.split(".")[:i]) for i in range(1, m.count(".") + 1)}
     state: dict[str, int] = {}
 
     def visit(m, stack):

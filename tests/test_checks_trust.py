@@ -20,7 +20,8 @@ import analytic
 from analytic import PAPER, Trajectory, get_scenario
 from analytic.inputs import Constant, Function
 from analytic.scenarios import Scenario
-from diffbot_mj import simulate_scenario, sweep as sw, sweep_point
+from diffbot_mj import simulate_scenario, sweep as sw
+from diffbot_mj.sweep import _point as sweep_point
 from diffbot_mj.checks import CAUSES, Check, status_of
 from diffbot_mj.comparison import JUMP_MARGIN, SCHEMA_VERSION, compare, judge_experiment, judge_run
 from diffbot_mj.recording import speed_bound

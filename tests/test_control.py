@@ -233,7 +233,7 @@ def test_bad_closed_loop_choices_exit_2(tmp_path, capsys, argv):
 def test_a_closed_loop_sweep_maps_where_the_nominal_design_saturates(tmp_path):
     """The controller designed on the paper's U_0 = 10 V on robots with 10 V and 5 V (2 s of step_v)."""
     from diffbot_mj.sweep import make_spec
-    from diffbot_mj.sweep_point import run_point
+    from diffbot_mj.sweep._point import run_point
 
     spec = make_spec("step_v", {"U_0": [10.0, 5.0]}, t_end=2.0)
     rows = [run_point(spec, i) for i in range(spec.n_points)]

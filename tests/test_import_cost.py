@@ -40,10 +40,10 @@ def test_a_refused_sweep_and_a_sweeps_worker_import_no_matplotlib(tmp_path):
             "print('RC', rc)\n"
             "print('REFUSED', sorted(k for k in sys.modules if k.startswith(('matplotlib', 'mujoco'))))\n"
             "import importlib\n"
-            "from diffbot_mj.sweep_engines import WARM_MODULES\n"
+            "from diffbot_mj.sweep._engines import WARM_MODULES\n"
             "for m in WARM_MODULES:\n"
             "    importlib.import_module(m)\n"
-            "print('WORKER', sorted(k for k in sys.modules if k.startswith(('matplotlib', 'diffbot_mj.sweep_figures'))))\n")
+            "print('WORKER', sorted(k for k in sys.modules if k.startswith(('matplotlib', 'diffbot_mj.sweep._figures'))))\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
                        env=dict(os.environ), timeout=300)
     assert "RC 2" in r.stdout, r.stdout + r.stderr

@@ -17,7 +17,8 @@ import time
 
 import pytest
 
-from diffbot_mj import ray_reaper, sweep_engines
+from diffbot_mj.sweep import _ray_reaper as ray_reaper
+from diffbot_mj.sweep import _engines as sweep_engines
 
 # the "agent": ignores SIGTERM, names no folder and, like Ray's (whose environment shows blank once they
 # rename themselves), is found by one trace only: the instance's tag in its environment, or a log file it

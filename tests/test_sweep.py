@@ -12,7 +12,9 @@ from mujoco import rollout
 
 import diffbot_mj
 from analytic import PAPER, get_scenario
-from diffbot_mj import sweep as sw, sweep_point, sweep_worker
+from diffbot_mj import sweep as sw
+from diffbot_mj.sweep import _point as sweep_point
+from diffbot_mj.sweep import _worker as sweep_worker
 from diffbot_mj.robot import build_model
 from diffbot_mj.recording import RUNAWAY_MARGIN, first_anomaly, speed_bound
 from diffbot_mj.runner import settle
@@ -248,7 +250,7 @@ def test_resume_drops_a_torn_last_line_and_completes_equal(tmp_path):
 def test_threads_engine_rows_do_not_depend_on_threads_or_chunks():
     grid = {"R_z": [0.0, 0.4], "l_T": [0.0, 0.01, 0.02]}
     a = sw.run_in_memory("fig9", grid, t_end=0.3, threads=1)
-    from diffbot_mj.sweep_engines import ThreadsEngine
+    from diffbot_mj.sweep._engines import ThreadsEngine
     spec = sw.make_spec("fig9", grid, t_end=0.3)
     with ThreadsEngine(2) as eng:
         b = [r for rows in eng.map_ordered(sweep_worker.run_chunk, spec, [(0, 1), (1, 4), (4, 6)]) for r in rows]

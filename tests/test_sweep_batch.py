@@ -1,4 +1,4 @@
-"""The batched rollout of a sweep's points (diffbot_mj.sweep_batch) against the unbatched path, bit for bit.
+"""The batched rollout of a sweep's points (diffbot_mj.sweep._batch) against the unbatched path, bit for bit.
 
 Half-second runs (500 steps) keep it cheap: the batched path differs from the unbatched one
 in how the steps are grouped into rollout calls, not in how many there are.
@@ -10,9 +10,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from diffbot_mj import sweep as sw, sweep_point, sweep_worker
-from diffbot_mj import sweep_batch as sb
-from diffbot_mj import sweep_cost
+from diffbot_mj import sweep as sw
+from diffbot_mj.sweep import _point as sweep_point
+from diffbot_mj.sweep import _worker as sweep_worker
+from diffbot_mj.sweep import _batch as sb
+from diffbot_mj.sweep import _cost as sweep_cost
 from diffbot_mj.runner import simulate_scenario
 
 T = 0.5

@@ -15,8 +15,11 @@ import pytest
 import analytic
 from analytic import limits
 from analytic.rigid import RigidModel
-from diffbot_mj import sweep as sw, sweep_files, sweep_point, sweep_worker
-from diffbot_mj import sweep_cost
+from diffbot_mj import sweep as sw
+from diffbot_mj.sweep import _files as sweep_files
+from diffbot_mj.sweep import _point as sweep_point
+from diffbot_mj.sweep import _worker as sweep_worker
+from diffbot_mj.sweep import _cost as sweep_cost
 from diffbot_mj.stageclock import add, clocking, stage
 
 
@@ -320,7 +323,7 @@ def test_drakes_floor_steps_the_drake_columns_own_run():
 
 @pytest.mark.skipif(not __import__("importlib").util.find_spec("pydrake"), reason="Drake not installed")
 def test_a_sweep_with_drake_records_both_floors_and_their_sum(tmp_path):
-    from diffbot_mj.sweep_engines import ThreadsEngine
+    from diffbot_mj.sweep._engines import ThreadsEngine
 
     spec = sw.make_spec("fig9", {"mu": [5.0, 6.0]}, t_end=0.05, physics="real", simulators=("mujoco", "drake"))
     with clocking() as c:

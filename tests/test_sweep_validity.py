@@ -11,7 +11,10 @@ import pytest
 import diffbot_mj
 from analytic import PAPER, Constant, get_scenario
 from analytic.limits import base_params
-from diffbot_mj import sweep as sw, sweep_figures, sweep_point, sweep_report
+from diffbot_mj import sweep as sw
+from diffbot_mj.sweep import _figures as sweep_figures
+from diffbot_mj.sweep import _point as sweep_point
+from diffbot_mj.sweep import _report as sweep_report
 from diffbot_mj.cli import main
 from diffbot_mj.events import onset_tolerance
 

@@ -12,7 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from diffbot_mj import errors, sweep as sw, sweep_engines, sweep_files
+from diffbot_mj import errors, sweep as sw
+from diffbot_mj.sweep import _engines as sweep_engines
+from diffbot_mj.sweep import _files as sweep_files
 from diffbot_mj.cli import main
 
 ARGS = ["sweep", "--scenario", "fig9", "--grid", "R_z=0,0.1,0.2", "--dt", "0.01", "--t-end", "0.2",

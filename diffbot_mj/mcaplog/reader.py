@@ -59,6 +59,22 @@ class RunData:
     log_stamps: list = field(default_factory=list)
     run_end: dict[str, str] = field(default_factory=dict)
 
+    @staticmethod
+    def state_path(robot: str, group: str) -> str:
+        """The key in :attr:`numeric` of one numeric group of a robot's state: ``/<robot>/state.<group>``."""
+        return records.message_path(records.state_topic(robot), group)
+
+    @property
+    def run_record(self) -> dict[str, str]:
+        """The ``diffbot.run`` metadata record (scenario, integrator, dt, ...); {} if the file has none."""
+        return dict(self.metadata.get(records.META_RUN, {}))
+
+    @property
+    def params_record(self) -> dict[str, str] | None:
+        """The ``diffbot.params`` metadata record (the parameters in SI units, as text), or None."""
+        got = self.metadata.get(records.META_PARAMS)
+        return None if got is None else dict(got)
+
 
 def read_run(path, *, topics=None, keep_scene: bool = False) -> RunData:
     """Decode every message (or those of ``topics``) with the schemas embedded in the file."""

@@ -26,6 +26,7 @@ or SystemExit(128 + signal) as the process would have died anyway.
 from __future__ import annotations
 
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, Mapping
 
 from analytic.params import Params
@@ -37,13 +38,14 @@ from .runmeta import FORMAT_VERSION, PROFILE, collect_versions
 
 
 __all__ = ["PROFILE", "FORMAT_VERSION", "Rates", "on_sample_grid", "collect_versions", "RunLogger",
-           "FINISHED_CHUNK_SIZE",
-           "FINISHED_CHUNK_SPAN_S", "write_run"]
+           "FINISHED_CHUNK_SIZE", "FINISHED_CHUNK_SPAN_S", "FINISHED_CHUNKS", "write_run"]
 
 
 #: chunking of a finished run (:func:`write_run`; see its doc for the measurement)
 FINISHED_CHUNK_SIZE = 4 << 20
 FINISHED_CHUNK_SPAN_S = 4.0
+#: the same as :class:`RunLogger`'s keywords, for a finished run written through a logger of its own
+FINISHED_CHUNKS = MappingProxyType({"chunk_size": FINISHED_CHUNK_SIZE, "chunk_span_s": FINISHED_CHUNK_SPAN_S})
 
 
 def write_run(path, trajectories: Mapping[str, Trajectory], params: Params, meta: Mapping[str, Any] | None = None,

@@ -23,8 +23,8 @@ from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from contextlib import contextmanager
 from pathlib import Path
 
-from . import ray_reaper
-from .errors import UsageError, Interrupted, critical_enter, critical_leave
+from . import _ray_reaper as ray_reaper
+from ..errors import UsageError, Interrupted, critical_enter, critical_leave
 
 
 __all__ = ["stop_processes_using", "clean_dead_instances", "MAX_THREADS_PER_CORE", "usable_cores", "check_count", "ThreadsEngine", "RayEngine", "make_engine"]
@@ -176,7 +176,7 @@ def _import_ray_on_loopback() -> None:
 
 
 #: what a Ray worker imports before the sweep's clock starts (the modules of the chunk function)
-WARM_MODULES = ("mujoco", "diffbot_mj.sweep_worker")
+WARM_MODULES = ("mujoco", "diffbot_mj.sweep._worker")
 
 
 def _warm(modules: Sequence[str]) -> int:

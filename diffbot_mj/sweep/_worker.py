@@ -1,17 +1,17 @@
 """What a sweep's worker runs: a chunk of grid points, with OpenBLAS on one thread and MuJoCo's warning text
 dropped.
 
-An engine (:mod:`diffbot_mj.sweep_engines`) maps :func:`run_chunk` (threads in the driver's process) or
+An engine (:mod:`diffbot_mj.sweep._engines`) maps :func:`run_chunk` (threads in the driver's process) or
 :func:`run_chunk_quiet` (a Ray worker process of its own) over the chunks; a Ray worker imports this module
-and what it imports (:data:`diffbot_mj.sweep_engines.WARM_MODULES`): nothing here draws.
+and what it imports (:data:`diffbot_mj.sweep._engines.WARM_MODULES`): nothing here draws.
 """
 
 from __future__ import annotations
 
 from contextlib import contextmanager
 
-from .sweep_grid import SweepSpec
-from .sweep_point import SETTLE_S, run_point
+from ._grid import SweepSpec
+from ._point import SETTLE_S, run_point
 
 __all__ = ["one_blas_thread", "run_chunk", "quiet_mujoco", "run_chunk_quiet"]
 
@@ -57,8 +57,8 @@ def one_blas_thread():
 
 def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict]:
     """Rows of points ``start .. stop-1``: open-loop points rolled out a few at a time in one ``mujoco.rollout``
-    (:func:`diffbot_mj.sweep_batch.rows`; memory: a batch's trajectories), the others one at a time."""
-    from . import sweep_batch
+    (:func:`diffbot_mj.sweep._batch.rows`; memory: a batch's trajectories), the others one at a time."""
+    from . import _batch as sweep_batch
 
     with one_blas_thread():
         if sweep_batch.batchable(spec):
@@ -72,7 +72,7 @@ def _drop_warning_text(msg: str) -> None:
 
 def quiet_mujoco():
     """While inside: MuJoCo's warnings neither print nor append to MUJOCO_LOG.TXT in the current directory."""
-    from .runner import mujoco_warnings
+    from ..runner import mujoco_warnings
 
     return mujoco_warnings(_drop_warning_text)
 

@@ -36,10 +36,10 @@ from analytic.conventions import DEFAULT_MOTOR
 from analytic.closedloop import simulate_closed_loop as simulate_analytic
 from analytic.control import design
 
-from .checks import CAUSES, status_of
-from .stageclock import add as add_stage, stage
-from .sweep_cost import shared_references
-from .sweep_grid import SweepSpec
+from ..checks import CAUSES, status_of
+from ..stageclock import add as add_stage, stage
+from ._cost import shared_references
+from ._grid import SweepSpec
 
 __all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "DRAKE_COLUMNS", "DRAKE_STEPPING_KEY", "VERDICTS",
            "CLOSED_LOOP_COLUMNS", "SETTLE_S", "columns", "blank_row", "run_point", "experiment_row",
@@ -85,7 +85,7 @@ def max_rel_error(tr, ref, p: Params) -> float | None:
     Args:
         tr, ref: trajectories on the same time grid (``tr`` may be the shorter).
     """
-    from .comparison import signal_errors
+    from ..comparison import signal_errors
 
     rel = [e["max_rel"] for e in signal_errors(tr, ref, p).values() if e["scale"] > 0 and e["max_rel"] is not None]
     return max(rel) if rel else None
@@ -98,7 +98,7 @@ def validity_columns(spec: SweepSpec, sc, p: Params, tr, rigid) -> tuple[dict, l
         sc: the point's scenario (:meth:`SweepSpec.point_scenario`); p: its parameters.
         tr: its MuJoCo run; rigid: the rigid-body model on the same time grid.
     """
-    from . import events as ev
+    from .. import events as ev
 
     notes: list[str] = []
     with stage("classification"):
@@ -139,7 +139,7 @@ def validity_columns(spec: SweepSpec, sc, p: Params, tr, rigid) -> tuple[dict, l
         # inside the no-slip regime there is no onset to converge; its residual is docs/limits.md section 7's
         notes.append("converged not checked: no event on either side (inside the no-slip regime)")
     elif spec.converge:
-        from .physics_verdict import converged_first_event
+        from ..physics_verdict import converged_first_event
 
         # MuJoCo's first event converged in dt at the point's own contact (the law on real); where the
         # three-way verdict ran, its MuJoCo study is this one (the same runs), so the two columns cannot differ
@@ -164,7 +164,7 @@ def stiffness_note(curves: dict) -> str:
 def first_event_window(t_first: float, t_end: float) -> float:
     """The simulated time of a point's first-event studies [s]: :func:`diffbot_mj.physics_verdict.verdict_window` of the
     later of the two first onsets (prediction, MuJoCo), so that both fall inside it."""
-    from .physics_verdict import verdict_window
+    from ..physics_verdict import verdict_window
 
     return verdict_window(analytic.limits.Event("tip", "", t_first), t_end)
 
@@ -181,9 +181,9 @@ def drake_columns(spec: SweepSpec, sc, p: Params, pr, t_first: float | None = No
     verdict's studies simulate :func:`first_event_window` of it and Drake's. Returns (columns, notes, the
     verdict or None).
     """
-    from . import events as ev
-    from .drake_sim import simulate_drake
-    from .physics_verdict import event_verdict
+    from .. import events as ev
+    from ..drake_sim import simulate_drake
+    from ..physics_verdict import event_verdict
 
     notes = []
     td = simulate_drake(sc, p, dt=spec.dt, t_end=spec.t_end, physics=spec.physics, settle_time=SETTLE_S)
@@ -224,10 +224,10 @@ def run_point(spec: SweepSpec, index: int, trajectory=None) -> dict:
 
     The run's trajectory (every step's contact loads, for the emergent events) lives only
     here: the row keeps its summary (:func:`experiment_row`). ``trajectory``: the point's MuJoCo run made
-    by a batched rollout (:mod:`diffbot_mj.sweep_batch`, the same numbers as the run made here); None: run
+    by a batched rollout (:mod:`diffbot_mj.sweep._batch`, the same numbers as the run made here); None: run
     it here.
     """
-    from .comparison import compare
+    from ..comparison import compare
 
     row = blank_row(spec, index)
     if spec.closed_loop:
@@ -293,8 +293,8 @@ def _closed_loop_point(spec: SweepSpec, index: int, row: dict) -> dict:
     plant the design does not know. The validity columns carry
     MuJoCo's emergent events (no load prediction: the duties come from the loop); the closed-loop columns
     the tracking, saturation and odometry of the MuJoCo run."""
-    from . import events as ev
-    from .closedloop import scores, simulate_closed_loop
+    from .. import events as ev
+    from ..closedloop import scores, simulate_closed_loop
 
     try:
         p = spec.point_params(index)
@@ -303,7 +303,7 @@ def _closed_loop_point(spec: SweepSpec, index: int, row: dict) -> dict:
         mj = simulate_closed_loop(sc, p, dt=spec.dt, integrator=spec.integrator, physics=spec.physics,
                                   t_end=spec.t_end, design_=nominal)
         tr = mj.trajectory
-        from .comparison import judge_run
+        from ..comparison import judge_run
 
         status, reason = status_of(judge_run(tr, p, spec.physics)[0])
         row["status"], row["status_reason"] = status, " ".join(reason.split())

@@ -183,8 +183,8 @@ class FloorRun:
     def __init__(self, spec, index: int = 0, steps: int | None = None, threads: int = 1):
         import mujoco
 
-        from .robot import build_model
-        from .runner import scenario_controls, settle
+        from ..robot import build_model
+        from ..runner import scenario_controls, settle
 
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"FloorRun threads = {threads!r}: a whole number >= 1 expected")
@@ -243,7 +243,7 @@ class DrakeFloorRun:
     """
 
     def __init__(self, spec, index: int = 0, threads: int = 1, settle_time: float = 0.5):
-        from .drake_sim import run_start
+        from ..drake_sim import run_start
 
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"DrakeFloorRun threads = {threads!r}: a whole number >= 1 expected")

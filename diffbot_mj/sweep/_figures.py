@@ -1,9 +1,9 @@
-"""A sweep's figures, drawn from one pass over its rows (:class:`diffbot_mj.sweep_report.Summary`): ``sweep.png``
+"""A sweep's figures, drawn from one pass over its rows (:class:`diffbot_mj.sweep._report.Summary`): ``sweep.png``
 (the final pose's error against both analytic models) and the validity map ``validity.png`` /
 ``validity.svg``.
 
 matplotlib is imported at the top: no process that runs points imports this module (a Ray worker imports
-:mod:`diffbot_mj.sweep_worker`; the driver imports it only when it writes the report, so a sweep refused
+:mod:`diffbot_mj.sweep._worker`; the driver imports it only when it writes the report, so a sweep refused
 before it runs does not pay for matplotlib).
 """
 
@@ -21,9 +21,9 @@ from matplotlib.colors import LogNorm  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from .outdir import write_atomic  # noqa: E402
-from .sweep_grid import SweepSpec  # noqa: E402
-from .sweep_report import MAP_LABELS, Summary, boundaries  # noqa: E402
+from ..outdir import write_atomic  # noqa: E402
+from ._grid import SweepSpec  # noqa: E402
+from ._report import MAP_LABELS, Summary, boundaries  # noqa: E402
 
 __all__ = ["MAP_NAMES", "write_figures", "write_error_figure", "write_validity_map"]
 

@@ -1,6 +1,6 @@
 """What a sweep's rows add up to: one pass over them (:class:`Summary`: counts, the first not-ok points, the
 plotted columns), the sweep's outcome, and ``sweep.md`` (the validity map's summary and the rows' table).
-The figures drawn from the same summary are :mod:`diffbot_mj.sweep_figures`'.
+The figures drawn from the same summary are :mod:`diffbot_mj.sweep._figures`'.
 """
 
 from __future__ import annotations
@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .sweep_files import CSV_NAME
-from .sweep_grid import SweepSpec
-from .sweep_point import RESULT_COLUMNS, STATUSES, VALIDITY_COLUMNS, VERDICTS
-from .outdir import write_atomic
+from ._files import CSV_NAME
+from ._grid import SweepSpec
+from ._point import RESULT_COLUMNS, STATUSES, VALIDITY_COLUMNS, VERDICTS
+from ..outdir import write_atomic
 
 __all__ = ["MAP_LABELS", "NOT_OK_KEPT", "MD_ROWS", "SweepOutcome", "Summary", "summarise", "boundaries",
            "validity_lines", "write_markdown"]
@@ -71,7 +71,7 @@ class Summary:
     def __init__(self, rows: Iterator[dict]):
         from array import array
 
-        from .events import onset_tolerance
+        from ..events import onset_tolerance
 
         self.counts = {s: 0 for s in STATUSES}
         self.not_ok: list[tuple[int, str, str]] = []
@@ -116,8 +116,8 @@ class Summary:
 
 
 def summarise(rows: Iterator[dict]) -> Summary:
-    """One pass over ``rows`` (dicts as :func:`diffbot_mj.sweep_files.iter_rows` yields them): what
-    :func:`write_markdown` and :mod:`diffbot_mj.sweep_figures` draw."""
+    """One pass over ``rows`` (dicts as :func:`diffbot_mj.sweep._files.iter_rows` yields them): what
+    :func:`write_markdown` and :mod:`diffbot_mj.sweep._figures` draw."""
     return Summary(rows)
 
 

@@ -15,10 +15,10 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
-from .errors import UsageError
-from .sweep_grid import SweepSpec
-from .sweep_point import RESULT_COLUMNS, columns
-from .outdir import git_commit, versions, json_safe, write_atomic, sibling_names
+from ..errors import UsageError
+from ._grid import SweepSpec
+from ._point import RESULT_COLUMNS, columns
+from ..outdir import git_commit, versions, json_safe, write_atomic, sibling_names
 
 __all__ = ["CSV_NAME", "MANIFEST_NAME", "csv_text", "iter_rows", "manifest", "write_manifest", "differences",
            "load_manifest", "hash_file", "verify_rows", "clean_killed_sweeps"]

@@ -41,11 +41,11 @@ from mujoco import rollout
 from analytic import Trajectory
 from analytic.conventions import DEFAULT_MOTOR
 
-from . import recording
-from .motors import MotorHandler
-from .robot import build_model
-from .runner import ALL_COLUMNS, mujoco_warnings, scenario_controls, settle, warnings_of
-from .stageclock import add as add_stage, stage
+from .. import recording
+from ..motors import MotorHandler
+from ..robot import build_model
+from ..runner import ALL_COLUMNS, mujoco_warnings, scenario_controls, settle, warnings_of
+from ..stageclock import add as add_stage, stage
 
 __all__ = ["BATCH", "Prepared", "batchable", "prepare", "roll_out", "trajectories", "rows"]
 
@@ -191,7 +191,7 @@ def rows(spec, start: int, stop: int, point_row, settle_s: float, nthread: int =
 
     Args:
         point_row: ``point_row(spec, index, trajectory)``: one point's row from its MuJoCo run, or from its own
-            unbatched run where ``trajectory`` is None (:func:`diffbot_mj.sweep_point.run_point`: the sweep's one
+            unbatched run where ``trajectory`` is None (:func:`diffbot_mj.sweep._point.run_point`: the sweep's one
             per-point path, its judging included).
         settle_s: the rest settling before each rollout [s] (the sweep's).
     """

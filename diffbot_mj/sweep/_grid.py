@@ -22,7 +22,7 @@ from analytic.inputs import Constant
 from analytic.limits import base_params
 from analytic.control import check_sample_period
 
-from .errors import UsageError
+from ..errors import UsageError
 
 __all__ = ["INPUT_NAMES", "INPUT_RANGE", "FORMAT", "parse_grid", "SweepSpec", "make_spec"]
 
@@ -247,7 +247,7 @@ _SAG_FIELDS = ("k_wheel", "k_caster", "m", "g", "l_T", "l_K", "l_L", "l_P", "r")
 def _check_law_range(spec: SweepSpec, base: Params) -> None:
     """Refuse (exit 2) grid points whose contacts sink out of the contact law's range: such a robot rests on
     its chassis, and its row would be a finding about a robot that has no wheels."""
-    from .contact_law import law_range_violations
+    from ..contact_law import law_range_violations
 
     axes = [(k, vals) for k, vals in spec.grid if k in _SAG_FIELDS]
     for combo in itertools.product(*(vals for _, vals in axes)):

@@ -7,11 +7,11 @@ map: ``--physics paper | real`` chooses the MuJoCo world (and its base parameter
 one that emerges from MuJoCo's own contact forces. ``--converge`` adds the physics-or-artifact verdict at
 every ok point outside the no-slip regime.
 
-Who owns what (docs/architecture.md): the grid and its checks :mod:`diffbot_mj.sweep_grid`; one point and its
-row :mod:`diffbot_mj.sweep_point` (the statuses are listed there); a chunk on a worker
-:mod:`diffbot_mj.sweep_worker`; the engines :mod:`diffbot_mj.sweep_engines`; the files (CSV, manifest,
-resume) :mod:`diffbot_mj.sweep_files`; the summary and ``sweep.md`` :mod:`diffbot_mj.sweep_report`; the
-figures :mod:`diffbot_mj.sweep_figures`; the floor :mod:`diffbot_mj.sweep_cost`. This module runs them:
+Who owns what (docs/architecture.md): the grid and its checks :mod:`diffbot_mj.sweep._grid`; one point and its
+row :mod:`diffbot_mj.sweep._point` (the statuses are listed there); a chunk on a worker
+:mod:`diffbot_mj.sweep._worker`; the engines :mod:`diffbot_mj.sweep._engines`; the files (CSV, manifest,
+resume) :mod:`diffbot_mj.sweep._files`; the summary and ``sweep.md`` :mod:`diffbot_mj.sweep._report`; the
+figures :mod:`diffbot_mj.sweep._figures`; the floor :mod:`diffbot_mj.sweep._cost`. This module runs them:
 :func:`run_to_folder` (the command's sweep, resumable) and :func:`run_in_memory` (no files: the rows
 returned). It re-exports what a caller needs to state a sweep (:class:`SweepSpec`, :func:`make_spec`,
 :func:`parse_grid`) and the outcome both return (:class:`SweepOutcome`): one import runs a sweep.
@@ -34,18 +34,18 @@ from pathlib import Path
 from analytic import Params
 from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_PHYSICS
 
-from .errors import CheckFailed, Interrupted, UsageError, critical_enter, critical_leave, interrupt_in
-from .stageclock import stage
-from .sweep_cost import FloorRun, cpu_seconds, sched_seconds, throughput, DrakeFloorRun
-from .sweep_files import (CSV_NAME, MANIFEST_NAME, clean_killed_sweeps, csv_text, differences, hash_file, iter_rows,
-                          load_manifest, manifest, verify_rows, write_manifest)
-from .sweep_grid import SweepSpec, make_spec, parse_grid
-from .sweep_point import DRAKE_STEPPING_KEY, SETTLE_S, columns
-from .sweep_report import SweepOutcome, summarise, write_markdown
-from .sweep_worker import one_blas_thread, quiet_mujoco, run_chunk, run_chunk_quiet
-from . import sweep_engines as engines
-from .outdir import (OutputLock, check_not_nested, current_command, exchange_into, sibling_names, signals_raise,
-                     validate_out, write_atomic)
+from ..errors import CheckFailed, Interrupted, UsageError, critical_enter, critical_leave, interrupt_in
+from ..stageclock import stage
+from ._cost import FloorRun, cpu_seconds, sched_seconds, throughput, DrakeFloorRun
+from ._files import (CSV_NAME, MANIFEST_NAME, clean_killed_sweeps, csv_text, differences, hash_file, iter_rows,
+                     load_manifest, manifest, verify_rows, write_manifest)
+from ._grid import SweepSpec, make_spec, parse_grid
+from ._point import DRAKE_STEPPING_KEY, SETTLE_S, columns
+from ._report import SweepOutcome, summarise, write_markdown
+from ._worker import one_blas_thread, quiet_mujoco, run_chunk, run_chunk_quiet
+from . import _engines as engines
+from ..outdir import (OutputLock, check_not_nested, current_command, exchange_into, sibling_names, signals_raise,
+                      validate_out, write_atomic)
 
 __all__ = ["SweepSpec", "make_spec", "parse_grid", "SweepOutcome", "SweepProgress", "SweepInterrupted",
            "default_chunk", "default_title", "run_to_folder", "run_in_memory"]
@@ -117,7 +117,7 @@ def run_to_folder(spec: SweepSpec, out: str | Path, engine=None, resume: bool = 
     rows go to ``OUT.interrupted``, resumable there), so ``out`` holds the previous complete sweep or the new one.
 
     Args:
-        engine: an engine of :mod:`diffbot_mj.sweep_engines` (default: threads on this machine's cores),
+        engine: an engine of :mod:`diffbot_mj.sweep._engines` (default: threads on this machine's cores),
             entered here.
         resume: continue the sweep in ``out`` (same spec, and rows that match its manifest, required).
         overwrite: replace an earlier sweep in ``out``.
@@ -273,7 +273,7 @@ def run_to_folder(spec: SweepSpec, out: str | Path, engine=None, resume: bool = 
             with stage("report"):
                 # matplotlib (0.57 s) is imported here, when the report is drawn: a sweep refused before it runs,
                 # and the processes that only run points, never import it
-                from .sweep_figures import write_figures
+                from ._figures import write_figures
 
                 write_markdown(work, spec, summ, title or default_title(spec), oc)
                 write_figures(work, spec, summ, title or default_title(spec))
@@ -292,7 +292,7 @@ def run_to_folder(spec: SweepSpec, out: str | Path, engine=None, resume: bool = 
 
 
 def _floor_before(spec: SweepSpec, workers: int):
-    """The floor's robot (:class:`diffbot_mj.sweep_cost.FloorRun` on ``workers`` threads) and the first half of its
+    """The floor's robot (:class:`diffbot_mj.sweep._cost.FloorRun` on ``workers`` threads) and the first half of its
     run, measured before the points: (None, None) where point 0's robot cannot be built or the scenario has no
     open-loop inputs (its points say why). :func:`_floor_after` measures the second half after them, so that a
     load that changes during the map weighs on both sides."""
@@ -318,12 +318,12 @@ def _floor_after(fr, before):
 
 
 def _drake_floor_before(spec: SweepSpec, workers: int):
-    """Drake's floor (:class:`diffbot_mj.sweep_cost.DrakeFloorRun` of point 0 on ``workers`` threads) and the first
+    """Drake's floor (:class:`diffbot_mj.sweep._cost.DrakeFloorRun` of point 0 on ``workers`` threads) and the first
     half of its run, as :func:`_floor_before` measures MuJoCo's: (None, None) for a MuJoCo-only sweep, or where
     point 0's Drake robot cannot be built (the map then records no throughput: its floor is not known)."""
     if "drake" not in spec.simulators:
         return None, None
-    from .drake_sim import DrakeMissing
+    from ..drake_sim import DrakeMissing
 
     try:
         with one_blas_thread(), stage("floor"):
@@ -345,7 +345,7 @@ def _take_drake_stepping(rows: list[dict], acc: list) -> None:
 
 
 def _sched_since(start):
-    """(on a CPU, waiting for one) thread-seconds since ``start`` (:func:`diffbot_mj.sweep_cost.sched_seconds`)."""
+    """(on a CPU, waiting for one) thread-seconds since ``start`` (:func:`diffbot_mj.sweep._cost.sched_seconds`)."""
     now = sched_seconds()
     return None if now is None or start is None else (now[0] - start[0], now[1] - start[1])
 
