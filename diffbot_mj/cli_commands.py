@@ -75,8 +75,7 @@ def cmd_steady_state(args) -> int:
 
 
 def cmd_info(args) -> int:
-    from diffbot_mj.mcaplog.info import format_info, log_info
-    from diffbot_mj.mcaplog.layout import LAYOUT_FILE, layout_for_log
+    from diffbot_mj.mcaplog import LAYOUT_FILE, format_info, layout_for_log, log_info
 
     check_info(regular_input(args.file, "FILE", "a run's .mcap, e.g. OUT/run.mcap"), args.max_memory_gb)
     info = log_info(args.file)        # UsageError (exit 2) naming a missing, unreadable or cut file

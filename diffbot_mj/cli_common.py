@@ -341,7 +341,7 @@ def debug_checks(entries) -> None:
 
 def layout_hint(mcap: Path, final: Path) -> str:
     """Write the log's own layout beside it (built from its channels) and say how to open both."""
-    from diffbot_mj.mcaplog.layout import write_layout_for_log
+    from diffbot_mj.mcaplog import write_layout_for_log
 
     lay = write_layout_for_log(mcap, writer=write_atomic)
     return f"open it in Foxglove with its layout {final / lay.name}"

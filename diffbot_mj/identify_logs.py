@@ -34,7 +34,7 @@ KNOWN_COLUMNS: tuple[str, ...] = analytic.conventions.COLUMNS + analytic.convent
 MAX_ABS = 1e100
 
 
-#: MCAP group of each needed column (diffbot_mj.mcaplog.records.GROUPS): ``/<robot>/state.<group>``.
+#: MCAP group of each needed column (diffbot_mj.mcaplog._records.GROUPS): ``/<robot>/state.<group>``.
 _TOPIC_OF = {"u_L": "input_duty", "u_P": "input_duty", "i_L": "current_A", "i_P": "current_A",
              "omega_L": "motor_speed_rad_s", "omega_P": "motor_speed_rad_s", "v_B": "v_B_m_s",
              "omega_B": "omega_B_rad_s"}

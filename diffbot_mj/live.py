@@ -1,6 +1,6 @@
 """Watch a run live in Foxglove: the run log's channels on foxglove-sdk's WebSocket server.
 
-:class:`LiveSink` is a sink of the MCAP run log (:class:`diffbot_mj.mcaplog.mcapfile.Sink`):
+:class:`LiveSink` is a sink of the MCAP run log (:class:`diffbot_mj.mcaplog._mcapfile.Sink`):
 every schema, channel and message the file gets is also published on a foxglove-sdk
 WebSocket server (the same topics, schemas and message bytes, log time = simulated time),
 paced so that simulated time passes at ``speed`` times real time. Foxglove connects with
@@ -40,8 +40,7 @@ from typing import Mapping
 import numpy as np
 
 from .errors import UsageError
-from .mcaplog.mcapfile import RowPacker
-from .mcaplog.records import LOG_TOPIC
+from .mcaplog import LOG_TOPIC, RowPacker
 from . import errors
 
 

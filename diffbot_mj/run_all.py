@@ -231,7 +231,7 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
         from .runlog import compare_entries, write_log
 
         mcap = write_log(d / "run.mcap", res, entries=compare_entries(res))
-        from .mcaplog.layout import write_layout_for_log
+        from .mcaplog import write_layout_for_log
 
         files += [mcap, write_layout_for_log(mcap, writer=write_atomic)]
     progress.step(f"{name}: MCAP log")

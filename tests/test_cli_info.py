@@ -43,7 +43,7 @@ def test_info_names_channels_counts_time_range_parameters_and_the_end(log_file, 
 
 
 def test_info_writes_a_layout_on_request(log_file, tmp_path, capsys):
-    from diffbot_mj.mcaplog.layout import layout_for_log
+    from diffbot_mj.mcaplog import layout_for_log
 
     assert main(["info", str(log_file), "--layout", str(tmp_path / "l.json")]) == 0
     assert json.loads((tmp_path / "l.json").read_text()) == layout_for_log(log_file)

@@ -34,7 +34,7 @@ def run(tmp_path_factory):
 
 
 def test_the_checked_in_closed_loop_layout_is_the_generated_one():
-    from diffbot_mj.mcaplog import closed_loop_layout
+    from diffbot_mj.mcaplog._layout import closed_loop_layout
 
     assert json.loads(LAYOUT.read_text()) == closed_loop_layout(), (
         "regenerate: python -m diffbot_mj.mcaplog layout --closed-loop foxglove/diffbot-closed-loop-layout.json")

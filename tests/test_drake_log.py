@@ -21,8 +21,9 @@ import pytest
 
 import analytic
 from analytic import PAPER
-from diffbot_mj.mcaplog import read_run, records
-from diffbot_mj.mcaplog.layout import layout_for_log
+from diffbot_mj.mcaplog import read_run
+from diffbot_mj.mcaplog import _records as records
+from diffbot_mj.mcaplog import layout_for_log
 
 from test_log_layout import resolve
 

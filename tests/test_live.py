@@ -28,7 +28,8 @@ from mcap.reader import make_reader
 
 from diffbot_mj import cli
 from diffbot_mj.live import LiveSink
-from diffbot_mj.mcaplog import LOG_TOPIC, SCENE_TOPIC, TF_TOPIC, RunLogger
+from diffbot_mj.mcaplog import LOG_TOPIC, RunLogger
+from diffbot_mj.mcaplog._records import SCENE_TOPIC, TF_TOPIC
 
 SUBPROTOCOL = "foxglove.sdk.v1"
 DIFFBOT = [sys.executable, "-m", "diffbot_mj"]

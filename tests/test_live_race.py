@@ -19,7 +19,8 @@ import analytic
 from analytic import PAPER
 from diffbot_mj import cli
 from diffbot_mj.live import LiveSink
-from diffbot_mj.mcaplog import LOG_TOPIC, SCENE_TOPIC, TF_TOPIC, TRACE_TOPIC
+from diffbot_mj.mcaplog import LOG_TOPIC
+from diffbot_mj.mcaplog._records import SCENE_TOPIC, TF_TOPIC, TRACE_TOPIC
 from test_live import Client, _messages, _until_every_client_has_the_last_message, _write, received_as_a_subscriber_should
 
 SPEED = 20.0      # fig9's 20 s in 1 s of wall time

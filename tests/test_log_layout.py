@@ -19,8 +19,9 @@ from mcap.writer import Writer
 
 import analytic
 from analytic import PAPER, Trajectory
-from diffbot_mj.mcaplog import read_run, records, write_run
-from diffbot_mj.mcaplog.layout import LAYOUT_FILE, layout_for_log, write_layout_for_log
+from diffbot_mj.mcaplog import read_run, write_run
+from diffbot_mj.mcaplog import _records as records
+from diffbot_mj.mcaplog import LAYOUT_FILE, layout_for_log, write_layout_for_log
 
 T_END = 0.6
 

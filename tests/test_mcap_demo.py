@@ -72,9 +72,10 @@ def write_broken_tf_file(path):
     from foxglove_schemas_protobuf.Log_pb2 import Log
     from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
-    from diffbot_mj.mcaplog.mcapfile import RunWriter
-    from diffbot_mj.mcaplog.records import (LOG_TOPIC, RUN_END, SCENE_TOPIC, TF_TOPIC, TRACE_TAIL_TOPIC, TRACE_TOPIC,
-                                            foxglove_schema)
+    from diffbot_mj.mcaplog._mcapfile import RunWriter
+    from diffbot_mj.mcaplog import LOG_TOPIC
+    from diffbot_mj.mcaplog._records import (RUN_END, SCENE_TOPIC, TF_TOPIC, TRACE_TAIL_TOPIC, TRACE_TOPIC,
+                                             foxglove_schema)
 
     f = RunWriter(path)
     for name in ("diffbot.run", "diffbot.params", "diffbot.versions"):

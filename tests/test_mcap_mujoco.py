@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from conftest import missing
 
-from diffbot_mj.mcaplog import check_file, read_run, write_run
+from diffbot_mj.mcaplog._reader import check_file
+from diffbot_mj.mcaplog import read_run, write_run
 from test_mcap_demo import mujoco_trajectories
 
 T_END = 2.0

@@ -14,7 +14,8 @@ from pathlib import Path
 import pytest
 from conftest import missing
 
-from diffbot_mj.mcaplog import check_file, read_run
+from diffbot_mj.mcaplog._reader import check_file
+from diffbot_mj.mcaplog import read_run
 from test_mcap_demo import write_broken_tf_file, write_demo
 
 NODE_DIR = Path(__file__).resolve().parent / "node"

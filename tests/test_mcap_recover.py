@@ -21,7 +21,10 @@ from diffbot_run import run_in_process
 from test_mcap_demo import demo_trajectories, write_demo
 
 from diffbot_mj.errors import UsageError
-from diffbot_mj.mcaplog import RUN_END, RunLogger, check_file, read_run, recover
+from diffbot_mj.mcaplog._records import RUN_END
+from diffbot_mj.mcaplog import RunLogger, read_run
+from diffbot_mj.mcaplog._reader import check_file
+from diffbot_mj.mcaplog import recover
 
 MJCF = b"<mujoco model='diffbot'/>"
 DIFFBOT = str(Path(sys.executable).with_name("diffbot"))

@@ -12,7 +12,9 @@ from test_mcap_demo import demo_trajectories
 
 from analytic.trajectory import Trajectory
 from diffbot_mj.errors import Interrupted
-from diffbot_mj.mcaplog import LOG_TOPIC, RUN_END, RunLogger, check_file, read_run, write_run
+from diffbot_mj.mcaplog import LOG_TOPIC, RunLogger, read_run, write_run
+from diffbot_mj.mcaplog._records import RUN_END
+from diffbot_mj.mcaplog._reader import check_file
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,10 @@ from mcap.exceptions import McapError
 from mcap.records import Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from diffbot_mj.mcaplog import RUN_END, RunLogger, check_file, read_run, recover
+from diffbot_mj.mcaplog._records import RUN_END
+from diffbot_mj.mcaplog import RunLogger, read_run
+from diffbot_mj.mcaplog._reader import check_file
+from diffbot_mj.mcaplog import recover
 from test_mcap_demo import demo_trajectories
 
 REPO = Path(__file__).resolve().parents[1]

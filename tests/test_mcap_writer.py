@@ -17,10 +17,12 @@ from mcap.records import Metadata
 from mcap.stream_reader import StreamReader
 
 from analytic.trajectory import Trajectory
-from diffbot_mj.mcaplog import (ERROR_GROUPS, GROUPS, RUN_END, SCENE_TOPIC, TF_TOPIC, TRACE_TAIL_TOPIC, TRACE_TOPIC, Rates,
-                                RunLogger, check_file, read_run, write_run)
+from diffbot_mj.mcaplog._records import (ERROR_GROUPS, GROUPS, RUN_END, SCENE_TOPIC, TF_TOPIC, TRACE_TAIL_TOPIC,
+                                         TRACE_TOPIC)
+from diffbot_mj.mcaplog import Rates, RunLogger, read_run, write_run
+from diffbot_mj.mcaplog._reader import check_file
 from test_mcap_demo import demo_trajectories, write_broken_tf_file, write_demo
-from diffbot_mj.mcaplog.reader import CheckError
+from diffbot_mj.mcaplog._reader import CheckError
 
 T_END = 3.0  # s of fig10: the first pulses of both inputs
 MJCF = "<mujoco model='diffbot'><worldbody/></mujoco>"
@@ -433,8 +435,8 @@ def test_packed_payloads_are_protobufs_own_encoding(tmp_path, demo):
     for flat messages and for grouped ones (one submessage per group, as /<robot>/state)."""
     from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
-    from diffbot_mj.mcaplog.mcapfile import RowPacker
-    from diffbot_mj.mcaplog.records import grouped_schema, numeric_schema
+    from diffbot_mj.mcaplog import RowPacker
+    from diffbot_mj.mcaplog._records import grouped_schema, numeric_schema
 
     def message_class(name, fds_bytes):
         pool = descriptor_pool.DescriptorPool()
@@ -516,7 +518,8 @@ def test_the_reference_in_double_the_compared_robots_and_errors_in_float(logged,
 def test_run_writer_refuses_unknown_channels_and_mixed_use_by_name(tmp_path):
     """A message or rows on a channel the file has no record of, a channel used both ways, a flat float layout
     (not one of the run log's): refused before anything is written into the chunk."""
-    from diffbot_mj.mcaplog.mcapfile import RowPacker, RunWriter
+    from diffbot_mj.mcaplog import RowPacker
+    from diffbot_mj.mcaplog._mcapfile import RunWriter
 
     w = RunWriter(tmp_path / "x.mcap")
     sid = w.add_schema("s", "protobuf", b"")

@@ -14,8 +14,9 @@ import pytest
 
 from analytic import PAPER, Trajectory
 from diffbot_mj import provenance
-from diffbot_mj.mcaplog import read_run, records, write_run
-from diffbot_mj.mcaplog.reader import check_file
+from diffbot_mj.mcaplog import read_run, write_run
+from diffbot_mj.mcaplog import _records as records
+from diffbot_mj.mcaplog._reader import check_file
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -92,7 +92,7 @@ def test_a_bad_mujoco_gl_is_named(tmp_path, monkeypatch, capsys):
 def test_a_full_disk_names_the_file(tmp_path, monkeypatch):
     import errno
 
-    from diffbot_mj.mcaplog.mcapfile import DirectFile
+    from diffbot_mj.mcaplog._mcapfile import DirectFile
 
     f = DirectFile(tmp_path / "x.mcap")
 

@@ -16,8 +16,9 @@ import json
 import sys
 
 from ..errors import UsageError
-from . import check_file, recover, write_closed_loop_layout, write_layout
-from .reader import CheckError
+from ._layout import write_closed_loop_layout, write_layout
+from ._reader import CheckError, check_file
+from ._recover import recover
 
 
 def main(argv=None) -> int:

@@ -1,5 +1,5 @@
 """Fixed-size numeric MCAP Message records packed by numpy for many log times at once (:class:`RowPacker`): the
-batch path of :meth:`diffbot_mj.mcaplog.mcapfile.RunWriter.add_rows` and of the live stream."""
+batch path of :meth:`diffbot_mj.mcaplog._mcapfile.RunWriter.add_rows` and of the live stream."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from google.protobuf.descriptor_pb2 import FileDescriptorSet
 from mcap.data_stream import RecordBuilder
 from mcap.records import Message
 
-from .records import grouped_schema, numeric_schema
+from ._records import grouped_schema, numeric_schema
 
 
 __all__ = ["RowPacker"]
@@ -30,7 +30,7 @@ class RowPacker:
     Args:
         channels: ``[(channel_id, layout), ...]`` in row order; ``layout`` is the number of
             ``double`` fields of a flat message, or a sequence of them, one per submessage of
-            a grouped message (:func:`diffbot_mj.mcaplog.records.grouped_schema`); a third item
+            a grouped message (:func:`diffbot_mj.mcaplog._records.grouped_schema`); a third item
             ``"float"`` makes the fields ``float``. A row's values are the channels' values in that order.
 
     Attributes:

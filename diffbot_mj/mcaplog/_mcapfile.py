@@ -37,8 +37,8 @@ from mcap.opcode import Opcode
 from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Message,
                           MessageIndex, Metadata, MetadataIndex, Schema, Statistics, SummaryOffset)
 
-from .directfile import DirectFile
-from .rowpacker import RowPacker
+from ._directfile import DirectFile
+from ._rowpacker import RowPacker
 
 
 __all__ = ["MAGIC", "DirectFile", "Sink", "RunWriter", "RowPacker"]

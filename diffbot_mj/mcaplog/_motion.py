@@ -11,10 +11,10 @@ import numpy as np
 
 from analytic import geometry as _geometry
 
-from . import records
-from . import scene
-from .mcapfile import RunWriter
-from .robots import LoggedRobot
+from . import _records as records
+from . import _scene as scene
+from ._mcapfile import RunWriter
+from ._robots import LoggedRobot
 
 
 __all__ = ["MotionChannels"]

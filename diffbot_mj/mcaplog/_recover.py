@@ -38,8 +38,8 @@ from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Header, Me
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from ..errors import UsageError, regular_input
-from .mcapfile import MAGIC, RunWriter
-from .records import RUN_END, format_time_s
+from ._mcapfile import MAGIC, RunWriter
+from ._records import RUN_END, format_time_s
 
 
 __all__ = ["RecoveryReport", "recover"]

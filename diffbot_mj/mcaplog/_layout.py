@@ -15,8 +15,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from . import records
-from .scene import ROBOT_COLORS, robot_color
+from . import _records as records
+from ._scene import ROBOT_COLORS, robot_color
 
 
 def _hex(rgb, shade: float = 0.0) -> str:
@@ -185,7 +185,7 @@ def log_contents(path) -> dict:
     """
     from mcap.reader import make_reader
 
-    from .reader import FOXGLOVE_TOPICS
+    from ._reader import FOXGLOVE_TOPICS
 
     with open(path, "rb") as fh:
         reader = make_reader(fh)

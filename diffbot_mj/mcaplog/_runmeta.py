@@ -12,10 +12,10 @@ from typing import Any, Mapping
 
 from analytic.params import Params, describe
 
-from . import records
+from . import _records as records
 from ..provenance import collect as _collect_provenance
-from .mcapfile import RunWriter
-from .rates import Rates
+from ._mcapfile import RunWriter
+from ._rates import Rates
 
 
 __all__ = ["PROFILE", "FORMAT_VERSION", "collect_versions", "write_run_metadata", "robot_metadata"]
@@ -39,7 +39,7 @@ def write_run_metadata(f: RunWriter, *, params: Params, scenario: str | None, in
     Args:
         f: the run log's file, before its first message.
         params, scenario, integrator, dt, reference, rates, meta, versions, mjcf_xml: as for
-            :class:`diffbot_mj.mcaplog.runlogger.RunLogger` (``rates`` on the sample grid; ``dt`` [s]).
+            :class:`diffbot_mj.mcaplog._runlogger.RunLogger` (``rates`` on the sample grid; ``dt`` [s]).
     """
     run = {"scenario": scenario, "integrator": integrator, "dt_s": None if dt is None else repr(float(dt)),
            "reference": reference, "time": "log time = publish time = simulated time [ns] from t = 0",
@@ -61,7 +61,7 @@ def robot_metadata(*, solid: bool, drawn: bool, params: Params, own_params: bool
     """A robot's ``diffbot.robot.<name>`` record.
 
     Args:
-        solid, drawn, meta: as for :meth:`diffbot_mj.mcaplog.runlogger.RunLogger.add_robot`.
+        solid, drawn, meta: as for :meth:`diffbot_mj.mcaplog._runlogger.RunLogger.add_robot`.
         params: the robot's parameters.
         own_params: they are its own (recorded in full), not the run's.
     """

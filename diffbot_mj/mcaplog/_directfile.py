@@ -10,7 +10,7 @@ __all__ = ["DirectFile"]
 
 
 class DirectFile:
-    """A write-only file without a user-space buffer (what :class:`diffbot_mj.mcaplog.mcapfile.RunWriter` writes to).
+    """A write-only file without a user-space buffer (what :class:`diffbot_mj.mcaplog._mcapfile.RunWriter` writes to).
 
     Args:
         path: truncated or created.

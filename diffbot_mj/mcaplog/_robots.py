@@ -14,10 +14,10 @@ import numpy as np
 
 from analytic.params import Params
 
-from . import records
-from . import scene
-from .mcapfile import RunWriter
-from .rowpacker import RowPacker
+from . import _records as records
+from . import _scene as scene
+from ._mcapfile import RunWriter
+from ._rowpacker import RowPacker
 
 
 __all__ = ["LoggedRobot", "RobotChannels"]
@@ -25,7 +25,7 @@ __all__ = ["LoggedRobot", "RobotChannels"]
 
 @dataclass
 class LoggedRobot:
-    """One robot of a run log (:meth:`diffbot_mj.mcaplog.runlogger.RunLogger.add_robot`).
+    """One robot of a run log (:meth:`diffbot_mj.mcaplog._runlogger.RunLogger.add_robot`).
 
     Attributes:
         name, solid, drawn, params, columns, groups, meta: as declared.

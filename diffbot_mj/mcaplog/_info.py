@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import UsageError, regular_input
-from . import records
+from . import _records as records
 
 
 __all__ = ["LogInfo", "ChannelInfo", "log_info", "format_info"]

@@ -12,7 +12,7 @@ from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap_protobuf.decoder import DecoderFactory
 
-from . import records
+from . import _records as records
 
 
 __all__ = ["FOXGLOVE_TOPICS", "REQUIRED_METADATA", "RunData", "read_run", "CheckError", "check_file"]

@@ -18,7 +18,7 @@ File layout, in order: Header; Metadata (run, params, versions, one per robot) a
 MJCF attachment, all before the first message; Schemas and Channels (outside chunks);
 zstd chunks, each followed by its message indexes, each written to the file the moment it
 is closed (by size or every ``chunk_span_s`` of simulated time); DataEnd and the summary.
-A SIGKILL loses only the chunk being filled (:func:`diffbot_mj.mcaplog.recover` makes a
+A SIGKILL loses only the chunk being filled (:func:`diffbot_mj.mcaplog._recover` makes a
 valid file of the rest); SIGINT and SIGTERM finish the file, then raise KeyboardInterrupt
 or SystemExit(128 + signal) as the process would have died anyway.
 """
@@ -32,9 +32,9 @@ from typing import Any, Mapping
 from analytic.params import Params
 from analytic.trajectory import Trajectory
 
-from .rates import Rates, on_sample_grid
-from .runlogger import RunLogger
-from .runmeta import FORMAT_VERSION, PROFILE, collect_versions
+from ._rates import Rates, on_sample_grid
+from ._runlogger import RunLogger
+from ._runmeta import FORMAT_VERSION, PROFILE, collect_versions
 
 
 __all__ = ["PROFILE", "FORMAT_VERSION", "Rates", "on_sample_grid", "collect_versions", "RunLogger",

@@ -19,15 +19,15 @@ import numpy as np
 from analytic.params import Params
 from analytic.trajectory import UNITS, Trajectory
 
-from . import records
-from . import scene
+from . import _records as records
+from . import _scene as scene
 from ..errors import Interrupted
-from .mcapfile import RunWriter
-from .motion import MotionChannels
-from .rates import Rates, SampleClock, on_sample_grid
-from .robots import LoggedRobot, RobotChannels
-from .runmeta import FORMAT_VERSION, PROFILE, robot_metadata, write_run_metadata
-from .signals import SignalGuard
+from ._mcapfile import RunWriter
+from ._motion import MotionChannels
+from ._rates import Rates, SampleClock, on_sample_grid
+from ._robots import LoggedRobot, RobotChannels
+from ._runmeta import FORMAT_VERSION, PROFILE, robot_metadata, write_run_metadata
+from ._signals import SignalGuard
 
 
 __all__ = ["RunLogger"]
@@ -40,12 +40,12 @@ class RunLogger:
         path: the .mcap file to write (replaced).
         params: the physical parameters of the run (geometry of the drawn robots too).
         scenario, integrator, dt: recorded in the ``diffbot.run`` metadata.
-        versions: ``{name: version}``; default :func:`diffbot_mj.mcaplog.runmeta.collect_versions`.
+        versions: ``{name: version}``; default :func:`diffbot_mj.mcaplog._runmeta.collect_versions`.
         mjcf_xml: the compiled MJCF (str or bytes), attached as ``model.xml``.
         meta: more ``diffbot.run`` metadata (values made strings).
         reference: robot whose differences to every other robot are logged as errors
             (``/error/<reference>_minus_<robot>``, one message per sample); None or absent: no error channels.
-        rates: see :class:`diffbot_mj.mcaplog.rates.Rates`.
+        rates: see :class:`diffbot_mj.mcaplog._rates.Rates`.
         units: units of extra columns (default: analytic's UNITS); extras not in a group
             are logged in the group ``extra_<unit>`` of ``/<robot>/state``.
         handle_signals: finish the file on SIGINT / SIGTERM (main thread only).

@@ -33,7 +33,7 @@ from google.protobuf.timestamp_pb2 import Timestamp
 
 from analytic.params import Params
 
-from .records import WORLD, frame
+from ._records import WORLD, frame
 
 
 __all__ = ["ROBOT_COLORS", "GHOST_ALPHA", "TRACE_POINTS", "robot_color", "Geometry", "robot_entities", "scene_update",
