@@ -33,7 +33,7 @@ exact Gaussian least squares); per case the largest difference between a replica
 the linearisation's coverage over ``--linear`` fresh draws. They tell the draw from the method.
 
 ``--engines``: ``identify`` (the targets above) and ``sysid``: the same rigid-part replicates (the same
-noisy MuJoCo logs, seed for seed) through ``mujoco.sysid`` (:mod:`diffbot_mj.mjsysid`: the MuJoCo robot
+noisy MuJoCo logs, seed for seed) through ``mujoco.sysid`` (:mod:`diffbot_mj.identify._mjsysid`: the MuJoCo robot
 itself rolled out, its plugin's R, L, K, R_z, k_omega free, with sysid's ``apply_bias`` on every signal
 in ``offset+nuisance``), reported beside ours as ``sysid/<case>`` with the coverage of sysid's 95 %
 intervals over all its replicates (it has no status). Its model is the log's own, so ``model_error``
@@ -206,7 +206,7 @@ def replicate(part: str, case: str, seed: int, engine: str = "identify") -> dict
 
 
 def _replicate_sysid(log: I.LogData, case: str, seed: int, truth) -> dict:
-    from diffbot_mj import mjsysid
+    from diffbot_mj.identify import _mjsysid as mjsysid
 
     t0 = time.process_time()
     f = mjsysid.fit(log, SC, start_of("rigid", case), FREE, offsets=case == "offset+nuisance")
@@ -335,7 +335,7 @@ def main() -> int:
     if not engines or any(e not in ("identify", "sysid") for e in engines) or len(set(engines)) != len(engines):
         ap.error(f"--engines {args.engines!r}: a comma-separated subset of identify, sysid, each once")
     if "sysid" in engines:
-        from diffbot_mj import mjsysid
+        from diffbot_mj.identify import _mjsysid as mjsysid
 
         why = mjsysid.available()
         if why:

@@ -30,7 +30,7 @@ from .errors import CheckFailed, DiffbotError, Interrupted, interrupt_in
 from .outdir import signals_raise, command_line
 from .provenance import versions
 from . import closedloop_cli
-from .identify_cli import add_parser as add_identify_parser
+from .identify import add_parser as add_identify_parser
 
 # the commands and the shared names are re-exported: ``diffbot_mj.cli`` is where a script finds them
 __all__ = ["run_one", "DEFAULT_MAX_MEMORY_GB", "DEFAULT_MAX_STEPS", "STEPS_PER_S", "version_text", "cmd_params",

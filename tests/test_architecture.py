@@ -396,15 +396,19 @@ def test_the_deferred_import_check_fails_on_an_unlisted_one(tmp_path):
 # ---------------------------------------------------------------------------- a project import inside a function defers a cost
 
 
-def _lazy_exports(root: Path) -> dict[str, str]:
-    """``diffbot_mj``'s lazily resolved names -> the module that owns them (its ``_EXPORTS``)."""
-    for node in ast.parse((root / "diffbot_mj" / "__init__.py").read_text()).body:
-        if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "_EXPORTS" for t in node.targets):
-            return {k: f"diffbot_mj.{v}" for k, v in ast.literal_eval(node.value).items()}
-    return {}
+def _lazy_exports(root: Path) -> dict[str, dict[str, str]]:
+    """Each lazy front door (``diffbot_mj`` and the packages whose ``__init__`` has an ``_EXPORTS``) -> its
+    names -> the module that owns them."""
+    out = {}
+    for init in [root / "diffbot_mj" / "__init__.py", *sorted((root / "diffbot_mj").glob("*/__init__.py"))]:
+        pkg = ".".join(init.parent.relative_to(root).parts)
+        for node in ast.parse(init.read_text()).body:
+            if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "_EXPORTS" for t in node.targets):
+                out[pkg] = {k: f"{pkg}.{v.lstrip('.')}" for k, v in ast.literal_eval(node.value).items()}
+    return out
 
 
-def _targets(node, me: str, is_pkg: bool, mods: set[str], lazy: dict[str, str]) -> list[str]:
+def _targets(node, me: str, is_pkg: bool, mods: set[str], lazy: dict[str, dict[str, str]]) -> list[str]:
     """The dotted names an import statement loads: project modules by name, third-party names as written."""
     if isinstance(node, ast.Import):
         return [a.name for a in node.names]
@@ -412,7 +416,7 @@ def _targets(node, me: str, is_pkg: bool, mods: set[str], lazy: dict[str, str]) 
     out = []
     for a in node.names:
         sub = f"{base}.{a.name}"
-        out.append(sub if sub in mods else lazy.get(a.name, base) if base == "diffbot_mj" else base)
+        out.append(sub if sub in mods else lazy.get(base, {}).get(a.name, base))
     return out
 
 
@@ -505,11 +509,16 @@ def _packages(root: Path = ROOT) -> dict[str, list[str]]:
         init = d / "__init__.py"
         if not init.is_file():
             continue
-        names = []
+        names, lazy = None, []
         for node in ast.parse(init.read_text()).body:
             if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "__all__" for t in node.targets):
-                names = list(ast.literal_eval(node.value))
-        out[d.name] = names
+                try:
+                    names = list(ast.literal_eval(node.value))
+                except ValueError:          # a lazy door: __all__ = [*_EXPORTS]
+                    pass
+            if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "_EXPORTS" for t in node.targets):
+                lazy = list(ast.literal_eval(node.value))
+        out[d.name] = names if names is not None else lazy
     return out
 
 

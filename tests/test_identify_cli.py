@@ -164,7 +164,7 @@ def test_console_script_exit_code_and_no_traceback(tmp_path):
 def test_an_input_edge_between_samples_is_refused(tmp_path):
     """fig10 switches u_L at t = 10 s; at a 3 ms step that edge falls between two samples."""
     from diffbot_mj.errors import UsageError
-    from diffbot_mj.identify_logs import check_scenario_edges
+    from diffbot_mj.identify._logs import check_scenario_edges
     from analytic.identify import LogData
 
     n = 4001

@@ -15,7 +15,7 @@ import pytest
 import analytic
 from analytic import identify as I
 from analytic import residuals
-from diffbot_mj import identify_report as IR
+from diffbot_mj.identify import _report as IR
 from diffbot_mj.cli import main
 
 SC = analytic.get_scenario("fig9")

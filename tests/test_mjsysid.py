@@ -1,4 +1,4 @@
-"""mujoco.sysid on the MuJoCo robot (diffbot_mj.mjsysid): it reaches the plugin's parameters and recovers them.
+"""mujoco.sysid on the MuJoCo robot (diffbot_mj.identify._mjsysid): it reaches the plugin's parameters and recovers them.
 
 The coverage over replicates is benchmarks/bench_identify_coverage.py --engines sysid; here a
 1.5 s fig9 log (100 Hz) so the fits cost a few seconds.
@@ -12,7 +12,7 @@ import pytest
 import analytic
 import diffbot_mj
 from analytic import identify as I
-from diffbot_mj import mjsysid
+from diffbot_mj.identify import _mjsysid as mjsysid
 
 SC = analytic.get_scenario("fig9")
 TRUTH = SC.params().replace(R=2.4, K=0.11, R_z=0.35)

@@ -224,7 +224,7 @@ def test_an_overflowing_layout_names_the_parameter_that_causes_it(name, value):
 def test_identify_counts_a_logs_samples_without_loading_it(tmp_path):
     from mcap.writer import Writer
 
-    from diffbot_mj.identify_logs import log_samples
+    from diffbot_mj.identify._logs import log_samples
 
     (tmp_path / "a.csv").write_text("t,i_L\n" + "".join(f"{i},0\n" for i in range(7)))
     assert log_samples(tmp_path / "a.csv") == (8, "lines of the CSV")

@@ -14,8 +14,8 @@ import analytic
 from analytic import identify as ident
 from analytic.params import ParameterError, Params, names
 
-from . import budget
-from .errors import UsageError, regular_input
+from .. import budget
+from ..errors import UsageError, regular_input
 
 __all__ = ["REQUIRED_COLUMNS", "KNOWN_COLUMNS", "MAX_ABS", "read_log", "log_samples", "check_log_memory",
            "check_values", "default_model", "check_scenario_edges"]
@@ -193,7 +193,7 @@ def check_values(a: np.ndarray, columns, source: str) -> None:
 
 
 def _read_mcap(path: Path, robot: str | None) -> tuple[ident.LogData, Params | None, dict]:
-    from . import mcaplog
+    from .. import mcaplog
 
     try:
         run = mcaplog.read_run(path)

@@ -30,8 +30,8 @@ from analytic.params import names
 from analytic.residuals import FAMILY_ALPHA, LB_LAGS, whiten
 from analytic.design import CANDIDATES
 
-from . import __version__
-from .outdir import json_safe, write_atomic
+from .. import __version__
+from ..outdir import json_safe, write_atomic
 
 __all__ = ["CHECK_ALPHA", "acf", "ljung_box_level", "innovations", "plot_fit", "plot_acf", "plot_intervals", "figures_markdown",
            "html_page", "result_dict", "toml_text", "markdown", "plot_residuals", "plot_uncertainty", "write_outputs",
@@ -207,7 +207,7 @@ def figures_markdown(acf_drawn: dict[str, dict], with_uncertainty: bool) -> list
 
 def html_page(md: str, title: str) -> str:
     """identify.html: identify.md through the report's Markdown renderer (figures with captions, scrolling tables)."""
-    from .report import markdown_to_html
+    from ..report import markdown_to_html
 
     return markdown_to_html(md, title=title)
 

@@ -12,7 +12,7 @@ signals at least), fits with :func:`analytic.identify.fit` and writes into DIR:
 * ``residuals.png``: model - log for each fitted signal, with the noise band;
 * ``fit.png``, ``acf.png`` (and with ``--bootstrap`` ``intervals.png``): the fit over the log, the
   residuals' autocorrelation with the check's levels, the three intervals side by side
-  (:mod:`diffbot_mj.identify_report`);
+  (:mod:`diffbot_mj.identify._report`);
 * ``identify.html``: identify.md with every figure, for a browser.
 
 ``--fisher`` fits nothing: it writes the Fisher information (relative
@@ -36,11 +36,11 @@ from analytic.fitmodels import signals as _signals
 from analytic.params import ParameterError, Params, resolve
 from analytic.design import CANDIDATES, rank_inputs
 
-from .errors import CheckFailed, DiffbotError, UsageError
-from .identify_cli import DEFAULT_FISHER_NOISE
-from .identify_logs import check_log_memory, default_model, read_log
-from .identify_report import inputs_markdown, write_outputs
-from .outdir import write_atomic, write_json, OutputDir
+from ..errors import CheckFailed, DiffbotError, UsageError
+from ._options import DEFAULT_FISHER_NOISE
+from ._logs import check_log_memory, default_model, read_log
+from ._report import inputs_markdown, write_outputs
+from ..outdir import write_atomic, write_json, OutputDir
 
 
 __all__ = ["DEFAULT_FISHER_NOISE", "run", "fisher_report", "cmd_identify"]

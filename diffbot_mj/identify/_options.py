@@ -11,7 +11,7 @@ import argparse
 
 from analytic.fitmodels import FIT_MODELS
 
-from . import budget
+from .. import budget
 
 __all__ = ["DEFAULT_FISHER_NOISE", "add_parser"]
 

@@ -1,0 +1,42 @@
+"""``diffbot identify``: the physical parameters fitted to a run log (MCAP or CSV), with honest intervals.
+
+The front door, lazy: importing it loads nothing, so the command line can add the command's options
+(:func:`add_parser`, light) without the fit's scipy.stats and scipy.signal, which would cost every command
+0.5 s of CPU at start; a name is imported from its module when first used. Behind it:
+
+* ``_options``: the command's options (:func:`add_parser`, :data:`DEFAULT_FISHER_NOISE`).
+* ``_logs``: the logs it reads (:func:`read_log`: MCAP or CSV, their values and size checked before the fit;
+  :func:`default_model`, the model a log's metadata implies).
+* ``_command``: :func:`cmd_identify`, the fit or the Fisher report (:func:`fisher_report`) of one log and its
+  exit code.
+* ``_report``: the fit's files (:func:`write_outputs`: identified.toml, identify.json, identify.md, the figures,
+  the HTML page).
+* ``_mjsysid``: the same fit through MuJoCo's own ``mujoco.sysid``, the coverage benchmark's anchor.
+"""
+
+from __future__ import annotations
+
+import importlib as _importlib
+
+#: public name -> the private module that owns it
+_EXPORTS = {
+    "cmd_identify": "_command", "fisher_report": "_command",
+    "add_parser": "_options", "DEFAULT_FISHER_NOISE": "_options",
+    "read_log": "_logs", "default_model": "_logs",
+    "write_outputs": "_report",
+}
+
+__all__ = [*_EXPORTS]
+
+
+def __getattr__(name: str):
+    mod = _EXPORTS.get(name)
+    if mod is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(_importlib.import_module(f".{mod}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
