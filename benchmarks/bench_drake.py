@@ -49,14 +49,14 @@ POINTS = ("x_L", "y_L", "x_P", "y_P", "x_K", "y_K")
 
 
 def _drake():
-    from diffbot_mj.drake_sim import DrakeMissing, require_drake
+    from diffbot_mj.drake import DrakeMissing, require_drake
 
     try:
         require_drake()
     except DrakeMissing as e:
         print(f"bench_drake: {e}", file=sys.stderr)
         sys.exit(2)
-    from diffbot_mj import drake_sim
+    from diffbot_mj import drake as drake_sim
 
     return drake_sim
 

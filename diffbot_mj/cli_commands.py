@@ -153,7 +153,7 @@ def cmd_sweep(args) -> int:
                             integrator=args.integrator, physics=physics_of(args), converge=args.converge,
                             simulators=simulators_of(args.simulators))
         if "drake" in spec.simulators:
-            from diffbot_mj.drake_sim import DrakeMissing, require_drake
+            from diffbot_mj.drake import DrakeMissing, require_drake
 
             try:
                 require_drake()

@@ -175,7 +175,7 @@ def drake_options(args) -> None:
         raise UsageError(f"{' and '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to --model mujoco only; "
                          "--model drake runs the paper's motors as its own Drake system and steps with SAP "
                          "(drop the option)")
-    from diffbot_mj.drake_sim import DrakeMissing, require_drake
+    from diffbot_mj.drake import DrakeMissing, require_drake
 
     try:
         require_drake()

@@ -88,7 +88,7 @@ def cmd_simulate(args) -> int:
             if slog is not None:
                 slog.outcome(entries, failed=bool(failures), status_reason=failures[0][1] if failures else None)
         elif args.model == "drake":
-            from diffbot_mj.drake_sim import simulate_drake
+            from diffbot_mj.drake import simulate_drake
             from diffbot_mj.comparison import judge_run
 
             tr = simulate_drake(sc, params, dt=args.dt, physics=physics)
@@ -175,7 +175,7 @@ def cmd_compare(args) -> int:
     physics = physics_of(args)
     sims = simulators_of(args.simulators)
     if "drake" in sims:
-        from diffbot_mj.drake_sim import DrakeMissing, require_drake
+        from diffbot_mj.drake import DrakeMissing, require_drake
 
         try:
             require_drake()

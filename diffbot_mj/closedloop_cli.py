@@ -25,7 +25,7 @@ from .computable import probe_analytic
 from .errors import CheckFailed, UsageError
 from .resources import closed_loop_layout_path
 from .outdir import OutputDir, write_json
-from .closedloop_drake import simulate_closed_loop_drake
+from .drake import simulate_closed_loop_drake
 from .checks import failures_of, findings_of
 from .outputs import csv_rows
 from .closedloop_section import write_controller_csv
@@ -233,7 +233,7 @@ def cmd_compare(args) -> int:
     integrator = args.integrator or "rk4"
     sims = cli_common.simulators_of(args.simulators)
     if "drake" in sims:
-        from .drake_sim import DrakeMissing, require_drake
+        from .drake import DrakeMissing, require_drake
 
         try:
             require_drake()

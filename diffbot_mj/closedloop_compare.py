@@ -18,7 +18,7 @@ from .closedloop import STEP_SIGNAL, scores, simulate_closed_loop
 from .checks import Check, failures_of, findings_of, status_of
 from .comparison import CompareResult, judge_run, signal_errors
 from .events import emergent
-from .closedloop_drake import simulate_closed_loop_drake
+from .drake import simulate_closed_loop_drake
 
 
 __all__ = ["TARGETS", "compare_closed_loop", "format_table"]
@@ -52,7 +52,7 @@ def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: floa
     ``metrics``-free form on the result's ``logs`` attribute). ``prediction``: the design's
     :meth:`~analytic.control.Design.predictions` if the caller has them (the same parameters).
     ``simulators``: with ``drake`` also the same controller on the Drake robot
-    (:mod:`diffbot_mj.closedloop_drake`), scored (``models["drake"]``) and against both analytic closed
+    (:mod:`diffbot_mj.drake._closedloop`), scored (``models["drake"]``) and against both analytic closed
     loops (``drake_vs``); its trajectory on the result's ``drake`` attribute. Drake's step is first order
     in dt, so its raw error at the run's dt is reported, not judged by MuJoCo's targets (docs/control.md).
     """

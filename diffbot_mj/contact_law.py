@@ -11,7 +11,7 @@ Each contact kind has F_n = k delta + c d(delta)/dt (``Params.k_wheel``, ``c_whe
   wheels' tangential grip. Its heave mode is the generalised eigenvector of (N^T K N, N^T M N), N
   the null space of the constraints, with the largest vertical share.
 
-:func:`measure_mujoco` times both in MuJoCo; ``diffbot_mj.drake_sim.measure_drake`` in Drake.
+:func:`measure_mujoco` times both in MuJoCo; ``diffbot_mj.drake.measure_drake`` in Drake.
 """
 
 from __future__ import annotations

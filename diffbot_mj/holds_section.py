@@ -28,7 +28,7 @@ from analytic.limits import REAL_DEFAULTS
 from .checks import timed
 from .comparison import judge_run, case_scenario
 from .physics_verdict import LABELS, event_verdict, label_rows
-from . import drake_sim, events as ev, sweep as sw
+from . import drake, events as ev, sweep as sw
 from .runner import simulate_scenario
 from .events import first_event_status
 
@@ -142,12 +142,12 @@ def drake_track(name: str, params: Params, dt: float, t_end: float):
     from . import render
 
     try:
-        drake_sim.require_drake()
-    except drake_sim.DrakeMissing as e:
+        drake.require_drake()
+    except drake.DrakeMissing as e:
         return None, [f"the second simulator is missing from the video: {e}"]
     sc = _scenario(name, params)
     try:
-        tr = drake_sim.simulate_drake(sc, params, dt=dt, t_end=t_end, physics="real", contact="law")
+        tr = drake.simulate_drake(sc, params, dt=dt, t_end=t_end, physics="real", contact="law")
     except (RuntimeError, ValueError) as e:
         # Drake's own failure (its solver, a model it refuses) is not the render worker's: the video is made
         # without it and says why, instead of the run-all error that blames a missing OSMesa

@@ -13,7 +13,7 @@ The paper's m, l_T and J_T are the WHOLE robot's, so the wheel and caster bodies
 
 The support polygon is the convex hull of the wheels' and casters' floor points L-P-K (and the outrigger
 K' where the paper's world adds one); its signed margin about T decides whether it does. Both simulators
-(:mod:`diffbot_mj.robot`, :mod:`diffbot_mj.drake_robot`) build their robot from this one layout. numpy only:
+(:mod:`diffbot_mj.robot`, :mod:`diffbot_mj.drake._robot`) build their robot from this one layout. numpy only:
 no simulator is imported here.
 """
 

@@ -70,7 +70,7 @@ def test_the_law_is_the_default_contact_of_the_real_world_in_both_simulators():
     np.testing.assert_array_equal(a.pair_solref, b.pair_solref)
     np.testing.assert_array_equal(a.pair_solimp, b.pair_solimp)
     pytest.importorskip("pydrake")
-    from diffbot_mj.drake_sim import build
+    from diffbot_mj.drake import build
 
     assert build(FIG9_REAL, physics="real").contact == "law"
     assert build(FIG9_REAL).contact == "solver"
@@ -102,7 +102,7 @@ def test_drake_meets_the_contact_law():
     """Drake (SAP, point contact, tau = c/k): sag within 1.1e-3 (the same statics residual as MuJoCo's),
     heave -0.14 % at dt = 5e-5 s (SAP's dt^2 error: -0.56 % at 1e-4 s, -0.035 % at 2.5e-5 s). ~3 s."""
     pytest.importorskip("pydrake")
-    from diffbot_mj.drake_sim import measure_drake
+    from diffbot_mj.drake import measure_drake
 
     r = measure_drake(FIG9_REAL)
     for key, err in r.sag_errors().items():

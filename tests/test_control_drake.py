@@ -1,4 +1,4 @@
-"""The designed controller in the loop with the Drake robot (diffbot_mj.closedloop_drake).
+"""The designed controller in the loop with the Drake robot (diffbot_mj.drake._closedloop).
 
 Measured (Drake 1.51.1, SAP, paper world, step_v, first 2 s; ``convergence(STEP_V, dt=1e-3, t_end=2)``,
 the reference the rigid model's closed loop at dt): every signal's error halves with dt (observed
@@ -29,7 +29,7 @@ T_END = 2.0
 @pytest.fixture(scope="module")
 def conv():
     pytest.importorskip("pydrake")
-    from diffbot_mj.closedloop_drake import convergence
+    from diffbot_mj.drake._closedloop import convergence
 
     return convergence(STEP_V, PAPER, dt=1e-3, t_end=T_END)
 

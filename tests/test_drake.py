@@ -1,4 +1,4 @@
-"""The robot in Drake (diffbot_mj.drake_sim) against the rigid model, and through the CLI.
+"""The robot in Drake (diffbot_mj.drake) against the rigid model, and through the CLI.
 
 Measured (Drake 1.51.1, SAP, fig9 on the paper world, 5 s; benchmarks/bench_drake.py runs 20 s and
 the other scenarios): every signal's error against the rigid model halves with dt (first order:
@@ -29,7 +29,7 @@ FIG9 = get_scenario("fig9")
 @pytest.fixture(scope="module")
 def drake_sim():
     pytest.importorskip("pydrake")
-    from diffbot_mj import drake_sim
+    from diffbot_mj import drake as drake_sim
 
     return drake_sim
 
@@ -105,7 +105,7 @@ def test_sweep_refuses_bad_simulators(tmp_path, capsys):
 def test_a_sap_stall_is_detected():
     """SAP stops a slowly accelerating state when the per-step change falls under its stopping tolerance
     (measured: fig8, dt = 0.25 ms, from t = 16.75 s): bit-identical speeds while a current changes."""
-    from diffbot_mj.drake_sim import STALL_STEPS, sap_stall
+    from diffbot_mj.drake._sim import STALL_STEPS, sap_stall
 
     col = {c: k for k, c in enumerate(ALL_COLUMNS)}
     data = np.zeros((400, len(ALL_COLUMNS)))

@@ -299,7 +299,7 @@ def test_with_drake_the_floor_is_the_sum_of_its_simulators_floors():
 def test_drakes_floor_steps_the_drake_columns_own_run():
     """The floor advances exactly the run the sweep's Drake column simulates (the same robot, settling and duty): its
     state after k steps is bit for bit that run's row k."""
-    from diffbot_mj.drake_sim import simulate_drake
+    from diffbot_mj.drake import simulate_drake
 
     spec = sw.make_spec("fig9", {"mu": [5.0]}, t_end=0.05, physics="real", simulators=("mujoco", "drake"))
     fr = sweep_cost.DrakeFloorRun(spec, threads=2, settle_time=sweep_point.SETTLE_S)

@@ -226,7 +226,7 @@ class FloorRun:
 
 class DrakeFloorRun:
     """Drake's floor: point ``index``'s Drake run as the sweep's Drake column makes it
-    (:func:`diffbot_mj.drake_sim.run_start`: the same robot, contact and ``settle_time`` [s], the sweep's
+    (:func:`diffbot_mj.drake.run_start`: the same robot, contact and ``settle_time`` [s], the sweep's
     ``SETTLE_S``) on ``threads`` copies, each its
     own ``Simulator`` stepped by a thread of its own; :meth:`measure` advances the next part of that run (from where
     the previous part stopped) on every copy at once, at most ``min(n_steps + 1, DRAKE_FLOOR_STEPS)`` steps in all
@@ -239,11 +239,11 @@ class DrakeFloorRun:
 
     Raises:
         ValueError, RuntimeError: point ``index``'s Drake robot cannot be built or settled.
-        diffbot_mj.drake_sim.DrakeMissing: pydrake is not installed.
+        diffbot_mj.drake.DrakeMissing: pydrake is not installed.
     """
 
     def __init__(self, spec, index: int = 0, threads: int = 1, settle_time: float = 0.5):
-        from ..drake_sim import run_start
+        from ..drake import run_start
 
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"DrakeFloorRun threads = {threads!r}: a whole number >= 1 expected")

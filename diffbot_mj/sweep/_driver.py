@@ -323,7 +323,7 @@ def _drake_floor_before(spec: SweepSpec, workers: int):
     point 0's Drake robot cannot be built (the map then records no throughput: its floor is not known)."""
     if "drake" not in spec.simulators:
         return None, None
-    from ..drake_sim import DrakeMissing
+    from ..drake import DrakeMissing
 
     try:
         with one_blas_thread(), stage("floor"):

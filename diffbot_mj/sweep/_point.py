@@ -182,7 +182,7 @@ def drake_columns(spec: SweepSpec, sc, p: Params, pr, t_first: float | None = No
     verdict or None).
     """
     from .. import events as ev
-    from ..drake_sim import simulate_drake
+    from ..drake import simulate_drake
     from ..physics_verdict import event_verdict
 
     notes = []

@@ -1,11 +1,11 @@
 """The designed controller in the loop with the Drake robot (optional extra ``diffbot-mj[drake]``).
 
 :class:`DrakePlant` implements :class:`analytic.closedloop.Plant` on the robot of
-:mod:`diffbot_mj.drake_sim`: the same :class:`~analytic.closedloop.Controller` object runs at
+:mod:`diffbot_mj.drake`: the same :class:`~analytic.closedloop.Controller` object runs at
 every sample t_k = k T_s, and the duty it returns is written into the diagram's ``duty`` input
 (the motors (11a,b) with the shared R_z, as :class:`drake_sim` models them) and held for the
 next T_s / dt discrete steps of Drake (SAP). Every step is recorded exactly as
-:func:`diffbot_mj.drake_sim.simulate_drake` records an open-loop run (MuJoCo's columns; the
+:func:`diffbot_mj.drake.simulate_drake` records an open-loop run (MuJoCo's columns; the
 contact loads of row k are those of Drake's step from t_k). The controller reads what a real
 robot measures: both motor currents (the drive's discrete state), the motor speeds and motor
 angles (the wheel joints times p_G).
@@ -48,8 +48,8 @@ class DrakePlant:
 
     def __init__(self, sc: ClosedLoopScenario, p: Params, dt: float, n_steps: int, physics: str = "paper",
                  contact: str | None = None, settle_time: float = 0.5):
-        from . import drake_sim
-        from .runner import ALL_COLUMNS
+        from . import _sim as drake_sim
+        from ..runner import ALL_COLUMNS
 
         self.t_wall = time.perf_counter()
         self._ds = drake_sim
@@ -151,7 +151,7 @@ def convergence(sc: ClosedLoopScenario, params: Params = PAPER, dt: float = DEFA
     observed ``order`` log2(coarse / fine) (1 for a first-order step); and ``path`` the same for B's
     position [m]. T_s must be a whole multiple of dt / 2.
     """
-    from .events import richardson
+    from ..events import richardson
 
     coarse = simulate_closed_loop_drake(sc, params, dt=dt, t_end=t_end, **controller_options).trajectory
     fine = simulate_closed_loop_drake(sc, params, dt=0.5 * dt, t_end=t_end, **controller_options).trajectory

@@ -12,10 +12,10 @@ import numpy as np
 
 from analytic import Params
 
-from .drake_robot import build
-from .drake_session import Session, bleed, settle
-from .robot import contact_law_of
-from .contact_law import heave_of, LawMeasurement, modal_frequency, predicted_sag
+from ._robot import build
+from ._session import Session, bleed, settle
+from ..robot import contact_law_of
+from ..contact_law import heave_of, LawMeasurement, modal_frequency, predicted_sag
 
 
 __all__ = ["measure_drake"]

@@ -5,9 +5,9 @@ pydrake is imported only inside the functions of the modules that build and step
 importing this works and :func:`require_drake` raises :class:`DrakeMissing`, which the CLI turns into exit 2
 with the install command. This module owns a scenario's run on the Drake robot (:func:`simulate_drake`,
 :func:`run_start`) and the check that SAP stalled in it (:func:`sap_stall`); it re-exports what its callers
-import from it: the robot built in Drake (:mod:`diffbot_mj.drake_robot`: plant, contact, motors, drag), its
-stepping and recording (:mod:`diffbot_mj.drake_session`), the contact law measured on it
-(:mod:`diffbot_mj.drake_law`).
+import from it: the robot built in Drake (:mod:`diffbot_mj.drake._robot`: plant, contact, motors, drag), its
+stepping and recording (:mod:`diffbot_mj.drake._session`), the contact law measured on it
+(:mod:`diffbot_mj.drake._law`).
 """
 
 from __future__ import annotations
@@ -20,12 +20,12 @@ import numpy as np
 from analytic import PAPER, Params, Trajectory, get_scenario
 from analytic.conventions import DEFAULT_DT, DEFAULT_PHYSICS
 
-from .stageclock import add as add_stage
-from .drake_law import measure_drake
-from .drake_robot import (DRAKE_VERSION, FLOOR_STIFFNESS, INSTALL_HINT, PAPER_STIFFNESS, SOLVERS, TAMSI_STICTION,
-                          DrakeMissing, DrakeRobot, build, geometry_law, require_drake)
-from .drake_session import Session, record_contacts, record_state, rotation, settle
-from .runner import ALL_COLUMNS, scenario_controls
+from ..stageclock import add as add_stage
+from ._law import measure_drake
+from ._robot import (DRAKE_VERSION, FLOOR_STIFFNESS, INSTALL_HINT, PAPER_STIFFNESS, SOLVERS, TAMSI_STICTION,
+                     DrakeMissing, DrakeRobot, build, geometry_law, require_drake)
+from ._session import Session, record_contacts, record_state, rotation, settle
+from ..runner import ALL_COLUMNS, scenario_controls
 
 
 __all__ = ["DRAKE_VERSION", "INSTALL_HINT", "DrakeMissing", "require_drake", "FLOOR_STIFFNESS", "PAPER_STIFFNESS",

@@ -2,8 +2,8 @@
 
 pydrake is imported only inside this module's functions: without the extra, importing it works and
 :func:`require_drake` raises :class:`DrakeMissing`, which the CLI turns into exit 2 with the
-install command. Stepping and recording the built robot is :mod:`diffbot_mj.drake_session`'s, a run
-:mod:`diffbot_mj.drake_sim`'s.
+install command. Stepping and recording the built robot is :mod:`diffbot_mj.drake._session`'s, a run
+:mod:`diffbot_mj.drake`'s.
 
 The robot is built from the same :class:`analytic.Params` and the same mass layout
 (:func:`diffbot_mj.robot.mass_layout`): chassis (floating), two wheels on revolute joints at B +/- l,
@@ -47,8 +47,8 @@ import scipy.linalg as sla
 from analytic import PAPER, Params
 from analytic.conventions import DEFAULT_DT, DEFAULT_PHYSICS, PHYSICS
 
-from .robot import (CASTER_MASS, CASTER_RADIUS, CONTACTS, WHEEL_HALF_WIDTH, WHEEL_MASS, cog_inside_support,
-                    contact_law_of, default_contact, mass_layout, outrigger_position, MIN_SUPPORT_MARGIN)
+from ..robot import (CASTER_MASS, CASTER_RADIUS, CONTACTS, WHEEL_HALF_WIDTH, WHEEL_MASS, cog_inside_support,
+                     contact_law_of, default_contact, mass_layout, outrigger_position, MIN_SUPPORT_MARGIN)
 
 
 __all__ = ["DRAKE_VERSION", "INSTALL_HINT", "DrakeMissing", "require_drake", "FLOOR_STIFFNESS", "PAPER_STIFFNESS",

@@ -1,11 +1,11 @@
 """Stepping the Drake robot and recording it: the session, the settle before t = 0, the per-step record.
 
-:class:`Session` is a Simulator over a built :class:`diffbot_mj.drake_robot.DrakeRobot` with the state
+:class:`Session` is a Simulator over a built :class:`diffbot_mj.drake._robot.DrakeRobot` with the state
 accessors the recording needs (pydrake only inside its constructor); :func:`settle` drops the robot onto the
 floor and zeroes the clock as MuJoCo's settle does, bleeding its velocities under the contact law
 (:func:`bleed`); :func:`record_state` and :func:`record_contacts` fill one row of MuJoCo's columns
-(``runner.ALL_COLUMNS``) from the session, for :func:`diffbot_mj.drake_sim.simulate_drake` and the
-closed-loop plant (:mod:`diffbot_mj.closedloop_drake`).
+(``runner.ALL_COLUMNS``) from the session, for :func:`diffbot_mj.drake.simulate_drake` and the
+closed-loop plant (:mod:`diffbot_mj.drake._closedloop`).
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
-from .drake_robot import DrakeRobot
-from .robot import LAW_SETTLE_RATE
+from ._robot import DrakeRobot
+from ..robot import LAW_SETTLE_RATE
 
 
 __all__ = ["Session", "settle", "bleed", "record_state", "record_contacts", "rotation"]
@@ -202,8 +202,8 @@ def bleed(s: _Session, seconds: float, rate: float, chunk: int = 10) -> None:
     s.advance(t0 + seconds)
 
 
-# The session and the per-step recording, public for the run (diffbot_mj.drake_sim) and the closed-loop plant
-# (diffbot_mj.closedloop_drake), which steps the same robot between the controller's samples and records as
+# The session and the per-step recording, public for the run (diffbot_mj.drake) and the closed-loop plant
+# (diffbot_mj.drake._closedloop), which steps the same robot between the controller's samples and records as
 # simulate_drake does.
 Session = _Session
 record_state = _record
