@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 
 from diffbot_mj import errors, outdir
+from diffbot_mj.outdir import _transaction as outdir_transaction
 from diffbot_mj.cli import main
 
 QUICK = ["simulate", "--scenario", "fig9", "--dt", "0.01"]
@@ -157,7 +158,8 @@ def test_a_signal_while_committing_is_held_until_the_result_is_in_place(tmp_path
         real(path, data, mode)
         if Path(path).name == "manifest.json":
             errors.deliver_signal(signal.SIGTERM)      # between the manifest and the rename
-    monkeypatch.setattr(outdir, "write_atomic", manifest_then_signal)
+    # the transaction writes its manifest through its own module's name
+    monkeypatch.setattr(outdir_transaction, "write_atomic", manifest_then_signal)
     with pytest.raises(errors.Interrupted):
         with outdir.OutputDir(tmp_path / "R") as od:
             (od.path / "x.txt").write_text("done")
@@ -169,7 +171,7 @@ def test_a_signal_while_committing_is_held_until_the_result_is_in_place(tmp_path
 def test_a_manifest_that_cannot_be_written_does_not_orphan_the_result(tmp_path, monkeypatch):
     def full(path, data, mode=None):
         raise OSError(errno.ENOSPC, "No space left on device", str(path))
-    monkeypatch.setattr(outdir, "write_atomic", full)
+    monkeypatch.setattr(outdir_transaction, "write_atomic", full)
     with pytest.raises(errors.UsageError, match="No space left on device"):
         with outdir.OutputDir(tmp_path / "R") as od:
             (od.path / "x.txt").write_text("done")

@@ -18,7 +18,8 @@ from pathlib import Path
 from ..errors import UsageError
 from ._grid import SweepSpec
 from ._point import RESULT_COLUMNS, columns
-from ..outdir import git_commit, versions, json_safe, write_atomic, sibling_names
+from ..outdir import json_safe, write_atomic, sibling_names
+from ..provenance import git_commit, versions
 
 __all__ = ["CSV_NAME", "MANIFEST_NAME", "csv_text", "iter_rows", "manifest", "write_manifest", "differences",
            "load_manifest", "hash_file", "verify_rows", "clean_killed_sweeps"]

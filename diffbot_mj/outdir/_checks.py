@@ -20,7 +20,7 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
-from .errors import UsageError
+from ..errors import UsageError
 
 
 __all__ = ["validate_out", "check_not_nested", "check_inputs_outside", "sibling_names", "command_line",

@@ -24,10 +24,8 @@ Beside ``OUT`` only the temporary directory, ``OUT.lock`` (while running) and
 project's version and git commit, seeds, start and end times, and the status.
 
 This module owns the transaction (:class:`OutputDir`, :func:`exchange_into`), the manifest and
-signals raising :class:`~diffbot_mj.errors.Interrupted`; the lock is :mod:`diffbot_mj.outdir_lock`'s,
-the checks of the path and the command line :mod:`diffbot_mj.outdir_checks`', the atomic writer and
-strict JSON :mod:`diffbot_mj.atomic_files`'. It re-exports their names, the front door of an output
-directory.
+signals raising :class:`~diffbot_mj.errors.Interrupted`; the lock is ``_lock``'s, the checks of the path and
+the command line ``_checks``', the atomic writer and strict JSON ``_atomic``'.
 """
 
 from __future__ import annotations
@@ -43,13 +41,13 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from . import provenance
-from .atomic_files import json_safe, write_atomic, write_json
-from .errors import (CheckFailed, Interrupted, UsageError, critical_enter, critical_leave, deliver_signal,
-                     hold_swallowed, interrupt_in, raise_pending)
-from .outdir_checks import (check_inputs_outside, check_not_nested, command_inputs, command_line, current_command,
-                            sibling_names, validate_out)
-from .outdir_lock import OutputLock, process_alive
+from .. import provenance
+from ._atomic import json_safe, write_atomic, write_json
+from ..errors import (CheckFailed, Interrupted, UsageError, critical_enter, critical_leave, deliver_signal,
+                      hold_swallowed, interrupt_in, raise_pending)
+from ._checks import (check_inputs_outside, check_not_nested, command_inputs, command_line, current_command,
+                      sibling_names, validate_out)
+from ._lock import OutputLock, process_alive
 
 
 __all__ = ["OutputDir", "OutputLock", "write_atomic", "write_json", "versions", "git_commit", "signals_raise",
