@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from diffbot_mj import cli
+from diffbot_mj.cli import _main as cli_main
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -126,7 +127,7 @@ def test_diagnostics_on_stderr_at_the_chosen_level(monkeypatch, capsys, flags, s
         return 0
 
     ap = cli.build_parser()
-    monkeypatch.setattr(cli, "build_parser", lambda: ap)
+    monkeypatch.setattr(cli_main, "build_parser", lambda: ap)      # main looks it up in its own module
     sub = next(a for a in ap._actions if isinstance(a, argparse._SubParsersAction))
     sub.choices["params"].set_defaults(fn=fake)
     assert cli.main(flags + ["params"]) == 0

@@ -19,7 +19,7 @@ LAYOUT = Path(__file__).resolve().parents[1] / "foxglove" / "diffbot-closed-loop
 def run(tmp_path_factory):
     from diffbot_mj import mcaplog
     from diffbot_mj.closedloop import simulate_closed_loop as simulate_mujoco
-    from diffbot_mj.closedloop_cli import CONTROLLER_GROUPS, CONTROLLER_UNITS, log_trajectories
+    from diffbot_mj.cli._closedloop import CONTROLLER_GROUPS, CONTROLLER_UNITS, log_trajectories
 
     sc = CLOSED_LOOP_SCENARIOS["square"]
     mj = simulate_mujoco(sc, analytic.PAPER, t_end=2.0)

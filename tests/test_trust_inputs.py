@@ -128,14 +128,15 @@ def test_a_signal_in_the_first_tenths_of_a_second_ends_quietly(tmp_path, delay):
 
 
 def test_a_signal_during_a_lazy_import_is_an_interrupt_not_an_import_error(capsys, monkeypatch):
-    from diffbot_mj import cli, errors
+    from diffbot_mj import errors
+    from diffbot_mj.cli import _main as cli_main
 
     def cut(args):
         try:
             raise errors.Interrupted(signal.SIGTERM)
         except errors.Interrupted:
             raise ImportError("initialization failed")
-    monkeypatch.setattr(cli, "cmd_params", cut)
+    monkeypatch.setattr(cli_main, "cmd_params", cut)
     assert main(["params"]) == 143
     assert "interrupted by SIGTERM" in _err(capsys)
 

@@ -15,15 +15,15 @@ from analytic.params import Params, check_used, describe
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS, check_overrides
 from analytic.trajectory import csv_stride
 
-from .budget import BASE_BYTES, check_info, check_memory, check_recover, check_steps
-from .cli_common import (BYTES_PER_SAMPLE, CONVERGE_RUNS, case_scenario_of, check_changed_computable,
-                         check_open_loop_use, explicit, fmt_state, inputs_of, physics_of, resolve_params,
-                         route_mujoco_warnings, simulators_of)
-from .computable import probe_analytic, probe_mujoco
-from .errors import CheckFailed, Interrupted, UsageError, regular_input
-from .outdir import OutputDir, json_safe, write_atomic
-from . import sweep as sw, closedloop_section as cls
-from .sweep import CSV_NAME, SETTLE_S, usable_cores
+from ..budget import BASE_BYTES, check_info, check_memory, check_recover, check_steps
+from ._common import (BYTES_PER_SAMPLE, CONVERGE_RUNS, case_scenario_of, check_changed_computable, check_open_loop_use,
+                      explicit, fmt_state, inputs_of, physics_of, resolve_params, route_mujoco_warnings, simulators_of)
+from ..computable import probe_analytic, probe_mujoco
+from ..errors import CheckFailed, Interrupted, UsageError, regular_input
+from ..outdir import OutputDir, json_safe, write_atomic
+from .. import sweep as sw
+from .. import closedloop_section as cls
+from ..sweep import CSV_NAME, SETTLE_S, usable_cores
 
 __all__ = ["cmd_params", "cmd_steady_state", "cmd_info", "cmd_recover", "cmd_sweep", "cmd_reproduce", "cmd_run_all"]
 

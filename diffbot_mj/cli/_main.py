@@ -21,16 +21,16 @@ from analytic.params import ParameterError
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS, IDENTIFICATION_SCENARIOS
 from analytic import SolverError
 
-from .budget import (DEFAULT_MAX_MEMORY_GB, DEFAULT_MAX_STEPS, STEPS_PER_S, add_limit_args, add_memory_arg,
-                     check_params_file)
-from .cli_commands import cmd_info, cmd_params, cmd_recover, cmd_reproduce, cmd_run_all, cmd_steady_state, cmd_sweep
-from .cli_common import VIDEO_LENGTH, csv_hz_arg, live_args, out_args, params_args, run_args, video_seconds
-from .cli_runs import cmd_compare, cmd_simulate
-from .errors import CheckFailed, DiffbotError, Interrupted, interrupt_in
-from .outdir import signals_raise, command_line
-from .provenance import versions
-from . import closedloop_cli
-from .identify import add_parser as add_identify_parser
+from ..budget import (DEFAULT_MAX_MEMORY_GB, DEFAULT_MAX_STEPS, STEPS_PER_S, add_limit_args, add_memory_arg,
+                      check_params_file)
+from ._commands import cmd_info, cmd_params, cmd_recover, cmd_reproduce, cmd_run_all, cmd_steady_state, cmd_sweep
+from ._common import VIDEO_LENGTH, csv_hz_arg, live_args, out_args, params_args, run_args, video_seconds
+from ._runs import cmd_compare, cmd_simulate
+from ..errors import CheckFailed, DiffbotError, Interrupted, interrupt_in
+from ..outdir import signals_raise, command_line
+from ..provenance import versions
+from . import _closedloop as closedloop_cli
+from ..identify import add_parser as add_identify_parser
 
 # the commands and the shared names are re-exported: ``diffbot_mj.cli`` is where a script finds them
 __all__ = ["run_one", "DEFAULT_MAX_MEMORY_GB", "DEFAULT_MAX_STEPS", "STEPS_PER_S", "version_text", "cmd_params",

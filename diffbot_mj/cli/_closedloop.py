@@ -20,15 +20,15 @@ from analytic.control import check_sample_period
 from analytic import Trajectory
 from analytic.closedloop import LOG_COLUMNS, simulate_closed_loop as simulate_analytic_closed_loop
 
-from . import cli_common
-from .computable import probe_analytic
-from .errors import CheckFailed, UsageError
-from .resources import closed_loop_layout_path
-from .outdir import OutputDir, write_json
-from .drake import simulate_closed_loop_drake
-from .checks import failures_of, findings_of
-from .outputs import csv_rows
-from .closedloop_section import write_controller_csv
+from . import _common as cli_common
+from ..computable import probe_analytic
+from ..errors import CheckFailed, UsageError
+from ..resources import closed_loop_layout_path
+from ..outdir import OutputDir, write_json
+from ..drake import simulate_closed_loop_drake
+from ..checks import failures_of, findings_of
+from ..outputs import csv_rows
+from ..closedloop_section import write_controller_csv
 
 
 __all__ = ["CONTROLLERS", "CONTROLLER_GROUPS", "CONTROLLER_UNITS", "log_trajectories", "add_arguments",
@@ -137,7 +137,7 @@ def _write_log(args, out, trajectories: dict, p, sc, failures, log: np.ndarray |
                robot: str | None = None) -> None:
     if args.no_log:
         return
-    from . import mcaplog
+    from .. import mcaplog
 
     trajs = dict(trajectories)
     if log is not None:
@@ -171,15 +171,15 @@ def cmd_simulate(args) -> int:
                            seeds={"note": "deterministic: no random numbers are drawn"})
         out, final = od.path, od.out
         if args.model == "mujoco":
-            from .closedloop import scores, simulate_closed_loop
+            from ..closedloop import scores, simulate_closed_loop
 
             res = simulate_closed_loop(sc, params, dt=args.dt, integrator=integrator, physics=physics, **opts)
         elif args.model == "drake":
-            from .closedloop import scores
+            from ..closedloop import scores
 
             res = simulate_closed_loop_drake(sc, params, dt=args.dt, physics=physics, **opts)
         else:
-            from .closedloop import scores
+            from ..closedloop import scores
 
             res = simulate_analytic_closed_loop(sc, params, model=args.model, dt=args.dt, **opts)
         failures, findings = [], []
@@ -190,7 +190,7 @@ def cmd_simulate(args) -> int:
         if args.model in ("mujoco", "drake"):
             # the paper's assumptions on the run, as for an open-loop simulate: failures in the paper's world,
             # findings on real parts (only the trust checks fail there)
-            from .comparison import judge_run
+            from ..comparison import judge_run
 
             run_checks, feas = judge_run(res.trajectory, p, physics)
             failures += failures_of(run_checks)
@@ -225,7 +225,7 @@ def cmd_simulate(args) -> int:
 
 def cmd_compare(args) -> int:
     """``diffbot compare --scenario <closed-loop>``: MuJoCo, rigid and paper closed loops, scored."""
-    from .closedloop_compare import compare_closed_loop
+    from ..closedloop_compare import compare_closed_loop
 
     sc, params, p, opts = _prepare(args)
     cli_common.video_seconds(args)                  # a bad --video length fails before anything runs
@@ -233,7 +233,7 @@ def cmd_compare(args) -> int:
     integrator = args.integrator or "rk4"
     sims = cli_common.simulators_of(args.simulators)
     if "drake" in sims:
-        from .drake import DrakeMissing, require_drake
+        from ..drake import DrakeMissing, require_drake
 
         try:
             require_drake()
@@ -262,7 +262,7 @@ def cmd_compare(args) -> int:
         videos = []
         seconds = cli_common.video_seconds(args)
         if seconds is not None:
-            from . import render
+            from .. import render
 
             with cli_common.stage("video (render and encode)"):
                 job = render.closed_loop_job(sc.name, out, res.trajectory, res.logs["mujoco"], p, args.dt, integrator,

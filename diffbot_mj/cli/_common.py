@@ -21,10 +21,10 @@ from analytic.scenarios import CLOSED_LOOP_SCENARIOS, Scenario
 from analytic.limits import base_params
 from analytic.trajectory import UNITS
 
-from .budget import BASE_BYTES, add_limit_args, check_memory
-from .computable import probe_analytic, probe_mujoco, check_computable
-from .errors import CheckFailed, UsageError
-from .outdir import write_atomic
+from ..budget import BASE_BYTES, add_limit_args, check_memory
+from ..computable import probe_analytic, probe_mujoco, check_computable
+from ..errors import CheckFailed, UsageError
+from ..outdir import write_atomic
 
 __all__ = ["CONVERGE_RUNS", "BYTES_PER_SAMPLE", "params_args", "out_args", "run_args", "live_args", "start_live",
            "csv_hz_arg", "explicit", "check_open_loop_use", "physics_of", "resolve_params", "check_dt",
@@ -77,7 +77,7 @@ def run_args(p: argparse.ArgumentParser, mujoco_only_note: str = "") -> None:
 
 
 def live_args(p: argparse.ArgumentParser) -> None:
-    from .live import DEFAULT_HOST, DEFAULT_PORT      # no foxglove import: only LiveSink needs it
+    from ..live import DEFAULT_HOST, DEFAULT_PORT      # no foxglove import: only LiveSink needs it
 
     p.add_argument("--live", nargs="?", type=int, const=DEFAULT_PORT, default=None, metavar="PORT",
                    help=f"also stream the run to Foxglove (Open connection, Foxglove WebSocket) on this port "
@@ -104,7 +104,7 @@ def start_live(args) -> tuple[contextlib.AbstractContextManager, tuple]:
             raise UsageError(f"{' and '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to --live only "
                              "(add --live [PORT], or drop the option)")
         return contextlib.nullcontext(), ()
-    from .live import DEFAULT_HOST, LiveSink, check_port, check_speed, check_wait
+    from ..live import DEFAULT_HOST, LiveSink, check_port, check_speed, check_wait
 
     speed = check_speed(1.0 if args.speed is None else args.speed)
     check_port(args.live)
@@ -271,7 +271,7 @@ def preflight_mujoco(sc, params: Params, dt: float, integrator: str, motor: str,
     import warnings
 
     if physics == "real":
-        from .contact_law import law_range_violations
+        from ..contact_law import law_range_violations
 
         outside = law_range_violations(sc.params(params))
         if outside:
