@@ -33,7 +33,7 @@ from .report import (
     LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html, render_markdown, write_reproduction, with_contents)
 from .errors import UsageError
 from .holds_section import holds_markdown, run_holds
-from .closedloop_section import run_closed_loop, closed_loop_markdown
+from .closedloop import run_closed_loop, closed_loop_markdown
 from .resources import layout_path
 from .events import first_event_status
 

@@ -142,7 +142,8 @@ def test_the_square_reference_is_continuous_and_closed():
 
 
 def test_mujoco_step_v_matches_the_rigid_loop_and_the_prediction():
-    from diffbot_mj.closedloop_compare import TARGETS, compare_closed_loop
+    from diffbot_mj.closedloop._compare import TARGETS
+    from diffbot_mj.closedloop import compare_closed_loop
 
     res = compare_closed_loop(CLOSED_LOOP_SCENARIOS["step_v"], analytic.PAPER)
     assert res.ok, res.failures
@@ -157,8 +158,9 @@ def test_the_closed_loop_is_judged_by_checks_and_a_stopped_run_sets_its_status(m
     the run's record here (Euler at 5 ms does not diverge); 2 s of step_v, about 1 s of CPU."""
     import json
 
-    from diffbot_mj import closedloop_compare
-    from diffbot_mj.closedloop_compare import TARGETS, compare_closed_loop
+    from diffbot_mj.closedloop import _compare as closedloop_compare
+    from diffbot_mj.closedloop._compare import TARGETS
+    from diffbot_mj.closedloop import compare_closed_loop
 
     real = closedloop_compare.simulate_closed_loop
 
@@ -181,7 +183,8 @@ def test_the_closed_loop_is_judged_by_checks_and_a_stopped_run_sets_its_status(m
 
 def test_mujoco_square_in_the_paper_world_follows_the_rigid_loop():
     """25 s of the square (the first side and the start of the first turn)."""
-    from diffbot_mj.closedloop_compare import TARGETS, compare_closed_loop
+    from diffbot_mj.closedloop._compare import TARGETS
+    from diffbot_mj.closedloop import compare_closed_loop
 
     res = compare_closed_loop(CLOSED_LOOP_SCENARIOS["square"], analytic.PAPER, t_end=25.0)
     assert res.ok, res.failures

@@ -28,7 +28,7 @@ from ..outdir import OutputDir, write_json
 from ..drake import simulate_closed_loop_drake
 from ..checks import failures_of, findings_of
 from ..outputs import csv_rows
-from ..closedloop_section import write_controller_csv
+from ..closedloop import write_controller_csv
 
 
 __all__ = ["CONTROLLERS", "CONTROLLER_GROUPS", "CONTROLLER_UNITS", "log_trajectories", "add_arguments",
@@ -225,7 +225,7 @@ def cmd_simulate(args) -> int:
 
 def cmd_compare(args) -> int:
     """``diffbot compare --scenario <closed-loop>``: MuJoCo, rigid and paper closed loops, scored."""
-    from ..closedloop_compare import compare_closed_loop
+    from ..closedloop import compare_closed_loop
 
     sc, params, p, opts = _prepare(args)
     cli_common.video_seconds(args)                  # a bad --video length fails before anything runs

@@ -22,7 +22,7 @@ from ..computable import probe_analytic, probe_mujoco
 from ..errors import CheckFailed, Interrupted, UsageError, regular_input
 from ..outdir import OutputDir, json_safe, write_atomic
 from .. import sweep as sw
-from .. import closedloop_section as cls
+from .. import closedloop as cls
 from ..sweep import CSV_NAME, SETTLE_S, usable_cores
 
 __all__ = ["cmd_params", "cmd_steady_state", "cmd_info", "cmd_recover", "cmd_sweep", "cmd_reproduce", "cmd_run_all"]

@@ -18,7 +18,7 @@ from analytic.closedloop import LOG_COLUMNS
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS
 from analytic.control import design
 
-from .outdir import write_atomic, write_json
+from ..outdir import write_atomic, write_json
 
 
 __all__ = ["FAST_T_END", "T_END", "REAL_T_END", "SECTION_CSV", "ClosedLoopSection", "write_controller_csv", "run_closed_loop",
@@ -134,8 +134,8 @@ SECTION_CSV = {"stride": 2, "digits": 8}
 
 def run_closed_loop(out: Path, params, fast: bool, timer, progress, renders=None) -> ClosedLoopSection:
     """Run the section into ``out/closed_loop``; ``renders``: the main job's (pool, pending) for the video."""
-    from .closedloop import scores, simulate_closed_loop
-    from .closedloop_compare import compare_closed_loop
+    from ._mujoco import scores, simulate_closed_loop
+    from ._compare import compare_closed_loop
 
     d = Path(out) / "closed_loop"
     d.mkdir(parents=True, exist_ok=True)
@@ -172,7 +172,7 @@ def run_closed_loop(out: Path, params, fast: bool, timer, progress, renders=None
     p = sq.params(params)
     if renders is not None:
         # queued as soon as the square has run: the worker renders it while the rest goes on
-        from . import render
+        from .. import render
 
         res = results["square"]
         job = render.closed_loop_job("square", d, res.trajectory, res.logs["mujoco"], p, 1e-3, "rk4",
@@ -181,7 +181,7 @@ def run_closed_loop(out: Path, params, fast: bool, timer, progress, renders=None
         renders[1].append((renders[0].submit_closed_loop(job), sec.images, sec.files))
     with timer("closed loop"):
         real = simulate_closed_loop(sq, params, physics="real", t_end=FAST_T_END["square"] if fast else REAL_T_END)
-        from .events import emergent
+        from ..events import emergent
 
         ev = emergent(real.trajectory, p)
         sec.metrics["square_real"] = {"scores": scores(real, sq, p), "t_end": float(real.trajectory.t[-1]),

@@ -24,9 +24,9 @@ from analytic.params import PAPER, Params
 from analytic.scenarios import ClosedLoopScenario
 from analytic import Trajectory
 
-from . import recording
-from .robot import build_model
-from .runner import ALL_COLUMNS, mujoco_warnings, settle, warnings_of
+from .. import recording
+from ..robot import build_model
+from ..runner import ALL_COLUMNS, mujoco_warnings, settle, warnings_of
 
 
 __all__ = ["MujocoPlant", "simulate_closed_loop", "STEP_SIGNAL", "scores"]

@@ -14,11 +14,11 @@ from analytic.params import PAPER, Params
 from analytic.scenarios import ClosedLoopScenario
 from analytic.closedloop import simulate_closed_loop as simulate_analytic
 
-from .closedloop import STEP_SIGNAL, scores, simulate_closed_loop
-from .checks import Check, failures_of, findings_of, status_of
-from .comparison import CompareResult, judge_run, signal_errors
-from .events import emergent
-from .drake import simulate_closed_loop_drake
+from ._mujoco import STEP_SIGNAL, scores, simulate_closed_loop
+from ..checks import Check, failures_of, findings_of, status_of
+from ..comparison import CompareResult, judge_run, signal_errors
+from ..events import emergent
+from ..drake import simulate_closed_loop_drake
 
 
 __all__ = ["TARGETS", "compare_closed_loop", "format_table"]
