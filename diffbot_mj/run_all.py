@@ -25,12 +25,12 @@ from analytic import CASES, SCENARIOS, Params
 from analytic.scenarios import IDENTIFICATION_SCENARIOS
 from analytic.trajectory import csv_stride
 
-from . import plots, render
+from . import render
 from .experiment import run_experiment
 from .outdir import write_atomic, json_safe
 from .outputs import REFERENCE_CSVS, write_compare_outputs, write_scenario_outputs
-from .report import (
-    LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html, render_markdown, write_reproduction, with_contents)
+from .report import (LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html, plot_dynamics, plot_trajectory,
+                     render_markdown, with_contents, write_reproduction)
 from .errors import UsageError
 from .holds_section import holds_markdown, run_holds
 from .closedloop import run_closed_loop, closed_loop_markdown
@@ -188,8 +188,8 @@ def plot_scenario(runs: dict, p: Params, d: Path, name: str, titles: tuple[str, 
     """A scenario's figures (``NAME_dynamics`` and ``NAME_trajectory``, PNG and SVG, in ``d``) from its runs
     by model; in the render worker or here. Returns them as a :class:`render.RenderResult`."""
     t0 = time.perf_counter()
-    images = plots.plot_dynamics(runs, p, d / f"{name}_dynamics", titles[0])
-    images += plots.plot_trajectory(dict(runs), d / f"{name}_trajectory", titles[1])
+    images = plot_dynamics(runs, p, d / f"{name}_dynamics", titles[0])
+    images += plot_trajectory(dict(runs), d / f"{name}_trajectory", titles[1])
     return render.RenderResult(images, [], time.perf_counter() - t0, phase="plotting")
 
 

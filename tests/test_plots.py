@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from diffbot_mj.plots import BUCKETS, lod
+from diffbot_mj.report._plots import BUCKETS, lod
 
 
 def test_lod_keeps_the_extremes_of_every_bucket_and_the_ends():

@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 
 from diffbot_mj.outdir import write_atomic
-from diffbot_mj.report import CONTENTS, ScenarioResult, markdown_to_html, md_cell, render_markdown, slug, with_contents
+from diffbot_mj.report._document import CONTENTS, md_cell, slug
+from diffbot_mj.report import ScenarioResult, markdown_to_html, render_markdown, with_contents
 
 
 def test_headings_get_the_anchors_the_links_use():

@@ -124,7 +124,7 @@ def test_report(fast_run):
     assert md.index("## Summary") < md.index("## Steady states") < md.index("## Scenarios")
     heads = [ln[3:] for ln in md.splitlines() if ln.startswith("## ")]
     contents = next(ln for ln in md.splitlines() if ln.startswith("Contents: "))
-    from diffbot_mj.report import slug
+    from diffbot_mj.report._document import slug
 
     assert all(f"(#{slug(h)})" in contents for h in heads), (heads, contents)
     assert "| nan" not in md and "nan |" not in md

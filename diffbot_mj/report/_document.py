@@ -18,8 +18,8 @@ from analytic.reproduction import (KEYS, PRINTED, UNITS, case_tables, claims, ha
                                    own_balance_residuals, printed_matches, rounding_budget, scenario_final_states,
                                    single_parameter_search)
 
-from .outdir import write_atomic
-from .provenance import git_commit, versions as _versions
+from ..outdir import write_atomic
+from ..provenance import git_commit, versions as _versions
 
 
 __all__ = ["ROUNDOFF_ZERO", "reproduction_markdown", "write_reproduction", "ScenarioResult", "SteadyResult",

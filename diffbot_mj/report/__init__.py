@@ -1,0 +1,37 @@
+"""The main job's report and figures: report.md and report.html, the paper's tables reproduced, matplotlib plots.
+
+The front door, lazy: importing it loads nothing (the plots load matplotlib, the report markdown-it), so a
+command that draws nothing pays for neither. Behind it:
+
+* ``_document``: the report (:func:`render_markdown` of the :class:`ScenarioResult` s and :class:`SteadyResult`
+  s, :func:`with_contents`, :func:`markdown_to_html`; the paper's printed tables against the computed ones,
+  :func:`reproduction_markdown`, :func:`write_reproduction`; the Foxglove layout's name :data:`LAYOUT_NAME`).
+* ``_plots``: the figures of a scenario (:func:`plot_dynamics`, :func:`plot_trajectory`: PNG and SVG).
+"""
+
+from __future__ import annotations
+
+import importlib as _importlib
+
+#: public name -> the private module that owns it
+_EXPORTS = {
+    "LAYOUT_NAME": "_document", "ScenarioResult": "_document", "SteadyResult": "_document",
+    "markdown_to_html": "_document", "render_markdown": "_document", "reproduction_markdown": "_document",
+    "with_contents": "_document", "write_reproduction": "_document",
+    "plot_dynamics": "_plots", "plot_trajectory": "_plots",
+}
+
+__all__ = [*_EXPORTS]
+
+
+def __getattr__(name: str):
+    mod = _EXPORTS.get(name)
+    if mod is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(_importlib.import_module(f".{mod}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
