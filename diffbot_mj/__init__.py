@@ -16,6 +16,8 @@ them, so ``import mujoco``, which loads this package's plugin through the
 import os as _os
 import sys as _sys
 
+from .lazy import front_door
+
 # MuJoCo picks its OpenGL backend when it is first imported. Without a display (CI,
 # servers) the only one that works is OSMesa, so make it the default before anything
 # here imports mujoco. An explicit MUJOCO_GL always wins; once mujoco is imported
@@ -44,16 +46,4 @@ _EXPORTS = {
 __all__ = ["__version__", *_EXPORTS]
 
 
-def __getattr__(name: str):
-    mod = _EXPORTS.get(name)
-    if mod is None:
-        raise AttributeError(f"module 'diffbot_mj' has no attribute {name!r}")
-    import importlib
-
-    value = getattr(importlib.import_module(f".{mod}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = front_door(__name__, _EXPORTS, globals())

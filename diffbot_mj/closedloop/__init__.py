@@ -13,7 +13,7 @@ The front door, lazy: importing it loads nothing; a name is imported from its mo
 
 from __future__ import annotations
 
-import importlib as _importlib
+from ..lazy import front_door
 
 #: public name -> the private module that owns it
 _EXPORTS = {
@@ -25,15 +25,4 @@ _EXPORTS = {
 
 __all__ = [*_EXPORTS]
 
-
-def __getattr__(name: str):
-    mod = _EXPORTS.get(name)
-    if mod is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(_importlib.import_module(f".{mod}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = front_door(__name__, _EXPORTS, globals())

@@ -11,7 +11,7 @@ command that draws nothing pays for neither. Behind it:
 
 from __future__ import annotations
 
-import importlib as _importlib
+from ..lazy import front_door
 
 #: public name -> the private module that owns it
 _EXPORTS = {
@@ -23,15 +23,4 @@ _EXPORTS = {
 
 __all__ = [*_EXPORTS]
 
-
-def __getattr__(name: str):
-    mod = _EXPORTS.get(name)
-    if mod is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(_importlib.import_module(f".{mod}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = front_door(__name__, _EXPORTS, globals())
