@@ -12,7 +12,7 @@ of each signal relative to its peak (a signal zero by symmetry against what the 
 it, as the MuJoCo comparison does; contact points in m), the ratio of successive errors (2 for a
 first-order method), the two-level Richardson extrapolation 2 y(dt/2) - y(dt) and the three-level
 one. The steady-state cases A-D run from rest for their settle time (56 s on the paper's numbers)
-the same way. A run in which SAP stalls (drake_sim.sap_stall) is named with its stall time, and the
+the same way. A run in which SAP stalls (drake._sim.sap_stall) is named with its stall time, and the
 errors are also given over the time before the first stall. Its cost is (1 + 2 + 4) times Drake's
 cost per simulated second at dt (the cost line) per simulated second of study; ``--levels 2`` is
 (1 + 2) times.

@@ -3,14 +3,14 @@
     MUJOCO_GL=osmesa .venv/bin/python benchmarks/bench_render.py [--frames 20] [--repeat 3] [--json out.json]
 
 The scene is the main job's video of fig10: the robot (solid) and two ghosts (the analytic
-models) on the floor, seen by the video's chase camera (render.chase_camera) at its size
-(render.VIDEO_SIZE, 960x544). Every row is ms per frame (median of ``--frames`` frames, best of ``--repeat``)
+models) on the floor, seen by the video's chase camera (render._chase.chase_camera) at its size
+(render._video.VIDEO_SIZE, 960x544). Every row is ms per frame (median of ``--frames`` frames, best of ``--repeat``)
 and its ratio to the baseline measured in the same run, MuJoCo's defaults (shadows,
 reflections, skybox on; 4 x multisampling): the ratios mean the same on another machine.
 
 Rows: each feature turned off alone, each of fog and haze turned on over all-off, all off
-(render.FAST, the main job's), all off rendering only the robots' box (what the video
-renders per frame, render.Offscreen.render_box, render.geoms_box), and the whole video pipeline
+(render._scene.FAST, the main job's), all off rendering only the robots' box (what the video
+renders per frame, render._chase.Offscreen.render_box, render._chase.geoms_box), and the whole video pipeline
 per frame (floor, grid and anti-aliased trails drawn, the robot rendered, the ghosts' outlines,
 overlays and inset, H.264 encoding by the bundled ffmpeg).
 """
@@ -111,7 +111,7 @@ def main(argv=None) -> int:
             ("reflections off", replace(base, reflections=False), False),
             ("skybox off", replace(base, skybox=False), False),
             ("multisampling off (offsamples 0)", replace(base, offsamples=0), False),
-            ("all off (render.FAST)", off, False),
+            ("all off (render._scene.FAST)", off, False),
             ("all off + fog on", replace(off, fog=True), False),
             ("all off + haze on", replace(off, haze=True), False),
             ("all off, robots' box only (video)", off, True)]

@@ -178,7 +178,7 @@ def peak_rss(n: int, t_end: float, workdir: Path) -> dict:
     """Peak RSS [MiB] and wall time of a ``diffbot sweep`` process over a k x k grid, k = sqrt(n)."""
     k = round(math.sqrt(n))
     g = {"R_z": list(np.linspace(0, 0.5, k)), "l_T": list(np.linspace(0, 0.03, k))}
-    args = [sys.executable, "-m", "diffbot_mj.cli", "sweep", "--scenario", "fig9", "--t-end", str(t_end),
+    args = [sys.executable, "-m", "diffbot_mj", "sweep", "--scenario", "fig9", "--t-end", str(t_end),
             "--out", str(workdir / f"S{n}")]
     for k, v in g.items():
         args += ["--grid", f"{k}=" + ",".join(repr(float(x)) for x in v)]
@@ -351,7 +351,7 @@ def big_map(n: int, workdir: Path, every_s: float = 2.0, engine: str = "threads"
     process tree's proportional set size, the memory the map holds)."""
     g = map_grid("mu_U0", n)
     out = workdir / f"BIG{n}-{engine}"
-    args = [sys.executable, "-m", "diffbot_mj.cli", "sweep", "--scenario", "fig9", "--out", str(out)]
+    args = [sys.executable, "-m", "diffbot_mj", "sweep", "--scenario", "fig9", "--out", str(out)]
     if engine == "ray":
         args += ["--engine", "ray", "--workers", str(usable_cores())]
     # a 10,000-point map is some 2e8 steps, over the command's default --max-steps (4.5e7: the guard against

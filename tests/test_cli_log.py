@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from diffbot_mj import mcaplog
+from diffbot_mj.mcaplog._reader import check_file
 
 DIFFBOT = str(Path(sys.executable).with_name("diffbot"))
 
@@ -58,12 +59,12 @@ def test_sigkill_leaves_a_recoverable_file_that_the_next_run_keeps(tmp_path):
     notes = json.loads((out / "manifest.json").read_text())["notes"]
     assert any("stale lock" in n for n in notes) and any("killed" in n for n in notes)
     with pytest.raises(Exception):
-        mcaplog.check_file(kept)           # cut short: no summary, no footer
+        check_file(kept)           # cut short: no summary, no footer
     fixed = tmp_path / "fixed.mcap"
     rec = subprocess.run([DIFFBOT, "recover", str(kept), str(fixed)], capture_output=True, text=True)
     assert rec.returncode in (0, 1), rec.stderr
     assert "cut short" in rec.stdout
-    summary = mcaplog.check_file(fixed)   # a valid file: every message decodes, counts match statistics
+    summary = check_file(fixed)   # a valid file: every message decodes, counts match statistics
     data = mcaplog.read_run(fixed)
     assert data.metadata["diffbot.run"]["scenario"] == "fig10"
     assert "model.xml" in data.attachments
@@ -80,7 +81,7 @@ def test_sigint_and_sigterm_leave_a_finished_file_in_out_interrupted(tmp_path, s
     assert rc == 128 + sig, proc.stderr.read().decode()[-2000:]
     assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.interrupted"]     # lock and temporaries gone
-    summary = mcaplog.check_file(tmp_path / "out.interrupted" / "run.mcap")
+    summary = check_file(tmp_path / "out.interrupted" / "run.mcap")
     assert summary["messages"] > 1000
     man = json.loads((tmp_path / "out.interrupted" / "manifest.json").read_text())
     assert man["status"] == "interrupted"

@@ -73,7 +73,7 @@ def test_traces_where_the_trajectory_says(frame, which, channel):
 
 @pytest.mark.parametrize("which,rgba", [("L", render_scene.MUJOCO_COLOUR), ("T", render_scene.COG_TRACE)])
 def test_trace_colour_is_the_colour_asked_for(frame, which, rgba):
-    # The lights' gain is divided out (render.light_gain): the trace pixel nearest the requested colour
+    # The lights' gain is divided out (render._scene.light_gain): the trace pixel nearest the requested colour
     # near a sample. Budget: 8-bit rounding of the divided colour (1) and of the rendered pixel (1).
     # Measured: median 1 (L) and 0.75 (T), 90th percentile 2; without the division 71 and 38 (saturated).
     tr, img, proj, _ = frame

@@ -197,7 +197,7 @@ def test_address_runs_on_an_existing_cluster_and_leaves_it_running(tmp_path):
         while not _port_listening(port) and head.poll() is None and time.monotonic() - t0 < 120:
             time.sleep(0.1)
         assert _port_listening(port), "the Ray head did not come up"
-        args = ["-m", "diffbot_mj.cli", "sweep", "--scenario", "fig9", "--grid", "R_z=0,0.2", "--t-end", "0.2"]
+        args = ["-m", "diffbot_mj", "sweep", "--scenario", "fig9", "--grid", "R_z=0,0.2", "--t-end", "0.2"]
         r = subprocess.run([sys.executable, *args, "--engine", "ray", "--address", f"127.0.0.1:{port}",
                             "--out", "R"], env=env, capture_output=True, text=True, cwd=tmp_path, timeout=300)
         assert r.returncode == 0, r.stderr
@@ -296,7 +296,7 @@ def test_sigint_during_a_long_chunk_stops_the_sweep_without_waiting_for_it(tmp_p
     waited in ``ray.wait`` until the chunk ended before it looked at the signal (a minute and more). About 10 s
     of CPU (Ray's start, a few points)."""
     grid = "mu=" + ",".join(f"{5 + k / 64:.6g}" for k in range(64))
-    p = subprocess.Popen([sys.executable, "-m", "diffbot_mj.cli", "sweep", "--scenario", "fig9", "--grid", grid,
+    p = subprocess.Popen([sys.executable, "-m", "diffbot_mj", "sweep", "--scenario", "fig9", "--grid", grid,
                           "--engine", "ray", "--workers", "1", "--chunk", "64", "--out", str(tmp_path / "S")],
                          cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:

@@ -21,7 +21,7 @@ def _rows(path):
 def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path, capsys):
     out = tmp_path / "S"
     env = dict(os.environ, MUJOCO_GL="osmesa", PYOPENGL_PLATFORM="osmesa")
-    proc = subprocess.Popen([sys.executable, "-m", "diffbot_mj.cli", *ARGS, "--out", str(out)], cwd=tmp_path,
+    proc = subprocess.Popen([sys.executable, "-m", "diffbot_mj", *ARGS, "--out", str(out)], cwd=tmp_path,
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     t0 = time.monotonic()
     while len(_rows(out / "sweep.csv")) < 1 + 3 and proc.poll() is None and time.monotonic() - t0 < 120:
@@ -56,7 +56,7 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path, capsys):
 def test_sigterm_stops_cleanly_with_128_plus_n_and_resume_finishes(tmp_path, capsys):
     out = tmp_path / "S"
     env = dict(os.environ, MUJOCO_GL="osmesa", PYOPENGL_PLATFORM="osmesa")
-    proc = subprocess.Popen([sys.executable, "-m", "diffbot_mj.cli", *ARGS, "--out", str(out)], cwd=tmp_path,
+    proc = subprocess.Popen([sys.executable, "-m", "diffbot_mj", *ARGS, "--out", str(out)], cwd=tmp_path,
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     t0 = time.monotonic()
     while len(_rows(out / "sweep.csv")) < 1 + 2 and proc.poll() is None and time.monotonic() - t0 < 120:

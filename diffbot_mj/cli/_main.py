@@ -423,6 +423,3 @@ def run_one(name: str, argv: list[str] | None = None) -> int:
     """
     return main(["run-all", "--only", name] + list(sys.argv[1:] if argv is None else argv))
 
-
-if __name__ == "__main__":
-    sys.exit(main())

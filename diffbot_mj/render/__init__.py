@@ -5,7 +5,7 @@ The front door: the rest of the package and its users import ``from diffbot_mj i
 
 * ``_scene``: what stills and videos share: colours, render settings, the projector of a rendered frame,
   :class:`Track` (a run's planar motion), :class:`Actor` (a track with its colour and label), the robot and its
-  ghosts added to a scene.
+  ghosts added to a scene; :data:`ROBOTS`, each model's label and colour.
 * ``_still``: :func:`topdown`, an orthographic top view like the paper's trajectory figures.
 * ``_overlay``: what Pillow draws over a frame (a still's scale bar, legend and clock; a video's boxes, legend
   and overview inset).
@@ -23,12 +23,12 @@ these modules); the caller may set it (``egl``, ``glfw``) before importing mujoc
 
 from __future__ import annotations
 
-from ._jobs import (EXTRA_VIDEO_SECONDS, RenderJob, RenderPool, RenderResult, closed_loop_job, compare_job,
+from ._jobs import (EXTRA_VIDEO_SECONDS, ROBOTS, RenderJob, RenderPool, RenderResult, closed_loop_job, compare_job,
                     render_closed_loop, render_experiment, video_title)
 from ._scene import Actor, Track
 from ._still import topdown
 from ._video import VIDEO_SECONDS, video
 
-__all__ = ["topdown", "video", "Track", "Actor", "VIDEO_SECONDS", "EXTRA_VIDEO_SECONDS", "video_title",
+__all__ = ["topdown", "video", "Track", "Actor", "ROBOTS", "VIDEO_SECONDS", "EXTRA_VIDEO_SECONDS", "video_title",
            "RenderJob", "RenderResult", "RenderPool", "compare_job", "closed_loop_job", "render_experiment",
            "render_closed_loop"]
