@@ -119,6 +119,13 @@ def _cmd_identify(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``diffbot`` argument parser: the global options and every subcommand with its options.
+
+    Each subcommand's parser carries its handler as the ``fn`` default.
+
+    Returns:
+        The parser (``prog="diffbot"``).
+    """
     ap = argparse.ArgumentParser(prog="diffbot", description=__doc__.splitlines()[0].replace("``", ""),
                                  epilog="exit codes: 0 ran and passed, 1 a check failed (named), "
                                         "2 bad input or environment (named), 128+N ended by signal N")
@@ -314,7 +321,19 @@ def _escape_stderr() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one command; returns the exit code (see the module doc)."""
+    """Run one ``diffbot`` command and return its exit code (see the module doc).
+
+    Every error becomes an exit code here, never a traceback for a user's mistake (``--debug`` shows one).
+    A failing write to stdout (a full device) is reported once the command is done; a closed pipe is not an
+    error.
+
+    Args:
+        argv: the command line without the program name; ``None`` reads ``sys.argv[1:]``.
+
+    Returns:
+        The exit code: 0 ran and every check passed, 1 a check failed (``CheckFailed``), 2 bad input, usage or
+        environment (``UsageError``), 128 + N ended by signal N.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     _escape_stderr()
     real_stdout = sys.stdout
@@ -415,11 +434,16 @@ def _report(cmd: str, e: BaseException) -> int:
 
 
 def run_one(name: str, argv: list[str] | None = None) -> int:
-    """Command-line entry of one experiment (``comparisons/<experiment>.py``): a scenario
-    (fig8, fig9, fig10) or a steady-state case (A-D), exactly as run-all runs it.
+    """Command-line entry of one experiment (``comparisons/<experiment>.py``), exactly as run-all runs it.
 
-    The same command as ``diffbot run-all --only NAME`` (its options, exit codes and
-    output transaction).
+    The same command as ``diffbot run-all --only NAME`` (its options, exit codes and output transaction).
+
+    Args:
+        name: the experiment: a scenario (fig8, fig9, fig10) or a steady-state case (A-D).
+        argv: the further options of ``run-all``; ``None`` reads ``sys.argv[1:]``.
+
+    Returns:
+        The exit code of :func:`main`.
     """
     return main(["run-all", "--only", name] + list(sys.argv[1:] if argv is None else argv))
 

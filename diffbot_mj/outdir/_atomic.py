@@ -19,9 +19,16 @@ def write_atomic(path: str | Path, data: str | bytes, mode: int | None = None) -
     """Write ``data`` to ``path`` through a temporary file beside it and a rename.
 
     The project's one atomic writer (the analytic side's CSV writer is its own: ``analytic``
-    imports nothing of ``diffbot_mj``). The file gets ``mode``, default 0666 less the umask
-    (0644 usually; mkstemp would leave 0600). A reader sees the old file or the new one,
-    never a part.
+    imports nothing of ``diffbot_mj``). A reader sees the old file or the new one, never a part.
+
+    Args:
+        path: the file to write.
+        data: its content; text is encoded as UTF-8.
+        mode: the file's permission bits; ``None`` is 0666 less the umask (0644 usually; mkstemp would leave
+            0600).
+
+    Returns:
+        ``path`` as a path.
     """
     if mode is None:
         umask = os.umask(0)
@@ -44,7 +51,20 @@ def write_atomic(path: str | Path, data: str | bytes, mode: int | None = None) -
 
 
 def json_safe(obj: Any, errors: dict[str, str] | None = None, _path: str = "") -> Any:
-    """``obj`` with every non-finite float replaced by ``None`` (valid JSON), recording where in ``errors``."""
+    """``obj`` with every non-finite float replaced by ``None`` (valid JSON), recording where in ``errors``.
+
+    Dicts, lists and tuples are walked; numpy scalars and arrays become lists; any other object that is not a
+    JSON scalar becomes its ``str``.
+
+    Args:
+        obj: the value to clean.
+        errors: if given, filled with ``{where: "not finite (value)"}`` for each replaced value, ``where`` a path
+            like ``"a.b[2]"``.
+        _path: where ``obj`` is inside the outermost value (the recursion's own; callers leave it empty).
+
+    Returns:
+        The cleaned copy.
+    """
     import math
 
     if isinstance(obj, dict):
@@ -63,5 +83,13 @@ def json_safe(obj: Any, errors: dict[str, str] | None = None, _path: str = "") -
 
 
 def write_json(path: str | Path, obj: Any) -> Path:
-    """Strict JSON (no NaN/Infinity) written atomically; non-finite values become null."""
+    """Strict JSON (no NaN/Infinity) written atomically; non-finite values become null.
+
+    Args:
+        path: the file to write.
+        obj: what to write, passed through :func:`json_safe` (indented by 2, a newline at the end).
+
+    Returns:
+        ``path`` as a path.
+    """
     return write_atomic(path, json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")

@@ -28,7 +28,20 @@ __all__ = ["validate_out", "check_not_nested", "check_inputs_outside", "sibling_
 
 
 def validate_out(out: str | Path | None, option: str = "--out") -> Path:
-    """An output directory argument, checked (exit 2 for an empty or impossible path)."""
+    """An output directory argument, checked before anything is written.
+
+    Args:
+        out: the directory named on the command line.
+        option: the option's name in error messages.
+
+    Returns:
+        ``out`` as a path.
+
+    Raises:
+        UsageError: (exit 2) an empty path, ``.``, ``..`` or ``/``, a symbolic link, a last name too long for the
+            temporary folder beside it (at most 231 bytes), an existing non-directory, or a parent that is not a
+            directory.
+    """
     if out is None or str(out).strip() == "":
         raise UsageError(f"{option} is empty: give a directory to write into, e.g. {option} runs/mine")
     p = Path(out)
@@ -80,10 +93,12 @@ def check_not_nested(out: str | Path, option: str = "--out", own: Path | None = 
     own lock, so of two runs started together at least one sees the other.
 
     Args:
+        out: the output folder to check.
+        option: the option's name in error messages.
         own: this run's own temporary folder (not counted as another's).
 
     Raises:
-        UsageError: naming the other folder and why it is another run's.
+        UsageError: (exit 2) naming the other folder and why it is another run's.
     """
     p = Path(os.path.abspath(out))
     for anc in p.parents:
@@ -130,7 +145,16 @@ def _inside(path: Path, folder: Path) -> bool:
 
 
 def check_inputs_outside(out: str | Path, inputs, option: str = "--out") -> None:
-    """Refuse an input file inside ``OUT`` or ``OUT.interrupted`` (both are replaced as a whole)."""
+    """Refuse an input file inside ``OUT`` or ``OUT.interrupted`` (both are replaced as a whole).
+
+    Args:
+        out: the output folder.
+        inputs: the input files as ``(option name, path)`` pairs; a ``None`` or empty path is skipped.
+        option: the output option's name in error messages.
+
+    Raises:
+        UsageError: (exit 2) naming the input and the folder that would delete it.
+    """
     out = Path(out)
     _, intr, _ = sibling_names(out)
     for name, path in inputs:
@@ -145,7 +169,15 @@ def check_inputs_outside(out: str | Path, inputs, option: str = "--out") -> None
 
 
 def sibling_names(out: str | Path) -> tuple[str, str, str]:
-    """(lock, interrupted, temporary-directory prefix) names that may appear beside ``out``."""
+    """The names that may appear beside ``out``: its lock, its interrupted run, its temporary folders.
+
+    Args:
+        out: the output folder.
+
+    Returns:
+        ``(lock, interrupted, temporary-directory prefix)``: ``NAME.lock``, ``NAME.interrupted``,
+        ``.NAME.tmp-`` (the process ID follows).
+    """
     name = Path(out).name
     return f"{name}.lock", f"{name}.interrupted", f".{name}.tmp-"
 
@@ -155,7 +187,11 @@ _COMMAND: list[list[str]] = []
 
 @contextmanager
 def command_line(argv: list[str]):
-    """While inside: ``argv`` is the command line of the run (manifests, the inputs-inside-OUT check)."""
+    """While inside: ``argv`` is the command line of the run (manifests, the inputs-inside-OUT check).
+
+    Args:
+        argv: the command line, program name first.
+    """
     _COMMAND.append(list(argv))
     try:
         yield
@@ -164,7 +200,11 @@ def command_line(argv: list[str]):
 
 
 def current_command() -> list[str]:
-    """The command line set by :func:`command_line` (program name first), else ``sys.argv``."""
+    """The command line set by :func:`command_line`, else ``sys.argv``.
+
+    Returns:
+        A copy of the command line, program name first.
+    """
     return list(_COMMAND[-1]) if _COMMAND else list(sys.argv)
 
 

@@ -72,7 +72,13 @@ def _now() -> str:
 
 @contextmanager
 def signals_raise():
-    """While inside: SIGINT and SIGTERM raise :class:`Interrupted` in the main thread (then handlers restored)."""
+    """While inside: SIGINT and SIGTERM raise :class:`Interrupted` in the main thread (then handlers restored).
+
+    Outside the main thread it does nothing (signals are delivered to the main thread only).
+
+    Raises:
+        Interrupted: (exit 128 + N) on signal N, now or when the logger's critical section ends.
+    """
     import threading
 
     if threading.current_thread() is not threading.main_thread():
@@ -124,16 +130,30 @@ class OutputDir:
             write into od.path ...
             od.manifest["params"] = p.as_dict()
 
+    Entering checks ``out`` (:func:`validate_out`, :func:`check_not_nested`, :func:`check_inputs_outside`),
+    takes ``OUT.lock`` and makes the temporary folder; leaving renames it into place (or keeps an interrupted
+    run's log in ``OUT.interrupted``).
+
     Args:
         out: the final directory.
         overwrite: replace an existing ``out`` holding earlier results.
-        command: the command line for the manifest.
+        command: the command line for the manifest (program name first); ``None`` takes
+            :func:`current_command`.
         option: the option's name in error messages.
+        inputs: the run's input files as ``(option name, path)`` pairs, refused when inside ``out`` or
+            ``OUT.interrupted`` (a ``None`` or empty path is skipped); the files the command line names are added.
 
     Attributes:
         path: the private temporary directory to write into (valid inside the block).
         manifest: extra manifest entries (parameters, seeds, ...), written at the end.
         notes: what the transaction did on its own (stale lock taken over, killed run's log kept).
+        out: the final directory, checked.
+        status: how the block ended (``"complete"``, ``"failed"``, ``"refused"``, ...); ``None`` until it
+            ends.
+
+    Raises:
+        UsageError: (exit 2) on entering: a refused ``out``, a lock held by another live process, earlier
+            results without ``overwrite``, a folder that cannot be made.
     """
 
     def __init__(self, out: str | Path, overwrite: bool = False, command: list[str] | None = None,
@@ -315,7 +335,15 @@ class OutputDir:
 
 
 def exchange_into(new: Path, out: Path) -> None:
-    """Put the complete folder ``new`` at ``out`` in one step (the previous ``out``, if any, removed after)."""
+    """Put the complete folder ``new`` at ``out`` in one step (the previous ``out``, if any, removed after).
+
+    Where the file system can swap two paths atomically (Linux ``renameat2`` RENAME_EXCHANGE) it does; otherwise
+    the previous ``out`` is renamed aside first, so a reader sees one of the two folders, never a mixture.
+
+    Args:
+        new: the complete folder, beside ``out``.
+        out: where it goes.
+    """
     if out.exists():
         if not _exchange(new, out):
             old = new.with_name(new.name + "-old")
