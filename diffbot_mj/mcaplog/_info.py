@@ -50,10 +50,16 @@ class LogInfo:
 
 
 def log_info(path) -> LogInfo:
-    """Summarise the MCAP at ``path``.
+    """Summarise the MCAP at ``path`` from its summary and metadata (for ``diffbot info``).
+
+    Args:
+        path: the .mcap file.
+
+    Returns:
+        The log's summary (``LogInfo``): size, channels with their message counts and time ranges, metadata.
 
     Raises:
-        UsageError: not a file, not an MCAP file, or one without a summary (cut short: ``diffbot recover``
+        UsageError: (exit 2) not a file, not an MCAP file, or one without a summary (cut short: ``diffbot recover``
             names what it can restore), naming the file.
     """
     from mcap.exceptions import McapError
@@ -101,7 +107,16 @@ def _t(x: float | None) -> str:
 
 
 def format_info(info: LogInfo, layout: Path | None = None) -> str:
-    """The text ``diffbot info`` prints: settings, channels, parameters, run end, provenance, how to open it."""
+    """The text ``diffbot info`` prints: settings, channels, parameters, run end, provenance, how to open it.
+
+    Args:
+        info: the log's summary (:func:`log_info`).
+        layout: the Foxglove layout file written for it, named in "open it"; None: the text says how to
+            write one.
+
+    Returns:
+        The lines, joined by newlines (no newline at the end).
+    """
     m = info.metadata
     run = m.get(records.META_RUN, {})
     end = info.run_end

@@ -217,13 +217,19 @@ def log_contents(path) -> dict:
 
 
 def layout_for_log(path) -> dict:
-    """The layout of one log, built from the channels it has (one robot, two, more; any further numeric
-    channel gets its own plot): every plotted path, the followed frame and every shown topic are in it.
+    """The Foxglove layout of one log, built from the channels it has.
 
-    The 3D panel follows the reference robot's ``base_link`` if the log has ``/tf``; the plots of
-    the robots' signals and of the errors hold only the series whose fields the log carries; a
-    numeric channel that is neither a robot's state nor an error (a controller, a reference, another
+    One robot, two, more; any further numeric channel gets its own plot: every plotted path, the followed frame
+    and every shown topic are in it. The 3D panel follows the reference robot's ``base_link`` if the log has
+    ``/tf``; the plots of the robots' signals and of the errors hold only the series whose fields the log carries;
+    a numeric channel that is neither a robot's state nor an error (a controller, a reference, another
     simulator's channels) gets one plot of its fields; the Log panel is there if ``/log`` is.
+
+    Args:
+        path: the .mcap file (only its summary and metadata are read).
+
+    Returns:
+        The layout as JSON-ready data (what ``layout.json`` holds).
     """
     info = log_contents(path)
     topics, fields, robots, reference = info["topics"], info["fields"], info["robots"], info["reference"]
@@ -298,7 +304,12 @@ LAYOUT_FILE = "layout.json"
 def write_layout_for_log(mcap_path, writer=None) -> Path:
     """``layout.json`` beside ``mcap_path``, built from that log (:func:`layout_for_log`).
 
-    ``writer(path, text)``: how to write it (the caller's atomic writer); default a plain write.
+    Args:
+        mcap_path: the .mcap file.
+        writer: ``writer(path, text)``: how to write it (the caller's atomic writer); None: a plain write.
+
+    Returns:
+        The path of the layout file written.
     """
     target = Path(mcap_path).with_name(LAYOUT_FILE)
     text = json.dumps(layout_for_log(mcap_path), indent=2, allow_nan=False) + "\n"

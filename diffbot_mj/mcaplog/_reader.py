@@ -77,7 +77,16 @@ class RunData:
 
 
 def read_run(path, *, topics=None, keep_scene: bool = False) -> RunData:
-    """Decode every message (or those of ``topics``) with the schemas embedded in the file."""
+    """Decode every message (or those of ``topics``) with the schemas embedded in the file.
+
+    Args:
+        path: the .mcap file.
+        topics: the topics to decode; None: every topic (metadata and attachments are read in any case).
+        keep_scene: keep the decoded ``foxglove.SceneUpdate`` messages in :attr:`RunData.scene`.
+
+    Returns:
+        The decoded run (:class:`RunData`), its numeric channels as ``(n,)`` arrays per field.
+    """
     out = RunData()
     cols: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
     with open(path, "rb") as fh:

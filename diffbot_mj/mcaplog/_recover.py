@@ -248,8 +248,15 @@ def _read_summary(data: bytes) -> _Summary:
 def recover(src, dst) -> RecoveryReport:
     """Write every intact part of ``src`` (an MCAP file, finished, cut short or damaged) to ``dst``, finished.
 
+    Args:
+        src: the MCAP file to read.
+        dst: the file to write (through a temporary file beside it).
+
+    Returns:
+        What was kept and lost (:class:`RecoveryReport`).
+
     Raises:
-        UsageError: ``src`` missing, unreadable or not MCAP; ``dst`` a directory, ``src``
+        UsageError: (exit 2) ``src`` missing, unreadable or not MCAP; ``dst`` a directory, ``src``
             itself, or not writable.
     """
     src, dst = Path(src), Path(dst)

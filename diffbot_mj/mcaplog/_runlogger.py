@@ -36,10 +36,18 @@ __all__ = ["RunLogger"]
 class RunLogger:
     """Writes one run to an MCAP file that Foxglove opens (see the module doc).
 
+    How the file ends (the ``diffbot.run_end`` metadata record, the last before the
+    summary): ``complete`` when the ``with`` block ends normally (unless :meth:`end`
+    said otherwise), ``interrupted`` on KeyboardInterrupt, :class:`diffbot_mj.errors.Interrupted`
+    or a signal caught here, ``failed`` on any other exception (reason: the exception).
+
     Args:
         path: the .mcap file to write (replaced).
         params: the physical parameters of the run (geometry of the drawn robots too).
-        scenario, integrator, dt: recorded in the ``diffbot.run`` metadata.
+        scenario: the scenario's name, recorded in the ``diffbot.run`` metadata.
+        integrator: MuJoCo's integrator, recorded in the ``diffbot.run`` metadata.
+        dt: the simulation time step [s], recorded in the ``diffbot.run`` metadata; the rates are put on its
+            sample grid.
         versions: ``{name: version}``; default :func:`diffbot_mj.mcaplog._runmeta.collect_versions`.
         mjcf_xml: the compiled MJCF (str or bytes), attached as ``model.xml``.
         meta: more ``diffbot.run`` metadata (values made strings).
@@ -49,8 +57,10 @@ class RunLogger:
         units: units of extra columns (default: analytic's UNITS); extras not in a group
             are logged in the group ``extra_<unit>`` of ``/<robot>/state``.
         handle_signals: finish the file on SIGINT / SIGTERM (main thread only).
-        chunk_size, chunk_span_s: chunks close at this many uncompressed bytes or this
-            span of simulated time, whichever comes first.
+        chunk_size: a chunk closes at this many uncompressed bytes [bytes] or at ``chunk_span_s``, whichever
+            comes first.
+        chunk_span_s: a chunk closes at this span of simulated time [s] or at ``chunk_size``, whichever comes
+            first.
         batch: samples :meth:`step` buffers before writing them (at most this many are
             lost to a SIGKILL besides the chunk being filled).
         sinks: receivers of the same channels and messages besides the file (e.g.
@@ -62,10 +72,13 @@ class RunLogger:
             float32 made run-all's three logs 17.3 MB instead of 21.0 (MuJoCo stays double:
             float32 there made the intervals of ``diffbot identify`` overconfident).
 
-    How the file ends (the ``diffbot.run_end`` metadata record, the last before the
-    summary): ``complete`` when the ``with`` block ends normally (unless :meth:`end`
-    said otherwise), ``interrupted`` on KeyboardInterrupt, :class:`diffbot_mj.errors.Interrupted`
-    or a signal caught here, ``failed`` on any other exception (reason: the exception).
+    Attributes:
+        path: the .mcap file being written.
+        params: the run's parameters.
+        reference: the reference robot of the error channels, or None.
+        rates: the rates in use, on the sample grid of ``dt``.
+        single_precision: as given.
+        units: the unit of every column (analytic's UNITS, the extra columns', then ``units``).
     """
 
     def __init__(self, path, *, params: Params, scenario: str | None = None, integrator: str | None = None,

@@ -58,19 +58,39 @@ def write_run(path, trajectories: Mapping[str, Trajectory], params: Params, meta
               numbers_only: tuple[str, ...] = ()) -> Path:
     """Write a finished run: ``{robot: Trajectory}`` (e.g. ``mujoco``, ``paper``, ``rigid``).
 
-    ``run_end``: ``(status, reason)`` for the ``diffbot.run_end`` record (see
-    :meth:`RunLogger.end`; default ``complete``, or ``failed`` if writing raises).
-    ``sinks``, ``handle_signals``, ``single_precision``, ``units``: as for :class:`RunLogger`; ``groups``: per
-    robot, its further groups (:meth:`RunLogger.add_robot`); ``numbers_only``: robots logged as numbers only
-    (``drawn=False``, after the others). ``chunk_size``, ``chunk_span_s``: as
-    there, but 4 MB / 4 s by default: a finished run is written at once (no simulated second
-    waits for the disk), and the longer chunks compress better (run-all's three logs: 21.0 MB
-    at 1 s, 20.1 MB at 4 s, 19.9 MB at 16 s, measured all in double).
-
     ``meta`` may carry ``scenario``, ``integrator``, ``dt``, ``versions`` (used as such) and
     anything else (recorded in the run metadata). The reference for the error channels is
     ``reference``, else ``mujoco`` if present, else none. Solid robots: ``solid``, else the
     reference (or the first robot if there is none).
+
+    Args:
+        path: the .mcap file to write (replaced).
+        trajectories: ``{robot: Trajectory}``, each robot's run on its own time grid.
+        params: the physical parameters of the run.
+        meta: the run's metadata, see above.
+        mjcf_xml: the compiled MJCF (str or bytes), attached as ``model.xml``.
+        rates: see :class:`diffbot_mj.mcaplog._rates.Rates`.
+        reference: the robot whose differences to the others are logged as errors; None: see above.
+        solid: the robots drawn solid (the others as ghosts); None: see above.
+        versions: ``{name: version}`` unless ``meta`` carries them.
+        run_end: ``(status, reason)`` for the ``diffbot.run_end`` record (see
+            :meth:`RunLogger.end`; default ``complete``, or ``failed`` if writing raises).
+        sinks: as for :class:`RunLogger`.
+        handle_signals: as for :class:`RunLogger`.
+        chunk_size: as for :class:`RunLogger` [bytes], but 4 MB by default: a finished run is written at once
+            (no simulated second waits for the disk), and the longer chunks compress better.
+        chunk_span_s: as for :class:`RunLogger` [s], but 4 s by default (run-all's three logs: 21.0 MB
+            at 1 s, 20.1 MB at 4 s, 19.9 MB at 16 s, measured all in double).
+        single_precision: as for :class:`RunLogger`.
+        units: as for :class:`RunLogger`.
+        groups: per robot, its further groups (:meth:`RunLogger.add_robot`).
+        numbers_only: robots logged as numbers only (``drawn=False``, after the others).
+
+    Returns:
+        ``path`` as a path.
+
+    Raises:
+        ValueError: no trajectories.
     """
     meta = dict(meta or {})
     scenario = meta.pop("scenario", None)
