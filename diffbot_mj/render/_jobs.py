@@ -42,8 +42,19 @@ ROBOTS = {"mujoco": ("MuJoCo", MUJOCO_COLOUR), "rigid": ("rigid-body model", RIG
 
 
 def video_title(name: str, figure: str = "", what: str | None = None) -> str:
-    """A video's title from the experiment's own name and what it redraws, e.g. ``fig9: Fig. 9, Table IV
-    inputs`` (the figure's parentheses become a comma: no nesting in a title), then ``what`` after a dash."""
+    """A video's title from the experiment's own name and what it redraws.
+
+    For example ``fig9: Fig. 9, Table IV inputs`` (the figure's parentheses become a comma: no nesting in a
+    title), then ``what`` after a dash.
+
+    Args:
+        name: the experiment's name.
+        figure: the paper's figure it redraws; empty: none.
+        what: what the video shows; None: nothing after the dash.
+
+    Returns:
+        The title.
+    """
     fig = figure.replace(" (", ", ").replace(")", "") if figure else ""
     return name + (f": {fig}" if fig else "") + (f" - {what}" if what else "")
 
@@ -57,8 +68,18 @@ class RenderJob:
         out: its output folder; files are ``NAME_topdown.png`` and with ``video``
             ``NAME_chase.mp4`` and its last frame ``NAME_chase.png``.
         tracks: model name ("mujoco", "rigid", "paper") -> :class:`Track`.
-        params, dt, integrator, physics: what the MuJoCo model is built from.
+        params: the physical parameters the MuJoCo model is built from.
+        dt: the time step the MuJoCo model is built with [s].
+        integrator: the integrator the MuJoCo model is built with.
+        t_end: the end of the simulated time shown in the video [s].
+        video: render the chase video (and its last frame).
+        video_seconds: (min, max) video duration [s].
+        still_size: the top-down still's width and height [pixels].
+        settings: the OpenGL features of a frame.
+        title: the video's title; None: ``name``.
+        physics: the physics the MuJoCo model is built with (``"paper"`` or ``"real"``).
         video_size: (width, height) of the video [pixels].
+        still: render the top-down still.
     """
 
     name: str
@@ -80,8 +101,17 @@ class RenderJob:
 
 @dataclass(frozen=True)
 class RenderResult:
-    """What a render job made: ``images``, ``files``, the worker's busy time [s] (simulations it ran for the
-    job included), video ``frames``, the ``drawn`` tracks of its video and ``notes`` for the report."""
+    """What a render job made.
+
+    Attributes:
+        images: the PNG files to show in the report (the still, the video's last frame).
+        files: the further files (the video).
+        seconds: the worker's busy time [s] (simulations it ran for the job included).
+        frames: video frames rendered.
+        drawn: the tracks drawn in its video.
+        notes: notes for the report.
+        phase: the run-all phase its seconds count in (plots drawn in the worker: plotting).
+    """
 
     images: list
     files: list
@@ -153,7 +183,14 @@ def _build(job: RenderJob):
 
 
 def render_experiment(job: RenderJob) -> RenderResult:
-    """Write the job's still (and video with its poster frame); return the images, files and wall time [s]."""
+    """Write the job's still (and video with its poster frame); return the images, files and wall time [s].
+
+    Args:
+        job: what to render and where.
+
+    Returns:
+        The images, files, busy time [s], frames and drawn tracks (:class:`RenderResult`).
+    """
     t0 = time.perf_counter()
     model = _build(job)
     images, files = ([_still(model, job)] if job.still else []), []
@@ -172,9 +209,24 @@ def render_experiment(job: RenderJob) -> RenderResult:
 
 def compare_job(res, name: str, figure: str, out: Path, dt: float, integrator: str, physics: str = "paper",
                 video_seconds: tuple[float, float] = VIDEO_SECONDS) -> RenderJob:
-    """The :class:`RenderJob` of a :func:`diffbot_mj.compare` result ``res`` (its MuJoCo run and the
-    analytic references it has, cut to the run's length): the top-down still and the chase video, titled
-    from ``name`` and ``figure`` (``diffbot compare --video``)."""
+    """The :class:`RenderJob` of a :func:`diffbot_mj.compare` result (``diffbot compare --video``).
+
+    Its MuJoCo run and the analytic references it has, cut to the run's length: the top-down still and the
+    chase video, titled from ``name`` and ``figure``.
+
+    Args:
+        res: the comparison's result (its trajectory, references and parameters).
+        name: the experiment's name (the files' prefix).
+        figure: the paper's figure it redraws, for the title.
+        out: the output folder.
+        dt: the time step the MuJoCo model is built with [s].
+        integrator: the integrator the MuJoCo model is built with.
+        physics: the physics the MuJoCo model is built with (``"real"`` says so in the title).
+        video_seconds: (min, max) video duration [s].
+
+    Returns:
+        The job, for :func:`render_experiment` (or :meth:`RenderPool.submit`).
+    """
     p = res.params
     tr = res.trajectory
     tracks = {"mujoco": Track.from_trajectory(tr, p)}
@@ -206,8 +258,27 @@ def reference_track(log: np.ndarray, columns: tuple[str, ...], p) -> Track:
 def closed_loop_job(name: str, out: Path, trajectory: Trajectory, log: np.ndarray, p, dt: float, integrator: str,
                     title: str | None = None, video_seconds: tuple[float, float] = (10.0, 10.0),
                     video_size: tuple[int, int] = VIDEO_SIZE, physics: str = "paper") -> RenderJob:
-    """A :class:`RenderJob` of a closed-loop run: the MuJoCo robot and the reference as a ghost (its trail the
-    reference path); rendered by :func:`render_closed_loop`."""
+    """A :class:`RenderJob` of a closed-loop run, rendered by :func:`render_closed_loop`.
+
+    The MuJoCo robot and the reference as a ghost (its trail the reference path).
+
+    Args:
+        name: the run's name (the files' prefix).
+        out: the output folder.
+        trajectory: the MuJoCo robot's run.
+        log: (n_samples, len(LOG_COLUMNS)) the controller's log (``analytic.closedloop.LOG_COLUMNS``), time
+            first; its reference pose is drawn.
+        p: the physical parameters.
+        dt: the time step the MuJoCo model is built with [s].
+        integrator: the integrator the MuJoCo model is built with.
+        title: the video's title; None: ``name``.
+        video_seconds: (min, max) video duration [s].
+        video_size: (width, height) of the video [pixels].
+        physics: the physics the MuJoCo model is built with.
+
+    Returns:
+        The job.
+    """
     return RenderJob(name, Path(out), {"mujoco": Track.from_trajectory(trajectory, p),
                                        "reference": reference_track(log, LOG_COLUMNS, p)},
                      p, dt, integrator, float(trajectory.t[-1]), video=True, video_seconds=video_seconds, title=title,
@@ -215,8 +286,17 @@ def closed_loop_job(name: str, out: Path, trajectory: Trajectory, log: np.ndarra
 
 
 def render_closed_loop(job: RenderJob) -> RenderResult:
-    """The video of a closed-loop run (``NAME_chase.mp4`` and its last frame): the MuJoCo robot with its
-    wheel and caster trails, and the reference ghost drawing the reference path of B (dashed) beneath it."""
+    """The video of a closed-loop run (``NAME_chase.mp4`` and its last frame).
+
+    The MuJoCo robot with its wheel and caster trails, and the reference ghost drawing the reference path of B
+    (dashed) beneath it.
+
+    Args:
+        job: a job of :func:`closed_loop_job`.
+
+    Returns:
+        The poster image, the video file, busy time [s] and frames (:class:`RenderResult`).
+    """
     t0 = time.perf_counter()
     model = _build(job)
     actors = [Actor(job.tracks["mujoco"], MUJOCO_COLOUR, "MuJoCo robot (solid): trails of wheels L, P and caster K",
@@ -248,11 +328,17 @@ def _worker_init(parent: int | None = None) -> None:
 
 
 class RenderPool:
-    """Renders in worker processes ('spawn': MuJoCo's and OSMesa's contexts do not survive a fork)
-    while the caller goes on; ``with RenderPool() as pool: fut = pool.submit(job) ... fut.get()``.
+    """Renders in worker processes while the caller goes on.
 
-    Leaving the block normally waits for every job; leaving it by an exception
-    (an error, an interrupt) ends the workers at once.
+    The workers are started by 'spawn': MuJoCo's and OSMesa's contexts do not survive a fork. Use
+    ``with RenderPool() as pool: fut = pool.submit(job) ... fut.get()``. Leaving the block normally waits for
+    every job; leaving it by an exception (an error, an interrupt) ends the workers at once.
+
+    Args:
+        workers: worker processes, at least 1.
+
+    Raises:
+        ValueError: ``workers`` below 1.
     """
 
     def __init__(self, workers: int = 1):

@@ -273,11 +273,16 @@ class Actor:
     """One robot in a video: its motion, colour (its trails; its outline too when a ghost) and label.
 
     Attributes:
-        trail_px: wheel trail width [pixels of the video]; the caster's is ``caster_px``.
+        track: its motion.
+        rgba: its colour, 4 values in [0, 1].
+        label: its legend entry.
+        ghost: drawn as an outline and translucent fill (True) or as the solid, lit robot the camera follows.
+        trail_px: wheel trail width [pixels of the video], 1..50.
+        caster_px: the caster's trail width [pixels of the video], 1..50.
         dash: (on, off) lengths [m] of a dashed trail, measured along the path on the floor (so the dashes
             stay put as the camera moves); None draws it solid.
         phase: where along the dash pattern the trail starts [m] (ghosts on one path dash out of step).
-        halo_px: width of a ghost's outline [pixels], drawn around its silhouette but never over the
+        halo_px: width of a ghost's outline [pixels], 1..50, drawn around its silhouette but never over the
             solid robot: a ghost that coincides with the robot shows as a coloured rim around it.
     """
 

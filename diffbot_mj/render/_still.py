@@ -71,12 +71,19 @@ def topdown(model: mujoco.MjModel, qpos_start: np.ndarray, qpos_final: np.ndarra
 
     Args:
         model: the compiled robot scene (its fovy is set to the view's height for the render).
-        qpos_start, qpos_final: (nq,) states to draw the robot at (start translucent, final solid).
+        qpos_start: (nq,) state to draw the robot at first (translucent).
+        qpos_final: (nq,) state to draw the robot at last (solid).
         traces: list of ((n, 2) xy points [m], rgba[, width factor]); drawn just above the floor, 3.2 pixels
             wide times the factor.
+        width: image width [pixels].
+        height: image height [pixels].
+        margin: empty border around everything drawn, as a fraction of the drawn extent.
+        max_segments: at most this many capsules drawn for one trace (fewer when the scene's geom budget is
+            smaller).
         ghosts: list of ((nq,) state, rgba): more robots, drawn as outlines and a faint fill around the
             robot (in the legend's blue), never over it.
-        margin: empty border around everything drawn, as a fraction of the drawn extent.
+        settings: the OpenGL features of the render.
+
     Returns:
         (height, width, 3) uint8 image and its :class:`Projector`.
     """

@@ -79,8 +79,7 @@ def video(model: mujoco.MjModel, actors: list[Actor], path: str | Path, t_end: f
           fps: int = VIDEO_FPS, size: tuple[int, int] = VIDEO_SIZE, seconds: tuple[float, float] = VIDEO_SECONDS,
           settings: RenderSettings = FAST, title: str | None = None, elevation: float = CHASE_ELEVATION,
           crf: int = 27, preset: str = "veryfast") -> VideoInfo:
-    """Render the actors over [0, t_end] into an H.264 MP4 (yuv420p, +faststart: plays in browsers; crf 27:
-    a moving camera makes every frame new, and the flat colours stay clean at 0.52 x the bytes of crf 23).
+    """Render the actors over [0, t_end] into an H.264 MP4 (yuv420p, +faststart: plays in browsers).
 
     The camera follows the first actor that is not a ghost (the solid robot, drawn in its legend colour) at a
     distance where the robot spans about a third of the frame height
@@ -93,9 +92,26 @@ def video(model: mujoco.MjModel, actors: list[Actor], path: str | Path, t_end: f
     distance from the robot's B. The file is written next to ``path`` and renamed when complete.
 
     Args:
+        model: the compiled robot scene.
+        actors: the robots to draw; the first that is not a ghost is followed.
+        path: the .mp4 file to write.
+        t_end: the end of the simulated time shown [s].
         r: wheel radius [m] (the height of B).
+        fps: frames per second of the video [1/s].
+        size: (width, height) of the video [pixels], each a multiple of 16 (H.264 macroblocks).
         seconds: (min, max) video duration [s]; simulated time is compressed or stretched to fit.
-        elevation: the camera's angle below the horizon [deg] (negative).
+        settings: the OpenGL features of a frame.
+        title: the title drawn above the clock; None: the clock alone.
+        elevation: the camera's angle below the horizon [deg] (negative, -89..-5).
+        crf: the H.264 constant rate factor; 27: a moving camera makes every frame new, and the flat colours
+            stay clean at 0.52 x the bytes of crf 23.
+        preset: the H.264 encoder preset.
+
+    Returns:
+        What was written (:class:`VideoInfo`: the path, each frame's time and projector, the last frame).
+
+    Raises:
+        ValueError: a size that is not a multiple of 16, or an elevation outside -89..-5 degrees.
     """
 
     t0 = time.perf_counter()
