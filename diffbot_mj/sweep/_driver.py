@@ -52,8 +52,24 @@ __all__ = ["SweepSpec", "make_spec", "parse_grid", "SweepOutcome", "SweepProgres
 
 
 class SweepProgress:
-    """Points done, rate, time left: on a terminal one line rewritten in place; elsewhere (a log file, a CI
-    job) a line with the elapsed time at the first update, at most every :attr:`every_s` after, and at the end."""
+    """Points done, rate, time left, written to a stream.
+
+    On a terminal one line rewritten in place; elsewhere (a log file, a CI job) a line with the elapsed time at
+    the first update, at most every :attr:`every_s` after, and at the end.
+
+    Args:
+        stream: where to write (a text stream); None: nothing is written.
+        total: the sweep's points.
+        done: points already done when it starts (a resumed sweep's), not counted in the rate.
+
+    Attributes:
+        stream: as given.
+        tty: ``stream`` is a terminal.
+        total: as given.
+        start_done: ``done`` as given.
+        t0: when it started (``time.perf_counter()``) [s].
+        every_s: the least interval between two lines off a terminal [s].
+    """
 
     every_s = 5.0
 
@@ -99,7 +115,19 @@ def default_chunk(n_points: int, workers: int) -> int:
 
 
 class SweepInterrupted(Interrupted):
-    """A signal ended the sweep; ``kept`` is the folder holding the rows done so far (None: nothing was kept)."""
+    """A signal ended the sweep; ``kept`` is the folder holding the rows done so far (None: nothing was kept).
+
+    Its exit code is 128 + the signal's number, as for :class:`diffbot_mj.errors.Interrupted`.
+
+    Args:
+        signum: the signal's number.
+        kept: the folder holding the rows done so far, or None.
+        resume_out: the folder to resume the sweep in (``--out`` of ``--resume``), or None.
+
+    Attributes:
+        kept: as given.
+        resume_out: as given.
+    """
 
     def __init__(self, signum: int, kept: Path | None, resume_out: Path | None):
         super().__init__(signum)
@@ -117,11 +145,16 @@ def run_to_folder(spec: SweepSpec, out: str | Path, engine=None, resume: bool = 
     rows go to ``OUT.interrupted``, resumable there), so ``out`` holds the previous complete sweep or the new one.
 
     Args:
+        spec: what to compute (:func:`make_spec`).
+        out: the sweep's folder.
         engine: an engine of :mod:`diffbot_mj.sweep._engines` (default: threads on this machine's cores),
             entered here.
         resume: continue the sweep in ``out`` (same spec, and rows that match its manifest, required).
         overwrite: replace an earlier sweep in ``out``.
         chunk: points per chunk (default :func:`default_chunk`).
+        progress: the stream of :class:`SweepProgress`; None: no progress.
+        command: the command line for the manifest; None: :func:`diffbot_mj.outdir.current_command`.
+        title: the report's title; None: :func:`default_title`.
         measure_floor: measure the floor and the map's throughput against it (one point's whole run on as many
             threads as the engine has workers: 1.2 CPU s for fig9 on 2 threads; with Drake also Drake's stepping
             of its first 2,000 steps on as many, ~1 CPU s a thread); False: no ``throughput``.
@@ -130,7 +163,7 @@ def run_to_folder(spec: SweepSpec, out: str | Path, engine=None, resume: bool = 
         The outcome; ``outcome.ok`` False when a point is not ok (the caller turns that into exit 1).
 
     Raises:
-        UsageError: ``out`` holds something else, or the resumed sweep differs (named).
+        UsageError: (exit 2) ``out`` holds something else, or the resumed sweep differs (named).
         SweepInterrupted: SIGINT / SIGTERM (the rows written so far stay, ready for ``--resume``).
     """
     import shutil
@@ -368,7 +401,26 @@ def run_in_memory(scenario: str, grid: dict[str, list[float]], params: Params | 
                   simulators: tuple[str, ...] = ("mujoco",)) -> SweepOutcome:
     """Run the grid in memory (no files): ``outcome.rows`` in grid order. See the module doc.
 
-    ``params`` None: the physics variant's base parameters; ``simulators``: as :func:`make_spec`."""
+    Args:
+        scenario: as for :func:`make_spec`.
+        grid: as for :func:`make_spec`.
+        params: the base parameters; None: the physics variant's base parameters.
+        dt: MuJoCo timestep and output step [s].
+        integrator: as for :func:`make_spec`.
+        t_end: rollout length [s], a whole multiple of ``dt``; None: the scenario's.
+        threads: the threads of the default engine; None: this machine's cores.
+        progress: accepted for symmetry with :func:`run_to_folder`; no progress is written.
+        engine: an engine of :mod:`diffbot_mj.sweep._engines`, entered here; None: threads.
+        physics: ``paper`` | ``real``.
+        converge: as for :func:`make_spec`.
+        simulators: as for :func:`make_spec`.
+
+    Returns:
+        The outcome, with ``rows``, ``computed`` and (when the floor was measured) ``throughput``.
+
+    Raises:
+        UsageError: (exit 2) from :func:`make_spec`.
+    """
     spec = make_spec(scenario, grid, params, dt=dt, t_end=t_end, integrator=integrator, physics=physics,
                      converge=converge, simulators=tuple(simulators))
     engine = engine if engine is not None else engines.ThreadsEngine(threads)

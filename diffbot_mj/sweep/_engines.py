@@ -34,6 +34,11 @@ MAX_THREADS_PER_CORE = 4        # oversubscription beyond this only adds switchi
 
 
 def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity), else the machine's count.
+
+    Returns:
+        At least 1.
+    """
     try:
         return len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
@@ -476,7 +481,21 @@ class RayEngine:
 
 
 def make_engine(name: str, threads: int | None = None, address: str | None = None, workers: int | None = None):
-    """The engine of ``--engine NAME`` (options checked; UsageError names the wrong one)."""
+    """The engine of ``--engine NAME`` (options checked; UsageError names the wrong one).
+
+    Args:
+        name: ``threads`` or ``ray``.
+        threads: the thread pool's size (threads only); None: this machine's cores.
+        address: an existing Ray cluster (``HOST:PORT`` or ``auto``; ray only); None: a local instance.
+        workers: the Ray instance's CPUs, or with an address chunks in flight / 2 (ray only); None: the
+            default of ``RayEngine``.
+
+    Returns:
+        A ``ThreadsEngine`` or a ``RayEngine``, not yet entered.
+
+    Raises:
+        UsageError: (exit 2) an unknown name, or an option of the other engine.
+    """
     if name == "threads":
         if address is not None or workers is not None:
             raise UsageError("--address and --workers are options of --engine ray; with --engine threads use "

@@ -35,7 +35,17 @@ _CROSS_FIELDS = ("l_L", "l_P", "J", "J_T", "m", "l_T")      # the fields of Para
 
 
 def parse_grid(items: list[str]) -> dict[str, list[float]]:
-    """``["R_z=0,0.1", "l_T=0,0.02"]`` -> ``{"R_z": [0, 0.1], "l_T": [0, 0.02]}`` (names checked)."""
+    """The ``--grid`` options as a grid: ``["R_z=0,0.1", "l_T=0,0.02"]`` -> ``{"R_z": [0, 0.1], "l_T": [0, 0.02]}``.
+
+    Args:
+        items: ``name=v1,v2,...`` strings, each name a parameter or constant input, given once.
+
+    Returns:
+        ``{name: [values]}`` in the order given (values parsed as the parameter's, SI units).
+
+    Raises:
+        UsageError: (exit 2) a malformed item, an unknown or repeated name, a value out of range, no item.
+    """
     grid: dict[str, list[float]] = {}
     for item in items:
         name, sep, values = item.partition("=")
@@ -71,7 +81,7 @@ class SweepSpec:
     """What a sweep computes (not how): the identity a resumed sweep must match.
 
     Attributes:
-        scenario: a scenario name of :data:`analytic.SCENARIOS`.
+        scenario: a scenario name of :data:`analytic.SCENARIOS` (or a closed-loop one).
         grid: ``((name, (v1, v2, ...)), ...)``; points are their product, last name fastest.
         params: the base parameters (the scenario's l_L, l_P and then the grid replace fields).
         dt: MuJoCo timestep and output step [s].
@@ -82,6 +92,11 @@ class SweepSpec:
             max(5 ms, 2 %) (:func:`diffbot_mj.physics_verdict.converged_first_event`) at every ok point with an
             event on either side (``converged`` column; empty inside the no-slip regime); on ``real``
             with Drake the three-way verdict (``verdict``), whose MuJoCo study is the same.
+        simulators: ``("mujoco",)`` or ``("mujoco", "drake")`` (see :func:`make_spec`).
+
+    Raises:
+        UsageError: (exit 2) an unknown scenario, integrator or physics, an empty grid, fewer than one step,
+            other simulators, or ``converge`` with an integrator other than rk4.
     """
 
     scenario: str
@@ -171,12 +186,22 @@ def make_spec(scenario: str, grid: dict[str, list[float]], params: Params | None
     """A checked :class:`SweepSpec` (every error a :class:`UsageError` naming option, value and range).
 
     Args:
+        scenario: a scenario name of :data:`analytic.SCENARIOS` or a closed-loop one.
+        grid: ``{name: [v1, v2, ...]}`` (:func:`parse_grid`), parameter names or constant inputs (SI units).
         params: base parameters (default: the physics variant's, :func:`analytic.limits.base_params`).
+        dt: MuJoCo timestep and output step [s].
         t_end: rollout length [s], a whole multiple of ``dt``; default the scenario's.
+        integrator: ``rk4`` | ``implicitfast`` | ``euler``.
         physics: ``paper`` | ``real``.
         converge: add the convergence verdict of every ok point with an event (4 more runs each).
         simulators: ``("mujoco",)`` or ``("mujoco", "drake")``: also Drake's first event at every ok point
             (:data:`DRAKE_COLUMNS`; needs the optional extra diffbot-mj[drake]).
+
+    Returns:
+        The spec.
+
+    Raises:
+        UsageError: (exit 2) any option out of its range, named with its value.
     """
     if physics not in PHYSICS:
         raise UsageError(f"--physics {physics!r}: unknown; known: {', '.join(PHYSICS)}")

@@ -30,7 +30,23 @@ MD_ROWS = 1000          # a longer table is for sweep.csv, not a page
 
 @dataclass
 class SweepOutcome:
-    """What a sweep did. ``rows`` only when kept in memory (see :func:`diffbot_mj.sweep.run_in_memory`)."""
+    """What a sweep did. ``rows`` only when kept in memory (see :func:`diffbot_mj.sweep.run_in_memory`).
+
+    Attributes:
+        n_points: points of the grid.
+        counts: ``{status: points}``.
+        not_ok: ``(index, status, reason)`` of the points not ok, the first ``NOT_OK_KEPT`` of them.
+        seconds: wall time of the sweep [s].
+        engine: the engine's name (``threads``, ``ray``).
+        startup_s: the engine's start-up time [s].
+        computed: points computed by this call (the rest were on disk).
+        resumed_from: points on disk when a resumed sweep started.
+        already_complete: a resumed sweep found every point done.
+        rows: the points' rows in grid order (in memory only).
+        n_not_ok: points not ok (all of them; ``not_ok`` keeps the first ``NOT_OK_KEPT``).
+        throughput: the map's MuJoCo stepping against the plugin's own rollout rate (sweep_cost.Throughput);
+            None when no point was computed or point 0's robot could not be built.
+    """
 
     n_points: int
     counts: dict[str, int]
