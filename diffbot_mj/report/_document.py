@@ -30,6 +30,21 @@ __all__ = ["ROUNDOFF_ZERO", "reproduction_markdown", "write_reproduction", "Scen
 
 @dataclass
 class ScenarioResult:
+    """One scenario's part of the run-all report: its verdict, agreement table, findings and files.
+
+    Attributes:
+        name: the scenario (fig8, fig9, fig10).
+        figure: the paper's figure it redraws.
+        ok: every check passed.
+        failures: the failed checks, named (the first is shown in the summary).
+        agreement: the agreement table's rows: ``signal``, ``model``, ``max_abs`` (the signal's unit),
+            ``max_rel`` (of the peak), ``tol`` (None: none), ``passed``.
+        findings: lines listed under the scenario.
+        images: its images (``.png`` shown, an ``.svg`` of the same stem linked beside it).
+        files: its further files (CSV, ``.mcap``, ``.mp4``), linked relative to the report's folder.
+        status: the experiment's status: ``ok`` or why its run cannot be trusted (``checks.CAUSES``).
+        status_reason: the reason beside a status that is not ``ok``.
+    """
     name: str
     figure: str
     ok: bool
@@ -44,6 +59,18 @@ class ScenarioResult:
 
 @dataclass
 class SteadyResult:
+    """One steady-state case's part of the run-all report: the printed table against the computed values.
+
+    Attributes:
+        case: the case (A-D).
+        table: the paper's table (Tables III-VI).
+        values: ``{model: {key: value}}`` (paper, rigid, mujoco), each key's unit that of ``UNITS[key]``.
+        ok: every check passed.
+        failures: the failed checks, named.
+        files: its files, linked relative to the report's folder.
+        status: the experiment's status: ``ok`` or why its run cannot be trusted (``checks.CAUSES``).
+        status_reason: the reason beside a status that is not ``ok``.
+    """
     case: str
     table: str
     values: dict[str, dict[str, float]]   # model -> key -> value (paper, rigid, mujoco)
@@ -121,9 +148,21 @@ def render_markdown(out: Path, scenarios: list[ScenarioResult], steady: list[Ste
                     timings: dict[str, float], fast: bool, summary_extra: list[str] = ()) -> str:
     """report.md of a run-all in ``out``: every link relative to ``out``, so the folder is the report.
 
-    It opens with the verdicts (each experiment, pass or fail and why; ``summary_extra``: more lines of
-    that list, e.g. where the paper's model holds), then the details. The contents line is
+    It opens with the verdicts (each experiment, pass or fail and why), then the details. The contents line is
     :data:`CONTENTS` until :func:`with_contents` fills it (after every section is appended).
+
+    Args:
+        out: the report's folder (links are relative to it; which optional files are linked depends on what
+            exists there).
+        scenarios: the scenarios' results.
+        steady: the steady-state cases' results.
+        params: the parameters as JSON-ready data, printed at the end.
+        timings: ``{phase: wall time [s]}`` of the run, in the order shown.
+        fast: the run was shortened (fast mode), said in the verdict and the steady states' section.
+        summary_extra: more lines of the verdicts' list, e.g. where the paper's model holds.
+
+    Returns:
+        The Markdown.
     """
     L: list[str] = []
     w = L.append
@@ -264,6 +303,13 @@ def markdown_to_html(md: str, title: str = "diffbot-mj report") -> str:
     Headings get GitHub's anchors (:func:`slug`), so ``#section`` links work in both; an image alone
     in its paragraph followed by an ``*italic*`` paragraph becomes a figure with that caption; tables
     scroll sideways on a narrow screen instead of widening the page.
+
+    Args:
+        md: the Markdown.
+        title: the page's ``<title>``.
+
+    Returns:
+        A whole HTML document (styles inline, no favicon request).
     """
 
     mdi = MarkdownIt("commonmark", {"html": True}).enable("table")
@@ -289,7 +335,14 @@ CONTENTS = "<!-- contents -->"
 
 
 def with_contents(md: str) -> str:
-    """``md`` with :data:`CONTENTS` replaced by links to every second-level section, in order."""
+    """``md`` with :data:`CONTENTS` replaced by links to every second-level section, in order.
+
+    Args:
+        md: the Markdown holding :data:`CONTENTS` once.
+
+    Returns:
+        The Markdown with its contents line.
+    """
     heads = [ln[3:].strip() for ln in md.splitlines() if ln.startswith("## ")]
     return md.replace(CONTENTS, "Contents: " + " · ".join(f"[{t}](#{slug(t)})" for t in heads), 1)
 
@@ -308,8 +361,15 @@ def _fmt6(v: float) -> str:
 
 
 def reproduction_markdown(known: dict | None = None) -> str:
-    """docs/paper-reproduction.md: the tables and checks of :mod:`analytic.reproduction` in Markdown;
-    ``known``: analytic runs already made (:func:`analytic.reproduction.scenario_final_states`)."""
+    """docs/paper-reproduction.md: the tables and checks of :mod:`analytic.reproduction` in Markdown.
+
+    Args:
+        known: analytic runs already made (:func:`analytic.reproduction.scenario_final_states`); None: they are
+            run here.
+
+    Returns:
+        The Markdown.
+    """
     tabs = case_tables()
     L: list[str] = []
     w = L.append
@@ -465,7 +525,15 @@ def reproduction_markdown(known: dict | None = None) -> str:
 
 
 def write_reproduction(path: str | Path, known: dict | None = None) -> Path:
-    """Write :func:`reproduction_markdown` to ``path`` (atomically)."""
+    """Write :func:`reproduction_markdown` to ``path`` (atomically; its folder made if absent).
+
+    Args:
+        path: the Markdown file.
+        known: as for :func:`reproduction_markdown`.
+
+    Returns:
+        ``path`` as a path.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     return write_atomic(path, reproduction_markdown(known))

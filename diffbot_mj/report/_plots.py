@@ -84,6 +84,10 @@ def plot_dynamics(runs: dict[str, Trajectory], p: Params, stem: Path, title: str
         runs: model name -> trajectory on the same time grid (any subset of mujoco, rigid, paper).
         p: the parameters (U_0 for the voltages).
         stem: output path without suffix; writes .png and .svg.
+        title: the figure's title.
+
+    Returns:
+        The two files written, ``[stem.png, stem.svg]``.
     """
     ref = "mujoco" if "mujoco" in runs else next(iter(runs))
     others = [k for k in runs if k != ref]
@@ -155,7 +159,17 @@ def plot_dynamics(runs: dict[str, Trajectory], p: Params, stem: Path, title: str
 
 
 def plot_trajectory(runs: dict[str, Trajectory], stem: Path, title: str) -> list[Path]:
-    """Wheel (L, P) and caster (K) traces and the CoG trace (red), start and final triangles L-P-K."""
+    """Wheel (L, P) and caster (K) traces and the CoG trace (red), start and final triangles L-P-K.
+
+    Args:
+        runs: model name -> trajectory (any subset of mujoco, rigid, paper), with the contact points' columns
+            ``x_L`` ... ``y_K`` [m] (and ``x_T``, ``y_T`` where it has them).
+        stem: output path without suffix; writes .png and .svg.
+        title: the figure's title.
+
+    Returns:
+        The two files written, ``[stem.png, stem.svg]``.
+    """
     fig, ax = plt.subplots(figsize=(7.5, 7.5))
     for name, tr in runs.items():
         st = _style(name)
