@@ -134,6 +134,19 @@ def fisher_report(log: ident.LogData, start: Params, free, model: str, noise: fl
 
     Kinds: the two currents share one peak, the two motor speeds another; v_B and omega_B use at
     least r_G and r_G / (l_L + l_P) times the motor speeds' peak.
+
+    Args:
+        log: the log, supplying the inputs and the time grid.
+        start: the parameters where the sensitivities are taken.
+        free: the names of the free parameters.
+        model: the forward model, ``paper`` | ``rigid``.
+        noise: the assumed noise, a fraction of each signal kind's peak (e.g. 0.01 for 1 %).
+
+    Returns:
+        ``fisher.json``'s content: the model, the free names, the noise (fraction and each signal's sigma in the
+        signal's SI unit), the samples and ``dt`` [s], the Fisher matrix ``(n_free, n_free)`` in relative units
+        (d/d ln p), each parameter's relative standard error alone and jointly (None where singular), the
+        condition number (None where singular) and the starting values.
     """
     Y0 = _signals(model, [start], log.dt, log.u)[0]
     pk = dict(zip(ident.SIGNALS, np.max(np.abs(Y0), axis=0)))
@@ -197,6 +210,15 @@ def _fisher(args, log, start, free, out: Path, log_path: Path, shown: Path | Non
 
 
 def cmd_identify(args) -> int:
+    """``diffbot identify``: a fit of a log (or its Fisher report), its files written, every error an exit code.
+
+    Args:
+        args: the parsed options of :func:`add_parser`'s parser.
+
+    Returns:
+        The exit code: 0 the fit and its checks passed, 1 a check failed (``CheckFailed``, named on stderr),
+        2 bad input or environment (``UsageError``), 130 on SIGINT (no output file is half-written).
+    """
     try:
         return run(args)
     except DiffbotError as e:

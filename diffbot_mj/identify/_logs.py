@@ -43,8 +43,17 @@ _TOPIC_OF = {"u_L": "input_duty", "u_P": "input_duty", "i_L": "current_A", "i_P"
 def read_log(path: str | Path, robot: str | None = None) -> tuple[ident.LogData, Params | None, dict]:
     """A log as :class:`analytic.identify.LogData`, the parameters it was made with (MCAP only) and its run metadata.
 
+    Args:
+        path: a run.mcap of this project or a trajectory.csv.
+        robot: MCAP only: whose signals (None: mujoco if the log has it, else its only robot); a CSV holds
+            one robot.
+
+    Returns:
+        ``(log, params, meta)``: the log; the parameters recorded in the MCAP (None for a CSV); the run's
+        metadata (``{}`` for a CSV).
+
     Raises:
-        UsageError: missing file, unknown format, missing column or topic, unknown robot, bad samples.
+        UsageError: (exit 2) missing file, unknown format, missing column or topic, unknown robot, bad samples.
     """
     path = regular_input(path, "--log", "a run.mcap or a trajectory.csv")
     suffix = path.suffix.lower()
@@ -247,8 +256,17 @@ def _read_mcap(path: Path, robot: str | None) -> tuple[ident.LogData, Params | N
 
 
 def default_model(meta: dict) -> tuple[str, str]:
-    """The forward model a log's metadata calls for, and why: MuJoCo's robot is a rigid body (the CoG
-    terms the paper drops are in it), an analytic robot of an MCAP log is its own model, a CSV says nothing."""
+    """The forward model a log's metadata calls for, and why.
+
+    MuJoCo's robot is a rigid body (the CoG terms the paper drops are in it), an analytic robot of an MCAP log is
+    its own model, a CSV says nothing.
+
+    Args:
+        meta: the log's metadata from :func:`read_log` (its ``robot``).
+
+    Returns:
+        ``(model, reason)``: ``rigid``, ``paper`` or the analytic robot's own model, and the sentence saying why.
+    """
     robot = meta.get("robot")
     if robot == "mujoco":
         return "rigid", "the log is MuJoCo's robot, a rigid body with the CoG terms the paper model drops"

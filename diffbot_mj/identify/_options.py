@@ -20,7 +20,14 @@ DEFAULT_FISHER_NOISE = 0.01
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    """Register ``diffbot identify``'s options on the CLI's subparsers (the caller sets the command to run)."""
+    """Register ``diffbot identify``'s options on the CLI's subparsers (the caller sets the command to run).
+
+    Args:
+        sub: the subparsers of the ``diffbot`` parser (``ArgumentParser.add_subparsers()``).
+
+    Returns:
+        The ``identify`` subparser.
+    """
     p = sub.add_parser("identify", help="fit the analytic model's parameters to a run log (run.mcap or CSV)",
                        description=__doc__.split("\n\n")[0].replace("``", ""))
     p.add_argument("--log", required=True, metavar="FILE", help="run.mcap of this project, or a trajectory.csv")

@@ -445,8 +445,22 @@ def _version() -> str:
 
 
 def write_outputs(out: Path, res: ident.FitResult, log: ident.LogData, log_path: Path, unc=None) -> list[Path]:
-    """Every file (the figures, identified.toml, identify.json, identify.md, identify.html; uncertainty.json with
-    the uncertainty report), each through a temporary file in ``out`` and a rename (never half-written)."""
+    """Every file of a fit, each through a temporary file in ``out`` and a rename (never half-written).
+
+    The figures, identified.toml, identify.json, identify.md, identify.html; uncertainty.json with the
+    uncertainty report. The images are written first: the page that shows them after them.
+
+    Args:
+        out: the output folder (made if absent).
+        res: the fit's result.
+        log: the log that was fitted.
+        log_path: the log's file (named, with its SHA-256, in the provenance).
+        unc: the profile and bootstrap intervals (:mod:`analytic.uncertainty`), or a string saying why there are
+            none, or None (no such section).
+
+    Returns:
+        The files written, in order.
+    """
     out.mkdir(parents=True, exist_ok=True)
     prov = {"log": str(log_path), "log sha256": _sha256(log_path), "model": res.model, "free": ",".join(res.free),
             "written": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
