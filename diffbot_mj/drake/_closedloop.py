@@ -130,7 +130,24 @@ class DrakePlant:
 def simulate_closed_loop_drake(sc: ClosedLoopScenario, params: Params = PAPER, dt: float = DEFAULT_DT,
                                physics: str = "paper", contact: str | None = None, t_end: float | None = None,
                                **controller_options) -> ClosedLoopRun:
-    """Run the closed-loop scenario ``sc`` on the Drake robot; raises drake_sim.DrakeMissing without pydrake."""
+    """Run the closed-loop scenario ``sc`` on the Drake robot.
+
+    Args:
+        sc: the closed-loop scenario.
+        params: the physical parameters (the scenario's replace theirs).
+        dt: the time step [s]; the controller's sample period T_s must be a whole multiple of it.
+        physics: ``paper`` | ``real``.
+        contact: as :func:`diffbot_mj.drake.build`.
+        t_end: the run's length [s]; None: the scenario's.
+        **controller_options: passed to the controller (``analytic.closedloop.Controller``).
+
+    Returns:
+        The run: the robot's trajectory and the controller's log.
+
+    Raises:
+        DrakeMissing: without pydrake.
+        ControlError: ``T_s`` not a whole multiple of ``dt``.
+    """
     p = sc.params(params)
     T = sc.t_end if t_end is None else float(t_end)
     check_sample_period(p.T_s, dt)

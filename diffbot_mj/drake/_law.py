@@ -63,7 +63,21 @@ def measure_drake(p: Params, dt: float = 5e-5, periods: int = 20, amplitude: flo
     The rest is found at ``rest_dt`` (SAP is implicit: an equilibrium does not depend on the step);
     the undamped run is a second robot built with c = 0 at ``dt``, started from that rest state. SAP's
     frequency error falls as dt^2 (measured: -0.56 % at 1e-4 s, -0.14 % at 5e-5 s, of which 0.0 % is the
-    law: Drake has no virtual contact mass). Returns a :class:`diffbot_mj.contact_law.LawMeasurement`.
+    law: Drake has no virtual contact mass).
+
+    Args:
+        p: the physical parameters (the robot of real parts, ``physics="real"``).
+        dt: the undamped run's time step [s].
+        periods: the undamped run's length in periods of the predicted heave mode.
+        amplitude: the undamped run's starting velocity along the heave mode, vertically [m/s].
+        rest_dt: the time step of the run that finds the rest [s].
+
+    Returns:
+        A :class:`diffbot_mj.contact_law.LawMeasurement`: sag [m] per contact and heave frequency [Hz],
+        measured and predicted.
+
+    Raises:
+        DrakeMissing: without pydrake.
     """
     s = Session(build(p, rest_dt, "real", "law"))
     _rest(s)

@@ -76,7 +76,17 @@ class DrakeMissing(RuntimeError):
 
 
 def require_drake():
-    """The pydrake module, or :class:`DrakeMissing` saying how to install it."""
+    """The pydrake module, or :class:`DrakeMissing` saying how to install it.
+
+    Only the bindings this package uses are imported, not pydrake.all (every binding): measured 0.30 s of CPU
+    against 0.50 s, paid once by every process that runs Drake.
+
+    Returns:
+        The ``pydrake`` module.
+
+    Raises:
+        DrakeMissing: pydrake cannot be imported (the message is :data:`INSTALL_HINT` and the import error).
+    """
     try:
         import pydrake  # noqa: F401
         # the bindings this module uses, not pydrake.all (every binding): measured 0.30 s of CPU against 0.50 s,
@@ -108,7 +118,23 @@ def geometry_law(k: float, c: float, mu: float, mu_floor: float) -> tuple[float,
 
 @dataclass
 class DrakeRobot:
-    """The built diagram and what the runner needs to read it."""
+    """The built diagram and what the runner needs to read it.
+
+    Attributes:
+        diagram: the Drake diagram (plant, scene graph, drive).
+        plant: its MultibodyPlant.
+        drive: its :class:`Drive` system (the motors (11a,b) and the chassis drag; its discrete state the two
+            currents [A]).
+        params: the parameters it was built from.
+        physics: ``paper`` | ``real``.
+        contact: ``solver`` | ``law``.
+        dt: the plant's and the drive's time step [s].
+        outrigger: whether the outrigger caster was added (the CoG too close to, or outside, the L-P-K
+            triangle's edge).
+        bodies: body name (``chassis``, ``left_wheel``, ``right_wheel``, ``caster``, ...) -> the plant's body.
+        joints: joint name (``left``, ``right``, ``left_rotor``, ...) -> the plant's joint.
+        notes: what the build decided on its own (e.g. the outrigger), for the run's notes.
+    """
 
     diagram: object
     plant: object
@@ -192,10 +218,26 @@ def _drive_class():
 
 def build(p: Params = PAPER, dt: float = DEFAULT_DT, physics: str = DEFAULT_PHYSICS, contact: str | None = None,
           outrigger: bool | str = "auto", solver: str = "sap") -> DrakeRobot:
-    """The Drake robot for ``p`` (module docstring); raises :class:`DrakeMissing` without pydrake.
+    """The Drake robot for ``p`` (module docstring).
 
-    ``solver``: ``"sap"`` (the default, every command) or ``"tamsi"`` (:data:`SOLVERS`; the paper world only: TAMSI
-    has no coupler constraints), the reference that does not stall (docs/limits.md section 10).
+    Args:
+        p: the physical parameters (SI).
+        dt: the time step [s], > 0.
+        physics: ``paper`` | ``real``.
+        contact: ``solver`` | ``law`` (``law`` only with ``real``); None: the world's default (``law`` for
+            ``real``, ``solver`` for ``paper``).
+        outrigger: add the outrigger caster; ``"auto"``: where the CoG is closer to the L-P-K triangle's edge than
+            the least support margin (never on ``real``).
+        solver: ``"sap"`` (the default, every command) or ``"tamsi"`` (:data:`SOLVERS`; the paper world only: TAMSI
+            has no coupler constraints), the reference that does not stall (docs/limits.md section 10).
+
+    Returns:
+        The built robot.
+
+    Raises:
+        DrakeMissing: without pydrake.
+        ValueError: an unknown physics, contact or solver, a contact or solver the world does not take, or
+            ``dt`` not > 0.
     """
     require_drake()
     from pydrake.geometry import (Box, CollisionFilterDeclaration, Ellipsoid, GeometrySet, HalfSpace,

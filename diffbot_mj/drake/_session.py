@@ -48,7 +48,24 @@ class _NoDeformableHalfSpaceWarning:
 
 
 class _Session:
-    """A Simulator over a built robot, with the state accessors the recording needs."""
+    """A Simulator over a built robot, with the state accessors the recording needs.
+
+    Args:
+        robot: the built robot (pydrake is imported here).
+
+    Attributes:
+        robot: as given.
+        sim: the Drake Simulator of its diagram.
+        ctx: the simulator's root context.
+        pctx: the plant's context.
+        dctx: the drive's context (its discrete state: the two currents [A]).
+        duty: the diagram's input port of the two duty cycles (u_L, u_P) [-].
+        q0: where the chassis's floating position (quaternion, then position [m]) starts in q.
+        v0: where the chassis's floating velocity (angular [rad/s], then linear [m/s]) starts in v.
+        nq: the plant's positions.
+        key_of: body index -> contact key (``L``, ``P``, ``K``, ``K2``).
+        wheel_v: where the left and right wheel joints' velocities are in v.
+    """
 
     def __init__(self, robot: DrakeRobot):
         import logging
@@ -109,7 +126,18 @@ class _Session:
 
 
 def settle(s: _Session, alpha0: float, seconds: float, z0: float | None = None) -> None:
-    """Drop the robot onto the floor at B = (0, 0), heading alpha0, settle, then zero the clock (as MuJoCo's)."""
+    """Drop the robot onto the floor at B = (0, 0), heading alpha0, settle, then zero the clock (as MuJoCo's).
+
+    Under the contact law the settle bleeds the velocities (its pitch mode would still swing:
+    ``robot.LAW_SETTLE_RATE``); after it the heading is set back to ``alpha0`` and B back to x = y = 0, the tilt
+    and height kept, the velocities and currents zero.
+
+    Args:
+        s: the session to settle.
+        alpha0: the heading [rad].
+        seconds: how long to settle [s]; 0: no settle, only the placing.
+        z0: the height of B when dropped [m]; None: the wheel radius.
+    """
     plant, p = s.robot.plant, s.robot.params
     q = plant.GetDefaultPositions() if hasattr(plant, "GetDefaultPositions") else plant.GetPositions(s.pctx)
     q = np.array(q, float)

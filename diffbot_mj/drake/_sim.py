@@ -77,11 +77,25 @@ def _run_steps(scenario, params: Params, dt: float, t_end: float | None):
 
 def run_start(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_end: float | None = None,
               physics: str = DEFAULT_PHYSICS, settle_time: float = 0.5) -> tuple[Session, np.ndarray]:
-    """The start of :func:`simulate_drake`'s run with the same arguments (its default contact, outrigger and
-    solver): the session settled at rest, and the duty of each of its ``n + 1`` steps, shape (n + 1, 2).
+    """The start of :func:`simulate_drake`'s run with the same arguments (its default contact, outrigger and solver).
 
     Stepping it as that run does, ``set_duty(U[k])`` then ``advance((k + 0.5) dt)`` for k = 0..n, is the run's
     own simulator stepping without its recording (the floor of :mod:`diffbot_mj.sweep._cost`).
+
+    Args:
+        scenario: as :func:`simulate_drake`.
+        params: as :func:`simulate_drake`.
+        dt: the time step [s].
+        t_end: the run's length [s]; None: the scenario's.
+        physics: ``paper`` | ``real``.
+        settle_time: how long the robot settles before t = 0 [s].
+
+    Returns:
+        ``(session, U)``: the session settled at rest, and the duty of each of its ``n + 1`` steps,
+        shape (n + 1, 2) [-].
+
+    Raises:
+        ValueError: ``t_end`` not a whole (>= 1) number of steps ``dt``.
     """
     sc, p, T, n = _run_steps(scenario, params, dt, t_end)
     _, s, U, _ = _settled(sc, p, n, dt, physics, None, "auto", settle_time, "sap")
@@ -93,12 +107,28 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
                    settle_time: float = 0.5, solver: str = "sap") -> Trajectory:
     """A scenario on the Drake robot, recorded in MuJoCo's columns (``runner.ALL_COLUMNS``).
 
-    ``solver``: as :func:`build` (``"tamsi"``: the paper world's stall-free reference of the benchmark).
-
     Same inputs and conventions as :func:`diffbot_mj.simulate_scenario`: row k is the state at
     t_k = k dt with the duty of the step that starts there; the contact loads of row k are those
     Drake's step from t_k solved (MuJoCo's row k: the forces mj_forward finds at t_k, that act
     during the same step).
+
+    Args:
+        scenario: the scenario (a name or a scenario object, as for :func:`diffbot_mj.simulate_scenario`).
+        params: the physical parameters (the scenario's l_L, l_P replace theirs).
+        dt: the time step [s].
+        t_end: the run's length [s]; None: the scenario's.
+        physics: ``paper`` | ``real``.
+        contact: as :func:`build`.
+        outrigger: as :func:`build`.
+        settle_time: how long the robot settles on the floor before t = 0 [s].
+        solver: as :func:`build` (``"tamsi"``: the paper world's stall-free reference of the benchmark).
+
+    Returns:
+        The run, ``(n_steps + 1, len(ALL_COLUMNS))`` rows, cut at a non-finite state.
+
+    Raises:
+        DrakeMissing: without pydrake.
+        ValueError: ``t_end`` not a whole (>= 1) number of steps ``dt``.
     """
     sc, p, T, n = _run_steps(scenario, params, dt, t_end)
     t_wall = time.perf_counter()
