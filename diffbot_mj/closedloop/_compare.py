@@ -46,15 +46,28 @@ def compare_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: floa
                         **controller_options):
     """The designed controller on MuJoCo, the rigid model and the paper's model; scores and verdict.
 
-    Returns a :class:`diffbot_mj.comparison.CompareResult` (``references``: the analytic closed loops'
-    trajectories; ``metrics["closed_loop"]``: the design's predictions, every model's scores, MuJoCo
-    against each analytic closed loop, the targets checked; the controller logs in
-    ``metrics``-free form on the result's ``logs`` attribute). ``prediction``: the design's
-    :meth:`~analytic.control.Design.predictions` if the caller has them (the same parameters).
-    ``simulators``: with ``drake`` also the same controller on the Drake robot
-    (:mod:`diffbot_mj.drake._closedloop`), scored (``models["drake"]``) and against both analytic closed
-    loops (``drake_vs``); its trajectory on the result's ``drake`` attribute. Drake's step is first order
-    in dt, so its raw error at the run's dt is reported, not judged by MuJoCo's targets (docs/control.md).
+    Drake's step is first order in dt, so its raw error at the run's dt is reported, not judged by MuJoCo's
+    targets (docs/control.md).
+
+    Args:
+        sc: the closed-loop scenario.
+        params: the physical parameters (the scenario's replace theirs).
+        dt: the time step [s].
+        integrator: MuJoCo's integrator.
+        physics: ``paper`` | ``real``.
+        t_end: the run's length [s]; None: the scenario's.
+        prediction: the design's :meth:`~analytic.control.Design.predictions` if the caller has them (the same
+            parameters); None: computed here.
+        simulators: with ``drake`` also the same controller on the Drake robot
+            (:mod:`diffbot_mj.drake._closedloop`), scored (``models["drake"]``) and against both analytic closed
+            loops (``drake_vs``); its trajectory on the result's ``drake`` attribute.
+        **controller_options: passed to the controller of every model.
+
+    Returns:
+        A :class:`diffbot_mj.comparison.CompareResult` (``references``: the analytic closed loops'
+        trajectories; ``metrics["closed_loop"]``: the design's predictions, every model's scores, MuJoCo
+        against each analytic closed loop, the targets checked; the controller logs in
+        ``metrics``-free form on the result's ``logs`` attribute).
     """
     import time
 

@@ -164,7 +164,26 @@ class MujocoPlant:
 def simulate_closed_loop(sc: ClosedLoopScenario, params: Params = PAPER, dt: float = DEFAULT_DT,
                          integrator: str = DEFAULT_INTEGRATOR, physics: str = "paper", t_end: float | None = None,
                          model_kwargs: dict | None = None, **controller_options) -> ClosedLoopRun:
-    """Run the closed-loop scenario ``sc`` on the MuJoCo robot (native plugin motor)."""
+    """Run the closed-loop scenario ``sc`` on the MuJoCo robot (native plugin motor).
+
+    The controller runs at its sample period T_s; MuJoCo rolls out T_s between samples.
+
+    Args:
+        sc: the closed-loop scenario.
+        params: the physical parameters (the scenario's replace theirs).
+        dt: the time step [s]; the controller's sample period T_s must be a whole multiple of it.
+        integrator: MuJoCo's integrator.
+        physics: ``paper`` | ``real``.
+        t_end: the run's length [s]; None: the scenario's.
+        model_kwargs: more keyword arguments of the robot's build (``robot.build_model``); None: none.
+        **controller_options: passed to the controller (``analytic.closedloop.Controller``).
+
+    Returns:
+        The run: the robot's trajectory (its ``meta`` with the scenario and integrator) and the controller's log.
+
+    Raises:
+        ControlError: ``T_s`` not a whole multiple of ``dt``.
+    """
     p = sc.params(params)
     T = sc.t_end if t_end is None else float(t_end)
     check_sample_period(p.T_s, dt)
@@ -193,6 +212,15 @@ def scores(res: ClosedLoopRun, sc: ClosedLoopScenario, p: Params) -> dict:
     (Euclidean, RMS and max [m]) and heading (wrapped, RMS and max [rad]); for a velocity step the
     velocity errors after the predicted settling instead. Effort: RMS duty and the integral of
     |u_L| + |u_P| [s]; time in saturation [s]; odometry drift: the odometry pose against ground truth.
+
+    Args:
+        res: the closed-loop run (its trajectory, controller log and design).
+        sc: its scenario (whether it is a velocity step, its reference).
+        p: its physical parameters.
+
+    Returns:
+        ``{"samples", "t_end" [s], "tracking", "odometry_drift"`` (not for a velocity-only scenario)
+        ``, "effort", "saturation"}``, and ``"step"`` (the step metrics) for a step scenario.
     """
     tr, L = res.trajectory, res.log
     n = len(L)

@@ -119,8 +119,15 @@ def _plot_paths(paper_res, real_run, stem: Path) -> list[Path]:
 
 
 def write_controller_csv(path, log: np.ndarray, stride: int = 1, digits: int = 10) -> None:
-    """The controller's log (:data:`analytic.closedloop.LOG_COLUMNS`), every ``stride``-th sample and the last,
-    ``digits`` significant digits."""
+    """Write the controller's log as CSV (atomically), every ``stride``-th sample and the last.
+
+    Args:
+        path: the CSV file.
+        log: (n_samples, len(LOG_COLUMNS)) the controller's log (:data:`analytic.closedloop.LOG_COLUMNS`, the
+            header row).
+        stride: keep every ``stride``-th sample (and the last).
+        digits: significant digits of each value.
+    """
     rows = np.unique(np.r_[np.arange(0, len(log), stride), len(log) - 1]) if len(log) else np.arange(0)
     fmt = f"{{:.{digits}g}}"
     lines = [",".join(LOG_COLUMNS)] + [",".join(fmt.format(v) for v in log[k]) for k in rows]
@@ -133,7 +140,22 @@ SECTION_CSV = {"stride": 2, "digits": 8}
 
 
 def run_closed_loop(out: Path, params, fast: bool, timer, progress, renders=None) -> ClosedLoopSection:
-    """Run the section into ``out/closed_loop``; ``renders``: the main job's (pool, pending) for the video."""
+    """Run the main job's "Closed loop" section into ``out/closed_loop``.
+
+    The three scenarios (step_v, step_w, square) in the paper's world, then the square on the robot of real
+    parts; each one's metrics.json and controller CSV, then the figures.
+
+    Args:
+        out: the main job's output folder.
+        params: the base physical parameters.
+        fast: shortened runs (:data:`FAST_T_END`; a step cut before it settles is not checked for its settling).
+        timer: ``timer(phase)``: a context manager that counts its block's time in the run's phase.
+        progress: its ``step(message)`` is called after each run.
+        renders: the main job's ``(pool, pending)`` for the square's video; None: no video.
+
+    Returns:
+        The section: metrics, failures, files and images.
+    """
     from ._mujoco import scores, simulate_closed_loop
     from ._compare import compare_closed_loop
 
@@ -220,7 +242,15 @@ def _mm(x) -> str:
 
 
 def closed_loop_markdown(sec: ClosedLoopSection, out: Path) -> str:
-    """The report section (Markdown), links relative to ``out``."""
+    """The report section (Markdown), links relative to ``out``.
+
+    Args:
+        sec: the section of :func:`run_closed_loop`.
+        out: the report's folder.
+
+    Returns:
+        The section's Markdown.
+    """
     m = sec.metrics
     pr = m["step_v"]["closed_loop"]["prediction"]
     lines = ["## Closed loop: the controller designed on the paper's model", "",
