@@ -40,11 +40,21 @@ def process_alive(pid: int, start: str | None) -> bool:
 class OutputLock:
     """``OUT.lock``: at most one live process per output directory.
 
+    The lock holds its owner's PID and start time, so a recycled PID is not the owner; a dead owner's lock is
+    taken over, with a note. Taken by :meth:`acquire` or on entering a ``with`` block, released on leaving it.
+
     Args:
         out: the output directory the lock guards (the lock is ``OUT.lock`` beside it).
 
+    Attributes:
+        out: as given.
+        path: the lock file, ``OUT.lock``.
+        notes: what taking the lock did on its own (a stale lock taken over).
+        stale_pid: the PID of the dead owner whose lock was taken over, or None.
+
     Raises:
-        UsageError: another live process holds the lock (its PID is named).
+        UsageError: (exit 2) another live process holds the lock (its PID is named), or the lock cannot be
+            created.
     """
 
     def __init__(self, out: str | Path):
