@@ -1,0 +1,159 @@
+"""The front doors' functions and classes follow the project's docstring style (Google style).
+
+Every function offered by a package's door names each of its parameters under ``Args:`` and, when its
+return annotation is not None, says what it returns under ``Returns:`` (or ``Yields:``); a class whose
+``__init__`` takes arguments names each under ``Args:`` or, for a dataclass's fields, ``Attributes:``.
+A lazy door's names are resolved by reading them (``getattr``), which imports the private module.
+"""
+
+import importlib
+import inspect
+import re
+
+import pytest
+
+PACKAGES = ("cli", "closedloop", "drake", "identify", "mcaplog", "outdir", "render", "report", "sweep")
+
+#: a section header of a Google-style docstring, e.g. "Args:" alone on its line
+_HEADER = re.compile(r"^(?P<indent>[ \t]*)(?P<name>[A-Z][A-Za-z ]*):[ \t]*$")
+#: an entry of Args: / Attributes:, e.g. "dt: ...", "dt (float): ...", "qpos_start, qpos_final: ...", "**kw: ..."
+_ENTRY = re.compile(r"^(?P<names>\*{0,2}\w+(?:\s*,\s*\*{0,2}\w+)*)\s*(?:\([^)]*\))?\s*:")
+
+
+def sections(doc: str) -> dict[str, list[str]]:
+    """Section name -> its lines (indented under the header), for every ``Name:`` header of ``doc``."""
+    out: dict[str, list[str]] = {}
+    lines = (doc or "").expandtabs().splitlines()
+    i = 0
+    while i < len(lines):
+        m = _HEADER.match(lines[i])
+        if not m:
+            i += 1
+            continue
+        indent = len(m["indent"])
+        body = []
+        i += 1
+        while i < len(lines) and (not lines[i].strip() or len(lines[i]) - len(lines[i].lstrip()) > indent):
+            body.append(lines[i])
+            i += 1
+        out.setdefault(m["name"], []).extend(body)
+    return out
+
+
+def entry_names(body: list[str]) -> set[str]:
+    """The names documented by a section's entries (the lines at its first entry's indentation), stars kept."""
+    text = [ln for ln in body if ln.strip()]
+    if not text:
+        return set()
+    indent = min(len(ln) - len(ln.lstrip()) for ln in text)
+    names = set()
+    for ln in text:
+        if len(ln) - len(ln.lstrip()) != indent:
+            continue
+        m = _ENTRY.match(ln.strip())
+        if m:
+            names |= {n.strip() for n in m["names"].split(",")}
+    return names
+
+
+def _documents(names: set[str], param: inspect.Parameter) -> bool:
+    if param.kind is inspect.Parameter.VAR_POSITIONAL:
+        return bool({param.name, f"*{param.name}"} & names)
+    if param.kind is inspect.Parameter.VAR_KEYWORD:
+        return bool({param.name, f"**{param.name}"} & names)
+    return param.name in names
+
+
+def _returns_something(annotation) -> bool:
+    return annotation is not inspect.Signature.empty and annotation not in (None, "None")
+
+
+def docstring_problems(obj, label: str | None = None) -> list[str]:
+    """What the docstring of a function or class lacks; empty when it follows the style."""
+    label = label or getattr(obj, "__qualname__", repr(obj))
+    doc = inspect.getdoc(obj) or ""
+    if not doc.strip():
+        return [f"{label}: no docstring"]
+    problems = []
+    secs = sections(doc)
+    if inspect.isclass(obj):
+        init = obj.__init__
+        if not inspect.isfunction(init):            # object's or a builtin's __init__: no arguments of its own
+            return []
+        params = list(inspect.signature(init).parameters.values())[1:]
+        names = entry_names(secs.get("Args", [])) | entry_names(secs.get("Attributes", []))
+        where = "Args: or Attributes:"
+    else:
+        sig = inspect.signature(obj)
+        params = [p for p in sig.parameters.values() if p.name not in ("self", "cls")]
+        names = entry_names(secs.get("Args", []))
+        where = "Args:"
+        if _returns_something(sig.return_annotation) and not ("Returns" in secs or "Yields" in secs):
+            ann = sig.return_annotation
+            shown = ann if isinstance(ann, str) else inspect.formatannotation(ann)
+            problems.append(f"{label}: returns {shown} but has no Returns: (or Yields:)")
+    if params and not names and where == "Args:" and "Args" not in secs:
+        problems.append(f"{label}: no Args: section")
+    missing = [p.name for p in params if not _documents(names, p)]
+    if missing:
+        problems.append(f"{label}: {where} does not name {', '.join(missing)}")
+    return problems
+
+
+def door_callables(package: str) -> list[tuple[str, object]]:
+    """``(package.name, object)`` of every function and class the package's door offers."""
+    pkg = importlib.import_module(f"diffbot_mj.{package}")
+    out = []
+    for name in pkg.__all__:
+        obj = getattr(pkg, name)                    # a lazy door imports the owning module here
+        if inspect.isfunction(obj) or inspect.isclass(obj):
+            out.append((f"{package}.{name}", obj))
+    return out
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_every_door_function_and_class_documents_its_arguments_and_return(package):
+    found = door_callables(package)
+    assert found, f"diffbot_mj.{package}'s door offers no function or class"
+    problems = [p for label, obj in found for p in docstring_problems(obj, label)]
+    assert not problems, "\n".join(problems)
+
+
+def test_the_check_names_what_a_bad_docstring_lacks():
+    def bad(path, dt: float, *rest, **options) -> int:
+        """Does something.
+
+        Args:
+            path: the file.
+        """
+
+    def good(path, dt: float, *rest, **options) -> int:
+        """Does something.
+
+        Args:
+            path: the file.
+            dt: the time step [s].
+            *rest: more paths.
+            **options: passed on.
+
+        Returns:
+            The count.
+        """
+
+    def bare(x) -> None:
+        """No sections."""
+
+    class Bad:
+        """A class whose arguments are not named."""
+
+        def __init__(self, a, b=1):
+            self.a, self.b = a, b
+
+    problems = docstring_problems(bad, "bad")
+    assert "bad: returns int but has no Returns: (or Yields:)" in problems
+    assert "bad: Args: does not name dt, rest, options" in problems
+    assert docstring_problems(good, "good") == []
+    assert docstring_problems(bare, "bare") == ["bare: no Args: section", "bare: Args: does not name x"]
+    assert docstring_problems(Bad, "Bad") == ["Bad: Args: or Attributes: does not name a, b"]
+    # an entry's continuation lines (deeper indentation) name nothing
+    assert entry_names(["    a: one,", "        b: not an entry", "    c, d: two"]) == {"a", "c", "d"}
