@@ -216,7 +216,8 @@ def cmd_identify(args) -> int:
         args: the parsed options of :func:`add_parser`'s parser.
 
     Returns:
-        The exit code: 0 the fit and its checks passed, 1 a check failed (``CheckFailed``, named on stderr),
+        The exit code: 0 the fit was made and is trustworthy (or the Fisher report was written), 1 the fit
+        failed or is not trustworthy (``CheckFailed``, named on stderr),
         2 bad input or environment (``UsageError``), 130 on SIGINT (no output file is half-written).
     """
     try:

@@ -130,9 +130,9 @@ class OutputDir:
             write into od.path ...
             od.manifest["params"] = p.as_dict()
 
-    Entering checks ``out`` (:func:`validate_out`, :func:`check_not_nested`, :func:`check_inputs_outside`),
-    takes ``OUT.lock`` and makes the temporary folder; leaving renames it into place (or keeps an interrupted
-    run's log in ``OUT.interrupted``).
+    Making it checks ``out`` (:func:`validate_out`); entering checks its surroundings (:func:`check_not_nested`,
+    :func:`check_inputs_outside`), takes ``OUT.lock`` and makes the temporary folder; leaving renames it into
+    place (or keeps an interrupted run's log in ``OUT.interrupted``).
 
     Args:
         out: the final directory.
@@ -152,8 +152,8 @@ class OutputDir:
             ends.
 
     Raises:
-        UsageError: (exit 2) on entering: a refused ``out``, a lock held by another live process, earlier
-            results without ``overwrite``, a folder that cannot be made.
+        UsageError: (exit 2) on making or entering it: a refused ``out``, a lock held by another live process,
+            earlier results without ``overwrite``, a folder that cannot be made.
     """
 
     def __init__(self, out: str | Path, overwrite: bool = False, command: list[str] | None = None,
@@ -338,7 +338,7 @@ def exchange_into(new: Path, out: Path) -> None:
     """Put the complete folder ``new`` at ``out`` in one step (the previous ``out``, if any, removed after).
 
     Where the file system can swap two paths atomically (Linux ``renameat2`` RENAME_EXCHANGE) it does; otherwise
-    the previous ``out`` is renamed aside first, so a reader sees one of the two folders, never a mixture.
+    the previous ``out`` is renamed aside, then ``new`` into place (between the two renames there is no ``out``).
 
     Args:
         new: the complete folder, beside ``out``.

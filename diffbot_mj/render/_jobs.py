@@ -104,7 +104,8 @@ class RenderResult:
     """What a render job made.
 
     Attributes:
-        images: the PNG files to show in the report (the still, the video's last frame).
+        images: the images made, shown in the report (the still, the video's last frame; the plots of a job
+            run in the worker for run-all).
         files: the further files (the video).
         seconds: the worker's busy time [s] (simulations it ran for the job included).
         frames: video frames rendered.

@@ -409,7 +409,7 @@ def run_in_memory(scenario: str, grid: dict[str, list[float]], params: Params | 
         integrator: as for :func:`make_spec`.
         t_end: rollout length [s], a whole multiple of ``dt``; None: the scenario's.
         threads: the threads of the default engine; None: this machine's cores.
-        progress: accepted for symmetry with :func:`run_to_folder`; no progress is written.
+        progress: not used: a run in memory writes no progress.
         engine: an engine of :mod:`diffbot_mj.sweep._engines`, entered here; None: threads.
         physics: ``paper`` | ``real``.
         converge: as for :func:`make_spec`.
