@@ -209,8 +209,9 @@ def scores(res: ClosedLoopRun, sc: ClosedLoopScenario, p: Params) -> dict:
     """Tracking, effort, saturation and odometry of one closed-loop run (JSON-ready).
 
     Tracking error of B (ground truth) against the reference at the controller's samples: position
-    (Euclidean, RMS and max [m]) and heading (wrapped, RMS and max [rad]); for a velocity step the
-    velocity errors after the predicted settling instead. Effort: RMS duty and the integral of
+    (Euclidean, RMS and max [m]) and heading (wrapped, RMS and max [rad]), except for a velocity-only
+    scenario; for a step, the stepped signal's rise, overshoot and settling and the other signal's peak.
+    Effort: RMS duty and the integral of
     |u_L| + |u_P| [s]; time in saturation [s]; odometry drift: the odometry pose against ground truth.
 
     Args:
