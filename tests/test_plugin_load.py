@@ -102,10 +102,11 @@ def test_import_mujoco_alone_loads_the_plugin_through_the_entry_point():
     assert r.returncode == 0, r.stderr
     assert "NPLUGIN 1" in r.stdout, r.stdout + r.stderr
     imported = set(eval(r.stdout.split("IMPORTED ", 1)[1]))
-    # the package (its __init__ is lazy), the loader, its data lookup (diffbot_mj.mjcf is the
-    # MJCF data folder, a namespace package of importlib.resources) and the error types
-    assert imported <= {"diffbot_mj", "diffbot_mj.errors", "diffbot_mj.native", "diffbot_mj.resources",
-                        "diffbot_mj.mjcf"}, imported
+    # the package (its __init__ is lazy, through diffbot_mj.lazy: importlib alone), the loader, its data
+    # lookup (diffbot_mj.mjcf is the MJCF data folder, a namespace package of importlib.resources) and the
+    # error types
+    assert imported <= {"diffbot_mj", "diffbot_mj.lazy", "diffbot_mj.errors", "diffbot_mj.native",
+                        "diffbot_mj.resources", "diffbot_mj.mjcf"}, imported
 
 
 def test_autoload_off_needs_the_loader_in_a_fresh_process():
