@@ -1,6 +1,6 @@
 """Seeded random SIGINT / SIGTERM / SIGKILL over the whole life of compare (real processes: what is tested is
 what a process does on a signal). See tests/fault_harness.py for the checks; benchmarks/bench_faults.py runs
-500 trials; tests/test_fault_harness_batch.py runs the sweep's and run-all's chains (a file of its own, so
+500 trials (see TRIALS for what this short version can still find); tests/test_fault_harness_batch.py runs the sweep's and run-all's chains (a file of its own, so
 that the two halves run on two test workers).
 
 The command is the shortest compare whose output transaction is the same as a full run's: fig9 at dt
@@ -14,11 +14,17 @@ import pytest
 
 import fault_harness as fh
 
-CHAINS = [(fh.Chain("compare", ["compare", "--scenario", "fig9", "--dt", "0.01"]), 30, 11)]
+#: The short version of benchmarks/bench_faults.py (500 trials over compare, a sweep, run-all and a Ray sweep):
+#: 15 trials, the first 15 of the same seeded sequence the 30 of the earlier version drew. A fault that a
+#: fraction p of the signal times triggers is missed with probability (1 - p)^15: found with 0.965 at p = 0.2,
+#: 0.79 at p = 0.1, 0.54 at p = 0.05. What is rarer (the swallowed signal of tests/test_signal_swallowed.py:
+#: 1 of 500) is the benchmark's to find; the 15 more trials bought 0.035 at p = 0.2 for about 30 s of a worker.
+TRIALS = 15
+CHAINS = [(fh.Chain("compare", ["compare", "--scenario", "fig9", "--dt", "0.01"]), TRIALS, 11)]
 
 
 def test_random_signals_never_orphan_or_mix_a_result(tmp_path):
-    fh.check_side_by_side(CHAINS, tmp_path, least=30)
+    fh.check_side_by_side(CHAINS, tmp_path, least=TRIALS)
 
 
 def test_a_ray_sweep_interrupted_leaves_no_process_and_no_folder(tmp_path):
