@@ -32,6 +32,16 @@ def _run(cmd, cwd, timeout=900, env=None):
     return r
 
 
+#: this environment's pip, which installs into the test's venv (``--python``): the venv has none of its own
+PIP = [sys.executable, "-m", "pip"]
+
+
+def _pip_env(env=None) -> dict:
+    """``env`` (default this process's) without coverage's subprocess hook: this environment has coverage,
+    the venv does not, and pip is no code of the project."""
+    return {k: v for k, v in (os.environ if env is None else env).items()
+            if k not in ("COVERAGE_PROCESS_CONFIG", "COVERAGE_PROCESS_START")}
+
 #: what scripts/setup.sh compares with build/dist's wheel: a file of these newer than it means a rebuild
 SOURCES = ("pyproject.toml", "LICENSE", "analytic", "diffbot_mj", "native", "mjcf", "foxglove")
 
@@ -70,8 +80,12 @@ def installed(tmp_path_factory):
         wheels = list(dist.glob("diffbot_mj-*.whl"))
     assert len(wheels) == 1, wheels
     venv = tmp / "venv"
-    _run([sys.executable, "-m", "venv", venv], cwd=tmp)
-    _run([venv / "bin" / "python", "-m", "pip", "install", "-q", *offline, wheels[0]], cwd=tmp)
+    # the venv without a pip of its own, filled by this environment's pip (--python), without byte-compiling
+    # what it installs (a first import compiles what it uses): measured 5.1 s of wall against 22.3 s for
+    # ensurepip and a compiling install, loaded; the files installed are the same but the .pyc
+    _run([sys.executable, "-m", "venv", "--without-pip", venv], cwd=tmp)
+    _run(PIP + ["--python", venv / "bin" / "python", "install", "-q", "--no-compile", *offline, wheels[0]], cwd=tmp,
+         env=_pip_env())
     work = tmp / "elsewhere"          # outside the source tree, nothing of it on sys.path
     work.mkdir()
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
@@ -114,8 +128,8 @@ def test_the_wheel_is_manylinux_without_libmujoco_and_with_its_license(installed
 
 def test_the_sdist_carries_the_license(installed, tmp_path):
     _, venv, _, env = installed
-    _run([venv / "bin" / "python", "-m", "pip", "install", "-q", "--no-index", "--find-links", WHEELHOUSE,
-          "scikit-build-core"], tmp_path, env=env)
+    _run(PIP + ["--python", venv / "bin" / "python", "install", "-q", "--no-compile", "--no-index", "--find-links",
+                WHEELHOUSE, "scikit-build-core"], tmp_path, env=_pip_env(env))
     r = _run([venv / "bin" / "python", "-c", "import sys; from scikit_build_core.build import build_sdist; "
               "print(build_sdist(sys.argv[1]))", tmp_path], ROOT, env=env)
     import tarfile
