@@ -137,8 +137,17 @@ STRINGS = st.one_of(
 ATTRS = st.sampled_from(sorted(PARAM))
 
 
+#: The short version of benchmarks/study_plugin_parse.py (40000 strings of the same strategies and seed, every
+#: outcome counted). A class of strings the two parsers disagree on, drawn at a rate p by these strategies, is
+#: found by N strings with probability 1 - (1 - p)^N: here 0.95 at p = 0.003 (at p = 0.001: 0.63; 4000 strings
+#: took that to 0.98 for about 8 s more of a worker under coverage). Measured with the study: of 4000 strings
+#: 1243 accepted by both with the same bits and 2757 refused by both; of 40000, 12669 and 27331, none disagreeing
+#: (64 s, load 2.3).
+PARSE_EXAMPLES = 1000
+
+
 @seed(SEED)
-@settings(max_examples=4000, database=None, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=PARSE_EXAMPLES, database=None, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(attr=ATTRS, text=STRINGS)
 def test_c_parser_agrees_with_the_command_line(cparse, attr, text):
     want = cli_value(attr, text)
