@@ -327,8 +327,11 @@ def test_cli_live_streams_tf_a_numeric_channel_and_log(tmp_path, cmd):
     assert any(b"findings" in d for _, d in client.received[LOG_TOPIC])
     assert f"layout {tmp_path / 'live' / 'layout.json'}" in out, "the command says where the log's own layout is"
     # 20 s simulated at 10 times real time: the MuJoCo run is slowed to the stream, the file as without --live
-    subprocess.run(DIFFBOT + [cmd, *args, "--out", str(tmp_path / "plain")], cwd=tmp_path, env=env,
-                   capture_output=True, check=False, timeout=300)
+    # (the run without it in this process: what it writes needs no process of its own, and a start-up costs more)
+    from diffbot_run import run_in_process
+
+    plain = run_in_process([cmd, *args, "--out", str(tmp_path / "plain")], tmp_path)
+    assert plain.returncode == proc.returncode, plain.stderr
     assert _messages(tmp_path / "plain" / "run.mcap") == mcap
     assert sorted(os.listdir(tmp_path)) == ["live", "plain"], "nothing written outside --out"
 
