@@ -112,20 +112,21 @@ def _file_times(terminalreporter) -> None:
     top = sorted(per_file.items(), key=lambda kv: -kv[1])[:FILES_SHOWN]
     terminalreporter.write_line(f"test time by file (summed over tests, {total:.0f} s in all; the {len(top)} "
                                 f"costliest): " + ", ".join(f"{f.removeprefix('tests/')} {s:.0f} s" for f, s in top))
-#: The test files that cost the most, most first (summed test time of one parallel run, in s: run_all 212,
-#: fault_harness 186 before it was split in two files of about half each (259 s of CPU for the
-#: whole; fault_harness_batch, the sweep and run-all chains, 118 s), sweep_ray 142, install_wheel 118,
-#: identify_mujoco 112, faults 107, mujoco_agreement 106, hostile 100, mcap_recover 71, analytic 69, live 65,
-#: sweep_validity 56, identify_cli 54, recording 54, sweep 51, plugin_parse 50, cli_log 45, limits 39,
-#: render_video 37). scripts/test.sh hands whole files to the xdist workers in collection order
+#: The test files that cost the most, most first (summed test time of one parallel run, in s, at load 4.3-5
+#: from another engineer's work beside it, 1963 s in all: run_all 186, fault_harness_batch 137 (the sweep and
+#: run-all chains: a file of its own, so that the two halves of the fault harness run on two workers),
+#: fault_harness 111, sweep_ray 108, identify_mujoco 81, install_wheel 77, mujoco_agreement 70, live 65,
+#: hostile 56, identify_honest 55, sweep_validity 45, analytic 43, mcap_recover 42, faults 42, limits 38,
+#: identify_cli 37, sweep_resume 36, render_video 35, cli_log 34, trust_recover 33, recording 33,
+#: architecture 33, plugin_parse 29). scripts/test.sh hands whole files to the xdist workers in collection order
 #: (--no-loadscope-reorder): longest first, so that no long file starts last while the other worker runs
 #: dry (xdist's own reorder, by number of tests, put the few-test long files last). A file not listed keeps
 #: its place after these; a stale list costs time, never a result.
-LONGEST_FIRST = ("test_run_all", "test_fault_harness", "test_fault_harness_batch", "test_sweep_ray",
-                 "test_install_wheel", "test_identify_mujoco", "test_faults", "test_mujoco_agreement", "test_hostile",
-                 "test_mcap_recover", "test_analytic", "test_live", "test_sweep_validity", "test_identify_cli",
-                 "test_recording", "test_sweep", "test_plugin_parse", "test_cli_log", "test_limits",
-                 "test_render_video")
+LONGEST_FIRST = ("test_run_all", "test_fault_harness_batch", "test_fault_harness", "test_sweep_ray",
+                 "test_identify_mujoco", "test_install_wheel", "test_mujoco_agreement", "test_live", "test_hostile",
+                 "test_identify_honest", "test_sweep_validity", "test_analytic", "test_mcap_recover", "test_faults",
+                 "test_limits", "test_identify_cli", "test_sweep_resume", "test_render_video", "test_cli_log",
+                 "test_trust_recover", "test_recording", "test_architecture", "test_plugin_parse")
 
 
 def pytest_collection_modifyitems(config, items):
