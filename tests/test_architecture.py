@@ -1,10 +1,22 @@
 """docs/architecture.md names real modules, and the layering it states holds where it says 'never'."""
 
 import ast
+import functools
 import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+@functools.lru_cache(maxsize=None)
+def _parse_text(text: str) -> ast.Module:
+    return ast.parse(text)
+
+
+def _parse(path: Path) -> ast.Module:
+    """The syntax tree of ``path``'s text, parsed once per content: the checks each walk every module, and a
+    parse of the package is 0.6 s of CPU (measured: this file 6.5 s against 8.2 s). A tree is only read."""
+    return _parse_text(Path(path).read_text())
 
 
 def _named_modules(text: str) -> dict[str, set[str]]:
@@ -38,7 +50,7 @@ def test_the_table_check_fails_on_a_wrong_table():
 
 
 def _imports(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text())
+    tree = _parse(path)
     out = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -75,7 +87,7 @@ def _private(name: str) -> bool:
 
 def _private_uses(path: Path) -> list[str]:
     """Every place ``path`` reaches into a private module or name of this project."""
-    tree = ast.parse(path.read_text())
+    tree = _parse(path)
     bad, aliases = [], set()
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
@@ -147,7 +159,7 @@ def _edges(path: Path) -> set[str]:
     me = _module_name(path)
     pkg = me if path.name == "__init__.py" else me.rpartition(".")[0]
     out = set()
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in ast.walk(_parse(path)):
         if isinstance(node, ast.Import):
             out |= {a.name for a in node.names if a.name.split(".")[0] in OURS}
         elif isinstance(node, ast.ImportFrom):
@@ -202,7 +214,7 @@ def test_every_module_declares_its_public_names():
         wrong += [f"{name}.{n}" for n in listed if not hasattr(mod, n)]
         if f.name == "__init__.py":
             continue
-        for node in ast.parse(f.read_text()).body:
+        for node in _parse(f).body:
             if isinstance(node, (ast.FunctionDef, ast.ClassDef)) and not node.name.startswith("_") \
                     and node.name not in listed:
                 unlisted.append(f"{name}.{node.name}")
@@ -231,7 +243,7 @@ def _rows(text: str) -> dict[str, list[tuple[list[str], str]]]:
 def _project_imports(path: Path, root: Path) -> set[str]:
     """Every import of ``analytic`` or ``diffbot_mj`` in ``path`` (in functions too), as absolute dotted names."""
     out = set()
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in ast.walk(_parse(path)):
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -308,7 +320,7 @@ def _function_level_imports(root: Path = ROOT) -> set[tuple[str, str]]:
         for f in sorted((root / pkg).rglob("*.py")):
             rel = f.relative_to(root / pkg).with_suffix("").as_posix()
             mod = rel if pkg == "diffbot_mj" else f"analytic.{rel}"
-            for fn in ast.walk(ast.parse(f.read_text())):
+            for fn in ast.walk(_parse(f)):
                 if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
                     continue
                 for node in ast.walk(fn):
@@ -358,7 +370,7 @@ def test_the_deferred_import_check_fails_on_an_unlisted_one(tmp_path):
 
 def _lazy_exports(root: Path) -> dict[str, str]:
     """``diffbot_mj``'s lazily resolved names -> the module that owns them (its ``_EXPORTS``)."""
-    for node in ast.parse((root / "diffbot_mj" / "__init__.py").read_text()).body:
+    for node in _parse(root / "diffbot_mj" / "__init__.py").body:
         if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "_EXPORTS" for t in node.targets):
             return {k: f"diffbot_mj.{v}" for k, v in ast.literal_eval(node.value).items()}
     return {}
@@ -392,7 +404,7 @@ def _undeferred_project_imports(text: str, root: Path = ROOT) -> list[str]:
     top: dict[str, list[str]] = {}
     inner: dict[str, list[tuple[int, list[str]]]] = {}
     for m, f in files.items():
-        tree = ast.parse(f.read_text())
+        tree = _parse(f)
         is_pkg = f.name == "__init__.py"
         funcs = [n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))]
         in_func = {id(n) for fn in funcs for n in ast.walk(fn) if isinstance(n, (ast.Import, ast.ImportFrom))}
