@@ -87,3 +87,31 @@ def test_a_sweep_killed_before_its_manifest_leaves_no_interrupted_folder(tmp_pat
     assert main([*short, "--out", str(out), "--overwrite"]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["S"]
     assert "was killed before it finished" not in capsys.readouterr().err
+
+
+def test_a_killed_sweeps_rows_are_kept_as_interrupted_and_its_other_leftovers_removed(tmp_path, capsys):
+    """The companion of the case above, which the fault harness reached only when a random SIGKILL landed
+    mid-sweep: a dead sweep's folder with its manifest and rows becomes S.interrupted (the note names it), a stray
+    file of the temporary name is removed, and a live process's folder is left alone."""
+    out = tmp_path / "S"
+    short = ["sweep", "--scenario", "fig9", "--grid", "R_z=0,0.1", "--dt", "0.01", "--t-end", "0.1", "--threads", "1"]
+    assert main([*short, "--out", str(out)]) == 0
+    dead = [subprocess.Popen([sys.executable, "-c", "pass"]) for _ in range(2)]
+    for d in dead:
+        d.wait()                                                          # PIDs that no longer run
+    killed = tmp_path / f".S.tmp-{dead[0].pid}"
+    killed.mkdir()
+    for name in ("sweep.csv", "sweep.manifest.json"):
+        (killed / name).write_bytes((out / name).read_bytes())
+    stray = tmp_path / f".S.tmp-{dead[1].pid}"
+    stray.write_text("not a folder")
+    live = tmp_path / f".S.tmp-{os.getppid()}"                            # a running process's (this one's parent)
+    live.mkdir()
+    capsys.readouterr()
+    assert main([*short, "--out", str(out), "--overwrite"]) == 0
+    err = capsys.readouterr().err
+    intr = tmp_path / "S.interrupted"
+    assert f"a sweep (PID {dead[0].pid}) was killed before it finished; its rows are kept in {intr}" in err, err
+    assert (intr / "sweep.csv").read_bytes() == (out / "sweep.csv").read_bytes()
+    assert (intr / "sweep.manifest.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["S", "S.interrupted", live.name])
