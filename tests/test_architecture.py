@@ -1,10 +1,22 @@
 """docs/architecture.md names real modules, and the layering it states holds where it says 'never'."""
 
 import ast
+import functools
 import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+@functools.lru_cache(maxsize=None)
+def _parse_text(text: str) -> ast.Module:
+    return ast.parse(text)
+
+
+def _parse(path: Path) -> ast.Module:
+    """The syntax tree of ``path``'s text, parsed once per content: the checks each walk every module, and a
+    parse of the package is 0.6 s of CPU (measured: this file 6.5 s against 8.2 s). A tree is only read."""
+    return _parse_text(Path(path).read_text())
 
 
 def _named_modules(text: str) -> dict[str, set[str]]:
@@ -38,7 +50,7 @@ def test_the_table_check_fails_on_a_wrong_table():
 
 
 def _imports(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text())
+    tree = _parse(path)
     out = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -89,7 +101,7 @@ def _private_uses(path: Path, root: Path = ROOT, source: str | None = None) -> l
     (``render/_scene.py``) is imported only by the modules of its own package (``from ._scene import x``,
     ``from . import _scene``) and by the tests and benchmarks; everything else goes through the front door.
     ``source``: the text to check as if it were the file ``path`` (default: the file's own)."""
-    tree = ast.parse(path.read_text() if source is None else source)
+    tree = _parse(path) if source is None else ast.parse(source)
     bad, aliases = [], set()
     try:
         rel_parts = list(path.relative_to(root).parts)
@@ -187,7 +199,7 @@ def _edges(path: Path) -> set[str]:
     me = _module_name(path)
     pkg = me if path.name == "__init__.py" else me.rpartition(".")[0]
     out = set()
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in ast.walk(_parse(path)):
         if isinstance(node, ast.Import):
             out |= {a.name for a in node.names if a.name.split(".")[0] in OURS}
         elif isinstance(node, ast.ImportFrom):
@@ -242,7 +254,7 @@ def test_every_module_declares_its_public_names():
         wrong += [f"{name}.{n}" for n in listed if not hasattr(mod, n)]
         if f.name == "__init__.py":
             continue
-        for node in ast.parse(f.read_text()).body:
+        for node in _parse(f).body:
             if isinstance(node, (ast.FunctionDef, ast.ClassDef)) and not node.name.startswith("_") \
                     and node.name not in listed:
                 unlisted.append(f"{name}.{node.name}")
@@ -271,7 +283,7 @@ def _rows(text: str) -> dict[str, list[tuple[list[str], str]]]:
 def _project_imports(path: Path, root: Path) -> set[str]:
     """Every import of ``analytic`` or ``diffbot_mj`` in ``path`` (in functions too), as absolute dotted names."""
     out = set()
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in ast.walk(_parse(path)):
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -348,7 +360,7 @@ def _function_level_imports(root: Path = ROOT) -> set[tuple[str, str]]:
         for f in sorted((root / pkg).rglob("*.py")):
             rel = f.relative_to(root / pkg).with_suffix("").as_posix()
             mod = rel if pkg == "diffbot_mj" else f"analytic.{rel}"
-            for fn in ast.walk(ast.parse(f.read_text())):
+            for fn in ast.walk(_parse(f)):
                 if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
                     continue
                 for node in ast.walk(fn):
@@ -402,7 +414,7 @@ def _lazy_exports(root: Path) -> dict[str, dict[str, str]]:
     out = {}
     for init in [root / "diffbot_mj" / "__init__.py", *sorted((root / "diffbot_mj").glob("*/__init__.py"))]:
         pkg = ".".join(init.parent.relative_to(root).parts)
-        for node in ast.parse(init.read_text()).body:
+        for node in _parse(init).body:
             if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "_EXPORTS" for t in node.targets):
                 out[pkg] = {k: f"{pkg}.{v.lstrip('.')}" for k, v in ast.literal_eval(node.value).items()}
     return out
@@ -436,7 +448,7 @@ def _undeferred_project_imports(text: str, root: Path = ROOT) -> list[str]:
     top: dict[str, list[str]] = {}
     inner: dict[str, list[tuple[int, list[str]]]] = {}
     for m, f in files.items():
-        tree = ast.parse(f.read_text())
+        tree = _parse(f)
         is_pkg = f.name == "__init__.py"
         funcs = [n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))]
         in_func = {id(n) for fn in funcs for n in ast.walk(fn) if isinstance(n, (ast.Import, ast.ImportFrom))}
@@ -510,7 +522,7 @@ def _packages(root: Path = ROOT) -> dict[str, list[str]]:
         if not init.is_file():
             continue
         names, lazy = None, []
-        for node in ast.parse(init.read_text()).body:
+        for node in _parse(init).body:
             if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "__all__" for t in node.targets):
                 try:
                     names = list(ast.literal_eval(node.value))
@@ -533,7 +545,7 @@ def _door_problems(root: Path = ROOT) -> list[str]:
         rel = f.relative_to(root / "diffbot_mj").parts
         home = rel[0] if len(rel) > 1 else None          # the package the file belongs to
         depth = len(rel)                                  # dots that reach diffbot_mj
-        tree = ast.parse(f.read_text())
+        tree = _parse(f)
         door_alias = {}
         for node in ast.walk(tree):
             if not isinstance(node, ast.ImportFrom):
