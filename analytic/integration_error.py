@@ -17,6 +17,9 @@ linear system x' = A x + B u with u held, Phi = sum_k (hA)^k / k! for k <= 4 and
 Gamma = h sum_k (hA)^k / (k+1)! B for k <= 3, against its exact zero-order hold (one matrix exponential),
 over the experiment's own inputs. The rigid model differs from it only by the centre-of-gravity terms,
 which move its eigenvalues by parts in 1e3, so its truncation error is the same to that order.
+
+:func:`richardson` measures the order in dt the other way round, from runs: it extrapolates runs at dt, dt/2
+(and dt/4) to dt -> 0 against a reference, which separates an error first order in dt from one quadratic in it.
 """
 
 from __future__ import annotations
@@ -29,8 +32,9 @@ import scipy.linalg as sla
 
 from .linear import reduced_state_space
 from .params import Params
+from .trajectory import Trajectory
 
-__all__ = ["SIGNALS", "rk4_error"]
+__all__ = ["SIGNALS", "rk4_error", "richardson"]
 
 #: the condition number of a step matrix's eigenvectors above which the modal recursion's rounding
 #: (about 1e-16 times it) could reach the 1e-10 errors this module resolves: then the plain loop runs
@@ -140,3 +144,49 @@ def _per_volt(key: tuple, u_L, u_P) -> dict[str, float]:
     err = approx - exact
     err = np.column_stack([err, err @ C.T])           # (n, 6): i_L, i_P, omega_L, omega_P, v_B, omega_B
     return {s: float(w) for s, w in zip(SIGNALS, np.max(np.abs(err), axis=0))}
+
+
+def richardson(coarse: Trajectory, fine: Trajectory, reference: Trajectory,
+               signals: tuple = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B"),
+               finest: Trajectory | None = None) -> dict:
+    """Richardson extrapolation of runs at dt, dt/2 (and dt/4) against a reference.
+
+    The extrapolation 2 y(dt/2) - y(dt) is formed on the coarse grid (every other
+    fine sample). With ``finest`` (a run at dt/4) also the second-order one,
+    (y(dt) - 6 y(dt/2) + 8 y(dt/4)) / 3, which removes an error a dt + b dt^2.
+
+    With the paper world's tc = 2 dt the residual against the rigid model is the soft
+    contact's (docs/limits.md section 7): a sideslip linear in tc on every signal, plus
+    on v_B a creep (tc/2)^2 omega_B^2 v_B quadratic in tc, of which the linear
+    extrapolation leaves (dt omega_B)^2 v_B / 2 (7.8e-7 over fig9); the three-level one
+    meets the rigid model to <= 8.6e-9 on every signal.
+
+    Returns:
+        per signal ``{"coarse", "fine", "extrapolated"[, "finest", "extrapolated2"]}``:
+        max|y - ref| / peak|ref| for the signals, the absolute error [m] for the
+        contact points x_L ... y_K.
+    """
+    n = min(len(coarse.t), (len(fine.t) + 1) // 2, len(reference.t))
+    if finest is not None:
+        n = min(n, (len(finest.t) + 3) // 4)
+    if not np.allclose(fine.t[:2 * n - 1:2], coarse.t[:n], atol=1e-12):
+        raise ValueError("fine run must have half the coarse step on the same time axis")
+    if finest is not None and not np.allclose(finest.t[:4 * n - 3:4], coarse.t[:n], atol=1e-12):
+        raise ValueError("finest run must have a quarter of the coarse step on the same time axis")
+    out = {}
+    for s in signals + ("x_L", "y_L", "x_P", "y_P", "x_K", "y_K"):
+        if s not in coarse or s not in reference:
+            continue
+        c = np.asarray(coarse[s][:n])
+        f = np.asarray(fine[s][:2 * n - 1:2])
+        r = np.asarray(reference[s][:n])
+        series = [("coarse", c), ("fine", f), ("extrapolated", 2.0 * f - c)]
+        if finest is not None:
+            q = np.asarray(finest[s][:4 * n - 3:4])
+            series += [("finest", q), ("extrapolated2", (c - 6.0 * f + 8.0 * q) / 3.0)]
+        ok = np.isfinite(r)
+        for _, y in series:
+            ok &= np.isfinite(y)
+        scale = 1.0 if s.startswith(("x_", "y_")) else float(np.max(np.abs(r[ok])))
+        out[s] = {k: float(np.max(np.abs(y[ok] - r[ok])) / scale) for k, y in series}
+    return out

@@ -63,7 +63,7 @@ def _drake():
 
 def _errors_before(runs, ref, t_stop: float, dt: float) -> dict:
     """The same errors over [0, t_stop): the part of a study before a SAP stall."""
-    from diffbot_mj.events import richardson
+    from analytic.integration_error import richardson
 
     n = int(t_stop / dt)
     if n < 2:
@@ -96,7 +96,7 @@ def study_scenario(name, t_end: float | None, dt: float = 1e-3, levels: int = 3,
     If SAP stalls in any run, the errors are also given over the time before the earliest stall
     (``errors_before_stall``), where the dt -> 0 study still means something.
     """
-    from diffbot_mj.events import richardson
+    from analytic.integration_error import richardson
 
     ds = _drake()
     sc = analytic.get_scenario(name) if isinstance(name, str) else name

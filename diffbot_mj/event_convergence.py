@@ -7,7 +7,6 @@
   :func:`standard_quantities` (event onsets, peaks, fractions).
 * :func:`attach_verdict` and :func:`judge_first_event` give the first event of
   :func:`diffbot_mj.event_onsets.compare_events` its verdict, :func:`first_event_status` its status.
-* :func:`richardson` extrapolates runs at dt, dt/2 (and dt/4) to dt -> 0.
 * :func:`contact_trust`: does the settled robot's contacts carry its weight (a chatter no
   warning shows)?
 """
@@ -30,7 +29,7 @@ from .runner import simulate_scenario
 
 
 __all__ = ["Verdict", "convergence", "MAGNITUDE_REL_TOL", "FRACTION_ABS_TOL", "standard_quantities", "verdicts",
-           "SETTLED_LOAD_TOL", "contact_trust", "richardson", "onset_quantity", "attach_verdict",
+           "SETTLED_LOAD_TOL", "contact_trust", "onset_quantity", "attach_verdict",
            "first_event_status", "judge_first_event"]
 
 
@@ -202,52 +201,6 @@ def contact_trust(tr: Trajectory, p: Params) -> tuple[bool, str]:
                        f"(off by {err:.2%} > {SETTLED_LOAD_TOL:.0%}): the contacts chatter (time constant too "
                        f"small for dt?)")
     return True, f"settled load balance within {err:.1e} of m g"
-
-
-def richardson(coarse: Trajectory, fine: Trajectory, reference: Trajectory,
-               signals: tuple = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B"),
-               finest: Trajectory | None = None) -> dict:
-    """Richardson extrapolation of runs at dt, dt/2 (and dt/4) against a reference.
-
-    The extrapolation 2 y(dt/2) - y(dt) is formed on the coarse grid (every other
-    fine sample). With ``finest`` (a run at dt/4) also the second-order one,
-    (y(dt) - 6 y(dt/2) + 8 y(dt/4)) / 3, which removes an error a dt + b dt^2.
-
-    With the paper world's tc = 2 dt the residual against the rigid model is the soft
-    contact's (docs/limits.md section 7): a sideslip linear in tc on every signal, plus
-    on v_B a creep (tc/2)^2 omega_B^2 v_B quadratic in tc, of which the linear
-    extrapolation leaves (dt omega_B)^2 v_B / 2 (7.8e-7 over fig9); the three-level one
-    meets the rigid model to <= 8.6e-9 on every signal.
-
-    Returns:
-        per signal ``{"coarse", "fine", "extrapolated"[, "finest", "extrapolated2"]}``:
-        max|y - ref| / peak|ref| for the signals, the absolute error [m] for the
-        contact points x_L ... y_K.
-    """
-    n = min(len(coarse.t), (len(fine.t) + 1) // 2, len(reference.t))
-    if finest is not None:
-        n = min(n, (len(finest.t) + 3) // 4)
-    if not np.allclose(fine.t[:2 * n - 1:2], coarse.t[:n], atol=1e-12):
-        raise ValueError("fine run must have half the coarse step on the same time axis")
-    if finest is not None and not np.allclose(finest.t[:4 * n - 3:4], coarse.t[:n], atol=1e-12):
-        raise ValueError("finest run must have a quarter of the coarse step on the same time axis")
-    out = {}
-    for s in signals + ("x_L", "y_L", "x_P", "y_P", "x_K", "y_K"):
-        if s not in coarse or s not in reference:
-            continue
-        c = np.asarray(coarse[s][:n])
-        f = np.asarray(fine[s][:2 * n - 1:2])
-        r = np.asarray(reference[s][:n])
-        series = [("coarse", c), ("fine", f), ("extrapolated", 2.0 * f - c)]
-        if finest is not None:
-            q = np.asarray(finest[s][:4 * n - 3:4])
-            series += [("finest", q), ("extrapolated2", (c - 6.0 * f + 8.0 * q) / 3.0)]
-        ok = np.isfinite(r)
-        for _, y in series:
-            ok &= np.isfinite(y)
-        scale = 1.0 if s.startswith(("x_", "y_")) else float(np.max(np.abs(r[ok])))
-        out[s] = {k: float(np.max(np.abs(y[ok] - r[ok])) / scale) for k, y in series}
-    return out
 
 
 def onset_quantity(kind: str, contact: str) -> str:

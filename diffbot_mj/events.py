@@ -8,7 +8,7 @@ What each part owns, and where its code is:
   (:func:`compare_events`, :func:`first_by_crossing`) and a sweep point's columns (:func:`sweep_columns`).
 * :mod:`diffbot_mj.event_convergence`: physics or artifact, a quantity's convergence under the simulator's
   own refinements (:class:`Verdict`, :func:`convergence`, :func:`verdicts`, :func:`judge_first_event`),
-  :func:`richardson` extrapolation to dt -> 0, and the settled-contact trust check (:func:`contact_trust`).
+  and the settled-contact trust check (:func:`contact_trust`).
 
 Every name is re-exported here: ``from diffbot_mj.events import ...`` keeps working.
 """
@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from .event_convergence import (FRACTION_ABS_TOL, MAGNITUDE_REL_TOL, SETTLED_LOAD_TOL, Verdict, attach_verdict,
                                 contact_trust, convergence, first_event_status, judge_first_event, onset_quantity,
-                                richardson, standard_quantities, verdicts)
+                                standard_quantities, verdicts)
 from .event_onsets import (TIP_ANGLE, PredictionUnavailable, compare_events, compiled_cog_height, compiled_products,
                            crossings, emergent, first_by_crossing, first_event_agrees, first_tie, onset_tolerance,
                            predict_for, predicted_crossings, sweep_columns, wheel_spin_inertia)
@@ -27,5 +27,5 @@ __all__ = ["TIP_ANGLE", "PredictionUnavailable", "wheel_spin_inertia", "compiled
            "predict_for",
            "emergent", "onset_tolerance", "compare_events", "sweep_columns", "first_event_agrees", "Verdict",
            "convergence", "MAGNITUDE_REL_TOL", "FRACTION_ABS_TOL", "standard_quantities", "verdicts",
-           "SETTLED_LOAD_TOL", "contact_trust", "richardson", "onset_quantity", "attach_verdict",
+           "SETTLED_LOAD_TOL", "contact_trust", "onset_quantity", "attach_verdict",
            "first_event_status", "judge_first_event", "crossings", "predicted_crossings", "first_tie", "first_by_crossing"]

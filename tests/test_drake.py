@@ -20,7 +20,7 @@ import pytest
 import analytic
 from analytic import PAPER, get_scenario
 from diffbot_mj.cli import main
-from diffbot_mj.events import richardson
+from analytic.integration_error import richardson
 from diffbot_mj.runner import ALL_COLUMNS
 
 FIG9 = get_scenario("fig9")

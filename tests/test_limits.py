@@ -11,7 +11,8 @@ from analytic import PAPER, get_scenario
 from analytic.limits import Event, base_params, events_of
 from diffbot_mj.events import (Verdict, attach_verdict, compare_events, contact_trust, convergence, emergent,
                                first_event_agrees, first_event_status, judge_first_event, onset_tolerance,
-                               predict_for, PredictionUnavailable, richardson, sweep_columns, verdicts)
+                               predict_for, PredictionUnavailable, sweep_columns, verdicts)
+from analytic.integration_error import richardson
 
 FIG9 = get_scenario("fig9")
 

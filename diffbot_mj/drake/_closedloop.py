@@ -25,6 +25,7 @@ import numpy as np
 from analytic.closedloop import ClosedLoopRun, Controller, run, simulate_closed_loop
 from analytic.control import check_sample_period
 from analytic.conventions import DEFAULT_DT
+from analytic.integration_error import richardson
 from analytic.params import PAPER, Params
 from analytic.scenarios import ClosedLoopScenario
 from analytic.trajectory import Trajectory
@@ -162,14 +163,12 @@ def convergence(sc: ClosedLoopScenario, params: Params = PAPER, dt: float = DEFA
                 **controller_options) -> dict:
     """Drake's closed loop at dt and dt/2 against the rigid model's closed loop at dt (its RK4 error ~1e-8).
 
-    Returns per signal (and contact point) :func:`diffbot_mj.events.richardson`'s ``coarse``, ``fine`` and
-    ``extrapolated`` (2 y(dt/2) - y(dt)) errors, relative to the signal's peak (points in m; omega_B of a
+    Returns per signal (and contact point) :func:`analytic.integration_error.richardson`'s ``coarse``,
+    ``fine`` and ``extrapolated`` (2 y(dt/2) - y(dt)) errors, relative to the signal's peak (points in m; omega_B of a
     straight line, zero by symmetry, relative to r_G max|omega_L| / track), with the
     observed ``order`` log2(coarse / fine) (1 for a first-order step); and ``path`` the same for B's
     position [m]. T_s must be a whole multiple of dt / 2.
     """
-    from ..events import richardson
-
     coarse = simulate_closed_loop_drake(sc, params, dt=dt, t_end=t_end, **controller_options).trajectory
     fine = simulate_closed_loop_drake(sc, params, dt=0.5 * dt, t_end=t_end, **controller_options).trajectory
     ref = simulate_closed_loop(sc, params, model="rigid", dt=dt, t_end=t_end, **controller_options).trajectory
