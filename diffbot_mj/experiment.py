@@ -2,7 +2,7 @@
 
 :func:`run_experiment` runs the target on MuJoCo (:func:`diffbot_mj.comparison.compare`: the agreement with
 both analytic models and every check, judged for the world it ran in), sets the predicted and emergent events
-beside each other (:func:`events_of_run`) and, when asked, runs the second simulator beside it
+beside each other (:func:`diffbot_mj.events.events_of_run`) and, when asked, runs the second simulator beside it
 (:func:`diffbot_mj.physics_verdict.drake_beside`). The caller writes what it returns: ``metrics.json`` is its
 ``metrics`` (``schema_version`` 2, the same keys from ``compare`` and from run-all), the table its ``table``,
 the log's ``/log`` lines its checks (:func:`diffbot_mj.runlog.compare_entries`); nobody judges it again.
@@ -14,31 +14,10 @@ from analytic import Params
 from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR
 
 from .comparison import CompareResult, compare
-from .events import first_event_agrees, first_event_status, judge_first_event
-from .holds_section import events_side_by_side
+from .events import events_of_run
 from .physics_verdict import SIMULATORS, attach_first_event_verdict, drake_beside
 
-__all__ = ["run_experiment", "events_of_run"]
-
-
-def events_of_run(sc, params: Params, physics: str, tr, dt: float, rigid=None, motor: str = DEFAULT_MOTOR,
-                  judge: bool = True) -> dict:
-    """Predicted and emergent events side by side (metrics.json ``events``), or why there is no prediction.
-
-    A first event that disagrees gets the convergence verdict of its MuJoCo onset (4 short MuJoCo runs,
-    :func:`diffbot_mj.events.judge_first_event`) when ``judge``: ``first_event`` is then
-    ``simulator-dependent`` where that onset moves under dt/2, half the contact time constant or the other
-    cone.
-
-    Returns:
-        ``{"events": rows, "events_note": why there is no prediction or "", "first_event_agrees": bool or
-        None (no prediction), "first_event": the first event's status or None}``.
-    """
-    pred, rows, note = events_side_by_side(sc, params, physics, tr, dt, rigid=rigid)
-    if judge and pred is not None and len(tr.t) > 1:
-        judge_first_event(sc, params, physics, rows, dt=dt, motor=motor, t_end=float(tr.t[-1]))
-    return {"events": rows, "events_note": note, "first_event_agrees": None if pred is None else
-            first_event_agrees(rows), "first_event": first_event_status(rows)}
+__all__ = ["run_experiment"]
 
 
 def run_experiment(target, params: Params, *, dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR,

@@ -21,7 +21,7 @@ from pathlib import Path
 
 
 import analytic
-from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR
+from analytic.conventions import DEFAULT_INTEGRATOR
 from analytic import Params
 from analytic.limits import REAL_DEFAULTS
 
@@ -30,11 +30,11 @@ from .comparison import judge_run, case_scenario
 from .physics_verdict import LABELS, event_verdict, label_rows
 from . import drake, events as ev, sweep as sw
 from .runner import simulate_scenario
-from .events import first_event_status
+from .events import events_side_by_side, first_event_status
 
 
 __all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown",
-           "events_side_by_side", "REAL_T_END", "REAL_VIDEOS", "VERDICT_T_END", "THREE_WAY_T_END", "validity_map",
+           "REAL_T_END", "REAL_VIDEOS", "VERDICT_T_END", "THREE_WAY_T_END", "validity_map",
            "three_way_markdown", "drake_track", "render_real_video"]
 
 
@@ -49,20 +49,6 @@ MAP_GRID = {"mu": [5.0, 5.7, 8.0], "U_0": [8.0, 10.0, 12.0]}
 #: simulated time of each run of the three-way verdict at the contact law [s]: the first crossings come
 #: within 0.07 s at every stiffness (fig9: 65 ms at the law, 10-25 ms stiffer); ~6 s of CPU with Drake
 THREE_WAY_T_END = 0.08
-
-
-def events_side_by_side(sc, params: Params, physics: str, tr, dt: float = DEFAULT_DT, rigid=None):
-    """(prediction or None, metrics.json ``events`` rows, why there is no prediction or "") of a MuJoCo run."""
-    em = ev.emergent(tr, sc.params(params))
-    try:
-        pred = ev.predict_for(sc, params, physics, dt=dt, t_end=float(tr.t[-1]) if len(tr.t) > 1 else None,
-                              rigid=rigid)
-    except ev.PredictionUnavailable as e:
-        return None, ev.compare_events([], em), str(e)
-    p = sc.params(params)
-    rows = ev.first_by_crossing(ev.compare_events(pred, em), ev.predicted_crossings(pred, p), ev.crossings(tr, p), p,
-                                physics, pred, tr)
-    return pred, rows, ""
 
 
 @dataclass

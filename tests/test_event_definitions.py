@@ -17,8 +17,9 @@ import diffbot_mj
 from analytic import PAPER, get_case, get_scenario
 from analytic.limits import Event, base_params
 from diffbot_mj.comparison import case_scenario
-from diffbot_mj.events import first_tie, compiled_products, first_event_status, predict_for
-from diffbot_mj.holds_section import events_side_by_side
+from diffbot_mj.events import first_tie, first_event_status, predict_for
+from diffbot_mj.events._onsets import compiled_products
+from diffbot_mj.events import events_side_by_side
 
 FIG9 = get_scenario("fig9")
 

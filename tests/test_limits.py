@@ -9,9 +9,10 @@ import analytic
 import diffbot_mj
 from analytic import PAPER, get_scenario
 from analytic.limits import Event, base_params, events_of
-from diffbot_mj.events import (Verdict, attach_verdict, compare_events, contact_trust, convergence, emergent,
-                               first_event_agrees, first_event_status, judge_first_event, onset_tolerance,
-                               predict_for, PredictionUnavailable, sweep_columns, verdicts)
+from diffbot_mj.events._convergence import Verdict, convergence, judge_first_event
+from diffbot_mj.events import (attach_verdict, compare_events, contact_trust, emergent, first_event_status,
+                               onset_tolerance, predict_for, PredictionUnavailable, sweep_columns, verdicts)
+from diffbot_mj.events._onsets import first_event_agrees
 from analytic.integration_error import richardson
 
 FIG9 = get_scenario("fig9")
@@ -80,7 +81,7 @@ def test_slip_onset_agrees_in_a_slow_approach():
 def test_prediction_and_mujoco_share_one_threshold_and_hysteresis():
     """One definition per event on both sides (docs/limits.md, "Thresholds")."""
     from analytic import limits
-    from diffbot_mj import event_onsets
+    from diffbot_mj.events import _onsets as event_onsets
     assert (event_onsets.SATURATION_FRACTION, event_onsets.LIFT_FRACTION, event_onsets.HOLD) == \
            (limits.SATURATION_FRACTION, limits.LIFT_FRACTION, limits.HOLD) == (0.999, 0.01, 0.005)
     t = np.arange(0, 0.1, 1e-3)

@@ -12,7 +12,7 @@
   sides to a sweep point's validity-map columns.
 
 Whether an onset is the physics or the simulator's (its convergence under dt/2 and
-the other refinements) is :mod:`diffbot_mj.event_convergence`'s.
+the other refinements) is :mod:`diffbot_mj.events._convergence`'s.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from analytic import limits as _limits
 from analytic.limits import (CONTACTS, HOLD, LIFT_FRACTION, SATURATION_FRACTION, Event, Prediction, first_run,
                              tip_pair)
 
-from .robot import MIN_SUPPORT_MARGIN, WHEEL_MASS, build_model, cog_inside_support, inertia_report
+from ..robot import MIN_SUPPORT_MARGIN, WHEEL_MASS, build_model, cog_inside_support, inertia_report
 import analytic
 
 

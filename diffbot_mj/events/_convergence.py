@@ -6,7 +6,7 @@
   (a :class:`Verdict`); :func:`verdicts` does so for a scenario's
   :func:`standard_quantities` (event onsets, peaks, fractions).
 * :func:`attach_verdict` and :func:`judge_first_event` give the first event of
-  :func:`diffbot_mj.event_onsets.compare_events` its verdict, :func:`first_event_status` its status.
+  :func:`diffbot_mj.events._onsets.compare_events` its verdict, :func:`first_event_status` its status.
 * :func:`contact_trust`: does the settled robot's contacts carry its weight (a chatter no
   warning shows)?
 """
@@ -22,10 +22,10 @@ from analytic.conventions import DEFAULT_DT, DEFAULT_MOTOR, DEFAULT_PHYSICS
 from analytic import Params, Trajectory
 from analytic.limits import CONTACTS, LIFT_FRACTION
 
-from .event_onsets import emergent, onset_tolerance
-from .robot import cog_inside_support
+from ._onsets import emergent, onset_tolerance
+from ..robot import cog_inside_support
 import analytic
-from .runner import simulate_scenario
+from ..runner import simulate_scenario
 
 
 __all__ = ["Verdict", "convergence", "MAGNITUDE_REL_TOL", "FRACTION_ABS_TOL", "standard_quantities", "verdicts",
