@@ -71,6 +71,23 @@ def predict_for(sc, base: Params, physics: str = DEFAULT_PHYSICS, dt: float = DE
     Under ``paper`` the predictor uses the compiled robot's CoG height (its caster
     sits below the axle); under ``real`` the robot is built with its CoG at h_T.
 
+    Args:
+        sc: the scenario, a Scenario or its name (``fig8`` | ``fig9`` | ``fig10``, ...); its geometry is applied
+            to ``base``.
+        base: the base parameters.
+        physics: the physics variant of the MuJoCo robot, ``paper`` | ``real``.
+        dt: the timestep [s] of the rigid-body trajectory the prediction is made along.
+        t_end: the duration [s]; None: the scenario's.
+        tip_hold: how long a lift-off must last to be a tip [s] (:func:`analytic.limits.predict`).
+        rigid: the caller's rigid-body reference of this scenario on this grid (at least ``round(T / dt) + 1``
+            samples, T the duration; the first that many are used), not integrated a second time (``h_T``,
+            changed under ``paper``, enters only the loads, not the planar motion); None, or too short: the
+            rigid-body model is integrated here.
+
+    Returns:
+        The :class:`analytic.limits.Prediction` (loads, friction demand and events) along the rigid-body
+        trajectory, with the MuJoCo wheel's spin inertia and the compiled robot's products of inertia.
+
     Raises:
         PredictionUnavailable: under ``paper`` where the world adds its outrigger caster
             (cases C, D, l_T = 0): four contacts are statically indeterminate, and the
@@ -110,6 +127,10 @@ def emergent(tr: Trajectory, p: Params, hold: float = HOLD, lift_fraction: float
         saturation: saturated at friction demand >= ``saturation * mu`` on a loaded wheel.
         tip_angle: tipped at tilt >= this [rad]; the event's time is the onset of the
             lift-off the tilt grew out of (comparable with the predicted onset).
+
+    Returns:
+        The first lift-off of each contact, the first slip of each wheel and the tip, those that occur, as
+        :class:`analytic.limits.Event`, sorted by onset time (ties by kind: slip, lift_off, tip).
     """
     t = tr.t
     dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
@@ -149,17 +170,33 @@ def emergent(tr: Trajectory, p: Params, hold: float = HOLD, lift_fraction: float
 
 
 def onset_tolerance(t: float, abs_tol: float = 5e-3, rel_tol: float = 0.02) -> float:
-    """max(5 ms, 2 %) of the onset time [s]."""
+    """max(5 ms, 2 %) of the onset time [s].
+
+    Args:
+        t: the onset time [s].
+        abs_tol: the least tolerance [s] (default 5 ms).
+        rel_tol: the tolerance as a fraction of ``|t|`` (default 0.02: 2 %).
+
+    Returns:
+        ``max(abs_tol, rel_tol * |t|)`` [s].
+    """
     return max(abs_tol, rel_tol * abs(t))
 
 
 def compare_events(prediction: Prediction | list, emergent_events: list[Event]) -> list[dict]:
     """Predicted and emergent events side by side, in the ``metrics.json`` ``"events"`` format.
 
-    Returns one dict per (kind, contact) seen on either side, sorted by the earlier
-    time: ``{"kind", "contact", "predicted_t", "mujoco_t", "note"}``; the first
-    event also carries ``"first": True`` and ``"agrees"`` (onsets within
-    max(5 ms, 2 %) and the same kind and contact).
+    Args:
+        prediction: the :class:`analytic.limits.Prediction`, or a list of events sorted by time (``[]``: no
+            prediction).
+        emergent_events: MuJoCo's events (:func:`emergent`), sorted by onset time: the first is MuJoCo's first
+            event.
+
+    Returns:
+        One dict per (kind, contact) seen on either side, sorted by the earlier
+        time: ``{"kind", "contact", "predicted_t", "mujoco_t", "note"}`` (times [s], None on the side
+        without the event); the first event also carries ``"first": True`` and ``"agrees"`` (onsets within
+        max(5 ms, 2 %) and the same kind and contact).
     """
     pred = list(prediction.events) if isinstance(prediction, Prediction) else list(prediction)
     pmap = {(e.kind, e.contact): e for e in pred}
@@ -201,8 +238,17 @@ def compare_events(prediction: Prediction | list, emergent_events: list[Event]) 
 
 
 def sweep_columns(prediction: Prediction, emergent_events: list[Event]) -> dict:
-    """The validity-map columns of one grid point: ``predicted``, ``emergent`` (``valid`` or the
-    first event's kind), ``first_event_t_predicted``, ``first_event_t_mujoco`` (seconds or None)."""
+    """The validity-map columns of one grid point, the prediction's and MuJoCo's.
+
+    Args:
+        prediction: the point's :class:`analytic.limits.Prediction`.
+        emergent_events: MuJoCo's events of the point (:func:`emergent`), sorted by onset time.
+
+    Returns:
+        ``{"predicted", "emergent", "first_event_t_predicted", "first_event_t_mujoco"}``: ``predicted`` and
+        ``emergent`` are ``valid`` or the first event's kind, the two times the first event's onset [s] or
+        None.
+    """
     first_e = emergent_events[0] if emergent_events else None
     return {"predicted": prediction.verdict(),
             "emergent": "valid" if first_e is None else first_e.kind,
@@ -217,17 +263,43 @@ def first_event_agrees(rows: list[dict]) -> bool:
 
 
 def crossings(tr: Trajectory, p: Params) -> list[Event]:
-    """MuJoCo's (or Drake's) first crossing of each event's threshold: :func:`emergent` without the hold."""
+    """MuJoCo's (or Drake's) first crossing of each event's threshold: :func:`emergent` without the hold.
+
+    Args:
+        tr: a run with the columns of :func:`emergent` (N_L, N_P, N_K, fd_L, fd_P, tilt).
+        p: its parameters (mu, m, g).
+
+    Returns:
+        The events of :func:`emergent` at ``hold=0`` (one sample beyond the threshold counts), sorted by
+        onset time.
+    """
     return emergent(tr, p, hold=0.0)
 
 
 def predicted_crossings(pred: Prediction, p: Params, tip_hold: float = 0.05) -> list[Event]:
-    """The prediction's first crossing of each threshold (:func:`analytic.limits.events_of` without the hold)."""
+    """The prediction's first crossing of each threshold (:func:`analytic.limits.events_of` without the hold).
+
+    Args:
+        pred: the prediction (:func:`predict_for`); its own ``mu`` is the friction coefficient compared with.
+        p: its parameters; only the weight m g enters (the lift-off threshold).
+        tip_hold: how long a lift-off must last to be a tip [s] (this hold is kept).
+
+    Returns:
+        The events of :func:`analytic.limits.events_of` at ``hold=0``, sorted by time.
+    """
     return list(_limits.events_of(pred.t, pred.normal, pred.demand, pred.mu, tip_hold, p.m * p.g, hold=0.0))
 
 
 def first_tie(events: list[Event]) -> list[Event]:
-    """The first event and every other one within max(5 ms, 2 %) of it: near-simultaneous firsts are one tie."""
+    """The first event and every other one within max(5 ms, 2 %) of it: near-simultaneous firsts are one tie.
+
+    Args:
+        events: events in any order (e.g. :func:`crossings`).
+
+    Returns:
+        The events within :func:`onset_tolerance` of the earliest onset, in their given order; ``[]`` for no
+        events.
+    """
     if not events:
         return []
     t0 = min(e.t for e in events)
