@@ -148,10 +148,22 @@ def verdicts(sc, base: Params, physics: str = DEFAULT_PHYSICS, dt: float = DEFAU
     """Convergence verdicts of :func:`standard_quantities` for a scenario (4 MuJoCo runs; 2 at the law).
 
     A quantity is a prediction only if it is ``converged``; otherwise it is reported
-    as ``simulator-dependent``. ``contact_timeconst`` None: 2 dt (paper), halved in the
-    rerun; on ``real`` None is the stated contact law (``build_model``'s default there),
-    rerun at dt/2 only (its stiffness is the wheel's, its friction Coulomb's circle); a time
-    constant given on ``real`` studies MuJoCo's solver contact and is halved as on ``paper``.
+    as ``simulator-dependent``.
+
+    Args:
+        sc: the scenario, a Scenario or its name; its geometry is applied to ``base``.
+        base: the base parameters.
+        physics: the physics variant of the MuJoCo robot, ``paper`` | ``real``.
+        dt: the base timestep [s] (rerun at dt/2).
+        t_end: the duration of each run [s]; None: the scenario's.
+        contact_timeconst: the base contact time constant [s]. None: 2 dt (paper), halved in the
+            rerun; on ``real`` None is the stated contact law (``build_model``'s default there),
+            rerun at dt/2 only (its stiffness is the wheel's, its friction Coulomb's circle); a time
+            constant given on ``real`` studies MuJoCo's solver contact and is halved as on ``paper``.
+        motor: the motor model of the runs, ``plugin`` | ``callback`` | ``builtin``.
+
+    Returns:
+        One :class:`Verdict` per quantity of :func:`standard_quantities` (event onsets, peaks, fractions).
     """
     sc = analytic.get_scenario(sc) if isinstance(sc, str) else sc
     p = sc.params(base)
@@ -184,6 +196,15 @@ def contact_trust(tr: Trajectory, p: Params) -> tuple[bool, str]:
     outside the L-P-K support triangle, no outrigger carrying it): it is mid-fall at t = 0, its
     contacts carry m (g + a_z), not m g (case C on the robot of real parts at the contact law:
     11.93 N on the left wheel alone, roll -0.049 rad, pitch -0.056 rad).
+
+    Args:
+        tr: a MuJoCo run (:func:`diffbot_mj.simulate_scenario`); its first sample (t = 0) is read: N_L, N_P,
+            N_K, N_K2 [N] and n_other_contacts.
+        p: its parameters, the scenario's geometry applied (m, g and the support triangle).
+
+    Returns:
+        ``(trusted, why)``: False for an empty run or a settled load off m g by more than
+        :data:`SETTLED_LOAD_TOL`; True, with the reason, where the check is skipped or the load balance holds.
     """
     if len(tr.t) == 0:
         return False, "empty run"
@@ -209,13 +230,20 @@ def onset_quantity(kind: str, contact: str) -> str:
 
 
 def attach_verdict(rows: list[dict], verdicts_: list[Verdict]) -> list[dict]:
-    """Mark the first event of ``rows`` (:func:`compare_events`) with the convergence verdict of its
-    MuJoCo onset (``verdicts_`` of :func:`verdicts` on the same run), in place; returns ``rows``.
+    """Mark the first event of ``rows`` with the convergence verdict of its MuJoCo onset, in place.
 
     The first-event row gains ``"verdict"``: ``converged`` or ``simulator-dependent`` (its onset moves
     by more than the onset tolerance under dt/2, half the contact time constant or the other cone), and
     ``"status"`` (:func:`first_event_status`). A disagreement whose MuJoCo onset is simulator-dependent
-    is not a disagreement of the physics: the note says so, with the changes.
+    is not a disagreement of the physics: the note says so, with the changes. A first-event row without a
+    MuJoCo onset, or whose onset has no verdict, is left as it is.
+
+    Args:
+        rows: metrics.json ``events`` rows (:func:`compare_events`), changed in place.
+        verdicts_: the verdicts of :func:`verdicts` on the same run.
+
+    Returns:
+        ``rows``.
     """
     by_name = {v.quantity: v for v in verdicts_}
     for r in rows:
@@ -233,11 +261,22 @@ def attach_verdict(rows: list[dict], verdicts_: list[Verdict]) -> list[dict]:
 
 
 def first_event_status(rows: list[dict]) -> str | None:
-    """``agrees``, ``simulator-dependent`` (disagrees, and MuJoCo's onset does not converge under the
-    simulator's refinements, so the disagreement is the simulator's), ``does not agree``, or None (no
-    event on either side). A first event labelled at the contact law (``label``,
+    """The status of the first event of metrics.json ``events`` rows (the run's ``first_event``).
+
+    A first event labelled at the contact law (``label``,
     :func:`diffbot_mj.physics_verdict.event_verdict`) has that label, except MuJoCo's own ``converged``,
-    which says no more than that the agreement or disagreement below stands."""
+    which says no more than that the agreement or disagreement below stands.
+
+    Args:
+        rows: metrics.json ``events`` rows (:func:`compare_events`); the first event's are those marked
+            ``"first"`` (a tie's members).
+
+    Returns:
+        ``tips at rest`` (a first-event row marked ``tips_at_rest``), the first event's ``label``, ``agrees``,
+        ``simulator-dependent`` (disagrees, and MuJoCo's onset does not converge under the
+        simulator's refinements, so the disagreement is the simulator's), ``does not agree``, or None (no
+        event on either side).
+    """
     firsts = [r for r in rows if r.get("first")]
     if not firsts:
         return None
