@@ -19,7 +19,24 @@ __all__ = ["events_side_by_side", "events_of_run"]
 
 
 def events_side_by_side(sc, params: Params, physics: str, tr, dt: float = DEFAULT_DT, rigid=None):
-    """(prediction or None, metrics.json ``events`` rows, why there is no prediction or "") of a MuJoCo run."""
+    """The prediction for the robot as built beside MuJoCo's own events of one run, judged by first crossings.
+
+    Args:
+        sc: the scenario (a Scenario, not its name: its geometry is applied to ``params`` here).
+        params: the base parameters of the run.
+        physics: the physics variant of the run, ``paper`` | ``real``.
+        tr: the MuJoCo run (:func:`diffbot_mj.simulate_scenario`); its last sample time is the prediction's
+            ``t_end`` (with one sample or none, the scenario's).
+        dt: the prediction's timestep [s] (:func:`~diffbot_mj.events.predict_for`).
+        rigid: the caller's rigid-body reference of this scenario on this grid (a Trajectory), not integrated a
+            second time; None: the prediction integrates its own.
+
+    Returns:
+        ``(prediction or None, metrics.json events rows, why there is no prediction or "")``: the rows of
+        :func:`~diffbot_mj.events.compare_events`, the first event judged by first crossings
+        (:func:`~diffbot_mj.events._onsets.first_by_crossing`) where there is a prediction; MuJoCo's events
+        alone where there is none (:class:`~diffbot_mj.events.PredictionUnavailable`, its message the reason).
+    """
     em = emergent(tr, sc.params(params))
     try:
         pred = predict_for(sc, params, physics, dt=dt, t_end=float(tr.t[-1]) if len(tr.t) > 1 else None,
@@ -40,6 +57,17 @@ def events_of_run(sc, params: Params, physics: str, tr, dt: float, rigid=None, m
     :func:`~diffbot_mj.events._convergence.judge_first_event`) when ``judge``: ``first_event`` is then
     ``simulator-dependent`` where that onset moves under dt/2, half the contact time constant or the other
     cone.
+
+    Args:
+        sc: the scenario (a Scenario; see :func:`events_side_by_side`).
+        params: the base parameters of the run.
+        physics: the physics variant of the run, ``paper`` | ``real``.
+        tr: the MuJoCo run (:func:`diffbot_mj.simulate_scenario`); with one sample or none, nothing is judged.
+        dt: the run's timestep [s]: the prediction's, and the base timestep of the verdict's reruns.
+        rigid: as for :func:`events_side_by_side`.
+        motor: the motor model of the verdict's reruns, ``plugin`` | ``callback`` | ``builtin``.
+        judge: give a disagreeing first event its convergence verdict where there is a prediction (the
+            reruns, to the run's last sample time at most); False: no reruns.
 
     Returns:
         ``{"events": rows, "events_note": why there is no prediction or "", "first_event_agrees": bool or
