@@ -36,7 +36,7 @@ COLUMNS: tuple[str, ...] = (
 )
 #: What the analytic models add: load torques (12a,b) and the centre of gravity T.
 EXTRA_COLUMNS: tuple[str, ...] = ("M_L", "M_P", "x_T", "y_T")
-#: What the MuJoCo recording adds: normal loads, friction demand |F_t| / (mu N), slip speeds,
+#: What the MuJoCo recording adds: normal loads, friction demand |F_t| / N (slip where it reaches mu), slip speeds,
 #: contact heights, chassis attitude and height, contacts other than the wheels' and casters',
 #: the outrigger caster's load.
 MUJOCO_COLUMNS: tuple[str, ...] = ("N_L", "N_P", "N_K", "fd_L", "fd_P", "slip_L", "slip_P", "slip_K",

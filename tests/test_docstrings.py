@@ -12,7 +12,7 @@ import re
 
 import pytest
 
-PACKAGES = ("cli", "closedloop", "drake", "identify", "mcaplog", "outdir", "render", "report", "sweep")
+PACKAGES = ("cli", "closedloop", "drake", "events", "identify", "mcaplog", "outdir", "render", "report", "sweep")
 
 #: a section header of a Google-style docstring, e.g. "Args:" alone on its line
 _HEADER = re.compile(r"^(?P<indent>[ \t]*)(?P<name>[A-Z][A-Za-z ]*):[ \t]*$")

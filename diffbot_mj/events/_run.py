@@ -53,10 +53,11 @@ def events_of_run(sc, params: Params, physics: str, tr, dt: float, rigid=None, m
                   judge: bool = True) -> dict:
     """Predicted and emergent events side by side (metrics.json ``events``), or why there is no prediction.
 
-    A first event that disagrees gets the convergence verdict of its MuJoCo onset (4 short MuJoCo runs,
-    :func:`~diffbot_mj.events._convergence.judge_first_event`) when ``judge``: ``first_event`` is then
+    A first event that disagrees gets the convergence verdict of its MuJoCo onset
+    (:func:`~diffbot_mj.events._convergence.judge_first_event`) when ``judge``: ``first_event`` is then
     ``simulator-dependent`` where that onset moves under dt/2, half the contact time constant or the other
-    cone.
+    cone (4 short MuJoCo runs); at the stated contact law (``real``), whose stiffness is the wheel's and whose
+    cone is Coulomb's circle, under dt/2 alone (2 runs).
 
     Args:
         sc: the scenario (a Scenario; see :func:`events_side_by_side`).
