@@ -10,7 +10,7 @@ them, so ``import mujoco``, which loads this package's plugin through the
   metrics, verdict).
 * :func:`build_model`, :func:`build_spec` (:mod:`.robot`): the MjModel of a
   :class:`analytic.Params`, with the callback, builtin or native-plugin motors.
-* :func:`motor_callbacks` (:mod:`.motors`), :func:`assess` (:mod:`.feasibility`).
+* :func:`motor_callbacks` (:mod:`.motors`), :func:`assess` (:mod:`.comparison`).
 """
 
 import os as _os
@@ -35,7 +35,7 @@ _EXPORTS = {
     "simulate_scenario": "runner", "ALL_COLUMNS": "runner", "EXTRA": "runner",
     "compare": "comparison", "CompareResult": "comparison", "TOLERANCES": "comparison",
     "STEADY_TOLERANCES": "comparison", "settle_time": "comparison", "case_scenario": "comparison",
-    "Feasibility": "feasibility", "Finding": "feasibility", "Thresholds": "feasibility", "assess": "feasibility",
+    "Feasibility": "comparison", "Finding": "comparison", "Thresholds": "comparison", "assess": "comparison",
     "MJCF_DIR": "robot", "SCENE_XML": "robot", "BuiltModel": "robot", "ModelBuildError": "robot",
     "build_model": "robot", "build_spec": "robot", "cog_inside_support": "robot", "inertia_report": "robot",
     "mass_layout": "robot",

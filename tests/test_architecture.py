@@ -330,11 +330,11 @@ def test_every_import_is_one_the_may_import_table_allows():
 
 def test_the_import_check_fails_on_an_edge_the_table_does_not_have():
     text = (ROOT / "docs" / "architecture.md").read_text()
-    old = ("| `runner`, `recording` (the speed bound, the warnings that reset), `feasibility`, `checks`, `events` "
+    old = ("| `runner`, `recording` (the speed bound, the warnings that reset), `checks`, `events` "
            "(the settled-contact trust check) |")
     assert old in text
-    got = _import_problems(text.replace(old, "| `runner`, `recording`, `feasibility`, `checks` |"))
-    assert got and all(g.startswith("diffbot_mj/comparison.py imports diffbot_mj.events") for g in got), got
+    got = _import_problems(text.replace(old, "| `runner`, `recording`, `checks` |"))
+    assert got and all(g.startswith("diffbot_mj/comparison/_compare.py imports diffbot_mj.events") for g in got), got
 
 
 def _deferred_table(text: str) -> list[tuple[list[str], list[str]]]:

@@ -23,7 +23,8 @@ from analytic.scenarios import Scenario
 from diffbot_mj import simulate_scenario, sweep as sw
 from diffbot_mj.sweep import _point as sweep_point
 from diffbot_mj.checks import CAUSES, Check, status_of
-from diffbot_mj.comparison import JUMP_MARGIN, SCHEMA_VERSION, compare, judge_experiment, judge_run
+from diffbot_mj.comparison._compare import JUMP_MARGIN, SCHEMA_VERSION
+from diffbot_mj.comparison import compare, judge_experiment, judge_run
 from diffbot_mj.recording import speed_bound
 
 FIG9 = get_scenario("fig9")

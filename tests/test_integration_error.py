@@ -13,7 +13,8 @@ import scipy.linalg as sla
 import analytic
 import analytic.integration_error as ie
 from analytic.linear import reduced_state_space
-from diffbot_mj.comparison import INTEGRATION_MARGIN, compare
+from diffbot_mj.comparison._compare import INTEGRATION_MARGIN
+from diffbot_mj.comparison import compare
 
 FIG9 = analytic.get_scenario("fig9")
 P9 = FIG9.params(analytic.PAPER)

@@ -25,7 +25,8 @@ import pytest
 
 from analytic import PAPER
 from diffbot_mj import compare, simulate_scenario
-from diffbot_mj.comparison import POINTS, SIGNALS
+from diffbot_mj.comparison import POINTS
+from analytic.trajectory import SIGNALS
 
 REL = 2e-5
 POS = 1e-4

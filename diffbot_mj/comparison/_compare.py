@@ -30,11 +30,11 @@ from analytic.scenarios import CASES, Case, Scenario
 
 from analytic.integration_error import rk4_error
 
-from .checks import Check, failures_of, findings_of, severity_for, status_of, verdict_lines
-from .feasibility import Thresholds, assess
-from .recording import speed_bound, warning_cause
-from .runner import simulate_scenario
-from .events import contact_trust
+from ..checks import Check, failures_of, findings_of, severity_for, status_of, verdict_lines
+from ._feasibility import Thresholds, assess
+from ..recording import speed_bound, warning_cause
+from ..runner import simulate_scenario
+from ..events import contact_trust
 
 
 __all__ = ["SCHEMA_VERSION", "POINTS", "MODELS", "TOLERANCES", "STEADY_TOLERANCES", "JUMP_MARGIN", "CompareResult",
@@ -170,7 +170,7 @@ def signal_errors(tr, ref, p: Params) -> dict[str, dict]:
 def judge_run(tr, p: Params, physics: str = "paper", thresholds: Thresholds = Thresholds()) -> tuple[list, object]:
     """Every check of one simulator run on its own (no reference needed), judged for the world it ran in.
 
-    The paper's assumptions (:func:`diffbot_mj.feasibility.assess`), then the run's trust beyond the
+    The paper's assumptions (:func:`diffbot_mj.comparison._feasibility.assess`), then the run's trust beyond the
     runner's own stop: B's recorded path has no jump (a step farther than :data:`JUMP_MARGIN` x
     :func:`diffbot_mj.recording.speed_bound` x dt: a trajectory from any simulator, the runner stops MuJoCo's
     at a runaway speed already), and the settled robot carries its weight (contacts that chatter raise
@@ -186,7 +186,7 @@ def judge_run(tr, p: Params, physics: str = "paper", thresholds: Thresholds = Th
 
     Returns:
         ``(checks, feasibility)``: the :class:`~diffbot_mj.checks.Check` list and the
-        :class:`~diffbot_mj.feasibility.Feasibility` it was read from.
+        :class:`~diffbot_mj.comparison._feasibility.Feasibility` it was read from.
     """
     feas = assess(tr, p.mu, thresholds)
     meta = tr.meta
