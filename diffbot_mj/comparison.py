@@ -131,13 +131,31 @@ class CompareResult:
 
 
 def settle_time(p: Params, rel: float = 1e-6) -> float:
-    """Time for the slowest mode of the paper model to decay to ``rel`` [s], rounded up to 1 s."""
+    """Time for the slowest mode of the paper model to decay to ``rel`` [s], rounded up to 1 s.
+
+    Args:
+        p: the parameters whose reduced state space (:func:`analytic.reduced_state_space`) gives the modes.
+        rel: the fraction of its initial amplitude the slowest mode decays to (1e-6: to a millionth).
+
+    Returns:
+        The settle time [s], a whole number of seconds.
+    """
     lam = np.linalg.eigvals(analytic.reduced_state_space(p).A)
     slow = float(np.min(np.abs(lam.real)))
     return float(math.ceil(math.log(1.0 / rel) / slow))
 
 
 def case_scenario(c: Case, p: Params) -> Scenario:
+    """The run from rest of a steady-state case: its constant inputs held for its :func:`settle_time`.
+
+    Args:
+        c: the case (``A``..``D``): its inputs u_L, u_P and geometry l_L, l_P.
+        p: the base parameters (the case's geometry applied on top to compute the settle time).
+
+    Returns:
+        The :class:`analytic.Scenario` ``case<name>`` with the case's constant inputs and geometry,
+        lasting the settle time [s].
+    """
     T = settle_time(c.params(p))
     return Scenario(f"case{c.name}", Constant(c.u_L), Constant(c.u_P), T, l_L=c.l_L, l_P=c.l_P,
                     figure=f"{c.table} (steady state, run {T:.0f} s from rest)")
@@ -276,6 +294,29 @@ def compare(target, params: Params = PAPER, dt: float = DEFAULT_DT, integrator: 
     ``trajectory`` (optional): the MuJoCo run of exactly these arguments, made elsewhere (a sweep's batched
     rollout, :mod:`diffbot_mj.sweep._batch`), instead of running it here.
     The run is judged by :func:`judge_experiment`.
+
+    Args:
+        target: ``fig8`` | ``fig9`` | ``fig10`` | ``A``..``D``, or an :class:`analytic.Scenario` /
+            :class:`analytic.Case`.
+        params: the base parameters (the target's geometry applied on top).
+        dt: MuJoCo timestep [s]; the tolerances scale with it (:data:`TOLERANCES` are at 1 ms).
+        integrator: MuJoCo integrator, ``rk4`` | ``implicitfast`` | ``implicit`` | ``euler``
+            (selects the tolerances).
+        motor: ``plugin`` | ``callback`` | ``builtin`` (:func:`diffbot_mj.simulate_scenario`); ``builtin``
+            gets the first-order budget and fails the "motor model" check when R_z != 0.
+        tolerances: overrides of :data:`TOLERANCES` (at this dt).
+        thresholds: the feasibility checks' thresholds (:class:`diffbot_mj.feasibility.Thresholds`).
+        references: optional analytic trajectories of this scenario on the same dt, ``{"rigid": ..., "paper": ...}``,
+            to avoid computing them twice.
+        trajectory: optional MuJoCo run of exactly these arguments, made elsewhere, instead of running it here.
+        **run_kwargs: passed on to :func:`diffbot_mj.simulate_scenario` (e.g. ``t_end``, ``model_kwargs``;
+            ``model_kwargs["physics"]`` selects the world the checks judge).
+
+    Returns:
+        The experiment's :class:`CompareResult` (metrics, table, ``ok``, checks, trajectory, references).
+
+    Raises:
+        TypeError: ``target`` is neither a name nor a scenario or case object.
     """
     kind, obj = _resolve(target)
     sc = case_scenario(obj, params) if kind == "case" else obj

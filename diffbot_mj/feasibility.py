@@ -23,16 +23,17 @@ __all__ = ["Thresholds", "Finding", "Feasibility", "assess"]
 class Thresholds:
     """Thresholds of the feasibility checks (SI).
 
-    slip: wheel slip speed [m/s]. MuJoCo's soft contact has a curvature slip of
-        v_B omega_B timeconst / 2 (<= 1e-4 m/s in the paper's scenarios at dt = 1 ms,
-        README.md "Contacts"); 1e-3 m/s is 10x that: real sliding, not softness.
-    friction: friction demand |f_t| / f_n above ``friction * mu`` means the
-        contact is at the edge of its cone, i.e. sliding.
-    load: a normal load below this [N] counts as "left the ground".
-    tilt: chassis roll/pitch (angle of its z axis from vertical) [rad] counted
-        as tipping.
-    planar: tilt [rad] above which the planar-model assumption is broken even
-        if the robot does not tip (the contact points move by ~ r * tilt).
+    Attributes:
+        slip: wheel slip speed [m/s]. MuJoCo's soft contact has a curvature slip of
+            v_B omega_B timeconst / 2 (<= 1e-4 m/s in the paper's scenarios at dt = 1 ms,
+            README.md "Contacts"); 1e-3 m/s is 10x that: real sliding, not softness.
+        friction: friction demand |f_t| / f_n above ``friction * mu`` means the
+            contact is at the edge of its cone, i.e. sliding (a fraction of mu, dimensionless).
+        load: a normal load below this [N] counts as "left the ground".
+        tilt: chassis roll/pitch (angle of its z axis from vertical) [rad] counted
+            as tipping.
+        planar: tilt [rad] above which the planar-model assumption is broken even
+            if the robot does not tip (the contact points move by ~ r * tilt).
     """
 
     slip: float = 1e-3
@@ -44,6 +45,18 @@ class Thresholds:
 
 @dataclass
 class Finding:
+    """One checked assumption of a run: whether it holds, the worst value seen and the limit it was held to.
+
+    Attributes:
+        assumption: the assumption's name, e.g. ``"no tipping"`` or ``"left wheel rolls without slip"``.
+        ok: whether it holds over the whole run.
+        value: the worst value seen (in the unit of ``limit``: [m/s] slip, [N] load, [rad] tilt, a ratio
+            for friction demand, a count of warnings or other contacts, 1 for a divergence).
+        limit: the threshold it was held to (:class:`Thresholds`; mu for friction demand).
+        message: what was seen, in words (names the assumption's failure and when it began).
+        t_first: time of the first sample that broke it [s]; None when it holds.
+    """
+
     assumption: str
     ok: bool
     value: float
@@ -68,6 +81,12 @@ def _first(t, bad):
 
 @dataclass
 class Feasibility:
+    """Every assumption checked on one run (:func:`assess`): feasible when all hold.
+
+    Attributes:
+        findings: the :class:`Finding` of every check, in the order checked (soundness first).
+    """
+
     findings: list = field(default_factory=list)
 
     @property
@@ -83,7 +102,18 @@ class Feasibility:
 
 
 def assess(tr: Trajectory, mu: float, thresholds: Thresholds = Thresholds()) -> Feasibility:
-    """Check a MuJoCo trajectory (from :func:`diffbot_mj.simulate_scenario`)."""
+    """Check a MuJoCo trajectory (from :func:`diffbot_mj.simulate_scenario`).
+
+    Args:
+        tr: the run, with the runner's extra columns (N_*, slip_*, fd_*, tilt, n_other_contacts) and ``meta``
+            (``warnings``, ``settle_warnings``, ``diverged_at``, ``diverged_why``).
+        mu: the wheels' friction coefficient (friction demand is held to ``thresholds.friction * mu``).
+        thresholds: the limits of the checks.
+
+    Returns:
+        The :class:`Feasibility` with one :class:`Finding` per assumption; when no sample is finite only
+        the soundness findings (warnings, divergence).
+    """
     t = tr.t
     out = Feasibility()
     meta = tr.meta
