@@ -63,7 +63,25 @@ INTEGRATORS = {name: getattr(mujoco.mjtIntegrator, f"mjINT_{name.upper()}") for 
 
 @dataclass
 class BuiltModel:
-    """The compiled model plus what the runner needs to know about it."""
+    """The compiled model plus what the runner needs to know about it.
+
+    Attributes:
+        model: the compiled ``mujoco.MjModel``.
+        params: the parameters it was built for.
+        motor: ``plugin`` | ``callback`` | ``builtin`` (:data:`MOTORS`).
+        integrator: the MuJoCo integrator's name (:data:`INTEGRATORS`).
+        outrigger: whether the second frictionless caster was added (``"auto"`` resolved).
+        layout: where the mass sits (:func:`mass_layout` of ``params``, ``outrigger``, ``physics``).
+        ids: MuJoCo ids of what the runner reads, by name: the bodies (``chassis``, ``left_wheel``,
+            ``right_wheel``, ``caster``), site ``site_B``, geoms (``floor``, ``geom_L``, ``geom_P``, ``geom_K``,
+            ``geom_K2``: -1 without the outrigger), actuators ``act_L``, ``act_P``, wheel joints ``jnt_L``,
+            ``jnt_P``; under ``"real"`` also ``jnt_rotor_L``, ``jnt_rotor_P``, ``geom_chassis``.
+        notes: what the build decided that the run should say (e.g. the outrigger added, the support margin).
+        contact_timeconst: solref time constant of the wheel and caster contacts [s]; NaN under
+            ``contact="law"`` (a stiffness and a damping per pair instead).
+        physics: ``"paper"`` | ``"real"`` (:data:`PHYSICS`).
+        contact: the contact :func:`build_model` resolved, ``"solver"`` | ``"law"`` (:data:`CONTACTS`).
+    """
 
     model: mujoco.MjModel
     params: Params
@@ -93,6 +111,23 @@ def build_spec(p: Params = PAPER, motor: str = "callback", outrigger: bool = Fal
     solref time constant of the rotor-wheel gear equality [s] (``"real"`` only);
     ``plugin_drag``: under ``motor="plugin"``, whether the plugin instance also applies the
     chassis drag (``False``: no drag at all, for tests that isolate it).
+
+    Args:
+        p: the parameters whose numbers are written into the spec.
+        motor: ``callback`` | ``plugin`` (user dynamics driven by Python callbacks or the native plugin) |
+            ``builtin`` (MuJoCo's dcmotor actuator, no shared supply resistance R_z).
+        outrigger: add the second frictionless caster (:func:`outrigger_position`); not under ``"real"``.
+        stand: fix the chassis to the world with the wheels in the air (:data:`STAND_HEIGHT` [m] up).
+        physics: ``"paper"`` | ``"real"`` (module docstring).
+        gear_timeconst: solref time constant of the rotor-wheel gear equality [s] (``"real"`` only).
+        plugin_drag: under ``motor="plugin"``, whether the plugin instance also applies the chassis drag.
+
+    Returns:
+        The uncompiled ``mujoco.MjSpec`` (contacts, timestep and integrator are :func:`build_model`'s).
+
+    Raises:
+        ModelBuildError: the parameters admit no mass layout (:func:`mass_layout` names why).
+        ValueError: an unknown ``motor`` or ``physics``, or an outrigger under ``"real"``.
     """
     if motor not in MOTORS:
         raise ValueError(f"unknown motor {motor!r}; known: {', '.join(MOTORS)}")
@@ -222,6 +257,10 @@ def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEF
     """Compile the robot for ``p``.
 
     Args:
+        p: the parameters (mass layout, motors, contacts: :func:`build_spec`).
+        dt: the timestep [s] (also sets the default contact and gear time constants, 2 dt).
+        integrator: ``rk4`` | ``implicitfast`` | ``implicit`` | ``euler``.
+        motor: ``callback`` | ``plugin`` | ``builtin`` (:func:`build_spec`).
         outrigger: ``"auto"`` adds a second frictionless caster only when the CoG T
             is outside the paper's L-P-K support triangle (cases C, D), ``True``
             / ``False`` force it. The addition is recorded in ``notes``.
@@ -233,6 +272,7 @@ def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEF
         physics: ``"paper"`` (default) | ``"real"``; see the module docstring and
             docs/limits.md. Under ``"real"`` ``outrigger`` must be ``"auto"`` or
             ``False`` (there is none).
+        stand: the chassis fixed to the world, wheels in the air (:func:`build_spec`).
         refsafe: ``"auto"`` disables MuJoCo's refsafe clamp exactly when the contact
             time constant is below 2 dt (otherwise a rerun with a smaller one would be
             silently identical); ``True`` / ``False`` force it.
@@ -246,6 +286,16 @@ def build_model(p: Params = PAPER, dt: float = DEFAULT_DT, integrator: str = DEF
             (:func:`contact_law_of`), F_n = k delta + c d(delta)/dt, Coulomb friction mu;
             ``physics="real"`` only, and not together with ``contact_timeconst``.
             docs/limits.md "Contact law" derives the mapping.
+        plugin_drag: under ``motor="plugin"``, whether the plugin also applies the chassis drag
+            (:func:`build_spec`).
+
+    Returns:
+        The :class:`BuiltModel`: the compiled model, its ids, mass layout, notes and resolved contact.
+
+    Raises:
+        ModelBuildError: the parameters admit no mass layout (:func:`mass_layout` names why).
+        ValueError: an unknown ``physics``, ``cone``, ``integrator``, ``motor`` or ``contact``, ``dt`` or
+            ``contact_timeconst`` not > 0, or a combination the docstring above excludes.
     """
     if physics not in PHYSICS:
         raise ValueError(f"unknown physics {physics!r}; known: {', '.join(PHYSICS)}")
@@ -345,6 +395,14 @@ def inertia_report(m: mujoco.MjModel, chassis: int = 1) -> dict[str, float]:
     """Whole-robot mass, CoG (in B's frame) and yaw inertia about the CoG, from the COMPILED model.
 
     Computed at qpos0 from body_mass/body_ipos/body_inertia and the compiled frames.
+
+    Args:
+        m: the compiled model (e.g. :attr:`BuiltModel.model`).
+        chassis: body id of the chassis; it and every body below it are summed.
+
+    Returns:
+        ``m`` [kg]; ``x_T``, ``y_T``, ``z_T``: the CoG [m]; ``J_T``: the yaw inertia about the CoG [kg m^2];
+        ``I_xz``, ``I_yz``: the products of inertia about the CoG [kg m^2].
     """
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)

@@ -69,6 +69,18 @@ def mass_layout(p: Params, outrigger: bool = False, physics: str = DEFAULT_PHYSI
     A layout whose arithmetic overflows a double (e.g. ``r = 1e300``: the wheel's inertia m_w r^2) is a
     :class:`ModelBuildError` naming the parameter that causes it: the one whose paper value, put back,
     makes the layout computable.
+
+    Args:
+        p: the whole robot's parameters (m, l_T, J_T, J, p_G, the geometry).
+        outrigger: count the second caster (:func:`outrigger_position`) in the layout.
+        physics: ``"paper"`` | ``"real"`` (``"real"`` adds the rotor bodies and puts the CoG at h_T).
+
+    Returns:
+        The :class:`MassLayout` of chassis, wheels, caster(s) and, under ``"real"``, rotors.
+
+    Raises:
+        ModelBuildError: the chassis would keep < 10 % of m, J_T or p_G^2 J is smaller than what the other
+            bodies already contribute, a rotor does not fit (``"real"``), or the arithmetic overflows.
     """
     try:
         with np.errstate(over="raise", invalid="raise"):
@@ -192,7 +204,16 @@ def outrigger_position(p: Params) -> np.ndarray:
 
 
 def cog_inside_support(p: Params, outrigger: bool = False) -> tuple[bool, float]:
-    """Is T strictly inside the support polygon L-P-K(-K')? Returns (inside, signed margin [m])."""
+    """Is T strictly inside the support polygon L-P-K(-K')? Returns (inside, signed margin [m]).
+
+    Args:
+        p: the parameters (contact points L, P, K and the CoG T from the geometry).
+        outrigger: add the outrigger caster K' (:func:`outrigger_position`) to the support points.
+
+    Returns:
+        ``(inside, margin)``: whether T is strictly inside, and its signed distance from the polygon's
+        boundary [m] (> 0: inside).
+    """
     margin = _support_margin(p, [outrigger_position(p)] if outrigger else [])
     return margin > 0, margin
 

@@ -233,6 +233,8 @@ def simulate_scenario(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, 
         settle_time: settling on the contacts before t = 0 [s].
         model_options: optional ``{"attribute": value}`` applied to ``model.opt`` after
             compiling (for experiments, e.g. ``{"noslip_iterations": 0}``).
+        contact_timeconst: solref time constant of the wheel and caster contacts [s] (None: the default of
+            :func:`diffbot_mj.build_model`, 2 dt in the paper's world).
         on_chunk: optional ``f(k0, rows)`` called with each run of consecutive recorded
             samples ``k0 .. k0 + len(rows) - 1`` as soon as they exist (``rows`` (m, len(ALL_COLUMNS)),
             :data:`ALL_COLUMNS` order, heading not yet unwrapped; a view: copy what you keep) — for
