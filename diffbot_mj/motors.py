@@ -43,7 +43,17 @@ __all__ = ["MotorHandler", "installed", "registered_models", "motor_callbacks"]
 
 
 class MotorHandler:
-    """Callbacks of one compiled diffbot model."""
+    """Callbacks of one compiled diffbot model.
+
+    Args:
+        model: the compiled model (its actuators' activation addresses and the chassis' free joint are read).
+        params: the parameters of the motors (L, R, R_z, K, U_0) and the drag (k_v, k_omega).
+        ids: the model's ids as :attr:`diffbot_mj.robot.BuiltModel.ids` (``act_L``, ``act_P``, ``chassis``).
+        motor_dyn: whether :meth:`act_dyn` integrates the currents (``False``: this model's act_dyn falls
+            through to the callback installed before).
+        drag: whether :meth:`passive` applies the chassis drag; off anyway when the chassis has no free joint
+            (test stand).
+    """
 
     def __init__(self, model: mujoco.MjModel, params: Params, ids: dict, motor_dyn: bool = True,
                  drag: bool = True):
@@ -120,11 +130,20 @@ def _dispatch_passive(m, d):
 
 
 def installed() -> bool:
-    """Are the diffbot dispatchers the process' current callbacks?"""
+    """Are the diffbot dispatchers the process' current callbacks?
+
+    Returns:
+        True when both ``mjcb_act_dyn`` and ``mjcb_passive`` are this module's dispatchers.
+    """
     return mujoco.get_mjcb_act_dyn() is _dispatch_act_dyn and mujoco.get_mjcb_passive() is _dispatch_passive
 
 
 def registered_models() -> int:
+    """How many models have a handler registered (inside :func:`motor_callbacks`) right now.
+
+    Returns:
+        The number of registered models; 0 when the dispatchers are not installed.
+    """
     return len(_REGISTRY)
 
 
@@ -134,6 +153,16 @@ def motor_callbacks(model: mujoco.MjModel, handler: MotorHandler):
 
     On exit the model is unregistered; when no model is left, the callbacks that
     were installed before the first entry are restored (also after an exception).
+
+    Args:
+        model: the compiled model (compile before entering: see the module docstring).
+        handler: its :class:`MotorHandler`.
+
+    Yields:
+        ``handler``.
+
+    Raises:
+        RuntimeError: ``model`` already has a handler registered.
     """
     key = model._address
     with _LOCK:
