@@ -4,6 +4,7 @@ Every function offered by a package's door names each of its parameters under ``
 return annotation is not None, says what it returns under ``Returns:`` (or ``Yields:``); a class whose
 ``__init__`` takes arguments names each under ``Args:`` or, for a dataclass's fields, ``Attributes:``.
 A lazy door's names are resolved by reading them (``getattr``), which imports the private module.
+The checked doors are the packages' (``diffbot_mj.<package>``) and the top-level ones users import first.
 """
 
 import importlib
@@ -13,6 +14,8 @@ import re
 import pytest
 
 PACKAGES = ("cli", "closedloop", "drake", "identify", "mcaplog", "outdir", "render", "report", "sweep")
+#: the top-level doors, checked beside the packages' (imported by their own name)
+TOP_DOORS = ("diffbot_mj",)
 
 #: a section header of a Google-style docstring, e.g. "Args:" alone on its line
 _HEADER = re.compile(r"^(?P<indent>[ \t]*)(?P<name>[A-Z][A-Za-z ]*):[ \t]*$")
@@ -102,7 +105,7 @@ def docstring_problems(obj, label: str | None = None) -> list[str]:
 
 def door_callables(package: str) -> list[tuple[str, object]]:
     """``(package.name, object)`` of every function and class the package's door offers."""
-    pkg = importlib.import_module(f"diffbot_mj.{package}")
+    pkg = importlib.import_module(package if package in TOP_DOORS else f"diffbot_mj.{package}")
     out = []
     for name in pkg.__all__:
         obj = getattr(pkg, name)                    # a lazy door imports the owning module here
@@ -111,10 +114,10 @@ def door_callables(package: str) -> list[tuple[str, object]]:
     return out
 
 
-@pytest.mark.parametrize("package", PACKAGES)
+@pytest.mark.parametrize("package", PACKAGES + TOP_DOORS)
 def test_every_door_function_and_class_documents_its_arguments_and_return(package):
     found = door_callables(package)
-    assert found, f"diffbot_mj.{package}'s door offers no function or class"
+    assert found, f"{package}'s door offers no function or class"
     problems = [p for label, obj in found for p in docstring_problems(obj, label)]
     assert not problems, "\n".join(problems)
 
