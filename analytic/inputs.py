@@ -28,7 +28,11 @@ def _check_finite(name: str, value: float) -> None:
 
 @dataclass(frozen=True)
 class Constant:
-    """u(t) = value for all t."""
+    """u(t) = value for all t.
+
+    Attributes:
+        value: the duty (dimensionless; the motor gets value * U_0 volts); must be finite.
+    """
 
     value: float
 
@@ -53,6 +57,13 @@ class PulseTrain:
     ``phase`` [s] shifts the train: the first rising edge is at t = phase (mod period).
     The paper's Fig. 10 uses amplitude 0.3 (3 V) with period 20 s and 0.4 with 40 s,
     50 % duty, high from t = 0.
+
+    Attributes:
+        amplitude: the ``high`` duty of each pulse (dimensionless).
+        period: the pulses' period [s], > 0.
+        duty: the fraction of each period at ``amplitude``, in [0, 1].
+        phase: the shift of the train [s]: the first rising edge is at t = phase (mod period).
+        low: the duty between pulses (dimensionless).
     """
 
     amplitude: float
@@ -139,7 +150,12 @@ class Samples:
 
 @dataclass(frozen=True)
 class Function:
-    """Any callable u(t); treated as continuous (solved with an adaptive ODE solver)."""
+    """Any callable u(t); treated as continuous (solved with an adaptive ODE solver).
+
+    Attributes:
+        fn: ``u(t)``: a time [s] to a duty (dimensionless), called with one float at a time.
+        breaks: times [s] where ``fn`` is discontinuous, so the solvers restart there (default: none).
+    """
 
     fn: Callable[[float], float]
     breaks: tuple[float, ...] = field(default=())

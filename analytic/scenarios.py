@@ -22,7 +22,14 @@ __all__ = ["Case", "check_overrides", "CASES", "Scenario", "SCENARIOS", "IDENTIF
 
 @dataclass(frozen=True)
 class Case:
-    """A steady-state case: constant inputs and the position of B on the axle."""
+    """A steady-state case: constant inputs and the position of B on the axle.
+
+    Attributes:
+        name: ``A`` | ``B`` | ``C`` | ``D`` (:data:`CASES`).
+        u_L, u_P: the constant inputs (duty, motor gets u * U_0 volts).
+        l_L, l_P: the position of B on the axle [m] for this case.
+        table: which table of the paper it reproduces (``Table III`` .. ``Table VI``).
+    """
 
     name: str
     u_L: float
@@ -118,6 +125,17 @@ IDENTIFICATION_SCENARIOS: dict[str, Scenario] = {
 
 
 def get_case(name: str) -> Case:
+    """A steady-state case of the paper (:data:`CASES`).
+
+    Args:
+        name: ``A`` | ``B`` | ``C`` | ``D``.
+
+    Returns:
+        The :class:`Case`.
+
+    Raises:
+        KeyError: an unknown name (the message lists the known ones).
+    """
     try:
         return CASES[name]
     except KeyError:
@@ -125,7 +143,17 @@ def get_case(name: str) -> Case:
 
 
 def get_scenario(name: str) -> Scenario:
-    """A paper scenario (:data:`SCENARIOS`) or an identification one (:data:`IDENTIFICATION_SCENARIOS`)."""
+    """A paper scenario (:data:`SCENARIOS`) or an identification one (:data:`IDENTIFICATION_SCENARIOS`).
+
+    Args:
+        name: ``fig8`` | ``fig9`` | ``fig10`` | ``prbs``.
+
+    Returns:
+        The :class:`Scenario`.
+
+    Raises:
+        KeyError: an unknown name (the message lists the known ones).
+    """
     try:
         return SCENARIOS[name] if name in SCENARIOS else IDENTIFICATION_SCENARIOS[name]
     except KeyError:
