@@ -50,6 +50,15 @@ class StateSpace:
     """dx/dt = A x + B u,  y = C x + D u, with named signals.
 
     Shapes: A (n, n), B (n, 2), C (k, n), D (k, 2).
+
+    Attributes:
+        A: the state matrix, (n, n).
+        B: the input matrix, (n, 2) (one column per input).
+        C: the output matrix, (k, n).
+        D: the feedthrough matrix, (k, 2).
+        states: the names of the n states, in the order of x.
+        inputs: the names of the inputs (default ``u_L``, ``u_P``: duty).
+        outputs: the names of the k outputs (default ``v_B`` [m/s], ``omega_B`` [rad/s]).
     """
 
     A: np.ndarray
@@ -73,7 +82,15 @@ class StateSpace:
 
 
 def kinematic_rows(p: Params) -> tuple[np.ndarray, np.ndarray]:
-    """g_v, g_w (2,) with v_B = g_v . (w_L, w_P), w_B = g_w . (w_L, w_P): eq. (14a,b)."""
+    """g_v, g_w (2,) with v_B = g_v . (w_L, w_P), w_B = g_w . (w_L, w_P): eq. (14a,b).
+
+    Args:
+        p: the parameters (SI).
+
+    Returns:
+        ``(g_v, g_w)``, each (2,): the rows that map the motor-side speeds (w_L, w_P) [rad/s] to v_B [m/s]
+        and w_B [rad/s].
+    """
     s = p.r_G / p.track
     return np.array([p.l_P * s, p.l_L * s]), np.array([-s, s])
 
@@ -83,7 +100,14 @@ def kinematic_rows(p: Params) -> tuple[np.ndarray, np.ndarray]:
 # ---------------------------------------------------------------------------
 
 def reduced_coefficients(p: Params) -> dict[str, float]:
-    """a_L ... d_P of eq. (16a-d)."""
+    """a_L ... d_P of eq. (16a-d).
+
+    Args:
+        p: the parameters (SI).
+
+    Returns:
+        ``{"a_L", "a_P", "b_L", "b_P", "c_L", "c_P", "d_L", "d_P"}``: the coefficients, SI.
+    """
     l, rG2 = p.track, p.r_G**2
     return {
         "a_L": p.k_r + p.k_v * p.l_P * rG2 / l,
@@ -102,6 +126,14 @@ def reduced_state_space(p: Params, as_printed: bool = False) -> StateSpace:
 
     ``as_printed=True`` keeps the printed sign of A[1, 0] (+R_z/L), which
     contradicts (17b) and the energy balance (errata E3).
+
+    Args:
+        p: the parameters (SI).
+        as_printed: keep the printed sign of A[1, 0] (default: the corrected one).
+
+    Returns:
+        The :class:`StateSpace` over x = :data:`REDUCED_STATES` (i_L, i_P [A], omega_L, omega_P [rad/s]
+        motor side): A (4, 4), B (4, 2), C (2, 4) to y = (v_B, omega_B), D = 0 (2, 2).
     """
     c = reduced_coefficients(p)
     aL, aP, bL, bP, cL, cP, dL, dP = (c[k] for k in ("a_L", "a_P", "b_L", "b_P", "c_L", "c_P", "d_L", "d_P"))
@@ -121,7 +153,16 @@ def reduced_state_space(p: Params, as_printed: bool = False) -> StateSpace:
 
 
 def reduced_rhs_17(p: Params, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Eqs. (17a-d) written out as printed (independent of the matrix form (18))."""
+    """Eqs. (17a-d) written out as printed (independent of the matrix form (18)).
+
+    Args:
+        p: the parameters (SI).
+        x: the reduced state (i_L, i_P [A], omega_L, omega_P [rad/s] motor side), (4,).
+        u: the inputs (u_L, u_P), duty, (2,).
+
+    Returns:
+        dx/dt, (4,) [A/s, rad/s^2].
+    """
     c = reduced_coefficients(p)
     iL, iP, wL, wP = x
     den = c["b_L"] * c["d_P"] + c["b_P"] * c["d_L"]
@@ -140,7 +181,14 @@ def reduced_rhs_17(p: Params, x: np.ndarray, u: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------
 
 def descriptor(p: Params) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """E, F, G (8x8, 8x8, 8x2) with E dx/dt = F x + G u over x = :data:`DAE_STATES`."""
+    """E, F, G (8x8, 8x8, 8x2) with E dx/dt = F x + G u over x = :data:`DAE_STATES`.
+
+    Args:
+        p: the parameters (SI).
+
+    Returns:
+        ``(E, F, G)``: (8, 8), (8, 8), (8, 2); rows 6, 7 (the constraints (14a,b)) have no E entry.
+    """
     R, Rz, L, K, J, kr, rG = p.R, p.R_z, p.L, p.K, p.J, p.k_r, p.r_G
     lL, lP, l = p.l_L, p.l_P, p.track
     E = np.zeros((8, 8))
@@ -172,6 +220,13 @@ def steady_state_matrix(p: Params, as_printed: bool = False) -> np.ndarray:
     ``p`` may also be read like a Params whose fields are arrays of one shape ``S`` (a parameter scan,
     :func:`analytic.reproduction.single_parameter_search`): the result is then ``S + (8, 8)``, each matrix
     entry for entry the one of the scalar call (the same floating-point operations, element-wise).
+
+    Args:
+        p: the parameters (SI), scalar fields or arrays of one shape ``S``.
+        as_printed: keep row 6's printed entry -k_omega (default: the corrected -r_G k_omega).
+
+    Returns:
+        The matrix, (8, 8), or ``S + (8, 8)`` for array fields.
     """
     R, Rz, K, kr, rG = p.R, p.R_z, p.K, p.k_r, p.r_G
     lL, lP, l = p.l_L, p.l_P, p.track
@@ -197,7 +252,17 @@ def steady_state_matrix(p: Params, as_printed: bool = False) -> np.ndarray:
 
 
 def steady_state_15(p: Params, u_L: float, u_P: float, as_printed: bool = False) -> dict[str, float]:
-    """Solve eq. (15): the 8 steady-state values, SI, motor-side speeds."""
+    """Solve eq. (15): the 8 steady-state values, SI, motor-side speeds.
+
+    Args:
+        p: the parameters (SI).
+        u_L, u_P: the constant inputs (duty, motor gets u * U_0 volts).
+        as_printed: solve the matrix as printed (:func:`steady_state_matrix`).
+
+    Returns:
+        ``{name: value}`` over :data:`DAE_STATES`: i_L, i_P [A], omega_L, omega_P [rad/s], M_L, M_P [N m],
+        v_B [m/s], omega_B [rad/s].
+    """
     rhs = np.array([u_L * p.U_0, u_P * p.U_0, 0, 0, 0, 0, 0, 0], dtype=float)
     x = np.linalg.solve(steady_state_matrix(p, as_printed), rhs)
     return dict(zip(DAE_STATES, (float(v) for v in x)))
@@ -210,6 +275,14 @@ class IndexReducedDAE:
     y = (i_L, i_P, omega_L, omega_P, v_B, omega_B) are the differential states;
     dy/dt = A y + B u and (M_L, M_P) = CM y + DM u. ``constraint(y)`` is the
     residual of (14a,b) [m/s, rad/s].
+
+    Attributes:
+        A: (6, 6), dy/dt from y.
+        B: (6, 2), dy/dt from u.
+        CM: (2, 6), the torques (M_L, M_P) from y.
+        DM: (2, 2), the torques from u.
+        gv, gw: the kinematic rows of (14a,b), each (2,) (:func:`kinematic_rows`).
+        states: the names of y, in its order.
     """
 
     A: np.ndarray
@@ -232,6 +305,12 @@ def index_reduced(p: Params) -> IndexReducedDAE:
     Unknowns z = (dy/dt (6), M_L, M_P). Rows 0-5 of the descriptor system hold
     as they are; rows 6, 7 (the constraints F_c x = 0, with no E entry) are
     replaced by their time derivative F_c dx/dt = 0, which involves only dy/dt.
+
+    Args:
+        p: the parameters (SI).
+
+    Returns:
+        The :class:`IndexReducedDAE` of ``p``.
     """
     E, F, G = descriptor(p)
     iy = [0, 1, 2, 3, 6, 7]  # positions of y in the 8-vector
