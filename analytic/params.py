@@ -53,6 +53,57 @@ class Params:
     The motors are identical (paper, Sec. III). Motor-side quantities (``J``,
     ``k_r``, the speeds ω_L, ω_P of the model) are on the rotor side of the
     gearbox of ratio ``p_G``; the wheel turns at ω / p_G.
+
+    Each field's ``metadata`` holds its unit, symbol, source (with the reasoning behind a value not in the
+    paper) and allowed range.
+
+    Attributes:
+        R: motor winding resistance [ohm]; Table II.
+        L: motor inductance [H]; Table II.
+        K: back-EMF and torque constant [N*m/A = V*s/rad]; Table II.
+        R_z: internal resistance of the common supply, shared by both motors (eq. 11a,b) [ohm]; Table II.
+        U_0: source voltage; motor x gets u_x * U_0 [V]; Table II.
+        J: moment of inertia of rotor and gearbox, motor side [kg*m^2]; Table II.
+        k_r: viscous loss of rotor and gearbox, motor side [N*m*s/rad]; Table II.
+        p_G: gearbox ratio: wheel speed = motor speed / p_G (dimensionless); Table II.
+        l_L: distance of the left wheel contact from point B (B: CoG projected on the axle) [m]; Table I.
+        l_P: distance of the right wheel contact from point B [m]; Table I.
+        l_T: distance of the centre of gravity T ahead of B (along the heading) [m]; Table I.
+        l_K: distance of the caster contact K ahead of the wheel axle [m]; Table I.
+        r: driving wheel radius [m]; Table I (printed as 'R', semi-diameter).
+        m: total mass of the robot [kg]; Table I (printed as 'M').
+        k_v: linear drag coefficient, force -k_v v_B at B [kg/s]; Table I.
+        J_T: yaw moment of inertia of the robot about its centre of gravity [kg*m^2]; Table I.
+        k_omega: yaw drag coefficient, torque -k_ω ω_B [N*m*s/rad]; Table I.
+        g: gravity [m/s^2]; not in the paper.
+        mu: wheel-ground friction coefficient of the MuJoCo robot; the paper's drag forces demand up to 11.5 (cases
+            C, D) on a 1.25 kg robot, far beyond real tyres (~1): see mjcf/diffbot/README.md (dimensionless); not in
+            the paper.
+        rotor_mass: mass of each rotor body, counted inside m (taken out of the chassis); physics='real' only [kg];
+            not in the paper.
+        rotor_radius: outer radius of each rotor (its geometry); its axial inertia is the paper's J, not 0.5 m_r
+            r_r^2 (which is 1.1e-5 kg*m^2 at the defaults, 2200x less): physics='real' only [m]; not in the paper.
+        gear_sense: rotation sense of the gearbox: +1 the rotor turns with its wheel, -1 against it; sets the sign
+            of the rotors' reaction and gyroscopic moments on the chassis; physics='real' only (dimensionless); not
+            in the paper.
+        h_T: height of the centre of gravity T above the ground; physics='real' places it there exactly (the paper's
+            world has its own, 0.0497 m: the caster sits below the axle) [m]; not in the paper.
+        T_s: sample period of the discrete controller (zero-order hold); a whole multiple of the run's dt, checked
+            where a closed-loop run starts; open-loop experiments ignore it [s]; not in the paper.
+        k_wheel: normal contact stiffness of each driving wheel against the floor; physics='real' with contact='law'
+            only [N/m]; not in the paper.
+        c_wheel: normal contact damping of each driving wheel; physics='real' with contact='law' only [N*s/m]; not
+            in the paper.
+        k_caster: normal contact stiffness of the caster (and of the chassis box, should it land); physics='real'
+            with contact='law' only [N/m]; not in the paper.
+        c_caster: normal contact damping of the caster (and of the chassis box); physics='real' with contact='law'
+            only [N*s/m]; not in the paper.
+        mu_caster: caster-floor friction coefficient (0: a frictionless ball, as in the paper's world);
+            physics='real' with contact='law' only (dimensionless); not in the paper.
+
+    Raises:
+        ParameterError: a field that is not a finite number in its allowed range, a track width
+            l_L + l_P <= 0, or both J and J_B = J_T + m l_T^2 zero.
     """
 
     # --- Table II: DC motors and the common supply -------------------------
