@@ -17,7 +17,22 @@ from .trajectory import COLUMNS, Trajectory
 
 def simulate_scenario(scenario: Scenario | str, params: Params = PAPER, model: str = "paper",
                       dt: float = 1e-3, method: str = "auto") -> Trajectory:
-    """Run one of the paper's scenarios with its geometry applied to ``params``."""
+    """Run one of the paper's scenarios with its geometry applied to ``params``.
+
+    Args:
+        scenario: a :class:`Scenario` or its name (``fig8`` | ``fig9`` | ``fig10`` | ``prbs``).
+        params: the base parameters (the scenario's geometry applied on top).
+        model: ``paper`` | ``paper-dae`` | ``rigid`` (:func:`simulate`).
+        dt: output step [s] (:func:`simulate`).
+        method: ``zoh`` | ``ode`` | ``auto`` (:func:`simulate`).
+
+    Returns:
+        The :class:`Trajectory` of :func:`simulate`, with ``meta["scenario"]`` its name.
+
+    Raises:
+        KeyError: an unknown scenario name.
+        ModelError: as :func:`simulate`.
+    """
     sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
     p = sc.params(params)
     tr = simulate(p, sc.u_L, sc.u_P, sc.t_end, dt=dt, model=model, alpha0=sc.alpha0, method=method)

@@ -33,13 +33,24 @@ __all__ = ["mass_matrix", "RigidModel", "steady_state_rigid"]
 
 
 def mass_matrix(p: Params) -> np.ndarray:
-    """M_q (2, 2) [kg m^2], motor side."""
+    """M_q (2, 2) [kg m^2], motor side.
+
+    Args:
+        p: the parameters (SI).
+
+    Returns:
+        The mass matrix over the motor-side speeds (omega_L, omega_P), (2, 2) [kg m^2].
+    """
     gv, gw = kinematic_rows(p)
     return p.J * np.eye(2) + p.m * np.outer(gv, gv) + p.J_B * np.outer(gw, gw)
 
 
 class RigidModel:
-    """Right-hand side of the rigid-body model over x = (i_L, i_P, omega_L, omega_P)."""
+    """Right-hand side of the rigid-body model over x = (i_L, i_P, omega_L, omega_P).
+
+    Args:
+        p: the parameters (SI); the CoG offset l_T enters this model (the paper's drops it).
+    """
 
     def __init__(self, p: Params):
         self.p = p
@@ -126,6 +137,17 @@ def steady_state_rigid(p: Params, u_L: float, u_P: float) -> dict[str, float]:
     """Steady state of the rigid-body model (nonlinear: solved by Newton from (15)).
 
     Returns the same 8 keys as :func:`analytic.steady_state`.
+
+    Args:
+        p: the parameters (SI).
+        u_L, u_P: the constant inputs (duty, motor gets u * U_0 volts).
+
+    Returns:
+        ``{name: value}``: i_L, i_P [A], omega_L, omega_P [rad/s] motor side, M_L, M_P [N m], v_B [m/s],
+        omega_B [rad/s].
+
+    Raises:
+        RuntimeError: Newton's method (from eq. (15)'s solution) did not converge.
     """
     model = RigidModel(p)
     u = np.array([u_L, u_P], dtype=float)

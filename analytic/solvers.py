@@ -336,11 +336,16 @@ def simulate(p: Params, u_L, u_P, t_end: float, dt: float = 1e-3, model: str = "
             (``zoh`` is exact, ``ode`` adaptive), only its sampling.
         model: ``paper`` (reduced model 16-18), ``paper-dae`` (8-state model
             11-14 by index reduction) or ``rigid`` (with the CoG-offset terms).
-        alpha0: initial heading [rad]; xy0: initial position of B [m].
+        alpha0: initial heading [rad].
+        xy0: initial position of B [m], (2,).
         method: ``zoh``, ``ode`` or ``auto`` (zoh where possible).
 
     Returns:
         :class:`Trajectory` with :data:`COLUMNS` plus M_L, M_P, x_T, y_T, one row per dt.
+
+    Raises:
+        ModelError: an unknown ``model`` or ``method``, or ``zoh`` for the nonlinear ``rigid`` model or for
+            inputs that are not piecewise constant.
     """
     if model not in MODELS:
         raise ModelError(f"unknown model {model!r}; known: {', '.join(MODELS)}")
@@ -369,6 +374,18 @@ def steady_state(p: Params, u_L: float, u_P: float, model: str = "paper") -> dic
 
     ``paper``: eq. (15) (row 6 corrected, errata E2); ``rigid``: the rigid-body
     model's own (nonlinear) steady state.
+
+    Args:
+        p: the parameters (SI).
+        u_L, u_P: the constant inputs (duty, motor gets u * U_0 volts).
+        model: ``paper`` (or ``paper-dae``, the same eq. (15)) | ``rigid``.
+
+    Returns:
+        ``{name: value}``: i_L, i_P [A], omega_L, omega_P [rad/s] motor side, M_L, M_P [N m], v_B [m/s],
+        omega_B [rad/s].
+
+    Raises:
+        ModelError: an unknown ``model``.
     """
     if model in ("paper", "paper-dae"):
         return steady_state_15(p, u_L, u_P)
