@@ -15,7 +15,7 @@ import pytest
 
 PACKAGES = ("cli", "closedloop", "drake", "identify", "mcaplog", "outdir", "render", "report", "sweep")
 #: the top-level doors, checked beside the packages' (imported by their own name)
-TOP_DOORS = ("diffbot_mj",)
+TOP_DOORS = ("diffbot_mj", "analytic")
 
 #: a section header of a Google-style docstring, e.g. "Args:" alone on its line
 _HEADER = re.compile(r"^(?P<indent>[ \t]*)(?P<name>[A-Z][A-Za-z ]*):[ \t]*$")
