@@ -79,8 +79,9 @@ def mass_layout(p: Params, outrigger: bool = False, physics: str = DEFAULT_PHYSI
         The :class:`MassLayout` of chassis, wheels, caster(s) and, under ``"real"``, rotors.
 
     Raises:
-        ModelBuildError: the chassis would keep < 10 % of m, J_T or p_G^2 J is smaller than what the other
-            bodies already contribute, a rotor does not fit (``"real"``), or the arithmetic overflows.
+        ModelBuildError: the chassis would keep < 10 % of m, J_T or p_G^2 J (under ``"real"``: J) is smaller
+            than what the other bodies already contribute, a rotor is not smaller than the wheel (``"real"``),
+            or the arithmetic overflows.
     """
     try:
         with np.errstate(over="raise", invalid="raise"):
