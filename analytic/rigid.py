@@ -134,7 +134,7 @@ class RigidModel:
 
 
 def steady_state_rigid(p: Params, u_L: float, u_P: float) -> dict[str, float]:
-    """Steady state of the rigid-body model (nonlinear: solved by Newton from (15)).
+    """Steady state of the rigid-body model (nonlinear: solved from (15)'s solution by MINPACK's hybrid method).
 
     Returns the same 8 keys as :func:`analytic.steady_state`.
 
@@ -147,7 +147,7 @@ def steady_state_rigid(p: Params, u_L: float, u_P: float) -> dict[str, float]:
         omega_B [rad/s].
 
     Raises:
-        RuntimeError: Newton's method (from eq. (15)'s solution) did not converge.
+        RuntimeError: the solver (scipy's ``fsolve``, from eq. (15)'s solution) did not converge.
     """
     model = RigidModel(p)
     u = np.array([u_L, u_P], dtype=float)

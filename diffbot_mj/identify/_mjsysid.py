@@ -38,7 +38,6 @@ import numpy as np
 from analytic import Params, get_scenario
 from analytic.identify import SIGNALS, LogData
 
-from .. import native
 from ..robot import build_model
 from ..runner import scenario_controls, settle
 

@@ -236,7 +236,7 @@ def render_markdown(out: Path, scenarios: list[ScenarioResult], steady: list[Ste
         for video in (f for f in s.files if Path(f).suffix == ".mp4"):
             poster = next((i for i in s.images if i.suffix == ".png" and i.stem.endswith("_chase")), None)
             rel = html.escape(os.path.relpath(video, out), quote=True)
-            w(f"\n<video controls preload='auto' width='960' height='544'"
+            w("\n<video controls preload='auto' width='960' height='544'"
               + (f" poster='{html.escape(os.path.relpath(poster, out), quote=True)}'" if poster else "")
               + f"><source src='{rel}' type='video/mp4'><a href='{rel}'>{Path(video).name}</a></video>\n")
         vectors = {img.stem: img for img in s.images if img.suffix == ".svg"}
