@@ -132,3 +132,14 @@ LONGEST_FIRST = ("test_run_all", "test_fault_harness_batch", "test_fault_harness
 def pytest_collection_modifyitems(config, items):
     rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.stem, len(rank)))     # stable: a file's own order is kept
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _nothing_written_into_the_checkout():
+    """MuJoCo's default warning handler appends to MUJOCO_LOG.TXT in the working directory (the checkout, when
+    tests run): every rollout routes its warnings (``runner.mujoco_warnings``), and this fails the run if one
+    did not. The file is git-ignored, so only this check sees it."""
+    log = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "MUJOCO_LOG.TXT")
+    before = os.path.exists(log)
+    yield
+    assert before or not os.path.exists(log), f"a test left {log}: a MuJoCo rollout whose warnings are not routed"

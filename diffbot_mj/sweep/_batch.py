@@ -133,7 +133,9 @@ def roll_out(batch: list[Prepared], nthread: int = 1) -> list[tuple[np.ndarray, 
         s0 = np.stack([batch[k].state0 for k in ks])
         w0 = np.stack([batch[k].warm0 for k in ks])
         ctrl = np.stack([batch[k].ctrl for k in ks])
-        with stage("physics"):
+        # like every other rollout of the project: a point's warnings are read from its state afterwards, and
+        # their text never reaches MuJoCo's default handler (MUJOCO_LOG.TXT in the caller's directory)
+        with stage("physics"), mujoco_warnings():
             st, sd = rollout.rollout(models, datas, s0, ctrl, initial_warmstart=w0)
         for j, k in enumerate(ks):
             out[k] = (st[j], sd[j])
