@@ -413,6 +413,8 @@ def _lazy_exports(root: Path) -> dict[str, dict[str, str]]:
     names -> the module that owns them."""
     out = {}
     for init in [root / "diffbot_mj" / "__init__.py", *sorted((root / "diffbot_mj").glob("*/__init__.py"))]:
+        if not init.is_file():
+            continue
         pkg = ".".join(init.parent.relative_to(root).parts)
         for node in _parse(init).body:
             if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "_EXPORTS" for t in node.targets):
@@ -515,22 +517,20 @@ FRONT_DOOR_MAX = 15
 
 
 def _packages(root: Path = ROOT) -> dict[str, list[str]]:
-    """``diffbot_mj``'s packages -> the names of their front door (``__all__`` of the ``__init__``)."""
+    """``diffbot_mj``'s packages -> the names of their front door: a literal ``__all__``, or a lazy door's
+    ``_EXPORTS`` (:func:`_lazy_exports`, whose ``__all__`` is built from it)."""
+    lazy = _lazy_exports(root)
     out = {}
     for d in sorted((root / "diffbot_mj").iterdir()):
         init = d / "__init__.py"
         if not init.is_file():
             continue
-        names, lazy = None, []
+        names = list(lazy.get(f"diffbot_mj.{d.name}", {}))
         for node in _parse(init).body:
-            if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "__all__" for t in node.targets):
-                try:
-                    names = list(ast.literal_eval(node.value))
-                except ValueError:          # a lazy door: __all__ = [*_EXPORTS]
-                    pass
-            if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "_EXPORTS" for t in node.targets):
-                lazy = list(ast.literal_eval(node.value))
-        out[d.name] = names if names is not None else lazy
+            if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "__all__" for t in node.targets) \
+                    and not names:
+                names = list(ast.literal_eval(node.value))
+        out[d.name] = names
     return out
 
 
