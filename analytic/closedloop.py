@@ -45,7 +45,13 @@ LOG_COLUMNS: tuple[str, ...] = (
 
 
 class Plant(Protocol):
-    """What the loop needs of a simulated robot (every dt-step recorded by the plant itself)."""
+    """What the loop needs of a simulated robot (every dt-step recorded by the plant itself).
+
+    A structural type (``typing.Protocol``): never instantiated, so it takes no arguments of its own.
+
+    Args:
+        *args, **kwargs: none is used: the signature is the one ``typing.Protocol`` gives every protocol.
+    """
 
     def measure(self) -> tuple[float, float, float, float, float, float]:
         """(i_L, i_P, omega_L, omega_P, phi_L, phi_P) now: currents [A], motor speeds [rad/s], motor angles [rad]."""
@@ -70,6 +76,11 @@ class Controller:
         encoder_cpr: 0: exact speeds and angles; N > 0: motor angles quantised to 2 pi / N
             and the speeds estimated from them (difference over T_s).
         anti_windup: conditional integration (default) or none.
+        follower: the outer path follower (its gains); unused when the scenario is velocity-only.
+        design_: a ready design of the inner loop; None: designed here on ``p`` (``design(p)``).
+
+    Raises:
+        ValueError: an unknown ``pose_source``, or ``encoder_cpr`` not an integer >= 0.
     """
 
     def __init__(self, sc: ClosedLoopScenario, p: Params, pose_source: str = "odometry", encoder_cpr: int = 0,
@@ -147,7 +158,25 @@ class ClosedLoopRun:
 
 
 def run(plant: Plant, controller: Controller, t_end: float, dt: float) -> ClosedLoopRun:
-    """Alternate controller and plant for ``t_end`` seconds (a whole number of samples T_s)."""
+    """Alternate controller and plant for ``t_end`` seconds (a whole number of samples T_s).
+
+    At each sample the controller reads the plant's measurements and the duty it returns is held
+    for the next T_s / dt steps; a plant that cannot go on ends the run early (the log is cut there).
+
+    Args:
+        plant: the simulated robot.
+        controller: the controller (its T_s sets the sample period).
+        t_end: the run's length [s]; a whole number of samples T_s.
+        dt: the plant's step [s]; T_s must be a whole multiple of it.
+
+    Returns:
+        The run: the plant's trajectory on the dt grid, the controller's log (one row per sample,
+        ``LOG_COLUMNS``), the design and the controller's settings (also in the trajectory's meta).
+
+    Raises:
+        ValueError: ``t_end`` is not a whole number of samples T_s.
+        ControlError: T_s is not a whole multiple of ``dt``.
+    """
     sub = check_sample_period(controller.T, dt)
     n_samp = int(round(t_end / controller.T))
     if n_samp < 1 or abs(n_samp * controller.T - t_end) > 1e-9 * controller.T:
@@ -181,6 +210,16 @@ class AnalyticPlant:
     (the first seven) is propagated exactly (the ZOH flow e^{A h} at every half step), x_B, y_B by
     Simpson's rule on those half steps (error ~ dt^4 v omega^4 / 2880: 1e-14 m per step at the
     defaults). ``rigid``: classical RK4 at dt on all nine (module doc).
+
+    Args:
+        p: the run's parameters.
+        model: ``paper`` or ``rigid``.
+        dt: the step [s].
+        alpha0: the initial heading [rad]; the robot starts at rest at the origin.
+        n_steps: the number of dt steps the run takes at most (the recording holds n_steps + 1 rows).
+
+    Raises:
+        ValueError: an unknown ``model``.
     """
 
     def __init__(self, p: Params, model: str, dt: float, alpha0: float, n_steps: int):
@@ -313,7 +352,24 @@ class AnalyticPlant:
 
 def simulate_closed_loop(sc: ClosedLoopScenario, params: Params, model: str = "paper", dt: float = 1e-3,
                          t_end: float | None = None, **controller_options) -> ClosedLoopRun:
-    """Run the closed-loop scenario ``sc`` on an analytic model (``paper`` | ``rigid``)."""
+    """Run the closed-loop scenario ``sc`` on an analytic model (``paper`` | ``rigid``).
+
+    Args:
+        sc: the closed-loop scenario.
+        params: the base parameters; the scenario's own settings are applied on them (``sc.params``).
+        model: ``paper`` (the reduced model) or ``rigid`` (the rigid-body model).
+        dt: the plant's step [s]; the sample period T_s must be a whole multiple of it.
+        t_end: the run's length [s]; None: the scenario's.
+        **controller_options: passed to :class:`Controller` (``pose_source``, ``encoder_cpr``,
+            ``anti_windup``, ``follower``, ``design_``).
+
+    Returns:
+        The run (trajectory, controller log, design, settings), its trajectory's meta naming the scenario.
+
+    Raises:
+        ControlError: T_s is not a whole multiple of ``dt``.
+        ValueError: an unknown ``model``, or ``t_end`` not a whole number of samples T_s.
+    """
     p = sc.params(params)
     T = sc.t_end if t_end is None else float(t_end)
     check_sample_period(p.T_s, dt)

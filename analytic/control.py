@@ -57,6 +57,13 @@ class ControlError(ValueError):
 def check_sample_period(T_s: float, dt: float) -> int:
     """The number of simulation steps per controller sample (``T_s`` a whole multiple of ``dt``).
 
+    Args:
+        T_s: the controller's sample period [s].
+        dt: the simulation step [s].
+
+    Returns:
+        T_s / dt, an integer >= 1.
+
     Raises:
         ControlError: naming T_s, dt and the nearest valid values.
     """
@@ -78,6 +85,16 @@ class Weights:
     a v_B error of ``v_scale`` costs as much as an omega_B error of ``w_scale``.
     The defaults were chosen (docs/control.md) so that the design's steps (0.05 m/s,
     0.5 rad/s) stay below |u| = 1 with no overshoot to speak of.
+
+    Attributes:
+        q_y: weight of the normalised velocity error S y [1].
+        q_z: weight of the normalised integrated velocity error S z / 1 s [1].
+        r: weight of the duty u [1].
+        v_scale: the v_B error that counts as one unit [m/s].
+        w_scale: the omega_B error that counts as one unit [rad/s].
+
+    Raises:
+        ControlError: a weight that is not a finite number > 0.
     """
 
     q_y: float = 10.0
@@ -94,7 +111,16 @@ class Weights:
 
 
 def zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretisation: (Ad, Bd) = (e^{A T}, int_0^T e^{A s} ds B) (Van Loan block)."""
+    """Exact zero-order-hold discretisation: (Ad, Bd) = (e^{A T}, int_0^T e^{A s} ds B) (Van Loan block).
+
+    Args:
+        A: (n, n) continuous system matrix.
+        B: (n, m) continuous input matrix.
+        T: the hold period [s].
+
+    Returns:
+        (Ad (n, n), Bd (n, m)).
+    """
     n, m = B.shape
     M = np.zeros((n + m, n + m))
     M[:n, :n] = A * T
@@ -104,7 +130,17 @@ def zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]
 
 
 def dlqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Discrete LQR: K (m, n) minimising sum x'Qx + u'Ru for x+ = A x + B u, u = -K x; and the Riccati P."""
+    """Discrete LQR: K (m, n) minimising sum x'Qx + u'Ru for x+ = A x + B u, u = -K x; and the Riccati P.
+
+    Args:
+        A: (n, n) discrete system matrix.
+        B: (n, m) discrete input matrix.
+        Q: (n, n) state weight.
+        R: (m, m) input weight.
+
+    Returns:
+        (K (m, n), P (n, n)): the gain and the solution of the discrete algebraic Riccati equation.
+    """
     P = solve_discrete_are(A, B, Q, R)
     K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
     return K, P
@@ -140,7 +176,22 @@ def _crossing(t: np.ndarray, y: np.ndarray, level: float) -> float:
 
 
 def step_metrics(t: np.ndarray, y: np.ndarray, final: float, start: float = 0.0, band: float = 0.02) -> StepMetrics:
-    """Rise (10-90 %), overshoot and settling time (``band`` of the step) of ``y`` (n,) on times ``t`` (n,)."""
+    """Rise (10-90 %), overshoot and settling time (``band`` of the step) of ``y`` (n,) on times ``t`` (n,).
+
+    Args:
+        t: (n,) sample times [s].
+        y: (n,) the signal.
+        final: the value the step goes to [signal unit].
+        start: the value it starts from [signal unit].
+        band: the settling band, a fraction of the step (0.02: +-2 %).
+
+    Returns:
+        The step's figures; settling is NaN when the signal is still outside the band at the end,
+        and rise is NaN when it never reaches 90 %.
+
+    Raises:
+        ControlError: ``final`` equals ``start`` (a zero step).
+    """
     step = final - start
     if step == 0:
         raise ControlError("step_metrics: the step is zero")
@@ -190,6 +241,14 @@ def scalar_margins(L, T: float, n: int = 1500) -> Margin:
 
     Frequencies from 1e-4 rad/s to the Nyquist frequency pi/T, log-spaced; each crossing is refined
     by Brent's method on the imaginary part (phase crossover) or on |L| - 1 (gain crossover).
+
+    Args:
+        L: the loop transfer function, a callable of complex z returning a complex number.
+        T: the sample period [s].
+        n: the number of log-spaced frequencies scanned.
+
+    Returns:
+        The margins and their crossover frequencies (inf, 0 or None where there is no crossing).
     """
     w = np.concatenate([np.logspace(-4, math.log10(math.pi / T), n)[:-1], [math.pi / T]])
     Lw = np.array([L(np.exp(1j * x * T)) for x in w])
@@ -233,6 +292,8 @@ class Design:
         weights: the LQR weights.
         A, B, C: the continuous reduced model (eq. 18).
         Ad, Bd: its exact ZOH discretisation at T_s.
+        Aa, Ba: (6, 6), (6, 2) the discrete model augmented with the integrals z of the velocity errors.
+        Q, R: (6, 6), (2, 2) the LQR's state and input weight matrices (from ``weights``).
         K: (2, 6) gains on the augmented state (x, z); K_x = K[:, :4], K_z = K[:, 4:].
         P: the Riccati solution of the augmented problem.
         G: (2, 2) DC gain y_ss = G u_ss.
@@ -344,7 +405,19 @@ class Design:
 
 
 def design(p: Params, T_s: float | None = None, weights: Weights = Weights()) -> Design:
-    """Design the velocity controller on the reduced model (16)-(18) of ``p`` at ``T_s`` (default p.T_s)."""
+    """Design the velocity controller on the reduced model (16)-(18) of ``p`` at ``T_s`` (default p.T_s).
+
+    Args:
+        p: the parameters (the reduced model is built from them).
+        T_s: the sample period [s]; None: ``p.T_s``.
+        weights: the LQR weights.
+
+    Returns:
+        The design: the models, the augmented LQR gains and the DC gain.
+
+    Raises:
+        ControlError: a sample period that is not > 0.
+    """
     T = p.T_s if T_s is None else float(T_s)
     check_sample_period(T, T)
     ss = reduced_state_space(p)
@@ -422,6 +495,14 @@ class Kanayama:
 
     Defaults: about 3x slower than the inner loop (k_x = 0.3 /s; the lateral error's
     s^2 + k_a s + k_y v_r^2 has omega_n = 0.30 rad/s and damping 1.0 at v_r = 0.08 m/s).
+
+    Attributes:
+        k_x: gain on the along-heading error e_x [1/s].
+        k_y: gain on the lateral error e_y (times v_r) [1/m^2].
+        k_a: gain on sin of the heading error e_a [1/s].
+
+    Raises:
+        ControlError: a gain that is not a finite number >= 0.
     """
 
     k_x: float = 0.3
@@ -453,6 +534,13 @@ class Odometry:
     Each sample's increments give the arc length ds = g_v . dphi and the heading change
     da = g_w . dphi (eq. 14a,b integrated); the chord is taken at the mid-heading
     (exact for a constant-curvature arc up to the chord factor sinc(da/2), applied).
+
+    Args:
+        p: the parameters (the kinematic rows g_v, g_w come from them).
+        x0: the initial x_B [m].
+        y0: the initial y_B [m].
+        a0: the initial heading alpha [rad].
+        phi0: the initial motor angles (phi_L, phi_P) [rad].
     """
 
     def __init__(self, p: Params, x0: float, y0: float, a0: float, phi0):

@@ -55,7 +55,19 @@ CANDIDATES: dict[str, str] = {
 
 
 def candidate_inputs(name: str, t_end: float) -> tuple[Input, Input]:
-    """The inputs (u_L, u_P) of candidate ``name`` for a log of ``t_end`` [s]."""
+    """The inputs (u_L, u_P) of candidate ``name`` for a log of ``t_end`` [s].
+
+    Args:
+        name: a key of :data:`CANDIDATES` (a scenario's or an identification scenario's name, ``steps`` or
+            ``chirp``).
+        t_end: the log's length [s]; ``steps`` and ``chirp`` are laid out over it.
+
+    Returns:
+        (u_L, u_P), each a duty input [1] of time [s].
+
+    Raises:
+        IdentifyError: an unknown candidate.
+    """
     if name in SCENARIOS:
         return SCENARIOS[name].u_L, SCENARIOS[name].u_P
     if name in IDENTIFICATION_SCENARIOS:
@@ -94,6 +106,14 @@ def rank_inputs(log: ident.LogData, start: Params, free, model: str, noise: dict
         free: the parameters to determine.
         model: ``paper`` | ``rigid``.
         noise: {signal: sigma [SI]}, the same absolute noise for every candidate.
+        candidates: the names of the candidates to score (keys of :data:`CANDIDATES`); default all.
+
+    Returns:
+        One score per candidate and for the log itself, sorted by the worst relative Cramer-Rao standard
+        error, then by the larger D-criterion.
+
+    Raises:
+        IdentifyError: an invalid free list or model, or an unknown candidate.
     """
     free = ident.check_free(free, model)
     t_end = float(log.t[-1])

@@ -24,7 +24,14 @@ Z95 = 1.959963984540054
 
 
 def coverage_at_bias(b: float) -> float:
-    """Coverage of a +-Z95 standard-error interval whose centre is b standard errors off the truth."""
+    """Coverage of a +-Z95 standard-error interval whose centre is b standard errors off the truth.
+
+    Args:
+        b: the interval centre's offset from the truth, in standard errors [1].
+
+    Returns:
+        The probability [1] that the interval holds the truth (0.95 at b = 0).
+    """
     return float(stats.norm.cdf(Z95 - b) - stats.norm.cdf(-Z95 - b))
 
 
@@ -53,10 +60,20 @@ def omitted_cog(prob: FitProblem, theta: np.ndarray, p_hat: Params, U: np.ndarra
     Phi(sqrt(lambda) - z_(1 - alpha)). The shift, not lambda, decides: a simplification the parameters
     absorb is invisible in the residual but still biases the intervals.
 
+    Args:
+        prob: the fit problem (log, model, noise model and weights).
+        theta: the estimate in the fit's variables (p / scale).
+        p_hat: the estimate as parameters.
+        U, S, Vt: the thin SVD of the weighted Jacobian of the covariance, its columns scaled by ``d``.
+        rank: the Jacobian's numerical rank (the singular values used).
+        d: (p,) the columns' scales [SI] (the shift is J^+ D times them, in each parameter's unit).
+        stderr: {name: standard error [SI]} of the estimate; a zero one gets no ``shift_se``.
+
     Returns:
         {} for the rigid model or m l_T = 0; else ``m_l_T`` [kg m], ``shift`` {name: [SI]},
         ``shift_se`` {name: shift / stderr} (identified parameters only), ``max_bias_se``,
         ``noncentrality``, ``detect_power``, ``failed`` (a shift above :data:`MAX_BIAS_SE`).
+        When the rigid model cannot be integrated there: ``m_l_T``, ``error`` (why) and ``failed`` False.
     """
     mlt = p_hat.m * p_hat.l_T
     if prob.model != "paper" or mlt == 0:
@@ -91,6 +108,13 @@ def correlation_inflation(r: np.ndarray) -> tuple[float, float]:
     applied with the largest rho of any signal, and only when rho exceeds 4.5 / sqrt(n): white
     noise's rho has a standard deviation of 1 / sqrt(n), so six signals pass that by chance with
     probability 6 * 3.4e-6 = 2e-5, while model error gives rho > 0.9.
+
+    Args:
+        r: (n, k) residuals, time-first, one column per signal.
+
+    Returns:
+        (factor, rho): the variance factor (1.0 below the threshold) and the largest lag-1
+        autocorrelation, clipped to [0, 1).
     """
     num = np.sum(r[1:] * r[:-1], axis=0)
     den = np.sum(r * r, axis=0)

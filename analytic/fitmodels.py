@@ -47,6 +47,9 @@ def input_runs(u: np.ndarray) -> list[tuple[int, int]]:
 
     Args:
         u: (n, 2) logged inputs.
+
+    Returns:
+        The runs in time order, covering samples 0 .. n-1.
     """
     change = np.nonzero(np.any(np.diff(u, axis=0) != 0, axis=1))[0] + 1
     edges = np.concatenate([[0], change, [u.shape[0] - 1]]).astype(int)
@@ -217,6 +220,19 @@ def signals(model: str, ps: list[Params], dt: float, u: np.ndarray, delay: float
     """(nb, n, 6) SIGNALS of ``model`` (``paper`` | ``rigid``) for every parameter set in ``ps``.
 
     ``delay`` [s]: transport delay from the inputs to the signals (:func:`paper_signals`).
+
+    Args:
+        model: ``paper`` or ``rigid``.
+        ps: the nb parameter sets.
+        dt: the log's sample period [s].
+        u: (n, 2) the logged duties u_L, u_P [1], sample k held on [t_k, t_k+1).
+        delay: the transport delay [s].
+
+    Returns:
+        (nb, n, 6) the model's signals [A, A, rad/s, rad/s, m/s, rad/s] on the log's grid.
+
+    Raises:
+        ValueError: an unknown model.
     """
     if model == "paper":
         return np.stack([paper_signals(p, dt, u, delay) for p in ps])

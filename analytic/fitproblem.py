@@ -122,6 +122,13 @@ class LogData:
 def check_free(free, model: str) -> tuple[str, ...]:
     """Validate the free parameter list; return it as a tuple.
 
+    Args:
+        free: the names of the parameters to fit (an iterable of strings; surrounding blanks are dropped).
+        model: the fit's model, one of ``FIT_MODELS``.
+
+    Returns:
+        The names, stripped, in the order given.
+
     Raises:
         IdentifyError: empty, duplicate, unknown or not in the model; unknown model.
     """
@@ -145,6 +152,14 @@ def check_free(free, model: str) -> tuple[str, ...]:
 
 
 def param_ranges(free) -> list[str]:
+    """The allowed range of each free parameter, as :class:`Params` states it (e.g. ``>0``).
+
+    Args:
+        free: the parameter names.
+
+    Returns:
+        One range string per name, in the same order.
+    """
     meta = {f.name: f.metadata["range"] for f in fields(Params)}
     return [meta[n] for n in free]
 
@@ -160,7 +175,15 @@ def _scales(start: Params, free) -> np.ndarray:
 
 
 class FitProblem:
-    """The residual and its Jacobian over theta = p / scale."""
+    """The residual and its Jacobian over theta = p / scale.
+
+    Args:
+        log: the run to fit.
+        start: the parameters the fit starts from (and the values of those not fitted).
+        free: the names of the physical parameters to fit.
+        model: ``paper`` or ``rigid``.
+        nuisance: nuisance parameter names (:func:`check_nuisance`) fitted beside them; default none.
+    """
 
     def __init__(self, log: LogData, start: Params, free, model: str, nuisance=()):
         self.log, self.start, self.free, self.model = log, start, tuple(free), model
@@ -325,6 +348,12 @@ NUISANCE_KINDS: tuple[str, ...] = ("offsets", "gains", "delay")
 
 def check_nuisance(kinds) -> tuple[str, ...]:
     """Nuisance parameter names for the kinds asked: ``offset_<signal>``, ``gain_<signal>``, ``delay``.
+
+    Args:
+        kinds: a subset of :data:`NUISANCE_KINDS` (``offsets``, ``gains``, ``delay``), each at most once.
+
+    Returns:
+        The names, kinds in the order of :data:`NUISANCE_KINDS`, one per signal for offsets and gains.
 
     Raises:
         IdentifyError: unknown or repeated kind.

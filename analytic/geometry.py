@@ -25,12 +25,27 @@ __all__ = ["heading", "left_normal", "contact_points", "contact_points_as_printe
 
 
 def heading(alpha):
-    """Unit heading (n, 2) for alpha (n,)."""
+    """Unit heading (n, 2) for alpha (n,).
+
+    Args:
+        alpha: (n,) headings [rad] (or a scalar).
+
+    Returns:
+        (n, 2) h = (cos alpha, sin alpha).
+    """
     alpha = np.asarray(alpha, dtype=float)
     return np.stack([np.cos(alpha), np.sin(alpha)], axis=-1)
 
 
 def left_normal(alpha):
+    """Unit left normal (n, 2) for alpha (n,).
+
+    Args:
+        alpha: (n,) headings [rad] (or a scalar).
+
+    Returns:
+        (n, 2) n = (-sin alpha, cos alpha).
+    """
     alpha = np.asarray(alpha, dtype=float)
     return np.stack([-np.sin(alpha), np.cos(alpha)], axis=-1)
 
@@ -56,7 +71,17 @@ def contact_points(p: Params, x_B, y_B, alpha) -> dict[str, np.ndarray]:
 
 
 def contact_points_as_printed(p: Params, x_B, y_B, alpha) -> dict[str, np.ndarray]:
-    """Eq. (10a-c) exactly as printed (wrong except at alpha = pi/2 + k*pi; errata E8, E9)."""
+    """Eq. (10a-c) exactly as printed (wrong except at alpha = pi/2 + k*pi; errata E8, E9).
+
+    Args:
+        p: the parameters (l_L, l_P, l_K).
+        x_B: (n,) x of point B [m].
+        y_B: (n,) y of point B [m].
+        alpha: (n,) the heading [rad].
+
+    Returns:
+        {"L", "P", "K"} -> (n, 2) points [m] as the printed equation gives them.
+    """
     x_B, y_B, alpha = (np.asarray(v, dtype=float) for v in (x_B, y_B, alpha))
     a = 0.5 * (p.l_P - p.l_L)
     gamma = np.arctan(a / p.l_K) if p.l_K != 0 else np.sign(a) * np.pi / 2

@@ -178,7 +178,17 @@ Input = Constant | PulseTrain | Samples | Function
 
 
 def as_input(u) -> Input:
-    """Numbers become :class:`Constant`, callables :class:`Function`."""
+    """Numbers become :class:`Constant`, callables :class:`Function`.
+
+    Args:
+        u: a number (a constant duty), an input object (returned as it is) or a callable of time [s].
+
+    Returns:
+        The input.
+
+    Raises:
+        InputError: anything else (a bool included).
+    """
     if isinstance(u, (Constant, PulseTrain, Samples, Function)):
         return u
     if isinstance(u, (int, float)) and not isinstance(u, bool):
@@ -189,7 +199,16 @@ def as_input(u) -> Input:
 
 
 def segments(inputs: tuple[Input, Input], t0: float, t1: float) -> np.ndarray:
-    """Sorted times t0 < b_1 < ... < t1 between which both inputs are smooth."""
+    """Sorted times t0 < b_1 < ... < t1 between which both inputs are smooth.
+
+    Args:
+        inputs: (u_L, u_P).
+        t0: the interval's start [s].
+        t1: its end [s].
+
+    Returns:
+        The unique times [s], t0 and t1 included, with both inputs' breakpoints between.
+    """
     b = np.concatenate([inputs[0].breakpoints(t0, t1), inputs[1].breakpoints(t0, t1)])
     return np.unique(np.concatenate([[t0], b, [t1]]))
 
@@ -205,6 +224,12 @@ def prbs_bits(order: int, seed: int = 1) -> np.ndarray:
     Args:
         order: register length, a key of :data:`PRBS_TAPS`.
         seed: the register's start state, 1 .. 2^order - 1 (another seed is the same sequence shifted).
+
+    Returns:
+        (2^order - 1,) the bits, as floats 0.0 / 1.0.
+
+    Raises:
+        InputError: an unknown order or a seed out of range.
     """
     if order not in PRBS_TAPS:
         raise InputError(f"prbs order = {order!r}: allowed {', '.join(map(str, PRBS_TAPS))}")
@@ -221,8 +246,24 @@ def prbs_bits(order: int, seed: int = 1) -> np.ndarray:
 
 
 def prbs(order: int, bit_time: float, low: float, high: float, seed: int = 1) -> Samples:
-    """A pseudo-random binary input: one period of :func:`prbs_bits`, each bit held ``bit_time`` [s], 0 -> ``low``,
-    1 -> ``high`` (duty); it holds its last bit after the period, (2^order - 1) * bit_time."""
+    """A pseudo-random binary input: one period of :func:`prbs_bits`, each bit held ``bit_time`` [s].
+
+    A 0 bit gives ``low``, a 1 bit ``high`` (duty); it holds its last bit after the period,
+    (2^order - 1) * bit_time.
+
+    Args:
+        order: register length, a key of :data:`PRBS_TAPS`.
+        bit_time: how long each bit is held [s], > 0.
+        low: the duty of a 0 bit [1].
+        high: the duty of a 1 bit [1].
+        seed: the register's start state, 1 .. 2^order - 1.
+
+    Returns:
+        The input as samples: one per bit, starting at t = 0.
+
+    Raises:
+        InputError: a bit time that is not > 0, a non-finite value, an unknown order or a bad seed.
+    """
     _check_finite("prbs bit_time", bit_time)
     if not bit_time > 0:
         raise InputError(f"prbs bit_time = {bit_time!r} s must be > 0 s")
