@@ -161,10 +161,21 @@ def richardson(coarse: Trajectory, fine: Trajectory, reference: Trajectory,
     extrapolation leaves (dt omega_B)^2 v_B / 2 (7.8e-7 over fig9); the three-level one
     meets the rigid model to <= 8.6e-9 on every signal.
 
+    Args:
+        coarse: the run at dt.
+        fine: the run at dt/2, on the same time axis.
+        reference: the run compared with, sampled on the coarse grid.
+        signals: the signal columns compared (relative errors); the contact points x_L ... y_K
+            present in both runs are compared as well.
+        finest: the run at dt/4, on the same time axis; None: no second-order extrapolation.
+
     Returns:
         per signal ``{"coarse", "fine", "extrapolated"[, "finest", "extrapolated2"]}``:
         max|y - ref| / peak|ref| for the signals, the absolute error [m] for the
-        contact points x_L ... y_K.
+        contact points x_L ... y_K. A column missing from ``coarse`` or ``reference`` is left out.
+
+    Raises:
+        ValueError: ``fine`` (or ``finest``) is not on the coarse run's time axis at half (a quarter) its step.
     """
     n = min(len(coarse.t), (len(fine.t) + 1) // 2, len(reference.t))
     if finest is not None:

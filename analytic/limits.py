@@ -56,7 +56,17 @@ HOLD = 0.005
 
 
 def base_params(physics: str = "paper") -> Params:
-    """The preset a ``--physics`` variant starts from (``--set`` and TOML apply on top)."""
+    """The preset a ``--physics`` variant starts from (``--set`` and TOML apply on top).
+
+    Args:
+        physics: ``paper`` (the paper's values) or ``real`` (with :data:`REAL_DEFAULTS` applied).
+
+    Returns:
+        The preset's parameters.
+
+    Raises:
+        ValueError: an unknown physics.
+    """
     _check_physics(physics)
     return PAPER if physics == "paper" else PAPER.replace(**REAL_DEFAULTS)
 
@@ -67,7 +77,14 @@ def _check_physics(physics: str) -> None:
 
 
 def tip_pair(lifted: str) -> str:
-    """The pair of contacts the robot tips over when ``lifted`` leaves the ground."""
+    """The pair of contacts the robot tips over when ``lifted`` leaves the ground.
+
+    Args:
+        lifted: the contact that lifts off, one of :data:`CONTACTS`.
+
+    Returns:
+        The other two contacts joined by ``+``, in :data:`CONTACTS` order (e.g. ``right_wheel+caster``).
+    """
     return "+".join(c for c in CONTACTS if c != lifted)
 
 
@@ -193,7 +210,15 @@ def loads(p: Params, traj: Trajectory, physics: str = "paper",
 
 
 def demand_of(normal: np.ndarray, traction: np.ndarray) -> np.ndarray:
-    """(n, 2) |F| / N of each wheel; inf where the wheel carries no load and is pushed."""
+    """(n, 2) |F| / N of each wheel; inf where the wheel carries no load and is pushed.
+
+    Args:
+        normal: (n, 3) normal loads [N], columns :data:`CONTACTS` (the wheels' are the first two).
+        traction: (n, 2, 2) ground force on each wheel in the body frame [N] (longitudinal, lateral).
+
+    Returns:
+        (n, 2) the friction demand [1] of the left and right wheel; 0 where a wheel has neither load nor force.
+    """
     f = np.hypot(traction[:, :, 0], traction[:, :, 1])
     N = normal[:, :2]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -202,7 +227,15 @@ def demand_of(normal: np.ndarray, traction: np.ndarray) -> np.ndarray:
 
 
 def first_run(mask: np.ndarray, n_hold: int) -> int | None:
-    """Index of the first sample that starts a run of >= n_hold True samples (or runs to the end)."""
+    """Index of the first sample that starts a run of >= n_hold True samples (or runs to the end).
+
+    Args:
+        mask: (n,) the condition per sample.
+        n_hold: the number of samples a run must last.
+
+    Returns:
+        The run's first index, or None when no run qualifies.
+    """
     m = np.asarray(mask, bool).ravel()
     n = len(m)
     # runs of True as [start, end) from the edges of the padded mask
@@ -225,7 +258,18 @@ def events_of(t: np.ndarray, normal: np.ndarray, demand: np.ndarray, mu: float,
     a shorter one is a hop, the load returns.
 
     Args:
+        t: (n,) uniform sample times [s].
+        normal: (n, 3) normal loads [N], columns :data:`CONTACTS`.
+        demand: (n, 2) friction demand of each wheel (:func:`demand_of`).
+        mu: the friction coefficient [1].
+        tip_hold: how long a lift-off must last to be a tip [s].
         weight: the robot's weight m g [N] (0: unloaded means a load <= 0).
+        hold: how long a saturated or unloaded state must last to count [s].
+        saturation: the fraction of mu at which a wheel saturates [1].
+        lift_fraction: the fraction of ``weight`` below which a contact is unloaded [1].
+
+    Returns:
+        The events (``slip``, ``lift_off``, ``tip``), sorted by time, then by kind.
     """
     out = []
     dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
@@ -265,6 +309,12 @@ def predict(p: Params, traj: Trajectory, physics: str = "paper", wheel_spin_iner
         wheel_spin_inertia: each wheel's own spin inertia [kg m^2].
         tip_hold: how long a lift-off must last to be a tip [s].
         products: (I_xz, I_yz) about the CoG [kg m^2] (:func:`loads`).
+
+    Returns:
+        The loads, friction demand and first events along the trajectory, with the assumptions made.
+
+    Raises:
+        ValueError: an unknown physics.
     """
     normal, traction = loads(p, traj, physics, wheel_spin_inertia, products)
     demand = demand_of(normal, traction)

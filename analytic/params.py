@@ -248,6 +248,14 @@ def _some(items: list, shown: int = 10) -> str:
 
 
 def describe_range(f: dataclasses.Field) -> str:
+    """A parameter's allowed range as text, with its unit (e.g. ``> 0 ohm``; no unit for a pure number).
+
+    Args:
+        f: a field of :class:`Params` (its metadata hold ``range`` and ``unit``).
+
+    Returns:
+        The range, e.g. ``> 0``, ``>= 0``, ``any finite value`` or ``+1 or -1``, then the unit.
+    """
     rng = f.metadata["range"]
     text = {">0": "> 0", ">=0": ">= 0", "finite": "any finite value", "sign": "+1 or -1"}[rng]
     unit = f.metadata["unit"]
@@ -255,12 +263,21 @@ def describe_range(f: dataclasses.Field) -> str:
 
 
 def names() -> list[str]:
-    """The parameter names, in declaration order."""
+    """The parameter names, in declaration order.
+
+    Returns:
+        The names of the fields of :class:`Params`.
+    """
     return [f.name for f in fields(Params)]
 
 
 def describe() -> list[dict[str, str]]:
-    """One row per parameter: name, unit, symbol, source, allowed range, meaning."""
+    """One row per parameter: name, unit, symbol, source, allowed range, meaning.
+
+    Returns:
+        One dict per parameter, in declaration order: its metadata, ``name``, ``range`` (as text)
+        and ``default`` (its repr).
+    """
     return [{"name": f.name, **f.metadata, "range": describe_range(f), "default": repr(f.default)} for f in fields(Params)]
 
 
@@ -277,7 +294,18 @@ NUMBER_RE = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+
 
 
 def parse_value(name: str, text: str) -> float:
-    """Parse one ``--set name=value`` value (a plain ASCII decimal number); errors name the parameter."""
+    """Parse one ``--set name=value`` value (a plain ASCII decimal number); errors name the parameter.
+
+    Args:
+        name: the parameter's name (for the error message).
+        text: the value as given; blanks around it are allowed.
+
+    Returns:
+        The value.
+
+    Raises:
+        ParameterError: not ASCII, not a plain decimal number, or not finite as a double.
+    """
     if not text.isascii():
         # str.strip() would drop Unicode spaces and float() take Unicode digits: the
         # native plugin's parser refuses both, so the command line does too
@@ -293,7 +321,17 @@ def parse_value(name: str, text: str) -> float:
 
 
 def parse_assignments(items: list[str] | tuple[str, ...]) -> dict[str, float]:
-    """``["R=2.5", "l_T=0"]`` -> ``{"R": 2.5, "l_T": 0.0}``; unknown names and repeats fail."""
+    """``["R=2.5", "l_T=0"]`` -> ``{"R": 2.5, "l_T": 0.0}``; unknown names and repeats fail.
+
+    Args:
+        items: ``name=value`` strings, as given to ``--set``.
+
+    Returns:
+        {name: value}, in the order given.
+
+    Raises:
+        ParameterError: an item without ``=`` or a name, an unknown name, a name given twice, a bad value.
+    """
     out: dict[str, float] = {}
     for item in items:
         name, sep, value = item.partition("=")
@@ -314,6 +352,15 @@ def read_toml(path: str | Path) -> dict[str, float]:
     Refused (never ignored): a missing or unreadable file, invalid TOML, a table
     other than ``[params]``, top-level keys beside a ``[params]`` table, unknown
     names, and values that are not numbers.
+
+    Args:
+        path: the TOML file (a regular file; an empty path, a FIFO or a device is refused).
+
+    Returns:
+        {name: value} as floats, in the file's order.
+
+    Raises:
+        ParameterError: any of the refusals above, or a value that is not finite as a double.
     """
     import os
     import stat
@@ -376,7 +423,18 @@ def read_toml(path: str | Path) -> dict[str, float]:
 
 
 def load_toml(path: str | Path, base: Params = PAPER) -> Params:
-    """``base`` with the overrides of a TOML file (see :func:`read_toml`)."""
+    """``base`` with the overrides of a TOML file (see :func:`read_toml`).
+
+    Args:
+        path: the TOML file.
+        base: the parameters the file's values replace.
+
+    Returns:
+        The parameters.
+
+    Raises:
+        ParameterError: the file is refused, or a value is out of its parameter's range.
+    """
     return base.replace(**read_toml(path))
 
 
@@ -429,7 +487,18 @@ def check_ignored(explicit, ignored, world: str, why: str) -> None:
 
 def explicit_overrides(toml: str | Path | None = None,
                        assignments: list[str] | tuple[str, ...] = ()) -> dict[str, float]:
-    """What the user set, by name: the TOML file's values, then ``--set`` (which wins)."""
+    """What the user set, by name: the TOML file's values, then ``--set`` (which wins).
+
+    Args:
+        toml: the TOML file; None: none.
+        assignments: ``name=value`` strings of ``--set``.
+
+    Returns:
+        {name: value} of everything set; values are not range-checked here.
+
+    Raises:
+        ParameterError: the file or an assignment is refused.
+    """
     changes = dict(read_toml(toml)) if toml is not None else {}
     changes.update(parse_assignments(list(assignments)))
     return changes
@@ -437,7 +506,21 @@ def explicit_overrides(toml: str | Path | None = None,
 
 def resolve(toml: str | Path | None = None, assignments: list[str] | tuple[str, ...] = (),
             base: Params = PAPER, **overrides: float) -> Params:
-    """Base preset, then the TOML file, then ``--set`` items, then keyword overrides."""
+    """Base preset, then the TOML file, then ``--set`` items, then keyword overrides.
+
+    Args:
+        toml: the TOML file; None: none.
+        assignments: ``name=value`` strings of ``--set``.
+        base: the preset everything applies on top of.
+        **overrides: parameter values by name, applied last.
+
+    Returns:
+        The parameters (``base`` itself when nothing is changed).
+
+    Raises:
+        ParameterError: the file or an assignment is refused, or a value is out of range (naming the file
+            when the value came from it).
+    """
     from_file = dict(read_toml(toml)) if toml is not None else {}
     changes = dict(from_file)
     changes.update(parse_assignments(list(assignments)))

@@ -20,7 +20,22 @@ class ReferenceError(ValueError):
 
 
 def trapezoid(distance: float, v_max: float, a_max: float):
-    """A rest-to-rest trapezoidal profile over ``distance`` (>= 0): (duration [s], s(tau), ds/dtau(tau))."""
+    """A rest-to-rest trapezoidal profile over ``distance`` (>= 0): its duration and the profile.
+
+    Triangular (never reaching ``v_max``) when the distance is too short to reach it.
+
+    Args:
+        distance: the length to cover [m] (or [rad] for a turn).
+        v_max: the top rate [m/s] (or [rad/s]), > 0.
+        a_max: the acceleration [m/s^2] (or [rad/s^2]), > 0.
+
+    Returns:
+        (duration [s], s): ``s(tau)`` gives (distance covered, rate) at time tau [s] from the start,
+        held at the ends outside [0, duration].
+
+    Raises:
+        ReferenceError: ``v_max`` or ``a_max`` not > 0.
+    """
     if not (v_max > 0 and a_max > 0):
         raise ReferenceError(f"trapezoid: v_max = {v_max!r} and a_max = {a_max!r} must be > 0")
     t_a = v_max / a_max
@@ -44,7 +59,13 @@ def trapezoid(distance: float, v_max: float, a_max: float):
 
 @dataclass(frozen=True)
 class VelocityStep:
-    """Steps of (v_B, omega_B) at t = 0 from rest (the inner loop's own experiment)."""
+    """Steps of (v_B, omega_B) at t = 0 from rest (the inner loop's own experiment).
+
+    Attributes:
+        v: the step of v_B [m/s].
+        omega: the step of omega_B [rad/s].
+        velocity_only: True: a velocity reference only (no pose to follow).
+    """
 
     v: float = 0.0
     omega: float = 0.0
@@ -67,6 +88,17 @@ class Square:
     Corners (0, 0), (side, 0), (side, side), (0, side) counter-clockwise from (0, 0) heading +x;
     the turns are +pi/2 at up to ``w`` rad/s (angular acceleration ``w_dot``); the robot stops at
     (0, 0) after the fourth side (heading +y).
+
+    Attributes:
+        side: the square's side [m].
+        v: the speed along a side [m/s].
+        a: the acceleration along a side [m/s^2].
+        w: the top turn rate at a corner [rad/s].
+        w_dot: the angular acceleration of a turn [rad/s^2].
+        velocity_only: False: the pose is followed.
+
+    Raises:
+        ReferenceError: a value that is not finite and > 0.
     """
 
     side: float = 1.0
@@ -119,6 +151,15 @@ class Lemniscate:
     phi advances at ``omega_phi`` rad/s after a linear ramp of ``ramp`` s (and back to rest
     over the same ramp at the end), so the path starts and ends at rest. The peak speed,
     at the crossing, is sqrt(2) A omega_phi.
+
+    Attributes:
+        A: the lemniscate's half width [m].
+        v_peak: the peak speed at the crossing [m/s]; it sets omega_phi = v_peak / (sqrt(2) A).
+        ramp: the length of the start and end ramps of phi's rate [s].
+        velocity_only: False: the pose is followed.
+
+    Raises:
+        ReferenceError: a value that is not finite and > 0.
     """
 
     A: float = 0.5

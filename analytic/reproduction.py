@@ -40,24 +40,61 @@ PRINTED: dict[str, dict[str, str]] = {
 
 
 def half_ulp(s: str) -> float:
-    """Half a unit of the last printed digit."""
+    """Half a unit of the last printed digit.
+
+    Args:
+        s: a printed decimal number, e.g. ``"-0.2772"``.
+
+    Returns:
+        0.5 * 10^-(digits after the point), e.g. 5e-5 for ``"-0.2772"``; 0.5 for an integer.
+    """
     s = s.lstrip("-")
     return 0.5 * 10.0 ** (-(len(s.split(".")[1]) if "." in s else 0))
 
 
 def printed_matches(value: float, printed: str, scale: float = 1.0) -> bool:
-    """Does ``value / scale`` round to the printed digits?"""
+    """Does ``value / scale`` round to the printed digits?
+
+    Args:
+        value: the computed value.
+        printed: the printed digits.
+        scale: the factor the printed number is taken to be off by (10: printed ten times too small).
+
+    Returns:
+        True when ``value / scale`` is within half a unit of the last printed digit (plus 1e-9 relative).
+    """
     return abs(value / scale - float(printed)) <= half_ulp(printed) * (1 + 1e-9)
 
 
 def printed_truncates(value: float, printed: str, scale: float = 1.0) -> bool:
-    """Does ``value / scale`` truncate (round toward zero) to the printed digits?"""
+    """Does ``value / scale`` truncate (round toward zero) to the printed digits?
+
+    Args:
+        value: the computed value.
+        printed: the printed digits.
+        scale: the factor the printed number is taken to be off by.
+
+    Returns:
+        True when ``value / scale`` has the printed sign (or the print is 0) and exceeds the printed
+        magnitude by less than one unit of the last digit.
+    """
     x, p = value / scale, float(printed)
     ulp = 2 * half_ulp(printed)
     return (x * p > 0 or p == 0) and 0 <= (abs(x) - abs(p)) < ulp * (1 + 1e-9)
 
 
 def match_mark(value: float, printed: str, scale: float) -> str:
+    """The table mark of a computed value against a printed one.
+
+    Args:
+        value: the computed value.
+        printed: the printed digits.
+        scale: the factor the printed number is taken to be off by (not applied to a printed 0, which
+            ``value`` itself is compared with).
+
+    Returns:
+        ``✓`` (rounds to the print), ``✓ truncated`` (truncates to it) or ``✗``.
+    """
     if float(printed) == 0:
         return "✓" if abs(value) < half_ulp(printed) else "✗"
     if printed_matches(value, printed, scale):
@@ -68,6 +105,12 @@ def match_mark(value: float, printed: str, scale: float) -> str:
 
 
 def case_tables() -> dict[str, dict]:
+    """The steady states of every case of Tables III-VI, computed three ways.
+
+    Returns:
+        {case name: {"case", "params", "computed" (eq. 15), "as_printed_15" (eq. 15 as printed),
+        "rigid" (the rigid-body model's steady state)}}.
+    """
     out = {}
     for name, c in CASES.items():
         p = c.params()
@@ -83,6 +126,15 @@ def own_balance_residuals(name: str, omega_scale: float) -> dict[str, float]:
 
     ``omega_scale`` multiplies the printed motor speeds (1: as printed; 10: the
     scale the other entries of the tables imply).
+
+    Args:
+        name: the case, a key of :data:`PRINTED`.
+        omega_scale: the factor on the printed motor speeds [1].
+
+    Returns:
+        ``11a``, ``11b``: the residuals of the voltage balances [V]; ``v_B_from_14a`` [m/s] and
+        ``omega_B_from_14b`` [rad/s]: the chassis speeds (14a,b) give for the printed motor speeds
+        (values, not residuals).
     """
     c, pr = CASES[name], {k: float(v) for k, v in PRINTED[name].items()}
     p = c.params()
@@ -95,7 +147,16 @@ def own_balance_residuals(name: str, omega_scale: float) -> dict[str, float]:
 
 
 def rounding_budget(name: str, omega_scale: float = 10.0) -> float:
-    """Largest |residual of (11b)| [V] that the printed digits' rounding alone can cause."""
+    """Largest |residual of (11b)| [V] that the printed digits' rounding alone can cause.
+
+    Args:
+        name: the case, a key of :data:`PRINTED`.
+        omega_scale: the factor on the printed motor speeds [1] (10: the tables' implied scale).
+
+    Returns:
+        The budget [V]: (R + R_z) and R_z times half a digit of i_P and i_L, plus K omega_scale times
+        half a digit of omega_P.
+    """
     p, pr = CASES[name].params(), PRINTED[name]
     return ((p.R + p.R_z) * half_ulp(pr["i_P"]) + p.R_z * half_ulp(pr["i_L"])
             + p.K * omega_scale * half_ulp(pr["omega_P"]))
@@ -118,13 +179,20 @@ class _Scan:
 
 
 def single_parameter_search(name: str = "B", n: int = 1201) -> list[tuple[str, float, float]]:
-    """For each parameter, the value in x0.03..x30 that best reproduces the
-    printed currents and (x10) motor speeds of a table; returns
-    (parameter, best value, worst relative mismatch) sorted best first.
+    """For each parameter, the value in x0.03..x30 that best reproduces a table's printed row.
 
+    The row's printed currents and (x10) motor speeds are the target.
     Each parameter's n candidates are solved as one stack of (15) (the same matrices and the same LAPACK
     solve as :func:`steady_state_15` one by one); among the smallest mismatches the smallest value wins, and
     a value the parameter does not allow (``Params.replace`` refuses it) is passed over for the next.
+
+    Args:
+        name: the case, a key of :data:`PRINTED`.
+        n: the number of candidate values per parameter, log-spaced over x0.03..x30 of the case's value.
+
+    Returns:
+        (parameter, best value, worst relative mismatch) sorted best first; the parameters that do
+        not enter (15) are left out.
     """
     c = CASES[name]
     base = c.params()
@@ -166,7 +234,15 @@ def single_parameter_search(name: str = "B", n: int = 1201) -> list[tuple[str, f
 
 
 def claims() -> dict[str, object]:
-    """The text's claims, computed."""
+    """The text's claims, computed.
+
+    Returns:
+        ``eigenvalues`` (the real parts of the reduced model's eigenvalues at fig9's parameters, sorted
+    [1/s]), ``fig9_omega_L_range`` [rad/s],
+        ``fig9_omega_L_sign_change_t`` [s] (None without a sign change), ``wheel_trace_gap_B_position`` [m]
+        (B in the middle of the axle against B at the left wheel), ``wheel_travel_fig9`` [m] and
+        ``cog_steady``: (l_T [m], paper steady state, rigid steady state) of case B for l_T = 0, 0.02, 0.04.
+    """
     out: dict[str, object] = {}
     p = get_scenario("fig9").params()
     ev = np.sort(np.linalg.eigvals(reduced_state_space(p).A).real)
@@ -192,9 +268,13 @@ def claims() -> dict[str, object]:
 def scenario_final_states(known: dict | None = None) -> list[tuple[str, str, float, dict[str, float]]]:
     """(scenario, model, t_end, final sample) of every dynamic scenario on both analytic models.
 
-    ``known``: ``{(scenario, model): Trajectory}`` already simulated (the main job's references); one is used
-    where its ``meta`` says it is this very run (the scenario, model, dt 1 ms, the scenario's t_end, its
-    parameters) and it has every sample, the rest are simulated here.
+    Args:
+        known: ``{(scenario, model): Trajectory}`` already simulated (the main job's references); one is used
+            where its ``meta`` says it is this very run (the scenario, model, dt 1 ms, the scenario's t_end, its
+            parameters) and it has every sample, the rest are simulated here. None: all are simulated.
+
+    Returns:
+        One (scenario, model, t_end [s], {column: last value}) per scenario and model (``paper``, ``rigid``).
     """
     out = []
     for name, sc in SCENARIOS.items():

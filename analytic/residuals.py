@@ -82,7 +82,15 @@ def ar_fit(x: np.ndarray, pmax: int = AR_MAX) -> np.ndarray:
 
 
 def whiten(x: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """Innovations e_t = x_t - sum_k a_k x_{t-k} for t >= p (x: (n,) or (n, m) filtered column by column)."""
+    """Innovations e_t = x_t - sum_k a_k x_{t-k} for t >= p (x: (n,) or (n, m) filtered column by column).
+
+    Args:
+        x: (n,) or (n, m) the series, time-first.
+        a: (p,) the AR coefficients a_1 .. a_p.
+
+    Returns:
+        (n - p,) or (n - p, m) the innovations.
+    """
     x = np.asarray(x, float)
     p = a.size
     e = x[p:].copy()
@@ -92,7 +100,16 @@ def whiten(x: np.ndarray, a: np.ndarray) -> np.ndarray:
 
 
 def ljung_box(e: np.ndarray, lags: int = LB_LAGS, dof_used: int = 0) -> tuple[float, float]:
-    """Ljung-Box Q over ``lags`` lags and its p-value, chi^2 with lags - dof_used degrees of freedom."""
+    """Ljung-Box Q over ``lags`` lags and its p-value, chi^2 with lags - dof_used degrees of freedom.
+
+    Args:
+        e: (n,) the innovations (their mean is removed here).
+        lags: the number of autocorrelation lags (at most n - 1 are used).
+        dof_used: degrees of freedom the model took (the AR order); at least one is left.
+
+    Returns:
+        (Q, p-value); (0.0, 1.0) for a series with no variance.
+    """
     e = np.asarray(e, float) - np.mean(e)
     n = e.size
     lags = int(min(lags, n - 1))
@@ -111,6 +128,11 @@ def input_cross_test(e: np.ndarray, u: np.ndarray, a: np.ndarray, lags=XC_LAGS) 
         e: (n - p,) innovations (the output of :func:`whiten` with ``a``).
         u: (n, m) inputs.
         a: (p,) the AR filter.
+        lags: the input lags [samples]; those at or beyond a quarter of the series are dropped.
+
+    Returns:
+        (statistic, p-value of chi^2 with rank degrees of freedom, rank of the regressors);
+        (0.0, 1.0, rank) when the innovations are all zero.
     """
     p = a.size
     uf = whiten(u, a)                                # (n - p, m)
@@ -175,6 +197,9 @@ def check_signals(res: np.ndarray, u: np.ndarray, names, peak: np.ndarray) -> li
         u: (n, m) the inputs.
         names: k signal names.
         peak: (k,) each signal's peak |value| in the log (for rel_rms).
+
+    Returns:
+        One check per column, in order: its AR noise model, Ljung-Box and input cross test, rel_rms.
     """
     out = []
     for j, name in enumerate(names):

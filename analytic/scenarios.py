@@ -49,6 +49,11 @@ class Case:
 def check_overrides(what: str, fixed: dict[str, float], explicit: dict[str, float]) -> None:
     """Refuse a user value of a parameter that ``what`` (a case or scenario) fixes to another value.
 
+    Args:
+        what: the case or scenario, as named in the message.
+        fixed: {name: value} the experiment fixes (its geometry).
+        explicit: {name: value} the user set.
+
     Raises:
         ParameterError: naming the parameter, the user's value and the one the experiment uses.
     """
@@ -216,6 +221,17 @@ CLOSED_LOOP_SCENARIOS: dict[str, ClosedLoopScenario] = _closed_loop_scenarios()
 
 
 def get_closed_loop(name: str) -> ClosedLoopScenario:
+    """The closed-loop scenario ``name``.
+
+    Args:
+        name: a key of :data:`CLOSED_LOOP_SCENARIOS`.
+
+    Returns:
+        The scenario.
+
+    Raises:
+        KeyError: an unknown name (the message lists the known ones).
+    """
     try:
         return CLOSED_LOOP_SCENARIOS[name]
     except KeyError:

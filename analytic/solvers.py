@@ -114,7 +114,17 @@ def _affine_flow(Az: np.ndarray, bz: np.ndarray, h: float) -> tuple[np.ndarray, 
 
 
 def uniform_sequence(Phi: np.ndarray, gam: np.ndarray, z0: np.ndarray, n: int) -> np.ndarray:
-    """z_0 ... z_n of z_{j+1} = Phi z_j + gam, (n+1, d), by doubling."""
+    """z_0 ... z_n of z_{j+1} = Phi z_j + gam, (n+1, d), by doubling.
+
+    Args:
+        Phi: (d, d) the step's transition matrix.
+        gam: (d,) the step's constant increment.
+        z0: (d,) the start.
+        n: the number of steps.
+
+    Returns:
+        (n + 1, d) the sequence, z0 first.
+    """
     d = z0.size
     Psi = np.eye(d + 1)
     Psi[:d, :d] = Phi

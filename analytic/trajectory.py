@@ -44,6 +44,9 @@ def csv_stride(dt: float, hz: float | None, name: str = "--csv-hz") -> int:
         hz: rows per second [Hz]; must be 1/dt divided by a whole number. None: every sample.
         name: how the caller's user names this parameter (for the message).
 
+    Returns:
+        The stride, (1/dt) / hz, an integer >= 1 (1 when ``hz`` is None).
+
     Raises:
         CsvRateError: ``hz`` is not such a divisor; the message names the two nearest valid rates.
     """
@@ -63,7 +66,15 @@ def csv_stride(dt: float, hz: float | None, name: str = "--csv-hz") -> int:
 
 
 def stride_rows(n: int, stride: int) -> np.ndarray:
-    """Indices 0, stride, 2 stride, ... of ``n`` samples, always with the last one (a run's final state)."""
+    """Indices 0, stride, 2 stride, ... of ``n`` samples, always with the last one (a run's final state).
+
+    Args:
+        n: the number of samples.
+        stride: every how many samples (below 1 counts as 1).
+
+    Returns:
+        The row indices, ascending; empty for n = 0.
+    """
     rows = np.arange(0, n, max(int(stride), 1))
     if n and rows[-1] != n - 1:
         rows = np.append(rows, n - 1)
@@ -71,8 +82,19 @@ def stride_rows(n: int, stride: int) -> np.ndarray:
 
 
 def two_rate_rows(n: int, switch: int, stride_before: int, stride_after: int) -> np.ndarray:
-    """Indices every ``stride_before`` samples below index ``switch``, every ``stride_after`` from it on,
-    always with the last one (a transient densely, then its slow tail sparsely)."""
+    """Indices every ``stride_before`` samples below ``switch``, every ``stride_after`` from it on.
+
+    Always with the last one (a transient densely, then its slow tail sparsely).
+
+    Args:
+        n: the number of samples.
+        switch: the index where the second stride starts (clipped to 0 .. n).
+        stride_before: the stride below ``switch`` (below 1 counts as 1).
+        stride_after: the stride from ``switch`` on (below 1 counts as 1).
+
+    Returns:
+        The row indices, ascending; empty for n = 0.
+    """
     switch = min(max(int(switch), 0), n)
     rows = np.concatenate([np.arange(0, switch, max(int(stride_before), 1)),
                            np.arange(switch, n, max(int(stride_after), 1))]).astype(int)

@@ -70,8 +70,10 @@ class Uncertainty:
         block: the bootstrap's block length [samples].
         disagree: {name: width ratio max / min} for the parameters whose intervals disagree.
         messages: one sentence per disagreement.
-        refits: how many refits were made; seconds: the wall time.
-        points: profile points per parameter; factor: :data:`DISAGREE_FACTOR`.
+        refits: how many refits were made.
+        seconds: the wall time [s].
+        points: profile points per parameter.
+        factor: :data:`DISAGREE_FACTOR`.
     """
 
     free: tuple[str, ...]
@@ -103,7 +105,14 @@ class Uncertainty:
 
 
 def block_length(resid: np.ndarray) -> int:
-    """The bootstrap's block length [samples] for a residual (n, k) (see the module docstring)."""
+    """The bootstrap's block length [samples] for a residual (n, k) (see the module docstring).
+
+    Args:
+        resid: (n, k) the residual, time-first, one column per signal.
+
+    Returns:
+        The block length [samples]: at least n^(1/3) and three correlation lengths, at most n / 2.
+    """
     n = resid.shape[0]
     x = resid - resid.mean(axis=0)
     den = np.sum(x * x, axis=0)
@@ -184,6 +193,9 @@ def uncertainty(log: LogData, res: FitResult, *, nuisance=(), refits: int = BOOT
         points: profile points per parameter, >= 11.
         workers: processes (default: the cores).
         seed: the bootstrap's random seed.
+
+    Returns:
+        The covariance, profile and bootstrap intervals, the profiles' grids and where they disagree.
 
     Raises:
         IdentifyError: too few refits or points, or a free parameter not identified alone.
