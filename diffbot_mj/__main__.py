@@ -16,6 +16,9 @@ def entry() -> int:
     default handlers (a KeyboardInterrupt traceback). Nothing is written before the command installs its
     handlers, so exiting 128 + N at once is all there is to do. After the command returns, the two are
     ignored: its exit code stands.
+
+    Returns:
+        The command's exit code; 2 when the address-space limit (ulimit -v) is below what loading needs.
     """
     import os
     import signal

@@ -31,13 +31,21 @@ BASE_BYTES = 0.3e9
 
 
 def add_memory_arg(p: argparse.ArgumentParser) -> None:
-    """``--max-memory-gb`` (every command that estimates its memory)."""
+    """``--max-memory-gb`` (every command that estimates its memory).
+
+    Args:
+        p: the command's argument parser, to which the option is added.
+    """
     p.add_argument("--max-memory-gb", type=float, default=DEFAULT_MAX_MEMORY_GB,
                    help=f"refuse a run estimated to need more memory (default {DEFAULT_MAX_MEMORY_GB:g})")
 
 
 def add_limit_args(p: argparse.ArgumentParser) -> None:
-    """``--max-memory-gb`` and ``--max-steps`` (the commands that run MuJoCo)."""
+    """``--max-memory-gb`` and ``--max-steps`` (the commands that run MuJoCo).
+
+    Args:
+        p: the command's argument parser, to which the options are added.
+    """
     add_memory_arg(p)
     p.add_argument("--max-steps", type=float, default=DEFAULT_MAX_STEPS, metavar="N",
                    help=f"refuse a run estimated to take more MuJoCo steps (default {DEFAULT_MAX_STEPS:g}: about "
@@ -45,7 +53,19 @@ def add_limit_args(p: argparse.ArgumentParser) -> None:
 
 
 def check_limit(value, option: str, what: str = "number") -> float:
-    """A limit option's value: a finite number > 0 (exit 2 naming the option otherwise)."""
+    """A limit option's value: a finite number > 0 (exit 2 naming the option otherwise).
+
+    Args:
+        value: the option's value (an int is taken as a float; a bool is refused).
+        option: the option's name, for the message, e.g. ``--max-steps``.
+        what: what the value counts, for the message.
+
+    Returns:
+        The value as a float.
+
+    Raises:
+        UsageError: not a finite number > 0.
+    """
     if isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
     if not (isinstance(value, float) and math.isfinite(value) and value > 0):
@@ -54,7 +74,14 @@ def check_limit(value, option: str, what: str = "number") -> float:
 
 
 def duration(s: float) -> str:
-    """``s`` seconds in the largest unit that is at least one."""
+    """``s`` seconds in the largest unit that is at least one.
+
+    Args:
+        s: a duration [s].
+
+    Returns:
+        E.g. ``"1.5 hours"`` (3 significant digits); seconds below a minute.
+    """
     for unit, n in (("years", 3.15e7), ("days", 86400), ("hours", 3600), ("minutes", 60)):
         if s >= n:
             return f"{s / n:.3g} {unit}"
@@ -62,7 +89,17 @@ def duration(s: float) -> str:
 
 
 def check_steps(steps: float, max_steps: float, what: str, hint: str = "use a larger --dt or a shorter run") -> None:
-    """Refuse work estimated beyond ``--max-steps`` (exit 2, with the estimate)."""
+    """Refuse work estimated beyond ``--max-steps`` (exit 2, with the estimate).
+
+    Args:
+        steps: the estimated number of MuJoCo steps.
+        max_steps: the ``--max-steps`` value.
+        what: the command and its input, for the message.
+        hint: what makes the run smaller, for the message.
+
+    Raises:
+        UsageError: ``max_steps`` is not a finite number > 0, or ``steps`` exceeds it.
+    """
     max_steps = check_limit(max_steps, "--max-steps", "number of steps")
     log.debug("%s: estimated %.3g MuJoCo steps (about %.3g s at %d steps/s)", what, steps, steps / STEPS_PER_S,
               STEPS_PER_S)
@@ -91,7 +128,14 @@ def check_memory(need: float, max_gb: float, what: str, breakdown: str, hint: st
 
 
 def input_bytes(path) -> int:
-    """The size of an input file [bytes] (0 when it cannot be read: the reader names why)."""
+    """The size of an input file [bytes] (0 when it cannot be read: the reader names why).
+
+    Args:
+        path: the file.
+
+    Returns:
+        Its size [bytes], or 0.
+    """
     try:
         return os.stat(path).st_size
     except OSError:
@@ -109,7 +153,15 @@ _RECOVER_S_PER_BYTE = 69e-3 / 1e6
 
 
 def check_params_file(path, max_gb: float = DEFAULT_MAX_MEMORY_GB) -> None:
-    """A ``--params`` file's parse, estimated from its size before it is read (exit 2 beyond the memory)."""
+    """A ``--params`` file's parse, estimated from its size before it is read (exit 2 beyond the memory).
+
+    Args:
+        path: the ``--params`` file; None, empty or not a regular file: nothing to check (the reader names why).
+        max_gb: the ``--max-memory-gb`` value [GB].
+
+    Raises:
+        UsageError: the estimate exceeds ``max_gb``, or ``max_gb`` is not a finite number > 0.
+    """
     if path is None or str(path) == "" or not os.path.isfile(path):
         return                              # the reader names a missing file, a folder, a FIFO
     n = input_bytes(path)
@@ -119,7 +171,15 @@ def check_params_file(path, max_gb: float = DEFAULT_MAX_MEMORY_GB) -> None:
 
 
 def check_recover(path, max_gb: float) -> None:
-    """``recover``'s memory, estimated from the source's size before it is read (exit 2 beyond the limit)."""
+    """``recover``'s memory, estimated from the source's size before it is read (exit 2 beyond the limit).
+
+    Args:
+        path: the source file to recover.
+        max_gb: the ``--max-memory-gb`` value [GB].
+
+    Raises:
+        UsageError: the estimate exceeds ``max_gb``, or ``max_gb`` is not a finite number > 0.
+    """
     n = input_bytes(path)
     log.debug("recover of %s: about %s of CPU", path, duration(n * _RECOVER_S_PER_BYTE))
     check_memory(_RECOVER_BASE_BYTES + n * _RECOVER_BYTES_PER_BYTE, max_gb, f"recover of SRC {str(path)!r}",
@@ -136,7 +196,15 @@ _INFO_S_PER_BYTE = 70e-3 / 1e6
 
 
 def check_info(path, max_gb: float) -> None:
-    """``info``'s memory, estimated from the log's size before it is read (exit 2 beyond the limit)."""
+    """``info``'s memory, estimated from the log's size before it is read (exit 2 beyond the limit).
+
+    Args:
+        path: the log to read.
+        max_gb: the ``--max-memory-gb`` value [GB].
+
+    Raises:
+        UsageError: the estimate exceeds ``max_gb``, or ``max_gb`` is not a finite number > 0.
+    """
     n = input_bytes(path)
     log.debug("info of %s: about %s of CPU", path, duration(n * _INFO_S_PER_BYTE))
     check_memory(_INFO_BASE_BYTES + n * _INFO_BYTES_PER_BYTE, max_gb, f"info of FILE {str(path)!r}",

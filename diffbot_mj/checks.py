@@ -96,28 +96,65 @@ class Check:
 
 
 def severity_for(name: str, physics: str) -> str:
-    """``error`` for every check in the paper's world, and for :data:`TRUST_CHECKS` in the real one."""
+    """``error`` for every check in the paper's world, and for :data:`TRUST_CHECKS` in the real one.
+
+    Args:
+        name: the check's name.
+        physics: ``paper`` or ``real``.
+
+    Returns:
+        ``error`` or ``finding``.
+    """
     return "error" if physics == "paper" or name in TRUST_CHECKS else "finding"
 
 
 def failures_of(checks) -> list[str]:
-    """The messages of the checks that fail the experiment, in order."""
+    """The messages of the checks that fail the experiment, in order.
+
+    Args:
+        checks: the experiment's checks.
+
+    Returns:
+        The messages.
+    """
     return [c.message for c in checks if c.fails]
 
 
 def findings_of(checks) -> list[str]:
-    """The messages of the checks that did not pass and are findings, in order."""
+    """The messages of the checks that did not pass and are findings, in order.
+
+    Args:
+        checks: the experiment's checks.
+
+    Returns:
+        The messages.
+    """
     return [c.message for c in checks if not c.passed and c.severity == "finding"]
 
 
 def timed(checks) -> tuple[list, list]:
-    """(failures, findings) as ``(first time [s] or None, message)`` pairs, each in order."""
+    """(failures, findings) as ``(first time [s] or None, message)`` pairs, each in order.
+
+    Args:
+        checks: the experiment's checks.
+
+    Returns:
+        (failures, findings), two lists of (first time [s] or None, message).
+    """
     return ([(c.first_time, c.message) for c in checks if c.fails],
             [(c.first_time, c.message) for c in checks if not c.passed and c.severity == "finding"])
 
 
 def verdict_lines(checks, physics: str) -> list[str]:
-    """The printed verdict: ``verdict: OK`` or ``FAILED`` and each failure."""
+    """The printed verdict: ``verdict: OK`` or ``FAILED`` and each failure.
+
+    Args:
+        checks: the experiment's checks.
+        physics: ``paper`` or ``real`` (an OK verdict of the real world says its findings follow).
+
+    Returns:
+        The head line, then one ``  - message`` line per failure.
+    """
     fails = failures_of(checks)
     if fails:
         head = "verdict: FAILED"
@@ -129,9 +166,18 @@ def verdict_lines(checks, physics: str) -> list[str]:
 
 
 def status_of(checks) -> tuple[str, str]:
-    """The run's status and its reason: ``("ok", "")``, or the ``cause`` and message of the first check in
-    ``checks`` that has a cause and did not pass (a warning ended the run: the warning check, listed first,
-    names it; a MuJoCo run that stopped without a warning: the divergence check's cause)."""
+    """The run's status and its reason.
+
+    ``("ok", "")``, or the ``cause`` and message of the first check in ``checks`` that has a cause and
+    did not pass (a warning ended the run: the warning check, listed first, names it; a MuJoCo run that
+    stopped without a warning: the divergence check's cause).
+
+    Args:
+        checks: the experiment's checks, in their order.
+
+    Returns:
+        (status, reason).
+    """
     for c in checks:
         if c.cause is not None:
             return c.cause, c.message

@@ -95,6 +95,9 @@ class Interrupted(BaseException):
     """SIGINT / SIGTERM arrived: finish what can be finished, then exit 128 + signum.
 
     A BaseException like KeyboardInterrupt, so no ``except Exception`` on the way up swallows it.
+
+    Args:
+        signum: the signal's number; the exit code is 128 + signum and the message names the signal.
     """
 
     def __init__(self, signum: int):
@@ -121,12 +124,23 @@ _pending_signal: int | None = None
 
 
 def signal_pending() -> bool:
-    """Whether a signal arrived inside a critical section and waits to be raised at its end."""
+    """Whether a signal arrived inside a critical section and waits to be raised at its end.
+
+    Returns:
+        True while a signal is held.
+    """
     return _pending_signal is not None
 
 
 def deliver_signal(signum: int) -> None:
-    """Raise :class:`Interrupted` now, or at the end of the current critical section."""
+    """Raise :class:`Interrupted` now, or at the end of the current critical section.
+
+    Args:
+        signum: the signal's number.
+
+    Raises:
+        Interrupted: at once when no critical section is open.
+    """
     global _pending_signal
     if _critical_depth:
         _pending_signal = signum
@@ -135,12 +149,19 @@ def deliver_signal(signum: int) -> None:
 
 
 def hold_swallowed(unraisable) -> bool:
-    """For ``sys.unraisablehook``: hold an :class:`Interrupted` that Python swallowed, as if it had arrived
-    inside a critical section (raised when the next one ends); True if it was one.
+    """For ``sys.unraisablehook``: hold an :class:`Interrupted` that Python swallowed.
+
+    It is held as if it had arrived inside a critical section (raised when the next one ends).
 
     A signal whose handler runs inside a finalizer or a weakref callback (matplotlib's transform tree drops
     its children from one) raises where Python only reports exceptions: without this the run would print
     "Exception ignored ... Interrupted" and go on to finish as if no signal had come.
+
+    Args:
+        unraisable: the hook's argument (its ``exc_value`` is the exception Python could not raise).
+
+    Returns:
+        True if it was an :class:`Interrupted` (now held); False otherwise.
     """
     global _pending_signal
     if isinstance(unraisable.exc_value, Interrupted):
@@ -176,6 +197,12 @@ def interrupt_in(exc: BaseException | None) -> Interrupted | None:
     A signal that arrives while a C extension module initialises (numpy, scipy, MuJoCo load lazily inside a
     command) raises in the middle of its import, which Python reports as ``ImportError: initialization
     failed`` with the interrupt as its context.
+
+    Args:
+        exc: the exception caught, or None.
+
+    Returns:
+        ``exc`` itself or the first :class:`Interrupted` in its chain of causes and contexts; None if there is none.
     """
     seen = set()
     while exc is not None and id(exc) not in seen:

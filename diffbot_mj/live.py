@@ -64,7 +64,18 @@ log = logging.getLogger(__name__)
 
 
 def check_speed(speed: float, option: str = "--speed") -> float:
-    """``speed`` if it is a finite number > 0 (times real time), else :class:`UsageError` naming ``option``."""
+    """``speed`` if it is a finite number > 0 (times real time), else :class:`UsageError` naming ``option``.
+
+    Args:
+        speed: the playback speed, times real time (1: real time).
+        option: the option's name, for the message.
+
+    Returns:
+        The speed as a float.
+
+    Raises:
+        UsageError: not a number, or not finite and > 0.
+    """
     try:
         x = float(speed)
     except (TypeError, ValueError):
@@ -76,7 +87,18 @@ def check_speed(speed: float, option: str = "--speed") -> float:
 
 
 def check_port(port: int, option: str = "--live") -> int:
-    """``port`` if it is a TCP port 0..65535 (0: any free port), else :class:`UsageError` naming ``option``."""
+    """``port`` if it is a TCP port 0..65535 (0: any free port), else :class:`UsageError` naming ``option``.
+
+    Args:
+        port: the TCP port (an int).
+        option: the option's name, for the message.
+
+    Returns:
+        The port.
+
+    Raises:
+        UsageError: not an int in 0..65535.
+    """
     if not (isinstance(port, int) and 0 <= port <= 65535):
         raise UsageError(f"{option} = {port!r}: must be a TCP port 0..65535 (0: any free port; default "
                          f"{DEFAULT_PORT})")
@@ -84,7 +106,18 @@ def check_port(port: int, option: str = "--live") -> int:
 
 
 def check_wait(wait_s, option: str = "--live-wait") -> float | None:
-    """``wait_s`` [s] if None (no wait), ``inf`` (until a client comes) or finite > 0, else :class:`UsageError`."""
+    """``wait_s`` [s] if None (no wait), ``inf`` (until a client comes) or finite > 0, else :class:`UsageError`.
+
+    Args:
+        wait_s: how long to wait for a client [s]; None: no wait; ``inf``: until one subscribes.
+        option: the option's name, for the message.
+
+    Returns:
+        The wait [s] as a float, or None.
+
+    Raises:
+        UsageError: not a number, NaN, or not > 0.
+    """
     if wait_s is None:
         return None
     try:

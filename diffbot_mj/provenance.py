@@ -64,7 +64,11 @@ def versions(dists: tuple[str, ...] = DISTRIBUTIONS, missing: str | None = None)
 
 
 def source_root() -> Path:
-    """The folder holding the ``diffbot_mj`` package (a clone's top, or ``site-packages``)."""
+    """The folder holding the ``diffbot_mj`` package (a clone's top, or ``site-packages``).
+
+    Returns:
+        The folder, resolved.
+    """
     return Path(__file__).resolve().parent.parent
 
 
@@ -79,6 +83,12 @@ def git_commit(root: Path | None = None) -> str | None:
     None when ``root`` (default :func:`source_root`) is not itself the top of a git work tree that
     tracks ``diffbot_mj/`` (an installed wheel, even one inside another repository), or where git
     is missing or cannot tell. Never prints.
+
+    Args:
+        root: the folder to ask about; None: :func:`source_root`.
+
+    Returns:
+        The commit's hash, with ``-dirty`` appended when tracked files changed; or None.
     """
     root = (source_root() if root is None else Path(root)).resolve()
     if not (root / ".git").exists():       # a clone has .git (a folder, or a file in a worktree)
@@ -96,8 +106,16 @@ def git_commit(root: Path | None = None) -> str | None:
 
 
 def collect(dists: tuple[str, ...] = DISTRIBUTIONS) -> dict[str, str]:
-    """:func:`versions` (a missing distribution as ``"not installed"``) plus ``git_commit``
-    (:data:`NO_COMMIT` when there is none): every value a string, as MCAP metadata needs."""
+    """:func:`versions` plus ``git_commit``: every value a string, as MCAP metadata needs.
+
+    A missing distribution is ``"not installed"``; ``git_commit`` is :data:`NO_COMMIT` when there is none.
+
+    Args:
+        dists: the distributions whose versions are listed.
+
+    Returns:
+        {distribution: version, ..., "git_commit": commit}.
+    """
     out = versions(dists, missing="not installed")
     out["git_commit"] = git_commit() or NO_COMMIT
     return out

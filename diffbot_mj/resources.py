@@ -32,6 +32,13 @@ def data_path(name: str, *parts: str) -> Path:
     ``<include>`` relative to them, so this is a real path, not a zip member
     (wheels install unzipped).
 
+    Args:
+        name: the data folder, e.g. ``mjcf``.
+        *parts: the path inside it, one component each.
+
+    Returns:
+        The existing path on disk.
+
     Raises:
         DataError: it is not installed.
     """
@@ -49,15 +56,36 @@ def data_path(name: str, *parts: str) -> Path:
 
 
 def mjcf_dir() -> Path:
-    """The robot's MJCF folder (``scene.xml``, ``diffbot.xml``, ``diffbot_plugin.xml``)."""
+    """The robot's MJCF folder (``scene.xml``, ``diffbot.xml``, ``diffbot_plugin.xml``).
+
+    Returns:
+        The folder on disk.
+
+    Raises:
+        DataError: it is not installed.
+    """
     return data_path("mjcf", "diffbot", "scene.xml").parent
 
 
 def layout_path() -> Path:
-    """The Foxglove layout file of a run (``diffbot-layout.json``), where it is installed."""
+    """The Foxglove layout file of a run (``diffbot-layout.json``), where it is installed.
+
+    Returns:
+        The file on disk.
+
+    Raises:
+        DataError: it is not installed.
+    """
     return data_path("foxglove", "diffbot-layout.json")
 
 
 def closed_loop_layout_path() -> Path:
-    """The Foxglove layout of a closed-loop run (``diffbot-closed-loop-layout.json``), where it is installed."""
+    """The Foxglove layout of a closed-loop run (``diffbot-closed-loop-layout.json``), where it is installed.
+
+    Returns:
+        The file on disk.
+
+    Raises:
+        DataError: it is not installed.
+    """
     return data_path("foxglove", "diffbot-closed-loop-layout.json")

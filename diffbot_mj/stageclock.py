@@ -37,7 +37,11 @@ class StageTimes:
 
 
 class stage:
-    """``with stage(name):`` adds the block's wall seconds to every active clock (a no-op otherwise)."""
+    """``with stage(name):`` adds the block's wall seconds to every active clock (a no-op otherwise).
+
+    Args:
+        name: the stage's name; nested stages are recorded under ``outer/inner``.
+    """
 
     __slots__ = ("name", "t0", "path")
 
@@ -85,7 +89,12 @@ def clocking():
 
 
 def add(name: str, seconds: float) -> None:
-    """Add ``seconds`` measured elsewhere (e.g. a callee's own timings) to stage ``name`` of every active clock."""
+    """Add ``seconds`` measured elsewhere (e.g. a callee's own timings) to stage ``name`` of every active clock.
+
+    Args:
+        name: the stage's name, under the stages open now.
+        seconds: the wall time to add [s].
+    """
     if _ACTIVE:
         path = "/".join([*_stack(), name])
         with _LOCK:
