@@ -32,14 +32,25 @@ MODE_ALIVE = 1e-4
 
 
 def plot_rate_hz() -> float:
-    """The MCAP log's plot rate [Hz]: the default rate of ``trajectory.csv``."""
+    """The MCAP log's plot rate [Hz]: the default rate of ``trajectory.csv``.
+
+    Returns:
+        The rate [Hz]; inf when the log plots every sample.
+    """
     from .mcaplog import Rates
 
     return Rates().plot_hz or math.inf
 
 
 def default_stride(dt: float) -> int:
-    """Every how many samples the default CSV writes a row: the plot rate, or every sample when dt is coarser."""
+    """Every how many samples the default CSV writes a row: the plot rate, or every sample when dt is coarser.
+
+    Args:
+        dt: the run's sample step [s].
+
+    Returns:
+        The stride, >= 1.
+    """
     return max(1, int(math.floor(1.0 / (dt * plot_rate_hz()) + 1e-9)))
 
 
@@ -52,6 +63,14 @@ def steady_rows(tr, p: Params, dt: float) -> np.ndarray:
     heading at the run's largest |omega_B|. PAPER cases: every sample (1 ms)
     for the first 0.23 s (electrical modes, 21 and 25 ms), then every 40 ms
     (omega_B 1.24 rad/s in cases B-D; mechanical modes 3.1 and 4.0 s).
+
+    Args:
+        tr: the case's run (its ``t`` and ``omega_B``).
+        p: the case's parameters (the reduced model's time constants come from them).
+        dt: the run's sample step [s].
+
+    Returns:
+        The row indices, ascending, always with the last one.
     """
     taus = np.sort(1.0 / np.abs(np.linalg.eigvals(analytic.reduced_state_space(p).A).real))
     w = float(np.max(np.abs(tr["omega_B"]))) if len(tr.t) else 0.0
@@ -71,8 +90,23 @@ def steady_rows(tr, p: Params, dt: float) -> np.ndarray:
 
 
 def csv_rows(tr, dt: float, csv_hz: float | None, p: Params | None = None) -> np.ndarray:
-    """The CSV rows of a run: every ``1/(dt csv_hz)``-th sample when ``csv_hz`` is given; otherwise the
-    plot rate for a scenario, :func:`steady_rows` for a steady-state case (``p`` given)."""
+    """The CSV rows of a run.
+
+    Every ``1/(dt csv_hz)``-th sample when ``csv_hz`` is given; otherwise the plot rate for a scenario,
+    :func:`steady_rows` for a steady-state case (``p`` given).
+
+    Args:
+        tr: the run.
+        dt: its sample step [s].
+        csv_hz: rows per second [Hz] (1/dt divided by a whole number); None: the defaults above.
+        p: a steady-state case's parameters; None: a scenario.
+
+    Returns:
+        The row indices, ascending, always with the last one.
+
+    Raises:
+        CsvRateError: ``csv_hz`` is not 1/dt divided by a whole number.
+    """
     n = len(tr.t)
     if csv_hz is not None:
         return stride_rows(n, csv_stride(dt, csv_hz))
@@ -82,8 +116,20 @@ def csv_rows(tr, dt: float, csv_hz: float | None, p: Params | None = None) -> np
 
 
 def write_compare_outputs(res, out: Path, dt: float, csv_hz: float | None = None, p: Params | None = None) -> list:
-    """``metrics.json`` and ``trajectory.csv`` (every column of the run) of a :func:`diffbot_mj.compare`
-    result, mode 0644; for a steady-state case pass its ``p``. Returns the CSV rows written."""
+    """``metrics.json`` and ``trajectory.csv`` of a :func:`diffbot_mj.compare` result.
+
+    ``trajectory.csv`` holds every column of the run, mode 0644; for a steady-state case pass its ``p``.
+
+    Args:
+        res: the comparison's result (its ``metrics`` and ``trajectory``).
+        out: the folder written into (made if missing).
+        dt: the run's sample step [s].
+        csv_hz: the CSV's rows per second [Hz]; None: the default rows (:func:`csv_rows`).
+        p: a steady-state case's parameters; None: a scenario.
+
+    Returns:
+        The CSV rows written.
+    """
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "metrics.json", res.metrics)          # mode 0666 less the umask, like every output
     rows = csv_rows(res.trajectory, dt, csv_hz, p)
@@ -98,13 +144,24 @@ REFERENCE_CSVS = tuple(REFERENCE_CSV.values())
 
 def write_scenario_outputs(res, out: Path, dt: float, csv_hz: float | None = None,
                            reference_csv: bool = False) -> dict:
-    """:func:`write_compare_outputs` of a scenario, plus, if ``reference_csv``, ``trajectory_rigid.csv`` and
-    ``trajectory_paper.csv`` (the analytic references on the same rows). Returns the references cut to
-    MuJoCo's length.
+    """:func:`write_compare_outputs` of a scenario, plus, if ``reference_csv``, the analytic references' CSVs.
+
+    ``trajectory_rigid.csv`` and ``trajectory_paper.csv`` hold the analytic references on the same rows.
 
     The references are not written by default: ``run.mcap`` carries them (``/rigid/state``,
     ``/paper/state``) at the same rate (float32: 7 digits), and ``diffbot simulate --model rigid``
-    writes the same CSV; at 200 Hz they were 13 of the main job's 71 MB."""
+    writes the same CSV; at 200 Hz they were 13 of the main job's 71 MB.
+
+    Args:
+        res: the comparison's result (its ``metrics``, ``trajectory`` and ``references``).
+        out: the folder written into.
+        dt: the run's sample step [s].
+        csv_hz: the CSVs' rows per second [Hz]; None: the default rows.
+        reference_csv: also write the references' CSVs.
+
+    Returns:
+        The references cut to MuJoCo's length, ``{"rigid": ..., "paper": ...}``.
+    """
     rows = write_compare_outputs(res, out, dt, csv_hz)
     n = len(res.trajectory.t)
     refs = {}

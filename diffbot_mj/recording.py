@@ -49,7 +49,15 @@ _BODIES = {"L": "left_wheel", "P": "right_wheel", "K": "caster"}
 
 
 def add_sensors(spec: mujoco.MjSpec) -> None:
-    """Add the recording sensors to a finished robot spec (``build_model(spec_hook=...)``)."""
+    """Add the recording sensors to a finished robot spec (``build_model(spec_hook=...)``).
+
+    Contact sensors of each wheel, the caster and the outrigger with the floor (those the spec has) and
+    of all contacts, B's position, and the position, linear and angular velocity of both wheels and the
+    caster.
+
+    Args:
+        spec: the robot's spec, changed in place.
+    """
     names = {g.name for g in spec.geoms}
     for key, geom in _CONTACT_GEOMS.items():
         if geom not in names:
@@ -180,11 +188,16 @@ RUNAWAY_MARGIN = 10.0
 
 
 def speed_bound(p) -> float:
-    """The fastest speed of B this robot's physics explains [m/s]: the wheels' no-load rim speed
-    U_0 / K * r_G plus the free-fall speed from the wheel radius, sqrt(2 g r) (tipping over).
+    """The fastest speed of B this robot's physics explains [m/s].
+
+    The wheels' no-load rim speed U_0 / K * r_G plus the free-fall speed from the wheel radius,
+    sqrt(2 g r) (tipping over).
 
     Args:
         p: the robot's :class:`analytic.Params`.
+
+    Returns:
+        The bound [m/s].
     """
     return p.U_0 / p.K * p.r_G + math.sqrt(2 * p.g * p.r)
 
@@ -194,8 +207,16 @@ RESETTING_WARNINGS = frozenset({"mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQ
 
 
 def warning_cause(names) -> str:
-    """A run's cause (:data:`diffbot_mj.checks.CAUSES`) from the names of MuJoCo's warnings it raised:
-    ``diverged`` if one of them reset the state (:data:`RESETTING_WARNINGS`), else ``mujoco_warning``."""
+    """A run's cause (:data:`diffbot_mj.checks.CAUSES`) from the names of MuJoCo's warnings it raised.
+
+    ``diverged`` if one of them reset the state (:data:`RESETTING_WARNINGS`), else ``mujoco_warning``.
+
+    Args:
+        names: the names of the warnings raised (e.g. ``mjWARN_BADQACC``).
+
+    Returns:
+        ``diverged`` or ``mujoco_warning``.
+    """
     return "diverged" if RESETTING_WARNINGS & set(names) else "mujoco_warning"
 
 
@@ -206,6 +227,11 @@ def first_anomaly(states: np.ndarray, t_expected: np.ndarray, o_qvel: int, vmax:
     Args:
         states: (k, nstate) rollout output (state after each step).
         t_expected: (k,) the time each row should have [s].
+        o_qvel: the column of ``states`` where qvel starts (its first three: the chassis' linear velocity).
+        vmax: the runaway speed [m/s]: a larger chassis velocity component is a divergence.
+        nq: the model's number of generalized positions.
+        nv: its number of degrees of freedom.
+        na: its number of actuator activations.
 
     Returns:
         ``(row, cause, why)``: the cause ``non_finite`` (a NaN or infinity) or ``diverged`` (MuJoCo reset the
@@ -231,6 +257,14 @@ def first_anomaly(states: np.ndarray, t_expected: np.ndarray, o_qvel: int, vmax:
 
 
 def runaway_text(speed: float, vmax: float) -> str:
-    """Why a run stopped at a chassis speed [m/s] above ``vmax`` = :data:`RUNAWAY_MARGIN` x :func:`speed_bound`."""
+    """Why a run stopped at a chassis speed [m/s] above ``vmax`` = :data:`RUNAWAY_MARGIN` x :func:`speed_bound`.
+
+    Args:
+        speed: the chassis speed reached [m/s].
+        vmax: the runaway speed [m/s].
+
+    Returns:
+        The sentence.
+    """
     return (f"chassis speed {speed:.3g} m/s exceeds {vmax:.3g} m/s, {RUNAWAY_MARGIN:g}x the fastest speed "
             "the robot's physics explains (a jump no physics explains)")

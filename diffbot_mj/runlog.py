@@ -32,6 +32,18 @@ __all__ = ["Unwrap", "write_log", "model_xml", "StreamingLog", "streaming_log", 
 
 
 def model_xml(p: Params, dt: float, integrator: str, motor: str, physics: str = DEFAULT_PHYSICS) -> str:
+    """The MJCF text of the robot MuJoCo runs: its spec at ``dt`` with ``integrator``.
+
+    Args:
+        p: the run's parameters.
+        dt: the timestep [s].
+        integrator: a name of :data:`diffbot_mj.robot.INTEGRATORS` (``rk4``, ``implicitfast``, ...).
+        motor: the motor model (``plugin``, ``callback``, ``builtin``).
+        physics: ``paper`` or ``real``.
+
+    Returns:
+        The XML text.
+    """
     s = build_spec(p, motor=motor, physics=physics)
     s.option.timestep = dt
     s.option.integrator = INTEGRATORS[integrator]
@@ -81,7 +93,19 @@ def _at(t) -> str:
 
 def start_entry(sc: Scenario, dt: float, integrator: str, motor: str, physics: str,
                 others: tuple[str, ...] = ("paper", "rigid")) -> LogEntry:
-    """The run's first line: what runs, on what settings, against what."""
+    """The run's first line: what runs, on what settings, against what.
+
+    Args:
+        sc: the scenario (its name, figure and length).
+        dt: the timestep [s].
+        integrator: MuJoCo's integrator.
+        motor: the motor model.
+        physics: ``paper`` or ``real``.
+        others: the models the run is compared against; empty: none named.
+
+    Returns:
+        An ``INFO`` entry at t = 0 from ``run``.
+    """
     what = f"{sc.name} ({sc.figure})" if getattr(sc, "figure", "") else sc.name
     return LogEntry(0.0, "INFO", "run", f"start: {what}, {sc.t_end:g} s; MuJoCo (motor {motor}, integrator "
                                         f"{integrator}, dt {dt:g} s, physics {physics})"
@@ -101,6 +125,10 @@ def check_entries(feasibility: list[dict], failures: list[str], findings: list[s
         checks: further checks ``(name, value, tolerance, ok, failure prefix)``: a failed one is an
             ERROR if a failure starts with its prefix, else a finding.
         events: ``metrics["events"]`` rows (kind, contact, predicted_t, mujoco_t, note).
+
+    Returns:
+        The entries: checks (INFO when they held), failures (ERROR) and findings (WARNING) not said by a
+        check, then the events and the verdict.
     """
     out: list[LogEntry] = []
     said: set[str] = set()
@@ -144,9 +172,17 @@ def _events_and_verdict(out: list[LogEntry], events: list[dict], failures: list[
 
 
 def compare_entries(res) -> list[LogEntry]:
-    """The ``/log`` lines of a judged experiment (:func:`diffbot_mj.experiment.run_experiment`): each of its
-    checks (:class:`diffbot_mj.checks.Check`) with its value and tolerance, a failure or finding at its own
-    first time, the events (``metrics["events"]``), the verdict."""
+    """The ``/log`` lines of a judged experiment (:func:`diffbot_mj.experiment.run_experiment`).
+
+    Each of its checks (:class:`diffbot_mj.checks.Check`) with its value and tolerance, a failure or finding
+    at its own first time, the events (``metrics["events"]``), the verdict.
+
+    Args:
+        res: the judged experiment (its ``checks``, ``failures`` and ``metrics``).
+
+    Returns:
+        The entries, checks in their order, then the events and the verdict.
+    """
     out: list[LogEntry] = []
     for c in res.checks:
         # "name (value v, tolerance t)" and, for a paper assumption, what it says ("name: text" messages)
@@ -167,8 +203,15 @@ def compare_entries(res) -> list[LogEntry]:
 
 
 def log_entries(logger, entries: list[LogEntry], t_end: float) -> None:
-    """Log ``entries`` at the end of a run (``t_end`` [s]), in the order of their own times, each stamped at
-    its own time (a statement about the whole run at ``t_end``)."""
+    """Log ``entries`` at the end of a run (``t_end`` [s]), in the order of their own times.
+
+    Each is stamped at its own time (a statement about the whole run at ``t_end``).
+
+    Args:
+        logger: the run's logger (:class:`mcaplog.RunLogger`, or anything with its ``log``).
+        entries: the lines to log.
+        t_end: the run's last time [s]; entries later than it are ordered at it.
+    """
     # ties in time in a fixed order (the events of one instant come from a set: their order is not)
     for e in sorted(entries, key=lambda e: (t_end if e.t_s is None else min(e.t_s, t_end), e.t_s is None,
                                             _ORDER.get(e.name, 9), e.message)):
@@ -186,6 +229,7 @@ class StreamingLog:
         references: the analytic trajectories logged beside MuJoCo,
             ``{"paper": ..., "rigid": ...}`` (pass them on to :func:`diffbot_mj.compare`).
         logger: the :class:`mcaplog.RunLogger` (``end``, ``log``).
+        last_t: the time of the last sample logged [s]; the end-of-run entries are logged at it.
     """
 
     on_chunk: Callable[[int, np.ndarray], None]
@@ -241,13 +285,24 @@ def _open_log(path: str | Path, sc: Scenario, p: Params, dt: float, integrator: 
 
 
 def write_log(path: str | Path, res, sinks: tuple = (), entries: list[LogEntry] = ()) -> Path:
-    """The MCAP of a finished experiment (a :class:`diffbot_mj.comparison.CompareResult` of a
-    scenario), through the same opening as :func:`streaming_log`: the same channels, metadata
-    and messages as if it had been streamed while it ran. Timestep, integrator, motor and
+    """The MCAP of a finished experiment, through the same opening as :func:`streaming_log`.
+
+    The experiment is a :class:`diffbot_mj.comparison.CompareResult` of a scenario; the file has the same
+    channels, metadata and messages as if it had been streamed while it ran. Timestep, integrator, motor and
     physics are the run's own (its trajectory's ``meta``).
 
     ``entries`` (e.g. :func:`compare_entries`) go on /log: one with a time at that log time, among
-    the samples (played back, a finding appears when it happens), the others at the end."""
+    the samples (played back, a finding appears when it happens), the others at the end.
+
+    Args:
+        path: the .mcap file.
+        res: the finished experiment.
+        sinks: receivers of the same channels and messages besides the file.
+        entries: the ``/log`` lines; empty: the samples only.
+
+    Returns:
+        ``path``.
+    """
     meta = res.trajectory.meta
     dt, integrator, motor = meta["dt"], meta["integrator"], meta["motor"]
     physics = meta.get("physics", DEFAULT_PHYSICS)
@@ -304,10 +359,17 @@ def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, int
         path: the .mcap file.
         sc: the scenario (a paper scenario, or a steady-state case's run).
         params: base parameters (the scenario's geometry is applied).
+        dt: the run's timestep [s] (the analytic references are computed at it too).
+        integrator: MuJoCo's integrator (for the metadata).
+        motor: the motor model (for the metadata).
+        physics: ``paper`` or ``real`` (for the metadata).
         sinks: receivers of the same channels and messages besides the file
             (:class:`diffbot_mj.live.LiveSink`).
         simulations: another simulator's finished run of the same experiment, ``{"drake": Trajectory}``
             (:func:`diffbot_mj.physics_verdict.drake_run`): logged beside each MuJoCo chunk, sample for sample.
+
+    Yields:
+        The streaming log; the file is closed when the block ends.
     """
     p = sc.params(params)
     refs = {m: analytic.simulate_scenario(sc, params, model=m, dt=dt) for m in ("paper", "rigid")}

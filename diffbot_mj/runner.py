@@ -55,7 +55,17 @@ def _as_scenario(scenario) -> Scenario:
 
 
 def scenario_controls(sc: Scenario, n: int, dt: float) -> tuple[np.ndarray, list[str]]:
-    """(n+1, 2) duty of each step (row k: step from t_k), and notes on off-grid edges."""
+    """(n+1, 2) duty of each step (row k: step from t_k), and notes on off-grid edges.
+
+    Args:
+        sc: the scenario (its inputs u_L, u_P).
+        n: the number of steps.
+        dt: the step [s].
+
+    Returns:
+        (U, notes): U (n+1, 2) the duties [1], each step's value taken at its midpoint; notes on input
+        edges off the dt grid and on inputs that are not piecewise constant.
+    """
     ins = (as_input(sc.u_L), as_input(sc.u_P))
     t = np.arange(n + 1) * dt
     mid = np.minimum(t + 0.5 * dt, n * dt - 0.5 * dt)
@@ -72,7 +82,14 @@ def scenario_controls(sc: Scenario, n: int, dt: float) -> tuple[np.ndarray, list
 
 
 def settle(bm: BuiltModel, d: mujoco.MjData, alpha0: float, seconds: float) -> None:
-    """Put the robot at rest on the floor at B = (0, 0), heading alpha0 (see module doc)."""
+    """Put the robot at rest on the floor at B = (0, 0), heading alpha0 (see module doc).
+
+    Args:
+        bm: the built model.
+        d: its data, reset and changed in place (time 0 after settling).
+        alpha0: the heading [rad].
+        seconds: how long the robot settles onto the floor [s], at the model's timestep.
+    """
     m = bm.model
     mujoco.mj_resetData(m, d)
     p = bm.params
@@ -176,6 +193,11 @@ _log = logging.getLogger("diffbot_mj")
 
 
 def log_mujoco_warning(msg: str) -> None:
+    """Log MuJoCo's warning text on the ``diffbot_mj`` logger (the default handler of :func:`mujoco_warnings`).
+
+    Args:
+        msg: the warning's text.
+    """
     _log.warning("MuJoCo warning: %s", msg)
 
 
@@ -188,6 +210,9 @@ def mujoco_warnings(handler=None):
     warning counters; the text is only for people. ``handler`` None: the
     ``diffbot_mj`` logger, unless a handler is installed already (the CLI's), which
     is kept.
+
+    Args:
+        handler: a callable taking the warning's text; None: as above.
     """
     old = mujoco.get_mju_user_warning()
     if handler is None and old is not None:
@@ -201,7 +226,14 @@ def mujoco_warnings(handler=None):
 
 
 def warnings_of(d: mujoco.MjData) -> dict[str, int]:
-    """MuJoCo's warning counters that are non-zero, by name."""
+    """MuJoCo's warning counters that are non-zero, by name.
+
+    Args:
+        d: the run's data.
+
+    Returns:
+        {warning name (e.g. ``mjWARN_BADQACC``): count}.
+    """
     out = {}
     for name, w in mujoco.mjtWarning.__members__.items():
         if name == "mjNWARNING":
