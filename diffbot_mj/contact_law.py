@@ -52,6 +52,9 @@ def law_range_violations(p: Params) -> list[str]:
     A stiffness such as ``k_wheel = 1e-300`` computes, but the robot it describes has no wheels: it sinks
     through them and rests on its chassis, and every finding of such a run is about a robot nobody has.
 
+    Args:
+        p: the parameters (the contact stiffnesses and what sets the resting loads).
+
     Returns:
         One sentence per offending parameter, naming its value, the sag, the limit and the allowed range
         (empty when every contact is inside the law's range). Contacts the static balance leaves unloaded
@@ -74,7 +77,14 @@ def law_range_violations(p: Params) -> list[str]:
 
 
 def static_loads(p: Params) -> dict[str, float]:
-    """Normal loads [N] of the robot at rest on L, P, K: force, roll and pitch balance about B_0."""
+    """Normal loads [N] of the robot at rest on L, P, K: force, roll and pitch balance about B_0.
+
+    Args:
+        p: the parameters (m, g, l_L, l_P, l_K, l_T).
+
+    Returns:
+        {"L", "P", "K"} -> normal load [N]; a negative one pulls (the robot would tip at rest).
+    """
     a = 0.5 * (p.l_P - p.l_L)
     A = np.array([[1.0, 1.0, 1.0], [p.l_L, -p.l_P, -a], [0.0, 0.0, p.l_K]])
     b = np.array([p.m * p.g, 0.0, p.l_T * p.m * p.g])
@@ -83,14 +93,28 @@ def static_loads(p: Params) -> dict[str, float]:
 
 
 def predicted_sag(p: Params) -> dict[str, float]:
-    """Penetration [m] of each contact at rest, N_i / k_i."""
+    """Penetration [m] of each contact at rest, N_i / k_i.
+
+    Args:
+        p: the parameters (the resting loads' and the stiffnesses k_wheel, k_caster).
+
+    Returns:
+        {"L", "P", "K"} -> sag [m].
+    """
     n = static_loads(p)
     return {"L": n["L"] / p.k_wheel, "P": n["P"] / p.k_wheel, "K": n["K"] / p.k_caster}
 
 
 @dataclass(frozen=True)
 class HeaveMode:
-    """The predicted heave mode of the resting robot (MuJoCo's generalised coordinates)."""
+    """The predicted heave mode of the resting robot (MuJoCo's generalised coordinates).
+
+    Attributes:
+        frequency: the heave mode's frequency [Hz].
+        qvel: (nv,) mode shape as a velocity, vertical chassis speed 1 m/s.
+        modal_row: (nv,) row that maps qvel to this mode's (mass-normalised) velocity.
+        all_frequencies: every mode's frequency of the constrained linear system [Hz], ascending.
+    """
 
     frequency: float          # Hz
     qvel: np.ndarray          # (nv,) mode shape as a velocity, vertical chassis speed 1 m/s
@@ -104,6 +128,12 @@ def rest(bm: BuiltModel, d: mujoco.MjData, seconds: float = 1.5, rate: float = 4
     The runner's settle zeroes velocities once; this robot's pitch mode (the rotors' 14 kg m^2
     about the axle on the caster's spring, ~4 Hz) is damped with a ratio of ~2e-4 and would rock for
     minutes. 40/s damps it near critically (a much larger rate overdamps it: it would creep).
+
+    Args:
+        bm: the built model.
+        d: its data, changed in place (at rest, time 0).
+        seconds: how long the decayed settle runs [s].
+        rate: the velocity decay [1/s].
     """
     settle(bm, d, 0.0, 0.05)
     decay = float(np.exp(-rate * bm.model.opt.timestep))
@@ -127,7 +157,15 @@ def _contacts(bm: BuiltModel, d: mujoco.MjData) -> dict[str, int]:
 
 
 def heave_mode(bm: BuiltModel, d: mujoco.MjData) -> HeaveMode:
-    """The linear model's heave mode at the rest state ``d`` (module docstring)."""
+    """The linear model's heave mode at the rest state ``d`` (module docstring).
+
+    Args:
+        bm: the built model (``contact="law"``, physics ``real``: rotor joints).
+        d: its data at rest (:func:`rest`), with the contacts active.
+
+    Returns:
+        The heave mode.
+    """
     m, p = bm.model, bm.params
     M = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, d, M)
@@ -155,6 +193,16 @@ def heave_of(M: np.ndarray, Jn: np.ndarray, k: np.ndarray, G: np.ndarray, vertic
 
     ``vertical``: the index of the chassis' vertical speed in the velocity vector (the mode is the one
     with the largest share of it, scaled to 1 m/s there).
+
+    Args:
+        M: (nv, nv) the mass matrix [SI].
+        Jn: (nc, nv) the contacts' normal Jacobians.
+        k: (nc,) the contacts' stiffnesses [N/m].
+        G: (ng, nv) the velocity constraints (gearboxes, tangential grip), G qvel = 0.
+        vertical: as above.
+
+    Returns:
+        The heave mode.
     """
     N = sla.null_space(G)
     K = Jn.T @ np.diag(k) @ Jn
@@ -168,7 +216,18 @@ def heave_of(M: np.ndarray, Jn: np.ndarray, k: np.ndarray, G: np.ndarray, vertic
 
 
 def modal_frequency(t: np.ndarray, y: np.ndarray) -> float:
-    """Frequency [Hz] of an oscillating signal from its interpolated zero crossings (>= 4 needed)."""
+    """Frequency [Hz] of an oscillating signal from its interpolated zero crossings (>= 4 needed).
+
+    Args:
+        t: (n,) sample times [s].
+        y: (n,) the signal, oscillating about 0.
+
+    Returns:
+        The frequency [Hz]: half the crossings per second, between the first and last crossing.
+
+    Raises:
+        ValueError: fewer than 4 zero crossings.
+    """
     s = np.signbit(y)
     idx = np.flatnonzero(s[:-1] != s[1:])
     if idx.size < 4:
@@ -179,7 +238,14 @@ def modal_frequency(t: np.ndarray, y: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class LawMeasurement:
-    """Sag [m] per contact (measured, predicted), heave frequency [Hz] (measured, predicted)."""
+    """Sag [m] per contact (measured, predicted), heave frequency [Hz] (measured, predicted).
+
+    Attributes:
+        sag: {contact: sag [m]} measured at rest.
+        sag_predicted: {contact: sag [m]} predicted, N_i / k_i.
+        frequency: the measured undamped heave frequency [Hz].
+        frequency_predicted: the linear model's heave frequency [Hz].
+    """
 
     sag: dict
     sag_predicted: dict
@@ -200,6 +266,15 @@ def measure_mujoco(p: Params, dt: float = 1e-4, periods: int = 20, amplitude: fl
     The heave run starts at rest with the contact damping set to zero and the velocity of the
     predicted heave mode (``amplitude`` m/s vertically, ~5 um of travel); its frequency is timed on
     that mode's velocity. ``dt`` resolves the law (at 1e-4 s RK4's phase error is < 1e-6).
+
+    Args:
+        p: the parameters of the robot of real parts.
+        dt: the timestep [s].
+        periods: how many predicted heave periods the run lasts.
+        amplitude: the initial vertical chassis speed of the mode [m/s].
+
+    Returns:
+        The measured and predicted sag and heave frequency.
     """
     bm = build_model(p, physics="real", contact="law", dt=dt)
     m = bm.model

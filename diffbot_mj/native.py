@@ -95,7 +95,14 @@ def _candidates() -> list[Path]:
 
 
 def library_path() -> Path:
-    """Path of the built plugin library; :class:`PluginError` if it was not built."""
+    """Path of the built plugin library; :class:`PluginError` if it was not built.
+
+    Returns:
+        The first of the candidate places that holds the library.
+
+    Raises:
+        PluginError: it is in none of them (the message names where it looked).
+    """
     cands = _candidates()
     for c in cands:
         if c.is_file():
@@ -106,7 +113,17 @@ def library_path() -> Path:
 
 
 def build_info(lib: Path | None = None) -> dict:
-    """What the library was built against (``build_info.json`` written by CMake next to it)."""
+    """What the library was built against (``build_info.json`` written by CMake next to it).
+
+    Args:
+        lib: the library file; None: :func:`library_path`.
+
+    Returns:
+        The file's content (``mujoco_version``, ``mujoco_version_header``, ...).
+
+    Raises:
+        PluginError: the file cannot be read or parsed (or the library was not built).
+    """
     lib = library_path() if lib is None else Path(lib)
     f = lib.parent / BUILD_INFO
     try:
@@ -116,7 +133,16 @@ def build_info(lib: Path | None = None) -> dict:
 
 
 def check_version(info: dict, version: int | None = None, version_string: str | None = None) -> None:
-    """Raise :class:`PluginError` unless the library was built for the running MuJoCo."""
+    """Raise :class:`PluginError` unless the library was built for the running MuJoCo.
+
+    Args:
+        info: the library's build information (:func:`build_info`).
+        version: the running MuJoCo's ``mj_version()``; None: asked of MuJoCo.
+        version_string: the running MuJoCo's ``mj_versionString()``; None: asked of MuJoCo.
+
+    Raises:
+        PluginError: either version differs from the one it was built for.
+    """
     import mujoco
 
     version = mujoco.mj_version() if version is None else version
@@ -134,6 +160,12 @@ def load() -> Path:
 
     Idempotent and thread-safe. Refuses (:class:`PluginError`, before loading
     anything) a library built for another MuJoCo version.
+
+    Returns:
+        The library's path.
+
+    Raises:
+        PluginError: not built, built for another MuJoCo, or loaded without registering the plugin.
     """
     global _LOADED
     import mujoco
@@ -196,7 +228,16 @@ def _num(x: float) -> str:
 
 
 def plugin_config(p: Params | None = None, drag: bool = True, site: str = SITE) -> dict[str, str]:
-    """The instance's config attributes for ``p`` (default: the paper's; strings that parse back to the exact floats)."""
+    """The instance's config attributes for ``p`` (default: the paper's; strings that parse back to the exact floats).
+
+    Args:
+        p: the parameters; None: the paper's.
+        drag: also configure the chassis drag (``site``, ``k_v``, ``k_omega``).
+        site: the site the drag acts at.
+
+    Returns:
+        {attribute: value text}: R, L, K, R_z, U0 (and site, k_v, k_omega with ``drag``).
+    """
     p = _paper() if p is None else p
     cfg = {"R": _num(p.R), "L": _num(p.L), "K": _num(p.K), "R_z": _num(p.R_z), "U0": _num(p.U_0)}
     if drag:
@@ -212,6 +253,21 @@ def apply_to_spec(spec: mujoco.MjSpec, p: Params | None = None, actuators: tuple
     (the current), dyntype none, and points it at the instance configured from
     ``p``. ``drag=True`` also makes the instance apply the chassis drag at
     ``site`` (then no Python passive callback is needed). Loads the plugin.
+
+    Args:
+        spec: the robot's spec, changed in place.
+        p: the parameters; None: the paper's.
+        actuators: the names of the left and right motor actuators.
+        site: the site the drag acts at.
+        drag: let the instance apply the chassis drag.
+        instance: the plugin instance's name.
+
+    Returns:
+        ``spec``.
+
+    Raises:
+        ValueError: the spec has no actuator of one of the names.
+        PluginError: the plugin cannot be loaded.
     """
     import mujoco
 
@@ -245,6 +301,16 @@ def plugin_xml_text(p: Params | None = None) -> str:
     digits and drops the comments): the robot and scene stay exactly the other
     files', only the ``<actuator>`` block is replaced and an ``<extension>``
     block declares the instance configured from ``p``.
+
+    Args:
+        p: the parameters of the instance; None: the paper's.
+
+    Returns:
+        The XML text, with its generated-file header.
+
+    Raises:
+        ValueError: scene.xml does not include the robot exactly once, or diffbot.xml has not exactly one
+            ``<actuator>`` block.
     """
     scene = (MJCF_DIR / "scene.xml").read_text()
     robot = (MJCF_DIR / "diffbot.xml").read_text()
@@ -286,7 +352,15 @@ def plugin_xml_text(p: Params | None = None) -> str:
 
 
 def write_plugin_xml(path: str | Path = PLUGIN_XML, p: Params | None = None) -> Path:
-    """(Re)generate ``mjcf/diffbot/diffbot_plugin.xml`` (see :func:`plugin_xml_text`)."""
+    """(Re)generate ``mjcf/diffbot/diffbot_plugin.xml`` (see :func:`plugin_xml_text`).
+
+    Args:
+        path: the file written.
+        p: the parameters of the instance; None: the paper's.
+
+    Returns:
+        ``path`` as a Path.
+    """
     path = Path(path)
     path.write_text(plugin_xml_text(p))
     return path

@@ -41,16 +41,34 @@ LAW_SETTLE_RATE = 40.0
 
 
 def default_contact(physics: str, contact_timeconst: float | None = None) -> str:
-    """The contact a world gets unless told: the robot of real parts obeys the stated law of Params
-    (``"law"``, the same in both simulators), unless a solver time constant is asked for (a study of
-    MuJoCo's own soft contact); the paper's world keeps its stiff solver contact (``"solver"``)."""
+    """The contact a world gets unless told.
+
+    The robot of real parts obeys the stated law of Params (``"law"``, the same in both simulators), unless
+    a solver time constant is asked for (a study of MuJoCo's own soft contact); the paper's world keeps its
+    stiff solver contact (``"solver"``).
+
+    Args:
+        physics: ``paper`` or ``real``.
+        contact_timeconst: the solver time constant asked for [s]; None: none.
+
+    Returns:
+        ``"law"`` or ``"solver"``.
+    """
     return "law" if physics == "real" and contact_timeconst is None else "solver"
 
 
 def contact_law_of(p: Params, kind: str) -> tuple[float, float, float]:
     """The stated law of a contact kind: (stiffness [N/m], damping [N s/m], friction coefficient [1]).
 
-    ``kind``: ``"wheel"`` | ``"caster"`` | ``"chassis"`` (the chassis box lands with the caster's law).
+    Args:
+        p: the parameters holding the laws.
+        kind: ``"wheel"`` | ``"caster"`` | ``"chassis"`` (the chassis box lands with the caster's law).
+
+    Returns:
+        (stiffness [N/m], damping [N s/m], friction coefficient [1]).
+
+    Raises:
+        ValueError: an unknown kind.
     """
     if kind == "wheel":
         return p.k_wheel, p.c_wheel, p.mu
@@ -69,6 +87,10 @@ def law_pairs(s: mujoco.MjSpec, p: Params) -> None:
     Explicit pairs take their solref, solimp, friction and condim from the pair alone, so no
     mixing rule of MuJoCo's (solmix average, larger friction, priority) stands between the law and
     the contact; the geoms' dynamic floor contacts are switched off (conaffinity 0).
+
+    Args:
+        s: the robot's spec, changed in place (pairs added, impratio set).
+        p: the parameters holding the laws.
     """
     d = LAW_IMPEDANCE
     for g in list(s.geoms):
@@ -92,6 +114,11 @@ def law_solref(m: mujoco.MjModel, p: Params, dt: float) -> None:
     is 0). At rest (a_1 = 0) f = -(solref[0] r + solref[1] v)/((1 - d) A_hat): solref = -(k, c)(1 - d) A_hat
     gives F = k delta + c d(delta)/dt (delta = -r), the virtual mass of LAW_IMPEDANCE aside.
     Friction rows: a_ref = -v_t/dt (B = 1/dt, the paper world's stiff rolling contact).
+
+    Args:
+        m: the compiled model, changed in place.
+        p: the parameters holding the laws.
+        dt: the timestep [s].
     """
     d = LAW_IMPEDANCE
     for i in range(m.npair):

@@ -44,7 +44,21 @@ class ModelBuildError(ValueError):
 
 @dataclass(frozen=True)
 class MassLayout:
-    """Where the mass sits (body frame of B: x forward, y left, z up, origin at axle height)."""
+    """Where the mass sits (body frame of B: x forward, y left, z up, origin at axle height).
+
+    Attributes:
+        m_chassis: the chassis body's mass [kg] (the robot's less wheels, casters and rotors).
+        chassis_com: (3,) the chassis body's centre of mass [m].
+        chassis_inertia: (3,) diagonal, principal axes = body axes [kg m^2].
+        wheel_inertia: (3,) (diametral, spin, diametral) in the wheel frame [kg m^2].
+        caster_inertia: each caster ball's inertia [kg m^2].
+        armature: the wheel hinges' armature [kg m^2]: the rotors' reflected inertia less the wheel's own
+            spin inertia (0 under physics="real", where the rotors are bodies).
+        damping: the wheel hinges' viscous damping, p_G^2 k_r [N m s/rad].
+        physics: ``paper`` or ``real``.
+        rotor_positions: ((x, y), ...) body frame, at axle height [m]; physics="real" only.
+        rotor_inertia: (3,) (transverse, axial, transverse) [kg m^2]; physics="real" only.
+    """
 
     m_chassis: float
     chassis_com: np.ndarray          # (3,)
@@ -59,7 +73,14 @@ class MassLayout:
 
 
 def rotor_positions(p: Params) -> tuple:
-    """Rotor centres (body frame xy, at axle height): half way from B to each wheel."""
+    """Rotor centres (body frame xy, at axle height): half way from B to each wheel.
+
+    Args:
+        p: the parameters (l_L, l_P).
+
+    Returns:
+        ((x, y) left, (x, y) right) [m].
+    """
     return ((0.0, 0.5 * p.l_L), (0.0, -0.5 * p.l_P))
 
 
@@ -195,7 +216,14 @@ def _outrigger_candidates(p: Params) -> list[np.ndarray]:
 
 
 def outrigger_position(p: Params) -> np.ndarray:
-    """Second frictionless caster (body frame xy): the candidate with the larger support margin."""
+    """Second frictionless caster (body frame xy): the candidate with the larger support margin.
+
+    Args:
+        p: the parameters (the geometry and the CoG).
+
+    Returns:
+        (2,) its position (x, y) [m]: the caster mirrored about the heading line or about the axle.
+    """
     best, best_m = None, -np.inf
     for c in _outrigger_candidates(p):
         mg = _support_margin(p, [c])
