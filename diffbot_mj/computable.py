@@ -42,10 +42,21 @@ Probe = Callable[[Params], "str | None"]
 
 
 def probe_analytic(models: tuple[str, ...], dt: float, inputs=None) -> Probe:
-    """A probe of the analytic ``models`` (paper, paper-dae, rigid) for :data:`PROBE_STEPS` steps of ``dt`` with
-    the run's ``inputs`` (u_L, u_P; default: full duty on the left motor, half on the right): the reason it
-    cannot compute, or None. (The paper model's exact zero-order hold at U_0 = 1e100 is finite while both
-    inputs are on and NaN where one is 0: the run's own inputs are probed.)"""
+    """A probe of the analytic ``models`` (paper, paper-dae, rigid).
+
+    It runs :data:`PROBE_STEPS` steps of ``dt`` with the run's ``inputs`` (u_L, u_P; default: full duty on
+    the left motor, half on the right) and answers the reason it cannot compute, or None. (The paper model's
+    exact zero-order hold at U_0 = 1e100 is finite while both inputs are on and NaN where one is 0: the run's
+    own inputs are probed.)
+
+    Args:
+        models: the analytic models the run uses.
+        dt: the run's step [s].
+        inputs: (u_L, u_P) the run's duty inputs; None: (1.0, 0.5).
+
+    Returns:
+        The probe: a callable of the parameters returning the reason as text, or None when they compute.
+    """
     u_L, u_P = inputs or (1.0, 0.5)
 
     def probe(p: Params) -> str | None:
@@ -73,10 +84,22 @@ def probe_analytic(models: tuple[str, ...], dt: float, inputs=None) -> Probe:
 
 
 def probe_mujoco(dt: float, integrator: str, motor: str, physics: str, inputs=None) -> Probe:
-    """A probe of the MuJoCo robot: compiled, settled on its contacts and stepped :data:`PROBE_STEPS` times with
-    the run's ``inputs`` (u_L, u_P; default: full duty on the left motor, half on the right); the reason it
-    cannot compute (the compiler's refusal, a MuJoCo warning, a non-finite or diverged state, settled contacts
-    that do not carry the robot's weight), or None."""
+    """A probe of the MuJoCo robot: compiled, settled on its contacts and stepped :data:`PROBE_STEPS` times.
+
+    It runs with the run's ``inputs`` (u_L, u_P; default: full duty on the left motor, half on the right) and
+    answers the reason it cannot compute (the compiler's refusal, a MuJoCo warning, a non-finite or diverged
+    state, settled contacts that do not carry the robot's weight), or None.
+
+    Args:
+        dt: the run's timestep [s].
+        integrator: MuJoCo's integrator.
+        motor: the motor model.
+        physics: ``paper`` or ``real``.
+        inputs: (u_L, u_P) the run's inputs; None: ``Constant(1.0)``, ``Constant(0.5)``.
+
+    Returns:
+        The probe: a callable of the parameters returning the reason as text, or None when they compute.
+    """
 
     def probe(p: Params) -> str | None:
         import mujoco
@@ -120,7 +143,17 @@ def _revert(p: Params, base: Params, name: str) -> Params | None:
 
 
 def culprits(p: Params, base: Params, explicit, probe: Probe) -> list[str]:
-    """The parameters the user set whose value from ``base``, put back, makes ``probe`` pass."""
+    """The parameters the user set whose value from ``base``, put back, makes ``probe`` pass.
+
+    Args:
+        p: the parameters that fail the probe.
+        base: the preset they started from (which computes).
+        explicit: the names of the parameters the user set.
+        probe: the probe that refused ``p``.
+
+    Returns:
+        The names, in the order of ``explicit``.
+    """
     out = []
     for name in explicit:
         if getattr(p, name) == getattr(base, name):
@@ -132,8 +165,20 @@ def culprits(p: Params, base: Params, explicit, probe: Probe) -> list[str]:
 
 
 def computable_limit(p: Params, base: Params, name: str, probe: Probe) -> float | None:
-    """The value of ``name`` nearest to its value in ``p`` that ``probe`` passes, approached from ``base``'s
-    along the log of the magnitude (the other parameters as in ``p``), or None when no such path computes."""
+    """The value of ``name`` nearest to its value in ``p`` that ``probe`` passes.
+
+    It is approached from ``base``'s along the log of the magnitude (the other parameters as in ``p``),
+    by bisection.
+
+    Args:
+        p: the parameters that fail the probe.
+        base: the preset (its value of ``name`` is the start; 1e-6 with the sign of ``p``'s when it is 0).
+        name: the parameter.
+        probe: the probe that refused ``p``.
+
+    Returns:
+        The limit [the parameter's unit], or None when no such path computes (or the value is 0 or the start).
+    """
     v = getattr(p, name)
     b = getattr(base, name)
     anchor = math.copysign(abs(b), v) if b != 0 else math.copysign(1e-6, v)

@@ -58,8 +58,25 @@ def _scaled(base: Params, scale: float) -> Params:
 
 
 def run_simulator(sim: str, sc, base: Params, dt: float, t_end: float, physics: str = "real"):
-    """One run of ``sc`` on ``sim``: under ``physics="real"`` at the stated contact law, under ``"paper"`` at
-    the paper world's stiff contact (each simulator's default contact of that world)."""
+    """One run of ``sc`` on ``sim``, at the contact of its world.
+
+    Under ``physics="real"`` at the stated contact law, under ``"paper"`` at the paper world's stiff
+    contact (each simulator's default contact of that world).
+
+    Args:
+        sim: ``mujoco`` or ``drake``.
+        sc: the scenario.
+        base: the base parameters (the scenario's geometry is applied).
+        dt: the step [s].
+        t_end: how much of the scenario is simulated [s].
+        physics: ``real`` or ``paper``.
+
+    Returns:
+        The run's trajectory.
+
+    Raises:
+        ValueError: an unknown simulator.
+    """
     if sim == "mujoco":
         return simulate_scenario(sc, base, dt=dt, t_end=t_end, model_kwargs={"physics": physics})
     if sim == "drake":
@@ -73,6 +90,17 @@ def first_event(sim: str, sc, base: Params, dt: float, t_end: float,
 
     Trusted: no divergence, and the settled contacts carry the robot's weight
     (:func:`diffbot_mj.events.contact_trust`): a contact too stiff for the step chatters silently.
+
+    Args:
+        sim: ``mujoco`` or ``drake``.
+        sc: the scenario.
+        base: the base parameters.
+        dt: the step [s].
+        t_end: how much of the scenario is simulated [s].
+        physics: ``real`` or ``paper``.
+
+    Returns:
+        (tie, trusted): the first event's tie (empty: no event) and whether the run can be trusted.
     """
     tie, ok, _ = _run_events(sim, sc, base, dt, t_end, physics)
     return tie, ok
@@ -93,8 +121,16 @@ def _key_times(tie) -> dict:
 
 
 def same_event(a, b, t_ref: float | None = None) -> bool:
-    """Two first events (each an :class:`Event` or a tie, a list of them, or None) are the same: they share
-    a kind and contact whose onsets are within max(5 ms, 2 %) of ``t_ref`` (default: the later onset)."""
+    """Two first events are the same: they share a kind and contact whose onsets are within max(5 ms, 2 %).
+
+    Args:
+        a: an :class:`Event`, a tie (a list of them) or None.
+        b: the same.
+        t_ref: the time the 2 % is of [s]; None: the later onset of each shared kind and contact.
+
+    Returns:
+        True when they share such an event, or when neither has one.
+    """
     a = [] if a is None else ([a] if isinstance(a, Event) else list(a))
     b = [] if b is None else ([b] if isinstance(b, Event) else list(b))
     if not a or not b:
@@ -127,7 +163,19 @@ def converged_first_event(sim: str, sc, base: Params, dt: float, t_end: float,
     """The first event at dt, dt/2, ... until two successive trusted runs give the same event (:func:`same_event`).
 
     ``physics``: ``"real"`` (the contact law, default) or ``"paper"`` (its stiff contact).
-    Returns ``{"converged", "event" (the finest run's), "dt" (its step), "runs": [{"dt", "event", "trusted"}]}``.
+
+    Args:
+        sim: ``mujoco`` or ``drake``.
+        sc: the scenario.
+        base: the base parameters.
+        dt: the first step [s].
+        t_end: how much of the scenario is simulated [s].
+        max_halvings: how often dt is halved at most.
+        physics: as above.
+
+    Returns:
+        ``{"converged", "event" (the finest run's), "dt" (its step), "runs": [{"dt", "event", "trusted"}]}``;
+        each run also lists every event's first crossing (``"events"``).
     """
     runs, prev = [], None
     h = dt
@@ -149,6 +197,18 @@ def stiffness_curve(sim: str, sc, base: Params, dt: float, t_end: float,
 
     ``at_law``: :func:`converged_first_event` of the same simulator, scenario, ``dt`` and ``t_end`` at the law
     itself, if the caller has it: the scale 1 point is then that study (the same runs, not run again).
+
+    Args:
+        sim: ``mujoco`` or ``drake``.
+        sc: the scenario.
+        base: the base parameters at the law.
+        dt: the first step of each point's dt halving [s].
+        t_end: how much of the scenario is simulated [s].
+        scales: the stiffness scales s.
+        at_law: as above; None: the scale 1 point is run too.
+
+    Returns:
+        One :func:`converged_first_event` dict per scale, with ``scale``, ``k_wheel`` and ``k_caster`` [N/m].
     """
     import copy
 
@@ -165,8 +225,17 @@ def _as_event(d: dict | None) -> Event | None:
 
 
 def approaches(curve: list[dict], pred) -> bool:
-    """Does the stiffest converged point agree with the prediction, or come at least halfway closer to it than
-    the law's point (on an event they share)?"""
+    """Does the stiffest converged point agree with the prediction, or come at least halfway closer to it?
+
+    Halfway closer than the law's point, on an event they share.
+
+    Args:
+        curve: a :func:`stiffness_curve`, softest first.
+        pred: the predicted first event (an :class:`Event` or a tie), or None.
+
+    Returns:
+        The answer; False without a converged point or a prediction.
+    """
     pred = [] if pred is None else ([pred] if isinstance(pred, Event) else list(pred))
     pts = [c for c in curve if c["converged"]]
     if not pts or not pred:
@@ -179,8 +248,17 @@ def approaches(curve: list[dict], pred) -> bool:
 
 
 def label_of(pred, law: dict, curves: dict) -> tuple[str, str]:
-    """(label, note) from the prediction (an Event or a tie), each simulator's converged onset at the law and
-    its stiffness curve."""
+    """(label, note) from the prediction, each simulator's converged onset at the law and its stiffness curve.
+
+    Args:
+        pred: the predicted first event (an :class:`Event` or a tie), or None.
+        law: {simulator: :func:`converged_first_event` at the law}.
+        curves: {simulator: :func:`stiffness_curve`} (empty with one simulator).
+
+    Returns:
+        (label, note): a label of :data:`LABELS`, or ``converged`` / ``unresolved`` with one simulator, and
+        a sentence saying why.
+    """
     pred = [] if pred is None else ([pred] if isinstance(pred, Event) else list(pred))
     t_ref = min((e.t for e in pred), default=None)
     sims = list(law)
@@ -222,6 +300,20 @@ def event_verdict(sc, base: Params, t_end: float, dt: float = 1e-3, simulators: 
     """The first event's verdict (metrics.json ``"first_event_verdict"``), Drake dropped if not installed.
 
     ``curve_dt``: the first step of each stiffness point's dt halving (default ``dt``).
+
+    Args:
+        sc: the scenario.
+        base: the base parameters (physics ``real``, the contact law).
+        t_end: how much of the scenario the studies simulate [s].
+        dt: the first step of the law's dt halving [s].
+        simulators: the simulators asked for.
+        scales: the stiffness scales of the curve.
+        curve_dt: as above.
+
+    Returns:
+        The verdict: ``scenario``, ``t_end``, ``prediction``, ``label``, ``note``, ``events`` (a label per event),
+        ``law`` and ``stiffness_curve`` per simulator, the contact law, ``wall_s``; ``second_opinion`` when
+        Drake is missing. A robot whose CoG is outside its support is labelled ``tips at rest``.
     """
     t0 = time.perf_counter()
     sims = list(simulators)
@@ -278,14 +370,24 @@ def _keyed(runs: list[dict], key: tuple) -> dict:
 
 
 def event_labels(pred_x: list[Event], law: dict, curves: dict) -> list[dict]:
-    """A label per event (every kind and contact that the prediction or a simulator crosses in the window;
-    None, with the reason in ``note``, where a simulator does not show it within the window).
+    """A label per event: every kind and contact that the prediction or a simulator crosses in the window.
+
+    None, with the reason in ``note``, where a simulator does not show it within the window.
 
     Each event is judged as the first one is (:func:`label_of`), on its own first crossing in the same
     runs: its convergence in dt from the study's last two trusted runs (a later event may need more
     halvings than the first one got: then it is ``unresolved``), its stiffness curve from the curve's
     runs. Past the first predicted event the rigid prediction describes a robot that did not have it,
     so a later label against it says only whether the simulators still meet the rigid model there.
+
+    Args:
+        pred_x: every predicted event's first crossing.
+        law: {simulator: :func:`converged_first_event` at the law}.
+        curves: {simulator: :func:`stiffness_curve`}.
+
+    Returns:
+        One row per event, by time of its earliest onset: kind, contact, ``predicted_t`` and ``<simulator>_t``
+        [s] (None: not seen), ``converged``, ``stiffness_curve``, ``label``, ``note``.
     """
     keys = {(e.kind, e.contact) for e in pred_x}
     for s in law:
@@ -318,13 +420,33 @@ def event_labels(pred_x: list[Event], law: dict, curves: dict) -> list[dict]:
 
 
 def verdict_window(pred: Event | None, t_end: float) -> float:
-    """How much of the run the event studies simulate [s]: 0.1 s or 4x the predicted first onset, within the run."""
+    """How much of the run the event studies simulate [s]: 0.1 s or 4x the predicted first onset, within the run.
+
+    Args:
+        pred: the predicted first event, or None.
+        t_end: the run's length [s].
+
+    Returns:
+        The window [s].
+    """
     return float(min(t_end, max(0.1, 4.0 * (pred.t if pred else 0.0))))
 
 
 def drake_run(sc, params, dt: float, physics: str):
-    """Drake's run of an experiment's scenario: the contact law under ``real`` (its only compliant contact), the
-    stiff contact under ``paper`` (:func:`drake_beside` sets it beside MuJoCo's; a streamed log draws it)."""
+    """Drake's run of an experiment's scenario.
+
+    The contact law under ``real`` (its only compliant contact), the stiff contact under ``paper``
+    (:func:`drake_beside` sets it beside MuJoCo's; a streamed log draws it).
+
+    Args:
+        sc: the scenario.
+        params: the base parameters.
+        dt: the step [s].
+        physics: ``real`` or ``paper``.
+
+    Returns:
+        Drake's trajectory.
+    """
     return simulate_drake(sc, params, dt=dt, physics=physics, contact="law" if physics == "real" else "solver")
 
 
@@ -339,6 +461,15 @@ def drake_beside(res, dt: float, physics: str, trajectory=None) -> dict:
     ``label`` on the first-event row. Under ``real`` Drake runs the contact law (its only compliant
     contact); under ``paper`` its stiff contact. ``trajectory``: Drake's run if the caller has it already
     (:func:`drake_run`; a streamed log draws it while MuJoCo runs); it is kept in ``res.simulations["drake"]``.
+
+    Args:
+        res: the comparison's result, changed in place.
+        dt: the run's step [s].
+        physics: ``real`` or ``paper``.
+        trajectory: as above; None: Drake runs here.
+
+    Returns:
+        The block added as ``metrics["simulators"]["drake"]``.
     """
 
     sc, p = res.scenario, res.params
@@ -380,8 +511,15 @@ def attach_first_event_verdict(res, dt: float, simulators: tuple = SIMULATORS) -
 
     Sets ``metrics["first_event_verdict"]`` and the ``label`` of the first-event rows; with
     ``simulators=("mujoco",)`` (no Drake asked for, or none installed) the label is MuJoCo's alone,
-    ``converged`` or ``unresolved``, and the verdict says the second opinion is missing. Returns the
-    verdict, or None where there is neither a predicted event nor a robot that tips at rest.
+    ``converged`` or ``unresolved``, and the verdict says the second opinion is missing.
+
+    Args:
+        res: the comparison's result, changed in place.
+        dt: the run's step [s] (the first of the dt halving).
+        simulators: the simulators asked for.
+
+    Returns:
+        The verdict, or None where there is neither a predicted event nor a robot that tips at rest.
     """
     sc = res.scenario
     try:
@@ -404,9 +542,19 @@ def attach_first_event_verdict(res, dt: float, simulators: tuple = SIMULATORS) -
 
 
 def label_rows(rows: list[dict], v: dict) -> list[dict]:
-    """Put :func:`event_verdict`'s labels on event rows (metrics.json ``events``), in place: the first event's
-    row(s) the verdict's label, every other row its own (:func:`event_labels`) or None with ``label_note``;
-    a row the studies saw also gains ``converged_in_dt`` and ``stiffness_curve`` per simulator."""
+    """Put :func:`event_verdict`'s labels on event rows (metrics.json ``events``), in place.
+
+    The first event's row(s) get the verdict's label, every other row its own (:func:`event_labels`) or None
+    with ``label_note``; a row the studies saw also gains ``converged_in_dt`` and ``stiffness_curve`` per
+    simulator.
+
+    Args:
+        rows: the event rows, changed in place.
+        v: the verdict.
+
+    Returns:
+        ``rows``.
+    """
     per = {(e["kind"], e["contact"]): e for e in v.get("events", [])}
     for r in rows:
         e = per.get((r["kind"], r["contact"]))
