@@ -53,6 +53,18 @@ THREE_WAY_T_END = 0.08
 
 @dataclass
 class RealRun:
+    """One run on the robot of real parts (``--physics real``) for the section.
+
+    Attributes:
+        name: the experiment (``fig9`` or ``C``).
+        t_end: its simulated time [s].
+        events: the event rows, predicted beside MuJoCo's (:func:`diffbot_mj.events.events_side_by_side`).
+        events_note: why there is no load prediction; empty when there is one.
+        failures: why the run cannot be trusted (messages); empty: it can.
+        findings: what happened that breaks the paper's assumptions (messages).
+        images: the plots (and, once the worker is done, the video's poster).
+        videos: the render worker's RenderResults of its videos.
+    """
     name: str
     t_end: float
     events: list
@@ -65,6 +77,16 @@ class RealRun:
 
 @dataclass
 class HoldsResult:
+    """The section's results.
+
+    Attributes:
+        real: the runs on the robot of real parts (:class:`RealRun`).
+        verdicts: {what: convergence verdicts} (:func:`diffbot_mj.events.verdicts`).
+        failures: the runs that cannot be trusted, as messages (they fail run-all).
+        images: every plot of the section.
+        map_md: the validity map's Markdown; empty without it.
+        three_way: name -> diffbot_mj.physics_verdict.event_verdict result.
+    """
     real: list
     verdicts: dict
     failures: list
@@ -123,8 +145,20 @@ REAL_VIDEOS = ("fig9",)
 
 
 def drake_track(name: str, params: Params, dt: float, t_end: float):
-    """(the :class:`render.Track` of Drake's run of ``name`` on the robot of real parts at the contact law
-    over [0, t_end] at ``dt`` [s], or None; notes for the report: why there is none, or what went wrong)."""
+    """Drake's run of ``name`` as a render track, with notes for the report.
+
+    The run is on the robot of real parts at the contact law over [0, t_end] at ``dt`` [s].
+
+    Args:
+        name: the experiment (a scenario or a case).
+        params: the parameters of the robot of real parts.
+        dt: the step [s].
+        t_end: the run's length [s].
+
+    Returns:
+        (the :class:`render.Track` of the run, or None; notes for the report: why there is none, or what
+        went wrong).
+    """
     from . import render
 
     try:
@@ -149,9 +183,19 @@ def drake_track(name: str, params: Params, dt: float, t_end: float):
 
 
 def render_real_video(job, name: str, params: Params):
-    """In the render worker: Drake's run of the same experiment over the video's span (:func:`drake_track`)
-    joins ``job``'s tracks, then the video is rendered; without Drake it is rendered without it and the
-    result's notes say so. Returns the :class:`render.RenderResult`, its ``seconds`` Drake's run included."""
+    """In the render worker: Drake's run of the same experiment joins ``job``'s tracks, then the video is rendered.
+
+    Drake's run covers the video's span (:func:`drake_track`); without Drake the video is rendered without
+    it and the result's notes say so.
+
+    Args:
+        job: the render job of the MuJoCo run.
+        name: the experiment.
+        params: the parameters of the robot of real parts.
+
+    Returns:
+        The :class:`render.RenderResult`, its ``seconds`` Drake's run included.
+    """
     import time
     from dataclasses import replace
 
@@ -184,8 +228,19 @@ def _real_video(name: str, sc, p: Params, tr, T: float, d: Path, renders, images
 
 
 def run_holds(out: Path, params: Params, fast: bool, timer, progress, renders=None) -> HoldsResult:
-    """Run the section into ``out/holds/`` (see the module doc); ``renders``: the main job's (pool, pending)
-    for the videos of :data:`REAL_VIDEOS`."""
+    """Run the section into ``out/holds/`` (see the module doc).
+
+    Args:
+        out: the main job's folder.
+        params: the base parameters (the real runs apply :data:`REAL_DEFAULTS` on them).
+        fast: short runs (for tests).
+        timer: the main job's phase clock.
+        progress: the main job's progress lines.
+        renders: the main job's (pool, pending) for the videos of :data:`REAL_VIDEOS`; None: no videos.
+
+    Returns:
+        The section's runs, verdicts, failures, images and validity map.
+    """
     d = out / "holds"
     d.mkdir(parents=True, exist_ok=True)
     real_p = params.replace(**REAL_DEFAULTS)
@@ -271,7 +326,14 @@ def _plot_stiffness(v: dict, path: Path) -> list[Path]:
 
 
 def three_way_markdown(h: HoldsResult) -> list[str]:
-    """The report's three-way table: prediction, MuJoCo and Drake at the contact law, the label, the curve."""
+    """The report's three-way table: prediction, MuJoCo and Drake at the contact law, the label, the curve.
+
+    Args:
+        h: the section's results (its ``three_way`` verdicts).
+
+    Returns:
+        The Markdown lines.
+    """
     lines = ["### Physics or simulator: prediction, MuJoCo and Drake at the contact law", "",
              "Both simulators run the same robot with the contact law of `Params` (wheel k = "
              f"{_g(next(iter(h.three_way.values()), {}).get('contact_law', {}).get('k_wheel'))} N/m, caster k = "
@@ -322,8 +384,15 @@ def three_way_markdown(h: HoldsResult) -> list[str]:
 def validity_map(out: Path, params: Params, fast: bool, timer) -> tuple[str, list, list]:
     """fig9 over :data:`MAP_GRID` on the paper's world through ``diffbot sweep``'s own code.
 
-    Returns (Markdown, images, failures): a point whose simulation cannot be trusted is a
-    failure; a point where the paper's model does not hold is a finding, drawn on the map.
+    Args:
+        out: the map's folder (the sweep's outputs go there).
+        params: the base parameters.
+        fast: short runs (2 s, for tests).
+        timer: the main job's phase clock.
+
+    Returns:
+        (Markdown, images, failures): a point whose simulation cannot be trusted is a
+        failure; a point where the paper's model does not hold is a finding, drawn on the map.
     """
     import csv
 
@@ -372,7 +441,15 @@ def _g(x) -> str:
 
 
 def holds_markdown(h: HoldsResult, out: Path) -> str:
-    """The report section (Markdown), links relative to ``out``."""
+    """The report section (Markdown), links relative to ``out``.
+
+    Args:
+        h: the section's results.
+        out: the main job's folder.
+
+    Returns:
+        The section's Markdown.
+    """
     lines = ["## Where the paper's model holds", "",
              "The experiments above run in the paper's world (`--physics paper`: mu = 20, an outrigger caster where "
              "the robot would tip, rotors without reaction), where its assumptions are forced true. Here the same "

@@ -62,6 +62,11 @@ VIDEO_SECONDS = render.EXTRA_VIDEO_SECONDS
 
 @dataclass
 class Timer:
+    """Wall seconds of the main job per phase; ``with timer("simulation"):`` adds the block's time.
+
+    Attributes:
+        phases: {phase: seconds [s]}, starting with simulation, rendering, plotting, logging and report at 0.
+    """
     phases: dict = field(default_factory=lambda: {"simulation": 0.0, "rendering": 0.0, "plotting": 0.0,
                                                   "logging": 0.0, "report": 0.0})
 
@@ -80,6 +85,11 @@ class Progress:
     Elsewhere (a log file, a CI job) a step that takes longer than ``heartbeat_s`` gets a line
     every ``heartbeat_s`` saying what is still running and for how long, so that the output is
     never silent for longer (the render wait included). A context manager (ends that clock).
+
+    Args:
+        total: the number of steps the job will report.
+        stream: where the lines go; None: ``sys.stderr`` as it is when the job starts.
+        heartbeat_s: the heartbeat's period [s] off a terminal; 0: none.
     """
 
     def __init__(self, total: int, stream=None, heartbeat_s: float = 5.0):
@@ -185,8 +195,20 @@ PLOTS_IN_WORKER = ("fig8",)
 
 
 def plot_scenario(runs: dict, p: Params, d: Path, name: str, titles: tuple[str, str]) -> render.RenderResult:
-    """A scenario's figures (``NAME_dynamics`` and ``NAME_trajectory``, PNG and SVG, in ``d``) from its runs
-    by model; in the render worker or here. Returns them as a :class:`render.RenderResult`."""
+    """A scenario's figures (``NAME_dynamics`` and ``NAME_trajectory``, PNG and SVG, in ``d``) from its runs.
+
+    By model; in the render worker or here.
+
+    Args:
+        runs: {model: trajectory} of the scenario (``mujoco``, ``rigid``, ``paper``).
+        p: the scenario's parameters.
+        d: the experiment's folder.
+        name: the scenario's name (the files' prefix).
+        titles: (dynamics figure's title, trajectory figure's title).
+
+    Returns:
+        The figures as a :class:`render.RenderResult` (phase ``plotting``).
+    """
     t0 = time.perf_counter()
     images = plot_dynamics(runs, p, d / f"{name}_dynamics", titles[0])
     images += plot_trajectory(dict(runs), d / f"{name}_trajectory", titles[1])
@@ -197,8 +219,27 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
                  dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR, motor: str = DEFAULT_MOTOR,
                  csv_hz: float | None = None, renders: tuple | None = None,
                  reference_csv: bool = False, analytic_runs: dict | None = None) -> ScenarioResult:
-    """One scenario into ``out/NAME``; ``analytic_runs``, if given, receives its analytic references by
-    ``(name, model)`` (the paper reproduction reuses those that are its own runs)."""
+    """One scenario into ``out/NAME``.
+
+    Args:
+        name: the scenario's name.
+        out: the job's folder.
+        params: the base parameters.
+        fast: the short durations of :data:`FAST_T_END` (for tests).
+        timer: the job's phase clock.
+        progress: the job's progress lines.
+        dt: the MuJoCo step [s].
+        integrator: MuJoCo's integrator.
+        motor: the motor model.
+        csv_hz: rows per simulated second of the CSVs [Hz]; None: the MCAP plot rate.
+        renders: (render pool, pending list) to queue plots and renders on the worker; None: done here.
+        reference_csv: also write the analytic references' CSVs.
+        analytic_runs: if given, receives its analytic references by ``(name, model)`` (the paper
+            reproduction reuses those that are its own runs).
+
+    Returns:
+        The scenario's result for the report (verdict, agreement table, findings, images, files).
+    """
     sc = analytic.get_scenario(name)
     t_end = FAST_T_END[name] if fast else sc.t_end
     p = sc.params(params)
@@ -263,6 +304,27 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
 def run_case(name: str, out: Path, params: Params, fast: bool, timer: Timer, progress: Progress,
              dt: float = DEFAULT_DT, integrator: str = DEFAULT_INTEGRATOR, motor: str = DEFAULT_MOTOR,
              csv_hz: float | None = None, renders: tuple | None = None) -> SteadyResult:
+    """One steady-state case into ``out/caseNAME``, with MuJoCo's final sample beside both analytic steady states.
+
+    MuJoCo's load torques come from (12a,b) on its own currents and speeds, dw/dt by the backward
+    difference of the last two samples.
+
+    Args:
+        name: the case's name (A-D).
+        out: the job's folder.
+        params: the base parameters.
+        fast: 8 s runs, not settled: the steady-state checks are shown, not judged.
+        timer: the job's phase clock.
+        progress: the job's progress lines.
+        dt: the MuJoCo step [s].
+        integrator: MuJoCo's integrator.
+        motor: the motor model.
+        csv_hz: rows per simulated second of the CSV [Hz]; None: :func:`steady_rows`.
+        renders: (render pool, pending list) to queue the render on the worker; None: done here.
+
+    Returns:
+        The case's result for the report (values by model, verdict, failures, files).
+    """
     c = analytic.get_case(name)
     p = c.params(params)
     with timer("simulation"):
@@ -293,13 +355,25 @@ def run_all(out: Path, params: Params = analytic.PAPER, fast: bool = False, csv_
             shown_as: Path | None = None, only: tuple[str, ...] | None = None, reference_csv: bool = False) -> int:
     """Run everything into ``out``; return the exit status (0: every check passed).
 
-    ``csv_hz``: rows per simulated second of every CSV (the sample rate divided by a
-    whole number); None: the MCAP plot rate for the scenarios, :func:`steady_rows`
-    for the steady-state cases. ``shown_as``: the directory named in messages (the
-    final ``--out`` when ``out`` is the transaction's temporary directory).
-    ``only``: run just these experiments (case names A-D, scenario names), default all.
-    ``reference_csv``: also write each scenario's ``trajectory_rigid.csv`` and ``trajectory_paper.csv``
-    (:func:`write_scenario_outputs`).
+    Args:
+        out: the folder written into.
+        params: the base parameters.
+        fast: short runs (for tests).
+        csv_hz: rows per simulated second of every CSV (the sample rate divided by a
+            whole number); None: the MCAP plot rate for the scenarios, :func:`steady_rows`
+            for the steady-state cases.
+        shown_as: the directory named in messages (the final ``--out`` when ``out`` is the
+            transaction's temporary directory); None: ``out``.
+        only: run just these experiments (case names A-D, scenario names, ``holds``, ``closed-loop``),
+            default all.
+        reference_csv: also write each scenario's ``trajectory_rigid.csv`` and ``trajectory_paper.csv``
+            (:func:`write_scenario_outputs`).
+
+    Returns:
+        0 when every check passed, 1 otherwise (the failures are printed).
+
+    Raises:
+        CsvRateError: ``csv_hz`` is not the sample rate divided by a whole number (before anything runs).
     """
     out = Path(out)
     shown = Path(shown_as) if shown_as is not None else out
