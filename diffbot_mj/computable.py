@@ -212,8 +212,10 @@ def _interval(name: str, v: float, limit: float, unit: str) -> str:
 
 
 def check_computable(p: Params, base: Params, explicit, probe: Probe, what: str) -> None:
-    """Refuse parameters ``probe`` cannot compute with (exit 2), naming the parameter the user set that causes it,
-    its value, its computable range with the other parameters as given, and its physical range.
+    """Refuse parameters ``probe`` cannot compute with (exit 2), naming the parameter the user set that causes it.
+
+    The message gives its value, its computable range with the other parameters as given, and its physical
+    range.
 
     A probe failure no parameter the user set explains (the defaults fail it, or dt does) is left to the run,
     whose checks name it.

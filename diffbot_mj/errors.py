@@ -26,8 +26,9 @@ EXIT_USAGE = 2
 
 
 def regular_input(path, option: str, want: str = "a file on disk"):
-    """``path`` checked to be a non-empty regular file before it is read: the one check of every input file
-    (``info FILE``, ``identify --log``, ``recover SRC``, ``--params``).
+    """``path`` checked to be a non-empty regular file before it is read: the one check of every input file.
+
+    Every input file: ``info FILE``, ``identify --log``, ``recover SRC``, ``--params``.
 
     A FIFO or a device would block or never end (``/dev/null`` reads as an empty log), a folder is not a
     log. A symbolic link is followed: reading through one changes nothing, but what it points at must

@@ -406,9 +406,11 @@ def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, int
 
 
 class Unwrap:
-    """``np.unwrap`` of a signal given in consecutive pieces, bit for bit the unwrap of the whole
-    (the runner unwraps the finished heading with ``np.unwrap`` over its finite samples; the
-    streamed log must carry the same numbers as one written after the run)."""
+    """``np.unwrap`` of a signal given in consecutive pieces, bit for bit the unwrap of the whole.
+
+    The runner unwraps the finished heading with ``np.unwrap`` over its finite samples; the
+    streamed log must carry the same numbers as one written after the run.
+    """
 
     def __init__(self) -> None:
         self.last: float | None = None     # the last finite raw value
