@@ -49,6 +49,11 @@ _CSV_BYTES_PER_SAMPLE = 18 * 24
 
 
 def params_args(p: argparse.ArgumentParser) -> None:
+    """Add the parameter options ``--params FILE.toml`` and ``--set NAME=VALUE`` (repeatable) to a command.
+
+    Args:
+        p: the command's parser, given the two options.
+    """
     p.add_argument("--params", metavar="FILE.toml",
                    help="parameter overrides from a TOML file (top-level name = value, or one [params] table)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
@@ -56,12 +61,25 @@ def params_args(p: argparse.ArgumentParser) -> None:
 
 
 def out_args(p: argparse.ArgumentParser, required: bool = True) -> None:
+    """Add ``--out DIR`` (written as a whole when the run ends) and ``--overwrite`` to a command.
+
+    Args:
+        p: the command's parser, given the two options.
+        required: whether ``--out`` must be given.
+    """
     p.add_argument("--out", required=required, metavar="DIR",
                    help="output directory, written as a whole when the run ends")
     p.add_argument("--overwrite", action="store_true", help="replace an --out that holds earlier results")
 
 
 def run_args(p: argparse.ArgumentParser, mujoco_only_note: str = "") -> None:
+    """Add a run's options: ``--dt``, ``--motor``, ``--integrator``, ``--physics``, ``--no-log`` and the limits.
+
+    Args:
+        p: the command's parser, given the options.
+        mujoco_only_note: appended to the help of the MuJoCo-only options (``--motor``, ``--integrator``,
+            ``--physics``); empty: nothing appended.
+    """
     p.add_argument("--dt", type=float, default=DEFAULT_DT,
                    help=f"output step (and MuJoCo timestep) [s] (default {DEFAULT_DT:g})")
     p.add_argument("--motor", default=None, choices=MOTORS,
@@ -77,6 +95,11 @@ def run_args(p: argparse.ArgumentParser, mujoco_only_note: str = "") -> None:
 
 
 def live_args(p: argparse.ArgumentParser) -> None:
+    """Add the live-stream options ``--live [PORT]``, ``--live-host``, ``--speed`` and ``--live-wait`` to a command.
+
+    Args:
+        p: the command's parser, given the options.
+    """
     from ..live import DEFAULT_HOST, DEFAULT_PORT      # no foxglove import: only LiveSink needs it
 
     p.add_argument("--live", nargs="?", type=int, const=DEFAULT_PORT, default=None, metavar="PORT",
@@ -93,7 +116,18 @@ def live_args(p: argparse.ArgumentParser) -> None:
 
 
 def start_live(args) -> tuple[contextlib.AbstractContextManager, tuple]:
-    """(context that stops the live stream, the run log's sinks); the server listens from here on."""
+    """Start the live stream the options ask for; the server listens from here on.
+
+    Args:
+        args: the parsed command line (``live``, ``live_host``, ``speed``, ``live_wait``, ``no_log``).
+
+    Returns:
+        (context that stops the live stream, the run log's sinks): a null context and no sinks without ``--live``.
+
+    Raises:
+        UsageError: an empty ``--live-host``; ``--live-host``, ``--speed`` or ``--live-wait`` without ``--live``;
+            ``--live`` with ``--no-log``; a port, speed or wait that is not allowed (exit 2).
+    """
     if args.live_host is not None and not args.live_host.strip():
         raise UsageError("--live-host is empty: give an address to listen on, e.g. 127.0.0.1 (the default), "
                          "or drop the option")
@@ -118,6 +152,11 @@ def start_live(args) -> tuple[contextlib.AbstractContextManager, tuple]:
 
 
 def csv_hz_arg(p: argparse.ArgumentParser) -> None:
+    """Add ``--csv-hz HZ``, the rows per simulated second of the CSVs, to a command.
+
+    Args:
+        p: the command's parser, given the option.
+    """
     p.add_argument("--csv-hz", type=float, default=None, metavar="HZ",
                    help="rows per simulated second of the CSVs: the sample rate 1/dt divided by a whole number "
                         "(--csv-hz 1000 at dt 1 ms: every sample); default: the MCAP plot rate, and for a "
@@ -125,6 +164,14 @@ def csv_hz_arg(p: argparse.ArgumentParser) -> None:
 
 
 def explicit(args) -> dict[str, float]:
+    """The parameter overrides the user gave explicitly, from ``--params`` and then ``--set``.
+
+    Args:
+        args: the parsed command line (``params``, ``sets``).
+
+    Returns:
+        Parameter name -> value given [SI units].
+    """
     return explicit_overrides(args.params, args.sets)
 
 
@@ -132,22 +179,60 @@ _T_S_WHY = f"the controller's sample period, used by the closed-loop scenarios o
 
 
 def check_open_loop_use(explicit, world: str) -> None:
-    """An open-loop run ignores T_s (exit 2). (The contact law's parameters are all real-only: a run without the
-    law is one without the robot of real parts, and ``check_used`` refuses them there first.)"""
+    """An open-loop run ignores T_s (exit 2).
+
+    (The contact law's parameters are all real-only: a run without the law is one without the robot of real
+    parts, and ``check_used`` refuses them there first.)
+
+    Args:
+        explicit: the parameters the user set explicitly (name -> value), as from :func:`explicit`.
+        world: the run's world, named in the refusal.
+
+    Raises:
+        UsageError: T_s was set for an open-loop run (exit 2).
+    """
     check_ignored(explicit, ("T_s",), world, _T_S_WHY)
 
 
 def physics_of(args) -> str:
+    """The MuJoCo world a command's options ask for.
+
+    Args:
+        args: the parsed command line; one without a ``physics`` option, or without a value for it, is "paper".
+
+    Returns:
+        "paper" or "real".
+    """
     return getattr(args, "physics", None) or "paper"
 
 
 def resolve_params(args) -> Params:
-    """The parameters: the physics variant's preset, then --params, then --set."""
+    """The parameters: the physics variant's preset, then --params, then --set.
+
+    Args:
+        args: the parsed command line (``params``, ``sets`` and, where the command has it, ``physics``).
+
+    Returns:
+        The resolved parameters.
+    """
     return resolve(args.params, args.sets, base=base_params(physics_of(args)))
 
 
 def check_dt(dt: float, t_end: float, option: str = "--dt") -> int:
-    """The number of steps of a run of ``t_end`` at ``dt`` (exit 2 for a dt that does not fit)."""
+    """The number of steps of a run of ``t_end`` at ``dt`` (exit 2 for a dt that does not fit).
+
+    Args:
+        dt: the step [s]; a finite float > 0, at most ``t_end``, that divides ``t_end`` into a whole number of steps.
+        t_end: the run's length [s].
+        option: the option named in a refusal.
+
+    Returns:
+        The number of steps, ``round(t_end / dt)``.
+
+    Raises:
+        UsageError: a dt that is not a finite number > 0, is longer than the run, or does not give a whole number
+            of steps (the refusal names the nearest valid values).
+    """
     if not (isinstance(dt, float) and math.isfinite(dt) and dt > 0):
         raise UsageError(f"{option} = {dt!r}: must be a finite number of seconds > 0 (e.g. {option} 0.001)")
     if dt > t_end:
@@ -162,14 +247,28 @@ def check_dt(dt: float, t_end: float, option: str = "--dt") -> int:
 
 
 def check_run_memory(n_samples: int, kind: str, max_gb: float, what: str) -> None:
-    """A run's memory: its recorded samples (and the references beside them) over the interpreter's own."""
+    """A run's memory: its recorded samples (and the references beside them) over the interpreter's own.
+
+    Args:
+        n_samples: the samples the run records.
+        kind: "mujoco" or "analytic", the key of :data:`BYTES_PER_SAMPLE`.
+        max_gb: the memory limit [GB].
+        what: the run, as named in a refusal.
+    """
     check_memory(BASE_BYTES + n_samples * BYTES_PER_SAMPLE[kind], max_gb, what,
                  f"{n_samples} samples x {BYTES_PER_SAMPLE[kind] / 1e3:.1f} kB, plus {BASE_BYTES / 1e9:.1f} GB; "
                  f"CSV about {n_samples * _CSV_BYTES_PER_SAMPLE / 1e9:.2f} GB", "use a larger --dt")
 
 
 def drake_options(args) -> None:
-    """``--model drake``: the extra is installed (else exit 2 with the install command); no MuJoCo-only option."""
+    """``--model drake``: the extra is installed (else exit 2 with the install command); no MuJoCo-only option.
+
+    Args:
+        args: the parsed command line (``motor``, ``integrator``).
+
+    Raises:
+        UsageError: ``--motor`` or ``--integrator`` was given, or the drake extra is not installed (exit 2).
+    """
     given = [o for o, v in (("--motor", args.motor), ("--integrator", args.integrator)) if v is not None]
     if given:
         raise UsageError(f"{' and '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to --model mujoco only; "
@@ -184,7 +283,19 @@ def drake_options(args) -> None:
 
 
 def mujoco_options(args, model: str) -> tuple[str, str]:
-    """(motor, integrator); refused when given for a model they do not apply to."""
+    """(motor, integrator); refused when given for a model they do not apply to.
+
+    Args:
+        args: the parsed command line (``motor``, ``integrator`` and, where the command has it, ``physics``).
+        model: the ``--model``: "mujoco", "drake" (checked by :func:`drake_options`, runs the defaults) or an
+            analytic model.
+
+    Returns:
+        (motor, integrator): the options' values, or the defaults for those not given and for drake.
+
+    Raises:
+        UsageError: a MuJoCo-only option given for another model (exit 2).
+    """
     if model == "drake":
         drake_options(args)
         return DEFAULT_MOTOR, DEFAULT_INTEGRATOR
@@ -198,9 +309,20 @@ def mujoco_options(args, model: str) -> tuple[str, str]:
 
 
 def preflight_numbers(args, sc, params: Params) -> None:
-    """The parameters checked against the range of a double before anything runs: the analytic steady
-    state at full duty and the motor's electrical time constant must be finite numbers (exit 2 naming the
-    parameters the user set), else the run would end in an overflow blamed on something else."""
+    """The parameters checked against the range of a double before anything runs.
+
+    The analytic steady state at full duty and the motor's electrical time constant must be finite numbers (exit 2
+    naming the parameters the user set), else the run would end in an overflow blamed on something else.
+
+    Args:
+        args: the parsed command line (``params``, ``sets``, ``dt`` and, where the command has them, ``model`` and
+            ``physics``).
+        sc: the scenario to run; its ``params`` method gives the run's parameters.
+        params: the resolved parameters.
+
+    Raises:
+        UsageError: the parameters leave the range of numbers a run can hold (exit 2).
+    """
     p = sc.params(params)
     given = explicit(args)
     named = ", ".join(f"{k} = {v!r}" for k, v in given.items()) or "the defaults"
@@ -225,8 +347,23 @@ def preflight_numbers(args, sc, params: Params) -> None:
 
 
 def case_scenario_of(case, params: Params, physics: str, dt: float):
-    """A steady-state case's run (its length from the model's slowest time constant); parameters whose time
-    constants cannot be computed are probed, and named (exit 2)."""
+    """A steady-state case's run (its length from the model's slowest time constant).
+
+    Parameters whose time constants cannot be computed are probed, and named (exit 2).
+
+    Args:
+        case: the steady-state case (``name``, ``u_L``, ``u_P``, ``l_L``, ``l_P``).
+        params: the resolved parameters.
+        physics: the MuJoCo world, "paper" or "real" (the preset the changed parameters are found against).
+        dt: the step the analytic model is probed at [s].
+
+    Returns:
+        The case's scenario.
+
+    Raises:
+        UsageError: a changed parameter the run cannot be computed with (exit 2).
+        ArithmeticError, ValueError: re-raised when no changed parameter is found to blame.
+    """
     from diffbot_mj.comparison import case_scenario
 
     try:
@@ -248,21 +385,50 @@ def case_scenario_of(case, params: Params, physics: str, dt: float):
 
 
 def inputs_of(sc) -> tuple | None:
-    """An open-loop experiment's inputs (u_L, u_P); None for a closed loop's (its controller sets them)."""
+    """An open-loop experiment's inputs (u_L, u_P); None for a closed loop's (its controller sets them).
+
+    Args:
+        sc: the scenario.
+
+    Returns:
+        (u_L, u_P), or None for a closed-loop scenario.
+    """
     return (sc.u_L, sc.u_P) if hasattr(sc, "u_L") else None
 
 
 def check_changed_computable(sc, params: Params, physics: str, probe, what: str) -> None:
-    """The parameters the user changed from the preset, probed where they run (diffbot_mj.computable)."""
+    """The parameters the user changed from the preset, probed where they run (diffbot_mj.computable).
+
+    Args:
+        sc: the scenario; its ``params`` method gives the run's parameters.
+        params: the resolved parameters.
+        physics: the MuJoCo world, "paper" or "real", whose preset the parameters are compared with.
+        probe: the probe of :mod:`diffbot_mj.computable` that runs the parameters.
+        what: the run, as named in a refusal.
+    """
     base = base_params(physics)
     changed = [f for f in Params.__dataclass_fields__ if getattr(params, f) != getattr(base, f)]
     check_computable(sc.params(params), sc.params(base), changed, probe, what)
 
 
 def preflight_mujoco(sc, params: Params, dt: float, integrator: str, motor: str, physics: str = "paper") -> None:
-    """Compile the robot once before anything is written: a configuration MuJoCo or the
-    plugin refuses (e.g. an inductance whose current loop is unstable at this dt) is bad
-    input (exit 2), not a failed run."""
+    """Compile the robot once before anything is written.
+
+    A configuration MuJoCo or the plugin refuses (e.g. an inductance whose current loop is unstable at this dt) is
+    bad input (exit 2), not a failed run.
+
+    Args:
+        sc: the scenario; its ``params`` method gives the run's parameters.
+        params: the resolved parameters.
+        dt: the MuJoCo timestep [s].
+        integrator: the MuJoCo integrator.
+        motor: the MuJoCo motor model.
+        physics: the MuJoCo world, "paper" or "real" (whose contact law's ranges are checked first).
+
+    Raises:
+        UsageError: the robot cannot be built for these settings, or a value set is outside its law's range or
+            cannot be computed (exit 2).
+    """
     import mujoco
 
     from diffbot_mj import build_model
@@ -295,7 +461,16 @@ def preflight_mujoco(sc, params: Params, dt: float, integrator: str, motor: str,
 
 
 def finite_check(tr, columns, what: str) -> None:
-    """A named failure (exit 1) for non-finite values in the model's signals."""
+    """A named failure (exit 1) for non-finite values in the model's signals.
+
+    Args:
+        tr: the trajectory; ``tr[c]`` is a signal's samples and ``tr.t`` their times [s].
+        columns: the signals to check.
+        what: the run, as named in the failure.
+
+    Raises:
+        CheckFailed: a signal is not finite, named with the time it stops being so (exit 1).
+    """
 
     for c in columns:
         bad = ~np.isfinite(tr[c])
@@ -319,12 +494,27 @@ def route_mujoco_warnings() -> None:
 
 
 def fmt_state(ss: dict[str, float]) -> str:
+    """A steady state as indented lines, one ``name value unit`` per signal.
+
+    Args:
+        ss: signal name -> value [the signal's unit in ``analytic.trajectory.UNITS``].
+
+    Returns:
+        The lines, joined by newlines.
+    """
     return "\n".join(f"  {k:8s} {v: .7g} {UNITS.get(k, '')}" for k, v in ss.items())
 
 
 @contextlib.contextmanager
 def stage(what: str):
-    """A stage of a command: with -v, its start and its wall time on stderr."""
+    """A stage of a command: with -v, its start and its wall time on stderr.
+
+    Args:
+        what: the stage, as logged.
+
+    Yields:
+        Nothing; the stage's time is logged when the block ends without an error.
+    """
     import time
 
     t0 = time.perf_counter()
@@ -334,13 +524,25 @@ def stage(what: str):
 
 
 def debug_checks(entries) -> None:
-    """With -v, every check with its value and tolerance, the findings and the verdict (as on /log)."""
+    """With -v, every check with its value and tolerance, the findings and the verdict (as on /log).
+
+    Args:
+        entries: the log's entries (``message``, ``name``, ``t_s``: the time it refers to [s], or None).
+    """
     for e in entries:
         log.debug("%s%s", e.message, "" if e.t_s is None or e.name == "events" else f" [t = {e.t_s:.6g} s]")
 
 
 def layout_hint(mcap: Path, final: Path) -> str:
-    """Write the log's own layout beside it (built from its channels) and say how to open both."""
+    """Write the log's own layout beside it (built from its channels) and say how to open both.
+
+    Args:
+        mcap: the log written (its layout is written into the same directory).
+        final: the directory the results end up in, named in the hint.
+
+    Returns:
+        The hint, naming the layout's final path.
+    """
     from diffbot_mj.mcaplog import write_layout_for_log
 
     lay = write_layout_for_log(mcap, writer=write_atomic)
@@ -348,7 +550,17 @@ def layout_hint(mcap: Path, final: Path) -> str:
 
 
 def simulators_of(text: str) -> tuple[str, ...]:
-    """``--simulators``: a comma list of mujoco (always, first) and drake."""
+    """``--simulators``: a comma list of mujoco (always, first) and drake.
+
+    Args:
+        text: the option's value.
+
+    Returns:
+        The simulators' names, in the order given.
+
+    Raises:
+        UsageError: an unknown simulator, one named twice, or a list without mujoco (exit 2).
+    """
     from diffbot_mj.physics_verdict import SIMULATORS
 
     names = [t.strip() for t in str(text).split(",")]
@@ -367,8 +579,18 @@ VIDEO_LENGTH = (1.0, 60.0)
 
 
 def video_seconds(args) -> tuple[float, float] | None:
-    """``--video [SECONDS]`` as the (min, max) video length [s] of render.video; None without ``--video``
-    (exit 2 for a length that is not a number in :data:`VIDEO_LENGTH`)."""
+    """``--video [SECONDS]`` as the (min, max) video length [s] of render.video; None without ``--video``.
+
+    Args:
+        args: the parsed command line; its ``video`` is None (no ``--video``), "auto" (``render.VIDEO_SECONDS``)
+            or the length in seconds.
+
+    Returns:
+        (min, max) length [s], or None without ``--video``.
+
+    Raises:
+        UsageError: a length that is not a number in :data:`VIDEO_LENGTH` (exit 2).
+    """
     v = getattr(args, "video", None)
     if v is None:
         return None
