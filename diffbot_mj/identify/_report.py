@@ -42,7 +42,15 @@ CHECK_ALPHA = FAMILY_ALPHA / (3 * len(ident.SIGNALS))
 
 
 def acf(e: np.ndarray, lags: int = LB_LAGS) -> np.ndarray:
-    """Sample autocorrelation rho_1..rho_lags of ``e`` (n,), mean removed, as the Ljung-Box statistic forms it."""
+    """Sample autocorrelation rho_1..rho_lags of ``e`` (n,), mean removed, as the Ljung-Box statistic forms it.
+
+    Args:
+        e: the series, shape (n,).
+        lags: the largest lag (at most n - 1 are formed).
+
+    Returns:
+        (lags,) rho_1..rho_lags; zeros for a series without variance.
+    """
     e = np.asarray(e, float) - np.mean(e)
     n = e.size
     lags = int(min(lags, n - 1))
@@ -58,6 +66,15 @@ def ljung_box_level(n: int, lags: int, ar_order: int, alpha: float = CHECK_ALPHA
     Q = n (n + 2) sum_k rho_k^2 / (n - k) ~ chi^2(lags - ar_order) for noise; the returned b solves
     b^2 n (n + 2) sum_k 1 / (n - k) = chi2.isf(alpha, lags - ar_order), so an autocorrelation whose RMS
     over the lags stays under b passes the check.
+
+    Args:
+        n: the number of innovations.
+        lags: the number of lags tested (at most n - 1 are used).
+        ar_order: the order of the AR noise model, taken from the chi-squared's degrees of freedom (at least 1 left).
+        alpha: the per-test level.
+
+    Returns:
+        The level b.
     """
     lags = int(min(lags, n - 1))
     q = float(stats.chi2.isf(alpha, max(lags - ar_order, 1)))
@@ -74,7 +91,13 @@ def _plt():
 
 
 def plot_fit(res: ident.FitResult, log: ident.LogData, path) -> None:
-    """fit.png: per fitted signal the log (grey) and the model at the estimate (blue) against time."""
+    """fit.png: per fitted signal the log (grey) and the model at the estimate (blue) against time.
+
+    Args:
+        res: the fit's result.
+        log: the log that was fitted.
+        path: the file (or binary file object) the PNG is saved to.
+    """
     plt = _plt()
     tu = analytic.trajectory.UNITS
     fig, axes = plt.subplots(len(ident.SIGNALS), 1, figsize=(9, 11), sharex=True)
@@ -91,7 +114,15 @@ def plot_fit(res: ident.FitResult, log: ident.LogData, path) -> None:
 
 
 def innovations(res: ident.FitResult, log: ident.LogData) -> dict[str, np.ndarray]:
-    """Per signal, the residual whitened by its fitted AR noise model, as the Ljung-Box check sees it."""
+    """Per signal, the residual whitened by its fitted AR noise model, as the Ljung-Box check sees it.
+
+    Args:
+        res: the fit's result (its residual checks hold each signal's AR model).
+        log: the log that was fitted.
+
+    Returns:
+        {signal: (n,) innovations [the signal's unit]}; a signal without an AR model keeps its residual (model - log).
+    """
     checks = {c.signal: c for c in res.checks}
     out = {}
     for k, s in enumerate(ident.SIGNALS):
@@ -103,6 +134,11 @@ def innovations(res: ident.FitResult, log: ident.LogData) -> dict[str, np.ndarra
 
 def plot_acf(res: ident.FitResult, log: ident.LogData, path) -> dict[str, dict]:
     """acf.png: the innovations' autocorrelation at lags 1..LB_LAGS per signal with the check's levels.
+
+    Args:
+        res: the fit's result.
+        log: the log that was fitted.
+        path: the file (or binary file object) the PNG is saved to.
 
     Returns:
         {signal: {"rms": RMS of rho over the lags, "level": :func:`ljung_box_level`,
@@ -147,8 +183,15 @@ def plot_acf(res: ident.FitResult, log: ident.LogData, path) -> dict[str, dict]:
 
 
 def plot_intervals(res: ident.FitResult, unc, path) -> None:
-    """intervals.png: per free parameter the covariance, profile and bootstrap 95 % intervals side by side,
-    as (value - estimate) / covariance standard error (each parameter on one row, one scale for all)."""
+    """intervals.png: per free parameter the covariance, profile and bootstrap 95 % intervals side by side.
+
+    Each is drawn as (value - estimate) / covariance standard error (each parameter on one row, one scale for all).
+
+    Args:
+        res: the fit's result (the estimates and their covariance standard errors).
+        unc: the profile and bootstrap intervals (:mod:`analytic.uncertainty`).
+        path: the file (or binary file object) the PNG is saved to.
+    """
     plt = _plt()
     kinds = (("covariance", unc.covariance, "C0"), ("profile", unc.profile, "C1"), ("bootstrap", unc.bootstrap, "C2"))
     free = list(unc.free)
@@ -180,7 +223,15 @@ def plot_intervals(res: ident.FitResult, unc, path) -> None:
 
 
 def figures_markdown(acf_drawn: dict[str, dict], with_uncertainty: bool) -> list[str]:
-    """identify.md's section of figures: each image alone in its paragraph, its caption in italics after it."""
+    """identify.md's section of figures: each image alone in its paragraph, its caption in italics after it.
+
+    Args:
+        acf_drawn: what :func:`plot_acf` drew, per signal (names the signal closest to its level and those failing).
+        with_uncertainty: also show intervals.png and uncertainty.png.
+
+    Returns:
+        The section's Markdown lines.
+    """
     worst = max(acf_drawn, key=lambda s: acf_drawn[s]["rms"] / acf_drawn[s]["level"])
     w = acf_drawn[worst]
     failing = [(s, d["failed"]) for s, d in acf_drawn.items() if d["failed"]]
@@ -206,7 +257,15 @@ def figures_markdown(acf_drawn: dict[str, dict], with_uncertainty: bool) -> list
 
 
 def html_page(md: str, title: str) -> str:
-    """identify.html: identify.md through the report's Markdown renderer (figures with captions, scrolling tables)."""
+    """identify.html: identify.md through the report's Markdown renderer (figures with captions, scrolling tables).
+
+    Args:
+        md: identify.md's text.
+        title: the page's title.
+
+    Returns:
+        The HTML page.
+    """
     from ..report import markdown_to_html
 
     return markdown_to_html(md, title=title)
@@ -221,7 +280,15 @@ def _fmt(v) -> str:
 
 
 def result_dict(res: ident.FitResult, log_path: str) -> dict:
-    """identify.json's content."""
+    """identify.json's content.
+
+    Args:
+        res: the fit's result.
+        log_path: the log's file, as recorded under "log".
+
+    Returns:
+        The JSON object (non-finite numbers as None where the fit may give them).
+    """
     def nn(x):
         return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else float(x)
 
@@ -263,7 +330,15 @@ def result_dict(res: ident.FitResult, log_path: str) -> dict:
 
 
 def toml_text(res: ident.FitResult, provenance: dict[str, str]) -> str:
-    """identified.toml: every parameter under [params]; provenance and caveats as comments."""
+    """identified.toml: every parameter under [params]; provenance and caveats as comments.
+
+    Args:
+        res: the fit's result.
+        provenance: the header's comments, key -> value.
+
+    Returns:
+        The file's text.
+    """
     lines = ["# Parameters identified by 'diffbot identify' (SI units; load with --params FILE).", "#"]
     for k, v in provenance.items():
         lines.append(f"# {k}: {v}")
@@ -285,7 +360,15 @@ def toml_text(res: ident.FitResult, provenance: dict[str, str]) -> str:
 
 
 def markdown(res: ident.FitResult, log_path: str) -> str:
-    """identify.md: the estimates, the combinations and the residuals as tables."""
+    """identify.md: the estimates, the combinations and the residuals as tables.
+
+    Args:
+        res: the fit's result.
+        log_path: the log's file, as named on the page.
+
+    Returns:
+        The page's Markdown.
+    """
     # a '*' in a unit (N*m/A) would open Markdown emphasis: escaped, it shows as written
     units = {d["name"]: d["unit"].replace("*", "\\*") for d in analytic.params.describe()}
     out = [f"# Identification: {', '.join(res.free)} ({res.model} model)", "",
@@ -346,7 +429,13 @@ def markdown(res: ident.FitResult, log_path: str) -> str:
 
 
 def plot_residuals(res: ident.FitResult, log: ident.LogData, path) -> None:
-    """residuals.png: model - log of each signal against time, with the +-2 sigma noise band."""
+    """residuals.png: model - log of each signal against time, with the +-2 sigma noise band.
+
+    Args:
+        res: the fit's result.
+        log: the log that was fitted.
+        path: the file (or binary file object) the PNG is saved to.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -369,8 +458,14 @@ def plot_residuals(res: ident.FitResult, log: ident.LogData, path) -> None:
 
 
 def plot_uncertainty(unc, path) -> None:
-    """uncertainty.png: per free parameter, its profile deviance (top) and the bootstrap histogram (bottom),
-    with the three 95 % intervals marked (covariance, profile, bootstrap)."""
+    """uncertainty.png: per free parameter, its profile deviance (top) and the bootstrap histogram (bottom).
+
+    The three 95 % intervals are marked (covariance, profile, bootstrap).
+
+    Args:
+        unc: the profile and bootstrap intervals (:mod:`analytic.uncertainty`).
+        path: the file (or binary file object) the PNG is saved to.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -499,8 +594,18 @@ def write_outputs(out: Path, res: ident.FitResult, log: ident.LogData, log_path:
 
 
 def inputs_markdown(scores, free) -> list[str]:
-    """fisher.md's table of candidate inputs: per input the relative Cramer-Rao errors (all free jointly), the
-    worst of them, the D-criterion, and how many times smaller its worst error is than the log's own."""
+    """fisher.md's table of candidate inputs.
+
+    Per input the relative Cramer-Rao errors (all free jointly), the worst of them, the D-criterion, and how many
+    times smaller its worst error is than the log's own.
+
+    Args:
+        scores: the candidates' scores (:class:`analytic.design.InputScore`), best first, one named "this log".
+        free: the free parameters, the table's columns.
+
+    Returns:
+        The section's Markdown lines.
+    """
     own = next(s for s in scores if s.name == "this log")
     out = ["", "Candidate inputs on this log's grid (same duration, rate, parameter values and absolute noise per "
            "signal), best first: relative Cramer-Rao standard errors with every listed parameter free.", "",

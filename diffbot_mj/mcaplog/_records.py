@@ -56,13 +56,26 @@ _OLD_PREFIX = "diffbot-mj/"
 
 
 def robot_meta(robot: str) -> str:
-    """The metadata record of a robot: ``diffbot.robot.<robot>``."""
+    """The metadata record of a robot: ``diffbot.robot.<robot>``.
+
+    Args:
+        robot: the robot's name.
+
+    Returns:
+        The record's name.
+    """
     return ROBOT_META_PREFIX + robot
 
 
 def metadata_name(name: str) -> str:
-    """A metadata record's name in the ``diffbot.*`` scheme (an old ``diffbot-mj/...`` name translated;
-    any other name unchanged)."""
+    """A metadata record's name in the ``diffbot.*`` scheme.
+
+    Args:
+        name: a record's name as a log holds it.
+
+    Returns:
+        The name in the ``diffbot.*`` scheme: an old ``diffbot-mj/...`` name translated; any other name unchanged.
+    """
     if name.startswith(_OLD_PREFIX):
         rest = name[len(_OLD_PREFIX):]
         return ROBOT_META_PREFIX + rest[len("robot/"):] if rest.startswith("robot/") else "diffbot." + rest
@@ -74,6 +87,9 @@ class MetadataView(dict):
 
     Reading code written against the old names (``"diffbot-mj/run"``) still finds its record: a
     lookup by an old name is translated; iteration shows each record once, under its new name.
+
+    Args:
+        records_: the metadata records, record name (old or new scheme) -> {key: value}; None: empty.
     """
 
     def __init__(self, records_: dict[str, dict[str, str]] | None = None) -> None:
@@ -143,7 +159,14 @@ _UNIT_SLUG = {"N": "N", "N*m": "Nm", "m/s": "m_s", "rad/s": "rad_s", "m": "m", "
 
 
 def format_time_s(t_ns: int) -> str:
-    """Integer nanoseconds as an exact decimal string of seconds: ``1500000000`` -> ``"1.5"``."""
+    """Integer nanoseconds as an exact decimal string of seconds: ``1500000000`` -> ``"1.5"``.
+
+    Args:
+        t_ns: the time [ns].
+
+    Returns:
+        The time in seconds, exact, without trailing zeros (at least one decimal).
+    """
     t_ns = int(t_ns)
     sign, t_ns = ("-", -t_ns) if t_ns < 0 else ("", t_ns)
     s, ns = divmod(t_ns, 1_000_000_000)
@@ -152,42 +175,98 @@ def format_time_s(t_ns: int) -> str:
 
 
 def unit_slug(unit: str) -> str:
-    """``"m/s"`` -> ``"m_s"``: a unit as it appears at the end of a topic name."""
+    """``"m/s"`` -> ``"m_s"``: a unit as it appears at the end of a topic name.
+
+    Args:
+        unit: the unit, e.g. "N*m".
+
+    Returns:
+        The unit's slug: a known unit's, else its runs of other characters than letters and digits replaced by
+        ``_`` ("1" if nothing is left).
+    """
     if unit in _UNIT_SLUG:
         return _UNIT_SLUG[unit]
     return re.sub(r"[^A-Za-z0-9]+", "_", unit).strip("_") or "1"
 
 
 def ident(text: str) -> str:
-    """A protobuf identifier from any text."""
+    """A protobuf identifier from any text.
+
+    Args:
+        text: the text.
+
+    Returns:
+        The text with every character other than a letter, digit or ``_`` replaced by ``_``, prefixed by ``_``
+        when empty or starting with a digit.
+    """
     s = re.sub(r"[^A-Za-z0-9_]", "_", text)
     return s if s and not s[0].isdigit() else "_" + s
 
 
 def state_topic(robot: str) -> str:
-    """``/<robot>/state``: every numeric group of one robot, one message per sample."""
+    """``/<robot>/state``: every numeric group of one robot, one message per sample.
+
+    Args:
+        robot: the robot's name.
+
+    Returns:
+        The topic.
+    """
     return f"/{robot}/{STATE}"
 
 
 def error_topic(reference: str, robot: str) -> str:
-    """``/error/<reference>_minus_<robot>``: reference - robot of every :data:`ERROR_GROUPS` group."""
+    """``/error/<reference>_minus_<robot>``: reference - robot of every :data:`ERROR_GROUPS` group.
+
+    Args:
+        reference: the reference robot's name.
+        robot: the compared robot's name.
+
+    Returns:
+        The topic.
+    """
     return f"/error/{reference}_minus_{robot}"
 
 
 def message_path(topic: str, group: str, column: str | None = None) -> str:
-    """Foxglove message path of a group (or of one of its columns): ``/mujoco/state.current_A.i_L``."""
+    """Foxglove message path of a group (or of one of its columns): ``/mujoco/state.current_A.i_L``.
+
+    Args:
+        topic: the numeric topic.
+        group: the group (submessage field).
+        column: the column within the group; None: the path of the group itself.
+
+    Returns:
+        The message path.
+    """
     return f"{topic}.{group}" if column is None else f"{topic}.{group}.{column}"
 
 
 def frame(robot: str, link: str) -> str:
-    """TF frame id of one link of one robot, e.g. ``mujoco/base_link``."""
+    """TF frame id of one link of one robot, e.g. ``mujoco/base_link``.
+
+    Args:
+        robot: the robot's name.
+        link: the link's name.
+
+    Returns:
+        The frame id.
+    """
     return f"{robot}/{link}"
 
 
 @dataclass(frozen=True)
 class NumericChannel:
-    """One numeric topic: its groups (protobuf field k+1 = groups[k], a submessage whose field j+1 is
-    its j-th column) with their columns and units."""
+    """One numeric topic: its groups with their columns and units.
+
+    Protobuf field k+1 = groups[k], a submessage whose field j+1 is its j-th column.
+
+    Attributes:
+        topic: the topic, e.g. ``/mujoco/state``.
+        type_name: the full protobuf name of its message, diffbot_mj.<...>.
+        groups: group name -> its columns, in packing order.
+        units: group name -> the unit of each of its columns.
+    """
 
     topic: str
     type_name: str          # full protobuf name, diffbot_mj.<...>
@@ -201,7 +280,15 @@ class NumericChannel:
 
 
 def numeric_schema(type_name: str, fields: tuple[str, ...]) -> bytes:
-    """Serialized FileDescriptorSet of a message of ``double`` fields (proto3)."""
+    """Serialized FileDescriptorSet of a message of ``double`` fields (proto3).
+
+    Args:
+        type_name: the message's full protobuf name (package.name).
+        fields: the fields' names, field k+1 = fields[k] (made identifiers by :func:`ident`).
+
+    Returns:
+        The serialized FileDescriptorSet.
+    """
     package, _, name = type_name.rpartition(".")
     fdp = descriptor_pb2.FileDescriptorProto(name=f"{type_name.replace('.', '/')}.proto", package=package,
                                              syntax="proto3")
@@ -213,12 +300,21 @@ def numeric_schema(type_name: str, fields: tuple[str, ...]) -> bytes:
 
 
 def grouped_schema(type_name: str, groups, single: bool = False) -> bytes:
-    """Serialized FileDescriptorSet of a message with one submessage field per group (field k+1 = the
-    k-th group, named as the group), each of ``double`` fields (``float`` if ``single``; proto3):
+    """Serialized FileDescriptorSet of a message with one submessage field per group.
+
+    Field k+1 = the k-th group, named as the group, each of ``double`` fields (``float`` if ``single``; proto3):
     ``{group: (column, ...)}``.
 
     The submessage types are nested in the message, named ``<group>_group`` (a field and a type of
     the same message may not share a name).
+
+    Args:
+        type_name: the message's full protobuf name (package.name).
+        groups: ``{group: (column, ...)}``, in field order.
+        single: the columns' fields are ``float`` (single precision), not ``double``.
+
+    Returns:
+        The serialized FileDescriptorSet.
     """
     package, _, name = type_name.rpartition(".")
     fdp = descriptor_pb2.FileDescriptorProto(name=f"{type_name.replace('.', '/')}.proto", package=package,
@@ -237,7 +333,14 @@ def grouped_schema(type_name: str, groups, single: bool = False) -> bytes:
 
 
 def foxglove_schema(message_class) -> tuple[str, bytes]:
-    """(full name, serialized FileDescriptorSet with all dependencies) of a foxglove_schemas_protobuf class."""
+    """(full name, serialized FileDescriptorSet with all dependencies) of a foxglove_schemas_protobuf class.
+
+    Args:
+        message_class: the protobuf message class, e.g. foxglove_schemas_protobuf's FrameTransforms.
+
+    Returns:
+        (the message's full protobuf name, its serialized FileDescriptorSet with all dependencies).
+    """
     from mcap_protobuf.schema import build_file_descriptor_set
 
     return message_class.DESCRIPTOR.full_name, build_file_descriptor_set(message_class).SerializeToString()
