@@ -46,15 +46,37 @@ TRAIL_STEP = 0.003
 
 
 def chase_distance(reach: float, fovy_deg: float, fill: float = CHASE_FILL) -> float:
-    """Camera distance [m] at which a sphere of radius ``reach`` [m] at the look-at point spans ``fill`` of
-    the frame height (perspective, vertical field of view ``fovy_deg``)."""
+    """Camera distance [m] at which a sphere of radius ``reach`` at the look-at point spans ``fill`` of the frame.
+
+    ``fill`` is of the frame height; perspective, vertical field of view ``fovy_deg``.
+
+    Args:
+        reach: the sphere's radius [m].
+        fovy_deg: the camera's vertical field of view [deg].
+        fill: the fraction of the frame height the sphere spans, in (0, 1).
+
+    Returns:
+        The distance [m].
+
+    Raises:
+        ValueError: ``fill`` outside (0, 1).
+    """
     if not 0 < fill < 1:
         raise ValueError(f"chase_distance: fill is {fill}; allowed (0, 1)")
     return 2 * reach / (fill * 2 * math.tan(math.radians(fovy_deg) / 2))
 
 
 def chase_camera(lookat: np.ndarray, distance: float, elevation: float = CHASE_ELEVATION) -> mujoco.MjvCamera:
-    """A free perspective camera looking along +y, down at ``elevation`` [deg], at ``lookat`` (3,) [m]."""
+    """A free perspective camera looking along +y, down at ``elevation`` [deg], at ``lookat`` (3,) [m].
+
+    Args:
+        lookat: the look-at point, shape (3,) [m].
+        distance: the camera's distance from it [m].
+        elevation: the angle below the horizontal it looks down at [deg] (negative: down).
+
+    Returns:
+        The camera.
+    """
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.lookat[:] = lookat
@@ -68,8 +90,16 @@ BACKGROUND_LEVEL = 8
 
 
 class Offscreen:
-    """MuJoCo's offscreen buffer in its own GL context (OSMesa here), rendering any pixel box of the full
-    frame through a sub-frustum of the scene's camera: what lies outside the box costs nothing."""
+    """MuJoCo's offscreen buffer in its own GL context (OSMesa here), rendering any pixel box of the full frame.
+
+    It renders through a sub-frustum of the scene's camera: what lies outside the box costs nothing.
+
+    Args:
+        model: the model rendered.
+        width: the full frame's width [px].
+        height: the full frame's height [px].
+        max_geom: the scene's capacity of geoms.
+    """
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int, max_geom: int = 2000):
         self.model, self.width, self.height = model, width, height
@@ -116,8 +146,17 @@ class Offscreen:
 
 
 def robot_reach(model: mujoco.MjModel, r: float) -> tuple[float, float]:
-    """(reach, height) [m]: the robot's geoms lie within ``reach`` of B in the plane and below ``height``
-    (their bounding spheres at qpos0 with B at the wheel radius ``r``)."""
+    """(reach, height) [m]: the robot's geoms lie within ``reach`` of B in the plane and below ``height``.
+
+    (Their bounding spheres at qpos0 with B at the wheel radius ``r``.)
+
+    Args:
+        model: the robot's model.
+        r: the wheel radius [m], the height of B.
+
+    Returns:
+        (reach, height) [m].
+    """
     d = mujoco.MjData(model)
     d.qpos[:] = model.qpos0
     d.qpos[0:3] = [0.0, 0.0, r]
@@ -129,8 +168,20 @@ def robot_reach(model: mujoco.MjModel, r: float) -> tuple[float, float]:
 
 def robots_box(proj: Projector, rows: list[np.ndarray], width: int, height: int,
                 reach: tuple[float, float]) -> tuple[int, int, int, int]:
-    """Pixel box (u0, v0, u1, v1) holding every robot drawn at these :class:`Track` rows (``reach`` from
-    :func:`robot_reach`; a tilted robot stays within it: the height doubles as a margin)."""
+    """Pixel box (u0, v0, u1, v1) holding every robot drawn at these :class:`Track` rows.
+
+    (``reach`` from :func:`robot_reach`; a tilted robot stays within it: the height doubles as a margin.)
+
+    Args:
+        proj: the frame's projection.
+        rows: the robots' track rows (columns :data:`TRACK_COLUMNS`), one per robot drawn.
+        width: the frame's width [px].
+        height: the frame's height [px].
+        reach: (reach, height) [m], from :func:`robot_reach`.
+
+    Returns:
+        (u0, v0, u1, v1) [px], clipped to the frame.
+    """
     i = TRACK_COLUMNS.index
     rr, hh = reach
     c = np.array([[dx, dy, z] for dx in (-rr, rr) for dy in (-rr, rr) for z in (-0.5 * hh, 1.5 * hh)])
@@ -163,8 +214,19 @@ def _geom_corners(model: mujoco.MjModel, data: mujoco.MjData, proj: Projector) -
 
 
 def silhouette_points(model: mujoco.MjModel, data: mujoco.MjData, proj: Projector) -> np.ndarray:
-    """Pixels that fix the robot's silhouette at ``data``'s pose: each cylinder's (wheel's, rotor's) centre
-    and the ends of its axis (a spinning cylinder looks the same), every other geom's box corners."""
+    """Pixels that fix the robot's silhouette at ``data``'s pose.
+
+    Each cylinder's (wheel's, rotor's) centre and the ends of its axis (a spinning cylinder looks the same), every
+    other geom's box corners.
+
+    Args:
+        model: the robot's model.
+        data: the pose.
+        proj: the frame's projection.
+
+    Returns:
+        (n, 2) pixels.
+    """
     pts = []
     for g in range(model.ngeom):
         if model.geom_bodyid[g] == 0 or model.geom_group[g] > 2:
@@ -181,8 +243,21 @@ def silhouette_points(model: mujoco.MjModel, data: mujoco.MjData, proj: Projecto
 
 def geoms_box(model: mujoco.MjModel, data: mujoco.MjData, proj: Projector, width: int, height: int,
               pad: int = 3) -> tuple[int, int, int, int]:
-    """Pixel box (u0, v0, u1, v1) holding the robot's visible geoms at ``data``'s pose (the corners of
-    :func:`_geom_corners`), padded by ``pad``."""
+    """Pixel box (u0, v0, u1, v1) holding the robot's visible geoms at ``data``'s pose, padded by ``pad``.
+
+    (The corners of :func:`_geom_corners`.)
+
+    Args:
+        model: the robot's model.
+        data: the pose.
+        proj: the frame's projection.
+        width: the frame's width [px].
+        height: the frame's height [px].
+        pad: the margin added on every side [px].
+
+    Returns:
+        (u0, v0, u1, v1) [px], clipped to the frame.
+    """
     uv = _geom_corners(model, data, proj)
     u0, v0 = np.floor(uv.min(0)).astype(int) - pad
     u1, v1 = np.ceil(uv.max(0)).astype(int) + pad
@@ -200,7 +275,16 @@ def _thin(xy: np.ndarray, t: np.ndarray, step: float) -> tuple[np.ndarray, np.nd
 
 @dataclass(frozen=True)
 class Trail:
-    """A trail ready to draw: thinned floor points, their times [s], and which dash each lies in (-1: a gap)."""
+    """A trail ready to draw: thinned floor points, their times [s], and which dash each lies in (-1: a gap).
+
+    Attributes:
+        xyz: (n, 3) the thinned points on the floor (z = 0) [m].
+        t: (n,) their times [s].
+        dash: (n,) the dash each point lies in; negative: a gap (-1 between dashes, below -1 while the point
+            is off the floor).
+        width: the line's width [px].
+        colour: its (r, g, b), 0-255.
+    """
 
     xyz: np.ndarray
     t: np.ndarray
@@ -248,8 +332,14 @@ class Trail:
 
 
 def set_segmentation(scene: mujoco.MjvScene, on: bool) -> None:
-    """Turn ``scene``'s segmentation rendering on or off: each geom drawn flat in its id colour (what
-    :func:`ghost_masks` reads)."""
+    """Turn ``scene``'s segmentation rendering on or off.
+
+    On: each geom drawn flat in its id colour (what :func:`ghost_masks` reads).
+
+    Args:
+        scene: the scene.
+        on: segmentation on (True) or off.
+    """
     scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = on
     scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = on
 
@@ -260,8 +350,17 @@ GHOST_SHRINK = 2
 
 
 def ghost_masks(seg: np.ndarray, halo_px: int) -> tuple[np.ndarray, np.ndarray]:
-    """(outline, silhouette) masks at the frame's resolution from a ghost's segmentation render (MuJoCo's
-    id colours) at 1/GHOST_SHRINK of it (:func:`outline_masks`)."""
+    """(outline, silhouette) masks at the frame's resolution from a ghost's segmentation render.
+
+    The render holds MuJoCo's id colours at 1/GHOST_SHRINK of the frame's resolution (:func:`outline_masks`).
+
+    Args:
+        seg: (h, w, 3) uint8 the segmentation render.
+        halo_px: the outline's width outwards from the silhouette [frame pixels].
+
+    Returns:
+        (outline, silhouette) boolean masks, GHOST_SHRINK x the render's size.
+    """
     return outline_masks(seg.astype(np.int32) @ np.array([1, 256, 65536], np.int32), halo_px, GHOST_SHRINK)
 
 
@@ -269,9 +368,19 @@ _RING = np.linspace(0, 2 * math.pi, 12, endpoint=False)
 
 
 def shadow_polygons(model: mujoco.MjModel, data: mujoco.MjData, proj: Projector) -> list[list[float]]:
-    """Polygons (frame pixels) of the robot's visible geoms' footprints on the floor, straight below them:
-    a lifted wheel or caster rises off its shadow. A box or cylinder casts the rectangle of its two most
-    horizontal axes, a sphere a circle."""
+    """Polygons (frame pixels) of the robot's visible geoms' footprints on the floor, straight below them.
+
+    A lifted wheel or caster rises off its shadow. A box or cylinder casts the rectangle of its two most horizontal
+    axes, a sphere a circle.
+
+    Args:
+        model: the robot's model.
+        data: the pose.
+        proj: the frame's projection.
+
+    Returns:
+        One flat [u0, v0, u1, v1, ...] pixel list per geom.
+    """
     polys = []
     for g in range(model.ngeom):
         if model.geom_bodyid[g] == 0 or model.geom_group[g] > 2:
@@ -295,8 +404,20 @@ def shadow_polygons(model: mujoco.MjModel, data: mujoco.MjData, proj: Projector)
 
 
 def floor_box(proj: Projector, width: int, height: int, around: np.ndarray, limit: float) -> np.ndarray:
-    """(2, 2) [[x0, y0], [x1, y1]] world bounds of the floor a frame shows (its corners' rays meet z = 0),
-    clamped to ``limit`` [m] around ``around``."""
+    """(2, 2) [[x0, y0], [x1, y1]] world bounds of the floor a frame shows (its corners' rays meet z = 0).
+
+    Clamped to ``limit`` [m] around ``around``.
+
+    Args:
+        proj: the frame's projection.
+        width: the frame's width [px].
+        height: the frame's height [px].
+        around: (2,) the point the bounds are clamped around [m].
+        limit: the largest distance of a bound from ``around`` [m].
+
+    Returns:
+        (2, 2) [[x0, y0], [x1, y1]] [m].
+    """
     half_h = 0.5 * (proj.top - proj.bottom)
     half_w = half_h * width / height
     pts = []
@@ -313,7 +434,13 @@ def floor_box(proj: Projector, width: int, height: int, around: np.ndarray, limi
 
 
 def draw_grid(pen, proj: Projector, box: np.ndarray) -> None:
-    """The floor's grid lines every :data:`GRID_M` within ``box`` (world bounds), in one projection."""
+    """The floor's grid lines every :data:`GRID_M` within ``box`` (world bounds), in one projection.
+
+    Args:
+        pen: the drawing the lines go on (its ``line(xy, fill=, width=)``, as PIL's ImageDraw).
+        proj: the frame's projection.
+        box: (2, 2) [[x0, y0], [x1, y1]] world bounds [m], from :func:`floor_box`.
+    """
     x0, y0 = np.floor(box[0] / GRID_M) * GRID_M
     x1, y1 = np.ceil(box[1] / GRID_M) * GRID_M
     xs = np.arange(x0, x1 + GRID_M / 2, GRID_M)

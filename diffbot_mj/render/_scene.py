@@ -54,6 +54,17 @@ class RenderSettings:
     (load 6 on 2 cores): MuJoCo's defaults 344 ms a frame; shadows off 0.45 x,
     multisampling off 0.61 x, skybox off 0.78 x, reflections off 0.81 x, all
     off 0.068 x (23.5 ms); fog or haze on over all-off costs 1.7-1.9 x that.
+
+    Attributes:
+        shadows: mjRND_SHADOW.
+        reflections: mjRND_REFLECTION.
+        skybox: mjRND_SKYBOX.
+        fog: mjRND_FOG.
+        haze: mjRND_HAZE.
+        offsamples: multisample anti-aliasing samples of the offscreen buffer, 0..16 (0: none).
+
+    Raises:
+        ValueError: ``offsamples`` outside 0..16.
     """
 
     shadows: bool = False
@@ -88,7 +99,21 @@ FAST = RenderSettings()
 
 @dataclass(frozen=True)
 class Projector:
-    """World -> pixel mapping of a rendered frame (from the frame's own OpenGL camera)."""
+    """World -> pixel mapping of a rendered frame (from the frame's own OpenGL camera).
+
+    Attributes:
+        pos: (3,) the camera's position [m].
+        forward: (3,) its unit view direction.
+        up: (3,) its unit up direction.
+        right: (3,) forward x up.
+        near: the distance of the near plane [m].
+        bottom: the frustum's bottom at the near plane (orthographic: in world units at any depth) [m].
+        top: the frustum's top, as ``bottom`` [m].
+        center: the frustum's horizontal centre, as ``bottom`` [m].
+        width: the frame's width [px].
+        height: the frame's height [px].
+        orthographic: an orthographic camera (False: perspective).
+    """
 
     pos: np.ndarray
     forward: np.ndarray
@@ -125,6 +150,16 @@ class Projector:
 
 
 def projector(scene: mujoco.MjvScene, width: int, height: int) -> Projector:
+    """The world -> pixel map of the frame ``scene`` was last updated for (its OpenGL cameras).
+
+    Args:
+        scene: the scene, after ``mjv_updateScene``; the camera's position is the mean of its two eyes'.
+        width: the frame's width [px].
+        height: the frame's height [px].
+
+    Returns:
+        The projector.
+    """
     cams = [scene.camera[0], scene.camera[1]]
     pos = 0.5 * (np.array(cams[0].pos) + np.array(cams[1].pos))
     fwd = np.array(cams[0].forward, float)
@@ -136,7 +171,15 @@ def projector(scene: mujoco.MjvScene, width: int, height: int) -> Projector:
 
 
 def wheel_angles(tr: Trajectory, p) -> np.ndarray:
-    """(n, 2) wheel spin angles [rad]: the trapezoid integral of omega / p_G."""
+    """(n, 2) wheel spin angles [rad]: the trapezoid integral of omega / p_G.
+
+    Args:
+        tr: the run (its ``omega_L``, ``omega_P`` [rad/s] at times ``t`` [s]).
+        p: the parameters (its gear ratio ``p_G``).
+
+    Returns:
+        (n_steps, 2) the left and right wheel's spin angle [rad], 0 at the first sample.
+    """
     w = tr.select(("omega_L", "omega_P")) / p.p_G
     dt = np.diff(tr.t)[:, None]
     return np.vstack([np.zeros((1, 2)), np.cumsum(0.5 * dt * (w[1:] + w[:-1]), axis=0)])
@@ -219,7 +262,16 @@ class Track:
 
 
 def qpos_from_row(model: mujoco.MjModel, row: np.ndarray, r: float) -> np.ndarray:
-    """qpos drawing a :class:`Track` row (B pose, tilt and wheel spins); ``r`` the wheel radius [m]."""
+    """qpos drawing a :class:`Track` row (B pose, tilt and wheel spins); ``r`` the wheel radius [m].
+
+    Args:
+        model: the robot's model.
+        row: (len(TRACK_COLUMNS),) one row of a :class:`Track`.
+        r: the wheel radius [m].
+
+    Returns:
+        (model.nq,) the pose, B's height from the row's ``z_B``.
+    """
     i = TRACK_COLUMNS.index
     alpha, pitch, roll = row[i("alpha")], row[i("pitch")], row[i("roll")]
     if math.cos(pitch) < 0:
@@ -236,8 +288,16 @@ def qpos_from_row(model: mujoco.MjModel, row: np.ndarray, r: float) -> np.ndarra
 
 
 def light_gain(model: mujoco.MjModel) -> np.ndarray:
-    """(3,) factor OpenGL's fixed lighting multiplies a geom's colour by on a face seen head-on and lit
-    head-on by every light: emission 1 + the headlight's and each light's ambient and diffuse."""
+    """(3,) factor OpenGL's fixed lighting multiplies a geom's colour by on a face seen and lit head-on by every light.
+
+    Emission 1 + the headlight's and each light's ambient and diffuse.
+
+    Args:
+        model: the model whose headlight and active lights count.
+
+    Returns:
+        (3,) the gain of each colour channel.
+    """
     g = 1.0 + np.asarray(model.vis.headlight.ambient) + np.asarray(model.vis.headlight.diffuse)
     for i in range(model.nlight):
         if model.light_active[i]:
@@ -247,7 +307,16 @@ def light_gain(model: mujoco.MjModel) -> np.ndarray:
 
 def add_robot(model: mujoco.MjModel, data: mujoco.MjData, scene: mujoco.MjvScene, rgba=None,
                alpha: float = 1.0) -> None:
-    """Add the robot's geoms at ``data``'s pose; ``rgba`` tints them (a ghost), ``alpha`` its opacity."""
+    """Add the robot's geoms at ``data``'s pose; ``rgba`` tints them (a ghost), ``alpha`` its opacity.
+
+    Args:
+        model: the robot's model.
+        data: the pose.
+        scene: the scene the geoms are added to.
+        rgba: the ghost's colour (the first 3 values used, in [0, 1]), its geoms :data:`GHOST_SCALE` larger;
+            None: the robot's own colours and size.
+        alpha: the geoms' opacity, in [0, 1].
+    """
     opt = mujoco.MjvOption()
     n0 = scene.ngeom
     mujoco.mjv_addGeoms(model, data, opt, mujoco.MjvPerturb(), mujoco.mjtCatBit.mjCAT_DYNAMIC, scene)
@@ -264,6 +333,13 @@ def add_robot(model: mujoco.MjModel, data: mujoco.MjData, scene: mujoco.MjvScene
 def ensure_framebuffer(model: mujoco.MjModel, width: int, height: int) -> None:
     # The offscreen buffer size is a model setting (visual/global offwidth);
     # raise it for large frames rather than asking every MJCF to carry it.
+    """Make the model's offscreen buffer at least ``width`` x ``height``.
+
+    Args:
+        model: the model; its ``vis.global_.offwidth`` and ``offheight`` are raised, never lowered.
+        width: the frame's width [px].
+        height: the frame's height [px].
+    """
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
     model.vis.global_.offheight = max(model.vis.global_.offheight, height)
 
@@ -315,7 +391,14 @@ GHOST_FILL = 0.22
 
 
 def robot_part_colours(model: mujoco.MjModel) -> dict[int, tuple]:
-    """The solid robot's colour of every robot geom (by id): the legend's blue, wheels and caster shaded."""
+    """The solid robot's colour of every robot geom (by id): the legend's blue, wheels and caster shaded.
+
+    Args:
+        model: the robot's model.
+
+    Returns:
+        Geom id -> (r, g, b) in [0, 1], for every geom not on the world body.
+    """
     out = {}
     for g in range(model.ngeom):
         if model.geom_bodyid[g] == 0:
@@ -327,8 +410,14 @@ def robot_part_colours(model: mujoco.MjModel) -> dict[int, tuple]:
 
 
 def tint_solid_robot(scene: mujoco.MjvScene, colours: dict[int, tuple]) -> None:
-    """Colour the robot's geoms in ``scene`` by ``colours`` (:func:`robot_part_colours`), opaque, with
-    :data:`ROBOT_EMISSION` (every lit face keeps the legend's hue)."""
+    """Colour the robot's geoms in ``scene`` by ``colours`` (:func:`robot_part_colours`), opaque.
+
+    With :data:`ROBOT_EMISSION` (every lit face keeps the legend's hue).
+
+    Args:
+        scene: the scene.
+        colours: geom id -> (r, g, b) in [0, 1], from :func:`robot_part_colours`.
+    """
     for i in range(scene.ngeom):
         g = scene.geoms[i]
         if g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.objid in colours:
@@ -337,9 +426,19 @@ def tint_solid_robot(scene: mujoco.MjvScene, colours: dict[int, tuple]) -> None:
 
 
 def outline_masks(ids: np.ndarray, halo_px: int, shrink: int) -> tuple[np.ndarray, np.ndarray]:
-    """(outline, silhouette) masks ``shrink`` x the size of ``ids`` (a segmentation image: 0 the background,
-    else a geom's id): the outline grows ``halo_px`` [output pixels] outwards from the silhouette, plus the
-    edges between the ghost's parts."""
+    """(outline, silhouette) masks ``shrink`` x the size of ``ids``.
+
+    ``ids`` is a segmentation image: 0 the background, else a geom's id. The outline grows ``halo_px`` [output
+    pixels] outwards from the silhouette, plus the edges between the ghost's parts.
+
+    Args:
+        ids: (h, w) the segmentation image.
+        halo_px: the outline's width [output pixels].
+        shrink: the output's size over ``ids``'s (1: the same size).
+
+    Returns:
+        (outline, silhouette): boolean masks (shrink h, shrink w).
+    """
     sil = ids > 0
     part_edge = sil & ((ids != np.roll(ids, 1, 0)) | (ids != np.roll(ids, 1, 1)))
     grown = sil.copy()
@@ -358,8 +457,17 @@ def outline_masks(ids: np.ndarray, halo_px: int, shrink: int) -> tuple[np.ndarra
 
 
 def paint_ghost(img: np.ndarray, robot: np.ndarray, ring: np.ndarray, sil: np.ndarray, rgba) -> None:
-    """In place on ``img`` (a frame's box): a ghost's silhouette ``sil`` as a :data:`GHOST_FILL` fill and its
-    outline ``ring`` in its colour, both only off the solid robot's pixels ``robot``."""
+    """Paint a ghost in place on ``img`` (a frame's box), only off the solid robot's pixels ``robot``.
+
+    Its silhouette ``sil`` as a :data:`GHOST_FILL` fill and its outline ``ring`` in its colour.
+
+    Args:
+        img: (h, w, 3) uint8 the frame's box, changed in place.
+        robot: (h, w) boolean, the solid robot's pixels.
+        ring: (h, w) boolean, the ghost's outline.
+        sil: (h, w) boolean, the ghost's silhouette.
+        rgba: the ghost's colour (the first 3 values used, in [0, 1]).
+    """
     free = ~robot
     c = np.array([int(round(255 * x)) for x in rgba[:3]], np.float32)
     fill = sil & free & ~ring
