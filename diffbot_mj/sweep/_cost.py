@@ -90,7 +90,16 @@ class _Pending:
 
 
 def reference_key(sc, p: Params, dt: float) -> tuple:
-    """What the analytic references of scenario ``sc`` at parameters ``p`` on step ``dt`` depend on."""
+    """What the analytic references of scenario ``sc`` at parameters ``p`` on step ``dt`` depend on.
+
+    Args:
+        sc: the scenario.
+        p: the parameters (only the fields the references read count, not :data:`UNUSED_BY_REFERENCES`).
+        dt: the step [s].
+
+    Returns:
+        The key (scenario, dt, the fields the references read).
+    """
     return (sc, float(dt), tuple(getattr(p, f) for f in _USED))
 
 
@@ -103,6 +112,15 @@ def shared_references(sc, p: Params, dt: float, compute) -> dict:
 
     Threads asking for a reference another thread is computing wait for it; a failed computation
     is not kept (each asker then computes, and fails, itself).
+
+    Args:
+        sc: the scenario.
+        p: the parameters.
+        dt: the step [s].
+        compute: makes the references, called without arguments when none is kept for this key.
+
+    Returns:
+        ``{"rigid": Trajectory, "paper": Trajectory}``, their arrays read-only (shared with other points).
     """
     key = reference_key(sc, p, dt)
     with _LOCK:
@@ -146,8 +164,16 @@ def clear_references() -> None:
 
 @dataclass(frozen=True)
 class Floor:
-    """The floor's rollout: ``steps`` MuJoCo steps (all threads together) in ``wall_s`` seconds on ``threads``
-    threads at once, ``cpu_s`` CPU seconds of this process during it."""
+    """The floor's rollout: ``steps`` MuJoCo steps (all threads together) in ``wall_s`` seconds on ``threads`` threads.
+
+    The threads run at once; ``cpu_s`` CPU seconds of this process during it.
+
+    Attributes:
+        steps: the steps, all threads together.
+        wall_s: the rollout's wall time [s].
+        cpu_s: this process's CPU seconds during it [s].
+        threads: the threads that rolled out at once.
+    """
 
     steps: int
     wall_s: float
@@ -171,10 +197,18 @@ class Floor:
 
 
 class FloorRun:
-    """The floor's robot, ready to roll out: point ``index``'s plugin robot settled at rest with its inputs for
-    ``steps`` (default ``min(n_steps, FLOOR_STEPS)``) steps; :meth:`measure` rolls out the next part of that run
-    (from where the previous part stopped, its state and warmstart carried) on ``threads`` identical copies at
-    once, one ``mujoco.rollout`` over them on MuJoCo's own thread pool.
+    """The floor's robot, ready to roll out.
+
+    Point ``index``'s plugin robot settled at rest with its inputs for ``steps`` (default ``min(n_steps,
+    FLOOR_STEPS)``) steps; :meth:`measure` rolls out the next part of that run (from where the previous part stopped,
+    its state and warmstart carried) on ``threads`` identical copies at once, one ``mujoco.rollout`` over them on
+    MuJoCo's own thread pool.
+
+    Args:
+        spec: the sweep.
+        index: the point whose robot and inputs are rolled out.
+        steps: the run's steps; None: ``min(n_steps, FLOOR_STEPS)``.
+        threads: the copies rolled out at once, a whole number >= 1.
 
     Raises:
         ValueError, RuntimeError: point ``index``'s robot cannot be built or settled.
@@ -225,7 +259,8 @@ class FloorRun:
 
 
 class DrakeFloorRun:
-    """Drake's floor: point ``index``'s Drake run as the sweep's Drake column makes it
+    """Drake's floor: point ``index``'s Drake run as the sweep's Drake column makes it, on ``threads`` copies.
+
     (:func:`diffbot_mj.drake.run_start`: the same robot, contact and ``settle_time`` [s], the sweep's
     ``SETTLE_S``) on ``threads`` copies, each its
     own ``Simulator`` stepped by a thread of its own; :meth:`measure` advances the next part of that run (from where
@@ -236,6 +271,12 @@ class DrakeFloorRun:
 
     Threads, not processes: the map's Drake runs are its workers' threads too, and pydrake's Python systems (the
     motors' :class:`Drive`) take the GIL at every step, so the copies contend for it as the map's workers do.
+
+    Args:
+        spec: the sweep.
+        index: the point whose Drake run is stepped.
+        threads: the copies stepped at once, a whole number >= 1.
+        settle_time: the rest settling before the run [s] (the sweep passes its ``SETTLE_S``).
 
     Raises:
         ValueError, RuntimeError: point ``index``'s Drake robot cannot be built or settled.
@@ -289,14 +330,31 @@ class DrakeFloorRun:
 
 
 def floor_rate(spec, index: int = 0, steps: int | None = None, threads: int = 1) -> Floor:
-    """The plugin robot's rollout (:class:`FloorRun`): point ``index``'s robot settled at rest, then ``steps``
-    (default ``min(n_steps, FLOOR_STEPS)``) steps of its inputs on ``threads`` copies at once."""
+    """The plugin robot's rollout (:class:`FloorRun`) as one measurement.
+
+    Point ``index``'s robot settled at rest, then ``steps`` (default ``min(n_steps, FLOOR_STEPS)``) steps of its
+    inputs on ``threads`` copies at once.
+
+    Args:
+        spec: the sweep.
+        index: the point whose robot and inputs are rolled out.
+        steps: the steps; None: ``min(n_steps, FLOOR_STEPS)``.
+        threads: the copies rolled out at once.
+
+    Returns:
+        The rollout's :class:`Floor`.
+    """
     return FloorRun(spec, index, steps, threads).measure()
 
 
 def sched_seconds() -> tuple[float, float] | None:
-    """(on a CPU, runnable but waiting for one) [s], summed over this process's live threads, from Linux's
-    ``/proc/self/task/*/schedstat``; None where the kernel does not keep them. A thread that ended is not counted."""
+    """(on a CPU, runnable but waiting for one) [s], summed over this process's live threads.
+
+    From Linux's ``/proc/self/task/*/schedstat``. A thread that ended is not counted.
+
+    Returns:
+        (on a CPU, waiting for one) [s]; None where the kernel does not keep them.
+    """
     run = wait = 0
     try:
         tasks = os.listdir("/proc/self/task")
@@ -314,7 +372,11 @@ def sched_seconds() -> tuple[float, float] | None:
 
 
 def cpu_seconds() -> float:
-    """User + system CPU seconds of this process so far (every thread; not Ray's worker processes)."""
+    """User + system CPU seconds of this process so far (every thread; not Ray's worker processes).
+
+    Returns:
+        The CPU seconds [s].
+    """
     import resource
 
     ru = resource.getrusage(resource.RUSAGE_SELF)
@@ -327,18 +389,21 @@ class Throughput:
 
     Attributes:
         steps: MuJoCo rollout steps of the points computed (n_steps each; settling not counted).
-        seconds: sweep time of those points [s]; workers: the engine's threads or Ray workers.
+        seconds: sweep time of those points [s].
+        workers: the engine's threads or Ray workers.
         floor_steps_per_s: the floor's rollout rate per core (on as many threads as workers) in the same run [steps/s].
         cpu_seconds: CPU seconds this process got while the points ran (None: they ran in other
-            processes, Ray); floor_steps_per_cpu_s: the floor's steps per CPU second of its thread.
+            processes, Ray).
+        floor_steps_per_cpu_s: the floor's steps per CPU second of its thread.
             On a machine shared with other work, wall seconds x workers overstates the cores the map
             had; per CPU second the two rates compare what each got.
         on_cpu_s, waiting_s: this process's thread-seconds on a CPU and runnable but waiting for one while the
             points ran (:func:`sched_seconds`; None: not known, or the points ran in other processes). The rest of
             ``seconds x workers`` the workers slept: the GIL, waiting for work, writing.
-        drake_steps: Drake steps of the points' own Drake runs (None: a MuJoCo-only map); drake_floor_steps_per_s,
-            drake_floor_steps_per_cpu_s: Drake's floor run (:class:`DrakeFloorRun`, point 0) per core and per CPU
-            second; drake_stepping_cpu_s: the CPU seconds the points' own Drake runs spent in
+        drake_steps: Drake steps of the points' own Drake runs (None: a MuJoCo-only map).
+        drake_floor_steps_per_s, drake_floor_steps_per_cpu_s: Drake's floor run (:class:`DrakeFloorRun`, point 0) per
+            core and per CPU second.
+        drake_stepping_cpu_s: the CPU seconds the points' own Drake runs spent in
             ``Simulator.AdvanceTo`` (each run's thread CPU time; None: not known).
             With Drake the floor is the floor of the map's simulators, in core-seconds (:attr:`floor_core_s`):
             the points' MuJoCo steps at MuJoCo's floor plus their Drake stepping. Drake's is each point's own:
@@ -354,6 +419,10 @@ class Throughput:
     its onset settles) and at which dt and stiffness; they are counted as the map's cost above its floor, not
     as floor (the benchmark's breakdown times them apart), so a ``converge`` map's ratio says how much of its
     time went into the runs every map has.
+
+    Raises:
+        ValueError: negative steps or seconds, no worker, or a floor that is not > 0 steps/s (Drake's too, with
+            ``drake_steps``).
     """
 
     steps: int
@@ -487,13 +556,26 @@ def throughput(spec, points: int, seconds: float, workers: int, floor: Floor,
                cpu_seconds: float | None = None, sched: tuple[float, float] | None = None,
                drake_floor: Floor | None = None, drake_points: int | None = None,
                drake_stepping_cpu_s: float | None = None) -> Throughput:
-    """The :class:`Throughput` of ``points`` points of ``spec`` computed in ``seconds`` on ``workers``; ``sched``:
-    (on a CPU, waiting for one) thread-seconds while they ran (differences of :func:`sched_seconds`).
+    """The :class:`Throughput` of ``points`` points of ``spec`` computed in ``seconds`` on ``workers``.
 
-    ``drake_floor``: Drake's floor (:class:`DrakeFloorRun`) for a map with Drake, whose ``drake_points`` points ran
-    Drake (its ok points), ``n_steps + 1`` steps each (its run's own steps: the last one reaches t_end), and whose
-    runs spent ``drake_stepping_cpu_s`` CPU seconds stepping (None: not known; then point 0's floor run stands for
-    every point)."""
+    Args:
+        spec: the sweep (its ``n_steps``).
+        points: the points computed, ``n_steps`` MuJoCo steps each.
+        seconds: the sweep time they took [s].
+        workers: the engine's threads or Ray workers.
+        floor: MuJoCo's floor (:class:`FloorRun`).
+        cpu_seconds: CPU seconds this process got while they ran [s] (None: they ran in other processes).
+        sched: (on a CPU, waiting for one) thread-seconds while they ran (differences of :func:`sched_seconds`);
+            None: not known.
+        drake_floor: Drake's floor (:class:`DrakeFloorRun`) for a map with Drake; None: a MuJoCo-only map.
+        drake_points: the points that ran Drake (its ok points), ``n_steps + 1`` steps each (its run's own steps:
+            the last one reaches t_end).
+        drake_stepping_cpu_s: the CPU seconds those runs spent stepping (None: not known; then point 0's floor
+            run stands for every point).
+
+    Returns:
+        The throughput.
+    """
     drake = {}
     if drake_floor is not None:
         drake = {"drake_steps": int(drake_points) * (spec.n_steps + 1), "drake_floor_steps_per_s": drake_floor.steps_per_s,

@@ -30,7 +30,15 @@ _FLOAT_VALIDITY = ("first_event_t_predicted", "first_event_t_mujoco", "max_rel_e
 
 
 def csv_text(cols: list[str], rows: list[dict]) -> str:
-    """``rows`` as CSV lines of ``cols`` (no header unless a row is one); None is an empty field."""
+    """``rows`` as CSV lines of ``cols`` (no header unless a row is one); None is an empty field.
+
+    Args:
+        cols: the columns, in order.
+        rows: the rows, column -> value (a column a row lacks is empty).
+
+    Returns:
+        The CSV lines, each ending in a newline.
+    """
     buf = io.StringIO()
     w = csv.DictWriter(buf, cols, lineterminator="\n")
     # repr of a float round-trips exactly: equal rows are equal bits
@@ -40,6 +48,15 @@ def csv_text(cols: list[str], rows: list[dict]) -> str:
 
 def iter_rows(path: Path, spec: SweepSpec, repair: bool = False) -> Iterator[dict]:
     """The complete rows of ``sweep.csv``, one at a time (a torn last line is dropped, and cut off if ``repair``).
+
+    Args:
+        path: the ``sweep.csv``.
+        spec: the sweep whose columns the file must hold.
+        repair: cut a torn last line off the file.
+
+    Yields:
+        Each row, column -> value: the grid values, result and numeric validity columns as floats (None where
+        empty), ``index`` as an int.
 
     Raises:
         UsageError: the header is not this sweep's, or the rows are not points 0, 1, 2, ... in order.
@@ -106,6 +123,18 @@ def _lines(path: Path, limit: int) -> Iterator[str]:
 
 
 def manifest(spec: SweepSpec, engine: dict, status: str, command: list[str] | None, extra: dict | None = None) -> dict:
+    """A sweep's ``sweep.manifest.json`` content.
+
+    Args:
+        spec: the sweep (its identity and point count).
+        engine: the engine's description.
+        status: the sweep's status.
+        command: the command line; None: this process's ``sys.argv``.
+        extra: more keys, added last (None: none).
+
+    Returns:
+        The manifest, with the versions and git commit of this checkout.
+    """
     man = {"kind": "diffbot sweep", "status": status, **spec.identity(), "n_points": spec.n_points,
            "engine": engine, "command": list(sys.argv if command is None else command),
            "versions": versions(), "git_commit": git_commit()}
@@ -114,10 +143,25 @@ def manifest(spec: SweepSpec, engine: dict, status: str, command: list[str] | No
 
 
 def write_manifest(out: Path, man: dict) -> None:
+    """Write ``man`` as ``out``'s ``sweep.manifest.json`` (through a temporary file and a rename).
+
+    Args:
+        out: the sweep's folder.
+        man: the manifest, from :func:`manifest`.
+    """
     write_atomic(out / MANIFEST_NAME, json.dumps(json_safe(man), indent=2, allow_nan=False) + "\n")
 
 
 def differences(old: dict, new: dict) -> list[str]:
+    """What differs between two manifests in the keys that make a sweep the same sweep.
+
+    Args:
+        old: the manifest on disk.
+        new: the manifest of the sweep asked for.
+
+    Returns:
+        One line per difference (a dict's differing entries each); empty: the same sweep.
+    """
     keys = ("format", "scenario", "grid", "params", "dt", "n_steps", "integrator", "physics", "converge", "mujoco")
     diffs = []
     for k in keys:
@@ -132,7 +176,17 @@ def differences(old: dict, new: dict) -> list[str]:
 
 
 def load_manifest(path: Path) -> dict:
-    """``sweep.manifest.json`` read and its shape checked (exit 2 naming the file for anything else)."""
+    """``sweep.manifest.json`` read and its shape checked (exit 2 naming the file for anything else).
+
+    Args:
+        path: the manifest.
+
+    Returns:
+        The manifest.
+
+    Raises:
+        UsageError: the file cannot be read, is not UTF-8 JSON, or its shape is not a manifest's.
+    """
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError:
@@ -161,7 +215,15 @@ def load_manifest(path: Path) -> dict:
 
 
 def hash_file(path: Path, limit: int | None = None) -> tuple["hashlib._Hash", int]:
-    """(sha256 of the first ``limit`` bytes of ``path`` (all if None), bytes hashed)."""
+    """(sha256 of the first ``limit`` bytes of ``path`` (all if None), bytes hashed).
+
+    Args:
+        path: the file.
+        limit: the bytes to hash; None: all of them.
+
+    Returns:
+        (the sha256 object, bytes hashed).
+    """
     h, done = hashlib.sha256(), 0
     with open(path, "rb") as fh:
         while limit is None or done < limit:
@@ -175,6 +237,16 @@ def hash_file(path: Path, limit: int | None = None) -> tuple["hashlib._Hash", in
 
 def verify_rows(out: Path, spec: SweepSpec, man: dict, complete: bool) -> int:
     """Check ``sweep.csv`` against its manifest (row count, the grid's values, a checksum); the rows kept.
+
+    Args:
+        out: the sweep's folder.
+        spec: the sweep.
+        man: its manifest, from :func:`load_manifest`.
+        complete: the manifest says the sweep is complete (a torn last line is then not cut off, and the file
+            must hold every point).
+
+    Returns:
+        The number of rows kept.
 
     Raises:
         UsageError: naming the file and what differs.
@@ -213,8 +285,16 @@ def verify_rows(out: Path, spec: SweepSpec, man: dict, complete: bool) -> int:
 
 
 def clean_killed_sweeps(out: Path) -> list[str]:
-    """Temporary folders of killed sweeps beside ``out``: kept as ``OUT.interrupted`` when they hold their
-    manifest and rows."""
+    """Clean up the temporary folders of killed sweeps beside ``out``.
+
+    Each is kept as ``OUT.interrupted`` when it holds its manifest and rows; the others are removed.
+
+    Args:
+        out: the sweep's output folder.
+
+    Returns:
+        A note for every folder kept.
+    """
     import shutil
 
     _, intr, prefix = sibling_names(out)

@@ -71,19 +71,30 @@ def _validity(spec: SweepSpec) -> tuple[str, ...]:
 
 
 def columns(spec: SweepSpec) -> list[str]:
-    """The columns of ``spec``'s rows, in ``sweep.csv``'s order (its header)."""
+    """The columns of ``spec``'s rows, in ``sweep.csv``'s order (its header).
+
+    Args:
+        spec: the sweep.
+
+    Returns:
+        The column names.
+    """
     return ["index", *spec.names, "status", "status_reason", *RESULT_COLUMNS, "notes", *_validity(spec)] + (
         list(CLOSED_LOOP_COLUMNS) if spec.closed_loop else [])
 
 
 def max_rel_error(tr, ref, p: Params) -> float | None:
-    """The README's measure of MuJoCo against a reference: the largest over the signals of
-    max |mujoco - ref| / peak |ref|, exactly as ``diffbot compare`` measures each signal
-    (:func:`diffbot_mj.comparison.signal_errors`). None when every reference signal is zero
-    (the robot is not driven).
+    """The README's measure of MuJoCo against a reference.
+
+    The largest over the signals of max |mujoco - ref| / peak |ref|, exactly as ``diffbot compare`` measures each
+    signal (:func:`diffbot_mj.comparison.signal_errors`).
 
     Args:
         tr, ref: trajectories on the same time grid (``tr`` may be the shorter).
+        p: the parameters of the run.
+
+    Returns:
+        The largest relative error [1]; None when every reference signal is zero (the robot is not driven).
     """
     from ..comparison import signal_errors
 
@@ -95,8 +106,14 @@ def validity_columns(spec: SweepSpec, sc, p: Params, tr, rigid) -> tuple[dict, l
     """The validity-map columns of one ok point (:data:`VALIDITY_COLUMNS`) and notes for its row.
 
     Args:
-        sc: the point's scenario (:meth:`SweepSpec.point_scenario`); p: its parameters.
-        tr: its MuJoCo run; rigid: the rigid-body model on the same time grid.
+        spec: the sweep (its physics, dt, t_end, simulators and ``converge``).
+        sc: the point's scenario (:meth:`SweepSpec.point_scenario`).
+        p: its parameters.
+        tr: its MuJoCo run.
+        rigid: the rigid-body model on the same time grid.
+
+    Returns:
+        (column -> value, with :data:`DRAKE_COLUMNS` too when the sweep runs Drake; the notes).
     """
     from .. import events as ev
 
@@ -154,16 +171,35 @@ def validity_columns(spec: SweepSpec, sc, p: Params, tr, rigid) -> tuple[dict, l
 
 
 def stiffness_note(curves: dict) -> str:
-    """A verdict's stiffness curves as one note of the point: each simulator's first event converged in dt at every
-    stiffness scale (k x s, c x sqrt(s)), ``not converged`` where the dt halving did not settle it."""
+    """A verdict's stiffness curves as one note of the point.
+
+    Each simulator's first event converged in dt at every stiffness scale (k x s, c x sqrt(s)), ``not converged``
+    where the dt halving did not settle it.
+
+    Args:
+        curves: simulator -> its curve, one entry per scale (``scale``, ``converged``, ``event``).
+
+    Returns:
+        The note.
+    """
     return "stiffness curve (k x s: first event converged in dt): " + "; ".join(
         f"{sim} " + ", ".join(f"x{c['scale']:g} {_onset(c['event']) if c['converged'] else 'not converged'}"
                               for c in curve) for sim, curve in curves.items())
 
 
 def first_event_window(t_first: float, t_end: float) -> float:
-    """The simulated time of a point's first-event studies [s]: :func:`diffbot_mj.physics_verdict.verdict_window` of the
-    later of the two first onsets (prediction, MuJoCo), so that both fall inside it."""
+    """The simulated time of a point's first-event studies [s].
+
+    :func:`diffbot_mj.physics_verdict.verdict_window` of the later of the two first onsets (prediction, MuJoCo), so
+    that both fall inside it.
+
+    Args:
+        t_first: the later of the two first onsets [s].
+        t_end: the point's run length [s].
+
+    Returns:
+        The window [s].
+    """
     from ..physics_verdict import verdict_window
 
     return verdict_window(analytic.limits.Event("tip", "", t_first), t_end)
@@ -174,12 +210,21 @@ def _onset(e: dict | None) -> str:
 
 
 def drake_columns(spec: SweepSpec, sc, p: Params, pr, t_first: float | None = None) -> tuple[dict, list[str], dict | None]:
-    """:data:`DRAKE_COLUMNS` of one ok point: Drake's run of it (the contact law on ``real``, its stiff contact
-    on ``paper``), its first event by first crossing, and with ``converge`` on ``real`` the verdict's label.
+    """:data:`DRAKE_COLUMNS` of one ok point.
 
-    ``t_first``: the later of MuJoCo's and the prediction's first onsets [s] (None: neither has one); the
-    verdict's studies simulate :func:`first_event_window` of it and Drake's. Returns (columns, notes, the
-    verdict or None).
+    Drake's run of it (the contact law on ``real``, its stiff contact on ``paper``), its first event by first
+    crossing, and with ``converge`` on ``real`` the verdict's label.
+
+    Args:
+        spec: the sweep (its physics, dt, t_end and ``converge``).
+        sc: the point's scenario.
+        p: its parameters.
+        pr: the analytic model's prediction for the point, or None.
+        t_first: the later of MuJoCo's and the prediction's first onsets [s] (None: neither has one); the
+            verdict's studies simulate :func:`first_event_window` of it and Drake's.
+
+    Returns:
+        (columns, notes, the verdict or None); the columns carry :data:`DRAKE_STEPPING_KEY` too.
     """
     from .. import events as ev
     from ..drake import simulate_drake
@@ -211,7 +256,15 @@ def drake_columns(spec: SweepSpec, sc, p: Params, pr, t_first: float | None = No
 
 
 def blank_row(spec: SweepSpec, index: int) -> dict:
-    """Point ``index``'s row before anything ran: its grid values, status ``error``, every result empty."""
+    """Point ``index``'s row before anything ran: its grid values, status ``error``, every result empty.
+
+    Args:
+        spec: the sweep.
+        index: the point's index in the grid.
+
+    Returns:
+        The row, column -> value.
+    """
     row = {"index": index, **dict(zip(spec.names, spec.point(index))), "status": "error", "status_reason": "",
            **{c: None for c in RESULT_COLUMNS}, "notes": "", **{c: None for c in _validity(spec)}}
     if spec.closed_loop:
@@ -223,9 +276,16 @@ def run_point(spec: SweepSpec, index: int, trajectory=None) -> dict:
     """One grid point, on a model and an MjData of its own: its CSV row (see the module doc).
 
     The run's trajectory (every step's contact loads, for the emergent events) lives only
-    here: the row keeps its summary (:func:`experiment_row`). ``trajectory``: the point's MuJoCo run made
-    by a batched rollout (:mod:`diffbot_mj.sweep._batch`, the same numbers as the run made here); None: run
-    it here.
+    here: the row keeps its summary (:func:`experiment_row`).
+
+    Args:
+        spec: the sweep.
+        index: the point's index in the grid.
+        trajectory: the point's MuJoCo run made by a batched rollout (:mod:`diffbot_mj.sweep._batch`, the same
+            numbers as the run made here); None: run it here.
+
+    Returns:
+        The row, column -> value; a point that could not be built or run has status ``error`` and its reason.
     """
     from ..comparison import compare
 
@@ -258,15 +318,20 @@ def run_point(spec: SweepSpec, index: int, trajectory=None) -> dict:
 
 
 def experiment_row(spec: SweepSpec, exp, row: dict) -> dict:
-    """A point's experiment reduced to its row (filled in place and returned): the experiment's own status
-    (:func:`diffbot_mj.checks.status_of` of its judged checks; the agreement with the analytic models is what
-    the row's columns measure, not a reason to drop the point), and where it is ``ok`` the final pose against
-    both models and the validity columns (:func:`validity_columns`).
+    """A point's experiment reduced to its row (filled in place and returned).
+
+    The experiment's own status (:func:`diffbot_mj.checks.status_of` of its judged checks; the agreement with the
+    analytic models is what the row's columns measure, not a reason to drop the point), and where it is ``ok`` the
+    final pose against both models and the validity columns (:func:`validity_columns`).
 
     Args:
+        spec: the sweep.
         exp: the point's judged :class:`~diffbot_mj.comparison.CompareResult` (:func:`diffbot_mj.comparison.compare`,
             or :func:`diffbot_mj.comparison.judge_experiment` of a run simulated elsewhere) with both references.
         row: :func:`blank_row` of the point.
+
+    Returns:
+        ``row``.
     """
     tr = exp.trajectory
     notes = list(tr.meta.get("notes") or [])

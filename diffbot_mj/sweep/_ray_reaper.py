@@ -49,26 +49,58 @@ def _start_time(pid: int) -> int | None:
 
 
 def instance_tag(temp_dir: str, pid: int | None = None) -> str:
-    """:data:`INSTANCE_ENV`'s value for the instance in ``temp_dir`` driven by ``pid`` (default this process)."""
+    """:data:`INSTANCE_ENV`'s value for the instance in ``temp_dir`` driven by ``pid`` (default this process).
+
+    Args:
+        temp_dir: the instance's folder.
+        pid: the driver's PID; None: this process.
+
+    Returns:
+        The tag ``PID:START:TEMP_DIR`` (START: the driver's start time in clock ticks since boot, "None" if unknown).
+    """
     pid = os.getpid() if pid is None else pid
     return f"{pid}:{_start_time(pid)}:{temp_dir}"
 
 
 def parse_tag(tag: str) -> tuple[int, int | None, str]:
-    """``(driver PID, its start time or None, temp dir)`` of a tag; ValueError if it is not one."""
+    """``(driver PID, its start time or None, temp dir)`` of a tag; ValueError if it is not one.
+
+    Args:
+        tag: a tag of :func:`instance_tag`.
+
+    Returns:
+        (driver PID, its start time [clock ticks since boot] or None, temp dir).
+
+    Raises:
+        ValueError: ``tag`` is not a tag.
+    """
     pid, start, temp_dir = tag.split(":", 2)
     return int(pid), (None if start == "None" else int(start)), temp_dir
 
 
 def driver_alive(tag: str) -> bool:
-    """Whether the tag's driver still runs (the same process: its PID and its start time)."""
+    """Whether the tag's driver still runs (the same process: its PID and its start time).
+
+    Args:
+        tag: a tag of :func:`instance_tag`.
+
+    Returns:
+        True while the driver runs.
+
+    Raises:
+        ValueError: ``tag`` is not a tag.
+    """
     pid, start, _ = parse_tag(tag)
     now = _start_time(pid)
     return now is not None and (start is None or now == start)
 
 
 def instances() -> dict[str, list[int]]:
-    """Every process (not this one) whose environment holds :data:`INSTANCE_ENV`, by its value."""
+    """Every process (not this one) whose environment holds :data:`INSTANCE_ENV`, by its value.
+
+    Returns:
+        Tag -> the PIDs whose environment holds it.
+    """
     prefix, me = f"{INSTANCE_ENV}=".encode(), os.getpid()
     found: dict[str, list[int]] = {}
     for d in os.listdir("/proc"):
@@ -101,8 +133,16 @@ def _holds_open(pid: str, prefix: str) -> bool:
 
 
 def processes_in(temp_dir: str) -> list[int]:
-    """PIDs (not this one) of the local instance living in ``temp_dir``: by environment, command line, open
-    files or descent (the module's docstring says why each)."""
+    """PIDs (not this one) of the local instance living in ``temp_dir``.
+
+    By environment, command line, open files or descent (the module's docstring says why each).
+
+    Args:
+        temp_dir: the instance's folder.
+
+    Returns:
+        The PIDs, ascending.
+    """
     temp_dir = os.path.abspath(temp_dir)
     needle, prefix, me = os.fsencode(temp_dir), temp_dir + os.sep, os.getpid()
     pids: set[int] = set()
@@ -148,9 +188,19 @@ def _gone(pids) -> bool:
 
 
 def stop_instance(temp_dir: str, grace_s: float = 2.0, rounds: int = 5) -> int:
-    """End every process of the instance in ``temp_dir``: SIGTERM, then SIGKILL for those left after
-    ``grace_s`` (Ray's agents ignore SIGTERM), again while a new one appears (a raylet may start a worker
-    between two scans). Returns how many processes had to be ended."""
+    """End every process of the instance in ``temp_dir``.
+
+    SIGTERM, then SIGKILL for those left after ``grace_s`` (Ray's agents ignore SIGTERM), again while a new one
+    appears (a raylet may start a worker between two scans).
+
+    Args:
+        temp_dir: the instance's folder.
+        grace_s: how long each signal is given to work [s].
+        rounds: the most scans for processes that (re)appeared.
+
+    Returns:
+        How many processes had to be ended.
+    """
     ended: set[int] = set()
     for _ in range(rounds):
         pids = processes_in(temp_dir)
@@ -176,7 +226,11 @@ def _remove_folder(temp_dir: str) -> None:
 
 
 def reap_dead() -> list[str]:
-    """End the instances whose driver is gone and remove their folders; their tags."""
+    """End the instances whose driver is gone and remove their folders.
+
+    Returns:
+        Their tags.
+    """
     done = []
     for tag in sorted(instances()):
         try:
@@ -191,9 +245,18 @@ def reap_dead() -> list[str]:
 
 
 def start_watchdog(tag: str) -> subprocess.Popen:
-    """The watchdog of the instance ``tag``: it ends the instance and removes its folder when the pipe
-    from this process closes without :data:`DONE` (the driver died). Start it before the instance: it is
-    not one of the instance's processes (its environment does not name it)."""
+    """The watchdog of the instance ``tag``.
+
+    It ends the instance and removes its folder when the pipe from this process closes without :data:`DONE` (the
+    driver died). Start it before the instance: it is not one of the instance's processes (its environment does not
+    name it).
+
+    Args:
+        tag: the instance's tag (:func:`instance_tag`).
+
+    Returns:
+        The watchdog's process; its stdin is the pipe (:func:`stop_watchdog` closes it).
+    """
     # the tag goes in a variable of another name: neither the watchdog's environment nor its command line
     # (which a search by the temp dir's path reads) makes it one of the instance's processes
     env = {k: v for k, v in os.environ.items() if k != INSTANCE_ENV}
@@ -204,7 +267,12 @@ def start_watchdog(tag: str) -> subprocess.Popen:
 
 
 def stop_watchdog(dog: subprocess.Popen, timeout: float = 10.0) -> None:
-    """Tell the watchdog the instance is shut down (it then exits without scanning) and wait for it."""
+    """Tell the watchdog the instance is shut down (it then exits without scanning) and wait for it.
+
+    Args:
+        dog: the watchdog, from :func:`start_watchdog`.
+        timeout: how long to wait before killing it [s].
+    """
     try:
         dog.stdin.write(DONE)
         dog.stdin.close()
@@ -218,8 +286,17 @@ def stop_watchdog(dog: subprocess.Popen, timeout: float = 10.0) -> None:
 
 
 def watch(tag: str, fd: int = 0) -> bool:
-    """The watchdog's work: wait until ``fd`` (the pipe from the driver) closes; unless the driver wrote
-    :data:`DONE`, end the instance and remove its folder. Whether it had to."""
+    """The watchdog's work: wait until ``fd`` (the pipe from the driver) closes.
+
+    Unless the driver wrote :data:`DONE`, end the instance and remove its folder.
+
+    Args:
+        tag: the instance's tag (:func:`instance_tag`).
+        fd: the pipe's read end (default stdin).
+
+    Returns:
+        Whether it had to.
+    """
     got = b""
     while True:
         chunk = os.read(fd, 64)
