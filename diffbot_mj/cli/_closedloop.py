@@ -40,7 +40,11 @@ CONTROLLERS = ("lqr", "lqr-no-antiwindup")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The closed-loop options of ``simulate`` and ``compare``."""
+    """The closed-loop options of ``simulate`` and ``compare``.
+
+    Args:
+        p: the command's parser, given ``--controller``, ``--pose-source`` and ``--encoder-cpr``.
+    """
     p.add_argument("--controller", default=None, choices=CONTROLLERS,
                    help="closed-loop scenarios only: the velocity loop designed on (16)-(18) with anti-windup "
                         "(lqr, default) or without it")
@@ -53,7 +57,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def check_not_given(args, scenario: str) -> None:
-    """Exit 2 if a closed-loop option was given for an open-loop scenario."""
+    """Exit 2 if a closed-loop option was given for an open-loop scenario.
+
+    Args:
+        args: the parsed command line.
+        scenario: the scenario's name, named in the refusal.
+
+    Raises:
+        UsageError: ``--controller``, ``--pose-source`` or ``--encoder-cpr`` was given.
+    """
     given = [o for o, v in (("--controller", getattr(args, "controller", None)),
                             ("--pose-source", getattr(args, "pose_source", None)),
                             ("--encoder-cpr", getattr(args, "encoder_cpr", None))) if v is not None]
@@ -63,6 +75,18 @@ def check_not_given(args, scenario: str) -> None:
 
 
 def controller_options(args) -> dict:
+    """The closed loop's keyword options from the command line.
+
+    Args:
+        args: the parsed command line (``encoder_cpr``, ``pose_source``, ``controller``).
+
+    Returns:
+        ``pose_source`` (default "odometry"), ``encoder_cpr`` (default 0: exact speeds) and ``anti_windup``
+        (True for ``--controller lqr``, the default).
+
+    Raises:
+        UsageError: a negative ``--encoder-cpr`` (exit 2).
+    """
     cpr = 0 if args.encoder_cpr is None else args.encoder_cpr
     if cpr < 0:
         raise UsageError(f"--encoder-cpr = {cpr}: must be an integer >= 0 (0: exact speeds)")
@@ -112,10 +136,22 @@ CONTROLLER_UNITS = {"v_cmd": "m/s", "v_meas": "m/s", "omega_cmd": "rad/s", "omeg
 
 
 def log_trajectories(trajectory, log: np.ndarray, dt: float) -> dict:
-    """What a closed-loop run adds to its log, on the robot's grid: ``controller`` (the controller's signals,
-    held between samples as the robot saw them: numbers only, ``/controller/state``), and the ``reference`` and
-    ``odometry`` poses as robots of their own (drawn as ghosts with their traces: the paths in the 3D scene;
-    ``/reference/state``, ``/odometry/state``, and the errors ``/error/<robot>_minus_reference``, ``..._odometry``)."""
+    """What a closed-loop run adds to its log, on the robot's grid.
+
+    ``controller`` (the controller's signals, held between samples as the robot saw them: numbers only,
+    ``/controller/state``), and the ``reference`` and ``odometry`` poses as robots of their own (drawn as ghosts
+    with their traces: the paths in the 3D scene; ``/reference/state``, ``/odometry/state``, and the errors
+    ``/error/<robot>_minus_reference``, ``..._odometry``).
+
+    Args:
+        trajectory: the robot's run (its sample times ``t`` [s] are the grid).
+        log: (n_samples, len(LOG_COLUMNS)) the controller's log, one row per sample period T_s
+            (:data:`analytic.closedloop.LOG_COLUMNS`, time first).
+        dt: the robot's step [s].
+
+    Returns:
+        "controller", "reference" and "odometry" -> its :class:`analytic.Trajectory`.
+    """
     c = {n: i for i, n in enumerate(LOG_COLUMNS)}
     n = len(trajectory.t)
     sub = max(1, int(round((log[1, 0] - log[0, 0]) / dt))) if len(log) > 1 else 1
@@ -153,7 +189,18 @@ def _layout_hint() -> str:
 
 
 def cmd_simulate(args) -> int:
-    """``diffbot simulate --scenario <closed-loop> --model paper|rigid|mujoco``."""
+    """``diffbot simulate --scenario <closed-loop> --model paper|rigid|mujoco``.
+
+    Args:
+        args: the parsed command line.
+
+    Returns:
+        The exit status, 0.
+
+    Raises:
+        UsageError: a bad option or value (exit 2).
+        CheckFailed: a check of the run failed (exit 1).
+    """
     sc, params, p, opts = _prepare(args)
     if args.model == "paper-dae":
         raise UsageError("--model paper-dae has no closed loop; use paper, rigid, mujoco or drake")
@@ -224,7 +271,18 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    """``diffbot compare --scenario <closed-loop>``: MuJoCo, rigid and paper closed loops, scored."""
+    """``diffbot compare --scenario <closed-loop>``: MuJoCo, rigid and paper closed loops, scored.
+
+    Args:
+        args: the parsed command line.
+
+    Returns:
+        The exit status, 0.
+
+    Raises:
+        UsageError: a bad option or value (exit 2).
+        CheckFailed: a check of the comparison failed (exit 1).
+    """
     from ..closedloop import compare_closed_loop
 
     sc, params, p, opts = _prepare(args)

@@ -31,6 +31,14 @@ log = logging.getLogger("diffbot_mj")
 
 
 def cmd_params(args) -> int:
+    """``diffbot params``: every parameter's resolved value, unit, meaning, source and allowed range, one a line.
+
+    Args:
+        args: the parsed command line (``params``, ``sets``, ``physics``).
+
+    Returns:
+        The exit status, 0.
+    """
     p = resolve_params(args)
     for row in describe():
         print(f"{row['name']:8s} = {getattr(p, row['name']):<10.6g} [{row['unit']}]  {row['doc']}  "
@@ -39,6 +47,18 @@ def cmd_params(args) -> int:
 
 
 def cmd_steady_state(args) -> int:
+    """``diffbot steady-state --case NAME``: the analytic model's steady state of a case, as text or ``--json``.
+
+    Args:
+        args: the parsed command line (``case``, ``model``, ``json`` and the parameter options).
+
+    Returns:
+        The exit status, 0.
+
+    Raises:
+        UsageError: a parameter the case fixes, or one this run ignores or cannot compute with (exit 2).
+        CheckFailed: a steady-state value is not finite (exit 1; printed first, with ``errors`` in the JSON).
+    """
     case = analytic.get_case(args.case)
     check_overrides(f"case {case.name}", case.fixed(), explicit(args))
     check_used(explicit(args), f"the analytic {args.model} model")
@@ -75,6 +95,20 @@ def cmd_steady_state(args) -> int:
 
 
 def cmd_info(args) -> int:
+    """``diffbot info FILE``: what a run's MCAP holds, with its Foxglove layout.
+
+    With ``--layout FILE.json`` the log's own layout is written there; else a layout file beside the log is named.
+
+    Args:
+        args: the parsed command line (``file``, ``layout``, ``max_memory_gb``).
+
+    Returns:
+        The exit status, 0.
+
+    Raises:
+        UsageError: a missing, unreadable or cut file, a file too large for the memory limit, or a ``--layout``
+            that is not a .json file in an existing folder (exit 2).
+    """
     from diffbot_mj.mcaplog import LAYOUT_FILE, format_info, layout_for_log, log_info
 
     check_info(regular_input(args.file, "FILE", "a run's .mcap, e.g. OUT/run.mcap"), args.max_memory_gb)
@@ -95,6 +129,17 @@ def cmd_info(args) -> int:
 
 
 def cmd_recover(args) -> int:
+    """``diffbot recover SRC DST``: the intact part of a damaged or cut MCAP written to DST, and what was lost.
+
+    Args:
+        args: the parsed command line (``src``, ``dst``, ``max_memory_gb``).
+
+    Returns:
+        The exit status: 0 when SRC was recovered whole, 1 when anything was lost (said on stderr).
+
+    Raises:
+        UsageError: a bad SRC or DST, or a SRC too large for the memory limit (exit 2).
+    """
     from diffbot_mj import mcaplog
 
     src, dst = Path(args.src), Path(args.dst)
@@ -138,6 +183,19 @@ def cmd_recover(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    """``diffbot sweep``: a scenario over a grid of parameter values, into ``--out`` (``--resume`` continues one).
+
+    Args:
+        args: the parsed command line (``scenario``, ``grid``, the run, engine and output options).
+
+    Returns:
+        The exit status: 0; CheckFailed's when a point is not ok; an interrupted sweep's own (said on stderr,
+        with how to continue it).
+
+    Raises:
+        UsageError: a bad option, grid or parameter, the drake extra missing for ``--simulators``, or work beyond
+            the step or memory limits (exit 2).
+    """
     sc = CLOSED_LOOP_SCENARIOS.get(args.scenario) or analytic.get_scenario(args.scenario)
     fixed = {k: v for k, v in sc.fixed().items() if not any(g.partition("=")[0].strip() == k for g in args.grid)}
     # the scenario fixes its geometry: a --set of it would be replaced at every point (a gridded one is swept)
@@ -213,6 +271,17 @@ def _check_sweep_work(spec, args) -> None:
 
 
 def cmd_reproduce(args) -> int:
+    """``diffbot reproduce``: the reproduction Markdown, on stdout or written to ``--out``.
+
+    Args:
+        args: the parsed command line (``out``: the Markdown file to write; None: stdout).
+
+    Returns:
+        The exit status, 0.
+
+    Raises:
+        UsageError: ``--out`` is a directory (exit 2).
+    """
     from diffbot_mj.report import reproduction_markdown, write_reproduction
 
     if args.out is None:               # never a file the user did not name (no ./docs/ in the cwd)
@@ -243,6 +312,19 @@ def _check_gl_environment() -> None:
 
 
 def cmd_run_all(args) -> int:
+    """``diffbot run-all``: every section of the main job into ``--out``, its run logs included.
+
+    Args:
+        args: the parsed command line (``out``, ``overwrite``, ``fast``, ``only``, ``csv_hz``, ``reference_csv`` and
+            the parameter and limit options).
+
+    Returns:
+        The exit status, 0.
+
+    Raises:
+        UsageError: a bad MUJOCO_GL, option or parameter, or work beyond the limits (exit 2).
+        CheckFailed: a check failed (exit 1; listed above and in summary.json).
+    """
     _check_gl_environment()                   # before run_all's imports, which load the renderer
     from diffbot_mj.run_all import run_all
 

@@ -59,8 +59,9 @@ class Verdict:
 def convergence(run: Callable[..., Trajectory], quantities: Callable[[Trajectory], dict],
                 tolerances: dict, dt: float = DEFAULT_DT, contact_timeconst: float | None = None,
                 cone: str = "elliptic", vary_timeconst: bool = True, vary_cone: bool = True) -> list[Verdict]:
-    """Rerun at dt/2, with the contact time constant halved (``vary_timeconst``) and with the other cone
-    (``vary_cone``).
+    """Rerun at dt/2, with the contact time constant halved and with the other cone; a verdict per quantity.
+
+    The halved time constant with ``vary_timeconst``, the other cone with ``vary_cone``.
 
     Args:
         run: ``run(dt=..., contact_timeconst=..., cone=...) -> Trajectory``, e.g. a
@@ -69,8 +70,9 @@ def convergence(run: Callable[..., Trajectory], quantities: Callable[[Trajectory
         quantities: ``f(trajectory) -> {name: value}``.
         tolerances: name -> allowed absolute change, or a function of the base value
             returning it (e.g. :func:`onset_tolerance` for an event time).
-        dt: base timestep [s]; contact_timeconst: base time constant [s] (None: 2 dt
-            at every dt, the paper world's default); cone: base cone.
+        dt: base timestep [s].
+        contact_timeconst: base time constant [s] (None: 2 dt at every dt, the paper world's default).
+        cone: base cone.
         vary_timeconst: False where the contact is the stated law (physics="real"): its
             stiffness is a property of the wheel, not a solver setting to refine (the
             stiffness curve of :func:`diffbot_mj.physics_verdict.stiffness_curve` studies it).
@@ -116,6 +118,13 @@ def standard_quantities(p: Params) -> tuple[Callable[[Trajectory], dict], dict]:
     tolerance max(5 ms, 2 %); peak slip speed per wheel and peak tilt with 5 %; the
     fraction of samples with some contact unloaded and with the robot airborne (no load
     anywhere) with 0.02. An event missing in a run counts as t = inf.
+
+    Args:
+        p: the run's parameters (mu, m, g: the events' thresholds).
+
+    Returns:
+        (``f(trajectory) -> {name: value}``, name -> tolerance: an absolute change, or a function of the base
+        value returning it), as :func:`convergence` takes them.
     """
     names = [f"t_slip_{c}" for c in CONTACTS[:2]] + [f"t_lift_off_{c}" for c in CONTACTS] + ["t_tip"]
 
@@ -225,7 +234,15 @@ def contact_trust(tr: Trajectory, p: Params) -> tuple[bool, str]:
 
 
 def onset_quantity(kind: str, contact: str) -> str:
-    """The :func:`standard_quantities` name of an event's onset (``t_slip_left_wheel``, ``t_tip``, ...)."""
+    """The :func:`standard_quantities` name of an event's onset (``t_slip_left_wheel``, ``t_tip``, ...).
+
+    Args:
+        kind: the event's kind (``slip``, ``lift_off``, ``tip``).
+        contact: its contact (``left_wheel``, ...; ignored for ``tip``).
+
+    Returns:
+        The quantity's name.
+    """
     return "t_tip" if kind == "tip" else f"t_{kind}_{contact}"
 
 
@@ -295,9 +312,24 @@ def first_event_status(rows: list[dict]) -> str | None:
 def judge_first_event(sc, base: Params, physics: str, rows: list[dict], dt: float = DEFAULT_DT,
                       motor: str = DEFAULT_MOTOR, t_end: float | None = None, margin: float = 0.1,
                       contact_timeconst: float | None = None) -> list[dict]:
-    """Where the first event disagrees, run :func:`verdicts` (4 MuJoCo runs) long enough to time it
+    """Where the first event disagrees, run :func:`verdicts` (4 MuJoCo runs) long enough to time it.
+
     (``margin`` past the later of the two onsets, at most ``t_end``) and :func:`attach_verdict`.
-    ``contact_timeconst``: as :func:`verdicts` (on ``real`` a value studies MuJoCo's solver contact)."""
+
+    Args:
+        sc: the scenario, a Scenario or its name.
+        base: the base parameters.
+        physics: the physics variant of the MuJoCo robot, ``paper`` | ``real``.
+        rows: metrics.json ``events`` rows (:func:`compare_events`), changed in place.
+        dt: the base timestep [s].
+        motor: the motor model of the runs.
+        t_end: the longest the runs may be [s]; None: no limit but the margin.
+        margin: how long past the later onset the runs go [s].
+        contact_timeconst: as :func:`verdicts` (on ``real`` a value studies MuJoCo's solver contact).
+
+    Returns:
+        ``rows``; unchanged where no first event disagrees (it agrees, tips at rest, or has no MuJoCo onset).
+    """
     first = next((r for r in rows if r.get("first")), None)
     if first is None or first.get("agrees") or first.get("tips_at_rest") or first["mujoco_t"] is None:
         return rows

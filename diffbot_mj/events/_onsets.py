@@ -47,18 +47,41 @@ class PredictionUnavailable(ValueError):
 
 
 def wheel_spin_inertia(p: Params) -> float:
-    """The MuJoCo wheel body's own spin inertia [kg m^2] (thin disc)."""
+    """The MuJoCo wheel body's own spin inertia [kg m^2] (thin disc).
+
+    Args:
+        p: the parameters (the wheel radius ``r`` [m]).
+
+    Returns:
+        0.5 WHEEL_MASS r^2 [kg m^2].
+    """
     return 0.5 * WHEEL_MASS * p.r**2
 
 
 def compiled_cog_height(p: Params, physics: str = DEFAULT_PHYSICS) -> float:
-    """Height of the compiled robot's CoG above the ground [m] (``h_T`` of the world that is built)."""
+    """Height of the compiled robot's CoG above the ground [m] (``h_T`` of the world that is built).
+
+    Args:
+        p: the parameters.
+        physics: the physics variant of the MuJoCo robot, ``paper`` | ``real``.
+
+    Returns:
+        The height [m].
+    """
     bm = build_model(p, physics=physics, outrigger=False if physics == "real" else "auto")
     return p.r + inertia_report(bm.model, bm.ids["chassis"])["z_T"]
 
 
 def compiled_products(p: Params, physics: str = DEFAULT_PHYSICS) -> tuple[float, float]:
-    """The compiled robot's products of inertia (I_xz, I_yz) about its CoG [kg m^2] (the caster below the axle)."""
+    """The compiled robot's products of inertia (I_xz, I_yz) about its CoG [kg m^2] (the caster below the axle).
+
+    Args:
+        p: the parameters.
+        physics: the physics variant of the MuJoCo robot, ``paper`` | ``real``.
+
+    Returns:
+        (I_xz, I_yz) [kg m^2].
+    """
     bm = build_model(p, physics=physics, outrigger=False if physics == "real" else "auto")
     rep = inertia_report(bm.model, bm.ids["chassis"])
     return rep["I_xz"], rep["I_yz"]
@@ -257,7 +280,14 @@ def sweep_columns(prediction: Prediction, emergent_events: list[Event]) -> dict:
 
 
 def first_event_agrees(rows: list[dict]) -> bool:
-    """True when no event on either side, or the first event agrees (see :func:`compare_events`)."""
+    """True when no event on either side, or the first event agrees (see :func:`compare_events`).
+
+    Args:
+        rows: the rows of :func:`compare_events` (or :func:`first_by_crossing`).
+
+    Returns:
+        Whether every row marked ``first`` agrees (True without such a row).
+    """
     firsts = [r for r in rows if r.get("first")]
     return all(r["agrees"] for r in firsts) if firsts else True
 
@@ -318,6 +348,19 @@ def first_by_crossing(rows: list[dict], pred_x: list[Event], em_x: list[Event], 
     peak friction demand on each side and the slip boundary in mu (peak / 0.999): the well-conditioned
     quantity where the demand approaches mu slowly. A robot whose CoG is outside its support triangle
     under ``physics="real"`` ``tips at rest``: reported with its static margin, never as an agreement.
+
+    Args:
+        rows: the rows of :func:`compare_events`, changed in place (a row is added for a crossing that never
+            persists for the hold).
+        pred_x: the prediction's crossings (:func:`predicted_crossings`).
+        em_x: MuJoCo's crossings (:func:`crossings`).
+        p: the parameters (m, g, and the support triangle's geometry).
+        physics: the physics variant, ``paper`` | ``real``.
+        pred: the prediction, for the slip rows' predicted peak demand; None: not added.
+        tr: MuJoCo's run, for the slip rows' peak demand on its side; None: not added.
+
+    Returns:
+        ``rows``, sorted by their earliest onset, then by kind.
     """
     px = {(e.kind, e.contact): e for e in pred_x}
     ex = {(e.kind, e.contact): e for e in em_x}

@@ -86,9 +86,17 @@ _MIN_MESSAGE_BYTES = 31
 
 
 def log_samples(path: Path) -> tuple[int, str]:
-    """An upper bound of the samples a log holds, read without loading it: a CSV's lines; an MCAP's message
-    count from its summary (every channel's, so at least the state's), else its size over the smallest
-    message record. Returns (samples, how they were counted)."""
+    """An upper bound of the samples a log holds, read without loading it.
+
+    A CSV's lines; an MCAP's message count from its summary (every channel's, so at least the state's), else its
+    size over the smallest message record.
+
+    Args:
+        path: the log, a ``.csv`` or an MCAP file.
+
+    Returns:
+        (samples, how they were counted).
+    """
     if path.suffix.lower() == ".csv":
         lines = 0
         with open(path, "rb") as fh:
@@ -108,8 +116,15 @@ def log_samples(path: Path) -> tuple[int, str]:
 
 
 def check_log_memory(path, max_gb: float) -> None:
-    """identify's memory and time, estimated from the log's samples before it is read (exit 2 beyond
-    ``--max-memory-gb``)."""
+    """identify's memory and time, estimated from the log's samples before it is read.
+
+    Args:
+        path: the log (``--log``): a regular file, a run.mcap or a trajectory.csv.
+        max_gb: the memory limit [GB] (``--max-memory-gb``).
+
+    Raises:
+        UsageError: the estimate exceeds ``--max-memory-gb``, or the log is not a regular file (exit 2).
+    """
     path = regular_input(path, "--log", "a run.mcap or a trajectory.csv")   # never count a FIFO's lines
     n, how = log_samples(path)
     budget.log.debug("identify of %s: about %s at %.0f us a sample", path,
@@ -276,7 +291,16 @@ def default_model(meta: dict) -> tuple[str, str]:
 
 
 def check_scenario_edges(log: ident.LogData, scenario: str | None, path: Path) -> None:
-    """Where the log names its scenario, its input edges must fall on samples (the model holds u between them)."""
+    """Where the log names its scenario, its input edges must fall on samples (the model holds u between them).
+
+    Args:
+        log: the log read.
+        scenario: the scenario the log names; None (or an unknown name): nothing to check.
+        path: the log's file, named in a refusal.
+
+    Raises:
+        UsageError: an input edge falls between two samples (exit 2).
+    """
     try:
         sc = analytic.get_scenario(scenario) if scenario else None
     except KeyError:

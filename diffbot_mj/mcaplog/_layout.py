@@ -97,6 +97,13 @@ def layout(robots: tuple[str, ...] = ("mujoco", "paper", "rigid"), reference: st
     """The layout document (as Foxglove's "Export layout" writes it) of a compare run's log.
 
     The installed ``diffbot-layout.json``; :func:`layout_for_log` builds the one of a given file.
+
+    Args:
+        robots: the log's robots, in colour order.
+        reference: the solid robot the 3D view follows; the errors are against it.
+
+    Returns:
+        The layout document (JSON-ready).
     """
     colors = {r: robot_color(r, i) for i, r in enumerate(robots)}
     others = [r for r in robots if r != reference]
@@ -177,6 +184,9 @@ def _fields(schema_data: bytes, type_name: str) -> dict[str, tuple[str, ...]]:
 
 def log_contents(path) -> dict:
     """What a log holds, from its summary and metadata only (no message is read).
+
+    Args:
+        path: the MCAP file.
 
     Returns:
         ``{"topics": {topic: schema name}, "fields": {topic: {group: (field, ...)}}, "robots": [name, ...],
@@ -326,9 +336,18 @@ CLOSED_LOOP_ROBOTS = ("mujoco", "rigid", "paper", "reference", "odometry")
 
 
 def closed_loop_layout(robots: tuple[str, ...] = CLOSED_LOOP_ROBOTS, reference: str = "mujoco") -> dict:
-    """:func:`layout` of a closed-loop log, with the controller's panels below the plots: tracking error
-    (``reference``'s pose minus the reference), odometry drift, and from ``/controller/state`` the commanded
-    against the measured speeds, the duties and saturation, the integrators."""
+    """:func:`layout` of a closed-loop log, with the controller's panels below the plots.
+
+    Tracking error (``reference``'s pose minus the reference), odometry drift, and from ``/controller/state`` the
+    commanded against the measured speeds, the duties and saturation, the integrators.
+
+    Args:
+        robots: the log's robots, in colour order (among them "reference" and "odometry").
+        reference: the solid robot the 3D view follows; the errors are against it.
+
+    Returns:
+        The layout document (JSON-ready).
+    """
     doc = layout(robots, reference)
     cfg = doc["configById"]
     # the reference and the odometry are poses and speeds only: no currents or motor speeds, and their
@@ -376,6 +395,15 @@ def closed_loop_layout(robots: tuple[str, ...] = CLOSED_LOOP_ROBOTS, reference: 
 
 
 def write_layout(path, **kw) -> Path:
+    """Write :func:`layout` as JSON to ``path`` (its folder made if absent).
+
+    Args:
+        path: the layout file.
+        **kw: passed to :func:`layout` (``robots``, ``reference``).
+
+    Returns:
+        ``path``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(layout(**kw), indent=2, allow_nan=False) + "\n")
@@ -387,6 +415,15 @@ __all__ = ["layout", "write_layout", "ROBOT_COLORS", "log_contents", "layout_for
 
 
 def write_closed_loop_layout(path, **kw) -> Path:
+    """Write :func:`closed_loop_layout` as JSON to ``path`` (its folder made if absent).
+
+    Args:
+        path: the layout file.
+        **kw: passed to :func:`closed_loop_layout` (``robots``, ``reference``).
+
+    Returns:
+        ``path``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(closed_loop_layout(**kw), indent=2, allow_nan=False) + "\n")

@@ -50,6 +50,15 @@ TRACE_POINTS = {"L": -0.35, "P": 0.0, "K": 0.45, "T": 0.25}
 
 
 def robot_color(name: str, index: int) -> tuple[float, float, float]:
+    """A robot's colour in the 3D scene: its own (:data:`ROBOT_COLORS`), else one of a few more by ``index``.
+
+    Args:
+        name: the robot's name.
+        index: its position among the log's robots (picks a colour for a name without its own).
+
+    Returns:
+        (r, g, b) in [0, 1].
+    """
     return ROBOT_COLORS.get(name, _MORE[index % len(_MORE)])
 
 
@@ -79,7 +88,17 @@ _Q_Z_TO_Y = (-math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5))  # cylinder axis (z) ont
 
 @dataclass(frozen=True)
 class Geometry:
-    """Dimensions of the drawn robot [m], from the parameters."""
+    """Dimensions of the drawn robot [m], from the parameters.
+
+    Attributes:
+        l_L: distance of the left wheel contact from point B [m].
+        l_P: distance of the right wheel contact from point B [m].
+        l_K: distance of the caster contact K ahead of the wheel axle [m].
+        l_T: distance of the centre of gravity T ahead of B [m].
+        r: driving wheel radius [m].
+        wheel_width: the drawn wheels' width [m].
+        caster_radius: the drawn caster's radius [m].
+    """
 
     l_L: float
     l_P: float
@@ -100,7 +119,18 @@ class Geometry:
 
 
 def robot_entities(name: str, g: Geometry, rgb, solid: bool, t_ns: int = 0) -> list[SceneEntity]:
-    """Chassis + caster + CoG marker (frame-locked to base_link) and both wheels (to the wheel frames)."""
+    """Chassis + caster + CoG marker (frame-locked to base_link) and both wheels (to the wheel frames).
+
+    Args:
+        name: the robot's name (its frames ``<name>/base_link``, ``<name>/left_wheel``, ...).
+        g: its drawn dimensions.
+        rgb: its colour, (r, g, b) in [0, 1].
+        solid: drawn opaque (True) or as a translucent ghost (:data:`GHOST_ALPHA`).
+        t_ns: the entities' timestamp [ns].
+
+    Returns:
+        The entities: the chassis, then the left and right wheels.
+    """
     alpha = 1.0 if solid else GHOST_ALPHA
     col = _color(rgb, alpha)
     dark = _color(_shade(rgb, -0.55), alpha)
@@ -134,6 +164,14 @@ def robot_entities(name: str, g: Geometry, rgb, solid: bool, t_ns: int = 0) -> l
 
 
 def scene_update(entities: list[SceneEntity]) -> SceneUpdate:
+    """A SceneUpdate holding ``entities``.
+
+    Args:
+        entities: the scene's entities.
+
+    Returns:
+        The message.
+    """
     return SceneUpdate(entities=entities)
 
 
@@ -197,7 +235,12 @@ class Traces:
 
 
 class TransformsMessage:
-    """One FrameTransforms message, updated in place every tick (building it anew costs ~20 us per transform)."""
+    """One FrameTransforms message, updated in place every tick (building it anew costs ~20 us per transform).
+
+    Args:
+        robots: (name, drawn dimensions) of every robot: its base_link under the world frame and its wheels under
+            the base_link.
+    """
 
     def __init__(self, robots: list[tuple[str, Geometry]]) -> None:
         self.msg = FrameTransforms()

@@ -27,7 +27,17 @@ def _font(size: int):
 
 
 def nice_length(target: float) -> float:
-    """The largest 1, 2 or 5 x 10^k not above ``target`` [m] (a scale bar's length)."""
+    """The largest 1, 2 or 5 x 10^k not above ``target`` [m] (a scale bar's length).
+
+    Args:
+        target: the longest the bar may be [m], > 0.
+
+    Returns:
+        The bar's length [m].
+
+    Raises:
+        ValueError: ``target`` is not > 0.
+    """
     if not target > 0:
         raise ValueError(f"nice_length: target is {target}; must be > 0")
     k = math.floor(math.log10(target))
@@ -40,7 +50,14 @@ def _fmt_m(x: float) -> str:
 
 @dataclass(frozen=True)
 class Box:
-    """A pixel rectangle drawn over a frame: columns [u0, u1), rows [v0, v1)."""
+    """A pixel rectangle drawn over a frame: columns [u0, u1), rows [v0, v1).
+
+    Attributes:
+        u0: the first column [px].
+        v0: the first row [px].
+        u1: one past the last column [px].
+        v1: one past the last row [px].
+    """
 
     u0: int
     v0: int
@@ -55,7 +72,13 @@ class Box:
 
 @dataclass(frozen=True)
 class Overlay:
-    """What :func:`annotate` drew, and where (tests check the frame outside these boxes)."""
+    """What :func:`annotate` drew, and where (tests check the frame outside these boxes).
+
+    Attributes:
+        boxes: the boxes drawn (legend and scale bar, clock and title).
+        scale_m: the scale bar's length [m]; None: no scale bar.
+        scale_px: and in pixels; None: no scale bar.
+    """
 
     boxes: tuple[Box, ...] = ()
     scale_m: float | None = None       # the scale bar's length [m]
@@ -77,10 +100,18 @@ def annotate(img: np.ndarray, proj: Projector | None, legend: list[tuple[str, tu
         img: (h, w, 3) uint8 frame.
         proj: the frame's projector (for the scale bar and ``avoid``).
         legend: (label, rgba) entries, one colour swatch each.
+        scale_bar: draw a scale bar under the legend (needs an orthographic ``proj``).
+        clock: the clock's text, top left under the title; None: no clock.
+        title: the title's text, top left; None: no title.
         avoid: (n, 2) pixels the legend and scale bar should not cover (the traces):
             they go into the image corner holding the fewest.
+        font_px: the font size [pixels]; None: ``max(12, h // 40)``.
+
     Returns:
         the annotated (h, w, 3) uint8 frame and an :class:`Overlay` saying where the boxes are.
+
+    Raises:
+        ValueError: a scale bar without an orthographic frame's projector.
     """
 
     h, w = img.shape[:2]
@@ -134,8 +165,17 @@ def annotate(img: np.ndarray, proj: Projector | None, legend: list[tuple[str, tu
 
 
 def text_patch(lines: list[str], font_px: int, width: int | None = None) -> np.ndarray:
-    """(h, w, 3) uint8 white box with a grey border holding ``lines`` of black text (the clock and title);
-    ``width`` [pixels] fixes its width (a clock's box keeps its size while the digits change)."""
+    """(h, w, 3) uint8 white box with a grey border holding ``lines`` of black text (the clock and title).
+
+    Args:
+        lines: the text, one entry a line.
+        font_px: the font size [pixels].
+        width: fixes the box's width [pixels] (a clock's box keeps its size while the digits change); None: the
+            longest line's.
+
+    Returns:
+        The (h, w, 3) uint8 box.
+    """
 
     font = _font(font_px)
     pad = font_px // 2
@@ -150,9 +190,18 @@ def text_patch(lines: list[str], font_px: int, width: int | None = None) -> np.n
 
 
 def video_layout(width: int, height: int) -> dict[str, Box]:
-    """Where a video's overlays are, from its size alone (a test of a decoded file needs nothing else):
+    """Where a video's overlays are, from its size alone (a test of a decoded file needs nothing else).
+
     ``title`` (title and clock, top left), ``inset`` (the overview of the whole path, top right) and
-    ``legend`` (bottom left)."""
+    ``legend`` (bottom left).
+
+    Args:
+        width: the video's width [px].
+        height: the video's height [px].
+
+    Returns:
+        "title", "inset" and "legend" -> its box.
+    """
     fs = video_font_px(height)
     pad = fs // 2
     side = int(0.40 * height)
@@ -164,13 +213,29 @@ def video_layout(width: int, height: int) -> dict[str, Box]:
 
 
 def video_font_px(height: int) -> int:
-    """The font size [pixels] of a video ``height`` pixels tall (its title, clock, legend and inset)."""
+    """The font size [pixels] of a video ``height`` pixels tall (its title, clock, legend and inset).
+
+    Args:
+        height: the video's height [px].
+
+    Returns:
+        The font size [px], at least 11.
+    """
     return max(11, height // 40)
 
 
 class OverviewInset:
-    """The overview: every actor's path of B from above (the whole MuJoCo path faint, each actor's
-    travelled part in its colour and style), the robots now, and the floor the main view shows."""
+    """The overview: every actor's path of B from above.
+
+    The whole MuJoCo path faint, each actor's travelled part in its colour and style, the robots now, and the floor
+    the main view shows.
+
+    Args:
+        box: where the inset goes in the frame (its size).
+        actors: the robots shown, the MuJoCo robot first (its whole path is drawn faint).
+        font_px: the font size [pixels].
+        ss: the supersampling of the drawing made once (its frame marks are drawn at 1 x).
+    """
 
     def __init__(self, box: Box, actors: list[Actor], font_px: int, ss: int = SUPERSAMPLE):
 
@@ -232,8 +297,16 @@ class OverviewInset:
 
 
 class VideoLegend:
-    """The legend: per actor a sample of its trail (its colour, width and dashes) and its label, drawn
-    once; per frame only each ghost's distance from the robot (:meth:`draw`)."""
+    """The legend: per actor a sample of its trail (its colour, width and dashes) and its label, drawn once.
+
+    Per frame only each ghost's distance from the robot (:meth:`draw`).
+
+    Args:
+        box: where the legend goes in the frame (its size).
+        actors: the robots, one row each.
+        font_px: the font size [pixels].
+        ss: the supersampling of the drawing (box-filtered down once).
+    """
 
     def __init__(self, box: Box, actors: list[Actor], font_px: int, ss: int = SUPERSAMPLE):
 

@@ -89,7 +89,11 @@ def _status_line(r) -> str:
 
 
 def versions() -> dict[str, str]:
-    """The versions the report names and the git commit (:mod:`diffbot_mj.provenance`)."""
+    """The versions the report names and the git commit (:mod:`diffbot_mj.provenance`).
+
+    Returns:
+        Name -> version ("not installed" where missing), and "git commit" ("unknown" where not known).
+    """
     v = _versions(("diffbot-mj", "mujoco", "numpy", "scipy", "matplotlib"), missing="not installed")
     sha = git_commit()
     v["git commit"] = "unknown" if sha is None else (sha.replace("-dirty", " (uncommitted changes)"))
@@ -134,7 +138,14 @@ def _link(path: Path, out: Path) -> str:
 
 
 def slug(title: str) -> str:
-    """The anchor of a heading (GitHub's rule: lower case, punctuation dropped, spaces to '-')."""
+    """The anchor of a heading (GitHub's rule: lower case, punctuation dropped, spaces to '-').
+
+    Args:
+        title: the heading's text.
+
+    Returns:
+        The anchor, without ``#``.
+    """
     return re.sub(r"[^\w\- ]", "", title.strip().lower()).replace(" ", "-")
 
 
@@ -293,7 +304,14 @@ _CSS = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 
 
 
 def md_cell(text) -> str:
-    """``text`` for a Markdown table cell: a ``|`` in it would start a new column."""
+    """``text`` for a Markdown table cell: a ``|`` in it would start a new column.
+
+    Args:
+        text: the cell's content (any object, as ``str``).
+
+    Returns:
+        The text with every ``|`` escaped.
+    """
     return str(text).replace("|", "\\|")
 
 

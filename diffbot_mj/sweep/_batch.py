@@ -61,12 +61,18 @@ class Prepared:
     """One point built and settled, ready for the batch's rollout.
 
     Attributes:
-        index: the point's index in the grid; bm: its built model (with the recording sensors);
-        d: its settled ``MjData``; rec: its recorder; state0: (nstate,) its settled state;
-        warm0: (nv,) the settled solver warmstart; ctrl: (n_steps + 2, nu) controls (the last
-        row repeats the one before: the extra step that shows a warning in the last recorded one);
-        U: (n_steps + 1, 2) the duty of each step; notes: the run's notes; p: its parameters (the
-        scenario's geometry applied); sc: its scenario.
+        index: the point's index in the grid.
+        bm: its built model (with the recording sensors).
+        d: its settled ``MjData``.
+        rec: its recorder.
+        state0: (nstate,) its settled state.
+        warm0: (nv,) the settled solver warmstart.
+        ctrl: (n_steps + 2, nu) controls (the last row repeats the one before: the extra step that shows a warning
+            in the last recorded one).
+        U: (n_steps + 1, 2) the duty of each step.
+        notes: the run's notes.
+        p: its parameters (the scenario's geometry applied).
+        sc: its scenario.
     """
 
     index: int
@@ -83,14 +89,31 @@ class Prepared:
 
 
 def batchable(spec) -> bool:
-    """Whether ``spec``'s points run through the batched path: open-loop scenarios on the native plugin (the
-    closed loop steps its controller between rollouts; the callback motor runs Python in the step)."""
+    """Whether ``spec``'s points run through the batched path: open-loop scenarios on the native plugin.
+
+    (The closed loop steps its controller between rollouts; the callback motor runs Python in the step.)
+
+    Args:
+        spec: the sweep.
+
+    Returns:
+        True where the batched path runs them.
+    """
     return BATCH >= 1 and not spec.closed_loop and DEFAULT_MOTOR == "plugin"
 
 
 def prepare(spec, index: int, settle_s: float) -> Prepared | None:
-    """Point ``index`` built and settled as :func:`diffbot_mj.runner.simulate_scenario` builds and settles it;
-    None where it cannot be built or settles with a MuJoCo warning (the unbatched path then runs and names it)."""
+    """Point ``index`` built and settled as :func:`diffbot_mj.runner.simulate_scenario` builds and settles it.
+
+    Args:
+        spec: the sweep.
+        index: the point's index in the grid.
+        settle_s: the rest settling before the rollout [s].
+
+    Returns:
+        The prepared point; None where it cannot be built or settles with a MuJoCo warning (the unbatched path
+        then runs and names it).
+    """
     try:
         p, sc = spec.point_params(index), spec.point_scenario(index)
         sc_p = sc.params(p)
@@ -120,9 +143,17 @@ def _signature(pp: Prepared) -> tuple:
 
 
 def roll_out(batch: list[Prepared], nthread: int = 1) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Every prepared point's whole run: (states (n_steps + 2, nstate), sensordata (n_steps + 2, nsensordata)),
-    one ``mujoco.rollout`` per group of points of the same model sizes (an outrigger adds a contact sensor), on
-    ``nthread`` threads (1: the calling thread; more: MuJoCo's pool, one ``MjData`` each)."""
+    """Every prepared point's whole run, one ``mujoco.rollout`` per group of points of the same model sizes.
+
+    (An outrigger adds a contact sensor.)
+
+    Args:
+        batch: the prepared points.
+        nthread: the threads (1: the calling thread; more: MuJoCo's pool, one ``MjData`` each).
+
+    Returns:
+        Per point, in ``batch``'s order: (states (n_steps + 2, nstate), sensordata (n_steps + 2, nsensordata)).
+    """
     out: list = [None] * len(batch)
     groups: dict[tuple, list[int]] = {}
     for k, pp in enumerate(batch):
@@ -151,8 +182,18 @@ def _unwrap_finite(a: np.ndarray) -> np.ndarray:
 
 
 def trajectories(spec, batch: list[Prepared], runs) -> dict[int, Trajectory]:
-    """The :class:`analytic.Trajectory` of every point whose run the unbatched path would record whole, by index
-    (the others are left out; see the module doc)."""
+    """The :class:`analytic.Trajectory` of every point whose run the unbatched path would record whole, by index.
+
+    (The others are left out; see the module doc.)
+
+    Args:
+        spec: the sweep.
+        batch: the prepared points.
+        runs: their runs, from :func:`roll_out` (in ``batch``'s order).
+
+    Returns:
+        Point index -> its trajectory.
+    """
     n, dt = spec.n_steps, spec.dt
     col = {c: k for k, c in enumerate(ALL_COLUMNS)}
     texp = (np.arange(n + 2) + 1) * dt
@@ -192,10 +233,18 @@ def rows(spec, start: int, stop: int, point_row, settle_s: float, nthread: int =
     """The rows of points ``start .. stop-1``, :data:`BATCH` (or ``batch``) points per rollout call.
 
     Args:
+        spec: the sweep.
+        start: the first point's index.
+        stop: one past the last point's index.
         point_row: ``point_row(spec, index, trajectory)``: one point's row from its MuJoCo run, or from its own
             unbatched run where ``trajectory`` is None (:func:`diffbot_mj.sweep._point.run_point`: the sweep's one
             per-point path, its judging included).
         settle_s: the rest settling before each rollout [s] (the sweep's).
+        nthread: the threads of each rollout call (:func:`roll_out`).
+        batch: points per rollout call; None: :data:`BATCH`.
+
+    Returns:
+        The rows, in point order.
     """
     import time
 

@@ -46,7 +46,19 @@ def usable_cores() -> int:
 
 
 def check_count(option: str, value, hi: int) -> int:
-    """A worker/thread count, checked: a whole number in 1..hi (UsageError naming the range)."""
+    """A worker/thread count, checked: a whole number in 1..hi (UsageError naming the range).
+
+    Args:
+        option: the option named in a refusal, e.g. "--threads".
+        value: the count given.
+        hi: the largest count allowed.
+
+    Returns:
+        ``value``.
+
+    Raises:
+        UsageError: ``value`` is not a whole number in 1..hi.
+    """
     if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= hi:
         raise UsageError(f"{option} {value!r}: must be a whole number from 1 to {hi} "
                          f"(this machine has {usable_cores()} core(s); at most {MAX_THREADS_PER_CORE} per core)")
@@ -206,8 +218,17 @@ def _processes_using(path: str) -> list[int]:
 
 
 def stop_processes_using(path: str, grace_s: float = 2.0) -> int:
-    """End every process of the Ray instance living in ``path`` (SIGTERM, then SIGKILL for those that
-    ignore it, as Ray's agents do, again while new ones appear); the number that had to be ended."""
+    """End every process of the Ray instance living in ``path``.
+
+    SIGTERM, then SIGKILL for those that ignore it, as Ray's agents do, again while new ones appear.
+
+    Args:
+        path: the instance's temporary folder.
+        grace_s: how long each signal is given to work [s].
+
+    Returns:
+        The number that had to be ended.
+    """
     return ray_reaper.stop_instance(path, grace_s=grace_s)
 
 
@@ -224,10 +245,18 @@ def _driver_file_alive(marker: Path) -> bool | None:
 
 
 def clean_dead_instances(root: str = "/tmp") -> list[str]:
-    """Local Ray instances of sweeps whose driver died (SIGKILL cannot clean up) and whose watchdog did not
-    end them (killed along with it): their processes ended (:func:`ray_reaper.processes_in`; by their
-    environment even where their folder is gone) and their temporary folders removed. Only folders marked
-    with this package's driver file are touched."""
+    """End the local Ray instances of sweeps whose driver died and whose watchdog did not end them.
+
+    (SIGKILL cannot clean up; the watchdog was killed along with it.) Their processes ended
+    (:func:`ray_reaper.processes_in`; by their environment even where their folder is gone) and their temporary
+    folders removed. Only folders marked with this package's driver file are touched.
+
+    Args:
+        root: the folder holding the instances' ``ray-*`` folders.
+
+    Returns:
+        The temporary folders of the instances ended.
+    """
     done = [parse[2] for parse in map(ray_reaper.parse_tag, ray_reaper.reap_dead())]
     for d in sorted(Path(root).glob("ray-*")):
         if _driver_file_alive(d / _DRIVER_FILE) is not False:
@@ -254,6 +283,12 @@ class RayEngine:
         workers: CPUs of the local instance (default this machine's cores) or, with an
             address, chunks in flight / 2 (default the cluster's CPUs).
         max_retries: how often a chunk whose worker died is run again.
+        window: chunks in flight (default 2 x workers).
+        warm_modules: the modules every worker imports when the engine starts (counted as start-up, not as
+            sweep time).
+
+    Raises:
+        UsageError: an empty ``address``, or a ``workers`` count out of range.
     """
 
     name = "ray"

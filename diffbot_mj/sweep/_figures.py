@@ -31,13 +31,34 @@ MAP_NAMES = ("validity.png", "validity.svg")
 
 
 def write_figures(out: Path, spec: SweepSpec, summ: Summary, title: str) -> list[Path]:
-    """``sweep.png`` and, for a grid of one or two names, the validity map: the files written."""
+    """``sweep.png`` and, for a grid of one or two names, the validity map: the files written.
+
+    Args:
+        out: the sweep's folder.
+        spec: the sweep.
+        summ: the rows' summary.
+        title: the figures' title.
+
+    Returns:
+        The files written.
+    """
     return [write_error_figure(out, spec, summ, title), *write_validity_map(out, spec, summ, title)]
 
 
 def write_error_figure(out: Path, spec: SweepSpec, summ: Summary, title: str) -> Path:
-    """``sweep.png``: the final |B_MuJoCo - B_model| against both models over the grid (a heat map of a
-    2-name grid, else points over the first name); not-ok points are blank, never numbers."""
+    """``sweep.png``: the final |B_MuJoCo - B_model| against both models over the grid.
+
+    A heat map of a 2-name grid, else points over the first name; not-ok points are blank, never numbers.
+
+    Args:
+        out: the sweep's folder.
+        spec: the sweep.
+        summ: the rows' summary.
+        title: the figure's title.
+
+    Returns:
+        The file written.
+    """
     names = spec.names
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
     for a, model in zip(ax, ("rigid", "paper")):
@@ -79,6 +100,15 @@ def write_validity_map(out: Path, spec: SweepSpec, summ: Summary, title: str) ->
     the cells where MuJoCo's own contacts show an event marked x; a 1-parameter grid is a
     line plot with the same marks. Where the sweep ran the three-way verdict (``verdict``), each point is
     lettered with its label (:data:`MAP_LABELS`). Other grids get no map (returns []).
+
+    Args:
+        out: the sweep's folder.
+        spec: the sweep.
+        summ: the rows' summary.
+        title: the figure's title.
+
+    Returns:
+        The files written.
     """
     names = spec.names
     if len(names) not in (1, 2):

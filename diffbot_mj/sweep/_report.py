@@ -82,6 +82,9 @@ class Summary:
 
     Memory: 27 bytes per point (three plotted columns, two verdict codes, the label) plus at most
     MD_ROWS + NOT_OK_KEPT rows.
+
+    Args:
+        rows: the rows in grid order, as :func:`diffbot_mj.sweep._files.iter_rows` yields them (read once).
     """
 
     def __init__(self, rows: Iterator[dict]):
@@ -132,13 +135,28 @@ class Summary:
 
 
 def summarise(rows: Iterator[dict]) -> Summary:
-    """One pass over ``rows`` (dicts as :func:`diffbot_mj.sweep._files.iter_rows` yields them): what
-    :func:`write_markdown` and :mod:`diffbot_mj.sweep._figures` draw."""
+    """One pass over ``rows``: what :func:`write_markdown` and :mod:`diffbot_mj.sweep._figures` draw.
+
+    Args:
+        rows: dicts as :func:`diffbot_mj.sweep._files.iter_rows` yields them.
+
+    Returns:
+        The summary.
+    """
     return Summary(rows)
 
 
 def boundaries(values, codes) -> list[tuple[float, float, str, str]]:
-    """(a, b, left, right): neighbouring grid values a < b whose verdicts differ (1-parameter grids)."""
+    """(a, b, left, right): neighbouring grid values a < b whose verdicts differ (1-parameter grids).
+
+    Args:
+        values: the grid's values, ascending.
+        codes: each point's verdict code (the index in :data:`VERDICTS`; -1: none).
+
+    Returns:
+        (a, b, the verdict at a, the verdict at b) for each neighbouring pair where one verdict is ``valid`` and
+        the other is not (a pair with no verdict on one side is skipped).
+    """
     out = []
     for k in range(len(values) - 1):
         c0, c1 = int(codes[k]), int(codes[k + 1])
@@ -148,7 +166,15 @@ def boundaries(values, codes) -> list[tuple[float, float, str, str]]:
 
 
 def validity_lines(spec: SweepSpec, summ: Summary) -> list[str]:
-    """The validity map's summary for sweep.md: agreement counts, and the boundaries of a 1-parameter grid."""
+    """The validity map's summary for sweep.md: agreement counts, and the boundaries of a 1-parameter grid.
+
+    Args:
+        spec: the sweep.
+        summ: the rows' summary.
+
+    Returns:
+        The section's Markdown lines.
+    """
     pred = np.frombuffer(summ.codes["predicted"], dtype=np.int8)
     em = np.frombuffer(summ.codes["emergent"], dtype=np.int8)
     have = em >= 0
@@ -182,7 +208,18 @@ def validity_lines(spec: SweepSpec, summ: Summary) -> list[str]:
 
 
 def write_markdown(out: Path, spec: SweepSpec, summ: Summary, title: str, oc: SweepOutcome) -> Path:
-    """``sweep.md`` from one pass over ``sweep.csv`` (:func:`summarise`); not-ok points are blank, never numbers."""
+    """``sweep.md`` from one pass over ``sweep.csv`` (:func:`summarise`); not-ok points are blank, never numbers.
+
+    Args:
+        out: the sweep's folder.
+        spec: the sweep.
+        summ: the rows' summary.
+        title: the page's title.
+        oc: the sweep's outcome (its counts, engine, time and not-ok points).
+
+    Returns:
+        The file written.
+    """
     names = spec.names
     num = [*names, "status", *RESULT_COLUMNS, *VALIDITY_COLUMNS]
     lines = [f"# {title}\n", f"{oc.summary()}; {oc.engine} engine; {oc.seconds:.2f} s of rollouts"
