@@ -175,7 +175,14 @@ def _versus(tr, runs: dict, p: Params) -> dict:
 
 
 def format_table(metrics: dict) -> str:
-    """The printed closed-loop table: scores per model, MuJoCo against both closed loops, verdict."""
+    """The printed closed-loop table: scores per model, MuJoCo against both closed loops, verdict.
+
+    Args:
+        metrics: the comparison's metrics.json content (its ``closed_loop`` section, ``integrator`` and ``dt``).
+
+    Returns:
+        The table's text.
+    """
     cl = metrics["closed_loop"]
     pr = cl["prediction"]
     lines = [f"{cl['scenario']}: the controller designed on (16)-(18) (T_s = {pr['T_s'] * 1e3:g} ms) on MuJoCo "

@@ -33,7 +33,21 @@ __all__ = ["MujocoPlant", "simulate_closed_loop", "STEP_SIGNAL", "scores"]
 
 
 class MujocoPlant:
-    """The MuJoCo robot as a closed-loop plant (see the module doc)."""
+    """The MuJoCo robot as a closed-loop plant (see the module doc).
+
+    Args:
+        sc: the closed-loop scenario (its initial heading).
+        p: the parameters (the scenario's geometry applied).
+        dt: the physics step [s].
+        n_steps: the run's steps (the buffers hold n_steps + 1 rows).
+        integrator: the MuJoCo integrator.
+        physics: the physics variant of the robot, ``paper`` | ``real``.
+        settle_time: the rest settling before the run [s].
+        model_kwargs: more keyword arguments of :func:`diffbot_mj.build_model`; None: none.
+
+    Raises:
+        ValueError: the model's site B is not on the free-floating chassis body.
+    """
 
     def __init__(self, sc: ClosedLoopScenario, p: Params, dt: float, n_steps: int, integrator: str, physics: str,
                  settle_time: float = 0.5, model_kwargs: dict | None = None):

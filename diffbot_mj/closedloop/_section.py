@@ -37,7 +37,16 @@ REAL_T_END = 10.0
 
 @dataclass
 class ClosedLoopSection:
-    """What the section shows: per experiment its metrics, failures and files."""
+    """What the section shows: per experiment its metrics, failures and files.
+
+    Attributes:
+        metrics: experiment name -> its metrics.
+        failures: the failed checks, each named by its experiment.
+        files: the files written (metrics and controller CSVs).
+        images: the figures drawn (and the video's poster, once rendered).
+        renders: a list for the section's renders (nothing in the package fills it; the video is queued on
+            the main job's pool, ``renders`` of :func:`run_closed_loop`).
+    """
 
     metrics: dict = field(default_factory=dict)
     failures: list = field(default_factory=list)

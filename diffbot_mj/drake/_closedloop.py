@@ -163,11 +163,21 @@ def convergence(sc: ClosedLoopScenario, params: Params = PAPER, dt: float = DEFA
                 **controller_options) -> dict:
     """Drake's closed loop at dt and dt/2 against the rigid model's closed loop at dt (its RK4 error ~1e-8).
 
-    Returns per signal (and contact point) :func:`analytic.integration_error.richardson`'s ``coarse``,
-    ``fine`` and ``extrapolated`` (2 y(dt/2) - y(dt)) errors, relative to the signal's peak (points in m; omega_B of a
-    straight line, zero by symmetry, relative to r_G max|omega_L| / track), with the
-    observed ``order`` log2(coarse / fine) (1 for a first-order step); and ``path`` the same for B's
-    position [m]. T_s must be a whole multiple of dt / 2.
+    T_s must be a whole multiple of dt / 2.
+
+    Args:
+        sc: the closed-loop scenario.
+        params: the parameters.
+        dt: the coarse step [s] (the fine one is dt / 2).
+        t_end: the runs' length [s].
+        **controller_options: passed to both simulators' closed loops (pose source, encoder counts, anti-windup).
+
+    Returns:
+        Per signal (and contact point) :func:`analytic.integration_error.richardson`'s ``coarse``,
+        ``fine`` and ``extrapolated`` (2 y(dt/2) - y(dt)) errors, relative to the signal's peak (points in m;
+        omega_B of a straight line, zero by symmetry, relative to r_G max|omega_L| / track), with the
+        observed ``order`` log2(coarse / fine) (1 for a first-order step); and ``path`` the same for B's
+        position [m].
     """
     coarse = simulate_closed_loop_drake(sc, params, dt=dt, t_end=t_end, **controller_options).trajectory
     fine = simulate_closed_loop_drake(sc, params, dt=0.5 * dt, t_end=t_end, **controller_options).trajectory

@@ -108,6 +108,18 @@ def geometry_law(k: float, c: float, mu: float, mu_floor: float) -> tuple[float,
     """(stiffness, relaxation time, friction) of a robot geometry so that its pair with the floor has (k, c, mu).
 
     Inverts Drake's rules: 1/k = 1/k_x + 1/k_floor, tau = tau_x + 0, mu = 2 mu_x mu_f / (mu_x + mu_f).
+
+    Args:
+        k: the pair's contact stiffness [N/m].
+        c: the pair's damping [N s/m] (the relaxation time is c / k [s]).
+        mu: the pair's friction coefficient.
+        mu_floor: the floor's friction coefficient, > mu / 2.
+
+    Returns:
+        (stiffness [N/m], relaxation time [s], friction coefficient) of the robot's geometry.
+
+    Raises:
+        ValueError: ``mu_floor`` is not above half of ``mu``.
     """
     if not mu_floor > 0.5 * mu:
         raise ValueError(f"floor friction {mu_floor} must exceed half of mu = {mu}")

@@ -33,6 +33,14 @@ def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _rot(q: np.ndarray) -> np.ndarray:
+    """The rotation matrix of a quaternion.
+
+    Args:
+        q: (4,) the quaternion (w, x, y, z), normalised here.
+
+    Returns:
+        (3, 3) the rotation matrix.
+    """
     w, x, y, z = q / np.linalg.norm(q)
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -169,6 +177,19 @@ def settle(s: _Session, alpha0: float, seconds: float, z0: float | None = None) 
 
 
 def _record(s: _Session, row: np.ndarray, col: dict, q: np.ndarray, v: np.ndarray, i: np.ndarray) -> None:
+    """Fill a trajectory row's state columns from the session's positions, velocities and currents.
+
+    The motor speeds (p_G x the wheels' speeds), v_B and omega_B, the heading, B's position and the tilt, pitch and
+    roll of the chassis.
+
+    Args:
+        s: the session.
+        row: the row, changed in place.
+        col: column name -> its index in ``row``.
+        q: the plant's positions (the chassis' quaternion (w, x, y, z) then its position [m] at ``s.q0``).
+        v: the plant's velocities (the chassis' angular [rad/s] then linear [m/s] velocity at ``s.v0``).
+        i: (2,) the motor currents i_L, i_P [A].
+    """
     p = s.robot.params
     R = _rot(q[s.q0:s.q0 + 4])
     hx, hy = R[0, 0], R[1, 0]
@@ -194,6 +215,17 @@ _CONTACT_NAMES = {k: (f"x_{k}", f"y_{k}", f"z_{k}", f"N_{k}", f"slip_{k}", f"fd_
 
 
 def _record_contacts(s: _Session, row: np.ndarray, col: dict) -> None:
+    """Fill a trajectory row's contact columns from the session's contact results.
+
+    Each wheel's and the caster's contact point [m], normal force [N] and slip [m/s], the wheels' friction demand
+    (tangential over normal force), the second caster contact's normal force and the count of other contacts. A
+    contact that is absent has NaN position and zero force.
+
+    Args:
+        s: the session.
+        row: the row, changed in place.
+        col: column name -> its index in ``row``.
+    """
     for x, y, z, nn, sl, _ in _CONTACT_NAMES.values():
         row[col[x]] = row[col[y]] = row[col[z]] = np.nan
         row[col[nn]] = row[col[sl]] = 0.0
@@ -218,7 +250,14 @@ def _record_contacts(s: _Session, row: np.ndarray, col: dict) -> None:
 
 
 def bleed(s: _Session, seconds: float, rate: float, chunk: int = 10) -> None:
-    """Advance ``seconds`` from the session's time, scaling the velocities by exp(-rate dt chunk) every ``chunk`` steps."""
+    """Advance ``seconds`` from the session's time, scaling the velocities by exp(-rate dt chunk) every ``chunk`` steps.
+
+    Args:
+        s: the session.
+        seconds: the simulated time to advance [s].
+        rate: the velocities' decay rate [1/s].
+        chunk: the steps between two scalings.
+    """
     dt = s.robot.dt
     decay = math.exp(-rate * dt * chunk)
     plant = s.robot.plant

@@ -39,7 +39,19 @@ STALL_STEPS = 100
 
 
 def sap_stall(data: np.ndarray, col: dict, dt: float) -> float | None:
-    """The first time [s] from which SAP has stalled (:data:`STALL_STEPS`), or None."""
+    """The first time [s] from which SAP has stalled (:data:`STALL_STEPS`), or None.
+
+    Stalled: :data:`STALL_STEPS` steps in a row in which the motor speeds and v_B do not change while a current
+    does and a wheel turns.
+
+    Args:
+        data: (n_steps, n_columns) the run's samples.
+        col: column name -> its index in ``data``.
+        dt: the step [s].
+
+    Returns:
+        The time the stall starts [s], or None (no stall, or a run of at most :data:`STALL_STEPS` samples).
+    """
     if len(data) <= STALL_STEPS:
         return None
     same = np.ones(len(data) - 1, bool)
