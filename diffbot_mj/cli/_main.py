@@ -53,8 +53,13 @@ class _Version(argparse.Action):
 
 
 def version_text() -> str:
-    """``diffbot-mj X (mujoco Y)``: the installed distributions' versions (provenance.versions: MuJoCo's
-    is mujoco-core's)."""
+    """``diffbot-mj X (mujoco Y)``: the installed distributions' versions.
+
+    (provenance.versions: MuJoCo's is mujoco-core's.)
+
+    Returns:
+        The line.
+    """
     v = versions(("diffbot-mj", "mujoco"), missing="not installed")
     return f"diffbot-mj {v['diffbot-mj']} (mujoco {v['mujoco']})"
 

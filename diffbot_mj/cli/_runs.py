@@ -33,6 +33,18 @@ log = logging.getLogger("diffbot_mj")
 
 
 def cmd_simulate(args) -> int:
+    """``diffbot simulate``: one model's run of a scenario into ``--out`` (a closed-loop scenario's in its own module).
+
+    Args:
+        args: the parsed command line (``scenario``, ``model`` and the run, parameter and output options).
+
+    Returns:
+        The exit status, 0.
+
+    Raises:
+        UsageError: a bad option, value or parameter, or work beyond the limits (exit 2).
+        CheckFailed: a check of the run failed (exit 1).
+    """
     if args.scenario in CLOSED_LOOP_SCENARIOS:
         return closedloop_cli.cmd_simulate(args)
     closedloop_cli.check_not_given(args, args.scenario)
@@ -164,6 +176,20 @@ def _print_drake(metrics: dict) -> None:
 
 
 def cmd_compare(args) -> int:
+    """``diffbot compare``: MuJoCo against the analytic models on a scenario or case, into ``--out``.
+
+    A closed-loop scenario is compared in its own module (:mod:`diffbot_mj.cli._closedloop`).
+
+    Args:
+        args: the parsed command line (``scenario`` and the run, parameter, simulator, video and output options).
+
+    Returns:
+        The exit status, 0.
+
+    Raises:
+        UsageError: a bad option, value or parameter, or work beyond the limits (exit 2).
+        CheckFailed: a check of the comparison failed (exit 1).
+    """
     if args.scenario in CLOSED_LOOP_SCENARIOS:
         return closedloop_cli.cmd_compare(args)
     closedloop_cli.check_not_given(args, args.scenario)

@@ -57,7 +57,18 @@ def _nuisance_kinds(args) -> tuple[str, ...]:
 # ----------------------------------------------------------------------------- the command
 
 def run(args) -> int:
-    """The command's work; raises UsageError (2) or CheckFailed (1)."""
+    """The command's work; raises UsageError (2) or CheckFailed (1).
+
+    Args:
+        args: the parsed command line of ``diffbot identify``.
+
+    Returns:
+        The exit status, 0.
+
+    Raises:
+        UsageError: a bad option, value or log (exit 2).
+        CheckFailed: the fit or a check of it failed (exit 1).
+    """
     free = tuple(n.strip() for n in (args.free or "").split(",")) if args.free is not None else ()
     log_path = Path(args.log)
     # --noise is the Fisher report's assumed noise; a fit measures its own, so there it would change nothing

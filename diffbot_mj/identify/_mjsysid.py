@@ -57,6 +57,9 @@ def available() -> str | None:
 
     mujoco.sysid imports without its extra's dependencies but then leaves its optimiser out; which of them is
     missing is read from mujoco-core's own metadata (its ``sysid`` extra), never from sysid's private modules.
+
+    Returns:
+        None, or why the optimiser is missing.
     """
     import mujoco.sysid as sysid
 
@@ -132,7 +135,8 @@ def fit(log: LogData, scenario, start: Params, free, *, dt: float = 1e-3, integr
             at every physics step (the log's inputs are held between its samples; they are the same).
         start: start values and every fixed parameter.
         free: names from :data:`PLUGIN_PARAMS`.
-        dt: the physics step of the rollouts [s]; integrator: as for :func:`diffbot_mj.build_model`.
+        dt: the physics step of the rollouts [s].
+        integrator: as for :func:`diffbot_mj.build_model`.
         offsets: also fit one bias per signal (sysid's ``apply_bias`` on the prediction).
         bounds: each free parameter is bounded to [bounds[0], bounds[1]] x its start value.
         max_iters: the optimiser's iteration limit.

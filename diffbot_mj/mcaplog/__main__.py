@@ -22,6 +22,14 @@ from ._recover import recover
 
 
 def main(argv=None) -> int:
+    """``python -m diffbot_mj.mcaplog``: check, recover or write a layout (see the module doc).
+
+    Args:
+        argv: the arguments after the program name; None: ``sys.argv[1:]``.
+
+    Returns:
+        The exit status: 0 ok; 1 a check failed or recover lost chunks; 2 bad input.
+    """
     ap = argparse.ArgumentParser(prog="python -m diffbot_mj.mcaplog", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)

@@ -19,7 +19,15 @@ __all__ = ["LogInfo", "ChannelInfo", "log_info", "format_info"]
 
 @dataclass(frozen=True)
 class ChannelInfo:
-    """One channel: topic, schema name, messages, first and last log time [s] (None without messages)."""
+    """One channel: topic, schema name, messages, first and last log time [s] (None without messages).
+
+    Attributes:
+        topic: the channel's topic.
+        schema: its schema's name.
+        messages: its message count.
+        t_first_s: its first message's log time [s]; None without messages.
+        t_last_s: its last message's log time [s]; None without messages.
+    """
 
     topic: str
     schema: str
@@ -30,7 +38,17 @@ class ChannelInfo:
 
 @dataclass(frozen=True)
 class LogInfo:
-    """A log's summary (see the module doc); ``metadata`` under the ``diffbot.*`` names."""
+    """A log's summary (see the module doc); ``metadata`` under the ``diffbot.*`` names.
+
+    Attributes:
+        path: the MCAP file.
+        size_bytes: its size [bytes].
+        channels: its channels.
+        metadata: record name -> {key: value}, under the ``diffbot.*`` names.
+        attachments: the attachments' names.
+        t_start_s: the first message's log time [s]; None without messages.
+        t_end_s: the last message's log time [s]; None without messages.
+    """
 
     path: Path
     size_bytes: int

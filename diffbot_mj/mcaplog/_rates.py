@@ -43,11 +43,20 @@ def _period_ns(hz: float | None) -> int | None:
 
 
 def on_sample_grid(rates: Rates, dt: float | None) -> Rates:
-    """``rates`` with the plot and /tf rates on the run's sample grid: each period a whole number of samples
-    (the most samples within the period, at least one: the rule of the CSV's default stride), so that the
-    messages of a channel are evenly spaced. At dt = 2 ms a 5 ms plot period picked samples 6 and 4 ms apart
-    in turn, and a log read back (``diffbot identify``) was not uniform. Unchanged without ``dt``, or where a
-    period is already a whole number of samples (200 Hz and 50 Hz at dt = 1 ms)."""
+    """``rates`` with the plot and /tf rates on the run's sample grid.
+
+    Each period a whole number of samples (the most samples within the period, at least one: the rule of the CSV's
+    default stride), so that the messages of a channel are evenly spaced. At dt = 2 ms a 5 ms plot period picked
+    samples 6 and 4 ms apart in turn, and a log read back (``diffbot identify``) was not uniform. Unchanged without
+    ``dt``, or where a period is already a whole number of samples (200 Hz and 50 Hz at dt = 1 ms).
+
+    Args:
+        rates: the log's rates.
+        dt: the run's sample step [s]; None (or not a finite number > 0): ``rates`` unchanged.
+
+    Returns:
+        The rates.
+    """
     if dt is None or not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
         return rates
 

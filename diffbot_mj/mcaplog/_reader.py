@@ -162,7 +162,16 @@ def check_file(path) -> dict:
     there, unless the file has no message at all); every
     TF child and every SceneEntity frame reaches ``world``; the run metadata is present, and
     the ``diffbot.run_end`` record has a known status, a reason and t_end_s.
-    Returns a summary (counts, sizes).
+
+    Args:
+        path: the MCAP file.
+
+    Returns:
+        A summary (counts, sizes): messages, chunks, channels, schemas, metadata names, attachments, frames,
+        bytes, t_end_ns, the run_end record and each topic's message count.
+
+    Raises:
+        CheckError: naming the first problem.
     """
     path = Path(path)
     factory = DecoderFactory()

@@ -26,8 +26,14 @@ FORMAT_VERSION = "1"
 
 
 def collect_versions() -> dict[str, str]:
-    """The run's provenance (:func:`diffbot_mj.provenance.collect`): installed versions and the source tree's
-    git commit, never that of a repository that merely encloses the installed package."""
+    """The run's provenance (:func:`diffbot_mj.provenance.collect`).
+
+    Installed versions and the source tree's git commit, never that of a repository that merely encloses the
+    installed package.
+
+    Returns:
+        Name -> version (and the git commit).
+    """
     return _collect_provenance()
 
 
@@ -64,6 +70,10 @@ def robot_metadata(*, solid: bool, drawn: bool, params: Params, own_params: bool
         solid, drawn, meta: as for :meth:`diffbot_mj.mcaplog._runlogger.RunLogger.add_robot`.
         params: the robot's parameters.
         own_params: they are its own (recorded in full), not the run's.
+
+    Returns:
+        The record: ``drawn`` (solid, ghost or no), ``params`` (own or run), each own parameter's repr as
+        ``params.<name>``, and ``meta``.
     """
     return {"drawn": ("solid" if solid else "ghost") if drawn else "no", "params": "own" if own_params else "run",
             **({"params." + k: repr(v) for k, v in params.as_dict().items()} if own_params else {}),

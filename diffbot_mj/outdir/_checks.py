@@ -209,7 +209,15 @@ def current_command() -> list[str]:
 
 
 def command_inputs(argv: list[str]) -> list[tuple[str, str]]:
-    """(option, value) of every argument after the program name that names an existing file (the run's inputs)."""
+    """(option, value) of every argument after the program name that names an existing file (the run's inputs).
+
+    Args:
+        argv: the command line, program name first.
+
+    Returns:
+        (option, value) pairs: ``--name=value`` split at the ``=``; a value after an option is named by it, any
+        other by "argument".
+    """
     out, prev = [], "argument"
     for a in argv[1:]:
         if a.startswith("--") and "=" in a:

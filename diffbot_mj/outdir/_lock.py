@@ -26,7 +26,15 @@ def _proc_start(pid: int) -> str | None:
 
 
 def process_alive(pid: int, start: str | None) -> bool:
-    """Is ``pid`` running, and the same process that started at ``start`` (None: any process of that PID)?"""
+    """Is ``pid`` running, and the same process that started at ``start`` (None: any process of that PID)?
+
+    Args:
+        pid: the process ID.
+        start: its start time in clock ticks since boot, as /proc/PID/stat gives it; None: any process of that PID.
+
+    Returns:
+        True while it runs (also when it is another user's, or its start time cannot be read).
+    """
     try:
         os.kill(pid, 0)
     except ProcessLookupError:

@@ -160,11 +160,23 @@ def _save_png(img: np.ndarray, path: Path) -> None:
 
 
 def comparison_actors(tracks: dict) -> list[Actor]:
-    """The actors of a comparison's video: the MuJoCo robot solid with solid trails; the analytic models
-    as outlined ghosts whose trails are dashed out of step (rigid 12 mm on, 12 off; paper 8 on, 16 off,
-    inside the rigid model's gaps), narrower than the robot's, so where all three paths coincide every
-    colour still shows. A ``drake`` track (the same robot in Drake) is a dark grey outlined ghost drawn at
-    its own pose, tilt included, dashed 16 on, 8 off (at most three tracks: the legend has three rows)."""
+    """The actors of a comparison's video.
+
+    The MuJoCo robot solid with solid trails; the analytic models as outlined ghosts whose trails are dashed out of
+    step (rigid 12 mm on, 12 off; paper 8 on, 16 off, inside the rigid model's gaps), narrower than the robot's, so
+    where all three paths coincide every colour still shows. A ``drake`` track (the same robot in Drake) is a dark
+    grey outlined ghost drawn at its own pose, tilt included, dashed 16 on, 8 off (at most three tracks: the legend
+    has three rows).
+
+    Args:
+        tracks: model name -> its :class:`Track`: ``mujoco``, and any of ``drake``, ``rigid``, ``paper``.
+
+    Returns:
+        The actors, the MuJoCo robot first.
+
+    Raises:
+        ValueError: more than three tracks.
+    """
     actors = [Actor(tracks["mujoco"], MUJOCO_COLOUR, "MuJoCo robot (solid): trails of wheels L, P and caster K",
                     ghost=False, trail_px=8, caster_px=6)]
     style = {"rigid": dict(trail_px=5, caster_px=4, dash=(0.012, 0.012), phase=0.0, halo_px=5),
@@ -246,9 +258,19 @@ REFERENCE_COLOUR = (0.80, 0.10, 0.70, 1.0)
 
 
 def reference_track(log: np.ndarray, columns: tuple[str, ...], p) -> Track:
-    """A :class:`Track` of a closed-loop controller's reference pose (``log`` time-first, ``columns`` its names):
-    every trail point (L, P, K, T) is B, so its trail is the path the controller was asked to follow; no wheel
-    spin (a reference has no wheels), flat at the wheel radius."""
+    """A :class:`Track` of a closed-loop controller's reference pose (``log`` time-first, ``columns`` its names).
+
+    Every trail point (L, P, K, T) is B, so its trail is the path the controller was asked to follow; no wheel
+    spin (a reference has no wheels), flat at the wheel radius.
+
+    Args:
+        log: (n_samples, len(columns)) the controller's log, time first.
+        columns: its column names (``t``, ``x_ref``, ``y_ref``, ``alpha_ref`` among them).
+        p: the parameters (the wheel radius ``r`` [m]).
+
+    Returns:
+        The track.
+    """
     c = {n: i for i, n in enumerate(columns)}
     t, x, y = log[:, c["t"]], log[:, c["x_ref"]], log[:, c["y_ref"]]
     a = np.unwrap(log[:, c["alpha_ref"]])

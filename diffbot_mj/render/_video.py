@@ -42,10 +42,15 @@ class VideoInfo:
     """What :func:`video` wrote.
 
     Attributes:
+        path: the MP4 file.
+        width: the video's width [pixels].
+        height: the video's height [pixels].
+        fps: its frames per second [1/s].
         frame_t: (n_frames,) simulated time [s] shown by each frame.
         projectors: each frame's world -> pixel map (the camera follows the robot).
         overlay: where the title/clock, legend and inset boxes are (:func:`~diffbot_mj.render._overlay.video_layout`).
         poster: (height, width, 3) uint8 last frame (the whole trails).
+        seconds: wall time of rendering and encoding [s].
         robot_px: (n_frames,) pixels of the solid robot drawn in each frame (a ghost's fill and outline
             are drawn only off them).
     """
@@ -63,7 +68,19 @@ class VideoInfo:
 
 
 def video_frames(t_end: float, fps: int = VIDEO_FPS, seconds: tuple[float, float] = VIDEO_SECONDS) -> np.ndarray:
-    """Simulated times [s] of a video's frames: the run's length clamped to ``seconds`` of video, evenly."""
+    """Simulated times [s] of a video's frames: the run's length clamped to ``seconds`` of video, evenly.
+
+    Args:
+        t_end: the run's length [s], > 0.
+        fps: frames per second of the video [1/s].
+        seconds: (min, max) video duration [s].
+
+    Returns:
+        (n_frames,) the frames' simulated times [s], from 0 to ``t_end``.
+
+    Raises:
+        ValueError: ``t_end`` is not > 0.
+    """
     if not t_end > 0:
         raise ValueError(f"video_frames: t_end is {t_end}; must be > 0")
     dur = min(max(t_end, seconds[0]), seconds[1])

@@ -35,6 +35,8 @@ def lod(t: np.ndarray, y: np.ndarray, buckets: int = BUCKETS) -> tuple[np.ndarra
 
     Args:
         t, y: (n,) samples.
+        buckets: the number of index ranges.
+
     Returns:
         (m,) times and values, m <= 2 * buckets + 1; the input itself when it is short.
     """

@@ -110,7 +110,15 @@ def _peak_rss_mib() -> float | None:
 
 
 def default_chunk(n_points: int, workers: int) -> int:
-    """Points per chunk: at least 4 chunks per worker for balance, at most 64 points (a lost chunk costs little)."""
+    """Points per chunk: at least 4 chunks per worker for balance, at most 64 points (a lost chunk costs little).
+
+    Args:
+        n_points: the points to compute.
+        workers: the engine's workers (at least 1 counted).
+
+    Returns:
+        The points per chunk, 1..64.
+    """
     return max(1, min(64, math.ceil(n_points / (4 * max(1, workers)))))
 
 
@@ -390,7 +398,14 @@ def _now() -> str:
 
 
 def default_title(spec: SweepSpec) -> str:
-    """The report's title: the scenario, the MuJoCo world and run, and the grid's names."""
+    """The report's title: the scenario, the MuJoCo world and run, and the grid's names.
+
+    Args:
+        spec: the sweep.
+
+    Returns:
+        The title.
+    """
     return (f"{spec.scenario}: MuJoCo ({spec.physics} physics, plugin, {spec.integrator}, dt {spec.dt:g} s, "
             f"t_end {spec.t_end:g} s) over " + " x ".join(spec.names))
 

@@ -56,8 +56,18 @@ def one_blas_thread():
 
 
 def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict]:
-    """Rows of points ``start .. stop-1``: open-loop points rolled out a few at a time in one ``mujoco.rollout``
-    (:func:`diffbot_mj.sweep._batch.rows`; memory: a batch's trajectories), the others one at a time."""
+    """Rows of points ``start .. stop-1``: open-loop points rolled out a few at a time in one ``mujoco.rollout``.
+
+    (:func:`diffbot_mj.sweep._batch.rows`; memory: a batch's trajectories), the others one at a time.
+
+    Args:
+        spec: the sweep.
+        start: the first point's index.
+        stop: one past the last point's index.
+
+    Returns:
+        The rows, in point order.
+    """
     from . import _batch as sweep_batch
 
     with one_blas_thread():
@@ -78,6 +88,15 @@ def quiet_mujoco():
 
 
 def run_chunk_quiet(spec: SweepSpec, start: int, stop: int) -> list[dict]:
-    """:func:`run_chunk` in a worker process of its own (Ray): MuJoCo's warning text dropped."""
+    """:func:`run_chunk` in a worker process of its own (Ray): MuJoCo's warning text dropped.
+
+    Args:
+        spec: the sweep.
+        start: the first point's index.
+        stop: one past the last point's index.
+
+    Returns:
+        The rows, in point order.
+    """
     with quiet_mujoco():
         return run_chunk(spec, start, stop)
