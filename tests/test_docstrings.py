@@ -1,8 +1,11 @@
-"""The front doors' functions and classes follow the project's docstring style (Google style).
+"""The package's functions and classes follow the project's docstring style (Google style).
 
-Every function offered by a package's door names each of its parameters under ``Args:`` and, when its
-return annotation is not None, says what it returns under ``Returns:`` (or ``Yields:``); a class whose
-``__init__`` takes arguments names each under ``Args:`` or, for a dataclass's fields, ``Attributes:``.
+Every public function and class of every module of ``diffbot_mj`` and ``analytic`` (a front door's names, and
+the public names of the modules behind the doors, which the project's own code and its tests read) names each
+of its parameters under ``Args:`` and, when its return annotation is not None, says what it returns under
+``Returns:`` (or ``Yields:``); a class whose ``__init__`` takes arguments names each under ``Args:`` or, for a
+dataclass's fields, ``Attributes:``.
+A ``typing.Protocol`` is a structural type, never instantiated: it has no arguments to name.
 A lazy door's names are resolved by reading them (``getattr``), which imports the private module.
 The checked doors are the packages' (``diffbot_mj.<package>``) and the top-level ones users import first.
 """
@@ -10,6 +13,8 @@ The checked doors are the packages' (``diffbot_mj.<package>``) and the top-level
 import importlib
 import inspect
 import re
+import typing
+from pathlib import Path
 
 import pytest
 
@@ -82,7 +87,8 @@ def docstring_problems(obj, label: str | None = None) -> list[str]:
     secs = sections(doc)
     if inspect.isclass(obj):
         init = obj.__init__
-        if not inspect.isfunction(init):            # object's or a builtin's __init__: no arguments of its own
+        # object's or a builtin's __init__, or a Protocol's: no arguments of its own
+        if not inspect.isfunction(init) or typing.Protocol in obj.__mro__:
             return []
         params = list(inspect.signature(init).parameters.values())[1:]
         names = entry_names(secs.get("Args", [])) | entry_names(secs.get("Attributes", []))
@@ -113,6 +119,37 @@ def door_callables(package: str) -> list[tuple[str, object]]:
         if inspect.isfunction(obj) or inspect.isclass(obj):
             out.append((f"{package}.{name}", obj))
     return out
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def module_names() -> list[str]:
+    """Every module of ``diffbot_mj`` and ``analytic``, by its dotted name, from the source tree."""
+    out = []
+    for top in TOP_DOORS:
+        for f in sorted((ROOT / top).rglob("*.py")):
+            parts = f.relative_to(ROOT).with_suffix("").parts
+            out.append(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
+    return out
+
+
+def module_callables(name: str) -> list[tuple[str, object]]:
+    """``(module.name, object)`` of every public function and class defined in the module (its ``__all__``, or
+    its names without a leading underscore), not the names it imports."""
+    mod = importlib.import_module(name)
+    names = getattr(mod, "__all__", None) or [n for n in vars(mod) if not n.startswith("_")]
+    return [(f"{name}.{n}", o) for n in names if (inspect.isfunction(o := getattr(mod, n, None)) or inspect.isclass(o))
+            and o.__module__ == name]
+
+
+def test_every_public_function_and_class_of_every_module_documents_its_arguments_and_return():
+    names = module_names()
+    assert len(names) > 100 and "diffbot_mj.sweep._point" in names and "analytic.params" in names, names
+    found = [c for n in names for c in module_callables(n)]
+    assert len(found) > 500, len(found)
+    problems = [p for label, obj in found for p in docstring_problems(obj, label)]
+    assert not problems, f"{len(problems)} problems:\n" + "\n".join(problems)
 
 
 @pytest.mark.parametrize("package", PACKAGES + TOP_DOORS)
@@ -159,5 +196,12 @@ def test_the_check_names_what_a_bad_docstring_lacks():
     assert docstring_problems(good, "good") == []
     assert docstring_problems(bare, "bare") == ["bare: no Args: section", "bare: Args: does not name x"]
     assert docstring_problems(Bad, "Bad") == ["Bad: Args: or Attributes: does not name a, b"]
+
+    class Shape(typing.Protocol):
+        """A structural type: nothing to name."""
+
+        def area(self) -> float: ...
+
+    assert docstring_problems(Shape, "Shape") == []
     # an entry's continuation lines (deeper indentation) name nothing
     assert entry_names(["    a: one,", "        b: not an entry", "    c, d: two"]) == {"a", "c", "d"}

@@ -48,11 +48,7 @@ MAGIC = b"\x89MCAP0\r\n"  # the MCAP specification's magic, at both ends of the 
 
 
 class Sink(Protocol):
-    """What else receives a run log's records besides the MCAP file (in file order).
-
-    Args:
-        *args, **kwargs: none; a Protocol is not made itself (a class that implements it has its own arguments).
-    """
+    """What else receives a run log's records besides the MCAP file (in file order)."""
 
     def add_schema(self, schema_id: int, name: str, encoding: str, data: bytes) -> None: ...
 
