@@ -30,7 +30,20 @@ __all__ = ["ParameterError", "Params", "describe_range", "names", "describe", "P
 
 
 class ParameterError(ValueError):
-    """A parameter value is outside its physical range, or its name is unknown."""
+    """A parameter value is outside its physical range, or its name is unknown.
+
+    Args:
+        message: what is wrong, naming the parameter, its value and the allowed range.
+        names: the parameters the refusal is about (two or more for a check of a combination, e.g. the track
+            width l_L + l_P); empty when it names none (an unknown name, a file that cannot be read).
+
+    Attributes:
+        names: as given.
+    """
+
+    def __init__(self, message: str, names: tuple[str, ...] = ()):
+        super().__init__(message)
+        self.names = tuple(names)
 
 
 def _meta(unit: str, symbol: str, source: str, rng: str, doc: str) -> dict[str, str]:
@@ -199,20 +212,22 @@ class Params:
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ParameterError(
-                    f"parameter {f.name} = {value!r} is not a number (allowed: {describe_range(f)})")
+                    f"parameter {f.name} = {value!r} is not a number (allowed: {describe_range(f)})", (f.name,))
             if not math.isfinite(value):
-                raise ParameterError(f"parameter {f.name} = {value!r} is not finite (allowed: {describe_range(f)})")
+                raise ParameterError(f"parameter {f.name} = {value!r} is not finite (allowed: {describe_range(f)})",
+                                     (f.name,))
             if not _RANGES[f.metadata["range"]](value):
-                raise ParameterError(f"parameter {f.name} = {value!r} is outside its range (allowed: {describe_range(f)})")
+                raise ParameterError(f"parameter {f.name} = {value!r} is outside its range "
+                                     f"(allowed: {describe_range(f)})", (f.name,))
             object.__setattr__(self, f.name, float(value))
         if not self.l_L + self.l_P > 0:
             raise ParameterError(
                 f"parameters l_L + l_P = {self.l_L!r} + {self.l_P!r} = {self.l_L + self.l_P!r}: "
-                "the track width must be > 0 m")
+                "the track width must be > 0 m", ("l_L", "l_P"))
         if not (self.J > 0 or self.J_B > 0):
             raise ParameterError(
                 f"parameters J = {self.J!r} and J_B = J_T + m*l_T^2 = {self.J_B!r}: at least one inertia must be "
-                "> 0 kg*m^2, otherwise the yaw dynamics have no inertia")
+                "> 0 kg*m^2, otherwise the yaw dynamics have no inertia", ("J", "J_T", "m", "l_T"))
 
     # --- derived quantities (never stored: one source) ----------------------
     @property
@@ -528,8 +543,7 @@ def resolve(toml: str | Path | None = None, assignments: list[str] | tuple[str, 
     try:
         return base.replace(**changes) if changes else base
     except ParameterError as e:
-        # a value of the file that is out of range: name the file it came from
-        m = re.match(r"parameter (\w+) =", str(e))
-        if m and m.group(1) in from_file and changes.get(m.group(1)) == from_file[m.group(1)]:
-            raise ParameterError(f"--params {toml}: {e}") from None
+        # a refused value (or combination) that the file set: name the file it came from
+        if any(n in from_file and changes.get(n) == from_file[n] for n in e.names):
+            raise ParameterError(f"--params {toml}: {e}", e.names) from None
         raise

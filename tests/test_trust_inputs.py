@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from analytic.params import names
@@ -179,6 +179,10 @@ OUTCOMES: dict[str, int] = {}
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=toml_files())
+# found by this test: a refused combination of values (the track width l_L + l_P, the two inertias) did not name
+# the file its values came from; each single value did
+@example(data=b"l_L = -1.0")
+@example(data=b"J = 0.0\nJ_T = 0.0")
 def test_generated_toml_is_read_or_refused_naming_the_file(tmp_path, capsys, record_property, data):
     f = tmp_path / "gen.toml"
     f.write_bytes(data)
