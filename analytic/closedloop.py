@@ -8,11 +8,12 @@ sample t_k = k T_s the controller reads the plant's measurements and the duty it
 returns is held (zero-order hold) for the next T_s / dt steps of the plant. A second
 simulator plugs in by implementing :class:`Plant`.
 
-The analytic plants (:class:`AnalyticPlant`) integrate the paper's reduced model
-(16)-(18) or the rigid-body model with the pose kinematics (9) by classical RK4 at
-the run's dt, restarted at every sample (the duty is constant in between). Its
-error at dt = 1 ms is (dt / tau)^4 / 120 ~ 1e-8 relative on the fastest mode
-(tau = L / (R + R_z) = 23 ms): far below the 1e-4 the comparisons resolve.
+The analytic plants (:class:`AnalyticPlant`) step at the run's dt, restarted at every
+sample (the duty is constant in between). The paper's reduced model (16)-(18) is
+propagated exactly (its zero-order-hold flow), the pose (9) by Simpson's rule; the
+rigid-body model by classical RK4, whose error at dt = 1 ms is (dt / tau)^4 / 120 ~
+1e-8 relative on the fastest mode (tau = L / (R + R_z) = 23 ms): far below the 1e-4
+the comparisons resolve.
 """
 
 from __future__ import annotations
@@ -48,9 +49,6 @@ class Plant(Protocol):
     """What the loop needs of a simulated robot (every dt-step recorded by the plant itself).
 
     A structural type (``typing.Protocol``): never instantiated, so it takes no arguments of its own.
-
-    Args:
-        *args, **kwargs: none is used: the signature is the one ``typing.Protocol`` gives every protocol.
     """
 
     def measure(self) -> tuple[float, float, float, float, float, float]:

@@ -119,7 +119,8 @@ class Prediction:
         normal: (n, 3) normal loads [N], columns :data:`CONTACTS`.
         traction: (n, 2, 2) ground force on each wheel in the body frame [N]:
             ``traction[:, w] = (longitudinal, lateral)``, w = 0 left, 1 right.
-        demand: (n, 2) friction demand |F| / N of each wheel (inf where N <= 0).
+        demand: (n, 2) friction demand |F| / N of each wheel (inf where N <= 0 and the wheel is pushed, 0 where
+            it has neither load nor force).
         events: the first event of each kind and contact, sorted by time.
         physics: ``paper`` | ``real``.
         mu: the friction coefficient the demand was compared with.

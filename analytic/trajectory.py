@@ -148,7 +148,7 @@ class Trajectory:
         """Write the given columns as plain-text CSV, never half-written (temporary file, then rename).
 
         Args:
-            path: the file; its folder is created. Mode 0644 (0666 less the umask).
+            path: the file; its folder is created. Mode 0666 less the umask (0644 under the usual 022).
             columns: the signals to write, in this order (a header row names them).
             rows: indices of the samples to write (see :func:`stride_rows`,
                 :func:`two_rate_rows`); None: every sample.

@@ -96,7 +96,7 @@ class Uncertainty:
             return None if v is None else [None if x is None else float(x) for x in v]
 
         return {"free": list(self.free), "block_length": self.block, "refits": self.refits,
-                "seconds": self.seconds, "disagree_factor": DISAGREE_FACTOR,
+                "seconds": self.seconds, "disagree_factor": self.factor,
                 "intervals95": {n: {"covariance": pair(self.covariance[n]), "profile": pair(self.profile[n]),
                                     "bootstrap": pair(self.bootstrap[n])} for n in self.free},
                 "profile_grid": {n: {"values": [float(x) for x in v], "deviance": [float(x) for x in d]}

@@ -118,7 +118,8 @@ def csv_rows(tr, dt: float, csv_hz: float | None, p: Params | None = None) -> np
 def write_compare_outputs(res, out: Path, dt: float, csv_hz: float | None = None, p: Params | None = None) -> list:
     """``metrics.json`` and ``trajectory.csv`` of a :func:`diffbot_mj.compare` result.
 
-    ``trajectory.csv`` holds every column of the run, mode 0644; for a steady-state case pass its ``p``.
+    ``trajectory.csv`` holds every column of the run, mode 0666 less the umask (0644 under the usual 022); for
+    a steady-state case pass its ``p``.
 
     Args:
         res: the comparison's result (its ``metrics`` and ``trajectory``).

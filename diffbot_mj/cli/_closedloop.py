@@ -189,7 +189,7 @@ def _layout_hint() -> str:
 
 
 def cmd_simulate(args) -> int:
-    """``diffbot simulate --scenario <closed-loop> --model paper|rigid|mujoco``.
+    """``diffbot simulate --scenario <closed-loop> --model paper|rigid|mujoco|drake``.
 
     Args:
         args: the parsed command line.

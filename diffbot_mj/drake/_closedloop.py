@@ -3,7 +3,7 @@
 :class:`DrakePlant` implements :class:`analytic.closedloop.Plant` on the robot of
 :mod:`diffbot_mj.drake`: the same :class:`~analytic.closedloop.Controller` object runs at
 every sample t_k = k T_s, and the duty it returns is written into the diagram's ``duty`` input
-(the motors (11a,b) with the shared R_z, as :class:`drake_sim` models them) and held for the
+(the motors (11a,b) with the shared R_z, as :mod:`diffbot_mj.drake._sim` models them) and held for the
 next T_s / dt discrete steps of Drake (SAP). Every step is recorded exactly as
 :func:`diffbot_mj.drake.simulate_drake` records an open-loop run (MuJoCo's columns; the
 contact loads of row k are those of Drake's step from t_k). The controller reads what a real
@@ -42,8 +42,8 @@ class DrakePlant:
         p: parameters of the run.
         dt: Drake's discrete step [s].
         n_steps: steps of the run (the buffers' size).
-        physics: ``paper`` or ``real`` (drake_sim.build).
-        contact: ``solver`` or ``law``; None: drake_sim.build's default (the law under ``real``).
+        physics: ``paper`` or ``real`` (:func:`diffbot_mj.drake._sim.build`).
+        contact: ``solver`` or ``law``; None: that build's default (the law under ``real``).
         settle_time: seconds at rest on the floor before t = 0 [s].
     """
 

@@ -149,7 +149,7 @@ def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_e
     data = np.full((n + 1, len(ALL_COLUMNS)), np.nan)
     diverged_at = diverged_why = diverged_cause = None
     # Simulator.AdvanceTo's wall seconds (the stage clocks' "physics" of this run) and this thread's CPU seconds in
-    # it (the run's own stepping cost, the floor of a sweep with Drake: sweep_cost.Throughput)
+    # it (the run's own stepping cost, the floor of a sweep with Drake: sweep._cost.Throughput)
     stepping = stepping_cpu = 0.0
     finite_cols = [col["v_B"], col["omega_B"], col["i_L"], col["i_P"]]
     for k in range(n + 1):

@@ -297,7 +297,7 @@ def run_point(spec: SweepSpec, index: int, trajectory=None) -> dict:
         sc = spec.point_scenario(index)
         # on the robot of real parts every simulator runs the stated contact law (build_model's default there)
         with stage("references"):
-            # once per distinct parameter set of this process (sweep_cost.shared_references): a grid over mu
+            # once per distinct parameter set of this process (sweep._cost.shared_references): a grid over mu
             # or h_T has as many references as it has other parameter sets
             refs = shared_references(sc, p, spec.dt, lambda: {
                 m: analytic.simulate_scenario(sc, p, model=m, dt=spec.dt) for m in ("rigid", "paper")})

@@ -44,7 +44,7 @@ class SweepOutcome:
         already_complete: a resumed sweep found every point done.
         rows: the points' rows in grid order (in memory only).
         n_not_ok: points not ok (all of them; ``not_ok`` keeps the first ``NOT_OK_KEPT``).
-        throughput: the map's MuJoCo stepping against the plugin's own rollout rate (sweep_cost.Throughput);
+        throughput: the map's MuJoCo stepping against the plugin's own rollout rate (sweep._cost.Throughput);
             None when no point was computed or point 0's robot could not be built.
     """
 
@@ -59,7 +59,7 @@ class SweepOutcome:
     already_complete: bool = False
     rows: list[dict] = field(default_factory=list)
     n_not_ok: int = 0                           # not_ok keeps the first NOT_OK_KEPT of them
-    #: the map's MuJoCo stepping against the plugin's own rollout rate (sweep_cost.Throughput); None when no
+    #: the map's MuJoCo stepping against the plugin's own rollout rate (sweep._cost.Throughput); None when no
     #: point was computed or point 0's robot could not be built
     throughput: object = None
 
