@@ -32,7 +32,7 @@ from mujoco import rollout
 import analytic
 from diffbot_mj import build_model
 from diffbot_mj.runner import scenario_controls, settle
-from diffbot_mj.run_all import run_all
+from diffbot_mj.mainjob import run_all
 
 TARGET_S = 40.0
 #: The main job's output budget, in MB of 10^6 bytes. Measured (full `diffbot run-all`, default parameters):

@@ -90,7 +90,7 @@ def test_verbose_shows_stages_and_checks(tmp_path, capsys):
 
 
 def test_run_all_progress_is_never_silent_when_not_a_terminal():
-    from diffbot_mj.run_all import Progress
+    from diffbot_mj.mainjob import Progress
 
     s = io.StringIO()
     with Progress(3, stream=s, heartbeat_s=0.2) as p:
@@ -110,7 +110,7 @@ def test_run_all_progress_is_never_silent_when_not_a_terminal():
 def test_run_all_progress_writes_to_the_stderr_of_the_moment_it_starts(monkeypatch):
     """Not to the stderr of run_all's import: a caller (or a test's capture, since closed) may have replaced it
     since; the job then failed at its first line ("I/O operation on closed file")."""
-    from diffbot_mj.run_all import Progress
+    from diffbot_mj.mainjob import Progress
 
     s = io.StringIO()
     monkeypatch.setattr(sys, "stderr", s)
@@ -132,7 +132,7 @@ def test_a_heartbeat_whose_stream_was_closed_ends_without_a_thread_traceback(mon
     import threading
     import time
 
-    from diffbot_mj.run_all import Progress
+    from diffbot_mj.mainjob import Progress
 
     raised = []
     monkeypatch.setattr(threading, "excepthook", lambda a: raised.append(a.exc_type))

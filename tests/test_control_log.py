@@ -73,7 +73,7 @@ def test_reference_and_odometry_are_robots_of_the_log(run):
 def test_the_run_all_section_in_fast_mode(tmp_path):
     """The main job's "Closed loop" section, fast (3 s steps, 6 s squares; no video): files, report, verdict."""
     from diffbot_mj.closedloop import closed_loop_markdown, run_closed_loop
-    from diffbot_mj.run_all import Progress, Timer
+    from diffbot_mj.mainjob import Progress, Timer
 
     with Progress(5) as progress:
         sec = run_closed_loop(tmp_path, analytic.PAPER, True, Timer(), progress, renders=None)

@@ -47,7 +47,7 @@ def test_prbs_refuses_bad_arguments_naming_them():
 def test_the_prbs_scenario_is_for_identify_and_not_for_the_main_job():
     """prbs is registered apart from the paper's scenarios: get_scenario and 'simulate' know it, the main job
     (run-all) runs the paper's three only, and run-all --only refuses it."""
-    from diffbot_mj import run_all
+    from diffbot_mj import mainjob as run_all
 
     sc = analytic.get_scenario("prbs")
     assert "prbs" in IDENTIFICATION_SCENARIOS and "prbs" not in SCENARIOS

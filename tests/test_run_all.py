@@ -8,7 +8,7 @@ import pytest
 from PIL import Image
 
 from analytic import CASES, SCENARIOS
-from diffbot_mj.run_all import run_all
+from diffbot_mj.mainjob import run_all
 from video import read_video
 
 
@@ -42,7 +42,7 @@ def test_exit_status_and_summary(fast_run):
 
 @pytest.mark.parametrize("name", list(SCENARIOS))
 def test_every_scenario_artifact(fast_run, name):
-    from diffbot_mj.run_all import VIDEOS
+    from diffbot_mj.mainjob import VIDEOS
 
     out, _ = fast_run
     d = out / name
@@ -199,7 +199,7 @@ import numpy as np
 
 import analytic
 from analytic.trajectory import COLUMNS, CsvRateError, csv_stride
-from diffbot_mj import run_all as ra
+from diffbot_mj.mainjob import _run_all as ra
 from diffbot_mj import outputs
 
 SIG = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
@@ -402,15 +402,15 @@ def test_report_opens_in_a_headless_browser(fast_run):
         widths = page.evaluate(WIDTHS_JS)
     assert not errors and not failed, (errors, failed)
     assert columns and all(len(set(rows)) == 1 for rows in columns), columns
-    from diffbot_mj.run_all import VIDEOS as _videos
+    from diffbot_mj.mainjob import VIDEOS as _videos
 
-    from diffbot_mj.holds_section import REAL_VIDEOS
+    from diffbot_mj.mainjob import REAL_VIDEOS
 
     assert len(videos) == len(_videos) + len(REAL_VIDEOS) and all(v[1] >= 2 and v[2] for v in videos), videos
     assert widths[0] <= widths[1], f"the page is {widths[0]} px wide at {widths[1]} px"
     # per scenario: dynamics, trajectory, top-down frame and chase video; plus the normal loads of the two
     # real-physics runs in "Where the paper's model holds"
-    from diffbot_mj.run_all import VIDEOS
+    from diffbot_mj.mainjob import VIDEOS
 
     # per scenario: dynamics, trajectory, top-down still, and a video poster for each video; plus the normal
     # loads of the two real-physics runs and the validity map in "Where the paper's model holds", and the

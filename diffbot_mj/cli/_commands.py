@@ -326,7 +326,7 @@ def cmd_run_all(args) -> int:
         CheckFailed: a check failed (exit 1; listed above and in summary.json).
     """
     _check_gl_environment()                   # before run_all's imports, which load the renderer
-    from diffbot_mj.run_all import run_all
+    from diffbot_mj.mainjob import run_all
 
     route_mujoco_warnings()
     params = resolve_params(args)
@@ -354,9 +354,9 @@ def _run_all_plan(params: Params, fast: bool, only) -> list[tuple[str, float, in
     Read from the constants the sections run with (durations, the convergence reruns of a first event, the
     validity map's grid, the contact stiffnesses of the three-way verdicts); Drake's runs are not MuJoCo steps.
     """
-    from diffbot_mj import holds_section as holds
+    from diffbot_mj import mainjob as holds
     from diffbot_mj.comparison import case_scenario
-    from diffbot_mj.run_all import FAST_T_END, MAIN_JOB_SCENARIOS
+    from diffbot_mj.mainjob import FAST_T_END, MAIN_JOB_SCENARIOS
     from diffbot_mj.physics_verdict import STIFFNESS_SCALES
 
     plan = []
@@ -386,7 +386,7 @@ def _probe_run_all(args, params: Params) -> None:
     """The parameters the user changed, probed in each experiment run-all runs open loop (its geometry and
     inputs; the analytic reference, then the MuJoCo robot): a value they cannot compute with is exit 2 before
     anything runs (diffbot_mj.computable). Nothing runs for the preset."""
-    from diffbot_mj.run_all import MAIN_JOB_SCENARIOS
+    from diffbot_mj.mainjob import MAIN_JOB_SCENARIOS
 
     only = args.only
     exps = [case_scenario_of(analytic.get_case(c), params, "paper", DEFAULT_DT) for c in sorted(analytic.CASES)

@@ -25,17 +25,17 @@ from analytic import CASES, SCENARIOS, Params
 from analytic.scenarios import IDENTIFICATION_SCENARIOS
 from analytic.trajectory import csv_stride
 
-from . import render
-from .experiment import run_experiment
-from .outdir import write_atomic, json_safe
-from .outputs import REFERENCE_CSVS, write_compare_outputs, write_scenario_outputs
-from .report import (LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html, plot_dynamics, plot_trajectory,
+from .. import render
+from ..experiment import run_experiment
+from ..outdir import write_atomic, json_safe
+from ..outputs import REFERENCE_CSVS, write_compare_outputs, write_scenario_outputs
+from ..report import (LAYOUT_NAME, ScenarioResult, SteadyResult, markdown_to_html, plot_dynamics, plot_trajectory,
                      render_markdown, with_contents, write_reproduction)
-from .errors import UsageError
-from .holds_section import holds_markdown, run_holds
-from .closedloop import run_closed_loop, closed_loop_markdown
-from .resources import layout_path
-from .events import first_event_status
+from ..errors import UsageError
+from ._holds import holds_markdown, run_holds
+from ..closedloop import run_closed_loop, closed_loop_markdown
+from ..resources import layout_path
+from ..events import first_event_status
 
 
 __all__ = ["FAST_T_END", "VIDEOS", "VIDEO_SECONDS", "PLOTS_IN_WORKER", "plot_scenario", "Timer", "Progress",
@@ -51,7 +51,7 @@ FAST_T_END = {"fig8": 2.0, "fig9": 2.0, "fig10": 12.0}
 
 #: scenarios with a video (the others, and every case, get the top-down still only; ``diffbot compare
 #: --scenario NAME --video`` makes any of them); the main job's other videos: the robot of real parts in
-#: fig9 (holds_section.REAL_VIDEOS) and the closed loop's square
+#: fig9 (_holds.REAL_VIDEOS) and the closed loop's square
 VIDEOS = ("fig9", "fig10")
 #: their length [s of video] at render.VIDEO_FPS: 8 s (240 frames), as long as the main job's two other videos
 #: (render.EXTRA_VIDEO_SECONDS), because the render worker must finish with the rest of the job: a frame costs
@@ -269,10 +269,10 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
     _render(job, renders, timer, images, files)
     progress.step(f"{name}: plots and renders")
     with timer("logging"):
-        from .runlog import compare_entries, write_log
+        from ..runlog import compare_entries, write_log
 
         mcap = write_log(d / "run.mcap", res, entries=compare_entries(res))
-        from .mcaplog import write_layout_for_log
+        from ..mcaplog import write_layout_for_log
 
         files += [mcap, write_layout_for_log(mcap, writer=write_atomic)]
     progress.step(f"{name}: MCAP log")

@@ -7,7 +7,8 @@ import pytest
 import analytic
 from analytic.conventions import DEFAULT_INTEGRATOR
 from analytic.limits import REAL_DEFAULTS
-from diffbot_mj import holds_section as holds, render
+from diffbot_mj import render
+from diffbot_mj.mainjob import _holds as holds
 from diffbot_mj import drake as drake_sim
 from diffbot_mj.render import _scene as render_scene
 

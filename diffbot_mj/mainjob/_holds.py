@@ -25,12 +25,12 @@ from analytic.conventions import DEFAULT_INTEGRATOR
 from analytic import Params
 from analytic.limits import REAL_DEFAULTS
 
-from .checks import timed
-from .comparison import judge_run, case_scenario
-from .physics_verdict import LABELS, event_verdict, label_rows
-from . import drake, events as ev, sweep as sw
-from .runner import simulate_scenario
-from .events import events_side_by_side, first_event_status
+from ..checks import timed
+from ..comparison import judge_run, case_scenario
+from ..physics_verdict import LABELS, event_verdict, label_rows
+from .. import drake, events as ev, sweep as sw
+from ..runner import simulate_scenario
+from ..events import events_side_by_side, first_event_status
 
 
 __all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown",
@@ -159,7 +159,7 @@ def drake_track(name: str, params: Params, dt: float, t_end: float):
         (the :class:`render.Track` of the run, or None; notes for the report: why there is none, or what
         went wrong).
     """
-    from . import render
+    from .. import render
 
     try:
         drake.require_drake()
@@ -199,7 +199,7 @@ def render_real_video(job, name: str, params: Params):
     import time
     from dataclasses import replace
 
-    from . import render
+    from .. import render
 
     t0 = time.perf_counter()
     track, notes = drake_track(name, params, job.dt, job.t_end)
@@ -215,7 +215,7 @@ def _real_video(name: str, sc, p: Params, tr, T: float, d: Path, renders, images
     """Queue the video of a real-physics run on the main job's render worker: the MuJoCo robot of real parts,
     Drake's robot of the same parts (run there, :func:`render_real_video`) and the paper's model (its
     prediction for the same inputs) as ghosts; the worker's result joins ``videos``."""
-    from . import render
+    from .. import render
 
     paper = analytic.simulate(p, sc.u_L, sc.u_P, T, dt=1e-3, model="paper", alpha0=sc.alpha0)
     job = render.RenderJob(f"{name}_real", d, {"mujoco": render.Track.from_trajectory(tr, p),
