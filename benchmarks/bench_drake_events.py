@@ -5,7 +5,7 @@
 For fig9 (gear_sense +1 and -1) under physics="real" with the contact law: the prediction's first
 event, each simulator's first event converged in dt (1 ms halved up to three times) at the law and
 at the stiffness scales x1, 3, 10, 30, 100 (k x s, c x sqrt(s): the damping ratio stays the law's),
-and the label (diffbot_mj.physics_verdict). Prints one table per scenario and the wall time. Needs the
+and the label (diffbot_mj.experiment). Prints one table per scenario and the wall time. Needs the
 optional extra diffbot-mj[drake] (without it: MuJoCo only, and the table says the second opinion is
 missing).
 """
@@ -18,7 +18,7 @@ import sys
 
 import analytic
 from analytic.limits import base_params
-from diffbot_mj.physics_verdict import event_verdict
+from diffbot_mj.experiment import event_verdict
 
 
 def _fmt(e):

@@ -366,7 +366,7 @@ def streaming_log(path: str | Path, sc: Scenario, params: Params, dt: float, int
         sinks: receivers of the same channels and messages besides the file
             (:class:`diffbot_mj.live.LiveSink`).
         simulations: another simulator's finished run of the same experiment, ``{"drake": Trajectory}``
-            (:func:`diffbot_mj.physics_verdict.drake_run`): logged beside each MuJoCo chunk, sample for sample.
+            (:func:`diffbot_mj.experiment.drake_run`): logged beside each MuJoCo chunk, sample for sample.
 
     Yields:
         The streaming log; the file is closed when the block ends.

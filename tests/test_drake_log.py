@@ -59,7 +59,7 @@ def _check_drake_is_drawn(path, reference: str) -> None:
 
 @pytest.fixture(scope="module")
 def short_fig9():
-    from diffbot_mj.physics_verdict import drake_run
+    from diffbot_mj.experiment import drake_run
 
     sc = dataclasses.replace(analytic.get_scenario("fig9"), t_end=T_END)
     return sc, drake_run(sc, PAPER, DT, "paper")

@@ -1,4 +1,4 @@
-"""Event verdicts from two simulators and the prediction (diffbot_mj.physics_verdict).
+"""Event verdicts from two simulators and the prediction (diffbot_mj.experiment).
 
 Measured (fig9, physics real, contact law, from rest, first 0.1 s; the full study is
 ``benchmarks/bench_drake_events.py``): the prediction's first event is the caster's lift-off at
@@ -14,7 +14,7 @@ import pytest
 
 from analytic import get_scenario
 from analytic.limits import Event, base_params
-from diffbot_mj.physics_verdict import approaches, label_of, same_event
+from diffbot_mj.experiment._verdict import approaches, label_of, same_event
 
 PRED = Event("lift_off", "caster", 0.018)
 
@@ -54,7 +54,7 @@ def test_labels():
 
 def test_fig9_real_first_event_is_contact_dependent():
     pytest.importorskip("pydrake")
-    from diffbot_mj.physics_verdict import event_verdict
+    from diffbot_mj.experiment import event_verdict
 
     v = event_verdict(get_scenario("fig9"), base_params("real"), t_end=0.08, dt=1e-3, scales=(1.0, 10.0),
                       curve_dt=5e-4)
@@ -76,7 +76,7 @@ def test_fig9_real_first_event_is_contact_dependent():
 def test_without_drake_the_verdict_is_mujoco_s_and_says_so(monkeypatch):
     import sys
 
-    from diffbot_mj.physics_verdict import event_verdict
+    from diffbot_mj.experiment import event_verdict
 
     monkeypatch.setitem(sys.modules, "pydrake", None)
     v = event_verdict(get_scenario("fig9"), base_params("real"), t_end=0.08, dt=1e-3, scales=(1.0,))
@@ -92,7 +92,7 @@ def _runs(*events_per_run, dt=1e-3):
 
 def test_every_event_gets_its_own_label_from_the_same_runs():
     """event_labels judges each event as the first one, on its own crossings in the study's runs (no new runs)."""
-    from diffbot_mj.physics_verdict import event_labels
+    from diffbot_mj.experiment._verdict import event_labels
 
     pred = [Event("lift_off", "caster", 0.018), Event("slip", "left_wheel", 0.030), Event("tip", "left_wheel+right_wheel", 0.018)]
     late = [("lift_off", "caster", 0.065), ("slip", "left_wheel", 0.031)]
@@ -121,7 +121,7 @@ def test_every_event_gets_its_own_label_from_the_same_runs():
 def test_the_stiffness_curve_reuses_the_law_study_as_its_scale_1(monkeypatch):
     """With the law's study given, the curve's scale 1 is a copy of it (the same runs), every other scale its own
     study; without it every scale is run."""
-    from diffbot_mj import physics_verdict as v
+    from diffbot_mj.experiment import _verdict as v
 
     ran = []
 

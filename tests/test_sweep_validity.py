@@ -155,11 +155,11 @@ def test_real_physics_starts_from_its_own_base_and_finds_the_caster_lift_off(tmp
 
 def test_converge_judges_the_points_outside_the_no_slip_regime():
     """fig9 mu = 1 (paper world): ``converged`` is MuJoCo's first event by first crossing converged in dt
-    (physics_verdict.converged_first_event), as the verdicts define it. Measured: the right wheel's slip crosses at
+    (experiment.converged_first_event), as the verdicts define it. Measured: the right wheel's slip crosses at
     225.00 ms at dt = 1 ms and at dt/2 (the held onset moved 10 ms, 0.225 -> 0.235 s: the old column judged
     it, and every other quantity, under dt/2, half the time constant and the other cone, and said 'false').
     mu = 20: no event, not checked (its slip speeds are residuals of order dt)."""
-    from diffbot_mj.physics_verdict import converged_first_event
+    from diffbot_mj.experiment import converged_first_event
 
     oc = sw.run_in_memory("fig9", {"mu": [1.0, 20.0]}, t_end=1.0, threads=2, converge=True)
     slip, held = oc.rows
@@ -180,7 +180,8 @@ def test_converged_is_judged_at_the_point_s_own_contact_law(monkeypatch):
     onset is 108 ms, not 65). Measured: caster lift-off 65.00 ms at dt and dt/2 (k_wheel 6e4 N/m), 33.00 /
     32.50 ms (6e5 N/m). An onset that does not settle is 'false' (the study's answer stubbed here: no
     point of this robot that MuJoCo can step at 1 ms fails to converge in three halvings)."""
-    from diffbot_mj import physics_verdict as verdicts
+    from diffbot_mj import experiment
+    from diffbot_mj.experiment import _verdict as verdicts
 
     oc = sw.run_in_memory("fig9", {"k_wheel": [6e4, 6e5]}, base_params("real"), t_end=0.3, threads=2, physics="real",
                   converge=True)
@@ -195,7 +196,8 @@ def test_converged_is_judged_at_the_point_s_own_contact_law(monkeypatch):
                  "trusted": True} for k in range(max_halvings + 1)]
         return {"converged": False, "event": runs[-1]["event"], "dt": runs[-1]["dt"], "runs": runs}
 
-    monkeypatch.setattr(verdicts, "converged_first_event", unsettled)
+    # the sweep's point reads the study through the experiment's door, where it is looked up at each call
+    monkeypatch.setattr(experiment, "converged_first_event", unsettled)
     row = sw.run_in_memory("fig9", {"k_wheel": [6e4]}, base_params("real"), t_end=0.3, threads=1, physics="real",
                    converge=True).rows[0]
     assert row["converged"] == "false" and "MuJoCo's first event not converged in dt" in row["notes"]

@@ -357,7 +357,7 @@ def _run_all_plan(params: Params, fast: bool, only) -> list[tuple[str, float, in
     from diffbot_mj import mainjob as holds
     from diffbot_mj.comparison import case_scenario
     from diffbot_mj.mainjob import FAST_T_END, MAIN_JOB_SCENARIOS
-    from diffbot_mj.physics_verdict import STIFFNESS_SCALES
+    from diffbot_mj.experiment import STIFFNESS_SCALES
 
     plan = []
     for c in sorted(analytic.CASES):

@@ -561,7 +561,7 @@ def simulators_of(text: str) -> tuple[str, ...]:
     Raises:
         UsageError: an unknown simulator, one named twice, or a list without mujoco (exit 2).
     """
-    from diffbot_mj.physics_verdict import SIMULATORS
+    from diffbot_mj.experiment import SIMULATORS
 
     names = [t.strip() for t in str(text).split(",")]
     bad = [n for n in names if n not in SIMULATORS]

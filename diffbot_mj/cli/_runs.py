@@ -232,7 +232,7 @@ def cmd_compare(args) -> int:
                            seeds={"note": "deterministic: no random numbers are drawn"})
         drake = None
         if "drake" in sims:
-            from diffbot_mj.physics_verdict import drake_run
+            from diffbot_mj.experiment import drake_run
 
             # first, so that the streamed log draws Drake's robot beside MuJoCo's as MuJoCo runs
             with stage(f"Drake run of {sc.t_end:g} s"):

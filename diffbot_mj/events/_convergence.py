@@ -75,7 +75,7 @@ def convergence(run: Callable[..., Trajectory], quantities: Callable[[Trajectory
         cone: base cone.
         vary_timeconst: False where the contact is the stated law (physics="real"): its
             stiffness is a property of the wheel, not a solver setting to refine (the
-            stiffness curve of :func:`diffbot_mj.physics_verdict.stiffness_curve` studies it).
+            stiffness curve of :func:`diffbot_mj.experiment._verdict.stiffness_curve` studies it).
         vary_cone: False there too: the law states Coulomb's friction circle (the elliptic cone), and
             ``build_model`` refuses the pyramidal cone with it.
 
@@ -281,7 +281,7 @@ def first_event_status(rows: list[dict]) -> str | None:
     """The status of the first event of metrics.json ``events`` rows (the run's ``first_event``).
 
     A first event labelled at the contact law (``label``,
-    :func:`diffbot_mj.physics_verdict.event_verdict`) has that label, except MuJoCo's own ``converged``,
+    :func:`diffbot_mj.experiment.event_verdict`) has that label, except MuJoCo's own ``converged``,
     which says no more than that the agreement or disagreement below stands.
 
     Args:

@@ -27,7 +27,7 @@ from analytic.limits import REAL_DEFAULTS
 
 from ..checks import timed
 from ..comparison import judge_run, case_scenario
-from ..physics_verdict import LABELS, event_verdict, label_rows
+from ..experiment import LABELS, event_verdict, label_rows
 from .. import drake, events as ev, sweep as sw
 from ..runner import simulate_scenario
 from ..events import events_side_by_side, first_event_status
@@ -85,14 +85,14 @@ class HoldsResult:
         failures: the runs that cannot be trusted, as messages (they fail run-all).
         images: every plot of the section.
         map_md: the validity map's Markdown; empty without it.
-        three_way: name -> diffbot_mj.physics_verdict.event_verdict result.
+        three_way: name -> diffbot_mj.experiment.event_verdict result.
     """
     real: list
     verdicts: dict
     failures: list
     images: list = field(default_factory=list)
     map_md: str = ""
-    three_way: dict = field(default_factory=dict)     # name -> diffbot_mj.physics_verdict.event_verdict result
+    three_way: dict = field(default_factory=dict)     # name -> diffbot_mj.experiment.event_verdict result
 
 
 def _scenario(name: str, params: Params):

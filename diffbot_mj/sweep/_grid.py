@@ -89,7 +89,7 @@ class SweepSpec:
         integrator: ``rk4`` | ``implicitfast`` | ``euler``.
         physics: the MuJoCo world, ``paper`` | ``real`` (and the predictor's).
         converge: time MuJoCo's first event (first crossing) at dt, dt/2, ... until it moves less than
-            max(5 ms, 2 %) (:func:`diffbot_mj.physics_verdict.converged_first_event`) at every ok point with an
+            max(5 ms, 2 %) (:func:`diffbot_mj.experiment.converged_first_event`) at every ok point with an
             event on either side (``converged`` column; empty inside the no-slip regime); on ``real``
             with Drake the three-way verdict (``verdict``), whose MuJoCo study is the same.
         simulators: ``("mujoco",)`` or ``("mujoco", "drake")`` (see :func:`make_spec`).

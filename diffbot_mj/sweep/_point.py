@@ -22,7 +22,7 @@ the analytic model's predicted verdict (``valid`` or the first event: ``slip``, 
 :func:`diffbot_mj.events.predict_for`) beside the verdict that emerges from MuJoCo's own contact forces
 (:func:`diffbot_mj.events.emergent`), both first-event times, and the largest error of MuJoCo against the
 rigid-body model relative to each signal's peak; with ``converge`` the physics-or-artifact verdict of
-:func:`diffbot_mj.physics_verdict.converged_first_event` (four more runs) at every point outside the no-slip regime.
+:func:`diffbot_mj.experiment.converged_first_event` (four more runs) at every point outside the no-slip regime.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ VALIDITY_COLUMNS = ("predicted", "emergent", "first_event_t_predicted", "first_e
                     "max_rel_error_vs_rigid", "converged")
 #: added after them when the sweep runs Drake too (``simulators=("mujoco", "drake")``): Drake's first event
 #: (by first crossing) and, with ``converge`` on ``physics="real"``, the three-way verdict's label
-#: (:func:`diffbot_mj.physics_verdict.event_verdict`)
+#: (:func:`diffbot_mj.experiment.event_verdict`)
 DRAKE_COLUMNS = ("emergent_drake", "first_event_t_drake", "verdict")
 #: a row's key (never a column) carrying its Drake run's own stepping CPU seconds from the worker to the driver
 DRAKE_STEPPING_KEY = "_drake_stepping_cpu_s"
@@ -156,7 +156,7 @@ def validity_columns(spec: SweepSpec, sc, p: Params, tr, rigid) -> tuple[dict, l
         # inside the no-slip regime there is no onset to converge; its residual is docs/limits.md section 7's
         notes.append("converged not checked: no event on either side (inside the no-slip regime)")
     elif spec.converge:
-        from ..physics_verdict import converged_first_event
+        from ..experiment import converged_first_event
 
         # MuJoCo's first event converged in dt at the point's own contact (the law on real); where the
         # three-way verdict ran, its MuJoCo study is this one (the same runs), so the two columns cannot differ
@@ -190,7 +190,7 @@ def stiffness_note(curves: dict) -> str:
 def first_event_window(t_first: float, t_end: float) -> float:
     """The simulated time of a point's first-event studies [s].
 
-    :func:`diffbot_mj.physics_verdict.verdict_window` of the later of the two first onsets (prediction, MuJoCo), so
+    :func:`diffbot_mj.experiment.verdict_window` of the later of the two first onsets (prediction, MuJoCo), so
     that both fall inside it.
 
     Args:
@@ -200,7 +200,7 @@ def first_event_window(t_first: float, t_end: float) -> float:
     Returns:
         The window [s].
     """
-    from ..physics_verdict import verdict_window
+    from ..experiment import verdict_window
 
     return verdict_window(analytic.limits.Event("tip", "", t_first), t_end)
 
@@ -228,7 +228,7 @@ def drake_columns(spec: SweepSpec, sc, p: Params, pr, t_first: float | None = No
     """
     from .. import events as ev
     from ..drake import simulate_drake
-    from ..physics_verdict import event_verdict
+    from ..experiment import event_verdict
 
     notes = []
     td = simulate_drake(sc, p, dt=spec.dt, t_end=spec.t_end, physics=spec.physics, settle_time=SETTLE_S)

@@ -20,7 +20,7 @@ from ..outdir import write_atomic
 __all__ = ["MAP_LABELS", "NOT_OK_KEPT", "MD_ROWS", "SweepOutcome", "Summary", "summarise", "boundaries",
            "validity_lines", "write_markdown"]
 
-#: the three-way labels (``verdict`` column, diffbot_mj.physics_verdict.LABELS and "tips at rest") as the validity map
+#: the three-way labels (``verdict`` column, diffbot_mj.experiment.LABELS and "tips at rest") as the validity map
 #: letters them
 MAP_LABELS = (("physics", "P"), ("contact-dependent", "C"), ("model-disagrees", "M"), ("simulators-disagree", "S"),
               ("unresolved", "U"), ("tips at rest", "T"))

@@ -3,7 +3,7 @@
 :func:`run_experiment` runs the target on MuJoCo (:func:`diffbot_mj.comparison.compare`: the agreement with
 both analytic models and every check, judged for the world it ran in), sets the predicted and emergent events
 beside each other (:func:`diffbot_mj.events.events_of_run`) and, when asked, runs the second simulator beside it
-(:func:`diffbot_mj.physics_verdict.drake_beside`). The caller writes what it returns: ``metrics.json`` is its
+(:func:`diffbot_mj.experiment._verdict.drake_beside`). The caller writes what it returns: ``metrics.json`` is its
 ``metrics`` (``schema_version`` 2, the same keys from ``compare`` and from run-all), the table its ``table``,
 the log's ``/log`` lines its checks (:func:`diffbot_mj.runlog.compare_entries`); nobody judges it again.
 """
@@ -13,9 +13,9 @@ from __future__ import annotations
 from analytic import Params
 from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR
 
-from .comparison import CompareResult, compare
-from .events import events_of_run
-from .physics_verdict import SIMULATORS, attach_first_event_verdict, drake_beside
+from ..comparison import CompareResult, compare
+from ..events import events_of_run
+from ._verdict import SIMULATORS, attach_first_event_verdict, drake_beside
 
 __all__ = ["run_experiment"]
 
@@ -39,7 +39,7 @@ def run_experiment(target, params: Params, *, dt: float = DEFAULT_DT, integrator
         t_end: a shorter run than the target's own [s] (None: the target's).
         on_chunk: ``f(k0, rows)`` for each chunk of samples as MuJoCo records them (a streaming log).
         references: the analytic trajectories if the caller has them already ``{"rigid", "paper"}``.
-        drake: Drake's run if the caller has it already (:func:`diffbot_mj.physics_verdict.drake_run`, e.g. to draw it
+        drake: Drake's run if the caller has it already (:func:`diffbot_mj.experiment.drake_run`, e.g. to draw it
             in a streamed log); None: run here when ``simulators`` names drake.
 
     Returns:
@@ -57,7 +57,7 @@ def run_experiment(target, params: Params, *, dt: float = DEFAULT_DT, integrator
     law = res.trajectory.meta.get("contact") == "law"
     if law:
         res.metrics["contact"] = "law"
-    # at the law the first event gets the verdict converged in dt (physics_verdict.event_verdict: with Drake the
+    # at the law the first event gets the verdict converged in dt (_verdict.event_verdict: with Drake the
     # three-way one), not MuJoCo's solver reruns, which only the paper's world judges by
     res.metrics.update(events_of_run(res.scenario, params, physics, res.trajectory, dt,
                                      rigid=res.references.get("rigid"), motor=motor, judge=not law))
