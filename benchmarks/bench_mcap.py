@@ -11,7 +11,7 @@ Two writers side by side, in the same process, on the same runs:
 
 Each is timed two or three ways in: ``log_trajectories`` (a finished run, vectorised: write_run),
 ``chunks`` (``log_arrays`` per 2000 samples, the runner's chunk: how ``diffbot simulate`` and
-``compare`` stream, diffbot_mj.runlog) and ``step`` (one sample at a time, the per-sample API). Every time is
+``compare`` stream, diffbot_mj.outputs) and ``step`` (one sample at a time, the per-sample API). Every time is
 CPU time of this process (``time.process_time``: a busy machine stretches wall times more than CPU times;
 the writers take turns within each repeat), printed
 as a ratio to the simulation it records, measured in the same run: the real MuJoCo run
@@ -79,7 +79,7 @@ def bench_batch(pkg, trajs, p, rates, path, kw) -> float:
 
 def bench_stream(pkg, trajs, p, rates, path, kw) -> float:
     names = list(trajs)
-    # the row a runner has: its values in column order (diffbot_mj.runlog streams so)
+    # the row a runner has: its values in column order (diffbot_mj.outputs streams so)
     data = {n: trajs[n].data[:, [j for j, c in enumerate(trajs[n].columns) if c != "t"]] for n in names}
     t = trajs["mujoco"].t.tolist()
     t0 = time.process_time()

@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 PACKAGES = ("cli", "closedloop", "comparison", "drake", "events", "experiment", "identify", "mainjob", "mcaplog", "outdir",
-            "render", "report", "sweep")
+            "outputs", "render", "report", "sweep")
 #: the top-level doors, checked beside the packages' (imported by their own name)
 TOP_DOORS = ("diffbot_mj", "analytic")
 

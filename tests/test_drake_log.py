@@ -67,7 +67,7 @@ def short_fig9():
 
 def test_a_streamed_compare_log_draws_drake_beside_mujoco(short_fig9, tmp_path):
     from diffbot_mj.experiment import run_experiment
-    from diffbot_mj.runlog import compare_entries, streaming_log, write_log
+    from diffbot_mj.outputs import compare_entries, streaming_log, write_log
 
     sc, drake = short_fig9
     path = tmp_path / "run.mcap"

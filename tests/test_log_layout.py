@@ -71,7 +71,7 @@ def _tiny(robots: dict[str, str], path, n: int = 50):
 @pytest.fixture(scope="module")
 def compare_run(tmp_path_factory):
     from diffbot_mj import compare
-    from diffbot_mj.runlog import compare_entries, write_log
+    from diffbot_mj.outputs import compare_entries, write_log
 
     d = tmp_path_factory.mktemp("cmp")
     res = compare("fig9", PAPER, t_end=T_END)
@@ -182,7 +182,7 @@ def test_log_says_start_each_check_with_value_and_tolerance_and_the_verdict(comp
 def test_each_finding_at_its_own_first_time_streamed_and_after_the_fact(tmp_path):
     """--physics real: the broken assumptions are findings, each first happening at another time."""
     from diffbot_mj import compare
-    from diffbot_mj.runlog import compare_entries, streaming_log, write_log
+    from diffbot_mj.outputs import compare_entries, streaming_log, write_log
 
     sc = analytic.get_scenario("fig9")
     with streaming_log(tmp_path / "s.mcap", sc, PAPER, 1e-3, "rk4", "plugin", physics="real") as slog:

@@ -200,7 +200,7 @@ import numpy as np
 import analytic
 from analytic.trajectory import COLUMNS, CsvRateError, csv_stride
 from diffbot_mj.mainjob import _run_all as ra
-from diffbot_mj import outputs
+from diffbot_mj.outputs import _files as outputs
 
 SIG = ("i_L", "i_P", "omega_L", "omega_P", "v_B", "omega_B")
 

@@ -5,7 +5,7 @@ from mcap.reader import make_reader
 import analytic
 from analytic import PAPER
 from diffbot_mj import compare
-from diffbot_mj.runlog import streaming_log, write_log
+from diffbot_mj.outputs import streaming_log, write_log
 
 DT = 1e-3
 
@@ -39,7 +39,7 @@ def test_streamed_and_after_the_fact_logs_carry_the_same_messages(tmp_path):
 def test_the_streamed_unwrap_is_np_unwrap_of_the_whole_bit_for_bit():
     import numpy as np
 
-    from diffbot_mj.runlog import Unwrap
+    from diffbot_mj.outputs._log import Unwrap
 
     rng = np.random.default_rng(7)
     raw = np.angle(np.exp(1j * np.cumsum(rng.normal(0.0, 0.8, 5000))))   # wraps hundreds of times

@@ -78,7 +78,7 @@ def cmd_simulate(args) -> int:
         findings: list[tuple[float | None, str]] = []
         failures: list[tuple[float | None, str]] = []      # (first time [s], what failed)
         if args.model == "mujoco":
-            from diffbot_mj.runlog import streaming_log
+            from diffbot_mj.outputs import streaming_log
 
             with stage("analytic references for the log"):
                 slog = None if args.no_log else log_stack.enter_context(
@@ -88,7 +88,7 @@ def cmd_simulate(args) -> int:
                                                   on_chunk=None if slog is None else slog.on_chunk,
                                                   model_kwargs={"physics": physics})
             from diffbot_mj.comparison import judge_run
-            from diffbot_mj.runlog import check_entries
+            from diffbot_mj.outputs import check_entries
 
             with stage("checks"):
                 checks, feas = judge_run(tr, sc.params(params), physics)
@@ -212,7 +212,7 @@ def cmd_compare(args) -> int:
     check_open_loop_use(explicit(args), f"compare {args.scenario} --physics {physics} --simulators "
                          f"{','.join(sims)}")
     from diffbot_mj.experiment import run_experiment
-    from diffbot_mj.runlog import streaming_log
+    from diffbot_mj.outputs import streaming_log
 
     route_mujoco_warnings()
     sc = case_scenario_of(tgt, params, physics, args.dt) if tgt.name in analytic.CASES else tgt
@@ -253,7 +253,7 @@ def cmd_compare(args) -> int:
         case_p = tgt.params(params) if tgt.name in analytic.CASES else None
         write_compare_outputs(res, od.path, args.dt, args.csv_hz, case_p)
         videos = _compare_video(args, res, tgt, od.path, integrator, physics)
-        from diffbot_mj.runlog import compare_entries
+        from diffbot_mj.outputs import compare_entries
 
         entries = compare_entries(res)
         debug_checks(entries)

@@ -5,7 +5,7 @@ both analytic models and every check, judged for the world it ran in), sets the 
 beside each other (:func:`diffbot_mj.events.events_of_run`) and, when asked, runs the second simulator beside it
 (:func:`diffbot_mj.experiment._verdict.drake_beside`). The caller writes what it returns: ``metrics.json`` is its
 ``metrics`` (``schema_version`` 2, the same keys from ``compare`` and from run-all), the table its ``table``,
-the log's ``/log`` lines its checks (:func:`diffbot_mj.runlog.compare_entries`); nobody judges it again.
+the log's ``/log`` lines its checks (:func:`diffbot_mj.outputs.compare_entries`); nobody judges it again.
 """
 
 from __future__ import annotations

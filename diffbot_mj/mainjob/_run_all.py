@@ -269,7 +269,7 @@ def run_scenario(name: str, out: Path, params: Params, fast: bool, timer: Timer,
     _render(job, renders, timer, images, files)
     progress.step(f"{name}: plots and renders")
     with timer("logging"):
-        from ..runlog import compare_entries, write_log
+        from ..outputs import compare_entries, write_log
 
         mcap = write_log(d / "run.mcap", res, entries=compare_entries(res))
         from ..mcaplog import write_layout_for_log

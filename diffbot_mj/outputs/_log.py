@@ -22,9 +22,9 @@ from analytic.scenarios import Scenario
 
 from analytic.conventions import DEFAULT_PHYSICS
 
-from . import mcaplog
-from .runner import ALL_COLUMNS
-from .robot import INTEGRATORS, build_spec
+from .. import mcaplog
+from ..runner import ALL_COLUMNS
+from ..robot import INTEGRATORS, build_spec
 
 
 __all__ = ["Unwrap", "write_log", "model_xml", "StreamingLog", "streaming_log", "LogEntry", "start_entry",

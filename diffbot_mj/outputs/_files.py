@@ -16,7 +16,7 @@ import analytic
 from analytic import Params
 from analytic.trajectory import csv_stride, stride_rows
 
-from .outdir import write_json
+from ..outdir import write_json
 
 __all__ = ["SAMPLES_PER_TAU", "MODE_ALIVE", "REFERENCE_CSV", "REFERENCE_CSVS", "plot_rate_hz", "default_stride",
            "steady_rows", "csv_rows", "write_compare_outputs", "write_scenario_outputs"]
@@ -37,7 +37,7 @@ def plot_rate_hz() -> float:
     Returns:
         The rate [Hz]; inf when the log plots every sample.
     """
-    from .mcaplog import Rates
+    from ..mcaplog import Rates
 
     return Rates().plot_hz or math.inf
 
