@@ -33,7 +33,7 @@ def main(argv=None) -> int:
     from analytic.scenarios import CLOSED_LOOP_SCENARIOS, Scenario
 
     from diffbot_mj.closedloop import simulate_closed_loop
-    from diffbot_mj.runner import simulate_scenario
+    from diffbot_mj.simulation import simulate_scenario
 
     sc = CLOSED_LOOP_SCENARIOS["square"]
     ol = Scenario("open", Constant(0.59), Constant(0.59), a.seconds, alpha0=0.0)

@@ -90,7 +90,7 @@ def bench_stream(pkg, trajs, p, rates, path, kw) -> float:
 
 
 def bench_chunks(pkg, trajs, p, rates, path, kw) -> float:
-    from diffbot_mj.recording import CHUNK_STEPS
+    from diffbot_mj.simulation import CHUNK_STEPS
 
     names = list(trajs)
     n = len(trajs["mujoco"].t)

@@ -18,7 +18,7 @@ import mujoco
 
 from analytic import PAPER, get_scenario
 from diffbot_mj import MotorHandler, build_model, motor_callbacks
-from diffbot_mj.runner import settle
+from diffbot_mj.simulation import settle
 
 
 def setup(integrator: str, motor: str):

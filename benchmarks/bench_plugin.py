@@ -55,7 +55,7 @@ from mujoco import rollout
 
 from analytic import PAPER, get_scenario
 from diffbot_mj import robot, motors, native
-from diffbot_mj.runner import settle
+from diffbot_mj.simulation import settle
 
 SCENARIO = "fig9"
 DT = 1e-3

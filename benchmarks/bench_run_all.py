@@ -31,7 +31,7 @@ from mujoco import rollout
 
 import analytic
 from diffbot_mj import build_model
-from diffbot_mj.runner import scenario_controls, settle
+from diffbot_mj.simulation import scenario_controls, settle
 from diffbot_mj.mainjob import run_all
 
 TARGET_S = 40.0

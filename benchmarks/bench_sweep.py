@@ -97,7 +97,7 @@ def stage_costs(rounds: int = 3) -> dict[str, float]:
     from mujoco import rollout
 
     from diffbot_mj.robot import build_model
-    from diffbot_mj.runner import scenario_controls, settle
+    from diffbot_mj.simulation import scenario_controls, settle
 
     sc = analytic.get_scenario("fig9")
     p = sc.params(analytic.PAPER)

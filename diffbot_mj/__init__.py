@@ -32,7 +32,7 @@ __version__ = "0.1.0"
 
 #: public name -> the module that owns it
 _EXPORTS = {
-    "simulate_scenario": "runner", "ALL_COLUMNS": "runner", "EXTRA": "runner",
+    "simulate_scenario": "simulation", "ALL_COLUMNS": "simulation", "EXTRA": "simulation",
     "compare": "comparison", "CompareResult": "comparison", "TOLERANCES": "comparison",
     "STEADY_TOLERANCES": "comparison", "settle_time": "comparison", "case_scenario": "comparison",
     "Feasibility": "comparison", "Finding": "comparison", "Thresholds": "comparison", "assess": "comparison",

@@ -105,7 +105,7 @@ def probe_mujoco(dt: float, integrator: str, motor: str, physics: str, inputs=No
         import mujoco
 
         from .events import contact_trust
-        from .runner import simulate_scenario
+        from .simulation import simulate_scenario
 
         u_L, u_P = inputs or (Constant(1.0), Constant(0.5))
         sc = Scenario("preflight", u_L, u_P, PROBE_STEPS * dt, l_L=p.l_L, l_P=p.l_P)

@@ -25,7 +25,7 @@ import scipy.linalg as sla
 from analytic import Params
 
 from .robot import CASTER_RADIUS, BuiltModel, build_model, contact_law_of
-from .runner import settle
+from .simulation import settle
 
 
 __all__ = ["SAG_TOL", "FREQ_TOL", "static_loads", "predicted_sag", "HeaveMode", "rest", "heave_of", "heave_mode",

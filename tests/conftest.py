@@ -137,7 +137,7 @@ def pytest_collection_modifyitems(config, items):
 @pytest.fixture(autouse=True, scope="session")
 def _nothing_written_into_the_checkout():
     """MuJoCo's default warning handler appends to MUJOCO_LOG.TXT in the working directory (the checkout, when
-    tests run): every rollout routes its warnings (``runner.mujoco_warnings``), and this fails the run if one
+    tests run): every rollout routes its warnings (``simulation.mujoco_warnings``), and this fails the run if one
     did not. The file is git-ignored, so only this check sees it."""
     log = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "MUJOCO_LOG.TXT")
     before = os.path.exists(log)

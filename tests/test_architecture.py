@@ -160,7 +160,7 @@ def test_no_module_reaches_into_another_modules_private_names():
 
 def test_the_private_name_check_can_fail(tmp_path):
     f = tmp_path / "x.py"
-    f.write_text("from diffbot_mj.runner import _secret\nfrom analytic import rigid\nrigid._hidden()\n"
+    f.write_text("from diffbot_mj.simulation import _secret\nfrom analytic import rigid\nrigid._hidden()\n"
                  "from ._inner import _y\nimport diffbot_mj._native\nfrom ..render._scene import Track\n"
                  "from diffbot_mj.render import _scene\nfrom diffbot_mj.render._scene import Track\n")
     assert len(_private_uses(f)) == 7, _private_uses(f)
@@ -330,10 +330,10 @@ def test_every_import_is_one_the_may_import_table_allows():
 
 def test_the_import_check_fails_on_an_edge_the_table_does_not_have():
     text = (ROOT / "docs" / "architecture.md").read_text()
-    old = ("| `runner`, `recording` (the speed bound, the warnings that reset), `checks`, `events` "
+    old = ("| `simulation` (the run, the speed bound, the warnings that reset), `checks`, `events` "
            "(the settled-contact trust check) |")
     assert old in text
-    got = _import_problems(text.replace(old, "| `runner`, `recording`, `checks` |"))
+    got = _import_problems(text.replace(old, "| `simulation`, `checks` |"))
     assert got and all(g.startswith("diffbot_mj/comparison/_compare.py imports diffbot_mj.events") for g in got), got
 
 

@@ -25,7 +25,7 @@ from diffbot_mj.sweep import _point as sweep_point
 from diffbot_mj.checks import CAUSES, Check, status_of
 from diffbot_mj.comparison._compare import JUMP_MARGIN, SCHEMA_VERSION
 from diffbot_mj.comparison import compare, judge_experiment, judge_run
-from diffbot_mj.recording import speed_bound
+from diffbot_mj.simulation import speed_bound
 
 FIG9 = get_scenario("fig9")
 P9 = FIG9.params(PAPER)

@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 PACKAGES = ("cli", "closedloop", "comparison", "drake", "events", "experiment", "identify", "mainjob", "mcaplog", "outdir",
-            "outputs", "render", "report", "sweep")
+            "outputs", "render", "report", "simulation", "sweep")
 #: the top-level doors, checked beside the packages' (imported by their own name)
 TOP_DOORS = ("diffbot_mj", "analytic")
 

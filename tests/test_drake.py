@@ -21,7 +21,7 @@ import analytic
 from analytic import PAPER, get_scenario
 from diffbot_mj.cli import main
 from analytic.integration_error import richardson
-from diffbot_mj.runner import ALL_COLUMNS
+from diffbot_mj.simulation import ALL_COLUMNS
 
 FIG9 = get_scenario("fig9")
 

@@ -269,7 +269,7 @@ def test_size_and_elevation_are_checked(made, tmp_path):
 
 
 def _recorded(R: np.ndarray) -> tuple[float, float, float]:
-    """(alpha, pitch, roll) as diffbot_mj.runner records them from a chassis rotation matrix."""
+    """(alpha, pitch, roll) as diffbot_mj.simulation records them from a chassis rotation matrix."""
     hx, hy = R[0, 0], R[1, 0]
     return math.atan2(hy, hx), math.atan2(R[2, 0], R[2, 2]), math.atan2(R[2, 1], R[2, 2])
 

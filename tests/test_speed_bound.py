@@ -1,5 +1,5 @@
 """One speed bound: the runner's runaway stop (and the closed loop's) and the sweep's jump check both scale
-:func:`diffbot_mj.recording.speed_bound`, the fastest speed of B the robot's physics explains."""
+:func:`diffbot_mj.simulation.speed_bound`, the fastest speed of B the robot's physics explains."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 
 import analytic
 from analytic import PAPER
-from diffbot_mj.recording import RUNAWAY_MARGIN, first_anomaly, speed_bound
+from diffbot_mj.simulation import RUNAWAY_MARGIN, first_anomaly, speed_bound
 
 
 def test_the_bound_is_the_no_load_rim_speed_plus_a_fall_from_the_wheel_radius():

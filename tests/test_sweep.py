@@ -16,8 +16,8 @@ from diffbot_mj import sweep as sw
 from diffbot_mj.sweep import _point as sweep_point
 from diffbot_mj.sweep import _worker as sweep_worker
 from diffbot_mj.robot import build_model
-from diffbot_mj.recording import RUNAWAY_MARGIN, first_anomaly, speed_bound
-from diffbot_mj.runner import settle
+from diffbot_mj.simulation import RUNAWAY_MARGIN, first_anomaly, speed_bound
+from diffbot_mj.simulation import settle
 from diffbot_mj.cli import main
 
 
@@ -139,7 +139,7 @@ def test_a_point_that_cannot_be_built_is_an_error_row_not_a_crash():
 def test_a_reset_inside_the_rollout_is_divergence():
     """The old sweep's bug, reproduced: one MjData shared by the models of l_L = 0.05 and 0.2
     makes MuJoCo reset the second rollout (time back to 0, pose back to qpos0) with no warning
-    left on the data. The runner's check of every chunk (recording.first_anomaly) stops it at or
+    left on the data. The runner's check of every chunk (simulation.first_anomaly) stops it at or
     before the reset; the same point on its own data is fine."""
     sc = get_scenario("fig9")
     S = mujoco.mjtState.mjSTATE_FULLPHYSICS

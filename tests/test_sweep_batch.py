@@ -15,7 +15,7 @@ from diffbot_mj.sweep import _point as sweep_point
 from diffbot_mj.sweep import _worker as sweep_worker
 from diffbot_mj.sweep import _batch as sb
 from diffbot_mj.sweep import _cost as sweep_cost
-from diffbot_mj.runner import simulate_scenario
+from diffbot_mj.simulation import simulate_scenario
 
 T = 0.5
 

@@ -483,12 +483,12 @@ def finite_check(tr, columns, what: str) -> None:
 def route_mujoco_warnings() -> None:
     """MuJoCo's warnings to stderr (the diffbot_mj logger) for the whole command, not to MUJOCO_LOG.TXT.
 
-    Each run does the same for itself (``diffbot_mj.runner.mujoco_warnings``); this
+    Each run does the same for itself (``diffbot_mj.simulation.mujoco_warnings``); this
     covers what the command compiles and steps outside a run (the preflight build).
     """
     import mujoco
 
-    from diffbot_mj.runner import log_mujoco_warning
+    from diffbot_mj.simulation import log_mujoco_warning
 
     mujoco.set_mju_user_warning(log_mujoco_warning)
 

@@ -4,8 +4,8 @@
 samples of the controller the robot runs T_s / dt steps in one ``mujoco.rollout``
 call (no Python per step; the duty written into the plugin's control input is
 held), the states and sensors of every step go into preallocated buffers, and
-the recording (:class:`diffbot_mj.recording.Recorder`) and the divergence checks
-run on those buffers every :data:`diffbot_mj.recording.CHUNK_STEPS` steps and at
+the recording (:class:`diffbot_mj.simulation.Recorder`) and the divergence checks
+run on those buffers every :data:`diffbot_mj.simulation.CHUNK_STEPS` steps and at
 the end, exactly as the open-loop runner does. The controller reads what a real
 robot measures from the state after the block: both motor currents (the plugin's
 activations), the motor speeds and motor angles (the wheel joints times the gear).
@@ -24,9 +24,9 @@ from analytic.params import PAPER, Params
 from analytic.scenarios import ClosedLoopScenario
 from analytic import Trajectory
 
-from .. import recording
+from .. import simulation
 from ..robot import build_model
-from ..runner import ALL_COLUMNS, mujoco_warnings, settle, warnings_of
+from ..simulation import ALL_COLUMNS, mujoco_warnings, settle, warnings_of
 
 
 __all__ = ["MujocoPlant", "simulate_closed_loop", "STEP_SIGNAL", "scores"]
@@ -52,7 +52,7 @@ class MujocoPlant:
     def __init__(self, sc: ClosedLoopScenario, p: Params, dt: float, n_steps: int, integrator: str, physics: str,
                  settle_time: float = 0.5, model_kwargs: dict | None = None):
         self.bm = build_model(p, dt=dt, integrator=integrator, motor="plugin", physics=physics,
-                              spec_hook=recording.add_sensors, **(model_kwargs or {}))
+                              spec_hook=simulation.add_sensors, **(model_kwargs or {}))
         self.p, self.dt, self.n = p, dt, n_steps
         m = self.m = self.bm.model
         self.d = mujoco.MjData(m)
@@ -60,7 +60,7 @@ class MujocoPlant:
         self.settle_warnings = warnings_of(self.d)
         for w in range(len(self.d.warning)):
             self.d.warning[w].number = 0
-        self.rec = recording.Recorder(self.bm, self.d, ALL_COLUMNS)
+        self.rec = simulation.Recorder(self.bm, self.d, ALL_COLUMNS)
         self.state = self.rec.initial_state()
         self.warm = self.d.qacc_warmstart.copy()
         nst, nsd = self.state.size, m.nsensordata
@@ -86,7 +86,7 @@ class MujocoPlant:
         # one persistent rollout object: the module function builds and closes one per call
         self.roller = rollout.Rollout(nthread=0)
         self.models, self.datas = [m], [self.d]
-        self.vmax = recording.RUNAWAY_MARGIN * recording.speed_bound(p)
+        self.vmax = simulation.RUNAWAY_MARGIN * simulation.speed_bound(p)
         self.diverged_at = None
         self.diverged_why = self.diverged_cause = None
         self.warn_total = 0
@@ -124,18 +124,18 @@ class MujocoPlant:
         self.state = self.OUT[k + n - 1].copy()
         self.warm = self.d.qacc_warmstart.copy()
         self.k = k + n
-        if self.k - self.checked >= recording.CHUNK_STEPS or self.k == self.n:
+        if self.k - self.checked >= simulation.CHUNK_STEPS or self.k == self.n:
             return self._check()
         return True
 
     def _check(self) -> bool:
         k0, k1 = self.checked, self.k
         texp = (np.arange(k0, k1) + 1) * self.dt
-        j, cause, why = recording.first_anomaly(self.OUT[k0:k1], texp, self.rec.o_qvel, self.vmax, self.m.nq,
+        j, cause, why = simulation.first_anomaly(self.OUT[k0:k1], texp, self.rec.o_qvel, self.vmax, self.m.nq,
                                                 self.m.nv, self.m.na)
         wt = sum(int(w.number) for w in self.d.warning)
         if wt != self.warn_total and j is None:
-            j, cause = k1 - k0 - 1, recording.warning_cause(warnings_of(self.d))
+            j, cause = k1 - k0 - 1, simulation.warning_cause(warnings_of(self.d))
             why = "MuJoCo warning " + ", ".join(f"{a} (x{b})" for a, b in warnings_of(self.d).items())
         self.warn_total = wt
         self.checked = k1

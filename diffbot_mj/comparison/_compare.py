@@ -32,8 +32,8 @@ from analytic.integration_error import rk4_error
 
 from ..checks import Check, failures_of, findings_of, severity_for, status_of, verdict_lines
 from ._feasibility import Thresholds, assess
-from ..recording import speed_bound, warning_cause
-from ..runner import simulate_scenario
+from ..simulation import speed_bound, warning_cause
+from ..simulation import simulate_scenario
 from ..events import contact_trust
 
 
@@ -49,7 +49,7 @@ __all__ = ["SCHEMA_VERSION", "POINTS", "MODELS", "TOLERANCES", "STEADY_TOLERANCE
 SCHEMA_VERSION = 3
 
 #: a jump: B moving in one step farther than JUMP_MARGIN x the fastest motion of this robot
-#: (:func:`diffbot_mj.recording.speed_bound`) x dt; 10x leaves room for impacts
+#: (:func:`diffbot_mj.simulation.speed_bound`) x dt; 10x leaves room for impacts
 JUMP_MARGIN = 10.0
 
 POINTS = ("B", "L", "P", "K")
@@ -200,7 +200,7 @@ def judge_run(tr, p: Params, physics: str = "paper", thresholds: Thresholds = Th
 
     The paper's assumptions (:func:`diffbot_mj.comparison._feasibility.assess`), then the run's trust beyond the
     runner's own stop: B's recorded path has no jump (a step farther than :data:`JUMP_MARGIN` x
-    :func:`diffbot_mj.recording.speed_bound` x dt: a trajectory from any simulator, the runner stops MuJoCo's
+    :func:`diffbot_mj.simulation.speed_bound` x dt: a trajectory from any simulator, the runner stops MuJoCo's
     at a runaway speed already), and the settled robot carries its weight (contacts that chatter raise
     nothing else: :func:`diffbot_mj.events.contact_trust`). The trust checks carry their ``cause``
     (:data:`diffbot_mj.checks.CAUSES`); :func:`diffbot_mj.checks.status_of` reduces the list to the run's

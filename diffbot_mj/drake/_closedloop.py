@@ -50,7 +50,7 @@ class DrakePlant:
     def __init__(self, sc: ClosedLoopScenario, p: Params, dt: float, n_steps: int, physics: str = "paper",
                  contact: str | None = None, settle_time: float = 0.5):
         from . import _sim as drake_sim
-        from ..runner import ALL_COLUMNS
+        from ..simulation import ALL_COLUMNS
 
         self.t_wall = time.perf_counter()
         self._ds = drake_sim

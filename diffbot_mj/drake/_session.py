@@ -4,7 +4,7 @@
 accessors the recording needs (pydrake only inside its constructor); :func:`settle` drops the robot onto the
 floor and zeroes the clock as MuJoCo's settle does, bleeding its velocities under the contact law
 (:func:`bleed`); :func:`record_state` and :func:`record_contacts` fill one row of MuJoCo's columns
-(``runner.ALL_COLUMNS``) from the session, for :func:`diffbot_mj.drake.simulate_drake` and the
+(``simulation.ALL_COLUMNS``) from the session, for :func:`diffbot_mj.drake.simulate_drake` and the
 closed-loop plant (:mod:`diffbot_mj.drake._closedloop`).
 """
 

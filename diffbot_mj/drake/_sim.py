@@ -25,7 +25,7 @@ from ._law import measure_drake
 from ._robot import (DRAKE_VERSION, FLOOR_STIFFNESS, INSTALL_HINT, PAPER_STIFFNESS, SOLVERS, TAMSI_STICTION,
                      DrakeMissing, DrakeRobot, build, geometry_law, require_drake)
 from ._session import Session, record_contacts, record_state, rotation, settle
-from ..runner import ALL_COLUMNS, scenario_controls
+from ..simulation import ALL_COLUMNS, scenario_controls
 
 
 __all__ = ["DRAKE_VERSION", "INSTALL_HINT", "DrakeMissing", "require_drake", "FLOOR_STIFFNESS", "PAPER_STIFFNESS",
@@ -117,7 +117,7 @@ def run_start(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_end: f
 def simulate_drake(scenario, params: Params = PAPER, dt: float = DEFAULT_DT, t_end: float | None = None,
                    physics: str = DEFAULT_PHYSICS, contact: str | None = None, outrigger: bool | str = "auto",
                    settle_time: float = 0.5, solver: str = "sap") -> Trajectory:
-    """A scenario on the Drake robot, recorded in MuJoCo's columns (``runner.ALL_COLUMNS``).
+    """A scenario on the Drake robot, recorded in MuJoCo's columns (``simulation.ALL_COLUMNS``).
 
     Same inputs and conventions as :func:`diffbot_mj.simulate_scenario`: row k is the state at
     t_k = k dt with the duty of the step that starts there; the contact loads of row k are those

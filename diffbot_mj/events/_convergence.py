@@ -25,7 +25,7 @@ from analytic.limits import CONTACTS, LIFT_FRACTION
 from ._onsets import emergent, onset_tolerance
 from ..robot import cog_inside_support
 import analytic
-from ..runner import simulate_scenario
+from ..simulation import simulate_scenario
 
 
 __all__ = ["Verdict", "convergence", "MAGNITUDE_REL_TOL", "FRACTION_ABS_TOL", "standard_quantities", "verdicts",

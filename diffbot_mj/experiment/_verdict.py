@@ -33,7 +33,7 @@ from analytic.limits import Event
 
 from ..robot import cog_inside_support
 from ..events import first_event_status, first_tie, contact_trust, crossings, emergent, onset_tolerance, predict_for, predicted_crossings
-from ..runner import simulate_scenario
+from ..simulation import simulate_scenario
 from ..drake import simulate_drake, DrakeMissing, require_drake
 from ..comparison import POINTS, signal_errors
 

@@ -20,7 +20,7 @@ The residual uses sysid's own pieces: ``weighted_diff`` then ``normalize_residua
 signal divided by its RMS over the log times sqrt(n/2): a scale, not a noise level), with
 ``apply_bias`` adding one offset per signal when asked (the counterpart of
 ``identify --nuisance offsets``). The six signals are taken from the rollout's state as the
-runner records them (``diffbot_mj.recording``), at the log's sample times: sample k is the
+runner records them (``diffbot_mj.simulation``), at the log's sample times: sample k is the
 state at t_k, the rollout's state after step k - 1 (sysid's default pairing of sensors with
 times is one step later; with the state there is no ambiguity).
 """
@@ -39,7 +39,7 @@ from analytic import Params, get_scenario
 from analytic.identify import SIGNALS, LogData
 
 from ..robot import build_model
-from ..runner import scenario_controls, settle
+from ..simulation import scenario_controls, settle
 
 __all__ = ["PLUGIN_PARAMS", "SysidError", "SysidFit", "available", "fit"]
 

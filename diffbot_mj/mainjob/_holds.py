@@ -29,7 +29,7 @@ from ..checks import timed
 from ..comparison import judge_run, case_scenario
 from ..experiment import LABELS, event_verdict, label_rows
 from .. import drake, events as ev, sweep as sw
-from ..runner import simulate_scenario
+from ..simulation import simulate_scenario
 from ..events import events_side_by_side, first_event_status
 
 

@@ -132,7 +132,7 @@ GROUPS: dict[str, tuple[str, ...]] = {
     "omega_B_rad_s": ("omega_B",),
     "heading_rad": ("alpha",),
     "position_m": ("x_B", "y_B", "x_L", "y_L", "x_P", "y_P", "x_K", "y_K", "x_T", "y_T"),
-    # MuJoCo's extras (diffbot_mj.runner.EXTRA); absent from the analytic models
+    # MuJoCo's extras (diffbot_mj.simulation.EXTRA); absent from the analytic models
     "contact_normal_N": ("N_L", "N_P", "N_K", "N_K2"),
     "friction_demand": ("fd_L", "fd_P"),
     "slip_m_s": ("slip_L", "slip_P", "slip_K"),

@@ -23,7 +23,7 @@ from analytic.scenarios import Scenario
 from analytic.conventions import DEFAULT_PHYSICS
 
 from .. import mcaplog
-from ..runner import ALL_COLUMNS
+from ..simulation import ALL_COLUMNS
 from ..robot import INTEGRATORS, build_spec
 
 

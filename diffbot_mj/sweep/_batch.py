@@ -1,12 +1,12 @@
 """A sweep's points rolled out together: one ``mujoco.rollout`` over many models.
 
-The unbatched path (:func:`diffbot_mj.runner.simulate_scenario`) rolls one point out in
-chunks of :data:`diffbot_mj.recording.CHUNK_STEPS` steps, eleven rollout calls and their
+The unbatched path (:func:`diffbot_mj.simulation.simulate_scenario`) rolls one point out in
+chunks of :data:`diffbot_mj.simulation.CHUNK_STEPS` steps, eleven rollout calls and their
 Python for a 20 s fig9 point. Here the points of a batch are each built and settled on
 their own model and ``MjData`` as there, and then rolled out together, every point its whole
 run in one ``mujoco.rollout`` call over their models (the plugin robot's parameters are in
 its model: R_z, U_0, ... differ per point), and each point's :class:`analytic.Trajectory` is
-filled from its own rows by the same :class:`diffbot_mj.recording.Recorder`.
+filled from its own rows by the same :class:`diffbot_mj.simulation.Recorder`.
 
 Why the rows are the unbatched path's, bit for bit (tests/test_sweep_batch.py):
 
@@ -21,7 +21,7 @@ Why the rows are the unbatched path's, bit for bit (tests/test_sweep_batch.py):
 * a point is taken from the batch only where the unbatched path would have recorded
   every step: a rollout stops stepping at a MuJoCo warning (its remaining rows repeat the
   last state), so each point is rolled out one step beyond its last sample, and a point
-  whose rows show any anomaly (:func:`diffbot_mj.recording.first_anomaly`: time not
+  whose rows show any anomaly (:func:`diffbot_mj.simulation.first_anomaly`: time not
   advancing, a non-finite value, a runaway speed) up to that extra row, a point with a
   warning while settling, or one that cannot be built is handed back without a trajectory:
   the caller runs it on the unbatched path, which finds, cuts and names the anomaly.
@@ -41,10 +41,10 @@ from mujoco import rollout
 from analytic import Trajectory
 from analytic.conventions import DEFAULT_MOTOR
 
-from .. import recording
+from .. import simulation
 from ..motors import MotorHandler
 from ..robot import build_model
-from ..runner import ALL_COLUMNS, mujoco_warnings, scenario_controls, settle, warnings_of
+from ..simulation import ALL_COLUMNS, mujoco_warnings, scenario_controls, settle, warnings_of
 from ..stageclock import add as add_stage, stage
 
 __all__ = ["BATCH", "Prepared", "batchable", "prepare", "roll_out", "trajectories", "rows"]
@@ -78,7 +78,7 @@ class Prepared:
     index: int
     bm: object
     d: mujoco.MjData
-    rec: recording.Recorder
+    rec: simulation.Recorder
     state0: np.ndarray
     warm0: np.ndarray
     ctrl: np.ndarray
@@ -103,7 +103,7 @@ def batchable(spec) -> bool:
 
 
 def prepare(spec, index: int, settle_s: float) -> Prepared | None:
-    """Point ``index`` built and settled as :func:`diffbot_mj.runner.simulate_scenario` builds and settles it.
+    """Point ``index`` built and settled as :func:`diffbot_mj.simulation.simulate_scenario` builds and settles it.
 
     Args:
         spec: the sweep.
@@ -119,7 +119,7 @@ def prepare(spec, index: int, settle_s: float) -> Prepared | None:
         sc_p = sc.params(p)
         n, dt = spec.n_steps, spec.dt
         bm = build_model(sc_p, dt=dt, integrator=spec.integrator, motor="plugin", outrigger="auto",
-                         contact_timeconst=None, spec_hook=recording.add_sensors, physics=spec.physics)
+                         contact_timeconst=None, spec_hook=simulation.add_sensors, physics=spec.physics)
         m = bm.model
         d = mujoco.MjData(m)
         U, notes = scenario_controls(sc, n, dt)
@@ -127,7 +127,7 @@ def prepare(spec, index: int, settle_s: float) -> Prepared | None:
             settle(bm, d, sc.alpha0, settle_s)
         if warnings_of(d):
             return None
-        rec = recording.Recorder(bm, d, ALL_COLUMNS)
+        rec = simulation.Recorder(bm, d, ALL_COLUMNS)
     except (ValueError, RuntimeError, ArithmeticError):
         return None
     ctrl = np.zeros((n + 2, m.nu))
@@ -200,14 +200,14 @@ def trajectories(spec, batch: list[Prepared], runs) -> dict[int, Trajectory]:
     out = {}
     for pp, (st, sd) in zip(batch, runs):
         m = pp.bm.model
-        vmax = recording.RUNAWAY_MARGIN * recording.speed_bound(pp.p)
-        j, _, _ = recording.first_anomaly(st, texp, pp.rec.o_qvel, vmax, m.nq, m.nv, m.na)
+        vmax = simulation.RUNAWAY_MARGIN * simulation.speed_bound(pp.p)
+        j, _, _ = simulation.first_anomaly(st, texp, pp.rec.o_qvel, vmax, m.nq, m.nv, m.na)
         if j is not None:
             continue
         data = np.full((n + 1, len(ALL_COLUMNS)), np.nan)
         # filled over the unbatched path's chunks (the same rows in each numpy call, and cache-sized temporaries)
-        for k0 in range(0, n + 1, recording.CHUNK_STEPS):
-            k1 = min(n + 1, k0 + recording.CHUNK_STEPS)
+        for k0 in range(0, n + 1, simulation.CHUNK_STEPS):
+            k1 = min(n + 1, k0 + simulation.CHUNK_STEPS)
             at = np.vstack([(pp.state0 if k0 == 0 else st[k0 - 1])[None], st[k0:k1 - 1]])
             rows_ = data[k0:k1]
             pp.rec.fill(rows_, at, sd[k0:k1])

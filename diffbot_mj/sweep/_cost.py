@@ -218,7 +218,7 @@ class FloorRun:
         import mujoco
 
         from ..robot import build_model
-        from ..runner import scenario_controls, settle
+        from ..simulation import scenario_controls, settle
 
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"FloorRun threads = {threads!r}: a whole number >= 1 expected")

@@ -82,7 +82,7 @@ def _drop_warning_text(msg: str) -> None:
 
 def quiet_mujoco():
     """While inside: MuJoCo's warnings neither print nor append to MUJOCO_LOG.TXT in the current directory."""
-    from ..runner import mujoco_warnings
+    from ..simulation import mujoco_warnings
 
     return mujoco_warnings(_drop_warning_text)
 

@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from .stageclock import stage
+from ..stageclock import stage
 
 
 __all__ = ["add_sensors", "Recorder", "first_anomaly", "speed_bound", "RUNAWAY_MARGIN",

@@ -31,9 +31,9 @@ from analytic.conventions import MUJOCO_COLUMNS
 from analytic.inputs import as_input, segments
 from analytic.scenarios import Scenario
 
-from . import recording
-from .robot import LAW_SETTLE_RATE, BuiltModel, build_model
-from .motors import MotorHandler, motor_callbacks
+from . import _recording as recording
+from ..robot import LAW_SETTLE_RATE, BuiltModel, build_model
+from ..motors import MotorHandler, motor_callbacks
 
 
 __all__ = ["CONTACTS", "EXTRA", "ALL_COLUMNS", "scenario_controls", "settle", "log_mujoco_warning", "mujoco_warnings",
