@@ -17,7 +17,6 @@ made fig10's log 29 MB, against 12 MB of numeric data this way.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
 
 from google.protobuf import descriptor_pb2
 
@@ -28,7 +27,7 @@ __all__ = ["TF_TOPIC", "SCENE_TOPIC", "TRACE_TOPIC", "TRACE_TAIL_TOPIC", "LOG_TO
            "META_PARAMS", "META_PARAM_UNITS", "META_VERSIONS", "ROBOT_META_PREFIX", "robot_meta", "metadata_name",
            "MetadataView", "RUN_END_STATUSES",
            "RECOVERED", "WORLD", "STATE", "GROUPS", "EXTRA_UNITS", "ERROR_GROUPS", "ANGLES", "format_time_s",
-           "unit_slug", "ident", "state_topic", "error_topic", "message_path", "frame", "NumericChannel",
+           "unit_slug", "ident", "state_topic", "error_topic", "message_path", "frame",
            "numeric_schema", "grouped_schema", "foxglove_schema"]
 
 
@@ -253,30 +252,6 @@ def frame(robot: str, link: str) -> str:
         The frame id.
     """
     return f"{robot}/{link}"
-
-
-@dataclass(frozen=True)
-class NumericChannel:
-    """One numeric topic: its groups with their columns and units.
-
-    Protobuf field k+1 = groups[k], a submessage whose field j+1 is its j-th column.
-
-    Attributes:
-        topic: the topic, e.g. ``/mujoco/state``.
-        type_name: the full protobuf name of its message, diffbot_mj.<...>.
-        groups: group name -> its columns, in packing order.
-        units: group name -> the unit of each of its columns.
-    """
-
-    topic: str
-    type_name: str          # full protobuf name, diffbot_mj.<...>
-    groups: dict[str, tuple[str, ...]]
-    units: dict[str, tuple[str, ...]]
-
-    @property
-    def paths(self) -> tuple[str, ...]:
-        """Every value's Foxglove message path, in packing order."""
-        return tuple(message_path(self.topic, g, c) for g, cs in self.groups.items() for c in cs)
 
 
 def numeric_schema(type_name: str, fields: tuple[str, ...]) -> bytes:

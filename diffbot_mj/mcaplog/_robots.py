@@ -76,7 +76,6 @@ class RobotChannels:
         offset: ``{robot: its first column in the stacked row}``; width: columns of the stacked row.
         err_map: ``(robot, column) -> position among the error values``.
         packer: the :class:`RowPacker` of every numeric channel.
-        numeric: the numeric channels' descriptions, in registration order.
     """
 
     def __init__(self, f: RunWriter, robots: Mapping[str, LoggedRobot], first_columns: Mapping[str, tuple[str, ...]],
@@ -87,7 +86,6 @@ class RobotChannels:
         self._err_angle: list[bool] = []
         packer_channels: list[tuple] = []  # (channel id, group sizes[, "float"]): RowPacker
         self.offset: dict[str, int] = {}
-        self.numeric: list[records.NumericChannel] = []
         self._robots = robots
 
         def numeric_channel(topic: str, type_name: str, groups: dict[str, tuple[str, ...]],
@@ -99,7 +97,6 @@ class RobotChannels:
                 **meta, "groups": " ".join(groups),
                 **{f"fields.{g}": " ".join(cs) for g, cs in groups.items()},
                 **{f"units.{g}": " ".join(u) for g, u in group_units.items()}})
-            self.numeric.append(records.NumericChannel(topic, type_name, dict(groups), group_units))
             return (cid, tuple(len(cs) for cs in groups.values())) + (("float",) if single else ())
 
         col0 = 0
@@ -161,7 +158,6 @@ class RobotChannels:
         self._err_a_a = np.asarray(self._err_a, dtype=np.intp)
         self._err_b_a = np.asarray(self._err_b, dtype=np.intp)
         self._err_angle_a = np.asarray(self._err_angle, dtype=bool)
-        self.channel_ids = packer_channels + err_channels
         for rob in robots.values():
             c = rob.columns
             rob.getter = operator.itemgetter(*c) if len(c) > 1 else (lambda row, _c=c: tuple(row[k] for k in _c))
