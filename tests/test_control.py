@@ -246,6 +246,24 @@ def test_a_closed_loop_sweep_maps_where_the_nominal_design_saturates(tmp_path):
     assert rows[0]["max_rel_error_vs_rigid"] < 1e-6 and rows[1]["emergent"] == "valid"
 
 
+def test_a_closed_loop_sweep_reads_back_its_scores_as_numbers(tmp_path):
+    """sweep.csv read back (a resume keeps its rows, the report reads them) gives the closed-loop scores as the
+    run made them: floats, or None where a score does not apply (step_v follows no path), never the CSV's text."""
+    from diffbot_mj.cli import main
+    from diffbot_mj.sweep import make_spec
+    from diffbot_mj.sweep._files import iter_rows
+    from diffbot_mj.sweep._point import CLOSED_LOOP_COLUMNS, run_point
+
+    assert main(["sweep", "--scenario", "step_v", "--grid", "U_0=10,5", "--t-end", "2", "--threads", "1",
+                 "--out", str(tmp_path / "s")]) == 0
+    spec = make_spec("step_v", {"U_0": [10.0, 5.0]}, t_end=2.0)
+    read = list(iter_rows(tmp_path / "s" / "sweep.csv", spec))
+    for i, r in enumerate(read):
+        made = run_point(spec, i)
+        assert {c: r[c] for c in CLOSED_LOOP_COLUMNS} == {c: made[c] for c in CLOSED_LOOP_COLUMNS}, (r, made)
+    assert read[1]["saturated_s"] > 0.1 and read[0]["tracking_max_m"] is None
+
+
 def test_quantised_encoders_keep_the_square_and_the_odometry():
     """20 s of the square on the paper model with 512 counts per motor revolution: the speed estimate's
     quantum is 2 pi / 512 / T_s = 1.2 rad/s (motor side); measured over the whole square: 5.5 mm tracking,

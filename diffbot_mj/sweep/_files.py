@@ -17,7 +17,7 @@ from pathlib import Path
 
 from ..errors import UsageError
 from ._grid import SweepSpec
-from ._point import RESULT_COLUMNS, columns
+from ._point import CLOSED_LOOP_COLUMNS, RESULT_COLUMNS, columns
 from ..outdir import json_safe, write_atomic, sibling_names
 from ..provenance import git_commit, versions
 
@@ -55,8 +55,8 @@ def iter_rows(path: Path, spec: SweepSpec, repair: bool = False) -> Iterator[dic
         repair: cut a torn last line off the file.
 
     Yields:
-        Each row, column -> value: the grid values, result and numeric validity columns as floats (None where
-        empty), ``index`` as an int.
+        Each row, column -> value: the grid values, result, numeric validity and closed-loop columns as floats
+        (None where empty), ``index`` as an int.
 
     Raises:
         UsageError: the header is not this sweep's, or the rows are not points 0, 1, 2, ... in order.
@@ -94,7 +94,8 @@ def iter_rows(path: Path, spec: SweepSpec, repair: bool = False) -> Iterator[dic
         if r["index"] != str(n):
             raise UsageError(f"{path}: row {n} is point {r['index']}, expected point {n}")
         drake = ("first_event_t_drake",) if "drake" in spec.simulators else ()
-        for k in (*spec.names, *RESULT_COLUMNS, *_FLOAT_VALIDITY, *drake):
+        loop = CLOSED_LOOP_COLUMNS if spec.closed_loop else ()
+        for k in (*spec.names, *RESULT_COLUMNS, *_FLOAT_VALIDITY, *drake, *loop):
             try:
                 r[k] = float(r[k]) if r[k] != "" else None
             except ValueError:
