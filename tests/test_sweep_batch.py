@@ -99,6 +99,29 @@ def test_batches_of_any_size_give_the_same_rows(monkeypatch):
 # ---------------------------------------------------------------------------- the floor on as many threads
 
 
+def test_the_floor_carries_the_warmstart_of_a_copy_that_ran(monkeypatch):
+    """MuJoCo's pool may give every copy to one thread's MjData and leave the first untouched (measured: in 5 of
+    200 two-copy rollouts of 20 steps the first data did not run, in 189 it ran both): the second half must
+    continue from a data that ran, or it starts from a stale warmstart and ends elsewhere. Forced here: every
+    copy runs on the last data."""
+    from mujoco import rollout
+
+    real = rollout.rollout
+
+    def last_data_only(model, data, *args, **kwargs):
+        return real(model, [data[-1]] if isinstance(data, list) else data, *args, **kwargs)
+
+    spec = sw.make_spec("fig9", {"mu": [5.0]}, t_end=0.4)
+    whole = sweep_cost.FloorRun(spec, threads=1)
+    whole.measure()
+    halves = sweep_cost.FloorRun(spec, threads=2)
+    monkeypatch.setattr(rollout, "rollout", last_data_only)
+    halves.measure(150)
+    halves.measure()
+    assert halves.datas[0].time == 0.0            # the first data never ran
+    assert np.array_equal(whole.state, halves.state)
+
+
 def test_the_floor_in_halves_is_its_whole_run_and_counts_every_thread():
     spec = sw.make_spec("fig9", {"mu": [5.0]}, t_end=0.4)
     whole = sweep_cost.FloorRun(spec, threads=1)

@@ -253,7 +253,12 @@ class FloorRun:
         # one thread: the calling one; more: MuJoCo's pool, one copy each (every copy the same run)
         st, _ = rollout.rollout(self.bm.model, self.datas, s0, ctrl, initial_warmstart=w0)
         wall, cpu = time.perf_counter() - t0, cpu_seconds() - c0
-        self.state, self.warm = st[0, -1].copy(), self.datas[0].qacc_warmstart.copy()
+        # every copy is the same run, but MuJoCo's pool may give both copies to one thread's MjData: the warmstart
+        # comes from a data that stepped to the end (its time is the state's; state[0] is the time), not datas[0],
+        # which under load can be one that did not run this part at all
+        self.state = st[0, -1].copy()
+        ran = next(d for d in self.datas if d.time == self.state[0])
+        self.warm = ran.qacc_warmstart.copy()
         self.done += k
         return Floor(k * t, wall, cpu, t)
 
