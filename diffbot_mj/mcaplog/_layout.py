@@ -394,6 +394,14 @@ def closed_loop_layout(robots: tuple[str, ...] = CLOSED_LOOP_ROBOTS, reference: 
     return doc
 
 
+def _write_json(path, doc: dict) -> Path:
+    """``doc`` as strict, indented JSON in ``path`` (its folder made if absent); ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
+    return path
+
+
 def write_layout(path, **kw) -> Path:
     """Write :func:`layout` as JSON to ``path`` (its folder made if absent).
 
@@ -404,10 +412,7 @@ def write_layout(path, **kw) -> Path:
     Returns:
         ``path``.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(layout(**kw), indent=2, allow_nan=False) + "\n")
-    return path
+    return _write_json(path, layout(**kw))
 
 
 __all__ = ["layout", "write_layout", "ROBOT_COLORS", "log_contents", "layout_for_log", "LAYOUT_FILE",
@@ -424,9 +429,6 @@ def write_closed_loop_layout(path, **kw) -> Path:
     Returns:
         ``path``.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(closed_loop_layout(**kw), indent=2, allow_nan=False) + "\n")
-    return path
+    return _write_json(path, closed_loop_layout(**kw))
 
 

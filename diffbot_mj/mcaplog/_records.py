@@ -254,6 +254,14 @@ def frame(robot: str, link: str) -> str:
     return f"{robot}/{link}"
 
 
+def _proto_file(type_name: str):
+    """A proto3 file for the message ``type_name`` (package.name) and that message, still empty."""
+    package, _, name = type_name.rpartition(".")
+    fdp = descriptor_pb2.FileDescriptorProto(name=f"{type_name.replace('.', '/')}.proto", package=package,
+                                             syntax="proto3")
+    return fdp, fdp.message_type.add(name=name)
+
+
 def numeric_schema(type_name: str, fields: tuple[str, ...]) -> bytes:
     """Serialized FileDescriptorSet of a message of ``double`` fields (proto3).
 
@@ -264,10 +272,7 @@ def numeric_schema(type_name: str, fields: tuple[str, ...]) -> bytes:
     Returns:
         The serialized FileDescriptorSet.
     """
-    package, _, name = type_name.rpartition(".")
-    fdp = descriptor_pb2.FileDescriptorProto(name=f"{type_name.replace('.', '/')}.proto", package=package,
-                                             syntax="proto3")
-    msg = fdp.message_type.add(name=name)
+    fdp, msg = _proto_file(type_name)
     for k, f in enumerate(fields, start=1):
         msg.field.add(name=ident(f), number=k, type=descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE,
                       label=descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL, json_name=ident(f))
@@ -291,10 +296,7 @@ def grouped_schema(type_name: str, groups, single: bool = False) -> bytes:
     Returns:
         The serialized FileDescriptorSet.
     """
-    package, _, name = type_name.rpartition(".")
-    fdp = descriptor_pb2.FileDescriptorProto(name=f"{type_name.replace('.', '/')}.proto", package=package,
-                                             syntax="proto3")
-    msg = fdp.message_type.add(name=name)
+    fdp, msg = _proto_file(type_name)
     for k, (group, fields) in enumerate(groups.items(), start=1):
         sub = msg.nested_type.add(name=f"{ident(group)}_group")
         for j, f in enumerate(fields, start=1):

@@ -85,6 +85,10 @@ def iter_rows(path: Path, spec: SweepSpec, repair: bool = False) -> Iterator[dic
     header = next(reader, [])
     if header != cols:
         raise UsageError(f"{path}: its header {header} is not this sweep's {cols}; start afresh with --overwrite")
+    drake = ("first_event_t_drake",) if "drake" in spec.simulators else ()
+    numeric = (*spec.names, *RESULT_COLUMNS, *_FLOAT_VALIDITY, *drake,
+               *(CLOSED_LOOP_COLUMNS if spec.closed_loop else ()))
+    labels = ("predicted", "emergent", "converged") + (("emergent_drake", "verdict") if drake else ())
     n = 0
     for rec in reader:
         if len(rec) != len(cols):
@@ -93,15 +97,13 @@ def iter_rows(path: Path, spec: SweepSpec, repair: bool = False) -> Iterator[dic
         r = dict(zip(cols, rec))
         if r["index"] != str(n):
             raise UsageError(f"{path}: row {n} is point {r['index']}, expected point {n}")
-        drake = ("first_event_t_drake",) if "drake" in spec.simulators else ()
-        loop = CLOSED_LOOP_COLUMNS if spec.closed_loop else ()
-        for k in (*spec.names, *RESULT_COLUMNS, *_FLOAT_VALIDITY, *drake, *loop):
+        for k in numeric:
             try:
                 r[k] = float(r[k]) if r[k] != "" else None
             except ValueError:
                 raise UsageError(f"{path}: row {n}, column {k}: {r[k]!r} is not a number; the file was changed "
                                  "by hand: start afresh with --overwrite") from None
-        for k in ("predicted", "emergent", "converged") + (("emergent_drake", "verdict") if drake else ()):
+        for k in labels:
             r[k] = r[k] or None
         r["index"] = n
         n += 1

@@ -56,9 +56,10 @@ def one_blas_thread():
 
 
 def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict]:
-    """Rows of points ``start .. stop-1``: open-loop points rolled out a few at a time in one ``mujoco.rollout``.
+    """Rows of points ``start .. stop-1``, in point order.
 
-    (:func:`diffbot_mj.sweep._batch.rows`; memory: a batch's trajectories), the others one at a time.
+    Open-loop points are rolled out a few at a time in one ``mujoco.rollout`` (:func:`diffbot_mj.sweep._batch.rows`,
+    as many as a batch's trajectories fit in memory); the others one at a time.
 
     Args:
         spec: the sweep.
