@@ -15,7 +15,7 @@ import pytest
 import analytic
 from analytic import identify as I
 from analytic import residuals
-from diffbot_mj.identify import _report as IR
+from diffbot_mj.identify import _figures as IF
 from diffbot_mj.cli import main
 
 SC = analytic.get_scenario("fig9")
@@ -37,18 +37,18 @@ def logs():
 
 
 def test_acf_is_the_ljung_box_checks_autocorrelation():
-    """Q formed from :func:`IR.acf` is residuals.ljung_box's Q (to roundoff), and rho = the level at every lag
+    """Q formed from :func:`IF.acf` is residuals.ljung_box's Q (to roundoff), and rho = the level at every lag
     gives Q at the threshold of the check's per-test level."""
     from scipy import stats
 
     e = np.random.default_rng(0).standard_normal(2000) + 0.3
-    rho = IR.acf(e)
+    rho = IF.acf(e)
     n, L = e.size, rho.size
     q = n * (n + 2) * np.sum(rho**2 / (n - np.arange(1, L + 1)))
     assert q == pytest.approx(residuals.ljung_box(e)[0], rel=1e-12)
-    b = IR.ljung_box_level(n, L, 2)
+    b = IF.ljung_box_level(n, L, 2)
     q_at = b**2 * n * (n + 2) * np.sum(1.0 / (n - np.arange(1, L + 1)))
-    assert stats.chi2.sf(q_at, L - 2) == pytest.approx(IR.CHECK_ALPHA, rel=1e-9)
+    assert stats.chi2.sf(q_at, L - 2) == pytest.approx(IF.CHECK_ALPHA, rel=1e-9)
 
 
 def test_the_acf_plot_draws_the_checks_verdict(logs):
@@ -60,11 +60,11 @@ def test_the_acf_plot_draws_the_checks_verdict(logs):
     verdicts = {}
     for name, log in (("white", white), ("offset", offset)):
         res = I.fit(log, start, FREE, "paper")
-        drawn = IR.plot_acf(res, log, io.BytesIO())
+        drawn = IF.plot_acf(res, log, io.BytesIO())
         for c in res.checks:
-            assert (drawn[c.signal]["rms"] > drawn[c.signal]["level"]) == (c.ljung_box_p < IR.CHECK_ALPHA), \
+            assert (drawn[c.signal]["rms"] > drawn[c.signal]["level"]) == (c.ljung_box_p < IF.CHECK_ALPHA), \
                 (name, c.signal, drawn[c.signal], c.ljung_box_p)
-            assert drawn[c.signal]["failed"] == c.failed(IR.CHECK_ALPHA)
+            assert drawn[c.signal]["failed"] == c.failed(IF.CHECK_ALPHA)
         verdicts[name] = (res.status, sorted((s, *d["failed"]) for s, d in drawn.items() if d["failed"]))
     assert verdicts["white"] == ("ok", [])
     assert verdicts["offset"] == ("model_error", [("i_L", "input-correlation"), ("i_P", "input-correlation")])
@@ -135,5 +135,5 @@ def test_intervals_plot_marks_an_open_interval_and_a_parameter_without_a_standar
     unc = SimpleNamespace(free=("R", "k_v"), covariance={"R": (1.98, 2.02), "k_v": None},
                           profile={"R": (1.97, None), "k_v": None}, bootstrap={"R": (1.99, 2.01), "k_v": (0.0, 2.0)})
     buf = io.BytesIO()
-    IR.plot_intervals(res, unc, buf)
+    IF.plot_intervals(res, unc, buf)
     assert buf.getvalue()[:8] == b"\x89PNG\r\n\x1a\n"

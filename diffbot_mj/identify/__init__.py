@@ -9,8 +9,8 @@ The front door, lazy: importing it loads nothing, so the command line can add th
   :func:`default_model`, the model a log's metadata implies).
 * ``_command``: :func:`cmd_identify`, the fit or the Fisher report (:func:`fisher_report`) of one log and its
   exit code.
-* ``_report``: the fit's files (:func:`write_outputs`: identified.toml, identify.json, identify.md, the figures,
-  the HTML page).
+* ``_report``: the fit's files (:func:`write_outputs`: identified.toml, identify.json, identify.md, the HTML
+  page), with the figures of ``_figures`` (fit, residuals, their autocorrelation, the intervals).
 * ``_mjsysid``: the same fit through MuJoCo's own ``mujoco.sysid``, the coverage benchmark's anchor.
 """
 

@@ -12,7 +12,7 @@ signals at least), fits with :func:`analytic.identify.fit` and writes into DIR:
 * ``residuals.png``: model - log for each fitted signal, with the noise band;
 * ``fit.png``, ``acf.png`` (and with ``--bootstrap`` ``intervals.png``): the fit over the log, the
   residuals' autocorrelation with the check's levels, the three intervals side by side
-  (:mod:`diffbot_mj.identify._report`);
+  (:mod:`diffbot_mj.identify._figures`);
 * ``identify.html``: identify.md with every figure, for a browser.
 
 ``--fisher`` fits nothing: it writes the Fisher information (relative
