@@ -5,8 +5,9 @@ check failed (named); 2 bad input, usage or environment (named: what, which valu
 signal N. No traceback for a user's mistake (``--debug`` shows one). Behind it:
 
 * ``_main``: the parser, the one entry point and its exit codes.
-* ``_common``: what the commands share (their common options, the parameters resolved, the checks before
-  anything runs).
+* ``_options``: the options the commands share (parameters, output, run, live, CSV rate, simulators, video
+  length) and the values they parse to.
+* ``_common``: what else they share (the parameters resolved, the checks before anything runs).
 * ``_runs``: ``simulate`` and ``compare``; ``_closedloop``: the closed-loop commands; ``_commands``: every other
   command (``params``, ``steady-state``, ``info``, ``recover``, ``sweep``, ``reproduce``, ``run-all``).
 """

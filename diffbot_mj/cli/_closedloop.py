@@ -21,6 +21,7 @@ from analytic import Trajectory
 from analytic.closedloop import LOG_COLUMNS, simulate_closed_loop as simulate_analytic_closed_loop
 
 from . import _common as cli_common
+from . import _options as cli_options
 from ..computable import probe_analytic
 from ..errors import CheckFailed, UsageError
 from ..resources import closed_loop_layout_path
@@ -97,7 +98,7 @@ def controller_options(args) -> dict:
 def _prepare(args):
     sc = CLOSED_LOOP_SCENARIOS[args.scenario]
 
-    check_overrides(f"scenario {sc.name}", sc.fixed(), cli_common.explicit(args))
+    check_overrides(f"scenario {sc.name}", sc.fixed(), cli_options.explicit(args))
     params = cli_common.resolve_params(args)
     p = sc.params(params)
     cli_common.check_dt(args.dt, sc.t_end)
@@ -286,10 +287,10 @@ def cmd_compare(args) -> int:
     from ..closedloop import compare_closed_loop
 
     sc, params, p, opts = _prepare(args)
-    cli_common.video_seconds(args)                  # a bad --video length fails before anything runs
+    cli_options.video_seconds(args)                  # a bad --video length fails before anything runs
     physics = cli_common.physics_of(args)
     integrator = args.integrator or "rk4"
-    sims = cli_common.simulators_of(args.simulators)
+    sims = cli_options.simulators_of(args.simulators)
     if "drake" in sims:
         from ..drake import DrakeMissing, require_drake
 
@@ -318,7 +319,7 @@ def cmd_compare(args) -> int:
                                **({"drake": res.drake} if res.drake is not None else {})}, p, sc, res.failures,
                    res.logs["mujoco"], "mujoco")
         videos = []
-        seconds = cli_common.video_seconds(args)
+        seconds = cli_options.video_seconds(args)
         if seconds is not None:
             from .. import render
 

@@ -17,7 +17,8 @@ from analytic.trajectory import csv_stride
 
 from ..budget import BASE_BYTES, check_info, check_memory, check_recover, check_steps
 from ._common import (BYTES_PER_SAMPLE, CONVERGE_RUNS, case_scenario_of, check_changed_computable, check_open_loop_use,
-                      explicit, fmt_state, inputs_of, physics_of, resolve_params, route_mujoco_warnings, simulators_of)
+                      fmt_state, inputs_of, physics_of, resolve_params, route_mujoco_warnings)
+from ._options import explicit, simulators_of
 from ..computable import probe_analytic, probe_mujoco
 from ..errors import CheckFailed, Interrupted, UsageError, regular_input
 from ..outdir import OutputDir, json_safe, write_atomic

@@ -24,7 +24,7 @@ from analytic import SolverError
 from ..budget import (DEFAULT_MAX_MEMORY_GB, DEFAULT_MAX_STEPS, STEPS_PER_S, add_limit_args, add_memory_arg,
                       check_params_file)
 from ._commands import cmd_info, cmd_params, cmd_recover, cmd_reproduce, cmd_run_all, cmd_steady_state, cmd_sweep
-from ._common import VIDEO_LENGTH, csv_hz_arg, live_args, out_args, params_args, run_args, video_seconds
+from ._options import VIDEO_LENGTH, csv_hz_arg, live_args, out_args, params_args, run_args, video_seconds
 from ._runs import cmd_compare, cmd_simulate
 from ..errors import CheckFailed, DiffbotError, Interrupted, interrupt_in
 from ..outdir import signals_raise, command_line

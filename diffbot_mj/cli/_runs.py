@@ -18,9 +18,9 @@ import diffbot_mj
 
 from ..budget import check_steps
 from ._common import (CONVERGE_RUNS, case_scenario_of, check_dt, check_open_loop_use, check_run_memory, debug_checks,
-                      explicit, finite_check, layout_hint, mujoco_options, physics_of, preflight_mujoco,
-                      preflight_numbers, resolve_params, route_mujoco_warnings, simulators_of, stage, start_live,
-                      video_seconds)
+                      finite_check, layout_hint, mujoco_options, physics_of, preflight_mujoco, preflight_numbers,
+                      resolve_params, route_mujoco_warnings, stage)
+from ._options import explicit, simulators_of, start_live, video_seconds
 from ..errors import CheckFailed, UsageError
 from ..outdir import OutputDir
 from . import _closedloop as closedloop_cli
