@@ -20,6 +20,7 @@ from diffbot_mj.sweep import _files as sweep_files
 from diffbot_mj.sweep import _point as sweep_point
 from diffbot_mj.sweep import _worker as sweep_worker
 from diffbot_mj.sweep import _cost as sweep_cost
+from diffbot_mj.sweep import _references as sweep_refs
 from diffbot_mj.stageclock import add, clocking, stage
 
 
@@ -115,13 +116,13 @@ def _alt(p, name):
     return v * 1.5 if v else 0.1
 
 
-@pytest.mark.parametrize("name", sweep_cost.UNUSED_BY_REFERENCES)
+@pytest.mark.parametrize("name", sweep_refs.UNUSED_BY_REFERENCES)
 def test_the_references_do_not_read_the_fields_they_share(name):
     sc = dataclasses.replace(analytic.get_scenario("fig9"), t_end=0.3)
     p = sc.params(analytic.limits.base_params("real"))
     q = p.replace(**{name: _alt(p, name)})
     assert getattr(q, name) != getattr(p, name)
-    assert sweep_cost.reference_key(sc, p, 1e-3) == sweep_cost.reference_key(sc, q, 1e-3)
+    assert sweep_refs.reference_key(sc, p, 1e-3) == sweep_refs.reference_key(sc, q, 1e-3)
     for model in ("rigid", "paper"):
         a = analytic.simulate_scenario(sc, p, model=model, dt=1e-3)
         b = analytic.simulate_scenario(sc, q, model=model, dt=1e-3)
@@ -131,8 +132,8 @@ def test_the_references_do_not_read_the_fields_they_share(name):
 def test_a_used_field_makes_another_key():
     sc = analytic.get_scenario("fig9")
     p = sc.params(analytic.PAPER)
-    assert sweep_cost.reference_key(sc, p, 1e-3) != sweep_cost.reference_key(sc, p.replace(U_0=12.0), 1e-3)
-    assert sweep_cost.reference_key(sc, p, 1e-3) != sweep_cost.reference_key(sc, p, 5e-4)
+    assert sweep_refs.reference_key(sc, p, 1e-3) != sweep_refs.reference_key(sc, p.replace(U_0=12.0), 1e-3)
+    assert sweep_refs.reference_key(sc, p, 1e-3) != sweep_refs.reference_key(sc, p, 5e-4)
 
 
 def _refs(n=4):
@@ -141,7 +142,7 @@ def _refs(n=4):
 
 
 def test_shared_references_compute_once_wait_for_each_other_and_keep_nothing_failed():
-    sweep_cost.clear_references()
+    sweep_refs.clear_references()
     sc = analytic.get_scenario("fig9")
     p = sc.params(analytic.PAPER)
     calls = []
@@ -153,7 +154,7 @@ def test_shared_references_compute_once_wait_for_each_other_and_keep_nothing_fai
         return _refs()
 
     out = []
-    th = [threading.Thread(target=lambda: out.append(sweep_cost.shared_references(sc, p, 1e-3, slow)))
+    th = [threading.Thread(target=lambda: out.append(sweep_refs.shared_references(sc, p, 1e-3, slow)))
           for _ in range(3)]
     for t in th:
         t.start()
@@ -169,28 +170,28 @@ def test_shared_references_compute_once_wait_for_each_other_and_keep_nothing_fai
         raise RuntimeError("solver failed")
 
     with pytest.raises(RuntimeError, match="solver failed"):
-        sweep_cost.shared_references(sc, q, 1e-3, boom)
-    assert sweep_cost.shared_references(sc, q, 1e-3, _refs) is not None      # the failure was not kept
-    sweep_cost.clear_references()
+        sweep_refs.shared_references(sc, q, 1e-3, boom)
+    assert sweep_refs.shared_references(sc, q, 1e-3, _refs) is not None      # the failure was not kept
+    sweep_refs.clear_references()
 
 
 def test_the_cache_keeps_to_its_budget(monkeypatch):
-    sweep_cost.clear_references()
+    sweep_refs.clear_references()
     sc = analytic.get_scenario("fig9")
     one = sum(tr.data.nbytes for tr in _refs().values())
-    monkeypatch.setattr(sweep_cost, "CACHE_BYTES", 2 * one)
+    monkeypatch.setattr(sweep_refs, "CACHE_BYTES", 2 * one)
     counts = []
     for U_0 in (9.0, 10.0, 11.0, 9.0):          # the first one was dropped for the third: computed again
         p = sc.params(analytic.PAPER.replace(U_0=U_0))
-        sweep_cost.shared_references(sc, p, 1e-3, lambda: counts.append(U_0) or _refs())
+        sweep_refs.shared_references(sc, p, 1e-3, lambda: counts.append(U_0) or _refs())
     assert counts == [9.0, 10.0, 11.0, 9.0]
     p = sc.params(analytic.PAPER.replace(U_0=11.0))
-    sweep_cost.shared_references(sc, p, 1e-3, lambda: counts.append("again") or _refs())
+    sweep_refs.shared_references(sc, p, 1e-3, lambda: counts.append("again") or _refs())
     assert "again" not in counts                # the most recent ones stay
-    monkeypatch.setattr(sweep_cost, "CACHE_BYTES", 0)
-    sweep_cost.clear_references()
+    monkeypatch.setattr(sweep_refs, "CACHE_BYTES", 0)
+    sweep_refs.clear_references()
     for _ in range(2):
-        sweep_cost.shared_references(sc, p, 1e-3, lambda: counts.append("none kept") or _refs())
+        sweep_refs.shared_references(sc, p, 1e-3, lambda: counts.append("none kept") or _refs())
     assert counts[-2:] == ["none kept", "none kept"]
 
 
@@ -199,11 +200,11 @@ def test_shared_references_change_no_bit_of_the_rows(monkeypatch):
     computing its own references, the cache off): every column, MuJoCo's and the analytic ones, equal."""
     grid = {"mu": [5.0, 6.0], "U_0": [9.0, 12.0]}
     spec = sw.make_spec("fig9", grid, t_end=1.0)
-    sweep_cost.clear_references()
+    sweep_refs.clear_references()
     with sweep_worker.quiet_mujoco():
         shared = sweep_worker.run_chunk(spec, 0, spec.n_points)
-        monkeypatch.setattr(sweep_cost, "CACHE_BYTES", 0)
-        sweep_cost.clear_references()
+        monkeypatch.setattr(sweep_refs, "CACHE_BYTES", 0)
+        sweep_refs.clear_references()
         alone = sweep_worker.run_chunk(spec, 0, spec.n_points)
     assert [r["status"] for r in shared] == ["ok"] * 4
     cols = sweep_point.columns(spec)

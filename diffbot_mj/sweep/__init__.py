@@ -8,6 +8,7 @@ The front door (``from diffbot_mj import sweep``): state a sweep (:func:`parse_g
 * ``_grid``: the grid parsed from ``--grid`` and :class:`SweepSpec`, every value checked before anything runs.
 * ``_cost``, ``_batch``: the floor (the plugin's own rollout rate over a whole run) and each map's throughput
   against it; a chunk's open-loop points rolled out together in one ``mujoco.rollout``.
+* ``_references``: the analytic references the points share, computed once per process.
 * ``_point``: one grid point run (an experiment through ``comparison.compare``, or a closed loop) and reduced
   to its row.
 * ``_worker``: what a worker runs (a chunk of points); a Ray worker imports it, so nothing it imports draws.

@@ -38,7 +38,7 @@ from analytic.control import design
 
 from ..checks import CAUSES, status_of
 from ..stageclock import add as add_stage, stage
-from ._cost import shared_references
+from ._references import shared_references
 from ._grid import SweepSpec
 
 __all__ = ["STATUSES", "RESULT_COLUMNS", "VALIDITY_COLUMNS", "DRAKE_COLUMNS", "DRAKE_STEPPING_KEY", "VERDICTS",
@@ -297,7 +297,7 @@ def run_point(spec: SweepSpec, index: int, trajectory=None) -> dict:
         sc = spec.point_scenario(index)
         # on the robot of real parts every simulator runs the stated contact law (build_model's default there)
         with stage("references"):
-            # once per distinct parameter set of this process (sweep._cost.shared_references): a grid over mu
+            # once per distinct parameter set of this process (sweep._references.shared_references): a grid over mu
             # or h_T has as many references as it has other parameter sets
             refs = shared_references(sc, p, spec.dt, lambda: {
                 m: analytic.simulate_scenario(sc, p, model=m, dt=spec.dt) for m in ("rigid", "paper")})
