@@ -14,7 +14,8 @@ import pytest
 
 from analytic import get_scenario
 from analytic.limits import Event, base_params
-from diffbot_mj.experiment._verdict import approaches, label_of, same_event
+from diffbot_mj.experiment._converge import same_event
+from diffbot_mj.experiment._verdict import approaches, label_of
 
 PRED = Event("lift_off", "caster", 0.018)
 
@@ -121,7 +122,7 @@ def test_every_event_gets_its_own_label_from_the_same_runs():
 def test_the_stiffness_curve_reuses_the_law_study_as_its_scale_1(monkeypatch):
     """With the law's study given, the curve's scale 1 is a copy of it (the same runs), every other scale its own
     study; without it every scale is run."""
-    from diffbot_mj.experiment import _verdict as v
+    from diffbot_mj.experiment import _converge as v
 
     ran = []
 

@@ -181,7 +181,7 @@ def test_converged_is_judged_at_the_point_s_own_contact_law(monkeypatch):
     32.50 ms (6e5 N/m). An onset that does not settle is 'false' (the study's answer stubbed here: no
     point of this robot that MuJoCo can step at 1 ms fails to converge in three halvings)."""
     from diffbot_mj import experiment
-    from diffbot_mj.experiment import _verdict as verdicts
+    from diffbot_mj.experiment import _converge as converge
 
     oc = sw.run_in_memory("fig9", {"k_wheel": [6e4, 6e5]}, base_params("real"), t_end=0.3, threads=2, physics="real",
                   converge=True)
@@ -191,7 +191,7 @@ def test_converged_is_judged_at_the_point_s_own_contact_law(monkeypatch):
     assert (stiff["converged"], stiff["first_event_t_mujoco"]) == ("true", pytest.approx(0.033))
     assert "lift_off caster 33.00 ms at dt = 1 ms, lift_off caster 32.50 ms at dt = 0.5 ms" in stiff["notes"]
 
-    def unsettled(sim, sc, base, dt, t_end, max_halvings=verdicts.MAX_HALVINGS, physics="real"):
+    def unsettled(sim, sc, base, dt, t_end, max_halvings=converge.MAX_HALVINGS, physics="real"):
         runs = [{"dt": dt / 2**k, "event": {"kind": "lift_off", "contact": "caster", "t": 0.06 + 0.01 * k},
                  "trusted": True} for k in range(max_halvings + 1)]
         return {"converged": False, "event": runs[-1]["event"], "dt": runs[-1]["dt"], "runs": runs}

@@ -5,7 +5,8 @@ timed from its own contact forces (:func:`diffbot_mj.events.emergent`, the thres
 prediction uses) and **converged in dt**: dt is halved until the onset moves less than the
 tolerance max(5 ms, 2 %) (:func:`diffbot_mj.events.onset_tolerance`), or the study says it did not
 converge. The same is done over a stiffness sweep (every contact's k scaled by s, its damping by
-sqrt(s), so each damping ratio stays the law's) and set beside the rigid-body prediction. Labels:
+sqrt(s), so each damping ratio stays the law's) and set beside the rigid-body prediction (those studies:
+:mod:`diffbot_mj.experiment._converge`). Labels:
 
 * ``physics``: both simulators agree with each other and with the prediction;
 * ``contact-dependent``: both agree with each other at the law but not with the rigid prediction,
@@ -23,7 +24,6 @@ and the result says the second opinion is missing. Only the first ``t_end`` seco
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -32,198 +32,18 @@ from analytic import Params
 from analytic.limits import Event
 
 from ..robot import cog_inside_support
-from ..events import first_event_status, first_tie, contact_trust, crossings, emergent, onset_tolerance, predict_for, predicted_crossings
-from ..simulation import simulate_scenario
+from ..events import first_event_status, first_tie, emergent, predict_for, predicted_crossings
 from ..drake import simulate_drake, DrakeMissing, require_drake
 from ..comparison import POINTS, signal_errors
+from ._converge import (SIMULATORS, STIFFNESS_SCALES, converged_first_event, event_json, key_times, same_event,
+                        stiffness_curve, tie_of)
 
 
-__all__ = ["SIMULATORS", "LABELS", "STIFFNESS_SCALES", "MAX_HALVINGS", "run_simulator", "first_event",
-           "converged_first_event", "stiffness_curve", "same_event", "approaches", "label_of", "event_verdict",
-           "verdict_window", "drake_run", "drake_beside", "attach_first_event_verdict", "event_labels", "label_rows"]
+__all__ = ["LABELS", "approaches", "label_of", "event_verdict", "verdict_window", "drake_run", "drake_beside",
+           "attach_first_event_verdict", "event_labels", "label_rows"]
 
 
-SIMULATORS = ("mujoco", "drake")
 LABELS = ("physics", "contact-dependent", "model-disagrees", "simulators-disagree", "unresolved")
-#: Stiffness scales of the sweep: two decades from the law upward, five points
-STIFFNESS_SCALES = (1.0, 3.0, 10.0, 30.0, 100.0)
-#: dt is halved at most this often (1 ms -> 0.125 ms)
-MAX_HALVINGS = 3
-
-
-def _scaled(base: Params, scale: float) -> Params:
-    r = math.sqrt(scale)
-    return base.replace(k_wheel=base.k_wheel * scale, k_caster=base.k_caster * scale,
-                        c_wheel=base.c_wheel * r, c_caster=base.c_caster * r)
-
-
-def run_simulator(sim: str, sc, base: Params, dt: float, t_end: float, physics: str = "real"):
-    """One run of ``sc`` on ``sim``, at the contact of its world.
-
-    Under ``physics="real"`` at the stated contact law, under ``"paper"`` at the paper world's stiff
-    contact (each simulator's default contact of that world).
-
-    Args:
-        sim: ``mujoco`` or ``drake``.
-        sc: the scenario.
-        base: the base parameters (the scenario's geometry is applied).
-        dt: the step [s].
-        t_end: how much of the scenario is simulated [s].
-        physics: ``real`` or ``paper``.
-
-    Returns:
-        The run's trajectory.
-
-    Raises:
-        ValueError: an unknown simulator.
-    """
-    if sim == "mujoco":
-        return simulate_scenario(sc, base, dt=dt, t_end=t_end, model_kwargs={"physics": physics})
-    if sim == "drake":
-        return simulate_drake(sc, base, dt=dt, t_end=t_end, physics=physics)
-    raise ValueError(f"unknown simulator {sim!r}; known: {', '.join(SIMULATORS)}")
-
-
-def first_event(sim: str, sc, base: Params, dt: float, t_end: float,
-                physics: str = "real") -> tuple[list[Event], bool]:
-    """(the first event's tie by first crossing, whether the run can be trusted) of one run.
-
-    Trusted: no divergence, and the settled contacts carry the robot's weight
-    (:func:`diffbot_mj.events.contact_trust`): a contact too stiff for the step chatters silently.
-
-    Args:
-        sim: ``mujoco`` or ``drake``.
-        sc: the scenario.
-        base: the base parameters.
-        dt: the step [s].
-        t_end: how much of the scenario is simulated [s].
-        physics: ``real`` or ``paper``.
-
-    Returns:
-        (tie, trusted): the first event's tie (empty: no event) and whether the run can be trusted.
-    """
-    tie, ok, _ = _run_events(sim, sc, base, dt, t_end, physics)
-    return tie, ok
-
-
-def _run_events(sim: str, sc, base: Params, dt: float, t_end: float, physics: str = "real"):
-    """(first tie, trusted, every event's first crossing) of one run (:func:`first_event`)."""
-    tr = run_simulator(sim, sc, base, dt, t_end, physics)
-    p = sc.params(base)
-    ok, _ = contact_trust(tr, p)
-    ok = ok and tr.meta.get("diverged_at") is None
-    x = crossings(tr, p)
-    return first_tie(x), bool(ok), x
-
-
-def _key_times(tie) -> dict:
-    return {(e.kind, e.contact): e.t for e in tie}
-
-
-def same_event(a, b, t_ref: float | None = None) -> bool:
-    """Two first events are the same: they share a kind and contact whose onsets are within max(5 ms, 2 %).
-
-    Args:
-        a: an :class:`Event`, a tie (a list of them) or None.
-        b: the same.
-        t_ref: the time the 2 % is of [s]; None: the later onset of each shared kind and contact.
-
-    Returns:
-        True when they share such an event, or when neither has one.
-    """
-    a = [] if a is None else ([a] if isinstance(a, Event) else list(a))
-    b = [] if b is None else ([b] if isinstance(b, Event) else list(b))
-    if not a or not b:
-        return not a and not b
-    ta, tb = _key_times(a), _key_times(b)
-    for key in set(ta) & set(tb):
-        tol = onset_tolerance(max(ta[key], tb[key]) if t_ref is None else t_ref)
-        if abs(ta[key] - tb[key]) <= tol:
-            return True
-    return False
-
-
-def _ev(tie) -> dict | None:
-    """JSON of a first event: its earliest member, and the whole tie."""
-    if not tie:
-        return None
-    e = min(tie, key=lambda x: x.t)
-    return {"kind": e.kind, "contact": e.contact, "t": e.t,
-            "tie": [{"kind": x.kind, "contact": x.contact, "t": x.t} for x in tie]}
-
-
-def _tie_of(d: dict | None) -> list[Event]:
-    if d is None:
-        return []
-    return [Event(x["kind"], x["contact"], x["t"]) for x in d.get("tie", [d])]
-
-
-def converged_first_event(sim: str, sc, base: Params, dt: float, t_end: float,
-                          max_halvings: int = MAX_HALVINGS, physics: str = "real") -> dict:
-    """The first event at dt, dt/2, ... until two successive trusted runs give the same event (:func:`same_event`).
-
-    ``physics``: ``"real"`` (the contact law, default) or ``"paper"`` (its stiff contact).
-
-    Args:
-        sim: ``mujoco`` or ``drake``.
-        sc: the scenario.
-        base: the base parameters.
-        dt: the first step [s].
-        t_end: how much of the scenario is simulated [s].
-        max_halvings: how often dt is halved at most.
-        physics: as above.
-
-    Returns:
-        ``{"converged", "event" (the finest run's), "dt" (its step), "runs": [{"dt", "event", "trusted"}]}``;
-        each run also lists every event's first crossing (``"events"``).
-    """
-    runs, prev = [], None
-    h = dt
-    for k in range(max_halvings + 1):
-        tie, ok, every = _run_events(sim, sc, base, h, t_end, physics)
-        # every event's first crossing too: the per-event labels (:func:`event_labels`) reuse these runs
-        runs.append({"dt": h, "event": _ev(tie), "trusted": ok,
-                     "events": [{"kind": e.kind, "contact": e.contact, "t": e.t} for e in every]})
-        if ok and prev is not None and same_event(prev, tie):
-            return {"converged": True, "event": _ev(tie), "dt": h, "runs": runs}
-        prev = tie if ok else None
-        h *= 0.5
-    return {"converged": False, "event": runs[-1]["event"], "dt": runs[-1]["dt"], "runs": runs}
-
-
-def stiffness_curve(sim: str, sc, base: Params, dt: float, t_end: float,
-                    scales: tuple = STIFFNESS_SCALES, at_law: dict | None = None) -> list[dict]:
-    """The converged first event at each stiffness scale (k x s, c x sqrt(s)).
-
-    ``at_law``: :func:`converged_first_event` of the same simulator, scenario, ``dt`` and ``t_end`` at the law
-    itself, if the caller has it: the scale 1 point is then that study (the same runs, not run again).
-
-    Args:
-        sim: ``mujoco`` or ``drake``.
-        sc: the scenario.
-        base: the base parameters at the law.
-        dt: the first step of each point's dt halving [s].
-        t_end: how much of the scenario is simulated [s].
-        scales: the stiffness scales s.
-        at_law: as above; None: the scale 1 point is run too.
-
-    Returns:
-        One :func:`converged_first_event` dict per scale, with ``scale``, ``k_wheel`` and ``k_caster`` [N/m].
-    """
-    import copy
-
-    out = []
-    for s in scales:
-        b = _scaled(base, s)
-        c = copy.deepcopy(at_law) if s == 1.0 and at_law is not None else converged_first_event(sim, sc, b, dt, t_end)
-        out.append({"scale": s, "k_wheel": b.k_wheel, "k_caster": b.k_caster, **c})
-    return out
-
-
-def _as_event(d: dict | None) -> Event | None:
-    return None if d is None else Event(d["kind"], d["contact"], d["t"])
-
-
 def approaches(curve: list[dict], pred) -> bool:
     """Does the stiffest converged point agree with the prediction, or come at least halfway closer to it?
 
@@ -240,10 +60,10 @@ def approaches(curve: list[dict], pred) -> bool:
     pts = [c for c in curve if c["converged"]]
     if not pts or not pred:
         return False
-    law, stiff = _tie_of(pts[0]["event"]), _tie_of(pts[-1]["event"])
+    law, stiff = tie_of(pts[0]["event"]), tie_of(pts[-1]["event"])
     if same_event(stiff, pred, min(e.t for e in pred)):
         return True
-    tp, tl, ts = _key_times(pred), _key_times(law), _key_times(stiff)
+    tp, tl, ts = key_times(pred), key_times(law), key_times(stiff)
     return any(abs(ts[k] - tp[k]) <= 0.5 * abs(tl[k] - tp[k]) for k in set(tp) & set(tl) & set(ts))
 
 
@@ -266,7 +86,7 @@ def label_of(pred, law: dict, curves: dict) -> tuple[str, str]:
         bad = [s for s in sims if not law[s]["converged"]]
         return "unresolved", f"{', '.join(bad)} not converged in dt at the contact law (down to dt = " \
                              f"{min(law[s]['dt'] for s in bad) * 1e3:g} ms)"
-    ev = {s: _tie_of(law[s]["event"]) for s in sims}
+    ev = {s: tie_of(law[s]["event"]) for s in sims}
     if len(sims) == 1:
         s = sims[0]
         agrees = same_event(ev[s], pred, t_ref)
@@ -340,7 +160,7 @@ def event_verdict(sc, base: Params, t_end: float, dt: float = 1e-3, simulators: 
     curves = {s: stiffness_curve(s, sc, base, curve_dt or dt, t_end, scales, at_law=law[s] if same else None)
               for s in sims} if len(sims) > 1 else {}
     label, note = label_of(pred, law, curves)
-    out = {"scenario": sc.name, "t_end": t_end, "prediction": _ev(pred), "label": label, "note": note,
+    out = {"scenario": sc.name, "t_end": t_end, "prediction": event_json(pred), "label": label, "note": note,
            "events": event_labels(pred_x, law, curves),
            "first_by": "first crossing (no hold); near-simultaneous events within the tolerance are one tie",
            "tolerance": "max(5 ms, 2 %)", "law": {s: law[s] for s in sims}, "stiffness_curve": curves,
@@ -362,7 +182,7 @@ def _keyed(runs: list[dict], key: tuple) -> dict:
     last = runs[-1]
     if len(trusted) >= 2 and trusted[-1] is last:
         a, b = ev(trusted[-2]), ev(trusted[-1])
-        ok = same_event(_tie_of(a), _tie_of(b))
+        ok = same_event(tie_of(a), tie_of(b))
     else:
         ok = False
     return {"converged": ok, "event": ev(last), "dt": last["dt"],
