@@ -22,6 +22,7 @@ from ._options import explicit, simulators_of
 from ..computable import probe_analytic, probe_mujoco
 from ..errors import CheckFailed, Interrupted, UsageError, regular_input
 from ..outdir import OutputDir, json_safe, write_atomic
+from ..report import reproduction_markdown, write_reproduction
 from .. import sweep as sw
 from .. import closedloop as cls
 from ..sweep import CSV_NAME, SETTLE_S, usable_cores
@@ -283,8 +284,6 @@ def cmd_reproduce(args) -> int:
     Raises:
         UsageError: ``--out`` is a directory (exit 2).
     """
-    from diffbot_mj.report import reproduction_markdown, write_reproduction
-
     if args.out is None:               # never a file the user did not name (no ./docs/ in the cwd)
         sys.stdout.write(reproduction_markdown())
         return 0
