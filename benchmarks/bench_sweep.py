@@ -79,7 +79,8 @@ from diffbot_mj.sweep import _point as sweep_point
 from diffbot_mj.sweep import _worker as sweep_worker
 from diffbot_mj.sweep import _cost as sweep_cost
 from diffbot_mj.stageclock import clocking
-from diffbot_mj.sweep._engines import RayEngine, ThreadsEngine
+from diffbot_mj.sweep._engines import ThreadsEngine
+from diffbot_mj.sweep._ray_engine import RayEngine
 from diffbot_mj.sweep import usable_cores
 
 

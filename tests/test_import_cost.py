@@ -32,7 +32,7 @@ def test_compare_imports_neither_matplotlib_nor_scipy_signal_nor_stats(tmp_path)
 
 def test_a_refused_sweep_and_a_sweeps_worker_import_no_matplotlib(tmp_path):
     """A sweep refused before it runs loads neither matplotlib nor the simulator; a Ray worker imports what
-    ``sweep_engines.WARM_MODULES`` names (the chunk's module), and nothing of it draws: only the driver, when it
+    ``sweep._ray_engine.WARM_MODULES`` names (the chunk's module), and nothing of it draws: only the driver, when it
     writes the report, imports ``sweep_figures`` and matplotlib."""
     code = ("import sys\n"
             "from diffbot_mj.cli import main\n"
@@ -40,7 +40,7 @@ def test_a_refused_sweep_and_a_sweeps_worker_import_no_matplotlib(tmp_path):
             "print('RC', rc)\n"
             "print('REFUSED', sorted(k for k in sys.modules if k.startswith(('matplotlib', 'mujoco'))))\n"
             "import importlib\n"
-            "from diffbot_mj.sweep._engines import WARM_MODULES\n"
+            "from diffbot_mj.sweep._ray_engine import WARM_MODULES\n"
             "for m in WARM_MODULES:\n"
             "    importlib.import_module(m)\n"
             "print('WORKER', sorted(k for k in sys.modules if k.startswith(('matplotlib', 'diffbot_mj.sweep._figures'))))\n")

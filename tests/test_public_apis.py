@@ -96,7 +96,7 @@ def project_modules() -> list[Path]:
 
 def test_no_private_name_of_a_library_in_the_project():
     files = project_modules()
-    assert len(files) > 60 and any(p.name == "_mcapfile.py" for p in files) and any(p.name == "_engines.py"
+    assert len(files) > 60 and any(p.name == "_mcapfile.py" for p in files) and any(p.name == "_ray_engine.py"
                                                                                   for p in files)
     found = {str(p.relative_to(ROOT)): v for p in files if (v := violations(p.read_text(), str(p)))}
     assert found == {}

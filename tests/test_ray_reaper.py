@@ -18,7 +18,7 @@ import time
 import pytest
 
 from diffbot_mj.sweep import _ray_reaper as ray_reaper
-from diffbot_mj.sweep import _engines as sweep_engines
+from diffbot_mj.sweep import _ray_engine as ray_engine
 
 # the "agent": ignores SIGTERM, names no folder and, like Ray's (whose environment shows blank once they
 # rename themselves), is found by one trace only: the instance's tag in its environment, or a log file it
@@ -76,7 +76,7 @@ def test_the_drivers_shutdown_ends_an_agent_orphaned_by_the_raylets_end(folder, 
     raylet, agent = _instance(tag, folder, trace)
     try:
         assert ray_reaper.processes_in(folder) == sorted([raylet.pid, agent])
-        assert sweep_engines.stop_processes_using(folder, grace_s=0.5) == 2
+        assert ray_engine.stop_processes_using(folder, grace_s=0.5) == 2
         raylet.wait(5)
         assert not _alive(agent), "the SIGTERM-ignoring agent outlived its raylet's end"
     finally:
@@ -102,7 +102,7 @@ def test_the_next_run_reaps_a_dead_drivers_orphaned_agent(folder, trace):
         raylet.send_signal(signal.SIGTERM)
         raylet.wait(5)                 # the raylet is gone: the agent is an orphan naming nothing
         assert _alive(agent)
-        assert folder in sweep_engines.clean_dead_instances()
+        assert folder in ray_engine.clean_dead_instances()
         t_end = time.monotonic() + 5
         while time.monotonic() < t_end and _alive(agent):
             time.sleep(0.02)

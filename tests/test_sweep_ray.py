@@ -15,7 +15,8 @@ import pytest
 from diffbot_mj import sweep as sw
 from diffbot_mj.sweep import _files as sweep_files
 from diffbot_mj.sweep import _point as sweep_point
-from diffbot_mj.sweep._engines import RayEngine, ThreadsEngine
+from diffbot_mj.sweep._engines import ThreadsEngine
+from diffbot_mj.sweep._ray_engine import RayEngine
 from diffbot_mj.cli import main
 
 # one diverging point (k_r = 2000, see test_sweep.py) among good ones
@@ -224,7 +225,7 @@ def test_address_runs_on_an_existing_cluster_and_leaves_it_running(tmp_path):
 
 def test_ray_imported_before_with_multi_host_clusters_on_is_refused_before_it_starts(tmp_path):
     """A process that imported ray itself (the cluster switch on): the engine names the setting and starts nothing."""
-    code = ("import ray\nfrom diffbot_mj.errors import UsageError\nfrom diffbot_mj.sweep._engines import RayEngine\n"
+    code = ("import ray\nfrom diffbot_mj.errors import UsageError\nfrom diffbot_mj.sweep._ray_engine import RayEngine\n"
             "try:\n    RayEngine(workers=1)\nexcept UsageError as e:\n    print(e)\n")
     env = {k: v for k, v in os.environ.items() if k != "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"}
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env,
@@ -237,7 +238,7 @@ def test_ray_imported_before_with_multi_host_clusters_on_is_refused_before_it_st
 _SIGTERM_IN_INIT = r"""
 import ctypes, os, signal, sys
 from diffbot_mj.cli import main
-from diffbot_mj.sweep._engines import RayEngine
+from diffbot_mj.sweep._ray_engine import RayEngine
 
 RayEngine(workers=1)                    # imports ray as the engine does, nothing started
 import ray

@@ -14,6 +14,7 @@ import pytest
 
 from diffbot_mj import errors, sweep as sw
 from diffbot_mj.sweep import _engines as sweep_engines
+from diffbot_mj.sweep import _ray_engine as ray_engine
 from diffbot_mj.sweep import _files as sweep_files
 from diffbot_mj.cli import main
 
@@ -184,7 +185,7 @@ def test_a_sigterm_while_ray_starts_is_the_signal_not_rays_exit_15(monkeypatch):
     import os
     import sys
 
-    monkeypatch.setenv(sweep_engines.RAY_CLUSTER_ENV, "0")        # as the engine imports it: loopback only
+    monkeypatch.setenv(ray_engine.RAY_CLUSTER_ENV, "0")        # as the engine imports it: loopback only
     import ray
 
     def init(**kw):
@@ -194,7 +195,7 @@ def test_a_sigterm_while_ray_starts_is_the_signal_not_rays_exit_15(monkeypatch):
 
     monkeypatch.setattr(ray, "init", init)
     ours = signal.getsignal(signal.SIGTERM)
-    eng = sweep_engines.RayEngine(workers=1)
+    eng = ray_engine.RayEngine(workers=1)
     with pytest.raises(errors.Interrupted) as e:
         eng.__enter__()
     assert e.value.exit_code == 128 + signal.SIGTERM
@@ -214,7 +215,7 @@ def test_ray_shutdown_leaves_the_sweeps_sigterm_handler_in_place(monkeypatch):
     before its commit in the fault benchmark, twice in 100 trials); the engine sets its handler again."""
     import ctypes
 
-    monkeypatch.setenv(sweep_engines.RAY_CLUSTER_ENV, "0")
+    monkeypatch.setenv(ray_engine.RAY_CLUSTER_ENV, "0")
     import ray
 
     libc = ctypes.CDLL(None)
@@ -226,7 +227,7 @@ def test_ray_shutdown_leaves_the_sweeps_sigterm_handler_in_place(monkeypatch):
     old = signal.signal(signal.SIGTERM, lambda *a: None) if ours in (signal.SIG_DFL, None) else None
     try:
         assert _catches_sigterm()
-        eng = sweep_engines.RayEngine(workers=1)
+        eng = ray_engine.RayEngine(workers=1)
         eng._depth = 1
         eng.__exit__(None, None, None)
         assert _catches_sigterm()

@@ -12,8 +12,9 @@ The front door (``from diffbot_mj import sweep``): state a sweep (:func:`parse_g
 * ``_point``: one grid point run (an experiment through ``comparison.compare``, or a closed loop) and reduced
   to its row.
 * ``_worker``: what a worker runs (a chunk of points); a Ray worker imports it, so nothing it imports draws.
-* ``_engines``, ``_ray_reaper``: where the chunks run (threads in this process, or Ray); a local Ray
-  instance's processes ended when the driver dies however it dies.
+* ``_engines``, ``_ray_engine``, ``_cores``, ``_ray_reaper``: where the chunks run (threads in this process, or
+  Ray), the counts checked against the cores; a local Ray instance's processes ended when the driver dies
+  however it dies.
 * ``_files``, ``_report``, ``_figures``: ``sweep.csv`` and its manifest, what ``--resume`` checks; the
   rows' summary and ``sweep.md``; ``sweep.png`` and the validity map (matplotlib, imported only to draw).
 * ``_driver``: :func:`run_to_folder` and :func:`run_in_memory`.
@@ -23,7 +24,8 @@ from __future__ import annotations
 
 from ._driver import (SweepInterrupted, SweepOutcome, SweepProgress, SweepSpec, make_spec, parse_grid, run_in_memory,
                       run_to_folder)
-from ._engines import make_engine, usable_cores
+from ._cores import usable_cores
+from ._engines import make_engine
 from ._files import CSV_NAME
 from ._point import SETTLE_S
 

@@ -12,7 +12,7 @@ driver by PID and start time, so a reused PID is not taken for a live driver.
 Two things end an instance whose driver cannot (SIGKILL): the watchdog, a small process the driver starts
 before Ray (:func:`start_watchdog`) that waits on a pipe only the driver holds and, when the pipe closes
 without the driver's word, ends the instance and removes its folder; and the next local instance's clean-up
-(``sweep._engines.clean_dead_instances``), for a watchdog killed along with its driver.
+(``sweep._ray_engine.clean_dead_instances``), for a watchdog killed along with its driver.
 
 This module imports nothing of the package: the watchdog runs it as a script (``python -I -S``, about
 20 ms of CPU to start).

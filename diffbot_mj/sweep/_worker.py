@@ -3,7 +3,7 @@ dropped.
 
 An engine (:mod:`diffbot_mj.sweep._engines`) maps :func:`run_chunk` (threads in the driver's process) or
 :func:`run_chunk_quiet` (a Ray worker process of its own) over the chunks; a Ray worker imports this module
-and what it imports (:data:`diffbot_mj.sweep._engines.WARM_MODULES`): nothing here draws.
+and what it imports (:data:`diffbot_mj.sweep._ray_engine.WARM_MODULES`): nothing here draws.
 """
 
 from __future__ import annotations
