@@ -25,7 +25,8 @@ from typing import Protocol
 import numpy as np
 
 from . import geometry
-from .control import Design, Kanayama, Odometry, VelocityLoop, check_sample_period, design, zoh
+from .control import Design, check_sample_period, design, zoh
+from .controllers import Kanayama, Odometry, VelocityLoop
 from .conventions import COLUMNS, EXTRA_COLUMNS, POSE_SOURCES
 from .linear import kinematic_rows, reduced_state_space
 from .params import Params

@@ -14,8 +14,8 @@ import pytest
 
 import analytic
 from analytic.closedloop import Controller, simulate_closed_loop
-from analytic.control import (ControlError, Odometry, check_sample_period, design, scalar_margins, step_metrics,
-                              zoh)
+from analytic.control import ControlError, check_sample_period, design, scalar_margins, step_metrics, zoh
+from analytic.controllers import Odometry
 from analytic.references import Square, VelocityStep
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS, ClosedLoopScenario
 
