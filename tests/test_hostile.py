@@ -23,7 +23,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from analytic.params import NUMBER_RE, PAPER, ParameterError, Params
+from analytic.overrides import NUMBER_RE
+from analytic.params import PAPER, ParameterError, Params
 from conftest import HOSTILE, OUTCOME
 from diffbot_run import check_case, run_in_process, run_subprocess
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import analytic
-from analytic.params import resolve
+from analytic.overrides import resolve
 from diffbot_mj.cli import main
 
 DIFFBOT = Path(sys.executable).with_name("diffbot")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from analytic.params import LAW_ONLY, REAL_ONLY
+from analytic.overrides import LAW_ONLY, REAL_ONLY
 from diffbot_mj.cli import main
 
 

@@ -6,7 +6,8 @@ import re
 import pytest
 
 import analytic
-from analytic.params import PAPER, ParameterError, Params, load_toml, names, parse_assignments, resolve
+from analytic.overrides import load_toml, parse_assignments, resolve
+from analytic.params import PAPER, ParameterError, Params, names
 from diffbot_mj.cli import main
 
 # Tables I and II as printed (the paper's own numbers, typed in once, here).

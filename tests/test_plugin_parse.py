@@ -1,7 +1,7 @@
 """diffbot.dcmotor's number parser agrees with the command line's, string by string.
 
 The reference is what ``diffbot ... --set NAME=TEXT`` accepts:
-``analytic.params.parse_assignments`` (``str.strip()``, then ``float()``), then
+``analytic.overrides.parse_assignments`` (``str.strip()``, then ``float()``), then
 the field's range in ``analytic.Params``. The C parser
 (``diffbot_dcmotor_parse_attribute``, the function ``configure()`` calls for
 every numeric attribute) must accept the same strings with the bit-identical
@@ -32,7 +32,8 @@ from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
 from analytic import PAPER
-from analytic.params import ParameterError, describe, parse_assignments
+from analytic.overrides import parse_assignments
+from analytic.params import ParameterError, describe
 from diffbot_mj import native
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import analytic
 from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR
-from analytic.params import Params, check_used, describe
+from analytic.overrides import check_used
+from analytic.params import Params, describe
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS, check_overrides
 from analytic.trajectory import csv_stride
 

@@ -14,7 +14,8 @@ import numpy as np
 
 import analytic
 from analytic.conventions import DEFAULT_INTEGRATOR, DEFAULT_MOTOR
-from analytic.params import Params, check_ignored, resolve
+from analytic.overrides import check_ignored, resolve
+from analytic.params import Params
 from analytic.inputs import Constant
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS, Scenario
 from analytic.limits import base_params

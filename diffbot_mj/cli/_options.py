@@ -10,7 +10,7 @@ import contextlib
 import math
 
 from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_MOTOR, INTEGRATORS, MOTORS, PHYSICS
-from analytic.params import explicit_overrides
+from analytic.overrides import explicit_overrides
 
 from ..budget import add_limit_args
 from ..errors import UsageError

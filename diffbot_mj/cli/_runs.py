@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import analytic
-from analytic.params import check_used
+from analytic.overrides import check_used
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS, check_overrides
 from analytic.trajectory import csv_stride
 from analytic import COLUMNS

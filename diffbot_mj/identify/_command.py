@@ -33,7 +33,8 @@ import numpy as np
 import analytic
 from analytic import identify as ident, uncertainty as U
 from analytic.fitmodels import signals as _signals
-from analytic.params import ParameterError, Params, resolve
+from analytic.overrides import resolve
+from analytic.params import ParameterError, Params
 from analytic.design import CANDIDATES, rank_inputs
 
 from ..errors import CheckFailed, DiffbotError, UsageError

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import analytic
 from analytic import Params
 from analytic.conventions import DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_PHYSICS, INTEGRATORS, PHYSICS
-from analytic.params import ParameterError, names as param_names, parse_value
+from analytic.overrides import parse_value
+from analytic.params import ParameterError, names as param_names
 from analytic.scenarios import CLOSED_LOOP_SCENARIOS
 from analytic.inputs import Constant
 from analytic.limits import base_params
