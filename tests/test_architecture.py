@@ -398,7 +398,7 @@ def test_the_deferred_import_check_fails_on_an_unlisted_one(tmp_path):
     (tmp_path / "analytic").mkdir()
     (pkg / "plots.py").write_text("def f():\n    import matplotlib.pyplot as plt\n    from numpy import linalg\n")
     (pkg / "mainjob").mkdir()
-    (pkg / "mainjob" / "_holds.py").write_text("def f():\n    import matplotlib.pyplot as plt\n    import os\n")
+    (pkg / "mainjob" / "_holds_figures.py").write_text("def f():\n    import matplotlib.pyplot as plt\n    import os\n")
     got = _deferred_problems(text, tmp_path)
     assert got == ["plots imports matplotlib.pyplot inside a function, which \"Imports deferred for their cost\" "
                    "does not list",

@@ -31,6 +31,7 @@ from ..experiment import LABELS, event_verdict, label_rows
 from .. import drake, events as ev, sweep as sw
 from ..simulation import simulate_scenario
 from ..events import events_side_by_side, first_event_status
+from ._holds_figures import plot_loads, plot_stiffness
 
 
 __all__ = ["RealRun", "HoldsResult", "run_holds", "holds_markdown",
@@ -97,45 +98,6 @@ class HoldsResult:
 
 def _scenario(name: str, params: Params):
     return case_scenario(analytic.get_case(name), params) if name in analytic.CASES else analytic.get_scenario(name)
-
-
-def _plot_loads(tr, pred, p: Params, path: Path, title: str) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    for k, (col, name) in enumerate((("N_L", "left wheel"), ("N_P", "right wheel"), ("N_K", "caster"))):
-        (line,) = ax[0].plot(tr.t, tr[col], lw=1.2, label=f"MuJoCo {name}")
-        if pred is not None:
-            ax[0].plot(pred.t, pred.normal[:, k], "--", color=line.get_color(), lw=1, label=f"predicted {name}")
-    ax[0].axhline(0, color="k", lw=0.5)
-    ax[0].set_ylabel("normal load [N]")
-    ax[0].legend(fontsize=7, ncol=2)
-    ax[1].plot(tr.t, tr["tilt"], color="tab:red", lw=1.2, label="MuJoCo tilt")
-    ax[1].set_ylabel("tilt [rad]")
-    ax[1].set_xlabel("t [s]")
-    if pred is not None and pred.events:
-        # events closer than 2 % of the time axis share one line and one label (they would print on top of
-        # each other: fig9's lift-off and tip both at t = 0.018 s)
-        span = max(float(tr.t[-1] - tr.t[0]), 1e-9)
-        groups: list[list] = []
-        for e in sorted(pred.events, key=lambda e: e.t):
-            if groups and e.t - groups[-1][0].t <= 0.02 * span:
-                groups[-1].append(e)
-            else:
-                groups.append([e])
-        for g in groups:
-            for a in ax:
-                a.axvline(g[0].t, color="0.5", lw=0.6, ls=":")
-            # one event a line (the lines of a rotated label stack sideways), kept out of the layout's bounds
-            ax[1].annotate("\n".join([f"{e.kind} {e.contact}" for e in g] + [f"(pred., t = {g[0].t:.3g} s)"]),
-                           (g[0].t, 0), fontsize=7, rotation=90, va="bottom", ha="left", in_layout=False)
-    ax[1].legend(fontsize=7)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return _save_png_svg(fig, path)
 
 
 #: the real-physics runs with a video (``holds/NAME_real_chase.mp4``): fig9's robot rises onto its wheels
@@ -254,7 +216,7 @@ def run_holds(out: Path, params: Params, fast: bool, timer, progress, renders=No
             fails, finds = timed(judge_run(tr, p, "real")[0])
             pred, rows, note = events_side_by_side(sc, real_p, "real", tr)
         with timer("plotting"):
-            imgs = _plot_loads(tr, pred, p, d / f"{name}_real_loads",
+            imgs = plot_loads(tr, pred, p, d / f"{name}_real_loads",
                                f"{name} on the robot of real parts (--physics real, mu = {p.mu:g}): "
                                "normal loads, predicted (dashed) and MuJoCo")
         failures += [f"holds {name} (real): {m}" for _, m in fails]
@@ -288,7 +250,7 @@ def run_holds(out: Path, params: Params, fast: bool, timer, progress, renders=No
     with timer("plotting"):
         for name, v in three_way.items():
             if v["stiffness_curve"]:
-                imgs = _plot_stiffness(v, d / f"{name}_onset_vs_stiffness")
+                imgs = plot_stiffness(v, d / f"{name}_onset_vs_stiffness")
                 v["images"] = [str(i.relative_to(out)) for i in imgs]
                 images += imgs
     progress.step("holds: three-way verdicts (prediction, MuJoCo, Drake)")
@@ -296,33 +258,6 @@ def run_holds(out: Path, params: Params, fast: bool, timer, progress, renders=No
     failures += map_fail
     progress.step("holds: validity map")
     return HoldsResult(runs, verdict_runs, failures, images + map_imgs, map_md, three_way)
-
-
-def _plot_stiffness(v: dict, path: Path) -> list[Path]:
-    """Each simulator's converged first crossing against the stiffness scale, the prediction as a line."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for (sim, curve), mk in zip(v["stiffness_curve"].items(), ("o-", "s--")):
-        xs = [c["scale"] for c in curve if c["event"]]
-        ys = [c["event"]["t"] * 1e3 for c in curve if c["event"]]
-        ax.plot(xs, ys, mk, label=sim)
-        for c in curve:
-            if c["event"] and not c["converged"]:
-                ax.plot(c["scale"], c["event"]["t"] * 1e3, "x", color="k", ms=9)
-    if v["prediction"]:
-        ax.axhline(v["prediction"]["t"] * 1e3, color="tab:red", lw=1, label="rigid prediction")
-    ax.set_xscale("log")
-    ax.set_xlabel("contact stiffness / the law's (damping ratio kept)")
-    ax.set_ylabel("first event onset [ms]")
-    ax.set_title(f"{v['scenario']} (--physics real): first event against contact stiffness ({v['label']})",
-                 fontsize=9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return _save_png_svg(fig, path)
 
 
 def three_way_markdown(h: HoldsResult) -> list[str]:
@@ -530,14 +465,3 @@ def holds_markdown(h: HoldsResult, out: Path) -> str:
     return "\n".join(lines)
 
 
-def _save_png_svg(fig, path: Path) -> list[Path]:
-    """``path.png`` and ``path.svg`` of ``fig`` (110 dpi), the figure closed."""
-    import matplotlib.pyplot as plt
-
-    out = []
-    for ext in ("png", "svg"):
-        f = path.with_suffix(f".{ext}")
-        fig.savefig(f, dpi=110)
-        out.append(f)
-    plt.close(fig)
-    return out
