@@ -1,6 +1,7 @@
 """Does ``identify`` say ok when, and only when, its 95 % intervals can be trusted? Replicates by case.
 
-    .venv/bin/python benchmarks/bench_identify_coverage.py [--n-paper 200] [--n-rigid 50] [--workers 2] [--json]
+    .venv/bin/python benchmarks/bench_identify_coverage.py [--n-paper 200] [--n-rigid 200] [--n-sysid 50] [--workers 2]
+        [--json]
         [--engines identify,sysid] [--cases white,ar1,...] [--linear 2000] [--resume FILE ...] [--rows FILE ...]
 
 fig9 (20 s at 100 Hz) with R = 2.4, L = 0.04, K = 0.11, R_z = 0.35, k_omega = 0.945
@@ -38,7 +39,12 @@ itself rolled out, its plugin's R, L, K, R_z, k_omega free, with sysid's ``apply
 in ``offset+nuisance``), reported beside ours as ``sysid/<case>`` with the coverage of sysid's 95 %
 intervals over all its replicates (it has no status). Its model is the log's own, so ``model_error``
 has no counterpart there and is not run; nor is the paper part (sysid fits an MjModel, not the paper's
-equations). No target is set on sysid's rows.
+equations). No target is set on sysid's rows. ``--n-sysid`` (default 50, at most ``--n-rigid``) runs sysid on the
+first N of the rigid part's seeds: a sysid fit costs about ten of ours.
+
+Why 200 a part: the target band 90-98 % is sharp only with enough replicates. For a correct 95 % interval a
+count falls outside it with probability 11.5 % at 50 replicates (so one of the rigid part's fifteen counts
+would with 84 %) and 1.0-1.4 % at 193-200 (one of fifteen with 14-19 %, one of all thirty with 27-34 %).
 """
 
 from __future__ import annotations
@@ -318,7 +324,10 @@ def targets(summary: dict) -> list[str]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n-paper", type=int, default=200)
-    ap.add_argument("--n-rigid", type=int, default=50)
+    ap.add_argument("--n-rigid", type=int, default=200)
+    ap.add_argument("--n-sysid", type=int, default=50, metavar="N",
+                    help="sysid's replicates per case: the first N seeds of the rigid part (default 50, at most "
+                         "--n-rigid)")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated subset of {', '.join(CASES)}")
@@ -346,7 +355,8 @@ def main() -> int:
         ap.error(f"--cases {args.cases!r}: a comma-separated subset of {', '.join(CASES)}, each once")
     if args.rows and args.resume:
         ap.error("--rows and --resume: one or the other (--rows runs nothing)")
-    for name in ("n_paper", "n_rigid", "workers", "linear"):
+    args.n_sysid = min(args.n_sysid, args.n_rigid)
+    for name in ("n_paper", "n_rigid", "n_sysid", "workers", "linear"):
         v = getattr(args, name)
         if v < 0 or (name == "workers" and v < 1):
             ap.error(f"--{name.replace('_', '-')} {v}: must be >= {1 if name == 'workers' else 0}")
@@ -364,8 +374,8 @@ def main() -> int:
     forward_paper = (time.perf_counter() - t1) / 5
     # interleaved, so an interrupted run still has every case (its progress lines on stderr)
     # sysid: the rigid part's replicates (seeds) again, on the same noisy logs
-    runs = [("rigid", "identify", args.n_rigid), ("rigid", "sysid", args.n_rigid), ("paper", "identify", args.n_paper)]
-    jobs = [(part, c, s + (10_000 if part == "rigid" else 0), e) for s in range(max(args.n_paper, args.n_rigid))
+    runs = [("rigid", "identify", args.n_rigid), ("rigid", "sysid", args.n_sysid), ("paper", "identify", args.n_paper)]
+    jobs = [(part, c, s + (10_000 if part == "rigid" else 0), e) for s in range(max(n for _, _, n in runs))
             for part, e, n in runs if e in engines and s < n for c in cases
             if not (e == "sysid" and c == "model_error")]
     done = {_key(r) for r in resumed}
@@ -506,7 +516,8 @@ def report(rows: list[dict], wall: float | None, forward_paper: float | None, ar
         print(f"# identify coverage: the {len(rows)} replicates saved in {', '.join(args.rows)}")
     else:
         print(f"# identify coverage: {args.n_paper} paper-model and {args.n_rigid} rigid-model (MuJoCo log) "
-              f"replicates per case, engines {args.engines}, {args.workers} workers, wall {wall:.0f} s, "
+              f"replicates per case" + (f" ({args.n_sysid} through sysid)" if "sysid" in args.engines else "")
+              + f", engines {args.engines}, {args.workers} workers, wall {wall:.0f} s, "
               f"CPU {cpu:.0f} s (this process and its workers)"
               + (f"; {n_resumed} replicates taken from {', '.join(args.resume)}" if n_resumed else ""))
     print()
