@@ -280,7 +280,10 @@ def plot_residuals(res: ident.FitResult, log: ident.LogData, path) -> None:
 def plot_uncertainty(unc, path) -> None:
     """uncertainty.png: per free parameter, its profile deviance (top) and the bootstrap histogram (bottom).
 
-    The three 95 % intervals are marked (covariance, profile, bootstrap).
+    The three 95 % intervals are marked (covariance, profile, bootstrap). A parameter with a covariance interval
+    is drawn in covariance standard errors from its estimate (the panels then share one scale, and values such
+    as 0.099997 need no offset notation), its estimate and standard error in the panel's title; one without is
+    drawn in its own SI units.
 
     Args:
         unc: the profile and bootstrap intervals (:mod:`analytic.uncertainty`).
@@ -295,26 +298,41 @@ def plot_uncertainty(unc, path) -> None:
     p = len(unc.free)
     fig, axes = plt.subplots(2, p, figsize=(max(3.2 * p, 6), 6), squeeze=False)
     kinds = (("covariance", unc.covariance, "C0"), ("profile", unc.profile, "C1"), ("bootstrap", unc.bootstrap, "C2"))
+    scaled = False
     for j, n in enumerate(unc.free):
+        cov = unc.covariance[n]
+        if cov is not None and cov[1] > cov[0]:
+            centre, se = 0.5 * (cov[0] + cov[1]), 0.5 * (cov[1] - cov[0]) / ident.Z95
+            title = f"{n} = {centre:.6g} (se {se:.2g})"
+            scaled = True
+        else:
+            centre, se, title = 0.0, 1.0, n
+
+        def x_of(v, centre=centre, se=se):
+            return (np.asarray(v, dtype=float) - centre) / se
+
         vals, dev = unc.profile_grid[n]
         ax = axes[0, j]
-        ax.plot(vals, dev, "o-", ms=3, color="C1")
+        ax.plot(x_of(vals), dev, "o-", ms=3, color="C1")
         ax.axhline(float(stats.chi2.ppf(0.95, 1)), color="0.5", lw=0.8, ls="--")
-        ax.set_title(n, fontsize=9)
+        ax.set_title(title, fontsize=9)
         ax.set_ylabel("profile deviance" if j == 0 else "")
         hx = axes[1, j]
-        hx.hist(unc.bootstrap_estimates[:, j], bins=20, color="C2", alpha=0.6)
+        hx.hist(x_of(unc.bootstrap_estimates[:, j]), bins=20, color="C2", alpha=0.6)
         hx.set_ylabel("bootstrap refits" if j == 0 else "")
         for row, a in ((0, ax), (1, hx)):
             for label, ivs, colour in kinds:
                 iv = ivs[n]
                 for x in (iv or ()):
                     if x is not None:
-                        a.axvline(x, color=colour, lw=0.9, label=label if (row == 1 and x == iv[0]) else None)
+                        a.axvline(float(x_of(x)), color=colour, lw=0.9,
+                                  label=label if (row == 1 and x == iv[0]) else None)
         for a in (ax, hx):
             a.tick_params(axis="x", labelsize=7)
-            a.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(4))
+            a.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(5))
     axes[1, 0].legend(fontsize=7, loc="upper left")
+    if scaled:
+        fig.supxlabel("(value - estimate) / covariance standard error", fontsize=9)
     fig.suptitle(f"95 % intervals: covariance, profile (dashed: chi2 level 3.84),\nbootstrap of "
                  f"{unc.bootstrap_estimates.shape[0]} refits (blocks of {unc.block} samples)", fontsize=9)
     fig.tight_layout()
