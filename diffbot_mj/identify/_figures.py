@@ -82,6 +82,13 @@ def _plt():
     return plt
 
 
+def _signal_figure():
+    """pyplot, a figure of one axis per fitted signal sharing t, its axes, and the signals' units."""
+    plt = _plt()
+    fig, axes = plt.subplots(len(ident.SIGNALS), 1, figsize=(9, 11), sharex=True)
+    return plt, fig, axes, analytic.trajectory.UNITS
+
+
 def plot_fit(res: ident.FitResult, log: ident.LogData, path) -> None:
     """fit.png: per fitted signal the log (grey) and the model at the estimate (blue) against time.
 
@@ -90,9 +97,7 @@ def plot_fit(res: ident.FitResult, log: ident.LogData, path) -> None:
         log: the log that was fitted.
         path: the file (or binary file object) the PNG is saved to.
     """
-    plt = _plt()
-    tu = analytic.trajectory.UNITS
-    fig, axes = plt.subplots(len(ident.SIGNALS), 1, figsize=(9, 11), sharex=True)
+    plt, fig, axes, tu = _signal_figure()
     for k, (ax, s) in enumerate(zip(axes, ident.SIGNALS)):
         ax.plot(log.t, log.y[:, k], lw=0.6, color="0.55", label="log")
         ax.plot(log.t, res.fitted[:, k], lw=1.0, color="C0", label="model at the estimate")
@@ -244,7 +249,7 @@ def figures_markdown(acf_drawn: dict[str, dict], with_uncertainty: bool) -> list
                 "about the estimate.*", "",
                 "![profiles and bootstrap](uncertainty.png)", "",
                 "*Top: each parameter's profile deviance with the chi-squared level 3.84; bottom: the bootstrap "
-                "refits' histogram; the three intervals marked.*"]
+                "refits' histogram; the three intervals marked; in covariance standard errors about the estimate.*"]
     return out
 
 
@@ -256,13 +261,7 @@ def plot_residuals(res: ident.FitResult, log: ident.LogData, path) -> None:
         log: the log that was fitted.
         path: the file (or binary file object) the PNG is saved to.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    tu = analytic.trajectory.UNITS
-    fig, axes = plt.subplots(len(ident.SIGNALS), 1, figsize=(9, 11), sharex=True)
+    plt, fig, axes, tu = _signal_figure()
     for k, (ax, s) in enumerate(zip(axes, ident.SIGNALS)):
         r = res.fitted[:, k] - log.y[:, k]
         ax.plot(log.t, r, lw=0.5, color="C0")
@@ -289,10 +288,7 @@ def plot_uncertainty(unc, path) -> None:
         unc: the profile and bootstrap intervals (:mod:`analytic.uncertainty`).
         path: the file (or binary file object) the PNG is saved to.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _plt()
     import matplotlib.ticker
 
     p = len(unc.free)
