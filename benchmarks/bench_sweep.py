@@ -77,7 +77,7 @@ from diffbot_mj.sweep import _driver as sweep_driver
 from diffbot_mj.sweep import _files as sweep_files
 from diffbot_mj.sweep import _point as sweep_point
 from diffbot_mj.sweep import _worker as sweep_worker
-from diffbot_mj.sweep import _cost as sweep_cost
+from diffbot_mj.sweep import _references as sweep_refs
 from diffbot_mj.stageclock import clocking
 from diffbot_mj.sweep._engines import ThreadsEngine
 from diffbot_mj.sweep._ray_engine import RayEngine
@@ -227,7 +227,7 @@ def shares(clock, wall: float) -> dict[str, float]:
 def breakdown(physics: str, grid: dict, converge: bool = False, simulators=("mujoco",), workdir: Path = None) -> dict:
     """One thread, a real sweep into ``workdir``: seconds per stage (:func:`shares`) and per point."""
     spec = sw.make_spec("fig9", grid, physics=physics, converge=converge, simulators=simulators)
-    sweep_cost.clear_references()
+    sweep_refs.clear_references()
     out = workdir / f"B-{physics}-{int(converge)}-{len(simulators)}-{len(list(workdir.iterdir()))}"
     with clocking() as clock:
         t = time.perf_counter()
@@ -254,16 +254,16 @@ def map_run(engine, grid: dict, workdir: Path, share: bool = True, physics: str 
     """A full-length fig9 map written by ``sw.run_to_folder``: its seconds and its throughput against the floor (with Drake,
     the floor of its simulators)."""
     spec = sw.make_spec("fig9", grid, simulators=simulators, **({"physics": physics} if physics else {}))
-    sweep_cost.clear_references()
-    keep = sweep_cost.CACHE_BYTES
+    sweep_refs.clear_references()
+    keep = sweep_refs.CACHE_BYTES
     if not share:
-        sweep_cost.CACHE_BYTES = 0          # every reference computed for its point: the per-point path
+        sweep_refs.CACHE_BYTES = 0          # every reference computed for its point: the per-point path
     try:
         out = workdir / f"M{len(list(workdir.iterdir()))}"
         with clocking() as clock:
             oc = sw.run_to_folder(spec, out, engine, progress=None, command=["bench_sweep"])
     finally:
-        sweep_cost.CACHE_BYTES = keep
+        sweep_refs.CACHE_BYTES = keep
     tp = oc.throughput.as_dict()
     return {"points": spec.n_points, "seconds": oc.seconds, "s_per_point": oc.seconds / spec.n_points,
             "cpu_s_per_point": tp["cpu_seconds"] / spec.n_points if tp["cpu_seconds"] else None,
@@ -407,7 +407,7 @@ def big_map(n: int, workdir: Path, every_s: float = 2.0, engine: str = "threads"
 
 
 def _split_text(sp: dict | None) -> str:
-    """The workers' thread-seconds split by the scheduler (sweep_cost.Throughput.time_split)."""
+    """The workers' thread-seconds split by the scheduler (sweep._cost.Throughput.time_split)."""
     if not sp:
         return ""
     return (f"; the workers' thread-seconds {sp['on_cpu'] * 100:.0f} % on a CPU, {sp['waiting'] * 100:.0f} % "

@@ -75,7 +75,7 @@ def convergence(run: Callable[..., Trajectory], quantities: Callable[[Trajectory
         cone: base cone.
         vary_timeconst: False where the contact is the stated law (physics="real"): its
             stiffness is a property of the wheel, not a solver setting to refine (the
-            stiffness curve of :func:`diffbot_mj.experiment._verdict.stiffness_curve` studies it).
+            stiffness curve of :func:`diffbot_mj.experiment._converge.stiffness_curve` studies it).
         vary_cone: False there too: the law states Coulomb's friction circle (the elliptic cone), and
             ``build_model`` refuses the pyramidal cone with it.
 
