@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import identify as ident
-from .inputs import Constant, Function, Input, PulseTrain, Samples
+from .inputs import Function, Input, Samples
 from .params import Params
 from .scenarios import IDENTIFICATION_SCENARIOS, SCENARIOS
 

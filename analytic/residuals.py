@@ -134,7 +134,6 @@ def input_cross_test(e: np.ndarray, u: np.ndarray, a: np.ndarray, lags=XC_LAGS) 
         (statistic, p-value of chi^2 with rank degrees of freedom, rank of the regressors);
         (0.0, 1.0, rank) when the innovations are all zero.
     """
-    p = a.size
     uf = whiten(u, a)                                # (n - p, m)
     n = e.size
     lags = [k for k in lags if k < n // 4]
